@@ -1,0 +1,292 @@
+//! The command line: clap definitions and the dispatch of each subcommand. Each
+//! command returns an [`Outcome`]; `main` maps it (and errors) to the exit status.
+
+use crate::format::{self, info, Recorder, RecorderConfig};
+use crate::format::recorder::RecordMsg;
+use crate::model::Frame;
+use crate::source::sim::{SimConfig, Simulation};
+use anyhow::Context;
+use clap::{Parser, Subcommand, ValueEnum};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// stagecal: calibration of a dual-axis flexure positioning stage.
+#[derive(Debug, Parser)]
+#[command(name = "stagecal", version, about, long_about = None)]
+pub struct Cli {
+    /// Log format on stderr.
+    #[arg(long, global = true, value_enum, default_value = "text")]
+    pub log_format: LogFormat,
+    /// The command.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Log output format.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum LogFormat {
+    /// Human-readable lines.
+    Text,
+    /// One JSON object per line.
+    Json,
+}
+
+/// Output format of `info`.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum InfoFormat {
+    /// Human-readable.
+    Text,
+    /// JSON.
+    Json,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the simulated NI USB-4432 twin and write a recording.
+    Simulate(SimulateArgs),
+    /// Describe a recording: duration, topics, schemas, compression, gaps, completeness.
+    Info {
+        /// Recordings to describe.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "text")]
+        format: InfoFormat,
+    },
+    /// Rewrite a truncated recording as a valid indexed file.
+    Recover {
+        /// The damaged recording.
+        input: PathBuf,
+        /// Where to write the recovered one.
+        output: PathBuf,
+    },
+}
+
+/// `stagecal simulate`.
+#[derive(Debug, clap::Args)]
+pub struct SimulateArgs {
+    /// Preset: paper-x, paper-y, paper-resolution-x, bidirectional-x, throughput.
+    #[arg(long, default_value = "paper-x")]
+    pub preset: String,
+    /// Seed of every random stream.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Nominal sample rate, Hz (1000 to 102400).
+    #[arg(long)]
+    pub sample_rate: Option<f64>,
+    /// A TOML file layered over the preset (see README: twin configuration).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// The recording to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the truth (settled displacements, parameters) as JSON here.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+}
+
+/// How a command ended, for the exit status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Everything worked (exit 0).
+    Ok,
+    /// The result was produced, with warnings (exit 3).
+    Warnings,
+    /// The input could not be used (exit 2).
+    Unusable,
+}
+
+/// Runs the parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
+    match cli.command {
+        Command::Simulate(args) => simulate(&args),
+        Command::Info { files, format } => info_cmd(&files, format),
+        Command::Recover { input, output } => recover_cmd(&input, &output),
+    }
+}
+
+/// Builds the twin's configuration from a preset, a TOML file and flags.
+pub fn sim_config(args: &SimulateArgs) -> anyhow::Result<SimConfig> {
+    let mut config = SimConfig::preset(&args.preset)?;
+    if let Some(path) = &args.config {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        config = config.merge_toml(&path.display().to_string(), &text)?;
+    }
+    if let Some(seed) = args.seed {
+        config.seed = seed;
+    }
+    if let Some(rate) = args.sample_rate {
+        config.daq.sample_rate_hz = rate;
+    }
+    config.validate()?;
+    Ok(config)
+}
+
+/// What one `simulate` run produced.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SimulateReport {
+    /// Samples written (all channels).
+    pub samples: u64,
+    /// Channels.
+    pub channels: usize,
+    /// Simulated duration, s.
+    pub sim_seconds: f64,
+    /// Wall time, s.
+    pub wall_seconds: f64,
+    /// File size, bytes.
+    pub bytes: u64,
+    /// Commands.
+    pub commands: u64,
+}
+
+/// Runs the twin into a recording (the work of `simulate`, reusable by tests and benches).
+pub fn simulate_to(config: SimConfig, out: &std::path::Path, progress: bool) -> anyhow::Result<(SimulateReport, Simulation)> {
+    let start = Instant::now();
+    let sim = Simulation::new(config)?;
+    let total = sim.total_samples();
+    let n_channels = sim.session().channels.len();
+    let fs = sim.session().daq.sample_rate_hz;
+    let truth_sim = Simulation::new(sim.config().clone())?;
+    let recorder = Recorder::create(out, RecorderConfig::default())?;
+    let bar = if progress {
+        indicatif::ProgressBar::new(total)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} simulating [{bar:40}] {percent}% {pos}/{len} samples ({eta})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut samples = 0u64;
+    let mut commands = 0u64;
+    for frame in sim {
+        let msg = match frame {
+            Frame::Session { log_time, session } => RecordMsg::Session {
+                log_time,
+                session: Box::new(session),
+            },
+            Frame::Block {
+                log_time,
+                publish_time,
+                block,
+            } => {
+                samples += block.counts.len() as u64;
+                if block.channel == 0 {
+                    bar.set_position(block.first_sample + block.counts.len() as u64);
+                }
+                RecordMsg::Block {
+                    log_time,
+                    publish_time,
+                    block,
+                }
+            }
+            Frame::Command { log_time, command } => {
+                commands += 1;
+                RecordMsg::Command { log_time, command }
+            }
+            Frame::Event { log_time, event } => RecordMsg::Event { log_time, event },
+            Frame::Derived { .. } => continue,
+        };
+        recorder.send(msg)?;
+    }
+    let summary = recorder.finish()?;
+    bar.finish_and_clear();
+    Ok((
+        SimulateReport {
+            samples,
+            channels: n_channels,
+            sim_seconds: total as f64 / fs,
+            wall_seconds: start.elapsed().as_secs_f64(),
+            bytes: summary.write.bytes,
+            commands,
+        },
+        truth_sim,
+    ))
+}
+
+fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {
+    let config = sim_config(args)?;
+    let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let (r, sim) = simulate_to(config, &args.out, progress)?;
+    if let Some(path) = &args.truth {
+        let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        let mut w = std::io::BufWriter::new(f);
+        serde_json::to_writer_pretty(&mut w, sim.truth())?;
+        w.flush()?;
+    }
+    let rate = r.samples as f64 / r.wall_seconds;
+    println!(
+        "wrote {}: {} commands, {} channels x {} samples ({:.1} s at {} S/s) in {:.2} s: {:.2} M samples/s, {:.0}x real time; {} bytes, {:.2} bytes/sample",
+        args.out.display(),
+        r.commands,
+        r.channels,
+        r.samples / r.channels.max(1) as u64,
+        r.sim_seconds,
+        sim.session().daq.sample_rate_hz,
+        r.wall_seconds,
+        rate / 1e6,
+        r.sim_seconds / r.wall_seconds,
+        r.bytes,
+        r.bytes as f64 / r.samples.max(1) as f64
+    );
+    Ok(Outcome::Ok)
+}
+
+fn info_cmd(files: &[PathBuf], format: InfoFormat) -> anyhow::Result<Outcome> {
+    let mut outcome = Outcome::Ok;
+    let mut all = Vec::new();
+    for f in files {
+        let i = info::info(f)?;
+        if !i.complete {
+            outcome = Outcome::Warnings;
+        }
+        match format {
+            InfoFormat::Text => {
+                print!("{}", i.to_text());
+                if files.len() > 1 {
+                    println!();
+                }
+            }
+            InfoFormat::Json => all.push(i),
+        }
+    }
+    if format == InfoFormat::Json {
+        println!("{}", serde_json::to_string_pretty(&all)?);
+    }
+    Ok(outcome)
+}
+
+fn recover_cmd(input: &std::path::Path, output: &std::path::Path) -> anyhow::Result<Outcome> {
+    let r = format::info::recover(input, output)?;
+    let last = r.last_log_time.map(crate::model::fmt_time_ns).unwrap_or_else(|| "-".into());
+    match &r.input_problem {
+        Some(p) => println!(
+            "recovered {}: kept {} messages (up to log time {last}); the input ended early: {p}",
+            output.display(),
+            r.kept
+        ),
+        None => println!(
+            "recovered {}: kept {} messages (up to log time {last}); the input was already complete",
+            output.display(),
+            r.kept
+        ),
+    }
+    Ok(Outcome::Ok)
+}
+
+/// The exit status of an error: 2 when the input (a recording, a config, a flag value)
+/// cannot be used, 1 otherwise.
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    let input = e.chain().any(|c| {
+        c.is::<format::FormatError>()
+            || c.is::<crate::source::sim::ConfigError>()
+            || c.is::<crate::model::SessionError>()
+    });
+    if input {
+        2
+    } else {
+        1
+    }
+}

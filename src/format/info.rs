@@ -1,0 +1,318 @@
+//! `stagecal info` and `stagecal recover`: what a recording holds, and how to rewrite
+//! a truncated one as a valid indexed file.
+
+use super::reader::{FrameReader, Gap, TopicStats};
+use super::schemas::TopicKind;
+use super::writer::RecordingWriter;
+use super::FormatError;
+use crate::model::{fmt_time_ns, Frame};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Seek};
+use std::path::Path;
+
+/// Chunk facts from the summary section.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Compression {
+    /// Chunks per compression name (`zstd`, `lz4`, `` for none).
+    pub chunks: BTreeMap<String, u64>,
+    /// Sum of the chunks' compressed sizes, bytes.
+    pub compressed_bytes: u64,
+    /// Sum of the chunks' uncompressed sizes, bytes.
+    pub uncompressed_bytes: u64,
+}
+
+/// What `info` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Info {
+    /// The file.
+    pub path: String,
+    /// File size, bytes.
+    pub bytes: u64,
+    /// True when every message was read and the file ends with its summary and footer.
+    pub complete: bool,
+    /// Why the file is incomplete, when it is.
+    pub problem: Option<String>,
+    /// Session id, axis, program, sample rate from `/session`.
+    pub session: Option<SessionFacts>,
+    /// First and last log time, ns.
+    pub log_time_range: Option<(u64, u64)>,
+    /// Duration between first and last log time, s.
+    pub duration_s: f64,
+    /// Per topic: messages, encodings, schema, samples.
+    pub topics: BTreeMap<String, TopicStats>,
+    /// Sample gaps.
+    pub gaps: Vec<Gap>,
+    /// Chunk compression, from the summary section (None without one).
+    pub compression: Option<Compression>,
+    /// Messages per topic recorded in the summary section's statistics.
+    pub summary_messages: Option<u64>,
+}
+
+/// `/session` facts for `info`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SessionFacts {
+    /// Session id.
+    pub session_id: String,
+    /// Axis.
+    pub axis: String,
+    /// Program name.
+    pub program: Option<String>,
+    /// Nominal sample rate, Hz.
+    pub sample_rate_hz: f64,
+    /// Channels as `aiN=role`.
+    pub channels: Vec<String>,
+}
+
+/// Reads the summary section of a file, if it has one.
+pub fn read_summary(path: &Path) -> Result<Option<mcap::Summary>, FormatError> {
+    let name = path.display().to_string();
+    let io = |source| FormatError::Io {
+        path: name.clone(),
+        source,
+    };
+    let mut f = File::open(path).map_err(io)?;
+    let size = f.metadata().map_err(io)?.len();
+    let mut r = mcap::sans_io::SummaryReader::new_with_options(
+        mcap::sans_io::summary_reader::SummaryReaderOptions::default().with_file_size(size),
+    );
+    while let Some(ev) = r.next_event() {
+        match ev {
+            Ok(mcap::sans_io::summary_reader::SummaryReadEvent::ReadRequest(n)) => {
+                let got = f.read(r.insert(n)).map_err(io)?;
+                r.notify_read(got);
+            }
+            Ok(mcap::sans_io::summary_reader::SummaryReadEvent::SeekRequest(to)) => {
+                let pos = f.seek(to).map_err(io)?;
+                r.notify_seeked(pos);
+            }
+            // No footer, a bad footer or a damaged summary: there is no usable summary.
+            Err(_) => return Ok(None),
+        }
+    }
+    Ok(r.finish())
+}
+
+/// Reads the whole file once (streaming) and reports.
+pub fn info(path: &Path) -> Result<Info, FormatError> {
+    let name = path.display().to_string();
+    let bytes = std::fs::metadata(path)
+        .map_err(|source| FormatError::Io {
+            path: name.clone(),
+            source,
+        })?
+        .len();
+    let mut reader = FrameReader::open(path)?;
+    let mut session = None;
+    let mut range: Option<(u64, u64)> = None;
+    let mut problem = None;
+    for frame in reader.by_ref() {
+        match frame {
+            Ok(f) => {
+                let t = f.log_time();
+                range = Some(range.map_or((t, t), |(a, b)| (a.min(t), b.max(t))));
+                if let Frame::Session { session: s, .. } = f {
+                    session = Some(SessionFacts {
+                        session_id: s.session_id.clone(),
+                        axis: s.axis.to_string(),
+                        program: s.program.as_ref().map(|p| p.name.clone()),
+                        sample_rate_hz: s.daq.sample_rate_hz,
+                        channels: s.channels.iter().map(|c| format!("ai{}={}", c.channel, c.role)).collect(),
+                    });
+                }
+            }
+            Err(FormatError::NotMcap { path, detail }) => return Err(FormatError::NotMcap { path, detail }),
+            Err(e) => problem = Some(e.to_string()),
+        }
+    }
+    let summary = read_summary(path)?;
+    let compression = summary.as_ref().filter(|s| !s.chunk_indexes.is_empty()).map(|s| {
+        let mut c = Compression::default();
+        for ci in &s.chunk_indexes {
+            *c.chunks.entry(ci.compression.clone()).or_insert(0) += 1;
+            c.compressed_bytes += ci.compressed_size;
+            c.uncompressed_bytes += ci.uncompressed_size;
+        }
+        c
+    });
+    let summary_messages = summary.as_ref().and_then(|s| s.stats.as_ref()).map(|s| s.message_count);
+    if problem.is_none() && summary.is_none() {
+        problem = Some("the file has no summary section".into());
+    }
+    Ok(Info {
+        path: name,
+        bytes,
+        complete: problem.is_none(),
+        problem,
+        session,
+        log_time_range: range,
+        duration_s: range.map_or(0.0, |(a, b)| (b - a) as f64 * 1e-9),
+        topics: reader.topics().clone(),
+        gaps: reader.gaps().to_vec(),
+        compression,
+        summary_messages,
+    })
+}
+
+impl Info {
+    /// The human-readable listing.
+    pub fn to_text(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(s, "file:        {} ({} bytes)", self.path, self.bytes);
+        match &self.problem {
+            None => {
+                let _ = writeln!(s, "complete:    yes (summary and footer present)");
+            }
+            Some(p) => {
+                let _ = writeln!(s, "complete:    NO: {p}");
+            }
+        }
+        if let Some(se) = &self.session {
+            let _ = writeln!(
+                s,
+                "session:     {} (axis {}, program {}, {} S/s, {})",
+                se.session_id,
+                se.axis,
+                se.program.as_deref().unwrap_or("-"),
+                se.sample_rate_hz,
+                se.channels.join(" ")
+            );
+        }
+        if let Some((a, b)) = self.log_time_range {
+            let _ = writeln!(
+                s,
+                "duration:    {:.3} s ({} to {})",
+                self.duration_s,
+                fmt_time_ns(a),
+                fmt_time_ns(b)
+            );
+        }
+        match &self.compression {
+            Some(c) => {
+                let names: Vec<String> = c
+                    .chunks
+                    .iter()
+                    .map(|(k, v)| format!("{} x{v}", if k.is_empty() { "none" } else { k }))
+                    .collect();
+                let ratio = if c.compressed_bytes > 0 {
+                    c.uncompressed_bytes as f64 / c.compressed_bytes as f64
+                } else {
+                    0.0
+                };
+                let _ = writeln!(
+                    s,
+                    "compression: {} chunks: {} ({} -> {} bytes, {:.2}:1)",
+                    c.chunks.values().sum::<u64>(),
+                    names.join(", "),
+                    c.uncompressed_bytes,
+                    c.compressed_bytes,
+                    ratio
+                );
+            }
+            None => {
+                let _ = writeln!(s, "compression: unknown (no summary section)");
+            }
+        }
+        let _ = writeln!(s, "topics:");
+        let _ = writeln!(
+            s,
+            "  {:<20} {:>9} {:>12}  {:<9} {}",
+            "topic", "messages", "samples", "encoding", "schema"
+        );
+        for (t, st) in &self.topics {
+            let samples = if matches!(TopicKind::parse(t), Some(TopicKind::Daq(_))) {
+                st.samples.to_string()
+            } else {
+                "-".into()
+            };
+            let _ = writeln!(
+                s,
+                "  {:<20} {:>9} {:>12}  {:<9} {} ({})",
+                t, st.messages, samples, st.message_encoding, st.schema_name, st.schema_encoding
+            );
+        }
+        if self.gaps.is_empty() {
+            let _ = writeln!(s, "gaps:        none");
+        } else {
+            let _ = writeln!(s, "gaps:        {}", self.gaps.len());
+            for g in &self.gaps {
+                let _ = writeln!(
+                    s,
+                    "  /daq/ai{}: {} samples missing ({}..{}), block at {}",
+                    g.channel,
+                    g.missing(),
+                    g.expected,
+                    g.got,
+                    fmt_time_ns(g.log_time)
+                );
+            }
+        }
+        s
+    }
+}
+
+/// What `recover` did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Recovery {
+    /// Messages copied into the new file.
+    pub kept: u64,
+    /// Log time of the last message kept, ns.
+    pub last_log_time: Option<u64>,
+    /// Why the input ended early (None when it was complete).
+    pub input_problem: Option<String>,
+}
+
+/// Rewrites every complete message of `input` (a truncated or complete recording)
+/// into `output` as a valid indexed MCAP file with a summary.
+pub fn recover(input: &Path, output: &Path) -> Result<Recovery, FormatError> {
+    let in_name = input.display().to_string();
+    let out_name = output.display().to_string();
+    let file = File::open(input).map_err(|source| FormatError::Io {
+        path: in_name.clone(),
+        source,
+    })?;
+    let out = File::create(output).map_err(|source| FormatError::Io {
+        path: out_name.clone(),
+        source,
+    })?;
+    let mut w = RecordingWriter::new(out_name.clone(), BufWriter::with_capacity(1 << 20, out))?;
+    let reader = mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, file));
+    let mut kept = 0u64;
+    let mut last = None;
+    let mut problem = None;
+    for m in reader {
+        match m {
+            Ok(m) => {
+                w.copy_message(&m)?;
+                kept += 1;
+                last = Some(m.log_time);
+            }
+            Err(mcap::McapError::BadMagic) if kept == 0 => {
+                return Err(FormatError::NotMcap {
+                    path: in_name,
+                    detail: "it does not start with the MCAP magic".into(),
+                })
+            }
+            Err(e) => {
+                problem = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    let (_, buf) = w.finish()?;
+    let f = buf.into_inner().map_err(|e| FormatError::Io {
+        path: out_name.clone(),
+        source: e.into_error(),
+    })?;
+    f.sync_all().map_err(|source| FormatError::Io {
+        path: out_name,
+        source,
+    })?;
+    Ok(Recovery {
+        kept,
+        last_log_time: last,
+        input_problem: problem,
+    })
+}

@@ -1,0 +1,464 @@
+//! The streaming reader: yields typed [`Frame`]s of a recording in log-time order with
+//! memory bounded by one chunk plus a small reorder window, whatever the file's length.
+//!
+//! It checks what the format promises and names what breaks: not an MCAP file; a
+//! truncated file (every complete chunk is yielded first, then the error says how far
+//! it got); a topic whose schema is missing or wrong; a malformed JSON or protobuf
+//! message (topic, field, log time); a block whose `first_sample` goes backwards; no
+//! `/session` first. A gap in a channel's samples is not an error: it is recorded in
+//! [`FrameReader::gaps`] and the consumer decides (the aligner drops points that touch it).
+
+use super::schemas::TopicKind;
+use super::{decode_json, FormatError};
+use crate::model::{Frame, SampleBlock, Session};
+use prost::Message as _;
+use std::cell::Cell;
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap, HashMap};
+use std::io::Read;
+use std::path::Path;
+use std::rc::Rc;
+
+/// Messages held back to restore log-time order when a writer interleaved topics
+/// slightly out of order (blocks of several channels that arrived together, a command
+/// written after a block that arrived later). A few thousand messages are a few
+/// seconds of data; beyond that, disorder is reported as an error.
+pub const REORDER_WINDOW: usize = 2048;
+
+/// Samples missing in one channel: the next block started later than the previous ended.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct Gap {
+    /// Analog input index.
+    pub channel: u32,
+    /// The sample index the previous block implied.
+    pub expected: u64,
+    /// The block's `first_sample`.
+    pub got: u64,
+    /// Log time of the block after the gap, ns.
+    pub log_time: u64,
+}
+
+impl Gap {
+    /// Samples lost.
+    pub fn missing(&self) -> u64 {
+        self.got - self.expected
+    }
+}
+
+struct Counting<R> {
+    inner: R,
+    count: Rc<Cell<u64>>,
+}
+
+impl<R: Read> Read for Counting<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.count.set(self.count.get() + n as u64);
+        Ok(n)
+    }
+}
+
+struct Pending {
+    log_time: u64,
+    seq: u64,
+    frame: Frame,
+}
+
+impl PartialEq for Pending {
+    fn eq(&self, o: &Self) -> bool {
+        (self.log_time, self.seq) == (o.log_time, o.seq)
+    }
+}
+impl Eq for Pending {}
+impl PartialOrd for Pending {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Pending {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        (self.log_time, self.seq).cmp(&(o.log_time, o.seq))
+    }
+}
+
+/// Per-topic facts gathered while reading (for `info`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct TopicStats {
+    /// Messages.
+    pub messages: u64,
+    /// Message encoding.
+    pub message_encoding: String,
+    /// Schema name.
+    pub schema_name: String,
+    /// Schema encoding.
+    pub schema_encoding: String,
+    /// Samples (for `/daq/*`).
+    pub samples: u64,
+}
+
+/// Reads a recording frame by frame. See the module docs.
+pub struct FrameReader<R: Read> {
+    path: String,
+    inner: mcap::io::MessageReader<Counting<R>>,
+    bytes: Rc<Cell<u64>>,
+    heap: BinaryHeap<Reverse<Pending>>,
+    seq: u64,
+    /// Channel ids whose schema was checked: Some(kind) to decode, None to skip.
+    checked: HashMap<u16, Option<TopicKind>>,
+    next_sample: HashMap<u32, u64>,
+    gaps: Vec<Gap>,
+    topics: BTreeMap<String, TopicStats>,
+    messages: u64,
+    last_emitted: Option<u64>,
+    last_read: Option<u64>,
+    session_seen: bool,
+    pending_error: Option<FormatError>,
+    source_done: bool,
+    finished: bool,
+}
+
+impl FrameReader<std::io::BufReader<std::fs::File>> {
+    /// Opens a recording file.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, FormatError> {
+        let p = path.as_ref();
+        let name = p.display().to_string();
+        let file = std::fs::File::open(p).map_err(|source| FormatError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        Ok(FrameReader::new(name, std::io::BufReader::with_capacity(1 << 20, file)))
+    }
+}
+
+impl<R: Read> FrameReader<R> {
+    /// Reads from any byte source; `path` names it in errors.
+    pub fn new(path: impl Into<String>, source: R) -> Self {
+        let bytes = Rc::new(Cell::new(0));
+        let counting = Counting {
+            inner: source,
+            count: bytes.clone(),
+        };
+        FrameReader {
+            path: path.into(),
+            inner: mcap::io::MessageReader::new(counting),
+            bytes,
+            heap: BinaryHeap::new(),
+            seq: 0,
+            checked: HashMap::new(),
+            next_sample: HashMap::new(),
+            gaps: Vec::new(),
+            topics: BTreeMap::new(),
+            messages: 0,
+            last_emitted: None,
+            last_read: None,
+            session_seen: false,
+            pending_error: None,
+            source_done: false,
+            finished: false,
+        }
+    }
+
+    /// The name used in errors.
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// Gaps found so far, in log-time order.
+    pub fn gaps(&self) -> &[Gap] {
+        &self.gaps
+    }
+
+    /// Per-topic statistics so far (sorted by topic).
+    pub fn topics(&self) -> &BTreeMap<String, TopicStats> {
+        &self.topics
+    }
+
+    /// Bytes consumed from the source so far.
+    pub fn bytes_read(&self) -> u64 {
+        self.bytes.get()
+    }
+
+    fn map_mcap_error(&self, err: mcap::McapError) -> FormatError {
+        use mcap::McapError as E;
+        let bytes = self.bytes.get();
+        match err {
+            E::BadMagic if bytes <= 16 => FormatError::NotMcap {
+                path: self.path.clone(),
+                detail: "it does not start with the MCAP magic".into(),
+            },
+            E::UnexpectedEof | E::UnexpectedEoc if bytes == 0 => FormatError::NotMcap {
+                path: self.path.clone(),
+                detail: "the file is empty (0 bytes)".into(),
+            },
+            E::UnexpectedEof | E::UnexpectedEoc if bytes <= 8 => FormatError::NotMcap {
+                path: self.path.clone(),
+                detail: format!("only {bytes} bytes"),
+            },
+            E::UnexpectedEof | E::UnexpectedEoc | E::BadMagic => FormatError::Truncated {
+                path: self.path.clone(),
+                messages: self.messages,
+                bytes,
+                last_log_time: self.last_read,
+                detail: err.to_string(),
+            },
+            E::Io(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => FormatError::Truncated {
+                path: self.path.clone(),
+                messages: self.messages,
+                bytes,
+                last_log_time: self.last_read,
+                detail: e.to_string(),
+            },
+            E::Io(source) => FormatError::Io {
+                path: self.path.clone(),
+                source,
+            },
+            other => FormatError::Corrupt {
+                path: self.path.clone(),
+                messages: self.messages,
+                bytes,
+                detail: other.to_string(),
+            },
+        }
+    }
+
+    fn check_channel(&mut self, channel: &mcap::Channel<'static>) -> Result<Option<TopicKind>, FormatError> {
+        if let Some(k) = self.checked.get(&channel.id) {
+            return Ok(*k);
+        }
+        let kind = TopicKind::parse(&channel.topic);
+        if let Some(kind) = kind {
+            let spec = kind.spec();
+            let schema_err = |detail: String| FormatError::Schema {
+                path: self.path.clone(),
+                topic: channel.topic.clone(),
+                detail,
+            };
+            if channel.message_encoding != spec.message_encoding {
+                return Err(schema_err(format!(
+                    "message encoding is {:?}, expected {:?}",
+                    channel.message_encoding, spec.message_encoding
+                )));
+            }
+            let schema = channel
+                .schema
+                .as_ref()
+                .ok_or_else(|| schema_err(format!("no schema (expected {} as {})", spec.schema_name, spec.schema_encoding)))?;
+            if schema.name != spec.schema_name || schema.encoding != spec.schema_encoding {
+                return Err(schema_err(format!(
+                    "unknown schema {} ({}), expected {} ({})",
+                    schema.name, schema.encoding, spec.schema_name, spec.schema_encoding
+                )));
+            }
+            if schema.data.is_empty() {
+                return Err(schema_err(format!("schema {} is empty", schema.name)));
+            }
+            let stats = self.topics.entry(channel.topic.clone()).or_default();
+            stats.message_encoding = channel.message_encoding.clone();
+            stats.schema_name = schema.name.clone();
+            stats.schema_encoding = schema.encoding.clone();
+        }
+        self.checked.insert(channel.id, kind);
+        Ok(kind)
+    }
+
+    fn decode(&mut self, msg: mcap::Message<'static>) -> Result<Option<Frame>, FormatError> {
+        let Some(kind) = self.check_channel(&msg.channel)? else {
+            return Ok(None);
+        };
+        let topic = &msg.channel.topic;
+        let log_time = msg.log_time;
+        let stats = self.topics.entry(topic.clone()).or_default();
+        stats.messages += 1;
+        let frame = match kind {
+            TopicKind::Session => {
+                let session: Session = decode_json(&self.path, topic, log_time, &msg.data)?;
+                session.validate().map_err(|e| FormatError::Session {
+                    path: self.path.clone(),
+                    detail: format!("topic /session, log time {}: {e}", crate::model::fmt_time_ns(log_time)),
+                })?;
+                Frame::Session { log_time, session }
+            }
+            TopicKind::Daq(n) => {
+                let block = SampleBlock::decode(&msg.data[..]).map_err(|e| FormatError::Protobuf {
+                    path: self.path.clone(),
+                    topic: topic.clone(),
+                    field: "(message)".into(),
+                    log_time,
+                    detail: e.to_string(),
+                })?;
+                if block.channel != n {
+                    return Err(FormatError::Protobuf {
+                        path: self.path.clone(),
+                        topic: topic.clone(),
+                        field: "channel".into(),
+                        log_time,
+                        detail: format!("the block says channel {}, its topic says {n}", block.channel),
+                    });
+                }
+                if !(block.sample_rate_hz.is_finite() && block.sample_rate_hz > 0.0) {
+                    return Err(FormatError::Protobuf {
+                        path: self.path.clone(),
+                        topic: topic.clone(),
+                        field: "sample_rate_hz".into(),
+                        log_time,
+                        detail: format!("must be a positive number, got {}", block.sample_rate_hz),
+                    });
+                }
+                stats.samples += block.counts.len() as u64;
+                Frame::Block {
+                    log_time,
+                    publish_time: msg.publish_time,
+                    block,
+                }
+            }
+            TopicKind::Command => Frame::Command {
+                log_time,
+                command: decode_json(&self.path, topic, log_time, &msg.data)?,
+            },
+            TopicKind::Events => Frame::Event {
+                log_time,
+                event: decode_json(&self.path, topic, log_time, &msg.data)?,
+            },
+            TopicKind::Preview | TopicKind::Point => Frame::Derived {
+                log_time,
+                topic: topic.clone(),
+            },
+        };
+        Ok(Some(frame))
+    }
+
+    /// Reads messages until one frame can be released from the reorder window.
+    fn fill(&mut self) {
+        while !self.source_done && self.heap.len() <= REORDER_WINDOW {
+            match self.inner.next() {
+                None => self.source_done = true,
+                Some(Err(e)) => {
+                    self.pending_error = Some(self.map_mcap_error(e));
+                    self.source_done = true;
+                }
+                Some(Ok(msg)) => {
+                    self.messages += 1;
+                    self.last_read = Some(self.last_read.map_or(msg.log_time, |t| t.max(msg.log_time)));
+                    match self.decode(msg) {
+                        Ok(Some(frame)) => {
+                            self.seq += 1;
+                            self.heap.push(Reverse(Pending {
+                                log_time: frame.log_time(),
+                                seq: self.seq,
+                                frame,
+                            }));
+                        }
+                        Ok(None) => {}
+                        Err(e) => {
+                            self.pending_error = Some(e);
+                            self.source_done = true;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn release(&mut self, p: Pending) -> Result<Frame, FormatError> {
+        if let Some(last) = self.last_emitted {
+            if p.log_time < last {
+                return Err(FormatError::Corrupt {
+                    path: self.path.clone(),
+                    messages: self.messages,
+                    bytes: self.bytes.get(),
+                    detail: format!(
+                        "a message at log time {} comes more than {REORDER_WINDOW} messages after later ones",
+                        crate::model::fmt_time_ns(p.log_time)
+                    ),
+                });
+            }
+        }
+        self.last_emitted = Some(p.log_time);
+        match &p.frame {
+            Frame::Session { log_time, .. } => {
+                if self.session_seen {
+                    return Err(FormatError::Session {
+                        path: self.path.clone(),
+                        detail: format!(
+                            "a second /session message at log time {}",
+                            crate::model::fmt_time_ns(*log_time)
+                        ),
+                    });
+                }
+                self.session_seen = true;
+            }
+            other if !self.session_seen => {
+                let topic = match other {
+                    Frame::Block { block, .. } => TopicKind::Daq(block.channel).topic(),
+                    Frame::Command { .. } => "/screw/command".into(),
+                    Frame::Event { .. } => "/events".into(),
+                    Frame::Derived { topic, .. } => topic.clone(),
+                    Frame::Session { .. } => unreachable!("handled above"),
+                };
+                return Err(FormatError::Session {
+                    path: self.path.clone(),
+                    detail: format!(
+                        "no /session message before the first message ({topic} at log time {})",
+                        crate::model::fmt_time_ns(other.log_time())
+                    ),
+                });
+            }
+            Frame::Block { log_time, block, .. } => {
+                let end = block.first_sample + block.counts.len() as u64;
+                if let Some(expected) = self.next_sample.insert(block.channel, end) {
+                    if block.first_sample < expected {
+                        return Err(FormatError::Backwards {
+                            path: self.path.clone(),
+                            topic: TopicKind::Daq(block.channel).topic(),
+                            log_time: *log_time,
+                            expected,
+                            got: block.first_sample,
+                        });
+                    }
+                    if block.first_sample > expected {
+                        self.gaps.push(Gap {
+                            channel: block.channel,
+                            expected,
+                            got: block.first_sample,
+                            log_time: *log_time,
+                        });
+                    }
+                }
+            }
+            _ => {}
+        }
+        Ok(p.frame)
+    }
+}
+
+impl<R: Read> Iterator for FrameReader<R> {
+    type Item = Result<Frame, FormatError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.finished {
+            return None;
+        }
+        self.fill();
+        if let Some(Reverse(p)) = self.heap.pop() {
+            let res = self.release(p);
+            if res.is_err() {
+                self.finished = true;
+            }
+            return Some(res);
+        }
+        self.finished = true;
+        if let Some(e) = self.pending_error.take() {
+            return Some(Err(e));
+        }
+        if self.messages == 0 {
+            return Some(Err(FormatError::Empty { path: self.path.clone() }));
+        }
+        if !self.session_seen {
+            return Some(Err(FormatError::Session {
+                path: self.path.clone(),
+                detail: "no /session message in the recording".into(),
+            }));
+        }
+        None
+    }
+}

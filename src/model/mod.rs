@@ -1,0 +1,596 @@
+//! Plain data shared by every layer: axes, roles, the session header, screw commands,
+//! sample blocks and the decoded [`Frame`]s that sources yield.
+//!
+//! This module owns the *shape* of the recording format's messages (section 2 of
+//! `recording-format.md`). It does no I/O. Validation of a session header happens once,
+//! in [`Session::validate`], so later layers can rely on its invariants.
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+pub use crate::format::proto::SampleBlock;
+
+/// The format string of a recording's `/session` message.
+pub const SESSION_FORMAT: &str = "stagecal/1";
+
+/// A stage axis driven by one adjustment screw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Axis {
+    /// The x axis (screw 1).
+    X,
+    /// The y axis (screw 2).
+    Y,
+}
+
+impl Axis {
+    /// The sensor role that measures this axis's output.
+    pub fn role(self) -> Role {
+        match self {
+            Axis::X => Role::X,
+            Axis::Y => Role::Y,
+        }
+    }
+    /// Lower-case name, as in the JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Axis::X => "x",
+            Axis::Y => "y",
+        }
+    }
+}
+
+impl fmt::Display for Axis {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Axis {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "x" => Ok(Axis::X),
+            "y" => Ok(Axis::Y),
+            other => Err(format!("unknown axis {other:?} (expected \"x\" or \"y\")")),
+        }
+    }
+}
+
+/// What a sensor channel measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    /// The screw-side sensor: the input displacement.
+    Input,
+    /// Platform x.
+    X,
+    /// Platform y.
+    Y,
+    /// Platform z (out of plane).
+    Z,
+    /// Anything else (recorded, not analyzed).
+    Aux,
+}
+
+impl Role {
+    /// The roles that are analyzed, in report order.
+    pub const MEASURED: [Role; 4] = [Role::Input, Role::X, Role::Y, Role::Z];
+    /// The platform roles, in report order.
+    pub const PLATFORM: [Role; 3] = [Role::X, Role::Y, Role::Z];
+
+    /// Lower-case name, as in the JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Input => "input",
+            Role::X => "x",
+            Role::Y => "y",
+            Role::Z => "z",
+            Role::Aux => "aux",
+        }
+    }
+}
+
+impl fmt::Display for Role {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Approach direction of a screw command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Direction {
+    /// Approached from below (increasing angle).
+    Up,
+    /// Approached from above (decreasing angle).
+    Down,
+}
+
+impl Direction {
+    /// Lower-case name, as in the JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Direction::Up => "up",
+            Direction::Down => "down",
+        }
+    }
+}
+
+impl fmt::Display for Direction {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// `session.stage`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StageInfo {
+    /// Identifier of the physical stage.
+    pub id: String,
+}
+
+/// `session.program`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProgramInfo {
+    /// Name of the target program (a preset name, or a lab's own).
+    pub name: String,
+}
+
+/// `session.screw`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScrewInfo {
+    /// Screw pitch: input travel per revolution, µm.
+    pub pitch_um: f64,
+}
+
+/// `session.daq`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DaqInfo {
+    /// Device model, e.g. "NI USB-4432".
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<String>,
+    /// Device serial number.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub serial: Option<String>,
+    /// True when the device is the simulated twin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub simulated: Option<bool>,
+    /// Nominal sample rate per channel, Hz.
+    pub sample_rate_hz: f64,
+    /// Volts per raw ADC code.
+    pub volts_per_count: f64,
+}
+
+/// One entry of `session.channels`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChannelInfo {
+    /// Analog input index (`/daq/aiN`).
+    pub channel: u32,
+    /// What the sensor measures.
+    pub role: Role,
+    /// Sensor model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor: Option<String>,
+    /// Sensor sensitivity, µm per volt.
+    pub um_per_volt: f64,
+    /// Reading at 0 V, µm.
+    pub offset_um: f64,
+    /// Measuring range, µm, centred on `offset_um`.
+    pub range_um: f64,
+}
+
+impl ChannelInfo {
+    /// Lowest reading inside the range, µm.
+    pub fn min_um(&self) -> f64 {
+        self.offset_um - self.range_um / 2.0
+    }
+    /// Highest reading inside the range, µm.
+    pub fn max_um(&self) -> f64 {
+        self.offset_um + self.range_um / 2.0
+    }
+}
+
+/// The `/session` message.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Session {
+    /// Always [`SESSION_FORMAT`].
+    pub format: String,
+    /// Unique id of the session.
+    pub session_id: String,
+    /// Host time of the acquisition start (sample 0), ns since the Unix epoch.
+    pub started_ns: u64,
+    /// The stage.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stage: Option<StageInfo>,
+    /// The axis whose screw this run actuates.
+    pub axis: Axis,
+    /// The target program.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub program: Option<ProgramInfo>,
+    /// The adjustment screw.
+    pub screw: ScrewInfo,
+    /// The acquisition device.
+    pub daq: DaqInfo,
+    /// The sensor channels.
+    pub channels: Vec<ChannelInfo>,
+}
+
+/// Why a session header cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SessionError {
+    /// `format` is not `stagecal/1`.
+    #[error("format is {0:?}, expected \"stagecal/1\"")]
+    Format(String),
+    /// A number that must be positive and finite is not.
+    #[error("{field} must be a positive finite number, got {value}")]
+    NotPositive {
+        /// The JSON path of the field.
+        field: String,
+        /// Its value.
+        value: f64,
+    },
+    /// A number that must be finite is not.
+    #[error("{field} must be finite, got {value}")]
+    NotFinite {
+        /// The JSON path of the field.
+        field: String,
+        /// Its value.
+        value: f64,
+    },
+    /// Two channels share an index.
+    #[error("channel {0} is listed twice")]
+    DuplicateChannel(u32),
+    /// A role other than aux appears twice.
+    #[error("role {0} is listed twice")]
+    DuplicateRole(Role),
+    /// No channels at all.
+    #[error("channels is empty")]
+    NoChannels,
+}
+
+impl Session {
+    /// Checks the invariants every later layer relies on.
+    pub fn validate(&self) -> Result<(), SessionError> {
+        if self.format != SESSION_FORMAT {
+            return Err(SessionError::Format(self.format.clone()));
+        }
+        positive("screw.pitch_um", self.screw.pitch_um)?;
+        positive("daq.sample_rate_hz", self.daq.sample_rate_hz)?;
+        positive("daq.volts_per_count", self.daq.volts_per_count)?;
+        if self.channels.is_empty() {
+            return Err(SessionError::NoChannels);
+        }
+        for (i, c) in self.channels.iter().enumerate() {
+            if self.channels[..i].iter().any(|o| o.channel == c.channel) {
+                return Err(SessionError::DuplicateChannel(c.channel));
+            }
+            if c.role != Role::Aux && self.channels[..i].iter().any(|o| o.role == c.role) {
+                return Err(SessionError::DuplicateRole(c.role));
+            }
+            let p = |f: &str| format!("channels[{i}].{f}");
+            if !c.um_per_volt.is_finite() || c.um_per_volt == 0.0 {
+                return Err(SessionError::NotFinite {
+                    field: p("um_per_volt"),
+                    value: c.um_per_volt,
+                });
+            }
+            if !c.offset_um.is_finite() {
+                return Err(SessionError::NotFinite {
+                    field: p("offset_um"),
+                    value: c.offset_um,
+                });
+            }
+            positive(&p("range_um"), c.range_um)?;
+        }
+        Ok(())
+    }
+
+    /// The channel that carries `role`, if any.
+    pub fn channel_for(&self, role: Role) -> Option<&ChannelInfo> {
+        self.channels.iter().find(|c| c.role == role)
+    }
+
+    /// The channel with analog input index `channel`, if any.
+    pub fn channel(&self, channel: u32) -> Option<&ChannelInfo> {
+        self.channels.iter().find(|c| c.channel == channel)
+    }
+
+    /// Scales a raw count of `channel` into µm (section 2.1).
+    #[inline]
+    pub fn scale(&self, channel: &ChannelInfo, count: i32) -> f64 {
+        count as f64 * self.daq.volts_per_count * channel.um_per_volt + channel.offset_um
+    }
+
+    /// Nominal device time of sample `k`, ns (the `publish_time` rule of section 2.2).
+    pub fn nominal_time_ns(&self, k: u64) -> u64 {
+        self.started_ns + (k as f64 * 1e9 / self.daq.sample_rate_hz).round() as u64
+    }
+}
+
+fn positive(field: &str, value: f64) -> Result<(), SessionError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(SessionError::NotPositive {
+            field: field.to_string(),
+            value,
+        })
+    }
+}
+
+/// The `/screw/command` message.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScrewCommand {
+    /// Increases by one per command, from 0.
+    pub command_id: u64,
+    /// The axis whose screw turns.
+    pub axis: Axis,
+    /// Absolute target angle, degrees from the screw's zero at session start.
+    pub target_deg: f64,
+    /// Approach direction.
+    pub direction: Direction,
+    /// Pass over the same targets (0 for a single sweep).
+    #[serde(default)]
+    pub cycle: u32,
+}
+
+impl ScrewCommand {
+    /// The commanded input displacement, µm (`target_deg / 360 * pitch_um`).
+    pub fn commanded_input_um(&self, pitch_um: f64) -> f64 {
+        self.target_deg / 360.0 * pitch_um
+    }
+}
+
+/// Severity of an [`Event`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Level {
+    /// Informational.
+    Info,
+    /// Something the report should mention.
+    Warn,
+    /// Data was lost.
+    Error,
+}
+
+/// The `/events` message.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// Severity.
+    pub level: Level,
+    /// Machine-readable code: `gap`, `over_range`, `not_settled`, …
+    pub code: String,
+    /// Human-readable sentence.
+    pub message: String,
+    /// The channel concerned, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channel: Option<u32>,
+}
+
+/// The `/stage/preview` message: means over 10 ms.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Preview {
+    /// Input displacement, µm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input_um: Option<f64>,
+    /// Platform x, µm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x_um: Option<f64>,
+    /// Platform y, µm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_um: Option<f64>,
+    /// Platform z, µm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_um: Option<f64>,
+}
+
+/// One decoded message of a recording, in log-time order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Frame {
+    /// The `/session` header.
+    Session {
+        /// Host time, ns.
+        log_time: u64,
+        /// The header.
+        session: Session,
+    },
+    /// One `/daq/aiN` block.
+    Block {
+        /// Host arrival time, ns.
+        log_time: u64,
+        /// Nominal device time of `counts[0]`, ns.
+        publish_time: u64,
+        /// The samples.
+        block: SampleBlock,
+    },
+    /// A `/screw/command`.
+    Command {
+        /// Host time at which the move starts, ns.
+        log_time: u64,
+        /// The command.
+        command: ScrewCommand,
+    },
+    /// An `/events` message (derived; informational).
+    Event {
+        /// Host time, ns.
+        log_time: u64,
+        /// The event.
+        event: Event,
+    },
+    /// A derived topic that replay does not use (`/stage/preview`, `/calibration/point`).
+    Derived {
+        /// Host time, ns.
+        log_time: u64,
+        /// The topic.
+        topic: String,
+    },
+}
+
+impl Frame {
+    /// The frame's log time, ns.
+    pub fn log_time(&self) -> u64 {
+        match self {
+            Frame::Session { log_time, .. }
+            | Frame::Block { log_time, .. }
+            | Frame::Command { log_time, .. }
+            | Frame::Event { log_time, .. }
+            | Frame::Derived { log_time, .. } => *log_time,
+        }
+    }
+}
+
+/// Formats a host timestamp (ns since the epoch) as RFC 3339 UTC with milliseconds,
+/// for messages that a person reads.
+pub fn fmt_time_ns(ns: u64) -> String {
+    let secs = (ns / 1_000_000_000) as i64;
+    let ms = (ns / 1_000_000) % 1000;
+    let days = secs.div_euclid(86_400);
+    let rem = secs.rem_euclid(86_400);
+    let (y, m, d) = civil_from_days(days);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{ms:03}Z",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60
+    )
+}
+
+/// Days since 1970-01-01 to (year, month, day), proleptic Gregorian (H. Hinnant's algorithm).
+pub fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    (if m <= 2 { y + 1 } else { y }, m, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn example_session() -> Session {
+        serde_json::from_str(include_str!("../../tests/data/session_example.json")).unwrap()
+    }
+
+    #[test]
+    fn example_session_parses_and_validates() {
+        let s = example_session();
+        s.validate().unwrap();
+        assert_eq!(s.axis, Axis::X);
+        assert_eq!(s.channel_for(Role::Z).unwrap().channel, 3);
+    }
+
+    #[test]
+    fn scaling_rule() {
+        let s = example_session();
+        let ch = s.channel(1).unwrap();
+        // 2^20 counts * 80/2^24 V * 25 um/V = 125 um, + 250 offset = 375 um.
+        assert_eq!(s.scale(ch, 1 << 20), 375.0);
+        assert_eq!(s.scale(ch, 0), 250.0);
+        assert_eq!(ch.min_um(), 0.0);
+        assert_eq!(ch.max_um(), 500.0);
+    }
+
+    #[test]
+    fn validation_rejects_duplicates_and_bad_numbers() {
+        let mut s = example_session();
+        s.channels[2].role = Role::X;
+        assert_eq!(s.validate(), Err(SessionError::DuplicateRole(Role::X)));
+        let mut s = example_session();
+        s.daq.sample_rate_hz = 0.0;
+        assert!(matches!(s.validate(), Err(SessionError::NotPositive { .. })));
+        let mut s = example_session();
+        s.format = "stagecal/2".into();
+        assert!(matches!(s.validate(), Err(SessionError::Format(_))));
+    }
+
+    #[test]
+    fn commanded_input() {
+        let c = ScrewCommand {
+            command_id: 7,
+            axis: Axis::X,
+            target_deg: 226.8,
+            direction: Direction::Up,
+            cycle: 0,
+        };
+        // 226.8 / 360 * 200 = 126 um.
+        assert!((c.commanded_input_um(200.0) - 126.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn time_formatting() {
+        // 1765620900 s = 2025-12-13T10:15:00Z.
+        assert_eq!(
+            fmt_time_ns(1_765_620_900_123_000_000),
+            "2025-12-13T10:15:00.123Z"
+        );
+    }
+}
+
+/// Within-window standard deviation of each role over a point's capture window, µm
+/// (the noise; never used as the uncertainty of a table).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct RoleSd {
+    /// Input sensor.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input: Option<f64>,
+    /// Platform x.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x: Option<f64>,
+    /// Platform y.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y: Option<f64>,
+    /// Platform z.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z: Option<f64>,
+}
+
+/// One captured calibration point: an entry of the report's `points` array and the
+/// `/calibration/point` message. Displacements are µm relative to the run's first
+/// captured point (the first point is all zeros).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// The command this point answers.
+    pub command_id: u64,
+    /// Approach direction.
+    pub direction: Direction,
+    /// Pass over the targets.
+    pub cycle: u32,
+    /// `target_deg / 360 * pitch_um`, relative to the first point's.
+    pub commanded_input_um: f64,
+    /// Input displacement: the input sensor's reading, or the commanded input when the
+    /// session has no input sensor.
+    pub input_um: f64,
+    /// Platform x, when the session has an x sensor.
+    pub x_um: Option<f64>,
+    /// Platform y, when the session has a y sensor.
+    pub y_um: Option<f64>,
+    /// Platform z, when the session has a z sensor.
+    pub z_um: Option<f64>,
+    /// DAQ samples averaged.
+    pub samples: u64,
+    /// Time from the command to the start of the capture window, s.
+    pub settle_s: f64,
+    /// Within-window SD of each role (noise), µm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_sd_um: Option<RoleSd>,
+}
+
+impl Point {
+    /// The displacement of `role` (`Input` gives `input_um`).
+    pub fn get(&self, role: Role) -> Option<f64> {
+        match role {
+            Role::Input => Some(self.input_um),
+            Role::X => self.x_um,
+            Role::Y => self.y_um,
+            Role::Z => self.z_um,
+            Role::Aux => None,
+        }
+    }
+}

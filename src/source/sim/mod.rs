@@ -1,0 +1,675 @@
+//! The twin: a deterministic simulation of the paper's set-up, producing the frames a
+//! real NI USB-4432 session would record. Every part is a named model with its
+//! parameters in [`SimConfig`]:
+//!
+//! - **screw and operator** ([`plan`]): timed commands, minimum-jerk moves, reading
+//!   error on the knob, overrun before reversals, stick-slip release, backlash;
+//! - **stage statics** ([`AxisModel`]): reduction ratio, a parabolic bow,
+//!   cross-coupling into the other axis and z, point-to-point repeatability;
+//! - **stage dynamics**: one second-order mode per axis (501 Hz for x, 709 Hz for y,
+//!   ζ = 0.03 by default), discretized exactly (zero-order hold), so steps ring and settle;
+//! - **sensors** (ECL202): stand-off, white noise, a slow linear offset drift per
+//!   sensor, saturation past the range ends;
+//! - **DAQ** (USB-4432): 24-bit codes over ±40 V, a sample clock off nominal by
+//!   `clock_ppm`, blocks delivered with latency and exponential jitter (the block's
+//!   `log_time`), dropped reads (gaps) and injected over-range bursts.
+//!
+//! [`Simulation`] is an iterator of [`Frame`]s in log-time order; [`Simulation::truth`]
+//! tells what really happened, for tests.
+
+pub mod config;
+pub mod plan;
+
+pub use config::{AxisModel, ConfigError, SimConfig, PRESETS, VOLTS_PER_COUNT};
+
+use crate::model::{
+    Axis, ChannelInfo, DaqInfo, Direction, Frame, ProgramInfo, Role, SampleBlock, ScrewCommand, ScrewInfo, Session,
+    StageInfo, SESSION_FORMAT,
+};
+use plan::{Backlash, Plan};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Random streams, one per model, so changing one part does not reshuffle the others.
+mod stream {
+    pub const OPERATOR: u64 = 1;
+    pub const REPEAT: u64 = 2;
+    pub const DRIFT: u64 = 3;
+    pub const JITTER: u64 = 4;
+    pub const DROPS: u64 = 5;
+    pub const NOISE_BASE: u64 = 16;
+}
+
+/// What really happened at one command: the settled physical displacements.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TruthPoint {
+    /// The command.
+    pub command_id: u64,
+    /// Target, degrees.
+    pub target_deg: f64,
+    /// Approach direction.
+    pub direction: Direction,
+    /// Cycle.
+    pub cycle: u32,
+    /// Move start (the command's log time), ns.
+    pub log_time_ns: u64,
+    /// Knob released (end of the move), ns.
+    pub move_end_ns: u64,
+    /// `target_deg / 360 · pitch`, µm.
+    pub commanded_input_um: f64,
+    /// Settled input displacement (the nut), µm from the session's zero.
+    pub input_um: f64,
+    /// Settled platform x, µm.
+    pub x_um: f64,
+    /// Settled platform y, µm.
+    pub y_um: f64,
+    /// Settled platform z, µm.
+    pub z_um: f64,
+    /// The same, relative to the first command's (as a report's points are).
+    pub relative: TruthRelative,
+}
+
+/// Settled displacements relative to the first command's.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TruthRelative {
+    /// Commanded input, µm.
+    pub commanded_input_um: f64,
+    /// Input, µm.
+    pub input_um: f64,
+    /// Platform x, µm.
+    pub x_um: f64,
+    /// Platform y, µm.
+    pub y_um: f64,
+    /// Platform z, µm.
+    pub z_um: f64,
+}
+
+/// The twin's true parameters, after drawing the random ones.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TruthParameters {
+    /// The axis driven.
+    pub axis: Axis,
+    /// Its model.
+    pub model: AxisModel,
+    /// Nominal sample rate, Hz.
+    pub sample_rate_hz: f64,
+    /// Actual sample rate of the device clock, Hz.
+    pub true_sample_rate_hz: f64,
+    /// Drift rate of each sensor, µm/s, by channel.
+    pub drift_um_per_s: BTreeMap<u32, f64>,
+    /// Samples per block.
+    pub block_size: u32,
+}
+
+/// What the twin knows and an analysis must recover.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Truth {
+    /// Seed.
+    pub seed: u64,
+    /// The configuration that ran.
+    pub config: SimConfig,
+    /// Drawn parameters.
+    pub parameters: TruthParameters,
+    /// One entry per command.
+    pub points: Vec<TruthPoint>,
+    /// Samples per channel generated (including dropped ones).
+    pub samples_per_channel: u64,
+    /// Indices of reads that were dropped (gaps).
+    pub dropped_blocks: Vec<u64>,
+}
+
+/// Exact zero-order-hold discretization of x'' + 2ζω x' + ω² x = ω² s.
+#[derive(Debug, Clone, Copy)]
+struct Mode {
+    phi: [[f64; 2]; 2],
+}
+
+impl Mode {
+    fn new(f_hz: f64, zeta: f64, dt: f64) -> Mode {
+        let w = 2.0 * std::f64::consts::PI * f_hz;
+        let sigma = zeta * w;
+        let wd = w * (1.0 - zeta * zeta).sqrt();
+        let e = (-sigma * dt).exp();
+        let (s, c) = (wd * dt).sin_cos();
+        Mode {
+            phi: [
+                [e * (c + sigma / wd * s), e * s / wd],
+                [-e * w * w / wd * s, e * (c - sigma / wd * s)],
+            ],
+        }
+    }
+
+    /// Advances state (x, v) by one sample with the input held at `s`: equilibrium is
+    /// x = s, so x' − s = Φ (x − s).
+    #[inline]
+    fn step(&self, state: &mut [f64; 2], s: f64) {
+        let dx = state[0] - s;
+        let dv = state[1];
+        state[0] = s + self.phi[0][0] * dx + self.phi[0][1] * dv;
+        state[1] = self.phi[1][0] * dx + self.phi[1][1] * dv;
+    }
+}
+
+struct ChannelModel {
+    index: u32,
+    role: Role,
+    standoff: f64,
+    drift: f64,
+    noise: ChaCha8Rng,
+    /// Over-range bursts, sample index ranges.
+    bursts: Vec<(u64, u64)>,
+}
+
+/// The twin, as an iterator of frames in log-time order.
+pub struct Simulation {
+    config: SimConfig,
+    session: Session,
+    plan: Plan,
+    truth: Truth,
+    channels: Vec<ChannelModel>,
+    model: AxisModel,
+    mode: Mode,
+    backlash: Backlash,
+    /// State of the mode for the three platform roles (axis under test, other, z).
+    states: [[f64; 3]; 2],
+    repeat: Vec<[f64; 3]>,
+    jitter_rng: ChaCha8Rng,
+    drop_rng: ChaCha8Rng,
+    fs_true: f64,
+    block: u64,
+    block_len: u64,
+    total: u64,
+    seg_cursor: usize,
+    cmd_cursor: usize,
+    rep_cursor: usize,
+    emitted_commands: usize,
+    session_sent: bool,
+    last_arrival: u64,
+    queue: std::collections::VecDeque<Frame>,
+    scratch: Vec<Vec<i32>>,
+}
+
+impl Simulation {
+    /// Prepares a run of `config` (validated first).
+    pub fn new(config: SimConfig) -> Result<Simulation, ConfigError> {
+        config.validate()?;
+        let seed = config.seed;
+        let rng = |s: u64| {
+            let mut r = ChaCha8Rng::seed_from_u64(seed);
+            r.set_stream(s);
+            r
+        };
+        let plan = plan::plan(&config, &mut rng(stream::OPERATOR));
+        let model = config.stage.axis(config.program.axis).clone();
+        let fs = config.daq.sample_rate_hz;
+        let fs_true = fs * (1.0 + config.daq.clock_ppm * 1e-6);
+        let total = (plan.duration_s * fs_true).ceil() as u64;
+        let s = &config.sensors;
+        let mut drift_rng = rng(stream::DRIFT);
+        let mut channels = Vec::new();
+        for (i, role) in config.daq.channels.iter().enumerate() {
+            let standoff = match role {
+                Role::Input => s.standoff_input_um,
+                _ => s.standoff_platform_um,
+            };
+            let drift = drift_rng.sample::<f64, _>(StandardNormal) * s.drift_sd_um_per_s;
+            let bursts = config
+                .daq
+                .over_range
+                .iter()
+                .filter(|o| o.role == *role)
+                .map(|o| ((o.at_s * fs_true) as u64, ((o.at_s + o.duration_s) * fs_true).ceil() as u64))
+                .collect();
+            channels.push(ChannelModel {
+                index: i as u32,
+                role: *role,
+                standoff,
+                drift,
+                noise: rng(stream::NOISE_BASE + i as u64),
+                bursts,
+            });
+        }
+        // Repeatability: one draw per command, scaled by the size of its final approach.
+        let mut rep_rng = rng(stream::REPEAT);
+        let repeat: Vec<[f64; 3]> = plan
+            .commands
+            .iter()
+            .map(|c| {
+                let scale = (c.move_um / model.repeat_full_move_um).min(1.0);
+                let mut d = [0.0; 3];
+                for (k, sd) in [model.repeat_sd_um, model.repeat_other_sd_um, model.repeat_z_sd_um]
+                    .into_iter()
+                    .enumerate()
+                {
+                    d[k] = rep_rng.sample::<f64, _>(StandardNormal) * sd * scale;
+                }
+                d
+            })
+            .collect();
+        let started = config.session.started_ns;
+        let session_id = if config.session.session_id.is_empty() {
+            let t = crate::model::fmt_time_ns(started);
+            // 2026-12-13T01:00:00.000Z -> 2026-12-13T010000Z
+            format!("{}{}{}Z-{}", &t[..13], &t[14..16], &t[17..19], config.program.name)
+        } else {
+            config.session.session_id.clone()
+        };
+        let session = Session {
+            format: SESSION_FORMAT.into(),
+            session_id,
+            started_ns: started,
+            stage: Some(StageInfo {
+                id: config.session.stage_id.clone(),
+            }),
+            axis: config.program.axis,
+            program: Some(ProgramInfo {
+                name: config.program.name.clone(),
+            }),
+            screw: ScrewInfo {
+                pitch_um: config.session.pitch_um,
+            },
+            daq: DaqInfo {
+                model: Some("NI USB-4432".into()),
+                serial: Some("SIM-4432-0001".into()),
+                simulated: Some(true),
+                sample_rate_hz: fs,
+                volts_per_count: VOLTS_PER_COUNT,
+            },
+            channels: channels
+                .iter()
+                .map(|c| ChannelInfo {
+                    channel: c.index,
+                    role: c.role,
+                    sensor: Some("ECL202".into()),
+                    um_per_volt: s.um_per_volt,
+                    offset_um: s.offset_um,
+                    range_um: s.range_um,
+                })
+                .collect(),
+        };
+        let backlash = Backlash::new(config.operator.backlash_deg * config.session.pitch_um / 360.0, 0.0);
+        let truth = truth(&config, &plan, &model, &repeat, backlash, fs_true, total, &channels);
+        let mode = Mode::new(model.natural_hz, model.damping, 1.0 / fs_true);
+        let block_len = config.daq.block_len() as u64;
+        // Start the platform at rest at its static position for the initial input.
+        let initial = static_target(&model, backlash.nut(), &[0.0; 3]);
+        let n = channels.len();
+        Ok(Simulation {
+            jitter_rng: rng(stream::JITTER),
+            drop_rng: rng(stream::DROPS),
+            states: [[initial[0], initial[1], initial[2]], [0.0; 3]],
+            config,
+            session,
+            plan,
+            truth,
+            channels,
+            model,
+            mode,
+            backlash,
+            repeat,
+            fs_true,
+            block: 0,
+            block_len,
+            total,
+            seg_cursor: 0,
+            cmd_cursor: 0,
+            rep_cursor: 0,
+            emitted_commands: 0,
+            session_sent: false,
+            last_arrival: 0,
+            queue: Default::default(),
+            scratch: vec![Vec::new(); n],
+        })
+    }
+
+    /// The session header this run records.
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    /// What really happened (known before the run: the twin is deterministic).
+    pub fn truth(&self) -> &Truth {
+        &self.truth
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// Samples per channel the run produces (including dropped reads).
+    pub fn total_samples(&self) -> u64 {
+        self.total
+    }
+
+    /// Samples generated so far per channel.
+    pub fn generated(&self) -> u64 {
+        (self.block * self.block_len).min(self.total)
+    }
+
+    /// The planned commands with their timing (for live pacing).
+    pub fn commands(&self) -> impl Iterator<Item = (u64, &ScrewCommand)> {
+        let started = self.session.started_ns;
+        self.plan
+            .commands
+            .iter()
+            .map(move |c| (started + secs_to_ns(c.t_start), &c.command))
+    }
+
+    fn knob_at(&mut self, t: f64) -> f64 {
+        let segs = &self.plan.segments;
+        while self.seg_cursor + 1 < segs.len() && segs[self.seg_cursor + 1].t0 <= t {
+            self.seg_cursor += 1;
+        }
+        match segs.get(self.seg_cursor) {
+            Some(s) if s.t0 <= t => s.at(t),
+            _ => 0.0,
+        }
+    }
+
+    /// Generates one read: every channel's next block. Returns the arrival time.
+    fn generate_block(&mut self) -> (u64, u64, u64) {
+        let first = self.block * self.block_len;
+        let last = (first + self.block_len).min(self.total);
+        let n = (last - first) as usize;
+        for buf in &mut self.scratch {
+            buf.clear();
+            buf.reserve(n);
+        }
+        let s = &self.config.sensors;
+        let inv_vpc = 1.0 / VOLTS_PER_COUNT;
+        let inv_upv = 1.0 / s.um_per_volt;
+        let (lo_v, hi_v) = (-s.clip_v, s.clip_v);
+        let over_um = s.offset_um + s.range_um / 2.0 + 0.05 * s.range_um;
+        let (offset_um, noise_um) = (s.offset_um, s.noise_um);
+        for k in first..last {
+            let t = k as f64 / self.fs_true;
+            let knob = self.knob_at(t);
+            let nut = self.backlash.update(knob);
+            // The repeatability draw of a command applies once its knob is released.
+            let cmds = &self.plan.commands;
+            while self.rep_cursor < cmds.len() && cmds[self.rep_cursor].t_end <= t {
+                self.rep_cursor += 1;
+            }
+            let rep = if self.rep_cursor == 0 {
+                [0.0; 3]
+            } else {
+                self.repeat[self.rep_cursor - 1]
+            };
+            let target = static_target(&self.model, nut, &rep);
+            for (j, tj) in target.iter().enumerate() {
+                let mut st = [self.states[0][j], self.states[1][j]];
+                self.mode.step(&mut st, *tj);
+                self.states[0][j] = st[0];
+                self.states[1][j] = st[1];
+            }
+            let (aut, other, z) = (self.states[0][0], self.states[0][1], self.states[0][2]);
+            let (xv, yv) = match self.config.program.axis {
+                Axis::X => (aut, other),
+                Axis::Y => (other, aut),
+            };
+            for (c, buf) in self.channels.iter_mut().zip(self.scratch.iter_mut()) {
+                let disp = match c.role {
+                    Role::Input => nut,
+                    Role::X => xv,
+                    Role::Y => yv,
+                    Role::Z => z,
+                    Role::Aux => 0.0,
+                };
+                let noise: f64 = c.noise.sample(StandardNormal);
+                let mut reading = c.standoff + disp + c.drift * t + noise * noise_um;
+                if c.bursts.iter().any(|(a, b)| (*a..*b).contains(&k)) {
+                    reading = over_um;
+                }
+                let volts = ((reading - offset_um) * inv_upv).clamp(lo_v, hi_v);
+                let code = (volts * inv_vpc).round().clamp(-8_388_608.0, 8_388_607.0) as i32;
+                buf.push(code);
+            }
+        }
+        let d = &self.config.daq;
+        let t_last = (last.saturating_sub(1)) as f64 / self.fs_true;
+        let jitter = if d.jitter_ms > 0.0 {
+            let u: f64 = self.jitter_rng.random();
+            (-(1.0 - u).ln() * d.jitter_ms).min(d.jitter_max_ms)
+        } else {
+            0.0
+        };
+        let arrival = self.session.started_ns + secs_to_ns(t_last + (d.latency_ms + jitter) * 1e-3);
+        let arrival = arrival.max(self.last_arrival);
+        self.last_arrival = arrival;
+        (arrival, first, last)
+    }
+}
+
+fn secs_to_ns(s: f64) -> u64 {
+    (s * 1e9).round().max(0.0) as u64
+}
+
+/// Static displacement of the platform (axis under test, other axis, z) for a nut
+/// position and a repeatability draw.
+#[inline]
+fn static_target(m: &AxisModel, nut: f64, rep: &[f64; 3]) -> [f64; 3] {
+    let u = nut / m.bow_span_um;
+    [
+        m.ratio * nut + m.bow_um * 4.0 * u * (1.0 - u) + rep[0],
+        m.coupling_other * nut + rep[1],
+        m.coupling_z * nut + rep[2],
+    ]
+}
+
+#[allow(clippy::too_many_arguments)]
+fn truth(
+    config: &SimConfig,
+    plan: &Plan,
+    model: &AxisModel,
+    repeat: &[[f64; 3]],
+    mut backlash: Backlash,
+    fs_true: f64,
+    total: u64,
+    channels: &[ChannelModel],
+) -> Truth {
+    let started = config.session.started_ns;
+    let pitch = config.session.pitch_um;
+    let mut points: Vec<TruthPoint> = Vec::new();
+    let mut seg = 0;
+    for (i, c) in plan.commands.iter().enumerate() {
+        // Replay the knob path through the backlash up to the end of this move.
+        while seg < plan.segments.len() && plan.segments[seg].t1 <= c.t_end + 1e-12 {
+            let s = plan.segments[seg];
+            backlash.update(s.a_smooth);
+            backlash.update(s.a1);
+            seg += 1;
+        }
+        let nut = backlash.nut();
+        let st = static_target(model, nut, &repeat[i]);
+        let (x, y) = match config.program.axis {
+            Axis::X => (st[0], st[1]),
+            Axis::Y => (st[1], st[0]),
+        };
+        let commanded = c.command.commanded_input_um(pitch);
+        let relative = match points.first() {
+            None => TruthRelative {
+                commanded_input_um: 0.0,
+                input_um: 0.0,
+                x_um: 0.0,
+                y_um: 0.0,
+                z_um: 0.0,
+            },
+            Some(f) => TruthRelative {
+                commanded_input_um: commanded - f.commanded_input_um,
+                input_um: nut - f.input_um,
+                x_um: x - f.x_um,
+                y_um: y - f.y_um,
+                z_um: st[2] - f.z_um,
+            },
+        };
+        points.push(TruthPoint {
+            command_id: c.command.command_id,
+            target_deg: c.command.target_deg,
+            direction: c.command.direction,
+            cycle: c.command.cycle,
+            log_time_ns: started + secs_to_ns(c.t_start),
+            move_end_ns: started + secs_to_ns(c.t_end),
+            commanded_input_um: commanded,
+            input_um: nut,
+            x_um: x,
+            y_um: y,
+            z_um: st[2],
+            relative,
+        });
+    }
+    // Dropped reads are decided by their own stream, replayed here.
+    let block_len = config.daq.block_len() as u64;
+    let blocks = total.div_ceil(block_len);
+    let mut drop_rng = {
+        let mut r = ChaCha8Rng::seed_from_u64(config.seed);
+        r.set_stream(stream::DROPS);
+        r
+    };
+    let dropped_blocks = (0..blocks).filter(|j| is_dropped(config, &mut drop_rng, *j)).collect();
+    Truth {
+        seed: config.seed,
+        config: config.clone(),
+        parameters: TruthParameters {
+            axis: config.program.axis,
+            model: model.clone(),
+            sample_rate_hz: config.daq.sample_rate_hz,
+            true_sample_rate_hz: fs_true,
+            drift_um_per_s: channels.iter().map(|c| (c.index, c.drift)).collect(),
+            block_size: block_len as u32,
+        },
+        points,
+        samples_per_channel: total,
+        dropped_blocks,
+    }
+}
+
+fn is_dropped(config: &SimConfig, rng: &mut ChaCha8Rng, block: u64) -> bool {
+    // Always draw, so the stream stays aligned with block indices.
+    let u: f64 = rng.random();
+    config.daq.drop_blocks.contains(&block) || u < config.daq.drop_probability
+}
+
+impl Iterator for Simulation {
+    type Item = Frame;
+
+    fn next(&mut self) -> Option<Frame> {
+        if !self.session_sent {
+            self.session_sent = true;
+            return Some(Frame::Session {
+                log_time: self.session.started_ns,
+                session: self.session.clone(),
+            });
+        }
+        loop {
+            if let Some(f) = self.queue.pop_front() {
+                return Some(f);
+            }
+            let started = self.session.started_ns;
+            if self.generated() >= self.total {
+                // Commands planned after the last sample (none by construction) still go out.
+                let c = self.plan.commands.get(self.emitted_commands)?;
+                self.emitted_commands += 1;
+                return Some(Frame::Command {
+                    log_time: started + secs_to_ns(c.t_start),
+                    command: c.command.clone(),
+                });
+            }
+            let (arrival, first, _last) = self.generate_block();
+            let dropped = is_dropped(&self.config, &mut self.drop_rng, self.block);
+            self.block += 1;
+            while let Some(c) = self.plan.commands.get(self.emitted_commands) {
+                let t = started + secs_to_ns(c.t_start);
+                if t > arrival {
+                    break;
+                }
+                self.queue.push_back(Frame::Command {
+                    log_time: t,
+                    command: c.command.clone(),
+                });
+                self.emitted_commands += 1;
+            }
+            let _ = self.cmd_cursor;
+            if !dropped {
+                let fs = self.config.daq.sample_rate_hz;
+                let publish = self.session.nominal_time_ns(first);
+                for (c, buf) in self.channels.iter().zip(self.scratch.iter_mut()) {
+                    self.queue.push_back(Frame::Block {
+                        log_time: arrival,
+                        publish_time: publish,
+                        block: SampleBlock {
+                            channel: c.index,
+                            first_sample: first,
+                            sample_rate_hz: fs,
+                            counts: std::mem::take(buf),
+                        },
+                    });
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mode_discretization_rings_at_its_frequency_and_settles() {
+        // 500 Hz, ζ = 0.05, sampled at 100 kHz: a unit step overshoots by
+        // exp(−πζ/sqrt(1−ζ²)) = 0.8546 at t = 1/(2 f_d) = 1.0013 ms.
+        let m = Mode::new(500.0, 0.05, 1e-5);
+        let mut st = [0.0, 0.0];
+        let mut peak: f64 = 0.0;
+        let mut t_peak = 0;
+        for k in 0..200 {
+            m.step(&mut st, 1.0);
+            if st[0] > peak {
+                peak = st[0];
+                t_peak = k + 1;
+            }
+        }
+        assert!((peak - 1.8546).abs() < 2e-3, "{peak}");
+        assert!((t_peak as f64 * 1e-5 - 1.0013e-3).abs() < 2e-5, "{t_peak}");
+        for _ in 0..100_000 {
+            m.step(&mut st, 1.0);
+        }
+        assert!((st[0] - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn frames_come_in_log_time_order_with_session_first() {
+        let mut c = SimConfig::preset("paper-resolution-x").unwrap();
+        c.program.sweep.count = 3;
+        let sim = Simulation::new(c).unwrap();
+        let total = sim.total_samples();
+        let frames: Vec<Frame> = sim.collect();
+        assert!(matches!(frames[0], Frame::Session { .. }));
+        assert!(frames.windows(2).all(|w| w[0].log_time() <= w[1].log_time()));
+        let commands = frames.iter().filter(|f| matches!(f, Frame::Command { .. })).count();
+        assert_eq!(commands, 3);
+        let samples: u64 = frames
+            .iter()
+            .map(|f| match f {
+                Frame::Block { block, .. } if block.channel == 1 => block.counts.len() as u64,
+                _ => 0,
+            })
+            .sum();
+        assert_eq!(samples, total);
+    }
+
+    #[test]
+    fn deterministic_for_a_seed() {
+        let mut c = SimConfig::preset("paper-x").unwrap();
+        c.program.sweep.count = 2;
+        let a: Vec<Frame> = Simulation::new(c.clone()).unwrap().collect();
+        let b: Vec<Frame> = Simulation::new(c.clone()).unwrap().collect();
+        assert_eq!(a, b);
+        c.seed = 2;
+        let d: Vec<Frame> = Simulation::new(c).unwrap().collect();
+        assert_ne!(a, d);
+    }
+}
