@@ -139,7 +139,7 @@ pub fn plan(config: &SimConfig, rng: &mut ChaCha8Rng) -> Plan {
             command: ScrewCommand {
                 command_id: i as u64,
                 axis: p.axis,
-                target_deg: target_um / um_per_deg,
+                target_deg: target_um * 360.0 / config.session.pitch_um,
                 direction,
                 cycle,
             },
