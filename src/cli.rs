@@ -1,8 +1,8 @@
 //! The command line: clap definitions and the dispatch of each subcommand. Each
 //! command returns an [`Outcome`]; `main` maps it (and errors) to the exit status.
 
-use crate::format::{self, info, Recorder, RecorderConfig};
 use crate::format::recorder::RecordMsg;
+use crate::format::{self, info, Recorder, RecorderConfig};
 use crate::model::Frame;
 use crate::source::sim::{SimConfig, Simulation};
 use anyhow::Context;
@@ -55,6 +55,8 @@ pub enum Command {
         #[arg(long, value_enum, default_value = "text")]
         format: InfoFormat,
     },
+    /// Analyze recordings: points, the paper's Tables 1-2, ratio, strokes, workspace, resolution.
+    Replay(ReplayArgs),
     /// Rewrite a truncated recording as a valid indexed file.
     Recover {
         /// The damaged recording.
@@ -62,6 +64,91 @@ pub enum Command {
         /// Where to write the recovered one.
         output: PathBuf,
     },
+}
+
+/// Output format of `replay`.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum ReportFormat {
+    /// The paper's layout as text.
+    Text,
+    /// Markdown tables.
+    Markdown,
+    /// Report JSON v1.
+    Json,
+    /// CSV: the points, then the tables.
+    Csv,
+}
+
+/// `stagecal replay`.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    /// Recordings to analyze (one run each).
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "text")]
+    pub format: ReportFormat,
+    /// Write the report here instead of standard output (csv: FILE gets the points and
+    /// FILE with `-tables` before the extension gets the tables).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// A TOML file whose `[capture]` section sets the capture parameters.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Capture parameters, overriding the config file.
+    #[command(flatten)]
+    pub capture: CaptureFlags,
+}
+
+/// `replay` flags for each `[capture]` parameter.
+#[derive(Debug, Default, clap::Args)]
+pub struct CaptureFlags {
+    /// Moving-average window before the stability test, s (default 0.01).
+    #[arg(long)]
+    pub smoothing_s: Option<f64>,
+    /// Stability band (max - min of the smoothed output over the dwell), um (default 0.05).
+    #[arg(long)]
+    pub band_um: Option<f64>,
+    /// The band is at least this many times the smoothed output's noise (default 8).
+    #[arg(long)]
+    pub band_noise_factor: Option<f64>,
+    /// Time the output must stay in the band, s (default 0.15).
+    #[arg(long)]
+    pub dwell_s: Option<f64>,
+    /// Averaging window, s (default 0.3).
+    #[arg(long)]
+    pub window_s: Option<f64>,
+    /// Shortest window accepted when the next command cuts it, s (default 0.1).
+    #[arg(long)]
+    pub min_window_s: Option<f64>,
+    /// The window ends this long before the next command, s (default 0.02).
+    #[arg(long)]
+    pub guard_s: Option<f64>,
+    /// Give up on a command not settled this long after it, s (default 10).
+    #[arg(long)]
+    pub timeout_s: Option<f64>,
+}
+
+impl CaptureFlags {
+    /// Applies the flags given over `c`.
+    pub fn apply(&self, c: &mut crate::align::CaptureConfig) {
+        let set = |dst: &mut f64, v: Option<f64>| {
+            if let Some(v) = v {
+                *dst = v;
+            }
+        };
+        set(&mut c.smoothing_s, self.smoothing_s);
+        set(&mut c.band_um, self.band_um);
+        set(&mut c.band_noise_factor, self.band_noise_factor);
+        set(&mut c.dwell_s, self.dwell_s);
+        set(&mut c.window_s, self.window_s);
+        set(&mut c.min_window_s, self.min_window_s);
+        set(&mut c.guard_s, self.guard_s);
+        set(&mut c.timeout_s, self.timeout_s);
+    }
 }
 
 /// `stagecal simulate`.
@@ -104,14 +191,94 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         Command::Simulate(args) => simulate(&args),
         Command::Info { files, format } => info_cmd(&files, format),
         Command::Recover { input, output } => recover_cmd(&input, &output),
+        Command::Replay(args) => replay_cmd(&args),
     }
+}
+
+fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
+    let mut config = match &args.config {
+        Some(p) => crate::config::Config::load(p)?,
+        None => crate::config::Config::default(),
+    };
+    args.capture.apply(&mut config.capture);
+    config.capture.validate()?;
+    let total: u64 = args
+        .files
+        .iter()
+        .filter_map(|f| std::fs::metadata(f).ok())
+        .map(|m| m.len())
+        .sum();
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        indicatif::ProgressBar::new(total)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} replaying [{bar:40}] {bytes}/{total_bytes} ({eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let report =
+        match crate::pipeline::replay::replay(&args.files, &config.capture, args.threads, &|b| {
+            bar.set_position(b)
+        }) {
+            Ok(r) => r,
+            Err(e) => {
+                bar.finish_and_clear();
+                eprintln!("stagecal: error: {e}");
+                return Ok(Outcome::Unusable);
+            }
+        };
+    bar.finish_and_clear();
+    let (main, extra) = match args.format {
+        ReportFormat::Text => (crate::report::text::render(&report), None),
+        ReportFormat::Markdown => (crate::report::markdown::render(&report), None),
+        ReportFormat::Json => (serde_json::to_string_pretty(&report)? + "\n", None),
+        ReportFormat::Csv => (
+            crate::report::csv::points(&report),
+            Some(crate::report::csv::tables(&report)),
+        ),
+    };
+    match &args.out {
+        Some(path) => {
+            std::fs::write(path, &main).with_context(|| format!("writing {}", path.display()))?;
+            if let Some(t) = extra {
+                let stem = path
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                let ext = path
+                    .extension()
+                    .map(|e| format!(".{}", e.to_string_lossy()))
+                    .unwrap_or_default();
+                let tpath = path.with_file_name(format!("{stem}-tables{ext}"));
+                std::fs::write(&tpath, t)
+                    .with_context(|| format!("writing {}", tpath.display()))?;
+            }
+        }
+        None => {
+            let mut out = std::io::stdout().lock();
+            out.write_all(main.as_bytes())?;
+            if let Some(t) = extra {
+                out.write_all(b"\n")?;
+                out.write_all(t.as_bytes())?;
+            }
+        }
+    }
+    Ok(if report.has_warnings() {
+        Outcome::Warnings
+    } else {
+        Outcome::Ok
+    })
 }
 
 /// Builds the twin's configuration from a preset, a TOML file and flags.
 pub fn sim_config(args: &SimulateArgs) -> anyhow::Result<SimConfig> {
     let mut config = SimConfig::preset(&args.preset)?;
     if let Some(path) = &args.config {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         config = config.merge_toml(&path.display().to_string(), &text)?;
     }
     if let Some(seed) = args.seed {
@@ -142,7 +309,11 @@ pub struct SimulateReport {
 }
 
 /// Runs the twin into a recording (the work of `simulate`, reusable by tests and benches).
-pub fn simulate_to(config: SimConfig, out: &std::path::Path, progress: bool) -> anyhow::Result<(SimulateReport, Simulation)> {
+pub fn simulate_to(
+    config: SimConfig,
+    out: &std::path::Path,
+    progress: bool,
+) -> anyhow::Result<(SimulateReport, Simulation)> {
     let start = Instant::now();
     let sim = Simulation::new(config)?;
     let total = sim.total_samples();
@@ -156,8 +327,10 @@ pub fn simulate_to(config: SimConfig, out: &std::path::Path, progress: bool) -> 
         indicatif::ProgressBar::hidden()
     };
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} simulating [{bar:40}] {percent}% {pos}/{len} samples ({eta})")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "{spinner} simulating [{bar:40}] {percent}% {pos}/{len} samples ({eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut samples = 0u64;
     let mut commands = 0u64;
@@ -211,7 +384,8 @@ fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {
     let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let (r, sim) = simulate_to(config, &args.out, progress)?;
     if let Some(path) = &args.truth {
-        let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+        let f =
+            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
         let mut w = std::io::BufWriter::new(f);
         serde_json::to_writer_pretty(&mut w, sim.truth())?;
         w.flush()?;
@@ -260,7 +434,10 @@ fn info_cmd(files: &[PathBuf], format: InfoFormat) -> anyhow::Result<Outcome> {
 
 fn recover_cmd(input: &std::path::Path, output: &std::path::Path) -> anyhow::Result<Outcome> {
     let r = format::info::recover(input, output)?;
-    let last = r.last_log_time.map(crate::model::fmt_time_ns).unwrap_or_else(|| "-".into());
+    let last = r
+        .last_log_time
+        .map(crate::model::fmt_time_ns)
+        .unwrap_or_else(|| "-".into());
     match &r.input_problem {
         Some(p) => println!(
             "recovered {}: kept {} messages (up to log time {last}); the input ended early: {p}",
@@ -283,6 +460,8 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
         c.is::<format::FormatError>()
             || c.is::<crate::source::sim::ConfigError>()
             || c.is::<crate::model::SessionError>()
+            || c.is::<crate::config::ConfigFileError>()
+            || c.is::<crate::align::CaptureConfigError>()
     });
     if input {
         2

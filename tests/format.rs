@@ -1,7 +1,9 @@
 //! Recording format v1 end to end: what a recording embeds, what the reader says about
 //! damaged and malformed files, flush cadence, recovery.
 
-use stagecal::format::{info, recorder::RecordMsg, FormatError, FrameReader, Recorder, RecorderConfig, RecordingWriter};
+use stagecal::format::{
+    info, recorder::RecordMsg, FormatError, FrameReader, Recorder, RecorderConfig, RecordingWriter,
+};
 use stagecal::model::{Frame, SampleBlock, ScrewCommand, Session};
 use stagecal::source::sim::{SimConfig, Simulation};
 use std::collections::BTreeMap;
@@ -63,11 +65,22 @@ fn recording_embeds_exactly_the_schemas_in_the_repository() {
         let expected: Vec<u8> = match schema.name.as_str() {
             "stagecal.v1.SampleBlock" => proto_bytes.clone(),
             "stagecal.Session" => std::fs::read(root.join("schemas/session.schema.json")).unwrap(),
-            "stagecal.ScrewCommand" => std::fs::read(root.join("schemas/screw_command.schema.json")).unwrap(),
+            "stagecal.ScrewCommand" => {
+                std::fs::read(root.join("schemas/screw_command.schema.json")).unwrap()
+            }
             other => panic!("unexpected schema {other}"),
         };
-        assert_eq!(&schema.data[..], &expected[..], "{} on {}", schema.name, ch.topic);
-        seen.insert(ch.topic.clone(), (ch.message_encoding.clone(), schema.encoding.clone()));
+        assert_eq!(
+            &schema.data[..],
+            &expected[..],
+            "{} on {}",
+            schema.name,
+            ch.topic
+        );
+        seen.insert(
+            ch.topic.clone(),
+            (ch.message_encoding.clone(), schema.encoding.clone()),
+        );
     }
     assert_eq!(seen["/session"], ("json".into(), "jsonschema".into()));
     assert_eq!(seen["/daq/ai1"], ("protobuf".into(), "protobuf".into()));
@@ -86,7 +99,11 @@ fn reader_yields_frames_in_log_time_order_and_round_trips_the_twin() {
 
 #[test]
 fn not_an_mcap_file() {
-    for bytes in [&b""[..], b"hello world, this is not a recording", b"\x89MCAP"] {
+    for bytes in [
+        &b""[..],
+        b"hello world, this is not a recording",
+        b"\x89MCAP",
+    ] {
         let (frames, err) = read_all("junk.bin", bytes);
         assert!(frames.is_empty());
         let e = err.expect("an error");
@@ -109,13 +126,17 @@ fn truncated_at_any_offset_reads_complete_chunks_then_says_how_far() {
         let (frames, err) = read_all("cut.mcap", &bytes[..cut]);
         let e = err.unwrap_or_else(|| panic!("cut at {cut} of {n}: no error"));
         match &e {
-            FormatError::Truncated { messages, bytes, .. } => {
+            FormatError::Truncated {
+                messages, bytes, ..
+            } => {
                 assert!(*bytes <= cut as u64);
                 assert!(*messages as usize >= frames.len());
                 assert!(e.to_string().contains("truncated recording"), "{e}");
             }
             FormatError::NotMcap { .. } => assert!(cut <= 8, "cut at {cut}: {e}"),
-            FormatError::Session { .. } | FormatError::Empty { .. } => assert!(frames.is_empty(), "cut at {cut}: {e}"),
+            FormatError::Session { .. } | FormatError::Empty { .. } => {
+                assert!(frames.is_empty(), "cut at {cut}: {e}")
+            }
             other => panic!("cut at {cut}: unexpected error {other}"),
         }
         // Whatever was yielded is a prefix of the full read.
@@ -123,22 +144,38 @@ fn truncated_at_any_offset_reads_complete_chunks_then_says_how_far() {
     }
 }
 
-fn raw_file(topic: &str, message_encoding: &str, schema: Option<(&str, &str, &[u8])>, data: &[u8]) -> Vec<u8> {
-    let mut w = mcap::WriteOptions::new().create(Cursor::new(Vec::new())).unwrap();
+fn raw_file(
+    topic: &str,
+    message_encoding: &str,
+    schema: Option<(&str, &str, &[u8])>,
+    data: &[u8],
+) -> Vec<u8> {
+    let mut w = mcap::WriteOptions::new()
+        .create(Cursor::new(Vec::new()))
+        .unwrap();
     let sid = schema.map_or(0, |(n, e, d)| w.add_schema(n, e, d).unwrap());
     let session = include_bytes!("data/session_example.json");
     let s_schema = w
-        .add_schema("stagecal.Session", "jsonschema", stagecal::format::schemas::SESSION_SCHEMA.as_bytes())
+        .add_schema(
+            "stagecal.Session",
+            "jsonschema",
+            stagecal::format::schemas::SESSION_SCHEMA.as_bytes(),
+        )
         .unwrap();
-    let s_ch = w.add_channel(s_schema, "/session", "json", &BTreeMap::new()).unwrap();
-    let ch = w.add_channel(sid, topic, message_encoding, &BTreeMap::new()).unwrap();
+    let s_ch = w
+        .add_channel(s_schema, "/session", "json", &BTreeMap::new())
+        .unwrap();
+    let ch = w
+        .add_channel(sid, topic, message_encoding, &BTreeMap::new())
+        .unwrap();
     let hdr = |c, t| mcap::records::MessageHeader {
         channel_id: c,
         sequence: 0,
         log_time: t,
         publish_time: t,
     };
-    w.write_to_known_channel(&hdr(s_ch, 1_000), session).unwrap();
+    w.write_to_known_channel(&hdr(s_ch, 1_000), session)
+        .unwrap();
     w.write_to_known_channel(&hdr(ch, 2_000), data).unwrap();
     w.finish().unwrap();
     w.into_inner().into_inner()
@@ -150,13 +187,29 @@ fn missing_and_unknown_schemas_are_named() {
     let f = raw_file("/screw/command", "json", None, cmd);
     let (_, e) = read_all("a.mcap", &f);
     let e = e.unwrap().to_string();
-    assert!(e.contains("topic /screw/command") && e.contains("no schema"), "{e}");
-    let f = raw_file("/screw/command", "json", Some(("other.Thing", "jsonschema", b"{}")), cmd);
+    assert!(
+        e.contains("topic /screw/command") && e.contains("no schema"),
+        "{e}"
+    );
+    let f = raw_file(
+        "/screw/command",
+        "json",
+        Some(("other.Thing", "jsonschema", b"{}")),
+        cmd,
+    );
     let e = read_all("a.mcap", &f).1.unwrap().to_string();
     assert!(e.contains("unknown schema other.Thing"), "{e}");
-    let f = raw_file("/daq/ai1", "cdr", Some(("stagecal.v1.SampleBlock", "ros2msg", b"x")), b"");
+    let f = raw_file(
+        "/daq/ai1",
+        "cdr",
+        Some(("stagecal.v1.SampleBlock", "ros2msg", b"x")),
+        b"",
+    );
     let e = read_all("a.mcap", &f).1.unwrap().to_string();
-    assert!(e.contains("/daq/ai1") && e.contains("message encoding"), "{e}");
+    assert!(
+        e.contains("/daq/ai1") && e.contains("message encoding"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -171,13 +224,23 @@ fn malformed_json_and_protobuf_name_topic_field_and_time() {
     let e = read_all("a.mcap", &f).1.unwrap();
     match &e {
         FormatError::Json {
-            topic, field, log_time, ..
+            topic,
+            field,
+            log_time,
+            ..
         } => {
-            assert_eq!((topic.as_str(), field.as_str(), *log_time), ("/screw/command", "target_deg", 2_000));
+            assert_eq!(
+                (topic.as_str(), field.as_str(), *log_time),
+                ("/screw/command", "target_deg", 2_000)
+            );
         }
         other => panic!("{other}"),
     }
-    assert!(e.to_string().contains("field target_deg, log time 1970-01-01T00:00:00.000Z"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("field target_deg, log time 1970-01-01T00:00:00.000Z"),
+        "{e}"
+    );
     let fds = stagecal::format::schemas::SAMPLE_BLOCK_FDS;
     let f = raw_file(
         "/daq/ai1",
@@ -202,7 +265,10 @@ fn malformed_json_and_protobuf_name_topic_field_and_time() {
         &prost::Message::encode_to_vec(&block),
     );
     let e = read_all("a.mcap", &f).1.unwrap().to_string();
-    assert!(e.contains("field channel") && e.contains("says channel 2"), "{e}");
+    assert!(
+        e.contains("field channel") && e.contains("says channel 2"),
+        "{e}"
+    );
 }
 
 fn session() -> Session {
@@ -231,11 +297,27 @@ fn gap_is_reported_and_backwards_is_an_error() {
     let frames: Vec<_> = r.by_ref().collect::<Result<_, _>>().unwrap();
     assert_eq!(frames.len(), 5);
     assert_eq!(r.gaps().len(), 1);
-    assert_eq!((r.gaps()[0].expected, r.gaps()[0].got, r.gaps()[0].missing()), (200, 250, 50));
+    assert_eq!(
+        (r.gaps()[0].expected, r.gaps()[0].got, r.gaps()[0].missing()),
+        (200, 250, 50)
+    );
     let f = blocks_file(&[0, 100, 150]);
     let e = read_all("b.mcap", &f).1.unwrap();
-    assert!(matches!(e, FormatError::Backwards { expected: 200, got: 150, .. }), "{e}");
-    assert!(e.to_string().contains("/daq/ai1, field first_sample"), "{e}");
+    assert!(
+        matches!(
+            e,
+            FormatError::Backwards {
+                expected: 200,
+                got: 150,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(
+        e.to_string().contains("/daq/ai1, field first_sample"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -251,7 +333,10 @@ fn no_session_first_and_empty_recording() {
     w.write_command(5, &c).unwrap();
     let f = w.finish().unwrap().1.into_inner();
     let e = read_all("n.mcap", &f).1.unwrap().to_string();
-    assert!(e.contains("no /session message before the first message (/screw/command"), "{e}");
+    assert!(
+        e.contains("no /session message before the first message (/screw/command"),
+        "{e}"
+    );
     let w = RecordingWriter::new("mem", Cursor::new(Vec::new())).unwrap();
     let f = w.finish().unwrap().1.into_inner();
     let e = read_all("e.mcap", &f).1.unwrap();
@@ -292,8 +377,15 @@ fn recorder_closes_a_chunk_within_the_flush_interval_so_a_crash_loses_little() {
     std::thread::sleep(Duration::from_millis(700));
     let on_disk = std::fs::read(&path).unwrap();
     let (frames, err) = read_all("live.mcap", &on_disk);
-    assert_eq!(frames.len(), 11, "everything sent is readable before finish");
-    assert!(matches!(err, Some(FormatError::Truncated { .. })), "{err:?}");
+    assert_eq!(
+        frames.len(),
+        11,
+        "everything sent is readable before finish"
+    );
+    assert!(
+        matches!(err, Some(FormatError::Truncated { .. })),
+        "{err:?}"
+    );
     let summary = rec.finish().unwrap();
     assert_eq!(summary.write.total_messages(), 11);
     assert!(summary.write.flushes >= 1);

@@ -48,6 +48,8 @@ pub struct Info {
     pub compression: Option<Compression>,
     /// Messages per topic recorded in the summary section's statistics.
     pub summary_messages: Option<u64>,
+    /// Messages that could not be decoded (each names topic, field and log time).
+    pub malformed: Vec<String>,
 }
 
 /// `/session` facts for `info`.
@@ -107,6 +109,7 @@ pub fn info(path: &Path) -> Result<Info, FormatError> {
     let mut session = None;
     let mut range: Option<(u64, u64)> = None;
     let mut problem = None;
+    let mut malformed = Vec::new();
     for frame in reader.by_ref() {
         match frame {
             Ok(f) => {
@@ -118,25 +121,38 @@ pub fn info(path: &Path) -> Result<Info, FormatError> {
                         axis: s.axis.to_string(),
                         program: s.program.as_ref().map(|p| p.name.clone()),
                         sample_rate_hz: s.daq.sample_rate_hz,
-                        channels: s.channels.iter().map(|c| format!("ai{}={}", c.channel, c.role)).collect(),
+                        channels: s
+                            .channels
+                            .iter()
+                            .map(|c| format!("ai{}={}", c.channel, c.role))
+                            .collect(),
                     });
                 }
             }
-            Err(FormatError::NotMcap { path, detail }) => return Err(FormatError::NotMcap { path, detail }),
+            Err(FormatError::NotMcap { path, detail }) => {
+                return Err(FormatError::NotMcap { path, detail })
+            }
+            Err(e) if e.is_message_error() => malformed.push(e.to_string()),
             Err(e) => problem = Some(e.to_string()),
         }
     }
     let summary = read_summary(path)?;
-    let compression = summary.as_ref().filter(|s| !s.chunk_indexes.is_empty()).map(|s| {
-        let mut c = Compression::default();
-        for ci in &s.chunk_indexes {
-            *c.chunks.entry(ci.compression.clone()).or_insert(0) += 1;
-            c.compressed_bytes += ci.compressed_size;
-            c.uncompressed_bytes += ci.uncompressed_size;
-        }
-        c
-    });
-    let summary_messages = summary.as_ref().and_then(|s| s.stats.as_ref()).map(|s| s.message_count);
+    let compression = summary
+        .as_ref()
+        .filter(|s| !s.chunk_indexes.is_empty())
+        .map(|s| {
+            let mut c = Compression::default();
+            for ci in &s.chunk_indexes {
+                *c.chunks.entry(ci.compression.clone()).or_insert(0) += 1;
+                c.compressed_bytes += ci.compressed_size;
+                c.uncompressed_bytes += ci.uncompressed_size;
+            }
+            c
+        });
+    let summary_messages = summary
+        .as_ref()
+        .and_then(|s| s.stats.as_ref())
+        .map(|s| s.message_count);
     if problem.is_none() && summary.is_none() {
         problem = Some("the file has no summary section".into());
     }
@@ -152,6 +168,7 @@ pub fn info(path: &Path) -> Result<Info, FormatError> {
         gaps: reader.gaps().to_vec(),
         compression,
         summary_messages,
+        malformed,
     })
 }
 
@@ -218,8 +235,8 @@ impl Info {
         let _ = writeln!(s, "topics:");
         let _ = writeln!(
             s,
-            "  {:<20} {:>9} {:>12}  {:<9} {}",
-            "topic", "messages", "samples", "encoding", "schema"
+            "  {:<20} {:>9} {:>12}  {:<9} schema",
+            "topic", "messages", "samples", "encoding"
         );
         for (t, st) in &self.topics {
             let samples = if matches!(TopicKind::parse(t), Some(TopicKind::Daq(_))) {
@@ -232,6 +249,9 @@ impl Info {
                 "  {:<20} {:>9} {:>12}  {:<9} {} ({})",
                 t, st.messages, samples, st.message_encoding, st.schema_name, st.schema_encoding
             );
+        }
+        for m in &self.malformed {
+            let _ = writeln!(s, "malformed:   {m}");
         }
         if self.gaps.is_empty() {
             let _ = writeln!(s, "gaps:        none");

@@ -166,7 +166,21 @@ impl FormatError {
     /// True for errors after which the frames read so far are still valid (truncated
     /// or damaged files): the caller may report on them with a warning.
     pub fn is_partial(&self) -> bool {
-        matches!(self, FormatError::Truncated { .. } | FormatError::Corrupt { .. })
+        matches!(
+            self,
+            FormatError::Truncated { .. }
+                | FormatError::Corrupt { .. }
+                | FormatError::Backwards { .. }
+        )
+    }
+
+    /// True for an error in one message (malformed JSON or protobuf): the reader skips
+    /// that message and goes on.
+    pub fn is_message_error(&self) -> bool {
+        matches!(
+            self,
+            FormatError::Json { .. } | FormatError::Protobuf { .. }
+        )
     }
 }
 
@@ -193,6 +207,13 @@ pub(crate) fn decode_json<T: serde::de::DeserializeOwned>(
         log_time,
         detail,
     };
+    // Every message of format v1 is a JSON object (serde would also take an array).
+    if data.iter().find(|b| !b.is_ascii_whitespace()) != Some(&b'{') {
+        return Err(json_err(
+            "(message)".to_string(),
+            "the message is not a JSON object".to_string(),
+        ));
+    }
     let mut de = serde_json::Deserializer::from_slice(data);
     let res: Result<T, _> = serde_path_to_error::deserialize(&mut de);
     match res {
@@ -205,9 +226,9 @@ pub(crate) fn decode_json<T: serde::de::DeserializeOwned>(
             let at = err.path().to_string();
             let inner = err.into_inner();
             let field = match (json_field(&inner), at.as_str()) {
-                (Some(f), "." | "") => f,
+                (Some(f), "." | "" | "?") => f,
                 (Some(f), p) => format!("{p}.{f}"),
-                (None, "." | "") => "(message)".to_string(),
+                (None, "." | "" | "?") => "(message)".to_string(),
                 (None, p) => p.to_string(),
             };
             Err(json_err(field, inner.to_string()))
@@ -229,7 +250,10 @@ mod tests {
 
     #[test]
     fn json_errors_name_the_field() {
-        assert_eq!(err_field(r#"{"command_id":1,"axis":"x","direction":"up"}"#), "target_deg");
+        assert_eq!(
+            err_field(r#"{"command_id":1,"axis":"x","direction":"up"}"#),
+            "target_deg"
+        );
         assert_eq!(
             err_field(r#"{"command_id":1,"axis":"x","target_deg":"ten","direction":"up"}"#),
             "target_deg"

@@ -61,7 +61,8 @@ impl<R: Read> Read for Counting<R> {
 struct Pending {
     log_time: u64,
     seq: u64,
-    frame: Frame,
+    /// A frame, or a message that could not be decoded (reported in order, not fatal).
+    frame: Result<Frame, FormatError>,
 }
 
 impl PartialEq for Pending {
@@ -97,6 +98,9 @@ pub struct TopicStats {
 }
 
 /// Reads a recording frame by frame. See the module docs.
+///
+/// A message that cannot be decoded ([`FormatError::is_message_error`]) is yielded as an
+/// `Err` in its log-time place and reading goes on; any other error ends the iteration.
 pub struct FrameReader<R: Read> {
     path: String,
     inner: mcap::io::MessageReader<Counting<R>>,
@@ -126,7 +130,10 @@ impl FrameReader<std::io::BufReader<std::fs::File>> {
             path: name.clone(),
             source,
         })?;
-        Ok(FrameReader::new(name, std::io::BufReader::with_capacity(1 << 20, file)))
+        Ok(FrameReader::new(
+            name,
+            std::io::BufReader::with_capacity(1 << 20, file),
+        ))
     }
 }
 
@@ -221,7 +228,10 @@ impl<R: Read> FrameReader<R> {
         }
     }
 
-    fn check_channel(&mut self, channel: &mcap::Channel<'static>) -> Result<Option<TopicKind>, FormatError> {
+    fn check_channel(
+        &mut self,
+        channel: &mcap::Channel<'static>,
+    ) -> Result<Option<TopicKind>, FormatError> {
         if let Some(k) = self.checked.get(&channel.id) {
             return Ok(*k);
         }
@@ -239,10 +249,12 @@ impl<R: Read> FrameReader<R> {
                     channel.message_encoding, spec.message_encoding
                 )));
             }
-            let schema = channel
-                .schema
-                .as_ref()
-                .ok_or_else(|| schema_err(format!("no schema (expected {} as {})", spec.schema_name, spec.schema_encoding)))?;
+            let schema = channel.schema.as_ref().ok_or_else(|| {
+                schema_err(format!(
+                    "no schema (expected {} as {})",
+                    spec.schema_name, spec.schema_encoding
+                ))
+            })?;
             if schema.name != spec.schema_name || schema.encoding != spec.schema_encoding {
                 return Err(schema_err(format!(
                     "unknown schema {} ({}), expected {} ({})",
@@ -274,25 +286,32 @@ impl<R: Read> FrameReader<R> {
                 let session: Session = decode_json(&self.path, topic, log_time, &msg.data)?;
                 session.validate().map_err(|e| FormatError::Session {
                     path: self.path.clone(),
-                    detail: format!("topic /session, log time {}: {e}", crate::model::fmt_time_ns(log_time)),
+                    detail: format!(
+                        "topic /session, log time {}: {e}",
+                        crate::model::fmt_time_ns(log_time)
+                    ),
                 })?;
                 Frame::Session { log_time, session }
             }
             TopicKind::Daq(n) => {
-                let block = SampleBlock::decode(&msg.data[..]).map_err(|e| FormatError::Protobuf {
-                    path: self.path.clone(),
-                    topic: topic.clone(),
-                    field: "(message)".into(),
-                    log_time,
-                    detail: e.to_string(),
-                })?;
+                let block =
+                    SampleBlock::decode(&msg.data[..]).map_err(|e| FormatError::Protobuf {
+                        path: self.path.clone(),
+                        topic: topic.clone(),
+                        field: "(message)".into(),
+                        log_time,
+                        detail: e.to_string(),
+                    })?;
                 if block.channel != n {
                     return Err(FormatError::Protobuf {
                         path: self.path.clone(),
                         topic: topic.clone(),
                         field: "channel".into(),
                         log_time,
-                        detail: format!("the block says channel {}, its topic says {n}", block.channel),
+                        detail: format!(
+                            "the block says channel {}, its topic says {n}",
+                            block.channel
+                        ),
                     });
                 }
                 if !(block.sample_rate_hz.is_finite() && block.sample_rate_hz > 0.0) {
@@ -338,17 +357,28 @@ impl<R: Read> FrameReader<R> {
                 }
                 Some(Ok(msg)) => {
                     self.messages += 1;
-                    self.last_read = Some(self.last_read.map_or(msg.log_time, |t| t.max(msg.log_time)));
+                    self.last_read =
+                        Some(self.last_read.map_or(msg.log_time, |t| t.max(msg.log_time)));
+                    let log_time = msg.log_time;
                     match self.decode(msg) {
                         Ok(Some(frame)) => {
                             self.seq += 1;
                             self.heap.push(Reverse(Pending {
                                 log_time: frame.log_time(),
                                 seq: self.seq,
-                                frame,
+                                frame: Ok(frame),
                             }));
                         }
                         Ok(None) => {}
+                        // One malformed message: reported in its place, reading goes on.
+                        Err(e) if e.is_message_error() => {
+                            self.seq += 1;
+                            self.heap.push(Reverse(Pending {
+                                log_time,
+                                seq: self.seq,
+                                frame: Err(e),
+                            }));
+                        }
                         Err(e) => {
                             self.pending_error = Some(e);
                             self.source_done = true;
@@ -374,7 +404,8 @@ impl<R: Read> FrameReader<R> {
             }
         }
         self.last_emitted = Some(p.log_time);
-        match &p.frame {
+        let frame = p.frame?;
+        match &frame {
             Frame::Session { log_time, .. } => {
                 if self.session_seen {
                     return Err(FormatError::Session {
@@ -403,7 +434,9 @@ impl<R: Read> FrameReader<R> {
                     ),
                 });
             }
-            Frame::Block { log_time, block, .. } => {
+            Frame::Block {
+                log_time, block, ..
+            } => {
                 let end = block.first_sample + block.counts.len() as u64;
                 if let Some(expected) = self.next_sample.insert(block.channel, end) {
                     if block.first_sample < expected {
@@ -427,7 +460,7 @@ impl<R: Read> FrameReader<R> {
             }
             _ => {}
         }
-        Ok(p.frame)
+        Ok(frame)
     }
 }
 
@@ -441,7 +474,7 @@ impl<R: Read> Iterator for FrameReader<R> {
         self.fill();
         if let Some(Reverse(p)) = self.heap.pop() {
             let res = self.release(p);
-            if res.is_err() {
+            if res.as_ref().is_err_and(|e| !e.is_message_error()) {
                 self.finished = true;
             }
             return Some(res);
@@ -451,7 +484,9 @@ impl<R: Read> Iterator for FrameReader<R> {
             return Some(Err(e));
         }
         if self.messages == 0 {
-            return Some(Err(FormatError::Empty { path: self.path.clone() }));
+            return Some(Err(FormatError::Empty {
+                path: self.path.clone(),
+            }));
         }
         if !self.session_seen {
             return Some(Err(FormatError::Session {

@@ -142,7 +142,11 @@ impl Recorder {
         let gone = || FormatError::RecorderGone {
             path: self.path.display().to_string(),
         };
-        self.tx.as_ref().ok_or_else(gone)?.send(msg).map_err(|_| gone())
+        self.tx
+            .as_ref()
+            .ok_or_else(gone)?
+            .send(msg)
+            .map_err(|_| gone())
     }
 
     /// Drains the queue, writes the summary section and footer, and reports.
@@ -204,7 +208,8 @@ fn run(
         path: name.clone(),
         source: e.into_error(),
     })?;
-    file.sync_all().map_err(|source| FormatError::Io { path: name, source })?;
+    file.sync_all()
+        .map_err(|source| FormatError::Io { path: name, source })?;
     let bytes = file.metadata().map(|m| m.len()).unwrap_or(0);
     Ok(RecorderSummary {
         path,
@@ -212,7 +217,10 @@ fn run(
     })
 }
 
-fn write_one<W: std::io::Write + std::io::Seek>(w: &mut RecordingWriter<W>, msg: RecordMsg) -> Result<(), FormatError> {
+fn write_one<W: std::io::Write + std::io::Seek>(
+    w: &mut RecordingWriter<W>,
+    msg: RecordMsg,
+) -> Result<(), FormatError> {
     match msg {
         RecordMsg::Session { log_time, session } => w.write_session(log_time, &session),
         RecordMsg::Block {

@@ -63,7 +63,10 @@ impl TopicKind {
             t => {
                 let n = t.strip_prefix("/daq/ai")?;
                 // Reject "+1", "01" and the like: exactly the decimal index.
-                if n.is_empty() || !n.bytes().all(|b| b.is_ascii_digit()) || (n.len() > 1 && n.starts_with('0')) {
+                if n.is_empty()
+                    || !n.bytes().all(|b| b.is_ascii_digit())
+                    || (n.len() > 1 && n.starts_with('0'))
+                {
                     return None;
                 }
                 n.parse().ok().map(TopicKind::Daq)
@@ -93,7 +96,11 @@ impl TopicKind {
             schema_file: file,
         };
         match self {
-            TopicKind::Session => json("stagecal.Session", SESSION_SCHEMA, "schemas/session.schema.json"),
+            TopicKind::Session => json(
+                "stagecal.Session",
+                SESSION_SCHEMA,
+                "schemas/session.schema.json",
+            ),
             TopicKind::Daq(_) => TopicSpec {
                 message_encoding: "protobuf",
                 schema_name: "stagecal.v1.SampleBlock",
@@ -106,7 +113,11 @@ impl TopicKind {
                 SCREW_COMMAND_SCHEMA,
                 "schemas/screw_command.schema.json",
             ),
-            TopicKind::Preview => json("stagecal.Preview", PREVIEW_SCHEMA, "schemas/preview.schema.json"),
+            TopicKind::Preview => json(
+                "stagecal.Preview",
+                PREVIEW_SCHEMA,
+                "schemas/preview.schema.json",
+            ),
             TopicKind::Point => json("stagecal.Point", POINT_SCHEMA, "schemas/point.schema.json"),
             TopicKind::Events => json("stagecal.Event", EVENT_SCHEMA, "schemas/event.schema.json"),
         }
@@ -151,13 +162,24 @@ mod tests {
         let names: Vec<_> = msg.field.iter().map(|f| (f.name(), f.number())).collect();
         assert_eq!(
             names,
-            [("channel", 1), ("first_sample", 2), ("sample_rate_hz", 3), ("counts", 4)]
+            [
+                ("channel", 1),
+                ("first_sample", 2),
+                ("sample_rate_hz", 3),
+                ("counts", 4)
+            ]
         );
     }
 
     #[test]
     fn json_schemas_are_objects_without_external_refs() {
-        for k in [TopicKind::Session, TopicKind::Command, TopicKind::Preview, TopicKind::Point, TopicKind::Events] {
+        for k in [
+            TopicKind::Session,
+            TopicKind::Command,
+            TopicKind::Preview,
+            TopicKind::Point,
+            TopicKind::Events,
+        ] {
             let spec = k.spec();
             let v: serde_json::Value = serde_json::from_slice(spec.schema_data).unwrap();
             assert_eq!(v["type"], "object", "{}", spec.schema_file);

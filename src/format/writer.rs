@@ -80,13 +80,24 @@ impl<W: Write + Seek> RecordingWriter<W> {
             .map_err(|e| self.err(e))?;
         let id = self
             .inner
-            .add_channel(schema, &kind.topic(), spec.message_encoding, &BTreeMap::new())
+            .add_channel(
+                schema,
+                &kind.topic(),
+                spec.message_encoding,
+                &BTreeMap::new(),
+            )
             .map_err(|e| self.err(e))?;
         self.channels.insert(kind, (id, 0));
         Ok(id)
     }
 
-    fn write_raw(&mut self, kind: TopicKind, log_time: u64, publish_time: u64, data: &[u8]) -> Result<(), FormatError> {
+    fn write_raw(
+        &mut self,
+        kind: TopicKind,
+        log_time: u64,
+        publish_time: u64,
+        data: &[u8],
+    ) -> Result<(), FormatError> {
         let channel_id = self.channel(kind)?;
         let seq = self.channels.get_mut(&kind).map(|(_, s)| {
             let this = *s;
@@ -110,7 +121,12 @@ impl<W: Write + Seek> RecordingWriter<W> {
         Ok(())
     }
 
-    fn write_json<T: serde::Serialize>(&mut self, kind: TopicKind, log_time: u64, v: &T) -> Result<(), FormatError> {
+    fn write_json<T: serde::Serialize>(
+        &mut self,
+        kind: TopicKind,
+        log_time: u64,
+        v: &T,
+    ) -> Result<(), FormatError> {
         let mut buf = std::mem::take(&mut self.scratch);
         buf.clear();
         // Serializing these plain structs cannot fail (no maps with non-string keys).
@@ -149,7 +165,11 @@ impl<W: Write + Seek> RecordingWriter<W> {
     }
 
     /// Writes a `/screw/command` (publish time = log time).
-    pub fn write_command(&mut self, log_time: u64, command: &ScrewCommand) -> Result<(), FormatError> {
+    pub fn write_command(
+        &mut self,
+        log_time: u64,
+        command: &ScrewCommand,
+    ) -> Result<(), FormatError> {
         self.write_json(TopicKind::Command, log_time, command)
     }
 
@@ -164,7 +184,11 @@ impl<W: Write + Seek> RecordingWriter<W> {
     }
 
     /// Writes a `/calibration/point` message (any serializable point object).
-    pub fn write_point<T: serde::Serialize>(&mut self, log_time: u64, point: &T) -> Result<(), FormatError> {
+    pub fn write_point<T: serde::Serialize>(
+        &mut self,
+        log_time: u64,
+        point: &T,
+    ) -> Result<(), FormatError> {
         self.write_json(TopicKind::Point, log_time, point)
     }
 
@@ -172,7 +196,11 @@ impl<W: Write + Seek> RecordingWriter<W> {
     /// by `recover`, so that nothing, not even a topic unknown to format v1, is lost).
     pub fn copy_message(&mut self, message: &mcap::Message<'_>) -> Result<(), FormatError> {
         self.inner.write(message).map_err(|e| self.err(e))?;
-        *self.summary.messages.entry(message.channel.topic.clone()).or_insert(0) += 1;
+        *self
+            .summary
+            .messages
+            .entry(message.channel.topic.clone())
+            .or_insert(0) += 1;
         let t = message.log_time;
         self.summary.log_time_range = Some(match self.summary.log_time_range {
             None => (t, t),

@@ -42,7 +42,7 @@ impl Axis {
 
 impl fmt::Display for Axis {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
+        f.pad(self.as_str())
     }
 }
 
@@ -93,7 +93,7 @@ impl Role {
 
 impl fmt::Display for Role {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
+        f.pad(self.as_str())
     }
 }
 
@@ -119,7 +119,7 @@ impl Direction {
 
 impl fmt::Display for Direction {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
+        f.pad(self.as_str())
     }
 }
 
@@ -504,7 +504,10 @@ mod tests {
         assert_eq!(s.validate(), Err(SessionError::DuplicateRole(Role::X)));
         let mut s = example_session();
         s.daq.sample_rate_hz = 0.0;
-        assert!(matches!(s.validate(), Err(SessionError::NotPositive { .. })));
+        assert!(matches!(
+            s.validate(),
+            Err(SessionError::NotPositive { .. })
+        ));
         let mut s = example_session();
         s.format = "stagecal/2".into();
         assert!(matches!(s.validate(), Err(SessionError::Format(_))));

@@ -119,7 +119,10 @@ impl ProgramConfig {
             return vec![self.sweep.from_um];
         }
         (0..n)
-            .map(|i| self.sweep.from_um + (self.sweep.to_um - self.sweep.from_um) * i as f64 / (n - 1) as f64)
+            .map(|i| {
+                self.sweep.from_um
+                    + (self.sweep.to_um - self.sweep.from_um) * i as f64 / (n - 1) as f64
+            })
             .collect()
     }
 }
@@ -428,7 +431,13 @@ pub enum ConfigError {
 }
 
 /// The preset names.
-pub const PRESETS: [&str; 5] = ["paper-x", "paper-y", "paper-resolution-x", "bidirectional-x", "throughput"];
+pub const PRESETS: [&str; 5] = [
+    "paper-x",
+    "paper-y",
+    "paper-resolution-x",
+    "bidirectional-x",
+    "throughput",
+];
 
 impl SimConfig {
     /// A preset by name:
@@ -467,7 +476,11 @@ impl SimConfig {
                 c.daq.sample_rate_hz = 102_400.0;
                 c.daq.channels = vec![Role::Input, Role::X, Role::Y, Role::Z, Role::Aux];
             }
-            other => return Err(ConfigError::UnknownPreset { name: other.to_string() }),
+            other => {
+                return Err(ConfigError::UnknownPreset {
+                    name: other.to_string(),
+                })
+            }
         }
         Ok(c)
     }
@@ -490,7 +503,12 @@ impl SimConfig {
 
     /// Checks every range once, so the generator can trust the numbers.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        fn check(ok: bool, field: &'static str, value: f64, why: &'static str) -> Result<(), ConfigError> {
+        fn check(
+            ok: bool,
+            field: &'static str,
+            value: f64,
+            why: &'static str,
+        ) -> Result<(), ConfigError> {
             if ok && value.is_finite() {
                 Ok(())
             } else {
@@ -508,10 +526,30 @@ impl SimConfig {
             d.sample_rate_hz,
             "the USB-4432 samples at 1 kS/s to 102.4 kS/s",
         )?;
-        check(d.clock_ppm.abs() <= 1000.0, "daq.clock_ppm", d.clock_ppm, "must be within ±1000 ppm")?;
-        check(d.latency_ms >= 0.0, "daq.latency_ms", d.latency_ms, "must be ≥ 0")?;
-        check(d.jitter_ms >= 0.0, "daq.jitter_ms", d.jitter_ms, "must be ≥ 0")?;
-        check(d.jitter_max_ms >= 0.0, "daq.jitter_max_ms", d.jitter_max_ms, "must be ≥ 0")?;
+        check(
+            d.clock_ppm.abs() <= 1000.0,
+            "daq.clock_ppm",
+            d.clock_ppm,
+            "must be within ±1000 ppm",
+        )?;
+        check(
+            d.latency_ms >= 0.0,
+            "daq.latency_ms",
+            d.latency_ms,
+            "must be ≥ 0",
+        )?;
+        check(
+            d.jitter_ms >= 0.0,
+            "daq.jitter_ms",
+            d.jitter_ms,
+            "must be ≥ 0",
+        )?;
+        check(
+            d.jitter_max_ms >= 0.0,
+            "daq.jitter_max_ms",
+            d.jitter_max_ms,
+            "must be ≥ 0",
+        )?;
         check(
             (0.0..1.0).contains(&d.drop_probability),
             "daq.drop_probability",
@@ -535,13 +573,48 @@ impl SimConfig {
             }
         }
         let s = &self.sensors;
-        check(s.um_per_volt > 0.0, "sensors.um_per_volt", s.um_per_volt, "must be > 0")?;
-        check(s.range_um > 0.0, "sensors.range_um", s.range_um, "must be > 0")?;
-        check(s.clip_v > 0.0 && s.clip_v < 40.0, "sensors.clip_v", s.clip_v, "must be in (0, 40) V")?;
-        check(s.noise_um >= 0.0, "sensors.noise_um", s.noise_um, "must be ≥ 0")?;
-        check(s.drift_sd_um_per_s >= 0.0, "sensors.drift_sd_um_per_s", s.drift_sd_um_per_s, "must be ≥ 0")?;
-        check(s.offset_um.is_finite(), "sensors.offset_um", s.offset_um, "must be finite")?;
-        check(s.standoff_input_um.is_finite(), "sensors.standoff_input_um", s.standoff_input_um, "must be finite")?;
+        check(
+            s.um_per_volt > 0.0,
+            "sensors.um_per_volt",
+            s.um_per_volt,
+            "must be > 0",
+        )?;
+        check(
+            s.range_um > 0.0,
+            "sensors.range_um",
+            s.range_um,
+            "must be > 0",
+        )?;
+        check(
+            s.clip_v > 0.0 && s.clip_v < 40.0,
+            "sensors.clip_v",
+            s.clip_v,
+            "must be in (0, 40) V",
+        )?;
+        check(
+            s.noise_um >= 0.0,
+            "sensors.noise_um",
+            s.noise_um,
+            "must be ≥ 0",
+        )?;
+        check(
+            s.drift_sd_um_per_s >= 0.0,
+            "sensors.drift_sd_um_per_s",
+            s.drift_sd_um_per_s,
+            "must be ≥ 0",
+        )?;
+        check(
+            s.offset_um.is_finite(),
+            "sensors.offset_um",
+            s.offset_um,
+            "must be finite",
+        )?;
+        check(
+            s.standoff_input_um.is_finite(),
+            "sensors.standoff_input_um",
+            s.standoff_input_um,
+            "must be finite",
+        )?;
         check(
             s.standoff_platform_um.is_finite(),
             "sensors.standoff_platform_um",
@@ -551,30 +624,80 @@ impl SimConfig {
         let o = &self.operator;
         check(o.lead_s >= 0.0, "operator.lead_s", o.lead_s, "must be ≥ 0")?;
         check(o.tail_s >= 0.0, "operator.tail_s", o.tail_s, "must be ≥ 0")?;
-        check(o.min_move_s > 0.0, "operator.min_move_s", o.min_move_s, "must be > 0")?;
-        check(o.knob_speed_deg_per_s > 0.0, "operator.knob_speed_deg_per_s", o.knob_speed_deg_per_s, "must be > 0")?;
+        check(
+            o.min_move_s > 0.0,
+            "operator.min_move_s",
+            o.min_move_s,
+            "must be > 0",
+        )?;
+        check(
+            o.knob_speed_deg_per_s > 0.0,
+            "operator.knob_speed_deg_per_s",
+            o.knob_speed_deg_per_s,
+            "must be > 0",
+        )?;
         check(o.hold_s > 0.0, "operator.hold_s", o.hold_s, "must be > 0")?;
-        check(o.reading_sd_deg >= 0.0, "operator.reading_sd_deg", o.reading_sd_deg, "must be ≥ 0")?;
-        check(o.backlash_deg >= 0.0, "operator.backlash_deg", o.backlash_deg, "must be ≥ 0")?;
+        check(
+            o.reading_sd_deg >= 0.0,
+            "operator.reading_sd_deg",
+            o.reading_sd_deg,
+            "must be ≥ 0",
+        )?;
+        check(
+            o.backlash_deg >= 0.0,
+            "operator.backlash_deg",
+            o.backlash_deg,
+            "must be ≥ 0",
+        )?;
         check(
             (0.0..1.0).contains(&o.release_fraction),
             "operator.release_fraction",
             o.release_fraction,
             "must be in [0, 1)",
         )?;
-        check(o.release_max_um >= 0.0, "operator.release_max_um", o.release_max_um, "must be ≥ 0")?;
+        check(
+            o.release_max_um >= 0.0,
+            "operator.release_max_um",
+            o.release_max_um,
+            "must be ≥ 0",
+        )?;
         for a in [&self.stage.x, &self.stage.y] {
-            check(a.ratio.abs() < 10.0, "stage.*.ratio", a.ratio, "must be below 10 in magnitude")?;
-            check(a.bow_span_um > 0.0, "stage.*.bow_span_um", a.bow_span_um, "must be > 0")?;
-            check(a.natural_hz > 0.0, "stage.*.natural_hz", a.natural_hz, "must be > 0")?;
+            check(
+                a.ratio.abs() < 10.0,
+                "stage.*.ratio",
+                a.ratio,
+                "must be below 10 in magnitude",
+            )?;
+            check(
+                a.bow_span_um > 0.0,
+                "stage.*.bow_span_um",
+                a.bow_span_um,
+                "must be > 0",
+            )?;
+            check(
+                a.natural_hz > 0.0,
+                "stage.*.natural_hz",
+                a.natural_hz,
+                "must be > 0",
+            )?;
             check(
                 a.natural_hz < self.daq.sample_rate_hz / 2.0,
                 "stage.*.natural_hz",
                 a.natural_hz,
                 "must be below the Nyquist frequency",
             )?;
-            check(a.damping > 0.0 && a.damping < 1.0, "stage.*.damping", a.damping, "must be in (0, 1)")?;
-            check(a.repeat_full_move_um > 0.0, "stage.*.repeat_full_move_um", a.repeat_full_move_um, "must be > 0")?;
+            check(
+                a.damping > 0.0 && a.damping < 1.0,
+                "stage.*.damping",
+                a.damping,
+                "must be in (0, 1)",
+            )?;
+            check(
+                a.repeat_full_move_um > 0.0,
+                "stage.*.repeat_full_move_um",
+                a.repeat_full_move_um,
+                "must be > 0",
+            )?;
             for (f, v) in [
                 ("stage.*.repeat_sd_um", a.repeat_sd_um),
                 ("stage.*.repeat_other_sd_um", a.repeat_other_sd_um),
@@ -598,10 +721,25 @@ impl SimConfig {
                 why: "must be ≥ 1",
             });
         }
-        check(p.overrun_um >= 0.0, "program.overrun_um", p.overrun_um, "must be ≥ 0")?;
-        check(self.session.pitch_um > 0.0, "session.pitch_um", self.session.pitch_um, "must be > 0")?;
+        check(
+            p.overrun_um >= 0.0,
+            "program.overrun_um",
+            p.overrun_um,
+            "must be ≥ 0",
+        )?;
+        check(
+            self.session.pitch_um > 0.0,
+            "session.pitch_um",
+            self.session.pitch_um,
+            "must be > 0",
+        )?;
         for o in &d.over_range {
-            check(o.at_s >= 0.0 && o.duration_s > 0.0, "daq.over_range", o.at_s, "needs at_s ≥ 0 and duration_s > 0")?;
+            check(
+                o.at_s >= 0.0 && o.duration_s > 0.0,
+                "daq.over_range",
+                o.at_s,
+                "needs at_s ≥ 0 and duration_s > 0",
+            )?;
         }
         Ok(())
     }

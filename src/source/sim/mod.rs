@@ -23,8 +23,8 @@ pub mod plan;
 pub use config::{AxisModel, ConfigError, SimConfig, PRESETS, VOLTS_PER_COUNT};
 
 use crate::model::{
-    Axis, ChannelInfo, DaqInfo, Direction, Frame, ProgramInfo, Role, SampleBlock, ScrewCommand, ScrewInfo, Session,
-    StageInfo, SESSION_FORMAT,
+    Axis, ChannelInfo, DaqInfo, Direction, Frame, ProgramInfo, Role, SampleBlock, ScrewCommand,
+    ScrewInfo, Session, StageInfo, SESSION_FORMAT,
 };
 use plan::{Backlash, Plan};
 use rand::{Rng, SeedableRng};
@@ -221,7 +221,12 @@ impl Simulation {
                 .over_range
                 .iter()
                 .filter(|o| o.role == *role)
-                .map(|o| ((o.at_s * fs_true) as u64, ((o.at_s + o.duration_s) * fs_true).ceil() as u64))
+                .map(|o| {
+                    (
+                        (o.at_s * fs_true) as u64,
+                        ((o.at_s + o.duration_s) * fs_true).ceil() as u64,
+                    )
+                })
                 .collect();
             channels.push(ChannelModel {
                 index: i as u32,
@@ -240,9 +245,13 @@ impl Simulation {
             .map(|c| {
                 let scale = (c.move_um / model.repeat_full_move_um).min(1.0);
                 let mut d = [0.0; 3];
-                for (k, sd) in [model.repeat_sd_um, model.repeat_other_sd_um, model.repeat_z_sd_um]
-                    .into_iter()
-                    .enumerate()
+                for (k, sd) in [
+                    model.repeat_sd_um,
+                    model.repeat_other_sd_um,
+                    model.repeat_z_sd_um,
+                ]
+                .into_iter()
+                .enumerate()
                 {
                     d[k] = rep_rng.sample::<f64, _>(StandardNormal) * sd * scale;
                 }
@@ -253,7 +262,13 @@ impl Simulation {
         let session_id = if config.session.session_id.is_empty() {
             let t = crate::model::fmt_time_ns(started);
             // 2026-12-13T01:00:00.000Z -> 2026-12-13T010000Z
-            format!("{}{}{}Z-{}", &t[..13], &t[14..16], &t[17..19], config.program.name)
+            format!(
+                "{}{}{}Z-{}",
+                &t[..13],
+                &t[14..16],
+                &t[17..19],
+                config.program.name
+            )
         } else {
             config.session.session_id.clone()
         };
@@ -290,8 +305,13 @@ impl Simulation {
                 })
                 .collect(),
         };
-        let backlash = Backlash::new(config.operator.backlash_deg * config.session.pitch_um / 360.0, 0.0);
-        let truth = truth(&config, &plan, &model, &repeat, backlash, fs_true, total, &channels);
+        let backlash = Backlash::new(
+            config.operator.backlash_deg * config.session.pitch_um / 360.0,
+            0.0,
+        );
+        let truth = truth(
+            &config, &plan, &model, &repeat, backlash, fs_true, total, &channels,
+        );
         let mode = Mode::new(model.natural_hz, model.damping, 1.0 / fs_true);
         let block_len = config.daq.block_len() as u64;
         // Start the platform at rest at its static position for the initial input.
@@ -529,7 +549,9 @@ fn truth(
         r.set_stream(stream::DROPS);
         r
     };
-    let dropped_blocks = (0..blocks).filter(|j| is_dropped(config, &mut drop_rng, *j)).collect();
+    let dropped_blocks = (0..blocks)
+        .filter(|j| is_dropped(config, &mut drop_rng, *j))
+        .collect();
     Truth {
         seed: config.seed,
         config: config.clone(),
@@ -648,8 +670,13 @@ mod tests {
         let total = sim.total_samples();
         let frames: Vec<Frame> = sim.collect();
         assert!(matches!(frames[0], Frame::Session { .. }));
-        assert!(frames.windows(2).all(|w| w[0].log_time() <= w[1].log_time()));
-        let commands = frames.iter().filter(|f| matches!(f, Frame::Command { .. })).count();
+        assert!(frames
+            .windows(2)
+            .all(|w| w[0].log_time() <= w[1].log_time()));
+        let commands = frames
+            .iter()
+            .filter(|f| matches!(f, Frame::Command { .. }))
+            .count();
         assert_eq!(commands, 3);
         let samples: u64 = frames
             .iter()

@@ -105,7 +105,8 @@ pub fn plan(config: &SimConfig, rng: &mut ChaCha8Rng) -> Plan {
             Direction::Down => -1.0,
         };
         let t_start = t;
-        let duration = |d_um: f64| o.min_move_s + (d_um.abs() / um_per_deg) / o.knob_speed_deg_per_s;
+        let duration =
+            |d_um: f64| o.min_move_s + (d_um.abs() / um_per_deg) / o.knob_speed_deg_per_s;
         // Overrun before each reversal, and whenever the knob would otherwise turn
         // against the approach direction to reach the aim.
         let reversal = previous.is_some_and(|d| d != direction);
@@ -230,7 +231,11 @@ mod tests {
         let p = plan(&c, &mut rng);
         assert_eq!(p.commands.len(), 8 * 2 * 5);
         // The first down command approaches 330 from above: an overrun segment to 335 first.
-        let first_down = p.commands.iter().position(|c| c.command.direction == Direction::Down).unwrap();
+        let first_down = p
+            .commands
+            .iter()
+            .position(|c| c.command.direction == Direction::Down)
+            .unwrap();
         assert_eq!(first_down, 8);
         let seg = p
             .segments

@@ -1,0 +1,834 @@
+//! FUNCTIONAL CORE: alignment of screw commands with the samples, and point capture.
+//!
+//! [`Aligner`] is a sans-io state machine in the style of the `mcap` crate's
+//! `LinearReader`: feed it frames in log-time order ([`Aligner::push_block`],
+//! [`Aligner::push_command`]) and [`Aligner::finish`] at the end; each call returns
+//! the [`Output`]s (captured points and events) that became final. It never reads a
+//! clock, awaits, allocates per sample, or logs: its time is the data's time. Replay and
+//! the live pipeline run the same code.
+//!
+//! The steps, per command:
+//! 1. *clock mapping* ([`clock`]): the command's host time becomes a sample index;
+//! 2. *settle detection*: the output of the axis the command turns is smoothed by a
+//!    moving average of `smoothing_s`; the stage has settled once the smoothed value
+//!    has stayed within a band for `dwell_s`, all of it after the command. The band is
+//!    `band_um`, or wider on noisy data: `band_noise_factor` times the smoothed
+//!    signal's noise, estimated from the RMS of first differences of the raw samples
+//!    over the dwell (σ ≈ rms(Δ)/√2, smoothed σ/√N);
+//! 3. *capture*: every channel is averaged over `window_s` from the settle point. The
+//!    window ends at least `guard_s` before the next command; cut short below
+//!    `min_window_s`, the point is dropped. No point settles later than `timeout_s`
+//!    after its command.
+//!
+//! A window that touches a gap or an over-range sample is never averaged across: the
+//! point is dropped with an event naming the command, the channel and the time.
+
+pub mod clock;
+
+use crate::model::{fmt_time_ns, Axis, Level, Role, SampleBlock, ScrewCommand, Session};
+use clock::ClockModel;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// Capture parameters (`[capture]` in the config, and `replay` flags).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CaptureConfig {
+    /// Moving-average window applied to the output before the stability test, s.
+    pub smoothing_s: f64,
+    /// Stability band: the smoothed output's max − min over the dwell, µm.
+    pub band_um: f64,
+    /// The band is at least this many times the smoothed output's noise.
+    pub band_noise_factor: f64,
+    /// Time the smoothed output must stay inside the band, s.
+    pub dwell_s: f64,
+    /// Capture (averaging) window, s.
+    pub window_s: f64,
+    /// Shortest acceptable window when the next command cuts it short, s.
+    pub min_window_s: f64,
+    /// The window ends at least this long before the next command, s.
+    pub guard_s: f64,
+    /// Give up on a command that has not settled this long after it, s.
+    pub timeout_s: f64,
+}
+
+impl Default for CaptureConfig {
+    fn default() -> Self {
+        CaptureConfig {
+            smoothing_s: 0.01,
+            band_um: 0.05,
+            band_noise_factor: 8.0,
+            dwell_s: 0.15,
+            window_s: 0.3,
+            min_window_s: 0.1,
+            guard_s: 0.02,
+            timeout_s: 10.0,
+        }
+    }
+}
+
+/// Why a capture configuration cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("capture.{field} = {value}: {why}")]
+pub struct CaptureConfigError {
+    /// The field.
+    pub field: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// The rule.
+    pub why: &'static str,
+}
+
+impl CaptureConfig {
+    /// Checks the ranges once.
+    pub fn validate(&self) -> Result<(), CaptureConfigError> {
+        let pos = |field, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(CaptureConfigError {
+                    field,
+                    value,
+                    why: "must be a positive number",
+                })
+            }
+        };
+        pos("smoothing_s", self.smoothing_s)?;
+        pos("band_um", self.band_um)?;
+        pos("dwell_s", self.dwell_s)?;
+        pos("window_s", self.window_s)?;
+        pos("min_window_s", self.min_window_s)?;
+        pos("timeout_s", self.timeout_s)?;
+        if !(self.band_noise_factor.is_finite() && self.band_noise_factor >= 0.0) {
+            return Err(CaptureConfigError {
+                field: "band_noise_factor",
+                value: self.band_noise_factor,
+                why: "must be ≥ 0",
+            });
+        }
+        if !(self.guard_s.is_finite() && self.guard_s >= 0.0) {
+            return Err(CaptureConfigError {
+                field: "guard_s",
+                value: self.guard_s,
+                why: "must be ≥ 0",
+            });
+        }
+        if self.min_window_s > self.window_s {
+            return Err(CaptureConfigError {
+                field: "min_window_s",
+                value: self.min_window_s,
+                why: "must not exceed window_s",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A captured point, in sensor readings (absolute µm, not yet relative).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Captured {
+    /// The command.
+    pub command: ScrewCommand,
+    /// The command's log time, ns.
+    pub command_ns: u64,
+    /// Host time of the first sample of the window, ns.
+    pub window_start_ns: u64,
+    /// First sample index of the window.
+    pub first_sample: u64,
+    /// Samples averaged.
+    pub samples: u64,
+    /// Mean of each role over the window (input, x, y, z), µm.
+    pub mean: [Option<f64>; 4],
+    /// SD (n − 1) of each role over the window, µm.
+    pub sd: [Option<f64>; 4],
+    /// Time from the command to the window's start, s.
+    pub settle_s: f64,
+}
+
+/// Something the aligner noticed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AlignEvent {
+    /// Severity.
+    pub level: Level,
+    /// `gap`, `over_range`, `not_settled`, `window_short`, `no_sensor`, `unknown_channel`, `no_samples`.
+    pub code: &'static str,
+    /// The sentence a person reads.
+    pub message: String,
+    /// The command concerned.
+    pub command_id: Option<u64>,
+    /// The channel concerned.
+    pub channel: Option<u32>,
+    /// Host time concerned, ns.
+    pub log_time: u64,
+}
+
+/// What became final.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// A captured point.
+    Point(Captured),
+    /// A warning or note.
+    Event(AlignEvent),
+}
+
+const ROLE_SLOTS: [Role; 4] = [Role::Input, Role::X, Role::Y, Role::Z];
+
+fn slot(role: Role) -> Option<usize> {
+    ROLE_SLOTS.iter().position(|r| *r == role)
+}
+
+struct ChannelState {
+    channel: u32,
+    role: Role,
+    slot: Option<usize>,
+    scale: f64,
+    offset: f64,
+    lo: f64,
+    hi: f64,
+    /// Next sample index expected from this channel's blocks.
+    next: Option<u64>,
+    /// Scaled values not yet processed, starting at sample `queue_start`.
+    queue: VecDeque<f64>,
+    queue_start: u64,
+}
+
+/// Marker for a missing sample (a gap) in a channel queue.
+const GAP: f64 = f64::NEG_INFINITY;
+
+#[derive(Debug)]
+enum Phase {
+    Settling,
+    Capturing { start_k: u64, start_ns: f64 },
+}
+
+struct Active {
+    command: ScrewCommand,
+    command_ns: u64,
+    role_slot: usize,
+    phase: Phase,
+    /// Smoothing ring (raw values) and running sum.
+    smooth: VecDeque<f64>,
+    smooth_sum: f64,
+    /// Smoothed values over the dwell with their indices (for max/min by deques).
+    dwell_max: VecDeque<(u64, f64)>,
+    dwell_min: VecDeque<(u64, f64)>,
+    /// Squared first differences of raw values over the dwell.
+    diffs: VecDeque<f64>,
+    diff_sum: f64,
+    last_raw: Option<f64>,
+    /// First index at which the dwell may be complete.
+    dwell_from: u64,
+    /// Captured window: per-row values of every role slot (NaN where absent).
+    rows: Vec<[f64; 4]>,
+    row_ns: Vec<f64>,
+    /// The first gap or over-range sample inside the window: (channel, sample, time, is_gap).
+    spoiled: Option<(u32, u64, f64, bool)>,
+    /// The band in force (set when the dwell passed) and the smoothed output's extremes
+    /// since the window started: the output must stay in the band for the whole window.
+    band: f64,
+    cap_max: f64,
+    cap_min: f64,
+}
+
+/// The aligner. See the module docs.
+pub struct Aligner {
+    config: CaptureConfig,
+    session: Session,
+    clock: ClockModel,
+    channels: Vec<ChannelState>,
+    /// Index of the next row to process.
+    next_row: u64,
+    pending: VecDeque<(u64, ScrewCommand)>,
+    active: Option<Active>,
+    smooth_n: usize,
+    dwell_n: u64,
+    window_n: u64,
+    min_window_n: u64,
+    out: Vec<Output>,
+    present: [bool; 4],
+    gap_reported: Vec<bool>,
+    over_reported: Vec<Option<u64>>,
+}
+
+impl Aligner {
+    /// An aligner for one session (already validated) with capture parameters (validated).
+    pub fn new(session: Session, config: CaptureConfig) -> Aligner {
+        let fs = session.daq.sample_rate_hz;
+        let n = |s: f64| ((s * fs).round() as u64).max(1);
+        let channels: Vec<ChannelState> = session
+            .channels
+            .iter()
+            .map(|c| ChannelState {
+                channel: c.channel,
+                role: c.role,
+                slot: slot(c.role),
+                scale: session.daq.volts_per_count * c.um_per_volt,
+                offset: c.offset_um,
+                lo: c.min_um(),
+                hi: c.max_um(),
+                next: None,
+                queue: VecDeque::new(),
+                queue_start: 0,
+            })
+            .collect();
+        let mut present = [false; 4];
+        for c in &channels {
+            if let Some(s) = c.slot {
+                present[s] = true;
+            }
+        }
+        let nch = channels.len();
+        Aligner {
+            smooth_n: n(config.smoothing_s) as usize,
+            dwell_n: n(config.dwell_s),
+            window_n: n(config.window_s),
+            min_window_n: n(config.min_window_s),
+            clock: ClockModel::new(fs),
+            config,
+            session,
+            channels,
+            next_row: 0,
+            pending: VecDeque::new(),
+            active: None,
+            out: Vec::new(),
+            present,
+            gap_reported: vec![false; nch],
+            over_reported: vec![None; nch],
+        }
+    }
+
+    /// The session.
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    /// Which roles the session has (input, x, y, z).
+    pub fn present(&self) -> [bool; 4] {
+        self.present
+    }
+
+    fn event(
+        &mut self,
+        level: Level,
+        code: &'static str,
+        message: String,
+        command_id: Option<u64>,
+        channel: Option<u32>,
+        t: u64,
+    ) {
+        self.out.push(Output::Event(AlignEvent {
+            level,
+            code,
+            message,
+            command_id,
+            channel,
+            log_time: t,
+        }));
+    }
+
+    /// A command, at its log time (the move's start).
+    pub fn push_command(&mut self, log_time: u64, command: ScrewCommand) -> Vec<Output> {
+        let role = command.axis.role();
+        if self.session.channel_for(role).is_none() {
+            let msg = format!(
+                "command {} at {} turns the {} screw, but the session has no {} sensor: no point",
+                command.command_id,
+                fmt_time_ns(log_time),
+                command.axis,
+                role
+            );
+            self.event(
+                Level::Warn,
+                "no_sensor",
+                msg,
+                Some(command.command_id),
+                None,
+                log_time,
+            );
+        }
+        self.pending.push_back((log_time, command));
+        std::mem::take(&mut self.out)
+    }
+
+    /// One block of one channel, at its arrival time.
+    pub fn push_block(&mut self, log_time: u64, block: &SampleBlock) -> Vec<Output> {
+        let Some(ci) = self
+            .channels
+            .iter()
+            .position(|c| c.channel == block.channel)
+        else {
+            if !block.counts.is_empty() && !self.gap_reported.is_empty() {
+                let msg = format!(
+                    "/daq/ai{} carries samples but the session lists no channel {}: ignored",
+                    block.channel, block.channel
+                );
+                // Report once per channel: remember by pushing a marker.
+                if !self.out.iter().any(|o| matches!(o, Output::Event(e) if e.code == "unknown_channel" && e.channel == Some(block.channel))) {
+                    self.event(Level::Warn, "unknown_channel", msg, None, Some(block.channel), log_time);
+                }
+            }
+            return std::mem::take(&mut self.out);
+        };
+        if block.counts.is_empty() {
+            return std::mem::take(&mut self.out);
+        }
+        let last = block.first_sample + block.counts.len() as u64 - 1;
+        self.clock.push(last, log_time);
+        let c = &mut self.channels[ci];
+        let expected = c
+            .next
+            .unwrap_or(block.first_sample.min(self.next_row.max(c.queue_start)));
+        if c.next.is_none() {
+            c.queue_start = block.first_sample.max(self.next_row);
+            if block.first_sample > self.next_row && self.next_row > 0 {
+                // This channel starts late: the rows before are a gap for it.
+                c.queue_start = self.next_row;
+                c.queue.extend(std::iter::repeat_n(
+                    GAP,
+                    (block.first_sample - self.next_row) as usize,
+                ));
+            }
+        } else if block.first_sample > expected {
+            let missing = block.first_sample - expected;
+            c.queue.extend(std::iter::repeat_n(GAP, missing as usize));
+        }
+        // Samples already processed (a channel that starts before others' rows) are skipped.
+        let skip = if c.next.is_none() {
+            c.queue_start.saturating_sub(block.first_sample) as usize
+        } else {
+            0
+        };
+        let (scale, offset) = (c.scale, c.offset);
+        c.queue.extend(
+            block.counts[skip.min(block.counts.len())..]
+                .iter()
+                .map(|&n| n as f64 * scale + offset),
+        );
+        c.next = Some(block.first_sample + block.counts.len() as u64);
+        self.process();
+        std::mem::take(&mut self.out)
+    }
+
+    /// End of input: every command still open is resolved.
+    pub fn finish(mut self) -> Vec<Output> {
+        self.process();
+        let end_ns = self
+            .clock
+            .host_time(self.next_row)
+            .map(|t| t as u64)
+            .unwrap_or(0);
+        if let Some(a) = self.active.take() {
+            self.close(a, None, end_ns);
+        }
+        while let Some((t, c)) = self.pending.pop_front() {
+            let msg = format!(
+                "command {} at {}: no samples after it: no point",
+                c.command_id,
+                fmt_time_ns(t)
+            );
+            self.event(Level::Warn, "no_samples", msg, Some(c.command_id), None, t);
+        }
+        self.out
+    }
+
+    /// Processes every row that all channels have delivered.
+    fn process(&mut self) {
+        loop {
+            let ready = self
+                .channels
+                .iter()
+                .map(|c| {
+                    if c.next.is_some() {
+                        c.queue_start + c.queue.len() as u64
+                    } else {
+                        0
+                    }
+                })
+                .min()
+                .unwrap_or(0);
+            if ready <= self.next_row {
+                return;
+            }
+            for k in self.next_row..ready {
+                self.row(k);
+            }
+            self.next_row = ready;
+        }
+    }
+
+    fn row(&mut self, k: u64) {
+        let mut vals = [f64::NAN; 4];
+        let mut bad: Option<(usize, bool)> = None; // (channel index, is_gap)
+        for (i, c) in self.channels.iter_mut().enumerate() {
+            let v = c.queue.pop_front().unwrap_or(GAP);
+            c.queue_start += 1;
+            if v == GAP {
+                bad.get_or_insert((i, true));
+            } else if !(c.lo..=c.hi).contains(&v) {
+                bad.get_or_insert((i, false));
+            }
+            if let Some(s) = c.slot {
+                vals[s] = v;
+            }
+        }
+        let Some(t) = self.clock.host_time(k) else {
+            return;
+        };
+        // Activate commands whose time has come.
+        while self
+            .pending
+            .front()
+            .is_some_and(|(tc, _)| (*tc as f64) <= t)
+        {
+            let Some((tc, cmd)) = self.pending.pop_front() else {
+                break;
+            };
+            if let Some(a) = self.active.take() {
+                self.close(a, Some(tc), tc);
+            }
+            let Some(role_slot) = slot(cmd.axis.role()).filter(|s| self.present[*s]) else {
+                continue; // already reported as no_sensor
+            };
+            self.active = Some(Active {
+                command: cmd,
+                command_ns: tc,
+                role_slot,
+                phase: Phase::Settling,
+                smooth: VecDeque::with_capacity(self.smooth_n),
+                smooth_sum: 0.0,
+                dwell_max: VecDeque::new(),
+                dwell_min: VecDeque::new(),
+                diffs: VecDeque::new(),
+                diff_sum: 0.0,
+                last_raw: None,
+                dwell_from: k + self.dwell_n + self.smooth_n as u64,
+                rows: Vec::new(),
+                row_ns: Vec::new(),
+                spoiled: None,
+                band: 0.0,
+                cap_max: f64::NEG_INFINITY,
+                cap_min: f64::INFINITY,
+            });
+            self.gap_reported.iter_mut().for_each(|g| *g = false);
+        }
+        if let Some((ci, is_gap)) = bad {
+            self.note_bad(k, t, ci, is_gap);
+        }
+        let Some(mut a) = self.active.take() else {
+            return;
+        };
+        let keep = match a.phase {
+            Phase::Settling => self.settle_row(&mut a, k, t, vals, bad.is_some()),
+            Phase::Capturing { start_k, .. } => {
+                if let Some((ci, is_gap)) = bad {
+                    if a.spoiled.is_none() && ((k - start_k) as usize) < self.window_n as usize {
+                        a.spoiled = Some((self.channels[ci].channel, k, t, is_gap));
+                    }
+                }
+                let in_window = ((k - start_k) as usize) < self.window_n as usize;
+                let v = vals[a.role_slot];
+                if in_window && v.is_finite() {
+                    if let Some(sm) = smooth_push(&mut a, v, self.smooth_n) {
+                        a.cap_max = a.cap_max.max(sm);
+                        a.cap_min = a.cap_min.min(sm);
+                    }
+                }
+                if a.spoiled.is_none() && a.cap_max - a.cap_min > a.band {
+                    // Still moving (a slow start or a creeping tail): not settled after all.
+                    restart_settle(&mut a, k, self.dwell_n, self.smooth_n);
+                    true
+                } else {
+                    a.rows.push(vals);
+                    a.row_ns.push(t);
+                    let n = k - start_k + 1;
+                    // The window is final once `guard_s` more has passed with no new command.
+                    let guard = (self.config.guard_s * 1e9 / self.clock.ns_per_sample().max(1.0))
+                        .round() as u64;
+                    n < self.window_n + guard
+                }
+            }
+        };
+        if keep {
+            self.active = Some(a);
+        } else if matches!(a.phase, Phase::Capturing { .. }) {
+            a.rows.truncate(self.window_n as usize);
+            a.row_ns.truncate(self.window_n as usize);
+            self.emit(a);
+        }
+    }
+
+    fn note_bad(&mut self, k: u64, t: f64, ci: usize, is_gap: bool) {
+        let c = &self.channels[ci];
+        let channel = c.channel;
+        if is_gap {
+            if !self.gap_reported[ci] {
+                self.gap_reported[ci] = true;
+                let msg = format!(
+                    "/daq/ai{channel}: samples missing from sample {k} at {}",
+                    fmt_time_ns(t as u64)
+                );
+                self.event(
+                    Level::Warn,
+                    "gap",
+                    msg,
+                    self.active.as_ref().map(|a| a.command.command_id),
+                    Some(channel),
+                    t as u64,
+                );
+            }
+        } else if self.over_reported[ci].is_none_or(|prev| k > prev + 1) {
+            let msg = format!(
+                "/daq/ai{channel} ({}): reading outside its range [{}, {}] µm at sample {k}, {}",
+                c.role,
+                c.lo,
+                c.hi,
+                fmt_time_ns(t as u64)
+            );
+            self.over_reported[ci] = Some(k);
+            self.event(
+                Level::Warn,
+                "over_range",
+                msg,
+                self.active.as_ref().map(|a| a.command.command_id),
+                Some(channel),
+                t as u64,
+            );
+        } else {
+            self.over_reported[ci] = Some(k);
+        }
+    }
+
+    /// One row while settling; returns false when the command is resolved.
+    fn settle_row(&mut self, a: &mut Active, k: u64, t: f64, vals: [f64; 4], bad: bool) -> bool {
+        if (t - a.command_ns as f64) > self.config.timeout_s * 1e9 {
+            let msg = format!(
+                "command {} at {}: the {} output did not settle within {} s (band {} µm over {} s): no point",
+                a.command.command_id,
+                fmt_time_ns(a.command_ns),
+                a.command.axis,
+                self.config.timeout_s,
+                self.config.band_um,
+                self.config.dwell_s
+            );
+            self.event(
+                Level::Warn,
+                "not_settled",
+                msg,
+                Some(a.command.command_id),
+                None,
+                a.command_ns,
+            );
+            return false;
+        }
+        let v = vals[a.role_slot];
+        if bad || !v.is_finite() {
+            // Restart the search after a gap or an over-range sample.
+            a.smooth.clear();
+            a.smooth_sum = 0.0;
+            restart_settle(a, k + 1, self.dwell_n, self.smooth_n);
+            return true;
+        }
+        if let Some(prev) = a.last_raw {
+            let d = (v - prev) * (v - prev);
+            a.diffs.push_back(d);
+            a.diff_sum += d;
+            if a.diffs.len() as u64 > self.dwell_n {
+                a.diff_sum -= a.diffs.pop_front().unwrap_or(0.0);
+            }
+        }
+        a.last_raw = Some(v);
+        let Some(s) = smooth_push(a, v, self.smooth_n) else {
+            return true;
+        };
+        while a.dwell_max.back().is_some_and(|(_, x)| *x <= s) {
+            a.dwell_max.pop_back();
+        }
+        a.dwell_max.push_back((k, s));
+        while a.dwell_min.back().is_some_and(|(_, x)| *x >= s) {
+            a.dwell_min.pop_back();
+        }
+        a.dwell_min.push_back((k, s));
+        let oldest = k.saturating_sub(self.dwell_n - 1);
+        while a.dwell_max.front().is_some_and(|(i, _)| *i < oldest) {
+            a.dwell_max.pop_front();
+        }
+        while a.dwell_min.front().is_some_and(|(i, _)| *i < oldest) {
+            a.dwell_min.pop_front();
+        }
+        if k < a.dwell_from {
+            return true;
+        }
+        let range =
+            a.dwell_max.front().map_or(0.0, |m| m.1) - a.dwell_min.front().map_or(0.0, |m| m.1);
+        let sigma_raw = (a.diff_sum / a.diffs.len().max(1) as f64 / 2.0).sqrt();
+        let band = self
+            .config
+            .band_um
+            .max(self.config.band_noise_factor * sigma_raw / (self.smooth_n as f64).sqrt());
+        if range <= band {
+            a.phase = Phase::Capturing {
+                start_k: k + 1,
+                start_ns: t,
+            };
+            a.band = band;
+            a.cap_max = f64::NEG_INFINITY;
+            a.cap_min = f64::INFINITY;
+        }
+        true
+    }
+
+    /// Resolves the active command because the next one started at `next_ns`
+    /// (`None`: end of data), keeping what fits before it.
+    fn close(&mut self, mut a: Active, next_ns: Option<u64>, t: u64) {
+        match a.phase {
+            Phase::Settling => {
+                let why = match next_ns {
+                    Some(n) => format!("before the next command at {}", fmt_time_ns(n)),
+                    None => "before the end of the data".to_string(),
+                };
+                let msg = format!(
+                    "command {} at {}: the {} output did not settle {why}: no point",
+                    a.command.command_id,
+                    fmt_time_ns(a.command_ns),
+                    a.command.axis
+                );
+                self.event(
+                    Level::Warn,
+                    "not_settled",
+                    msg,
+                    Some(a.command.command_id),
+                    None,
+                    t,
+                );
+            }
+            Phase::Capturing { .. } => {
+                let limit = match next_ns {
+                    Some(n) => n as f64 - self.config.guard_s * 1e9,
+                    None => f64::INFINITY,
+                };
+                let keep = a
+                    .row_ns
+                    .partition_point(|x| *x <= limit)
+                    .min(self.window_n as usize);
+                a.rows.truncate(keep);
+                a.row_ns.truncate(keep);
+                if (keep as u64) < self.min_window_n {
+                    let msg = format!(
+                        "command {} at {}: only {:.3} s of stable data before {}: no point (capture.min_window_s = {})",
+                        a.command.command_id,
+                        fmt_time_ns(a.command_ns),
+                        keep as f64 / self.session.daq.sample_rate_hz,
+                        if next_ns.is_some() { "the next command" } else { "the end of the data" },
+                        self.config.min_window_s
+                    );
+                    self.event(
+                        Level::Warn,
+                        "window_short",
+                        msg,
+                        Some(a.command.command_id),
+                        None,
+                        t,
+                    );
+                } else {
+                    self.emit(a);
+                }
+            }
+        }
+    }
+
+    fn emit(&mut self, a: Active) {
+        let Phase::Capturing { start_k, start_ns } = a.phase else {
+            return;
+        };
+        let n = a.rows.len();
+        if let Some((channel, k, t, is_gap)) = a.spoiled {
+            let what = if is_gap {
+                "a gap (missing samples)"
+            } else {
+                "an over-range sample"
+            };
+            let msg = format!(
+                "command {} at {}: the capture window from {} touches {what} on /daq/ai{channel} at sample {k}, {}: no point",
+                a.command.command_id,
+                fmt_time_ns(a.command_ns),
+                fmt_time_ns(start_ns as u64),
+                fmt_time_ns(t as u64)
+            );
+            let code = if is_gap { "gap" } else { "over_range" };
+            self.event(
+                Level::Warn,
+                code,
+                msg,
+                Some(a.command.command_id),
+                Some(channel),
+                t as u64,
+            );
+            return;
+        }
+        let mut mean = [None; 4];
+        let mut sd = [None; 4];
+        for s in 0..4 {
+            if !self.present[s] {
+                continue;
+            }
+            // Two-pass mean and SD over the window (exact, independent of block splits).
+            let m = a.rows.iter().map(|r| r[s]).sum::<f64>() / n as f64;
+            let ss = a.rows.iter().map(|r| (r[s] - m) * (r[s] - m)).sum::<f64>();
+            mean[s] = Some(m);
+            sd[s] = if n > 1 {
+                Some((ss / (n - 1) as f64).sqrt())
+            } else {
+                None
+            };
+        }
+        let window_start_ns = a.row_ns.first().copied().unwrap_or(start_ns);
+        self.out.push(Output::Point(Captured {
+            settle_s: ((window_start_ns - a.command_ns as f64) * 1e-9).max(0.0),
+            command: a.command,
+            command_ns: a.command_ns,
+            window_start_ns: window_start_ns.max(0.0) as u64,
+            first_sample: start_k,
+            samples: n as u64,
+            mean,
+            sd,
+        }));
+    }
+}
+
+/// Pushes a raw value into the smoothing ring; the moving average once it is full.
+fn smooth_push(a: &mut Active, v: f64, n: usize) -> Option<f64> {
+    a.smooth.push_back(v);
+    a.smooth_sum += v;
+    if a.smooth.len() > n {
+        a.smooth_sum -= a.smooth.pop_front().unwrap_or(0.0);
+    }
+    (a.smooth.len() >= n).then(|| a.smooth_sum / n as f64)
+}
+
+/// Back to settling: the dwell starts again at sample `k`.
+fn restart_settle(a: &mut Active, k: u64, dwell_n: u64, smooth_n: usize) {
+    a.phase = Phase::Settling;
+    a.dwell_max.clear();
+    a.dwell_min.clear();
+    a.diffs.clear();
+    a.diff_sum = 0.0;
+    a.last_raw = None;
+    a.rows.clear();
+    a.row_ns.clear();
+    a.spoiled = None;
+    a.dwell_from = k
+        + dwell_n
+        + if a.smooth.len() >= smooth_n {
+            0
+        } else {
+            smooth_n as u64
+        };
+}
+
+/// The role slot order of [`Captured::mean`].
+pub const SLOTS: [Role; 4] = ROLE_SLOTS;
+
+/// The output role of an axis's screw.
+pub fn output_role(axis: Axis) -> Role {
+    axis.role()
+}

@@ -1,0 +1,4 @@
+//! The shell around the functional core: replay of recordings (streaming, one thread
+//! per recording up to the cores available).
+
+pub mod replay;

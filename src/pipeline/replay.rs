@@ -1,0 +1,143 @@
+//! Replay: recording → reader → aligner → analysis → run report, streaming with flat
+//! memory. Several recordings run in parallel, one per worker thread.
+
+use crate::align::{Aligner, CaptureConfig, Output};
+use crate::format::{FormatError, FrameReader};
+use crate::model::Frame;
+use crate::report::{build_run, Report, RunReport};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// Replays one recording. `progress` is told the bytes read so far, now and then.
+///
+/// A truncated or damaged file gives a run from what was read, with a warning; a
+/// malformed message is skipped with a warning; a file that cannot be used at all (not
+/// MCAP, no `/session`, a wrong schema) is an error.
+pub fn replay_file(
+    path: &Path,
+    capture: &CaptureConfig,
+    progress: &dyn Fn(u64),
+) -> Result<RunReport, FormatError> {
+    let mut reader = FrameReader::open(path)?;
+    let name = path.display().to_string();
+    let mut aligner: Option<Aligner> = None;
+    let mut captured = Vec::new();
+    let mut warnings = Vec::new();
+    let mut session = None;
+    let take = |outs: Vec<Output>, captured: &mut Vec<_>, warnings: &mut Vec<String>| {
+        for o in outs {
+            match o {
+                Output::Point(p) => captured.push(p),
+                Output::Event(e) => warnings.push(e.message),
+            }
+        }
+    };
+    let mut n = 0u64;
+    while let Some(item) = reader.next() {
+        n += 1;
+        if n % 256 == 0 {
+            progress(reader.bytes_read());
+        }
+        match item {
+            Ok(Frame::Session { session: s, .. }) => {
+                session = Some(s.clone());
+                aligner = Some(Aligner::new(s, capture.clone()));
+            }
+            Ok(Frame::Block {
+                log_time, block, ..
+            }) => {
+                if let Some(a) = aligner.as_mut() {
+                    let o = a.push_block(log_time, &block);
+                    take(o, &mut captured, &mut warnings);
+                }
+            }
+            Ok(Frame::Command { log_time, command }) => {
+                if let Some(a) = aligner.as_mut() {
+                    let o = a.push_command(log_time, command);
+                    take(o, &mut captured, &mut warnings);
+                }
+            }
+            Ok(Frame::Event { .. } | Frame::Derived { .. }) => {}
+            Err(e) if e.is_message_error() => {
+                warnings.push(format!("skipped a malformed message: {e}"))
+            }
+            Err(e) if e.is_partial() && session.is_some() => {
+                warnings.push(e.to_string());
+                break;
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    progress(reader.bytes_read());
+    let (Some(a), Some(session)) = (aligner, session) else {
+        return Err(FormatError::Session {
+            path: name,
+            detail: "no /session message in the recording".into(),
+        });
+    };
+    let o = a.finish();
+    take(o, &mut captured, &mut warnings);
+    if captured.is_empty() {
+        warnings.push(format!("{name}: no point was captured"));
+    }
+    Ok(build_run(&name, &session, &captured, warnings))
+}
+
+/// Replays several recordings on up to `threads` worker threads (0: one per core) and
+/// assembles the report in the order given. Files that cannot be used become
+/// report-level warnings; the error is returned only when none could be used.
+pub fn replay(
+    paths: &[PathBuf],
+    capture: &CaptureConfig,
+    threads: usize,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Report, FormatError> {
+    let threads = if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    }
+    .min(paths.len().max(1));
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<RunReport, FormatError>>>> =
+        Mutex::new((0..paths.len()).map(|_| None).collect());
+    let done_bytes = AtomicU64::new(0);
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(path) = paths.get(i) else { break };
+                let base = AtomicU64::new(0);
+                let r = replay_file(path, capture, &|b| {
+                    let prev = base.swap(b, Ordering::Relaxed);
+                    let total = done_bytes.fetch_add(b.saturating_sub(prev), Ordering::Relaxed)
+                        + b.saturating_sub(prev);
+                    progress(total);
+                });
+                if let Ok(mut g) = results.lock() {
+                    g[i] = Some(r);
+                }
+            });
+        }
+    });
+    let results = results.into_inner().unwrap_or_default();
+    let mut runs = Vec::new();
+    let mut warnings = Vec::new();
+    let mut first_err = None;
+    for r in results.into_iter().flatten() {
+        match r {
+            Ok(run) => runs.push(run),
+            Err(e) => {
+                warnings.push(format!("not used: {e}"));
+                first_err.get_or_insert(e);
+            }
+        }
+    }
+    if runs.is_empty() {
+        if let Some(e) = first_err {
+            return Err(e);
+        }
+    }
+    Ok(Report::new(runs, warnings))
+}

@@ -1,0 +1,81 @@
+//! CSV: the points of every run, and the error tables.
+
+use super::{table_roles, Report};
+use std::fmt::Write;
+
+/// The points of every run, one row each.
+pub fn points(report: &Report) -> String {
+    let mut s = String::from(
+        "recording,session_id,axis,command_id,direction,cycle,commanded_input_um,input_um,x_um,y_um,z_um,samples,settle_s\n",
+    );
+    for run in &report.runs {
+        for p in &run.points {
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                field(&run.recording),
+                field(&run.session_id),
+                run.axis,
+                p.command_id,
+                p.direction,
+                p.cycle,
+                p.commanded_input_um,
+                p.input_um,
+                opt(p.x_um),
+                opt(p.y_um),
+                opt(p.z_um),
+                p.samples,
+                p.settle_s
+            );
+        }
+    }
+    s
+}
+
+/// The error tables (Tables 1–2) and ratio of every run.
+pub fn tables(report: &Report) -> String {
+    let mut s = String::from(
+        "recording,axis,role,n,mean_um,sd_um,se_um,min_um,max_um,range_um,ratio,ratio_ci95_lo,ratio_ci95_hi,stroke_input_um,stroke_output_um\n",
+    );
+    for run in &report.runs {
+        let st = &run.stats;
+        for role in table_roles(run.axis) {
+            let e = st.errors.get(role);
+            let ci = st.ratio.slope_ci95;
+            let _ = writeln!(
+                s,
+                "{},{},{role},{},{},{},{},{},{},{},{},{},{},{},{}",
+                field(&run.recording),
+                run.axis,
+                e.map(|e| e.n.to_string()).unwrap_or_default(),
+                opt(e.map(|e| e.mean_um)),
+                opt(e.map(|e| e.sd_um)),
+                opt(e.map(|e| e.se_um)),
+                opt(e.map(|e| e.min_um)),
+                opt(e.map(|e| e.max_um)),
+                opt(e.map(|e| e.range_um)),
+                opt(st.ratio.slope),
+                opt(ci.map(|c| c[0])),
+                opt(ci.map(|c| c[1])),
+                opt(st.stroke_um.input),
+                opt(st.stroke_um.output),
+            );
+        }
+    }
+    s
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.filter(|v| v.is_finite())
+        .map(|v| v.to_string())
+        .unwrap_or_default()
+}
+
+/// Quotes a field when it holds a comma, a quote or a newline (RFC 4180).
+fn field(v: &str) -> String {
+    if v.contains([',', '"', '\n']) {
+        format!("\"{}\"", v.replace('"', "\"\""))
+    } else {
+        v.to_string()
+    }
+}

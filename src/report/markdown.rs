@@ -1,0 +1,139 @@
+//! The paper's layout as Markdown tables.
+
+use super::{num, table_number, table_roles, Report};
+use crate::model::Role;
+use std::fmt::Write;
+
+/// Renders a report as Markdown.
+pub fn render(report: &Report) -> String {
+    let mut s = String::from("# stagecal calibration report\n\n");
+    for run in &report.runs {
+        let st = &run.stats;
+        let _ = writeln!(s, "## {} (axis {})\n", run.recording, run.axis);
+        let _ = writeln!(
+            s,
+            "Session `{}`, {} points, input from the {}.\n",
+            run.session_id,
+            run.points.len(),
+            match run.input_source {
+                super::InputSource::Sensor => "input sensor",
+                super::InputSource::Commanded => "commanded angles",
+            }
+        );
+        let _ = writeln!(
+            s,
+            "**Table {}.** Measured results in direction of {}-axis (residuals from each axis's least-squares line on the input).\n",
+            table_number(run.axis),
+            run.axis
+        );
+        let _ = writeln!(
+            s,
+            "| Axis | Mean (µm) | Standard deviation (µm) | SE of mean (µm) |"
+        );
+        let _ = writeln!(s, "|---|---:|---:|---:|");
+        for role in table_roles(run.axis) {
+            let e = st.errors.get(role);
+            let _ = writeln!(
+                s,
+                "| {role} | {} | {} | {} |",
+                num(e.map(|e| e.mean_um), 5),
+                num(e.map(|e| e.sd_um), 5),
+                num(e.map(|e| e.se_um), 5)
+            );
+        }
+        let _ = writeln!(s, "\n| Axis | Min (µm) | Max (µm) | Range (µm) |");
+        let _ = writeln!(s, "|---|---:|---:|---:|");
+        for role in table_roles(run.axis) {
+            let e = st.errors.get(role);
+            let _ = writeln!(
+                s,
+                "| {role} | {} | {} | {} |",
+                num(e.map(|e| e.min_um), 2),
+                num(e.map(|e| e.max_um), 2),
+                num(e.map(|e| e.range_um), 2)
+            );
+        }
+        let r = &st.ratio;
+        let _ = writeln!(s, "\n| Quantity | Value |");
+        let _ = writeln!(s, "|---|---:|");
+        let _ = writeln!(
+            s,
+            "| Reduction ratio (least squares) | {} |",
+            num(r.slope, 5)
+        );
+        let _ = writeln!(
+            s,
+            "| 95 % CI of the ratio | {} |",
+            r.slope_ci95
+                .map(|[a, b]| format!("{a:.5} to {b:.5}"))
+                .unwrap_or("-".into())
+        );
+        let _ = writeln!(s, "| Intercept (µm) | {} |", num(r.intercept_um, 3));
+        let _ = writeln!(s, "| R² | {} |", num(r.r_squared, 6));
+        let _ = writeln!(s, "| Endpoint ratio | {} |", num(r.endpoint, 5));
+        let _ = writeln!(s, "| Input stroke (µm) | {} |", num(st.stroke_um.input, 2));
+        let _ = writeln!(
+            s,
+            "| Output stroke (µm) | {} |",
+            num(st.stroke_um.output, 2)
+        );
+        for role in [Role::X, Role::Y, Role::Z] {
+            if let Some(v) = st.cross_coupling_percent.get(&role) {
+                let _ = writeln!(s, "| Cross-coupling into {role} (%) | {} |", num(*v, 3));
+            }
+        }
+        if let Some(res) = &run.resolution {
+            let _ = writeln!(
+                s,
+                "| Resolution: input step (µm) | {} |",
+                num(Some(res.input_step_um), 4)
+            );
+            let _ = writeln!(
+                s,
+                "| Resolution: output step (µm) | {} |",
+                num(Some(res.output_step_um), 4)
+            );
+            let _ = writeln!(
+                s,
+                "| Resolution: output step SD (µm) | {} |",
+                num(res.output_step_sd_um, 4)
+            );
+            let _ = writeln!(
+                s,
+                "| Resolution: within-window noise (µm) | {} |",
+                num(res.noise_sd_um, 4)
+            );
+            let _ = writeln!(
+                s,
+                "| Resolution: detectable at 95 % | {} |",
+                if res.detectable { "yes" } else { "no" }
+            );
+        }
+        if !st.warnings.is_empty() {
+            let _ = writeln!(s, "\nWarnings:\n");
+            for w in &st.warnings {
+                let _ = writeln!(s, "- {w}");
+            }
+        }
+        s.push('\n');
+    }
+    match &report.workspace_um {
+        Some(w) => {
+            let _ = writeln!(
+                s,
+                "**Workspace** (maximum inscribed rectangle): {:.1} × {:.1} µm = {:.1} µm²",
+                w.x, w.y, w.area_um2
+            );
+        }
+        None => {
+            let _ = writeln!(
+                s,
+                "**Workspace**: not computed (needs at least one x run and one y run)."
+            );
+        }
+    }
+    for w in &report.warnings {
+        let _ = writeln!(s, "\n- warning: {w}");
+    }
+    s
+}

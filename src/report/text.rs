@@ -1,0 +1,153 @@
+//! The paper's layout as plain text: per run, Table 1 (x run) or Table 2 (y run) as
+//! the two sub-tables Mean/SD/SE and Min/Max/Range, then ratio, strokes,
+//! cross-coupling, resolution; then the workspace.
+
+use super::{num, table_number, table_roles, Report, RunReport};
+use crate::model::Role;
+use std::fmt::Write;
+
+/// Renders a report as text.
+pub fn render(report: &Report) -> String {
+    let mut s = String::new();
+    for (i, run) in report.runs.iter().enumerate() {
+        if i > 0 {
+            s.push('\n');
+        }
+        run_text(&mut s, run);
+    }
+    if !report.runs.is_empty() {
+        s.push('\n');
+    }
+    match &report.workspace_um {
+        Some(w) => {
+            let _ = writeln!(
+                s,
+                "Workspace (maximum inscribed rectangle): {:.1} x {:.1} um = {:.1} um^2",
+                w.x, w.y, w.area_um2
+            );
+        }
+        None => {
+            let _ = writeln!(
+                s,
+                "Workspace: not computed (needs at least one x run and one y run)"
+            );
+        }
+    }
+    for w in &report.warnings {
+        let _ = writeln!(s, "warning: {w}");
+    }
+    s
+}
+
+fn run_text(s: &mut String, run: &RunReport) {
+    let st = &run.stats;
+    let _ = writeln!(
+        s,
+        "{}: session {}, axis {}, {} points, input from {}",
+        run.recording,
+        run.session_id,
+        run.axis,
+        run.points.len(),
+        match run.input_source {
+            super::InputSource::Sensor => "the input sensor",
+            super::InputSource::Commanded => "the commanded angles",
+        }
+    );
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "Table {}  Measured results in direction of {}-axis (residuals from each axis's least-squares line)",
+        table_number(run.axis),
+        run.axis
+    );
+    let _ = writeln!(
+        s,
+        "{:<6}{:>12}{:>26}{:>18}",
+        "Axis", "Mean (um)", "Standard deviation (um)", "SE of mean (um)"
+    );
+    for role in table_roles(run.axis) {
+        let e = st.errors.get(role);
+        let _ = writeln!(
+            s,
+            "{:<6}{:>12}{:>26}{:>18}",
+            role,
+            num(e.map(|e| e.mean_um), 5),
+            num(e.map(|e| e.sd_um), 5),
+            num(e.map(|e| e.se_um), 5)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "{:<6}{:>12}{:>26}{:>18}",
+        "Axis", "Min (um)", "Max (um)", "Range (um)"
+    );
+    for role in table_roles(run.axis) {
+        let e = st.errors.get(role);
+        let _ = writeln!(
+            s,
+            "{:<6}{:>12}{:>26}{:>18}",
+            role,
+            num(e.map(|e| e.min_um), 2),
+            num(e.map(|e| e.max_um), 2),
+            num(e.map(|e| e.range_um), 2)
+        );
+    }
+    let _ = writeln!(s);
+    let r = &st.ratio;
+    let ci = r
+        .slope_ci95
+        .map(|[a, b]| format!(" (95 % CI {a:.5} to {b:.5})"))
+        .unwrap_or_default();
+    let _ = writeln!(
+        s,
+        "Reduction ratio (least squares): {}{ci}, intercept {} um, R^2 {}",
+        num(r.slope, 5),
+        num(r.intercept_um, 3),
+        num(r.r_squared, 6)
+    );
+    let _ = writeln!(
+        s,
+        "Endpoint ratio (output stroke / input stroke): {}",
+        num(r.endpoint, 5)
+    );
+    let _ = writeln!(
+        s,
+        "Strokes: input {} um, output {} um",
+        num(st.stroke_um.input, 2),
+        num(st.stroke_um.output, 2)
+    );
+    let cc: Vec<String> = [Role::X, Role::Y, Role::Z]
+        .iter()
+        .filter_map(|role| {
+            st.cross_coupling_percent
+                .get(role)
+                .map(|v| format!("{role} {} %", num(*v, 3)))
+        })
+        .collect();
+    if !cc.is_empty() {
+        let _ = writeln!(
+            s,
+            "Cross-coupling (|slope of j| / |ratio|): {}",
+            cc.join(", ")
+        );
+    }
+    if let Some(res) = &run.resolution {
+        let _ = writeln!(
+            s,
+            "Resolution: {} um output per {} um input step (SD {} um over {} steps; within-window noise {} um); {}",
+            num(Some(res.output_step_um), 4),
+            num(Some(res.input_step_um), 4),
+            num(res.output_step_sd_um, 4),
+            res.n_steps,
+            num(res.noise_sd_um, 4),
+            if res.detectable {
+                "the step is detectable at the 95 % level"
+            } else {
+                "the step is NOT detectable at the 95 % level"
+            }
+        );
+    }
+    for w in &st.warnings {
+        let _ = writeln!(s, "warning: {w}");
+    }
+}

@@ -1,0 +1,282 @@
+//! The paper's Table 3 ("results from analytical approach, FEA simulation and
+//! experimental study") as a pure function of its rows, with the relative errors the
+//! paper quotes in section 6.
+//!
+//! Each row holds the output at the maximum input (η1 = 350 µm), the output at the
+//! minimum input (η1 = 0.5 µm) and the average reduction ratio. A relative error is
+//! `|model − measured| / model`, where "model" is the reference row (analytical or
+//! FEM) and "measured" the row compared with it.
+//!
+//! Which column gives the paper's figures (checked by hand, see the tests): the
+//! **output at the maximum input**, with the model in the denominator:
+//!
+//! ```text
+//! x vs analytical  |116.50 − 109.40| / 116.50 = 7.10 / 116.50 = 0.06094  → 6.1 %
+//! y vs analytical  |116.50 − 112.20| / 116.50 = 4.30 / 116.50 = 0.03691  → 3.7 %
+//! x vs FEM x       |111.53 − 109.40| / 111.53 = 2.13 / 111.53 = 0.01910  → 1.9 %
+//! y vs FEM y       |113.05 − 112.20| / 113.05 = 0.85 / 113.05 = 0.00752  → 0.75 %
+//! ```
+//!
+//! (The ratio column would give 5.1 %, 2.7 %, 1.6 %, 4.0 %, which the paper does not
+//! quote.)
+
+use serde::Serialize;
+
+/// One row of Table 3. Values are magnitudes (the output moves opposite to the input).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Table3Values {
+    /// Output platform displacement at the maximum input, µm.
+    pub output_at_max_um: f64,
+    /// Output platform displacement at the minimum input, µm.
+    pub output_at_min_um: f64,
+    /// Average reduction ratio (output/input), dimensionless.
+    pub ratio: f64,
+}
+
+/// The method a row comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// This program's analytical model (same for x and y).
+    Analytical,
+    /// Finite-element result, x-axis motion.
+    FemX,
+    /// Finite-element result, y-axis motion.
+    FemY,
+    /// Measurement, x-axis motion.
+    MeasuredX,
+    /// Measurement, y-axis motion.
+    MeasuredY,
+}
+
+impl Method {
+    /// The row label used by the paper.
+    pub fn label(self) -> &'static str {
+        match self {
+            Method::Analytical => "Analytical (x, y)",
+            Method::FemX => "FEM, x-axis motion",
+            Method::FemY => "FEM, y-axis motion",
+            Method::MeasuredX => "Measured, x-axis motion",
+            Method::MeasuredY => "Measured, y-axis motion",
+        }
+    }
+}
+
+/// The inputs of Table 3: the analytical row and any of the others.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Table3Inputs {
+    /// The analytical (model) row.
+    pub analytical: Table3Values,
+    /// FEM, x-axis motion, if known.
+    pub fem_x: Option<Table3Values>,
+    /// FEM, y-axis motion, if known.
+    pub fem_y: Option<Table3Values>,
+    /// Measured, x-axis motion, if known.
+    pub measured_x: Option<Table3Values>,
+    /// Measured, y-axis motion, if known.
+    pub measured_y: Option<Table3Values>,
+}
+
+/// A labelled row of the table.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Table3Row {
+    /// Where the row comes from.
+    pub method: Method,
+    /// Its values.
+    #[serde(flatten)]
+    pub values: Table3Values,
+}
+
+/// Relative errors of one row against a reference row, percent. `None` when the
+/// reference value is zero or a value is not finite.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RelativeErrors {
+    /// On the output at the maximum input (the column the paper quotes), %.
+    pub output_at_max_percent: Option<f64>,
+    /// On the output at the minimum input, %.
+    pub output_at_min_percent: Option<f64>,
+    /// On the average ratio, %.
+    pub ratio_percent: Option<f64>,
+}
+
+/// One comparison: `|reference − compared| / reference` for every column.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Comparison {
+    /// The row being checked (a measurement, or FEM against the analytical model).
+    pub compared: Method,
+    /// The model row it is checked against (the denominator).
+    pub reference: Method,
+    /// The relative errors.
+    pub errors: RelativeErrors,
+}
+
+/// Table 3 with its comparisons, ready to serialize as a JSON `table3` object.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Table3 {
+    /// The rows present, in the paper's order.
+    pub rows: Vec<Table3Row>,
+    /// Measurements against analytical and against FEM of the same axis, then FEM
+    /// against analytical; only pairs whose both rows are present.
+    pub comparisons: Vec<Comparison>,
+}
+
+/// `|model − other| / model` in percent; `None` for a zero or non-finite model value
+/// or a non-finite other value.
+pub fn relative_error_percent(model: f64, other: f64) -> Option<f64> {
+    let e = (model - other).abs() / model.abs() * 100.0;
+    (model != 0.0 && e.is_finite()).then_some(e)
+}
+
+fn errors(reference: &Table3Values, other: &Table3Values) -> RelativeErrors {
+    RelativeErrors {
+        output_at_max_percent: relative_error_percent(
+            reference.output_at_max_um,
+            other.output_at_max_um,
+        ),
+        output_at_min_percent: relative_error_percent(
+            reference.output_at_min_um,
+            other.output_at_min_um,
+        ),
+        ratio_percent: relative_error_percent(reference.ratio, other.ratio),
+    }
+}
+
+/// Builds Table 3 from its rows.
+pub fn table3(inputs: &Table3Inputs) -> Table3 {
+    let present: Vec<(Method, Table3Values)> = [
+        (Method::Analytical, Some(inputs.analytical)),
+        (Method::FemX, inputs.fem_x),
+        (Method::FemY, inputs.fem_y),
+        (Method::MeasuredX, inputs.measured_x),
+        (Method::MeasuredY, inputs.measured_y),
+    ]
+    .into_iter()
+    .filter_map(|(m, v)| v.map(|v| (m, v)))
+    .collect();
+    let rows = present
+        .iter()
+        .map(|&(method, values)| Table3Row { method, values })
+        .collect();
+
+    let pairs = [
+        (Method::MeasuredX, Method::Analytical),
+        (Method::MeasuredY, Method::Analytical),
+        (Method::MeasuredX, Method::FemX),
+        (Method::MeasuredY, Method::FemY),
+        (Method::FemX, Method::Analytical),
+        (Method::FemY, Method::Analytical),
+    ];
+    let get = |m: Method| present.iter().find(|(k, _)| *k == m).map(|(_, v)| *v);
+    let comparisons = pairs
+        .iter()
+        .filter_map(|&(compared, reference)| {
+            let (c, r) = (get(compared)?, get(reference)?);
+            Some(Comparison {
+                compared,
+                reference,
+                errors: errors(&r, &c),
+            })
+        })
+        .collect();
+    Table3 { rows, comparisons }
+}
+
+impl Table3 {
+    /// The comparison of `compared` against `reference`, if both rows were present.
+    pub fn comparison(&self, compared: Method, reference: Method) -> Option<&Comparison> {
+        self.comparisons
+            .iter()
+            .find(|c| c.compared == compared && c.reference == reference)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(max: f64, min: f64, ratio: f64) -> Table3Values {
+        Table3Values {
+            output_at_max_um: max,
+            output_at_min_um: min,
+            ratio,
+        }
+    }
+
+    fn paper() -> Table3Inputs {
+        Table3Inputs {
+            analytical: v(116.50, 0.162, 0.3294),
+            fem_x: Some(v(111.53, 0.155, 0.3077)),
+            fem_y: Some(v(113.05, 0.157, 0.3082)),
+            measured_x: Some(v(109.40, 0.157, 0.3126)),
+            measured_y: Some(v(112.20, 0.160, 0.3206)),
+        }
+    }
+
+    #[test]
+    fn reproduces_the_papers_error_figures() {
+        // The quoted figures are on the output at the maximum input, model in the
+        // denominator (hand arithmetic in the module docs):
+        // 7.10/116.50 = 6.094 %, 4.30/116.50 = 3.691 %, 2.13/111.53 = 1.910 %,
+        // 0.85/113.05 = 0.752 %.
+        let t = table3(&paper());
+        assert_eq!(t.rows.len(), 5);
+        let at_max = |c, r| {
+            t.comparison(c, r)
+                .and_then(|c| c.errors.output_at_max_percent)
+                .unwrap()
+        };
+        let x_a = at_max(Method::MeasuredX, Method::Analytical);
+        let y_a = at_max(Method::MeasuredY, Method::Analytical);
+        let x_f = at_max(Method::MeasuredX, Method::FemX);
+        let y_f = at_max(Method::MeasuredY, Method::FemY);
+        assert!((x_a - 6.0944).abs() < 1e-3, "{x_a}");
+        assert!((y_a - 3.6910).abs() < 1e-3, "{y_a}");
+        assert!((x_f - 1.9098).abs() < 1e-3, "{x_f}");
+        assert!((y_f - 0.7519).abs() < 1e-3, "{y_f}");
+        // Rounded as the paper prints them: 6.1 %, 3.7 %, 1.9 %, 0.75 %.
+        assert_eq!(format!("{x_a:.1}"), "6.1");
+        assert_eq!(format!("{y_a:.1}"), "3.7");
+        assert_eq!(format!("{x_f:.1}"), "1.9");
+        assert_eq!(format!("{y_f:.2}"), "0.75");
+    }
+
+    #[test]
+    fn other_columns_do_not_give_the_papers_figures() {
+        // Ratio column: |0.3294 − 0.3126|/0.3294 = 0.0168/0.3294 = 5.10 %, not 6.1 %;
+        // min column: |0.162 − 0.157|/0.162 = 3.09 %.
+        let t = table3(&paper());
+        let c = t.comparison(Method::MeasuredX, Method::Analytical).unwrap();
+        assert!((c.errors.ratio_percent.unwrap() - 5.1002).abs() < 1e-3);
+        assert!((c.errors.output_at_min_percent.unwrap() - 3.0864).abs() < 1e-3);
+    }
+
+    #[test]
+    fn missing_rows_give_no_comparisons() {
+        let t = table3(&Table3Inputs {
+            analytical: v(115.0, 0.165, 0.33),
+            fem_x: Some(v(111.53, 0.155, 0.3077)),
+            fem_y: None,
+            measured_x: None,
+            measured_y: None,
+        });
+        assert_eq!(t.rows.len(), 2);
+        assert_eq!(t.comparisons.len(), 1);
+        assert_eq!(t.comparisons[0].compared, Method::FemX);
+        assert_eq!(t.comparisons[0].reference, Method::Analytical);
+    }
+
+    #[test]
+    fn zero_reference_is_none_not_nan() {
+        assert_eq!(relative_error_percent(0.0, 1.0), None);
+        assert_eq!(relative_error_percent(1.0, f64::NAN), None);
+        assert_eq!(relative_error_percent(2.0, 1.0), Some(50.0));
+    }
+
+    #[test]
+    fn serializes_snake_case() {
+        let json = serde_json::to_value(table3(&paper())).unwrap();
+        assert_eq!(json["rows"][1]["method"], "fem_x");
+        assert_eq!(json["rows"][1]["output_at_max_um"], 111.53);
+        assert!(json["comparisons"][0]["errors"]["output_at_max_percent"].is_number());
+    }
+}
