@@ -57,6 +57,22 @@ pub enum Command {
     },
     /// Analyze recordings: points, the paper's Tables 1-2, ratio, strokes, workspace, resolution.
     Replay(ReplayArgs),
+    /// The stage model: hinge stiffness, predicted ratio and outputs, natural frequencies, stress.
+    Model(crate::stage::command::ModelArgs),
+    /// The daemon: live sessions over HTTP, results store, metrics (Ctrl-C/SIGTERM stop it).
+    Serve {
+        /// Configuration file (default: embedded defaults; recordings in ./recordings, data in ./var).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Listen address, overriding the config (default 127.0.0.1:8750).
+        #[arg(long)]
+        bind: Option<std::net::SocketAddr>,
+    },
+    /// A live acquisition session without the daemon (Ctrl-C finalizes the file).
+    Acquire(AcquireArgs),
+    /// Print the performance figures (throughput, memory, scaling).
+    #[command(subcommand)]
+    Bench(crate::bench::BenchCommand),
     /// Rewrite a truncated recording as a valid indexed file.
     Recover {
         /// The damaged recording.
@@ -98,6 +114,9 @@ pub struct ReplayArgs {
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// Stage description for Table 3 (default: the embedded deploy/stage.toml).
+    #[arg(long)]
+    pub stage: Option<PathBuf>,
     /// Capture parameters, overriding the config file.
     #[command(flatten)]
     pub capture: CaptureFlags,
@@ -151,6 +170,29 @@ impl CaptureFlags {
     }
 }
 
+/// `stagecal acquire`.
+#[derive(Debug, clap::Args)]
+pub struct AcquireArgs {
+    /// Preset of the twin.
+    #[arg(long, default_value = "paper-x")]
+    pub preset: String,
+    /// Seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Nominal sample rate, Hz.
+    #[arg(long)]
+    pub sample_rate: Option<f64>,
+    /// Pace: 1 is real time.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// The recording to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// A TOML file with a `[capture]` section.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
 /// `stagecal simulate`.
 #[derive(Debug, clap::Args)]
 pub struct SimulateArgs {
@@ -192,7 +234,124 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         Command::Info { files, format } => info_cmd(&files, format),
         Command::Recover { input, output } => recover_cmd(&input, &output),
         Command::Replay(args) => replay_cmd(&args),
+        Command::Acquire(args) => acquire_cmd(&args),
+        Command::Serve { config, bind } => {
+            let config = match config {
+                Some(p) => crate::config::Config::load(&p)?,
+                None => crate::config::Config::default(),
+            };
+            crate::daemon::serve(config, bind)?;
+            Ok(Outcome::Ok)
+        }
+        Command::Bench(b) => {
+            crate::bench::run(&b)?;
+            Ok(Outcome::Ok)
+        }
+        Command::Model(args) => {
+            println!("{}", crate::stage::command::run(&args)?);
+            Ok(Outcome::Ok)
+        }
     }
+}
+
+/// Host time now, ns since the epoch.
+pub fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
+    use crate::pipeline::live;
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        anyhow::bail!("--speed must be a positive number, got {}", args.speed);
+    }
+    let mut config = SimConfig::preset(&args.preset)?;
+    if let Some(s) = args.seed {
+        config.seed = s;
+    }
+    if let Some(r) = args.sample_rate {
+        config.daq.sample_rate_hz = r;
+    }
+    config.session.started_ns = now_ns();
+    let capture = match &args.config {
+        Some(p) => crate::config::Config::load(p)?.capture,
+        None => Default::default(),
+    };
+    let sim = Simulation::new(config)?;
+    let planned = sim.commands().count() as u64;
+    let total_s = sim.total_samples() as f64 / sim.session().daq.sample_rate_hz;
+    let shared = live::Shared::new(Some(planned));
+    let name = args.out.display().to_string();
+    let handle = live::spawn(
+        name,
+        sim,
+        live::LiveOptions {
+            speed: args.speed,
+            record: Some(args.out.clone()),
+            capture,
+            recorder: RecorderConfig::default(),
+        },
+        shared.clone(),
+    )?;
+    // Ctrl-C (and SIGTERM) stop the session; the file is finalized either way.
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let control = handle.control.clone();
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        indicatif::ProgressBar::new(planned)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} acquiring [{bar:40}] {pos}/{len} points {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    rt.block_on(async {
+        let mut tick = tokio::time::interval(std::time::Duration::from_millis(200));
+        loop {
+            tokio::select! {
+                _ = crate::daemon::shutdown_signal() => {
+                    let _ = control.send_async(live::Control::Stop).await;
+                    break;
+                }
+                _ = tick.tick() => {
+                    let s = shared.snapshot();
+                    bar.set_position(s.progress.points);
+                    bar.set_message(format!("{:.1}/{:.1} s", s.progress.elapsed_s, total_s));
+                    if s.state != live::SessionState::Running {
+                        break;
+                    }
+                }
+            }
+        }
+    });
+    let res = handle
+        .thread
+        .join()
+        .map_err(|_| anyhow::anyhow!("the session thread panicked"))?;
+    bar.finish_and_clear();
+    let snap = shared.snapshot();
+    if let Some(e) = &res.error {
+        anyhow::bail!("session failed: {e}");
+    }
+    println!(
+        "{} {}: {} of {} points, {} samples, {:.1} s of data; recording {} bytes",
+        res.state.as_str(),
+        args.out.display(),
+        snap.progress.points,
+        planned,
+        snap.progress.samples,
+        snap.progress.elapsed_s,
+        snap.recorder_bytes
+    );
+    if let Some(r) = &res.report {
+        print!("{}", crate::report::text::render(r));
+    }
+    Ok(Outcome::Ok)
 }
 
 fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
@@ -231,6 +390,8 @@ fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
             }
         };
     bar.finish_and_clear();
+    let mut report = report;
+    attach_stage_model(&mut report, args.stage.as_deref())?;
     let (main, extra) = match args.format {
         ReportFormat::Text => (crate::report::text::render(&report), None),
         ReportFormat::Markdown => (crate::report::markdown::render(&report), None),
@@ -451,6 +612,24 @@ fn recover_cmd(input: &std::path::Path, output: &std::path::Path) -> anyhow::Res
         ),
     }
     Ok(Outcome::Ok)
+}
+
+/// Adds Table 3 from the stage description at `path` (or the embedded default).
+pub fn attach_stage_model(
+    report: &mut crate::report::Report,
+    path: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    use crate::stage::{command, description};
+    let (stage, source) = match path {
+        Some(p) => (description::load(p)?, p.display().to_string()),
+        None => (
+            description::default_stage()?,
+            "built-in deploy/stage.toml".to_string(),
+        ),
+    };
+    let model = command::model_report(&stage, &source)?;
+    report.attach_model(&model);
+    Ok(())
 }
 
 /// The exit status of an error: 2 when the input (a recording, a config, a flag value)

@@ -12,6 +12,45 @@ use std::path::Path;
 pub struct Config {
     /// Settle detection and point capture (see `align`).
     pub capture: CaptureConfig,
+    /// The daemon (`stagecal serve`).
+    pub daemon: DaemonConfig,
+}
+
+/// `[daemon]`: where the daemon listens and keeps its files.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DaemonConfig {
+    /// Listen address. The default is loopback only; expose it on purpose.
+    pub bind: String,
+    /// Directory of recordings (sessions write here; `/recordings` lists it).
+    pub recordings_dir: std::path::PathBuf,
+    /// Data directory (the SQLite results store).
+    pub data_dir: std::path::PathBuf,
+    /// When set, every mutating request needs `Authorization: Bearer <token>`.
+    pub auth_token: Option<String>,
+    /// Longest time SIGINT/SIGTERM waits for sessions to finalize, s.
+    pub shutdown_timeout_s: f64,
+    /// Largest request body, bytes (bigger: 413).
+    pub max_body_bytes: usize,
+    /// Most sessions running at once (more: 409).
+    pub max_sessions: usize,
+    /// Longest wall time between chunk flushes of a recording, s.
+    pub flush_interval_s: f64,
+}
+
+impl Default for DaemonConfig {
+    fn default() -> Self {
+        DaemonConfig {
+            bind: "127.0.0.1:8750".into(),
+            recordings_dir: "recordings".into(),
+            data_dir: "var".into(),
+            auth_token: None,
+            shutdown_timeout_s: 10.0,
+            max_body_bytes: 64 * 1024,
+            max_sessions: 8,
+            flush_interval_s: 1.0,
+        }
+    }
 }
 
 /// Why a configuration file cannot be used.
@@ -34,6 +73,16 @@ pub enum ConfigFileError {
         /// The cause.
         #[source]
         source: toml::de::Error,
+    },
+    /// A daemon setting is out of range.
+    #[error("{path}: {field} {why}")]
+    Daemon {
+        /// The file.
+        path: String,
+        /// The field.
+        field: &'static str,
+        /// The rule.
+        why: &'static str,
     },
     /// A value is out of range.
     #[error("{path}: {source}")]

@@ -19,11 +19,14 @@
 
 pub mod align;
 pub mod analysis;
+pub mod bench;
 pub mod cli;
 pub mod config;
+pub mod daemon;
 pub mod format;
 pub mod model;
 pub mod pipeline;
 pub mod report;
 pub mod source;
 pub mod stage;
+pub mod store;

@@ -15,7 +15,13 @@ fn main() -> ExitCode {
         LogFormat::Text => builder.init(),
         LogFormat::Json => builder.json().init(),
     }
-    match stagecal::cli::run(cli) {
+    let outcome = stagecal::cli::run(cli);
+    if std::env::var_os("STAGECAL_PEAK_RSS").is_some() {
+        if let Some(kib) = stagecal::bench::peak_rss_kib() {
+            eprintln!("peak_rss_kib={kib}");
+        }
+    }
+    match outcome {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,
         Ok(Outcome::Warnings) => ExitCode::from(3),
         Ok(Outcome::Unusable) => ExitCode::from(2),

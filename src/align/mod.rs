@@ -50,6 +50,8 @@ pub struct CaptureConfig {
     pub guard_s: f64,
     /// Give up on a command that has not settled this long after it, s.
     pub timeout_s: f64,
+    /// Raw output kept before the settle point for the ring-down fit (dynamics), s.
+    pub transient_s: f64,
 }
 
 impl Default for CaptureConfig {
@@ -63,6 +65,7 @@ impl Default for CaptureConfig {
             min_window_s: 0.1,
             guard_s: 0.02,
             timeout_s: 10.0,
+            transient_s: 0.4,
         }
     }
 }
@@ -99,6 +102,7 @@ impl CaptureConfig {
         pos("window_s", self.window_s)?;
         pos("min_window_s", self.min_window_s)?;
         pos("timeout_s", self.timeout_s)?;
+        pos("transient_s", self.transient_s)?;
         if !(self.band_noise_factor.is_finite() && self.band_noise_factor >= 0.0) {
             return Err(CaptureConfigError {
                 field: "band_noise_factor",
@@ -143,6 +147,8 @@ pub struct Captured {
     pub sd: [Option<f64>; 4],
     /// Time from the command to the window's start, s.
     pub settle_s: f64,
+    /// Damped-sinusoid fit of the ring-down before the window, when one was found.
+    pub ringdown: Option<crate::analysis::RingdownFit>,
 }
 
 /// Something the aligner noticed.
@@ -223,6 +229,8 @@ struct Active {
     row_ns: Vec<f64>,
     /// The first gap or over-range sample inside the window: (channel, sample, time, is_gap).
     spoiled: Option<(u32, u64, f64, bool)>,
+    /// The last `transient_s` of raw output while settling (for the ring-down fit).
+    transient: VecDeque<f64>,
     /// The band in force (set when the dwell passed) and the smoothed output's extremes
     /// since the window started: the output must stay in the band for the whole window.
     band: f64,
@@ -244,10 +252,13 @@ pub struct Aligner {
     dwell_n: u64,
     window_n: u64,
     min_window_n: u64,
+    transient_n: usize,
     out: Vec<Output>,
     present: [bool; 4],
     gap_reported: Vec<bool>,
     over_reported: Vec<Option<u64>>,
+    /// Channels not in the session that were already reported.
+    unknown_reported: Vec<u32>,
 }
 
 impl Aligner {
@@ -283,6 +294,7 @@ impl Aligner {
             dwell_n: n(config.dwell_s),
             window_n: n(config.window_s),
             min_window_n: n(config.min_window_s),
+            transient_n: n(config.transient_s) as usize,
             clock: ClockModel::new(fs),
             config,
             session,
@@ -294,6 +306,7 @@ impl Aligner {
             present,
             gap_reported: vec![false; nch],
             over_reported: vec![None; nch],
+            unknown_reported: Vec::new(),
         }
     }
 
@@ -357,15 +370,24 @@ impl Aligner {
             .iter()
             .position(|c| c.channel == block.channel)
         else {
-            if !block.counts.is_empty() && !self.gap_reported.is_empty() {
+            // Report once per channel (the outputs are handed out on every call, so the
+            // aligner remembers which channels it has reported).
+            if !block.counts.is_empty() && !self.unknown_reported.contains(&block.channel) {
+                self.unknown_reported.push(block.channel);
                 let msg = format!(
-                    "/daq/ai{} carries samples but the session lists no channel {}: ignored",
-                    block.channel, block.channel
+                    "/daq/ai{} carries samples (first at {}) but the session lists no channel {}: ignored",
+                    block.channel,
+                    fmt_time_ns(log_time),
+                    block.channel
                 );
-                // Report once per channel: remember by pushing a marker.
-                if !self.out.iter().any(|o| matches!(o, Output::Event(e) if e.code == "unknown_channel" && e.channel == Some(block.channel))) {
-                    self.event(Level::Warn, "unknown_channel", msg, None, Some(block.channel), log_time);
-                }
+                self.event(
+                    Level::Warn,
+                    "unknown_channel",
+                    msg,
+                    None,
+                    Some(block.channel),
+                    log_time,
+                );
             }
             return std::mem::take(&mut self.out);
         };
@@ -505,6 +527,7 @@ impl Aligner {
                 rows: Vec::new(),
                 row_ns: Vec::new(),
                 spoiled: None,
+                transient: VecDeque::with_capacity(self.transient_n),
                 band: 0.0,
                 cap_max: f64::NEG_INFINITY,
                 cap_min: f64::INFINITY,
@@ -544,7 +567,20 @@ impl Aligner {
                     // The window is final once `guard_s` more has passed with no new command.
                     let guard = (self.config.guard_s * 1e9 / self.clock.ns_per_sample().max(1.0))
                         .round() as u64;
-                    n < self.window_n + guard
+                    if n < self.window_n + guard {
+                        true
+                    } else if a.spoiled.is_none() && self.unsteady(&a.rows).is_some() {
+                        // Another channel stepped inside the window although the output
+                        // under test stayed in its band (a slow creep passed the dwell, then
+                        // the stick-slip release moved the input and the other axes while
+                        // the output's own jump happened to cancel): settle again.
+                        a.smooth.clear();
+                        a.smooth_sum = 0.0;
+                        restart_settle(&mut a, k + 1, self.dwell_n, self.smooth_n);
+                        true
+                    } else {
+                        false
+                    }
                 }
             }
         };
@@ -637,6 +673,10 @@ impl Aligner {
             }
         }
         a.last_raw = Some(v);
+        a.transient.push_back(v);
+        if a.transient.len() > self.transient_n {
+            a.transient.pop_front();
+        }
         let Some(s) = smooth_push(a, v, self.smooth_n) else {
             return true;
         };
@@ -712,7 +752,29 @@ impl Aligner {
                     .min(self.window_n as usize);
                 a.rows.truncate(keep);
                 a.row_ns.truncate(keep);
-                if (keep as u64) < self.min_window_n {
+                let unsteady = if a.spoiled.is_none() && keep as u64 >= self.min_window_n {
+                    self.unsteady(&a.rows)
+                } else {
+                    None
+                };
+                if let Some((s, span, band)) = unsteady {
+                    let msg = format!(
+                        "command {} at {}: the {} reading moved by {span:.3} µm within the capture window from {} (band {band:.3} µm) before {}: no point",
+                        a.command.command_id,
+                        fmt_time_ns(a.command_ns),
+                        ROLE_SLOTS[s],
+                        fmt_time_ns(a.row_ns.first().copied().unwrap_or(0.0) as u64),
+                        if next_ns.is_some() { "the next command" } else { "the end of the data" },
+                    );
+                    self.event(
+                        Level::Warn,
+                        "not_settled",
+                        msg,
+                        Some(a.command.command_id),
+                        None,
+                        t,
+                    );
+                } else if (keep as u64) < self.min_window_n {
                     let msg = format!(
                         "command {} at {}: only {:.3} s of stable data before {}: no point (capture.min_window_s = {})",
                         a.command.command_id,
@@ -734,6 +796,35 @@ impl Aligner {
                 }
             }
         }
+    }
+
+    /// The first role whose reading is not steady over the capture window `rows` (at
+    /// most `window_s`): the means of consecutive `smoothing_s` chunks span more than
+    /// that role's band (`band_um`, or `band_noise_factor` times the chunk mean's noise,
+    /// estimated as for the dwell from the RMS of first differences). Settle detection
+    /// watches only the output under test; this keeps a window from averaging across a
+    /// step of any other channel. Returns (role slot, span, band).
+    fn unsteady(&self, rows: &[[f64; 4]]) -> Option<(usize, f64, f64)> {
+        let rows = &rows[..rows.len().min(self.window_n as usize)];
+        let m = self.smooth_n.max(1);
+        if rows.len() / m < 2 {
+            return None;
+        }
+        (0..4).filter(|s| self.present[*s]).find_map(|s| {
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for c in rows.chunks_exact(m) {
+                let mean = c.iter().map(|r| r[s]).sum::<f64>() / m as f64;
+                lo = lo.min(mean);
+                hi = hi.max(mean);
+            }
+            let d2: f64 = rows.windows(2).map(|w| (w[1][s] - w[0][s]).powi(2)).sum();
+            let sigma = (d2 / (2.0 * (rows.len() - 1) as f64)).sqrt();
+            let band = self
+                .config
+                .band_um
+                .max(self.config.band_noise_factor * sigma / (m as f64).sqrt());
+            (hi - lo > band).then_some((s, hi - lo, band))
+        })
     }
 
     fn emit(&mut self, a: Active) {
@@ -782,6 +873,10 @@ impl Aligner {
             };
         }
         let window_start_ns = a.row_ns.first().copied().unwrap_or(start_ns);
+        let settled = mean[a.role_slot].unwrap_or(0.0);
+        let transient: Vec<f64> = a.transient.iter().copied().collect();
+        let ringdown =
+            crate::analysis::fit_ringdown(&transient, self.session.daq.sample_rate_hz, settled);
         self.out.push(Output::Point(Captured {
             settle_s: ((window_start_ns - a.command_ns as f64) * 1e-9).max(0.0),
             command: a.command,
@@ -791,6 +886,7 @@ impl Aligner {
             samples: n as u64,
             mean,
             sd,
+            ringdown,
         }));
     }
 }

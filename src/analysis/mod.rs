@@ -29,6 +29,7 @@
 
 #![deny(missing_docs)]
 
+pub mod dynamics;
 pub mod iso230;
 pub mod moments;
 pub mod resolution;
@@ -36,6 +37,7 @@ pub mod run;
 mod undefined;
 pub mod workspace;
 
+pub use dynamics::{fit_ringdown, summarize as summarize_dynamics, Dynamics, RingdownFit};
 pub use iso230::{iso230_2, Iso230, Iso230Error, Target, TargetStats};
 pub use moments::{t_975, Moments, Regression};
 pub use resolution::{analyze_resolution, is_resolution_run, Resolution};

@@ -12,18 +12,20 @@ use super::schemas::TopicKind;
 use super::{decode_json, FormatError};
 use crate::model::{Frame, SampleBlock, Session};
 use prost::Message as _;
-use std::cell::Cell;
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap, HashMap};
 use std::io::Read;
 use std::path::Path;
-use std::rc::Rc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 /// Messages held back to restore log-time order when a writer interleaved topics
 /// slightly out of order (blocks of several channels that arrived together, a command
-/// written after a block that arrived later). A few thousand messages are a few
-/// seconds of data; beyond that, disorder is reported as an error.
-pub const REORDER_WINDOW: usize = 2048;
+/// written after a block that arrived later). 256 messages are about five seconds of
+/// five channels in 100 ms blocks, and at most ~10 MiB of decoded samples at
+/// 102.4 kS/s (the window is what keeps memory flat, so it is counted in messages, not
+/// time); beyond that, disorder is reported as an error.
+pub const REORDER_WINDOW: usize = 256;
 
 /// Samples missing in one channel: the next block started later than the previous ended.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
@@ -47,13 +49,13 @@ impl Gap {
 
 struct Counting<R> {
     inner: R,
-    count: Rc<Cell<u64>>,
+    count: Arc<AtomicU64>,
 }
 
 impl<R: Read> Read for Counting<R> {
     fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
         let n = self.inner.read(buf)?;
-        self.count.set(self.count.get() + n as u64);
+        self.count.fetch_add(n as u64, Ordering::Relaxed);
         Ok(n)
     }
 }
@@ -104,7 +106,7 @@ pub struct TopicStats {
 pub struct FrameReader<R: Read> {
     path: String,
     inner: mcap::io::MessageReader<Counting<R>>,
-    bytes: Rc<Cell<u64>>,
+    bytes: Arc<AtomicU64>,
     heap: BinaryHeap<Reverse<Pending>>,
     seq: u64,
     /// Channel ids whose schema was checked: Some(kind) to decode, None to skip.
@@ -140,7 +142,7 @@ impl FrameReader<std::io::BufReader<std::fs::File>> {
 impl<R: Read> FrameReader<R> {
     /// Reads from any byte source; `path` names it in errors.
     pub fn new(path: impl Into<String>, source: R) -> Self {
-        let bytes = Rc::new(Cell::new(0));
+        let bytes = Arc::new(AtomicU64::new(0));
         let counting = Counting {
             inner: source,
             count: bytes.clone(),
@@ -182,12 +184,12 @@ impl<R: Read> FrameReader<R> {
 
     /// Bytes consumed from the source so far.
     pub fn bytes_read(&self) -> u64 {
-        self.bytes.get()
+        self.bytes.load(Ordering::Relaxed)
     }
 
     fn map_mcap_error(&self, err: mcap::McapError) -> FormatError {
         use mcap::McapError as E;
-        let bytes = self.bytes.get();
+        let bytes = self.bytes.load(Ordering::Relaxed);
         match err {
             E::BadMagic if bytes <= 16 => FormatError::NotMcap {
                 path: self.path.clone(),
@@ -395,7 +397,7 @@ impl<R: Read> FrameReader<R> {
                 return Err(FormatError::Corrupt {
                     path: self.path.clone(),
                     messages: self.messages,
-                    bytes: self.bytes.get(),
+                    bytes: self.bytes.load(Ordering::Relaxed),
                     detail: format!(
                         "a message at log time {} comes more than {REORDER_WINDOW} messages after later ones",
                         crate::model::fmt_time_ns(p.log_time)

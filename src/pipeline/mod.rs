@@ -1,4 +1,5 @@
 //! The shell around the functional core: replay of recordings (streaming, one thread
 //! per recording up to the cores available).
 
+pub mod live;
 pub mod replay;

@@ -19,8 +19,41 @@ pub fn replay_file(
     capture: &CaptureConfig,
     progress: &dyn Fn(u64),
 ) -> Result<RunReport, FormatError> {
-    let mut reader = FrameReader::open(path)?;
+    let reader = FrameReader::open(path)?;
     let name = path.display().to_string();
+    // Decoding (read, decompress, protobuf) runs on its own thread, alignment and
+    // analysis on this one: the two halves overlap on two cores. The channel is
+    // bounded (64 frames, ~2.5 MiB of samples at 102.4 kS/s): the reader waits for
+    // the aligner, never the other way round, and memory stays flat.
+    let (tx, rx) = flume::bounded::<(Result<Frame, FormatError>, u64)>(64);
+    let decoder = std::thread::Builder::new()
+        .name("stagecal-decode".into())
+        .spawn(move || {
+            let mut reader = reader;
+            while let Some(item) = reader.next() {
+                let bytes = reader.bytes_read();
+                if tx.send((item, bytes)).is_err() {
+                    break;
+                }
+            }
+        })
+        .map_err(|source| FormatError::Io {
+            path: name.clone(),
+            source,
+        })?;
+    let result = align_frames(&name, capture, rx.into_iter(), progress);
+    // The decoder ends when the channel closes (the receiver is gone) or at the end.
+    let _ = decoder.join();
+    result
+}
+
+fn align_frames(
+    name: &str,
+    capture: &CaptureConfig,
+    frames: impl Iterator<Item = (Result<Frame, FormatError>, u64)>,
+    progress: &dyn Fn(u64),
+) -> Result<RunReport, FormatError> {
+    let name = name.to_string();
     let mut aligner: Option<Aligner> = None;
     let mut captured = Vec::new();
     let mut warnings = Vec::new();
@@ -34,10 +67,12 @@ pub fn replay_file(
         }
     };
     let mut n = 0u64;
-    while let Some(item) = reader.next() {
+    let mut bytes = 0;
+    for (item, b) in frames {
         n += 1;
-        if n % 256 == 0 {
-            progress(reader.bytes_read());
+        bytes = b;
+        if n.is_multiple_of(256) {
+            progress(bytes);
         }
         match item {
             Ok(Frame::Session { session: s, .. }) => {
@@ -69,7 +104,7 @@ pub fn replay_file(
             Err(e) => return Err(e),
         }
     }
-    progress(reader.bytes_read());
+    progress(bytes);
     let (Some(a), Some(session)) = (aligner, session) else {
         return Err(FormatError::Session {
             path: name,

@@ -132,6 +132,47 @@ pub fn render(report: &Report) -> String {
             );
         }
     }
+    if let Some(t) = &report.table3 {
+        let _ = writeln!(
+            s,
+            "\n**Table 3.** Analytical model (input {}; stage: {}), FEM and measurement.\n",
+            t.boundary, t.stage
+        );
+        let _ = writeln!(
+            s,
+            "| Method | Output at max input (µm) | Output at min input (µm) | Average ratio |"
+        );
+        let _ = writeln!(s, "|---|---:|---:|---:|");
+        for r in &t.table.rows {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} |",
+                r.method.label(),
+                num(Some(r.values.output_at_max_um), 2),
+                num(r.values.output_at_min_um, 3),
+                num(Some(r.values.ratio), 4)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "\n| Compared | Against | At max (%) | At min (%) | Ratio (%) |"
+        );
+        let _ = writeln!(s, "|---|---|---:|---:|---:|");
+        for c in &t.table.comparisons {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} |",
+                c.compared.label(),
+                c.reference.label(),
+                num(c.errors.output_at_max_percent, 2),
+                num(c.errors.output_at_min_percent, 2),
+                num(c.errors.ratio_percent, 2)
+            );
+        }
+        for n in &t.notes {
+            let _ = writeln!(s, "\n- {n}");
+        }
+    }
     for w in &report.warnings {
         let _ = writeln!(s, "\n- warning: {w}");
     }

@@ -11,8 +11,10 @@ pub mod markdown;
 pub mod text;
 
 use crate::align::Captured;
-use crate::analysis::{self, Resolution, RunStats, Workspace};
+use crate::analysis::{self, Dynamics, Resolution, RunStats, Workspace};
 use crate::model::{Axis, Point, Role, RoleSd, Session};
+use crate::stage::command::ModelReport;
+use crate::stage::table3::{table3, Method, Table3, Table3Inputs, Table3Values};
 use serde::{Deserialize, Serialize};
 
 /// The report format string.
@@ -47,6 +49,8 @@ pub struct RunReport {
     /// Present for a run of small equal steps.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub resolution: Option<Resolution>,
+    /// Natural frequency and damping from the ring-downs after the settled steps.
+    pub dynamics: Dynamics,
 }
 
 /// A whole report.
@@ -58,9 +62,28 @@ pub struct Report {
     pub runs: Vec<RunReport>,
     /// Present when the report holds an x run and a y run.
     pub workspace_um: Option<Workspace>,
+    /// The paper's Table 3: the analytical model (and FEM values of the stage file)
+    /// against the measured runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub table3: Option<ReportTable3>,
     /// Recordings that could not be used at all, and other report-level warnings.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+}
+
+/// Table 3 of a report: rows, relative errors and notes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReportTable3 {
+    /// The model's input boundary condition for the analytical row (`held`: the static
+    /// solve needs the input spring).
+    pub boundary: String,
+    /// Where the stage description came from.
+    pub stage: String,
+    /// Rows and comparisons (`|model − measured| / model`, percent).
+    #[serde(flatten)]
+    pub table: Table3,
+    /// How the measured rows were formed, and the dynamics against the model.
+    pub notes: Vec<String>,
 }
 
 impl Report {
@@ -72,8 +95,98 @@ impl Report {
             format: REPORT_FORMAT.into(),
             runs,
             workspace_um,
+            table3: None,
             warnings,
         }
+    }
+
+    /// Adds Table 3: the model's predictions against the measured runs. The measured
+    /// row of an axis uses its sweep run with the largest output stroke (output at the
+    /// maximum input = that stroke; average ratio = its least-squares slope) and, for
+    /// the output at the minimum input, the mean output step of a resolution run of
+    /// the same axis when the report has one.
+    pub fn attach_model(&mut self, model: &ModelReport) {
+        let mut notes = Vec::new();
+        let measured = |axis: Axis, notes: &mut Vec<String>| -> Option<Table3Values> {
+            let sweep = self
+                .runs
+                .iter()
+                .filter(|r| r.axis == axis && r.resolution.is_none())
+                .filter(|r| r.stats.stroke_um.output.is_some() && r.stats.ratio.slope.is_some())
+                .max_by(|a, b| {
+                    a.stats
+                        .stroke_um
+                        .output
+                        .partial_cmp(&b.stats.stroke_um.output)
+                        .unwrap_or(std::cmp::Ordering::Equal)
+                })?;
+            let min = self
+                .runs
+                .iter()
+                .filter(|r| r.axis == axis)
+                .find_map(|r| r.resolution.as_ref().map(|res| (r, res.output_step_um)));
+            let input = sweep.stats.stroke_um.input.unwrap_or(0.0);
+            notes.push(format!(
+                "Measured, {axis}-axis: output at maximum input = output stroke of {} over {:.1} um of input; average ratio = its least-squares slope{}.",
+                sweep.recording,
+                input,
+                match &min {
+                    Some((r, _)) => format!("; output at minimum input = mean output step of {}", r.recording),
+                    None => "; no resolution run, so no output at minimum input".to_string(),
+                }
+            ));
+            Some(Table3Values {
+                output_at_max_um: sweep.stats.stroke_um.output?,
+                output_at_min_um: min.map(|(_, v)| v),
+                ratio: sweep.stats.ratio.slope?.abs(),
+            })
+        };
+        let measured_x = measured(Axis::X, &mut notes);
+        let measured_y = measured(Axis::Y, &mut notes);
+        let base = &model.table3;
+        let find = |m: Method| base.rows.iter().find(|r| r.method == m).map(|r| r.values);
+        let analytical = match find(Method::Analytical) {
+            Some(v) => v,
+            None => return,
+        };
+        let table = table3(&Table3Inputs {
+            analytical,
+            fem_x: find(Method::FemX),
+            fem_y: find(Method::FemY),
+            measured_x,
+            measured_y,
+        });
+        for run in &self.runs {
+            let (Some(f), Some(z)) = (
+                run.dynamics.natural_frequency_hz,
+                run.dynamics.damping_ratio,
+            ) else {
+                continue;
+            };
+            let modes = |b: &str| {
+                model
+                    .frequencies
+                    .iter()
+                    .find(|m| m.axis == run.axis && m.boundary.name() == b)
+                    .and_then(|m| m.frequencies_hz.first().copied())
+            };
+            notes.push(format!(
+                "Dynamics of {} ({}-axis): measured {:.1} Hz, damping ratio {:.4} from {} ring-downs; the model's lowest mode is {} Hz with the input held (as printed) and {} Hz with the input free.",
+                run.recording,
+                run.axis,
+                f,
+                z,
+                run.dynamics.transients,
+                modes("held").map_or("-".into(), |v| format!("{v:.0}")),
+                modes("free").map_or("-".into(), |v| format!("{v:.0}")),
+            ));
+        }
+        self.table3 = Some(ReportTable3 {
+            boundary: model.static_response.boundary.name().to_string(),
+            stage: model.stage_source.clone(),
+            table,
+            notes,
+        });
     }
 
     /// True when any run or the report carries a warning.
@@ -140,6 +253,8 @@ pub fn build_run(
     } else {
         None
     };
+    let fits: Vec<_> = captured.iter().filter_map(|c| c.ringdown).collect();
+    let dynamics = analysis::summarize_dynamics(&fits);
     let mut all = warnings;
     all.append(&mut stats.warnings);
     stats.warnings = all;
@@ -155,6 +270,7 @@ pub fn build_run(
         points,
         stats,
         resolution,
+        dynamics,
     }
 }
 

@@ -33,10 +33,52 @@ pub fn render(report: &Report) -> String {
             );
         }
     }
+    if let Some(t) = &report.table3 {
+        let _ = writeln!(s);
+        table3_text(&mut s, t);
+    }
     for w in &report.warnings {
         let _ = writeln!(s, "warning: {w}");
     }
     s
+}
+
+fn table3_text(s: &mut String, t: &super::ReportTable3) {
+    let _ = writeln!(
+        s,
+        "Table 3  Analytical model (input {}; stage: {}), FEM and measurement",
+        t.boundary, t.stage
+    );
+    let _ = writeln!(
+        s,
+        "{:<26}{:>14}{:>14}{:>10}",
+        "Method", "At max (um)", "At min (um)", "Ratio"
+    );
+    for r in &t.table.rows {
+        let _ = writeln!(
+            s,
+            "{:<26}{:>14}{:>14}{:>10}",
+            r.method.label(),
+            num(Some(r.values.output_at_max_um), 2),
+            num(r.values.output_at_min_um, 3),
+            num(Some(r.values.ratio), 4)
+        );
+    }
+    for c in &t.table.comparisons {
+        let _ = writeln!(
+            s,
+            "  |{} - {}| / {}: at max {} %, at min {} %, ratio {} %",
+            c.reference.label(),
+            c.compared.label(),
+            c.reference.label(),
+            num(c.errors.output_at_max_percent, 2),
+            num(c.errors.output_at_min_percent, 2),
+            num(c.errors.ratio_percent, 2)
+        );
+    }
+    for n in &t.notes {
+        let _ = writeln!(s, "  note: {n}");
+    }
 }
 
 fn run_text(s: &mut String, run: &RunReport) {

@@ -88,24 +88,8 @@ pub enum ModelError {
     },
 }
 
-/// Which axis a result belongs to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Axis {
-    /// The x axis (its platform carries the y stage).
-    X,
-    /// The y axis.
-    Y,
-}
-
-impl Axis {
-    fn name(self) -> &'static str {
-        match self {
-            Axis::X => "x",
-            Axis::Y => "y",
-        }
-    }
-}
+/// Which axis a result belongs to (the crate's axis type).
+pub use crate::model::Axis;
 
 /// One hinge's dimensions, compliances and stiffnesses (the `model hinge` output).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -293,7 +277,7 @@ pub fn model_report(stage: &Stage, stage_source: &str) -> Result<ModelReport, Mo
     let table = table3(&Table3Inputs {
         analytical: Table3Values {
             output_at_max_um: static_report.output_at_max_um,
-            output_at_min_um: static_report.output_at_min_um,
+            output_at_min_um: Some(static_report.output_at_min_um),
             ratio: static_report.ratio,
         },
         fem_x: stage.fem_x,
@@ -429,7 +413,7 @@ pub fn render_model_text(r: &ModelReport) -> String {
         let _ = writeln!(
             out,
             "  {} axis, {:<4} {}",
-            m.axis.name(),
+            m.axis.as_str(),
             m.boundary.name(),
             fs.join(" ")
         );
@@ -481,10 +465,11 @@ pub fn render_model_text(r: &ModelReport) -> String {
         let v = &row.values;
         let _ = writeln!(
             out,
-            "  {:<25} {:>12.2} {:>12.3} {:>8.4}",
+            "  {:<25} {:>12.2} {:>12} {:>8.4}",
             row.method.label(),
             v.output_at_max_um,
-            v.output_at_min_um,
+            v.output_at_min_um
+                .map_or("-".to_string(), |m| format!("{m:.3}")),
             v.ratio
         );
     }

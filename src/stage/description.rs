@@ -259,10 +259,10 @@ impl FemAxisDescription {
                 f("fem.x.output_at_max_um", "fem.y.output_at_max_um"),
                 self.output_at_max_um,
             )?,
-            output_at_min_um: check_positive(
+            output_at_min_um: Some(check_positive(
                 f("fem.x.output_at_min_um", "fem.y.output_at_min_um"),
                 self.output_at_min_um,
-            )?,
+            )?),
             ratio: check_positive(f("fem.x.ratio", "fem.y.ratio"), self.ratio)?,
         })
     }
@@ -362,11 +362,11 @@ mod tests {
         let fy = s.fem_y.unwrap();
         assert_eq!(
             (fx.output_at_max_um, fx.output_at_min_um, fx.ratio),
-            (111.53, 0.155, 0.3077)
+            (111.53, Some(0.155), 0.3077)
         );
         assert_eq!(
             (fy.output_at_max_um, fy.output_at_min_um, fy.ratio),
-            (113.05, 0.157, 0.3082)
+            (113.05, Some(0.157), 0.3082)
         );
     }
 

@@ -20,21 +20,22 @@
 //! (The ratio column would give 5.1 %, 2.7 %, 1.6 %, 4.0 %, which the paper does not
 //! quote.)
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One row of Table 3. Values are magnitudes (the output moves opposite to the input).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Table3Values {
     /// Output platform displacement at the maximum input, µm.
     pub output_at_max_um: f64,
-    /// Output platform displacement at the minimum input, µm.
-    pub output_at_min_um: f64,
+    /// Output platform displacement at the minimum input, µm (a measurement has it only
+    /// when a resolution run was made).
+    pub output_at_min_um: Option<f64>,
     /// Average reduction ratio (output/input), dimensionless.
     pub ratio: f64,
 }
 
 /// The method a row comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
     /// This program's analytical model (same for x and y).
@@ -63,7 +64,7 @@ impl Method {
 }
 
 /// The inputs of Table 3: the analytical row and any of the others.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Table3Inputs {
     /// The analytical (model) row.
     pub analytical: Table3Values,
@@ -78,7 +79,7 @@ pub struct Table3Inputs {
 }
 
 /// A labelled row of the table.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Table3Row {
     /// Where the row comes from.
     pub method: Method,
@@ -89,7 +90,7 @@ pub struct Table3Row {
 
 /// Relative errors of one row against a reference row, percent. `None` when the
 /// reference value is zero or a value is not finite.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RelativeErrors {
     /// On the output at the maximum input (the column the paper quotes), %.
     pub output_at_max_percent: Option<f64>,
@@ -100,7 +101,7 @@ pub struct RelativeErrors {
 }
 
 /// One comparison: `|reference − compared| / reference` for every column.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Comparison {
     /// The row being checked (a measurement, or FEM against the analytical model).
     pub compared: Method,
@@ -111,7 +112,7 @@ pub struct Comparison {
 }
 
 /// Table 3 with its comparisons, ready to serialize as a JSON `table3` object.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Table3 {
     /// The rows present, in the paper's order.
     pub rows: Vec<Table3Row>,
@@ -133,10 +134,10 @@ fn errors(reference: &Table3Values, other: &Table3Values) -> RelativeErrors {
             reference.output_at_max_um,
             other.output_at_max_um,
         ),
-        output_at_min_percent: relative_error_percent(
-            reference.output_at_min_um,
-            other.output_at_min_um,
-        ),
+        output_at_min_percent: reference
+            .output_at_min_um
+            .zip(other.output_at_min_um)
+            .and_then(|(r, o)| relative_error_percent(r, o)),
         ratio_percent: relative_error_percent(reference.ratio, other.ratio),
     }
 }
@@ -197,7 +198,7 @@ mod tests {
     fn v(max: f64, min: f64, ratio: f64) -> Table3Values {
         Table3Values {
             output_at_max_um: max,
-            output_at_min_um: min,
+            output_at_min_um: Some(min),
             ratio,
         }
     }

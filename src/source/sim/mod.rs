@@ -190,6 +190,10 @@ pub struct Simulation {
     last_arrival: u64,
     queue: std::collections::VecDeque<Frame>,
     scratch: Vec<Vec<i32>>,
+    /// For commands posted while running (interactive sessions).
+    operator: plan::Operator,
+    operator_rng: ChaCha8Rng,
+    repeat_rng: ChaCha8Rng,
 }
 
 impl Simulation {
@@ -202,7 +206,8 @@ impl Simulation {
             r.set_stream(s);
             r
         };
-        let plan = plan::plan(&config, &mut rng(stream::OPERATOR));
+        let mut operator_rng = rng(stream::OPERATOR);
+        let plan = plan::plan(&config, &mut operator_rng);
         let model = config.stage.axis(config.program.axis).clone();
         let fs = config.daq.sample_rate_hz;
         let fs_true = fs * (1.0 + config.daq.clock_ppm * 1e-6);
@@ -305,6 +310,7 @@ impl Simulation {
                 })
                 .collect(),
         };
+        let config_for_operator = config.clone();
         let backlash = Backlash::new(
             config.operator.backlash_deg * config.session.pitch_um / 360.0,
             0.0,
@@ -342,7 +348,56 @@ impl Simulation {
             last_arrival: 0,
             queue: Default::default(),
             scratch: vec![Vec::new(); n],
+            operator: plan::Operator::new(&config_for_operator),
+            operator_rng,
+            repeat_rng: rep_rng,
         })
+    }
+
+    /// An interactive run: nothing moves until [`Simulation::push_command`]; the
+    /// acquisition runs until the caller stops pulling frames.
+    pub fn interactive(mut config: SimConfig) -> Result<Simulation, ConfigError> {
+        config.program.targets_um.clear();
+        config.program.sweep.count = 1;
+        config.program.cycles = 1;
+        config.program.bidirectional = false;
+        let mut sim = Simulation::new(config)?;
+        sim.plan.commands.clear();
+        sim.plan.segments.clear();
+        sim.repeat.clear();
+        sim.truth.points.clear();
+        sim.total = u64::MAX;
+        sim.operator = plan::Operator::new(&sim.config);
+        Ok(sim)
+    }
+
+    /// Posts a command (interactive sessions): the operator starts turning the knob
+    /// as soon as the samples generated so far end. Returns the command and its log
+    /// time; the frame itself comes out of the iterator in log-time order.
+    pub fn push_command(&mut self, target_deg: f64, direction: Direction) -> (u64, ScrewCommand) {
+        let started = self.session.started_ns;
+        let generated_s = self.generated() as f64 / self.fs_true;
+        let arrived_s = self.last_arrival.saturating_sub(started) as f64 * 1e-9;
+        let target_um = target_deg / 360.0 * self.config.session.pitch_um;
+        let planned = self.operator.command(
+            target_um,
+            direction,
+            0,
+            generated_s.max(arrived_s),
+            &mut self.operator_rng,
+            &mut self.plan.segments,
+        );
+        self.repeat.push(repeat_draw(
+            &self.model,
+            planned.move_um,
+            &mut self.repeat_rng,
+        ));
+        let out = (
+            started + secs_to_ns(planned.t_start),
+            planned.command.clone(),
+        );
+        self.plan.commands.push(planned);
+        out
     }
 
     /// The session header this run records.
@@ -462,6 +517,24 @@ impl Simulation {
         self.last_arrival = arrival;
         (arrival, first, last)
     }
+}
+
+/// One command's repeatability draw (axis under test, other axis, z), scaled by the
+/// size of its final approach.
+fn repeat_draw(model: &AxisModel, move_um: f64, rng: &mut ChaCha8Rng) -> [f64; 3] {
+    let scale = (move_um / model.repeat_full_move_um).min(1.0);
+    let mut d = [0.0; 3];
+    for (k, sd) in [
+        model.repeat_sd_um,
+        model.repeat_other_sd_um,
+        model.repeat_z_sd_um,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        d[k] = rng.sample::<f64, _>(StandardNormal) * sd * scale;
+    }
+    d
 }
 
 fn secs_to_ns(s: f64) -> u64 {

@@ -75,44 +75,70 @@ pub struct Plan {
     pub duration_s: f64,
 }
 
-/// Builds the plan of `config`'s program (`rng`: the operator's stream).
-pub fn plan(config: &SimConfig, rng: &mut ChaCha8Rng) -> Plan {
-    let p = &config.program;
-    let o = &config.operator;
-    let um_per_deg = config.session.pitch_um / 360.0;
-    let up = p.targets();
-    let mut sequence: Vec<(f64, Direction, u32)> = Vec::new();
-    for cycle in 0..p.cycles {
-        for t in &up {
-            sequence.push((*t, Direction::Up, cycle));
-        }
-        if p.bidirectional {
-            for t in up.iter().rev() {
-                sequence.push((*t, Direction::Down, cycle));
-            }
+/// The operator at the knob: turns each command into timed knob segments. Holds the
+/// state between commands, so a program (all at once) and an interactive session (one
+/// posted command at a time) share the same model.
+#[derive(Debug, Clone)]
+pub struct Operator {
+    /// Time at which the next move may start, s after the session start.
+    pub t: f64,
+    /// Knob position, µm of travel.
+    pub knob: f64,
+    previous: Option<Direction>,
+    next_id: u64,
+    um_per_deg: f64,
+    o: super::config::OperatorConfig,
+    overrun_um: f64,
+    axis: crate::model::Axis,
+    pitch_um: f64,
+}
+
+impl Operator {
+    /// An operator at rest at the screw's zero, ready at `lead_s`.
+    pub fn new(config: &SimConfig) -> Operator {
+        Operator {
+            t: config.operator.lead_s,
+            knob: 0.0,
+            previous: None,
+            next_id: 0,
+            um_per_deg: config.session.pitch_um / 360.0,
+            o: config.operator.clone(),
+            overrun_um: config.program.overrun_um,
+            axis: config.program.axis,
+            pitch_um: config.session.pitch_um,
         }
     }
-    let mut commands = Vec::with_capacity(sequence.len());
-    let mut segments = Vec::new();
-    let mut t = o.lead_s;
-    let mut knob = 0.0f64;
-    let mut previous: Option<Direction> = None;
-    for (i, (target_um, direction, cycle)) in sequence.into_iter().enumerate() {
+
+    /// Plans one command to `target_um` of input, starting no earlier than `not_before`
+    /// (s); appends its segments and returns it. `rng` is the operator's stream.
+    pub fn command(
+        &mut self,
+        target_um: f64,
+        direction: Direction,
+        cycle: u32,
+        not_before: f64,
+        rng: &mut ChaCha8Rng,
+        segments: &mut Vec<Segment>,
+    ) -> PlannedCommand {
+        let o = &self.o;
+        let um_per_deg = self.um_per_deg;
         let err: f64 = rng.sample::<f64, _>(StandardNormal) * o.reading_sd_deg * um_per_deg;
         let aim = target_um + err;
         let sign = match direction {
             Direction::Up => 1.0,
             Direction::Down => -1.0,
         };
+        let mut t = self.t.max(not_before);
         let t_start = t;
         let duration =
             |d_um: f64| o.min_move_s + (d_um.abs() / um_per_deg) / o.knob_speed_deg_per_s;
         // Overrun before each reversal, and whenever the knob would otherwise turn
         // against the approach direction to reach the aim.
-        let reversal = previous.is_some_and(|d| d != direction);
-        previous = Some(direction);
+        let reversal = self.previous.is_some_and(|d| d != direction);
+        self.previous = Some(direction);
+        let mut knob = self.knob;
         if reversal || (aim - knob) * sign < 0.0 {
-            let over = aim - sign * p.overrun_um;
+            let over = aim - sign * self.overrun_um;
             let d = duration(over - knob);
             segments.push(Segment {
                 t0: t,
@@ -135,12 +161,15 @@ pub fn plan(config: &SimConfig, rng: &mut ChaCha8Rng) -> Plan {
             a1: aim,
         });
         t += d;
-        knob = aim;
-        commands.push(PlannedCommand {
+        self.knob = aim;
+        self.t = t + o.hold_s;
+        let id = self.next_id;
+        self.next_id += 1;
+        PlannedCommand {
             command: ScrewCommand {
-                command_id: i as u64,
-                axis: p.axis,
-                target_deg: target_um * 360.0 / config.session.pitch_um,
+                command_id: id,
+                axis: self.axis,
+                target_deg: target_um * 360.0 / self.pitch_um,
                 direction,
                 cycle,
             },
@@ -148,9 +177,35 @@ pub fn plan(config: &SimConfig, rng: &mut ChaCha8Rng) -> Plan {
             t_end: t,
             knob_um: aim,
             move_um: delta.abs(),
-        });
-        t += o.hold_s;
+        }
     }
+}
+
+/// Builds the plan of `config`'s program (`rng`: the operator's stream).
+pub fn plan(config: &SimConfig, rng: &mut ChaCha8Rng) -> Plan {
+    let p = &config.program;
+    let o = &config.operator;
+    let up = p.targets();
+    let mut sequence: Vec<(f64, Direction, u32)> = Vec::new();
+    for cycle in 0..p.cycles {
+        for t in &up {
+            sequence.push((*t, Direction::Up, cycle));
+        }
+        if p.bidirectional {
+            for t in up.iter().rev() {
+                sequence.push((*t, Direction::Down, cycle));
+            }
+        }
+    }
+    let mut operator = Operator::new(config);
+    let mut segments = Vec::new();
+    let commands: Vec<PlannedCommand> = sequence
+        .into_iter()
+        .map(|(target_um, direction, cycle)| {
+            operator.command(target_um, direction, cycle, 0.0, rng, &mut segments)
+        })
+        .collect();
+    let t = operator.t;
     Plan {
         commands,
         segments,

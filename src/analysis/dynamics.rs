@@ -1,0 +1,830 @@
+//! Measured dynamics: natural frequency and damping ratio from the ring-down after a
+//! settled step.
+//!
+//! # What this module owns
+//!
+//! - [`fit_ringdown`]: one ring-down (the raw output the aligner kept before a point's
+//!   capture window, see `CaptureConfig::transient_s`) fitted by a damped sinusoid;
+//! - [`summarize`]: a run's [`Dynamics`], the median over its fits.
+//!
+//! Both are pure functions of their arguments (no I/O, no clock, no logging). They do
+//! not decide which points carry a transient (the aligner does) nor render anything.
+//!
+//! # The estimator, and why
+//!
+//! The stick-slip release at the end of a move is a step of the stage's input; the
+//! output answers with the step response of its dominant mode,
+//! `x(t) − x∞ = A·e^(−σt)·cos(ω_d t + φ)` with `σ = ζω_n`, `ω_d = ω_n·sqrt(1 − ζ²)`.
+//! Sampled at `T = 1/fs`, that is `Re(C·z^k)` with the pole `z = e^((−σ + iω_d)T)`, and a
+//! zero-order-hold discretization keeps the continuous mode's poles exactly at `e^(sT)`,
+//! so fitting the *continuous* model to the samples recovers the continuous `f_n` and
+//! `ζ` without a discretization bias (as long as `f_d < fs/2`: above Nyquist the fit
+//! finds the alias).
+//!
+//! 1. **Noise**: `σ_n` from the median absolute second difference (`Var Δ²r = 6σ_n²` for
+//!    white noise). Second differences ignore the smooth approach, and the median
+//!    ignores the ring, which fills a small part of the buffer.
+//! 2. **Where to look**: the ring's frequency `f₀` is the peak of the periodogram of
+//!    the first differences, whitened by `|2 sin(πf/fs)|²` (so it is the periodogram of
+//!    the samples without the leakage of the approach's trend), above 4 cycles per
+//!    buffer. The output is demodulated at `f₀` and averaged over one period (a
+//!    constant or a slow trend averages out, the ring does not); the envelope peaks
+//!    when that one-period window has just passed the release (the pre-release
+//!    offset still adds a little while the window straddles it, so the peak window
+//!    starts about a third of a period early), and the fit starts half a period after
+//!    the peak window's start: after the release, losing a few % of the ring.
+//!    Fitting across the release would bias both numbers; the smooth min-jerk approach
+//!    before it is no part of the model.
+//! 3. **Initial values**: `f_d` from the peak of the zero-padded (×4 or more) FFT of
+//!    the segment, with parabolic interpolation over the three bins about it. The FFT
+//!    alone resolves `fs/N` (≈ 2.5 Hz for 0.4 s); interpolation gets a fraction of that,
+//!    good enough to start from but biased by the decay and by the ring's phase. The
+//!    decay rate `σ` is the slope of the log of the one-period demodulated envelope
+//!    while it stands clear of the noise. The segment is then cut at 8 time constants
+//!    (the ring is below 0.04 % of its start; later samples only add noise, creep or
+//!    drift).
+//! 4. **Least squares**: `r_k = e^(−σt)(a cos ω t + b sin ω t) + c` (the settled level `c`
+//!    is free: the capture window's mean need not be the ring's asymptote to the nm) by
+//!    Levenberg–Marquardt with the analytic Jacobian on the Marquardt-scaled 5 × 5
+//!    normal equations (nalgebra's Cholesky). The fit gives the frequency to a small
+//!    fraction of an FFT bin and the decay rate directly, with their standard errors
+//!    from `s²(JᵀJ)⁻¹`.
+//! 5. **Acceptance**: a fit is reported only when it means something: the ring holds
+//!    at least [`MIN_CYCLES`] periods, `0 < ζ ≤` [`MAX_DAMPING`], the amplitude is at
+//!    least [`MIN_SNR`] times the residual RMS, the residual RMS is at most
+//!    [`MAX_RESIDUAL_FACTOR`] times the independent noise estimate of step 1 (the model
+//!    explains everything but the noise), and the decay rate's relative standard error
+//!    is at most [`MAX_DECAY_REL_SE`]. A tiny move (a resolution run's 0.5 µm step rings
+//!    with ≈ 0.015 µm under 0.03 µm of noise), pure noise or a constant gives `None`,
+//!    never a made-up number.
+//!
+//! Known limits: a gap in the buffer (the aligner restarts its settle search across
+//! one) is not seen here and would shift the times; a smooth approach faster than about
+//! `π·f·J` µm/s (J the release step) inside the buffer could outshine the ring in step
+//! 2.
+
+use super::moments::{Moments, Regression};
+use nalgebra::{Complex, SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Fewest samples [`fit_ringdown`] looks at.
+pub const MIN_SAMPLES: usize = 32;
+/// Fewest periods of the ring the fitted segment must hold.
+pub const MIN_CYCLES: f64 = 3.0;
+/// Largest damping ratio reported: above it a "ring" has too few visible cycles to tell
+/// frequency from decay.
+pub const MAX_DAMPING: f64 = 0.3;
+/// The ring's initial amplitude must be at least this many times the residual RMS.
+pub const MIN_SNR: f64 = 5.0;
+/// The residual RMS must be at most this many times the noise estimated from the
+/// second differences of the whole buffer.
+pub const MAX_RESIDUAL_FACTOR: f64 = 2.0;
+/// Largest relative standard error of the fitted decay rate.
+pub const MAX_DECAY_REL_SE: f64 = 0.25;
+
+/// Levenberg–Marquardt iteration cap (it converges in well under 20 from the spectral
+/// start).
+const MAX_ITER: usize = 100;
+/// The segment is cut at this many time constants `1/σ` of the initial decay estimate.
+const FIT_TIME_CONSTANTS: f64 = 8.0;
+
+/// A damped-sinusoid fit of one ring-down.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RingdownFit {
+    /// Undamped natural frequency, Hz (f_d / sqrt(1 − ζ²)).
+    pub natural_frequency_hz: f64,
+    /// Damping ratio.
+    pub damping_ratio: f64,
+    /// Initial amplitude of the ring, µm.
+    pub amplitude_um: f64,
+    /// RMS of the fit's residuals, µm.
+    pub residual_rms_um: f64,
+    /// Samples used.
+    pub samples: usize,
+}
+
+/// Fits the ring-down in `samples` (raw output readings before the capture window,
+/// oldest first) that settles at `settled_um`.
+///
+/// `None` when there is no significant ring (see the module docs, step 5), when the
+/// input is too short or not finite, or when the fit does not converge.
+pub fn fit_ringdown(samples: &[f64], sample_rate_hz: f64, settled_um: f64) -> Option<RingdownFit> {
+    let fs = sample_rate_hz;
+    if !(fs.is_finite() && fs > 0.0 && settled_um.is_finite())
+        || samples.len() < MIN_SAMPLES
+        || samples.iter().any(|v| !v.is_finite())
+    {
+        return None;
+    }
+    let r: Vec<f64> = samples.iter().map(|v| v - settled_um).collect();
+    let noise = noise_sd(&r)?;
+    // Step 2: where is the ring?
+    let f0 = dominant_frequency(&r, fs)?;
+    let period0 = ((fs / f0).round() as usize).max(2);
+    let window_start = envelope_peak(&r, fs, f0, period0)?;
+    let start = window_start + period0 / 2;
+    let seg = r.get(start..)?;
+    if (seg.len() as f64) < MIN_CYCLES * fs / f0 || seg.len() < MIN_SAMPLES {
+        return None;
+    }
+    // Step 3: initial values.
+    let f1 = spectral_peak(seg, fs, f0)?;
+    let period1 = ((fs / f1).round() as usize).max(2);
+    let sigma0 = log_envelope_decay(seg, fs, f1, period1, noise)
+        .filter(|s| *s > 0.0 && s.is_finite())
+        // No clean envelope: start from ζ = 2 % and let the fit decide.
+        .unwrap_or(0.02 * 2.0 * PI * f1);
+    let keep = ((FIT_TIME_CONSTANTS / sigma0 * fs).ceil() as usize)
+        .max((MIN_CYCLES * fs / f1).ceil() as usize + 1)
+        .max(MIN_SAMPLES);
+    let seg = &seg[..seg.len().min(keep)];
+    if (seg.len() as f64) < MIN_CYCLES * fs / f1 {
+        return None;
+    }
+    // Step 4: least squares.
+    let fit = levenberg_marquardt(seg, fs, sigma0, 2.0 * PI * f1)?;
+    // Step 5: is it significant?
+    let (sigma, wd) = (fit.p[3], fit.p[4]);
+    let amplitude = fit.p[0].hypot(fit.p[1]);
+    let n = seg.len();
+    let rms = (fit.ssr / n as f64).sqrt();
+    let wn = sigma.hypot(wd);
+    let zeta = sigma / wn;
+    let cycles = n as f64 / fs * wd / (2.0 * PI);
+    let ok = sigma > 0.0
+        && wd > 0.0
+        && wd < PI * fs
+        && zeta <= MAX_DAMPING
+        && cycles >= MIN_CYCLES
+        && amplitude >= MIN_SNR * rms
+        && (rms <= MAX_RESIDUAL_FACTOR * noise || rms <= 1e-9 * amplitude)
+        && fit
+            .se_sigma
+            .is_some_and(|se| se <= MAX_DECAY_REL_SE * sigma);
+    ok.then(|| RingdownFit {
+        natural_frequency_hz: wn / (2.0 * PI),
+        damping_ratio: zeta,
+        amplitude_um: amplitude,
+        residual_rms_um: rms,
+        samples: n,
+    })
+}
+
+/// A run's dynamics: `dynamics` in report v1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dynamics {
+    /// Natural frequency, Hz (median over the transients).
+    pub natural_frequency_hz: Option<f64>,
+    /// Damping ratio (median over the transients).
+    pub damping_ratio: Option<f64>,
+    /// Ring-downs that were fitted.
+    pub transients: u64,
+    /// Sample SD (n − 1) of the transients' natural frequencies, Hz; `None` below two.
+    #[serde(default)]
+    pub natural_frequency_sd_hz: Option<f64>,
+    /// Sample SD (n − 1) of the transients' damping ratios; `None` below two.
+    #[serde(default)]
+    pub damping_ratio_sd: Option<f64>,
+}
+
+/// Summarizes the fits of a run: medians (one odd transient does not move them) and
+/// sample SDs. Fits with a non-finite frequency or damping are left out (and not
+/// counted in `transients`); no fit gives `None` everywhere, never NaN.
+pub fn summarize(fits: &[RingdownFit]) -> Dynamics {
+    let used: Vec<&RingdownFit> = fits
+        .iter()
+        .filter(|f| f.natural_frequency_hz.is_finite() && f.damping_ratio.is_finite())
+        .collect();
+    let f: Vec<f64> = used.iter().map(|f| f.natural_frequency_hz).collect();
+    let z: Vec<f64> = used.iter().map(|f| f.damping_ratio).collect();
+    Dynamics {
+        natural_frequency_hz: median(&f),
+        damping_ratio: median(&z),
+        transients: used.len() as u64,
+        natural_frequency_sd_hz: f.iter().copied().collect::<Moments>().sd(),
+        damping_ratio_sd: z.iter().copied().collect::<Moments>().sd(),
+    }
+}
+
+/// Median of finite values; `None` when empty.
+fn median(v: &[f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let m = s.len() / 2;
+    Some(if s.len() % 2 == 1 {
+        s[m]
+    } else {
+        0.5 * (s[m - 1] + s[m])
+    })
+}
+
+/// White-noise SD from the median absolute second difference: for white noise
+/// `Δ²r_k = r_(k+1) − 2r_k + r_(k−1)` has variance `6σ²`, and `1.4826·MAD` is the SD of a
+/// normal variable. `None` when there are too few samples.
+fn noise_sd(r: &[f64]) -> Option<f64> {
+    if r.len() < 3 {
+        return None;
+    }
+    let mut d2: Vec<f64> = r
+        .windows(3)
+        .map(|w| (w[2] - 2.0 * w[1] + w[0]).abs())
+        .collect();
+    let mid = d2.len() / 2;
+    let (_, m, _) = d2.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(1.4826 * *m / 6f64.sqrt())
+}
+
+/// In-place radix-2 decimation-in-time FFT, `X_k = Σ x_j e^(−2πi jk/n)`; `n` a power of
+/// two (the callers pad).
+fn fft(buf: &mut [Complex<f64>]) {
+    let n = buf.len();
+    if n < 2 {
+        return;
+    }
+    debug_assert!(n.is_power_of_two());
+    let bits = n.trailing_zeros();
+    for i in 0..n {
+        let j = i.reverse_bits() >> (usize::BITS - bits);
+        if j > i {
+            buf.swap(i, j);
+        }
+    }
+    // Twiddles computed directly (not by recurrence), so the error stays at rounding.
+    let twiddle: Vec<Complex<f64>> = (0..n / 2)
+        .map(|k| {
+            let (s, c) = (-2.0 * PI * k as f64 / n as f64).sin_cos();
+            Complex::new(c, s)
+        })
+        .collect();
+    let mut len = 2;
+    while len <= n {
+        let half = len / 2;
+        let stride = n / len;
+        for chunk in buf.chunks_exact_mut(len) {
+            let (lo, hi) = chunk.split_at_mut(half);
+            for (k, (u, v)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
+                let t = *v * twiddle[k * stride];
+                *v = *u - t;
+                *u += t;
+            }
+        }
+        len <<= 1;
+    }
+}
+
+/// The spectrum of `x` zero-padded to `m` (a power of two ≥ `x.len()`).
+fn spectrum(x: &[f64], m: usize) -> Vec<Complex<f64>> {
+    let mut buf: Vec<Complex<f64>> = x.iter().map(|v| Complex::new(*v, 0.0)).collect();
+    buf.resize(m, Complex::new(0.0, 0.0));
+    fft(&mut buf);
+    buf
+}
+
+/// The frequency of the most prominent narrow peak of the periodogram of `r`, Hz.
+///
+/// The buffer holds more than the ring: the release step (its spectrum falls as 1/f
+/// and, below `f_n/Q`, outweighs the resonance), the tail of the approach, and a jump
+/// between its ends. All of these are smooth in frequency; the ring is a peak about
+/// `σ/π` wide. So each bin's power is compared with its neighbourhood — the lower of the
+/// mean powers over `[k/1.6, k/1.3]` and `[1.3k, 1.6k]` — and the bin with the largest
+/// ratio wins (pure noise gives ratios of a few; a ring, tens to thousands). The line
+/// through the end samples is removed first, so the zero-padded buffer has no jump.
+/// `None` for a constant.
+fn dominant_frequency(r: &[f64], fs: f64) -> Option<f64> {
+    let n = r.len();
+    let (first, last) = (r[0], r[n - 1]);
+    let slope = (last - first) / (n - 1) as f64;
+    let detrended: Vec<f64> = r
+        .iter()
+        .enumerate()
+        .map(|(k, v)| v - first - slope * k as f64)
+        .collect();
+    let m = n.next_power_of_two();
+    let half = m / 2;
+    let x = spectrum(&detrended, m);
+    let mut prefix = Vec::with_capacity(half + 1);
+    prefix.push(0.0);
+    let mut acc = 0.0;
+    for xk in &x[..half] {
+        acc += xk.norm_sqr();
+        prefix.push(acc);
+    }
+    let band = |lo: usize, hi: usize| -> Option<f64> {
+        // Mean power over bins lo..=hi, when it holds at least two bins.
+        let hi = hi.min(half - 1);
+        (hi > lo).then(|| (prefix[hi + 1] - prefix[lo]) / (hi + 1 - lo) as f64)
+    };
+    let mut best: Option<(usize, f64)> = None;
+    for k in 1..half {
+        let kf = k as f64;
+        let left = band((kf / 1.6).ceil() as usize, (kf / 1.3).floor() as usize);
+        let right = band((kf * 1.3).ceil() as usize, (kf * 1.6).floor() as usize);
+        let background = match (left, right) {
+            (Some(a), Some(b)) => a.min(b),
+            (Some(a), None) => a,
+            _ => continue,
+        };
+        let p = x[k].norm_sqr();
+        if p <= 0.0 {
+            continue;
+        }
+        let ratio = if background > 0.0 {
+            p / background
+        } else {
+            f64::INFINITY
+        };
+        if best.is_none_or(|(_, b)| ratio > b) {
+            best = Some((k, ratio));
+        }
+    }
+    best.map(|(k, _)| k as f64 * fs / m as f64)
+}
+
+/// The start of the one-period window (`period` samples) over which the output
+/// demodulated at `f_hz` is largest: the ring just after the release.
+fn envelope_peak(r: &[f64], fs: f64, f_hz: f64, period: usize) -> Option<usize> {
+    if r.len() < period {
+        return None;
+    }
+    let w = 2.0 * PI * f_hz / fs;
+    let mut sum = Complex::new(0.0, 0.0);
+    let mut best: Option<(usize, f64)> = None;
+    let z: Vec<Complex<f64>> = r
+        .iter()
+        .enumerate()
+        .map(|(k, v)| {
+            let (s, c) = (w * k as f64).sin_cos();
+            Complex::new(v * c, -v * s)
+        })
+        .collect();
+    for k in 0..z.len() {
+        sum += z[k];
+        if k >= period {
+            sum -= z[k - period];
+        }
+        if k + 1 >= period {
+            let e = sum.norm_sqr();
+            if best.is_none_or(|(_, b)| e > b) {
+                best = Some((k + 1 - period, e));
+            }
+        }
+    }
+    best.map(|(k, _)| k)
+}
+
+/// The damped frequency of `seg`, Hz: peak of the FFT zero-padded to at least 4× the
+/// segment, within ±20 % of `f_guess`, refined by a parabola through the peak bin and
+/// its neighbours.
+fn spectral_peak(seg: &[f64], fs: f64, f_guess: f64) -> Option<f64> {
+    let mean = seg.iter().sum::<f64>() / seg.len() as f64;
+    let centred: Vec<f64> = seg.iter().map(|v| v - mean).collect();
+    let m = (4 * seg.len()).next_power_of_two();
+    let x = spectrum(&centred, m);
+    let bin = fs / m as f64;
+    let lo = ((0.8 * f_guess / bin).floor() as usize).max(1);
+    let hi = ((1.2 * f_guess / bin).ceil() as usize).min(m / 2 - 1);
+    let mag = |k: usize| x[k].norm();
+    let k = (lo..=hi).max_by(|a, b| mag(*a).total_cmp(&mag(*b)))?;
+    let (a, b, c) = (mag(k - 1), mag(k), mag(k + 1));
+    let den = a - 2.0 * b + c;
+    let delta = if den < 0.0 {
+        (0.5 * (a - c) / den).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    };
+    let f = (k as f64 + delta) * bin;
+    (f > 0.0).then_some(f)
+}
+
+/// Initial decay rate σ, 1/s: the slope of ln(envelope) against time, the envelope
+/// being the one-period average of `seg` demodulated at `f_hz`, sampled every half
+/// period while it stays above 8 noise SDs of the envelope (`2σ_n/√period`).
+fn log_envelope_decay(seg: &[f64], fs: f64, f_hz: f64, period: usize, noise: f64) -> Option<f64> {
+    let w = 2.0 * PI * f_hz / fs;
+    let step = (period / 2).max(1);
+    let mut env: Vec<(f64, f64)> = Vec::new();
+    let mut k = period;
+    while k <= seg.len() {
+        let s: Complex<f64> = seg[k - period..k]
+            .iter()
+            .enumerate()
+            .map(|(j, v)| {
+                let (s, c) = (w * (k - period + j) as f64).sin_cos();
+                Complex::new(v * c, -v * s)
+            })
+            .sum();
+        let t = (k as f64 - period as f64 / 2.0) / fs;
+        env.push((t, 2.0 * s.norm() / period as f64));
+        k += step;
+    }
+    let peak = env.iter().map(|e| e.1).fold(0.0, f64::max);
+    let floor = (8.0 * 2.0 * noise / (period as f64).sqrt()).max(1e-9 * peak);
+    let reg: Regression = env
+        .iter()
+        .take_while(|(_, e)| *e > floor)
+        .map(|(t, e)| (*t, e.ln()))
+        .collect();
+    if reg.n() < 3 {
+        return None;
+    }
+    reg.slope().map(|s| -s)
+}
+
+/// The converged least-squares fit: parameters `[a, b, c, σ, ω]`, residual sum of
+/// squares, standard error of σ.
+struct Fit {
+    p: SVector<f64, 5>,
+    ssr: f64,
+    se_sigma: Option<f64>,
+}
+
+/// The model `e^(−σt)(a cos ωt + b sin ωt) + c` at `t`, and its gradient.
+#[inline]
+fn model(p: &SVector<f64, 5>, t: f64) -> (f64, SVector<f64, 5>) {
+    let (a, b, c, sigma, w) = (p[0], p[1], p[2], p[3], p[4]);
+    let e = (-sigma * t).exp();
+    let (s, co) = (w * t).sin_cos();
+    let osc = a * co + b * s;
+    let value = e * osc + c;
+    let grad =
+        SVector::<f64, 5>::from([e * co, e * s, 1.0, -t * e * osc, t * e * (b * co - a * s)]);
+    (value, grad)
+}
+
+/// Residual sum of squares of `p` over `y`.
+fn ssr(y: &[f64], fs: f64, p: &SVector<f64, 5>) -> f64 {
+    y.iter()
+        .enumerate()
+        .map(|(k, v)| {
+            let (m, _) = model(p, k as f64 / fs);
+            (v - m) * (v - m)
+        })
+        .sum()
+}
+
+/// JᵀJ, Jᵀe and the residual sum of squares at `p`.
+fn normal_equations(
+    y: &[f64],
+    fs: f64,
+    p: &SVector<f64, 5>,
+) -> (SMatrix<f64, 5, 5>, SVector<f64, 5>, f64) {
+    let mut jtj = SMatrix::<f64, 5, 5>::zeros();
+    let mut jte = SVector::<f64, 5>::zeros();
+    let mut ss = 0.0;
+    for (k, v) in y.iter().enumerate() {
+        let (m, g) = model(p, k as f64 / fs);
+        let e = v - m;
+        jtj.syger(1.0, &g, &g, 1.0);
+        jte.axpy(e, &g, 1.0);
+        ss += e * e;
+    }
+    jtj.fill_upper_triangle_with_lower_triangle();
+    (jtj, jte, ss)
+}
+
+/// Solves `(D⁻¹JᵀJD⁻¹ + λI) u = D⁻¹Jᵀe`, `δ = D⁻¹u` with `D = sqrt(diag JᵀJ)` (Marquardt's
+/// scaling: the parameters' units differ by orders of magnitude).
+fn scaled_step(
+    jtj: &SMatrix<f64, 5, 5>,
+    jte: &SVector<f64, 5>,
+    lambda: f64,
+) -> Option<SVector<f64, 5>> {
+    let d = jtj.diagonal().map(|x| x.sqrt());
+    if d.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+        return None;
+    }
+    let mut a = SMatrix::<f64, 5, 5>::from_fn(|i, j| jtj[(i, j)] / (d[i] * d[j]));
+    for i in 0..5 {
+        a[(i, i)] += lambda;
+    }
+    let u = a.cholesky()?.solve(&jte.component_div(&d));
+    Some(u.component_div(&d))
+}
+
+/// Linear least squares for `a, b, c` with σ and ω fixed.
+fn linear_start(y: &[f64], fs: f64, sigma: f64, w: f64) -> Option<SVector<f64, 5>> {
+    let mut ata = SMatrix::<f64, 3, 3>::zeros();
+    let mut aty = SVector::<f64, 3>::zeros();
+    for (k, v) in y.iter().enumerate() {
+        let t = k as f64 / fs;
+        let e = (-sigma * t).exp();
+        let (s, c) = (w * t).sin_cos();
+        let g = SVector::<f64, 3>::from([e * c, e * s, 1.0]);
+        ata.syger(1.0, &g, &g, 1.0);
+        aty.axpy(*v, &g, 1.0);
+    }
+    ata.fill_upper_triangle_with_lower_triangle();
+    let abc = ata.cholesky()?.solve(&aty);
+    Some(SVector::<f64, 5>::from([abc[0], abc[1], abc[2], sigma, w]))
+}
+
+/// Levenberg–Marquardt from (σ₀, ω₀) with the amplitudes and the offset from linear
+/// least squares. `None` when the problem is singular (no amplitude, too few samples).
+fn levenberg_marquardt(y: &[f64], fs: f64, sigma0: f64, w0: f64) -> Option<Fit> {
+    let mut p = linear_start(y, fs, sigma0, w0)?;
+    let (mut jtj, mut jte, mut ss) = normal_equations(y, fs, &p);
+    let mut lambda = 1e-3;
+    for _ in 0..MAX_ITER {
+        let Some(delta) = scaled_step(&jtj, &jte, lambda) else {
+            // Not positive definite at this damping (or a parameter without influence,
+            // e.g. no amplitude): damp harder, give up past the cap.
+            lambda *= 10.0;
+            if lambda > 1e10 {
+                return None;
+            }
+            continue;
+        };
+        let q = p + delta;
+        let admissible =
+            q[3] > 0.0 && q[4] > 0.0 && q[4] < PI * fs && q.iter().all(|v| v.is_finite());
+        let sq = if admissible {
+            ssr(y, fs, &q)
+        } else {
+            f64::INFINITY
+        };
+        if sq < ss {
+            let small_step =
+                (delta[3].abs() <= 1e-10 * q[3].abs()) && (delta[4].abs() <= 1e-12 * q[4].abs());
+            let small_gain = ss - sq <= 1e-14 * ss;
+            p = q;
+            (jtj, jte, ss) = normal_equations(y, fs, &p);
+            lambda = (lambda / 10.0).max(1e-12);
+            if small_step || small_gain {
+                break;
+            }
+        } else {
+            lambda *= 10.0;
+            if lambda > 1e10 {
+                break;
+            }
+        }
+    }
+    let dof = y.len().saturating_sub(5).max(1) as f64;
+    let d = jtj.diagonal().map(|x| x.sqrt());
+    let se_sigma = SMatrix::<f64, 5, 5>::from_fn(|i, j| jtj[(i, j)] / (d[i] * d[j]))
+        .cholesky()
+        .map(|c| c.inverse()[(3, 3)] / (d[3] * d[3]))
+        .map(|v| (ss / dof * v).sqrt())
+        .filter(|v| v.is_finite());
+    Some(Fit {
+        p,
+        ssr: ss,
+        se_sigma,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, Normal};
+
+    /// The stage's step response sampled as the aligner keeps it: `pre_s` of rest at
+    /// `−step` (relative to the settled level `settled`), then the release at a
+    /// fraction `frac` of a sample, then
+    /// `−step·e^(−σt)(cos ω_d t + σ/ω_d sin ω_d t)`, plus white noise of SD `noise`.
+    #[allow(clippy::too_many_arguments)]
+    fn step_response(
+        f_n: f64,
+        zeta: f64,
+        fs: f64,
+        pre_s: f64,
+        total_s: f64,
+        step: f64,
+        noise: f64,
+        seed: u64,
+    ) -> Vec<f64> {
+        let settled = 150.0;
+        let wn = 2.0 * PI * f_n;
+        let sigma = zeta * wn;
+        let wd = wn * (1.0 - zeta * zeta).sqrt();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let normal = Normal::new(0.0, noise).unwrap();
+        let n = (total_s * fs).round() as usize;
+        let t_jump = pre_s + 0.37 / fs;
+        (0..n)
+            .map(|k| {
+                let t = k as f64 / fs - t_jump;
+                let x = if t < 0.0 {
+                    -step
+                } else {
+                    -step * (-sigma * t).exp() * ((wd * t).cos() + sigma / wd * (wd * t).sin())
+                };
+                settled + x + normal.sample(&mut rng)
+            })
+            .collect()
+    }
+
+    fn rel(a: f64, b: f64) -> f64 {
+        (a - b).abs() / b.abs()
+    }
+
+    #[test]
+    fn fft_matches_the_naive_dft() {
+        // Oracle: X_k = Σ x_j e^(−2πi jk/n), computed term by term.
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let normal = Normal::new(0.0, 1.0).unwrap();
+        for n in [1usize, 2, 8, 64, 256] {
+            let x: Vec<f64> = (0..n).map(|_| normal.sample(&mut rng)).collect();
+            let fast = spectrum(&x, n);
+            for (k, fk) in fast.iter().enumerate() {
+                let slow: Complex<f64> = x
+                    .iter()
+                    .enumerate()
+                    .map(|(j, v)| {
+                        let a = -2.0 * PI * (j * k) as f64 / n as f64;
+                        Complex::new(v * a.cos(), v * a.sin())
+                    })
+                    .sum();
+                assert!((fk - slow).norm() < 1e-10 * (n as f64), "n {n} k {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn noise_free_damped_sinusoid_is_recovered_exactly() {
+        // f_n = 500 Hz, ζ = 0.03: ω_n = 3141.593 rad/s, σ = ζω_n = 94.248 1/s,
+        // ω_d = ω_n·sqrt(1 − 0.0009) = 3140.179 rad/s (f_d = 499.775 Hz). The ring
+        // starts at the first sample (no approach), amplitude 0.4 µm, phase 0.7 rad,
+        // 0.2 s at 10.24 kS/s. Without noise the fit is exact to rounding.
+        let fs = 10_240.0;
+        let (wn, zeta) = (2.0 * PI * 500.0, 0.03);
+        let sigma = zeta * wn;
+        let wd = wn * (1.0f64 - zeta * zeta).sqrt();
+        assert!((wd / (2.0 * PI) - 499.775).abs() < 1e-3);
+        let y: Vec<f64> = (0..2048)
+            .map(|k| {
+                let t = k as f64 / fs;
+                42.0 + 0.4 * (-sigma * t).exp() * (wd * t + 0.7).cos()
+            })
+            .collect();
+        let fit = fit_ringdown(&y, fs, 42.0).expect("a clean ring");
+        assert!(rel(fit.natural_frequency_hz, 500.0) < 1e-9, "{fit:?}");
+        assert!(rel(fit.damping_ratio, 0.03) < 1e-7, "{fit:?}");
+        assert!(fit.residual_rms_um < 1e-9, "{fit:?}");
+        // The fit starts half a period (10 samples) in: 0.4·e^(−σ·10/fs) = 0.364 µm.
+        assert!(fit.amplitude_um > 0.3 && fit.amplitude_um < 0.4, "{fit:?}");
+    }
+
+    #[test]
+    fn step_response_at_several_sample_rates() {
+        // 0.1 s of rest, then a 1 µm step response of 501 Hz, ζ = 0.03, under 0.01 µm
+        // of noise, 0.4 s in all (as the aligner's transient_s). With A/σ_n = 100 the
+        // decay rate's standard error is about sqrt(2·(σ_n/A)²·8σT) relative (the
+        // damped-exponential Cramér–Rao bound for small σT): 0.4 % at 10.24 kS/s,
+        // 0.9 % at 2.56 kS/s; the frequency's is ζ times that. Bounds: 0.1 % and 3 %.
+        for (fs, seed) in [(2_560.0, 1), (10_240.0, 2), (25_600.0, 3), (102_400.0, 4)] {
+            let y = step_response(501.0, 0.03, fs, 0.1, 0.4, 1.0, 0.01, seed);
+            let fit = fit_ringdown(&y, fs, 150.0).unwrap_or_else(|| panic!("no fit at {fs}"));
+            assert!(rel(fit.natural_frequency_hz, 501.0) < 1e-3, "{fs}: {fit:?}");
+            assert!(rel(fit.damping_ratio, 0.03) < 0.03, "{fs}: {fit:?}");
+            assert!(fit.residual_rms_um < 0.0125, "{fs}: {fit:?}");
+        }
+    }
+
+    #[test]
+    fn y_axis_mode_with_the_twins_noise() {
+        // 709 Hz, ζ = 0.03, 1.5 µm step under 0.03 µm (A/σ_n = 50): the relative SE of σ
+        // is about 0.5 % at 51.2 kS/s and 1.6 % at 5.12 kS/s (σT = 0.026).
+        for (fs, seed) in [(5_120.0, 11), (51_200.0, 12)] {
+            let y = step_response(709.0, 0.03, fs, 0.2, 0.4, 1.5, 0.03, seed);
+            let fit = fit_ringdown(&y, fs, 150.0).unwrap_or_else(|| panic!("no fit at {fs}"));
+            assert!(rel(fit.natural_frequency_hz, 709.0) < 1e-3, "{fs}: {fit:?}");
+            assert!(rel(fit.damping_ratio, 0.03) < 0.05, "{fs}: {fit:?}");
+        }
+    }
+
+    #[test]
+    fn ring_after_a_min_jerk_approach() {
+        // The approach: the last 0.25 s of a 10 µm min-jerk move (10τ³ − 15τ⁴ + 6τ⁵
+        // over 0.5 s) ending 0.47 µm short of the settled level, then the release.
+        let fs = 10_240.0;
+        let (wn, zeta) = (2.0 * PI * 501.0, 0.03);
+        let (sigma, wd) = (zeta * wn, wn * (1.0f64 - zeta * zeta).sqrt());
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let normal = Normal::new(0.0, 0.01).unwrap();
+        let (j, pre) = (0.47, 0.25);
+        let y: Vec<f64> = (0..4096)
+            .map(|k| {
+                let t = k as f64 / fs;
+                let x = if t < pre {
+                    let tau = (t + 0.25) / 0.5;
+                    let s = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau));
+                    -j - 10.0 * (1.0 - s)
+                } else {
+                    let t = t - pre;
+                    -j * (-sigma * t).exp() * ((wd * t).cos() + sigma / wd * (wd * t).sin())
+                };
+                x + normal.sample(&mut rng)
+            })
+            .collect();
+        let fit = fit_ringdown(&y, fs, 0.0).expect("a ring");
+        assert!(rel(fit.natural_frequency_hz, 501.0) < 1e-3, "{fit:?}");
+        assert!(rel(fit.damping_ratio, 0.03) < 0.03, "{fit:?}");
+    }
+
+    #[test]
+    fn median_of_realistic_rings_is_within_3_percent() {
+        // The twin's numbers: 0.35 µm rings under 0.03 µm of noise at 10.24 kS/s; one
+        // fit's ζ has ≈ 3 % SE, the median of 9 about 1.3 %.
+        let fits: Vec<RingdownFit> = (0..9)
+            .filter_map(|s| {
+                let y = step_response(501.0, 0.03, 10_240.0, 0.24, 0.4, 0.35, 0.03, 100 + s);
+                fit_ringdown(&y, 10_240.0, 150.0)
+            })
+            .collect();
+        assert_eq!(fits.len(), 9);
+        let d = summarize(&fits);
+        assert_eq!(d.transients, 9);
+        assert!(rel(d.natural_frequency_hz.unwrap(), 501.0) < 1e-3, "{d:?}");
+        assert!(rel(d.damping_ratio.unwrap(), 0.03) < 0.03, "{d:?}");
+        assert!(d.damping_ratio_sd.unwrap() < 0.003, "{d:?}");
+    }
+
+    #[test]
+    fn degenerate_inputs_give_none() {
+        assert_eq!(fit_ringdown(&[], 10_240.0, 0.0), None);
+        assert_eq!(fit_ringdown(&[1.0; 16], 10_240.0, 1.0), None);
+        assert_eq!(fit_ringdown(&[1.0; 4096], 10_240.0, 1.0), None);
+        assert_eq!(fit_ringdown(&[1.0; 4096], 10_240.0, 0.5), None);
+        let ring = step_response(501.0, 0.03, 10_240.0, 0.1, 0.4, 1.0, 0.01, 1);
+        assert_eq!(fit_ringdown(&ring, f64::NAN, 150.0), None);
+        assert_eq!(fit_ringdown(&ring, 0.0, 150.0), None);
+        assert_eq!(fit_ringdown(&ring, 10_240.0, f64::INFINITY), None);
+        let mut spoiled = ring.clone();
+        spoiled[100] = f64::NAN;
+        assert_eq!(fit_ringdown(&spoiled, 10_240.0, 150.0), None);
+        // A ramp (a move that has not settled) is no ring-down.
+        let ramp: Vec<f64> = (0..4096).map(|k| k as f64 * 1e-3).collect();
+        assert_eq!(fit_ringdown(&ramp, 10_240.0, 2.0), None);
+    }
+
+    #[test]
+    fn pure_noise_gives_none() {
+        for (seed, fs) in [(1, 10_240.0), (2, 10_240.0), (3, 25_600.0), (4, 102_400.0)] {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let normal = Normal::new(0.0, 0.03).unwrap();
+            let n = (0.4 * fs) as usize;
+            let y: Vec<f64> = (0..n).map(|_| 150.0 + normal.sample(&mut rng)).collect();
+            assert_eq!(fit_ringdown(&y, fs, 150.0), None, "seed {seed}");
+        }
+    }
+
+    #[test]
+    fn resolution_step_ring_is_below_the_noise_and_gives_none() {
+        // A 0.5 µm input step at ratio 0.31 releases 0.05 µm of input: 0.015 µm of
+        // ring under 0.03 µm of noise.
+        for seed in 1..=5 {
+            let y = step_response(501.0, 0.03, 10_240.0, 0.24, 0.4, 0.015, 0.03, seed);
+            assert_eq!(fit_ringdown(&y, 10_240.0, 150.0), None, "seed {seed}");
+        }
+    }
+
+    #[test]
+    fn summarize_takes_medians_and_sds() {
+        let fit = |f: f64, z: f64| RingdownFit {
+            natural_frequency_hz: f,
+            damping_ratio: z,
+            amplitude_um: 0.4,
+            residual_rms_um: 0.03,
+            samples: 1000,
+        };
+        let none = summarize(&[]);
+        assert_eq!(
+            none,
+            Dynamics {
+                natural_frequency_hz: None,
+                damping_ratio: None,
+                transients: 0,
+                natural_frequency_sd_hz: None,
+                damping_ratio_sd: None,
+            }
+        );
+        let one = summarize(&[fit(501.0, 0.03)]);
+        assert_eq!(one.natural_frequency_hz, Some(501.0));
+        assert_eq!(one.natural_frequency_sd_hz, None);
+        // f = 500, 502, 504: median 502, SD sqrt((4 + 0 + 4)/2) = 2.
+        // ζ = 0.03, 0.031, 0.5 (an odd transient): median 0.031.
+        let three = summarize(&[fit(504.0, 0.5), fit(500.0, 0.03), fit(502.0, 0.031)]);
+        assert_eq!(three.natural_frequency_hz, Some(502.0));
+        assert!((three.natural_frequency_sd_hz.unwrap() - 2.0).abs() < 1e-12);
+        assert_eq!(three.damping_ratio, Some(0.031));
+        assert_eq!(three.transients, 3);
+        // Even count: the mean of the middle two; a NaN fit is left out.
+        let four = summarize(&[
+            fit(500.0, 0.03),
+            fit(f64::NAN, 0.03),
+            fit(502.0, 0.032),
+            fit(510.0, 0.04),
+            fit(501.0, 0.031),
+        ]);
+        assert_eq!(four.transients, 4);
+        assert_eq!(four.natural_frequency_hz, Some(501.5));
+        assert!((four.damping_ratio.unwrap() - 0.0315).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,365 @@
+//! The HTTP API (axum, JSON, under `/api/v1`). Every error is a JSON object
+//! `{"error": {"status": N, "message": "..."}}` with the right status: 400 malformed
+//! request, 401 missing or wrong token, 404 unknown resource, 409 wrong state, 413 body
+//! too large, 422 a well-formed request that cannot be done. Paths never leave the
+//! recordings directory: a recording name is a bare file name ending in `.mcap`.
+
+use super::sessions::{App, CreateSession, PostCommand, SessionError};
+use axum::body::Bytes;
+use axum::extract::{DefaultBodyLimit, MatchedPath, Path, Request, State};
+use axum::http::{header, Method, StatusCode};
+use axum::middleware::{self, Next};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde_json::json;
+use std::sync::Arc;
+
+/// An API error.
+#[derive(Debug)]
+pub struct ApiError {
+    status: StatusCode,
+    message: String,
+}
+
+impl ApiError {
+    fn new(status: StatusCode, message: impl Into<String>) -> Self {
+        ApiError {
+            status,
+            message: message.into(),
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let body = json!({ "error": { "status": self.status.as_u16(), "message": self.message } });
+        (self.status, Json(body)).into_response()
+    }
+}
+
+impl From<SessionError> for ApiError {
+    fn from(e: SessionError) -> Self {
+        let status = match &e {
+            SessionError::NotFound(_) => StatusCode::NOT_FOUND,
+            SessionError::Conflict(_) => StatusCode::CONFLICT,
+            SessionError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            SessionError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        };
+        ApiError::new(status, e.to_string())
+    }
+}
+
+type ApiResult<T> = Result<T, ApiError>;
+
+/// The router of the daemon.
+pub fn router(app: Arc<App>) -> Router {
+    let limit = app.config.daemon.max_body_bytes;
+    Router::new()
+        .route("/healthz", get(healthz))
+        .route("/metrics", get(metrics))
+        .route("/api/v1/sessions", get(list_sessions).post(create_session))
+        .route("/api/v1/sessions/{id}", get(get_session))
+        .route("/api/v1/sessions/{id}/events", get(events))
+        .route("/api/v1/sessions/{id}/commands", post(post_command))
+        .route("/api/v1/sessions/{id}/stop", post(stop_session))
+        .route("/api/v1/recordings", get(list_recordings))
+        .route("/api/v1/recordings/{name}/report", get(recording_report))
+        .fallback(fallback)
+        .layer(DefaultBodyLimit::max(limit))
+        .layer(middleware::from_fn_with_state(app.clone(), auth))
+        .layer(middleware::from_fn_with_state(app.clone(), count))
+        .with_state(app)
+}
+
+async fn fallback(method: Method, uri: axum::http::Uri) -> ApiError {
+    ApiError::new(
+        StatusCode::NOT_FOUND,
+        format!("no route for {method} {}", uri.path()),
+    )
+}
+
+/// Counts requests by route and status; turns axum's plain-text rejections into JSON.
+async fn count(State(app): State<Arc<App>>, req: Request, next: Next) -> Response {
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map_or_else(|| "(unmatched)".to_string(), |m| m.as_str().to_string());
+    let res = next.run(req).await;
+    let status = res.status();
+    app.metrics.http(&route, status.as_u16());
+    let is_json = res
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| {
+            v.starts_with("application/json")
+                || v.starts_with("text/event-stream")
+                || v.starts_with("text/plain; version=0.0.4")
+        });
+    if (status.is_client_error() || status.is_server_error()) && !is_json {
+        let body = axum::body::to_bytes(res.into_body(), 64 * 1024)
+            .await
+            .unwrap_or_default();
+        let msg = String::from_utf8_lossy(&body).trim().to_string();
+        return ApiError::new(
+            status,
+            if msg.is_empty() {
+                status.to_string()
+            } else {
+                msg
+            },
+        )
+        .into_response();
+    }
+    res
+}
+
+/// With `auth_token` set, every mutating request needs `Authorization: Bearer <token>`.
+async fn auth(State(app): State<Arc<App>>, req: Request, next: Next) -> Response {
+    if let Some(token) = &app.config.daemon.auth_token {
+        let mutating = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
+        if mutating {
+            let ok = req
+                .headers()
+                .get(header::AUTHORIZATION)
+                .and_then(|v| v.to_str().ok())
+                .and_then(|v| v.strip_prefix("Bearer "))
+                .is_some_and(|t| constant_time_eq(t.as_bytes(), token.as_bytes()));
+            if !ok {
+                return ApiError::new(
+                    StatusCode::UNAUTHORIZED,
+                    "this request changes state: send Authorization: Bearer <token>",
+                )
+                .into_response();
+            }
+        }
+    }
+    next.run(req).await
+}
+
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// Parses a JSON body: 400 when it is not JSON, 422 when it is JSON of the wrong shape.
+fn parse_body<T: serde::de::DeserializeOwned>(body: &Bytes) -> ApiResult<T> {
+    if body.is_empty() {
+        return Err(ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "the request needs a JSON body",
+        ));
+    }
+    serde_json::from_slice(body).map_err(|e| {
+        let status = match e.classify() {
+            serde_json::error::Category::Data => StatusCode::UNPROCESSABLE_ENTITY,
+            _ => StatusCode::BAD_REQUEST,
+        };
+        ApiError::new(status, format!("request body: {e}"))
+    })
+}
+
+async fn healthz() -> Json<serde_json::Value> {
+    Json(json!({ "status": "ok", "version": env!("CARGO_PKG_VERSION") }))
+}
+
+async fn metrics(State(app): State<Arc<App>>) -> Response {
+    let text = app.metrics.render(&app.live_figures());
+    (
+        [(
+            header::CONTENT_TYPE,
+            "text/plain; version=0.0.4; charset=utf-8",
+        )],
+        text,
+    )
+        .into_response()
+}
+
+async fn list_sessions(State(app): State<Arc<App>>) -> ApiResult<Json<serde_json::Value>> {
+    Ok(Json(json!({ "sessions": app.list()? })))
+}
+
+async fn create_session(State(app): State<Arc<App>>, body: Bytes) -> ApiResult<Response> {
+    let req: CreateSession = parse_body(&body)?;
+    let view = app.create(req)?;
+    Ok((StatusCode::CREATED, Json(view)).into_response())
+}
+
+async fn get_session(State(app): State<Arc<App>>, Path(id): Path<String>) -> ApiResult<Response> {
+    Ok(Json(app.get(&id)?).into_response())
+}
+
+async fn post_command(
+    State(app): State<Arc<App>>,
+    Path(id): Path<String>,
+    body: Bytes,
+) -> ApiResult<Response> {
+    // 404 before 400/422: an unknown session is the first thing wrong.
+    app.get(&id)?;
+    let cmd: PostCommand = parse_body(&body)?;
+    let c = app.command(&id, cmd).await?;
+    Ok((StatusCode::ACCEPTED, Json(json!({ "command": c }))).into_response())
+}
+
+async fn stop_session(State(app): State<Arc<App>>, Path(id): Path<String>) -> ApiResult<Response> {
+    Ok(Json(app.stop(&id).await?).into_response())
+}
+
+async fn events(State(app): State<Arc<App>>, Path(id): Path<String>) -> ApiResult<Response> {
+    let entry = match app.entry(&id) {
+        Some(e) => e,
+        None => {
+            app.get(&id)?; // 404 for unknown ids
+            return Err(ApiError::new(
+                StatusCode::CONFLICT,
+                format!("session {id:?} is not running in this daemon: nothing to follow"),
+            ));
+        }
+    };
+    let rx = entry.shared.events.subscribe();
+    let first = serde_json::to_string(&app.view_entry(&entry)).unwrap_or_default();
+    let shutdown = app.shutdown.clone();
+    let shared = entry.shared.clone();
+    let initial = futures_util::stream::once(async move {
+        Ok::<_, std::convert::Infallible>(Event::default().event("session").data(first))
+    });
+    let stream = futures_util::stream::unfold(
+        (rx, shutdown, shared, false),
+        |(mut rx, mut shutdown, shared, ended)| async move {
+            use tokio::sync::broadcast::error::RecvError;
+            if ended {
+                return None;
+            }
+            loop {
+                let r = tokio::select! {
+                    r = rx.recv() => Some(r),
+                    _ = shutdown.wait_for(|v| *v) => None,
+                };
+                match r {
+                    None | Some(Err(RecvError::Closed)) => return None,
+                    // A slow viewer: the oldest events were dropped; count them, go on.
+                    Some(Err(RecvError::Lagged(n))) => {
+                        shared
+                            .viewer_drops
+                            .fetch_add(n, std::sync::atomic::Ordering::Relaxed);
+                        continue;
+                    }
+                    Some(Ok(ev)) => {
+                        let end = matches!(ev, crate::pipeline::live::LiveEvent::State { .. });
+                        let name = match &ev {
+                            crate::pipeline::live::LiveEvent::Point { .. } => "point",
+                            crate::pipeline::live::LiveEvent::Progress { .. } => "progress",
+                            crate::pipeline::live::LiveEvent::Warning { .. } => "warning",
+                            crate::pipeline::live::LiveEvent::State { .. } => "state",
+                        };
+                        let data = serde_json::to_string(&ev).unwrap_or_default();
+                        return Some((
+                            Ok(Event::default().event(name).data(data)),
+                            (rx, shutdown, shared, end),
+                        ));
+                    }
+                }
+            }
+        },
+    );
+    use futures_util::StreamExt;
+    Ok(Sse::new(initial.chain(stream))
+        .keep_alive(KeepAlive::default())
+        .into_response())
+}
+
+/// A recording name is a bare file name ending in `.mcap` (no separators, no `..`).
+fn recording_path(app: &App, name: &str) -> ApiResult<std::path::PathBuf> {
+    let ok = name.ends_with(".mcap")
+        && name.len() <= 255
+        && !name.starts_with('.')
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'.' | b'-' | b'_'));
+    if !ok {
+        return Err(ApiError::new(
+            StatusCode::BAD_REQUEST,
+            format!("{name:?} is not a recording name (a file name of letters, digits, '.', '-', '_' ending in .mcap)"),
+        ));
+    }
+    let path = app.config.daemon.recordings_dir.join(name);
+    if !path.is_file() {
+        return Err(ApiError::new(
+            StatusCode::NOT_FOUND,
+            format!("no recording {name:?}"),
+        ));
+    }
+    Ok(path)
+}
+
+async fn list_recordings(State(app): State<Arc<App>>) -> ApiResult<Json<serde_json::Value>> {
+    let dir = app.config.daemon.recordings_dir.clone();
+    let list = tokio::task::spawn_blocking(move || -> std::io::Result<Vec<serde_json::Value>> {
+        let mut out = Vec::new();
+        let mut entries: Vec<_> = std::fs::read_dir(&dir)?.filter_map(|e| e.ok()).collect();
+        entries.sort_by_key(|e| e.file_name());
+        for e in entries {
+            let p = e.path();
+            if p.extension().is_none_or(|x| x != "mcap") {
+                continue;
+            }
+            let meta = e.metadata()?;
+            let complete = crate::format::info::read_summary(&p)
+                .ok()
+                .flatten()
+                .is_some();
+            out.push(json!({
+                "name": e.file_name().to_string_lossy(),
+                "bytes": meta.len(),
+                "complete": complete,
+            }));
+        }
+        Ok(out)
+    })
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
+    .map_err(|e| {
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("listing recordings: {e}"),
+        )
+    })?;
+    Ok(Json(json!({ "recordings": list })))
+}
+
+async fn recording_report(
+    State(app): State<Arc<App>>,
+    Path(name): Path<String>,
+) -> ApiResult<Response> {
+    let path = recording_path(&app, &name)?;
+    let app2 = app.clone();
+    let report = tokio::task::spawn_blocking(move || -> anyhow::Result<crate::report::Report> {
+        let meta = std::fs::metadata(&path)?;
+        let mtime = meta
+            .modified()
+            .ok()
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map_or(0, |d| d.as_nanos() as u64);
+        // The store caches the analysis of a file of this size and time.
+        let cached = app2
+            .store
+            .get_run(&name)?
+            .filter(|r| r.file_size == meta.len() && r.file_mtime_ns == mtime);
+        let row = match cached {
+            Some(r) => r,
+            None => {
+                super::recover::analyze_into_store(&app2.store, &path, &name, crate::cli::now_ns())?
+                    .ok_or_else(|| anyhow::anyhow!("{name}: the recording cannot be analyzed"))?
+            }
+        };
+        let run: crate::report::RunReport = serde_json::from_str(&row.report_json)?;
+        let mut report = crate::report::Report::new(vec![run], Vec::new());
+        crate::cli::attach_stage_model(&mut report, None)?;
+        Ok(report)
+    })
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
+    .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, format!("{e:#}")))?;
+    Ok(Json(report).into_response())
+}

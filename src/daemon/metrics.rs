@@ -1,0 +1,119 @@
+//! Prometheus text-format metrics: counters kept as atomics, rendered on demand.
+
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+
+/// Counters of the daemon.
+#[derive(Default)]
+pub struct Metrics {
+    /// HTTP requests by (route, status).
+    pub http: Mutex<BTreeMap<(String, u16), u64>>,
+    /// Samples, points, drops, bytes and flushes of sessions that have ended.
+    pub ended_samples: AtomicU64,
+    /// Points of sessions that have ended.
+    pub ended_points: AtomicU64,
+    /// Samples lost in DAQ gaps of sessions that have ended.
+    pub ended_dropped: AtomicU64,
+    /// Recorder bytes of sessions that have ended.
+    pub recorder_bytes: AtomicU64,
+    /// Recorder flushes of sessions that have ended.
+    pub recorder_flushes: AtomicU64,
+    /// Viewer events dropped of sessions that have ended.
+    pub ended_viewer_drops: AtomicU64,
+}
+
+/// The live figures added to the ended ones at render time.
+#[derive(Default)]
+pub struct LiveFigures {
+    /// Sessions by state.
+    pub by_state: BTreeMap<&'static str, u64>,
+    /// Samples of running sessions.
+    pub samples: u64,
+    /// Points of running sessions.
+    pub points: u64,
+    /// Samples lost in gaps of running sessions.
+    pub dropped: u64,
+    /// Viewer drops of running sessions.
+    pub viewer_drops: u64,
+}
+
+impl Metrics {
+    /// Counts one HTTP request.
+    pub fn http(&self, route: &str, status: u16) {
+        if let Ok(mut m) = self.http.lock() {
+            *m.entry((route.to_string(), status)).or_insert(0) += 1;
+        }
+    }
+
+    /// Renders the exposition text.
+    pub fn render(&self, live: &LiveFigures) -> String {
+        let mut s = String::new();
+        let c = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        let _ = writeln!(s, "# HELP stagecal_sessions Sessions by state.");
+        let _ = writeln!(s, "# TYPE stagecal_sessions gauge");
+        for state in ["running", "finished", "stopped", "interrupted", "failed"] {
+            let _ = writeln!(
+                s,
+                "stagecal_sessions{{state=\"{state}\"}} {}",
+                live.by_state.get(state).copied().unwrap_or(0)
+            );
+        }
+        let counter = |s: &mut String, name: &str, help: &str, v: u64| {
+            let _ = writeln!(s, "# HELP {name} {help}");
+            let _ = writeln!(s, "# TYPE {name} counter");
+            let _ = writeln!(s, "{name} {v}");
+        };
+        counter(
+            &mut s,
+            "stagecal_samples_ingested_total",
+            "DAQ samples ingested (all channels).",
+            c(&self.ended_samples) + live.samples,
+        );
+        counter(
+            &mut s,
+            "stagecal_samples_dropped_total",
+            "DAQ samples lost in gaps.",
+            c(&self.ended_dropped) + live.dropped,
+        );
+        counter(
+            &mut s,
+            "stagecal_points_captured_total",
+            "Calibration points captured.",
+            c(&self.ended_points) + live.points,
+        );
+        counter(
+            &mut s,
+            "stagecal_viewer_events_dropped_total",
+            "Events dropped for slow viewers.",
+            c(&self.ended_viewer_drops) + live.viewer_drops,
+        );
+        counter(
+            &mut s,
+            "stagecal_recorder_bytes_total",
+            "Bytes written by recorders of ended sessions.",
+            c(&self.recorder_bytes),
+        );
+        counter(
+            &mut s,
+            "stagecal_recorder_flushes_total",
+            "Chunk flushes by recorders of ended sessions.",
+            c(&self.recorder_flushes),
+        );
+        let _ = writeln!(
+            s,
+            "# HELP stagecal_http_requests_total HTTP requests by route and status."
+        );
+        let _ = writeln!(s, "# TYPE stagecal_http_requests_total counter");
+        if let Ok(m) = self.http.lock() {
+            for ((route, status), n) in m.iter() {
+                let _ = writeln!(
+                    s,
+                    "stagecal_http_requests_total{{route=\"{route}\",status=\"{status}\"}} {n}"
+                );
+            }
+        }
+        s
+    }
+}

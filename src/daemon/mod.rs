@@ -1,0 +1,133 @@
+//! The daemon (`stagecal serve`): the HTTP API under `/api/v1`, the session manager,
+//! metrics, crash recovery at start and graceful shutdown.
+//!
+//! It owns the network and the process lifecycle; numbers come from the same pipeline
+//! as `replay` and `acquire` (`pipeline::live`, `pipeline::replay`), results go to the
+//! store.
+
+pub mod api;
+pub mod metrics;
+pub mod recover;
+pub mod sessions;
+
+use crate::config::Config;
+use crate::store::Store;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {}
+        _ = term => {}
+    }
+}
+
+/// A running server: its address and a way to stop it (for tests and `serve`).
+pub struct Server {
+    /// The bound address (port 0 resolved).
+    pub addr: SocketAddr,
+    /// The application state.
+    pub app: Arc<sessions::App>,
+    shutdown: tokio::sync::watch::Sender<bool>,
+    task: tokio::task::JoinHandle<std::io::Result<()>>,
+}
+
+impl Server {
+    /// Opens the store, recovers interrupted recordings, binds and starts serving.
+    pub async fn start(config: Config, bind: SocketAddr) -> anyhow::Result<Server> {
+        std::fs::create_dir_all(&config.daemon.recordings_dir)?;
+        let store = Arc::new(Store::open(&config.daemon.data_dir)?);
+        let recovered = {
+            let (store, config) = (store.clone(), config.clone());
+            tokio::task::spawn_blocking(move || recover::at_start(&config, &store)).await??
+        };
+        for r in &recovered {
+            tracing::warn!(recording = %r, "recovered an interrupted recording");
+        }
+        let (shutdown, shutdown_rx) = tokio::sync::watch::channel(false);
+        let app = Arc::new(sessions::App::new(config, store, shutdown_rx.clone()));
+        let listener = tokio::net::TcpListener::bind(bind).await?;
+        let addr = listener.local_addr()?;
+        let router = api::router(app.clone());
+        let mut rx = shutdown_rx;
+        let task = tokio::spawn(async move {
+            axum::serve(
+                listener,
+                router.into_make_service_with_connect_info::<SocketAddr>(),
+            )
+            .with_graceful_shutdown(async move {
+                let _ = rx.wait_for(|v| *v).await;
+            })
+            .await
+        });
+        tracing::info!(%addr, "stagecal serve listening");
+        Ok(Server {
+            addr,
+            app,
+            shutdown,
+            task,
+        })
+    }
+
+    /// Stops every session (finalizing recordings), then the server, within the
+    /// configured timeout. Returns how many sessions were stopped.
+    pub async fn shutdown(self) -> anyhow::Result<usize> {
+        let timeout = Duration::from_secs_f64(self.app.config.daemon.shutdown_timeout_s);
+        let app = self.app.clone();
+        let stopped = match tokio::time::timeout(timeout, app.stop_all()).await {
+            Ok(n) => n,
+            Err(_) => {
+                tracing::error!(
+                    ?timeout,
+                    "sessions did not finalize within the shutdown timeout"
+                );
+                0
+            }
+        };
+        let _ = self.shutdown.send(true);
+        match tokio::time::timeout(timeout, self.task).await {
+            Ok(r) => r??,
+            Err(_) => tracing::warn!("connections still open at the shutdown timeout; closing"),
+        }
+        Ok(stopped)
+    }
+}
+
+/// `stagecal serve`: runs until SIGINT/SIGTERM.
+pub fn serve(config: Config, bind: Option<SocketAddr>) -> anyhow::Result<()> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let bind = match bind {
+            Some(b) => b,
+            None => config.daemon.bind.parse()?,
+        };
+        let server = Server::start(config, bind).await?;
+        eprintln!("stagecal serve: listening on http://{}", server.addr);
+        shutdown_signal().await;
+        let t = std::time::Instant::now();
+        let n = server.shutdown().await?;
+        eprintln!(
+            "stagecal serve: stopped {n} running session(s) and shut down in {:.2} s",
+            t.elapsed().as_secs_f64()
+        );
+        Ok(())
+    })
+}

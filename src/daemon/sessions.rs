@@ -1,0 +1,575 @@
+//! The session manager: starts live sessions, keeps their shared state, persists
+//! every session and its result to the store, stops them all on shutdown.
+
+use super::metrics::{LiveFigures, Metrics};
+use crate::config::Config;
+use crate::model::{Axis, Direction, ScrewCommand};
+use crate::pipeline::live::{self, Control, LiveOptions, SessionState, Shared};
+use crate::source::sim::{SimConfig, Simulation};
+use crate::store::{SessionRow, SessionUpdate, Store};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+
+/// The kind of a live session.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    /// The twin's operator follows a preset or a target list.
+    #[default]
+    Program,
+    /// Nothing moves until a command is posted.
+    Interactive,
+}
+
+impl Kind {
+    fn as_str(self) -> &'static str {
+        match self {
+            Kind::Program => "program",
+            Kind::Interactive => "interactive",
+        }
+    }
+}
+
+fn default_preset() -> String {
+    "paper-x".into()
+}
+fn default_speed() -> f64 {
+    1.0
+}
+fn default_true() -> bool {
+    true
+}
+
+/// `source` of a session request: the simulated NI USB-4432 (a real DAQ driver would
+/// be another `kind`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SourceSpec {
+    /// Must be `sim`.
+    pub kind: String,
+    /// Twin preset.
+    #[serde(default = "default_preset")]
+    pub preset: String,
+    /// Seed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Pace: 1 is real time.
+    #[serde(default = "default_speed")]
+    pub speed: f64,
+    /// Nominal sample rate, Hz.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sample_rate_hz: Option<f64>,
+    /// Program sessions: input targets, µm (instead of the preset's sweep).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub targets_um: Option<Vec<f64>>,
+    /// The axis (default: the preset's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axis: Option<Axis>,
+}
+
+/// `POST /api/v1/sessions` body.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CreateSession {
+    /// `program` (default) or `interactive`.
+    #[serde(default)]
+    pub kind: Kind,
+    /// The source.
+    pub source: SourceSpec,
+    /// Record to the recordings directory (default true).
+    #[serde(default = "default_true")]
+    pub record: bool,
+}
+
+/// `POST /api/v1/sessions/{id}/commands` body.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PostCommand {
+    /// Axis of the screw.
+    pub axis: Axis,
+    /// Absolute target angle, degrees.
+    pub target_deg: f64,
+    /// Approach direction (default up).
+    #[serde(default = "default_up")]
+    pub direction: Direction,
+}
+
+fn default_up() -> Direction {
+    Direction::Up
+}
+
+/// An error the API turns into a status.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// 404.
+    #[error("{0}")]
+    NotFound(String),
+    /// 409.
+    #[error("{0}")]
+    Conflict(String),
+    /// 422.
+    #[error("{0}")]
+    Invalid(String),
+    /// 500.
+    #[error("{0}")]
+    Internal(String),
+}
+
+/// One session the daemon started.
+pub struct Entry {
+    /// Id.
+    pub id: String,
+    /// Kind.
+    pub kind: Kind,
+    /// The request's source.
+    pub source: SourceSpec,
+    /// Recording on?
+    pub record: bool,
+    /// The recording's file name.
+    pub recording: Option<String>,
+    /// Creation time, ns.
+    pub created_ns: u64,
+    /// The session's axis.
+    pub axis: Axis,
+    /// Live state.
+    pub shared: Arc<Shared>,
+    control: flume::Sender<Control>,
+    done: tokio::sync::watch::Receiver<bool>,
+}
+
+/// The daemon's state.
+pub struct App {
+    /// Configuration.
+    pub config: Config,
+    /// Results store.
+    pub store: Arc<Store>,
+    /// Counters.
+    pub metrics: Metrics,
+    sessions: Mutex<BTreeMap<String, Arc<Entry>>>,
+    /// Flips to true at shutdown (SSE streams end).
+    pub shutdown: tokio::sync::watch::Receiver<bool>,
+    counter: AtomicU64,
+}
+
+/// The JSON view of a session.
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionView {
+    /// Id.
+    pub id: String,
+    /// Kind.
+    pub kind: String,
+    /// State.
+    pub state: String,
+    /// Source as requested.
+    pub source: serde_json::Value,
+    /// Recording on?
+    pub record: bool,
+    /// Recording file name.
+    pub recording: Option<String>,
+    /// Creation time, ns.
+    pub created_ns: u64,
+    /// Progress (live sessions of this daemon run).
+    pub progress: Option<live::Progress>,
+    /// Report v1 so far (or final).
+    pub report: Option<serde_json::Value>,
+    /// Error of a failed or interrupted session.
+    pub error: Option<String>,
+}
+
+impl App {
+    /// A manager over `store`.
+    pub fn new(
+        config: Config,
+        store: Arc<Store>,
+        shutdown: tokio::sync::watch::Receiver<bool>,
+    ) -> App {
+        App {
+            config,
+            store,
+            metrics: Metrics::default(),
+            sessions: Mutex::new(BTreeMap::new()),
+            shutdown,
+            counter: AtomicU64::new(0),
+        }
+    }
+
+    fn entries(&self) -> Vec<Arc<Entry>> {
+        self.sessions
+            .lock()
+            .map(|m| m.values().cloned().collect())
+            .unwrap_or_default()
+    }
+
+    /// A session started by this daemon run.
+    pub fn entry(&self, id: &str) -> Option<Arc<Entry>> {
+        self.sessions.lock().ok().and_then(|m| m.get(id).cloned())
+    }
+
+    fn running(&self) -> usize {
+        self.entries()
+            .iter()
+            .filter(|e| e.shared.snapshot().state == SessionState::Running)
+            .count()
+    }
+
+    /// Starts a session.
+    pub fn create(self: &Arc<Self>, req: CreateSession) -> Result<SessionView, SessionError> {
+        let src = &req.source;
+        if src.kind != "sim" {
+            return Err(SessionError::Invalid(format!(
+                "source.kind {:?} is not available: this daemon has the simulated NI USB-4432 (\"sim\")",
+                src.kind
+            )));
+        }
+        if !(src.speed.is_finite() && src.speed > 0.0 && src.speed <= 1000.0) {
+            return Err(SessionError::Invalid(format!(
+                "source.speed must be in (0, 1000], got {}",
+                src.speed
+            )));
+        }
+        let mut config = SimConfig::preset(&src.preset)
+            .map_err(|e| SessionError::Invalid(format!("source.preset: {e}")))?;
+        if let Some(s) = src.seed {
+            config.seed = s;
+        }
+        if let Some(r) = src.sample_rate_hz {
+            config.daq.sample_rate_hz = r;
+        }
+        if let Some(a) = src.axis {
+            config.program.axis = a;
+            config.program.name = format!("{}-{}", config.program.name, a);
+        }
+        if let Some(t) = &src.targets_um {
+            if t.is_empty() {
+                return Err(SessionError::Invalid("source.targets_um is empty".into()));
+            }
+            config.program.targets_um = t.clone();
+            config.program.name = "targets".into();
+        }
+        if self.running() >= self.config.daemon.max_sessions {
+            return Err(SessionError::Conflict(format!(
+                "{} sessions are running (daemon.max_sessions); stop one first",
+                self.config.daemon.max_sessions
+            )));
+        }
+        let now = crate::cli::now_ns();
+        config.session.started_ns = now;
+        let n = self.counter.fetch_add(1, Ordering::Relaxed) + 1;
+        let stamp = crate::model::fmt_time_ns(now);
+        let id = format!(
+            "{}{}{}{}{}Z-{}-{n}",
+            &stamp[..4],
+            &stamp[5..7],
+            &stamp[8..10],
+            &stamp[11..13],
+            &format!("{}{}", &stamp[14..16], &stamp[17..19]),
+            src.preset
+        );
+        config.session.session_id = id.clone();
+        config
+            .validate()
+            .map_err(|e| SessionError::Invalid(format!("source: {e}")))?;
+        let axis = config.program.axis;
+        let sim = match req.kind {
+            Kind::Program => Simulation::new(config),
+            Kind::Interactive => Simulation::interactive(config),
+        }
+        .map_err(|e| SessionError::Invalid(format!("source: {e}")))?;
+        let planned = match req.kind {
+            Kind::Program => Some(sim.commands().count() as u64),
+            Kind::Interactive => None,
+        };
+        let recording = req.record.then(|| format!("{id}.mcap"));
+        let record_path = recording
+            .as_ref()
+            .map(|r| self.config.daemon.recordings_dir.join(r));
+        let shared = Shared::new(planned);
+        let source_json = serde_json::to_string(&req.source).unwrap_or_default();
+        self.store
+            .insert_session(&SessionRow {
+                id: id.clone(),
+                kind: req.kind.as_str().into(),
+                state: "running".into(),
+                source_json,
+                record: req.record,
+                recording: recording.clone(),
+                created_ns: now,
+                updated_ns: now,
+                report_json: None,
+                error: None,
+            })
+            .map_err(|e| SessionError::Internal(e.to_string()))?;
+        let name = record_path
+            .as_ref()
+            .map_or_else(|| id.clone(), |p| p.display().to_string());
+        let handle = live::spawn(
+            name,
+            sim,
+            LiveOptions {
+                speed: req.source.speed,
+                record: record_path,
+                capture: self.config.capture.clone(),
+                recorder: crate::format::RecorderConfig {
+                    flush_interval: std::time::Duration::from_secs_f64(
+                        self.config.daemon.flush_interval_s,
+                    ),
+                    ..Default::default()
+                },
+            },
+            shared.clone(),
+        )
+        .map_err(|e| SessionError::Internal(e.to_string()))?;
+        let (done_tx, done_rx) = tokio::sync::watch::channel(false);
+        let entry = Arc::new(Entry {
+            id: id.clone(),
+            kind: req.kind,
+            source: req.source,
+            record: req.record,
+            recording,
+            created_ns: now,
+            axis,
+            shared,
+            control: handle.control.clone(),
+            done: done_rx,
+        });
+        if let Ok(mut m) = self.sessions.lock() {
+            m.insert(id.clone(), entry.clone());
+        }
+        // The finisher: when the session's thread ends, persist its result.
+        let app = self.clone();
+        let thread = handle.thread;
+        tokio::spawn(async move {
+            let res = tokio::task::spawn_blocking(move || thread.join()).await;
+            let res = match res {
+                Ok(Ok(r)) => r,
+                _ => live::LiveResult {
+                    state: SessionState::Failed,
+                    report: None,
+                    recording: None,
+                    error: Some("the session thread panicked".into()),
+                },
+            };
+            let e2 = entry.clone();
+            let app2 = app.clone();
+            let _ = tokio::task::spawn_blocking(move || app2.persist(&e2, &res)).await;
+            let _ = done_tx.send(true);
+        });
+        let entry = self
+            .entry(&id)
+            .ok_or_else(|| SessionError::Internal("the session vanished".into()))?;
+        Ok(self.view_entry(&entry))
+    }
+
+    fn persist(&self, e: &Entry, res: &live::LiveResult) {
+        let snap = e.shared.snapshot();
+        let m = &self.metrics;
+        m.ended_samples
+            .fetch_add(snap.progress.samples, Ordering::Relaxed);
+        m.ended_points
+            .fetch_add(snap.progress.points, Ordering::Relaxed);
+        m.ended_dropped
+            .fetch_add(snap.progress.dropped_samples, Ordering::Relaxed);
+        m.ended_viewer_drops
+            .fetch_add(snap.progress.viewer_drops, Ordering::Relaxed);
+        m.recorder_bytes
+            .fetch_add(snap.recorder_bytes, Ordering::Relaxed);
+        m.recorder_flushes
+            .fetch_add(snap.recorder_flushes, Ordering::Relaxed);
+        let report_json = res
+            .report
+            .as_ref()
+            .and_then(|r| serde_json::to_string(r).ok());
+        let now = crate::cli::now_ns();
+        if let Err(err) = self.store.update_session(&SessionUpdate {
+            id: e.id.clone(),
+            state: res.state.as_str().into(),
+            updated_ns: now,
+            recording: None,
+            report_json,
+            error: res.error.clone(),
+        }) {
+            tracing::error!(session = %e.id, error = %err, "cannot store the session's result");
+        }
+        if let Some(name) = &e.recording {
+            let path = self.config.daemon.recordings_dir.join(name);
+            if let Err(err) = super::recover::analyze_into_store(&self.store, &path, name, now) {
+                tracing::error!(session = %e.id, error = %err, "cannot analyze the session's recording");
+            }
+        }
+    }
+
+    /// The JSON view of a live entry.
+    pub fn view_entry(&self, e: &Entry) -> SessionView {
+        let snap = e.shared.snapshot();
+        SessionView {
+            id: e.id.clone(),
+            kind: e.kind.as_str().into(),
+            state: snap.state.as_str().into(),
+            source: serde_json::to_value(&e.source).unwrap_or_default(),
+            record: e.record,
+            recording: e.recording.clone(),
+            created_ns: e.created_ns,
+            progress: Some(snap.progress),
+            report: snap.report.and_then(|r| serde_json::to_value(r).ok()),
+            error: snap.error,
+        }
+    }
+
+    fn view_row(row: SessionRow) -> SessionView {
+        SessionView {
+            id: row.id,
+            kind: row.kind,
+            state: row.state,
+            source: serde_json::from_str(&row.source_json).unwrap_or_default(),
+            record: row.record,
+            recording: row.recording,
+            created_ns: row.created_ns,
+            progress: None,
+            report: row.report_json.and_then(|r| serde_json::from_str(&r).ok()),
+            error: row.error,
+        }
+    }
+
+    /// One session, live or from the store.
+    pub fn get(&self, id: &str) -> Result<SessionView, SessionError> {
+        if let Some(e) = self.entry(id) {
+            return Ok(self.view_entry(&e));
+        }
+        match self.store.get_session(id) {
+            Ok(Some(row)) => Ok(Self::view_row(row)),
+            Ok(None) => Err(SessionError::NotFound(format!("no session {id:?}"))),
+            Err(e) => Err(SessionError::Internal(e.to_string())),
+        }
+    }
+
+    /// Every session: this run's live ones and the stored ones, newest first.
+    pub fn list(&self) -> Result<Vec<SessionView>, SessionError> {
+        let rows = self
+            .store
+            .list_sessions()
+            .map_err(|e| SessionError::Internal(e.to_string()))?;
+        Ok(rows
+            .into_iter()
+            .map(|row| match self.entry(&row.id) {
+                Some(e) => self.view_entry(&e),
+                None => Self::view_row(row),
+            })
+            .collect())
+    }
+
+    /// Posts a command to an interactive session.
+    pub async fn command(&self, id: &str, cmd: PostCommand) -> Result<ScrewCommand, SessionError> {
+        let e = self
+            .entry(id)
+            .ok_or_else(|| match self.store.get_session(id) {
+                Ok(Some(_)) => SessionError::Conflict(format!("session {id:?} is not running")),
+                _ => SessionError::NotFound(format!("no session {id:?}")),
+            })?;
+        if e.kind != Kind::Interactive {
+            return Err(SessionError::Conflict(format!(
+                "session {id:?} is a program session: its operator follows the program; post commands to an interactive session"
+            )));
+        }
+        if e.shared.snapshot().state != SessionState::Running {
+            return Err(SessionError::Conflict(format!(
+                "session {id:?} is not running"
+            )));
+        }
+        if cmd.axis != e.axis {
+            return Err(SessionError::Invalid(format!(
+                "axis {} is not this session's axis ({}); the twin drives one screw per session",
+                cmd.axis, e.axis
+            )));
+        }
+        if !cmd.target_deg.is_finite() || cmd.target_deg.abs() > 3600.0 {
+            return Err(SessionError::Invalid(format!(
+                "target_deg must be a finite angle within ±3600° (ten turns), got {}",
+                cmd.target_deg
+            )));
+        }
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        e.control
+            .try_send(Control::Command {
+                target_deg: cmd.target_deg,
+                direction: cmd.direction,
+                reply: tx,
+            })
+            .map_err(|_| {
+                SessionError::Conflict(format!("session {id:?} is busy or ending; try again"))
+            })?;
+        match tokio::time::timeout(std::time::Duration::from_secs(5), rx).await {
+            Ok(Ok(c)) => Ok(c),
+            _ => Err(SessionError::Conflict(format!(
+                "session {id:?} ended before taking the command"
+            ))),
+        }
+    }
+
+    /// Stops a running session and waits until its recording is final.
+    pub async fn stop(&self, id: &str) -> Result<SessionView, SessionError> {
+        let e = self
+            .entry(id)
+            .ok_or_else(|| match self.store.get_session(id) {
+                Ok(Some(_)) => SessionError::Conflict(format!("session {id:?} is not running")),
+                _ => SessionError::NotFound(format!("no session {id:?}")),
+            })?;
+        if e.shared.snapshot().state != SessionState::Running {
+            return Err(SessionError::Conflict(format!(
+                "session {id:?} is not running"
+            )));
+        }
+        let _ = e.control.send_async(Control::Stop).await;
+        let mut done = e.done.clone();
+        let _ = done.wait_for(|d| *d).await;
+        Ok(self.view_entry(&e))
+    }
+
+    /// Stops every running session; returns how many.
+    pub async fn stop_all(&self) -> usize {
+        let running: Vec<_> = self
+            .entries()
+            .into_iter()
+            .filter(|e| e.shared.snapshot().state == SessionState::Running)
+            .collect();
+        for e in &running {
+            let _ = e.control.send_async(Control::Stop).await;
+        }
+        for e in self.entries() {
+            let mut done = e.done.clone();
+            let _ = done.wait_for(|d| *d).await;
+        }
+        running.len()
+    }
+
+    /// Live figures for `/metrics`.
+    pub fn live_figures(&self) -> LiveFigures {
+        let mut f = LiveFigures::default();
+        if let Ok(rows) = self.store.list_sessions() {
+            for r in rows {
+                let state = match self.entry(&r.id) {
+                    Some(e) => e.shared.snapshot().state.as_str(),
+                    None => match r.state.as_str() {
+                        "running" => "running",
+                        "finished" => "finished",
+                        "stopped" => "stopped",
+                        "interrupted" => "interrupted",
+                        _ => "failed",
+                    },
+                };
+                *f.by_state.entry(state).or_insert(0) += 1;
+            }
+        }
+        for e in self.entries() {
+            let s = e.shared.snapshot();
+            if s.state == SessionState::Running {
+                f.samples += s.progress.samples;
+                f.points += s.progress.points;
+                f.dropped += s.progress.dropped_samples;
+                f.viewer_drops += s.progress.viewer_drops;
+            }
+        }
+        f
+    }
+}

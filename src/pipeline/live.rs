@@ -1,0 +1,547 @@
+//! A live acquisition session: the twin paced in real time (times a `speed` factor),
+//! through the same aligner and analysis as replay, with the recorder writing format
+//! v1 including the derived topics `/calibration/point`, `/stage/preview` and `/events`.
+//!
+//! Each session runs on its own thread. Channel policies:
+//! - **ingest blocks**: the recorder's channel is bounded and `send` waits, so a slow
+//!   disk slows the session down instead of losing samples;
+//! - **viewers drop**: events for HTTP viewers go through a `tokio::sync::broadcast`
+//!   channel of [`EVENT_CAPACITY`]; a viewer that falls behind loses the oldest events
+//!   and the loss is counted ([`Shared::viewer_drops`]);
+//! - **control** (commands, stop) is a bounded channel of [`CONTROL_CAPACITY`]; a full
+//!   one answers "busy" to the poster rather than queueing without bound.
+//!
+//! A point appears in the live state as soon as the aligner captures it.
+
+use crate::align::{Aligner, CaptureConfig, Captured, Output};
+use crate::format::recorder::RecordMsg;
+use crate::format::{Recorder, RecorderConfig};
+use crate::model::{Direction, Event, Frame, Point, Preview, Role, ScrewCommand, Session};
+use crate::report::{build_run, Report};
+use crate::source::sim::Simulation;
+use serde::Serialize;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Events buffered per viewer before the oldest are dropped.
+pub const EVENT_CAPACITY: usize = 1024;
+/// Control messages queued per session.
+pub const CONTROL_CAPACITY: usize = 16;
+
+/// The state of a session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SessionState {
+    /// Acquiring.
+    Running,
+    /// The program ran to its end.
+    Finished,
+    /// Stopped on request (or by shutdown).
+    Stopped,
+    /// The daemon died while it ran; its recording was recovered at the next start.
+    Interrupted,
+    /// An error ended it.
+    Failed,
+}
+
+impl SessionState {
+    /// Lower-case name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SessionState::Running => "running",
+            SessionState::Finished => "finished",
+            SessionState::Stopped => "stopped",
+            SessionState::Interrupted => "interrupted",
+            SessionState::Failed => "failed",
+        }
+    }
+}
+
+/// Settings of one live session.
+#[derive(Debug, Clone)]
+pub struct LiveOptions {
+    /// Pace: 1.0 is real time, 10.0 ten times faster.
+    pub speed: f64,
+    /// Record to this file.
+    pub record: Option<PathBuf>,
+    /// Capture parameters.
+    pub capture: CaptureConfig,
+    /// Recorder settings.
+    pub recorder: RecorderConfig,
+}
+
+/// A control message for a running session.
+#[derive(Debug)]
+pub enum Control {
+    /// Turn the screw (interactive sessions).
+    Command {
+        /// Target angle, degrees.
+        target_deg: f64,
+        /// Approach direction.
+        direction: Direction,
+        /// Where the posted command is answered.
+        reply: tokio::sync::oneshot::Sender<ScrewCommand>,
+    },
+    /// Finalize and stop.
+    Stop,
+}
+
+/// Progress of a session.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Progress {
+    /// Points captured.
+    pub points: u64,
+    /// Points planned (None for interactive sessions).
+    pub planned: Option<u64>,
+    /// Samples ingested (all channels).
+    pub samples: u64,
+    /// Samples lost in DAQ gaps.
+    pub dropped_samples: u64,
+    /// Events dropped for slow viewers.
+    pub viewer_drops: u64,
+    /// Simulated seconds acquired.
+    pub elapsed_s: f64,
+}
+
+/// What a viewer sees.
+#[derive(Debug, Clone, Serialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+pub enum LiveEvent {
+    /// A captured point.
+    Point {
+        /// The point (relative to the first).
+        point: Point,
+    },
+    /// Progress, about once a second of data.
+    Progress {
+        /// The figures.
+        progress: Progress,
+    },
+    /// A warning from the aligner.
+    Warning {
+        /// The sentence.
+        message: String,
+    },
+    /// The session changed state.
+    State {
+        /// The new state.
+        state: SessionState,
+    },
+}
+
+/// The live state of a session, shared with readers.
+#[derive(Debug, Clone, Serialize)]
+pub struct Snapshot {
+    /// State.
+    pub state: SessionState,
+    /// Progress.
+    pub progress: Progress,
+    /// The report so far (report v1).
+    pub report: Option<Report>,
+    /// The error that failed the session.
+    pub error: Option<String>,
+    /// Bytes written by the recorder (at the end).
+    pub recorder_bytes: u64,
+    /// Chunk flushes by the recorder (at the end).
+    pub recorder_flushes: u64,
+}
+
+/// What a session shares with the daemon.
+pub struct Shared {
+    /// The live state.
+    pub snapshot: Mutex<Snapshot>,
+    /// Viewer events.
+    pub events: tokio::sync::broadcast::Sender<LiveEvent>,
+    /// Events dropped for slow viewers (added by the viewers).
+    pub viewer_drops: AtomicU64,
+    /// Samples ingested (for metrics).
+    pub samples: AtomicU64,
+    /// Points captured (for metrics).
+    pub points: AtomicU64,
+}
+
+impl Shared {
+    /// A fresh shared state for a running session.
+    pub fn new(planned: Option<u64>) -> Arc<Shared> {
+        let (events, _) = tokio::sync::broadcast::channel(EVENT_CAPACITY);
+        Arc::new(Shared {
+            snapshot: Mutex::new(Snapshot {
+                state: SessionState::Running,
+                progress: Progress {
+                    planned,
+                    ..Default::default()
+                },
+                report: None,
+                error: None,
+                recorder_bytes: 0,
+                recorder_flushes: 0,
+            }),
+            events,
+            viewer_drops: AtomicU64::new(0),
+            samples: AtomicU64::new(0),
+            points: AtomicU64::new(0),
+        })
+    }
+
+    /// A copy of the live state.
+    pub fn snapshot(&self) -> Snapshot {
+        let mut s = match self.snapshot.lock() {
+            Ok(g) => g.clone(),
+            Err(p) => p.into_inner().clone(),
+        };
+        s.progress.viewer_drops = self.viewer_drops.load(Ordering::Relaxed);
+        s
+    }
+
+    fn update(&self, f: impl FnOnce(&mut Snapshot)) {
+        match self.snapshot.lock() {
+            Ok(mut g) => f(&mut g),
+            Err(p) => f(&mut p.into_inner()),
+        }
+    }
+}
+
+/// How a session ended.
+#[derive(Debug, Clone)]
+pub struct LiveResult {
+    /// Final state.
+    pub state: SessionState,
+    /// Final report.
+    pub report: Option<Report>,
+    /// The recording, if any.
+    pub recording: Option<PathBuf>,
+    /// The error, for a failed session.
+    pub error: Option<String>,
+}
+
+/// A running session: its control channel and thread.
+pub struct LiveHandle {
+    /// Control messages.
+    pub control: flume::Sender<Control>,
+    /// The session's thread.
+    pub thread: std::thread::JoinHandle<LiveResult>,
+}
+
+/// Starts a session on its own thread.
+pub fn spawn(
+    name: String,
+    sim: Simulation,
+    opts: LiveOptions,
+    shared: Arc<Shared>,
+) -> std::io::Result<LiveHandle> {
+    let (tx, rx) = flume::bounded(CONTROL_CAPACITY);
+    let thread = std::thread::Builder::new()
+        .name(format!("session-{name}"))
+        .spawn(move || {
+            let res = run(&name, sim, &opts, &shared, &rx);
+            let (state, report, error) = match &res {
+                Ok((state, report)) => (*state, Some(report.clone()), None),
+                Err(e) => (SessionState::Failed, None, Some(format!("{e:#}"))),
+            };
+            shared.update(|s| {
+                s.state = state;
+                if report.is_some() {
+                    s.report = report.clone();
+                }
+                s.error = error.clone();
+            });
+            let _ = shared.events.send(LiveEvent::State { state });
+            LiveResult {
+                state,
+                report,
+                recording: opts.record.clone(),
+                error,
+            }
+        })?;
+    Ok(LiveHandle {
+        control: tx,
+        thread,
+    })
+}
+
+struct Run<'a> {
+    name: &'a str,
+    capture: &'a CaptureConfig,
+    session: Option<Session>,
+    aligner: Option<Aligner>,
+    recorder: Option<Recorder>,
+    captured: Vec<Captured>,
+    warnings: Vec<String>,
+    shared: &'a Shared,
+    next_sample: Vec<(u32, u64)>,
+    preview: Vec<(u32, f64, u64)>,
+    last_progress: u64,
+}
+
+impl Run<'_> {
+    fn record(&self, msg: RecordMsg) -> anyhow::Result<()> {
+        if let Some(r) = &self.recorder {
+            r.send(msg)?;
+        }
+        Ok(())
+    }
+
+    fn report(&self) -> Option<Report> {
+        let s = self.session.as_ref()?;
+        Some(Report::new(
+            vec![build_run(
+                self.name,
+                s,
+                &self.captured,
+                self.warnings.clone(),
+            )],
+            Vec::new(),
+        ))
+    }
+
+    fn outputs(&mut self, outs: Vec<Output>, now: u64) -> anyhow::Result<()> {
+        let mut new_point = false;
+        for o in outs {
+            match o {
+                Output::Point(c) => {
+                    self.captured.push(c);
+                    new_point = true;
+                }
+                Output::Event(e) => {
+                    let ev = Event {
+                        level: e.level,
+                        code: e.code.to_string(),
+                        message: e.message.clone(),
+                        channel: e.channel,
+                    };
+                    self.record(RecordMsg::Event {
+                        log_time: e.log_time.max(now),
+                        event: ev,
+                    })?;
+                    let _ = self.shared.events.send(LiveEvent::Warning {
+                        message: e.message.clone(),
+                    });
+                    self.warnings.push(e.message);
+                }
+            }
+        }
+        if new_point {
+            let report = self.report();
+            if let Some(point) = report
+                .as_ref()
+                .and_then(|r| r.runs.first())
+                .and_then(|r| r.points.last())
+                .cloned()
+            {
+                self.record(RecordMsg::Point {
+                    log_time: now,
+                    point: serde_json::to_value(&point)?,
+                })?;
+                self.shared.points.fetch_add(1, Ordering::Relaxed);
+                let _ = self.shared.events.send(LiveEvent::Point { point });
+            }
+            let n = self.captured.len() as u64;
+            self.shared.update(|s| {
+                s.report = report;
+                s.progress.points = n;
+            });
+        }
+        Ok(())
+    }
+
+    fn frame(&mut self, frame: Frame) -> anyhow::Result<()> {
+        match frame {
+            Frame::Session { log_time, session } => {
+                self.record(RecordMsg::Session {
+                    log_time,
+                    session: Box::new(session.clone()),
+                })?;
+                self.aligner = Some(Aligner::new(session.clone(), self.capture.clone()));
+                self.session = Some(session);
+            }
+            Frame::Command { log_time, command } => {
+                self.record(RecordMsg::Command {
+                    log_time,
+                    command: command.clone(),
+                })?;
+                if let Some(a) = self.aligner.as_mut() {
+                    let o = a.push_command(log_time, command);
+                    self.outputs(o, log_time)?;
+                }
+            }
+            Frame::Block {
+                log_time,
+                publish_time,
+                block,
+            } => {
+                let n = block.counts.len() as u64;
+                // Samples lost in transport (DAQ gaps), per channel.
+                match self
+                    .next_sample
+                    .iter_mut()
+                    .find(|(c, _)| *c == block.channel)
+                {
+                    Some((_, next)) => {
+                        if block.first_sample > *next {
+                            let lost = block.first_sample - *next;
+                            self.shared.update(|s| s.progress.dropped_samples += lost);
+                        }
+                        *next = block.first_sample + n;
+                    }
+                    None => self
+                        .next_sample
+                        .push((block.channel, block.first_sample + n)),
+                }
+                self.preview_block(log_time, &block)?;
+                if let Some(a) = self.aligner.as_mut() {
+                    let o = a.push_block(log_time, &block);
+                    self.outputs(o, log_time)?;
+                }
+                self.shared.samples.fetch_add(n, Ordering::Relaxed);
+                let (samples, elapsed, first_channel) = match &self.session {
+                    Some(s) => (
+                        n,
+                        (block.first_sample + n) as f64 / s.daq.sample_rate_hz,
+                        s.channels.first().map(|c| c.channel) == Some(block.channel),
+                    ),
+                    None => (n, 0.0, false),
+                };
+                self.shared.update(|s| {
+                    s.progress.samples += samples;
+                    if first_channel {
+                        s.progress.elapsed_s = elapsed;
+                    }
+                });
+                if first_channel && elapsed as u64 > self.last_progress {
+                    self.last_progress = elapsed as u64;
+                    let progress = self.shared.snapshot().progress;
+                    let _ = self.shared.events.send(LiveEvent::Progress { progress });
+                }
+                self.record(RecordMsg::Block {
+                    log_time,
+                    publish_time,
+                    block,
+                })?;
+            }
+            Frame::Event { .. } | Frame::Derived { .. } => {}
+        }
+        Ok(())
+    }
+
+    /// `/stage/preview`: 10 ms means of each role, written once every channel of a read
+    /// has arrived (blocks of one read share their first sample).
+    fn preview_block(
+        &mut self,
+        _log_time: u64,
+        block: &crate::model::SampleBlock,
+    ) -> anyhow::Result<()> {
+        let Some(session) = &self.session else {
+            return Ok(());
+        };
+        let Some(ch) = session.channel(block.channel) else {
+            return Ok(());
+        };
+        let fs = session.daq.sample_rate_hz;
+        let per = ((fs * 0.01).round() as usize).max(1);
+        let n = block.counts.len().min(per);
+        if n == 0 {
+            return Ok(());
+        }
+        let mean = block.counts[..n]
+            .iter()
+            .map(|&c| session.scale(ch, c))
+            .sum::<f64>()
+            / n as f64;
+        self.preview
+            .retain(|(_, _, first)| *first == block.first_sample);
+        self.preview.push((block.channel, mean, block.first_sample));
+        if self.preview.len() == session.channels.len() {
+            let mut p = Preview::default();
+            for (c, m, _) in &self.preview {
+                match session.channel(*c).map(|c| c.role) {
+                    Some(Role::Input) => p.input_um = Some(*m),
+                    Some(Role::X) => p.x_um = Some(*m),
+                    Some(Role::Y) => p.y_um = Some(*m),
+                    Some(Role::Z) => p.z_um = Some(*m),
+                    _ => {}
+                }
+            }
+            self.preview.clear();
+            let t = session.nominal_time_ns(block.first_sample);
+            self.record(RecordMsg::Preview {
+                log_time: t,
+                preview: p,
+            })?;
+        }
+        Ok(())
+    }
+}
+
+fn run(
+    name: &str,
+    mut sim: Simulation,
+    opts: &LiveOptions,
+    shared: &Shared,
+    control: &flume::Receiver<Control>,
+) -> anyhow::Result<(SessionState, Report)> {
+    let recorder = match &opts.record {
+        Some(p) => Some(Recorder::create(p, opts.recorder.clone())?),
+        None => None,
+    };
+    let mut run = Run {
+        name,
+        capture: &opts.capture,
+        session: None,
+        aligner: None,
+        recorder,
+        captured: Vec::new(),
+        warnings: Vec::new(),
+        shared,
+        next_sample: Vec::new(),
+        preview: Vec::new(),
+        last_progress: 0,
+    };
+    let started = sim.session().started_ns;
+    let wall0 = Instant::now();
+    let due = |log_time: u64| {
+        wall0 + Duration::from_secs_f64(log_time.saturating_sub(started) as f64 * 1e-9 / opts.speed)
+    };
+    let mut pending = sim.next();
+    let mut state = SessionState::Finished;
+    while let Some(frame) = pending.take() {
+        let at = due(frame.log_time());
+        match control.recv_deadline(at) {
+            Ok(Control::Stop) | Err(flume::RecvTimeoutError::Disconnected) => {
+                state = SessionState::Stopped;
+                break;
+            }
+            Ok(Control::Command {
+                target_deg,
+                direction,
+                reply,
+            }) => {
+                // The move starts after the samples already generated (this frame's).
+                let (_, command) = sim.push_command(target_deg, direction);
+                let _ = reply.send(command);
+                pending = Some(frame);
+            }
+            Err(flume::RecvTimeoutError::Timeout) => {
+                run.frame(frame)?;
+                pending = sim.next();
+            }
+        }
+    }
+    // Drain: everything generated so far is processed (ingest never drops).
+    for f in run.aligner.take().map(|a| a.finish()).into_iter() {
+        let now = sim.session().nominal_time_ns(sim.generated());
+        run.outputs(f, now)?;
+    }
+    let report = run
+        .report()
+        .unwrap_or_else(|| Report::new(Vec::new(), Vec::new()));
+    if let Some(r) = run.recorder.take() {
+        let summary = r.finish()?;
+        shared.update(|s| {
+            s.recorder_bytes = summary.write.bytes;
+            s.recorder_flushes = summary.write.flushes;
+        });
+    }
+    Ok((state, report))
+}

@@ -1,0 +1,206 @@
+//! Schema migrations of the results store, tracked with `PRAGMA user_version`.
+//!
+//! Owns: the ordered list [`MIGRATIONS`] (migration `i` takes a database from
+//! `user_version = i` to `i + 1`) and [`migrate`], which applies the missing ones, each
+//! in its own `IMMEDIATE` transaction together with the bump of `user_version`, so a
+//! crash or a failing statement leaves the database at the last complete version.
+//!
+//! Must not touch: rows (a migration is schema, plus data conversion only where a
+//! schema change needs it), connection settings (journal mode, timeouts: those are
+//! [`super::Store::open`]'s), and never an entry already released: a released
+//! migration is history, a change is a new entry at the end.
+
+use super::StoreError;
+use rusqlite::{Connection, TransactionBehavior};
+
+/// Migration 1: the sessions of the daemon and the analyzed runs.
+///
+/// No SQL `CHECK` on `kind`, `state` or `axis`: the store validates them in Rust on
+/// every write ([`super::SESSION_KINDS`], [`super::SESSION_STATES`]), and a new state
+/// should not need a table rebuild (SQLite cannot alter a `CHECK`). Not `STRICT`:
+/// readers check every value's type themselves and report a damaged row instead of
+/// failing, see [`super::RunList`]. No foreign key from `runs.session_id` to
+/// `sessions.id`: a run keeps the session id of its recording's header, and a
+/// recording may come from another machine or from before this database existed.
+const V1: &str = "
+CREATE TABLE sessions (
+    id          TEXT    NOT NULL PRIMARY KEY,
+    kind        TEXT    NOT NULL,
+    state       TEXT    NOT NULL,
+    source_json TEXT    NOT NULL,
+    record      INTEGER NOT NULL,
+    recording   TEXT,
+    created_ns  INTEGER NOT NULL,
+    updated_ns  INTEGER NOT NULL,
+    report_json TEXT,
+    error       TEXT
+);
+CREATE INDEX sessions_by_created ON sessions (created_ns);
+CREATE INDEX sessions_by_state ON sessions (state, created_ns);
+
+CREATE TABLE runs (
+    recording            TEXT    NOT NULL PRIMARY KEY,
+    session_id           TEXT,
+    axis                 TEXT    NOT NULL,
+    started_ns           INTEGER NOT NULL,
+    file_size            INTEGER NOT NULL,
+    file_mtime_ns        INTEGER NOT NULL,
+    analyzed_ns          INTEGER NOT NULL,
+    report_json          TEXT    NOT NULL,
+    ratio                REAL,
+    ratio_ci_lo          REAL,
+    ratio_ci_hi          REAL,
+    stroke_input_um      REAL,
+    stroke_output_um     REAL,
+    sd_x_um              REAL,
+    sd_y_um              REAL,
+    sd_z_um              REAL,
+    natural_frequency_hz REAL,
+    warnings             INTEGER NOT NULL
+);
+CREATE INDEX runs_by_started ON runs (started_ns);
+CREATE INDEX runs_by_session ON runs (session_id);
+";
+
+/// The migrations in order; the schema version of this code is their number.
+pub const MIGRATIONS: &[&str] = &[V1];
+
+/// The schema version this code reads and writes (`MIGRATIONS.len()`).
+pub const SUPPORTED_VERSION: i64 = MIGRATIONS.len() as i64;
+
+/// Brings `conn` to [`SUPPORTED_VERSION`] and returns the version it is at.
+///
+/// A database newer than the code is [`StoreError::TooNew`] and is left as it is.
+pub fn migrate(conn: &mut Connection) -> Result<i64, StoreError> {
+    migrate_with(conn, MIGRATIONS)
+}
+
+/// [`migrate`] with an explicit list (tests use a list with a failing entry).
+///
+/// The version is read inside each `IMMEDIATE` transaction, so two processes opening
+/// a fresh database at once do not both apply the same migration: the second waits
+/// for the write lock (busy timeout), then sees the new version and stops.
+pub(crate) fn migrate_with(conn: &mut Connection, migrations: &[&str]) -> Result<i64, StoreError> {
+    let supported = i64::try_from(migrations.len()).unwrap_or(i64::MAX);
+    loop {
+        let tx = conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(|source| StoreError::Sqlite {
+                op: "begin migration",
+                source,
+            })?;
+        let version = user_version(&tx)?;
+        if version > supported {
+            return Err(StoreError::TooNew {
+                found: version,
+                supported,
+            });
+        }
+        if version < 0 {
+            // Only a hand-set user_version can be negative; no migration knows it.
+            return Err(StoreError::Corrupt {
+                what: format!("PRAGMA user_version is {version}, below 0"),
+            });
+        }
+        let Some(sql) = usize::try_from(version)
+            .ok()
+            .and_then(|v| migrations.get(v))
+        else {
+            // At the supported version: nothing to do (dropping `tx` rolls back the
+            // empty transaction).
+            return Ok(version);
+        };
+        tx.execute_batch(sql).map_err(|source| StoreError::Sqlite {
+            op: "apply migration",
+            source,
+        })?;
+        tx.pragma_update(None, "user_version", version + 1)
+            .map_err(|source| StoreError::Sqlite {
+                op: "set user_version",
+                source,
+            })?;
+        tx.commit().map_err(|source| StoreError::Sqlite {
+            op: "commit migration",
+            source,
+        })?;
+    }
+}
+
+/// `PRAGMA user_version` of `conn`.
+pub fn user_version(conn: &Connection) -> Result<i64, StoreError> {
+    conn.pragma_query_value(None, "user_version", |row| row.get(0))
+        .map_err(|source| StoreError::Sqlite {
+            op: "read user_version",
+            source,
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tables(conn: &Connection) -> Vec<String> {
+        let mut stmt = conn
+            .prepare("SELECT name FROM sqlite_schema WHERE type = 'table' ORDER BY name")
+            .unwrap();
+        let names = stmt.query_map([], |r| r.get(0)).unwrap();
+        names.collect::<Result<_, _>>().unwrap()
+    }
+
+    #[test]
+    fn empty_database_migrates_to_the_supported_version_and_rerun_is_a_no_op() {
+        let mut conn = Connection::open_in_memory().unwrap();
+        assert_eq!(user_version(&conn).unwrap(), 0);
+        assert_eq!(migrate(&mut conn).unwrap(), SUPPORTED_VERSION);
+        assert_eq!(user_version(&conn).unwrap(), SUPPORTED_VERSION);
+        assert_eq!(tables(&conn), ["runs", "sessions"]);
+        // A second run finds nothing to do and does not fail on existing tables.
+        assert_eq!(migrate(&mut conn).unwrap(), SUPPORTED_VERSION);
+    }
+
+    #[test]
+    fn a_failing_migration_rolls_back_and_keeps_the_previous_version() {
+        let mut conn = Connection::open_in_memory().unwrap();
+        let broken = "CREATE TABLE half_done (a INTEGER); THIS IS NOT SQL;";
+        let err = migrate_with(&mut conn, &[V1, broken]).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                StoreError::Sqlite {
+                    op: "apply migration",
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        assert_eq!(user_version(&conn).unwrap(), 1);
+        assert_eq!(
+            tables(&conn),
+            ["runs", "sessions"],
+            "the broken step left nothing"
+        );
+    }
+
+    #[test]
+    fn newer_database_is_too_new_and_untouched() {
+        let mut conn = Connection::open_in_memory().unwrap();
+        conn.pragma_update(None, "user_version", SUPPORTED_VERSION + 3)
+            .unwrap();
+        let err = migrate(&mut conn).unwrap_err();
+        assert!(
+            matches!(err, StoreError::TooNew { found, supported } if found == SUPPORTED_VERSION + 3 && supported == SUPPORTED_VERSION),
+            "{err:?}"
+        );
+        assert!(tables(&conn).is_empty());
+    }
+
+    #[test]
+    fn negative_user_version_is_corrupt() {
+        let mut conn = Connection::open_in_memory().unwrap();
+        conn.pragma_update(None, "user_version", -1).unwrap();
+        assert!(matches!(
+            migrate(&mut conn),
+            Err(StoreError::Corrupt { .. })
+        ));
+    }
+}

@@ -1,0 +1,546 @@
+//! The results history: every session of the daemon and every analyzed recording, in
+//! an SQLite database in the data directory (`<data_dir>/stagecal.sqlite`).
+//!
+//! Owns: the database file, its connection settings (WAL journal, busy timeout,
+//! foreign keys on), its schema ([`migrations`], tracked with `PRAGMA user_version`;
+//! a database newer than the code is [`StoreError::TooNew`], never downgraded) and
+//! every SQL statement run on it. Each session is a row of `sessions`; each analyzed
+//! recording a row of `runs` keyed by the recording's file name, holding the report
+//! JSON and its key figures as columns so that history queries need no JSON.
+//!
+//! Must not touch: the analysis (it stores [`crate::report::RunReport`]s, it computes
+//! nothing), the recordings themselves, and the clock (every timestamp is the
+//! caller's). It is synchronous: the daemon calls it directly for single-row writes
+//! or from `tokio::task::spawn_blocking`. One [`Store`] holds one connection behind a
+//! mutex, so it is `Send + Sync` and calls from many threads run one at a time; other
+//! processes (a second daemon, the `sqlite3` shell) coordinate through WAL and the
+//! busy timeout.
+//!
+//! Reading checks every stored value's type rather than trusting the schema: a row
+//! damaged by hand is [`StoreError::Corrupt`] for a single-row read, and one entry of
+//! [`RunList::problems`] in a listing, which goes on with the other rows.
+#![deny(missing_docs)]
+
+pub mod migrations;
+mod rows;
+
+pub use rows::{RunList, RunRow, SessionRow, SessionUpdate, SESSION_KINDS, SESSION_STATES};
+
+use rows::{decode_run, decode_session, int, real, RUN_COLUMNS, SESSION_COLUMNS};
+use rusqlite::{params, Connection, OptionalExtension};
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, MutexGuard};
+use std::time::Duration;
+
+/// The database's file name inside the data directory.
+pub const DB_FILE: &str = "stagecal.sqlite";
+
+/// How long a statement waits for another connection's lock before failing with
+/// `SQLITE_BUSY`. Writes here are single rows (milliseconds); the wait covers another
+/// process holding the write lock through a WAL checkpoint on a slow disk.
+pub const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// An error of the results store.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// The data directory could not be created.
+    #[error("cannot create the data directory {}", path.display())]
+    CreateDir {
+        /// The directory.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The database file could not be opened or set up (not a database, no access).
+    #[error("cannot open the results database {}", path.display())]
+    Open {
+        /// The database file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: rusqlite::Error,
+    },
+    /// An SQLite statement failed.
+    #[error("results database: {op} failed")]
+    Sqlite {
+        /// What the store was doing.
+        op: &'static str,
+        /// Why.
+        #[source]
+        source: rusqlite::Error,
+    },
+    /// The database was written by a newer stagecal.
+    #[error("the results database has schema version {found}, newer than the {supported} this stagecal supports; upgrade stagecal")]
+    TooNew {
+        /// The database's `user_version`.
+        found: i64,
+        /// The newest version this code knows.
+        supported: i64,
+    },
+    /// A session with this id exists already.
+    #[error("a session with id '{id}' exists already")]
+    Duplicate {
+        /// The id.
+        id: String,
+    },
+    /// No session has this id.
+    #[error("no session with id '{id}'")]
+    NotFound {
+        /// The id.
+        id: String,
+    },
+    /// A stored row or setting cannot be read (damaged outside stagecal).
+    #[error("results database is damaged: {what}")]
+    Corrupt {
+        /// The row (its key or rowid), the column and what is wrong.
+        what: String,
+    },
+    /// A value to be written was refused before it reached the database.
+    #[error("cannot store {column} = '{value}': it {reason}")]
+    Invalid {
+        /// The column.
+        column: &'static str,
+        /// The value (shortened).
+        value: String,
+        /// What is wrong with it.
+        reason: &'static str,
+    },
+}
+
+/// Shorthand for mapping a rusqlite error of operation `op`.
+fn sql(op: &'static str) -> impl FnOnce(rusqlite::Error) -> StoreError {
+    move |source| StoreError::Sqlite { op, source }
+}
+
+/// The results store: one SQLite connection behind a mutex.
+#[derive(Debug)]
+pub struct Store {
+    /// The connection; every call takes the lock for its statements.
+    conn: Mutex<Connection>,
+    /// The database file, `None` in memory.
+    path: Option<PathBuf>,
+}
+
+impl Store {
+    /// Opens (creating when missing) `data_dir` and `data_dir/stagecal.sqlite`, sets
+    /// WAL mode, the busy timeout and foreign keys, and migrates the schema.
+    pub fn open(data_dir: &Path) -> Result<Store, StoreError> {
+        std::fs::create_dir_all(data_dir).map_err(|source| StoreError::CreateDir {
+            path: data_dir.to_path_buf(),
+            source,
+        })?;
+        let path = data_dir.join(DB_FILE);
+        let open_err = |source| StoreError::Open {
+            path: path.clone(),
+            source,
+        };
+        let mut conn = Connection::open(&path).map_err(open_err)?;
+        // The first statement reads the file: a file that is not a database fails here.
+        configure(&conn).map_err(open_err)?;
+        // Refuse a newer database before changing anything in it (journal mode
+        // included); `migrate` checks again inside its transaction.
+        let found = migrations::user_version(&conn)?;
+        if found > migrations::SUPPORTED_VERSION {
+            return Err(StoreError::TooNew {
+                found,
+                supported: migrations::SUPPORTED_VERSION,
+            });
+        }
+        let mode: String = conn
+            .query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0))
+            .map_err(open_err)?;
+        if !mode.eq_ignore_ascii_case("wal") {
+            // Still a working database (e.g. a file system without shared memory),
+            // only readers block writers; worth knowing, not worth refusing to start.
+            tracing::warn!(path = %path.display(), journal_mode = %mode, "results database is not in WAL mode");
+        }
+        migrations::migrate(&mut conn)?;
+        Ok(Store {
+            conn: Mutex::new(conn),
+            path: Some(path),
+        })
+    }
+
+    /// A store in memory (tests, `--no-history`): the same schema, gone on drop.
+    pub fn open_in_memory() -> Result<Store, StoreError> {
+        let open_err = |source| StoreError::Open {
+            path: PathBuf::from(":memory:"),
+            source,
+        };
+        let mut conn = Connection::open_in_memory().map_err(open_err)?;
+        configure(&conn).map_err(open_err)?;
+        migrations::migrate(&mut conn)?;
+        Ok(Store {
+            conn: Mutex::new(conn),
+            path: None,
+        })
+    }
+
+    /// The database file, `None` for a store in memory.
+    pub fn path(&self) -> Option<&Path> {
+        self.path.as_deref()
+    }
+
+    /// The schema version of the database (`PRAGMA user_version`).
+    pub fn schema_version(&self) -> Result<i64, StoreError> {
+        migrations::user_version(&self.conn())
+    }
+
+    /// The connection. A panic of another thread while it held the lock cannot leave
+    /// the connection half-changed (a statement is atomic and an open transaction
+    /// rolls back on drop), so a poisoned lock is taken over rather than propagated.
+    fn conn(&self) -> MutexGuard<'_, Connection> {
+        self.conn
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+
+    // -----------------------------------------------------------------------------
+    // Sessions.
+
+    /// Inserts a new session; [`StoreError::Duplicate`] if its id exists already.
+    pub fn insert_session(&self, s: &SessionRow) -> Result<(), StoreError> {
+        rows::check_session(s)?;
+        let created = int("created_ns", s.created_ns)?;
+        let updated = int("updated_ns", s.updated_ns)?;
+        let n = self
+            .conn()
+            .execute(
+                "INSERT INTO sessions (id, kind, state, source_json, record, recording, created_ns, updated_ns, report_json, error)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)
+                 ON CONFLICT (id) DO NOTHING",
+                params![s.id, s.kind, s.state, s.source_json, s.record, s.recording, created, updated, s.report_json, s.error],
+            )
+            .map_err(sql("insert session"))?;
+        if n == 0 {
+            return Err(StoreError::Duplicate { id: s.id.clone() });
+        }
+        Ok(())
+    }
+
+    /// Changes a session's state and time, and each of `recording`, `report_json`
+    /// and `error` that is `Some`; [`StoreError::NotFound`] for an unknown id.
+    pub fn update_session(&self, u: &SessionUpdate) -> Result<(), StoreError> {
+        rows::check_update(u)?;
+        let updated = int("updated_ns", u.updated_ns)?;
+        let n = self
+            .conn()
+            .execute(
+                "UPDATE sessions SET state = ?2, updated_ns = ?3,
+                     recording = COALESCE(?4, recording),
+                     report_json = COALESCE(?5, report_json),
+                     error = COALESCE(?6, error)
+                 WHERE id = ?1",
+                params![u.id, u.state, updated, u.recording, u.report_json, u.error],
+            )
+            .map_err(sql("update session"))?;
+        if n == 0 {
+            return Err(StoreError::NotFound { id: u.id.clone() });
+        }
+        Ok(())
+    }
+
+    /// The session with `id`, if any.
+    pub fn get_session(&self, id: &str) -> Result<Option<SessionRow>, StoreError> {
+        let conn = self.conn();
+        let found = conn
+            .query_row(
+                &format!("SELECT {SESSION_COLUMNS} FROM sessions WHERE id = ?1"),
+                [id],
+                |row| Ok(decode_session(row)),
+            )
+            .optional()
+            .map_err(sql("get session"))?;
+        found
+            .transpose()
+            .map_err(|what| StoreError::Corrupt { what })
+    }
+
+    /// All sessions, newest (by `created_ns`) first.
+    pub fn list_sessions(&self) -> Result<Vec<SessionRow>, StoreError> {
+        self.sessions_where("1", &[])
+    }
+
+    /// The sessions in `state`, newest first (e.g. `running` at startup, to mark
+    /// them `interrupted`).
+    pub fn sessions_in_state(&self, state: &str) -> Result<Vec<SessionRow>, StoreError> {
+        self.sessions_where("state = ?1", &[&state])
+    }
+
+    /// The sessions matching `filter`, newest first; a damaged row is an error.
+    fn sessions_where(
+        &self,
+        filter: &str,
+        args: &[&dyn rusqlite::ToSql],
+    ) -> Result<Vec<SessionRow>, StoreError> {
+        let conn = self.conn();
+        let mut stmt = conn
+            .prepare(&format!(
+                "SELECT {SESSION_COLUMNS} FROM sessions WHERE {filter} ORDER BY created_ns DESC, rowid DESC"
+            ))
+            .map_err(sql("list sessions"))?;
+        let decoded = stmt
+            .query_map(args, |row| Ok(decode_session(row)))
+            .map_err(sql("list sessions"))?;
+        let mut out = Vec::new();
+        for row in decoded {
+            out.push(
+                row.map_err(sql("list sessions"))?
+                    .map_err(|what| StoreError::Corrupt { what })?,
+            );
+        }
+        Ok(out)
+    }
+
+    // -----------------------------------------------------------------------------
+    // Runs.
+
+    /// Stores a run, replacing the stored run of the same recording.
+    pub fn put_run(&self, r: &RunRow) -> Result<(), StoreError> {
+        rows::check_run(r)?;
+        let started = int("started_ns", r.started_ns)?;
+        let size = int("file_size", r.file_size)?;
+        let mtime = int("file_mtime_ns", r.file_mtime_ns)?;
+        let analyzed = int("analyzed_ns", r.analyzed_ns)?;
+        let figures = [
+            real("ratio", r.ratio)?,
+            real("ratio_ci_lo", r.ratio_ci_lo)?,
+            real("ratio_ci_hi", r.ratio_ci_hi)?,
+            real("stroke_input_um", r.stroke_input_um)?,
+            real("stroke_output_um", r.stroke_output_um)?,
+            real("sd_x_um", r.sd_x_um)?,
+            real("sd_y_um", r.sd_y_um)?,
+            real("sd_z_um", r.sd_z_um)?,
+            real("natural_frequency_hz", r.natural_frequency_hz)?,
+        ];
+        let [ratio, lo, hi, s_in, s_out, sd_x, sd_y, sd_z, f_n] = figures;
+        self.conn()
+            .execute(
+                "INSERT INTO runs (recording, session_id, axis, started_ns, file_size, file_mtime_ns, analyzed_ns, report_json,
+                                   ratio, ratio_ci_lo, ratio_ci_hi, stroke_input_um, stroke_output_um,
+                                   sd_x_um, sd_y_um, sd_z_um, natural_frequency_hz, warnings)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18)
+                 ON CONFLICT (recording) DO UPDATE SET
+                     session_id = excluded.session_id, axis = excluded.axis, started_ns = excluded.started_ns,
+                     file_size = excluded.file_size, file_mtime_ns = excluded.file_mtime_ns,
+                     analyzed_ns = excluded.analyzed_ns, report_json = excluded.report_json,
+                     ratio = excluded.ratio, ratio_ci_lo = excluded.ratio_ci_lo, ratio_ci_hi = excluded.ratio_ci_hi,
+                     stroke_input_um = excluded.stroke_input_um, stroke_output_um = excluded.stroke_output_um,
+                     sd_x_um = excluded.sd_x_um, sd_y_um = excluded.sd_y_um, sd_z_um = excluded.sd_z_um,
+                     natural_frequency_hz = excluded.natural_frequency_hz, warnings = excluded.warnings",
+                params![
+                    r.recording, r.session_id, r.axis, started, size, mtime, analyzed, r.report_json,
+                    ratio, lo, hi, s_in, s_out, sd_x, sd_y, sd_z, f_n, r.warnings
+                ],
+            )
+            .map_err(sql("put run"))?;
+        Ok(())
+    }
+
+    /// The run of `recording`, if any.
+    pub fn get_run(&self, recording: &str) -> Result<Option<RunRow>, StoreError> {
+        let conn = self.conn();
+        let found = conn
+            .query_row(
+                &format!("SELECT {RUN_COLUMNS} FROM runs WHERE recording = ?1"),
+                [recording],
+                |row| Ok(decode_run(row)),
+            )
+            .optional()
+            .map_err(sql("get run"))?;
+        found
+            .transpose()
+            .map_err(|what| StoreError::Corrupt { what })
+    }
+
+    /// The runs with `since_ns <= started_ns < until_ns` (each bound optional), oldest
+    /// first (ties by recording). A damaged row goes to [`RunList::problems`]; a row
+    /// whose `started_ns` itself is damaged is reported whatever the window, since
+    /// it cannot be placed in or out of it.
+    pub fn list_runs(
+        &self,
+        since_ns: Option<u64>,
+        until_ns: Option<u64>,
+    ) -> Result<RunList, StoreError> {
+        // No stored start exceeds i64::MAX: a lower bound past it selects nothing, an
+        // upper bound past it bounds nothing.
+        let since: Option<i64> = i64::try_from(since_ns.unwrap_or(0)).ok();
+        let until: Option<i64> = until_ns.and_then(|u| i64::try_from(u).ok());
+        let conn = self.conn();
+        let mut stmt = conn
+            .prepare(&format!(
+                "SELECT {RUN_COLUMNS} FROM runs
+                 WHERE typeof(started_ns) <> 'integer' OR started_ns < 0
+                    OR (?1 IS NOT NULL AND started_ns >= ?1 AND (?2 IS NULL OR started_ns < ?2))
+                 ORDER BY started_ns, recording"
+            ))
+            .map_err(sql("list runs"))?;
+        let decoded = stmt
+            .query_map(params![since, until], |row| Ok(decode_run(row)))
+            .map_err(sql("list runs"))?;
+        let mut list = RunList::default();
+        for row in decoded {
+            match row.map_err(sql("list runs"))? {
+                Ok(run) => list.rows.push(run),
+                Err(problem) => list.problems.push(problem),
+            }
+        }
+        Ok(list)
+    }
+}
+
+/// The connection settings besides the journal mode (which a database in memory
+/// does not have).
+fn configure(conn: &Connection) -> Result<(), rusqlite::Error> {
+    conn.busy_timeout(BUSY_TIMEOUT)?;
+    conn.pragma_update(None, "foreign_keys", true)?;
+    // Reading a setting touches the file's header: a file that is not an SQLite
+    // database fails here, inside `open`, instead of at the first query.
+    conn.pragma_query_value(None, "schema_version", |r| r.get::<_, i64>(0))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn session(id: &str, created_ns: u64) -> SessionRow {
+        SessionRow {
+            id: id.into(),
+            kind: "program".into(),
+            state: "running".into(),
+            source_json: r#"{"sim":{}}"#.into(),
+            record: true,
+            recording: None,
+            created_ns,
+            updated_ns: created_ns,
+            report_json: None,
+            error: None,
+        }
+    }
+
+    #[test]
+    fn store_is_send_and_sync() {
+        fn check<T: Send + Sync>() {}
+        check::<Store>();
+    }
+
+    #[test]
+    fn in_memory_store_has_the_schema_and_no_path() {
+        let store = Store::open_in_memory().unwrap();
+        assert_eq!(store.path(), None);
+        assert_eq!(
+            store.schema_version().unwrap(),
+            migrations::SUPPORTED_VERSION
+        );
+        assert!(store.list_sessions().unwrap().is_empty());
+        assert_eq!(store.list_runs(None, None).unwrap(), RunList::default());
+    }
+
+    #[test]
+    fn invalid_values_are_refused_before_sql() {
+        let store = Store::open_in_memory().unwrap();
+        let mut s = session("a", 1);
+        s.state = "paused".into();
+        assert!(matches!(
+            store.insert_session(&s),
+            Err(StoreError::Invalid {
+                column: "state",
+                ..
+            })
+        ));
+        let mut s = session("a", 1);
+        s.kind = "batch".into();
+        assert!(matches!(
+            store.insert_session(&s),
+            Err(StoreError::Invalid { column: "kind", .. })
+        ));
+        let mut s = session("a", u64::MAX);
+        s.updated_ns = 1;
+        assert!(matches!(
+            store.insert_session(&s),
+            Err(StoreError::Invalid {
+                column: "created_ns",
+                ..
+            })
+        ));
+        let mut s = session("a", 1);
+        s.source_json = "{".into();
+        assert!(matches!(
+            store.insert_session(&s),
+            Err(StoreError::Invalid {
+                column: "source_json",
+                ..
+            })
+        ));
+        assert!(
+            store.list_sessions().unwrap().is_empty(),
+            "nothing was written"
+        );
+    }
+
+    #[test]
+    fn update_keeps_columns_given_as_none() {
+        let store = Store::open_in_memory().unwrap();
+        store.insert_session(&session("a", 1)).unwrap();
+        let update = |state: &str, recording: Option<&str>, error: Option<&str>| SessionUpdate {
+            id: "a".into(),
+            state: state.into(),
+            updated_ns: 5,
+            recording: recording.map(str::to_string),
+            report_json: None,
+            error: error.map(str::to_string),
+        };
+        store
+            .update_session(&update("running", Some("a.mcap"), None))
+            .unwrap();
+        store
+            .update_session(&update("failed", None, Some("device gone")))
+            .unwrap();
+        let got = store.get_session("a").unwrap().unwrap();
+        assert_eq!(got.state, "failed");
+        assert_eq!(got.recording.as_deref(), Some("a.mcap"));
+        assert_eq!(got.error.as_deref(), Some("device gone"));
+        assert_eq!(got.report_json, None);
+        assert_eq!(got.updated_ns, 5);
+    }
+
+    #[test]
+    fn window_bounds_past_i64_are_handled() {
+        let store = Store::open_in_memory().unwrap();
+        let last = i64::MAX as u64;
+        store
+            .put_run(&RunRow {
+                recording: "late.mcap".into(),
+                session_id: None,
+                axis: "x".into(),
+                started_ns: last,
+                file_size: 0,
+                file_mtime_ns: 0,
+                analyzed_ns: 0,
+                report_json: "{}".into(),
+                ratio: None,
+                ratio_ci_lo: None,
+                ratio_ci_hi: None,
+                stroke_input_um: None,
+                stroke_output_um: None,
+                sd_x_um: None,
+                sd_y_um: None,
+                sd_z_um: None,
+                natural_frequency_hz: None,
+                warnings: 0,
+            })
+            .unwrap();
+        // A lower bound past i64::MAX selects nothing (not the row at i64::MAX).
+        assert!(store
+            .list_runs(Some(last + 1), None)
+            .unwrap()
+            .rows
+            .is_empty());
+        assert_eq!(store.list_runs(Some(last), None).unwrap().rows.len(), 1);
+        // An upper bound past i64::MAX bounds nothing; at i64::MAX it is exclusive.
+        assert_eq!(store.list_runs(None, Some(u64::MAX)).unwrap().rows.len(), 1);
+        assert!(store.list_runs(None, Some(last)).unwrap().rows.is_empty());
+    }
+}

@@ -1,0 +1,245 @@
+//! The aligner's points do not depend on how the samples were cut into blocks
+//! (architecture.md, house style 9: "splitting the input anywhere gives the same
+//! points").
+//!
+//! A short twin run is generated once. Each case concatenates every channel's counts,
+//! cuts them again into blocks of proptest-chosen sizes (the same cut for every channel,
+//! or a different one per channel), and gives each new block the arrival time of the
+//! original block that holds its last sample: every new block then arrives no earlier
+//! than its samples could have, and the lower envelope of the arrivals — what the clock
+//! model estimates from — is that of the original run wherever a new block ends where an
+//! original one did. Commands keep their log times and go before the blocks that
+//! arrive at or after them, as the twin orders them.
+
+use proptest::prelude::*;
+use stagecal::align::{Aligner, CaptureConfig, Captured, Output};
+use stagecal::model::{Frame, SampleBlock, ScrewCommand, Session};
+use stagecal::source::sim::{SimConfig, Simulation};
+use std::sync::OnceLock;
+
+struct Run {
+    session: Session,
+    commands: Vec<(u64, ScrewCommand)>,
+    /// Per channel: every count, in sample order.
+    counts: Vec<Vec<i32>>,
+    /// The original reads: (first sample, one past the last, arrival time).
+    reads: Vec<(u64, u64, u64)>,
+    sample_rate_hz: f64,
+    /// The aligner's output for the original blocks.
+    points: Vec<Captured>,
+}
+
+fn run() -> &'static Run {
+    static RUN: OnceLock<Run> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let mut c = SimConfig::preset("bidirectional-x").unwrap();
+        c.seed = 9;
+        c.program.sweep.count = 2;
+        c.program.cycles = 1;
+        c.daq.sample_rate_hz = 2048.0;
+        // Tens of ms of jitter and a device clock far off nominal: the clock model has
+        // something to estimate.
+        c.daq.jitter_ms = 20.0;
+        c.daq.clock_ppm = 500.0;
+        let frames: Vec<Frame> = Simulation::new(c).unwrap().collect();
+        let Frame::Session { session, .. } = &frames[0] else {
+            panic!("session first")
+        };
+        let session = session.clone();
+        let n = session.channels.len();
+        let mut counts = vec![Vec::new(); n];
+        let mut reads = Vec::new();
+        let mut commands = Vec::new();
+        for f in &frames {
+            match f {
+                Frame::Block {
+                    log_time, block, ..
+                } => {
+                    let ch = block.channel as usize;
+                    assert_eq!(counts[ch].len() as u64, block.first_sample, "no gaps");
+                    counts[ch].extend_from_slice(&block.counts);
+                    if ch == 0 {
+                        let end = block.first_sample + block.counts.len() as u64;
+                        reads.push((block.first_sample, end, *log_time));
+                    }
+                }
+                Frame::Command { log_time, command } => commands.push((*log_time, command.clone())),
+                _ => {}
+            }
+        }
+        let points = align(&session, frames.iter().skip(1).cloned());
+        assert_eq!(points.len(), commands.len(), "one point per command");
+        Run {
+            sample_rate_hz: session.daq.sample_rate_hz,
+            session,
+            commands,
+            counts,
+            reads,
+            points,
+        }
+    })
+}
+
+/// Feeds frames (after the session) to an aligner; the points, and no event allowed.
+fn align(session: &Session, frames: impl Iterator<Item = Frame>) -> Vec<Captured> {
+    let mut a = Aligner::new(session.clone(), CaptureConfig::default());
+    let mut out = Vec::new();
+    for f in frames {
+        match f {
+            Frame::Block {
+                log_time, block, ..
+            } => out.extend(a.push_block(log_time, &block)),
+            Frame::Command { log_time, command } => out.extend(a.push_command(log_time, command)),
+            _ => {}
+        }
+    }
+    out.extend(a.finish());
+    out.into_iter()
+        .map(|o| match o {
+            Output::Point(p) => p,
+            Output::Event(e) => panic!("unexpected event: {}", e.message),
+        })
+        .collect()
+}
+
+/// The frames of `run` with each channel cut into blocks of `sizes[ch]` (cycled).
+fn resplit(run: &Run, sizes: &[Vec<usize>]) -> Vec<Frame> {
+    // (log time, 0 = command / 1 = block, first sample, channel): the twin's order.
+    let mut keyed: Vec<((u64, u8, u64, u32), Frame)> = run
+        .commands
+        .iter()
+        .map(|(t, c)| {
+            (
+                (*t, 0, 0, 0),
+                Frame::Command {
+                    log_time: *t,
+                    command: c.clone(),
+                },
+            )
+        })
+        .collect();
+    for (ch, counts) in run.counts.iter().enumerate() {
+        let mut first = 0usize;
+        for size in sizes[ch].iter().cycle() {
+            if first >= counts.len() {
+                break;
+            }
+            let end = (first + size).min(counts.len());
+            let last = (end - 1) as u64;
+            let read = run.reads.partition_point(|r| r.1 <= last);
+            let log_time = run.reads[read].2;
+            let block = SampleBlock {
+                channel: ch as u32,
+                first_sample: first as u64,
+                sample_rate_hz: run.sample_rate_hz,
+                counts: counts[first..end].to_vec(),
+            };
+            keyed.push((
+                (log_time, 1, first as u64, ch as u32),
+                Frame::Block {
+                    log_time,
+                    publish_time: run.session.nominal_time_ns(first as u64),
+                    block,
+                },
+            ));
+            first = end;
+        }
+    }
+    keyed.sort_by_key(|(k, _)| *k);
+    keyed.into_iter().map(|(_, f)| f).collect()
+}
+
+/// Tolerance on the timing annotations (`settle_s`, `window_start_ns`), s.
+///
+/// Host time of a sample comes from the lower envelope of the arrivals seen *so far*.
+/// A re-split changes which arrival points exist (a new block that ends inside an
+/// original read carries that read's arrival time for an earlier sample, a point above
+/// the envelope; a read's own end point may be missing) and how many arrivals have been
+/// seen when a row is processed, so the estimated host time of a row can differ by up
+/// to the arrival jitter early in the run. The displacements do not depend on it: a
+/// shift of the command's activation row moves only the start of the settle search,
+/// which the twin's moves never reach (the settle point is the dwell after the move
+/// ends), so the same rows are averaged. The timing fields inherit the difference: we
+/// allow the largest jitter the twin draws plus its latency.
+const TIMING_TOL_S: f64 = 0.045;
+
+fn check(sizes: Vec<Vec<usize>>) -> Result<(), TestCaseError> {
+    let run = run();
+    let got = align(&run.session, resplit(run, &sizes).into_iter());
+    prop_assert_eq!(got.len(), run.points.len());
+    for (g, w) in got.iter().zip(&run.points) {
+        let id = w.command.command_id;
+        prop_assert_eq!(&g.command, &w.command);
+        prop_assert_eq!(g.command_ns, w.command_ns);
+        prop_assert_eq!(g.first_sample, w.first_sample, "command {}", id);
+        prop_assert_eq!(g.samples, w.samples, "command {}", id);
+        for s in 0..4 {
+            let (gm, wm) = (g.mean[s].unwrap(), w.mean[s].unwrap());
+            prop_assert!(
+                (gm - wm).abs() <= 1e-9,
+                "command {} slot {}: {} vs {}",
+                id,
+                s,
+                gm,
+                wm
+            );
+            let (gs, ws) = (g.sd[s].unwrap(), w.sd[s].unwrap());
+            prop_assert!((gs - ws).abs() <= 1e-9, "command {} slot {} sd", id, s);
+        }
+        prop_assert!(
+            (g.settle_s - w.settle_s).abs() <= TIMING_TOL_S,
+            "command {}: settle {} vs {}",
+            id,
+            g.settle_s,
+            w.settle_s
+        );
+        let dt = (g.window_start_ns as f64 - w.window_start_ns as f64).abs() * 1e-9;
+        prop_assert!(
+            dt <= TIMING_TOL_S,
+            "command {}: window start off by {} s",
+            id,
+            dt
+        );
+    }
+    Ok(())
+}
+
+fn sizes() -> impl Strategy<Value = Vec<usize>> {
+    prop_oneof![
+        // Mostly tiny blocks, including single samples.
+        prop::collection::vec(1usize..8, 1..6),
+        // Anything up to several original reads (205 samples each).
+        prop::collection::vec(1usize..1500, 1..12),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    #[test]
+    fn same_cut_for_every_channel_gives_the_same_points(s in sizes()) {
+        let n = run().counts.len();
+        check(vec![s; n])?;
+    }
+
+    #[test]
+    fn a_different_cut_per_channel_gives_the_same_points(
+        s in prop::collection::vec(sizes(), 4)
+    ) {
+        check(s)?;
+    }
+}
+
+#[test]
+fn the_original_cut_reproduces_itself() {
+    let run = run();
+    let len = (run.reads[0].1 - run.reads[0].0) as usize;
+    let sizes = vec![vec![len]; run.counts.len()];
+    let got = align(&run.session, resplit(run, &sizes).into_iter());
+    assert_eq!(got, run.points);
+}
+
+#[test]
+fn one_sample_per_block_gives_the_same_points() {
+    check(vec![vec![1]; run().counts.len()]).unwrap();
+}
