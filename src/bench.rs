@@ -31,6 +31,22 @@ pub enum BenchCommand {
         #[arg(long)]
         dir: Option<PathBuf>,
     },
+    /// The daemon under load: 4 live sessions at 102.4 kS/s x 5 channels with recording,
+    /// 200 concurrent GETs, SIGTERM, kill -9 and recovery (a child `stagecal serve`).
+    Daemon {
+        /// Live sessions at once.
+        #[arg(long, default_value_t = 4)]
+        sessions: usize,
+        /// Operator hold per point, s (32 points; 1.5 s gives about 62 s sessions).
+        #[arg(long, default_value_t = 1.5)]
+        hold_s: f64,
+        /// Concurrent HTTP connections.
+        #[arg(long, default_value_t = 200)]
+        connections: usize,
+        /// Length of the HTTP load, s.
+        #[arg(long, default_value_t = 30.0)]
+        http_seconds: f64,
+    },
     /// Replay throughput against the bare decode loop, peak RSS, and 2-core scaling.
     Replay {
         /// Length of the big recording, s (600 = 10 minutes, about 300 M samples).
@@ -116,7 +132,207 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
             scaling_seconds,
             dir,
         } => bench_replay(*seconds, *short_seconds, *files, *scaling_seconds, dir),
+        BenchCommand::Daemon {
+            sessions,
+            hold_s,
+            connections,
+            http_seconds,
+        } => bench_daemon(*sessions, *hold_s, *connections, *http_seconds),
     }
+}
+
+struct Child {
+    child: std::process::Child,
+    addr: std::net::SocketAddr,
+}
+
+fn start_daemon(config: &Path) -> anyhow::Result<Child> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let addr: std::net::SocketAddr = format!("127.0.0.1:{port}").parse()?;
+    let child = std::process::Command::new(std::env::current_exe()?)
+        .arg("serve")
+        .arg("--config")
+        .arg(config)
+        .arg("--bind")
+        .arg(addr.to_string())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()?;
+    let t = Instant::now();
+    while t.elapsed().as_secs() < 20 {
+        if std::net::TcpStream::connect(addr).is_ok() {
+            return Ok(Child { child, addr });
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    anyhow::bail!("the daemon did not start listening on {addr}")
+}
+
+/// One blocking HTTP/1.1 request on loopback; returns (status, body).
+pub fn http(
+    addr: std::net::SocketAddr,
+    method: &str,
+    path: &str,
+    body: &str,
+) -> anyhow::Result<(u16, String)> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr)?;
+    s.set_read_timeout(Some(std::time::Duration::from_secs(30)))?;
+    write!(
+        s,
+        "{method} {path} HTTP/1.1\r\nHost: bench\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    )?;
+    let mut out = String::new();
+    s.read_to_string(&mut out)?;
+    let status = out.get(9..12).and_then(|c| c.parse().ok()).unwrap_or(0);
+    let body = out
+        .split_once("\r\n\r\n")
+        .map(|(_, b)| b.to_string())
+        .unwrap_or_default();
+    Ok((status, body))
+}
+
+fn session_json(addr: std::net::SocketAddr, id: &str) -> anyhow::Result<serde_json::Value> {
+    let (st, body) = http(addr, "GET", &format!("/api/v1/sessions/{id}"), "")?;
+    anyhow::ensure!(st == 200, "GET session {id}: {st} {body}");
+    Ok(serde_json::from_str(&body)?)
+}
+
+fn create(addr: std::net::SocketAddr, body: &str) -> anyhow::Result<serde_json::Value> {
+    let (st, b) = http(addr, "POST", "/api/v1/sessions", body)?;
+    anyhow::ensure!(st == 201, "POST /api/v1/sessions: {st} {b}");
+    Ok(serde_json::from_str(&b)?)
+}
+
+fn bench_daemon(
+    n: usize,
+    hold_s: f64,
+    connections: usize,
+    http_seconds: f64,
+) -> anyhow::Result<()> {
+    let dir = tempfile::Builder::new()
+        .prefix("stagecal-bench-daemon-")
+        .tempdir()?;
+    let rec = dir.path().join("recordings");
+    let cfg = dir.path().join("stagecal.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[daemon]\nrecordings_dir = {:?}\ndata_dir = {:?}\nmax_sessions = {}\n",
+            rec,
+            dir.path().join("var"),
+            n + 2
+        ),
+    )?;
+    let mut d = start_daemon(&cfg)?;
+    let pid = d.child.id();
+    println!("bench daemon: {n} live sessions at 102.4 kS/s x 5 channels, recording, speed 1 (child pid {pid})");
+    let body = format!(
+        r#"{{"source":{{"kind":"sim","preset":"throughput","speed":1.0,"hold_s":{hold_s}}},"record":true}}"#
+    );
+    let mut ids = Vec::new();
+    for _ in 0..n {
+        let v = create(d.addr, &body)?;
+        ids.push(v["id"].as_str().unwrap_or_default().to_string());
+    }
+    let cpu0 = cpu_seconds(pid).unwrap_or(0.0);
+    let t0 = Instant::now();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    let path = format!("/api/v1/sessions/{}", ids[0]);
+    let load = rt.block_on(http_load(d.addr, &path, connections, http_seconds));
+    println!(
+        "  HTTP: {connections} concurrent connections, GET {path} for {:.1} s: {} requests, {:.0} req/s, p50 {:.2} ms, p99 {:.2} ms, {} errors",
+        load.seconds,
+        load.requests,
+        load.requests as f64 / load.seconds,
+        load.p50_ms,
+        load.p99_ms,
+        load.errors
+    );
+    // Wait for the sessions to finish.
+    let mut done = Vec::new();
+    loop {
+        done.clear();
+        for id in &ids {
+            done.push(session_json(d.addr, id)?);
+        }
+        if done.iter().all(|v| v["state"] != "running") || t0.elapsed().as_secs() > 600 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(500));
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu = cpu_seconds(pid).unwrap_or(0.0) - cpu0;
+    for v in &done {
+        let p = &v["progress"];
+        println!(
+            "  session {}: {}, {} points, {} samples, {:.1} s of data, dropped samples {}",
+            v["id"].as_str().unwrap_or(""),
+            v["state"].as_str().unwrap_or(""),
+            p["points"],
+            p["samples"],
+            p["elapsed_s"].as_f64().unwrap_or(0.0),
+            p["dropped_samples"]
+        );
+    }
+    println!(
+        "  daemon CPU: {cpu:.1} s over {wall:.1} s (with the HTTP load for the first {http_seconds:.0} s) = {:.1} % of one core per session",
+        cpu / wall * 100.0 / n as f64
+    );
+    // SIGTERM during a session.
+    let v = create(
+        d.addr,
+        r#"{"source":{"kind":"sim","preset":"paper-x","speed":1.0},"record":true}"#,
+    )?;
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let t = Instant::now();
+    std::process::Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .status()?;
+    let status = d.child.wait()?;
+    let exit_s = t.elapsed().as_secs_f64();
+    let name = v["recording"].as_str().unwrap_or_default().to_string();
+    let info = crate::format::info::info(&rec.join(&name))?;
+    println!(
+        "  SIGTERM during a session: exited ({status}) in {exit_s:.2} s; recording complete: {}, {:.2} s of data",
+        info.complete, info.duration_s
+    );
+    // kill -9 during a session, then recovery at restart.
+    let mut d = start_daemon(&cfg)?;
+    let v = create(
+        d.addr,
+        r#"{"source":{"kind":"sim","preset":"paper-x","speed":1.0},"record":true}"#,
+    )?;
+    let started_ns = v["created_ns"].as_u64().unwrap_or(0);
+    std::thread::sleep(std::time::Duration::from_millis(4500));
+    let killed_ns = crate::cli::now_ns();
+    d.child.kill()?;
+    let _ = d.child.wait();
+    let name = v["recording"].as_str().unwrap_or_default().to_string();
+    let before = crate::format::info::info(&rec.join(&name))?;
+    let mut d = start_daemon(&cfg)?;
+    let after = crate::format::info::info(&rec.join(&name))?;
+    let state = session_json(d.addr, v["id"].as_str().unwrap_or(""))?["state"].clone();
+    let last = after.log_time_range.map_or(started_ns, |(_, b)| b);
+    println!(
+        "  kill -9 after {:.2} s: complete before restart {}, after {} (session {state}); {:.2} s of data kept, {:.2} s lost",
+        (killed_ns - started_ns) as f64 * 1e-9,
+        before.complete,
+        after.complete,
+        (last.saturating_sub(started_ns)) as f64 * 1e-9,
+        killed_ns.saturating_sub(last) as f64 * 1e-9
+    );
+    let _ = std::process::Command::new("kill")
+        .args(["-TERM", &d.child.id().to_string()])
+        .status();
+    let _ = d.child.wait();
+    Ok(())
 }
 
 fn cores() -> usize {
@@ -236,4 +452,125 @@ pub fn peak_rss_kib() -> Option<u64> {
     s.lines()
         .find_map(|l| l.strip_prefix("VmHWM:"))
         .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+}
+
+/// Load figures of one HTTP load run.
+#[derive(Debug, Clone)]
+pub struct HttpLoad {
+    /// Requests completed.
+    pub requests: u64,
+    /// Requests that failed (connection error or non-200).
+    pub errors: u64,
+    /// Wall time, s.
+    pub seconds: f64,
+    /// Median latency, ms.
+    pub p50_ms: f64,
+    /// 99th percentile latency, ms.
+    pub p99_ms: f64,
+}
+
+/// `connections` concurrent keep-alive HTTP/1.1 clients sending `GET path` to `addr`
+/// for `seconds` (loopback only; bounded in count and time).
+pub async fn http_load(
+    addr: std::net::SocketAddr,
+    path: &str,
+    connections: usize,
+    seconds: f64,
+) -> HttpLoad {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let deadline = tokio::time::Instant::now() + std::time::Duration::from_secs_f64(seconds);
+    let start = Instant::now();
+    let mut tasks = Vec::new();
+    for _ in 0..connections {
+        let path = path.to_string();
+        tasks.push(tokio::spawn(async move {
+            let mut lat = Vec::new();
+            let mut errors = 0u64;
+            let req = format!("GET {path} HTTP/1.1\r\nHost: bench\r\n\r\n");
+            let mut buf = vec![0u8; 1 << 16];
+            'conn: while tokio::time::Instant::now() < deadline {
+                let Ok(mut s) = tokio::net::TcpStream::connect(addr).await else {
+                    errors += 1;
+                    tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+                    continue;
+                };
+                let _ = s.set_nodelay(true);
+                while tokio::time::Instant::now() < deadline {
+                    let t = Instant::now();
+                    if s.write_all(req.as_bytes()).await.is_err() {
+                        errors += 1;
+                        continue 'conn;
+                    }
+                    // Read one response: headers, then Content-Length bytes.
+                    let mut got: Vec<u8> = Vec::new();
+                    let (head_end, len) = loop {
+                        match s.read(&mut buf).await {
+                            Ok(0) | Err(_) => {
+                                errors += 1;
+                                continue 'conn;
+                            }
+                            Ok(n) => got.extend_from_slice(&buf[..n]),
+                        }
+                        if let Some(i) = got.windows(4).position(|w| w == b"\r\n\r\n") {
+                            let head = String::from_utf8_lossy(&got[..i]).to_ascii_lowercase();
+                            let len = head
+                                .lines()
+                                .find_map(|l| l.strip_prefix("content-length:"))
+                                .and_then(|v| v.trim().parse::<usize>().ok())
+                                .unwrap_or(0);
+                            if !head.starts_with("http/1.1 200") {
+                                errors += 1;
+                            }
+                            break (i + 4, len);
+                        }
+                    };
+                    while got.len() < head_end + len {
+                        match s.read(&mut buf).await {
+                            Ok(0) | Err(_) => {
+                                errors += 1;
+                                continue 'conn;
+                            }
+                            Ok(n) => got.extend_from_slice(&buf[..n]),
+                        }
+                    }
+                    lat.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+            }
+            (lat, errors)
+        }));
+    }
+    let mut all = Vec::new();
+    let mut errors = 0;
+    for t in tasks {
+        if let Ok((l, e)) = t.await {
+            all.extend(l);
+            errors += e;
+        }
+    }
+    let secs = start.elapsed().as_secs_f64();
+    all.sort_by(|a, b| a.total_cmp(b));
+    let pct = |p: f64| {
+        if all.is_empty() {
+            0.0
+        } else {
+            all[((all.len() as f64 - 1.0) * p).round() as usize]
+        }
+    };
+    HttpLoad {
+        requests: all.len() as u64,
+        errors,
+        seconds: secs,
+        p50_ms: pct(0.5),
+        p99_ms: pct(0.99),
+    }
+}
+
+/// CPU time (user + system) of a process, s, from `/proc/PID/stat`.
+pub fn cpu_seconds(pid: u32) -> Option<f64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name (which is in parentheses and may hold spaces).
+    let rest = &s[s.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }

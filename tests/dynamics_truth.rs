@@ -18,7 +18,7 @@ const F_TOL: f64 = 0.01;
 /// Damping bound, relative.
 const ZETA_TOL: f64 = 0.10;
 const SEEDS: [u64; 3] = [1, 2, 3];
-const RATES: [f64; 4] = [10_240.0, 25_600.0, 51_200.0, 102_400.0];
+const RATES: [f64; 6] = [2_048.0, 5_120.0, 10_240.0, 25_600.0, 51_200.0, 102_400.0];
 
 /// A preset with a seed and a sample rate, its sweep cut to 8 targets.
 fn config(preset: &str, seed: u64, rate: f64) -> SimConfig {
@@ -157,31 +157,32 @@ fn paper_y_ringdown_matches_the_twins_mode() {
 
 #[test]
 fn resolution_steps_report_no_ringdown() {
-    // The preset's 21 targets 0.5 µm apart (not cut: that would widen the steps). The
-    // first command moves 100 µm from the session's zero and rings like any other
-    // move; the 0.5 µm steps after it release 0.05 µm of input, ≈ 0.016 µm of output
-    // ring (± a repeatability draw of 0.03 µm SD) under 0.03 µm of noise: nothing
-    // significant to fit, so no fit rather than a made-up number.
-    let (points, truth) = run(SimConfig::preset("paper-resolution-x").unwrap());
-    let f_n = truth.parameters.model.natural_hz;
-    assert!(points.len() >= 20, "{}", points.len());
-    for p in &points {
-        match (p.command.command_id, p.ringdown) {
-            (0, Some(fit)) => assert!((fit.natural_frequency_hz / f_n - 1.0).abs() < F_TOL),
-            (0, None) => {}
-            (id, Some(fit)) => panic!("command {id}: a 0.5 µm step gave {fit:?}"),
-            (_, None) => {}
+    // The preset's 21 targets 0.5 µm apart (not cut: that would widen the steps). A 0.5
+    // µm step releases 0.05 µm of input: ≈ 0.016 µm of output ring (± a repeatability
+    // draw of 0.033 µm SD) under 0.03 µm of noise, nothing significant to fit, so no fit
+    // rather than a made-up number. The first two commands do ring, and must be right:
+    // command 0 moves 100 µm from the session's zero (a 1.5 µm release), and at command
+    // 1's release that move's repeatability draw (SD 0.33 µm) gives way to the small
+    // step's, an output step of several tenths of a µm.
+    for seed in SEEDS {
+        let mut c = SimConfig::preset("paper-resolution-x").unwrap();
+        c.seed = seed;
+        let (points, truth) = run(c);
+        let model = &truth.parameters.model;
+        assert!(points.len() >= 20, "seed {seed}: {} points", points.len());
+        for p in &points {
+            let id = p.command.command_id;
+            match p.ringdown {
+                Some(fit) if id >= 2 => {
+                    panic!("seed {seed}, command {id}: a 0.5 µm step gave {fit:?}")
+                }
+                Some(fit) => {
+                    println!("resolution seed {seed} command {id}: {fit:?}");
+                    assert!(rel(fit.natural_frequency_hz, model.natural_hz).abs() < F_TOL);
+                    assert!(rel(fit.damping_ratio, model.damping).abs() < ZETA_TOL);
+                }
+                None => {}
+            }
         }
-    }
-}
-
-#[test]
-fn zz_debug_resolution() {
-    let (points, truth) = run(SimConfig::preset("paper-resolution-x").unwrap());
-    for t in truth.points.iter().take(4) {
-        println!("truth {} start {} end {} input {}", t.command_id, t.log_time_ns, t.move_end_ns, t.input_um);
-    }
-    for p in points.iter().take(4) {
-        println!("pt {} cmd_ns {} win {} settle {} fit {:?}", p.command.command_id, p.command_ns, p.window_start_ns, p.settle_s, p.ringdown);
     }
 }

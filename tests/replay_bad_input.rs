@@ -402,7 +402,9 @@ fn a_gap_inside_a_capture_window_drops_that_point_only() {
     // row.
     assert_warning(
         &r.stats.warnings,
-        &[&format!("/daq/ai0: samples missing from sample {k} at 2026-")],
+        &[&format!(
+            "/daq/ai0: samples missing from sample {k} at 2026-"
+        )],
     );
     assert_eq!(r.stats.warnings.len(), 2, "{:#?}", r.stats.warnings);
     // The other points are those of the run without the gap.

@@ -429,6 +429,12 @@ fn resolution_x_big_blocks_fast_clock_heavy_jitter() {
     }
 }
 
+/// Also the regression test of "capture window across the stick-slip release": in this
+/// run (seed 5) command 1's 155 µm move creeps so slowly at its end that the dwell passed
+/// 0.07 s before the knob was released, and the release's jump of the x output was
+/// nearly cancelled by x's repeatability draw, so x stayed in its band while the input
+/// jumped 1.5 µm inside the window: the point's input was 0.36 µm short. The aligner now
+/// checks every channel's steadiness over the window and settles again.
 #[test]
 fn bidirectional_x_short_at_51200() {
     let mut c = config("bidirectional-x", 5, 51_200.0);

@@ -135,6 +135,35 @@ fn shipped_recordings_validate() {
     assert!(v["runs"][2]["resolution"].is_object());
     assert!(v["runs"][0].get("resolution").is_none());
     assert!(v.get("warnings").is_none(), "no report warnings: omitted");
+    assert!(v.get("table3").is_none(), "no stage model: omitted");
+    // With the stage model's Table 3, as `stagecal replay` writes it.
+    let mut r = r;
+    stagecal::cli::attach_stage_model(&mut r, None).unwrap();
+    let v = assert_valid(&r);
+    assert!(v["table3"]["rows"].as_array().is_some_and(|a| a.len() == 5));
+}
+
+/// What the command line prints is what the schema describes.
+#[test]
+fn cli_json_output_validates() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .args(["replay", "--format", "json"])
+        .args(
+            ["paper-x", "paper-y", "paper-resolution-x"]
+                .map(|n| root().join(format!("recordings/{n}.mcap"))),
+        )
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let errs = errors(&validator("schemas/report.schema.json"), &v);
+    assert!(errs.is_empty(), "{}", errs.join("\n"));
+    assert!(v["table3"].is_object());
 }
 
 #[test]
@@ -200,7 +229,9 @@ fn mutated_reports_fail() {
         .iter()
         .map(|n| root().join(format!("recordings/{n}.mcap")))
         .collect();
-    let good = report_json(&replay_all(&paths));
+    let mut report = replay_all(&paths);
+    stagecal::cli::attach_stage_model(&mut report, None).unwrap();
+    let good = report_json(&report);
     let v = validator("schemas/report.schema.json");
     assert!(errors(&v, &good).is_empty());
 
@@ -293,6 +324,15 @@ fn mutated_reports_fail() {
         }),
         ("resolution unknown key", |r| {
             r["runs"][1]["resolution"]["steps"] = json!([])
+        }),
+        ("table3 method unknown", |r| {
+            r["table3"]["rows"][0]["method"] = json!("guess")
+        }),
+        ("table3 comparison without errors", |r| {
+            r["table3"]["comparisons"][0]
+                .as_object_mut()
+                .unwrap()
+                .remove("errors");
         }),
         ("workspace without area", |r| {
             r["workspace_um"] = json!({"x": 109.4, "y": 112.2})

@@ -18,7 +18,10 @@
 //! 3. *capture*: every channel is averaged over `window_s` from the settle point. The
 //!    window ends at least `guard_s` before the next command; cut short below
 //!    `min_window_s`, the point is dropped. No point settles later than `timeout_s`
-//!    after its command.
+//!    after its command. Settle detection watches only the output under test, so the
+//!    window is also checked on every channel: when the means of its `smoothing_s` chunks
+//!    span more than the band (worked out per channel, as above), something else moved
+//!    inside it and the search for the settle point starts again.
 //!
 //! A window that touches a gap or an over-range sample is never averaged across: the
 //! point is dropped with an event naming the command, the channel and the time.
@@ -229,8 +232,9 @@ struct Active {
     row_ns: Vec<f64>,
     /// The first gap or over-range sample inside the window: (channel, sample, time, is_gap).
     spoiled: Option<(u32, u64, f64, bool)>,
-    /// The last `transient_s` of raw output while settling (for the ring-down fit).
-    transient: VecDeque<f64>,
+    /// Raw output with its sample index, the last `transient_s` plus a window's worth,
+    /// kept in both phases so a capture that restarts leaves no hole (ring-down fit).
+    transient: VecDeque<(u64, f64)>,
     /// The band in force (set when the dwell passed) and the smoothed output's extremes
     /// since the window started: the output must stay in the band for the whole window.
     band: f64,
@@ -540,6 +544,13 @@ impl Aligner {
         let Some(mut a) = self.active.take() else {
             return;
         };
+        let raw = vals[a.role_slot];
+        if raw.is_finite() {
+            a.transient.push_back((k, raw));
+            if a.transient.len() > self.transient_n + 2 * self.window_n as usize {
+                a.transient.pop_front();
+            }
+        }
         let keep = match a.phase {
             Phase::Settling => self.settle_row(&mut a, k, t, vals, bad.is_some()),
             Phase::Capturing { start_k, .. } => {
@@ -673,10 +684,6 @@ impl Aligner {
             }
         }
         a.last_raw = Some(v);
-        a.transient.push_back(v);
-        if a.transient.len() > self.transient_n {
-            a.transient.pop_front();
-        }
         let Some(s) = smooth_push(a, v, self.smooth_n) else {
             return true;
         };
@@ -874,9 +881,16 @@ impl Aligner {
         }
         let window_start_ns = a.row_ns.first().copied().unwrap_or(start_ns);
         let settled = mean[a.role_slot].unwrap_or(0.0);
-        let transient: Vec<f64> = a.transient.iter().copied().collect();
+        // The `transient_s` of raw output that ends where the window starts.
+        let before: Vec<f64> = a
+            .transient
+            .iter()
+            .filter(|(k, _)| *k < start_k)
+            .map(|(_, v)| *v)
+            .collect();
+        let transient = &before[before.len().saturating_sub(self.transient_n)..];
         let ringdown =
-            crate::analysis::fit_ringdown(&transient, self.session.daq.sample_rate_hz, settled);
+            crate::analysis::fit_ringdown(transient, self.session.daq.sample_rate_hz, settled);
         self.out.push(Output::Point(Captured {
             settle_s: ((window_start_ns - a.command_ns as f64) * 1e-9).max(0.0),
             command: a.command,

@@ -24,17 +24,19 @@
 //! 1. **Noise**: `σ_n` from the median absolute second difference (`Var Δ²r = 6σ_n²` for
 //!    white noise). Second differences ignore the smooth approach, and the median
 //!    ignores the ring, which fills a small part of the buffer.
-//! 2. **Where to look**: the ring's frequency `f₀` is the peak of the periodogram of
-//!    the first differences, whitened by `|2 sin(πf/fs)|²` (so it is the periodogram of
-//!    the samples without the leakage of the approach's trend), above 4 cycles per
-//!    buffer. The output is demodulated at `f₀` and averaged over one period (a
-//!    constant or a slow trend averages out, the ring does not); the envelope peaks
-//!    when that one-period window has just passed the release (the pre-release
-//!    offset still adds a little while the window straddles it, so the peak window
-//!    starts about a third of a period early), and the fit starts half a period after
-//!    the peak window's start: after the release, losing a few % of the ring.
-//!    Fitting across the release would bias both numbers; the smooth min-jerk approach
-//!    before it is no part of the model.
+//! 2. **Where to look**: the buffer holds more than the ring — the release step
+//!    (whose 1/f spectrum outweighs the resonance below about `f_n/Q`), the tail of
+//!    the approach, the jump between the buffer's ends — but all of that is smooth in
+//!    frequency while the ring is a peak `σ/π` wide. So `f₀` is the periodogram bin
+//!    that stands highest above its neighbourhood (the lower of the mean powers over
+//!    `[k/1.6, k/1.3]` and `[1.3k, 1.6k]`). The output is then demodulated at `f₀` and
+//!    averaged over one period (a constant or a slow trend averages out, the ring does
+//!    not); that envelope peaks when the one-period window has just reached the
+//!    release (the pre-release offset still adds a little while the window straddles
+//!    it, so the peak window starts about a quarter period early), and the fit starts
+//!    half a period after the peak window's start: just after the release, losing a
+//!    few % of the ring. Fitting across the release would bias both numbers; the
+//!    smooth min-jerk approach before it is no part of the model.
 //! 3. **Initial values**: `f_d` from the peak of the zero-padded (×4 or more) FFT of
 //!    the segment, with parabolic interpolation over the three bins about it. The FFT
 //!    alone resolves `fs/N` (≈ 2.5 Hz for 0.4 s); interpolation gets a fraction of that,
@@ -49,6 +51,10 @@
 //!    normal equations (nalgebra's Cholesky). The fit gives the frequency to a small
 //!    fraction of an FFT bin and the decay rate directly, with their standard errors
 //!    from `s²(JᵀJ)⁻¹`.
+//!    A sample from before the ring that slipped into the segment (the far side of a
+//!    jump in the buffer, see below) is an outlier of that fit within its first
+//!    period (beyond 5 noise SDs): the start moves past the last one and the fit is
+//!    redone, at most 3 times.
 //! 5. **Acceptance**: a fit is reported only when it means something: the ring holds
 //!    at least [`MIN_CYCLES`] periods, `0 < ζ ≤` [`MAX_DAMPING`], the amplitude is at
 //!    least [`MIN_SNR`] times the residual RMS, the residual RMS is at most
@@ -58,10 +64,16 @@
 //!    with ≈ 0.015 µm under 0.03 µm of noise), pure noise or a constant gives `None`,
 //!    never a made-up number.
 //!
-//! Known limits: a gap in the buffer (the aligner restarts its settle search across
-//! one) is not seen here and would shift the times; a smooth approach faster than about
-//! `π·f·J` µm/s (J the release step) inside the buffer could outshine the ring in step
-//! 2.
+//! Known limits: the buffer is taken to be contiguous. The aligner's is not always:
+//! it keeps no transient samples while capturing, so when a slow move's approach
+//! passes the settle test before the release and the release restarts the search, the
+//! buffer jumps from the approach into the ring. The outlier restart of step 4 copes
+//! when the missing stretch ends before the fitted part begins (the ring after a jump
+//! is still a clean ring); a gap *inside* the fitted ring would shift its phase and
+//! be rejected by the residual test, or bias the fit. A smooth approach faster than
+//! about `π·f·J` µm/s (J the ring's amplitude) inside the buffer could outshine the
+//! ring's envelope in step 2. The residual test assumes white sensor noise: noise
+//! coloured by a sensor filter would make the second differences underestimate it.
 
 use super::moments::{Moments, Regression};
 use nalgebra::{Complex, SMatrix, SVector};
@@ -79,15 +91,20 @@ pub const MAX_DAMPING: f64 = 0.3;
 pub const MIN_SNR: f64 = 5.0;
 /// The residual RMS must be at most this many times the noise estimated from the
 /// second differences of the whole buffer.
-pub const MAX_RESIDUAL_FACTOR: f64 = 2.0;
+pub const MAX_RESIDUAL_FACTOR: f64 = 1.5;
 /// Largest relative standard error of the fitted decay rate.
 pub const MAX_DECAY_REL_SE: f64 = 0.25;
 
-/// Levenberg–Marquardt iteration cap (it converges in well under 20 from the spectral
-/// start).
+/// Levenberg–Marquardt iteration cap (a safety net: from the spectral start it
+/// converges in far fewer).
 const MAX_ITER: usize = 100;
 /// The segment is cut at this many time constants `1/σ` of the initial decay estimate.
 const FIT_TIME_CONSTANTS: f64 = 8.0;
+/// A residual beyond this many noise SDs in the first period of the segment marks a
+/// sample from before the ring.
+const OUTLIER_SDS: f64 = 5.0;
+/// Times the start may move past such outliers.
+const MAX_RESTARTS: usize = 3;
 
 /// A damped-sinusoid fit of one ring-down.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -96,7 +113,8 @@ pub struct RingdownFit {
     pub natural_frequency_hz: f64,
     /// Damping ratio.
     pub damping_ratio: f64,
-    /// Initial amplitude of the ring, µm.
+    /// Initial amplitude of the ring (at the first fitted sample, just after the
+    /// release), µm.
     pub amplitude_um: f64,
     /// RMS of the fit's residuals, µm.
     pub residual_rms_um: f64,
@@ -123,35 +141,31 @@ pub fn fit_ringdown(samples: &[f64], sample_rate_hz: f64, settled_um: f64) -> Op
     let f0 = dominant_frequency(&r, fs)?;
     let period0 = ((fs / f0).round() as usize).max(2);
     let window_start = envelope_peak(&r, fs, f0, period0)?;
-    let start = window_start + period0 / 2;
-    let seg = r.get(start..)?;
-    if (seg.len() as f64) < MIN_CYCLES * fs / f0 || seg.len() < MIN_SAMPLES {
-        return None;
+    let mut start = window_start + period0 / 2;
+    // Steps 3 and 4.
+    let mut fit = fit_from(&r, start, fs, f0, noise)?;
+    // A sample from before the ring (the approach, or the far side of a jump in the
+    // buffer) that slipped into the segment is an outlier of the fit near its start:
+    // start after the last one and fit again.
+    for _ in 0..MAX_RESTARTS {
+        let reference = noise.max(fit.rms());
+        let look = (start + period0).min(start + fit.n);
+        let Some(k) = (start..look).rev().find(|&k| {
+            let (m, _) = model(&fit.p, (k - start) as f64 / fs);
+            (r[k] - m).abs() > OUTLIER_SDS * reference
+        }) else {
+            break;
+        };
+        start = k + 1;
+        fit = fit_from(&r, start, fs, f0, noise)?;
     }
-    // Step 3: initial values.
-    let f1 = spectral_peak(seg, fs, f0)?;
-    let period1 = ((fs / f1).round() as usize).max(2);
-    let sigma0 = log_envelope_decay(seg, fs, f1, period1, noise)
-        .filter(|s| *s > 0.0 && s.is_finite())
-        // No clean envelope: start from ζ = 2 % and let the fit decide.
-        .unwrap_or(0.02 * 2.0 * PI * f1);
-    let keep = ((FIT_TIME_CONSTANTS / sigma0 * fs).ceil() as usize)
-        .max((MIN_CYCLES * fs / f1).ceil() as usize + 1)
-        .max(MIN_SAMPLES);
-    let seg = &seg[..seg.len().min(keep)];
-    if (seg.len() as f64) < MIN_CYCLES * fs / f1 {
-        return None;
-    }
-    // Step 4: least squares.
-    let fit = levenberg_marquardt(seg, fs, sigma0, 2.0 * PI * f1)?;
     // Step 5: is it significant?
     let (sigma, wd) = (fit.p[3], fit.p[4]);
     let amplitude = fit.p[0].hypot(fit.p[1]);
-    let n = seg.len();
-    let rms = (fit.ssr / n as f64).sqrt();
+    let rms = fit.rms();
     let wn = sigma.hypot(wd);
     let zeta = sigma / wn;
-    let cycles = n as f64 / fs * wd / (2.0 * PI);
+    let cycles = fit.n as f64 / fs * wd / (2.0 * PI);
     let ok = sigma > 0.0
         && wd > 0.0
         && wd < PI * fs
@@ -167,8 +181,32 @@ pub fn fit_ringdown(samples: &[f64], sample_rate_hz: f64, settled_um: f64) -> Op
         damping_ratio: zeta,
         amplitude_um: amplitude,
         residual_rms_um: rms,
-        samples: n,
+        samples: fit.n,
     })
+}
+
+/// Steps 3 and 4 of the module docs on `r[start..]`: initial values, the segment cut
+/// at [`FIT_TIME_CONSTANTS`], and the least-squares fit. `f0`: the frequency the ring
+/// was found at.
+fn fit_from(r: &[f64], start: usize, fs: f64, f0: f64, noise: f64) -> Option<Fit> {
+    let seg = r.get(start..)?;
+    if (seg.len() as f64) < MIN_CYCLES * fs / f0 || seg.len() < MIN_SAMPLES {
+        return None;
+    }
+    let f1 = spectral_peak(seg, fs, f0)?;
+    let period1 = ((fs / f1).round() as usize).max(2);
+    let sigma0 = log_envelope_decay(seg, fs, f1, period1, noise)
+        .filter(|s| *s > 0.0 && s.is_finite())
+        // No clean envelope: start from ζ = 2 % and let the fit decide.
+        .unwrap_or(0.02 * 2.0 * PI * f1);
+    let keep = ((FIT_TIME_CONSTANTS / sigma0 * fs).ceil() as usize)
+        .max((MIN_CYCLES * fs / f1).ceil() as usize + 1)
+        .max(MIN_SAMPLES);
+    let seg = &seg[..seg.len().min(keep)];
+    if (seg.len() as f64) < MIN_CYCLES * fs / f1 {
+        return None;
+    }
+    levenberg_marquardt(seg, fs, sigma0, 2.0 * PI * f1)
 }
 
 /// A run's dynamics: `dynamics` in report v1.
@@ -319,7 +357,7 @@ fn dominant_frequency(r: &[f64], fs: f64) -> Option<f64> {
         (hi > lo).then(|| (prefix[hi + 1] - prefix[lo]) / (hi + 1 - lo) as f64)
     };
     let mut best: Option<(usize, f64)> = None;
-    for k in 1..half {
+    for (k, xk) in x.iter().enumerate().take(half).skip(1) {
         let kf = k as f64;
         let left = band((kf / 1.6).ceil() as usize, (kf / 1.3).floor() as usize);
         let right = band((kf * 1.3).ceil() as usize, (kf * 1.6).floor() as usize);
@@ -328,7 +366,7 @@ fn dominant_frequency(r: &[f64], fs: f64) -> Option<f64> {
             (Some(a), None) => a,
             _ => continue,
         };
-        let p = x[k].norm_sqr();
+        let p = xk.norm_sqr();
         if p <= 0.0 {
             continue;
         }
@@ -434,12 +472,20 @@ fn log_envelope_decay(seg: &[f64], fs: f64, f_hz: f64, period: usize, noise: f64
     reg.slope().map(|s| -s)
 }
 
-/// The converged least-squares fit: parameters `[a, b, c, σ, ω]`, residual sum of
-/// squares, standard error of σ.
+/// The converged least-squares fit: parameters `[a, b, c, σ, ω]` (time from the
+/// segment's first sample), residual sum of squares, standard error of σ, samples.
 struct Fit {
     p: SVector<f64, 5>,
     ssr: f64,
     se_sigma: Option<f64>,
+    n: usize,
+}
+
+impl Fit {
+    /// RMS of the residuals.
+    fn rms(&self) -> f64 {
+        (self.ssr / self.n as f64).sqrt()
+    }
 }
 
 /// The model `e^(−σt)(a cos ωt + b sin ωt) + c` at `t`, and its gradient.
@@ -574,6 +620,7 @@ fn levenberg_marquardt(y: &[f64], fs: f64, sigma0: f64, w0: f64) -> Option<Fit> 
         p,
         ssr: ss,
         se_sigma,
+        n: y.len(),
     })
 }
 
@@ -726,6 +773,25 @@ mod tests {
         let fit = fit_ringdown(&y, fs, 0.0).expect("a ring");
         assert!(rel(fit.natural_frequency_hz, 501.0) < 1e-3, "{fit:?}");
         assert!(rel(fit.damping_ratio, 0.03) < 0.03, "{fit:?}");
+    }
+
+    #[test]
+    fn ring_after_a_gap_over_the_release() {
+        // Regression: the aligner keeps no transient samples while it is capturing, so
+        // when a slow move's approach passes the settle test before the release and the
+        // release then restarts the search, the buffer skips from the approach straight
+        // into the ring (seen on the twin's 100 µm first move of paper-resolution-x: 90
+        // samples missing from 2 ms before to 7 ms after the release). The sample
+        // before the jump must not be fitted as part of the ring.
+        let fs = 10_240.0;
+        let full = step_response(501.0, 0.03, fs, 0.25, 0.49, 0.9, 0.03, 21);
+        // Release at 0.25 s + 0.37 samples: sample 2560.37.
+        let mut y = full[..2540].to_vec();
+        y.extend_from_slice(&full[2630..]);
+        let fit = fit_ringdown(&y, fs, 150.0).expect("the ring after the gap");
+        assert!(rel(fit.natural_frequency_hz, 501.0) < 1e-3, "{fit:?}");
+        assert!(rel(fit.damping_ratio, 0.03) < 0.05, "{fit:?}");
+        assert!(fit.residual_rms_um < 0.033, "{fit:?}");
     }
 
     #[test]

@@ -67,6 +67,10 @@ pub struct SourceSpec {
     /// The axis (default: the preset's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub axis: Option<Axis>,
+    /// The operator's hold between the end of a move and the next command, s (default:
+    /// the preset's 0.9 s); longer holds make longer sessions.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hold_s: Option<f64>,
 }
 
 /// `POST /api/v1/sessions` body.
@@ -240,6 +244,9 @@ impl App {
         if let Some(a) = src.axis {
             config.program.axis = a;
             config.program.name = format!("{}-{}", config.program.name, a);
+        }
+        if let Some(h) = src.hold_s {
+            config.operator.hold_s = h;
         }
         if let Some(t) = &src.targets_um {
             if t.is_empty() {

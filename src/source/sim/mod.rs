@@ -247,21 +247,7 @@ impl Simulation {
         let repeat: Vec<[f64; 3]> = plan
             .commands
             .iter()
-            .map(|c| {
-                let scale = (c.move_um / model.repeat_full_move_um).min(1.0);
-                let mut d = [0.0; 3];
-                for (k, sd) in [
-                    model.repeat_sd_um,
-                    model.repeat_other_sd_um,
-                    model.repeat_z_sd_um,
-                ]
-                .into_iter()
-                .enumerate()
-                {
-                    d[k] = rep_rng.sample::<f64, _>(StandardNormal) * sd * scale;
-                }
-                d
-            })
+            .map(|c| repeat_draw(&model, c.move_um, &mut rep_rng))
             .collect();
         let started = config.session.started_ns;
         let session_id = if config.session.session_id.is_empty() {

@@ -1,0 +1,252 @@
+//! The shell of the nightly report: which recordings are in the period, their runs
+//! (from the store's cache or replayed now and stored), and the runs of the trend
+//! window from the store.
+//!
+//! The store is a cache and a history, never a reason to stop: a store that cannot be
+//! opened, a damaged row or a failed write becomes one sentence of `problems`, and the
+//! report goes on (replaying what it cannot take from the store).
+
+use super::data::{Considered, RunSource};
+use super::period::Period;
+use super::trend::TrendRun;
+use super::{local_ns, ns_of};
+use crate::align::CaptureConfig;
+use crate::model::Frame;
+use crate::report::RunReport;
+use crate::store::{RunRow, Store};
+use chrono::NaiveDate;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A recording file of the period.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recording {
+    /// File name (the store's key).
+    pub name: String,
+    /// Its path.
+    pub path: PathBuf,
+    /// Size, bytes.
+    pub bytes: u64,
+    /// Modification time, ns since the Unix epoch.
+    pub mtime_ns: u64,
+}
+
+/// An error and its causes, `: `-separated (as anyhow's `{:#}`).
+pub(crate) fn full(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut s = e.to_string();
+    let mut cur = e.source();
+    while let Some(c) = cur {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cur = c.source();
+    }
+    s
+}
+
+/// The modification time of a file, ns since the Unix epoch (0 when unknown).
+pub fn mtime_ns(meta: &std::fs::Metadata) -> u64 {
+    meta.modified()
+        .ok()
+        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+}
+
+/// The `*.mcap` files of `dir` whose modification time is in the period, by name.
+pub fn list_recordings(dir: &Path, period: &Period) -> std::io::Result<Vec<Recording>> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir)? {
+        let Ok(entry) = entry else { continue };
+        let path = entry.path();
+        if path.extension().is_none_or(|e| e != "mcap") {
+            continue;
+        }
+        // Follows a symlink: a linked recording counts by its target's time.
+        let Ok(meta) = std::fs::metadata(&path) else {
+            continue;
+        };
+        if !meta.is_file() {
+            continue;
+        }
+        let mtime = mtime_ns(&meta);
+        if !period.contains_ns(mtime) {
+            continue;
+        }
+        out.push(Recording {
+            name: entry.file_name().to_string_lossy().into_owned(),
+            path,
+            bytes: meta.len(),
+            mtime_ns: mtime,
+        });
+    }
+    out.sort_by(|a, b| a.name.cmp(&b.name));
+    Ok(out)
+}
+
+/// The runs of the period's recordings.
+#[derive(Debug, Clone, Default)]
+pub struct Runs {
+    /// The usable runs, by recording name; `recording` is the file name.
+    pub runs: Vec<RunReport>,
+    /// Every recording, with where its run came from.
+    pub considered: Vec<Considered>,
+    /// Report-level warnings (recordings that could not be used).
+    pub warnings: Vec<String>,
+}
+
+/// The start of the session of a recording (its `/session` header), if it has one.
+fn session_started(path: &Path) -> Option<u64> {
+    let mut r = crate::format::FrameReader::open(path).ok()?;
+    match r.next()? {
+        Ok(Frame::Session { session, .. }) => Some(session.started_ns),
+        _ => None,
+    }
+}
+
+/// The stored run of `rec` when the store has one for a file of the same size and
+/// modification time; a damaged row is a problem (and the recording is replayed).
+fn cached(store: &Store, rec: &Recording, problems: &mut Vec<String>) -> Option<RunReport> {
+    let row = match store.get_run(&rec.name) {
+        Ok(row) => row?,
+        Err(e) => {
+            problems.push(format!(
+                "{}: the stored run cannot be read ({}); the recording was analyzed again",
+                rec.name,
+                full(&e)
+            ));
+            return None;
+        }
+    };
+    if row.file_size != rec.bytes || row.file_mtime_ns != rec.mtime_ns {
+        return None;
+    }
+    match serde_json::from_str::<RunReport>(&row.report_json) {
+        Ok(run) => Some(run),
+        Err(e) => {
+            problems.push(format!(
+                "{}: the stored run is not a run report ({e}); the recording was analyzed again",
+                rec.name
+            ));
+            None
+        }
+    }
+}
+
+/// The run of every recording: from the store when it has the analysis of the same
+/// file, else replayed and stored (`analyzed_ns = now_ns`).
+pub fn runs(
+    recs: &[Recording],
+    store: Option<&Store>,
+    capture: &CaptureConfig,
+    now_ns: u64,
+    problems: &mut Vec<String>,
+) -> Runs {
+    let mut out = Runs::default();
+    for rec in recs {
+        let modified = local_ns(rec.mtime_ns).to_rfc3339();
+        let considered = |source, error| Considered {
+            name: rec.name.clone(),
+            bytes: rec.bytes,
+            modified: modified.clone(),
+            source,
+            error,
+        };
+        if let Some(mut run) = store.and_then(|s| cached(s, rec, problems)) {
+            run.recording = rec.name.clone();
+            out.runs.push(run);
+            out.considered.push(considered(RunSource::Store, None));
+            continue;
+        }
+        match crate::pipeline::replay::replay_file(&rec.path, capture, &|_| {}) {
+            Ok(mut run) => {
+                run.recording = rec.name.clone();
+                if let Some(store) = store {
+                    let started = session_started(&rec.path).unwrap_or(0);
+                    let row =
+                        RunRow::from_run(&rec.name, started, rec.bytes, rec.mtime_ns, now_ns, &run);
+                    if let Err(e) = store.put_run(&row) {
+                        problems.push(format!(
+                            "{}: the run could not be stored ({}); it is in this report but not in the history",
+                            rec.name,
+                            full(&e)
+                        ));
+                    }
+                }
+                out.runs.push(run);
+                out.considered.push(considered(RunSource::Analyzed, None));
+            }
+            Err(e) => {
+                let msg = full(&e);
+                out.warnings.push(format!("not used: {}: {msg}", rec.name));
+                out.considered.push(considered(RunSource::Failed, Some(msg)));
+            }
+        }
+    }
+    out
+}
+
+/// The runs of the trend window from the store: nights `first ..= last` (the local
+/// date of each row's `file_mtime_ns`), modified before `until_ns`. `tonight`'s runs
+/// replace the store's rows of the same recording (and stand in for them when the
+/// store has none). Damaged rows are problems.
+pub fn trend_runs(
+    store: Option<&Store>,
+    tonight: &[RunReport],
+    tonight_mtimes: &BTreeMap<String, u64>,
+    first: NaiveDate,
+    last: NaiveDate,
+    until_ns: u64,
+    problems: &mut Vec<String>,
+) -> Vec<TrendRun> {
+    let mut by_name: BTreeMap<String, TrendRun> = BTreeMap::new();
+    let in_window = |mtime: u64| {
+        let night = local_ns(mtime).date_naive();
+        (mtime < until_ns && first <= night && night <= last).then_some(night)
+    };
+    if let Some(store) = store {
+        match store.list_runs(None, None) {
+            Ok(list) => {
+                for p in list.problems {
+                    problems.push(format!("{p} (left out of the trends)"));
+                }
+                for row in list.rows {
+                    let Some(night) = in_window(row.file_mtime_ns) else {
+                        continue;
+                    };
+                    match serde_json::from_str::<RunReport>(&row.report_json) {
+                        Ok(run) => {
+                            by_name.insert(
+                                row.recording.clone(),
+                                TrendRun::from_run(&row.recording, night, &run),
+                            );
+                        }
+                        Err(e) => problems.push(format!(
+                            "run '{}': column report_json: not a run report ({e}) (left out of the trends)",
+                            row.recording
+                        )),
+                    }
+                }
+            }
+            Err(e) => problems.push(format!(
+                "the history cannot be listed ({}); the trends show this period only",
+                full(&e)
+            )),
+        }
+    }
+    for run in tonight {
+        let Some(&mtime) = tonight_mtimes.get(&run.recording) else {
+            continue;
+        };
+        if let Some(night) = in_window(mtime) {
+            by_name.insert(
+                run.recording.clone(),
+                TrendRun::from_run(&run.recording, night, run),
+            );
+        }
+    }
+    by_name.into_values().collect()
+}
+
+/// The end of `period` in ns (for [`trend_runs`]'s `until_ns`).
+pub fn end_ns(period: &Period) -> u64 {
+    ns_of(&period.end)
+}
