@@ -25,6 +25,7 @@ pub mod config;
 pub mod daemon;
 pub mod format;
 pub mod model;
+pub mod nightly;
 pub mod pipeline;
 pub mod report;
 pub mod source;

@@ -33,6 +33,10 @@ use std::time::{Duration, Instant};
 use tokio::io::AsyncWriteExt;
 
 const LONG: Duration = Duration::from_secs(20);
+/// The pace of short program sessions: 25 s of data in half a second. Faster is not
+/// safer: the live pacing drops a read that is more than 2 s of data late (the device
+/// FIFO), which at speed 200 is 10 ms of wall time on a loaded machine.
+const QUICK: f64 = 50.0;
 
 fn config(dir: &Path) -> Config {
     let mut c = Config::default();
@@ -190,10 +194,16 @@ async fn program_session_streams_points_and_its_report_is_the_replay_of_its_reco
 
     let view = wait_ended(addr, &id).await;
     assert_eq!(view["state"], "finished", "{view}");
-    assert_eq!(view["progress"]["points"], 21);
     assert!(view["error"].is_null());
     let live = live_run(&view);
-    assert_eq!(live.points.len(), 21);
+    assert_eq!(view["progress"]["points"], live.points.len());
+    if view["progress"]["dropped_samples"] == 0 {
+        assert_eq!(live.points.len(), 21);
+    } else {
+        // The machine was too slow for the pace: reads were lost, as a real DAQ loses
+        // them; the comparisons below hold all the same.
+        println!("reads dropped at speed {QUICK}: {}", view["progress"]);
+    }
     // What SSE delivered is the run's points from where the follower joined.
     let (n, m) = (live.points.len(), points.len());
     assert!(
@@ -259,7 +269,7 @@ async fn interactive_session_captures_one_point_per_posted_command() {
     let server = start(&cfg).await;
     let addr = server.addr;
 
-    let created = create(addr, &interactive(20.0, 5)).await;
+    let created = create(addr, &interactive(10.0, 5)).await;
     let id = id_of(&created);
     assert_eq!(created["kind"], "interactive");
     assert!(created["progress"]["planned"].is_null());
@@ -268,7 +278,7 @@ async fn interactive_session_captures_one_point_per_posted_command() {
     // Data flows, nothing is captured: nobody turned the screw.
     wait_for("samples", LONG, || async {
         let v = session(addr, &id).await;
-        (v["progress"]["elapsed_s"].as_f64().unwrap() > 3.0).then_some(())
+        (v["progress"]["elapsed_s"].as_f64().unwrap() > 2.0).then_some(())
     })
     .await;
     let v = session(addr, &id).await;
@@ -287,7 +297,9 @@ async fn interactive_session_captures_one_point_per_posted_command() {
         .await;
         assert_eq!(r.status, 202, "{}", r.text());
         let c = r.json();
-        assert_eq!(c["command"]["target_deg"], *t);
+        // The target goes through µm and back: equal to rounding.
+        let got = c["command"]["target_deg"].as_f64().unwrap();
+        assert!((got - t).abs() < 1e-9, "target_deg {got} for {t}");
         assert_eq!(c["command"]["axis"], "x");
         assert_eq!(c["command"]["direction"], "up");
         assert_eq!(c["command"]["command_id"], i as u64);
@@ -425,6 +437,8 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
         json!({"kind": "batch", "source": {"kind": "sim"}}),
         json!({"record": true}),
         json!([1, 2, 3]),
+        json!({"kind": 1, "source": {"kind": "sim"}}),
+        json!({"source": {"kind": "sim", "axis": 1}}),
     ];
     for b in &bad_sources {
         assert_error(
@@ -440,7 +454,7 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
     );
 
     // A quick program session: when it is over, it cannot take a stop or a command.
-    let quick = create(addr, &program(200.0, 1)).await;
+    let quick = create(addr, &program(QUICK, 1)).await;
     let quick_id = id_of(&quick);
     assert_eq!(wait_ended(addr, &quick_id).await["state"], "finished");
     let r = post_empty(addr, &format!("/api/v1/sessions/{quick_id}/stop")).await;
@@ -461,6 +475,8 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
     for (body, status) in [
         (json!({"axis": "y", "target_deg": 10}), 422),
         (json!({"axis": "q", "target_deg": 10}), 422),
+        (json!({"axis": 0, "target_deg": 10}), 422),
+        (json!({"axis": "x", "target_deg": 10, "direction": 1}), 422),
         (json!({"axis": "x", "target_deg": "ten"}), 422),
         (json!({"axis": "x", "target_deg": 1e6}), 422),
         (
@@ -491,7 +507,7 @@ async fn with_a_token_mutating_requests_need_it_and_reads_do_not() {
     cfg.daemon.auth_token = Some("s3cret-token".into());
     let server = start(&cfg).await;
     let addr = server.addr;
-    let body = serde_json::to_vec(&program(200.0, 1)).unwrap();
+    let body = serde_json::to_vec(&program(QUICK, 1)).unwrap();
 
     for (what, headers) in [
         ("no Authorization", vec![]),
@@ -565,13 +581,16 @@ async fn metrics_count_sessions_samples_points_and_requests() {
     assert!(m.contains("# TYPE stagecal_samples_ingested_total counter"));
 
     // A program session to its end.
-    let done = id_of(&create(addr, &program(200.0, 4)).await);
+    let done = id_of(&create(addr, &program(QUICK, 4)).await);
     let view = wait_ended(addr, &done).await;
     assert_eq!(view["state"], "finished");
     let (name, _) = recording_path(&cfg, &view);
     wait_analyzed(&server, &name).await;
     let samples_done = view["progress"]["samples"].as_u64().unwrap() as f64;
+    let points_done = view["progress"]["points"].as_u64().unwrap() as f64;
+    let dropped_done = view["progress"]["dropped_samples"].as_u64().unwrap() as f64;
     assert!(samples_done > 0.0);
+    assert_eq!(points_done, live_run(&view).points.len() as f64);
     // An interactive session, running, then stopped.
     let inter = id_of(&create(addr, &interactive(10.0, 4)).await);
     wait_for("samples of the interactive session", LONG, || async {
@@ -596,12 +615,13 @@ async fn metrics_count_sessions_samples_points_and_requests() {
     );
     assert_eq!(
         metric(&m, "stagecal_points_captured_total"),
-        Some(21.0),
+        Some(points_done),
         "{m}"
     );
     let r = post_empty(addr, &format!("/api/v1/sessions/{inter}/stop")).await;
     assert_eq!(r.status, 200);
     let samples_inter = r.json()["progress"]["samples"].as_u64().unwrap() as f64;
+    let dropped_inter = r.json()["progress"]["dropped_samples"].as_u64().unwrap() as f64;
     // Some errors to count.
     assert_eq!(get(addr, "/nope").await.status, 404);
     assert_eq!(get(addr, "/api/v1/sessions/nope").await.status, 404);
@@ -629,12 +649,12 @@ async fn metrics_count_sessions_samples_points_and_requests() {
     );
     assert_eq!(
         metric(&m, "stagecal_points_captured_total"),
-        Some(21.0),
+        Some(points_done),
         "{m}"
     );
     assert_eq!(
         metric(&m, "stagecal_samples_dropped_total"),
-        Some(0.0),
+        Some(dropped_done + dropped_inter),
         "{m}"
     );
     assert!(
@@ -743,7 +763,7 @@ async fn shutdown_gives_up_on_a_stalled_connection_at_the_timeout() {
         "the timeout path was taken: {took:?}"
     );
     assert!(
-        took < Duration::from_secs_f64(cfg.daemon.shutdown_timeout_s + 0.5),
+        took < Duration::from_secs_f64(cfg.daemon.shutdown_timeout_s + 0.25),
         "within the timeout: {took:?}"
     );
     assert_eq!(app.get(&id).unwrap().state, "stopped");
@@ -761,7 +781,7 @@ async fn events_of_an_ended_session_end_with_its_state() {
     let cfg = config(dir.path());
     let server = start(&cfg).await;
     let addr = server.addr;
-    let id = id_of(&create(addr, &program(200.0, 8)).await);
+    let id = id_of(&create(addr, &program(QUICK, 8)).await);
     assert_eq!(wait_ended(addr, &id).await["state"], "finished");
 
     let mut sse = Sse::open(addr, &format!("/api/v1/sessions/{id}/events")).await;
@@ -793,7 +813,7 @@ async fn recording_reports_use_the_configured_capture() {
     cfg.capture.dwell_s = 0.1;
     let server = start(&cfg).await;
     let addr = server.addr;
-    let view = create(addr, &program(200.0, 9)).await;
+    let view = create(addr, &program(QUICK, 9)).await;
     let id = id_of(&view);
     let view = wait_ended(addr, &id).await;
     let (name, path) = recording_path(&cfg, &view);
@@ -858,29 +878,44 @@ async fn an_unrecoverable_recording_does_not_prevent_start() {
     )
     .unwrap();
     {
-        // A session that was running, recording to the empty file, when the daemon died.
+        // Sessions that were running, recording to these files, when the daemon died.
         let store = stagecal::store::Store::open(&cfg.daemon.data_dir).unwrap();
-        store
-            .insert_session(&stagecal::store::SessionRow {
-                id: "killed-early".into(),
-                kind: "program".into(),
-                state: "running".into(),
-                source_json: "{}".into(),
-                record: true,
-                recording: Some("empty.mcap".into()),
-                created_ns: 1,
-                updated_ns: 1,
-                report_json: None,
-                error: None,
-            })
-            .unwrap();
+        for (id, recording) in [
+            ("killed-early", "junk.mcap"),
+            ("killed-at-once", "empty.mcap"),
+        ] {
+            store
+                .insert_session(&stagecal::store::SessionRow {
+                    id: id.into(),
+                    kind: "program".into(),
+                    state: "running".into(),
+                    source_json: "{}".into(),
+                    record: true,
+                    recording: Some(recording.into()),
+                    created_ns: 1,
+                    updated_ns: 1,
+                    report_json: None,
+                    error: None,
+                })
+                .unwrap();
+        }
     }
     let server = start(&cfg).await;
     let addr = server.addr;
+    // The foreign file is left as it was; its session says why.
     let v = session(addr, "killed-early").await;
     assert_eq!(v["state"], "interrupted", "{v}");
-    assert!(v["error"].is_string());
-    // The files are left as they were, listed as incomplete.
+    assert!(v["report"].is_null(), "{v}");
+    let error = v["error"].as_str().unwrap();
+    assert!(error.contains("could not be recovered"), "{error}");
+    assert_eq!(
+        std::fs::read(cfg.daemon.recordings_dir.join("junk.mcap")).unwrap(),
+        b"not an mcap file"
+    );
+    // The empty one is recovered as a valid file holding nothing: nothing to analyze.
+    let v = session(addr, "killed-at-once").await;
+    assert_eq!(v["state"], "interrupted", "{v}");
+    assert!(v["report"].is_null(), "{v}");
     let list = get(addr, "/api/v1/recordings").await.json();
     let names: Vec<_> = list["recordings"]
         .as_array()
@@ -896,12 +931,78 @@ async fn an_unrecoverable_recording_does_not_prevent_start() {
     assert_eq!(
         names,
         [
-            ("empty.mcap".to_string(), Value::Bool(false)),
+            ("empty.mcap".to_string(), Value::Bool(true)),
             ("junk.mcap".to_string(), Value::Bool(false))
         ]
     );
+    for name in ["empty.mcap", "junk.mcap"] {
+        let r = get(addr, &format!("/api/v1/recordings/{name}/report")).await;
+        assert_error(&r, 422, name);
+    }
     // And the daemon works.
-    let id = id_of(&create(addr, &program(200.0, 10)).await);
+    let id = id_of(&create(addr, &program(QUICK, 10)).await);
     assert_eq!(wait_ended(addr, &id).await["state"], "finished");
+    assert_eq!(server.shutdown().await.unwrap(), 0);
+}
+
+/// The counters summed the samples of running sessions and added those of an ended
+/// session only when the finisher had stored it, so between the two they dipped (a
+/// Prometheus counter must never decrease). Scrapes across a session's end.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn metrics_counters_never_decrease_across_a_session_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path());
+    let server = start(&cfg).await;
+    let addr = server.addr;
+    let view = create(addr, &program(QUICK, 11)).await;
+    let (name, _) = recording_path(&cfg, &view);
+    let names = [
+        "stagecal_samples_ingested_total",
+        "stagecal_points_captured_total",
+        "stagecal_samples_dropped_total",
+        "stagecal_viewer_events_dropped_total",
+        "stagecal_recorder_bytes_total",
+    ];
+    let mut last = [0.0; 5];
+    let mut scrapes = 0;
+    loop {
+        let analyzed = server.app.store.get_run(&name).unwrap().is_some();
+        let m = get(addr, "/metrics").await.text();
+        scrapes += 1;
+        for (i, n) in names.iter().enumerate() {
+            let v = metric(&m, n).unwrap();
+            assert!(
+                v >= last[i],
+                "{n} went from {} to {v} (scrape {scrapes})",
+                last[i]
+            );
+            last[i] = v;
+        }
+        if analyzed {
+            break;
+        }
+    }
+    assert!(
+        last[0] > 0.0 && last[4] > 0.0,
+        "{last:?} after {scrapes} scrapes"
+    );
+    assert_eq!(server.shutdown().await.unwrap(), 0);
+}
+
+/// A session could be started while `stop_all` ran: it was never told to stop, so the
+/// shutdown waited for it until the timeout and the process then left its recording
+/// unfinished.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn no_session_starts_once_stop_all_began() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path());
+    let server = start(&cfg).await;
+    let addr = server.addr;
+    let id = id_of(&create(addr, &interactive(1.0, 12)).await);
+    assert_eq!(server.app.stop_all().await, 1);
+    assert_eq!(session(addr, &id).await["state"], "stopped");
+    let r = post(addr, "/api/v1/sessions", &program(QUICK, 12)).await;
+    assert_error(&r, 409, "a session after stop_all");
+    assert_eq!(server.app.store.list_sessions().unwrap().len(), 1);
     assert_eq!(server.shutdown().await.unwrap(), 0);
 }

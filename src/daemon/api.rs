@@ -151,12 +151,20 @@ fn parse_body<T: serde::de::DeserializeOwned>(body: &Bytes) -> ApiResult<T> {
             "the request needs a JSON body",
         ));
     }
-    serde_json::from_slice(body).map_err(|e| {
-        let status = match e.classify() {
-            serde_json::error::Category::Data => StatusCode::UNPROCESSABLE_ENTITY,
-            _ => StatusCode::BAD_REQUEST,
-        };
-        ApiError::new(status, format!("request body: {e}"))
+    // Two steps: serde_json's error category alone is not the line between the two
+    // (a number where an enum is expected, `{"kind": 1}`, is classified as a syntax
+    // error), so JSON is parsed first (400) and its shape checked second (422).
+    let value: serde_json::Value = serde_json::from_slice(body).map_err(|e| {
+        ApiError::new(
+            StatusCode::BAD_REQUEST,
+            format!("request body is not JSON: {e}"),
+        )
+    })?;
+    serde_json::from_value(value).map_err(|e| {
+        ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            format!("request body: {e}"),
+        )
     })
 }
 
@@ -218,14 +226,25 @@ async fn events(State(app): State<Arc<App>>, Path(id): Path<String>) -> ApiResul
         }
     };
     let rx = entry.shared.events.subscribe();
+    // Subscribed after the session ended: its `state` event went out before this
+    // viewer came, and nothing else will. Send the state now and end the stream
+    // (the state is set before the event is sent, so none is missed or doubled).
+    let ended = Some(entry.shared.snapshot().state)
+        .filter(|s| *s != crate::pipeline::live::SessionState::Running);
     let first = serde_json::to_string(&app.view_entry(&entry)).unwrap_or_default();
     let shutdown = app.shutdown.clone();
     let shared = entry.shared.clone();
     let initial = futures_util::stream::once(async move {
         Ok::<_, std::convert::Infallible>(Event::default().event("session").data(first))
     });
+    let last = futures_util::stream::iter(ended.map(|state| {
+        let ev = crate::pipeline::live::LiveEvent::State { state };
+        Ok(Event::default()
+            .event("state")
+            .data(serde_json::to_string(&ev).unwrap_or_default()))
+    }));
     let stream = futures_util::stream::unfold(
-        (rx, shutdown, shared, false),
+        (rx, shutdown, shared, ended.is_some()),
         |(mut rx, mut shutdown, shared, ended)| async move {
             use tokio::sync::broadcast::error::RecvError;
             if ended {
@@ -264,7 +283,7 @@ async fn events(State(app): State<Arc<App>>, Path(id): Path<String>) -> ApiResul
         },
     );
     use futures_util::StreamExt;
-    Ok(Sse::new(initial.chain(stream))
+    Ok(Sse::new(initial.chain(last).chain(stream))
         .keep_alive(KeepAlive::default())
         .into_response())
 }
@@ -348,10 +367,14 @@ async fn recording_report(
             .filter(|r| r.file_size == meta.len() && r.file_mtime_ns == mtime);
         let row = match cached {
             Some(r) => r,
-            None => {
-                super::recover::analyze_into_store(&app2.store, &path, &name, crate::cli::now_ns())?
-                    .ok_or_else(|| anyhow::anyhow!("{name}: the recording cannot be analyzed"))?
-            }
+            None => super::recover::analyze_into_store(
+                &app2.store,
+                &app2.config.capture,
+                &path,
+                &name,
+                crate::cli::now_ns(),
+            )?
+            .ok_or_else(|| anyhow::anyhow!("{name}: the recording cannot be analyzed"))?,
         };
         let run: crate::report::RunReport = serde_json::from_str(&row.report_json)?;
         let mut report = crate::report::Report::new(vec![run], Vec::new());

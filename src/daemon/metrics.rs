@@ -10,32 +10,24 @@ use std::sync::Mutex;
 pub struct Metrics {
     /// HTTP requests by (route, status).
     pub http: Mutex<BTreeMap<(String, u16), u64>>,
-    /// Samples, points, drops, bytes and flushes of sessions that have ended.
-    pub ended_samples: AtomicU64,
-    /// Points of sessions that have ended.
-    pub ended_points: AtomicU64,
-    /// Samples lost in DAQ gaps of sessions that have ended.
-    pub ended_dropped: AtomicU64,
     /// Recorder bytes of sessions that have ended.
     pub recorder_bytes: AtomicU64,
     /// Recorder flushes of sessions that have ended.
     pub recorder_flushes: AtomicU64,
-    /// Viewer events dropped of sessions that have ended.
-    pub ended_viewer_drops: AtomicU64,
 }
 
-/// The live figures added to the ended ones at render time.
+/// The figures of this run's sessions (running and ended), read at render time.
 #[derive(Default)]
 pub struct LiveFigures {
     /// Sessions by state.
     pub by_state: BTreeMap<&'static str, u64>,
-    /// Samples of running sessions.
+    /// Samples of this run's sessions.
     pub samples: u64,
-    /// Points of running sessions.
+    /// Points of this run's sessions.
     pub points: u64,
-    /// Samples lost in gaps of running sessions.
+    /// Samples lost in gaps of this run's sessions.
     pub dropped: u64,
-    /// Viewer drops of running sessions.
+    /// Viewer drops of this run's sessions.
     pub viewer_drops: u64,
 }
 
@@ -69,25 +61,25 @@ impl Metrics {
             &mut s,
             "stagecal_samples_ingested_total",
             "DAQ samples ingested (all channels).",
-            c(&self.ended_samples) + live.samples,
+            live.samples,
         );
         counter(
             &mut s,
             "stagecal_samples_dropped_total",
             "DAQ samples lost in gaps.",
-            c(&self.ended_dropped) + live.dropped,
+            live.dropped,
         );
         counter(
             &mut s,
             "stagecal_points_captured_total",
             "Calibration points captured.",
-            c(&self.ended_points) + live.points,
+            live.points,
         );
         counter(
             &mut s,
             "stagecal_viewer_events_dropped_total",
             "Events dropped for slow viewers.",
-            c(&self.ended_viewer_drops) + live.viewer_drops,
+            live.viewer_drops,
         );
         counter(
             &mut s,

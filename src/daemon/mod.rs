@@ -89,8 +89,10 @@ impl Server {
     /// configured timeout. Returns how many sessions were stopped.
     pub async fn shutdown(self) -> anyhow::Result<usize> {
         let timeout = Duration::from_secs_f64(self.app.config.daemon.shutdown_timeout_s);
+        // One deadline for both steps, so the whole shutdown stays within the timeout.
+        let deadline = tokio::time::Instant::now() + timeout;
         let app = self.app.clone();
-        let stopped = match tokio::time::timeout(timeout, app.stop_all()).await {
+        let stopped = match tokio::time::timeout_at(deadline, app.stop_all()).await {
             Ok(n) => n,
             Err(_) => {
                 tracing::error!(
@@ -101,7 +103,7 @@ impl Server {
             }
         };
         let _ = self.shutdown.send(true);
-        match tokio::time::timeout(timeout, self.task).await {
+        match tokio::time::timeout_at(deadline, self.task).await {
             Ok(r) => r??,
             Err(_) => tracing::warn!("connections still open at the shutdown timeout; closing"),
         }
@@ -114,7 +116,7 @@ pub fn serve(config: Config, bind: Option<SocketAddr>) -> anyhow::Result<()> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
-    rt.block_on(async move {
+    let result = rt.block_on(async move {
         let bind = match bind {
             Some(b) => b,
             None => config.daemon.bind.parse()?,
@@ -129,5 +131,10 @@ pub fn serve(config: Config, bind: Option<SocketAddr>) -> anyhow::Result<()> {
             t.elapsed().as_secs_f64()
         );
         Ok(())
-    })
+    });
+    // Dropping the runtime would wait without limit for blocking tasks (the finisher
+    // joining a session thread that missed the shutdown timeout): exit instead; an
+    // unfinished recording is recovered at the next start.
+    rt.shutdown_background();
+    result
 }

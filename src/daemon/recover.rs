@@ -2,12 +2,17 @@
 //! rewritten in place as a valid file, keeping the original until the recovered copy
 //! is verified; its session is marked `interrupted` and the recording analyzed.
 
+use crate::align::CaptureConfig;
 use crate::config::Config;
 use crate::format::info::{read_summary, recover};
 use crate::store::{RunRow, SessionUpdate, Store};
 use std::path::Path;
 
 /// Recovers every incomplete recording in the recordings directory; returns their names.
+///
+/// A file that cannot be recovered (empty, not MCAP, no `/session`: what a kill in the
+/// first instants of a session leaves) is left as it is, logged, and its session marked
+/// `interrupted` with the reason: one bad file must not keep the daemon from starting.
 pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
     let dir = &config.daemon.recordings_dir;
     let mut recovered = Vec::new();
@@ -18,41 +23,39 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
         .collect();
     names.sort();
     for path in names {
-        if read_summary(&path)?.is_some() {
-            continue;
-        }
         let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
             continue;
         };
-        let tmp = path.with_extension("mcap.recovering");
-        let r = recover(&path, &tmp)?;
-        // Verify before replacing: the copy must have a summary and hold what was kept.
-        match read_summary(&tmp)? {
-            Some(s) if s.stats.as_ref().map(|st| st.message_count) == Some(r.kept) => {
-                std::fs::rename(&tmp, &path)?;
-            }
-            _ => {
-                let _ = std::fs::remove_file(&tmp);
-                anyhow::bail!(
-                    "{}: the recovered copy did not verify; the original is kept",
-                    path.display()
-                );
-            }
-        }
-        recovered.push(name.clone());
         let now = crate::cli::now_ns();
-        analyze_into_store(store, &path, &name, now)?;
+        let (report, error) = match recover_one(&path) {
+            Ok(false) => continue,
+            Ok(true) => {
+                recovered.push(name.clone());
+                analyze_into_store(store, &config.capture, &path, &name, now)?;
+                (
+                    store.get_run(&name)?.map(|r| r.report_json),
+                    "the daemon stopped while the session ran; the recording was recovered"
+                        .to_string(),
+                )
+            }
+            Err(e) => {
+                tracing::error!(recording = %name, error = %format!("{e:#}"), "cannot recover the recording; it is left as it was");
+                (
+                    None,
+                    format!("the daemon stopped while the session ran; the recording could not be recovered: {e:#}"),
+                )
+            }
+        };
         // Sessions that were running when the daemon died, recorded to this file.
         for s in store.sessions_in_state("running")? {
             if s.recording.as_deref() == Some(name.as_str()) {
-                let report = store.get_run(&name)?.map(|r| r.report_json);
                 store.update_session(&SessionUpdate {
                     id: s.id.clone(),
                     state: "interrupted".into(),
                     updated_ns: now,
                     recording: None,
-                    report_json: report.map(|r| format!("{{\"format\":\"stagecal-report/1\",\"runs\":[{r}],\"workspace_um\":null}}")),
-                    error: Some("the daemon stopped while the session ran; the recording was recovered".into()),
+                    report_json: report.as_ref().map(|r| format!("{{\"format\":\"stagecal-report/1\",\"runs\":[{r}],\"workspace_um\":null}}")),
+                    error: Some(error.clone()),
                 })?;
             }
         }
@@ -71,9 +74,40 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
     Ok(recovered)
 }
 
-/// Replays a recording and stores its run (the cache of `/recordings/{name}/report`).
+/// Recovers one file in place if it has no summary; false when it was complete.
+fn recover_one(path: &Path) -> anyhow::Result<bool> {
+    if read_summary(path)?.is_some() {
+        return Ok(false);
+    }
+    let tmp = path.with_extension("mcap.recovering");
+    let r = match recover(path, &tmp) {
+        Ok(r) => r,
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e.into());
+        }
+    };
+    // Verify before replacing: the copy must have a summary and hold what was kept.
+    match read_summary(&tmp)? {
+        Some(s) if s.stats.as_ref().map(|st| st.message_count) == Some(r.kept) => {
+            std::fs::rename(&tmp, path)?;
+        }
+        _ => {
+            let _ = std::fs::remove_file(&tmp);
+            anyhow::bail!(
+                "{}: the recovered copy did not verify; the original is kept",
+                path.display()
+            );
+        }
+    }
+    Ok(true)
+}
+
+/// Replays a recording with the daemon's capture parameters (those of its live
+/// sessions) and stores its run (the cache of `/recordings/{name}/report`).
 pub fn analyze_into_store(
     store: &Store,
+    capture: &CaptureConfig,
     path: &Path,
     name: &str,
     now: u64,
@@ -84,7 +118,7 @@ pub fn analyze_into_store(
         .ok()
         .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
         .map_or(0, |d| d.as_nanos() as u64);
-    let run = match crate::pipeline::replay::replay_file(path, &Default::default(), &|_| {}) {
+    let run = match crate::pipeline::replay::replay_file(path, capture, &|_| {}) {
         Ok(r) => r,
         Err(e) => {
             tracing::warn!(recording = %name, error = %e, "cannot analyze the recording");

@@ -155,6 +155,10 @@ pub struct App {
     /// Flips to true at shutdown (SSE streams end).
     pub shutdown: tokio::sync::watch::Receiver<bool>,
     counter: AtomicU64,
+    /// Held from the `max_sessions` check until the new session is in `sessions`, so
+    /// concurrent requests cannot all pass the check; `true` once `stop_all` began
+    /// (a session started after it would never be stopped).
+    admission: Mutex<bool>,
 }
 
 /// The JSON view of a session.
@@ -196,6 +200,7 @@ impl App {
             sessions: Mutex::new(BTreeMap::new()),
             shutdown,
             counter: AtomicU64::new(0),
+            admission: Mutex::new(false),
         }
     }
 
@@ -254,6 +259,12 @@ impl App {
             }
             config.program.targets_um = t.clone();
             config.program.name = "targets".into();
+        }
+        let admission = self.admission.lock().unwrap_or_else(|p| p.into_inner());
+        if *admission {
+            return Err(SessionError::Conflict(
+                "the daemon is shutting down; it starts no more sessions".into(),
+            ));
         }
         if self.running() >= self.config.daemon.max_sessions {
             return Err(SessionError::Conflict(format!(
@@ -344,6 +355,7 @@ impl App {
         if let Ok(mut m) = self.sessions.lock() {
             m.insert(id.clone(), entry.clone());
         }
+        drop(admission);
         // The finisher: when the session's thread ends, persist its result.
         let app = self.clone();
         let thread = handle.thread;
@@ -370,16 +382,11 @@ impl App {
     }
 
     fn persist(&self, e: &Entry, res: &live::LiveResult) {
+        // Samples, points and drops are not added here: `live_figures` sums every
+        // session of this run (ended ones keep their final figures), so the counters
+        // never dip between the session's end and this call.
         let snap = e.shared.snapshot();
         let m = &self.metrics;
-        m.ended_samples
-            .fetch_add(snap.progress.samples, Ordering::Relaxed);
-        m.ended_points
-            .fetch_add(snap.progress.points, Ordering::Relaxed);
-        m.ended_dropped
-            .fetch_add(snap.progress.dropped_samples, Ordering::Relaxed);
-        m.ended_viewer_drops
-            .fetch_add(snap.progress.viewer_drops, Ordering::Relaxed);
         m.recorder_bytes
             .fetch_add(snap.recorder_bytes, Ordering::Relaxed);
         m.recorder_flushes
@@ -401,7 +408,13 @@ impl App {
         }
         if let Some(name) = &e.recording {
             let path = self.config.daemon.recordings_dir.join(name);
-            if let Err(err) = super::recover::analyze_into_store(&self.store, &path, name, now) {
+            if let Err(err) = super::recover::analyze_into_store(
+                &self.store,
+                &self.config.capture,
+                &path,
+                name,
+                now,
+            ) {
                 tracing::error!(session = %e.id, error = %err, "cannot analyze the session's recording");
             }
         }
@@ -533,8 +546,9 @@ impl App {
         Ok(self.view_entry(&e))
     }
 
-    /// Stops every running session; returns how many.
+    /// Stops every running session; returns how many. No session starts after it.
     pub async fn stop_all(&self) -> usize {
+        *self.admission.lock().unwrap_or_else(|p| p.into_inner()) = true;
         let running: Vec<_> = self
             .entries()
             .into_iter()
@@ -568,14 +582,14 @@ impl App {
                 *f.by_state.entry(state).or_insert(0) += 1;
             }
         }
+        // Every session of this run, ended or not: entries are never removed, and
+        // an ended session's figures are final, so the sums only grow.
         for e in self.entries() {
             let s = e.shared.snapshot();
-            if s.state == SessionState::Running {
-                f.samples += s.progress.samples;
-                f.points += s.progress.points;
-                f.dropped += s.progress.dropped_samples;
-                f.viewer_drops += s.progress.viewer_drops;
-            }
+            f.samples += s.progress.samples;
+            f.points += s.progress.points;
+            f.dropped += s.progress.dropped_samples;
+            f.viewer_drops += s.progress.viewer_drops;
         }
         f
     }

@@ -177,7 +177,8 @@ pub fn runs(
             Err(e) => {
                 let msg = full(&e);
                 out.warnings.push(format!("not used: {}: {msg}", rec.name));
-                out.considered.push(considered(RunSource::Failed, Some(msg)));
+                out.considered
+                    .push(considered(RunSource::Failed, Some(msg)));
             }
         }
     }

@@ -86,7 +86,8 @@ pub fn xmr_limits(values: &[f64], baseline: usize) -> Result<Limits, NoLimits> {
     let mut level = Moments::new();
     base.iter().for_each(|&v| level.push(v));
     let mut ranges = Moments::new();
-    base.windows(2).for_each(|w| ranges.push((w[1] - w[0]).abs()));
+    base.windows(2)
+        .for_each(|w| ranges.push((w[1] - w[0]).abs()));
     let (Some(centre), Some(mr_bar)) = (level.mean(), ranges.mean()) else {
         return Err(NoLimits::NotFinite);
     };
@@ -99,7 +100,10 @@ pub fn xmr_limits(values: &[f64], baseline: usize) -> Result<Limits, NoLimits> {
         lcl: centre - 3.0 * sigma,
         baseline_points: base.len(),
     };
-    if [limits.ucl, limits.lcl, sigma].iter().all(|v| v.is_finite()) {
+    if [limits.ucl, limits.lcl, sigma]
+        .iter()
+        .all(|v| v.is_finite())
+    {
         Ok(limits)
     } else {
         Err(NoLimits::NotFinite)
@@ -156,10 +160,7 @@ mod tests {
     fn too_few_or_non_finite_values_have_no_limits() {
         assert_eq!(xmr_limits(&[], 20), Err(NoLimits::TooFewNights { n: 0 }));
         assert_eq!(xmr_limits(&[0.3], 20), Err(NoLimits::TooFewNights { n: 1 }));
-        assert_eq!(
-            xmr_limits(&[0.3, f64::NAN], 20),
-            Err(NoLimits::NotFinite)
-        );
+        assert_eq!(xmr_limits(&[0.3, f64::NAN], 20), Err(NoLimits::NotFinite));
         // Equal values: σ̂ = 0, the limits are the centre and nothing is flagged.
         let l = xmr_limits(&[2.0, 2.0, 2.0], 20).unwrap();
         assert_eq!((l.lcl, l.ucl), (2.0, 2.0));

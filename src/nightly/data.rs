@@ -44,8 +44,9 @@ pub struct Nightly {
     pub analyzed: usize,
     /// How many recordings could not be used.
     pub failed: usize,
-    /// Problems of the store (damaged rows, a store that cannot be opened) and of
-    /// writing to it, one sentence each; the report went on without the row.
+    /// Problems of the results store (a damaged row, a store that cannot be opened, a
+    /// failed write) and of the recordings directory, one sentence each; the report
+    /// went on without what they concern.
     pub problems: Vec<String>,
     /// Why the report has no workspace (`None` when it has one).
     pub workspace_note: Option<String>,
@@ -135,4 +136,5 @@ pub const GROUPED_BY: &str =
 pub const LIMITS_RULE: &str = "individuals (XmR) chart: centre = mean of the baseline (the first up to 20 nights of the window with a value), sigma = mean moving range / 1.128, limits = centre +/- 3 sigma";
 
 /// How a recording is placed in the period (the text of [`PeriodInfo::selected_by`]).
-pub const SELECTED_BY: &str = "file modification time (when the recording was last written: for a live session, its end)";
+pub const SELECTED_BY: &str =
+    "file modification time (when the recording was last written: for a live session, its end)";

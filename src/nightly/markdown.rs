@@ -84,7 +84,10 @@ pub fn render(r: &NightlyReport, period_text: &str) -> String {
         );
     } else {
         let _ = writeln!(s, "## Recordings\n");
-        let _ = writeln!(s, "| Recording | Modified (local) | Size (bytes) | Run from |");
+        let _ = writeln!(
+            s,
+            "| Recording | Modified (local) | Size (bytes) | Run from |"
+        );
         let _ = writeln!(s, "|---|---|---:|---|");
         for c in &n.recordings {
             let _ = writeln!(
@@ -116,11 +119,7 @@ pub fn render(r: &NightlyReport, period_text: &str) -> String {
         "## Trends, {} nights ({} to {})\n",
         t.nights, t.first_night, t.last_night
     );
-    let _ = writeln!(
-        s,
-        "Each night is {}. Limits: {}.\n",
-        t.grouped_by, t.limits
-    );
+    let _ = writeln!(s, "Each night is {}. Limits: {}.\n", t.grouped_by, t.limits);
     let _ = writeln!(
         s,
         "| Metric | Nights | Latest | Centre | Sigma | LCL | UCL | Out of control |"

@@ -36,8 +36,7 @@ pub fn inline(s: &str) -> String {
 fn pairs(s: &str, marker: &str, open: &str, close: &str) -> String {
     let mut out = String::with_capacity(s.len());
     let mut rest = s;
-    loop {
-        let Some(a) = rest.find(marker) else { break };
+    while let Some(a) = rest.find(marker) {
         let Some(b) = rest[a + marker.len()..].find(marker) else {
             break;
         };
@@ -102,9 +101,7 @@ pub fn to_html(md: &str, shift: usize) -> String {
                     out.push_str(&format!("<li>{}</li>\n", inline(item)));
                     i += 1;
                 } else if l.is_empty()
-                    && lines
-                        .get(i + 1)
-                        .is_some_and(|n| n.trim().starts_with("- "))
+                    && lines.get(i + 1).is_some_and(|n| n.trim().starts_with("- "))
                 {
                     i += 1;
                 } else {
@@ -118,7 +115,10 @@ pub fn to_html(md: &str, shift: usize) -> String {
         let mut para = Vec::new();
         while i < lines.len() {
             let l = lines[i].trim();
-            if l.is_empty() || l.starts_with('|') || heading_level(l).is_some() || l.starts_with("- ")
+            if l.is_empty()
+                || l.starts_with('|')
+                || heading_level(l).is_some()
+                || l.starts_with("- ")
             {
                 break;
             }
@@ -152,10 +152,9 @@ fn table(out: &mut String, rows: &[&str], caption: Option<String>) {
         return;
     };
     let (align, body): (Vec<bool>, &[&str]) = match rest.split_first() {
-        Some((a, body)) if cells(a).iter().all(|c| c.contains('-')) => (
-            cells(a).iter().map(|c| c.ends_with(':')).collect(),
-            body,
-        ),
+        Some((a, body)) if cells(a).iter().all(|c| c.contains('-')) => {
+            (cells(a).iter().map(|c| c.ends_with(':')).collect(), body)
+        }
         _ => (Vec::new(), rest),
     };
     let class = |j: usize| {
@@ -196,9 +195,18 @@ mod tests {
     fn tables_get_scoped_headers_and_a_caption() {
         let md = "**Table 1.** Measured <x>.\n\n| Axis | Mean (µm) |\n|---|---:|\n| x | 0.1 |\n";
         let h = to_html(md, 1);
-        assert!(h.contains("<caption><strong>Table 1.</strong> Measured &lt;x&gt;.</caption>"), "{h}");
-        assert!(h.contains("<th scope=\"col\">Axis</th><th scope=\"col\" class=\"num\">Mean (µm)</th>"), "{h}");
-        assert!(h.contains("<tr><th scope=\"row\">x</th><td class=\"num\">0.1</td></tr>"), "{h}");
+        assert!(
+            h.contains("<caption><strong>Table 1.</strong> Measured &lt;x&gt;.</caption>"),
+            "{h}"
+        );
+        assert!(
+            h.contains("<th scope=\"col\">Axis</th><th scope=\"col\" class=\"num\">Mean (µm)</th>"),
+            "{h}"
+        );
+        assert!(
+            h.contains("<tr><th scope=\"row\">x</th><td class=\"num\">0.1</td></tr>"),
+            "{h}"
+        );
     }
 
     #[test]

@@ -56,7 +56,9 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum NightlyError {
     /// `--since` is not a number of hours or days.
-    #[error("--since {value:?}: {why} (expected a whole number of hours or days, e.g. 24h, 12h, 7d)")]
+    #[error(
+        "--since {value:?}: {why} (expected a whole number of hours or days, e.g. 24h, 12h, 7d)"
+    )]
     BadSpan {
         /// The value given.
         value: String,

@@ -55,7 +55,9 @@ pub fn parse_span(s: &str) -> Result<Span, NightlyError> {
         why,
     };
     let t = s.trim();
-    let (digits, unit) = t.split_at(t.len().saturating_sub(1));
+    // Split off the last character (on a character boundary: `24µ` must not panic).
+    let cut = t.char_indices().last().map_or(0, |(i, _)| i);
+    let (digits, unit) = t.split_at(cut);
     let n: i64 = if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
         return Err(bad("not a whole number followed by h or d"));
     } else {
@@ -114,15 +116,15 @@ pub fn local_at<Tz: TimeZone>(tz: &Tz, date: NaiveDate, time: NaiveTime) -> Date
         LocalResult::Single(t) | LocalResult::Ambiguous(t, _) => t,
         LocalResult::None => (1..=96)
             .find_map(|step| {
-                tz.from_local_datetime(&(naive + TimeDelta::minutes(15 * step)))
-                    .earliest()
+                let later = naive.checked_add_signed(TimeDelta::minutes(15 * step))?;
+                tz.from_local_datetime(&later).earliest()
             })
             .unwrap_or_else(|| tz.from_utc_datetime(&naive)),
     }
 }
 
 /// A period `[start, end)` and the date its report is filed under.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Period<Tz: TimeZone = chrono::Local> {
     /// How it was asked for.
     pub kind: PeriodKind,
@@ -152,7 +154,12 @@ impl<Tz: TimeZone> Period<Tz> {
 
     /// The span ending at `now`, filed under the local date of `now`.
     pub fn since(now: &DateTime<Tz>, span: &Span) -> Period<Tz> {
-        let start = now.clone() - span.delta;
+        // A span of at most ten years from a clock within chrono's range; at its very
+        // edge the span is cut rather than overflowing.
+        let start = now
+            .clone()
+            .checked_sub_signed(span.delta)
+            .unwrap_or_else(|| now.clone());
         Period {
             kind: PeriodKind::Since,
             spec: span.text.clone(),
@@ -177,7 +184,10 @@ impl<Tz: TimeZone> Period<Tz> {
     /// Whether the instant `ns` (since the Unix epoch) is in the period.
     pub fn contains_ns(&self, ns: u64) -> bool {
         let ns = i128::from(ns);
-        let start = self.start.timestamp_nanos_opt().map_or(i128::MIN, i128::from);
+        let start = self
+            .start
+            .timestamp_nanos_opt()
+            .map_or(i128::MIN, i128::from);
         let end = self.end.timestamp_nanos_opt().map_or(i128::MAX, i128::from);
         start <= ns && ns < end
     }
@@ -227,7 +237,17 @@ mod tests {
         // 7 d = 7 · 24 h = 168 h.
         assert_eq!(parse_span("7d").unwrap().delta, TimeDelta::hours(168));
         assert_eq!(parse_span(" 7d ").unwrap().text, "7d");
-        for bad in ["", "h", "24", "24m", "-1h", "0h", "1.5h", "99999999999999999999h", "3661d"] {
+        for bad in [
+            "",
+            "h",
+            "24",
+            "24m",
+            "-1h",
+            "0h",
+            "1.5h",
+            "99999999999999999999h",
+            "3661d",
+        ] {
             assert!(parse_span(bad).is_err(), "{bad:?} accepted");
         }
         let e = parse_span("24m").unwrap_err().to_string();
@@ -240,7 +260,14 @@ mod tests {
             date("2026-12-13"),
             NaiveDate::from_ymd_opt(2026, 12, 13).unwrap()
         );
-        for bad in ["2026-1-3", "2026-13-01", "13.12.2026", "", "2026-12-13x"] {
+        for bad in [
+            "2026-1-3",
+            "2026-13-01",
+            "13.12.2026",
+            "",
+            "2026-12-13x",
+            "+262143-01-01",
+        ] {
             assert!(parse_date(bad).is_err(), "{bad:?} accepted");
         }
         assert_eq!(
@@ -270,10 +297,22 @@ mod tests {
     }
 
     #[test]
+    fn extreme_dates_do_not_panic() {
+        let last = NaiveDate::MAX;
+        let p = Period::day(&Utc, last);
+        assert!(p.start <= p.end);
+        let p = Period::day(&chrono::Local, NaiveDate::MIN);
+        assert!(p.start <= p.end);
+    }
+
+    #[test]
     fn since_ends_now_and_is_filed_under_today() {
         let now = Utc.with_ymd_and_hms(2026, 12, 13, 11, 37, 0).unwrap();
         let p = Period::since(&now, &parse_span("24h").unwrap());
-        assert_eq!(p.start, Utc.with_ymd_and_hms(2026, 12, 12, 11, 37, 0).unwrap());
+        assert_eq!(
+            p.start,
+            Utc.with_ymd_and_hms(2026, 12, 12, 11, 37, 0).unwrap()
+        );
         assert_eq!(p.end, now);
         assert_eq!(p.date, date("2026-12-13"));
         assert!(p.describe().starts_with("the 24h ending 2026-12-13 11:37"));
@@ -283,7 +322,10 @@ mod tests {
     fn a_scheduled_night_runs_from_yesterdays_slot_to_todays() {
         let at = parse_time("02:00").unwrap();
         let p = Period::scheduled(&Utc, date("2026-12-13"), at);
-        assert_eq!(p.start, Utc.with_ymd_and_hms(2026, 12, 12, 2, 0, 0).unwrap());
+        assert_eq!(
+            p.start,
+            Utc.with_ymd_and_hms(2026, 12, 12, 2, 0, 0).unwrap()
+        );
         assert_eq!(p.end, Utc.with_ymd_and_hms(2026, 12, 13, 2, 0, 0).unwrap());
         // The next night starts where this one ends.
         let q = Period::scheduled(&Utc, date("2026-12-14"), at);

@@ -29,9 +29,10 @@ use std::time::{Duration, Instant};
 pub const EVENT_CAPACITY: usize = 1024;
 /// Control messages queued per session.
 pub const CONTROL_CAPACITY: usize = 16;
-/// The device's FIFO, seconds of data: a read processed later than this after its
+/// The device's FIFO, seconds of wall time: a read processed later than this after its
 /// due time was overwritten in the device (as a USB-4432 does when the host is too
-/// slow), so it is dropped and counted, and the aligner sees a gap.
+/// slow), so it is dropped and counted, and the aligner sees a gap. (Wall time, not
+/// data time: a faster-than-real-time twin stands for a device, not for a bigger one.)
 pub const DAQ_BUFFER_S: f64 = 2.0;
 
 /// The state of a session.
@@ -527,7 +528,7 @@ fn run(
                 pending = Some(frame);
             }
             Err(flume::RecvTimeoutError::Timeout) => {
-                let late = Instant::now().saturating_duration_since(at).as_secs_f64() * opts.speed;
+                let late = Instant::now().saturating_duration_since(at).as_secs_f64();
                 match &frame {
                     // Lost in the device; the next block of the channel shows the gap,
                     // which is where it is counted.

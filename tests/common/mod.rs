@@ -281,8 +281,7 @@ impl Sse {
         loop {
             self.decode();
             // Events end at a blank line (the server writes `\n`).
-            let normalized_end = find(&self.body, b"\n\n");
-            if let Some(end) = normalized_end {
+            if let Some(end) = find(&self.body, b"\n\n") {
                 let block: Vec<u8> = self.body.drain(..end + 2).collect();
                 let text = String::from_utf8_lossy(&block);
                 let mut ev = SseEvent {
@@ -316,11 +315,9 @@ impl Sse {
                 .unwrap_or_else(|_| panic!("no SSE event within {timeout:?}"))
                 .unwrap_or(0);
             if n == 0 {
+                // Closed: what is buffered still comes out, then `None`.
                 self.ended = true;
-                self.decode();
-                if find(&self.body, b"\n\n").is_none() {
-                    return None;
-                }
+                continue;
             }
             self.raw.extend_from_slice(&buf[..n]);
         }

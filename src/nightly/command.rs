@@ -1,0 +1,552 @@
+//! `stagecal report`: the nightly report of a period, written to `OUT/YYYY-MM-DD/`
+//! (`index.html`, `report.md`, `report.json`, `points.csv`).
+//!
+//! [`generate`] is the one entry point of the CLI ([`run`]) and the daemon's scheduler:
+//! list the period's recordings, take each run from the store or replay and store it,
+//! attach Table 3, build the trends from the store, render and write. [`build`] and
+//! [`render`] are its halves, for tests and for callers that write elsewhere.
+
+use super::collect::{self, full};
+use super::control::BASELINE_NIGHTS;
+use super::data::{
+    Nightly, NightlyReport, PeriodInfo, RunSource, Trends, GROUPED_BY, LIMITS_RULE, NIGHTLY_FORMAT,
+    SELECTED_BY,
+};
+use super::period::{parse_date, parse_span, Period, Span};
+use super::trend::{build_series, out_of_control};
+use super::{ns_of, NightlyError};
+use crate::align::CaptureConfig;
+use crate::model::Axis;
+use crate::report::Report;
+use crate::store::Store;
+use chrono::{DateTime, Days, Local, NaiveDate, SecondsFormat};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// A file of the report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OutputFormat {
+    /// `index.html`: the page.
+    Html,
+    /// `report.md`.
+    Md,
+    /// `report.json`: report v1 plus `nightly`.
+    Json,
+    /// `points.csv`: the points of every run.
+    Csv,
+}
+
+impl OutputFormat {
+    /// Every format.
+    pub const ALL: [OutputFormat; 4] = [
+        OutputFormat::Html,
+        OutputFormat::Md,
+        OutputFormat::Json,
+        OutputFormat::Csv,
+    ];
+
+    /// The file it is written to.
+    pub fn file_name(self) -> &'static str {
+        match self {
+            OutputFormat::Html => "index.html",
+            OutputFormat::Md => "report.md",
+            OutputFormat::Json => "report.json",
+            OutputFormat::Csv => "points.csv",
+        }
+    }
+
+    /// Its media type (for the daemon's `GET /api/v1/reports/{date}/{file}`).
+    pub fn content_type(self) -> &'static str {
+        match self {
+            OutputFormat::Html => "text/html; charset=utf-8",
+            OutputFormat::Md => "text/markdown; charset=utf-8",
+            OutputFormat::Json => "application/json",
+            OutputFormat::Csv => "text/csv; charset=utf-8",
+        }
+    }
+
+    /// The format written to `name`, if any.
+    pub fn from_file_name(name: &str) -> Option<OutputFormat> {
+        OutputFormat::ALL
+            .into_iter()
+            .find(|f| f.file_name() == name)
+    }
+}
+
+/// Default number of nights of the trends.
+pub const DEFAULT_NIGHTS: u32 = 30;
+
+/// Most nights `--nights` accepts (ten years).
+pub const MAX_NIGHTS: u32 = 3660;
+
+/// `stagecal report`.
+///
+/// A recording belongs to the period by its file modification time (when it was last
+/// written: for a live session, its end), so a fresh clone's shipped recordings fall
+/// in `--since 24h`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReportArgs {
+    /// The local calendar day to report, YYYY-MM-DD (recordings modified on that day).
+    #[arg(long, value_parser = parse_date, conflicts_with = "since")]
+    pub date: Option<NaiveDate>,
+    /// Report the recordings modified in this span ending now: 24h, 12h, 7d (the default
+    /// when --date is not given is 24h).
+    #[arg(long, value_parser = parse_span)]
+    pub since: Option<Span>,
+    /// The recordings directory (every *.mcap in it is considered).
+    #[arg(long, default_value = "recordings")]
+    pub recordings: PathBuf,
+    /// The data directory (the results store, which caches the analyses and holds the
+    /// history of the trends).
+    #[arg(long, default_value = "var")]
+    pub data: PathBuf,
+    /// Where to write the report: OUT/YYYY-MM-DD/ (the period's last local day).
+    #[arg(long, default_value = "reports")]
+    pub out: PathBuf,
+    /// Files to write, comma-separated: html (index.html), md (report.md), json
+    /// (report.json), csv (points.csv).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = OutputFormat::ALL.to_vec())]
+    pub format: Vec<OutputFormat>,
+    /// Nights of the trends (control charts), ending with the report's date.
+    #[arg(long, default_value_t = DEFAULT_NIGHTS, value_parser = clap::value_parser!(u32).range(1..=MAX_NIGHTS as i64))]
+    pub nights: u32,
+    /// Stage description for Table 3 (default: the embedded deploy/stage.toml).
+    #[arg(long)]
+    pub stage: Option<PathBuf>,
+}
+
+/// What [`generate`] needs.
+#[derive(Debug, Clone)]
+pub struct NightlyOptions {
+    /// The period.
+    pub period: Period,
+    /// The recordings directory.
+    pub recordings_dir: PathBuf,
+    /// The data directory (results store), used when [`generate`] gets no store.
+    pub data_dir: PathBuf,
+    /// The reports directory (the report goes to `out_dir/YYYY-MM-DD/`).
+    pub out_dir: PathBuf,
+    /// The files to write.
+    pub formats: Vec<OutputFormat>,
+    /// Nights of the trends.
+    pub nights: u32,
+    /// Stage description for Table 3 (`None`: the embedded default).
+    pub stage: Option<PathBuf>,
+    /// Capture parameters of the replays.
+    pub capture: CaptureConfig,
+}
+
+impl NightlyOptions {
+    /// Options with every format, [`DEFAULT_NIGHTS`], the embedded stage and the
+    /// default capture parameters.
+    pub fn new(
+        period: Period,
+        recordings_dir: impl Into<PathBuf>,
+        data_dir: impl Into<PathBuf>,
+        out_dir: impl Into<PathBuf>,
+    ) -> NightlyOptions {
+        NightlyOptions {
+            period,
+            recordings_dir: recordings_dir.into(),
+            data_dir: data_dir.into(),
+            out_dir: out_dir.into(),
+            formats: OutputFormat::ALL.to_vec(),
+            nights: DEFAULT_NIGHTS,
+            stage: None,
+            capture: CaptureConfig::default(),
+        }
+    }
+
+    /// The options of the daemon's report of `period`: its recordings and data
+    /// directories and capture parameters, the `[nightly]` reports directory and
+    /// nights.
+    pub fn for_daemon(
+        period: Period,
+        config: &crate::config::Config,
+        nightly: &super::NightlyConfig,
+    ) -> NightlyOptions {
+        NightlyOptions {
+            nights: nightly.nights.clamp(1, MAX_NIGHTS),
+            capture: config.capture.clone(),
+            ..NightlyOptions::new(
+                period,
+                config.daemon.recordings_dir.clone(),
+                config.daemon.data_dir.clone(),
+                nightly.out_dir.clone(),
+            )
+        }
+    }
+
+    /// The options of the command line at `now`.
+    pub fn from_args(args: &ReportArgs, now: &DateTime<Local>) -> NightlyOptions {
+        let period = match (&args.date, &args.since) {
+            (Some(d), _) => Period::day(&Local, *d),
+            (None, Some(span)) => Period::since(now, span),
+            (None, None) => Period::since(
+                now,
+                &Span {
+                    text: "24h".into(),
+                    delta: chrono::TimeDelta::hours(24),
+                },
+            ),
+        };
+        let mut formats = args.format.clone();
+        formats.sort();
+        formats.dedup();
+        NightlyOptions {
+            formats,
+            nights: args.nights.clamp(1, MAX_NIGHTS),
+            stage: args.stage.clone(),
+            ..NightlyOptions::new(
+                period,
+                args.recordings.clone(),
+                args.data.clone(),
+                args.out.clone(),
+            )
+        }
+    }
+}
+
+/// What a report run did (printed by the CLI, returned by the daemon's API).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct NightlySummary {
+    /// The report's date.
+    pub date: String,
+    /// The period, for people.
+    pub period: String,
+    /// The directory written.
+    pub dir: PathBuf,
+    /// The files written, by name.
+    pub files: Vec<String>,
+    /// Recordings of the period.
+    pub recordings: usize,
+    /// Runs taken from the store.
+    pub from_store: usize,
+    /// Recordings replayed now.
+    pub analyzed: usize,
+    /// Recordings that could not be used.
+    pub failed: usize,
+    /// Store problems.
+    pub problems: usize,
+    /// Out-of-control trend values.
+    pub out_of_control: usize,
+    /// Warnings of the runs.
+    pub run_warnings: usize,
+    /// No recording in the period.
+    pub nothing_to_report: bool,
+    /// Wall time, s.
+    pub elapsed_s: f64,
+}
+
+impl NightlySummary {
+    /// The exit status policy: [`crate::cli::Outcome::Warnings`] when anything needs
+    /// attention (a store problem, an unusable recording, a run warning, an
+    /// out-of-control value), else `Ok` (also when there was nothing to report).
+    pub fn outcome(&self) -> crate::cli::Outcome {
+        if self.problems + self.failed + self.run_warnings + self.out_of_control > 0 {
+            crate::cli::Outcome::Warnings
+        } else {
+            crate::cli::Outcome::Ok
+        }
+    }
+
+    /// What the CLI prints.
+    pub fn to_text(&self) -> String {
+        let dir = self.dir.display();
+        let mut s = if self.nothing_to_report {
+            format!(
+                "nothing to report for {}: no recording was modified in the period; wrote {dir} saying so ({:.2} s)\n",
+                self.period, self.elapsed_s
+            )
+        } else {
+            format!(
+                "report {} for {}: {} recording(s), {} from the store, {} analyzed, {} not usable; {:.2} s\n",
+                self.date,
+                self.period,
+                self.recordings,
+                self.from_store,
+                self.analyzed,
+                self.failed,
+                self.elapsed_s
+            )
+        };
+        if self.out_of_control + self.problems + self.run_warnings > 0 {
+            s.push_str(&format!(
+                "needs attention: {} out-of-control value(s), {} store problem(s), {} run warning(s)\n",
+                self.out_of_control, self.problems, self.run_warnings
+            ));
+        }
+        s.push_str(&format!("wrote {dir}: {}\n", self.files.join(", ")));
+        s
+    }
+}
+
+/// Why the report has no workspace, `None` when it has one.
+pub fn workspace_note(report: &Report) -> Option<String> {
+    if report.workspace_um.is_some() {
+        return None;
+    }
+    let count = |axis: Axis| report.runs.iter().filter(|r| r.axis == axis).count();
+    let only = |n: usize, one: &str, axis: &str, other: &str| {
+        if n == 1 {
+            format!("only {one} {axis} run, no {other} run")
+        } else {
+            format!("only {axis} runs ({n}), no {other} run")
+        }
+    };
+    Some(match (count(Axis::X), count(Axis::Y)) {
+        (0, 0) => "no run".to_string(),
+        (nx, 0) => only(nx, "an", "x", "y"),
+        (0, ny) => only(ny, "a", "y", "x"),
+        _ => {
+            let stroke = |axis: Axis| {
+                report
+                    .runs
+                    .iter()
+                    .any(|r| r.axis == axis && r.stats.stroke_um.output.is_some_and(f64::is_finite))
+            };
+            match (stroke(Axis::X), stroke(Axis::Y)) {
+                (false, _) => "no x run has an output stroke".to_string(),
+                _ => "no y run has an output stroke".to_string(),
+            }
+        }
+    })
+}
+
+/// The report of `opts.period` at `now`, reading (and updating) `store`; without a
+/// store, the one in `opts.data_dir` is opened (a store that cannot be opened is a
+/// problem of the report, which goes on without it). Nothing is written to the
+/// reports directory.
+pub fn build(
+    opts: &NightlyOptions,
+    store: Option<&Store>,
+    now: &DateTime<Local>,
+) -> Result<NightlyReport, NightlyError> {
+    let mut problems = Vec::new();
+    let opened;
+    let store = match store {
+        Some(s) => Some(s),
+        None => match Store::open(&opts.data_dir) {
+            Ok(s) => {
+                opened = s;
+                Some(&opened)
+            }
+            Err(e) => {
+                problems.push(format!(
+                    "the results store in {} cannot be opened ({}); every recording was analyzed and the trends show this period only",
+                    opts.data_dir.display(),
+                    full(&e)
+                ));
+                None
+            }
+        },
+    };
+    let period = &opts.period;
+    let recs = match collect::list_recordings(&opts.recordings_dir, period) {
+        Ok(r) => r,
+        Err(e) => {
+            problems.push(format!(
+                "the recordings directory {} cannot be read ({e})",
+                opts.recordings_dir.display()
+            ));
+            Vec::new()
+        }
+    };
+    let now_ns = ns_of(now);
+    let got = collect::runs(&recs, store, &opts.capture, now_ns, &mut problems);
+    let mut report = Report::new(got.runs, got.warnings);
+    crate::cli::attach_stage_model(&mut report, opts.stage.as_deref())
+        .map_err(|e| NightlyError::Model { source: e.into() })?;
+    let nights = opts.nights.clamp(1, MAX_NIGHTS);
+    let last = period.date;
+    let first = last
+        .checked_sub_days(Days::new(u64::from(nights - 1)))
+        .unwrap_or(NaiveDate::MIN);
+    let mtimes: BTreeMap<String, u64> = recs.iter().map(|r| (r.name.clone(), r.mtime_ns)).collect();
+    let trend_runs = collect::trend_runs(
+        store,
+        &report.runs,
+        &mtimes,
+        first,
+        last,
+        collect::end_ns(period),
+        &mut problems,
+    );
+    let series = build_series(&trend_runs, first, last, BASELINE_NIGHTS);
+    let ooc = out_of_control(&series);
+    let mut seen = std::collections::BTreeSet::new();
+    problems.retain(|p| seen.insert(p.clone()));
+    let count = |src: RunSource| got.considered.iter().filter(|c| c.source == src).count();
+    let fmt = |t: &DateTime<Local>| t.to_rfc3339_opts(SecondsFormat::Secs, false);
+    let nightly = Nightly {
+        format: NIGHTLY_FORMAT,
+        period: PeriodInfo {
+            kind: period.kind.as_str(),
+            spec: period.spec.clone(),
+            start: fmt(&period.start),
+            end: fmt(&period.end),
+            date: period.date.format("%Y-%m-%d").to_string(),
+            selected_by: SELECTED_BY,
+        },
+        generated_at: fmt(now),
+        recordings_dir: opts.recordings_dir.display().to_string(),
+        data_dir: opts.data_dir.display().to_string(),
+        from_store: count(RunSource::Store),
+        analyzed: count(RunSource::Analyzed),
+        failed: count(RunSource::Failed),
+        recordings: got.considered,
+        problems,
+        workspace_note: workspace_note(&report),
+        trends: Trends {
+            nights,
+            first_night: first.format("%Y-%m-%d").to_string(),
+            last_night: last.format("%Y-%m-%d").to_string(),
+            grouped_by: GROUPED_BY,
+            limits: LIMITS_RULE,
+            series,
+        },
+        out_of_control: ooc,
+    };
+    Ok(NightlyReport { report, nightly })
+}
+
+/// The text of one file of the report.
+pub fn render(r: &NightlyReport, format: OutputFormat, period_text: &str) -> String {
+    match format {
+        OutputFormat::Html => super::page::render(r, period_text),
+        OutputFormat::Md => super::markdown::render(r, period_text),
+        // Serializing fails only for maps with non-string keys, which the report has
+        // none of (its maps are keyed by roles, unit variants).
+        OutputFormat::Json => {
+            serde_json::to_string_pretty(r).unwrap_or_else(|e| {
+                format!("{{\"error\": \"the report cannot be serialized: {e}\"}}")
+            }) + "\n"
+        }
+        OutputFormat::Csv => crate::report::csv::points(&r.report),
+    }
+}
+
+/// Writes `text` to `path` through a temporary file in the same directory, so a
+/// reader (the daemon serving the file) never sees half a report.
+fn write_atomic(path: &Path, text: &str) -> Result<(), NightlyError> {
+    let tmp = path.with_extension("tmp");
+    let wrap = |source| NightlyError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    std::fs::write(&tmp, text).map_err(wrap)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        wrap(e)
+    })
+}
+
+/// Makes the report of `opts.period` and writes it to `opts.out_dir/YYYY-MM-DD/`.
+pub fn generate(
+    opts: &NightlyOptions,
+    store: Option<&Store>,
+    now: &DateTime<Local>,
+) -> Result<NightlySummary, NightlyError> {
+    let t0 = Instant::now();
+    let r = build(opts, store, now)?;
+    let period_text = opts.period.describe();
+    let dir = opts.out_dir.join(&r.nightly.period.date);
+    std::fs::create_dir_all(&dir).map_err(|source| NightlyError::Write {
+        path: dir.clone(),
+        source,
+    })?;
+    let mut files = Vec::new();
+    for &format in &opts.formats {
+        let path = dir.join(format.file_name());
+        write_atomic(&path, &render(&r, format, &period_text))?;
+        files.push(format.file_name().to_string());
+    }
+    let n = &r.nightly;
+    Ok(NightlySummary {
+        date: n.period.date.clone(),
+        period: period_text,
+        dir,
+        files,
+        recordings: n.recordings.len(),
+        from_store: n.from_store,
+        analyzed: n.analyzed,
+        failed: n.failed,
+        problems: n.problems.len(),
+        out_of_control: n.out_of_control.len(),
+        run_warnings: r.report.runs.iter().map(|r| r.stats.warnings.len()).sum(),
+        nothing_to_report: n.recordings.is_empty(),
+        elapsed_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// `stagecal report`: makes the report and prints what it did. Map the result with
+/// [`NightlySummary::outcome`].
+pub fn run(args: &ReportArgs) -> anyhow::Result<NightlySummary> {
+    let now = Local::now();
+    let opts = NightlyOptions::from_args(args, &now);
+    let summary = generate(&opts, None, &now)?;
+    print!("{}", summary.to_text());
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: ReportArgs,
+    }
+
+    fn parse(a: &[&str]) -> Result<ReportArgs, clap::Error> {
+        Cli::try_parse_from(std::iter::once("report").chain(a.iter().copied())).map(|c| c.args)
+    }
+
+    #[test]
+    fn flags_and_their_defaults() {
+        let a = parse(&[]).unwrap();
+        assert_eq!(a.format, OutputFormat::ALL.to_vec());
+        assert_eq!(a.nights, 30);
+        assert_eq!(a.recordings, PathBuf::from("recordings"));
+        assert_eq!(a.data, PathBuf::from("var"));
+        assert_eq!(a.out, PathBuf::from("reports"));
+        let now = Local::now();
+        let o = NightlyOptions::from_args(&a, &now);
+        assert_eq!(o.period.kind, super::super::period::PeriodKind::Since);
+        assert_eq!(o.period.end, now);
+        assert_eq!(o.period.spec, "24h");
+
+        let a = parse(&[
+            "--date",
+            "2026-12-13",
+            "--format",
+            "md,json",
+            "--nights",
+            "7",
+        ])
+        .unwrap();
+        assert_eq!(a.format, vec![OutputFormat::Md, OutputFormat::Json]);
+        let o = NightlyOptions::from_args(&a, &now);
+        assert_eq!(o.period.date.to_string(), "2026-12-13");
+        assert_eq!(o.nights, 7);
+
+        assert!(parse(&["--date", "2026-12-13", "--since", "24h"]).is_err());
+        assert!(parse(&["--since", "24x"]).is_err());
+        assert!(parse(&["--nights", "0"]).is_err());
+        assert!(parse(&["--format", "pdf"]).is_err());
+        assert!(parse(&["--date", "13/12/2026"]).is_err());
+    }
+
+    #[test]
+    fn file_names_round_trip() {
+        for f in OutputFormat::ALL {
+            assert_eq!(OutputFormat::from_file_name(f.file_name()), Some(f));
+        }
+        assert_eq!(OutputFormat::from_file_name("../etc/passwd"), None);
+    }
+}

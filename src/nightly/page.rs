@@ -1,0 +1,466 @@
+//! `index.html`: one self-contained page (inline CSS, inline SVG, no script, no
+//! external asset), readable on screen and on paper (`@media print`).
+//!
+//! From the top: what needs attention (out-of-control trend values, store problems,
+//! unusable recordings), the summary of all runs, the workspace (or why there is
+//! none), every run in the paper's layout (Table 1 or 2 as `report.md` has it, via
+//! [`super::mdhtml`]) with its two figures, Table 3, and the trends as control charts.
+//!
+//! The page is also well-formed XML (void elements are self-closed, every attribute is
+//! quoted, text is escaped), which the tests check.
+
+use super::data::{NightlyReport, RunSource};
+use super::mdhtml::{esc, inline, to_html};
+use super::plot::{self, Figure};
+use crate::report::{num, Report, RunReport};
+use std::collections::BTreeMap;
+use std::fmt::Write;
+
+/// The style sheet (no `<` or `&` in it, so the page stays well-formed XML).
+const CSS: &str = r#"
+:root { color-scheme: light; }
+body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, "Helvetica Neue", Arial, sans-serif;
+  color: #1a1a1a; background: #fff; margin: 0 auto; max-width: 1180px; padding: 1rem 1.5rem 3rem; line-height: 1.45; }
+h1 { font-size: 1.7rem; margin: 0.4rem 0 0.3rem; }
+h2 { font-size: 1.3rem; margin-top: 2.2rem; border-bottom: 2px solid #d0d7de; padding-bottom: 0.2rem; }
+h3 { font-size: 1.12rem; margin-top: 1.6rem; }
+p.meta { margin: 0.15rem 0; color: #333; }
+code { font-family: ui-monospace, "SFMono-Regular", Menlo, Consolas, monospace; font-size: 0.92em; background: #f3f4f6; padding: 0 0.2em; border-radius: 3px; }
+table { border-collapse: collapse; margin: 0.6rem 0 1rem; font-variant-numeric: tabular-nums; font-size: 0.93rem; }
+caption { text-align: left; padding: 0.2rem 0 0.4rem; caption-side: top; }
+th, td { border: 1px solid #c9d1d9; padding: 0.25rem 0.55rem; vertical-align: top; }
+thead th { background: #eef1f4; text-align: left; }
+tbody th { text-align: left; font-weight: 600; background: #fafbfc; }
+td.num, th.num { text-align: right; }
+.scroll { overflow-x: auto; }
+section.attention { border: 2px solid #b35900; background: #fff7ed; padding: 0.2rem 1rem 0.6rem; margin: 1rem 0; border-radius: 6px; }
+section.attention.ok { border-color: #1a7f37; background: #f0fdf4; }
+section.attention h2 { border: 0; margin-top: 0.6rem; }
+p.nothing { font-size: 1.15rem; font-weight: 600; border-left: 6px solid #0072b2; padding: 0.5rem 0.8rem; background: #f0f7fc; }
+nav ol { columns: 2; margin: 0.3rem 0; }
+.figures { display: grid; grid-template-columns: repeat(auto-fit, minmax(470px, 1fr)); gap: 1rem; }
+figure { margin: 0.5rem 0; border: 1px solid #e1e4e8; border-radius: 4px; padding: 0.5rem; background: #fff; }
+figure svg { display: block; width: 100%; height: auto; max-width: 560px; margin: 0 auto; }
+figcaption { font-size: 0.9rem; color: #333; margin-top: 0.3rem; }
+p.nofig { color: #6b2b00; font-style: italic; }
+.tag { display: inline-block; padding: 0 0.4em; border-radius: 3px; font-size: 0.85em; font-weight: 600; }
+.tag.bad { background: #ffe4cc; color: #6b2b00; }
+footer { margin-top: 3rem; font-size: 0.85rem; color: #444; border-top: 1px solid #d0d7de; padding-top: 0.6rem; }
+@media print {
+  body { max-width: none; padding: 0; font-size: 10pt; }
+  nav { display: none; }
+  h2 { break-after: avoid; }
+  figure, table, section.attention { break-inside: avoid; }
+  .figures { display: block; }
+  figure svg { max-width: 15cm; }
+  a { color: inherit; text-decoration: none; }
+}
+"#;
+
+/// The run's part of `report::markdown`: from its heading to the workspace line.
+fn run_markdown(run: &RunReport) -> String {
+    let single = Report::new(vec![run.clone()], Vec::new());
+    let md = crate::report::markdown::render(&single);
+    let start = md.find("\n## ").map_or(0, |i| i + 1);
+    let end = md.find("**Workspace**").unwrap_or(md.len()).max(start);
+    md[start..end].to_string()
+}
+
+/// Table 3 as `report::markdown` renders it, from its caption on.
+fn table3_markdown(report: &Report) -> Option<String> {
+    let only = Report {
+        format: report.format.clone(),
+        runs: Vec::new(),
+        workspace_um: None,
+        table3: Some(report.table3.clone()?),
+        warnings: Vec::new(),
+    };
+    let md = crate::report::markdown::render(&only);
+    md.find("**Table 3.**").map(|i| md[i..].to_string())
+}
+
+/// A figure with its caption.
+fn figure_html(s: &mut String, f: &Figure, caption: &str) {
+    s.push_str("<figure>\n");
+    match &f.svg {
+        Ok(svg) => s.push_str(svg),
+        Err(why) => {
+            let _ = writeln!(s, "<p class=\"nofig\">No figure: {}</p>", esc(why));
+        }
+    }
+    let _ = writeln!(s, "<figcaption>{caption}</figcaption>\n</figure>");
+}
+
+/// Renders the page.
+pub fn render(r: &NightlyReport, period_text: &str) -> String {
+    let n = &r.nightly;
+    let report = &r.report;
+    let sources: BTreeMap<&str, RunSource> = n
+        .recordings
+        .iter()
+        .map(|c| (c.name.as_str(), c.source))
+        .collect();
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\"/>\n<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\"/>\n<meta name=\"generator\" content=\"stagecal {}\"/>\n<title>stagecal nightly report {}</title>\n<style>{CSS}</style>\n</head>\n<body>\n",
+        env!("CARGO_PKG_VERSION"),
+        esc(&n.period.date)
+    );
+    // Header.
+    let _ = writeln!(
+        s,
+        "<header>\n<h1>Nightly calibration report, {}</h1>",
+        esc(&n.period.date)
+    );
+    let _ = writeln!(
+        s,
+        "<p class=\"meta\">Period: {}. A recording belongs to the period by its file modification time (when it was last written).</p>",
+        esc(period_text)
+    );
+    let _ = writeln!(
+        s,
+        "<p class=\"meta\">Generated {}. Recordings in <code>{}</code>: {} in the period, {} from the store, {} analyzed, {} not usable.</p>\n</header>",
+        esc(&n.generated_at),
+        esc(&n.recordings_dir),
+        n.recordings.len(),
+        n.from_store,
+        n.analyzed,
+        n.failed
+    );
+    attention(&mut s, r);
+    if n.recordings.is_empty() {
+        let _ = writeln!(
+            s,
+            "<p class=\"nothing\" id=\"nothing\">Nothing to report: no recording in <code>{}</code> was modified in the period.</p>",
+            esc(&n.recordings_dir)
+        );
+    }
+    // Contents.
+    s.push_str("<nav aria-label=\"Contents\">\n<ol>\n");
+    if !report.runs.is_empty() {
+        s.push_str("<li><a href=\"#summary\">Summary of the runs</a></li>\n<li><a href=\"#workspace\">Workspace</a></li>\n");
+        for (i, run) in report.runs.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "<li><a href=\"#run-{}\">{} ({} run)</a></li>",
+                i + 1,
+                esc(&run.recording),
+                run.axis
+            );
+        }
+        if report.table3.is_some() {
+            s.push_str("<li><a href=\"#table3\">Table 3: model and measurement</a></li>\n");
+        }
+    }
+    s.push_str("<li><a href=\"#trends\">Trends</a></li>\n</ol>\n</nav>\n");
+    if !report.runs.is_empty() {
+        summary(&mut s, report, &sources);
+        workspace(&mut s, r);
+        for (i, run) in report.runs.iter().enumerate() {
+            run_section(&mut s, i + 1, run);
+        }
+        if let Some(md) = table3_markdown(report) {
+            s.push_str("<section id=\"table3\">\n<h2>Table 3: model and measurement</h2>\n<div class=\"scroll\">\n");
+            s.push_str(&to_html(&md, 1));
+            s.push_str("</div>\n</section>\n");
+        }
+    }
+    trends(&mut s, r);
+    let _ = writeln!(
+        s,
+        "<footer>\n<p>Made by stagecal {} (<code>stagecal report</code>). Positioning errors are the residuals of each axis's displacement from its own least-squares line on the input; the ratio is the least-squares slope of the axis under test, its interval the 95 % confidence interval. Report data: <code>report.json</code> (report v1 with a <code>nightly</code> object), <code>report.md</code>, <code>points.csv</code>.</p>\n</footer>\n</body>\n</html>",
+        env!("CARGO_PKG_VERSION")
+    );
+    s
+}
+
+/// The box at the top: out-of-control values, store problems, unusable recordings,
+/// runs with warnings.
+fn attention(s: &mut String, r: &NightlyReport) {
+    let n = &r.nightly;
+    let warned: Vec<(usize, &RunReport)> = r
+        .report
+        .runs
+        .iter()
+        .enumerate()
+        .filter(|(_, run)| !run.stats.warnings.is_empty())
+        .collect();
+    let failed: Vec<_> = n.recordings.iter().filter(|c| c.error.is_some()).collect();
+    let none = n.out_of_control.is_empty()
+        && n.problems.is_empty()
+        && failed.is_empty()
+        && warned.is_empty();
+    let _ = writeln!(
+        s,
+        "<section id=\"attention\" class=\"attention{}\" aria-labelledby=\"attention-h\">\n<h2 id=\"attention-h\">Needs attention</h2>",
+        if none { " ok" } else { "" }
+    );
+    if none {
+        s.push_str("<p>Nothing: every trend is within its control limits, the store had no problem, every recording was usable and no run has a warning.</p>\n</section>\n");
+        return;
+    }
+    if !n.out_of_control.is_empty() {
+        let _ = writeln!(
+            s,
+            "<h3>Out of control ({})</h3>\n<ul>",
+            n.out_of_control.len()
+        );
+        for o in &n.out_of_control {
+            let d = o.metric.digits();
+            let _ = writeln!(
+                s,
+                "<li><span class=\"tag bad\">out of control</span> <a href=\"#trend-{}\">{}</a> on {}: {} {}, {} ({})</li>",
+                o.metric.key(),
+                esc(o.title),
+                o.night,
+                num(Some(o.value), d),
+                esc(o.metric.unit()),
+                o.signal.describe(),
+                num(Some(o.limit), d)
+            );
+        }
+        s.push_str("</ul>\n");
+    }
+    if !n.problems.is_empty() {
+        let _ = writeln!(
+            s,
+            "<h3>Results store ({})</h3>\n<p>The report went on without these rows.</p>\n<ul>",
+            n.problems.len()
+        );
+        for p in &n.problems {
+            let _ = writeln!(s, "<li>{}</li>", esc(p));
+        }
+        s.push_str("</ul>\n");
+    }
+    if !failed.is_empty() {
+        let _ = writeln!(s, "<h3>Recordings not usable ({})</h3>\n<ul>", failed.len());
+        for c in failed {
+            let _ = writeln!(
+                s,
+                "<li><code>{}</code>: {}</li>",
+                esc(&c.name),
+                esc(c.error.as_deref().unwrap_or(""))
+            );
+        }
+        s.push_str("</ul>\n");
+    }
+    if !warned.is_empty() {
+        let _ = writeln!(s, "<h3>Runs with warnings ({})</h3>\n<ul>", warned.len());
+        for (i, run) in warned {
+            let _ = writeln!(
+                s,
+                "<li><a href=\"#run-{}\">{}</a>: {} warning(s), first: {}</li>",
+                i + 1,
+                esc(&run.recording),
+                run.stats.warnings.len(),
+                esc(&run.stats.warnings[0])
+            );
+        }
+        s.push_str("</ul>\n");
+    }
+    s.push_str("</section>\n");
+}
+
+/// The summary table of every run.
+fn summary(s: &mut String, report: &Report, sources: &BTreeMap<&str, RunSource>) {
+    s.push_str("<section id=\"summary\">\n<h2>Summary of the runs</h2>\n<div class=\"scroll\">\n<table>\n<caption>Every run of the period: ratio (least-squares slope) with its 95 % confidence interval, strokes, the standard deviation of the axis-under-test positioning errors, the resolution where measured.</caption>\n<thead><tr>");
+    for (h, numeric) in [
+        ("Recording", false),
+        ("Axis", false),
+        ("Points", true),
+        ("Ratio", true),
+        ("95 % CI of the ratio", true),
+        ("Input stroke (µm)", true),
+        ("Output stroke (µm)", true),
+        ("Error SD, axis under test (µm)", true),
+        ("Resolution: output step (µm)", true),
+        ("Warnings", true),
+        ("Run from", false),
+    ] {
+        let _ = write!(
+            s,
+            "<th scope=\"col\"{}>{h}</th>",
+            if numeric { " class=\"num\"" } else { "" }
+        );
+    }
+    s.push_str("</tr></thead>\n<tbody>\n");
+    for (i, run) in report.runs.iter().enumerate() {
+        let st = &run.stats;
+        let ci = st
+            .ratio
+            .slope_ci95
+            .map_or("-".into(), |[a, b]| format!("{a:.5} to {b:.5}"));
+        let res = run.resolution.as_ref().map_or("-".into(), |r| {
+            format!(
+                "{} per {} input{}",
+                num(Some(r.output_step_um), 4),
+                num(Some(r.input_step_um), 4),
+                if r.detectable {
+                    ""
+                } else {
+                    " (not detectable)"
+                }
+            )
+        });
+        let _ = writeln!(
+            s,
+            "<tr><th scope=\"row\"><a href=\"#run-{}\">{}</a></th><td>{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td>{}</td></tr>",
+            i + 1,
+            esc(&run.recording),
+            run.axis,
+            run.points.len(),
+            num(st.ratio.slope, 5),
+            ci,
+            num(st.stroke_um.input, 2),
+            num(st.stroke_um.output, 2),
+            num(st.errors.get(run.axis.role()).map(|e| e.sd_um), 5),
+            res,
+            st.warnings.len(),
+            sources
+                .get(run.recording.as_str())
+                .map_or("-", |src| src.as_str())
+        );
+    }
+    s.push_str("</tbody>\n</table>\n</div>\n</section>\n");
+}
+
+/// The workspace, or why there is none.
+fn workspace(s: &mut String, r: &NightlyReport) {
+    s.push_str("<section id=\"workspace\">\n<h2>Workspace</h2>\n");
+    match (&r.report.workspace_um, &r.nightly.workspace_note) {
+        (Some(w), _) => {
+            let _ = writeln!(
+                s,
+                "<p>Maximum inscribed rectangle from the largest output strokes of the x and y runs: <strong>{:.1} × {:.1} µm = {:.1} µm²</strong>.</p>",
+                w.x, w.y, w.area_um2
+            );
+        }
+        (None, note) => {
+            let _ = writeln!(
+                s,
+                "<p><strong>Not computed:</strong> {}. The workspace needs at least one x run and one y run with an output stroke.</p>",
+                esc(note.as_deref().unwrap_or("no x run and y run"))
+            );
+        }
+    }
+    s.push_str("</section>\n");
+}
+
+/// One run: its tables in the paper's layout and its two figures.
+fn run_section(s: &mut String, i: usize, run: &RunReport) {
+    let fig = if run.axis == crate::model::Axis::X {
+        7
+    } else {
+        8
+    };
+    let _ = writeln!(s, "<article id=\"run-{i}\" class=\"run\">");
+    s.push_str(&to_html(&run_markdown(run), 1));
+    let a = plot::displacement(run, &format!("fig-{i}-a"));
+    let b = plot::errors(run, &format!("fig-{i}-b"));
+    s.push_str("<div class=\"figures\">\n");
+    figure_html(
+        s,
+        &a,
+        &format!(
+            "<strong>Figure {i}a.</strong> {}: output displacement in {} against the input displacement, with the least-squares line (as the paper's Fig. {fig}a).",
+            inline(&run.recording),
+            run.axis
+        ),
+    );
+    figure_html(
+        s,
+        &b,
+        &format!(
+            "<strong>Figure {i}b.</strong> {}: positioning errors in x, y and z (residuals from each axis's least-squares line) against the input displacement (as the paper's Fig. {fig}b).",
+            inline(&run.recording)
+        ),
+    );
+    s.push_str("</div>\n</article>\n");
+}
+
+/// The trends: the limits table and one control chart per metric.
+fn trends(s: &mut String, r: &NightlyReport) {
+    let t = &r.nightly.trends;
+    let _ = writeln!(
+        s,
+        "<section id=\"trends\">\n<h2>Trends over the last {} nights</h2>\n<p>From {} to {}. Each run counts in the night of {}. Each chart is an {}. Nights without a value are left out.</p>",
+        t.nights,
+        esc(&t.first_night),
+        esc(&t.last_night),
+        esc(t.grouped_by),
+        esc(t.limits)
+    );
+    s.push_str("<div class=\"scroll\">\n<table>\n<caption>Control limits of the trends (values in the unit of each metric).</caption>\n<thead><tr><th scope=\"col\">Metric</th><th scope=\"col\" class=\"num\">Nights</th><th scope=\"col\" class=\"num\">Latest</th><th scope=\"col\" class=\"num\">Centre</th><th scope=\"col\" class=\"num\">Sigma</th><th scope=\"col\" class=\"num\">LCL</th><th scope=\"col\" class=\"num\">UCL</th><th scope=\"col\" class=\"num\">Baseline nights</th><th scope=\"col\" class=\"num\">Out of control</th></tr></thead>\n<tbody>\n");
+    for series in &t.series {
+        let d = series.metric.digits();
+        let l = series.limits;
+        let cell = |v: Option<f64>| num(v, d);
+        let _ = writeln!(
+            s,
+            "<tr><th scope=\"row\"><a href=\"#trend-{}\">{}</a> ({})</th><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td></tr>",
+            series.metric.key(),
+            esc(series.title),
+            esc(series.unit),
+            series.points.len(),
+            cell(series.points.last().map(|p| p.value)),
+            cell(l.map(|l| l.centre)),
+            cell(l.map(|l| l.sigma)),
+            cell(l.map(|l| l.lcl)),
+            cell(l.map(|l| l.ucl)),
+            l.map_or("-".into(), |l| l.baseline_points.to_string()),
+            l.map_or("-".into(), |_| {
+                series
+                    .points
+                    .iter()
+                    .filter(|p| p.signal.is_some())
+                    .count()
+                    .to_string()
+            })
+        );
+    }
+    s.push_str("</tbody>\n</table>\n</div>\n");
+    let (first, last) = match (
+        super::period::parse_date(&t.first_night),
+        super::period::parse_date(&t.last_night),
+    ) {
+        (Ok(a), Ok(b)) => (a, b),
+        _ => {
+            s.push_str("</section>\n");
+            return;
+        }
+    };
+    s.push_str("<div class=\"figures\">\n");
+    for series in &t.series {
+        let f = plot::control_chart(
+            series,
+            first,
+            last,
+            &format!("trend-{}-svg", series.metric.key()),
+        );
+        let _ = writeln!(s, "<div id=\"trend-{}\">", series.metric.key());
+        let note = series
+            .no_limits
+            .as_deref()
+            .map(|w| {
+                let mut c = w.chars();
+                let first: String = c
+                    .next()
+                    .map(|f| f.to_uppercase().collect())
+                    .unwrap_or_default();
+                format!(" {}.", inline(&(first + c.as_str())))
+            })
+            .unwrap_or_default();
+        figure_html(
+            s,
+            &f,
+            &format!(
+                "<strong>{}</strong> ({}), one value per night; centre line and ±3σ limits from the baseline; out-of-control values as triangles.{note}",
+                esc(series.title),
+                esc(series.unit)
+            ),
+        );
+        s.push_str("</div>\n");
+    }
+    s.push_str("</div>\n</section>\n");
+}

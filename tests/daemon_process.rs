@@ -1,0 +1,333 @@
+//! The daemon as a process: `stagecal serve --config FILE --bind 127.0.0.1:PORT`,
+//! stopped by signals while a session runs.
+//!
+//! - SIGTERM: the process stops the session, finalizes its recording and exits 0
+//!   within `shutdown_timeout_s`; the stored session is `stopped`.
+//! - SIGKILL: nothing is finalized; the next start recovers the recording in place,
+//!   analyzes it and marks the session `interrupted`. The data lost is at most about
+//!   the recorder's flush interval (1 s) — measured and printed (`--nocapture`).
+
+mod common;
+
+use common::{get, post, wait_for};
+use serde_json::{json, Value};
+use stagecal::format::info::info;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+const SHUTDOWN_TIMEOUT_S: f64 = 5.0;
+const FLUSH_INTERVAL_S: f64 = 1.0;
+
+/// A daemon child process; killed (by its pid) if a test fails while it runs.
+struct Daemon {
+    child: Option<Child>,
+    addr: SocketAddr,
+    stderr: PathBuf,
+}
+
+impl Daemon {
+    fn pid(&self) -> u32 {
+        self.child.as_ref().expect("running").id()
+    }
+
+    /// Sends `signal` with `kill(1)`.
+    fn signal(&self, signal: &str) {
+        let st = Command::new("kill")
+            .arg(format!("-{signal}"))
+            .arg(self.pid().to_string())
+            .status()
+            .expect("kill runs");
+        assert!(st.success(), "kill -{signal} {}", self.pid());
+    }
+
+    /// Waits for the process to exit; panics after `timeout`.
+    async fn wait(&mut self, timeout: Duration) -> ExitStatus {
+        let deadline = Instant::now() + timeout;
+        let child = self.child.as_mut().expect("running");
+        loop {
+            if let Some(st) = child.try_wait().unwrap() {
+                self.child = None;
+                return st;
+            }
+            if Instant::now() > deadline {
+                panic!(
+                    "the daemon did not exit within {timeout:?}; stderr:\n{}",
+                    self.log()
+                );
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(&self.stderr).unwrap_or_default()
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+struct Dirs {
+    _tmp: tempfile::TempDir,
+    config: PathBuf,
+    recordings: PathBuf,
+    data: PathBuf,
+    root: PathBuf,
+}
+
+fn dirs() -> Dirs {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().to_path_buf();
+    let recordings = root.join("recordings");
+    let data = root.join("var");
+    let config = root.join("stagecal.toml");
+    // TOML literal strings: no escapes in the paths.
+    let text = format!(
+        "[daemon]\nrecordings_dir = '{}'\ndata_dir = '{}'\nshutdown_timeout_s = {SHUTDOWN_TIMEOUT_S:?}\n\
+         flush_interval_s = {FLUSH_INTERVAL_S:?}\n",
+        recordings.display(),
+        data.display()
+    );
+    std::fs::write(&config, text).unwrap();
+    Dirs {
+        _tmp: tmp,
+        config,
+        recordings,
+        data,
+        root,
+    }
+}
+
+fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    l.local_addr().unwrap().port()
+}
+
+/// Starts `stagecal serve` on a free port and waits for `/healthz`.
+async fn serve(d: &Dirs, run: &str) -> Daemon {
+    let addr: SocketAddr = format!("127.0.0.1:{}", free_port()).parse().unwrap();
+    let stderr = d.root.join(format!("stderr-{run}.txt"));
+    let child = Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .arg("serve")
+        .arg("--config")
+        .arg(&d.config)
+        .arg("--bind")
+        .arg(addr.to_string())
+        .env("STAGECAL_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&stderr).unwrap())
+        .spawn()
+        .expect("the binary starts");
+    let mut daemon = Daemon {
+        child: Some(child),
+        addr,
+        stderr,
+    };
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        if tokio::net::TcpStream::connect(addr).await.is_ok() {
+            let r = get(addr, "/healthz").await;
+            assert_eq!(r.status, 200);
+            assert_eq!(r.json()["status"], "ok");
+            return daemon;
+        }
+        if let Some(st) = daemon.child.as_mut().unwrap().try_wait().unwrap() {
+            panic!("the daemon exited ({st}) before serving:\n{}", daemon.log());
+        }
+        assert!(Instant::now() < deadline, "no /healthz:\n{}", daemon.log());
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+/// A program session at real time (25 s of `paper-resolution-x` at 2048 S/s).
+async fn start_session(addr: SocketAddr, seed: u64) -> Value {
+    let body = json!({
+        "source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 1,
+                   "seed": seed, "sample_rate_hz": 2048},
+        "record": true
+    });
+    let r = post(addr, "/api/v1/sessions", &body).await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    r.json()
+}
+
+/// Waits until the session has acquired `s` seconds of data.
+async fn wait_elapsed(addr: SocketAddr, id: &str, s: f64) {
+    wait_for("acquired data", Duration::from_secs(30), || async {
+        let v = get(addr, &format!("/api/v1/sessions/{id}")).await.json();
+        assert_eq!(v["state"], "running", "{v}");
+        (v["progress"]["elapsed_s"].as_f64().unwrap() >= s).then_some(())
+    })
+    .await;
+}
+
+fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64
+}
+
+fn recording(d: &Dirs, view: &Value) -> (String, PathBuf) {
+    let name = view["recording"].as_str().unwrap().to_string();
+    let path = d.recordings.join(&name);
+    (name, path)
+}
+
+fn stored_state(data: &Path, id: &str) -> String {
+    let store = stagecal::store::Store::open(data).unwrap();
+    store.get_session(id).unwrap().expect("stored").state
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_stops_the_running_session_and_exits_zero() {
+    let d = dirs();
+    let mut daemon = serve(&d, "sigterm").await;
+    let addr = daemon.addr;
+    let view = start_session(addr, 21).await;
+    let id = view["id"].as_str().unwrap().to_string();
+    let (name, path) = recording(&d, &view);
+    wait_elapsed(addr, &id, 1.0).await;
+
+    let t = Instant::now();
+    daemon.signal("TERM");
+    let status = daemon
+        .wait(Duration::from_secs_f64(SHUTDOWN_TIMEOUT_S + 5.0))
+        .await;
+    let took = t.elapsed();
+    println!(
+        "SIGTERM during a session: {status} after {:.3} s (shutdown_timeout_s = {SHUTDOWN_TIMEOUT_S})",
+        took.as_secs_f64()
+    );
+    assert_eq!(status.code(), Some(0), "stderr:\n{}", daemon.log());
+    assert!(
+        took < Duration::from_secs_f64(SHUTDOWN_TIMEOUT_S),
+        "{took:?}"
+    );
+    assert!(
+        daemon.log().contains("stopped 1 running session(s)"),
+        "{}",
+        daemon.log()
+    );
+
+    // The recording is complete, the stored session stopped with its report.
+    let i = info(&path).unwrap();
+    assert!(i.complete, "{:?}", i.problem);
+    assert_eq!(stored_state(&d.data, &id), "stopped");
+
+    // A restarted daemon serves the stored session and recovers nothing.
+    let mut again = serve(&d, "after-sigterm").await;
+    let v = get(again.addr, &format!("/api/v1/sessions/{id}"))
+        .await
+        .json();
+    assert_eq!(v["state"], "stopped", "{v}");
+    assert_eq!(v["report"]["runs"].as_array().unwrap().len(), 1, "{v}");
+    assert!(!again.log().contains("recovered an interrupted recording"));
+    let list = get(again.addr, "/api/v1/recordings").await.json();
+    assert_eq!(list["recordings"][0]["name"], name.as_str());
+    assert_eq!(list["recordings"][0]["complete"], true);
+    again.signal("TERM");
+    assert_eq!(again.wait(Duration::from_secs(10)).await.code(), Some(0));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn after_kill_9_the_next_start_recovers_the_recording_and_loses_at_most_a_flush_interval() {
+    let d = dirs();
+    let mut daemon = serve(&d, "killed").await;
+    let addr = daemon.addr;
+    let view = start_session(addr, 22).await;
+    let id = view["id"].as_str().unwrap().to_string();
+    let created_ns = view["created_ns"].as_u64().unwrap();
+    let (name, path) = recording(&d, &view);
+    // The recorder flushes once a second of wall time from its start, with the data's
+    // start: a kill at 3.8 s falls late in a flush interval, near the worst case.
+    wait_elapsed(addr, &id, 3.8).await;
+
+    daemon.signal("KILL");
+    // After `kill` returned the process is dead or dying: an upper bound on the
+    // moment of death, so the loss below is, if anything, overstated.
+    let killed_ns = now_ns();
+    let status = daemon.wait(Duration::from_secs(10)).await;
+    assert_eq!(status.code(), None, "killed by a signal: {status}");
+    let before = info(&path).unwrap();
+    assert!(
+        !before.complete,
+        "a killed recorder cannot have finished the file"
+    );
+
+    // The next start recovers it in place, analyzes it, marks the session interrupted.
+    let mut again = serve(&d, "restarted").await;
+    assert!(
+        again.log().contains("recovered an interrupted recording"),
+        "{}",
+        again.log()
+    );
+    let after = info(&path).unwrap();
+    assert!(after.complete, "{:?}", after.problem);
+    assert!(!d.recordings.join(format!("{name}.recovering")).exists());
+    let v = get(again.addr, &format!("/api/v1/sessions/{id}"))
+        .await
+        .json();
+    assert_eq!(v["state"], "interrupted", "{v}");
+    assert!(v["error"].as_str().unwrap().contains("recovered"), "{v}");
+    let runs = v["report"]["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 1, "{v}");
+    assert_eq!(runs[0]["recording"], path.display().to_string());
+    assert_eq!(stored_state(&d.data, &id), "interrupted");
+    // It is not live in this daemon: nothing to follow.
+    let r = get(again.addr, &format!("/api/v1/sessions/{id}/events")).await;
+    common::assert_error(&r, 409, "events of a stored session");
+    // Listed as complete; its report comes from the analysis made at recovery.
+    let list = get(again.addr, "/api/v1/recordings").await.json();
+    assert_eq!(list["recordings"][0]["name"], name.as_str());
+    assert_eq!(list["recordings"][0]["complete"], true);
+    let r = get(again.addr, &format!("/api/v1/recordings/{name}/report")).await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.json()["runs"][0], runs[0]);
+
+    // What was lost: the wall time of the kill against the last log time kept, and
+    // the samples a real-time session had produced by then against those kept.
+    let (_, last_ns) = after.log_time_range.unwrap();
+    let lost_by_time = (killed_ns as f64 - last_ns as f64) * 1e-9;
+    let kept = after
+        .topics
+        .iter()
+        .filter(|(t, _)| t.starts_with("/daq/"))
+        .map(|(_, s)| s.samples)
+        .max()
+        .unwrap();
+    let expected = (killed_ns - created_ns) as f64 * 1e-9 * 2048.0;
+    let lost_by_samples = (expected - kept as f64) / 2048.0;
+    println!(
+        "kill -9 after {:.2} s of a real-time session: {:.3} s of data lost by log time \
+         ({:.3} s by samples: {kept} kept of {expected:.0} expected); flush interval {FLUSH_INTERVAL_S} s",
+        (killed_ns - created_ns) as f64 * 1e-9,
+        lost_by_time,
+        lost_by_samples,
+    );
+    assert!(before.log_time_range.is_some());
+    assert!(
+        lost_by_time >= -0.1,
+        "log times after the kill? {lost_by_time}"
+    );
+    assert!(
+        lost_by_time <= FLUSH_INTERVAL_S + 0.5,
+        "lost {lost_by_time:.3} s of data"
+    );
+    assert!(
+        lost_by_samples <= FLUSH_INTERVAL_S + 0.5,
+        "lost {lost_by_samples:.3} s of samples"
+    );
+
+    again.signal("TERM");
+    assert_eq!(again.wait(Duration::from_secs(10)).await.code(), Some(0));
+}

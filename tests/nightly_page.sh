@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# Builds the nightly report page for the shipped recordings and, when chromium is
+# installed (Debian package `chromium`), opens it headless, fails on console errors
+# and writes a screenshot. Without chromium it says so and exits 0.
+#
+#   tests/nightly_page.sh [OUT_DIR]      (default target/nightly-page)
+#
+# The recordings are copied to OUT_DIR/recordings and touched, so they fall in
+# `--since 24h`; the store and the reports go to OUT_DIR/var and OUT_DIR/reports.
+# Until `stagecal report` is wired into the CLI, the page is made by the test
+# `page_for_the_screenshot_script` of tests/nightly.rs instead.
+set -euo pipefail
+
+cd "$(dirname "$0")/.."
+out="${1:-target/nightly-page}"
+rm -rf "$out"
+mkdir -p "$out/recordings"
+cp recordings/*.mcap "$out/recordings/"
+touch "$out/recordings/"*.mcap
+
+if cargo run --quiet -- report --help >/dev/null 2>&1; then
+    status=0
+    cargo run --quiet -- report --since 24h --recordings "$out/recordings" \
+        --data "$out/var" --out "$out/reports" || status=$?
+    # 3: the report was written, with warnings.
+    if [ "$status" -ne 0 ] && [ "$status" -ne 3 ]; then
+        echo "nightly_page: stagecal report failed (exit $status)" >&2
+        exit "$status"
+    fi
+else
+    NIGHTLY_PAGE_DIR="$out" cargo test --quiet --test nightly page_for_the_screenshot_script -- --exact
+fi
+
+page="$(ls "$out"/reports/*/index.html 2>/dev/null | head -n 1 || true)"
+if [ -z "$page" ]; then
+    echo "nightly_page: no index.html was written under $out/reports" >&2
+    exit 1
+fi
+page="$(cd "$(dirname "$page")" && pwd)/index.html"
+echo "nightly_page: page $page"
+
+browser=""
+for b in chromium chromium-browser; do
+    if command -v "$b" >/dev/null 2>&1; then
+        browser="$b"
+        break
+    fi
+done
+if [ -z "$browser" ]; then
+    echo "nightly_page: chromium is not installed (Debian: apt-get install chromium); no screenshot taken"
+    exit 0
+fi
+
+profile="$(mktemp -d)"
+trap 'rm -rf "$profile"' EXIT
+shot="$out/nightly-page.png"
+log="$out/chromium.log"
+status=0
+timeout 180 "$browser" --headless --no-sandbox --disable-gpu --disable-quic --no-first-run \
+    --disable-background-networking --disable-component-update --disable-sync \
+    --user-data-dir="$profile" --enable-logging=stderr --v=0 \
+    --screenshot="$shot" --window-size=1200,3000 "file://$page" 2>"$log" || status=$?
+if [ "$status" -ne 0 ]; then
+    echo "nightly_page: $browser failed (exit $status):" >&2
+    cat "$log" >&2
+    exit 1
+fi
+if grep -E "Uncaught|ERROR:CONSOLE" "$log" >&2; then
+    echo "nightly_page: the page logged console errors (above; full log in $log)" >&2
+    exit 1
+fi
+if [ ! -s "$shot" ]; then
+    echo "nightly_page: $browser wrote no screenshot (log in $log)" >&2
+    exit 1
+fi
+echo "nightly_page: screenshot $shot"
