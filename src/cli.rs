@@ -68,6 +68,9 @@ pub enum Command {
         #[arg(long)]
         bind: Option<std::net::SocketAddr>,
     },
+    /// Nightly report of a period: page, Markdown, JSON, CSV, control-chart trends. A
+    /// recording belongs to the period by its file modification time.
+    Report(crate::nightly::ReportArgs),
     /// A live acquisition session without the daemon (Ctrl-C finalizes the file).
     Acquire(AcquireArgs),
     /// Print the performance figures (throughput, memory, scaling).
@@ -235,6 +238,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         Command::Recover { input, output } => recover_cmd(&input, &output),
         Command::Replay(args) => replay_cmd(&args),
         Command::Acquire(args) => acquire_cmd(&args),
+        Command::Report(a) => Ok(crate::nightly::command::run(&a)?.outcome()),
         Command::Serve { config, bind } => {
             let config = match config {
                 Some(p) => crate::config::Config::load(&p)?,
@@ -641,6 +645,7 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
             || c.is::<crate::model::SessionError>()
             || c.is::<crate::config::ConfigFileError>()
             || c.is::<crate::align::CaptureConfigError>()
+            || c.is::<crate::nightly::NightlyError>()
     });
     if input {
         2

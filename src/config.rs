@@ -14,6 +14,8 @@ pub struct Config {
     pub capture: CaptureConfig,
     /// The daemon (`stagecal serve`).
     pub daemon: DaemonConfig,
+    /// The daemon's nightly report (`at`, output directory, nights of trend).
+    pub nightly: crate::nightly::NightlyConfig,
 }
 
 /// `[daemon]`: where the daemon listens and keeps its files.
@@ -73,6 +75,14 @@ pub enum ConfigFileError {
         /// The cause.
         #[source]
         source: toml::de::Error,
+    },
+    /// A `[nightly]` setting is out of range.
+    #[error("{path}: nightly: {detail}")]
+    Nightly {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        detail: String,
     },
     /// A daemon setting is out of range.
     #[error("{path}: {field} {why}")]

@@ -7,13 +7,15 @@
 #
 # The recordings are copied to OUT_DIR/recordings and touched, so they fall in
 # `--since 24h`; the store and the reports go to OUT_DIR/var and OUT_DIR/reports.
-# Until `stagecal report` is wired into the CLI, the page is made by the test
-# `page_for_the_screenshot_script` of tests/nightly.rs instead.
+# NIGHTLY_PAGE_BROWSER overrides the browser looked for (default: chromium, then
+# chromium-browser). Until `stagecal report` is wired into the CLI, the page is made
+# by the test `page_for_the_screenshot_script` of tests/nightly.rs instead.
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
 out="${1:-target/nightly-page}"
-rm -rf "$out"
+# Only what this script makes is removed (OUT_DIR may hold other things).
+rm -rf "$out/recordings" "$out/var" "$out/reports" "$out/nightly-page.png" "$out/chromium.log"
 mkdir -p "$out/recordings"
 cp recordings/*.mcap "$out/recordings/"
 touch "$out/recordings/"*.mcap
@@ -39,8 +41,10 @@ fi
 page="$(cd "$(dirname "$page")" && pwd)/index.html"
 echo "nightly_page: page $page"
 
+# NIGHTLY_PAGE_BROWSER names another browser binary (a missing name tests the
+# no-browser path).
 browser=""
-for b in chromium chromium-browser; do
+for b in ${NIGHTLY_PAGE_BROWSER:-chromium chromium-browser}; do
     if command -v "$b" >/dev/null 2>&1; then
         browser="$b"
         break

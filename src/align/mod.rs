@@ -475,11 +475,46 @@ impl Aligner {
             if ready <= self.next_row {
                 return;
             }
-            for k in self.next_row..ready {
-                self.row(k);
+            if !self.skip_idle(self.next_row, ready) {
+                for k in self.next_row..ready {
+                    self.row(k);
+                }
             }
             self.next_row = ready;
         }
+    }
+
+    /// The fast path: rows `[from, to)` while no command is active or due, and none of
+    /// them is a gap or over range, need nothing but dropping (the per-row path would
+    /// do only that). Returns false when the rows must go through [`Self::row`].
+    fn skip_idle(&mut self, from: u64, to: u64) -> bool {
+        if self.active.is_some() {
+            return false;
+        }
+        let Some(t_end) = self.clock.host_time(to - 1) else {
+            return false;
+        };
+        if self
+            .pending
+            .front()
+            .is_some_and(|(tc, _)| (*tc as f64) <= t_end)
+        {
+            return false;
+        }
+        let n = (to - from) as usize;
+        let clean = self.channels.iter().all(|c| {
+            let (a, b) = c.queue.as_slices();
+            let ok = |v: &f64| *v != GAP && (c.lo..=c.hi).contains(v);
+            a.iter().chain(b).take(n).all(ok)
+        });
+        if !clean {
+            return false;
+        }
+        for c in &mut self.channels {
+            c.queue.drain(..n);
+            c.queue_start += n as u64;
+        }
+        true
     }
 
     fn row(&mut self, k: u64) {

@@ -66,6 +66,9 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/v1/sessions/{id}/stop", post(stop_session))
         .route("/api/v1/recordings", get(list_recordings))
         .route("/api/v1/recordings/{name}/report", get(recording_report))
+        .route("/api/v1/reports", get(list_reports).post(make_report))
+        .route("/api/v1/reports/{date}", get(report_page))
+        .route("/api/v1/reports/{date}/{file}", get(report_file))
         .fallback(fallback)
         .layer(DefaultBodyLimit::max(limit))
         .layer(middleware::from_fn_with_state(app.clone(), auth))
@@ -385,4 +388,66 @@ async fn recording_report(
     .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
     .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, format!("{e:#}")))?;
     Ok(Json(report).into_response())
+}
+
+fn reports(app: &App) -> ApiResult<&crate::nightly::Reports> {
+    app.reports.get().ok_or_else(|| {
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "the nightly reports are not set up",
+        )
+    })
+}
+
+async fn list_reports(State(app): State<Arc<App>>) -> ApiResult<Json<serde_json::Value>> {
+    let r = reports(&app)?;
+    Ok(Json(
+        json!({ "reports": r.list(), "running": r.is_running() }),
+    ))
+}
+
+async fn make_report(State(app): State<Arc<App>>) -> ApiResult<Response> {
+    use crate::nightly::scheduler::RunNowError;
+    match reports(&app)?.run_now().await {
+        Ok(summary) => Ok((StatusCode::CREATED, Json(summary)).into_response()),
+        Err(e @ RunNowError::Busy { .. }) => {
+            Err(ApiError::new(StatusCode::CONFLICT, e.to_string()))
+        }
+        Err(e) => Err(ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            e.to_string(),
+        )),
+    }
+}
+
+fn serve_report(app: &App, date: &str, file: Option<&str>) -> ApiResult<Response> {
+    use crate::nightly::scheduler::ReportFileError;
+    let out = &app.config.nightly.out_dir;
+    let (path, media) = crate::nightly::scheduler::report_file(out, date, file).map_err(|e| {
+        let status = match e {
+            ReportFileError::BadDate(_) => StatusCode::BAD_REQUEST,
+            _ => StatusCode::NOT_FOUND,
+        };
+        ApiError::new(status, e.to_string())
+    })?;
+    let body = std::fs::read(&path).map_err(|e| {
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("reading {}: {e}", path.display()),
+        )
+    })?;
+    Ok(([(header::CONTENT_TYPE, media)], body).into_response())
+}
+
+/// The page of a night (`index.html`).
+async fn report_page(State(app): State<Arc<App>>, Path(date): Path<String>) -> ApiResult<Response> {
+    serve_report(&app, &date, Some("index.html"))
+}
+
+/// One file of a night's report: `index.html`, `report.md`, `report.json`, `points.csv`.
+async fn report_file(
+    State(app): State<Arc<App>>,
+    Path((date, file)): Path<(String, String)>,
+) -> ApiResult<Response> {
+    serve_report(&app, &date, Some(&file))
 }

@@ -62,6 +62,33 @@ impl Server {
         }
         let (shutdown, shutdown_rx) = tokio::sync::watch::channel(false);
         let app = Arc::new(sessions::App::new(config, store, shutdown_rx.clone()));
+        // Nightly reports: the schedule and `POST /api/v1/reports` share one lock, so two
+        // never run at once.
+        let maker = app.clone();
+        let reports = crate::nightly::Reports::new(
+            app.config.nightly.clone(),
+            chrono::Local::now,
+            move |job: crate::nightly::scheduler::Job| {
+                let app = maker.clone();
+                async move {
+                    let o = crate::nightly::NightlyOptions::for_daemon(
+                        job.period,
+                        &app.config,
+                        &app.config.nightly,
+                    );
+                    tokio::task::spawn_blocking(move || {
+                        crate::nightly::generate(&o, Some(&*app.store), &chrono::Local::now())
+                    })
+                    .await?
+                    .map_err(Into::into)
+                }
+            },
+        );
+        let _ = app.reports.set(reports.clone());
+        let mut nightly_stop = shutdown_rx.clone();
+        tokio::spawn(crate::nightly::run_scheduler(reports, async move {
+            let _ = nightly_stop.wait_for(|v| *v).await;
+        }));
         let listener = tokio::net::TcpListener::bind(bind).await?;
         let addr = listener.local_addr()?;
         let router = api::router(app.clone());

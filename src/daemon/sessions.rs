@@ -159,6 +159,8 @@ pub struct App {
     /// concurrent requests cannot all pass the check; `true` once `stop_all` began
     /// (a session started after it would never be stopped).
     admission: Mutex<bool>,
+    /// The nightly reports (scheduled and on demand), set once at start.
+    pub reports: std::sync::OnceLock<crate::nightly::Reports>,
 }
 
 /// The JSON view of a session.
@@ -201,6 +203,7 @@ impl App {
             shutdown,
             counter: AtomicU64::new(0),
             admission: Mutex::new(false),
+            reports: std::sync::OnceLock::new(),
         }
     }
 

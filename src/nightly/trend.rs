@@ -11,7 +11,7 @@
 //! - `sd_x`, `sd_y`: the mean standard deviation of the axis-under-test residuals of
 //!   the same runs (the paper's Tables 1–2, first row).
 //! - `workspace`: the area of the night's workspace (largest x output stroke × largest
-//!   y output stroke of the night's runs, as [`crate::analysis::workspace`]); no value
+//!   y output stroke of the night's runs, as [`crate::analysis::workspace()`]); no value
 //!   for a night without both axes.
 //!
 //! Nights without a value are skipped (a chart's points are the nights that have one).
