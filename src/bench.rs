@@ -7,7 +7,8 @@
 //! - `bench replay`: a generated recording (10 minutes at 102.4 kS/s × 5 channels by
 //!   default) replayed end to end (read, decompress, decode, scale, align, analyze)
 //!   next to the bare loop that only reads, decompresses and decodes it into counts,
-//!   both on one thread in this process; then the peak RSS of a `stagecal replay`
+//!   in this process (the bare loop on one thread; replay decodes on one thread and
+//!   aligns on another, as `stagecal replay` does); then the peak RSS of a `stagecal replay`
 //!   child process on that recording and on a 10-second one; then several recordings
 //!   replayed on one worker thread and on two.
 
@@ -406,7 +407,7 @@ fn bench_replay(
         samples as f64 / bare / 1e6
     );
     println!(
-        "  replay (read + decompress + decode + scale + align + analyze), 1 thread: {full:.2} s = {:.1} M samples/s, {} points",
+        "  replay (read + decompress + decode + scale + align + analyze), decoder and aligner on two threads: {full:.2} s = {:.1} M samples/s, {} points",
         samples as f64 / full / 1e6,
         run.points.len()
     );
