@@ -141,7 +141,34 @@ pub fn runs(
     problems: &mut Vec<String>,
 ) -> Runs {
     let mut out = Runs::default();
-    for rec in recs {
+    let stored: Vec<Option<RunReport>> = recs
+        .iter()
+        .map(|rec| store.and_then(|s| cached(s, rec, problems)))
+        .collect();
+    // The recordings without a stored analysis are replayed in parallel, one per core
+    // (each replay decodes and aligns on two threads of its own); results keep the
+    // recordings' order.
+    let todo: Vec<usize> = (0..recs.len()).filter(|i| stored[*i].is_none()).collect();
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(todo.len().max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: std::sync::Mutex<Vec<Option<Result<RunReport, crate::format::FormatError>>>> =
+        std::sync::Mutex::new((0..recs.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| loop {
+                let j = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(&i) = todo.get(j) else { break };
+                let r = crate::pipeline::replay::replay_file(&recs[i].path, capture, &|_| {});
+                if let Ok(mut g) = results.lock() {
+                    g[i] = Some(r);
+                }
+            });
+        }
+    });
+    let mut replayed = results.into_inner().unwrap_or_default();
+    for ((rec, stored), replayed) in recs.iter().zip(stored).zip(replayed.iter_mut()) {
         let modified = local_ns(rec.mtime_ns).to_rfc3339();
         let considered = |source, error| Considered {
             name: rec.name.clone(),
@@ -150,13 +177,16 @@ pub fn runs(
             source,
             error,
         };
-        if let Some(mut run) = store.and_then(|s| cached(s, rec, problems)) {
+        if let Some(mut run) = stored {
             run.recording = rec.name.clone();
             out.runs.push(run);
             out.considered.push(considered(RunSource::Store, None));
             continue;
         }
-        match crate::pipeline::replay::replay_file(&rec.path, capture, &|_| {}) {
+        let Some(result) = replayed.take() else {
+            continue;
+        };
+        match result {
             Ok(mut run) => {
                 run.recording = rec.name.clone();
                 if let Some(store) = store {
