@@ -20,9 +20,11 @@ mkdir -p "$out/recordings"
 cp recordings/*.mcap "$out/recordings/"
 touch "$out/recordings/"*.mcap
 
-if cargo run --quiet -- report --help >/dev/null 2>&1; then
+# STAGECAL_BIN: an already built stagecal (CI passes the one `cargo test` built).
+read -r -a stagecal <<< "${STAGECAL_BIN:-cargo run --quiet --}"
+if "${stagecal[@]}" report --help >/dev/null 2>&1; then
     status=0
-    cargo run --quiet -- report --since 24h --recordings "$out/recordings" \
+    "${stagecal[@]}" report --since 24h --recordings "$out/recordings" \
         --data "$out/var" --out "$out/reports" || status=$?
     # 3: the report was written, with warnings.
     if [ "$status" -ne 0 ] && [ "$status" -ne 3 ]; then
