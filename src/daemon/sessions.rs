@@ -482,14 +482,19 @@ impl App {
             .collect())
     }
 
-    /// Posts a command to an interactive session.
-    pub async fn command(&self, id: &str, cmd: PostCommand) -> Result<ScrewCommand, SessionError> {
-        let e = self
-            .entry(id)
+    /// A session of this daemon run: 404 for an unknown id, 409 for one that only the
+    /// store knows (it ran in an earlier daemon run).
+    fn live_entry(&self, id: &str) -> Result<Arc<Entry>, SessionError> {
+        self.entry(id)
             .ok_or_else(|| match self.store.get_session(id) {
                 Ok(Some(_)) => SessionError::Conflict(format!("session {id:?} is not running")),
                 _ => SessionError::NotFound(format!("no session {id:?}")),
-            })?;
+            })
+    }
+
+    /// Posts a command to an interactive session.
+    pub async fn command(&self, id: &str, cmd: PostCommand) -> Result<ScrewCommand, SessionError> {
+        let e = self.live_entry(id)?;
         if e.kind != Kind::Interactive {
             return Err(SessionError::Conflict(format!(
                 "session {id:?} is a program session: its operator follows the program; post commands to an interactive session"
@@ -532,12 +537,7 @@ impl App {
 
     /// Stops a running session and waits until its recording is final.
     pub async fn stop(&self, id: &str) -> Result<SessionView, SessionError> {
-        let e = self
-            .entry(id)
-            .ok_or_else(|| match self.store.get_session(id) {
-                Ok(Some(_)) => SessionError::Conflict(format!("session {id:?} is not running")),
-                _ => SessionError::NotFound(format!("no session {id:?}")),
-            })?;
+        let e = self.live_entry(id)?;
         if e.shared.snapshot().state != SessionState::Running {
             return Err(SessionError::Conflict(format!(
                 "session {id:?} is not running"
