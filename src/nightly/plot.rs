@@ -146,6 +146,48 @@ fn svg_of(draw: Box<Draw<'_>>) -> Result<String, String> {
     Ok(buf)
 }
 
+/// A chart of µm against µm with the house style: caption, margins, labelled mesh.
+fn xy_chart<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    caption: &str,
+    x: (f64, f64),
+    y: (f64, f64),
+    x_desc: &str,
+    y_desc: &str,
+) -> Result<
+    ChartContext<
+        'a,
+        SVGBackend<'b>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    String,
+> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, (FONT, 19))
+        .margin(12)
+        .x_label_area_size(48)
+        .y_label_area_size(72)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)
+        .map_err(err)?;
+    let (dx, dy) = (tick_digits(x.0, x.1), tick_digits(y.0, y.1));
+    let fx = move |v: &f64| num(Some(*v), dx);
+    let fy = move |v: &f64| num(Some(*v), dy);
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .x_labels(8)
+        .y_labels(8)
+        .x_label_formatter(&fx)
+        .y_label_formatter(&fy)
+        .light_line_style(LIGHT)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 16))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
 fn figure(id: &str, title: String, desc: String, svg: Result<String, String>) -> Figure {
     let svg = svg.map(|s| accessible(&s, id, &title, &desc));
     Figure {
@@ -205,7 +247,6 @@ pub fn displacement(run: &RunReport, id: &str) -> Figure {
         (Some(b), Some(a)) => vec![(xmin, a + b * xmin), (xmax, a + b * xmax)],
         _ => Vec::new(),
     };
-    let (dx, dy) = (tick_digits(x0, x1), tick_digits(y0, y1));
     let corner = legend_corner(
         pts.iter().copied().chain(line.iter().copied()),
         (x0, x1),
@@ -215,28 +256,7 @@ pub fn displacement(run: &RunReport, id: &str) -> Figure {
     let x_desc = "input displacement (µm)".to_string();
     let y_desc = format!("output displacement {axis} (µm)");
     let svg = svg_of(Box::new(move |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(&caption, (FONT, 19))
-            .margin(12)
-            .x_label_area_size(48)
-            .y_label_area_size(72)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(err)?;
-        let fx = move |v: &f64| num(Some(*v), dx);
-        let fy = move |v: &f64| num(Some(*v), dy);
-        chart
-            .configure_mesh()
-            .x_desc(x_desc)
-            .y_desc(y_desc)
-            .x_labels(8)
-            .y_labels(8)
-            .x_label_formatter(&fx)
-            .y_label_formatter(&fy)
-            .light_line_style(LIGHT)
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 16))
-            .draw()
-            .map_err(err)?;
+        let mut chart = xy_chart(root, &caption, (x0, x1), (y0, y1), &x_desc, &y_desc)?;
         chart
             .draw_series(pts.iter().map(|&p| Circle::new(p, 3, BLUE_.filled())))
             .map_err(err)?
@@ -318,32 +338,17 @@ pub fn errors(run: &RunReport, id: &str) -> Figure {
         num(inputs.iter().copied().reduce(f64::max), 2),
         parts.join("; ")
     );
-    let (dx, dy) = (tick_digits(x0, x1), tick_digits(y0, y1));
     let corner = legend_corner(all().copied(), (x0, x1), (y0, y1));
     let caption = format!("{} ({} run): errors", run.recording, run.axis);
     let svg = svg_of(Box::new(move |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(&caption, (FONT, 19))
-            .margin(12)
-            .x_label_area_size(48)
-            .y_label_area_size(72)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(err)?;
-        let fx = move |v: &f64| num(Some(*v), dx);
-        let fy = move |v: &f64| num(Some(*v), dy);
-        chart
-            .configure_mesh()
-            .x_desc("input displacement (µm)")
-            .y_desc("positioning error (µm)")
-            .x_labels(8)
-            .y_labels(8)
-            .x_label_formatter(&fx)
-            .y_label_formatter(&fy)
-            .light_line_style(LIGHT)
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 16))
-            .draw()
-            .map_err(err)?;
+        let mut chart = xy_chart(
+            root,
+            &caption,
+            (x0, x1),
+            (y0, y1),
+            "input displacement (µm)",
+            "positioning error (µm)",
+        )?;
         chart
             .draw_series(DashedLineSeries::new(
                 vec![(x0, 0.0), (x1, 0.0)],
