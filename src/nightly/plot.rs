@@ -146,6 +146,21 @@ fn svg_of(draw: Box<Draw<'_>>) -> Result<String, String> {
     Ok(buf)
 }
 
+/// The legend box in the house style, in the corner the data leave free.
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    corner: SeriesLabelPosition,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(corner)
+        .background_style(WHITE.mix(0.9))
+        .border_style(GREY)
+        .label_font((FONT, 14))
+        .draw()
+        .map_err(err)
+}
+
 /// A chart of µm against µm with the house style: caption, margins, labelled mesh.
 fn xy_chart<'a, 'b>(
     root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
@@ -271,14 +286,7 @@ pub fn displacement(run: &RunReport, id: &str) -> Figure {
                     PathElement::new(vec![(x, y), (x + 20, y)], ORANGE.stroke_width(2))
                 });
         }
-        chart
-            .configure_series_labels()
-            .position(corner)
-            .background_style(WHITE.mix(0.9))
-            .border_style(GREY)
-            .label_font((FONT, 14))
-            .draw()
-            .map_err(err)
+        legend(&mut chart, corner)
     }));
     figure(id, title, desc, svg)
 }
@@ -388,14 +396,7 @@ pub fn errors(run: &RunReport, id: &str) -> Figure {
                 }
             });
         }
-        chart
-            .configure_series_labels()
-            .position(corner)
-            .background_style(WHITE.mix(0.9))
-            .border_style(GREY)
-            .label_font((FONT, 14))
-            .draw()
-            .map_err(err)
+        legend(&mut chart, corner)
     }));
     figure(id, title, desc, svg)
 }
@@ -552,14 +553,7 @@ pub fn control_chart(s: &Series, first: NaiveDate, last: NaiveDate, id: &str) ->
                 .label("out of control")
                 .legend(|(x, y)| TriangleMarker::new((x + 10, y), 6, VERMILLION.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(corner)
-            .background_style(WHITE.mix(0.9))
-            .border_style(GREY)
-            .label_font((FONT, 14))
-            .draw()
-            .map_err(err)
+        legend(&mut chart, corner)
     }));
     figure(id, title, desc, svg)
 }

@@ -1,6 +1,6 @@
 //! The paper's layout as Markdown tables.
 
-use super::{num, table_number, table_roles, Report};
+use super::{error_subtables, num, table_number, Report};
 use crate::model::Role;
 use std::fmt::Write;
 
@@ -26,32 +26,14 @@ pub fn render(report: &Report) -> String {
             table_number(run.axis),
             run.axis
         );
-        let _ = writeln!(
-            s,
-            "| Axis | Mean (µm) | Standard deviation (µm) | SE of mean (µm) |"
-        );
-        let _ = writeln!(s, "|---|---:|---:|---:|");
-        for role in table_roles(run.axis) {
-            let e = st.errors.get(role);
-            let _ = writeln!(
-                s,
-                "| {role} | {} | {} | {} |",
-                num(e.map(|e| e.mean_um), 5),
-                num(e.map(|e| e.sd_um), 5),
-                num(e.map(|e| e.se_um), 5)
-            );
-        }
-        let _ = writeln!(s, "\n| Axis | Min (µm) | Max (µm) | Range (µm) |");
-        let _ = writeln!(s, "|---|---:|---:|---:|");
-        for role in table_roles(run.axis) {
-            let e = st.errors.get(role);
-            let _ = writeln!(
-                s,
-                "| {role} | {} | {} | {} |",
-                num(e.map(|e| e.min_um), 2),
-                num(e.map(|e| e.max_um), 2),
-                num(e.map(|e| e.range_um), 2)
-            );
+        for (i, t) in error_subtables(run).iter().enumerate() {
+            let [a, b, c] = t.headers;
+            let gap = if i > 0 { "\n" } else { "" };
+            let _ = writeln!(s, "{gap}| Axis | {a} (µm) | {b} (µm) | {c} (µm) |");
+            let _ = writeln!(s, "|---|---:|---:|---:|");
+            for (role, [x, y, z]) in &t.rows {
+                let _ = writeln!(s, "| {role} | {x} | {y} | {z} |");
+            }
         }
         let r = &st.ratio;
         let _ = writeln!(s, "\n| Quantity | Value |");

@@ -282,6 +282,38 @@ pub fn table_roles(axis: Axis) -> [Role; 3] {
     }
 }
 
+/// One of the two sub-tables of the paper's Tables 1–2: column names (the unit, µm,
+/// is the renderer's) and, per platform role in table order, the formatted values.
+pub struct ErrorSubtable {
+    /// The three value columns.
+    pub headers: [&'static str; 3],
+    /// Role and its three values (`-` where undefined).
+    pub rows: Vec<(Role, [String; 3])>,
+}
+
+/// The sub-tables Mean/SD/SE (5 decimals) and Min/Max/Range (2 decimals) of a run,
+/// as the paper prints them.
+pub fn error_subtables(run: &RunReport) -> [ErrorSubtable; 2] {
+    let table = |headers, digits: usize, f: fn(&analysis::ErrorStats) -> [f64; 3]| ErrorSubtable {
+        headers,
+        rows: table_roles(run.axis)
+            .into_iter()
+            .map(|role| {
+                let v = run.stats.errors.get(role).map(f);
+                (role, [0, 1, 2].map(|i| num(v.map(|v| v[i]), digits)))
+            })
+            .collect(),
+    };
+    [
+        table(["Mean", "Standard deviation", "SE of mean"], 5, |e| {
+            [e.mean_um, e.sd_um, e.se_um]
+        }),
+        table(["Min", "Max", "Range"], 2, |e| {
+            [e.min_um, e.max_um, e.range_um]
+        }),
+    ]
+}
+
 /// The paper's table number of a run: 1 for x, 2 for y.
 pub fn table_number(axis: Axis) -> u32 {
     match axis {

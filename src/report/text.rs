@@ -2,7 +2,7 @@
 //! the two sub-tables Mean/SD/SE and Min/Max/Range, then ratio, strokes,
 //! cross-coupling, resolution; then the workspace.
 
-use super::{num, table_number, table_roles, Report, RunReport};
+use super::{error_subtables, num, table_number, Report, RunReport};
 use crate::model::Role;
 use std::fmt::Write;
 
@@ -102,37 +102,12 @@ fn run_text(s: &mut String, run: &RunReport) {
         table_number(run.axis),
         run.axis
     );
-    let _ = writeln!(
-        s,
-        "{:<6}{:>12}{:>26}{:>18}",
-        "Axis", "Mean (um)", "Standard deviation (um)", "SE of mean (um)"
-    );
-    for role in table_roles(run.axis) {
-        let e = st.errors.get(role);
-        let _ = writeln!(
-            s,
-            "{:<6}{:>12}{:>26}{:>18}",
-            role,
-            num(e.map(|e| e.mean_um), 5),
-            num(e.map(|e| e.sd_um), 5),
-            num(e.map(|e| e.se_um), 5)
-        );
-    }
-    let _ = writeln!(
-        s,
-        "{:<6}{:>12}{:>26}{:>18}",
-        "Axis", "Min (um)", "Max (um)", "Range (um)"
-    );
-    for role in table_roles(run.axis) {
-        let e = st.errors.get(role);
-        let _ = writeln!(
-            s,
-            "{:<6}{:>12}{:>26}{:>18}",
-            role,
-            num(e.map(|e| e.min_um), 2),
-            num(e.map(|e| e.max_um), 2),
-            num(e.map(|e| e.range_um), 2)
-        );
+    for t in error_subtables(run) {
+        let h = t.headers.map(|h| format!("{h} (um)"));
+        let _ = writeln!(s, "{:<6}{:>12}{:>26}{:>18}", "Axis", h[0], h[1], h[2]);
+        for (role, v) in &t.rows {
+            let _ = writeln!(s, "{:<6}{:>12}{:>26}{:>18}", role, v[0], v[1], v[2]);
+        }
     }
     let _ = writeln!(s);
     let r = &st.ratio;
