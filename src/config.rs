@@ -36,7 +36,8 @@ pub struct DaemonConfig {
     pub max_body_bytes: usize,
     /// Most sessions running at once (more: 409).
     pub max_sessions: usize,
-    /// Longest wall time between chunk flushes of a recording, s.
+    /// Time between chunk flushes of a live session's recording while data arrives
+    /// (the daemon's per-session timer, on tokio's clock), s.
     pub flush_interval_s: f64,
 }
 
@@ -118,6 +119,17 @@ impl Config {
                 path: path.to_string(),
                 source,
             })?;
+        c.nightly.validate().map_err(|e| ConfigFileError::Nightly {
+            path: path.to_string(),
+            detail: e.to_string(),
+        })?;
+        c.daemon
+            .validate()
+            .map_err(|(field, why)| ConfigFileError::Daemon {
+                path: path.to_string(),
+                field,
+                why,
+            })?;
         Ok(c)
     }
 
@@ -129,6 +141,35 @@ impl Config {
             source,
         })?;
         Config::from_toml(&name, &text)
+    }
+}
+
+impl DaemonConfig {
+    /// Checks the ranges (a timer of zero, negative or NaN seconds cannot be set).
+    pub fn validate(&self) -> Result<(), (&'static str, &'static str)> {
+        let within = |v: f64, lo: f64, hi: f64| v.is_finite() && v >= lo && v <= hi;
+        if self.bind.parse::<std::net::SocketAddr>().is_err() {
+            return Err((
+                "daemon.bind",
+                "must be an IP address and port, like \"127.0.0.1:8750\"",
+            ));
+        }
+        if !within(self.shutdown_timeout_s, 0.1, 3600.0) {
+            return Err((
+                "daemon.shutdown_timeout_s",
+                "must be between 0.1 and 3600 s",
+            ));
+        }
+        if !within(self.flush_interval_s, 0.01, 60.0) {
+            return Err(("daemon.flush_interval_s", "must be between 0.01 and 60 s"));
+        }
+        if self.max_sessions == 0 {
+            return Err(("daemon.max_sessions", "must be at least 1"));
+        }
+        if self.max_body_bytes < 1024 {
+            return Err(("daemon.max_body_bytes", "must be at least 1024"));
+        }
+        Ok(())
     }
 }
 
@@ -149,5 +190,39 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("capture.dwell_s"), "{e}");
+    }
+
+    #[test]
+    fn daemon_timers_and_limits_out_of_range_are_errors_not_panics() {
+        for (text, field) in [
+            ("flush_interval_s = 0", "daemon.flush_interval_s"),
+            ("flush_interval_s = -1.0", "daemon.flush_interval_s"),
+            ("flush_interval_s = nan", "daemon.flush_interval_s"),
+            ("shutdown_timeout_s = -5", "daemon.shutdown_timeout_s"),
+            ("shutdown_timeout_s = inf", "daemon.shutdown_timeout_s"),
+            ("max_sessions = 0", "daemon.max_sessions"),
+            ("max_body_bytes = 10", "daemon.max_body_bytes"),
+            ("bind = \"localhost\"", "daemon.bind"),
+        ] {
+            let e = Config::from_toml("s.toml", &format!("[daemon]\n{text}\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.starts_with("s.toml: ") && e.contains(field),
+                "{text}: {e}"
+            );
+        }
+        let e = Config::from_toml("s.toml", "[nightly]\nnights = 0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nightly.nights"), "{e}");
+        let ok = "[daemon]\nflush_interval_s = 0.25\nshutdown_timeout_s = 2\n";
+        assert_eq!(
+            Config::from_toml("s.toml", ok)
+                .unwrap()
+                .daemon
+                .flush_interval_s,
+            0.25
+        );
     }
 }

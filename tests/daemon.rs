@@ -13,10 +13,9 @@
 //!   configured timeout, also when a connection never finishes its request;
 //! - regressions of the bugs found while writing these tests (named after them).
 //!
-//! Timers on the tokio clock (`tokio::time::pause`) are not tested here: the crate's
-//! tokio has no `test-util` feature, and the daemon's timeouts (shutdown, command
-//! reply) wait on sessions that run on OS threads, which a paused clock cannot drive.
-//! The shutdown timeout is tested on the real clock with a short timeout instead.
+//! The daemon's timers on tokio's paused clock (flush cadence, shutdown timeout) are
+//! in tests/daemon_pause.rs; the shutdown timeout is also tested here on the real
+//! clock, with a short timeout.
 
 mod common;
 

@@ -1,9 +1,8 @@
 //! Recording format v1 end to end: what a recording embeds, what the reader says about
 //! damaged and malformed files, flush cadence, recovery.
 
-use stagecal::format::{
-    info, recorder::RecordMsg, FormatError, FrameReader, Recorder, RecorderConfig, RecordingWriter,
-};
+use stagecal::format::recorder::{Cadence, RecordMsg};
+use stagecal::format::{info, FormatError, FrameReader, Recorder, RecorderConfig, RecordingWriter};
 use stagecal::model::{Frame, SampleBlock, ScrewCommand, Session};
 use stagecal::source::sim::{SimConfig, Simulation};
 use std::collections::BTreeMap;
@@ -351,7 +350,7 @@ fn recorder_closes_a_chunk_within_the_flush_interval_so_a_crash_loses_little() {
         &path,
         RecorderConfig {
             capacity: 16,
-            flush_interval: Duration::from_millis(200),
+            cadence: Cadence::Every(Duration::from_millis(200)),
         },
     )
     .unwrap();
@@ -389,6 +388,93 @@ fn recorder_closes_a_chunk_within_the_flush_interval_so_a_crash_loses_little() {
     let summary = rec.finish().unwrap();
     assert_eq!(summary.write.total_messages(), 11);
     assert!(summary.write.flushes >= 1);
+    let i = info::info(&path).unwrap();
+    assert!(i.complete, "{:?}", i.problem);
+}
+
+/// A driven recorder (the daemon's) closes chunks only when its flush handle asks, never
+/// on its own clock; a close with nothing new writes nothing; the handle does not keep
+/// the recorder alive (`finish` returns with a handle still held), and says so after.
+/// The daemon's timer that asks is tested on tokio's paused clock in
+/// tests/daemon_pause.rs.
+#[test]
+fn a_driven_recorder_closes_chunks_when_asked_and_only_then() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("driven.mcap");
+    let rec = Recorder::create(
+        &path,
+        RecorderConfig {
+            capacity: 4,
+            cadence: Cadence::Driven,
+        },
+    )
+    .unwrap();
+    let flush = rec.flush_handle().unwrap();
+    rec.send(RecordMsg::Session {
+        log_time: 0,
+        session: Box::new(session()),
+    })
+    .unwrap();
+    let block = |i: u64| RecordMsg::Block {
+        log_time: 1 + i,
+        publish_time: 0,
+        block: SampleBlock {
+            channel: 1,
+            first_sample: i * 10,
+            sample_rate_hz: 10_240.0,
+            counts: vec![7; 10],
+        },
+    };
+    for i in 0..10 {
+        rec.send(block(i)).unwrap();
+    }
+    // Far past the default 1 s interval: nothing closed, nothing readable yet.
+    std::thread::sleep(Duration::from_millis(1300));
+    assert_eq!(
+        flush.flushes(),
+        0,
+        "a driven recorder keeps no clock of its own"
+    );
+    let (frames, _) = read_all("driven.mcap", &std::fs::read(&path).unwrap());
+    assert!(
+        frames.is_empty(),
+        "no chunk on disk before a close: {}",
+        frames.len()
+    );
+
+    let wait_flushes = |n: u64| {
+        let t = std::time::Instant::now();
+        while flush.flushes() < n && t.elapsed() < Duration::from_secs(10) {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        flush.flushes()
+    };
+    assert!(flush.request());
+    assert_eq!(wait_flushes(1), 1);
+    let (frames, err) = read_all("driven.mcap", &std::fs::read(&path).unwrap());
+    assert_eq!(frames.len(), 11, "the close put everything sent on disk");
+    assert!(
+        matches!(err, Some(FormatError::Truncated { .. })),
+        "{err:?}"
+    );
+
+    // Nothing new: a request writes no empty chunk.
+    assert!(flush.request());
+    std::thread::sleep(Duration::from_millis(100));
+    assert_eq!(flush.flushes(), 1);
+    // A request made while blocks are queued is done after the blocks before it.
+    for i in 10..30 {
+        rec.send(block(i)).unwrap();
+        if i == 12 {
+            assert!(flush.request());
+        }
+    }
+    assert_eq!(wait_flushes(2), 2);
+
+    let summary = rec.finish().unwrap();
+    assert_eq!(summary.write.total_messages(), 31);
+    assert_eq!(summary.write.flushes, 2);
+    assert!(!flush.request(), "the recorder has finished");
     let i = info::info(&path).unwrap();
     assert!(i.complete, "{:?}", i.problem);
 }

@@ -12,8 +12,6 @@ pub struct Metrics {
     pub http: Mutex<BTreeMap<(String, u16), u64>>,
     /// Recorder bytes of sessions that have ended.
     pub recorder_bytes: AtomicU64,
-    /// Recorder flushes of sessions that have ended.
-    pub recorder_flushes: AtomicU64,
 }
 
 /// The figures of this run's sessions (running and ended), read at render time.
@@ -29,6 +27,8 @@ pub struct LiveFigures {
     pub dropped: u64,
     /// Viewer drops of this run's sessions.
     pub viewer_drops: u64,
+    /// Chunk flushes by the recorders of this run's sessions, so far.
+    pub flushes: u64,
 }
 
 impl Metrics {
@@ -90,8 +90,8 @@ impl Metrics {
         counter(
             &mut s,
             "stagecal_recorder_flushes_total",
-            "Chunk flushes by recorders of ended sessions.",
-            c(&self.recorder_flushes),
+            "Chunk flushes by the recorders of this run's sessions.",
+            live.flushes,
         );
         let _ = writeln!(
             s,

@@ -3,6 +3,7 @@
 
 use super::metrics::{LiveFigures, Metrics};
 use crate::config::Config;
+use crate::format::recorder::{Cadence, FlushHandle};
 use crate::model::{Axis, Direction, ScrewCommand};
 use crate::pipeline::live::{self, Control, LiveOptions, SessionState, Shared};
 use crate::source::sim::{SimConfig, Simulation};
@@ -139,6 +140,8 @@ pub struct Entry {
     pub axis: Axis,
     /// Live state.
     pub shared: Arc<Shared>,
+    /// Asks the session's recorder to close its chunk (the daemon's flush cadence).
+    pub flush: Option<FlushHandle>,
     control: flume::Sender<Control>,
     done: tokio::sync::watch::Receiver<bool>,
 }
@@ -325,7 +328,9 @@ impl App {
         let name = record_path
             .as_ref()
             .map_or_else(|| id.clone(), |p| p.display().to_string());
-        let handle = live::spawn(
+        let flush_interval =
+            std::time::Duration::from_secs_f64(self.config.daemon.flush_interval_s);
+        let handle = match live::spawn(
             name,
             sim,
             LiveOptions {
@@ -333,15 +338,28 @@ impl App {
                 record: record_path,
                 capture: self.config.capture.clone(),
                 recorder: crate::format::RecorderConfig {
-                    flush_interval: std::time::Duration::from_secs_f64(
-                        self.config.daemon.flush_interval_s,
-                    ),
+                    // The daemon keeps the cadence, on tokio's clock (`flush_cadence`).
+                    cadence: Cadence::Driven,
                     ..Default::default()
                 },
             },
             shared.clone(),
-        )
-        .map_err(|e| SessionError::Internal(e.to_string()))?;
+        ) {
+            Ok(h) => h,
+            Err(err) => {
+                // The row says running: say why it is not.
+                let error = format!("{err:#}");
+                let _ = self.store.update_session(&SessionUpdate {
+                    id: id.clone(),
+                    state: "failed".into(),
+                    updated_ns: crate::cli::now_ns(),
+                    recording: None,
+                    report_json: None,
+                    error: Some(error.clone()),
+                });
+                return Err(SessionError::Internal(error));
+            }
+        };
         let (done_tx, done_rx) = tokio::sync::watch::channel(false);
         let entry = Arc::new(Entry {
             id: id.clone(),
@@ -352,13 +370,17 @@ impl App {
             created_ns: now,
             axis,
             shared,
+            flush: handle.flush.clone(),
             control: handle.control.clone(),
-            done: done_rx,
+            done: done_rx.clone(),
         });
         if let Ok(mut m) = self.sessions.lock() {
             m.insert(id.clone(), entry.clone());
         }
         drop(admission);
+        if let Some(flush) = handle.flush {
+            tokio::spawn(flush_cadence(flush, flush_interval, done_rx));
+        }
         // The finisher: when the session's thread ends, persist its result.
         let app = self.clone();
         let thread = handle.thread;
@@ -392,8 +414,6 @@ impl App {
         let m = &self.metrics;
         m.recorder_bytes
             .fetch_add(snap.recorder_bytes, Ordering::Relaxed);
-        m.recorder_flushes
-            .fetch_add(snap.recorder_flushes, Ordering::Relaxed);
         let report_json = res
             .report
             .as_ref()
@@ -593,7 +613,32 @@ impl App {
             f.points += s.progress.points;
             f.dropped += s.progress.dropped_samples;
             f.viewer_drops += s.progress.viewer_drops;
+            f.flushes += e.flush.as_ref().map_or(0, FlushHandle::flushes);
         }
         f
+    }
+}
+
+/// The flush cadence of one session's recording, on tokio's clock: a chunk close is
+/// asked for every `interval` from the session's start until it ends (the recorder
+/// skips a close with nothing new). A tick that comes late (a busy runtime) is not
+/// made up in a burst: the next is one interval after it.
+pub async fn flush_cadence(
+    flush: FlushHandle,
+    interval: std::time::Duration,
+    mut done: tokio::sync::watch::Receiver<bool>,
+) {
+    let start = tokio::time::Instant::now() + interval;
+    let mut tick = tokio::time::interval_at(start, interval);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {
+                if !flush.request() {
+                    return;
+                }
+            }
+            _ = done.wait_for(|d| *d) => return,
+        }
     }
 }

@@ -2,10 +2,13 @@
 //!
 //! Policy: the channel is bounded ([`RecorderConfig::capacity`] messages) and senders
 //! *block* when it is full, so a slow disk slows the source down instead of losing
-//! samples (ingest never drops). The thread closes the open chunk at least once per
-//! [`RecorderConfig::flush_interval`] of wall time while data is arriving, so a crash
-//! loses at most about that much. [`Recorder::finish`] drains the channel, writes the
-//! summary section and reports what was written.
+//! samples (ingest never drops). While data is arriving the open chunk is closed (and
+//! the file flushed) once per flush interval, so a crash loses at most about that much.
+//! Who keeps that cadence is the [`Cadence`]: the thread itself on the wall clock
+//! (`acquire`, `simulate`), or the owner through a [`FlushHandle`] (the daemon, whose
+//! tokio timer per session drives it, so the cadence follows tokio's clock and is tested
+//! on a paused one). [`Recorder::finish`] drains the channel, writes the summary section
+//! and reports what was written.
 
 use super::writer::{RecordingWriter, WriteSummary};
 use super::FormatError;
@@ -13,6 +16,8 @@ use crate::model::{Event, Preview, SampleBlock, ScrewCommand, Session};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// One message for the recorder.
@@ -62,8 +67,19 @@ pub enum RecordMsg {
         /// The point.
         point: serde_json::Value,
     },
-    /// Close the open chunk now.
+    /// Close the open chunk now (if it holds anything).
     Flush,
+}
+
+/// Who closes the open chunk, and when.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Cadence {
+    /// The writer thread, at most this long of wall time after the last close while
+    /// messages arrive (and also when the source goes idle).
+    Every(Duration),
+    /// The owner, through [`Recorder::flush_handle`]: the thread closes a chunk only
+    /// when asked (and at `finish`). The owner's timer is the flush cadence.
+    Driven,
 }
 
 /// Settings of a [`Recorder`].
@@ -71,8 +87,8 @@ pub enum RecordMsg {
 pub struct RecorderConfig {
     /// Capacity of the channel into the writer thread, in messages.
     pub capacity: usize,
-    /// Longest wall time between chunk closes while messages arrive.
-    pub flush_interval: Duration,
+    /// The flush cadence.
+    pub cadence: Cadence,
 }
 
 impl Default for RecorderConfig {
@@ -82,7 +98,7 @@ impl Default for RecorderConfig {
         // at 102.4 kS/s is 40 KiB, so at most ~10 MiB queued).
         RecorderConfig {
             capacity: 256,
-            flush_interval: Duration::from_secs(1),
+            cadence: Cadence::Every(Duration::from_secs(1)),
         }
     }
 }
@@ -97,10 +113,54 @@ pub struct RecorderSummary {
     pub write: WriteSummary,
 }
 
+/// Asks a [`Recorder`] to close its open chunk, without keeping it alive: it holds a
+/// weak sender, so `finish` still ends when the recorder's own senders are gone.
+#[derive(Debug, Clone)]
+pub struct FlushHandle {
+    tx: flume::WeakSender<RecordMsg>,
+    flags: Arc<Flags>,
+}
+
+/// Shared between a recorder's thread and its flush handles.
+#[derive(Debug, Default)]
+struct Flags {
+    /// A close was asked for and not yet done.
+    requested: AtomicBool,
+    /// Chunks closed so far.
+    flushes: AtomicU64,
+}
+
+impl FlushHandle {
+    /// Asks for the open chunk to be closed; false once the recorder has finished.
+    ///
+    /// Never blocks, and one request is at most one close: a `Flush` message, closed in
+    /// order after what was queued before it; when the channel is full, a flag instead,
+    /// which the thread (busy with the queue) sees after its next message.
+    pub fn request(&self) -> bool {
+        let Some(tx) = self.tx.upgrade() else {
+            return false;
+        };
+        match tx.try_send(RecordMsg::Flush) {
+            Ok(()) => true,
+            Err(flume::TrySendError::Full(_)) => {
+                self.flags.requested.store(true, Ordering::Release);
+                true
+            }
+            Err(flume::TrySendError::Disconnected(_)) => false,
+        }
+    }
+
+    /// Chunks closed so far (by requests, by the thread's own timer, or at `finish`).
+    pub fn flushes(&self) -> u64 {
+        self.flags.flushes.load(Ordering::Acquire)
+    }
+}
+
 /// A recording being written by a background thread.
 pub struct Recorder {
     path: PathBuf,
     tx: Option<flume::Sender<RecordMsg>>,
+    flags: Arc<Flags>,
     thread: Option<std::thread::JoinHandle<Result<RecorderSummary, FormatError>>>,
 }
 
@@ -116,14 +176,25 @@ impl Recorder {
         let writer = RecordingWriter::new(name.clone(), BufWriter::with_capacity(1 << 20, file))?;
         let (tx, rx) = flume::bounded(config.capacity);
         let thread_path = path.clone();
+        let flags = Arc::new(Flags::default());
+        let thread_flags = flags.clone();
         let thread = std::thread::Builder::new()
             .name("stagecal-recorder".into())
-            .spawn(move || run(writer, rx, config.flush_interval, thread_path))
+            .spawn(move || run(writer, rx, config.cadence, &thread_flags, thread_path))
             .map_err(|source| FormatError::Io { path: name, source })?;
         Ok(Recorder {
             path,
             tx: Some(tx),
+            flags,
             thread: Some(thread),
+        })
+    }
+
+    /// A handle that asks for chunk closes (the cadence of [`Cadence::Driven`]).
+    pub fn flush_handle(&self) -> Option<FlushHandle> {
+        Some(FlushHandle {
+            tx: self.tx.as_ref()?.downgrade(),
+            flags: self.flags.clone(),
         })
     }
 
@@ -174,35 +245,45 @@ impl Drop for Recorder {
 fn run(
     mut w: RecordingWriter<BufWriter<File>>,
     rx: flume::Receiver<RecordMsg>,
-    flush_interval: Duration,
+    cadence: Cadence,
+    flags: &Flags,
     path: PathBuf,
 ) -> Result<RecorderSummary, FormatError> {
     let mut last_flush = Instant::now();
     let mut dirty = false;
     loop {
-        let wait = flush_interval.saturating_sub(last_flush.elapsed());
-        // Why a timeout: an idle source must still get its last data onto the disk
-        // within the flush interval.
-        match rx.recv_timeout(wait) {
-            Ok(RecordMsg::Flush) => {
-                w.flush()?;
-                last_flush = Instant::now();
-                dirty = false;
+        let got = match cadence {
+            // Why a timeout: an idle source must still get its last data onto the
+            // disk within the flush interval.
+            Cadence::Every(interval) => {
+                rx.recv_timeout(interval.saturating_sub(last_flush.elapsed()))
             }
+            Cadence::Driven => rx.recv().map_err(|_| flume::RecvTimeoutError::Disconnected),
+        };
+        let mut due = match got {
+            Ok(RecordMsg::Flush) => true,
             Ok(msg) => {
                 write_one(&mut w, msg)?;
                 dirty = true;
+                false
             }
-            Err(flume::RecvTimeoutError::Timeout) => {}
+            Err(flume::RecvTimeoutError::Timeout) => false,
             Err(flume::RecvTimeoutError::Disconnected) => break,
+        };
+        due |= flags.requested.swap(false, Ordering::AcqRel);
+        if let Cadence::Every(interval) = cadence {
+            due |= last_flush.elapsed() >= interval;
         }
-        if dirty && last_flush.elapsed() >= flush_interval {
+        // An empty chunk is not written: a close with nothing new is no close.
+        if due && dirty {
             w.flush()?;
+            flags.flushes.store(w.summary().flushes, Ordering::Release);
             last_flush = Instant::now();
             dirty = false;
         }
     }
     let (write, buf) = w.finish()?;
+    flags.flushes.store(write.flushes, Ordering::Release);
     let name = path.display().to_string();
     let file = buf.into_inner().map_err(|e| FormatError::Io {
         path: name.clone(),
@@ -232,6 +313,7 @@ fn write_one<W: std::io::Write + std::io::Seek>(
         RecordMsg::Event { log_time, event } => w.write_event(log_time, &event),
         RecordMsg::Preview { log_time, preview } => w.write_preview(log_time, &preview),
         RecordMsg::Point { log_time, point } => w.write_point(log_time, &point),
-        RecordMsg::Flush => w.flush(),
+        // Closes are decided in `run`, which never passes a `Flush` here.
+        RecordMsg::Flush => Ok(()),
     }
 }

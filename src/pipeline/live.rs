@@ -14,6 +14,7 @@
 //! A point appears in the live state as soon as the aligner captures it.
 
 use crate::align::{Aligner, CaptureConfig, Captured, Output};
+use crate::format::recorder::FlushHandle;
 use crate::format::recorder::RecordMsg;
 use crate::format::{Recorder, RecorderConfig};
 use crate::model::{Direction, Event, Frame, Point, Preview, Role, ScrewCommand, Session};
@@ -225,22 +226,32 @@ pub struct LiveResult {
 pub struct LiveHandle {
     /// Control messages.
     pub control: flume::Sender<Control>,
+    /// Asks the recorder to close its chunk (for a [`Cadence::Driven`] recorder,
+    /// this is the flush cadence); `None` without a recording.
+    ///
+    /// [`Cadence::Driven`]: crate::format::recorder::Cadence::Driven
+    pub flush: Option<FlushHandle>,
     /// The session's thread.
     pub thread: std::thread::JoinHandle<LiveResult>,
 }
 
-/// Starts a session on its own thread.
+/// Creates the recording (if any) and starts the session on its own thread.
 pub fn spawn(
     name: String,
     sim: Simulation,
     opts: LiveOptions,
     shared: Arc<Shared>,
-) -> std::io::Result<LiveHandle> {
+) -> anyhow::Result<LiveHandle> {
     let (tx, rx) = flume::bounded(CONTROL_CAPACITY);
+    let recorder = match &opts.record {
+        Some(p) => Some(Recorder::create(p, opts.recorder.clone())?),
+        None => None,
+    };
+    let flush = recorder.as_ref().and_then(Recorder::flush_handle);
     let thread = std::thread::Builder::new()
         .name(format!("session-{name}"))
         .spawn(move || {
-            let res = run(&name, sim, &opts, &shared, &rx);
+            let res = run(&name, sim, recorder, &opts, &shared, &rx);
             let (state, report, error) = match &res {
                 Ok((state, report)) => (*state, Some(report.clone()), None),
                 Err(e) => (SessionState::Failed, None, Some(format!("{e:#}"))),
@@ -262,6 +273,7 @@ pub fn spawn(
         })?;
     Ok(LiveHandle {
         control: tx,
+        flush,
         thread,
     })
 }
@@ -482,14 +494,11 @@ impl Run<'_> {
 fn run(
     name: &str,
     mut sim: Simulation,
+    recorder: Option<Recorder>,
     opts: &LiveOptions,
     shared: &Shared,
     control: &flume::Receiver<Control>,
 ) -> anyhow::Result<(SessionState, Report)> {
-    let recorder = match &opts.record {
-        Some(p) => Some(Recorder::create(p, opts.recorder.clone())?),
-        None => None,
-    };
     let mut run = Run {
         name,
         capture: &opts.capture,
