@@ -192,6 +192,32 @@ mod tests {
         assert!(e.contains("capture.dwell_s"), "{e}");
     }
 
+    /// `deploy/stagecal.toml` is the documented example: it parses, it shows exactly the
+    /// defaults, and it names every key there is (so a new key cannot go undocumented).
+    #[test]
+    fn the_deploy_example_parses_to_the_defaults_and_shows_every_key() {
+        let text = include_str!("../deploy/stagecal.toml");
+        let c = Config::from_toml("deploy/stagecal.toml", text).unwrap();
+        assert_eq!(c, Config::default());
+        let shown: toml::Table = toml::from_str(text).unwrap();
+        let all = toml::Table::try_from(Config::default()).unwrap();
+        for (section, keys) in &all {
+            let keys = keys.as_table().unwrap();
+            let example = shown
+                .get(section)
+                .and_then(toml::Value::as_table)
+                .unwrap_or_else(|| panic!("[{section}] is not in the example"));
+            for key in keys.keys() {
+                assert!(
+                    example.contains_key(key),
+                    "{section}.{key} is not in the example"
+                );
+            }
+        }
+        // The one optional key is shown commented out.
+        assert!(text.contains("# auth_token = "));
+    }
+
     #[test]
     fn daemon_timers_and_limits_out_of_range_are_errors_not_panics() {
         for (text, field) in [
