@@ -148,10 +148,9 @@ pub struct Snapshot {
     pub report: Option<Report>,
     /// The error that failed the session.
     pub error: Option<String>,
-    /// Bytes written by the recorder (at the end).
+    /// Bytes written by the recorder (at the end). Its chunk closes are counted live
+    /// by its [`FlushHandle`].
     pub recorder_bytes: u64,
-    /// Chunk flushes by the recorder (at the end).
-    pub recorder_flushes: u64,
 }
 
 /// What a session shares with the daemon.
@@ -182,7 +181,6 @@ impl Shared {
                 report: None,
                 error: None,
                 recorder_bytes: 0,
-                recorder_flushes: 0,
             }),
             events,
             viewer_drops: AtomicU64::new(0),
@@ -560,7 +558,6 @@ fn run(
         let summary = r.finish()?;
         shared.update(|s| {
             s.recorder_bytes = summary.write.bytes;
-            s.recorder_flushes = summary.write.flushes;
         });
     }
     Ok((state, report))
