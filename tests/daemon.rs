@@ -29,7 +29,6 @@ use stagecal::report::{Report, RunReport};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-use tokio::io::AsyncWriteExt;
 
 const LONG: Duration = Duration::from_secs(20);
 /// The pace of short program sessions: 25 s of data in half a second. Faster is not
@@ -742,14 +741,7 @@ async fn shutdown_gives_up_on_a_stalled_connection_at_the_timeout() {
     let id = id_of(&created);
     let (_, path) = recording_path(&cfg, &created);
 
-    let mut stalled = tokio::net::TcpStream::connect(addr).await.unwrap();
-    stalled
-        .write_all(
-            b"POST /api/v1/sessions HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n\
-              Content-Length: 100\r\n\r\n{\"source\":",
-        )
-        .await
-        .unwrap();
+    let stalled = common::stalled(addr).await;
     tokio::time::sleep(Duration::from_millis(300)).await;
 
     let t = Instant::now();

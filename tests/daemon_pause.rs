@@ -8,15 +8,17 @@
 //! session runs, its finisher waits in `spawn_blocking`, which keeps tokio from
 //! jumping; waits for the wall-clock side go through `spawn_blocking` too.
 
+mod common;
+
 use serde_json::json;
 use stagecal::config::Config;
-use stagecal::daemon::sessions::CreateSession;
+use stagecal::daemon::sessions::{App, CreateSession, SessionView};
 use stagecal::daemon::Server;
 use stagecal::format::info::info;
 use stagecal::format::{FormatError, FrameReader};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Duration;
-use tokio::io::AsyncWriteExt;
 use tokio::time::{advance, Instant};
 
 fn config(dir: &Path) -> Config {
@@ -37,6 +39,22 @@ fn program() -> CreateSession {
         "record": true
     }))
     .unwrap()
+}
+
+/// A daemon on `127.0.0.1:0` in `dir`, running one real-time program session; the
+/// session's view and its recording's path.
+async fn start_with_session(dir: &Path) -> (Server, Arc<App>, SessionView, PathBuf) {
+    let cfg = config(dir);
+    let server = Server::start(cfg.clone(), "127.0.0.1:0".parse().unwrap())
+        .await
+        .unwrap();
+    let app = server.app.clone();
+    let view = app.create(program()).unwrap();
+    let path = cfg
+        .daemon
+        .recordings_dir
+        .join(view.recording.as_deref().unwrap());
+    (server, app, view, path)
 }
 
 /// Waits on the wall clock (in the blocking pool, so tokio's clock stays put) until
@@ -84,22 +102,14 @@ fn on_disk(path: &Path) -> usize {
 #[tokio::test(start_paused = true)]
 async fn a_live_recording_is_flushed_once_per_interval_of_the_daemons_clock() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path());
-    let server = Server::start(cfg.clone(), "127.0.0.1:0".parse().unwrap())
-        .await
-        .unwrap();
-    let app = server.app.clone();
+    // Tokio's clock stands still through the start: the session's start is its zero.
     let t0 = Instant::now();
-    let view = app.create(program()).unwrap();
+    let (server, app, view, path) = start_with_session(dir.path()).await;
     let entry = app.entry(&view.id).unwrap();
     let flush = entry
         .flush
         .clone()
         .expect("a recorded session has a flush handle");
-    let path = cfg
-        .daemon
-        .recordings_dir
-        .join(view.recording.as_deref().unwrap());
 
     // 1 s of data (2048 S/s on 5 channels) and half a second more on the wall clock,
     // with tokio's clock standing still: no close.
@@ -161,24 +171,8 @@ async fn a_live_recording_is_flushed_once_per_interval_of_the_daemons_clock() {
 #[tokio::test(start_paused = true)]
 async fn shutdown_gives_up_at_exactly_its_timeout_on_the_paused_clock() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path());
-    let server = Server::start(cfg.clone(), "127.0.0.1:0".parse().unwrap())
-        .await
-        .unwrap();
-    let app = server.app.clone();
-    let view = app.create(program()).unwrap();
-    let path = cfg
-        .daemon
-        .recordings_dir
-        .join(view.recording.as_deref().unwrap());
-    let mut stalled = tokio::net::TcpStream::connect(server.addr).await.unwrap();
-    stalled
-        .write_all(
-            b"POST /api/v1/sessions HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n\
-              Content-Length: 100\r\n\r\n{\"source\":",
-        )
-        .await
-        .unwrap();
+    let (server, app, view, path) = start_with_session(dir.path()).await;
+    let stalled = common::stalled(server.addr).await;
     // Let the server take the connection and start reading the body.
     wall_sleep(Duration::from_millis(300)).await;
 
@@ -200,12 +194,7 @@ async fn shutdown_gives_up_at_exactly_its_timeout_on_the_paused_clock() {
 #[tokio::test(start_paused = true)]
 async fn shutdown_without_a_stalled_connection_takes_none_of_its_timeout() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path());
-    let server = Server::start(cfg.clone(), "127.0.0.1:0".parse().unwrap())
-        .await
-        .unwrap();
-    let app = server.app.clone();
-    let view = app.create(program()).unwrap();
+    let (server, app, view, path) = start_with_session(dir.path()).await;
     let e = app.entry(&view.id).unwrap();
     assert!(wall_wait(move || e.shared.snapshot().progress.samples > 0).await);
     let t = Instant::now();
@@ -216,9 +205,5 @@ async fn shutdown_without_a_stalled_connection_takes_none_of_its_timeout() {
         t.elapsed()
     );
     assert_eq!(app.get(&view.id).unwrap().state, "stopped");
-    let path = cfg
-        .daemon
-        .recordings_dir
-        .join(view.recording.as_deref().unwrap());
     assert!(info(&path).unwrap().complete);
 }

@@ -342,35 +342,38 @@ fn no_session_first_and_empty_recording() {
     assert!(matches!(e, FormatError::Empty { .. }), "{e}");
 }
 
-#[test]
-fn recorder_closes_a_chunk_within_the_flush_interval_so_a_crash_loses_little() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("live.mcap");
-    let rec = Recorder::create(
-        &path,
-        RecorderConfig {
-            capacity: 16,
-            cadence: Cadence::Every(Duration::from_millis(200)),
-        },
-    )
-    .unwrap();
+/// A recorder on `path` that has been sent the `/session` header.
+fn recorder_with_session(path: &Path, capacity: usize, cadence: Cadence) -> Recorder {
+    let rec = Recorder::create(path, RecorderConfig { capacity, cadence }).unwrap();
     rec.send(RecordMsg::Session {
         log_time: 0,
         session: Box::new(session()),
     })
     .unwrap();
+    rec
+}
+
+/// The `i`th block of 10 samples on channel 1.
+fn tiny_block(i: u64) -> RecordMsg {
+    RecordMsg::Block {
+        log_time: 1 + i,
+        publish_time: 0,
+        block: SampleBlock {
+            channel: 1,
+            first_sample: i * 10,
+            sample_rate_hz: 10_240.0,
+            counts: vec![7; 10],
+        },
+    }
+}
+
+#[test]
+fn recorder_closes_a_chunk_within_the_flush_interval_so_a_crash_loses_little() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("live.mcap");
+    let rec = recorder_with_session(&path, 16, Cadence::Every(Duration::from_millis(200)));
     for i in 0..10u64 {
-        rec.send(RecordMsg::Block {
-            log_time: 1 + i,
-            publish_time: 0,
-            block: SampleBlock {
-                channel: 1,
-                first_sample: i * 10,
-                sample_rate_hz: 10_240.0,
-                counts: vec![7; 10],
-            },
-        })
-        .unwrap();
+        rec.send(tiny_block(i)).unwrap();
     }
     // Without any further message, the recorder must put the data on disk.
     std::thread::sleep(Duration::from_millis(700));
@@ -401,32 +404,10 @@ fn recorder_closes_a_chunk_within_the_flush_interval_so_a_crash_loses_little() {
 fn a_driven_recorder_closes_chunks_when_asked_and_only_then() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("driven.mcap");
-    let rec = Recorder::create(
-        &path,
-        RecorderConfig {
-            capacity: 4,
-            cadence: Cadence::Driven,
-        },
-    )
-    .unwrap();
+    let rec = recorder_with_session(&path, 4, Cadence::Driven);
     let flush = rec.flush_handle().unwrap();
-    rec.send(RecordMsg::Session {
-        log_time: 0,
-        session: Box::new(session()),
-    })
-    .unwrap();
-    let block = |i: u64| RecordMsg::Block {
-        log_time: 1 + i,
-        publish_time: 0,
-        block: SampleBlock {
-            channel: 1,
-            first_sample: i * 10,
-            sample_rate_hz: 10_240.0,
-            counts: vec![7; 10],
-        },
-    };
     for i in 0..10 {
-        rec.send(block(i)).unwrap();
+        rec.send(tiny_block(i)).unwrap();
     }
     // Far past the default 1 s interval: nothing closed, nothing readable yet.
     std::thread::sleep(Duration::from_millis(1300));
@@ -464,7 +445,7 @@ fn a_driven_recorder_closes_chunks_when_asked_and_only_then() {
     assert_eq!(flush.flushes(), 1);
     // A request made while blocks are queued is done after the blocks before it.
     for i in 10..30 {
-        rec.send(block(i)).unwrap();
+        rec.send(tiny_block(i)).unwrap();
         if i == 12 {
             assert!(flush.request());
         }

@@ -9,6 +9,19 @@ use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
+/// A connection that sent a request's headers and part of its body, and never the
+/// rest: it keeps the server's graceful shutdown waiting (until the timeout).
+pub async fn stalled(addr: SocketAddr) -> TcpStream {
+    let mut s = TcpStream::connect(addr).await.unwrap();
+    s.write_all(
+        b"POST /api/v1/sessions HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n\
+          Content-Length: 100\r\n\r\n{\"source\":",
+    )
+    .await
+    .unwrap();
+    s
+}
+
 /// The longest any single request may take in these tests.
 pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(30);
 
