@@ -242,7 +242,24 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         Command::Serve { config, bind } => {
             let config = match config {
                 Some(p) => crate::config::Config::load(&p)?,
-                None => crate::config::Config::default(),
+                None => {
+                    let c = crate::config::Config::default();
+                    if let Some(tree) = std::env::current_dir()
+                        .ok()
+                        .as_deref()
+                        .and_then(git_work_tree)
+                    {
+                        // The defaults are relative directories: inside a checkout they
+                        // would mix session files with tracked ones. Say so, once.
+                        eprintln!(
+                            "stagecal serve: no --config, inside the git work tree {}: writing recordings to ./{} and the store to ./{} (give --config with [daemon] recordings_dir and data_dir to write elsewhere)",
+                            tree.display(),
+                            c.daemon.recordings_dir.display(),
+                            c.daemon.data_dir.display()
+                        );
+                    }
+                    c
+                }
             };
             crate::daemon::serve(config, bind)?;
             Ok(Outcome::Ok)
@@ -258,6 +275,11 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
     }
 }
 
+/// The git work tree `dir` is in (the nearest ancestor holding `.git`), if any.
+fn git_work_tree(dir: &std::path::Path) -> Option<&std::path::Path> {
+    dir.ancestors().find(|d| d.join(".git").exists())
+}
+
 /// Host time now, ns since the epoch.
 pub fn now_ns() -> u64 {
     std::time::SystemTime::now()
@@ -267,8 +289,14 @@ pub fn now_ns() -> u64 {
 
 fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
     use crate::pipeline::live;
-    if !(args.speed.is_finite() && args.speed > 0.0) {
-        anyhow::bail!("--speed must be a positive number, got {}", args.speed);
+    let (lo, hi) = live::SPEED;
+    if !(args.speed.is_finite() && args.speed >= lo && args.speed <= hi) {
+        return Err(crate::source::sim::ConfigError::OutOfBounds {
+            field: "--speed",
+            value: args.speed.to_string(),
+            bound: format!("from {lo} to {hi} (times real time)"),
+        }
+        .into());
     }
     let mut config = SimConfig::preset(&args.preset)?;
     if let Some(s) = args.seed {

@@ -39,6 +39,12 @@ pub struct DaemonConfig {
     /// Time between chunk flushes of a live session's recording while data arrives
     /// (the daemon's per-session timer, on tokio's clock), s.
     pub flush_interval_s: f64,
+    /// Longest time one request may take, from its first byte to its response
+    /// (reading a body that never ends included): past it the answer is 503, s. A
+    /// request head must arrive within it too, or the connection is closed.
+    pub request_timeout_s: f64,
+    /// Most HTTP connections open at once; further clients wait to be accepted.
+    pub max_connections: usize,
 }
 
 impl Default for DaemonConfig {
@@ -52,6 +58,8 @@ impl Default for DaemonConfig {
             max_body_bytes: 64 * 1024,
             max_sessions: 8,
             flush_interval_s: 1.0,
+            request_timeout_s: 30.0,
+            max_connections: 512,
         }
     }
 }
@@ -163,6 +171,12 @@ impl DaemonConfig {
         if !within(self.flush_interval_s, 0.01, 60.0) {
             return Err(("daemon.flush_interval_s", "must be between 0.01 and 60 s"));
         }
+        if !within(self.request_timeout_s, 0.1, 3600.0) {
+            return Err(("daemon.request_timeout_s", "must be between 0.1 and 3600 s"));
+        }
+        if !(16..=65_536).contains(&self.max_connections) {
+            return Err(("daemon.max_connections", "must be between 16 and 65536"));
+        }
         if self.max_sessions == 0 {
             return Err(("daemon.max_sessions", "must be at least 1"));
         }
@@ -229,6 +243,10 @@ mod tests {
             ("max_sessions = 0", "daemon.max_sessions"),
             ("max_body_bytes = 10", "daemon.max_body_bytes"),
             ("bind = \"localhost\"", "daemon.bind"),
+            ("request_timeout_s = 0", "daemon.request_timeout_s"),
+            ("request_timeout_s = nan", "daemon.request_timeout_s"),
+            ("max_connections = 15", "daemon.max_connections"),
+            ("max_connections = 100000", "daemon.max_connections"),
         ] {
             let e = Config::from_toml("s.toml", &format!("[daemon]\n{text}\n"))
                 .unwrap_err()

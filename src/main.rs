@@ -5,6 +5,14 @@ use stagecal::cli::{Cli, LogFormat, Outcome};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // A write past a file-size limit (`ulimit -f`) must fail that write with EFBIG, which
+    // the recorder reports and the session fails with, not kill the whole process (and
+    // every other session with it) by SIGXFSZ.
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to "ignore" before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
     let cli = Cli::parse();
     let filter = tracing_subscriber::EnvFilter::try_from_env("STAGECAL_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));

@@ -56,6 +56,7 @@ type ApiResult<T> = Result<T, ApiError>;
 /// The router of the daemon.
 pub fn router(app: Arc<App>) -> Router {
     let limit = app.config.daemon.max_body_bytes;
+    let timeout = std::time::Duration::from_secs_f64(app.config.daemon.request_timeout_s);
     Router::new()
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
@@ -72,6 +73,13 @@ pub fn router(app: Arc<App>) -> Router {
         .fallback(fallback)
         .layer(DefaultBodyLimit::max(limit))
         .layer(middleware::from_fn_with_state(app.clone(), auth))
+        // Bounds the time one request takes, reading its body included (a client that
+        // never finishes its body holds nothing past it). Event streams are not cut:
+        // their response starts at once and streams after.
+        .layer(tower_http::timeout::TimeoutLayer::with_status_code(
+            StatusCode::SERVICE_UNAVAILABLE,
+            timeout,
+        ))
         .layer(middleware::from_fn_with_state(app.clone(), count))
         .with_state(app)
 }
@@ -106,15 +114,16 @@ async fn count(State(app): State<Arc<App>>, req: Request, next: Next) -> Respons
             .await
             .unwrap_or_default();
         let msg = String::from_utf8_lossy(&body).trim().to_string();
-        return ApiError::new(
-            status,
-            if msg.is_empty() {
-                status.to_string()
-            } else {
-                msg
-            },
-        )
-        .into_response();
+        let msg = match (msg.is_empty(), status) {
+            (false, _) => msg,
+            // The timeout layer answers with an empty 503.
+            (true, StatusCode::SERVICE_UNAVAILABLE) => format!(
+                "the request did not complete within daemon.request_timeout_s = {} s",
+                app.config.daemon.request_timeout_s
+            ),
+            (true, _) => status.to_string(),
+        };
+        return ApiError::new(status, msg).into_response();
     }
     res
 }
@@ -171,8 +180,35 @@ fn parse_body<T: serde::de::DeserializeOwned>(body: &Bytes) -> ApiResult<T> {
     })
 }
 
-async fn healthz() -> Json<serde_json::Value> {
-    Json(json!({ "status": "ok", "version": env!("CARGO_PKG_VERSION") }))
+/// Liveness and the store's health: 200 `ok`, or 503 `degraded` naming what is wrong
+/// with the results store (sessions and recordings go on either way).
+async fn healthz(State(app): State<Arc<App>>) -> Response {
+    let a = app.clone();
+    let problem = tokio::task::spawn_blocking(move || a.store_problem())
+        .await
+        .unwrap_or_else(|e| Some(e.to_string()));
+    match problem {
+        None => {
+            Json(json!({ "status": "ok", "version": env!("CARGO_PKG_VERSION") })).into_response()
+        }
+        Some(p) => {
+            if !app
+                .store_fault_logged
+                .swap(true, std::sync::atomic::Ordering::Relaxed)
+            {
+                tracing::error!(problem = %p, "the results store is unusable");
+            }
+            (
+                StatusCode::SERVICE_UNAVAILABLE,
+                Json(json!({
+                    "status": "degraded",
+                    "version": env!("CARGO_PKG_VERSION"),
+                    "store": p,
+                })),
+            )
+                .into_response()
+        }
+    }
 }
 
 async fn metrics(State(app): State<Arc<App>>) -> Response {
@@ -193,7 +229,10 @@ async fn list_sessions(State(app): State<Arc<App>>) -> ApiResult<Json<serde_json
 
 async fn create_session(State(app): State<Arc<App>>, body: Bytes) -> ApiResult<Response> {
     let req: CreateSession = parse_body(&body)?;
-    let view = app.create(req)?;
+    // Planning a simulation is CPU work: never on a runtime worker.
+    let view = tokio::task::spawn_blocking(move || app.create(req))
+        .await
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))??;
     Ok((StatusCode::CREATED, Json(view)).into_response())
 }
 

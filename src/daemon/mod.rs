@@ -6,6 +6,7 @@
 //! store.
 
 pub mod api;
+pub mod http;
 pub mod metrics;
 pub mod recover;
 pub mod sessions;
@@ -45,7 +46,7 @@ pub struct Server {
     /// The application state.
     pub app: Arc<sessions::App>,
     shutdown: tokio::sync::watch::Sender<bool>,
-    task: tokio::task::JoinHandle<std::io::Result<()>>,
+    http: http::Http,
 }
 
 impl Server {
@@ -89,70 +90,90 @@ impl Server {
         tokio::spawn(crate::nightly::run_scheduler(reports, async move {
             let _ = nightly_stop.wait_for(|v| *v).await;
         }));
-        let listener = tokio::net::TcpListener::bind(bind).await?;
+        let listener = tokio::net::TcpListener::bind(bind)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot listen on {bind}: {e}"))?;
         let addr = listener.local_addr()?;
         let router = api::router(app.clone());
-        let mut rx = shutdown_rx;
-        let task = tokio::spawn(async move {
-            axum::serve(
-                listener,
-                router.into_make_service_with_connect_info::<SocketAddr>(),
-            )
-            .with_graceful_shutdown(async move {
-                let _ = rx.wait_for(|v| *v).await;
-            })
-            .await
-        });
+        let d = &app.config.daemon;
+        let limits = http::Limits {
+            max_connections: d.max_connections,
+            header_timeout: Duration::from_secs_f64(d.request_timeout_s),
+        };
+        let http = http::Http::start(listener, router, limits, shutdown_rx);
         tracing::info!(%addr, "stagecal serve listening");
         Ok(Server {
             addr,
             app,
             shutdown,
-            task,
+            http,
         })
     }
 
     /// Stops every session (finalizing recordings), then the server, within the
     /// configured timeout. Returns how many sessions were stopped.
+    ///
+    /// What cannot finish by the deadline is abandoned: a session still finalizing
+    /// keeps its recording recoverable to its last flush (the next start recovers it),
+    /// and connections still open are closed. The log names each.
     pub async fn shutdown(self) -> anyhow::Result<usize> {
         let timeout = Duration::from_secs_f64(self.app.config.daemon.shutdown_timeout_s);
+        self.shutdown_within(timeout).await
+    }
+
+    /// [`Server::shutdown`] within `timeout`.
+    pub async fn shutdown_within(self, timeout: Duration) -> anyhow::Result<usize> {
         // One deadline for both steps, so the whole shutdown stays within the timeout.
         let deadline = tokio::time::Instant::now() + timeout;
         let app = self.app.clone();
         let stopped = match tokio::time::timeout_at(deadline, app.stop_all()).await {
             Ok(n) => n,
             Err(_) => {
+                let left = app.unfinished();
                 tracing::error!(
                     ?timeout,
-                    "sessions did not finalize within the shutdown timeout"
+                    sessions = ?left,
+                    "sessions did not finalize within the shutdown timeout; their recordings are left to be recovered at the next start"
                 );
                 0
             }
         };
+        // Then the listener closes and the connections finish (event streams end after
+        // their sessions' last `state` event).
         let _ = self.shutdown.send(true);
-        match tokio::time::timeout_at(deadline, self.task).await {
-            Ok(r) => r??,
-            Err(_) => tracing::warn!("connections still open at the shutdown timeout; closing"),
+        if !self.http.finish(deadline).await {
+            tracing::warn!("connections still open at the shutdown timeout were closed");
         }
         Ok(stopped)
     }
 }
 
 /// `stagecal serve`: runs until SIGINT/SIGTERM.
+///
+/// The signal is watched on a thread of its own, outside the runtime that serves, so
+/// that it is seen even if every worker were busy. After the first signal the graceful
+/// shutdown gets `shutdown_timeout_s` less a small margin; at `shutdown_timeout_s` the
+/// watchdog ends the process whatever is still running (naming the sessions left to be
+/// recovered), and a second signal ends it at once.
 pub fn serve(config: Config, bind: Option<SocketAddr>) -> anyhow::Result<()> {
+    let timeout = Duration::from_secs_f64(config.daemon.shutdown_timeout_s);
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
+    let signalled = Arc::new(tokio::sync::Notify::new());
+    let app_slot: Arc<std::sync::OnceLock<Arc<sessions::App>>> = Default::default();
+    watchdog(timeout, signalled.clone(), app_slot.clone())?;
     let result = rt.block_on(async move {
         let bind = match bind {
             Some(b) => b,
             None => config.daemon.bind.parse()?,
         };
         let server = Server::start(config, bind).await?;
+        let _ = app_slot.set(server.app.clone());
         eprintln!("stagecal serve: listening on http://{}", server.addr);
-        shutdown_signal().await;
+        signalled.notified().await;
         let t = std::time::Instant::now();
-        let n = server.shutdown().await?;
+        let n = server.shutdown_within(graceful_part(timeout)).await?;
         eprintln!(
             "stagecal serve: stopped {n} running session(s) and shut down in {:.2} s",
             t.elapsed().as_secs_f64()
@@ -164,4 +185,52 @@ pub fn serve(config: Config, bind: Option<SocketAddr>) -> anyhow::Result<()> {
     // unfinished recording is recovered at the next start.
     rt.shutdown_background();
     result
+}
+
+/// The part of the shutdown timeout the graceful shutdown may use: the rest is the
+/// watchdog's margin to exit within the timeout.
+fn graceful_part(timeout: Duration) -> Duration {
+    timeout.saturating_sub((timeout / 10).min(Duration::from_millis(500)))
+}
+
+/// Starts the signal thread: the first SIGINT/SIGTERM wakes `signalled` and arms the
+/// deadline; a second signal, or the deadline, ends the process.
+fn watchdog(
+    timeout: Duration,
+    signalled: Arc<tokio::sync::Notify>,
+    app: Arc<std::sync::OnceLock<Arc<sessions::App>>>,
+) -> anyhow::Result<()> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    std::thread::Builder::new()
+        .name("stagecal-signals".into())
+        .spawn(move || {
+            rt.block_on(async move {
+                shutdown_signal().await;
+                signalled.notify_one();
+                let deadline = tokio::time::Instant::now() + timeout;
+                tokio::select! {
+                    _ = tokio::time::sleep_until(deadline) => {
+                        let left = app.get().map(|a| a.unfinished()).unwrap_or_default();
+                        tracing::error!(
+                            ?timeout,
+                            sessions = ?left,
+                            "the daemon did not shut down within shutdown_timeout_s; exiting now, the recordings of these sessions are left to be recovered at the next start"
+                        );
+                        eprintln!(
+                            "stagecal serve: not shut down within {:.1} s; exiting (sessions left to recover at the next start: {})",
+                            timeout.as_secs_f64(),
+                            if left.is_empty() { "none".to_string() } else { left.join(", ") }
+                        );
+                        std::process::exit(1);
+                    }
+                    _ = shutdown_signal() => {
+                        eprintln!("stagecal serve: second signal; exiting now (unfinished recordings are recovered at the next start)");
+                        std::process::exit(1);
+                    }
+                }
+            })
+        })?;
+    Ok(())
 }

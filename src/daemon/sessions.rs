@@ -6,6 +6,7 @@ use crate::config::Config;
 use crate::format::recorder::{Cadence, FlushHandle};
 use crate::model::{Axis, Direction, ScrewCommand};
 use crate::pipeline::live::{self, Control, LiveOptions, SessionState, Shared};
+use crate::source::sim::bounds::{self, Bounds};
 use crate::source::sim::{SimConfig, Simulation};
 use crate::store::{SessionRow, SessionUpdate, Store};
 use serde::{Deserialize, Serialize};
@@ -138,6 +139,8 @@ pub struct Entry {
     pub created_ns: u64,
     /// The session's axis.
     pub axis: Axis,
+    /// Where its screw may be turned (interactive commands are checked against it).
+    pub bounds: Bounds,
     /// Live state.
     pub shared: Arc<Shared>,
     /// Asks the session's recorder to close its chunk (the daemon's flush cadence).
@@ -164,6 +167,10 @@ pub struct App {
     admission: Mutex<bool>,
     /// The nightly reports (scheduled and on demand), set once at start.
     pub reports: std::sync::OnceLock<crate::nightly::Reports>,
+    /// The last error writing to the store (shown on `/healthz`).
+    store_fault: Mutex<Option<String>>,
+    /// Set once `/healthz` has logged the store's problem (logged once, shown always).
+    pub store_fault_logged: std::sync::atomic::AtomicBool,
 }
 
 /// The JSON view of a session.
@@ -207,6 +214,8 @@ impl App {
             counter: AtomicU64::new(0),
             admission: Mutex::new(false),
             reports: std::sync::OnceLock::new(),
+            store_fault: Mutex::new(None),
+            store_fault_logged: Default::default(),
         }
     }
 
@@ -238,14 +247,9 @@ impl App {
                 src.kind
             )));
         }
-        if !(src.speed.is_finite() && src.speed > 0.0 && src.speed <= 1000.0) {
-            return Err(SessionError::Invalid(format!(
-                "source.speed must be in (0, 1000], got {}",
-                src.speed
-            )));
-        }
         let mut config = SimConfig::preset(&src.preset)
             .map_err(|e| SessionError::Invalid(format!("source.preset: {e}")))?;
+        check_source(src, &config)?;
         if let Some(s) = src.seed {
             config.seed = s;
         }
@@ -260,9 +264,6 @@ impl App {
             config.operator.hold_s = h;
         }
         if let Some(t) = &src.targets_um {
-            if t.is_empty() {
-                return Err(SessionError::Invalid("source.targets_um is empty".into()));
-            }
             config.program.targets_um = t.clone();
             config.program.name = "targets".into();
         }
@@ -296,6 +297,7 @@ impl App {
             .validate()
             .map_err(|e| SessionError::Invalid(format!("source: {e}")))?;
         let axis = config.program.axis;
+        let bounds = Bounds::of(&config);
         let sim = match req.kind {
             Kind::Program => Simulation::new(config),
             Kind::Interactive => Simulation::interactive(config),
@@ -369,6 +371,7 @@ impl App {
             recording,
             created_ns: now,
             axis,
+            bounds,
             shared,
             flush: handle.flush.clone(),
             control: handle.control.clone(),
@@ -427,7 +430,8 @@ impl App {
             report_json,
             error: res.error.clone(),
         }) {
-            tracing::error!(session = %e.id, error = %err, "cannot store the session's result");
+            tracing::error!(session = %e.id, error = %err, "cannot store the session's result; its recording is kept");
+            self.store_failed(format!("storing session {}: {err}", e.id));
         }
         if let Some(name) = &e.recording {
             let path = self.config.daemon.recordings_dir.join(name);
@@ -531,12 +535,9 @@ impl App {
                 cmd.axis, e.axis
             )));
         }
-        if !cmd.target_deg.is_finite() || cmd.target_deg.abs() > 3600.0 {
-            return Err(SessionError::Invalid(format!(
-                "target_deg must be a finite angle within ±3600° (ten turns), got {}",
-                cmd.target_deg
-            )));
-        }
+        e.bounds
+            .check_deg("target_deg", cmd.target_deg)
+            .map_err(|err| SessionError::Invalid(err.to_string()))?;
         let (tx, rx) = tokio::sync::oneshot::channel();
         e.control
             .try_send(Control::Command {
@@ -587,6 +588,36 @@ impl App {
         running.len()
     }
 
+    fn store_failed(&self, what: String) {
+        if let Ok(mut f) = self.store_fault.lock() {
+            *f = Some(what);
+        }
+    }
+
+    /// `None` when the store is usable, else what is wrong with it (a failed write of
+    /// this run, or the file deleted or replaced under the daemon).
+    pub fn store_problem(&self) -> Option<String> {
+        let fault = self.store_fault.lock().ok().and_then(|f| f.clone());
+        match (self.store.health(), fault) {
+            (Ok(()), None) => None,
+            (Err(e), _) => Some(e),
+            (Ok(()), Some(f)) => Some(format!("a write to the results database failed: {f}")),
+        }
+    }
+
+    /// Sessions of this run whose result is not yet persisted (still running or
+    /// finalizing), by id. Never blocks: a busy lock gives an empty list.
+    pub fn unfinished(&self) -> Vec<String> {
+        match self.sessions.try_lock() {
+            Ok(m) => m
+                .values()
+                .filter(|e| !*e.done.borrow())
+                .map(|e| e.id.clone())
+                .collect(),
+            Err(_) => Vec::new(),
+        }
+    }
+
     /// Live figures for `/metrics`.
     pub fn live_figures(&self) -> LiveFigures {
         let mut f = LiveFigures::default();
@@ -618,6 +649,49 @@ impl App {
         f
     }
 }
+
+/// The ranges of a session request's numeric fields (`deploy/openapi.json` documents
+/// the same), checked before anything is planned: 422 naming the field, the value and
+/// the range. The physical bounds come from [`bounds`], the one place that has them.
+fn check_source(src: &SourceSpec, preset: &SimConfig) -> Result<(), SessionError> {
+    let range = |field: &str, v: f64, (lo, hi): (f64, f64), unit: &str| {
+        if v.is_finite() && v >= lo && v <= hi {
+            Ok(())
+        } else {
+            Err(SessionError::Invalid(format!(
+                "{field} = {v}: must be from {lo} to {hi}{unit}"
+            )))
+        }
+    };
+    range("source.speed", src.speed, live::SPEED, " (times real time)")?;
+    if let Some(r) = src.sample_rate_hz {
+        range(
+            "source.sample_rate_hz",
+            r,
+            SAMPLE_RATE_HZ,
+            " Hz (the USB-4432 samples at up to 102.4 kS/s; the twin needs more than twice its stage's highest mode, 709 Hz)",
+        )?;
+    }
+    if let Some(h) = src.hold_s {
+        range("source.hold_s", h, bounds::HOLD_S, " s")?;
+    }
+    if let Some(t) = &src.targets_um {
+        if t.is_empty() {
+            return Err(SessionError::Invalid(
+                "source.targets_um is empty: give 1 to 1000 input targets, µm".into(),
+            ));
+        }
+        let axis = src.axis.unwrap_or(preset.program.axis);
+        Bounds::for_axis(preset, axis)
+            .check_targets("source.targets_um", t)
+            .map_err(|e| SessionError::Invalid(e.to_string()))?;
+    }
+    Ok(())
+}
+
+/// `source.sample_rate_hz`, Hz: up to the USB-4432's 102.4 kS/s, and from 2048 S/s, the
+/// lowest rate that samples the twin's stage modes (501 and 709 Hz) above Nyquist.
+pub const SAMPLE_RATE_HZ: (f64, f64) = (2048.0, 102_400.0);
 
 /// The flush cadence of one session's recording, on tokio's clock: a chunk close is
 /// asked for every `interval` from the session's start until it ends (the recorder

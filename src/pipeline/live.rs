@@ -26,6 +26,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+/// The pace of a live session, times real time: from a tenth to a thousand.
+pub const SPEED: (f64, f64) = (0.1, 1000.0);
 /// Events buffered per viewer before the oldest are dropped.
 pub const EVENT_CAPACITY: usize = 1024;
 /// Control messages queued per session.
@@ -291,11 +293,21 @@ struct Run<'a> {
 }
 
 impl Run<'_> {
-    fn record(&self, msg: RecordMsg) -> anyhow::Result<()> {
-        if let Some(r) = &self.recorder {
-            r.send(msg)?;
+    /// Queues a message for the recording. When the recorder has stopped (a write
+    /// error: disk full, a file-size limit), the session fails with the recorder's own
+    /// reason; the file keeps every chunk closed before it (recoverable).
+    fn record(&mut self, msg: RecordMsg) -> anyhow::Result<()> {
+        let Some(r) = &self.recorder else {
+            return Ok(());
+        };
+        if r.send(msg).is_ok() {
+            return Ok(());
         }
-        Ok(())
+        let gone = self.recorder.take().map(Recorder::finish);
+        Err(match gone {
+            Some(Err(e)) => anyhow::Error::new(e).context("the recording stopped"),
+            _ => anyhow::anyhow!("the recording stopped"),
+        })
     }
 
     fn report(&self) -> Option<Report> {

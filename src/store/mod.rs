@@ -120,6 +120,9 @@ pub struct Store {
     conn: Mutex<Connection>,
     /// The database file, `None` in memory.
     path: Option<PathBuf>,
+    /// The file's (device, inode) when it was opened: a file deleted or replaced under
+    /// the daemon no longer matches.
+    identity: Option<(u64, u64)>,
 }
 
 impl Store {
@@ -156,10 +159,36 @@ impl Store {
             tracing::warn!(path = %path.display(), journal_mode = %mode, "results database is not in WAL mode");
         }
         migrations::migrate(&mut conn)?;
+        let identity = file_identity(&path);
         Ok(Store {
             conn: Mutex::new(conn),
             path: Some(path),
+            identity,
         })
+    }
+
+    /// Whether the store can still be used: its file is the one opened (not deleted or
+    /// replaced under the daemon, which would lose every later write at the next
+    /// start) and it answers a query. The error says what is wrong, naming the file.
+    pub fn health(&self) -> Result<(), String> {
+        if let Some(path) = &self.path {
+            let now = file_identity(path);
+            if now.is_none() || now != self.identity {
+                return Err(format!(
+                    "the results database {} was deleted or replaced while the daemon ran; what is stored from now on is lost at the next start (restart the daemon)",
+                    path.display()
+                ));
+            }
+        }
+        let conn = self
+            .conn
+            .lock()
+            .map_err(|_| "the store's lock is poisoned".to_string())?;
+        conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| {
+            r.get::<_, i64>(0)
+        })
+        .map(|_| ())
+        .map_err(|e| format!("the results database does not answer: {e}"))
     }
 
     /// A store in memory (tests, `--no-history`): the same schema, gone on drop.
@@ -174,6 +203,7 @@ impl Store {
         Ok(Store {
             conn: Mutex::new(conn),
             path: None,
+            identity: None,
         })
     }
 
@@ -399,6 +429,19 @@ fn configure(conn: &Connection) -> Result<(), rusqlite::Error> {
     // database fails here, inside `open`, instead of at the first query.
     conn.pragma_query_value(None, "schema_version", |r| r.get::<_, i64>(0))?;
     Ok(())
+}
+
+/// (device, inode) of a file, `None` when it is not there.
+fn file_identity(path: &Path) -> Option<(u64, u64)> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()))
+    }
+    #[cfg(not(unix))]
+    {
+        std::fs::metadata(path).ok().map(|_| (0, 0))
+    }
 }
 
 #[cfg(test)]

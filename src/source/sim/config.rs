@@ -404,6 +404,16 @@ pub enum ConfigError {
         /// The rule.
         why: &'static str,
     },
+    /// A value is outside the set-up's physical bounds (see `bounds`).
+    #[error("{field} = {value}: must be {bound}")]
+    OutOfBounds {
+        /// The field.
+        field: &'static str,
+        /// Its value, printed.
+        value: String,
+        /// The bound, in words.
+        bound: String,
+    },
     /// An unknown preset name.
     #[error("unknown preset {name:?}; presets: {}", PRESETS.join(", "))]
     UnknownPreset {
@@ -741,7 +751,7 @@ impl SimConfig {
                 "needs at_s ≥ 0 and duration_s > 0",
             )?;
         }
-        Ok(())
+        super::bounds::check_program(self)
     }
 }
 

@@ -17,6 +17,7 @@
 //! [`Simulation`] is an iterator of [`Frame`]s in log-time order; [`Simulation::truth`]
 //! tells what really happened, for tests.
 
+pub mod bounds;
 pub mod config;
 pub mod plan;
 
@@ -208,6 +209,7 @@ impl Simulation {
         };
         let mut operator_rng = rng(stream::OPERATOR);
         let plan = plan::plan(&config, &mut operator_rng);
+        bounds::check_duration(plan.duration_s, plan.commands.len())?;
         let model = config.stage.axis(config.program.axis).clone();
         let fs = config.daq.sample_rate_hz;
         let fs_true = fs * (1.0 + config.daq.clock_ppm * 1e-6);

@@ -12,12 +12,16 @@
 //!   child process on that recording and on a 10-second one; then several recordings
 //!   replayed on one worker thread and on two.
 
+mod soak;
+
 use crate::align::CaptureConfig;
 use crate::format::FrameReader;
 use crate::model::Frame;
 use crate::source::sim::SimConfig;
 use anyhow::Context;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// `stagecal bench` subcommands.
@@ -47,6 +51,16 @@ pub enum BenchCommand {
         /// Length of the HTTP load, s.
         #[arg(long, default_value_t = 30.0)]
         http_seconds: f64,
+    },
+    /// A long full-rate live session under HTTP polling and SSE viewers that come and
+    /// go: the daemon's RSS slope, CPU, dropped samples and viewer drops.
+    Soak {
+        /// Length of the soak, minutes.
+        #[arg(long, default_value_t = 60.0)]
+        minutes: f64,
+        /// SSE viewers connecting and dropping (the last one reads slowly).
+        #[arg(long, default_value_t = 4)]
+        viewers: usize,
     },
     /// Replay throughput against the bare decode loop, peak RSS, and 2-core scaling.
     Replay {
@@ -139,6 +153,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
             connections,
             http_seconds,
         } => bench_daemon(*sessions, *hold_s, *connections, *http_seconds),
+        BenchCommand::Soak { minutes, viewers } => soak::run(*minutes, *viewers),
     }
 }
 
@@ -234,11 +249,48 @@ fn bench_daemon(
     let body = format!(
         r#"{{"source":{{"kind":"sim","preset":"throughput","speed":1.0,"hold_s":{hold_s}}},"record":true}}"#
     );
+    // The sessions start at once while `/healthz` is polled: planning a session must
+    // not hold the runtime.
+    let addr = d.addr;
+    let starting = Arc::new(AtomicBool::new(true));
+    let poller = {
+        let starting = starting.clone();
+        std::thread::spawn(move || {
+            let mut lat = Vec::new();
+            while starting.load(Ordering::Relaxed) || lat.is_empty() {
+                let t = Instant::now();
+                if let Ok((200, _)) = http(addr, "GET", "/healthz", "") {
+                    lat.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+                std::thread::sleep(std::time::Duration::from_millis(2));
+            }
+            lat
+        })
+    };
+    let creators: Vec<_> = (0..n)
+        .map(|_| {
+            let body = body.clone();
+            std::thread::spawn(move || create(addr, &body))
+        })
+        .collect();
     let mut ids = Vec::new();
-    for _ in 0..n {
-        let v = create(d.addr, &body)?;
+    for c in creators {
+        let v = c
+            .join()
+            .map_err(|_| anyhow::anyhow!("a creating thread panicked"))??;
         ids.push(v["id"].as_str().unwrap_or_default().to_string());
     }
+    starting.store(false, Ordering::Relaxed);
+    let mut lat = poller
+        .join()
+        .map_err(|_| anyhow::anyhow!("the polling thread panicked"))?;
+    lat.sort_by(|a, b| a.total_cmp(b));
+    println!(
+        "  GET /healthz while {n} sessions start at once: {} answers, median {:.2} ms, max {:.2} ms",
+        lat.len(),
+        lat[lat.len() / 2],
+        lat[lat.len() - 1]
+    );
     let cpu0 = cpu_seconds(pid).unwrap_or(0.0);
     let t0 = Instant::now();
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -1,0 +1,99 @@
+//! Issue 11, finding 4: the physical bounds hold at every entry point of the command
+//! line, before anything runs: `simulate --config` with a target past the input sensor's
+//! span (it wrote 797 MB in 15 s and did not end), a program longer than a day, and
+//! `acquire` with an absurd pace or rate. Each is refused with exit 2, names the field,
+//! the value and the bound, and writes no file. (The daemon's entry points are in
+//! tests/daemon_hardening.rs.)
+
+use std::path::Path;
+use std::process::Command;
+
+const BIN: &str = env!("CARGO_BIN_EXE_stagecal");
+
+fn refused(args: &[&str], out: &Path, want: &[&str]) {
+    let r = Command::new(BIN).args(args).output().unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+    for w in want {
+        assert!(err.contains(w), "{args:?}: {err:?} should name {w:?}");
+    }
+    assert!(!out.exists(), "{args:?} wrote {}", out.display());
+}
+
+#[test]
+fn simulate_refuses_targets_past_the_sensors_span_before_writing() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("far.toml");
+    std::fs::write(&cfg, "[program]\ntargets_um = [0, 1e9]\n").unwrap();
+    let out = dir.path().join("far.mcap");
+    refused(
+        &[
+            "simulate",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &out,
+        &["program.targets_um = [1] = 1000000000", "-60 to 440 µm"],
+    );
+    // A sweep past the span, and a program of more than a day.
+    std::fs::write(&cfg, "[program.sweep]\nto_um = 450\n").unwrap();
+    refused(
+        &[
+            "simulate",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &out,
+        &["program.sweep", "440"],
+    );
+    std::fs::write(&cfg, "[operator]\nhold_s = 600\n[program]\ncycles = 5\n").unwrap();
+    refused(
+        &[
+            "simulate",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &out,
+        &["program = 160 commands lasting", "at most 24 h"],
+    );
+    std::fs::write(&cfg, "[operator]\nhold_s = 3.4e16\n").unwrap();
+    refused(
+        &[
+            "simulate",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &out,
+        &["operator.hold_s = 34000000000000000", "0.05 to 600 s"],
+    );
+}
+
+#[test]
+fn acquire_refuses_an_absurd_pace_or_rate_before_writing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("a.mcap");
+    let o = out.to_str().unwrap();
+    refused(
+        &["acquire", "--speed", "0", "--out", o],
+        &out,
+        &["--speed = 0", "0.1 to 1000"],
+    );
+    refused(
+        &["acquire", "--speed", "1e9", "--out", o],
+        &out,
+        &["--speed = 1000000000"],
+    );
+    refused(
+        &["acquire", "--sample-rate", "1e7", "--out", o],
+        &out,
+        &["daq.sample_rate_hz"],
+    );
+}
