@@ -331,3 +331,59 @@ async fn after_kill_9_the_next_start_recovers_the_recording_and_loses_at_most_a_
     again.signal("TERM");
     assert_eq!(again.wait(Duration::from_secs(10)).await.code(), Some(0));
 }
+
+/// Issue 10: SIGTERM always ends the process within `shutdown_timeout_s`, whatever is
+/// open: running sessions, an event-stream viewer, and a client that never finishes
+/// its request (which, before, held the graceful shutdown until the timeout and the
+/// process beyond it).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_exits_within_the_timeout_with_sessions_viewers_and_stalled_clients_open() {
+    let d = dirs();
+    let mut daemon = serve(&d, "sigterm-busy").await;
+    let addr = daemon.addr;
+    let mut views = Vec::new();
+    for seed in [31, 32, 33] {
+        views.push(start_session(addr, seed).await);
+    }
+    let id = views[0]["id"].as_str().unwrap().to_string();
+    wait_elapsed(addr, &id, 1.0).await;
+    let _viewer = common::Sse::open(addr, &format!("/api/v1/sessions/{id}/events")).await;
+    let _stalled = common::stalled(addr).await;
+    let t = Instant::now();
+    daemon.signal("TERM");
+    let st = daemon
+        .wait(Duration::from_secs_f64(SHUTDOWN_TIMEOUT_S + 1.0))
+        .await;
+    let took = t.elapsed();
+    println!("SIGTERM with 3 sessions, a viewer and a stalled client: exit {st} in {took:?}");
+    assert!(st.success(), "{st}:\n{}", daemon.log());
+    assert!(
+        took.as_secs_f64() <= SHUTDOWN_TIMEOUT_S,
+        "took {took:?}:\n{}",
+        daemon.log()
+    );
+    for v in &views {
+        let (_, path) = recording(&d, v);
+        assert!(info(&path).unwrap().complete, "{}", path.display());
+        assert_eq!(stored_state(&d.data, v["id"].as_str().unwrap()), "stopped");
+    }
+}
+
+/// A second signal ends the process at once, without waiting for the graceful part.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_signal_exits_at_once() {
+    let d = dirs();
+    let mut daemon = serve(&d, "second-signal").await;
+    let _stalled = common::stalled(daemon.addr).await;
+    let t = Instant::now();
+    daemon.signal("TERM");
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    daemon.signal("INT");
+    let st = daemon.wait(Duration::from_secs(3)).await;
+    let took = t.elapsed();
+    assert!(took < Duration::from_secs(2), "took {took:?} ({st})");
+    // The stalled client holds the graceful part to its deadline (4.5 s): the exit
+    // within 2 s is the second signal's, with its status 1 and its sentence.
+    assert_eq!(st.code(), Some(1), "{st}:\n{}", daemon.log());
+    assert!(daemon.log().contains("second signal"), "{}", daemon.log());
+}

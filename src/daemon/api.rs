@@ -57,22 +57,38 @@ type ApiResult<T> = Result<T, ApiError>;
 pub fn router(app: Arc<App>) -> Router {
     let limit = app.config.daemon.max_body_bytes;
     let timeout = std::time::Duration::from_secs_f64(app.config.daemon.request_timeout_s);
+    // On the mutating method routers only (`route_layer` of a `MethodRouter` wraps its
+    // handlers, not its 405 fallback): an undeclared method is 405, token or not.
+    let auth = middleware::from_fn_with_state(app.clone(), auth);
     Router::new()
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
-        .route("/api/v1/sessions", get(list_sessions).post(create_session))
+        .route(
+            "/api/v1/sessions",
+            get(list_sessions)
+                .post(create_session)
+                .route_layer(auth.clone()),
+        )
         .route("/api/v1/sessions/{id}", get(get_session))
         .route("/api/v1/sessions/{id}/events", get(events))
-        .route("/api/v1/sessions/{id}/commands", post(post_command))
-        .route("/api/v1/sessions/{id}/stop", post(stop_session))
+        .route(
+            "/api/v1/sessions/{id}/commands",
+            post(post_command).route_layer(auth.clone()),
+        )
+        .route(
+            "/api/v1/sessions/{id}/stop",
+            post(stop_session).route_layer(auth.clone()),
+        )
         .route("/api/v1/recordings", get(list_recordings))
         .route("/api/v1/recordings/{name}/report", get(recording_report))
-        .route("/api/v1/reports", get(list_reports).post(make_report))
+        .route(
+            "/api/v1/reports",
+            get(list_reports).post(make_report).route_layer(auth),
+        )
         .route("/api/v1/reports/{date}", get(report_page))
         .route("/api/v1/reports/{date}/{file}", get(report_file))
         .fallback(fallback)
         .layer(DefaultBodyLimit::max(limit))
-        .layer(middleware::from_fn_with_state(app.clone(), auth))
         // Bounds the time one request takes, reading its body included (a client that
         // never finishes its body holds nothing past it). Event streams are not cut:
         // their response starts at once and streams after.
