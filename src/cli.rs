@@ -598,7 +598,15 @@ fn info_cmd(files: &[PathBuf], format: InfoFormat) -> anyhow::Result<Outcome> {
 }
 
 fn recover_cmd(input: &std::path::Path, output: &std::path::Path) -> anyhow::Result<Outcome> {
-    let r = format::info::recover(input, output)?;
+    // Refused (exit 2, nothing written, the input untouched): an output that is the
+    // input, an empty or non-MCAP input, one without a complete message.
+    let r = format::info::recover(input, output).with_context(|| {
+        format!(
+            "cannot recover {}; {} was not written",
+            input.display(),
+            output.display()
+        )
+    })?;
     let last = r
         .last_log_time
         .map(crate::model::fmt_time_ns)

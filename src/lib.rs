@@ -13,6 +13,7 @@
 //! - [`report`]: renderers (text in the paper's layout, Markdown, JSON report v1, CSV).
 //! - [`pipeline`]: the shell: replay of recordings.
 //! - [`config`]: the TOML configuration file.
+//! - [`datadir`]: who may write where (one owner per directory, one writer per recording).
 //! - [`cli`]: the command line.
 //!
 //! Data flows `source -> format (record)`, and `format (read) -> align -> analysis -> report`.
@@ -23,6 +24,7 @@ pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod daemon;
+pub mod datadir;
 pub mod format;
 pub mod model;
 pub mod nightly;

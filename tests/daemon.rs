@@ -903,10 +903,17 @@ async fn an_unrecoverable_recording_does_not_prevent_start() {
         std::fs::read(cfg.daemon.recordings_dir.join("junk.mcap")).unwrap(),
         b"not an mcap file"
     );
-    // The empty one is recovered as a valid file holding nothing: nothing to analyze.
+    // The empty one is left untouched too (it used to be overwritten with an empty
+    // MCAP and called recovered).
     let v = session(addr, "killed-at-once").await;
     assert_eq!(v["state"], "interrupted", "{v}");
     assert!(v["report"].is_null(), "{v}");
+    let error = v["error"].as_str().unwrap();
+    assert!(error.contains("left untouched"), "{error}");
+    assert_eq!(
+        std::fs::read(cfg.daemon.recordings_dir.join("empty.mcap")).unwrap(),
+        b""
+    );
     let list = get(addr, "/api/v1/recordings").await.json();
     let names: Vec<_> = list["recordings"]
         .as_array()
@@ -922,7 +929,7 @@ async fn an_unrecoverable_recording_does_not_prevent_start() {
     assert_eq!(
         names,
         [
-            ("empty.mcap".to_string(), Value::Bool(true)),
+            ("empty.mcap".to_string(), Value::Bool(false)),
             ("junk.mcap".to_string(), Value::Bool(false))
         ]
     );

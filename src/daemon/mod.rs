@@ -46,12 +46,19 @@ pub struct Server {
     pub app: Arc<sessions::App>,
     shutdown: tokio::sync::watch::Sender<bool>,
     task: tokio::task::JoinHandle<std::io::Result<()>>,
+    /// The holds on the data and recordings directories, for the server's lifetime.
+    _owner: crate::datadir::DirLocks,
 }
 
 impl Server {
-    /// Opens the store, recovers interrupted recordings, binds and starts serving.
+    /// Takes its directories ([`crate::datadir::DirLocks`]: refused while another
+    /// process owns either), opens the store, recovers interrupted recordings, binds
+    /// and starts serving.
     pub async fn start(config: Config, bind: SocketAddr) -> anyhow::Result<Server> {
-        std::fs::create_dir_all(&config.daemon.recordings_dir)?;
+        let owner = crate::datadir::DirLocks::for_daemon(
+            &config.daemon.data_dir,
+            &config.daemon.recordings_dir,
+        )?;
         let store = Arc::new(Store::open(&config.daemon.data_dir)?);
         let recovered = {
             let (store, config) = (store.clone(), config.clone());
@@ -109,6 +116,7 @@ impl Server {
             app,
             shutdown,
             task,
+            _owner: owner,
         })
     }
 

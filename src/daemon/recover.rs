@@ -1,18 +1,25 @@
 //! Crash recovery at start: a recording without an end (the daemon was killed) is
-//! rewritten in place as a valid file, keeping the original until the recovered copy
-//! is verified; its session is marked `interrupted` and the recording analyzed.
+//! rewritten in place as a valid file ([`recover_in_place`]: a temporary copy, verified,
+//! then renamed over it); its session is marked `interrupted` and the recording analyzed.
+//!
+//! It only touches files no live writer holds (a recorder holds its file's writer lock
+//! until the file is final), and runs once the daemon owns its directories
+//! ([`crate::datadir::DirLocks`]), so it never rewrites another process's live
+//! recording. A file it cannot recover (empty, not MCAP, no complete message) is left
+//! untouched, and the log and its session's error say so.
 
 use crate::align::CaptureConfig;
 use crate::config::Config;
-use crate::format::info::{read_summary, recover};
+use crate::format::info::{recover_in_place, InPlace};
 use crate::store::{RunRow, SessionUpdate, Store};
 use std::path::Path;
 
 /// Recovers every incomplete recording in the recordings directory; returns their names.
 ///
-/// A file that cannot be recovered (empty, not MCAP, no `/session`: what a kill in the
-/// first instants of a session leaves) is left as it is, logged, and its session marked
-/// `interrupted` with the reason: one bad file must not keep the daemon from starting.
+/// A file that cannot be recovered (empty, not MCAP, no complete message: what a kill
+/// in the first instants of a session leaves) is left untouched, logged, and its
+/// session marked `interrupted` with the reason: one bad file must not keep the daemon
+/// from starting. A file a live writer holds is skipped (and logged).
 pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
     let dir = &config.daemon.recordings_dir;
     let mut recovered = Vec::new();
@@ -27,9 +34,13 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
             continue;
         };
         let now = crate::cli::now_ns();
-        let (report, error) = match recover_one(&path) {
-            Ok(false) => continue,
-            Ok(true) => {
+        let (report, error) = match recover_in_place(&path) {
+            Ok(InPlace::Complete) => continue,
+            Ok(InPlace::Held) => {
+                tracing::warn!(recording = %name, "a live writer holds the recording; recovery leaves it alone");
+                continue;
+            }
+            Ok(InPlace::Recovered(_)) => {
                 recovered.push(name.clone());
                 analyze_into_store(store, &config.capture, &path, &name, now)?;
                 (
@@ -39,10 +50,11 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
                 )
             }
             Err(e) => {
-                tracing::error!(recording = %name, error = %format!("{e:#}"), "cannot recover the recording; it is left as it was");
+                let e = anyhow::Error::from(e);
+                tracing::error!(recording = %name, error = %format!("{e:#}"), "cannot recover the recording; it is left untouched");
                 (
                     None,
-                    format!("the daemon stopped while the session ran; the recording could not be recovered: {e:#}"),
+                    format!("the daemon stopped while the session ran; the recording could not be recovered and was left untouched: {e:#}"),
                 )
             }
         };
@@ -72,35 +84,6 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
         })?;
     }
     Ok(recovered)
-}
-
-/// Recovers one file in place if it has no summary; false when it was complete.
-fn recover_one(path: &Path) -> anyhow::Result<bool> {
-    if read_summary(path)?.is_some() {
-        return Ok(false);
-    }
-    let tmp = path.with_extension("mcap.recovering");
-    let r = match recover(path, &tmp) {
-        Ok(r) => r,
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(e.into());
-        }
-    };
-    // Verify before replacing: the copy must have a summary and hold what was kept.
-    match read_summary(&tmp)? {
-        Some(s) if s.stats.as_ref().map(|st| st.message_count) == Some(r.kept) => {
-            std::fs::rename(&tmp, path)?;
-        }
-        _ => {
-            let _ = std::fs::remove_file(&tmp);
-            anyhow::bail!(
-                "{}: the recovered copy did not verify; the original is kept",
-                path.display()
-            );
-        }
-    }
-    Ok(true)
 }
 
 /// Replays a recording with the daemon's capture parameters (those of its live

@@ -284,20 +284,144 @@ pub struct Recovery {
     pub input_problem: Option<String>,
 }
 
+/// What [`recover_in_place`] found.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub enum InPlace {
+    /// The file has its summary: nothing to do.
+    Complete,
+    /// A live writer holds the file (its writer lock): it was not touched.
+    Held,
+    /// The file was rewritten.
+    Recovered(Recovery),
+}
+
+/// The MCAP magic, at both ends of a file.
+const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
 /// Rewrites every complete message of `input` (a truncated or complete recording)
 /// into `output` as a valid indexed MCAP file with a summary.
+///
+/// Never destroys: an `output` that is `input` itself (the same file by device and
+/// inode: through a symlink, a hard link or another spelling of the path) is refused
+/// before anything is written; the new file is written next to `output` under a
+/// temporary name, verified (its summary must count the messages kept) and only then
+/// renamed over `output`. An empty or non-MCAP input is [`FormatError::NotMcap`], one
+/// without a single complete message [`FormatError::Empty`]: never a "recovered" file.
 pub fn recover(input: &Path, output: &Path) -> Result<Recovery, FormatError> {
+    if same_file(input, output) {
+        return Err(FormatError::Io {
+            path: output.display().to_string(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!(
+                    "is the input {} itself (same file); recover never writes over its input: give another output",
+                    input.display()
+                ),
+            ),
+        });
+    }
+    let file = open_input(input)?;
+    recover_to(input, file, output)
+}
+
+/// Recovers `path` in place when it has no summary (the daemon's crash recovery):
+/// as [`recover`] with the file as its own output, written to a temporary file and
+/// renamed over it once verified. A file whose writer still holds it is
+/// [`InPlace::Held`] and not touched; the lock is held here until the rename.
+pub fn recover_in_place(path: &Path) -> Result<InPlace, FormatError> {
+    let file = open_input(path)?;
+    let io = |source| FormatError::Io {
+        path: path.display().to_string(),
+        source,
+    };
+    if !crate::datadir::try_lock_writer(&file).map_err(io)? {
+        return Ok(InPlace::Held);
+    }
+    if read_summary(path)?.is_some() {
+        return Ok(InPlace::Complete);
+    }
+    // A duplicate shares the lock, which `file` keeps until the rename is done.
+    let reading = file.try_clone().map_err(io)?;
+    let r = recover_to(path, reading, path).map(InPlace::Recovered);
+    drop(file);
+    r
+}
+
+/// True when both paths name one existing file (symlinks followed).
+fn same_file(a: &Path, b: &Path) -> bool {
+    let (Ok(ma), Ok(mb)) = (std::fs::metadata(a), std::fs::metadata(b)) else {
+        return false;
+    };
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        ma.dev() == mb.dev() && ma.ino() == mb.ino()
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (ma, mb);
+        matches!(
+            (std::fs::canonicalize(a), std::fs::canonicalize(b)),
+            (Ok(x), Ok(y)) if x == y
+        )
+    }
+}
+
+/// Opens a recording to recover, refusing an empty file or one without the MCAP magic.
+fn open_input(input: &Path) -> Result<File, FormatError> {
+    let name = input.display().to_string();
+    let io = |source| FormatError::Io {
+        path: name.clone(),
+        source,
+    };
+    let mut file = File::open(input).map_err(io)?;
+    let mut head = [0u8; 8];
+    let mut got = 0;
+    while got < head.len() {
+        match file.read(&mut head[got..]).map_err(io)? {
+            0 => break,
+            n => got += n,
+        }
+    }
+    let detail = match got {
+        0 => Some("the file is empty (0 bytes)".to_string()),
+        n if n < MAGIC.len() => Some(format!(
+            "it is {n} bytes long, shorter than the 8-byte MCAP magic"
+        )),
+        _ if &head != MAGIC => Some("it does not start with the MCAP magic".to_string()),
+        _ => None,
+    };
+    if let Some(detail) = detail {
+        return Err(FormatError::NotMcap { path: name, detail });
+    }
+    file.rewind().map_err(io)?;
+    Ok(file)
+}
+
+fn recover_to(input: &Path, file: File, output: &Path) -> Result<Recovery, FormatError> {
     let in_name = input.display().to_string();
     let out_name = output.display().to_string();
-    let file = File::open(input).map_err(|source| FormatError::Io {
-        path: in_name.clone(),
-        source,
-    })?;
-    let out = File::create(output).map_err(|source| FormatError::Io {
+    let io = |source| FormatError::Io {
         path: out_name.clone(),
         source,
-    })?;
-    let mut w = RecordingWriter::new(out_name.clone(), BufWriter::with_capacity(1 << 20, out))?;
+    };
+    let dir = match output.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let stem = output
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    // Removed on every early return (dropped); renamed over `output` at the end.
+    let tmp = tempfile::Builder::new()
+        .prefix(&format!(".{stem}."))
+        .suffix(".recovering")
+        .tempfile_in(dir)
+        .map_err(io)?;
+    let tmp_name = tmp.path().display().to_string();
+    let out = tmp.as_file().try_clone().map_err(io)?;
+    let mut w = RecordingWriter::new(tmp_name.clone(), BufWriter::with_capacity(1 << 20, out))?;
     let reader = mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, file));
     let mut kept = 0u64;
     let mut last = None;
@@ -321,15 +445,28 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, FormatError> {
             }
         }
     }
+    if kept == 0 {
+        return Err(FormatError::Empty { path: in_name });
+    }
     let (_, buf) = w.finish()?;
-    let f = buf.into_inner().map_err(|e| FormatError::Io {
-        path: out_name.clone(),
-        source: e.into_error(),
-    })?;
-    f.sync_all().map_err(|source| FormatError::Io {
-        path: out_name,
-        source,
-    })?;
+    let f = buf.into_inner().map_err(|e| io(e.into_error()))?;
+    f.sync_all().map_err(io)?;
+    drop(f);
+    // Verify before replacing: the copy must have a summary counting what was kept.
+    match read_summary(tmp.path())? {
+        Some(s) if s.stats.as_ref().map(|st| st.message_count) == Some(kept) => {}
+        _ => {
+            return Err(io(std::io::Error::other(format!(
+                "the recovered copy of {in_name} did not verify; {out_name} is left as it was"
+            ))))
+        }
+    }
+    tmp.persist(output).map_err(|e| io(e.error))?;
+    // The rename is durable once the directory is synced (best effort: not every
+    // filesystem lets a directory be opened).
+    if let Ok(d) = File::open(dir) {
+        let _ = d.sync_all();
+    }
     Ok(Recovery {
         kept,
         last_log_time: last,

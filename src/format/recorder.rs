@@ -165,14 +165,30 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Creates `path` and starts the writer thread.
+    /// Creates `path` and starts the writer thread. The thread holds the file's
+    /// writer lock ([`crate::datadir::try_lock_writer`]) until the file is final, so
+    /// crash recovery leaves it alone; a file another writer holds is refused, and
+    /// left as it is (it is emptied only once the lock is ours).
     pub fn create(path: impl AsRef<Path>, config: RecorderConfig) -> Result<Recorder, FormatError> {
         let path = path.as_ref().to_path_buf();
         let name = path.display().to_string();
-        let file = File::create(&path).map_err(|source| FormatError::Io {
+        let io = |source| FormatError::Io {
             path: name.clone(),
             source,
-        })?;
+        };
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(io)?;
+        if !crate::datadir::try_lock_writer(&file).map_err(io)? {
+            return Err(io(std::io::Error::new(
+                std::io::ErrorKind::WouldBlock,
+                "another writer holds this recording (its lock is taken); it is left as it is",
+            )));
+        }
+        file.set_len(0).map_err(io)?;
         let writer = RecordingWriter::new(name.clone(), BufWriter::with_capacity(1 << 20, file))?;
         let (tx, rx) = flume::bounded(config.capacity);
         let thread_path = path.clone();

@@ -487,6 +487,8 @@ pub fn generate(
 pub fn run(args: &ReportArgs) -> anyhow::Result<NightlySummary> {
     let now = Local::now();
     let opts = NightlyOptions::from_args(args, &now);
+    // The store has one owner: refused while a daemon (or another report) holds it.
+    let _owner = crate::datadir::DirLock::acquire_if_writable(&opts.data_dir, "stagecal report")?;
     let summary = generate(&opts, None, &now)?;
     print!("{}", summary.to_text());
     Ok(summary)

@@ -1,8 +1,11 @@
 //! A tiny HTTP/1.1 client for the daemon tests (one request per connection,
 //! `Connection: close`), with an incremental reader of `text/event-stream` bodies.
-//! No dependencies beyond tokio and serde_json.
+//! No dependencies beyond tokio and serde_json. [`process`]: the daemon as a child
+//! process.
 
 #![allow(dead_code)]
+
+pub mod process;
 
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};

@@ -1,0 +1,247 @@
+//! Who may write where: one owner per directory, one writer per recording.
+//!
+//! Owns the advisory locks (`flock(2)` on Unix, through `std::fs::File::try_lock`) that
+//! keep two processes from destroying each other's data:
+//!
+//! - **A directory's owner** holds `DIR/stagecal.lock` ([`LOCK_FILE`]) exclusively for
+//!   as long as it writes there: the daemon its `data_dir` (the results store) and its
+//!   `recordings_dir` for its whole lifetime ([`DirLocks::for_daemon`]), `stagecal
+//!   report` the data directory while it writes the store. The owner writes its PID and
+//!   what it is into the file, so a refused process can name it ([`LockError::Held`]).
+//!   The lock, not the file, is the truth: a file left by a dead process is taken over.
+//! - **A recording's writer** (the recorder thread) holds its `.mcap` file exclusively
+//!   while it writes it ([`try_lock_writer`]); crash recovery skips a file someone holds,
+//!   so it only ever touches files whose writer is gone.
+//!
+//! The locks are advisory: they bind stagecal processes, not `cp` or an editor. They
+//! are released by the kernel when the process dies (kill -9 included), so nothing is
+//! ever stale. On a network filesystem they are only as good as its `flock` support.
+//!
+//! Must not touch: what is in the directories (the store, the recordings) beyond the
+//! lock file itself.
+
+use std::fs::{File, OpenOptions, TryLockError};
+use std::io::{Read, Seek, Write};
+use std::path::{Path, PathBuf};
+
+/// The lock file's name inside a locked directory.
+pub const LOCK_FILE: &str = "stagecal.lock";
+
+/// A directory could not be locked.
+#[derive(Debug, thiserror::Error)]
+pub enum LockError {
+    /// Another process holds the directory.
+    #[error(
+        "{} is in use by {} (PID {}; lock file {}): a directory has one owner at a time; stop that process or use another directory",
+        dir.display(),
+        holder.as_deref().unwrap_or("another process"),
+        pid.map_or_else(|| "unknown".to_string(), |p| p.to_string()),
+        lock_file.display()
+    )]
+    Held {
+        /// The directory.
+        dir: PathBuf,
+        /// The lock file in it.
+        lock_file: PathBuf,
+        /// The holder's PID, as it wrote it into the lock file.
+        pid: Option<u32>,
+        /// What the holder is (`stagecal serve`, `stagecal report`), as it wrote it.
+        holder: Option<String>,
+    },
+    /// The directory or its lock file could not be created, opened or locked.
+    #[error("cannot lock {}", path.display())]
+    Io {
+        /// The directory or lock file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// An exclusive hold on one directory; released when dropped.
+#[derive(Debug)]
+pub struct DirLock {
+    dir: PathBuf,
+    file: File,
+}
+
+impl DirLock {
+    /// Creates `dir` if needed and takes its lock, writing `PID\nwho\n` into the lock
+    /// file; [`LockError::Held`] (naming the holder's PID) when another process has it.
+    ///
+    /// Never waits. Two holds in one process conflict too (each is its own open file).
+    pub fn acquire(dir: &Path, who: &str) -> Result<DirLock, LockError> {
+        let io = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| LockError::Io { path, source }
+        };
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let path = dir.join(LOCK_FILE);
+        // Not truncated on open: the holder's PID must survive a refused opener.
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(io(&path))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(TryLockError::WouldBlock) => {
+                let mut text = String::new();
+                let _ = file.read_to_string(&mut text);
+                let mut lines = text.lines();
+                let pid = lines.next().and_then(|l| l.trim().parse().ok());
+                let holder = lines.next().map(str::to_string).filter(|s| !s.is_empty());
+                return Err(LockError::Held {
+                    dir: dir.to_path_buf(),
+                    lock_file: path,
+                    pid,
+                    holder,
+                });
+            }
+            Err(TryLockError::Error(e)) => return Err(io(&path)(e)),
+        }
+        let stamp = format!("{}\n{who}\n", std::process::id());
+        file.set_len(0)
+            .and_then(|()| file.rewind())
+            .and_then(|()| file.write_all(stamp.as_bytes()))
+            .and_then(|()| file.sync_data())
+            .map_err(io(&path))?;
+        Ok(DirLock {
+            dir: dir.to_path_buf(),
+            file,
+        })
+    }
+
+    /// Like [`DirLock::acquire`], but a directory that cannot be locked for another
+    /// reason than a holder (not writable, no such parent) gives `None`: for callers
+    /// that go on without writing there and report that themselves.
+    pub fn acquire_if_writable(dir: &Path, who: &str) -> Result<Option<DirLock>, LockError> {
+        match DirLock::acquire(dir, who) {
+            Ok(l) => Ok(Some(l)),
+            Err(e @ LockError::Held { .. }) => Err(e),
+            Err(LockError::Io { path, source }) => {
+                tracing::warn!(path = %path.display(), error = %source, "cannot lock the directory; going on without its lock");
+                Ok(None)
+            }
+        }
+    }
+
+    /// The locked directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+}
+
+impl Drop for DirLock {
+    fn drop(&mut self) {
+        // Clear the PID before the lock goes (with the file, on close), so a file
+        // left behind names no one.
+        let _ = self.file.set_len(0);
+    }
+}
+
+/// The daemon's holds: its data directory and its recordings directory (one hold when
+/// both are the same directory).
+#[derive(Debug)]
+pub struct DirLocks(Vec<DirLock>);
+
+impl DirLocks {
+    /// Locks `data_dir` and `recordings_dir` (creating them) for `stagecal serve`.
+    pub fn for_daemon(data_dir: &Path, recordings_dir: &Path) -> Result<DirLocks, LockError> {
+        let first = DirLock::acquire(data_dir, "stagecal serve")?;
+        let same = match (
+            std::fs::canonicalize(data_dir),
+            std::fs::canonicalize(recordings_dir),
+        ) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => false,
+        };
+        let mut locks = vec![first];
+        if !same {
+            locks.push(DirLock::acquire(recordings_dir, "stagecal serve")?);
+        }
+        Ok(DirLocks(locks))
+    }
+
+    /// The directories held.
+    pub fn dirs(&self) -> impl Iterator<Item = &Path> {
+        self.0.iter().map(DirLock::dir)
+    }
+}
+
+/// Takes the exclusive writer's lock on an open recording without waiting: `Ok(false)`
+/// when another open file (of this or another process) holds it.
+pub fn try_lock_writer(file: &File) -> std::io::Result<bool> {
+    match file.try_lock() {
+        Ok(()) => Ok(true),
+        Err(TryLockError::WouldBlock) => Ok(false),
+        Err(TryLockError::Error(e)) => Err(e),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_second_hold_is_refused_naming_the_directory_and_pid_until_the_first_goes() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("var");
+        let first = DirLock::acquire(&dir, "stagecal serve").unwrap();
+        let text = std::fs::read_to_string(dir.join(LOCK_FILE)).unwrap();
+        assert_eq!(text, format!("{}\nstagecal serve\n", std::process::id()));
+        let err = DirLock::acquire(&dir, "stagecal report").unwrap_err();
+        match &err {
+            LockError::Held { pid, holder, .. } => {
+                assert_eq!(*pid, Some(std::process::id()));
+                assert_eq!(holder.as_deref(), Some("stagecal serve"));
+            }
+            e => panic!("{e:?}"),
+        }
+        let msg = err.to_string();
+        assert!(msg.contains(&dir.display().to_string()), "{msg}");
+        assert!(
+            msg.contains(&format!("PID {}", std::process::id())),
+            "{msg}"
+        );
+        // The refused opener left the holder's PID in place.
+        assert_eq!(std::fs::read_to_string(dir.join(LOCK_FILE)).unwrap(), text);
+        // `acquire_if_writable` refuses a held directory too.
+        assert!(DirLock::acquire_if_writable(&dir, "x").is_err());
+        drop(first);
+        let again = DirLock::acquire(&dir, "stagecal report").unwrap();
+        assert_eq!(again.dir(), dir);
+    }
+
+    #[test]
+    fn the_daemon_holds_both_directories_and_one_when_they_are_the_same() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (data, rec) = (tmp.path().join("var"), tmp.path().join("recordings"));
+        let locks = DirLocks::for_daemon(&data, &rec).unwrap();
+        assert_eq!(locks.dirs().count(), 2);
+        for d in [&data, &rec] {
+            assert!(matches!(
+                DirLock::acquire(d, "t"),
+                Err(LockError::Held { .. })
+            ));
+        }
+        drop(locks);
+        let same = DirLocks::for_daemon(&data, &tmp.path().join("var/../var")).unwrap();
+        assert_eq!(same.dirs().count(), 1);
+    }
+
+    #[test]
+    fn a_writer_lock_excludes_a_second_open_file() {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = tmp.path().join("r.mcap");
+        let a = File::create(&p).unwrap();
+        assert!(try_lock_writer(&a).unwrap());
+        let b = File::open(&p).unwrap();
+        assert!(!try_lock_writer(&b).unwrap());
+        drop(a);
+        assert!(try_lock_writer(&b).unwrap());
+    }
+}
