@@ -269,6 +269,35 @@ async fn recovery_at_start_leaves_a_recording_its_writer_holds() {
     server.shutdown().await.unwrap();
 }
 
+/// A second recorder on a file being written (two sessions given one name) is refused,
+/// and does not empty the file first.
+#[test]
+fn a_second_recorder_on_a_file_being_written_is_refused_and_the_file_kept() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("busy.mcap");
+    let rec = Recorder::create(&path, RecorderConfig::default()).unwrap();
+    let f = frames();
+    let Frame::Session { log_time, session } = f[0].clone() else {
+        panic!("the twin starts with /session")
+    };
+    rec.send(RecordMsg::Session {
+        log_time,
+        session: Box::new(session),
+    })
+    .unwrap();
+    let err = match Recorder::create(&path, RecorderConfig::default()) {
+        Ok(_) => panic!("a second writer was allowed"),
+        Err(e) => e.to_string(),
+    };
+    assert!(err.contains(&path.display().to_string()), "{err}");
+    assert!(err.contains("another writer holds"), "{err}");
+    let summary = rec.finish().unwrap();
+    assert_eq!(summary.write.total_messages(), 1);
+    let i = info(&path).unwrap();
+    assert!(i.complete, "{:?}", i.problem);
+    assert_eq!(i.summary_messages, Some(1));
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn report_refuses_a_data_directory_a_daemon_holds() {
     let d = dirs();
@@ -331,7 +360,13 @@ fn recover_refuses_its_own_input_by_any_path_and_leaves_it_byte_identical() {
         assert_eq!(o.status.code(), Some(2), "{what}: {err}");
         assert!(err.contains(&output.display().to_string()), "{what}: {err}");
         assert!(err.contains("itself"), "{what}: {err}");
-        assert_eq!(std::fs::read(&f).unwrap(), bytes, "{what}: input changed");
+        let now = std::fs::read(&f).unwrap();
+        assert!(
+            now == bytes,
+            "{what}: the input is now {} bytes, was {}",
+            now.len(),
+            bytes.len()
+        );
         assert!(std::fs::symlink_metadata(&link).unwrap().is_symlink());
     }
     assert!(leftovers(dir, "recovering").is_empty());
@@ -394,7 +429,13 @@ async fn the_daemon_starts_and_leaves_empty_and_tiny_recordings_untouched_and_sa
     let log = daemon.log();
     for (id, name, content, says) in files {
         let path = d.recordings.join(name);
-        assert_eq!(std::fs::read(&path).unwrap(), content, "{name}");
+        let now = std::fs::read(&path).unwrap();
+        assert!(
+            now == content,
+            "{name}: now {} bytes, was {}",
+            now.len(),
+            content.len()
+        );
         let line = log
             .lines()
             .find(|l| l.contains(name) && l.contains("left untouched"))
