@@ -269,6 +269,39 @@ async fn recovery_at_start_leaves_a_recording_its_writer_holds() {
     server.shutdown().await.unwrap();
 }
 
+/// The positive path of start-up recovery: a truncated recording no one holds is
+/// rewritten in place, complete, with the original's permissions, and its session
+/// `interrupted` with the analysis.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn recovery_at_start_rewrites_a_dead_writers_file_in_place_keeping_its_mode() {
+    use std::os::unix::fs::PermissionsExt;
+    let d = dirs();
+    std::fs::create_dir_all(&d.recordings).unwrap();
+    let path = d.recordings.join("dead.mcap");
+    truncated_recording(&path);
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o604)).unwrap();
+    Store::open(&d.data)
+        .unwrap()
+        .insert_session(&running_session("killed", "dead.mcap"))
+        .unwrap();
+    let server = Server::start(
+        Config::load(&d.config).unwrap(),
+        "127.0.0.1:0".parse().unwrap(),
+    )
+    .await
+    .unwrap();
+    let i = info(&path).unwrap();
+    assert!(i.complete, "{:?}", i.problem);
+    let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
+    assert_eq!(format!("{mode:o}"), "604");
+    assert!(leftovers(&d.recordings, "recovering").is_empty());
+    let s = server.app.store.get_session("killed").unwrap().unwrap();
+    assert_eq!(s.state, "interrupted");
+    assert!(s.error.unwrap().contains("was recovered"));
+    assert!(server.app.store.get_run("dead.mcap").unwrap().is_some());
+    server.shutdown().await.unwrap();
+}
+
 /// A second recorder on a file being written (two sessions given one name) is refused,
 /// and does not empty the file first.
 #[test]
@@ -382,6 +415,13 @@ fn recover_refuses_its_own_input_by_any_path_and_leaves_it_byte_identical() {
     assert!(i.summary_messages.unwrap() > 0);
     assert_eq!(std::fs::read(&f).unwrap(), bytes);
     assert!(leftovers(dir, "recovering").is_empty());
+    // Created like any new file (0666 less the umask), not owner-only as a temp file.
+    use std::os::unix::fs::PermissionsExt;
+    let fresh = dir.join("fresh.mcap");
+    std::fs::write(&fresh, b"").unwrap();
+    let want = std::fs::metadata(&fresh).unwrap().permissions().mode() & 0o777;
+    let got = std::fs::metadata(&out).unwrap().permissions().mode() & 0o777;
+    assert_eq!(format!("{got:o}"), format!("{want:o}"));
 }
 
 #[test]

@@ -321,7 +321,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, FormatError> {
         });
     }
     let file = open_input(input)?;
-    recover_to(input, file, output)
+    recover_to(input, file, output, None)
 }
 
 /// Recovers `path` in place when it has no summary (the daemon's crash recovery):
@@ -342,7 +342,8 @@ pub fn recover_in_place(path: &Path) -> Result<InPlace, FormatError> {
     }
     // A duplicate shares the lock, which `file` keeps until the rename is done.
     let reading = file.try_clone().map_err(io)?;
-    let r = recover_to(path, reading, path).map(InPlace::Recovered);
+    let mode = file.metadata().map_err(io)?.permissions();
+    let r = recover_to(path, reading, path, Some(mode)).map(InPlace::Recovered);
     drop(file);
     r
 }
@@ -398,7 +399,15 @@ fn open_input(input: &Path) -> Result<File, FormatError> {
     Ok(file)
 }
 
-fn recover_to(input: &Path, file: File, output: &Path) -> Result<Recovery, FormatError> {
+/// Copies `file` (opened from `input`) to a verified temporary file renamed over
+/// `output`. The new file gets `mode` (the original's, in place) or, like a created
+/// file, 0666 less the umask.
+fn recover_to(
+    input: &Path,
+    file: File,
+    output: &Path,
+    mode: Option<std::fs::Permissions>,
+) -> Result<Recovery, FormatError> {
     let in_name = input.display().to_string();
     let out_name = output.display().to_string();
     let io = |source| FormatError::Io {
@@ -414,11 +423,18 @@ fn recover_to(input: &Path, file: File, output: &Path) -> Result<Recovery, Forma
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     // Removed on every early return (dropped); renamed over `output` at the end.
-    let tmp = tempfile::Builder::new()
-        .prefix(&format!(".{stem}."))
-        .suffix(".recovering")
-        .tempfile_in(dir)
-        .map_err(io)?;
+    let prefix = format!(".{stem}.");
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(&prefix).suffix(".recovering");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    let tmp = builder.tempfile_in(dir).map_err(io)?;
+    if let Some(mode) = mode {
+        tmp.as_file().set_permissions(mode).map_err(io)?;
+    }
     let tmp_name = tmp.path().display().to_string();
     let out = tmp.as_file().try_clone().map_err(io)?;
     let mut w = RecordingWriter::new(tmp_name.clone(), BufWriter::with_capacity(1 << 20, out))?;
