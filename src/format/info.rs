@@ -302,22 +302,16 @@ const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// into `output` as a valid indexed MCAP file with a summary.
 ///
 /// Never destroys: an `output` that is `input` itself (the same file by device and
-/// inode: through a symlink, a hard link or another spelling of the path) is refused
-/// before anything is written; the new file is written next to `output` under a
+/// inode: through a symlink, a hard link or another spelling of the path) is
+/// [`FormatError::SameFile`], before anything is written; the new file is written next to `output` under a
 /// temporary name, verified (its summary must count the messages kept) and only then
 /// renamed over `output`. An empty or non-MCAP input is [`FormatError::NotMcap`], one
 /// without a single complete message [`FormatError::Empty`]: never a "recovered" file.
 pub fn recover(input: &Path, output: &Path) -> Result<Recovery, FormatError> {
     if same_file(input, output) {
-        return Err(FormatError::Io {
-            path: output.display().to_string(),
-            source: std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                format!(
-                    "is the input {} itself (same file); recover never writes over its input: give another output",
-                    input.display()
-                ),
-            ),
+        return Err(FormatError::SameFile {
+            input: input.display().to_string(),
+            output: output.display().to_string(),
         });
     }
     let file = open_input(input)?;

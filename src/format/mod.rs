@@ -160,6 +160,14 @@ pub enum FormatError {
         /// The file.
         path: String,
     },
+    /// `recover`'s output is its input (the same file by device and inode).
+    #[error("{output}: is the input {input} itself (the same file); recover never writes over its input: give another output")]
+    SameFile {
+        /// The input path.
+        input: String,
+        /// The output path.
+        output: String,
+    },
 }
 
 impl FormatError {
