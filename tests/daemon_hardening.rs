@@ -52,9 +52,14 @@ async fn healthy(addr: SocketAddr) -> Duration {
     t.elapsed()
 }
 
+/// Recording files in the recordings directory (its lock file is not one).
 fn recordings(dir: &Path) -> usize {
     std::fs::read_dir(dir.join("recordings"))
-        .map(|d| d.count())
+        .map(|d| {
+            d.filter_map(Result::ok)
+                .filter(|e| e.path().extension().is_some_and(|x| x == "mcap"))
+                .count()
+        })
         .unwrap_or(0)
 }
 
@@ -271,6 +276,9 @@ async fn shutdown_closes_a_stalled_connection_at_its_deadline() {
     c.daemon.request_timeout_s = 600.0;
     let server = start(&c).await;
     let mut s = stalled(server.addr).await;
+    // Let the server accept it and read its head: a connection still in the kernel's
+    // queue at shutdown is closed with the listener, and would prove nothing.
+    tokio::time::sleep(Duration::from_millis(300)).await;
     let t = Instant::now();
     server.shutdown().await.unwrap();
     let took = t.elapsed();

@@ -235,3 +235,38 @@ async fn a_second_signal_exits_at_once() {
     assert_eq!(st.code(), Some(1), "{st}:\n{}", daemon.log());
     assert!(daemon.log().contains("second signal"), "{}", daemon.log());
 }
+
+/// Issue 11, finding 7: with no `--config`, inside a git work tree, `serve` says where it
+/// writes (its defaults are directories relative to where it runs), once, at start.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn serve_without_a_config_in_a_git_work_tree_says_where_it_writes() {
+    let tree = tempfile::tempdir().unwrap();
+    std::fs::create_dir(tree.path().join(".git")).unwrap();
+    let sub = tree.path().join("sub");
+    std::fs::create_dir(&sub).unwrap();
+    let stderr = tree.path().join("stderr.txt");
+    let port = common::process::free_port();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .args(["serve", "--bind", &format!("127.0.0.1:{port}")])
+        .current_dir(&sub)
+        .stdin(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&stderr).unwrap())
+        .spawn()
+        .unwrap();
+    let addr: std::net::SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    common::wait_for("the daemon to listen", Duration::from_secs(30), || async {
+        tokio::net::TcpStream::connect(addr).await.ok().map(|_| ())
+    })
+    .await;
+    let _ = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    assert!(child.wait().unwrap().success());
+    let log = std::fs::read_to_string(&stderr).unwrap();
+    let want = format!(
+        "inside the git work tree {}: writing recordings to ./recordings and the store to ./var",
+        tree.path().display()
+    );
+    assert!(log.contains(&want), "{log}");
+    assert!(sub.join("recordings").is_dir() && sub.join("var").is_dir());
+}
