@@ -120,6 +120,11 @@ pub struct ReplayArgs {
     /// Stage description for Table 3 (default: the embedded deploy/stage.toml).
     #[arg(long)]
     pub stage: Option<PathBuf>,
+    /// Let partial runs (truncated, stopped, recovered, with dropped points) feed the
+    /// workspace and Table 3's measured rows; they are marked wherever used. Without
+    /// it they keep their own tables and are left out, and the report says why.
+    #[arg(long)]
+    pub allow_partial: bool,
     /// Capture parameters, overriding the config file.
     #[command(flatten)]
     pub capture: CaptureFlags,
@@ -394,7 +399,11 @@ fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
             }
         };
     bar.finish_and_clear();
-    let mut report = report;
+    let mut report = if args.allow_partial {
+        crate::report::Report::assemble(report.runs, report.warnings, true)
+    } else {
+        report
+    };
     attach_stage_model(&mut report, args.stage.as_deref())?;
     let (main, extra) = match args.format {
         ReportFormat::Text => (crate::report::text::render(&report), None),

@@ -10,6 +10,8 @@
 //! - [`run`]: [`analyze_run`], one run's `ratio`, `stroke_um`, `errors`,
 //!   `cross_coupling_percent` and `warnings` with the keys of report JSON v1
 //!   (`recording-format.md` section 3), and [`residuals`] for the error plots.
+//! - [`coverage`]: run completeness: measured against the planned program, and why
+//!   a run is partial.
 //! - [`workspace`](mod@workspace): `workspace_um` from the runs' output strokes.
 //! - [`resolution`]: small-equal-step runs: detection and the resolution summary.
 //! - [`iso230`]: ISO 230-2 bidirectional accuracy, repeatability and reversal.
@@ -29,6 +31,7 @@
 
 #![deny(missing_docs)]
 
+pub mod coverage;
 pub mod dynamics;
 pub mod iso230;
 pub mod moments;

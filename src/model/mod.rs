@@ -9,6 +9,9 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 
 pub use crate::format::proto::SampleBlock;
+pub use program::{PlannedProgram, ProgramInfo};
+
+mod program;
 
 /// The format string of a recording's `/session` message.
 pub const SESSION_FORMAT: &str = "stagecal/1";
@@ -130,13 +133,6 @@ pub struct StageInfo {
     pub id: String,
 }
 
-/// `session.program`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ProgramInfo {
-    /// Name of the target program (a preset name, or a lab's own).
-    pub name: String,
-}
-
 /// `session.screw`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScrewInfo {
@@ -247,6 +243,16 @@ pub enum SessionError {
     /// No channels at all.
     #[error("channels is empty")]
     NoChannels,
+    /// A number is below the one it must not be below.
+    #[error("{field} is {value}, below {bound}")]
+    Order {
+        /// The JSON path of the field.
+        field: String,
+        /// Its value.
+        value: f64,
+        /// The lower bound (another field's value).
+        bound: f64,
+    },
 }
 
 impl Session {
@@ -282,6 +288,9 @@ impl Session {
                 });
             }
             positive(&p("range_um"), c.range_um)?;
+        }
+        if let Some(planned) = self.program.as_ref().and_then(|p| p.planned.as_ref()) {
+            planned.validate()?;
         }
         Ok(())
     }

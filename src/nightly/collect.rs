@@ -120,6 +120,8 @@ fn cached(store: &Store, rec: &Recording, problems: &mut Vec<String>) -> Option<
         return None;
     }
     match serde_json::from_str::<RunReport>(&row.report_json) {
+        // A run analyzed before runs carried their coverage is analyzed again.
+        Ok(run) if run.coverage.is_none() => None,
         Ok(run) => Some(run),
         Err(e) => {
             problems.push(format!(
@@ -218,16 +220,20 @@ pub fn runs(
 /// The runs of the trend window from the store: nights `first ..= last` (the local
 /// date of each row's `file_mtime_ns`), modified before `until_ns`. `tonight`'s runs
 /// replace the store's rows of the same recording (and stand in for them when the
-/// store has none). Damaged rows are problems.
+/// store has none). Damaged rows are problems. Partial runs are left out, each named
+/// with why in `left_out`, unless `allow_partial`.
+#[allow(clippy::too_many_arguments)]
 pub fn trend_runs(
     store: Option<&Store>,
     tonight: &[RunReport],
     tonight_mtimes: &BTreeMap<String, u64>,
-    first: NaiveDate,
-    last: NaiveDate,
+    (first, last): (NaiveDate, NaiveDate),
     until_ns: u64,
+    allow_partial: bool,
+    left_out: &mut Vec<String>,
     problems: &mut Vec<String>,
 ) -> Vec<TrendRun> {
+    let mut partial: BTreeMap<String, String> = BTreeMap::new();
     let mut by_name: BTreeMap<String, TrendRun> = BTreeMap::new();
     let in_window = |mtime: u64| {
         let night = local_ns(mtime).date_naive();
@@ -244,7 +250,15 @@ pub fn trend_runs(
                         continue;
                     };
                     match serde_json::from_str::<RunReport>(&row.report_json) {
+                        Ok(run) if run.is_partial() && !allow_partial => {
+                            by_name.remove(&row.recording);
+                            partial.insert(
+                                row.recording.clone(),
+                                run.partial_why().unwrap_or_default(),
+                            );
+                        }
                         Ok(run) => {
+                            partial.remove(&row.recording);
                             by_name.insert(
                                 row.recording.clone(),
                                 TrendRun::from_run(&row.recording, night, &run),
@@ -268,12 +282,23 @@ pub fn trend_runs(
             continue;
         };
         if let Some(night) = in_window(mtime) {
+            if run.is_partial() && !allow_partial {
+                by_name.remove(&run.recording);
+                partial.insert(run.recording.clone(), run.partial_why().unwrap_or_default());
+                continue;
+            }
+            partial.remove(&run.recording);
             by_name.insert(
                 run.recording.clone(),
                 TrendRun::from_run(&run.recording, night, run),
             );
         }
     }
+    left_out.extend(
+        partial
+            .into_iter()
+            .map(|(name, why)| format!("{name}: {why}")),
+    );
     by_name.into_values().collect()
 }
 

@@ -116,6 +116,12 @@ pub struct ReportArgs {
     /// Stage description for Table 3 (default: the embedded deploy/stage.toml).
     #[arg(long)]
     pub stage: Option<PathBuf>,
+    /// Let partial runs (truncated, stopped, recovered, with dropped points) feed the
+    /// workspace, Table 3's measured rows and the trends; they are marked wherever
+    /// used. Without it they keep their own tables and are left out, and the report
+    /// says which and why.
+    #[arg(long)]
+    pub allow_partial: bool,
 }
 
 /// What [`generate`] needs.
@@ -137,6 +143,8 @@ pub struct NightlyOptions {
     pub stage: Option<PathBuf>,
     /// Capture parameters of the replays.
     pub capture: CaptureConfig,
+    /// Partial runs feed the workspace, Table 3 and the trends (`--allow-partial`).
+    pub allow_partial: bool,
 }
 
 impl NightlyOptions {
@@ -157,6 +165,7 @@ impl NightlyOptions {
             nights: DEFAULT_NIGHTS,
             stage: None,
             capture: CaptureConfig::default(),
+            allow_partial: false,
         }
     }
 
@@ -200,6 +209,7 @@ impl NightlyOptions {
             formats,
             nights: args.nights.clamp(1, MAX_NIGHTS),
             stage: args.stage.clone(),
+            allow_partial: args.allow_partial,
             ..NightlyOptions::new(
                 period,
                 args.recordings.clone(),
@@ -289,6 +299,26 @@ pub fn workspace_note(report: &Report) -> Option<String> {
     if report.workspace_um.is_some() {
         return None;
     }
+    // The runs the workspace was made from; partial runs left out are named.
+    let left_out: Vec<String> = report
+        .runs
+        .iter()
+        .filter(|r| r.is_partial() && !report.partial_allowed())
+        .map(|r| {
+            format!(
+                "the {} run {} is partial and left out: {}",
+                r.axis,
+                r.recording,
+                r.partial_why().unwrap_or_default()
+            )
+        })
+        .collect();
+    if !left_out.is_empty() {
+        return Some(format!(
+            "{} (--allow-partial uses partial runs)",
+            left_out.join("; ")
+        ));
+    }
     let count = |axis: Axis| report.runs.iter().filter(|r| r.axis == axis).count();
     let only = |n: usize, one: &str, axis: &str, other: &str| {
         if n == 1 {
@@ -357,7 +387,7 @@ pub fn build(
     };
     let now_ns = ns_of(now);
     let got = collect::runs(&recs, store, &opts.capture, now_ns, &mut problems);
-    let mut report = Report::new(got.runs, got.warnings);
+    let mut report = Report::assemble(got.runs, got.warnings, opts.allow_partial);
     crate::cli::attach_stage_model(&mut report, opts.stage.as_deref())
         .map_err(|e| NightlyError::Model { source: e.into() })?;
     let nights = opts.nights.clamp(1, MAX_NIGHTS);
@@ -366,13 +396,15 @@ pub fn build(
         .checked_sub_days(Days::new(u64::from(nights - 1)))
         .unwrap_or(NaiveDate::MIN);
     let mtimes: BTreeMap<String, u64> = recs.iter().map(|r| (r.name.clone(), r.mtime_ns)).collect();
+    let mut left_out = Vec::new();
     let trend_runs = collect::trend_runs(
         store,
         &report.runs,
         &mtimes,
-        first,
-        last,
+        (first, last),
         collect::end_ns(period),
+        opts.allow_partial,
+        &mut left_out,
         &mut problems,
     );
     let series = build_series(&trend_runs, first, last, BASELINE_NIGHTS);
@@ -407,6 +439,7 @@ pub fn build(
             grouped_by: GROUPED_BY,
             limits: LIMITS_RULE,
             series,
+            left_out,
         },
         out_of_control: ooc,
     };

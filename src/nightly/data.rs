@@ -126,6 +126,10 @@ pub struct Trends {
     pub limits: &'static str,
     /// One chart per metric.
     pub series: Vec<Series>,
+    /// Partial runs of the window left out of the trends, each with why (empty with
+    /// `--allow-partial`, or when every run was complete).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub left_out: Vec<String>,
 }
 
 /// How a run is placed in a night (the text of [`Trends::grouped_by`]).

@@ -60,6 +60,22 @@ pub fn render(r: &NightlyReport, period_text: &str) -> String {
         any = true;
         let _ = writeln!(s, "- Store: {p}");
     }
+    for run in &r.report.runs {
+        if let Some(why) = run.partial_why() {
+            any = true;
+            let _ = writeln!(
+                s,
+                "- Partial run: {} ({}-axis): {why}{}",
+                run.recording,
+                run.axis,
+                if r.report.partial_allowed() {
+                    " (used: --allow-partial)"
+                } else {
+                    " (left out of the workspace, Table 3 and the trends)"
+                }
+            );
+        }
+    }
     for c in n.recordings.iter().filter(|c| c.error.is_some()) {
         any = true;
         let _ = writeln!(
@@ -120,6 +136,12 @@ pub fn render(r: &NightlyReport, period_text: &str) -> String {
         t.nights, t.first_night, t.last_night
     );
     let _ = writeln!(s, "Each night is {}. Limits: {}.\n", t.grouped_by, t.limits);
+    for l in &t.left_out {
+        let _ = writeln!(s, "- Left out of the trends (partial run): {l}");
+    }
+    if !t.left_out.is_empty() {
+        s.push('\n');
+    }
     let _ = writeln!(
         s,
         "| Metric | Nights | Latest | Centre | Sigma | LCL | UCL | Out of control |"

@@ -74,6 +74,7 @@ fn table3_markdown(report: &Report) -> Option<String> {
         workspace_um: None,
         table3: Some(report.table3.clone()?),
         warnings: Vec::new(),
+        partial: None,
     };
     let md = crate::report::markdown::render(&only);
     md.find("**Table 3.**").map(|i| md[i..].to_string())
@@ -187,10 +188,18 @@ fn attention(s: &mut String, r: &NightlyReport) {
         .filter(|(_, run)| !run.stats.warnings.is_empty())
         .collect();
     let failed: Vec<_> = n.recordings.iter().filter(|c| c.error.is_some()).collect();
+    let partial: Vec<(usize, &RunReport, String)> = r
+        .report
+        .runs
+        .iter()
+        .enumerate()
+        .filter_map(|(i, run)| Some((i, run, run.partial_why()?)))
+        .collect();
     let none = n.out_of_control.is_empty()
         && n.problems.is_empty()
         && failed.is_empty()
-        && warned.is_empty();
+        && warned.is_empty()
+        && partial.is_empty();
     let _ = writeln!(
         s,
         "<section id=\"attention\" class=\"attention{}\" aria-labelledby=\"attention-h\">\n<h2 id=\"attention-h\">Needs attention</h2>",
@@ -241,6 +250,29 @@ fn attention(s: &mut String, r: &NightlyReport) {
                 "<li><code>{}</code>: {}</li>",
                 esc(&c.name),
                 esc(c.error.as_deref().unwrap_or(""))
+            );
+        }
+        s.push_str("</ul>\n");
+    }
+    if !partial.is_empty() {
+        let _ = writeln!(
+            s,
+            "<h3>Partial runs ({})</h3>\n<p>{}</p>\n<ul>",
+            partial.len(),
+            if r.report.partial_allowed() {
+                "Used in the workspace, Table 3 and the trends because --allow-partial was given."
+            } else {
+                "Their own tables are below; they are left out of the workspace, Table 3's measured rows and the trends (--allow-partial uses them)."
+            }
+        );
+        for (i, run, why) in partial {
+            let _ = writeln!(
+                s,
+                "<li><span class=\"tag bad\">partial</span> <a href=\"#run-{}\">{}</a> ({}-axis): {}</li>",
+                i + 1,
+                esc(&run.recording),
+                run.axis,
+                esc(&why)
             );
         }
         s.push_str("</ul>\n");
@@ -309,7 +341,14 @@ fn summary(s: &mut String, report: &Report, sources: &BTreeMap<&str, RunSource>)
             i + 1,
             esc(&run.recording),
             run.axis,
-            run.points.len(),
+            match &run.coverage {
+                Some(c) if !c.complete => format!(
+                    "{}{} <span class=\"tag bad\">partial</span>",
+                    run.points.len(),
+                    c.planned.map_or(String::new(), |p| format!(" of {}", p.commands))
+                ),
+                _ => run.points.len().to_string(),
+            },
             num(st.ratio.slope, 5),
             ci,
             num(st.stroke_um.input, 2),
@@ -332,8 +371,15 @@ fn workspace(s: &mut String, r: &NightlyReport) {
         (Some(w), _) => {
             let _ = writeln!(
                 s,
-                "<p>Maximum inscribed rectangle from the largest output strokes of the x and y runs: <strong>{:.1} × {:.1} µm = {:.1} µm²</strong>.</p>",
-                w.x, w.y, w.area_um2
+                "<p>Maximum inscribed rectangle from the largest output strokes of the x and y runs: <strong>{:.1} × {:.1} µm = {:.1} µm²</strong>{}.</p>",
+                w.x,
+                w.y,
+                w.area_um2,
+                if r.report.partial_allowed() {
+                    " <span class=\"tag bad\">partial</span> (includes partial runs: --allow-partial)"
+                } else {
+                    ""
+                }
             );
         }
         (None, note) => {
@@ -391,6 +437,15 @@ fn trends(s: &mut String, r: &NightlyReport) {
         esc(t.grouped_by),
         esc(t.limits)
     );
+    if !t.left_out.is_empty() {
+        s.push_str(
+            "<p>Partial runs left out of the trends (--allow-partial uses them):</p>\n<ul>\n",
+        );
+        for l in &t.left_out {
+            let _ = writeln!(s, "<li>{}</li>", esc(l));
+        }
+        s.push_str("</ul>\n");
+    }
     s.push_str("<div class=\"scroll\">\n<table>\n<caption>Control limits of the trends (values in the unit of each metric).</caption>\n<thead><tr><th scope=\"col\">Metric</th><th scope=\"col\" class=\"num\">Nights</th><th scope=\"col\" class=\"num\">Latest</th><th scope=\"col\" class=\"num\">Centre</th><th scope=\"col\" class=\"num\">Sigma</th><th scope=\"col\" class=\"num\">LCL</th><th scope=\"col\" class=\"num\">UCL</th><th scope=\"col\" class=\"num\">Baseline nights</th><th scope=\"col\" class=\"num\">Out of control</th></tr></thead>\n<tbody>\n");
     for series in &t.series {
         let d = series.metric.digits();

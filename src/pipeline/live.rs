@@ -551,6 +551,20 @@ fn run(
         let now = sim.session().nominal_time_ns(sim.generated());
         run.outputs(f, now)?;
     }
+    if state == SessionState::Stopped {
+        // Say so in the recording, so a replay knows the run is partial.
+        let log_time = sim.session().nominal_time_ns(sim.generated());
+        let elapsed_s = sim.generated() as f64 / sim.session().daq.sample_rate_hz;
+        run.record(RecordMsg::Event {
+            log_time,
+            event: Event {
+                level: crate::model::Level::Warn,
+                code: crate::analysis::coverage::SESSION_STOPPED.into(),
+                message: format!("stopped on request after {elapsed_s:.1} s"),
+                channel: None,
+            },
+        })?;
+    }
     let report = run
         .report()
         .unwrap_or_else(|| Report::new(Vec::new(), Vec::new()));

@@ -2,9 +2,10 @@
 //! memory. Several recordings run in parallel, one per worker thread.
 
 use crate::align::{Aligner, CaptureConfig, Output};
+use crate::analysis::coverage::{Observed, SESSION_STOPPED};
 use crate::format::{FormatError, FrameReader};
 use crate::model::Frame;
-use crate::report::{build_run, Report, RunReport};
+use crate::report::{build_run_observed, Report, RunReport};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -58,6 +59,13 @@ fn align_frames(
     let mut captured = Vec::new();
     let mut warnings = Vec::new();
     let mut session = None;
+    // What the coverage needs besides the points: truncation, a stop event, the
+    // commands read and the end of the last block (in samples).
+    let mut observed = Observed {
+        commands: Some(0),
+        ..Observed::default()
+    };
+    let mut samples_end = 0u64;
     let take = |outs: Vec<Output>, captured: &mut Vec<_>, warnings: &mut Vec<String>| {
         for o in outs {
             match o {
@@ -82,22 +90,28 @@ fn align_frames(
             Ok(Frame::Block {
                 log_time, block, ..
             }) => {
+                samples_end = samples_end.max(block.first_sample + block.counts.len() as u64);
                 if let Some(a) = aligner.as_mut() {
                     let o = a.push_block(log_time, &block);
                     take(o, &mut captured, &mut warnings);
                 }
             }
             Ok(Frame::Command { log_time, command }) => {
+                observed.commands = observed.commands.map(|c| c + 1);
                 if let Some(a) = aligner.as_mut() {
                     let o = a.push_command(log_time, command);
                     take(o, &mut captured, &mut warnings);
                 }
+            }
+            Ok(Frame::Event { event, .. }) if event.code == SESSION_STOPPED => {
+                observed.stopped = Some(event.message);
             }
             Ok(Frame::Event { .. } | Frame::Derived { .. }) => {}
             Err(e) if e.is_message_error() => {
                 warnings.push(format!("skipped a malformed message: {e}"))
             }
             Err(e) if e.is_partial() && session.is_some() => {
+                observed.truncated = Some(e.to_string());
                 warnings.push(e.to_string());
                 break;
             }
@@ -116,7 +130,10 @@ fn align_frames(
     if captured.is_empty() {
         warnings.push(format!("{name}: no point was captured"));
     }
-    Ok(build_run(&name, &session, &captured, warnings))
+    observed.duration_s = Some(samples_end as f64 / session.daq.sample_rate_hz);
+    Ok(build_run_observed(
+        &name, &session, &captured, warnings, &observed,
+    ))
 }
 
 /// Replays several recordings on up to `threads` worker threads (0: one per core) and

@@ -1,4 +1,5 @@
-//! CSV: the points of every run, and the error tables.
+//! CSV: the points of every run, and the error tables (one row per run and role,
+//! with the run's coverage: `complete` yes/no and its description).
 
 use super::{table_roles, Report};
 use std::fmt::Write;
@@ -35,7 +36,7 @@ pub fn points(report: &Report) -> String {
 /// The error tables (Tables 1–2) and ratio of every run.
 pub fn tables(report: &Report) -> String {
     let mut s = String::from(
-        "recording,axis,role,n,mean_um,sd_um,se_um,min_um,max_um,range_um,ratio,ratio_ci95_lo,ratio_ci95_hi,stroke_input_um,stroke_output_um\n",
+        "recording,axis,role,n,mean_um,sd_um,se_um,min_um,max_um,range_um,ratio,ratio_ci95_lo,ratio_ci95_hi,stroke_input_um,stroke_output_um,complete,coverage\n",
     );
     for run in &report.runs {
         let st = &run.stats;
@@ -44,7 +45,7 @@ pub fn tables(report: &Report) -> String {
             let ci = st.ratio.slope_ci95;
             let _ = writeln!(
                 s,
-                "{},{},{role},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{role},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 field(&run.recording),
                 run.axis,
                 e.map(|e| e.n.to_string()).unwrap_or_default(),
@@ -59,6 +60,15 @@ pub fn tables(report: &Report) -> String {
                 opt(ci.map(|c| c[1])),
                 opt(st.stroke_um.input),
                 opt(st.stroke_um.output),
+                run.coverage
+                    .as_ref()
+                    .map_or("", |c| if c.complete { "yes" } else { "no" }),
+                field(
+                    &run.coverage
+                        .as_ref()
+                        .map(|c| c.describe())
+                        .unwrap_or_default()
+                ),
             );
         }
     }

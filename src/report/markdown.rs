@@ -20,6 +20,17 @@ pub fn render(report: &Report) -> String {
                 super::InputSource::Commanded => "commanded angles",
             }
         );
+        if let Some(c) = &run.coverage {
+            let _ = writeln!(
+                s,
+                "**Coverage:** {}\n",
+                if c.complete {
+                    c.describe()
+                } else {
+                    format!("**{}**", c.describe())
+                }
+            );
+        }
         let _ = writeln!(
             s,
             "**Table {}.** Measured results in direction of {}-axis (residuals from each axis's least-squares line on the input).\n",
@@ -99,12 +110,26 @@ pub fn render(report: &Report) -> String {
         }
         s.push('\n');
     }
+    let partial_used = report.partial_allowed();
     match &report.workspace_um {
         Some(w) => {
             let _ = writeln!(
                 s,
-                "**Workspace** (maximum inscribed rectangle): {:.1} × {:.1} µm = {:.1} µm²",
-                w.x, w.y, w.area_um2
+                "**Workspace** (maximum inscribed rectangle): {:.1} × {:.1} µm = {:.1} µm²{}",
+                w.x,
+                w.y,
+                w.area_um2,
+                if partial_used {
+                    " (**PARTIAL**: includes partial runs, `--allow-partial`)"
+                } else {
+                    ""
+                }
+            );
+        }
+        None if report.partial.is_some() && !partial_used => {
+            let _ = writeln!(
+                s,
+                "**Workspace**: not computed from complete runs (needs at least one x run and one y run; partial runs are left out)."
             );
         }
         None => {
@@ -113,6 +138,9 @@ pub fn render(report: &Report) -> String {
                 "**Workspace**: not computed (needs at least one x run and one y run)."
             );
         }
+    }
+    if let Some(note) = report.partial_note() {
+        let _ = writeln!(s, "\n**Partial runs:** {note}");
     }
     if let Some(t) = &report.table3 {
         let _ = writeln!(

@@ -11,6 +11,7 @@ pub mod markdown;
 pub mod text;
 
 use crate::align::Captured;
+use crate::analysis::coverage::{self, Coverage, Observed};
 use crate::analysis::{self, Dynamics, Resolution, RunStats, Workspace};
 use crate::model::{Axis, Point, Role, RoleSd, Session};
 use crate::stage::command::ModelReport;
@@ -51,6 +52,70 @@ pub struct RunReport {
     pub resolution: Option<Resolution>,
     /// Natural frequency and damping from the ring-downs after the settled steps.
     pub dynamics: Dynamics,
+    /// How much of its planned program the run holds (`None` only in a run analyzed
+    /// before coverage existed, e.g. an old row of the results store).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coverage: Option<Coverage>,
+}
+
+impl RunReport {
+    /// True when the run's coverage says it is not complete.
+    pub fn is_partial(&self) -> bool {
+        self.coverage.as_ref().is_some_and(|c| !c.complete)
+    }
+
+    /// Why the run is partial (`None` when it is not).
+    pub fn partial_why(&self) -> Option<String> {
+        let c = self.coverage.as_ref().filter(|c| !c.complete)?;
+        Some(format!("{} ({})", c.why(), c.summary()))
+    }
+
+    /// Marks the run as recovered after the daemon stopped while it ran, with a
+    /// warning saying how much was lost. For the daemon's crash recovery, which knows
+    /// this when it rewrites a recording without an end (the rewritten file reads as
+    /// whole). Calling it twice changes nothing.
+    pub fn mark_recovered(&mut self) {
+        let c = self.coverage.get_or_insert_with(|| Coverage {
+            complete: true,
+            planned: None,
+            commands: None,
+            points: self.points.len() as u64,
+            input_span_um: self.stats.stroke_um.input,
+            duration_s: None,
+            recovered: false,
+            reasons: Vec::new(),
+        });
+        if c.recovered {
+            return;
+        }
+        c.mark_recovered();
+        if let Some(r) = c.reasons.first() {
+            self.stats
+                .warnings
+                .push(format!("partial run: {}", r.message));
+        }
+    }
+}
+
+/// The partial runs of a report: left out of the workspace, Table 3's measured rows
+/// and the trends, or (`allowed`, `--allow-partial`) used and marked.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartialRuns {
+    /// True when the user asked for partial runs to be used (`--allow-partial`).
+    pub allowed: bool,
+    /// Each partial run and why it is partial.
+    pub runs: Vec<PartialRun>,
+}
+
+/// One partial run of a report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartialRun {
+    /// The recording.
+    pub recording: String,
+    /// Its axis.
+    pub axis: Axis,
+    /// Why it is partial, with its coverage figures.
+    pub why: String,
 }
 
 /// A whole report.
@@ -69,6 +134,9 @@ pub struct Report {
     /// Recordings that could not be used at all, and other report-level warnings.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// Present when a run is partial: which, why, and whether they were used.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub partial: Option<PartialRuns>,
 }
 
 /// Table 3 of a report: rows, relative errors and notes.
@@ -87,17 +155,74 @@ pub struct ReportTable3 {
 }
 
 impl Report {
-    /// Assembles a report from runs (computing the workspace).
+    /// Assembles a report from runs (computing the workspace from the complete runs).
     pub fn new(runs: Vec<RunReport>, warnings: Vec<String>) -> Report {
-        let workspace_um =
-            analysis::workspace(runs.iter().map(|r| (r.axis, r.stats.stroke_um.output)));
+        Report::assemble(runs, warnings, false)
+    }
+
+    /// Assembles a report from runs. Partial runs feed the workspace (and later Table
+    /// 3) only when `allow_partial`; either way they are listed in `partial`.
+    pub fn assemble(runs: Vec<RunReport>, warnings: Vec<String>, allow_partial: bool) -> Report {
+        let partial_runs: Vec<PartialRun> = runs
+            .iter()
+            .filter_map(|r| {
+                Some(PartialRun {
+                    recording: r.recording.clone(),
+                    axis: r.axis,
+                    why: r.partial_why()?,
+                })
+            })
+            .collect();
+        let workspace_um = analysis::workspace(
+            runs.iter()
+                .filter(|r| allow_partial || !r.is_partial())
+                .map(|r| (r.axis, r.stats.stroke_um.output)),
+        );
         Report {
             format: REPORT_FORMAT.into(),
             runs,
             workspace_um,
             table3: None,
             warnings,
+            partial: (!partial_runs.is_empty()).then_some(PartialRuns {
+                allowed: allow_partial,
+                runs: partial_runs,
+            }),
         }
+    }
+
+    /// True when partial runs may feed the workspace, Table 3 and the trends.
+    pub fn partial_allowed(&self) -> bool {
+        self.partial.as_ref().is_some_and(|p| p.allowed)
+    }
+
+    /// The runs that feed the report-level results: the complete ones, or all of them
+    /// with `--allow-partial`.
+    pub fn usable_runs(&self) -> impl Iterator<Item = &RunReport> {
+        let allowed = self.partial_allowed();
+        self.runs.iter().filter(move |r| allowed || !r.is_partial())
+    }
+
+    /// One sentence on the partial runs: left out of (or, when allowed, used in) the
+    /// workspace, Table 3's measured rows and the trends. `None` when there are none.
+    pub fn partial_note(&self) -> Option<String> {
+        let p = self.partial.as_ref()?;
+        let list: Vec<String> = p
+            .runs
+            .iter()
+            .map(|r| format!("{} ({}-axis): {}", r.recording, r.axis, r.why))
+            .collect();
+        Some(if p.allowed {
+            format!(
+                "partial runs USED (--allow-partial) in the workspace, Table 3 and the nightly trends: {}",
+                list.join("; ")
+            )
+        } else {
+            format!(
+                "partial runs left out of the workspace, Table 3's measured rows and the nightly trends (--allow-partial uses them): {}",
+                list.join("; ")
+            )
+        })
     }
 
     /// Adds Table 3: the model's predictions against the measured runs. The measured
@@ -109,8 +234,7 @@ impl Report {
         let mut notes = Vec::new();
         let measured = |axis: Axis, notes: &mut Vec<String>| -> Option<Table3Values> {
             let sweep = self
-                .runs
-                .iter()
+                .usable_runs()
                 .filter(|r| r.axis == axis && r.resolution.is_none())
                 .filter(|r| r.stats.stroke_um.output.is_some() && r.stats.ratio.slope.is_some())
                 .max_by(|a, b| {
@@ -121,14 +245,14 @@ impl Report {
                         .unwrap_or(std::cmp::Ordering::Equal)
                 })?;
             let min = self
-                .runs
-                .iter()
+                .usable_runs()
                 .filter(|r| r.axis == axis)
                 .find_map(|r| r.resolution.as_ref().map(|res| (r, res.output_step_um)));
             let input = sweep.stats.stroke_um.input.unwrap_or(0.0);
             notes.push(format!(
-                "Measured, {axis}-axis: output at maximum input = output stroke of {} over {:.1} um of input; average ratio = its least-squares slope{}.",
+                "Measured, {axis}-axis: output at maximum input = output stroke of {}{} over {:.1} um of input; average ratio = its least-squares slope{}.",
                 sweep.recording,
+                if sweep.is_partial() { " (PARTIAL run)" } else { "" },
                 input,
                 match &min {
                     Some((r, _)) => format!("; output at minimum input = mean output step of {}", r.recording),
@@ -196,12 +320,27 @@ impl Report {
 }
 
 /// Turns absolute captured points into a run report (points relative to the first),
-/// and analyzes it. `warnings` are the alignment's and the reader's, in order.
+/// and analyzes it. `warnings` are the alignment's and the reader's, in order. The
+/// coverage knows only the points and the plan; [`build_run_observed`] is given
+/// what the reader saw.
 pub fn build_run(
     recording: &str,
     session: &Session,
     captured: &[Captured],
     warnings: Vec<String>,
+) -> RunReport {
+    build_run_observed(recording, session, captured, warnings, &Observed::default())
+}
+
+/// [`build_run`] with what the replay observed (truncation, a stop event, commands and
+/// samples read), for the run's coverage. A partial run whose reason has no warning
+/// of its own yet (a stop, an unexplained end) gets one.
+pub fn build_run_observed(
+    recording: &str,
+    session: &Session,
+    captured: &[Captured],
+    warnings: Vec<String>,
+    observed: &Observed,
 ) -> RunReport {
     let has_input = session.channel_for(Role::Input).is_some();
     let pitch = session.screw.pitch_um;
@@ -255,8 +394,15 @@ pub fn build_run(
     };
     let fits: Vec<_> = captured.iter().filter_map(|c| c.ringdown).collect();
     let dynamics = analysis::summarize_dynamics(&fits);
+    let coverage = coverage::assess(session, observed, &points);
     let mut all = warnings;
     all.append(&mut stats.warnings);
+    for r in &coverage.reasons {
+        use coverage::ShortfallCode as C;
+        if matches!(r.code, C::Stopped | C::EndedEarly) {
+            all.push(format!("partial run: {}", r.message));
+        }
+    }
     stats.warnings = all;
     RunReport {
         recording: recording.to_string(),
@@ -271,6 +417,7 @@ pub fn build_run(
         stats,
         resolution,
         dynamics,
+        coverage: Some(coverage),
     }
 }
 

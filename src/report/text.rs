@@ -1,6 +1,7 @@
 //! The paper's layout as plain text: per run, Table 1 (x run) or Table 2 (y run) as
 //! the two sub-tables Mean/SD/SE and Min/Max/Range, then ratio, strokes,
-//! cross-coupling, resolution; then the workspace.
+//! cross-coupling, resolution; each run's coverage (complete or PARTIAL, and why);
+//! then the workspace and which partial runs it leaves out.
 
 use super::{error_subtables, num, table_number, Report, RunReport};
 use crate::model::Role;
@@ -18,12 +19,26 @@ pub fn render(report: &Report) -> String {
     if !report.runs.is_empty() {
         s.push('\n');
     }
+    let partial_used = report.partial_allowed();
     match &report.workspace_um {
         Some(w) => {
             let _ = writeln!(
                 s,
-                "Workspace (maximum inscribed rectangle): {:.1} x {:.1} um = {:.1} um^2",
-                w.x, w.y, w.area_um2
+                "Workspace (maximum inscribed rectangle): {:.1} x {:.1} um = {:.1} um^2{}",
+                w.x,
+                w.y,
+                w.area_um2,
+                if partial_used {
+                    " (PARTIAL: includes partial runs, --allow-partial)"
+                } else {
+                    ""
+                }
+            );
+        }
+        None if report.partial.is_some() && !partial_used => {
+            let _ = writeln!(
+                s,
+                "Workspace: not computed from complete runs (needs at least one x run and one y run; partial runs are left out)"
             );
         }
         None => {
@@ -32,6 +47,9 @@ pub fn render(report: &Report) -> String {
                 "Workspace: not computed (needs at least one x run and one y run)"
             );
         }
+    }
+    if let Some(note) = report.partial_note() {
+        let _ = writeln!(s, "note: {note}");
     }
     if let Some(t) = &report.table3 {
         let _ = writeln!(s);
@@ -95,6 +113,9 @@ fn run_text(s: &mut String, run: &RunReport) {
             super::InputSource::Commanded => "the commanded angles",
         }
     );
+    if let Some(c) = &run.coverage {
+        let _ = writeln!(s, "Coverage: {}", c.describe());
+    }
     let _ = writeln!(s);
     let _ = writeln!(
         s,

@@ -23,8 +23,8 @@ pub mod plan;
 pub use config::{AxisModel, ConfigError, SimConfig, PRESETS, VOLTS_PER_COUNT};
 
 use crate::model::{
-    Axis, ChannelInfo, DaqInfo, Direction, Frame, ProgramInfo, Role, SampleBlock, ScrewCommand,
-    ScrewInfo, Session, StageInfo, SESSION_FORMAT,
+    Axis, ChannelInfo, DaqInfo, Direction, Frame, PlannedProgram, ProgramInfo, Role, SampleBlock,
+    ScrewCommand, ScrewInfo, Session, StageInfo, SESSION_FORMAT,
 };
 use plan::{Backlash, Plan};
 use rand::{Rng, SeedableRng};
@@ -163,6 +163,26 @@ struct ChannelModel {
     bursts: Vec<(u64, u64)>,
 }
 
+/// `session.program.planned` of a plan: its commands, the span of their commanded
+/// inputs and the acquisition's length in nominal sample time (`total` samples at
+/// `fs`, which is what a replay measures of a whole recording). `None` for a plan
+/// without commands.
+fn planned_program(plan: &Plan, pitch_um: f64, total: u64, fs: f64) -> Option<PlannedProgram> {
+    let inputs: Vec<f64> = plan
+        .commands
+        .iter()
+        .map(|c| c.command.commanded_input_um(pitch_um))
+        .collect();
+    let from = inputs.iter().copied().reduce(f64::min)?;
+    let to = inputs.iter().copied().reduce(f64::max)?;
+    Some(PlannedProgram {
+        commands: inputs.len() as u64,
+        input_from_um: from,
+        input_to_um: to,
+        duration_s: total as f64 / fs,
+    })
+}
+
 /// The twin, as an iterator of frames in log-time order.
 pub struct Simulation {
     config: SimConfig,
@@ -273,6 +293,7 @@ impl Simulation {
             axis: config.program.axis,
             program: Some(ProgramInfo {
                 name: config.program.name.clone(),
+                planned: planned_program(&plan, config.session.pitch_um, total, fs),
             }),
             screw: ScrewInfo {
                 pitch_um: config.session.pitch_um,
@@ -353,6 +374,10 @@ impl Simulation {
         sim.repeat.clear();
         sim.truth.points.clear();
         sim.total = u64::MAX;
+        // Nothing is planned: the commands come as they are posted.
+        if let Some(p) = sim.session.program.as_mut() {
+            p.planned = None;
+        }
         sim.operator = plan::Operator::new(&sim.config);
         Ok(sim)
     }
