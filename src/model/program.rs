@@ -62,3 +62,51 @@ impl PlannedProgram {
         super::positive("program.planned.duration_s", self.duration_s)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::model::Session;
+
+    fn session(program: &str) -> Session {
+        let mut v: serde_json::Value =
+            serde_json::from_str(include_str!("../../tests/data/session_example.json")).unwrap();
+        v["program"] = serde_json::from_str(program).unwrap();
+        serde_json::from_value(v).unwrap()
+    }
+
+    #[test]
+    fn planned_is_optional_and_round_trips() {
+        // Without it (older recordings, third-party writers): valid, planned unknown.
+        let s = session(r#"{ "name": "lab-own" }"#);
+        s.validate().unwrap();
+        assert_eq!(s.program.as_ref().unwrap().planned, None);
+        assert!(!serde_json::to_string(&s).unwrap().contains("planned"));
+        let s = session(
+            r#"{ "name": "paper-x", "planned": { "commands": 32, "input_from_um": 0.0,
+                 "input_to_um": 350.0, "duration_s": 43.0 } }"#,
+        );
+        s.validate().unwrap();
+        let p = s.program.as_ref().unwrap().planned.unwrap();
+        assert_eq!(p.input_span_um(), 350.0);
+        let back: Session = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
+        assert_eq!(back, s);
+    }
+
+    #[test]
+    fn bad_planned_numbers_name_the_field() {
+        let bad = |planned: &str| {
+            session(&format!(r#"{{ "name": "p", "planned": {planned} }}"#))
+                .validate()
+                .unwrap_err()
+                .to_string()
+        };
+        assert_eq!(
+            bad(r#"{ "commands": 3, "input_from_um": 10, "input_to_um": 5, "duration_s": 1 }"#),
+            "program.planned.input_to_um is 5, below 10"
+        );
+        assert_eq!(
+            bad(r#"{ "commands": 3, "input_from_um": 0, "input_to_um": 5, "duration_s": 0 }"#),
+            "program.planned.duration_s must be a positive finite number, got 0"
+        );
+    }
+}
