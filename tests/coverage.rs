@@ -412,7 +412,7 @@ fn coverage_of_a_truncated_twin_run_matches_the_truth() {
         before(end_s - 0.05),
         before(end_s + 0.05)
     );
-    assert!(commands >= 2 && commands < 8, "{commands}");
+    assert!((2..8).contains(&commands), "{commands}");
     assert_eq!(cov.points, r.points.len() as u64);
     assert_eq!(
         codes(&r).contains(&ShortfallCode::DroppedPoints),
