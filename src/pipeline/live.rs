@@ -14,11 +14,12 @@
 //! A point appears in the live state as soon as the aligner captures it.
 
 use crate::align::{Aligner, CaptureConfig, Captured, Output};
+use crate::analysis::coverage::Observed;
 use crate::format::recorder::FlushHandle;
 use crate::format::recorder::RecordMsg;
 use crate::format::{Recorder, RecorderConfig};
 use crate::model::{Direction, Event, Frame, Point, Preview, Role, ScrewCommand, Session};
-use crate::report::{build_run, Report};
+use crate::report::{build_run_observed, Report};
 use crate::source::sim::Simulation;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -288,6 +289,8 @@ struct Run<'a> {
     next_sample: Vec<(u32, u64)>,
     preview: Vec<(u32, f64, u64)>,
     last_progress: u64,
+    /// What a replay of the recording will observe (for the run's coverage).
+    observed: Observed,
 }
 
 impl Run<'_> {
@@ -301,11 +304,12 @@ impl Run<'_> {
     fn report(&self) -> Option<Report> {
         let s = self.session.as_ref()?;
         Some(Report::new(
-            vec![build_run(
+            vec![build_run_observed(
                 self.name,
                 s,
                 &self.captured,
                 self.warnings.clone(),
+                &self.observed,
             )],
             Vec::new(),
         ))
@@ -372,6 +376,7 @@ impl Run<'_> {
                 self.session = Some(session);
             }
             Frame::Command { log_time, command } => {
+                self.observed.commands = self.observed.commands.map(|c| c + 1);
                 self.record(RecordMsg::Command {
                     log_time,
                     command: command.clone(),
@@ -387,6 +392,10 @@ impl Run<'_> {
                 block,
             } => {
                 let n = block.counts.len() as u64;
+                if let Some(s) = &self.session {
+                    let end = (block.first_sample + n) as f64 / s.daq.sample_rate_hz;
+                    self.observed.duration_s = self.observed.duration_s.map(|d| d.max(end));
+                }
                 // Samples lost in transport (DAQ gaps), per channel.
                 match self
                     .next_sample
@@ -509,6 +518,11 @@ fn run(
         next_sample: Vec::new(),
         preview: Vec::new(),
         last_progress: 0,
+        observed: Observed {
+            commands: Some(0),
+            duration_s: Some(0.0),
+            ..Observed::default()
+        },
     };
     let started = sim.session().started_ns;
     let wall0 = Instant::now();
@@ -551,16 +565,24 @@ fn run(
         let now = sim.session().nominal_time_ns(sim.generated());
         run.outputs(f, now)?;
     }
-    if state == SessionState::Stopped {
-        // Say so in the recording, so a replay knows the run is partial.
+    let planned = sim
+        .session()
+        .program
+        .as_ref()
+        .is_some_and(|p| p.planned.is_some());
+    if state == SessionState::Stopped && planned {
+        // A program stopped before its end: say so in the recording, so a replay knows
+        // the run is partial (an interactive session has no program to cut short).
         let log_time = sim.session().nominal_time_ns(sim.generated());
         let elapsed_s = sim.generated() as f64 / sim.session().daq.sample_rate_hz;
+        let message = format!("stopped on request after {elapsed_s:.1} s");
+        run.observed.stopped = Some(message.clone());
         run.record(RecordMsg::Event {
             log_time,
             event: Event {
                 level: crate::model::Level::Warn,
                 code: crate::analysis::coverage::SESSION_STOPPED.into(),
-                message: format!("stopped on request after {elapsed_s:.1} s"),
+                message,
                 channel: None,
             },
         })?;
