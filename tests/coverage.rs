@@ -548,3 +548,34 @@ fn a_live_session_stopped_early_records_session_stopped() {
     );
     assert!(r.points.len() < 8);
 }
+
+#[test]
+fn shipped_session_headers_carry_a_plan_that_validates_against_the_session_schema() {
+    let schema: Value = serde_json::from_str(
+        &std::fs::read_to_string(root().join("schemas/session.schema.json")).unwrap(),
+    )
+    .unwrap();
+    let v = jsonschema::draft202012::new(&schema).unwrap();
+    for (name, commands) in [("paper-x", 32), ("paper-y", 32), ("paper-resolution-x", 21)] {
+        let path = root().join(format!("recordings/{name}.mcap"));
+        let mut r = stagecal::format::FrameReader::open(&path).unwrap();
+        let Some(Ok(Frame::Session { session, .. })) = r.next() else {
+            panic!("{name}: no /session first");
+        };
+        let planned = session.program.as_ref().unwrap().planned.unwrap();
+        assert_eq!(planned.commands, commands, "{name}");
+        let json = serde_json::to_value(&session).unwrap();
+        assert!(v.is_valid(&json), "{name}: {json}");
+        // Without the plan (an older file) it is valid too; a plan without its
+        // duration is not.
+        let mut old = json.clone();
+        old["program"].as_object_mut().unwrap().remove("planned");
+        assert!(v.is_valid(&old));
+        let mut bad = json.clone();
+        bad["program"]["planned"]
+            .as_object_mut()
+            .unwrap()
+            .remove("duration_s");
+        assert!(!v.is_valid(&bad));
+    }
+}
