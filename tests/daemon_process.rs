@@ -130,6 +130,19 @@ async fn after_kill_9_the_next_start_recovers_the_recording_and_loses_at_most_a_
     let runs = v["report"]["runs"].as_array().unwrap();
     assert_eq!(runs.len(), 1, "{v}");
     assert_eq!(runs[0]["recording"], path.display().to_string());
+    // Finding 6: the run says it was recovered and how much of the program it holds.
+    let cov = &runs[0]["coverage"];
+    assert_eq!(cov["recovered"], true, "{cov}");
+    assert_eq!(cov["complete"], false, "{cov}");
+    let why = cov.to_string();
+    assert!(why.contains("recovered after the daemon stopped"), "{why}");
+    assert!(
+        runs[0]["warnings"].as_array().is_some_and(|w| w
+            .iter()
+            .any(|w| w.as_str().unwrap_or("").contains("recovered"))),
+        "{}",
+        runs[0]["warnings"]
+    );
     assert_eq!(stored_state(&d.data, &id), "interrupted");
     // It is not live in this daemon: nothing to follow.
     let r = get(again.addr, &format!("/api/v1/sessions/{id}/events")).await;

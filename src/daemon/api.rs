@@ -431,6 +431,7 @@ async fn recording_report(
                 &path,
                 &name,
                 crate::cli::now_ns(),
+                false,
             )?
             .ok_or_else(|| anyhow::anyhow!("{name}: the recording cannot be analyzed"))?,
         };

@@ -42,7 +42,7 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
             }
             Ok(InPlace::Recovered(_)) => {
                 recovered.push(name.clone());
-                analyze_into_store(store, &config.capture, &path, &name, now)?;
+                analyze_into_store(store, &config.capture, &path, &name, now, true)?;
                 (
                     store.get_run(&name)?.map(|r| r.report_json),
                     "the daemon stopped while the session ran; the recording was recovered"
@@ -94,6 +94,7 @@ pub fn analyze_into_store(
     path: &Path,
     name: &str,
     now: u64,
+    recovered: bool,
 ) -> anyhow::Result<Option<RunRow>> {
     let meta = std::fs::metadata(path)?;
     let mtime = meta
@@ -101,13 +102,17 @@ pub fn analyze_into_store(
         .ok()
         .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
         .map_or(0, |d| d.as_nanos() as u64);
-    let run = match crate::pipeline::replay::replay_file(path, capture, &|_| {}) {
+    let mut run = match crate::pipeline::replay::replay_file(path, capture, &|_| {}) {
         Ok(r) => r,
         Err(e) => {
             tracing::warn!(recording = %name, error = %e, "cannot analyze the recording");
             return Ok(None);
         }
     };
+    if recovered {
+        // The rewritten file reads as whole: say that it is what a crash left.
+        run.mark_recovered();
+    }
     let started = session_started(path).unwrap_or(0);
     let row = RunRow::from_run(name, started, meta.len(), mtime, now, &run);
     store.put_run(&row)?;

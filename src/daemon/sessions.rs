@@ -441,6 +441,7 @@ impl App {
                 &path,
                 name,
                 now,
+                false,
             ) {
                 tracing::error!(session = %e.id, error = %err, "cannot analyze the session's recording");
             }
