@@ -289,3 +289,56 @@ async fn shutdown_closes_a_stalled_connection_at_its_deadline() {
     // The stalled connection was closed, not left to the process's end.
     let (_, _) = closed_within(&mut s, Duration::from_secs(2)).await;
 }
+
+/// A daemon left running for months keeps only the last `KEEP_ENDED` ended sessions in
+/// memory (each holds its event buffer); older ones are served from the store, and the
+/// counters of `/metrics` go on counting them.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn only_the_last_ended_sessions_stay_in_memory_and_metrics_keep_counting() {
+    use stagecal::daemon::sessions::KEEP_ENDED;
+    let dir = tempfile::tempdir().unwrap();
+    let mut c = config(dir.path());
+    c.daemon.max_sessions = 4;
+    let server = start(&c).await;
+    let addr = server.addr;
+    let n = KEEP_ENDED + 6;
+    let mut ids = Vec::new();
+    for seed in 0..n as u64 {
+        let body = json!({"source": {"kind": "sim", "preset": "paper-resolution-x",
+            "sample_rate_hz": 2048, "speed": 1000, "seed": seed, "targets_um": [100, 101]},
+            "record": false});
+        let r = post(addr, "/api/v1/sessions", &body).await;
+        assert_eq!(r.status, 201, "{}", r.text());
+        let id = r.json()["id"].as_str().unwrap().to_string();
+        common::wait_for("the session to end", Duration::from_secs(30), || async {
+            let v = get(addr, &format!("/api/v1/sessions/{id}")).await.json();
+            (v["state"] != "running").then_some(())
+        })
+        .await;
+        ids.push(id);
+    }
+    // Retiring runs after each session's result is stored: wait for the last one.
+    common::wait_for("retiring", Duration::from_secs(10), || async {
+        server.app.entry(&ids[5]).is_none().then_some(())
+    })
+    .await;
+    for (i, id) in ids.iter().enumerate() {
+        let live = server.app.entry(id).is_some();
+        assert_eq!(live, i >= n - KEEP_ENDED, "session {i} in memory: {live}");
+        // Retired or not, the session is served, from the store if need be.
+        let v = get(addr, &format!("/api/v1/sessions/{id}")).await.json();
+        assert_eq!(v["state"], "finished", "{v}");
+        assert_eq!(
+            v["report"]["runs"][0]["points"].as_array().unwrap().len(),
+            2
+        );
+    }
+    let m = get(addr, "/metrics").await.text();
+    let points = common::metric(&m, "stagecal_points_captured_total").unwrap();
+    assert_eq!(
+        points,
+        (2 * n) as f64,
+        "every session's points are still counted"
+    );
+    server.shutdown().await.unwrap();
+}

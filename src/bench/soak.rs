@@ -228,9 +228,9 @@ pub fn run(minutes: f64, viewers: usize) -> anyhow::Result<()> {
         per_min(&samples[warm..])
     );
     println!(
-        "  {} sessions, {samples_in} samples, dropped samples {dropped}; viewer drops {} (stagecal_viewer_drops_total); polls {} ok, {} failed",
+        "  {} sessions, {samples_in} samples, dropped samples {dropped}; viewer drops {} (stagecal_viewer_events_dropped_total); polls {} ok, {} failed",
         sessions.len(),
-        metric("stagecal_viewer_drops_total"),
+        metric("stagecal_viewer_events_dropped_total"),
         polls.load(Ordering::Relaxed),
         poll_errors.load(Ordering::Relaxed)
     );

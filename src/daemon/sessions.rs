@@ -169,6 +169,9 @@ pub struct App {
     pub reports: std::sync::OnceLock<crate::nightly::Reports>,
     /// The last error writing to the store (shown on `/healthz`).
     store_fault: Mutex<Option<String>>,
+    /// Final figures of ended sessions no longer kept in `sessions` (see
+    /// [`KEEP_ENDED`]): `/metrics` counts them on.
+    retired: Mutex<LiveFigures>,
     /// Set once `/healthz` has logged the store's problem (logged once, shown always).
     pub store_fault_logged: std::sync::atomic::AtomicBool,
 }
@@ -216,6 +219,7 @@ impl App {
             reports: std::sync::OnceLock::new(),
             store_fault: Mutex::new(None),
             store_fault_logged: Default::default(),
+            retired: Mutex::new(LiveFigures::default()),
         }
     }
 
@@ -402,6 +406,7 @@ impl App {
             let app2 = app.clone();
             let _ = tokio::task::spawn_blocking(move || app2.persist(&e2, &res)).await;
             let _ = done_tx.send(true);
+            app.retire_ended();
         });
         let entry = self
             .entry(&id)
@@ -619,6 +624,36 @@ impl App {
         }
     }
 
+    /// Keeps at most [`KEEP_ENDED`] ended sessions in memory: older ones (by start) are
+    /// dropped from `sessions`, their final figures added to `retired`. A daemon left
+    /// running for months would otherwise keep every session's event buffer. Their
+    /// results stay in the store (`GET /api/v1/sessions/{id}` serves them from there).
+    fn retire_ended(&self) {
+        let Ok(mut m) = self.sessions.lock() else {
+            return;
+        };
+        let mut ended: Vec<(u64, String)> = m
+            .values()
+            .filter(|e| *e.done.borrow())
+            .map(|e| (e.created_ns, e.id.clone()))
+            .collect();
+        if ended.len() <= KEEP_ENDED {
+            return;
+        }
+        ended.sort();
+        let mut r = self.retired.lock().unwrap_or_else(|p| p.into_inner());
+        for (_, id) in &ended[..ended.len() - KEEP_ENDED] {
+            if let Some(e) = m.remove(id) {
+                let s = e.shared.snapshot();
+                r.samples += s.progress.samples;
+                r.points += s.progress.points;
+                r.dropped += s.progress.dropped_samples;
+                r.viewer_drops += s.progress.viewer_drops;
+                r.flushes += e.flush.as_ref().map_or(0, FlushHandle::flushes);
+            }
+        }
+    }
+
     /// Live figures for `/metrics`.
     pub fn live_figures(&self) -> LiveFigures {
         let mut f = LiveFigures::default();
@@ -637,9 +672,21 @@ impl App {
                 *f.by_state.entry(state).or_insert(0) += 1;
             }
         }
-        // Every session of this run, ended or not: entries are never removed, and
-        // an ended session's figures are final, so the sums only grow.
-        for e in self.entries() {
+        // Every session of this run, ended or not: an ended session's figures are
+        // final, and those of retired ones are kept in `retired`, so the sums only grow.
+        // Both are read under the sessions lock, which retiring holds too: no session
+        // is counted twice or not at all.
+        let entries: Vec<Arc<Entry>> = {
+            let m = self.sessions.lock().unwrap_or_else(|p| p.into_inner());
+            let r = self.retired.lock().unwrap_or_else(|p| p.into_inner());
+            f.samples += r.samples;
+            f.points += r.points;
+            f.dropped += r.dropped;
+            f.viewer_drops += r.viewer_drops;
+            f.flushes += r.flushes;
+            m.values().cloned().collect()
+        };
+        for e in entries {
             let s = e.shared.snapshot();
             f.samples += s.progress.samples;
             f.points += s.progress.points;
@@ -693,6 +740,10 @@ fn check_source(src: &SourceSpec, preset: &SimConfig) -> Result<(), SessionError
 /// `source.sample_rate_hz`, Hz: up to the USB-4432's 102.4 kS/s, and from 2048 S/s, the
 /// lowest rate that samples the twin's stage modes (501 and 709 Hz) above Nyquist.
 pub const SAMPLE_RATE_HZ: (f64, f64) = (2048.0, 102_400.0);
+
+/// Ended sessions kept in memory (live view, events replay of their end); older ones
+/// are served from the store.
+pub const KEEP_ENDED: usize = 64;
 
 /// The flush cadence of one session's recording, on tokio's clock: a chunk close is
 /// asked for every `interval` from the session's start until it ends (the recorder
