@@ -355,6 +355,21 @@ async fn recording_report(
     Path(name): Path<String>,
 ) -> ApiResult<Response> {
     let path = recording_path(&app, &name)?;
+    // A running session of this daemon writes `<id>.mcap`: nothing final to analyze yet.
+    // (Its recorder is finished before its state leaves `running`, so a session seen
+    // ended here has a complete file.)
+    if let Some(entry) = name.strip_suffix(".mcap").and_then(|id| app.entry(id)) {
+        let running = entry.shared.snapshot().state == crate::pipeline::live::SessionState::Running;
+        if running && entry.recording.as_deref() == Some(name.as_str()) {
+            return Err(ApiError::new(
+                StatusCode::CONFLICT,
+                format!(
+                    "{name:?} is still being written by session {:?} (running): ask again when it ended",
+                    entry.id
+                ),
+            ));
+        }
+    }
     let app2 = app.clone();
     let report = tokio::task::spawn_blocking(move || -> anyhow::Result<crate::report::Report> {
         let meta = std::fs::metadata(&path)?;
@@ -420,15 +435,38 @@ async fn make_report(State(app): State<Arc<App>>) -> ApiResult<Response> {
     }
 }
 
+/// The documented shape of a report date, `^[0-9]{4}-[0-9]{2}-[0-9]{2}$`.
+fn date_shaped(date: &str) -> bool {
+    let b = date.as_bytes();
+    b.len() == 10
+        && b.iter().enumerate().all(|(i, c)| {
+            if i == 4 || i == 7 {
+                *c == b'-'
+            } else {
+                c.is_ascii_digit()
+            }
+        })
+}
+
 fn serve_report(app: &App, date: &str, file: Option<&str>) -> ApiResult<Response> {
     use crate::nightly::scheduler::ReportFileError;
+    // Not of the shape: 400. Of the shape but not a calendar date (2026-02-30): it
+    // names no report, 404, like a calendar date without a report.
+    if !date_shaped(date) {
+        return Err(ApiError::new(
+            StatusCode::BAD_REQUEST,
+            format!("{date:?} is not a date YYYY-MM-DD"),
+        ));
+    }
     let out = &app.config.nightly.out_dir;
     let (path, media) = crate::nightly::scheduler::report_file(out, date, file).map_err(|e| {
-        let status = match e {
-            ReportFileError::BadDate(_) => StatusCode::BAD_REQUEST,
-            _ => StatusCode::NOT_FOUND,
+        let message = match e {
+            ReportFileError::BadDate(_) => {
+                format!("no report for {date:?}: it is not a calendar date")
+            }
+            e => e.to_string(),
         };
-        ApiError::new(status, e.to_string())
+        ApiError::new(StatusCode::NOT_FOUND, message)
     })?;
     let body = std::fs::read(&path).map_err(|e| {
         ApiError::new(

@@ -1,0 +1,139 @@
+#!/usr/bin/env bash
+# API fuzzing: schemathesis (pinned) runs every check, all four phases (examples,
+# coverage, fuzzing, stateful), against a live `stagecal serve` started here in a temp
+# directory: once with the default configuration (no auth_token) and once with an
+# auth_token (schemathesis sends the token; with it, the description's security is
+# read as required, so `ignored_auth` probes every POST without and with a wrong
+# token). Any failure or error fails the script. The daemon is stopped on exit.
+#
+# Usage: .ci/schemathesis.sh            (STAGECAL_BIN overrides target/debug/stagecal;
+#        ST_EXAMPLES, ST_SEED override the budget and the seed)
+# The configured checks and why are listed in README.md, "API fuzzing".
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+ST_VERSION=4.32.5
+ST_SEED=${ST_SEED:-20261216}
+ST_EXAMPLES=${ST_EXAMPLES:-40}
+bin=${STAGECAL_BIN:-target/debug/stagecal}
+
+if [ "$(python3 -m schemathesis.cli --version 2>/dev/null | grep -o '[0-9][0-9.]*' | head -1)" != "$ST_VERSION" ]; then
+    python3 -m pip install --quiet --disable-pip-version-check "schemathesis==$ST_VERSION"
+fi
+[ -x "$bin" ] || cargo build --locked --quiet
+
+work=$(mktemp -d)
+pid=
+stop_daemon() {
+    if [ -n "$pid" ]; then
+        kill -TERM "$pid" 2>/dev/null || true
+        wait "$pid" 2>/dev/null || true
+        pid=
+    fi
+}
+cleanup() {
+    stop_daemon
+    rm -rf "$work"
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM
+
+# run_case NAME TOKEN: one daemon, one schemathesis run. TOKEN empty: no auth_token.
+run_case() {
+    local name=$1 token=$2
+    local dir="$work/$name"
+    mkdir -p "$dir"
+    {
+        echo "[daemon]"
+        echo "recordings_dir = \"$dir/recordings\""
+        echo "data_dir = \"$dir/var\""
+        echo "max_sessions = 2"
+        echo "shutdown_timeout_s = 10.0"
+        [ -n "$token" ] && echo "auth_token = \"$token\""
+        echo "[nightly]"
+        echo "out_dir = \"$dir/reports\""
+    } >"$dir/stagecal.toml"
+
+    "$bin" serve --config "$dir/stagecal.toml" --bind 127.0.0.1:0 2>"$dir/daemon.log" &
+    pid=$!
+    local url=
+    for _ in $(seq 1 300); do
+        url=$(sed -n 's/^stagecal serve: listening on \(http:[^ ]*\).*/\1/p' "$dir/daemon.log")
+        [ -n "$url" ] && break
+        kill -0 "$pid" 2>/dev/null || { cat "$dir/daemon.log"; echo "the daemon died at start"; exit 1; }
+        sleep 0.1
+    done
+    [ -n "$url" ] || { cat "$dir/daemon.log"; echo "the daemon did not start"; exit 1; }
+
+    # The description as this configuration makes it true: without a token it is used
+    # as is (security optional); with a token, the no-token alternative `{}` is dropped
+    # from every operation's `security`, so the bearer token is required.
+    local spec="$dir/openapi.json"
+    python3 - "$spec" "$token" <<'EOF'
+import json, sys
+out, token = sys.argv[1], sys.argv[2]
+doc = json.load(open("deploy/openapi.json"))
+if token:
+    for item in doc["paths"].values():
+        for op in item.values():
+            if isinstance(op, dict) and "security" in op:
+                op["security"] = [s for s in op["security"] if s]
+json.dump(doc, open(out, "w"))
+EOF
+
+    local conf="$dir/schemathesis.toml"
+    {
+        cat .ci/schemathesis.toml
+        if [ -n "$token" ]; then
+            echo
+            echo "[auth.openapi.bearerAuth]"
+            echo "bearer = \"$token\""
+        fi
+    } >"$conf"
+
+    echo "== schemathesis $ST_VERSION, $name: $url (seed $ST_SEED, $ST_EXAMPLES examples per operation)"
+    local start=$SECONDS rc=0
+    timeout 600 python3 -m schemathesis.cli --config-file "$conf" run "$spec" \
+        --url "$url" \
+        --checks all \
+        --phases examples,coverage,fuzzing,stateful \
+        --seed "$ST_SEED" \
+        --max-examples "$ST_EXAMPLES" \
+        --generation-database none \
+        --workers 1 \
+        --no-color \
+        --request-timeout 20 \
+        --report junit --report-dir "$dir/report" || rc=$?
+    echo "== $name: schemathesis exit $rc after $((SECONDS - start)) s"
+
+    # The daemon must still answer, and stop cleanly.
+    if ! curl -fsS --max-time 10 "$url/healthz" >/dev/null; then
+        echo "$name: the daemon does not answer /healthz after the run"
+        rc=1
+    fi
+    kill -TERM "$pid"
+    local drc=0
+    wait "$pid" || drc=$?
+    pid=
+    if [ "$drc" != 0 ]; then
+        tail -20 "$dir/daemon.log"
+        echo "$name: the daemon exited $drc on SIGTERM"
+        rc=1
+    fi
+    if grep -q "panicked" "$dir/daemon.log"; then
+        grep -B2 -A5 "panicked" "$dir/daemon.log" | head -40
+        echo "$name: the daemon panicked"
+        rc=1
+    fi
+    return "$rc"
+}
+
+# Both configurations run, whatever the first found; any finding fails the script.
+status=0
+run_case no-token "" || status=1
+run_case token "ci-$(od -An -N8 -tx1 /dev/urandom | tr -d ' \n')" || status=1
+if [ "$status" != 0 ]; then
+    echo "== schemathesis: findings above (failures, errors, or the daemon's health)"
+    exit 1
+fi
+echo "== schemathesis: no failures, no errors, in both configurations"
