@@ -233,6 +233,28 @@ pub fn sse_events(spec: &Value, body: &str) -> Vec<(String, Value)> {
     out
 }
 
+/// A tokio runtime that, when dropped (also while a failed assertion unwinds), does not
+/// wait for the daemon's blocking tasks: a failing test then fails instead of hanging
+/// on a session it never stopped.
+pub struct Rt(Option<tokio::runtime::Runtime>);
+
+impl Rt {
+    pub fn new() -> Self {
+        Rt(Some(tokio::runtime::Runtime::new().unwrap()))
+    }
+    pub fn block_on<F: std::future::Future>(&self, f: F) -> F::Output {
+        self.0.as_ref().unwrap().block_on(f)
+    }
+}
+
+impl Drop for Rt {
+    fn drop(&mut self) {
+        if let Some(rt) = self.0.take() {
+            rt.shutdown_background();
+        }
+    }
+}
+
 pub fn config(dir: &Path) -> Config {
     let mut c = Config::default();
     c.daemon.recordings_dir = dir.join("recordings");

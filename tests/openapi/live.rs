@@ -12,7 +12,7 @@ use std::net::SocketAddr;
 fn a_live_daemon_answers_as_documented() {
     let spec = spec();
     let dir = tempfile::tempdir().unwrap();
-    let rt = tokio::runtime::Runtime::new().unwrap();
+    let rt = Rt::new();
     let bind: SocketAddr = "127.0.0.1:0".parse().unwrap();
     let server = rt
         .block_on(Server::start(config(dir.path()), bind))

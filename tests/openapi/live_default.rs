@@ -14,7 +14,7 @@ fn without_auth_token_posts_need_no_token() {
     let dir = tempfile::tempdir().unwrap();
     let mut c = config(dir.path());
     c.daemon.auth_token = None;
-    let rt = tokio::runtime::Runtime::new().unwrap();
+    let rt = Rt::new();
     let bind: SocketAddr = "127.0.0.1:0".parse().unwrap();
     let server = rt.block_on(Server::start(c, bind)).unwrap();
     let a = server.addr;
