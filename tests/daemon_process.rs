@@ -9,166 +9,14 @@
 
 mod common;
 
-use common::{get, post, wait_for};
-use serde_json::{json, Value};
+use common::get;
+use common::process::{
+    dirs, serve, start_session, wait_elapsed, Dirs, FLUSH_INTERVAL_S, SHUTDOWN_TIMEOUT_S,
+};
+use serde_json::Value;
 use stagecal::format::info::info;
-use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
-
-const SHUTDOWN_TIMEOUT_S: f64 = 5.0;
-const FLUSH_INTERVAL_S: f64 = 1.0;
-
-/// A daemon child process; killed (by its pid) if a test fails while it runs.
-struct Daemon {
-    child: Option<Child>,
-    addr: SocketAddr,
-    stderr: PathBuf,
-}
-
-impl Daemon {
-    fn pid(&self) -> u32 {
-        self.child.as_ref().expect("running").id()
-    }
-
-    /// Sends `signal` with `kill(1)`.
-    fn signal(&self, signal: &str) {
-        let st = Command::new("kill")
-            .arg(format!("-{signal}"))
-            .arg(self.pid().to_string())
-            .status()
-            .expect("kill runs");
-        assert!(st.success(), "kill -{signal} {}", self.pid());
-    }
-
-    /// Waits for the process to exit; panics after `timeout`.
-    async fn wait(&mut self, timeout: Duration) -> ExitStatus {
-        let deadline = Instant::now() + timeout;
-        let child = self.child.as_mut().expect("running");
-        loop {
-            if let Some(st) = child.try_wait().unwrap() {
-                self.child = None;
-                return st;
-            }
-            if Instant::now() > deadline {
-                panic!(
-                    "the daemon did not exit within {timeout:?}; stderr:\n{}",
-                    self.log()
-                );
-            }
-            tokio::time::sleep(Duration::from_millis(10)).await;
-        }
-    }
-
-    fn log(&self) -> String {
-        std::fs::read_to_string(&self.stderr).unwrap_or_default()
-    }
-}
-
-impl Drop for Daemon {
-    fn drop(&mut self) {
-        if let Some(mut c) = self.child.take() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-struct Dirs {
-    _tmp: tempfile::TempDir,
-    config: PathBuf,
-    recordings: PathBuf,
-    data: PathBuf,
-    root: PathBuf,
-}
-
-fn dirs() -> Dirs {
-    let tmp = tempfile::tempdir().unwrap();
-    let root = tmp.path().to_path_buf();
-    let recordings = root.join("recordings");
-    let data = root.join("var");
-    let config = root.join("stagecal.toml");
-    // TOML literal strings: no escapes in the paths.
-    let text = format!(
-        "[daemon]\nrecordings_dir = '{}'\ndata_dir = '{}'\nshutdown_timeout_s = {SHUTDOWN_TIMEOUT_S:?}\n\
-         flush_interval_s = {FLUSH_INTERVAL_S:?}\n",
-        recordings.display(),
-        data.display()
-    );
-    std::fs::write(&config, text).unwrap();
-    Dirs {
-        _tmp: tmp,
-        config,
-        recordings,
-        data,
-        root,
-    }
-}
-
-fn free_port() -> u16 {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    l.local_addr().unwrap().port()
-}
-
-/// Starts `stagecal serve` on a free port and waits for `/healthz`.
-async fn serve(d: &Dirs, run: &str) -> Daemon {
-    let addr: SocketAddr = format!("127.0.0.1:{}", free_port()).parse().unwrap();
-    let stderr = d.root.join(format!("stderr-{run}.txt"));
-    let child = Command::new(env!("CARGO_BIN_EXE_stagecal"))
-        .arg("serve")
-        .arg("--config")
-        .arg(&d.config)
-        .arg("--bind")
-        .arg(addr.to_string())
-        .env("STAGECAL_LOG", "info")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(&stderr).unwrap())
-        .spawn()
-        .expect("the binary starts");
-    let mut daemon = Daemon {
-        child: Some(child),
-        addr,
-        stderr,
-    };
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        if tokio::net::TcpStream::connect(addr).await.is_ok() {
-            let r = get(addr, "/healthz").await;
-            assert_eq!(r.status, 200);
-            assert_eq!(r.json()["status"], "ok");
-            return daemon;
-        }
-        if let Some(st) = daemon.child.as_mut().unwrap().try_wait().unwrap() {
-            panic!("the daemon exited ({st}) before serving:\n{}", daemon.log());
-        }
-        assert!(Instant::now() < deadline, "no /healthz:\n{}", daemon.log());
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-}
-
-/// A program session at real time (25 s of `paper-resolution-x` at 2048 S/s).
-async fn start_session(addr: SocketAddr, seed: u64) -> Value {
-    let body = json!({
-        "source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 1,
-                   "seed": seed, "sample_rate_hz": 2048},
-        "record": true
-    });
-    let r = post(addr, "/api/v1/sessions", &body).await;
-    assert_eq!(r.status, 201, "{}", r.text());
-    r.json()
-}
-
-/// Waits until the session has acquired `s` seconds of data.
-async fn wait_elapsed(addr: SocketAddr, id: &str, s: f64) {
-    wait_for("acquired data", Duration::from_secs(30), || async {
-        let v = get(addr, &format!("/api/v1/sessions/{id}")).await.json();
-        assert_eq!(v["state"], "running", "{v}");
-        (v["progress"]["elapsed_s"].as_f64().unwrap() >= s).then_some(())
-    })
-    .await;
-}
 
 fn now_ns() -> u64 {
     SystemTime::now()
@@ -282,6 +130,19 @@ async fn after_kill_9_the_next_start_recovers_the_recording_and_loses_at_most_a_
     let runs = v["report"]["runs"].as_array().unwrap();
     assert_eq!(runs.len(), 1, "{v}");
     assert_eq!(runs[0]["recording"], path.display().to_string());
+    // Finding 6: the run says it was recovered and how much of the program it holds.
+    let cov = &runs[0]["coverage"];
+    assert_eq!(cov["recovered"], true, "{cov}");
+    assert_eq!(cov["complete"], false, "{cov}");
+    let why = cov.to_string();
+    assert!(why.contains("recovered after the daemon stopped"), "{why}");
+    assert!(
+        runs[0]["warnings"].as_array().is_some_and(|w| w
+            .iter()
+            .any(|w| w.as_str().unwrap_or("").contains("recovered"))),
+        "{}",
+        runs[0]["warnings"]
+    );
     assert_eq!(stored_state(&d.data, &id), "interrupted");
     // It is not live in this daemon: nothing to follow.
     let r = get(again.addr, &format!("/api/v1/sessions/{id}/events")).await;
@@ -330,4 +191,95 @@ async fn after_kill_9_the_next_start_recovers_the_recording_and_loses_at_most_a_
 
     again.signal("TERM");
     assert_eq!(again.wait(Duration::from_secs(10)).await.code(), Some(0));
+}
+
+/// Issue 10: SIGTERM always ends the process within `shutdown_timeout_s`, whatever is
+/// open: running sessions, an event-stream viewer, and a client that never finishes
+/// its request (which, before, held the graceful shutdown until the timeout and the
+/// process beyond it).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_exits_within_the_timeout_with_sessions_viewers_and_stalled_clients_open() {
+    let d = dirs();
+    let mut daemon = serve(&d, "sigterm-busy").await;
+    let addr = daemon.addr;
+    let mut views = Vec::new();
+    for seed in [31, 32, 33] {
+        views.push(start_session(addr, seed).await);
+    }
+    let id = views[0]["id"].as_str().unwrap().to_string();
+    wait_elapsed(addr, &id, 1.0).await;
+    let _viewer = common::Sse::open(addr, &format!("/api/v1/sessions/{id}/events")).await;
+    let _stalled = common::stalled(addr).await;
+    let t = Instant::now();
+    daemon.signal("TERM");
+    let st = daemon
+        .wait(Duration::from_secs_f64(SHUTDOWN_TIMEOUT_S + 1.0))
+        .await;
+    let took = t.elapsed();
+    println!("SIGTERM with 3 sessions, a viewer and a stalled client: exit {st} in {took:?}");
+    assert!(st.success(), "{st}:\n{}", daemon.log());
+    assert!(
+        took.as_secs_f64() <= SHUTDOWN_TIMEOUT_S,
+        "took {took:?}:\n{}",
+        daemon.log()
+    );
+    for v in &views {
+        let (_, path) = recording(&d, v);
+        assert!(info(&path).unwrap().complete, "{}", path.display());
+        assert_eq!(stored_state(&d.data, v["id"].as_str().unwrap()), "stopped");
+    }
+}
+
+/// A second signal ends the process at once, without waiting for the graceful part.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_signal_exits_at_once() {
+    let d = dirs();
+    let mut daemon = serve(&d, "second-signal").await;
+    let _stalled = common::stalled(daemon.addr).await;
+    let t = Instant::now();
+    daemon.signal("TERM");
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    daemon.signal("INT");
+    let st = daemon.wait(Duration::from_secs(3)).await;
+    let took = t.elapsed();
+    assert!(took < Duration::from_secs(2), "took {took:?} ({st})");
+    // The stalled client holds the graceful part to its deadline (4.5 s): the exit
+    // within 2 s is the second signal's, with its status 1 and its sentence.
+    assert_eq!(st.code(), Some(1), "{st}:\n{}", daemon.log());
+    assert!(daemon.log().contains("second signal"), "{}", daemon.log());
+}
+
+/// Issue 11, finding 7: with no `--config`, inside a git work tree, `serve` says where it
+/// writes (its defaults are directories relative to where it runs), once, at start.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn serve_without_a_config_in_a_git_work_tree_says_where_it_writes() {
+    let tree = tempfile::tempdir().unwrap();
+    std::fs::create_dir(tree.path().join(".git")).unwrap();
+    let sub = tree.path().join("sub");
+    std::fs::create_dir(&sub).unwrap();
+    let stderr = tree.path().join("stderr.txt");
+    let port = common::process::free_port();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .args(["serve", "--bind", &format!("127.0.0.1:{port}")])
+        .current_dir(&sub)
+        .stdin(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&stderr).unwrap())
+        .spawn()
+        .unwrap();
+    let addr: std::net::SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    common::wait_for("the daemon to listen", Duration::from_secs(30), || async {
+        tokio::net::TcpStream::connect(addr).await.ok().map(|_| ())
+    })
+    .await;
+    let _ = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    assert!(child.wait().unwrap().success());
+    let log = std::fs::read_to_string(&stderr).unwrap();
+    let want = format!(
+        "inside the git work tree {}: writing recordings to ./recordings and the store to ./var",
+        tree.path().display()
+    );
+    assert!(log.contains(&want), "{log}");
+    assert!(sub.join("recordings").is_dir() && sub.join("var").is_dir());
 }
