@@ -159,16 +159,28 @@ fn operations_match_their_handlers() {
             if !template.is_empty() {
                 assert!(codes.contains("404"), "{at}: unknown resource answers 404");
             }
+            // Every route is under the request timeout (`daemon.request_timeout_s`).
+            assert!(
+                codes.contains("503"),
+                "{at}: a timed-out request answers 503"
+            );
             for (code, r) in responses {
                 assert!(
                     code.len() == 3 && code.parse::<u16>().is_ok(),
                     "{at}: response key {code}"
                 );
                 assert!(r["description"].is_string(), "{at} {code}: description");
-                if code.starts_with('4') || code.starts_with('5') {
+                let error = json!({"$ref": "#/components/schemas/Error"});
+                if at == "get /healthz" && code == "503" {
+                    // A degraded store has its own body; a timeout is the Error object.
                     assert_eq!(
                         r["content"]["application/json"]["schema"],
-                        json!({"$ref": "#/components/schemas/Error"}),
+                        json!({"oneOf": [{"$ref": "#/components/schemas/HealthDegraded"}, error]}),
+                        "{at} {code}"
+                    );
+                } else if code.starts_with('4') || code.starts_with('5') {
+                    assert_eq!(
+                        r["content"]["application/json"]["schema"], error,
                         "{at} {code}: errors are the Error object"
                     );
                 } else {

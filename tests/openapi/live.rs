@@ -3,6 +3,7 @@
 //! dates, and a restart (sessions of an earlier run).
 
 use crate::client::*;
+use crate::code::strings;
 use crate::spec;
 use serde_json::{json, Value};
 use stagecal::daemon::Server;
@@ -66,6 +67,7 @@ fn a_live_daemon_answers_as_documented() {
         assert_eq!(r.status, status, "{}", String::from_utf8_lossy(&r.body));
         conforms(&spec, sessions, "post", &r);
     }
+    out_of_range_is_422(&spec, a, sessions, None);
     let r = create(Some(TOKEN), good);
     assert_eq!(r.status, 201);
     let view = conforms(&spec, sessions, "post", &r);
@@ -126,6 +128,7 @@ fn a_live_daemon_answers_as_documented() {
         assert_eq!(r.status, status, "{}", String::from_utf8_lossy(&r.body));
         conforms(&spec, commands, "post", &r);
     }
+    out_of_range_is_422(&spec, a, "/api/v1/sessions/{id}/commands", Some(&id));
     for (n, deg) in [(1, 90), (2, 180)] {
         let r = command(
             a,
@@ -285,6 +288,11 @@ fn a_live_daemon_answers_as_documented() {
     for (method, path, token, status) in [
         ("GET", "/nope", None, 404),
         ("DELETE", sessions, Some(TOKEN), 405),
+        // A method the route does not have is 405 before (and without) any token.
+        ("DELETE", sessions, None, 405),
+        ("TRACE", "/healthz", None, 405),
+        ("POST", "/healthz", None, 405),
+        ("POST", "/api/v1/recordings", None, 405),
     ] {
         let r = http(a, method, path, token, None);
         assert_eq!(r.status, status);
@@ -325,6 +333,72 @@ fn a_live_daemon_answers_as_documented() {
     );
     assert_eq!(list["sessions"].as_array().map(Vec::len), Some(1));
     rt.block_on(server.shutdown()).unwrap();
+}
+
+/// Each numeric request field of the route `template` just outside its documented
+/// range (read from the document): 422 naming the field, for a new session (`id`
+/// None) or a command to the running session `id`.
+fn out_of_range_is_422(spec: &Value, a: SocketAddr, template: &str, id: Option<&str>) {
+    let body_schema =
+        &spec["paths"][template]["post"]["requestBody"]["content"]["application/json"]["schema"];
+    let mut fields = Vec::new();
+    crate::numeric_fields(spec, body_schema, "", &mut fields);
+    assert!(!fields.is_empty(), "{template}: no numeric field");
+    let path = id.map_or_else(|| template.to_string(), |id| template.replace("{id}", id));
+    for (at, s) in &fields {
+        let lo = s["minimum"].as_f64().expect("minimum");
+        let hi = s["maximum"].as_f64().expect("maximum");
+        let integer = s["type"] == "integer" || strings(&s["type"]).contains("integer");
+        let below = if integer {
+            lo - 1.0
+        } else {
+            lo - lo.abs().max(1.0) * 1e-3
+        };
+        let above = if integer {
+            hi * 2.0
+        } else {
+            hi + hi.abs().max(1.0) * 1e-3
+        };
+        let field = at.trim_start_matches('.').trim_end_matches("[]");
+        let name = field.rsplit('.').next().unwrap();
+        for v in [below, above] {
+            let value = if at.ends_with("[]") {
+                json!([v])
+            } else {
+                json!(v)
+            };
+            let mut body = match id {
+                None => json!({"source": {"kind": "sim"}}),
+                Some(_) => json!({"axis": "x", "target_deg": 90}),
+            };
+            match id {
+                None => body["source"][name] = value,
+                Some(_) => body[name] = value,
+            }
+            let r = http(
+                a,
+                "POST",
+                &path,
+                Some(TOKEN),
+                Some(body.to_string().as_bytes()),
+            );
+            assert_eq!(
+                r.status,
+                422,
+                "{body}: {}",
+                String::from_utf8_lossy(&r.body)
+            );
+            let e = conforms(spec, template, "post", &r);
+            let msg = e["error"]["message"].as_str().unwrap();
+            // The seed is a u64: serde rejects what does not fit, without a field name.
+            if name != "seed" {
+                assert!(
+                    msg.contains(name),
+                    "{body}: the message names {name}: {msg}"
+                );
+            }
+        }
+    }
 }
 
 /// Report dates: not of the shape YYYY-MM-DD is 400; of the shape but not a calendar
