@@ -486,6 +486,28 @@ fn every_numeric_request_field_has_a_range() {
             "{at}: the description states the range from {lo_text}: {d:?}"
         );
     }
+    // The ranges are the code's (its constants, where it has them).
+    let src = &schema(&spec, "SourceSpec")["properties"];
+    let range = |s: &Value| {
+        (
+            s["minimum"].as_f64().unwrap(),
+            s["maximum"].as_f64().unwrap(),
+        )
+    };
+    assert_eq!(
+        range(&src["sample_rate_hz"]),
+        stagecal::daemon::sessions::SAMPLE_RATE_HZ,
+        "sample_rate_hz"
+    );
+    assert_eq!(
+        range(&src["hold_s"]),
+        stagecal::source::sim::bounds::HOLD_S,
+        "hold_s"
+    );
+    assert_eq!(
+        src["targets_um"]["maxItems"].as_u64(),
+        Some(stagecal::source::sim::bounds::MAX_TARGETS as u64)
+    );
     // The array of targets is bounded too.
     let t = &schema(&spec, "SourceSpec")["properties"]["targets_um"];
     assert_eq!(
