@@ -14,7 +14,7 @@ cd "$(dirname "$0")/.."
 
 ST_VERSION=4.32.5
 ST_SEED=${ST_SEED:-20261216}
-ST_EXAMPLES=${ST_EXAMPLES:-40}
+ST_EXAMPLES=${ST_EXAMPLES:-1000}
 bin=${STAGECAL_BIN:-target/debug/stagecal}
 
 if [ "$(python3 -m schemathesis.cli --version 2>/dev/null | grep -o '[0-9][0-9.]*' | head -1)" != "$ST_VERSION" ]; then
