@@ -488,7 +488,9 @@ impl Aligner {
     /// them is a gap or over range, need nothing but dropping (the per-row path would
     /// do only that). Returns false when the rows must go through [`Self::row`].
     fn skip_idle(&mut self, from: u64, to: u64) -> bool {
-        if self.active.is_some() {
+        // The fast path drops the same rows from every queue: a channel whose queue
+        // starts elsewhere (it started late, after a gap) goes row by row.
+        if self.active.is_some() || self.channels.iter().any(|c| c.queue_start != from) {
             return false;
         }
         let Some(t_end) = self.clock.host_time(to - 1) else {

@@ -76,6 +76,9 @@ pub fn read_summary(path: &Path) -> Result<Option<mcap::Summary>, FormatError> {
     };
     let mut f = File::open(path).map_err(io)?;
     let size = f.metadata().map_err(io)?.len();
+    if !summary_lengths_ok(&mut f, size).map_err(io)? {
+        return Ok(None);
+    }
     let mut r = mcap::sans_io::SummaryReader::new_with_options(
         mcap::sans_io::summary_reader::SummaryReaderOptions::default().with_file_size(size),
     );
@@ -94,6 +97,54 @@ pub fn read_summary(path: &Path) -> Result<Option<mcap::Summary>, FormatError> {
         }
     }
     Ok(r.finish())
+}
+
+/// Checks the length fields inside the summary section's records before the `mcap`
+/// summary reader parses them (it reserves a string's claimed length, up to 4 GiB,
+/// before reading it): false when one claims more than its record holds, or a record
+/// runs past the summary. Reads at most the file's size.
+fn summary_lengths_ok(f: &mut File, size: u64) -> std::io::Result<bool> {
+    use std::io::SeekFrom;
+    // Footer record: opcode, length, summary start, summary offset start, CRC; then magic.
+    const FOOTER: u64 = 1 + 8 + 20;
+    let Some(footer_at) = size.checked_sub(FOOTER + 8) else {
+        return Ok(true);
+    };
+    let mut footer = [0u8; FOOTER as usize];
+    f.seek(SeekFrom::Start(footer_at))?;
+    f.read_exact(&mut footer)?;
+    let start = u64::from_le_bytes(footer[9..17].try_into().unwrap_or_default());
+    // No footer or no summary: the summary reader says so itself.
+    if footer[0] != mcap::records::op::FOOTER || start == 0 || start > footer_at {
+        return Ok(true);
+    }
+    let mut summary = Vec::new();
+    f.seek(SeekFrom::Start(start))?;
+    f.by_ref()
+        .take(footer_at - start)
+        .read_to_end(&mut summary)?;
+    let mut rest = &summary[..];
+    while !rest.is_empty() {
+        let Some((&op, tail)) = rest.split_first() else {
+            break;
+        };
+        let Some(len) = tail
+            .get(..8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap_or_default()))
+        else {
+            return Ok(false);
+        };
+        let body = &tail[8..];
+        let Some(body) = usize::try_from(len).ok().and_then(|n| body.get(..n)) else {
+            return Ok(false);
+        };
+        if super::reader::check_record(op, body).is_err() {
+            return Ok(false);
+        }
+        rest = &tail[8 + body.len()..];
+    }
+    f.seek(SeekFrom::Start(0))?;
+    Ok(true)
 }
 
 /// Reads the whole file once (streaming) and reports.

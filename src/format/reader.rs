@@ -8,6 +8,8 @@
 //! `/session` first. A gap in a channel's samples is not an error: it is recorded in
 //! [`FrameReader::gaps`] and the consumer decides (the aligner drops points that touch it).
 
+mod source;
+
 use super::schemas::TopicKind;
 use super::{decode_json, FormatError};
 use crate::model::{Frame, SampleBlock, Session};
@@ -26,6 +28,46 @@ use std::sync::Arc;
 /// 102.4 kS/s (the window is what keeps memory flat, so it is counted in messages, not
 /// time); beyond that, disorder is reported as an error.
 pub const REORDER_WINDOW: usize = 256;
+
+/// How long before its arrival (log time) a block may claim its last sample was taken,
+/// s: clocks of host and device disagree by tens of ms; 10 s is a wide margin.
+pub const SAMPLES_AHEAD_S: f64 = 10.0;
+
+/// How long after its first sample was taken a block may arrive, s (transfer latency
+/// and jitter are milliseconds; a stalled USB read is seconds).
+pub const SAMPLES_LATE_S: f64 = 60.0;
+
+/// Device against host clock, relative: the USB-4432 is specified at tens of ppm.
+const CLOCK_TOLERANCE: f64 = 1e-3;
+
+/// The largest record (a message, a schema, an index) the reader will buffer, whatever
+/// the file says: 64 MiB, 1,600 times the largest message format v1 writes (a 0.1 s
+/// block of 102.4 kS/s is 41 KB) and 64 times the writer's 1 MiB chunks. Record lengths
+/// are untrusted `u64`s and the `mcap` crate allocates a record's claimed length before
+/// reading it, so without this bound one damaged length field asks for gigabytes.
+pub const MAX_RECORD_BYTES: u64 = 64 << 20;
+
+/// The smallest record limit for a file of known size: records inside a compressed
+/// chunk may be larger than the whole (compressed) file, up to one chunk of the writer
+/// (1 MiB), so a small file still accepts records of that size.
+pub const MIN_RECORD_LIMIT: u64 = 1 << 20;
+
+/// The record limit for a source of `len` bytes (None: unknown): no record of a file
+/// can be longer than the file, except a compressed chunk's content (see
+/// [`MIN_RECORD_LIMIT`]), and none is accepted beyond [`MAX_RECORD_BYTES`].
+pub fn record_limit(len: Option<u64>) -> u64 {
+    len.map_or(MAX_RECORD_BYTES, |n| n.max(MIN_RECORD_LIMIT))
+        .min(MAX_RECORD_BYTES)
+}
+
+pub(crate) use source::check_record;
+
+/// The `mcap` reader options every read path of format v1 uses: chunk and data CRCs
+/// checked, record lengths bounded by [`record_limit`].
+pub fn mcap_options(len: Option<u64>) -> mcap::sans_io::LinearReaderOptions {
+    let limit = usize::try_from(record_limit(len)).unwrap_or(usize::MAX);
+    mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(limit)
+}
 
 /// Samples missing in one channel: the next block started later than the previous ended.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
@@ -105,8 +147,10 @@ pub struct TopicStats {
 /// `Err` in its log-time place and reading goes on; any other error ends the iteration.
 pub struct FrameReader<R: Read> {
     path: String,
-    inner: mcap::io::MessageReader<Counting<R>>,
+    inner: source::Source<Counting<source::Framed<R>>>,
     bytes: Arc<AtomicU64>,
+    /// The source's length when known (a file), for errors and the record limit.
+    len: Option<u64>,
     heap: BinaryHeap<Reverse<Pending>>,
     seq: u64,
     /// Channel ids whose schema was checked: Some(kind) to decode, None to skip.
@@ -118,6 +162,8 @@ pub struct FrameReader<R: Read> {
     last_emitted: Option<u64>,
     last_read: Option<u64>,
     session_seen: bool,
+    /// The session's `started_ns` (sample 0), once `/session` is read.
+    started_ns: Option<u64>,
     pending_error: Option<FormatError>,
     source_done: bool,
     finished: bool,
@@ -128,29 +174,43 @@ impl FrameReader<std::io::BufReader<std::fs::File>> {
     pub fn open(path: impl AsRef<Path>) -> Result<Self, FormatError> {
         let p = path.as_ref();
         let name = p.display().to_string();
-        let file = std::fs::File::open(p).map_err(|source| FormatError::Io {
+        let io = |source| FormatError::Io {
             path: name.clone(),
             source,
-        })?;
-        Ok(FrameReader::new(
+        };
+        let file = std::fs::File::open(p).map_err(io)?;
+        let len = file.metadata().map_err(io)?.len();
+        // The buffer never needs to be larger than the file.
+        let cap = usize::try_from(len.clamp(1, 1 << 20)).unwrap_or(1 << 20);
+        Ok(FrameReader::with_len(
             name,
-            std::io::BufReader::with_capacity(1 << 20, file),
+            std::io::BufReader::with_capacity(cap, file),
+            Some(len),
         ))
     }
 }
 
 impl<R: Read> FrameReader<R> {
-    /// Reads from any byte source; `path` names it in errors.
+    /// Reads from any byte source of unknown length; `path` names it in errors.
+    /// Records are bounded by [`MAX_RECORD_BYTES`].
     pub fn new(path: impl Into<String>, source: R) -> Self {
+        FrameReader::with_len(path, source, None)
+    }
+
+    /// Reads from a byte source of `len` bytes (None: unknown); `path` names it in
+    /// errors. No record longer than [`record_limit`]`(len)` is buffered: a length field
+    /// claiming more is reported as damage, not allocated.
+    pub fn with_len(path: impl Into<String>, source: R, len: Option<u64>) -> Self {
         let bytes = Arc::new(AtomicU64::new(0));
         let counting = Counting {
-            inner: source,
+            inner: source::Framed::new(source, record_limit(len)),
             count: bytes.clone(),
         };
         FrameReader {
             path: path.into(),
-            inner: mcap::io::MessageReader::new(counting),
+            inner: source::Source::new(counting, mcap_options(len)),
             bytes,
+            len,
             heap: BinaryHeap::new(),
             seq: 0,
             checked: HashMap::new(),
@@ -161,6 +221,7 @@ impl<R: Read> FrameReader<R> {
             last_emitted: None,
             last_read: None,
             session_seen: false,
+            started_ns: None,
             pending_error: None,
             source_done: false,
             finished: false,
@@ -221,12 +282,41 @@ impl<R: Read> FrameReader<R> {
                 path: self.path.clone(),
                 source,
             },
+            E::RecordTooLarge { opcode, len } => FormatError::Corrupt {
+                path: self.path.clone(),
+                messages: self.messages,
+                bytes,
+                detail: format!(
+                    "a record (opcode {opcode:#04x}{}) read up to byte {bytes} claims {len} bytes, more than {}",
+                    mcap_record_name(opcode),
+                    self.limit_words()
+                ),
+            },
+            E::ChunkTooLarge(len) => FormatError::Corrupt {
+                path: self.path.clone(),
+                messages: self.messages,
+                bytes,
+                detail: format!(
+                    "a chunk read up to byte {bytes} claims {len} bytes of padding or compressed data, more than {}",
+                    self.limit_words()
+                ),
+            },
             other => FormatError::Corrupt {
                 path: self.path.clone(),
                 messages: self.messages,
                 bytes,
                 detail: other.to_string(),
             },
+        }
+    }
+
+    /// "the file's N bytes" or the fixed limit, for errors about claimed lengths.
+    fn limit_words(&self) -> String {
+        let limit = record_limit(self.len);
+        match self.len {
+            Some(n) if n >= MIN_RECORD_LIMIT && limit == n => format!("the file's {n} bytes"),
+            Some(n) => format!("the limit of {limit} bytes for a record (the file has {n} bytes)"),
+            None => format!("the limit of {limit} bytes for a record"),
         }
     }
 
@@ -353,8 +443,21 @@ impl<R: Read> FrameReader<R> {
         while !self.source_done && self.heap.len() <= REORDER_WINDOW {
             match self.inner.next() {
                 None => self.source_done = true,
-                Some(Err(e)) => {
+                Some(Err(source::SourceError::Mcap(e))) => {
                     self.pending_error = Some(self.map_mcap_error(e));
+                    self.source_done = true;
+                }
+                Some(Err(source::SourceError::Record { opcode, detail })) => {
+                    let bytes = self.bytes.load(Ordering::Relaxed);
+                    self.pending_error = Some(FormatError::Corrupt {
+                        path: self.path.clone(),
+                        messages: self.messages,
+                        bytes,
+                        detail: format!(
+                            "a record (opcode {opcode:#04x}{}) read up to byte {bytes}: {detail}",
+                            mcap_record_name(opcode)
+                        ),
+                    });
                     self.source_done = true;
                 }
                 Some(Ok(msg)) => {
@@ -391,6 +494,49 @@ impl<R: Read> FrameReader<R> {
         }
     }
 
+    /// Checks a block's sample indices against its arrival time and returns the index
+    /// after its last sample. Samples cannot arrive before they are taken (more than
+    /// [`SAMPLES_AHEAD_S`] early), nor arrive more than [`SAMPLES_LATE_S`] after it: a
+    /// `first_sample` or `log_time` outside those bounds is damage, not a gap (and a gap
+    /// of centuries would make the aligner fill centuries of rows).
+    fn check_block_time(&self, log_time: u64, block: &SampleBlock) -> Result<u64, FormatError> {
+        let err = |detail: String| FormatError::Protobuf {
+            path: self.path.clone(),
+            topic: TopicKind::Daq(block.channel).topic(),
+            field: "first_sample".into(),
+            log_time,
+            detail,
+        };
+        let end = block
+            .first_sample
+            .checked_add(block.counts.len() as u64)
+            .ok_or_else(|| {
+                err(format!(
+                    "{} + {} samples is past the largest sample index",
+                    block.first_sample,
+                    block.counts.len()
+                ))
+            })?;
+        let Some(started) = self.started_ns else {
+            return Ok(end);
+        };
+        let rate = block.sample_rate_hz;
+        let arrived_s = (log_time as f64 - started as f64) * 1e-9;
+        let (first_s, end_s) = (block.first_sample as f64 / rate, end as f64 / rate);
+        if end_s > arrived_s.max(0.0) * (1.0 + CLOCK_TOLERANCE) + SAMPLES_AHEAD_S {
+            return Err(err(format!(
+                "the block ends at sample {end}, {end_s:.3} s after the session start at {rate} S/s, but it arrived {arrived_s:.3} s after the start"
+            )));
+        }
+        if arrived_s - first_s * (1.0 + CLOCK_TOLERANCE) > SAMPLES_LATE_S {
+            return Err(err(format!(
+                "the block starts at sample {} ({first_s:.3} s after the session start at {rate} S/s) but arrived {arrived_s:.3} s after the start",
+                block.first_sample
+            )));
+        }
+        Ok(end)
+    }
+
     fn release(&mut self, p: Pending) -> Result<Frame, FormatError> {
         if let Some(last) = self.last_emitted {
             if p.log_time < last {
@@ -408,7 +554,7 @@ impl<R: Read> FrameReader<R> {
         self.last_emitted = Some(p.log_time);
         let frame = p.frame?;
         match &frame {
-            Frame::Session { log_time, .. } => {
+            Frame::Session { log_time, session } => {
                 if self.session_seen {
                     return Err(FormatError::Session {
                         path: self.path.clone(),
@@ -419,6 +565,7 @@ impl<R: Read> FrameReader<R> {
                     });
                 }
                 self.session_seen = true;
+                self.started_ns = Some(session.started_ns);
             }
             other if !self.session_seen => {
                 let topic = match other {
@@ -439,7 +586,7 @@ impl<R: Read> FrameReader<R> {
             Frame::Block {
                 log_time, block, ..
             } => {
-                let end = block.first_sample + block.counts.len() as u64;
+                let end = self.check_block_time(*log_time, block)?;
                 if let Some(expected) = self.next_sample.insert(block.channel, end) {
                     if block.first_sample < expected {
                         return Err(FormatError::Backwards {
@@ -463,6 +610,29 @@ impl<R: Read> FrameReader<R> {
             _ => {}
         }
         Ok(frame)
+    }
+}
+
+/// `, a message` etc. for the opcodes of MCAP records (empty for unknown ones).
+fn mcap_record_name(opcode: u8) -> &'static str {
+    use mcap::records::op;
+    match opcode {
+        op::HEADER => ", a header",
+        op::FOOTER => ", a footer",
+        op::SCHEMA => ", a schema",
+        op::CHANNEL => ", a channel",
+        op::MESSAGE => ", a message",
+        op::CHUNK => ", a chunk",
+        op::MESSAGE_INDEX => ", a message index",
+        op::CHUNK_INDEX => ", a chunk index",
+        op::ATTACHMENT => ", an attachment",
+        op::ATTACHMENT_INDEX => ", an attachment index",
+        op::STATISTICS => ", statistics",
+        op::METADATA => ", metadata",
+        op::METADATA_INDEX => ", a metadata index",
+        op::SUMMARY_OFFSET => ", a summary offset",
+        op::DATA_END => ", a data end",
+        _ => "",
     }
 }
 

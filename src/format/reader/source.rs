@@ -1,0 +1,481 @@
+//! The MCAP message source under [`FrameReader`](super::FrameReader): the `mcap`
+//! crate's sans-io `LinearReader` driven over any [`Read`], linking messages to their
+//! channels like `mcap::io::MessageReader`, but checking every length field inside a
+//! record against the record before `mcap::parse_record` sees it.
+//!
+//! Why: `mcap` 0.26 parses strings through `binrw`, which reserves a string's claimed
+//! length (an untrusted `u32`, up to 4 GiB) before reading it, so one damaged length in
+//! a schema, channel or summary record allocated gigabytes. Record lengths themselves
+//! are bounded by the reader's `record_length_limit` (see
+//! [`record_limit`](super::record_limit)).
+
+use mcap::read::ChannelAccumulator;
+use mcap::records::{op, Record};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::{McapError, Message};
+use std::borrow::Cow;
+use std::io::Read;
+
+/// Why the source stopped.
+#[derive(Debug)]
+pub(crate) enum SourceError {
+    /// The `mcap` reader's own error (I/O, EOF, CRC, framing).
+    Mcap(McapError),
+    /// A record whose content contradicts its own length (see [`check_record`]).
+    Record {
+        /// The record's opcode.
+        opcode: u8,
+        /// What is wrong.
+        detail: String,
+    },
+}
+
+/// Messages of an MCAP byte stream in file order; nothing after the first error.
+pub(crate) struct Source<R> {
+    source: R,
+    reader: LinearReader,
+    channels: ChannelAccumulator<'static>,
+    past_data_end: bool,
+    done: bool,
+}
+
+impl<R: Read> Source<R> {
+    pub(crate) fn new(source: R, options: LinearReaderOptions) -> Self {
+        Source {
+            source,
+            reader: LinearReader::new_with_options(options.with_emit_chunks(false)),
+            channels: ChannelAccumulator::default(),
+            past_data_end: false,
+            done: false,
+        }
+    }
+
+    fn fail(&mut self, e: SourceError) -> Option<Result<Message<'static>, SourceError>> {
+        self.done = true;
+        Some(Err(e))
+    }
+}
+
+impl<R: Read> Iterator for Source<R> {
+    type Item = Result<Message<'static>, SourceError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        loop {
+            let event = match self.reader.next_event() {
+                None => {
+                    self.done = true;
+                    return None;
+                }
+                Some(Err(e)) => return self.fail(SourceError::Mcap(e)),
+                Some(Ok(event)) => event,
+            };
+            let (opcode, data) = match event {
+                LinearReadEvent::ReadRequest(need) => {
+                    let buf = self.reader.insert(need);
+                    let n = loop {
+                        match self.source.read(buf) {
+                            Ok(n) => break n,
+                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                            Err(e) => {
+                                self.done = true;
+                                let framing = e
+                                    .get_ref()
+                                    .and_then(|x| x.downcast_ref::<ChunkFraming>())
+                                    .map(|f| f.0.clone());
+                                return Some(Err(match framing {
+                                    Some(detail) => SourceError::Record {
+                                        opcode: op::CHUNK,
+                                        detail,
+                                    },
+                                    None => SourceError::Mcap(e.into()),
+                                }));
+                            }
+                        }
+                    };
+                    self.reader.notify_read(n);
+                    continue;
+                }
+                LinearReadEvent::Record { opcode, data } => (opcode, data),
+            };
+            if opcode == op::DATA_END {
+                // The summary repeats schemas and channels: they are parsed, not re-checked.
+                self.past_data_end = true;
+                continue;
+            }
+            if let Err(detail) = check_record(opcode, data) {
+                self.done = true;
+                return Some(Err(SourceError::Record { opcode, detail }));
+            }
+            let record = match mcap::parse_record(opcode, data) {
+                Ok(r) => r,
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(SourceError::Mcap(e)));
+                }
+            };
+            let res = match record {
+                // A valid file has none; one here would be dropped without a word.
+                Record::Message { .. } if self.past_data_end => Err(SourceError::Record {
+                    opcode,
+                    detail: "a message after the data end record".into(),
+                }),
+                _ if self.past_data_end => continue,
+                Record::Schema { header, data } => self
+                    .channels
+                    .add_schema(header, Cow::Owned(data.into_owned()))
+                    .map_err(SourceError::Mcap),
+                Record::Channel(c) => self.channels.add_channel(c).map_err(SourceError::Mcap),
+                Record::Message { header, data } => {
+                    let Some(channel) = self.channels.get(header.channel_id) else {
+                        let e = McapError::UnknownChannel(header.sequence, header.channel_id);
+                        return self.fail(SourceError::Mcap(e));
+                    };
+                    return Some(Ok(Message {
+                        channel,
+                        sequence: header.sequence,
+                        log_time: header.log_time,
+                        publish_time: header.publish_time,
+                        data: Cow::Owned(data.into_owned()),
+                    }));
+                }
+                _ => continue,
+            };
+            if let Err(e) = res {
+                return self.fail(e);
+            }
+        }
+    }
+}
+
+/// The error [`Framed`] returns through `Read` for a chunk whose records do not fit it.
+#[derive(Debug)]
+struct ChunkFraming(String);
+
+impl std::fmt::Display for ChunkFraming {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ChunkFraming {}
+
+/// A [`Read`] adapter that follows the top-level record framing of the bytes it hands
+/// out and checks, before an uncompressed chunk is handed over, that its records tile
+/// it exactly: `mcap` 0.26 subtracts each inner record's claimed length from the
+/// chunk's remaining bytes unchecked (an overflow, a panic where overflow checks are
+/// on, a reader lost in the file where not). Compressed chunks are checked by the
+/// decompressor's bounds; everything else passes through unbuffered.
+pub(crate) struct Framed<R> {
+    inner: R,
+    /// Chunks longer than this pass through unchecked (the `mcap` reader refuses them).
+    limit: u64,
+    started: bool,
+    /// Examined bytes waiting to be handed out.
+    buf: Vec<u8>,
+    at: usize,
+    /// Bytes of the current record to pass through unexamined.
+    through: u64,
+    /// After the footer or a cut header: everything passes through.
+    raw: bool,
+}
+
+impl<R: Read> Framed<R> {
+    pub(crate) fn new(inner: R, limit: u64) -> Self {
+        Framed {
+            inner,
+            limit,
+            started: false,
+            buf: Vec::new(),
+            at: 0,
+            through: 0,
+            raw: false,
+        }
+    }
+
+    /// Appends up to `n` bytes (fewer only at the end of the source); true when all came.
+    fn fill(&mut self, n: usize) -> std::io::Result<bool> {
+        let want = self.buf.len() + n;
+        while self.buf.len() < want {
+            let got = (&mut self.inner)
+                .take((want - self.buf.len()) as u64)
+                .read_to_end(&mut self.buf)?;
+            if got == 0 {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
+    /// Reads the next record's framing into `buf` (and the whole record content when it
+    /// is an uncompressed chunk, which is then checked).
+    fn next_record(&mut self) -> std::io::Result<()> {
+        if !self.started {
+            self.started = true;
+            if !self.fill(8)? {
+                self.raw = true;
+            }
+            return Ok(());
+        }
+        if !self.fill(9)? {
+            self.raw = true;
+            return Ok(());
+        }
+        let op = self.buf[0];
+        let len = u64::from_le_bytes(self.buf[1..9].try_into().unwrap_or_default());
+        if op == op::FOOTER {
+            self.raw = true;
+            return Ok(());
+        }
+        // Chunk header: start, end, uncompressed size, CRC, compression (u32 + bytes),
+        // records (u64 + bytes).
+        if op != op::CHUNK || !(40..=self.limit).contains(&len) {
+            self.through = len;
+            return Ok(());
+        }
+        if !self.fill(32)? {
+            self.raw = true;
+            return Ok(());
+        }
+        let clen = u64::from(u32::from_le_bytes(
+            self.buf[37..41].try_into().unwrap_or_default(),
+        ));
+        if clen != 0 {
+            self.through = len - 32;
+            return Ok(());
+        }
+        if !self.fill(8)? {
+            self.raw = true;
+            return Ok(());
+        }
+        let rlen = u64::from_le_bytes(self.buf[41..49].try_into().unwrap_or_default());
+        let Some(rest) = (len - 40).checked_sub(rlen) else {
+            // The records claim more than the chunk: `mcap` reports that itself.
+            self.through = len - 40;
+            return Ok(());
+        };
+        if !self.fill(rlen as usize)? {
+            self.raw = true;
+            return Ok(());
+        }
+        check_tiling(&self.buf[49..]).map_err(|detail| {
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                ChunkFraming(format!("an uncompressed chunk: {detail}")),
+            )
+        })?;
+        self.through = rest;
+        Ok(())
+    }
+}
+
+impl<R: Read> Read for Framed<R> {
+    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+        loop {
+            if self.at < self.buf.len() {
+                let n = out.len().min(self.buf.len() - self.at);
+                out[..n].copy_from_slice(&self.buf[self.at..self.at + n]);
+                self.at += n;
+                return Ok(n);
+            }
+            self.buf.clear();
+            self.at = 0;
+            if self.raw {
+                return self.inner.read(out);
+            }
+            if self.through > 0 {
+                let n = out
+                    .len()
+                    .min(usize::try_from(self.through).unwrap_or(usize::MAX));
+                let got = self.inner.read(&mut out[..n])?;
+                self.through -= got as u64;
+                if got == 0 {
+                    self.raw = true;
+                }
+                return Ok(got);
+            }
+            self.next_record()?;
+        }
+    }
+}
+
+/// Checks that records (opcode, u64 length, content) fill `b` exactly.
+fn check_tiling(b: &[u8]) -> Result<(), String> {
+    let mut at = 0usize;
+    while at < b.len() {
+        let left = b.len() - at;
+        if left < 9 {
+            return Err(format!(
+                "{left} bytes at its end are too few for a record header"
+            ));
+        }
+        let len = u64::from_le_bytes(b[at + 1..at + 9].try_into().unwrap_or_default());
+        if len > (left - 9) as u64 {
+            return Err(format!(
+                "its record at +{at} (opcode {:#04x}) claims {len} bytes, the chunk has {} left",
+                b[at],
+                left - 9
+            ));
+        }
+        at += 9 + len as usize;
+    }
+    Ok(())
+}
+
+/// Walks a record body, checking each length-prefixed field against what is left.
+struct Walk<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl Walk<'_> {
+    fn skip(&mut self, n: usize) -> Result<(), String> {
+        // A record too short for its fixed fields is left to `parse_record` to report.
+        self.at = self.at.saturating_add(n).min(self.b.len());
+        Ok(())
+    }
+
+    fn prefixed(&mut self, width: usize, what: &str) -> Result<(), String> {
+        let Some(raw) = self.b.get(self.at..self.at + width) else {
+            self.at = self.b.len();
+            return Ok(());
+        };
+        let mut le = [0u8; 8];
+        le[..width].copy_from_slice(raw);
+        let len = u64::from_le_bytes(le);
+        self.at += width;
+        let left = (self.b.len() - self.at) as u64;
+        if len > left {
+            return Err(format!(
+                "its {what} claims {len} bytes, the record has {left} left"
+            ));
+        }
+        self.at += len as usize;
+        Ok(())
+    }
+
+    fn string(&mut self, what: &str) -> Result<(), String> {
+        self.prefixed(4, what)
+    }
+
+    /// A map of strings to strings: the map's byte length, then each key and value.
+    fn string_map(&mut self, what: &str) -> Result<(), String> {
+        let start = self.at + 4;
+        self.prefixed(4, what)?;
+        let mut inner = Walk {
+            b: &self.b[start.min(self.at)..self.at],
+            at: 0,
+        };
+        while inner.at < inner.b.len() {
+            inner.string(what)?;
+            inner.string(what)?;
+        }
+        Ok(())
+    }
+}
+
+/// Checks every string, map and byte-array length inside a record against the bytes
+/// the record has, for the record types of MCAP (others pass: `parse_record` keeps
+/// them as opaque bytes). `Err` says which field claims how much.
+pub(crate) fn check_record(opcode: u8, body: &[u8]) -> Result<(), String> {
+    let mut w = Walk { b: body, at: 0 };
+    match opcode {
+        op::HEADER => {
+            w.string("profile length")?;
+            w.string("library length")
+        }
+        op::SCHEMA => {
+            w.skip(2)?;
+            w.string("name length")?;
+            w.string("encoding length")?;
+            w.prefixed(4, "data length")
+        }
+        op::CHANNEL => {
+            w.skip(4)?;
+            w.string("topic length")?;
+            w.string("message encoding length")?;
+            w.string_map("metadata length")
+        }
+        // A chunk is parsed as a record only where it does not belong (inside a chunk).
+        op::CHUNK => {
+            w.skip(28)?;
+            w.string("compression length")?;
+            w.prefixed(8, "records length")
+        }
+        op::MESSAGE_INDEX => {
+            w.skip(2)?;
+            w.prefixed(4, "records length")
+        }
+        op::CHUNK_INDEX => {
+            w.skip(32)?;
+            w.prefixed(4, "message index offsets length")?;
+            w.skip(8)?;
+            w.string("compression length")
+        }
+        op::ATTACHMENT => {
+            w.skip(16)?;
+            w.string("name length")?;
+            w.string("media type length")?;
+            w.prefixed(8, "data length")
+        }
+        op::ATTACHMENT_INDEX => {
+            w.skip(40)?;
+            w.string("name length")?;
+            w.string("media type length")
+        }
+        op::STATISTICS => {
+            w.skip(42)?;
+            w.prefixed(4, "channel message counts length")
+        }
+        op::METADATA => {
+            w.string("name length")?;
+            w.string_map("metadata length")
+        }
+        op::METADATA_INDEX => {
+            w.skip(16)?;
+            w.string("name length")
+        }
+        _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn string(s: &[u8], claimed: u32) -> Vec<u8> {
+        let mut v = claimed.to_le_bytes().to_vec();
+        v.extend_from_slice(s);
+        v
+    }
+
+    #[test]
+    fn string_lengths_past_the_record_are_named() {
+        let mut ok = string(b"stagecal", 8);
+        ok.extend(string(b"lib", 3));
+        assert_eq!(check_record(op::HEADER, &ok), Ok(()));
+        let mut bad = string(b"stagecal", 8);
+        bad.extend(string(b"lib", u32::MAX));
+        let e = check_record(op::HEADER, &bad).unwrap_err();
+        assert!(e.contains("library length claims 4294967295 bytes"), "{e}");
+        assert!(e.contains("has 3 left"), "{e}");
+    }
+
+    #[test]
+    fn map_entries_are_checked_inside_the_map() {
+        // Channel: id, schema id, topic, encoding, then a map of one entry whose value
+        // claims more than the map holds (but less than the record).
+        let mut body = vec![1, 0, 1, 0];
+        body.extend(string(b"/t", 2));
+        body.extend(string(b"json", 4));
+        let mut entry = string(b"k", 1);
+        entry.extend(string(b"v", 9));
+        body.extend((entry.len() as u32).to_le_bytes());
+        body.extend(&entry);
+        body.extend([0u8; 16]);
+        let e = check_record(op::CHANNEL, &body).unwrap_err();
+        assert!(e.contains("metadata length claims 9 bytes"), "{e}");
+    }
+}
