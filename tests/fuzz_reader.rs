@@ -23,6 +23,8 @@
 mod model;
 #[path = "fuzz_support/mutate.rs"]
 mod mutate;
+#[path = "fuzz_support/regressions.rs"]
+mod regressions;
 
 use model::Model;
 use rand::{Rng, SeedableRng};
