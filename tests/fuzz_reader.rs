@@ -7,8 +7,9 @@
 //! small seed recordings (zstd chunks from the stagecal writer, uncompressed chunks, no
 //! chunks), applies 1–4 mutations and runs the bytes through [`FrameReader`] (in
 //! memory), [`replay_file`] and [`info`] (from a file). `FUZZ_CASES` (default 3000)
-//! sets the number of cases, `FUZZ_SEED` the base seed, `FUZZ_CASE=<seed>:<index>`
-//! re-runs one case and prints its mutations and results:
+//! sets the number of cases, `FUZZ_START` the first case index (to split a long run
+//! over processes), `FUZZ_SEED` the base seed, `FUZZ_CASE=<seed>:<index>` re-runs one
+//! case and prints its mutations and results:
 //!
 //! ```sh
 //! FUZZ_CASES=1000000 cargo test --release --test fuzz_reader -- --nocapture
@@ -313,6 +314,8 @@ struct Outcome {
     bytes: usize,
     max_alloc: usize,
     elapsed: Duration,
+    /// Time in mutation and the reader, in replay, in info.
+    stages: [Duration; 3],
     read_ok: bool,
 }
 
@@ -392,11 +395,13 @@ fn run_case(seed: u64, index: u64, path: &Path, verbose: bool) -> Result<Outcome
         Ok((items, ok, last_err))
     });
     let read_alloc = MAX_ALLOC.load(Ordering::Relaxed);
+    let t_read = t0.elapsed();
     reset_max();
     let replayed = std::panic::catch_unwind(|| {
         replay_file(path, &CaptureConfig::default(), &|_| {}).map(|r| r.points.len())
     });
     let replay_alloc = MAX_ALLOC.load(Ordering::Relaxed);
+    let t_replay = t0.elapsed();
     reset_max();
     let informed = std::panic::catch_unwind(|| info(path).map(|i| i.complete));
     let info_alloc = MAX_ALLOC.load(Ordering::Relaxed);
@@ -448,6 +453,7 @@ fn run_case(seed: u64, index: u64, path: &Path, verbose: bool) -> Result<Outcome
         bytes: bytes.len(),
         max_alloc: read_alloc.max(replay_alloc).max(info_alloc),
         elapsed: t0.elapsed(),
+        stages: [t_read, t_replay - t_read, t0.elapsed() - t_replay],
         read_ok,
     })
 }
@@ -478,6 +484,8 @@ fn mutated_recordings_never_panic_hang_or_over_allocate() {
         return;
     }
     let cases = env_u64("FUZZ_CASES", 3000);
+    // Where the case indices start: a long run can be split over processes.
+    let start = env_u64("FUZZ_START", 0);
     let seed = env_u64("FUZZ_SEED", 99_540_129);
     // The seeds themselves must read cleanly, or the mutations prove little.
     for s in seeds() {
@@ -498,13 +506,17 @@ fn mutated_recordings_never_panic_hang_or_over_allocate() {
     }
     QUIET.store(true, Ordering::Relaxed);
     let t0 = Instant::now();
+    let mut stage_time = [Duration::ZERO; 3];
     let mut failures = Vec::new();
     let (mut clean, mut slowest, mut largest) =
         (0u64, (Duration::ZERO, 0u64), (0usize, 0u64, 0usize));
-    for i in 0..cases {
+    for i in start..start + cases {
         match run_case(seed, i, &path, false) {
             Ok(o) => {
                 clean += o.read_ok as u64;
+                for (t, d) in stage_time.iter_mut().zip(o.stages) {
+                    *t += d;
+                }
                 if o.elapsed > slowest.0 {
                     slowest = (o.elapsed, i);
                 }
@@ -526,8 +538,9 @@ fn mutated_recordings_never_panic_hang_or_over_allocate() {
     QUIET.store(false, Ordering::Relaxed);
     let secs = t0.elapsed().as_secs_f64();
     println!(
-        "fuzz_reader: {cases} cases in {secs:.1} s ({:.0} cases/s), seed {seed}, {} failures; {clean} read without a fatal error; \
+        "fuzz_reader: {cases} cases ({start}..{}) in {secs:.1} s ({:.0} cases/s), seed {seed}, {} failures; {clean} read without a fatal error; \
          slowest case {seed}:{} ({:?}); largest allocation {} bytes (case {seed}:{}, file {} bytes)",
+        start + cases,
         cases as f64 / secs,
         failures.len(),
         slowest.1,
@@ -535,6 +548,12 @@ fn mutated_recordings_never_panic_hang_or_over_allocate() {
         largest.0,
         largest.1,
         largest.2
+    );
+    println!(
+        "fuzz_reader: time in mutation + reader {:.1} s, replay {:.1} s, info {:.1} s",
+        stage_time[0].as_secs_f64(),
+        stage_time[1].as_secs_f64(),
+        stage_time[2].as_secs_f64()
     );
     assert!(
         failures.is_empty(),
