@@ -368,6 +368,9 @@ fn run_case(seed: u64, index: u64, path: &Path, verbose: bool) -> Result<Outcome
         }
     }
     std::fs::write(path, &bytes).map_err(|e| fail(format!("writing the case: {e}"), &mutations))?;
+    if verbose {
+        println!("  the case's file: {}", path.display());
+    }
     CURRENT_SEED.store(seed, Ordering::Relaxed);
     CURRENT_CASE.store(index, Ordering::Relaxed);
     take_panics();

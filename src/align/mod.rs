@@ -406,8 +406,10 @@ impl Aligner {
             .unwrap_or(block.first_sample.min(self.next_row.max(c.queue_start)));
         if c.next.is_none() {
             c.queue_start = block.first_sample.max(self.next_row);
-            if block.first_sample > self.next_row && self.next_row > 0 {
-                // This channel starts late: the rows before are a gap for it.
+            if block.first_sample > self.next_row {
+                // This channel starts late (or the recording's first blocks were lost):
+                // the rows before are a gap for it. Without this the queue would start
+                // after `next_row` and `process` would chase it without end.
                 c.queue_start = self.next_row;
                 c.queue.extend(std::iter::repeat_n(
                     GAP,

@@ -37,37 +37,16 @@ pub const SAMPLES_AHEAD_S: f64 = 10.0;
 /// and jitter are milliseconds; a stalled USB read is seconds).
 pub const SAMPLES_LATE_S: f64 = 60.0;
 
+/// The fastest sample rate the bounds of [`SAMPLES_AHEAD_S`] believe, Hz: twice the
+/// 102.4 kS/s of format v1's device.
+pub const MAX_SAMPLE_RATE_HZ: f64 = 204_800.0;
+
 /// Device against host clock, relative: the USB-4432 is specified at tens of ppm.
 const CLOCK_TOLERANCE: f64 = 1e-3;
 
-/// The largest record (a message, a schema, an index) the reader will buffer, whatever
-/// the file says: 64 MiB, 1,600 times the largest message format v1 writes (a 0.1 s
-/// block of 102.4 kS/s is 41 KB) and 64 times the writer's 1 MiB chunks. Record lengths
-/// are untrusted `u64`s and the `mcap` crate allocates a record's claimed length before
-/// reading it, so without this bound one damaged length field asks for gigabytes.
-pub const MAX_RECORD_BYTES: u64 = 64 << 20;
-
-/// The smallest record limit for a file of known size: records inside a compressed
-/// chunk may be larger than the whole (compressed) file, up to one chunk of the writer
-/// (1 MiB), so a small file still accepts records of that size.
-pub const MIN_RECORD_LIMIT: u64 = 1 << 20;
-
-/// The record limit for a source of `len` bytes (None: unknown): no record of a file
-/// can be longer than the file, except a compressed chunk's content (see
-/// [`MIN_RECORD_LIMIT`]), and none is accepted beyond [`MAX_RECORD_BYTES`].
-pub fn record_limit(len: Option<u64>) -> u64 {
-    len.map_or(MAX_RECORD_BYTES, |n| n.max(MIN_RECORD_LIMIT))
-        .min(MAX_RECORD_BYTES)
-}
-
 pub(crate) use source::check_record;
-
-/// The `mcap` reader options every read path of format v1 uses: chunk and data CRCs
-/// checked, record lengths bounded by [`record_limit`].
-pub fn mcap_options(len: Option<u64>) -> mcap::sans_io::LinearReaderOptions {
-    let limit = usize::try_from(record_limit(len)).unwrap_or(usize::MAX);
-    mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(limit)
-}
+use source::mcap_record_name;
+pub use source::{mcap_options, record_limit, MAX_RECORD_BYTES, MIN_RECORD_LIMIT};
 
 /// Samples missing in one channel: the next block started later than the previous ended.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
@@ -156,14 +135,18 @@ pub struct FrameReader<R: Read> {
     /// Channel ids whose schema was checked: Some(kind) to decode, None to skip.
     checked: HashMap<u16, Option<TopicKind>>,
     next_sample: HashMap<u32, u64>,
+    /// Per channel, the log time of its last block; and over all channels, the largest
+    /// block end and its log time (how far a gap or a late channel may jump).
+    last_block_time: HashMap<u32, u64>,
+    frontier: (u64, u64),
     gaps: Vec<Gap>,
     topics: BTreeMap<String, TopicStats>,
     messages: u64,
     last_emitted: Option<u64>,
     last_read: Option<u64>,
     session_seen: bool,
-    /// The session's `started_ns` (sample 0), once `/session` is read.
-    started_ns: Option<u64>,
+    /// The session's `started_ns` (sample 0) and sample rate, once `/session` is read.
+    clock: Option<(u64, f64)>,
     pending_error: Option<FormatError>,
     source_done: bool,
     finished: bool,
@@ -215,13 +198,15 @@ impl<R: Read> FrameReader<R> {
             seq: 0,
             checked: HashMap::new(),
             next_sample: HashMap::new(),
+            last_block_time: HashMap::new(),
+            frontier: (0, 0),
             gaps: Vec::new(),
             topics: BTreeMap::new(),
             messages: 0,
             last_emitted: None,
             last_read: None,
             session_seen: false,
-            started_ns: None,
+            clock: None,
             pending_error: None,
             source_done: false,
             finished: false,
@@ -517,10 +502,12 @@ impl<R: Read> FrameReader<R> {
                     block.counts.len()
                 ))
             })?;
-        let Some(started) = self.started_ns else {
+        let Some((started, session_rate)) = self.clock else {
             return Ok(end);
         };
-        let rate = block.sample_rate_hz;
+        // The session's rate, not the block's own claim; and no faster than format v1
+        // allows, so a damaged rate cannot stretch the bound either.
+        let rate = session_rate.min(MAX_SAMPLE_RATE_HZ);
         let arrived_s = (log_time as f64 - started as f64) * 1e-9;
         let (first_s, end_s) = (block.first_sample as f64 / rate, end as f64 / rate);
         if end_s > arrived_s.max(0.0) * (1.0 + CLOCK_TOLERANCE) + SAMPLES_AHEAD_S {
@@ -532,6 +519,25 @@ impl<R: Read> FrameReader<R> {
             return Err(err(format!(
                 "the block starts at sample {} ({first_s:.3} s after the session start at {rate} S/s) but arrived {arrived_s:.3} s after the start",
                 block.first_sample
+            )));
+        }
+        // A gap is samples lost in transport: they were taken while the log time ran. So
+        // a channel may jump ahead of its own last block (or a channel's first block of
+        // the others' frontier) by no more samples than the log time since allows.
+        let (from, since) = match (
+            self.next_sample.get(&block.channel),
+            self.last_block_time.get(&block.channel),
+        ) {
+            (Some(&next), Some(&t)) => (next, t),
+            _ => self.frontier,
+        };
+        let elapsed_s = log_time.saturating_sub(since) as f64 * 1e-9;
+        let allowed = (elapsed_s * (1.0 + CLOCK_TOLERANCE) + SAMPLES_AHEAD_S) * rate;
+        let jump = block.first_sample.saturating_sub(from);
+        if jump as f64 > allowed {
+            return Err(err(format!(
+                "the block starts {jump} samples ({:.3} s at {rate} S/s) after sample {from}, but the log time advanced {elapsed_s:.3} s: damage, not a gap",
+                jump as f64 / rate
             )));
         }
         Ok(end)
@@ -565,7 +571,8 @@ impl<R: Read> FrameReader<R> {
                     });
                 }
                 self.session_seen = true;
-                self.started_ns = Some(session.started_ns);
+                self.clock = Some((session.started_ns, session.daq.sample_rate_hz));
+                self.frontier = (0, session.started_ns);
             }
             other if !self.session_seen => {
                 let topic = match other {
@@ -587,6 +594,10 @@ impl<R: Read> FrameReader<R> {
                 log_time, block, ..
             } => {
                 let end = self.check_block_time(*log_time, block)?;
+                self.last_block_time.insert(block.channel, *log_time);
+                if end > self.frontier.0 {
+                    self.frontier = (end, *log_time);
+                }
                 if let Some(expected) = self.next_sample.insert(block.channel, end) {
                     if block.first_sample < expected {
                         return Err(FormatError::Backwards {
@@ -610,29 +621,6 @@ impl<R: Read> FrameReader<R> {
             _ => {}
         }
         Ok(frame)
-    }
-}
-
-/// `, a message` etc. for the opcodes of MCAP records (empty for unknown ones).
-fn mcap_record_name(opcode: u8) -> &'static str {
-    use mcap::records::op;
-    match opcode {
-        op::HEADER => ", a header",
-        op::FOOTER => ", a footer",
-        op::SCHEMA => ", a schema",
-        op::CHANNEL => ", a channel",
-        op::MESSAGE => ", a message",
-        op::CHUNK => ", a chunk",
-        op::MESSAGE_INDEX => ", a message index",
-        op::CHUNK_INDEX => ", a chunk index",
-        op::ATTACHMENT => ", an attachment",
-        op::ATTACHMENT_INDEX => ", an attachment index",
-        op::STATISTICS => ", statistics",
-        op::METADATA => ", metadata",
-        op::METADATA_INDEX => ", a metadata index",
-        op::SUMMARY_OFFSET => ", a summary offset",
-        op::DATA_END => ", a data end",
-        _ => "",
     }
 }
 

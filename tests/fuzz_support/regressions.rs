@@ -312,3 +312,34 @@ fn channel_starting_late_does_not_break_the_aligner_fast_path() {
     assert!(errors.is_empty(), "{errors:?}");
     assert_bounded(&bytes, alloc);
 }
+
+#[test]
+fn first_blocks_lost_do_not_hang_the_aligner() {
+    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    // The fuzzer's hang (case 99540129:16977): the first blocks of every channel are
+    // unreadable, so every channel starts at sample 1025, not 0; the aligner chased a
+    // queue that started after its next row, doubling it for ever.
+    let frames = super::twin_frames();
+    let mut w = RecordingWriter::new("lost.mcap", Cursor::new(Vec::new())).unwrap();
+    for f in &frames {
+        match f {
+            Frame::Session { log_time, session } => w.write_session(*log_time, session).unwrap(),
+            Frame::Block {
+                log_time,
+                publish_time,
+                block,
+            } if block.first_sample >= 1000 => {
+                w.write_block(*log_time, *publish_time, block).unwrap()
+            }
+            Frame::Command { log_time, command } => w.write_command(*log_time, command).unwrap(),
+            _ => {}
+        }
+    }
+    let bytes = w.finish().unwrap().1.into_inner();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || tx.send(read_everything(&bytes)).unwrap());
+    let (errors, _) = rx
+        .recv_timeout(std::time::Duration::from_secs(60))
+        .expect("replay ends (it hung before the fix)");
+    assert!(errors.is_empty(), "{errors:?}");
+}

@@ -16,6 +16,56 @@ use mcap::{McapError, Message};
 use std::borrow::Cow;
 use std::io::Read;
 
+/// The largest record (a message, a schema, an index) the reader will buffer, whatever
+/// the file says: 64 MiB, 1,600 times the largest message format v1 writes (a 0.1 s
+/// block of 102.4 kS/s is 41 KB) and 64 times the writer's 1 MiB chunks. Record lengths
+/// are untrusted `u64`s and the `mcap` crate allocates a record's claimed length before
+/// reading it, so without this bound one damaged length field asks for gigabytes.
+pub const MAX_RECORD_BYTES: u64 = 64 << 20;
+
+/// The smallest record limit for a file of known size: records inside a compressed
+/// chunk may be larger than the whole (compressed) file, up to one chunk of the writer
+/// (1 MiB), so a small file still accepts records of that size.
+pub const MIN_RECORD_LIMIT: u64 = 1 << 20;
+
+/// The record limit for a source of `len` bytes (None: unknown): no record of a file
+/// can be longer than the file, except a compressed chunk's content (see
+/// [`MIN_RECORD_LIMIT`]), and none is accepted beyond [`MAX_RECORD_BYTES`].
+pub fn record_limit(len: Option<u64>) -> u64 {
+    len.map_or(MAX_RECORD_BYTES, |n| n.max(MIN_RECORD_LIMIT))
+        .min(MAX_RECORD_BYTES)
+}
+
+/// The `mcap` reader options every read path of format v1 uses: chunk and data CRCs
+/// checked, record lengths bounded by [`record_limit`].
+pub fn mcap_options(len: Option<u64>) -> mcap::sans_io::LinearReaderOptions {
+    let limit = usize::try_from(record_limit(len)).unwrap_or(usize::MAX);
+    mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(limit)
+}
+
+/// `, a message` etc. for the opcodes of MCAP records (empty for unknown ones).
+pub(crate) fn mcap_record_name(opcode: u8) -> &'static str {
+    use mcap::records::op;
+    match opcode {
+        op::HEADER => ", a header",
+        op::FOOTER => ", a footer",
+        op::SCHEMA => ", a schema",
+        op::CHANNEL => ", a channel",
+        op::MESSAGE => ", a message",
+        op::CHUNK => ", a chunk",
+        op::MESSAGE_INDEX => ", a message index",
+        op::CHUNK_INDEX => ", a chunk index",
+        op::ATTACHMENT => ", an attachment",
+        op::ATTACHMENT_INDEX => ", an attachment index",
+        op::STATISTICS => ", statistics",
+        op::METADATA => ", metadata",
+        op::METADATA_INDEX => ", a metadata index",
+        op::SUMMARY_OFFSET => ", a summary offset",
+        op::DATA_END => ", a data end",
+        _ => "",
+    }
+}
+
 /// Why the source stopped.
 #[derive(Debug)]
 pub(crate) enum SourceError {
