@@ -336,7 +336,8 @@ fn first_blocks_lost_do_not_hang_the_aligner() {
         }
     }
     let bytes = w.finish().unwrap().1.into_inner();
-    let (tx, rx) = std::sync::mpsc::channel();
+    // One result, sent once: a channel of one.
+    let (tx, rx) = flume::bounded(1);
     std::thread::spawn(move || tx.send(read_everything(&bytes)).unwrap());
     let (errors, _) = rx
         .recv_timeout(std::time::Duration::from_secs(60))
