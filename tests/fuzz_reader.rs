@@ -54,11 +54,13 @@ struct CountingAlloc;
 static MAX_ALLOC: AtomicUsize = AtomicUsize::new(0);
 static CURRENT_CASE: AtomicU64 = AtomicU64::new(u64::MAX);
 static CURRENT_SEED: AtomicU64 = AtomicU64::new(0);
-const REFUSE_ABOVE: usize = 1 << 30;
+/// Refused above this (1 GiB; `FUZZ_REFUSE_ABOVE` lowers it, to stop in a debugger
+/// at an over-allocation).
+static REFUSE_ABOVE: AtomicUsize = AtomicUsize::new(1 << 30);
 
 fn note(size: usize) -> bool {
     MAX_ALLOC.fetch_max(size, Ordering::Relaxed);
-    if size > REFUSE_ABOVE {
+    if size > REFUSE_ABOVE.load(Ordering::Relaxed) {
         // No allocation here: a fixed message and two numbers written by hand.
         let mut buf = [0u8; 160];
         let mut n = 0;
@@ -475,6 +477,12 @@ fn env_u64(name: &str, default: u64) -> u64 {
 fn mutated_recordings_never_panic_hang_or_over_allocate() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     install_hook();
+    if let Ok(v) = std::env::var("FUZZ_REFUSE_ABOVE") {
+        REFUSE_ABOVE.store(
+            v.parse().expect("FUZZ_REFUSE_ABOVE=<bytes>"),
+            Ordering::Relaxed,
+        );
+    }
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("case.mcap");
     if let Ok(one) = std::env::var("FUZZ_CASE") {

@@ -195,8 +195,9 @@ pub fn info(path: &Path) -> Result<Info, FormatError> {
             let mut c = Compression::default();
             for ci in &s.chunk_indexes {
                 *c.chunks.entry(ci.compression.clone()).or_insert(0) += 1;
-                c.compressed_bytes += ci.compressed_size;
-                c.uncompressed_bytes += ci.uncompressed_size;
+                // Sizes from the file: a damaged index must not overflow the sums.
+                c.compressed_bytes = c.compressed_bytes.saturating_add(ci.compressed_size);
+                c.uncompressed_bytes = c.uncompressed_bytes.saturating_add(ci.uncompressed_size);
             }
             c
         });
