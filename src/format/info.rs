@@ -118,30 +118,40 @@ fn summary_lengths_ok(f: &mut File, size: u64) -> std::io::Result<bool> {
     if footer[0] != mcap::records::op::FOOTER || start == 0 || start > footer_at {
         return Ok(true);
     }
-    let mut summary = Vec::new();
-    f.seek(SeekFrom::Start(start))?;
-    f.by_ref()
-        .take(footer_at - start)
-        .read_to_end(&mut summary)?;
-    let mut rest = &summary[..];
-    while !rest.is_empty() {
-        let Some((&op, tail)) = rest.split_first() else {
-            break;
-        };
-        let Some(len) = tail
-            .get(..8)
-            .map(|b| u64::from_le_bytes(b.try_into().unwrap_or_default()))
-        else {
-            return Ok(false);
-        };
-        let body = &tail[8..];
-        let Some(body) = usize::try_from(len).ok().and_then(|n| body.get(..n)) else {
-            return Ok(false);
-        };
-        if super::reader::check_record(op, body).is_err() {
+    // The summary, then every group its summary offsets point at (the summary reader
+    // follows them wherever they point).
+    let mut regions = vec![(start, footer_at - start)];
+    let mut i = 0;
+    while let Some(&(at, len)) = regions.get(i) {
+        i += 1;
+        if at.checked_add(len).is_none_or(|end| end > footer_at) || i > 64 {
             return Ok(false);
         }
-        rest = &tail[8 + body.len()..];
+        let mut bytes = Vec::new();
+        f.seek(SeekFrom::Start(at))?;
+        f.by_ref().take(len).read_to_end(&mut bytes)?;
+        let mut rest = &bytes[..];
+        while let Some((&op, tail)) = rest.split_first() {
+            let Some(len) = tail
+                .get(..8)
+                .map(|b| u64::from_le_bytes(b.try_into().unwrap_or_default()))
+            else {
+                return Ok(false);
+            };
+            let body = &tail[8..];
+            let Some(body) = usize::try_from(len).ok().and_then(|n| body.get(..n)) else {
+                return Ok(false);
+            };
+            if super::reader::check_record(op, body).is_err() {
+                return Ok(false);
+            }
+            if op == mcap::records::op::SUMMARY_OFFSET && i == 1 && body.len() >= 17 {
+                let g =
+                    |k: usize| u64::from_le_bytes(body[k..k + 8].try_into().unwrap_or_default());
+                regions.push((g(1), g(9)));
+            }
+            rest = &tail[8 + body.len()..];
+        }
     }
     f.seek(SeekFrom::Start(0))?;
     Ok(true)
