@@ -406,8 +406,10 @@ impl Aligner {
             .unwrap_or(block.first_sample.min(self.next_row.max(c.queue_start)));
         if c.next.is_none() {
             c.queue_start = block.first_sample.max(self.next_row);
-            if block.first_sample > self.next_row && self.next_row > 0 {
-                // This channel starts late: the rows before are a gap for it.
+            if block.first_sample > self.next_row {
+                // This channel starts late (or the recording's first blocks were lost):
+                // the rows before are a gap for it. Without this the queue would start
+                // after `next_row` and `process` would chase it without end.
                 c.queue_start = self.next_row;
                 c.queue.extend(std::iter::repeat_n(
                     GAP,
@@ -488,7 +490,9 @@ impl Aligner {
     /// them is a gap or over range, need nothing but dropping (the per-row path would
     /// do only that). Returns false when the rows must go through [`Self::row`].
     fn skip_idle(&mut self, from: u64, to: u64) -> bool {
-        if self.active.is_some() {
+        // The fast path drops the same rows from every queue: a channel whose queue
+        // starts elsewhere (it started late, after a gap) goes row by row.
+        if self.active.is_some() || self.channels.iter().any(|c| c.queue_start != from) {
             return false;
         }
         let Some(t_end) = self.clock.host_time(to - 1) else {

@@ -8,6 +8,8 @@
 //! `/session` first. A gap in a channel's samples is not an error: it is recorded in
 //! [`FrameReader::gaps`] and the consumer decides (the aligner drops points that touch it).
 
+mod source;
+
 use super::schemas::TopicKind;
 use super::{decode_json, FormatError};
 use crate::model::{Frame, SampleBlock, Session};
@@ -26,6 +28,25 @@ use std::sync::Arc;
 /// 102.4 kS/s (the window is what keeps memory flat, so it is counted in messages, not
 /// time); beyond that, disorder is reported as an error.
 pub const REORDER_WINDOW: usize = 256;
+
+/// How long before its arrival (log time) a block may claim its last sample was taken,
+/// s: clocks of host and device disagree by tens of ms; 10 s is a wide margin.
+pub const SAMPLES_AHEAD_S: f64 = 10.0;
+
+/// How long after its first sample was taken a block may arrive, s (transfer latency
+/// and jitter are milliseconds; a stalled USB read is seconds).
+pub const SAMPLES_LATE_S: f64 = 60.0;
+
+/// The fastest sample rate the bounds of [`SAMPLES_AHEAD_S`] believe, Hz: twice the
+/// 102.4 kS/s of format v1's device.
+pub const MAX_SAMPLE_RATE_HZ: f64 = 204_800.0;
+
+/// Device against host clock, relative: the USB-4432 is specified at tens of ppm.
+const CLOCK_TOLERANCE: f64 = 1e-3;
+
+pub(crate) use source::check_record;
+use source::mcap_record_name;
+pub use source::{mcap_options, record_limit, MAX_RECORD_BYTES, MIN_RECORD_LIMIT};
 
 /// Samples missing in one channel: the next block started later than the previous ended.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
@@ -105,19 +126,27 @@ pub struct TopicStats {
 /// `Err` in its log-time place and reading goes on; any other error ends the iteration.
 pub struct FrameReader<R: Read> {
     path: String,
-    inner: mcap::io::MessageReader<Counting<R>>,
+    inner: source::Source<Counting<source::Framed<R>>>,
     bytes: Arc<AtomicU64>,
+    /// The source's length when known (a file), for errors and the record limit.
+    len: Option<u64>,
     heap: BinaryHeap<Reverse<Pending>>,
     seq: u64,
     /// Channel ids whose schema was checked: Some(kind) to decode, None to skip.
     checked: HashMap<u16, Option<TopicKind>>,
     next_sample: HashMap<u32, u64>,
+    /// Per channel, the log time of its last block; and over all channels, the largest
+    /// block end and its log time (how far a gap or a late channel may jump).
+    last_block_time: HashMap<u32, u64>,
+    frontier: (u64, u64),
     gaps: Vec<Gap>,
     topics: BTreeMap<String, TopicStats>,
     messages: u64,
     last_emitted: Option<u64>,
     last_read: Option<u64>,
     session_seen: bool,
+    /// The session's `started_ns` (sample 0) and sample rate, once `/session` is read.
+    clock: Option<(u64, f64)>,
     pending_error: Option<FormatError>,
     source_done: bool,
     finished: bool,
@@ -128,39 +157,56 @@ impl FrameReader<std::io::BufReader<std::fs::File>> {
     pub fn open(path: impl AsRef<Path>) -> Result<Self, FormatError> {
         let p = path.as_ref();
         let name = p.display().to_string();
-        let file = std::fs::File::open(p).map_err(|source| FormatError::Io {
+        let io = |source| FormatError::Io {
             path: name.clone(),
             source,
-        })?;
-        Ok(FrameReader::new(
+        };
+        let file = std::fs::File::open(p).map_err(io)?;
+        let len = file.metadata().map_err(io)?.len();
+        // The buffer never needs to be larger than the file.
+        let cap = usize::try_from(len.clamp(1, 1 << 20)).unwrap_or(1 << 20);
+        Ok(FrameReader::with_len(
             name,
-            std::io::BufReader::with_capacity(1 << 20, file),
+            std::io::BufReader::with_capacity(cap, file),
+            Some(len),
         ))
     }
 }
 
 impl<R: Read> FrameReader<R> {
-    /// Reads from any byte source; `path` names it in errors.
+    /// Reads from any byte source of unknown length; `path` names it in errors.
+    /// Records are bounded by [`MAX_RECORD_BYTES`].
     pub fn new(path: impl Into<String>, source: R) -> Self {
+        FrameReader::with_len(path, source, None)
+    }
+
+    /// Reads from a byte source of `len` bytes (None: unknown); `path` names it in
+    /// errors. No record longer than [`record_limit`]`(len)` is buffered: a length field
+    /// claiming more is reported as damage, not allocated.
+    pub fn with_len(path: impl Into<String>, source: R, len: Option<u64>) -> Self {
         let bytes = Arc::new(AtomicU64::new(0));
         let counting = Counting {
-            inner: source,
+            inner: source::Framed::new(source, record_limit(len)),
             count: bytes.clone(),
         };
         FrameReader {
             path: path.into(),
-            inner: mcap::io::MessageReader::new(counting),
+            inner: source::Source::new(counting, mcap_options(len)),
             bytes,
+            len,
             heap: BinaryHeap::new(),
             seq: 0,
             checked: HashMap::new(),
             next_sample: HashMap::new(),
+            last_block_time: HashMap::new(),
+            frontier: (0, 0),
             gaps: Vec::new(),
             topics: BTreeMap::new(),
             messages: 0,
             last_emitted: None,
             last_read: None,
             session_seen: false,
+            clock: None,
             pending_error: None,
             source_done: false,
             finished: false,
@@ -221,12 +267,41 @@ impl<R: Read> FrameReader<R> {
                 path: self.path.clone(),
                 source,
             },
+            E::RecordTooLarge { opcode, len } => FormatError::Corrupt {
+                path: self.path.clone(),
+                messages: self.messages,
+                bytes,
+                detail: format!(
+                    "a record (opcode {opcode:#04x}{}) read up to byte {bytes} claims {len} bytes, more than {}",
+                    mcap_record_name(opcode),
+                    self.limit_words()
+                ),
+            },
+            E::ChunkTooLarge(len) => FormatError::Corrupt {
+                path: self.path.clone(),
+                messages: self.messages,
+                bytes,
+                detail: format!(
+                    "a chunk read up to byte {bytes} claims {len} bytes of padding or compressed data, more than {}",
+                    self.limit_words()
+                ),
+            },
             other => FormatError::Corrupt {
                 path: self.path.clone(),
                 messages: self.messages,
                 bytes,
                 detail: other.to_string(),
             },
+        }
+    }
+
+    /// "the file's N bytes" or the fixed limit, for errors about claimed lengths.
+    fn limit_words(&self) -> String {
+        let limit = record_limit(self.len);
+        match self.len {
+            Some(n) if n >= MIN_RECORD_LIMIT && limit == n => format!("the file's {n} bytes"),
+            Some(n) => format!("the limit of {limit} bytes for a record (the file has {n} bytes)"),
+            None => format!("the limit of {limit} bytes for a record"),
         }
     }
 
@@ -353,8 +428,21 @@ impl<R: Read> FrameReader<R> {
         while !self.source_done && self.heap.len() <= REORDER_WINDOW {
             match self.inner.next() {
                 None => self.source_done = true,
-                Some(Err(e)) => {
+                Some(Err(source::SourceError::Mcap(e))) => {
                     self.pending_error = Some(self.map_mcap_error(e));
+                    self.source_done = true;
+                }
+                Some(Err(source::SourceError::Record { opcode, detail })) => {
+                    let bytes = self.bytes.load(Ordering::Relaxed);
+                    self.pending_error = Some(FormatError::Corrupt {
+                        path: self.path.clone(),
+                        messages: self.messages,
+                        bytes,
+                        detail: format!(
+                            "a record (opcode {opcode:#04x}{}) read up to byte {bytes}: {detail}",
+                            mcap_record_name(opcode)
+                        ),
+                    });
                     self.source_done = true;
                 }
                 Some(Ok(msg)) => {
@@ -391,6 +479,70 @@ impl<R: Read> FrameReader<R> {
         }
     }
 
+    /// Checks a block's sample indices against its arrival time and returns the index
+    /// after its last sample. Samples cannot arrive before they are taken (more than
+    /// [`SAMPLES_AHEAD_S`] early), nor arrive more than [`SAMPLES_LATE_S`] after it: a
+    /// `first_sample` or `log_time` outside those bounds is damage, not a gap (and a gap
+    /// of centuries would make the aligner fill centuries of rows).
+    fn check_block_time(&self, log_time: u64, block: &SampleBlock) -> Result<u64, FormatError> {
+        let err = |detail: String| FormatError::Protobuf {
+            path: self.path.clone(),
+            topic: TopicKind::Daq(block.channel).topic(),
+            field: "first_sample".into(),
+            log_time,
+            detail,
+        };
+        let end = block
+            .first_sample
+            .checked_add(block.counts.len() as u64)
+            .ok_or_else(|| {
+                err(format!(
+                    "{} + {} samples is past the largest sample index",
+                    block.first_sample,
+                    block.counts.len()
+                ))
+            })?;
+        let Some((started, session_rate)) = self.clock else {
+            return Ok(end);
+        };
+        // The session's rate, not the block's own claim; and no faster than format v1
+        // allows, so a damaged rate cannot stretch the bound either.
+        let rate = session_rate.min(MAX_SAMPLE_RATE_HZ);
+        let arrived_s = (log_time as f64 - started as f64) * 1e-9;
+        let (first_s, end_s) = (block.first_sample as f64 / rate, end as f64 / rate);
+        if end_s > arrived_s.max(0.0) * (1.0 + CLOCK_TOLERANCE) + SAMPLES_AHEAD_S {
+            return Err(err(format!(
+                "the block ends at sample {end}, {end_s:.3} s after the session start at {rate} S/s, but it arrived {arrived_s:.3} s after the start"
+            )));
+        }
+        if arrived_s - first_s * (1.0 + CLOCK_TOLERANCE) > SAMPLES_LATE_S {
+            return Err(err(format!(
+                "the block starts at sample {} ({first_s:.3} s after the session start at {rate} S/s) but arrived {arrived_s:.3} s after the start",
+                block.first_sample
+            )));
+        }
+        // A gap is samples lost in transport: they were taken while the log time ran. So
+        // a channel may jump ahead of its own last block (or a channel's first block of
+        // the others' frontier) by no more samples than the log time since allows.
+        let (from, since) = match (
+            self.next_sample.get(&block.channel),
+            self.last_block_time.get(&block.channel),
+        ) {
+            (Some(&next), Some(&t)) => (next, t),
+            _ => self.frontier,
+        };
+        let elapsed_s = log_time.saturating_sub(since) as f64 * 1e-9;
+        let allowed = (elapsed_s * (1.0 + CLOCK_TOLERANCE) + SAMPLES_AHEAD_S) * rate;
+        let jump = block.first_sample.saturating_sub(from);
+        if jump as f64 > allowed {
+            return Err(err(format!(
+                "the block starts {jump} samples ({:.3} s at {rate} S/s) after sample {from}, but the log time advanced {elapsed_s:.3} s: damage, not a gap",
+                jump as f64 / rate
+            )));
+        }
+        Ok(end)
+    }
+
     fn release(&mut self, p: Pending) -> Result<Frame, FormatError> {
         if let Some(last) = self.last_emitted {
             if p.log_time < last {
@@ -408,7 +560,7 @@ impl<R: Read> FrameReader<R> {
         self.last_emitted = Some(p.log_time);
         let frame = p.frame?;
         match &frame {
-            Frame::Session { log_time, .. } => {
+            Frame::Session { log_time, session } => {
                 if self.session_seen {
                     return Err(FormatError::Session {
                         path: self.path.clone(),
@@ -419,6 +571,8 @@ impl<R: Read> FrameReader<R> {
                     });
                 }
                 self.session_seen = true;
+                self.clock = Some((session.started_ns, session.daq.sample_rate_hz));
+                self.frontier = (0, session.started_ns);
             }
             other if !self.session_seen => {
                 let topic = match other {
@@ -439,7 +593,11 @@ impl<R: Read> FrameReader<R> {
             Frame::Block {
                 log_time, block, ..
             } => {
-                let end = block.first_sample + block.counts.len() as u64;
+                let end = self.check_block_time(*log_time, block)?;
+                self.last_block_time.insert(block.channel, *log_time);
+                if end > self.frontier.0 {
+                    self.frontier = (end, *log_time);
+                }
                 if let Some(expected) = self.next_sample.insert(block.channel, end) {
                     if block.first_sample < expected {
                         return Err(FormatError::Backwards {
