@@ -20,58 +20,44 @@ fn refused(args: &[&str], out: &Path, want: &[&str]) {
     assert!(!out.exists(), "{args:?} wrote {}", out.display());
 }
 
+/// `simulate --config` of a file holding `toml`: refused as `refused` says.
+fn simulate_refused(dir: &Path, toml: &str, want: &[&str]) {
+    let cfg = dir.join("far.toml");
+    std::fs::write(&cfg, toml).unwrap();
+    let out = dir.join("far.mcap");
+    let args = [
+        "simulate",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    refused(&args, &out, want);
+}
+
 #[test]
 fn simulate_refuses_targets_past_the_sensors_span_before_writing() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = dir.path().join("far.toml");
-    std::fs::write(&cfg, "[program]\ntargets_um = [0, 1e9]\n").unwrap();
-    let out = dir.path().join("far.mcap");
-    refused(
-        &[
-            "simulate",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        &out,
+    let d = dir.path();
+    simulate_refused(
+        d,
+        "[program]\ntargets_um = [0, 1e9]\n",
         &["program.targets_um = [1] = 1000000000", "-60 to 440 µm"],
     );
-    // A sweep past the span, and a program of more than a day.
-    std::fs::write(&cfg, "[program.sweep]\nto_um = 450\n").unwrap();
-    refused(
-        &[
-            "simulate",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        &out,
+    // A sweep past the span, a program of more than a day, an absurd hold.
+    simulate_refused(
+        d,
+        "[program.sweep]\nto_um = 450\n",
         &["program.sweep", "440"],
     );
-    std::fs::write(&cfg, "[operator]\nhold_s = 600\n[program]\ncycles = 5\n").unwrap();
-    refused(
-        &[
-            "simulate",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        &out,
+    simulate_refused(
+        d,
+        "[operator]\nhold_s = 600\n[program]\ncycles = 5\n",
         &["program = 160 commands lasting", "at most 24 h"],
     );
-    std::fs::write(&cfg, "[operator]\nhold_s = 3.4e16\n").unwrap();
-    refused(
-        &[
-            "simulate",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        &out,
+    simulate_refused(
+        d,
+        "[operator]\nhold_s = 3.4e16\n",
         &["operator.hold_s = 34000000000000000", "0.05 to 600 s"],
     );
 }

@@ -19,7 +19,9 @@
 
 mod common;
 
-use common::{assert_error, get, metric, post, post_empty, request, wait_for, Resp, Sse};
+use common::{
+    assert_error, config, get, metric, post, post_empty, request, start, wait_for, Resp, Sse,
+};
 use serde_json::{json, Value};
 use stagecal::config::Config;
 use stagecal::daemon::Server;
@@ -27,7 +29,7 @@ use stagecal::format::info::info;
 use stagecal::pipeline::replay::replay_file;
 use stagecal::report::{Report, RunReport};
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 const LONG: Duration = Duration::from_secs(20);
@@ -35,19 +37,6 @@ const LONG: Duration = Duration::from_secs(20);
 /// safer: the live pacing drops a read that is more than 2 s of data late (the device
 /// FIFO), which at speed 200 is 10 ms of wall time on a loaded machine.
 const QUICK: f64 = 50.0;
-
-fn config(dir: &Path) -> Config {
-    let mut c = Config::default();
-    c.daemon.recordings_dir = dir.join("recordings");
-    c.daemon.data_dir = dir.join("var");
-    c
-}
-
-async fn start(config: &Config) -> Server {
-    Server::start(config.clone(), "127.0.0.1:0".parse().unwrap())
-        .await
-        .expect("the daemon starts")
-}
 
 /// A program session of `paper-resolution-x` (21 points over 25 s of data).
 fn program(speed: f64, seed: u64) -> Value {

@@ -8,8 +8,6 @@ mod common;
 
 use common::{get, post, wait_for};
 use serde_json::{json, Value};
-use stagecal::config::Config;
-use stagecal::daemon::Server;
 use std::net::SocketAddr;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -142,12 +140,7 @@ async fn a_write_error_fails_that_session_only_and_leaves_its_recording_recovera
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_store_deleted_under_the_daemon_shows_on_healthz_and_loses_no_recording() {
     let dir = tempfile::tempdir().unwrap();
-    let mut c = Config::default();
-    c.daemon.recordings_dir = dir.path().join("recordings");
-    c.daemon.data_dir = dir.path().join("var");
-    let server = Server::start(c, "127.0.0.1:0".parse().unwrap())
-        .await
-        .unwrap();
+    let server = common::start(&common::config(dir.path())).await;
     let addr = server.addr;
     assert_eq!(get(addr, "/healthz").await.status, 200);
     let v = post(addr, "/api/v1/sessions", &create_body(true, 50.0, 2048.0)).await;

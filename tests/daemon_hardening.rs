@@ -13,28 +13,13 @@
 
 mod common;
 
-use common::{assert_error, get, post, stalled};
+use common::{assert_error, config, get, post, stalled, start};
 use serde_json::{json, Value};
-use stagecal::config::Config;
-use stagecal::daemon::Server;
 use std::net::SocketAddr;
 use std::path::Path;
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
-
-fn config(dir: &Path) -> Config {
-    let mut c = Config::default();
-    c.daemon.recordings_dir = dir.join("recordings");
-    c.daemon.data_dir = dir.join("var");
-    c
-}
-
-async fn start(config: &Config) -> Server {
-    Server::start(config.clone(), "127.0.0.1:0".parse().unwrap())
-        .await
-        .expect("the daemon starts")
-}
 
 fn sim(source: Value) -> Value {
     let mut s = json!({"kind": "sim", "preset": "paper-resolution-x", "sample_rate_hz": 2048});

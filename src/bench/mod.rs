@@ -223,26 +223,32 @@ fn create(addr: std::net::SocketAddr, body: &str) -> anyhow::Result<serde_json::
     Ok(serde_json::from_str(&b)?)
 }
 
-fn bench_daemon(
-    n: usize,
-    hold_s: f64,
-    connections: usize,
-    http_seconds: f64,
-) -> anyhow::Result<()> {
+/// A scratch directory for a child daemon: `(dir, recordings dir, config file)`, the
+/// config's `[daemon]` pointing into it, plus `extra` lines of that section.
+fn scratch(name: &str, extra: &str) -> anyhow::Result<(tempfile::TempDir, PathBuf, PathBuf)> {
     let dir = tempfile::Builder::new()
-        .prefix("stagecal-bench-daemon-")
+        .prefix(&format!("stagecal-bench-{name}-"))
         .tempdir()?;
     let rec = dir.path().join("recordings");
     let cfg = dir.path().join("stagecal.toml");
     std::fs::write(
         &cfg,
         format!(
-            "[daemon]\nrecordings_dir = {:?}\ndata_dir = {:?}\nmax_sessions = {}\n",
+            "[daemon]\nrecordings_dir = {:?}\ndata_dir = {:?}\n{extra}",
             rec,
             dir.path().join("var"),
-            n + 2
         ),
     )?;
+    Ok((dir, rec, cfg))
+}
+
+fn bench_daemon(
+    n: usize,
+    hold_s: f64,
+    connections: usize,
+    http_seconds: f64,
+) -> anyhow::Result<()> {
+    let (_dir, rec, cfg) = scratch("daemon", &format!("max_sessions = {}\n", n + 2))?;
     let mut d = start_daemon(&cfg)?;
     let pid = d.child.id();
     println!("bench daemon: {n} live sessions at 102.4 kS/s x 5 channels, recording, speed 1 (child pid {pid})");

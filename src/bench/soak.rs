@@ -65,19 +65,7 @@ pub fn run(minutes: f64, viewers: usize) -> anyhow::Result<()> {
         minutes.is_finite() && minutes > 0.0 && minutes <= 24.0 * 60.0,
         "--minutes must be between 0 and 1440, got {minutes}"
     );
-    let dir = tempfile::Builder::new()
-        .prefix("stagecal-bench-soak-")
-        .tempdir()?;
-    let rec = dir.path().join("recordings");
-    let cfg = dir.path().join("stagecal.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[daemon]\nrecordings_dir = {:?}\ndata_dir = {:?}\n",
-            rec,
-            dir.path().join("var")
-        ),
-    )?;
+    let (_dir, rec, cfg) = super::scratch("soak", "")?;
     let mut d = start_daemon(&cfg)?;
     let (pid, addr) = (d.child.id(), d.addr);
     let total = Duration::from_secs_f64(minutes * 60.0);

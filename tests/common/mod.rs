@@ -12,6 +12,22 @@ use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
+/// The daemon's default configuration with its directories in `dir` (`recordings/`,
+/// `var/`).
+pub fn config(dir: &std::path::Path) -> stagecal::config::Config {
+    let mut c = stagecal::config::Config::default();
+    c.daemon.recordings_dir = dir.join("recordings");
+    c.daemon.data_dir = dir.join("var");
+    c
+}
+
+/// `Server::start` of `config` on `127.0.0.1:0`.
+pub async fn start(config: &stagecal::config::Config) -> stagecal::daemon::Server {
+    stagecal::daemon::Server::start(config.clone(), "127.0.0.1:0".parse().unwrap())
+        .await
+        .expect("the daemon starts")
+}
+
 /// A connection that sent a request's headers and part of its body, and never the
 /// rest: it keeps the server's graceful shutdown waiting (until the timeout).
 pub async fn stalled(addr: SocketAddr) -> TcpStream {
