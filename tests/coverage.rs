@@ -336,17 +336,7 @@ fn write(path: &Path, frames: impl IntoIterator<Item = Frame>) {
     let f = BufWriter::new(std::fs::File::create(path).unwrap());
     let mut w = RecordingWriter::new(path.display().to_string(), f).unwrap();
     for f in frames {
-        match f {
-            Frame::Session { log_time, session } => w.write_session(log_time, &session).unwrap(),
-            Frame::Block {
-                log_time,
-                publish_time,
-                block,
-            } => w.write_block(log_time, publish_time, &block).unwrap(),
-            Frame::Command { log_time, command } => w.write_command(log_time, &command).unwrap(),
-            Frame::Event { log_time, event } => w.write_event(log_time, &event).unwrap(),
-            Frame::Derived { .. } => {}
-        }
+        w.write_frame(&f).unwrap();
     }
     w.finish().unwrap().1.flush().unwrap();
 }

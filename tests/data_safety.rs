@@ -62,16 +62,7 @@ fn write_recording(path: &Path) -> Vec<u8> {
     let file = std::fs::File::create(path).unwrap();
     let mut w = RecordingWriter::new(path.display().to_string(), file).unwrap();
     for f in frames() {
-        match f {
-            Frame::Session { log_time, session } => w.write_session(log_time, &session).unwrap(),
-            Frame::Block {
-                log_time,
-                publish_time,
-                block,
-            } => w.write_block(log_time, publish_time, &block).unwrap(),
-            Frame::Command { log_time, command } => w.write_command(log_time, &command).unwrap(),
-            _ => {}
-        }
+        w.write_frame(&f).unwrap();
     }
     w.finish().unwrap();
     std::fs::read(path).unwrap()

@@ -21,16 +21,7 @@ fn small_config() -> SimConfig {
 fn small_recording(c: SimConfig) -> Vec<u8> {
     let mut w = RecordingWriter::new("mem.mcap", Cursor::new(Vec::new())).unwrap();
     for f in Simulation::new(c).unwrap() {
-        match f {
-            Frame::Session { log_time, session } => w.write_session(log_time, &session).unwrap(),
-            Frame::Block {
-                log_time,
-                publish_time,
-                block,
-            } => w.write_block(log_time, publish_time, &block).unwrap(),
-            Frame::Command { log_time, command } => w.write_command(log_time, &command).unwrap(),
-            _ => {}
-        }
+        w.write_frame(&f).unwrap();
     }
     let (_, cur) = w.finish().unwrap();
     cur.into_inner()

@@ -192,6 +192,27 @@ impl<W: Write + Seek> RecordingWriter<W> {
         self.write_json(TopicKind::Point, log_time, point)
     }
 
+    /// Writes one decoded frame back as its message (a twin's output, or a frame a
+    /// reader gave). A [`Frame::Derived`] carries only its topic, not its payload, so it
+    /// cannot be written: `Ok(false)`; every other frame: `Ok(true)`.
+    ///
+    /// [`Frame::Derived`]: crate::model::Frame::Derived
+    pub fn write_frame(&mut self, frame: &crate::model::Frame) -> Result<bool, FormatError> {
+        use crate::model::Frame;
+        match frame {
+            Frame::Session { log_time, session } => self.write_session(*log_time, session)?,
+            Frame::Block {
+                log_time,
+                publish_time,
+                block,
+            } => self.write_block(*log_time, *publish_time, block)?,
+            Frame::Command { log_time, command } => self.write_command(*log_time, command)?,
+            Frame::Event { log_time, event } => self.write_event(*log_time, event)?,
+            Frame::Derived { .. } => return Ok(false),
+        }
+        Ok(true)
+    }
+
     /// Copies a message read from another file with its own channel and schema (used
     /// by `recover`, so that nothing, not even a topic unknown to format v1, is lost).
     pub fn copy_message(&mut self, message: &mcap::Message<'_>) -> Result<(), FormatError> {
@@ -228,5 +249,37 @@ impl<W: Write + Seek> RecordingWriter<W> {
         self.inner.finish().map_err(|e| self.err(e))?;
         let summary = self.summary.clone();
         Ok((summary, self.inner.into_inner()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::RecordingWriter;
+    use crate::model::Frame;
+
+    #[test]
+    fn write_frame_writes_what_it_can_and_says_so() {
+        let mut w = RecordingWriter::new("mem.mcap", std::io::Cursor::new(Vec::new())).unwrap();
+        let derived = Frame::Derived {
+            log_time: 5,
+            topic: "/stage/preview".into(),
+        };
+        assert!(
+            !w.write_frame(&derived).unwrap(),
+            "a derived frame has no payload to write"
+        );
+        let event = Frame::Event {
+            log_time: 6,
+            event: crate::model::Event {
+                level: crate::model::Level::Warn,
+                code: "gap".into(),
+                message: "a gap".into(),
+                channel: None,
+            },
+        };
+        assert!(w.write_frame(&event).unwrap());
+        let (summary, _) = w.finish().unwrap();
+        let only: Vec<_> = summary.messages.iter().collect();
+        assert_eq!(only, [(&"/events".to_string(), &1)], "{summary:?}");
     }
 }
