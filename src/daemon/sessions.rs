@@ -149,6 +149,18 @@ pub struct Entry {
     done: tokio::sync::watch::Receiver<bool>,
 }
 
+impl Entry {
+    /// Adds this session's counters so far (final once it ended) to `f`.
+    fn add_figures(&self, f: &mut LiveFigures) {
+        let s = self.shared.snapshot();
+        f.samples += s.progress.samples;
+        f.points += s.progress.points;
+        f.dropped += s.progress.dropped_samples;
+        f.viewer_drops += s.progress.viewer_drops;
+        f.flushes += self.flush.as_ref().map_or(0, FlushHandle::flushes);
+    }
+}
+
 /// The daemon's state.
 pub struct App {
     /// Configuration.
@@ -644,12 +656,7 @@ impl App {
         let mut r = self.retired.lock().unwrap_or_else(|p| p.into_inner());
         for (_, id) in &ended[..ended.len() - KEEP_ENDED] {
             if let Some(e) = m.remove(id) {
-                let s = e.shared.snapshot();
-                r.samples += s.progress.samples;
-                r.points += s.progress.points;
-                r.dropped += s.progress.dropped_samples;
-                r.viewer_drops += s.progress.viewer_drops;
-                r.flushes += e.flush.as_ref().map_or(0, FlushHandle::flushes);
+                e.add_figures(&mut r);
             }
         }
     }
@@ -687,12 +694,7 @@ impl App {
             m.values().cloned().collect()
         };
         for e in entries {
-            let s = e.shared.snapshot();
-            f.samples += s.progress.samples;
-            f.points += s.progress.points;
-            f.dropped += s.progress.dropped_samples;
-            f.viewer_drops += s.progress.viewer_drops;
-            f.flushes += e.flush.as_ref().map_or(0, FlushHandle::flushes);
+            e.add_figures(&mut f);
         }
         f
     }
