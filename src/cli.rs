@@ -1,15 +1,17 @@
 //! The command line: clap definitions and the dispatch of each subcommand. Each
 //! command returns an [`Outcome`]; `main` maps it (and errors) to the exit status.
 
-use crate::format::recorder::RecordMsg;
-use crate::format::{self, info, Recorder, RecorderConfig};
-use crate::model::Frame;
+use crate::clock::now_ns;
+use crate::format::{self, info, RecorderConfig};
+use crate::pipeline::simulate::simulate_to;
+use crate::report::attach_stage_model;
 use crate::source::sim::{SimConfig, Simulation};
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::io::Write;
 use std::path::PathBuf;
-use std::time::Instant;
+
+pub use crate::outcome::Outcome;
 
 /// stagecal: calibration of a dual-axis flexure positioning stage.
 #[derive(Debug, Parser)]
@@ -224,17 +226,6 @@ pub struct SimulateArgs {
     pub truth: Option<PathBuf>,
 }
 
-/// How a command ended, for the exit status.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Outcome {
-    /// Everything worked (exit 0).
-    Ok,
-    /// The result was produced, with warnings (exit 3).
-    Warnings,
-    /// The input could not be used (exit 2).
-    Unusable,
-}
-
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
     match cli.command {
@@ -283,13 +274,6 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
 /// The git work tree `dir` is in (the nearest ancestor holding `.git`), if any.
 fn git_work_tree(dir: &std::path::Path) -> Option<&std::path::Path> {
     dir.ancestors().find(|d| d.join(".git").exists())
-}
-
-/// Host time now, ns since the epoch.
-pub fn now_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
 }
 
 fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
@@ -493,94 +477,6 @@ pub fn sim_config(args: &SimulateArgs) -> anyhow::Result<SimConfig> {
     Ok(config)
 }
 
-/// What one `simulate` run produced.
-#[derive(Debug, Clone, serde::Serialize)]
-pub struct SimulateReport {
-    /// Samples written (all channels).
-    pub samples: u64,
-    /// Channels.
-    pub channels: usize,
-    /// Simulated duration, s.
-    pub sim_seconds: f64,
-    /// Wall time, s.
-    pub wall_seconds: f64,
-    /// File size, bytes.
-    pub bytes: u64,
-    /// Commands.
-    pub commands: u64,
-}
-
-/// Runs the twin into a recording (the work of `simulate`, reusable by tests and benches).
-pub fn simulate_to(
-    config: SimConfig,
-    out: &std::path::Path,
-    progress: bool,
-) -> anyhow::Result<(SimulateReport, Simulation)> {
-    let start = Instant::now();
-    let sim = Simulation::new(config)?;
-    let total = sim.total_samples();
-    let n_channels = sim.session().channels.len();
-    let fs = sim.session().daq.sample_rate_hz;
-    let truth_sim = Simulation::new(sim.config().clone())?;
-    let recorder = Recorder::create(out, RecorderConfig::default())?;
-    let bar = if progress {
-        indicatif::ProgressBar::new(total)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} simulating [{bar:40}] {percent}% {pos}/{len} samples ({eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let mut samples = 0u64;
-    let mut commands = 0u64;
-    for frame in sim {
-        let msg = match frame {
-            Frame::Session { log_time, session } => RecordMsg::Session {
-                log_time,
-                session: Box::new(session),
-            },
-            Frame::Block {
-                log_time,
-                publish_time,
-                block,
-            } => {
-                samples += block.counts.len() as u64;
-                if block.channel == 0 {
-                    bar.set_position(block.first_sample + block.counts.len() as u64);
-                }
-                RecordMsg::Block {
-                    log_time,
-                    publish_time,
-                    block,
-                }
-            }
-            Frame::Command { log_time, command } => {
-                commands += 1;
-                RecordMsg::Command { log_time, command }
-            }
-            Frame::Event { log_time, event } => RecordMsg::Event { log_time, event },
-            Frame::Derived { .. } => continue,
-        };
-        recorder.send(msg)?;
-    }
-    let summary = recorder.finish()?;
-    bar.finish_and_clear();
-    Ok((
-        SimulateReport {
-            samples,
-            channels: n_channels,
-            sim_seconds: total as f64 / fs,
-            wall_seconds: start.elapsed().as_secs_f64(),
-            bytes: summary.write.bytes,
-            commands,
-        },
-        truth_sim,
-    ))
-}
-
 fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {
     let config = sim_config(args)?;
     let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
@@ -661,24 +557,6 @@ fn recover_cmd(input: &std::path::Path, output: &std::path::Path) -> anyhow::Res
         ),
     }
     Ok(Outcome::Ok)
-}
-
-/// Adds Table 3 from the stage description at `path` (or the embedded default).
-pub fn attach_stage_model(
-    report: &mut crate::report::Report,
-    path: Option<&std::path::Path>,
-) -> anyhow::Result<()> {
-    use crate::stage::{command, description};
-    let (stage, source) = match path {
-        Some(p) => (description::load(p)?, p.display().to_string()),
-        None => (
-            description::default_stage()?,
-            "built-in deploy/stage.toml".to_string(),
-        ),
-    };
-    let model = command::model_report(&stage, &source)?;
-    report.attach_model(&model);
-    Ok(())
 }
 
 /// The exit status of an error: 2 when the input (a recording, a config, a flag value)

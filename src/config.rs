@@ -1,6 +1,11 @@
 //! The TOML configuration file: it describes the pipeline (capture parameters now;
 //! sources, schedules and the daemon later). Unknown keys are errors; every field has
 //! a default, so an empty file is a valid configuration.
+//!
+//! The file is composed of sections each owned by the room that uses it
+//! (`[capture]`: [`crate::align::CaptureConfig`]; `[nightly]`:
+//! [`crate::nightly::NightlyConfig`]; `[daemon]`: [`DaemonConfig`], here): this room sits
+//! above its sections' owners and below the daemon and the command line, which read it.
 
 use crate::align::CaptureConfig;
 use serde::{Deserialize, Serialize};

@@ -94,7 +94,7 @@ fn truncated_y_beside_whole_x_is_left_out_unless_allowed() {
     assert_eq!(partial.runs.len(), 1);
     assert_eq!(partial.runs[0].recording, y.display().to_string());
     assert!(partial.runs[0].why.contains("truncated"));
-    stagecal::cli::attach_stage_model(&mut report, None).unwrap();
+    stagecal::report::attach_stage_model(&mut report, None).unwrap();
     let t3 = report.table3.as_ref().unwrap();
     let labels: Vec<&str> = t3.table.rows.iter().map(|r| r.method.label()).collect();
     assert!(
@@ -146,7 +146,7 @@ fn truncated_y_beside_whole_x_is_left_out_unless_allowed() {
         allowed.runs[1].stats.stroke_um.output.unwrap(),
     );
     assert_eq!((w.x, w.y, w.area_um2), (sx, sy, sx * sy));
-    stagecal::cli::attach_stage_model(&mut allowed, None).unwrap();
+    stagecal::report::attach_stage_model(&mut allowed, None).unwrap();
     let text = stagecal::report::text::render(&allowed);
     assert!(
         text.contains("(PARTIAL: includes partial runs, --allow-partial)"),
@@ -354,7 +354,7 @@ fn coverage_of_a_truncated_twin_run_matches_the_truth() {
     let fs = c.daq.sample_rate_hz;
     let started = sim.session().started_ns;
     let whole = dir.path().join("whole.mcap");
-    stagecal::cli::simulate_to(c, &whole, false).unwrap();
+    stagecal::pipeline::simulate::simulate_to(c, &whole, false).unwrap();
     let planned_in: Vec<f64> = truth.points.iter().map(|p| p.commanded_input_um).collect();
 
     // The whole run: complete, every planned figure as the twin planned it.

@@ -22,7 +22,7 @@ fn check(preset: &str, seed: u64) {
     let out = dir.path().join("again.mcap");
     let mut c = SimConfig::preset(preset).unwrap();
     c.seed = seed;
-    stagecal::cli::simulate_to(c.clone(), &out, false).unwrap();
+    stagecal::pipeline::simulate::simulate_to(c.clone(), &out, false).unwrap();
     let a = frames(&shipped);
     let b = frames(&out);
     assert_eq!(a.len(), b.len(), "{preset}: message count");

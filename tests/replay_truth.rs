@@ -56,7 +56,7 @@ struct Replayed {
 fn replay_config(c: SimConfig) -> Replayed {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("run.mcap");
-    let (_, sim) = stagecal::cli::simulate_to(c, &path, false).unwrap();
+    let (_, sim) = stagecal::pipeline::simulate::simulate_to(c, &path, false).unwrap();
     let truth = sim.truth().clone();
     let run = replay_file(&path, &CaptureConfig::default(), &|_| {}).unwrap();
     Replayed { run, truth }

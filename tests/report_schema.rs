@@ -77,7 +77,7 @@ fn small(preset: &str, count: u32) -> SimConfig {
 
 fn simulate(dir: &Path, name: &str, c: SimConfig) -> PathBuf {
     let path = dir.join(format!("{name}.mcap"));
-    stagecal::cli::simulate_to(c, &path, false).unwrap();
+    stagecal::pipeline::simulate::simulate_to(c, &path, false).unwrap();
     path
 }
 
@@ -138,7 +138,7 @@ fn shipped_recordings_validate() {
     assert!(v.get("table3").is_none(), "no stage model: omitted");
     // With the stage model's Table 3, as `stagecal replay` writes it.
     let mut r = r;
-    stagecal::cli::attach_stage_model(&mut r, None).unwrap();
+    stagecal::report::attach_stage_model(&mut r, None).unwrap();
     let v = assert_valid(&r);
     assert!(v["table3"]["rows"].as_array().is_some_and(|a| a.len() == 5));
 }
@@ -230,7 +230,7 @@ fn mutated_reports_fail() {
         .map(|n| root().join(format!("recordings/{n}.mcap")))
         .collect();
     let mut report = replay_all(&paths);
-    stagecal::cli::attach_stage_model(&mut report, None).unwrap();
+    stagecal::report::attach_stage_model(&mut report, None).unwrap();
     let good = report_json(&report);
     let v = validator("schemas/report.schema.json");
     assert!(errors(&v, &good).is_empty());

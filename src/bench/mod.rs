@@ -109,8 +109,13 @@ fn workdir(dir: &Option<PathBuf>) -> anyhow::Result<(PathBuf, Option<tempfile::T
     }
 }
 
-fn generate(path: &Path, seconds: f64, seed: u64) -> anyhow::Result<crate::cli::SimulateReport> {
-    let (r, _) = crate::cli::simulate_to(throughput_config(seconds, seed)?, path, false)?;
+fn generate(
+    path: &Path,
+    seconds: f64,
+    seed: u64,
+) -> anyhow::Result<crate::pipeline::simulate::SimulateReport> {
+    let (r, _) =
+        crate::pipeline::simulate::simulate_to(throughput_config(seconds, seed)?, path, false)?;
     Ok(r)
 }
 
@@ -370,7 +375,7 @@ fn bench_daemon(
     )?;
     let started_ns = v["created_ns"].as_u64().unwrap_or(0);
     std::thread::sleep(std::time::Duration::from_millis(4500));
-    let killed_ns = crate::cli::now_ns();
+    let killed_ns = crate::clock::now_ns();
     d.child.kill()?;
     let _ = d.child.wait();
     let name = v["recording"].as_str().unwrap_or_default().to_string();

@@ -445,14 +445,14 @@ async fn recording_report(
                 &app2.config.capture,
                 &path,
                 &name,
-                crate::cli::now_ns(),
+                crate::clock::now_ns(),
                 false,
             )?
             .ok_or_else(|| anyhow::anyhow!("{name}: the recording cannot be analyzed"))?,
         };
         let run: crate::report::RunReport = serde_json::from_str(&row.report_json)?;
         let mut report = crate::report::Report::new(vec![run], Vec::new());
-        crate::cli::attach_stage_model(&mut report, None)?;
+        crate::report::attach_stage_model(&mut report, None)?;
         Ok(report)
     })
     .await

@@ -79,11 +79,7 @@ impl Server {
             move |job: crate::nightly::scheduler::Job| {
                 let app = maker.clone();
                 async move {
-                    let o = crate::nightly::NightlyOptions::for_daemon(
-                        job.period,
-                        &app.config,
-                        &app.config.nightly,
-                    );
+                    let o = nightly_options(job.period, &app.config);
                     tokio::task::spawn_blocking(move || {
                         crate::nightly::generate(&o, Some(&*app.store), &chrono::Local::now())
                     })
@@ -241,4 +237,26 @@ fn watchdog(
             })
         })?;
     Ok(())
+}
+
+/// The options of the daemon's nightly report of `period`: the daemon's recordings and
+/// data directories and capture parameters, the `[nightly]` reports directory and
+/// nights.
+fn nightly_options(
+    period: crate::nightly::period::Period,
+    config: &crate::config::Config,
+) -> crate::nightly::NightlyOptions {
+    crate::nightly::NightlyOptions {
+        nights: config
+            .nightly
+            .nights
+            .clamp(1, crate::nightly::command::MAX_NIGHTS),
+        capture: config.capture.clone(),
+        ..crate::nightly::NightlyOptions::new(
+            period,
+            config.daemon.recordings_dir.clone(),
+            config.daemon.data_dir.clone(),
+            config.nightly.out_dir.clone(),
+        )
+    }
 }

@@ -33,7 +33,7 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
         let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
             continue;
         };
-        let now = crate::cli::now_ns();
+        let now = crate::clock::now_ns();
         let (report, error) = match recover_in_place(&path) {
             Ok(InPlace::Complete) => continue,
             Ok(InPlace::Held) => {
@@ -77,7 +77,7 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
         store.update_session(&SessionUpdate {
             id: s.id,
             state: "interrupted".into(),
-            updated_ns: crate::cli::now_ns(),
+            updated_ns: crate::clock::now_ns(),
             recording: None,
             report_json: None,
             error: Some("the daemon stopped while the session ran".into()),

@@ -295,7 +295,7 @@ impl App {
                 self.config.daemon.max_sessions
             )));
         }
-        let now = crate::cli::now_ns();
+        let now = crate::clock::now_ns();
         config.session.started_ns = now;
         let n = self.counter.fetch_add(1, Ordering::Relaxed) + 1;
         let stamp = crate::model::fmt_time_ns(now);
@@ -370,7 +370,7 @@ impl App {
                 let _ = self.store.update_session(&SessionUpdate {
                     id: id.clone(),
                     state: "failed".into(),
-                    updated_ns: crate::cli::now_ns(),
+                    updated_ns: crate::clock::now_ns(),
                     recording: None,
                     report_json: None,
                     error: Some(error.clone()),
@@ -438,7 +438,7 @@ impl App {
             .report
             .as_ref()
             .and_then(|r| serde_json::to_string(r).ok());
-        let now = crate::cli::now_ns();
+        let now = crate::clock::now_ns();
         if let Err(err) = self.store.update_session(&SessionUpdate {
             id: e.id.clone(),
             state: res.state.as_str().into(),

@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
-pub use crate::format::proto::SampleBlock;
+pub use crate::proto::SampleBlock;
 pub use program::{PlannedProgram, ProgramInfo};
 
 mod program;

@@ -169,26 +169,6 @@ impl NightlyOptions {
         }
     }
 
-    /// The options of the daemon's report of `period`: its recordings and data
-    /// directories and capture parameters, the `[nightly]` reports directory and
-    /// nights.
-    pub fn for_daemon(
-        period: Period,
-        config: &crate::config::Config,
-        nightly: &super::NightlyConfig,
-    ) -> NightlyOptions {
-        NightlyOptions {
-            nights: nightly.nights.clamp(1, MAX_NIGHTS),
-            capture: config.capture.clone(),
-            ..NightlyOptions::new(
-                period,
-                config.daemon.recordings_dir.clone(),
-                config.daemon.data_dir.clone(),
-                nightly.out_dir.clone(),
-            )
-        }
-    }
-
     /// The options of the command line at `now`.
     pub fn from_args(args: &ReportArgs, now: &DateTime<Local>) -> NightlyOptions {
         let period = match (&args.date, &args.since) {
@@ -252,14 +232,14 @@ pub struct NightlySummary {
 }
 
 impl NightlySummary {
-    /// The exit status policy: [`crate::cli::Outcome::Warnings`] when anything needs
+    /// The exit status policy: [`crate::outcome::Outcome::Warnings`] when anything needs
     /// attention (a store problem, an unusable recording, a run warning, an
     /// out-of-control value), else `Ok` (also when there was nothing to report).
-    pub fn outcome(&self) -> crate::cli::Outcome {
+    pub fn outcome(&self) -> crate::outcome::Outcome {
         if self.problems + self.failed + self.run_warnings + self.out_of_control > 0 {
-            crate::cli::Outcome::Warnings
+            crate::outcome::Outcome::Warnings
         } else {
-            crate::cli::Outcome::Ok
+            crate::outcome::Outcome::Ok
         }
     }
 
@@ -388,7 +368,7 @@ pub fn build(
     let now_ns = ns_of(now);
     let got = collect::runs(&recs, store, &opts.capture, now_ns, &mut problems);
     let mut report = Report::assemble(got.runs, got.warnings, opts.allow_partial);
-    crate::cli::attach_stage_model(&mut report, opts.stage.as_deref())
+    crate::report::attach_stage_model(&mut report, opts.stage.as_deref())
         .map_err(|e| NightlyError::Model { source: e.into() })?;
     let nights = opts.nights.clamp(1, MAX_NIGHTS);
     let last = period.date;

@@ -8,7 +8,10 @@
 
 pub mod csv;
 pub mod markdown;
+pub mod stage_model;
 pub mod text;
+
+pub use stage_model::attach_stage_model;
 
 use crate::align::Captured;
 use crate::analysis::coverage::{self, Coverage, Observed};
