@@ -29,7 +29,8 @@ use serde_json::{json, Value};
 use std::collections::BTreeSet;
 
 const API_RS: &str = include_str!("../src/daemon/api.rs");
-const SESSIONS_RS: &str = include_str!("../src/daemon/sessions.rs");
+const SESSIONS_RS: &str = include_str!("../src/daemon/sessions/mod.rs");
+const REQUEST_RS: &str = include_str!("../src/daemon/sessions/request.rs");
 const LIVE_RS: &str = include_str!("../src/pipeline/live.rs");
 const MODEL_RS: &str = include_str!("../src/model/mod.rs");
 const SPEC: &str = include_str!("../deploy/openapi.json");
@@ -245,28 +246,22 @@ fn schemas_have_the_fields_of_the_rust_types() {
     let spec = spec();
     check_struct(
         &spec,
-        SESSIONS_RS,
+        REQUEST_RS,
         "CreateSession",
         "CreateSession",
         Role::Request,
     );
+    check_struct(&spec, REQUEST_RS, "SourceSpec", "SourceSpec", Role::Request);
     check_struct(
         &spec,
-        SESSIONS_RS,
-        "SourceSpec",
-        "SourceSpec",
-        Role::Request,
-    );
-    check_struct(
-        &spec,
-        SESSIONS_RS,
+        REQUEST_RS,
         "SourceSpec",
         "SourceView",
         Role::Response,
     );
     check_struct(
         &spec,
-        SESSIONS_RS,
+        REQUEST_RS,
         "PostCommand",
         "PostCommand",
         Role::Request,
@@ -288,7 +283,7 @@ fn schemas_have_the_fields_of_the_rust_types() {
         "ScrewCommand",
         Role::Response,
     );
-    check_enum(&spec, SESSIONS_RS, "Kind", "SessionKind");
+    check_enum(&spec, REQUEST_RS, "Kind", "SessionKind");
     check_enum(&spec, LIVE_RS, "SessionState", "SessionState");
     check_enum(&spec, MODEL_RS, "Axis", "Axis");
     check_enum(&spec, MODEL_RS, "Direction", "Direction");

@@ -1,0 +1,125 @@
+//! Settle detection (step 2 of the [module docs](super)): the moving average of the
+//! output under test, the dwell's running max/min by monotone deques, the noise
+//! estimate from first differences, the band, the timeout, and the return to settling
+//! when a capture finds the stage still moving.
+
+use super::{Active, Aligner, Phase};
+use crate::model::{fmt_time_ns, Level};
+
+impl Aligner {
+    /// One row while settling; returns false when the command is resolved.
+    pub(super) fn settle_row(
+        &mut self,
+        a: &mut Active,
+        k: u64,
+        t: f64,
+        vals: [f64; 4],
+        bad: bool,
+    ) -> bool {
+        if (t - a.command_ns as f64) > self.config.timeout_s * 1e9 {
+            let msg = format!(
+                "command {} at {}: the {} output did not settle within {} s (band {} µm over {} s): no point",
+                a.command.command_id,
+                fmt_time_ns(a.command_ns),
+                a.command.axis,
+                self.config.timeout_s,
+                self.config.band_um,
+                self.config.dwell_s
+            );
+            self.event(
+                Level::Warn,
+                "not_settled",
+                msg,
+                Some(a.command.command_id),
+                None,
+                a.command_ns,
+            );
+            return false;
+        }
+        let v = vals[a.role_slot];
+        if bad || !v.is_finite() {
+            // Restart the search after a gap or an over-range sample.
+            a.smooth.clear();
+            a.smooth_sum = 0.0;
+            restart_settle(a, k + 1, self.dwell_n, self.smooth_n);
+            return true;
+        }
+        if let Some(prev) = a.last_raw {
+            let d = (v - prev) * (v - prev);
+            a.diffs.push_back(d);
+            a.diff_sum += d;
+            if a.diffs.len() as u64 > self.dwell_n {
+                a.diff_sum -= a.diffs.pop_front().unwrap_or(0.0);
+            }
+        }
+        a.last_raw = Some(v);
+        let Some(s) = smooth_push(a, v, self.smooth_n) else {
+            return true;
+        };
+        while a.dwell_max.back().is_some_and(|(_, x)| *x <= s) {
+            a.dwell_max.pop_back();
+        }
+        a.dwell_max.push_back((k, s));
+        while a.dwell_min.back().is_some_and(|(_, x)| *x >= s) {
+            a.dwell_min.pop_back();
+        }
+        a.dwell_min.push_back((k, s));
+        let oldest = k.saturating_sub(self.dwell_n - 1);
+        while a.dwell_max.front().is_some_and(|(i, _)| *i < oldest) {
+            a.dwell_max.pop_front();
+        }
+        while a.dwell_min.front().is_some_and(|(i, _)| *i < oldest) {
+            a.dwell_min.pop_front();
+        }
+        if k < a.dwell_from {
+            return true;
+        }
+        let range =
+            a.dwell_max.front().map_or(0.0, |m| m.1) - a.dwell_min.front().map_or(0.0, |m| m.1);
+        let sigma_raw = (a.diff_sum / a.diffs.len().max(1) as f64 / 2.0).sqrt();
+        let band = self
+            .config
+            .band_um
+            .max(self.config.band_noise_factor * sigma_raw / (self.smooth_n as f64).sqrt());
+        if range <= band {
+            a.phase = Phase::Capturing {
+                start_k: k + 1,
+                start_ns: t,
+            };
+            a.band = band;
+            a.cap_max = f64::NEG_INFINITY;
+            a.cap_min = f64::INFINITY;
+        }
+        true
+    }
+}
+
+/// Pushes a raw value into the smoothing ring; the moving average once it is full.
+pub(super) fn smooth_push(a: &mut Active, v: f64, n: usize) -> Option<f64> {
+    a.smooth.push_back(v);
+    a.smooth_sum += v;
+    if a.smooth.len() > n {
+        a.smooth_sum -= a.smooth.pop_front().unwrap_or(0.0);
+    }
+    (a.smooth.len() >= n).then(|| a.smooth_sum / n as f64)
+}
+
+/// Back to settling: the dwell starts again at sample `k`.
+pub(super) fn restart_settle(a: &mut Active, k: u64, dwell_n: u64, smooth_n: usize) {
+    a.phase = Phase::Settling;
+    a.dwell_max.clear();
+    a.dwell_min.clear();
+    a.diffs.clear();
+    a.diff_sum = 0.0;
+    a.last_raw = None;
+    a.rows.clear();
+    a.row_ns.clear();
+    a.spoiled = None;
+    a.dwell_from = k
+        + dwell_n
+        + if a.smooth.len() >= smooth_n {
+            0
+        } else {
+            smooth_n as u64
+        };
+}

@@ -1,0 +1,158 @@
+//! The fit: the damped-sinusoid model with its gradient, and Levenberg–Marquardt from a
+//! linear start (step 3 of the [module docs](super)); the standard errors of the
+//! parameters come from the normal equations at the optimum.
+
+use super::*;
+use nalgebra::{SMatrix, SVector};
+
+/// The converged least-squares fit: parameters `[a, b, c, σ, ω]` (time from the
+/// segment's first sample), residual sum of squares, standard error of σ, samples.
+pub(super) struct Fit {
+    pub(super) p: SVector<f64, 5>,
+    pub(super) ssr: f64,
+    pub(super) se_sigma: Option<f64>,
+    pub(super) n: usize,
+}
+
+impl Fit {
+    /// RMS of the residuals.
+    pub(super) fn rms(&self) -> f64 {
+        (self.ssr / self.n as f64).sqrt()
+    }
+}
+
+/// The model `e^(−σt)(a cos ωt + b sin ωt) + c` at `t`, and its gradient.
+#[inline]
+pub(super) fn model(p: &SVector<f64, 5>, t: f64) -> (f64, SVector<f64, 5>) {
+    let (a, b, c, sigma, w) = (p[0], p[1], p[2], p[3], p[4]);
+    let e = (-sigma * t).exp();
+    let (s, co) = (w * t).sin_cos();
+    let osc = a * co + b * s;
+    let value = e * osc + c;
+    let grad =
+        SVector::<f64, 5>::from([e * co, e * s, 1.0, -t * e * osc, t * e * (b * co - a * s)]);
+    (value, grad)
+}
+
+/// Residual sum of squares of `p` over `y`.
+pub(super) fn ssr(y: &[f64], fs: f64, p: &SVector<f64, 5>) -> f64 {
+    y.iter()
+        .enumerate()
+        .map(|(k, v)| {
+            let (m, _) = model(p, k as f64 / fs);
+            (v - m) * (v - m)
+        })
+        .sum()
+}
+
+/// JᵀJ, Jᵀe and the residual sum of squares at `p`.
+pub(super) fn normal_equations(
+    y: &[f64],
+    fs: f64,
+    p: &SVector<f64, 5>,
+) -> (SMatrix<f64, 5, 5>, SVector<f64, 5>, f64) {
+    let mut jtj = SMatrix::<f64, 5, 5>::zeros();
+    let mut jte = SVector::<f64, 5>::zeros();
+    let mut ss = 0.0;
+    for (k, v) in y.iter().enumerate() {
+        let (m, g) = model(p, k as f64 / fs);
+        let e = v - m;
+        jtj.syger(1.0, &g, &g, 1.0);
+        jte.axpy(e, &g, 1.0);
+        ss += e * e;
+    }
+    jtj.fill_upper_triangle_with_lower_triangle();
+    (jtj, jte, ss)
+}
+
+/// Solves `(D⁻¹JᵀJD⁻¹ + λI) u = D⁻¹Jᵀe`, `δ = D⁻¹u` with `D = sqrt(diag JᵀJ)` (Marquardt's
+/// scaling: the parameters' units differ by orders of magnitude).
+pub(super) fn scaled_step(
+    jtj: &SMatrix<f64, 5, 5>,
+    jte: &SVector<f64, 5>,
+    lambda: f64,
+) -> Option<SVector<f64, 5>> {
+    let d = jtj.diagonal().map(|x| x.sqrt());
+    if d.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+        return None;
+    }
+    let mut a = SMatrix::<f64, 5, 5>::from_fn(|i, j| jtj[(i, j)] / (d[i] * d[j]));
+    for i in 0..5 {
+        a[(i, i)] += lambda;
+    }
+    let u = a.cholesky()?.solve(&jte.component_div(&d));
+    Some(u.component_div(&d))
+}
+
+/// Linear least squares for `a, b, c` with σ and ω fixed.
+pub(super) fn linear_start(y: &[f64], fs: f64, sigma: f64, w: f64) -> Option<SVector<f64, 5>> {
+    let mut ata = SMatrix::<f64, 3, 3>::zeros();
+    let mut aty = SVector::<f64, 3>::zeros();
+    for (k, v) in y.iter().enumerate() {
+        let t = k as f64 / fs;
+        let e = (-sigma * t).exp();
+        let (s, c) = (w * t).sin_cos();
+        let g = SVector::<f64, 3>::from([e * c, e * s, 1.0]);
+        ata.syger(1.0, &g, &g, 1.0);
+        aty.axpy(*v, &g, 1.0);
+    }
+    ata.fill_upper_triangle_with_lower_triangle();
+    let abc = ata.cholesky()?.solve(&aty);
+    Some(SVector::<f64, 5>::from([abc[0], abc[1], abc[2], sigma, w]))
+}
+
+/// Levenberg–Marquardt from (σ₀, ω₀) with the amplitudes and the offset from linear
+/// least squares. `None` when the problem is singular (no amplitude, too few samples).
+pub(super) fn levenberg_marquardt(y: &[f64], fs: f64, sigma0: f64, w0: f64) -> Option<Fit> {
+    let mut p = linear_start(y, fs, sigma0, w0)?;
+    let (mut jtj, mut jte, mut ss) = normal_equations(y, fs, &p);
+    let mut lambda = 1e-3;
+    for _ in 0..MAX_ITER {
+        let Some(delta) = scaled_step(&jtj, &jte, lambda) else {
+            // Not positive definite at this damping (or a parameter without influence,
+            // e.g. no amplitude): damp harder, give up past the cap.
+            lambda *= 10.0;
+            if lambda > 1e10 {
+                return None;
+            }
+            continue;
+        };
+        let q = p + delta;
+        let admissible =
+            q[3] > 0.0 && q[4] > 0.0 && q[4] < PI * fs && q.iter().all(|v| v.is_finite());
+        let sq = if admissible {
+            ssr(y, fs, &q)
+        } else {
+            f64::INFINITY
+        };
+        if sq < ss {
+            let small_step =
+                (delta[3].abs() <= 1e-10 * q[3].abs()) && (delta[4].abs() <= 1e-12 * q[4].abs());
+            let small_gain = ss - sq <= 1e-14 * ss;
+            p = q;
+            (jtj, jte, ss) = normal_equations(y, fs, &p);
+            lambda = (lambda / 10.0).max(1e-12);
+            if small_step || small_gain {
+                break;
+            }
+        } else {
+            lambda *= 10.0;
+            if lambda > 1e10 {
+                break;
+            }
+        }
+    }
+    let dof = y.len().saturating_sub(5).max(1) as f64;
+    let d = jtj.diagonal().map(|x| x.sqrt());
+    let se_sigma = SMatrix::<f64, 5, 5>::from_fn(|i, j| jtj[(i, j)] / (d[i] * d[j]))
+        .cholesky()
+        .map(|c| c.inverse()[(3, 3)] / (d[3] * d[3]))
+        .map(|v| (ss / dof * v).sqrt())
+        .filter(|v| v.is_finite());
+    Some(Fit {
+        p,
+        ssr: ss,
+        se_sigma,
+        n: y.len(),
+    })
+}

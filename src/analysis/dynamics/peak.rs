@@ -1,0 +1,210 @@
+//! The FFT peak: a radix-2 FFT (checked against a naive DFT in the tests), the
+//! dominant frequency of the ring (step 1 of the [module docs](super)), the envelope's
+//! peak where the fit starts (step 2), the refined spectral peak and the log-envelope
+//! decay that seed the fit (step 3).
+
+use super::super::moments::Regression;
+use nalgebra::Complex;
+use std::f64::consts::PI;
+
+/// In-place radix-2 decimation-in-time FFT, `X_k = Σ x_j e^(−2πi jk/n)`; `n` a power of
+/// two (the callers pad).
+pub(super) fn fft(buf: &mut [Complex<f64>]) {
+    let n = buf.len();
+    if n < 2 {
+        return;
+    }
+    debug_assert!(n.is_power_of_two());
+    let bits = n.trailing_zeros();
+    for i in 0..n {
+        let j = i.reverse_bits() >> (usize::BITS - bits);
+        if j > i {
+            buf.swap(i, j);
+        }
+    }
+    // Twiddles computed directly (not by recurrence), so the error stays at rounding.
+    let twiddle: Vec<Complex<f64>> = (0..n / 2)
+        .map(|k| {
+            let (s, c) = (-2.0 * PI * k as f64 / n as f64).sin_cos();
+            Complex::new(c, s)
+        })
+        .collect();
+    let mut len = 2;
+    while len <= n {
+        let half = len / 2;
+        let stride = n / len;
+        for chunk in buf.chunks_exact_mut(len) {
+            let (lo, hi) = chunk.split_at_mut(half);
+            for (k, (u, v)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
+                let t = *v * twiddle[k * stride];
+                *v = *u - t;
+                *u += t;
+            }
+        }
+        len <<= 1;
+    }
+}
+
+/// The spectrum of `x` zero-padded to `m` (a power of two ≥ `x.len()`).
+pub(super) fn spectrum(x: &[f64], m: usize) -> Vec<Complex<f64>> {
+    let mut buf: Vec<Complex<f64>> = x.iter().map(|v| Complex::new(*v, 0.0)).collect();
+    buf.resize(m, Complex::new(0.0, 0.0));
+    fft(&mut buf);
+    buf
+}
+
+/// The frequency of the most prominent narrow peak of the periodogram of `r`, Hz.
+///
+/// The buffer holds more than the ring: the release step (its spectrum falls as 1/f
+/// and, below `f_n/Q`, outweighs the resonance), the tail of the approach, and a jump
+/// between its ends. All of these are smooth in frequency; the ring is a peak about
+/// `σ/π` wide. So each bin's power is compared with its neighbourhood — the lower of the
+/// mean powers over `[k/1.6, k/1.3]` and `[1.3k, 1.6k]` — and the bin with the largest
+/// ratio wins (pure noise gives ratios of a few; a ring, tens to thousands). The line
+/// through the end samples is removed first, so the zero-padded buffer has no jump.
+/// `None` for a constant.
+pub(super) fn dominant_frequency(r: &[f64], fs: f64) -> Option<f64> {
+    let n = r.len();
+    let (first, last) = (r[0], r[n - 1]);
+    let slope = (last - first) / (n - 1) as f64;
+    let detrended: Vec<f64> = r
+        .iter()
+        .enumerate()
+        .map(|(k, v)| v - first - slope * k as f64)
+        .collect();
+    let m = n.next_power_of_two();
+    let half = m / 2;
+    let x = spectrum(&detrended, m);
+    let mut prefix = Vec::with_capacity(half + 1);
+    prefix.push(0.0);
+    let mut acc = 0.0;
+    for xk in &x[..half] {
+        acc += xk.norm_sqr();
+        prefix.push(acc);
+    }
+    let band = |lo: usize, hi: usize| -> Option<f64> {
+        // Mean power over bins lo..=hi, when it holds at least two bins.
+        let hi = hi.min(half - 1);
+        (hi > lo).then(|| (prefix[hi + 1] - prefix[lo]) / (hi + 1 - lo) as f64)
+    };
+    let mut best: Option<(usize, f64)> = None;
+    for (k, xk) in x.iter().enumerate().take(half).skip(1) {
+        let kf = k as f64;
+        let left = band((kf / 1.6).ceil() as usize, (kf / 1.3).floor() as usize);
+        let right = band((kf * 1.3).ceil() as usize, (kf * 1.6).floor() as usize);
+        let background = match (left, right) {
+            (Some(a), Some(b)) => a.min(b),
+            (Some(a), None) => a,
+            _ => continue,
+        };
+        let p = xk.norm_sqr();
+        if p <= 0.0 {
+            continue;
+        }
+        let ratio = if background > 0.0 {
+            p / background
+        } else {
+            f64::INFINITY
+        };
+        if best.is_none_or(|(_, b)| ratio > b) {
+            best = Some((k, ratio));
+        }
+    }
+    best.map(|(k, _)| k as f64 * fs / m as f64)
+}
+
+/// The start of the one-period window (`period` samples) over which the output
+/// demodulated at `f_hz` is largest: the ring just after the release.
+pub(super) fn envelope_peak(r: &[f64], fs: f64, f_hz: f64, period: usize) -> Option<usize> {
+    if r.len() < period {
+        return None;
+    }
+    let w = 2.0 * PI * f_hz / fs;
+    let mut sum = Complex::new(0.0, 0.0);
+    let mut best: Option<(usize, f64)> = None;
+    let z: Vec<Complex<f64>> = r
+        .iter()
+        .enumerate()
+        .map(|(k, v)| {
+            let (s, c) = (w * k as f64).sin_cos();
+            Complex::new(v * c, -v * s)
+        })
+        .collect();
+    for k in 0..z.len() {
+        sum += z[k];
+        if k >= period {
+            sum -= z[k - period];
+        }
+        if k + 1 >= period {
+            let e = sum.norm_sqr();
+            if best.is_none_or(|(_, b)| e > b) {
+                best = Some((k + 1 - period, e));
+            }
+        }
+    }
+    best.map(|(k, _)| k)
+}
+
+/// The damped frequency of `seg`, Hz: peak of the FFT zero-padded to at least 4× the
+/// segment, within ±20 % of `f_guess`, refined by a parabola through the peak bin and
+/// its neighbours.
+pub(super) fn spectral_peak(seg: &[f64], fs: f64, f_guess: f64) -> Option<f64> {
+    let mean = seg.iter().sum::<f64>() / seg.len() as f64;
+    let centred: Vec<f64> = seg.iter().map(|v| v - mean).collect();
+    let m = (4 * seg.len()).next_power_of_two();
+    let x = spectrum(&centred, m);
+    let bin = fs / m as f64;
+    let lo = ((0.8 * f_guess / bin).floor() as usize).max(1);
+    let hi = ((1.2 * f_guess / bin).ceil() as usize).min(m / 2 - 1);
+    let mag = |k: usize| x[k].norm();
+    let k = (lo..=hi).max_by(|a, b| mag(*a).total_cmp(&mag(*b)))?;
+    let (a, b, c) = (mag(k - 1), mag(k), mag(k + 1));
+    let den = a - 2.0 * b + c;
+    let delta = if den < 0.0 {
+        (0.5 * (a - c) / den).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    };
+    let f = (k as f64 + delta) * bin;
+    (f > 0.0).then_some(f)
+}
+
+/// Initial decay rate σ, 1/s: the slope of ln(envelope) against time, the envelope
+/// being the one-period average of `seg` demodulated at `f_hz`, sampled every half
+/// period while it stays above 8 noise SDs of the envelope (`2σ_n/√period`).
+pub(super) fn log_envelope_decay(
+    seg: &[f64],
+    fs: f64,
+    f_hz: f64,
+    period: usize,
+    noise: f64,
+) -> Option<f64> {
+    let w = 2.0 * PI * f_hz / fs;
+    let step = (period / 2).max(1);
+    let mut env: Vec<(f64, f64)> = Vec::new();
+    let mut k = period;
+    while k <= seg.len() {
+        let s: Complex<f64> = seg[k - period..k]
+            .iter()
+            .enumerate()
+            .map(|(j, v)| {
+                let (s, c) = (w * (k - period + j) as f64).sin_cos();
+                Complex::new(v * c, -v * s)
+            })
+            .sum();
+        let t = (k as f64 - period as f64 / 2.0) / fs;
+        env.push((t, 2.0 * s.norm() / period as f64));
+        k += step;
+    }
+    let peak = env.iter().map(|e| e.1).fold(0.0, f64::max);
+    let floor = (8.0 * 2.0 * noise / (period as f64).sqrt()).max(1e-9 * peak);
+    let reg: Regression = env
+        .iter()
+        .take_while(|(_, e)| *e > floor)
+        .map(|(t, e)| (*t, e.ln()))
+        .collect();
+    if reg.n() < 3 {
+        return None;
+    }
+    reg.slope().map(|s| -s)
+}

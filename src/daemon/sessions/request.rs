@@ -1,0 +1,163 @@
+//! What a client asks of the session manager: the request bodies of
+//! `POST /api/v1/sessions` ([`CreateSession`], its [`SourceSpec`]) and of a session's
+//! commands ([`PostCommand`]), the ranges they are checked against before anything is
+//! planned (`check_source`, [`SAMPLE_RATE_HZ`]) and the errors the manager answers
+//! with ([`SessionError`], each with its HTTP status).
+
+use crate::model::{Axis, Direction};
+use crate::pipeline::live;
+use crate::source::sim::bounds::{self, Bounds};
+use crate::source::sim::SimConfig;
+use serde::{Deserialize, Serialize};
+
+/// The kind of a live session.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    /// The twin's operator follows a preset or a target list.
+    #[default]
+    Program,
+    /// Nothing moves until a command is posted.
+    Interactive,
+}
+
+impl Kind {
+    pub(super) fn as_str(self) -> &'static str {
+        match self {
+            Kind::Program => "program",
+            Kind::Interactive => "interactive",
+        }
+    }
+}
+
+fn default_preset() -> String {
+    "paper-x".into()
+}
+fn default_speed() -> f64 {
+    1.0
+}
+fn default_true() -> bool {
+    true
+}
+
+/// `source` of a session request: the simulated NI USB-4432 (a real DAQ driver would
+/// be another `kind`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SourceSpec {
+    /// Must be `sim`.
+    pub kind: String,
+    /// Twin preset.
+    #[serde(default = "default_preset")]
+    pub preset: String,
+    /// Seed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Pace: 1 is real time.
+    #[serde(default = "default_speed")]
+    pub speed: f64,
+    /// Nominal sample rate, Hz.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sample_rate_hz: Option<f64>,
+    /// Program sessions: input targets, µm (instead of the preset's sweep).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub targets_um: Option<Vec<f64>>,
+    /// The axis (default: the preset's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axis: Option<Axis>,
+    /// The operator's hold between the end of a move and the next command, s (default:
+    /// the preset's 0.9 s); longer holds make longer sessions.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hold_s: Option<f64>,
+}
+
+/// `POST /api/v1/sessions` body.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CreateSession {
+    /// `program` (default) or `interactive`.
+    #[serde(default)]
+    pub kind: Kind,
+    /// The source.
+    pub source: SourceSpec,
+    /// Record to the recordings directory (default true).
+    #[serde(default = "default_true")]
+    pub record: bool,
+}
+
+/// `POST /api/v1/sessions/{id}/commands` body.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PostCommand {
+    /// Axis of the screw.
+    pub axis: Axis,
+    /// Absolute target angle, degrees.
+    pub target_deg: f64,
+    /// Approach direction (default up).
+    #[serde(default = "default_up")]
+    pub direction: Direction,
+}
+
+fn default_up() -> Direction {
+    Direction::Up
+}
+
+/// An error the API turns into a status.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// 404.
+    #[error("{0}")]
+    NotFound(String),
+    /// 409.
+    #[error("{0}")]
+    Conflict(String),
+    /// 422.
+    #[error("{0}")]
+    Invalid(String),
+    /// 500.
+    #[error("{0}")]
+    Internal(String),
+}
+
+/// The ranges of a session request's numeric fields (`deploy/openapi.json` documents
+/// the same), checked before anything is planned: 422 naming the field, the value and
+/// the range. The physical bounds come from [`bounds`], the one place that has them.
+pub(super) fn check_source(src: &SourceSpec, preset: &SimConfig) -> Result<(), SessionError> {
+    let range = |field: &str, v: f64, (lo, hi): (f64, f64), unit: &str| {
+        if v.is_finite() && v >= lo && v <= hi {
+            Ok(())
+        } else {
+            Err(SessionError::Invalid(format!(
+                "{field} = {v}: must be from {lo} to {hi}{unit}"
+            )))
+        }
+    };
+    range("source.speed", src.speed, live::SPEED, " (times real time)")?;
+    if let Some(r) = src.sample_rate_hz {
+        range(
+            "source.sample_rate_hz",
+            r,
+            SAMPLE_RATE_HZ,
+            " Hz (the USB-4432 samples at up to 102.4 kS/s; the twin needs more than twice its stage's highest mode, 709 Hz)",
+        )?;
+    }
+    if let Some(h) = src.hold_s {
+        range("source.hold_s", h, bounds::HOLD_S, " s")?;
+    }
+    if let Some(t) = &src.targets_um {
+        if t.is_empty() {
+            return Err(SessionError::Invalid(
+                "source.targets_um is empty: give 1 to 1000 input targets, µm".into(),
+            ));
+        }
+        let axis = src.axis.unwrap_or(preset.program.axis);
+        Bounds::for_axis(preset, axis)
+            .check_targets("source.targets_um", t)
+            .map_err(|e| SessionError::Invalid(e.to_string()))?;
+    }
+    Ok(())
+}
+
+/// `source.sample_rate_hz`, Hz: up to the USB-4432's 102.4 kS/s, and from 2048 S/s, the
+/// lowest rate that samples the twin's stage modes (501 and 709 Hz) above Nyquist.
+pub const SAMPLE_RATE_HZ: (f64, f64) = (2048.0, 102_400.0);
