@@ -1,0 +1,196 @@
+//! Every error status (400, 401, 404, 405, 409, 413, 422) with its JSON body, and the
+//! bearer token: mutating requests need it, reads do not.
+
+use super::*;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_bad_request_has_its_status_and_a_json_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.daemon.max_sessions = 2;
+    cfg.daemon.max_body_bytes = 1024;
+    let server = start(&cfg).await;
+    let addr = server.addr;
+    let raw = |method: &'static str, path: &'static str, body: &'static [u8]| async move {
+        request(addr, method, path, &[], Some(body)).await
+    };
+
+    // 400: not JSON, truncated JSON, no body; a recording name that is not one.
+    assert_error(
+        &raw("POST", "/api/v1/sessions", b"not json").await,
+        400,
+        "malformed",
+    );
+    assert_error(
+        &raw("POST", "/api/v1/sessions", b"{\"source\":").await,
+        400,
+        "truncated",
+    );
+    assert_error(
+        &post_empty(addr, "/api/v1/sessions").await,
+        400,
+        "empty body",
+    );
+    for bad in [
+        "..%2Fetc%2Fpasswd",
+        "x.txt",
+        ".hidden.mcap",
+        "a%20b.mcap",
+        "..mcap",
+    ] {
+        let r = get(addr, &format!("/api/v1/recordings/{bad}/report")).await;
+        assert_error(&r, 400, bad);
+    }
+
+    // 404: unknown session, route, recording.
+    for (method, path) in [
+        ("GET", "/api/v1/sessions/nope"),
+        ("GET", "/api/v1/sessions/nope/events"),
+        ("POST", "/api/v1/sessions/nope/stop"),
+        ("GET", "/nope"),
+        ("GET", "/api/v2/sessions"),
+        ("GET", "/api/v1/recordings/none.mcap/report"),
+    ] {
+        let r = request(addr, method, path, &[], None).await;
+        assert_error(&r, 404, path);
+    }
+    // Unknown session before a bad body.
+    let r = raw("POST", "/api/v1/sessions/nope/commands", b"{").await;
+    assert_error(&r, 404, "commands to an unknown session");
+    // 405 is JSON too.
+    let r = get(addr, "/api/v1/sessions/nope/stop").await;
+    assert_error(&r, 405, "GET of a POST route");
+
+    // 413: a body over max_body_bytes.
+    let big = json!({"source": {"kind": "sim"}, "pad": "x".repeat(2000)});
+    assert_error(
+        &post(addr, "/api/v1/sessions", &big).await,
+        413,
+        "body too large",
+    );
+
+    // 422: well-formed, but not a session this daemon can run.
+    let bad_sources = [
+        json!({"source": {"kind": "sim", "preset": "paper-z"}}),
+        json!({"source": {"kind": "sim", "speed": 0}}),
+        json!({"source": {"kind": "sim", "speed": -1}}),
+        json!({"source": {"kind": "sim", "speed": 1e9}}),
+        json!({"source": {"kind": "sim", "speed": "fast"}}),
+        json!({"source": {"kind": "sim", "seed": -3}}),
+        json!({"source": {"kind": "sim"}, "record": "yes"}),
+        json!({"source": {"kind": "sim", "colour": "red"}}),
+        json!({"source": {"kind": "sim"}, "colour": "red"}),
+        json!({"source": {"kind": "daq"}}),
+        json!({"source": {"kind": "sim", "sample_rate_hz": 10}}),
+        json!({"source": {"kind": "sim", "targets_um": []}}),
+        json!({"kind": "batch", "source": {"kind": "sim"}}),
+        json!({"record": true}),
+        json!([1, 2, 3]),
+        json!({"kind": 1, "source": {"kind": "sim"}}),
+        json!({"source": {"kind": "sim", "axis": 1}}),
+    ];
+    for b in &bad_sources {
+        assert_error(
+            &post(addr, "/api/v1/sessions", b).await,
+            422,
+            &b.to_string(),
+        );
+    }
+    assert_eq!(
+        server.app.store.list_sessions().unwrap().len(),
+        0,
+        "no rejected request made a session"
+    );
+
+    // A quick program session: when it is over, it cannot take a stop or a command.
+    let quick = create(addr, &program(QUICK, 1)).await;
+    let quick_id = id_of(&quick);
+    assert_eq!(wait_ended(addr, &quick_id).await["state"], "finished");
+    let r = post_empty(addr, &format!("/api/v1/sessions/{quick_id}/stop")).await;
+    assert_error(&r, 409, "stop of a finished session");
+    let cmd = json!({"axis": "x", "target_deg": 10});
+    let r = post(addr, &format!("/api/v1/sessions/{quick_id}/commands"), &cmd).await;
+    assert_error(&r, 409, "command to a finished program session");
+
+    // Two running sessions: a slow program and an interactive one.
+    let prog = id_of(&create(addr, &program(1.0, 2)).await);
+    let inter = id_of(&create(addr, &interactive(1.0, 2)).await);
+    let r = post(addr, &format!("/api/v1/sessions/{prog}/commands"), &cmd).await;
+    assert_error(&r, 409, "command to a program session");
+    let r = post(addr, "/api/v1/sessions", &program(1.0, 3)).await;
+    assert_error(&r, 409, "more sessions than max_sessions");
+    // Commands of the wrong shape or axis to the interactive session.
+    let url = format!("/api/v1/sessions/{inter}/commands");
+    for (body, status) in [
+        (json!({"axis": "y", "target_deg": 10}), 422),
+        (json!({"axis": "q", "target_deg": 10}), 422),
+        (json!({"axis": 0, "target_deg": 10}), 422),
+        (json!({"axis": "x", "target_deg": 10, "direction": 1}), 422),
+        (json!({"axis": "x", "target_deg": "ten"}), 422),
+        (json!({"axis": "x", "target_deg": 1e6}), 422),
+        (
+            json!({"axis": "x", "target_deg": 10, "direction": "sideways"}),
+            422,
+        ),
+        (json!({"axis": "x", "target_deg": 10, "speed": 3}), 422),
+        (json!({"axis": "x"}), 422),
+    ] {
+        assert_error(&post(addr, &url, &body).await, status, &body.to_string());
+    }
+    let r = request(addr, "POST", &url, &[], Some(b"{]")).await;
+    assert_error(&r, 400, "malformed command");
+    assert_error(&post_empty(addr, &url).await, 400, "empty command");
+    // Following a session that is not running in this daemon: 409 (stored, not live)
+    // is covered by the restart test of daemon_process; here a live one streams.
+    let r = get(addr, "/api/v1/sessions").await;
+    assert_eq!(r.status, 200);
+    assert_eq!(r.json()["sessions"].as_array().unwrap().len(), 3);
+
+    assert_eq!(server.shutdown().await.unwrap(), 2);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_a_token_mutating_requests_need_it_and_reads_do_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.daemon.auth_token = Some("s3cret-token".into());
+    let server = start(&cfg).await;
+    let addr = server.addr;
+    let body = serde_json::to_vec(&program(QUICK, 1)).unwrap();
+
+    for (what, headers) in [
+        ("no Authorization", vec![]),
+        ("a wrong token", vec![("Authorization", "Bearer nope")]),
+        (
+            "a longer token",
+            vec![("Authorization", "Bearer s3cret-token2")],
+        ),
+        (
+            "another scheme",
+            vec![("Authorization", "Basic s3cret-token")],
+        ),
+        ("no scheme", vec![("Authorization", "s3cret-token")]),
+    ] {
+        let r = request(addr, "POST", "/api/v1/sessions", &headers, Some(&body)).await;
+        assert_error(&r, 401, what);
+        let r = request(addr, "POST", "/api/v1/sessions/x/stop", &headers, None).await;
+        assert_error(&r, 401, what);
+    }
+    assert!(server.app.store.list_sessions().unwrap().is_empty());
+    // Reads need no token.
+    assert_eq!(get(addr, "/api/v1/sessions").await.status, 200);
+    assert_eq!(get(addr, "/api/v1/recordings").await.status, 200);
+    assert_eq!(get(addr, "/healthz").await.status, 200);
+    assert_error(
+        &get(addr, "/api/v1/sessions/nope").await,
+        404,
+        "read of an unknown id",
+    );
+    // The right token works.
+    let auth = [("Authorization", "Bearer s3cret-token")];
+    let r = request(addr, "POST", "/api/v1/sessions", &auth, Some(&body)).await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let id = id_of(&r.json());
+    assert_eq!(wait_ended(addr, &id).await["state"], "finished");
+    assert_eq!(server.shutdown().await.unwrap(), 0);
+}
