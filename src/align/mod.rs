@@ -28,7 +28,8 @@
 //!
 //! The files: this one holds the state machine (its types, the `push_*`/`finish` API,
 //! the row loop and the gap/over-range notes); `settle` step 2, `capture` step 3 with
-//! the window checks, `config` the capture parameters, [`clock`] step 1.
+//! the window checks, `config` the capture parameters, [`clock`] step 1. This file stays
+//! at about 600 lines: the state machine's types and its row loop read together.
 
 mod capture;
 pub mod clock;

@@ -12,6 +12,10 @@
 //!   one answers "busy" to the poster rather than queueing without bound.
 //!
 //! A point appears in the live state as soon as the aligner captures it.
+//!
+//! This file stays a little over 600 lines: the session's state machine (`Run`) and the
+//! types its owner sees (`Shared`, `LiveEvent`, `Control`) change together; the
+//! pieces it drives (the twin, the aligner, the recorder, the report) are elsewhere.
 
 use crate::align::{Aligner, CaptureConfig, Captured, Output};
 use crate::analysis::coverage::Observed;

@@ -1,5 +1,10 @@
 //! The session manager: starts live sessions, keeps their shared state, persists
 //! every session and its result to the store, stops them all on shutdown.
+//!
+//! The request bodies and their checks are in `request`. This file stays a little over
+//! 600 lines: it is [`App`] and its methods, which share its private state (the entries
+//! map, the store, the counters); split further, each half would need the other's
+//! internals.
 
 mod request;
 

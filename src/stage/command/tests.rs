@@ -1,0 +1,102 @@
+//! The unit tests of [`super`] (`stage/command.rs`), in a file of their own so the code reads
+//! in one sitting.
+
+use super::*;
+use clap::Parser;
+
+#[derive(Debug, Parser)]
+struct Cli {
+    #[command(flatten)]
+    model: ModelArgs,
+}
+
+fn parse(args: &[&str]) -> ModelArgs {
+    Cli::try_parse_from(std::iter::once("model").chain(args.iter().copied()))
+        .unwrap()
+        .model
+}
+
+#[test]
+fn clap_definitions_are_consistent() {
+    use clap::CommandFactory;
+    Cli::command().debug_assert();
+    let a = parse(&["--format", "json", "hinge", "--t-mm", "0.3"]);
+    assert_eq!(a.format, ModelFormat::Json);
+    match a.hinge {
+        Some(ModelCommand::Hinge(h)) => {
+            assert_eq!(h.t_mm, Some(0.3));
+            assert_eq!(h.r_mm, None);
+            assert_eq!(h.format, None);
+        }
+        None => panic!("hinge subcommand not parsed"),
+    }
+}
+
+#[test]
+fn hinge_json_keys() {
+    // The reference hinge r = 1, t = 0.5, w = 10 mm, E = 72 GPa:
+    // k_phi = 9.61815 N·m/rad (flexure-model.md).
+    let a = parse(&[
+        "hinge", "--r-mm", "1", "--t-mm", "0.5", "--w-mm", "10", "--e-gpa", "72", "--format",
+        "json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&run(&a).unwrap()).unwrap();
+    for key in [
+        "k_phi_nm_per_rad",
+        "k_x_n_per_m",
+        "k_y_n_per_m",
+        "c_thm_rad_per_nm",
+        "c_x_m_per_n",
+        "c_y_m_per_n",
+    ] {
+        assert!(v[key].is_number(), "{key}");
+    }
+    let k_phi = v["k_phi_nm_per_rad"].as_f64().unwrap();
+    assert!((k_phi - 9.61815).abs() < 1e-4);
+    let c = v["c_thm_rad_per_nm"].as_f64().unwrap();
+    assert!((c * k_phi - 1.0).abs() < 1e-14);
+}
+
+#[test]
+fn bad_hinge_is_an_error() {
+    let a = parse(&["hinge", "--t-mm=-1"]);
+    assert!(run(&a).is_err());
+}
+
+#[test]
+fn sig_formats() {
+    assert_eq!(sig(9.618150572, 6), "9.61815");
+    assert_eq!(sig(277703896.8, 6), "2.77704e8");
+    assert_eq!(sig(0.32940, 4), "0.3294");
+    assert_eq!(sig(115.2934, 5), "115.29");
+    assert_eq!(num(0.9 * 100.0, 6), "90");
+    assert_eq!(num(0.5, 6), "0.5");
+    assert_eq!(num(350.0, 6), "350");
+}
+
+#[test]
+fn default_stage_matches_the_tuned_targets() {
+    // deploy/stage.toml was tuned for ratio 0.3294 (held) and 454.5 MPa at 350 µm;
+    // output at 350 µm = 0.3294 · 350 = 115.29 µm.
+    let stage = description::default_stage().unwrap();
+    let r = model_report(&stage, "test").unwrap();
+    assert_eq!(r.static_response.boundary, InputBoundary::Held);
+    assert_eq!(format!("{:.4}", r.static_response.ratio), "0.3294");
+    assert!((r.static_response.output_at_max_um - 115.29).abs() < 0.01);
+    assert!((r.stress.max_stress_mpa - 454.5).abs() < 0.05);
+    assert_eq!(r.stress.rotation, Rotation::Phi1);
+    // 454.5 > 0.9 · 503 = 452.7 MPa: the paper's own number fails its own limit.
+    assert!(!r.stress.pass);
+    assert_eq!(r.frequencies.len(), 4);
+    for m in &r.frequencies {
+        assert_eq!(m.frequencies_hz.len(), 6);
+    }
+}
+
+#[test]
+fn print_default_model() {
+    // Visible with `cargo test --lib stage::command -- --nocapture`.
+    let text = run(&parse(&[])).unwrap();
+    println!("{text}");
+    assert!(text.contains("PASS") || text.contains("FAIL"));
+}

@@ -1,0 +1,175 @@
+//! The unit tests of [`super`] (`stage/lumped.rs`), in a file of their own so the code reads
+//! in one sitting.
+
+use super::*;
+use crate::stage::hinge::Hinge;
+
+fn rel(a: f64, b: f64) -> f64 {
+    ((a - b) / b).abs()
+}
+
+fn reference_stiffness() -> HingeStiffness {
+    // r = 1 mm, t = 0.5 mm, w = 10 mm, E = 72 GPa (flexure-model.md reference).
+    Hinge::new(1e-3, 0.5e-3, 10e-3, 72e9).unwrap().stiffness()
+}
+
+fn masses() -> AxisMasses {
+    AxisMasses::new(2.8e-3, 1.1e-3, 40e-3, 1.3e-3, 0.1e-6, 0.025e-6).unwrap()
+}
+
+#[test]
+fn matrices_are_symmetric() {
+    let k = reference_stiffness();
+    let g = Geometry::new(20e-3, 6.6e-3, 15e-3).unwrap();
+    for b in InputBoundary::ALL {
+        let km = stiffness_matrix(&k, &g, b);
+        assert_eq!(km, km.transpose(), "{b:?}");
+    }
+    let mm = mass_matrix(&g, &masses());
+    assert_eq!(mm, mm.transpose());
+}
+
+#[test]
+fn static_ratio_matches_closed_form() {
+    let k = reference_stiffness();
+    for &(l1, b1, l4) in &[
+        (20e-3, 6.6e-3, 15e-3),
+        (19.64e-3, 6.5e-3, 15e-3),
+        (30e-3, 10e-3, 8e-3),
+        (10e-3, 9e-3, 25e-3),
+    ] {
+        let g = Geometry::new(l1, b1, l4).unwrap();
+        let s = static_response(&k, &g).unwrap();
+        let oracle = ratio_closed_form(&k, &g).unwrap();
+        assert!(rel(s.per_unit_input.x3c, oracle) < 1e-10, "{l1} {b1} {l4}");
+        assert!(oracle < 0.0, "output moves opposite to the input");
+        assert_eq!(s.boundary, InputBoundary::Held);
+        assert_eq!(s.ratio, s.per_unit_input.x3c.abs());
+    }
+}
+
+#[test]
+fn ratio_tends_to_lever_ratio_for_rigid_axial_hinges() {
+    // kx -> ∞ (kx/kphi·L1² ~ 1e8): x3C/eta1 -> −b1/L1 = −0.33.
+    let k = HingeStiffness::new(1.0, 1e12, 1e10).unwrap();
+    let g = Geometry::new(20e-3, 6.6e-3, 15e-3).unwrap();
+    let r = ratio_closed_form(&k, &g).unwrap();
+    assert!((r + 0.33).abs() < 1e-6, "{r}");
+    let s = static_response(&k, &g).unwrap();
+    assert!((s.ratio - 0.33).abs() < 1e-6);
+}
+
+#[test]
+fn static_response_is_linear_and_rotation_is_lever() {
+    let k = reference_stiffness();
+    let g = Geometry::new(20e-3, 6.6e-3, 15e-3).unwrap();
+    let s = static_response(&k, &g).unwrap();
+    let at = static_response_at(&k, &g, 350e-6).unwrap();
+    assert_eq!(at.boundary, InputBoundary::Held);
+    assert!(rel(at.q.x3c.abs(), s.ratio * 350e-6) < 1e-14);
+    assert!(rel(at.output_m, at.q.x3c.abs()) < 1e-15);
+    // Lever rotation ≈ eta1/L1 = 350e-6/20e-3 = 0.0175 rad (a little less, since
+    // the input hinge and pivot x2 take part of eta1); guides ≈ 115 µm/15 mm
+    // = 0.0077 rad, so phi1 governs.
+    assert_eq!(at.max_rotation, Rotation::Phi1);
+    let phi = at.max_rotation_rad;
+    assert!(rel(phi, at.q.phi1.abs()) < 1e-15);
+    assert!(phi < 0.0175 && phi > 0.017, "{phi}");
+    assert!(matches!(
+        static_response_at(&k, &g, 0.0),
+        Err(LumpedError::BadInput { .. })
+    ));
+    assert!(static_response_at(&k, &g, f64::NAN).is_err());
+}
+
+#[test]
+fn two_mass_spring_chain() {
+    // ground —k1=3— m1=1 —k2=2— m2=2:
+    // K = [[5, −2], [−2, 2]], M = diag(1, 2);
+    // det(K − λM) = (5 − λ)(2 − 2λ) − 4 = 2λ² − 12λ + 6 = 0 → λ = 3 ∓ √6
+    // = 0.5505103, 5.4494897; f = sqrt(λ)/2π = 0.1180872, 0.3715330 Hz.
+    let k = DMatrix::from_row_slice(2, 2, &[5.0, -2.0, -2.0, 2.0]);
+    let m = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 2.0]);
+    let e = generalized_symmetric_eigen(&k, &m).unwrap();
+    let s6 = 6.0_f64.sqrt();
+    assert!(rel(e.eigenvalues[0], 3.0 - s6) < 1e-12);
+    assert!(rel(e.eigenvalues[1], 3.0 + s6) < 1e-12);
+    let f0 = e.eigenvalues[0].sqrt() / (2.0 * PI);
+    assert!(rel(f0, 0.1180872) < 1e-6, "{f0}");
+    // M-orthonormal: φᵀ M φ = I.
+    let g = e.eigenvectors.transpose() * &m * &e.eigenvectors;
+    assert!((g - DMatrix::identity(2, 2)).abs().max() < 1e-12);
+}
+
+#[test]
+fn coupled_mass_matrix() {
+    // M = [[2, 1], [1, 2]] has eigenpairs (1, (1,−1)) and (3, (1,1)); with K = 3·I
+    // the generalized eigenvalues are 3/1 = 3 and 3/3 = 1: λ = {1, 3}.
+    let k = DMatrix::from_row_slice(2, 2, &[3.0, 0.0, 0.0, 3.0]);
+    let m = DMatrix::from_row_slice(2, 2, &[2.0, 1.0, 1.0, 2.0]);
+    let e = generalized_symmetric_eigen(&k, &m).unwrap();
+    assert!(rel(e.eigenvalues[0], 1.0) < 1e-12);
+    assert!(rel(e.eigenvalues[1], 3.0) < 1e-12);
+    // The λ = 1 mode is the symmetric one: φ ∝ (1, 1).
+    let v = e.eigenvectors.column(0);
+    assert!((v[0] - v[1]).abs() < 1e-12);
+}
+
+#[test]
+fn stage_eigenpairs_satisfy_k_phi_equals_lambda_m_phi() {
+    let k = reference_stiffness();
+    let g = Geometry::new(20e-3, 6.6e-3, 15e-3).unwrap();
+    let mm = mass_matrix(&g, &masses());
+    for b in InputBoundary::ALL {
+        let km = stiffness_matrix(&k, &g, b);
+        let e = generalized_symmetric_eigen(&km, &mm).unwrap();
+        assert!(e.eigenvalues.windows(2).all(|w| w[0] <= w[1]));
+        for (i, &lambda) in e.eigenvalues.iter().enumerate() {
+            assert!(lambda > 0.0, "{b:?}: anchored structure has no rigid mode");
+            let phi = e.eigenvectors.column(i);
+            let resid = &km * phi - (&mm * phi) * lambda;
+            let size = (&km * phi).norm();
+            assert!(resid.norm() <= 1e-8 * size, "{b:?} mode {i}");
+        }
+    }
+}
+
+#[test]
+fn free_input_lowers_every_frequency() {
+    // Removing a spring (a positive semidefinite term) can only lower the
+    // eigenvalues (Rayleigh quotient), mode by mode.
+    let k = reference_stiffness();
+    let g = Geometry::new(20e-3, 6.6e-3, 15e-3).unwrap();
+    let held = natural_frequencies(&k, &g, &masses(), InputBoundary::Held).unwrap();
+    let free = natural_frequencies(&k, &g, &masses(), InputBoundary::Free).unwrap();
+    assert_eq!(held.boundary, InputBoundary::Held);
+    assert_eq!(free.boundary, InputBoundary::Free);
+    assert_eq!(held.frequencies_hz.len(), DOF);
+    for (h, f) in held.frequencies_hz.iter().zip(&free.frequencies_hz) {
+        assert!(f <= &(h * (1.0 + 1e-12)));
+    }
+    assert!(free.frequencies_hz[0] < 0.5 * held.frequencies_hz[0]);
+}
+
+#[test]
+fn bad_inputs_are_errors() {
+    assert!(Geometry::new(0.0, 1e-3, 1e-3).is_err());
+    assert!(AxisMasses::new(1.0, 1.0, f64::NAN, 1.0, 1.0, 1.0).is_err());
+    let k = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 1.0]);
+    let m_bad = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+    assert_eq!(
+        generalized_symmetric_eigen(&k, &m_bad),
+        Err(LumpedError::MassNotPositiveDefinite)
+    );
+    let k_neg = DMatrix::from_row_slice(2, 2, &[-1.0, 0.0, 0.0, 1.0]);
+    let m = DMatrix::identity(2, 2);
+    assert!(matches!(
+        generalized_symmetric_eigen(&k_neg, &m),
+        Err(LumpedError::NegativeEigenvalue { .. })
+    ));
+    let k3 = DMatrix::<f64>::identity(3, 3);
+    assert!(matches!(
+        generalized_symmetric_eigen(&k3, &m),
+        Err(LumpedError::BadMatrices { .. })
+    ));
+}
