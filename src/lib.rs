@@ -2,19 +2,28 @@
 //!
 //! # Layout
 //!
+//! The rooms, bottom first; a room uses only rooms listed before it (checked by
+//! `tests/layering.rs`; the whole map, where changes go and the invariants are in
+//! `ARCHITECTURE.md` at the repository root).
+//!
+//! - [`proto`]: the protobuf messages generated from `schemas/`.
 //! - [`model`]: plain data shared by every layer (session header, commands, blocks, frames).
+//! - [`clock`], [`outcome`], [`datadir`]: the wall clock (for the shell), the exit-status
+//!   policy, who may write where (one owner per directory, one writer per recording).
 //! - [`mod@format`]: recording format v1 on MCAP: schemas, writer, recorder thread, streaming
 //!   reader, recovery, `info`.
 //! - [`source`]: where frames come from: [`source::sim`], the physics twin of the paper's
 //!   stage, sensors and NI USB-4432.
-//! - [`align`]: FUNCTIONAL CORE: clock mapping, settle detection, point capture (sans-io).
+//! - [`analysis`]: FUNCTIONAL CORE: regression, error tables, workspace, resolution, dynamics.
 //! - [`stage`]: FUNCTIONAL CORE: flexure hinge stiffness, lumped model, stress check.
-//! - [`analysis`]: FUNCTIONAL CORE: regression, error tables, workspace, resolution.
-//! - [`report`]: renderers (text in the paper's layout, Markdown, JSON report v1, CSV).
-//! - [`pipeline`]: the shell: replay of recordings.
-//! - [`config`]: the TOML configuration file.
-//! - [`datadir`]: who may write where (one owner per directory, one writer per recording).
-//! - [`cli`]: the command line.
+//! - [`align`]: FUNCTIONAL CORE: clock mapping, settle detection, point capture (sans-io).
+//! - [`report`], [`store`]: renderers (text in the paper's layout, Markdown, JSON report
+//!   v1, CSV) and the results store.
+//! - [`pipeline`]: the shell: replay of recordings, live sessions, simulation to a file.
+//! - [`nightly`]: the nightly report and its schedule.
+//! - [`config`]: the TOML configuration file (composed of the sections owned before it).
+//! - [`daemon`], [`bench`]: the HTTP daemon, the performance figures.
+//! - [`cli`]: the command line (the top floor: nothing imports it).
 //!
 //! Data flows `source -> format (record)`, and `format (read) -> align -> analysis -> report`.
 
