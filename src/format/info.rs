@@ -67,95 +67,7 @@ pub struct SessionFacts {
     pub channels: Vec<String>,
 }
 
-/// Reads the summary section of a file, if it has one.
-pub fn read_summary(path: &Path) -> Result<Option<mcap::Summary>, FormatError> {
-    let name = path.display().to_string();
-    let io = |source| FormatError::Io {
-        path: name.clone(),
-        source,
-    };
-    let mut f = File::open(path).map_err(io)?;
-    let size = f.metadata().map_err(io)?.len();
-    if !summary_lengths_ok(&mut f, size).map_err(io)? {
-        return Ok(None);
-    }
-    let mut r = mcap::sans_io::SummaryReader::new_with_options(
-        mcap::sans_io::summary_reader::SummaryReaderOptions::default().with_file_size(size),
-    );
-    while let Some(ev) = r.next_event() {
-        match ev {
-            Ok(mcap::sans_io::summary_reader::SummaryReadEvent::ReadRequest(n)) => {
-                let got = f.read(r.insert(n)).map_err(io)?;
-                r.notify_read(got);
-            }
-            Ok(mcap::sans_io::summary_reader::SummaryReadEvent::SeekRequest(to)) => {
-                let pos = f.seek(to).map_err(io)?;
-                r.notify_seeked(pos);
-            }
-            // No footer, a bad footer or a damaged summary: there is no usable summary.
-            Err(_) => return Ok(None),
-        }
-    }
-    Ok(r.finish())
-}
-
-/// Checks the length fields inside the summary section's records before the `mcap`
-/// summary reader parses them (it reserves a string's claimed length, up to 4 GiB,
-/// before reading it): false when one claims more than its record holds, or a record
-/// runs past the summary. Reads at most the file's size.
-fn summary_lengths_ok(f: &mut File, size: u64) -> std::io::Result<bool> {
-    use std::io::SeekFrom;
-    // Footer record: opcode, length, summary start, summary offset start, CRC; then magic.
-    const FOOTER: u64 = 1 + 8 + 20;
-    let Some(footer_at) = size.checked_sub(FOOTER + 8) else {
-        return Ok(true);
-    };
-    let mut footer = [0u8; FOOTER as usize];
-    f.seek(SeekFrom::Start(footer_at))?;
-    f.read_exact(&mut footer)?;
-    let start = u64::from_le_bytes(footer[9..17].try_into().unwrap_or_default());
-    // No footer or no summary: the summary reader says so itself.
-    if footer[0] != mcap::records::op::FOOTER || start == 0 || start > footer_at {
-        return Ok(true);
-    }
-    // The summary, then every group its summary offsets point at (the summary reader
-    // follows them wherever they point).
-    let mut regions = vec![(start, footer_at - start)];
-    let mut i = 0;
-    while let Some(&(at, len)) = regions.get(i) {
-        i += 1;
-        if at.checked_add(len).is_none_or(|end| end > footer_at) || i > 64 {
-            return Ok(false);
-        }
-        let mut bytes = Vec::new();
-        f.seek(SeekFrom::Start(at))?;
-        f.by_ref().take(len).read_to_end(&mut bytes)?;
-        let mut rest = &bytes[..];
-        while let Some((&op, tail)) = rest.split_first() {
-            let Some(len) = tail
-                .get(..8)
-                .map(|b| u64::from_le_bytes(b.try_into().unwrap_or_default()))
-            else {
-                return Ok(false);
-            };
-            let body = &tail[8..];
-            let Some(body) = usize::try_from(len).ok().and_then(|n| body.get(..n)) else {
-                return Ok(false);
-            };
-            if super::reader::check_record(op, body).is_err() {
-                return Ok(false);
-            }
-            if op == mcap::records::op::SUMMARY_OFFSET && i == 1 && body.len() >= 17 {
-                let g =
-                    |k: usize| u64::from_le_bytes(body[k..k + 8].try_into().unwrap_or_default());
-                regions.push((g(1), g(9)));
-            }
-            rest = &tail[8 + body.len()..];
-        }
-    }
-    f.seek(SeekFrom::Start(0))?;
-    Ok(true)
-}
+pub use super::summary::read_summary;
 
 /// Reads the whole file once (streaming) and reports.
 pub fn info(path: &Path) -> Result<Info, FormatError> {
@@ -494,7 +406,10 @@ fn recover_to(
     let tmp_name = tmp.path().display().to_string();
     let out = tmp.as_file().try_clone().map_err(io)?;
     let mut w = RecordingWriter::new(tmp_name.clone(), BufWriter::with_capacity(1 << 20, out))?;
-    let reader = mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, file));
+    // The same bounded source as replay: no record longer than the file is buffered,
+    // and every length inside a record is checked before it is parsed.
+    let len = file.metadata().ok().map(|m| m.len());
+    let reader = super::reader::messages(BufReader::with_capacity(1 << 20, file), len);
     let mut kept = 0u64;
     let mut last = None;
     let mut problem = None;
@@ -505,7 +420,7 @@ fn recover_to(
                 kept += 1;
                 last = Some(m.log_time);
             }
-            Err(mcap::McapError::BadMagic) if kept == 0 => {
+            Err(super::reader::SourceError::Mcap(mcap::McapError::BadMagic)) if kept == 0 => {
                 return Err(FormatError::NotMcap {
                     path: in_name,
                     detail: "it does not start with the MCAP magic".into(),

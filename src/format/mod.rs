@@ -10,6 +10,7 @@ pub mod proto;
 pub mod reader;
 pub mod recorder;
 pub mod schemas;
+pub mod summary;
 pub mod writer;
 
 pub use reader::{FrameReader, Gap};

@@ -44,8 +44,8 @@ pub const MAX_SAMPLE_RATE_HZ: f64 = 204_800.0;
 /// Device against host clock, relative: the USB-4432 is specified at tens of ppm.
 const CLOCK_TOLERANCE: f64 = 1e-3;
 
-pub(crate) use source::check_record;
 use source::mcap_record_name;
+pub(crate) use source::{check_record, messages, SourceError};
 pub use source::{mcap_options, record_limit, MAX_RECORD_BYTES, MIN_RECORD_LIMIT};
 
 /// Samples missing in one channel: the next block started later than the previous ended.

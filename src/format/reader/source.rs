@@ -80,6 +80,25 @@ pub(crate) enum SourceError {
     },
 }
 
+impl std::fmt::Display for SourceError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SourceError::Mcap(e) => write!(f, "{e}"),
+            SourceError::Record { opcode, detail } => write!(
+                f,
+                "a record (opcode {opcode:#04x}{}): {detail}",
+                mcap_record_name(*opcode)
+            ),
+        }
+    }
+}
+
+/// The messages of an MCAP byte stream of `len` bytes (None: unknown), every record
+/// bounded and checked as [`FrameReader`](super::FrameReader) reads them.
+pub(crate) fn messages<R: Read>(source: R, len: Option<u64>) -> Source<Framed<R>> {
+    Source::new(Framed::new(source, record_limit(len)), mcap_options(len))
+}
+
 /// Messages of an MCAP byte stream in file order; nothing after the first error.
 pub(crate) struct Source<R> {
     source: R,
