@@ -3,6 +3,7 @@
 
 use super::reader::{FrameReader, Gap, TopicStats};
 use super::schemas::TopicKind;
+use super::summary::NoSummary;
 use super::writer::RecordingWriter;
 use super::FormatError;
 use crate::model::{fmt_time_ns, Frame};
@@ -48,6 +49,8 @@ pub struct Info {
     pub compression: Option<Compression>,
     /// Messages per topic recorded in the summary section's statistics.
     pub summary_messages: Option<u64>,
+    /// How the file is laid out and how it was read (indexed or as a stream).
+    pub layout: String,
     /// Messages that could not be decoded (each names topic, field and log time).
     pub malformed: Vec<String>,
 }
@@ -109,7 +112,31 @@ pub fn info(path: &Path) -> Result<Info, FormatError> {
             Err(e) => problem = Some(e.to_string()),
         }
     }
-    let summary = read_summary(path)?;
+    let why = super::summary::read_summary_why(path)?;
+    let layout = match (&why, reader.is_indexed()) {
+        (Ok(s), true) => format!(
+            "indexed: read in log-time order through its {} chunk indexes",
+            s.chunk_indexes.len()
+        ),
+        (Ok(s), false) if !s.chunk_indexes.is_empty() => {
+            "chunk indexes present but not usable (they do not match the data section): read as a stream in file order".into()
+        }
+        (Ok(_), false) => "summary without chunk indexes: read as a stream in file order".into(),
+        (Err(NoSummary::NotWritten), _) => {
+            "no summary section (its writer wrote none): read as a stream in file order".into()
+        }
+        (Err(_), _) => "no usable summary: read as a stream in file order".into(),
+    };
+    if problem.is_none() {
+        problem = match &why {
+            Ok(_) | Err(NoSummary::NotWritten) => None,
+            Err(NoSummary::TooShort | NoSummary::NoFooter) => {
+                Some("the file has no footer (it was cut short, or is still being written)".into())
+            }
+            Err(NoSummary::Damaged(d)) => Some(format!("its summary section is damaged: {d}")),
+        };
+    }
+    let summary = why.ok();
     let compression = summary
         .as_ref()
         .filter(|s| !s.chunk_indexes.is_empty())
@@ -127,9 +154,6 @@ pub fn info(path: &Path) -> Result<Info, FormatError> {
         .as_ref()
         .and_then(|s| s.stats.as_ref())
         .map(|s| s.message_count);
-    if problem.is_none() && summary.is_none() {
-        problem = Some("the file has no summary section".into());
-    }
     Ok(Info {
         path: name,
         bytes,
@@ -142,6 +166,7 @@ pub fn info(path: &Path) -> Result<Info, FormatError> {
         gaps: reader.gaps().to_vec(),
         compression,
         summary_messages,
+        layout,
         malformed,
     })
 }
@@ -154,12 +179,13 @@ impl Info {
         let _ = writeln!(s, "file:        {} ({} bytes)", self.path, self.bytes);
         match &self.problem {
             None => {
-                let _ = writeln!(s, "complete:    yes (summary and footer present)");
+                let _ = writeln!(s, "complete:    yes (every message read, footer present)");
             }
             Some(p) => {
                 let _ = writeln!(s, "complete:    NO: {p}");
             }
         }
+        let _ = writeln!(s, "layout:      {}", self.layout);
         if let Some(se) = &self.session {
             let _ = writeln!(
                 s,
@@ -203,7 +229,7 @@ impl Info {
                 );
             }
             None => {
-                let _ = writeln!(s, "compression: unknown (no summary section)");
+                let _ = writeln!(s, "compression: unknown (no chunk indexes)");
             }
         }
         let _ = writeln!(s, "topics:");

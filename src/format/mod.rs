@@ -132,6 +132,34 @@ pub enum FormatError {
         /// The block's `first_sample`.
         got: u64,
     },
+    /// Messages out of log-time order by more than the streaming reader can restore
+    /// ([`reader::REORDER_WINDOW`] messages), in a file read without chunk indexes (or
+    /// whose index lies about its chunks' times). Not partial: what was read so far may
+    /// miss earlier messages still to come, so nothing of it is reported.
+    #[error(
+        "{path}: a message at log time {} comes after one at {}, {} messages read: {}",
+        fmt_time_ns(*log_time),
+        fmt_time_ns(*after),
+        messages,
+        if *indexed {
+            "its chunk index gives wrong times for its chunks"
+        } else {
+            "messages more out of order than a file without chunk indexes can be read in (at most 256 messages); \
+             the file needs a summary with chunk indexes (rewrite it with an MCAP writer that writes one)"
+        }
+    )]
+    Disorder {
+        /// The file.
+        path: String,
+        /// The message's log time, ns.
+        log_time: u64,
+        /// The latest log time already read, ns.
+        after: u64,
+        /// Messages read.
+        messages: u64,
+        /// True when the file was read through its chunk indexes.
+        indexed: bool,
+    },
     /// The recording does not begin with exactly one `/session`.
     #[error("{path}: {detail}")]
     Session {

@@ -8,6 +8,7 @@
 //! `/session` first. A gap in a channel's samples is not an error: it is recorded in
 //! [`FrameReader::gaps`] and the consumer decides (the aligner drops points that touch it).
 
+mod indexed;
 mod source;
 
 use super::schemas::TopicKind;
@@ -81,6 +82,24 @@ impl<R: Read> Read for Counting<R> {
     }
 }
 
+/// Where messages come from: the file's chunk indexes (a file with a summary), or the
+/// byte stream in file order (a live or truncated file, any other reader).
+enum Inner<R> {
+    Stream(source::Source<Counting<source::Framed<R>>>),
+    Indexed(indexed::Indexed),
+}
+
+impl<R: Read> Iterator for Inner<R> {
+    type Item = Result<mcap::Message<'static>, source::SourceError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        match self {
+            Inner::Stream(s) => s.next(),
+            Inner::Indexed(s) => s.next(),
+        }
+    }
+}
+
 struct Pending {
     log_time: u64,
     seq: u64,
@@ -126,7 +145,7 @@ pub struct TopicStats {
 /// `Err` in its log-time place and reading goes on; any other error ends the iteration.
 pub struct FrameReader<R: Read> {
     path: String,
-    inner: source::Source<Counting<source::Framed<R>>>,
+    inner: Inner<R>,
     bytes: Arc<AtomicU64>,
     /// The source's length when known (a file), for errors and the record limit.
     len: Option<u64>,
@@ -153,7 +172,10 @@ pub struct FrameReader<R: Read> {
 }
 
 impl FrameReader<std::io::BufReader<std::fs::File>> {
-    /// Opens a recording file.
+    /// Opens a recording file. A file with a valid summary and chunk indexes is read
+    /// through them in log-time order (chunks that overlap in time are merged, memory
+    /// bounded by the overlap); any other file (live, truncated, unchunked, an index
+    /// that cannot be trusted) is read as a stream in file order.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, FormatError> {
         let p = path.as_ref();
         let name = p.display().to_string();
@@ -163,13 +185,47 @@ impl FrameReader<std::io::BufReader<std::fs::File>> {
         };
         let file = std::fs::File::open(p).map_err(io)?;
         let len = file.metadata().map_err(io)?.len();
+        if let Some(summary) = super::summary::read_summary(p)? {
+            let indexed = file.try_clone().map_err(io)?;
+            let mut r = FrameReader::open_streaming_file(name.clone(), file, len);
+            let plan = indexed::Indexed::plan(
+                indexed,
+                len,
+                &summary,
+                record_limit(Some(len)),
+                r.bytes.clone(),
+            )
+            .map_err(io)?;
+            if let Some(plan) = plan {
+                r.inner = Inner::Indexed(plan);
+            }
+            return Ok(r);
+        }
+        Ok(FrameReader::open_streaming_file(name, file, len))
+    }
+
+    /// Opens a recording file and reads it as a byte stream in file order, whether or
+    /// not it has a summary (what [`FrameReader::open`] does for a file without one).
+    pub fn open_streaming(path: impl AsRef<Path>) -> Result<Self, FormatError> {
+        let p = path.as_ref();
+        let name = p.display().to_string();
+        let io = |source| FormatError::Io {
+            path: name.clone(),
+            source,
+        };
+        let file = std::fs::File::open(p).map_err(io)?;
+        let len = file.metadata().map_err(io)?.len();
+        Ok(FrameReader::open_streaming_file(name, file, len))
+    }
+
+    fn open_streaming_file(name: String, file: std::fs::File, len: u64) -> Self {
         // The buffer never needs to be larger than the file.
         let cap = usize::try_from(len.clamp(1, 1 << 20)).unwrap_or(1 << 20);
-        Ok(FrameReader::with_len(
+        FrameReader::with_len(
             name,
             std::io::BufReader::with_capacity(cap, file),
             Some(len),
-        ))
+        )
     }
 }
 
@@ -191,7 +247,7 @@ impl<R: Read> FrameReader<R> {
         };
         FrameReader {
             path: path.into(),
-            inner: source::Source::new(counting, mcap_options(len)),
+            inner: Inner::Stream(source::Source::new(counting, mcap_options(len))),
             bytes,
             len,
             heap: BinaryHeap::new(),
@@ -216,6 +272,10 @@ impl<R: Read> FrameReader<R> {
     /// The name used in errors.
     pub fn path(&self) -> &str {
         &self.path
+    }
+    /// True when the file is read through its chunk indexes (see [`FrameReader::open`]).
+    pub fn is_indexed(&self) -> bool {
+        matches!(self.inner, Inner::Indexed(_))
     }
 
     /// Gaps found so far, in log-time order.
@@ -546,14 +606,12 @@ impl<R: Read> FrameReader<R> {
     fn release(&mut self, p: Pending) -> Result<Frame, FormatError> {
         if let Some(last) = self.last_emitted {
             if p.log_time < last {
-                return Err(FormatError::Corrupt {
+                return Err(FormatError::Disorder {
                     path: self.path.clone(),
+                    log_time: p.log_time,
+                    after: last,
                     messages: self.messages,
-                    bytes: self.bytes.load(Ordering::Relaxed),
-                    detail: format!(
-                        "a message at log time {} comes more than {REORDER_WINDOW} messages after later ones",
-                        crate::model::fmt_time_ns(p.log_time)
-                    ),
+                    indexed: self.is_indexed(),
                 });
             }
         }

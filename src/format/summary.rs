@@ -30,10 +30,12 @@ pub struct Summary {
     pub stats: Option<Statistics>,
     /// Every chunk index, in file order.
     pub chunk_indexes: Vec<ChunkIndex>,
-    /// Channels: id, topic, schema id, message encoding.
-    pub channels: Vec<(u16, String, u16, String)>,
-    /// Schemas: id, name, encoding.
-    pub schemas: Vec<(u16, String, String)>,
+    /// The channel records, in file order.
+    pub channels: Vec<mcap::records::Channel>,
+    /// The schema records (header and data), in file order.
+    pub schemas: Vec<(mcap::records::SchemaHeader, Vec<u8>)>,
+    /// Where the summary section starts (the data section ends there), byte.
+    pub start: u64,
     /// Attachment and metadata index records (ignored by stagecal).
     pub other_indexes: u64,
 }
@@ -116,7 +118,9 @@ pub fn read_summary_why(path: &Path) -> Result<Result<Summary, NoSummary>, Forma
             ))));
         }
     }
-    Ok(parse_records(&bytes).map_err(NoSummary::Damaged))
+    Ok(parse_records(&bytes)
+        .map(|s| Summary { start, ..s })
+        .map_err(NoSummary::Damaged))
 }
 
 /// Parses the records of a summary section, each checked before it is parsed.
@@ -148,12 +152,8 @@ fn parse_records(mut rest: &[u8]) -> Result<Summary, String> {
             }
             Record::Statistics(st) => s.stats = Some(st),
             Record::ChunkIndex(ci) => s.chunk_indexes.push(ci),
-            Record::Channel(c) => s
-                .channels
-                .push((c.id, c.topic, c.schema_id, c.message_encoding)),
-            Record::Schema { header, .. } => {
-                s.schemas.push((header.id, header.name, header.encoding))
-            }
+            Record::Channel(c) => s.channels.push(c),
+            Record::Schema { header, data } => s.schemas.push((header, data.into_owned())),
             Record::AttachmentIndex(_) | Record::MetadataIndex(_) => s.other_indexes += 1,
             Record::Message { .. } | Record::Chunk { .. } | Record::Header(_) => {
                 return Err(format!(
@@ -207,8 +207,12 @@ mod tests {
         let s = read(&file()).unwrap();
         assert_eq!(s.stats.as_ref().map(|st| st.message_count), Some(3));
         assert_eq!(s.chunk_indexes.len(), 1);
-        assert_eq!(s.channels, vec![(1, "/t".into(), 1, "json".into())]);
-        assert_eq!(s.schemas, vec![(1, "S".into(), "jsonschema".into())]);
+        let c = &s.channels[..];
+        assert_eq!(c.len(), 1);
+        assert_eq!((c[0].id, &c[0].topic[..], c[0].schema_id), (1, "/t", 1));
+        assert_eq!(s.schemas.len(), 1);
+        assert_eq!((s.schemas[0].0.id, &s.schemas[0].0.name[..]), (1, "S"));
+        assert_eq!(&s.schemas[0].1[..], b"{}");
         // The same as the `mcap` crate's reader says.
         let theirs = mcap::Summary::read(&file()).unwrap().unwrap();
         assert_eq!(s.stats, theirs.stats);

@@ -371,7 +371,7 @@ impl<R: Read> Read for Framed<R> {
 }
 
 /// Checks that records (opcode, u64 length, content) fill `b` exactly.
-fn check_tiling(b: &[u8]) -> Result<(), String> {
+pub(crate) fn check_tiling(b: &[u8]) -> Result<(), String> {
     let mut at = 0usize;
     while at < b.len() {
         let left = b.len() - at;
@@ -425,6 +425,24 @@ impl Walk<'_> {
         Ok(())
     }
 
+    /// A byte-length-prefixed array of fixed-size entries: `mcap` reads entries while
+    /// fewer than the length's bytes are consumed, so a length that is not a whole number
+    /// of entries makes it read past the array, and every later field (a string length,
+    /// in a chunk index) from the wrong place.
+    fn entries(&mut self, entry: u64, what: &str) -> Result<(), String> {
+        let Some(raw) = self.b.get(self.at..self.at + 4) else {
+            self.at = self.b.len();
+            return Ok(());
+        };
+        let len = u64::from(u32::from_le_bytes(raw.try_into().unwrap_or_default()));
+        if len % entry != 0 {
+            return Err(format!(
+                "its {what} is {len} bytes, not a whole number of {entry}-byte entries"
+            ));
+        }
+        self.prefixed(4, what)
+    }
+
     fn string(&mut self, what: &str) -> Result<(), String> {
         self.prefixed(4, what)
     }
@@ -475,11 +493,11 @@ pub(crate) fn check_record(opcode: u8, body: &[u8]) -> Result<(), String> {
         }
         op::MESSAGE_INDEX => {
             w.skip(2)?;
-            w.prefixed(4, "records length")
+            w.entries(16, "records length")
         }
         op::CHUNK_INDEX => {
             w.skip(32)?;
-            w.prefixed(4, "message index offsets length")?;
+            w.entries(10, "message index offsets length")?;
             w.skip(8)?;
             w.string("compression length")
         }
@@ -496,7 +514,7 @@ pub(crate) fn check_record(opcode: u8, body: &[u8]) -> Result<(), String> {
         }
         op::STATISTICS => {
             w.skip(42)?;
-            w.prefixed(4, "channel message counts length")
+            w.entries(10, "channel message counts length")
         }
         op::METADATA => {
             w.string("name length")?;
@@ -530,6 +548,33 @@ mod tests {
         let e = check_record(op::HEADER, &bad).unwrap_err();
         assert!(e.contains("library length claims 4294967295 bytes"), "{e}");
         assert!(e.contains("has 3 left"), "{e}");
+    }
+
+    #[test]
+    fn arrays_of_fixed_entries_must_hold_whole_entries() {
+        // A chunk index whose offsets map claims 25 bytes (2.5 entries of 10): `mcap`
+        // would read 30 and take the compression length from the wrong place.
+        let mut b = vec![0u8; 32];
+        b.extend_from_slice(&25u32.to_le_bytes());
+        b.extend_from_slice(&[0u8; 25]);
+        b.extend_from_slice(&[0u8; 8]);
+        b.extend_from_slice(&string(b"", 0));
+        b.extend_from_slice(&[0u8; 16]);
+        let e = check_record(op::CHUNK_INDEX, &b).unwrap_err();
+        assert!(e.contains("whole number of 10-byte entries"), "{e}");
+        // 20 bytes (two entries) is fine.
+        let mut b = vec![0u8; 32];
+        b.extend_from_slice(&20u32.to_le_bytes());
+        b.extend_from_slice(&[0u8; 20]);
+        b.extend_from_slice(&[0u8; 8]);
+        b.extend_from_slice(&string(b"", 0));
+        b.extend_from_slice(&[0u8; 16]);
+        check_record(op::CHUNK_INDEX, &b).unwrap();
+        // Message index entries are 16 bytes.
+        let mut m = vec![0u8; 2];
+        m.extend_from_slice(&24u32.to_le_bytes());
+        m.extend_from_slice(&[0u8; 24]);
+        assert!(check_record(op::MESSAGE_INDEX, &m).is_err());
     }
 
     #[test]

@@ -1,0 +1,395 @@
+//! The indexed message source under [`FrameReader`](super::FrameReader): a file with a
+//! summary is read through its chunk indexes in log-time order, so files whose chunks
+//! overlap in time (other MCAP tools write each topic in turn, or flush topics to
+//! separate chunks) replay as well as the files stagecal writes.
+//!
+//! Chunks are loaded in the order of their first log time; a message is released once
+//! no chunk still to be loaded can start before it. Memory is the chunks that overlap
+//! in time, not the file: one chunk for the files stagecal writes, one per topic for a
+//! file written topic by topic. Ties in log time keep file order (chunk offset, then
+//! the record's place in its chunk), the order the streaming source gives, so the same
+//! recording in any layout gives the same frames.
+//!
+//! Every chunk is checked as the streaming source checks it: its record and the chunk
+//! index agree, lengths are bounded by the file ([`record_limit`](super::record_limit)),
+//! the decompressed size and CRC match, the records tile the chunk, every message lies
+//! inside its index's time range. A file on which the plan cannot be trusted (chunks
+//! outside the data section or overlapping in bytes, a message outside every chunk) is
+//! read by the streaming source instead, which reports what is wrong with it.
+//!
+//! Why not `mcap::sans_io::IndexedReader`: it neither checks chunk CRCs nor reads the
+//! schema and channel records inside chunks, and the summary it starts from comes from
+//! the crate's summary reader (see [`crate::format::summary`]).
+
+use super::source::{check_record, check_tiling, SourceError, MAX_RECORD_BYTES, MIN_RECORD_LIMIT};
+use crate::format::summary::Summary;
+use mcap::read::ChannelAccumulator;
+use mcap::records::{op, ChunkIndex, Record};
+use mcap::Message;
+use std::borrow::Cow;
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+/// A message waiting in a loaded chunk: (log time, chunk offset, record offset, slot).
+type Waiting = Reverse<(u64, u64, usize, usize)>;
+
+/// Messages of an indexed file in log-time order; nothing after the first error.
+pub(crate) struct Indexed {
+    file: File,
+    limit: u64,
+    /// Chunk indexes in load order: (message start time, chunk offset).
+    chunks: Vec<ChunkIndex>,
+    next: usize,
+    /// Decompressed chunks and how many of their messages are still waiting.
+    slots: Vec<(Vec<u8>, usize)>,
+    waiting: BinaryHeap<Waiting>,
+    channels: ChannelAccumulator<'static>,
+    /// The compressed bytes of the chunk being loaded (reused).
+    raw: Vec<u8>,
+    /// How far into the file the loaded chunks reach (for errors).
+    bytes: Arc<AtomicU64>,
+    done: bool,
+}
+
+impl Indexed {
+    /// The indexed plan for `file` (of `len` bytes) and its summary, or None when the
+    /// file must be streamed: no chunk indexes, chunks outside the data section or
+    /// overlapping one another, a message or chunk between the indexed chunks, or a
+    /// record there that does not fit.
+    pub(crate) fn plan(
+        mut file: File,
+        len: u64,
+        summary: &Summary,
+        limit: u64,
+        bytes: Arc<AtomicU64>,
+    ) -> std::io::Result<Option<Indexed>> {
+        if summary.chunk_indexes.is_empty() {
+            return Ok(None);
+        }
+        let data_end = summary.start.min(len);
+        let mut by_offset: Vec<&ChunkIndex> = summary.chunk_indexes.iter().collect();
+        by_offset.sort_by_key(|c| c.chunk_start_offset);
+        let mut channels = ChannelAccumulator::default();
+        for (header, data) in &summary.schemas {
+            if channels
+                .add_schema(header.clone(), Cow::Owned(data.clone()))
+                .is_err()
+            {
+                return Ok(None);
+            }
+        }
+        for c in &summary.channels {
+            if channels.add_channel(c.clone()).is_err() {
+                return Ok(None);
+            }
+        }
+        // The gaps between chunks (from the end of the magic to the summary): only the
+        // records the data section may hold outside chunks, and no message.
+        let mut at = 8u64;
+        for c in by_offset.iter().map(|c| Some(*c)).chain([None]) {
+            let (gap_end, next_at) = match c {
+                Some(c) => {
+                    let end = c.chunk_start_offset.checked_add(c.chunk_length);
+                    match end {
+                        Some(end)
+                            if c.chunk_start_offset >= at
+                                && end <= data_end
+                                && c.chunk_length >= 9 =>
+                        {
+                            (c.chunk_start_offset, end)
+                        }
+                        _ => return Ok(None),
+                    }
+                }
+                None => (data_end, data_end),
+            };
+            if !scan_gap(&mut file, at, gap_end, limit, &mut channels)? {
+                return Ok(None);
+            }
+            at = next_at;
+        }
+        let mut chunks = summary.chunk_indexes.clone();
+        chunks.sort_by_key(|c| (c.message_start_time, c.chunk_start_offset));
+        Ok(Some(Indexed {
+            file,
+            limit,
+            chunks,
+            next: 0,
+            slots: Vec::new(),
+            waiting: BinaryHeap::new(),
+            channels,
+            raw: Vec::new(),
+            bytes,
+            done: false,
+        }))
+    }
+
+    fn fail(&mut self, detail: String) -> Option<Result<Message<'static>, SourceError>> {
+        self.done = true;
+        Some(Err(SourceError::Record {
+            opcode: op::CHUNK,
+            detail,
+        }))
+    }
+
+    /// Reads, checks and decompresses chunk `i`, and queues its messages.
+    fn load(&mut self, i: usize) -> Result<(), String> {
+        let ci = self.chunks[i].clone();
+        let at = ci.chunk_start_offset;
+        let body_len = ci.chunk_length - 9;
+        if body_len > self.limit {
+            return Err(format!(
+                "the chunk at byte {at} is {body_len} bytes, more than the limit of {} for a record",
+                self.limit
+            ));
+        }
+        self.raw.clear();
+        self.file
+            .seek(SeekFrom::Start(at))
+            .map_err(|e| e.to_string())?;
+        (&mut self.file)
+            .take(ci.chunk_length)
+            .read_to_end(&mut self.raw)
+            .map_err(|e| e.to_string())?;
+        self.bytes
+            .fetch_max(at + ci.chunk_length, Ordering::Relaxed);
+        let raw = &self.raw[..];
+        if raw.len() as u64 != ci.chunk_length
+            || raw[0] != op::CHUNK
+            || u64::from_le_bytes(raw[1..9].try_into().unwrap_or_default()) != body_len
+        {
+            return Err(format!(
+                "the chunk index points at byte {at}, where no chunk of {} bytes is",
+                ci.chunk_length
+            ));
+        }
+        let body = &raw[9..];
+        check_record(op::CHUNK, body).map_err(|d| format!("the chunk at byte {at}: {d}"))?;
+        let Ok(Record::Chunk { header, data }) = mcap::parse_record(op::CHUNK, body) else {
+            return Err(format!("the chunk at byte {at} cannot be parsed"));
+        };
+        // A writer closes a chunk once it passes its chunk size, so a chunk's content
+        // may exceed the record limit of a small file by one message: one more
+        // [`MIN_RECORD_LIMIT`] of slack, never beyond [`MAX_RECORD_BYTES`].
+        let content_limit = self
+            .limit
+            .saturating_add(MIN_RECORD_LIMIT)
+            .min(MAX_RECORD_BYTES);
+        if header.uncompressed_size > content_limit {
+            return Err(format!(
+                "the chunk at byte {at} claims {} bytes uncompressed, more than the limit of {content_limit} for a chunk's content",
+                header.uncompressed_size
+            ));
+        }
+        let size = header.uncompressed_size as usize;
+        let slot = match self.slots.iter().position(|(_, n)| *n == 0) {
+            Some(s) => s,
+            None => {
+                self.slots.push((Vec::new(), 0));
+                self.slots.len() - 1
+            }
+        };
+        let mut buf = std::mem::take(&mut self.slots[slot].0);
+        buf.clear();
+        decompress(&header.compression, &data, size, &mut buf)
+            .map_err(|e| format!("the chunk at byte {at}: {e}"))?;
+        if buf.len() != size {
+            return Err(format!(
+                "the chunk at byte {at} decompresses to {} bytes, its header says {size}",
+                buf.len()
+            ));
+        }
+        if header.uncompressed_crc != 0 {
+            let got = crc32fast::hash(&buf);
+            if got != header.uncompressed_crc {
+                return Err(format!(
+                    "the chunk at byte {at} has CRC {got:#010x}, its header says {:#010x}",
+                    header.uncompressed_crc
+                ));
+            }
+        }
+        check_tiling(&buf).map_err(|d| format!("the chunk at byte {at}: {d}"))?;
+        let mut off = 0usize;
+        let mut queued = 0usize;
+        while off < buf.len() {
+            let opcode = buf[off];
+            let len = u64::from_le_bytes(buf[off + 1..off + 9].try_into().unwrap_or_default());
+            let rec = &buf[off + 9..off + 9 + len as usize];
+            let where_ = || format!("the chunk at byte {at}, record at +{off}");
+            match opcode {
+                op::SCHEMA | op::CHANNEL => {
+                    check_record(opcode, rec).map_err(|d| format!("{}: {d}", where_()))?;
+                    let r = mcap::parse_record(opcode, rec)
+                        .map_err(|e| format!("{}: {e}", where_()))?;
+                    let added = match r {
+                        Record::Schema { header, data } => self
+                            .channels
+                            .add_schema(header, Cow::Owned(data.into_owned())),
+                        Record::Channel(c) => self.channels.add_channel(c),
+                        _ => Ok(()),
+                    };
+                    added.map_err(|e| format!("{}: {e}", where_()))?;
+                }
+                op::MESSAGE => {
+                    // channel id (2), sequence (4), log time (8), publish time (8).
+                    if rec.len() < 22 {
+                        return Err(format!(
+                            "{}: a message of {} bytes, shorter than its header",
+                            where_(),
+                            rec.len()
+                        ));
+                    }
+                    let t = u64::from_le_bytes(rec[6..14].try_into().unwrap_or_default());
+                    if t < ci.message_start_time || t > ci.message_end_time {
+                        return Err(format!(
+                            "{}: a message at log time {t} ns, outside the chunk index's {}..{} ns",
+                            where_(),
+                            ci.message_start_time,
+                            ci.message_end_time
+                        ));
+                    }
+                    self.waiting.push(Reverse((t, at, off, slot)));
+                    queued += 1;
+                }
+                op::CHUNK => return Err(format!("{}: a chunk inside a chunk", where_())),
+                _ => {}
+            }
+            off += 9 + len as usize;
+        }
+        self.slots[slot] = (buf, queued);
+        Ok(())
+    }
+}
+
+impl Iterator for Indexed {
+    type Item = Result<Message<'static>, SourceError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            if self.done {
+                return None;
+            }
+            let first = self.waiting.peek().map(|Reverse(w)| w.0);
+            if let Some(c) = self.chunks.get(self.next) {
+                if first.is_none_or(|t| c.message_start_time <= t) {
+                    let i = self.next;
+                    self.next += 1;
+                    if let Err(d) = self.load(i) {
+                        return self.fail(d);
+                    }
+                    continue;
+                }
+            }
+            let Some(Reverse((log_time, _, off, slot))) = self.waiting.pop() else {
+                self.done = true;
+                return None;
+            };
+            let (buf, left) = &mut self.slots[slot];
+            *left -= 1;
+            let len = u64::from_le_bytes(buf[off + 1..off + 9].try_into().unwrap_or_default());
+            let rec = &buf[off + 9..off + 9 + len as usize];
+            let channel_id = u16::from_le_bytes([rec[0], rec[1]]);
+            let sequence = u32::from_le_bytes(rec[2..6].try_into().unwrap_or_default());
+            let publish_time = u64::from_le_bytes(rec[14..22].try_into().unwrap_or_default());
+            let Some(channel) = self.channels.get(channel_id) else {
+                self.done = true;
+                return Some(Err(SourceError::Mcap(mcap::McapError::UnknownChannel(
+                    sequence, channel_id,
+                ))));
+            };
+            return Some(Ok(Message {
+                channel,
+                sequence,
+                log_time,
+                publish_time,
+                data: Cow::Owned(rec[22..].to_vec()),
+            }));
+        }
+    }
+}
+
+/// Decompresses a chunk's records: `""` (none), `zstd` or `lz4` (frame format), the
+/// compressions of the MCAP specification; at most `size` bytes, plus one to notice
+/// a chunk longer than its header says.
+fn decompress(
+    compression: &str,
+    data: &[u8],
+    size: usize,
+    out: &mut Vec<u8>,
+) -> Result<(), String> {
+    let cap = size as u64 + 1;
+    let r = match compression {
+        "" => {
+            out.extend_from_slice(&data[..data.len().min(size + 1)]);
+            Ok(())
+        }
+        "zstd" => zstd::stream::read::Decoder::with_buffer(data)
+            .map_err(|e| e.to_string())?
+            .take(cap)
+            .read_to_end(out)
+            .map(|_| ()),
+        "lz4" => lz4::Decoder::new(data)
+            .map_err(|e| e.to_string())?
+            .take(cap)
+            .read_to_end(out)
+            .map(|_| ()),
+        other => return Err(format!("unsupported compression {other:?}")),
+    };
+    r.map_err(|e| format!("{compression} decompression: {e}"))
+}
+
+/// Reads the record headers from `from` to `to` (a gap between chunks): true when they
+/// tile it with records a data section may hold outside chunks (schemas and channels
+/// are added to `channels`), false at a message, a chunk, or a record that does not fit.
+fn scan_gap(
+    file: &mut File,
+    from: u64,
+    to: u64,
+    limit: u64,
+    channels: &mut ChannelAccumulator<'static>,
+) -> std::io::Result<bool> {
+    let mut at = from;
+    let mut head = [0u8; 9];
+    while at < to {
+        if to - at < 9 {
+            return Ok(false);
+        }
+        file.seek(SeekFrom::Start(at))?;
+        file.read_exact(&mut head)?;
+        let len = u64::from_le_bytes(head[1..9].try_into().unwrap_or_default());
+        let Some(end) = (at + 9).checked_add(len).filter(|&e| e <= to) else {
+            return Ok(false);
+        };
+        match head[0] {
+            op::MESSAGE | op::CHUNK => return Ok(false),
+            op::SCHEMA | op::CHANNEL => {
+                if len > limit {
+                    return Ok(false);
+                }
+                let mut rec = Vec::new();
+                file.by_ref().take(len).read_to_end(&mut rec)?;
+                if check_record(head[0], &rec).is_err() {
+                    return Ok(false);
+                }
+                let added = match mcap::parse_record(head[0], &rec) {
+                    Ok(Record::Schema { header, data }) => {
+                        channels.add_schema(header, Cow::Owned(data.into_owned()))
+                    }
+                    Ok(Record::Channel(c)) => channels.add_channel(c),
+                    _ => return Ok(false),
+                };
+                if added.is_err() {
+                    return Ok(false);
+                }
+            }
+            // Header, message indexes, attachments, metadata, data end, unknown records.
+            _ => {}
+        }
+        at = end;
+    }
+    Ok(true)
+}
