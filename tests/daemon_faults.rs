@@ -1,8 +1,8 @@
 //! Issue 11, faults during recording: a write error mid-session (a file-size limit on a
 //! child `stagecal serve`, as `prlimit --fsize` sets it) fails that session with the
 //! reason, keeps the other sessions and the API running, and leaves the recording
-//! recoverable to its last flush; a results store deleted under a running daemon shows
-//! on `/healthz` and loses no recording.
+//! recoverable to its last flush; a results store deleted under a running daemon, or made
+//! read-only under it (`chattr +i`), shows on `/healthz` and loses no recording.
 
 mod common;
 
@@ -168,5 +168,88 @@ async fn a_store_deleted_under_the_daemon_shows_on_healthz_and_loses_no_recordin
     let rec = Path::new(&dir.path().join("recordings")).join(v["recording"].as_str().unwrap());
     let info = stagecal::format::info::info(&rec).unwrap();
     assert!(info.complete, "{info:?}");
+    server.shutdown().await.unwrap();
+}
+
+/// Makes files immutable (`chattr +i`) until dropped: even root cannot write them, so
+/// the results database becomes read-only under a running daemon as a remounted or
+/// failing disk would make it.
+struct Immutable(Vec<std::path::PathBuf>);
+
+impl Immutable {
+    /// None when `chattr` cannot set the flag here (not root, or a filesystem without
+    /// it): the caller says so and skips.
+    fn set(files: Vec<std::path::PathBuf>) -> Option<Immutable> {
+        let mut set = Vec::new();
+        for f in files {
+            let ok = Command::new("chattr")
+                .arg("+i")
+                .arg(&f)
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success());
+            if !ok {
+                drop(Immutable(set));
+                return None;
+            }
+            set.push(f);
+        }
+        Some(Immutable(set))
+    }
+}
+
+impl Drop for Immutable {
+    fn drop(&mut self) {
+        for f in &self.0 {
+            let _ = Command::new("chattr").arg("-i").arg(f).status();
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_read_only_store_shows_on_healthz_and_loses_no_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = common::start(&common::config(dir.path())).await;
+    let addr = server.addr;
+    assert_eq!(get(addr, "/healthz").await.status, 200);
+    let v = post(addr, "/api/v1/sessions", &create_body(true, 50.0, 2048.0)).await;
+    assert_eq!(v.status, 201, "{}", v.text());
+    let v = v.json();
+    let var = dir.path().join("var");
+    // Not the -shm file: SQLite maps it into memory, and a write to a mapped page of an
+    // immutable file is a SIGBUS, not an error (a read-only remount refuses while the
+    // file is open for writing, so that is not what a lab meets).
+    let files: Vec<_> = ["stagecal.sqlite", "stagecal.sqlite-wal"]
+        .iter()
+        .map(|f| var.join(f))
+        .filter(|p| p.exists())
+        .collect();
+    let Some(guard) = Immutable::set(files) else {
+        eprintln!("SKIPPED: chattr +i is not available here (needs root and ext4/xfs/btrfs)");
+        server.shutdown().await.unwrap();
+        return;
+    };
+    // The session ends; storing its result fails; the daemon says so and keeps the file.
+    let end = ended(addr, v["id"].as_str().unwrap()).await;
+    assert_eq!(end["state"], "finished", "{end}");
+    let h = wait_for("healthz degraded", Duration::from_secs(20), || async {
+        let h = get(addr, "/healthz").await;
+        (h.status == 503).then_some(h)
+    })
+    .await;
+    let h = h.json();
+    assert_eq!(h["status"], "degraded", "{h}");
+    let why = h["store"].as_str().unwrap_or_default();
+    assert!(
+        why.contains("a write to the results database failed"),
+        "{why}"
+    );
+    let rec = dir
+        .path()
+        .join("recordings")
+        .join(v["recording"].as_str().unwrap());
+    let info = stagecal::format::info::info(&rec).unwrap();
+    assert!(info.complete, "{info:?}");
+    drop(guard);
     server.shutdown().await.unwrap();
 }
