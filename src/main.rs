@@ -34,8 +34,49 @@ fn main() -> ExitCode {
         Ok(Outcome::Warnings) => ExitCode::from(3),
         Ok(Outcome::Unusable) => ExitCode::from(2),
         Err(e) => {
-            eprintln!("stagecal: error: {e:#}");
+            eprintln!("stagecal: error: {}", render(&e));
             ExitCode::from(stagecal::cli::exit_code(&e))
         }
+    }
+}
+
+/// An error and its causes on one line, `outer: cause: root`, each cause once: the
+/// errors of the library name their cause in their own message (`{path}: {source}`) and
+/// also return it as their `source()`, so `{:#}` would print it twice. A cause whose
+/// text the line already holds is left out.
+fn render(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
+}
+
+#[cfg(test)]
+mod tests {
+    use super::render;
+
+    #[test]
+    fn each_cause_is_printed_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory");
+        let e = stagecal::format::FormatError::Io {
+            path: "/nonexistent.toml".into(),
+            source: io,
+        };
+        let e = anyhow::Error::new(e).context("reading the capture config");
+        assert_eq!(
+            render(&e),
+            "reading the capture config: /nonexistent.toml: No such file or directory"
+        );
+        // A cause the message does not hold is kept.
+        let e = anyhow::anyhow!("disk full").context("writing out.mcap");
+        assert_eq!(render(&e), "writing out.mcap: disk full");
     }
 }
