@@ -130,7 +130,7 @@ pub struct ReplayArgs {
     pub capture: CaptureFlags,
 }
 
-/// `replay` flags for each `[capture]` parameter.
+/// `replay` and `acquire` flags for each `[capture]` parameter.
 #[derive(Debug, Default, clap::Args)]
 pub struct CaptureFlags {
     /// Moving-average window before the stability test, s (default 0.01).
@@ -160,6 +160,21 @@ pub struct CaptureFlags {
 }
 
 impl CaptureFlags {
+    /// The capture parameters: the `[capture]` section of `config` (the defaults
+    /// without one), the flags given over it, validated.
+    pub fn resolve(
+        &self,
+        config: Option<&std::path::Path>,
+    ) -> anyhow::Result<crate::align::CaptureConfig> {
+        let mut capture = match config {
+            Some(p) => crate::config::Config::load(p)?.capture,
+            None => crate::config::Config::default().capture,
+        };
+        self.apply(&mut capture);
+        capture.validate()?;
+        Ok(capture)
+    }
+
     /// Applies the flags given over `c`.
     pub fn apply(&self, c: &mut crate::align::CaptureConfig) {
         let set = |dst: &mut f64, v: Option<f64>| {
@@ -199,6 +214,9 @@ pub struct AcquireArgs {
     /// A TOML file with a `[capture]` section.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Capture parameters, overriding the config file.
+    #[command(flatten)]
+    pub capture: CaptureFlags,
 }
 
 /// `stagecal simulate`.
@@ -311,10 +329,7 @@ fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
         config.daq.sample_rate_hz = r;
     }
     config.session.started_ns = now_ns();
-    let capture = match &args.config {
-        Some(p) => crate::config::Config::load(p)?.capture,
-        None => Default::default(),
-    };
+    let capture = args.capture.resolve(args.config.as_deref())?;
     let sim = Simulation::new(config)?;
     let planned = sim.commands().count() as u64;
     let total_s = sim.total_samples() as f64 / sim.session().daq.sample_rate_hz;
@@ -392,12 +407,7 @@ fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
 }
 
 fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
-    let mut config = match &args.config {
-        Some(p) => crate::config::Config::load(p)?,
-        None => crate::config::Config::default(),
-    };
-    args.capture.apply(&mut config.capture);
-    config.capture.validate()?;
+    let capture = args.capture.resolve(args.config.as_deref())?;
     let total: u64 = args
         .files
         .iter()
@@ -415,17 +425,16 @@ fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let report =
-        match crate::pipeline::replay::replay(&args.files, &config.capture, args.threads, &|b| {
-            bar.set_position(b)
-        }) {
-            Ok(r) => r,
-            Err(e) => {
-                bar.finish_and_clear();
-                eprintln!("stagecal: error: {e}");
-                return Ok(Outcome::Unusable);
-            }
-        };
+    let report = match crate::pipeline::replay::replay(&args.files, &capture, args.threads, &|b| {
+        bar.set_position(b)
+    }) {
+        Ok(r) => r,
+        Err(e) => {
+            bar.finish_and_clear();
+            eprintln!("stagecal: error: {e}");
+            return Ok(Outcome::Unusable);
+        }
+    };
     bar.finish_and_clear();
     let mut report = if args.allow_partial {
         crate::report::Report::assemble(report.runs, report.warnings, true)
