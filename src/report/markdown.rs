@@ -1,7 +1,7 @@
 //! The paper's layout as Markdown tables.
 
-use super::{error_subtables, num, table_number, Report};
-use crate::model::Role;
+use super::tables::{self, WorkspaceLine};
+use super::{error_subtables, table_number, Report};
 use std::fmt::Write;
 
 /// Renders a report as Markdown.
@@ -46,61 +46,45 @@ pub fn render(report: &Report) -> String {
                 let _ = writeln!(s, "| {role} | {x} | {y} | {z} |");
             }
         }
-        let r = &st.ratio;
+        let q = tables::quantities(run);
         let _ = writeln!(s, "\n| Quantity | Value |");
         let _ = writeln!(s, "|---|---:|");
-        let _ = writeln!(
-            s,
-            "| Reduction ratio (least squares) | {} |",
-            num(r.slope, 5)
-        );
-        let _ = writeln!(
-            s,
-            "| 95 % CI of the ratio | {} |",
-            r.slope_ci95
-                .map(|[a, b]| format!("{a:.5} to {b:.5}"))
-                .unwrap_or("-".into())
-        );
-        let _ = writeln!(s, "| Intercept (µm) | {} |", num(r.intercept_um, 3));
-        let _ = writeln!(s, "| R² | {} |", num(r.r_squared, 6));
-        let _ = writeln!(s, "| Endpoint ratio | {} |", num(r.endpoint, 5));
-        let _ = writeln!(s, "| Input stroke (µm) | {} |", num(st.stroke_um.input, 2));
-        let _ = writeln!(
-            s,
-            "| Output stroke (µm) | {} |",
-            num(st.stroke_um.output, 2)
-        );
-        for role in [Role::X, Role::Y, Role::Z] {
-            if let Some(v) = st.cross_coupling_percent.get(&role) {
-                let _ = writeln!(s, "| Cross-coupling into {role} (%) | {} |", num(*v, 3));
-            }
+        let ci = q
+            .ratio_ci95
+            .map(|[a, b]| format!("{a} to {b}"))
+            .unwrap_or("-".into());
+        let mut rows = vec![
+            ("Reduction ratio (least squares)".to_string(), q.ratio),
+            ("95 % CI of the ratio".into(), ci),
+            ("Intercept (µm)".into(), q.intercept_um),
+            ("R²".into(), q.r_squared),
+            ("Endpoint ratio".into(), q.endpoint),
+            ("Input stroke (µm)".into(), q.stroke_input_um),
+            ("Output stroke (µm)".into(), q.stroke_output_um),
+        ];
+        for (role, v) in q.cross_coupling {
+            rows.push((format!("Cross-coupling into {role} (%)"), v));
         }
-        if let Some(res) = &run.resolution {
-            let _ = writeln!(
-                s,
-                "| Resolution: input step (µm) | {} |",
-                num(Some(res.input_step_um), 4)
-            );
-            let _ = writeln!(
-                s,
-                "| Resolution: output step (µm) | {} |",
-                num(Some(res.output_step_um), 4)
-            );
-            let _ = writeln!(
-                s,
-                "| Resolution: output step SD (µm) | {} |",
-                num(res.output_step_sd_um, 4)
-            );
-            let _ = writeln!(
-                s,
-                "| Resolution: within-window noise (µm) | {} |",
-                num(res.noise_sd_um, 4)
-            );
-            let _ = writeln!(
-                s,
-                "| Resolution: detectable at 95 % | {} |",
-                if res.detectable { "yes" } else { "no" }
-            );
+        if let Some(res) = q.resolution {
+            rows.extend([
+                ("Resolution: input step (µm)".into(), res.input_step_um),
+                ("Resolution: output step (µm)".into(), res.output_step_um),
+                (
+                    "Resolution: output step SD (µm)".into(),
+                    res.output_step_sd_um,
+                ),
+                (
+                    "Resolution: within-window noise (µm)".into(),
+                    res.noise_sd_um,
+                ),
+                (
+                    "Resolution: detectable at 95 %".into(),
+                    if res.detectable { "yes" } else { "no" }.into(),
+                ),
+            ]);
+        }
+        for (quantity, value) in rows {
+            let _ = writeln!(s, "| {quantity} | {value} |");
         }
         if !st.warnings.is_empty() {
             let _ = writeln!(s, "\nWarnings:\n");
@@ -110,29 +94,31 @@ pub fn render(report: &Report) -> String {
         }
         s.push('\n');
     }
-    let partial_used = report.partial_allowed();
-    match &report.workspace_um {
-        Some(w) => {
+    match tables::workspace_line(report) {
+        WorkspaceLine::Computed {
+            workspace: w,
+            partial,
+        } => {
             let _ = writeln!(
                 s,
                 "**Workspace** (maximum inscribed rectangle): {:.1} × {:.1} µm = {:.1} µm²{}",
                 w.x,
                 w.y,
                 w.area_um2,
-                if partial_used {
+                if partial {
                     " (**PARTIAL**: includes partial runs, `--allow-partial`)"
                 } else {
                     ""
                 }
             );
         }
-        None if report.partial.is_some() && !partial_used => {
+        WorkspaceLine::NoCompleteRuns => {
             let _ = writeln!(
                 s,
                 "**Workspace**: not computed from complete runs (needs at least one x run and one y run; partial runs are left out)."
             );
         }
-        None => {
+        WorkspaceLine::NotComputed => {
             let _ = writeln!(
                 s,
                 "**Workspace**: not computed (needs at least one x run and one y run)."
@@ -153,31 +139,17 @@ pub fn render(report: &Report) -> String {
             "| Method | Output at max input (µm) | Output at min input (µm) | Average ratio |"
         );
         let _ = writeln!(s, "|---|---:|---:|---:|");
-        for r in &t.table.rows {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} | {} |",
-                r.method.label(),
-                num(Some(r.values.output_at_max_um), 2),
-                num(r.values.output_at_min_um, 3),
-                num(Some(r.values.ratio), 4)
-            );
+        let cells = tables::table3_cells(t);
+        for [method, at_max, at_min, ratio] in &cells.rows {
+            let _ = writeln!(s, "| {method} | {at_max} | {at_min} | {ratio} |");
         }
         let _ = writeln!(
             s,
             "\n| Compared | Against | At max (%) | At min (%) | Ratio (%) |"
         );
         let _ = writeln!(s, "|---|---|---:|---:|---:|");
-        for c in &t.table.comparisons {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} | {} | {} |",
-                c.compared.label(),
-                c.reference.label(),
-                num(c.errors.output_at_max_percent, 2),
-                num(c.errors.output_at_min_percent, 2),
-                num(c.errors.ratio_percent, 2)
-            );
+        for row in &cells.comparisons {
+            let _ = writeln!(s, "| {} |", row.join(" | "));
         }
         for n in &t.notes {
             let _ = writeln!(s, "\n- {n}");

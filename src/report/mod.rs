@@ -8,6 +8,7 @@
 
 pub mod csv;
 pub mod markdown;
+pub mod tables;
 pub mod text;
 
 use crate::align::Captured;

@@ -3,8 +3,8 @@
 //! cross-coupling, resolution; each run's coverage (complete or PARTIAL, and why);
 //! then the workspace and which partial runs it leaves out.
 
-use super::{error_subtables, num, table_number, Report, RunReport};
-use crate::model::Role;
+use super::tables::{self, WorkspaceLine};
+use super::{error_subtables, table_number, Report, RunReport};
 use std::fmt::Write;
 
 /// Renders a report as text.
@@ -19,29 +19,31 @@ pub fn render(report: &Report) -> String {
     if !report.runs.is_empty() {
         s.push('\n');
     }
-    let partial_used = report.partial_allowed();
-    match &report.workspace_um {
-        Some(w) => {
+    match tables::workspace_line(report) {
+        WorkspaceLine::Computed {
+            workspace: w,
+            partial,
+        } => {
             let _ = writeln!(
                 s,
                 "Workspace (maximum inscribed rectangle): {:.1} x {:.1} um = {:.1} um^2{}",
                 w.x,
                 w.y,
                 w.area_um2,
-                if partial_used {
+                if partial {
                     " (PARTIAL: includes partial runs, --allow-partial)"
                 } else {
                     ""
                 }
             );
         }
-        None if report.partial.is_some() && !partial_used => {
+        WorkspaceLine::NoCompleteRuns => {
             let _ = writeln!(
                 s,
                 "Workspace: not computed from complete runs (needs at least one x run and one y run; partial runs are left out)"
             );
         }
-        None => {
+        WorkspaceLine::NotComputed => {
             let _ = writeln!(
                 s,
                 "Workspace: not computed (needs at least one x run and one y run)"
@@ -72,26 +74,14 @@ fn table3_text(s: &mut String, t: &super::ReportTable3) {
         "{:<26}{:>14}{:>14}{:>10}",
         "Method", "At max (um)", "At min (um)", "Ratio"
     );
-    for r in &t.table.rows {
-        let _ = writeln!(
-            s,
-            "{:<26}{:>14}{:>14}{:>10}",
-            r.method.label(),
-            num(Some(r.values.output_at_max_um), 2),
-            num(r.values.output_at_min_um, 3),
-            num(Some(r.values.ratio), 4)
-        );
+    let cells = tables::table3_cells(t);
+    for [method, at_max, at_min, ratio] in &cells.rows {
+        let _ = writeln!(s, "{method:<26}{at_max:>14}{at_min:>14}{ratio:>10}");
     }
-    for c in &t.table.comparisons {
+    for [compared, reference, at_max, at_min, ratio] in &cells.comparisons {
         let _ = writeln!(
             s,
-            "  |{} - {}| / {}: at max {} %, at min {} %, ratio {} %",
-            c.reference.label(),
-            c.compared.label(),
-            c.reference.label(),
-            num(c.errors.output_at_max_percent, 2),
-            num(c.errors.output_at_min_percent, 2),
-            num(c.errors.ratio_percent, 2)
+            "  |{reference} - {compared}| / {reference}: at max {at_max} %, at min {at_min} %, ratio {ratio} %"
         );
     }
     for n in &t.notes {
@@ -131,36 +121,30 @@ fn run_text(s: &mut String, run: &RunReport) {
         }
     }
     let _ = writeln!(s);
-    let r = &st.ratio;
-    let ci = r
-        .slope_ci95
-        .map(|[a, b]| format!(" (95 % CI {a:.5} to {b:.5})"))
+    let q = tables::quantities(run);
+    let ci = q
+        .ratio_ci95
+        .map(|[a, b]| format!(" (95 % CI {a} to {b})"))
         .unwrap_or_default();
     let _ = writeln!(
         s,
         "Reduction ratio (least squares): {}{ci}, intercept {} um, R^2 {}",
-        num(r.slope, 5),
-        num(r.intercept_um, 3),
-        num(r.r_squared, 6)
+        q.ratio, q.intercept_um, q.r_squared
     );
     let _ = writeln!(
         s,
         "Endpoint ratio (output stroke / input stroke): {}",
-        num(r.endpoint, 5)
+        q.endpoint
     );
     let _ = writeln!(
         s,
         "Strokes: input {} um, output {} um",
-        num(st.stroke_um.input, 2),
-        num(st.stroke_um.output, 2)
+        q.stroke_input_um, q.stroke_output_um
     );
-    let cc: Vec<String> = [Role::X, Role::Y, Role::Z]
+    let cc: Vec<String> = q
+        .cross_coupling
         .iter()
-        .filter_map(|role| {
-            st.cross_coupling_percent
-                .get(role)
-                .map(|v| format!("{role} {} %", num(*v, 3)))
-        })
+        .map(|(role, v)| format!("{role} {v} %"))
         .collect();
     if !cc.is_empty() {
         let _ = writeln!(
@@ -169,15 +153,15 @@ fn run_text(s: &mut String, run: &RunReport) {
             cc.join(", ")
         );
     }
-    if let Some(res) = &run.resolution {
+    if let Some(res) = &q.resolution {
         let _ = writeln!(
             s,
             "Resolution: {} um output per {} um input step (SD {} um over {} steps; within-window noise {} um); {}",
-            num(Some(res.output_step_um), 4),
-            num(Some(res.input_step_um), 4),
-            num(res.output_step_sd_um, 4),
+            res.output_step_um,
+            res.input_step_um,
+            res.output_step_sd_um,
             res.n_steps,
-            num(res.noise_sd_um, 4),
+            res.noise_sd_um,
             if res.detectable {
                 "the step is detectable at the 95 % level"
             } else {

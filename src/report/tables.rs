@@ -1,0 +1,151 @@
+//! The table model the text and Markdown renderers share: what each line and cell of
+//! a run's quantities, Table 3 and the workspace sentence says, with the decimals the
+//! paper prints, already formatted. The renderers only lay it out (columns and
+//! sentences in `text`, pipe tables in `markdown`); the error sub-tables of Tables
+//! 1–2 are [`super::error_subtables`].
+
+use super::{num, Report, ReportTable3, RunReport};
+use crate::analysis::Workspace;
+use crate::model::Role;
+
+/// A run's quantities besides Tables 1–2, formatted.
+pub struct Quantities {
+    /// The least-squares reduction ratio (5 decimals).
+    pub ratio: String,
+    /// Its 95 % confidence interval (5 decimals each), when known.
+    pub ratio_ci95: Option<[String; 2]>,
+    /// The intercept, µm (3 decimals).
+    pub intercept_um: String,
+    /// R² (6 decimals).
+    pub r_squared: String,
+    /// The endpoint ratio (5 decimals).
+    pub endpoint: String,
+    /// The input stroke, µm (2 decimals).
+    pub stroke_input_um: String,
+    /// The output stroke, µm (2 decimals).
+    pub stroke_output_um: String,
+    /// Cross-coupling into each platform role present, % (3 decimals), in x, y, z order.
+    pub cross_coupling: Vec<(Role, String)>,
+    /// Present for a resolution run.
+    pub resolution: Option<ResolutionCells>,
+}
+
+/// The resolution of a run, formatted (4 decimals).
+pub struct ResolutionCells {
+    /// The input step, µm.
+    pub input_step_um: String,
+    /// The output step, µm.
+    pub output_step_um: String,
+    /// The SD of the output steps, µm.
+    pub output_step_sd_um: String,
+    /// The within-window noise, µm.
+    pub noise_sd_um: String,
+    /// How many steps.
+    pub n_steps: u64,
+    /// Whether the step is detectable at the 95 % level.
+    pub detectable: bool,
+}
+
+/// The quantities of `run`.
+pub fn quantities(run: &RunReport) -> Quantities {
+    let st = &run.stats;
+    let r = &st.ratio;
+    Quantities {
+        ratio: num(r.slope, 5),
+        ratio_ci95: r
+            .slope_ci95
+            .map(|[a, b]| [format!("{a:.5}"), format!("{b:.5}")]),
+        intercept_um: num(r.intercept_um, 3),
+        r_squared: num(r.r_squared, 6),
+        endpoint: num(r.endpoint, 5),
+        stroke_input_um: num(st.stroke_um.input, 2),
+        stroke_output_um: num(st.stroke_um.output, 2),
+        cross_coupling: [Role::X, Role::Y, Role::Z]
+            .into_iter()
+            .filter_map(|role| {
+                st.cross_coupling_percent
+                    .get(&role)
+                    .map(|v| (role, num(*v, 3)))
+            })
+            .collect(),
+        resolution: run.resolution.as_ref().map(|res| ResolutionCells {
+            input_step_um: num(Some(res.input_step_um), 4),
+            output_step_um: num(Some(res.output_step_um), 4),
+            output_step_sd_um: num(res.output_step_sd_um, 4),
+            noise_sd_um: num(res.noise_sd_um, 4),
+            n_steps: res.n_steps,
+            detectable: res.detectable,
+        }),
+    }
+}
+
+/// Table 3, formatted.
+pub struct Table3Cells {
+    /// Per row: method, output at the maximum input (2 decimals), at the minimum
+    /// input (3), average ratio (4).
+    pub rows: Vec<[String; 4]>,
+    /// Per comparison: compared, reference, relative error at max, at min and of the
+    /// ratio, % (2 decimals each).
+    pub comparisons: Vec<[String; 5]>,
+}
+
+/// The cells of `t`.
+pub fn table3_cells(t: &ReportTable3) -> Table3Cells {
+    Table3Cells {
+        rows: t
+            .table
+            .rows
+            .iter()
+            .map(|r| {
+                [
+                    r.method.label().to_string(),
+                    num(Some(r.values.output_at_max_um), 2),
+                    num(r.values.output_at_min_um, 3),
+                    num(Some(r.values.ratio), 4),
+                ]
+            })
+            .collect(),
+        comparisons: t
+            .table
+            .comparisons
+            .iter()
+            .map(|c| {
+                [
+                    c.compared.label().to_string(),
+                    c.reference.label().to_string(),
+                    num(c.errors.output_at_max_percent, 2),
+                    num(c.errors.output_at_min_percent, 2),
+                    num(c.errors.ratio_percent, 2),
+                ]
+            })
+            .collect(),
+    }
+}
+
+/// What the workspace sentence of a report says.
+pub enum WorkspaceLine<'a> {
+    /// Computed; `partial` when partial runs fed it (`--allow-partial`).
+    Computed {
+        /// The workspace.
+        workspace: &'a Workspace,
+        /// True when partial runs were used.
+        partial: bool,
+    },
+    /// Not computed from the complete runs, partial runs being left out.
+    NoCompleteRuns,
+    /// Not computed: no x run and y run.
+    NotComputed,
+}
+
+/// The workspace sentence of `report`.
+pub fn workspace_line(report: &Report) -> WorkspaceLine<'_> {
+    let partial_used = report.partial_allowed();
+    match &report.workspace_um {
+        Some(workspace) => WorkspaceLine::Computed {
+            workspace,
+            partial: partial_used,
+        },
+        None if report.partial.is_some() && !partial_used => WorkspaceLine::NoCompleteRuns,
+        None => WorkspaceLine::NotComputed,
+    }
+}
