@@ -16,6 +16,35 @@ fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
 }
 
+/// A statistic stored as `v`: `Some(v)` once anything was pushed (`n > 0`) and when
+/// `v` is finite.
+fn when_pushed(n: u64, v: f64) -> Option<f64> {
+    (n > 0).then_some(v).and_then(finite)
+}
+
+/// Chan, Golub and LeVeque's pairwise update, the part both accumulators share:
+/// merging an empty accumulator changes nothing, merging into an empty one copies,
+/// otherwise [`Pairwise::combine`] gets both counts and their sum as floats (each
+/// accumulator keeps its own arithmetic for its means and centred sums).
+trait Pairwise: Copy {
+    /// Values pushed so far.
+    fn count(&self) -> u64;
+    /// Adds `other` (neither is empty), `na`, `nb` the counts, `n = na + nb`.
+    fn combine(&mut self, other: &Self, na: f64, nb: f64, n: f64);
+    /// Adds every value pushed into `other`.
+    fn merge_pairwise(&mut self, other: &Self) {
+        if other.count() == 0 {
+            return;
+        }
+        if self.count() == 0 {
+            *self = *other;
+            return;
+        }
+        let (na, nb) = (self.count() as f64, other.count() as f64);
+        self.combine(other, na, nb, na + nb);
+    }
+}
+
 /// `min(a, b)`, except that a NaN on either side wins and stays: `f64::min` would
 /// drop it and hide the bad value.
 fn sticky_min(a: f64, b: f64) -> f64 {
@@ -98,21 +127,7 @@ impl Moments {
 
     /// Adds every value pushed into `other` (Chan's pairwise update).
     pub fn merge(&mut self, other: &Moments) {
-        if other.n == 0 {
-            return;
-        }
-        if self.n == 0 {
-            *self = *other;
-            return;
-        }
-        let (na, nb) = (self.n as f64, other.n as f64);
-        let n = na + nb;
-        let delta = other.mean - self.mean;
-        self.mean += delta * nb / n;
-        self.m2 += other.m2 + delta * delta * na * nb / n;
-        self.n += other.n;
-        self.min = sticky_min(self.min, other.min);
-        self.max = sticky_max(self.max, other.max);
+        self.merge_pairwise(other);
     }
 
     /// Number of values pushed.
@@ -122,12 +137,12 @@ impl Moments {
 
     /// Arithmetic mean; `None` when empty.
     pub fn mean(&self) -> Option<f64> {
-        (self.n > 0).then_some(self.mean).and_then(finite)
+        when_pushed(self.n, self.mean)
     }
 
     /// Sum of squared deviations from the mean; `None` when empty.
     pub fn m2(&self) -> Option<f64> {
-        (self.n > 0).then_some(self.m2).and_then(finite)
+        when_pushed(self.n, self.m2)
     }
 
     /// Sample variance, `M2 / (n − 1)`; `None` when `n < 2`.
@@ -149,17 +164,32 @@ impl Moments {
 
     /// Smallest value; `None` when empty.
     pub fn min(&self) -> Option<f64> {
-        (self.n > 0).then_some(self.min).and_then(finite)
+        when_pushed(self.n, self.min)
     }
 
     /// Largest value; `None` when empty.
     pub fn max(&self) -> Option<f64> {
-        (self.n > 0).then_some(self.max).and_then(finite)
+        when_pushed(self.n, self.max)
     }
 
     /// `max − min`; `None` when empty.
     pub fn range(&self) -> Option<f64> {
         finite(self.max()? - self.min()?)
+    }
+}
+
+impl Pairwise for Moments {
+    fn count(&self) -> u64 {
+        self.n
+    }
+
+    fn combine(&mut self, other: &Moments, na: f64, nb: f64, n: f64) {
+        let delta = other.mean - self.mean;
+        self.mean += delta * nb / n;
+        self.m2 += other.m2 + delta * delta * na * nb / n;
+        self.n += other.n;
+        self.min = sticky_min(self.min, other.min);
+        self.max = sticky_max(self.max, other.max);
     }
 }
 
@@ -226,24 +256,7 @@ impl Regression {
 
     /// Adds every pair pushed into `other` (Chan's pairwise update).
     pub fn merge(&mut self, other: &Regression) {
-        if other.n == 0 {
-            return;
-        }
-        if self.n == 0 {
-            *self = *other;
-            return;
-        }
-        let (na, nb) = (self.n as f64, other.n as f64);
-        let n = na + nb;
-        let dx = other.mean_x - self.mean_x;
-        let dy = other.mean_y - self.mean_y;
-        let w = na * nb / n;
-        self.mean_x += dx * nb / n;
-        self.mean_y += dy * nb / n;
-        self.sxx += other.sxx + dx * dx * w;
-        self.sxy += other.sxy + dx * dy * w;
-        self.syy += other.syy + dy * dy * w;
-        self.n += other.n;
+        self.merge_pairwise(other);
     }
 
     /// Number of pairs pushed.
@@ -253,27 +266,27 @@ impl Regression {
 
     /// Mean of x; `None` when empty.
     pub fn mean_x(&self) -> Option<f64> {
-        (self.n > 0).then_some(self.mean_x).and_then(finite)
+        when_pushed(self.n, self.mean_x)
     }
 
     /// Mean of y; `None` when empty.
     pub fn mean_y(&self) -> Option<f64> {
-        (self.n > 0).then_some(self.mean_y).and_then(finite)
+        when_pushed(self.n, self.mean_y)
     }
 
     /// `Sxx = Σ(x − x̄)²`; `None` when empty.
     pub fn sxx(&self) -> Option<f64> {
-        (self.n > 0).then_some(self.sxx).and_then(finite)
+        when_pushed(self.n, self.sxx)
     }
 
     /// `Sxy = Σ(x − x̄)(y − ȳ)`; `None` when empty.
     pub fn sxy(&self) -> Option<f64> {
-        (self.n > 0).then_some(self.sxy).and_then(finite)
+        when_pushed(self.n, self.sxy)
     }
 
     /// `Syy = Σ(y − ȳ)²` (SST); `None` when empty.
     pub fn syy(&self) -> Option<f64> {
-        (self.n > 0).then_some(self.syy).and_then(finite)
+        when_pushed(self.n, self.syy)
     }
 
     /// `Sxx` when the line is defined (`n ≥ 2`, `Sxx > 0`).
@@ -338,6 +351,24 @@ impl Regression {
         let half = t_975(self.n.checked_sub(2)?)? * self.se_slope()?;
         let b = self.slope()?;
         Some([finite(b - half)?, finite(b + half)?])
+    }
+}
+
+impl Pairwise for Regression {
+    fn count(&self) -> u64 {
+        self.n
+    }
+
+    fn combine(&mut self, other: &Regression, na: f64, nb: f64, n: f64) {
+        let dx = other.mean_x - self.mean_x;
+        let dy = other.mean_y - self.mean_y;
+        let w = na * nb / n;
+        self.mean_x += dx * nb / n;
+        self.mean_y += dy * nb / n;
+        self.sxx += other.sxx + dx * dx * w;
+        self.sxy += other.sxy + dx * dy * w;
+        self.syy += other.syy + dy * dy * w;
+        self.n += other.n;
     }
 }
 
