@@ -151,25 +151,17 @@ pub fn runs(
     // (each replay decodes and aligns on two threads of its own); results keep the
     // recordings' order.
     let todo: Vec<usize> = (0..recs.len()).filter(|i| stored[*i].is_none()).collect();
-    let workers = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(todo.len().max(1));
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: std::sync::Mutex<Vec<Option<Result<RunReport, crate::format::FormatError>>>> =
-        std::sync::Mutex::new((0..recs.len()).map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..workers {
-            scope.spawn(|| loop {
-                let j = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(&i) = todo.get(j) else { break };
-                let r = crate::pipeline::replay::replay_file(&recs[i].path, capture, &|_| {});
-                if let Ok(mut g) = results.lock() {
-                    g[i] = Some(r);
-                }
-            });
-        }
-    });
-    let mut replayed = results.into_inner().unwrap_or_default();
+    let paths: Vec<&Path> = todo.iter().map(|&i| recs[i].path.as_path()).collect();
+    let mut replayed: Vec<Option<Result<RunReport, crate::format::FormatError>>> =
+        (0..recs.len()).map(|_| None).collect();
+    for (i, r) in todo.into_iter().zip(crate::pipeline::replay::replay_each(
+        &paths,
+        capture,
+        0,
+        &|_| {},
+    )) {
+        replayed[i] = Some(r);
+    }
     for ((rec, stored), replayed) in recs.iter().zip(stored).zip(replayed.iter_mut()) {
         let modified = local_ns(rec.mtime_ns).to_rfc3339();
         let considered = |source, error| Considered {

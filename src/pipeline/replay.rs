@@ -1,5 +1,14 @@
 //! Replay: recording → reader → aligner → analysis → run report, streaming with flat
-//! memory. Several recordings run in parallel, one per worker thread.
+//! memory. Several recordings run in parallel, one per worker thread
+//! ([`replay_each`], which `replay` and the nightly collector share).
+//!
+//! The workers are a scoped pool of plain threads taking the next file from an atomic
+//! index, not rayon: a task is a whole recording (few and coarse, nothing to split or
+//! steal), and it blocks, on file I/O and on its own decoder thread through a bounded
+//! channel, which rayon's pool is not meant for (a blocked worker is a lost core to
+//! its work stealing); `--threads` is per call, which with rayon means building a
+//! pool per call anyway; and the results keep the files' order by writing each into
+//! its own slot, with no new dependency in the daemon's tree.
 
 use crate::align::{Aligner, CaptureConfig, Output};
 use crate::analysis::coverage::{Observed, SESSION_STOPPED};
@@ -136,15 +145,15 @@ fn align_frames(
     ))
 }
 
-/// Replays several recordings on up to `threads` worker threads (0: one per core) and
-/// assembles the report in the order given. Files that cannot be used become
-/// report-level warnings; the error is returned only when none could be used.
-pub fn replay(
-    paths: &[PathBuf],
+/// Replays each of `paths` on up to `threads` worker threads (0: one per core): the
+/// results in the order of `paths`. `progress` is told the bytes read of all the files
+/// so far, now and then.
+pub fn replay_each<P: AsRef<Path> + Sync>(
+    paths: &[P],
     capture: &CaptureConfig,
     threads: usize,
     progress: &(dyn Fn(u64) + Sync),
-) -> Result<Report, FormatError> {
+) -> Vec<Result<RunReport, FormatError>> {
     let threads = if threads == 0 {
         std::thread::available_parallelism().map_or(1, |n| n.get())
     } else {
@@ -161,7 +170,7 @@ pub fn replay(
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(path) = paths.get(i) else { break };
                 let base = AtomicU64::new(0);
-                let r = replay_file(path, capture, &|b| {
+                let r = replay_file(path.as_ref(), capture, &|b| {
                     let prev = base.swap(b, Ordering::Relaxed);
                     let total = done_bytes.fetch_add(b.saturating_sub(prev), Ordering::Relaxed)
                         + b.saturating_sub(prev);
@@ -173,11 +182,28 @@ pub fn replay(
             });
         }
     });
-    let results = results.into_inner().unwrap_or_default();
+    results
+        .into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
+/// Replays several recordings on up to `threads` worker threads (0: one per core) and
+/// assembles the report in the order given. Files that cannot be used become
+/// report-level warnings; the error is returned only when none could be used.
+pub fn replay(
+    paths: &[PathBuf],
+    capture: &CaptureConfig,
+    threads: usize,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Report, FormatError> {
+    let results = replay_each(paths, capture, threads, progress);
     let mut runs = Vec::new();
     let mut warnings = Vec::new();
     let mut first_err = None;
-    for r in results.into_iter().flatten() {
+    for r in results {
         match r {
             Ok(run) => runs.push(run),
             Err(e) => {
