@@ -15,6 +15,8 @@ use crate::analysis::residuals;
 use crate::model::Role;
 use crate::report::{num, RunReport};
 use chrono::{Days, NaiveDate};
+use plotters::chart::MeshStyle;
+use plotters::coord::ranged1d::ValueFormatter;
 use plotters::prelude::*;
 
 /// Width and height of every figure, px (two fit side by side on a wide page).
@@ -187,20 +189,31 @@ fn xy_chart<'a, 'b>(
     let (dx, dy) = (tick_digits(x.0, x.1), tick_digits(y.0, y.1));
     let fx = move |v: &f64| num(Some(*v), dx);
     let fy = move |v: &f64| num(Some(*v), dy);
-    chart
-        .configure_mesh()
-        .x_desc(x_desc)
-        .y_desc(y_desc)
-        .x_labels(8)
-        .y_labels(8)
-        .x_label_formatter(&fx)
-        .y_label_formatter(&fy)
-        .light_line_style(LIGHT)
+    draw_mesh(
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc(y_desc)
+            .x_labels(8)
+            .y_labels(8)
+            .x_label_formatter(&fx)
+            .y_label_formatter(&fy),
+    )?;
+    Ok(chart)
+}
+
+/// Draws a chart's mesh in the page's style: light grid lines, the label and
+/// axis-title fonts.
+fn draw_mesh<X, Y, XT, YT>(mesh: &mut MeshStyle<'_, '_, X, Y, SVGBackend<'_>>) -> Result<(), String>
+where
+    X: Ranged<ValueType = XT> + ValueFormatter<XT>,
+    Y: Ranged<ValueType = YT> + ValueFormatter<YT>,
+{
+    mesh.light_line_style(LIGHT)
         .label_style((FONT, 15))
         .axis_desc_style((FONT, 16))
         .draw()
-        .map_err(err)?;
-    Ok(chart)
+        .map_err(err)
 }
 
 fn figure(id: &str, title: String, desc: String, svg: Result<String, String>) -> Figure {
@@ -489,19 +502,16 @@ pub fn control_chart(s: &Series, first: NaiveDate, last: NaiveDate, id: &str) ->
                 .unwrap_or_default()
         };
         let fy = move |v: &f64| num(Some(*v), dy);
-        chart
-            .configure_mesh()
-            .x_desc("night (local date, month-day)")
-            .y_desc(y_desc)
-            .x_labels(10)
-            .y_labels(8)
-            .x_label_formatter(&fx)
-            .y_label_formatter(&fy)
-            .light_line_style(LIGHT)
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 16))
-            .draw()
-            .map_err(err)?;
+        draw_mesh(
+            chart
+                .configure_mesh()
+                .x_desc("night (local date, month-day)")
+                .y_desc(y_desc)
+                .x_labels(10)
+                .y_labels(8)
+                .x_label_formatter(&fx)
+                .y_label_formatter(&fy),
+        )?;
         if let Some(l) = limits {
             chart
                 .draw_series(LineSeries::new(
