@@ -16,22 +16,17 @@ fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
 }
 
-/// A statistic stored as `v`: `Some(v)` once anything was pushed (`n > 0`) and when
-/// `v` is finite.
+/// A stored statistic `v`: `Some(v)` once anything was pushed (`n > 0`), if finite.
 fn when_pushed(n: u64, v: f64) -> Option<f64> {
     (n > 0).then_some(v).and_then(finite)
 }
 
-/// Chan, Golub and LeVeque's pairwise update, the part both accumulators share:
-/// merging an empty accumulator changes nothing, merging into an empty one copies,
-/// otherwise [`Pairwise::combine`] gets both counts and their sum as floats (each
-/// accumulator keeps its own arithmetic for its means and centred sums).
+/// Chan, Golub and LeVeque's pairwise update, the part both accumulators share: an
+/// empty side is nothing or a copy; else `combine` (each accumulator's own arithmetic)
+/// gets the counts `na`, `nb` and `n = na + nb` as floats.
 trait Pairwise: Copy {
-    /// Values pushed so far.
     fn count(&self) -> u64;
-    /// Adds `other` (neither is empty), `na`, `nb` the counts, `n = na + nb`.
     fn combine(&mut self, other: &Self, na: f64, nb: f64, n: f64);
-    /// Adds every value pushed into `other`.
     fn merge_pairwise(&mut self, other: &Self) {
         if other.count() == 0 {
             return;
