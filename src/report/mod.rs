@@ -9,6 +9,7 @@
 pub mod csv;
 pub mod markdown;
 pub mod stage_model;
+pub mod tables;
 pub mod text;
 
 pub use stage_model::attach_stage_model;
