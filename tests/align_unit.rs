@@ -146,9 +146,9 @@ impl Signal {
                 )
             })
             .collect();
-        for c in 0..4 {
+        for (c, sizes) in sizes.iter().enumerate() {
             let counts = self.counts(c);
-            let mut size = sizes[c].iter().cycle();
+            let mut size = sizes.iter().cycle();
             let mut k = 0usize;
             while k < counts.len() {
                 if counts[k].is_none() {
