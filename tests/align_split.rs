@@ -20,6 +20,7 @@
 //! [`TOL_WITH_ITS_READ_S`] and [`TOL_SAME_DELAY_S`].
 
 use proptest::prelude::*;
+use proptest::test_runner::{FileFailurePersistence, RngAlgorithm, RngSeed};
 use stagecal::align::{Aligner, CaptureConfig, Captured, Output};
 use stagecal::model::{Frame, SampleBlock, ScrewCommand, Session};
 use stagecal::source::sim::{SimConfig, Simulation};
@@ -268,9 +269,27 @@ fn sizes() -> impl Strategy<Value = Vec<usize>> {
     ]
 }
 
+/// Deterministic cases: a fixed seed (ChaCha), so every run tries the same cuts and a
+/// mutation is caught every time or never; `PROPTEST_RNG_SEED=N` explores other cuts.
+/// A failure prints its minimal input and is saved next to this file
+/// (`tests/align_split.regressions`, to commit with the fix), and saved cases are
+/// replayed first on every run.
+fn config() -> ProptestConfig {
+    let default = ProptestConfig::default();
+    ProptestConfig {
+        cases: 24,
+        rng_algorithm: RngAlgorithm::ChaCha,
+        rng_seed: match default.rng_seed {
+            RngSeed::Random => RngSeed::Fixed(18),
+            fixed => fixed,
+        },
+        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("regressions"))),
+        ..default
+    }
+}
+
 proptest! {
-    // No failure file: a failing case prints its minimal input.
-    #![proptest_config(ProptestConfig { cases: 24, failure_persistence: None, ..ProptestConfig::default() })]
+    #![proptest_config(config())]
 
     #[test]
     fn same_cut_for_every_channel_gives_the_same_points(s in sizes(), m in arrival_model()) {

@@ -517,6 +517,20 @@ mod tests {
     }
 
     proptest! {
+        // Deterministic: a fixed seed (or PROPTEST_RNG_SEED), failures saved next to
+        // this file (moments.regressions) and replayed first.
+        #![proptest_config(ProptestConfig {
+            rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha,
+            rng_seed: match ProptestConfig::default().rng_seed {
+                proptest::test_runner::RngSeed::Random => proptest::test_runner::RngSeed::Fixed(18),
+                fixed => fixed,
+            },
+            failure_persistence: Some(Box::new(
+                proptest::test_runner::FileFailurePersistence::WithSource("regressions"),
+            )),
+            ..ProptestConfig::default()
+        })]
+
         #[test]
         fn moments_merge_equals_fold(
             xs in prop::collection::vec(-1e3f64..1e3, 0..60),
