@@ -769,19 +769,82 @@ async fn reports_run_now_writes_a_report_and_lists_it() {
     assert_eq!(reports.last().unwrap().summary.unwrap().date, today);
 }
 
-/// For `tests/nightly_page.sh` until `stagecal report` is wired into the CLI: with
-/// `NIGHTLY_PAGE_DIR` set, writes the report of the shipped recordings to
-/// `$NIGHTLY_PAGE_DIR/reports/2026-12-13/` (without it, does nothing).
+/// The page of the shipped recordings, checked for what a reader looks for: every
+/// table and figure present and non-empty in the HTML. With `NIGHTLY_PAGE_DIR` set
+/// (`tests/nightly_page.sh` without a `stagecal report` command) the report goes to
+/// `$NIGHTLY_PAGE_DIR/reports/<date>/`, else to a temporary directory; the test runs
+/// and checks either way (it used to return early without the variable).
 #[test]
 fn page_for_the_screenshot_script() {
-    let Some(dir) = std::env::var_os("NIGHTLY_PAGE_DIR") else {
-        return;
-    };
     let fx = fixture(&SHIPPED);
     let mut o = options(&fx);
-    o.out_dir = PathBuf::from(dir).join("reports");
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = std::env::var_os("NIGHTLY_PAGE_DIR").map_or(tmp.path().to_path_buf(), PathBuf::from);
+    o.out_dir = dir.join("reports");
     let s = generate(&o, None, &Local::now()).unwrap();
     eprintln!("{}", s.to_text());
+    let pages: Vec<PathBuf> = std::fs::read_dir(&o.out_dir)
+        .unwrap()
+        .map(|e| e.unwrap().path().join("index.html"))
+        .filter(|p| p.exists())
+        .collect();
+    assert_eq!(
+        pages.len(),
+        1,
+        "one index.html under {}",
+        o.out_dir.display()
+    );
+    let html = std::fs::read_to_string(&pages[0]).unwrap();
+    // Every table has a body row with a number in it; every figure an inline svg that
+    // draws and a caption.
+    let tables: Vec<&str> = html.split("<table").skip(1).collect();
+    assert!(tables.len() >= 6, "{} tables", tables.len());
+    for (i, t) in tables.iter().enumerate() {
+        let t = &t[..t.find("</table>").expect("closed table")];
+        let body = &t[t
+            .find("<tbody>")
+            .unwrap_or_else(|| panic!("table {i}: no tbody"))..];
+        assert!(
+            body.contains("<tr>") && body.contains("<td"),
+            "table {i}: no body row"
+        );
+        assert!(
+            body.chars().any(|c| c.is_ascii_digit()),
+            "table {i}: no number"
+        );
+    }
+    let figures: Vec<&str> = html.split("<figure").skip(1).collect();
+    for (i, f) in figures.iter().enumerate() {
+        let f = &f[..f.find("</figure>").expect("closed figure")];
+        assert!(
+            f.contains("<svg") && f.contains("</svg>"),
+            "figure {i}: no svg"
+        );
+        assert!(
+            f.contains("<path") || f.contains("<polyline") || f.contains("<circle"),
+            "figure {i}: draws nothing"
+        );
+        assert!(f.contains("<figcaption>"), "figure {i}: no caption");
+    }
+    // Two figures per recording (output and errors) and five trend charts.
+    assert_eq!(figures.len(), 2 * SHIPPED.len() + 5);
+    for name in SHIPPED {
+        for what in ["output displacement", "positioning errors"] {
+            assert!(
+                figures
+                    .iter()
+                    .any(|f| f.contains(&format!("{name}: {what}"))),
+                "no figure of {name}: {what}"
+            );
+        }
+    }
+    for caption in [
+        "<strong>Table 1.</strong>",
+        "<strong>Table 2.</strong>",
+        "<strong>Table 3.</strong>",
+    ] {
+        assert!(html.contains(caption), "no {caption}");
+    }
 }
 
 #[test]

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Builds the nightly report page for the shipped recordings and, when chromium is
-# installed (Debian package `chromium`), opens it headless, fails on console errors
-# and writes a screenshot. Without chromium it says so and exits 0.
+# Builds the nightly report page for the shipped recordings, opens it in headless
+# chromium (Debian package `chromium`), fails on console errors, writes a screenshot,
+# and checks on the DOM chromium rendered that every table and figure a reader looks
+# for is there and not empty (tests/nightly_page_check.py). Without chromium it fails
+# (exit 1): a check that cannot run is not a pass.
 #
 #   tests/nightly_page.sh [OUT_DIR]      (default target/nightly-page)
 #
@@ -15,7 +17,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${1:-target/nightly-page}"
 # Only what this script makes is removed (OUT_DIR may hold other things).
-rm -rf "$out/recordings" "$out/var" "$out/reports" "$out/nightly-page.png" "$out/chromium.log"
+rm -rf "$out/recordings" "$out/var" "$out/reports" "$out/nightly-page.png" "$out/nightly-page.dom.html" "$out/chromium.log"
 mkdir -p "$out/recordings"
 cp recordings/*.mcap "$out/recordings/"
 touch "$out/recordings/"*.mcap
@@ -43,8 +45,8 @@ fi
 page="$(cd "$(dirname "$page")" && pwd)/index.html"
 echo "nightly_page: page $page"
 
-# NIGHTLY_PAGE_BROWSER names another browser binary (a missing name tests the
-# no-browser path).
+# NIGHTLY_PAGE_BROWSER names another browser binary (a missing name makes the
+# script fail, as a missing chromium does).
 browser=""
 for b in ${NIGHTLY_PAGE_BROWSER:-chromium chromium-browser}; do
     if command -v "$b" >/dev/null 2>&1; then
@@ -53,8 +55,8 @@ for b in ${NIGHTLY_PAGE_BROWSER:-chromium chromium-browser}; do
     fi
 done
 if [ -z "$browser" ]; then
-    echo "nightly_page: chromium is not installed (Debian: apt-get install chromium); no screenshot taken"
-    exit 0
+    echo "nightly_page: FAILED: chromium is not installed (Debian: apt-get install chromium), so the page was not checked" >&2
+    exit 1
 fi
 
 profile="$(mktemp -d)"
@@ -80,3 +82,20 @@ if [ ! -s "$shot" ]; then
     exit 1
 fi
 echo "nightly_page: screenshot $shot"
+
+# What a reader checks: each table and figure present and non-empty, in the DOM as
+# chromium rendered it.
+dom="$out/nightly-page.dom.html"
+status=0
+timeout 180 "$browser" --headless --no-sandbox --disable-gpu --disable-quic --no-first-run \
+    --disable-background-networking --disable-component-update --disable-sync \
+    --user-data-dir="$profile" --dump-dom "file://$page" >"$dom" 2>>"$log" || status=$?
+if [ "$status" -ne 0 ] || [ ! -s "$dom" ]; then
+    echo "nightly_page: $browser --dump-dom failed (exit $status; log in $log)" >&2
+    exit 1
+fi
+names=()
+for f in "$out"/recordings/*.mcap; do
+    names+=("$(basename "$f")")
+done
+python3 tests/nightly_page_check.py "$dom" "${names[@]}"

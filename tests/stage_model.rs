@@ -91,17 +91,60 @@ fn model_text_and_json_for_the_default_stage() {
 
 #[test]
 fn stage_file_gives_the_same_numbers_as_the_embedded_default() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("deploy/stage.toml");
-    let from_file = ModelArgs {
-        stage: Some(path),
-        ..args(ModelFormat::Json)
+    // The embedded default *is* deploy/stage.toml (include_str!), so reading that file
+    // again proves nothing. Instead: the same description rewritten (every comment and
+    // blank line dropped, the sections in reverse order) must give the same numbers,
+    // and the same description with one hinge dimension changed must not — so `--stage`
+    // really reads the file and the numbers come from it.
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("deploy/stage.toml"),
+    )
+    .unwrap();
+    let lines: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .collect();
+    // Top-level keys first, then the [sections] in reverse order.
+    let first = lines.iter().position(|l| l.starts_with('[')).unwrap();
+    let mut sections: Vec<Vec<&str>> = Vec::new();
+    for l in &lines[first..] {
+        if l.starts_with('[') {
+            sections.push(Vec::new());
+        }
+        sections.last_mut().unwrap().push(l);
+    }
+    sections.reverse();
+    let mut rewritten = lines[..first].join("\n") + "\n";
+    for s in &sections {
+        rewritten += &(s.join("\n") + "\n");
+    }
+    assert!(rewritten.contains("t_mm = 0.5"), "{rewritten}");
+    let thicker = rewritten.replace("t_mm = 0.5", "t_mm = 0.6");
+    let dir = tempfile::tempdir().unwrap();
+    let model = |name: &str, body: &str| -> serde_json::Value {
+        let path = dir.path().join(name);
+        std::fs::write(&path, body).unwrap();
+        let a = ModelArgs {
+            stage: Some(path),
+            ..args(ModelFormat::Json)
+        };
+        serde_json::from_str(&run(&a).unwrap()).unwrap()
     };
-    let a: serde_json::Value = serde_json::from_str(&run(&from_file).unwrap()).unwrap();
+    let a = model("rewritten.toml", &rewritten);
     let b: serde_json::Value =
         serde_json::from_str(&run(&args(ModelFormat::Json)).unwrap()).unwrap();
-    assert_eq!(a["static"], b["static"]);
-    assert_eq!(a["frequencies"], b["frequencies"]);
+    for key in ["hinge", "static", "frequencies", "stress", "table3"] {
+        assert_eq!(a[key], b[key], "{key}");
+    }
     assert_ne!(a["stage_source"], b["stage_source"]);
+    // t 0.5 → 0.6 mm: a stiffer hinge (k_phi grows with t^2.5 to first order:
+    // (0.6/0.5)^2.5 = 1.58), so the numbers differ.
+    let c = model("thicker.toml", &thicker);
+    let k = |v: &serde_json::Value| v["hinge"]["k_phi_nm_per_rad"].as_f64().unwrap();
+    let growth = k(&c) / k(&b);
+    assert!((1.4..1.8).contains(&growth), "k_phi grew by {growth}");
+    assert_ne!(c["static"], b["static"]);
 }
 
 #[test]

@@ -638,6 +638,11 @@ mod tests {
         // Visible with `cargo test --lib stage::command -- --nocapture`.
         let text = run(&parse(&[])).unwrap();
         println!("{text}");
-        assert!(text.contains("PASS") || text.contains("FAIL"));
+        // The verdict line of the default stage, exactly: 454.5 MPa is 90.4 % of the
+        // 503 MPa yield, above the 90 % limit (452.7 MPa), so FAIL — and no PASS
+        // anywhere (the only verdict in the text).
+        let line = "  max stress 454.5 MPa = 90.4 % of yield 503 MPa; limit 90 % = 452.7 MPa  FAIL";
+        assert!(text.lines().any(|l| l == line), "{text}");
+        assert!(!text.contains("PASS"), "{text}");
     }
 }
