@@ -1,6 +1,6 @@
 //! Issue 18's question: "a shorter legal `--window-s` seems to make capture depend on
 //! where blocks split (command 1's `first_sample` 4491 vs 23153)". It is a real bug,
-//! and not only about block splits: this file reproduces it on the twin's own blocks.
+//! and not only about block splits: this file reproduced it on the twin's own blocks.
 //!
 //! What happens. The long moves of a bidirectional run (a full-travel move of the knob
 //! lasting about 9.4 s) start slowly: backlash take-up, then the knob accelerating, so
@@ -21,19 +21,17 @@
 //! band. The split changed the clock estimate; the wrong number comes from the settle
 //! rule.
 //!
-//! Not fixed here: the aligner cannot see the end of a move (a command carries its
-//! start only), so a fix is a design choice for the lead — e.g. not accepting a settle
-//! until the input sensor has moved by a fraction of the commanded input change (which
-//! must not break small steps lost in backlash), or a lower bound on
-//! `dwell_s + window_s` in `CaptureConfig::validate`. The test below is ignored so the
-//! suite stays green; `cargo test --test align_slow_move -- --ignored` shows the bug.
+//! The fix (`align::settle`): a long move (a commanded input change of at least
+//! `MOTION_CHECK_UM`, 10 µm) is settled only once the input sensor has moved by half
+//! the commanded change; the dwell counts from then on. Small steps (resolution runs,
+//! backlash of about 1 µm) are not checked. Without the check this test fails with
+//! "command 1: x off the truth by −96.24 µm".
 
 use stagecal::align::{Aligner, CaptureConfig, Output};
 use stagecal::model::Frame;
 use stagecal::source::sim::{SimConfig, Simulation};
 
 #[test]
-#[ignore = "issue 18: premature settle on a slow-starting long move with window_s = 0.1 (see the module docs)"]
 fn a_short_window_does_not_capture_before_a_long_move() {
     let mut c = SimConfig::preset("bidirectional-x").unwrap();
     c.seed = 1;
@@ -72,6 +70,11 @@ fn a_short_window_does_not_capture_before_a_long_move() {
             Output::Event(_) => None,
         })
         .collect();
+    assert_eq!(
+        points.len(),
+        truth.points.len(),
+        "every command gives its point"
+    );
     let (x0, t0) = (points[0].mean[1].unwrap(), truth.points[0].x_um);
     for p in &points {
         let t = &truth.points[p.command.command_id as usize];

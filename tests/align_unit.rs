@@ -93,7 +93,10 @@ fn cmd(id: u64) -> ScrewCommand {
     ScrewCommand {
         command_id: id,
         axis: Axis::X,
-        target_deg: 360.0 * id as f64,
+        // 3.6° a command: 2 µm of commanded input, a small step (below the 10 µm of
+        // a long move, whose settle waits for the input to move; see
+        // `a_long_move_is_settled_only_once_the_input_has_moved`).
+        target_deg: 3.6 * id as f64,
         direction: Direction::Up,
         cycle: 0,
     }
@@ -684,4 +687,34 @@ fn every_block_split_gives_the_same_outputs() {
         let got = s.align_cut(&c, &[ones.clone(), ones.clone(), ones.clone(), ones]);
         assert_eq!(got, want, "{name}, one sample per block");
     }
+}
+
+#[test]
+fn a_long_move_is_settled_only_once_the_input_has_moved() {
+    // Command 0 at 1000 commands 36° = 20 µm of input (pitch 200 µm), a long move. x
+    // steps at 1050 as in `ideal`. With the input standing still at 32 µm the output's
+    // settle is never accepted (the move has not been seen; before the fix it was,
+    // at 1208, the previous position of a slow-starting move): no point, a warning.
+    let long = ScrewCommand {
+        target_deg: 36.0,
+        ..cmd(0)
+    };
+    let mut still = Signal::new(2000, step);
+    still.commands = vec![(1000, long.clone())];
+    let out = still.align(&cfg());
+    assert!(points(&out).is_empty(), "{:?}", points(&out));
+    assert_eq!(events(&out).len(), 1, "{:?}", events(&out));
+    assert_eq!(events(&out)[0].code, "not_settled");
+    // The input moving 20 µm at 1050 (half is 10 µm: seen at 1050): the dwell counts
+    // from 1050 + 150 = 1200 at the earliest, later than the ideal step's 1160, and the
+    // span test passes at 1208 as there: the same window 1209 ..= 1508.
+    let mut moving = Signal::new(2000, step);
+    moving.commands = vec![(1000, long)];
+    moving.ch[0] = (0..2000u64)
+        .map(|k| Some(if k < 1050 { 32.0 } else { 52.0 }))
+        .collect();
+    let out = moving.align(&cfg());
+    let p = one_point(&out);
+    assert_eq!(p.first_sample, 1209);
+    assert_eq!(p.samples, 300);
 }

@@ -123,6 +123,8 @@ enum Phase {
 }
 
 struct Active {
+    /// For a long move: the input's motion still to be seen before a settle counts.
+    motion: Option<settle::Motion>,
     command: ScrewCommand,
     command_ns: u64,
     role_slot: usize,
@@ -164,6 +166,8 @@ pub struct Aligner {
     next_row: u64,
     pending: VecDeque<(u64, ScrewCommand)>,
     active: Option<Active>,
+    /// The previous command's commanded input, µm (the screw's zero before the first).
+    prev_commanded_um: f64,
     smooth_n: usize,
     dwell_n: u64,
     window_n: u64,
@@ -217,6 +221,7 @@ impl Aligner {
             channels,
             next_row: 0,
             pending: VecDeque::new(),
+            prev_commanded_um: 0.0,
             active: None,
             out: Vec::new(),
             present,
@@ -463,10 +468,21 @@ impl Aligner {
             if let Some(a) = self.active.take() {
                 self.close(a, Some(tc), tc);
             }
+            let commanded = cmd.commanded_input_um(self.session.screw.pitch_um);
+            let change = commanded - self.prev_commanded_um;
+            self.prev_commanded_um = commanded;
             let Some(role_slot) = slot(cmd.axis.role()).filter(|s| self.present[*s]) else {
                 continue; // already reported as no_sensor
             };
+            // A long move must be seen on the input before its end can be a settle.
+            let motion = (self.present[0] && change.abs() >= settle::MOTION_CHECK_UM).then_some(
+                settle::Motion {
+                    from: None,
+                    need: change.abs() * settle::MOTION_FRACTION,
+                },
+            );
             self.active = Some(Active {
+                motion,
                 command: cmd,
                 command_ns: tc,
                 role_slot,

@@ -1,9 +1,28 @@
 //! Settle detection (step 2 of the [module docs](super)): the moving average of the
 //! output under test, the dwell's running max/min by monotone deques, the noise
 //! estimate from first differences, the band, the timeout, and the return to settling
-//! when a capture finds the stage still moving.
+//! when a capture finds the stage still moving; and, for a long move, that the input
+//! has been seen to move before a settle counts (a slow-starting move otherwise looks
+//! settled at the position it has not left yet).
 
 use super::{Active, Aligner, Phase};
+
+/// A commanded input change of at least this much, µm, is a long move: its settle is
+/// accepted only once the input has moved by [`MOTION_FRACTION`] of it. Smaller steps
+/// (resolution runs, steps lost in the screw's backlash of about 1 µm) are not checked.
+pub(super) const MOTION_CHECK_UM: f64 = 10.0;
+
+/// The part of a long move's commanded input change the input sensor must show before
+/// the output can be settled: a half, far above backlash (≈ 1 µm) and sensor noise.
+pub(super) const MOTION_FRACTION: f64 = 0.5;
+
+/// The motion a long move must show on the input (see [`MOTION_CHECK_UM`]).
+pub(super) struct Motion {
+    /// The input when the command became active (its first finite reading).
+    pub(super) from: Option<f64>,
+    /// How far it must move, µm.
+    pub(super) need: f64,
+}
 use crate::model::{fmt_time_ns, Level};
 
 impl Aligner {
@@ -17,6 +36,24 @@ impl Aligner {
         bad: bool,
     ) -> bool {
         if (t - a.command_ns as f64) > self.config.timeout_s * 1e9 {
+            if let Some(m) = &a.motion {
+                let msg = format!(
+                    "command {} at {}: the input did not move by {:.3} µm (half the commanded change) within {} s: no point",
+                    a.command.command_id,
+                    fmt_time_ns(a.command_ns),
+                    m.need,
+                    self.config.timeout_s
+                );
+                self.event(
+                    Level::Warn,
+                    "not_settled",
+                    msg,
+                    Some(a.command.command_id),
+                    None,
+                    a.command_ns,
+                );
+                return false;
+            }
             let msg = format!(
                 "command {} at {}: the {} output did not settle within {} s (band {} µm over {} s): no point",
                 a.command.command_id,
@@ -70,6 +107,20 @@ impl Aligner {
         }
         while a.dwell_min.front().is_some_and(|(i, _)| *i < oldest) {
             a.dwell_min.pop_front();
+        }
+        if let Some(m) = a.motion.as_mut() {
+            let input = vals[0];
+            if input.is_finite() {
+                let from = *m.from.get_or_insert(input);
+                if (input - from).abs() >= m.need {
+                    // Moving: the dwell counts from here on.
+                    a.motion = None;
+                    a.dwell_from = a.dwell_from.max(k + self.dwell_n);
+                }
+            }
+            if a.motion.is_some() {
+                return true;
+            }
         }
         if k < a.dwell_from {
             return true;
