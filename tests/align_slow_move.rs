@@ -22,8 +22,8 @@
 //! rule.
 //!
 //! The fix (`align::settle`): a long move (a commanded input change of at least
-//! `MOTION_CHECK_UM`, 10 µm) is settled only once the input sensor has moved by half
-//! the commanded change; the dwell counts from then on. Small steps (resolution runs,
+//! `MOTION_CHECK_UM`, 10 µm) is settled only once the input sensor has moved by a quarter
+//! of the commanded change; the dwell counts from then on. Small steps (resolution runs,
 //! backlash of about 1 µm) are not checked. Without the check this test fails with
 //! "command 1: x off the truth by −96.24 µm".
 

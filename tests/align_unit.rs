@@ -705,7 +705,7 @@ fn a_long_move_is_settled_only_once_the_input_has_moved() {
     assert!(points(&out).is_empty(), "{:?}", points(&out));
     assert_eq!(events(&out).len(), 1, "{:?}", events(&out));
     assert_eq!(events(&out)[0].code, "not_settled");
-    // The input moving 20 µm at 1050 (half is 10 µm: seen at 1050): the dwell counts
+    // The input moving 20 µm at 1050 (a quarter is 5 µm: seen at 1050): the dwell counts
     // from 1050 + 150 = 1200 at the earliest, later than the ideal step's 1160, and the
     // span test passes at 1208 as there: the same window 1209 ..= 1508.
     let mut moving = Signal::new(2000, step);

@@ -13,8 +13,10 @@ use super::{Active, Aligner, Phase};
 pub(super) const MOTION_CHECK_UM: f64 = 10.0;
 
 /// The part of a long move's commanded input change the input sensor must show before
-/// the output can be settled: a half, far above backlash (≈ 1 µm) and sensor noise.
-pub(super) const MOTION_FRACTION: f64 = 0.5;
+/// the output can be settled: a quarter, far above backlash (≈ 1 µm) and sensor noise,
+/// and low enough that a move whose previous command was lost (a malformed message the
+/// reader skipped, so the change is counted from the command before) still passes.
+pub(super) const MOTION_FRACTION: f64 = 0.25;
 
 /// The motion a long move must show on the input (see [`MOTION_CHECK_UM`]).
 pub(super) struct Motion {
@@ -38,7 +40,7 @@ impl Aligner {
         if (t - a.command_ns as f64) > self.config.timeout_s * 1e9 {
             if let Some(m) = &a.motion {
                 let msg = format!(
-                    "command {} at {}: the input did not move by {:.3} µm (half the commanded change) within {} s: no point",
+                    "command {} at {}: the input did not move by {:.3} µm (a quarter of the commanded change) within {} s: no point",
                     a.command.command_id,
                     fmt_time_ns(a.command_ns),
                     m.need,
