@@ -9,7 +9,7 @@
 //!   merge, as statrs' `OnlineMoments`) and the t quantile [`t_975`].
 //! - [`run`]: [`analyze_run`], one run's `ratio`, `stroke_um`, `errors`,
 //!   `cross_coupling_percent` and `warnings` with the keys of report JSON v1
-//!   (`recording-format.md` section 3), and [`residuals`] for the error plots.
+//!   (`schemas/README.md` section 3), and [`residuals`] for the error plots.
 //! - [`coverage`]: run completeness: measured against the planned program, and why
 //!   a run is partial.
 //! - [`workspace`](mod@workspace): `workspace_um` from the runs' output strokes.

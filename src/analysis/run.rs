@@ -1,6 +1,6 @@
 //! The statistics of one calibration run: reduction ratio, strokes, positioning errors
 //! (the paper's Tables 1–2) and cross-coupling, with the keys of report JSON v1
-//! (`recording-format.md` section 3).
+//! (`schemas/README.md` section 3).
 //!
 //! A role's displacement is analyzed only when every point of the run has a finite
 //! value for it; otherwise everything that depends on it is `null` and the reason is in
@@ -215,7 +215,7 @@ fn stroke(points: &[Point], role: Role) -> Result<f64, Undefined> {
     m.range().ok_or(Undefined::NotFinite)
 }
 
-/// Computes the statistics of a run of `axis` (section 3 of `recording-format.md`).
+/// Computes the statistics of a run of `axis` (section 3 of `schemas/README.md`).
 ///
 /// `points` are in capture order, relative to the run's first point. Never panics and
 /// never yields NaN: whatever cannot be computed is `None`, with its reason in

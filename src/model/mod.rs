@@ -2,7 +2,7 @@
 //! sample blocks and the decoded [`Frame`]s that sources yield.
 //!
 //! This module owns the *shape* of the recording format's messages (section 2 of
-//! `recording-format.md`). It does no I/O. Validation of a session header happens once,
+//! `schemas/README.md`). It does no I/O. Validation of a session header happens once,
 //! in [`Session::validate`], so later layers can rely on its invariants.
 
 use serde::{Deserialize, Serialize};
