@@ -149,22 +149,33 @@ async fn auth(State(app): State<Arc<App>>, req: Request, next: Next) -> Response
     if let Some(token) = &app.config.daemon.auth_token {
         let mutating = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
         if mutating {
-            let ok = req
+            // The scheme is case-insensitive (RFC 7235 section 2.1); the token is not.
+            let given = req
                 .headers()
                 .get(header::AUTHORIZATION)
-                .and_then(|v| v.to_str().ok())
-                .and_then(|v| v.strip_prefix("Bearer "))
-                .is_some_and(|t| constant_time_eq(t.as_bytes(), token.as_bytes()));
-            if !ok {
-                return ApiError::new(
-                    StatusCode::UNAUTHORIZED,
-                    "this request changes state: send Authorization: Bearer <token>",
-                )
-                .into_response();
+                .map(|v| v.to_str().ok().and_then(bearer_token));
+            let why = match given {
+                None => Some("this request changes state: send Authorization: Bearer <token>"),
+                Some(None) => Some(
+                    "the Authorization header is not `Bearer <token>`: this request changes state and needs the daemon's token",
+                ),
+                Some(Some(t)) if !constant_time_eq(t.as_bytes(), token.as_bytes()) => {
+                    Some("the token in Authorization: Bearer is not the daemon's auth_token")
+                }
+                Some(Some(_)) => None,
+            };
+            if let Some(why) = why {
+                return ApiError::new(StatusCode::UNAUTHORIZED, why).into_response();
             }
         }
     }
     next.run(req).await
+}
+
+/// The token of an `Authorization: Bearer <token>` value, the scheme in any case.
+fn bearer_token(v: &str) -> Option<&str> {
+    let (scheme, token) = v.split_once(' ')?;
+    scheme.eq_ignore_ascii_case("bearer").then_some(token)
 }
 
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {

@@ -177,6 +177,33 @@ async fn with_a_token_mutating_requests_need_it_and_reads_do_not() {
         assert_error(&r, 401, what);
     }
     assert!(server.app.store.list_sessions().unwrap().is_empty());
+    // A missing token and a wrong one are told apart.
+    let r = request(addr, "POST", "/api/v1/sessions/x/stop", &[], None).await;
+    assert!(
+        r.text().contains("send Authorization: Bearer"),
+        "{}",
+        r.text()
+    );
+    let wrong = [("Authorization", "Bearer nope")];
+    let r = request(addr, "POST", "/api/v1/sessions/x/stop", &wrong, None).await;
+    assert!(
+        r.text().contains("is not the daemon's auth_token"),
+        "{}",
+        r.text()
+    );
+    // The scheme in any case (RFC 7235): past the check, to the unknown session's 404.
+    for scheme in ["bearer", "BEARER"] {
+        let h = format!("{scheme} s3cret-token");
+        let r = request(
+            addr,
+            "POST",
+            "/api/v1/sessions/x/stop",
+            &[("Authorization", h.as_str())],
+            None,
+        )
+        .await;
+        assert_error(&r, 404, scheme);
+    }
     // Reads need no token.
     assert_eq!(get(addr, "/api/v1/sessions").await.status, 200);
     assert_eq!(get(addr, "/api/v1/recordings").await.status, 200);
