@@ -6,6 +6,7 @@
 //! settled at the position it has not left yet).
 
 use super::{Active, Aligner, Phase};
+use crate::model::{fmt_time_ns, Level};
 
 /// A commanded input change of at least this much, µm, is a long move: its settle is
 /// accepted only once the input has moved by [`MOTION_FRACTION`] of it. Smaller steps
@@ -25,7 +26,6 @@ pub(super) struct Motion {
     /// How far it must move, µm.
     pub(super) need: f64,
 }
-use crate::model::{fmt_time_ns, Level};
 
 impl Aligner {
     /// One row while settling; returns false when the command is resolved.
@@ -38,33 +38,24 @@ impl Aligner {
         bad: bool,
     ) -> bool {
         if (t - a.command_ns as f64) > self.config.timeout_s * 1e9 {
-            if let Some(m) = &a.motion {
-                let msg = format!(
+            let msg = match &a.motion {
+                Some(m) => format!(
                     "command {} at {}: the input did not move by {:.3} µm (a quarter of the commanded change) within {} s: no point",
                     a.command.command_id,
                     fmt_time_ns(a.command_ns),
                     m.need,
                     self.config.timeout_s
-                );
-                self.event(
-                    Level::Warn,
-                    "not_settled",
-                    msg,
-                    Some(a.command.command_id),
-                    None,
-                    a.command_ns,
-                );
-                return false;
-            }
-            let msg = format!(
-                "command {} at {}: the {} output did not settle within {} s (band {} µm over {} s): no point",
-                a.command.command_id,
-                fmt_time_ns(a.command_ns),
-                a.command.axis,
-                self.config.timeout_s,
-                self.config.band_um,
-                self.config.dwell_s
-            );
+                ),
+                None => format!(
+                    "command {} at {}: the {} output did not settle within {} s (band {} µm over {} s): no point",
+                    a.command.command_id,
+                    fmt_time_ns(a.command_ns),
+                    a.command.axis,
+                    self.config.timeout_s,
+                    self.config.band_um,
+                    self.config.dwell_s
+                ),
+            };
             self.event(
                 Level::Warn,
                 "not_settled",

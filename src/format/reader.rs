@@ -179,30 +179,22 @@ impl FrameReader<std::io::BufReader<std::fs::File>> {
     /// that cannot be trusted) is read as a stream in file order.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, FormatError> {
         let p = path.as_ref();
-        let name = p.display().to_string();
-        let io = |source| FormatError::Io {
-            path: name.clone(),
-            source,
-        };
-        let file = std::fs::File::open(p).map_err(io)?;
-        let len = file.metadata().map_err(io)?.len();
+        let mut r = FrameReader::open_streaming(p)?;
         if let Some(summary) = super::summary::read_summary(p)? {
-            let indexed = file.try_clone().map_err(io)?;
-            let mut r = FrameReader::open_streaming_file(name.clone(), file, len);
-            let plan = indexed::Indexed::plan(
-                indexed,
-                len,
-                &summary,
-                record_limit(Some(len)),
-                r.bytes.clone(),
-            )
-            .map_err(io)?;
-            if let Some(plan) = plan {
+            let io = |source| FormatError::Io {
+                path: r.path.clone(),
+                source,
+            };
+            let len = r.len.unwrap_or(0);
+            let file = std::fs::File::open(p).map_err(io)?;
+            let limit = record_limit(Some(len));
+            if let Some(plan) =
+                indexed::Indexed::plan(file, len, &summary, limit, r.bytes.clone()).map_err(io)?
+            {
                 r.inner = Inner::Indexed(plan);
             }
-            return Ok(r);
         }
-        Ok(FrameReader::open_streaming_file(name, file, len))
+        Ok(r)
     }
 
     /// Opens a recording file and reads it as a byte stream in file order, whether or
