@@ -205,22 +205,10 @@ async fn recovery_at_start_leaves_a_recording_its_writer_holds() {
     let mut sent = 0u64;
     let all = frames();
     let (first, rest) = all.split_at(all.len() / 2);
-    let send = |f: &Frame| match f.clone() {
-        Frame::Session { log_time, session } => Some(RecordMsg::Session {
-            log_time,
-            session: Box::new(session),
-        }),
-        Frame::Block {
-            log_time,
-            publish_time,
-            block,
-        } => Some(RecordMsg::Block {
-            log_time,
-            publish_time,
-            block,
-        }),
-        Frame::Command { log_time, command } => Some(RecordMsg::Command { log_time, command }),
-        _ => None,
+    // What a live session records of the twin: all but its events.
+    let send = |f: &Frame| match f {
+        Frame::Event { .. } => None,
+        f => RecordMsg::from_frame(f.clone()),
     };
     for m in first.iter().filter_map(send) {
         rec.send(m).unwrap();

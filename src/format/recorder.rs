@@ -12,7 +12,7 @@
 
 use super::writer::{RecordingWriter, WriteSummary};
 use super::FormatError;
-use crate::model::{Event, Preview, SampleBlock, ScrewCommand, Session};
+use crate::model::{Event, Frame, Preview, SampleBlock, ScrewCommand, Session};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -69,6 +69,32 @@ pub enum RecordMsg {
     },
     /// Close the open chunk now (if it holds anything).
     Flush,
+}
+
+impl RecordMsg {
+    /// The message that records a frame as read or simulated: the same topic, the same
+    /// times. `None` for a derived frame (`/stage/preview`, `/calibration/point` as
+    /// read back), which a recorder writes from its own typed values instead.
+    pub fn from_frame(frame: Frame) -> Option<RecordMsg> {
+        Some(match frame {
+            Frame::Session { log_time, session } => RecordMsg::Session {
+                log_time,
+                session: Box::new(session),
+            },
+            Frame::Block {
+                log_time,
+                publish_time,
+                block,
+            } => RecordMsg::Block {
+                log_time,
+                publish_time,
+                block,
+            },
+            Frame::Command { log_time, command } => RecordMsg::Command { log_time, command },
+            Frame::Event { log_time, event } => RecordMsg::Event { log_time, event },
+            Frame::Derived { .. } => return None,
+        })
+    }
 }
 
 /// Who closes the open chunk, and when.

@@ -52,32 +52,18 @@ pub fn simulate_to(
     let mut samples = 0u64;
     let mut commands = 0u64;
     for frame in sim {
-        let msg = match frame {
-            Frame::Session { log_time, session } => RecordMsg::Session {
-                log_time,
-                session: Box::new(session),
-            },
-            Frame::Block {
-                log_time,
-                publish_time,
-                block,
-            } => {
+        match &frame {
+            Frame::Block { block, .. } => {
                 samples += block.counts.len() as u64;
                 if block.channel == 0 {
                     bar.set_position(block.first_sample + block.counts.len() as u64);
                 }
-                RecordMsg::Block {
-                    log_time,
-                    publish_time,
-                    block,
-                }
             }
-            Frame::Command { log_time, command } => {
-                commands += 1;
-                RecordMsg::Command { log_time, command }
-            }
-            Frame::Event { log_time, event } => RecordMsg::Event { log_time, event },
-            Frame::Derived { .. } => continue,
+            Frame::Command { .. } => commands += 1,
+            _ => {}
+        }
+        let Some(msg) = RecordMsg::from_frame(frame) else {
+            continue;
         };
         recorder.send(msg)?;
     }
