@@ -48,7 +48,16 @@ pub enum LockError {
         /// What the holder is (`stagecal serve`, `stagecal report`), as it wrote it.
         holder: Option<String>,
     },
-    /// The directory or its lock file could not be created, opened or locked.
+    /// The directory could not be created.
+    #[error("cannot create the directory {}", path.display())]
+    CreateDir {
+        /// The directory.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The lock file could not be created, opened or locked.
     #[error("cannot lock {}", path.display())]
     Io {
         /// The directory or lock file.
@@ -76,7 +85,10 @@ impl DirLock {
             let path = path.to_path_buf();
             move |source| LockError::Io { path, source }
         };
-        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        std::fs::create_dir_all(dir).map_err(|source| LockError::CreateDir {
+            path: dir.to_path_buf(),
+            source,
+        })?;
         let path = dir.join(LOCK_FILE);
         // Not truncated on open: the holder's PID must survive a refused opener.
         let mut file = OpenOptions::new()
@@ -122,7 +134,7 @@ impl DirLock {
         match DirLock::acquire(dir, who) {
             Ok(l) => Ok(Some(l)),
             Err(e @ LockError::Held { .. }) => Err(e),
-            Err(LockError::Io { path, source }) => {
+            Err(LockError::Io { path, source } | LockError::CreateDir { path, source }) => {
                 tracing::warn!(path = %path.display(), error = %source, "cannot lock the directory; going on without its lock");
                 Ok(None)
             }

@@ -20,8 +20,16 @@ fn main() -> ExitCode {
         .with_env_filter(filter)
         .with_writer(std::io::stderr);
     match cli.log_format {
-        LogFormat::Text => builder.init(),
-        LogFormat::Json => builder.json().init(),
+        LogFormat::Text => builder
+            .with_ansi(colour(
+                std::io::IsTerminal::is_terminal(&std::io::stderr()),
+                std::env::var_os("NO_COLOR").as_deref(),
+            ))
+            .init(),
+        LogFormat::Json => {
+            stagecal::outcome::set_json_logs(true);
+            builder.json().with_ansi(false).init()
+        }
     }
     let outcome = stagecal::cli::run(cli);
     if std::env::var_os("STAGECAL_PEAK_RSS").is_some() {
@@ -34,10 +42,19 @@ fn main() -> ExitCode {
         Ok(Outcome::Warnings) => ExitCode::from(3),
         Ok(Outcome::Unusable) => ExitCode::from(2),
         Err(e) => {
-            eprintln!("stagecal: error: {}", render(&e));
+            stagecal::outcome::say(
+                tracing::Level::ERROR,
+                &format!("stagecal: error: {}", render(&e)),
+            );
             ExitCode::from(stagecal::cli::exit_code(&e))
         }
     }
+}
+
+/// Whether text logs are coloured: only on a terminal, and never when `NO_COLOR` is
+/// set to anything but the empty string (<https://no-color.org>).
+fn colour(stderr_is_terminal: bool, no_color: Option<&std::ffi::OsStr>) -> bool {
+    stderr_is_terminal && no_color.is_none_or(|v| v.is_empty())
 }
 
 /// An error and its causes on one line, `outer: cause: root`, each cause once: the
@@ -61,7 +78,17 @@ fn render(e: &anyhow::Error) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::render;
+    use super::{colour, render};
+
+    #[test]
+    fn logs_are_coloured_only_on_a_terminal_without_no_color() {
+        use std::ffi::OsStr;
+        assert!(colour(true, None));
+        assert!(colour(true, Some(OsStr::new(""))));
+        assert!(!colour(true, Some(OsStr::new("1"))));
+        assert!(!colour(false, None));
+        assert!(!colour(false, Some(OsStr::new("1"))));
+    }
 
     #[test]
     fn each_cause_is_printed_once() {

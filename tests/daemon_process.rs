@@ -61,9 +61,12 @@ async fn sigterm_stops_the_running_session_and_exits_zero() {
         took < Duration::from_secs_f64(SHUTDOWN_TIMEOUT_S),
         "{took:?}"
     );
+    // The shutdown report is the daemon's output, on stdout (issue 14: stderr is the
+    // log's, JSON lines only with `--log-format json`).
     assert!(
-        daemon.log().contains("stopped 1 running session(s)"),
-        "{}",
+        daemon.out().contains("stopped 1 running session(s)"),
+        "stdout:\n{}\nstderr:\n{}",
+        daemon.out(),
         daemon.log()
     );
 

@@ -116,7 +116,8 @@ async fn a_second_daemon_on_the_same_directories_refuses_and_the_first_recording
     let mut b = spawn(&d, "b");
     let st = b.wait(Duration::from_secs(30)).await;
     let log = b.log();
-    assert_eq!(st.code(), Some(1), "B must refuse: {st}\n{log}");
+    // Exit 2: the directory given cannot be used (issue 14's exit status rule).
+    assert_eq!(st.code(), Some(2), "B must refuse: {st}\n{log}");
     assert!(log.contains(&d.data.display().to_string()), "{log}");
     assert!(log.contains(&format!("PID {}", a.pid())), "{log}");
     assert!(log.contains("stagecal serve"), "{log}");
@@ -136,7 +137,7 @@ async fn a_second_daemon_on_the_same_directories_refuses_and_the_first_recording
     let mut c = spawn_with(&c_config, d.root.join("stderr-c.txt"));
     let st = c.wait(Duration::from_secs(30)).await;
     let log = c.log();
-    assert_eq!(st.code(), Some(1), "C must refuse: {st}\n{log}");
+    assert_eq!(st.code(), Some(2), "C must refuse: {st}\n{log}");
     assert!(log.contains(&d.recordings.display().to_string()), "{log}");
     assert!(log.contains(&format!("PID {}", a.pid())), "{log}");
 
@@ -331,7 +332,7 @@ async fn report_refuses_a_data_directory_a_daemon_holds() {
     ];
     let o = stagecal(&args);
     let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains(&d.data.display().to_string()), "{err}");
     assert!(
         err.contains(&format!("PID {}", std::process::id())),

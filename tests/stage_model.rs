@@ -184,6 +184,9 @@ fn bad_description_is_an_error_with_context() {
     };
     let e = run(&a).unwrap_err();
     let msg = format!("{e:#}");
-    assert!(msg.contains("loading stage description"), "{msg}");
+    // The error names the file (issue 14), and its exit status is 2 (an unusable input).
+    let want = format!("stage description {}: ", f.path().display());
+    assert!(msg.starts_with(&want), "{msg}");
     assert!(msg.contains("neck"), "{msg}");
+    assert_eq!(stagecal::cli::exit_code(&e), 2, "{msg}");
 }

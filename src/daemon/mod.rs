@@ -95,7 +95,7 @@ impl Server {
         }));
         let listener = tokio::net::TcpListener::bind(bind)
             .await
-            .map_err(|e| anyhow::anyhow!("cannot listen on {bind}: {e}"))?;
+            .map_err(|e| crate::outcome::Unusable::new(format!("cannot listen on {bind}"), e))?;
         let addr = listener.local_addr()?;
         let router = api::router(app.clone());
         let d = &app.config.daemon;
@@ -165,8 +165,14 @@ pub fn serve(config: Config, bind: Option<SocketAddr>) -> anyhow::Result<()> {
         .enable_all()
         .build()?;
     let signalled = Arc::new(tokio::sync::Notify::new());
+    let signal_at: Arc<std::sync::OnceLock<std::time::Instant>> = Default::default();
     let app_slot: Arc<std::sync::OnceLock<Arc<sessions::App>>> = Default::default();
-    watchdog(timeout, signalled.clone(), app_slot.clone())?;
+    watchdog(
+        timeout,
+        signalled.clone(),
+        signal_at.clone(),
+        app_slot.clone(),
+    )?;
     let result = rt.block_on(async move {
         let bind = match bind {
             Some(b) => b,
@@ -174,21 +180,21 @@ pub fn serve(config: Config, bind: Option<SocketAddr>) -> anyhow::Result<()> {
         };
         let server = Server::start(config, bind).await?;
         let _ = app_slot.set(server.app.clone());
-        eprintln!("stagecal serve: listening on http://{}", server.addr);
+        // The daemon's own output, on stdout: stderr is the log's (JSON lines only with
+        // `--log-format json`).
+        println!("stagecal serve: listening on http://{}", server.addr);
         signalled.notified().await;
-        let t = std::time::Instant::now();
-        let n = server.shutdown_within(graceful_part(timeout)).await?;
-        eprintln!(
-            "stagecal serve: stopped {n} running session(s) and shut down in {:.2} s",
-            t.elapsed().as_secs_f64()
-        );
-        Ok(())
+        server.shutdown_within(graceful_part(timeout)).await
     });
     // Dropping the runtime would wait without limit for blocking tasks (the finisher
     // joining a session thread that missed the shutdown timeout): exit instead; an
     // unfinished recording is recovered at the next start.
     rt.shutdown_background();
-    result
+    let n = result?;
+    // What the user waited: from the signal to here, just before the process exits.
+    let waited = signal_at.get().map_or(0.0, |t| t.elapsed().as_secs_f64());
+    println!("stagecal serve: stopped {n} running session(s) and shut down in {waited:.2} s");
+    Ok(())
 }
 
 /// The part of the shutdown timeout the graceful shutdown may use: the rest is the
@@ -202,6 +208,7 @@ fn graceful_part(timeout: Duration) -> Duration {
 fn watchdog(
     timeout: Duration,
     signalled: Arc<tokio::sync::Notify>,
+    signal_at: Arc<std::sync::OnceLock<std::time::Instant>>,
     app: Arc<std::sync::OnceLock<Arc<sessions::App>>>,
 ) -> anyhow::Result<()> {
     let rt = tokio::runtime::Builder::new_current_thread()
@@ -212,25 +219,27 @@ fn watchdog(
         .spawn(move || {
             rt.block_on(async move {
                 shutdown_signal().await;
+                let _ = signal_at.set(std::time::Instant::now());
                 signalled.notify_one();
                 let deadline = tokio::time::Instant::now() + timeout;
                 tokio::select! {
                     _ = tokio::time::sleep_until(deadline) => {
                         let left = app.get().map(|a| a.unfinished()).unwrap_or_default();
-                        tracing::error!(
-                            ?timeout,
-                            sessions = ?left,
-                            "the daemon did not shut down within shutdown_timeout_s; exiting now, the recordings of these sessions are left to be recovered at the next start"
-                        );
-                        eprintln!(
-                            "stagecal serve: not shut down within {:.1} s; exiting (sessions left to recover at the next start: {})",
-                            timeout.as_secs_f64(),
-                            if left.is_empty() { "none".to_string() } else { left.join(", ") }
+                        crate::outcome::say(
+                            tracing::Level::ERROR,
+                            &format!(
+                                "stagecal serve: not shut down within shutdown_timeout_s ({:.1} s); exiting (sessions left to recover at the next start: {})",
+                                timeout.as_secs_f64(),
+                                if left.is_empty() { "none".to_string() } else { left.join(", ") }
+                            ),
                         );
                         std::process::exit(1);
                     }
                     _ = shutdown_signal() => {
-                        eprintln!("stagecal serve: second signal; exiting now (unfinished recordings are recovered at the next start)");
+                        crate::outcome::say(
+                            tracing::Level::ERROR,
+                            "stagecal serve: second signal; exiting now (unfinished recordings are recovered at the next start)",
+                        );
                         std::process::exit(1);
                     }
                 }

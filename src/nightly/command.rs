@@ -500,6 +500,16 @@ pub fn generate(
 pub fn run(args: &ReportArgs) -> anyhow::Result<NightlySummary> {
     let now = Local::now();
     let opts = NightlyOptions::from_args(args, &now);
+    // A recordings directory that cannot be read is an unusable input (exit 2), not an
+    // empty period: nothing is written. (The daemon's scheduled report, which has no
+    // one to tell, writes a page naming the problem instead.)
+    if let Err(e) = std::fs::read_dir(&opts.recordings_dir) {
+        return Err(crate::outcome::Unusable::new(
+            format!("--recordings {}", opts.recordings_dir.display()),
+            e,
+        )
+        .into());
+    }
     // The store has one owner: refused while a daemon (or another report) holds it.
     let _owner = crate::datadir::DirLock::acquire_if_writable(&opts.data_dir, "stagecal report")?;
     let summary = generate(&opts, None, &now)?;

@@ -1,5 +1,10 @@
 //! CSV: the points of every run, and the error tables (one row per run and role,
 //! with the run's coverage: `complete` yes/no and its description).
+//!
+//! The error columns are those of the text report: `mean_um` is the mean of the
+//! least-squares residuals, zero by construction, printed rounded to 1e-9 µm (below
+//! which it is floating-point noise, e.g. -1.3e-14); `sd_um` and `se_um` are empty
+//! where undefined (a run of 2 points, whose line passes through both).
 
 use super::{table_roles, Report};
 use std::fmt::Write;
@@ -49,9 +54,9 @@ pub fn tables(report: &Report) -> String {
                 field(&run.recording),
                 run.axis,
                 e.map(|e| e.n.to_string()).unwrap_or_default(),
-                opt(e.map(|e| e.mean_um)),
-                opt(e.map(|e| e.sd_um)),
-                opt(e.map(|e| e.se_um)),
+                opt(e.map(|e| residual_mean(e.mean_um))),
+                opt(e.and_then(super::spread).map(|s| s.0)),
+                opt(e.and_then(super::spread).map(|s| s.1)),
                 opt(e.map(|e| e.min_um)),
                 opt(e.map(|e| e.max_um)),
                 opt(e.map(|e| e.range_um)),
@@ -73,6 +78,16 @@ pub fn tables(report: &Report) -> String {
         }
     }
     s
+}
+
+/// The mean of least-squares residuals, rounded to 1e-9 µm (never -0).
+fn residual_mean(m: f64) -> f64 {
+    let r = (m * 1e9).round() / 1e9;
+    if r == 0.0 {
+        0.0
+    } else {
+        r
+    }
 }
 
 fn opt(v: Option<f64>) -> String {

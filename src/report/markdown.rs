@@ -1,20 +1,27 @@
 //! The paper's layout as Markdown tables.
 
 use super::tables::{self, WorkspaceLine};
-use super::{error_subtables, table_number, Report};
+use super::{count, error_subtables, residuals_caption, run_title, Report};
 use std::fmt::Write;
 
 /// Renders a report as Markdown.
 pub fn render(report: &Report) -> String {
     let mut s = String::from("# stagecal calibration report\n\n");
+    // The report's own warnings first: they say what the tables leave out.
+    for w in &report.warnings {
+        let _ = writeln!(s, "- **warning:** {w}");
+    }
+    if !report.warnings.is_empty() {
+        s.push('\n');
+    }
     for run in &report.runs {
         let st = &run.stats;
         let _ = writeln!(s, "## {} (axis {})\n", run.recording, run.axis);
         let _ = writeln!(
             s,
-            "Session `{}`, {} points, input from the {}.\n",
+            "Session `{}`, {}, input from the {}.\n",
             run.session_id,
-            run.points.len(),
+            count(run.points.len() as u64, "point"),
             match run.input_source {
                 super::InputSource::Sensor => "input sensor",
                 super::InputSource::Commanded => "commanded angles",
@@ -31,12 +38,14 @@ pub fn render(report: &Report) -> String {
                 }
             );
         }
-        let _ = writeln!(
-            s,
-            "**Table {}.** Measured results in direction of {}-axis (residuals from each axis's least-squares line on the input).\n",
-            table_number(run.axis),
-            run.axis
-        );
+        let title = run_title(run);
+        let (label, rest) = title.split_once("  ").unwrap_or((title.as_str(), ""));
+        let rest = if rest.is_empty() {
+            String::new()
+        } else {
+            format!(" {rest}")
+        };
+        let _ = writeln!(s, "**{label}.**{rest} ({}).\n", residuals_caption(run));
         for (i, t) in error_subtables(run).iter().enumerate() {
             let [a, b, c] = t.headers;
             let gap = if i > 0 { "\n" } else { "" };
@@ -154,9 +163,6 @@ pub fn render(report: &Report) -> String {
         for n in &t.notes {
             let _ = writeln!(s, "\n- {n}");
         }
-    }
-    for w in &report.warnings {
-        let _ = writeln!(s, "\n- warning: {w}");
     }
     s
 }

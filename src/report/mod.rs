@@ -299,12 +299,12 @@ impl Report {
                     .and_then(|m| m.frequencies_hz.first().copied())
             };
             notes.push(format!(
-                "Dynamics of {} ({}-axis): measured {:.1} Hz, damping ratio {:.4} from {} ring-downs; the model's lowest mode is {} Hz with the input held (as printed) and {} Hz with the input free.",
+                "Dynamics of {} ({}-axis): measured {:.1} Hz, damping ratio {:.4} from {}; the model's lowest mode is {} Hz with the input held (as printed) and {} Hz with the input free.",
                 run.recording,
                 run.axis,
                 f,
                 z,
-                run.dynamics.transients,
+                count(run.dynamics.transients, "ring-down"),
                 modes("held").map_or("-".into(), |v| format!("{v:.0}")),
                 modes("free").map_or("-".into(), |v| format!("{v:.0}")),
             ));
@@ -457,7 +457,8 @@ pub fn error_subtables(run: &RunReport) -> [ErrorSubtable; 2] {
     };
     [
         table(["Mean", "Standard deviation", "SE of mean"], 5, |e| {
-            [e.mean_um, e.sd_um, e.se_um]
+            let (sd, se) = spread(e).unwrap_or((f64::NAN, f64::NAN));
+            [e.mean_um, sd, se]
         }),
         table(["Min", "Max", "Range"], 2, |e| {
             [e.min_um, e.max_um, e.range_um]
@@ -473,6 +474,66 @@ pub fn table_number(axis: Axis) -> u32 {
     }
 }
 
+/// The title of a run's error tables without its markup: `Table 1` / `Table 2` for a
+/// sweep (the paper's tables), the resolution run's own title otherwise (the paper has
+/// one Table 1: a resolution run is not it). The rest of the caption follows.
+pub fn run_title(run: &RunReport) -> String {
+    if run.resolution.is_some() {
+        format!("Resolution run in direction of {}-axis", run.axis)
+    } else {
+        format!(
+            "Table {}  Measured results in direction of {}-axis",
+            table_number(run.axis),
+            run.axis
+        )
+    }
+}
+
+/// What the error tables hold, after the title: the residuals, and that their mean is
+/// zero by construction (so the Mean column is a check, not a finding), and, where it
+/// applies, why the spread is undefined.
+pub fn residuals_caption(run: &RunReport) -> String {
+    let few = table_roles(run.axis)
+        .iter()
+        .filter_map(|r| run.stats.errors.get(*r))
+        .any(|e| e.n <= 2);
+    format!(
+        "residuals from each axis's least-squares line on the input; their mean is zero by construction{}",
+        if few {
+            "; with 2 points the line passes through both, so SD and SE are undefined (-)"
+        } else {
+            ""
+        }
+    )
+}
+
+/// `n` and the noun, singular for one: `1 ring-down`, `27 ring-downs`.
+pub fn count(n: u64, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
+/// A formatted value with its unit, or `n/a` for an undefined one (`-`): so a missing
+/// value never reads as `- %` or `- um` inside a sentence.
+pub fn with_unit(cell: &str, unit: &str) -> String {
+    if cell == "-" {
+        "n/a".to_string()
+    } else if unit.is_empty() {
+        cell.to_string()
+    } else {
+        format!("{cell} {unit}")
+    }
+}
+
+/// The standard deviation and standard error of residuals, or `None` where they are
+/// undefined: a least-squares line through 2 points leaves no degree of freedom.
+pub fn spread(e: &analysis::ErrorStats) -> Option<(f64, f64)> {
+    (e.n > 2).then_some((e.sd_um, e.se_um))
+}
+
 /// `value` with `digits` decimals, or `-` when undefined.
 pub fn num(value: Option<f64>, digits: usize) -> String {
     match value {
@@ -486,5 +547,20 @@ pub fn num(value: Option<f64>, digits: usize) -> String {
             }
         }
         _ => "-".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{count, with_unit};
+
+    #[test]
+    fn counts_and_missing_values_read_as_words() {
+        assert_eq!(count(1, "ring-down"), "1 ring-down");
+        assert_eq!(count(0, "ring-down"), "0 ring-downs");
+        assert_eq!(count(27, "point"), "27 points");
+        assert_eq!(with_unit("-", "%"), "n/a");
+        assert_eq!(with_unit("4.97", "%"), "4.97 %");
+        assert_eq!(with_unit("0.31308", ""), "0.31308");
     }
 }

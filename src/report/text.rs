@@ -4,12 +4,20 @@
 //! then the workspace and which partial runs it leaves out.
 
 use super::tables::{self, WorkspaceLine};
-use super::{error_subtables, table_number, Report, RunReport};
+use super::{count, error_subtables, residuals_caption, run_title, with_unit, Report, RunReport};
 use std::fmt::Write;
 
 /// Renders a report as text.
 pub fn render(report: &Report) -> String {
     let mut s = String::new();
+    // The report's own warnings (a file not used, a file given twice) come first:
+    // they say what the tables below leave out.
+    for w in &report.warnings {
+        let _ = writeln!(s, "warning: {w}");
+    }
+    if !report.warnings.is_empty() {
+        s.push('\n');
+    }
     for (i, run) in report.runs.iter().enumerate() {
         if i > 0 {
             s.push('\n');
@@ -57,9 +65,6 @@ pub fn render(report: &Report) -> String {
         let _ = writeln!(s);
         table3_text(&mut s, t);
     }
-    for w in &report.warnings {
-        let _ = writeln!(s, "warning: {w}");
-    }
     s
 }
 
@@ -81,7 +86,10 @@ fn table3_text(s: &mut String, t: &super::ReportTable3) {
     for [compared, reference, at_max, at_min, ratio] in &cells.comparisons {
         let _ = writeln!(
             s,
-            "  |{reference} - {compared}| / {reference}: at max {at_max} %, at min {at_min} %, ratio {ratio} %"
+            "  |{reference} - {compared}| / {reference}: at max {}, at min {}, ratio {}",
+            with_unit(at_max, "%"),
+            with_unit(at_min, "%"),
+            with_unit(ratio, "%")
         );
     }
     for n in &t.notes {
@@ -93,11 +101,11 @@ fn run_text(s: &mut String, run: &RunReport) {
     let st = &run.stats;
     let _ = writeln!(
         s,
-        "{}: session {}, axis {}, {} points, input from {}",
+        "{}: session {}, axis {}, {}, input from {}",
         run.recording,
         run.session_id,
         run.axis,
-        run.points.len(),
+        count(run.points.len() as u64, "point"),
         match run.input_source {
             super::InputSource::Sensor => "the input sensor",
             super::InputSource::Commanded => "the commanded angles",
@@ -107,12 +115,7 @@ fn run_text(s: &mut String, run: &RunReport) {
         let _ = writeln!(s, "Coverage: {}", c.describe());
     }
     let _ = writeln!(s);
-    let _ = writeln!(
-        s,
-        "Table {}  Measured results in direction of {}-axis (residuals from each axis's least-squares line)",
-        table_number(run.axis),
-        run.axis
-    );
+    let _ = writeln!(s, "{} ({})", run_title(run), residuals_caption(run));
     for t in error_subtables(run) {
         let h = t.headers.map(|h| format!("{h} (um)"));
         let _ = writeln!(s, "{:<6}{:>12}{:>26}{:>18}", "Axis", h[0], h[1], h[2]);
@@ -128,23 +131,26 @@ fn run_text(s: &mut String, run: &RunReport) {
         .unwrap_or_default();
     let _ = writeln!(
         s,
-        "Reduction ratio (least squares): {}{ci}, intercept {} um, R^2 {}",
-        q.ratio, q.intercept_um, q.r_squared
+        "Reduction ratio (least squares): {}{ci}, intercept {}, R^2 {}",
+        with_unit(&q.ratio, ""),
+        with_unit(&q.intercept_um, "um"),
+        with_unit(&q.r_squared, "")
     );
     let _ = writeln!(
         s,
         "Endpoint ratio (output stroke / input stroke): {}",
-        q.endpoint
+        with_unit(&q.endpoint, "")
     );
     let _ = writeln!(
         s,
-        "Strokes: input {} um, output {} um",
-        q.stroke_input_um, q.stroke_output_um
+        "Strokes: input {}, output {}",
+        with_unit(&q.stroke_input_um, "um"),
+        with_unit(&q.stroke_output_um, "um")
     );
     let cc: Vec<String> = q
         .cross_coupling
         .iter()
-        .map(|(role, v)| format!("{role} {v} %"))
+        .map(|(role, v)| format!("{role} {}", with_unit(v, "%")))
         .collect();
     if !cc.is_empty() {
         let _ = writeln!(
@@ -156,12 +162,12 @@ fn run_text(s: &mut String, run: &RunReport) {
     if let Some(res) = &q.resolution {
         let _ = writeln!(
             s,
-            "Resolution: {} um output per {} um input step (SD {} um over {} steps; within-window noise {} um); {}",
+            "Resolution: {} um output per {} um input step (SD {} over {}; within-window noise {}); {}",
             res.output_step_um,
             res.input_step_um,
-            res.output_step_sd_um,
-            res.n_steps,
-            res.noise_sd_um,
+            with_unit(&res.output_step_sd_um, "um"),
+            count(res.n_steps, "step"),
+            with_unit(&res.noise_sd_um, "um"),
             if res.detectable {
                 "the step is detectable at the 95 % level"
             } else {

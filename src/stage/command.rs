@@ -17,11 +17,19 @@ use crate::stage::lumped::{
 use crate::stage::table3::{table3, Method, Table3, Table3Inputs, Table3Values};
 use anyhow::Context;
 use serde::Serialize;
-use std::fmt::Write as _;
 use std::path::PathBuf;
+
+mod render;
+use render::num;
+#[cfg(test)]
+use render::sig;
+pub use render::{
+    render_hinge_text, render_model_text, stress_fail_explanation, stress_warning, DEFAULT_SOURCE,
+};
 
 /// Arguments of `stagecal model`.
 #[derive(Debug, Clone, clap::Args)]
+#[command(after_help = MODEL_STATUS)]
 pub struct ModelArgs {
     /// Stage description TOML (default: the embedded deploy/stage.toml).
     #[arg(long)]
@@ -33,6 +41,12 @@ pub struct ModelArgs {
     #[command(subcommand)]
     pub hinge: Option<ModelCommand>,
 }
+
+/// How a failed model check ends `stagecal model`, as its `--help` says.
+pub const MODEL_STATUS: &str = "A failed check (the stress check's FAIL) is a result, not an \
+error: the whole model is printed, the output explains the failure, a warning on stderr \
+names it and the exit status is 3 (0 when every check passes; 2 for a stage file or flag \
+value that cannot be used).";
 
 /// Output format of `stagecal model`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -51,20 +65,24 @@ pub enum ModelCommand {
 }
 
 /// Arguments of `stagecal model hinge`. Any dimension not given is taken from the
-/// stage description (`--stage`, or the embedded default).
+/// stage description (`--stage`, or the embedded default, whose values the help states).
 #[derive(Debug, Clone, clap::Args)]
 pub struct HingeArgs {
-    /// Notch radius r, mm.
-    #[arg(long)]
+    /// Notch radius r, mm (default: the stage's hinge.r_mm; 1 mm in the embedded
+    /// deploy/stage.toml).
+    #[arg(long, allow_negative_numbers = true)]
     pub r_mm: Option<f64>,
-    /// Neck thickness t, mm.
-    #[arg(long)]
+    /// Neck thickness t, mm (default: the stage's hinge.t_mm; 0.5 mm in the embedded
+    /// deploy/stage.toml).
+    #[arg(long, allow_negative_numbers = true)]
     pub t_mm: Option<f64>,
-    /// Out-of-plane width w, mm.
-    #[arg(long)]
+    /// Out-of-plane width w, mm (default: the stage's hinge.w_mm; 10 mm in the embedded
+    /// deploy/stage.toml).
+    #[arg(long, allow_negative_numbers = true)]
     pub w_mm: Option<f64>,
-    /// Young's modulus E, GPa.
-    #[arg(long)]
+    /// Young's modulus E, GPa (default: the stage's material.e_gpa; 72 GPa in the
+    /// embedded deploy/stage.toml).
+    #[arg(long, allow_negative_numbers = true)]
     pub e_gpa: Option<f64>,
     /// Output format (default: that of `stagecal model --format`).
     #[arg(long, value_enum)]
@@ -297,246 +315,104 @@ pub fn model_report(stage: &Stage, stage_source: &str) -> Result<ModelReport, Mo
     })
 }
 
-/// `x` with `n` significant digits, in fixed notation for moderate magnitudes and
-/// scientific notation otherwise.
-fn sig(x: f64, n: usize) -> String {
-    if x == 0.0 || !x.is_finite() {
-        return format!("{x}");
-    }
-    let mag = x.abs().log10().floor() as i32;
-    if (-3..6).contains(&mag) {
-        let decimals = (n as i32 - 1 - mag).max(0) as usize;
-        format!("{x:.decimals$}")
-    } else {
-        format!("{:.*e}", n.saturating_sub(1), x)
-    }
-}
-
-/// Like [`sig`] but without trailing zeros in fixed notation (for inputs such as
-/// dimensions, which read better as `0.5` than `0.5000`).
-fn num(x: f64, n: usize) -> String {
-    let s = sig(x, n);
-    if s.contains('.') && !s.contains('e') {
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    } else {
-        s
-    }
-}
-
-/// Renders the `model hinge` report as text (no trailing newline).
-pub fn render_hinge_text(h: &HingeReport) -> String {
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "Circular flexure hinge: r {} mm, t {} mm, w {} mm, E {} GPa (K_t {})",
-        num(h.r_mm, 6),
-        num(h.t_mm, 6),
-        num(h.w_mm, 6),
-        num(h.e_gpa, 6),
-        sig(h.stress_concentration, 6)
-    );
-    let _ = writeln!(
-        out,
-        "  k_phi  {:<14} N·m/rad   C_thM  {} rad/(N·m)",
-        sig(h.k_phi_nm_per_rad, 6),
-        sig(h.c_thm_rad_per_nm, 6)
-    );
-    let _ = writeln!(
-        out,
-        "  k_x    {:<14} N/m       C_xF   {} m/N",
-        sig(h.k_x_n_per_m, 6),
-        sig(h.c_x_m_per_n, 6)
-    );
-    let _ = write!(
-        out,
-        "  k_y    {:<14} N/m       C_yF   {} m/N",
-        sig(h.k_y_n_per_m, 6),
-        sig(h.c_y_m_per_n, 6)
-    );
-    out
-}
-
-/// Renders the `model` report as text (no trailing newline).
-pub fn render_model_text(r: &ModelReport) -> String {
-    let mut out = String::new();
-    let name = r.stage_name.as_deref().unwrap_or("(unnamed stage)");
-    let _ = writeln!(out, "Stage: {name}");
-    let _ = writeln!(out, "Source: {}", r.stage_source);
-    let _ = writeln!(out);
-    let _ = writeln!(out, "{}", render_hinge_text(&r.hinge));
-    let _ = writeln!(out);
-
-    let s = &r.static_response;
-    let _ = writeln!(
-        out,
-        "Static response, input boundary {} ({})",
-        s.boundary.name(),
-        s.boundary.describe()
-    );
-    let closed = s.ratio_closed_form.map_or("n/a".to_string(), |v| sig(v, 6));
-    let _ = writeln!(
-        out,
-        "  reduction ratio |x3C/eta1|  {}  (closed form {}){}",
-        sig(s.ratio, 4),
-        closed,
-        if s.output_opposite_to_input {
-            "; the output moves opposite to the input"
-        } else {
-            ""
-        }
-    );
-    let _ = writeln!(
-        out,
-        "  output at {} µm input  {} µm",
-        num(s.max_input_um, 6),
-        sig(s.output_at_max_um, 5)
-    );
-    let _ = writeln!(
-        out,
-        "  output at {} µm input  {} µm",
-        num(s.min_input_um, 6),
-        sig(s.output_at_min_um, 4)
-    );
-    let _ = writeln!(
-        out,
-        "  (a static ratio exists only for the held boundary: with the input spring removed nothing forces the stage)"
-    );
-    let _ = writeln!(out);
-
-    let _ = writeln!(out, "Natural frequencies, Hz (6 modes, ascending)");
-    for m in &r.frequencies {
-        let fs: Vec<String> = m
-            .frequencies_hz
-            .iter()
-            .map(|f| format!("{:>9}", sig(*f, 4)))
-            .collect();
-        let _ = writeln!(
-            out,
-            "  {} axis, {:<4} {}",
-            m.axis.as_str(),
-            m.boundary.name(),
-            fs.join(" ")
-        );
-    }
-    let _ = writeln!(
-        out,
-        "  held: {}; free: {}",
-        InputBoundary::Held.describe(),
-        InputBoundary::Free.describe()
-    );
-    let _ = writeln!(out);
-
-    let st = &r.stress;
-    let _ = writeln!(
-        out,
-        "Stress at {} µm input (boundary {}): {} = {} rad",
-        num(st.input_um, 6),
-        st.boundary.name(),
-        st.rotation.name(),
-        sig(st.rotation_rad, 5)
-    );
-    let _ = writeln!(
-        out,
-        "  max stress {} MPa = {:.1} % of yield {} MPa; limit {} % = {} MPa  {}",
-        sig(st.max_stress_mpa, 4),
-        st.percent_of_yield,
-        num(st.yield_mpa, 6),
-        num(st.limit_percent_of_yield, 6),
-        sig(st.limit_mpa, 4),
-        if st.pass { "PASS" } else { "FAIL" }
-    );
-    let _ = writeln!(
-        out,
-        "  allowable rotation {} rad, reached at {} µm input",
-        sig(st.allowable_rotation_rad, 4),
-        sig(st.input_at_limit_um, 4)
-    );
-    let _ = writeln!(out);
-
-    let _ = writeln!(out, "Table 3");
-    let (method, ratio) = ("method", "ratio");
-    let _ = writeln!(
-        out,
-        "  {method:<25} {:>12} {:>12} {ratio:>8}",
-        format!("{} µm", num(s.max_input_um, 6)),
-        format!("{} µm", num(s.min_input_um, 6)),
-    );
-    for row in &r.table3.rows {
-        let v = &row.values;
-        let _ = writeln!(
-            out,
-            "  {:<25} {:>12.2} {:>12} {:>8.4}",
-            row.method.label(),
-            v.output_at_max_um,
-            v.output_at_min_um
-                .map_or("-".to_string(), |m| format!("{m:.3}")),
-            v.ratio
-        );
-    }
-    let pct = |p: Option<f64>| p.map_or("n/a".to_string(), |v| format!("{v:.2} %"));
-    for c in &r.table3.comparisons {
-        let _ = writeln!(
-            out,
-            "  {} vs {}: {} at max input, {} at min input, {} on ratio",
-            short(c.compared),
-            short(c.reference),
-            pct(c.errors.output_at_max_percent),
-            pct(c.errors.output_at_min_percent),
-            pct(c.errors.ratio_percent)
-        );
-    }
-    out.truncate(out.trim_end().len());
-    out
-}
-
-fn short(m: Method) -> &'static str {
-    match m {
-        Method::Analytical => "analytical",
-        Method::FemX => "FEM x",
-        Method::FemY => "FEM y",
-        Method::MeasuredX => "measured x",
-        Method::MeasuredY => "measured y",
-    }
+/// What `stagecal model` prints: the text or JSON for stdout and the warnings for
+/// stderr (a failed check; the exit status is then 3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelOutput {
+    /// The text or JSON to print (no trailing newline).
+    pub text: String,
+    /// One line per failed check.
+    pub warnings: Vec<String>,
 }
 
 /// Runs `stagecal model` (or `stagecal model hinge`) and returns the text or JSON to
 /// print (no trailing newline). The only I/O is reading `--stage` when given.
 pub fn run(args: &ModelArgs) -> anyhow::Result<String> {
+    Ok(run_checked(args)?.text)
+}
+
+/// [`run`] with the warnings of the failed checks.
+pub fn run_checked(args: &ModelArgs) -> anyhow::Result<ModelOutput> {
     let (stage, source) = match &args.stage {
-        Some(path) => (
-            description::load(path)
-                .with_context(|| format!("loading stage description {}", path.display()))?,
-            path.display().to_string(),
-        ),
+        // The error names the file.
+        Some(path) => (description::load(path)?, path.display().to_string()),
         None => (
             description::default_stage().context("embedded default stage description")?,
-            "embedded default (deploy/stage.toml)".to_string(),
+            DEFAULT_SOURCE.to_string(),
         ),
     };
     match &args.hinge {
         Some(ModelCommand::Hinge(h)) => {
-            let d = &stage.hinge;
-            let hinge = Hinge::new(
-                h.r_mm.map_or(d.r_m(), |v| v * 1e-3),
-                h.t_mm.map_or(d.t_m(), |v| v * 1e-3),
-                h.w_mm.map_or(d.w_m(), |v| v * 1e-3),
-                h.e_gpa.map_or(d.e_pa(), |v| v * 1e9),
-            )
-            .context("invalid hinge")?;
-            let report = hinge_report(&hinge);
-            Ok(match h.format.unwrap_or(args.format) {
+            let report = hinge_report(&flag_hinge(h, &stage.hinge)?);
+            let text = match h.format.unwrap_or(args.format) {
                 ModelFormat::Text => render_hinge_text(&report),
                 ModelFormat::Json => serde_json::to_string_pretty(&report)?,
+            };
+            Ok(ModelOutput {
+                text,
+                warnings: Vec::new(),
             })
         }
         None => {
             let report = model_report(&stage, &source).context("stage model")?;
-            Ok(match args.format {
+            let text = match args.format {
                 ModelFormat::Text => render_model_text(&report),
                 ModelFormat::Json => serde_json::to_string_pretty(&report)?,
+            };
+            Ok(ModelOutput {
+                text,
+                warnings: stress_warning(&report).into_iter().collect(),
             })
         }
     }
+}
+
+/// The hinge of `model hinge`: each flag given (checked in the unit the user typed,
+/// named as typed), the stage's value for each flag not given.
+fn flag_hinge(h: &HingeArgs, d: &Hinge) -> Result<Hinge, crate::outcome::Unusable> {
+    let given = |flag: &str, v: Option<f64>, what: &str, unit: &str, scale: f64, dflt: f64| match v
+    {
+        None => Ok(dflt),
+        Some(v) if v.is_finite() && v > 0.0 => Ok(v * scale),
+        Some(v) => Err(crate::outcome::Unusable::new(
+            format!("{flag} {v}"),
+            format!("the {what} must be a positive number of {unit}"),
+        )),
+    };
+    let r = given(
+        "--r-mm",
+        h.r_mm,
+        "notch radius",
+        "millimetres",
+        1e-3,
+        d.r_m(),
+    )?;
+    let t = given(
+        "--t-mm",
+        h.t_mm,
+        "neck thickness",
+        "millimetres",
+        1e-3,
+        d.t_m(),
+    )?;
+    let w = given("--w-mm", h.w_mm, "width", "millimetres", 1e-3, d.w_m())?;
+    let e = given("--e-gpa", h.e_gpa, "Young's modulus", "GPa", 1e9, d.e_pa())?;
+    Hinge::new(r, t, w, e).map_err(|err| {
+        let what = match err {
+            HingeError::Degenerate { what, .. } => what,
+            _ => "stiffness",
+        };
+        crate::outcome::Unusable::new(
+            format!(
+                "the hinge r {} mm, t {} mm, w {} mm, E {} GPa",
+                num(r * 1e3, 6),
+                num(t * 1e3, 6),
+                num(w * 1e3, 6),
+                num(e * 1e-9, 6)
+            ),
+            format!("it has no finite {what} (is t/r absurd?)"),
+        )
+    })
 }
 
 #[cfg(test)]

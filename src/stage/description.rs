@@ -32,7 +32,7 @@ pub enum DescriptionError {
         source: std::io::Error,
     },
     /// The TOML did not parse or did not match the schema (unknown or missing keys).
-    #[error("invalid stage description TOML")]
+    #[error("invalid TOML or keys")]
     Parse(#[from] toml::de::Error),
     /// A value was outside its allowed range.
     #[error("`{field}` {reason}, got {value}")]
@@ -50,6 +50,15 @@ pub enum DescriptionError {
     /// The geometry or masses were refused.
     #[error("invalid lumped-model parameters")]
     Lumped(#[from] LumpedError),
+    /// A file read by [`load`] was refused: the file, and why.
+    #[error("stage description {}: {source}", path.display())]
+    InFile {
+        /// The file.
+        path: PathBuf,
+        /// Why it was refused.
+        #[source]
+        source: Box<DescriptionError>,
+    },
 }
 
 /// A stage description as written in TOML.
@@ -333,12 +342,16 @@ pub fn from_toml_str(text: &str) -> Result<Stage, DescriptionError> {
 }
 
 /// Reads, parses and validates a stage description file (the stage core's only I/O).
+/// Every error names the file.
 pub fn load(path: &Path) -> Result<Stage, DescriptionError> {
     let text = std::fs::read_to_string(path).map_err(|source| DescriptionError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    from_toml_str(&text)
+    from_toml_str(&text).map_err(|e| DescriptionError::InFile {
+        path: path.to_path_buf(),
+        source: Box::new(e),
+    })
 }
 
 /// The embedded default stage ([`DEFAULT_STAGE_TOML`]).
@@ -446,6 +459,23 @@ mod tests {
         ));
         let bad = format!("{MINIMAL}\n[input]\nmax_input_um = 0.1\n");
         assert!(from_toml_str(&bad).is_err());
+    }
+
+    #[test]
+    fn a_bad_file_is_named_in_its_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("stagecal.toml");
+        std::fs::write(&path, "[capture]\nband_um = 0.1\n").unwrap();
+        let e = load(&path).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with(&format!("stage description {}: ", path.display())),
+            "{msg}"
+        );
+        assert!(matches!(
+            e,
+            DescriptionError::InFile { ref source, .. } if matches!(**source, DescriptionError::Parse(_))
+        ));
     }
 
     #[test]

@@ -58,6 +58,12 @@ impl Daemon {
     pub fn log(&self) -> String {
         std::fs::read_to_string(&self.stderr).unwrap_or_default()
     }
+
+    /// Its stdout (the daemon's own lines: listening, and the shutdown report), kept
+    /// next to the stderr file.
+    pub fn out(&self) -> String {
+        std::fs::read_to_string(self.stderr.with_extension("stdout")).unwrap_or_default()
+    }
 }
 
 impl Drop for Daemon {
@@ -144,7 +150,7 @@ pub fn spawn_with(config: &Path, stderr: PathBuf) -> Daemon {
         .arg(addr.to_string())
         .env("STAGECAL_LOG", "info")
         .stdin(Stdio::null())
-        .stdout(Stdio::null())
+        .stdout(std::fs::File::create(stderr.with_extension("stdout")).unwrap())
         .stderr(std::fs::File::create(&stderr).unwrap())
         .spawn()
         .expect("the binary starts");

@@ -105,3 +105,78 @@ fn print_default_model() {
     assert!(text.lines().any(|l| l == line), "{text}");
     assert!(!text.contains("PASS"), "{text}");
 }
+
+/// `model hinge --help` states the defaults a flag not given takes: they must be the
+/// embedded stage's values (a change to deploy/stage.toml without the help fails here).
+#[test]
+fn hinge_help_states_the_embedded_stages_values() {
+    use clap::CommandFactory;
+    let stage = description::default_stage().unwrap();
+    let h = &stage.hinge;
+    let cmd = Cli::command();
+    let hinge = cmd.find_subcommand("hinge").unwrap();
+    for (flag, value, unit) in [
+        ("r-mm", h.r_m() * 1e3, "mm"),
+        ("t-mm", h.t_m() * 1e3, "mm"),
+        ("w-mm", h.w_m() * 1e3, "mm"),
+        ("e-gpa", h.e_pa() * 1e-9, "GPa"),
+    ] {
+        let arg = hinge
+            .get_arguments()
+            .find(|a| a.get_long() == Some(flag))
+            .unwrap();
+        let help = arg.get_help().unwrap().to_string();
+        let want = format!("{} {unit} in the embedded deploy/stage.toml", num(value, 6));
+        assert!(help.contains(&want), "--{flag}: {help:?} lacks {want:?}");
+    }
+}
+
+/// The stress FAIL is explained (what, why for the default stage, what to change) and
+/// warned; a pass has neither.
+#[test]
+fn a_failed_stress_check_is_explained_and_warned_a_pass_is_not() {
+    let out = run_checked(&parse(&[])).unwrap();
+    assert_eq!(out.warnings.len(), 1, "{:?}", out.warnings);
+    assert!(out.warnings[0].starts_with("stress check FAIL: 454.5 MPa"));
+    assert!(out.text.contains("  FAIL means: "), "{}", out.text);
+    assert!(out.text.contains("ASSUMED"), "{}", out.text);
+    let mut stage = description::default_stage().unwrap();
+    stage.stress_limit = 1.0;
+    let r = model_report(&stage, "a file").unwrap();
+    assert!(r.stress.pass);
+    assert!(stress_fail_explanation(&r).is_empty());
+    assert_eq!(stress_warning(&r), None);
+    let text = render_model_text(&r);
+    assert!(!text.contains("FAIL"), "{text}");
+    // Another stage that fails is explained without the default stage's paragraph.
+    stage.stress_limit = 0.5;
+    let r = model_report(&stage, "my-stage.toml").unwrap();
+    let lines = stress_fail_explanation(&r);
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    assert!(!lines.join(" ").contains("ASSUMED"));
+}
+
+#[test]
+fn hinge_flags_are_checked_in_the_unit_typed() {
+    for (args, want) in [
+        (
+            &["hinge", "--r-mm", "0"][..],
+            "--r-mm 0: the notch radius must be a positive number of millimetres",
+        ),
+        (
+            &["hinge", "--t-mm", "-0.5"][..],
+            "--t-mm -0.5: the neck thickness must be a positive number of millimetres",
+        ),
+        (
+            &["hinge", "--w-mm", "nan"][..],
+            "--w-mm NaN: the width must be a positive number of millimetres",
+        ),
+    ] {
+        let e = run(&parse(args)).unwrap_err();
+        assert_eq!(e.to_string(), want);
+        assert!(
+            e.chain().any(|c| c.is::<crate::outcome::Unusable>()),
+            "{e:#}"
+        );
+    }
+}

@@ -1,0 +1,382 @@
+//! The bodies of the commands that work on files: `simulate`, `info`, `replay`,
+//! `acquire`, `recover`. Each returns an [`Outcome`] (or an error `main` maps to exit
+//! 2 or 1); the clap definitions and the dispatch are in the parent module.
+
+use super::{AcquireArgs, InfoFormat, ReplayArgs, ReportFormat, SimulateArgs};
+use crate::clock::now_ns;
+use crate::format::{self, info, RecorderConfig};
+use crate::outcome::{Outcome, Unusable};
+use crate::pipeline::simulate::simulate_to;
+use crate::report::attach_stage_model;
+use crate::source::sim::{SimConfig, Simulation};
+use anyhow::Context;
+use std::io::Write;
+use std::path::PathBuf;
+
+pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
+    use crate::pipeline::live;
+    let (lo, hi) = live::SPEED;
+    if !(args.speed.is_finite() && args.speed >= lo && args.speed <= hi) {
+        return Err(crate::source::sim::ConfigError::OutOfBounds {
+            field: "--speed",
+            value: args.speed.to_string(),
+            bound: format!("from {lo} to {hi} (times real time)"),
+        }
+        .into());
+    }
+    let mut config = SimConfig::preset(&args.preset)?;
+    if let Some(s) = args.seed {
+        config.seed = s;
+    }
+    if let Some(r) = args.sample_rate {
+        config.daq.sample_rate_hz = r;
+    }
+    config.session.started_ns = now_ns();
+    let capture = args.capture.resolve(args.config.as_deref())?;
+    let sim = Simulation::new(config)?;
+    let planned = sim.commands().count() as u64;
+    let total_s = sim.total_samples() as f64 / sim.session().daq.sample_rate_hz;
+    let shared = live::Shared::new(Some(planned));
+    let name = args.out.display().to_string();
+    let handle = live::spawn(
+        name,
+        sim,
+        live::LiveOptions {
+            speed: args.speed,
+            record: Some(args.out.clone()),
+            capture,
+            recorder: RecorderConfig::default(),
+        },
+        shared.clone(),
+    )?;
+    // Ctrl-C (and SIGTERM) stop the session; the file is finalized either way.
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let control = handle.control.clone();
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        indicatif::ProgressBar::new(planned)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} acquiring [{bar:40}] {pos}/{len} points {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    rt.block_on(async {
+        let mut tick = tokio::time::interval(std::time::Duration::from_millis(200));
+        loop {
+            tokio::select! {
+                _ = crate::daemon::shutdown_signal() => {
+                    let _ = control.send_async(live::Control::Stop).await;
+                    break;
+                }
+                _ = tick.tick() => {
+                    let s = shared.snapshot();
+                    bar.set_position(s.progress.points);
+                    bar.set_message(format!("{:.1}/{:.1} s", s.progress.elapsed_s, total_s));
+                    if s.state != live::SessionState::Running {
+                        break;
+                    }
+                }
+            }
+        }
+    });
+    let res = handle
+        .thread
+        .join()
+        .map_err(|_| anyhow::anyhow!("the session thread panicked"))?;
+    bar.finish_and_clear();
+    let snap = shared.snapshot();
+    if let Some(e) = &res.error {
+        anyhow::bail!("session failed: {e}");
+    }
+    println!(
+        "{} {}: {} of {} points, {} samples, {:.1} s of data; recording {} bytes",
+        res.state.as_str(),
+        args.out.display(),
+        snap.progress.points,
+        planned,
+        snap.progress.samples,
+        snap.progress.elapsed_s,
+        snap.recorder_bytes
+    );
+    let mut outcome = Outcome::Ok;
+    if res.state == live::SessionState::Stopped && snap.progress.points < planned {
+        // A session cut short is a result with a warning: the recording is final (and
+        // `replay` reads it as a partial run), but it lacks part of its program.
+        crate::outcome::warn(&format!(
+            "warning: interrupted: {} of {} points captured; {} is finalized and holds a partial run",
+            snap.progress.points,
+            planned,
+            args.out.display()
+        ));
+        outcome = Outcome::Warnings;
+    }
+    if let Some(r) = &res.report {
+        print!("{}", crate::report::text::render(r));
+        if r.has_warnings() {
+            outcome = Outcome::Warnings;
+        }
+    }
+    Ok(outcome)
+}
+
+pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
+    let capture = args.capture.resolve(args.config.as_deref())?;
+    if let Some(stage) = &args.stage {
+        // A bad stage file is refused before the replays, not after.
+        crate::stage::description::load(stage)?;
+    }
+    let (files, twice) = distinct(&args.files);
+    let total: u64 = files
+        .iter()
+        .filter_map(|f| std::fs::metadata(f).ok())
+        .map(|m| m.len())
+        .sum();
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        indicatif::ProgressBar::new(total)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} replaying [{bar:40}] {bytes}/{total_bytes} ({eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let results = crate::pipeline::replay::replay_each(&files, &capture, args.threads, &|b| {
+        bar.set_position(b)
+    });
+    bar.finish_and_clear();
+    let mut runs = Vec::new();
+    let mut bad = Vec::new();
+    for r in results {
+        match r {
+            Ok(run) => runs.push(run),
+            Err(e) => bad.push(e.to_string()),
+        }
+    }
+    if runs.is_empty() {
+        // Nothing usable: each file's error, then exit 2.
+        for e in &bad {
+            crate::outcome::say(tracing::Level::ERROR, &format!("stagecal: error: {e}"));
+        }
+        return Ok(Outcome::Unusable);
+    }
+    let mut warnings = twice;
+    warnings.extend(bad.iter().map(|e| format!("not used: {e}")));
+    // On stderr too, unless the text report (which starts with them) goes to stdout.
+    if args.out.is_some() || args.format != ReportFormat::Text {
+        for w in &warnings {
+            crate::outcome::warn(&format!("warning: {w}"));
+        }
+    }
+    bar.finish_and_clear();
+    let mut report = crate::report::Report::assemble(runs, warnings, args.allow_partial);
+    attach_stage_model(&mut report, args.stage.as_deref())?;
+    let (main, extra) = match args.format {
+        ReportFormat::Text => (crate::report::text::render(&report), None),
+        ReportFormat::Markdown => (crate::report::markdown::render(&report), None),
+        ReportFormat::Json => (serde_json::to_string_pretty(&report)? + "\n", None),
+        ReportFormat::Csv => (
+            crate::report::csv::points(&report),
+            Some(crate::report::csv::tables(&report)),
+        ),
+    };
+    match &args.out {
+        Some(path) => {
+            write_out(path, &main)?;
+            if let Some(t) = extra {
+                let stem = path
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                let ext = path
+                    .extension()
+                    .map(|e| format!(".{}", e.to_string_lossy()))
+                    .unwrap_or_default();
+                let tpath = path.with_file_name(format!("{stem}-tables{ext}"));
+                write_out(&tpath, &t)?;
+            }
+        }
+        None => {
+            let mut out = std::io::stdout().lock();
+            out.write_all(main.as_bytes())?;
+            if let Some(t) = extra {
+                out.write_all(b"\n")?;
+                out.write_all(t.as_bytes())?;
+            }
+        }
+    }
+    Ok(if report.has_warnings() {
+        Outcome::Warnings
+    } else {
+        Outcome::Ok
+    })
+}
+
+/// Builds the twin's configuration from a preset, a TOML file and flags.
+pub fn sim_config(args: &SimulateArgs) -> anyhow::Result<SimConfig> {
+    let mut config = SimConfig::preset(&args.preset)?;
+    if let Some(path) = &args.config {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Unusable::new(format!("--config {}", path.display()), e))?;
+        config = config.merge_toml(&path.display().to_string(), &text)?;
+    }
+    if let Some(seed) = args.seed {
+        config.seed = seed;
+    }
+    if let Some(rate) = args.sample_rate {
+        config.daq.sample_rate_hz = rate;
+    }
+    config.validate()?;
+    Ok(config)
+}
+
+pub(super) fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {
+    let config = sim_config(args)?;
+    let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let (r, sim) = simulate_to(config, &args.out, progress)?;
+    if let Some(path) = &args.truth {
+        let f = std::fs::File::create(path)
+            .map_err(|e| Unusable::new(format!("--truth {}", path.display()), e))?;
+        let mut w = std::io::BufWriter::new(f);
+        serde_json::to_writer_pretty(&mut w, sim.truth())?;
+        w.flush()?;
+    }
+    let rate = r.samples as f64 / r.wall_seconds;
+    println!(
+        "wrote {}: {} commands, {} channels x {} samples ({:.1} s at {} S/s) in {:.2} s: {:.2} M samples/s, {:.0}x real time; {} bytes, {:.2} bytes/sample",
+        args.out.display(),
+        r.commands,
+        r.channels,
+        r.samples / r.channels.max(1) as u64,
+        r.sim_seconds,
+        sim.session().daq.sample_rate_hz,
+        r.wall_seconds,
+        rate / 1e6,
+        r.sim_seconds / r.wall_seconds,
+        r.bytes,
+        r.bytes as f64 / r.samples.max(1) as f64
+    );
+    Ok(Outcome::Ok)
+}
+
+pub(super) fn info_cmd(files: &[PathBuf], format: InfoFormat) -> anyhow::Result<Outcome> {
+    let (files, twice) = distinct(files);
+    let mut outcome = Outcome::Ok;
+    let mut all = Vec::new();
+    let mut bad = Vec::new();
+    for w in &twice {
+        crate::outcome::warn(&format!("warning: {w}"));
+        outcome = Outcome::Warnings;
+    }
+    for f in &files {
+        // Every file is read: one that cannot be is named, and the others go on.
+        let i = match info::info(f) {
+            Ok(i) => i,
+            Err(e) => {
+                bad.push(e);
+                continue;
+            }
+        };
+        if !i.complete {
+            outcome = Outcome::Warnings;
+        }
+        match format {
+            InfoFormat::Text => {
+                print!("{}", i.to_text());
+                if files.len() > 1 {
+                    println!();
+                }
+            }
+            InfoFormat::Json => all.push(i),
+        }
+    }
+    if format == InfoFormat::Json && bad.len() < files.len() {
+        println!("{}", serde_json::to_string_pretty(&all)?);
+    }
+    if bad.len() == files.len() {
+        for e in &bad {
+            crate::outcome::say(tracing::Level::ERROR, &format!("stagecal: error: {e}"));
+        }
+        return Ok(Outcome::Unusable);
+    }
+    for e in &bad {
+        crate::outcome::warn(&format!("warning: not used: {e}"));
+        outcome = Outcome::Warnings;
+    }
+    Ok(outcome)
+}
+
+/// `files` without repeats (the same file by its canonical path, or as written when it
+/// has none), and a warning for each repeat naming it.
+fn distinct(files: &[PathBuf]) -> (Vec<PathBuf>, Vec<String>) {
+    let mut seen: Vec<(PathBuf, &PathBuf)> = Vec::new();
+    let mut out = Vec::new();
+    let mut warnings = Vec::new();
+    for f in files {
+        let key = std::fs::canonicalize(f).unwrap_or_else(|_| f.clone());
+        match seen.iter().find(|(k, _)| *k == key) {
+            Some((_, first)) => warnings.push(if *first == f {
+                format!("{} is given twice; it is used once", f.display())
+            } else {
+                format!(
+                    "{} is given twice (as {} and as {}); it is used once",
+                    key.display(),
+                    first.display(),
+                    f.display()
+                )
+            }),
+            None => {
+                seen.push((key, f));
+                out.push(f.clone());
+            }
+        }
+    }
+    (out, warnings)
+}
+
+/// Writes an output file: a path that cannot be created is an unusable input (exit 2),
+/// a write that fails after is not.
+fn write_out(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
+    let mut f = std::fs::File::create(path)
+        .map_err(|e| Unusable::new(format!("--out {}", path.display()), e))?;
+    f.write_all(text.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+pub(super) fn recover_cmd(
+    input: &std::path::Path,
+    output: &std::path::Path,
+) -> anyhow::Result<Outcome> {
+    // Refused (exit 2, nothing written, the input untouched): an output that is the
+    // input, an empty or non-MCAP input, one without a complete message.
+    let r = format::info::recover(input, output).with_context(|| {
+        format!(
+            "cannot recover {}; {} was not written",
+            input.display(),
+            output.display()
+        )
+    })?;
+    let last = r
+        .last_log_time
+        .map(crate::model::fmt_time_ns)
+        .unwrap_or_else(|| "-".into());
+    match &r.input_problem {
+        Some(p) => println!(
+            "recovered {}: kept {} messages (up to log time {last}); the input ended early: {p}",
+            output.display(),
+            r.kept
+        ),
+        None => println!(
+            "recovered {}: kept {} messages (up to log time {last}); the input was already complete",
+            output.display(),
+            r.kept
+        ),
+    }
+    Ok(Outcome::Ok)
+}
