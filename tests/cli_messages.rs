@@ -601,7 +601,7 @@ fn the_text_report_titles_missing_values_and_warnings_read_right() {
     assert_eq!(out.matches("\nTable 1  ").count(), 1, "{out}");
     assert_eq!(out.matches("\nTable 2  ").count(), 1, "{out}");
     assert!(
-        out.contains("\nResolution run in direction of x-axis (residuals from each axis's least-squares line on the input; their mean is zero by construction)\n"),
+        out.contains("\nResolution run  Measured results in direction of x-axis (residuals from each axis's least-squares line on the input; their mean is zero by construction)\n"),
         "{out}"
     );
     // No value is printed as a broken phrase.

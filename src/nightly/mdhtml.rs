@@ -163,11 +163,12 @@ fn shifted(level: HeadingLevel, shift: usize) -> HeadingLevel {
     HeadingLevel::try_from((level as usize + shift).min(6)).unwrap_or(HeadingLevel::H6)
 }
 
-/// True for a paragraph that starts with `**Table`.
+/// True for a paragraph that starts with `**Table` or `**Resolution run` (the title of
+/// a resolution run's error tables, which are not one of the paper's).
 fn is_caption(body: &[Event]) -> bool {
     matches!(
         body,
-        [Event::Start(Tag::Strong), Event::Text(t), ..] if t.starts_with("Table")
+        [Event::Start(Tag::Strong), Event::Text(t), ..] if t.starts_with("Table") || t.starts_with("Resolution run")
     )
 }
 

@@ -38,14 +38,8 @@ pub fn render(report: &Report) -> String {
                 }
             );
         }
-        let title = run_title(run);
-        let (label, rest) = title.split_once("  ").unwrap_or((title.as_str(), ""));
-        let rest = if rest.is_empty() {
-            String::new()
-        } else {
-            format!(" {rest}")
-        };
-        let _ = writeln!(s, "**{label}.**{rest} ({}).\n", residuals_caption(run));
+        let (label, what) = run_title(run);
+        let _ = writeln!(s, "**{label}.** {what} ({}).\n", residuals_caption(run));
         for (i, t) in error_subtables(run).iter().enumerate() {
             let [a, b, c] = t.headers;
             let gap = if i > 0 { "\n" } else { "" };

@@ -474,19 +474,19 @@ pub fn table_number(axis: Axis) -> u32 {
     }
 }
 
-/// The title of a run's error tables without its markup: `Table 1` / `Table 2` for a
-/// sweep (the paper's tables), the resolution run's own title otherwise (the paper has
-/// one Table 1: a resolution run is not it). The rest of the caption follows.
-pub fn run_title(run: &RunReport) -> String {
-    if run.resolution.is_some() {
-        format!("Resolution run in direction of {}-axis", run.axis)
+/// The title of a run's error tables without its markup, as (label, what): `Table 1` /
+/// `Table 2` for a sweep (the paper's tables), `Resolution run` for a resolution run
+/// (the paper has one Table 1, and a resolution run is not it).
+pub fn run_title(run: &RunReport) -> (String, String) {
+    let label = if run.resolution.is_some() {
+        "Resolution run".to_string()
     } else {
-        format!(
-            "Table {}  Measured results in direction of {}-axis",
-            table_number(run.axis),
-            run.axis
-        )
-    }
+        format!("Table {}", table_number(run.axis))
+    };
+    (
+        label,
+        format!("Measured results in direction of {}-axis", run.axis),
+    )
 }
 
 /// What the error tables hold, after the title: the residuals, and that their mean is

@@ -115,7 +115,8 @@ fn run_text(s: &mut String, run: &RunReport) {
         let _ = writeln!(s, "Coverage: {}", c.describe());
     }
     let _ = writeln!(s);
-    let _ = writeln!(s, "{} ({})", run_title(run), residuals_caption(run));
+    let (label, what) = run_title(run);
+    let _ = writeln!(s, "{label}  {what} ({})", residuals_caption(run));
     for t in error_subtables(run) {
         let h = t.headers.map(|h| format!("{h} (um)"));
         let _ = writeln!(s, "{:<6}{:>12}{:>26}{:>18}", "Axis", h[0], h[1], h[2]);
