@@ -265,6 +265,8 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
             || c.is::<crate::outcome::Unusable>()
             || c.is::<crate::stage::DescriptionError>()
             || c.is::<crate::stage::hinge::HingeError>()
+            || c.is::<crate::stage::command::ModelError>()
+            || c.is::<crate::stage::lumped::LumpedError>()
             || c.is::<crate::datadir::LockError>()
             || c.is::<crate::source::sim::ConfigError>()
             || c.is::<crate::model::SessionError>()

@@ -13,9 +13,26 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
-    let cli = Cli::parse();
-    let filter = tracing_subscriber::EnvFilter::try_from_env("STAGECAL_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let filter = || {
+        tracing_subscriber::EnvFilter::try_from_env("STAGECAL_LOG")
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"))
+    };
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // A usage error with `--log-format json` is a JSON event too (stderr holds JSON
+        // lines only); --help, --version and the text format print as clap does.
+        Err(e) if e.use_stderr() && json_asked(std::env::args_os()) => {
+            tracing_subscriber::fmt()
+                .with_env_filter(filter())
+                .with_writer(std::io::stderr)
+                .json()
+                .init();
+            tracing::error!("stagecal: {}", e.to_string().trim_end());
+            return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2));
+        }
+        Err(e) => e.exit(),
+    };
+    let filter = filter();
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr);
@@ -49,6 +66,15 @@ fn main() -> ExitCode {
             ExitCode::from(stagecal::cli::exit_code(&e))
         }
     }
+}
+
+/// Whether the command line asks for JSON logs (read before it parses).
+fn json_asked(args: impl Iterator<Item = std::ffi::OsString>) -> bool {
+    let args: Vec<_> = args.collect();
+    args.iter().any(|a| a == "--log-format=json")
+        || args
+            .windows(2)
+            .any(|w| w[0] == "--log-format" && w[1] == "json")
 }
 
 /// Whether text logs are coloured: only on a terminal, and never when `NO_COLOR` is

@@ -364,6 +364,17 @@ fn serve_logs_have_no_colour_off_a_terminal_and_json_logs_are_json_only() {
         v["fields"]["message"],
         "stagecal: error: /nonexistent.mcap: No such file or directory (os error 2)"
     );
+    // So is a usage error.
+    let o = stagecal(&["--log-format", "json", "model", "hinge", "--r-mm", "x"]);
+    assert_eq!(o.status.code(), Some(2));
+    let line = text(&o.stderr);
+    let v: serde_json::Value = serde_json::from_str(line.trim()).unwrap();
+    assert_eq!(v["level"], "ERROR");
+    let msg = v["fields"]["message"].as_str().unwrap();
+    assert!(
+        msg.starts_with("stagecal: error: invalid value 'x' for '--r-mm <R_MM>'"),
+        "{msg}"
+    );
 }
 
 fn shut_down_in(out: &str) -> f64 {
@@ -648,6 +659,33 @@ fn a_two_point_run_has_no_spread_and_the_csv_mean_is_the_texts() {
         let f: Vec<&str> = line.split(',').collect();
         assert_eq!(&f[3..7], ["2", "0", "", ""], "{line}");
     }
+    // The nightly report does not chart the undefined SD as 0.
+    std::fs::create_dir(dir.path().join("rec")).unwrap();
+    std::fs::rename(dir.path().join("two.mcap"), dir.path().join("rec/two.mcap")).unwrap();
+    let o = stagecal_in(
+        dir.path(),
+        &[
+            "report",
+            "--recordings",
+            "rec",
+            "--out",
+            "out",
+            "--data",
+            "var",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o.stderr));
+    let day = std::fs::read_dir(dir.path().join("out"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let md = std::fs::read_to_string(day.join("report.md")).unwrap();
+    assert!(
+        md.contains("Positioning-error SD, x runs (x residuals): no control limits: 0 night(s) with a value"),
+        "{md}"
+    );
     // A long run: the CSV's mean is the text's 0, not floating-point noise.
     let x = shipped("paper-x.mcap");
     let (csv, _) = expect(&["replay", x.to_str().unwrap(), "--format", "csv"], 0);

@@ -353,7 +353,14 @@ fn summary(s: &mut String, report: &Report, sources: &BTreeMap<&str, RunSource>)
             ci,
             num(st.stroke_um.input, 2),
             num(st.stroke_um.output, 2),
-            num(st.errors.get(run.axis.role()).map(|e| e.sd_um), 5),
+            // Undefined (-) for a 2-point run, as in its tables.
+            num(
+                st.errors
+                    .get(run.axis.role())
+                    .and_then(crate::report::spread)
+                    .map(|s| s.0),
+                5
+            ),
             res,
             st.warnings.len(),
             sources

@@ -52,7 +52,13 @@ impl TrendRun {
             axis: run.axis,
             resolution: run.resolution.is_some(),
             ratio: run.stats.ratio.slope,
-            sd_um: run.stats.errors.get(run.axis.role()).map(|e| e.sd_um),
+            // None for a 2-point run (undefined, not 0): it does not feed the SD trend.
+            sd_um: run
+                .stats
+                .errors
+                .get(run.axis.role())
+                .and_then(crate::report::spread)
+                .map(|s| s.0),
             stroke_output_um: run.stats.stroke_um.output,
         }
     }
