@@ -4,16 +4,21 @@
 //! - `bench simulate`: the twin plus the recorder at 102.4 kS/s × 5 channels (the
 //!   `throughput` preset): samples per second of the whole run, ratio to real time,
 //!   bytes per sample on disk.
-//! - `bench replay`: a generated recording (10 minutes at 102.4 kS/s × 5 channels by
-//!   default) replayed end to end (read, decompress, decode, scale, align, analyze)
-//!   next to the bare loop that only reads, decompresses and decodes it into counts,
-//!   in this process (the bare loop on one thread; replay decodes on one thread and
-//!   aligns on another, as `stagecal replay` does); then the peak RSS of a `stagecal replay`
-//!   child process on that recording and on a 10-second one; then several recordings
-//!   replayed on one worker thread and on two.
+//! - `bench replay`: two recordings, a generated 10 minutes at 102.4 kS/s × 5 channels
+//!   (by default) and `simulate --preset paper-x --seed 1 --sample-rate 102400` (43 s,
+//!   4 channels), each read three ways in this process, best of three runs: the floor
+//!   (`floor.rs`: the fastest honest way to get the counts out, one thread), the
+//!   project's reader loop (`FrameReader` into counts, one thread) and the whole replay
+//!   (read, decode, scale, align, analyze; decoder and aligner on two threads, as
+//!   `stagecal replay` does), with their ratios to the floor; then the peak RSS of a
+//!   `stagecal replay` child process on the long recording and on a 10-second one; then
+//!   several recordings replayed on one worker thread and on two.
 
+mod floor;
 mod http;
 mod soak;
+
+pub use floor::{floor, packed_counts, FloorCount};
 
 pub use http::{cpu_seconds, http, http_load, HttpLoad};
 use http::{create, session_json};
@@ -383,6 +388,57 @@ pub fn bare_loop(path: &Path) -> anyhow::Result<(u64, i64)> {
     Ok((samples, checksum))
 }
 
+/// The best of `REPEATS` runs of `f`, in seconds (the page cache warm after the first).
+fn best_of<T>(mut f: impl FnMut() -> anyhow::Result<T>) -> anyhow::Result<(f64, T)> {
+    const REPEATS: usize = 3;
+    let mut best = f64::INFINITY;
+    let mut last = None;
+    for _ in 0..REPEATS {
+        let t = Instant::now();
+        let v = f()?;
+        best = best.min(t.elapsed().as_secs_f64());
+        last = Some(v);
+    }
+    Ok((best, last.expect("REPEATS > 0")))
+}
+
+/// Prints the floor, the project's bare reader loop and the whole replay of `path`, and
+/// their ratios to the floor, each the best of three runs in this process.
+fn versus_floor(path: &Path, what: &str) -> anyhow::Result<()> {
+    let (t_floor, f) = best_of(|| floor(path))?;
+    let (t_bare, (samples, checksum)) = best_of(|| bare_loop(path))?;
+    if (samples, checksum) != (f.samples, f.checksum) {
+        anyhow::bail!(
+            "{}: the floor decoded {} samples (checksum {}), the reader {samples} ({checksum})",
+            path.display(),
+            f.samples,
+            f.checksum
+        );
+    }
+    let (t_replay, run) = best_of(|| {
+        crate::pipeline::replay::replay_file(path, &CaptureConfig::default(), &|_| {})
+            .map_err(anyhow::Error::from)
+    })?;
+    let ms = |s: u64, t: f64| s as f64 / t / 1e6;
+    println!("  {what}: {samples} samples in {} blocks", f.blocks);
+    println!(
+        "    floor (mmap + mcap sans-io + CRC + zstd + counts into a reused buffer), 1 thread: {t_floor:.3} s = {:.1} M samples/s",
+        ms(samples, t_floor)
+    );
+    println!(
+        "    reader loop (FrameReader: checked frames, one SampleBlock per message), 1 thread: {t_bare:.3} s = {:.1} M samples/s = {:.2}x the floor",
+        ms(samples, t_bare),
+        t_bare / t_floor
+    );
+    println!(
+        "    replay (read + decode + scale + align + analyze + dynamics), decoder and aligner on two threads: {t_replay:.3} s = {:.1} M samples/s, {} points = {:.2}x the floor",
+        ms(samples, t_replay),
+        run.points.len(),
+        t_replay / t_floor
+    );
+    Ok(())
+}
+
 fn child_peak_rss(path: &Path) -> anyhow::Result<u64> {
     let exe = std::env::current_exe()?;
     let out = std::process::Command::new(exe)
@@ -424,27 +480,21 @@ fn bench_replay(
         g.bytes as f64 / g.samples as f64,
         g.wall_seconds
     );
-    // Warm the page cache so both loops read from memory, not disk.
-    let _ = bare_loop(&big)?;
-    let t = Instant::now();
-    let (samples, _) = bare_loop(&big)?;
-    let bare = t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    let run = crate::pipeline::replay::replay_file(&big, &CaptureConfig::default(), &|_| {})?;
-    let full = t.elapsed().as_secs_f64();
+    versus_floor(&big, "10-minute throughput recording (5 channels)")?;
+    let paper = dir.join("bench-replay-paper-x-full-rate.mcap");
     println!(
-        "  bare loop (read + decompress + decode into counts), 1 thread: {bare:.2} s = {:.1} M samples/s",
-        samples as f64 / bare / 1e6
+        "bench replay: generating `simulate --preset paper-x --seed 1 --sample-rate 102400` ..."
     );
+    let mut c = SimConfig::preset("paper-x")?;
+    c.seed = 1;
+    c.daq.sample_rate_hz = 102_400.0;
+    c.validate()?;
+    let (g, _) = crate::pipeline::simulate::simulate_to(c, &paper, false)?;
     println!(
-        "  replay (read + decompress + decode + scale + align + analyze), decoder and aligner on two threads: {full:.2} s = {:.1} M samples/s, {} points",
-        samples as f64 / full / 1e6,
-        run.points.len()
+        "  {:.1} s, {} samples, {} bytes",
+        g.sim_seconds, g.samples, g.bytes
     );
-    println!(
-        "  replay / bare loop time ratio: {:.3} (goal <= 1.5)",
-        full / bare
-    );
+    versus_floor(&paper, "paper-x at 102.4 kS/s (4 channels)")?;
     let small = dir.join("bench-replay-short.mcap");
     generate(&small, short_seconds, 8)?;
     let rss_big = child_peak_rss(&big)?;
