@@ -231,16 +231,6 @@ impl Aligner {
         }
     }
 
-    /// The session.
-    pub fn session(&self) -> &Session {
-        &self.session
-    }
-
-    /// Which roles the session has (input, x, y, z).
-    pub fn present(&self) -> [bool; 4] {
-        self.present
-    }
-
     fn event(
         &mut self,
         level: Level,
