@@ -308,37 +308,28 @@ impl Aligner {
         let last = block.first_sample + block.counts.len() as u64 - 1;
         self.clock.push(last, log_time);
         let c = &mut self.channels[ci];
-        let expected = c
-            .next
-            .unwrap_or(block.first_sample.min(self.next_row.max(c.queue_start)));
-        if c.next.is_none() {
-            c.queue_start = block.first_sample.max(self.next_row);
-            if block.first_sample > self.next_row {
-                // This channel starts late (or the recording's first blocks were lost):
-                // the rows before are a gap for it. Without this the queue would start
-                // after `next_row` and `process` would chase it without end.
-                c.queue_start = self.next_row;
-                c.queue.extend(std::iter::repeat_n(
-                    GAP,
-                    (block.first_sample - self.next_row) as usize,
-                ));
+        match c.next {
+            None => {
+                // No row is processed before every channel has delivered (`process`
+                // takes the minimum over the channels, 0 for one that has not), so a
+                // channel's first block always meets `next_row == 0`: its queue starts
+                // at row 0, and the rows before its first sample (a channel that starts
+                // late, or whose first blocks were lost) are gaps for it.
+                debug_assert_eq!(self.next_row, 0);
+                c.queue_start = 0;
+                c.queue
+                    .extend(std::iter::repeat_n(GAP, block.first_sample as usize));
             }
-        } else if block.first_sample > expected {
-            let missing = block.first_sample - expected;
-            c.queue.extend(std::iter::repeat_n(GAP, missing as usize));
+            Some(expected) => {
+                // Samples missing since the channel's last block: gap rows, so every
+                // later sample keeps its row.
+                let missing = block.first_sample.saturating_sub(expected);
+                c.queue.extend(std::iter::repeat_n(GAP, missing as usize));
+            }
         }
-        // Samples already processed (a channel that starts before others' rows) are skipped.
-        let skip = if c.next.is_none() {
-            c.queue_start.saturating_sub(block.first_sample) as usize
-        } else {
-            0
-        };
         let (scale, offset) = (c.scale, c.offset);
-        c.queue.extend(
-            block.counts[skip.min(block.counts.len())..]
-                .iter()
-                .map(|&n| n as f64 * scale + offset),
-        );
+        c.queue
+            .extend(block.counts.iter().map(|&n| n as f64 * scale + offset));
         c.next = Some(block.first_sample + block.counts.len() as u64);
         self.process();
         std::mem::take(&mut self.out)
