@@ -480,7 +480,10 @@ fn bench_replay(
         g.bytes as f64 / g.samples as f64,
         g.wall_seconds
     );
-    versus_floor(&big, "10-minute throughput recording (5 channels)")?;
+    versus_floor(
+        &big,
+        &format!("{seconds:.0}-s throughput recording (5 channels)"),
+    )?;
     let paper = dir.join("bench-replay-paper-x-full-rate.mcap");
     println!(
         "bench replay: generating `simulate --preset paper-x --seed 1 --sample-rate 102400` ..."

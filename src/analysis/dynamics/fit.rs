@@ -2,8 +2,9 @@
 //! linear start (step 3 of the [module docs](super)); the standard errors of the
 //! parameters come from the normal equations at the optimum.
 
+use super::phasor::Phasor;
 use super::*;
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{Complex, SMatrix, SVector};
 
 /// The converged least-squares fit: parameters `[a, b, c, σ, ω]` (time from the
 /// segment's first sample), residual sum of squares, standard error of σ, samples.
@@ -24,25 +25,39 @@ impl Fit {
 /// The model `e^(−σt)(a cos ωt + b sin ωt) + c` at `t`, and its gradient.
 #[inline]
 pub(super) fn model(p: &SVector<f64, 5>, t: f64) -> (f64, SVector<f64, 5>) {
-    let (a, b, c, sigma, w) = (p[0], p[1], p[2], p[3], p[4]);
-    let e = (-sigma * t).exp();
-    let (s, co) = (w * t).sin_cos();
-    let osc = a * co + b * s;
-    let value = e * osc + c;
-    let grad =
-        SVector::<f64, 5>::from([e * co, e * s, 1.0, -t * e * osc, t * e * (b * co - a * s)]);
-    (value, grad)
+    let e = (-p[3] * t).exp();
+    let (s, c) = (p[4] * t).sin_cos();
+    model_at(p, t, Complex::new(e * c, e * s))
+}
+
+/// [`model`] with the damped phasor `z = e^(−σt)·e^(iωt)` given (from a [`Phasor`]).
+#[inline]
+fn model_at(p: &SVector<f64, 5>, t: f64, z: Complex<f64>) -> (f64, SVector<f64, 5>) {
+    let (a, b, c) = (p[0], p[1], p[2]);
+    let (ec, es) = (z.re, z.im);
+    let osc = a * ec + b * es;
+    let grad = SVector::<f64, 5>::from([ec, es, 1.0, -t * osc, t * (b * ec - a * es)]);
+    (osc + c, grad)
+}
+
+/// The model and its gradient at every sample `k` of a segment (`t = k/fs`).
+fn along<'a>(
+    y: &'a [f64],
+    fs: f64,
+    p: &'a SVector<f64, 5>,
+) -> impl Iterator<Item = (f64, f64, SVector<f64, 5>)> + 'a {
+    y.iter()
+        .zip(Phasor::new(p[3], p[4], fs))
+        .enumerate()
+        .map(move |(k, (v, z))| {
+            let (m, g) = model_at(p, k as f64 / fs, z);
+            (*v, m, g)
+        })
 }
 
 /// Residual sum of squares of `p` over `y`.
 pub(super) fn ssr(y: &[f64], fs: f64, p: &SVector<f64, 5>) -> f64 {
-    y.iter()
-        .enumerate()
-        .map(|(k, v)| {
-            let (m, _) = model(p, k as f64 / fs);
-            (v - m) * (v - m)
-        })
-        .sum()
+    along(y, fs, p).map(|(v, m, _)| (v - m) * (v - m)).sum()
 }
 
 /// JᵀJ, Jᵀe and the residual sum of squares at `p`.
@@ -54,8 +69,7 @@ pub(super) fn normal_equations(
     let mut jtj = SMatrix::<f64, 5, 5>::zeros();
     let mut jte = SVector::<f64, 5>::zeros();
     let mut ss = 0.0;
-    for (k, v) in y.iter().enumerate() {
-        let (m, g) = model(p, k as f64 / fs);
+    for (v, m, g) in along(y, fs, p) {
         let e = v - m;
         jtj.syger(1.0, &g, &g, 1.0);
         jte.axpy(e, &g, 1.0);
@@ -88,11 +102,8 @@ pub(super) fn scaled_step(
 pub(super) fn linear_start(y: &[f64], fs: f64, sigma: f64, w: f64) -> Option<SVector<f64, 5>> {
     let mut ata = SMatrix::<f64, 3, 3>::zeros();
     let mut aty = SVector::<f64, 3>::zeros();
-    for (k, v) in y.iter().enumerate() {
-        let t = k as f64 / fs;
-        let e = (-sigma * t).exp();
-        let (s, c) = (w * t).sin_cos();
-        let g = SVector::<f64, 3>::from([e * c, e * s, 1.0]);
+    for (v, z) in y.iter().zip(Phasor::new(sigma, w, fs)) {
+        let g = SVector::<f64, 3>::from([z.re, z.im, 1.0]);
         ata.syger(1.0, &g, &g, 1.0);
         aty.axpy(*v, &g, 1.0);
     }

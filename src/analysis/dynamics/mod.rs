@@ -81,6 +81,7 @@
 
 mod fit;
 mod peak;
+mod phasor;
 
 use super::moments::Moments;
 use fit::{levenberg_marquardt, model, Fit};
@@ -341,6 +342,7 @@ mod tests {
         for n in [1usize, 2, 8, 64, 256] {
             let x: Vec<f64> = (0..n).map(|_| normal.sample(&mut rng)).collect();
             let fast = spectrum(&x, n);
+            assert_eq!(fast.len(), n / 2 + 1);
             for (k, fk) in fast.iter().enumerate() {
                 let slow: Complex<f64> = x
                     .iter()

@@ -1,56 +1,31 @@
-//! The FFT peak: a radix-2 FFT (checked against a naive DFT in the tests), the
+//! The FFT peak: the spectrum (`realfft`, checked against a naive DFT in the tests), the
 //! dominant frequency of the ring (step 1 of the [module docs](super)), the envelope's
 //! peak where the fit starts (step 2), the refined spectral peak and the log-envelope
 //! decay that seed the fit (step 3).
 
 use super::super::moments::Regression;
+use super::phasor::Phasor;
 use nalgebra::Complex;
 use std::f64::consts::PI;
 
-/// In-place radix-2 decimation-in-time FFT, `X_k = Σ x_j e^(−2πi jk/n)`; `n` a power of
-/// two (the callers pad).
-pub(super) fn fft(buf: &mut [Complex<f64>]) {
-    let n = buf.len();
-    if n < 2 {
-        return;
-    }
-    debug_assert!(n.is_power_of_two());
-    let bits = n.trailing_zeros();
-    for i in 0..n {
-        let j = i.reverse_bits() >> (usize::BITS - bits);
-        if j > i {
-            buf.swap(i, j);
-        }
-    }
-    // Twiddles computed directly (not by recurrence), so the error stays at rounding.
-    let twiddle: Vec<Complex<f64>> = (0..n / 2)
-        .map(|k| {
-            let (s, c) = (-2.0 * PI * k as f64 / n as f64).sin_cos();
-            Complex::new(c, s)
-        })
-        .collect();
-    let mut len = 2;
-    while len <= n {
-        let half = len / 2;
-        let stride = n / len;
-        for chunk in buf.chunks_exact_mut(len) {
-            let (lo, hi) = chunk.split_at_mut(half);
-            for (k, (u, v)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
-                let t = *v * twiddle[k * stride];
-                *v = *u - t;
-                *u += t;
-            }
-        }
-        len <<= 1;
-    }
-}
-
-/// The spectrum of `x` zero-padded to `m` (a power of two ≥ `x.len()`).
+/// The spectrum of `x` zero-padded to `m` (a power of two ≥ `x.len()`), bins `0..=m/2`
+/// (`X_k = Σ x_j e^(−2πi jk/m)`; the rest mirror these for a real input), by `realfft`
+/// with one planner per thread (a ring-down's sizes repeat, so plans are reused).
 pub(super) fn spectrum(x: &[f64], m: usize) -> Vec<Complex<f64>> {
-    let mut buf: Vec<Complex<f64>> = x.iter().map(|v| Complex::new(*v, 0.0)).collect();
-    buf.resize(m, Complex::new(0.0, 0.0));
-    fft(&mut buf);
-    buf
+    use realfft::RealFftPlanner;
+    use std::cell::RefCell;
+    thread_local! {
+        static PLANNER: RefCell<RealFftPlanner<f64>> = RefCell::new(RealFftPlanner::new());
+    }
+    debug_assert!(m >= x.len() && m.is_power_of_two());
+    let fft = PLANNER.with(|p| p.borrow_mut().plan_fft_forward(m));
+    let mut input = fft.make_input_vec();
+    input[..x.len()].copy_from_slice(x);
+    let mut output = fft.make_output_vec();
+    // The lengths are the plan's own, so this cannot fail.
+    fft.process(&mut input, &mut output)
+        .expect("realfft buffers of the plan's own lengths");
+    output
 }
 
 /// The frequency of the most prominent narrow peak of the periodogram of `r`, Hz.
@@ -119,17 +94,9 @@ pub(super) fn envelope_peak(r: &[f64], fs: f64, f_hz: f64, period: usize) -> Opt
     if r.len() < period {
         return None;
     }
-    let w = 2.0 * PI * f_hz / fs;
     let mut sum = Complex::new(0.0, 0.0);
     let mut best: Option<(usize, f64)> = None;
-    let z: Vec<Complex<f64>> = r
-        .iter()
-        .enumerate()
-        .map(|(k, v)| {
-            let (s, c) = (w * k as f64).sin_cos();
-            Complex::new(v * c, -v * s)
-        })
-        .collect();
+    let z = demodulate(r, fs, f_hz);
     for k in 0..z.len() {
         sum += z[k];
         if k >= period {
@@ -179,19 +146,12 @@ pub(super) fn log_envelope_decay(
     period: usize,
     noise: f64,
 ) -> Option<f64> {
-    let w = 2.0 * PI * f_hz / fs;
     let step = (period / 2).max(1);
+    let d = demodulate(seg, fs, f_hz);
     let mut env: Vec<(f64, f64)> = Vec::new();
     let mut k = period;
     while k <= seg.len() {
-        let s: Complex<f64> = seg[k - period..k]
-            .iter()
-            .enumerate()
-            .map(|(j, v)| {
-                let (s, c) = (w * (k - period + j) as f64).sin_cos();
-                Complex::new(v * c, -v * s)
-            })
-            .sum();
+        let s: Complex<f64> = d[k - period..k].iter().sum();
         let t = (k as f64 - period as f64 / 2.0) / fs;
         env.push((t, 2.0 * s.norm() / period as f64));
         k += step;
@@ -207,4 +167,12 @@ pub(super) fn log_envelope_decay(
         return None;
     }
     reg.slope().map(|s| -s)
+}
+
+/// `r_k·e^(−2πi f k/fs)`: `r` demodulated at `f_hz`.
+fn demodulate(r: &[f64], fs: f64, f_hz: f64) -> Vec<Complex<f64>> {
+    r.iter()
+        .zip(Phasor::new(0.0, 2.0 * PI * f_hz, fs))
+        .map(|(v, z)| z.conj() * *v)
+        .collect()
 }
