@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Mutation testing of the code that makes the numbers: src/align, src/analysis, src/stage.
+# What it measures, how long it takes and how to read it: tests/mutants/README.md.
+#
+#   bash tests/mutants/run.sh align|analysis|stage [more cargo-mutants arguments]
+#
+# e.g. `bash tests/mutants/run.sh align --in-place` in a clean checkout of its own (a git
+# worktree: --in-place edits the source while it runs), or `... --iterate` to test only
+# the mutants that earlier runs in the same output directory did not catch.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+room=${1:?usage: bash tests/mutants/run.sh align|analysis|stage [cargo-mutants arguments]}
+shift
+# The tests that exercise each room: its unit tests (--lib) and the integration tests that
+# reach it. Fewer test binaries make each mutant's build shorter; a test left out here can
+# only make a mutant look missed, never caught.
+case $room in
+align) tests=(align_unit align_edges align_split align_slow_move truth_reference replay_truth
+    capture_flags coverage bounds) ;;
+analysis) tests=(verdicts truth_reference replay_truth coverage dynamics_truth recordings) ;;
+stage) tests=(stage_model verdicts truth_reference recordings) ;;
+*) echo "run.sh: unknown room '$room' (align, analysis or stage)" >&2; exit 2 ;;
+esac
+if ! command -v cargo-mutants >/dev/null; then
+    echo "run.sh: cargo-mutants is not installed: cargo install --locked cargo-mutants" >&2
+    exit 2
+fi
+args=(-C --lib)
+for t in "${tests[@]}"; do args+=(-C "--test=$t"); done
+exec cargo mutants -f "src/$room/**" --timeout-multiplier 4 --minimum-test-timeout 60 \
+    -o "target/mutants/$room" "${args[@]}" "$@"
