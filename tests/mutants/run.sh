@@ -6,7 +6,8 @@
 #
 # e.g. `bash tests/mutants/run.sh align --in-place` in a clean checkout of its own (a git
 # worktree: --in-place edits the source while it runs), or `... --iterate` to test only
-# the mutants that earlier runs in the same output directory did not catch.
+# the mutants that earlier runs in the same output directory did not catch. The results go
+# to target/mutants/ROOM/mutants.out (or $MUTANTS_OUT/mutants.out).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 room=${1:?usage: bash tests/mutants/run.sh align|analysis|stage [cargo-mutants arguments]}
@@ -28,4 +29,4 @@ fi
 args=(-C --lib)
 for t in "${tests[@]}"; do args+=(-C "--test=$t"); done
 exec cargo mutants -f "src/$room/**" --timeout-multiplier 4 --minimum-test-timeout 60 \
-    -o "target/mutants/$room" "${args[@]}" "$@"
+    -o "${MUTANTS_OUT:-target/mutants/$room}" "${args[@]}" "$@"
