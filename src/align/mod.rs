@@ -165,7 +165,9 @@ pub struct Aligner {
     /// Index of the next row to process.
     next_row: u64,
     pending: VecDeque<(u64, ScrewCommand)>,
-    active: Option<Active>,
+    /// The command being settled or captured (boxed: `row` takes it out and puts it
+    /// back on every row, and a box moves as one pointer).
+    active: Option<Box<Active>>,
     /// The previous command's commanded input, µm (the screw's zero before the first).
     prev_commanded_um: f64,
     smooth_n: usize,
@@ -344,7 +346,7 @@ impl Aligner {
             .map(|t| t as u64)
             .unwrap_or(0);
         if let Some(a) = self.active.take() {
-            self.close(a, None, end_ns);
+            self.close(*a, None, end_ns);
         }
         while let Some((t, c)) = self.pending.pop_front() {
             let msg = format!(
@@ -447,7 +449,7 @@ impl Aligner {
                 break;
             };
             if let Some(a) = self.active.take() {
-                self.close(a, Some(tc), tc);
+                self.close(*a, Some(tc), tc);
             }
             let commanded = cmd.commanded_input_um(self.session.screw.pitch_um);
             let change = commanded - self.prev_commanded_um;
@@ -462,7 +464,7 @@ impl Aligner {
                     need: change.abs() * settle::MOTION_FRACTION,
                 },
             );
-            self.active = Some(Active {
+            self.active = Some(Box::new(Active {
                 motion,
                 command: cmd,
                 command_ns: tc,
@@ -483,7 +485,7 @@ impl Aligner {
                 band: 0.0,
                 cap_max: f64::NEG_INFINITY,
                 cap_min: f64::INFINITY,
-            });
+            }));
             self.gap_reported.iter_mut().for_each(|g| *g = false);
         }
         if let Some((ci, is_gap)) = bad {
@@ -548,7 +550,7 @@ impl Aligner {
         } else if matches!(a.phase, Phase::Capturing { .. }) {
             a.rows.truncate(self.window_n as usize);
             a.row_ns.truncate(self.window_n as usize);
-            self.emit(a);
+            self.emit(*a);
         }
     }
 
