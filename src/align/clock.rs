@@ -195,4 +195,85 @@ mod tests {
         // sample 99 arrived at 1 s; sample 0 was 99 ms earlier at nominal rate.
         assert_eq!(c.host_time(0).unwrap(), 901_000_000.0);
     }
+
+    #[test]
+    fn the_earliest_of_arrivals_sharing_an_index_is_kept() {
+        // 1000 Hz (1 ms a sample). Channels 0 and 1 deliver blocks ending at sample 99 at
+        // 1.005 s and 1.000 s, then at 199 at 1.100 s and 1.103 s. The hull keeps the
+        // earlier of each pair: (99, 1.000 s) and (199, 1.100 s), slope exactly 1 ms.
+        let mut c = ClockModel::new(1000.0);
+        c.push(99, 1_005_000_000);
+        c.push(99, 1_000_000_000);
+        assert_eq!(c.points(), 1);
+        // One point: nominal slope through it, t(0) = 1.000 s − 99 ms.
+        assert_eq!(c.host_time(0), Some(901_000_000.0));
+        c.push(199, 1_100_000_000);
+        c.push(199, 1_103_000_000);
+        assert_eq!(c.points(), 2);
+        assert_eq!(c.ns_per_sample(), 1_000_000.0);
+        assert_eq!(c.host_time(149), Some(1_050_000_000.0));
+        assert_eq!(c.host_time(0), Some(901_000_000.0));
+    }
+
+    #[test]
+    fn an_earlier_index_after_a_later_one_adds_nothing() {
+        // Blocks ending at 199 (1.1 s) then at 99 (another channel's older block, 0.9 s:
+        // it would tilt the line): ignored, the model keeps one point and the nominal
+        // slope through it.
+        let mut c = ClockModel::new(1000.0);
+        c.push(199, 1_100_000_000);
+        c.push(99, 900_000_000);
+        assert_eq!(c.points(), 1);
+        assert_eq!(c.host_time(0), Some(901_000_000.0));
+        assert_eq!(c.ns_per_sample(), 1_000_000.0);
+    }
+
+    #[test]
+    fn a_point_above_the_lower_hull_leaves_it() {
+        // (0, 0), (100, 150 ms), (200, 200 ms) relative to the first: the middle point
+        // lies above the segment from the first to the last (which passes 100 ms at
+        // sample 100), so the hull is the two ends and the slope 1 ms exactly; k̄ = 100.
+        let mut c = ClockModel::new(1000.0);
+        let t0 = 5_000_000_000u64;
+        c.push(0, t0);
+        c.push(100, t0 + 150_000_000);
+        c.push(200, t0 + 200_000_000);
+        assert_eq!(c.points(), 3);
+        assert_eq!(c.ns_per_sample(), 1_000_000.0);
+        assert_eq!(c.host_time(100), Some((t0 + 100_000_000) as f64));
+        // Sample 300 at +250 ms joins the hull (0, 0), (200, 200 ms), (300, 250 ms); the
+        // mean index is now (0 + 100 + 200 + 300)/4 = 150, inside the first edge, whose
+        // slope is 1 ms (the second edge's 0.5 ms begins past it).
+        c.push(300, t0 + 250_000_000);
+        assert_eq!(c.points(), 4);
+        assert_eq!(c.ns_per_sample(), 1_000_000.0);
+    }
+
+    #[test]
+    fn a_slope_beyond_max_ppm_falls_back_to_the_nominal_rate() {
+        // Two arrivals 1000 samples apart, 1.003 s apart at 1000 Hz: 3000 ppm > MAX_PPM,
+        // not a clock: the nominal 1 ms slope, through the first point (l − 1 ms·k is 0
+        // there and +3 ms at the second), so it stays below both.
+        let mut c = ClockModel::new(1000.0);
+        let t0 = 7_000_000_000u64;
+        c.push(999, t0);
+        c.push(1999, t0 + 1_003_000_000);
+        assert_eq!(c.ns_per_sample(), 1_000_000.0);
+        assert_eq!(c.host_time(999), Some(t0 as f64));
+        // 1000 ppm (1.001 s) is believed: slope 1.001 ms.
+        let mut c = ClockModel::new(1000.0);
+        c.push(999, t0);
+        c.push(1999, t0 + 1_001_000_000);
+        assert_eq!(c.ns_per_sample(), 1_001_000.0);
+        // And a device slow by 3000 ppm (0.997 s) falls back too.
+        let mut c = ClockModel::new(1000.0);
+        c.push(999, t0);
+        c.push(1999, t0 + 997_000_000);
+        assert_eq!(c.ns_per_sample(), 1_000_000.0);
+        // The nominal line below both points passes through the later one (l − 1 ms·k is
+        // 0 at the first, 997 ms − 1000 ms = −3 ms at the second: the smaller): sample 1999
+        // at t0 + 997 ms, sample 999 at t0 − 3 ms.
+        assert_eq!(c.host_time(1999), Some((t0 + 997_000_000) as f64));
+        assert_eq!(c.host_time(999), Some((t0 - 3_000_000) as f64));
+    }
 }
