@@ -404,7 +404,7 @@ fn best_of<T>(mut f: impl FnMut() -> anyhow::Result<T>) -> anyhow::Result<(f64, 
 
 /// Prints the floor, the project's bare reader loop and the whole replay of `path`, and
 /// their ratios to the floor, each the best of three runs in this process.
-fn versus_floor(path: &Path, what: &str) -> anyhow::Result<()> {
+fn versus_floor(path: &Path, what: &str) -> anyhow::Result<(f64, crate::report::RunReport)> {
     let (t_floor, f) = best_of(|| floor(path))?;
     let (t_bare, (samples, checksum)) = best_of(|| bare_loop(path))?;
     if (samples, checksum) != (f.samples, f.checksum) {
@@ -436,7 +436,59 @@ fn versus_floor(path: &Path, what: &str) -> anyhow::Result<()> {
         run.points.len(),
         t_replay / t_floor
     );
-    Ok(())
+    Ok((t_replay, run))
+}
+
+/// Runs the numpy peer (`benches/peer_numpy.py`, the same points and statistics without
+/// the dynamics, in Python) on `path` and prints its time beside replay's.
+fn versus_peer(path: &Path, t_replay: f64, run: &crate::report::RunReport) {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/peer_numpy.py");
+    if !script.exists() {
+        println!(
+            "    numpy peer: not run ({} is not here: run the bench from a source checkout)",
+            script.display()
+        );
+        return;
+    }
+    let out = match std::process::Command::new("python3")
+        .arg(&script)
+        .arg(path)
+        .arg("--json")
+        .output()
+    {
+        Ok(o) => o,
+        Err(e) => {
+            println!("    numpy peer: not run (python3: {e})");
+            return;
+        }
+    };
+    if !out.status.success() {
+        println!(
+            "    numpy peer: not run ({})",
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+        return;
+    }
+    let v: serde_json::Value = match serde_json::from_slice(&out.stdout) {
+        Ok(v) => v,
+        Err(e) => {
+            println!("    numpy peer: its output is not JSON ({e})");
+            return;
+        }
+    };
+    let Some(t_peer) = v["seconds"].as_f64() else {
+        println!("    numpy peer: no `seconds` in its output");
+        return;
+    };
+    let points = v["points"].as_array().map_or(0, |p| p.len());
+    let slope_diff = match (v["ratio"]["slope"].as_f64(), run.stats.ratio.slope) {
+        (Some(a), Some(b)) => format!("{:.2e}", (a - b).abs()),
+        _ => "n/a".into(),
+    };
+    println!(
+        "    numpy peer (mcap + numpy, points and statistics without dynamics), 1 thread: {t_peer:.3} s, {points} points (|slope - replay's| = {slope_diff}): replay is {:.1}x faster (goal >= 20)",
+        t_peer / t_replay
+    );
 }
 
 fn child_peak_rss(path: &Path) -> anyhow::Result<u64> {
@@ -497,7 +549,8 @@ fn bench_replay(
         "  {:.1} s, {} samples, {} bytes",
         g.sim_seconds, g.samples, g.bytes
     );
-    versus_floor(&paper, "paper-x at 102.4 kS/s (4 channels)")?;
+    let (t_replay, run) = versus_floor(&paper, "paper-x at 102.4 kS/s (4 channels)")?;
+    versus_peer(&paper, t_replay, &run);
     let small = dir.join("bench-replay-short.mcap");
     generate(&small, short_seconds, 8)?;
     let rss_big = child_peak_rss(&big)?;
