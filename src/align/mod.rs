@@ -165,7 +165,9 @@ pub struct Aligner {
     /// Index of the next row to process.
     next_row: u64,
     pending: VecDeque<(u64, ScrewCommand)>,
-    active: Option<Active>,
+    /// The command being settled or captured (boxed: `row` takes it out and puts it
+    /// back on every row, and a box moves as one pointer).
+    active: Option<Box<Active>>,
     /// The previous command's commanded input, µm (the screw's zero before the first).
     prev_commanded_um: f64,
     smooth_n: usize,
@@ -229,16 +231,6 @@ impl Aligner {
             over_reported: vec![None; nch],
             unknown_reported: Vec::new(),
         }
-    }
-
-    /// The session.
-    pub fn session(&self) -> &Session {
-        &self.session
-    }
-
-    /// Which roles the session has (input, x, y, z).
-    pub fn present(&self) -> [bool; 4] {
-        self.present
     }
 
     fn event(
@@ -318,37 +310,28 @@ impl Aligner {
         let last = block.first_sample + block.counts.len() as u64 - 1;
         self.clock.push(last, log_time);
         let c = &mut self.channels[ci];
-        let expected = c
-            .next
-            .unwrap_or(block.first_sample.min(self.next_row.max(c.queue_start)));
-        if c.next.is_none() {
-            c.queue_start = block.first_sample.max(self.next_row);
-            if block.first_sample > self.next_row {
-                // This channel starts late (or the recording's first blocks were lost):
-                // the rows before are a gap for it. Without this the queue would start
-                // after `next_row` and `process` would chase it without end.
-                c.queue_start = self.next_row;
-                c.queue.extend(std::iter::repeat_n(
-                    GAP,
-                    (block.first_sample - self.next_row) as usize,
-                ));
+        match c.next {
+            None => {
+                // No row is processed before every channel has delivered (`process`
+                // takes the minimum over the channels, 0 for one that has not), so a
+                // channel's first block always meets `next_row == 0`: its queue starts
+                // at row 0, and the rows before its first sample (a channel that starts
+                // late, or whose first blocks were lost) are gaps for it.
+                debug_assert_eq!(self.next_row, 0);
+                c.queue_start = 0;
+                c.queue
+                    .extend(std::iter::repeat_n(GAP, block.first_sample as usize));
             }
-        } else if block.first_sample > expected {
-            let missing = block.first_sample - expected;
-            c.queue.extend(std::iter::repeat_n(GAP, missing as usize));
+            Some(expected) => {
+                // Samples missing since the channel's last block: gap rows, so every
+                // later sample keeps its row.
+                let missing = block.first_sample.saturating_sub(expected);
+                c.queue.extend(std::iter::repeat_n(GAP, missing as usize));
+            }
         }
-        // Samples already processed (a channel that starts before others' rows) are skipped.
-        let skip = if c.next.is_none() {
-            c.queue_start.saturating_sub(block.first_sample) as usize
-        } else {
-            0
-        };
         let (scale, offset) = (c.scale, c.offset);
-        c.queue.extend(
-            block.counts[skip.min(block.counts.len())..]
-                .iter()
-                .map(|&n| n as f64 * scale + offset),
-        );
+        c.queue
+            .extend(block.counts.iter().map(|&n| n as f64 * scale + offset));
         c.next = Some(block.first_sample + block.counts.len() as u64);
         self.process();
         std::mem::take(&mut self.out)
@@ -363,7 +346,7 @@ impl Aligner {
             .map(|t| t as u64)
             .unwrap_or(0);
         if let Some(a) = self.active.take() {
-            self.close(a, None, end_ns);
+            self.close(*a, None, end_ns);
         }
         while let Some((t, c)) = self.pending.pop_front() {
             let msg = format!(
@@ -466,7 +449,7 @@ impl Aligner {
                 break;
             };
             if let Some(a) = self.active.take() {
-                self.close(a, Some(tc), tc);
+                self.close(*a, Some(tc), tc);
             }
             let commanded = cmd.commanded_input_um(self.session.screw.pitch_um);
             let change = commanded - self.prev_commanded_um;
@@ -481,7 +464,7 @@ impl Aligner {
                     need: change.abs() * settle::MOTION_FRACTION,
                 },
             );
-            self.active = Some(Active {
+            self.active = Some(Box::new(Active {
                 motion,
                 command: cmd,
                 command_ns: tc,
@@ -502,7 +485,7 @@ impl Aligner {
                 band: 0.0,
                 cap_max: f64::NEG_INFINITY,
                 cap_min: f64::INFINITY,
-            });
+            }));
             self.gap_reported.iter_mut().for_each(|g| *g = false);
         }
         if let Some((ci, is_gap)) = bad {
@@ -567,7 +550,7 @@ impl Aligner {
         } else if matches!(a.phase, Phase::Capturing { .. }) {
             a.rows.truncate(self.window_n as usize);
             a.row_ns.truncate(self.window_n as usize);
-            self.emit(a);
+            self.emit(*a);
         }
     }
 
