@@ -71,6 +71,8 @@ pub enum Command {
     /// The stage model: hinge stiffness, predicted ratio and outputs, natural frequencies, stress.
     Model(crate::stage::command::ModelArgs),
     /// The daemon: live sessions over HTTP, results store, metrics (Ctrl-C/SIGTERM stop it).
+    /// It prints `listening on …` and, at the end, the sessions stopped and the time from
+    /// the signal to the exit on stdout; stderr carries the log.
     Serve {
         /// Configuration file (default: embedded defaults; recordings in ./recordings, data in ./var).
         #[arg(long)]
@@ -111,9 +113,9 @@ pub enum ReportFormat {
 
 /// How `info` and `replay` treat several files, as their `--help` says.
 pub const MANY_FILES: &str = "Several files: every file is read; a file that cannot be used is \
-reported on stderr (naming it) and the others go on; the exit status is the worst of the \
-files' (2 when none could be used, 3 when some could not or one is given twice: a file \
-given twice is used once, with a warning).";
+named with its reason (on stderr, or at the top of a text report on stdout) and the others go \
+on. Exit status: 2 when no file could be used; else 3 when one could not, or one is given \
+twice (it is used once, with a warning), or a result has warnings; else 0.";
 
 /// `stagecal replay`.
 #[derive(Debug, clap::Args)]

@@ -159,6 +159,10 @@ impl Server {
 /// shutdown gets `shutdown_timeout_s` less a small margin; at `shutdown_timeout_s` the
 /// watchdog ends the process whatever is still running (naming the sessions left to be
 /// recovered), and a second signal ends it at once.
+///
+/// Its own two lines go to stdout, stderr being the log's: `listening on http://ADDR`,
+/// and at the end how many sessions it stopped and the time from the signal to the exit
+/// (what the user waited).
 pub fn serve(config: Config, bind: Option<SocketAddr>) -> anyhow::Result<()> {
     let timeout = Duration::from_secs_f64(config.daemon.shutdown_timeout_s);
     let rt = tokio::runtime::Builder::new_multi_thread()
