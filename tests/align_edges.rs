@@ -116,3 +116,33 @@ fn samples_on_a_channel_the_session_does_not_list_are_reported_once() {
     );
     assert_eq!(points(&out).len(), 1);
 }
+
+#[test]
+fn a_window_cut_to_exactly_min_window_s_is_still_checked_for_steadiness() {
+    // As `a_window_cut_to_min_window_s_is_kept…` (command 1 at 1328 leaves rows
+    // 1209 ..= 1308, exactly min_window_s = 100 rows), with y stepping 1.5 → 2.5 µm at
+    // 1260, inside those rows. `close` checks a window of at least min_window_s rows
+    // (`keep >= min_window_n`) on every channel: y's 10-row chunk means span 1 µm, over
+    // its band max(0.05, 8·σ/√10) with σ = √(1²/(2·99)) = 0.0711 (one jump of 1 µm in 99
+    // differences): 0.180 µm. So no point for command 0, a not_settled warning naming y;
+    // command 1's point is unaffected (y is 2.5 from 1260 on).
+    let mut s = ideal();
+    for k in 1260..2000 {
+        s.ch[2][k] = Some(2.5);
+    }
+    s.commands.push((1328, cmd(1)));
+    let out = s.align(&cfg());
+    let e = events(&out);
+    assert_eq!(e.len(), 1, "{e:?}");
+    assert_eq!((e[0].code, e[0].command_id), ("not_settled", Some(0)));
+    assert!(
+        e[0].message.contains("the y reading moved by 1.000 µm")
+            && e[0].message.contains("band 0.180 µm"),
+        "{}",
+        e[0].message
+    );
+    let p = points(&out);
+    assert_eq!(p.len(), 1);
+    assert_eq!(p[0].command.command_id, 1);
+    assert_eq!(p[0].mean[2], Some(2.5));
+}
