@@ -146,3 +146,37 @@ fn a_window_cut_to_exactly_min_window_s_is_still_checked_for_steadiness() {
     assert_eq!(p[0].command.command_id, 1);
     assert_eq!(p[0].mean[2], Some(2.5));
 }
+
+#[test]
+fn the_ring_down_fit_sees_exactly_the_transient_s_before_the_window() {
+    // x rings after the step at 1050: 10 + 3·e^(−12(t))·cos(2π·40·t) µm (t from 1050, in
+    // s; 25 samples a period) plus a seeded ±0.002 µm noise, so the fit has something to
+    // accept. The point's ring-down fit must be exactly `fit_ringdown` of the raw x
+    // readings of the `transient_s` (400 samples) before the window's first sample, the
+    // rows after the command's activation only (`emit`'s `k < start_k` filter): the
+    // same numbers, bit for bit, from the same slice.
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let noise: Vec<f64> = (0..3000).map(|_| rng.random_range(-0.002..0.002)).collect();
+    let x = |k: u64| -> f64 {
+        let v = if k < 1050 {
+            0.0
+        } else {
+            let t = (k - 1050) as f64 / 1000.0;
+            10.0 + 3.0 * (-12.0 * t).exp() * (2.0 * std::f64::consts::PI * 40.0 * t).cos()
+        };
+        // On the count grid, as the harness records it.
+        ((v + noise[k as usize]) * 65536.0).round() / 65536.0
+    };
+    let s = Signal::new(3000, x);
+    let out = s.align(&cfg());
+    let p = one_point(&out);
+    let fit = p.ringdown.as_ref().expect("the ring is fitted");
+    let start = p.first_sample;
+    let lo = start.saturating_sub(400).max(1000);
+    let raw: Vec<f64> = (lo..start).map(x).collect();
+    let want = stagecal::analysis::fit_ringdown(&raw, 1000.0, p.mean[1].unwrap());
+    assert_eq!(Some(fit), want.as_ref(), "window from {start}");
+    // The fit found the ring: 40 Hz damped (f_n = 40.07 Hz for ζ = 12/(2π·40) ≈ 0.048).
+    assert!((fit.natural_frequency_hz - 40.0).abs() < 1.0, "{fit:?}");
+}
