@@ -180,3 +180,38 @@ fn the_ring_down_fit_sees_exactly_the_transient_s_before_the_window() {
     // The fit found the ring: 40 Hz damped (f_n = 40.07 Hz for ζ = 12/(2π·40) ≈ 0.048).
     assert!((fit.natural_frequency_hz - 40.0).abs() < 1.0, "{fit:?}");
 }
+
+/// The ideal step (window 1209 ..= 1508) with y = 1.5 + a·(−1)^k, a = 1/8 µm, and y
+/// stepping up by `h` from row 1359 (150 rows into the window, a chunk boundary).
+fn noisy_y_step(h: f64) -> Signal {
+    let mut s = Signal::new(2200, step);
+    for k in 0..2200usize {
+        let alt = if k % 2 == 0 { 0.125 } else { -0.125 };
+        s.ch[2][k] = Some(1.5 + alt + if k >= 1359 { h } else { 0.0 });
+    }
+    s
+}
+
+#[test]
+fn the_window_check_band_on_another_channel_is_its_noise_band() {
+    // `unsteady` over the 300 window rows for y: the 10-row chunk means are exactly 1.5
+    // and 1.5 + h (five +a and five −a each), span h. First differences: 298 of (2a)² =
+    // 1/16 and, at 1359, (h − 2a)². σ = √((298/16 + (h − 1/4)²)/(2·299)), band =
+    // max(0.05, 8σ/√10):
+    // - h = 457/1024 = 0.446289: σ = √(18.66353/598) = 0.176663, band = 0.446927 > h:
+    //   steady, the point is kept (y's mean: 150 rows at 1.5, 150 at 1.5 + h, the ±a
+    //   cancel). Dividing by 2·301 instead of 2·299 would give band 0.445439 < h;
+    // - h = 29/64 = 0.453125: σ = √(18.66626/598) = 0.176676, band = 0.446969 < h:
+    //   not steady. At the window's end (row 1528, 300 + guard 20 rows in) that sends
+    //   the command back to settling from row 1529 with the smoothing ring emptied: the
+    //   dwell test runs from 1529 + 150 + 10 = 1689, where x (exactly 10) passes at once,
+    //   so the point is the window 1690 ..= 1989, over which y only alternates.
+    let out = noisy_y_step(457.0 / 1024.0).align(&cfg());
+    let p = one_point(&out);
+    assert_eq!((p.first_sample, p.samples), (1209, 300));
+    assert_eq!(p.mean[2], Some(1.5 + 457.0 / 2048.0));
+    let out = noisy_y_step(29.0 / 64.0).align(&cfg());
+    let p = one_point(&out);
+    assert_eq!((p.first_sample, p.samples), (1690, 300));
+    assert_eq!(p.mean[2], Some(1.5 + 29.0 / 64.0));
+}
