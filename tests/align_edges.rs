@@ -215,3 +215,34 @@ fn the_window_check_band_on_another_channel_is_its_noise_band() {
     assert_eq!((p.first_sample, p.samples), (1690, 300));
     assert_eq!(p.mean[2], Some(1.5 + 29.0 / 64.0));
 }
+
+#[test]
+fn idle_rows_take_the_fast_path_up_to_the_row_before_a_due_command() {
+    // The ideal step in blocks of 100 per channel, with the command pushed before any
+    // block (an operator's command logged ahead of the data). Rows are processed a
+    // block (100 rows) at a time; a batch goes through the fast path when no command is
+    // active and the pending one is not due by the batch's last row. The command is due
+    // at row 1000 (T0 + 1 s): batches [0, 100) … [900, 1000) end at row 999 ≤ 999 ms:
+    // fast, 1000 rows. [1000, 1100) holds it: row by row, until the point is final at
+    // 1528 (inside [1500, 1600), row by row to its end); [1600, 1700) … [1900, 2000):
+    // fast, 400 rows. 1400 in all, and the point is the ideal one.
+    let s = ideal();
+    let hundred = vec![100];
+    let mut frames = s.frames(&[hundred.clone(), hundred.clone(), hundred.clone(), hundred]);
+    frames.sort_by_key(|f| !matches!(f, Frame::Command { .. }));
+    let mut a = Aligner::new(session(), cfg());
+    let mut out = Vec::new();
+    for f in frames {
+        match f {
+            Frame::Block {
+                log_time, block, ..
+            } => out.extend(a.push_block(log_time, &block)),
+            Frame::Command { log_time, command } => out.extend(a.push_command(log_time, command)),
+            _ => unreachable!(),
+        }
+    }
+    assert_eq!(a.idle_rows(), 1400);
+    out.extend(a.finish());
+    let p = one_point(&out);
+    assert_eq!((p.first_sample, p.samples), (1209, 300));
+}

@@ -181,6 +181,8 @@ pub struct Aligner {
     over_reported: Vec<Option<u64>>,
     /// Channels not in the session that were already reported.
     unknown_reported: Vec<u32>,
+    /// Rows dropped by [`Self::skip_idle`].
+    idle_rows: u64,
 }
 
 impl Aligner {
@@ -230,6 +232,7 @@ impl Aligner {
             gap_reported: vec![false; nch],
             over_reported: vec![None; nch],
             unknown_reported: Vec::new(),
+            idle_rows: 0,
         }
     }
 
@@ -390,9 +393,10 @@ impl Aligner {
     /// them is a gap or over range, need nothing but dropping (the per-row path would
     /// do only that). Returns false when the rows must go through [`Self::row`].
     fn skip_idle(&mut self, from: u64, to: u64) -> bool {
-        // The fast path drops the same rows from every queue: a channel whose queue
-        // starts elsewhere (it started late, after a gap) goes row by row.
-        if self.active.is_some() || self.channels.iter().any(|c| c.queue_start != from) {
+        // Every queue starts at the next row (each starts at row 0, see `push_block`, and
+        // loses one entry a row), so the fast path drops the same rows from all.
+        debug_assert!(self.channels.iter().all(|c| c.queue_start == from));
+        if self.active.is_some() {
             return false;
         }
         let Some(t_end) = self.clock.host_time(to - 1) else {
@@ -418,7 +422,15 @@ impl Aligner {
             c.queue.drain(..n);
             c.queue_start += n as u64;
         }
+        self.idle_rows += n as u64;
         true
+    }
+
+    /// Rows the idle fast path dropped without looking at them one by one (a performance
+    /// figure: the outputs are the same either way; tests check that idle stretches take
+    /// the fast path).
+    pub fn idle_rows(&self) -> u64 {
+        self.idle_rows
     }
 
     fn row(&mut self, k: u64) {
