@@ -13,7 +13,8 @@
 //!   configured timeout, also when a connection never finishes its request;
 //! - regressions of the bugs found while writing these tests (named after them).
 //!
-//! The tests are in `tests/daemon/`: `sessions`, `errors`, `metrics`, `shutdown`; the
+//! The tests are in `tests/daemon/`: `sessions`, `ids`, `reports`, `errors`, `metrics`,
+//! `shutdown`; the
 //! helpers they share are here.
 //!
 //! The daemon's timers on tokio's paused clock (flush cadence, shutdown timeout) are
@@ -122,8 +123,12 @@ fn assert_same_run(live: &RunReport, replayed: &RunReport, what: &str) {
 
 #[path = "daemon/errors.rs"]
 mod errors;
+#[path = "daemon/ids.rs"]
+mod ids;
 #[path = "daemon/metrics.rs"]
 mod metrics;
+#[path = "daemon/reports.rs"]
+mod reports;
 #[path = "daemon/sessions.rs"]
 mod sessions;
 #[path = "daemon/shutdown.rs"]

@@ -131,6 +131,11 @@ async fn count(State(app): State<Arc<App>>, req: Request, next: Next) -> Respons
             .unwrap_or_default();
         let msg = String::from_utf8_lossy(&body).trim().to_string();
         let msg = match (msg.is_empty(), status) {
+            // axum's text says only "length limit exceeded": state the limit.
+            (_, StatusCode::PAYLOAD_TOO_LARGE) => format!(
+                "the request body is larger than daemon.max_body_bytes = {} bytes",
+                app.config.daemon.max_body_bytes
+            ),
             (false, _) => msg,
             // The timeout layer answers with an empty 503.
             (true, StatusCode::SERVICE_UNAVAILABLE) => format!(
@@ -488,9 +493,19 @@ async fn list_reports(State(app): State<Arc<App>>) -> ApiResult<Json<serde_json:
     ))
 }
 
-async fn make_report(State(app): State<Arc<App>>) -> ApiResult<Response> {
+/// Makes a report now: no body (or `{}`) the 24 hours ending now, else the `date` and
+/// `period` asked for (`super::reports`).
+async fn make_report(State(app): State<Arc<App>>, body: Bytes) -> ApiResult<Response> {
+    use super::reports::{ReportRequest, RequestError};
     use crate::nightly::scheduler::RunNowError;
-    match reports(&app)?.run_now().await {
+    let r = reports(&app)?;
+    let job = ReportRequest::parse(&body)
+        .and_then(|req| req.job(&r.now(), r.config().at.time()))
+        .map_err(|e| match e {
+            RequestError::Malformed(m) => ApiError::new(StatusCode::BAD_REQUEST, m),
+            RequestError::Unprocessable(m) => ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, m),
+        })?;
+    match r.run_job_now(job).await {
         Ok(summary) => Ok((StatusCode::CREATED, Json(summary)).into_response()),
         Err(e @ RunNowError::Busy { .. }) => {
             Err(ApiError::new(StatusCode::CONFLICT, e.to_string()))

@@ -9,6 +9,7 @@ pub mod api;
 pub mod http;
 pub mod metrics;
 pub mod recover;
+pub mod reports;
 pub mod sessions;
 
 use crate::config::Config;

@@ -465,6 +465,21 @@ pub fn fmt_time_ns(ns: u64) -> String {
     )
 }
 
+/// The session id of a session started at `started_ns` (ns since the epoch) running
+/// `program`: `YYYY-MM-DDTHHMMSSZ-<program>`, the UTC start to the second, as in
+/// `2026-12-16T124332Z-paper-x`. The one id scheme of `simulate`, `acquire` and the
+/// daemon; the daemon appends `-2`, `-3`, ... to a second session of the same program
+/// started in the same second (its ids are unique across its restarts: it checks its
+/// store and its recordings directory).
+pub fn session_id(started_ns: u64, program: &str) -> String {
+    let t = fmt_time_ns(started_ns);
+    // 2026-12-13T01:00:00.000Z -> 2026-12-13T010000Z
+    let (date_hour, rest) = t.split_at(t.find(':').unwrap_or(t.len()));
+    let minute = rest.get(1..3).unwrap_or("00");
+    let second = rest.get(4..6).unwrap_or("00");
+    format!("{date_hour}{minute}{second}Z-{program}")
+}
+
 /// Days since 1970-01-01 to (year, month, day), proleptic Gregorian (H. Hinnant's algorithm).
 pub fn civil_from_days(z: i64) -> (i64, u32, u32) {
     let z = z + 719_468;

@@ -63,3 +63,16 @@ fn time_formatting() {
         "2025-12-13T10:15:00.123Z"
     );
 }
+
+#[test]
+fn session_ids_are_the_utc_start_to_the_second_and_the_program() {
+    // 1765620900 s = 2025-12-13T10:15:00Z; the milliseconds are dropped.
+    assert_eq!(
+        session_id(1_765_620_900_123_000_000, "paper-x"),
+        "2025-12-13T101500Z-paper-x"
+    );
+    assert_eq!(
+        session_id(1_765_620_959_999_000_000, "targets"),
+        "2025-12-13T101559Z-targets"
+    );
+}

@@ -549,7 +549,14 @@ fn run(
     let mut state = SessionState::Finished;
     while let Some(frame) = pending.take() {
         let at = due(frame.log_time());
-        match control.recv_deadline(at) {
+        // The header is written before any control is taken: a session stopped at
+        // once still leaves a valid recording (not an empty file).
+        let control_msg = if matches!(frame, Frame::Session { .. }) {
+            Err(flume::RecvTimeoutError::Timeout)
+        } else {
+            control.recv_deadline(at)
+        };
+        match control_msg {
             Ok(Control::Stop) | Err(flume::RecvTimeoutError::Disconnected) => {
                 state = SessionState::Stopped;
                 break;

@@ -63,10 +63,14 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
 
     // 413: a body over max_body_bytes.
     let big = json!({"source": {"kind": "sim"}, "pad": "x".repeat(2000)});
-    assert_error(
+    let msg = assert_error(
         &post(addr, "/api/v1/sessions", &big).await,
         413,
         "body too large",
+    );
+    assert!(
+        msg.contains("daemon.max_body_bytes = 1024 bytes"),
+        "the 413 states the limit: {msg}"
     );
 
     // 422: well-formed, but not a session this daemon can run.

@@ -161,7 +161,9 @@ async fn interactive_session_captures_one_point_per_posted_command() {
     assert_eq!(v["progress"]["points"], 0, "{v}");
     assert!(v["progress"]["samples"].as_u64().unwrap() > 0);
 
-    let targets = [10.0, 20.0, 30.0, 40.0];
+    // 120° and 30° do not survive µm and back (119.99999999999999°, 29.999999999999996°):
+    // the command is echoed as posted.
+    let targets = [10.0, 30.0, 120.0, 130.0];
     let url = format!("/api/v1/sessions/{id}/commands");
     for (i, t) in targets.iter().enumerate() {
         let r = post(
@@ -172,9 +174,14 @@ async fn interactive_session_captures_one_point_per_posted_command() {
         .await;
         assert_eq!(r.status, 202, "{}", r.text());
         let c = r.json();
-        // The target goes through µm and back: equal to rounding.
+        // Exactly the angle posted (the number and its JSON text).
         let got = c["command"]["target_deg"].as_f64().unwrap();
-        assert!((got - t).abs() < 1e-9, "target_deg {got} for {t}");
+        assert_eq!(got, *t, "target_deg echoed as {got} for {t}");
+        assert!(
+            r.text().contains(&format!("\"target_deg\":{t:?}")),
+            "{}",
+            r.text()
+        );
         assert_eq!(c["command"]["axis"], "x");
         assert_eq!(c["command"]["direction"], "up");
         assert_eq!(c["command"]["command_id"], i as u64);
@@ -195,8 +202,17 @@ async fn interactive_session_captures_one_point_per_posted_command() {
         "stopped"
     );
 
-    // The recording is complete and its points are the posted targets.
+    // The recording is complete, its commands are the posted angles exactly and its
+    // points are at the posted targets.
     assert!(info(&path).unwrap().complete);
+    let recorded: Vec<f64> = stagecal::format::FrameReader::open(&path)
+        .unwrap()
+        .filter_map(|f| match f.unwrap() {
+            stagecal::model::Frame::Command { command, .. } => Some(command.target_deg),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(recorded, targets, "the recorded commands");
     let replayed = replay_file(&path, &cfg.capture, &|_| {}).unwrap();
     assert_eq!(
         replayed.points.len(),

@@ -1,11 +1,13 @@
 //! The session manager: starts live sessions, keeps their shared state, persists
 //! every session and its result to the store, stops them all on shutdown.
 //!
-//! The request bodies and their checks are in `request`. This file stays a little over
+//! The request bodies and their checks are in `request`, the choice of session ids in
+//! `ids`. This file stays a little over
 //! 600 lines: it is [`App`] and its methods, which share its private state (the entries
 //! map, the store, the counters); split further, each half would need the other's
 //! internals.
 
+mod ids;
 mod request;
 
 use super::metrics::{LiveFigures, Metrics};
@@ -19,8 +21,8 @@ use crate::store::{SessionRow, SessionUpdate, Store};
 use request::check_source;
 pub use request::{CreateSession, Kind, PostCommand, SessionError, SourceSpec, SAMPLE_RATE_HZ};
 use serde::Serialize;
-use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 
 /// One session the daemon started.
@@ -72,7 +74,9 @@ pub struct App {
     sessions: Mutex<BTreeMap<String, Arc<Entry>>>,
     /// Flips to true at shutdown (SSE streams end).
     pub shutdown: tokio::sync::watch::Receiver<bool>,
-    counter: AtomicU64,
+    /// Ids chosen for sessions being created, not yet in the store (see
+    /// [`App::claim_id`]).
+    claimed: Mutex<BTreeSet<String>>,
     /// Held from the `max_sessions` check until the new session is in `sessions`, so
     /// concurrent requests cannot all pass the check; `true` once `stop_all` began
     /// (a session started after it would never be stopped).
@@ -126,7 +130,7 @@ impl App {
             metrics: Metrics::default(),
             sessions: Mutex::new(BTreeMap::new()),
             shutdown,
-            counter: AtomicU64::new(0),
+            claimed: Mutex::new(BTreeSet::new()),
             admission: Mutex::new(false),
             reports: std::sync::OnceLock::new(),
             store_fault: Mutex::new(None),
@@ -197,17 +201,9 @@ impl App {
         }
         let now = crate::clock::now_ns();
         config.session.started_ns = now;
-        let n = self.counter.fetch_add(1, Ordering::Relaxed) + 1;
-        let stamp = crate::model::fmt_time_ns(now);
-        let id = format!(
-            "{}{}{}{}{}Z-{}-{n}",
-            &stamp[..4],
-            &stamp[5..7],
-            &stamp[8..10],
-            &stamp[11..13],
-            &format!("{}{}", &stamp[14..16], &stamp[17..19]),
-            src.preset
-        );
+        // Held until the session's row is in the store (or the request is refused).
+        let claim = self.claim_id(now, &config.program.name)?;
+        let id = claim.id.clone();
         config.session.session_id = id.clone();
         config
             .validate()
@@ -243,6 +239,7 @@ impl App {
                 error: None,
             })
             .map_err(|e| SessionError::Internal(e.to_string()))?;
+        drop(claim); // the store holds the id now
         let name = record_path
             .as_ref()
             .map_or_else(|| id.clone(), |p| p.display().to_string());

@@ -141,6 +141,12 @@ impl Reports {
     /// Makes the on-demand report now (the 24 hours ending now), or answers
     /// [`RunNowError::Busy`] at once while another report runs.
     pub async fn run_now(&self) -> Result<NightlySummary, RunNowError> {
+        self.run_job_now(Job::manual(&self.now())).await
+    }
+
+    /// Makes `job`'s report now (`POST /api/v1/reports` with a date), or answers
+    /// [`RunNowError::Busy`] at once while another report runs.
+    pub async fn run_job_now(&self, job: Job) -> Result<NightlySummary, RunNowError> {
         let guard = match self.inner.busy.clone().try_lock_owned() {
             Ok(g) => g,
             Err(_) => {
@@ -152,7 +158,6 @@ impl Reports {
                 });
             }
         };
-        let job = Job::manual(&self.now());
         self.execute(job, guard)
             .await
             .map_err(|e| RunNowError::Failed(format!("{e:#}")))

@@ -199,15 +199,7 @@ impl Simulation {
             .collect();
         let started = config.session.started_ns;
         let session_id = if config.session.session_id.is_empty() {
-            let t = crate::model::fmt_time_ns(started);
-            // 2026-12-13T01:00:00.000Z -> 2026-12-13T010000Z
-            format!(
-                "{}{}{}Z-{}",
-                &t[..13],
-                &t[14..16],
-                &t[17..19],
-                config.program.name
-            )
+            crate::model::session_id(started, &config.program.name)
         } else {
             config.session.session_id.clone()
         };
@@ -318,7 +310,7 @@ impl Simulation {
         let generated_s = self.generated() as f64 / self.fs_true;
         let arrived_s = self.last_arrival.saturating_sub(started) as f64 * 1e-9;
         let target_um = target_deg / 360.0 * self.config.session.pitch_um;
-        let planned = self.operator.command(
+        let mut planned = self.operator.command(
             target_um,
             direction,
             0,
@@ -326,6 +318,10 @@ impl Simulation {
             &mut self.operator_rng,
             &mut self.plan.segments,
         );
+        // The command is recorded and echoed as posted: the operator plans in µm, and
+        // `target_um * 360 / pitch` is not always the angle given (120° would come
+        // back as 119.99999999999999°).
+        planned.command.target_deg = target_deg;
         self.repeat.push(repeat_draw(
             &self.model,
             planned.move_um,
