@@ -9,9 +9,10 @@
 #
 # The recordings are copied to OUT_DIR/recordings and touched, so they fall in
 # `--since 24h`; the store and the reports go to OUT_DIR/var and OUT_DIR/reports.
-# NIGHTLY_PAGE_BROWSER overrides the browser looked for (default: chromium, then
-# chromium-browser). Until `stagecal report` is wired into the CLI, the page is made
-# by the test `page_for_the_screenshot_script` of tests/nightly.rs instead.
+# The page is made by `stagecal report`. NIGHTLY_PAGE_BROWSER overrides the browser
+# looked for (default: chromium, then chromium-browser). What it writes stays in
+# OUT_DIR (the screenshot, the rendered DOM, chromium's log): CI keeps them under
+# target/ci-artifacts/, so the paths it prints exist after it ends.
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
@@ -24,17 +25,13 @@ touch "$out/recordings/"*.mcap
 
 # STAGECAL_BIN: an already built stagecal (CI passes the one `cargo test` built).
 read -r -a stagecal <<< "${STAGECAL_BIN:-cargo run --quiet --}"
-if "${stagecal[@]}" report --help >/dev/null 2>&1; then
-    status=0
-    "${stagecal[@]}" report --since 24h --recordings "$out/recordings" \
-        --data "$out/var" --out "$out/reports" || status=$?
-    # 3: the report was written, with warnings.
-    if [ "$status" -ne 0 ] && [ "$status" -ne 3 ]; then
-        echo "nightly_page: stagecal report failed (exit $status)" >&2
-        exit "$status"
-    fi
-else
-    NIGHTLY_PAGE_DIR="$out" cargo test --quiet --test nightly page_for_the_screenshot_script -- --exact
+status=0
+"${stagecal[@]}" report --since 24h --recordings "$out/recordings" \
+    --data "$out/var" --out "$out/reports" || status=$?
+# 3: the report was written, with warnings.
+if [ "$status" -ne 0 ] && [ "$status" -ne 3 ]; then
+    echo "nightly_page: stagecal report failed (exit $status)" >&2
+    exit "$status"
 fi
 
 page="$(ls "$out"/reports/*/index.html 2>/dev/null | head -n 1 || true)"
@@ -81,7 +78,7 @@ if [ ! -s "$shot" ]; then
     echo "nightly_page: $browser wrote no screenshot (log in $log)" >&2
     exit 1
 fi
-echo "nightly_page: screenshot $shot"
+echo "nightly_page: screenshot $(cd "$(dirname "$shot")" && pwd)/$(basename "$shot")"
 
 # What a reader checks: each table and figure present and non-empty, in the DOM as
 # chromium rendered it.

@@ -128,7 +128,13 @@ fn operations_match_their_handlers() {
             let responses = op["responses"].as_object().expect("responses");
             let codes: BTreeSet<&str> = responses.keys().map(String::as_str).collect();
             if reads_body {
-                assert_eq!(body["required"], true, "{at}: the body is required");
+                // Required, except makeReport's: no body asks for the last 24 hours.
+                let optional = op["operationId"] == "makeReport";
+                assert_eq!(
+                    body["required"],
+                    !optional,
+                    "{at}: the body is required (makeReport's is optional)"
+                );
                 assert!(body["content"]["application/json"]["schema"].is_object());
                 for c in ["400", "413", "422"] {
                     assert!(
@@ -336,6 +342,41 @@ fn schemas_have_the_fields_of_the_rust_types() {
                 .as_array()
                 .is_some_and(|a| a.contains(&json!({"type": "null"})));
         assert!(nullable, "SessionView.{} is an Option: nullable", f.name);
+    }
+}
+
+/// `ReportRequest` is what `daemon::reports` parses: its fields, no others, the
+/// periods; every example is accepted by the parser, and bodies the schema refuses
+/// are refused by it.
+#[test]
+fn the_report_request_schema_is_the_parser() {
+    use stagecal::daemon::reports::{ReportRequest, FIELDS};
+    let spec = spec();
+    let s = schema(&spec, "ReportRequest");
+    assert_eq!(
+        keys(&s["properties"]),
+        FIELDS.iter().map(|f| f.to_string()).collect::<BTreeSet<_>>(),
+        "ReportRequest.properties against daemon::reports::FIELDS"
+    );
+    assert_eq!(s["additionalProperties"], false);
+    assert!(s.get("required").is_none(), "every field is optional");
+    assert_eq!(s["properties"]["period"]["enum"], json!(["day", "night"]));
+    let examples = s["examples"].as_array().expect("examples");
+    assert!(!examples.is_empty());
+    for ex in examples {
+        let body = serde_json::to_vec(ex).unwrap();
+        ReportRequest::parse(&body).unwrap_or_else(|e| panic!("example {ex}: {e}"));
+    }
+    let v = validator(&spec, "#/components/schemas/ReportRequest");
+    for bad in [
+        json!({"date": "2026-12-15", "since": "7d"}),
+        json!({"period": "week"}),
+        json!({"date": 20261215}),
+        json!({"date": "15.12.2026"}),
+    ] {
+        assert!(!v.is_valid(&bad), "the schema accepts {bad}");
+        let body = serde_json::to_vec(&bad).unwrap();
+        assert!(ReportRequest::parse(&body).is_err(), "the parser accepts {bad}");
     }
 }
 

@@ -49,5 +49,16 @@ fn without_auth_token_posts_need_no_token() {
     let r = http(a, "POST", "/api/v1/reports", None, None);
     assert_eq!(r.status, 201, "{}", String::from_utf8_lossy(&r.body));
     conforms(&spec, "/api/v1/reports", "post", &r);
+    // With a body: a date and a period; a malformed one (400), a future date (422).
+    let today = chrono::Local::now().date_naive().to_string();
+    for (body, status) in [
+        (format!(r#"{{"date": "{today}", "period": "night"}}"#), 201),
+        (r#"{"date": "2026-02-30"}"#.to_string(), 400),
+        (r#"{"date": "2999-01-01"}"#.to_string(), 422),
+    ] {
+        let r = http(a, "POST", "/api/v1/reports", None, Some(body.as_bytes()));
+        assert_eq!(r.status, status, "{body}: {}", String::from_utf8_lossy(&r.body));
+        conforms(&spec, "/api/v1/reports", "post", &r);
+    }
     rt.block_on(server.shutdown()).unwrap();
 }
