@@ -131,8 +131,7 @@ fn operations_match_their_handlers() {
                 // Required, except makeReport's: no body asks for the last 24 hours.
                 let optional = op["operationId"] == "makeReport";
                 assert_eq!(
-                    body["required"],
-                    !optional,
+                    body["required"], !optional,
                     "{at}: the body is required (makeReport's is optional)"
                 );
                 assert!(body["content"]["application/json"]["schema"].is_object());
@@ -355,7 +354,10 @@ fn the_report_request_schema_is_the_parser() {
     let s = schema(&spec, "ReportRequest");
     assert_eq!(
         keys(&s["properties"]),
-        FIELDS.iter().map(|f| f.to_string()).collect::<BTreeSet<_>>(),
+        FIELDS
+            .iter()
+            .map(|f| f.to_string())
+            .collect::<BTreeSet<_>>(),
         "ReportRequest.properties against daemon::reports::FIELDS"
     );
     assert_eq!(s["additionalProperties"], false);
@@ -376,7 +378,10 @@ fn the_report_request_schema_is_the_parser() {
     ] {
         assert!(!v.is_valid(&bad), "the schema accepts {bad}");
         let body = serde_json::to_vec(&bad).unwrap();
-        assert!(ReportRequest::parse(&body).is_err(), "the parser accepts {bad}");
+        assert!(
+            ReportRequest::parse(&body).is_err(),
+            "the parser accepts {bad}"
+        );
     }
 }
 

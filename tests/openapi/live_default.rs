@@ -57,7 +57,12 @@ fn without_auth_token_posts_need_no_token() {
         (r#"{"date": "2999-01-01"}"#.to_string(), 422),
     ] {
         let r = http(a, "POST", "/api/v1/reports", None, Some(body.as_bytes()));
-        assert_eq!(r.status, status, "{body}: {}", String::from_utf8_lossy(&r.body));
+        assert_eq!(
+            r.status,
+            status,
+            "{body}: {}",
+            String::from_utf8_lossy(&r.body)
+        );
         conforms(&spec, "/api/v1/reports", "post", &r);
     }
     rt.block_on(server.shutdown()).unwrap();
