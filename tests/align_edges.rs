@@ -116,3 +116,133 @@ fn samples_on_a_channel_the_session_does_not_list_are_reported_once() {
     );
     assert_eq!(points(&out).len(), 1);
 }
+
+#[test]
+fn a_window_cut_to_exactly_min_window_s_is_still_checked_for_steadiness() {
+    // As `a_window_cut_to_min_window_s_is_kept…` (command 1 at 1328 leaves rows
+    // 1209 ..= 1308, exactly min_window_s = 100 rows), with y stepping 1.5 → 2.5 µm at
+    // 1260, inside those rows. `close` checks a window of at least min_window_s rows
+    // (`keep >= min_window_n`) on every channel: y's 10-row chunk means span 1 µm, over
+    // its band max(0.05, 8·σ/√10) with σ = √(1²/(2·99)) = 0.0711 (one jump of 1 µm in 99
+    // differences): 0.180 µm. So no point for command 0, a not_settled warning naming y;
+    // command 1's point is unaffected (y is 2.5 from 1260 on).
+    let mut s = ideal();
+    for k in 1260..2000 {
+        s.ch[2][k] = Some(2.5);
+    }
+    s.commands.push((1328, cmd(1)));
+    let out = s.align(&cfg());
+    let e = events(&out);
+    assert_eq!(e.len(), 1, "{e:?}");
+    assert_eq!((e[0].code, e[0].command_id), ("not_settled", Some(0)));
+    assert!(
+        e[0].message.contains("the y reading moved by 1.000 µm")
+            && e[0].message.contains("band 0.180 µm"),
+        "{}",
+        e[0].message
+    );
+    let p = points(&out);
+    assert_eq!(p.len(), 1);
+    assert_eq!(p[0].command.command_id, 1);
+    assert_eq!(p[0].mean[2], Some(2.5));
+}
+
+#[test]
+fn the_ring_down_fit_sees_exactly_the_transient_s_before_the_window() {
+    // x rings after the step at 1050: 10 + 3·e^(−12(t))·cos(2π·40·t) µm (t from 1050, in
+    // s; 25 samples a period) plus a seeded ±0.002 µm noise, so the fit has something to
+    // accept. The point's ring-down fit must be exactly `fit_ringdown` of the raw x
+    // readings of the `transient_s` (400 samples) before the window's first sample, the
+    // rows after the command's activation only (`emit`'s `k < start_k` filter): the
+    // same numbers, bit for bit, from the same slice.
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let noise: Vec<f64> = (0..3000).map(|_| rng.random_range(-0.002..0.002)).collect();
+    let x = |k: u64| -> f64 {
+        let v = if k < 1050 {
+            0.0
+        } else {
+            let t = (k - 1050) as f64 / 1000.0;
+            10.0 + 3.0 * (-12.0 * t).exp() * (2.0 * std::f64::consts::PI * 40.0 * t).cos()
+        };
+        // On the count grid, as the harness records it.
+        ((v + noise[k as usize]) * 65536.0).round() / 65536.0
+    };
+    let s = Signal::new(3000, x);
+    let out = s.align(&cfg());
+    let p = one_point(&out);
+    let fit = p.ringdown.as_ref().expect("the ring is fitted");
+    let start = p.first_sample;
+    let lo = start.saturating_sub(400).max(1000);
+    let raw: Vec<f64> = (lo..start).map(x).collect();
+    let want = stagecal::analysis::fit_ringdown(&raw, 1000.0, p.mean[1].unwrap());
+    assert_eq!(Some(fit), want.as_ref(), "window from {start}");
+    // The fit found the ring: 40 Hz damped (f_n = 40.07 Hz for ζ = 12/(2π·40) ≈ 0.048).
+    assert!((fit.natural_frequency_hz - 40.0).abs() < 1.0, "{fit:?}");
+}
+
+/// The ideal step (window 1209 ..= 1508) with y = 1.5 + a·(−1)^k, a = 1/8 µm, and y
+/// stepping up by `h` from row 1359 (150 rows into the window, a chunk boundary).
+fn noisy_y_step(h: f64) -> Signal {
+    let mut s = Signal::new(2200, step);
+    for k in 0..2200usize {
+        let alt = if k % 2 == 0 { 0.125 } else { -0.125 };
+        s.ch[2][k] = Some(1.5 + alt + if k >= 1359 { h } else { 0.0 });
+    }
+    s
+}
+
+#[test]
+fn the_window_check_band_on_another_channel_is_its_noise_band() {
+    // `unsteady` over the 300 window rows for y: the 10-row chunk means are exactly 1.5
+    // and 1.5 + h (five +a and five −a each), span h. First differences: 298 of (2a)² =
+    // 1/16 and, at 1359, (h − 2a)². σ = √((298/16 + (h − 1/4)²)/(2·299)), band =
+    // max(0.05, 8σ/√10):
+    // - h = 457/1024 = 0.446289: σ = √(18.66353/598) = 0.176663, band = 0.446927 > h:
+    //   steady, the point is kept (y's mean: 150 rows at 1.5, 150 at 1.5 + h, the ±a
+    //   cancel). Dividing by 2·301 instead of 2·299 would give band 0.445439 < h;
+    // - h = 29/64 = 0.453125: σ = √(18.66626/598) = 0.176676, band = 0.446969 < h:
+    //   not steady. At the window's end (row 1528, 300 + guard 20 rows in) that sends
+    //   the command back to settling from row 1529 with the smoothing ring emptied: the
+    //   dwell test runs from 1529 + 150 + 10 = 1689, where x (exactly 10) passes at once,
+    //   so the point is the window 1690 ..= 1989, over which y only alternates.
+    let out = noisy_y_step(457.0 / 1024.0).align(&cfg());
+    let p = one_point(&out);
+    assert_eq!((p.first_sample, p.samples), (1209, 300));
+    assert_eq!(p.mean[2], Some(1.5 + 457.0 / 2048.0));
+    let out = noisy_y_step(29.0 / 64.0).align(&cfg());
+    let p = one_point(&out);
+    assert_eq!((p.first_sample, p.samples), (1690, 300));
+    assert_eq!(p.mean[2], Some(1.5 + 29.0 / 64.0));
+}
+
+#[test]
+fn idle_rows_take_the_fast_path_up_to_the_row_before_a_due_command() {
+    // The ideal step in blocks of 100 per channel, with the command pushed before any
+    // block (an operator's command logged ahead of the data). Rows are processed a
+    // block (100 rows) at a time; a batch goes through the fast path when no command is
+    // active and the pending one is not due by the batch's last row. The command is due
+    // at row 1000 (T0 + 1 s): batches [0, 100) … [900, 1000) end at row 999 ≤ 999 ms:
+    // fast, 1000 rows. [1000, 1100) holds it: row by row, until the point is final at
+    // 1528 (inside [1500, 1600), row by row to its end); [1600, 1700) … [1900, 2000):
+    // fast, 400 rows. 1400 in all, and the point is the ideal one.
+    let s = ideal();
+    let hundred = vec![100];
+    let mut frames = s.frames(&[hundred.clone(), hundred.clone(), hundred.clone(), hundred]);
+    frames.sort_by_key(|f| !matches!(f, Frame::Command { .. }));
+    let mut a = Aligner::new(session(), cfg());
+    let mut out = Vec::new();
+    for f in frames {
+        match f {
+            Frame::Block {
+                log_time, block, ..
+            } => out.extend(a.push_block(log_time, &block)),
+            Frame::Command { log_time, command } => out.extend(a.push_command(log_time, command)),
+            _ => unreachable!(),
+        }
+    }
+    assert_eq!(a.idle_rows(), 1400);
+    out.extend(a.finish());
+    let p = one_point(&out);
+    assert_eq!((p.first_sample, p.samples), (1209, 300));
+}
