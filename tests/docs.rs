@@ -55,11 +55,9 @@ const CLAP_FLAGS: [&str; 2] = ["--help", "--version"];
 
 /// Flags the README documents that the binary does not have yet, each with why.
 /// An entry that is no longer missing fails the test (remove it then).
-const KNOWN_MISSING: [(&str, &str, &str); 2] = [
-    // `[capture] transient_s` has no flag yet; the branch of issue 14's "Text output"
-    // adds `--transient-s` to `replay` and `acquire`.
-    ("replay", "--transient-s", "issue 14, Text output"),
-    ("acquire", "--transient-s", "issue 14, Text output"),
+const KNOWN_MISSING: [(&str, &str, &str); 0] = [
+    // Empty: `--transient-s` (issue 14, Text output) now exists on `replay` and
+    // `acquire`, as every `[capture]` key's flag (src/cli/capture.rs tests that).
 ];
 
 #[test]
