@@ -226,7 +226,15 @@ fn idle_rows_take_the_fast_path_up_to_the_row_before_a_due_command() {
     // fast, 1000 rows. [1000, 1100) holds it: row by row, until the point is final at
     // 1528 (inside [1500, 1600), row by row to its end); [1600, 1700) … [1900, 2000):
     // fast, 400 rows. 1400 in all, and the point is the ideal one.
-    let s = ideal();
+    let (idle, out) = in_hundreds_command_first(&ideal());
+    assert_eq!(idle, 1400);
+    let p = one_point(&out);
+    assert_eq!((p.first_sample, p.samples), (1209, 300));
+}
+
+/// `s` in blocks of 100 per channel with its commands pushed before any block; the
+/// rows the idle fast path took and the outputs.
+fn in_hundreds_command_first(s: &Signal) -> (u64, Vec<Output>) {
     let hundred = vec![100];
     let mut frames = s.frames(&[hundred.clone(), hundred.clone(), hundred.clone(), hundred]);
     frames.sort_by_key(|f| !matches!(f, Frame::Command { .. }));
@@ -241,8 +249,26 @@ fn idle_rows_take_the_fast_path_up_to_the_row_before_a_due_command() {
             _ => unreachable!(),
         }
     }
-    assert_eq!(a.idle_rows(), 1400);
+    let idle = a.idle_rows();
     out.extend(a.finish());
-    let p = one_point(&out);
-    assert_eq!((p.first_sample, p.samples), (1209, 300));
+    (idle, out)
+}
+
+#[test]
+fn an_over_range_reading_while_idle_is_reported_not_skipped() {
+    // As above, with x = 600 µm (outside its ±500 µm range) at row 1850, after the
+    // point: the batch [1800, 1900) holds a bad row, so it goes row by row and the
+    // reading is reported (no command active: no command id); idle rows 1400 − 100.
+    let mut s = ideal();
+    s.ch[1][1850] = Some(600.0);
+    let (idle, out) = in_hundreds_command_first(&s);
+    assert_eq!(idle, 1300);
+    let e = events(&out);
+    assert_eq!(e.len(), 1, "{e:?}");
+    assert_eq!(
+        (e[0].code, e[0].command_id, e[0].channel),
+        ("over_range", None, Some(1))
+    );
+    assert_eq!(e[0].log_time, T0 + 1850 * NS);
+    assert_eq!(points(&out).len(), 1);
 }

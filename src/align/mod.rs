@@ -412,7 +412,8 @@ impl Aligner {
         let n = (to - from) as usize;
         let clean = self.channels.iter().all(|c| {
             let (a, b) = c.queue.as_slices();
-            let ok = |v: &f64| *v != GAP && (c.lo..=c.hi).contains(v);
+            // A gap (GAP = −∞) is outside every range, like an over-range reading.
+            let ok = |v: &f64| (c.lo..=c.hi).contains(v);
             a.iter().chain(b).take(n).all(ok)
         });
         if !clean {
