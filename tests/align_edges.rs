@@ -272,3 +272,20 @@ fn an_over_range_reading_while_idle_is_reported_not_skipped() {
     assert_eq!(e[0].log_time, T0 + 1850 * NS);
     assert_eq!(points(&out).len(), 1);
 }
+
+#[test]
+fn motion_in_the_guard_after_the_window_does_not_touch_the_point() {
+    // The ideal step with x moving on by 1 µm from 1509, the first row after the window
+    // 1209 ..= 1508 (the guard rows 1509 ..= 1528 only wait for a next command). The
+    // capture's band check watches the window's rows only (`in_window`): the point is
+    // the ideal one, x exactly 10. Watching the guard row too would see smoothed x reach
+    // 10.1 at 1509, leave the 0.05 µm band and settle again elsewhere.
+    let mut s = ideal();
+    for k in 1509..2000 {
+        s.ch[1][k] = Some(11.0);
+    }
+    let out = s.align(&cfg());
+    let p = one_point(&out);
+    assert_eq!((p.first_sample, p.samples), (1209, 300));
+    assert_eq!(p.mean[1], Some(10.0));
+}

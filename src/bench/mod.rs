@@ -10,7 +10,9 @@
 //!   (`floor.rs`: the fastest honest way to get the counts out, one thread), the
 //!   project's reader loop (`FrameReader` into counts, one thread) and the whole replay
 //!   (read, decode, scale, align, analyze; decoder and aligner on two threads, as
-//!   `stagecal replay` does), with their ratios to the floor; then the peak RSS of a
+//!   `stagecal replay` does), with their ratios to the floor, and on the paper-x file the
+//!   numpy peer (`benches/peer_numpy.py`, when Python and numpy are there; not on the long
+//!   file, whose arrays would take gigabytes in numpy); then the peak RSS of a
 //!   `stagecal replay` child process on the long recording and on a 10-second one; then
 //!   several recordings replayed on one worker thread and on two.
 
