@@ -289,3 +289,24 @@ fn motion_in_the_guard_after_the_window_does_not_touch_the_point() {
     assert_eq!((p.first_sample, p.samples), (1209, 300));
     assert_eq!(p.mean[1], Some(10.0));
 }
+
+#[test]
+fn a_capture_whose_smoothed_output_spans_exactly_the_band_is_kept() {
+    // band_um = 1/16 (dyadic, so the arithmetic is exact) and noise factor 0, so the band
+    // is exactly 1/16 µm. x reads 10 + 5/8 at row 1300 alone, inside the window
+    // 1209 ..= 1508: the smoothed values (sums of ten readings / 10) are 10 and
+    // (100 + 5/8)/10 = 10.0625 exactly, a span of exactly the band, which is "in the
+    // band" (`>` band leaves it). The window's 10-row chunk means span the same 1/16,
+    // steady too. The point keeps the reading: x = (299·10 + 10.625)/300.
+    let mut s = ideal();
+    s.ch[1][1300] = Some(10.625);
+    let c = CaptureConfig {
+        band_um: 1.0 / 16.0,
+        band_noise_factor: 0.0,
+        ..cfg()
+    };
+    let out = s.align(&c);
+    let p = one_point(&out);
+    assert_eq!((p.first_sample, p.samples), (1209, 300));
+    assert_eq!(p.mean[1], Some((299.0 * 10.0 + 10.625) / 300.0));
+}
