@@ -310,3 +310,20 @@ fn a_capture_whose_smoothed_output_spans_exactly_the_band_is_kept() {
     assert_eq!((p.first_sample, p.samples), (1209, 300));
     assert_eq!(p.mean[1], Some((299.0 * 10.0 + 10.625) / 300.0));
 }
+
+#[test]
+fn a_command_inside_the_guard_after_a_full_window_still_cuts_it() {
+    // Command 0's window 1209 ..= 1508 is final only 20 rows (guard_s) later, at 1528.
+    // Command 1 at 1515 comes first: the window keeps the rows at least guard_s before
+    // it, host time ≤ T0 + 1495 ms: 1209 ..= 1495, 287 samples (the y marker at 1508 is
+    // out). Command 1 (x stays 10) settles 160 rows after 1515: window 1676 ..= 1975.
+    let mut s = ideal();
+    s.commands.push((1515, cmd(1)));
+    let out = s.align(&cfg());
+    assert!(events(&out).is_empty(), "{:?}", events(&out));
+    let p = points(&out);
+    assert_eq!(p.len(), 2);
+    assert_eq!((p[0].first_sample, p[0].samples), (1209, 287));
+    assert_eq!(p[0].mean[2], Some((287.0 * 1.5 + 1.0 / 128.0) / 287.0));
+    assert_eq!((p[1].first_sample, p[1].samples), (1676, 300));
+}
