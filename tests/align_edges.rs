@@ -327,3 +327,23 @@ fn a_command_inside_the_guard_after_a_full_window_still_cuts_it() {
     assert_eq!(p[0].mean[2], Some((287.0 * 1.5 + 1.0 / 128.0) / 287.0));
     assert_eq!((p[1].first_sample, p[1].samples), (1676, 300));
 }
+
+#[test]
+fn a_run_of_over_range_readings_is_reported_once_a_new_run_again() {
+    // x over range (600 µm) at 1850 and 1851, in range at 1852, over again at 1853,
+    // after the point: one over_range event per run of consecutive bad rows (1850 and
+    // 1853), none for 1851.
+    let mut s = ideal();
+    for k in [1850, 1851, 1853] {
+        s.ch[1][k] = Some(600.0);
+    }
+    let out = s.align(&cfg());
+    let e = events(&out);
+    let at: Vec<u64> = e.iter().map(|e| (e.log_time - T0) / NS).collect();
+    assert_eq!(at, [1850, 1853], "{e:?}");
+    assert!(e
+        .iter()
+        .all(|e| e.code == "over_range" && e.channel == Some(1)));
+    assert!(e[1].message.contains("at sample 1853"), "{}", e[1].message);
+    assert_eq!(points(&out).len(), 1);
+}
