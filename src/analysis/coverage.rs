@@ -87,8 +87,8 @@ impl Coverage {
     /// `points of planned points, span of planned span um of input, s of planned s`,
     /// or the measured figures and "planned: unknown".
     pub fn summary(&self) -> String {
-        let span = self.input_span_um.map_or("-".into(), one);
-        let dur = self.duration_s.map_or("-".into(), one);
+        let span = self.input_span_um.map_or("unknown".into(), one);
+        let dur = self.duration_s.map_or("unknown".into(), one);
         match &self.planned {
             Some(p) => format!(
                 "{} of {} points, {} of {} um of input, {} of {} s planned",
@@ -133,7 +133,7 @@ impl Coverage {
         }
         self.recovered = true;
         self.reasons.retain(|r| r.code != ShortfallCode::EndedEarly);
-        let dur = self.duration_s.map_or("-".into(), one);
+        let dur = self.duration_s.map_or("unknown".into(), one);
         let message = match &self.planned {
             Some(p) => format!(
                 "recovered after the daemon stopped: {} of {} points, {} of {} s planned",
@@ -356,6 +356,26 @@ mod tests {
         assert_eq!(
             c.why(),
             "recovered after the daemon stopped: 3 points, 12.1 s recorded (planned: unknown)"
+        );
+    }
+
+    #[test]
+    fn an_unknown_span_or_length_reads_as_unknown() {
+        // A run with no points and no sample block: span and length unknown, said in
+        // words (not "- um of input").
+        let c = Coverage {
+            complete: false,
+            planned: None,
+            commands: None,
+            points: 0,
+            input_span_um: None,
+            duration_s: None,
+            recovered: false,
+            reasons: Vec::new(),
+        };
+        assert_eq!(
+            c.summary(),
+            "0 points, unknown um of input, unknown s recorded (planned: unknown)"
         );
     }
 }
