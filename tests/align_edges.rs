@@ -347,3 +347,25 @@ fn a_run_of_over_range_readings_is_reported_once_a_new_run_again() {
     assert!(e[1].message.contains("at sample 1853"), "{}", e[1].message);
     assert_eq!(points(&out).len(), 1);
 }
+
+#[test]
+fn a_window_with_a_gap_cut_by_the_next_command_reports_the_gap() {
+    // The ideal step with z missing 1300 ..= 1309 (inside the window from 1209), and
+    // command 1 at 1400 cutting the window to 1209 ..= 1380. `close` skips the
+    // steadiness check of a spoiled window (its rows hold the gap's −∞) and reports the
+    // gap: the "gap" event when it is met, and one for the window, no not_settled.
+    let mut s = ideal();
+    for k in 1300..1310 {
+        s.ch[3][k] = None;
+    }
+    s.commands.push((1400, cmd(1)));
+    let out = s.align(&cfg());
+    let e = events(&out);
+    assert!(e.iter().all(|e| e.code == "gap"), "{e:?}");
+    assert_eq!(e.len(), 2, "{e:?}");
+    assert!(e[1].message.contains("touches a gap"), "{}", e[1].message);
+    // Command 0 gives no point; command 1 does.
+    let p = points(&out);
+    assert_eq!(p.len(), 1);
+    assert_eq!(p[0].command.command_id, 1);
+}
