@@ -369,3 +369,33 @@ fn a_window_with_a_gap_cut_by_the_next_command_reports_the_gap() {
     assert_eq!(p.len(), 1);
     assert_eq!(p[0].command.command_id, 1);
 }
+
+#[test]
+fn a_window_of_two_smoothing_chunks_is_checked_for_steadiness() {
+    // min_window_s = 0.02 (20 rows, two 10-row chunks). The step alone (no markers),
+    // window from 1209; command 1 at 1248 keeps the rows ≤ 1228 ms: 1209 ..= 1228, 20
+    // rows, which is min_window_s. y steps 1.5 → 2.5 at 1219: chunk means 1.5 and 2.5,
+    // span 1; σ = √(1/(2·19)) = 0.1622, band max(0.05, 8σ/√10) = 0.410 µm: unsteady, no
+    // point for command 0. (`unsteady` needs at least two chunks to compare, and two
+    // are enough.)
+    let mut s = Signal::new(2400, step);
+    for k in 1219..2400 {
+        s.ch[2][k] = Some(2.5);
+    }
+    s.commands.push((1248, cmd(1)));
+    let c = CaptureConfig {
+        min_window_s: 0.02,
+        ..cfg()
+    };
+    let out = s.align(&c);
+    let e = events(&out);
+    assert_eq!(e.len(), 1, "{e:?}");
+    assert_eq!((e[0].code, e[0].command_id), ("not_settled", Some(0)));
+    assert!(
+        e[0].message.contains("the y reading moved by 1.000 µm")
+            && e[0].message.contains("band 0.410 µm"),
+        "{}",
+        e[0].message
+    );
+    assert_eq!(points(&out).len(), 1);
+}
