@@ -399,3 +399,24 @@ fn a_window_of_two_smoothing_chunks_is_checked_for_steadiness() {
     );
     assert_eq!(points(&out).len(), 1);
 }
+
+#[test]
+fn another_channel_spanning_exactly_its_band_is_steady() {
+    // band_um = 1/16 and noise factor 0: every band is exactly 1/16 µm. y steps by
+    // exactly 1/16 at 1359 (a chunk boundary of the window 1209 ..= 1508): its chunk
+    // means are 1.5 and 1.5625, a span of exactly the band, which is steady (`>` band is
+    // not): the point is kept where it is.
+    let mut s = Signal::new(2000, step);
+    for k in 1359..2000 {
+        s.ch[2][k] = Some(1.5 + 1.0 / 16.0);
+    }
+    let c = CaptureConfig {
+        band_um: 1.0 / 16.0,
+        band_noise_factor: 0.0,
+        ..cfg()
+    };
+    let out = s.align(&c);
+    let p = one_point(&out);
+    assert_eq!((p.first_sample, p.samples), (1209, 300));
+    assert_eq!(p.mean[2], Some(1.5 + 1.0 / 32.0));
+}
