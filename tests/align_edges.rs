@@ -420,3 +420,24 @@ fn another_channel_spanning_exactly_its_band_is_steady() {
     assert_eq!((p.first_sample, p.samples), (1209, 300));
     assert_eq!(p.mean[2], Some(1.5 + 1.0 / 32.0));
 }
+
+#[test]
+fn a_one_sample_window_has_a_mean_and_no_sd() {
+    // min_window_s = 0.001 (one row). Command 1 at 1229 keeps the rows ≤ 1209 ms of
+    // command 0's window: 1209 alone. Its point has the readings of row 1209 as means
+    // and no SD (n − 1 = 0: undefined, not 0 and not NaN).
+    let mut s = Signal::new(2400, step);
+    s.commands.push((1229, cmd(1)));
+    let c = CaptureConfig {
+        min_window_s: 0.001,
+        ..cfg()
+    };
+    let out = s.align(&c);
+    let p = points(&out);
+    assert_eq!(
+        (p[0].command.command_id, p[0].first_sample, p[0].samples),
+        (0, 1209, 1)
+    );
+    assert_eq!(p[0].mean, [Some(32.0), Some(10.0), Some(1.5), Some(-2.25)]);
+    assert_eq!(p[0].sd, [None; 4]);
+}
