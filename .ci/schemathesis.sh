@@ -54,7 +54,8 @@ run_case() {
         echo "out_dir = \"$dir/reports\""
     } >"$dir/stagecal.toml"
 
-    "$bin" serve --config "$dir/stagecal.toml" --bind 127.0.0.1:0 2>"$dir/daemon.log" &
+    # The listening line is on stdout, the log on stderr: both into daemon.log.
+    "$bin" serve --config "$dir/stagecal.toml" --bind 127.0.0.1:0 >"$dir/daemon.log" 2>&1 &
     pid=$!
     local url=
     for _ in $(seq 1 300); do
