@@ -90,20 +90,11 @@ fn samples_on_a_channel_the_session_does_not_list_are_reported_once() {
     assert!(events(&out).is_empty(), "an empty block is no samples");
     out.extend(a.push_block(T0 + 99 * NS, &stray(0, 100)));
     out.extend(a.push_block(T0 + 199 * NS, &stray(100, 100)));
-    for f in ideal().frames(&[
-        vec![usize::MAX],
-        vec![usize::MAX],
-        vec![usize::MAX],
-        vec![usize::MAX],
-    ]) {
-        match f {
-            Frame::Block {
-                log_time, block, ..
-            } => out.extend(a.push_block(log_time, &block)),
-            Frame::Command { log_time, command } => out.extend(a.push_command(log_time, command)),
-            _ => unreachable!(),
-        }
-    }
+    let whole = vec![usize::MAX];
+    out.extend(feed(
+        &mut a,
+        ideal().frames(&[whole.clone(), whole.clone(), whole.clone(), whole]),
+    ));
     out.extend(a.finish());
     let e = events(&out);
     assert_eq!(e.len(), 1, "{e:?}");
@@ -239,16 +230,7 @@ fn in_hundreds_command_first(s: &Signal) -> (u64, Vec<Output>) {
     let mut frames = s.frames(&[hundred.clone(), hundred.clone(), hundred.clone(), hundred]);
     frames.sort_by_key(|f| !matches!(f, Frame::Command { .. }));
     let mut a = Aligner::new(session(), cfg());
-    let mut out = Vec::new();
-    for f in frames {
-        match f {
-            Frame::Block {
-                log_time, block, ..
-            } => out.extend(a.push_block(log_time, &block)),
-            Frame::Command { log_time, command } => out.extend(a.push_command(log_time, command)),
-            _ => unreachable!(),
-        }
-    }
+    let mut out = feed(&mut a, frames);
     let idle = a.idle_rows();
     out.extend(a.finish());
     (idle, out)

@@ -193,18 +193,7 @@ impl Signal {
     pub fn align_cut(&self, config: &CaptureConfig, sizes: &[Vec<usize>; 4]) -> Vec<Output> {
         config.validate().unwrap();
         let mut a = Aligner::new(session(), config.clone());
-        let mut out = Vec::new();
-        for f in self.frames(sizes) {
-            match f {
-                Frame::Block {
-                    log_time, block, ..
-                } => out.extend(a.push_block(log_time, &block)),
-                Frame::Command { log_time, command } => {
-                    out.extend(a.push_command(log_time, command))
-                }
-                _ => unreachable!(),
-            }
-        }
+        let mut out = feed(&mut a, self.frames(sizes));
         out.extend(a.finish());
         out
     }
@@ -271,4 +260,19 @@ pub fn ideal() -> Signal {
         s.ch[2][k] = Some(v);
     }
     s
+}
+
+/// Pushes `frames` (blocks and commands) into `a`; what it said meanwhile.
+pub fn feed(a: &mut Aligner, frames: impl IntoIterator<Item = Frame>) -> Vec<Output> {
+    let mut out = Vec::new();
+    for f in frames {
+        match f {
+            Frame::Block {
+                log_time, block, ..
+            } => out.extend(a.push_block(log_time, &block)),
+            Frame::Command { log_time, command } => out.extend(a.push_command(log_time, command)),
+            _ => unreachable!("the harness makes blocks and commands only"),
+        }
+    }
+    out
 }
