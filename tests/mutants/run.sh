@@ -26,6 +26,15 @@ if ! command -v cargo-mutants >/dev/null; then
     echo "run.sh: cargo-mutants is not installed: cargo install --locked cargo-mutants" >&2
     exit 2
 fi
+# Each mutant is one incremental build and a test run, and the build is most of it: no
+# debug info (nothing here needs a backtrace) and the mold linker when it is installed
+# (`apt-get install mold`) take it from about 9 s to 5 s on the 2-core machine. Neither
+# changes what the code computes.
+export CARGO_PROFILE_TEST_DEBUG=${CARGO_PROFILE_TEST_DEBUG:-0}
+export CARGO_PROFILE_DEV_DEBUG=${CARGO_PROFILE_DEV_DEBUG:-0}
+if command -v mold >/dev/null && [[ -z ${RUSTFLAGS:-} ]]; then
+    export RUSTFLAGS="-C link-arg=-fuse-ld=mold"
+fi
 args=(-C --lib)
 for t in "${tests[@]}"; do args+=(-C "--test=$t"); done
 exec cargo mutants -f "src/$room/**" --timeout-multiplier 4 --minimum-test-timeout 60 \
