@@ -170,6 +170,29 @@ fn the_ring_down_fit_sees_exactly_the_transient_s_before_the_window() {
     assert_eq!(Some(fit), want.as_ref(), "window from {start}");
     // The fit found the ring: 40 Hz damped (f_n = 40.07 Hz for ζ = 12/(2π·40) ≈ 0.048).
     assert!((fit.natural_frequency_hz - 40.0).abs() < 1.0, "{fit:?}");
+    // Deferred (replay fits on another thread): the point carries exactly those samples
+    // instead of the fit, and fitting them gives the same fit, bit for bit.
+    let mut a = stagecal::align::Aligner::new(session(), cfg());
+    a.defer_ringdown();
+    let mut deferred = feed(
+        &mut a,
+        s.frames(&[vec![700], vec![700], vec![700], vec![700]]),
+    );
+    deferred.extend(a.finish());
+    let d = one_point(&deferred);
+    assert_eq!(d.ringdown, None);
+    let pending = d
+        .pending_fit
+        .as_ref()
+        .expect("the ring-down is handed over");
+    assert_eq!(pending.samples, raw);
+    assert_eq!(pending.sample_rate_hz, 1000.0);
+    assert_eq!(Some(pending.settled_um), p.mean[1]);
+    assert_eq!(pending.fit().as_ref(), Some(fit));
+    assert_eq!(
+        (d.first_sample, d.samples, d.mean),
+        (p.first_sample, p.samples, p.mean)
+    );
 }
 
 /// The ideal step (window 1209 ..= 1508) with y = 1.5 + a·(−1)^k, a = 1/8 µm, and y

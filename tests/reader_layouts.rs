@@ -130,6 +130,81 @@ fn shipped_recordings_read_the_same_indexed_and_streamed() {
     }
 }
 
+/// Every frame until the first error, and the error's message.
+fn frames_until_error(r: FrameReader<impl std::io::Read>) -> (Vec<Frame>, Option<String>) {
+    let mut ok = Vec::new();
+    for f in r {
+        match f {
+            Ok(f) => ok.push(f),
+            Err(e) => return (ok, Some(e.to_string())),
+        }
+    }
+    (ok, None)
+}
+
+#[test]
+fn any_number_of_chunk_workers_gives_the_same_frames_and_the_same_first_error() {
+    // Chunks are fetched on worker threads (worker w of n takes chunks w, w + n, ...):
+    // the frames, and where a damaged chunk stops them, must not depend on n. paper-x
+    // rewritten topic by topic in 64 KiB chunks: many chunks, overlapping in time.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("by-topic.mcap");
+    rewrite(
+        &recording("paper-x.mcap"),
+        &file,
+        Layout {
+            compression: Some(mcap::Compression::Zstd),
+            chunk_size: Some(64 << 10),
+            by_topic: true,
+            indexed: true,
+        },
+    );
+    let streamed = frames(FrameReader::open_streaming(recording("paper-x.mcap")).unwrap());
+    for workers in 1..=4 {
+        let r = FrameReader::open_with_workers(&file, workers).unwrap();
+        assert!(r.is_indexed());
+        let got = frames(r);
+        assert_eq!(got.len(), streamed.len(), "{workers} workers");
+        // The by-topic file has the same messages; in log-time order they tie-break
+        // by file order, so compare as sets of (log time, frame) per topic order.
+        let key = |f: &Frame| format!("{f:?}");
+        let mut a: Vec<String> = got.iter().map(key).collect();
+        let mut b: Vec<String> = streamed.iter().map(key).collect();
+        a.sort();
+        b.sort();
+        assert!(a == b, "{workers} workers: other frames");
+    }
+    // A damaged chunk halfway through: the CRC check fails in a worker; the reader
+    // gives every frame before that chunk's, then the error, whatever the count.
+    let bytes = std::fs::read(recording("paper-x.mcap")).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let mut chunks = summary.chunk_indexes.clone();
+    chunks.sort_by_key(|c| c.chunk_start_offset);
+    assert!(chunks.len() >= 4, "{} chunks", chunks.len());
+    let c = &chunks[chunks.len() / 2];
+    let at = (c.chunk_start_offset + c.chunk_length - 16) as usize;
+    let mut damaged = bytes.clone();
+    damaged[at] ^= 0x55;
+    let bad = dir.path().join("damaged.mcap");
+    std::fs::write(&bad, &damaged).unwrap();
+    let one = frames_until_error(FrameReader::open_with_workers(&bad, 1).unwrap());
+    let err = one.1.clone().expect("the damaged chunk is an error");
+    assert!(
+        err.contains(&format!("byte {}", c.chunk_start_offset)),
+        "names the chunk: {err}"
+    );
+    assert!(
+        !one.0.is_empty() && one.0.len() < streamed.len(),
+        "{}",
+        one.0.len()
+    );
+    for workers in 2..=4 {
+        let n = frames_until_error(FrameReader::open_with_workers(&bad, workers).unwrap());
+        assert_eq!(n.1, one.1, "{workers} workers: the error");
+        assert!(n.0 == one.0, "{workers} workers: the frames before it");
+    }
+}
+
 #[test]
 fn every_layout_replays_to_the_same_report() {
     let dir = tempfile::tempdir().unwrap();

@@ -51,3 +51,49 @@ fn paper_y_regenerates_identically() {
 fn paper_resolution_x_regenerates_identically() {
     check("paper-resolution-x", 3);
 }
+
+/// Replay fits the ring-downs on a thread of its own (the aligner defers them): its
+/// dynamics must be exactly those of an aligner that fits each ring-down as it captures
+/// the point, on every shipped recording with a ring (paper-x and paper-y).
+#[test]
+fn replay_fits_the_same_ring_downs_as_the_aligner_inline() {
+    use stagecal::align::{Aligner, CaptureConfig, Output};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for name in ["paper-x", "paper-y"] {
+        let path = root.join(format!("recordings/{name}.mcap"));
+        let mut aligner: Option<Aligner> = None;
+        let mut fits = Vec::new();
+        let mut take = |o: Vec<Output>| {
+            for x in o {
+                if let Output::Point(p) = x {
+                    assert!(p.pending_fit.is_none(), "{name}: not deferred");
+                    fits.extend(p.ringdown);
+                }
+            }
+        };
+        for f in frames(&path) {
+            match f {
+                Frame::Session { session, .. } => {
+                    aligner = Some(Aligner::new(session, CaptureConfig::default()))
+                }
+                Frame::Block {
+                    log_time, block, ..
+                } => take(aligner.as_mut().unwrap().push_block(log_time, &block)),
+                Frame::Command { log_time, command } => {
+                    take(aligner.as_mut().unwrap().push_command(log_time, command))
+                }
+                _ => {}
+            }
+        }
+        take(aligner.unwrap().finish());
+        assert!(fits.len() >= 10, "{name}: only {} ring-downs", fits.len());
+        let run =
+            stagecal::pipeline::replay::replay_file(&path, &CaptureConfig::default(), &|_| {})
+                .unwrap();
+        assert_eq!(
+            run.dynamics,
+            stagecal::analysis::summarize_dynamics(&fits),
+            "{name}"
+        );
+    }
+}

@@ -5,7 +5,7 @@
 //! point with its ring-down fit ([`Aligner::emit`]); a window that touches a gap or an
 //! over-range sample gives an event, never a mean.
 
-use super::{Active, Aligner, Captured, Output, Phase, ROLE_SLOTS};
+use super::{Active, Aligner, Captured, Output, PendingFit, Phase, ROLE_SLOTS};
 use crate::model::{fmt_time_ns, Level};
 
 impl Aligner {
@@ -167,15 +167,23 @@ impl Aligner {
         let window_start_ns = a.row_ns.first().copied().unwrap_or(start_ns);
         let settled = mean[a.role_slot].unwrap_or(0.0);
         // The `transient_s` of raw output that ends where the window starts.
-        let before: Vec<f64> = a
+        let mut samples: Vec<f64> = a
             .transient
             .iter()
             .filter(|(k, _)| *k < start_k)
             .map(|(_, v)| *v)
             .collect();
-        let transient = &before[before.len().saturating_sub(self.transient_n)..];
-        let ringdown =
-            crate::analysis::fit_ringdown(transient, self.session.daq.sample_rate_hz, settled);
+        samples.drain(..samples.len().saturating_sub(self.transient_n));
+        let pending = PendingFit {
+            samples,
+            sample_rate_hz: self.session.daq.sample_rate_hz,
+            settled_um: settled,
+        };
+        let (ringdown, pending_fit) = if self.defer_fits {
+            (None, Some(pending))
+        } else {
+            (pending.fit(), None)
+        };
         self.out.push(Output::Point(Captured {
             settle_s: ((window_start_ns - a.command_ns as f64) * 1e-9).max(0.0),
             command: a.command,
@@ -186,6 +194,7 @@ impl Aligner {
             mean,
             sd,
             ringdown,
+            pending_fit,
         }));
     }
 }

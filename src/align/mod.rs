@@ -64,6 +64,28 @@ pub struct Captured {
     pub settle_s: f64,
     /// Damped-sinusoid fit of the ring-down before the window, when one was found.
     pub ringdown: Option<crate::analysis::RingdownFit>,
+    /// The ring-down still to be fitted, when the aligner defers fits
+    /// ([`Aligner::defer_ringdown`]); `ringdown` is then `None` until it is.
+    pub pending_fit: Option<PendingFit>,
+}
+
+/// The raw output before a capture window, for a ring-down fit made later (on another
+/// thread: replay fits while the aligner goes on).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PendingFit {
+    /// The `transient_s` of raw output that ends where the window starts, µm.
+    pub samples: Vec<f64>,
+    /// Samples per second.
+    pub sample_rate_hz: f64,
+    /// The window's mean of the output, µm (what the ring decays to).
+    pub settled_um: f64,
+}
+
+impl PendingFit {
+    /// The fit the aligner would have made ([`crate::analysis::fit_ringdown`]).
+    pub fn fit(&self) -> Option<crate::analysis::RingdownFit> {
+        crate::analysis::fit_ringdown(&self.samples, self.sample_rate_hz, self.settled_um)
+    }
 }
 
 /// Something the aligner noticed.
@@ -183,6 +205,8 @@ pub struct Aligner {
     unknown_reported: Vec<u32>,
     /// Rows dropped by [`Self::skip_idle`].
     idle_rows: u64,
+    /// Hand ring-downs out as [`PendingFit`]s instead of fitting them.
+    defer_fits: bool,
 }
 
 impl Aligner {
@@ -233,6 +257,7 @@ impl Aligner {
             over_reported: vec![None; nch],
             unknown_reported: Vec::new(),
             idle_rows: 0,
+            defer_fits: false,
         }
     }
 
@@ -425,6 +450,13 @@ impl Aligner {
         }
         self.idle_rows += n as u64;
         true
+    }
+
+    /// From now on, points carry their ring-down as a [`PendingFit`] for the caller to
+    /// fit (where it likes: replay fits on another thread) instead of a fitted
+    /// `ringdown`. The fit is the same function of the same samples either way.
+    pub fn defer_ringdown(&mut self) {
+        self.defer_fits = true;
     }
 
     /// Rows the idle fast path dropped without looking at them one by one (a performance

@@ -428,12 +428,13 @@ fn versus_floor(path: &Path, what: &str) -> anyhow::Result<(f64, crate::report::
         ms(samples, t_floor)
     );
     println!(
-        "    reader loop (FrameReader: checked frames, one SampleBlock per message), 1 thread: {t_bare:.3} s = {:.1} M samples/s = {:.2}x the floor",
+        "    reader loop (FrameReader: checked frames, one SampleBlock per message), chunks fetched on {} worker thread(s): {t_bare:.3} s = {:.1} M samples/s = {:.2}x the floor",
+        crate::format::decode_workers(),
         ms(samples, t_bare),
         t_bare / t_floor
     );
     println!(
-        "    replay (read + decode + scale + align + analyze + dynamics), decoder and aligner on two threads: {t_replay:.3} s = {:.1} M samples/s, {} points = {:.2}x the floor",
+        "    replay (read + decode + scale + align + analyze + dynamics): chunk workers, decoder, aligner and fitter threads: {t_replay:.3} s = {:.1} M samples/s, {} points = {:.2}x the floor",
         ms(samples, t_replay),
         run.points.len(),
         t_replay / t_floor
@@ -569,20 +570,57 @@ fn bench_replay(
         generate(&p, scaling_seconds, 20 + i as u64)?;
         paths.push(p);
     }
+    // Cores, not threads: one recording already keeps two cores busy (chunk workers,
+    // decoder, aligner, fitter), so the figure is the same replay (one worker per core)
+    // confined to one core, then on all of them.
     let mut times = Vec::new();
-    for threads in [1usize, 2] {
-        let t = Instant::now();
-        crate::pipeline::replay::replay(&paths, &CaptureConfig::default(), threads, &|_| {})?;
-        times.push(t.elapsed().as_secs_f64());
+    for one_core in [true, false] {
+        let run = || {
+            let t = Instant::now();
+            crate::pipeline::replay::replay(&paths, &CaptureConfig::default(), 0, &|_| {})?;
+            anyhow::Ok(t.elapsed().as_secs_f64())
+        };
+        let t = if one_core { on_one_core(run)? } else { run()? };
+        times.push(t);
     }
     println!(
-        "  {files} recordings of {scaling_seconds:.0} s: {:.2} s on 1 worker thread, {:.2} s on 2: speed-up {:.2}x ({} cores)",
+        "  {files} recordings of {scaling_seconds:.0} s: {:.2} s on 1 core, {:.2} s on {}: speed-up {:.2}x (goal >= 1.8 on 2)",
         times[0],
         times[1],
-        times[0] / times[1],
-        cores()
+        cores(),
+        times[0] / times[1]
     );
     Ok(())
+}
+
+/// Runs `f` with this thread, and every thread it starts, on one core (the first this
+/// process may use), then restores the cores it had. Linux `sched_setaffinity`.
+fn on_one_core<T>(f: impl FnOnce() -> anyhow::Result<T>) -> anyhow::Result<T> {
+    // SAFETY: cpu_set_t is plain data, zeroed is the empty set; the calls only read and
+    // write the sets passed, for the calling thread (pid 0).
+    unsafe {
+        let mut old: libc::cpu_set_t = std::mem::zeroed();
+        let size = std::mem::size_of::<libc::cpu_set_t>();
+        if libc::sched_getaffinity(0, size, &mut old) != 0 {
+            anyhow::bail!("sched_getaffinity: {}", std::io::Error::last_os_error());
+        }
+        let first = (0..libc::CPU_SETSIZE as usize)
+            .find(|&c| libc::CPU_ISSET(c, &old))
+            .context("this process may run on no core")?;
+        let mut one: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(first, &mut one);
+        if libc::sched_setaffinity(0, size, &one) != 0 {
+            anyhow::bail!("sched_setaffinity: {}", std::io::Error::last_os_error());
+        }
+        let r = f();
+        if libc::sched_setaffinity(0, size, &old) != 0 {
+            anyhow::bail!(
+                "sched_setaffinity (restoring): {}",
+                std::io::Error::last_os_error()
+            );
+        }
+        r
+    }
 }
 
 /// Peak resident set size of this process, KiB (Linux `/proc/self/status` VmHWM).

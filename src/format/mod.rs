@@ -13,7 +13,7 @@ pub mod schemas;
 pub mod summary;
 pub mod writer;
 
-pub use reader::{FrameReader, Gap};
+pub use reader::{decode_workers, FrameReader, Gap};
 pub use recorder::{Recorder, RecorderConfig, RecorderSummary};
 pub use schemas::TopicKind;
 pub use writer::{RecordingWriter, WriteSummary};

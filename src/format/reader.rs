@@ -46,6 +46,7 @@ pub const MAX_SAMPLE_RATE_HZ: f64 = 204_800.0;
 /// Device against host clock, relative: the USB-4432 is specified at tens of ppm.
 const CLOCK_TOLERANCE: f64 = 1e-3;
 
+pub use indexed::decode_workers;
 use source::mcap_record_name;
 pub(crate) use source::{check_record, messages, SourceError};
 pub use source::{mcap_options, record_limit, MAX_RECORD_BYTES, MIN_RECORD_LIMIT};
@@ -86,7 +87,7 @@ impl<R: Read> Read for Counting<R> {
 /// Where messages come from: the file's chunk indexes (a file with a summary), or the
 /// byte stream in file order (a live or truncated file, any other reader).
 enum Inner<R> {
-    Stream(source::Source<Counting<source::Framed<R>>>),
+    Stream(Box<source::Source<Counting<source::Framed<R>>>>),
     Indexed(indexed::Indexed),
 }
 
@@ -178,6 +179,13 @@ impl FrameReader<std::io::BufReader<std::fs::File>> {
     /// bounded by the overlap); any other file (live, truncated, unchunked, an index
     /// that cannot be trusted) is read as a stream in file order.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, FormatError> {
+        FrameReader::open_with_workers(path, decode_workers())
+    }
+
+    /// [`FrameReader::open`] with `workers` threads (at least one) reading and
+    /// decompressing the chunks of an indexed file ahead of the reader; the frames are
+    /// the same for any number.
+    pub fn open_with_workers(path: impl AsRef<Path>, workers: usize) -> Result<Self, FormatError> {
         let p = path.as_ref();
         let mut r = FrameReader::open_streaming(p)?;
         if let Some(summary) = super::summary::read_summary(p)? {
@@ -189,7 +197,8 @@ impl FrameReader<std::io::BufReader<std::fs::File>> {
             let file = std::fs::File::open(p).map_err(io)?;
             let limit = record_limit(Some(len));
             if let Some(plan) =
-                indexed::Indexed::plan(file, len, &summary, limit, r.bytes.clone()).map_err(io)?
+                indexed::Indexed::plan(file, len, &summary, limit, workers, r.bytes.clone())
+                    .map_err(io)?
             {
                 r.inner = Inner::Indexed(plan);
             }
@@ -240,7 +249,7 @@ impl<R: Read> FrameReader<R> {
         };
         FrameReader {
             path: path.into(),
-            inner: Inner::Stream(source::Source::new(counting, mcap_options(len))),
+            inner: Inner::Stream(Box::new(source::Source::new(counting, mcap_options(len)))),
             bytes,
             len,
             heap: BinaryHeap::new(),

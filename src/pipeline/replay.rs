@@ -10,10 +10,10 @@
 //! pool per call anyway; and the results keep the files' order by writing each into
 //! its own slot, with no new dependency in the daemon's tree.
 
-use crate::align::{Aligner, CaptureConfig, Output};
+use crate::align::{Aligner, CaptureConfig, Captured, Output, PendingFit};
 use crate::analysis::coverage::{Observed, SESSION_STOPPED};
 use crate::format::{FormatError, FrameReader};
-use crate::model::Frame;
+use crate::model::{Frame, Session};
 use crate::report::{build_run_observed, Report, RunReport};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -31,8 +31,10 @@ pub fn replay_file(
 ) -> Result<RunReport, FormatError> {
     let reader = FrameReader::open(path)?;
     let name = path.display().to_string();
-    // Decoding (read, decompress, protobuf) runs on its own thread, alignment and
-    // analysis on this one: the two halves overlap on two cores. The channel is
+    // Decoding (the messages in log-time order, protobuf, the reader's checks) runs on
+    // its own thread, reading and decompressing chunks on the reader's workers
+    // (`format::decode_workers`), alignment and analysis on this one, the ring-down
+    // fits on another (`align_frames`): the parts overlap on all cores. The channel is
     // bounded (64 frames, ~2.5 MiB of samples at 102.4 kS/s): the reader waits for
     // the aligner, never the other way round, and memory stays flat.
     let (tx, rx) = flume::bounded::<(Result<Frame, FormatError>, u64)>(64);
@@ -63,6 +65,48 @@ fn align_frames(
     frames: impl Iterator<Item = (Result<Frame, FormatError>, u64)>,
     progress: &dyn Fn(u64),
 ) -> Result<RunReport, FormatError> {
+    // The ring-down fits (the dynamics, a sixth of a full-rate replay's work) run on a
+    // thread of their own while the aligner goes on: the aligner hands each point's
+    // ring-down over as it captures the point, and the fits are put back in the points
+    // at the end. The same function of the same samples as fitting in the aligner. The
+    // channel is bounded (8 ring-downs, 2 MiB at 102.4 kS/s and 0.3 s): the aligner
+    // waits for the fits, never the other way round.
+    let (tx, rx) = flume::bounded::<(usize, PendingFit)>(8);
+    std::thread::scope(|s| {
+        let fitter = s.spawn(move || {
+            rx.into_iter()
+                .map(|(i, p)| (i, p.fit()))
+                .collect::<Vec<_>>()
+        });
+        let run = align_points(name, capture, frames, progress, &tx);
+        drop(tx);
+        let fits = fitter.join().unwrap_or_default();
+        run.map(|mut a| {
+            for (i, fit) in fits {
+                if let Some(c) = a.captured.get_mut(i) {
+                    c.ringdown = fit;
+                }
+            }
+            build_run_observed(name, &a.session, &a.captured, a.warnings, &a.observed)
+        })
+    })
+}
+
+/// A run's points (their ring-downs not yet fitted) and what its report needs besides.
+struct Aligned {
+    captured: Vec<Captured>,
+    session: Session,
+    warnings: Vec<String>,
+    observed: Observed,
+}
+
+fn align_points(
+    name: &str,
+    capture: &CaptureConfig,
+    frames: impl Iterator<Item = (Result<Frame, FormatError>, u64)>,
+    progress: &dyn Fn(u64),
+    fits: &flume::Sender<(usize, PendingFit)>,
+) -> Result<Aligned, FormatError> {
     let name = name.to_string();
     let mut aligner: Option<Aligner> = None;
     let mut captured = Vec::new();
@@ -75,10 +119,16 @@ fn align_frames(
         ..Observed::default()
     };
     let mut samples_end = 0u64;
-    let take = |outs: Vec<Output>, captured: &mut Vec<_>, warnings: &mut Vec<String>| {
+    let take = |outs: Vec<Output>, captured: &mut Vec<Captured>, warnings: &mut Vec<String>| {
         for o in outs {
             match o {
-                Output::Point(p) => captured.push(p),
+                Output::Point(mut p) => {
+                    if let Some(pending) = p.pending_fit.take() {
+                        // Only fails when the fitter is gone (it panicked): no fit.
+                        let _ = fits.send((captured.len(), pending));
+                    }
+                    captured.push(p)
+                }
                 Output::Event(e) => warnings.push(e.message),
             }
         }
@@ -94,7 +144,9 @@ fn align_frames(
         match item {
             Ok(Frame::Session { session: s, .. }) => {
                 session = Some(s.clone());
-                aligner = Some(Aligner::new(s, capture.clone()));
+                let mut a = Aligner::new(s, capture.clone());
+                a.defer_ringdown();
+                aligner = Some(a);
             }
             Ok(Frame::Block {
                 log_time, block, ..
@@ -140,9 +192,12 @@ fn align_frames(
         warnings.push(format!("{name}: no point was captured"));
     }
     observed.duration_s = Some(samples_end as f64 / session.daq.sample_rate_hz);
-    Ok(build_run_observed(
-        &name, &session, &captured, warnings, &observed,
-    ))
+    Ok(Aligned {
+        captured,
+        session,
+        warnings,
+        observed,
+    })
 }
 
 /// Replays each of `paths` on up to `threads` worker threads (0: one per core): the

@@ -38,6 +38,14 @@ pub async fn stalled(addr: SocketAddr) -> TcpStream {
     )
     .await
     .unwrap();
+    // The server accepts connections in order: once a later one is answered, this one
+    // has been accepted and is open in the server (a test that signals the daemon right
+    // after would otherwise race the accept on a loaded machine).
+    let health = get(addr, "/healthz").await;
+    assert_eq!(health.status, 200, "GET /healthz after the stalled request");
+    // And its task has had the time to read the headers (a connection whose request
+    // has not been read yet is idle to a graceful shutdown, closed at once).
+    tokio::time::sleep(Duration::from_millis(200)).await;
     s
 }
 

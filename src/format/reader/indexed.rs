@@ -17,6 +17,14 @@
 //! outside the data section or overlapping in bytes, a message outside every chunk) is
 //! read by the streaming source instead, which reports what is wrong with it.
 //!
+//! Chunks are independent, so reading, decompressing and checking them (most of the
+//! cost of reading a recording) runs ahead on worker threads ([`decode_workers`]): worker
+//! `w` of `n` fetches chunks `w, w + n, …` of the load order into a bounded channel of
+//! its own (two chunks), and the reader takes them back in load order, so the messages
+//! and the first error come out exactly as one thread would give them. Decompressed
+//! buffers go back to the workers for reuse. Memory: at most three chunks a worker
+//! besides the overlapping ones.
+//!
 //! Why not `mcap::sans_io::IndexedReader`: it neither checks chunk CRCs nor reads the
 //! schema and channel records inside chunks, and the summary it starts from comes from
 //! the crate's summary reader (see [`crate::format::summary`]).
@@ -34,22 +42,38 @@ use std::io::{Read, Seek, SeekFrom};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
+/// Worker threads fetching chunks ahead of the reader: one per core beyond the one the
+/// reader's consumer (the aligner) needs, at least one, at most four (decompression
+/// stops being the bottleneck well before that).
+pub fn decode_workers() -> usize {
+    std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .saturating_sub(1)
+        .clamp(1, 4)
+}
+
+/// Chunks each worker may have fetched ahead of the reader.
+const AHEAD: usize = 2;
+
+/// What a worker hands back for one chunk: its checked, decompressed records.
+type Fetched = Result<Vec<u8>, String>;
+
 /// A message waiting in a loaded chunk: (log time, chunk offset, record offset, slot).
 type Waiting = Reverse<(u64, u64, usize, usize)>;
 
 /// Messages of an indexed file in log-time order; nothing after the first error.
 pub(crate) struct Indexed {
-    file: File,
-    limit: u64,
     /// Chunk indexes in load order: (message start time, chunk offset).
-    chunks: Vec<ChunkIndex>,
+    chunks: Arc<Vec<ChunkIndex>>,
     next: usize,
+    /// Worker `w`'s chunks, in load order (chunk `i` comes from worker `i % n`).
+    fetched: Vec<flume::Receiver<Fetched>>,
+    /// Emptied chunk buffers, back to the workers.
+    free: flume::Sender<Vec<u8>>,
     /// Decompressed chunks and how many of their messages are still waiting.
     slots: Vec<(Vec<u8>, usize)>,
     waiting: BinaryHeap<Waiting>,
     channels: ChannelAccumulator<'static>,
-    /// The compressed bytes of the chunk being loaded (reused).
-    raw: Vec<u8>,
     /// How far into the file the loaded chunks reach (for errors).
     bytes: Arc<AtomicU64>,
     done: bool,
@@ -65,6 +89,7 @@ impl Indexed {
         len: u64,
         summary: &Summary,
         limit: u64,
+        workers: usize,
         bytes: Arc<AtomicU64>,
     ) -> std::io::Result<Option<Indexed>> {
         if summary.chunk_indexes.is_empty() {
@@ -114,15 +139,39 @@ impl Indexed {
         }
         let mut chunks = summary.chunk_indexes.clone();
         chunks.sort_by_key(|c| (c.message_start_time, c.chunk_start_offset));
+        let chunks = Arc::new(chunks);
+        let file = Arc::new(file);
+        let workers = workers.clamp(1, chunks.len().max(1));
+        // Bounded by what can be in flight; a buffer that does not fit is freed.
+        let (free, free_rx) = flume::bounded::<Vec<u8>>(workers * (AHEAD + 1));
+        let mut fetched = Vec::with_capacity(workers);
+        for w in 0..workers {
+            let (tx, rx) = flume::bounded::<Fetched>(AHEAD);
+            let (file, chunks, free_rx) = (file.clone(), chunks.clone(), free_rx.clone());
+            std::thread::Builder::new()
+                .name("stagecal-chunks".into())
+                .spawn(move || {
+                    let mut raw = Vec::new();
+                    for ci in chunks.iter().skip(w).step_by(workers) {
+                        let buf = free_rx.try_recv().unwrap_or_default();
+                        let r = fetch(&file, ci, limit, &mut raw, buf);
+                        // An error ends this worker: the reader stops at it.
+                        let last = r.is_err();
+                        if tx.send(r).is_err() || last {
+                            break;
+                        }
+                    }
+                })?;
+            fetched.push(rx);
+        }
         Ok(Some(Indexed {
-            file,
-            limit,
             chunks,
             next: 0,
+            fetched,
+            free,
             slots: Vec::new(),
             waiting: BinaryHeap::new(),
             channels,
-            raw: Vec::new(),
             bytes,
             done: false,
         }))
@@ -136,56 +185,17 @@ impl Indexed {
         }))
     }
 
-    /// Reads, checks and decompresses chunk `i`, and queues its messages.
+    /// Takes chunk `i` from its worker (read, checked and decompressed there) and
+    /// queues its messages.
     fn load(&mut self, i: usize) -> Result<(), String> {
         let ci = self.chunks[i].clone();
         let at = ci.chunk_start_offset;
-        let body_len = ci.chunk_length - 9;
-        if body_len > self.limit {
-            return Err(format!(
-                "the chunk at byte {at} is {body_len} bytes, more than the limit of {} for a record",
-                self.limit
-            ));
-        }
-        self.raw.clear();
-        self.file
-            .seek(SeekFrom::Start(at))
-            .map_err(|e| e.to_string())?;
-        (&mut self.file)
-            .take(ci.chunk_length)
-            .read_to_end(&mut self.raw)
-            .map_err(|e| e.to_string())?;
+        let worker = &self.fetched[i % self.fetched.len()];
+        let buf = worker
+            .recv()
+            .map_err(|_| format!("the chunk at byte {at}: its reader thread stopped"))??;
         self.bytes
             .fetch_max(at + ci.chunk_length, Ordering::Relaxed);
-        let raw = &self.raw[..];
-        if raw.len() as u64 != ci.chunk_length
-            || raw[0] != op::CHUNK
-            || u64::from_le_bytes(raw[1..9].try_into().unwrap_or_default()) != body_len
-        {
-            return Err(format!(
-                "the chunk index points at byte {at}, where no chunk of {} bytes is",
-                ci.chunk_length
-            ));
-        }
-        let body = &raw[9..];
-        check_record(op::CHUNK, body).map_err(|d| format!("the chunk at byte {at}: {d}"))?;
-        let Ok(Record::Chunk { header, data }) = mcap::parse_record(op::CHUNK, body) else {
-            return Err(format!("the chunk at byte {at} cannot be parsed"));
-        };
-        // A writer closes a chunk once it passes its chunk size, so a chunk's content
-        // may exceed the record limit of a small file by one message: one more
-        // [`MIN_RECORD_LIMIT`] of slack, never beyond [`MAX_RECORD_BYTES`].
-        let content_limit = self
-            .limit
-            .saturating_add(MIN_RECORD_LIMIT)
-            .min(MAX_RECORD_BYTES);
-        if header.uncompressed_size > content_limit {
-            return Err(format!(
-                "the chunk at byte {at} claims {} bytes uncompressed, more than the limit of {content_limit} for a chunk's content",
-                header.uncompressed_size
-            ));
-        }
-        let size = header.uncompressed_size as usize;
         let slot = match self.slots.iter().position(|(_, n)| *n == 0) {
             Some(s) => s,
             None => {
@@ -193,26 +203,11 @@ impl Indexed {
                 self.slots.len() - 1
             }
         };
-        let mut buf = std::mem::take(&mut self.slots[slot].0);
-        buf.clear();
-        decompress(&header.compression, &data, size, &mut buf)
-            .map_err(|e| format!("the chunk at byte {at}: {e}"))?;
-        if buf.len() != size {
-            return Err(format!(
-                "the chunk at byte {at} decompresses to {} bytes, its header says {size}",
-                buf.len()
-            ));
+        let old = std::mem::take(&mut self.slots[slot].0);
+        if old.capacity() > 0 {
+            // Back to the workers; they allocate when none is there.
+            let _ = self.free.try_send(old);
         }
-        if header.uncompressed_crc != 0 {
-            let got = crc32fast::hash(&buf);
-            if got != header.uncompressed_crc {
-                return Err(format!(
-                    "the chunk at byte {at} has CRC {got:#010x}, its header says {:#010x}",
-                    header.uncompressed_crc
-                ));
-            }
-        }
-        check_tiling(&buf).map_err(|d| format!("the chunk at byte {at}: {d}"))?;
         let mut off = 0usize;
         let mut queued = 0usize;
         while off < buf.len() {
@@ -310,6 +305,95 @@ impl Iterator for Indexed {
             }));
         }
     }
+}
+
+/// Reads chunk `ci` from `file` (into `raw`, reused), checks it as the streaming source
+/// would (its record, the index, the size limits, the CRC, the records tiling it) and
+/// decompresses it into `buf`: the worker threads' half of [`Indexed::load`].
+fn fetch(file: &File, ci: &ChunkIndex, limit: u64, raw: &mut Vec<u8>, mut buf: Vec<u8>) -> Fetched {
+    let at = ci.chunk_start_offset;
+    let body_len = ci.chunk_length - 9;
+    if body_len > limit {
+        return Err(format!(
+            "the chunk at byte {at} is {body_len} bytes, more than the limit of {limit} for a record"
+        ));
+    }
+    let missing = || {
+        format!(
+            "the chunk index points at byte {at}, where no chunk of {} bytes is",
+            ci.chunk_length
+        )
+    };
+    raw.clear();
+    raw.resize(usize::try_from(ci.chunk_length).map_err(|_| missing())?, 0);
+    match read_at(file, raw, at) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Err(missing()),
+        Err(e) => return Err(e.to_string()),
+    }
+    let raw = &raw[..];
+    if raw[0] != op::CHUNK
+        || u64::from_le_bytes(raw[1..9].try_into().unwrap_or_default()) != body_len
+    {
+        return Err(missing());
+    }
+    let body = &raw[9..];
+    check_record(op::CHUNK, body).map_err(|d| format!("the chunk at byte {at}: {d}"))?;
+    let Ok(Record::Chunk { header, data }) = mcap::parse_record(op::CHUNK, body) else {
+        return Err(format!("the chunk at byte {at} cannot be parsed"));
+    };
+    // A writer closes a chunk once it passes its chunk size, so a chunk's content
+    // may exceed the record limit of a small file by one message: one more
+    // [`MIN_RECORD_LIMIT`] of slack, never beyond [`MAX_RECORD_BYTES`].
+    let content_limit = limit.saturating_add(MIN_RECORD_LIMIT).min(MAX_RECORD_BYTES);
+    if header.uncompressed_size > content_limit {
+        return Err(format!(
+            "the chunk at byte {at} claims {} bytes uncompressed, more than the limit of {content_limit} for a chunk's content",
+            header.uncompressed_size
+        ));
+    }
+    let size = header.uncompressed_size as usize;
+    buf.clear();
+    decompress(&header.compression, &data, size, &mut buf)
+        .map_err(|e| format!("the chunk at byte {at}: {e}"))?;
+    if buf.len() != size {
+        return Err(format!(
+            "the chunk at byte {at} decompresses to {} bytes, its header says {size}",
+            buf.len()
+        ));
+    }
+    if header.uncompressed_crc != 0 {
+        let got = crc32fast::hash(&buf);
+        if got != header.uncompressed_crc {
+            return Err(format!(
+                "the chunk at byte {at} has CRC {got:#010x}, its header says {:#010x}",
+                header.uncompressed_crc
+            ));
+        }
+    }
+    check_tiling(&buf).map_err(|d| format!("the chunk at byte {at}: {d}"))?;
+    Ok(buf)
+}
+
+/// Fills `buf` from `file` at byte `at`, without moving a shared file position (the
+/// workers read one file at once).
+#[cfg(unix)]
+fn read_at(file: &File, buf: &mut [u8], at: u64) -> std::io::Result<()> {
+    std::os::unix::fs::FileExt::read_exact_at(file, buf, at)
+}
+
+#[cfg(windows)]
+fn read_at(file: &File, mut buf: &mut [u8], mut at: u64) -> std::io::Result<()> {
+    while !buf.is_empty() {
+        match std::os::windows::fs::FileExt::seek_read(file, buf, at)? {
+            0 => return Err(std::io::ErrorKind::UnexpectedEof.into()),
+            n => {
+                buf = &mut buf[n..];
+                at += n as u64;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Decompresses a chunk's records: `""` (none), `zstd` or `lz4` (frame format), the
