@@ -145,6 +145,11 @@ pub struct ReplayArgs {
     /// it they keep their own tables and are left out, and the report says why.
     #[arg(long)]
     pub allow_partial: bool,
+    /// Also write the compensation table here (CSV: per axis and approach direction,
+    /// the deviation at each target and the input and screw angle to command for the
+    /// output wanted; one run per axis; README: Compensation tables).
+    #[arg(long, value_name = "FILE")]
+    pub compensation: Option<PathBuf>,
     /// Capture parameters, overriding the config file.
     #[command(flatten)]
     pub capture: CaptureFlags,

@@ -15,6 +15,7 @@
 //! - [`workspace`](mod@workspace): `workspace_um` from the runs' output strokes.
 //! - [`resolution`]: small-equal-step runs: detection and the resolution summary.
 //! - [`iso230`]: ISO 230-2 bidirectional accuracy, repeatability and reversal.
+//! - [`compensation`]: per-direction compensation tables (what to command for an output).
 //!
 //! # What it must not touch
 //!
@@ -31,6 +32,7 @@
 
 #![deny(missing_docs)]
 
+pub mod compensation;
 pub mod coverage;
 pub mod dynamics;
 pub mod iso230;

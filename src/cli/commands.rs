@@ -177,6 +177,15 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     bar.finish_and_clear();
     let mut report = crate::report::Report::assemble(runs, warnings, args.allow_partial);
     attach_stage_model(&mut report, args.stage.as_deref())?;
+    if let Some(path) = &args.compensation {
+        let written = chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true);
+        // A table asked for that cannot be made is an unusable input (exit 2), before
+        // any output: the report alone would pass for the whole job.
+        let table = crate::report::compensation::csv(&report, &written).map_err(|e| {
+            crate::outcome::Unusable::new(format!("--compensation {}", path.display()), e)
+        })?;
+        write_out(path, &table)?;
+    }
     let (main, extra) = match args.format {
         ReportFormat::Text => (crate::report::text::render(&report), None),
         ReportFormat::Markdown => (crate::report::markdown::render(&report), None),

@@ -6,6 +6,7 @@
 //!
 //! This module turns numbers into text; it computes nothing but formatting.
 
+pub mod compensation;
 pub mod csv;
 pub mod markdown;
 pub mod stage_model;
@@ -60,6 +61,23 @@ pub struct RunReport {
     /// before coverage existed, e.g. an old row of the results store).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub coverage: Option<Coverage>,
+    /// The first point, which the points' relative positions count from (`None` with
+    /// no point, or in a run analyzed before it was reported).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub origin: Option<Origin>,
+}
+
+/// Where a run's relative positions start: its first point's command, absolute.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Origin {
+    /// The first point's command.
+    pub command_id: u64,
+    /// Its screw angle, degrees from the session's zero.
+    pub target_deg: f64,
+    /// Its commanded input, `target_deg / 360 · pitch_um`, µm from the session's zero.
+    pub commanded_input_um: f64,
+    /// The screw's pitch, µm per turn (to turn an input into an angle).
+    pub pitch_um: f64,
 }
 
 impl RunReport {
@@ -422,6 +440,12 @@ pub fn build_run_observed(
         resolution,
         dynamics,
         coverage: Some(coverage),
+        origin: first.map(|f| Origin {
+            command_id: f.command.command_id,
+            target_deg: f.command.target_deg,
+            commanded_input_um: f.command.commanded_input_um(pitch),
+            pitch_um: pitch,
+        }),
     }
 }
 
