@@ -199,8 +199,10 @@ mod tests {
     #[test]
     fn the_earliest_of_arrivals_sharing_an_index_is_kept() {
         // 1000 Hz (1 ms a sample). Channels 0 and 1 deliver blocks ending at sample 99 at
-        // 1.005 s and 1.000 s, then at 199 at 1.100 s and 1.103 s. The hull keeps the
+        // 1.005 s and 1.000 s, then at 199 at 1.100 s and 1.1001 s. The hull keeps the
         // earlier of each pair: (99, 1.000 s) and (199, 1.100 s), slope exactly 1 ms.
+        // (Keeping the later 1.1001 s would give 1.001 ms, +1000 ppm: within MAX_PPM, so
+        // the slope shows it rather than falling back to nominal.)
         let mut c = ClockModel::new(1000.0);
         c.push(99, 1_005_000_000);
         c.push(99, 1_000_000_000);
@@ -208,11 +210,47 @@ mod tests {
         // One point: nominal slope through it, t(0) = 1.000 s − 99 ms.
         assert_eq!(c.host_time(0), Some(901_000_000.0));
         c.push(199, 1_100_000_000);
-        c.push(199, 1_103_000_000);
+        c.push(199, 1_100_100_000);
         assert_eq!(c.points(), 2);
         assert_eq!(c.ns_per_sample(), 1_000_000.0);
         assert_eq!(c.host_time(149), Some(1_050_000_000.0));
         assert_eq!(c.host_time(0), Some(901_000_000.0));
+    }
+
+    /// 1 MHz (1000 ns a sample), arrivals `(k, 1000·k + d)` ns for (k, d) in `pushes`, k
+    /// from 1000 (the origin): the fitted period.
+    fn period_after(pushes: &[(u64, i64)]) -> f64 {
+        let mut c = ClockModel::new(1e6);
+        for &(k, d) in pushes {
+            c.push(1000 + k, (5_000_000_000 + 1000 * k as i64 + d) as u64);
+        }
+        c.ns_per_sample()
+    }
+
+    #[test]
+    fn an_earlier_arrival_at_the_same_index_replaces_the_point_and_its_weight() {
+        // Hull points (k, d) = (0, 0), (1000, −500), (2000, 0): edges of 999.5 and
+        // 1000.5 ns a sample (∓500 ppm). The refit takes the edge spanning k̄, the mean
+        // index of the arrivals kept: (0 + 1000 + 2000)/3 = 1000, where the first edge
+        // ends (partition_point(k < 1000) = 1): 999.5. The last index arrives twice,
+        // +300 ns then 0: the second replaces the first, and the mean counts it once
+        // (counting it twice, k̄ = 7000/3, would take the second edge: 1000.5).
+        assert_eq!(
+            period_after(&[(0, 0), (1000, -500), (2000, 300), (2000, 0)]),
+            999.5
+        );
+        // With a point at 1500 that the hull dropped but the mean keeps (k̄ = 4500/4 =
+        // 1125: the second edge, 1000.5); the replaced point's weight must be taken off,
+        // not divided away (k̄ = (4500/2000 + 2000)/4 ≈ 500 would take the first edge).
+        assert_eq!(
+            period_after(&[(0, 0), (1000, -500), (1500, 1000), (2000, 300), (2000, 0)]),
+            1000.5
+        );
+        // A later arrival at the same index changes nothing (k̄ and the hull as before).
+        assert_eq!(
+            period_after(&[(0, 0), (1000, -500), (2000, 0), (2000, 300)]),
+            999.5
+        );
     }
 
     #[test]
