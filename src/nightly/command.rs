@@ -1,5 +1,5 @@
 //! `stagecal report`: the nightly report of a period, written to `OUT/YYYY-MM-DD/`
-//! (`index.html`, `report.md`, `report.json`, `points.csv`).
+//! (`index.html`, `report.md`, `report.json`, `points.csv`, `compensation.csv`).
 //!
 //! [`generate`] is the one entry point of the CLI ([`run`]) and the daemon's scheduler:
 //! list the period's recordings, take each run from the store or replay and store it,
@@ -37,15 +37,18 @@ pub enum OutputFormat {
     Json,
     /// `points.csv`: the points of every run.
     Csv,
+    /// `compensation.csv`: the compensation table of the latest complete run of each axis.
+    Compensation,
 }
 
 impl OutputFormat {
     /// Every format.
-    pub const ALL: [OutputFormat; 4] = [
+    pub const ALL: [OutputFormat; 5] = [
         OutputFormat::Html,
         OutputFormat::Md,
         OutputFormat::Json,
         OutputFormat::Csv,
+        OutputFormat::Compensation,
     ];
 
     /// The file it is written to.
@@ -55,6 +58,7 @@ impl OutputFormat {
             OutputFormat::Md => "report.md",
             OutputFormat::Json => "report.json",
             OutputFormat::Csv => "points.csv",
+            OutputFormat::Compensation => "compensation.csv",
         }
     }
 
@@ -64,7 +68,7 @@ impl OutputFormat {
             OutputFormat::Html => "text/html; charset=utf-8",
             OutputFormat::Md => "text/markdown; charset=utf-8",
             OutputFormat::Json => "application/json",
-            OutputFormat::Csv => "text/csv; charset=utf-8",
+            OutputFormat::Csv | OutputFormat::Compensation => "text/csv; charset=utf-8",
         }
     }
 
@@ -107,7 +111,7 @@ pub struct ReportArgs {
     #[arg(long, default_value = "reports")]
     pub out: PathBuf,
     /// Files to write, comma-separated: html (index.html), md (report.md), json
-    /// (report.json), csv (points.csv).
+    /// (report.json), csv (points.csv), compensation (compensation.csv).
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = OutputFormat::ALL.to_vec())]
     pub format: Vec<OutputFormat>,
     /// Nights of the trends (control charts), ending with the report's date.
@@ -439,6 +443,9 @@ pub fn render(r: &NightlyReport, format: OutputFormat, period_text: &str) -> Str
             }) + "\n"
         }
         OutputFormat::Csv => crate::report::csv::points(&r.report),
+        OutputFormat::Compensation => {
+            crate::report::compensation::nightly_csv(&r.report, &r.nightly.generated_at)
+        }
     }
 }
 

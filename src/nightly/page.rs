@@ -170,7 +170,7 @@ pub fn render(r: &NightlyReport, period_text: &str) -> String {
     trends(&mut s, r);
     let _ = writeln!(
         s,
-        "<footer>\n<p>Made by stagecal {} (<code>stagecal report</code>). Positioning errors are the residuals of each axis's displacement from its own least-squares line on the input; the ratio is the least-squares slope of the axis under test, its interval the 95 % confidence interval. Report data: <code>report.json</code> (report v1 with a <code>nightly</code> object), <code>report.md</code>, <code>points.csv</code>.</p>\n</footer>\n</body>\n</html>",
+        "<footer>\n<p>Made by stagecal {} (<code>stagecal report</code>). Positioning errors are the residuals of each axis's displacement from its own least-squares line on the input; the ratio is the least-squares slope of the axis under test, its interval the 95 % confidence interval. Report data: <a href=\"report.json\"><code>report.json</code></a> (report v1 with a <code>nightly</code> object), <a href=\"report.md\"><code>report.md</code></a>, <a href=\"points.csv\"><code>points.csv</code></a>; the compensation table of the latest complete run of each axis: <a href=\"compensation.csv\"><code>compensation.csv</code></a> (what to command, per direction, for the output wanted).</p>\n</footer>\n</body>\n</html>",
         env!("CARGO_PKG_VERSION")
     );
     s

@@ -48,9 +48,64 @@ pub fn run_table(run: &RunReport) -> Result<Table, String> {
 /// The table file for every run of `report` that gives one (runs that do not are
 /// named in `#` lines); `written` is the time it is written, RFC 3339.
 pub fn csv(report: &Report, written: &str) -> Result<String, TableError> {
+    let runs: Vec<&RunReport> = report.runs.iter().collect();
+    csv_of(&runs, written)
+}
+
+/// The nightly report's table: per axis, from the latest complete run (by session id,
+/// which starts with its start time) that gives one. With none, the file says why in
+/// `#` lines and has no rows.
+pub fn nightly_csv(report: &Report, written: &str) -> String {
+    let mut latest: Vec<&RunReport> = Vec::new();
+    let mut reasons = Vec::new();
+    let mut runs: Vec<&RunReport> = report.runs.iter().collect();
+    runs.sort_by(|a, b| b.session_id.cmp(&a.session_id));
+    for run in runs {
+        if latest.iter().any(|r| r.axis == run.axis) {
+            continue;
+        }
+        if run.is_partial() {
+            reasons.push(format!("{}: partial run", run.recording));
+            continue;
+        }
+        match run_table(run) {
+            Ok(_) => latest.push(run),
+            Err(e) => reasons.push(e),
+        }
+    }
+    latest.sort_by_key(|r| r.axis.to_string());
+    match csv_of(&latest, written) {
+        Ok(mut s) => {
+            // The runs passed over, after the header lines (before the column line).
+            if !reasons.is_empty() {
+                let at = s.find(COLUMNS).unwrap_or(s.len());
+                let skipped: String = reasons
+                    .iter()
+                    .map(|e| format!("# passed over: {e}\n"))
+                    .collect();
+                s.insert_str(at, &skipped);
+            }
+            s
+        }
+        Err(_) => {
+            let mut s = format!("{HEADER}\n# written: {written}\n");
+            if reasons.is_empty() {
+                s.push_str("# no table: no run in the period\n");
+            }
+            for e in &reasons {
+                let _ = writeln!(s, "# no table: {e}");
+            }
+            s.push_str(COLUMNS);
+            s.push('\n');
+            s
+        }
+    }
+}
+
+fn csv_of(runs: &[&RunReport], written: &str) -> Result<String, TableError> {
     let mut tables = Vec::new();
     let mut skipped = Vec::new();
-    for run in &report.runs {
+    for &run in runs {
         match run_table(run) {
             Ok(t) => {
                 if let Some((other, _)) = tables

@@ -99,9 +99,32 @@ fn golden_report_of_the_shipped_recordings_and_the_store_cache() {
     );
     assert_eq!(
         first.files,
-        ["index.html", "report.md", "report.json", "points.csv"]
+        [
+            "index.html",
+            "report.md",
+            "report.json",
+            "points.csv",
+            "compensation.csv"
+        ]
     );
     assert_eq!(first.problems, 0);
+    // The compensation table: per axis the latest complete run (session ids tie on
+    // their start time here, then order by name: paper-x after paper-resolution-x).
+    let comp = read(&fx, "compensation.csv");
+    assert!(
+        comp.starts_with(stagecal::report::compensation::HEADER),
+        "{comp}"
+    );
+    assert!(
+        comp.contains("# axis x: recording") && comp.contains("paper-x.mcap"),
+        "{comp}"
+    );
+    assert!(
+        comp.contains("# axis y: recording") && comp.contains("paper-y.mcap"),
+        "{comp}"
+    );
+    let rows = comp.lines().filter(|l| !l.starts_with('#')).count();
+    assert_eq!(rows, 1 + 32 + 32, "{comp}");
     let md = read(&fx, "report.md");
     let js = json(&fx);
     golden("nightly-report.md", &stable_md(&md));

@@ -129,7 +129,7 @@ async fn reports_run_now_writes_a_report_and_lists_it() {
     let list = list_reports(&fx.out);
     assert_eq!(list.len(), 1);
     assert_eq!(list[0].date, today);
-    assert_eq!(list[0].files.len(), 4);
+    assert_eq!(list[0].files.len(), 5);
     let (path, ct) = report_file(&fx.out, &today, Some("index.html")).unwrap();
     assert_eq!(ct, "text/html; charset=utf-8");
     assert!(std::fs::read_to_string(path)
