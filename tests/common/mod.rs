@@ -44,8 +44,11 @@ pub async fn stalled(addr: SocketAddr) -> TcpStream {
     let health = get(addr, "/healthz").await;
     assert_eq!(health.status, 200, "GET /healthz after the stalled request");
     // And its task has had the time to read the headers (a connection whose request
-    // has not been read yet is idle to a graceful shutdown, closed at once).
-    tokio::time::sleep(Duration::from_millis(200)).await;
+    // has not been read yet is idle to a graceful shutdown, closed at once). Wall time,
+    // not tokio's: on a paused clock a tokio sleep would move the daemon's time on.
+    tokio::task::spawn_blocking(|| std::thread::sleep(Duration::from_millis(200)))
+        .await
+        .unwrap();
     s
 }
 
