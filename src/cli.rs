@@ -179,7 +179,8 @@ pub struct AcquireArgs {
 /// `stagecal simulate`.
 #[derive(Debug, clap::Args)]
 pub struct SimulateArgs {
-    /// Preset: paper-x, paper-y, paper-resolution-x, bidirectional-x, throughput.
+    /// Preset: paper-x, paper-y, paper-resolution-x, bidirectional-x, iso230-x, iso230-y,
+    /// throughput.
     #[arg(long, default_value = "paper-x")]
     pub preset: String,
     /// Seed of every random stream.

@@ -15,6 +15,9 @@
 //! - [`workspace`](mod@workspace): `workspace_um` from the runs' output strokes.
 //! - [`resolution`]: small-equal-step runs: detection and the resolution summary.
 //! - [`iso230`]: ISO 230-2 bidirectional accuracy, repeatability and reversal.
+//! - [`vdi3441`]: the VDI/VDE 3441 figures (Ps, U, Pa, P) of the same groups.
+//! - [`positioning`]: a run's ISO 230-2 and VDI/VDE 3441 figures from its points
+//!   (which runs qualify, the deviations, the reference ratio).
 //!
 //! # What it must not touch
 //!
@@ -35,15 +38,19 @@ pub mod coverage;
 pub mod dynamics;
 pub mod iso230;
 pub mod moments;
+pub mod positioning;
 pub mod resolution;
 pub mod run;
 mod undefined;
+pub mod vdi3441;
 pub mod workspace;
 
 pub use dynamics::{fit_ringdown, summarize as summarize_dynamics, Dynamics, RingdownFit};
 pub use iso230::{iso230_2, Iso230, Iso230Error, Target, TargetStats};
 pub use moments::{t_975, Moments, Regression};
+pub use positioning::{positioning, Positioning, PositioningError, Reference};
 pub use resolution::{analyze_resolution, is_resolution_run, Resolution};
 pub use run::{analyze_run, residuals, ErrorStats, Errors, Ratio, RunStats, Strokes};
 pub use undefined::Undefined;
+pub use vdi3441::{vdi3441, Vdi3441};
 pub use workspace::{workspace, Workspace};

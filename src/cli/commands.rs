@@ -200,6 +200,9 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
                     .unwrap_or_default();
                 let tpath = path.with_file_name(format!("{stem}-tables{ext}"));
                 write_out(&tpath, &t)?;
+                if let Some(iso) = crate::report::csv::iso230(&report) {
+                    write_out(&path.with_file_name(format!("{stem}-iso230{ext}")), &iso)?;
+                }
             }
         }
         None => {
@@ -208,6 +211,10 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
             if let Some(t) = extra {
                 out.write_all(b"\n")?;
                 out.write_all(t.as_bytes())?;
+                if let Some(iso) = crate::report::csv::iso230(&report) {
+                    out.write_all(b"\n")?;
+                    out.write_all(iso.as_bytes())?;
+                }
             }
         }
     }

@@ -1,5 +1,6 @@
 //! CSV: the points of every run, and the error tables (one row per run and role,
-//! with the run's coverage: `complete` yes/no and its description).
+//! with the run's coverage: `complete` yes/no and its description). The ISO 230-2
+//! figures, when a run has them, are a third file ([`iso230`]).
 //!
 //! The error columns are those of the text report: `mean_um` is the mean of the
 //! least-squares residuals, zero by construction, printed rounded to 1e-9 µm (below
@@ -80,6 +81,12 @@ pub fn tables(report: &Report) -> String {
     s
 }
 
+/// The ISO 230-2 / VDI 3441 figures of the runs that have them (`None` when none
+/// does): written beside the points as `NAME-iso230.csv`; see [`super::iso::csv`].
+pub fn iso230(report: &Report) -> Option<String> {
+    super::iso::csv(report)
+}
+
 /// The mean of least-squares residuals, rounded to 1e-9 µm (never -0).
 fn residual_mean(m: f64) -> f64 {
     let r = (m * 1e9).round() / 1e9;
@@ -97,7 +104,7 @@ fn opt(v: Option<f64>) -> String {
 }
 
 /// Quotes a field when it holds a comma, a quote or a newline (RFC 4180).
-fn field(v: &str) -> String {
+pub(super) fn field(v: &str) -> String {
     if v.contains([',', '"', '\n']) {
         format!("\"{}\"", v.replace('"', "\"\""))
     } else {

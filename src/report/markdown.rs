@@ -89,6 +89,7 @@ pub fn render(report: &Report) -> String {
         for (quantity, value) in rows {
             let _ = writeln!(s, "| {quantity} | {value} |");
         }
+        s.push_str(&super::iso::markdown(run));
         if !st.warnings.is_empty() {
             let _ = writeln!(s, "\nWarnings:\n");
             for w in &st.warnings {

@@ -7,6 +7,7 @@
 //! This module turns numbers into text; it computes nothing but formatting.
 
 pub mod csv;
+pub mod iso;
 pub mod markdown;
 pub mod stage_model;
 pub mod tables;
@@ -60,6 +61,10 @@ pub struct RunReport {
     /// before coverage existed, e.g. an old row of the results store).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub coverage: Option<Coverage>,
+    /// ISO 230-2 and VDI/VDE 3441 figures: present for a run with both approach
+    /// directions and at least 2 cycles (`analysis::positioning`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iso230_2: Option<analysis::Positioning>,
 }
 
 impl RunReport {
@@ -396,6 +401,7 @@ pub fn build_run_observed(
     } else {
         None
     };
+    let iso230_2 = iso::evaluate(session.axis, &points, &mut stats);
     let fits: Vec<_> = captured.iter().filter_map(|c| c.ringdown).collect();
     let dynamics = analysis::summarize_dynamics(&fits);
     let coverage = coverage::assess(session, observed, &points);
@@ -422,6 +428,7 @@ pub fn build_run_observed(
         resolution,
         dynamics,
         coverage: Some(coverage),
+        iso230_2,
     }
 }
 

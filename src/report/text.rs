@@ -1,6 +1,6 @@
 //! The paper's layout as plain text: per run, Table 1 (x run) or Table 2 (y run) as
 //! the two sub-tables Mean/SD/SE and Min/Max/Range, then ratio, strokes,
-//! cross-coupling, resolution; each run's coverage (complete or PARTIAL, and why);
+//! cross-coupling, resolution, the ISO 230-2 / VDI 3441 figures (`iso`); each run's coverage (complete or PARTIAL, and why);
 //! then the workspace and which partial runs it leaves out.
 
 use super::tables::{self, WorkspaceLine};
@@ -176,6 +176,7 @@ fn run_text(s: &mut String, run: &RunReport) {
             }
         );
     }
+    s.push_str(&super::iso::text(run));
     for w in &st.warnings {
         let _ = writeln!(s, "warning: {w}");
     }
