@@ -5,10 +5,11 @@
 //! # Definitions
 //!
 //! - **Qualifying run.** Points in both approach directions and at least 2 cycles
-//!   (distinct `cycle` values). A run in one direction is not an ISO 230-2 run and gets
-//!   no figures and no warning; a run with both directions that lacks something (one
-//!   cycle, a target approached fewer than 2 times in a direction, no output reading,
-//!   no reference ratio) gets no figures and a warning saying why
+//!   (distinct `cycle` values). A run in one direction, or up and down once (a
+//!   hysteresis sweep: no repeated approach, so no SD), is not an ISO 230-2 run and
+//!   gets no figures and no warning; a run with both directions and several cycles
+//!   that lacks something (a target approached fewer than 2 times in a direction, no
+//!   output reading, no reference ratio) gets no figures and a warning saying why
 //!   ([`PositioningError`]).
 //! - **Target.** `P_i` is a commanded input, µm of screw travel relative to the run's
 //!   first point (`commanded_input_um` of the points). Points whose commanded inputs
@@ -79,14 +80,6 @@ pub struct Positioning {
 /// Why a run that looks bidirectional gets no figures.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PositioningError {
-    /// Both directions but a single cycle.
-    #[error(
-        "both approach directions but {cycles} cycle(s); ISO 230-2 needs at least 2 (normally 5)"
-    )]
-    TooFewCycles {
-        /// Distinct cycles.
-        cycles: u32,
-    },
     /// A point has no reading of the output.
     #[error("point {command_id} has no {role} reading")]
     NoOutput {
@@ -107,7 +100,8 @@ pub enum PositioningError {
 }
 
 /// The positioning figures of a run's points, against `ratio` (`reference` says which
-/// ratio it is). `Ok(None)`: the run is not bidirectional (one direction only).
+/// ratio it is). `Ok(None)`: the run is not an ISO 230-2 run (one direction, or a
+/// single cycle).
 pub fn positioning(
     axis: Axis,
     points: &[Point],
@@ -123,7 +117,7 @@ pub fn positioning(
     cycles.dedup();
     let n_cycles = cycles.len() as u32;
     if n_cycles < 2 {
-        return Err(PositioningError::TooFewCycles { cycles: n_cycles });
+        return Ok(None);
     }
     let ratio = ratio
         .filter(|r| r.is_finite())
@@ -261,7 +255,7 @@ mod tests {
     }
 
     #[test]
-    fn one_direction_is_not_an_iso_run() {
+    fn one_direction_or_one_cycle_is_not_an_iso_run() {
         let up: Vec<Point> = run()
             .into_iter()
             .filter(|p| p.direction == Direction::Up)
@@ -275,9 +269,10 @@ mod tests {
     #[test]
     fn what_a_bidirectional_run_lacks_is_named() {
         let one: Vec<Point> = run().into_iter().filter(|p| p.cycle == 0).collect();
+        // Up and down once: a hysteresis sweep, not an ISO run (no figures, no error).
         assert_eq!(
             positioning(Axis::X, &one, Reference::LsSlope, Some(0.5)),
-            Err(PositioningError::TooFewCycles { cycles: 1 })
+            Ok(None)
         );
         // The 0 µm target approached downwards only in cycle 2.
         let short: Vec<Point> = run()

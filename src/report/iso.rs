@@ -45,7 +45,7 @@ impl RunReport {
 /// The caption: what the deviations are.
 pub fn caption(p: &Positioning) -> String {
     format!(
-        "deviation = {out} - {ratio} x commanded input ({which}), um of {out} relative to the first point; {m} targets, {c} cycles; SDs with n - 1",
+        "deviation = {out} - {ratio} * commanded input ({which}), um of {out} relative to the first point; {m} targets, {c} cycles; SDs with n - 1",
         out = p.output,
         ratio = num(Some(p.ratio), 5),
         which = match p.reference {
@@ -179,7 +179,7 @@ pub fn text(run: &RunReport) -> String {
     let _ = writeln!(
         s,
         "{:>12}{:>5}{:>4}{:>11}{:>10}{:>11}{:>11}{:>10}",
-        "P_i (um in)", "dir", "n", "mean (um)", "s (um)", "mean-2s", "mean+2s", "R = 4s"
+        "P_i (um in)", "dir", "n", "mean (um)", "s (um)", "mean-2s", "mean+2s", "R_i = 4s"
     );
     for r in direction_rows(p) {
         let _ = writeln!(
