@@ -111,6 +111,15 @@ pub enum ReportFormat {
     Csv,
 }
 
+/// The reference ratio of `replay`'s ISO 230-2 figures.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum IsoReference {
+    /// The run's least-squares slope of the output on the input.
+    Ls,
+    /// The stage description's analytical ratio.
+    Nominal,
+}
+
 /// How `info` and `replay` treat several files, as their `--help` says.
 pub const MANY_FILES: &str = "Several files: every file is read; a file that cannot be used is \
 named with its reason (on stderr, or at the top of a text report on stdout) and the others go \
@@ -127,8 +136,9 @@ pub struct ReplayArgs {
     /// Output format.
     #[arg(long, value_enum, default_value = "text")]
     pub format: ReportFormat,
-    /// Write the report here instead of standard output (csv: FILE gets the points and
-    /// FILE with `-tables` before the extension gets the tables).
+    /// Write the report here instead of standard output (csv: FILE gets the points,
+    /// FILE with `-tables` before the extension the tables, and with `-iso230` the
+    /// ISO 230-2 figures when a run has them).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// A TOML file whose `[capture]` section sets the capture parameters.
@@ -145,6 +155,11 @@ pub struct ReplayArgs {
     /// it they keep their own tables and are left out, and the report says why.
     #[arg(long)]
     pub allow_partial: bool,
+    /// The ratio of the ISO 230-2 deviations (output − ratio × commanded input):
+    /// `ls`, the run's least-squares slope, or `nominal`, the stage description's
+    /// analytical ratio (Table 3), with the sign of the run's slope.
+    #[arg(long, value_enum, default_value = "ls")]
+    pub iso_reference: IsoReference,
     /// Capture parameters, overriding the config file.
     #[command(flatten)]
     pub capture: CaptureFlags,

@@ -389,3 +389,63 @@ fn a_bidirectional_run_short_of_approaches_is_warned_by_target() {
         )
     );
 }
+
+#[test]
+fn the_cli_states_the_reference_and_writes_the_csv_file() {
+    let mut c = SimConfig::preset("bidirectional-x").unwrap();
+    c.program.sweep.count = 3;
+    c.program.cycles = 2;
+    c.daq.sample_rate_hz = 2048.0;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bi.mcap");
+    stagecal::pipeline::simulate::simulate_to(c, &path, false).unwrap();
+    let run = |extra: &[&str]| -> Value {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+            .arg("replay")
+            .arg(&path)
+            .args(["--format", "json"])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let ls = run(&[]);
+    let iso = &ls["runs"][0]["iso230_2"];
+    assert_eq!(iso["reference"], "ls_slope");
+    assert_eq!(iso["ratio"], ls["runs"][0]["ratio"]["slope"]);
+    let nominal = run(&["--iso-reference", "nominal"]);
+    let iso_n = &nominal["runs"][0]["iso230_2"];
+    assert_eq!(iso_n["reference"], "nominal");
+    // The nominal ratio is Table 3's analytical row (the stage description).
+    let analytical = nominal["table3"]["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["method"] == "analytical")
+        .unwrap()["ratio"]
+        .as_f64()
+        .unwrap();
+    assert_eq!(iso_n["ratio"].as_f64().unwrap(), analytical);
+    // A different ratio gives different deviations: the scale error shows in E.
+    assert_ne!(iso_n["systematic_um"], iso["systematic_um"]);
+    assert!(validate(&nominal).is_empty());
+
+    let csv = dir.path().join("out.csv");
+    let st = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .arg("replay")
+        .arg(&path)
+        .args(["--format", "csv", "--out"])
+        .arg(&csv)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let iso_csv = std::fs::read_to_string(dir.path().join("out-iso230.csv")).unwrap();
+    // 3 targets × 2 directions + 17 figures, after the header.
+    assert_eq!(iso_csv.lines().count(), 1 + 6 + 17);
+    assert!(iso_csv.starts_with("recording,axis,output,reference,ratio,target_input_um,"));
+}

@@ -177,6 +177,9 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     bar.finish_and_clear();
     let mut report = crate::report::Report::assemble(runs, warnings, args.allow_partial);
     attach_stage_model(&mut report, args.stage.as_deref())?;
+    if args.iso_reference == crate::cli::IsoReference::Nominal {
+        report.use_nominal_iso_reference();
+    }
     let (main, extra) = match args.format {
         ReportFormat::Text => (crate::report::text::render(&report), None),
         ReportFormat::Markdown => (crate::report::markdown::render(&report), None),

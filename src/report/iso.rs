@@ -42,6 +42,35 @@ impl RunReport {
     }
 }
 
+impl Report {
+    /// Re-evaluates every run's `iso230_2` against the nominal ratio: the stage
+    /// description's analytical ratio (Table 3's analytical row), given the sign of
+    /// the run's least-squares slope (the model's ratio is a magnitude). Without Table
+    /// 3 the figures stay on the least-squares slope and the report says so.
+    pub fn use_nominal_iso_reference(&mut self) {
+        use crate::stage::table3::Method;
+        let nominal = self.table3.as_ref().and_then(|t| {
+            t.table
+                .rows
+                .iter()
+                .find(|r| r.method == Method::Analytical)
+                .map(|r| r.values.ratio)
+        });
+        let Some(nominal) = nominal.filter(|r| r.is_finite() && *r != 0.0) else {
+            if self.runs.iter().any(|r| r.iso230_2.is_some()) {
+                self.warnings.push(
+                    "--iso-reference nominal: no analytical ratio from the stage description; ISO 230-2 figures use the least-squares slope".into(),
+                );
+            }
+            return;
+        };
+        for run in &mut self.runs {
+            let sign = run.stats.ratio.slope.map_or(1.0, f64::signum);
+            run.set_iso_nominal(nominal.abs() * sign);
+        }
+    }
+}
+
 /// The caption: what the deviations are.
 pub fn caption(p: &Positioning) -> String {
     format!(
