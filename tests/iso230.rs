@@ -320,6 +320,17 @@ fn iso230_x_figures_are_the_formulas_of_the_points_and_match_the_truth() {
     assert!(md.contains("**ISO 230-2 positioning.**"));
     assert!(md.contains("| A | bidirectional accuracy |"));
     assert!(md.contains("| P | VDI/VDE 3441 positional uncertainty |"));
+    // The nightly page's figure: drawn, accessible, its description with the numbers.
+    let f = stagecal::nightly::plot::iso230(&report.runs[0], "fig-0-c").unwrap();
+    let svg = f.svg.as_ref().unwrap();
+    assert!(svg.contains("<title id=\"fig-0-c-title\">"), "{svg}");
+    assert!(
+        f.desc.contains("at 11 targets") && f.desc.contains("5 cycles"),
+        "{}",
+        f.desc
+    );
+    // Four dashed bands, two mean lines: at least 6 polylines beside the zero line.
+    assert!(svg.matches("<polyline").count() >= 7, "{svg}");
     // CSV: 22 direction rows and 17 figure rows, 16 columns each.
     let csv = stagecal::report::csv::iso230(&report).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
@@ -349,6 +360,7 @@ fn a_one_direction_run_has_no_iso230_2_and_no_warning_about_it() {
     let v = serde_json::to_value(&report).unwrap();
     assert!(v["runs"][0].get("iso230_2").is_none(), "omitted, not null");
     assert!(stagecal::report::csv::iso230(&report).is_none());
+    assert!(stagecal::nightly::plot::iso230(&report.runs[0], "f").is_none());
     assert!(!stagecal::report::text::render(&report).contains("ISO 230-2"));
 }
 

@@ -400,7 +400,8 @@ fn workspace(s: &mut String, r: &NightlyReport) {
     s.push_str("</section>\n");
 }
 
-/// One run: its tables in the paper's layout and its two figures.
+/// One run: its tables in the paper's layout and its two figures (three with the ISO
+/// 230-2 figure of a bidirectional run).
 fn run_section(s: &mut String, i: usize, run: &RunReport) {
     let fig = if run.axis == crate::model::Axis::X {
         7
@@ -429,6 +430,16 @@ fn run_section(s: &mut String, i: usize, run: &RunReport) {
             inline(&run.recording)
         ),
     );
+    if let Some(c) = plot::iso230(run, &format!("fig-{i}-c")) {
+        figure_html(
+            s,
+            &c,
+            &format!(
+                "<strong>Figure {i}c.</strong> {}: ISO 230-2 mean positioning deviation of each approach direction against the target, with the ±2s bands.",
+                inline(&run.recording)
+            ),
+        );
+    }
     s.push_str("</div>\n</article>\n");
 }
 

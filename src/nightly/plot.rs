@@ -1,13 +1,17 @@
 //! The page's figures, drawn with plotters' SVG backend into strings: per run (a) the
 //! output displacement against the input with the least-squares line (the paper's
 //! Figs. 7a/8a) and (b) the positioning errors in x, y, z against the input (Figs.
-//! 7b/8b); per trend metric an individuals control chart.
+//! 7b/8b); per trend metric an individuals control chart; per bidirectional run the
+//! ISO 230-2 figure ([`iso230`], in `plot/iso.rs`).
 //!
 //! Each SVG gets `role="img"`, a `<title>` and a `<desc>` (a sentence with the
 //! figure's numbers) referenced by `aria-labelledby`. Series differ by marker shape as
 //! well as colour (Okabe–Ito palette), so the figures read in grey and for people
 //! with a colour-vision deficiency. A figure that cannot be drawn (no data) is an
 //! `Err` with the reason, which the page prints instead; nothing here panics.
+
+mod iso;
+pub use iso::iso230;
 
 use super::mdhtml::esc;
 use super::trend::Series;
