@@ -160,6 +160,11 @@ pub struct ReplayArgs {
     /// analytical ratio (Table 3), with the sign of the run's slope.
     #[arg(long, value_enum, default_value = "ls")]
     pub iso_reference: IsoReference,
+    /// Also write the compensation table here (CSV: per axis and approach direction,
+    /// the deviation at each target and the input and screw angle to command for the
+    /// output wanted; one run per axis; README: Compensation tables).
+    #[arg(long, value_name = "FILE")]
+    pub compensation: Option<PathBuf>,
     /// Capture parameters, overriding the config file.
     #[command(flatten)]
     pub capture: CaptureFlags,

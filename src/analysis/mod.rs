@@ -18,6 +18,7 @@
 //! - [`vdi3441`]: the VDI/VDE 3441 figures (Ps, U, Pa, P) of the same groups.
 //! - [`positioning`]: a run's ISO 230-2 and VDI/VDE 3441 figures from its points
 //!   (which runs qualify, the deviations, the reference ratio).
+//! - [`compensation`]: per-direction compensation tables (what to command for an output).
 //!
 //! # What it must not touch
 //!
@@ -34,6 +35,7 @@
 
 #![deny(missing_docs)]
 
+pub mod compensation;
 pub mod coverage;
 pub mod dynamics;
 pub mod iso230;
