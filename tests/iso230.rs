@@ -320,6 +320,13 @@ fn iso230_x_figures_are_the_formulas_of_the_points_and_match_the_truth() {
     assert!(md.contains("**ISO 230-2 positioning.**"));
     assert!(md.contains("| A | bidirectional accuracy |"));
     assert!(md.contains("| P | VDI/VDE 3441 positional uncertainty |"));
+    // Every table row of the figures has exactly 3 cells (no stray `|` in a name).
+    for l in md
+        .lines()
+        .filter(|l| l.starts_with("| ") && l.contains("VDI/VDE 3441"))
+    {
+        assert_eq!(l.matches('|').count(), 4, "{l}");
+    }
     // The nightly page's figure: drawn, accessible, its description with the numbers.
     let f = stagecal::nightly::plot::iso230(&report.runs[0], "fig-0-c").unwrap();
     let svg = f.svg.as_ref().unwrap();

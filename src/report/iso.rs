@@ -155,7 +155,7 @@ pub fn axis_figures(p: &Positioning) -> Vec<(&'static str, &'static str, String)
             "mean bidirectional positioning error",
             f(s.mean_bidirectional_um),
         ),
-        ("B", "reversal value (max |B_i|)", f(s.reversal_um)),
+        ("B", "reversal value (max of abs(B_i))", f(s.reversal_um)),
         ("B̄", "mean reversal value", f(s.mean_reversal_um)),
         ("R↑", "repeatability, up", f(s.repeatability_up_um)),
         ("R↓", "repeatability, down", f(s.repeatability_down_um)),
@@ -170,7 +170,7 @@ pub fn axis_figures(p: &Positioning) -> Vec<(&'static str, &'static str, String)
         ),
         (
             "U",
-            "VDI/VDE 3441 reversal span (max |U_j|)",
+            "VDI/VDE 3441 reversal span (max of abs(U_j))",
             f(v.reversal_span_um),
         ),
         (
