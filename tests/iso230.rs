@@ -468,3 +468,38 @@ fn the_cli_states_the_reference_and_writes_the_csv_file() {
     assert_eq!(iso_csv.lines().count(), 1 + 6 + 17);
     assert!(iso_csv.starts_with("recording,axis,output,reference,ratio,target_input_um,"));
 }
+
+#[test]
+fn the_nightly_page_shows_the_iso_tables_and_figure() {
+    use chrono::{Local, NaiveDate, NaiveTime};
+    use stagecal::nightly::period::local_at;
+    use stagecal::nightly::{generate, NightlyOptions, Period};
+    let night = NaiveDate::from_ymd_opt(2026, 12, 13).unwrap();
+    let at = |h| local_at(&Local, night, NaiveTime::from_hms_opt(h, 10, 0).unwrap());
+    let dir = tempfile::tempdir().unwrap();
+    let recs = dir.path().join("recordings");
+    std::fs::create_dir_all(&recs).unwrap();
+    let mut c = SimConfig::preset("bidirectional-x").unwrap();
+    c.program.sweep.count = 3;
+    c.program.cycles = 2;
+    c.daq.sample_rate_hz = 2048.0;
+    let path = recs.join("bi.mcap");
+    stagecal::pipeline::simulate::simulate_to(c, &path, false).unwrap();
+    let f = std::fs::File::options().write(true).open(&path).unwrap();
+    f.set_modified(std::time::SystemTime::from(at(1))).unwrap();
+    let o = NightlyOptions::new(
+        Period::day(&Local, night),
+        &recs,
+        dir.path().join("var"),
+        dir.path().join("out"),
+    );
+    generate(&o, None, &at(9)).unwrap();
+    let page = std::fs::read_to_string(dir.path().join("out/2026-12-13/index.html")).unwrap();
+    assert!(page.contains("ISO 230-2 positioning."), "the tables");
+    assert!(page.contains("VDI/VDE 3441 positional uncertainty"));
+    assert!(
+        page.contains("<strong>Figure 1c.</strong>"),
+        "the figure's caption"
+    );
+    assert!(page.contains("id=\"fig-1-c\""), "the figure");
+}
