@@ -177,6 +177,9 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     bar.finish_and_clear();
     let mut report = crate::report::Report::assemble(runs, warnings, args.allow_partial);
     attach_stage_model(&mut report, args.stage.as_deref())?;
+    if args.iso_reference == crate::cli::IsoReference::Nominal {
+        report.use_nominal_iso_reference();
+    }
     if let Some(path) = &args.compensation {
         let written = chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true);
         // A table asked for that cannot be made is an unusable input (exit 2), before
@@ -209,6 +212,9 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
                     .unwrap_or_default();
                 let tpath = path.with_file_name(format!("{stem}-tables{ext}"));
                 write_out(&tpath, &t)?;
+                if let Some(iso) = crate::report::csv::iso230(&report) {
+                    write_out(&path.with_file_name(format!("{stem}-iso230{ext}")), &iso)?;
+                }
             }
         }
         None => {
@@ -217,6 +223,10 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
             if let Some(t) = extra {
                 out.write_all(b"\n")?;
                 out.write_all(t.as_bytes())?;
+                if let Some(iso) = crate::report::csv::iso230(&report) {
+                    out.write_all(b"\n")?;
+                    out.write_all(iso.as_bytes())?;
+                }
             }
         }
     }

@@ -8,6 +8,7 @@
 
 pub mod compensation;
 pub mod csv;
+pub mod iso;
 pub mod markdown;
 pub mod stage_model;
 pub mod tables;
@@ -61,6 +62,10 @@ pub struct RunReport {
     /// before coverage existed, e.g. an old row of the results store).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub coverage: Option<Coverage>,
+    /// ISO 230-2 and VDI/VDE 3441 figures: present for a run with both approach
+    /// directions and at least 2 cycles (`analysis::positioning`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iso230_2: Option<analysis::Positioning>,
     /// The first point, which the points' relative positions count from (`None` with
     /// no point, or in a run analyzed before it was reported).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -414,6 +419,7 @@ pub fn build_run_observed(
     } else {
         None
     };
+    let iso230_2 = iso::evaluate(session.axis, &points, &mut stats);
     let fits: Vec<_> = captured.iter().filter_map(|c| c.ringdown).collect();
     let dynamics = analysis::summarize_dynamics(&fits);
     let coverage = coverage::assess(session, observed, &points);
@@ -440,6 +446,7 @@ pub fn build_run_observed(
         resolution,
         dynamics,
         coverage: Some(coverage),
+        iso230_2,
         origin: first.map(|f| Origin {
             command_id: f.command.command_id,
             target_deg: f.command.target_deg,
