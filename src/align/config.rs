@@ -101,3 +101,53 @@ impl CaptureConfig {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The default with one field set by `f`: the field the error names, if any.
+    fn error_of(f: impl Fn(&mut CaptureConfig)) -> Option<(&'static str, &'static str)> {
+        let mut c = CaptureConfig::default();
+        f(&mut c);
+        c.validate().err().map(|e| (e.field, e.why))
+    }
+
+    #[test]
+    fn every_bound_at_and_beyond_its_edge() {
+        assert_eq!(error_of(|_| {}), None);
+        // Positive: zero is out, the smallest positive number in.
+        assert_eq!(
+            error_of(|c| c.band_um = 0.0),
+            Some(("band_um", "must be a positive number"))
+        );
+        assert_eq!(error_of(|c| c.band_um = f64::MIN_POSITIVE), None);
+        assert_eq!(
+            error_of(|c| c.window_s = f64::INFINITY),
+            Some(("window_s", "must be a positive number"))
+        );
+        // ≥ 0: zero is in; a negative number, infinity and NaN are out.
+        for (field, set) in [
+            (
+                "band_noise_factor",
+                (|c: &mut CaptureConfig, v| c.band_noise_factor = v) as fn(&mut CaptureConfig, f64),
+            ),
+            ("guard_s", |c: &mut CaptureConfig, v| c.guard_s = v),
+        ] {
+            assert_eq!(error_of(|c| set(c, 0.0)), None, "{field} = 0");
+            for v in [-1e-9, f64::INFINITY, f64::NAN] {
+                assert_eq!(
+                    error_of(|c| set(c, v)),
+                    Some((field, "must be ≥ 0")),
+                    "{field} = {v}"
+                );
+            }
+        }
+        // min_window_s may equal window_s, not exceed it.
+        assert_eq!(error_of(|c| c.min_window_s = c.window_s), None);
+        assert_eq!(
+            error_of(|c| c.min_window_s = c.window_s * 1.5),
+            Some(("min_window_s", "must not exceed window_s"))
+        );
+    }
+}
