@@ -15,6 +15,9 @@
 //! - [`workspace`](mod@workspace): `workspace_um` from the runs' output strokes.
 //! - [`resolution`]: small-equal-step runs: detection and the resolution summary.
 //! - [`iso230`]: ISO 230-2 bidirectional accuracy, repeatability and reversal.
+//! - [`uncertainty`]: the GUM budget of the ratio, strokes and workspace, from the
+//!   [`instruments`] figures (`deploy/instruments.toml`, embedded; its loader is this
+//!   core's only file read, as `stage::description::load` is the stage core's).
 //!
 //! # What it must not touch
 //!
@@ -33,10 +36,12 @@
 
 pub mod coverage;
 pub mod dynamics;
+pub mod instruments;
 pub mod iso230;
 pub mod moments;
 pub mod resolution;
 pub mod run;
+pub mod uncertainty;
 mod undefined;
 pub mod workspace;
 

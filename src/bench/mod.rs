@@ -15,7 +15,11 @@
 //!   file, whose arrays would take gigabytes in numpy); then the peak RSS of a
 //!   `stagecal replay` child process on the long recording and on a 10-second one; then
 //!   several recordings replayed on one worker thread and on two.
+//! - `bench coverage` (`coverage.rs`): how often the ratio's regression CI and GUM
+//!   expanded interval contain the twin's true ratio over N seeds, with and without
+//!   the twin's instrument errors.
 
+mod coverage;
 mod floor;
 mod http;
 mod soak;
@@ -90,6 +94,19 @@ pub enum BenchCommand {
         /// Where to write the recordings (default: a temporary directory).
         #[arg(long)]
         dir: Option<PathBuf>,
+    },
+    /// How often the ratio's 95 % CI and GUM expanded interval contain the twin's true
+    /// ratio over N seeds, without and with the twin's instrument errors.
+    Coverage {
+        /// Simulated runs (seeds 1..N) per twin set-up.
+        #[arg(long, default_value_t = 200)]
+        runs: u64,
+        /// Twin preset.
+        #[arg(long, default_value = "paper-x", value_parser = ["paper-x", "paper-y"])]
+        preset: String,
+        /// Sample rate, S/s.
+        #[arg(long, default_value_t = 2048.0)]
+        sample_rate: f64,
     },
 }
 
@@ -170,6 +187,11 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
             http_seconds,
         } => bench_daemon(*sessions, *hold_s, *connections, *http_seconds),
         BenchCommand::Soak { minutes, viewers } => soak::run(*minutes, *viewers),
+        BenchCommand::Coverage {
+            runs,
+            preset,
+            sample_rate,
+        } => coverage::run(*runs, preset, *sample_rate),
     }
 }
 

@@ -75,6 +75,7 @@ fn table3_markdown(report: &Report) -> Option<String> {
         table3: Some(report.table3.clone()?),
         warnings: Vec::new(),
         partial: None,
+        workspace_uncertainty: None,
     };
     let md = crate::report::markdown::render(&only);
     md.find("**Table 3.**").map(|i| md[i..].to_string())

@@ -89,6 +89,7 @@ pub fn render(report: &Report) -> String {
         for (quantity, value) in rows {
             let _ = writeln!(s, "| {quantity} | {value} |");
         }
+        super::budget::markdown(&mut s, run);
         if !st.warnings.is_empty() {
             let _ = writeln!(s, "\nWarnings:\n");
             for w in &st.warnings {
@@ -128,6 +129,7 @@ pub fn render(report: &Report) -> String {
             );
         }
     }
+    super::budget::workspace_markdown(&mut s, report);
     if let Some(note) = report.partial_note() {
         let _ = writeln!(s, "\n**Partial runs:** {note}");
     }

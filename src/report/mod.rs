@@ -6,6 +6,7 @@
 //!
 //! This module turns numbers into text; it computes nothing but formatting.
 
+pub mod budget;
 pub mod csv;
 pub mod markdown;
 pub mod stage_model;
@@ -60,6 +61,10 @@ pub struct RunReport {
     /// before coverage existed, e.g. an old row of the results store).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub coverage: Option<Coverage>,
+    /// The GUM budgets of the ratio and the strokes (`None` in a run analyzed before
+    /// budgets existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<analysis::uncertainty::RunUncertainty>,
 }
 
 impl RunReport {
@@ -141,6 +146,9 @@ pub struct Report {
     /// Present when a run is partial: which, why, and whether they were used.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub partial: Option<PartialRuns>,
+    /// The GUM budget of `workspace_um.area_um2`, from its two runs' output strokes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub workspace_uncertainty: Option<analysis::uncertainty::Budget>,
 }
 
 /// Table 3 of a report: rows, relative errors and notes.
@@ -182,7 +190,7 @@ impl Report {
                 .filter(|r| allow_partial || !r.is_partial())
                 .map(|r| (r.axis, r.stats.stroke_um.output)),
         );
-        Report {
+        let mut report = Report {
             format: REPORT_FORMAT.into(),
             runs,
             workspace_um,
@@ -192,7 +200,10 @@ impl Report {
                 allowed: allow_partial,
                 runs: partial_runs,
             }),
-        }
+            workspace_uncertainty: None,
+        };
+        report.workspace_uncertainty = budget::workspace_uncertainty(&report);
+        report
     }
 
     /// True when partial runs may feed the workspace, Table 3 and the trends.
@@ -399,6 +410,7 @@ pub fn build_run_observed(
     let fits: Vec<_> = captured.iter().filter_map(|c| c.ringdown).collect();
     let dynamics = analysis::summarize_dynamics(&fits);
     let coverage = coverage::assess(session, observed, &points);
+    let uncertainty = budget::run_uncertainty(session, captured, &points, &stats);
     let mut all = warnings;
     all.append(&mut stats.warnings);
     for r in &coverage.reasons {
@@ -422,6 +434,7 @@ pub fn build_run_observed(
         resolution,
         dynamics,
         coverage: Some(coverage),
+        uncertainty: Some(uncertainty),
     }
 }
 

@@ -1,6 +1,6 @@
 //! The paper's layout as plain text: per run, Table 1 (x run) or Table 2 (y run) as
 //! the two sub-tables Mean/SD/SE and Min/Max/Range, then ratio, strokes,
-//! cross-coupling, resolution; each run's coverage (complete or PARTIAL, and why);
+//! cross-coupling, the GUM uncertainty budget, resolution; each run's coverage (complete or PARTIAL, and why);
 //! then the workspace and which partial runs it leaves out.
 
 use super::tables::{self, WorkspaceLine};
@@ -58,6 +58,7 @@ pub fn render(report: &Report) -> String {
             );
         }
     }
+    super::budget::workspace_text(&mut s, report);
     if let Some(note) = report.partial_note() {
         let _ = writeln!(s, "note: {note}");
     }
@@ -148,6 +149,7 @@ fn run_text(s: &mut String, run: &RunReport) {
         with_unit(&q.stroke_input_um, "um"),
         with_unit(&q.stroke_output_um, "um")
     );
+    super::budget::text(s, run);
     let cc: Vec<String> = q
         .cross_coupling
         .iter()

@@ -5,6 +5,7 @@
 use crate::model::{Axis, Role};
 use serde::{Deserialize, Serialize};
 
+pub use super::instruments::InstrumentErrors;
 pub use super::preset::PRESETS;
 
 /// Everything the twin needs to produce one recording.
@@ -25,6 +26,9 @@ pub struct SimConfig {
     pub sensors: SensorConfig,
     /// The NI USB-4432 acquisition device.
     pub daq: DaqConfig,
+    /// Instrument errors drawn per run (off by default; see `sim::instruments`).
+    #[serde(skip_serializing_if = "InstrumentErrors::is_off")]
+    pub instruments: InstrumentErrors,
 }
 
 /// Session header facts.
@@ -389,6 +393,7 @@ impl Default for SimConfig {
             stage: StageConfig::default(),
             sensors: SensorConfig::default(),
             daq: DaqConfig::default(),
+            instruments: InstrumentErrors::default(),
         }
     }
 }

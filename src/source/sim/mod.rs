@@ -10,6 +10,8 @@
 //!   ζ = 0.03 by default), discretized exactly (zero-order hold), so steps ring and settle;
 //! - **sensors** (ECL202): stand-off, white noise, a slow linear offset drift per
 //!   sensor, saturation past the range ends;
+//! - **instrument errors** ([`instruments`], off by default): per-run sensitivity,
+//!   nonlinearity, gain, offset and alignment errors of each channel;
 //! - **DAQ** (USB-4432): 24-bit codes over ±40 V, a sample clock off nominal by
 //!   `clock_ppm`, blocks delivered with latency and exponential jitter (the block's
 //!   `log_time`), dropped reads (gaps) and injected over-range bursts.
@@ -19,6 +21,7 @@
 
 pub mod bounds;
 pub mod config;
+pub mod instruments;
 pub mod plan;
 mod preset;
 mod truth;
@@ -45,6 +48,7 @@ mod stream {
     pub const DRIFT: u64 = 3;
     pub const JITTER: u64 = 4;
     pub const DROPS: u64 = 5;
+    pub const INSTRUMENTS: u64 = 6;
     pub const NOISE_BASE: u64 = 16;
 }
 
@@ -86,6 +90,8 @@ struct ChannelModel {
     standoff: f64,
     drift: f64,
     noise: ChaCha8Rng,
+    /// Its instrument errors (none unless `[instruments]` is enabled).
+    errors: instruments::Drawn,
     /// Over-range bursts, sample index ranges.
     bursts: Vec<(u64, u64)>,
 }
@@ -162,6 +168,7 @@ impl Simulation {
         let total = (plan.duration_s * fs_true).ceil() as u64;
         let s = &config.sensors;
         let mut drift_rng = rng(stream::DRIFT);
+        let drawn = config.instruments.draw(seed, config.daq.channels.len());
         let mut channels = Vec::new();
         for (i, role) in config.daq.channels.iter().enumerate() {
             let standoff = match role {
@@ -187,6 +194,7 @@ impl Simulation {
                 standoff,
                 drift,
                 noise: rng(stream::NOISE_BASE + i as u64),
+                errors: drawn[i],
                 bursts,
             });
         }
@@ -395,6 +403,8 @@ impl Simulation {
         let (lo_v, hi_v) = (-s.clip_v, s.clip_v);
         let over_um = s.offset_um + s.range_um / 2.0 + 0.05 * s.range_um;
         let (offset_um, noise_um) = (s.offset_um, s.noise_um);
+        let (range_um, upv) = (s.range_um, s.um_per_volt);
+        let with_errors = !self.config.instruments.is_off();
         for k in first..last {
             let t = k as f64 / self.fs_true;
             let knob = self.knob_at(t);
@@ -430,11 +440,21 @@ impl Simulation {
                     Role::Aux => 0.0,
                 };
                 let noise: f64 = c.noise.sample(StandardNormal);
+                let disp = if with_errors {
+                    disp * c.errors.cos()
+                } else {
+                    disp
+                };
                 let mut reading = c.standoff + disp + c.drift * t + noise * noise_um;
                 if c.bursts.iter().any(|(a, b)| (*a..*b).contains(&k)) {
                     reading = over_um;
                 }
-                let volts = ((reading - offset_um) * inv_upv).clamp(lo_v, hi_v);
+                let volts = if with_errors {
+                    c.errors.volts(reading, offset_um, range_um, upv)
+                } else {
+                    (reading - offset_um) * inv_upv
+                };
+                let volts = volts.clamp(lo_v, hi_v);
                 let code = (volts * inv_vpc).round().clamp(-8_388_608.0, 8_388_607.0) as i32;
                 buf.push(code);
             }

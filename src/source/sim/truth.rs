@@ -64,6 +64,9 @@ pub struct TruthParameters {
     pub drift_um_per_s: BTreeMap<u32, f64>,
     /// Samples per block.
     pub block_size: u32,
+    /// The instrument errors each channel drew, by channel (absent when off).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub instrument_errors: Option<BTreeMap<u32, super::instruments::Drawn>>,
 }
 
 /// What the twin knows and an analysis must recover.
@@ -165,6 +168,8 @@ pub(super) fn truth(
             true_sample_rate_hz: fs_true,
             drift_um_per_s: channels.iter().map(|c| (c.index, c.drift)).collect(),
             block_size: block_len as u32,
+            instrument_errors: (!config.instruments.is_off())
+                .then(|| channels.iter().map(|c| (c.index, c.errors)).collect()),
         },
         points,
         samples_per_channel: total,

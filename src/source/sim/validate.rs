@@ -24,6 +24,13 @@ impl SimConfig {
                 })
             }
         }
+        if let Some((field, value, why)) = self.instruments.invalid() {
+            return Err(ConfigError::Invalid {
+                field,
+                value: value.to_string(),
+                why,
+            });
+        }
         let d = &self.daq;
         check(
             (1000.0..=102_400.0).contains(&d.sample_rate_hz),

@@ -1,0 +1,177 @@
+//! The GUM arithmetic against hand-computed budgets, and the run budget's rows.
+
+use super::*;
+use crate::analysis::instruments::default_instruments;
+use crate::analysis::run::analyze_run;
+use crate::model::Direction;
+
+/// A budget of three rows, by hand:
+///
+/// | row | type | distribution | value | divisor | u | c | u_i(y) = abs(c)·u | ν |
+/// |---|---|---|---|---|---|---|---|---|
+/// | 1 | A | normal | 0.004 | 1 | 0.004 | 1 | 0.004 | 8 |
+/// | 2 | B | rectangular | 0.006 | √3 = 1.7320508 | 0.0034641016 | 1 | 0.0034641016 | ∞ |
+/// | 3 | B | rectangular | 0.003 | √3 | 0.0017320508 | 2 | 0.0034641016 | ∞ |
+///
+/// - u_c² = 0.004² + 0.0034641016² + 0.0034641016² = 16e-6 + 12e-6 + 12e-6 = 40e-6,
+///   u_c = √40e-6 = 0.0063245553.
+/// - ν_eff = u_c⁴ / (0.004⁴ / 8) = (40e-6)² / (2.56e-10 / 8) = 1.6e-9 / 3.2e-11 = 50
+///   (the two ∞ rows add nothing to the denominator).
+/// - k = t(0.975, 50) = 2.009 (Student's t table, two-sided 95 %, 50 degrees of freedom).
+/// - U = k · u_c = 2.009 × 0.0063245553 = 0.012706 (0.012703 with k = 2.00856).
+fn three_rows(nu_a: f64) -> Vec<Row> {
+    vec![
+        Row::new(
+            "a",
+            Kind::A,
+            Distribution::Normal,
+            0.004,
+            "1",
+            1.0,
+            Some(nu_a),
+        ),
+        Row::rectangular("b1", 0.006, "1", 1.0),
+        Row::rectangular("b2", 0.003, "1", 2.0),
+    ]
+}
+
+#[test]
+fn three_row_budget_by_hand() {
+    let b = budget(1.0, "1", three_rows(8.0)).unwrap();
+    let close = |got: f64, want: f64, tol: f64| {
+        assert!((got - want).abs() <= tol, "got {got}, want {want} ± {tol}")
+    };
+    close(b.rows[1].divisor, 1.732_050_8, 1e-7);
+    close(b.rows[1].standard_uncertainty, 0.003_464_101_6, 1e-10);
+    close(b.rows[2].standard_uncertainty, 0.001_732_050_8, 1e-10);
+    close(b.rows[2].contribution, 0.003_464_101_6, 1e-10);
+    close(b.combined, 0.006_324_555_3, 1e-10);
+    close(b.effective_dof.unwrap(), 50.0, 1e-9);
+    close(b.coverage_factor, 2.009, 5e-4);
+    close(b.expanded, 0.012_703, 2e-6);
+    close(b.interval[0], 1.0 - 0.012_703, 2e-6);
+    close(b.interval[1], 1.0 + 0.012_703, 2e-6);
+}
+
+#[test]
+fn non_integer_dof_is_truncated() {
+    // ν_A = 9: ν_eff = 1.6e-9 / (2.56e-10 / 9) = 56.25, truncated to 56:
+    // t(0.975, 56) ≈ 2.003 (between the table's 2.000 at 60 and 2.009 at 50).
+    let b = budget(1.0, "1", three_rows(9.0)).unwrap();
+    assert!((b.effective_dof.unwrap() - 56.25).abs() < 1e-9);
+    assert_eq!(Some(b.coverage_factor), coverage_factor(Some(56.0)));
+    assert!(b.coverage_factor > 2.000 && b.coverage_factor < 2.009);
+}
+
+#[test]
+fn only_type_b_rows_give_infinite_dof_and_k_1_96() {
+    let b = budget(2.0, "um", three_rows(8.0).split_off(1)).unwrap();
+    assert_eq!(b.effective_dof, None);
+    assert!((b.coverage_factor - 1.959_964).abs() < 1e-6);
+    // u_c = √(12e-6 + 12e-6) = 0.0048989795.
+    assert!((b.combined - 0.004_898_979_5).abs() < 1e-10);
+    assert_eq!(coverage_factor(Some(0.5)), None);
+    // The table's values: df 4 → 2.776, 10 → 2.228.
+    assert!((coverage_factor(Some(4.9)).unwrap() - 2.776).abs() < 5e-4);
+    assert!((coverage_factor(Some(10.0)).unwrap() - 2.228).abs() < 5e-4);
+}
+
+fn point(i: u64, input: f64, x: f64) -> Point {
+    Point {
+        command_id: i,
+        direction: Direction::Up,
+        cycle: 0,
+        commanded_input_um: input,
+        input_um: input,
+        x_um: Some(x),
+        y_um: Some(0.0),
+        z_um: Some(0.0),
+        samples: 100,
+        settle_s: 0.1,
+        noise_sd_um: None,
+    }
+}
+
+fn span(lo: f64, hi: f64) -> SensorSpan {
+    SensorSpan {
+        offset_um: 250.0,
+        range_um: 500.0,
+        lo_um: lo,
+        hi_um: hi,
+        um_per_volt: 25.0,
+    }
+}
+
+#[test]
+fn run_budget_rows_enter_as_the_model_says() {
+    // x = 0.3·input + a zig-zag of ±0.1 µm, 11 points over 100 µm of input.
+    let points: Vec<Point> = (0..11)
+        .map(|i| {
+            let inp = 10.0 * i as f64;
+            point(i, inp, 0.3 * inp + if i % 2 == 0 { 0.1 } else { -0.1 })
+        })
+        .collect();
+    let stats = analyze_run(Axis::X, &points);
+    let inst = default_instruments();
+    let inp = RunInputs {
+        axis: Axis::X,
+        points: &points,
+        output: Some(span(150.0, 180.0)),
+        input: Some(span(60.0, 160.0)),
+        duration_s: Some(20.0),
+    };
+    let u = run_uncertainty(&inp, &stats, &inst);
+    let r = u.ratio.unwrap();
+    let b = stats.ratio.slope.unwrap();
+    let ci = stats.ratio.slope_ci95.unwrap();
+    // Type A = the CI's half-width / t(0.975, 9).
+    let se = (ci[1] - ci[0]) / 2.0 / crate::analysis::t_975(9).unwrap();
+    assert!((r.rows[0].standard_uncertainty - se).abs() < 1e-12 * b);
+    assert_eq!(r.rows[0].dof, Some(9.0));
+    let find = |s: &str| {
+        r.rows
+            .iter()
+            .find(|row| row.quantity.starts_with(s))
+            .unwrap()
+    };
+    // Sensitivities: −b for the output scale, +b for the input's, 0 for offsets.
+    assert_eq!(find("output sensor sensitivity").sensitivity, -b);
+    assert_eq!(find("input sensor sensitivity").sensitivity, b);
+    assert_eq!(find("output channel offset").contribution, 0.0);
+    // Output nonlinearity: max|u| = |150 − 250| / 250 = 0.4; a = 4 · 0.001 · 0.4.
+    assert!((find("output sensor nonlinearity").value - 0.0016).abs() < 1e-15);
+    // Drift: a = 0.0015 · 20 = 0.03 µm, c = −1/s_in = −1/100.
+    let d = find("output sensor drift");
+    assert!((d.value - 0.03).abs() < 1e-15 && (d.sensitivity + 0.01).abs() < 1e-15);
+    assert!(r.expanded > r.coverage_factor * se);
+    let s = u.stroke_um.output.unwrap();
+    assert!((s.value - stats.stroke_um.output.unwrap()).abs() < 1e-12);
+    assert_eq!(s.rows.len(), 7);
+    assert!(u.stroke_um.input.is_some());
+    // Commanded input: no input rows, and a note says so.
+    let u2 = run_uncertainty(&RunInputs { input: None, ..inp }, &stats, &inst);
+    assert_eq!(u2.ratio.unwrap().rows.len(), 7);
+    assert!(u2.stroke_um.input.is_none());
+    assert!(u2.notes[0].contains("commanded"), "{:?}", u2.notes);
+}
+
+#[test]
+fn workspace_area_combines_the_strokes() {
+    let sx = budget(
+        100.0,
+        "um",
+        vec![Row::rectangular("x", 3f64.sqrt(), "um", 1.0)],
+    )
+    .unwrap();
+    let sy = budget(
+        50.0,
+        "um",
+        vec![Row::rectangular("y", 2.0 * 3f64.sqrt(), "um", 1.0)],
+    )
+    .unwrap();
+    // u(A)² = (50 · 1)² + (100 · 2)² = 2500 + 40000 → u = 206.155.
+    let w = workspace_budget(("x.mcap", &sx), ("y.mcap", &sy)).unwrap();
+    assert_eq!(w.value, 5000.0);
+    assert!((w.combined - 42_500f64.sqrt()).abs() < 1e-9);
+    assert_eq!(w.effective_dof, None);
+}
