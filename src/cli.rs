@@ -140,6 +140,10 @@ pub struct ReplayArgs {
     /// Stage description for Table 3 (default: the embedded deploy/stage.toml).
     #[arg(long)]
     pub stage: Option<PathBuf>,
+    /// Instrument figures for the uncertainty budget (default: the embedded
+    /// deploy/instruments.toml; a key the file leaves out keeps its embedded value).
+    #[arg(long)]
+    pub instruments: Option<PathBuf>,
     /// Let partial runs (truncated, stopped, recovered, with dropped points) feed the
     /// workspace and Table 3's measured rows; they are marked wherever used. Without
     /// it they keep their own tables and are left out, and the report says why.
@@ -266,6 +270,7 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
         c.is::<crate::format::FormatError>()
             || c.is::<crate::outcome::Unusable>()
             || c.is::<crate::stage::DescriptionError>()
+            || c.is::<crate::analysis::instruments::InstrumentsError>()
             || c.is::<crate::stage::hinge::HingeError>()
             || c.is::<crate::stage::command::ModelError>()
             || c.is::<crate::stage::lumped::LumpedError>()

@@ -200,3 +200,74 @@ fn bench_coverage_runs_and_prints_its_lines() {
     assert_eq!(stdout.matches("/3 = ").count(), 4, "{stdout}");
     assert!(stdout.contains("instrument errors on"), "{stdout}");
 }
+
+#[test]
+fn rebudget_with_other_figures_changes_only_the_type_b_rows() {
+    let mut report = replay_files(&["paper-x.mcap", "paper-y.mcap"]);
+    let before = report.clone();
+    // The embedded figures again: the same budgets, to the bit.
+    let embedded = stagecal::analysis::instruments::default_instruments();
+    stagecal::report::budget::rebudget(&mut report, &embedded, stagecal::report::budget::EMBEDDED);
+    assert_eq!(report, before);
+    // No sensitivity tolerance: those rows contribute 0, u_c drops, type A stays.
+    let fig =
+        stagecal::analysis::instruments::from_toml_str("[ecl202]\nsensitivity_tolerance = 0.0\n")
+            .unwrap();
+    stagecal::report::budget::rebudget(&mut report, &fig, "other.toml");
+    let (a, b) = (
+        before.runs[0].uncertainty.as_ref().unwrap(),
+        report.runs[0].uncertainty.as_ref().unwrap(),
+    );
+    let (ra, rb) = (a.ratio.as_ref().unwrap(), b.ratio.as_ref().unwrap());
+    assert_eq!(ra.rows[0], rb.rows[0]);
+    assert!(rb.combined < ra.combined);
+    assert!(rb
+        .rows
+        .iter()
+        .filter(|r| r.quantity.contains("sensitivity_tolerance"))
+        .all(|r| r.contribution == 0.0));
+    assert_eq!(b.inputs.instruments, "other.toml");
+    let (wa, wb) = (
+        before.workspace_uncertainty.as_ref().unwrap(),
+        report.workspace_uncertainty.as_ref().unwrap(),
+    );
+    assert!(wb.combined < wa.combined);
+}
+
+#[test]
+fn replay_instruments_flag_uses_the_file_and_refuses_a_bad_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("cert.toml");
+    std::fs::write(&good, "[usb4432]\ngain_accuracy = 0.0005\n").unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[ecl202]\nsensitivity_tolerance = -0.002\n").unwrap();
+    let rec = root().join("recordings/paper-x.mcap");
+    let run = |file: &Path| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+            .arg("replay")
+            .arg(&rec)
+            .arg("--instruments")
+            .arg(file)
+            .output()
+            .unwrap()
+    };
+    let out = run(&good);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    assert!(
+        stdout.contains(&format!(
+            "Uncertainty budget (GUM; instruments: {})",
+            good.display()
+        )),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains(" 5.000e-4 "),
+        "the file's gain figure: {stdout}"
+    );
+    let out = run(&bad);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("bad.toml"), "{stderr}");
+    assert!(stderr.contains("ecl202.sensitivity_tolerance"), "{stderr}");
+}

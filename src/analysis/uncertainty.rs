@@ -220,7 +220,7 @@ pub fn budget(value: f64, unit: &str, rows: Vec<Row>) -> Option<Budget> {
 }
 
 /// Where one sensor's readings sat in its range, for the nonlinearity bound.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SensorSpan {
     /// Reading at mid-range (the header's `offset_um`), µm.
     pub offset_um: f64,
@@ -260,6 +260,20 @@ pub struct RunInputs<'a> {
     pub duration_s: Option<f64>,
 }
 
+/// What a run's budgets were computed from besides its points and statistics, so a
+/// report can be budgeted again with other instrument figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BudgetInputs {
+    /// Where the instrument figures came from (a file, or the embedded default).
+    pub instruments: String,
+    /// The output sensor's readings (`null`: no output sensor).
+    pub output: Option<SensorSpan>,
+    /// The input sensor's readings (`null`: a commanded input).
+    pub input: Option<SensorSpan>,
+    /// Time between the first and the last capture, s.
+    pub duration_s: Option<f64>,
+}
+
 /// `uncertainty` of a run: the budgets of the ratio and of each stroke.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunUncertainty {
@@ -270,6 +284,8 @@ pub struct RunUncertainty {
     /// What the budget leaves out or why a budget is `null`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub notes: Vec<String>,
+    /// What they were computed from.
+    pub inputs: BudgetInputs,
 }
 
 /// The budgets of the two strokes.
@@ -360,7 +376,19 @@ fn regression(axis: Axis, points: &[Point]) -> Option<Regression> {
 }
 
 /// The budgets of a run (module docs: the model equations and the arithmetic).
-pub fn run_uncertainty(inp: &RunInputs, stats: &RunStats, inst: &Instruments) -> RunUncertainty {
+/// `source` names where `inst` came from.
+pub fn run_uncertainty(
+    inp: &RunInputs,
+    stats: &RunStats,
+    inst: &Instruments,
+    source: &str,
+) -> RunUncertainty {
+    let inputs = BudgetInputs {
+        instruments: source.to_string(),
+        output: inp.output,
+        input: inp.input,
+        duration_s: inp.duration_s,
+    };
     let mut notes = Vec::new();
     let reg = regression(inp.axis, inp.points);
     let nu = reg.as_ref().map(|r| (r.n() - 2) as f64);
@@ -386,6 +414,7 @@ pub fn run_uncertainty(inp: &RunInputs, stats: &RunStats, inst: &Instruments) ->
                 output: None,
             },
             notes,
+            inputs,
         };
     };
     let push_note = |n: Option<String>, notes: &mut Vec<String>| {
@@ -445,6 +474,7 @@ pub fn run_uncertainty(inp: &RunInputs, stats: &RunStats, inst: &Instruments) ->
         ratio,
         stroke_um: StrokeBudgets { input, output },
         notes,
+        inputs,
     }
 }
 

@@ -130,6 +130,13 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
         // A bad stage file is refused before the replays, not after.
         crate::stage::description::load(stage)?;
     }
+    let instruments = match &args.instruments {
+        Some(p) => Some((
+            crate::analysis::instruments::load(p)?,
+            p.display().to_string(),
+        )),
+        None => None,
+    };
     let (files, twice) = distinct(&args.files);
     let total: u64 = files
         .iter()
@@ -177,6 +184,9 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     bar.finish_and_clear();
     let mut report = crate::report::Report::assemble(runs, warnings, args.allow_partial);
     attach_stage_model(&mut report, args.stage.as_deref())?;
+    if let Some((figures, source)) = &instruments {
+        crate::report::budget::rebudget(&mut report, figures, source);
+    }
     let (main, extra) = match args.format {
         ReportFormat::Text => (crate::report::text::render(&report), None),
         ReportFormat::Markdown => (crate::report::markdown::render(&report), None),

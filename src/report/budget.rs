@@ -32,23 +32,16 @@ fn span(session: &Session, captured: &[Captured], role: Role, index: usize) -> O
     })
 }
 
-/// The budgets of a run from its captured points, with the embedded instrument figures.
+/// The `instruments` source of a budget made with the embedded figures.
+pub const EMBEDDED: &str = "deploy/instruments.toml (built in)";
+
+/// The budgets of a run from its captured points, with the embedded instrument figures
+/// (`replay --instruments FILE` budgets the report again with [`rebudget`]).
 pub fn run_uncertainty(
     session: &Session,
     captured: &[Captured],
     points: &[Point],
     stats: &RunStats,
-) -> RunUncertainty {
-    run_uncertainty_with(session, captured, points, stats, &default_instruments())
-}
-
-/// [`run_uncertainty`] with given instrument figures.
-pub fn run_uncertainty_with(
-    session: &Session,
-    captured: &[Captured],
-    points: &[Point],
-    stats: &RunStats,
-    instruments: &Instruments,
 ) -> RunUncertainty {
     let axis = session.axis;
     let out_index = match axis.role() {
@@ -68,7 +61,26 @@ pub fn run_uncertainty_with(
         input: span(session, captured, Role::Input, 0),
         duration_s,
     };
-    uncertainty::run_uncertainty(&inputs, stats, instruments)
+    uncertainty::run_uncertainty(&inputs, stats, &default_instruments(), EMBEDDED)
+}
+
+/// Budgets every run of `report` (that has a budget) again with `instruments`, from
+/// the inputs its budget recorded, and the workspace with them; `source` names the
+/// figures (the file).
+pub fn rebudget(report: &mut Report, instruments: &Instruments, source: &str) {
+    for run in &mut report.runs {
+        let Some(u) = &run.uncertainty else { continue };
+        let inputs = RunInputs {
+            axis: run.axis,
+            points: &run.points,
+            output: u.inputs.output,
+            input: u.inputs.input,
+            duration_s: u.inputs.duration_s,
+        };
+        let again = uncertainty::run_uncertainty(&inputs, &run.stats, instruments, source);
+        run.uncertainty = Some(again);
+    }
+    report.workspace_uncertainty = workspace_uncertainty(report);
 }
 
 /// The workspace area's budget: from the output-stroke budgets of the usable x and y
@@ -144,7 +156,8 @@ pub fn text(s: &mut String, run: &RunReport) {
     let Some(u) = &run.uncertainty else { return };
     let _ = writeln!(
         s,
-        "Uncertainty budget (GUM; instruments: deploy/instruments.toml)"
+        "Uncertainty budget (GUM; instruments: {})",
+        u.inputs.instruments
     );
     for (name, b) in named(u) {
         let _ = writeln!(s, "  {}", summary(name, b));
@@ -180,7 +193,8 @@ pub fn markdown(s: &mut String, run: &RunReport) {
     let Some(u) = &run.uncertainty else { return };
     let _ = writeln!(
         s,
-        "\n**Uncertainty budget** (GUM; instrument figures of `deploy/instruments.toml`).\n"
+        "\n**Uncertainty budget** (GUM; instrument figures of `{}`).\n",
+        u.inputs.instruments
     );
     for (name, b) in named(u) {
         let _ = writeln!(

@@ -120,7 +120,7 @@ fn run_budget_rows_enter_as_the_model_says() {
         input: Some(span(60.0, 160.0)),
         duration_s: Some(20.0),
     };
-    let u = run_uncertainty(&inp, &stats, &inst);
+    let u = run_uncertainty(&inp, &stats, &inst, "test");
     let r = u.ratio.unwrap();
     let b = stats.ratio.slope.unwrap();
     let ci = stats.ratio.slope_ci95.unwrap();
@@ -149,10 +149,12 @@ fn run_budget_rows_enter_as_the_model_says() {
     assert_eq!(s.rows.len(), 7);
     assert!(u.stroke_um.input.is_some());
     // Commanded input: no input rows, and a note says so.
-    let u2 = run_uncertainty(&RunInputs { input: None, ..inp }, &stats, &inst);
+    let u2 = run_uncertainty(&RunInputs { input: None, ..inp }, &stats, &inst, "test");
     assert_eq!(u2.ratio.unwrap().rows.len(), 7);
     assert!(u2.stroke_um.input.is_none());
     assert!(u2.notes[0].contains("commanded"), "{:?}", u2.notes);
+    assert_eq!(u2.inputs.input, None);
+    assert_eq!(u.inputs.duration_s, Some(20.0));
 }
 
 #[test]
