@@ -18,6 +18,7 @@
 //! - [`uncertainty`]: the GUM budget of the ratio, strokes and workspace, from the
 //!   [`instruments`] figures (`deploy/instruments.toml`, embedded; its loader is this
 //!   core's only file read, as `stage::description::load` is the stage core's).
+//! - [`compensation`]: per-direction compensation tables (what to command for an output).
 //!
 //! # What it must not touch
 //!
@@ -34,6 +35,7 @@
 
 #![deny(missing_docs)]
 
+pub mod compensation;
 pub mod coverage;
 pub mod dynamics;
 pub mod instruments;
