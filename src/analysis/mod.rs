@@ -18,6 +18,9 @@
 //! - [`uncertainty`]: the GUM budget of the ratio, strokes and workspace, from the
 //!   [`instruments`] figures (`deploy/instruments.toml`, embedded; its loader is this
 //!   core's only file read, as `stage::description::load` is the stage core's).
+//! - [`vdi3441`]: the VDI/VDE 3441 figures (Ps, U, Pa, P) of the same groups.
+//! - [`positioning`]: a run's ISO 230-2 and VDI/VDE 3441 figures from its points
+//!   (which runs qualify, the deviations, the reference ratio).
 //! - [`compensation`]: per-direction compensation tables (what to command for an output).
 //!
 //! # What it must not touch
@@ -41,16 +44,20 @@ pub mod dynamics;
 pub mod instruments;
 pub mod iso230;
 pub mod moments;
+pub mod positioning;
 pub mod resolution;
 pub mod run;
 pub mod uncertainty;
 mod undefined;
+pub mod vdi3441;
 pub mod workspace;
 
 pub use dynamics::{fit_ringdown, summarize as summarize_dynamics, Dynamics, RingdownFit};
 pub use iso230::{iso230_2, Iso230, Iso230Error, Target, TargetStats};
 pub use moments::{t_975, Moments, Regression};
+pub use positioning::{positioning, Positioning, PositioningError, Reference};
 pub use resolution::{analyze_resolution, is_resolution_run, Resolution};
 pub use run::{analyze_run, residuals, ErrorStats, Errors, Ratio, RunStats, Strokes};
 pub use undefined::Undefined;
+pub use vdi3441::{vdi3441, Vdi3441};
 pub use workspace::{workspace, Workspace};

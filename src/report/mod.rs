@@ -9,6 +9,7 @@
 pub mod budget;
 pub mod compensation;
 pub mod csv;
+pub mod iso;
 pub mod markdown;
 pub mod stage_model;
 pub mod tables;
@@ -66,6 +67,10 @@ pub struct RunReport {
     /// budgets existed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub uncertainty: Option<analysis::uncertainty::RunUncertainty>,
+    /// ISO 230-2 and VDI/VDE 3441 figures: present for a run with both approach
+    /// directions and at least 2 cycles (`analysis::positioning`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iso230_2: Option<analysis::Positioning>,
     /// The first point, which the points' relative positions count from (`None` with
     /// no point, or in a run analyzed before it was reported).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -425,6 +430,7 @@ pub fn build_run_observed(
     } else {
         None
     };
+    let iso230_2 = iso::evaluate(session.axis, &points, &mut stats);
     let fits: Vec<_> = captured.iter().filter_map(|c| c.ringdown).collect();
     let dynamics = analysis::summarize_dynamics(&fits);
     let coverage = coverage::assess(session, observed, &points);
@@ -453,6 +459,7 @@ pub fn build_run_observed(
         dynamics,
         coverage: Some(coverage),
         uncertainty: Some(uncertainty),
+        iso230_2,
         origin: first.map(|f| Origin {
             command_id: f.command.command_id,
             target_deg: f.command.target_deg,
