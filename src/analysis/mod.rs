@@ -15,6 +15,9 @@
 //! - [`workspace`](mod@workspace): `workspace_um` from the runs' output strokes.
 //! - [`resolution`]: small-equal-step runs: detection and the resolution summary.
 //! - [`iso230`]: ISO 230-2 bidirectional accuracy, repeatability and reversal.
+//! - [`uncertainty`]: the GUM budget of the ratio, strokes and workspace, from the
+//!   [`instruments`] figures (`deploy/instruments.toml`, embedded; its loader is this
+//!   core's only file read, as `stage::description::load` is the stage core's).
 //! - [`vdi3441`]: the VDI/VDE 3441 figures (Ps, U, Pa, P) of the same groups.
 //! - [`positioning`]: a run's ISO 230-2 and VDI/VDE 3441 figures from its points
 //!   (which runs qualify, the deviations, the reference ratio).
@@ -38,11 +41,13 @@
 pub mod compensation;
 pub mod coverage;
 pub mod dynamics;
+pub mod instruments;
 pub mod iso230;
 pub mod moments;
 pub mod positioning;
 pub mod resolution;
 pub mod run;
+pub mod uncertainty;
 mod undefined;
 pub mod vdi3441;
 pub mod workspace;

@@ -90,6 +90,7 @@ pub fn render(report: &Report) -> String {
             let _ = writeln!(s, "| {quantity} | {value} |");
         }
         s.push_str(&super::iso::markdown(run));
+        super::budget::markdown(&mut s, run);
         if !st.warnings.is_empty() {
             let _ = writeln!(s, "\nWarnings:\n");
             for w in &st.warnings {
@@ -129,6 +130,7 @@ pub fn render(report: &Report) -> String {
             );
         }
     }
+    super::budget::workspace_markdown(&mut s, report);
     if let Some(note) = report.partial_note() {
         let _ = writeln!(s, "\n**Partial runs:** {note}");
     }
