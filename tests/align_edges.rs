@@ -446,3 +446,45 @@ fn a_one_sample_window_has_a_mean_and_no_sd() {
     assert_eq!(p[0].mean, [Some(32.0), Some(10.0), Some(1.5), Some(-2.25)]);
     assert_eq!(p[0].sd, [None; 4]);
 }
+
+#[test]
+fn the_noise_band_counts_exactly_dwell_n_first_differences() {
+    // x = 10 µm everywhere but a 1 µm spike at row 1010 (11 µm): first differences +1 at
+    // 1010 and −1 at 1011, 0 elsewhere; smoothed x (mean of 10) is 10.1 at rows
+    // 1010 ..= 1019 and 10 elsewhere. The command at 1000 moves nothing (2 µm, no motion
+    // check); the dwell test starts at 1160, over smoothed rows 1011 ..= 1160: span 0.1 µm,
+    // above band_um (0.05). The noise band counts the last 150 differences, rows
+    // 1011 ..= 1160 at 1160: one of them is 1² (row 1011), σ = √(1/150/2) = 1/√300, band
+    // = 8/√300/√10 = 0.146 µm ≥ 0.1: settled at 1160, window from 1161. Counting 149
+    // (rows 1012 ..= 1160) there is no spike difference left: band 0.05 < 0.1, and the
+    // settle waits until the spike's smoothed rows leave the dwell (1019 + 150 = 1169):
+    // window from 1170.
+    let s = Signal::new(2000, |k| if k == 1010 { 11.0 } else { 10.0 });
+    let p = one_point(&s.align(&cfg())).clone();
+    assert_eq!(p.first_sample, 1161);
+    assert_eq!(p.samples, 300);
+    assert_eq!(p.mean[1], Some(10.0));
+}
+
+#[test]
+fn a_long_move_seen_late_on_the_input_waits_a_whole_dwell_from_there() {
+    // Command 0 at 1000: 36° = 20 µm of input, a long move (a quarter, 5 µm, must show on
+    // the input). x steps at 1010 and is steady from 1019 (smoothed); the input jumps
+    // 32 → 52 µm only at 1300 (a sensor that lags, or a slow start of the screw). The
+    // dwell counts from 1300 + 150 = 1450: the span test (smoothed x constant since 1019)
+    // passes there at once: window from 1451. (Counting from 1300 − 150 would let the
+    // dwell that already held pass at 1300: a window from 1301.)
+    let long = ScrewCommand {
+        target_deg: 36.0,
+        ..cmd(0)
+    };
+    let mut s = Signal::new(2000, |k| if k < 1010 { 0.0 } else { 6.2 });
+    s.commands = vec![(1000, long)];
+    s.ch[0] = (0..2000u64)
+        .map(|k| Some(if k < 1300 { 32.0 } else { 52.0 }))
+        .collect();
+    let p = one_point(&s.align(&cfg())).clone();
+    assert_eq!(p.first_sample, 1451);
+    assert_eq!(p.samples, 300);
+    assert_eq!(p.mean[0], Some(52.0));
+}
