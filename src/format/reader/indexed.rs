@@ -406,6 +406,9 @@ fn decompress(
     out: &mut Vec<u8>,
 ) -> Result<(), String> {
     let cap = size as u64 + 1;
+    // The whole chunk at once (its size is bounded by the caller's limit): growing the
+    // buffer as it fills copies it over and over.
+    out.reserve((size + 1).saturating_sub(out.len()));
     let r = match compression {
         "" => {
             out.extend_from_slice(&data[..data.len().min(size + 1)]);
