@@ -48,70 +48,12 @@ pub fn run_table(run: &RunReport) -> Result<Table, String> {
 /// The table file for every run of `report` that gives one (runs that do not are
 /// named in `#` lines); `written` is the time it is written, RFC 3339.
 pub fn csv(report: &Report, written: &str) -> Result<String, TableError> {
-    let runs: Vec<&RunReport> = report.runs.iter().collect();
-    csv_of(&runs, written)
-}
-
-/// The nightly report's table: per axis, from the latest complete run (by session id,
-/// which starts with its start time) that gives one. With none, the file says why in
-/// `#` lines and has no rows.
-pub fn nightly_csv(report: &Report, written: &str) -> String {
-    let mut latest: Vec<&RunReport> = Vec::new();
-    let mut reasons = Vec::new();
-    let mut runs: Vec<&RunReport> = report.runs.iter().collect();
-    runs.sort_by(|a, b| b.session_id.cmp(&a.session_id));
-    for run in runs {
-        if latest.iter().any(|r| r.axis == run.axis) {
-            continue;
-        }
-        if run.is_partial() {
-            reasons.push(format!("{}: partial run", run.recording));
-            continue;
-        }
-        match run_table(run) {
-            Ok(_) => latest.push(run),
-            Err(e) => reasons.push(e),
-        }
-    }
-    latest.sort_by_key(|r| r.axis.to_string());
-    match csv_of(&latest, written) {
-        Ok(mut s) => {
-            // The runs passed over, after the header lines (before the column line).
-            if !reasons.is_empty() {
-                let at = s.find(COLUMNS).unwrap_or(s.len());
-                let skipped: String = reasons
-                    .iter()
-                    .map(|e| format!("# passed over: {e}\n"))
-                    .collect();
-                s.insert_str(at, &skipped);
-            }
-            s
-        }
-        Err(_) => {
-            let mut s = format!("{HEADER}\n# written: {written}\n");
-            if reasons.is_empty() {
-                s.push_str("# no table: no run in the period\n");
-            }
-            for e in &reasons {
-                let _ = writeln!(s, "# no table: {e}");
-            }
-            s.push_str(COLUMNS);
-            s.push('\n');
-            s
-        }
-    }
-}
-
-fn csv_of(runs: &[&RunReport], written: &str) -> Result<String, TableError> {
-    let mut tables = Vec::new();
-    let mut skipped = Vec::new();
-    for &run in runs {
+    let mut tables: Vec<(&RunReport, Table)> = Vec::new();
+    let mut notes = Vec::new();
+    for run in &report.runs {
         match run_table(run) {
             Ok(t) => {
-                if let Some((other, _)) = tables
-                    .iter()
-                    .find(|(r, _): &&(&RunReport, Table)| r.axis == run.axis)
-                {
+                if let Some((other, _)) = tables.iter().find(|(r, _)| r.axis == run.axis) {
                     return Err(TableError::SameAxis {
                         axis: run.axis.to_string(),
                         first: other.recording.clone(),
@@ -120,11 +62,61 @@ fn csv_of(runs: &[&RunReport], written: &str) -> Result<String, TableError> {
                 }
                 tables.push((run, t));
             }
-            Err(e) => skipped.push(e),
+            Err(e) => notes.push(e),
         }
     }
     if tables.is_empty() {
-        return Err(TableError::NoTable(skipped));
+        return Err(TableError::NoTable(notes));
+    }
+    let notes: Vec<String> = notes.iter().map(|e| format!("no table: {e}")).collect();
+    Ok(render(&tables, &notes, written))
+}
+
+/// The nightly report's table: per axis, from the latest complete run (by session id,
+/// which starts with its start time) that gives one. With none, the file says why in
+/// `#` lines and has no rows.
+pub fn nightly_csv(report: &Report, written: &str) -> String {
+    let mut tables: Vec<(&RunReport, Table)> = Vec::new();
+    let mut reasons = Vec::new();
+    let mut runs: Vec<&RunReport> = report.runs.iter().collect();
+    runs.sort_by(|a, b| b.session_id.cmp(&a.session_id));
+    for run in runs {
+        if tables.iter().any(|(r, _)| r.axis == run.axis) {
+            continue;
+        }
+        if run.is_partial() {
+            reasons.push(format!("{}: partial run", run.recording));
+            continue;
+        }
+        match run_table(run) {
+            Ok(t) => tables.push((run, t)),
+            Err(e) => reasons.push(e),
+        }
+    }
+    tables.sort_by_key(|(r, _)| r.axis.to_string());
+    let notes: Vec<String> = if tables.is_empty() && reasons.is_empty() {
+        vec!["no table: no run in the period".into()]
+    } else {
+        let what = if tables.is_empty() {
+            "no table"
+        } else {
+            "passed over"
+        };
+        reasons.iter().map(|e| format!("{what}: {e}")).collect()
+    };
+    render(&tables, &notes, written)
+}
+
+/// The file: the header, each table's run, the `notes` (`#` lines), the rows. With no
+/// table, only the first two header lines, the notes and the column line.
+fn render(tables: &[(&RunReport, Table)], notes: &[String], written: &str) -> String {
+    if tables.is_empty() {
+        let mut s = format!("{HEADER}\n# written: {written}\n");
+        for n in notes {
+            let _ = writeln!(s, "# {n}");
+        }
+        let _ = writeln!(s, "{COLUMNS}");
+        return s;
     }
     let mut s = String::new();
     let _ = writeln!(s, "{HEADER}");
@@ -145,7 +137,7 @@ fn csv_of(runs: &[&RunReport], written: &str) -> Result<String, TableError> {
         s,
         "# command_input_um: the input that reaches the wanted output in that direction; between rows, interpolate linearly in mean_output_um -> target_input_um of the same axis and direction; beyond half a target spacing past the first or last row the table does not apply (empty cell)"
     );
-    for (run, t) in &tables {
+    for (run, t) in tables {
         let reference = match t.reference {
             Reference::LeastSquares => {
                 "least-squares slope of the output on the commanded input, every point"
@@ -185,11 +177,11 @@ fn csv_of(runs: &[&RunReport], written: &str) -> Result<String, TableError> {
             );
         }
     }
-    for e in &skipped {
-        let _ = writeln!(s, "# no table: {e}");
+    for n in notes {
+        let _ = writeln!(s, "# {n}");
     }
     let _ = writeln!(s, "{COLUMNS}");
-    for (run, t) in &tables {
+    for (run, t) in tables {
         for r in &t.rows {
             let command = r
                 .command_input_um
@@ -215,5 +207,5 @@ fn csv_of(runs: &[&RunReport], written: &str) -> Result<String, TableError> {
             );
         }
     }
-    Ok(s)
+    s
 }
