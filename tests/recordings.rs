@@ -76,13 +76,7 @@ fn replay_fits_the_same_ring_downs_as_the_aligner_inline() {
                 Frame::Session { session, .. } => {
                     aligner = Some(Aligner::new(session, CaptureConfig::default()))
                 }
-                Frame::Block {
-                    log_time, block, ..
-                } => take(aligner.as_mut().unwrap().push_block(log_time, &block)),
-                Frame::Command { log_time, command } => {
-                    take(aligner.as_mut().unwrap().push_command(log_time, command))
-                }
-                _ => {}
+                f => take(aligner.as_mut().unwrap().push_frame(f)),
             }
         }
         take(aligner.unwrap().finish());

@@ -9,7 +9,7 @@ use serde_json::Value;
 use stagecal::align::{Aligner, CaptureConfig, Captured, Output};
 use stagecal::analysis::t_975;
 use stagecal::analysis::uncertainty::Kind;
-use stagecal::model::{Axis, Frame};
+use stagecal::model::Axis;
 use stagecal::pipeline::replay::replay;
 use stagecal::report::{build_run, Report};
 use stagecal::source::sim::instruments::InstrumentErrors;
@@ -123,13 +123,7 @@ fn measure(c: SimConfig) -> (stagecal::report::RunReport, Value) {
         }))
     };
     for frame in sim {
-        match frame {
-            Frame::Block {
-                log_time, block, ..
-            } => take(aligner.push_block(log_time, &block)),
-            Frame::Command { log_time, command } => take(aligner.push_command(log_time, command)),
-            _ => {}
-        }
+        take(aligner.push_frame(frame));
     }
     take(aligner.finish());
     let run = build_run("twin", &session, &points, Vec::new());

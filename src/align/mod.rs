@@ -36,7 +36,7 @@ pub mod clock;
 mod config;
 mod settle;
 
-use crate::model::{fmt_time_ns, Axis, Level, Role, SampleBlock, ScrewCommand, Session};
+use crate::model::{fmt_time_ns, Axis, Frame, Level, Role, SampleBlock, ScrewCommand, Session};
 use clock::ClockModel;
 pub use config::{CaptureConfig, CaptureConfigError};
 use serde::Serialize;
@@ -278,6 +278,18 @@ impl Aligner {
             channel,
             log_time: t,
         }));
+    }
+
+    /// One frame of a recording or the twin: a block or a command is pushed; the
+    /// others (the session, events, derived topics) say nothing to the aligner.
+    pub fn push_frame(&mut self, frame: Frame) -> Vec<Output> {
+        match frame {
+            Frame::Block {
+                log_time, block, ..
+            } => self.push_block(log_time, &block),
+            Frame::Command { log_time, command } => self.push_command(log_time, command),
+            _ => Vec::new(),
+        }
     }
 
     /// A command, at its log time (the move's start).

@@ -9,7 +9,6 @@
 
 use crate::align::{Aligner, CaptureConfig, Captured, Output};
 use crate::analysis::instruments::{default_instruments, Instruments};
-use crate::model::Frame;
 use crate::report::build_run;
 use crate::source::sim::instruments::InstrumentErrors;
 use crate::source::sim::{SimConfig, Simulation};
@@ -52,15 +51,7 @@ fn one(config: SimConfig) -> anyhow::Result<Outcome> {
         }))
     };
     for frame in sim {
-        match frame {
-            Frame::Block {
-                log_time, block, ..
-            } => take(aligner.push_block(log_time, &block), &mut points),
-            Frame::Command { log_time, command } => {
-                take(aligner.push_command(log_time, command), &mut points)
-            }
-            _ => {}
-        }
+        take(aligner.push_frame(frame), &mut points);
     }
     take(aligner.finish(), &mut points);
     let run = build_run("coverage", &session, &points, Vec::new());
