@@ -161,4 +161,19 @@ fn replay_writes_the_table_or_says_why_not() {
         "{err}"
     );
     assert!(!again.exists());
+    // The recording itself as the table (or the report): refused, exit 2, the recording
+    // untouched (a careless user's `--compensation run.mcap`).
+    let rec = dir.path().join("run.mcap");
+    std::fs::copy(root.join("recordings/paper-x.mcap"), &rec).unwrap();
+    let before = std::fs::read(&rec).unwrap();
+    for flag in ["--compensation", "--out"] {
+        let o = run(&["replay", rec.to_str().unwrap(), flag, rec.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{flag}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("refusing to overwrite it"), "{flag}: {err}");
+        assert!(
+            std::fs::read(&rec).unwrap() == before,
+            "{flag}: the recording changed"
+        );
+    }
 }

@@ -197,7 +197,7 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
         let table = crate::report::compensation::csv(&report, &written).map_err(|e| {
             crate::outcome::Unusable::new(format!("--compensation {}", path.display()), e)
         })?;
-        write_out(path, &table)?;
+        write_out("--compensation", path, &table, &args.files)?;
     }
     let (main, extra) = match args.format {
         ReportFormat::Text => (crate::report::text::render(&report), None),
@@ -210,7 +210,7 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     };
     match &args.out {
         Some(path) => {
-            write_out(path, &main)?;
+            write_out("--out", path, &main, &args.files)?;
             if let Some(t) = extra {
                 let stem = path
                     .file_stem()
@@ -221,9 +221,10 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
                     .map(|e| format!(".{}", e.to_string_lossy()))
                     .unwrap_or_default();
                 let tpath = path.with_file_name(format!("{stem}-tables{ext}"));
-                write_out(&tpath, &t)?;
+                write_out("--out", &tpath, &t, &args.files)?;
                 if let Some(iso) = crate::report::csv::iso230(&report) {
-                    write_out(&path.with_file_name(format!("{stem}-iso230{ext}")), &iso)?;
+                    let ipath = path.with_file_name(format!("{stem}-iso230{ext}"));
+                    write_out("--out", &ipath, &iso, &args.files)?;
                 }
             }
         }
@@ -371,9 +372,26 @@ fn distinct(files: &[PathBuf]) -> (Vec<PathBuf>, Vec<String>) {
 
 /// Writes an output file: a path that cannot be created is an unusable input (exit 2),
 /// a write that fails after is not.
-fn write_out(path: &std::path::Path, text: &str) -> anyhow::Result<()> {
-    let mut f = std::fs::File::create(path)
-        .map_err(|e| Unusable::new(format!("--out {}", path.display()), e))?;
+/// Writes an output file of `flag`, refusing (exit 2, nothing written) a path that is
+/// one of the `inputs`: `replay x.mcap --out x.mcap` must not destroy the recording.
+fn write_out(
+    flag: &str,
+    path: &std::path::Path,
+    text: &str,
+    inputs: &[std::path::PathBuf],
+) -> anyhow::Result<()> {
+    let subject = || format!("{flag} {}", path.display());
+    if let Some(i) = inputs.iter().find(|i| format::info::same_file(path, i)) {
+        return Err(Unusable::new(
+            subject(),
+            format!(
+                "is the recording {} given as input: refusing to overwrite it",
+                i.display()
+            ),
+        )
+        .into());
+    }
+    let mut f = std::fs::File::create(path).map_err(|e| Unusable::new(subject(), e))?;
     f.write_all(text.as_bytes())
         .with_context(|| format!("writing {}", path.display()))
 }

@@ -343,7 +343,7 @@ pub fn recover_in_place(path: &Path) -> Result<InPlace, FormatError> {
 }
 
 /// True when both paths name one existing file (symlinks followed).
-fn same_file(a: &Path, b: &Path) -> bool {
+pub(crate) fn same_file(a: &Path, b: &Path) -> bool {
     let (Ok(ma), Ok(mb)) = (std::fs::metadata(a), std::fs::metadata(b)) else {
         return false;
     };
