@@ -3,6 +3,7 @@
 //! ([`EXIT_STATUS`], printed by `--help`). The bodies of the file commands are in
 //! [`commands`], the capture flags in [`capture`].
 
+mod acquire;
 mod capture;
 mod commands;
 
@@ -190,8 +191,16 @@ pub struct AcquireArgs {
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub speed: f64,
     /// The recording to write.
-    #[arg(long)]
-    pub out: PathBuf,
+    #[arg(long, required_unless_present = "to", conflicts_with = "to")]
+    pub out: Option<PathBuf>,
+    /// Stream the twin's recording into a daemon instead, as an external acquisition
+    /// process: `http://HOST:PORT` of `stagecal serve` (a stream session is created
+    /// there, and the daemon's capture parameters apply).
+    #[arg(long, value_name = "URL")]
+    pub to: Option<String>,
+    /// With --to: the daemon's auth_token (else the STAGECAL_TOKEN environment variable).
+    #[arg(long, requires = "to")]
+    pub token: Option<String>,
     /// A TOML file with a `[capture]` section.
     #[arg(long)]
     pub config: Option<PathBuf>,

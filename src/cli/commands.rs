@@ -32,18 +32,23 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
         config.daq.sample_rate_hz = r;
     }
     config.session.started_ns = now_ns();
+    let out = match (&args.out, &args.to) {
+        (_, Some(url)) => return super::acquire::acquire_to(args, url, config),
+        (Some(out), None) => out,
+        (None, None) => anyhow::bail!("acquire needs --out FILE or --to URL"),
+    };
     let capture = args.capture.resolve(args.config.as_deref())?;
     let sim = Simulation::new(config)?;
     let planned = sim.commands().count() as u64;
     let total_s = sim.total_samples() as f64 / sim.session().daq.sample_rate_hz;
     let shared = live::Shared::new(Some(planned));
-    let name = args.out.display().to_string();
+    let name = out.display().to_string();
     let handle = live::spawn(
         name,
         sim,
         live::LiveOptions {
             speed: args.speed,
-            record: Some(args.out.clone()),
+            record: Some(out.clone()),
             capture,
             recorder: RecorderConfig::default(),
         },
@@ -96,7 +101,7 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
     println!(
         "{} {}: {} of {} points, {} samples, {:.1} s of data; recording {} bytes",
         res.state.as_str(),
-        args.out.display(),
+        out.display(),
         snap.progress.points,
         planned,
         snap.progress.samples,
@@ -111,7 +116,7 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
             "warning: interrupted: {} of {} points captured; {} is finalized and holds a partial run",
             snap.progress.points,
             planned,
-            args.out.display()
+            out.display()
         ));
         outcome = Outcome::Warnings;
     }

@@ -60,6 +60,7 @@ pub fn router(app: Arc<App>) -> Router {
     // On the mutating method routers only (`route_layer` of a `MethodRouter` wraps its
     // handlers, not its 405 fallback): an undeclared method is 405, token or not.
     let auth = middleware::from_fn_with_state(app.clone(), auth);
+    let stream_auth = auth.clone();
     Router::new()
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
@@ -96,6 +97,12 @@ pub fn router(app: Arc<App>) -> Router {
             StatusCode::SERVICE_UNAVAILABLE,
             timeout,
         ))
+        // After the two layers above, so neither applies: a producer's stream is one
+        // request as long as its session (`super::stream` says what bounds it).
+        .route(
+            "/api/v1/sessions/{id}/stream",
+            post(super::stream::post_stream).route_layer(stream_auth),
+        )
         .layer(middleware::from_fn_with_state(app.clone(), count))
         .with_state(app)
 }

@@ -11,6 +11,7 @@ pub mod metrics;
 pub mod recover;
 pub mod reports;
 pub mod sessions;
+pub mod stream;
 
 use crate::config::Config;
 use crate::store::Store;

@@ -39,6 +39,33 @@ pub struct RecordingWriter<W: Write + Seek> {
     scratch: Vec<u8>,
 }
 
+impl<S: Write> RecordingWriter<mcap::write::NoSeek<S>> {
+    /// Starts a recording on a stream that cannot seek (a pipe, an HTTP body): each
+    /// chunk is written whole when it closes ([`RecordingWriter::flush`]), so a reader
+    /// at the other end gets complete chunks as they close.
+    pub fn streaming(path: impl Into<String>, w: S) -> Result<Self, FormatError> {
+        let path = path.into();
+        let inner = mcap::WriteOptions::new()
+            .profile(PROFILE)
+            .library(library_string())
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(mcap::WriteOptions::DEFAULT_CHUNK_SIZE))
+            .disable_seeking(true)
+            .create(mcap::write::NoSeek::new(w))
+            .map_err(|source| FormatError::Write {
+                path: path.clone(),
+                source,
+            })?;
+        Ok(RecordingWriter {
+            path,
+            inner,
+            channels: BTreeMap::new(),
+            summary: WriteSummary::default(),
+            scratch: Vec::new(),
+        })
+    }
+}
+
 impl<W: Write + Seek> RecordingWriter<W> {
     /// Starts a recording on `w`; `path` names it in errors.
     pub fn new(path: impl Into<String>, w: W) -> Result<Self, FormatError> {

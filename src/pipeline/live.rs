@@ -17,6 +17,7 @@
 //! types its owner sees (`Shared`, `LiveEvent`, `Control`) change together; the
 //! pieces it drives (the twin, the aligner, the recorder, the report) are elsewhere.
 
+use super::source::{LiveSource, SourceOf, Step};
 use crate::align::{Aligner, CaptureConfig, Captured, Output};
 use crate::analysis::coverage::Observed;
 use crate::format::recorder::FlushHandle;
@@ -24,12 +25,10 @@ use crate::format::recorder::RecordMsg;
 use crate::format::{Recorder, RecorderConfig};
 use crate::model::{Direction, Event, Frame, Point, Preview, Role, ScrewCommand, Session};
 use crate::report::{build_run_observed, Report};
-use crate::source::sim::Simulation;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
 
 /// The pace of a live session, times real time: from a tenth to a thousand.
 pub const SPEED: (f64, f64) = (0.1, 1000.0);
@@ -223,7 +222,7 @@ pub struct LiveResult {
     pub report: Option<Report>,
     /// The recording, if any.
     pub recording: Option<PathBuf>,
-    /// The error, for a failed session.
+    /// The error, for a failed session (or why an interrupted one ended).
     pub error: Option<String>,
 }
 
@@ -243,7 +242,7 @@ pub struct LiveHandle {
 /// Creates the recording (if any) and starts the session on its own thread.
 pub fn spawn(
     name: String,
-    sim: Simulation,
+    source: impl Into<SourceOf>,
     opts: LiveOptions,
     shared: Arc<Shared>,
 ) -> anyhow::Result<LiveHandle> {
@@ -253,12 +252,13 @@ pub fn spawn(
         None => None,
     };
     let flush = recorder.as_ref().and_then(Recorder::flush_handle);
+    let source = source.into().paced(opts.speed);
     let thread = std::thread::Builder::new()
         .name(format!("session-{name}"))
         .spawn(move || {
-            let res = run(&name, sim, recorder, &opts, &shared, &rx);
+            let res = run(&name, source, recorder, &opts, &shared, &rx);
             let (state, report, error) = match &res {
-                Ok((state, report)) => (*state, Some(report.clone()), None),
+                Ok((state, report, why)) => (*state, Some(report.clone()), why.clone()),
                 Err(e) => (SessionState::Failed, None, Some(format!("{e:#}"))),
             };
             shared.update(|s| {
@@ -516,12 +516,12 @@ impl Run<'_> {
 
 fn run(
     name: &str,
-    mut sim: Simulation,
+    mut source: Box<dyn LiveSource>,
     recorder: Option<Recorder>,
     opts: &LiveOptions,
     shared: &Shared,
     control: &flume::Receiver<Control>,
-) -> anyhow::Result<(SessionState, Report)> {
+) -> anyhow::Result<(SessionState, Report, Option<String>)> {
     let mut run = Run {
         name,
         capture: &opts.capture,
@@ -540,65 +540,35 @@ fn run(
             ..Observed::default()
         },
     };
-    let started = sim.session().started_ns;
-    let wall0 = Instant::now();
-    let due = |log_time: u64| {
-        wall0 + Duration::from_secs_f64(log_time.saturating_sub(started) as f64 * 1e-9 / opts.speed)
-    };
-    let mut pending = sim.next();
-    let mut state = SessionState::Finished;
-    while let Some(frame) = pending.take() {
-        let at = due(frame.log_time());
-        // The header is written before any control is taken: a session stopped at
-        // once still leaves a valid recording (not an empty file).
-        let control_msg = if matches!(frame, Frame::Session { .. }) {
-            Err(flume::RecvTimeoutError::Timeout)
-        } else {
-            control.recv_deadline(at)
-        };
-        match control_msg {
-            Ok(Control::Stop) | Err(flume::RecvTimeoutError::Disconnected) => {
-                state = SessionState::Stopped;
-                break;
-            }
-            Ok(Control::Command {
-                target_deg,
-                direction,
-                reply,
-            }) => {
-                // The move starts after the samples already generated (this frame's).
-                let (_, command) = sim.push_command(target_deg, direction);
-                let _ = reply.send(command);
-                pending = Some(frame);
-            }
-            Err(flume::RecvTimeoutError::Timeout) => {
-                let late = Instant::now().saturating_duration_since(at).as_secs_f64();
-                match &frame {
-                    // Lost in the device; the next block of the channel shows the gap,
-                    // which is where it is counted.
-                    Frame::Block { .. } if late > DAQ_BUFFER_S => {}
-                    _ => run.frame(frame)?,
-                }
-                pending = sim.next();
-            }
+    let (state, why) = loop {
+        match source.next(control) {
+            Step::Frame(frame) => run.frame(frame)?,
+            Step::Stop => break (SessionState::Stopped, None),
+            Step::End { state, reason } => break (state, reason),
         }
-    }
+    };
     // Drain: everything generated so far is processed (ingest never drops).
+    let generated = source.generated();
+    let now = |s: &Session| s.nominal_time_ns(generated);
     for f in run.aligner.take().map(|a| a.finish()).into_iter() {
-        let now = sim.session().nominal_time_ns(sim.generated());
+        let now = source.session().map_or(0, now);
         run.outputs(f, now)?;
     }
-    let planned = sim
+    let planned = source
         .session()
-        .program
-        .as_ref()
+        .and_then(|s| s.program.as_ref())
         .is_some_and(|p| p.planned.is_some());
-    if state == SessionState::Stopped && planned {
-        // A program stopped before its end: say so in the recording, so a replay knows
-        // the run is partial (an interactive session has no program to cut short).
-        let log_time = sim.session().nominal_time_ns(sim.generated());
-        let elapsed_s = sim.generated() as f64 / sim.session().daq.sample_rate_hz;
-        let message = format!("stopped on request after {elapsed_s:.1} s");
+    let cut_short = state != SessionState::Finished;
+    if let Some(session) = source.session().filter(|_| cut_short && planned) {
+        // A program stopped before its end (on request, or its stream cut short): say
+        // so in the recording, so a replay knows the run is partial (an interactive
+        // session has no program to cut short).
+        let log_time = now(session);
+        let elapsed_s = generated as f64 / session.daq.sample_rate_hz;
+        let message = match state {
+            SessionState::Stopped => format!("stopped on request after {elapsed_s:.1} s"),
+            _ => format!("the stream ended after {elapsed_s:.1} s, before the program's end"),
+        };
         run.observed.stopped = Some(message.clone());
         run.record(RecordMsg::Event {
             log_time,
@@ -619,5 +589,5 @@ fn run(
             s.recorder_bytes = summary.write.bytes;
         });
     }
-    Ok((state, report))
+    Ok((state, report, why))
 }

@@ -9,12 +9,14 @@
 
 mod ids;
 mod request;
+mod stream;
 
 use super::metrics::{LiveFigures, Metrics};
 use crate::config::Config;
 use crate::format::recorder::{Cadence, FlushHandle};
 use crate::model::{Axis, ScrewCommand};
 use crate::pipeline::live::{self, Control, LiveOptions, SessionState, Shared};
+use crate::pipeline::source::{Inlet, SourceOf};
 use crate::source::sim::bounds::Bounds;
 use crate::source::sim::{SimConfig, Simulation};
 use crate::store::{SessionRow, SessionUpdate, Store};
@@ -49,6 +51,8 @@ pub struct Entry {
     pub flush: Option<FlushHandle>,
     control: flume::Sender<Control>,
     done: tokio::sync::watch::Receiver<bool>,
+    /// A stream session's way in for its producer (`None` for the twin).
+    stream: Option<Arc<crate::pipeline::source::Inlet>>,
 }
 
 impl Entry {
@@ -161,9 +165,12 @@ impl App {
     /// Starts a session.
     pub fn create(self: &Arc<Self>, req: CreateSession) -> Result<SessionView, SessionError> {
         let src = &req.source;
+        if src.kind == "stream" {
+            return self.create_stream(req);
+        }
         if src.kind != "sim" {
             return Err(SessionError::Invalid(format!(
-                "source.kind {:?} is not available: this daemon has the simulated NI USB-4432 (\"sim\")",
+                "source.kind {:?} is not available: this daemon has the simulated NI USB-4432 (\"sim\") and external producers (\"stream\")",
                 src.kind
             )));
         }
@@ -187,18 +194,7 @@ impl App {
             config.program.targets_um = t.clone();
             config.program.name = "targets".into();
         }
-        let admission = self.admission.lock().unwrap_or_else(|p| p.into_inner());
-        if *admission {
-            return Err(SessionError::Conflict(
-                "the daemon is shutting down; it starts no more sessions".into(),
-            ));
-        }
-        if self.running() >= self.config.daemon.max_sessions {
-            return Err(SessionError::Conflict(format!(
-                "{} sessions are running (daemon.max_sessions); stop one first",
-                self.config.daemon.max_sessions
-            )));
-        }
+        let admission = self.admit()?;
         let now = crate::clock::now_ns();
         config.session.started_ns = now;
         // Held until the session's row is in the store (or the request is refused).
@@ -219,6 +215,35 @@ impl App {
             Kind::Program => Some(sim.commands().count() as u64),
             Kind::Interactive => None,
         };
+        let start = Start {
+            admission,
+            claim,
+            now,
+            planned,
+            axis,
+            bounds,
+        };
+        self.start(req, start, |_| Ok((sim.into(), None)))
+    }
+
+    /// Starts a session whose id is claimed: its row, its thread (on the source
+    /// `source` makes from the recording's name), its entry and its finisher.
+    fn start(
+        self: &Arc<Self>,
+        req: CreateSession,
+        start: Start<'_>,
+        source: impl FnOnce(&str) -> std::io::Result<(SourceOf, Option<Arc<Inlet>>)>,
+    ) -> Result<SessionView, SessionError> {
+        let Start {
+            admission,
+            claim,
+            now,
+            planned,
+            axis,
+            bounds,
+        } = start;
+        let mut inlet = None;
+        let id = claim.id.clone();
         let recording = req.record.then(|| format!("{id}.mcap"));
         let record_path = recording
             .as_ref()
@@ -245,21 +270,25 @@ impl App {
             .map_or_else(|| id.clone(), |p| p.display().to_string());
         let flush_interval =
             std::time::Duration::from_secs_f64(self.config.daemon.flush_interval_s);
-        let handle = match live::spawn(
-            name,
-            sim,
-            LiveOptions {
-                speed: req.source.speed,
-                record: record_path,
-                capture: self.config.capture.clone(),
-                recorder: crate::format::RecorderConfig {
-                    // The daemon keeps the cadence, on tokio's clock (`flush_cadence`).
-                    cadence: Cadence::Driven,
-                    ..Default::default()
+        let handle = match source(&name).and_then(|(source, i)| {
+            inlet = i;
+            live::spawn(
+                name,
+                source,
+                LiveOptions {
+                    speed: req.source.speed,
+                    record: record_path,
+                    capture: self.config.capture.clone(),
+                    recorder: crate::format::RecorderConfig {
+                        // The daemon keeps the cadence, on tokio's clock (`flush_cadence`).
+                        cadence: Cadence::Driven,
+                        ..Default::default()
+                    },
                 },
-            },
-            shared.clone(),
-        ) {
+                shared.clone(),
+            )
+            .map_err(std::io::Error::other)
+        }) {
             Ok(h) => h,
             Err(err) => {
                 // The row says running: say why it is not.
@@ -289,6 +318,7 @@ impl App {
             flush: handle.flush.clone(),
             control: handle.control.clone(),
             done: done_rx.clone(),
+            stream: inlet,
         });
         if let Ok(mut m) = self.sessions.lock() {
             m.insert(id.clone(), entry.clone());
@@ -321,6 +351,24 @@ impl App {
             .entry(&id)
             .ok_or_else(|| SessionError::Internal("the session vanished".into()))?;
         Ok(self.view_entry(&entry))
+    }
+
+    /// The admission guard, once the daemon may start one more session: 409 when it is
+    /// shutting down or `max_sessions` run.
+    fn admit(&self) -> Result<std::sync::MutexGuard<'_, bool>, SessionError> {
+        let admission = self.admission.lock().unwrap_or_else(|p| p.into_inner());
+        if *admission {
+            return Err(SessionError::Conflict(
+                "the daemon is shutting down; it starts no more sessions".into(),
+            ));
+        }
+        if self.running() >= self.config.daemon.max_sessions {
+            return Err(SessionError::Conflict(format!(
+                "{} sessions are running (daemon.max_sessions); stop one first",
+                self.config.daemon.max_sessions
+            )));
+        }
+        Ok(admission)
     }
 
     fn persist(&self, e: &Entry, res: &live::LiveResult) {
@@ -434,6 +482,11 @@ impl App {
     /// Posts a command to an interactive session.
     pub async fn command(&self, id: &str, cmd: PostCommand) -> Result<ScrewCommand, SessionError> {
         let e = self.live_entry(id)?;
+        if e.stream.is_some() {
+            return Err(SessionError::Conflict(format!(
+                "session {id:?} is a stream session: its commands are the producer's /screw/command messages"
+            )));
+        }
         if e.kind != Kind::Interactive {
             return Err(SessionError::Conflict(format!(
                 "session {id:?} is a program session: its operator follows the program; post commands to an interactive session"
@@ -623,4 +676,16 @@ pub async fn flush_cadence(
             _ = done.wait_for(|d| *d) => return,
         }
     }
+}
+
+/// What [`App::start`] needs of a session being created: the admission guard and the
+/// claimed id (both held until the session is in the map and the store), its start
+/// time, planned points, axis and bounds.
+struct Start<'a> {
+    admission: std::sync::MutexGuard<'a, bool>,
+    claim: ids::IdClaim<'a>,
+    now: u64,
+    planned: Option<u64>,
+    axis: Axis,
+    bounds: Bounds,
 }

@@ -1,0 +1,390 @@
+//! Where a live session's frames come from: the twin paced in real time ([`Twin`]), or
+//! format-v1 frames an external acquisition process streams in ([`Stream`]). The
+//! session's thread ([`super::live`]) asks its source for the next [`Step`] and runs
+//! every frame through the same aligner, recorder and events whatever the source.
+//!
+//! A source also waits on the session's control channel while it waits for its next
+//! frame (a stop, an interactive command), so that a session blocked on a quiet
+//! producer still stops at once.
+//!
+//! The stream side: [`Stream::spawn`] starts a decoder thread that reads the producer's
+//! bytes (handed over as [`Chunk`]s through a bounded channel, see [`Inlet`]) with the
+//! very [`FrameReader`] that reads recordings, so a stream is validated exactly as a
+//! file is (session header first, schemas, `first_sample` continuity, rates). Every
+//! channel between the producer and the aligner is bounded and blocking: a producer
+//! faster than the pipeline is slowed down (the daemon stops reading its body, TCP
+//! does the rest), never dropped.
+
+use super::live::{Control, SessionState, DAQ_BUFFER_S};
+use crate::format::{FormatError, FrameReader, TopicKind};
+use crate::model::{Frame, Session};
+use crate::source::sim::Simulation;
+use std::io::Read;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// What a source gives the session's thread next.
+// A frame is moved once, from the source to the session's thread; boxing it would
+// allocate once per block for nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug)]
+pub enum Step {
+    /// A frame to process.
+    Frame(Frame),
+    /// Stop on request (or the daemon dropped the control channel).
+    Stop,
+    /// The source ended by itself: `Finished` (its end), `Interrupted` (the producer
+    /// went away mid-session) or `Failed` (the stream broke the format); `reason` says
+    /// why for the last two.
+    End {
+        /// The session's final state.
+        state: SessionState,
+        /// Why, for an interrupted or failed session.
+        reason: Option<String>,
+    },
+}
+
+/// A live session's source of frames. See the module docs.
+pub trait LiveSource: Send {
+    /// The next step, waiting on `control` (and answering its commands) meanwhile.
+    fn next(&mut self, control: &flume::Receiver<Control>) -> Step;
+    /// The session header (a stream's is known once its `/session` came).
+    fn session(&self) -> Option<&Session>;
+    /// Samples per channel acquired so far.
+    fn generated(&self) -> u64;
+}
+
+/// What [`super::live::spawn`] takes: the twin (paced at the session's speed), or any
+/// other source.
+pub enum SourceOf {
+    /// The twin.
+    Twin(Box<Simulation>),
+    /// Any source, as it is.
+    Other(Box<dyn LiveSource>),
+}
+
+impl SourceOf {
+    /// The source, the twin paced at `speed`.
+    pub fn paced(self, speed: f64) -> Box<dyn LiveSource> {
+        match self {
+            SourceOf::Twin(sim) => Box::new(Twin::new(*sim, speed)),
+            SourceOf::Other(s) => s,
+        }
+    }
+}
+
+impl From<Simulation> for SourceOf {
+    fn from(sim: Simulation) -> SourceOf {
+        SourceOf::Twin(Box::new(sim))
+    }
+}
+
+impl From<Stream> for SourceOf {
+    fn from(s: Stream) -> SourceOf {
+        SourceOf::Other(Box::new(s))
+    }
+}
+
+/// The twin, paced at `speed` times real time.
+pub struct Twin {
+    sim: Simulation,
+    speed: f64,
+    wall0: Option<Instant>,
+    pending: Option<Frame>,
+}
+
+impl Twin {
+    /// The twin `sim` at `speed` (1.0 is real time).
+    pub fn new(sim: Simulation, speed: f64) -> Twin {
+        Twin {
+            sim,
+            speed,
+            wall0: None,
+            pending: None,
+        }
+    }
+}
+
+impl LiveSource for Twin {
+    fn next(&mut self, control: &flume::Receiver<Control>) -> Step {
+        let started = self.sim.session().started_ns;
+        let wall0 = *self.wall0.get_or_insert_with(Instant::now);
+        loop {
+            let Some(frame) = self.pending.take().or_else(|| self.sim.next()) else {
+                return Step::End {
+                    state: SessionState::Finished,
+                    reason: None,
+                };
+            };
+            let since = frame.log_time().saturating_sub(started) as f64 * 1e-9 / self.speed;
+            let at = wall0 + Duration::from_secs_f64(since);
+            // The header goes out before any control is taken: a session stopped at
+            // once still leaves a valid recording (not an empty file).
+            let control_msg = if matches!(frame, Frame::Session { .. }) {
+                Err(flume::RecvTimeoutError::Timeout)
+            } else {
+                control.recv_deadline(at)
+            };
+            match control_msg {
+                Ok(Control::Stop) | Err(flume::RecvTimeoutError::Disconnected) => {
+                    return Step::Stop
+                }
+                Ok(Control::Command {
+                    target_deg,
+                    direction,
+                    reply,
+                }) => {
+                    // The move starts after the samples already generated (this frame's).
+                    let (_, command) = self.sim.push_command(target_deg, direction);
+                    let _ = reply.send(command);
+                    self.pending = Some(frame);
+                }
+                Err(flume::RecvTimeoutError::Timeout) => {
+                    let late = Instant::now().saturating_duration_since(at).as_secs_f64();
+                    // Lost in the device; the next block of the channel shows the gap,
+                    // which is where it is counted.
+                    if matches!(frame, Frame::Block { .. }) && late > DAQ_BUFFER_S {
+                        continue;
+                    }
+                    return Step::Frame(frame);
+                }
+            }
+        }
+    }
+
+    fn session(&self) -> Option<&Session> {
+        Some(self.sim.session())
+    }
+
+    fn generated(&self) -> u64 {
+        self.sim.generated()
+    }
+}
+
+/// Byte chunks of the producer's body waiting for the decoder; with frames decoded
+/// ahead ([`FRAMES_AHEAD`]), this bounds what the daemon holds for one producer.
+pub const CHUNKS_AHEAD: usize = 16;
+/// Frames decoded ahead of the session's thread.
+pub const FRAMES_AHEAD: usize = 64;
+
+/// What the connection hands the decoder.
+#[derive(Debug)]
+pub enum Chunk {
+    /// Bytes of the producer's MCAP stream.
+    Data(Vec<u8>),
+    /// The body ended normally (the stream should have ended with its footer).
+    End,
+    /// The connection broke or went quiet; the sentence says how.
+    Cut(String),
+}
+
+/// The producer's way in: the sending side of a stream session's chunk channel, taken
+/// by the first producer that attaches ([`Inlet::attach`]): one producer per session.
+pub struct Inlet {
+    tx: Mutex<Option<flume::Sender<Chunk>>>,
+}
+
+impl Inlet {
+    /// Takes the sender; `None` when a producer already attached.
+    pub fn attach(&self) -> Option<flume::Sender<Chunk>> {
+        self.tx.lock().unwrap_or_else(|p| p.into_inner()).take()
+    }
+}
+
+/// A `Read` over the chunk channel (blocking: the decoder thread's side).
+struct ChunkRead {
+    rx: flume::Receiver<Chunk>,
+    buf: Vec<u8>,
+    at: usize,
+    cut: Arc<Mutex<Option<String>>>,
+    done: bool,
+}
+
+impl Read for ChunkRead {
+    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+        while self.at >= self.buf.len() {
+            if self.done {
+                return Ok(0);
+            }
+            match self.rx.recv() {
+                Ok(Chunk::Data(b)) => {
+                    self.buf = b;
+                    self.at = 0;
+                }
+                Ok(Chunk::End) => self.done = true,
+                Ok(Chunk::Cut(why)) => {
+                    *self.cut.lock().unwrap_or_else(|p| p.into_inner()) = Some(why);
+                    self.done = true;
+                }
+                Err(_) => {
+                    *self.cut.lock().unwrap_or_else(|p| p.into_inner()) =
+                        Some("the daemon's end of the stream closed".into());
+                    self.done = true;
+                }
+            }
+        }
+        let n = out.len().min(self.buf.len() - self.at);
+        out[..n].copy_from_slice(&self.buf[self.at..self.at + n]);
+        self.at += n;
+        Ok(n)
+    }
+}
+
+/// Frames from an external producer. See the module docs.
+pub struct Stream {
+    frames: flume::Receiver<Step>,
+    session: Option<Session>,
+    generated: u64,
+}
+
+impl Stream {
+    /// A stream source and its inlet; the decoder thread reads from the inlet's chunks,
+    /// `name` names the stream in errors (as a file's path does).
+    pub fn spawn(name: String) -> std::io::Result<(Stream, Inlet)> {
+        let (chunk_tx, chunk_rx) = flume::bounded(CHUNKS_AHEAD);
+        let (frame_tx, frame_rx) = flume::bounded(FRAMES_AHEAD);
+        std::thread::Builder::new()
+            .name("stream-decode".into())
+            .spawn(move || decode(name, chunk_rx, &frame_tx))?;
+        Ok((
+            Stream {
+                frames: frame_rx,
+                session: None,
+                generated: 0,
+            },
+            Inlet {
+                tx: Mutex::new(Some(chunk_tx)),
+            },
+        ))
+    }
+}
+
+/// The decoder thread: the producer's bytes through a [`FrameReader`], each frame (or
+/// the end) to the session. Ends when the stream ends or the session stops taking.
+fn decode(name: String, chunks: flume::Receiver<Chunk>, out: &flume::Sender<Step>) {
+    let cut = Arc::new(Mutex::new(None));
+    let reader = FrameReader::new(
+        name.clone(),
+        ChunkRead {
+            rx: chunks,
+            buf: Vec::new(),
+            at: 0,
+            cut: cut.clone(),
+            done: false,
+        },
+    );
+    let mut frames = 0u64;
+    for item in reader {
+        let step = match item {
+            Ok(frame) => match producer_topic(&frame) {
+                Ok(()) => {
+                    frames += 1;
+                    Step::Frame(frame)
+                }
+                Err(topic) => Step::End {
+                    state: SessionState::Failed,
+                    reason: Some(format!(
+                        "{name}: topic {topic}, log time {}: a producer sends /session, /screw/command and /daq/ai<N> only; {topic} is written by the daemon",
+                        crate::model::fmt_time_ns(frame.log_time())
+                    )),
+                },
+            },
+            Err(e) => ended(&name, e, cut.lock().unwrap_or_else(|p| p.into_inner()).take(), frames),
+        };
+        let end = matches!(step, Step::End { .. });
+        if out.send(step).is_err() || end {
+            return;
+        }
+    }
+    let _ = out.send(Step::End {
+        state: SessionState::Finished,
+        reason: None,
+    });
+}
+
+/// The topics a producer may send: what the acquisition knows. `/events` and the
+/// derived topics are the daemon's own (it writes them from what it computes).
+fn producer_topic(frame: &Frame) -> Result<(), String> {
+    match frame {
+        Frame::Session { .. } | Frame::Block { .. } | Frame::Command { .. } => Ok(()),
+        Frame::Event { .. } => Err(TopicKind::Events.topic()),
+        Frame::Derived { topic, .. } => Err(topic.clone()),
+    }
+}
+
+/// The end a reader error means: a stream cut short (truncated, the connection gone)
+/// is `Interrupted`, anything else the stream got wrong is `Failed`, with the reader's
+/// own sentence (file, topic, field, log time).
+fn ended(name: &str, e: FormatError, cut: Option<String>, frames: u64) -> Step {
+    let truncated = matches!(e, FormatError::Truncated { .. } | FormatError::Empty { .. });
+    match cut {
+        Some(why) if truncated => Step::End {
+            state: SessionState::Interrupted,
+            reason: Some(format!(
+                "{name}: the producer's stream ended before its end after {frames} messages ({why}); everything received before was recorded"
+            )),
+        },
+        None if truncated => Step::End {
+            state: SessionState::Interrupted,
+            reason: Some(format!(
+                "{name}: the producer closed its stream without the MCAP footer after {frames} messages; everything received before was recorded ({e})"
+            )),
+        },
+        _ => Step::End {
+            state: SessionState::Failed,
+            reason: Some(e.to_string()),
+        },
+    }
+}
+
+impl LiveSource for Stream {
+    fn next(&mut self, control: &flume::Receiver<Control>) -> Step {
+        #[allow(clippy::large_enum_variant)] // as `Step`
+        enum Got {
+            Step(Step),
+            Stop,
+            Ignored,
+            DecoderGone,
+        }
+        loop {
+            let got = flume::Selector::new()
+                .recv(&self.frames, |r| r.map_or(Got::DecoderGone, Got::Step))
+                .recv(control, |r| match r {
+                    Ok(Control::Stop) | Err(_) => Got::Stop,
+                    // The daemon refuses commands for a stream session before they get
+                    // here; one that does is dropped (its poster hears "ended").
+                    Ok(Control::Command { .. }) => Got::Ignored,
+                })
+                .wait();
+            let step = match got {
+                Got::Step(s) => s,
+                Got::Stop => return Step::Stop,
+                Got::Ignored => continue,
+                // The decoder always sends its end before it goes: say so if it did not.
+                Got::DecoderGone => Step::End {
+                    state: SessionState::Failed,
+                    reason: Some("the stream's decoder stopped without an end".into()),
+                },
+            };
+            match &step {
+                Step::Frame(Frame::Session { session, .. }) => {
+                    self.session = Some(session.clone());
+                }
+                Step::Frame(Frame::Block { block, .. }) => {
+                    let end = block.first_sample + block.counts.len() as u64;
+                    self.generated = self.generated.max(end);
+                }
+                _ => {}
+            }
+            return step;
+        }
+    }
+
+    fn session(&self) -> Option<&Session> {
+        self.session.as_ref()
+    }
+
+    fn generated(&self) -> u64 {
+        self.generated
+    }
+}
