@@ -179,10 +179,14 @@ pub fn welch_satterthwaite(rows: &[Row]) -> Option<f64> {
     (denom > 0.0).then(|| uc2 * uc2 / denom)
 }
 
-/// `t(0.975, ⌊ν⌋)`, or the normal quantile 1.95996 for `ν = ∞`; `None` for `ν < 1`.
+/// `t(0.975, ⌊ν⌋)`, or the normal quantile 1.95996 for `ν = ∞` (and for `ν` beyond
+/// [`NORMAL_DOF`]); `None` for `ν < 1`.
 pub fn coverage_factor(dof: Option<f64>) -> Option<f64> {
     match dof {
         None => Some(Normal::standard().inverse_cdf(0.975)),
+        // statrs' Student quantile does not return for ν of about 1e12 (its inverse
+        // regularized beta loops); t and normal agree to 1e-6 from here on.
+        Some(v) if v.is_finite() && v >= NORMAL_DOF => Some(Normal::standard().inverse_cdf(0.975)),
         Some(v) if v.is_finite() && v >= 1.0 => {
             let t = StudentsT::new(0.0, 1.0, v.floor()).ok()?;
             Some(t.inverse_cdf(0.975)).filter(|k| k.is_finite())
@@ -190,6 +194,11 @@ pub fn coverage_factor(dof: Option<f64>) -> Option<f64> {
         Some(_) => None,
     }
 }
+
+/// Degrees of freedom from which [`coverage_factor`] is the normal quantile:
+/// `t(0.975, 1e6)` is 1.959966, the normal 1.959964 (statrs gives 1.959931 for the
+/// former: the switch is below its own error).
+pub const NORMAL_DOF: f64 = 1e6;
 
 /// The GUM arithmetic over `rows`: `u_c`, `ν_eff`, `k`, `U`. `None` when a figure is
 /// not finite or `ν_eff < 1`.

@@ -161,6 +161,12 @@ impl LiveSource for Twin {
     }
 }
 
+/// A stream session that no producer attached to within this long, s, ends
+/// `interrupted` (so a session created and forgotten does not hold a slot of
+/// `max_sessions`); once attached, the connection's own idle timeout
+/// (`daemon::stream::IDLE_S`, the same figure) bounds a silent producer.
+pub const ATTACH_S: f64 = 30.0;
+
 /// Byte chunks of the producer's body waiting for the decoder; with frames decoded
 /// ahead ([`FRAMES_AHEAD`]), this bounds what the daemon holds for one producer.
 pub const CHUNKS_AHEAD: usize = 16;
@@ -198,6 +204,8 @@ struct ChunkRead {
     at: usize,
     cut: Arc<Mutex<Option<String>>>,
     done: bool,
+    /// No byte came yet: the first waits at most [`ATTACH_S`].
+    first: bool,
 }
 
 impl Read for ChunkRead {
@@ -206,7 +214,15 @@ impl Read for ChunkRead {
             if self.done {
                 return Ok(0);
             }
-            match self.rx.recv() {
+            let got = if self.first {
+                self.rx
+                    .recv_timeout(Duration::from_secs_f64(ATTACH_S))
+                    .map_err(|e| matches!(e, flume::RecvTimeoutError::Timeout))
+            } else {
+                self.rx.recv().map_err(|_| false)
+            };
+            self.first = false;
+            match got {
                 Ok(Chunk::Data(b)) => {
                     self.buf = b;
                     self.at = 0;
@@ -216,9 +232,13 @@ impl Read for ChunkRead {
                     *self.cut.lock().unwrap_or_else(|p| p.into_inner()) = Some(why);
                     self.done = true;
                 }
-                Err(_) => {
-                    *self.cut.lock().unwrap_or_else(|p| p.into_inner()) =
-                        Some("the daemon's end of the stream closed".into());
+                Err(timeout) => {
+                    let why = if timeout {
+                        format!("no producer attached within {ATTACH_S} s")
+                    } else {
+                        "the daemon's end of the stream closed".into()
+                    };
+                    *self.cut.lock().unwrap_or_else(|p| p.into_inner()) = Some(why);
                     self.done = true;
                 }
             }
@@ -271,6 +291,7 @@ fn decode(name: String, chunks: flume::Receiver<Chunk>, out: &flume::Sender<Step
             at: 0,
             cut: cut.clone(),
             done: false,
+            first: true,
         },
     );
     let mut frames = 0u64;
@@ -317,8 +338,10 @@ fn producer_topic(frame: &Frame) -> Result<(), String> {
 /// own sentence (file, topic, field, log time).
 fn ended(name: &str, e: FormatError, cut: Option<String>, frames: u64) -> Step {
     let truncated = matches!(e, FormatError::Truncated { .. } | FormatError::Empty { .. });
+    // Cut before the magic was whole: as truncated (the producer never really came).
+    let short = matches!(e, FormatError::NotMcap { .. });
     match cut {
-        Some(why) if truncated => Step::End {
+        Some(why) if truncated || short => Step::End {
             state: SessionState::Interrupted,
             reason: Some(format!(
                 "{name}: the producer's stream ended before its end after {frames} messages ({why}); everything received before was recorded"
@@ -386,5 +409,75 @@ impl LiveSource for Stream {
 
     fn generated(&self) -> u64 {
         self.generated
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The last step the decoder sends for `chunks`.
+    fn end_of(chunks: Vec<Chunk>) -> Step {
+        let (tx, rx) = flume::unbounded();
+        for c in chunks {
+            tx.send(c).unwrap();
+        }
+        let (out, steps) = flume::unbounded();
+        decode("s".into(), rx, &out);
+        steps.try_iter().last().unwrap()
+    }
+
+    #[test]
+    fn a_stream_cut_before_any_byte_is_interrupted() {
+        let step = end_of(vec![Chunk::Cut("gone".into())]);
+        assert!(
+            matches!(
+                step,
+                Step::End {
+                    state: SessionState::Interrupted,
+                    ..
+                }
+            ),
+            "{step:?}"
+        );
+    }
+
+    #[test]
+    fn an_empty_body_is_not_mcap() {
+        let step = end_of(vec![Chunk::End]);
+        let Step::End { state, reason } = step else {
+            panic!("{step:?}")
+        };
+        assert_eq!(state, SessionState::Failed);
+        assert!(reason.unwrap().contains("not an MCAP file"));
+    }
+
+    #[test]
+    fn a_body_that_stops_mid_magic_is_interrupted_when_cut_and_failed_when_ended() {
+        let cut = end_of(vec![
+            Chunk::Data(b"\x89MC".to_vec()),
+            Chunk::Cut("gone".into()),
+        ]);
+        assert!(
+            matches!(
+                cut,
+                Step::End {
+                    state: SessionState::Interrupted,
+                    ..
+                }
+            ),
+            "{cut:?}"
+        );
+        let ended = end_of(vec![Chunk::Data(b"\x89MC".to_vec()), Chunk::End]);
+        assert!(
+            matches!(
+                ended,
+                Step::End {
+                    state: SessionState::Failed,
+                    ..
+                }
+            ),
+            "{ended:?}"
+        );
     }
 }

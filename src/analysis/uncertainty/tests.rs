@@ -177,3 +177,14 @@ fn workspace_area_combines_the_strokes() {
     assert!((w.combined - 42_500f64.sqrt()).abs() < 1e-9);
     assert_eq!(w.effective_dof, None);
 }
+
+#[test]
+fn coverage_factor_of_a_huge_dof_is_the_normal_quantile_and_returns() {
+    // ν_eff of 1e12 came from a stream whose stage was nearly ideal: statrs' Student
+    // quantile never returned for it (a session thread hung in its report).
+    let k = coverage_factor(Some(1.3e12)).unwrap();
+    assert!((k - 1.959964).abs() < 1e-6, "{k}");
+    let just_below = coverage_factor(Some(NORMAL_DOF - 1.0)).unwrap();
+    // statrs' own t quantile there is 1.959931 (the exact one 1.959966).
+    assert!((just_below - k).abs() < 5e-5, "{just_below} vs {k}");
+}
