@@ -418,11 +418,12 @@ mod tests {
 
     /// The last step the decoder sends for `chunks`.
     fn end_of(chunks: Vec<Chunk>) -> Step {
-        let (tx, rx) = flume::unbounded();
+        // Bounded as everywhere; a test sends a handful.
+        let (tx, rx) = flume::bounded(16);
         for c in chunks {
             tx.send(c).unwrap();
         }
-        let (out, steps) = flume::unbounded();
+        let (out, steps) = flume::bounded(16);
         decode("s".into(), rx, &out);
         steps.try_iter().last().unwrap()
     }
