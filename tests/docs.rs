@@ -245,7 +245,11 @@ fn every_route_is_in_the_deploy_readme_and_the_description_and_the_docs_name_no_
         };
         let mut set: BTreeSet<String> = codes(cells[1]).into_iter().take(1).collect();
         set.extend(codes(cells.get(2).copied().unwrap_or_default()));
-        set.insert("503".into()); // every route: a request that timed out
+        // Every route: a request that timed out; but a producer's stream, which no
+        // request timeout cuts.
+        if p != "/api/v1/sessions/{id}/stream" {
+            set.insert("503".into());
+        }
         summary.insert((m.to_string(), p.to_string()), set);
     }
     for r in router.iter().filter(|r| !summary.contains_key(*r)) {

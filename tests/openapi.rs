@@ -118,7 +118,10 @@ fn operations_match_their_handlers() {
                 "{at}: handler {handler} and the template disagree on path parameters"
             );
             // A request body exactly when the handler reads one.
-            let reads_body = params.contains(": Bytes") || params.contains("Json<");
+            // A producer's stream (`daemon::stream`) reads its body piece by piece: an
+            // MCAP body, exempt from the body limit and the request timeout.
+            let streams = params.contains("body::Body");
+            let reads_body = params.contains(": Bytes") || params.contains("Json<") || streams;
             let body = &op["requestBody"];
             assert_eq!(
                 body.is_object(),
@@ -134,8 +137,21 @@ fn operations_match_their_handlers() {
                     body["required"], !optional,
                     "{at}: the body is required (makeReport's is optional)"
                 );
-                assert!(body["content"]["application/json"]["schema"].is_object());
-                for c in ["400", "413", "422"] {
+                let media = if streams {
+                    "application/x-mcap"
+                } else {
+                    "application/json"
+                };
+                assert!(
+                    body["content"][media]["schema"].is_object(),
+                    "{at}: {media}"
+                );
+                let codes_of_a_body: &[&str] = if streams {
+                    &["422"]
+                } else {
+                    &["400", "413", "422"]
+                };
+                for c in codes_of_a_body {
                     assert!(
                         codes.contains(c),
                         "{at}: a body-reading route can answer {c}"
@@ -165,10 +181,12 @@ fn operations_match_their_handlers() {
             if !template.is_empty() {
                 assert!(codes.contains("404"), "{at}: unknown resource answers 404");
             }
-            // Every route is under the request timeout (`daemon.request_timeout_s`).
-            assert!(
+            // Every route but a stream is under the request timeout
+            // (`daemon.request_timeout_s`).
+            assert_eq!(
                 codes.contains("503"),
-                "{at}: a timed-out request answers 503"
+                !streams,
+                "{at}: a timed-out request answers 503 (a stream is never timed out)"
             );
             for (code, r) in responses {
                 assert!(

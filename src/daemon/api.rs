@@ -101,7 +101,7 @@ pub fn router(app: Arc<App>) -> Router {
         // request as long as its session (`super::stream` says what bounds it).
         .route(
             "/api/v1/sessions/{id}/stream",
-            post(super::stream::post_stream).route_layer(stream_auth),
+            post(post_stream).route_layer(stream_auth),
         )
         .layer(middleware::from_fn_with_state(app.clone(), count))
         .with_state(app)
@@ -367,6 +367,16 @@ async fn events(State(app): State<Arc<App>>, Path(id): Path<String>) -> ApiResul
     Ok(Sse::new(initial.chain(last).chain(stream))
         .keep_alive(KeepAlive::default())
         .into_response())
+}
+
+/// A producer's MCAP stream into a stream session: the body is read piece by piece
+/// as the pipeline takes it (`super::stream`), never whole.
+async fn post_stream(
+    State(app): State<Arc<App>>,
+    Path(id): Path<String>,
+    body: axum::body::Body,
+) -> ApiResult<Response> {
+    super::stream::serve(State(app), Path(id), body).await
 }
 
 /// A recording name is a bare file name ending in `.mcap` (no separators, no `..`).

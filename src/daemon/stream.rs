@@ -31,8 +31,8 @@ use std::time::Duration;
 /// `interrupted` (a DAQ sends a read every 100 ms; 30 s is a stalled host).
 pub const IDLE_S: f64 = 30.0;
 
-/// The handler. See the module docs.
-pub async fn post_stream(
+/// The handler (`api::post_stream` routes to it). See the module docs.
+pub async fn serve(
     State(app): State<Arc<App>>,
     Path(id): Path<String>,
     body: Body,
