@@ -35,7 +35,12 @@ export CARGO_PROFILE_DEV_DEBUG=${CARGO_PROFILE_DEV_DEBUG:-0}
 if command -v mold >/dev/null && [[ -z ${RUSTFLAGS:-} ]]; then
     export RUSTFLAGS="-C link-arg=-fuse-ld=mold"
 fi
+# MUTANTS_QUICK=1: the unit tests only (one compile per mutant instead of two, about 4 s
+# a mutant instead of 11 on an idle 2-core machine). A mutant they catch is caught; run
+# again without it and with --iterate to test the rest against the integration tests too.
 args=(-C --lib)
-for t in "${tests[@]}"; do args+=(-C "--test=$t"); done
+if [[ -z ${MUTANTS_QUICK:-} ]]; then
+    for t in "${tests[@]}"; do args+=(-C "--test=$t"); done
+fi
 exec cargo mutants -f "src/$room/**" --timeout-multiplier 4 --minimum-test-timeout 60 \
     -o "${MUTANTS_OUT:-target/mutants/$room}" "${args[@]}" "$@"
