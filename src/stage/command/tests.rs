@@ -180,3 +180,67 @@ fn hinge_flags_are_checked_in_the_unit_typed() {
         );
     }
 }
+
+/// `model hinge` echoes the hinge in the units the user typed: r = 1 mm, t = 0.5 mm,
+/// w = 10 mm, E = 72 GPa come back as typed (metres × 1e3, pascals × 1e-9). The
+/// stiffness alone cannot tell a wrong unit scale: k_φ ∝ E·w·t²·√(t/r) is unchanged
+/// when every length is scaled by s and E by 1/s³ (here s = 1e6, had the flags divided
+/// by their scale instead of multiplying), so the echo is what pins the
+/// flags' scale (mm → m, GPa → Pa) and the report's (m → mm, Pa → GPa).
+#[test]
+fn hinge_report_echoes_the_hinge_in_the_units_typed() {
+    let a = parse(&[
+        "hinge", "--r-mm", "1", "--t-mm", "0.5", "--w-mm", "10", "--e-gpa", "72", "--format",
+        "json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&run(&a).unwrap()).unwrap();
+    for (key, want) in [
+        ("r_mm", 1.0),
+        ("t_mm", 0.5),
+        ("w_mm", 10.0),
+        ("e_gpa", 72.0),
+    ] {
+        let got = v[key].as_f64().unwrap();
+        assert!((got - want).abs() < 1e-12 * want, "{key}: {got} != {want}");
+    }
+}
+
+/// An absurd but well-formed hinge (t = 1e-297 mm = 1e-300 m: C_θM overflows) is named
+/// by the compliance that has no finite value, not by a generic "stiffness".
+#[test]
+fn a_degenerate_hinge_names_the_compliance() {
+    let e = run(&parse(&["hinge", "--t-mm", "1e-297"])).unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("it has no finite C_thM"), "{msg}");
+}
+
+/// The `model` report's figures in their units, and the relations that hold between
+/// them, for the embedded stage (deploy/stage.toml: input 350 µm max, 0.5 µm min; yield
+/// 503 MPa; limit 0.9):
+/// - the inputs echo the file: 350 µm and 0.5 µm;
+/// - the static response is linear: output at an input = ratio × input (115.294 µm at
+///   350 µm, 0.164706 µm at 0.5 µm), and opposite to the input (x3c < 0);
+/// - the stress is linear in the input, so the input at the limit is
+///   350 µm × 90 % / 90.3577 % = 348.614 µm, which must also equal
+///   350 µm × φ_allow / φ(350 µm).
+#[test]
+fn model_report_units_and_relations() {
+    let stage = description::default_stage().unwrap();
+    let r = model_report(&stage, "test").unwrap();
+    let s = &r.static_response;
+    assert_eq!(s.max_input_um, 350.0);
+    assert!((s.min_input_um - 0.5).abs() < 1e-12);
+    assert!(s.output_opposite_to_input);
+    assert!((s.output_at_max_um - s.ratio * 350.0).abs() < 1e-9);
+    assert!((s.output_at_min_um - s.ratio * 0.5).abs() < 1e-12);
+    let st = &r.stress;
+    assert_eq!(st.input_um, 350.0);
+    assert!((st.yield_mpa - 503.0).abs() < 1e-9);
+    assert!((st.limit_mpa - 452.7).abs() < 1e-9);
+    assert!((st.percent_of_yield - st.max_stress_mpa / 503.0 * 100.0).abs() < 1e-9);
+    let by_stress = 350.0 * st.limit_percent_of_yield / st.percent_of_yield;
+    let by_rotation = 350.0 * st.allowable_rotation_rad / st.rotation_rad;
+    assert!((st.input_at_limit_um - by_stress).abs() < 1e-6, "{st:?}");
+    assert!((st.input_at_limit_um - by_rotation).abs() < 1e-9, "{st:?}");
+    assert!((st.input_at_limit_um - 348.614).abs() < 1e-3, "{st:?}");
+}
