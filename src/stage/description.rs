@@ -461,6 +461,72 @@ mod tests {
         assert!(from_toml_str(&bad).is_err());
     }
 
+    /// Grams to kilograms (× 1e-3) and kg·mm² to kg·m² (× 1e-6), every mass of both
+    /// axes: MINIMAL's x axis is m = 2.8, 1.1, 40, 1.3 g and I = 0.1, 0.025 kg·mm²,
+    /// its y axis the same with m3 = 15 g.
+    #[test]
+    fn masses_are_converted_to_si() {
+        let s = from_toml_str(MINIMAL).unwrap();
+        for (masses, m3) in [(&s.masses_x, 40e-3), (&s.masses_y, 15e-3)] {
+            let v = serde_json::to_value(masses).unwrap();
+            for (key, want) in [
+                ("m1_kg", 2.8e-3),
+                ("m2_kg", 1.1e-3),
+                ("m3_kg", m3),
+                ("m4_kg", 1.3e-3),
+                ("i1c_kg_m2", 0.1e-6),
+                ("i4c_kg_m2", 0.025e-6),
+            ] {
+                let got = v[key].as_f64().unwrap();
+                assert!((got - want).abs() <= 1e-12 * want, "{key}: {got} != {want}");
+            }
+        }
+    }
+
+    /// The limits at their edges: a stress limit of exactly 1 (the yield) is allowed and
+    /// 0 is not; a minimum input equal to the maximum is allowed; a bad FEM value of the
+    /// y axis is named as the y axis's.
+    #[test]
+    fn edges_of_the_checks() {
+        let with = |limit: &str| {
+            MINIMAL.replace(
+                "yield_mpa = 503.0",
+                &format!("yield_mpa = 503.0\nstress_limit = {limit}"),
+            )
+        };
+        assert_eq!(from_toml_str(&with("1.0")).unwrap().stress_limit, 1.0);
+        assert!(matches!(
+            from_toml_str(&with("0.0")),
+            Err(DescriptionError::Invalid {
+                field: "material.stress_limit",
+                ..
+            })
+        ));
+        let equal = format!("{MINIMAL}\n[input]\nmax_input_um = 2.0\nmin_input_um = 2.0\n");
+        let s = from_toml_str(&equal).unwrap();
+        assert_eq!((s.max_input_m, s.min_input_m), (2e-6, 2e-6));
+        let fem = "\n[fem.x]\noutput_at_max_um = 111.0\noutput_at_min_um = 0.15\nratio = 0.31\n\
+                   [fem.y]\noutput_at_max_um = 113.0\noutput_at_min_um = 0.15\nratio = -0.31\n";
+        assert!(matches!(
+            from_toml_str(&format!("{MINIMAL}{fem}")),
+            Err(DescriptionError::Invalid {
+                field: "fem.y.ratio",
+                ..
+            })
+        ));
+        let fem_x_bad = fem.replace("ratio = 0.31", "ratio = 0.0");
+        assert!(matches!(
+            from_toml_str(&format!(
+                "{MINIMAL}{}",
+                fem_x_bad.replace("ratio = -0.31", "ratio = 0.31")
+            )),
+            Err(DescriptionError::Invalid {
+                field: "fem.x.ratio",
+                ..
+            })
+        ));
+    }
+
     #[test]
     fn a_bad_file_is_named_in_its_error() {
         let dir = tempfile::tempdir().unwrap();
