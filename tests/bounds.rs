@@ -58,7 +58,7 @@ fn simulate_refuses_targets_past_the_sensors_span_before_writing() {
     simulate_refused(
         d,
         "[operator]\nhold_s = 3.4e16\n",
-        &["operator.hold_s = 34000000000000000", "0.05 to 600 s"],
+        &["operator.hold_s = 3.4e16", "0.05 to 600 s"],
     );
 }
 

@@ -59,7 +59,7 @@ async fn an_absurd_hold_is_refused_at_once_and_the_daemon_stays_healthy() {
     let took = t.elapsed();
     let m = assert_error(&r, 422, "hold_s 3.4e16");
     assert!(
-        m.contains("source.hold_s = 34000000000000000") && m.contains("0.05 to 600 s"),
+        m.contains("source.hold_s = 3.4e16") && m.contains("0.05 to 600 s"),
         "{m}"
     );
     assert!(took < Duration::from_secs(5), "answered in {took:?}");

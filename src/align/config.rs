@@ -44,9 +44,37 @@ impl Default for CaptureConfig {
     }
 }
 
+/// The upper bound of each parameter and the rule it states. The spans bound the
+/// aligner's buffers too: at the reader's fastest rate (204.8 kHz) a 10 s window and a
+/// 10 s transient keep (10 + 2 × 10) s × 204 800 samples × 16 B = 98 MB at most.
+struct Maxima {
+    smoothing_s: (f64, &'static str),
+    band_um: (f64, &'static str),
+    band_noise_factor: (f64, &'static str),
+    dwell_s: (f64, &'static str),
+    window_s: (f64, &'static str),
+    guard_s: (f64, &'static str),
+    timeout_s: (f64, &'static str),
+    transient_s: (f64, &'static str),
+}
+
+const MAX: Maxima = Maxima {
+    smoothing_s: (1.0, "must be at most 1 s"),
+    band_um: (
+        100.0,
+        "must be at most 100 µm (the stage's whole output stroke is about 115 µm)",
+    ),
+    band_noise_factor: (1000.0, "must be at most 1000"),
+    dwell_s: (60.0, "must be at most 60 s"),
+    window_s: (10.0, "must be at most 10 s"),
+    guard_s: (10.0, "must be at most 10 s"),
+    timeout_s: (3600.0, "must be at most 3600 s"),
+    transient_s: (10.0, "must be at most 10 s"),
+};
+
 /// Why a capture configuration cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("capture.{field} = {value}: {why}")]
+#[error("capture.{field} = {}: {why}", crate::model::Shown(*.value))]
 pub struct CaptureConfigError {
     /// The field.
     pub field: &'static str,
@@ -90,6 +118,26 @@ impl CaptureConfig {
                 value: self.guard_s,
                 why: "must be ≥ 0",
             });
+        }
+        // The largest values that mean something (MAX): a longer span is a typing error,
+        // and it would also ask the aligner for buffers of that many samples.
+        for (field, value, (max, why)) in [
+            ("smoothing_s", self.smoothing_s, MAX.smoothing_s),
+            ("band_um", self.band_um, MAX.band_um),
+            (
+                "band_noise_factor",
+                self.band_noise_factor,
+                MAX.band_noise_factor,
+            ),
+            ("dwell_s", self.dwell_s, MAX.dwell_s),
+            ("window_s", self.window_s, MAX.window_s),
+            ("guard_s", self.guard_s, MAX.guard_s),
+            ("timeout_s", self.timeout_s, MAX.timeout_s),
+            ("transient_s", self.transient_s, MAX.transient_s),
+        ] {
+            if value > max {
+                return Err(CaptureConfigError { field, value, why });
+            }
         }
         if self.min_window_s > self.window_s {
             return Err(CaptureConfigError {
@@ -141,6 +189,31 @@ mod tests {
                     Some((field, "must be ≥ 0")),
                     "{field} = {v}"
                 );
+            }
+        }
+        // Upper bounds: the bound itself is in, the next number above it out (with the
+        // rule's sentence), and an absurd but finite value out (1e300 s once overflowed
+        // the aligner's sample counts: a panic in a debug build).
+        type Set = fn(&mut CaptureConfig, f64);
+        for (field, max, set) in [
+            (
+                "smoothing_s",
+                1.0,
+                (|c: &mut CaptureConfig, v| c.smoothing_s = v) as Set,
+            ),
+            ("band_um", 100.0, |c, v| c.band_um = v),
+            ("band_noise_factor", 1000.0, |c, v| c.band_noise_factor = v),
+            ("dwell_s", 60.0, |c, v| c.dwell_s = v),
+            ("window_s", 10.0, |c, v| c.window_s = v),
+            ("guard_s", 10.0, |c, v| c.guard_s = v),
+            ("timeout_s", 3600.0, |c, v| c.timeout_s = v),
+            ("transient_s", 10.0, |c, v| c.transient_s = v),
+        ] {
+            assert_eq!(error_of(|c| set(c, max)), None, "{field} = {max}");
+            for v in [max * (1.0 + f64::EPSILON), 1e300] {
+                let (f, why) = error_of(|c| set(c, v)).unwrap();
+                assert_eq!(f, field, "{field} = {v}");
+                assert!(why.starts_with("must be at most "), "{field}: {why}");
             }
         }
         // min_window_s may equal window_s, not exceed it.

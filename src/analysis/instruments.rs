@@ -77,7 +77,7 @@ pub enum InstrumentsError {
     #[error("instruments: {0}")]
     Parse(String),
     /// A value outside its bound.
-    #[error("instruments: `{key}` = {value}: must be {bound}")]
+    #[error("instruments: `{key}` = {}: must be {bound}", crate::model::Shown(*.value))]
     Invalid {
         /// The key, `section.name`.
         key: &'static str,

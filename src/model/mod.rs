@@ -12,6 +12,8 @@ pub use crate::proto::SampleBlock;
 pub use program::{PlannedProgram, ProgramInfo};
 
 mod program;
+mod shown;
+pub use shown::Shown;
 
 /// The format string of a recording's `/session` message.
 pub const SESSION_FORMAT: &str = "stagecal/1";
@@ -219,7 +221,7 @@ pub enum SessionError {
     #[error("format is {0:?}, expected \"stagecal/1\"")]
     Format(String),
     /// A number that must be positive and finite is not.
-    #[error("{field} must be a positive finite number, got {value}")]
+    #[error("{field} must be a positive finite number, got {}", crate::model::Shown(*.value))]
     NotPositive {
         /// The JSON path of the field.
         field: String,
@@ -227,7 +229,7 @@ pub enum SessionError {
         value: f64,
     },
     /// A number that must be finite is not.
-    #[error("{field} must be finite, got {value}")]
+    #[error("{field} must be finite, got {}", crate::model::Shown(*.value))]
     NotFinite {
         /// The JSON path of the field.
         field: String,
@@ -244,7 +246,7 @@ pub enum SessionError {
     #[error("channels is empty")]
     NoChannels,
     /// A number is below the one it must not be below.
-    #[error("{field} is {value}, below {bound}")]
+    #[error("{field} is {}, below {}", crate::model::Shown(*.value), crate::model::Shown(*.bound))]
     Order {
         /// The JSON path of the field.
         field: String,

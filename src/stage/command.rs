@@ -99,7 +99,7 @@ pub enum ModelError {
     #[error(transparent)]
     Hinge(#[from] HingeError),
     /// The static solve gave a non-finite hinge rotation.
-    #[error("the static solve gave a non-finite hinge rotation {value}")]
+    #[error("the static solve gave a non-finite hinge rotation {}", crate::model::Shown(*.value))]
     NonFiniteRotation {
         /// The offending rotation, rad.
         value: f64,

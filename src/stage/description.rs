@@ -35,7 +35,7 @@ pub enum DescriptionError {
     #[error("invalid TOML or keys")]
     Parse(#[from] toml::de::Error),
     /// A value was outside its allowed range.
-    #[error("`{field}` {reason}, got {value}")]
+    #[error("`{field}` {reason}, got {}", crate::model::Shown(*.value))]
     Invalid {
         /// The TOML key, e.g. `input.min_input_um`.
         field: &'static str,

@@ -24,7 +24,7 @@ use thiserror::Error;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum HingeError {
     /// A dimension or material constant was zero, negative, NaN or infinite.
-    #[error("hinge parameter `{name}` must be positive and finite, got {value}")]
+    #[error("hinge parameter `{name}` must be positive and finite, got {}", crate::model::Shown(*.value))]
     NotPositive {
         /// Parameter name, with its unit (e.g. `t_m`).
         name: &'static str,
@@ -32,7 +32,7 @@ pub enum HingeError {
         value: f64,
     },
     /// The stress limit (a fraction of the yield strength) is outside (0, 1].
-    #[error("stress limit must be a fraction in (0, 1], got {value}")]
+    #[error("stress limit must be a fraction in (0, 1], got {}", crate::model::Shown(*.value))]
     LimitOutOfRange {
         /// The offending value.
         value: f64,

@@ -35,7 +35,7 @@ pub const DOF: usize = 6;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum LumpedError {
     /// A length, mass or inertia was zero, negative, NaN or infinite.
-    #[error("lumped-model parameter `{name}` must be positive and finite, got {value}")]
+    #[error("lumped-model parameter `{name}` must be positive and finite, got {}", crate::model::Shown(*.value))]
     NotPositive {
         /// Parameter name, with its unit.
         name: &'static str,
@@ -43,7 +43,7 @@ pub enum LumpedError {
         value: f64,
     },
     /// The input displacement was zero or not finite (a ratio needs a nonzero input).
-    #[error("input displacement must be nonzero and finite, got {value} m")]
+    #[error("input displacement must be nonzero and finite, got {} m", crate::model::Shown(*.value))]
     BadInput {
         /// The offending value, m.
         value: f64,
@@ -55,7 +55,7 @@ pub enum LumpedError {
     #[error("stiffness matrix is not positive definite (the structure is not anchored)")]
     StiffnessNotPositiveDefinite,
     /// A generalized eigenvalue came out clearly negative (unstable or invalid K).
-    #[error("generalized eigenvalue {value} < 0: stiffness matrix is indefinite")]
+    #[error("generalized eigenvalue {} < 0: stiffness matrix is indefinite", crate::model::Shown(*.value))]
     NegativeEigenvalue {
         /// The offending eigenvalue ω², rad²/s².
         value: f64,

@@ -128,7 +128,8 @@ pub(super) fn check_source(src: &SourceSpec, preset: &SimConfig) -> Result<(), S
             Ok(())
         } else {
             Err(SessionError::Invalid(format!(
-                "{field} = {v}: must be from {lo} to {hi}{unit}"
+                "{field} = {}: must be from {lo} to {hi}{unit}",
+                crate::model::Shown(v)
             )))
         }
     };

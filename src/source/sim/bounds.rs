@@ -95,7 +95,7 @@ impl Bounds {
         }
         Err(ConfigError::OutOfBounds {
             field,
-            value: deg.to_string(),
+            value: crate::model::Shown(deg).to_string(),
             bound: format!(
                 "a screw angle from {} to {}° ({} to {} µm of input: {})",
                 fmt(lo),
@@ -120,7 +120,7 @@ impl Bounds {
             None => Ok(()),
             Some(i) => Err(ConfigError::OutOfBounds {
                 field,
-                value: format!("[{i}] = {}", targets[i]),
+                value: format!("[{i}] = {}", crate::model::Shown(targets[i])),
                 bound: format!(
                     "an input from {} to {} µm ({})",
                     fmt(self.input_min_um),
@@ -168,7 +168,7 @@ pub fn check_program(config: &SimConfig) -> Result<(), ConfigError> {
     if !(h >= HOLD_S.0 && h <= HOLD_S.1) {
         return Err(ConfigError::OutOfBounds {
             field: "operator.hold_s",
-            value: h.to_string(),
+            value: crate::model::Shown(h).to_string(),
             bound: format!("from {} to {} s", HOLD_S.0, HOLD_S.1),
         });
     }

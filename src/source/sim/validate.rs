@@ -19,7 +19,7 @@ impl SimConfig {
             } else {
                 Err(ConfigError::Invalid {
                     field,
-                    value: value.to_string(),
+                    value: crate::model::Shown(value).to_string(),
                     why,
                 })
             }
@@ -27,7 +27,7 @@ impl SimConfig {
         if let Some((field, value, why)) = self.instruments.invalid() {
             return Err(ConfigError::Invalid {
                 field,
-                value: value.to_string(),
+                value: crate::model::Shown(value).to_string(),
                 why,
             });
         }
