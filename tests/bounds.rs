@@ -83,3 +83,49 @@ fn acquire_refuses_an_absurd_pace_or_rate_before_writing() {
         &["daq.sample_rate_hz"],
     );
 }
+
+/// Capture parameters far past any calibration's need are refused before a sample is
+/// read, naming the parameter, the value as typed and the bound: `--window-s 1e300` once
+/// overflowed the aligner's sample counts (a panic in a debug build, wrapped counts in a
+/// release one).
+#[test]
+fn replay_refuses_absurd_capture_parameters() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r.json");
+    let o = out.to_str().unwrap();
+    let rec = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/paper-x.mcap");
+    for (flag, value, want) in [
+        (
+            "--window-s",
+            "1e300",
+            "capture.window_s = 1e300: must be at most 10 s",
+        ),
+        (
+            "--dwell-s",
+            "61",
+            "capture.dwell_s = 61: must be at most 60 s",
+        ),
+        (
+            "--timeout-s",
+            "1e20",
+            "capture.timeout_s = 1e20: must be at most 3600 s",
+        ),
+        ("--band-um", "1e-300", ""),
+    ] {
+        if want.is_empty() {
+            // Tiny but positive is legal (the band then follows the noise).
+            let r = Command::new(BIN)
+                .args(["replay", flag, value, "--format", "json", "--out", o, rec])
+                .output()
+                .unwrap();
+            assert!(r.status.code() != Some(2), "{flag} {value}: {r:?}");
+            std::fs::remove_file(&out).unwrap();
+            continue;
+        }
+        refused(
+            &["replay", flag, value, "--format", "json", "--out", o, rec],
+            &out,
+            &[want],
+        );
+    }
+}
