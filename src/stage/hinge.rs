@@ -422,6 +422,13 @@ mod tests {
             Err(HingeError::LimitOutOfRange { .. })
         ));
         assert!(h.allowable_rotation_rad(-1.0, 0.9).is_err());
+        // The limit's edges: 0 is out, 1 (the yield itself) in, just above 1 out.
+        assert!(matches!(
+            h.allowable_rotation_rad(503e6, 0.0),
+            Err(HingeError::LimitOutOfRange { .. })
+        ));
+        assert!(h.allowable_rotation_rad(503e6, 1.0).is_ok());
+        assert!(h.allowable_rotation_rad(503e6, 1.0 + f64::EPSILON).is_err());
         assert!(HingeStiffness::new(1.0, 0.0, 1.0).is_err());
     }
 }
