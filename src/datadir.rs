@@ -194,9 +194,82 @@ pub fn try_lock_writer(file: &File) -> std::io::Result<bool> {
     }
 }
 
+/// Writes `bytes` to `path` whole or not at all: into a new temporary file beside it
+/// (a unique name, so two processes writing the same path never share one), synced,
+/// then renamed over `path`. A reader, or a second process writing the same file, sees
+/// the old file or one of the new ones, never a mixture or half of one; a crash leaves
+/// the old file (and perhaps a `.tmp` beside it), never a truncated one.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    // Unique per process (the PID) and per call (the counter): `create_new` never opens
+    // another writer's file.
+    let n = NEXT.fetch_add(1, Ordering::Relaxed);
+    let tmp = path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()));
+    let write = || -> std::io::Result<()> {
+        let mut f = OpenOptions::new().write(true).create_new(true).open(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    };
+    write().inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Whole or not at all: the file is replaced, nothing is left beside it, and a path
+    /// that cannot take the file (a directory) is an error that leaves it as it was.
+    #[test]
+    fn write_atomic_replaces_whole_and_leaves_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.json");
+        std::fs::write(&p, "old, longer than the new text").unwrap();
+        write_atomic(&p, b"new").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(names.len(), 1, "{names:?}");
+        let sub = dir.path().join("sub");
+        std::fs::create_dir(&sub).unwrap();
+        assert!(write_atomic(&sub, b"x").is_err());
+        assert!(sub.is_dir());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+    }
+
+    /// Two writers of the same file at once (threads here; processes behave the same):
+    /// every read sees one whole version, never a mixture.
+    #[test]
+    fn concurrent_writers_never_mix() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.csv");
+        let a = vec![b'a'; 1 << 20];
+        let b = vec![b'b'; 1 << 19];
+        std::thread::scope(|s| {
+            for bytes in [&a, &b] {
+                let p = &p;
+                s.spawn(move || {
+                    for _ in 0..20 {
+                        write_atomic(p, bytes).unwrap();
+                    }
+                });
+            }
+            s.spawn(|| {
+                for _ in 0..200 {
+                    if let Ok(got) = std::fs::read(&p) {
+                        assert!(got == a || got == b, "a mixture of {} bytes", got.len());
+                    }
+                }
+            });
+        });
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
 
     #[test]
     fn a_second_hold_is_refused_naming_the_directory_and_pid_until_the_first_goes() {

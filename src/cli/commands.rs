@@ -271,11 +271,9 @@ pub(super) fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {
     let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let (r, sim) = simulate_to(config, &args.out, progress)?;
     if let Some(path) = &args.truth {
-        let f = std::fs::File::create(path)
+        let text = serde_json::to_vec_pretty(sim.truth())?;
+        crate::datadir::write_atomic(path, &text)
             .map_err(|e| Unusable::new(format!("--truth {}", path.display()), e))?;
-        let mut w = std::io::BufWriter::new(f);
-        serde_json::to_writer_pretty(&mut w, sim.truth())?;
-        w.flush()?;
     }
     let rate = r.samples as f64 / r.wall_seconds;
     println!(
@@ -391,9 +389,10 @@ fn write_out(
         )
         .into());
     }
-    let mut f = std::fs::File::create(path).map_err(|e| Unusable::new(subject(), e))?;
-    f.write_all(text.as_bytes())
-        .with_context(|| format!("writing {}", path.display()))
+    // Whole or not at all: a crash, a full disk or a second process writing the same
+    // file never leaves half a report that could pass for a whole one.
+    crate::datadir::write_atomic(path, text.as_bytes())
+        .map_err(|e| Unusable::new(subject(), e).into())
 }
 
 pub(super) fn recover_cmd(

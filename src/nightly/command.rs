@@ -452,15 +452,9 @@ pub fn render(r: &NightlyReport, format: OutputFormat, period_text: &str) -> Str
 /// Writes `text` to `path` through a temporary file in the same directory, so a
 /// reader (the daemon serving the file) never sees half a report.
 fn write_atomic(path: &Path, text: &str) -> Result<(), NightlyError> {
-    let tmp = path.with_extension("tmp");
-    let wrap = |source| NightlyError::Write {
+    crate::datadir::write_atomic(path, text.as_bytes()).map_err(|source| NightlyError::Write {
         path: path.to_path_buf(),
         source,
-    };
-    std::fs::write(&tmp, text).map_err(wrap)?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        wrap(e)
     })
 }
 
