@@ -80,6 +80,10 @@ pub enum Command {
         /// Listen address, overriding the config (default 127.0.0.1:8750).
         #[arg(long)]
         bind: Option<std::net::SocketAddr>,
+        /// The Foxglove live view's address, overriding `[foxglove]` and turning it on
+        /// (default 127.0.0.1:8765, on when loopback; port 0: any free port, printed).
+        #[arg(long, value_name = "ADDR")]
+        foxglove: Option<std::net::SocketAddr>,
     },
     /// Nightly report of a period: page, Markdown, JSON, CSV, control-chart trends. A
     /// recording belongs to the period by its file modification time.
@@ -233,7 +237,11 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         Command::Replay(args) => commands::replay_cmd(&args),
         Command::Acquire(args) => commands::acquire_cmd(&args),
         Command::Report(a) => Ok(crate::nightly::command::run(&a)?.outcome()),
-        Command::Serve { config, bind } => {
+        Command::Serve {
+            config,
+            bind,
+            foxglove,
+        } => {
             let config = match config {
                 Some(p) => crate::config::Config::load(&p)?,
                 None => {
@@ -257,7 +265,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
                     c
                 }
             };
-            crate::daemon::serve(config, bind)?;
+            crate::daemon::serve(config, bind, foxglove)?;
             Ok(Outcome::Ok)
         }
         Command::Bench(b) => {

@@ -21,6 +21,41 @@ pub struct Config {
     pub daemon: DaemonConfig,
     /// The daemon's nightly report (`at`, output directory, nights of trend).
     pub nightly: crate::nightly::NightlyConfig,
+    /// The daemon's Foxglove live view (`bind`, `enabled`).
+    pub foxglove: FoxgloveConfig,
+}
+
+/// `[foxglove]`: the daemon's live view for the Foxglove app (its WebSocket protocol).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FoxgloveConfig {
+    /// Listen address (port 0: any free port; `serve` prints the one it got).
+    pub bind: String,
+    /// Unset: on when `bind` is a loopback address, off otherwise. `true`: on (a
+    /// failure to listen stops the daemon), `false`: off.
+    pub enabled: Option<bool>,
+}
+
+impl Default for FoxgloveConfig {
+    fn default() -> Self {
+        FoxgloveConfig {
+            bind: "127.0.0.1:8765".into(),
+            enabled: None,
+        }
+    }
+}
+
+impl FoxgloveConfig {
+    /// Checks `bind`.
+    pub fn validate(&self) -> Result<(), (&'static str, &'static str)> {
+        if self.bind.parse::<std::net::SocketAddr>().is_err() {
+            return Err((
+                "foxglove.bind",
+                "must be an IP address and port, like \"127.0.0.1:8765\"",
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// `[daemon]`: where the daemon listens and keeps its files.
@@ -143,6 +178,13 @@ impl Config {
                 field,
                 why,
             })?;
+        c.foxglove
+            .validate()
+            .map_err(|(field, why)| ConfigFileError::Daemon {
+                path: path.to_string(),
+                field,
+                why,
+            })?;
         Ok(c)
     }
 
@@ -195,6 +237,20 @@ impl DaemonConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn foxglove_section_defaults_and_bad_bind() {
+        let c = Config::from_toml("s.toml", "").unwrap();
+        assert_eq!(c.foxglove.bind, "127.0.0.1:8765");
+        assert_eq!(c.foxglove.enabled, None);
+        let c = Config::from_toml("s.toml", "[foxglove]\nenabled = false\n").unwrap();
+        assert_eq!(c.foxglove.enabled, Some(false));
+        let e = Config::from_toml("s.toml", "[foxglove]\nbind = \"localhost\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("foxglove.bind"), "{e}");
+        assert!(Config::from_toml("s.toml", "[foxglove]\nport = 1\n").is_err());
+    }
 
     #[test]
     fn empty_file_is_the_defaults_and_unknown_keys_are_errors() {

@@ -12,6 +12,9 @@ pub struct Metrics {
     pub http: Mutex<BTreeMap<(String, u16), u64>>,
     /// Recorder bytes of sessions that have ended.
     pub recorder_bytes: AtomicU64,
+    /// The Foxglove live view, when on: sessions open their taps on it, and its figures
+    /// are rendered here.
+    pub foxglove: std::sync::OnceLock<std::sync::Arc<super::foxglove::Foxglove>>,
 }
 
 /// The figures of this run's sessions (running and ended), read at render time.
@@ -93,6 +96,9 @@ impl Metrics {
             "Chunk flushes by the recorders of this run's sessions.",
             live.flushes,
         );
+        if let Some(f) = self.foxglove.get() {
+            render_foxglove(&mut s, &f.figures());
+        }
         let _ = writeln!(
             s,
             "# HELP stagecal_http_requests_total HTTP requests by route and status."
@@ -107,5 +113,48 @@ impl Metrics {
             }
         }
         s
+    }
+}
+
+/// The Foxglove live view's lines (only when it is on).
+fn render_foxglove(s: &mut String, f: &super::foxglove::Figures) {
+    let _ = writeln!(
+        s,
+        "# HELP stagecal_foxglove_clients Foxglove clients connected."
+    );
+    let _ = writeln!(s, "# TYPE stagecal_foxglove_clients gauge");
+    let _ = writeln!(s, "stagecal_foxglove_clients {}", f.clients);
+    let _ = writeln!(
+        s,
+        "# HELP stagecal_foxglove_messages_published_total Messages given to the Foxglove server for its subscribers."
+    );
+    let _ = writeln!(
+        s,
+        "# TYPE stagecal_foxglove_messages_published_total counter"
+    );
+    let _ = writeln!(
+        s,
+        "stagecal_foxglove_messages_published_total {}",
+        f.published
+    );
+    let _ = writeln!(
+        s,
+        "# HELP stagecal_foxglove_messages_dropped_total Messages dropped for the Foxglove view (a session's queue to it was full); the session loses nothing."
+    );
+    let _ = writeln!(s, "# TYPE stagecal_foxglove_messages_dropped_total counter");
+    let _ = writeln!(s, "stagecal_foxglove_messages_dropped_total {}", f.dropped);
+    let _ = writeln!(
+        s,
+        "# HELP stagecal_foxglove_session_messages_dropped_total The same, by session (running ones and the latest ended)."
+    );
+    let _ = writeln!(
+        s,
+        "# TYPE stagecal_foxglove_session_messages_dropped_total counter"
+    );
+    for (id, n) in &f.dropped_by_session {
+        let _ = writeln!(
+            s,
+            "stagecal_foxglove_session_messages_dropped_total{{session=\"{id}\"}} {n}"
+        );
     }
 }

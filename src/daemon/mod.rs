@@ -6,6 +6,7 @@
 //! store.
 
 pub mod api;
+pub mod foxglove;
 pub mod http;
 pub mod metrics;
 pub mod recover;
@@ -44,6 +45,8 @@ pub async fn shutdown_signal() {
 pub struct Server {
     /// The bound address (port 0 resolved).
     pub addr: SocketAddr,
+    /// The Foxglove live view's address (port 0 resolved), when it is on.
+    pub foxglove: Option<SocketAddr>,
     /// The application state.
     pub app: Arc<sessions::App>,
     shutdown: tokio::sync::watch::Sender<bool>,
@@ -55,8 +58,19 @@ pub struct Server {
 impl Server {
     /// Takes its directories ([`crate::datadir::DirLocks`]: refused while another
     /// process owns either), opens the store, recovers interrupted recordings, binds
-    /// and starts serving.
+    /// and starts serving. The Foxglove live view only with `[foxglove] enabled = true`
+    /// (see [`foxglove::Start::explicit`]; `serve` also starts its loopback default).
     pub async fn start(config: Config, bind: SocketAddr) -> anyhow::Result<Server> {
+        let fox = foxglove::Start::explicit(&config.foxglove)?;
+        Server::start_with(config, bind, fox).await
+    }
+
+    /// [`Server::start`], with the Foxglove live view as `fox` says.
+    pub async fn start_with(
+        config: Config,
+        bind: SocketAddr,
+        fox: foxglove::Start,
+    ) -> anyhow::Result<Server> {
         let owner = crate::datadir::DirLocks::for_daemon(
             &config.daemon.data_dir,
             &config.daemon.recordings_dir,
@@ -106,8 +120,26 @@ impl Server {
         };
         let http = http::Http::start(listener, router, limits, shutdown_rx);
         tracing::info!(%addr, "stagecal serve listening");
+        let fox_addr = match fox {
+            foxglove::Start::Off => None,
+            foxglove::Start::Required(at) => Some(foxglove::Foxglove::start(at).await?),
+            foxglove::Start::BestEffort(at) => match foxglove::Foxglove::start(at).await {
+                Ok(f) => Some(f),
+                Err(e) => {
+                    tracing::warn!(error = %format!("{e:#}"), "the Foxglove live view is off (set [foxglove] bind to a free port, or enabled = false)");
+                    None
+                }
+            },
+        }
+        .map(|f| {
+            let at = f.addr();
+            let _ = app.metrics.foxglove.set(f);
+            tracing::info!(addr = %at, "foxglove live view listening");
+            at
+        });
         Ok(Server {
             addr,
+            foxglove: fox_addr,
             app,
             shutdown,
             http,
@@ -143,6 +175,12 @@ impl Server {
                 0
             }
         };
+        // The sessions' last messages are with their Foxglove publishers: its clients
+        // are disconnected after them.
+        if let Some(f) = app.metrics.foxglove.get() {
+            let left = deadline.saturating_duration_since(tokio::time::Instant::now());
+            f.stop(left.min(Duration::from_secs(1))).await;
+        }
         // Then the listener closes and the connections finish (event streams end after
         // their sessions' last `state` event).
         let _ = self.shutdown.send(true);
@@ -164,7 +202,11 @@ impl Server {
 /// Its own two lines go to stdout, stderr being the log's: `listening on http://ADDR`,
 /// and at the end how many sessions it stopped and the time from the signal to the exit
 /// (what the user waited).
-pub fn serve(config: Config, bind: Option<SocketAddr>) -> anyhow::Result<()> {
+pub fn serve(
+    config: Config,
+    bind: Option<SocketAddr>,
+    foxglove: Option<SocketAddr>,
+) -> anyhow::Result<()> {
     let timeout = Duration::from_secs_f64(config.daemon.shutdown_timeout_s);
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -183,11 +225,15 @@ pub fn serve(config: Config, bind: Option<SocketAddr>) -> anyhow::Result<()> {
             Some(b) => b,
             None => config.daemon.bind.parse()?,
         };
-        let server = Server::start(config, bind).await?;
+        let fox = foxglove::Start::resolve(&config.foxglove, foxglove)?;
+        let server = Server::start_with(config, bind, fox).await?;
         let _ = app_slot.set(server.app.clone());
         // The daemon's own output, on stdout: stderr is the log's (JSON lines only with
         // `--log-format json`).
         println!("stagecal serve: listening on http://{}", server.addr);
+        if let Some(at) = server.foxglove {
+            println!("stagecal serve: foxglove live view on ws://{at}");
+        }
         signalled.notified().await;
         server.shutdown_within(graceful_part(timeout)).await
     });

@@ -172,6 +172,9 @@ pub struct Shared {
     pub samples: AtomicU64,
     /// Points captured (for metrics).
     pub points: AtomicU64,
+    /// An observer of every recorded message (the daemon's Foxglove view), set before
+    /// the session starts; see [`crate::pipeline::tap`].
+    pub tap: std::sync::OnceLock<Arc<dyn crate::pipeline::tap::Tap>>,
 }
 
 impl Shared {
@@ -193,6 +196,7 @@ impl Shared {
             viewer_drops: AtomicU64::new(0),
             samples: AtomicU64::new(0),
             points: AtomicU64::new(0),
+            tap: std::sync::OnceLock::new(),
         })
     }
 
@@ -304,6 +308,10 @@ impl Run<'_> {
     /// error: disk full, a file-size limit), the session fails with the recorder's own
     /// reason; the file keeps every chunk closed before it (recoverable).
     fn record(&mut self, msg: RecordMsg) -> anyhow::Result<()> {
+        // The tap first (it never blocks): a session without a recording is tapped too.
+        if let Some(tap) = self.shared.tap.get() {
+            crate::pipeline::tap::offer(tap.as_ref(), &msg);
+        }
         let Some(r) = &self.recorder else {
             return Ok(());
         };

@@ -224,6 +224,18 @@ impl App {
             .as_ref()
             .map(|r| self.config.daemon.recordings_dir.join(r));
         let shared = Shared::new(planned);
+        // The Foxglove live view taps every message the session records.
+        let fox_tap = match self.metrics.foxglove.get().map(|f| f.open(&id)) {
+            Some(Ok(tap)) => {
+                let _ = shared.tap.set(tap.clone());
+                Some(tap)
+            }
+            Some(Err(err)) => {
+                tracing::warn!(session = %id, error = %format!("{err:#}"), "foxglove: this session is not published");
+                None
+            }
+            None => None,
+        };
         let source_json = serde_json::to_string(&req.source).unwrap_or_default();
         self.store
             .insert_session(&SessionRow {
@@ -302,6 +314,9 @@ impl App {
         let thread = handle.thread;
         tokio::spawn(async move {
             let res = tokio::task::spawn_blocking(move || thread.join()).await;
+            if let Some(tap) = fox_tap {
+                tap.end();
+            }
             let res = match res {
                 Ok(Ok(r)) => r,
                 _ => live::LiveResult {
