@@ -138,7 +138,7 @@ fn operations_match_their_handlers() {
                     "{at}: the body is required (makeReport's is optional)"
                 );
                 let media = if streams {
-                    "application/x-mcap"
+                    "application/octet-stream"
                 } else {
                     "application/json"
                 };

@@ -5,3 +5,4 @@ pub mod live;
 pub mod replay;
 pub mod simulate;
 pub mod source;
+pub mod tap;
