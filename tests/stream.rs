@@ -340,7 +340,8 @@ async fn a_closed_connection_leaves_an_interrupted_session_and_a_complete_record
     let server = start(&config(dir.path())).await;
     let addr = server.addr;
     let frames = twin();
-    let head: Vec<Frame> = frames[..201].to_vec();
+    // More than the reader's reorder window (256 messages), so frames flow before the end.
+    let head: Vec<Frame> = frames[..601].to_vec();
     let bytes = stream_of(&head, false);
     let id = create_stream(addr).await;
     let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
@@ -351,7 +352,13 @@ async fn a_closed_connection_leaves_an_interrupted_session_and_a_complete_record
     s.write_all(req.as_bytes()).await.unwrap();
     s.write_all(&bytes).await.unwrap();
     s.flush().await.unwrap();
-    // A second producer meanwhile: one per session.
+    // A second producer meanwhile (once the first one's samples arrive, so that it is
+    // attached): one per session.
+    wait_for("the first producer's samples", LONG, || async {
+        let v = get(addr, &format!("/api/v1/sessions/{id}")).await.json();
+        (v["progress"]["samples"].as_u64() > Some(0)).then_some(())
+    })
+    .await;
     let r = post_stream(addr, &id, &bytes).await;
     assert_eq!(r.status, 409, "{}", r.text());
     assert!(r.text().contains("already streams"), "{}", r.text());
