@@ -21,6 +21,39 @@ pub struct Config {
     pub daemon: DaemonConfig,
     /// The daemon's nightly report (`at`, output directory, nights of trend).
     pub nightly: crate::nightly::NightlyConfig,
+    /// The operator console served at `/` (the pace of its live trace).
+    pub console: ConsoleConfig,
+}
+
+/// `[console]`: the operator console (`src/daemon/console`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConsoleConfig {
+    /// `preview` events a second of wall time on a session's event stream (the live
+    /// trace: decimated 10 ms means, never the raw blocks), Hz.
+    pub preview_hz: f64,
+}
+
+/// `console.preview_hz`, Hz.
+pub const PREVIEW_HZ: (f64, f64) = (10.0, 50.0);
+
+impl Default for ConsoleConfig {
+    fn default() -> Self {
+        ConsoleConfig {
+            preview_hz: crate::pipeline::live::PREVIEW_HZ,
+        }
+    }
+}
+
+impl ConsoleConfig {
+    /// Checks the range of the preview rate.
+    pub fn validate(&self) -> Result<(), (&'static str, &'static str)> {
+        let (lo, hi) = PREVIEW_HZ;
+        if !(self.preview_hz.is_finite() && self.preview_hz >= lo && self.preview_hz <= hi) {
+            return Err(("console.preview_hz", "must be between 10 and 50 Hz"));
+        }
+        Ok(())
+    }
 }
 
 /// `[daemon]`: where the daemon listens and keeps its files.
@@ -137,6 +170,13 @@ impl Config {
             detail: e.to_string(),
         })?;
         c.daemon
+            .validate()
+            .map_err(|(field, why)| ConfigFileError::Daemon {
+                path: path.to_string(),
+                field,
+                why,
+            })?;
+        c.console
             .validate()
             .map_err(|(field, why)| ConfigFileError::Daemon {
                 path: path.to_string(),
@@ -265,6 +305,25 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("nightly.nights"), "{e}");
+        for text in [
+            "preview_hz = 9.9",
+            "preview_hz = 51",
+            "preview_hz = 0",
+            "preview_hz = nan",
+            "preview_hz = -20",
+        ] {
+            let e = Config::from_toml("s.toml", &format!("[console]\n{text}\n"))
+                .unwrap_err()
+                .to_string();
+            assert_eq!(
+                e, "s.toml: console.preview_hz must be between 10 and 50 Hz",
+                "{text}"
+            );
+        }
+        for hz in ["10", "50", "33.5"] {
+            let c = Config::from_toml("s.toml", &format!("[console]\npreview_hz = {hz}\n"));
+            assert_eq!(c.unwrap().console.preview_hz, hz.parse::<f64>().unwrap());
+        }
         let ok = "[daemon]\nflush_interval_s = 0.25\nshutdown_timeout_s = 2\n";
         assert_eq!(
             Config::from_toml("s.toml", ok)

@@ -178,6 +178,32 @@ struct Active {
     cap_min: f64,
 }
 
+/// The phase of the command in hand ([`Aligner::activity`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActivityPhase {
+    /// The move: less than one dwell since the command (or, for a long move, the input
+    /// has not yet moved a quarter of the commanded change).
+    Moving,
+    /// Waiting for the output to stay within the band for the dwell.
+    Settling,
+    /// Settled: the capture window is filling.
+    Capturing,
+}
+
+/// The command in hand and its phase.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Activity {
+    /// The command.
+    pub command_id: u64,
+    /// Its phase.
+    pub phase: ActivityPhase,
+    /// The band in force, µm (capturing only).
+    pub band_um: Option<f64>,
+    /// How much of the capture window is filled, 0 to 1 (capturing only).
+    pub window_fraction: Option<f64>,
+}
+
 /// The aligner. See the module docs.
 pub struct Aligner {
     config: CaptureConfig,
@@ -476,6 +502,36 @@ impl Aligner {
     /// the fast path).
     pub fn idle_rows(&self) -> u64 {
         self.idle_rows
+    }
+
+    /// What the aligner is doing with the command in hand, for a viewer (`None`: no
+    /// command is active, the last one was captured or dropped).
+    pub fn activity(&self) -> Option<Activity> {
+        let a = self.active.as_ref()?;
+        let command_id = a.command.command_id;
+        Some(match a.phase {
+            Phase::Settling => Activity {
+                command_id,
+                // Before the first dwell since the command (or, for a long move, since
+                // the input was seen moving) the output cannot have settled yet.
+                phase: if a.motion.is_some() || self.next_row < a.dwell_from {
+                    ActivityPhase::Moving
+                } else {
+                    ActivityPhase::Settling
+                },
+                band_um: None,
+                window_fraction: None,
+            },
+            Phase::Capturing { start_k, .. } => Activity {
+                command_id,
+                phase: ActivityPhase::Capturing,
+                band_um: Some(a.band),
+                window_fraction: Some(
+                    (self.next_row.saturating_sub(start_k) as f64 / self.window_n.max(1) as f64)
+                        .min(1.0),
+                ),
+            },
+        })
     }
 
     fn row(&mut self, k: u64) {

@@ -6,6 +6,7 @@
 //! store.
 
 pub mod api;
+pub mod console;
 pub mod http;
 pub mod metrics;
 pub mod recover;

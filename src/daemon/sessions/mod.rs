@@ -224,6 +224,7 @@ impl App {
             .as_ref()
             .map(|r| self.config.daemon.recordings_dir.join(r));
         let shared = Shared::new(planned);
+        shared.set_preview_hz(self.config.console.preview_hz);
         let source_json = serde_json::to_string(&req.source).unwrap_or_default();
         self.store
             .insert_session(&SessionRow {
