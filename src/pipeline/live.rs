@@ -142,12 +142,14 @@ pub enum LiveEvent {
         /// The new state.
         state: SessionState,
     },
-    /// A decimated µm preview of the trace for viewers (the raw blocks never go to
-    /// them): the 10 ms means of `/stage/preview` at data time `t_s`, at most
-    /// [`Shared::set_preview_hz`] events a second of wall time.
+    /// The live trace for viewers (the raw blocks never go to them): means over a
+    /// window of data starting at `t_s`, about [`Shared::set_preview_hz`] a second of
+    /// wall time (`pipeline::preview`).
     Preview {
-        /// Data time of the means, s since the session's start.
+        /// Data time of the window's start, s since the session's start.
         t_s: f64,
+        /// The window's length, s of data.
+        window_s: f64,
         /// The means, µm (a role the session does not have is absent).
         preview: Preview,
         /// The command the aligner has in hand and its phase (`null`: none).
@@ -186,10 +188,8 @@ pub struct Shared {
     pub samples: AtomicU64,
     /// Points captured (for metrics).
     pub points: AtomicU64,
-    /// Wall time between two [`LiveEvent::Preview`] events, µs.
-    preview_every_us: AtomicU64,
-    /// When the next [`LiveEvent::Preview`] may go out.
-    preview_next: Mutex<Option<Instant>>,
+    /// Windows and paces [`LiveEvent::Preview`] (`pipeline::preview`).
+    preview: Mutex<crate::pipeline::preview::Pacer>,
 }
 
 impl Shared {
@@ -211,40 +211,30 @@ impl Shared {
             viewer_drops: AtomicU64::new(0),
             samples: AtomicU64::new(0),
             points: AtomicU64::new(0),
-            preview_every_us: AtomicU64::new((1e6 / PREVIEW_HZ) as u64),
-            preview_next: Mutex::new(None),
+            preview: Mutex::new(crate::pipeline::preview::Pacer::new(PREVIEW_HZ)),
         })
     }
 
-    /// Sets the pace of [`LiveEvent::Preview`], events a second (the caller checks
-    /// its range; a non-positive or non-finite rate is taken as [`PREVIEW_HZ`]).
+    /// Sets the pace of [`LiveEvent::Preview`], events a second of wall time (the
+    /// caller checks its range: `[console] preview_hz`).
     pub fn set_preview_hz(&self, hz: f64) {
-        let hz = if hz.is_finite() && hz > 0.0 {
-            hz
-        } else {
-            PREVIEW_HZ
-        };
-        self.preview_every_us
-            .store((1e6 / hz).round() as u64, Ordering::Relaxed);
+        match self.preview.lock() {
+            Ok(mut p) => p.set_hz(hz),
+            Err(p) => p.into_inner().set_hz(hz),
+        }
     }
 
-    /// Whether a preview may go out now (and if so, the next not before the interval).
-    fn preview_due(&self) -> bool {
+    /// The windows of a viewer's trace this block completes (`pipeline::preview`).
+    fn preview_windows(
+        &self,
+        session: &Session,
+        block: &crate::model::SampleBlock,
+    ) -> Vec<crate::pipeline::preview::Window> {
         let now = Instant::now();
-        let every = Duration::from_micros(self.preview_every_us.load(Ordering::Relaxed));
-        let mut next = match self.preview_next.lock() {
-            Ok(g) => g,
-            Err(p) => p.into_inner(),
-        };
-        if next.is_some_and(|t| now < t) {
-            return false;
+        match self.preview.lock() {
+            Ok(mut p) => p.block(now, session, block),
+            Err(p) => p.into_inner().block(now, session, block),
         }
-        // From the due time, not from now: the pace holds on average.
-        let base = next
-            .filter(|t| now.duration_since(*t) < every)
-            .unwrap_or(now);
-        *next = Some(base + every);
-        true
     }
 
     /// A copy of the live state.
@@ -526,6 +516,17 @@ impl Run<'_> {
         let Some(session) = &self.session else {
             return Ok(());
         };
+        if self.shared.events.receiver_count() > 0 {
+            let command = self.aligner.as_ref().and_then(Aligner::activity);
+            for w in self.shared.preview_windows(session, block) {
+                let _ = self.shared.events.send(LiveEvent::Preview {
+                    t_s: w.t_s,
+                    window_s: w.window_s,
+                    preview: w.preview,
+                    command,
+                });
+            }
+        }
         let Some(ch) = session.channel(block.channel) else {
             return Ok(());
         };
@@ -556,13 +557,6 @@ impl Run<'_> {
             }
             self.preview.clear();
             let t = session.nominal_time_ns(block.first_sample);
-            if self.shared.events.receiver_count() > 0 && self.shared.preview_due() {
-                let _ = self.shared.events.send(LiveEvent::Preview {
-                    t_s: t.saturating_sub(session.started_ns) as f64 * 1e-9,
-                    preview: p.clone(),
-                    command: self.aligner.as_ref().and_then(Aligner::activity),
-                });
-            }
             self.record(RecordMsg::Preview {
                 log_time: t,
                 preview: p,

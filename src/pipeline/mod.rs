@@ -2,5 +2,6 @@
 //! per recording up to the cores available).
 
 pub mod live;
+pub mod preview;
 pub mod replay;
 pub mod simulate;
