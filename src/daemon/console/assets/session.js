@@ -188,6 +188,7 @@
       ? `${pts}${p.planned ? " of " + p.planned : ""} points · ${num(p.elapsed_s, 1)} s of data · ${p.dropped_samples} samples dropped · ${p.viewer_drops} viewer events dropped`
       : `${pts} points`;
     const running = v.state === "running";
+    $("warn-h").textContent = running ? "Warnings (of the report so far)" : "Warnings";
     $("stop").hidden = !running;
     $("print").hidden = running;
     $("command-card").hidden = !running;
