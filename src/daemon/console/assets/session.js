@@ -594,6 +594,8 @@
 
   async function finish() {
     state.ended = true;
+    // Opened after the end: no trace was seen, so none is shown.
+    if (!trace.t.length) $("trace-fig").hidden = true;
     await refresh();
     $("command-card").hidden = true;
     $("next-card").hidden = true;
