@@ -576,39 +576,20 @@ async fn report_file(
     serve_report(&app, &date, Some(&file))
 }
 
-/// A console file with its media type and the console's headers.
-fn console_response(media_type: &'static str, body: Bytes) -> Response {
-    let mut res = ([(header::CONTENT_TYPE, media_type)], body).into_response();
-    for (k, v) in super::console::HEADERS {
-        res.headers_mut()
-            .insert(k, axum::http::HeaderValue::from_static(v));
-    }
-    res
-}
-
-/// The operator console's first page (sessions, recordings, reports, a new session).
+/// The operator console's first page (`super::console`).
 async fn console_index() -> Response {
-    let page = super::console::asset("index.html").map_or(&b""[..], |a| a.bytes);
-    console_response("text/html; charset=utf-8", Bytes::from_static(page))
+    super::console::index()
 }
 
-/// One file of the operator console: an embedded asset, or `config.json` made from
-/// the configuration.
+/// One file of the operator console (`super::console`).
 async fn console_file(
     State(app): State<Arc<App>>,
     Path(file): Path<String>,
 ) -> ApiResult<Response> {
-    if file == super::console::CONFIG_JSON {
-        let v = super::console::config_json(&app.config);
-        let body = serde_json::to_vec(&v)
-            .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
-        return Ok(console_response("application/json", Bytes::from(body)));
-    }
-    let a = super::console::asset(&file).ok_or_else(|| {
+    super::console::file(&app.config, &file).ok_or_else(|| {
         ApiError::new(
             StatusCode::NOT_FOUND,
             format!("the console has no file {file:?}"),
         )
-    })?;
-    Ok(console_response(a.media_type, Bytes::from_static(a.bytes)))
+    })
 }

@@ -11,6 +11,9 @@
 
 use crate::config::Config;
 use crate::source::sim::{SimConfig, PRESETS};
+use axum::body::Bytes;
+use axum::http::{header, HeaderValue};
+use axum::response::{IntoResponse, Response};
 use serde_json::{json, Value};
 
 /// One embedded file: its name under `/console/`, media type and bytes.
@@ -96,6 +99,33 @@ pub const HEADERS: [(&str, &str); 3] = [
     ("x-content-type-options", "nosniff"),
     ("cache-control", "no-cache"),
 ];
+
+/// A console file with its media type and [`HEADERS`].
+fn response(media_type: &'static str, body: Bytes) -> Response {
+    let mut res = ([(header::CONTENT_TYPE, media_type)], body).into_response();
+    for (k, v) in HEADERS {
+        res.headers_mut().insert(k, HeaderValue::from_static(v));
+    }
+    res
+}
+
+/// `/`: the sessions page (`index.html`).
+pub fn index() -> Response {
+    let page = asset("index.html").map_or(&b""[..], |a| a.bytes);
+    response(HTML, Bytes::from_static(page))
+}
+
+/// `/console/{name}`: an embedded file, or `config.json` made from `config`; `None`
+/// for any other name.
+pub fn file(config: &Config, name: &str) -> Option<Response> {
+    if name == CONFIG_JSON {
+        return Some(response(
+            "application/json",
+            Bytes::from(config_json(config).to_string()),
+        ));
+    }
+    asset(name).map(|a| response(a.media_type, Bytes::from_static(a.bytes)))
+}
 
 /// `config.json`: what the pages need from the daemon's configuration and the twin's
 /// presets. Per preset: its axis, screw pitch and the input targets of one upward pass
