@@ -88,6 +88,9 @@ pub fn router(app: Arc<App>) -> Router {
         )
         .route("/api/v1/reports/{date}", get(report_page))
         .route("/api/v1/reports/{date}/{file}", get(report_file))
+        // The operator console (`super::console`): pages and their assets, embedded.
+        .route("/", get(console_index))
+        .route("/console/{file}", get(console_file))
         .fallback(fallback)
         .layer(DefaultBodyLimit::max(limit))
         // Bounds the time one request takes, reading its body included (a client that
@@ -352,6 +355,7 @@ async fn events(State(app): State<Arc<App>>, Path(id): Path<String>) -> ApiResul
                             crate::pipeline::live::LiveEvent::Progress { .. } => "progress",
                             crate::pipeline::live::LiveEvent::Warning { .. } => "warning",
                             crate::pipeline::live::LiveEvent::State { .. } => "state",
+                            crate::pipeline::live::LiveEvent::Preview { .. } => "preview",
                         };
                         let data = serde_json::to_string(&ev).unwrap_or_default();
                         return Some((
@@ -587,4 +591,22 @@ async fn report_file(
     Path((date, file)): Path<(String, String)>,
 ) -> ApiResult<Response> {
     serve_report(&app, &date, Some(&file))
+}
+
+/// The operator console's first page (`super::console`).
+async fn console_index() -> Response {
+    super::console::index()
+}
+
+/// One file of the operator console (`super::console`).
+async fn console_file(
+    State(app): State<Arc<App>>,
+    Path(file): Path<String>,
+) -> ApiResult<Response> {
+    super::console::file(&app.config, &file).ok_or_else(|| {
+        ApiError::new(
+            StatusCode::NOT_FOUND,
+            format!("the console has no file {file:?}"),
+        )
+    })
 }

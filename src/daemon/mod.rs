@@ -6,6 +6,7 @@
 //! store.
 
 pub mod api;
+pub mod console;
 pub mod foxglove;
 pub mod http;
 pub mod metrics;

@@ -141,7 +141,23 @@ pub enum LiveEvent {
         /// The new state.
         state: SessionState,
     },
+    /// The live trace for viewers (the raw blocks never go to them): means over a
+    /// window of data starting at `t_s`, about [`Shared::set_preview_hz`] a second of
+    /// wall time (`pipeline::preview`).
+    Preview {
+        /// Data time of the window's start, s since the session's start.
+        t_s: f64,
+        /// The window's length, s of data.
+        window_s: f64,
+        /// The means, µm (a role the session does not have is absent).
+        preview: Preview,
+        /// The command the aligner has in hand and its phase (`null`: none).
+        command: Option<crate::align::Activity>,
+    },
 }
+
+/// The default pace of [`LiveEvent::Preview`], events a second of wall time.
+pub const PREVIEW_HZ: f64 = 20.0;
 
 /// The live state of a session, shared with readers.
 #[derive(Debug, Clone, Serialize)]
@@ -174,6 +190,8 @@ pub struct Shared {
     /// An observer of every recorded message (the daemon's Foxglove view), set before
     /// the session starts; see [`crate::pipeline::tap`].
     pub tap: std::sync::OnceLock<Arc<dyn crate::pipeline::tap::Tap>>,
+    /// Windows and paces [`LiveEvent::Preview`] (`pipeline::preview`).
+    preview: Mutex<crate::pipeline::preview::Pacer>,
 }
 
 impl Shared {
@@ -196,7 +214,30 @@ impl Shared {
             samples: AtomicU64::new(0),
             points: AtomicU64::new(0),
             tap: std::sync::OnceLock::new(),
+            preview: Mutex::new(crate::pipeline::preview::Pacer::new(PREVIEW_HZ)),
         })
+    }
+
+    /// Sets the pace of [`LiveEvent::Preview`], events a second of wall time (the
+    /// caller checks its range: `[console] preview_hz`).
+    pub fn set_preview_hz(&self, hz: f64) {
+        match self.preview.lock() {
+            Ok(mut p) => p.set_hz(hz),
+            Err(p) => p.into_inner().set_hz(hz),
+        }
+    }
+
+    /// The windows of a viewer's trace this block completes (`pipeline::preview`).
+    fn preview_windows(
+        &self,
+        session: &Session,
+        block: &crate::model::SampleBlock,
+    ) -> Vec<crate::pipeline::preview::Window> {
+        let now = Instant::now();
+        match self.preview.lock() {
+            Ok(mut p) => p.block(now, session, block),
+            Err(p) => p.into_inner().block(now, session, block),
+        }
     }
 
     /// A copy of the live state.
@@ -483,6 +524,17 @@ impl Run<'_> {
         let Some(session) = &self.session else {
             return Ok(());
         };
+        if self.shared.events.receiver_count() > 0 {
+            let command = self.aligner.as_ref().and_then(Aligner::activity);
+            for w in self.shared.preview_windows(session, block) {
+                let _ = self.shared.events.send(LiveEvent::Preview {
+                    t_s: w.t_s,
+                    window_s: w.window_s,
+                    preview: w.preview,
+                    command,
+                });
+            }
+        }
         let Some(ch) = session.channel(block.channel) else {
             return Ok(());
         };

@@ -2,6 +2,7 @@
 //! per recording up to the cores available).
 
 pub mod live;
+pub mod preview;
 pub mod replay;
 pub mod simulate;
 pub mod source;

@@ -261,6 +261,7 @@ impl App {
             }
             None => None,
         };
+        shared.set_preview_hz(self.config.console.preview_hz);
         let source_json = serde_json::to_string(&req.source).unwrap_or_default();
         self.store
             .insert_session(&SessionRow {
