@@ -233,7 +233,7 @@ impl Shared {
         session: &Session,
         block: &crate::model::SampleBlock,
     ) -> Vec<crate::pipeline::preview::Window> {
-        let now = Instant::now();
+        let now = std::time::Instant::now();
         match self.preview.lock() {
             Ok(mut p) => p.block(now, session, block),
             Err(p) => p.into_inner().block(now, session, block),
