@@ -130,6 +130,9 @@ pub(crate) struct Registry {
     replay: Mutex<HashMap<ChannelId, Replay>>,
     /// Sessions of this run, in start order, with their counters; `true` once ended.
     sessions: Mutex<Vec<(String, Arc<Counters>, bool)>>,
+    /// Messages sent to a new subscriber from [`Registry::replay`] (published too: the
+    /// subscriber receives them, though no session logged them at that moment).
+    replayed: AtomicU64,
     /// Figures of sessions no longer listed.
     retired_published: AtomicU64,
     retired_dropped: AtomicU64,
@@ -223,6 +226,9 @@ impl ServerListener for Listener {
         // message logged between the two reaches the client twice (same log time, same
         // bytes); none is missed.
         if let Some(r) = replay {
+            self.0
+                .replayed
+                .fetch_add(r.msgs.len() as u64, Ordering::Relaxed);
             for (data, log_time) in &r.msgs {
                 r.channel.log_with_meta_to_sink(
                     data,
@@ -315,7 +321,8 @@ impl Foxglove {
                 .unwrap_or_else(|p| p.into_inner())
                 .as_ref()
                 .map_or(0, |h| h.client_count() as u64),
-            published: self.registry.retired_published.load(Ordering::Relaxed),
+            published: self.registry.retired_published.load(Ordering::Relaxed)
+                + self.registry.replayed.load(Ordering::Relaxed),
             dropped: self.registry.retired_dropped.load(Ordering::Relaxed),
             ..Figures::default()
         };
