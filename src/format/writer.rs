@@ -44,42 +44,37 @@ impl<S: Write> RecordingWriter<mcap::write::NoSeek<S>> {
     /// chunk is written whole when it closes ([`RecordingWriter::flush`]), so a reader
     /// at the other end gets complete chunks as they close.
     pub fn streaming(path: impl Into<String>, w: S) -> Result<Self, FormatError> {
-        let path = path.into();
-        let inner = mcap::WriteOptions::new()
-            .profile(PROFILE)
-            .library(library_string())
-            .compression(Some(mcap::Compression::Zstd))
-            .chunk_size(Some(mcap::WriteOptions::DEFAULT_CHUNK_SIZE))
+        let made = options()
             .disable_seeking(true)
-            .create(mcap::write::NoSeek::new(w))
-            .map_err(|source| FormatError::Write {
-                path: path.clone(),
-                source,
-            })?;
-        Ok(RecordingWriter {
-            path,
-            inner,
-            channels: BTreeMap::new(),
-            summary: WriteSummary::default(),
-            scratch: Vec::new(),
-        })
+            .create(mcap::write::NoSeek::new(w));
+        Self::made(path.into(), made)
     }
+}
+
+/// The options of every recording: the profile, zstd chunks of the default size.
+fn options() -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .profile(PROFILE)
+        .library(library_string())
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(mcap::WriteOptions::DEFAULT_CHUNK_SIZE))
 }
 
 impl<W: Write + Seek> RecordingWriter<W> {
     /// Starts a recording on `w`; `path` names it in errors.
     pub fn new(path: impl Into<String>, w: W) -> Result<Self, FormatError> {
-        let path = path.into();
-        let inner = mcap::WriteOptions::new()
-            .profile(PROFILE)
-            .library(library_string())
-            .compression(Some(mcap::Compression::Zstd))
-            .chunk_size(Some(mcap::WriteOptions::DEFAULT_CHUNK_SIZE))
-            .create(w)
-            .map_err(|source| FormatError::Write {
-                path: path.clone(),
-                source,
-            })?;
+        Self::made(path.into(), options().create(w))
+    }
+
+    /// The writer around a started mcap writer, or the error naming `path`.
+    fn made(
+        path: String,
+        made: Result<mcap::Writer<W>, mcap::McapError>,
+    ) -> Result<Self, FormatError> {
+        let inner = made.map_err(|source| FormatError::Write {
+            path: path.clone(),
+            source,
+        })?;
         Ok(RecordingWriter {
             path,
             inner,
