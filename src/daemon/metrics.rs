@@ -118,38 +118,37 @@ impl Metrics {
 
 /// The Foxglove live view's lines (only when it is on).
 fn render_foxglove(s: &mut String, f: &super::foxglove::Figures) {
-    let _ = writeln!(
-        s,
-        "# HELP stagecal_foxglove_clients Foxglove clients connected."
+    // One metric's HELP and TYPE lines, and its value when it has a single one.
+    let mut head = |name: &str, kind: &str, help: &str, value: Option<u64>| {
+        let _ = writeln!(s, "# HELP {name} {help}");
+        let _ = writeln!(s, "# TYPE {name} {kind}");
+        if let Some(v) = value {
+            let _ = writeln!(s, "{name} {v}");
+        }
+    };
+    head(
+        "stagecal_foxglove_clients",
+        "gauge",
+        "Foxglove clients connected.",
+        Some(f.clients),
     );
-    let _ = writeln!(s, "# TYPE stagecal_foxglove_clients gauge");
-    let _ = writeln!(s, "stagecal_foxglove_clients {}", f.clients);
-    let _ = writeln!(
-        s,
-        "# HELP stagecal_foxglove_messages_published_total Messages given to the Foxglove server for its subscribers."
+    head(
+        "stagecal_foxglove_messages_published_total",
+        "counter",
+        "Messages given to the Foxglove server for its subscribers.",
+        Some(f.published),
     );
-    let _ = writeln!(
-        s,
-        "# TYPE stagecal_foxglove_messages_published_total counter"
+    head(
+        "stagecal_foxglove_messages_dropped_total",
+        "counter",
+        "Messages dropped for the Foxglove view (a session's queue to it was full); the session loses nothing.",
+        Some(f.dropped),
     );
-    let _ = writeln!(
-        s,
-        "stagecal_foxglove_messages_published_total {}",
-        f.published
-    );
-    let _ = writeln!(
-        s,
-        "# HELP stagecal_foxglove_messages_dropped_total Messages dropped for the Foxglove view (a session's queue to it was full); the session loses nothing."
-    );
-    let _ = writeln!(s, "# TYPE stagecal_foxglove_messages_dropped_total counter");
-    let _ = writeln!(s, "stagecal_foxglove_messages_dropped_total {}", f.dropped);
-    let _ = writeln!(
-        s,
-        "# HELP stagecal_foxglove_session_messages_dropped_total The same, by session (running ones and the latest ended)."
-    );
-    let _ = writeln!(
-        s,
-        "# TYPE stagecal_foxglove_session_messages_dropped_total counter"
+    head(
+        "stagecal_foxglove_session_messages_dropped_total",
+        "counter",
+        "The same, by session (running ones and the latest ended).",
+        None,
     );
     for (id, n) in &f.dropped_by_session {
         let _ = writeln!(
