@@ -173,3 +173,96 @@ fn bad_inputs_are_errors() {
         Err(LumpedError::BadMatrices { .. })
     ));
 }
+
+/// Small distinct integers, so that every entry of the printed matrices is a different
+/// exact number and a wrong factor, sign or symbol in any one entry changes it:
+/// kφ = 5, kx = 2, ky = 3 (N·m/rad, N/m); L1 = 7, b1 = 11, L4 = 13 (m);
+/// m1 = 2, m2 = 3, m3 = 5, m4 = 7 (kg), I1C = 11, I4C = 13 (kg·m²).
+fn integer_stage() -> (HingeStiffness, Geometry, AxisMasses) {
+    (
+        HingeStiffness::new(5.0, 2.0, 3.0).unwrap(),
+        Geometry::new(7.0, 11.0, 13.0).unwrap(),
+        AxisMasses::new(2.0, 3.0, 5.0, 7.0, 11.0, 13.0).unwrap(),
+    )
+}
+
+#[test]
+fn stiffness_matrix_is_the_printed_matrix_entry_by_entry() {
+    let (k, g, _) = integer_stage();
+    // flexure-model.md, K, by hand with the values of `integer_stage`:
+    // 6kx = 12, 2kx = 4, 4kx = 8, 2(L1 − b1)kx = 2·(−4)·2 = −16, 2 b1 kx = 44,
+    // 4ky = 12, 2ky = 6, 2 L4 ky = 78, 2kx + 2ky = 10,
+    // 2 L1² kx + 2 b1² kx + 6kφ = 196 + 484 + 30 = 710, 2 L4² ky + 4kφ = 1014 + 20 = 1034.
+    #[rustfmt::skip]
+    let held = [
+        12.0,  -4.0,   0.0,   0.0, -16.0,    0.0,
+        -4.0,   8.0,   0.0,  -4.0,  44.0,    0.0,
+         0.0,   0.0,  12.0,  -6.0,   0.0,   78.0,
+         0.0,  -4.0,  -6.0,  10.0,   0.0,  -78.0,
+       -16.0,  44.0,   0.0,   0.0, 710.0,    0.0,
+         0.0,   0.0,  78.0, -78.0,   0.0, 1034.0,
+    ];
+    assert_eq!(
+        stiffness_matrix(&k, &g, InputBoundary::Held),
+        DMatrix::from_row_slice(DOF, DOF, &held)
+    );
+    // Free drops the Hessian of kx (x2 + L1 φ1 − η1)²: 2kx = 4 from (x2, x2),
+    // 2kx L1 = 28 from (x2, φ1) and (φ1, x2), 2kx L1² = 196 from (φ1, φ1).
+    let mut free = held;
+    free[0] = 8.0;
+    free[4] = -44.0;
+    free[4 * DOF] = -44.0;
+    free[4 * DOF + 4] = 514.0;
+    assert_eq!(
+        stiffness_matrix(&k, &g, InputBoundary::Free),
+        DMatrix::from_row_slice(DOF, DOF, &free)
+    );
+}
+
+#[test]
+fn mass_matrix_is_the_printed_matrix_entry_by_entry() {
+    let (_, g, m) = integer_stage();
+    // flexure-model.md, M: 2m1 = 4, 2 L1 m1 = 28, 2m2 = 6, 2m4 = 14, L4 m4 = 91, m3 = 5,
+    // 2 I1C + 2 L1² m1 = 22 + 196 = 218, 2 I4C + L4² m4 / 2 = 26 + 1183/2 = 617.5.
+    #[rustfmt::skip]
+    let expected = [
+         4.0, 0.0,  0.0, 0.0,  28.0,   0.0,
+         0.0, 6.0,  0.0, 0.0,   0.0,   0.0,
+         0.0, 0.0, 14.0, 0.0,   0.0,  91.0,
+         0.0, 0.0,  0.0, 5.0,   0.0,   0.0,
+        28.0, 0.0,  0.0, 0.0, 218.0,   0.0,
+         0.0, 0.0, 91.0, 0.0,   0.0, 617.5,
+    ];
+    assert_eq!(
+        mass_matrix(&g, &m),
+        DMatrix::from_row_slice(DOF, DOF, &expected)
+    );
+    assert_eq!(m.m3_kg(), 5.0);
+}
+
+#[test]
+fn input_force_is_the_printed_vector() {
+    let (k, g, _) = integer_stage();
+    // F = (2 kx η1, 0, 0, 0, 2 kx L1 η1, 0) at η1 = 3: (12, 0, 0, 0, 84, 0).
+    assert_eq!(
+        input_force(&k, &g, 3.0),
+        DVector::from_row_slice(&[12.0, 0.0, 0.0, 0.0, 84.0, 0.0])
+    );
+}
+
+#[test]
+fn natural_frequencies_are_the_square_roots_of_the_eigenvalues_over_two_pi() {
+    let (k, g, m) = integer_stage();
+    for b in InputBoundary::ALL {
+        let e = generalized_symmetric_eigen(&stiffness_matrix(&k, &g, b), &mass_matrix(&g, &m))
+            .unwrap();
+        let modes = natural_frequencies(&k, &g, &m, b).unwrap();
+        assert_eq!(modes.boundary, b);
+        let expected: Vec<f64> = e
+            .eigenvalues
+            .iter()
+            .map(|l| l.sqrt() / (2.0 * PI))
+            .collect();
+        assert_eq!(modes.frequencies_hz, expected, "{b:?}");
+    }
+}
