@@ -38,6 +38,9 @@ async fn create_stream(addr: SocketAddr) -> String {
     assert_eq!(r.status, 201, "create: {}", r.text());
     let v = r.json();
     assert_eq!(v["state"], "running", "{v}");
+    // The source as shown is what was asked for: not the twin's default preset and
+    // pace, which a stream session never uses.
+    assert_eq!(v["source"], json!({"kind": "stream"}), "{v}");
     v["id"].as_str().unwrap().to_string()
 }
 
@@ -174,6 +177,8 @@ async fn acquire_to_drives_a_stream_session_to_finished_and_its_report_is_the_re
         }
     })
     .await;
+    assert_eq!(view["source"], json!({"kind": "stream"}), "{view}");
+    assert_eq!(row.source_json, r#"{"kind":"stream"}"#);
     let stored: Report = serde_json::from_str(row.report_json.as_deref().unwrap()).unwrap();
     let stored: &RunReport = &stored.runs[0];
     let replayed = replay_file(&path, &cfg.capture, &|_| {}).unwrap();

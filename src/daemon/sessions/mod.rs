@@ -262,7 +262,7 @@ impl App {
             None => None,
         };
         shared.set_preview_hz(self.config.console.preview_hz);
-        let source_json = serde_json::to_string(&req.source).unwrap_or_default();
+        let source_json = req.source.shown().to_string();
         self.store
             .insert_session(&SessionRow {
                 id: id.clone(),
@@ -433,7 +433,7 @@ impl App {
             id: e.id.clone(),
             kind: e.kind.as_str().into(),
             state: snap.state.as_str().into(),
-            source: serde_json::to_value(&e.source).unwrap_or_default(),
+            source: e.source.shown(),
             record: e.record,
             recording: e.recording.clone(),
             created_ns: e.created_ns,

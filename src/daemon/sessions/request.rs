@@ -71,6 +71,20 @@ pub struct SourceSpec {
     pub hold_s: Option<f64>,
 }
 
+impl SourceSpec {
+    /// The source as the session's view shows it and the store keeps it: what was
+    /// asked for. A stream source is its kind alone (the producer's `/session` header
+    /// sets the rest), so the defaults it never used (`preset`, `speed`) are not shown
+    /// as if they were its stage and pace.
+    pub fn shown(&self) -> serde_json::Value {
+        if self.kind == "stream" {
+            serde_json::json!({ "kind": "stream" })
+        } else {
+            serde_json::to_value(self).unwrap_or_default()
+        }
+    }
+}
+
 /// `POST /api/v1/sessions` body.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -179,7 +179,9 @@
     st.className = "state state-" + v.state;
     const src = v.source || {};
     $("meta").textContent =
-      ` ${v.kind} session · preset ${src.preset || "-"} · ${axis()} axis · speed ${src.speed ?? "-"}×` +
+      (src.kind === "stream"
+        ? ` ${v.kind} session · streamed by its producer · ${axis()} axis`
+        : ` ${v.kind} session · preset ${src.preset || "-"} · ${axis()} axis · speed ${src.speed ?? "-"}×`) +
       (src.seed !== undefined ? ` · seed ${src.seed}` : "") +
       ` · started ${time(v.created_ns)}`;
     const p = v.progress;

@@ -110,7 +110,7 @@
           el("td", {}, el("a", { href: "/console/session.html?id=" + encodeURIComponent(s.id), text: s.id })),
           el("td", { text: s.kind }),
           el("td", {}, stateBadge(s.state)),
-          el("td", { text: (s.source && s.source.preset) || "-" }),
+          el("td", { text: (s.source && (s.source.kind === "stream" ? "stream" : s.source.preset)) || "-" }),
           el("td", { text: axisOf(s, presets) }),
           el("td", { class: "n", text: pointsOf(s) }),
           el("td", { class: "n", text: s.progress ? s.progress.dropped_samples : "-" }),
