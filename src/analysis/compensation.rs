@@ -314,6 +314,29 @@ mod tests {
     }
 
     #[test]
+    fn the_end_segments_extend_by_half_a_spacing_on_a_curve_away_from_zero() {
+        // Up only, targets 10 and 20 µm reaching 3 and 6 µm (two points: the curve is
+        // one segment, of 10/3 µm of input per µm of output). It extends half a
+        // spacing (5 µm) past each end: u from 5 to 25, outputs 1.5 to 7.5.
+        let t = table(&[(Up, 10.0, 3.0), (Up, 20.0, 6.0)], Some(0.3)).unwrap();
+        let close = |a: Option<f64>, b: f64| a.is_some_and(|a| (a - b).abs() < 1e-12);
+        // 7.2 → 20 + 1.2·10/3 = 24, inside; 7.8 → 26, past 25.
+        assert!(
+            close(t.command_for(Up, 7.2), 24.0),
+            "{:?}",
+            t.command_for(Up, 7.2)
+        );
+        assert_eq!(t.command_for(Up, 7.8), None);
+        // 1.8 → 10 − 1.2·10/3 = 6, inside; 1.2 → 4, below 5.
+        assert!(
+            close(t.command_for(Up, 1.8), 6.0),
+            "{:?}",
+            t.command_for(Up, 1.8)
+        );
+        assert_eq!(t.command_for(Up, 1.2), None);
+    }
+
+    #[test]
     fn bad_runs_are_errors_naming_what_is_wrong() {
         let e = table(&[(Up, 0.0, 0.0)], None).unwrap_err();
         assert_eq!(e, CompensationError::TooFewPoints(1));
@@ -324,6 +347,13 @@ mod tests {
         );
         let e = table(&run(), Some(-0.31)).unwrap_err();
         assert_eq!(e, CompensationError::BadRatio(-0.31));
+        // A ratio of exactly 0 wants no motion at all: refused too.
+        let e = table(&run(), Some(0.0)).unwrap_err();
+        assert_eq!(e, CompensationError::BadRatio(0.0));
+        // The smallest table: two points at two targets (0.31·10 = 3.1 wanted, 3.0 got).
+        let t = table(&[(Up, 0.0, 0.0), (Up, 10.0, 3.0)], Some(0.31)).unwrap();
+        assert_eq!(t.rows.len(), 2);
+        assert!((t.rows[1].deviation_um + 0.1).abs() < 1e-12);
         // The output falls from 10 to 20 µm on the up approaches.
         let e = table(
             &[(Up, 0.0, 0.0), (Up, 10.0, 3.0), (Up, 20.0, 2.0)],

@@ -321,6 +321,19 @@ mod tests {
     }
 
     #[test]
+    fn the_input_span_is_max_minus_min_wherever_the_run_starts() {
+        // Inputs 20, 50, 30 µm (a run that does not start at 0, not in order) and one
+        // unreadable input: span = 50 − 20 = 30 µm, the NaN left out.
+        let pts = points(&[20.0, 50.0, f64::NAN, 30.0]);
+        let c = assess(&session(None), &Observed::default(), &pts);
+        assert_eq!(c.input_span_um, Some(30.0));
+        assert_eq!(c.points, 4);
+        // No finite input at all: the span is unknown, not 0.
+        let c = assess(&session(None), &Observed::default(), &points(&[f64::NAN]));
+        assert_eq!(c.input_span_um, None);
+    }
+
+    #[test]
     fn stopped_ended_early_and_recovered() {
         let pts = points(&[0.0, 11.29, 22.58]);
         let stop = Observed {

@@ -266,3 +266,18 @@ fn natural_frequencies_are_the_square_roots_of_the_eigenvalues_over_two_pi() {
         assert_eq!(modes.frequencies_hz, expected, "{b:?}");
     }
 }
+
+#[test]
+fn names_are_the_json_names() {
+    for b in InputBoundary::ALL {
+        assert_eq!(serde_json::to_value(b).unwrap(), b.name());
+    }
+    assert_eq!(InputBoundary::Held.name(), "held");
+    assert_eq!(InputBoundary::Free.name(), "free");
+    for r in [Rotation::Phi1, Rotation::Phi3] {
+        assert_eq!(serde_json::to_value(r).unwrap(), r.name());
+    }
+    assert_eq!(Rotation::Phi3.name(), "phi3");
+    assert!(InputBoundary::Held.describe().contains("held"));
+    assert!(InputBoundary::Free.describe().contains("free"));
+}
