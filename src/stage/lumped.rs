@@ -271,7 +271,7 @@ impl StaticResponse {
     }
 
     /// The largest hinge rotation `max(|phi1|, |phi3|)`, rad, at input `eta1_m`, and
-    /// which generalized rotation it is.
+    /// which generalized rotation it is (phi1 when the two are equal).
     pub fn max_rotation_rad(&self, eta1_m: f64) -> (Rotation, f64) {
         let p1 = (self.per_unit_input.phi1 * eta1_m).abs();
         let p3 = (self.per_unit_input.phi3 * eta1_m).abs();

@@ -281,3 +281,55 @@ fn names_are_the_json_names() {
     assert!(InputBoundary::Held.describe().contains("held"));
     assert!(InputBoundary::Free.describe().contains("free"));
 }
+
+#[test]
+fn geometry_accessors_return_what_was_given() {
+    let g = Geometry::new(7.0, 11.0, 13.0).unwrap();
+    assert_eq!((g.l1_m(), g.b1_m(), g.l4_m()), (7.0, 11.0, 13.0));
+}
+
+#[test]
+fn the_response_at_an_input_scales_every_coordinate() {
+    // Per unit input (2, 3, 5, 7, 11, 13), at η1 = −0.5: (−1, −1.5, −2.5, −3.5, −5.5, −6.5).
+    let per = Coordinates {
+        x2: 2.0,
+        x2c: 3.0,
+        x5: 5.0,
+        x3c: 7.0,
+        phi1: 11.0,
+        phi3: 13.0,
+    };
+    let r = StaticResponse {
+        boundary: InputBoundary::Held,
+        per_unit_input: per,
+        ratio: 7.0,
+    };
+    let q = r.at_input(-0.5);
+    assert_eq!(
+        (q.x2, q.x2c, q.x5, q.x3c, q.phi1, q.phi3),
+        (-1.0, -1.5, -2.5, -3.5, -5.5, -6.5)
+    );
+    assert_eq!(r.output_m(-0.5), 3.5);
+    // phi3 (13) is larger than phi1 (11): it governs, |13 · −0.5| = 6.5 rad.
+    assert_eq!(r.max_rotation_rad(-0.5), (Rotation::Phi3, 6.5));
+}
+
+#[test]
+fn the_larger_rotation_governs_and_a_tie_is_the_lever_s() {
+    let with = |phi1: f64, phi3: f64| StaticResponse {
+        boundary: InputBoundary::Held,
+        per_unit_input: Coordinates {
+            x2: 0.0,
+            x2c: 0.0,
+            x5: 0.0,
+            x3c: 0.3,
+            phi1,
+            phi3,
+        },
+        ratio: 0.3,
+    };
+    assert_eq!(with(-2.0, 1.0).max_rotation_rad(2.0), (Rotation::Phi1, 4.0));
+    assert_eq!(with(1.0, -2.0).max_rotation_rad(2.0), (Rotation::Phi3, 4.0));
+    // Equal magnitudes: phi1 (the same stress either way; the lever is named).
+    assert_eq!(with(1.5, -1.5).max_rotation_rad(2.0), (Rotation::Phi1, 3.0));
+}
