@@ -279,6 +279,24 @@ mod tests {
     }
 
     #[test]
+    fn accuracy_is_a_span_wherever_the_bands_lie() {
+        // s = 0 (two equal deviations a direction), so the ±2s bands are the means:
+        // up 3 and 5, down 1 and 2 µm. A↑ = 5 − 3 = 2, A↓ = 2 − 1 = 1,
+        // A = max(3, 5, 1, 2) − min(3, 5, 1, 2) = 5 − 1 = 4 (none of them is anchored
+        // at 0, where a sum and a difference would agree).
+        let t = [
+            Target::from_deviations(0.0, &[3.0, 3.0], &[1.0, 1.0]),
+            Target::from_deviations(5.0, &[5.0, 5.0], &[2.0, 2.0]),
+        ];
+        let s = iso230_2(&t).unwrap();
+        assert!(close(s.accuracy_up_um, 2.0), "{}", s.accuracy_up_um);
+        assert!(close(s.accuracy_down_um, 1.0), "{}", s.accuracy_down_um);
+        assert!(close(s.accuracy_um, 4.0), "{}", s.accuracy_um);
+        assert!(close(s.systematic_up_um, 2.0) && close(s.systematic_down_um, 1.0));
+        assert!(close(s.systematic_um, 4.0));
+    }
+
+    #[test]
     fn reversal_takes_the_absolute_value_and_mean_keeps_the_sign() {
         // B_1 = mean[1, 1] − mean[0, 0] = 1; B_2 = mean[0, 0] − mean[3, 3] = −3.
         // B = max(1, 3) = 3 (max of signed B_i would be 1); B̄ = (1 − 3)/2 = −1.

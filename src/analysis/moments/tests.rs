@@ -62,7 +62,13 @@ fn moments_undefined_cases_are_none() {
     assert_eq!(bad.mean(), None);
     assert_eq!(bad.sd(), None);
     assert_eq!(bad.min(), None);
+    assert_eq!(bad.max(), None);
     assert_eq!(bad.range(), None);
+    // The NaN first or last poisons them too (NaN-sticky on either side of min/max).
+    for v in [[f64::NAN, 1.0, 2.0], [1.0, 2.0, f64::NAN]] {
+        let bad: Moments = v.into_iter().collect();
+        assert_eq!((bad.min(), bad.max()), (None, None), "{v:?}");
+    }
 }
 
 #[test]
