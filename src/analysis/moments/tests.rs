@@ -237,3 +237,16 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn a_perfect_line_has_zero_sse_not_a_negative_rounding_residue() {
+    // y = 0.3·x at x = 0, 1, 2, 3: the streaming sums give Syy − Sxy²/Sxx = −1.1e-16
+    // (rounding; checked with the same operations in Python), which must read as an
+    // exact fit: SSE 0, s_e 0, R² 1, never a negative sum of squares.
+    let r: Regression = (0..4).map(|i| (i as f64, i as f64 * 0.3)).collect();
+    let raw = r.syy().unwrap() - r.sxy().unwrap().powi(2) / r.sxx().unwrap();
+    assert!(raw < 0.0, "the case needs a negative residue: {raw:e}");
+    assert_eq!(r.sse(), Some(0.0));
+    assert_eq!(r.s_e(), Some(0.0));
+    assert_eq!(r.r_squared(), Some(1.0));
+}

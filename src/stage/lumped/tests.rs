@@ -174,15 +174,16 @@ fn bad_inputs_are_errors() {
     ));
 }
 
-/// Small distinct integers, so that every entry of the printed matrices is a different
-/// exact number and a wrong factor, sign or symbol in any one entry changes it:
-/// kφ = 5, kx = 2, ky = 3 (N·m/rad, N/m); L1 = 7, b1 = 11, L4 = 13 (m);
-/// m1 = 2, m2 = 3, m3 = 5, m4 = 7 (kg), I1C = 11, I4C = 13 (kg·m²).
+/// Small distinct integers, none of them 1 or 2 (where `2·v` and `2 + v`, or `v·w` and
+/// `v/w`, would agree), so that every entry of the printed matrices is a different exact
+/// number and a wrong factor, sign or symbol in any one entry changes it:
+/// kφ = 5, kx = 3, ky = 7 (N·m/rad, N/m); L1 = 11, b1 = 13, L4 = 17 (m);
+/// m1 = 3, m2 = 5, m3 = 7, m4 = 11 (kg), I1C = 13, I4C = 17 (kg·m²).
 fn integer_stage() -> (HingeStiffness, Geometry, AxisMasses) {
     (
-        HingeStiffness::new(5.0, 2.0, 3.0).unwrap(),
-        Geometry::new(7.0, 11.0, 13.0).unwrap(),
-        AxisMasses::new(2.0, 3.0, 5.0, 7.0, 11.0, 13.0).unwrap(),
+        HingeStiffness::new(5.0, 3.0, 7.0).unwrap(),
+        Geometry::new(11.0, 13.0, 17.0).unwrap(),
+        AxisMasses::new(3.0, 5.0, 7.0, 11.0, 13.0, 17.0).unwrap(),
     )
 }
 
@@ -190,29 +191,30 @@ fn integer_stage() -> (HingeStiffness, Geometry, AxisMasses) {
 fn stiffness_matrix_is_the_printed_matrix_entry_by_entry() {
     let (k, g, _) = integer_stage();
     // flexure-model.md, K, by hand with the values of `integer_stage`:
-    // 6kx = 12, 2kx = 4, 4kx = 8, 2(L1 − b1)kx = 2·(−4)·2 = −16, 2 b1 kx = 44,
-    // 4ky = 12, 2ky = 6, 2 L4 ky = 78, 2kx + 2ky = 10,
-    // 2 L1² kx + 2 b1² kx + 6kφ = 196 + 484 + 30 = 710, 2 L4² ky + 4kφ = 1014 + 20 = 1034.
+    // 6kx = 18, 2kx = 6, 4kx = 12, 2(L1 − b1)kx = 2·(−2)·3 = −12, 2 b1 kx = 78,
+    // 4ky = 28, 2ky = 14, 2 L4 ky = 238, 2kx + 2ky = 20,
+    // 2 L1² kx + 2 b1² kx + 6kφ = 726 + 1014 + 30 = 1770,
+    // 2 L4² ky + 4kφ = 4046 + 20 = 4066.
     #[rustfmt::skip]
     let held = [
-        12.0,  -4.0,   0.0,   0.0, -16.0,    0.0,
-        -4.0,   8.0,   0.0,  -4.0,  44.0,    0.0,
-         0.0,   0.0,  12.0,  -6.0,   0.0,   78.0,
-         0.0,  -4.0,  -6.0,  10.0,   0.0,  -78.0,
-       -16.0,  44.0,   0.0,   0.0, 710.0,    0.0,
-         0.0,   0.0,  78.0, -78.0,   0.0, 1034.0,
+        18.0,  -6.0,   0.0,    0.0,  -12.0,    0.0,
+        -6.0,  12.0,   0.0,   -6.0,   78.0,    0.0,
+         0.0,   0.0,  28.0,  -14.0,    0.0,  238.0,
+         0.0,  -6.0, -14.0,   20.0,    0.0, -238.0,
+       -12.0,  78.0,   0.0,    0.0, 1770.0,    0.0,
+         0.0,   0.0, 238.0, -238.0,    0.0, 4066.0,
     ];
     assert_eq!(
         stiffness_matrix(&k, &g, InputBoundary::Held),
         DMatrix::from_row_slice(DOF, DOF, &held)
     );
-    // Free drops the Hessian of kx (x2 + L1 φ1 − η1)²: 2kx = 4 from (x2, x2),
-    // 2kx L1 = 28 from (x2, φ1) and (φ1, x2), 2kx L1² = 196 from (φ1, φ1).
+    // Free drops the Hessian of kx (x2 + L1 φ1 − η1)²: 2kx = 6 from (x2, x2),
+    // 2kx L1 = 66 from (x2, φ1) and (φ1, x2), 2kx L1² = 726 from (φ1, φ1).
     let mut free = held;
-    free[0] = 8.0;
-    free[4] = -44.0;
-    free[4 * DOF] = -44.0;
-    free[4 * DOF + 4] = 514.0;
+    free[0] = 12.0;
+    free[4] = -78.0;
+    free[4 * DOF] = -78.0;
+    free[4 * DOF + 4] = 1044.0;
     assert_eq!(
         stiffness_matrix(&k, &g, InputBoundary::Free),
         DMatrix::from_row_slice(DOF, DOF, &free)
@@ -222,31 +224,31 @@ fn stiffness_matrix_is_the_printed_matrix_entry_by_entry() {
 #[test]
 fn mass_matrix_is_the_printed_matrix_entry_by_entry() {
     let (_, g, m) = integer_stage();
-    // flexure-model.md, M: 2m1 = 4, 2 L1 m1 = 28, 2m2 = 6, 2m4 = 14, L4 m4 = 91, m3 = 5,
-    // 2 I1C + 2 L1² m1 = 22 + 196 = 218, 2 I4C + L4² m4 / 2 = 26 + 1183/2 = 617.5.
+    // flexure-model.md, M: 2m1 = 6, 2 L1 m1 = 66, 2m2 = 10, 2m4 = 22, L4 m4 = 187, m3 = 7,
+    // 2 I1C + 2 L1² m1 = 26 + 726 = 752, 2 I4C + L4² m4 / 2 = 34 + 3179/2 = 1623.5.
     #[rustfmt::skip]
     let expected = [
-         4.0, 0.0,  0.0, 0.0,  28.0,   0.0,
-         0.0, 6.0,  0.0, 0.0,   0.0,   0.0,
-         0.0, 0.0, 14.0, 0.0,   0.0,  91.0,
-         0.0, 0.0,  0.0, 5.0,   0.0,   0.0,
-        28.0, 0.0,  0.0, 0.0, 218.0,   0.0,
-         0.0, 0.0, 91.0, 0.0,   0.0, 617.5,
+         6.0,  0.0,   0.0, 0.0,  66.0,    0.0,
+         0.0, 10.0,   0.0, 0.0,   0.0,    0.0,
+         0.0,  0.0,  22.0, 0.0,   0.0,  187.0,
+         0.0,  0.0,   0.0, 7.0,   0.0,    0.0,
+        66.0,  0.0,   0.0, 0.0, 752.0,    0.0,
+         0.0,  0.0, 187.0, 0.0,   0.0, 1623.5,
     ];
     assert_eq!(
         mass_matrix(&g, &m),
         DMatrix::from_row_slice(DOF, DOF, &expected)
     );
-    assert_eq!(m.m3_kg(), 5.0);
+    assert_eq!(m.m3_kg(), 7.0);
 }
 
 #[test]
 fn input_force_is_the_printed_vector() {
     let (k, g, _) = integer_stage();
-    // F = (2 kx η1, 0, 0, 0, 2 kx L1 η1, 0) at η1 = 3: (12, 0, 0, 0, 84, 0).
+    // F = (2 kx η1, 0, 0, 0, 2 kx L1 η1, 0) at η1 = 3: (18, 0, 0, 0, 198, 0).
     assert_eq!(
         input_force(&k, &g, 3.0),
-        DVector::from_row_slice(&[12.0, 0.0, 0.0, 0.0, 84.0, 0.0])
+        DVector::from_row_slice(&[18.0, 0.0, 0.0, 0.0, 198.0, 0.0])
     );
 }
 
