@@ -335,3 +335,33 @@ fn the_larger_rotation_governs_and_a_tie_is_the_lever_s() {
     // Equal magnitudes: phi1 (the same stress either way; the lever is named).
     assert_eq!(with(1.5, -1.5).max_rotation_rad(2.0), (Rotation::Phi1, 3.0));
 }
+
+#[test]
+fn non_finite_or_empty_matrices_are_refused() {
+    let m = DMatrix::identity(2, 2);
+    let k_nan = DMatrix::from_row_slice(2, 2, &[1.0, f64::NAN, f64::NAN, 1.0]);
+    assert!(matches!(
+        generalized_symmetric_eigen(&k_nan, &m),
+        Err(LumpedError::BadMatrices { k_rows: 2, .. })
+    ));
+    let m_inf = DMatrix::from_row_slice(2, 2, &[f64::INFINITY, 0.0, 0.0, 1.0]);
+    assert!(matches!(
+        generalized_symmetric_eigen(&DMatrix::identity(2, 2), &m_inf),
+        Err(LumpedError::BadMatrices { .. })
+    ));
+    let empty = DMatrix::<f64>::zeros(0, 0);
+    assert!(matches!(
+        generalized_symmetric_eigen(&empty, &empty),
+        Err(LumpedError::BadMatrices { k_rows: 0, .. })
+    ));
+}
+
+#[test]
+fn the_closed_form_is_none_when_it_overflows() {
+    // kx = ky = kφ = 1e120 (SI): D ~ L1² L4² kx² ky ~ 1e353 overflows to ∞ (and so does the
+    // numerator): ∞/∞ is NaN, not a ratio. D is not 0 here, so only the finiteness
+    // check can refuse it.
+    let k = HingeStiffness::new(1e120, 1e120, 1e120).unwrap();
+    let g = Geometry::new(20e-3, 6.6e-3, 15e-3).unwrap();
+    assert_eq!(ratio_closed_form(&k, &g), None);
+}
