@@ -274,6 +274,26 @@ mod tests {
     }
 
     #[test]
+    fn row_labels_are_the_papers() {
+        // Table 3's row names as the paper prints them, one per method.
+        let labels: Vec<&str> = table3(&paper())
+            .rows
+            .iter()
+            .map(|r| r.method.label())
+            .collect();
+        assert_eq!(
+            labels,
+            [
+                "Analytical (x, y)",
+                "FEM, x-axis motion",
+                "FEM, y-axis motion",
+                "Measured, x-axis motion",
+                "Measured, y-axis motion"
+            ]
+        );
+    }
+
+    #[test]
     fn serializes_snake_case() {
         let json = serde_json::to_value(table3(&paper())).unwrap();
         assert_eq!(json["rows"][1]["method"], "fem_x");

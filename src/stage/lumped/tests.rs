@@ -365,3 +365,18 @@ fn the_closed_form_is_none_when_it_overflows() {
     let g = Geometry::new(20e-3, 6.6e-3, 15e-3).unwrap();
     assert_eq!(ratio_closed_form(&k, &g), None);
 }
+
+#[test]
+fn a_round_off_negative_eigenvalue_is_clamped_relative_to_the_largest() {
+    // K = diag(−1e-9, 1e6), M = I: λ = −1e-9 and 1e6. The clamp allows
+    // |λ| ≤ 1e-12 · max|λ| = 1e-6, so −1e-9 is round-off: 0. −2e-6 is past it: refused.
+    let m = DMatrix::identity(2, 2);
+    let k = DMatrix::from_row_slice(2, 2, &[-1e-9, 0.0, 0.0, 1e6]);
+    let e = generalized_symmetric_eigen(&k, &m).unwrap();
+    assert_eq!(e.eigenvalues, [0.0, 1e6]);
+    let k = DMatrix::from_row_slice(2, 2, &[-2e-6, 0.0, 0.0, 1e6]);
+    assert_eq!(
+        generalized_symmetric_eigen(&k, &m),
+        Err(LumpedError::NegativeEigenvalue { value: -2e-6 })
+    );
+}
