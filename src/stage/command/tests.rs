@@ -72,6 +72,32 @@ fn sig_formats() {
     assert_eq!(num(0.9 * 100.0, 6), "90");
     assert_eq!(num(0.5, 6), "0.5");
     assert_eq!(num(350.0, 6), "350");
+    // Zero and the non-finite are printed as they are, not through log10.
+    assert_eq!(sig(0.0, 3), "0");
+    assert_eq!(sig(f64::NAN, 3), "NaN");
+    assert_eq!(sig(f64::INFINITY, 3), "inf");
+    // Only fixed notation loses its trailing zeros: 1.5e10's exponent keeps its 0.
+    assert_eq!(num(1.5e10, 2), "1.5e10");
+    assert_eq!(num(2e-5, 3), "2.00e-5");
+}
+
+#[test]
+fn hinge_text_gives_every_figure_in_its_unit() {
+    // The reference hinge (flexure-model.md): k_φ = 9.61815 N·m/rad, C_θM = 1/k_φ.
+    let a = parse(&[
+        "hinge", "--r-mm", "1", "--t-mm", "0.5", "--w-mm", "10", "--e-gpa", "72",
+    ]);
+    let text = run(&a).unwrap();
+    let first = text.lines().next().unwrap();
+    assert!(
+        first.starts_with("Circular flexure hinge: r 1 mm, t 0.5 mm, w 10 mm, E 72 GPa (K_t "),
+        "{text}"
+    );
+    assert!(text.contains("k_phi  9.61815 "), "{text}");
+    assert!(text.contains("C_thM  0.103970 rad/(N·m)"), "{text}");
+    for unit in ["N/m       C_xF", "N/m       C_yF", " m/N"] {
+        assert!(text.contains(unit), "{unit}: {text}");
+    }
 }
 
 #[test]
