@@ -130,6 +130,13 @@ fn print_default_model() {
     let line = "  max stress 454.5 MPa = 90.4 % of yield 503 MPa; limit 90 % = 452.7 MPa  FAIL";
     assert!(text.lines().any(|l| l == line), "{text}");
     assert!(!text.contains("PASS"), "{text}");
+    // Table 3's comparisons name both rows (the paper's FEM figures against the model).
+    for line in [
+        "  FEM x vs analytical: 3.26 % at max input, 5.89 % at min input, 6.59 % on ratio",
+        "  FEM y vs analytical: 1.95 % at max input, 4.68 % at min input, 6.44 % on ratio",
+    ] {
+        assert!(text.lines().any(|l| l == line), "{line:?} not in\n{text}");
+    }
 }
 
 /// `model hinge --help` states the defaults a flag not given takes: they must be the
