@@ -284,9 +284,10 @@ impl Regression {
         when_pushed(self.n, self.syy)
     }
 
-    /// `Sxx` when the line is defined (`n ≥ 2`, `Sxx > 0`).
+    /// `Sxx` when the line is defined: `Sxx > 0`, which needs two distinct x (one
+    /// pair's `Sxx` is exactly +0.0: `dx · (x − x)`).
     fn fit_sxx(&self) -> Option<f64> {
-        self.sxx().filter(|&s| self.n >= 2 && s > 0.0)
+        self.sxx().filter(|&s| s > 0.0)
     }
 
     /// Slope `b = Sxy / Sxx`; `None` when `n < 2` or `Sxx == 0`.
