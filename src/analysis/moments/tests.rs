@@ -250,3 +250,25 @@ fn a_perfect_line_has_zero_sse_not_a_negative_rounding_residue() {
     assert_eq!(r.s_e(), Some(0.0));
     assert_eq!(r.r_squared(), Some(1.0));
 }
+
+#[test]
+fn residual_standard_error_on_n_minus_2_by_hand() {
+    // n = 3: (0, 0), (1, 1), (2, 3). x̄ = 1, ȳ = 4/3; Sxx = 2, Sxy = 4/3 + 5/3 = 3,
+    // Syy = 16/9 + 1/9 + 25/9 = 14/3; SSE = 14/3 − 9/2 = 1/6; s_e = √(1/6 / 1) = 0.408248…
+    let r: Regression = [(0.0, 0.0), (1.0, 1.0), (2.0, 3.0)].into_iter().collect();
+    assert!((r.sse().unwrap() - 1.0 / 6.0).abs() < 1e-12);
+    assert!((r.s_e().unwrap() - (1.0_f64 / 6.0).sqrt()).abs() < 1e-12);
+    // n = 5: x = 0 … 4, y = 0, 1, 1, 3, 4. ȳ = 1.8; Sxx = 10, Sxy = 10 (b = 1),
+    // Syy = 10.8; SSE = 10.8 − 100/10 = 0.8; s_e = √(0.8 / 3) = 0.516398… (on n − 2 = 3,
+    // not n/2 = 2: 0.632).
+    let r: Regression = [0.0, 1.0, 1.0, 3.0, 4.0]
+        .iter()
+        .enumerate()
+        .map(|(i, &y)| (i as f64, y))
+        .collect();
+    assert!((r.slope().unwrap() - 1.0).abs() < 1e-12);
+    assert!((r.s_e().unwrap() - (0.8_f64 / 3.0).sqrt()).abs() < 1e-12);
+    // Two points: no residual degree of freedom.
+    let r: Regression = [(0.0, 0.0), (1.0, 1.0)].into_iter().collect();
+    assert_eq!(r.s_e(), None);
+}

@@ -337,3 +337,26 @@ fn json_shape_matches_report_v1() {
     assert_eq!(keys(&v["cross_coupling_percent"]), ["y", "z"]);
     assert!(v["ratio"]["slope_ci95"].as_array().unwrap().len() == 2);
 }
+
+#[test]
+fn errors_get_returns_each_platform_role_s_entry() {
+    let e = |n: u64| ErrorStats {
+        n,
+        mean_um: 0.0,
+        sd_um: 1.0,
+        se_um: 0.5,
+        min_um: -1.0,
+        max_um: 1.0,
+        range_um: 2.0,
+    };
+    let errors = Errors {
+        x: Some(e(3)),
+        y: None,
+        z: Some(e(5)),
+    };
+    assert_eq!(errors.get(Role::X).map(|s| s.n), Some(3));
+    assert_eq!(errors.get(Role::Y), None);
+    assert_eq!(errors.get(Role::Z).map(|s| s.n), Some(5));
+    assert_eq!(errors.get(Role::Input), None);
+    assert_eq!(errors.get(Role::Aux), None);
+}
