@@ -267,6 +267,17 @@ mod tests {
     }
 
     #[test]
+    fn two_cycles_are_an_iso_run() {
+        // Cycles 0 and 1 of the run: the fewest that give repeatability (n = 2 a
+        // direction and target).
+        let two: Vec<Point> = run().into_iter().filter(|p| p.cycle < 2).collect();
+        let p = positioning(Axis::X, &two, Reference::LsSlope, Some(0.5))
+            .unwrap()
+            .expect("two cycles in both directions are an ISO 230-2 run");
+        assert_eq!(p.cycles, 2);
+    }
+
+    #[test]
     fn what_a_bidirectional_run_lacks_is_named() {
         let one: Vec<Point> = run().into_iter().filter(|p| p.cycle == 0).collect();
         // Up and down once: a hysteresis sweep, not an ISO run (no figures, no error).

@@ -142,6 +142,19 @@ fn one_point_is_null_with_warnings() {
 }
 
 #[test]
+fn three_points_have_an_interval() {
+    // n = 3 is the fewest with a residual degree of freedom (t on n − 2 = 1).
+    let s = analyze_run(Axis::X, &small_x_run()[..3]);
+    let [lo, hi] = s.ratio.slope_ci95.expect("3 points give a slope interval");
+    assert!(lo < s.ratio.slope.unwrap() && s.ratio.slope.unwrap() < hi);
+    assert!(
+        !s.warnings.iter().any(|w| w.starts_with("ratio.slope_ci95")),
+        "{:?}",
+        s.warnings
+    );
+}
+
+#[test]
 fn two_points_have_a_line_but_no_interval() {
     let s = analyze_run(Axis::X, &small_x_run()[..2]);
     // Through (0, 0.1) and (1, 0.9): b = 0.8, a = 0.1.
