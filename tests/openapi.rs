@@ -275,13 +275,23 @@ fn schemas_have_the_fields_of_the_rust_types() {
         Role::Request,
     );
     check_struct(&spec, REQUEST_RS, "SourceSpec", "SourceSpec", Role::Request);
-    check_struct(
-        &spec,
-        REQUEST_RS,
-        "SourceSpec",
-        "SourceView",
-        Role::Response,
+    // The view's source is `SourceSpec::shown`: a sim source's fields as serialized,
+    // and a stream source as its kind alone, so only `kind` is always there.
+    let (_, fields) = struct_fields(REQUEST_RS, "SourceSpec");
+    let view = schema(&spec, "SourceView");
+    assert_eq!(
+        keys(&view["properties"]),
+        fields
+            .iter()
+            .map(|f| f.name.clone())
+            .collect::<BTreeSet<_>>(),
+        "SourceView.properties against the fields of SourceSpec"
     );
+    assert_eq!(
+        strings(&view["required"]),
+        BTreeSet::from(["kind".to_string()])
+    );
+    assert!(REQUEST_RS.contains("pub fn shown(&self) -> serde_json::Value"));
     check_struct(
         &spec,
         REQUEST_RS,
