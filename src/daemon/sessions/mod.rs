@@ -165,7 +165,7 @@ impl App {
     /// Starts a session.
     pub fn create(self: &Arc<Self>, req: CreateSession) -> Result<SessionView, SessionError> {
         let src = &req.source;
-        if src.kind == "stream" {
+        if src.is_stream() {
             return self.create_stream(req);
         }
         if src.kind != "sim" {

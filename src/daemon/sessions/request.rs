@@ -72,12 +72,17 @@ pub struct SourceSpec {
 }
 
 impl SourceSpec {
+    /// A stream source (`kind = "stream"`): an external producer sends the frames.
+    pub fn is_stream(&self) -> bool {
+        self.kind == "stream"
+    }
+
     /// The source as the session's view shows it and the store keeps it: what was
     /// asked for. A stream source is its kind alone (the producer's `/session` header
     /// sets the rest), so the defaults it never used (`preset`, `speed`) are not shown
     /// as if they were its stage and pace.
     pub fn shown(&self) -> serde_json::Value {
-        if self.kind == "stream" {
+        if self.is_stream() {
             serde_json::json!({ "kind": "stream" })
         } else {
             serde_json::to_value(self).unwrap_or_default()
