@@ -188,3 +188,183 @@ fn coverage_factor_of_a_huge_dof_is_the_normal_quantile_and_returns() {
     // statrs' own t quantile there is 1.959931 (the exact one 1.959966).
     assert!((just_below - k).abs() < 5e-5, "{just_below} vs {k}");
 }
+
+#[test]
+fn coverage_factor_refuses_what_is_not_a_degree_of_freedom() {
+    // Below 1, not a number, or an infinite Some (the infinite ν is None): no k.
+    assert_eq!(coverage_factor(Some(0.999)), None);
+    assert_eq!(coverage_factor(Some(f64::NAN)), None);
+    assert_eq!(coverage_factor(Some(f64::INFINITY)), None);
+    assert_eq!(coverage_factor(Some(-3.0)), None);
+    // From 1 up: t(0.975, 1) = 12.706 (the table's first row).
+    assert!((coverage_factor(Some(1.0)).unwrap() - 12.706).abs() < 5e-4);
+}
+
+#[test]
+fn a_budget_with_a_figure_that_is_not_finite_is_refused() {
+    // The estimate itself not finite, every row fine.
+    assert_eq!(budget(f64::NAN, "1", three_rows(8.0)), None);
+    assert_eq!(budget(f64::INFINITY, "1", three_rows(8.0)), None);
+    // A row (built by hand, as a budget read back might be) whose contribution is
+    // finite but whose sensitivity is not.
+    let mut rows = three_rows(8.0);
+    rows[2].sensitivity = f64::NAN;
+    assert_eq!(budget(1.0, "1", rows), None);
+    // A contribution that is not finite with a finite sensitivity: U is not finite.
+    let mut rows = three_rows(8.0);
+    rows[1].contribution = f64::INFINITY;
+    assert_eq!(budget(1.0, "1", rows), None);
+    assert!(budget(1.0, "1", three_rows(8.0)).is_some());
+}
+
+fn ramp(n: u64) -> Vec<Point> {
+    // x = 0.3·input + a zig-zag of ±0.1 µm, n points 10 µm apart.
+    (0..n)
+        .map(|i| {
+            let inp = 10.0 * i as f64;
+            point(i, inp, 0.3 * inp + if i % 2 == 0 { 0.1 } else { -0.1 })
+        })
+        .collect()
+}
+
+fn row<'a>(b: &'a Budget, prefix: &str) -> &'a Row {
+    b.rows
+        .iter()
+        .find(|r| r.quantity.starts_with(prefix))
+        .unwrap_or_else(|| panic!("no row {prefix:?} in {:?}", b.rows))
+}
+
+#[test]
+fn nonlinearity_takes_the_reading_farthest_from_mid_range_on_either_side() {
+    let points = ramp(11);
+    let stats = analyze_run(Axis::X, &points);
+    let inst = default_instruments();
+    // The high end farther: max(|150 − 250|, |380 − 250|) / 250 = 130 / 250 = 0.52,
+    // a = 4 · 0.001 · 0.52 = 0.00208.
+    let inp = RunInputs {
+        axis: Axis::X,
+        points: &points,
+        output: Some(span(150.0, 380.0)),
+        input: Some(span(60.0, 160.0)),
+        duration_s: Some(20.0),
+    };
+    let u = run_uncertainty(&inp, &stats, &inst, "test");
+    let r = u.ratio.unwrap();
+    assert!((row(&r, "output sensor nonlinearity").value - 0.00208).abs() < 1e-15);
+    // The input's low end farther: max(|60 − 250|, |160 − 250|) / 250 = 0.76 → 0.00304.
+    assert!((row(&r, "input sensor nonlinearity").value - 0.00304).abs() < 1e-15);
+}
+
+#[test]
+fn every_sensitivity_has_the_sign_of_the_model() {
+    let points = ramp(11);
+    let stats = analyze_run(Axis::X, &points);
+    let inst = default_instruments();
+    let inp = RunInputs {
+        axis: Axis::X,
+        points: &points,
+        output: Some(span(150.0, 180.0)),
+        input: Some(span(60.0, 160.0)),
+        duration_s: Some(20.0),
+    };
+    let u = run_uncertainty(&inp, &stats, &inst, "test");
+    let r = u.ratio.unwrap();
+    let b = stats.ratio.slope.unwrap();
+    let s_in = stats.stroke_um.input.unwrap();
+    let s_out = stats.stroke_um.output.unwrap();
+    assert_eq!(s_in, 100.0);
+    // δ = 1 − cos 1° = 1 − cos(0.0174533 rad) = θ²/2 − θ⁴/24 + … = 1.5230484e-4.
+    let delta = row(&r, "output sensor alignment");
+    assert!(
+        (delta.value - 1.523_048_4e-4).abs() < 1e-11,
+        "{}",
+        delta.value
+    );
+    // ∂R/∂δ_out = +b, ∂R/∂δ_in = −b; ∂R/∂D_in = +b / s_in.
+    assert_eq!(delta.sensitivity, b);
+    assert_eq!(row(&r, "input sensor alignment").sensitivity, -b);
+    let d_in = row(&r, "input sensor drift");
+    assert!(
+        (d_in.sensitivity - b / 100.0).abs() < 1e-15,
+        "{}",
+        d_in.sensitivity
+    );
+    assert!((d_in.value - 0.03).abs() < 1e-15);
+    // A stroke S = S_m / [(1+ε)…] − D: ∂S/∂ε = −S_m, ∂S/∂δ = +S_m, ∂S/∂D = −1.
+    let s = u.stroke_um.output.unwrap();
+    assert_eq!(row(&s, "output sensor sensitivity").sensitivity, -s_out);
+    assert_eq!(row(&s, "output sensor alignment").sensitivity, s_out);
+    assert_eq!(row(&s, "output sensor drift").sensitivity, -1.0);
+    let si = u.stroke_um.input.unwrap();
+    assert_eq!(row(&si, "input sensor sensitivity").sensitivity, -s_in);
+    assert_eq!(row(&si, "input sensor drift").sensitivity, -1.0);
+}
+
+#[test]
+fn drift_of_an_unknown_or_impossible_duration_is_a_note_once_per_sensor() {
+    let points = ramp(11);
+    let stats = analyze_run(Axis::X, &points);
+    let inst = default_instruments();
+    for d in [None, Some(-1.0), Some(f64::NAN), Some(f64::INFINITY)] {
+        let inp = RunInputs {
+            axis: Axis::X,
+            points: &points,
+            output: Some(span(150.0, 180.0)),
+            input: Some(span(60.0, 160.0)),
+            duration_s: d,
+        };
+        let u = run_uncertainty(&inp, &stats, &inst, "test");
+        let r = u.ratio.as_ref().unwrap();
+        assert!(
+            r.rows.iter().all(|r| !r.quantity.contains("drift")),
+            "{d:?}"
+        );
+        // The ratio and both strokes each meet the missing duration; each sensor's
+        // note is said once.
+        for name in ["output", "input"] {
+            let said = u
+                .notes
+                .iter()
+                .filter(|n| n.starts_with(&format!("{name} sensor drift not budgeted")))
+                .count();
+            assert_eq!(said, 1, "{d:?}: {:?}", u.notes);
+        }
+    }
+    // A run of no duration at all (0 s) budgets a drift of 0.
+    let inp = RunInputs {
+        axis: Axis::X,
+        points: &points,
+        output: Some(span(150.0, 180.0)),
+        input: None,
+        duration_s: Some(0.0),
+    };
+    let u = run_uncertainty(&inp, &stats, &inst, "test");
+    assert_eq!(
+        row(u.ratio.as_ref().unwrap(), "output sensor drift").value,
+        0.0
+    );
+}
+
+#[test]
+fn a_ratio_without_an_input_stroke_has_no_budget_and_says_why() {
+    let points = ramp(11);
+    let inst = default_instruments();
+    for s_in in [0.0, -5.0] {
+        let mut stats = analyze_run(Axis::X, &points);
+        stats.stroke_um.input = Some(s_in);
+        let inp = RunInputs {
+            axis: Axis::X,
+            points: &points,
+            output: Some(span(150.0, 180.0)),
+            input: None,
+            duration_s: Some(20.0),
+        };
+        let u = run_uncertainty(&inp, &stats, &inst, "test");
+        assert_eq!(u.ratio, None, "s_in {s_in}");
+        assert!(
+            u.notes.iter().any(|n| n.starts_with("ratio: no budget")),
+            "s_in {s_in}: {:?}",
+            u.notes
+        );
+    }
+}
