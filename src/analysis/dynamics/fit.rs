@@ -113,9 +113,9 @@ pub(super) fn linear_start(y: &[f64], fs: f64, sigma: f64, w: f64) -> Option<SVe
 }
 
 /// Levenberg–Marquardt from (σ₀, ω₀) with the amplitudes and the offset from linear
-/// least squares. `None` when the problem is singular (no amplitude, too few samples).
+/// least squares. `None` when the problem is singular (no amplitude, under 5 samples).
 pub(super) fn levenberg_marquardt(y: &[f64], fs: f64, sigma0: f64, w0: f64) -> Option<Fit> {
-    let mut p = linear_start(y, fs, sigma0, w0)?;
+    let mut p = linear_start(y, fs, sigma0, w0).filter(|_| y.len() >= 5)?;
     let (mut jtj, mut jte, mut ss) = normal_equations(y, fs, &p);
     let mut lambda = 1e-3;
     for _ in 0..MAX_ITER {
@@ -167,3 +167,6 @@ pub(super) fn levenberg_marquardt(y: &[f64], fs: f64, sigma0: f64, w0: f64) -> O
         n: y.len(),
     })
 }
+
+#[cfg(test)]
+mod tests;
