@@ -176,3 +176,6 @@ fn demodulate(r: &[f64], fs: f64, f_hz: f64) -> Vec<Complex<f64>> {
         .map(|(v, z)| z.conj() * *v)
         .collect()
 }
+
+#[cfg(test)]
+mod tests;
