@@ -138,10 +138,7 @@ pub struct RingdownFit {
 /// input is too short or not finite, or when the fit does not converge.
 pub fn fit_ringdown(samples: &[f64], sample_rate_hz: f64, settled_um: f64) -> Option<RingdownFit> {
     let fs = sample_rate_hz;
-    if !(fs.is_finite() && fs > 0.0 && settled_um.is_finite())
-        || samples.len() < MIN_SAMPLES
-        || samples.iter().any(|v| !v.is_finite())
-    {
+    if !usable(samples, fs, settled_um) {
         return None;
     }
     let r: Vec<f64> = samples.iter().map(|v| v - settled_um).collect();
@@ -158,17 +155,44 @@ pub fn fit_ringdown(samples: &[f64], sample_rate_hz: f64, settled_um: f64) -> Op
     // start after the last one and fit again.
     for _ in 0..MAX_RESTARTS {
         let reference = noise.max(fit.rms());
-        let look = (start + period0).min(start + fit.n);
-        let Some(k) = (start..look).rev().find(|&k| {
-            let (m, _) = model(&fit.p, (k - start) as f64 / fs);
-            (r[k] - m).abs() > OUTLIER_SDS * reference
-        }) else {
+        // The first period of the segment (the fit's own samples: it holds more than
+        // MIN_CYCLES periods of f1, within 20 % of f0).
+        let Some(j) = r[start..]
+            .iter()
+            .take(period0)
+            .enumerate()
+            .rev()
+            .find(|(j, v)| {
+                let (m, _) = model(&fit.p, *j as f64 / fs);
+                (*v - m).abs() > OUTLIER_SDS * reference
+            })
+            .map(|(j, _)| j)
+        else {
             break;
         };
-        start = k + 1;
+        start += j + 1;
         fit = fit_from(&r, start, fs, f0, noise)?;
     }
     // Step 5: is it significant?
+    accept(&fit, fs, noise)
+}
+
+/// Whether [`fit_ringdown`] looks at its input at all: a positive finite sample rate, a
+/// finite settled level, at least [`MIN_SAMPLES`] samples, all finite. (What it refuses
+/// would fail later too, a NaN in the FFT or a segment too short for the fit; this says
+/// so first.)
+fn usable(samples: &[f64], fs: f64, settled_um: f64) -> bool {
+    fs.is_finite()
+        && fs > 0.0
+        && settled_um.is_finite()
+        && samples.len() >= MIN_SAMPLES
+        && samples.iter().all(|v| v.is_finite())
+}
+
+/// Step 5 of the module docs: the fit as a [`RingdownFit`] when it means something,
+/// with `noise` the SD from the second differences. (`ω_d > 0` follows from the
+/// cycles: `n / fs · ω_d / 2π ≥ MIN_CYCLES` with `n` and `fs` positive.)
+fn accept(fit: &Fit, fs: f64, noise: f64) -> Option<RingdownFit> {
     let (sigma, wd) = (fit.p[3], fit.p[4]);
     let amplitude = fit.p[0].hypot(fit.p[1]);
     let rms = fit.rms();
@@ -176,7 +200,6 @@ pub fn fit_ringdown(samples: &[f64], sample_rate_hz: f64, settled_um: f64) -> Op
     let zeta = sigma / wn;
     let cycles = fit.n as f64 / fs * wd / (2.0 * PI);
     let ok = sigma > 0.0
-        && wd > 0.0
         && wd < PI * fs
         && zeta <= MAX_DAMPING
         && cycles >= MIN_CYCLES
@@ -378,8 +401,24 @@ mod tests {
         assert!(rel(fit.natural_frequency_hz, 500.0) < 1e-9, "{fit:?}");
         assert!(rel(fit.damping_ratio, 0.03) < 1e-7, "{fit:?}");
         assert!(fit.residual_rms_um < 1e-9, "{fit:?}");
-        // The fit starts half a period (10 samples) in: 0.4·e^(−σ·10/fs) = 0.364 µm.
-        assert!(fit.amplitude_um > 0.3 && fit.amplitude_um < 0.4, "{fit:?}");
+        // The fit starts half a period (period0 = round(10240 / 500) = 20 samples, so 10)
+        // after the one-period window of largest demodulated sum, found here by brute
+        // force: at f0 = 500 Hz (the bin, not the ring's 499.775) it is 4 samples in.
+        // The amplitude at the start is 0.4·e^(−σ·14/fs). The segment is cut at 8 time
+        // constants of the initial decay estimate (8/σ = 84.9 ms, 869 samples).
+        let z: Vec<Complex<f64>> = y
+            .iter()
+            .enumerate()
+            .map(|(k, v)| Complex::from_polar(v - 42.0, -2.0 * PI * 500.0 * k as f64 / fs))
+            .collect();
+        let sum = |k: usize| z[k..k + 20].iter().sum::<Complex<f64>>().norm_sqr();
+        let ws = (0..=2048 - 20)
+            .max_by(|a, b| sum(*a).total_cmp(&sum(*b)))
+            .unwrap();
+        assert_eq!(ws, 4);
+        let want = 0.4 * (-sigma * 14.0 / fs).exp();
+        assert!((fit.amplitude_um - want).abs() < 1e-9, "{fit:?} vs {want}");
+        assert!((865..=875).contains(&fit.samples), "{fit:?}");
     }
 
     #[test]
@@ -556,5 +595,180 @@ mod tests {
         assert_eq!(four.transients, 4);
         assert_eq!(four.natural_frequency_hz, Some(501.5));
         assert!((four.damping_ratio.unwrap() - 0.0315).abs() < 1e-15);
+    }
+
+    /// A fit of `n` samples at `fs` with amplitude `amp`, decay `sigma`, damped angular
+    /// frequency `wd`, residual sum of squares `ssr` and SE(σ) `se`.
+    fn a_fit(amp: f64, sigma: f64, wd: f64, ssr: f64, se: Option<f64>, n: usize) -> Fit {
+        Fit {
+            p: nalgebra::SVector::<f64, 5>::from([amp, 0.0, 0.0, sigma, wd]),
+            ssr,
+            se_sigma: se,
+            n,
+        }
+    }
+
+    #[test]
+    fn acceptance_of_a_fit_reports_its_numbers() {
+        // 1024 samples at 1024 Hz (1 s), ω_d = 2π·10 (10 cycles), σ = 3: ω_n =
+        // sqrt(9 + 3947.842) = 62.90343, f_n = 10.011392 Hz, ζ = 3/ω_n = 0.047692;
+        // amplitude 1, rms sqrt(0.0625 / 1024) = 2⁻⁷, noise 2⁻⁷.
+        let wd = 2.0 * PI * 10.0;
+        let fit = a_fit(1.0, 3.0, wd, 0.0625, Some(0.3), 1024);
+        let got = accept(&fit, 1024.0, 0.0078125).unwrap();
+        let wn = (9.0 + wd * wd).sqrt();
+        assert!(
+            (got.natural_frequency_hz - wn / (2.0 * PI)).abs() < 1e-12,
+            "{got:?}"
+        );
+        assert!(
+            (got.natural_frequency_hz - 10.011_392).abs() < 1e-6,
+            "{got:?}"
+        );
+        assert!((got.damping_ratio - 3.0 / wn).abs() < 1e-15, "{got:?}");
+        assert!((got.damping_ratio - 0.047_692).abs() < 1e-6, "{got:?}");
+        assert_eq!(got.amplitude_um, 1.0);
+        assert_eq!(got.residual_rms_um, 0.0078125);
+        assert_eq!(got.samples, 1024);
+        // The amplitude is |a + ib|: (0.6, 0.8) is 1.
+        let mut tilted = fit;
+        tilted.p[0] = 0.6;
+        tilted.p[1] = 0.8;
+        assert_eq!(
+            accept(&tilted, 1024.0, 0.0078125).unwrap().amplitude_um,
+            1.0
+        );
+    }
+
+    #[test]
+    fn acceptance_at_each_of_its_limits() {
+        let fs = 1024.0;
+        let wd = 2.0 * PI * 10.0;
+        let (noise, ssr) = (0.0078125, 0.0625); // rms = noise = 2⁻⁷
+        let ok = |f: &Fit, noise: f64| accept(f, fs, noise).is_some();
+        // σ > 0: a ring that does not decay is none (its SE 0 passes its own test).
+        assert!(!ok(&a_fit(1.0, 0.0, wd, ssr, Some(0.0), 1024), noise));
+        assert!(!ok(&a_fit(1.0, -1.0, wd, ssr, Some(0.0), 1024), noise));
+        assert!(ok(&a_fit(1.0, 1e-6, wd, ssr, Some(0.0), 1024), noise));
+        // ω_d < π·fs (below Nyquist).
+        let nyq = PI * fs;
+        assert!(!ok(&a_fit(1.0, 3.0, nyq, ssr, Some(0.3), 1024), noise));
+        assert!(ok(
+            &a_fit(1.0, 3.0, nyq * (1.0 - 1e-12), ssr, Some(0.3), 1024),
+            noise
+        ));
+        // ζ ≤ 0.3: σ = 0.3·k, ω_d = sqrt(0.91)·k give ζ = 0.3 exactly (k = 30).
+        let (s3, w3) = (0.3f64 * 30.0, 0.91f64.sqrt() * 30.0);
+        assert_eq!(s3 / s3.hypot(w3), MAX_DAMPING);
+        assert!(ok(&a_fit(1.0, s3, w3, ssr, Some(0.1), 1024), noise));
+        assert!(!ok(
+            &a_fit(1.0, s3 * (1.0 + 1e-9), w3, ssr, Some(0.1), 1024),
+            noise
+        ));
+        // Cycles ≥ 3: 1024 samples at 1024 Hz of ω_d = 2π·3 are 3.0 cycles.
+        let w_3 = 2.0 * PI * 3.0;
+        assert_eq!(1024.0 / fs * w_3 / (2.0 * PI), MIN_CYCLES);
+        assert!(ok(&a_fit(1.0, 1.0, w_3, ssr, Some(0.1), 1024), noise));
+        assert!(!ok(
+            &a_fit(1.0, 1.0, w_3 * (1.0 - 1e-12), ssr, Some(0.1), 1024),
+            noise
+        ));
+        // And over another duration: 512 samples (0.5 s) of 2π·6 are 3 cycles.
+        assert!(ok(
+            &a_fit(1.0, 1.0, 2.0 * w_3, ssr / 2.0, Some(0.1), 512),
+            noise
+        ));
+        assert!(!ok(&a_fit(1.0, 1.0, w_3, ssr / 2.0, Some(0.1), 512), noise));
+        // Amplitude ≥ 5 · rms = 5 · 2⁻⁷ = 0.0390625 (exact).
+        assert!(ok(&a_fit(0.0390625, 3.0, wd, ssr, Some(0.3), 1024), noise));
+        let below = 0.0390625 * (1.0 - 1e-12);
+        assert!(!ok(&a_fit(below, 3.0, wd, ssr, Some(0.3), 1024), noise));
+        // rms ≤ 1.5 · noise: ssr = 9·2⁻⁴ gives rms = 3·2⁻⁷ = 1.5 · 2⁻⁶ (exact).
+        let noisy = a_fit(1.0, 3.0, wd, 0.5625, Some(0.3), 1024);
+        assert!(ok(&noisy, 0.015625));
+        assert!(!ok(&noisy, 0.015625 * (1.0 - 1e-12)));
+        // …or rms ≤ 1e-9 · amplitude (a noise-free ring, noise 0): 8 samples of ssr
+        // 8e-18 have rms 1e-9 exactly; ω_d = 0.75π·fs gives 8/fs·ω_d/2π = 3 cycles.
+        let w8 = 0.75 * PI * fs;
+        assert!(ok(&a_fit(1.0, 3.0, w8, 8e-18, Some(0.3), 8), 0.0));
+        assert!(!ok(&a_fit(1.0, 3.0, w8, 8e-18 * 1.01, Some(0.3), 8), 0.0));
+        // SE(σ) ≤ 0.25 σ: σ = 4, SE 1 (exact); none without an SE.
+        assert!(ok(&a_fit(1.0, 4.0, wd, ssr, Some(1.0), 1024), noise));
+        assert!(!ok(
+            &a_fit(1.0, 4.0, wd, ssr, Some(1.0 + 1e-12), 1024),
+            noise
+        ));
+        assert!(!ok(&a_fit(1.0, 4.0, wd, ssr, None, 1024), noise));
+    }
+
+    #[test]
+    fn usable_input_by_each_condition() {
+        let ring = vec![1.0; MIN_SAMPLES];
+        assert!(usable(&ring, 10_240.0, 0.0));
+        assert!(!usable(&ring[1..], 10_240.0, 0.0));
+        for fs in [0.0, -10_240.0, f64::NAN, f64::INFINITY] {
+            assert!(!usable(&ring, fs, 0.0), "fs {fs}");
+        }
+        assert!(usable(&ring, 1e-3, 0.0));
+        for settled in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert!(!usable(&ring, 10_240.0, settled), "settled {settled}");
+        }
+        for bad in [f64::NAN, f64::INFINITY] {
+            let mut spoiled = ring.clone();
+            spoiled[MIN_SAMPLES - 1] = bad;
+            assert!(!usable(&spoiled, 10_240.0, 0.0), "sample {bad}");
+        }
+    }
+
+    #[test]
+    fn the_settled_level_is_taken_off_first() {
+        // The same noisy ring at 0 and at 1e6 µm: the same fit to rounding (the samples
+        // hold the ring to 1e-10 µm). Left on, 1e6 µm would swamp the one-period
+        // envelope of a ring whose period is not a whole number of samples.
+        let ring = step_response(501.0, 0.03, 10_240.0, 0.1, 0.4, 1.0, 0.01, 1);
+        let at0: Vec<f64> = ring.iter().map(|v| v - 150.0).collect();
+        let high: Vec<f64> = at0.iter().map(|v| v + 1e6).collect();
+        let a = fit_ringdown(&at0, 10_240.0, 0.0).unwrap();
+        let b = fit_ringdown(&high, 10_240.0, 1e6).unwrap();
+        assert_eq!(a.samples, b.samples);
+        assert!(
+            rel(a.natural_frequency_hz, b.natural_frequency_hz) < 1e-9,
+            "{a:?} {b:?}"
+        );
+        assert!(rel(a.damping_ratio, b.damping_ratio) < 1e-6, "{a:?} {b:?}");
+    }
+
+    #[test]
+    fn only_the_first_period_is_searched_for_samples_from_before_the_ring() {
+        // The clean ring of `noise_free_damped_sinusoid_is_recovered_exactly` (at 0 µm),
+        // fitted from sample 14: its first period is samples 14..34. One sample spoiled
+        // by 0.5 µm (an eighth of a window's sum, so the envelope's peak stays put): at
+        // sample 20, in the first period, the start moves past it and the ring is fitted
+        // clean; at sample 50, in the second, it is part of the ring, and its residual
+        // (rms ≈ 0.5/√869 = 0.017 µm against the noise-free ring's second-difference
+        // "noise" of 9.4e-7 µm) fails the acceptance.
+        let fs = 10_240.0;
+        let (wn, zeta) = (2.0 * PI * 500.0, 0.03);
+        let sigma = zeta * wn;
+        let wd = wn * (1.0f64 - zeta * zeta).sqrt();
+        let y: Vec<f64> = (0..2048)
+            .map(|k| {
+                let t = k as f64 / fs;
+                0.4 * (-sigma * t).exp() * (wd * t + 0.7).cos()
+            })
+            .collect();
+        let mut early = y.clone();
+        early[20] += 0.5;
+        let fit = fit_ringdown(&early, fs, 0.0).expect("refitted past the spike");
+        assert!(rel(fit.natural_frequency_hz, 500.0) < 1e-9, "{fit:?}");
+        assert!(fit.residual_rms_um < 1e-12, "{fit:?}");
+        // Started after sample 20: an amplitude at most that of sample 21.
+        assert!(
+            fit.amplitude_um <= 0.4 * (-sigma * 21.0 / fs).exp(),
+            "{fit:?}"
+        );
+        let mut late = y.clone();
+        late[50] += 0.5;
+        assert_eq!(fit_ringdown(&late, fs, 0.0), None);
     }
 }
