@@ -101,7 +101,9 @@ async fn after_kill_9_the_next_start_recovers_the_recording_and_loses_at_most_a_
     let (name, path) = recording(&d, &view);
     // The recorder flushes once a second of wall time from its start, with the data's
     // start: a kill at 3.8 s falls late in a flush interval, near the worst case.
-    wait_elapsed(addr, &id, 3.8).await;
+    // `elapsed_s` counts the samples that reached the pipeline (which feeds the
+    // recorder): what the daemon had said it acquired, a lower bound on what it had.
+    let acquired_s = wait_elapsed(addr, &id, 3.8).await;
 
     daemon.signal("KILL");
     // After `kill` returned the process is dead or dying: an upper bound on the
@@ -158,10 +160,12 @@ async fn after_kill_9_the_next_start_recovers_the_recording_and_loses_at_most_a_
     assert_eq!(r.status, 200, "{}", r.text());
     assert_eq!(r.json()["runs"][0], runs[0]);
 
-    // What was lost: the wall time of the kill against the last log time kept, and
-    // the samples a real-time session had produced by then against those kept.
-    let (_, last_ns) = after.log_time_range.unwrap();
-    let lost_by_time = (killed_ns as f64 - last_ns as f64) * 1e-9;
+    // What was lost: what the daemon had said it acquired before the kill against what
+    // the recovered file keeps, by the kept samples and by the kept log times (the
+    // simulator's blocks carry log times on its own sample clock, from the session's
+    // start). Measured against the wall clock instead, a machine too busy to start the
+    // session at once would count its late start as loss.
+    let (first_ns, last_ns) = after.log_time_range.unwrap();
     let kept = after
         .topics
         .iter()
@@ -169,27 +173,27 @@ async fn after_kill_9_the_next_start_recovers_the_recording_and_loses_at_most_a_
         .map(|(_, s)| s.samples)
         .max()
         .unwrap();
-    let expected = (killed_ns - created_ns) as f64 * 1e-9 * 2048.0;
-    let lost_by_samples = (expected - kept as f64) / 2048.0;
+    let kept_s = kept as f64 / 2048.0;
+    let lost_by_samples = acquired_s - kept_s;
+    let lost_by_time = acquired_s - (last_ns - first_ns) as f64 * 1e-9;
+    let wall_s = (killed_ns - created_ns) as f64 * 1e-9;
     println!(
-        "kill -9 after {:.2} s of a real-time session: {:.3} s of data lost by log time \
-         ({:.3} s by samples: {kept} kept of {expected:.0} expected); flush interval {FLUSH_INTERVAL_S} s",
-        (killed_ns - created_ns) as f64 * 1e-9,
-        lost_by_time,
-        lost_by_samples,
+        "kill -9 after {wall_s:.2} s of a real-time session ({acquired_s:.3} s acquired): \
+         {lost_by_samples:.3} s of samples lost ({kept} kept), {lost_by_time:.3} s by log \
+         time; flush interval {FLUSH_INTERVAL_S} s"
     );
     assert!(before.log_time_range.is_some());
     assert!(
-        lost_by_time >= -0.1,
-        "log times after the kill? {lost_by_time}"
-    );
-    assert!(
-        lost_by_time <= FLUSH_INTERVAL_S + 0.5,
-        "lost {lost_by_time:.3} s of data"
+        last_ns <= killed_ns + 100_000_000,
+        "log times after the kill? {last_ns} vs {killed_ns}"
     );
     assert!(
         lost_by_samples <= FLUSH_INTERVAL_S + 0.5,
         "lost {lost_by_samples:.3} s of samples"
+    );
+    assert!(
+        lost_by_time <= FLUSH_INTERVAL_S + 0.5,
+        "lost {lost_by_time:.3} s of data by log time"
     );
 
     again.signal("TERM");

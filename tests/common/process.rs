@@ -179,11 +179,12 @@ pub async fn start_session_at(addr: SocketAddr, seed: u64, speed: f64) -> Value 
 }
 
 /// Waits until the session has acquired `s` seconds of data.
-pub async fn wait_elapsed(addr: SocketAddr, id: &str, s: f64) {
+pub async fn wait_elapsed(addr: SocketAddr, id: &str, s: f64) -> f64 {
     wait_for("acquired data", Duration::from_secs(30), || async {
         let v = get(addr, &format!("/api/v1/sessions/{id}")).await.json();
         assert_eq!(v["state"], "running", "{v}");
-        (v["progress"]["elapsed_s"].as_f64().unwrap() >= s).then_some(())
+        let elapsed = v["progress"]["elapsed_s"].as_f64().unwrap();
+        (elapsed >= s).then_some(elapsed)
     })
-    .await;
+    .await
 }
