@@ -458,3 +458,96 @@ fn a_long_move_is_settled_only_once_the_input_has_moved() {
     assert_eq!(p.first_sample, 1209);
     assert_eq!(p.samples, 300);
 }
+
+/// The aligner's `activity()` after every row of `s` (fed one sample per block, so a
+/// row completes with each z block): `(row, activity)`.
+fn activity_by_row(s: &Signal) -> Vec<(u64, Option<stagecal::align::Activity>)> {
+    let mut a = Aligner::new(session(), cfg());
+    let one = vec![1usize];
+    let mut seen = Vec::new();
+    for f in s.frames(&[one.clone(), one.clone(), one.clone(), one]) {
+        let row = match &f {
+            Frame::Block { block, .. } if block.channel == 3 => Some(block.first_sample),
+            _ => None,
+        };
+        feed(&mut a, [f]);
+        if let Some(k) = row {
+            seen.push((k, a.activity()));
+        }
+    }
+    seen
+}
+
+#[test]
+fn activity_follows_the_command_from_the_move_to_the_capture() {
+    use stagecal::align::{Activity, ActivityPhase};
+    // The ideal step (command at 1000, settled at row 1208, window 1209 ..= 1508, final
+    // at 1528: `an_ideal_step_settles_at_the_hand_derived_sample`).
+    // - Before row 1000 no command is active: None.
+    // - From row 1000 the command is in hand. The dwell test runs from row
+    //   1000 + 150 + 10 = 1160: after rows 1000 ..= 1158 (the next row below 1160) it is
+    //   moving, after rows 1159 ..= 1207 settling.
+    // - After row 1208 it captures with the band 0.05 µm; after row k the window holds
+    //   k + 1 − 1209 of its 300 rows: 0 after 1208, 1/2 after 1358, all after 1508 and
+    //   until the guard ends (shown as 1, not more).
+    // - After row 1528 the point is out: None.
+    let seen = activity_by_row(&ideal());
+    let at = |k: u64| seen[k as usize].1;
+    assert_eq!(seen.len(), 2000);
+    assert!(seen.iter().enumerate().all(|(i, (k, _))| *k == i as u64));
+    let state = |phase, band_um, window_fraction| {
+        Some(Activity {
+            command_id: 0,
+            phase,
+            band_um,
+            window_fraction,
+        })
+    };
+    let moving = state(ActivityPhase::Moving, None, None);
+    let settling = state(ActivityPhase::Settling, None, None);
+    let capturing = |f: f64| state(ActivityPhase::Capturing, Some(0.05), Some(f));
+    assert_eq!(at(0), None);
+    assert_eq!(at(999), None);
+    assert_eq!(at(1000), moving);
+    assert_eq!(at(1158), moving);
+    assert_eq!(at(1159), settling);
+    assert_eq!(at(1207), settling);
+    assert_eq!(at(1208), capturing(0.0));
+    assert_eq!(at(1209), capturing(1.0 / 300.0));
+    assert_eq!(at(1358), capturing(0.5));
+    assert_eq!(at(1507), capturing(299.0 / 300.0));
+    assert_eq!(at(1508), capturing(1.0));
+    assert_eq!(at(1527), capturing(1.0));
+    assert_eq!(at(1528), None);
+    assert_eq!(at(1999), None);
+}
+
+#[test]
+fn a_long_move_is_moving_until_the_input_has_moved() {
+    use stagecal::align::ActivityPhase;
+    // 36° (20 µm of input) from 1000: the input standing still, the command stays
+    // "moving" past the dwell (1160) however still the output is, until it times out;
+    // with the input stepping 20 µm at 1050 (seen there), the dwell counts from
+    // 1050 + 150 = 1200: moving after row 1198, settling after 1199, capturing from
+    // 1208 as for the small step.
+    let long = ScrewCommand {
+        target_deg: 36.0,
+        ..cmd(0)
+    };
+    let mut still = Signal::new(2000, step);
+    still.commands = vec![(1000, long.clone())];
+    let seen = activity_by_row(&still);
+    let phase =
+        |seen: &[(u64, Option<stagecal::align::Activity>)], k: usize| seen[k].1.map(|a| a.phase);
+    assert_eq!(phase(&seen, 1500), Some(ActivityPhase::Moving));
+    assert_eq!(phase(&seen, 1999), Some(ActivityPhase::Moving));
+    let mut moving = still.clone();
+    moving.ch[0] = (0..2000u64)
+        .map(|k| Some(if k < 1050 { 32.0 } else { 52.0 }))
+        .collect();
+    let seen = activity_by_row(&moving);
+    assert_eq!(phase(&seen, 1049), Some(ActivityPhase::Moving));
+    assert_eq!(phase(&seen, 1198), Some(ActivityPhase::Moving));
+    assert_eq!(phase(&seen, 1199), Some(ActivityPhase::Settling));
+    assert_eq!(phase(&seen, 1208), Some(ActivityPhase::Capturing));
+}
