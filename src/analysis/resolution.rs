@@ -307,6 +307,31 @@ mod tests {
             &x,
             &none
         )));
+        // The tolerance is relative to the first step: 1e-6 · 0.5 = 5e-7 µm. A step off
+        // by 4e-7 passes, one off by 1e-6 does not (1e-6 / 0.5 = 2e-6 would let it).
+        let off = |d: f64| run(&[0.0, 0.5, 1.0, 1.5 + d, 2.0 + d], &x, &none);
+        assert!(is_resolution_run(&off(4e-7)));
+        assert!(!is_resolution_run(&off(1e-6)));
+        // With 0.25 µm steps the tolerance is 2.5e-7: 2e-7 passes, 3e-7 does not.
+        let quarter = |d: f64| run(&[0.0, 0.25, 0.5, 0.75 + d, 1.0 + d], &x, &none);
+        assert!(is_resolution_run(&quarter(2e-7)));
+        assert!(!is_resolution_run(&quarter(3e-7)));
+    }
+
+    #[test]
+    fn missing_outputs_are_counted() {
+        // Two of five points without x: 5 − 3 = 2 missing (not 5 / 3).
+        let mut pts = run(&HALF, &[0.0; 5], &[None; 5]);
+        pts[1].x_um = None;
+        pts[4].x_um = Some(f64::NAN);
+        assert_eq!(
+            analyze_resolution(Axis::X, &pts),
+            Err(Undefined::Missing {
+                role: Role::X,
+                missing: 2,
+                n: 5
+            })
+        );
     }
 
     #[test]

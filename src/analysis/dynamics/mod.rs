@@ -771,4 +771,22 @@ mod tests {
         late[50] += 0.5;
         assert_eq!(fit_ringdown(&late, fs, 0.0), None);
     }
+
+    #[test]
+    fn noise_from_the_median_absolute_second_difference() {
+        // 0, 1, 0, 1, …: every second difference is ±2, the median |Δ²| 2, so
+        // σ_n = 1.4826 · 2 / √6 = 1.210 538 (a white noise of SD σ has Var Δ² = 6σ²).
+        let alt: Vec<f64> = (0..11).map(|k| (k % 2) as f64).collect();
+        let got = noise_sd(&alt).unwrap();
+        assert!((got - 1.4826 * 2.0 / 6f64.sqrt()).abs() < 1e-15, "{got}");
+        assert!((got - 1.210_538).abs() < 1e-6, "{got}");
+        // The |Δ²| of 0, 1, 3, 6, 106, 406, 906 are 1, 1, 97, 200, 200: the median is the
+        // middle one, 97 (the large ones do not pull it as a mean would).
+        let r = [0.0, 1.0, 3.0, 6.0, 106.0, 406.0, 906.0];
+        let got = noise_sd(&r).unwrap();
+        assert!((got - 1.4826 * 97.0 / 6f64.sqrt()).abs() < 1e-12, "{got}");
+        // A straight line has no noise; three samples are the fewest.
+        assert_eq!(noise_sd(&[1.0, 2.0, 3.0]), Some(0.0));
+        assert_eq!(noise_sd(&[1.0, 2.0]), None);
+    }
 }
