@@ -319,6 +319,20 @@ mod tests {
     }
 
     #[test]
+    fn missing_noise_is_counted() {
+        // Noise on 3 of 5 points: 5 − 3 = 2 missing (not 5 + 3, nor the 5 of 5 of a run
+        // without any).
+        let noise = [Some(0.03), None, Some(0.03), Some(f64::NAN), Some(0.03)];
+        let r =
+            analyze_resolution(Axis::X, &run(&HALF, &[0.0, 0.2, 0.4, 0.6, 0.8], &noise)).unwrap();
+        assert_eq!(r.noise_sd_um, None);
+        assert_eq!(
+            r.warnings,
+            vec!["noise_sd_um: noise_sd_um.x missing or not finite at 2 of 5 points".to_string()]
+        );
+    }
+
+    #[test]
     fn missing_outputs_are_counted() {
         // Two of five points without x: 5 − 3 = 2 missing (not 5 / 3).
         let mut pts = run(&HALF, &[0.0; 5], &[None; 5]);
