@@ -112,6 +112,22 @@ pub(super) fn linear_start(y: &[f64], fs: f64, sigma: f64, w: f64) -> Option<SVe
     Some(SVector::<f64, 5>::from([abc[0], abc[1], abc[2], sigma, w]))
 }
 
+/// Whether the fit may step to `q`: a decaying ring (σ > 0) of a positive frequency
+/// below Nyquist (0 < ω < π·fs), every parameter finite.
+pub(super) fn admissible(q: &SVector<f64, 5>, fs: f64) -> bool {
+    q[3] > 0.0 && q[4] > 0.0 && q[4] < PI * fs && q.iter().all(|v| v.is_finite())
+}
+
+/// The stop rule after a step `delta` to `q` that lowered the residual sum of squares
+/// from `ss` to `sq`: the decay rate's step within 1e-10 and the frequency's within
+/// 1e-12 of their values (the frequency is known to far more digits), or a gain below
+/// 1e-14 of the sum (rounding).
+pub(super) fn converged(delta: &SVector<f64, 5>, q: &SVector<f64, 5>, ss: f64, sq: f64) -> bool {
+    let small_step = delta[3].abs() <= 1e-10 * q[3].abs() && delta[4].abs() <= 1e-12 * q[4].abs();
+    let small_gain = ss - sq <= 1e-14 * ss;
+    small_step || small_gain
+}
+
 /// Levenberg–Marquardt from (σ₀, ω₀) with the amplitudes and the offset from linear
 /// least squares. `None` when the problem is singular (no amplitude, under 5 samples).
 pub(super) fn levenberg_marquardt(y: &[f64], fs: f64, sigma0: f64, w0: f64) -> Option<Fit> {
@@ -129,21 +145,17 @@ pub(super) fn levenberg_marquardt(y: &[f64], fs: f64, sigma0: f64, w0: f64) -> O
             continue;
         };
         let q = p + delta;
-        let admissible =
-            q[3] > 0.0 && q[4] > 0.0 && q[4] < PI * fs && q.iter().all(|v| v.is_finite());
-        let sq = if admissible {
+        let sq = if admissible(&q, fs) {
             ssr(y, fs, &q)
         } else {
             f64::INFINITY
         };
         if sq < ss {
-            let small_step =
-                (delta[3].abs() <= 1e-10 * q[3].abs()) && (delta[4].abs() <= 1e-12 * q[4].abs());
-            let small_gain = ss - sq <= 1e-14 * ss;
+            let done = converged(&delta, &q, ss, sq);
             p = q;
             (jtj, jte, ss) = normal_equations(y, fs, &p);
             lambda = (lambda / 10.0).max(1e-12);
-            if small_step || small_gain {
+            if done {
                 break;
             }
         } else {

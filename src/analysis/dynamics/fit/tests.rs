@@ -317,3 +317,65 @@ fn with_few_samples_the_se_uses_one_degree_of_freedom_at_least() {
         close(se, want, 1e-6 * want, "SE(σ) with 1 dof");
     }
 }
+
+#[test]
+fn a_step_is_admissible_only_to_a_decaying_ring_below_nyquist() {
+    let fs = 1000.0;
+    let nyquist = PI * fs;
+    assert!(admissible(&p(1.0, -1.0, 0.5, 3.0, 60.0), fs));
+    assert!(admissible(&p(1.0, -1.0, 0.5, 1e-300, 1e-300), fs));
+    assert!(admissible(
+        &p(1.0, -1.0, 0.5, 3.0, nyquist * (1.0 - 1e-15)),
+        fs
+    ));
+    for (sigma, w) in [
+        (0.0, 60.0),
+        (-3.0, 60.0),
+        (3.0, 0.0),
+        (3.0, -60.0),
+        (3.0, nyquist),
+    ] {
+        assert!(
+            !admissible(&p(1.0, -1.0, 0.5, sigma, w), fs),
+            "σ {sigma}, ω {w}"
+        );
+    }
+    // Nyquist of another rate: 2000 Hz allows ω = 1.5·π·1000.
+    assert!(admissible(&p(1.0, -1.0, 0.5, 3.0, 1.5 * nyquist), 2.0 * fs));
+    assert!(!admissible(&p(1.0, -1.0, 0.5, 3.0, 1.5 * nyquist), fs));
+    for i in 0..5 {
+        let mut q = p(1.0, -1.0, 0.5, 3.0, 60.0);
+        q[i] = f64::NAN;
+        assert!(!admissible(&q, fs), "NaN p{i}");
+        q[i] = f64::INFINITY;
+        assert!(!admissible(&q, fs), "∞ p{i}");
+    }
+}
+
+#[test]
+fn the_stop_rule_at_each_of_its_limits() {
+    // q: σ = 4, ω = 2⁹ = 512 (so 1e-10·σ and 1e-12·ω are the limits on their steps);
+    // a gain of 1 from ss = 2 (far above 1e-14·ss), unless said.
+    let q = p(0.3, 0.2, 0.1, 4.0, 512.0);
+    let step = |ds: f64, dw: f64| SVector::<f64, 5>::from([1.0, 1.0, 1.0, ds, dw]);
+    let (lim_s, lim_w) = (1e-10 * 4.0, 1e-12 * 512.0);
+    assert!(converged(&step(lim_s, lim_w), &q, 2.0, 1.0));
+    assert!(converged(&step(-lim_s, -lim_w), &q, 2.0, 1.0));
+    assert!(!converged(&step(lim_s * 1.001, lim_w), &q, 2.0, 1.0));
+    assert!(!converged(&step(lim_s, lim_w * 1.001), &q, 2.0, 1.0));
+    assert!(!converged(&step(-lim_s * 1.001, 0.0), &q, 2.0, 1.0));
+    assert!(!converged(&step(0.0, -lim_w * 1.001), &q, 2.0, 1.0));
+    // The limits scale with the values: at σ = 8, ω = 1024 twice the steps pass.
+    let q2 = p(0.3, 0.2, 0.1, 8.0, 1024.0);
+    assert!(converged(&step(2.0 * lim_s, 2.0 * lim_w), &q2, 2.0, 1.0));
+    assert!(!converged(&step(2.0 * lim_s, 2.0 * lim_w), &q, 2.0, 1.0));
+    // A large step with a gain of at most 1e-14 of the sum stops too: ss = 1, the gain
+    // 2⁻⁴⁷ = 7.1e-15 ≤ 1e-14; 2⁻⁴⁶ = 1.42e-14 is not.
+    let big = step(1.0, 1.0);
+    assert!(converged(&big, &q, 1.0, 1.0 - 2f64.powi(-47)));
+    assert!(!converged(&big, &q, 1.0, 1.0 - 2f64.powi(-46)));
+    // At ss = 2⁴⁰ the same relative gains.
+    let s = 2f64.powi(40);
+    assert!(converged(&big, &q, s, s - 2f64.powi(-7)));
+    assert!(!converged(&big, &q, s, s - 2f64.powi(-6)));
+}
