@@ -7,12 +7,17 @@ use super::*;
 use nalgebra::{Complex, SMatrix, SVector};
 
 /// The converged least-squares fit: parameters `[a, b, c, σ, ω]` (time from the
-/// segment's first sample), residual sum of squares, standard error of σ, samples.
+/// segment's first sample), residual sum of squares, standard error of σ, samples, and
+/// the loop's passes.
 pub(super) struct Fit {
     pub(super) p: SVector<f64, 5>,
     pub(super) ssr: f64,
     pub(super) se_sigma: Option<f64>,
     pub(super) n: usize,
+    /// Passes of the Levenberg–Marquardt loop (steps tried, accepted or not): how the
+    /// tests see which rule ended it.
+    #[cfg_attr(not(test), allow(dead_code))]
+    pub(super) iterations: usize,
 }
 
 impl Fit {
@@ -112,6 +117,25 @@ pub(super) fn linear_start(y: &[f64], fs: f64, sigma: f64, w: f64) -> Option<SVe
     Some(SVector::<f64, 5>::from([abc[0], abc[1], abc[2], sigma, w]))
 }
 
+/// The [`scaled_step`] at the first damping from `lambda` up, ×10 a try, at which the
+/// scaled system is positive definite, and that damping; `None` past 1e10 (a parameter
+/// without influence, e.g. no amplitude, fails at every damping).
+pub(super) fn damped_step(
+    jtj: &SMatrix<f64, 5, 5>,
+    jte: &SVector<f64, 5>,
+    mut lambda: f64,
+) -> Option<(SVector<f64, 5>, f64)> {
+    loop {
+        if let Some(delta) = scaled_step(jtj, jte, lambda) {
+            return Some((delta, lambda));
+        }
+        lambda *= 10.0;
+        if lambda > 1e10 {
+            return None;
+        }
+    }
+}
+
 /// Whether the fit may step to `q`: a decaying ring (σ > 0) of a positive frequency
 /// below Nyquist (0 < ω < π·fs), every parameter finite.
 pub(super) fn admissible(q: &SVector<f64, 5>, fs: f64) -> bool {
@@ -134,16 +158,11 @@ pub(super) fn levenberg_marquardt(y: &[f64], fs: f64, sigma0: f64, w0: f64) -> O
     let mut p = linear_start(y, fs, sigma0, w0).filter(|_| y.len() >= 5)?;
     let (mut jtj, mut jte, mut ss) = normal_equations(y, fs, &p);
     let mut lambda = 1e-3;
+    let mut iterations = 0;
     for _ in 0..MAX_ITER {
-        let Some(delta) = scaled_step(&jtj, &jte, lambda) else {
-            // Not positive definite at this damping (or a parameter without influence,
-            // e.g. no amplitude): damp harder, give up past the cap.
-            lambda *= 10.0;
-            if lambda > 1e10 {
-                return None;
-            }
-            continue;
-        };
+        iterations += 1;
+        let (delta, damped) = damped_step(&jtj, &jte, lambda)?;
+        lambda = damped;
         let q = p + delta;
         let sq = if admissible(&q, fs) {
             ssr(y, fs, &q)
@@ -177,6 +196,7 @@ pub(super) fn levenberg_marquardt(y: &[f64], fs: f64, sigma0: f64, w0: f64) -> O
         ssr: ss,
         se_sigma,
         n: y.len(),
+        iterations,
     })
 }
 

@@ -605,6 +605,7 @@ mod tests {
             ssr,
             se_sigma: se,
             n,
+            iterations: 1,
         }
     }
 

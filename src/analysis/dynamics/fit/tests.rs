@@ -24,6 +24,7 @@ fn rms_is_the_root_of_the_mean_square_residual() {
         ssr: 8.0,
         se_sigma: None,
         n: 2,
+        iterations: 1,
     };
     assert_eq!(f.rms(), 2.0);
 }
@@ -378,4 +379,65 @@ fn the_stop_rule_at_each_of_its_limits() {
     let s = 2f64.powi(40);
     assert!(converged(&big, &q, s, s - 2f64.powi(-7)));
     assert!(!converged(&big, &q, s, s - 2f64.powi(-6)));
+}
+
+#[test]
+fn the_damping_grows_tenfold_until_the_system_is_definite() {
+    // Unit diagonal, so the scaled matrix is JᵀJ itself: rows 0 and 1 are [1, b; b, 1],
+    // positive definite with λI added exactly when 1 + λ > b.
+    let with = |b: f64| {
+        let mut jtj = SMatrix::<f64, 5, 5>::identity();
+        jtj[(0, 1)] = b;
+        jtj[(1, 0)] = b;
+        jtj
+    };
+    let jte = SVector::<f64, 5>::from([1.0, 0.0, 0.0, 0.0, 0.0]);
+    // b = 2.5: definite from λ > 1.5, so 1e-3, 1e-2, 0.1 and 1 fail, 10 is taken.
+    let (delta, lambda) = damped_step(&with(2.5), &jte, 1e-3).unwrap();
+    assert_eq!(lambda, 10.0);
+    assert_eq!(Some(delta), scaled_step(&with(2.5), &jte, 10.0));
+    // Already definite: the damping asked for.
+    assert_eq!(damped_step(&with(0.5), &jte, 1e-3).unwrap().1, 1e-3);
+    // b = 5e9: 1e9 fails and 1e-3·10¹³ = 1e10 exactly (checked) is the last damping
+    // tried; b = 2e10 needs more than the cap.
+    let mut top = 1e-3;
+    for _ in 0..13 {
+        top *= 10.0;
+    }
+    assert_eq!(top, 1e10);
+    assert_eq!(damped_step(&with(5e9), &jte, 1e-3).unwrap().1, 1e10);
+    assert_eq!(damped_step(&with(2e10), &jte, 1e-3), None);
+    // A zero diagonal fails at every damping.
+    let mut flat = SMatrix::<f64, 5, 5>::identity();
+    flat[(4, 4)] = 0.0;
+    assert_eq!(damped_step(&flat, &jte, 1e-3), None);
+}
+
+#[test]
+fn the_fit_ends_on_its_stop_rule_or_its_damping_cap_not_its_iteration_cap() {
+    // From the truth itself the first step is already below the stop rule's limits.
+    let q = p(1.5, -0.5, 0.25, 3.0, 60.0);
+    let fs = 500.0;
+    let y = signal(&q, fs, 400, &[]);
+    assert_eq!(
+        levenberg_marquardt(&y, fs, 3.0, 60.0).unwrap().iterations,
+        1
+    );
+    // From 10 % off, and with noise, a handful of passes.
+    assert!(levenberg_marquardt(&y, fs, 2.7, 66.0).unwrap().iterations <= 15);
+    let noisy = signal(&q, fs, 400, &noise(400, 0.2));
+    assert!(
+        levenberg_marquardt(&noisy, fs, 3.3, 63.0)
+            .unwrap()
+            .iterations
+            <= 15
+    );
+    // A growing ring drives σ toward 0, where every step past it is refused: the
+    // damping grows tenfold a refusal, and the fit ends when it passes 1e10, before
+    // MAX_ITER passes.
+    let g = p(1.5, -0.5, 0.25, -0.5, 60.0);
+    let y = signal(&g, fs, 400, &[]);
+    let f = levenberg_marquardt(&y, fs, 0.1, 60.0).unwrap();
+    assert!(f.iterations < MAX_ITER, "{} passes", f.iterations);
+    assert!(f.p[3] > 0.0 && f.p[3] < 1e-6, "σ {}", f.p[3]);
 }
