@@ -48,44 +48,55 @@ pub(super) fn dominant_frequency(r: &[f64], fs: f64) -> Option<f64> {
         .map(|(k, v)| v - first - slope * k as f64)
         .collect();
     let m = n.next_power_of_two();
-    let half = m / 2;
     let x = spectrum(&detrended, m);
-    let mut prefix = Vec::with_capacity(half + 1);
+    let power: Vec<f64> = x[..m / 2].iter().map(|xk| xk.norm_sqr()).collect();
+    most_prominent(&power).map(|k| k as f64 * fs / m as f64)
+}
+
+/// The bin `k ≥ 1` of `power` (bins `0..half`) whose power stands highest above its
+/// [`background`] (an infinite ratio over a zero background; the lowest such bin on a
+/// tie); bins of zero power and bins without a background are passed over.
+pub(super) fn most_prominent(power: &[f64]) -> Option<usize> {
+    let mut prefix = Vec::with_capacity(power.len() + 1);
     prefix.push(0.0);
     let mut acc = 0.0;
-    for xk in &x[..half] {
-        acc += xk.norm_sqr();
+    for p in power {
+        acc += p;
         prefix.push(acc);
     }
-    let band = |lo: usize, hi: usize| -> Option<f64> {
-        // Mean power over bins lo..=hi, when it holds at least two bins.
-        let hi = hi.min(half - 1);
-        (hi > lo).then(|| (prefix[hi + 1] - prefix[lo]) / (hi + 1 - lo) as f64)
-    };
     let mut best: Option<(usize, f64)> = None;
-    for (k, xk) in x.iter().enumerate().take(half).skip(1) {
-        let kf = k as f64;
-        let left = band((kf / 1.6).ceil() as usize, (kf / 1.3).floor() as usize);
-        let right = band((kf * 1.3).ceil() as usize, (kf * 1.6).floor() as usize);
-        let background = match (left, right) {
-            (Some(a), Some(b)) => a.min(b),
-            (Some(a), None) => a,
-            _ => continue,
+    for (k, &p) in power.iter().enumerate().skip(1) {
+        let Some(background) = background(&prefix, k) else {
+            continue;
         };
-        let p = xk.norm_sqr();
         if p <= 0.0 {
             continue;
         }
-        let ratio = if background > 0.0 {
-            p / background
-        } else {
-            f64::INFINITY
-        };
+        // Over a zero background the ratio is +∞ (p > 0): above any finite one.
+        let ratio = p / background;
         if best.is_none_or(|(_, b)| ratio > b) {
             best = Some((k, ratio));
         }
     }
-    best.map(|(k, _)| k as f64 * fs / m as f64)
+    best.map(|(k, _)| k)
+}
+
+/// The background of bin `k`: the lower of the mean powers over the bins
+/// `⌈k/1.6⌉..=⌊k/1.3⌋` and `⌈1.3k⌉..=⌊1.6k⌋` (the latter cut at the last bin), each
+/// when it holds at least two bins; the left one alone when the right one does not;
+/// `None` when the left one does not. `prefix[j]` is the power of bins `0..j`.
+pub(super) fn background(prefix: &[f64], k: usize) -> Option<f64> {
+    let last = prefix.len().checked_sub(2)?;
+    let band = |lo: usize, hi: usize| -> Option<f64> {
+        let hi = hi.min(last);
+        (hi > lo).then(|| (prefix[hi + 1] - prefix[lo]) / (hi + 1 - lo) as f64)
+    };
+    let kf = k as f64;
+    let left = band((kf / 1.6).ceil() as usize, (kf / 1.3).floor() as usize)?;
+    match band((kf * 1.3).ceil() as usize, (kf * 1.6).floor() as usize) {
+        Some(right) => Some(left.min(right)),
+        None => Some(left),
+    }
 }
 
 /// The start of the one-period window (`period` samples) over which the output

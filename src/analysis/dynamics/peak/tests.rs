@@ -197,3 +197,112 @@ fn the_envelope_is_read_only_while_it_stands_above_the_noise() {
     let short = ring(800, fs, 100.0, 230.0, 0.33, 0.0);
     assert_eq!(log_envelope_decay(&short, fs, 100.0, 16, 0.05), None);
 }
+
+fn prefix_of(power: &[f64]) -> Vec<f64> {
+    std::iter::once(0.0)
+        .chain(power.iter().scan(0.0, |acc, p| {
+            *acc += p;
+            Some(*acc)
+        }))
+        .collect()
+}
+
+#[test]
+fn the_background_by_hand() {
+    // Power p_j = j over 64 bins: a band lo..=hi has the mean (lo + hi) / 2.
+    let power: Vec<f64> = (0..64).map(|j| j as f64).collect();
+    let prefix = prefix_of(&power);
+    // k = 20: left ⌈12.5⌉..=⌊15.38⌋ = 13..=15 (mean 14), right 26..=32 (mean 29): 14.
+    assert_eq!(background(&prefix, 20), Some(14.0));
+    // k = 10: left ⌈6.25⌉..=⌊7.69⌋ = 7..=7, one bin: no background.
+    assert_eq!(background(&prefix, 10), None);
+    // k = 13: left 9..=10 (mean 9.5), right 17..=20 (18.5): 9.5.
+    assert_eq!(background(&prefix, 13), Some(9.5));
+    // k = 45: left 29..=34 (31.5); right ⌈58.5⌉ = 59..=⌊72⌋, cut at bin 63: 59..=63
+    // (mean 61): 31.5. k = 50: right 65..: beyond the last bin, the left alone,
+    // 32..=38 (35).
+    assert_eq!(background(&prefix, 45), Some(31.5));
+    assert_eq!(background(&prefix, 50), Some(35.0));
+    // k = 40: right 52..=63 (cut from 64; mean 57.5), left 25..=30 (27.5).
+    assert_eq!(background(&prefix, 40), Some(27.5));
+    // Decreasing power (p_j = 100 − j): the right band is the lower one. k = 20: left
+    // 13..=15 → 86, right 26..=32 → 71.
+    let down: Vec<f64> = (0..64).map(|j| 100.0 - j as f64).collect();
+    assert_eq!(background(&prefix_of(&down), 20), Some(71.0));
+    assert_eq!(background(&[], 3), None);
+    assert_eq!(background(&[0.0], 3), None);
+}
+
+#[test]
+fn the_background_of_every_bin_against_a_direct_sum() {
+    // The mean over each band summed term by term, for 1000 bins of pseudo-random power.
+    let mut s: u64 = 12_345;
+    let power: Vec<f64> = (0..1000)
+        .map(|_| {
+            s = s.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        })
+        .collect();
+    let prefix = prefix_of(&power);
+    let mean = |lo: usize, hi: usize| -> Option<f64> {
+        let hi = hi.min(999);
+        if hi <= lo {
+            return None;
+        }
+        Some(power[lo..=hi].iter().sum::<f64>() / (hi - lo + 1) as f64)
+    };
+    for k in 1..1000usize {
+        let left = mean((k * 10).div_ceil(16), k * 10 / 13);
+        let right = mean((k * 13).div_ceil(10), k * 16 / 10);
+        let want = match (left, right) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (Some(a), None) => Some(a),
+            _ => None,
+        };
+        let got = background(&prefix, k);
+        match (got, want) {
+            (Some(g), Some(w)) => assert!((g - w).abs() <= 1e-12 * w, "bin {k}: {g} vs {w}"),
+            _ => assert_eq!(got, want, "bin {k}"),
+        }
+    }
+}
+
+#[test]
+fn the_most_prominent_bin_by_hand() {
+    // Flat power 1 with a peak of 50 at bin 20: its ratio is 50, every other bin's ≤ 1
+    // (or about 1.05 beside the peak, whose band holds it: 1 / mean(…) < 1).
+    let mut power = vec![1.0; 64];
+    power[20] = 50.0;
+    assert_eq!(most_prominent(&power), Some(20));
+    // Two equal peaks (20 and 40, each over a flat background): the lower bin.
+    power[40] = 50.0;
+    assert_eq!(most_prominent(&power), Some(20));
+    // A peak over silence: a zero background, an infinite ratio.
+    let mut lone = vec![0.0; 64];
+    lone[30] = 1e-9;
+    assert_eq!(most_prominent(&lone), Some(30));
+    // …above any finite one: flat 1 up to bin 33 with the peak of 50 at 20, silence
+    // above. The bins whose right band lies in the silence win, not bin 20.
+    let mut edge = vec![0.0; 64];
+    edge[..34].fill(1.0);
+    edge[20] = 50.0;
+    let k = most_prominent(&edge).unwrap();
+    assert_eq!(background(&prefix_of(&edge), k), Some(0.0), "bin {k}");
+    assert_ne!(k, 20);
+    // Bin 0 (the mean) is never the answer; no power at all, none.
+    let mut dc = vec![1.0; 64];
+    dc[0] = 1e9;
+    assert_ne!(most_prominent(&dc), Some(0));
+    assert_eq!(most_prominent(&[0.0; 64]), None);
+    // A broad hump (a triangle of height 40 and half-width 15 bins about bin 20, over a
+    // floor of 1: 41 at its top, the strongest bin) and a narrow line of 30 at bin 100
+    // over the floor: the hump's ratios are at most 22.3 (bin 27, where its flank falls
+    // into a right band of floor), the line's 30.
+    let mut hump: Vec<f64> = (0..128)
+        .map(|j| 40.0 * (1.0 - (j as f64 - 20.0).abs() / 15.0).max(0.0) + 1.0)
+        .collect();
+    hump[100] = 30.0;
+    assert_eq!(most_prominent(&hump), Some(100));
+    hump[100] = 20.0;
+    assert_eq!(most_prominent(&hump), Some(27));
+}
