@@ -222,23 +222,52 @@ fn accept(fit: &Fit, fs: f64, noise: f64) -> Option<RingdownFit> {
 /// was found at.
 fn fit_from(r: &[f64], start: usize, fs: f64, f0: f64, noise: f64) -> Option<Fit> {
     let seg = r.get(start..)?;
-    if (seg.len() as f64) < MIN_CYCLES * fs / f0 || seg.len() < MIN_SAMPLES {
+    if !long_enough(seg.len(), fs, f0) {
         return None;
     }
     let f1 = spectral_peak(seg, fs, f0)?;
     let period1 = ((fs / f1).round() as usize).max(2);
-    let sigma0 = log_envelope_decay(seg, fs, f1, period1, noise)
+    let decay = log_envelope_decay(seg, fs, f1, period1, noise);
+    let s = start_of(seg.len(), fs, f1, decay)?;
+    levenberg_marquardt(&seg[..s.samples], fs, s.sigma0, s.w0)
+}
+
+/// Whether `n` samples at `fs` hold a ring of `f` Hz worth fitting: at least
+/// [`MIN_CYCLES`] periods and [`MIN_SAMPLES`] samples.
+fn long_enough(n: usize, fs: f64, f: f64) -> bool {
+    n as f64 >= MIN_CYCLES * fs / f && n >= MIN_SAMPLES
+}
+
+/// Where the least-squares fit starts (step 3 of the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Start {
+    /// Initial decay rate, 1/s.
+    sigma0: f64,
+    /// Initial damped angular frequency, rad/s.
+    w0: f64,
+    /// Samples of the segment the fit uses.
+    samples: usize,
+}
+
+/// The fit's start for a segment of `n` samples at `fs` whose spectral peak is `f1` Hz
+/// and whose log-envelope decay is `decay`: σ₀ the decay (ζ = 2 % without a positive
+/// finite one), ω₀ = 2π·f1, and the segment cut at [`FIT_TIME_CONSTANTS`] / σ₀ but kept
+/// to at least [`MIN_CYCLES`] periods plus a sample and [`MIN_SAMPLES`]; `None` when what
+/// is left holds fewer than [`MIN_CYCLES`] periods.
+fn start_of(n: usize, fs: f64, f1: f64, decay: Option<f64>) -> Option<Start> {
+    let sigma0 = decay
         .filter(|s| *s > 0.0 && s.is_finite())
         // No clean envelope: start from ζ = 2 % and let the fit decide.
         .unwrap_or(0.02 * 2.0 * PI * f1);
     let keep = ((FIT_TIME_CONSTANTS / sigma0 * fs).ceil() as usize)
         .max((MIN_CYCLES * fs / f1).ceil() as usize + 1)
         .max(MIN_SAMPLES);
-    let seg = &seg[..seg.len().min(keep)];
-    if (seg.len() as f64) < MIN_CYCLES * fs / f1 {
-        return None;
-    }
-    levenberg_marquardt(seg, fs, sigma0, 2.0 * PI * f1)
+    let samples = n.min(keep);
+    (samples as f64 >= MIN_CYCLES * fs / f1).then_some(Start {
+        sigma0,
+        w0: 2.0 * PI * f1,
+        samples,
+    })
 }
 
 /// A run's dynamics: `dynamics` in report v1.
@@ -789,5 +818,60 @@ mod tests {
         // A straight line has no noise; three samples are the fewest.
         assert_eq!(noise_sd(&[1.0, 2.0, 3.0]), Some(0.0));
         assert_eq!(noise_sd(&[1.0, 2.0]), None);
+    }
+
+    #[test]
+    fn a_segment_is_long_enough_for_three_periods_and_32_samples() {
+        // 1000 Hz: 3 periods of 60 Hz are 50 samples, of 100 Hz 30 (so 32 rule).
+        assert!(long_enough(50, 1000.0, 60.0));
+        assert!(!long_enough(49, 1000.0, 60.0));
+        assert!(long_enough(32, 1000.0, 100.0));
+        assert!(!long_enough(31, 1000.0, 100.0));
+        // 4000 Hz: 3 periods of 60 Hz are 200 samples.
+        assert!(long_enough(200, 4000.0, 60.0));
+        assert!(!long_enough(199, 4000.0, 60.0));
+    }
+
+    #[test]
+    fn the_fits_start_by_hand() {
+        let (fs, f1) = (1000.0, 100.0);
+        // σ₀ = 10/s: cut at 8/10 s = 800 samples.
+        let s = start_of(10_000, fs, f1, Some(10.0)).unwrap();
+        assert_eq!(s.samples, 800);
+        assert_eq!(s.sigma0, 10.0);
+        assert_eq!(s.w0, 2.0 * PI * 100.0);
+        // A shorter segment is used whole.
+        assert_eq!(start_of(500, fs, f1, Some(10.0)).unwrap().samples, 500);
+        // No decay, or none that is positive and finite: σ₀ = 0.02·2π·100 = 12.566/s,
+        // cut at ⌈8 / 12.566 · 1000⌉ = ⌈636.6⌉ = 637.
+        for d in [
+            None,
+            Some(0.0),
+            Some(-3.0),
+            Some(f64::NAN),
+            Some(f64::INFINITY),
+        ] {
+            let s = start_of(10_000, fs, f1, d).unwrap();
+            assert!((s.sigma0 - 0.04 * PI * 100.0).abs() < 1e-12, "{d:?}: {s:?}");
+            assert_eq!(s.samples, 637, "{d:?}");
+        }
+        // A fast decay (σ₀ = 1e4: 8/σ₀ is one sample): at least 32 samples, and at
+        // least ⌈3·1000/20⌉ + 1 = 151 for a 20 Hz ring.
+        assert_eq!(start_of(10_000, fs, f1, Some(1e4)).unwrap().samples, 32);
+        assert_eq!(start_of(10_000, fs, 20.0, Some(1e4)).unwrap().samples, 151);
+        // …and ⌈3·4000/300⌉ + 1 = 41 at 4 kS/s and 300 Hz (above the 32).
+        assert_eq!(
+            start_of(10_000, 4000.0, 300.0, Some(1e5)).unwrap().samples,
+            41
+        );
+        // Fewer than 3 periods left: 150 samples of 20 Hz at 1000 Hz (3 are 150: kept),
+        // 149 are not.
+        assert_eq!(start_of(150, fs, 20.0, Some(1e4)).unwrap().samples, 150);
+        assert_eq!(start_of(149, fs, 20.0, Some(1e4)), None);
+        // At 4 kS/s: 8/σ₀ of σ₀ = 10 is 3200 samples.
+        assert_eq!(
+            start_of(10_000, 4000.0, f1, Some(10.0)).unwrap().samples,
+            3200
+        );
     }
 }

@@ -129,22 +129,40 @@ pub(super) fn envelope_peak(r: &[f64], fs: f64, f_hz: f64, period: usize) -> Opt
 pub(super) fn spectral_peak(seg: &[f64], fs: f64, f_guess: f64) -> Option<f64> {
     let mean = seg.iter().sum::<f64>() / seg.len() as f64;
     let centred: Vec<f64> = seg.iter().map(|v| v - mean).collect();
-    let m = (4 * seg.len()).next_power_of_two();
+    let m = padded(seg.len());
     let x = spectrum(&centred, m);
     let bin = fs / m as f64;
-    let lo = ((0.8 * f_guess / bin).floor() as usize).max(1);
-    let hi = ((1.2 * f_guess / bin).ceil() as usize).min(m / 2 - 1);
+    let (lo, hi) = search_bins(m, bin, f_guess);
     let mag = |k: usize| x[k].norm();
     let k = (lo..=hi).max_by(|a, b| mag(*a).total_cmp(&mag(*b)))?;
-    let (a, b, c) = (mag(k - 1), mag(k), mag(k + 1));
+    let delta = vertex(mag(k - 1), mag(k), mag(k + 1));
+    let f = (k as f64 + delta) * bin;
+    (f > 0.0).then_some(f)
+}
+
+/// The zero-padded length of a segment of `n` samples: the power of two at or above
+/// `4n` (bins 4 × finer than the segment's own).
+pub(super) fn padded(n: usize) -> usize {
+    (4 * n).next_power_of_two()
+}
+
+/// The bins `lo..=hi` of an `m`-point spectrum (bins `bin` Hz apart) within −20 % and
+/// +20 % of `f_guess`, kept inside `1..=m/2 − 1` so that each has two neighbours.
+pub(super) fn search_bins(m: usize, bin: f64, f_guess: f64) -> (usize, usize) {
+    let lo = ((0.8 * f_guess / bin).floor() as usize).max(1);
+    let hi = ((1.2 * f_guess / bin).ceil() as usize).min(m / 2 - 1);
+    (lo, hi)
+}
+
+/// The vertex of the parabola through `(−1, a)`, `(0, b)`, `(1, c)`: `(a − c) / 2(a − 2b
+/// + c)`, within ±½; 0 when the three do not make a peak (`a − 2b + c ≥ 0`).
+pub(super) fn vertex(a: f64, b: f64, c: f64) -> f64 {
     let den = a - 2.0 * b + c;
-    let delta = if den < 0.0 {
+    if den < 0.0 {
         (0.5 * (a - c) / den).clamp(-0.5, 0.5)
     } else {
         0.0
-    };
-    let f = (k as f64 + delta) * bin;
-    (f > 0.0).then_some(f)
+    }
 }
 
 /// Initial decay rate σ, 1/s: the slope of ln(envelope) against time, the envelope

@@ -306,3 +306,38 @@ fn the_most_prominent_bin_by_hand() {
     hump[100] = 20.0;
     assert_eq!(most_prominent(&hump), Some(27));
 }
+
+#[test]
+fn padding_search_range_and_vertex_by_hand() {
+    assert_eq!(padded(256), 1024);
+    assert_eq!(padded(300), 2048);
+    assert_eq!(padded(1), 4);
+    // 1 Hz bins: 80..=120 about 100 Hz; 0.5 Hz bins: 160..=240.
+    assert_eq!(search_bins(1024, 1.0, 100.0), (80, 120));
+    assert_eq!(search_bins(1024, 0.5, 100.0), (160, 240));
+    // A guess near 0 starts at bin 1; one near Nyquist ends at bin 511 (of 512).
+    assert_eq!(search_bins(1024, 1.0, 0.5), (1, 1));
+    assert_eq!(search_bins(1024, 1.0, 512.0), (409, 511));
+    // The parabola through (−1, 1), (0, 4), (1, 3) is −2x² + x + 4: vertex at x = 1/4.
+    assert_eq!(vertex(1.0, 4.0, 3.0), 0.25);
+    assert_eq!(vertex(3.0, 4.0, 1.0), -0.25);
+    // Beyond half a bin it is clamped: (0, 1, 1) gives ½, (0, 1, 1.5) 3/2 → ½.
+    assert_eq!(vertex(0.0, 1.0, 1.0), 0.5);
+    assert_eq!(vertex(0.0, 1.0, 1.5), 0.5);
+    assert_eq!(vertex(1.5, 1.0, 0.0), -0.5);
+    // Flat (a − 2b + c = 0) or a valley: no offset.
+    assert_eq!(vertex(2.0, 2.0, 2.0), 0.0);
+    assert_eq!(vertex(1.0, 2.0, 3.0), 0.0);
+    assert_eq!(vertex(3.0, 1.0, 3.0), 0.0);
+}
+
+#[test]
+fn the_spectral_peak_search_ends_below_nyquist() {
+    // ±1 alternating (fs/2 = 512 Hz): its peak is at bin m/2, outside the search range,
+    // which ends at 511 (whose neighbour 512 exists).
+    let alt: Vec<f64> = (0..256)
+        .map(|k| if k % 2 == 0 { 1.0 } else { -1.0 })
+        .collect();
+    let f = spectral_peak(&alt, 1024.0, 500.0).unwrap();
+    assert!(f <= 511.5, "{f}");
+}
