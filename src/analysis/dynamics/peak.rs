@@ -136,8 +136,8 @@ pub(super) fn spectral_peak(seg: &[f64], fs: f64, f_guess: f64) -> Option<f64> {
     let mag = |k: usize| x[k].norm();
     let k = (lo..=hi).max_by(|a, b| mag(*a).total_cmp(&mag(*b)))?;
     let delta = vertex(mag(k - 1), mag(k), mag(k + 1));
-    let f = (k as f64 + delta) * bin;
-    (f > 0.0).then_some(f)
+    // Positive: k ≥ 1 and the vertex is within ±½ of it.
+    Some((k as f64 + delta) * bin)
 }
 
 /// The zero-padded length of a segment of `n` samples: the power of two at or above
@@ -175,16 +175,7 @@ pub(super) fn log_envelope_decay(
     period: usize,
     noise: f64,
 ) -> Option<f64> {
-    let step = (period / 2).max(1);
-    let d = demodulate(seg, fs, f_hz);
-    let mut env: Vec<(f64, f64)> = Vec::new();
-    let mut k = period;
-    while k <= seg.len() {
-        let s: Complex<f64> = d[k - period..k].iter().sum();
-        let t = (k as f64 - period as f64 / 2.0) / fs;
-        env.push((t, 2.0 * s.norm() / period as f64));
-        k += step;
-    }
+    let env = envelope(seg, fs, f_hz, period);
     let peak = env.iter().map(|e| e.1).fold(0.0, f64::max);
     let floor = (8.0 * 2.0 * noise / (period as f64).sqrt()).max(1e-9 * peak);
     let reg: Regression = env
@@ -196,6 +187,23 @@ pub(super) fn log_envelope_decay(
         return None;
     }
     reg.slope().map(|s| -s)
+}
+
+/// The one-period envelope of `seg` at `f_hz` every half period (`period` samples a
+/// period): `(t, 2·abs(Σ d)/period)` over the windows of `period` demodulated samples `d`
+/// ending at `period`, `period + period/2`, …, with `t` the window's middle, s.
+pub(super) fn envelope(seg: &[f64], fs: f64, f_hz: f64, period: usize) -> Vec<(f64, f64)> {
+    let step = (period / 2).max(1);
+    let d = demodulate(seg, fs, f_hz);
+    let mut env: Vec<(f64, f64)> = Vec::new();
+    let mut k = period;
+    while k <= seg.len() {
+        let s: Complex<f64> = d[k - period..k].iter().sum();
+        let t = (k as f64 - period as f64 / 2.0) / fs;
+        env.push((t, 2.0 * s.norm() / period as f64));
+        k += step;
+    }
+    env
 }
 
 /// `r_k·e^(−2πi f k/fs)`: `r` demodulated at `f_hz`.

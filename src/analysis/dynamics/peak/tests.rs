@@ -341,3 +341,30 @@ fn the_spectral_peak_search_ends_below_nyquist() {
     let f = spectral_peak(&alt, 1024.0, 500.0).unwrap();
     assert!(f <= 511.5, "{f}");
 }
+
+#[test]
+fn the_envelope_is_read_every_half_period_at_the_windows_middle() {
+    // cos(2πk/8) at 800 Hz (100 Hz, period 8): over a whole period its demodulated sum is
+    // 8/2 = 4 (the double-frequency part cancels), so every envelope value is 2·4/8 = 1.
+    // 40 samples: windows ending at 8, 12, …, 40 (9 of them), middles at 4, 8, …, 36
+    // samples = 5, 10, …, 45 ms.
+    let fs = 800.0;
+    let seg = ring(40, fs, 100.0, 0.0, 1.0, 0.0);
+    let env = envelope(&seg, fs, 100.0, 8);
+    assert_eq!(env.len(), 9);
+    for (i, (t, e)) in env.iter().enumerate() {
+        close(*t, (4 * (i + 1)) as f64 / fs, 1e-15, &format!("t{i}"));
+        close(*e, 1.0, 1e-12, &format!("e{i}"));
+    }
+    // An amplitude of 3: 3 everywhere. A period of 3 samples: every sample (⌊3/2⌋ = 1),
+    // the middles at 1.5, 2.5, … samples.
+    let env = envelope(&ring(40, fs, 100.0, 0.0, 3.0, 0.0), fs, 100.0, 8);
+    assert!(env.iter().all(|(_, e)| (e - 3.0).abs() < 1e-12));
+    let env = envelope(&[1.0; 6], fs, 100.0, 3);
+    assert_eq!(env.len(), 4);
+    for ((t, _), want) in env.iter().zip([1.5, 2.5, 3.5, 4.5]) {
+        close(t * fs, want, 1e-12, "t of period 3");
+    }
+    // Shorter than a period: nothing.
+    assert!(envelope(&seg[..7], fs, 100.0, 8).is_empty());
+}
