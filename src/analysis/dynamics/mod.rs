@@ -722,6 +722,10 @@ mod tests {
         let w8 = 0.75 * PI * fs;
         assert!(ok(&a_fit(1.0, 3.0, w8, 8e-18, Some(0.3), 8), 0.0));
         assert!(!ok(&a_fit(1.0, 3.0, w8, 8e-18 * 1.01, Some(0.3), 8), 0.0));
+        // The bound is relative to the amplitude: 1e-9 · 2 = 2e-9 µm passes an rms of
+        // 1.5e-9 (ssr = 8 · 2.25e-18), and 1e-9 · 0.5 does not.
+        assert!(ok(&a_fit(2.0, 3.0, w8, 1.8e-17, Some(0.3), 8), 0.0));
+        assert!(!ok(&a_fit(0.5, 3.0, w8, 1.8e-17, Some(0.3), 8), 0.0));
         // SE(σ) ≤ 0.25 σ: σ = 4, SE 1 (exact); none without an SE.
         assert!(ok(&a_fit(1.0, 4.0, wd, ssr, Some(1.0), 1024), noise));
         assert!(!ok(

@@ -368,3 +368,20 @@ fn the_envelope_is_read_every_half_period_at_the_windows_middle() {
     // Shorter than a period: nothing.
     assert!(envelope(&seg[..7], fs, 100.0, 8).is_empty());
 }
+
+#[test]
+fn without_noise_the_envelope_is_read_down_to_a_billionth_of_its_peak() {
+    // A ring of 1e3 decaying at σ = 92/s over 1 s on an offset of 1e6: a whole period
+    // of the offset demodulates to 0 but for rounding, about 1e6 · 16 · 1e-16 ≈ 1e-9
+    // of envelope; the ring falls below that after 0.3 s. With no noise the floor is
+    // 1e-9 of the peak (1e-6 here), above the rounding: the log of what is read is a
+    // straight line of slope −σ. Read down to an absolute 1e-12, the flat rounding
+    // tail would bend it.
+    let fs = 1600.0;
+    let seg: Vec<f64> = ring(1600, fs, 100.0, 92.0, 1e3, 0.4)
+        .iter()
+        .map(|v| v + 1e6)
+        .collect();
+    let s = log_envelope_decay(&seg, fs, 100.0, 16, 0.0).unwrap();
+    close(s, 92.0, 0.1, "σ of a ring that decays into the rounding");
+}
