@@ -385,3 +385,16 @@ fn without_noise_the_envelope_is_read_down_to_a_billionth_of_its_peak() {
     let s = log_envelope_decay(&seg, fs, 100.0, 16, 0.0).unwrap();
     close(s, 92.0, 0.1, "σ of a ring that decays into the rounding");
 }
+
+#[test]
+fn three_envelope_points_are_the_fewest_that_give_a_decay() {
+    // Period 16, read every 8 samples: 32 samples give windows ending at 16, 24, 32
+    // (3 points, a slope), 24 samples two (none).
+    let fs = 1600.0;
+    let seg = ring(32, fs, 100.0, 30.0, 2.0, 0.9);
+    assert_eq!(envelope(&seg, fs, 100.0, 16).len(), 3);
+    let s = log_envelope_decay(&seg, fs, 100.0, 16, 0.0).unwrap();
+    close(s, 30.0, 3.0, "σ from 3 points");
+    assert_eq!(envelope(&seg[..24], fs, 100.0, 16).len(), 2);
+    assert_eq!(log_envelope_decay(&seg[..24], fs, 100.0, 16, 0.0), None);
+}
