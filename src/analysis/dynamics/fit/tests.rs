@@ -441,3 +441,19 @@ fn the_fit_ends_on_its_stop_rule_or_its_damping_cap_not_its_iteration_cap() {
     assert!(f.iterations < MAX_ITER, "{} passes", f.iterations);
     assert!(f.p[3] > 0.0 && f.p[3] < 1e-6, "σ {}", f.p[3]);
 }
+
+#[test]
+fn a_fit_whose_every_step_is_refused_ends_when_the_damping_passes_1e10() {
+    // A growing ring (σ = −0.5/s) from σ₀ = 1e-300: every step wants σ < 0 and leaves
+    // σ₀ + δσ < 0 (δσ is far larger than 1e-300 at any damping here), so every step is
+    // refused and the damping goes 1e-3 → 1e-2 → … The pass that refuses at 1e-3 · 10¹³
+    // = 1e10 exactly (checked in `the_damping_grows_tenfold_until_the_system_is_definite`)
+    // continues; the next, at 1e11, ends the fit: 14 passes, at the start.
+    let g = p(1.5, -0.5, 0.25, -0.5, 60.0);
+    let fs = 500.0;
+    let y = signal(&g, fs, 400, &[]);
+    let f = levenberg_marquardt(&y, fs, 1e-300, 60.0).unwrap();
+    assert_eq!(f.iterations, 14);
+    assert_eq!(f.p[3], 1e-300);
+    assert_eq!(f.p[4], 60.0);
+}
