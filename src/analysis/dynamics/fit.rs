@@ -1,5 +1,5 @@
 //! The fit: the damped-sinusoid model with its gradient, and Levenberg–Marquardt from a
-//! linear start (step 3 of the [module docs](super)); the standard errors of the
+//! linear start (step 4 of the [module docs](super)); the standard errors of the
 //! parameters come from the normal equations at the optimum.
 
 use super::phasor::Phasor;
