@@ -105,21 +105,10 @@ fn span(lo: f64, hi: f64) -> SensorSpan {
 #[test]
 fn run_budget_rows_enter_as_the_model_says() {
     // x = 0.3·input + a zig-zag of ±0.1 µm, 11 points over 100 µm of input.
-    let points: Vec<Point> = (0..11)
-        .map(|i| {
-            let inp = 10.0 * i as f64;
-            point(i, inp, 0.3 * inp + if i % 2 == 0 { 0.1 } else { -0.1 })
-        })
-        .collect();
+    let points = ramp(11);
     let stats = analyze_run(Axis::X, &points);
     let inst = default_instruments();
-    let inp = RunInputs {
-        axis: Axis::X,
-        points: &points,
-        output: Some(span(150.0, 180.0)),
-        input: Some(span(60.0, 160.0)),
-        duration_s: Some(20.0),
-    };
+    let inp = inputs(&points);
     let u = run_uncertainty(&inp, &stats, &inst, "test");
     let r = u.ratio.unwrap();
     let b = stats.ratio.slope.unwrap();
@@ -227,6 +216,18 @@ fn ramp(n: u64) -> Vec<Point> {
         .collect()
 }
 
+/// The x run's inputs: output readings 150..180 µm and input readings 60..160 µm of
+/// the 500 µm sensors (mid-range 250), over 20 s.
+fn inputs(points: &[Point]) -> RunInputs<'_> {
+    RunInputs {
+        axis: Axis::X,
+        points,
+        output: Some(span(150.0, 180.0)),
+        input: Some(span(60.0, 160.0)),
+        duration_s: Some(20.0),
+    }
+}
+
 fn row<'a>(b: &'a Budget, prefix: &str) -> &'a Row {
     b.rows
         .iter()
@@ -242,11 +243,8 @@ fn nonlinearity_takes_the_reading_farthest_from_mid_range_on_either_side() {
     // The high end farther: max(|150 − 250|, |380 − 250|) / 250 = 130 / 250 = 0.52,
     // a = 4 · 0.001 · 0.52 = 0.00208.
     let inp = RunInputs {
-        axis: Axis::X,
-        points: &points,
         output: Some(span(150.0, 380.0)),
-        input: Some(span(60.0, 160.0)),
-        duration_s: Some(20.0),
+        ..inputs(&points)
     };
     let u = run_uncertainty(&inp, &stats, &inst, "test");
     let r = u.ratio.unwrap();
@@ -260,13 +258,7 @@ fn every_sensitivity_has_the_sign_of_the_model() {
     let points = ramp(11);
     let stats = analyze_run(Axis::X, &points);
     let inst = default_instruments();
-    let inp = RunInputs {
-        axis: Axis::X,
-        points: &points,
-        output: Some(span(150.0, 180.0)),
-        input: Some(span(60.0, 160.0)),
-        duration_s: Some(20.0),
-    };
+    let inp = inputs(&points);
     let u = run_uncertainty(&inp, &stats, &inst, "test");
     let r = u.ratio.unwrap();
     let b = stats.ratio.slope.unwrap();
@@ -307,11 +299,8 @@ fn drift_of_an_unknown_or_impossible_duration_is_a_note_once_per_sensor() {
     let inst = default_instruments();
     for d in [None, Some(-1.0), Some(f64::NAN), Some(f64::INFINITY)] {
         let inp = RunInputs {
-            axis: Axis::X,
-            points: &points,
-            output: Some(span(150.0, 180.0)),
-            input: Some(span(60.0, 160.0)),
             duration_s: d,
+            ..inputs(&points)
         };
         let u = run_uncertainty(&inp, &stats, &inst, "test");
         let r = u.ratio.as_ref().unwrap();
@@ -332,11 +321,9 @@ fn drift_of_an_unknown_or_impossible_duration_is_a_note_once_per_sensor() {
     }
     // A run of no duration at all (0 s) budgets a drift of 0.
     let inp = RunInputs {
-        axis: Axis::X,
-        points: &points,
-        output: Some(span(150.0, 180.0)),
         input: None,
         duration_s: Some(0.0),
+        ..inputs(&points)
     };
     let u = run_uncertainty(&inp, &stats, &inst, "test");
     assert_eq!(
@@ -353,11 +340,8 @@ fn a_ratio_without_an_input_stroke_has_no_budget_and_says_why() {
         let mut stats = analyze_run(Axis::X, &points);
         stats.stroke_um.input = Some(s_in);
         let inp = RunInputs {
-            axis: Axis::X,
-            points: &points,
-            output: Some(span(150.0, 180.0)),
             input: None,
-            duration_s: Some(20.0),
+            ..inputs(&points)
         };
         let u = run_uncertainty(&inp, &stats, &inst, "test");
         assert_eq!(u.ratio, None, "s_in {s_in}");
