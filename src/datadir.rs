@@ -199,9 +199,34 @@ pub fn try_lock_writer(file: &File) -> std::io::Result<bool> {
 /// then renamed over `path`. A reader, or a second process writing the same file, sees
 /// the old file or one of the new ones, never a mixture or half of one; a crash leaves
 /// the old file (and perhaps a `.tmp` beside it), never a truncated one.
+///
+/// Only a regular file (or a new path) is replaced so. A path that is something else
+/// (`/dev/null`, `/dev/stdout`, a FIFO a script reads, a socket) is written in place:
+/// renaming over it would swap the device for a plain file, for every program on the
+/// machine (run as root, `--out /dev/null` once did exactly that). A symbolic link
+/// keeps being a link: the file it points to is the one replaced.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     use std::sync::atomic::{AtomicU64, Ordering};
     static NEXT: AtomicU64 = AtomicU64::new(0);
+    let resolved;
+    let path = match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => {
+            if std::fs::symlink_metadata(path)?.file_type().is_symlink() {
+                resolved = std::fs::canonicalize(path)?;
+                resolved.as_path()
+            } else {
+                path
+            }
+        }
+        // A directory is refused by the rename below, as before.
+        Ok(m) if m.is_dir() => path,
+        Ok(_) => {
+            let mut f = OpenOptions::new().write(true).open(path)?;
+            return f.write_all(bytes).and_then(|()| f.flush());
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => path,
+        Err(e) => return Err(e),
+    };
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -240,6 +265,56 @@ mod tests {
         std::fs::create_dir(&sub).unwrap();
         assert!(write_atomic(&sub, b"x").is_err());
         assert!(sub.is_dir());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+    }
+
+    /// A path that is not a regular file is written in place, and stays what it was: a
+    /// FIFO here (the same kind of node as `/dev/null`, a character device, which a
+    /// test cannot make without root). Before the fix, the rename made it a plain file.
+    #[cfg(unix)]
+    #[test]
+    fn a_fifo_or_device_is_written_in_place_not_replaced() {
+        use std::os::unix::fs::FileTypeExt;
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("pipe");
+        let st = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap();
+        assert!(st.success());
+        // The reader is opened first, non-blocking, so that the write finds it and a
+        // regression fails here rather than hanging.
+        use std::os::unix::fs::OpenOptionsExt;
+        let mut reader = OpenOptions::new()
+            .read(true)
+            .custom_flags(libc::O_NONBLOCK)
+            .open(&fifo)
+            .unwrap();
+        write_atomic(&fifo, b"report text").unwrap();
+        let t = std::fs::symlink_metadata(&fifo).unwrap().file_type();
+        assert!(t.is_fifo(), "{t:?}");
+        let mut got = Vec::new();
+        reader.read_to_end(&mut got).unwrap();
+        assert_eq!(got, b"report text");
+        // Nothing was left beside it.
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    /// A symbolic link stays a link; the file it points to gets the new text.
+    #[cfg(unix)]
+    #[test]
+    fn a_symlink_stays_a_link_and_its_target_is_replaced() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("real.json");
+        std::fs::write(&target, "old").unwrap();
+        let link = dir.path().join("latest.json");
+        std::os::unix::fs::symlink(&target, &link).unwrap();
+        write_atomic(&link, b"new").unwrap();
+        assert!(std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(std::fs::read_to_string(&target).unwrap(), "new");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
     }
 
