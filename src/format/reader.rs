@@ -8,6 +8,7 @@
 //! `/session` first. A gap in a channel's samples is not an error: it is recorded in
 //! [`FrameReader::gaps`] and the consumer decides (the aligner drops points that touch it).
 
+mod block;
 mod decode;
 mod errors;
 mod indexed;

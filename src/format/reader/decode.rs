@@ -6,7 +6,6 @@ use super::{FrameReader, CLOCK_TOLERANCE, MAX_SAMPLE_RATE_HZ, SAMPLES_AHEAD_S, S
 use crate::format::schemas::TopicKind;
 use crate::format::{decode_json, FormatError};
 use crate::model::{Frame, SampleBlock, Session};
-use prost::Message as _;
 use std::io::Read;
 
 impl<R: Read> FrameReader<R> {
@@ -79,14 +78,13 @@ impl<R: Read> FrameReader<R> {
                 Frame::Session { log_time, session }
             }
             TopicKind::Daq(n) => {
-                let block =
-                    SampleBlock::decode(&msg.data[..]).map_err(|e| FormatError::Protobuf {
-                        path: self.path.clone(),
-                        topic: topic.clone(),
-                        field: "(message)".into(),
-                        log_time,
-                        detail: e.to_string(),
-                    })?;
+                let block = super::block::decode(&msg.data).map_err(|e| FormatError::Protobuf {
+                    path: self.path.clone(),
+                    topic: topic.clone(),
+                    field: "(message)".into(),
+                    log_time,
+                    detail: e.to_string(),
+                })?;
                 if block.channel != n {
                     return Err(FormatError::Protobuf {
                         path: self.path.clone(),
