@@ -11,7 +11,7 @@ use crate::model::{fmt_time_ns, Level};
 impl Aligner {
     /// Resolves the active command because the next one started at `next_ns`
     /// (`None`: end of data), keeping what fits before it.
-    pub(super) fn close(&mut self, mut a: Active, next_ns: Option<u64>, t: u64) {
+    pub(super) fn close(&mut self, a: &mut Active, next_ns: Option<u64>, t: u64) {
         match a.phase {
             Phase::Settling => {
                 let why = match next_ns {
@@ -119,7 +119,7 @@ impl Aligner {
         })
     }
 
-    pub(super) fn emit(&mut self, a: Active) {
+    pub(super) fn emit(&mut self, a: &mut Active) {
         let Phase::Capturing { start_k, start_ns } = a.phase else {
             return;
         };
@@ -186,7 +186,7 @@ impl Aligner {
         };
         self.out.push(Output::Point(Captured {
             settle_s: ((window_start_ns - a.command_ns as f64) * 1e-9).max(0.0),
-            command: a.command,
+            command: a.command.clone(),
             command_ns: a.command_ns,
             window_start_ns: window_start_ns.max(0.0) as u64,
             first_sample: start_k,

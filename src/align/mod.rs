@@ -233,6 +233,8 @@ pub struct Aligner {
     idle_rows: u64,
     /// Hand ring-downs out as [`PendingFit`]s instead of fitting them.
     defer_fits: bool,
+    /// The last resolved command's state, whose buffers the next command reuses.
+    spare: Option<Box<Active>>,
 }
 
 impl Aligner {
@@ -284,6 +286,7 @@ impl Aligner {
             unknown_reported: Vec::new(),
             idle_rows: 0,
             defer_fits: false,
+            spare: None,
         }
     }
 
@@ -411,8 +414,8 @@ impl Aligner {
             .host_time(self.next_row)
             .map(|t| t as u64)
             .unwrap_or(0);
-        if let Some(a) = self.active.take() {
-            self.close(*a, None, end_ns);
+        if let Some(mut a) = self.active.take() {
+            self.close(&mut a, None, end_ns);
         }
         while let Some((t, c)) = self.pending.pop_front() {
             let msg = format!(
@@ -561,8 +564,9 @@ impl Aligner {
             let Some((tc, cmd)) = self.pending.pop_front() else {
                 break;
             };
-            if let Some(a) = self.active.take() {
-                self.close(*a, Some(tc), tc);
+            if let Some(mut a) = self.active.take() {
+                self.close(&mut a, Some(tc), tc);
+                self.spare = Some(a);
             }
             let commanded = cmd.commanded_input_um(self.session.screw.pitch_um);
             let change = commanded - self.prev_commanded_um;
@@ -577,28 +581,65 @@ impl Aligner {
                     need: change.abs() * settle::MOTION_FRACTION,
                 },
             );
-            self.active = Some(Box::new(Active {
+            // The last command's buffers, emptied, when there is one: at full rate a
+            // window and its ring-down are megabytes, and growing them anew for every
+            // command cost reallocations, copies and page faults on this thread.
+            let mut a = self.spare.take().unwrap_or_else(|| {
+                let w = self.window_n as usize;
+                let g = (self.config.guard_s * self.session.daq.sample_rate_hz).ceil() as usize;
+                Box::new(Active {
+                    motion: None,
+                    command: cmd.clone(),
+                    command_ns: 0,
+                    role_slot,
+                    phase: Phase::Settling,
+                    smooth: VecDeque::with_capacity(self.smooth_n + 1),
+                    smooth_sum: 0.0,
+                    dwell_max: VecDeque::new(),
+                    dwell_min: VecDeque::new(),
+                    diffs: VecDeque::with_capacity(self.dwell_n as usize + 1),
+                    diff_sum: 0.0,
+                    last_raw: None,
+                    dwell_from: 0,
+                    rows: Vec::with_capacity(w + g + 1),
+                    row_ns: Vec::with_capacity(w + g + 1),
+                    spoiled: None,
+                    transient: VecDeque::with_capacity(self.transient_n + 2 * w + 1),
+                    band: 0.0,
+                    cap_max: f64::NEG_INFINITY,
+                    cap_min: f64::INFINITY,
+                })
+            });
+            a.smooth.clear();
+            a.dwell_max.clear();
+            a.dwell_min.clear();
+            a.diffs.clear();
+            a.rows.clear();
+            a.row_ns.clear();
+            a.transient.clear();
+            *a = Active {
                 motion,
                 command: cmd,
                 command_ns: tc,
                 role_slot,
                 phase: Phase::Settling,
-                smooth: VecDeque::with_capacity(self.smooth_n),
+                smooth: std::mem::take(&mut a.smooth),
                 smooth_sum: 0.0,
-                dwell_max: VecDeque::new(),
-                dwell_min: VecDeque::new(),
-                diffs: VecDeque::new(),
+                dwell_max: std::mem::take(&mut a.dwell_max),
+                dwell_min: std::mem::take(&mut a.dwell_min),
+                diffs: std::mem::take(&mut a.diffs),
                 diff_sum: 0.0,
                 last_raw: None,
                 dwell_from: k + self.dwell_n + self.smooth_n as u64,
-                rows: Vec::new(),
-                row_ns: Vec::new(),
+                rows: std::mem::take(&mut a.rows),
+                row_ns: std::mem::take(&mut a.row_ns),
                 spoiled: None,
-                transient: VecDeque::with_capacity(self.transient_n),
+                transient: std::mem::take(&mut a.transient),
                 band: 0.0,
                 cap_max: f64::NEG_INFINITY,
                 cap_min: f64::INFINITY,
-            }));
+            };
+            self.active = Some(a);
             self.gap_reported.iter_mut().for_each(|g| *g = false);
         }
         if let Some((ci, is_gap)) = bad {
@@ -639,9 +680,12 @@ impl Aligner {
                     a.row_ns.push(t);
                     let n = k - start_k + 1;
                     // The window is final once `guard_s` more has passed with no new command.
-                    let guard = (self.config.guard_s * 1e9 / self.clock.ns_per_sample().max(1.0))
-                        .round() as u64;
-                    if n < self.window_n + guard {
+                    // (The guard in samples is worked out only once the window is full.)
+                    if n < self.window_n
+                        || n < self.window_n
+                            + (self.config.guard_s * 1e9 / self.clock.ns_per_sample().max(1.0))
+                                .round() as u64
+                    {
                         true
                     } else if a.spoiled.is_none() && self.unsteady(&a.rows).is_some() {
                         // Another channel stepped inside the window although the output
@@ -660,10 +704,13 @@ impl Aligner {
         };
         if keep {
             self.active = Some(a);
-        } else if matches!(a.phase, Phase::Capturing { .. }) {
-            a.rows.truncate(self.window_n as usize);
-            a.row_ns.truncate(self.window_n as usize);
-            self.emit(*a);
+        } else {
+            if matches!(a.phase, Phase::Capturing { .. }) {
+                a.rows.truncate(self.window_n as usize);
+                a.row_ns.truncate(self.window_n as usize);
+                self.emit(&mut a);
+            }
+            self.spare = Some(a);
         }
     }
 
