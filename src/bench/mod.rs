@@ -14,7 +14,8 @@
 //!   numpy peer (`benches/peer_numpy.py`, when Python and numpy are there; not on the long
 //!   file, whose arrays would take gigabytes in numpy); then the peak RSS of a
 //!   `stagecal replay` child process on the long recording and on a 10-second one; then
-//!   several recordings replayed on one worker thread and on two.
+//!   the nightly report (`nightly::generate`, every format written) of 20 recordings,
+//!   with the process confined to one core and then on all of them.
 //! - `bench coverage` (`coverage.rs`): how often the ratio's regression CI and GUM
 //!   expanded interval contain the twin's true ratio over N seeds, with and without
 //!   the twin's instrument errors.
@@ -77,7 +78,8 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 4)]
         viewers: usize,
     },
-    /// Replay throughput against the bare decode loop, peak RSS, and 2-core scaling.
+    /// Replay throughput against the bare decode loop, peak RSS, and the nightly report on
+    /// one core and on all.
     Replay {
         /// Length of the big recording, s (600 = 10 minutes, about 300 M samples).
         #[arg(long, default_value_t = 600.0)]
@@ -85,11 +87,12 @@ pub enum BenchCommand {
         /// Length of the small recording for the memory comparison, s.
         #[arg(long, default_value_t = 10.0)]
         short_seconds: f64,
-        /// Recordings replayed at once for the scaling figure.
-        #[arg(long, default_value_t = 4)]
+        /// Recordings in the nightly report timed on one core and on all.
+        #[arg(long, default_value_t = 20)]
         files: usize,
-        /// Length of each of those, s.
-        #[arg(long, default_value_t = 60.0)]
+        /// Length asked of each of those, s (the throughput twin holds each of its
+        /// commands at least 0.5 s, so short ones come out longer).
+        #[arg(long, default_value_t = 15.0)]
         scaling_seconds: f64,
         /// Where to write the recordings (default: a temporary directory).
         #[arg(long)]
@@ -586,27 +589,58 @@ fn bench_replay(
         rss_small as f64 / 1024.0,
         (rss_big as f64 - rss_small as f64) / 1024.0
     );
-    let mut paths = Vec::new();
+    // The nightly report itself (`stagecal report`'s job: find the period's recordings,
+    // replay them, store the runs, write every format), each time into a new data
+    // directory so that no run comes from the store.
+    let recordings = dir.join("nightly-recordings");
+    std::fs::create_dir_all(&recordings)?;
+    let (mut samples, mut sim_seconds) = (0, 0.0);
     for i in 0..files {
-        let p = dir.join(format!("bench-replay-scale-{i}.mcap"));
-        generate(&p, scaling_seconds, 20 + i as u64)?;
-        paths.push(p);
+        let p = recordings.join(format!("bench-nightly-{i:02}.mcap"));
+        let g = generate(&p, scaling_seconds, 20 + i as u64)?;
+        samples += g.samples;
+        sim_seconds += g.sim_seconds;
     }
     // Cores, not threads: one recording already keeps two cores busy (chunk workers,
-    // decoder, aligner, fitter), so the figure is the same replay (one worker per core)
-    // confined to one core, then on all of them.
+    // decoder, aligner, fitter), so the figure is the same report (one replay worker
+    // per core) confined to one core, then on all of them.
     let mut times = Vec::new();
-    for one_core in [true, false] {
+    for (n, one_core) in [true, false].into_iter().enumerate() {
         let run = || {
+            let work = dir.join(format!("nightly-run-{n}"));
+            let _ = std::fs::remove_dir_all(&work);
+            let now = chrono::Local::now();
+            let period = crate::nightly::Period::since(
+                &now,
+                &crate::nightly::period::Span {
+                    text: "24h".into(),
+                    delta: chrono::TimeDelta::hours(24),
+                },
+            );
+            let opts = crate::nightly::NightlyOptions::new(
+                period,
+                &recordings,
+                work.join("data"),
+                work.join("reports"),
+            );
             let t = Instant::now();
-            crate::pipeline::replay::replay(&paths, &CaptureConfig::default(), 0, &|_| {})?;
-            anyhow::Ok(t.elapsed().as_secs_f64())
+            let summary = crate::nightly::generate(&opts, None, &now)?;
+            let elapsed = t.elapsed().as_secs_f64();
+            anyhow::ensure!(
+                summary.analyzed == files && summary.failed == 0,
+                "the nightly report replayed {} of {files} recordings ({} failed)",
+                summary.analyzed,
+                summary.failed
+            );
+            anyhow::Ok(elapsed)
         };
         let t = if one_core { on_one_core(run)? } else { run()? };
         times.push(t);
     }
     println!(
-        "  {files} recordings of {scaling_seconds:.0} s: {:.2} s on 1 core, {:.2} s on {}: speed-up {:.2}x (goal >= 1.8 on 2)",
+        "  the nightly report of {files} recordings ({:.0} s of data in all, {:.0} M samples, every one replayed): {:.2} s on 1 core, {:.2} s on {}: speed-up {:.2}x (goal >= 1.8 on 2)",
+        sim_seconds,
+        samples as f64 / 1e6,
         times[0],
         times[1],
         cores(),
