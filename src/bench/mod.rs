@@ -6,8 +6,9 @@
 //!   bytes per sample on disk.
 //! - `bench replay`: two recordings, a generated 10 minutes at 102.4 kS/s × 5 channels
 //!   (by default) and `simulate --preset paper-x --seed 1 --sample-rate 102400` (43 s,
-//!   4 channels), each read three ways in this process, best of three runs: the floor
-//!   (`floor.rs`: the fastest honest way to get the counts out, one thread), the
+//!   4 channels), each read three ways in this process, the best of five rounds in
+//!   which the three take turns: the floor (`floor.rs`: the fastest honest way to get
+//!   the counts out, one thread), the
 //!   project's reader loop (`FrameReader` into counts, one thread) and the whole replay
 //!   (read, decode, scale, align, analyze; decoder and aligner on two threads, as
 //!   `stagecal replay` does), with their ratios to the floor, and on the paper-x file the
@@ -415,37 +416,44 @@ pub fn bare_loop(path: &Path) -> anyhow::Result<(u64, i64)> {
     Ok((samples, checksum))
 }
 
-/// The best of `REPEATS` runs of `f`, in seconds (the page cache warm after the first).
-fn best_of<T>(mut f: impl FnMut() -> anyhow::Result<T>) -> anyhow::Result<(f64, T)> {
-    const REPEATS: usize = 3;
-    let mut best = f64::INFINITY;
-    let mut last = None;
-    for _ in 0..REPEATS {
-        let t = Instant::now();
-        let v = f()?;
-        best = best.min(t.elapsed().as_secs_f64());
-        last = Some(v);
-    }
-    Ok((best, last.expect("REPEATS > 0")))
+/// Rounds of the floor, the reader loop and the replay in [`versus_floor`].
+const ROUNDS: usize = 5;
+
+/// Times `f`, returning the seconds and its value.
+fn timed<T>(f: impl FnOnce() -> anyhow::Result<T>) -> anyhow::Result<(f64, T)> {
+    let t = Instant::now();
+    let v = f()?;
+    Ok((t.elapsed().as_secs_f64(), v))
 }
 
 /// Prints the floor, the project's bare reader loop and the whole replay of `path`, and
-/// their ratios to the floor, each the best of three runs in this process.
+/// their ratios to the floor, each the best of [`ROUNDS`] runs in this process. The
+/// three take turns within each round, so a slow spell of the machine (a shared VM's
+/// steal time) falls on all three rather than on one of them.
 fn versus_floor(path: &Path, what: &str) -> anyhow::Result<(f64, crate::report::RunReport)> {
-    let (t_floor, f) = best_of(|| floor(path))?;
-    let (t_bare, (samples, checksum)) = best_of(|| bare_loop(path))?;
-    if (samples, checksum) != (f.samples, f.checksum) {
-        anyhow::bail!(
-            "{}: the floor decoded {} samples (checksum {}), the reader {samples} ({checksum})",
-            path.display(),
-            f.samples,
-            f.checksum
-        );
+    let (mut t_floor, mut t_bare, mut t_replay) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+    let mut last = None;
+    for _ in 0..ROUNDS {
+        let (t, f) = timed(|| floor(path))?;
+        t_floor = t_floor.min(t);
+        let (t, (samples, checksum)) = timed(|| bare_loop(path))?;
+        t_bare = t_bare.min(t);
+        if (samples, checksum) != (f.samples, f.checksum) {
+            anyhow::bail!(
+                "{}: the floor decoded {} samples (checksum {}), the reader {samples} ({checksum})",
+                path.display(),
+                f.samples,
+                f.checksum
+            );
+        }
+        let (t, run) = timed(|| {
+            crate::pipeline::replay::replay_file(path, &CaptureConfig::default(), &|_| {})
+                .map_err(anyhow::Error::from)
+        })?;
+        t_replay = t_replay.min(t);
+        last = Some((f, samples, run));
     }
-    let (t_replay, run) = best_of(|| {
-        crate::pipeline::replay::replay_file(path, &CaptureConfig::default(), &|_| {})
-            .map_err(anyhow::Error::from)
-    })?;
+    let (f, samples, run) = last.context("no round ran")?;
     let ms = |s: u64, t: f64| s as f64 / t / 1e6;
     println!("  {what}: {samples} samples in {} blocks", f.blocks);
     println!(
