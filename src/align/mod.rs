@@ -130,8 +130,11 @@ struct ChannelState {
     hi: f64,
     /// Next sample index expected from this channel's blocks.
     next: Option<u64>,
-    /// Scaled values not yet processed, starting at sample `queue_start`.
-    queue: VecDeque<f64>,
+    /// Scaled values not yet processed, starting at sample `queue_start`: a plain vector
+    /// read by index while a batch of rows is processed, its processed front removed
+    /// once after the batch (a `VecDeque` popped per row and channel was the aligner's
+    /// largest cost).
+    queue: Vec<f64>,
     queue_start: u64,
 }
 
@@ -229,7 +232,7 @@ pub struct Aligner {
     over_reported: Vec<Option<u64>>,
     /// Channels not in the session that were already reported.
     unknown_reported: Vec<u32>,
-    /// Rows dropped by [`Self::skip_idle`].
+    /// Rows dropped by the fast path ([`Self::idle`]).
     idle_rows: u64,
     /// Hand ring-downs out as [`PendingFit`]s instead of fitting them.
     defer_fits: bool,
@@ -254,7 +257,7 @@ impl Aligner {
                 lo: c.min_um(),
                 hi: c.max_um(),
                 next: None,
-                queue: VecDeque::new(),
+                queue: Vec::new(),
                 queue_start: 0,
             })
             .collect();
@@ -446,10 +449,19 @@ impl Aligner {
             if ready <= self.next_row {
                 return;
             }
-            if !self.skip_idle(self.next_row, ready) {
+            if self.idle(self.next_row, ready) {
+                self.idle_rows += ready - self.next_row;
+            } else {
                 for k in self.next_row..ready {
                     self.row(k);
                 }
+            }
+            // Every queue starts at the next row (each starts at row 0, see
+            // `push_block`), so the rows done are dropped from all.
+            for c in &mut self.channels {
+                debug_assert_eq!(c.queue_start, self.next_row);
+                c.queue.drain(..(ready - c.queue_start) as usize);
+                c.queue_start = ready;
             }
             self.next_row = ready;
         }
@@ -458,10 +470,7 @@ impl Aligner {
     /// The fast path: rows `[from, to)` while no command is active or due, and none of
     /// them is a gap or over range, need nothing but dropping (the per-row path would
     /// do only that). Returns false when the rows must go through [`Self::row`].
-    fn skip_idle(&mut self, from: u64, to: u64) -> bool {
-        // Every queue starts at the next row (each starts at row 0, see `push_block`, and
-        // loses one entry a row), so the fast path drops the same rows from all.
-        debug_assert!(self.channels.iter().all(|c| c.queue_start == from));
+    fn idle(&mut self, from: u64, to: u64) -> bool {
         if self.active.is_some() {
             return false;
         }
@@ -476,21 +485,12 @@ impl Aligner {
             return false;
         }
         let n = (to - from) as usize;
-        let clean = self.channels.iter().all(|c| {
-            let (a, b) = c.queue.as_slices();
-            // A gap (GAP = −∞) is outside every range, like an over-range reading.
-            let ok = |v: &f64| (c.lo..=c.hi).contains(v);
-            a.iter().chain(b).take(n).all(ok)
-        });
-        if !clean {
-            return false;
-        }
-        for c in &mut self.channels {
-            c.queue.drain(..n);
-            c.queue_start += n as u64;
-        }
-        self.idle_rows += n as u64;
-        true
+        // A gap (GAP = −∞) is outside every range, like an over-range reading.
+        self.channels.iter().all(|c| {
+            c.queue
+                .get(..n)
+                .is_some_and(|q| q.iter().all(|v| (c.lo..=c.hi).contains(v)))
+        })
     }
 
     /// From now on, points carry their ring-down as a [`PendingFit`] for the caller to
@@ -540,9 +540,13 @@ impl Aligner {
     fn row(&mut self, k: u64) {
         let mut vals = [f64::NAN; 4];
         let mut bad: Option<(usize, bool)> = None; // (channel index, is_gap)
-        for (i, c) in self.channels.iter_mut().enumerate() {
-            let v = c.queue.pop_front().unwrap_or(GAP);
-            c.queue_start += 1;
+        for (i, c) in self.channels.iter().enumerate() {
+            // Every queue holds row `k` (`process` goes no further than the shortest).
+            let v = c
+                .queue
+                .get((k - c.queue_start) as usize)
+                .copied()
+                .unwrap_or(GAP);
             if v == GAP {
                 bad.get_or_insert((i, true));
             } else if !(c.lo..=c.hi).contains(&v) {
