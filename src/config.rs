@@ -202,7 +202,8 @@ impl Config {
             })?;
         c.nightly.validate().map_err(|e| ConfigFileError::Nightly {
             path: path.to_string(),
-            detail: e.to_string(),
+            // With its causes: an instruments file's own error names the file and key.
+            detail: crate::nightly::collect::full(&e),
         })?;
         c.daemon
             .validate()
@@ -361,6 +362,32 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("nightly.nights"), "{e}");
+        // `[nightly] instruments`: read when the config is, so a missing or bad file
+        // stops the daemon at start, naming the file (and the key).
+        let dir = tempfile::tempdir().unwrap();
+        let bad = dir.path().join("bad.toml");
+        std::fs::write(&bad, "[usb4432]\ngain_accuracy = -1\n").unwrap();
+        let toml = |p: &std::path::Path| {
+            format!("[nightly]\ninstruments = {:?}\n", p.display().to_string())
+        };
+        let e = Config::from_toml("s.toml", &toml(&bad))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("s.toml: nightly: ")
+                && e.contains("bad.toml")
+                && e.contains("usb4432.gain_accuracy"),
+            "{e}"
+        );
+        let missing = dir.path().join("missing.toml");
+        let e = Config::from_toml("s.toml", &toml(&missing))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("missing.toml"), "{e}");
+        let good = dir.path().join("cert.toml");
+        std::fs::write(&good, "[usb4432]\ngain_accuracy = 0.0005\n").unwrap();
+        let c = Config::from_toml("s.toml", &toml(&good)).unwrap();
+        assert_eq!(c.nightly.instruments.as_deref(), Some(good.as_path()));
         for text in [
             "preview_hz = 9.9",
             "preview_hz = 51",

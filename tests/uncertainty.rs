@@ -265,3 +265,102 @@ fn replay_instruments_flag_uses_the_file_and_refuses_a_bad_one() {
     assert!(stderr.contains("bad.toml"), "{stderr}");
     assert!(stderr.contains("ecl202.sensitivity_tolerance"), "{stderr}");
 }
+
+/// `report --instruments`: the period's runs are budgeted with the file's figures, a run
+/// taken from the store as well as one replayed now, and the store keeps the run as
+/// analyzed (a report without the flag is the embedded budget again); a bad file is
+/// refused (exit 2, naming the file and the key) before anything is replayed, stored
+/// or written.
+#[test]
+fn report_instruments_flag_budgets_every_run_and_refuses_a_bad_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let recs = dir.path().join("recordings");
+    std::fs::create_dir_all(&recs).unwrap();
+    // Copied now, so modified within `--since 24h`.
+    std::fs::copy(
+        root().join("recordings/paper-x.mcap"),
+        recs.join("paper-x.mcap"),
+    )
+    .unwrap();
+    let good = dir.path().join("cert.toml");
+    std::fs::write(&good, "[usb4432]\ngain_accuracy = 0.0005\n").unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[ecl202]\nsensitivity_tolerance = -0.002\n").unwrap();
+    let data = dir.path().join("var");
+    let report = |out: &str, instruments: Option<&Path>| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"));
+        c.arg("report")
+            .args(["--since", "24h", "--format", "json"])
+            .arg("--recordings")
+            .arg(&recs)
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(dir.path().join(out));
+        if let Some(f) = instruments {
+            c.arg("--instruments").arg(f);
+        }
+        c.output().unwrap()
+    };
+    // The run's budget, and the figure of its gain row, in the report written to `out`.
+    let budget = |out: &str| -> (String, f64, String) {
+        let day = std::fs::read_dir(dir.path().join(out))
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap()
+            .path();
+        let v: Value =
+            serde_json::from_str(&std::fs::read_to_string(day.join("report.json")).unwrap())
+                .unwrap();
+        let u = &v["runs"][0]["uncertainty"];
+        let gain = u["ratio"]["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["quantity"] == "output channel gain (usb4432.gain_accuracy)")
+            .unwrap()["value"]
+            .as_f64()
+            .unwrap();
+        let source = v["nightly"]["recordings"][0]["source"].to_string();
+        (u["inputs"]["instruments"].to_string(), gain, source)
+    };
+    let embedded_gain = stagecal::analysis::instruments::default_instruments()
+        .usb4432
+        .gain_accuracy;
+    assert_ne!(embedded_gain, 0.0005);
+
+    // A bad file first: refused before the replay, so nothing is stored or written.
+    let o = report("bad", Some(&bad));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("bad.toml"), "{stderr}");
+    assert!(stderr.contains("ecl202.sensitivity_tolerance"), "{stderr}");
+    assert!(!dir.path().join("bad").exists());
+    assert!(!data.exists(), "nothing stored");
+
+    // Replayed now, with the file.
+    let o = report("a", Some(&good));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (src, gain, from) = budget("a");
+    assert_eq!(src, format!("{:?}", good.display().to_string()));
+    assert_eq!(gain, 0.0005);
+    assert_eq!(from, "\"analyzed\"");
+    // From the store, without the file: the embedded budget (the store kept the run as
+    // analyzed, not as budgeted for one report).
+    let o = report("b", None);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (src, gain, from) = budget("b");
+    assert_eq!(
+        src,
+        format!("{:?}", stagecal::report::budget::EMBEDDED.to_string())
+    );
+    assert_eq!(gain, embedded_gain);
+    assert_eq!(from, "\"store\"");
+    // From the store, with the file: budgeted with it too.
+    let o = report("c", Some(&good));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (_, gain, from) = budget("c");
+    assert_eq!(gain, 0.0005);
+    assert_eq!(from, "\"store\"");
+}

@@ -314,6 +314,7 @@ fn nightly_options(
             .nights
             .clamp(1, crate::nightly::command::MAX_NIGHTS),
         capture: config.capture.clone(),
+        instruments: config.nightly.instruments.clone(),
         ..crate::nightly::NightlyOptions::new(
             period,
             config.daemon.recordings_dir.clone(),

@@ -120,6 +120,11 @@ pub struct ReportArgs {
     /// Stage description for Table 3 (default: the embedded deploy/stage.toml).
     #[arg(long)]
     pub stage: Option<PathBuf>,
+    /// Instrument figures for the uncertainty budgets (default: the embedded
+    /// deploy/instruments.toml; a key the file leaves out keeps its embedded value).
+    /// Every run of the period is budgeted with them, stored runs included.
+    #[arg(long)]
+    pub instruments: Option<PathBuf>,
     /// Let partial runs (truncated, stopped, recovered, with dropped points) feed the
     /// workspace, Table 3's measured rows and the trends; they are marked wherever
     /// used. Without it they keep their own tables and are left out, and the report
@@ -145,6 +150,9 @@ pub struct NightlyOptions {
     pub nights: u32,
     /// Stage description for Table 3 (`None`: the embedded default).
     pub stage: Option<PathBuf>,
+    /// Instrument figures for the uncertainty budgets (`None`: the embedded
+    /// deploy/instruments.toml). Read first: a bad file is refused before any replay.
+    pub instruments: Option<PathBuf>,
     /// Capture parameters of the replays.
     pub capture: CaptureConfig,
     /// Partial runs feed the workspace, Table 3 and the trends (`--allow-partial`).
@@ -168,6 +176,7 @@ impl NightlyOptions {
             formats: OutputFormat::ALL.to_vec(),
             nights: DEFAULT_NIGHTS,
             stage: None,
+            instruments: None,
             capture: CaptureConfig::default(),
             allow_partial: false,
         }
@@ -193,6 +202,7 @@ impl NightlyOptions {
             formats,
             nights: args.nights.clamp(1, MAX_NIGHTS),
             stage: args.stage.clone(),
+            instruments: args.instruments.clone(),
             allow_partial: args.allow_partial,
             ..NightlyOptions::new(
                 period,
@@ -339,6 +349,15 @@ pub fn build(
     store: Option<&Store>,
     now: &DateTime<Local>,
 ) -> Result<NightlyReport, NightlyError> {
+    // A bad instruments file is refused before anything is replayed or stored.
+    let instruments = match &opts.instruments {
+        Some(p) => Some((
+            crate::analysis::instruments::load(p)
+                .map_err(|source| NightlyError::Instruments { source })?,
+            p.display().to_string(),
+        )),
+        None => None,
+    };
     let mut problems = Vec::new();
     let opened;
     let store = match store {
@@ -374,6 +393,9 @@ pub fn build(
     let mut report = Report::assemble(got.runs, got.warnings, opts.allow_partial);
     crate::report::attach_stage_model(&mut report, opts.stage.as_deref())
         .map_err(|e| NightlyError::Model { source: e.into() })?;
+    if let Some((figures, source)) = &instruments {
+        crate::report::budget::rebudget(&mut report, figures, source);
+    }
     let nights = opts.nights.clamp(1, MAX_NIGHTS);
     let last = period.date;
     let first = last
@@ -510,6 +532,12 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<NightlySummary> {
             e,
         )
         .into());
+    }
+    // A bad instruments file is refused before the data directory is touched (`build`
+    // reads it again: the daemon's reports come that way).
+    if let Some(p) = &opts.instruments {
+        crate::analysis::instruments::load(p)
+            .map_err(|source| NightlyError::Instruments { source })?;
     }
     // The store has one owner: refused while a daemon (or another report) holds it.
     let _owner = crate::datadir::DirLock::acquire_if_writable(&opts.data_dir, "stagecal report")?;

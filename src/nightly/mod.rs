@@ -94,6 +94,13 @@ pub enum NightlyError {
         #[source]
         source: std::io::Error,
     },
+    /// The instrument figures (a bad `--instruments` file, or `[nightly] instruments`).
+    #[error("the instrument figures for the uncertainty budget")]
+    Instruments {
+        /// Why (the file, the key).
+        #[source]
+        source: crate::analysis::instruments::InstrumentsError,
+    },
     /// The stage model for Table 3 could not be built (a bad `--stage` file).
     #[error("the stage model for Table 3")]
     Model {

@@ -52,6 +52,10 @@ pub struct NightlyConfig {
     pub out_dir: PathBuf,
     /// Nights of the trends (default 30, at most 3660).
     pub nights: u32,
+    /// Instrument figures for the reports' uncertainty budgets, as `stagecal report
+    /// --instruments` (default: none, the embedded deploy/instruments.toml). Read when
+    /// the config is checked, so a bad file stops the daemon at start, not a night.
+    pub instruments: Option<PathBuf>,
 }
 
 impl Default for NightlyConfig {
@@ -61,18 +65,24 @@ impl Default for NightlyConfig {
             at: TimeOfDay(NaiveTime::from_hms_opt(2, 0, 0).unwrap_or(NaiveTime::MIN)),
             out_dir: "reports".into(),
             nights: DEFAULT_NIGHTS,
+            instruments: None,
         }
     }
 }
 
 impl NightlyConfig {
-    /// Checks the ranges serde cannot (`nights` in 1..=3660).
+    /// Checks the ranges serde cannot (`nights` in 1..=3660) and reads the
+    /// `instruments` file.
     pub fn validate(&self) -> Result<(), NightlyError> {
         if !(1..=MAX_NIGHTS).contains(&self.nights) {
             return Err(NightlyError::Invalid {
                 field: "nightly.nights",
                 why: "must be between 1 and 3660",
             });
+        }
+        if let Some(p) = &self.instruments {
+            crate::analysis::instruments::load(p)
+                .map_err(|source| NightlyError::Instruments { source })?;
         }
         Ok(())
     }
