@@ -24,18 +24,8 @@ fi
 
 work=$(mktemp -d)
 pid=
-stop_daemon() {
-    if [ -n "$pid" ]; then
-        kill -TERM "$pid" 2>/dev/null || true
-        wait "$pid" 2>/dev/null || true
-        pid=
-    fi
-}
-cleanup() {
-    stop_daemon
-    rm -rf "$work"
-}
-trap cleanup EXIT
+. tests/lib/daemon.sh
+trap daemon_cleanup EXIT
 trap 'exit 130' INT TERM
 
 # run_case NAME TOKEN: one daemon, one schemathesis run. TOKEN empty: no auth_token.
@@ -112,20 +102,7 @@ EOF
         echo "$name: the daemon does not answer /healthz after the run"
         rc=1
     fi
-    kill -TERM "$pid"
-    local drc=0
-    wait "$pid" || drc=$?
-    pid=
-    if [ "$drc" != 0 ]; then
-        tail -20 "$dir/daemon.log"
-        echo "$name: the daemon exited $drc on SIGTERM"
-        rc=1
-    fi
-    if grep -q "panicked" "$dir/daemon.log"; then
-        grep -B2 -A5 "panicked" "$dir/daemon.log" | head -40
-        echo "$name: the daemon panicked"
-        rc=1
-    fi
+    daemon_stop "$dir/daemon.log" "$name" || rc=1
     return "$rc"
 }
 

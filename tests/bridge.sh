@@ -15,14 +15,8 @@ python3 -c "import mcap, google.protobuf" || { echo "tests/bridge.sh: the Python
 
 work=$(mktemp -d)
 pid=
-cleanup() {
-    if [ -n "$pid" ]; then
-        kill -TERM "$pid" 2>/dev/null || true
-        wait "$pid" 2>/dev/null || true
-    fi
-    rm -rf "$work"
-}
-trap cleanup EXIT
+. tests/lib/daemon.sh
+trap daemon_cleanup EXIT
 trap 'exit 130' INT TERM
 
 token=bridge-test-token

@@ -21,14 +21,8 @@ python3 -c 'import websockets, google.protobuf, jsonschema, mcap, zstandard' || 
 
 work=$(mktemp -d)
 pid=
-cleanup() {
-    if [ -n "$pid" ]; then
-        kill -TERM "$pid" 2>/dev/null || true
-        wait "$pid" 2>/dev/null || true
-    fi
-    rm -rf "$work"
-}
-trap cleanup EXIT
+. tests/lib/daemon.sh
+trap daemon_cleanup EXIT
 trap 'exit 130' INT TERM
 
 {
@@ -65,19 +59,6 @@ for line in stagecal_foxglove_clients stagecal_foxglove_messages_published_total
 done
 grep '^stagecal_foxglove_\|^stagecal_samples_dropped_total' <<<"$metrics"
 
-kill -TERM "$pid"
-drc=0
-wait "$pid" || drc=$?
-pid=
-if [ "$drc" != 0 ]; then
-    tail -20 "$work/daemon.log"
-    echo "the daemon exited $drc on SIGTERM"
-    rc=1
-fi
-if grep -q "panicked" "$work/daemon.log"; then
-    grep -B2 -A5 "panicked" "$work/daemon.log" | head -40
-    echo "the daemon panicked"
-    rc=1
-fi
+daemon_stop "$work/daemon.log" foxglove || rc=1
 [ "$rc" = 0 ] || { tail -30 "$work/daemon.log"; echo "== foxglove: FAILED"; exit 1; }
 echo "== foxglove: a Foxglove client saw the live session"
