@@ -3,9 +3,9 @@
 //! file, checked.
 //!
 //! What it does, on one thread: the file memory-mapped; the `mcap` crate's sans-io
-//! `LinearReader` over the map (it checks each chunk's CRC and decompresses zstd or lz4
-//! into its own reused buffer); each message record taken by reference (no copy, no
-//! allocation per message); the message's channel looked up in a table built from the
+//! `LinearReader` over the map, handing out each chunk whole; the chunk decompressed in
+//! one zstd call into a reused buffer and its CRC checked; each message record taken by
+//! reference (no copy, no allocation per message); the message's channel looked up in a table built from the
 //! channel records; the `SampleBlock`'s packed `sfixed32 counts` field (field 4, wire
 //! type 2) found by walking the protobuf fields and decoded into one reused `Vec<i32>`.
 //! A checksum over the counts keeps the compiler from dropping the work.
@@ -48,12 +48,15 @@ pub fn floor(path: &Path) -> anyhow::Result<FloorCount> {
 
 /// [`floor`] over the bytes of a whole MCAP file.
 pub fn floor_bytes(mut bytes: &[u8]) -> anyhow::Result<FloorCount> {
-    let options = crate::format::reader::mcap_options(Some(bytes.len() as u64));
+    // The chunks come out whole and are decompressed here, in one zstd call into a
+    // reused buffer (the sans-io reader's own streaming decoder goes through zstd's
+    // window: a tenth more work, which stagecal's reader does not do either).
+    let options =
+        crate::format::reader::mcap_options(Some(bytes.len() as u64)).with_emit_chunks(true);
     let mut reader = LinearReader::new_with_options(options);
-    // Channel id -> is a sample-block topic.
-    let mut daq: HashMap<u16, bool> = HashMap::new();
-    let mut counts: Vec<i32> = Vec::new();
-    let mut out = FloorCount::default();
+    let mut state = State::default();
+    let mut content: Vec<u8> = Vec::new();
+    let mut zstd = zstd::bulk::Decompressor::new()?;
     while let Some(event) = reader.next_event() {
         match event? {
             LinearReadEvent::ReadRequest(need) => {
@@ -62,34 +65,99 @@ pub fn floor_bytes(mut bytes: &[u8]) -> anyhow::Result<FloorCount> {
                 reader.notify_read(n);
                 bytes = &bytes[n..];
             }
-            LinearReadEvent::Record { opcode, data } => match opcode {
-                op::MESSAGE => {
-                    // Message header: channel id u16, sequence u32, log and publish
-                    // time u64 (22 bytes), then the message's data.
-                    if data.len() < 22 {
-                        bail!("a message record of {} bytes", data.len());
+            LinearReadEvent::Record {
+                opcode: op::CHUNK,
+                data,
+            } => {
+                let Record::Chunk { header, data } = mcap::parse_record(op::CHUNK, data)? else {
+                    bail!("a chunk record that is not a chunk");
+                };
+                let size = usize::try_from(header.uncompressed_size)?;
+                let records: &[u8] = match header.compression.as_str() {
+                    "" => &data,
+                    "zstd" => {
+                        content.clear();
+                        content.reserve(size);
+                        zstd.decompress_to_buffer(&data[..], &mut content)?;
+                        &content
                     }
-                    let channel = u16::from_le_bytes([data[0], data[1]]);
-                    if daq.get(&channel).copied().unwrap_or(false) {
-                        packed_counts(&data[22..], &mut counts)?;
-                        out.samples += counts.len() as u64;
-                        out.blocks += 1;
-                        out.checksum = counts
-                            .iter()
-                            .fold(out.checksum, |s, &c| s.wrapping_add(c as i64));
-                    }
+                    other => bail!("chunk compression {other:?}: the floor reads zstd or none"),
+                };
+                if records.len() != size {
+                    bail!("a chunk of {} bytes, its header says {size}", records.len());
                 }
-                op::CHANNEL => {
-                    if let Record::Channel(c) = mcap::parse_record(opcode, data)? {
-                        daq.insert(c.id, c.topic.starts_with("/daq/ai"));
-                    }
+                if header.uncompressed_crc != 0
+                    && crc32fast::hash(records) != header.uncompressed_crc
+                {
+                    bail!("a chunk whose CRC does not match");
                 }
-                op::DATA_END => break,
-                _ => {}
-            },
+                // The chunk's records: opcode u8, length u64, body.
+                let mut rest = records;
+                while let Some((&opcode, after)) = rest.split_first() {
+                    let (len, after) = after.split_first_chunk::<8>().context("a cut record")?;
+                    let len = usize::try_from(u64::from_le_bytes(*len))?;
+                    if len > after.len() {
+                        bail!(
+                            "a record of {len} bytes in {} left of its chunk",
+                            after.len()
+                        );
+                    }
+                    let (body, after) = after.split_at(len);
+                    state.record(opcode, body)?;
+                    rest = after;
+                }
+            }
+            LinearReadEvent::Record {
+                opcode: op::DATA_END,
+                ..
+            } => break,
+            LinearReadEvent::Record { opcode, data } => state.record(opcode, data)?,
         }
     }
-    Ok(out)
+    Ok(state.out)
+}
+
+/// What the floor keeps between records.
+#[derive(Default)]
+struct State {
+    /// Channel id -> is a sample-block topic.
+    daq: HashMap<u16, bool>,
+    /// The counts of the last block (one buffer, reused).
+    counts: Vec<i32>,
+    out: FloorCount,
+}
+
+impl State {
+    /// One record outside or inside a chunk.
+    fn record(&mut self, opcode: u8, data: &[u8]) -> anyhow::Result<()> {
+        match opcode {
+            op::MESSAGE => {
+                // Message header: channel id u16, sequence u32, log and publish time
+                // u64 (22 bytes), then the message's data.
+                if data.len() < 22 {
+                    bail!("a message record of {} bytes", data.len());
+                }
+                let channel = u16::from_le_bytes([data[0], data[1]]);
+                if self.daq.get(&channel).copied().unwrap_or(false) {
+                    packed_counts(&data[22..], &mut self.counts)?;
+                    let out = &mut self.out;
+                    out.samples += self.counts.len() as u64;
+                    out.blocks += 1;
+                    out.checksum = self
+                        .counts
+                        .iter()
+                        .fold(out.checksum, |s, &c| s.wrapping_add(c as i64));
+                }
+            }
+            op::CHANNEL => {
+                if let Record::Channel(c) = mcap::parse_record(opcode, data)? {
+                    self.daq.insert(c.id, c.topic.starts_with("/daq/ai"));
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
 }
 
 /// Decodes the packed `counts` (field 4, `repeated sfixed32`) of a `SampleBlock` into

@@ -396,6 +396,12 @@ fn read_at(file: &File, mut buf: &mut [u8], mut at: u64) -> std::io::Result<()> 
     Ok(())
 }
 
+thread_local! {
+    /// The zstd context of a chunk worker thread.
+    static ZSTD: std::cell::RefCell<Option<zstd::bulk::Decompressor<'static>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
 /// Decompresses a chunk's records: `""` (none), `zstd` or `lz4` (frame format), the
 /// compressions of the MCAP specification; at most `size` bytes, plus one to notice
 /// a chunk longer than its header says.
@@ -414,11 +420,19 @@ fn decompress(
             out.extend_from_slice(&data[..data.len().min(size + 1)]);
             Ok(())
         }
-        "zstd" => zstd::stream::read::Decoder::with_buffer(data)
-            .map_err(|e| e.to_string())?
-            .take(cap)
-            .read_to_end(out)
-            .map(|_| ()),
+        // In one call, straight into the buffer's spare capacity: the streaming decoder
+        // behind `read_to_end` zeroed the buffer first and copied through its window,
+        // a tenth of a full-rate replay's decompression. A content larger than the
+        // buffer is zstd's error; a smaller one the caller's size check. One context
+        // per thread (the chunk workers), reused from chunk to chunk.
+        "zstd" => ZSTD.with(|z| {
+            let mut z = z.borrow_mut();
+            let d = match &mut *z {
+                Some(d) => d,
+                empty => empty.insert(zstd::bulk::Decompressor::new()?),
+            };
+            d.decompress_to_buffer(data, out).map(|_| ())
+        }),
         "lz4" => lz4::Decoder::new(data)
             .map_err(|e| e.to_string())?
             .take(cap)
@@ -479,4 +493,51 @@ fn scan_gap(
         at = end;
     }
     Ok(true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::decompress;
+
+    fn zstd(bytes: &[u8]) -> Vec<u8> {
+        zstd::bulk::compress(bytes, 3).unwrap()
+    }
+
+    /// A chunk's content whole, in a buffer that held another chunk before; two zstd
+    /// frames one after the other (legal in a chunk) as one content.
+    #[test]
+    fn zstd_content_whole_and_in_frames() {
+        let a: Vec<u8> = (0..50_000u32).map(|i| (i * 7 % 251) as u8).collect();
+        let mut out = vec![9u8; 123];
+        out.clear();
+        decompress("zstd", &zstd(&a), a.len(), &mut out).unwrap();
+        assert_eq!(out, a);
+        let two = [zstd(&a[..20_000]), zstd(&a[20_000..])].concat();
+        out.clear();
+        decompress("zstd", &two, a.len(), &mut out).unwrap();
+        assert_eq!(out, a);
+    }
+
+    /// A content longer than the header's size is an error or longer than `size` (the
+    /// caller refuses both); a shorter one comes out shorter; bytes that are not zstd
+    /// are an error naming the compression. Never a panic, never a silent cut.
+    #[test]
+    fn zstd_sizes_other_than_the_headers_are_seen() {
+        let a = vec![5u8; 10_000];
+        let mut out = Vec::new();
+        match decompress("zstd", &zstd(&a), 4_000, &mut out) {
+            Err(e) => assert!(e.starts_with("zstd decompression: "), "{e}"),
+            Ok(()) => assert!(out.len() > 4_000, "{}", out.len()),
+        }
+        out.clear();
+        decompress("zstd", &zstd(&a), 20_000, &mut out).unwrap();
+        assert_eq!(out.len(), 10_000);
+        out.clear();
+        let e = decompress("zstd", b"not zstd at all", 100, &mut out).unwrap_err();
+        assert!(e.starts_with("zstd decompression: "), "{e}");
+        let mut cut = zstd(&a);
+        cut.truncate(cut.len() / 2);
+        out.clear();
+        assert!(decompress("zstd", &cut, 10_000, &mut out).is_err());
+    }
 }
