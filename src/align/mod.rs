@@ -28,15 +28,18 @@
 //!
 //! The files: this one holds the state machine (its types, the `push_*`/`finish` API,
 //! the row loop and the gap/over-range notes); `settle` step 2, `capture` step 3 with
-//! the window checks, `config` the capture parameters, [`clock`] step 1. This file stays
+//! the window checks, `buffers` what one command's state hands to the next, `config`
+//! the capture parameters, [`clock`] step 1. This file stays
 //! at about 600 lines: the state machine's types and its row loop read together.
 
+mod buffers;
 mod capture;
 pub mod clock;
 mod config;
 mod settle;
 
 use crate::model::{fmt_time_ns, Axis, Frame, Level, Role, SampleBlock, ScrewCommand, Session};
+use buffers::Buffers;
 use clock::ClockModel;
 pub use config::{CaptureConfig, CaptureConfigError};
 use serde::Serialize;
@@ -236,8 +239,8 @@ pub struct Aligner {
     idle_rows: u64,
     /// Hand ring-downs out as [`PendingFit`]s instead of fitting them.
     defer_fits: bool,
-    /// The last resolved command's state, whose buffers the next command reuses.
-    spare: Option<Box<Active>>,
+    /// The last resolved command's buffers, for the next command.
+    spare: Option<Buffers>,
 }
 
 impl Aligner {
@@ -570,7 +573,7 @@ impl Aligner {
             };
             if let Some(mut a) = self.active.take() {
                 self.close(&mut a, Some(tc), tc);
-                self.spare = Some(a);
+                self.spare = Some(Buffers::take(&mut a));
             }
             let commanded = cmd.commanded_input_um(self.session.screw.pitch_um);
             let change = commanded - self.prev_commanded_um;
@@ -585,65 +588,38 @@ impl Aligner {
                     need: change.abs() * settle::MOTION_FRACTION,
                 },
             );
-            // The last command's buffers, emptied, when there is one: at full rate a
-            // window and its ring-down are megabytes, and growing them anew for every
-            // command cost reallocations, copies and page faults on this thread.
-            let mut a = self.spare.take().unwrap_or_else(|| {
-                let w = self.window_n as usize;
-                let g = (self.config.guard_s * self.session.daq.sample_rate_hz).ceil() as usize;
-                Box::new(Active {
-                    motion: None,
-                    command: cmd.clone(),
-                    command_ns: 0,
-                    role_slot,
-                    phase: Phase::Settling,
-                    smooth: VecDeque::with_capacity(self.smooth_n + 1),
-                    smooth_sum: 0.0,
-                    dwell_max: VecDeque::new(),
-                    dwell_min: VecDeque::new(),
-                    diffs: VecDeque::with_capacity(self.dwell_n as usize + 1),
-                    diff_sum: 0.0,
-                    last_raw: None,
-                    dwell_from: 0,
-                    rows: Vec::with_capacity(w + g + 1),
-                    row_ns: Vec::with_capacity(w + g + 1),
-                    spoiled: None,
-                    transient: VecDeque::with_capacity(self.transient_n + 2 * w + 1),
-                    band: 0.0,
-                    cap_max: f64::NEG_INFINITY,
-                    cap_min: f64::INFINITY,
-                })
+            let b = self.spare.take().unwrap_or_else(|| {
+                let guard_n = (self.config.guard_s * self.session.daq.sample_rate_hz).ceil();
+                Buffers::sized(
+                    self.smooth_n,
+                    self.dwell_n as usize,
+                    self.window_n as usize,
+                    guard_n as usize,
+                    self.transient_n,
+                )
             });
-            a.smooth.clear();
-            a.dwell_max.clear();
-            a.dwell_min.clear();
-            a.diffs.clear();
-            a.rows.clear();
-            a.row_ns.clear();
-            a.transient.clear();
-            *a = Active {
+            self.active = Some(Box::new(Active {
                 motion,
                 command: cmd,
                 command_ns: tc,
                 role_slot,
                 phase: Phase::Settling,
-                smooth: std::mem::take(&mut a.smooth),
+                smooth: b.smooth,
                 smooth_sum: 0.0,
-                dwell_max: std::mem::take(&mut a.dwell_max),
-                dwell_min: std::mem::take(&mut a.dwell_min),
-                diffs: std::mem::take(&mut a.diffs),
+                dwell_max: b.dwell_max,
+                dwell_min: b.dwell_min,
+                diffs: b.diffs,
                 diff_sum: 0.0,
                 last_raw: None,
                 dwell_from: k + self.dwell_n + self.smooth_n as u64,
-                rows: std::mem::take(&mut a.rows),
-                row_ns: std::mem::take(&mut a.row_ns),
+                rows: b.rows,
+                row_ns: b.row_ns,
                 spoiled: None,
-                transient: std::mem::take(&mut a.transient),
+                transient: b.transient,
                 band: 0.0,
                 cap_max: f64::NEG_INFINITY,
                 cap_min: f64::INFINITY,
-            };
-            self.active = Some(a);
+            }));
             self.gap_reported.iter_mut().for_each(|g| *g = false);
         }
         if let Some((ci, is_gap)) = bad {
@@ -714,7 +690,7 @@ impl Aligner {
                 a.row_ns.truncate(self.window_n as usize);
                 self.emit(&mut a);
             }
-            self.spare = Some(a);
+            self.spare = Some(Buffers::take(&mut a));
         }
     }
 
