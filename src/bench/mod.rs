@@ -618,13 +618,7 @@ fn bench_replay(
             let work = dir.join(format!("nightly-run-{n}"));
             let _ = std::fs::remove_dir_all(&work);
             let now = chrono::Local::now();
-            let period = crate::nightly::Period::since(
-                &now,
-                &crate::nightly::period::Span {
-                    text: "24h".into(),
-                    delta: chrono::TimeDelta::hours(24),
-                },
-            );
+            let period = crate::nightly::Period::since(&now, &crate::nightly::period::Span::day());
             let opts = crate::nightly::NightlyOptions::new(
                 period,
                 &recordings,

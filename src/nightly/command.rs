@@ -187,13 +187,7 @@ impl NightlyOptions {
         let period = match (&args.date, &args.since) {
             (Some(d), _) => Period::day(&Local, *d),
             (None, Some(span)) => Period::since(now, span),
-            (None, None) => Period::since(
-                now,
-                &Span {
-                    text: "24h".into(),
-                    delta: chrono::TimeDelta::hours(24),
-                },
-            ),
+            (None, None) => Period::since(now, &Span::day()),
         };
         let mut formats = args.format.clone();
         formats.sort();

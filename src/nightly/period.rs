@@ -45,6 +45,17 @@ pub struct Span {
     pub delta: TimeDelta,
 }
 
+impl Span {
+    /// `24h`: the default period of `stagecal report`, the daemon's on-demand report
+    /// and the bench's.
+    pub fn day() -> Span {
+        Span {
+            text: "24h".into(),
+            delta: TimeDelta::hours(24),
+        }
+    }
+}
+
 /// Longest span `--since` accepts: ten years of days (a longer one is a typo).
 pub const MAX_SPAN_DAYS: i64 = 3660;
 

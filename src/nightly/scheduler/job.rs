@@ -4,7 +4,7 @@
 
 use super::super::command::NightlySummary;
 use super::super::period::Period;
-use chrono::{DateTime, Local, NaiveDate, TimeDelta};
+use chrono::{DateTime, Local, NaiveDate};
 use serde::Serialize;
 
 /// Why a report was made.
@@ -33,11 +33,7 @@ pub struct Job {
 impl Job {
     /// The on-demand report at `now`: the 24 hours ending now.
     pub fn manual(now: &DateTime<Local>) -> Job {
-        let span = super::super::period::Span {
-            text: "24h".into(),
-            delta: TimeDelta::hours(24),
-        };
-        let period = Period::since(now, &span);
+        let period = Period::since(now, &super::super::period::Span::day());
         Job {
             date: period.date,
             period,
