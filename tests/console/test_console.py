@@ -220,7 +220,10 @@ def auth(browser, binary, work):
         page = browser.new_page()
         errs = ConsoleErrors(page)
         page.goto(d.url + "/")
-        page.fill("#f-speed", "50")
+        # Speed 2: the paper-x program then runs for about 90 s, so the stop below
+        # lands while it runs. At speed 50 it ran 3.5 s, and on a loaded CI machine the
+        # session finished before the click (CI at stop 26: "finished", not "stopped").
+        page.fill("#f-speed", "2")
         page.click("#start")
         dlg = page.locator("#token-dialog")
         expect(dlg).to_be_visible()
