@@ -160,8 +160,16 @@ async fn interactive_commands_stay_within_the_input_sensors_span() {
     assert_eq!(r.status, 201, "{}", r.text());
     let id = r.json()["id"].as_str().unwrap().to_string();
     let path = format!("/api/v1/sessions/{id}/commands");
-    // 440 µm / 200 µm per turn × 360° = 792°; −60 µm = −108°. Before: ±3600°.
-    for deg in [792.5, -108.5, 3600.0] {
+    // 440 µm / 200 µm per turn × 360° = 792°; −60 µm = −108°. Before: ±3600°. The
+    // bounds are inclusive and exact: the next float past 792 is out (schemathesis in
+    // CI found 792.0000000000001 accepted through a tolerance).
+    for deg in [
+        792.5,
+        -108.5,
+        3600.0,
+        792.0f64.next_up(),
+        (-108.0f64).next_down(),
+    ] {
         let r = post(addr, &path, &json!({"axis": "x", "target_deg": deg})).await;
         let m = assert_error(&r, 422, &format!("{deg}°"));
         assert!(

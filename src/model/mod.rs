@@ -351,6 +351,14 @@ impl ScrewCommand {
     pub fn commanded_input_um(&self, pitch_um: f64) -> f64 {
         self.target_deg / 360.0 * pitch_um
     }
+
+    /// The screw angle, degrees, that commands an input of `input_um`:
+    /// `input_um · 360 / pitch_um`, multiplied first so that round inputs give round
+    /// angles (440 µm at 200 µm a turn is 792° exactly; `440 / 200 · 360` is
+    /// 792.0000000000001, past the API's documented bound).
+    pub fn deg_for_input_um(input_um: f64, pitch_um: f64) -> f64 {
+        input_um * 360.0 / pitch_um
+    }
 }
 
 /// Severity of an [`Event`].

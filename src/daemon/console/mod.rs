@@ -10,6 +10,7 @@
 //! under `vendor/uplot/` (see its README: version, origin, MIT licence).
 
 use crate::config::Config;
+use crate::model::ScrewCommand;
 use crate::source::sim::{SimConfig, PRESETS};
 use axum::body::Bytes;
 use axum::http::{header, HeaderValue};
@@ -129,7 +130,7 @@ pub fn file(config: &Config, name: &str) -> Option<Response> {
 
 /// `config.json`: what the pages need from the daemon's configuration and the twin's
 /// presets. Per preset: its axis, screw pitch and the input targets of one upward pass
-/// with their screw angles (`target_deg = input_um / pitch_um · 360`), the plan an
+/// with their screw angles (`target_deg = input_um · 360 / pitch_um`), the plan an
 /// interactive session's operator follows.
 pub fn config_json(config: &Config) -> Value {
     let presets: Vec<Value> = PRESETS
@@ -141,7 +142,7 @@ pub fn config_json(config: &Config) -> Value {
                 .program
                 .targets()
                 .into_iter()
-                .map(|um| json!({ "input_um": um, "target_deg": um / pitch * 360.0 }))
+                .map(|um| json!({ "input_um": um, "target_deg": ScrewCommand::deg_for_input_um(um, pitch) }))
                 .collect();
             Some(json!({
                 "name": name,
@@ -198,7 +199,7 @@ mod tests {
         assert_eq!(plan.len(), 32);
         let last = &plan[31];
         assert_eq!(last["input_um"], 350.0);
-        assert_eq!(last["target_deg"], 350.0 / 200.0 * 360.0);
+        assert_eq!(last["target_deg"], 630.0); // 350 µm / 200 µm × 360°
         assert_eq!(v["presets"].as_array().unwrap().len(), PRESETS.len());
         assert_eq!(v["preview_hz"], 20.0);
     }

@@ -21,7 +21,7 @@
 //!   [`HOLD_S`], and at most [`MAX_PROGRAM_S`] of simulated time in all.
 
 use super::config::{ConfigError, SimConfig};
-use crate::model::Axis;
+use crate::model::{Axis, ScrewCommand};
 
 /// Most input targets in one pass of a program.
 pub const MAX_TARGETS: usize = 1000;
@@ -80,17 +80,19 @@ impl Bounds {
 
     /// The span in degrees of the screw.
     pub fn deg_span(&self) -> (f64, f64) {
-        let k = 360.0 / self.pitch_um;
-        (self.input_min_um * k, self.input_max_um * k)
+        // The round numbers the API documents (−108°, 792°), not 792.0000000000001.
+        (
+            ScrewCommand::deg_for_input_um(self.input_min_um, self.pitch_um),
+            ScrewCommand::deg_for_input_um(self.input_max_um, self.pitch_um),
+        )
     }
 
     /// Checks one screw angle (an interactive command), degrees.
     pub fn check_deg(&self, field: &'static str, deg: f64) -> Result<(), ConfigError> {
         let (lo, hi) = self.deg_span();
-        // A whisker of tolerance so that the span's own ends, converted back and forth,
-        // stay inside.
-        let tol = 1e-9 * (lo.abs() + hi.abs());
-        if deg.is_finite() && deg >= lo - tol && deg <= hi + tol {
+        // The span exactly, ends included and nothing beyond: the API documents
+        // −108 ..= 792 and a client (or schemathesis) may send 792.0000000000001.
+        if deg.is_finite() && deg >= lo && deg <= hi {
             return Ok(());
         }
         Err(ConfigError::OutOfBounds {
@@ -205,10 +207,15 @@ mod tests {
         let b = Bounds::of(&SimConfig::default());
         assert_eq!((b.input_min_um, b.input_max_um), (-60.0, 440.0));
         // 440 µm / 200 µm × 360° = 792°; −60 → −108°.
-        let (lo, hi) = b.deg_span();
-        assert!((lo + 108.0).abs() < 1e-9 && (hi - 792.0).abs() < 1e-9);
+        assert_eq!(b.deg_span(), (-108.0, 792.0));
         assert!(b.check_deg("target_deg", 792.0).is_ok());
         assert!(b.check_deg("target_deg", -108.0).is_ok());
+        // The next float past either end is out (the API's bounds are inclusive, and
+        // CI's schemathesis found 792.0000000000001 accepted with a tolerance here).
+        for past in [792.0f64.next_up(), (-108.0f64).next_down()] {
+            let e = b.check_deg("target_deg", past).unwrap_err().to_string();
+            assert!(e.contains("-108 to 792°"), "{past}: {e}");
+        }
         let e = b.check_deg("target_deg", 792.01).unwrap_err().to_string();
         assert!(
             e.contains("target_deg = 792.01") && e.contains("-108 to 792°"),

@@ -169,7 +169,7 @@ impl Operator {
             command: ScrewCommand {
                 command_id: id,
                 axis: self.axis,
-                target_deg: target_um * 360.0 / self.pitch_um,
+                target_deg: ScrewCommand::deg_for_input_um(target_um, self.pitch_um),
                 direction,
                 cycle,
             },
