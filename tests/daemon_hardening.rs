@@ -9,7 +9,8 @@
 //!   that never finishes its body gets 503 at the request timeout; neither holds a
 //!   worker (`/healthz` answers meanwhile);
 //! - the connection limit holds: past it, a client waits to be accepted until one closes;
-//! - shutdown closes a stalled connection at its deadline instead of waiting for it.
+//! - shutdown closes a stalled connection at its deadline instead of waiting for it;
+//! - a server dropped without its shutdown stops its sessions (nothing waits for ever).
 
 mod common;
 
@@ -182,6 +183,38 @@ async fn interactive_commands_stay_within_the_input_sensors_span() {
     let r = post(addr, &format!("/api/v1/sessions/{id}/stop"), &json!({})).await;
     assert_eq!(r.status, 200, "{}", r.text());
     server.shutdown().await.unwrap();
+}
+
+/// A server dropped without its shutdown (here: as a test's failed assertion drops it)
+/// stops its sessions, so the runtime under it can be dropped too. Before, a running
+/// interactive session's thread, joined on the runtime's blocking pool, kept the
+/// runtime's drop waiting for ever: a daemon test whose assertion failed hung instead
+/// of failing.
+#[test]
+fn a_server_dropped_without_shutdown_stops_its_sessions() {
+    let (done, finished) = flume::bounded(1);
+    std::thread::spawn(move || {
+        let dir = tempfile::tempdir().unwrap();
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async {
+            let server = start(&config(dir.path())).await;
+            let mut body = sim(json!({"speed": 1}));
+            body["kind"] = json!("interactive");
+            let r = post(server.addr, "/api/v1/sessions", &body).await;
+            assert_eq!(r.status, 201, "{}", r.text());
+            drop(server);
+        });
+        drop(rt);
+        let _ = done.send(());
+    });
+    assert!(
+        finished.recv_timeout(Duration::from_secs(60)).is_ok(),
+        "the runtime's drop still waits for the session 60 s after the server was dropped"
+    );
 }
 
 /// Reads until the server closes; how long it took.

@@ -53,7 +53,7 @@ impl Http {
 
     /// Waits until every connection has closed (after `stop`), or until `deadline`;
     /// returns false when connections were still open then (they are closed).
-    pub async fn finish(mut self, deadline: tokio::time::Instant) -> bool {
+    pub async fn finish(&mut self, deadline: tokio::time::Instant) -> bool {
         match tokio::time::timeout_at(deadline, &mut self.task).await {
             Ok(_) => true,
             Err(_) => {

@@ -161,7 +161,7 @@ impl Server {
     }
 
     /// [`Server::shutdown`] within `timeout`.
-    pub async fn shutdown_within(self, timeout: Duration) -> anyhow::Result<usize> {
+    pub async fn shutdown_within(mut self, timeout: Duration) -> anyhow::Result<usize> {
         // One deadline for both steps, so the whole shutdown stays within the timeout.
         let deadline = tokio::time::Instant::now() + timeout;
         let app = self.app.clone();
@@ -190,6 +190,17 @@ impl Server {
             tracing::warn!("connections still open at the shutdown timeout were closed");
         }
         Ok(stopped)
+    }
+}
+
+/// A server dropped without [`Server::shutdown`] (a test that failed part way, a
+/// program that returned early) still ends: its sessions are asked to stop and its
+/// listener to close, without waiting. Otherwise a running session's thread, joined on
+/// the runtime's blocking pool, kept the runtime's own drop waiting for ever.
+impl Drop for Server {
+    fn drop(&mut self) {
+        self.app.request_stop_all();
+        let _ = self.shutdown.send(true);
     }
 }
 

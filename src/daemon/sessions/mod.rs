@@ -556,12 +556,7 @@ impl App {
 
     /// Stops every running session; returns how many. No session starts after it.
     pub async fn stop_all(&self) -> usize {
-        *self.admission.lock().unwrap_or_else(|p| p.into_inner()) = true;
-        let running: Vec<_> = self
-            .entries()
-            .into_iter()
-            .filter(|e| e.shared.snapshot().state == SessionState::Running)
-            .collect();
+        let running = self.close_admission();
         for e in &running {
             let _ = e.control.send_async(Control::Stop).await;
         }
@@ -570,6 +565,25 @@ impl App {
             let _ = done.wait_for(|d| *d).await;
         }
         running.len()
+    }
+
+    /// No new session from now on; the sessions running now.
+    fn close_admission(&self) -> Vec<Arc<Entry>> {
+        *self.admission.lock().unwrap_or_else(|p| p.into_inner()) = true;
+        self.entries()
+            .into_iter()
+            .filter(|e| e.shared.snapshot().state == SessionState::Running)
+            .collect()
+    }
+
+    /// [`App::stop_all`] without waiting: every running session is asked to stop (a
+    /// session whose control queue is full is already being told something, and reads
+    /// the stop the closed queue means when the app is gone). For a server dropped
+    /// without its shutdown.
+    pub fn request_stop_all(&self) {
+        for e in self.close_admission() {
+            let _ = e.control.try_send(Control::Stop);
+        }
     }
 
     fn store_failed(&self, what: String) {
