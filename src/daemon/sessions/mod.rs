@@ -576,10 +576,10 @@ impl App {
             .collect()
     }
 
-    /// [`App::stop_all`] without waiting: every running session is asked to stop (a
-    /// session whose control queue is full is already being told something, and reads
-    /// the stop the closed queue means when the app is gone). For a server dropped
-    /// without its shutdown.
+    /// [`App::stop_all`] without waiting, for a server dropped without its shutdown:
+    /// every running session is asked to stop. (One whose control queue is full at that
+    /// moment misses the request; a twin session also stops once the app, and with it
+    /// the queue's sender, is dropped: it reads a closed queue as a stop.)
     pub fn request_stop_all(&self) {
         for e in self.close_admission() {
             let _ = e.control.try_send(Control::Stop);
