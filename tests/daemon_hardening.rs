@@ -211,10 +211,17 @@ fn a_server_dropped_without_shutdown_stops_its_sessions() {
         drop(rt);
         let _ = done.send(());
     });
-    assert!(
-        finished.recv_timeout(Duration::from_secs(60)).is_ok(),
-        "the runtime's drop still waits for the session 60 s after the server was dropped"
-    );
+    match finished.recv_timeout(Duration::from_secs(60)) {
+        Ok(()) => {}
+        Err(flume::RecvTimeoutError::Timeout) => {
+            panic!(
+                "the runtime's drop still waits for the session 60 s after the server was dropped"
+            )
+        }
+        Err(flume::RecvTimeoutError::Disconnected) => {
+            panic!("the test's thread panicked before the server was dropped (see above)")
+        }
+    }
 }
 
 /// Reads until the server closes; how long it took.

@@ -80,7 +80,7 @@ impl Bounds {
 
     /// The span in degrees of the screw.
     pub fn deg_span(&self) -> (f64, f64) {
-        // The round numbers the API documents (−108°, 792°), not 792.0000000000001.
+        // The round numbers the API documents (−108°, 792°): see `deg_for_input_um`.
         (
             ScrewCommand::deg_for_input_um(self.input_min_um, self.pitch_um),
             ScrewCommand::deg_for_input_um(self.input_max_um, self.pitch_um),
