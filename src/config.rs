@@ -232,10 +232,11 @@ impl Config {
     /// Reads, parses and validates a configuration file.
     pub fn load(path: &Path) -> Result<Config, ConfigFileError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigFileError::Io {
-            path: name.clone(),
-            source,
-        })?;
+        let text =
+            crate::datadir::inputs::read_config(path).map_err(|source| ConfigFileError::Io {
+                path: name.clone(),
+                source,
+            })?;
         Config::from_toml(&name, &text)
     }
 }
@@ -249,6 +250,15 @@ impl DaemonConfig {
                 "daemon.bind",
                 "must be an IP address and port, like \"127.0.0.1:8750\"",
             ));
+        }
+        // A token no client can send (empty, spaces, non-ASCII) would refuse every POST.
+        if let Some(t) = &self.auth_token {
+            if t.is_empty() || t.len() > 1024 || !t.bytes().all(|b| (0x21..=0x7e).contains(&b)) {
+                return Err((
+                    "daemon.auth_token",
+                    "must be 1 to 1024 visible ASCII characters (no spaces), as sent in `Authorization: Bearer <token>`; leave it out for no token",
+                ));
+            }
         }
         if !within(self.shutdown_timeout_s, 0.1, 3600.0) {
             return Err((
@@ -291,6 +301,27 @@ mod tests {
             .to_string();
         assert!(e.contains("foxglove.bind"), "{e}");
         assert!(Config::from_toml("s.toml", "[foxglove]\nport = 1\n").is_err());
+    }
+
+    /// A token no client can send would refuse every POST: refused at load, naming the
+    /// key; one visible-ASCII character up to 1024 are tokens.
+    #[test]
+    fn an_auth_token_is_one_to_1024_visible_ascii_characters() {
+        for bad in ["\"\"", "\" \"", "\"a b\"", "\"\\u00e9\"", "\"a\\tb\""] {
+            let e = Config::from_toml("s.toml", &format!("[daemon]\nauth_token = {bad}\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("daemon.auth_token"), "{bad}: {e}");
+        }
+        let long = "x".repeat(1025);
+        assert!(
+            Config::from_toml("s.toml", &format!("[daemon]\nauth_token = \"{long}\"\n")).is_err()
+        );
+        for good in ["\"x\"", "\"Zm9v-YmFy_~!\""] {
+            Config::from_toml("s.toml", &format!("[daemon]\nauth_token = {good}\n")).unwrap();
+        }
+        let max = "x".repeat(1024);
+        Config::from_toml("s.toml", &format!("[daemon]\nauth_token = \"{max}\"\n")).unwrap();
     }
 
     #[test]

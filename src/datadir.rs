@@ -20,6 +20,9 @@
 //! Must not touch: what is in the directories (the store, the recordings) beyond the
 //! lock file itself.
 
+pub mod inputs;
+pub mod outputs;
+
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
@@ -200,33 +203,22 @@ pub fn try_lock_writer(file: &File) -> std::io::Result<bool> {
 /// the old file or one of the new ones, never a mixture or half of one; a crash leaves
 /// the old file (and perhaps a `.tmp` beside it), never a truncated one.
 ///
-/// Only a regular file (or a new path) is replaced so. A path that is something else
-/// (`/dev/null`, `/dev/stdout`, a FIFO a script reads, a socket) is written in place:
-/// renaming over it would swap the device for a plain file, for every program on the
-/// machine (run as root, `--out /dev/null` once did exactly that). A symbolic link
-/// keeps being a link: the file it points to is the one replaced.
+/// Only a regular file (or a new path) is replaced so; what else a path may be is the
+/// one policy of [`outputs::target`]: a device, a FIFO or the process's own stream is
+/// written in place (renaming over `/dev/null` would swap the device for a plain file for
+/// every program on the machine), a directory, block device or socket is refused. A
+/// symbolic link keeps being a link: the file it points to is the one replaced.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     use std::sync::atomic::{AtomicU64, Ordering};
     static NEXT: AtomicU64 = AtomicU64::new(0);
-    let resolved;
-    let path = match std::fs::metadata(path) {
-        Ok(m) if m.is_file() => {
-            if std::fs::symlink_metadata(path)?.file_type().is_symlink() {
-                resolved = std::fs::canonicalize(path)?;
-                resolved.as_path()
-            } else {
-                path
-            }
-        }
-        // A directory is refused by the rename below, as before.
-        Ok(m) if m.is_dir() => path,
-        Ok(_) => {
-            let mut f = OpenOptions::new().write(true).open(path)?;
+    let resolved = match outputs::target(path)? {
+        outputs::Target::File(p) => p,
+        outputs::Target::Stream(p) => {
+            let mut f = outputs::open_stream(&p)?;
             return f.write_all(bytes).and_then(|()| f.flush());
         }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => path,
-        Err(e) => return Err(e),
     };
+    let path = resolved.as_path();
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())

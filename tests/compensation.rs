@@ -170,7 +170,10 @@ fn replay_writes_the_table_or_says_why_not() {
         let o = run(&["replay", rec.to_str().unwrap(), flag, rec.to_str().unwrap()]);
         assert_eq!(o.status.code(), Some(2), "{flag}");
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains("refusing to overwrite it"), "{flag}: {err}");
+        assert!(
+            err.contains("refusing to overwrite what the command reads"),
+            "{flag}: {err}"
+        );
         assert!(
             std::fs::read(&rec).unwrap() == before,
             "{flag}: the recording changed"

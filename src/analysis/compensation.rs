@@ -95,6 +95,9 @@ pub enum CompensationError {
     /// The reference ratio is not a positive finite number.
     #[error("reference ratio {0}: must be a positive finite number")]
     BadRatio(f64),
+    /// The points define no least-squares line (every one commands the same input).
+    #[error("every point commands the same input ({0} um): no least-squares ratio to refer the table to (a table needs at least two targets)")]
+    NoSlope(f64),
     /// The mean output does not rise with the target in a direction.
     #[error("{direction} approaches: the mean output at target {at_um} um ({y_at} um) is not above the one at {before_um} um ({y_before} um): the table needs an output that rises with the input")]
     NotMonotonic {
@@ -137,7 +140,10 @@ pub fn table(
             for &(_, u, y) in points {
                 reg.push(u, y);
             }
-            (reg.slope().unwrap_or(f64::NAN), Reference::LeastSquares)
+            let Some(slope) = reg.slope() else {
+                return Err(CompensationError::NoSlope(points[0].1));
+            };
+            (slope, Reference::LeastSquares)
         }
     };
     if !(ratio.is_finite() && ratio > 0.0) {
@@ -257,6 +263,21 @@ mod tests {
             (Down, 20.0, 6.1),
             (Down, 10.0, 2.9),
         ]
+    }
+
+    /// Three points at one target: no line, so no least-squares reference, and the
+    /// error says why instead of "reference ratio NaN".
+    #[test]
+    fn one_target_has_no_least_squares_reference() {
+        let pts = [(Up, 10.0, 3.0), (Up, 10.0, 3.1), (Up, 10.0, 3.2)];
+        let e = table(&pts, None).unwrap_err();
+        assert_eq!(e, CompensationError::NoSlope(10.0));
+        let text = e.to_string();
+        assert!(!text.contains("NaN"), "{text}");
+        assert!(
+            text.contains("every point commands the same input (10 um)"),
+            "{text}"
+        );
     }
 
     #[test]

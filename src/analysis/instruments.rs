@@ -183,10 +183,11 @@ pub fn from_toml_str(text: &str) -> Result<Instruments, InstrumentsError> {
 
 /// Reads, parses and validates an instruments file; every error names the file.
 pub fn load(path: &Path) -> Result<Instruments, InstrumentsError> {
-    let text = std::fs::read_to_string(path).map_err(|source| InstrumentsError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text =
+        crate::datadir::inputs::read_config(path).map_err(|source| InstrumentsError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
     from_toml_str(&text).map_err(|e| InstrumentsError::InFile {
         path: path.to_path_buf(),
         source: Box::new(e),

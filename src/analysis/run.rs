@@ -135,8 +135,16 @@ fn column(points: &[Point], role: Role) -> Result<Moments, Undefined> {
     Ok(m)
 }
 
+/// True when the points command more than one input: five points at one target differ
+/// in `input_um` by the sensor's noise only, and their least-squares slope is noise.
+fn commanded_span(points: &[Point]) -> bool {
+    let first = points.first().map(|p| p.commanded_input_um);
+    points.iter().any(|p| Some(p.commanded_input_um) != first)
+}
+
 /// Least squares of `role` on `input_um`, checked to define a line: every point has
-/// both values, `n ≥ 2`, and the input has a non-zero spread.
+/// both values, `n ≥ 2`, the points command more than one input, and the input has a
+/// non-zero spread.
 fn fit(points: &[Point], role: Role) -> Result<Regression, Undefined> {
     let n = points.len();
     let mut reg = Regression::new();
@@ -168,7 +176,8 @@ fn fit(points: &[Point], role: Role) -> Result<Regression, Undefined> {
         return Err(Undefined::TooFewPoints { n, need: 2 });
     }
     match reg.sxx() {
-        Some(s) if s > 0.0 => Ok(reg),
+        Some(s) if s > 0.0 && commanded_span(points) => Ok(reg),
+        Some(s) if s > 0.0 => Err(Undefined::NoCommandedSpan { n }),
         Some(_) => Err(Undefined::ZeroInputRange),
         None => Err(Undefined::NotFinite),
     }
@@ -257,6 +266,7 @@ pub fn analyze_run(axis: Axis, points: &[Point]) -> RunStats {
     let endpoint = match (&stroke_in, &stroke_out) {
         (Err(e), _) | (_, Err(e)) => Err(e.clone()),
         (Ok(i), _) if *i == 0.0 => Err(Undefined::ZeroInputRange),
+        (Ok(_), _) if n >= 2 && !commanded_span(points) => Err(Undefined::NoCommandedSpan { n }),
         (Ok(i), Ok(o)) => finite_or(o / i),
     };
 

@@ -38,6 +38,13 @@ pub enum Undefined {
     /// `input_um` takes one value only (Sxx = 0, or a zero input stroke).
     #[error("input_um has zero range")]
     ZeroInputRange,
+    /// Every point commands the same input: what `input_um` spans is noise, and a line
+    /// through noise is no ratio.
+    #[error("every point commands the same input (commanded_input_um spans 0 um over {n} points): a run without an input span has no ratio")]
+    NoCommandedSpan {
+        /// Points of the run.
+        n: usize,
+    },
     /// The role's displacement is constant, so `SST = 0`.
     #[error("{role}_um is constant (SST = 0)")]
     ConstantOutput {

@@ -4,6 +4,7 @@
 
 use super::{AcquireArgs, InfoFormat, ReplayArgs, ReportFormat, SimulateArgs};
 use crate::clock::now_ns;
+use crate::datadir::outputs::Plan;
 use crate::format::{self, info, RecorderConfig};
 use crate::outcome::{Outcome, Unusable};
 use crate::pipeline::simulate::simulate_to;
@@ -11,7 +12,7 @@ use crate::report::attach_stage_model;
 use crate::source::sim::{SimConfig, Simulation};
 use anyhow::Context;
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
     use crate::pipeline::live;
@@ -37,6 +38,9 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
         (Some(out), None) => out,
         (None, None) => anyhow::bail!("acquire needs --out FILE or --to URL"),
     };
+    let mut plan = Plan::new();
+    inputs(&mut plan, &[("--config", &args.config)]);
+    check(plan.output("--out", out))?;
     let capture = args.capture.resolve(args.config.as_deref())?;
     let sim = Simulation::new(config)?;
     let planned = sim.commands().count() as u64;
@@ -130,6 +134,31 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
 }
 
 pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
+    // Every output distinct from the others and from every input, before any work.
+    let mut plan = Plan::new();
+    for f in &args.files {
+        plan.input("", f);
+    }
+    inputs(
+        &mut plan,
+        &[
+            ("--config", &args.config),
+            ("--stage", &args.stage),
+            ("--instruments", &args.instruments),
+        ],
+    );
+    if let Some(out) = &args.out {
+        plan.output("--out", out);
+        if args.format == ReportFormat::Csv {
+            let (tables, iso) = csv_siblings(out);
+            plan.output("--out (its tables)", &tables);
+            plan.output("--out (its ISO 230-2 figures)", &iso);
+        }
+    }
+    if let Some(c) = &args.compensation {
+        plan.output("--compensation", c);
+    }
+    check(&plan)?;
     let capture = args.capture.resolve(args.config.as_deref())?;
     if let Some(stage) = &args.stage {
         // A bad stage file is refused before the replays, not after.
@@ -202,7 +231,7 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
         let table = crate::report::compensation::csv(&report, &written).map_err(|e| {
             crate::outcome::Unusable::new(format!("--compensation {}", path.display()), e)
         })?;
-        write_out("--compensation", path, &table, &args.files)?;
+        write_out("--compensation", path, &table)?;
     }
     let (main, extra) = match args.format {
         ReportFormat::Text => (crate::report::text::render(&report), None),
@@ -215,21 +244,12 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     };
     match &args.out {
         Some(path) => {
-            write_out("--out", path, &main, &args.files)?;
+            write_out("--out", path, &main)?;
             if let Some(t) = extra {
-                let stem = path
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().into_owned())
-                    .unwrap_or_default();
-                let ext = path
-                    .extension()
-                    .map(|e| format!(".{}", e.to_string_lossy()))
-                    .unwrap_or_default();
-                let tpath = path.with_file_name(format!("{stem}-tables{ext}"));
-                write_out("--out", &tpath, &t, &args.files)?;
+                let (tpath, ipath) = csv_siblings(path);
+                write_out("--out", &tpath, &t)?;
                 if let Some(iso) = crate::report::csv::iso230(&report) {
-                    let ipath = path.with_file_name(format!("{stem}-iso230{ext}"));
-                    write_out("--out", &ipath, &iso, &args.files)?;
+                    write_out("--out", &ipath, &iso)?;
                 }
             }
         }
@@ -257,7 +277,7 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
 pub fn sim_config(args: &SimulateArgs) -> anyhow::Result<SimConfig> {
     let mut config = SimConfig::preset(&args.preset)?;
     if let Some(path) = &args.config {
-        let text = std::fs::read_to_string(path)
+        let text = crate::datadir::inputs::read_config(path)
             .map_err(|e| Unusable::new(format!("--config {}", path.display()), e))?;
         config = config.merge_toml(&path.display().to_string(), &text)?;
     }
@@ -272,6 +292,13 @@ pub fn sim_config(args: &SimulateArgs) -> anyhow::Result<SimConfig> {
 }
 
 pub(super) fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {
+    let mut plan = Plan::new();
+    inputs(&mut plan, &[("--config", &args.config)]);
+    plan.output("--out", &args.out);
+    if let Some(t) = &args.truth {
+        plan.output("--truth", t);
+    }
+    check(&plan)?;
     let config = sim_config(args)?;
     let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let (r, sim) = simulate_to(config, &args.out, progress)?;
@@ -345,21 +372,24 @@ pub(super) fn info_cmd(files: &[PathBuf], format: InfoFormat) -> anyhow::Result<
     Ok(outcome)
 }
 
-/// `files` without repeats (the same file by its canonical path, or as written when it
-/// has none), and a warning for each repeat naming it.
+/// `files` without repeats (one file by its device and inode: a symbolic or hard link,
+/// `./x` and `x` are one; as written when it does not exist), and a warning for each
+/// repeat naming it.
 fn distinct(files: &[PathBuf]) -> (Vec<PathBuf>, Vec<String>) {
-    let mut seen: Vec<(PathBuf, &PathBuf)> = Vec::new();
+    let mut seen: Vec<(crate::datadir::outputs::Identity, &PathBuf)> = Vec::new();
     let mut out = Vec::new();
     let mut warnings = Vec::new();
     for f in files {
-        let key = std::fs::canonicalize(f).unwrap_or_else(|_| f.clone());
+        let key = crate::datadir::outputs::identity(f);
         match seen.iter().find(|(k, _)| *k == key) {
             Some((_, first)) => warnings.push(if *first == f {
                 format!("{} is given twice; it is used once", f.display())
             } else {
                 format!(
                     "{} is given twice (as {} and as {}); it is used once",
-                    key.display(),
+                    std::fs::canonicalize(f)
+                        .unwrap_or_else(|_| f.clone())
+                        .display(),
                     first.display(),
                     f.display()
                 )
@@ -373,31 +403,45 @@ fn distinct(files: &[PathBuf]) -> (Vec<PathBuf>, Vec<String>) {
     (out, warnings)
 }
 
-/// Writes an output file: a path that cannot be created is an unusable input (exit 2),
-/// a write that fails after is not.
-/// Writes an output file of `flag`, refusing (exit 2, nothing written) a path that is
-/// one of the `inputs`: `replay x.mcap --out x.mcap` must not destroy the recording.
-fn write_out(
-    flag: &str,
-    path: &std::path::Path,
-    text: &str,
-    inputs: &[std::path::PathBuf],
-) -> anyhow::Result<()> {
-    let subject = || format!("{flag} {}", path.display());
-    if let Some(i) = inputs.iter().find(|i| format::info::same_file(path, i)) {
-        return Err(Unusable::new(
-            subject(),
-            format!(
-                "is the recording {} given as input: refusing to overwrite it",
-                i.display()
-            ),
-        )
-        .into());
+/// The two files `--format csv --out NAME.csv` writes beside it: `NAME-tables.csv` and
+/// `NAME-iso230.csv`.
+fn csv_siblings(path: &Path) -> (PathBuf, PathBuf) {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = path
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
+    (
+        path.with_file_name(format!("{stem}-tables{ext}")),
+        path.with_file_name(format!("{stem}-iso230{ext}")),
+    )
+}
+
+/// The optional inputs of a command, each under its flag.
+fn inputs(plan: &mut Plan, flags: &[(&str, &Option<PathBuf>)]) {
+    for (flag, path) in flags {
+        if let Some(p) = path {
+            plan.input(flag, p);
+        }
     }
-    // Whole or not at all: a crash, a full disk or a second process writing the same
-    // file never leaves half a report that could pass for a whole one.
+}
+
+/// A command's outputs that clash with each other or with its inputs, or that are not
+/// something an output may be (`datadir::outputs`): unusable (exit 2), nothing written.
+pub(super) fn check(plan: &Plan) -> anyhow::Result<()> {
+    plan.check()
+        .map_err(|c| Unusable::new(c.subject, c.detail).into())
+}
+
+/// Writes an output file of `flag` whole or not at all: a crash, a full disk or a second
+/// process writing the same file never leaves half a report that could pass for a whole
+/// one. A path that cannot be written is an unusable input (exit 2).
+fn write_out(flag: &str, path: &Path, text: &str) -> anyhow::Result<()> {
     crate::datadir::write_atomic(path, text.as_bytes())
-        .map_err(|e| Unusable::new(subject(), e).into())
+        .map_err(|e| Unusable::new(format!("{flag} {}", path.display()), e).into())
 }
 
 pub(super) fn recover_cmd(
@@ -405,7 +449,9 @@ pub(super) fn recover_cmd(
     output: &std::path::Path,
 ) -> anyhow::Result<Outcome> {
     // Refused (exit 2, nothing written, the input untouched): an output that is the
-    // input, an empty or non-MCAP input, one without a complete message.
+    // input or not something an output may be, an empty or non-MCAP input, one without a
+    // complete message.
+    check(Plan::new().input("IN", input).output("OUT", output))?;
     let r = format::info::recover(input, output).with_context(|| {
         format!(
             "cannot recover {}; {} was not written",
@@ -418,6 +464,19 @@ pub(super) fn recover_cmd(
         .map(crate::model::fmt_time_ns)
         .unwrap_or_else(|| "-".into());
     match &r.input_problem {
+        Some(p) if r.damaged => {
+            println!(
+                "recovered {}: kept {} messages (up to log time {last}), those before the damage",
+                output.display(),
+                r.kept
+            );
+            // Damage is not a cut: what followed it was in the file and is not in the copy.
+            crate::outcome::warn(&format!(
+                "warning: {} is damaged ({p}); the messages after the damage were not recovered",
+                input.display()
+            ));
+            return Ok(Outcome::Warnings);
+        }
         Some(p) => println!(
             "recovered {}: kept {} messages (up to log time {last}); the input ended early: {p}",
             output.display(),

@@ -193,8 +193,16 @@ fn bearer_token(v: &str) -> Option<&str> {
     scheme.eq_ignore_ascii_case("bearer").then_some(token)
 }
 
+/// Equal, in a time that says nothing of the token: the SHA-256 digests of both are
+/// compared whole (32 bytes whatever the lengths), so neither where a guess differs nor
+/// how long the token is shows in the answer's time.
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+    use sha2::Digest;
+    let (da, db) = (sha2::Sha256::digest(a), sha2::Sha256::digest(b));
+    da.iter()
+        .zip(db.iter())
+        .fold(0u8, |acc, (x, y)| acc | (x ^ y))
+        == 0
 }
 
 /// Parses a JSON body: 400 when it is not JSON, 422 when it is JSON of the wrong shape.
@@ -415,7 +423,9 @@ async fn list_recordings(State(app): State<Arc<App>>) -> ApiResult<Json<serde_js
         entries.sort_by_key(|e| e.file_name());
         for e in entries {
             let p = e.path();
-            if p.extension().is_none_or(|x| x != "mcap") {
+            // Only regular files: a FIFO named *.mcap would park this thread for ever.
+            if p.extension().is_none_or(|x| x != "mcap") || !crate::datadir::inputs::is_regular(&p)
+            {
                 continue;
             }
             let meta = e.metadata()?;
@@ -571,12 +581,17 @@ fn serve_report(app: &App, date: &str, file: Option<&str>) -> ApiResult<Response
         };
         ApiError::new(StatusCode::NOT_FOUND, message)
     })?;
-    let body = std::fs::read(&path).map_err(|e| {
-        ApiError::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            format!("reading {}: {e}", path.display()),
-        )
-    })?;
+    let body = crate::datadir::inputs::open_regular(&path)
+        .and_then(|mut f| {
+            let mut b = Vec::new();
+            std::io::Read::read_to_end(&mut f, &mut b).map(|_| b)
+        })
+        .map_err(|e| {
+            ApiError::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                format!("reading {}: {e}", path.display()),
+            )
+        })?;
     Ok(([(header::CONTENT_TYPE, media)], body).into_response())
 }
 
@@ -609,4 +624,20 @@ async fn console_file(
             format!("the console has no file {file:?}"),
         )
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::constant_time_eq;
+
+    /// Equal tokens match; a token that differs anywhere, is a prefix of it or is longer
+    /// does not (the digests differ whatever the lengths).
+    #[test]
+    fn tokens_compare_by_digest() {
+        assert!(constant_time_eq(b"s3cret-token", b"s3cret-token"));
+        assert!(!constant_time_eq(b"s3cret-token", b"s3cret-tokeN"));
+        assert!(!constant_time_eq(b"s3cret", b"s3cret-token"));
+        assert!(!constant_time_eq(b"s3cret-token-and-more", b"s3cret-token"));
+        assert!(!constant_time_eq(b"", b"x"));
+    }
 }

@@ -27,6 +27,9 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
         .filter_map(|e| e.ok())
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        // A FIFO (or any other special file) named *.mcap is no recording, and opening
+        // one would block the start for ever.
+        .filter(|p| crate::datadir::inputs::is_regular(p))
         .collect();
     names.sort();
     for path in names {

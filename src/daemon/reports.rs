@@ -67,10 +67,14 @@ impl ReportRequest {
                     let s = v.as_str().ok_or_else(|| {
                         bad(format!("date = {v}: must be a string, a date YYYY-MM-DD"))
                     })?;
-                    let d = parse_date(s).map_err(|_| {
-                        bad(format!(
+                    let d = parse_date(s).map_err(|e| match e {
+                        // A calendar date, but not one a report can be for.
+                        crate::nightly::NightlyError::DateOutOfRange { .. } => {
+                            RequestError::Unprocessable(format!("date = {v}: {e}"))
+                        }
+                        _ => bad(format!(
                             "date = {v}: not a date YYYY-MM-DD (a calendar date, e.g. 2026-12-15)"
-                        ))
+                        )),
                     })?;
                     req.date = Some(d);
                 }

@@ -10,7 +10,7 @@ use crate::model::{fmt_time_ns, Frame};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Seek};
+use std::io::{BufReader, BufWriter, Read, Seek, Write};
 use std::path::Path;
 
 /// Chunk facts from the summary section.
@@ -282,6 +282,9 @@ pub struct Recovery {
     pub last_log_time: Option<u64>,
     /// Why the input ended early (None when it was complete).
     pub input_problem: Option<String>,
+    /// The input ended on damage (a chunk whose CRC or framing is wrong, bytes after its
+    /// footer), not on a cut: what followed the damage is not in the copy.
+    pub damaged: bool,
 }
 
 /// What [`recover_in_place`] found.
@@ -369,7 +372,9 @@ fn open_input(input: &Path) -> Result<File, FormatError> {
         path: name.clone(),
         source,
     };
-    let mut file = File::open(input).map_err(io)?;
+    // Read twice (the magic, then the copy): a regular file only, opened without
+    // blocking so that a FIFO is refused, not waited on.
+    let mut file = crate::datadir::inputs::open_regular(input).map_err(io)?;
     let mut head = [0u8; 8];
     let mut got = 0;
     while got < head.len() {
@@ -408,8 +413,18 @@ fn recover_to(
         path: out_name.clone(),
         source,
     };
-    let dir = match output.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
+    use crate::datadir::outputs::{self, Target};
+    // A stream OUT (a device, a FIFO, stdout) is written in place once the copy
+    // verified: the copy is made in the temporary directory, never beside the device.
+    let target = outputs::target(output).map_err(|r| io(r.into()))?;
+    let (resolved, temp_dir) = match &target {
+        Target::File(p) => (p.clone(), None),
+        Target::Stream(p) => (p.clone(), Some(std::env::temp_dir())),
+    };
+    let output = resolved.as_path();
+    let dir = match (&temp_dir, output.parent()) {
+        (Some(t), _) => t.as_path(),
+        (None, Some(d)) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
     let stem = output
@@ -439,6 +454,7 @@ fn recover_to(
     let mut kept = 0u64;
     let mut last = None;
     let mut problem = None;
+    let mut damaged = false;
     for m in reader {
         match m {
             Ok(m) => {
@@ -453,13 +469,23 @@ fn recover_to(
                 })
             }
             Err(e) => {
+                damaged = !e.is_truncation();
                 problem = Some(e.to_string());
                 break;
             }
         }
     }
     if kept == 0 {
-        return Err(FormatError::Empty { path: in_name });
+        // Damage before the first message is named, not called an empty file.
+        return Err(match problem.filter(|_| damaged) {
+            Some(detail) => FormatError::Corrupt {
+                path: in_name,
+                messages: 0,
+                bytes: 0,
+                detail,
+            },
+            None => FormatError::Empty { path: in_name },
+        });
     }
     let (_, buf) = w.finish()?;
     let f = buf.into_inner().map_err(|e| io(e.into_error()))?;
@@ -474,6 +500,19 @@ fn recover_to(
             ))))
         }
     }
+    if temp_dir.is_some() {
+        let mut from = File::open(tmp.path()).map_err(io)?;
+        let mut to = outputs::open_stream(output).map_err(io)?;
+        std::io::copy(&mut from, &mut to)
+            .and_then(|_| to.flush())
+            .map_err(io)?;
+        return Ok(Recovery {
+            kept,
+            last_log_time: last,
+            input_problem: problem,
+            damaged,
+        });
+    }
     tmp.persist(output).map_err(|e| io(e.error))?;
     // The rename is durable once the directory is synced (best effort: not every
     // filesystem lets a directory be opened).
@@ -484,5 +523,6 @@ fn recover_to(
         kept,
         last_log_time: last,
         input_problem: problem,
+        damaged,
     })
 }

@@ -32,6 +32,13 @@ use std::sync::Arc;
 /// time); beyond that, disorder is reported as an error.
 pub const REORDER_WINDOW: usize = 256;
 
+/// How long a live stream's reader holds a message back to restore log-time order, s
+/// of log time: a message is released once one this much newer was read (or the
+/// window of [`REORDER_WINDOW`] is full). A producer writes in order, or nearly (blocks of
+/// several channels that arrived together); holding more would only delay the live
+/// view and what a `kill -9` of the daemon can lose.
+pub const STREAM_HOLD_S: f64 = 1.0;
+
 /// How long before its arrival (log time) a block may claim its last sample was taken,
 /// s: clocks of host and device disagree by tens of ms; 10 s is a wide margin.
 pub const SAMPLES_AHEAD_S: f64 = 10.0;
@@ -50,7 +57,7 @@ const CLOCK_TOLERANCE: f64 = 1e-3;
 pub use indexed::decode_workers;
 use source::mcap_record_name;
 pub(crate) use source::{check_record, messages, SourceError};
-pub use source::{mcap_options, record_limit, MAX_RECORD_BYTES, MIN_RECORD_LIMIT};
+pub use source::{content_limit, mcap_options, record_limit, MAX_RECORD_BYTES, MIN_RECORD_LIMIT};
 
 /// Samples missing in one channel: the next block started later than the previous ended.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
@@ -172,6 +179,12 @@ pub struct FrameReader<R: Read> {
     pending_error: Option<FormatError>,
     source_done: bool,
     finished: bool,
+    /// A live stream's hold ([`FrameReader::live`]), ns of log time.
+    hold_ns: Option<u64>,
+    /// The session's axis, once `/session` is read: a command must be for it.
+    axis: Option<crate::model::Axis>,
+    /// The last command's id: ids increase.
+    last_command: Option<u64>,
 }
 
 impl FrameReader<std::io::BufReader<std::fs::File>> {
@@ -216,7 +229,13 @@ impl FrameReader<std::io::BufReader<std::fs::File>> {
             path: name.clone(),
             source,
         };
-        let file = std::fs::File::open(p).map_err(io)?;
+        // A regular file, or a stream (a FIFO such as a shell's `<(…)`, read once, of
+        // unknown length); opened without blocking, a directory or socket refused.
+        let (file, kind) = crate::datadir::inputs::open_recording(p).map_err(io)?;
+        if kind == crate::datadir::inputs::Kind::Stream {
+            let buffered = std::io::BufReader::with_capacity(1 << 20, file);
+            return Ok(FrameReader::with_len(name, buffered, None));
+        }
         let len = file.metadata().map_err(io)?.len();
         Ok(FrameReader::open_streaming_file(name, file, len))
     }
@@ -269,6 +288,28 @@ impl<R: Read> FrameReader<R> {
             pending_error: None,
             source_done: false,
             finished: false,
+            hold_ns: None,
+            axis: None,
+            last_command: None,
+        }
+    }
+
+    /// A reader of a live stream: a message is held for reordering only until one
+    /// [`STREAM_HOLD_S`] newer in log time was read (as well as at most
+    /// [`REORDER_WINDOW`] messages), so what arrived is released within a second of log
+    /// time, not after the next 256 messages.
+    pub fn live(mut self) -> Self {
+        self.hold_ns = Some((STREAM_HOLD_S * 1e9) as u64);
+        self
+    }
+
+    /// True when the oldest held message may go: a newer one is past the hold.
+    fn held_long_enough(&self) -> bool {
+        match (self.hold_ns, self.heap.peek(), self.last_read) {
+            (Some(hold), Some(Reverse(p)), Some(newest)) => {
+                newest.saturating_sub(p.log_time) > hold
+            }
+            _ => false,
         }
     }
 
@@ -298,7 +339,7 @@ impl<R: Read> FrameReader<R> {
 
     /// Reads messages until one frame can be released from the reorder window.
     fn fill(&mut self) {
-        while !self.source_done && self.heap.len() <= REORDER_WINDOW {
+        while !self.source_done && self.heap.len() <= REORDER_WINDOW && !self.held_long_enough() {
             match self.inner.next() {
                 None => self.source_done = true,
                 Some(Err(source::SourceError::Mcap(e))) => {
@@ -379,6 +420,7 @@ impl<R: Read> FrameReader<R> {
                 }
                 self.session_seen = true;
                 self.clock = Some((session.started_ns, session.daq.sample_rate_hz));
+                self.axis = Some(session.axis);
                 self.frontier = (0, session.started_ns);
             }
             other if !self.session_seen => {
@@ -397,9 +439,49 @@ impl<R: Read> FrameReader<R> {
                     ),
                 });
             }
+            Frame::Command { log_time, command } => {
+                let bad = |field: &str, detail: String| FormatError::Protobuf {
+                    path: self.path.clone(),
+                    topic: "/screw/command".into(),
+                    field: field.into(),
+                    log_time: *log_time,
+                    detail,
+                };
+                if let Some(axis) = self.axis.filter(|a| *a != command.axis) {
+                    return Err(bad(
+                        "axis",
+                        format!(
+                            "command {} turns the {} screw in a session of the {axis} axis (its /session header): the run's points would mix two axes",
+                            command.command_id, command.axis
+                        ),
+                    ));
+                }
+                if let Some(last) = self.last_command.filter(|l| command.command_id <= *l) {
+                    return Err(bad(
+                        "command_id",
+                        format!(
+                            "command id {} after command {last}: ids increase by one per command",
+                            command.command_id
+                        ),
+                    ));
+                }
+                self.last_command = Some(command.command_id);
+            }
             Frame::Block {
                 log_time, block, ..
             } => {
+                if let Some((_, rate)) = self.clock.filter(|(_, r)| *r != block.sample_rate_hz) {
+                    return Err(FormatError::Protobuf {
+                        path: self.path.clone(),
+                        topic: TopicKind::Daq(block.channel).topic(),
+                        field: "sample_rate_hz".into(),
+                        log_time: *log_time,
+                        detail: format!(
+                            "the block says {} S/s, the session header {rate} S/s: one device clock per session",
+                            block.sample_rate_hz
+                        ),
+                    });
+                }
                 let end = self.check_block_time(*log_time, block)?;
                 self.last_block_time.insert(block.channel, *log_time);
                 if end > self.frontier.0 {

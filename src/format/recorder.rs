@@ -202,19 +202,28 @@ impl Recorder {
             path: name.clone(),
             source,
         };
-        let file = std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
-            .map_err(io)?;
-        if !crate::datadir::try_lock_writer(&file).map_err(io)? {
-            return Err(io(std::io::Error::new(
-                std::io::ErrorKind::WouldBlock,
-                "another writer holds this recording (its lock is taken); it is left as it is",
-            )));
-        }
-        file.set_len(0).map_err(io)?;
+        use crate::datadir::outputs::{self, Target};
+        let file = match outputs::target(&path).map_err(|r| io(r.into()))? {
+            // A stream (a pipe a consumer reads, /dev/null): written as it comes; no
+            // lock, nothing to truncate, nothing for crash recovery to find.
+            Target::Stream(p) => outputs::open_stream(&p).map_err(io)?,
+            Target::File(p) => {
+                let file = std::fs::OpenOptions::new()
+                    .write(true)
+                    .create(true)
+                    .truncate(false)
+                    .open(&p)
+                    .map_err(io)?;
+                if !crate::datadir::try_lock_writer(&file).map_err(io)? {
+                    return Err(io(std::io::Error::new(
+                        std::io::ErrorKind::WouldBlock,
+                        "another writer holds this recording (its lock is taken); it is left as it is",
+                    )));
+                }
+                file.set_len(0).map_err(io)?;
+                file
+            }
+        };
         let writer = RecordingWriter::new(name.clone(), BufWriter::with_capacity(1 << 20, file))?;
         let (tx, rx) = flume::bounded(config.capacity);
         let thread_path = path.clone();

@@ -13,7 +13,6 @@
 use super::reader::check_record;
 use super::FormatError;
 use mcap::records::{op, ChunkIndex, Record, Statistics};
-use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
@@ -68,7 +67,12 @@ pub fn read_summary_why(path: &Path) -> Result<Result<Summary, NoSummary>, Forma
         path: name.clone(),
         source,
     };
-    let mut f = File::open(path).map_err(io)?;
+    // A stream (a FIFO, a device) has no end to seek to: read once, in order, by the
+    // caller. Opened without blocking, so a FIFO nobody writes never waits here.
+    let (mut f, kind) = crate::datadir::inputs::open_recording(path).map_err(io)?;
+    if kind == crate::datadir::inputs::Kind::Stream {
+        return Ok(Err(NoSummary::TooShort));
+    }
     let size = f.metadata().map_err(io)?.len();
     let Some(footer_at) = size.checked_sub(FOOTER + 8).filter(|&a| a >= 8) else {
         return Ok(Err(NoSummary::TooShort));

@@ -57,7 +57,10 @@ pub fn list_recordings(dir: &Path, period: &Period) -> std::io::Result<Vec<Recor
     for entry in std::fs::read_dir(dir)? {
         let Ok(entry) = entry else { continue };
         let path = entry.path();
-        if path.extension().is_none_or(|e| e != "mcap") {
+        // Only regular files: a FIFO named *.mcap is no recording and would block.
+        if path.extension().is_none_or(|e| e != "mcap")
+            || !crate::datadir::inputs::is_regular(&path)
+        {
             continue;
         }
         // Follows a symlink: a linked recording counts by its target's time.

@@ -71,6 +71,16 @@ pub enum NightlyError {
         /// The value given.
         value: String,
     },
+    /// A date outside [`period::date_range`].
+    #[error("{value:?} is out of range: a report's date is from {first} to {last} (every instant of its local day must be a time stagecal records, nanoseconds since 1970-01-01 in 64 bits, which end in April 2262)")]
+    DateOutOfRange {
+        /// The value given.
+        value: String,
+        /// The first date accepted.
+        first: chrono::NaiveDate,
+        /// The last date accepted.
+        last: chrono::NaiveDate,
+    },
     /// A time of day is not `HH:MM`.
     #[error("{value:?} is not a time of day HH:MM (00:00 to 23:59)")]
     BadTime {

@@ -91,7 +91,20 @@ pub fn parse_span(s: &str) -> Result<Span, NightlyError> {
     })
 }
 
-/// Parses a date `YYYY-MM-DD` (exactly: four-digit year, two-digit month and day).
+/// The dates a report may be for: those whose whole local day, in any time zone (UTC
+/// -12 to +14), lies within the instants a recording's log time can hold as signed
+/// 64-bit nanoseconds since 1970-01-01 (1970-01-01 to 2262-04-11): a day more inside
+/// each end. A date beyond them would turn into nanoseconds that overflow, and select
+/// every recording or none whatever their times.
+pub fn date_range() -> (NaiveDate, NaiveDate) {
+    (
+        NaiveDate::from_ymd_opt(1970, 1, 2).unwrap_or(NaiveDate::MIN),
+        NaiveDate::from_ymd_opt(2262, 4, 10).unwrap_or(NaiveDate::MAX),
+    )
+}
+
+/// Parses a date `YYYY-MM-DD` (exactly: four-digit year, two-digit month and day),
+/// within [`date_range`].
 pub fn parse_date(s: &str) -> Result<NaiveDate, NightlyError> {
     let bad = || NightlyError::BadDate {
         value: s.to_string(),
@@ -100,6 +113,14 @@ pub fn parse_date(s: &str) -> Result<NaiveDate, NightlyError> {
     // chrono accepts `2026-1-3`; the report directories are named in the long form.
     if d.format("%Y-%m-%d").to_string() != s.trim() {
         return Err(bad());
+    }
+    let (first, last) = date_range();
+    if d < first || d > last {
+        return Err(NightlyError::DateOutOfRange {
+            value: s.trim().to_string(),
+            first,
+            last,
+        });
     }
     Ok(d)
 }

@@ -36,11 +36,6 @@ pub const SPEED: (f64, f64) = (0.1, 1000.0);
 pub const EVENT_CAPACITY: usize = 1024;
 /// Control messages queued per session.
 pub const CONTROL_CAPACITY: usize = 16;
-/// The device's FIFO, seconds of wall time: a read processed later than this after its
-/// due time was overwritten in the device (as a USB-4432 does when the host is too
-/// slow), so it is dropped and counted, and the aligner sees a gap. (Wall time, not
-/// data time: a faster-than-real-time twin stands for a device, not for a bigger one.)
-pub const DAQ_BUFFER_S: f64 = 2.0;
 
 /// The state of a session.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
@@ -115,6 +110,9 @@ pub struct Progress {
     pub viewer_drops: u64,
     /// Simulated seconds acquired.
     pub elapsed_s: f64,
+    /// The pace achieved so far, times real time (a simulated session: the asked
+    /// `speed` unless the machine could not keep up; None for a stream session).
+    pub achieved_speed: Option<f64>,
 }
 
 /// What a viewer sees.
@@ -574,6 +572,15 @@ impl Run<'_> {
     }
 }
 
+/// `message`, and how many accepted commands never ran, when some did not.
+fn with_not_carried_out(message: String, n: usize) -> String {
+    match n {
+        0 => message,
+        1 => format!("{message}; 1 accepted command was not carried out (the session stopped before its turn)"),
+        n => format!("{message}; {n} accepted commands were not carried out (the session stopped before their turn)"),
+    }
+}
+
 fn run(
     name: &str,
     mut source: Box<dyn LiveSource>,
@@ -600,13 +607,33 @@ fn run(
             ..Observed::default()
         },
     };
+    let mut frames = 0u64;
     let (state, why) = loop {
         match source.next(control) {
-            Step::Frame(frame) => run.frame(frame)?,
+            Step::Frame(frame) => {
+                run.frame(frame)?;
+                frames += 1;
+                if frames.is_multiple_of(64) {
+                    let pace = source.achieved_speed();
+                    shared.update(|s| s.progress.achieved_speed = pace);
+                }
+            }
             Step::Stop => break (SessionState::Stopped, None),
             Step::End { state, reason } => break (state, reason),
         }
     };
+    if let Some(pace) = source.achieved_speed() {
+        shared.update(|s| s.progress.achieved_speed = Some(pace));
+        // Below 95 % of the asked pace is worth a sentence: the session took longer
+        // than asked (no sample was lost for it).
+        if pace < 0.95 * opts.speed {
+            let message = format!(
+                "{name}: the twin ran at {pace:.1}x real time, slower than the asked {}x: the machine could not keep up (no sample was lost; the session took longer)",
+                opts.speed
+            );
+            tracing::warn!("{message}");
+        }
+    }
     // Drain: everything generated so far is processed (ingest never drops).
     let generated = source.generated();
     let now = |s: &Session| s.nominal_time_ns(generated);
@@ -639,6 +666,14 @@ fn run(
                 channel: None,
             },
         })?;
+    }
+    if !planned && source.not_carried_out() > 0 {
+        // An interactive session has no program to cut short, but its operator posted
+        // commands that never ran (they are in no recording): a warning of its run.
+        let n = source.not_carried_out();
+        let message = with_not_carried_out(String::from("stopped"), n);
+        tracing::warn!("{name}: {message}");
+        run.warnings.push(message);
     }
     let report = run
         .report()

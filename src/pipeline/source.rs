@@ -15,7 +15,7 @@
 //! faster than the pipeline is slowed down (the daemon stops reading its body, TCP
 //! does the rest), never dropped.
 
-use super::live::{Control, SessionState, DAQ_BUFFER_S};
+use super::live::{Control, SessionState};
 use crate::format::{FormatError, FrameReader, TopicKind};
 use crate::model::{Frame, Session};
 use crate::source::sim::Simulation;
@@ -52,6 +52,16 @@ pub trait LiveSource: Send {
     fn session(&self) -> Option<&Session>;
     /// Samples per channel acquired so far.
     fn generated(&self) -> u64;
+    /// The pace achieved so far, times real time, for a source that sets its own pace
+    /// (the twin); None for one paced from outside (a stream).
+    fn achieved_speed(&self) -> Option<f64> {
+        None
+    }
+    /// Commands this source accepted (an interactive session's posts) whose turn had
+    /// not come when it stopped: they are in no recording, so the stop says so.
+    fn not_carried_out(&self) -> usize {
+        0
+    }
 }
 
 /// What [`super::live::spawn`] takes: the twin (paced at the session's speed), or any
@@ -85,12 +95,19 @@ impl From<Stream> for SourceOf {
     }
 }
 
-/// The twin, paced at `speed` times real time.
+/// The twin, paced at `speed` times real time. It never loses a sample: it stands for
+/// the device, but has no FIFO to overflow, so a machine too slow for the asked pace
+/// makes it run as fast as it can, and [`LiveSource::achieved_speed`] says how fast
+/// that was (the session view's `progress.achieved_speed`, and the log).
 pub struct Twin {
     sim: Simulation,
     speed: f64,
     wall0: Option<Instant>,
     pending: Option<Frame>,
+    /// Data time of the last frame given out, s since sample 0.
+    data_s: f64,
+    /// Log time of the last frame given out, ns.
+    last_log_time: u64,
 }
 
 impl Twin {
@@ -101,6 +118,8 @@ impl Twin {
             speed,
             wall0: None,
             pending: None,
+            data_s: 0.0,
+            last_log_time: 0,
         }
     }
 }
@@ -140,12 +159,8 @@ impl LiveSource for Twin {
                     self.pending = Some(frame);
                 }
                 Err(flume::RecvTimeoutError::Timeout) => {
-                    let late = Instant::now().saturating_duration_since(at).as_secs_f64();
-                    // Lost in the device; the next block of the channel shows the gap,
-                    // which is where it is counted.
-                    if matches!(frame, Frame::Block { .. }) && late > DAQ_BUFFER_S {
-                        continue;
-                    }
+                    self.data_s = self.data_s.max(since * self.speed);
+                    self.last_log_time = self.last_log_time.max(frame.log_time());
                     return Step::Frame(frame);
                 }
             }
@@ -158,6 +173,28 @@ impl LiveSource for Twin {
 
     fn generated(&self) -> u64 {
         self.sim.generated()
+    }
+
+    fn achieved_speed(&self) -> Option<f64> {
+        let wall = self.wall0?.elapsed().as_secs_f64();
+        // On schedule it is the asked pace by construction; behind it, data over wall.
+        Some(achieved(self.data_s, wall, self.speed))
+    }
+
+    fn not_carried_out(&self) -> usize {
+        let last = self.last_log_time;
+        self.sim.commands().filter(|(t, _)| *t > last).count()
+    }
+}
+
+/// The pace achieved after `data_s` of data in `wall_s` of wall time when `speed` was
+/// asked: `speed` while the source keeps up (it waits for each frame's time), else
+/// `data_s / wall_s`.
+pub fn achieved(data_s: f64, wall_s: f64, speed: f64) -> f64 {
+    if data_s <= 0.0 || wall_s * speed <= data_s {
+        speed
+    } else {
+        data_s / wall_s
     }
 }
 
@@ -206,6 +243,38 @@ struct ChunkRead {
     done: bool,
     /// No byte came yet: the first waits at most [`ATTACH_S`].
     first: bool,
+    /// The session stops: what the daemon received is read, then the stream ends here.
+    stop: flume::Receiver<()>,
+}
+
+impl ChunkRead {
+    /// The next chunk: at once while the session stops (what is queued, then the end),
+    /// else waiting for the producer (or the stop).
+    fn next_chunk(&mut self) -> Result<Chunk, String> {
+        let stopping = || Chunk::Cut("the session was stopped".into());
+        if self.stop.is_disconnected() || !self.stop.is_empty() {
+            return Ok(self.rx.try_recv().unwrap_or_else(|_| stopping()));
+        }
+        let wait = flume::Selector::new()
+            .recv(&self.rx, |r| r.map_err(|_| false))
+            .recv(&self.stop, |_| Ok(Chunk::Cut(String::new())));
+        let got = if self.first {
+            wait.wait_timeout(Duration::from_secs_f64(ATTACH_S))
+                .unwrap_or(Err(true))
+        } else {
+            wait.wait()
+        };
+        self.first = false;
+        match got {
+            // The stop came: whatever is queued is still read.
+            Ok(Chunk::Cut(why)) if why.is_empty() => {
+                Ok(self.rx.try_recv().unwrap_or_else(|_| stopping()))
+            }
+            Ok(c) => Ok(c),
+            Err(true) => Err(format!("no producer attached within {ATTACH_S} s")),
+            Err(false) => Err("the daemon's end of the stream closed".into()),
+        }
+    }
 }
 
 impl Read for ChunkRead {
@@ -214,15 +283,7 @@ impl Read for ChunkRead {
             if self.done {
                 return Ok(0);
             }
-            let got = if self.first {
-                self.rx
-                    .recv_timeout(Duration::from_secs_f64(ATTACH_S))
-                    .map_err(|e| matches!(e, flume::RecvTimeoutError::Timeout))
-            } else {
-                self.rx.recv().map_err(|_| false)
-            };
-            self.first = false;
-            match got {
+            match self.next_chunk() {
                 Ok(Chunk::Data(b)) => {
                     self.buf = b;
                     self.at = 0;
@@ -232,12 +293,7 @@ impl Read for ChunkRead {
                     *self.cut.lock().unwrap_or_else(|p| p.into_inner()) = Some(why);
                     self.done = true;
                 }
-                Err(timeout) => {
-                    let why = if timeout {
-                        format!("no producer attached within {ATTACH_S} s")
-                    } else {
-                        "the daemon's end of the stream closed".into()
-                    };
+                Err(why) => {
                     *self.cut.lock().unwrap_or_else(|p| p.into_inner()) = Some(why);
                     self.done = true;
                 }
@@ -255,6 +311,9 @@ pub struct Stream {
     frames: flume::Receiver<Step>,
     session: Option<Session>,
     generated: u64,
+    /// Dropped to tell the decoder the session stops: it reads what was received, then
+    /// ends, and every frame of it still reaches the session ([`Stream::next`]).
+    stop: Option<flume::Sender<()>>,
 }
 
 impl Stream {
@@ -263,14 +322,16 @@ impl Stream {
     pub fn spawn(name: String) -> std::io::Result<(Stream, Inlet)> {
         let (chunk_tx, chunk_rx) = flume::bounded(CHUNKS_AHEAD);
         let (frame_tx, frame_rx) = flume::bounded(FRAMES_AHEAD);
+        let (stop_tx, stop_rx) = flume::bounded(1);
         std::thread::Builder::new()
             .name("stream-decode".into())
-            .spawn(move || decode(name, chunk_rx, &frame_tx))?;
+            .spawn(move || decode(name, chunk_rx, stop_rx, &frame_tx))?;
         Ok((
             Stream {
                 frames: frame_rx,
                 session: None,
                 generated: 0,
+                stop: Some(stop_tx),
             },
             Inlet {
                 tx: Mutex::new(Some(chunk_tx)),
@@ -281,7 +342,12 @@ impl Stream {
 
 /// The decoder thread: the producer's bytes through a [`FrameReader`], each frame (or
 /// the end) to the session. Ends when the stream ends or the session stops taking.
-fn decode(name: String, chunks: flume::Receiver<Chunk>, out: &flume::Sender<Step>) {
+fn decode(
+    name: String,
+    chunks: flume::Receiver<Chunk>,
+    stop: flume::Receiver<()>,
+    out: &flume::Sender<Step>,
+) {
     let cut = Arc::new(Mutex::new(None));
     let reader = FrameReader::new(
         name.clone(),
@@ -292,8 +358,10 @@ fn decode(name: String, chunks: flume::Receiver<Chunk>, out: &flume::Sender<Step
             cut: cut.clone(),
             done: false,
             first: true,
+            stop,
         },
-    );
+    )
+    .live();
     let mut frames = 0u64;
     for item in reader {
         let step = match item {
@@ -369,6 +437,9 @@ impl LiveSource for Stream {
             Ignored,
             DecoderGone,
         }
+        if self.stop.is_none() {
+            return self.drain();
+        }
         loop {
             let got = flume::Selector::new()
                 .recv(&self.frames, |r| r.map_or(Got::DecoderGone, Got::Step))
@@ -381,7 +452,7 @@ impl LiveSource for Stream {
                 .wait();
             let step = match got {
                 Got::Step(s) => s,
-                Got::Stop => return Step::Stop,
+                Got::Stop => return self.drain(),
                 Got::Ignored => continue,
                 // The decoder always sends its end before it goes: say so if it did not.
                 Got::DecoderGone => Step::End {
@@ -389,15 +460,8 @@ impl LiveSource for Stream {
                     reason: Some("the stream's decoder stopped without an end".into()),
                 },
             };
-            match &step {
-                Step::Frame(Frame::Session { session, .. }) => {
-                    self.session = Some(session.clone());
-                }
-                Step::Frame(Frame::Block { block, .. }) => {
-                    let end = block.first_sample + block.counts.len() as u64;
-                    self.generated = self.generated.max(end);
-                }
-                _ => {}
+            if let Step::Frame(f) = &step {
+                self.note(f);
             }
             return step;
         }
@@ -409,6 +473,40 @@ impl LiveSource for Stream {
 
     fn generated(&self) -> u64 {
         self.generated
+    }
+}
+
+impl Stream {
+    /// The stop: the decoder is told, reads what the daemon had received and ends; until
+    /// then its frames go on to the session (each [`LiveSource::next`] returns one), and
+    /// the stop is the last step. A stream whose footer had come ends `finished`, one that
+    /// broke the format `failed`, as they would have without the stop.
+    fn drain(&mut self) -> Step {
+        self.stop = None;
+        match self.frames.recv() {
+            Ok(Step::Frame(f)) => {
+                self.note(&f);
+                Step::Frame(f)
+            }
+            Ok(Step::End {
+                state: SessionState::Interrupted,
+                ..
+            })
+            | Ok(Step::Stop)
+            | Err(_) => Step::Stop,
+            Ok(end) => end,
+        }
+    }
+
+    fn note(&mut self, frame: &Frame) {
+        match frame {
+            Frame::Session { session, .. } => self.session = Some(session.clone()),
+            Frame::Block { block, .. } => {
+                let end = block.first_sample + block.counts.len() as u64;
+                self.generated = self.generated.max(end);
+            }
+            _ => {}
+        }
     }
 }
 
@@ -424,8 +522,44 @@ mod tests {
             tx.send(c).unwrap();
         }
         let (out, steps) = flume::bounded(16);
-        decode("s".into(), rx, &out);
+        let (_stop, stop_rx) = flume::bounded(1);
+        decode("s".into(), rx, stop_rx, &out);
         steps.try_iter().last().unwrap()
+    }
+
+    /// The pace: the asked one while the twin keeps up (10 s of data in 1 s of wall at
+    /// 10x, or in less: it waited), data over wall behind it (10 s in 4 s at 10x is
+    /// 2.5x); nothing yet is the asked pace.
+    #[test]
+    fn achieved_pace_by_hand() {
+        assert_eq!(achieved(10.0, 1.0, 10.0), 10.0);
+        assert_eq!(achieved(10.0, 0.5, 10.0), 10.0);
+        assert_eq!(achieved(10.0, 4.0, 10.0), 2.5);
+        assert_eq!(achieved(0.0, 3.0, 10.0), 10.0);
+        assert_eq!(achieved(43.0, 86.0, 1000.0), 0.5);
+    }
+
+    /// A stop while the producer is still connected and quiet: what was queued is read
+    /// to its end (every frame comes out), then the stream ends as cut by the stop.
+    #[test]
+    fn a_stop_reads_what_was_received_then_ends() {
+        let (tx, rx) = flume::bounded(16);
+        tx.send(Chunk::Data(b"\x89MCAP0\r\n".to_vec())).unwrap();
+        let (stop_tx, stop_rx) = flume::bounded::<()>(1);
+        let (out, steps) = flume::bounded(16);
+        let t = std::thread::spawn(move || decode("s".into(), rx, stop_rx, &out));
+        // The producer stays connected (tx alive) and sends nothing more: only the stop
+        // can end the read.
+        std::thread::sleep(Duration::from_millis(100));
+        drop(stop_tx);
+        t.join().unwrap();
+        let last = steps.try_iter().last().unwrap();
+        let Step::End { state, reason } = last else {
+            panic!("{last:?}")
+        };
+        assert_eq!(state, SessionState::Interrupted, "{reason:?}");
+        assert!(reason.unwrap().contains("the session was stopped"));
+        drop(tx);
     }
 
     #[test]

@@ -101,8 +101,16 @@ pub fn workspace_uncertainty(report: &Report) -> Option<Budget> {
     uncertainty::workspace_budget(x, y)
 }
 
+/// Effective degrees of freedom as a person reads them: `inf` for none (only type B
+/// terms with infinite degrees), `>1e6` beyond a million (k is 1.960 to four digits from
+/// about 10^4 on; twenty digits of a Welch–Satterthwaite quotient say nothing more).
 fn dof(v: Option<f64>) -> String {
-    v.map_or("inf".into(), |v| format!("{v:.1}"))
+    match v {
+        None => "inf".into(),
+        Some(v) if v.is_infinite() => "inf".into(),
+        Some(v) if v >= 1e6 => ">1e6".into(),
+        Some(v) => format!("{v:.1}"),
+    }
 }
 
 fn kind(k: Kind) -> &'static str {
@@ -252,5 +260,23 @@ pub fn workspace_markdown(s: &mut String, report: &Report) {
             summary("Workspace area", b).replace("um^2", "µm²")
         );
         markdown_rows(s, b);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::dof;
+
+    /// Degrees of freedom as printed: one decimal up to a million, then `>1e6`; none
+    /// (type B only) or infinite, `inf`. The Welch–Satterthwaite quotient of a long run
+    /// printed 11557464492649893888.0.
+    #[test]
+    fn degrees_of_freedom_read_as_a_person_reads_them() {
+        assert_eq!(dof(Some(4.0)), "4.0");
+        assert_eq!(dof(Some(999_999.94)), "999999.9");
+        assert_eq!(dof(Some(1e6)), ">1e6");
+        assert_eq!(dof(Some(11_557_464_492_649_893_888.0)), ">1e6");
+        assert_eq!(dof(Some(f64::INFINITY)), "inf");
+        assert_eq!(dof(None), "inf");
     }
 }

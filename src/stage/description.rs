@@ -344,10 +344,11 @@ pub fn from_toml_str(text: &str) -> Result<Stage, DescriptionError> {
 /// Reads, parses and validates a stage description file (the stage core's only I/O).
 /// Every error names the file.
 pub fn load(path: &Path) -> Result<Stage, DescriptionError> {
-    let text = std::fs::read_to_string(path).map_err(|source| DescriptionError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text =
+        crate::datadir::inputs::read_config(path).map_err(|source| DescriptionError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
     from_toml_str(&text).map_err(|e| DescriptionError::InFile {
         path: path.to_path_buf(),
         source: Box::new(e),

@@ -81,7 +81,17 @@ async fn a_report_request_makes_the_report_of_the_date_it_names() {
         (json!({"period": "week"}), 400, "period = \"week\""),
         (json!({"day": "2026-12-15"}), 400, "unknown field \"day\""),
         (json!(["2026-12-15"]), 400, "must be a JSON object"),
-        (json!({"date": "2999-01-01"}), 422, "after today"),
+        (json!({"date": "2200-01-01"}), 422, "after today"),
+        (
+            json!({"date": "2999-01-01"}),
+            422,
+            "from 1970-01-02 to 2262-04-10",
+        ),
+        (
+            json!({"date": "1600-01-01"}),
+            422,
+            "from 1970-01-02 to 2262-04-10",
+        ),
     ] {
         let msg = assert_error(&make(body.clone()).await, status, &body.to_string());
         assert!(msg.contains(names), "{body}: {msg}");

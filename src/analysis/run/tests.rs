@@ -373,3 +373,37 @@ fn errors_get_returns_each_platform_role_s_entry() {
     assert_eq!(errors.get(Role::Input), None);
     assert_eq!(errors.get(Role::Aux), None);
 }
+
+/// Five points commanded to one target: `input_um` differs by noise only (here 0, 1, 2,
+/// 3, 4 nm), and the line through them (slope 0.7 by construction: x = 0.7·input) is
+/// no ratio. Every statistic that needs the line is null with the reason; the strokes,
+/// which are measurements, stay (4 nm of input, 2.8 nm of output).
+#[test]
+fn one_commanded_target_has_no_ratio() {
+    let points: Vec<Point> = (0..5)
+        .map(|i| {
+            let noise = i as f64 * 1e-3;
+            let mut p = point(i, 0.0, Some(0.7 * noise), Some(0.0), Some(0.0));
+            p.input_um = noise;
+            p
+        })
+        .collect();
+    let s = analyze_run(Axis::X, &points);
+    assert_eq!(s.ratio.slope, None);
+    assert_eq!(s.ratio.slope_ci95, None);
+    assert_eq!(s.ratio.endpoint, None);
+    assert_eq!(s.errors.x, None);
+    assert!(close(s.stroke_um.input.unwrap(), 0.004));
+    assert!(close(s.stroke_um.output.unwrap(), 0.0028));
+    let w = s.warnings.join("\n");
+    assert!(
+        w.contains("ratio.slope") && w.contains("a run without an input span has no ratio"),
+        "{w}"
+    );
+    // One point commanded elsewhere is a span: the line is defined again.
+    let mut two = points.clone();
+    two[4].commanded_input_um = 1.0;
+    two[4].input_um = 1.0;
+    two[4].x_um = Some(0.7);
+    assert!(analyze_run(Axis::X, &two).ratio.slope.is_some());
+}

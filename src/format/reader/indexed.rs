@@ -29,7 +29,7 @@
 //! schema and channel records inside chunks, and the summary it starts from comes from
 //! the crate's summary reader (see [`crate::format::summary`]).
 
-use super::source::{check_record, check_tiling, SourceError, MAX_RECORD_BYTES, MIN_RECORD_LIMIT};
+use super::source::{check_record, check_tiling, SourceError};
 use crate::format::summary::Summary;
 use mcap::read::ChannelAccumulator;
 use mcap::records::{op, ChunkIndex, Record};
@@ -342,10 +342,7 @@ fn fetch(file: &File, ci: &ChunkIndex, limit: u64, raw: &mut Vec<u8>, mut buf: V
     let Ok(Record::Chunk { header, data }) = mcap::parse_record(op::CHUNK, body) else {
         return Err(format!("the chunk at byte {at} cannot be parsed"));
     };
-    // A writer closes a chunk once it passes its chunk size, so a chunk's content
-    // may exceed the record limit of a small file by one message: one more
-    // [`MIN_RECORD_LIMIT`] of slack, never beyond [`MAX_RECORD_BYTES`].
-    let content_limit = limit.saturating_add(MIN_RECORD_LIMIT).min(MAX_RECORD_BYTES);
+    let content_limit = super::source::content_limit(limit);
     if header.uncompressed_size > content_limit {
         return Err(format!(
             "the chunk at byte {at} claims {} bytes uncompressed, more than the limit of {content_limit} for a chunk's content",

@@ -36,13 +36,33 @@ pub fn record_limit(len: Option<u64>) -> u64 {
         .min(MAX_RECORD_BYTES)
 }
 
-/// The `mcap` reader options every read path of format v1 uses: chunk and data CRCs
-/// checked, record lengths bounded by [`record_limit`].
+/// The `mcap` reader options every streaming read of format v1 uses (a truncated file,
+/// a stream session, `recover`, the daemon's crash recovery):
+/// - every chunk's CRC is checked *before* any of its messages is yielded
+///   (`prevalidate_chunk_crcs`), so a damaged chunk gives no message at all rather than
+///   its messages followed by an error;
+/// - no record, compressed chunk content or declared uncompressed chunk size beyond
+///   [`content_limit`] is buffered or decompressed: a chunk that claims 2 GB of
+///   zeros is refused from its header, before a byte is inflated;
+/// - nothing may follow the footer's magic (a second recording appended to a stream
+///   is damage, not something to ignore).
 pub fn mcap_options(len: Option<u64>) -> mcap::sans_io::LinearReaderOptions {
-    let limit = usize::try_from(record_limit(len)).unwrap_or(usize::MAX);
-    mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(limit)
+    let limit = usize::try_from(content_limit(record_limit(len))).unwrap_or(usize::MAX);
+    mcap::sans_io::LinearReaderOptions::default()
+        .with_prevalidate_chunk_crcs(true)
+        .with_check_finishes_after_end_magic(true)
+        .with_record_length_limit(limit)
 }
 
+/// The most a chunk's content may hold, uncompressed, where records are bounded by
+/// `record_limit`: one more [`MIN_RECORD_LIMIT`] of slack (a writer closes a chunk once it
+/// passes its chunk size, 1 MiB, so the content may exceed it by one message), never
+/// beyond [`MAX_RECORD_BYTES`]. Every read path (streaming and indexed) applies it.
+pub fn content_limit(record_limit: u64) -> u64 {
+    record_limit
+        .saturating_add(MIN_RECORD_LIMIT)
+        .min(MAX_RECORD_BYTES)
+}
 /// `, a message` etc. for the opcodes of MCAP records (empty for unknown ones).
 pub(crate) fn mcap_record_name(opcode: u8) -> &'static str {
     use mcap::records::op;
@@ -97,6 +117,18 @@ impl std::fmt::Display for SourceError {
 /// bounded and checked as [`FrameReader`](super::FrameReader) reads them.
 pub(crate) fn messages<R: Read>(source: R, len: Option<u64>) -> Source<Framed<R>> {
     Source::new(Framed::new(source, record_limit(len)), mcap_options(len))
+}
+
+impl SourceError {
+    /// True when the stream was cut (it ended mid-record), not damaged: what a crash or a
+    /// full disk leaves, where everything before the cut is sound.
+    pub(crate) fn is_truncation(&self) -> bool {
+        match self {
+            SourceError::Mcap(McapError::UnexpectedEof) => true,
+            SourceError::Mcap(McapError::Io(e)) => e.kind() == std::io::ErrorKind::UnexpectedEof,
+            _ => false,
+        }
+    }
 }
 
 /// Messages of an MCAP byte stream in file order; nothing after the first error.
@@ -278,8 +310,18 @@ impl<R: Read> Framed<R> {
         Ok(true)
     }
 
+    /// A chunk the end of the source cut: its CRC (header bytes 33..37 of `buf`) is
+    /// cleared, since no CRC can be checked of part of a chunk, and the rest passes
+    /// through as it comes.
+    fn cut_chunk(&mut self) {
+        if let Some(crc) = self.buf.get_mut(33..37) {
+            crc.fill(0);
+        }
+        self.raw = true;
+    }
+
     /// Reads the next record's framing into `buf` (and the whole record content when it
-    /// is an uncompressed chunk, which is then checked).
+    /// is a chunk: an uncompressed one is then checked).
     fn next_record(&mut self) -> std::io::Result<()> {
         if !self.started {
             self.started = true;
@@ -308,15 +350,35 @@ impl<R: Read> Framed<R> {
             self.raw = true;
             return Ok(());
         }
+        // The declared uncompressed size is checked before a byte is inflated, whatever
+        // the chunk's CRC field says (`mcap` checks it only for a chunk with a CRC, and
+        // a CRC of 0 means none): a small file whose chunk claims gigabytes of zeros is
+        // refused here, not after seconds of decompressing records of nothing.
+        let usize_claimed = u64::from_le_bytes(self.buf[25..33].try_into().unwrap_or_default());
+        let content_limit = content_limit(self.limit);
+        if usize_claimed > content_limit {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                ChunkFraming(format!(
+                    "a chunk claims {usize_claimed} bytes uncompressed, more than the limit of {content_limit} bytes for a chunk's content (the record limit plus {MIN_RECORD_LIMIT} bytes: one writer chunk of slack)"
+                )),
+            ));
+        }
         let clen = u64::from(u32::from_le_bytes(
             self.buf[37..41].try_into().unwrap_or_default(),
         ));
         if clen != 0 {
-            self.through = len - 32;
+            // The whole chunk (bounded by the limit above) before any of it goes on: a
+            // whole chunk is checked against its CRC by `mcap` before it yields a
+            // message, and one cut by the end of the file cannot be, so its CRC is
+            // cleared and what it holds is read as a truncated file's tail always was.
+            if !self.fill((len - 32) as usize)? {
+                self.cut_chunk();
+            }
             return Ok(());
         }
         if !self.fill(8)? {
-            self.raw = true;
+            self.cut_chunk();
             return Ok(());
         }
         let rlen = u64::from_le_bytes(self.buf[41..49].try_into().unwrap_or_default());
@@ -326,7 +388,7 @@ impl<R: Read> Framed<R> {
             return Ok(());
         };
         if !self.fill(rlen as usize)? {
-            self.raw = true;
+            self.cut_chunk();
             return Ok(());
         }
         check_tiling(&self.buf[49..]).map_err(|detail| {
