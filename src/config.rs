@@ -118,6 +118,11 @@ pub struct DaemonConfig {
     pub request_timeout_s: f64,
     /// Most HTTP connections open at once; further clients wait to be accepted.
     pub max_connections: usize,
+    /// Host names (or IP addresses), without a port, the daemon answers besides the
+    /// ones it always serves: its bind address's IP, `localhost`, `127.0.0.1` and
+    /// `::1` (and any IP address when bound to an unspecified one). A request whose
+    /// `Host` is none of them is refused (`daemon::guard`: DNS rebinding).
+    pub allowed_hosts: Vec<String>,
 }
 
 impl Default for DaemonConfig {
@@ -133,6 +138,7 @@ impl Default for DaemonConfig {
             flush_interval_s: 1.0,
             request_timeout_s: 30.0,
             max_connections: 512,
+            allowed_hosts: Vec::new(),
         }
     }
 }
@@ -173,8 +179,8 @@ pub enum ConfigFileError {
         path: String,
         /// The field.
         field: &'static str,
-        /// The rule.
-        why: &'static str,
+        /// The rule (and the offending value, where there are several).
+        why: std::borrow::Cow<'static, str>,
     },
     /// A value is out of range.
     #[error("{path}: {source}")]
@@ -217,14 +223,14 @@ impl Config {
             .map_err(|(field, why)| ConfigFileError::Daemon {
                 path: path.to_string(),
                 field,
-                why,
+                why: why.into(),
             })?;
         c.console
             .validate()
             .map_err(|(field, why)| ConfigFileError::Daemon {
                 path: path.to_string(),
                 field,
-                why,
+                why: why.into(),
             })?;
         Ok(c)
     }
@@ -241,8 +247,25 @@ impl Config {
 }
 
 impl DaemonConfig {
-    /// Checks the ranges (a timer of zero, negative or NaN seconds cannot be set).
-    pub fn validate(&self) -> Result<(), (&'static str, &'static str)> {
+    /// Checks the ranges (a timer of zero, negative or NaN seconds cannot be set) and
+    /// the shape of `allowed_hosts`.
+    pub fn validate(&self) -> Result<(), (&'static str, std::borrow::Cow<'static, str>)> {
+        self.validate_ranges().map_err(|(f, why)| (f, why.into()))?;
+        for h in &self.allowed_hosts {
+            if let Err(why) = host_entry(h) {
+                return Err((
+                    "daemon.allowed_hosts",
+                    format!(
+                        "has {h:?}: {why}; an entry is a host name or an IP address without a port, like \"stage-pc.lab\" or \"192.168.1.20\""
+                    )
+                    .into(),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_ranges(&self) -> Result<(), (&'static str, &'static str)> {
         let within = |v: f64, lo: f64, hi: f64| v.is_finite() && v >= lo && v <= hi;
         if self.bind.parse::<std::net::SocketAddr>().is_err() {
             return Err((
@@ -273,6 +296,34 @@ impl DaemonConfig {
         }
         Ok(())
     }
+}
+
+/// An `allowed_hosts` entry in the form a `Host` header is compared in: a DNS name in
+/// lower case without a trailing dot, or an IP address (IPv6 without brackets). Refuses
+/// what cannot be a host: a port, a wildcard, a scheme, a path, an empty name.
+pub fn host_entry(entry: &str) -> Result<String, &'static str> {
+    if let Ok(ip) = entry.parse::<std::net::IpAddr>() {
+        return Ok(ip.to_string());
+    }
+    if entry.contains(':') {
+        return Err("a port is not part of it (and an IPv6 address is written without brackets)");
+    }
+    if entry.contains('*') {
+        return Err("wildcards are not supported: list each name");
+    }
+    let name = entry.strip_suffix('.').unwrap_or(entry);
+    let label_ok = |l: &str| {
+        !l.is_empty()
+            && l.len() <= 63
+            && !l.starts_with('-')
+            && !l.ends_with('-')
+            && l.bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_')
+    };
+    if name.is_empty() || name.len() > 253 || !name.split('.').all(label_ok) {
+        return Err("not a host name (labels of letters, digits, '-' and '_', joined by '.')");
+    }
+    Ok(name.to_ascii_lowercase())
 }
 
 #[cfg(test)]
@@ -349,6 +400,21 @@ mod tests {
             ("request_timeout_s = nan", "daemon.request_timeout_s"),
             ("max_connections = 15", "daemon.max_connections"),
             ("max_connections = 100000", "daemon.max_connections"),
+            (
+                "allowed_hosts = [\"stage-pc.lab:8750\"]",
+                "daemon.allowed_hosts",
+            ),
+            ("allowed_hosts = [\"[::1]\"]", "daemon.allowed_hosts"),
+            ("allowed_hosts = [\"\"]", "daemon.allowed_hosts"),
+            ("allowed_hosts = [\"*.lab\"]", "daemon.allowed_hosts"),
+            (
+                "allowed_hosts = [\"http://stage-pc.lab\"]",
+                "daemon.allowed_hosts",
+            ),
+            ("allowed_hosts = [\"stage pc\"]", "daemon.allowed_hosts"),
+            ("allowed_hosts = [\"-stage.lab\"]", "daemon.allowed_hosts"),
+            ("allowed_hosts = [\"a..b\"]", "daemon.allowed_hosts"),
+            ("allowed_hosts = \"stage-pc.lab\"", "daemon.allowed_hosts"),
         ] {
             let e = Config::from_toml("s.toml", &format!("[daemon]\n{text}\n"))
                 .unwrap_err()
@@ -407,6 +473,14 @@ mod tests {
             let c = Config::from_toml("s.toml", &format!("[console]\npreview_hz = {hz}\n"));
             assert_eq!(c.unwrap().console.preview_hz, hz.parse::<f64>().unwrap());
         }
+        let c = Config::from_toml(
+            "s.toml",
+            "[daemon]\nallowed_hosts = [\"stage-pc.lab\", \"192.168.1.20\", \"::1\", \"Lab_PC.local.\"]\n",
+        )
+        .unwrap();
+        assert_eq!(c.daemon.allowed_hosts.len(), 4);
+        assert_eq!(host_entry("Lab_PC.local.").unwrap(), "lab_pc.local");
+        assert_eq!(host_entry("0:0::1").unwrap(), "::1");
         let ok = "[daemon]\nflush_interval_s = 0.25\nshutdown_timeout_s = 2\n";
         assert_eq!(
             Config::from_toml("s.toml", ok)

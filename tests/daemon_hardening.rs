@@ -278,7 +278,7 @@ async fn past_the_connection_limit_a_client_waits_until_one_closes() {
     let mut idle = Vec::new();
     for _ in 0..16 {
         let mut s = TcpStream::connect(addr).await.unwrap();
-        s.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+        s.write_all(format!("GET /healthz HTTP/1.1\r\nHost: {addr}\r\n\r\n").as_bytes())
             .await
             .unwrap();
         let mut buf = [0u8; 512];

@@ -174,6 +174,10 @@ fn operations_match_their_handlers() {
                     "{at}: 401 says it needs a configured token"
                 );
                 assert!(codes.contains("401"), "{at}: can answer 401");
+                // `daemon::guard`: a foreign Origin, a body of another media type.
+                for c in ["403", "415"] {
+                    assert!(codes.contains(c), "{at}: a mutating route can answer {c}");
+                }
             } else {
                 assert!(op.get("security").is_none(), "{at}: reads need no token");
                 assert!(!codes.contains("401"), "{at}: reads never answer 401");
@@ -181,6 +185,8 @@ fn operations_match_their_handlers() {
             if !template.is_empty() {
                 assert!(codes.contains("404"), "{at}: unknown resource answers 404");
             }
+            // `daemon::guard`, on every route: a Host the daemon does not serve.
+            assert!(codes.contains("421"), "{at}: a Host not served answers 421");
             // Every route but a stream is under the request timeout
             // (`daemon.request_timeout_s`).
             assert_eq!(
@@ -222,7 +228,7 @@ fn operations_match_their_handlers() {
         .flat_map(|op| keys(&op["responses"]))
         .collect();
     for c in [
-        "200", "201", "202", "400", "401", "404", "409", "413", "422", "500",
+        "200", "201", "202", "400", "401", "403", "404", "409", "413", "415", "421", "422", "500",
     ] {
         assert!(all.contains(c), "no route documents {c}");
     }

@@ -351,7 +351,7 @@ async fn a_closed_connection_leaves_an_interrupted_session_and_a_complete_record
     let id = create_stream(addr).await;
     let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
     let req = format!(
-        "POST /api/v1/sessions/{id}/stream HTTP/1.1\r\nHost: x\r\nContent-Type: application/x-mcap\r\nContent-Length: {}\r\n\r\n",
+        "POST /api/v1/sessions/{id}/stream HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/x-mcap\r\nContent-Length: {}\r\n\r\n",
         bytes.len() + 1_000_000
     );
     s.write_all(req.as_bytes()).await.unwrap();
@@ -424,7 +424,7 @@ async fn a_stream_request_is_the_kind_alone_and_the_limits_do_not_cut_a_stream()
     let id = create_stream(addr).await;
     let mut s = tokio::net::TcpStream::connect(addr).await.unwrap();
     let req = format!(
-        "POST /api/v1/sessions/{id}/stream HTTP/1.1\r\nHost: x\r\nConnection: close\r\nContent-Type: application/x-mcap\r\nContent-Length: {}\r\n\r\n",
+        "POST /api/v1/sessions/{id}/stream HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/x-mcap\r\nContent-Length: {}\r\n\r\n",
         bytes.len()
     );
     s.write_all(req.as_bytes()).await.unwrap();

@@ -16,7 +16,7 @@ pub fn http(
     s.set_read_timeout(Some(std::time::Duration::from_secs(30)))?;
     write!(
         s,
-        "{method} {path} HTTP/1.1\r\nHost: bench\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
         body.len()
     )?;
     let mut out = String::new();
@@ -76,7 +76,7 @@ pub async fn http_load(
         tasks.push(tokio::spawn(async move {
             let mut lat = Vec::new();
             let mut errors = 0u64;
-            let req = format!("GET {path} HTTP/1.1\r\nHost: bench\r\n\r\n");
+            let req = format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\n\r\n");
             let mut buf = vec![0u8; 1 << 16];
             'conn: while tokio::time::Instant::now() < deadline {
                 let Ok(mut s) = tokio::net::TcpStream::connect(addr).await else {

@@ -44,7 +44,7 @@ fn viewer(addr: std::net::SocketAddr, id: &str, hold: Duration, pause: Duration)
     let _ = s.set_read_timeout(Some(Duration::from_secs(2)));
     let _ = write!(
         s,
-        "GET /api/v1/sessions/{id}/events HTTP/1.1\r\nHost: soak\r\nAccept: text/event-stream\r\n\r\n"
+        "GET /api/v1/sessions/{id}/events HTTP/1.1\r\nHost: {addr}\r\nAccept: text/event-stream\r\n\r\n"
     );
     let t = Instant::now();
     let mut buf = [0u8; 4096];

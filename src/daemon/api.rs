@@ -1,8 +1,10 @@
 //! The HTTP API (axum, JSON, under `/api/v1`). Every error is a JSON object
 //! `{"error": {"status": N, "message": "..."}}` with the right status: 400 malformed
-//! request, 401 missing or wrong token, 404 unknown resource, 409 wrong state, 413 body
-//! too large, 422 a well-formed request that cannot be done. Paths never leave the
-//! recordings directory: a recording name is a bare file name ending in `.mcap`.
+//! request, 401 missing or wrong token, 403 a cross-site request, 404 unknown resource,
+//! 409 wrong state, 413 body too large, 415 a body not of the route's media type, 421 a
+//! `Host` the daemon does not serve (`super::guard`), 422 a well-formed request that
+//! cannot be done. Paths never leave the recordings directory: a recording name is a
+//! bare file name ending in `.mcap`.
 
 use super::sessions::{App, CreateSession, PostCommand, SessionError};
 use axum::body::Bytes;
@@ -53,8 +55,8 @@ impl From<SessionError> for ApiError {
 
 type ApiResult<T> = Result<T, ApiError>;
 
-/// The router of the daemon.
-pub fn router(app: Arc<App>) -> Router {
+/// The router of the daemon; `guard` says which requests it answers at all.
+pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
     let limit = app.config.daemon.max_body_bytes;
     let timeout = std::time::Duration::from_secs_f64(app.config.daemon.request_timeout_s);
     // On the mutating method routers only (`route_layer` of a `MethodRouter` wraps its
@@ -106,6 +108,10 @@ pub fn router(app: Arc<App>) -> Router {
             "/api/v1/sessions/{id}/stream",
             post(post_stream).route_layer(stream_auth),
         )
+        // On every route and the fallback, present and future: the Host, Origin and
+        // Content-Type checks come before anything else runs (inside `count`, so the
+        // refusals are counted).
+        .layer(middleware::from_fn_with_state(Arc::new(guard), guarded))
         .layer(middleware::from_fn_with_state(app.clone(), count))
         .with_state(app)
 }
@@ -157,6 +163,20 @@ async fn count(State(app): State<Arc<App>>, req: Request, next: Next) -> Respons
         return ApiError::new(status, msg).into_response();
     }
     res
+}
+
+/// Refuses what `super::guard` refuses: a `Host` not served (421), a foreign `Origin`
+/// (403), a body of another media type (415).
+async fn guarded(
+    State(guard): State<Arc<super::guard::Guard>>,
+    req: Request,
+    next: Next,
+) -> Response {
+    let route = req.extensions().get::<MatchedPath>().map(|m| m.as_str());
+    if let Err((status, message)) = guard.check(req.method(), route, req.uri(), req.headers()) {
+        return ApiError::new(status, message).into_response();
+    }
+    next.run(req).await
 }
 
 /// With `auth_token` set, every mutating request needs `Authorization: Bearer <token>`.

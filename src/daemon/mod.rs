@@ -8,6 +8,7 @@
 pub mod api;
 pub mod console;
 pub mod foxglove;
+pub mod guard;
 pub mod http;
 pub mod metrics;
 pub mod recover;
@@ -114,7 +115,8 @@ impl Server {
             .await
             .map_err(|e| crate::outcome::Unusable::new(format!("cannot listen on {bind}"), e))?;
         let addr = listener.local_addr()?;
-        let router = api::router(app.clone());
+        let guard = guard::Guard::new(&app.config.daemon.allowed_hosts, addr);
+        let router = api::router(app.clone(), guard);
         let d = &app.config.daemon;
         let limits = http::Limits {
             max_connections: d.max_connections,

@@ -33,8 +33,11 @@ pub async fn start(config: &stagecal::config::Config) -> stagecal::daemon::Serve
 pub async fn stalled(addr: SocketAddr) -> TcpStream {
     let mut s = TcpStream::connect(addr).await.unwrap();
     s.write_all(
-        b"POST /api/v1/sessions HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n\
-          Content-Length: 100\r\n\r\n{\"source\":",
+        format!(
+            "POST /api/v1/sessions HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\n\
+             Content-Length: 100\r\n\r\n{{\"source\":"
+        )
+        .as_bytes(),
     )
     .await
     .unwrap();
@@ -89,15 +92,21 @@ impl Resp {
     }
 }
 
-/// Writes one request. `headers` come after Host and Connection.
+/// Writes one request. `headers` come after Host (the daemon's address, unless
+/// `headers` has one) and Connection.
 async fn send_head(
     s: &mut TcpStream,
+    addr: SocketAddr,
     method: &str,
     path: &str,
     headers: &[(&str, &str)],
     body: Option<&[u8]>,
 ) -> std::io::Result<()> {
-    let mut req = format!("{method} {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n");
+    let mut req = format!("{method} {path} HTTP/1.1\r\n");
+    if !headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("host")) {
+        req.push_str(&format!("Host: {addr}\r\n"));
+    }
+    req.push_str("Connection: close\r\n");
     for (k, v) in headers {
         req.push_str(&format!("{k}: {v}\r\n"));
     }
@@ -181,7 +190,7 @@ pub async fn request(
 ) -> Resp {
     let work = async {
         let mut s = TcpStream::connect(addr).await?;
-        send_head(&mut s, method, path, headers, body).await?;
+        send_head(&mut s, addr, method, path, headers, body).await?;
         let mut raw = Vec::new();
         s.read_to_end(&mut raw).await?;
         Ok::<_, std::io::Error>(raw)
@@ -269,6 +278,7 @@ impl Sse {
         let mut stream = TcpStream::connect(addr).await.unwrap();
         send_head(
             &mut stream,
+            addr,
             "GET",
             path,
             &[("Accept", "text/event-stream")],

@@ -65,5 +65,52 @@ fn without_auth_token_posts_need_no_token() {
         );
         conforms(&spec, "/api/v1/reports", "post", &r);
     }
+    // The cross-site checks (`daemon::guard`) answer as documented, token or not.
+    let health = "/healthz";
+    for (method, template, path, headers, status) in [
+        (
+            "POST",
+            sessions,
+            sessions.to_string(),
+            vec![("Content-Type", "text/plain")],
+            415,
+        ),
+        (
+            "POST",
+            sessions,
+            sessions.to_string(),
+            vec![
+                ("Content-Type", "application/json"),
+                ("Origin", "http://evil.example"),
+            ],
+            403,
+        ),
+        (
+            "GET",
+            sessions,
+            sessions.to_string(),
+            vec![("Host", "evil.example")],
+            421,
+        ),
+        (
+            "GET",
+            health,
+            health.to_string(),
+            vec![("Host", "evil.example:8750")],
+            421,
+        ),
+        (
+            "POST",
+            "/api/v1/sessions/{id}/stream",
+            format!("{sessions}/{id}/stream"),
+            vec![("Content-Type", "application/json")],
+            415,
+        ),
+    ] {
+        let body = (method == "POST").then_some(&body[..]);
+        let r = http_with(a, method, &path, &headers, body);
+        assert_eq!(r.status, status, "{method} {path} {headers:?}");
+        conforms(&spec, template, &method.to_lowercase(), &r);
+    }
     rt.block_on(server.shutdown()).unwrap();
 }
