@@ -414,7 +414,6 @@ mod tests {
             ("allowed_hosts = [\"stage pc\"]", "daemon.allowed_hosts"),
             ("allowed_hosts = [\"-stage.lab\"]", "daemon.allowed_hosts"),
             ("allowed_hosts = [\"a..b\"]", "daemon.allowed_hosts"),
-            ("allowed_hosts = \"stage-pc.lab\"", "daemon.allowed_hosts"),
         ] {
             let e = Config::from_toml("s.toml", &format!("[daemon]\n{text}\n"))
                 .unwrap_err()

@@ -109,8 +109,9 @@ impl Guard {
         match ip {
             Some(ip) => self.any_ip || self.hosts.contains(&ip.to_string()),
             None => {
+                // An IPv6 address is served only in brackets, as `Host` writes it.
                 let name = host.strip_suffix('.').unwrap_or(host).to_ascii_lowercase();
-                !name.is_empty() && self.hosts.contains(&name)
+                !name.is_empty() && !name.contains(':') && self.hosts.contains(&name)
             }
         }
     }
@@ -329,13 +330,14 @@ mod tests {
             "http://evil.example:8750",
             "http://127.0.0.1:8751",
             "http://127.0.0.1",
-            "https://127.0.0.1:8750",
+            "https://127.0.0.1:8751",
             "ws://127.0.0.1:8750",
             "http://127.0.0.1:8750@evil.example",
             "",
         ] {
             assert!(!g.own_origin(o, Some("127.0.0.1:8750")), "{o}");
         }
+        assert!(!g.own_origin("https://127.0.0.1:8750", None));
         // Behind a proxy that passes Host on: the origin is the request's own authority.
         assert!(g.own_origin("https://stage-pc.lab", Some("stage-pc.lab")));
         assert!(!g.own_origin("https://evil.example", Some("evil.example")));
