@@ -19,7 +19,10 @@ pub use crate::outcome::Outcome;
 pub const EXIT_STATUS: &str =
     "Exit status: 0 done; 3 done with warnings (printed on stderr: a partial or \
 interrupted run, a failed model check, a bad recording among several); 2 an input cannot be \
-used (a file, a flag value, a config value, a directory or listen address); 1 an internal error.";
+used (a file, a flag value, a config value, a directory or listen address); 1 an internal error \
+or stdout that cannot be written. A closed stdout pipe ends quietly as killed by SIGPIPE (141). \
+SIGHUP, SIGINT, SIGTERM: serve stops gracefully (0), acquire finalizes a partial run (3), the \
+other long commands write nothing half-done and end as killed by the signal (129, 130, 143).";
 
 /// stagecal: calibration of a dual-axis flexure positioning stage.
 #[derive(Debug, Parser)]
@@ -71,7 +74,8 @@ pub enum Command {
     Replay(ReplayArgs),
     /// The stage model: hinge stiffness, predicted ratio and outputs, natural frequencies, stress.
     Model(crate::stage::command::ModelArgs),
-    /// The daemon: live sessions over HTTP, results store, metrics (Ctrl-C/SIGTERM stop it).
+    /// The daemon: live sessions over HTTP, results store, metrics (Ctrl-C, SIGTERM or
+    /// SIGHUP stop it gracefully).
     /// It prints `listening on …` and, at the end, the sessions stopped and the time from
     /// the signal to the exit on stdout; stderr carries the log.
     Serve {
@@ -89,7 +93,8 @@ pub enum Command {
     /// Nightly report of a period: page, Markdown, JSON, CSV, control-chart trends. A
     /// recording belongs to the period by its file modification time.
     Report(crate::nightly::ReportArgs),
-    /// A live acquisition session without the daemon (Ctrl-C finalizes the file).
+    /// A live acquisition session without the daemon (Ctrl-C, SIGTERM or SIGHUP
+    /// finalize the file as a partial run).
     Acquire(AcquireArgs),
     /// Print the performance figures (throughput, memory, scaling).
     #[command(subcommand)]
@@ -283,7 +288,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         }
         Command::Model(args) => {
             let out = crate::stage::command::run_checked(&args)?;
-            println!("{}", out.text);
+            crate::outln!("{}", out.text)?;
             for w in &out.warnings {
                 crate::outcome::warn(&format!("warning: {w}"));
             }

@@ -200,50 +200,108 @@ pub fn try_lock_writer(file: &File) -> std::io::Result<bool> {
 /// the old file or one of the new ones, never a mixture or half of one; a crash leaves
 /// the old file (and perhaps a `.tmp` beside it), never a truncated one.
 ///
-/// Only a regular file (or a new path) is replaced so. A path that is something else
-/// (`/dev/null`, `/dev/stdout`, a FIFO a script reads, a socket) is written in place:
-/// renaming over it would swap the device for a plain file, for every program on the
-/// machine (run as root, `--out /dev/null` once did exactly that). A symbolic link
-/// keeps being a link: the file it points to is the one replaced.
+/// Only a regular file (or a new path) is replaced so ([`Staged`]). A path that is
+/// something else (`/dev/null`, `/dev/stdout`, a FIFO a script reads, a socket) is
+/// written in place: renaming over it would swap the device for a plain file, for every
+/// program on the machine (run as root, `--out /dev/null` once did exactly that). A
+/// symbolic link keeps being a link: the file it points to is the one replaced.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static NEXT: AtomicU64 = AtomicU64::new(0);
-    let resolved;
-    let path = match std::fs::metadata(path) {
-        Ok(m) if m.is_file() => {
-            if std::fs::symlink_metadata(path)?.file_type().is_symlink() {
-                resolved = std::fs::canonicalize(path)?;
-                resolved.as_path()
-            } else {
-                path
+    let staged = Staged::new(path)?;
+    if staged.in_place() {
+        let mut f = OpenOptions::new().write(true).open(staged.path())?;
+        return f.write_all(bytes).and_then(|()| f.flush());
+    }
+    let mut f = OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(staged.path())?;
+    f.write_all(bytes)?;
+    f.sync_all()?;
+    drop(f);
+    staged.commit()
+}
+
+/// A file written whole or not at all by a writer of its own (the recording of
+/// `simulate`): [`Staged::path`] is a temporary name beside the target, unique to the
+/// process and the call, which [`Staged::commit`] renames over the target once it is
+/// complete; dropped without a commit (an error, a signal), the temporary file is
+/// removed. So a crash or a stop midway leaves the target as it was.
+///
+/// A target that exists and is not a regular file (a device, a FIFO) is written in
+/// place ([`Staged::in_place`]), as [`write_atomic`] says why; a symbolic link's file
+/// is the one replaced; a directory is refused by the rename.
+#[derive(Debug)]
+pub struct Staged {
+    target: PathBuf,
+    tmp: Option<PathBuf>,
+}
+
+impl Staged {
+    /// Where to write `path` whole (nothing is created yet).
+    pub fn new(path: &Path) -> std::io::Result<Staged> {
+        use std::sync::atomic::{AtomicU64, Ordering};
+        static NEXT: AtomicU64 = AtomicU64::new(0);
+        let target = match std::fs::metadata(path) {
+            Ok(m) if m.is_file() => {
+                if std::fs::symlink_metadata(path)?.file_type().is_symlink() {
+                    std::fs::canonicalize(path)?
+                } else {
+                    path.to_path_buf()
+                }
             }
+            // A directory is refused by the rename, with the rename's own error.
+            Ok(m) if m.is_dir() => path.to_path_buf(),
+            Ok(_) => {
+                return Ok(Staged {
+                    target: path.to_path_buf(),
+                    tmp: None,
+                })
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => path.to_path_buf(),
+            Err(e) => return Err(e),
+        };
+        let name = target
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "out".into());
+        // Unique per process (the PID) and per call (the counter): `create_new` never
+        // opens another writer's file. Hidden, and not `.mcap`: no listing of
+        // recordings takes it for one.
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let tmp = target.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()));
+        Ok(Staged {
+            target,
+            tmp: Some(tmp),
+        })
+    }
+
+    /// Where to write: the temporary file, or the target itself when [`Staged::in_place`].
+    pub fn path(&self) -> &Path {
+        self.tmp.as_deref().unwrap_or(&self.target)
+    }
+
+    /// True when the target is written in place (it is not a regular file).
+    pub fn in_place(&self) -> bool {
+        self.tmp.is_none()
+    }
+
+    /// Renames the complete temporary file over the target.
+    pub fn commit(mut self) -> std::io::Result<()> {
+        match self.tmp.take() {
+            Some(tmp) => std::fs::rename(&tmp, &self.target).inspect_err(|_| {
+                let _ = std::fs::remove_file(&tmp);
+            }),
+            None => Ok(()),
         }
-        // A directory is refused by the rename below, as before.
-        Ok(m) if m.is_dir() => path,
-        Ok(_) => {
-            let mut f = OpenOptions::new().write(true).open(path)?;
-            return f.write_all(bytes).and_then(|()| f.flush());
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        if let Some(tmp) = self.tmp.take() {
+            let _ = std::fs::remove_file(tmp);
         }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => path,
-        Err(e) => return Err(e),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    // Unique per process (the PID) and per call (the counter): `create_new` never opens
-    // another writer's file.
-    let n = NEXT.fetch_add(1, Ordering::Relaxed);
-    let tmp = path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()));
-    let write = || -> std::io::Result<()> {
-        let mut f = OpenOptions::new().write(true).create_new(true).open(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    };
-    write().inspect_err(|_| {
-        let _ = std::fs::remove_file(&tmp);
-    })
+    }
 }
 
 #[cfg(test)]

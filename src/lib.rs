@@ -9,7 +9,8 @@
 //! - [`proto`]: the protobuf messages generated from `schemas/`.
 //! - [`model`]: plain data shared by every layer (session header, commands, blocks, frames).
 //! - [`clock`], [`outcome`], [`datadir`]: the wall clock (for the shell), the exit-status
-//!   policy, who may write where (one owner per directory, one writer per recording).
+//!   policy (with the stdout writer and the signal watch), who may write where (one
+//!   owner per directory, one writer per recording).
 //! - [`mod@format`]: recording format v1 on MCAP: schemas, writer, recorder thread, streaming
 //!   reader, recovery, `info`.
 //! - [`source`]: where frames come from: [`source::sim`], the physics twin of the paper's
@@ -26,6 +27,13 @@
 //! - [`cli`]: the command line (the top floor: nothing imports it).
 //!
 //! Data flows `source -> format (record)`, and `format (read) -> align -> analysis -> report`.
+//!
+//! A command's output reaches stdout only through [`outcome::out`] (the [`out!`] and
+//! [`outln!`] macros), whose failure (a closed pipe, a full disk) is an error the
+//! command returns: `print!` and `println!` panic instead, so the crate denies them
+//! (and `clippy.toml` disallows `std::io::stdout` outside `outcome`).
+
+#![deny(clippy::print_stdout)]
 
 pub mod align;
 pub mod analysis;

@@ -1,5 +1,8 @@
 //! The `stagecal` binary: parse, set up tracing, run, map the outcome to an exit code.
 
+// The commands' output goes through `stagecal::outcome::out` (README: exit status).
+#![deny(clippy::print_stdout)]
+
 use clap::Parser;
 use stagecal::cli::{Cli, LogFormat, Outcome};
 use std::process::ExitCode;
@@ -51,8 +54,45 @@ fn main() -> ExitCode {
     let outcome = stagecal::cli::run(cli);
     if std::env::var_os("STAGECAL_PEAK_RSS").is_some() {
         if let Some(kib) = stagecal::bench::peak_rss_kib() {
-            eprintln!("peak_rss_kib={kib}");
+            use std::io::Write;
+            let _ = writeln!(std::io::stderr(), "peak_rss_kib={kib}");
         }
+    }
+    // A command stopped by a signal it watches has left nothing half-done: say what it
+    // left and end as killed by that signal, as a shell script expects of a program it
+    // ran when that signal came.
+    if let Err(e) = &outcome {
+        if let Some(i) = e
+            .chain()
+            .find_map(|c| c.downcast_ref::<stagecal::outcome::Interrupted>())
+        {
+            stagecal::outcome::say(tracing::Level::ERROR, &format!("stagecal: {}", render(e)));
+            stagecal::outcome::die_by(i.signal);
+        }
+    }
+    // Stdout that could not be written (the command's own error, or a failure it went
+    // on after, as the daemon does): a closed pipe ends quietly as killed by SIGPIPE,
+    // which `| head` expects; anything else is exit 1 and one sentence. A command's
+    // other error is told instead.
+    let stdout = match &outcome {
+        Err(e) => e
+            .chain()
+            .any(|c| c.is::<stagecal::outcome::StdoutError>())
+            .then(stagecal::outcome::stdout_failure)
+            .flatten(),
+        Ok(_) => stagecal::outcome::stdout_failure(),
+    };
+    if let Some(e) = stdout {
+        #[cfg(unix)]
+        if e.closed_pipe() {
+            stagecal::outcome::die_by(libc::SIGPIPE);
+        }
+        let e = anyhow::Error::new(e);
+        stagecal::outcome::say(
+            tracing::Level::ERROR,
+            &format!("stagecal: error: {}", render(&e)),
+        );
+        return ExitCode::from(1);
     }
     match outcome {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,

@@ -1,9 +1,19 @@
 //! How a command ended, for the exit status: the policy `main` maps to exit codes
 //! (0, 3, 2), here below every room so that a room's summary (the nightly report's)
-//! can say which it was without importing the command line. Also the two things every
-//! command shares on the way to that status: [`Unusable`], the error of an input no
-//! room's own error names (exit 2), and [`say`], the one way a line for the user reaches
-//! stderr (plain, or a JSON log event with `--log-format json`).
+//! can say which it was without importing the command line. Also what every command
+//! shares on the way to that status: [`Unusable`], the error of an input no room's own
+//! error names (exit 2); [`say`], the one way a line for the user reaches stderr
+//! (plain, or a JSON log event with `--log-format json`); [`out`] (and the [`out!`] and
+//! [`outln!`] macros), the one way a command's output reaches stdout, whose failure is
+//! a [`StdoutError`]; and the watch on SIGHUP, SIGINT and SIGTERM of the commands that
+//! stop cleanly on them ([`watch_signals`], [`interrupted`], [`Interrupted`]).
+//!
+//! Why one writer for stdout: `println!` panics when stdout cannot be written (a
+//! closed pipe, a full disk), which is exit 101 and a backtrace. Through [`out`] a
+//! failed write is an error the command returns, and `main` ends quietly as killed by
+//! SIGPIPE for a closed pipe (what `| head` expects) or with exit 1 and one sentence
+//! for any other failure. The crate denies `clippy::print_stdout` so that no command
+//! prints past it.
 
 /// How a command ended, for the exit status.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -61,11 +71,186 @@ pub fn say(level: tracing::Level, line: &str) {
             _ => tracing::info!("{line}"),
         }
     } else {
-        eprintln!("{line}");
+        // Stderr is where a failure would be told: one that cannot be written has no
+        // one to tell (and must not panic the command).
+        use std::io::Write;
+        let _ = writeln!(std::io::stderr().lock(), "{line}");
     }
 }
 
 /// [`say`] at the warning level.
 pub fn warn(line: &str) {
     say(tracing::Level::WARN, line);
+}
+
+/// Stdout could not be written: a closed pipe ([`StdoutError::closed_pipe`]) or any
+/// other failure (a full disk, a revoked terminal).
+#[derive(Debug, thiserror::Error)]
+#[error("writing to stdout: {source}")]
+pub struct StdoutError {
+    /// The write's error.
+    #[source]
+    pub source: std::io::Error,
+}
+
+impl StdoutError {
+    /// True when the reader went away (EPIPE): the user's `| head` has what it wanted.
+    pub fn closed_pipe(&self) -> bool {
+        self.source.kind() == std::io::ErrorKind::BrokenPipe
+    }
+}
+
+/// The first failure of stdout, kept for `main` ([`stdout_failure`]): a command that
+/// goes on after it (the daemon, which keeps serving) is still reported. Once stdout
+/// failed, nothing more is written to it, so no output resumes after a gap.
+static STDOUT_FAILED: std::sync::OnceLock<(std::io::ErrorKind, Option<i32>, String)> =
+    std::sync::OnceLock::new();
+
+fn stdout_error() -> Option<StdoutError> {
+    STDOUT_FAILED.get().map(|(kind, os, text)| StdoutError {
+        source: match os {
+            Some(code) => std::io::Error::from_raw_os_error(*code),
+            None => std::io::Error::new(*kind, text.clone()),
+        },
+    })
+}
+
+/// Writes `args` to stdout and flushes it, so that a failure is seen at the write that
+/// failed (and not lost at the exit's flush). The one writer of the commands' output:
+/// use it through [`out!`] and [`outln!`].
+pub fn out(args: std::fmt::Arguments<'_>) -> Result<(), StdoutError> {
+    use std::io::Write;
+    if let Some(e) = stdout_error() {
+        return Err(e);
+    }
+    // The one sanctioned use: every other output goes through here.
+    #[allow(clippy::disallowed_methods)]
+    let mut stdout = std::io::stdout().lock();
+    stdout
+        .write_fmt(args)
+        .and_then(|()| stdout.flush())
+        .map_err(|source| {
+            let _ = STDOUT_FAILED.set((source.kind(), source.raw_os_error(), source.to_string()));
+            StdoutError { source }
+        })
+}
+
+/// The first failure of stdout, if any: for `main`, at the end, after flushing stdout.
+pub fn stdout_failure() -> Option<StdoutError> {
+    if STDOUT_FAILED.get().is_none() {
+        // Whatever a library wrote past [`out`] is flushed here, where a failure is seen.
+        let _ = out(format_args!(""));
+    }
+    stdout_error()
+}
+
+/// `print!` through [`out`]: `Result<(), StdoutError>`.
+#[macro_export]
+macro_rules! out {
+    ($($arg:tt)*) => {
+        $crate::outcome::out(format_args!($($arg)*))
+    };
+}
+
+/// `println!` through [`out`]: `Result<(), StdoutError>`.
+#[macro_export]
+macro_rules! outln {
+    () => {
+        $crate::outcome::out(format_args!("\n"))
+    };
+    ($($arg:tt)*) => {
+        $crate::outcome::out(format_args!("{}\n", format_args!($($arg)*)))
+    };
+}
+
+/// A command stopped by SIGHUP, SIGINT or SIGTERM before its end, having written
+/// nothing half-done. `main` says so in one line and ends the process as killed by
+/// that signal (status 128 + its number in a shell, and a shell script stops as it
+/// would for any program killed so).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("interrupted by {}", signal_name(*.signal))]
+pub struct Interrupted {
+    /// The signal's number.
+    pub signal: i32,
+}
+
+/// `SIGHUP`, `SIGINT`, `SIGTERM` (else `signal N`).
+pub fn signal_name(signal: i32) -> String {
+    match signal {
+        #[cfg(unix)]
+        libc::SIGHUP => "SIGHUP".into(),
+        #[cfg(unix)]
+        libc::SIGINT => "SIGINT".into(),
+        #[cfg(unix)]
+        libc::SIGTERM => "SIGTERM".into(),
+        #[cfg(unix)]
+        libc::SIGPIPE => "SIGPIPE".into(),
+        n => format!("signal {n}"),
+    }
+}
+
+/// The first of SIGHUP, SIGINT, SIGTERM received since [`watch_signals`] (0: none).
+static SIGNALLED: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+
+/// From now on SIGHUP, SIGINT and SIGTERM no longer kill the process: each is noted, and
+/// the command sees it with [`interrupted`] at its next step and stops cleanly
+/// (finalizing a recording, removing a temporary file, writing nothing half-done).
+/// For the commands that write or run long (`simulate`, `replay`, `report`, `acquire`,
+/// `bench`, `recover`); called before they create anything, so that no signal finds a
+/// file half-written. The others keep the default (a signal ends them at once: they
+/// write nothing). `serve` has its own graceful stop (`daemon::shutdown_signal`), which
+/// this does not change. Idempotent.
+pub fn watch_signals() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    #[cfg(unix)]
+    ONCE.call_once(|| {
+        for signal in [libc::SIGHUP, libc::SIGINT, libc::SIGTERM] {
+            // SAFETY: the action only does an atomic compare-and-swap, which is
+            // async-signal-safe; the registry keeps any other action (tokio's) as well.
+            let r = unsafe {
+                signal_hook_registry::register(signal, move || {
+                    let _ = SIGNALLED.compare_exchange(
+                        0,
+                        signal,
+                        std::sync::atomic::Ordering::SeqCst,
+                        std::sync::atomic::Ordering::SeqCst,
+                    );
+                })
+            };
+            if let Err(e) = r {
+                warn(&format!(
+                    "warning: cannot watch {}: {e}; it ends the process at once",
+                    signal_name(signal)
+                ));
+            }
+        }
+    });
+    #[cfg(not(unix))]
+    ONCE.call_once(|| {});
+}
+
+/// `Err(Interrupted)` once a watched signal came ([`watch_signals`]); a loop of a
+/// long-running command asks at each step.
+pub fn interrupted() -> Result<(), Interrupted> {
+    match SIGNALLED.load(std::sync::atomic::Ordering::SeqCst) {
+        0 => Ok(()),
+        signal => Err(Interrupted { signal }),
+    }
+}
+
+/// Ends the process as killed by `signal` (its default action restored and raised),
+/// after `main` has done its part; `128 + signal` as an exit status where raising does
+/// not end it.
+pub fn die_by(signal: i32) -> ! {
+    #[cfg(unix)]
+    // SAFETY: restoring a signal's default action and raising it, on the way out.
+    unsafe {
+        libc::signal(signal, libc::SIG_DFL);
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, signal);
+        libc::pthread_sigmask(libc::SIG_UNBLOCK, &set, std::ptr::null_mut());
+        libc::raise(signal);
+    }
+    std::process::exit(128 + signal)
 }

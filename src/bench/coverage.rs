@@ -115,9 +115,9 @@ pub fn run(runs: u64, preset: &str, sample_rate_hz: f64) -> anyhow::Result<()> {
     base.daq.sample_rate_hz = sample_rate_hz;
     base.validate()?;
     let truth = base.stage.axis(base.program.axis).ratio;
-    println!(
+    crate::outln!(
         "bench coverage: preset {preset}, {sample_rate_hz} S/s, {runs} runs (seeds 1..{runs}), true ratio {truth}"
-    );
+    )?;
     let inst = default_instruments();
     for (label, errors) in [
         (
@@ -137,18 +137,18 @@ pub fn run(runs: u64, preset: &str, sample_rate_hz: f64) -> anyhow::Result<()> {
         let ci = out.iter().filter(|o| o.ci_covers).count();
         let u = out.iter().filter(|o| o.u_covers).count();
         let mean = |f: fn(&Outcome) -> f64| out.iter().map(f).sum::<f64>() / n as f64;
-        println!("  {label}:");
-        println!(
+        crate::outln!("  {label}:")?;
+        crate::outln!(
             "    regression 95 % CI contains the true ratio: {} (mean half-width {:.3e})",
             proportion(ci, n),
             mean(|o| o.ci_half)
-        );
-        println!(
+        )?;
+        crate::outln!(
             "    GUM expanded interval (U = k u_c) contains it: {} (mean U {:.3e})",
             proportion(u, n),
             mean(|o| o.u_half)
-        );
-        println!("    {n} runs in {:.1} s wall", t0.elapsed().as_secs_f64());
+        )?;
+        crate::outln!("    {n} runs in {:.1} s wall", t0.elapsed().as_secs_f64())?;
     }
     Ok(())
 }

@@ -153,29 +153,40 @@ fn generate(
 }
 
 /// Runs a bench subcommand.
+///
+/// Those that write recordings or run a daemon stop cleanly on SIGHUP, SIGINT and
+/// SIGTERM ([`crate::outcome::watch_signals`]): a recording being generated is removed
+/// (`simulate_to`), a child daemon is stopped with SIGTERM, which finalizes its
+/// sessions' recordings ([`Child`]'s drop), and the scratch directories go. The steps
+/// look at the signal between them (a step in progress, such as the HTTP load or a
+/// child replay, runs to its end first). `bench coverage` writes nothing and keeps the
+/// default: a signal ends it at once.
 pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
+    if !matches!(cmd, BenchCommand::Coverage { .. }) {
+        crate::outcome::watch_signals();
+    }
     match cmd {
         BenchCommand::Simulate { seconds, dir } => {
             let (dir, _guard) = workdir(dir)?;
             let path = dir.join("bench-simulate.mcap");
             let r = generate(&path, *seconds, 1)?;
-            println!(
+            crate::outln!(
                 "bench simulate: preset throughput (102.4 kS/s x 5 channels), {:.1} s simulated",
                 r.sim_seconds
-            );
-            println!(
+            )?;
+            crate::outln!(
                 "  {} samples in {:.2} s wall: {:.2} M samples/s ({:.1}x real time)",
                 r.samples,
                 r.wall_seconds,
                 r.samples as f64 / r.wall_seconds / 1e6,
                 r.sim_seconds / r.wall_seconds
-            );
-            println!(
+            )?;
+            crate::outln!(
                 "  {} bytes on disk: {:.3} bytes/sample (raw counts, zstd)",
                 r.bytes,
                 r.bytes as f64 / r.samples as f64
-            );
-            println!("  cores: the twin on one thread, the recorder and zstd on the others ({} available)", cores());
+            )?;
+            crate::outln!("  cores: the twin on one thread, the recorder and zstd on the others ({} available)", cores())?;
             Ok(())
         }
         BenchCommand::Replay {
@@ -203,6 +214,29 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
 struct Child {
     child: std::process::Child,
     addr: std::net::SocketAddr,
+}
+
+/// A bench that ends early (an error, a signal) stops its daemon as an operator would,
+/// with SIGTERM, so that the daemon finalizes its sessions' recordings, instead of
+/// leaving it running; kill -9 after 30 s.
+impl Drop for Child {
+    fn drop(&mut self) {
+        if !matches!(self.child.try_wait(), Ok(None)) {
+            return;
+        }
+        let _ = std::process::Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        let t = Instant::now();
+        while t.elapsed().as_secs() < 30 {
+            if !matches!(self.child.try_wait(), Ok(None)) {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }
 
 fn start_daemon(config: &Path) -> anyhow::Result<Child> {
@@ -257,7 +291,7 @@ fn bench_daemon(
     let (_dir, rec, cfg) = scratch("daemon", &format!("max_sessions = {}\n", n + 2))?;
     let mut d = start_daemon(&cfg)?;
     let pid = d.child.id();
-    println!("bench daemon: {n} live sessions at 102.4 kS/s x 5 channels, recording, speed 1 (child pid {pid})");
+    crate::outln!("bench daemon: {n} live sessions at 102.4 kS/s x 5 channels, recording, speed 1 (child pid {pid})")?;
     let body = format!(
         r#"{{"source":{{"kind":"sim","preset":"throughput","speed":1.0,"hold_s":{hold_s}}},"record":true}}"#
     );
@@ -297,12 +331,12 @@ fn bench_daemon(
         .join()
         .map_err(|_| anyhow::anyhow!("the polling thread panicked"))?;
     lat.sort_by(|a, b| a.total_cmp(b));
-    println!(
+    crate::outln!(
         "  GET /healthz while {n} sessions start at once: {} answers, median {:.2} ms, max {:.2} ms",
         lat.len(),
         lat[lat.len() / 2],
         lat[lat.len() - 1]
-    );
+    )?;
     let cpu0 = cpu_seconds(pid).unwrap_or(0.0);
     let t0 = Instant::now();
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -311,7 +345,7 @@ fn bench_daemon(
         .build()?;
     let path = format!("/api/v1/sessions/{}", ids[0]);
     let load = rt.block_on(http_load(d.addr, &path, connections, http_seconds));
-    println!(
+    crate::outln!(
         "  HTTP: {connections} concurrent connections, GET {path} for {:.1} s: {} requests, {:.0} req/s, p50 {:.2} ms, p99 {:.2} ms, {} errors",
         load.seconds,
         load.requests,
@@ -319,10 +353,11 @@ fn bench_daemon(
         load.p50_ms,
         load.p99_ms,
         load.errors
-    );
+    )?;
     // Wait for the sessions to finish.
     let mut done = Vec::new();
     loop {
+        crate::outcome::interrupted()?;
         done.clear();
         for id in &ids {
             done.push(session_json(d.addr, id)?);
@@ -336,7 +371,7 @@ fn bench_daemon(
     let cpu = cpu_seconds(pid).unwrap_or(0.0) - cpu0;
     for v in &done {
         let p = &v["progress"];
-        println!(
+        crate::outln!(
             "  session {}: {}, {} points, {} samples, {:.1} s of data, dropped samples {}",
             v["id"].as_str().unwrap_or(""),
             v["state"].as_str().unwrap_or(""),
@@ -344,12 +379,12 @@ fn bench_daemon(
             p["samples"],
             p["elapsed_s"].as_f64().unwrap_or(0.0),
             p["dropped_samples"]
-        );
+        )?;
     }
-    println!(
+    crate::outln!(
         "  daemon CPU: {cpu:.1} s over {wall:.1} s (with the HTTP load for the first {http_seconds:.0} s) = {:.1} % of one core per session",
         cpu / wall * 100.0 / n as f64
-    );
+    )?;
     // SIGTERM during a session.
     let v = create(
         d.addr,
@@ -364,10 +399,10 @@ fn bench_daemon(
     let exit_s = t.elapsed().as_secs_f64();
     let name = v["recording"].as_str().unwrap_or_default().to_string();
     let info = crate::format::info::info(&rec.join(&name))?;
-    println!(
+    crate::outln!(
         "  SIGTERM during a session: exited ({status}) in {exit_s:.2} s; recording complete: {}, {:.2} s of data",
         info.complete, info.duration_s
-    );
+    )?;
     // kill -9 during a session, then recovery at restart.
     let mut d = start_daemon(&cfg)?;
     let v = create(
@@ -385,14 +420,14 @@ fn bench_daemon(
     let after = crate::format::info::info(&rec.join(&name))?;
     let state = session_json(d.addr, v["id"].as_str().unwrap_or(""))?["state"].clone();
     let last = after.log_time_range.map_or(started_ns, |(_, b)| b);
-    println!(
+    crate::outln!(
         "  kill -9 after {:.2} s: complete before restart {}, after {} (session {state}); {:.2} s of data kept, {:.2} s lost",
         (killed_ns - started_ns) as f64 * 1e-9,
         before.complete,
         after.complete,
         (last.saturating_sub(started_ns)) as f64 * 1e-9,
         killed_ns.saturating_sub(last) as f64 * 1e-9
-    );
+    )?;
     let _ = std::process::Command::new("kill")
         .args(["-TERM", &d.child.id().to_string()])
         .status();
@@ -438,6 +473,7 @@ fn versus_floor(path: &Path, what: &str) -> anyhow::Result<(f64, crate::report::
     let (mut t_floor, mut t_bare, mut t_replay) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
     let mut last = None;
     for _ in 0..ROUNDS {
+        crate::outcome::interrupted()?;
         let (t, f) = timed(|| floor(path))?;
         t_floor = t_floor.min(t);
         let (t, (samples, checksum)) = timed(|| bare_loop(path))?;
@@ -459,36 +495,40 @@ fn versus_floor(path: &Path, what: &str) -> anyhow::Result<(f64, crate::report::
     }
     let (f, samples, run) = last.context("no round ran")?;
     let ms = |s: u64, t: f64| s as f64 / t / 1e6;
-    println!("  {what}: {samples} samples in {} blocks", f.blocks);
-    println!(
+    crate::outln!("  {what}: {samples} samples in {} blocks", f.blocks)?;
+    crate::outln!(
         "    floor (mmap + mcap sans-io + CRC + zstd + counts into a reused buffer), 1 thread: {t_floor:.3} s = {:.1} M samples/s",
         ms(samples, t_floor)
-    );
-    println!(
+    )?;
+    crate::outln!(
         "    reader loop (FrameReader: checked frames, one SampleBlock per message), chunks fetched on {} worker thread(s): {t_bare:.3} s = {:.1} M samples/s = {:.2}x the floor",
         crate::format::decode_workers(),
         ms(samples, t_bare),
         t_bare / t_floor
-    );
-    println!(
+    )?;
+    crate::outln!(
         "    replay (read + decode + scale + align + analyze + dynamics): chunk workers, decoder, aligner and fitter threads: {t_replay:.3} s = {:.1} M samples/s, {} points = {:.2}x the floor",
         ms(samples, t_replay),
         run.points.len(),
         t_replay / t_floor
-    );
+    )?;
     Ok((t_replay, run))
 }
 
 /// Runs the numpy peer (`benches/peer_numpy.py`, the same points and statistics without
 /// the dynamics, in Python) on `path` and prints its time beside replay's.
-fn versus_peer(path: &Path, t_replay: f64, run: &crate::report::RunReport) {
+fn versus_peer(
+    path: &Path,
+    t_replay: f64,
+    run: &crate::report::RunReport,
+) -> Result<(), crate::outcome::StdoutError> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/peer_numpy.py");
     if !script.exists() {
-        println!(
+        crate::outln!(
             "    numpy peer: not run ({} is not here: run the bench from a source checkout)",
             script.display()
-        );
-        return;
+        )?;
+        return Ok(());
     }
     let out = match std::process::Command::new("python3")
         .arg(&script)
@@ -498,37 +538,37 @@ fn versus_peer(path: &Path, t_replay: f64, run: &crate::report::RunReport) {
     {
         Ok(o) => o,
         Err(e) => {
-            println!("    numpy peer: not run (python3: {e})");
-            return;
+            crate::outln!("    numpy peer: not run (python3: {e})")?;
+            return Ok(());
         }
     };
     if !out.status.success() {
-        println!(
+        crate::outln!(
             "    numpy peer: not run ({})",
             String::from_utf8_lossy(&out.stderr).trim()
-        );
-        return;
+        )?;
+        return Ok(());
     }
     let v: serde_json::Value = match serde_json::from_slice(&out.stdout) {
         Ok(v) => v,
         Err(e) => {
-            println!("    numpy peer: its output is not JSON ({e})");
-            return;
+            crate::outln!("    numpy peer: its output is not JSON ({e})")?;
+            return Ok(());
         }
     };
     let Some(t_peer) = v["seconds"].as_f64() else {
-        println!("    numpy peer: no `seconds` in its output");
-        return;
+        crate::outln!("    numpy peer: no `seconds` in its output")?;
+        return Ok(());
     };
     let points = v["points"].as_array().map_or(0, |p| p.len());
     let slope_diff = match (v["ratio"]["slope"].as_f64(), run.stats.ratio.slope) {
         (Some(a), Some(b)) => format!("{:.2e}", (a - b).abs()),
         _ => "n/a".into(),
     };
-    println!(
+    crate::outln!(
         "    numpy peer (mcap + numpy, points and statistics without dynamics), 1 thread: {t_peer:.3} s, {points} points (|slope - replay's| = {slope_diff}): replay is {:.1}x faster (goal >= 20)",
         t_peer / t_replay
-    );
+    )
 }
 
 fn child_peak_rss(path: &Path) -> anyhow::Result<u64> {
@@ -563,44 +603,46 @@ fn bench_replay(
 ) -> anyhow::Result<()> {
     let (dir, _guard) = workdir(dir)?;
     let big = dir.join("bench-replay-long.mcap");
-    println!("bench replay: generating {seconds:.0} s at 102.4 kS/s x 5 channels ...");
+    crate::outln!("bench replay: generating {seconds:.0} s at 102.4 kS/s x 5 channels ...")?;
     let g = generate(&big, seconds, 7)?;
-    println!(
+    crate::outln!(
         "  {} samples, {} bytes ({:.3} bytes/sample), generated in {:.1} s",
         g.samples,
         g.bytes,
         g.bytes as f64 / g.samples as f64,
         g.wall_seconds
-    );
+    )?;
     versus_floor(
         &big,
         &format!("{seconds:.0}-s throughput recording (5 channels)"),
     )?;
     let paper = dir.join("bench-replay-paper-x-full-rate.mcap");
-    println!(
+    crate::outln!(
         "bench replay: generating `simulate --preset paper-x --seed 1 --sample-rate 102400` ..."
-    );
+    )?;
     let mut c = SimConfig::preset("paper-x")?;
     c.seed = 1;
     c.daq.sample_rate_hz = 102_400.0;
     c.validate()?;
     let (g, _) = crate::pipeline::simulate::simulate_to(c, &paper, false)?;
-    println!(
+    crate::outln!(
         "  {:.1} s, {} samples, {} bytes",
-        g.sim_seconds, g.samples, g.bytes
-    );
+        g.sim_seconds,
+        g.samples,
+        g.bytes
+    )?;
     let (t_replay, run) = versus_floor(&paper, "paper-x at 102.4 kS/s (4 channels)")?;
-    versus_peer(&paper, t_replay, &run);
+    versus_peer(&paper, t_replay, &run)?;
     let small = dir.join("bench-replay-short.mcap");
     generate(&small, short_seconds, 8)?;
     let rss_big = child_peak_rss(&big)?;
     let rss_small = child_peak_rss(&small)?;
-    println!(
+    crate::outln!(
         "  peak RSS of `stagecal replay`: {:.1} MiB ({seconds:.0} s recording) vs {:.1} MiB ({short_seconds:.0} s): difference {:.1} MiB (goal <= 32)",
         rss_big as f64 / 1024.0,
         rss_small as f64 / 1024.0,
         (rss_big as f64 - rss_small as f64) / 1024.0
-    );
+    )?;
     // The nightly report itself (`stagecal report`'s job: find the period's recordings,
     // replay them, store the runs, write every format), each time into a new data
     // directory so that no run comes from the store.
@@ -622,6 +664,7 @@ fn bench_replay(
     // in five runs.
     let mut times = [f64::INFINITY; 2];
     for (n, one_core) in (0..SCALING_ROUNDS).flat_map(|_| [true, false].into_iter().enumerate()) {
+        crate::outcome::interrupted()?;
         let run = || {
             let work = dir.join(format!("nightly-run-{n}"));
             let _ = std::fs::remove_dir_all(&work);
@@ -647,7 +690,7 @@ fn bench_replay(
         let t = if one_core { on_one_core(run)? } else { run()? };
         times[n] = times[n].min(t);
     }
-    println!(
+    crate::outln!(
         "  the nightly report of {files} recordings ({:.0} s of data in all, {:.0} M samples, every one replayed; best of {SCALING_ROUNDS} rounds): {:.2} s on 1 core, {:.2} s on {}: speed-up {:.2}x (goal >= 1.8 on 2)",
         sim_seconds,
         samples as f64 / 1e6,
@@ -655,7 +698,7 @@ fn bench_replay(
         times[1],
         cores(),
         times[0] / times[1]
-    );
+    )?;
     Ok(())
 }
 

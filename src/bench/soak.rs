@@ -69,9 +69,9 @@ pub fn run(minutes: f64, viewers: usize) -> anyhow::Result<()> {
     let mut d = start_daemon(&cfg)?;
     let (pid, addr) = (d.child.id(), d.addr);
     let total = Duration::from_secs_f64(minutes * 60.0);
-    println!(
+    crate::outln!(
         "bench soak: {minutes} min of full-rate live sessions (throughput preset: 102.4 kS/s x 5 channels, recording, speed 1) under HTTP polling and {viewers} SSE viewers (child pid {pid})"
-    );
+    )?;
     // Sessions of about ten minutes each (32 points), back to back; a recording of
     // ten minutes at this rate is about 1.1 GB, deleted when its session ends.
     let session_s = (total.as_secs_f64()).min(600.0);
@@ -126,9 +126,10 @@ pub fn run(minutes: f64, viewers: usize) -> anyhow::Result<()> {
     let mut sessions: Vec<serde_json::Value> = Vec::new();
     let mut next_sample = Duration::ZERO;
     let mut session: Option<serde_json::Value> = None;
-    println!("  {:>7}  {:>10}  {:>9}", "t (s)", "RSS (kB)", "CPU (%)");
+    crate::outln!("  {:>7}  {:>10}  {:>9}", "t (s)", "RSS (kB)", "CPU (%)")?;
     let mut last_cpu = (0.0, cpu0);
     while t0.elapsed() < total {
+        crate::outcome::interrupted()?;
         // Keep one session running.
         let running = match &session {
             Some(v) => {
@@ -163,7 +164,7 @@ pub fn run(minutes: f64, viewers: usize) -> anyhow::Result<()> {
                 0.0
             };
             last_cpu = (t, cpu);
-            println!("  {t:>7.0}  {rss:>10.0}  {pct:>9.1}");
+            crate::outln!("  {t:>7.0}  {rss:>10.0}  {pct:>9.1}")?;
             samples.push((t, rss));
             next_sample += Duration::from_secs(10);
         }
@@ -198,7 +199,7 @@ pub fn run(minutes: f64, viewers: usize) -> anyhow::Result<()> {
         let p = &s["progress"];
         dropped += p["dropped_samples"].as_u64().unwrap_or(0);
         samples_in += p["samples"].as_u64().unwrap_or(0);
-        println!(
+        crate::outln!(
             "  session {}: {}, {} points, {} samples, dropped samples {}, viewer drops {}",
             s["id"].as_str().unwrap_or(""),
             s["state"].as_str().unwrap_or(""),
@@ -206,26 +207,26 @@ pub fn run(minutes: f64, viewers: usize) -> anyhow::Result<()> {
             p["samples"],
             p["dropped_samples"],
             p["viewer_drops"]
-        );
+        )?;
     }
-    println!(
+    crate::outln!(
         "  RSS: {:.0} kB at the start, {:.0} kB at the end; slope {:.1} kB/min over the run, {:.1} kB/min after the first tenth",
         samples.first().map_or(0.0, |s| s.1),
         samples.last().map_or(0.0, |s| s.1),
         per_min(&samples),
         per_min(&samples[warm..])
-    );
-    println!(
+    )?;
+    crate::outln!(
         "  {} sessions, {samples_in} samples, dropped samples {dropped}; viewer drops {} (stagecal_viewer_events_dropped_total); polls {} ok, {} failed",
         sessions.len(),
         metric("stagecal_viewer_events_dropped_total"),
         polls.load(Ordering::Relaxed),
         poll_errors.load(Ordering::Relaxed)
-    );
-    println!(
+    )?;
+    crate::outln!(
         "  daemon CPU: {cpu:.0} s over {wall:.0} s = {:.1} % of one core",
         cpu / wall * 100.0
-    );
+    )?;
     let _ = std::process::Command::new("kill")
         .args(["-TERM", &pid.to_string()])
         .status();

@@ -4,7 +4,9 @@
 //! its recording, format v1 written by the same writer as every recording, as the body
 //! of one `POST /api/v1/sessions/{id}/stream` (chunked), a chunk closed after every read
 //! of the device. It prints the daemon's answer: the finished session, or the error
-//! that ended it.
+//! that ended it. SIGHUP, SIGINT and SIGTERM stop the twin: the stream is finished
+//! with its footer, the daemon's run is a partial one (it ended before its program's
+//! end), and the exit status is 3, as with `acquire --out`.
 //!
 //! The body is produced on a blocking thread into a bounded channel: when the daemon
 //! reads slower than the twin produces, the writer waits (and the twin, paced in wall
@@ -170,13 +172,13 @@ impl std::io::Write for BodyWrite {
 }
 
 /// The twin into the body: every frame written, a chunk closed after each read (the
-/// last channel's block) and the file finished with its footer. Returns the messages
-/// written.
+/// last channel's block) and the file finished with its footer, also when a signal
+/// stops it first.
 fn produce(
     sim: Simulation,
     speed: f64,
     tx: tokio::sync::mpsc::Sender<Vec<u8>>,
-) -> anyhow::Result<u64> {
+) -> anyhow::Result<Produced> {
     let last_channel = sim.session().channels.last().map(|c| c.channel);
     let mut w = RecordingWriter::streaming(
         "the stream",
@@ -185,20 +187,38 @@ fn produce(
             buf: Vec::new(),
         },
     )?;
-    // Nobody stops the twin but its end (a killed process closes the connection,
-    // which the daemon records as `interrupted`); the sender keeps the channel open.
+    // The twin's end, or a signal (looked at between frames, the twin's pacing is at
+    // most a read of the device), ends the stream; the sender keeps the channel open.
     let (_keep, control) = flume::bounded(1);
     let mut twin = Twin::new(sim, speed);
-    // The twin's end (or a stop, which nobody sends) ends the stream.
+    let mut stopped = None;
     while let Step::Frame(f) = twin.next(&control) {
         w.write_frame(&f)?;
         if matches!(&f, Frame::Block { block, .. } if Some(block.channel) == last_channel) {
             w.flush()?;
         }
+        if let Err(i) = crate::outcome::interrupted() {
+            stopped = Some(i);
+            break;
+        }
     }
+    // The stream ends with its footer either way. A producer sends no `/events` (the
+    // daemon refuses them), so a stop is not said in the stream: the daemon's run is
+    // one that ended before its program's end, and `acquire` says why on stderr.
     let (summary, mut out) = w.finish()?;
     std::io::Write::flush(&mut out)?;
-    Ok(summary.total_messages())
+    Ok(Produced {
+        messages: summary.total_messages(),
+        stopped,
+    })
+}
+
+/// What [`produce`] streamed.
+struct Produced {
+    /// Messages written.
+    messages: u64,
+    /// The signal that stopped the twin before its program's end.
+    stopped: Option<crate::outcome::Interrupted>,
 }
 
 /// `acquire --to URL`. See the module docs.
@@ -250,17 +270,24 @@ pub(super) fn acquire_to(
             // The daemon's words first: a producer error after it refused is its echo.
             anyhow::bail!("{url}: session {id}: the daemon ended the stream: {status}: {}", message(&body));
         }
-        let messages = produced?;
+        let Produced { messages, stopped } = produced?;
         let view: serde_json::Value = serde_json::from_slice(&body).context("the daemon's answer")?;
         let p = &view["progress"];
-        println!(
+        crate::outln!(
             "{} {id}: {messages} messages streamed; {} points, {} samples, {:.1} s of data; recording {}",
             view["state"].as_str().unwrap_or("?"),
             p["points"],
             p["samples"],
             p["elapsed_s"].as_f64().unwrap_or(0.0),
             view["recording"].as_str().unwrap_or("(none)")
-        );
+        )?;
+        if let Some(i) = stopped {
+            // As `acquire --out`: a run cut short is a result with a warning.
+            crate::outcome::warn(&format!(
+                "warning: {i}: session {id} holds a partial run, finalized by the daemon"
+            ));
+            return Ok(Outcome::Warnings);
+        }
         let warnings = view["report"]["runs"]
             .as_array()
             .is_some_and(|r| r.iter().any(|r| r["warnings"].as_array().is_some_and(|w| !w.is_empty())));

@@ -10,7 +10,6 @@ use crate::pipeline::simulate::simulate_to;
 use crate::report::attach_stage_model;
 use crate::source::sim::{SimConfig, Simulation};
 use anyhow::Context;
-use std::io::Write;
 use std::path::PathBuf;
 
 pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
@@ -32,6 +31,10 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
         config.daq.sample_rate_hz = r;
     }
     config.session.started_ns = now_ns();
+    // SIGHUP, SIGINT and SIGTERM stop the session from here on (a terminal closed, a
+    // Ctrl-C, a service manager): the recording is finalized either way, never left
+    // without its footer.
+    crate::outcome::watch_signals();
     let out = match (&args.out, &args.to) {
         (_, Some(url)) => return super::acquire::acquire_to(args, url, config),
         (Some(out), None) => out,
@@ -54,7 +57,6 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
         },
         shared.clone(),
     )?;
-    // Ctrl-C (and SIGTERM) stop the session; the file is finalized either way.
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
@@ -71,21 +73,20 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     rt.block_on(async {
-        let mut tick = tokio::time::interval(std::time::Duration::from_millis(200));
+        // The signal is a flag the watch sets (it is never lost between two looks);
+        // looked at every tick, so the stop comes within one.
+        let mut tick = tokio::time::interval(std::time::Duration::from_millis(100));
         loop {
-            tokio::select! {
-                _ = crate::daemon::shutdown_signal() => {
-                    let _ = control.send_async(live::Control::Stop).await;
-                    break;
-                }
-                _ = tick.tick() => {
-                    let s = shared.snapshot();
-                    bar.set_position(s.progress.points);
-                    bar.set_message(format!("{:.1}/{:.1} s", s.progress.elapsed_s, total_s));
-                    if s.state != live::SessionState::Running {
-                        break;
-                    }
-                }
+            tick.tick().await;
+            if crate::outcome::interrupted().is_err() {
+                let _ = control.send_async(live::Control::Stop).await;
+                break;
+            }
+            let s = shared.snapshot();
+            bar.set_position(s.progress.points);
+            bar.set_message(format!("{:.1}/{:.1} s", s.progress.elapsed_s, total_s));
+            if s.state != live::SessionState::Running {
+                break;
             }
         }
     });
@@ -98,7 +99,7 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
     if let Some(e) = &res.error {
         anyhow::bail!("session failed: {e}");
     }
-    println!(
+    crate::outln!(
         "{} {}: {} of {} points, {} samples, {:.1} s of data; recording {} bytes",
         res.state.as_str(),
         out.display(),
@@ -107,7 +108,7 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
         snap.progress.samples,
         snap.progress.elapsed_s,
         snap.recorder_bytes
-    );
+    )?;
     let mut outcome = Outcome::Ok;
     if res.state == live::SessionState::Stopped && snap.progress.points < planned {
         // A session cut short is a result with a warning: the recording is final (and
@@ -121,7 +122,7 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
         outcome = Outcome::Warnings;
     }
     if let Some(r) = &res.report {
-        print!("{}", crate::report::text::render(r));
+        crate::out!("{}", crate::report::text::render(r))?;
         if r.has_warnings() {
             outcome = Outcome::Warnings;
         }
@@ -130,6 +131,8 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
 }
 
 pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
+    // A signal stops the replays at their next step, and nothing is written.
+    crate::outcome::watch_signals();
     let capture = args.capture.resolve(args.config.as_deref())?;
     if let Some(stage) = &args.stage {
         // A bad stage file is refused before the replays, not after.
@@ -163,6 +166,7 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
         bar.set_position(b)
     });
     bar.finish_and_clear();
+    crate::outcome::interrupted().context("replay stopped; nothing was written")?;
     let mut runs = Vec::new();
     let mut bad = Vec::new();
     for r in results {
@@ -234,14 +238,11 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
             }
         }
         None => {
-            let mut out = std::io::stdout().lock();
-            out.write_all(main.as_bytes())?;
+            crate::out!("{main}")?;
             if let Some(t) = extra {
-                out.write_all(b"\n")?;
-                out.write_all(t.as_bytes())?;
+                crate::out!("\n{t}")?;
                 if let Some(iso) = crate::report::csv::iso230(&report) {
-                    out.write_all(b"\n")?;
-                    out.write_all(iso.as_bytes())?;
+                    crate::out!("\n{iso}")?;
                 }
             }
         }
@@ -272,6 +273,8 @@ pub fn sim_config(args: &SimulateArgs) -> anyhow::Result<SimConfig> {
 }
 
 pub(super) fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {
+    // A signal stops the run and removes its temporary file (`simulate_to`).
+    crate::outcome::watch_signals();
     let config = sim_config(args)?;
     let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let (r, sim) = simulate_to(config, &args.out, progress)?;
@@ -281,7 +284,7 @@ pub(super) fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {
             .map_err(|e| Unusable::new(format!("--truth {}", path.display()), e))?;
     }
     let rate = r.samples as f64 / r.wall_seconds;
-    println!(
+    crate::outln!(
         "wrote {}: {} commands, {} channels x {} samples ({:.1} s at {} S/s) in {:.2} s: {:.2} M samples/s, {:.0}x real time; {} bytes, {:.2} bytes/sample",
         args.out.display(),
         r.commands,
@@ -294,7 +297,7 @@ pub(super) fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {
         r.sim_seconds / r.wall_seconds,
         r.bytes,
         r.bytes as f64 / r.samples.max(1) as f64
-    );
+    )?;
     Ok(Outcome::Ok)
 }
 
@@ -321,16 +324,16 @@ pub(super) fn info_cmd(files: &[PathBuf], format: InfoFormat) -> anyhow::Result<
         }
         match format {
             InfoFormat::Text => {
-                print!("{}", i.to_text());
+                crate::out!("{}", i.to_text())?;
                 if files.len() > 1 {
-                    println!();
+                    crate::outln!()?;
                 }
             }
             InfoFormat::Json => all.push(i),
         }
     }
     if format == InfoFormat::Json && bad.len() < files.len() {
-        println!("{}", serde_json::to_string_pretty(&all)?);
+        crate::outln!("{}", serde_json::to_string_pretty(&all)?)?;
     }
     if bad.len() == files.len() {
         for e in &bad {
@@ -404,6 +407,8 @@ pub(super) fn recover_cmd(
     input: &std::path::Path,
     output: &std::path::Path,
 ) -> anyhow::Result<Outcome> {
+    // A signal stops the copy and removes its temporary file: OUT is left as it was.
+    crate::outcome::watch_signals();
     // Refused (exit 2, nothing written, the input untouched): an output that is the
     // input, an empty or non-MCAP input, one without a complete message.
     let r = format::info::recover(input, output).with_context(|| {
@@ -418,16 +423,16 @@ pub(super) fn recover_cmd(
         .map(crate::model::fmt_time_ns)
         .unwrap_or_else(|| "-".into());
     match &r.input_problem {
-        Some(p) => println!(
+        Some(p) => crate::outln!(
             "recovered {}: kept {} messages (up to log time {last}); the input ended early: {p}",
             output.display(),
             r.kept
-        ),
-        None => println!(
+        )?,
+        None => crate::outln!(
             "recovered {}: kept {} messages (up to log time {last}); the input was already complete",
             output.display(),
             r.kept
-        ),
+        )?,
     }
     Ok(Outcome::Ok)
 }

@@ -21,25 +21,33 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 
-/// Resolves on SIGINT or SIGTERM.
+/// Resolves on SIGINT, SIGTERM or SIGHUP: the three ways a daemon is told to stop
+/// (Ctrl-C, a service manager, the terminal it ran in closing), each the same graceful
+/// stop.
 pub async fn shutdown_signal() {
     let ctrl_c = async {
         let _ = tokio::signal::ctrl_c().await;
     };
     #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+    let unix = |kind: tokio::signal::unix::SignalKind| async move {
+        match tokio::signal::unix::signal(kind) {
             Ok(mut s) => {
                 s.recv().await;
             }
             Err(_) => std::future::pending::<()>().await,
         }
     };
+    #[cfg(unix)]
+    let (term, hup) = (
+        unix(tokio::signal::unix::SignalKind::terminate()),
+        unix(tokio::signal::unix::SignalKind::hangup()),
+    );
     #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
+    let (term, hup) = (std::future::pending::<()>(), std::future::pending::<()>());
     tokio::select! {
         _ = ctrl_c => {}
         _ = term => {}
+        _ = hup => {}
     }
 }
 
@@ -204,7 +212,7 @@ impl Drop for Server {
     }
 }
 
-/// `stagecal serve`: runs until SIGINT/SIGTERM.
+/// `stagecal serve`: runs until SIGINT, SIGTERM or SIGHUP.
 ///
 /// The signal is watched on a thread of its own, outside the runtime that serves, so
 /// that it is seen even if every worker were busy. After the first signal the graceful
@@ -242,10 +250,11 @@ pub fn serve(
         let server = Server::start_with(config, bind, fox).await?;
         let _ = app_slot.set(server.app.clone());
         // The daemon's own output, on stdout: stderr is the log's (JSON lines only with
-        // `--log-format json`).
-        println!("stagecal serve: listening on http://{}", server.addr);
+        // `--log-format json`). A stdout that cannot be written does not stop the
+        // daemon (it serves its clients all the same): `main` reports it at the exit.
+        let _ = crate::outln!("stagecal serve: listening on http://{}", server.addr);
         if let Some(at) = server.foxglove {
-            println!("stagecal serve: foxglove live view on ws://{at}");
+            let _ = crate::outln!("stagecal serve: foxglove live view on ws://{at}");
         }
         signalled.notified().await;
         server.shutdown_within(graceful_part(timeout)).await
@@ -257,7 +266,9 @@ pub fn serve(
     let n = result?;
     // What the user waited: from the signal to here, just before the process exits.
     let waited = signal_at.get().map_or(0.0, |t| t.elapsed().as_secs_f64());
-    println!("stagecal serve: stopped {n} running session(s) and shut down in {waited:.2} s");
+    let _ = crate::outln!(
+        "stagecal serve: stopped {n} running session(s) and shut down in {waited:.2} s"
+    );
     Ok(())
 }
 
@@ -267,7 +278,7 @@ fn graceful_part(timeout: Duration) -> Duration {
     timeout.saturating_sub((timeout / 10).min(Duration::from_millis(500)))
 }
 
-/// Starts the signal thread: the first SIGINT/SIGTERM wakes `signalled` and arms the
+/// Starts the signal thread: the first SIGINT, SIGTERM or SIGHUP wakes `signalled` and arms the
 /// deadline; a second signal, or the deadline, ends the process.
 fn watchdog(
     timeout: Duration,

@@ -440,6 +440,13 @@ fn recover_to(
     let mut last = None;
     let mut problem = None;
     for m in reader {
+        // A signal `stagecal recover` watches stops it here; the temporary file goes.
+        if let Err(source) = crate::outcome::interrupted() {
+            return Err(FormatError::Interrupted {
+                path: in_name,
+                source,
+            });
+        }
         match m {
             Ok(m) => {
                 w.copy_message(&m)?;

@@ -189,6 +189,15 @@ pub enum FormatError {
         /// The file.
         path: String,
     },
+    /// Reading stopped for a signal the command watches (`outcome::watch_signals`).
+    #[error("{path}: {source}")]
+    Interrupted {
+        /// The file.
+        path: String,
+        /// The signal.
+        #[source]
+        source: crate::outcome::Interrupted,
+    },
     /// `recover`'s output is its input (the same file by device and inode).
     #[error("{output}: is the input {input} itself (the same file); recover never writes over its input: give another output")]
     SameFile {

@@ -482,6 +482,9 @@ pub fn generate(
 ) -> Result<NightlySummary, NightlyError> {
     let t0 = Instant::now();
     let r = build(opts, store, now)?;
+    // A signal `stagecal report` watches stops it here, with no file of the report
+    // written (the daemon, which does not watch them, never stops here).
+    crate::outcome::interrupted().map_err(|source| NightlyError::Interrupted { source })?;
     let period_text = opts.period.describe();
     let dir = opts.out_dir.join(&r.nightly.period.date);
     std::fs::create_dir_all(&dir).map_err(|source| NightlyError::Write {
@@ -515,6 +518,9 @@ pub fn generate(
 /// `stagecal report`: makes the report and prints what it did. Map the result with
 /// [`NightlySummary::outcome`].
 pub fn run(args: &ReportArgs) -> anyhow::Result<NightlySummary> {
+    // SIGHUP, SIGINT and SIGTERM stop the replays at their next step, and the report
+    // is not written (`generate`).
+    crate::outcome::watch_signals();
     let now = Local::now();
     let opts = NightlyOptions::from_args(args, &now);
     // A recordings directory that cannot be read is an unusable input (exit 2), not an
@@ -536,7 +542,7 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<NightlySummary> {
     // The store has one owner: refused while a daemon (or another report) holds it.
     let _owner = crate::datadir::DirLock::acquire_if_writable(&opts.data_dir, "stagecal report")?;
     let summary = generate(&opts, None, &now)?;
-    print!("{}", summary.to_text());
+    crate::out!("{}", summary.to_text())?;
     Ok(summary)
 }
 

@@ -101,6 +101,14 @@ pub enum NightlyError {
         #[source]
         source: crate::analysis::instruments::InstrumentsError,
     },
+    /// Stopped by a signal `stagecal report` watches, before any file of the report
+    /// was written (the runs already stored stay: each is whole).
+    #[error("the report was not written")]
+    Interrupted {
+        /// The signal.
+        #[source]
+        source: crate::outcome::Interrupted,
+    },
     /// The stage model for Table 3 could not be built (a bad `--stage` file).
     #[error("the stage model for Table 3")]
     Model {

@@ -140,6 +140,10 @@ fn align_points(
         bytes = b;
         if n.is_multiple_of(256) {
             progress(bytes);
+            // A signal the command watches ends the replay here: its caller discards it.
+            if let Err(source) = crate::outcome::interrupted() {
+                return Err(FormatError::Interrupted { path: name, source });
+            }
         }
         match item {
             Ok(Frame::Session { session: s, .. }) => {
@@ -224,6 +228,16 @@ pub fn replay_each<P: AsRef<Path> + Sync>(
             s.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(path) = paths.get(i) else { break };
+                if let Err(source) = crate::outcome::interrupted() {
+                    // The files left are not begun after a signal.
+                    if let Ok(mut g) = results.lock() {
+                        g[i] = Some(Err(FormatError::Interrupted {
+                            path: path.as_ref().display().to_string(),
+                            source,
+                        }));
+                    }
+                    continue;
+                }
                 let base = AtomicU64::new(0);
                 let r = replay_file(path.as_ref(), capture, &|b| {
                     let prev = base.swap(b, Ordering::Relaxed);

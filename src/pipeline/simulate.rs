@@ -1,9 +1,19 @@
 //! Simulation to a file: the twin ([`crate::source::sim`]) run as fast as the machine
 //! allows into a recording through the recorder thread ([`crate::format::Recorder`]).
 //! The work of `stagecal simulate`, shared by the benches and the tests.
+//!
+//! The recording is written whole or not at all: into a temporary file beside `out`
+//! ([`crate::datadir::Staged`]), renamed over `out` once its footer is written. A
+//! signal the command watches ([`crate::outcome::watch_signals`]) stops the run at the
+//! next frame and removes the temporary file, and so does an error: `out` is then left
+//! as it was. Why not keep a partial run, as `acquire` does: the twin runs as fast as
+//! the machine allows and its seed gives the same run again, so a part of it is worth
+//! nothing a rerun does not give, while a file at `out` that lacks most of its program
+//! could pass for the run asked for (a script that checks the file exists, a previous
+//! complete run replaced by a fragment).
 
 use crate::format::recorder::RecordMsg;
-use crate::format::{Recorder, RecorderConfig};
+use crate::format::{FormatError, Recorder, RecorderConfig};
 use crate::model::Frame;
 use crate::source::sim::{SimConfig, Simulation};
 use std::time::Instant;
@@ -37,7 +47,39 @@ pub fn simulate_to(
     let n_channels = sim.session().channels.len();
     let fs = sim.session().daq.sample_rate_hz;
     let truth_sim = Simulation::new(sim.config().clone())?;
-    let recorder = Recorder::create(out, RecorderConfig::default())?;
+    let name = out.display().to_string();
+    let io = |source| FormatError::Io {
+        path: name.clone(),
+        source,
+    };
+    // The target's writer lock, held until the rename: a recording another writer is
+    // writing is refused (as `Recorder::create` refuses it) rather than renamed over.
+    let _held = match std::fs::File::open(out) {
+        Ok(f) if f.metadata().is_ok_and(|m| m.is_file()) => {
+            if !crate::datadir::try_lock_writer(&f).map_err(io)? {
+                return Err(io(std::io::Error::new(
+                    std::io::ErrorKind::WouldBlock,
+                    "another writer holds this recording (its lock is taken); it is left as it is",
+                ))
+                .into());
+            }
+            Some(f)
+        }
+        _ => None,
+    };
+    if out.is_dir() {
+        // Refused now, not by the rename after the whole run.
+        return Err(io(std::io::Error::new(
+            std::io::ErrorKind::IsADirectory,
+            "is a directory",
+        ))
+        .into());
+    }
+    let staged = crate::datadir::Staged::new(out).map_err(io)?;
+    // Errors name the file asked for, not its temporary name.
+    let tmp_name = staged.path().display().to_string();
+    let named = |e| as_target(e, &tmp_name, &name);
+    let recorder = Recorder::create(staged.path(), RecorderConfig::default()).map_err(named)?;
     let bar = if progress {
         indicatif::ProgressBar::new(total)
     } else {
@@ -52,6 +94,12 @@ pub fn simulate_to(
     let mut samples = 0u64;
     let mut commands = 0u64;
     for frame in sim {
+        // Dropped on the way out, the recorder finishes the temporary file and then
+        // `staged` removes it.
+        if let Err(i) = crate::outcome::interrupted() {
+            bar.finish_and_clear();
+            return Err(anyhow::Error::new(i).context(format!("{} was not written", out.display())));
+        }
         match &frame {
             Frame::Block { block, .. } => {
                 samples += block.counts.len() as u64;
@@ -65,9 +113,10 @@ pub fn simulate_to(
         let Some(msg) = RecordMsg::from_frame(frame) else {
             continue;
         };
-        recorder.send(msg)?;
+        recorder.send(msg).map_err(named)?;
     }
-    let summary = recorder.finish()?;
+    let summary = recorder.finish().map_err(named)?;
+    staged.commit().map_err(io)?;
     bar.finish_and_clear();
     Ok((
         SimulateReport {
@@ -80,4 +129,27 @@ pub fn simulate_to(
         },
         truth_sim,
     ))
+}
+
+/// `e` naming `target` where it names the temporary file `tmp`.
+fn as_target(e: FormatError, tmp: &str, target: &str) -> FormatError {
+    let name = |path: String| {
+        if path == tmp {
+            target.to_string()
+        } else {
+            path
+        }
+    };
+    match e {
+        FormatError::Io { path, source } => FormatError::Io {
+            path: name(path),
+            source,
+        },
+        FormatError::Write { path, source } => FormatError::Write {
+            path: name(path),
+            source,
+        },
+        FormatError::RecorderGone { path } => FormatError::RecorderGone { path: name(path) },
+        e => e,
+    }
 }

@@ -120,6 +120,8 @@ fn default_stage_matches_the_tuned_targets() {
 }
 
 #[test]
+// A test's own output, for `--nocapture`: the harness captures it, no user reads it.
+#[allow(clippy::print_stdout)]
 fn print_default_model() {
     // Visible with `cargo test --lib stage::command -- --nocapture`.
     let text = run(&parse(&[])).unwrap();
