@@ -103,7 +103,7 @@ pub struct DaemonConfig {
     pub data_dir: std::path::PathBuf,
     /// When set, every mutating request needs `Authorization: Bearer <token>`.
     pub auth_token: Option<String>,
-    /// Longest time SIGINT/SIGTERM waits for sessions to finalize, s.
+    /// Longest time SIGINT, SIGTERM or SIGHUP waits for sessions to finalize, s.
     pub shutdown_timeout_s: f64,
     /// Largest request body, bytes (bigger: 413).
     pub max_body_bytes: usize,
