@@ -98,6 +98,61 @@ fn one_recording_under_any_name_is_used_once() {
     assert_eq!(err.matches("is given twice").count(), 3, "{err}");
 }
 
+/// The nightly report likewise: a recordings directory holding one file under three
+/// names (itself, a hard link, a symlink) reports one run, and says which names it
+/// counted once.
+#[test]
+fn the_nightly_report_counts_a_linked_recording_once() {
+    let d = tempfile::tempdir().unwrap();
+    let recs = d.path().join("recs");
+    std::fs::create_dir(&recs).unwrap();
+    let rec = recs.join("a.mcap");
+    std::fs::copy(
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/recordings/paper-resolution-x.mcap"
+        ),
+        &rec,
+    )
+    .unwrap();
+    std::fs::hard_link(&rec, recs.join("b-hard.mcap")).unwrap();
+    std::os::unix::fs::symlink(&rec, recs.join("c-soft.mcap")).unwrap();
+    let o = run(
+        d.path(),
+        &[
+            "report",
+            "--since",
+            "24h",
+            "--recordings",
+            "recs",
+            "--data",
+            "var",
+            "--out",
+            "out",
+            "--format",
+            "json",
+        ],
+    );
+    let err = text(&o.stderr);
+    assert!(o.status.code().is_some_and(|c| c == 0 || c == 3), "{err}");
+    let day = std::fs::read_dir(d.path().join("out"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let v: Value =
+        serde_json::from_slice(&std::fs::read(day.join("report.json")).unwrap()).unwrap();
+    assert_eq!(v["runs"].as_array().unwrap().len(), 1, "{v}");
+    let all = v.to_string();
+    for name in ["b-hard.mcap", "c-soft.mcap"] {
+        assert!(
+            all.contains(&format!("{name} is the same file as a.mcap")),
+            "{name}: {all}"
+        );
+    }
+}
+
 /// A program of five identical targets (the twin's own noise is all the input spans):
 /// no ratio, the reason in the report's warnings, exit 3.
 #[test]
@@ -133,12 +188,8 @@ fn five_identical_targets_have_no_ratio() {
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
     let run0 = &v["runs"][0];
     assert_eq!(run0["points"].as_array().unwrap().len(), 5, "{run0}");
-    assert!(
-        run0["stats"]["ratio"]["slope"].is_null(),
-        "{}",
-        run0["stats"]["ratio"]
-    );
-    let warnings = run0["stats"]["warnings"].to_string();
+    assert!(run0["ratio"]["slope"].is_null(), "{}", run0["ratio"]);
+    let warnings = run0["warnings"].to_string();
     assert!(
         warnings.contains("a run without an input span has no ratio"),
         "{warnings}"
@@ -146,7 +197,8 @@ fn five_identical_targets_have_no_ratio() {
 }
 
 /// The twin's frames (paper-resolution-x at 2048 S/s), one of them changed by `edit`,
-/// written as a recording; the replay's stderr and exit status.
+/// written as a recording; the replay's exit status, and its stdout (the JSON report's
+/// warnings) and stderr together.
 fn replay_edited(edit: impl Fn(&mut Vec<Frame>)) -> (Option<i32>, String) {
     let mut c = SimConfig::preset("paper-resolution-x").unwrap();
     c.daq.sample_rate_hz = 2048.0;
@@ -162,7 +214,7 @@ fn replay_edited(edit: impl Fn(&mut Vec<Frame>)) -> (Option<i32>, String) {
     }
     w.finish().unwrap();
     let o = run(d.path(), &["replay", "--format", "json", "edited.mcap"]);
-    (o.status.code(), text(&o.stderr))
+    (o.status.code(), text(&o.stdout) + &text(&o.stderr))
 }
 
 #[test]
@@ -254,8 +306,8 @@ async fn an_interactive_session_stopped_early_says_which_commands_never_ran() {
     })
     .await;
     assert_eq!(v["state"], "stopped", "{v}");
-    let warnings = v["report"]["runs"][0]["stats"]["warnings"].to_string()
-        + &v["report"]["warnings"].to_string();
+    let warnings =
+        v["report"]["runs"][0]["warnings"].to_string() + &v["report"]["warnings"].to_string();
     assert!(
         warnings.contains("accepted commands were not carried out"),
         "{warnings}\n{v}"

@@ -18,20 +18,45 @@ fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_stagecal")
 }
 
+/// Runs the binary; a command that has not ended after two minutes is killed and the
+/// test fails naming it (a writer must never wait on its output, a FIFO's reader
+/// included).
 fn run(dir: &Path, args: &[String]) -> Output {
+    let limit = Duration::from_secs(120);
     let started = Instant::now();
-    let out = Command::new(bin())
+    let mut child = Command::new(bin())
         .args(args)
         .current_dir(dir)
         .stdin(Stdio::null())
-        .output()
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
         .unwrap();
-    assert!(
-        started.elapsed() < Duration::from_secs(120),
-        "{args:?} took {:?}",
-        started.elapsed()
-    );
-    out
+    let drain = |mut r: Box<dyn std::io::Read + Send>| {
+        std::thread::spawn(move || {
+            let mut v = Vec::new();
+            let _ = r.read_to_end(&mut v);
+            v
+        })
+    };
+    let out = drain(Box::new(child.stdout.take().unwrap()));
+    let err = drain(Box::new(child.stderr.take().unwrap()));
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if started.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{args:?} had not ended after {limit:?}: killed");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    Output {
+        status,
+        stdout: out.join().unwrap(),
+        stderr: err.join().unwrap(),
+    }
 }
 
 fn text(b: &[u8]) -> String {
@@ -199,7 +224,7 @@ fn make(dir: &Path, kind: Kind) -> (PathBuf, Option<Box<dyn std::any::Any>>) {
                 // A reader that drains the FIFO until its writer closes it.
                 let child = Command::new("cat")
                     .arg(&p)
-                    .stdout(Stdio::piped())
+                    .stdout(std::fs::File::create(dir.join("fifo.read")).unwrap())
                     .spawn()
                     .unwrap();
                 // Let it open the FIFO before the command does.
@@ -312,9 +337,22 @@ fn every_writer_and_every_kind_of_out_follow_one_policy() {
             }
             if let Some(k) = keep {
                 if let Ok(mut child) = k.downcast::<std::process::Child>() {
+                    // The reader ends when the writer closes the FIFO.
+                    let until = Instant::now() + Duration::from_secs(10);
+                    while child.try_wait().unwrap().is_none() && Instant::now() < until {
+                        std::thread::sleep(Duration::from_millis(20));
+                    }
                     let _ = child.kill();
-                    let got = child.wait_with_output().unwrap();
-                    if got.stdout.is_empty() && matches!(code, Some(0) | Some(3)) {
+                    let _ = child.wait();
+                    let got = std::fs::read(d.path().join("fifo.read")).unwrap_or_default();
+                    const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+                    if got.starts_with(MAGIC) && !got.ends_with(MAGIC) {
+                        failures.push(format!(
+                            "{case}: the FIFO's reader got a recording without its end ({} bytes)",
+                            got.len()
+                        ));
+                    }
+                    if got.is_empty() && matches!(code, Some(0) | Some(3)) {
                         failures.push(format!("{case}: the FIFO's reader got nothing"));
                     }
                 }
@@ -323,7 +361,12 @@ fn every_writer_and_every_kind_of_out_follow_one_policy() {
             let left: Vec<_> = std::fs::read_dir(d.path())
                 .unwrap()
                 .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-                .filter(|n| n != "out.file" && n != "target.file" && !n.starts_with("out-"))
+                .filter(|n| {
+                    n != "out.file"
+                        && n != "target.file"
+                        && n != "fifo.read"
+                        && !n.starts_with("out-")
+                })
                 .collect();
             if !left.is_empty() {
                 failures.push(format!("{case}: left beside it: {left:?}"));

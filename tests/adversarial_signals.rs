@@ -69,19 +69,17 @@ fn writing(dir: &Path, bytes: u64) {
     });
 }
 
-/// `n` hard links of a sample recording in `dir` (one file's bytes, `n` recordings to
-/// replay), modified now.
-fn links(dir: &Path, n: usize) -> Vec<PathBuf> {
+/// `n` copies of a sample recording in `dir` (`n` recordings to replay), modified now.
+/// Copies, not hard links: a replay uses one file once whatever its names.
+fn copies(dir: &Path, n: usize) -> Vec<PathBuf> {
     std::fs::create_dir_all(dir).unwrap();
-    let first = dir.join("run-00.mcap");
-    std::fs::copy(sample("paper-x.mcap"), &first).unwrap();
-    let mut all = vec![first.clone()];
-    for i in 1..n {
-        let l = dir.join(format!("run-{i:02}.mcap"));
-        std::fs::hard_link(&first, &l).unwrap();
-        all.push(l);
-    }
-    all
+    (0..n)
+        .map(|i| {
+            let c = dir.join(format!("run-{i:02}.mcap"));
+            std::fs::copy(sample("paper-x.mcap"), &c).unwrap();
+            c
+        })
+        .collect()
 }
 
 fn json_whole(path: &Path) -> bool {
@@ -119,7 +117,7 @@ fn start_session(addr: std::net::SocketAddr) {
     assert_eq!(status, 201, "{body}");
 }
 
-fn serve_case(dir: &Path) -> Running {
+fn serve_case(dir: &Path, _scale: usize) -> Running {
     let (child, addr) = serve(dir, Stdio::null());
     start_session(addr);
     writing(&dir.join("recordings"), 0);
@@ -131,7 +129,7 @@ fn serve_case(dir: &Path) -> Running {
     }
 }
 
-fn acquire_out(dir: &Path) -> Running {
+fn acquire_out(dir: &Path, _scale: usize) -> Running {
     let out = dir.join("out");
     std::fs::create_dir_all(&out).unwrap();
     let child = spawn(
@@ -157,7 +155,7 @@ fn acquire_out(dir: &Path) -> Running {
     }
 }
 
-fn acquire_to(dir: &Path) -> Running {
+fn acquire_to(dir: &Path, _scale: usize) -> Running {
     let daemon_dir = dir.join("daemon");
     std::fs::create_dir_all(&daemon_dir).unwrap();
     let (daemon, addr) = serve(&daemon_dir, Stdio::null());
@@ -184,7 +182,7 @@ fn acquire_to(dir: &Path) -> Running {
     }
 }
 
-fn simulate(dir: &Path) -> Running {
+fn simulate(dir: &Path, _scale: usize) -> Running {
     let out = dir.join("out");
     std::fs::create_dir_all(&out).unwrap();
     // About two minutes of data at the full rate: far longer than the test waits.
@@ -215,8 +213,8 @@ fn simulate(dir: &Path) -> Running {
     }
 }
 
-fn replay(dir: &Path) -> Running {
-    let inputs = links(&dir.join("in"), 40);
+fn replay(dir: &Path, scale: usize) -> Running {
+    let inputs = copies(&dir.join("in"), 24 * scale);
     let out = dir.join("out");
     std::fs::create_dir_all(&out).unwrap();
     let mut a = s(&["replay", "--threads", "1", "--format", "json", "--out"]);
@@ -231,8 +229,8 @@ fn replay(dir: &Path) -> Running {
     }
 }
 
-fn report(dir: &Path) -> Running {
-    links(&dir.join("recs"), 40);
+fn report(dir: &Path, scale: usize) -> Running {
+    copies(&dir.join("recs"), 24 * scale);
     let reports = dir.join("reports");
     let child = spawn(
         dir,
@@ -259,7 +257,7 @@ fn report(dir: &Path) -> Running {
     }
 }
 
-fn bench(dir: &Path) -> Running {
+fn bench(dir: &Path, _scale: usize) -> Running {
     let out = dir.join("out");
     let child = spawn(
         dir,
@@ -273,15 +271,25 @@ fn bench(dir: &Path) -> Running {
     }
 }
 
-fn check(name: &str, make: fn(&Path) -> Running, ends: Ends, sig: &str, signo: i32) {
-    let tmp = tempfile::tempdir().unwrap();
+fn check(name: &str, make: fn(&Path, usize) -> Running, ends: Ends, sig: &str, signo: i32) {
+    // A run that ended before its signal is made again with `scale` times its work (a
+    // replay of more recordings) until one is still running: how long a given amount
+    // takes depends on the machine and on what else it runs.
+    let mut attempt = 0;
+    let (tmp, mut run) = loop {
+        let tmp = tempfile::tempdir().unwrap();
+        let run = make(tmp.path(), 1 << attempt);
+        let mut run = run;
+        match run.child.try_wait().unwrap() {
+            None => break (tmp, run),
+            Some(st) if attempt == 3 => panic!(
+                "{name}: ended before the signal ({st}) at 8 times its work: {}",
+                std::fs::read_to_string(tmp.path().join("stderr.txt")).unwrap_or_default()
+            ),
+            Some(_) => attempt += 1,
+        }
+    };
     let dir = tmp.path();
-    let mut run = make(dir);
-    assert!(
-        run.child.try_wait().unwrap().is_none(),
-        "{name}: ended before the signal: {}",
-        std::fs::read_to_string(dir.join("stderr.txt")).unwrap_or_default()
-    );
     signal(run.child.id(), sig);
     let status = wait_exit(&mut run.child, Duration::from_secs(60), name);
     if let Some(mut d) = run.daemon.take() {

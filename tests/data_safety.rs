@@ -372,7 +372,10 @@ fn recover_refuses_its_own_input_by_any_path_and_leaves_it_byte_identical() {
         let what = format!("recover {} {}", input.display(), output.display());
         assert_eq!(o.status.code(), Some(2), "{what}: {err}");
         assert!(err.contains(&output.display().to_string()), "{what}: {err}");
-        assert!(err.contains("itself"), "{what}: {err}");
+        assert!(
+            err.contains("refusing to overwrite what the command reads"),
+            "{what}: {err}"
+        );
         let now = std::fs::read(&f).unwrap();
         assert!(
             now == bytes,

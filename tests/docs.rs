@@ -250,6 +250,12 @@ fn every_route_is_in_the_deploy_readme_and_the_description_and_the_docs_name_no_
         if p != "/api/v1/sessions/{id}/stream" {
             set.insert("503".into());
         }
+        // Every route: a Host the daemon does not serve; every POST: a foreign Origin and
+        // a body of another media type (the guard's answers, said once above the table).
+        set.insert("421".into());
+        if m == "POST" {
+            set.extend(["403".to_string(), "415".to_string()]);
+        }
         summary.insert((m.to_string(), p.to_string()), set);
     }
     for r in router.iter().filter(|r| !summary.contains_key(*r)) {
@@ -268,7 +274,7 @@ fn every_route_is_in_the_deploy_readme_and_the_description_and_the_docs_name_no_
         match described.get(r) {
             None => errors.push(format!("`{} {}` is not in deploy/openapi.json", r.0, r.1)),
             Some(doc) if doc != codes => errors.push(format!(
-                "`{} {}`: deploy/README.md lists the statuses {codes:?} (with 503), deploy/openapi.json {doc:?}",
+                "`{} {}`: deploy/README.md lists the statuses {codes:?} (with 503, 421, and for a POST 403 and 415), deploy/openapi.json {doc:?}",
                 r.0, r.1
             )),
             Some(_) => {}

@@ -163,10 +163,35 @@ fn super_refs(code: &str, depth: usize) -> Vec<String> {
     out
 }
 
+/// The macros `#[macro_export]` puts at the crate root (`crate::outln!`), each with the
+/// room that defines it: a use of one is a use of that room.
+fn exported_macros(src: &Path, files: &[PathBuf]) -> BTreeMap<String, String> {
+    let mut out = BTreeMap::new();
+    for file in files {
+        let rel = file.strip_prefix(src).expect("under src");
+        let room = module_path(rel)[0].clone();
+        let text = std::fs::read_to_string(file).unwrap_or_default();
+        let mut exported = false;
+        for line in text.lines().map(str::trim) {
+            if line == "#[macro_export]" {
+                exported = true;
+            } else if let Some(rest) = line.strip_prefix("macro_rules!").filter(|_| exported) {
+                let name: String = rest.trim().chars().take_while(|c| is_ident(*c)).collect();
+                out.insert(name, room.clone());
+                exported = false;
+            } else if !line.starts_with("#[") && !line.starts_with("//") {
+                exported = false;
+            }
+        }
+    }
+    out
+}
+
 /// Every reference from one room to another in the crate under `src`.
 fn references(src: &Path) -> Vec<Reference> {
     let mut files = Vec::new();
     rs_files(src, &mut files);
+    let macros = exported_macros(src, &files);
     let mut refs = Vec::new();
     for file in files {
         let rel = file.strip_prefix(src).expect("under src").to_path_buf();
@@ -203,6 +228,7 @@ fn references(src: &Path) -> Vec<Reference> {
                     .filter(|r| ORDER.contains(&r.as_str())),
             );
             for to in names {
+                let to = macros.get(&to).cloned().unwrap_or(to);
                 if to != room && to != "self" {
                     refs.push(Reference {
                         from: room.clone(),

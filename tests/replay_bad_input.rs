@@ -209,7 +209,7 @@ fn a_session_without_z_sensor_has_null_z_errors_with_a_warning() {
 }
 
 #[test]
-fn a_command_for_an_axis_without_sensor_gives_no_point_and_a_warning() {
+fn a_command_for_another_axis_than_the_sessions_gives_no_point_and_a_warning() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("no-y.mcap");
     let mut c = small();
@@ -242,8 +242,7 @@ fn a_command_for_an_axis_without_sensor_gives_no_point_and_a_warning() {
             "command 99",
             &fmt_time_ns(t),
             "turns the y screw",
-            "no y sensor",
-            "no point",
+            "in a session of the x axis",
         ],
     );
 }

@@ -203,10 +203,33 @@ impl Recorder {
             source,
         };
         use crate::datadir::outputs::{self, Target};
-        let file = match outputs::target(&path).map_err(|r| io(r.into()))? {
-            // A stream (a pipe a consumer reads, /dev/null): written as it comes; no
-            // lock, nothing to truncate, nothing for crash recovery to find.
-            Target::Stream(p) => outputs::open_stream(&p).map_err(io)?,
+        let (tx, rx) = flume::bounded(config.capacity);
+        let thread_path = path.clone();
+        let flags = Arc::new(Flags::default());
+        let thread_flags = flags.clone();
+        let spawn = |work: Box<dyn FnOnce() -> Result<RecorderSummary, FormatError> + Send>| {
+            std::thread::Builder::new()
+                .name("stagecal-recorder".into())
+                .spawn(work)
+                .map_err(|source| FormatError::Io {
+                    path: name.clone(),
+                    source,
+                })
+        };
+        let thread = match outputs::target(&path).map_err(|r| io(r.into()))? {
+            // A stream (a pipe a consumer reads, /dev/null): written as it comes, each
+            // chunk whole when it closes (a stream cannot seek back to a chunk's header);
+            // no lock, nothing to truncate, nothing for crash recovery to find.
+            Target::Stream(p) => {
+                let file = outputs::open_stream(&p).map_err(io)?;
+                let writer = RecordingWriter::streaming(
+                    name.clone(),
+                    BufWriter::with_capacity(1 << 20, file),
+                )?;
+                spawn(Box::new(move || {
+                    run(writer, rx, config.cadence, &thread_flags, thread_path)
+                }))?
+            }
             Target::File(p) => {
                 let file = std::fs::OpenOptions::new()
                     .write(true)
@@ -221,18 +244,13 @@ impl Recorder {
                     )));
                 }
                 file.set_len(0).map_err(io)?;
-                file
+                let writer =
+                    RecordingWriter::new(name.clone(), BufWriter::with_capacity(1 << 20, file))?;
+                spawn(Box::new(move || {
+                    run(writer, rx, config.cadence, &thread_flags, thread_path)
+                }))?
             }
         };
-        let writer = RecordingWriter::new(name.clone(), BufWriter::with_capacity(1 << 20, file))?;
-        let (tx, rx) = flume::bounded(config.capacity);
-        let thread_path = path.clone();
-        let flags = Arc::new(Flags::default());
-        let thread_flags = flags.clone();
-        let thread = std::thread::Builder::new()
-            .name("stagecal-recorder".into())
-            .spawn(move || run(writer, rx, config.cadence, &thread_flags, thread_path))
-            .map_err(|source| FormatError::Io { path: name, source })?;
         Ok(Recorder {
             path,
             tx: Some(tx),
@@ -293,8 +311,40 @@ impl Drop for Recorder {
     }
 }
 
-fn run(
-    mut w: RecordingWriter<BufWriter<File>>,
+/// Where a recorder writes: a file, made durable and measured at the end, or a
+/// stream, flushed and measured by what went into it.
+trait Sink: std::io::Write + std::io::Seek + Send + 'static {
+    /// Makes everything written durable; the bytes written.
+    fn close(self, name: &str) -> Result<u64, FormatError>;
+}
+
+impl Sink for BufWriter<File> {
+    fn close(self, name: &str) -> Result<u64, FormatError> {
+        let io = |source| FormatError::Io {
+            path: name.to_string(),
+            source,
+        };
+        let file = self.into_inner().map_err(|e| io(e.into_error()))?;
+        file.sync_all().map_err(io)?;
+        Ok(file.metadata().map(|m| m.len()).unwrap_or(0))
+    }
+}
+
+impl Sink for mcap::write::NoSeek<BufWriter<File>> {
+    fn close(mut self, name: &str) -> Result<u64, FormatError> {
+        use std::io::{Seek, Write};
+        let io = |source| FormatError::Io {
+            path: name.to_string(),
+            source,
+        };
+        self.flush().map_err(io)?;
+        // The position `NoSeek` keeps is the count of bytes written.
+        self.stream_position().map_err(io)
+    }
+}
+
+fn run<W: Sink>(
+    mut w: RecordingWriter<W>,
     rx: flume::Receiver<RecordMsg>,
     cadence: Cadence,
     flags: &Flags,
@@ -333,16 +383,9 @@ fn run(
             dirty = false;
         }
     }
-    let (write, buf) = w.finish()?;
+    let (write, sink) = w.finish()?;
     flags.flushes.store(write.flushes, Ordering::Release);
-    let name = path.display().to_string();
-    let file = buf.into_inner().map_err(|e| FormatError::Io {
-        path: name.clone(),
-        source: e.into_error(),
-    })?;
-    file.sync_all()
-        .map_err(|source| FormatError::Io { path: name, source })?;
-    let bytes = file.metadata().map(|m| m.len()).unwrap_or(0);
+    let bytes = sink.close(&path.display().to_string())?;
     Ok(RecorderSummary {
         path,
         write: WriteSummary { bytes, ..write },

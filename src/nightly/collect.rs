@@ -51,8 +51,15 @@ pub fn mtime_ns(meta: &std::fs::Metadata) -> u64 {
         .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
-/// The `*.mcap` files of `dir` whose modification time is in the period, by name.
-pub fn list_recordings(dir: &Path, period: &Period) -> std::io::Result<Vec<Recording>> {
+/// The `*.mcap` files of `dir` whose modification time is in the period, by name. A
+/// file under several names (a hard link, a symlink to a recording in `dir`) is one
+/// recording, taken under its first name, the others named in `problems`: counted
+/// twice, it would weigh double in the trends.
+pub fn list_recordings(
+    dir: &Path,
+    period: &Period,
+    problems: &mut Vec<String>,
+) -> std::io::Result<Vec<Recording>> {
     let mut out = Vec::new();
     for entry in std::fs::read_dir(dir)? {
         let Ok(entry) = entry else { continue };
@@ -74,15 +81,35 @@ pub fn list_recordings(dir: &Path, period: &Period) -> std::io::Result<Vec<Recor
         if !period.contains_ns(mtime) {
             continue;
         }
-        out.push(Recording {
-            name: entry.file_name().to_string_lossy().into_owned(),
-            path,
-            bytes: meta.len(),
-            mtime_ns: mtime,
-        });
+        use std::os::unix::fs::MetadataExt;
+        out.push((
+            (meta.dev(), meta.ino()),
+            Recording {
+                name: entry.file_name().to_string_lossy().into_owned(),
+                path,
+                bytes: meta.len(),
+                mtime_ns: mtime,
+            },
+        ));
     }
-    out.sort_by(|a, b| a.name.cmp(&b.name));
-    Ok(out)
+    out.sort_by(|a, b| a.1.name.cmp(&b.1.name));
+    let mut first: std::collections::HashMap<(u64, u64), String> = Default::default();
+    Ok(out
+        .into_iter()
+        .filter_map(|(id, rec)| match first.get(&id) {
+            Some(name) => {
+                problems.push(format!(
+                    "{} is the same file as {name} (a link): it is counted once, as {name}",
+                    rec.name
+                ));
+                None
+            }
+            None => {
+                first.insert(id, rec.name.clone());
+                Some(rec)
+            }
+        })
+        .collect())
 }
 
 /// The runs of the period's recordings.

@@ -372,7 +372,7 @@ pub fn build(
         },
     };
     let period = &opts.period;
-    let recs = match collect::list_recordings(&opts.recordings_dir, period) {
+    let recs = match collect::list_recordings(&opts.recordings_dir, period, &mut problems) {
         Ok(r) => r,
         Err(e) => {
             problems.push(format!(

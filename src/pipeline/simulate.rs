@@ -52,10 +52,22 @@ pub fn simulate_to(
         path: name.clone(),
         source,
     };
+    // What `out` may be (a new or regular file, written whole; a device or FIFO, in
+    // place; a directory, block device or socket refused), settled before anything
+    // opens it: opening a FIFO to look at it would wait for a reader.
+    let staged = crate::datadir::Staged::new(out).map_err(io)?;
     // The target's writer lock, held until the rename: a recording another writer is
     // writing is refused (as `Recorder::create` refuses it) rather than renamed over.
-    let _held = match std::fs::File::open(out) {
-        Ok(f) if f.metadata().is_ok_and(|m| m.is_file()) => {
+    // Opened without blocking, should `out` have become a FIFO since.
+    let open = || {
+        use std::os::unix::fs::OpenOptionsExt;
+        std::fs::OpenOptions::new()
+            .read(true)
+            .custom_flags(libc::O_NONBLOCK)
+            .open(out)
+    };
+    let _held = match (!staged.in_place()).then(open) {
+        Some(Ok(f)) if f.metadata().is_ok_and(|m| m.is_file()) => {
             if !crate::datadir::try_lock_writer(&f).map_err(io)? {
                 return Err(io(std::io::Error::new(
                     std::io::ErrorKind::WouldBlock,
@@ -67,15 +79,6 @@ pub fn simulate_to(
         }
         _ => None,
     };
-    if out.is_dir() {
-        // Refused now, not by the rename after the whole run.
-        return Err(io(std::io::Error::new(
-            std::io::ErrorKind::IsADirectory,
-            "is a directory",
-        ))
-        .into());
-    }
-    let staged = crate::datadir::Staged::new(out).map_err(io)?;
     // Errors name the file asked for, not its temporary name.
     let tmp_name = staged.path().display().to_string();
     let named = |e| as_target(e, &tmp_name, &name);

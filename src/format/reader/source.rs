@@ -121,10 +121,14 @@ pub(crate) fn messages<R: Read>(source: R, len: Option<u64>) -> Source<Framed<R>
 
 impl SourceError {
     /// True when the stream was cut (it ended mid-record), not damaged: what a crash or a
-    /// full disk leaves, where everything before the cut is sound.
+    /// full disk leaves, where everything before the cut is sound. A chunk that ends
+    /// mid-record is one the end of the file cut (its CRC cleared by [`Framed`]): a whole
+    /// chunk's records were checked against its CRC, or against its length when it is
+    /// stored uncompressed, before any of them was read. The same classes as
+    /// [`FormatError::Truncated`](crate::format::FormatError) on the replay path.
     pub(crate) fn is_truncation(&self) -> bool {
         match self {
-            SourceError::Mcap(McapError::UnexpectedEof) => true,
+            SourceError::Mcap(McapError::UnexpectedEof | McapError::UnexpectedEoc) => true,
             SourceError::Mcap(McapError::Io(e)) => e.kind() == std::io::ErrorKind::UnexpectedEof,
             _ => false,
         }
