@@ -193,9 +193,10 @@ async fn a_stream_stopped_by_shutdown_records_every_message_received() {
 }
 
 /// The instance: the throughput preset (102.4 kS/s, five channels, 43 s) at
-/// 1000 times real time, far beyond this machine. Before, it ended `finished` with 26 of
-/// 43 s and 12 of 32 commands without a point, `dropped_samples` 0. Now every sample
-/// and point is there, and the view says how fast it really ran.
+/// 1000 times real time, far beyond this machine: a twin that kept a wall-clock pace by
+/// dropping what it could not make in time would end `finished` with part of its 43 s
+/// and commands without a point. Every sample and point must be there, and the view
+/// say how fast it really ran.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_twin_faster_than_the_machine_loses_nothing_and_says_its_pace() {
     let dir = tempfile::tempdir().unwrap();
