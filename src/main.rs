@@ -33,6 +33,32 @@ fn main() -> ExitCode {
             tracing::error!("stagecal: {}", e.to_string().trim_end());
             return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2));
         }
+        // --help and --version go through the one writer of stdout, so that a stdout
+        // that fails them is seen (exit 1, or quiet on a closed pipe) as for a command.
+        Err(e) if !e.use_stderr() => {
+            // Styled on a terminal, as clap prints it itself; plain text elsewhere.
+            #[allow(clippy::disallowed_methods)]
+            let terminal = std::io::IsTerminal::is_terminal(&std::io::stdout());
+            let text = if terminal {
+                e.render().ansi().to_string()
+            } else {
+                e.render().to_string()
+            };
+            return match stagecal::outcome::out(format_args!("{text}")) {
+                Ok(()) => ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(0)),
+                Err(failed) => {
+                    #[cfg(unix)]
+                    if failed.closed_pipe() {
+                        stagecal::outcome::die_by(libc::SIGPIPE);
+                    }
+                    stagecal::outcome::say(
+                        tracing::Level::ERROR,
+                        &format!("stagecal: error: {}", render(&anyhow::Error::new(failed))),
+                    );
+                    ExitCode::from(1)
+                }
+            };
+        }
         Err(e) => e.exit(),
     };
     let filter = filter();
@@ -68,6 +94,17 @@ fn main() -> ExitCode {
         {
             stagecal::outcome::say(tracing::Level::ERROR, &format!("stagecal: {}", render(e)));
             stagecal::outcome::die_by(i.signal);
+        }
+    }
+    // An output whose reader went away (`--out /dev/stdout | head`, a FIFO's reader
+    // gone): the end a pipe's writer has, quietly, as for stdout below.
+    #[cfg(unix)]
+    if let Err(e) = &outcome {
+        if e.chain().any(|c| {
+            c.downcast_ref::<std::io::Error>()
+                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+        }) {
+            stagecal::outcome::die_by(libc::SIGPIPE);
         }
     }
     // Stdout that could not be written (the command's own error, or a failure it went

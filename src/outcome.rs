@@ -115,11 +115,26 @@ fn stdout_error() -> Option<StdoutError> {
     })
 }
 
+/// Set when an output of the command is its own stdout (`--out /dev/stdout`): stdout
+/// carries that output's bytes, and the command's lines go to stderr.
+static STDOUT_TAKEN: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// From now on [`out`] writes to stderr: stdout is an output's (see
+/// `datadir::outputs::Plan::check`), and a line among its bytes would corrupt it.
+pub fn stdout_taken() {
+    STDOUT_TAKEN.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
 /// Writes `args` to stdout and flushes it, so that a failure is seen at the write that
 /// failed (and not lost at the exit's flush). The one writer of the commands' output:
-/// use it through [`out!`] and [`outln!`].
+/// use it through [`out!`] and [`outln!`]. Once [`stdout_taken`], to stderr instead.
 pub fn out(args: std::fmt::Arguments<'_>) -> Result<(), StdoutError> {
     use std::io::Write;
+    if STDOUT_TAKEN.load(std::sync::atomic::Ordering::SeqCst) {
+        let mut stderr = std::io::stderr().lock();
+        let _ = stderr.write_fmt(args).and_then(|()| stderr.flush());
+        return Ok(());
+    }
     if let Some(e) = stdout_error() {
         return Err(e);
     }

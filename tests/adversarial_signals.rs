@@ -272,26 +272,40 @@ fn bench(dir: &Path, _scale: usize) -> Running {
 }
 
 fn check(name: &str, make: fn(&Path, usize) -> Running, ends: Ends, sig: &str, signo: i32) {
-    // A run that ended before its signal is made again with `scale` times its work (a
-    // replay of more recordings) until one is still running: how long a given amount
-    // takes depends on the machine and on what else it runs.
+    // A run that ended before its signal, or that had done all its work when the signal
+    // came (exit 0, every output whole: right, but not what is tested), is made again
+    // with `scale` times its work (more recordings) until the signal finds it at work:
+    // how long a given amount takes depends on the machine and on what else it runs.
     let mut attempt = 0;
-    let (tmp, mut run) = loop {
+    let (tmp, mut run, status) = loop {
         let tmp = tempfile::tempdir().unwrap();
-        let run = make(tmp.path(), 1 << attempt);
-        let mut run = run;
-        match run.child.try_wait().unwrap() {
-            None => break (tmp, run),
-            Some(st) if attempt == 3 => panic!(
+        let mut run = make(tmp.path(), 1 << attempt);
+        let stderr = || std::fs::read_to_string(tmp.path().join("stderr.txt")).unwrap_or_default();
+        if let Some(st) = run.child.try_wait().unwrap() {
+            assert!(
+                attempt < 3,
                 "{name}: ended before the signal ({st}) at 8 times its work: {}",
-                std::fs::read_to_string(tmp.path().join("stderr.txt")).unwrap_or_default()
-            ),
-            Some(_) => attempt += 1,
+                stderr()
+            );
+            attempt += 1;
+            continue;
         }
+        signal(run.child.id(), sig);
+        let status = wait_exit(&mut run.child, Duration::from_secs(60), name);
+        let done = ends == Ends::BySignal
+            && status.success()
+            && run.outputs.iter().all(|(out, whole)| whole(out));
+        if done && attempt < 3 {
+            if let Some(mut d) = run.daemon.take() {
+                signal(d.id(), "TERM");
+                wait_exit(&mut d, Duration::from_secs(60), "the daemon");
+            }
+            attempt += 1;
+            continue;
+        }
+        break (tmp, run, status);
     };
     let dir = tmp.path();
-    signal(run.child.id(), sig);
-    let status = wait_exit(&mut run.child, Duration::from_secs(60), name);
     if let Some(mut d) = run.daemon.take() {
         signal(d.id(), "TERM");
         let st = wait_exit(&mut d, Duration::from_secs(60), "the daemon");

@@ -266,6 +266,15 @@ pub(super) fn acquire_to(
         .await;
         let produced = producer.await.context("the twin's thread")?;
         let (status, body) = answer?;
+        if status == 409 && message(&body).contains(crate::daemon::stream::STOPPED_WHILE_STREAMING) {
+            // Stopped under the producer (a stop request, the daemon's shutdown): what
+            // it received is recorded, a partial run, as a signal makes of `--out`.
+            crate::outcome::warn(&format!(
+                "warning: {url}: session {id}: {}; the run is partial",
+                message(&body)
+            ));
+            return Ok(Outcome::Warnings);
+        }
         if status != 200 {
             // The daemon's words first: a producer error after it refused is its echo.
             anyhow::bail!("{url}: session {id}: the daemon ended the stream: {status}: {}", message(&body));

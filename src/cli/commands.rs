@@ -213,14 +213,24 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     }
     let mut warnings = twice;
     warnings.extend(bad.iter().map(|e| format!("not used: {e}")));
-    // On stderr too, unless the text report (which starts with them) goes to stdout.
-    if args.out.is_some() || args.format != ReportFormat::Text {
-        for w in &warnings {
-            crate::outcome::warn(&format!("warning: {w}"));
-        }
-    }
     bar.finish_and_clear();
     let mut report = crate::report::Report::assemble(runs, warnings, args.allow_partial);
+    // Every warning on stderr too (exit 3 says they are there), each run's named by its
+    // recording; but for the text report shown on a terminal, which starts with them.
+    #[allow(clippy::disallowed_methods)]
+    let shown = args.out.is_none()
+        && args.format == ReportFormat::Text
+        && std::io::IsTerminal::is_terminal(&std::io::stdout());
+    if !shown {
+        for w in &report.warnings {
+            crate::outcome::warn(&format!("warning: {w}"));
+        }
+        for run in &report.runs {
+            for w in &run.stats.warnings {
+                crate::outcome::warn(&format!("warning: {}: {w}", run.recording));
+            }
+        }
+    }
     attach_stage_model(&mut report, args.stage.as_deref())?;
     if let Some((figures, source)) = &instruments {
         crate::report::budget::rebudget(&mut report, figures, source);

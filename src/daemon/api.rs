@@ -449,10 +449,12 @@ async fn list_recordings(State(app): State<Arc<App>>) -> ApiResult<Json<serde_js
                 continue;
             }
             let meta = e.metadata()?;
+            // As `info` says complete: a footer and at least one message (a session that
+            // ended before any data wrote a whole but empty file).
             let complete = crate::format::info::read_summary(&p)
                 .ok()
                 .flatten()
-                .is_some();
+                .is_some_and(|s| s.stats.is_none_or(|st| st.message_count > 0));
             out.push(json!({
                 "name": e.file_name().to_string_lossy(),
                 "bytes": meta.len(),
@@ -594,9 +596,11 @@ fn serve_report(app: &App, date: &str, file: Option<&str>) -> ApiResult<Response
     let out = &app.config.nightly.out_dir;
     let (path, media) = crate::nightly::scheduler::report_file(out, date, file).map_err(|e| {
         let message = match e {
-            ReportFileError::BadDate(_) => {
-                format!("no report for {date:?}: it is not a calendar date")
-            }
+            // The reason `parse_date` gives: not a calendar date, or out of the range.
+            ReportFileError::BadDate(_) => match crate::nightly::period::parse_date(date) {
+                Err(why) => format!("no report for {date:?}: {why}"),
+                Ok(_) => format!("no report for {date:?}: it is not a calendar date"),
+            },
             e => e.to_string(),
         };
         ApiError::new(StatusCode::NOT_FOUND, message)

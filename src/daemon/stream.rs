@@ -27,6 +27,10 @@ use futures_util::StreamExt;
 use std::sync::Arc;
 use std::time::Duration;
 
+/// How the answer to a producer whose session was stopped under it ends (409): a
+/// producer (`acquire --to`) tells a partial run from a refusal by it.
+pub const STOPPED_WHILE_STREAMING: &str = "everything received before the stop is recorded";
+
 /// A producer that sends nothing for this long, s, is taken as gone: its session ends
 /// `interrupted` (a DAQ sends a read every 100 ms; 30 s is a stalled host).
 pub const IDLE_S: f64 = 30.0;
@@ -78,7 +82,7 @@ pub async fn serve(
     match state {
         SessionState::Finished => Ok(Json(view).into_response()),
         SessionState::Stopped => Err(SessionError::Conflict(format!(
-            "session {id:?} was stopped while its producer streamed ({bytes} bytes read); everything received before the stop is recorded"
+            "session {id:?} was stopped while its producer streamed ({bytes} bytes read); {STOPPED_WHILE_STREAMING}"
         ))
         .into()),
         SessionState::Failed | SessionState::Interrupted => Err(SessionError::Invalid(format!(

@@ -74,9 +74,12 @@ pub fn target(path: &Path) -> Result<Target, Refused> {
     }
     let meta = match std::fs::metadata(path) {
         Ok(m) => m,
-        // New (or a link to nothing: the link is replaced, as a new file would be).
+        // New; or a link to a file not there yet, which is the file made (the link
+        // stays a link, as for a link to an existing file).
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            return Ok(Target::File(path.to_path_buf()))
+            return dangling(path)
+                .map(Target::File)
+                .map_err(|e| refuse(format!("cannot be resolved: {e}")));
         }
         Err(e) => return Err(refuse(format!("cannot be examined: {e}"))),
     };
@@ -113,6 +116,27 @@ pub fn target(path: &Path) -> Result<Target, Refused> {
     }
     Err(refuse(
         "is neither a regular file, a character device nor a FIFO".into(),
+    ))
+}
+
+/// Where a path that does not exist would be created: itself, or, for a symbolic link to
+/// nothing (a chain of them), the path its last link names.
+fn dangling(path: &Path) -> std::io::Result<PathBuf> {
+    let mut p = path.to_path_buf();
+    for _ in 0..40 {
+        match std::fs::symlink_metadata(&p) {
+            Ok(m) if m.file_type().is_symlink() => {
+                let to = std::fs::read_link(&p)?;
+                p = match p.parent() {
+                    Some(dir) if to.is_relative() => dir.join(to),
+                    _ => to,
+                };
+            }
+            _ => return Ok(p),
+        }
+    }
+    Err(std::io::Error::other(
+        "more than 40 symbolic links in a chain",
     ))
 }
 
@@ -170,7 +194,8 @@ pub fn identity(path: &Path) -> Identity {
         use std::os::unix::fs::MetadataExt;
         return Identity::Inode(m.dev(), m.ino());
     }
-    let abs = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let made = dangling(path).unwrap_or_else(|_| path.to_path_buf());
+    let abs = std::path::absolute(&made).unwrap_or(made);
     let resolved = match (abs.parent(), abs.file_name()) {
         (Some(dir), Some(name)) => std::fs::canonicalize(dir)
             .map(|d| d.join(name))
@@ -223,21 +248,27 @@ impl Plan {
     }
 
     /// Every output is something this policy writes ([`target`]), none is an input, and
-    /// no two are one file (two streams, `--out /dev/null --compensation /dev/null`,
-    /// may be: writing both into one stream is what was asked).
+    /// no two are one file. Two outputs into one character device (`--out /dev/null
+    /// --compensation /dev/null`, or a terminal) may be: it takes what it is given. Two
+    /// into one FIFO, or into the process's stdout by two names, are refused: the reader
+    /// would get both mixed.
+    ///
+    /// An output that is the process's own stdout (`--out /dev/stdout`, or `> F` with
+    /// `--out F`) takes stdout from the command: its own lines (`wrote …`) go to stderr
+    /// from then on ([`crate::outcome::stdout_taken`]), so they never land in the
+    /// output's bytes.
     pub fn check(&self) -> Result<(), Clash> {
         let mut seen: Vec<(Identity, &str, &Path)> = Vec::new();
+        let stdout = stdout_identity();
+        let mut takes_stdout = false;
         for (flag, path) in &self.outputs {
             let subject = format!("{flag} {}", path.display());
-            let stream = match target(path) {
-                Ok(t) => matches!(t, Target::Stream(_)),
-                Err(r) => {
-                    return Err(Clash {
-                        subject,
-                        detail: r.why,
-                    })
-                }
-            };
+            if let Err(r) = target(path) {
+                return Err(Clash {
+                    subject,
+                    detail: r.why,
+                });
+            }
             let id = identity(path);
             for (iflag, ipath) in &self.inputs {
                 if identity(ipath) == id {
@@ -254,7 +285,7 @@ impl Plan {
                     });
                 }
             }
-            if !stream {
+            if !is_char_device(path) {
                 if let Some((_, oflag, opath)) = seen.iter().find(|(i, _, _)| *i == id) {
                     return Err(Clash {
                         subject,
@@ -265,10 +296,49 @@ impl Plan {
                     });
                 }
             }
+            takes_stdout |= names_stdout(path) || stdout.as_ref() == Some(&id);
             seen.push((id, flag, path));
+        }
+        if takes_stdout {
+            crate::outcome::stdout_taken();
         }
         Ok(())
     }
+}
+
+/// True when `path` (followed) is a character device.
+fn is_char_device(path: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        std::fs::metadata(path).is_ok_and(|m| m.file_type().is_char_device())
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = path;
+        false
+    }
+}
+
+/// The process's stdout by one of its own names.
+fn names_stdout(path: &Path) -> bool {
+    let s = path.as_os_str().to_string_lossy();
+    s == "/dev/stdout" || s == "/dev/fd/1" || s == "/proc/self/fd/1"
+}
+
+/// What stdout is as a file, unless it is a character device (a terminal, /dev/null),
+/// which an output may share with the command's own lines.
+fn stdout_identity() -> Option<Identity> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::{FileTypeExt, MetadataExt};
+        let m = std::fs::metadata("/dev/fd/1")
+            .or_else(|_| std::fs::metadata("/proc/self/fd/1"))
+            .ok()?;
+        (!m.file_type().is_char_device()).then(|| Identity::Inode(m.dev(), m.ino()))
+    }
+    #[cfg(not(unix))]
+    None
 }
 
 #[cfg(test)]

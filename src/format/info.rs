@@ -112,6 +112,26 @@ pub fn info(path: &Path) -> Result<Info, FormatError> {
             Err(e) => problem = Some(e.to_string()),
         }
     }
+    // A stream (a FIFO, `<(…)`) was read once, to its end: its footer was read with the
+    // rest, and there is no end to seek back to for the summary.
+    if !crate::datadir::inputs::is_regular(path) {
+        return Ok(Info {
+            path: name,
+            bytes: reader.bytes_read(),
+            complete: problem.is_none(),
+            problem,
+            session,
+            log_time_range: range,
+            duration_s: range.map_or(0.0, |(a, b)| (b - a) as f64 * 1e-9),
+            topics: reader.topics().clone(),
+            gaps: reader.gaps().to_vec(),
+            compression: None,
+            summary_messages: None,
+            layout: "a stream: read once in file order, to its footer; its summary not looked at"
+                .into(),
+            malformed,
+        });
+    }
     let why = super::summary::read_summary_why(path)?;
     let layout = match (&why, reader.is_indexed()) {
         (Ok(s), true) => format!(
@@ -317,8 +337,20 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, FormatError> {
             output: output.display().to_string(),
         });
     }
-    let file = open_input(input)?;
-    recover_to(input, file, output, None)
+    match open_input(input)? {
+        Input::File(file) => {
+            let len = file.metadata().ok().map(|m| m.len());
+            recover_to(input, file, len, output, None)
+        }
+        // A stream given by name (`<(…)`): read once, its magic already taken.
+        Input::Stream(head, file) => recover_to(
+            input,
+            std::io::Cursor::new(head).chain(file),
+            None,
+            output,
+            None,
+        ),
+    }
 }
 
 /// Recovers `path` in place when it has no summary (the daemon's crash recovery):
@@ -326,7 +358,12 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, FormatError> {
 /// renamed over it once verified. A file whose writer still holds it is
 /// [`InPlace::Held`] and not touched; the lock is held here until the rename.
 pub fn recover_in_place(path: &Path) -> Result<InPlace, FormatError> {
-    let file = open_input(path)?;
+    let Input::File(file) = open_input(path)? else {
+        return Err(FormatError::Io {
+            path: path.display().to_string(),
+            source: std::io::Error::other("is a stream, not a file that can be repaired in place"),
+        });
+    };
     let io = |source| FormatError::Io {
         path: path.display().to_string(),
         source,
@@ -340,7 +377,8 @@ pub fn recover_in_place(path: &Path) -> Result<InPlace, FormatError> {
     // A duplicate shares the lock, which `file` keeps until the rename is done.
     let reading = file.try_clone().map_err(io)?;
     let mode = file.metadata().map_err(io)?.permissions();
-    let r = recover_to(path, reading, path, Some(mode)).map(InPlace::Recovered);
+    let len = file.metadata().ok().map(|m| m.len());
+    let r = recover_to(path, reading, len, path, Some(mode)).map(InPlace::Recovered);
     drop(file);
     r
 }
@@ -366,15 +404,24 @@ pub(crate) fn same_file(a: &Path, b: &Path) -> bool {
 }
 
 /// Opens a recording to recover, refusing an empty file or one without the MCAP magic.
-fn open_input(input: &Path) -> Result<File, FormatError> {
+/// A recording opened to be recovered.
+enum Input {
+    /// A regular file, at its start.
+    File(File),
+    /// A stream, with the bytes of its start already read from it.
+    Stream(Vec<u8>, File),
+}
+
+fn open_input(input: &Path) -> Result<Input, FormatError> {
     let name = input.display().to_string();
     let io = |source| FormatError::Io {
         path: name.clone(),
         source,
     };
-    // Read twice (the magic, then the copy): a regular file only, opened without
-    // blocking so that a FIFO is refused, not waited on.
-    let mut file = crate::datadir::inputs::open_regular(input).map_err(io)?;
+    // The magic is read first; a regular file is then read again from its start, a
+    // stream (a FIFO, `<(…)`) goes on from there. Opened without blocking, so that a
+    // FIFO nobody writes is not waited on at the open.
+    let (mut file, kind) = crate::datadir::inputs::open_recording(input).map_err(io)?;
     let mut head = [0u8; 8];
     let mut got = 0;
     while got < head.len() {
@@ -394,8 +441,11 @@ fn open_input(input: &Path) -> Result<File, FormatError> {
     if let Some(detail) = detail {
         return Err(FormatError::NotMcap { path: name, detail });
     }
+    if kind == crate::datadir::inputs::Kind::Stream {
+        return Ok(Input::Stream(head.to_vec(), file));
+    }
     file.rewind().map_err(io)?;
-    Ok(file)
+    Ok(Input::File(file))
 }
 
 /// Copies `file` (opened from `input`) to a verified temporary file renamed over
@@ -403,7 +453,8 @@ fn open_input(input: &Path) -> Result<File, FormatError> {
 /// file, 0666 less the umask.
 fn recover_to(
     input: &Path,
-    file: File,
+    file: impl Read,
+    len: Option<u64>,
     output: &Path,
     mode: Option<std::fs::Permissions>,
 ) -> Result<Recovery, FormatError> {
@@ -449,7 +500,6 @@ fn recover_to(
     let mut w = RecordingWriter::new(tmp_name.clone(), BufWriter::with_capacity(1 << 20, out))?;
     // The same bounded source as replay: no record longer than the file is buffered,
     // and every length inside a record is checked before it is parsed.
-    let len = file.metadata().ok().map(|m| m.len());
     let reader = super::reader::messages(BufReader::with_capacity(1 << 20, file), len);
     let mut kept = 0u64;
     let mut last = None;

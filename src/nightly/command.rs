@@ -474,6 +474,64 @@ fn write_atomic(path: &Path, text: &str) -> Result<(), NightlyError> {
     })
 }
 
+/// Checks every file of the report before the first is written (the one policy of
+/// `datadir::outputs`): none is a recording of the recordings directory, a file of the
+/// data directory, `--stage` or `--instruments` (a link planted in the report's
+/// directory must not turn a report into an overwrite of a recording), and each is
+/// something an output may be. The streams among them (a FIFO a script reads) are
+/// opened here, so one that nobody reads refuses the report with nothing written.
+fn prepare_outputs(
+    opts: &NightlyOptions,
+    dir: &Path,
+) -> Result<BTreeMap<PathBuf, std::fs::File>, NightlyError> {
+    use crate::datadir::outputs::{self, Plan, Target};
+    let mut plan = Plan::new();
+    for d in [&opts.recordings_dir, &opts.data_dir] {
+        for entry in std::fs::read_dir(d).into_iter().flatten().flatten() {
+            plan.input("", &entry.path());
+        }
+    }
+    for (flag, p) in [
+        ("--stage", &opts.stage),
+        ("--instruments", &opts.instruments),
+    ] {
+        if let Some(p) = p {
+            plan.input(flag, p);
+        }
+    }
+    let paths: Vec<PathBuf> = opts
+        .formats
+        .iter()
+        .map(|f| dir.join(f.file_name()))
+        .collect();
+    for p in &paths {
+        plan.output("", p);
+    }
+    plan.check().map_err(|clash| {
+        let path = paths
+            .iter()
+            .find(|p| clash.subject.trim() == p.display().to_string())
+            .cloned()
+            .unwrap_or_else(|| dir.to_path_buf());
+        NightlyError::Write {
+            path,
+            source: std::io::Error::other(clash.detail),
+        }
+    })?;
+    let mut streams = BTreeMap::new();
+    for p in paths {
+        let fail = |source| NightlyError::Write {
+            path: p.clone(),
+            source,
+        };
+        if let Target::Stream(s) = outputs::target(&p).map_err(|r| fail(r.into()))? {
+            let f = outputs::open_stream(&s).map_err(fail)?;
+            streams.insert(p, f);
+        }
+    }
+    Ok(streams)
+}
+
 /// Makes the report of `opts.period` and writes it to `opts.out_dir/YYYY-MM-DD/`.
 pub fn generate(
     opts: &NightlyOptions,
@@ -491,10 +549,23 @@ pub fn generate(
         path: dir.clone(),
         source,
     })?;
+    let mut streams = prepare_outputs(opts, &dir)?;
     let mut files = Vec::new();
     for &format in &opts.formats {
         let path = dir.join(format.file_name());
-        write_atomic(&path, &render(&r, format, &period_text))?;
+        let text = render(&r, format, &period_text);
+        match streams.remove(&path) {
+            Some(mut f) => {
+                use std::io::Write;
+                f.write_all(text.as_bytes())
+                    .and_then(|()| f.flush())
+                    .map_err(|source| NightlyError::Write {
+                        path: path.clone(),
+                        source,
+                    })?
+            }
+            None => write_atomic(&path, &text)?,
+        }
         files.push(format.file_name().to_string());
     }
     let n = &r.nightly;
@@ -522,6 +593,17 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<NightlySummary> {
     // is not written (`generate`).
     crate::outcome::watch_signals();
     let now = Local::now();
+    // A day after today has nothing to report yet, as the daemon answers (422).
+    if let Some(d) = args.date.filter(|d| *d > now.date_naive()) {
+        return Err(crate::outcome::Unusable::new(
+            format!("--date {d}"),
+            std::io::Error::other(format!(
+                "is after today ({}): nothing to report yet",
+                now.date_naive()
+            )),
+        )
+        .into());
+    }
     let opts = NightlyOptions::from_args(args, &now);
     // A recordings directory that cannot be read is an unusable input (exit 2), not an
     // empty period: nothing is written. (The daemon's scheduled report, which has no

@@ -116,7 +116,11 @@ pub fn simulate_to(
         let Some(msg) = RecordMsg::from_frame(frame) else {
             continue;
         };
-        recorder.send(msg).map_err(named)?;
+        if let Err(gone) = recorder.send(msg) {
+            // The writer thread stopped on an error of its own: that error says why.
+            bar.finish_and_clear();
+            return Err(named(recorder.finish().err().unwrap_or(gone)).into());
+        }
     }
     let summary = recorder.finish().map_err(named)?;
     staged.commit().map_err(io)?;

@@ -189,12 +189,11 @@ impl<R: Read> Iterator for Source<R> {
                                 let framing = e
                                     .get_ref()
                                     .and_then(|x| x.downcast_ref::<ChunkFraming>())
-                                    .map(|f| f.0.clone());
+                                    .map(|f| (f.0.clone(), f.1));
                                 return Some(Err(match framing {
-                                    Some(detail) => SourceError::Record {
-                                        opcode: op::CHUNK,
-                                        detail,
-                                    },
+                                    Some((detail, opcode)) => {
+                                        SourceError::Record { opcode, detail }
+                                    }
                                     None => SourceError::Mcap(e.into()),
                                 }));
                             }
@@ -257,7 +256,7 @@ impl<R: Read> Iterator for Source<R> {
 
 /// The error [`Framed`] returns through `Read` for a chunk whose records do not fit it.
 #[derive(Debug)]
-struct ChunkFraming(String);
+struct ChunkFraming(String, u8);
 
 impl std::fmt::Display for ChunkFraming {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -340,6 +339,18 @@ impl<R: Read> Framed<R> {
         }
         let op = self.buf[0];
         let len = u64::from_le_bytes(self.buf[1..9].try_into().unwrap_or_default());
+        // No MCAP record has opcode 0 (0x01-0x7F are the format's, 0x80-0xFF
+        // extensions'): bytes zeroed from here (a preallocated or wiped file) would
+        // otherwise read as gigabytes of 9-byte unknown records, skipped one by one.
+        if op == 0 {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                ChunkFraming(
+                    "opcode 0x00, which no MCAP record has (the bytes from here are not records: zeroed or overwritten)".into(),
+                    0,
+                ),
+            ));
+        }
         if op == op::FOOTER {
             self.raw = true;
             return Ok(());
@@ -365,7 +376,7 @@ impl<R: Read> Framed<R> {
                 std::io::ErrorKind::InvalidData,
                 ChunkFraming(format!(
                     "a chunk claims {usize_claimed} bytes uncompressed, more than the limit of {content_limit} bytes for a chunk's content (the record limit plus {MIN_RECORD_LIMIT} bytes: one writer chunk of slack)"
-                )),
+                ), op::CHUNK),
             ));
         }
         let clen = u64::from(u32::from_le_bytes(
@@ -398,7 +409,7 @@ impl<R: Read> Framed<R> {
         check_tiling(&self.buf[49..]).map_err(|detail| {
             std::io::Error::new(
                 std::io::ErrorKind::InvalidData,
-                ChunkFraming(format!("an uncompressed chunk: {detail}")),
+                ChunkFraming(format!("an uncompressed chunk: {detail}"), op::CHUNK),
             )
         })?;
         self.through = rest;
