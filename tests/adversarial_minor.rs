@@ -278,7 +278,7 @@ async fn an_interactive_session_stopped_early_says_which_commands_never_ran() {
         "/api/v1/sessions",
         &json!({
             "kind": "interactive",
-            "source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 1.0,
+            "source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 2.0,
                        "seed": 2, "sample_rate_hz": 2048},
             "record": true
         }),
@@ -286,7 +286,7 @@ async fn an_interactive_session_stopped_early_says_which_commands_never_ran() {
     .await;
     assert_eq!(r.status, 201, "{}", r.text());
     let id = r.json()["id"].as_str().unwrap().to_string();
-    // Ten targets posted at once: at real time each takes seconds, so most wait.
+    // Ten targets posted at once: at twice real time each takes seconds, so most wait.
     for i in 0..10 {
         let r = common::post(
             addr,
@@ -306,6 +306,8 @@ async fn an_interactive_session_stopped_early_says_which_commands_never_ran() {
     })
     .await;
     assert_eq!(v["state"], "stopped", "{v}");
+    // A twin that keeps up reports the pace asked, by construction.
+    assert_eq!(v["progress"]["achieved_speed"], 2.0, "{v}");
     let warnings =
         v["report"]["runs"][0]["warnings"].to_string() + &v["report"]["warnings"].to_string();
     assert!(

@@ -123,6 +123,8 @@ async fn stream_then(end: End) {
     // The live view is within the reader's hold (1 s of log time) of what was sent,
     // not 256 messages (about 6 s here) behind it.
     let elapsed = view["progress"]["elapsed_s"].as_f64().unwrap();
+    // A stream is paced by its producer: no pace of its own to report.
+    assert!(view["progress"]["achieved_speed"].is_null(), "{view}");
     assert!(
         elapsed >= 25.0 - 1.6,
         "{end:?}: the live view shows {elapsed} s of the 25 s received: {view}"
