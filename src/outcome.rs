@@ -131,8 +131,16 @@ pub fn stdout_taken() {
 pub fn out(args: std::fmt::Arguments<'_>) -> Result<(), StdoutError> {
     use std::io::Write;
     if STDOUT_TAKEN.load(std::sync::atomic::Ordering::SeqCst) {
-        let mut stderr = std::io::stderr().lock();
-        let _ = stderr.write_fmt(args).and_then(|()| stderr.flush());
+        // With JSON logs, stderr holds JSON lines only: the line is an event there.
+        if JSON_LOGS.load(std::sync::atomic::Ordering::Relaxed) {
+            let text = args.to_string();
+            for line in text.lines().filter(|l| !l.is_empty()) {
+                say(tracing::Level::INFO, line);
+            }
+        } else {
+            let mut stderr = std::io::stderr().lock();
+            let _ = stderr.write_fmt(args).and_then(|()| stderr.flush());
+        }
         return Ok(());
     }
     if let Some(e) = stdout_error() {

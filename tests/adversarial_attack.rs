@@ -549,3 +549,37 @@ fn the_daemon_agrees_with_info_and_names_a_date_out_of_range() {
     signal(daemon.id(), "TERM");
     wait_exit(&mut daemon, Duration::from_secs(60), "the daemon");
 }
+
+/// With `--log-format json` stderr holds JSON lines only, also when the command's own
+/// line moved there because stdout is an output's.
+#[test]
+fn a_taken_stdout_keeps_stderr_json_with_json_logs() {
+    let d = tempfile::tempdir().unwrap();
+    let f = d.path().join("sim.mcap");
+    let o = bin()
+        .args([
+            "simulate",
+            "--preset",
+            "paper-resolution-x",
+            "--sample-rate",
+            "2048",
+        ])
+        .args(["--out", "/dev/stdout", "--log-format", "json"])
+        .env("STAGECAL_LOG", "info")
+        .stdout(std::fs::File::create(&f).unwrap())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let err = text(&o.stderr);
+    assert!(
+        err.contains("/dev/stdout"),
+        "the line is there, as an event: {err}"
+    );
+    for line in err.lines() {
+        assert!(
+            serde_json::from_str::<serde_json::Value>(line).is_ok(),
+            "not JSON: {line}"
+        );
+    }
+    assert_eq!(info_json(&f)[0]["complete"], true);
+}
