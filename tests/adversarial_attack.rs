@@ -18,15 +18,11 @@
 
 mod adversarial;
 
-use adversarial::{bin, http, sample, serve, signal, wait_exit, wait_for};
+use adversarial::{bin, http, is_root, sample, serve, signal, text, wait_exit, wait_for};
 use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::Duration;
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
 
 /// Runs the binary in `dir` with stdout into the file `stdout` (as `> FILE` does).
 fn to_file(dir: &Path, args: &[&str], stdout: &Path) -> Output {
@@ -51,11 +47,6 @@ fn info_json(path: &Path) -> serde_json::Value {
         .unwrap();
     serde_json::from_slice(&o.stdout)
         .unwrap_or_else(|e| panic!("info of {}: {e}: {}", path.display(), text(&o.stderr)))
-}
-
-fn is_root() -> bool {
-    // SAFETY: geteuid has no preconditions.
-    unsafe { libc::geteuid() == 0 }
 }
 
 /// A truncated copy of a small recording, in `dir`.
@@ -498,7 +489,13 @@ fn a_daemon_stopped_under_acquire_to_is_a_partial_run() {
         .stderr(std::fs::File::create(d.path().join("acq.txt")).unwrap())
         .spawn()
         .unwrap();
-    wait_for("a recording", Duration::from_secs(30), || {
+    wait_for("a recording", Duration::from_secs(60), || {
+        if let Some(st) = acq.try_wait().unwrap() {
+            panic!(
+                "acquire ended before the daemon was stopped ({st}): {}",
+                std::fs::read_to_string(d.path().join("acq.txt")).unwrap_or_default()
+            );
+        }
         std::fs::read_dir(daemon_dir.join("recordings"))
             .ok()?
             .flatten()

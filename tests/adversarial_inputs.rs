@@ -16,55 +16,14 @@
 //!
 //! A new reader is covered by adding it to [`config_readers`] or [`recording_readers`].
 
+mod adversarial;
 mod common;
+
+use adversarial::{mkfifo, run_within, s, text, with_path};
 
 use std::os::unix::fs::FileTypeExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
-
-fn bin() -> &'static str {
-    env!("CARGO_BIN_EXE_stagecal")
-}
-
-/// Runs the binary with a deadline: a command that hangs is killed and reported.
-fn run_within(dir: &Path, args: &[String], limit: Duration) -> Result<Output, String> {
-    let mut child = Command::new(bin())
-        .args(args)
-        .current_dir(dir)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let started = Instant::now();
-    loop {
-        if child.try_wait().unwrap().is_some() {
-            return Ok(child.wait_with_output().unwrap());
-        }
-        if started.elapsed() > limit {
-            let _ = child.kill();
-            let o = child.wait_with_output().unwrap();
-            return Err(format!(
-                "still running after {limit:?} (killed); stderr: {}",
-                String::from_utf8_lossy(&o.stderr)
-            ));
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn s(v: &[&str]) -> Vec<String> {
-    v.iter().map(|x| x.to_string()).collect()
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
-fn mkfifo(p: &Path) {
-    assert!(Command::new("mkfifo").arg(p).status().unwrap().success());
-}
 
 const PAPER_X: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/recordings/paper-x.mcap");
 const SMALL: &str = concat!(
@@ -170,16 +129,7 @@ fn every_config_reader_refuses_every_hostile_file_at_once() {
     for (name, args) in config_readers() {
         let d = tempfile::tempdir().unwrap();
         for (what, path) in hostile_configs(d.path()) {
-            let args: Vec<String> = args
-                .iter()
-                .map(|a| {
-                    if a == "CFG" {
-                        path.display().to_string()
-                    } else {
-                        a.clone()
-                    }
-                })
-                .collect();
+            let args = with_path(&args, "CFG", &path);
             let case = format!("{name} × {what}");
             match run_within(d.path(), &args, Duration::from_secs(20)) {
                 Err(e) => failures.push(format!("{case}: {e}")),
@@ -238,16 +188,7 @@ fn recordings_given_by_name_never_hang_or_panic_on_special_files() {
             ("a socket", sock.clone()),
             ("/dev/zero", PathBuf::from("/dev/zero")),
         ] {
-            let args: Vec<String> = args
-                .iter()
-                .map(|a| {
-                    if a == "REC" {
-                        path.display().to_string()
-                    } else {
-                        a.clone()
-                    }
-                })
-                .collect();
+            let args = with_path(&args, "REC", &path);
             let case = format!("{name} × {what}");
             match run_within(d.path(), &args, Duration::from_secs(20)) {
                 Err(e) => failures.push(format!("{case}: {e}")),
@@ -324,16 +265,7 @@ fn a_chunk_declaring_gigabytes_is_refused_from_its_header_by_every_reader() {
     bomb(&path);
     let mut failures = Vec::new();
     for (name, args) in recording_readers() {
-        let args: Vec<String> = args
-            .iter()
-            .map(|a| {
-                if a == "REC" {
-                    path.display().to_string()
-                } else {
-                    a.clone()
-                }
-            })
-            .collect();
+        let args = with_path(&args, "REC", &path);
         let started = Instant::now();
         match run_within(d.path(), &args, Duration::from_secs(20)) {
             Err(e) => failures.push(format!("{name}: {e}")),

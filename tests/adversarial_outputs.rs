@@ -8,59 +8,20 @@
 //! A new writer is covered by adding it to [`writers`]; a new kind of path by adding it
 //! to [`Kind`].
 
+mod adversarial;
+
+use adversarial::{is_root, mkfifo, run_within, s, text, with_path};
 use std::os::unix::fs::FileTypeExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
-
-fn bin() -> &'static str {
-    env!("CARGO_BIN_EXE_stagecal")
-}
 
 /// Runs the binary; a command that has not ended after two minutes is killed and the
 /// test fails naming it (a writer must never wait on its output, a FIFO's reader
 /// included).
 fn run(dir: &Path, args: &[String]) -> Output {
-    let limit = Duration::from_secs(120);
-    let started = Instant::now();
-    let mut child = Command::new(bin())
-        .args(args)
-        .current_dir(dir)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let drain = |mut r: Box<dyn std::io::Read + Send>| {
-        std::thread::spawn(move || {
-            let mut v = Vec::new();
-            let _ = r.read_to_end(&mut v);
-            v
-        })
-    };
-    let out = drain(Box::new(child.stdout.take().unwrap()));
-    let err = drain(Box::new(child.stderr.take().unwrap()));
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        if started.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("{args:?} had not ended after {limit:?}: killed");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    Output {
-        status,
-        stdout: out.join().unwrap(),
-        stderr: err.join().unwrap(),
-    }
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
+    run_within(dir, args, Duration::from_secs(120)).unwrap_or_else(|e| panic!("{args:?}: {e}"))
 }
 
 /// A small recording (paper-resolution-x at 2048 S/s) and a truncated copy of it, made
@@ -70,7 +31,7 @@ fn inputs() -> &'static (PathBuf, PathBuf) {
     let (_, full, cut) = INPUTS.get_or_init(|| {
         let d = tempfile::tempdir().unwrap();
         let full = d.path().join("small.mcap");
-        let o = Command::new(bin())
+        let o = adversarial::bin()
             .args(["simulate", "--preset", "paper-resolution-x", "--seed", "4"])
             .args(["--sample-rate", "2048", "--out"])
             .arg(&full)
@@ -91,10 +52,6 @@ fn inputs() -> &'static (PathBuf, PathBuf) {
 struct Writer {
     name: &'static str,
     args: Vec<String>,
-}
-
-fn s(v: &[&str]) -> Vec<String> {
-    v.iter().map(|x| x.to_string()).collect()
 }
 
 /// Every command that writes a file, with OUT for the path under test.
@@ -193,11 +150,6 @@ const KINDS: [Kind; 8] = [
     Kind::Socket,
 ];
 
-fn is_root() -> bool {
-    // SAFETY: geteuid has no preconditions.
-    unsafe { libc::geteuid() == 0 }
-}
-
 /// Makes the path of `kind` in `dir`; returns it, and what keeps it alive (a reader of
 /// a FIFO, a listening socket).
 fn make(dir: &Path, kind: Kind) -> (PathBuf, Option<Box<dyn std::any::Any>>) {
@@ -219,7 +171,7 @@ fn make(dir: &Path, kind: Kind) -> (PathBuf, Option<Box<dyn std::any::Any>>) {
             None
         }
         Kind::FifoRead | Kind::FifoUnread => {
-            assert!(Command::new("mkfifo").arg(&p).status().unwrap().success());
+            mkfifo(&p);
             if kind == Kind::FifoRead {
                 // A reader that drains the FIFO until its writer closes it.
                 let child = Command::new("cat")
@@ -267,17 +219,7 @@ fn every_writer_and_every_kind_of_out_follow_one_policy() {
         for kind in KINDS {
             let d = tempfile::tempdir().unwrap();
             let (p, keep) = make(d.path(), kind);
-            let args: Vec<String> = w
-                .args
-                .iter()
-                .map(|a| {
-                    if a == "OUT" {
-                        p.display().to_string()
-                    } else {
-                        a.clone()
-                    }
-                })
-                .collect();
+            let args = with_path(&w.args, "OUT", &p);
             let o = run(d.path(), &args);
             let code = o.status.code();
             let err = text(&o.stderr);

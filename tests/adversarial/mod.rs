@@ -1,13 +1,14 @@
-//! What `adversarial_stdout.rs` and `adversarial_signals.rs` share: the built binary as
-//! a child process, a daemon child on a free port, a blocking HTTP/1.1 client, and the
-//! checks of what a run left on disk (a recording with its footer, an output whole or
-//! absent).
+//! What the adversarial tables share: the built binary as a child process (with a
+//! deadline: a command that hangs is killed and reported), a command line with a path
+//! put in its placeholder, a daemon child on a free port, a blocking HTTP/1.1 client,
+//! and the checks of what a run left on disk (a recording with its footer, an output
+//! whole or absent).
 #![allow(dead_code)]
 
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// The binary under test: this build's, or the one `STAGECAL_BIN` names (to run the
@@ -20,6 +21,89 @@ pub fn bin() -> Command {
         .env("NO_COLOR", "1")
         .stdin(Stdio::null());
     c
+}
+
+/// Runs the binary in `dir` with `args`, stdout and stderr captured (read while it runs,
+/// so a talkative command never blocks on a full pipe); one still running after
+/// `limit` is killed, and the error says so with its stderr.
+pub fn run_within(dir: &Path, args: &[String], limit: Duration) -> Result<Output, String> {
+    let mut child = bin()
+        .args(args)
+        .current_dir(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary starts");
+    let drain = |mut r: Box<dyn Read + Send>| {
+        std::thread::spawn(move || {
+            let mut v = Vec::new();
+            let _ = r.read_to_end(&mut v);
+            v
+        })
+    };
+    let out = drain(Box::new(child.stdout.take().expect("piped")));
+    let err = drain(Box::new(child.stderr.take().expect("piped")));
+    let started = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().expect("try_wait") {
+            break Some(status);
+        }
+        if started.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let (stdout, stderr) = (
+        out.join().unwrap_or_default(),
+        err.join().unwrap_or_default(),
+    );
+    match status {
+        Some(status) => Ok(Output {
+            status,
+            stdout,
+            stderr,
+        }),
+        None => Err(format!(
+            "still running after {limit:?} (killed); stderr: {}",
+            text(&stderr)
+        )),
+    }
+}
+
+/// `args` with every `placeholder` (`OUT`, `CFG`, `REC`) replaced by `path`.
+pub fn with_path(args: &[String], placeholder: &str, path: &Path) -> Vec<String> {
+    args.iter()
+        .map(|a| {
+            if a == placeholder {
+                path.display().to_string()
+            } else {
+                a.clone()
+            }
+        })
+        .collect()
+}
+
+/// The arguments as owned strings.
+pub fn s(v: &[&str]) -> Vec<String> {
+    v.iter().map(|x| x.to_string()).collect()
+}
+
+/// Bytes a command wrote, as text.
+pub fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// Makes a FIFO at `p`.
+pub fn mkfifo(p: &Path) {
+    assert!(Command::new("mkfifo").arg(p).status().unwrap().success());
+}
+
+/// True when the tests run as root (who may make device nodes of their own).
+pub fn is_root() -> bool {
+    // SAFETY: geteuid has no preconditions.
+    unsafe { libc::geteuid() == 0 }
 }
 
 /// A shipped sample recording.
