@@ -331,7 +331,9 @@ const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// renamed over `output`. An empty or non-MCAP input is [`FormatError::NotMcap`], one
 /// without a single complete message [`FormatError::Empty`]: never a "recovered" file.
 pub fn recover(input: &Path, output: &Path) -> Result<Recovery, FormatError> {
-    if same_file(input, output) {
+    // One file by any name (a link, `./x`): the policy every command's plan uses.
+    use crate::datadir::outputs::identity;
+    if identity(input) == identity(output) {
         return Err(FormatError::SameFile {
             input: input.display().to_string(),
             output: output.display().to_string(),
@@ -381,26 +383,6 @@ pub fn recover_in_place(path: &Path) -> Result<InPlace, FormatError> {
     let r = recover_to(path, reading, len, path, Some(mode)).map(InPlace::Recovered);
     drop(file);
     r
-}
-
-/// True when both paths name one existing file (symlinks followed).
-pub(crate) fn same_file(a: &Path, b: &Path) -> bool {
-    let (Ok(ma), Ok(mb)) = (std::fs::metadata(a), std::fs::metadata(b)) else {
-        return false;
-    };
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::MetadataExt;
-        ma.dev() == mb.dev() && ma.ino() == mb.ino()
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = (ma, mb);
-        matches!(
-            (std::fs::canonicalize(a), std::fs::canonicalize(b)),
-            (Ok(x), Ok(y)) if x == y
-        )
-    }
 }
 
 /// Opens a recording to recover, refusing an empty file or one without the MCAP magic.
