@@ -29,6 +29,9 @@ pub struct Observed {
     /// Recorded length, s: the end of the last sample block read, in nominal sample
     /// time from sample 0.
     pub duration_s: Option<f64>,
+    /// True for a snapshot of a session still running: what it holds is progress,
+    /// and the verdict (complete, or short of its plan) comes at its end.
+    pub in_progress: bool,
 }
 
 /// Why a run is not complete.
@@ -75,6 +78,11 @@ pub struct Coverage {
     /// True when the session was recovered after the daemon stopped while it ran.
     #[serde(default)]
     pub recovered: bool,
+    /// True for a session still running (a live snapshot): `complete` is false and
+    /// `reasons` holds only what is already certain (the verdict comes at its end).
+    /// Absent (false) in every report of a finished run.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub in_progress: bool,
     /// Why the run is not complete (empty when it is).
     pub reasons: Vec<Shortfall>,
 }
@@ -115,10 +123,13 @@ impl Coverage {
             .join("; ")
     }
 
-    /// One line for a renderer: `complete (summary)` or `PARTIAL (summary): why`.
+    /// One line for a renderer: `complete (summary)`, `in progress (summary)` or
+    /// `PARTIAL (summary): why`.
     pub fn describe(&self) -> String {
         if self.complete {
             format!("complete ({})", self.summary())
+        } else if self.in_progress && self.reasons.is_empty() {
+            format!("in progress ({})", self.summary())
         } else {
             format!("PARTIAL ({}): {}", self.summary(), self.why())
         }
@@ -181,7 +192,9 @@ pub fn assess(session: &Session, observed: &Observed, points: &[Point]) -> Cover
             message: format!("the session was stopped before its program ended ({m})"),
         });
     }
-    if let Some(c) = observed.commands {
+    // While a session runs, its last command may still be settling and the rest of
+    // its plan is still to come: neither is a shortfall yet.
+    if let Some(c) = observed.commands.filter(|_| !observed.in_progress) {
         if c > n {
             reasons.push(Shortfall {
                 code: ShortfallCode::DroppedPoints,
@@ -189,7 +202,7 @@ pub fn assess(session: &Session, observed: &Observed, points: &[Point]) -> Cover
             });
         }
     }
-    if let Some(p) = &planned {
+    if let Some(p) = planned.as_ref().filter(|_| !observed.in_progress) {
         let recorded = observed.commands.unwrap_or(n);
         if recorded < p.commands && reasons.is_empty() {
             reasons.push(Shortfall {
@@ -202,13 +215,14 @@ pub fn assess(session: &Session, observed: &Observed, points: &[Point]) -> Cover
         }
     }
     Coverage {
-        complete: reasons.is_empty(),
+        complete: reasons.is_empty() && !observed.in_progress,
         planned,
         commands: observed.commands,
         points: n,
         input_span_um,
         duration_s: observed.duration_s,
         recovered: false,
+        in_progress: observed.in_progress,
         reasons,
     }
 }
@@ -269,6 +283,7 @@ mod tests {
             stopped: None,
             commands: Some(8),
             duration_s: Some(12.1),
+            in_progress: false,
         };
         let c = assess(&session(Some(PAPER)), &obs, &pts);
         assert!(!c.complete);
@@ -384,11 +399,73 @@ mod tests {
             input_span_um: None,
             duration_s: None,
             recovered: false,
+            in_progress: false,
             reasons: Vec::new(),
         };
         assert_eq!(
             c.summary(),
             "0 points, unknown um of input, unknown s recorded (planned: unknown)"
         );
+    }
+
+    #[test]
+    fn a_running_session_is_progress_not_a_verdict() {
+        // 13 of 32 planned commands recorded, 12 points so far (the 13th still
+        // settling), 17.0 s of 45.0: mid-run that is progress, no reason is given
+        // and the run is neither complete nor partial yet.
+        let step = 350.0 / 31.0;
+        let pts = points(&(0..12).map(|i| i as f64 * step).collect::<Vec<_>>());
+        let running = Observed {
+            commands: Some(13),
+            duration_s: Some(17.0),
+            in_progress: true,
+            ..Observed::default()
+        };
+        let c = assess(&session(Some(PAPER)), &running, &pts);
+        assert!(!c.complete);
+        assert!(c.in_progress);
+        assert!(c.reasons.is_empty(), "{:?}", c.reasons);
+        // Span 11 · 350/31 = 124.19…; "in progress", not "PARTIAL".
+        assert_eq!(
+            c.describe(),
+            "in progress (12 of 32 points, 124.2 of 350.0 um of input, 17.0 of 45.0 s planned)"
+        );
+        // The same holdings once the session has ended are the verdict: short of
+        // its plan (13 < 32) and a command without a point.
+        let ended = Observed {
+            in_progress: false,
+            ..running.clone()
+        };
+        let c = assess(&session(Some(PAPER)), &ended, &pts);
+        assert!(!c.complete && !c.in_progress);
+        assert_eq!(
+            c.reasons.iter().map(|r| r.code).collect::<Vec<_>>(),
+            [ShortfallCode::DroppedPoints]
+        );
+        // What is already certain mid-run (a stop written into the stream) stays.
+        let stopped = Observed {
+            stopped: Some("stopped on request after 17.0 s".into()),
+            ..running
+        };
+        let c = assess(&session(Some(PAPER)), &stopped, &pts);
+        assert_eq!(c.reasons[0].code, ShortfallCode::Stopped);
+        assert!(c.describe().starts_with("PARTIAL ("), "{}", c.describe());
+    }
+
+    #[test]
+    fn in_progress_is_absent_from_a_finished_runs_json() {
+        // Report v1 readers of finished runs see the shape they know.
+        let done = assess(&session(Some(PAPER)), &Observed::default(), &points(&[0.0]));
+        let json = serde_json::to_value(&done).unwrap();
+        assert!(json.get("in_progress").is_none(), "{json}");
+        let live = assess(
+            &session(Some(PAPER)),
+            &Observed {
+                in_progress: true,
+                ..Observed::default()
+            },
+            &points(&[0.0]),
+        );
+        assert_eq!(serde_json::to_value(&live).unwrap()["in_progress"], true);
     }
 }

@@ -100,7 +100,7 @@ pub enum Control {
 pub struct Progress {
     /// Points captured.
     pub points: u64,
-    /// Points planned (None for interactive sessions).
+    /// Points planned (None when the session has no plan: a stream without one).
     pub planned: Option<u64>,
     /// Samples ingested (all channels).
     pub samples: u64,
@@ -604,6 +604,7 @@ fn run(
         observed: Observed {
             commands: Some(0),
             duration_s: Some(0.0),
+            in_progress: true,
             ..Observed::default()
         },
     };
@@ -641,21 +642,35 @@ fn run(
         let now = source.session().map_or(0, now);
         run.outputs(f, now)?;
     }
-    let planned = source
+    let plan = source
         .session()
         .and_then(|s| s.program.as_ref())
-        .is_some_and(|p| p.planned.is_some());
-    let cut_short = state != SessionState::Finished;
-    if let Some(session) = source.session().filter(|_| cut_short && planned) {
-        // A program stopped before its end (on request, or its stream cut short): say
-        // so in the recording, so a replay knows the run is partial (an interactive
-        // session has no program to cut short).
+        .and_then(|p| p.planned);
+    let recorded = run.observed.commands.unwrap_or(0);
+    let open_ended = source.open_ended();
+    // A program stopped before its end (on request, or its stream cut short) is short
+    // of its plan; an open-ended (interactive) session ends only by a stop, which is
+    // short when fewer commands were recorded than its plan holds. Either way the
+    // recording says so, so a replay knows the run is partial. Without a plan there
+    // is nothing to be short of.
+    let short = match plan {
+        None => false,
+        Some(p) if open_ended => recorded < p.commands,
+        Some(_) => state != SessionState::Finished,
+    };
+    if let Some(session) = source.session().filter(|_| short) {
         let log_time = now(session);
         let elapsed_s = generated as f64 / session.daq.sample_rate_hz;
-        let message = match state {
+        let mut message = match state {
             SessionState::Stopped => format!("stopped on request after {elapsed_s:.1} s"),
             _ => format!("the stream ended after {elapsed_s:.1} s, before the program's end"),
         };
+        if let (Some(p), true) = (plan, open_ended) {
+            message = format!(
+                "{message}, {recorded} of {} planned commands posted",
+                p.commands
+            );
+        }
         run.observed.stopped = Some(message.clone());
         run.record(RecordMsg::Event {
             log_time,
@@ -667,14 +682,16 @@ fn run(
             },
         })?;
     }
-    if !planned && source.not_carried_out() > 0 {
-        // An interactive session has no program to cut short, but its operator posted
-        // commands that never ran (they are in no recording): a warning of its run.
+    if open_ended && source.not_carried_out() > 0 {
+        // Commands the operator posted that never ran are in no recording: a warning
+        // of its run.
         let n = source.not_carried_out();
         let message = with_not_carried_out(String::from("stopped"), n);
         tracing::warn!("{name}: {message}");
         run.warnings.push(message);
     }
+    // The verdict: what the recording's replay will say of the whole run.
+    run.observed.in_progress = false;
     let report = run
         .report()
         .unwrap_or_else(|| Report::new(Vec::new(), Vec::new()));

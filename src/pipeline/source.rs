@@ -62,6 +62,12 @@ pub trait LiveSource: Send {
     fn not_carried_out(&self) -> usize {
         0
     }
+    /// True for a source without an end of its own (an interactive session): a stop
+    /// is its end, and a shortfall only when fewer commands were recorded than its
+    /// plan holds.
+    fn open_ended(&self) -> bool {
+        false
+    }
 }
 
 /// What [`super::live::spawn`] takes: the twin (paced at the session's speed), or any
@@ -184,6 +190,10 @@ impl LiveSource for Twin {
     fn not_carried_out(&self) -> usize {
         let last = self.last_log_time;
         self.sim.commands().filter(|(t, _)| *t > last).count()
+    }
+
+    fn open_ended(&self) -> bool {
+        self.sim.is_interactive()
     }
 }
 

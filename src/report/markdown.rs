@@ -142,12 +142,12 @@ pub fn render(report: &Report) -> String {
         );
         let _ = writeln!(
             s,
-            "| Method | Output at max input (µm) | Output at min input (µm) | Average ratio |"
+            "| Method | Input (µm) | Output at max input (µm) | Output at min input (µm) | Average ratio |"
         );
-        let _ = writeln!(s, "|---|---:|---:|---:|");
-        let cells = tables::table3_cells(t);
-        for [method, at_max, at_min, ratio] in &cells.rows {
-            let _ = writeln!(s, "| {method} | {at_max} | {at_min} | {ratio} |");
+        let _ = writeln!(s, "|---|---:|---:|---:|---:|");
+        let cells = tables::table3_cells(t, "µm");
+        for [method, input, at_max, at_min, ratio] in &cells.rows {
+            let _ = writeln!(s, "| {method} | {input} | {at_max} | {at_min} | {ratio} |");
         }
         let _ = writeln!(
             s,
@@ -156,6 +156,11 @@ pub fn render(report: &Report) -> String {
         let _ = writeln!(s, "|---|---|---:|---:|---:|");
         for row in &cells.comparisons {
             let _ = writeln!(s, "| {} |", row.join(" | "));
+        }
+        for (row, scaled) in cells.comparisons.iter().zip(&cells.scaled) {
+            if !scaled.is_empty() {
+                let _ = writeln!(s, "\n- {} against {}: {scaled}.", row[0], row[1]);
+            }
         }
         for n in &t.notes {
             let _ = writeln!(s, "\n- {n}");

@@ -93,12 +93,14 @@ pub struct Origin {
 impl RunReport {
     /// True when the run's coverage says it is not complete.
     pub fn is_partial(&self) -> bool {
-        self.coverage.as_ref().is_some_and(|c| !c.complete)
+        self.coverage
+            .as_ref()
+            .is_some_and(|c| !(c.complete || c.in_progress && c.reasons.is_empty()))
     }
 
     /// Why the run is partial (`None` when it is not).
     pub fn partial_why(&self) -> Option<String> {
-        let c = self.coverage.as_ref().filter(|c| !c.complete)?;
+        let c = self.coverage.as_ref().filter(|_| self.is_partial())?;
         Some(format!("{} ({})", c.why(), c.summary()))
     }
 
@@ -115,6 +117,7 @@ impl RunReport {
             input_span_um: self.stats.stroke_um.input,
             duration_s: None,
             recovered: false,
+            in_progress: false,
             reasons: Vec::new(),
         });
         if c.recovered {
@@ -282,10 +285,11 @@ impl Report {
                         .partial_cmp(&b.stats.stroke_um.output)
                         .unwrap_or(std::cmp::Ordering::Equal)
                 })?;
-            let min = self
-                .usable_runs()
-                .filter(|r| r.axis == axis)
-                .find_map(|r| r.resolution.as_ref().map(|res| (r, res.output_step_um)));
+            let min = self.usable_runs().filter(|r| r.axis == axis).find_map(|r| {
+                r.resolution
+                    .as_ref()
+                    .map(|res| (r, res.output_step_um, res.input_step_um))
+            });
             let input = sweep.stats.stroke_um.input.unwrap_or(0.0);
             notes.push(format!(
                 "Measured, {axis}-axis: output at maximum input = output stroke of {}{} over {:.1} um of input; average ratio = its least-squares slope{}.",
@@ -293,14 +297,17 @@ impl Report {
                 if sweep.is_partial() { " (PARTIAL run)" } else { "" },
                 input,
                 match &min {
-                    Some((r, _)) => format!("; output at minimum input = mean output step of {}", r.recording),
+                    Some((r, _, _)) => format!("; output at minimum input = mean output step of {}", r.recording),
                     None => "; no resolution run, so no output at minimum input".to_string(),
                 }
             ));
             Some(Table3Values {
                 output_at_max_um: sweep.stats.stroke_um.output?,
-                output_at_min_um: min.map(|(_, v)| v),
+                output_at_min_um: min.map(|(_, v, _)| v),
                 ratio: sweep.stats.ratio.slope?.abs(),
+                // The run's own spans: Table 3 compares the model there.
+                input_at_max_um: sweep.stats.stroke_um.input,
+                input_at_min_um: min.map(|(_, _, i)| i),
             })
         };
         let measured_x = measured(Axis::X, &mut notes);

@@ -81,16 +81,43 @@ pub fn quantities(run: &RunReport) -> Quantities {
 
 /// Table 3, formatted.
 pub struct Table3Cells {
-    /// Per row: method, output at the maximum input (2 decimals), at the minimum
-    /// input (3), average ratio (4).
-    pub rows: Vec<[String; 4]>,
+    /// Per row: method, the input of its "at max" output (2 decimals), output at the
+    /// maximum input (2), at the minimum input (3), average ratio (4).
+    pub rows: Vec<[String; 5]>,
     /// Per comparison: compared, reference, relative error at max, at min and of the
     /// ratio, % (2 decimals each).
     pub comparisons: Vec<[String; 5]>,
+    /// Per comparison, where the reference was taken at another input than its own
+    /// (a measurement over a shorter or longer stroke): the sentence saying so, else
+    /// empty.
+    pub scaled: Vec<String>,
 }
 
-/// The cells of `t`.
-pub fn table3_cells(t: &ReportTable3) -> Table3Cells {
+/// "at max at the run's own 311.29 um of input (the reference there: 102.54 um)"
+/// when the comparison took the reference at another input than its own and that
+/// shows in the printed value (the Input column says the rest).
+fn scaled_note(t: &ReportTable3, c: &crate::stage::table3::Comparison, um: &str) -> String {
+    let own = t
+        .table
+        .rows
+        .iter()
+        .find(|r| r.method == c.reference)
+        .map(|r| r.values.output_at_max_um);
+    match (own, c.at_max_input_um, c.reference_at_max_um) {
+        (Some(own), Some(at), Some(there)) if num(Some(own), 2) != num(Some(there), 2) => {
+            format!(
+                "at max at the run's own {} {um} of input ({} there: {} {um}, linear in the input)",
+                num(Some(at), 2),
+                c.reference.label(),
+                num(Some(there), 2)
+            )
+        }
+        _ => String::new(),
+    }
+}
+
+/// The cells of `t`, with `um` the unit's spelling of the renderer.
+pub fn table3_cells(t: &ReportTable3, um: &str) -> Table3Cells {
     Table3Cells {
         rows: t
             .table
@@ -99,6 +126,7 @@ pub fn table3_cells(t: &ReportTable3) -> Table3Cells {
             .map(|r| {
                 [
                     r.method.label().to_string(),
+                    num(r.values.input_at_max_um, 2),
                     num(Some(r.values.output_at_max_um), 2),
                     num(r.values.output_at_min_um, 3),
                     num(Some(r.values.ratio), 4),
@@ -118,6 +146,12 @@ pub fn table3_cells(t: &ReportTable3) -> Table3Cells {
                     num(c.errors.ratio_percent, 2),
                 ]
             })
+            .collect(),
+        scaled: t
+            .table
+            .comparisons
+            .iter()
+            .map(|c| scaled_note(t, c, um))
             .collect(),
     }
 }

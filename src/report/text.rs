@@ -77,20 +77,30 @@ fn table3_text(s: &mut String, t: &super::ReportTable3) {
     );
     let _ = writeln!(
         s,
-        "{:<26}{:>14}{:>14}{:>10}",
-        "Method", "At max (um)", "At min (um)", "Ratio"
+        "{:<26}{:>14}{:>14}{:>14}{:>10}",
+        "Method", "Input (um)", "At max (um)", "At min (um)", "Ratio"
     );
-    let cells = tables::table3_cells(t);
-    for [method, at_max, at_min, ratio] in &cells.rows {
-        let _ = writeln!(s, "{method:<26}{at_max:>14}{at_min:>14}{ratio:>10}");
-    }
-    for [compared, reference, at_max, at_min, ratio] in &cells.comparisons {
+    let cells = tables::table3_cells(t, "um");
+    for [method, input, at_max, at_min, ratio] in &cells.rows {
         let _ = writeln!(
             s,
-            "  |{reference} - {compared}| / {reference}: at max {}, at min {}, ratio {}",
+            "{method:<26}{input:>14}{at_max:>14}{at_min:>14}{ratio:>10}"
+        );
+    }
+    for ([compared, reference, at_max, at_min, ratio], scaled) in
+        cells.comparisons.iter().zip(&cells.scaled)
+    {
+        let _ = writeln!(
+            s,
+            "  |{reference} - {compared}| / {reference}: at max {}, at min {}, ratio {}{}",
             with_unit(at_max, "%"),
             with_unit(at_min, "%"),
-            with_unit(ratio, "%")
+            with_unit(ratio, "%"),
+            if scaled.is_empty() {
+                String::new()
+            } else {
+                format!("; {scaled}")
+            }
         );
     }
     for n in &t.notes {

@@ -292,14 +292,23 @@ pub fn model_report(stage: &Stage, stage_source: &str) -> Result<ModelReport, Mo
         pass: stress_pa <= limit_pa,
     };
 
+    // The model rows hold at the description's input limits (the FEM figures are
+    // given at the same ones).
+    let limits = |v: Table3Values| Table3Values {
+        input_at_max_um: Some(max_in * 1e6),
+        input_at_min_um: Some(min_in * 1e6),
+        ..v
+    };
     let table = table3(&Table3Inputs {
-        analytical: Table3Values {
+        analytical: limits(Table3Values {
             output_at_max_um: static_report.output_at_max_um,
             output_at_min_um: Some(static_report.output_at_min_um),
             ratio: static_report.ratio,
-        },
-        fem_x: stage.fem_x,
-        fem_y: stage.fem_y,
+            input_at_max_um: None,
+            input_at_min_um: None,
+        }),
+        fem_x: stage.fem_x.map(limits),
+        fem_y: stage.fem_y.map(limits),
         measured_x: None,
         measured_y: None,
     });

@@ -273,6 +273,9 @@ impl FemAxisDescription {
                 self.output_at_min_um,
             )?),
             ratio: check_positive(f("fem.x.ratio", "fem.y.ratio"), self.ratio)?,
+            // At the stage's input limits: set where those are known (`model_report`).
+            input_at_max_um: None,
+            input_at_min_um: None,
         })
     }
 }

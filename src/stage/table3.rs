@@ -19,6 +19,15 @@
 //!
 //! (The ratio column would give 5.1 %, 2.7 %, 1.6 %, 4.0 %, which the paper does not
 //! quote.)
+//!
+//! **Equal spans.** A row says at which input it gives its outputs
+//! (`input_at_max_um`, `input_at_min_um`): the model's maximum and minimum input for
+//! the analytical and FEM rows, the run's own input stroke (and the resolution run's
+//! input step) for a measurement. A measurement is compared with the model at its own
+//! input: the static model is linear in the input, so the reference's output there
+//! is `output · input_compared / input_reference`. A run over 311 µm of input is so
+//! compared with the model's output at 311 µm, not at 350 µm (which would count the
+//! shorter stroke as a model error of 11 %).
 
 use serde::{Deserialize, Serialize};
 
@@ -32,6 +41,13 @@ pub struct Table3Values {
     pub output_at_min_um: Option<f64>,
     /// Average reduction ratio (output/input), dimensionless.
     pub ratio: f64,
+    /// The input at which `output_at_max_um` holds, µm (`None`: not known, taken to
+    /// be the reference's when compared).
+    #[serde(default)]
+    pub input_at_max_um: Option<f64>,
+    /// The input at which `output_at_min_um` holds, µm (`None`: not known).
+    #[serde(default)]
+    pub input_at_min_um: Option<f64>,
 }
 
 /// The method a row comes from.
@@ -100,7 +116,8 @@ pub struct RelativeErrors {
     pub ratio_percent: Option<f64>,
 }
 
-/// One comparison: `|reference − compared| / reference` for every column.
+/// One comparison: `|reference − compared| / reference` for every column, the
+/// reference taken at the compared row's input (module docs: equal spans).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Comparison {
     /// The row being checked (a measurement, or FEM against the analytical model).
@@ -109,6 +126,20 @@ pub struct Comparison {
     pub reference: Method,
     /// The relative errors.
     pub errors: RelativeErrors,
+    /// The input at which the "at max" column is compared, µm (the compared row's,
+    /// else the reference's; `None` when neither says).
+    #[serde(default)]
+    pub at_max_input_um: Option<f64>,
+    /// The reference's output at that input, µm (its `output_at_max_um` scaled
+    /// linearly when the inputs differ).
+    #[serde(default)]
+    pub reference_at_max_um: Option<f64>,
+    /// The input at which the "at min" column is compared, µm.
+    #[serde(default)]
+    pub at_min_input_um: Option<f64>,
+    /// The reference's output at that input, µm.
+    #[serde(default)]
+    pub reference_at_min_um: Option<f64>,
 }
 
 /// Table 3 with its comparisons, ready to serialize as a JSON `table3` object.
@@ -128,17 +159,39 @@ pub fn relative_error_percent(model: f64, other: f64) -> Option<f64> {
     (model != 0.0 && e.is_finite()).then_some(e)
 }
 
-fn errors(reference: &Table3Values, other: &Table3Values) -> RelativeErrors {
-    RelativeErrors {
-        output_at_max_percent: relative_error_percent(
-            reference.output_at_max_um,
-            other.output_at_max_um,
-        ),
-        output_at_min_percent: reference
-            .output_at_min_um
-            .zip(other.output_at_min_um)
-            .and_then(|(r, o)| relative_error_percent(r, o)),
-        ratio_percent: relative_error_percent(reference.ratio, other.ratio),
+/// The reference's output `out` (given at input `at`) at the compared row's input
+/// `wanted`, by linearity; and the input it is compared at. Unscaled when either
+/// input is unknown or the reference's is not a positive finite number.
+pub fn at_input(out: f64, at: Option<f64>, wanted: Option<f64>) -> (f64, Option<f64>) {
+    match (at, wanted) {
+        (Some(a), Some(w)) if a > 0.0 && a.is_finite() && w.is_finite() => (out * w / a, Some(w)),
+        (a, w) => (out, w.or(a)),
+    }
+}
+
+fn compare(compared: Method, reference: Method, r: &Table3Values, o: &Table3Values) -> Comparison {
+    let (ref_max, at_max) = at_input(r.output_at_max_um, r.input_at_max_um, o.input_at_max_um);
+    let ref_min = r
+        .output_at_min_um
+        .map(|v| at_input(v, r.input_at_min_um, o.input_at_min_um));
+    Comparison {
+        compared,
+        reference,
+        errors: RelativeErrors {
+            output_at_max_percent: relative_error_percent(ref_max, o.output_at_max_um),
+            output_at_min_percent: ref_min
+                .zip(o.output_at_min_um)
+                .and_then(|((r, _), o)| relative_error_percent(r, o)),
+            ratio_percent: relative_error_percent(r.ratio, o.ratio),
+        },
+        at_max_input_um: at_max,
+        reference_at_max_um: Some(ref_max),
+        at_min_input_um: ref_min
+            .and_then(|(_, at)| at)
+            .filter(|_| o.output_at_min_um.is_some()),
+        reference_at_min_um: ref_min
+            .map(|(v, _)| v)
+            .filter(|_| o.output_at_min_um.is_some()),
     }
 }
 
@@ -172,11 +225,7 @@ pub fn table3(inputs: &Table3Inputs) -> Table3 {
         .iter()
         .filter_map(|&(compared, reference)| {
             let (c, r) = (get(compared)?, get(reference)?);
-            Some(Comparison {
-                compared,
-                reference,
-                errors: errors(&r, &c),
-            })
+            Some(compare(compared, reference, &r, &c))
         })
         .collect();
     Table3 { rows, comparisons }
@@ -200,7 +249,67 @@ mod tests {
             output_at_max_um: max,
             output_at_min_um: Some(min),
             ratio,
+            input_at_max_um: None,
+            input_at_min_um: None,
         }
+    }
+
+    /// A row given at inputs `max_in` and `min_in`, µm.
+    fn at(values: Table3Values, max_in: f64, min_in: f64) -> Table3Values {
+        Table3Values {
+            input_at_max_um: Some(max_in),
+            input_at_min_um: Some(min_in),
+            ..values
+        }
+    }
+
+    #[test]
+    fn a_shorter_stroke_is_compared_with_the_model_at_that_stroke() {
+        // The analytical model gives 115.29 µm at 350 µm and 0.165 µm at 0.5 µm; an
+        // x run over 311 µm of input moved the output 101.5 µm, its resolution run
+        // 0.16 µm per 0.5 µm step. By hand: the model at 311 µm is
+        // 115.29 · 311/350 = 102.4434, so |102.4434 − 101.5| / 102.4434 = 0.92090 %,
+        // not |115.29 − 101.5| / 115.29 = 11.96 %. At min the inputs are equal:
+        // |0.165 − 0.16| / 0.165 = 3.03 %.
+        let t = table3(&Table3Inputs {
+            analytical: at(v(115.29, 0.165, 0.3294), 350.0, 0.5),
+            fem_x: None,
+            fem_y: None,
+            measured_x: Some(at(v(101.5, 0.16, 0.3264), 311.0, 0.5)),
+            measured_y: None,
+        });
+        let c = t.comparison(Method::MeasuredX, Method::Analytical).unwrap();
+        let model_at = 115.29 * 311.0 / 350.0;
+        assert!((c.reference_at_max_um.unwrap() - model_at).abs() < 1e-12);
+        assert!((model_at - 102.4434).abs() < 1e-9);
+        let e = c.errors.output_at_max_percent.unwrap();
+        assert!((e - 0.920_899).abs() < 1e-5, "{e}");
+        assert_eq!(c.at_max_input_um, Some(311.0));
+        assert_eq!(c.at_min_input_um, Some(0.5));
+        assert!((c.errors.output_at_min_percent.unwrap() - 3.030_303).abs() < 1e-5);
+        // The ratio column is a ratio: never scaled.
+        let r = c.errors.ratio_percent.unwrap();
+        assert!((r - (0.3294f64 - 0.3264).abs() / 0.3294 * 100.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn equal_or_unknown_inputs_compare_as_given() {
+        // At equal inputs the reference is its own value; with an input unknown on
+        // either side nothing is scaled (the paper's rows: the quoted figures).
+        assert_eq!(
+            at_input(115.0, Some(350.0), Some(350.0)),
+            (115.0, Some(350.0))
+        );
+        assert_eq!(at_input(115.0, None, Some(311.0)), (115.0, Some(311.0)));
+        assert_eq!(at_input(115.0, Some(350.0), None), (115.0, Some(350.0)));
+        assert_eq!(
+            at_input(115.0, Some(0.0), Some(311.0)),
+            (115.0, Some(311.0))
+        );
+        assert_eq!(
+            at_input(115.0, Some(350.0), Some(175.0)),
+            (57.5, Some(175.0))
+        );
     }
 
     fn paper() -> Table3Inputs {

@@ -4,6 +4,7 @@
 //! `max_sessions` under concurrent creates.
 
 use super::*;
+use stagecal::analysis::coverage::ShortfallCode;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn program_session_streams_points_and_its_report_is_the_replay_of_its_recording() {
@@ -149,7 +150,8 @@ async fn interactive_session_captures_one_point_per_posted_command() {
     let created = create(addr, &interactive(10.0, 5)).await;
     let id = id_of(&created);
     assert_eq!(created["kind"], "interactive");
-    assert!(created["progress"]["planned"].is_null());
+    // Its plan is the one upward pass the console guides by: 21 targets.
+    assert_eq!(created["progress"]["planned"], 21, "{created}");
     let (_, path) = recording_path(&cfg, &created);
 
     // Data flows, nothing is captured: nobody turned the screw.
@@ -204,7 +206,7 @@ async fn interactive_session_captures_one_point_per_posted_command() {
         "stopped"
     );
 
-    // The recording is complete, its commands are the posted angles exactly and its
+    // The recording is whole, its commands are the posted angles exactly and its
     // points are at the posted targets.
     assert!(info(&path).unwrap().complete);
     let recorded: Vec<f64> = stagecal::format::FrameReader::open(&path)
@@ -237,6 +239,17 @@ async fn interactive_session_captures_one_point_per_posted_command() {
         );
     }
     assert_same_run(&live_run(&v), &replayed, "interactive live vs replay");
+    // Stopped after 4 of its 21 planned steps: a partial run, live and replayed alike.
+    let c = replayed.coverage.as_ref().expect("coverage");
+    assert!(!c.complete, "{c:?}");
+    assert_eq!(c.planned.map(|p| p.commands), Some(21));
+    assert_eq!(c.reasons[0].code, ShortfallCode::Stopped, "{c:?}");
+    assert!(
+        c.why().contains("4 of 21 planned commands posted"),
+        "{}",
+        c.why()
+    );
+    assert_eq!(v["report"]["runs"][0]["coverage"]["complete"], false, "{v}");
 
     // It is over: no more commands, no second stop.
     let r = post(addr, &url, &json!({"axis": "x", "target_deg": 50.0})).await;
@@ -244,6 +257,90 @@ async fn interactive_session_captures_one_point_per_posted_command() {
     let r = post_empty(addr, &format!("/api/v1/sessions/{id}/stop")).await;
     assert_error(&r, 409, "stop of a stopped session");
 
+    assert_eq!(server.shutdown().await.unwrap(), 0);
+}
+
+/// An interactive session's plan (the targets it was given, here three) is in its
+/// header, so its stop is judged as a program's is: stopped after all its steps it is
+/// complete, stopped after two of three it is partial and says so, live, in the store
+/// and in a replay of its recording.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_interactive_session_is_complete_only_when_its_plan_is_done() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path());
+    let server = start(&cfg).await;
+    let addr = server.addr;
+    let targets_um = [0.0, 50.0, 100.0];
+    for posted in [3usize, 2] {
+        let created = create(
+            addr,
+            &json!({
+                "kind": "interactive",
+                "source": {"kind": "sim", "preset": "paper-x", "speed": 10.0, "seed": 3,
+                           "sample_rate_hz": 2048, "targets_um": targets_um},
+                "record": true
+            }),
+        )
+        .await;
+        let id = id_of(&created);
+        assert_eq!(created["progress"]["planned"], 3, "{created}");
+        let (_, path) = recording_path(&cfg, &created);
+        let url = format!("/api/v1/sessions/{id}/commands");
+        for (i, um) in targets_um.iter().take(posted).enumerate() {
+            let deg = um * 360.0 / 200.0;
+            let r = post(
+                addr,
+                &url,
+                &json!({"axis": "x", "target_deg": deg, "direction": "up"}),
+            )
+            .await;
+            assert_eq!(r.status, 202, "{}", r.text());
+            wait_for("the command's point", LONG, || async {
+                let v = session(addr, &id).await;
+                (v["progress"]["points"].as_u64().unwrap() == i as u64 + 1).then_some(())
+            })
+            .await;
+            // Mid-run the coverage is progress, never a verdict.
+            let v = session(addr, &id).await;
+            let c = &v["report"]["runs"][0]["coverage"];
+            assert_eq!(c["in_progress"], true, "{v}");
+            assert_eq!(c["reasons"], json!([]), "{v}");
+            assert!(
+                !v["report"]["runs"][0]["warnings"]
+                    .to_string()
+                    .contains("partial run"),
+                "{v}"
+            );
+        }
+        let r = post_empty(addr, &format!("/api/v1/sessions/{id}/stop")).await;
+        assert_eq!(r.status, 200, "{}", r.text());
+        let v = r.json();
+        let live = &v["report"]["runs"][0]["coverage"];
+        let replayed = replay_file(&path, &cfg.capture, &|_| {}).unwrap();
+        let c = replayed.coverage.as_ref().expect("coverage");
+        let planned = c.planned.expect("the header's plan");
+        assert_eq!(planned.commands, 3);
+        assert_eq!((planned.input_from_um, planned.input_to_um), (0.0, 100.0));
+        assert!(live.get("in_progress").is_none(), "{v}");
+        let stored = server.app.store.get_session(&id).unwrap().unwrap();
+        let stored: Value = serde_json::from_str(stored.report_json.as_deref().unwrap()).unwrap();
+        if posted == 3 {
+            assert!(c.complete, "all 3 steps: {c:?}");
+            assert_eq!(live["complete"], true, "{v}");
+            assert_eq!(stored["runs"][0]["coverage"]["complete"], true);
+        } else {
+            assert!(!c.complete, "2 of 3 steps: {c:?}");
+            assert_eq!(c.reasons[0].code, ShortfallCode::Stopped);
+            assert!(
+                c.why().contains("2 of 3 planned commands posted"),
+                "{}",
+                c.why()
+            );
+            assert_eq!(live["complete"], false, "{v}");
+            assert_eq!(live["reasons"][0]["code"], "stopped", "{v}");
+            assert_eq!(stored["runs"][0]["coverage"]["complete"], false);
+        }
+    }
     assert_eq!(server.shutdown().await.unwrap(), 0);
 }
 

@@ -213,7 +213,12 @@ impl App {
         .map_err(|e| SessionError::Invalid(format!("source: {e}")))?;
         let planned = match req.kind {
             Kind::Program => Some(sim.commands().count() as u64),
-            Kind::Interactive => None,
+            Kind::Interactive => sim
+                .session()
+                .program
+                .as_ref()
+                .and_then(|p| p.planned)
+                .map(|p| p.commands),
         };
         let start = Start {
             admission,

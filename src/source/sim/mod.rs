@@ -291,7 +291,19 @@ impl Simulation {
 
     /// An interactive run: nothing moves until [`Simulation::push_command`]; the
     /// acquisition runs until the caller stops pulling frames.
+    ///
+    /// Its header's `program.planned` is the plan its operator follows: one upward
+    /// pass over the program's targets (the preset's sweep, or `targets_um`), the
+    /// plan the console guides by, with that pass's duration at the twin operator's
+    /// pace. So a stop after 4 of 32 steps is a partial run, as for a program.
     pub fn interactive(mut config: SimConfig) -> Result<Simulation, ConfigError> {
+        let mut pass = config.clone();
+        pass.program.cycles = 1;
+        pass.program.bidirectional = false;
+        let planned = Simulation::new(pass)?
+            .session
+            .program
+            .and_then(|p| p.planned);
         config.program.targets_um.clear();
         config.program.sweep.count = 1;
         config.program.cycles = 1;
@@ -302,9 +314,9 @@ impl Simulation {
         sim.repeat.clear();
         sim.truth.points.clear();
         sim.total = u64::MAX;
-        // Nothing is planned: the commands come as they are posted.
+        // The commands come as they are posted; the plan is the pass they follow.
         if let Some(p) = sim.session.program.as_mut() {
-            p.planned = None;
+            p.planned = planned;
         }
         sim.operator = plan::Operator::new(&sim.config);
         Ok(sim)
@@ -341,6 +353,12 @@ impl Simulation {
         );
         self.plan.commands.push(planned);
         out
+    }
+
+    /// True for an interactive run ([`Simulation::interactive`]): it has no end of
+    /// its own; a stop ends it.
+    pub fn is_interactive(&self) -> bool {
+        self.total == u64::MAX
     }
 
     /// The session header this run records.
