@@ -264,7 +264,7 @@ fn a_block_or_command_that_contradicts_its_header_is_named() {
         cmd.command_id = 1;
     });
     assert_eq!(code, Some(3), "{err}");
-    assert!(err.contains("command id 1 after command 3"), "{err}");
+    assert!(err.contains("command_id 1 after command_id 3"), "{err}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

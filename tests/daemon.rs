@@ -24,7 +24,8 @@
 mod common;
 
 use common::{
-    assert_error, config, get, metric, post, post_empty, request, start, wait_for, Resp, Sse,
+    assert_error, assert_error_field, config, get, metric, post, post_empty, request, start,
+    wait_for, Resp, Sse,
 };
 use serde_json::{json, Value};
 use stagecal::config::Config;

@@ -239,7 +239,7 @@ fn a_command_for_another_axis_than_the_sessions_gives_no_point_and_a_warning() {
     assert_warning(
         &r.stats.warnings,
         &[
-            "command 99",
+            "command 100 (command_id 99)",
             &fmt_time_ns(t),
             "turns the y screw",
             "in a session of the x axis",
@@ -265,7 +265,8 @@ fn commands_without_samples_after_them() {
         let t = fmt_time_ns(command_time(&truth, id));
         assert_warning(
             &r.stats.warnings,
-            &[&format!("command {id} at {t}"), "no samples after it"],
+            // People count commands from 1; the wire's command_id from 0.
+            &[&format!("command {} at {t}", id + 1), "no samples after it"],
         );
     }
     assert_warning(
@@ -294,7 +295,8 @@ fn commands_without_samples_after_them() {
     assert_warning(
         &r.stats.warnings,
         &[
-            &format!("command 4 at {}", fmt_time_ns(end)),
+            // command_id 4 is the fifth command: people count from 1.
+            &format!("command 5 at {}", fmt_time_ns(end)),
             "no samples after it",
         ],
     );
@@ -380,7 +382,7 @@ fn a_gap_inside_a_capture_window_drops_that_point_only() {
     assert_warning(
         &r.stats.warnings,
         &[
-            &format!("command 2 at {}", fmt_time_ns(command_time(&truth, 2))),
+            &format!("command 3 at {}", fmt_time_ns(command_time(&truth, 2))),
             "touches a gap",
             "/daq/ai0",
             &format!("at sample {k}, 2026-"),
@@ -434,7 +436,7 @@ fn an_over_range_sensor_inside_a_capture_window_drops_that_point_only() {
     assert_warning(
         &r.stats.warnings,
         &[
-            &format!("command 1 at {}", fmt_time_ns(command_time(&truth, 1))),
+            &format!("command 2 at {}", fmt_time_ns(command_time(&truth, 1))),
             "touches an over-range sample on /daq/ai1 at sample",
             ", 2026-",
             "no point",

@@ -20,7 +20,7 @@ impl Aligner {
                 };
                 let msg = format!(
                     "command {} at {}: the {} output did not settle {why}: no point",
-                    a.command.command_id,
+                    a.command.number(),
                     fmt_time_ns(a.command_ns),
                     a.command.axis
                 );
@@ -52,7 +52,7 @@ impl Aligner {
                 if let Some((s, span, band)) = unsteady {
                     let msg = format!(
                         "command {} at {}: the {} reading moved by {span:.3} µm within the capture window from {} (band {band:.3} µm) before {}: no point",
-                        a.command.command_id,
+                        a.command.number(),
                         fmt_time_ns(a.command_ns),
                         ROLE_SLOTS[s],
                         fmt_time_ns(a.row_ns.first().copied().unwrap_or(0.0) as u64),
@@ -69,7 +69,7 @@ impl Aligner {
                 } else if (keep as u64) < self.min_window_n {
                     let msg = format!(
                         "command {} at {}: only {:.3} s of stable data before {}: no point (capture.min_window_s = {})",
-                        a.command.command_id,
+                        a.command.number(),
                         fmt_time_ns(a.command_ns),
                         keep as f64 / self.session.daq.sample_rate_hz,
                         if next_ns.is_some() { "the next command" } else { "the end of the data" },
@@ -132,7 +132,7 @@ impl Aligner {
             };
             let msg = format!(
                 "command {} at {}: the capture window from {} touches {what} on /daq/ai{channel} at sample {k}, {}: no point",
-                a.command.command_id,
+                a.command.number(),
                 fmt_time_ns(a.command_ns),
                 fmt_time_ns(start_ns as u64),
                 fmt_time_ns(t as u64)

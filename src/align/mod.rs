@@ -333,7 +333,7 @@ impl Aligner {
         if self.session.channel_for(role).is_none() {
             let msg = format!(
                 "command {} at {} turns the {} screw, but the session has no {} sensor: no point",
-                command.command_id,
+                command.number(),
                 fmt_time_ns(log_time),
                 command.axis,
                 role
@@ -426,7 +426,7 @@ impl Aligner {
         while let Some((t, c)) = self.pending.pop_front() {
             let msg = format!(
                 "command {} at {}: no samples after it: no point",
-                c.command_id,
+                c.number(),
                 fmt_time_ns(t)
             );
             self.event(Level::Warn, "no_samples", msg, Some(c.command_id), None, t);

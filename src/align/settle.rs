@@ -41,14 +41,14 @@ impl Aligner {
             let msg = match &a.motion {
                 Some(m) => format!(
                     "command {} at {}: the input did not move by {:.3} µm (a quarter of the commanded change) within {} s: no point",
-                    a.command.command_id,
+                    a.command.number(),
                     fmt_time_ns(a.command_ns),
                     m.need,
                     self.config.timeout_s
                 ),
                 None => format!(
                     "command {} at {}: the {} output did not settle within {} s (band {} µm over {} s): no point",
-                    a.command.command_id,
+                    a.command.number(),
                     fmt_time_ns(a.command_ns),
                     a.command.axis,
                     self.config.timeout_s,

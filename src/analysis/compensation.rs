@@ -83,9 +83,9 @@ pub enum CompensationError {
     #[error("{0} points with an output: a table needs at least two targets")]
     TooFewPoints(usize),
     /// A commanded input or an output is not finite.
-    #[error("point {index}: commanded input {input} um, output {output} um: not a finite number")]
+    #[error("point {} (counted from 1): commanded input {input} um, output {output} um: not a finite number", .index + 1)]
     NotFinite {
-        /// Index of the point.
+        /// Index of the point, from 0.
         index: usize,
         /// Its commanded input.
         input: f64,
@@ -363,7 +363,8 @@ mod tests {
         assert_eq!(e, CompensationError::TooFewPoints(1));
         let e = table(&[(Up, 0.0, 0.0), (Up, 10.0, f64::NAN)], None).unwrap_err();
         assert!(
-            e.to_string().starts_with("point 1: commanded input 10 um"),
+            e.to_string()
+                .starts_with("point 2 (counted from 1): commanded input 10 um"),
             "{e}"
         );
         let e = table(&run(), Some(-0.31)).unwrap_err();

@@ -81,7 +81,7 @@ pub struct Positioning {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PositioningError {
     /// A point has no reading of the output.
-    #[error("point {command_id} has no {role} reading")]
+    #[error("the point of command {} has no {role} reading", crate::model::command_number(*.command_id))]
     NoOutput {
         /// The point's command.
         command_id: u64,

@@ -3,7 +3,9 @@
 //! request, 401 missing or wrong token, 403 a cross-site request, 404 unknown resource,
 //! 409 wrong state, 413 body too large, 415 a body not of the route's media type, 421 a
 //! `Host` the daemon does not serve (`super::guard`), 422 a well-formed request that
-//! cannot be done. Paths never leave the recordings directory: a recording name is a
+//! cannot be done. A 400 or 422 caused by one field of the request body names it in
+//! `error.field` (a dotted path, `source.speed`, `source.targets_um[3]`), so that a
+//! form can show the message next to that field. Paths never leave the recordings directory: a recording name is a
 //! bare file name ending in `.mcap`.
 
 use super::sessions::{App, CreateSession, PostCommand, SessionError};
@@ -23,6 +25,7 @@ use std::sync::Arc;
 pub struct ApiError {
     status: StatusCode,
     message: String,
+    field: Option<String>,
 }
 
 impl ApiError {
@@ -30,26 +33,37 @@ impl ApiError {
         ApiError {
             status,
             message: message.into(),
+            field: None,
         }
+    }
+
+    fn with_field(mut self, field: Option<String>) -> Self {
+        self.field = field;
+        self
     }
 }
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        let body = json!({ "error": { "status": self.status.as_u16(), "message": self.message } });
-        (self.status, Json(body)).into_response()
+        let mut error = json!({ "status": self.status.as_u16(), "message": self.message });
+        if let Some(f) = self.field {
+            error["field"] = json!(f);
+        }
+        (self.status, Json(json!({ "error": error }))).into_response()
     }
 }
 
 impl From<SessionError> for ApiError {
     fn from(e: SessionError) -> Self {
-        let status = match &e {
-            SessionError::NotFound(_) => StatusCode::NOT_FOUND,
-            SessionError::Conflict(_) => StatusCode::CONFLICT,
-            SessionError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
-            SessionError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        let (status, field) = match &e {
+            SessionError::NotFound(_) => (StatusCode::NOT_FOUND, None),
+            SessionError::Conflict(_) => (StatusCode::CONFLICT, None),
+            SessionError::Invalid { field, .. } => {
+                (StatusCode::UNPROCESSABLE_ENTITY, field.clone())
+            }
+            SessionError::Internal(_) => (StatusCode::INTERNAL_SERVER_ERROR, None),
         };
-        ApiError::new(status, e.to_string())
+        ApiError::new(status, e.to_string()).with_field(field)
     }
 }
 
@@ -242,12 +256,57 @@ fn parse_body<T: serde::de::DeserializeOwned>(body: &Bytes) -> ApiResult<T> {
             format!("request body is not JSON: {e}"),
         )
     })?;
-    serde_json::from_value(value).map_err(|e| {
-        ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            format!("request body: {e}"),
-        )
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let field = field_of(&e);
+        let why = plain_expectation(&e.inner().to_string());
+        let message = match &field {
+            Some(f) => format!("{f}: {why}"),
+            None => format!("request body: {why}"),
+        };
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, message).with_field(field)
     })
+}
+
+/// The request field a shape error is about, as a dotted path (`source.seed`,
+/// `source.targets_um[2]`); `None` for the body as a whole (`[1, 2]`, whose elements
+/// are no fields). A missing field is reported at its parent, so its name is taken
+/// from the message.
+fn field_of(e: &serde_path_to_error::Error<serde_json::Error>) -> Option<String> {
+    let path = e.path().to_string();
+    if path.starts_with('[') {
+        return None;
+    }
+    let parent = if path == "." { "" } else { path.as_str() };
+    let message = e.inner().to_string();
+    let missing = message
+        .strip_prefix("missing field `")
+        .and_then(|rest| rest.split('`').next());
+    match (parent, missing) {
+        ("", Some(m)) => Some(m.to_string()),
+        (p, Some(m)) => Some(format!("{p}.{m}")),
+        ("", None) => None,
+        (p, None) => Some(p.to_string()),
+    }
+}
+
+/// serde's type names in an error, in the words of the API's documentation: "expected
+/// u64" says nothing to a lab engineer who typed a seed of -3.
+fn plain_expectation(message: &str) -> String {
+    const WORDS: [(&str, &str); 4] = [
+        (
+            "expected u64",
+            "expected a whole number from 0 to 18446744073709551615",
+        ),
+        (
+            "expected u32",
+            "expected a whole number from 0 to 4294967295",
+        ),
+        ("expected f64", "expected a number"),
+        ("expected a boolean", "expected true or false"),
+    ];
+    WORDS
+        .iter()
+        .fold(message.to_string(), |m, (from, to)| m.replace(from, to))
 }
 
 /// Liveness and the store's health: 200 `ok`, or 503 `degraded` naming what is wrong
@@ -555,8 +614,12 @@ async fn make_report(State(app): State<Arc<App>>, body: Bytes) -> ApiResult<Resp
     let job = ReportRequest::parse(&body)
         .and_then(|req| req.job(&r.now(), r.config().at.time()))
         .map_err(|e| match e {
-            RequestError::Malformed(m) => ApiError::new(StatusCode::BAD_REQUEST, m),
-            RequestError::Unprocessable(m) => ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, m),
+            RequestError::Malformed { message, field } => {
+                ApiError::new(StatusCode::BAD_REQUEST, message).with_field(field)
+            }
+            RequestError::Unprocessable { message, field } => {
+                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, message).with_field(field)
+            }
         })?;
     match r.run_job_now(job).await {
         Ok(summary) => Ok((StatusCode::CREATED, Json(summary)).into_response()),

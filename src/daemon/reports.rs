@@ -35,21 +35,48 @@ pub struct ReportRequest {
 }
 
 /// Why a report request cannot be done: the message of a 400 (malformed) or a 422 (a
-/// date after today).
+/// date after today), and the body's field at fault when one is (`date`, `period`, an
+/// unknown one).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum RequestError {
     /// Not JSON, not an object, an unknown field, a field of the wrong type or value.
-    #[error("{0}")]
-    Malformed(String),
+    #[error("{message}")]
+    Malformed {
+        /// What is wrong, for people.
+        message: String,
+        /// The field.
+        field: Option<String>,
+    },
     /// Well formed, but not a report that can be made.
-    #[error("{0}")]
-    Unprocessable(String),
+    #[error("{message}")]
+    Unprocessable {
+        /// What is wrong, for people.
+        message: String,
+        /// The field.
+        field: Option<String>,
+    },
+}
+
+impl RequestError {
+    fn malformed(field: Option<&str>, message: String) -> Self {
+        RequestError::Malformed {
+            message,
+            field: field.map(str::to_string),
+        }
+    }
+
+    fn unprocessable(field: &str, message: String) -> Self {
+        RequestError::Unprocessable {
+            message,
+            field: Some(field.to_string()),
+        }
+    }
 }
 
 impl ReportRequest {
     /// Parses a body: empty (or only whitespace) is the default request.
     pub fn parse(body: &[u8]) -> Result<ReportRequest, RequestError> {
-        let bad = |m: String| RequestError::Malformed(m);
+        let bad = |m: String| RequestError::malformed(None, m);
         if body.iter().all(u8::is_ascii_whitespace) {
             return Ok(ReportRequest::default());
         }
@@ -64,13 +91,14 @@ impl ReportRequest {
         for (key, v) in &fields {
             match key.as_str() {
                 "date" => {
+                    let bad = |m: String| RequestError::malformed(Some("date"), m);
                     let s = v.as_str().ok_or_else(|| {
                         bad(format!("date = {v}: must be a string, a date YYYY-MM-DD"))
                     })?;
                     let d = parse_date(s).map_err(|e| match e {
                         // A calendar date, but not one a report can be for.
                         crate::nightly::NightlyError::DateOutOfRange { .. } => {
-                            RequestError::Unprocessable(format!("date = {v}: {e}"))
+                            RequestError::unprocessable("date", format!("date = {v}: {e}"))
                         }
                         _ => bad(format!(
                             "date = {v}: not a date YYYY-MM-DD (a calendar date, e.g. 2026-12-15)"
@@ -83,14 +111,14 @@ impl ReportRequest {
                         Some("day") => PeriodChoice::Day,
                         Some("night") => PeriodChoice::Night,
                         _ => {
-                            return Err(bad(format!(
+                            return Err(RequestError::malformed(Some("period"), format!(
                                 "period = {v}: must be \"day\" (the local calendar day) or \"night\" (the schedule's night, from [nightly] at the day before)"
                             )))
                         }
                     })
                 }
                 other => {
-                    return Err(bad(format!(
+                    return Err(RequestError::malformed(Some(other), format!(
                         "unknown field {other:?}: a report request has the optional fields {}",
                         FIELDS.join(" and ")
                     )))
@@ -106,9 +134,10 @@ impl ReportRequest {
     pub fn job(&self, now: &DateTime<Local>, at: NaiveTime) -> Result<Job, RequestError> {
         let today = now.date_naive();
         if let Some(d) = self.date.filter(|d| *d > today) {
-            return Err(RequestError::Unprocessable(format!(
-                "date = \"{d}\" is after today ({today}): nothing to report yet"
-            )));
+            return Err(RequestError::unprocessable(
+                "date",
+                format!("date = \"{d}\" is after today ({today}): nothing to report yet"),
+            ));
         }
         let job = |period: Period| Job {
             date: period.date,
@@ -131,9 +160,9 @@ mod tests {
     use crate::nightly::period::PeriodKind;
     use chrono::TimeZone;
 
-    fn malformed(body: &str) -> String {
+    fn malformed(body: &str) -> (String, Option<String>) {
         match ReportRequest::parse(body.as_bytes()) {
-            Err(RequestError::Malformed(m)) => m,
+            Err(RequestError::Malformed { message, field }) => (message, field),
             other => panic!("{body}: {other:?}"),
         }
     }
@@ -183,7 +212,7 @@ mod tests {
             (PeriodKind::Day, "2026-12-16".into())
         );
         match job(r#"{"date":"2026-12-17"}"#) {
-            Err(RequestError::Unprocessable(m)) => {
+            Err(RequestError::Unprocessable { message: m, .. }) => {
                 assert!(m.contains("2026-12-17") && m.contains("after today"), "{m}")
             }
             other => panic!("{other:?}"),
@@ -192,22 +221,43 @@ mod tests {
 
     #[test]
     fn every_malformed_body_names_its_field() {
-        for (body, names) in [
-            (r#"{"date":"2026-12-32"}"#, "date = \"2026-12-32\""),
-            (r#"{"date":"2026-2-3"}"#, "date = \"2026-2-3\""),
-            (r#"{"date":"yesterday"}"#, "date = \"yesterday\""),
-            (r#"{"date":20261215}"#, "date = 20261215"),
-            (r#"{"date":null}"#, "date = null"),
-            (r#"{"period":"week"}"#, "period = \"week\""),
-            (r#"{"period":1}"#, "period = 1"),
-            (r#"{"dat":"2026-12-15"}"#, "unknown field \"dat\""),
-            (r#"{"since":"7d"}"#, "unknown field \"since\""),
-            ("[1]", "[1]"),
-            ("\"2026-12-15\"", "\"2026-12-15\""),
-            ("{\"date\":", "not JSON"),
+        for (body, names, field) in [
+            (
+                r#"{"date":"2026-12-32"}"#,
+                "date = \"2026-12-32\"",
+                Some("date"),
+            ),
+            (
+                r#"{"date":"2026-2-3"}"#,
+                "date = \"2026-2-3\"",
+                Some("date"),
+            ),
+            (
+                r#"{"date":"yesterday"}"#,
+                "date = \"yesterday\"",
+                Some("date"),
+            ),
+            (r#"{"date":20261215}"#, "date = 20261215", Some("date")),
+            (r#"{"date":null}"#, "date = null", Some("date")),
+            (r#"{"period":"week"}"#, "period = \"week\"", Some("period")),
+            (r#"{"period":1}"#, "period = 1", Some("period")),
+            (
+                r#"{"dat":"2026-12-15"}"#,
+                "unknown field \"dat\"",
+                Some("dat"),
+            ),
+            (
+                r#"{"since":"7d"}"#,
+                "unknown field \"since\"",
+                Some("since"),
+            ),
+            ("[1]", "[1]", None),
+            ("\"2026-12-15\"", "\"2026-12-15\"", None),
+            ("{\"date\":", "not JSON", None),
         ] {
-            let m = malformed(body);
+            let (m, f) = malformed(body);
             assert!(m.contains(names), "{body}: {m}");
+            assert_eq!(f.as_deref(), field, "{body}: the field of {m}");
         }
     }
 }

@@ -85,7 +85,7 @@ pub async fn serve(
             "session {id:?} was stopped while its producer streamed ({bytes} bytes read); {STOPPED_WHILE_STREAMING}"
         ))
         .into()),
-        SessionState::Failed | SessionState::Interrupted => Err(SessionError::Invalid(format!(
+        SessionState::Failed | SessionState::Interrupted => Err(SessionError::invalid(format!(
             "session {id:?} {}: {why}",
             state.as_str()
         ))

@@ -451,8 +451,8 @@ impl<R: Read> FrameReader<R> {
                     return Err(bad(
                         "axis",
                         format!(
-                            "command {} turns the {} screw in a session of the {axis} axis (its /session header): the run's points would mix two axes",
-                            command.command_id, command.axis
+                            "command {} (command_id {}) turns the {} screw in a session of the {axis} axis (its /session header): the run's points would mix two axes",
+                            command.number(), command.command_id, command.axis
                         ),
                     ));
                 }
@@ -460,7 +460,7 @@ impl<R: Read> FrameReader<R> {
                     return Err(bad(
                         "command_id",
                         format!(
-                            "command id {} after command {last}: ids increase by one per command",
+                            "command_id {} after command_id {last}: ids increase by one per command",
                             command.command_id
                         ),
                     ));

@@ -330,6 +330,12 @@ fn positive(field: &str, value: f64) -> Result<(), SessionError> {
     }
 }
 
+/// The number people read for the command of wire id `command_id` (see
+/// [`ScrewCommand::number`]).
+pub fn command_number(command_id: u64) -> u64 {
+    command_id.saturating_add(1)
+}
+
 /// The `/screw/command` message.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScrewCommand {
@@ -347,6 +353,13 @@ pub struct ScrewCommand {
 }
 
 impl ScrewCommand {
+    /// The command's number as people read it (messages, the console, the CLI): the
+    /// first command is 1, as the console's steps and the points table count. The
+    /// wire's `command_id` counts from 0 and is kept as it is in every file and API.
+    pub fn number(&self) -> u64 {
+        command_number(self.command_id)
+    }
+
     /// The commanded input displacement, µm (`target_deg / 360 * pitch_um`).
     pub fn commanded_input_um(&self, pitch_um: f64) -> f64 {
         self.target_deg / 360.0 * pitch_um

@@ -151,6 +151,11 @@ pub enum LiveEvent {
         preview: Preview,
         /// The command the aligner has in hand and its phase (`null`: none).
         command: Option<crate::align::Activity>,
+        /// The run's first captured point, absolute, µm (absent before it): what the
+        /// points and tables are relative to, so that a viewer draws the trace on the
+        /// same zero and states the offset.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        origin_um: Option<Preview>,
     },
 }
 
@@ -524,12 +529,19 @@ impl Run<'_> {
         };
         if self.shared.events.receiver_count() > 0 {
             let command = self.aligner.as_ref().and_then(Aligner::activity);
+            let origin_um = self.captured.first().map(|c| Preview {
+                input_um: c.mean[0],
+                x_um: c.mean[1],
+                y_um: c.mean[2],
+                z_um: c.mean[3],
+            });
             for w in self.shared.preview_windows(session, block) {
                 let _ = self.shared.events.send(LiveEvent::Preview {
                     t_s: w.t_s,
                     window_s: w.window_s,
                     preview: w.preview,
                     command,
+                    origin_um: origin_um.clone(),
                 });
             }
         }

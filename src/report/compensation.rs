@@ -157,8 +157,8 @@ fn render(tables: &[(&RunReport, Table)], notes: &[String], written: &str) -> St
             Some(o) => {
                 let _ = writeln!(
                     s,
-                    "# axis {}: first point = command {} at {:.4} deg = {:.4} um of input, pitch {} um",
-                    run.axis, o.command_id, o.target_deg, o.commanded_input_um, o.pitch_um
+                    "# axis {}: first point = command {} (command_id {}) at {:.4} deg = {:.4} um of input, pitch {} um",
+                    run.axis, crate::model::command_number(o.command_id), o.command_id, o.target_deg, o.commanded_input_um, o.pitch_um
                 );
             }
             None => {

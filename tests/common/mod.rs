@@ -416,6 +416,24 @@ pub fn assert_error(r: &Resp, status: u16, what: &str) -> String {
     msg.to_string()
 }
 
+/// As [`assert_error`], and the error's `field` is `field` (`None`: absent).
+pub fn assert_error_field(r: &Resp, status: u16, field: Option<&str>, what: &str) -> String {
+    let msg = assert_error(r, status, what);
+    let v = r.json();
+    assert_eq!(
+        v["error"]["field"].as_str(),
+        field,
+        "{what}: the field of {v}"
+    );
+    if let Some(f) = field {
+        assert!(
+            msg.contains(f.trim_start_matches("source.").split('[').next().unwrap()),
+            "{what}: the message names the field {f}: {msg}"
+        );
+    }
+    msg
+}
+
 /// A Prometheus sample's value: the line `name{labels} value` (or `name value`).
 pub fn metric(text: &str, series: &str) -> Option<f64> {
     text.lines().filter(|l| !l.starts_with('#')).find_map(|l| {

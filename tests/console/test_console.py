@@ -1,11 +1,17 @@
 """The operator console in a real browser (Debian's chromium, driven by Playwright
 for Python), against a live daemon on 127.0.0.1:0:
 
-- bad_form_value: a speed of 0 and a seed that is not a number show the daemon's own
-  422 messages next to the fields they name, and nothing is started;
+- bad_form_value: seeds and speeds the daemon would refuse (-3, "abc", 0, ...) are
+  refused in the page, each next to its field, with nothing sent; what only the daemon
+  can refuse (a preset it lacks) is shown next to the field its 422's `error.field`
+  names, in the daemon's words; nothing is started;
 - program_session: a program session at speed 20 started from the form; points appear
   on screen one by one; at `finished` the points table, Table 1 and the ratio with its
-  CI on screen equal GET /api/v1/sessions/{id}'s report;
+  CI on screen equal GET /api/v1/sessions/{id}'s report; the live trace is relative to
+  the first point (its absolute readings stated), y and z in panels of their own, and
+  the whole session once it ended;
+- bidirectional_points: a bidirectional run's up and down points are two series with
+  distinct markers, each direction's points joined;
 - interactive_keyboard: an interactive session created and run to three points with
   the keyboard only (Tab, arrows, typing, Enter), then stopped with the keyboard;
 - restart: the daemon is killed (SIGKILL) mid-session and started again on the same
@@ -46,26 +52,52 @@ def close(screen_text, value, decimals, what):
 def bad_form_value(browser, d):
     page = browser.new_page()
     errs = ConsoleErrors(page)
+    posts = []
+    page.on("request", lambda r: posts.append(r.url) if r.method == "POST" else None)
     page.goto(d.url + "/")
-    page.fill("#f-speed", "0")
-    page.click("#start")
-    err = page.locator("#err-speed")
-    expect(err).to_be_visible()
-    status, body = d.call("POST", "/api/v1/sessions", {"kind": "program", "source": {"kind": "sim", "preset": "paper-x", "speed": 0}, "record": True})
-    assert status == 422, status
-    assert err.inner_text() == body["error"]["message"], (err.inner_text(), body)
-    assert "source.speed" in err.inner_text()
-    assert page.get_attribute("#f-speed", "aria-invalid") == "true"
-    assert page.locator("#err-form").is_hidden()
-    # A seed that is not a number: the daemon's JSON error, next to the seed.
-    page.fill("#f-speed", "20")
-    page.fill("#f-seed", "minus one")
+    expect(page.locator("#f-preset option")).not_to_have_count(0)
+    # Checked in the page: a seed of -3 and a speed of "abc", each next to its field,
+    # the first focused, nothing sent.
+    page.fill("#f-seed", "-3")
+    page.fill("#f-speed", "abc")
     page.click("#start")
     expect(page.locator("#err-seed")).to_be_visible()
-    status, body = d.call("POST", "/api/v1/sessions", {"kind": "program", "source": {"kind": "sim", "preset": "paper-x", "speed": 20, "seed": "minus one"}, "record": True})
-    assert status == 422
-    assert page.locator("#err-seed").inner_text() == body["error"]["message"]
-    assert page.locator("#err-speed").is_hidden(), "the speed's error is cleared"
+    expect(page.locator("#err-speed")).to_be_visible()
+    assert "-3" in page.locator("#err-seed").inner_text() and "whole number" in page.locator("#err-seed").inner_text()
+    assert "abc" in page.locator("#err-speed").inner_text() and "0.1 to 1000" in page.locator("#err-speed").inner_text()
+    assert page.get_attribute("#f-seed", "aria-invalid") == "true"
+    assert page.get_attribute("#f-speed", "aria-invalid") == "true"
+    assert page.evaluate("document.activeElement.id") == "f-seed"
+    assert page.locator("#err-form").is_hidden()
+    for bad in ["0", "1e9", "-1", "1,5", "0x10"]:
+        page.fill("#f-seed", "")
+        page.fill("#f-speed", bad)
+        page.click("#start")
+        expect(page.locator("#err-speed")).to_be_visible()
+        assert page.locator("#err-seed").is_hidden(), "the seed's error is cleared"
+    for bad in ["1.5", "seven", "18446744073709551615", "9007199254740992"]:
+        page.fill("#f-speed", "20")
+        page.fill("#f-seed", bad)
+        page.click("#start")
+        expect(page.locator("#err-seed")).to_be_visible()
+        assert page.locator("#err-speed").is_hidden()
+    assert posts == [], f"the page sent what it refused: {posts}"
+    # What only the daemon can refuse, placed by its error's `field`: a preset this
+    # daemon does not have (a page left open across a daemon upgrade).
+    page.fill("#f-seed", "7")
+    page.fill("#f-speed", "20")
+    page.evaluate("""() => { const o = document.createElement('option'); o.value = 'paper-z';
+        o.textContent = 'paper-z'; document.querySelector('#f-preset').append(o); }""")
+    page.select_option("#f-preset", "paper-z")
+    page.click("#start")
+    err = page.locator("#err-preset")
+    expect(err).to_be_visible()
+    status, body = d.call("POST", "/api/v1/sessions", {"kind": "program", "source": {"kind": "sim", "preset": "paper-z", "speed": 20, "seed": 7}, "record": True})
+    assert status == 422 and body["error"]["field"] == "source.preset", body
+    assert err.inner_text() == body["error"]["message"], (err.inner_text(), body)
+    assert page.get_attribute("#f-preset", "aria-invalid") == "true"
+    assert page.locator("#err-form").is_hidden() and page.locator("#err-seed").is_hidden()
+    assert len(posts) == 1, posts
     status, v = d.call("GET", "/api/v1/sessions")
     assert v["sessions"] == [], "nothing was started"
     errs.check("bad_form_value")
@@ -123,17 +155,52 @@ def program_session(browser, d):
             assert len(cells) == 3
             for c, f in zip(cells, fields):
                 close(c.inner_text(), run["errors"][role][f], dec, f"Table 1 {role} {f}")
-    ratio = page.locator("dd[data-k='Reduction ratio (least squares)']").inner_text()
-    m = re.match(r"^(\S+) \(95 % CI (\S+) to (\S+)\)$", ratio)
+    # The headline: ratio ± U (k, 95 %) of the budget; the regression CI second, named.
+    u = run["uncertainty"]
+    ratio = page.locator("dd[data-k='Reduction ratio']").inner_text()
+    m = re.match(r"^(\S+) ± (\S+) \(k = (\S+), 95 %\)$", ratio)
     assert m, ratio
-    close(m.group(1), run["ratio"]["slope"], 5, "slope")
-    close(m.group(2), run["ratio"]["slope_ci95"][0], 5, "CI low")
-    close(m.group(3), run["ratio"]["slope_ci95"][1], 5, "CI high")
+    dec = len(m.group(2).split(".")[1])
+    close(m.group(1), u["ratio"]["value"], dec, "ratio")
+    close(m.group(2), u["ratio"]["expanded"], dec, "U of the ratio")
+    close(m.group(3), u["ratio"]["coverage_factor"], 2, "k of the ratio")
+    close(m.group(1), run["ratio"]["slope"], dec, "the budget's ratio is the slope")
+    ci = page.locator("dd[data-k='Regression CI of the slope']").inner_text()
+    m = re.match(r"^95 % CI (\S+) to (\S+) \(the scatter about the line alone", ci)
+    assert m, ci
+    close(m.group(1), run["ratio"]["slope_ci95"][0], 5, "CI low")
+    close(m.group(2), run["ratio"]["slope_ci95"][1], 5, "CI high")
     strokes = page.locator("dd[data-k='Strokes']").inner_text()
-    m = re.match(r"^input (\S+) µm, output (\S+) µm$", strokes)
+    m = re.match(r"^input (\S+) ± (\S+) µm \(k = (\S+), 95 %\); output (\S+) ± (\S+) µm \(k = (\S+), 95 %\)$", strokes)
     assert m, strokes
-    close(m.group(1), run["stroke_um"]["input"], 2, "input stroke")
-    close(m.group(2), run["stroke_um"]["output"], 2, "output stroke")
+    for g, role in [(1, "input"), (4, "output")]:
+        b = u["stroke_um"][role]
+        dec = len(m.group(g + 1).split(".")[1])
+        close(m.group(g), b["value"], dec, f"{role} stroke")
+        close(m.group(g), run["stroke_um"][role], dec, f"{role} stroke is the report's")
+        close(m.group(g + 1), b["expanded"], dec, f"U of the {role} stroke")
+        close(m.group(g + 2), b["coverage_factor"], 2, f"k of the {role} stroke")
+    # The live trace: relative to the first point (its absolute readings stated), the
+    # whole session once it ended, y and z each in a panel of its own.
+    expect(page.locator("#trace-offset")).to_contain_text("Relative to the first captured point")
+    tr = page.evaluate("(() => { const t = window.__stagecal.trace; return {...t, shown: t.shown()}; })()")
+    assert tr["ended"] and tr["origin"] is not None, tr
+    offset = page.locator("#trace-offset").inner_text()
+    m = re.search(r"input (\S+) µm", offset)
+    close(m.group(1), tr["origin"]["input_um"], 3, "the stated offset")
+    assert tr["origin"]["input_um"] > 20, f"the offset is the absolute reading: {tr['origin']}"
+    # The page opened after the session began (at speed 20, some points in): the trace
+    # holds the later targets. Relative, it passes through the last point's input; drawn
+    # absolute it would be off by the offset (tens of µm).
+    inputs = [v for v in tr["input"] if v is not None]
+    last = run["points"][-1]["input_um"]
+    near = min(abs(v - last) for v in inputs)
+    assert near < 1, f"the trace is relative to the first point: nearest {near} µm from the last point's input {last}"
+    assert max(inputs) < run["stroke_um"]["input"] + 5, (max(inputs), run["stroke_um"])
+    assert tr["to_s"] - tr["from_s"] > 30, f"a session longer than 30 s: {tr}"
+    lo, hi = tr["shown"]
+    assert lo <= tr["from_s"] + 1e-9 and hi >= tr["to_s"] - 1e-9, f"the whole session is shown once it ended: {tr['shown']} of {tr['from_s']}..{tr['to_s']}"
+    assert tr["panels"] == {"trace": ["input", "x"], "trace-cross": ["y"], "trace-z": ["z"]}, tr["panels"]
     # The links of a finished session.
     links = page.locator("#links a").evaluate_all("els => els.map(e => e.getAttribute('href'))")
     assert f"/api/v1/sessions/{sid}" in links
@@ -141,6 +208,30 @@ def program_session(browser, d):
     errs.check("program_session")
     page.close()
     return sid
+
+
+def bidirectional_points(browser, d):
+    """Up and down points of a bidirectional run: two series of distinct markers, each
+    direction's points joined (the two branches)."""
+    status, v = d.call("POST", "/api/v1/sessions", {"kind": "program", "source": {"kind": "sim", "preset": "bidirectional-x", "speed": 200}})
+    assert status == 201, v
+    sid = v["id"]
+    v = d.wait_state(sid, ["finished"], timeout=180)
+    pts = v["report"]["runs"][0]["points"]
+    ups = sum(1 for p in pts if p["direction"] == "up")
+    downs = sum(1 for p in pts if p["direction"] == "down")
+    assert ups and downs, (ups, downs)
+    page = browser.new_page()
+    errs = ConsoleErrors(page)
+    page.goto(f"{d.url}/console/session.html?id={sid}")
+    expect(page.locator("body")).to_have_attribute("data-ended", "finished", timeout=TIMEOUT_MS)
+    expect(page.locator("#points tbody tr")).to_have_count(len(pts))
+    s = page.evaluate("window.__stagecal.pointSeries")
+    assert s == {"up": ups, "down": downs, "joined": True}, (s, ups, downs)
+    legend = page.locator("#points-chart .u-legend").inner_text()
+    assert "up (approach from below)" in legend and "down (approach from above)" in legend, legend
+    errs.check("bidirectional_points")
+    page.close()
 
 
 def focus_by_tab(page, selector, limit=40):
@@ -173,6 +264,9 @@ def interactive_keyboard(browser, d):
         page.keyboard.press("Enter")
         expect(page.locator("#points tbody tr")).to_have_count(n, timeout=TIMEOUT_MS)
         expect(page.locator("#next-step")).to_contain_text(f"Step {n + 1} of 32")
+        # One numbering for people: step n's command is "command n", its point row "n".
+        expect(page.locator("#command")).to_contain_text(f"command {n}: captured")
+        assert page.locator("#points tbody tr").nth(n - 1).locator("td").first.inner_text() == str(n)
     expect(page.locator("#plan-summary")).to_have_text("Plan: 32 targets, 29 left")
     focus_by_tab(page, "#stop")
     page.keyboard.press("Enter")
@@ -246,7 +340,8 @@ def auth(browser, binary, work):
 def main():
     binary, work = sys.argv[1], sys.argv[2]
     tests = [("bad_form_value", bad_form_value), ("program_session", program_session),
-             ("interactive_keyboard", interactive_keyboard), ("restart", restart)]
+             ("interactive_keyboard", interactive_keyboard), ("restart", restart),
+             ("bidirectional_points", bidirectional_points)]
     only = os.environ.get("CONSOLE_ONLY")
     failed = []
     with sync_playwright() as pw:

@@ -74,30 +74,100 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
     );
 
     // 422: well-formed, but not a session this daemon can run.
+    // Each with the field its `error.field` names (a form places the message there).
     let bad_sources = [
-        json!({"source": {"kind": "sim", "preset": "paper-z"}}),
-        json!({"source": {"kind": "sim", "speed": 0}}),
-        json!({"source": {"kind": "sim", "speed": -1}}),
-        json!({"source": {"kind": "sim", "speed": 1e9}}),
-        json!({"source": {"kind": "sim", "speed": "fast"}}),
-        json!({"source": {"kind": "sim", "seed": -3}}),
-        json!({"source": {"kind": "sim"}, "record": "yes"}),
-        json!({"source": {"kind": "sim", "colour": "red"}}),
-        json!({"source": {"kind": "sim"}, "colour": "red"}),
-        json!({"source": {"kind": "daq"}}),
-        json!({"source": {"kind": "sim", "sample_rate_hz": 10}}),
-        json!({"source": {"kind": "sim", "targets_um": []}}),
-        json!({"kind": "batch", "source": {"kind": "sim"}}),
-        json!({"record": true}),
-        json!([1, 2, 3]),
-        json!({"kind": 1, "source": {"kind": "sim"}}),
-        json!({"source": {"kind": "sim", "axis": 1}}),
+        (
+            json!({"source": {"kind": "sim", "preset": "paper-z"}}),
+            Some("source.preset"),
+        ),
+        (
+            json!({"source": {"kind": "sim", "speed": 0}}),
+            Some("source.speed"),
+        ),
+        (
+            json!({"source": {"kind": "sim", "speed": -1}}),
+            Some("source.speed"),
+        ),
+        (
+            json!({"source": {"kind": "sim", "speed": 1e9}}),
+            Some("source.speed"),
+        ),
+        (
+            json!({"source": {"kind": "sim", "speed": "fast"}}),
+            Some("source.speed"),
+        ),
+        (
+            json!({"source": {"kind": "sim", "seed": -3}}),
+            Some("source.seed"),
+        ),
+        (
+            json!({"source": {"kind": "sim", "seed": 1.5}}),
+            Some("source.seed"),
+        ),
+        (
+            json!({"source": {"kind": "sim"}, "record": "yes"}),
+            Some("record"),
+        ),
+        (
+            json!({"source": {"kind": "sim", "colour": "red"}}),
+            Some("source.colour"),
+        ),
+        (
+            json!({"source": {"kind": "sim"}, "colour": "red"}),
+            Some("colour"),
+        ),
+        (json!({"source": {"kind": "daq"}}), Some("source.kind")),
+        (
+            json!({"source": {"kind": "sim", "sample_rate_hz": 10}}),
+            Some("source.sample_rate_hz"),
+        ),
+        (
+            json!({"source": {"kind": "sim", "hold_s": 0}}),
+            Some("source.hold_s"),
+        ),
+        (
+            json!({"source": {"kind": "sim", "targets_um": []}}),
+            Some("source.targets_um"),
+        ),
+        (
+            json!({"source": {"kind": "sim", "targets_um": [1e6]}}),
+            Some("source.targets_um"),
+        ),
+        (
+            json!({"source": {"kind": "sim", "targets_um": [10, "x"]}}),
+            Some("source.targets_um[1]"),
+        ),
+        (
+            json!({"kind": "batch", "source": {"kind": "sim"}}),
+            Some("kind"),
+        ),
+        (json!({"record": true}), Some("source")),
+        (json!({"source": {}}), Some("source.kind")),
+        (json!([1, 2, 3]), None),
+        (json!({"kind": 1, "source": {"kind": "sim"}}), Some("kind")),
+        (
+            json!({"source": {"kind": "sim", "axis": 1}}),
+            Some("source.axis"),
+        ),
+        (
+            json!({"kind": "interactive", "source": {"kind": "stream"}}),
+            Some("kind"),
+        ),
+        (
+            json!({"source": {"kind": "stream", "seed": 1}}),
+            Some("source.seed"),
+        ),
     ];
-    for b in &bad_sources {
-        assert_error(
+    for (b, field) in &bad_sources {
+        let msg = assert_error_field(
             &post(addr, "/api/v1/sessions", b).await,
             422,
+            *field,
             &b.to_string(),
+        );
+        assert!(
+            !msg.contains("expected u64") && !msg.contains("expected f64"),
+            "{b}: in the API's words, not serde's type names: {msg}"
         );
     }
     assert_eq!(
@@ -125,24 +195,28 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
     assert_error(&r, 409, "more sessions than max_sessions");
     // Commands of the wrong shape or axis to the interactive session.
     let url = format!("/api/v1/sessions/{inter}/commands");
-    for (body, status) in [
-        (json!({"axis": "y", "target_deg": 10}), 422),
-        (json!({"axis": "q", "target_deg": 10}), 422),
-        (json!({"axis": 0, "target_deg": 10}), 422),
-        (json!({"axis": "x", "target_deg": 10, "direction": 1}), 422),
-        (json!({"axis": "x", "target_deg": "ten"}), 422),
-        (json!({"axis": "x", "target_deg": 1e6}), 422),
+    for (body, field) in [
+        (json!({"axis": "y", "target_deg": 10}), "axis"),
+        (json!({"axis": "q", "target_deg": 10}), "axis"),
+        (json!({"axis": 0, "target_deg": 10}), "axis"),
+        (
+            json!({"axis": "x", "target_deg": 10, "direction": 1}),
+            "direction",
+        ),
+        (json!({"axis": "x", "target_deg": "ten"}), "target_deg"),
+        (json!({"axis": "x", "target_deg": 1e6}), "target_deg"),
         (
             json!({"axis": "x", "target_deg": 10, "direction": "sideways"}),
-            422,
+            "direction",
         ),
-        (json!({"axis": "x", "target_deg": 10, "speed": 3}), 422),
-        (json!({"axis": "x"}), 422),
+        (json!({"axis": "x", "target_deg": 10, "speed": 3}), "speed"),
+        (json!({"axis": "x"}), "target_deg"),
     ] {
-        assert_error(&post(addr, &url, &body).await, status, &body.to_string());
+        let r = post(addr, &url, &body).await;
+        assert_error_field(&r, 422, Some(field), &body.to_string());
     }
     let r = request(addr, "POST", &url, &[], Some(b"{]")).await;
-    assert_error(&r, 400, "malformed command");
+    assert_error_field(&r, 400, None, "malformed command");
     assert_error(&post_empty(addr, &url).await, 400, "empty command");
     // Following a session that is not running in this daemon: 409 (stored, not live)
     // is covered by the restart test of daemon_process; here a live one streams.

@@ -74,30 +74,54 @@ async fn a_report_request_makes_the_report_of_the_date_it_names() {
 
     // Refused, naming the field: nothing is written.
     let before = std::fs::read_dir(&cfg.nightly.out_dir).unwrap().count();
-    for (body, status, names) in [
-        (json!({"date": "2026-12-32"}), 400, "date = \"2026-12-32\""),
-        (json!({"date": "15.12.2026"}), 400, "date = \"15.12.2026\""),
-        (json!({"date": 20261215}), 400, "date = 20261215"),
-        (json!({"period": "week"}), 400, "period = \"week\""),
-        (json!({"day": "2026-12-15"}), 400, "unknown field \"day\""),
-        (json!(["2026-12-15"]), 400, "must be a JSON object"),
-        (json!({"date": "2200-01-01"}), 422, "after today"),
+    let date = Some("date");
+    for (body, status, names, field) in [
+        (
+            json!({"date": "2026-12-32"}),
+            400,
+            "date = \"2026-12-32\"",
+            date,
+        ),
+        (
+            json!({"date": "15.12.2026"}),
+            400,
+            "date = \"15.12.2026\"",
+            date,
+        ),
+        (json!({"date": 20261215}), 400, "date = 20261215", date),
+        (
+            json!({"period": "week"}),
+            400,
+            "period = \"week\"",
+            Some("period"),
+        ),
+        (
+            json!({"day": "2026-12-15"}),
+            400,
+            "unknown field \"day\"",
+            Some("day"),
+        ),
+        (json!(["2026-12-15"]), 400, "must be a JSON object", None),
+        (json!({"date": "2200-01-01"}), 422, "after today", date),
         (
             json!({"date": "2999-01-01"}),
             422,
             "from 1970-01-02 to 2262-04-10",
+            date,
         ),
         (
             json!({"date": "1600-01-01"}),
             422,
             "from 1970-01-02 to 2262-04-10",
+            date,
         ),
     ] {
-        let msg = assert_error(&make(body.clone()).await, status, &body.to_string());
+        let r = make(body.clone()).await;
+        let msg = assert_error_field(&r, status, field, &body.to_string());
         assert!(msg.contains(names), "{body}: {msg}");
     }
     let r = request(addr, "POST", "/api/v1/reports", &[], Some(b"{\"date\":")).await;
-    assert_error(&r, 400, "truncated JSON");
+    assert_error_field(&r, 400, None, "truncated JSON");
     assert_eq!(
         std::fs::read_dir(&cfg.nightly.out_dir).unwrap().count(),
         before,

@@ -169,13 +169,14 @@ impl App {
             return self.create_stream(req);
         }
         if src.kind != "sim" {
-            return Err(SessionError::Invalid(format!(
+            return Err(SessionError::invalid_field("source.kind", format!(
                 "source.kind {:?} is not available: this daemon has the simulated NI USB-4432 (\"sim\") and external producers (\"stream\")",
                 src.kind
             )));
         }
-        let mut config = SimConfig::preset(&src.preset)
-            .map_err(|e| SessionError::Invalid(format!("source.preset: {e}")))?;
+        let mut config = SimConfig::preset(&src.preset).map_err(|e| {
+            SessionError::invalid_field("source.preset", format!("source.preset: {e}"))
+        })?;
         check_source(src, &config)?;
         if let Some(s) = src.seed {
             config.seed = s;
@@ -203,14 +204,14 @@ impl App {
         config.session.session_id = id.clone();
         config
             .validate()
-            .map_err(|e| SessionError::Invalid(format!("source: {e}")))?;
+            .map_err(|e| SessionError::invalid(format!("source: {e}")))?;
         let axis = config.program.axis;
         let bounds = Bounds::of(&config);
         let sim = match req.kind {
             Kind::Program => Simulation::new(config),
             Kind::Interactive => Simulation::interactive(config),
         }
-        .map_err(|e| SessionError::Invalid(format!("source: {e}")))?;
+        .map_err(|e| SessionError::invalid(format!("source: {e}")))?;
         let planned = match req.kind {
             Kind::Program => Some(sim.commands().count() as u64),
             Kind::Interactive => None,
@@ -514,14 +515,17 @@ impl App {
             )));
         }
         if cmd.axis != e.axis {
-            return Err(SessionError::Invalid(format!(
+            return Err(SessionError::invalid_field(
+                "axis",
+                format!(
                 "axis {} is not this session's axis ({}); the twin drives one screw per session",
                 cmd.axis, e.axis
-            )));
+            ),
+            ));
         }
         e.bounds
             .check_deg("target_deg", cmd.target_deg)
-            .map_err(|err| SessionError::Invalid(err.to_string()))?;
+            .map_err(|err| SessionError::invalid_field("target_deg", err.to_string()))?;
         let (tx, rx) = tokio::sync::oneshot::channel();
         e.control
             .try_send(Control::Command {

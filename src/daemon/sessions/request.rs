@@ -130,12 +130,35 @@ pub enum SessionError {
     /// 409.
     #[error("{0}")]
     Conflict(String),
-    /// 422.
-    #[error("{0}")]
-    Invalid(String),
+    /// 422; `field` names the request field at fault (`source.speed`), when one is.
+    #[error("{message}")]
+    Invalid {
+        /// The field, as a dotted path in the request body.
+        field: Option<String>,
+        /// What is wrong, for people.
+        message: String,
+    },
     /// 500.
     #[error("{0}")]
     Internal(String),
+}
+
+impl SessionError {
+    /// A 422 about no one field.
+    pub fn invalid(message: impl Into<String>) -> Self {
+        SessionError::Invalid {
+            field: None,
+            message: message.into(),
+        }
+    }
+
+    /// A 422 about the request field `field` (a dotted path: `source.speed`).
+    pub fn invalid_field(field: impl Into<String>, message: impl Into<String>) -> Self {
+        SessionError::Invalid {
+            field: Some(field.into()),
+            message: message.into(),
+        }
+    }
 }
 
 /// The ranges of a session request's numeric fields (`deploy/openapi.json` documents
@@ -146,10 +169,13 @@ pub(super) fn check_source(src: &SourceSpec, preset: &SimConfig) -> Result<(), S
         if v.is_finite() && v >= lo && v <= hi {
             Ok(())
         } else {
-            Err(SessionError::Invalid(format!(
-                "{field} = {}: must be from {lo} to {hi}{unit}",
-                crate::model::Shown(v)
-            )))
+            Err(SessionError::invalid_field(
+                field,
+                format!(
+                    "{field} = {}: must be from {lo} to {hi}{unit}",
+                    crate::model::Shown(v)
+                ),
+            ))
         }
     };
     range("source.speed", src.speed, live::SPEED, " (times real time)")?;
@@ -166,14 +192,15 @@ pub(super) fn check_source(src: &SourceSpec, preset: &SimConfig) -> Result<(), S
     }
     if let Some(t) = &src.targets_um {
         if t.is_empty() {
-            return Err(SessionError::Invalid(
-                "source.targets_um is empty: give 1 to 1000 input targets, µm".into(),
+            return Err(SessionError::invalid_field(
+                "source.targets_um",
+                "source.targets_um is empty: give 1 to 1000 input targets, µm",
             ));
         }
         let axis = src.axis.unwrap_or(preset.program.axis);
         Bounds::for_axis(preset, axis)
             .check_targets("source.targets_um", t)
-            .map_err(|e| SessionError::Invalid(e.to_string()))?;
+            .map_err(|e| SessionError::invalid_field("source.targets_um", e.to_string()))?;
     }
     Ok(())
 }

@@ -19,8 +19,9 @@ use std::sync::Arc;
 /// header sets all of them.
 fn check_stream(req: &CreateSession) -> Result<(), SessionError> {
     if req.kind != Kind::Program {
-        return Err(SessionError::Invalid(
-            "kind = \"interactive\" does not apply to a stream source: its commands are the producer's /screw/command messages; leave kind out (or \"program\")".into(),
+        return Err(SessionError::invalid_field(
+            "kind",
+            "kind = \"interactive\" does not apply to a stream source: its commands are the producer's /screw/command messages; leave kind out (or \"program\")",
         ));
     }
     let src = &req.source;
@@ -34,7 +35,7 @@ fn check_stream(req: &CreateSession) -> Result<(), SessionError> {
         ("speed", src.speed != 1.0),
     ];
     if let Some((field, _)) = given.iter().find(|(_, g)| *g) {
-        return Err(SessionError::Invalid(format!(
+        return Err(SessionError::invalid_field(format!("source.{field}"), format!(
             "source.{field} does not apply to a stream source: the producer's /session header and its pace set it; send {{\"kind\": \"stream\"}} only"
         )));
     }

@@ -13,7 +13,11 @@
   const params = new URLSearchParams(location.search);
   const id = params.get("id");
   const recording = params.get("recording");
-  const TRACE_EVENTS = 600; // 30 s at the default 20 Hz
+  // While a session runs the trace follows its last 30 s of data; once it ended it
+  // shows all of it. Past TRACE_MAX events every other one is dropped (the whole span
+  // stays, at half the resolution): a session of hours stays a few MB.
+  const TRACE_FOLLOW_S = 30;
+  const TRACE_MAX = 100000;
   // Okabe-Ito colours (readable with the common colour-vision deficiencies), and a
   // dash pattern per series so that colour is never the only cue.
   const COLOURS = { input: "#000000", x: "#D55E00", y: "#0072B2", z: "#009E73", line: "#CC79A7" };
@@ -34,12 +38,25 @@
   // the epoch), and the count of preview events.
   window.__stagecal = { points: [], previews: 0 };
 
+  // The trace as received (absolute, µm); drawn relative to `origin` (the run's first
+  // point, from the preview events), or before the first point to the first reading.
   const trace = { t: [], input: [], x: [], y: [], z: [] };
-  let traceChart = null;
+  const traceRef = { origin: null, first: null };
+  // Three panels, each on its own scale: the input with the run's output, the other
+  // platform axis, z (y and z sit at the same stand-off and would hide each other).
+  const traceCharts = {};
   let pointsChart = null;
+  const linear = uPlot.paths.linear();
 
   function $(i) {
     return document.getElementById(i);
+  }
+
+  // A command's number as people read it: the first is 1, as the steps ("Step 1 of
+  // 32"), the points table and the daemon's warnings count; the wire's command_id
+  // counts from 0.
+  function commandNo(commandId) {
+    return commandId + 1;
   }
 
   function setConnection(text) {
@@ -63,30 +80,46 @@
     return Math.max(320, Math.min(node.clientWidth || 560, 900) - 8);
   }
 
+  // The trace panels of the run's axis: [panel id, the roles it draws].
+  function tracePanels() {
+    const other = axis() === "y" ? "x" : "y";
+    const out = axis() === "y" ? "y" : "x";
+    return [
+      ["trace", ["input", out]],
+      ["trace-cross", [other]],
+      ["trace-z", ["z"]],
+    ];
+  }
+
   function makeTrace() {
-    const node = $("trace");
-    const dash = [[], [10, 4], [2, 3], [8, 3, 2, 3]];
-    const names = ["input", "x", "y", "z"];
-    traceChart = new uPlot(
-      {
-        width: chartWidth(node),
-        height: 260,
-        scales: { x: { time: false } },
-        axes: [{ label: "data time (s)" }, { label: "µm" }],
-        series: [{ label: "t (s)" }].concat(
-          names.map((n, i) => ({
-            label: n === "input" ? "input (µm)" : n + " (µm)",
-            stroke: COLOURS[n],
-            width: 1.5,
-            dash: dash[i],
-            points: { show: false },
-          }))
+    const dash = { input: [], x: [10, 4], y: [2, 3], z: [8, 3, 2, 3] };
+    for (const [node, roles] of tracePanels()) {
+      const el = $(node);
+      traceCharts[node] = {
+        roles,
+        chart: new uPlot(
+          {
+            width: chartWidth(el),
+            height: node === "trace" ? 220 : 130,
+            scales: { x: { time: false } },
+            cursor: { sync: { key: "trace" } },
+            axes: [{ label: "data time (s)" }, { label: "µm, relative" }],
+            series: [{ label: "t (s)" }].concat(
+              roles.map((n) => ({
+                label: n === "input" ? "input (µm)" : n + " (µm)",
+                stroke: COLOURS[n],
+                width: 1.5,
+                dash: dash[n],
+                points: { show: false },
+              }))
+            ),
+            legend: { live: false },
+          },
+          [[]].concat(roles.map(() => [])),
+          el
         ),
-        legend: { live: false },
-      },
-      [[], [], [], [], []],
-      node
-    );
+      };
+    }
   }
 
   function makePoints() {
@@ -99,12 +132,25 @@
         axes: [{ label: "input (µm)" }, { label: "output (µm)" }],
         series: [
           { label: "input (µm)" },
+          // Up and down approaches: filled and hollow markers of two colours, each
+          // direction's points joined in input order when the run has both (the two
+          // branches of a bidirectional run), scattered when it has one.
           {
-            label: "captured point",
+            label: "up (approach from below)",
             stroke: COLOURS.x,
-            width: 0,
+            width: 1,
+            spanGaps: true,
             paths: () => null,
-            points: { show: true, size: 8, stroke: COLOURS.x, fill: "#ffffff", width: 2 },
+            points: { show: true, size: 8, stroke: COLOURS.x, fill: COLOURS.x, width: 2 },
+          },
+          {
+            label: "down (approach from above)",
+            stroke: COLOURS.y,
+            width: 1,
+            dash: [4, 3],
+            spanGaps: true,
+            paths: () => null,
+            points: { show: true, size: 10, stroke: COLOURS.y, fill: "#ffffff", width: 2 },
           },
           {
             label: "least-squares line",
@@ -117,7 +163,7 @@
         ],
         legend: { live: false },
       },
-      [[], [], []],
+      [[], [], [], []],
       node
     );
   }
@@ -131,14 +177,19 @@
     const key = outputKey();
     const pts = state.points.slice().sort((a, b) => a.input_um - b.input_um);
     const xs = pts.map((p) => p.input_um);
-    const ys = pts.map((p) => p[key]);
+    const up = pts.map((p) => (p.direction === "down" ? null : p[key]));
+    const down = pts.map((p) => (p.direction === "down" ? p[key] : null));
+    const both = up.some((v) => v !== null) && down.some((v) => v !== null);
+    const series = pointsChart.series;
+    for (const i of [1, 2]) series[i].paths = both ? linear : () => null;
     const ratio = run() && run().stats_ratio;
     const line = xs.map(() => null);
     if (ratio && typeof ratio.slope === "number" && xs.length >= 2) {
       line[0] = ratio.intercept_um + ratio.slope * xs[0];
       line[xs.length - 1] = ratio.intercept_um + ratio.slope * xs[xs.length - 1];
     }
-    pointsChart.setData([xs, ys, line]);
+    pointsChart.setData([xs, up, down, line]);
+    window.__stagecal.pointSeries = { up: up.filter((v) => v !== null).length, down: down.filter((v) => v !== null).length, joined: both };
     const label =
       xs.length === 0
         ? "captured points: none yet"
@@ -151,20 +202,66 @@
 
   let traceDirty = false;
   let lastTraceLabel = 0;
+  // The zero the trace is drawn on: the first point's readings once there is one,
+  // else the first reading of the trace.
+  function traceZero() {
+    return traceRef.origin || traceRef.first || {};
+  }
+
+  // The trace of `role` relative to the zero (null where it has no value).
+  function relative(role) {
+    const z = traceZero()[role + "_um"];
+    const zero = typeof z === "number" ? z : null;
+    return trace[role].map((v) => (v === null || zero === null ? null : v - zero));
+  }
+
+  function renderOffset() {
+    const z = traceZero();
+    const v = (k) => num(z[k + "_um"], 3);
+    const readings = `input ${v("input")} µm, x ${v("x")} µm, y ${v("y")} µm, z ${v("z")} µm`;
+    $("trace-offset").textContent = traceRef.origin
+      ? `Relative to the first captured point, as the points and tables are; its absolute readings: ${readings}.`
+      : traceRef.first
+        ? `No point captured yet: relative to the first reading (absolute ${readings}); once the first point is captured, relative to it.`
+        : "";
+  }
+
   function drawTrace() {
     traceDirty = false;
-    if (!traceChart) return;
-    traceChart.setData([trace.t, trace.input, trace.x, trace.y, trace.z]);
+    if (!trace.t.length) return;
+    if (!Object.keys(traceCharts).length) makeTrace();
+    const n = trace.t.length;
+    // Running: the last TRACE_FOLLOW_S s; ended: the whole session.
+    const span = state.ended ? null : { min: Math.max(trace.t[0], trace.t[n - 1] - TRACE_FOLLOW_S), max: trace.t[n - 1] };
+    const rel = { input: relative("input"), x: relative("x"), y: relative("y"), z: relative("z") };
+    for (const { roles, chart } of Object.values(traceCharts)) {
+      chart.batch(() => {
+        chart.setData([trace.t].concat(roles.map((r) => rel[r])), !span);
+        if (span && span.max > span.min) chart.setScale("x", span);
+      });
+    }
+    renderOffset();
     const now = Date.now();
-    if (now - lastTraceLabel > 1000 && trace.t.length) {
+    if (now - lastTraceLabel > 1000 || state.ended) {
       lastTraceLabel = now;
-      const i = trace.t.length - 1;
-      const v = (a) => (a[i] === null ? "-" : num(a[i], 2));
+      const i = n - 1;
+      const v = (r) => (rel[r][i] === null ? "-" : num(rel[r][i], 2));
       $("trace").setAttribute(
         "aria-label",
-        `live trace at ${num(trace.t[i], 1)} s: input ${v(trace.input)} µm, x ${v(trace.x)}, y ${v(trace.y)}, z ${v(trace.z)} µm`
+        `trace at ${num(trace.t[i], 1)} s, relative: input ${v("input")} µm, x ${v("x")}, y ${v("y")}, z ${v("z")} µm`
       );
     }
+    const main = traceCharts.trace.chart;
+    window.__stagecal.trace = {
+      events: n,
+      from_s: trace.t[0],
+      to_s: trace.t[n - 1],
+      origin: traceRef.origin,
+      ended: state.ended,
+      shown: () => [main.scales.x.min, main.scales.x.max],
+      panels: Object.fromEntries(Object.entries(traceCharts).map(([k, c]) => [k, c.roles])),
+      input: rel.input.slice(),
+    };
   }
 
   // ---------------------------------------------------------------- rendering
@@ -226,6 +323,19 @@
     return /^-0\.?0*$/.test(s) ? s.slice(1) : s;
   }
 
+  // A value with its expanded uncertainty, both to U's second significant digit:
+  // "0.24710 ± 0.00035". Null when the budget has no finite U.
+  function withU(b, unit) {
+    if (!b || typeof b.expanded !== "number" || !isFinite(b.expanded) || typeof b.value !== "number") return null;
+    const d = b.expanded > 0 ? Math.min(9, Math.max(0, 1 - Math.floor(Math.log10(b.expanded)))) : 5;
+    return `${tnum(b.value, d)} ± ${tnum(b.expanded, d)}${unit}`;
+  }
+
+  // The budget's coverage: "k = 2.03, 95 %" (U = k · u_c at a 95 % coverage probability).
+  function coverage(b) {
+    return `k = ${num(b.coverage_factor, 2)}, 95 %`;
+  }
+
   function renderResults() {
     const ru = run();
     const summary = $("summary");
@@ -241,18 +351,35 @@
     const s = ru.stroke_um || {};
     const ci = r.slope_ci95;
     const cc = ru.cross_coupling_percent || {};
+    // The headline is the GUM expanded uncertainty U of the budget (every input
+    // quantity, the instruments' errors included); the regression CI counts the
+    // scatter about the line alone, and is shown second, by its name.
+    const un = ru.uncertainty || {};
+    const ub = un.ratio;
+    const us = un.stroke_um || {};
+    const strokeU = (k) => {
+      const b = us[k];
+      const t = withU(b, " µm");
+      return t ? `${t} (${coverage(b)})` : `${tnum(s[k], 2)} µm (U not available)`;
+    };
     const items = [
       ["Points", String(ru.points.length)],
       [
-        "Reduction ratio (least squares)",
-        typeof r.slope === "number"
-          ? `${tnum(r.slope, 5)}` + (ci ? ` (95 % CI ${tnum(ci[0], 5)} to ${tnum(ci[1], 5)})` : " (CI needs 3 points)")
-          : "needs 2 points",
+        "Reduction ratio",
+        withU(ub, "")
+          ? `${withU(ub, "")} (${coverage(ub)})`
+          : typeof r.slope === "number"
+            ? `${tnum(r.slope, 5)} (U needs 3 points)`
+            : "needs 2 points",
+      ],
+      [
+        "Regression CI of the slope",
+        ci ? `95 % CI ${tnum(ci[0], 5)} to ${tnum(ci[1], 5)} (the scatter about the line alone; the interval to quote is ± U above)` : "needs 3 points",
       ],
       ["Intercept", typeof r.intercept_um === "number" ? tnum(r.intercept_um, 3) + " µm" : "-"],
       ["R²", tnum(r.r_squared, 6)],
       ["Endpoint ratio", tnum(r.endpoint, 5)],
-      ["Strokes", `input ${tnum(s.input, 2)} µm, output ${tnum(s.output, 2)} µm`],
+      ["Strokes", `input ${strokeU("input")}; output ${strokeU("output")}`],
       [
         "Cross-coupling",
         Object.keys(cc)
@@ -393,7 +520,7 @@
     if (r.status === 202) {
       state.posted = done + 1;
       state.lastCommand = r.body.command.command_id;
-      setCommand("moving", `command ${r.body.command.command_id}: to ${num(next.target_deg, 1)}°, posted`);
+      setCommand("moving", `command ${commandNo(r.body.command.command_id)}: to ${num(next.target_deg, 1)}°, posted`);
     } else {
       $("post-error").textContent = message(r);
       $("post-error").hidden = false;
@@ -425,13 +552,13 @@
     const cap = state.cfg.capture;
     if (!a) return; // between commands: the last captured/dropped message stays
     state.lastCommand = a.command_id;
-    if (a.phase === "moving") setCommand("moving", `command ${a.command_id}: moving`);
+    if (a.phase === "moving") setCommand("moving", `command ${commandNo(a.command_id)}: moving`);
     else if (a.phase === "settling")
-      setCommand("settling", `command ${a.command_id}: settling (output within a band of at least ${cap.band_um} µm for ${cap.dwell_s} s)`);
+      setCommand("settling", `command ${commandNo(a.command_id)}: settling (output within a band of at least ${cap.band_um} µm for ${cap.dwell_s} s)`);
     else
       setCommand(
         "capturing",
-        `command ${a.command_id}: capturing, window ${Math.round(100 * a.window_fraction)} % of ${cap.window_s} s (band ${num(a.band_um, 3)} µm)`,
+        `command ${commandNo(a.command_id)}: capturing, window ${Math.round(100 * a.window_fraction)} % of ${cap.window_s} s (band ${num(a.band_um, 3)} µm)`,
         a.window_fraction
       );
   }
@@ -441,12 +568,14 @@
   function onPreview(d) {
     window.__stagecal.previews++;
     const p = d.preview;
+    if (!traceRef.first) traceRef.first = p;
+    if (d.origin_um) traceRef.origin = d.origin_um;
     trace.t.push(d.t_s);
     trace.input.push(p.input_um ?? null);
     trace.x.push(p.x_um ?? null);
     trace.y.push(p.y_um ?? null);
     trace.z.push(p.z_um ?? null);
-    if (trace.t.length > TRACE_EVENTS) for (const k of Object.keys(trace)) trace[k].shift();
+    if (trace.t.length > TRACE_MAX) for (const k of Object.keys(trace)) trace[k] = trace[k].filter((_, i) => i % 2 === 0);
     if (!traceDirty) {
       traceDirty = true;
       requestAnimationFrame(drawTrace);
@@ -461,7 +590,7 @@
     renderPointsTable();
     renderHeader();
     renderNext();
-    setCommand("captured", `command ${d.point.command_id}: captured at input ${num(d.point.input_um, 3)} µm`);
+    setCommand("captured", `command ${commandNo(d.point.command_id)}: captured at input ${num(d.point.input_um, 3)} µm`);
     const n = state.points.length;
     requestAnimationFrame(() => window.__stagecal.points.push({ n, recv, shown: Date.now() }));
     refresh(); // the report: table, ratio, strokes
@@ -598,6 +727,7 @@
     state.ended = true;
     // Opened after the end: no trace was seen, so none is shown.
     if (!trace.t.length) $("trace-fig").hidden = true;
+    else drawTrace();
     await refresh();
     $("command-card").hidden = true;
     $("next-card").hidden = true;
@@ -617,7 +747,6 @@
 
   async function main() {
     state.cfg = await getConfig();
-    makeTrace();
     makePoints();
     $("stop").addEventListener("click", stop);
     $("print").addEventListener("click", () => window.print());

@@ -1,11 +1,16 @@
-// The sessions page: the new-session form (the daemon's validation errors shown next
-// to the field they name), the sessions, recordings and nightly reports.
+// The sessions page: the new-session form (its values checked here before anything is
+// sent; what the daemon still refuses is shown next to the field its `error.field`
+// names), the sessions, recordings and nightly reports.
 "use strict";
 
 (() => {
   const { api, message, el, time, axisOf, pointsOf, getConfig } = SC;
   const FIELDS = ["kind", "preset", "axis", "seed", "speed", "record"];
+  // The largest seed a page sends exactly: a JSON number past 2^53 - 1 reaches the
+  // daemon as another integer than the one typed.
+  const SEED_MAX = Number.MAX_SAFE_INTEGER;
   let presets = [];
+  let speedRange = { min: 0.1, max: 1000 };
 
   function clearErrors() {
     for (const f of ["form", ...FIELDS]) {
@@ -16,30 +21,46 @@
     for (const i of document.querySelectorAll("[aria-invalid]")) i.removeAttribute("aria-invalid");
   }
 
-  // The field a daemon message names: "source.speed = 0: ..." -> speed.
-  function fieldOf(msg) {
-    const m = /^(?:request body: )?(?:source\.)?([a-z_]+)\b/.exec(msg);
-    return m && FIELDS.includes(m[1]) && /^(?:source\.)?[a-z_]+( =|:)/.test(msg) ? m[1] : null;
+  // The form field of a daemon error's `field` (a path in the request body:
+  // "source.speed" -> speed, "kind" -> kind); null for one the form has no input for.
+  function formField(path) {
+    if (typeof path !== "string") return null;
+    const name = path.replace(/^source\./, "");
+    return FIELDS.includes(name) ? name : null;
   }
 
-  function showError(field, msg) {
+  function showError(field, msg, focus) {
     const p = document.getElementById("err-" + (field || "form"));
     p.textContent = msg;
     p.hidden = false;
     const input = field && document.querySelector(`#new-session [name="${field}"]`);
     if (input) {
       input.setAttribute("aria-invalid", "true");
-      input.focus();
+      if (focus) input.focus();
     }
   }
 
-  // A typed number as JSON: the number, or the text as typed (the daemon then says
-  // what is wrong with it); empty: absent.
-  function numberOrText(v) {
+  // The typed seed: absent when empty, else a whole number 0 to SEED_MAX, or the
+  // sentence that says why not.
+  function checkSeed(v) {
     const t = v.trim();
-    if (t === "") return undefined;
+    if (t === "") return { value: undefined };
+    const why = `seed "${t}" is not a whole number from 0 to ${SEED_MAX}: leave it empty for the preset's seed`;
+    if (!/^[0-9]+$/.test(t)) return { error: why };
     const n = Number(t);
-    return Number.isFinite(n) ? n : t;
+    return Number.isSafeInteger(n) ? { value: n } : { error: why };
+  }
+
+  // The typed speed: absent when empty (the daemon's 1, real time), else a number in
+  // the daemon's range (config.json), or the sentence that says why not.
+  function checkSpeed(v) {
+    const t = v.trim();
+    const range = `from ${speedRange.min} to ${speedRange.max} (times real time)`;
+    if (t === "") return { value: undefined };
+    const n = /^[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?$/.test(t) ? Number(t) : NaN;
+    if (!Number.isFinite(n)) return { error: `speed "${t}" is not a number: give the pace ${range}` };
+    if (n < speedRange.min || n > speedRange.max) return { error: `speed = ${t}: must be ${range}` };
+    return { value: n };
   }
 
   async function submit(e) {
@@ -47,17 +68,16 @@
     clearErrors();
     const f = e.target;
     const source = { kind: "sim", preset: f.preset.value };
-    const speed = numberOrText(f.speed.value);
-    const seed = numberOrText(f.seed.value);
-    const typed = [];
-    if (speed !== undefined) {
-      source.speed = speed;
-      if (typeof speed === "string") typed.push("speed");
+    const checked = { seed: checkSeed(f.seed.value), speed: checkSpeed(f.speed.value) };
+    const bad = Object.keys(checked).filter((k) => checked[k].error);
+    if (bad.length) {
+      // Nothing is sent: each message next to its field, the first one focused.
+      const order = FIELDS.filter((k) => bad.includes(k));
+      order.forEach((k, i) => showError(k, checked[k].error, i === 0));
+      return;
     }
-    if (seed !== undefined) {
-      source.seed = seed;
-      if (typeof seed === "string") typed.push("seed");
-    }
+    if (checked.speed.value !== undefined) source.speed = checked.speed.value;
+    if (checked.seed.value !== undefined) source.seed = checked.seed.value;
     if (f.axis.value) source.axis = f.axis.value;
     const body = { kind: f.kind.value, source, record: f.record.checked };
     const button = document.getElementById("start");
@@ -68,14 +88,10 @@
         location.href = "/console/session.html?id=" + encodeURIComponent(r.body.id);
         return;
       }
-      const msg = message(r);
-      // A message that names no field (a JSON type error) belongs to the one field
-      // sent as text, if there is one.
-      let field = fieldOf(msg);
-      if (!field && typed.length === 1 && r.status === 422) field = typed[0];
-      showError(field, msg);
+      const field = r.body && r.body.error ? formField(r.body.error.field) : null;
+      showError(field, message(r), true);
     } catch (err) {
-      showError(null, "the daemon did not answer: " + err.message);
+      showError(null, "the daemon did not answer: " + err.message, false);
     } finally {
       button.disabled = false;
     }
@@ -185,6 +201,7 @@
   async function main() {
     const cfg = await getConfig();
     presets = cfg.presets;
+    if (cfg.speed) speedRange = cfg.speed;
     document.getElementById("daemon-meta").textContent = "stagecal " + cfg.version;
     const sel = document.getElementById("f-preset");
     sel.replaceChildren(
