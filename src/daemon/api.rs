@@ -97,6 +97,7 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
             post(stop_session).route_layer(auth.clone()),
         )
         .route("/api/v1/recordings", get(list_recordings))
+        .route("/api/v1/recordings/{name}", get(recording_file))
         .route("/api/v1/recordings/{name}/report", get(recording_report))
         .route(
             "/api/v1/reports",
@@ -470,7 +471,9 @@ async fn post_stream(
     super::stream::serve(State(app), Path(id), body).await
 }
 
-/// A recording name is a bare file name ending in `.mcap` (no separators, no `..`).
+/// A recording name is a bare file name ending in `.mcap` (no separators, no `..`), of
+/// a regular file directly in the recordings directory: a symbolic link there is not
+/// one (it could name a file anywhere), nor is a directory.
 fn recording_path(app: &App, name: &str) -> ApiResult<std::path::PathBuf> {
     let ok = name.ends_with(".mcap")
         && name.len() <= 255
@@ -485,7 +488,8 @@ fn recording_path(app: &App, name: &str) -> ApiResult<std::path::PathBuf> {
         ));
     }
     let path = app.config.daemon.recordings_dir.join(name);
-    if !path.is_file() {
+    let regular = std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_file());
+    if !regular {
         return Err(ApiError::new(
             StatusCode::NOT_FOUND,
             format!("no recording {name:?}"),
@@ -533,17 +537,81 @@ async fn list_recordings(State(app): State<Arc<App>>) -> ApiResult<Json<serde_js
     Ok(Json(json!({ "recordings": list })))
 }
 
-async fn recording_report(
+/// The recording file itself, streamed as it is read: its `Content-Length`, as
+/// `application/octet-stream` with a `Content-Disposition` naming it. Only what
+/// `recording_path` accepts; one still being written is a 409, as for its report.
+async fn recording_file(
     State(app): State<Arc<App>>,
     Path(name): Path<String>,
 ) -> ApiResult<Response> {
+    const PIECE: usize = 256 * 1024;
     let path = recording_path(&app, &name)?;
-    // A running session of this daemon writes `<id>.mcap`: nothing final to analyze yet.
-    // (Its recorder is finished before its state leaves `running`, so a session seen
-    // ended here has a complete file.)
+    refuse_while_written(&app, &name)?;
+    let shown = name.clone();
+    let (file, len) = tokio::task::spawn_blocking(move || -> std::io::Result<_> {
+        let f = crate::datadir::inputs::open_regular(&path)?;
+        let len = f.metadata()?.len();
+        Ok((f, len))
+    })
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
+    .map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => {
+            ApiError::new(StatusCode::NOT_FOUND, format!("no recording {shown:?}"))
+        }
+        _ => ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("reading {shown}: {e}"),
+        ),
+    })?;
+    // Read on a blocking thread, a piece at a time, at the pace the client takes them;
+    // exactly `len` bytes (the Content-Length), whatever the file does meanwhile.
+    let (tx, rx) = tokio::sync::mpsc::channel::<std::io::Result<Bytes>>(4);
+    tokio::task::spawn_blocking(move || {
+        use std::io::Read;
+        let mut f = file.take(len);
+        loop {
+            let mut buf = vec![0u8; PIECE];
+            match f.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => {
+                    buf.truncate(n);
+                    if tx.blocking_send(Ok(Bytes::from(buf))).is_err() {
+                        break; // the client went away
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => {
+                    let _ = tx.blocking_send(Err(e));
+                    break;
+                }
+            }
+        }
+    });
+    let body = futures_util::stream::unfold(rx, |mut rx| async move {
+        rx.recv().await.map(|piece| (piece, rx))
+    });
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (header::CONTENT_LENGTH, len.to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{name}\""),
+            ),
+        ],
+        axum::body::Body::from_stream(body),
+    )
+        .into_response())
+}
+
+/// A running session of this daemon writes `<id>.mcap`: nothing final to read yet, 409.
+/// (Its recorder is finished before its state leaves `running`, so a session seen
+/// ended here has a complete file.)
+fn refuse_while_written(app: &App, name: &str) -> ApiResult<()> {
     if let Some(entry) = name.strip_suffix(".mcap").and_then(|id| app.entry(id)) {
         let running = entry.shared.snapshot().state == crate::pipeline::live::SessionState::Running;
-        if running && entry.recording.as_deref() == Some(name.as_str()) {
+        if running && entry.recording.as_deref() == Some(name) {
             return Err(ApiError::new(
                 StatusCode::CONFLICT,
                 format!(
@@ -553,6 +621,15 @@ async fn recording_report(
             ));
         }
     }
+    Ok(())
+}
+
+async fn recording_report(
+    State(app): State<Arc<App>>,
+    Path(name): Path<String>,
+) -> ApiResult<Response> {
+    let path = recording_path(&app, &name)?;
+    refuse_while_written(&app, &name)?;
     let app2 = app.clone();
     let report = tokio::task::spawn_blocking(move || -> anyhow::Result<crate::report::Report> {
         let meta = std::fs::metadata(&path)?;

@@ -38,9 +38,31 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
         "a%20b.mcap",
         "..mcap",
     ] {
-        let r = get(addr, &format!("/api/v1/recordings/{bad}/report")).await;
-        assert_error(&r, 400, bad);
+        for route in [
+            format!("/api/v1/recordings/{bad}/report"),
+            format!("/api/v1/recordings/{bad}"),
+        ] {
+            assert_error(&get(addr, &route).await, 400, &route);
+        }
     }
+    // Neither a missing file nor a symbolic link in the recordings directory (it could
+    // name any file) is served; a directory named like a recording neither.
+    let recs = &cfg.daemon.recordings_dir;
+    std::fs::create_dir_all(recs).unwrap();
+    let outside = dir.path().join("outside.mcap");
+    std::fs::write(&outside, b"not the daemon's").unwrap();
+    std::os::unix::fs::symlink(&outside, recs.join("link.mcap")).unwrap();
+    std::fs::create_dir(recs.join("dir.mcap")).unwrap();
+    for name in ["none.mcap", "link.mcap", "dir.mcap"] {
+        for route in [
+            format!("/api/v1/recordings/{name}"),
+            format!("/api/v1/recordings/{name}/report"),
+        ] {
+            assert_error(&get(addr, &route).await, 404, &route);
+        }
+    }
+    std::fs::remove_file(recs.join("link.mcap")).unwrap();
+    std::fs::remove_dir(recs.join("dir.mcap")).unwrap();
 
     // 404: unknown session, route, recording.
     for (method, path) in [

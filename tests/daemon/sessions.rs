@@ -113,6 +113,21 @@ async fn program_session_streams_points_and_its_report_is_the_replay_of_its_reco
     assert_eq!(entry["complete"], true);
     assert_eq!(entry["bytes"], std::fs::metadata(&path).unwrap().len());
 
+    // The file itself: its bytes, its size, a download named after it.
+    let r = get(addr, &format!("/api/v1/recordings/{name}")).await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    let bytes = std::fs::read(&path).unwrap();
+    assert!(r.body == bytes, "the download is the recording's bytes");
+    assert_eq!(
+        r.header("content-length"),
+        Some(bytes.len().to_string().as_str())
+    );
+    assert_eq!(r.header("content-type"), Some("application/octet-stream"));
+    assert_eq!(
+        r.header("content-disposition"),
+        Some(format!("attachment; filename=\"{name}\"").as_str())
+    );
+
     // Its report: the same run, from the store's cache (the finisher analyzed it).
     let analyzed = wait_analyzed(&server, &name).await;
     let url = format!("/api/v1/recordings/{name}/report");

@@ -436,7 +436,9 @@
           ended ? " · " : " (being written)",
           ended ? el("a", { href: "/api/v1/recordings/" + encodeURIComponent(rec) + "/report", text: "its report (JSON, replay analysis)" }) : null,
           ended && id ? " · " : null,
-          ended && id ? el("a", { href: "/console/session.html?recording=" + encodeURIComponent(rec), text: "its report here" }) : null
+          ended && id ? el("a", { href: "/console/session.html?recording=" + encodeURIComponent(rec), text: "its report here" }) : null,
+          ended ? " · " : null,
+          ended ? el("a", { href: "/api/v1/recordings/" + encodeURIComponent(rec), download: rec, text: "download the recording (MCAP)" }) : null
         )
       );
     } else if (state.view) {

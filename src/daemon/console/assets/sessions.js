@@ -163,6 +163,10 @@
             x.complete ? " · " : null,
             x.complete
               ? el("a", { href: "/api/v1/recordings/" + encodeURIComponent(x.name) + "/report", text: "JSON" })
+              : null,
+            x.complete ? " · " : null,
+            x.complete
+              ? el("a", { href: "/api/v1/recordings/" + encodeURIComponent(x.name), download: x.name, text: "download (MCAP)" })
               : null
           )
         )
