@@ -126,9 +126,9 @@ async fn every_numeric_field_is_checked_against_its_documented_range() {
             json!({"targets_um": vec![1.0; 1000], "hold_s": 600}),
             "lasting",
         ),
-        (json!({"seed": -1}), "request body"),
-        (json!({"seed": 1.5}), "request body"),
-        (json!({"axis": "z"}), "request body"),
+        (json!({"seed": -1}), "source.seed"),
+        (json!({"seed": 1.5}), "source.seed"),
+        (json!({"axis": "z"}), "source.axis"),
     ];
     for (source, want) in cases {
         let r = post(addr, "/api/v1/sessions", &sim(source.clone())).await;

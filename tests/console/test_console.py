@@ -5,7 +5,7 @@ for Python), against a live daemon on 127.0.0.1:0:
   refused in the page, each next to its field, with nothing sent; what only the daemon
   can refuse (a preset it lacks) is shown next to the field its 422's `error.field`
   names, in the daemon's words; nothing is started;
-- program_session: a program session at speed 20 started from the form; points appear
+- program_session: a program session at speed 5 started from the form; points appear
   on screen one by one; at `finished` the points table, Table 1 and the ratio with its
   CI on screen equal GET /api/v1/sessions/{id}'s report; the live trace is relative to
   the first point (its absolute readings stated), y and z in panels of their own, and
@@ -116,7 +116,10 @@ def program_session(browser, d):
     page.check("input[name=kind][value=program]")
     page.select_option("#f-preset", "paper-x")
     page.fill("#f-seed", "7")
-    page.fill("#f-speed", "20")
+    # Speed 5: the page joins a few seconds of data in, and the trace it sees spans
+    # more than the 30 s it follows while running (at 20 a loaded machine joined at 16 s
+    # of a 43 s run).
+    page.fill("#f-speed", "5")
     page.click("#start")
     page.wait_for_url(re.compile(r"/console/session\.html\?id="), timeout=TIMEOUT_MS)
     sid = page.evaluate("new URLSearchParams(location.search).get('id')")
@@ -189,7 +192,7 @@ def program_session(browser, d):
     m = re.search(r"input (\S+) µm", offset)
     close(m.group(1), tr["origin"]["input_um"], 3, "the stated offset")
     assert tr["origin"]["input_um"] > 20, f"the offset is the absolute reading: {tr['origin']}"
-    # The page opened after the session began (at speed 20, some points in): the trace
+    # The page opened after the session began (at speed 5, a few points in): the trace
     # holds the later targets. Relative, it passes through the last point's input; drawn
     # absolute it would be off by the offset (tens of µm).
     inputs = [v for v in tr["input"] if v is not None]
