@@ -13,7 +13,7 @@
 //!   configured timeout, also when a connection never finishes its request;
 //! - regressions of the bugs found while writing these tests (named after them).
 //!
-//! The tests are in `tests/daemon/`: `sessions`, `ids`, `reports`, `errors`, `metrics`,
+//! The tests are in `tests/daemon/`: `sessions`, `ids`, `lists`, `reports`, `errors`, `metrics`,
 //! `shutdown`; the
 //! helpers they share are here.
 //!
@@ -126,6 +126,8 @@ fn assert_same_run(live: &RunReport, replayed: &RunReport, what: &str) {
 mod errors;
 #[path = "daemon/ids.rs"]
 mod ids;
+#[path = "daemon/lists.rs"]
+mod lists;
 #[path = "daemon/metrics.rs"]
 mod metrics;
 #[path = "daemon/reports.rs"]

@@ -165,6 +165,12 @@ async fn acquire_to_drives_a_stream_session_to_finished_and_its_report_is_the_re
         session.session_id, id,
         "the twin's header names the daemon's session"
     );
+    // The view names the producer's program, from its header: not "stream" alone.
+    let program = session.program.as_ref().unwrap();
+    assert_eq!(view["program"]["name"], program.name.as_str(), "{view}");
+    let planned = program.planned.unwrap().commands;
+    assert_eq!(view["program"]["planned"]["commands"], planned, "{view}");
+    assert_eq!(view["progress"]["planned"], planned, "{view}");
     // The stored report (the store's row, once persisted) is the replay.
     let store = server.app.store.clone();
     let row = wait_for("the stored result", LONG, || {

@@ -498,33 +498,11 @@ fn recording_path(app: &App, name: &str) -> ApiResult<std::path::PathBuf> {
     Ok(path)
 }
 
+/// The recordings, newest first (`super::recordings`).
 async fn list_recordings(State(app): State<Arc<App>>) -> ApiResult<Json<serde_json::Value>> {
-    let dir = app.config.daemon.recordings_dir.clone();
-    let list = tokio::task::spawn_blocking(move || -> std::io::Result<Vec<serde_json::Value>> {
-        let mut out = Vec::new();
-        let mut entries: Vec<_> = std::fs::read_dir(&dir)?.filter_map(|e| e.ok()).collect();
-        entries.sort_by_key(|e| e.file_name());
-        for e in entries {
-            let p = e.path();
-            // Only regular files: a FIFO named *.mcap would park this thread for ever.
-            if p.extension().is_none_or(|x| x != "mcap") || !crate::datadir::inputs::is_regular(&p)
-            {
-                continue;
-            }
-            let meta = e.metadata()?;
-            // As `info` says complete: a footer and at least one message (a session that
-            // ended before any data wrote a whole but empty file).
-            let complete = crate::format::info::read_summary(&p)
-                .ok()
-                .flatten()
-                .is_some_and(|s| s.stats.is_none_or(|st| st.message_count > 0));
-            out.push(json!({
-                "name": e.file_name().to_string_lossy(),
-                "bytes": meta.len(),
-                "complete": complete,
-            }));
-        }
-        Ok(out)
+    let a = app.clone();
+    let list = tokio::task::spawn_blocking(move || {
+        super::recordings::list(&a.config.daemon.recordings_dir, &a.headers)
     })
     .await
     .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?

@@ -11,6 +11,7 @@ pub mod foxglove;
 pub mod guard;
 pub mod http;
 pub mod metrics;
+pub mod recordings;
 pub mod recover;
 pub mod reports;
 pub mod sessions;

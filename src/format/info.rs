@@ -72,6 +72,19 @@ pub struct SessionFacts {
 
 pub use super::summary::read_summary;
 
+/// The `/session` header of a recording, its first message by log time, read without
+/// the rest of the file (an indexed file's first chunk, or a stream's first records).
+/// `None` when the first message is not a header (a file still empty, or not a
+/// stagecal recording).
+pub fn read_header(path: &Path) -> Result<Option<crate::model::Session>, FormatError> {
+    let mut reader = FrameReader::open_with_workers(path, 1)?;
+    match reader.next() {
+        Some(Ok(Frame::Session { session, .. })) => Ok(Some(session)),
+        Some(Err(e)) => Err(e),
+        _ => Ok(None),
+    }
+}
+
 /// Reads the whole file once (streaming) and reports.
 pub fn info(path: &Path) -> Result<Info, FormatError> {
     let name = path.display().to_string();

@@ -176,6 +176,10 @@ pub struct Snapshot {
     /// Bytes written by the recorder (at the end). Its chunk closes are counted live
     /// by its [`FlushHandle`].
     pub recorder_bytes: u64,
+    /// The session's `/session` header, once it arrived (the twin's at once, a
+    /// producer's when its stream begins): what the session runs, in its own words.
+    #[serde(skip)]
+    pub header: Option<Arc<Session>>,
 }
 
 /// What a session shares with the daemon.
@@ -211,6 +215,7 @@ impl Shared {
                 report: None,
                 error: None,
                 recorder_bytes: 0,
+                header: None,
             }),
             events,
             viewer_drops: AtomicU64::new(0),
@@ -441,6 +446,19 @@ impl Run<'_> {
                     session: Box::new(session.clone()),
                 })?;
                 self.aligner = Some(Aligner::new(session.clone(), self.capture.clone()));
+                // A producer's header brings its plan: a stream session's progress is
+                // "N of M points" from then on, as a program session's is.
+                let header = Arc::new(session.clone());
+                self.shared.update(|s| {
+                    if s.progress.planned.is_none() {
+                        s.progress.planned = header
+                            .program
+                            .as_ref()
+                            .and_then(|p| p.planned)
+                            .map(|p| p.commands);
+                    }
+                    s.header = Some(header);
+                });
                 self.session = Some(session);
             }
             Frame::Command { log_time, command } => {

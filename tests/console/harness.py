@@ -135,6 +135,22 @@ class Daemon:
             raw = e.read()
             return e.code, json.loads(raw) if raw[:1] in (b"{", b"[") else raw
 
+    def stream_twin(self, sid, preset):
+        """Streams the twin's recording of `preset` (written by `stagecal simulate`) into
+        the stream session `sid`, as a producer would; returns the status."""
+        path = os.path.join(self.work, f"stream-{sid}.mcap")
+        subprocess.run([self.binary, "simulate", "--preset", preset, "--sample-rate", "2048", "--out", path],
+                       check=True, capture_output=True, timeout=120)
+        with open(path, "rb") as f:
+            data = f.read()
+        req = urllib.request.Request(f"{self.url}/api/v1/sessions/{sid}/stream", data=data, method="POST")
+        req.add_header("Content-Type", "application/x-mcap")
+        try:
+            with urllib.request.urlopen(req, timeout=120) as r:
+                return r.status
+        except urllib.error.HTTPError as e:
+            return e.code
+
     def wait_state(self, sid, states, timeout=120):
         deadline = time.time() + timeout
         while time.time() < deadline:

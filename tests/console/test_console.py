@@ -19,6 +19,10 @@ for Python), against a live daemon on 127.0.0.1:0:
   `interrupted` with the points recovered from its recording;
 - auth: with an auth_token, starting a session asks for the token once (a dialog),
   then sends it as the bearer token;
+- lists_and_times: the sessions and recordings tables are newest first as the API
+  lists them, with the dates of each (the recordings' start and modification time),
+  every time in UTC and labelled so, equal to the API's ns formatted in UTC; a stream
+  session's row names its producer's program, not "stream" alone;
 - every page: no console errors and no uncaught exceptions (while the daemon is down
   in `restart`, the refused connections the browser logs are expected and allowed).
 
@@ -310,6 +314,63 @@ def restart(browser, d):
     page.close()
 
 
+def utc(ns):
+    """The console's form of a time: UTC, to the second, the zone named."""
+    return time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime(ns // 1_000_000_000))
+
+
+def lists_and_times(browser, d):
+    ids = []
+    for seed in (1, 2):
+        status, v = d.call("POST", "/api/v1/sessions", {"kind": "program", "source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 100, "seed": seed}})
+        assert status == 201, v
+        d.wait_state(v["id"], ("finished",))
+        ids.append(v["id"])
+    page = browser.new_page()
+    errs = ConsoleErrors(page)
+    page.goto(d.url + "/")
+    expect(page.locator("#sessions tbody tr[data-id]")).to_have_count(2, timeout=TIMEOUT_MS)
+    expect(page.locator("#recordings tbody tr[data-name]")).to_have_count(2, timeout=TIMEOUT_MS)
+    heads = page.locator("#sessions thead th").all_inner_texts()
+    assert "Started (UTC)" in heads, heads
+    rheads = page.locator("#recordings thead th").all_inner_texts()
+    assert "Started (UTC)" in rheads and "Modified (UTC)" in rheads, rheads
+    _, sessions = d.call("GET", "/api/v1/sessions")
+    rows = page.locator("#sessions tbody tr[data-id]")
+    shown = [rows.nth(i).get_attribute("data-id") for i in range(rows.count())]
+    assert shown == [ids[1], ids[0]] == [s["id"] for s in sessions["sessions"]], shown
+    col = heads.index("Started (UTC)")
+    for i, s in enumerate(sessions["sessions"]):
+        cell = rows.nth(i).locator("td").nth(col).inner_text()
+        assert cell == utc(s["created_ns"]), (cell, s["created_ns"])
+        # The id's stamp is the same UTC second as the time shown.
+        stamp = s["id"][:18]
+        assert cell.replace("-", "").replace(":", "").replace(" ", "T", 1).startswith(stamp[:-1].replace("-", "")), (cell, stamp)
+    _, recs = d.call("GET", "/api/v1/recordings")
+    rrows = page.locator("#recordings tbody tr[data-name]")
+    assert [rrows.nth(i).get_attribute("data-name") for i in range(rrows.count())] == [r["name"] for r in recs["recordings"]] == [i + ".mcap" for i in ids[::-1]]
+    for i, r in enumerate(recs["recordings"]):
+        cells = rrows.nth(i).locator("td").all_inner_texts()
+        assert cells[rheads.index("Started (UTC)")] == utc(r["started_ns"]), (cells, r)
+        assert cells[rheads.index("Modified (UTC)")] == utc(r["modified_ns"]), (cells, r)
+        assert cells[rheads.index("Program")] == "paper-resolution-x, 21 commands planned", cells
+    # The session page's "started" is the same UTC time.
+    page.goto(f"{d.url}/console/session.html?id={ids[0]}")
+    expect(page.locator("#meta")).to_contain_text("started " + utc(sessions["sessions"][1]["created_ns"]), timeout=TIMEOUT_MS)
+    # A stream session: its producer's program once its header arrived.
+    status, v = d.call("POST", "/api/v1/sessions", {"source": {"kind": "stream"}})
+    assert status == 201, v
+    page.goto(d.url + "/")
+    row = page.locator(f'#sessions tbody tr[data-id="{v["id"]}"]')
+    expect(row).to_contain_text("stream (no header yet)", timeout=TIMEOUT_MS)
+    d.stream_twin(v["id"], "paper-resolution-x")
+    expect(row).to_contain_text("stream: paper-resolution-x, 21 commands planned", timeout=TIMEOUT_MS)
+    page.goto(f"{d.url}/console/session.html?id={v['id']}")
+    expect(page.locator("#meta")).to_contain_text("program paper-resolution-x, 21 commands planned", timeout=TIMEOUT_MS)
+    errs.check("lists_and_times")
+    page.close()
+
+
 def auth(browser, binary, work):
     d = Daemon(binary, os.path.join(work, "auth"), token="console-secret")
     d.start()
@@ -344,7 +405,8 @@ def main():
     binary, work = sys.argv[1], sys.argv[2]
     tests = [("bad_form_value", bad_form_value), ("program_session", program_session),
              ("interactive_keyboard", interactive_keyboard), ("restart", restart),
-             ("bidirectional_points", bidirectional_points)]
+             ("bidirectional_points", bidirectional_points),
+             ("lists_and_times", lists_and_times)]
     only = os.environ.get("CONSOLE_ONLY")
     failed = []
     with sync_playwright() as pw:

@@ -94,6 +94,8 @@ pub struct App {
     retired: Mutex<LiveFigures>,
     /// Set once `/healthz` has logged the store's problem (logged once, shown always).
     pub store_fault_logged: std::sync::atomic::AtomicBool,
+    /// The recordings' session headers read so far (`super::recordings`).
+    pub headers: super::recordings::Headers,
 }
 
 /// The JSON view of a session.
@@ -119,6 +121,11 @@ pub struct SessionView {
     pub report: Option<serde_json::Value>,
     /// Error of a failed or interrupted session.
     pub error: Option<String>,
+    /// The program of the session's `/session` header (name, and its plan when the
+    /// writer gave one): the twin's preset or target list, or a stream producer's
+    /// own; `None` until a header arrived, or for a stored session without its
+    /// recording.
+    pub program: Option<crate::model::ProgramInfo>,
 }
 
 impl App {
@@ -140,6 +147,7 @@ impl App {
             store_fault: Mutex::new(None),
             store_fault_logged: Default::default(),
             retired: Mutex::new(LiveFigures::default()),
+            headers: Default::default(),
         }
     }
 
@@ -441,11 +449,29 @@ impl App {
             progress: Some(snap.progress),
             report: snap.report.and_then(|r| serde_json::to_value(r).ok()),
             error: snap.error,
+            program: snap.header.and_then(|h| h.program.clone()),
         }
     }
 
-    fn view_row(row: SessionRow) -> SessionView {
+    /// The `/session` header of the recording `name` in the recordings directory, if
+    /// it is a regular file with one (read once per file version: `App::headers`).
+    fn recorded_header(&self, name: Option<&str>) -> Option<Arc<crate::model::Session>> {
+        let name = name?;
+        let path = self.config.daemon.recordings_dir.join(name);
+        let meta = std::fs::symlink_metadata(&path).ok()?;
+        if !meta.file_type().is_file() {
+            return None;
+        }
+        let mtime = super::recordings::mtime_ns(&meta);
+        self.headers.get(&path, name, meta.len(), mtime)
+    }
+
+    fn view_row(&self, row: SessionRow) -> SessionView {
+        let program = self
+            .recorded_header(row.recording.as_deref())
+            .and_then(|h| h.program.clone());
         SessionView {
+            program,
             id: row.id,
             kind: row.kind,
             state: row.state,
@@ -465,7 +491,7 @@ impl App {
             return Ok(self.view_entry(&e));
         }
         match self.store.get_session(id) {
-            Ok(Some(row)) => Ok(Self::view_row(row)),
+            Ok(Some(row)) => Ok(self.view_row(row)),
             Ok(None) => Err(SessionError::NotFound(format!("no session {id:?}"))),
             Err(e) => Err(SessionError::Internal(e.to_string())),
         }
@@ -481,7 +507,7 @@ impl App {
             .into_iter()
             .map(|row| match self.entry(&row.id) {
                 Some(e) => self.view_entry(&e),
-                None => Self::view_row(row),
+                None => self.view_row(row),
             })
             .collect())
     }

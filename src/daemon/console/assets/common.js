@@ -89,12 +89,33 @@ const SC = (() => {
     return e;
   }
 
-  // A time in ns since the epoch as local "YYYY-MM-DD HH:MM:SS".
+  // A time in ns since the epoch, in UTC as the session ids are, with its zone named:
+  // "YYYY-MM-DD HH:MM:SS UTC". Every time the console shows goes through it, so that
+  // no page shows a local time beside a UTC id.
   function time(ns) {
-    if (typeof ns !== "number") return "-";
+    if (typeof ns !== "number" || !isFinite(ns)) return "-";
     const d = new Date(ns / 1e6);
+    if (isNaN(d.getTime())) return "-";
     const p = (n) => String(n).padStart(2, "0");
-    return `${d.getFullYear()}-${p(d.getMonth() + 1)}-${p(d.getDate())} ${p(d.getHours())}:${p(d.getMinutes())}:${p(d.getSeconds())}`;
+    return `${d.getUTCFullYear()}-${p(d.getUTCMonth() + 1)}-${p(d.getUTCDate())} ${p(d.getUTCHours())}:${p(d.getUTCMinutes())}:${p(d.getUTCSeconds())} UTC`;
+  }
+
+  // The program a view's header names ("paper-x, 32 commands planned"), or null.
+  function programOf(program) {
+    if (!program || typeof program.name !== "string") return null;
+    const planned = program.planned && typeof program.planned.commands === "number" ? program.planned.commands : null;
+    return planned === null ? program.name : `${program.name}, ${planned} commands planned`;
+  }
+
+  // What a session ran: a twin session its preset; a stream session the program of
+  // its producer's /session header once it arrived.
+  function ranOf(view) {
+    const src = view.source || {};
+    if (src.kind === "stream") {
+      const p = programOf(view.program);
+      return p ? "stream: " + p : "stream (no header yet)";
+    }
+    return src.preset || "-";
   }
 
   // The axis of a session view: its request's, else its report's, else its preset's.
@@ -123,5 +144,5 @@ const SC = (() => {
     return config;
   }
 
-  return { api, message, num, el, time, axisOf, pointsOf, getConfig };
+  return { api, message, num, el, time, programOf, ranOf, axisOf, pointsOf, getConfig };
 })();

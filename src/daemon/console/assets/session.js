@@ -9,7 +9,7 @@
 "use strict";
 
 (() => {
-  const { api, message, num, el, time, axisOf, getConfig } = SC;
+  const { api, message, num, el, time, programOf, axisOf, getConfig } = SC;
   const params = new URLSearchParams(location.search);
   const id = params.get("id");
   const recording = params.get("recording");
@@ -277,7 +277,9 @@
     const src = v.source || {};
     $("meta").textContent =
       (src.kind === "stream"
-        ? ` ${v.kind} session · streamed by its producer · ${axis()} axis`
+        ? ` ${v.kind} session · streamed by its producer · ` +
+          (programOf(v.program) ? `program ${programOf(v.program)}` : "no /session header yet") +
+          ` · ${axis()} axis`
         : ` ${v.kind} session · preset ${src.preset || "-"} · ${axis()} axis · speed ${src.speed ?? "-"}×`) +
       (src.seed !== undefined ? ` · seed ${src.seed}` : "") +
       ` · started ${time(v.created_ns)}`;

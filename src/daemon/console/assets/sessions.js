@@ -4,7 +4,7 @@
 "use strict";
 
 (() => {
-  const { api, message, el, time, axisOf, pointsOf, getConfig } = SC;
+  const { api, message, el, time, programOf, ranOf, axisOf, pointsOf, getConfig } = SC;
   const FIELDS = ["kind", "preset", "axis", "seed", "speed", "record"];
   // The largest seed a page sends exactly: a JSON number past 2^53 - 1 reaches the
   // daemon as another integer than the one typed.
@@ -126,7 +126,7 @@
           el("td", {}, el("a", { href: "/console/session.html?id=" + encodeURIComponent(s.id), text: s.id })),
           el("td", { text: s.kind }),
           el("td", {}, stateBadge(s.state)),
-          el("td", { text: (s.source && (s.source.kind === "stream" ? "stream" : s.source.preset)) || "-" }),
+          el("td", { text: ranOf(s) }),
           el("td", { text: axisOf(s, presets) }),
           el("td", { class: "n", text: pointsOf(s) }),
           el("td", { class: "n", text: s.progress ? s.progress.dropped_samples : "-" }),
@@ -146,12 +146,16 @@
     }
     if (r.status !== 200) return;
     const tbody = document.querySelector("#recordings tbody");
+    // The daemon lists them newest first (by the header's start, else the file's time).
     tbody.replaceChildren(
       ...r.body.recordings.map((x) =>
         el(
           "tr",
-          {},
+          { "data-name": x.name },
           el("td", { text: x.name }),
+          el("td", { class: "when", text: time(x.started_ns) }),
+          el("td", { text: programOf(x.program) || "-" }),
+          el("td", { class: "when", text: time(x.modified_ns) }),
           el("td", { class: "n", text: (x.bytes / 1e6).toFixed(2) + " MB" }),
           el("td", { text: x.complete ? "yes" : "no (being written or truncated)" }),
           el(
@@ -172,7 +176,7 @@
         )
       )
     );
-    if (!r.body.recordings.length) tbody.append(el("tr", {}, el("td", { colspan: 4, text: "No recordings." })));
+    if (!r.body.recordings.length) tbody.append(el("tr", {}, el("td", { colspan: 7, text: "No recordings." })));
   }
 
   async function loadReports() {
