@@ -150,7 +150,8 @@ async fn an_unrecoverable_recording_does_not_prevent_start() {
         b""
     );
     let list = get(addr, "/api/v1/recordings").await.json();
-    let names: Vec<_> = list["recordings"]
+    // Both listed (their order, by modification time, is tests/daemon/lists.rs's).
+    let mut names: Vec<_> = list["recordings"]
         .as_array()
         .unwrap()
         .iter()
@@ -161,6 +162,7 @@ async fn an_unrecoverable_recording_does_not_prevent_start() {
             )
         })
         .collect();
+    names.sort_by(|a, b| a.0.cmp(&b.0));
     assert_eq!(
         names,
         [
