@@ -3,7 +3,9 @@
 //! request, 401 missing or wrong token, 403 a cross-site request, 404 unknown resource,
 //! 409 wrong state, 413 body too large, 415 a body not of the route's media type, 421 a
 //! `Host` the daemon does not serve (`super::guard`), 422 a well-formed request that
-//! cannot be done. Paths never leave the recordings directory: a recording name is a
+//! cannot be done. A 400 or 422 caused by one field of the request body names it in
+//! `error.field` (a dotted path, `source.speed`, `source.targets_um[3]`), so that a
+//! form can show the message next to that field. Paths never leave the recordings directory: a recording name is a
 //! bare file name ending in `.mcap`.
 
 use super::sessions::{App, CreateSession, PostCommand, SessionError};
@@ -23,6 +25,7 @@ use std::sync::Arc;
 pub struct ApiError {
     status: StatusCode,
     message: String,
+    field: Option<String>,
 }
 
 impl ApiError {
@@ -30,26 +33,37 @@ impl ApiError {
         ApiError {
             status,
             message: message.into(),
+            field: None,
         }
+    }
+
+    fn with_field(mut self, field: Option<String>) -> Self {
+        self.field = field;
+        self
     }
 }
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        let body = json!({ "error": { "status": self.status.as_u16(), "message": self.message } });
-        (self.status, Json(body)).into_response()
+        let mut error = json!({ "status": self.status.as_u16(), "message": self.message });
+        if let Some(f) = self.field {
+            error["field"] = json!(f);
+        }
+        (self.status, Json(json!({ "error": error }))).into_response()
     }
 }
 
 impl From<SessionError> for ApiError {
     fn from(e: SessionError) -> Self {
-        let status = match &e {
-            SessionError::NotFound(_) => StatusCode::NOT_FOUND,
-            SessionError::Conflict(_) => StatusCode::CONFLICT,
-            SessionError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
-            SessionError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        let (status, field) = match &e {
+            SessionError::NotFound(_) => (StatusCode::NOT_FOUND, None),
+            SessionError::Conflict(_) => (StatusCode::CONFLICT, None),
+            SessionError::Invalid { field, .. } => {
+                (StatusCode::UNPROCESSABLE_ENTITY, field.clone())
+            }
+            SessionError::Internal(_) => (StatusCode::INTERNAL_SERVER_ERROR, None),
         };
-        ApiError::new(status, e.to_string())
+        ApiError::new(status, e.to_string()).with_field(field)
     }
 }
 
@@ -83,6 +97,7 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
             post(stop_session).route_layer(auth.clone()),
         )
         .route("/api/v1/recordings", get(list_recordings))
+        .route("/api/v1/recordings/{name}", get(recording_file))
         .route("/api/v1/recordings/{name}/report", get(recording_report))
         .route(
             "/api/v1/reports",
@@ -242,12 +257,57 @@ fn parse_body<T: serde::de::DeserializeOwned>(body: &Bytes) -> ApiResult<T> {
             format!("request body is not JSON: {e}"),
         )
     })?;
-    serde_json::from_value(value).map_err(|e| {
-        ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            format!("request body: {e}"),
-        )
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let field = field_of(&e);
+        let why = plain_expectation(&e.inner().to_string());
+        let message = match &field {
+            Some(f) => format!("{f}: {why}"),
+            None => format!("request body: {why}"),
+        };
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, message).with_field(field)
     })
+}
+
+/// The request field a shape error is about, as a dotted path (`source.seed`,
+/// `source.targets_um[2]`); `None` for the body as a whole (`[1, 2]`, whose elements
+/// are no fields). A missing field is reported at its parent, so its name is taken
+/// from the message.
+fn field_of(e: &serde_path_to_error::Error<serde_json::Error>) -> Option<String> {
+    let path = e.path().to_string();
+    if path.starts_with('[') {
+        return None;
+    }
+    let parent = if path == "." { "" } else { path.as_str() };
+    let message = e.inner().to_string();
+    let missing = message
+        .strip_prefix("missing field `")
+        .and_then(|rest| rest.split('`').next());
+    match (parent, missing) {
+        ("", Some(m)) => Some(m.to_string()),
+        (p, Some(m)) => Some(format!("{p}.{m}")),
+        ("", None) => None,
+        (p, None) => Some(p.to_string()),
+    }
+}
+
+/// serde's type names in an error, in the words of the API's documentation: "expected
+/// u64" says nothing to a lab engineer who typed a seed of -3.
+fn plain_expectation(message: &str) -> String {
+    const WORDS: [(&str, &str); 4] = [
+        (
+            "expected u64",
+            "expected a whole number from 0 to 18446744073709551615",
+        ),
+        (
+            "expected u32",
+            "expected a whole number from 0 to 4294967295",
+        ),
+        ("expected f64", "expected a number"),
+        ("expected a boolean", "expected true or false"),
+    ];
+    WORDS
+        .iter()
+        .fold(message.to_string(), |m, (from, to)| m.replace(from, to))
 }
 
 /// Liveness and the store's health: 200 `ok`, or 503 `degraded` naming what is wrong
@@ -411,7 +471,9 @@ async fn post_stream(
     super::stream::serve(State(app), Path(id), body).await
 }
 
-/// A recording name is a bare file name ending in `.mcap` (no separators, no `..`).
+/// A recording name is a bare file name ending in `.mcap` (no separators, no `..`), of
+/// a regular file directly in the recordings directory: a symbolic link there is not
+/// one (it could name a file anywhere), nor is a directory.
 fn recording_path(app: &App, name: &str) -> ApiResult<std::path::PathBuf> {
     let ok = name.ends_with(".mcap")
         && name.len() <= 255
@@ -426,7 +488,8 @@ fn recording_path(app: &App, name: &str) -> ApiResult<std::path::PathBuf> {
         ));
     }
     let path = app.config.daemon.recordings_dir.join(name);
-    if !path.is_file() {
+    let regular = std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_file());
+    if !regular {
         return Err(ApiError::new(
             StatusCode::NOT_FOUND,
             format!("no recording {name:?}"),
@@ -435,33 +498,11 @@ fn recording_path(app: &App, name: &str) -> ApiResult<std::path::PathBuf> {
     Ok(path)
 }
 
+/// The recordings, newest first (`super::recordings`).
 async fn list_recordings(State(app): State<Arc<App>>) -> ApiResult<Json<serde_json::Value>> {
-    let dir = app.config.daemon.recordings_dir.clone();
-    let list = tokio::task::spawn_blocking(move || -> std::io::Result<Vec<serde_json::Value>> {
-        let mut out = Vec::new();
-        let mut entries: Vec<_> = std::fs::read_dir(&dir)?.filter_map(|e| e.ok()).collect();
-        entries.sort_by_key(|e| e.file_name());
-        for e in entries {
-            let p = e.path();
-            // Only regular files: a FIFO named *.mcap would park this thread for ever.
-            if p.extension().is_none_or(|x| x != "mcap") || !crate::datadir::inputs::is_regular(&p)
-            {
-                continue;
-            }
-            let meta = e.metadata()?;
-            // As `info` says complete: a footer and at least one message (a session that
-            // ended before any data wrote a whole but empty file).
-            let complete = crate::format::info::read_summary(&p)
-                .ok()
-                .flatten()
-                .is_some_and(|s| s.stats.is_none_or(|st| st.message_count > 0));
-            out.push(json!({
-                "name": e.file_name().to_string_lossy(),
-                "bytes": meta.len(),
-                "complete": complete,
-            }));
-        }
-        Ok(out)
+    let a = app.clone();
+    let list = tokio::task::spawn_blocking(move || {
+        super::recordings::list(&a.config.daemon.recordings_dir, &a.headers)
     })
     .await
     .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
@@ -474,17 +515,81 @@ async fn list_recordings(State(app): State<Arc<App>>) -> ApiResult<Json<serde_js
     Ok(Json(json!({ "recordings": list })))
 }
 
-async fn recording_report(
+/// The recording file itself, streamed as it is read: its `Content-Length`, as
+/// `application/octet-stream` with a `Content-Disposition` naming it. Only what
+/// `recording_path` accepts; one still being written is a 409, as for its report.
+async fn recording_file(
     State(app): State<Arc<App>>,
     Path(name): Path<String>,
 ) -> ApiResult<Response> {
+    const PIECE: usize = 256 * 1024;
     let path = recording_path(&app, &name)?;
-    // A running session of this daemon writes `<id>.mcap`: nothing final to analyze yet.
-    // (Its recorder is finished before its state leaves `running`, so a session seen
-    // ended here has a complete file.)
+    refuse_while_written(&app, &name)?;
+    let shown = name.clone();
+    let (file, len) = tokio::task::spawn_blocking(move || -> std::io::Result<_> {
+        let f = crate::datadir::inputs::open_regular(&path)?;
+        let len = f.metadata()?.len();
+        Ok((f, len))
+    })
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
+    .map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => {
+            ApiError::new(StatusCode::NOT_FOUND, format!("no recording {shown:?}"))
+        }
+        _ => ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("reading {shown}: {e}"),
+        ),
+    })?;
+    // Read on a blocking thread, a piece at a time, at the pace the client takes them;
+    // exactly `len` bytes (the Content-Length), whatever the file does meanwhile.
+    let (tx, rx) = tokio::sync::mpsc::channel::<std::io::Result<Bytes>>(4);
+    tokio::task::spawn_blocking(move || {
+        use std::io::Read;
+        let mut f = file.take(len);
+        loop {
+            let mut buf = vec![0u8; PIECE];
+            match f.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => {
+                    buf.truncate(n);
+                    if tx.blocking_send(Ok(Bytes::from(buf))).is_err() {
+                        break; // the client went away
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => {
+                    let _ = tx.blocking_send(Err(e));
+                    break;
+                }
+            }
+        }
+    });
+    let body = futures_util::stream::unfold(rx, |mut rx| async move {
+        rx.recv().await.map(|piece| (piece, rx))
+    });
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (header::CONTENT_LENGTH, len.to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{name}\""),
+            ),
+        ],
+        axum::body::Body::from_stream(body),
+    )
+        .into_response())
+}
+
+/// A running session of this daemon writes `<id>.mcap`: nothing final to read yet, 409.
+/// (Its recorder is finished before its state leaves `running`, so a session seen
+/// ended here has a complete file.)
+fn refuse_while_written(app: &App, name: &str) -> ApiResult<()> {
     if let Some(entry) = name.strip_suffix(".mcap").and_then(|id| app.entry(id)) {
         let running = entry.shared.snapshot().state == crate::pipeline::live::SessionState::Running;
-        if running && entry.recording.as_deref() == Some(name.as_str()) {
+        if running && entry.recording.as_deref() == Some(name) {
             return Err(ApiError::new(
                 StatusCode::CONFLICT,
                 format!(
@@ -494,6 +599,15 @@ async fn recording_report(
             ));
         }
     }
+    Ok(())
+}
+
+async fn recording_report(
+    State(app): State<Arc<App>>,
+    Path(name): Path<String>,
+) -> ApiResult<Response> {
+    let path = recording_path(&app, &name)?;
+    refuse_while_written(&app, &name)?;
     let app2 = app.clone();
     let report = tokio::task::spawn_blocking(move || -> anyhow::Result<crate::report::Report> {
         let meta = std::fs::metadata(&path)?;
@@ -555,8 +669,12 @@ async fn make_report(State(app): State<Arc<App>>, body: Bytes) -> ApiResult<Resp
     let job = ReportRequest::parse(&body)
         .and_then(|req| req.job(&r.now(), r.config().at.time()))
         .map_err(|e| match e {
-            RequestError::Malformed(m) => ApiError::new(StatusCode::BAD_REQUEST, m),
-            RequestError::Unprocessable(m) => ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, m),
+            RequestError::Malformed { message, field } => {
+                ApiError::new(StatusCode::BAD_REQUEST, message).with_field(field)
+            }
+            RequestError::Unprocessable { message, field } => {
+                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, message).with_field(field)
+            }
         })?;
     match r.run_job_now(job).await {
         Ok(summary) => Ok((StatusCode::CREATED, Json(summary)).into_response()),

@@ -151,6 +151,11 @@ pub enum LiveEvent {
         preview: Preview,
         /// The command the aligner has in hand and its phase (`null`: none).
         command: Option<crate::align::Activity>,
+        /// The run's first captured point, absolute, µm (absent before it): what the
+        /// points and tables are relative to, so that a viewer draws the trace on the
+        /// same zero and states the offset.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        origin_um: Option<Preview>,
     },
 }
 
@@ -171,6 +176,10 @@ pub struct Snapshot {
     /// Bytes written by the recorder (at the end). Its chunk closes are counted live
     /// by its [`FlushHandle`].
     pub recorder_bytes: u64,
+    /// The session's `/session` header, once it arrived (the twin's at once, a
+    /// producer's when its stream begins): what the session runs, in its own words.
+    #[serde(skip)]
+    pub header: Option<Arc<Session>>,
 }
 
 /// What a session shares with the daemon.
@@ -206,6 +215,7 @@ impl Shared {
                 report: None,
                 error: None,
                 recorder_bytes: 0,
+                header: None,
             }),
             events,
             viewer_drops: AtomicU64::new(0),
@@ -436,6 +446,19 @@ impl Run<'_> {
                     session: Box::new(session.clone()),
                 })?;
                 self.aligner = Some(Aligner::new(session.clone(), self.capture.clone()));
+                // A producer's header brings its plan: a stream session's progress is
+                // "N of M points" from then on, as a program session's is.
+                let header = Arc::new(session.clone());
+                self.shared.update(|s| {
+                    if s.progress.planned.is_none() {
+                        s.progress.planned = header
+                            .program
+                            .as_ref()
+                            .and_then(|p| p.planned)
+                            .map(|p| p.commands);
+                    }
+                    s.header = Some(header);
+                });
                 self.session = Some(session);
             }
             Frame::Command { log_time, command } => {
@@ -524,12 +547,19 @@ impl Run<'_> {
         };
         if self.shared.events.receiver_count() > 0 {
             let command = self.aligner.as_ref().and_then(Aligner::activity);
+            let origin_um = self.captured.first().map(|c| Preview {
+                input_um: c.mean[0],
+                x_um: c.mean[1],
+                y_um: c.mean[2],
+                z_um: c.mean[3],
+            });
             for w in self.shared.preview_windows(session, block) {
                 let _ = self.shared.events.send(LiveEvent::Preview {
                     t_s: w.t_s,
                     window_s: w.window_s,
                     preview: w.preview,
                     command,
+                    origin_um: origin_um.clone(),
                 });
             }
         }

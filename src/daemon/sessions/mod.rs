@@ -94,6 +94,8 @@ pub struct App {
     retired: Mutex<LiveFigures>,
     /// Set once `/healthz` has logged the store's problem (logged once, shown always).
     pub store_fault_logged: std::sync::atomic::AtomicBool,
+    /// The recordings' session headers read so far (`super::recordings`).
+    pub headers: super::recordings::Headers,
 }
 
 /// The JSON view of a session.
@@ -119,6 +121,11 @@ pub struct SessionView {
     pub report: Option<serde_json::Value>,
     /// Error of a failed or interrupted session.
     pub error: Option<String>,
+    /// The program of the session's `/session` header (name, and its plan when the
+    /// writer gave one): the twin's preset or target list, or a stream producer's
+    /// own; `None` until a header arrived, or for a stored session without its
+    /// recording.
+    pub program: Option<crate::model::ProgramInfo>,
 }
 
 impl App {
@@ -140,6 +147,7 @@ impl App {
             store_fault: Mutex::new(None),
             store_fault_logged: Default::default(),
             retired: Mutex::new(LiveFigures::default()),
+            headers: Default::default(),
         }
     }
 
@@ -169,13 +177,14 @@ impl App {
             return self.create_stream(req);
         }
         if src.kind != "sim" {
-            return Err(SessionError::Invalid(format!(
+            return Err(SessionError::invalid_field("source.kind", format!(
                 "source.kind {:?} is not available: this daemon has the simulated NI USB-4432 (\"sim\") and external producers (\"stream\")",
                 src.kind
             )));
         }
-        let mut config = SimConfig::preset(&src.preset)
-            .map_err(|e| SessionError::Invalid(format!("source.preset: {e}")))?;
+        let mut config = SimConfig::preset(&src.preset).map_err(|e| {
+            SessionError::invalid_field("source.preset", format!("source.preset: {e}"))
+        })?;
         check_source(src, &config)?;
         if let Some(s) = src.seed {
             config.seed = s;
@@ -203,14 +212,14 @@ impl App {
         config.session.session_id = id.clone();
         config
             .validate()
-            .map_err(|e| SessionError::Invalid(format!("source: {e}")))?;
+            .map_err(|e| SessionError::invalid(format!("source: {e}")))?;
         let axis = config.program.axis;
         let bounds = Bounds::of(&config);
         let sim = match req.kind {
             Kind::Program => Simulation::new(config),
             Kind::Interactive => Simulation::interactive(config),
         }
-        .map_err(|e| SessionError::Invalid(format!("source: {e}")))?;
+        .map_err(|e| SessionError::invalid(format!("source: {e}")))?;
         let planned = match req.kind {
             Kind::Program => Some(sim.commands().count() as u64),
             Kind::Interactive => sim
@@ -445,11 +454,29 @@ impl App {
             progress: Some(snap.progress),
             report: snap.report.and_then(|r| serde_json::to_value(r).ok()),
             error: snap.error,
+            program: snap.header.and_then(|h| h.program.clone()),
         }
     }
 
-    fn view_row(row: SessionRow) -> SessionView {
+    /// The `/session` header of the recording `name` in the recordings directory, if
+    /// it is a regular file with one (read once per file version: `App::headers`).
+    fn recorded_header(&self, name: Option<&str>) -> Option<Arc<crate::model::Session>> {
+        let name = name?;
+        let path = self.config.daemon.recordings_dir.join(name);
+        let meta = std::fs::symlink_metadata(&path).ok()?;
+        if !meta.file_type().is_file() {
+            return None;
+        }
+        let mtime = super::recordings::mtime_ns(&meta);
+        self.headers.get(&path, name, meta.len(), mtime)
+    }
+
+    fn view_row(&self, row: SessionRow) -> SessionView {
+        let program = self
+            .recorded_header(row.recording.as_deref())
+            .and_then(|h| h.program.clone());
         SessionView {
+            program,
             id: row.id,
             kind: row.kind,
             state: row.state,
@@ -469,7 +496,7 @@ impl App {
             return Ok(self.view_entry(&e));
         }
         match self.store.get_session(id) {
-            Ok(Some(row)) => Ok(Self::view_row(row)),
+            Ok(Some(row)) => Ok(self.view_row(row)),
             Ok(None) => Err(SessionError::NotFound(format!("no session {id:?}"))),
             Err(e) => Err(SessionError::Internal(e.to_string())),
         }
@@ -485,7 +512,7 @@ impl App {
             .into_iter()
             .map(|row| match self.entry(&row.id) {
                 Some(e) => self.view_entry(&e),
-                None => Self::view_row(row),
+                None => self.view_row(row),
             })
             .collect())
     }
@@ -519,14 +546,17 @@ impl App {
             )));
         }
         if cmd.axis != e.axis {
-            return Err(SessionError::Invalid(format!(
+            return Err(SessionError::invalid_field(
+                "axis",
+                format!(
                 "axis {} is not this session's axis ({}); the twin drives one screw per session",
                 cmd.axis, e.axis
-            )));
+            ),
+            ));
         }
         e.bounds
             .check_deg("target_deg", cmd.target_deg)
-            .map_err(|err| SessionError::Invalid(err.to_string()))?;
+            .map_err(|err| SessionError::invalid_field("target_deg", err.to_string()))?;
         let (tx, rx) = tokio::sync::oneshot::channel();
         e.control
             .try_send(Control::Command {
