@@ -130,6 +130,15 @@ pub enum IsoReference {
     Nominal,
 }
 
+/// How much of each uncertainty budget `replay`'s text shows.
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum BudgetDetail {
+    /// u_c, ν_eff, k and U of each budget.
+    Summary,
+    /// Every row of each budget too.
+    Full,
+}
+
 /// How `info` and `replay` treat several files, as their `--help` says.
 pub const MANY_FILES: &str = "Several files: every file is read; a file that cannot be used is \
 named with its reason (on stderr, or at the top of a text report on stdout) and the others go \
@@ -174,6 +183,10 @@ pub struct ReplayArgs {
     /// analytical ratio (Table 3), with the sign of the run's slope.
     #[arg(long, value_enum, default_value = "ls")]
     pub iso_reference: IsoReference,
+    /// The text report's uncertainty budgets: `summary`, each budget's u_c, ν_eff, k
+    /// and U; `full`, every row too (Markdown and JSON always have the rows).
+    #[arg(long, value_enum, default_value = "summary")]
+    pub budget: BudgetDetail,
     /// Also write the compensation table here (CSV: per axis and approach direction,
     /// the deviation at each target and the input and screw angle to command for the
     /// output wanted; one run per axis; README: Compensation tables).

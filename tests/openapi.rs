@@ -214,7 +214,12 @@ fn operations_match_their_handlers() {
                         "{at} {code}: errors are the Error object"
                     );
                 } else {
-                    assert!(code.starts_with('2'), "{at}: unexpected {code}");
+                    // 308: the page's address without its slash, redirected.
+                    assert!(
+                        code.starts_with('2')
+                            || (at == "get /api/v1/reports/{date}" && code == "308"),
+                        "{at}: unexpected {code}"
+                    );
                 }
             }
         }

@@ -82,9 +82,13 @@ fn replay_of_paper_x_carries_a_budget_whose_type_a_row_is_the_regression_se() {
     let errs = schema_errors(&v);
     assert!(errs.is_empty(), "{}", errs.join("\n"));
     assert!(v["runs"][0]["uncertainty"]["ratio"]["rows"].is_array());
-    let text = stagecal::report::text::render(&report);
+    let text = stagecal::report::text::render_with(&report, stagecal::report::budget::Detail::Full);
     assert!(text.contains("Uncertainty budget (GUM"), "{text}");
     assert!(text.contains("regression: SE of the slope"), "{text}");
+    // The default text shows each budget's result line, not its rows.
+    let text = stagecal::report::text::render(&report);
+    assert!(text.contains("  reduction ratio 0.3"), "{text}");
+    assert!(!text.contains("regression: SE of the slope"), "{text}");
     let md = stagecal::report::markdown::render(&report);
     assert!(md.contains("**Uncertainty budget**"), "{md}");
     assert!(md.contains("| Quantity | Type | Distribution |"), "{md}");
@@ -242,6 +246,7 @@ fn replay_instruments_flag_uses_the_file_and_refuses_a_bad_one() {
             .arg(&rec)
             .arg("--instruments")
             .arg(file)
+            .args(["--budget", "full"])
             .output()
             .unwrap()
     };
@@ -256,7 +261,7 @@ fn replay_instruments_flag_uses_the_file_and_refuses_a_bad_one() {
         "{stdout}"
     );
     assert!(
-        stdout.contains(" 5.000e-4 "),
+        stdout.contains(" 500.0×10⁻⁶ "),
         "the file's gain figure: {stdout}"
     );
     let out = run(&bad);

@@ -248,7 +248,13 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
         write_out("--compensation", path, &table)?;
     }
     let (main, extra) = match args.format {
-        ReportFormat::Text => (crate::report::text::render(&report), None),
+        ReportFormat::Text => {
+            let detail = match args.budget {
+                crate::cli::BudgetDetail::Summary => crate::report::budget::Detail::Summary,
+                crate::cli::BudgetDetail::Full => crate::report::budget::Detail::Full,
+            };
+            (crate::report::text::render_with(&report, detail), None)
+        }
         ReportFormat::Markdown => (crate::report::markdown::render(&report), None),
         ReportFormat::Json => (serde_json::to_string_pretty(&report)? + "\n", None),
         ReportFormat::Csv => (

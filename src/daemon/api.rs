@@ -88,7 +88,8 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
             "/api/v1/reports",
             get(list_reports).post(make_report).route_layer(auth),
         )
-        .route("/api/v1/reports/{date}", get(report_page))
+        .route("/api/v1/reports/{date}", get(report_page_redirect))
+        .route("/api/v1/reports/{date}/", get(report_page))
         .route("/api/v1/reports/{date}/{file}", get(report_file))
         // The operator console (`super::console`): pages and their assets, embedded.
         .route("/", get(console_index))
@@ -584,6 +585,28 @@ fn date_shaped(date: &str) -> bool {
 }
 
 fn serve_report(app: &App, date: &str, file: Option<&str>) -> ApiResult<Response> {
+    let (path, media) = locate_report(app, date, file)?;
+    let body = crate::datadir::inputs::open_regular(&path)
+        .and_then(|mut f| {
+            let mut b = Vec::new();
+            std::io::Read::read_to_end(&mut f, &mut b).map(|_| b)
+        })
+        .map_err(|e| {
+            ApiError::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                format!("reading {}: {e}", path.display()),
+            )
+        })?;
+    Ok(([(header::CONTENT_TYPE, media)], body).into_response())
+}
+
+/// The path and media type of a night's file: 400 for a date not of the shape, 404
+/// for one without that report or file.
+fn locate_report(
+    app: &App,
+    date: &str,
+    file: Option<&str>,
+) -> ApiResult<(std::path::PathBuf, &'static str)> {
     use crate::nightly::scheduler::ReportFileError;
     // Not of the shape: 400. Of the shape but not a calendar date (2026-02-30): it
     // names no report, 404, like a calendar date without a report.
@@ -605,18 +628,23 @@ fn serve_report(app: &App, date: &str, file: Option<&str>) -> ApiResult<Response
         };
         ApiError::new(StatusCode::NOT_FOUND, message)
     })?;
-    let body = crate::datadir::inputs::open_regular(&path)
-        .and_then(|mut f| {
-            let mut b = Vec::new();
-            std::io::Read::read_to_end(&mut f, &mut b).map(|_| b)
-        })
-        .map_err(|e| {
-            ApiError::new(
-                StatusCode::INTERNAL_SERVER_ERROR,
-                format!("reading {}: {e}", path.display()),
-            )
-        })?;
-    Ok(([(header::CONTENT_TYPE, media)], body).into_response())
+    Ok((path, media))
+}
+
+/// The page's address without its slash: 308 to `/api/v1/reports/{date}/`, where the
+/// page's relative links (`report.json`, `report.md`, the CSV files) resolve to the
+/// night's files; served here, they would resolve to `/api/v1/reports/report.json`.
+/// A date that names no report is answered as the page's route answers it.
+async fn report_page_redirect(
+    State(app): State<Arc<App>>,
+    Path(date): Path<String>,
+) -> ApiResult<Response> {
+    locate_report(&app, &date, Some("index.html"))?;
+    Ok((
+        StatusCode::PERMANENT_REDIRECT,
+        [(header::LOCATION, format!("/api/v1/reports/{date}/"))],
+    )
+        .into_response())
 }
 
 /// The page of a night (`index.html`).

@@ -32,6 +32,7 @@ th, td { border: 1px solid #c9d1d9; padding: 0.25rem 0.55rem; vertical-align: to
 thead th { background: #eef1f4; text-align: left; }
 tbody th { text-align: left; font-weight: 600; background: #fafbfc; }
 td.num, th.num { text-align: right; }
+td.num { white-space: nowrap; }
 .scroll { overflow-x: auto; }
 section.attention { border: 2px solid #b35900; background: #fff7ed; padding: 0.2rem 1rem 0.6rem; margin: 1rem 0; border-radius: 6px; }
 section.attention.ok { border-color: #1a7f37; background: #f0fdf4; }
@@ -171,7 +172,7 @@ pub fn render(r: &NightlyReport, period_text: &str) -> String {
     trends(&mut s, r);
     let _ = writeln!(
         s,
-        "<footer>\n<p>Made by stagecal {} (<code>stagecal report</code>). Positioning errors are the residuals of each axis's displacement from its own least-squares line on the input; the ratio is the least-squares slope of the axis under test, its interval the 95 % confidence interval. Report data: <a href=\"report.json\"><code>report.json</code></a> (report v1 with a <code>nightly</code> object), <a href=\"report.md\"><code>report.md</code></a>, <a href=\"points.csv\"><code>points.csv</code></a>; the compensation table of the latest complete run of each axis: <a href=\"compensation.csv\"><code>compensation.csv</code></a> (what to command, per direction, for the output wanted).</p>\n</footer>\n</body>\n</html>",
+        "<footer>\n<p>Made by stagecal {} (<code>stagecal report</code>). Positioning errors are the residuals of each axis's displacement from its own least-squares line on the input; the ratio is the least-squares slope of the axis under test; a value ± U is the GUM expanded uncertainty U = k·u_c of its budget (about 95 %), and the regression 95 % CI of the slope, a secondary figure, is the scatter about the line only. Report data: <a href=\"report.json\"><code>report.json</code></a> (report v1 with a <code>nightly</code> object), <a href=\"report.md\"><code>report.md</code></a>, <a href=\"points.csv\"><code>points.csv</code></a>; the compensation table of the latest complete run of each axis: <a href=\"compensation.csv\"><code>compensation.csv</code></a> (what to command, per direction, for the output wanted).</p>\n</footer>\n</body>\n</html>",
         env!("CARGO_PKG_VERSION")
     );
     s
@@ -297,15 +298,15 @@ fn attention(s: &mut String, r: &NightlyReport) {
 
 /// The summary table of every run.
 fn summary(s: &mut String, report: &Report, sources: &BTreeMap<&str, RunSource>) {
-    s.push_str("<section id=\"summary\">\n<h2>Summary of the runs</h2>\n<div class=\"scroll\">\n<table>\n<caption>Every run of the period: ratio (least-squares slope) with its 95 % confidence interval, strokes, the standard deviation of the axis-under-test positioning errors, the resolution where measured.</caption>\n<thead><tr>");
+    s.push_str("<section id=\"summary\">\n<h2>Summary of the runs</h2>\n<div class=\"scroll\">\n<table>\n<caption>Every run of the period: ratio (least-squares slope) and strokes, each ± its GUM expanded uncertainty U (k as given, 95 %), the regression 95 % CI of the slope (type A only), the standard deviation of the axis-under-test positioning errors, the resolution where measured.</caption>\n<thead><tr>");
     for (h, numeric) in [
         ("Recording", false),
         ("Axis", false),
         ("Points", true),
-        ("Ratio", true),
-        ("95 % CI of the ratio", true),
-        ("Input stroke (µm)", true),
-        ("Output stroke (µm)", true),
+        ("Ratio ± U (GUM, 95 %)", true),
+        ("Regression 95 % CI of the slope", true),
+        ("Input stroke ± U (µm)", true),
+        ("Output stroke ± U (µm)", true),
         ("Error SD, axis under test (µm)", true),
         ("Resolution: output step (µm)", true),
         ("Warnings", true),
@@ -320,6 +321,11 @@ fn summary(s: &mut String, report: &Report, sources: &BTreeMap<&str, RunSource>)
     s.push_str("</tr></thead>\n<tbody>\n");
     for (i, run) in report.runs.iter().enumerate() {
         let st = &run.stats;
+        let q = crate::report::tables::quantities(run);
+        let pm = |v: &str, u: Option<&crate::report::tables::Expanded>| match u {
+            Some(e) if v != "-" => format!("{v} ± {} (k = {}, 95 %)", e.u, e.k),
+            _ => v.to_string(),
+        };
         let ci = st
             .ratio
             .slope_ci95
@@ -350,10 +356,10 @@ fn summary(s: &mut String, report: &Report, sources: &BTreeMap<&str, RunSource>)
                 ),
                 _ => run.points.len().to_string(),
             },
-            num(st.ratio.slope, 5),
+            esc(&pm(&q.ratio, q.ratio_u.as_ref())),
             ci,
-            num(st.stroke_um.input, 2),
-            num(st.stroke_um.output, 2),
+            esc(&pm(&q.stroke_input_um, q.stroke_input_u.as_ref())),
+            esc(&pm(&q.stroke_output_um, q.stroke_output_u.as_ref())),
             // Undefined (-) for a 2-point run, as in its tables.
             num(
                 st.errors
@@ -379,10 +385,14 @@ fn workspace(s: &mut String, r: &NightlyReport) {
         (Some(w), _) => {
             let _ = writeln!(
                 s,
-                "<p>Maximum inscribed rectangle from the largest output strokes of the x and y runs: <strong>{:.1} × {:.1} µm = {:.1} µm²</strong>{}.</p>",
+                "<p>Maximum inscribed rectangle from the largest output strokes of the x and y runs: <strong>{:.1} × {:.1} µm = {}</strong>{}.</p>",
                 w.x,
                 w.y,
-                w.area_um2,
+                esc(&crate::report::tables::headline(
+                    &format!("{:.1}", w.area_um2),
+                    "µm²",
+                    crate::report::tables::workspace_u(&r.report).as_ref()
+                )),
                 if r.report.partial_allowed() {
                     " <span class=\"tag bad\">partial</span> (includes partial runs: --allow-partial)"
                 } else {

@@ -1,5 +1,8 @@
 //! CSV: the points of every run, and the error tables (one row per run and role,
-//! with the run's coverage: `complete` yes/no and its description). The ISO 230-2
+//! with the run's coverage: `complete` yes/no and its description). The ratio's
+//! headline interval is its GUM expanded uncertainty (`ratio_expanded_u`, with
+//! `ratio_coverage_k`, about 95 %); `ratio_ci95_lo`/`_hi` are the regression 95 % CI
+//! of the slope, the secondary, type-A-only figure. The ISO 230-2
 //! figures, when a run has them, are a third file ([`iso230`]).
 //!
 //! The error columns are those of the text report: `mean_um` is the mean of the
@@ -42,16 +45,18 @@ pub fn points(report: &Report) -> String {
 /// The error tables (Tables 1–2) and ratio of every run.
 pub fn tables(report: &Report) -> String {
     let mut s = String::from(
-        "recording,axis,role,n,mean_um,sd_um,se_um,min_um,max_um,range_um,ratio,ratio_ci95_lo,ratio_ci95_hi,stroke_input_um,stroke_output_um,complete,coverage\n",
+        "recording,axis,role,n,mean_um,sd_um,se_um,min_um,max_um,range_um,ratio,ratio_ci95_lo,ratio_ci95_hi,stroke_input_um,stroke_output_um,complete,coverage,ratio_expanded_u,ratio_coverage_k,stroke_input_expanded_u_um,stroke_output_expanded_u_um\n",
     );
     for run in &report.runs {
         let st = &run.stats;
         for role in table_roles(run.axis) {
             let e = st.errors.get(role);
             let ci = st.ratio.slope_ci95;
+            let u = run.uncertainty.as_ref();
+            let ratio_u = u.and_then(|u| u.ratio.as_ref());
             let _ = writeln!(
                 s,
-                "{},{},{role},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{role},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 field(&run.recording),
                 run.axis,
                 e.map(|e| e.n.to_string()).unwrap_or_default(),
@@ -75,6 +80,14 @@ pub fn tables(report: &Report) -> String {
                         .map(|c| c.describe())
                         .unwrap_or_default()
                 ),
+                opt(ratio_u.map(|b| b.expanded)),
+                opt(ratio_u.map(|b| b.coverage_factor)),
+                opt(u
+                    .and_then(|u| u.stroke_um.input.as_ref())
+                    .map(|b| b.expanded)),
+                opt(u
+                    .and_then(|u| u.stroke_um.output.as_ref())
+                    .map(|b| b.expanded)),
             );
         }
     }

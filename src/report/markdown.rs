@@ -56,15 +56,28 @@ pub fn render(report: &Report) -> String {
             .ratio_ci95
             .map(|[a, b]| format!("{a} to {b}"))
             .unwrap_or("-".into());
-        let mut rows = vec![
-            ("Reduction ratio (least squares)".to_string(), q.ratio),
-            ("95 % CI of the ratio".into(), ci),
+        let rows = vec![
+            (
+                "Reduction ratio (least squares) ± U".to_string(),
+                tables::headline(&q.ratio, "", q.ratio_u.as_ref()),
+            ),
+            (
+                format!("{} (type A only)", capitalised(tables::REGRESSION_CI)),
+                ci,
+            ),
             ("Intercept (µm)".into(), q.intercept_um),
             ("R²".into(), q.r_squared),
             ("Endpoint ratio".into(), q.endpoint),
-            ("Input stroke (µm)".into(), q.stroke_input_um),
-            ("Output stroke (µm)".into(), q.stroke_output_um),
+            (
+                "Input stroke ± U".into(),
+                tables::headline(&q.stroke_input_um, "µm", q.stroke_input_u.as_ref()),
+            ),
+            (
+                "Output stroke ± U".into(),
+                tables::headline(&q.stroke_output_um, "µm", q.stroke_output_u.as_ref()),
+            ),
         ];
+        let mut rows = rows;
         for (role, v) in q.cross_coupling {
             rows.push((format!("Cross-coupling into {role} (%)"), v));
         }
@@ -106,10 +119,14 @@ pub fn render(report: &Report) -> String {
         } => {
             let _ = writeln!(
                 s,
-                "**Workspace** (maximum inscribed rectangle): {:.1} × {:.1} µm = {:.1} µm²{}",
+                "**Workspace** (maximum inscribed rectangle): {:.1} × {:.1} µm = {}{}",
                 w.x,
                 w.y,
-                w.area_um2,
+                tables::headline(
+                    &format!("{:.1}", w.area_um2),
+                    "µm²",
+                    tables::workspace_u(report).as_ref()
+                ),
                 if partial {
                     " (**PARTIAL**: includes partial runs, `--allow-partial`)"
                 } else {
@@ -162,4 +179,12 @@ pub fn render(report: &Report) -> String {
         }
     }
     s
+}
+
+/// `s` with its first letter upper-case.
+fn capitalised(s: &str) -> String {
+    let mut c = s.chars();
+    c.next()
+        .map(|f| f.to_uppercase().chain(c).collect())
+        .unwrap_or_default()
 }

@@ -5,6 +5,7 @@
 //! 1–2 are [`super::error_subtables`].
 
 use super::{num, Report, ReportTable3, RunReport};
+use crate::analysis::uncertainty::Budget;
 use crate::analysis::Workspace;
 use crate::model::Role;
 
@@ -12,8 +13,11 @@ use crate::model::Role;
 pub struct Quantities {
     /// The least-squares reduction ratio (5 decimals).
     pub ratio: String,
-    /// Its 95 % confidence interval (5 decimals each), when known.
+    /// The regression 95 % CI of the slope (5 decimals each), when known: the
+    /// secondary figure, type A only.
     pub ratio_ci95: Option<[String; 2]>,
+    /// The ratio's GUM expanded uncertainty (5 decimals), the headline interval.
+    pub ratio_u: Option<Expanded>,
     /// The intercept, µm (3 decimals).
     pub intercept_um: String,
     /// R² (6 decimals).
@@ -24,11 +28,71 @@ pub struct Quantities {
     pub stroke_input_um: String,
     /// The output stroke, µm (2 decimals).
     pub stroke_output_um: String,
+    /// The input stroke's expanded uncertainty, µm (2 decimals).
+    pub stroke_input_u: Option<Expanded>,
+    /// The output stroke's expanded uncertainty, µm (2 decimals).
+    pub stroke_output_u: Option<Expanded>,
     /// Cross-coupling into each platform role present, % (3 decimals), in x, y, z order.
     pub cross_coupling: Vec<(Role, String)>,
     /// Present for a resolution run.
     pub resolution: Option<ResolutionCells>,
 }
+
+/// A GUM expanded uncertainty `U = k·u_c`, formatted: the headline interval of a
+/// ratio, a stroke or the workspace, `value ± U (k = …, 95 %)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Expanded {
+    /// `U`, with the decimals of the value it goes with (more when those would round
+    /// it to zero: a `± 0.00000` would claim an exact value).
+    pub u: String,
+    /// The coverage factor `k` (3 decimals).
+    pub k: String,
+}
+
+impl Expanded {
+    /// The expanded uncertainty of `b`, printed with `decimals` (at least 2
+    /// significant figures).
+    pub fn of(b: &Budget, decimals: usize) -> Option<Expanded> {
+        if !(b.expanded.is_finite() && b.coverage_factor.is_finite()) {
+            return None;
+        }
+        let u = b.expanded.abs();
+        let mut d = decimals;
+        if u > 0.0 {
+            // Digits after the point for two significant figures of u.
+            let sig2 = (1.0 - u.log10().floor()).max(0.0) as usize;
+            d = d.max(sig2.min(12));
+        }
+        Some(Expanded {
+            u: format!("{u:.d$}"),
+            k: format!("{:.3}", b.coverage_factor),
+        })
+    }
+}
+
+/// The name of the headline interval, after `± U`: `(GUM U, k = 1.961, 95 %)`, the
+/// expanded uncertainty of the budget, so that no reader takes it for the regression's.
+pub fn coverage_words(e: &Expanded) -> String {
+    format!("(GUM U, k = {}, 95 %)", e.k)
+}
+
+/// `value ± U unit (k = …, 95 %)`, or `value unit (no GUM budget)` without one; `-`
+/// values read as `n/a`.
+pub fn headline(value: &str, unit: &str, u: Option<&Expanded>) -> String {
+    let unit_sp = if unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {unit}")
+    };
+    match u {
+        _ if value == "-" => "n/a".to_string(),
+        Some(e) => format!("{value} ± {}{unit_sp} {}", e.u, coverage_words(e)),
+        None => format!("{value}{unit_sp} (no GUM budget)"),
+    }
+}
+
+/// The regression interval, named as the secondary figure.
+pub const REGRESSION_CI: &str = "regression 95 % CI of the slope";
 
 /// The resolution of a run, formatted (4 decimals).
 pub struct ResolutionCells {
@@ -50,7 +114,17 @@ pub struct ResolutionCells {
 pub fn quantities(run: &RunReport) -> Quantities {
     let st = &run.stats;
     let r = &st.ratio;
+    let u = run.uncertainty.as_ref();
     Quantities {
+        ratio_u: u
+            .and_then(|u| u.ratio.as_ref())
+            .and_then(|b| Expanded::of(b, 5)),
+        stroke_input_u: u
+            .and_then(|u| u.stroke_um.input.as_ref())
+            .and_then(|b| Expanded::of(b, 2)),
+        stroke_output_u: u
+            .and_then(|u| u.stroke_um.output.as_ref())
+            .and_then(|b| Expanded::of(b, 2)),
         ratio: num(r.slope, 5),
         ratio_ci95: r
             .slope_ci95
@@ -135,6 +209,14 @@ pub enum WorkspaceLine<'a> {
     NoCompleteRuns,
     /// Not computed: no x run and y run.
     NotComputed,
+}
+
+/// The workspace area's expanded uncertainty, µm² (1 decimal, as the area prints).
+pub fn workspace_u(report: &Report) -> Option<Expanded> {
+    report
+        .workspace_uncertainty
+        .as_ref()
+        .and_then(|b| Expanded::of(b, 1))
 }
 
 /// The workspace sentence of `report`.

@@ -3,12 +3,18 @@
 //! cross-coupling, resolution, the ISO 230-2 / VDI 3441 figures (`iso`), the GUM uncertainty budget; each run's coverage (complete or PARTIAL, and why);
 //! then the workspace and which partial runs it leaves out.
 
+use super::budget::Detail;
 use super::tables::{self, WorkspaceLine};
 use super::{count, error_subtables, residuals_caption, run_title, with_unit, Report, RunReport};
 use std::fmt::Write;
 
-/// Renders a report as text.
+/// Renders a report as text, each budget as its result line.
 pub fn render(report: &Report) -> String {
+    render_with(report, Detail::Summary)
+}
+
+/// Renders a report as text, the budgets in `detail`.
+pub fn render_with(report: &Report, detail: Detail) -> String {
     let mut s = String::new();
     // The report's own warnings (a file not used, a file given twice) come first:
     // they say what the tables below leave out.
@@ -22,7 +28,7 @@ pub fn render(report: &Report) -> String {
         if i > 0 {
             s.push('\n');
         }
-        run_text(&mut s, run);
+        run_text(&mut s, run, detail);
     }
     if !report.runs.is_empty() {
         s.push('\n');
@@ -34,10 +40,14 @@ pub fn render(report: &Report) -> String {
         } => {
             let _ = writeln!(
                 s,
-                "Workspace (maximum inscribed rectangle): {:.1} x {:.1} um = {:.1} um^2{}",
+                "Workspace (maximum inscribed rectangle): {:.1} x {:.1} um = {}{}",
                 w.x,
                 w.y,
-                w.area_um2,
+                tables::headline(
+                    &format!("{:.1}", w.area_um2),
+                    "um^2",
+                    tables::workspace_u(report).as_ref()
+                ),
                 if partial {
                     " (PARTIAL: includes partial runs, --allow-partial)"
                 } else {
@@ -98,7 +108,7 @@ fn table3_text(s: &mut String, t: &super::ReportTable3) {
     }
 }
 
-fn run_text(s: &mut String, run: &RunReport) {
+fn run_text(s: &mut String, run: &RunReport, detail: Detail) {
     let st = &run.stats;
     let _ = writeln!(
         s,
@@ -127,17 +137,20 @@ fn run_text(s: &mut String, run: &RunReport) {
     }
     let _ = writeln!(s);
     let q = tables::quantities(run);
-    let ci = q
-        .ratio_ci95
-        .map(|[a, b]| format!(" (95 % CI {a} to {b})"))
-        .unwrap_or_default();
     let _ = writeln!(
         s,
-        "Reduction ratio (least squares): {}{ci}, intercept {}, R^2 {}",
-        with_unit(&q.ratio, ""),
+        "Reduction ratio (least squares): {}; intercept {}, R^2 {}",
+        tables::headline(&q.ratio, "", q.ratio_u.as_ref()),
         with_unit(&q.intercept_um, "um"),
         with_unit(&q.r_squared, "")
     );
+    if let Some([a, b]) = &q.ratio_ci95 {
+        let _ = writeln!(
+            s,
+            "  {}: {a} to {b} (type A only: the scatter about the line)",
+            tables::REGRESSION_CI
+        );
+    }
     let _ = writeln!(
         s,
         "Endpoint ratio (output stroke / input stroke): {}",
@@ -146,10 +159,10 @@ fn run_text(s: &mut String, run: &RunReport) {
     let _ = writeln!(
         s,
         "Strokes: input {}, output {}",
-        with_unit(&q.stroke_input_um, "um"),
-        with_unit(&q.stroke_output_um, "um")
+        tables::headline(&q.stroke_input_um, "um", q.stroke_input_u.as_ref()),
+        tables::headline(&q.stroke_output_um, "um", q.stroke_output_u.as_ref())
     );
-    super::budget::text(s, run);
+    super::budget::text(s, run, detail);
     let cc: Vec<String> = q
         .cross_coupling
         .iter()

@@ -105,3 +105,60 @@ async fn a_report_request_makes_the_report_of_the_date_it_names() {
     );
     server.shutdown().await.unwrap();
 }
+
+/// The page's address without its slash (as a link or a person types it) redirects to
+/// the page, and every relative link of the page, resolved as a browser resolves it
+/// from where it ends up, is one of the night's files (served, 200): from the
+/// slashless address they named `/api/v1/reports/report.json`, a 400.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_nightly_page_links_resolve_from_its_route_with_or_without_the_slash() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.nightly.out_dir = dir.path().join("reports");
+    cfg.nightly.enabled = false;
+    std::fs::create_dir_all(&cfg.daemon.recordings_dir).unwrap();
+    for n in ["paper-x.mcap", "paper-y.mcap"] {
+        std::fs::copy(format!("recordings/{n}"), cfg.daemon.recordings_dir.join(n)).unwrap();
+    }
+    let server = start(&cfg).await;
+    let addr = server.addr;
+    let r = post_empty(addr, "/api/v1/reports").await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let date = r.json()["date"].as_str().unwrap().to_string();
+    let bare = format!("/api/v1/reports/{date}");
+    let r = get(addr, &bare).await;
+    assert_eq!(r.status, 308, "{}", r.text());
+    let page_url = format!("{bare}/");
+    assert_eq!(r.header("location"), Some(page_url.as_str()));
+    let r = get(addr, &page_url).await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert!(r.header("content-type").unwrap().starts_with("text/html"));
+    let page = r.text();
+    let mut files = Vec::new();
+    for part in page.split("href=\"").skip(1) {
+        let href = &part[..part.find('"').unwrap()];
+        if href.starts_with('#') || href.contains("://") {
+            continue;
+        }
+        // A relative link resolves against the page's directory, `page_url`.
+        assert!(!href.starts_with('/'), "an absolute link {href}");
+        files.push(href.to_string());
+    }
+    files.sort();
+    files.dedup();
+    for want in ["report.json", "report.md", "points.csv", "compensation.csv"] {
+        assert!(
+            files.iter().any(|f| f == want),
+            "no link to {want}: {files:?}"
+        );
+    }
+    for f in &files {
+        let r = get(addr, &format!("{page_url}{f}")).await;
+        assert_eq!(r.status, 200, "{page_url}{f}: {}", r.text());
+        assert!(!r.body.is_empty(), "{f}");
+    }
+    // A date without a report is still a 404 there, and a malformed one a 400.
+    assert_eq!(get(addr, "/api/v1/reports/2000-01-01").await.status, 404);
+    assert_eq!(get(addr, "/api/v1/reports/2000-01-01/").await.status, 404);
+    assert_eq!(get(addr, "/api/v1/reports/20000101/").await.status, 400);
+}

@@ -60,7 +60,7 @@ fn the_page_is_well_formed_and_has_every_figure_and_table() {
     assert!(page.contains("<h2>Summary of the runs</h2>"));
     assert!(page.contains("<caption>Control limits of the trends"));
     assert!(page.contains("<th scope=\"col\">") && page.contains("<th scope=\"row\">"));
-    assert!(page.contains("95 % CI of the ratio"));
+    assert!(page.contains("Regression 95 % CI of the slope"));
     assert!(page.contains("Resolution: output step (µm)"));
     // The workspace of the x and y runs: 109.4 × 112.x µm.
     assert!(

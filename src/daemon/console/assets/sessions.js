@@ -173,7 +173,7 @@
         el(
           "li",
           {},
-          el("a", { href: "/api/v1/reports/" + x.date, text: x.date }),
+          el("a", { href: "/api/v1/reports/" + x.date + "/", text: x.date }),
           " ",
           el("span", { class: "hint", text: "(" + x.files.join(", ") + ")" })
         )
