@@ -128,7 +128,7 @@ fn truncated_y_beside_whole_x_is_left_out_unless_allowed() {
         "{md}"
     );
     let csv = stagecal::report::csv::tables(&report);
-    assert!(csv.lines().next().unwrap().ends_with(",complete,coverage"));
+    assert!(csv.lines().next().unwrap().contains(",complete,coverage,"));
     assert!(
         csv.lines()
             .any(|l| l.contains("y-cut.mcap") && l.contains(",no,")),
@@ -190,7 +190,11 @@ fn truncated_y_beside_whole_x_is_left_out_unless_allowed() {
     );
     let (code, text) = run(&["--allow-partial"]);
     assert_eq!(code, 3);
-    assert!(text.contains("um^2 (PARTIAL"), "{text}");
+    assert!(
+        text.lines().any(|l| l.starts_with("Workspace (maximum")
+            && l.ends_with("(PARTIAL: includes partial runs, --allow-partial)")),
+        "{text}"
+    );
     let (_, json) = run(&["--format", "json"]);
     let v: Value = serde_json::from_str(&json).unwrap();
     validate(&v);
