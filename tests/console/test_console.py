@@ -129,13 +129,19 @@ def program_session(browser, d):
     sid = page.evaluate("new URLSearchParams(location.search).get('id')")
     # Watch the points appear: the count on screen, sampled while it runs.
     seen = set()
+    # And what the coverage line says meanwhile: progress, never a "partial" verdict.
+    said = set()
     deadline = time.time() + 90
     while time.time() < deadline:
         seen.add(page.locator("#points tbody tr").count())
         if page.evaluate("document.body.dataset.ended") == "finished":
             break
+        said.add(page.evaluate("(document.querySelector(\"dd[data-k='Coverage']\") || {}).textContent || ''").split(" (")[0])
         time.sleep(0.03)
     assert page.evaluate("document.body.dataset.ended") == "finished", "the page did not show the end"
+    assert "in progress" in said, f"coverage while running: {said}"
+    assert "partial" not in said, f"a running session read as partial: {said}"
+    expect(page.locator("dd[data-k='Coverage']")).to_contain_text("complete (32 of 32 points)")
     growing = sorted(n for n in seen if 0 < n < 32)
     assert len(growing) >= 3, f"points did not appear one by one: counts seen {sorted(seen)}"
     expect(page.locator("#state")).to_have_text("finished")

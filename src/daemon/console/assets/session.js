@@ -393,7 +393,8 @@
       const c = ru.coverage;
       items.push([
         "Coverage",
-        (c.complete ? "complete" : "partial") +
+        // A running session's coverage is progress; the verdict comes at its end.
+        (c.complete ? "complete" : c.in_progress && !(c.reasons || []).length ? "in progress" : "partial") +
           (c.planned && c.planned.commands ? ` (${c.points} of ${c.planned.commands} points)` : ` (${c.points} points)`),
       ]);
     }
