@@ -197,6 +197,17 @@ pub fn try_lock_writer(file: &File) -> std::io::Result<bool> {
     }
 }
 
+/// True when a recording's writer (this or another process) holds `path` now: the
+/// file is still being written, whatever name it is reached by (a hard link shares
+/// the lock). Probed with a shared lock, released at once, so a writer is never kept
+/// waiting; a file that cannot be opened is not held.
+pub fn held_by_writer(path: &Path) -> bool {
+    let Ok(file) = File::open(path) else {
+        return false;
+    };
+    matches!(file.try_lock_shared(), Err(TryLockError::WouldBlock))
+}
+
 /// Writes `bytes` to `path` whole or not at all: into a new temporary file beside it
 /// (a unique name, so two processes writing the same path never share one), synced,
 /// then renamed over `path`. A reader, or a second process writing the same file, sees

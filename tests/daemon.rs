@@ -122,6 +122,8 @@ fn assert_same_run(live: &RunReport, replayed: &RunReport, what: &str) {
     assert_eq!(live, replayed, "{what}: the whole run");
 }
 
+#[path = "daemon/confined.rs"]
+mod confined;
 #[path = "daemon/errors.rs"]
 mod errors;
 #[path = "daemon/ids.rs"]

@@ -48,6 +48,9 @@ pub enum ShortfallCode {
     DroppedPoints,
     /// Fewer commands were recorded than planned, and the recording does not say why.
     EndedEarly,
+    /// Every planned command gave a point, but the commanded inputs span less than
+    /// the plan's (an interactive operator's targets short of the plan's range).
+    ShortSpan,
 }
 
 /// One reason a run is not complete.
@@ -210,6 +213,32 @@ pub fn assess(session: &Session, observed: &Observed, points: &[Point]) -> Cover
                 message: format!(
                     "the recording ends after {recorded} of {} planned commands and does not say why",
                     p.commands
+                ),
+            });
+        }
+    }
+    if let Some(p) = planned.as_ref().filter(|_| !observed.in_progress) {
+        // The commanded inputs are exact (no sensor in them), so the plan's span is met
+        // to rounding when the run went where it was meant to.
+        let commanded = points
+            .iter()
+            .map(|p| p.commanded_input_um)
+            .filter(|v| v.is_finite());
+        let span = match (
+            commanded.clone().reduce(f64::min),
+            commanded.reduce(f64::max),
+        ) {
+            (Some(lo), Some(hi)) => hi - lo,
+            _ => 0.0,
+        };
+        let want = p.input_span_um();
+        if reasons.is_empty() && span < want * (1.0 - 1e-6) - 1e-9 {
+            reasons.push(Shortfall {
+                code: ShortfallCode::ShortSpan,
+                message: format!(
+                    "its commands span {} of the planned {} um of input",
+                    one(span),
+                    one(want)
                 ),
             });
         }
@@ -467,5 +496,37 @@ mod tests {
             &points(&[0.0]),
         );
         assert_eq!(serde_json::to_value(&live).unwrap()["in_progress"], true);
+    }
+
+    #[test]
+    fn all_commands_over_a_short_span_are_not_the_plan() {
+        // 32 commands, all captured, but alternating 55.6 and 58.3 um of commanded
+        // input (100° and 105° of a 200 um screw): span 2.78 of the planned 350.0 um.
+        let inputs: Vec<f64> = (0..32)
+            .map(|i| if i % 2 == 0 { 100.0 } else { 105.0 } / 360.0 * 200.0)
+            .collect();
+        let done = Observed {
+            commands: Some(32),
+            ..Observed::default()
+        };
+        let c = assess(&session(Some(PAPER)), &done, &points(&inputs));
+        assert!(!c.complete);
+        assert_eq!(c.reasons.len(), 1);
+        assert_eq!(c.reasons[0].code, ShortfallCode::ShortSpan);
+        // 5/360 · 200 = 2.777… → "2.8"
+        assert_eq!(
+            c.reasons[0].message,
+            "its commands span 2.8 of the planned 350.0 um of input"
+        );
+        // The plan's own 32 targets over 0 … 350 um: complete.
+        let step = 350.0 / 31.0;
+        let plan: Vec<f64> = (0..32).map(|i| i as f64 * step).collect();
+        let c = assess(&session(Some(PAPER)), &done, &points(&plan));
+        assert!(c.complete, "{:?}", c.reasons);
+        // Short by one part in a thousand (a target typed a little off): short.
+        let mut short = plan.clone();
+        short[31] = 349.65;
+        let c = assess(&session(Some(PAPER)), &done, &points(&short));
+        assert_eq!(c.reasons[0].code, ShortfallCode::ShortSpan);
     }
 }

@@ -489,8 +489,7 @@ fn recording_path(app: &App, name: &str) -> ApiResult<std::path::PathBuf> {
         ));
     }
     let path = app.config.daemon.recordings_dir.join(name);
-    let regular = std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_file());
-    if !regular {
+    if !crate::datadir::inputs::is_own_regular(&path) {
         return Err(ApiError::new(
             StatusCode::NOT_FOUND,
             format!("no recording {name:?}"),
@@ -586,8 +585,16 @@ async fn recording_file(
 
 /// A running session of this daemon writes `<id>.mcap`: nothing final to read yet, 409.
 /// (Its recorder is finished before its state leaves `running`, so a session seen
-/// ended here has a complete file.)
+/// ended here has a complete file.) So is any name of a file a writer holds (a hard
+/// link to a running session's recording: the lock is the file's, not the name's).
 fn refuse_while_written(app: &App, name: &str) -> ApiResult<()> {
+    let path = app.config.daemon.recordings_dir.join(name);
+    if crate::datadir::held_by_writer(&path) {
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            format!("{name:?} is still being written (a recorder holds it): ask again when its session ended"),
+        ));
+    }
     if let Some(entry) = name.strip_suffix(".mcap").and_then(|id| app.entry(id)) {
         let running = entry.shared.snapshot().state == crate::pipeline::live::SessionState::Running;
         if running && entry.recording.as_deref() == Some(name) {

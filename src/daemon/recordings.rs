@@ -92,8 +92,10 @@ pub fn list(dir: &Path, headers: &Headers) -> std::io::Result<Vec<Recording>> {
     let mut out = Vec::new();
     for e in std::fs::read_dir(dir)?.filter_map(|e| e.ok()) {
         let p = e.path();
-        // Only regular files: a FIFO named *.mcap would park this thread for ever.
-        if p.extension().is_none_or(|x| x != "mcap") || !crate::datadir::inputs::is_regular(&p) {
+        // Only regular files: a FIFO named *.mcap would park this thread for ever; a
+        // symbolic link is not listed, as the download route does not serve it.
+        if p.extension().is_none_or(|x| x != "mcap") || !crate::datadir::inputs::is_own_regular(&p)
+        {
             continue;
         }
         let meta = e.metadata()?;

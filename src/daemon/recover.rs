@@ -28,8 +28,16 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
         // A FIFO (or any other special file) named *.mcap is no recording, and opening
-        // one would block the start for ever.
-        .filter(|p| crate::datadir::inputs::is_regular(p))
+        // one would block the start for ever. A symbolic link is not rewritten either:
+        // recovery writes in place, and through a link it would write outside the
+        // recordings directory.
+        .filter(|p| {
+            let own = crate::datadir::inputs::is_own_regular(p);
+            if !own && crate::datadir::inputs::is_regular(p) {
+                tracing::warn!(recording = %p.display(), "a symbolic link is not one of the daemon's recordings; recovery leaves it alone");
+            }
+            own
+        })
         .collect();
     names.sort();
     for path in names {

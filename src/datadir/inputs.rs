@@ -161,6 +161,18 @@ pub fn is_regular(path: &Path) -> bool {
     std::fs::metadata(path).is_ok_and(|m| m.is_file())
 }
 
+/// True when `path` itself is a regular file: not a symbolic link, whatever it names.
+/// What the daemon rewrites or serves from its own directories must be that: a link
+/// there would carry a write or a read outside them.
+pub fn is_own_regular(path: &Path) -> bool {
+    std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_file())
+}
+
+/// True when `path` itself is a directory, not a symbolic link to one.
+pub fn is_own_dir(path: &Path) -> bool {
+    std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_dir())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -81,6 +81,14 @@ pub fn list_recordings(
         if !period.contains_ns(mtime) {
             continue;
         }
+        // A session still recording it: not a truncated run, a run not over yet.
+        if crate::datadir::held_by_writer(&path) {
+            problems.push(format!(
+                "{} is still being recorded (a live session writes it): left out of this report until its session ends",
+                entry.file_name().to_string_lossy()
+            ));
+            continue;
+        }
         use std::os::unix::fs::MetadataExt;
         out.push((
             (meta.dev(), meta.ino()),

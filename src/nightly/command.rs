@@ -480,6 +480,32 @@ fn write_atomic(path: &Path, text: &str) -> Result<(), NightlyError> {
 /// directory must not turn a report into an overwrite of a recording), and each is
 /// something an output may be. The streams among them (a FIFO a script reads) are
 /// opened here, so one that nobody reads refuses the report with nothing written.
+/// A night's directory and its files are the report's own: a symbolic link there (the
+/// directory, or one of its files) would carry the report's writes elsewhere (for the
+/// daemon, outside its `[nightly] out_dir`), so it is refused, naming it.
+fn own_night(dir: &Path, formats: &[OutputFormat]) -> Result<(), NightlyError> {
+    let linked = |p: &Path| std::fs::symlink_metadata(p).is_ok_and(|m| m.file_type().is_symlink());
+    let refuse = |path: PathBuf| {
+        NightlyError::Write {
+        source: std::io::Error::other(
+            "a symbolic link: the nightly report writes only its own files there, never through a link",
+        ),
+        path,
+    }
+    };
+    if linked(dir) {
+        return Err(refuse(dir.to_path_buf()));
+    }
+    match formats
+        .iter()
+        .map(|f| dir.join(f.file_name()))
+        .find(|p| linked(p))
+    {
+        Some(p) => Err(refuse(p)),
+        None => Ok(()),
+    }
+}
+
 fn prepare_outputs(
     opts: &NightlyOptions,
     dir: &Path,
@@ -549,6 +575,7 @@ pub fn generate(
         path: dir.clone(),
         source,
     })?;
+    own_night(&dir, &opts.formats)?;
     let mut streams = prepare_outputs(opts, &dir)?;
     let mut files = Vec::new();
     for &format in &opts.formats {

@@ -697,7 +697,7 @@ fn run(
         };
         if let (Some(p), true) = (plan, open_ended) {
             message = format!(
-                "{message}, {recorded} of {} planned commands posted",
+                "{message}, {recorded} of {} planned commands carried out",
                 p.commands
             );
         }

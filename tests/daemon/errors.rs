@@ -153,7 +153,12 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
         ),
         (
             json!({"source": {"kind": "sim", "targets_um": [1e6]}}),
-            Some("source.targets_um"),
+            Some("source.targets_um[0]"),
+        ),
+        (
+            // The element out of range is the field, as a shape error names it.
+            json!({"source": {"kind": "sim", "targets_um": [1, 2, 5000]}}),
+            Some("source.targets_um[2]"),
         ),
         (
             json!({"source": {"kind": "sim", "targets_um": [10, "x"]}}),

@@ -260,7 +260,7 @@ async fn interactive_session_captures_one_point_per_posted_command() {
     assert_eq!(c.planned.map(|p| p.commands), Some(21));
     assert_eq!(c.reasons[0].code, ShortfallCode::Stopped, "{c:?}");
     assert!(
-        c.why().contains("4 of 21 planned commands posted"),
+        c.why().contains("4 of 21 planned commands carried out"),
         "{}",
         c.why()
     );
@@ -347,7 +347,7 @@ async fn an_interactive_session_is_complete_only_when_its_plan_is_done() {
             assert!(!c.complete, "2 of 3 steps: {c:?}");
             assert_eq!(c.reasons[0].code, ShortfallCode::Stopped);
             assert!(
-                c.why().contains("2 of 3 planned commands posted"),
+                c.why().contains("2 of 3 planned commands carried out"),
                 "{}",
                 c.why()
             );

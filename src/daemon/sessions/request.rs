@@ -198,9 +198,16 @@ pub(super) fn check_source(src: &SourceSpec, preset: &SimConfig) -> Result<(), S
             ));
         }
         let axis = src.axis.unwrap_or(preset.program.axis);
-        Bounds::for_axis(preset, axis)
+        let bounds = Bounds::for_axis(preset, axis);
+        // The field is the element out of range when one is (`source.targets_um[2]`),
+        // as a shape error names it; the list as a whole when it is too long.
+        let field = match t.iter().position(|v| !bounds.contains_um(*v)) {
+            Some(i) => format!("source.targets_um[{i}]"),
+            None => "source.targets_um".to_string(),
+        };
+        bounds
             .check_targets("source.targets_um", t)
-            .map_err(|e| SessionError::invalid_field("source.targets_um", e.to_string()))?;
+            .map_err(|e| SessionError::invalid_field(field, e.to_string()))?;
     }
     Ok(())
 }

@@ -4,6 +4,7 @@
 
 use super::super::command::OutputFormat;
 use super::super::period::parse_date;
+use crate::datadir::inputs::{is_own_dir, is_own_regular};
 use chrono::NaiveDate;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -30,10 +31,15 @@ pub fn list_reports(out_dir: &Path) -> Vec<ReportEntry> {
             let name = e.file_name().to_str()?.to_string();
             parse_date(&name).ok()?;
             let dir = e.path();
+            // A night's directory and its files are the report's own: a symbolic link
+            // (to anywhere) is no report of this directory.
+            if !is_own_dir(&dir) {
+                return None;
+            }
             let files: Vec<String> = OutputFormat::ALL
                 .iter()
                 .map(|f| f.file_name())
-                .filter(|f| dir.join(f).is_file())
+                .filter(|f| is_own_regular(&dir.join(f)))
                 .map(str::to_string)
                 .collect();
             (!files.is_empty()).then_some(ReportEntry { date: name, files })
@@ -57,7 +63,7 @@ pub enum ReportFileError {
     #[error("{0:?} is not a date YYYY-MM-DD")]
     BadDate(String),
     /// Not a report file name (404).
-    #[error("{0:?} is not a report file (index.html, report.md, report.json, points.csv)")]
+    #[error("{0:?} is not a report file (index.html, report.md, report.json, points.csv, compensation.csv)")]
     BadFile(String),
     /// No such report (404).
     #[error("no {file} for {date}")]
@@ -81,10 +87,9 @@ pub fn report_file(
     let name = file.unwrap_or("report.json");
     let format = OutputFormat::from_file_name(name)
         .ok_or_else(|| ReportFileError::BadFile(name.to_string()))?;
-    let path = out_dir
-        .join(d.format("%Y-%m-%d").to_string())
-        .join(format.file_name());
-    if !path.is_file() {
+    let night = out_dir.join(d.format("%Y-%m-%d").to_string());
+    let path = night.join(format.file_name());
+    if !is_own_dir(&night) || !is_own_regular(&path) {
         return Err(ReportFileError::NotFound {
             date: date.to_string(),
             file: name.to_string(),
