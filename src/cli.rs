@@ -105,6 +105,10 @@ pub enum Command {
         input: PathBuf,
         /// Where to write the recovered one.
         output: PathBuf,
+        /// Replace OUT when it already exists as a file (without it, exit 2 and
+        /// nothing written).
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -179,6 +183,10 @@ pub struct ReplayArgs {
     /// output wanted; one run per axis; README: Compensation tables).
     #[arg(long, value_name = "FILE")]
     pub compensation: Option<PathBuf>,
+    /// Replace an output that already exists as a file (without it, exit 2 and
+    /// nothing written).
+    #[arg(long)]
+    pub force: bool,
     /// Capture parameters, overriding the config file.
     #[command(flatten)]
     pub capture: CaptureFlags,
@@ -193,7 +201,7 @@ pub struct AcquireArgs {
     /// Seed.
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Nominal sample rate, Hz.
+    /// Nominal sample rate, Hz (2048 to 102400).
     #[arg(long, allow_negative_numbers = true)]
     pub sample_rate: Option<f64>,
     /// Pace: 1 is real time.
@@ -210,10 +218,15 @@ pub struct AcquireArgs {
     /// With --to: the daemon's auth_token (else the STAGECAL_TOKEN environment variable).
     #[arg(long, requires = "to")]
     pub token: Option<String>,
-    /// A TOML file with a `[capture]` section.
+    /// A TOML file with a `[capture]` section (not with --to: the daemon's apply).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Capture parameters, overriding the config file.
+    /// Replace --out when it already exists as a file (without it, exit 2 and nothing
+    /// written).
+    #[arg(long, conflicts_with = "to")]
+    pub force: bool,
+    /// Capture parameters, overriding the config file (not with --to: the daemon's
+    /// apply).
     #[command(flatten)]
     pub capture: CaptureFlags,
 }
@@ -228,7 +241,7 @@ pub struct SimulateArgs {
     /// Seed of every random stream.
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Nominal sample rate, Hz (1000 to 102400).
+    /// Nominal sample rate, Hz (2048 to 102400).
     #[arg(long, allow_negative_numbers = true)]
     pub sample_rate: Option<f64>,
     /// A TOML file layered over the preset (see README: twin configuration).
@@ -240,6 +253,25 @@ pub struct SimulateArgs {
     /// Also write the truth (settled displacements, parameters) as JSON here.
     #[arg(long)]
     pub truth: Option<PathBuf>,
+    /// The twin's clock at sample 0, a UTC time (2026-12-13T01:00:00Z): the session id,
+    /// the log times and the bytes are then the same on every run (default: now, or
+    /// the `[session] started_ns` of --config).
+    #[arg(long, value_name = "UTC", value_parser = parse_start)]
+    pub start: Option<u64>,
+    /// Replace an output that already exists as a file (without it, exit 2 and
+    /// nothing written).
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `--start`: an RFC 3339 time (`2026-12-13T01:00:00Z`, or with an offset), as ns since
+/// the Unix epoch; before the epoch or past 2262 (what a u64 of ns holds) is refused.
+fn parse_start(s: &str) -> Result<u64, String> {
+    let t = chrono::DateTime::parse_from_rfc3339(s)
+        .map_err(|e| format!("{s:?} is not a UTC time such as 2026-12-13T01:00:00Z: {e}"))?;
+    t.timestamp_nanos_opt()
+        .and_then(|ns| u64::try_from(ns).ok())
+        .ok_or_else(|| format!("{s:?} is outside 1970-01-01 to 2262-04-11"))
 }
 
 /// Runs the parsed command line.
@@ -247,7 +279,11 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
     match cli.command {
         Command::Simulate(args) => commands::simulate(&args),
         Command::Info { files, format } => commands::info_cmd(&files, format),
-        Command::Recover { input, output } => commands::recover_cmd(&input, &output),
+        Command::Recover {
+            input,
+            output,
+            force,
+        } => commands::recover_cmd(&input, &output, force),
         Command::Replay(args) => commands::replay_cmd(&args),
         Command::Acquire(args) => commands::acquire_cmd(&args),
         Command::Report(a) => Ok(crate::nightly::command::run(&a)?.outcome()),

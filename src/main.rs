@@ -160,23 +160,9 @@ fn colour(stderr_is_terminal: bool, no_color: Option<&std::ffi::OsStr>) -> bool 
     stderr_is_terminal && no_color.is_none_or(|v| v.is_empty())
 }
 
-/// An error and its causes on one line, `outer: cause: root`, each cause once: the
-/// errors of the library name their cause in their own message (`{path}: {source}`) and
-/// also return it as their `source()`, so `{:#}` would print it twice. A cause whose
-/// text the line already holds is left out.
+/// An error and its causes on one line, each once ([`stagecal::outcome::sentence`]).
 fn render(e: &anyhow::Error) -> String {
-    let mut line = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if line.contains(&text) {
-            continue;
-        }
-        if !line.is_empty() {
-            line.push_str(": ");
-        }
-        line.push_str(&text);
-    }
-    line
+    stagecal::outcome::sentence(&**e)
 }
 
 #[cfg(test)]

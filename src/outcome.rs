@@ -78,6 +78,27 @@ pub fn say(level: tracing::Level, line: &str) {
     }
 }
 
+/// An error and its causes on one line, `outer: cause: root`, each cause once: the
+/// errors of the crate name their cause in their own message (`{path}: {source}`) and
+/// also return it as their `source()`, so anyhow's `{:#}` would print it twice. A
+/// cause whose text the line already holds is left out. Every error a user reads (the
+/// command's last line, a log event, an API answer) is written so.
+pub fn sentence(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut line = String::new();
+    let mut cur = Some(e);
+    while let Some(cause) = cur {
+        let text = cause.to_string();
+        if !line.contains(&text) {
+            if !line.is_empty() {
+                line.push_str(": ");
+            }
+            line.push_str(&text);
+        }
+        cur = cause.source();
+    }
+    line
+}
+
 /// [`say`] at the warning level.
 pub fn warn(line: &str) {
     say(tracing::Level::WARN, line);

@@ -5,6 +5,10 @@
 //! as it was. And every command's outputs are distinct from each other and from its
 //! inputs, checked before anything is written.
 //!
+//! An output that is already a file (a regular file, a link to one) is replaced only
+//! with `--force` (issue 28, item 15): without it every writer refuses it (exit 2,
+//! naming it and `--force`) and leaves it as it was.
+//!
 //! A new writer is covered by adding it to [`writers`]; a new kind of path by adding it
 //! to [`Kind`].
 
@@ -219,12 +223,32 @@ fn every_writer_and_every_kind_of_out_follow_one_policy() {
         for kind in KINDS {
             let d = tempfile::tempdir().unwrap();
             let (p, keep) = make(d.path(), kind);
-            let args = with_path(&w.args, "OUT", &p);
+            let mut args = with_path(&w.args, "OUT", &p);
+            let case = format!("{} × {kind:?}", w.name);
+            if matches!(kind, Kind::Regular | Kind::SymlinkToFile) {
+                // Without --force: refused, named, and left as it was.
+                let o = run(d.path(), &args);
+                let err = text(&o.stderr);
+                let kept = std::fs::read(&p).is_ok_and(|b| b == b"old contents")
+                    && (kind == Kind::Regular
+                        || std::fs::symlink_metadata(&p).is_ok_and(|m| m.file_type().is_symlink()));
+                if o.status.code() != Some(2) || !kept {
+                    failures.push(format!(
+                        "{case} without --force: exit {:?}, kept {kept} (expected 2 and the file as it was)\n  stderr: {err}",
+                        o.status.code()
+                    ));
+                }
+                if !(err.contains(&p.display().to_string()) && err.contains("--force")) {
+                    failures.push(format!(
+                        "{case} without --force: the refusal does not name the path and --force\n  stderr: {err}"
+                    ));
+                }
+                args.push("--force".into());
+            }
             let o = run(d.path(), &args);
             let code = o.status.code();
             let err = text(&o.stderr);
             let meta = std::fs::symlink_metadata(&p);
-            let case = format!("{} × {kind:?}", w.name);
             let mut fail = |why: String| failures.push(format!("{case}: {why}\n  stderr: {err}"));
             if err.contains("panicked") {
                 fail("panicked".into());

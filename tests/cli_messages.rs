@@ -450,3 +450,43 @@ fn a_two_point_run_has_no_spread_and_the_csv_mean_is_the_texts() {
         assert!(f[5].parse::<f64>().unwrap() > 0.0, "{line}");
     }
 }
+
+/// Issue 28, item 21: every warning is on stderr, also when stdout is a terminal (the
+/// text report shown there starts with them too): a file given twice by one name or by
+/// two, and a truncated recording whose warning makes the exit status 3. The terminal
+/// is a real pseudo-terminal (`script`), stderr a file.
+#[test]
+fn every_warning_is_on_stderr_with_stdout_a_terminal() {
+    let d = tempfile::tempdir().unwrap();
+    let rec = d.path().join("p.mcap");
+    std::fs::copy(shipped("paper-resolution-x.mcap"), &rec).unwrap();
+    let bytes = std::fs::read(&rec).unwrap();
+    std::fs::write(d.path().join("cut.mcap"), &bytes[..bytes.len() / 2]).unwrap();
+    for (files, want) in [
+        ("p.mcap p.mcap", "p.mcap is given twice"),
+        (
+            "p.mcap ./p.mcap",
+            "is given twice (as p.mcap and as ./p.mcap)",
+        ),
+        ("cut.mcap", "truncated recording"),
+    ] {
+        let err = d.path().join("stderr");
+        let o = Command::new("script")
+            .args([
+                "-qec",
+                &format!("{BIN} replay {files} 2>{}", err.display()),
+                "/dev/null",
+            ])
+            .current_dir(d.path())
+            .env_remove("STAGECAL_LOG")
+            .stdin(Stdio::null())
+            .output()
+            .expect("script runs");
+        let stderr = std::fs::read_to_string(&err).unwrap_or_default();
+        assert_eq!(o.status.code(), Some(3), "replay {files}: {stderr}");
+        assert!(
+            stderr.contains(want),
+            "replay {files} on a terminal: {want:?} not on stderr:\n{stderr}"
+        );
+    }
+}

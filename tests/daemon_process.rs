@@ -290,3 +290,165 @@ async fn serve_without_a_config_in_a_git_work_tree_says_where_it_writes() {
     assert!(log.contains(&want), "{log}");
     assert!(sub.join("recordings").is_dir() && sub.join("var").is_dir());
 }
+
+/// Issue 28, item 14: a start refused for a busy port (HTTP or the Foxglove live view)
+/// changes no file: the truncated recording keeps its bytes and its modification time,
+/// and no lock file is left. Started on a free port, the daemon recovers it in place
+/// and the recovered file keeps the time it was written, so a night's crashed run stays
+/// in that night's report.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_refused_start_changes_no_file_and_recovery_keeps_the_written_time() {
+    let d = dirs();
+    std::fs::create_dir_all(&d.recordings).unwrap();
+    let full = d.root.join("full.mcap");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .args(["simulate", "--preset", "paper-resolution-x", "--seed", "2"])
+        .args(["--sample-rate", "2048", "--out"])
+        .arg(&full)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(&full).unwrap();
+    let cut = d.recordings.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let written = SystemTime::now() - Duration::from_secs(3 * 86_400);
+    std::fs::File::options()
+        .write(true)
+        .open(&cut)
+        .unwrap()
+        .set_modified(written)
+        .unwrap();
+    let cut_bytes = std::fs::read(&cut).unwrap();
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let busy_at = busy.local_addr().unwrap().to_string();
+    let free = format!("127.0.0.1:{}", common::process::free_port());
+    for (what, bind, fox) in [
+        ("the HTTP port", busy_at.as_str(), None),
+        ("the Foxglove port", free.as_str(), Some(busy_at.as_str())),
+    ] {
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"));
+        cmd.arg("serve")
+            .arg("--config")
+            .arg(&d.config)
+            .args(["--bind", bind]);
+        if let Some(f) = fox {
+            cmd.args(["--foxglove", f]);
+        }
+        let o = cmd.stdin(std::process::Stdio::null()).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{what}: {err}");
+        assert!(err.contains("cannot listen"), "{what}: {err}");
+        assert_eq!(std::fs::read(&cut).unwrap(), cut_bytes, "{what}: rewritten");
+        let mtime = std::fs::metadata(&cut).unwrap().modified().unwrap();
+        assert_eq!(mtime, written, "{what}: the modification time moved");
+        assert!(
+            !d.recordings.join("stagecal.lock").exists() && !d.data.exists(),
+            "{what}: a refused start left a lock or a data directory"
+        );
+    }
+    drop(busy);
+    let mut daemon = serve(&d, "recovers").await;
+    let i = info(&cut).unwrap();
+    assert!(
+        i.complete,
+        "not recovered: {:?}\n{}",
+        i.problem,
+        daemon.log()
+    );
+    let mtime = std::fs::metadata(&cut).unwrap().modified().unwrap();
+    assert_eq!(mtime, written, "the recovered file's time is not its own");
+    daemon.signal("TERM");
+    let st = daemon.wait(Duration::from_secs(20)).await;
+    assert_eq!(st.code(), Some(0), "{}", daemon.log());
+}
+
+/// Issue 28, item 21: `serve` with its defaults in a checkout writes only what the
+/// repository's `.gitignore` covers (the store, the recordings, their lock files): a
+/// real git work tree with that file, a session recorded, and `git status` shows
+/// nothing new.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn serve_in_a_checkout_leaves_nothing_git_would_track() {
+    let tree = tempfile::tempdir().unwrap();
+    let git = |args: &[&str]| {
+        let o = std::process::Command::new("git")
+            .args(args)
+            .current_dir(tree.path())
+            .output()
+            .expect("git runs");
+        assert!(
+            o.status.success(),
+            "git {args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    git(&["init", "-q"]);
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join(".gitignore"),
+        tree.path().join(".gitignore"),
+    )
+    .unwrap();
+    std::fs::create_dir(tree.path().join("recordings")).unwrap();
+    let port = common::process::free_port();
+    let addr: std::net::SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .args([
+            "serve",
+            "--bind",
+            &addr.to_string(),
+            "--foxglove",
+            "127.0.0.1:0",
+        ])
+        .current_dir(tree.path())
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    common::wait_for("the daemon to listen", Duration::from_secs(30), || async {
+        tokio::net::TcpStream::connect(addr).await.ok().map(|_| ())
+    })
+    .await;
+    let view = common::process::start_session_at(addr, 3, 100.0).await;
+    let id = view["id"].as_str().unwrap().to_string();
+    common::wait_for("the session to end", Duration::from_secs(60), || async {
+        let v = get(addr, &format!("/api/v1/sessions/{id}")).await.json();
+        (v["state"] != "running").then_some(())
+    })
+    .await;
+    let status = git(&["status", "--porcelain", "--untracked-files=all"]);
+    let _ = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    assert!(child.wait().unwrap().success());
+    let left: Vec<&str> = status.lines().filter(|l| *l != "?? .gitignore").collect();
+    assert!(
+        left.is_empty(),
+        "serve left files git would track: {left:?}"
+    );
+}
+
+/// Issue 28, item 21: an error is told with each of its causes once. The Foxglove live
+/// view's port taken (it is then off, and the daemon serves on): the log line names
+/// the cause once, not twice.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_busy_foxglove_port_is_told_once() {
+    let d = dirs();
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let mut config = std::fs::read_to_string(&d.config).unwrap();
+    config.push_str(&format!(
+        "[foxglove]\nbind = '{}'\n",
+        busy.local_addr().unwrap()
+    ));
+    std::fs::write(&d.config, config).unwrap();
+    let mut daemon = serve(&d, "fox-busy").await;
+    daemon.signal("TERM");
+    let st = daemon.wait(Duration::from_secs(20)).await;
+    assert_eq!(st.code(), Some(0), "{}", daemon.log());
+    let log = daemon.log();
+    let line = log
+        .lines()
+        .find(|l| l.contains("the Foxglove live view is off"))
+        .unwrap_or_else(|| panic!("no line says the live view is off:\n{log}"));
+    assert_eq!(line.matches("os error 98").count(), 1, "{line}");
+}

@@ -28,6 +28,7 @@ mod parse;
 use parse::{capture_flags, cli, fragments, shown};
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
 
 /// Read by `code` (the router's routes).
 const API_RS: &str = include_str!("../src/daemon/api.rs");
@@ -431,4 +432,199 @@ fn the_format_contract_is_the_repositorys_own_schemas_readme() {
         }
     }
     assert!(errors.is_empty(), "{}", errors.join("\n"));
+}
+
+/// The README's daemon example (issue 28, item 20), run as a user runs it: its `curl`
+/// lines in order against a real `stagecal serve` in a scratch directory, `ID` and
+/// `NAME.mcap` replaced by what the first answer names, the port by the daemon's. Every
+/// answer is a success (the stop included: the session is still running when it
+/// comes), and the first is the 201 the example shows.
+#[test]
+fn the_readmes_daemon_example_runs_as_shown() {
+    let start = README
+        .find("A session with `curl`:")
+        .expect("the README's daemon example");
+    let block = &README[start..];
+    let block = &block[block.find("```sh\n").unwrap() + 6..];
+    let block = &block[..block.find("```").unwrap()];
+    // Lines joined at their `\`, comments dropped (none of the commands holds a `#`).
+    let mut lines = Vec::new();
+    let mut cur = String::new();
+    for l in block.lines() {
+        let l = l.split(" #").next().unwrap().trim_end();
+        if let Some(head) = l.strip_suffix('\\') {
+            cur.push_str(head);
+            continue;
+        }
+        cur.push_str(l);
+        if cur.trim_start().starts_with("curl ") {
+            lines.push(cur.trim().to_string());
+        }
+        cur.clear();
+    }
+    assert!(lines.len() >= 6, "{lines:?}");
+    assert!(lines[0].contains("-XPOST") && lines[0].contains("/api/v1/sessions"));
+
+    let dir = tempfile::tempdir().unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut daemon = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .args(["serve", "--bind", &format!("127.0.0.1:{port}")])
+        .args(["--foxglove", "127.0.0.1:0"])
+        .current_dir(dir.path())
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(dir.path().join("stderr")).unwrap())
+        .spawn()
+        .unwrap();
+    struct Kill(std::process::Child);
+    impl Drop for Kill {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the daemon did not listen"
+        );
+        assert!(daemon.try_wait().unwrap().is_none(), "the daemon exited");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let pid = daemon.id();
+    let daemon = Kill(daemon);
+    let mut id = String::new();
+    let mut recording = String::new();
+    for (i, line) in lines.iter().enumerate() {
+        let line = line
+            .replace("localhost:8750", &format!("localhost:{port}"))
+            .replace("/ID/", &format!("/{id}/"))
+            .replace("/ID ", &format!("/{id} "))
+            .replace("NAME.mcap", &recording);
+        let line = if line.ends_with("/ID") {
+            format!("{}{id}", &line[..line.len() - 2])
+        } else {
+            line
+        };
+        let o = std::process::Command::new("sh")
+            .arg("-c")
+            .arg(format!("{line} -w '\\n%{{http_code}}'"))
+            .output()
+            .unwrap();
+        let out = String::from_utf8_lossy(&o.stdout).into_owned();
+        let (body, status) = out.rsplit_once('\n').unwrap_or(("", &out));
+        let status: u16 = status.trim().parse().unwrap_or(0);
+        // `--max-time` ends the event stream of a running session: curl's 28.
+        let timed_out = line.contains("--max-time") && o.status.code() == Some(28);
+        assert!(
+            (200..300).contains(&status) && (o.status.success() || timed_out),
+            "README example line {i}: {line}\n  exit {:?}, HTTP {status}: {body}",
+            o.status.code()
+        );
+        if i == 0 {
+            assert_eq!(status, 201, "{body}");
+            let v: Value = serde_json::from_str(body).unwrap();
+            assert_eq!(v["state"], "running", "{v}");
+            id = v["id"].as_str().unwrap().to_string();
+            recording = v["recording"].as_str().unwrap().to_string();
+        }
+        if line.ends_with("/stop") {
+            let v: Value = serde_json::from_str(body).unwrap();
+            assert_eq!(v["state"], "stopped", "{v}");
+        }
+        if line.contains("/events") {
+            assert!(body.contains("event: session"), "{body}");
+        }
+    }
+    let _ = std::process::Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .status();
+    drop(daemon);
+}
+
+/// Every Markdown file the repository's texts name (the stage description, the
+/// configuration examples, the sources' docs, the READMEs) is in the repository: a
+/// pointer to a document nobody has (issue 28, item 21: `flexure-model.md`) tells the
+/// reader nothing. A name counts when it is a path from the root or from the naming
+/// file's directory, or a bare file name some file of the repository has.
+#[test]
+fn every_markdown_file_the_texts_name_is_in_the_repository() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    fn walk(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') || name == "target" {
+                continue;
+            }
+            if p.is_dir() {
+                walk(&p, out);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    let mut files = Vec::new();
+    walk(root, &mut files);
+    // By name, in any case (`architecture.md` is ARCHITECTURE.md).
+    let names: BTreeSet<String> = files
+        .iter()
+        .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().to_lowercase()))
+        .collect();
+    // Files the program writes, not documents of the repository.
+    const WRITTEN: [&str; 1] = ["report.md"];
+    let mut missing = Vec::new();
+    for f in &files {
+        let ext = f.extension().and_then(|e| e.to_str()).unwrap_or("");
+        // This file names the contract's former name on purpose (the test above).
+        if !matches!(ext, "rs" | "md" | "toml" | "sh" | "py" | "json")
+            || f.ends_with("tests/docs.rs")
+        {
+            continue;
+        }
+        let Ok(text) = std::fs::read_to_string(f) else {
+            continue;
+        };
+        let is_name = |c: char| c.is_ascii_alphanumeric() || "_./-".contains(c);
+        for (i, _) in text.match_indices(".md") {
+            let after = text[i + 3..].chars().next();
+            if after.is_some_and(|c| c.is_ascii_alphanumeric()) {
+                continue;
+            }
+            let start = text[..i]
+                .char_indices()
+                .rev()
+                .find(|(_, c)| !is_name(*c))
+                .map_or(0, |(j, c)| j + c.len_utf8());
+            let named = &text[start..i + 3];
+            let bare = named.rsplit('/').next().unwrap_or(named);
+            if bare == ".md"
+                || named.contains("://")
+                || named.starts_with('.') && !named.starts_with("./")
+            {
+                continue;
+            }
+            let here = f.parent().unwrap().join(named);
+            let known = !named.contains('/') && names.contains(&bare.to_lowercase());
+            if WRITTEN.contains(&bare) || root.join(named).exists() || here.exists() || known {
+                continue;
+            }
+            missing.push(format!(
+                "{}: names {named}",
+                f.strip_prefix(root).unwrap().display()
+            ));
+        }
+    }
+    missing.sort();
+    missing.dedup();
+    assert!(
+        missing.is_empty(),
+        "named but not in the repository:\n{}",
+        missing.join("\n")
+    );
 }

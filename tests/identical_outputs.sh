@@ -105,8 +105,14 @@ run_outputs() {
     cmd "$out/model/hinge.text" "$bin" model hinge
     cmd "$out/model/hinge.json" "$bin" model hinge --format json
 
+    # The twin's clock starts now unless --start fixes it; a build without the flag
+    # starts at this very time by itself, so both builds make the same bytes.
+    local start=()
+    if "$bin" simulate --help | grep -q -- '--start'; then
+        start=(--start 2026-12-13T01:00:00Z)
+    fi
     cmd "$out/simulate/paper-x.stdout" "$bin" simulate --preset paper-x --seed 4 \
-        --out "$scratch/sim.mcap" --truth "$scratch/truth.json"
+        "${start[@]}" --out "$scratch/sim.mcap" --truth "$scratch/truth.json"
     cmd "$out/simulate/paper-x.info.json" "$bin" info "$scratch/sim.mcap" --format json
     (cd "$scratch" && sha256sum sim.mcap) >"$out/simulate/paper-x.sha256"
     cp "$scratch/truth.json" "$out/simulate/paper-x.truth.json"

@@ -1,5 +1,5 @@
 //! ISO 230-2 bidirectional positioning statistics (accuracy, repeatability, reversal),
-//! with the formulas of `metrology.md`.
+//! with the formulas of `src/analysis/metrology.md`.
 //!
 //! The input is the deviations `x_ij = reached − target` grouped by target `P_i` and
 //! approach direction, each group a [`Moments`] accumulator (so approaches can be pushed

@@ -115,22 +115,44 @@ pub enum BenchCommand {
     },
 }
 
-/// A throughput-preset configuration lasting about `seconds`.
+/// A throughput-preset configuration lasting about `seconds` (never more): the
+/// preset's 32 targets with the hold stretched to fill the time, or, for a time too
+/// short for 32 commands with the shortest hold, fewer targets over the same span. A
+/// time too short for two commands is refused, naming the shortest.
 pub fn throughput_config(seconds: f64, seed: u64) -> anyhow::Result<SimConfig> {
+    const MIN_HOLD_S: f64 = 0.5;
     let mut c = SimConfig::preset("throughput")?;
     c.seed = seed;
-    let n = c.program.sweep.count as f64;
-    // Each command: a move of ~0.1 s + 20°/60 °/s, then the hold.
-    let per = (seconds - c.operator.lead_s) / n;
-    c.operator.hold_s = (per - 0.44).max(0.5);
-    c.validate()?;
-    Ok(c)
+    let duration = |c: &SimConfig| -> anyhow::Result<f64> {
+        let sim = crate::source::sim::Simulation::new(c.clone())?;
+        Ok(sim.total_samples() as f64 / c.daq.sample_rate_hz)
+    };
+    let mut shortest = f64::INFINITY;
+    for n in (2..=c.program.sweep.count).rev() {
+        c.program.sweep.count = n;
+        c.operator.hold_s = MIN_HOLD_S;
+        let base = duration(&c)?;
+        shortest = shortest.min(base);
+        if base <= seconds {
+            c.operator.hold_s = MIN_HOLD_S + (seconds - base) / f64::from(n);
+            c.validate()?;
+            return Ok(c);
+        }
+    }
+    Err(crate::source::sim::ConfigError::OutOfBounds {
+        field: "--seconds",
+        value: crate::model::Shown(seconds).to_string(),
+        bound: format!("at least {shortest:.1} s (two commands of the throughput preset)"),
+    }
+    .into())
 }
 
 fn workdir(dir: &Option<PathBuf>) -> anyhow::Result<(PathBuf, Option<tempfile::TempDir>)> {
     match dir {
         Some(d) => {
-            std::fs::create_dir_all(d)?;
+            // A directory that cannot be made is the user's --dir (exit 2).
+            std::fs::create_dir_all(d)
+                .map_err(|e| crate::outcome::Unusable::new(format!("--dir {}", d.display()), e))?;
             Ok((d.clone(), None))
         }
         None => {

@@ -35,17 +35,30 @@ struct Target {
     url: String,
 }
 
+/// `--to URL` cannot be used (exit 2): not a URL, or a daemon that is not there or
+/// refuses the session.
+fn unusable(url: &str, why: impl std::fmt::Display) -> anyhow::Error {
+    crate::outcome::Unusable::new(
+        format!("--to {url}"),
+        std::io::Error::other(why.to_string()),
+    )
+    .into()
+}
+
 impl Target {
     fn parse(url: &str) -> anyhow::Result<Target> {
         let uri: hyper::Uri = url
             .parse()
-            .with_context(|| format!("--to {url:?} is not a URL (http://HOST:PORT)"))?;
+            .map_err(|e| unusable(url, format!("is not a URL (http://HOST:PORT): {e}")))?;
         if uri.scheme_str() != Some("http") {
-            anyhow::bail!("--to {url:?}: only http://HOST:PORT is supported");
+            return Err(unusable(
+                url,
+                "is not an http:// URL (http://HOST:PORT, as `stagecal serve` prints it)",
+            ));
         }
         let host = uri
             .host()
-            .with_context(|| format!("--to {url:?} has no host"))?
+            .ok_or_else(|| unusable(url, "has no host (http://HOST:PORT)"))?
             .trim_start_matches('[')
             .trim_end_matches(']')
             .to_string();
@@ -103,9 +116,11 @@ async fn request(
 ) -> anyhow::Result<(u16, Vec<u8>)> {
     use hyper::body::Body as _;
     let what = || format!("{}: POST {path}", t.url);
+    // No daemon there (refused, no route, a name that does not resolve): the URL
+    // cannot be used.
     let tcp = tokio::net::TcpStream::connect((t.host.as_str(), t.port))
         .await
-        .with_context(|| format!("{}: cannot connect", t.url))?;
+        .map_err(|e| unusable(&t.url, format!("cannot connect: {e}")))?;
     let _ = tcp.set_nodelay(true);
     let (mut sender, conn) =
         hyper::client::conn::http1::handshake(hyper_util::rt::TokioIo::new(tcp))
@@ -247,7 +262,17 @@ pub(super) fn acquire_to(
         )
         .await?;
         if status != 201 {
-            anyhow::bail!("{url}: the daemon refused a stream session: {status}: {}", message(&body));
+            // A missing or wrong token, a Host it does not serve, its sessions all
+            // taken: the daemon at URL cannot be used as given.
+            let hint = if status == 401 {
+                " (give its auth_token with --token or STAGECAL_TOKEN)"
+            } else {
+                ""
+            };
+            return Err(unusable(
+                url,
+                format!("the daemon refused a stream session: {status}: {}{hint}", message(&body)),
+            ));
         }
         let view: serde_json::Value = serde_json::from_slice(&body).context("the daemon's answer")?;
         let id = view["id"].as_str().context("the daemon's answer has no session id")?.to_string();

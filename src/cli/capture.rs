@@ -50,6 +50,24 @@ impl CaptureFlags {
         Ok(capture)
     }
 
+    /// The flags given, as they are spelled (`--band-um`), in the order of the keys.
+    pub fn given(&self) -> Vec<&'static str> {
+        [
+            ("--smoothing-s", self.smoothing_s),
+            ("--band-um", self.band_um),
+            ("--band-noise-factor", self.band_noise_factor),
+            ("--dwell-s", self.dwell_s),
+            ("--window-s", self.window_s),
+            ("--min-window-s", self.min_window_s),
+            ("--guard-s", self.guard_s),
+            ("--timeout-s", self.timeout_s),
+            ("--transient-s", self.transient_s),
+        ]
+        .into_iter()
+        .filter_map(|(flag, v)| v.map(|_| flag))
+        .collect()
+    }
+
     /// Applies the flags given over `c`.
     pub fn apply(&self, c: &mut CaptureConfig) {
         let set = |dst: &mut f64, v: Option<f64>| {
@@ -120,6 +138,11 @@ mod tests {
             let Command::Replay(r) = cli.command else {
                 panic!("not replay")
             };
+            assert_eq!(
+                r.capture.given(),
+                vec![format!("--{}", key.replace('_', "-"))],
+                "{flag}: given()"
+            );
             let mut c = CaptureConfig::default();
             r.capture.apply(&mut c);
             let got = toml::Table::try_from(c).unwrap();

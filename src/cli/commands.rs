@@ -29,7 +29,7 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
         config.seed = s;
     }
     if let Some(r) = args.sample_rate {
-        config.daq.sample_rate_hz = r;
+        config.daq.sample_rate_hz = sample_rate_flag(r)?;
     }
     config.session.started_ns = now_ns();
     // SIGHUP, SIGINT and SIGTERM stop the session from here on (a terminal closed, a
@@ -37,13 +37,30 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
     // without its footer.
     crate::outcome::watch_signals();
     let out = match (&args.out, &args.to) {
-        (_, Some(url)) => return super::acquire::acquire_to(args, url, config),
+        (_, Some(url)) => {
+            // The daemon runs a stream session's capture with its own `[capture]`: a
+            // capture flag or --config here would be silently ignored.
+            let mut ignored = args.capture.given();
+            if args.config.is_some() {
+                ignored.insert(0, "--config");
+            }
+            if !ignored.is_empty() {
+                return Err(Unusable::new(
+                    ignored.join(", "),
+                    std::io::Error::other(format!(
+                        "not used with --to: the daemon at {url} captures the points of a stream session with its own [capture] parameters (set them in its configuration, or record with --out and replay with these flags)"
+                    )),
+                )
+                .into());
+            }
+            return super::acquire::acquire_to(args, url, config);
+        }
         (Some(out), None) => out,
         (None, None) => anyhow::bail!("acquire needs --out FILE or --to URL"),
     };
     let mut plan = Plan::new();
     inputs(&mut plan, &[("--config", &args.config)]);
-    check(plan.output("--out", out))?;
+    check(plan.force(args.force).output("--out", out))?;
     let capture = args.capture.resolve(args.config.as_deref())?;
     let sim = Simulation::new(config)?;
     let planned = sim.commands().count() as u64;
@@ -137,6 +154,7 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
 pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     // Every output distinct from the others and from every input, before any work.
     let mut plan = Plan::new();
+    plan.force(args.force);
     for f in &args.files {
         plan.input("", f);
     }
@@ -215,20 +233,15 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     warnings.extend(bad.iter().map(|e| format!("not used: {e}")));
     bar.finish_and_clear();
     let mut report = crate::report::Report::assemble(runs, warnings, args.allow_partial);
-    // Every warning on stderr too (exit 3 says they are there), each run's named by its
-    // recording; but for the text report shown on a terminal, which starts with them.
-    #[allow(clippy::disallowed_methods)]
-    let shown = args.out.is_none()
-        && args.format == ReportFormat::Text
-        && std::io::IsTerminal::is_terminal(&std::io::stdout());
-    if !shown {
-        for w in &report.warnings {
-            crate::outcome::warn(&format!("warning: {w}"));
-        }
-        for run in &report.runs {
-            for w in &run.stats.warnings {
-                crate::outcome::warn(&format!("warning: {}: {w}", run.recording));
-            }
+    // Every warning on stderr (exit 3 says they are there), each run's named by its
+    // recording, wherever the report goes: a text report on a terminal starts with
+    // them too, but a script that keeps stderr must find them there.
+    for w in &report.warnings {
+        crate::outcome::warn(&format!("warning: {w}"));
+    }
+    for run in &report.runs {
+        for w in &run.stats.warnings {
+            crate::outcome::warn(&format!("warning: {}: {w}", run.recording));
         }
     }
     attach_stage_model(&mut report, args.stage.as_deref())?;
@@ -287,23 +300,48 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
 /// Builds the twin's configuration from a preset, a TOML file and flags.
 pub fn sim_config(args: &SimulateArgs) -> anyhow::Result<SimConfig> {
     let mut config = SimConfig::preset(&args.preset)?;
+    // The twin's clock starts now, as a device's would: the id is the UTC start, as for
+    // `acquire` and the daemon. `--start` (or the config's `[session] started_ns`) fixes
+    // it, for bytes that are the same on every run.
+    config.session.started_ns = now_ns();
     if let Some(path) = &args.config {
         let text = crate::datadir::inputs::read_config(path)
             .map_err(|e| Unusable::new(format!("--config {}", path.display()), e))?;
+        // Layered over "now": a `[session] started_ns` of the file replaces it.
         config = config.merge_toml(&path.display().to_string(), &text)?;
+    }
+    if let Some(start) = args.start {
+        config.session.started_ns = start;
     }
     if let Some(seed) = args.seed {
         config.seed = seed;
     }
     if let Some(rate) = args.sample_rate {
-        config.daq.sample_rate_hz = rate;
+        config.daq.sample_rate_hz = sample_rate_flag(rate)?;
     }
     config.validate()?;
     Ok(config)
 }
 
+/// `--sample-rate` within the twin's one range ([`crate::source::sim::bounds`]), named
+/// as the flag it came from.
+fn sample_rate_flag(rate: f64) -> Result<f64, crate::source::sim::ConfigError> {
+    use crate::source::sim::bounds::{SAMPLE_RATE_HZ, SAMPLE_RATE_WHY};
+    let (lo, hi) = SAMPLE_RATE_HZ;
+    if rate.is_finite() && (lo..=hi).contains(&rate) {
+        Ok(rate)
+    } else {
+        Err(crate::source::sim::ConfigError::OutOfBounds {
+            field: "--sample-rate",
+            value: crate::model::Shown(rate).to_string(),
+            bound: format!("from {lo} to {hi} S/s ({SAMPLE_RATE_WHY})"),
+        })
+    }
+}
+
 pub(super) fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {
     let mut plan = Plan::new();
+    plan.force(args.force);
     inputs(&mut plan, &[("--config", &args.config)]);
     plan.output("--out", &args.out);
     if let Some(t) = &args.truth {
@@ -460,13 +498,19 @@ fn write_out(flag: &str, path: &Path, text: &str) -> anyhow::Result<()> {
 pub(super) fn recover_cmd(
     input: &std::path::Path,
     output: &std::path::Path,
+    force: bool,
 ) -> anyhow::Result<Outcome> {
     // A signal stops the copy and removes its temporary file: OUT is left as it was.
     crate::outcome::watch_signals();
     // Refused (exit 2, nothing written, the input untouched): an output that is the
     // input or not something an output may be, an empty or non-MCAP input, one without a
     // complete message.
-    check(Plan::new().input("IN", input).output("OUT", output))?;
+    check(
+        Plan::new()
+            .force(force)
+            .input("IN", input)
+            .output("OUT", output),
+    )?;
     let r = format::info::recover(input, output).with_context(|| {
         format!(
             "cannot recover {}; {} was not written",

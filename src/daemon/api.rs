@@ -526,7 +526,12 @@ async fn recording_report(
     })
     .await
     .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
-    .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, format!("{e:#}")))?;
+    .map_err(|e| {
+        ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            crate::outcome::sentence(&*e),
+        )
+    })?;
     Ok(Json(report).into_response())
 }
 

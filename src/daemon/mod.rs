@@ -67,9 +67,9 @@ pub struct Server {
 }
 
 impl Server {
-    /// Takes its directories ([`crate::datadir::DirLocks`]: refused while another
-    /// process owns either), opens the store, recovers interrupted recordings, binds
-    /// and starts serving. The Foxglove live view only with `[foxglove] enabled = true`
+    /// Binds its listen addresses, takes its directories ([`crate::datadir::DirLocks`]:
+    /// refused while another process owns either), opens the store, recovers
+    /// interrupted recordings and starts serving: a start refused changes no file. The Foxglove live view only with `[foxglove] enabled = true`
     /// (see [`foxglove::Start::explicit`]; `serve` also starts its loopback default).
     pub async fn start(config: Config, bind: SocketAddr) -> anyhow::Result<Server> {
         let fox = foxglove::Start::explicit(&config.foxglove)?;
@@ -82,18 +82,50 @@ impl Server {
         bind: SocketAddr,
         fox: foxglove::Start,
     ) -> anyhow::Result<Server> {
-        let owner = crate::datadir::DirLocks::for_daemon(
-            &config.daemon.data_dir,
-            &config.daemon.recordings_dir,
-        )?;
-        let store = Arc::new(Store::open(&config.daemon.data_dir)?);
-        let recovered = {
-            let (store, config) = (store.clone(), config.clone());
-            tokio::task::spawn_blocking(move || recover::at_start(&config, &store)).await??
+        // Everything that can refuse the start comes before anything that changes a
+        // file: the listen addresses first (a busy port creates no lock file and
+        // rewrites no recording), then the directories' locks, and only then the
+        // store and the recovery of interrupted recordings.
+        let listener = tokio::net::TcpListener::bind(bind)
+            .await
+            .map_err(|e| crate::outcome::Unusable::new(format!("cannot listen on {bind}"), e))?;
+        let addr = listener.local_addr()?;
+        let fox = match fox {
+            foxglove::Start::Off => None,
+            foxglove::Start::Required(at) => Some(foxglove::Foxglove::start(at).await?),
+            foxglove::Start::BestEffort(at) => match foxglove::Foxglove::start(at).await {
+                Ok(f) => Some(f),
+                Err(e) => {
+                    tracing::warn!(error = %crate::outcome::sentence(&*e), "the Foxglove live view is off (set [foxglove] bind to a free port, or enabled = false)");
+                    None
+                }
+            },
         };
-        for r in &recovered {
-            tracing::warn!(recording = %r, "recovered an interrupted recording");
-        }
+        let prepared = async {
+            let owner = crate::datadir::DirLocks::for_daemon(
+                &config.daemon.data_dir,
+                &config.daemon.recordings_dir,
+            )?;
+            let store = Arc::new(Store::open(&config.daemon.data_dir)?);
+            let recovered = {
+                let (store, config) = (store.clone(), config.clone());
+                tokio::task::spawn_blocking(move || recover::at_start(&config, &store)).await??
+            };
+            for r in &recovered {
+                tracing::warn!(recording = %r, "recovered an interrupted recording");
+            }
+            anyhow::Ok((owner, store))
+        };
+        let (owner, store) = match prepared.await {
+            Ok(v) => v,
+            Err(e) => {
+                // The live view's port is let go with the start refused.
+                if let Some(f) = &fox {
+                    f.stop(Duration::from_secs(1)).await;
+                }
+                return Err(e);
+            }
+        };
         let (shutdown, shutdown_rx) = tokio::sync::watch::channel(false);
         let app = Arc::new(sessions::App::new(config, store, shutdown_rx.clone()));
         // Nightly reports: the schedule and `POST /api/v1/reports` share one lock, so two
@@ -119,10 +151,6 @@ impl Server {
         tokio::spawn(crate::nightly::run_scheduler(reports, async move {
             let _ = nightly_stop.wait_for(|v| *v).await;
         }));
-        let listener = tokio::net::TcpListener::bind(bind)
-            .await
-            .map_err(|e| crate::outcome::Unusable::new(format!("cannot listen on {bind}"), e))?;
-        let addr = listener.local_addr()?;
         let guard = guard::Guard::new(&app.config.daemon.allowed_hosts, addr);
         let router = api::router(app.clone(), guard);
         let d = &app.config.daemon;
@@ -132,18 +160,7 @@ impl Server {
         };
         let http = http::Http::start(listener, router, limits, shutdown_rx);
         tracing::info!(%addr, "stagecal serve listening");
-        let fox_addr = match fox {
-            foxglove::Start::Off => None,
-            foxglove::Start::Required(at) => Some(foxglove::Foxglove::start(at).await?),
-            foxglove::Start::BestEffort(at) => match foxglove::Foxglove::start(at).await {
-                Ok(f) => Some(f),
-                Err(e) => {
-                    tracing::warn!(error = %format!("{e:#}"), "the Foxglove live view is off (set [foxglove] bind to a free port, or enabled = false)");
-                    None
-                }
-            },
-        }
-        .map(|f| {
+        let fox_addr = fox.map(|f| {
             let at = f.addr();
             let _ = app.metrics.foxglove.set(f);
             tracing::info!(addr = %at, "foxglove live view listening");

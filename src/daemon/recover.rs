@@ -54,10 +54,10 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
             }
             Err(e) => {
                 let e = anyhow::Error::from(e);
-                tracing::error!(recording = %name, error = %format!("{e:#}"), "cannot recover the recording; it is left untouched");
+                tracing::error!(recording = %name, error = %crate::outcome::sentence(&*e), "cannot recover the recording; it is left untouched");
                 (
                     None,
-                    format!("the daemon stopped while the session ran; the recording could not be recovered and was left untouched: {e:#}"),
+                    format!("the daemon stopped while the session ran; the recording could not be recovered and was left untouched: {}", crate::outcome::sentence(&*e)),
                 )
             }
         };

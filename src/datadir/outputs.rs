@@ -16,7 +16,10 @@
 //!
 //! And across a command's paths ([`Plan`]): every output is distinct from every other
 //! output and from every input, checked before the first byte is written, so no output
-//! overwrites another or destroys what the command reads.
+//! overwrites another or destroys what the command reads; and an output that is already
+//! a file (a regular file, or a link to one) is replaced only when the command was
+//! given `--force`: a recording or a report made earlier is never lost to a repeated
+//! command line without a word.
 
 use std::fs::{File, OpenOptions};
 use std::path::{Path, PathBuf};
@@ -210,6 +213,7 @@ pub fn identity(path: &Path) -> Identity {
 pub struct Plan {
     outputs: Vec<(String, PathBuf)>,
     inputs: Vec<(String, PathBuf)>,
+    force: bool,
 }
 
 /// Two paths of one command that must not be one file, and are.
@@ -241,14 +245,23 @@ impl Plan {
         self
     }
 
+    /// Whether an output that is already a file may be replaced (the command's
+    /// `--force`).
+    pub fn force(&mut self, force: bool) -> &mut Plan {
+        self.force = force;
+        self
+    }
+
     /// An input of `flag` (`--config`, `--stage`; empty for a positional one).
     pub fn input(&mut self, flag: &str, path: &Path) -> &mut Plan {
         self.inputs.push((flag.to_string(), path.to_path_buf()));
         self
     }
 
-    /// Every output is something this policy writes ([`target`]), none is an input, and
-    /// no two are one file. Two outputs into one character device (`--out /dev/null
+    /// Every output is something this policy writes ([`target`]), none is an input, none
+    /// is a file that exists unless [`Plan::force`] (the process's own stdout by any
+    /// name is a stream, never refused so: `> F --out F` is what was asked), and no two
+    /// are one file. Two outputs into one character device (`--out /dev/null
     /// --compensation /dev/null`, or a terminal) may be: it takes what it is given. Two
     /// into one FIFO, or into the process's stdout by two names, are refused: the reader
     /// would get both mixed.
@@ -295,6 +308,13 @@ impl Plan {
                         ),
                     });
                 }
+            }
+            let own_stream = names_own_stream(path) || stdout.as_ref() == Some(&id);
+            if !self.force && !own_stream && std::fs::metadata(path).is_ok_and(|m| m.is_file()) {
+                return Err(Clash {
+                    subject,
+                    detail: "exists: refusing to replace it without --force".into(),
+                });
             }
             takes_stdout |= names_stdout(path) || stdout.as_ref() == Some(&id);
             seen.push((id, flag, path));

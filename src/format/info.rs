@@ -341,8 +341,10 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, FormatError> {
     }
     match open_input(input)? {
         Input::File(file) => {
-            let len = file.metadata().ok().map(|m| m.len());
-            recover_to(input, file, len, output, None)
+            let meta = file.metadata().ok();
+            let len = meta.as_ref().map(|m| m.len());
+            let written = meta.and_then(|m| m.modified().ok());
+            recover_to(input, file, len, output, None, written)
         }
         // A stream given by name (`<(…)`): read once, its magic already taken.
         Input::Stream(head, file) => recover_to(
@@ -350,6 +352,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, FormatError> {
             std::io::Cursor::new(head).chain(file),
             None,
             output,
+            None,
             None,
         ),
     }
@@ -378,9 +381,17 @@ pub fn recover_in_place(path: &Path) -> Result<InPlace, FormatError> {
     }
     // A duplicate shares the lock, which `file` keeps until the rename is done.
     let reading = file.try_clone().map_err(io)?;
-    let mode = file.metadata().map_err(io)?.permissions();
-    let len = file.metadata().ok().map(|m| m.len());
-    let r = recover_to(path, reading, len, path, Some(mode)).map(InPlace::Recovered);
+    let meta = file.metadata().map_err(io)?;
+    let written = meta.modified().ok();
+    let r = recover_to(
+        path,
+        reading,
+        Some(meta.len()),
+        path,
+        Some(meta.permissions()),
+        written,
+    )
+    .map(InPlace::Recovered);
     drop(file);
     r
 }
@@ -439,6 +450,7 @@ fn recover_to(
     len: Option<u64>,
     output: &Path,
     mode: Option<std::fs::Permissions>,
+    written: Option<std::time::SystemTime>,
 ) -> Result<Recovery, FormatError> {
     let in_name = input.display().to_string();
     let out_name = output.display().to_string();
@@ -551,6 +563,12 @@ fn recover_to(
             input_problem: problem,
             damaged,
         });
+    }
+    // The copy keeps the modification time of what it was recovered from: that is when
+    // its data was written, and the nightly report files a recording by it (a night's
+    // crashed run recovered the next morning still belongs to that night).
+    if let Some(t) = written {
+        tmp.as_file().set_modified(t).map_err(io)?;
     }
     tmp.persist(output).map_err(|e| io(e.error))?;
     // The rename is durable once the directory is synced (best effort: not every

@@ -31,16 +31,9 @@ pub struct Recording {
     pub mtime_ns: u64,
 }
 
-/// An error and its causes, `: `-separated (as anyhow's `{:#}`).
+/// An error and its causes, `: `-separated, each once ([`crate::outcome::sentence`]).
 pub(crate) fn full(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut s = e.to_string();
-    let mut cur = e.source();
-    while let Some(c) = cur {
-        s.push_str(": ");
-        s.push_str(&c.to_string());
-        cur = c.source();
-    }
-    s
+    crate::outcome::sentence(e)
 }
 
 /// The modification time of a file, ns since the Unix epoch (0 when unknown).

@@ -486,6 +486,9 @@ fn prepare_outputs(
 ) -> Result<BTreeMap<PathBuf, std::fs::File>, NightlyError> {
     use crate::datadir::outputs::{self, Plan, Target};
     let mut plan = Plan::new();
+    // The day's files are the report's own: each run for a day (the schedule, a POST,
+    // `report --date` again) remakes that day's report whole, with the runs it now has.
+    plan.force(true);
     for d in [&opts.recordings_dir, &opts.data_dir] {
         for entry in std::fs::read_dir(d).into_iter().flatten().flatten() {
             plan.input("", &entry.path());

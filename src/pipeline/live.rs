@@ -302,7 +302,11 @@ pub fn spawn(
             let res = run(&name, source, recorder, &opts, &shared, &rx);
             let (state, report, error) = match &res {
                 Ok((state, report, why)) => (*state, Some(report.clone()), why.clone()),
-                Err(e) => (SessionState::Failed, None, Some(format!("{e:#}"))),
+                Err(e) => (
+                    SessionState::Failed,
+                    None,
+                    Some(crate::outcome::sentence(&**e)),
+                ),
             };
             shared.update(|s| {
                 s.state = state;

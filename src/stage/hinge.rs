@@ -3,7 +3,7 @@
 //!
 //! The hinge spans `0 ≤ s ≤ 2r` with thickness `h(s) = t + 2r − 2·sqrt(r² − (s − r)²)`,
 //! clamped at one end and loaded at the other. The closed forms are those of
-//! `shared/reference/flexure-model.md` (the paper's equations (1), (3) and a corrected
+//! `src/stage/flexure-model.md` (the paper's equations (1), (3) and a corrected
 //! (5)); the tests check each against numerical quadrature of its Euler–Bernoulli
 //! integral:
 //!

@@ -6,7 +6,7 @@
 //! `q = (x2, x2C, x5, x3C, phi1, phi3)`. The paper's "x1" is the lever's input point
 //! `x2 + L1·phi1`. `M`, `K` and `F` are the Hessians of the paper's T and Π taken as
 //! printed (paired terms carry no ½), as written out in
-//! `shared/reference/flexure-model.md`.
+//! `src/stage/flexure-model.md`.
 //!
 //! # Input boundary conditions
 //!

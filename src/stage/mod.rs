@@ -5,7 +5,7 @@
 //! `stagecal model` subcommand logic ([`command`]).
 //!
 //! What it owns: every number derived from the stage's geometry and material. The
-//! equations are those of `shared/reference/flexure-model.md` (the paper's section 3
+//! equations are those of `src/stage/flexure-model.md` (the paper's section 3
 //! with its OCR errors corrected).
 //!
 //! What it must not touch: no clocks, no async, no logging, no global state, and no

@@ -5,7 +5,7 @@ Opens each file with the `mcap` Python package, decodes every message with nothi
 but the schemas embedded in the file (protobuf via mcap-protobuf-support's
 DecoderFactory, which builds message classes from the embedded FileDescriptorSet;
 JSON with the standard library, validated against the embedded JSON schema when the
-`jsonschema` package is present), and checks what recording-format.md promises:
+`jsonschema` package is present), and checks what schemas/README.md promises:
 
 - profile "stagecal", library "stagecal/<version>";
 - topics, message encodings, schema names and schema encodings of section 2;

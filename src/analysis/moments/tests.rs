@@ -9,7 +9,7 @@ fn close(a: f64, b: f64, tol: f64) -> bool {
 
 #[test]
 fn t_quantiles_match_tables() {
-    // Tabulated two-sided 95 % factors (metrology.md).
+    // Tabulated two-sided 95 % factors (src/analysis/metrology.md).
     for (df, t) in [
         (1, 12.706),
         (2, 4.303),

@@ -256,7 +256,7 @@ impl App {
                 Some(tap)
             }
             Some(Err(err)) => {
-                tracing::warn!(session = %id, error = %format!("{err:#}"), "foxglove: this session is not published");
+                tracing::warn!(session = %id, error = %crate::outcome::sentence(&*err), "foxglove: this session is not published");
                 None
             }
             None => None,
@@ -305,7 +305,7 @@ impl App {
             Ok(h) => h,
             Err(err) => {
                 // The row says running: say why it is not.
-                let error = format!("{err:#}");
+                let error = crate::outcome::sentence(&err);
                 let _ = self.store.update_session(&SessionUpdate {
                     id: id.clone(),
                     state: "failed".into(),

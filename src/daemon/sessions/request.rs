@@ -158,7 +158,7 @@ pub(super) fn check_source(src: &SourceSpec, preset: &SimConfig) -> Result<(), S
             "source.sample_rate_hz",
             r,
             SAMPLE_RATE_HZ,
-            " Hz (the USB-4432 samples at up to 102.4 kS/s; the twin needs more than twice its stage's highest mode, 709 Hz)",
+            &format!(" Hz ({})", bounds::SAMPLE_RATE_WHY),
         )?;
     }
     if let Some(h) = src.hold_s {
@@ -178,6 +178,5 @@ pub(super) fn check_source(src: &SourceSpec, preset: &SimConfig) -> Result<(), S
     Ok(())
 }
 
-/// `source.sample_rate_hz`, Hz: up to the USB-4432's 102.4 kS/s, and from 2048 S/s, the
-/// lowest rate that samples the twin's stage modes (501 and 709 Hz) above Nyquist.
-pub const SAMPLE_RATE_HZ: (f64, f64) = (2048.0, 102_400.0);
+/// `source.sample_rate_hz`, Hz: the twin's one range ([`bounds::SAMPLE_RATE_HZ`]).
+pub const SAMPLE_RATE_HZ: (f64, f64) = bounds::SAMPLE_RATE_HZ;

@@ -160,7 +160,7 @@ impl Reports {
         };
         self.execute(job, guard)
             .await
-            .map_err(|e| RunNowError::Failed(format!("{e:#}")))
+            .map_err(|e| RunNowError::Failed(crate::outcome::sentence(&*e)))
     }
 
     /// Makes `job`'s report, waiting for a report in progress to end first.
@@ -188,7 +188,7 @@ impl Reports {
             let result = fut.await;
             let (summary, error) = match &result {
                 Ok(s) => (Some(s.clone()), None),
-                Err(e) => (None, Some(format!("{e:#}"))),
+                Err(e) => (None, Some(crate::outcome::sentence(&**e))),
             };
             *lock(&this.inner.last) = Some(LastRun {
                 run: running,
@@ -256,7 +256,7 @@ pub async fn run_scheduler(reports: Reports, shutdown: impl Future<Output = ()> 
                     out_of_control = s.out_of_control, problems = s.problems,
                     elapsed_s = s.elapsed_s, "nightly report written"
                 ),
-                Err(e) => tracing::error!(%date, error = %format!("{e:#}"), "the nightly report failed"),
+                Err(e) => tracing::error!(%date, error = %crate::outcome::sentence(&*e), "the nightly report failed"),
             },
         }
         last = Some(date);

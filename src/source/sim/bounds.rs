@@ -31,6 +31,15 @@ pub const MAX_CYCLES: u32 = 100;
 pub const HOLD_S: (f64, f64) = (0.05, 600.0);
 /// Longest program, seconds of simulated time (a day).
 pub const MAX_PROGRAM_S: f64 = 86_400.0;
+/// The twin's nominal sample rate, S/s: up to the USB-4432's 102.4 kS/s, and from 2048
+/// S/s, the lowest rate that samples the twin's stage modes (501 and 709 Hz) above
+/// Nyquist with a margin. One range for `simulate`, `acquire`, `[daq] sample_rate_hz`
+/// and the daemon's `source.sample_rate_hz`.
+pub const SAMPLE_RATE_HZ: (f64, f64) = (2048.0, 102_400.0);
+
+/// What [`SAMPLE_RATE_HZ`] is, for the errors that refuse a rate.
+pub const SAMPLE_RATE_WHY: &str =
+    "the USB-4432 samples at up to 102.4 kS/s; the twin needs more than twice its stage's highest mode, 709 Hz";
 
 /// The span the input may be driven over, µm, and its screw angles.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -32,12 +32,14 @@ impl SimConfig {
             });
         }
         let d = &self.daq;
-        check(
-            (1000.0..=102_400.0).contains(&d.sample_rate_hz),
-            "daq.sample_rate_hz",
-            d.sample_rate_hz,
-            "the USB-4432 samples at 1 kS/s to 102.4 kS/s",
-        )?;
+        let (lo, hi) = super::bounds::SAMPLE_RATE_HZ;
+        if !(d.sample_rate_hz.is_finite() && (lo..=hi).contains(&d.sample_rate_hz)) {
+            return Err(ConfigError::OutOfBounds {
+                field: "daq.sample_rate_hz",
+                value: crate::model::Shown(d.sample_rate_hz).to_string(),
+                bound: format!("from {lo} to {hi} S/s ({})", super::bounds::SAMPLE_RATE_WHY),
+            });
+        }
         check(
             d.clock_ppm.abs() <= 1000.0,
             "daq.clock_ppm",
