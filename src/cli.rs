@@ -19,7 +19,8 @@ pub use crate::outcome::Outcome;
 pub const EXIT_STATUS: &str =
     "Exit status: 0 done; 3 done with warnings (printed on stderr: a partial or \
 interrupted run, a failed model check, a bad recording among several); 2 an input cannot be \
-used (a file, a flag value, a config value, a directory or listen address); 1 an internal error \
+used (a file, a flag value, a config value, a directory or listen address, an output that exists \
+without --force, a daemon URL, connection or token); 1 an internal error \
 or stdout that cannot be written. A closed stdout pipe ends quietly as killed by SIGPIPE (141). \
 SIGHUP, SIGINT, SIGTERM: serve stops gracefully (0), acquire finalizes a partial run (3), the \
 other long commands write nothing half-done and end as killed by the signal (129, 130, 143).";

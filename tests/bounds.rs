@@ -80,7 +80,7 @@ fn acquire_refuses_an_absurd_pace_or_rate_before_writing() {
     refused(
         &["acquire", "--sample-rate", "1e7", "--out", o],
         &out,
-        &["daq.sample_rate_hz"],
+        &["--sample-rate = 10000000", "2048 to 102400"],
     );
 }
 

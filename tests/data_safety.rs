@@ -387,10 +387,20 @@ fn recover_refuses_its_own_input_by_any_path_and_leaves_it_byte_identical() {
     }
     assert!(leftovers(dir, "recovering").is_empty());
 
-    // To another file, it works; an existing output is replaced whole.
+    // To another file, it works; an existing output is replaced whole with --force
+    // only (issue 28, item 15), and left as it was without.
     let out = dir.join("out.mcap");
     std::fs::write(&out, b"an older file").unwrap();
     let o = recover(&link, &out);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&out).unwrap(), b"an older file");
+    let o = stagecal(&[
+        "recover".as_ref(),
+        link.as_os_str(),
+        out.as_os_str(),
+        "--force".as_ref(),
+    ]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("kept"));
     let i = info(&out).unwrap();

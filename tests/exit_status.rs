@@ -1,8 +1,9 @@
-//! Issue 28, items 16 to 19: the exit status of every user's input that cannot be used
-//! is 2, whatever the command (a URL, a refused connection, a token, a flag value, a
-//! listen address, a directory, a date), with a message naming the input; the capture
-//! flags are refused with `acquire --to`; the twin's sample rate has one documented
-//! range; the twin's clock starts now unless `--start` fixes it.
+//! Issue 28, items 14 to 21 on the command line: the exit status of every user's
+//! input that cannot be used is 2, whatever the command (a URL, a refused connection, a
+//! token, a flag value, a listen address, a directory, a date), with a message naming
+//! the input; the capture flags are refused with `acquire --to`; the twin's sample rate
+//! has one documented range; the twin's clock starts now unless `--start` fixes it;
+//! `recover` keeps its input's modification time; `bench`'s run lasts what it is asked.
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -433,7 +434,8 @@ fn the_benchs_throughput_run_lasts_the_seconds_asked() {
         let sim = stagecal::source::sim::Simulation::new(c.clone()).unwrap();
         let got = sim.total_samples() as f64 / c.daq.sample_rate_hz;
         assert!(
-            got <= want + 1e-9 && got >= 0.9 * want,
+            // One block of samples over is the rounding of the last block.
+            got <= want + 0.1 && got >= 0.9 * want,
             "--seconds {want}: {got:.2} s simulated"
         );
     }
@@ -441,4 +443,29 @@ fn the_benchs_throughput_run_lasts_the_seconds_asked() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("--seconds = 1") && e.contains("at least"), "{e}");
+}
+
+/// Item 14, for `recover IN OUT`: the recovered file keeps the modification time of IN
+/// (when its data was written), which the nightly report files a recording by.
+#[test]
+fn recover_keeps_the_written_time_of_its_input() {
+    let d = tempfile::tempdir().unwrap();
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/paper-resolution-x.mcap");
+    let bytes = std::fs::read(shipped).unwrap();
+    let cut = d.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let written = std::time::SystemTime::now() - Duration::from_secs(5 * 86_400);
+    std::fs::File::options()
+        .write(true)
+        .open(&cut)
+        .unwrap()
+        .set_modified(written)
+        .unwrap();
+    let out = d.path().join("whole.mcap");
+    let o = run_in(d.path(), &s(&["recover", "cut.mcap", "whole.mcap"]));
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_eq!(
+        std::fs::metadata(&out).unwrap().modified().unwrap(),
+        written
+    );
 }

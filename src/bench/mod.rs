@@ -115,10 +115,11 @@ pub enum BenchCommand {
     },
 }
 
-/// A throughput-preset configuration lasting about `seconds` (never more): the
+/// A throughput-preset configuration lasting `seconds` (to within its last block): the
 /// preset's 32 targets with the hold stretched to fill the time, or, for a time too
-/// short for 32 commands with the shortest hold, fewer targets over the same span. A
-/// time too short for two commands is refused, naming the shortest.
+/// short for 32 commands with the shortest hold, the first of them only (the same
+/// steps, a shorter sweep). A time too short for two commands is refused, naming the
+/// shortest.
 pub fn throughput_config(seconds: f64, seed: u64) -> anyhow::Result<SimConfig> {
     const MIN_HOLD_S: f64 = 0.5;
     let mut c = SimConfig::preset("throughput")?;
@@ -128,8 +129,14 @@ pub fn throughput_config(seconds: f64, seed: u64) -> anyhow::Result<SimConfig> {
         Ok(sim.total_samples() as f64 / c.daq.sample_rate_hz)
     };
     let mut shortest = f64::INFINITY;
-    for n in (2..=c.program.sweep.count).rev() {
+    let (count, from, to) = (
+        c.program.sweep.count,
+        c.program.sweep.from_um,
+        c.program.sweep.to_um,
+    );
+    for n in (2..=count).rev() {
         c.program.sweep.count = n;
+        c.program.sweep.to_um = from + (to - from) * f64::from(n - 1) / f64::from(count - 1);
         c.operator.hold_s = MIN_HOLD_S;
         let base = duration(&c)?;
         shortest = shortest.min(base);
