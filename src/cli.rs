@@ -212,6 +212,14 @@ pub struct AcquireArgs {
     /// Pace: 1 is real time.
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub speed: f64,
+    /// Who runs the session, written to the recording's header (at most 100
+    /// characters).
+    #[arg(long)]
+    pub operator: Option<String>,
+    /// Notes about the session, written to the recording's header (at most 2000
+    /// characters; line breaks allowed).
+    #[arg(long)]
+    pub notes: Option<String>,
     /// The recording to write.
     #[arg(long, required_unless_present = "to", conflicts_with = "to")]
     pub out: Option<PathBuf>,
@@ -253,6 +261,14 @@ pub struct SimulateArgs {
     /// Also write the truth (settled displacements, parameters) as JSON here.
     #[arg(long)]
     pub truth: Option<PathBuf>,
+    /// Who runs the session, written to the recording's header (at most 100
+    /// characters).
+    #[arg(long)]
+    pub operator: Option<String>,
+    /// Notes about the session, written to the recording's header (at most 2000
+    /// characters; line breaks allowed).
+    #[arg(long)]
+    pub notes: Option<String>,
 }
 
 /// Runs the parsed command line.

@@ -98,6 +98,8 @@ fn running_session(id: &str, recording: &str) -> SessionRow {
         updated_ns: 1,
         report_json: None,
         error: None,
+        operator: None,
+        notes: None,
     }
 }
 

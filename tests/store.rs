@@ -21,6 +21,8 @@ fn session(id: &str, created_ns: u64, state: &str) -> SessionRow {
         updated_ns: created_ns,
         report_json: None,
         error: None,
+        operator: None,
+        notes: None,
     }
 }
 
@@ -70,7 +72,7 @@ fn empty_directory_migrates_to_the_current_schema() {
     assert_eq!(store.path(), Some(dir.join(DB_FILE).as_path()));
     assert!(dir.join(DB_FILE).is_file());
     assert_eq!(store.schema_version().unwrap(), SUPPORTED_VERSION);
-    assert_eq!(SUPPORTED_VERSION, 1);
+    assert_eq!(SUPPORTED_VERSION, 2);
 
     let conn = raw(&dir);
     let version: i64 = conn
@@ -89,7 +91,9 @@ fn empty_directory_migrates_to_the_current_schema() {
             "created_ns",
             "updated_ns",
             "report_json",
-            "error"
+            "error",
+            "operator",
+            "notes"
         ]
     );
     assert_eq!(
@@ -585,4 +589,73 @@ fn from_run_of_a_real_replay_keeps_the_runs_figures() {
     drop(store);
     let store = Store::open(tmp.path()).unwrap();
     assert_eq!(store.get_run("paper-x.mcap").unwrap(), Some(row));
+}
+
+#[test]
+fn operator_and_notes_round_trip() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut s = session("s1", 100, "running");
+    s.operator = Some("A. Meier".into());
+    s.notes = Some("re-clamped\nroom 20.4 °C".into());
+    {
+        let store = Store::open(tmp.path()).unwrap();
+        store.insert_session(&s).unwrap();
+        store
+            .update_session(&SessionUpdate {
+                id: "s1".into(),
+                state: "finished".into(),
+                updated_ns: 200,
+                recording: None,
+                report_json: None,
+                error: None,
+            })
+            .unwrap();
+    }
+    let store = Store::open(tmp.path()).unwrap();
+    let got = store.get_session("s1").unwrap().unwrap();
+    assert_eq!(got.operator, s.operator);
+    assert_eq!(got.notes, s.notes);
+    assert_eq!(store.list_sessions().unwrap()[0].notes, s.notes);
+}
+
+#[test]
+fn a_version_1_database_opens_and_gains_operator_and_notes() {
+    use stagecal::store::migrations::MIGRATIONS;
+    let tmp = tempfile::tempdir().unwrap();
+    {
+        // A database as the previous release left it: schema 1 and a session row.
+        let conn = raw(tmp.path());
+        conn.execute_batch(MIGRATIONS[0]).unwrap();
+        conn.pragma_update(None, "user_version", 1).unwrap();
+        conn.execute(
+            "INSERT INTO sessions (id, kind, state, source_json, record, recording, created_ns, updated_ns, report_json, error)
+             VALUES ('old', 'program', 'finished', '{\"kind\":\"sim\"}', 1, 'old.mcap', 10, 20, NULL, NULL)",
+            [],
+        )
+        .unwrap();
+        assert!(!columns(&conn, "sessions").contains(&"operator".to_string()));
+    }
+    let store = Store::open(tmp.path()).unwrap();
+    assert_eq!(store.schema_version().unwrap(), 2);
+    let old = store.get_session("old").unwrap().unwrap();
+    assert_eq!(
+        (old.recording.as_deref(), old.created_ns),
+        (Some("old.mcap"), 10)
+    );
+    assert_eq!((old.operator, old.notes), (None, None));
+    let mut s = session("new", 30, "running");
+    s.operator = Some("B. Kim".into());
+    store.insert_session(&s).unwrap();
+    let list = store.list_sessions().unwrap();
+    assert_eq!(
+        list.iter().map(|r| r.id.as_str()).collect::<Vec<_>>(),
+        ["new", "old"]
+    );
+    assert_eq!(list[0].operator.as_deref(), Some("B. Kim"));
+    drop(store);
+    let conn = raw(tmp.path());
+    assert_eq!(
+        columns(&conn, "sessions")[10..],
+        ["operator".to_string(), "notes".to_string()]
+    );
 }

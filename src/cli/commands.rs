@@ -31,6 +31,7 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
     if let Some(r) = args.sample_rate {
         config.daq.sample_rate_hz = r;
     }
+    people(&mut config, &args.operator, &args.notes)?;
     config.session.started_ns = now_ns();
     // SIGHUP, SIGINT and SIGTERM stop the session from here on (a terminal closed, a
     // Ctrl-C, a service manager): the recording is finalized either way, never left
@@ -304,8 +305,30 @@ pub fn sim_config(args: &SimulateArgs) -> anyhow::Result<SimConfig> {
     if let Some(rate) = args.sample_rate {
         config.daq.sample_rate_hz = rate;
     }
+    people(&mut config, &args.operator, &args.notes)?;
     config.validate()?;
     Ok(config)
+}
+
+/// `--operator` and `--notes` into the header the twin writes, checked as the
+/// daemon checks a session request's (exit 2 naming the flag).
+fn people(
+    config: &mut SimConfig,
+    operator: &Option<String>,
+    notes: &Option<String>,
+) -> Result<(), Unusable> {
+    use crate::model::{check_free_text, NOTES_MAX, OPERATOR_MAX};
+    let check = |flag: &str, v: &Option<String>, max, newlines| match v {
+        None => Ok(None),
+        Some(v) => check_free_text(flag, v, max, newlines).map_err(|e| Unusable::new(flag, e)),
+    };
+    if operator.is_some() {
+        config.session.operator = check("--operator", operator, OPERATOR_MAX, false)?;
+    }
+    if notes.is_some() {
+        config.session.notes = check("--notes", notes, NOTES_MAX, true)?;
+    }
+    Ok(())
 }
 
 pub(super) fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {

@@ -212,6 +212,50 @@ pub struct Session {
     pub daq: DaqInfo,
     /// The sensor channels.
     pub channels: Vec<ChannelInfo>,
+    /// Who ran the session (free text; absent in files that do not say).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub operator: Option<String>,
+    /// Notes about the session (free text, may hold line breaks).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub notes: Option<String>,
+}
+
+/// `session.operator` as a session request or a flag may give it, characters: a name,
+/// or a name and a role.
+pub const OPERATOR_MAX: usize = 100;
+/// `session.notes` as a session request or a flag may give it, characters: a
+/// paragraph or two about the set-up.
+pub const NOTES_MAX: usize = 2000;
+
+/// Checks free text for the header's `operator` or `notes` (`field` names it in the
+/// message): at most `max` characters once trimmed, no control characters but, with
+/// `newlines`, line breaks and tabs. Returns it trimmed, line breaks as `\n`, and a
+/// blank one as `None` (an empty form field is no operator, not one called "").
+/// Readers do not apply it: a header is another writer's, and they print it safely.
+pub fn check_free_text(
+    field: &str,
+    value: &str,
+    max: usize,
+    newlines: bool,
+) -> Result<Option<String>, String> {
+    let v = value.trim();
+    let n = v.chars().count();
+    if n > max {
+        return Err(format!("{field} has {n} characters: at most {max}"));
+    }
+    let allowed = |c: char| newlines && matches!(c, '\n' | '\r' | '\t');
+    if let Some(c) = v.chars().find(|&c| c.is_control() && !allowed(c)) {
+        let but = if newlines {
+            " but line breaks and tabs"
+        } else {
+            ""
+        };
+        return Err(format!(
+            "{field} contains the control character {}: none is allowed{but}",
+            c.escape_unicode()
+        ));
+    }
+    Ok((!v.is_empty()).then(|| v.replace("\r\n", "\n").replace('\r', "\n")))
 }
 
 /// Why a session header cannot be used.
@@ -418,6 +462,10 @@ pub struct Preview {
 }
 
 /// One decoded message of a recording, in log-time order.
+// The header variant is the large one (a `Session` by value): one a recording, and
+// the channels that carry frames hold at most 64 of them, so a box would save about
+// 10 KiB and cost every reader of the header a deref.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Frame {
     /// The `/session` header.

@@ -76,3 +76,28 @@ fn session_ids_are_the_utc_start_to_the_second_and_the_program() {
         "2025-12-13T101559Z-targets"
     );
 }
+
+#[test]
+fn operator_and_notes_are_optional_and_round_trip() {
+    // A format v1 header without them (every file written before they existed).
+    let s = example_session();
+    assert_eq!((s.operator.as_deref(), s.notes.as_deref()), (None, None));
+    let json = serde_json::to_string(&s).unwrap();
+    assert!(
+        !json.contains("operator") && !json.contains("notes"),
+        "{json}"
+    );
+    // With them: written, read back the same, line breaks kept.
+    let mut s = example_session();
+    s.operator = Some("A. Meier".into());
+    s.notes = Some("Stage FPS-01 after re-clamping.\nRoom 20.4 °C.".into());
+    let json = serde_json::to_value(&s).unwrap();
+    assert_eq!(json["operator"], "A. Meier");
+    assert_eq!(
+        json["notes"],
+        "Stage FPS-01 after re-clamping.\nRoom 20.4 °C."
+    );
+    let back: Session = serde_json::from_value(json).unwrap();
+    back.validate().unwrap();
+    assert_eq!(back, s);
+}

@@ -27,6 +27,9 @@ pub fn render(report: &Report) -> String {
                 super::InputSource::Commanded => "commanded angles",
             }
         );
+        for (label, v) in super::people_lines(run) {
+            let _ = writeln!(s, "**{label}:** {}\n", md_text(&v));
+        }
         if let Some(c) = &run.coverage {
             let _ = writeln!(
                 s,
@@ -187,6 +190,20 @@ pub fn render(report: &Report) -> String {
 }
 
 /// `s` with its first letter upper-case.
+/// Free text as Markdown that shows it as typed: every ASCII punctuation character
+/// backslash-escaped (CommonMark's escape for each), so `*`, `_`, `#`, `[x](y)` or a
+/// `<tag>` in an operator's notes are text, not formatting or HTML.
+fn md_text(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        if c.is_ascii_punctuation() {
+            out.push('\\');
+        }
+        out.push(c);
+    }
+    out
+}
+
 fn capitalised(s: &str) -> String {
     let mut c = s.chars();
     c.next()

@@ -75,6 +75,12 @@ pub struct RunReport {
     /// no point, or in a run analyzed before it was reported).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub origin: Option<Origin>,
+    /// Who ran the session, from the recording's header.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub operator: Option<String>,
+    /// The session's notes, from the recording's header.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub notes: Option<String>,
 }
 
 /// Where a run's relative positions start: its first point's command, absolute.
@@ -473,7 +479,38 @@ pub fn build_run_observed(
             commanded_input_um: f.command.commanded_input_um(pitch),
             pitch_um: pitch,
         }),
+        operator: session.operator.clone(),
+        notes: session.notes.clone(),
     }
+}
+
+/// A run's `operator` and `notes` as the renderers print them, each on one line:
+/// `("Operator", text)`, `("Notes", text)`, only those the run has. A header is
+/// another writer's free text, so a line break becomes ` / ` (the line stays one line
+/// next to the title) and any other control character its escape (`\u{1b}`), never
+/// passed to a terminal.
+pub fn people_lines(run: &RunReport) -> Vec<(&'static str, String)> {
+    let one_line = |s: &str| {
+        let mut out = String::with_capacity(s.len());
+        for (i, line) in s.trim().lines().enumerate() {
+            if i > 0 {
+                out.push_str(" / ");
+            }
+            for c in line.trim_end().chars() {
+                match c {
+                    '\t' => out.push(' '),
+                    c if c.is_control() => out.extend(c.escape_unicode()),
+                    c => out.push(c),
+                }
+            }
+        }
+        out
+    };
+    [("Operator", &run.operator), ("Notes", &run.notes)]
+        .into_iter()
+        .filter_map(|(label, v)| Some((label, one_line(v.as_deref()?))))
+        .filter(|(_, v)| !v.is_empty())
+        .collect()
 }
 
 /// The platform roles of a run in the paper's table order: the axis under test first.

@@ -132,6 +132,9 @@ fn run_text(s: &mut String, run: &RunReport, detail: Detail) {
             super::InputSource::Commanded => "the commanded angles",
         }
     );
+    for (label, v) in super::people_lines(run) {
+        let _ = writeln!(s, "{label}: {v}");
+    }
     if let Some(c) = &run.coverage {
         let _ = writeln!(s, "Coverage: {}", c.describe());
     }

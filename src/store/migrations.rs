@@ -62,8 +62,16 @@ CREATE INDEX runs_by_started ON runs (started_ns);
 CREATE INDEX runs_by_session ON runs (session_id);
 ";
 
+/// Migration 2: who ran a session and their notes, as its request gave them. Nullable
+/// columns added in place: the rows of a version-1 database keep everything and have
+/// neither.
+const V2: &str = "
+ALTER TABLE sessions ADD COLUMN operator TEXT;
+ALTER TABLE sessions ADD COLUMN notes TEXT;
+";
+
 /// The migrations in order; the schema version of this code is their number.
-pub const MIGRATIONS: &[&str] = &[V1];
+pub const MIGRATIONS: &[&str] = &[V1, V2];
 
 /// The schema version this code reads and writes (`MIGRATIONS.len()`).
 pub const SUPPORTED_VERSION: i64 = MIGRATIONS.len() as i64;

@@ -237,10 +237,10 @@ impl Store {
         let n = self
             .conn()
             .execute(
-                "INSERT INTO sessions (id, kind, state, source_json, record, recording, created_ns, updated_ns, report_json, error)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)
+                "INSERT INTO sessions (id, kind, state, source_json, record, recording, created_ns, updated_ns, report_json, error, operator, notes)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)
                  ON CONFLICT (id) DO NOTHING",
-                params![s.id, s.kind, s.state, s.source_json, s.record, s.recording, created, updated, s.report_json, s.error],
+                params![s.id, s.kind, s.state, s.source_json, s.record, s.recording, created, updated, s.report_json, s.error, s.operator, s.notes],
             )
             .map_err(sql("insert session"))?;
         if n == 0 {
@@ -460,6 +460,8 @@ mod tests {
             updated_ns: created_ns,
             report_json: None,
             error: None,
+            operator: None,
+            notes: None,
         }
     }
 

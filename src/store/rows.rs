@@ -48,6 +48,10 @@ pub struct SessionRow {
     pub report_json: Option<String>,
     /// Why the session failed or was interrupted.
     pub error: Option<String>,
+    /// Who ran the session (schema version 2 on).
+    pub operator: Option<String>,
+    /// Notes about the session (schema version 2 on).
+    pub notes: Option<String>,
 }
 
 /// A change of a session's state. The `Option` fields are `None` to leave the column
@@ -279,7 +283,7 @@ pub(crate) fn check_run(r: &RunRow) -> Result<(), StoreError> {
 // Decoding of stored rows.
 
 /// The columns of `sessions` in the order [`decode_session`] reads them.
-pub(crate) const SESSION_COLUMNS: &str = "rowid, id, kind, state, source_json, record, recording, created_ns, updated_ns, report_json, error";
+pub(crate) const SESSION_COLUMNS: &str = "rowid, id, kind, state, source_json, record, recording, created_ns, updated_ns, report_json, error, operator, notes";
 
 /// The columns of `runs` in the order [`decode_run`] reads them.
 pub(crate) const RUN_COLUMNS: &str = "rowid, recording, session_id, axis, started_ns, file_size, file_mtime_ns, analyzed_ns, report_json, ratio, ratio_ci_lo, ratio_ci_hi, stroke_input_um, stroke_output_um, sd_x_um, sd_y_um, sd_z_um, natural_frequency_hz, warnings";
@@ -459,6 +463,8 @@ pub(crate) fn decode_session(row: &Row<'_>) -> Result<SessionRow, String> {
             updated_ns: r.u64("updated_ns")?,
             report_json: r.opt_json("report_json")?,
             error: r.opt_text("error")?,
+            operator: r.opt_text("operator")?,
+            notes: r.opt_text("notes")?,
         })
     };
     rest(&mut r).map_err(|b| damaged("session", rowid, Some(&id), b))

@@ -71,6 +71,8 @@ pub fn session() -> Session {
             ch(2, Role::Y),
             ch(3, Role::Z),
         ],
+        operator: None,
+        notes: None,
     };
     s.validate().unwrap();
     s

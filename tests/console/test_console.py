@@ -108,6 +108,48 @@ def bad_form_value(browser, d):
     page.close()
 
 
+def operator_notes(browser, d):
+    """The form's operator and notes: a tab in the operator is the daemon's 422, shown
+    next to the field its `field` names; once fixed, the session page shows both as
+    typed (markup as text, the notes' line break kept), and the header carries them
+    into the session's report."""
+    page = browser.new_page()
+    errs = ConsoleErrors(page)
+    page.goto(d.url + "/")
+    expect(page.locator("#f-preset option")).not_to_have_count(0)
+    page.select_option("#f-preset", "paper-resolution-x")
+    page.fill("#f-speed", "1000")
+    page.fill("#f-operator", "A.\tMeier")
+    notes = "Re-clamped FPS-01\nroom <b>20.4</b> °C"
+    page.fill("#f-notes", notes)
+    page.click("#start")
+    err = page.locator("#err-operator")
+    expect(err).to_be_visible()
+    assert "control character" in err.inner_text(), err.inner_text()
+    assert page.get_attribute("#f-operator", "aria-invalid") == "true"
+    assert page.locator("#err-form").is_hidden() and page.locator("#err-notes").is_hidden()
+    status, v = d.call("GET", "/api/v1/sessions")
+    assert v["sessions"] == [], "nothing was started"
+    page.fill("#f-operator", "  A. Meier ")
+    page.click("#start")
+    page.wait_for_url(re.compile(r"/console/session\.html\?id="), timeout=TIMEOUT_MS)
+    sid = page.evaluate("new URLSearchParams(location.search).get('id')")
+    people = page.locator("#people")
+    expect(people).to_be_visible()
+    assert people.inner_text() == "Operator: A. Meier\nNotes: " + notes, repr(people.inner_text())
+    assert page.locator("#people b").count() == 0, "the notes' markup became elements"
+    deadline = time.time() + 120
+    while page.evaluate("document.body.dataset.ended") != "finished" and time.time() < deadline:
+        time.sleep(0.2)
+    status, v = d.call("GET", "/api/v1/sessions/" + sid)
+    assert v["state"] == "finished", v["state"]
+    assert status == 200 and (v["operator"], v["notes"]) == ("A. Meier", notes), v
+    run = v["report"]["runs"][0]
+    assert (run["operator"], run["notes"]) == ("A. Meier", notes), run
+    errs.check("operator_notes")
+    page.close()
+
+
 def read_table(page):
     rows = page.locator("#points tbody tr")
     return [[c.inner_text() for c in rows.nth(i).locator("td").all()] for i in range(rows.count())]
@@ -403,7 +445,8 @@ def auth(browser, binary, work):
 
 def main():
     binary, work = sys.argv[1], sys.argv[2]
-    tests = [("bad_form_value", bad_form_value), ("program_session", program_session),
+    tests = [("bad_form_value", bad_form_value), ("operator_notes", operator_notes),
+             ("program_session", program_session),
              ("interactive_keyboard", interactive_keyboard), ("restart", restart),
              ("bidirectional_points", bidirectional_points),
              ("lists_and_times", lists_and_times)]

@@ -103,6 +103,8 @@ async fn session_ids_are_unique_across_restarts_and_in_creation_order() {
                 updated_ns: now,
                 report_json: None,
                 error: None,
+                operator: None,
+                notes: None,
             })
             .unwrap();
     }

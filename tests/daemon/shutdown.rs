@@ -122,6 +122,8 @@ async fn an_unrecoverable_recording_does_not_prevent_start() {
                     updated_ns: 1,
                     report_json: None,
                     error: None,
+                    operator: None,
+                    notes: None,
                 })
                 .unwrap();
         }

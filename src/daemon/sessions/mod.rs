@@ -41,6 +41,10 @@ pub struct Entry {
     pub recording: Option<String>,
     /// Creation time, ns.
     pub created_ns: u64,
+    /// The request's operator, trimmed.
+    pub operator: Option<String>,
+    /// The request's notes, trimmed.
+    pub notes: Option<String>,
     /// The session's axis.
     pub axis: Axis,
     /// Where its screw may be turned (interactive commands are checked against it).
@@ -115,6 +119,10 @@ pub struct SessionView {
     pub recording: Option<String>,
     /// Creation time, ns.
     pub created_ns: u64,
+    /// Who ran the session, as the request gave it.
+    pub operator: Option<String>,
+    /// The request's notes.
+    pub notes: Option<String>,
     /// Progress (live sessions of this daemon run).
     pub progress: Option<live::Progress>,
     /// Report v1 so far (or final).
@@ -172,6 +180,7 @@ impl App {
 
     /// Starts a session.
     pub fn create(self: &Arc<Self>, req: CreateSession) -> Result<SessionView, SessionError> {
+        let (operator, notes) = req.people()?;
         let src = &req.source;
         if src.is_stream() {
             return self.create_stream(req);
@@ -199,6 +208,8 @@ impl App {
         if let Some(h) = src.hold_s {
             config.operator.hold_s = h;
         }
+        config.session.operator = operator;
+        config.session.notes = notes;
         if let Some(t) = &src.targets_um {
             config.program.targets_um = t.clone();
             config.program.name = "targets".into();
@@ -277,6 +288,8 @@ impl App {
         };
         shared.set_preview_hz(self.config.console.preview_hz);
         let source_json = req.source.shown().to_string();
+        // Checked in `create` already; this only takes the trimmed values.
+        let (operator, notes) = req.people()?;
         self.store
             .insert_session(&SessionRow {
                 id: id.clone(),
@@ -289,6 +302,8 @@ impl App {
                 updated_ns: now,
                 report_json: None,
                 error: None,
+                operator: operator.clone(),
+                notes: notes.clone(),
             })
             .map_err(|e| SessionError::Internal(e.to_string()))?;
         drop(claim); // the store holds the id now
@@ -339,6 +354,8 @@ impl App {
             record: req.record,
             recording,
             created_ns: now,
+            operator,
+            notes,
             axis,
             bounds,
             shared,
@@ -451,6 +468,8 @@ impl App {
             record: e.record,
             recording: e.recording.clone(),
             created_ns: e.created_ns,
+            operator: e.operator.clone(),
+            notes: e.notes.clone(),
             progress: Some(snap.progress),
             report: snap.report.and_then(|r| serde_json::to_value(r).ok()),
             error: snap.error,
@@ -484,6 +503,8 @@ impl App {
             record: row.record,
             recording: row.recording,
             created_ns: row.created_ns,
+            operator: row.operator,
+            notes: row.notes,
             progress: None,
             report: row.report_json.and_then(|r| serde_json::from_str(&r).ok()),
             error: row.error,

@@ -102,6 +102,31 @@ pub struct CreateSession {
     /// Record to the recordings directory (default true).
     #[serde(default = "default_true")]
     pub record: bool,
+    /// Who runs the session (at most [`crate::model::OPERATOR_MAX`] characters, no
+    /// control characters).
+    #[serde(default)]
+    pub operator: Option<String>,
+    /// Free text about the session (at most [`crate::model::NOTES_MAX`] characters;
+    /// line breaks and tabs allowed, no other control characters).
+    #[serde(default)]
+    pub notes: Option<String>,
+}
+
+impl CreateSession {
+    /// Checks `operator` and `notes` (422 naming the field) and returns them as the
+    /// header keeps them ([`crate::model::check_free_text`]).
+    pub(super) fn people(&self) -> Result<(Option<String>, Option<String>), SessionError> {
+        use crate::model::{check_free_text, NOTES_MAX, OPERATOR_MAX};
+        let check = |field: &str, v: &Option<String>, max, newlines| {
+            v.as_deref()
+                .map_or(Ok(None), |v| check_free_text(field, v, max, newlines))
+                .map_err(|e| SessionError::invalid_field(field, e))
+        };
+        Ok((
+            check("operator", &self.operator, OPERATOR_MAX, false)?,
+            check("notes", &self.notes, NOTES_MAX, true)?,
+        ))
+    }
 }
 
 /// `POST /api/v1/sessions/{id}/commands` body.
@@ -208,3 +233,91 @@ pub(super) fn check_source(src: &SourceSpec, preset: &SimConfig) -> Result<(), S
 /// `source.sample_rate_hz`, Hz: up to the USB-4432's 102.4 kS/s, and from 2048 S/s, the
 /// lowest rate that samples the twin's stage modes (501 and 709 Hz) above Nyquist.
 pub const SAMPLE_RATE_HZ: (f64, f64) = (2048.0, 102_400.0);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn people(extra: serde_json::Value) -> Result<(Option<String>, Option<String>), SessionError> {
+        let mut body = serde_json::json!({"source": {"kind": "sim"}});
+        for (k, v) in extra.as_object().unwrap() {
+            body[k] = v.clone();
+        }
+        serde_json::from_value::<CreateSession>(body)
+            .unwrap()
+            .people()
+    }
+
+    #[test]
+    fn operator_and_notes_are_checked_field_by_field() {
+        use serde_json::json;
+        let long = |n: usize| "é".repeat(n);
+        // (body, Ok((operator, notes)) or Err(field))
+        type Want = Result<(Option<&'static str>, Option<&'static str>), &'static str>;
+        let rows: Vec<(serde_json::Value, Want)> = vec![
+            (json!({}), Ok((None, None))),
+            (
+                json!({"operator": "A. Meier"}),
+                Ok((Some("A. Meier"), None)),
+            ),
+            (
+                json!({"operator": "  A. Meier \n"}),
+                Ok((Some("A. Meier"), None)),
+            ),
+            (json!({"operator": "   "}), Ok((None, None))),
+            (json!({"operator": long(100)}), Ok((Some(""), None))),
+            (json!({"operator": long(101)}), Err("operator")),
+            (json!({"operator": "A.\nMeier"}), Err("operator")),
+            (json!({"operator": "A.\tMeier"}), Err("operator")),
+            (json!({"operator": "A.\u{1b}[2J"}), Err("operator")),
+            (
+                json!({"notes": "line 1\r\nline 2\rline 3\tend"}),
+                Ok((None, Some("line 1\nline 2\nline 3\tend"))),
+            ),
+            (json!({"notes": long(2000)}), Ok((None, Some("")))),
+            (json!({"notes": long(2001)}), Err("notes")),
+            (json!({"notes": "bell\u{7}"}), Err("notes")),
+            (json!({"notes": "nul\u{0}"}), Err("notes")),
+            (json!({"notes": "c1\u{9b}"}), Err("notes")),
+            (json!({"operator": "ok", "notes": "x\u{1b}"}), Err("notes")),
+        ];
+        for (body, want) in rows {
+            let got = people(body.clone());
+            match (want, got) {
+                (Ok((op, no)), Ok((gop, gno))) => {
+                    // "" stands for "the long value, kept whole".
+                    let keep = |w: Option<&str>, key: &str| {
+                        w.map(|w| {
+                            if w.is_empty() {
+                                body[key].as_str().unwrap().to_string()
+                            } else {
+                                w.to_string()
+                            }
+                        })
+                    };
+                    assert_eq!(gop, keep(op, "operator"), "{body}");
+                    assert_eq!(gno, keep(no, "notes"), "{body}");
+                }
+                (
+                    Err(field),
+                    Err(SessionError::Invalid {
+                        field: Some(f),
+                        message,
+                    }),
+                ) => {
+                    assert_eq!(f, field, "{body}: {message}");
+                    assert!(message.starts_with(field), "{message}");
+                }
+                (want, got) => panic!("{body}: want {want:?}, got {got:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn an_unknown_field_beside_them_is_still_refused() {
+        let r = serde_json::from_value::<CreateSession>(
+            serde_json::json!({"source": {"kind": "sim"}, "operator": "a", "operater": "b"}),
+        );
+        assert!(r.is_err());
+    }
+}

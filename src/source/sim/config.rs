@@ -44,6 +44,12 @@ pub struct SessionConfig {
     pub session_id: String,
     /// Screw pitch, µm per revolution (the paper's S-867 screws: 200 µm).
     pub pitch_um: f64,
+    /// Written to `session.operator` when given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub operator: Option<String>,
+    /// Written to `session.notes` when given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub notes: Option<String>,
 }
 
 impl Default for SessionConfig {
@@ -53,6 +59,8 @@ impl Default for SessionConfig {
             stage_id: "FPS-01".into(),
             session_id: String::new(),
             pitch_um: 200.0,
+            operator: None,
+            notes: None,
         }
     }
 }

@@ -244,6 +244,8 @@ impl Simulation {
                     range_um: s.range_um,
                 })
                 .collect(),
+            operator: config.session.operator.clone(),
+            notes: config.session.notes.clone(),
         };
         let config_for_operator = config.clone();
         let backlash = Backlash::new(

@@ -283,6 +283,11 @@
         : ` ${v.kind} session · preset ${src.preset || "-"} · ${axis()} axis · speed ${src.speed ?? "-"}×`) +
       (src.seed !== undefined ? ` · seed ${src.seed}` : "") +
       ` · started ${time(v.created_ns)}`;
+    // Operator and notes as typed (textContent: never markup), the notes' line
+    // breaks kept by the element's `white-space: pre-line`.
+    const people = [v.operator ? `Operator: ${v.operator}` : "", v.notes ? `Notes: ${v.notes}` : ""].filter(Boolean);
+    $("people").hidden = people.length === 0;
+    $("people").textContent = people.join("\n");
     const p = v.progress;
     const pts = state.points.length;
     $("progress").textContent = p

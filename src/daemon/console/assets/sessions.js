@@ -5,7 +5,7 @@
 
 (() => {
   const { api, message, el, time, programOf, ranOf, axisOf, pointsOf, getConfig } = SC;
-  const FIELDS = ["kind", "preset", "axis", "seed", "speed", "record"];
+  const FIELDS = ["kind", "preset", "axis", "seed", "speed", "operator", "notes", "record"];
   // The largest seed a page sends exactly: a JSON number past 2^53 - 1 reaches the
   // daemon as another integer than the one typed.
   const SEED_MAX = Number.MAX_SAFE_INTEGER;
@@ -80,6 +80,9 @@
     if (checked.seed.value !== undefined) source.seed = checked.seed.value;
     if (f.axis.value) source.axis = f.axis.value;
     const body = { kind: f.kind.value, source, record: f.record.checked };
+    // Blank is no operator (the daemon says so too); the daemon checks the rest.
+    if (f.operator.value.trim()) body.operator = f.operator.value;
+    if (f.notes.value.trim()) body.notes = f.notes.value;
     const button = document.getElementById("start");
     button.disabled = true;
     try {
