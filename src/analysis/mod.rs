@@ -38,6 +38,7 @@
 
 #![deny(missing_docs)]
 
+pub mod compare;
 pub mod compensation;
 pub mod coverage;
 pub mod dynamics;
