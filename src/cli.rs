@@ -221,6 +221,14 @@ pub struct AcquireArgs {
     /// Pace: 1 is real time.
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub speed: f64,
+    /// Who runs the session, written to the recording's header (at most 100
+    /// characters).
+    #[arg(long)]
+    pub operator: Option<String>,
+    /// Notes about the session, written to the recording's header (at most 2000
+    /// characters; line breaks allowed).
+    #[arg(long)]
+    pub notes: Option<String>,
     /// The recording to write.
     #[arg(long, required_unless_present = "to", conflicts_with = "to")]
     pub out: Option<PathBuf>,
@@ -267,6 +275,14 @@ pub struct SimulateArgs {
     /// Also write the truth (settled displacements, parameters) as JSON here.
     #[arg(long)]
     pub truth: Option<PathBuf>,
+    /// Who runs the session, written to the recording's header (at most 100
+    /// characters).
+    #[arg(long)]
+    pub operator: Option<String>,
+    /// Notes about the session, written to the recording's header (at most 2000
+    /// characters; line breaks allowed).
+    #[arg(long)]
+    pub notes: Option<String>,
     /// The twin's clock at sample 0, a UTC time (2026-12-13T01:00:00Z): the session id,
     /// the log times and the bytes are then the same on every run (default: now, or
     /// the `[session] started_ns` of --config).
