@@ -578,8 +578,10 @@ pub fn generate(
         path: dir.clone(),
         source,
     })?;
-    own_night(&dir, &opts.formats)?;
+    // The plan's refusals first (a link onto an input names the clash), then a link
+    // there at all.
     let mut streams = prepare_outputs(opts, &dir)?;
+    own_night(&dir, &opts.formats)?;
     let mut files = Vec::new();
     for &format in &opts.formats {
         let path = dir.join(format.file_name());
