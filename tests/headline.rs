@@ -298,8 +298,8 @@ fn budgets_read_in_engineering_notation_and_the_text_shows_their_rows_on_request
             "{t}"
         );
     }
-    // The budget no longer buries Tables 1–2: the summary report of two runs and Table
-    // 3 is about half of the full one.
+    // The budget no longer buries Tables 1–2: the summary report of two runs (each with
+    // its 5 identity lines) and Table 3 is about half of the full one.
     let (ls, lf) = (summary.lines().count(), full.lines().count());
-    assert!(ls <= 70 && lf > ls + 50, "{ls} and {lf} lines");
+    assert!(ls <= 80 && lf > ls + 50, "{ls} and {lf} lines");
 }

@@ -96,3 +96,37 @@ for f in "$out"/recordings/*.mcap; do
     names+=("$(basename "$f")")
 done
 python3 tests/nightly_page_check.py "$dom" "${names[@]}"
+
+# A night of 9 runs (the 3 shipped recordings and 6 of the twin, named so that their
+# names' order is not the order they were made), read on screen and printed to A4 by
+# Chromium through Playwright (tests/nightly_page_print.py): the overview comes
+# first, the runs in time order after it, at most one printed page per run, at most
+# 16 pages in all (tests/nightly_page_print.py).
+night="$out/night9"
+rm -rf "$night"
+mkdir -p "$night/recordings"
+cp recordings/*.mcap "$night/recordings/"
+# name preset seed start (UTC, on the shipped recordings' day; they start 01:00-01:02)
+while read -r name preset seed start; do
+    printf '[session]\nstarted_ns = %s\n' "$(date -u -d "2026-12-13T$start" +%s)000000000" \
+        > "$night/$name.toml"
+    "${stagecal[@]}" simulate --preset "$preset" --seed "$seed" --sample-rate 2048 \
+        --config "$night/$name.toml" --out "$night/recordings/$name.mcap"
+done <<'RUNS'
+a-evening-y paper-y 11 06:30:00Z
+b-early-x paper-x 12 00:10:00Z
+c-iso-x iso230-x 13 04:00:00Z
+d-iso-y iso230-y 14 00:40:00Z
+e-bidir-x bidirectional-x 15 05:15:00Z
+f-second-x paper-x 16 02:30:00Z
+RUNS
+touch "$night/recordings/"*.mcap
+status=0
+"${stagecal[@]}" report --since 24h --recordings "$night/recordings" \
+    --data "$night/var" --out "$night/reports" || status=$?
+if [ "$status" -ne 0 ] && [ "$status" -ne 3 ]; then
+    echo "nightly_page: stagecal report of the 9-run night failed (exit $status)" >&2
+    exit "$status"
+fi
+page9="$(ls "$night"/reports/*/index.html | head -n 1)"
+python3 tests/nightly_page_print.py "$page9" 9 "$night/night9.pdf"

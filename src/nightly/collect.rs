@@ -115,7 +115,8 @@ pub fn list_recordings(
 /// The runs of the period's recordings.
 #[derive(Debug, Clone, Default)]
 pub struct Runs {
-    /// The usable runs, by recording name; `recording` is the file name.
+    /// The usable runs in the order they were made (their sessions' starts; a tie
+    /// by recording name); `recording` is the file name.
     pub runs: Vec<RunReport>,
     /// Every recording, with where its run came from.
     pub considered: Vec<Considered>,
@@ -150,8 +151,9 @@ fn cached(store: &Store, rec: &Recording, problems: &mut Vec<String>) -> Option<
         return None;
     }
     match serde_json::from_str::<RunReport>(&row.report_json) {
-        // A run analyzed before runs carried their coverage is analyzed again.
-        Ok(run) if run.coverage.is_none() => None,
+        // A run analyzed before runs carried their coverage or their identity is
+        // analyzed again: every report says how complete a run is and what it measured.
+        Ok(run) if run.coverage.is_none() || run.identity.is_none() => None,
         Ok(run) => Some(run),
         Err(e) => {
             problems.push(format!(
@@ -236,6 +238,10 @@ pub fn runs(
             }
         }
     }
+    // A night reads in the order it happened, whatever the files are called (the
+    // recordings arrive by name; a stable sort keeps that order within a start).
+    out.runs
+        .sort_by_key(|r| r.identity.as_ref().map_or(u64::MAX, |i| i.started_ns));
     out
 }
 

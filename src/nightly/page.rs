@@ -1,10 +1,13 @@
 //! `index.html`: one self-contained page (inline CSS, inline SVG, no script, no
 //! external asset), readable on screen and on paper (`@media print`).
 //!
-//! From the top: what needs attention (out-of-control trend values, store problems,
-//! unusable recordings), the summary of all runs, the workspace (or why there is
-//! none), every run in the paper's layout (Table 1 or 2 as `report.md` has it, via
-//! [`super::mdhtml`]) with its two figures, Table 3, and the trends as control charts.
+//! From the top, the night at a glance: what needs attention (out-of-control trend
+//! values, store problems, unusable recordings, partial runs, warnings), the summary
+//! of all runs, the workspace (or why there is none), Table 3, and the trends as
+//! control charts. Then every run in the order it was made, each a `<details>` (closed
+//! on screen, open and on a page of its own in print) with its tables in the paper's
+//! layout (as `report.md` has them, via [`super::mdhtml`]) and its figures; last an
+//! appendix of the runs' uncertainty budgets.
 //!
 //! The page is also well-formed XML (void elements are self-closed, every attribute is
 //! quoted, text is escaped), which the tests check.
@@ -16,55 +19,52 @@ use crate::report::{num, Report, RunReport};
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
-/// The style sheet (no `<` or `&` in it, so the page stays well-formed XML).
-const CSS: &str = r#"
-:root { color-scheme: light; }
-body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, "Helvetica Neue", Arial, sans-serif;
-  color: #1a1a1a; background: #fff; margin: 0 auto; max-width: 1180px; padding: 1rem 1.5rem 3rem; line-height: 1.45; }
-h1 { font-size: 1.7rem; margin: 0.4rem 0 0.3rem; }
-h2 { font-size: 1.3rem; margin-top: 2.2rem; border-bottom: 2px solid #d0d7de; padding-bottom: 0.2rem; }
-h3 { font-size: 1.12rem; margin-top: 1.6rem; }
-p.meta { margin: 0.15rem 0; color: #333; }
-code { font-family: ui-monospace, "SFMono-Regular", Menlo, Consolas, monospace; font-size: 0.92em; background: #f3f4f6; padding: 0 0.2em; border-radius: 3px; }
-table { border-collapse: collapse; margin: 0.6rem 0 1rem; font-variant-numeric: tabular-nums; font-size: 0.93rem; }
-caption { text-align: left; padding: 0.2rem 0 0.4rem; caption-side: top; }
-th, td { border: 1px solid #c9d1d9; padding: 0.25rem 0.55rem; vertical-align: top; }
-thead th { background: #eef1f4; text-align: left; }
-tbody th { text-align: left; font-weight: 600; background: #fafbfc; }
-td.num, th.num { text-align: right; }
-td.num { white-space: nowrap; }
-.scroll { overflow-x: auto; }
-section.attention { border: 2px solid #b35900; background: #fff7ed; padding: 0.2rem 1rem 0.6rem; margin: 1rem 0; border-radius: 6px; }
-section.attention.ok { border-color: #1a7f37; background: #f0fdf4; }
-section.attention h2 { border: 0; margin-top: 0.6rem; }
-p.nothing { font-size: 1.15rem; font-weight: 600; border-left: 6px solid #0072b2; padding: 0.5rem 0.8rem; background: #f0f7fc; }
-nav ol { columns: 2; margin: 0.3rem 0; }
-.figures { display: grid; grid-template-columns: repeat(auto-fit, minmax(470px, 1fr)); gap: 1rem; }
-figure { margin: 0.5rem 0; border: 1px solid #e1e4e8; border-radius: 4px; padding: 0.5rem; background: #fff; }
-figure svg { display: block; width: 100%; height: auto; max-width: 560px; margin: 0 auto; }
-figcaption { font-size: 0.9rem; color: #333; margin-top: 0.3rem; }
-p.nofig { color: #6b2b00; font-style: italic; }
-.tag { display: inline-block; padding: 0 0.4em; border-radius: 3px; font-size: 0.85em; font-weight: 600; }
-.tag.bad { background: #ffe4cc; color: #6b2b00; }
-footer { margin-top: 3rem; font-size: 0.85rem; color: #444; border-top: 1px solid #d0d7de; padding-top: 0.6rem; }
-@media print {
-  body { max-width: none; padding: 0; font-size: 10pt; }
-  nav { display: none; }
-  h2 { break-after: avoid; }
-  figure, table, section.attention { break-inside: avoid; }
-  .figures { display: block; }
-  figure svg { max-width: 15cm; }
-  a { color: inherit; text-decoration: none; }
-}
-"#;
+/// The style sheet (no `<` or `&` in it, so the page stays well-formed XML;
+/// the well-formedness check of `tests/nightly/page.rs` catches one).
+const CSS: &str = include_str!("page.css");
 
-/// The run's part of `report::markdown`: from its heading to the workspace line.
+/// The run's part of `report::markdown`, from its heading to the workspace line,
+/// without its heading (the page's `<summary>` says it) nor its uncertainty budgets
+/// (the appendix has them: [`budget_markdown`]).
 fn run_markdown(run: &RunReport) -> String {
     let single = Report::new(vec![run.clone()], Vec::new());
     let md = crate::report::markdown::render(&single);
     let start = md.find("\n## ").map_or(0, |i| i + 1);
     let end = md.find("**Workspace**").unwrap_or(md.len()).max(start);
-    md[start..end].to_string()
+    let body = &md[start..end];
+    let body = body.split_once('\n').map_or("", |(_, rest)| rest);
+    body.replacen(&budget_markdown(run), "", 1)
+}
+
+/// The run's uncertainty budgets as `report::markdown` renders them.
+fn budget_markdown(run: &RunReport) -> String {
+    let mut b = String::new();
+    crate::report::budget::markdown(&mut b, run);
+    b
+}
+
+/// The appendix: every run's uncertainty budgets, in the runs' order.
+fn budgets(s: &mut String, report: &Report) {
+    s.push_str("<section id=\"budgets\" class=\"appendix\">\n<h2>Appendix: uncertainty budgets</h2>\n<p class=\"meta\">The GUM budget of each run's ratio and strokes: every row with its source, distribution, divisor, sensitivity coefficient and contribution.</p>\n");
+    for (i, run) in report.runs.iter().enumerate() {
+        let md = budget_markdown(run);
+        if md.trim().is_empty() {
+            continue;
+        }
+        let _ = writeln!(
+            s,
+            "<details class=\"budget\" id=\"budget-{}\">\n<summary><h3>Run {}: <a href=\"#run-{}\">{}</a> ({} run){}</h3></summary>",
+            i + 1,
+            i + 1,
+            i + 1,
+            esc(&run.recording),
+            run.axis,
+            twin_tag(run)
+        );
+        s.push_str(&to_html(&md, 2));
+        s.push_str("</details>\n");
+    }
+    s.push_str("</section>\n");
 }
 
 /// Table 3 as `report::markdown` renders it, from its caption on.
@@ -139,30 +139,37 @@ pub fn render(r: &NightlyReport, period_text: &str) -> String {
             esc(&n.recordings_dir)
         );
     }
-    // Contents.
+    // The night's overview first (summary, workspace, Table 3, trends), the detail of
+    // each run after it, and the budgets last: a reader sees the night on one screen,
+    // and the printout is a few pages of overview, then a page per run.
     s.push_str("<nav aria-label=\"Contents\">\n<ol>\n");
     if !report.runs.is_empty() {
         s.push_str("<li><a href=\"#summary\">Summary of the runs</a></li>\n<li><a href=\"#workspace\">Workspace</a></li>\n");
-        for (i, run) in report.runs.iter().enumerate() {
-            let _ = writeln!(
-                s,
-                "<li><a href=\"#run-{}\">{} ({} run)</a></li>",
-                i + 1,
-                esc(&run.recording),
-                run.axis
-            );
-        }
         if report.table3.is_some() {
             s.push_str("<li><a href=\"#table3\">Table 3: model and measurement</a></li>\n");
         }
     }
-    s.push_str("<li><a href=\"#trends\">Trends</a></li>\n</ol>\n</nav>\n");
+    s.push_str("<li><a href=\"#trends\">Trends</a></li>\n");
+    if !report.runs.is_empty() {
+        s.push_str("<li><a href=\"#runs\">The runs</a>\n<ol>\n");
+        for (i, run) in report.runs.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "<li><a href=\"#run-{}\">{} ({} run)</a>{}</li>",
+                i + 1,
+                esc(&run.recording),
+                run.axis,
+                twin_tag(run)
+            );
+        }
+        s.push_str(
+            "</ol>\n</li>\n<li><a href=\"#budgets\">Appendix: uncertainty budgets</a></li>\n",
+        );
+    }
+    s.push_str("</ol>\n</nav>\n");
     if !report.runs.is_empty() {
         summary(&mut s, report, &sources);
         workspace(&mut s, r);
-        for (i, run) in report.runs.iter().enumerate() {
-            run_section(&mut s, i + 1, run);
-        }
         if let Some(md) = table3_markdown(report) {
             s.push_str("<section id=\"table3\">\n<h2>Table 3: model and measurement</h2>\n<div class=\"scroll\">\n");
             s.push_str(&to_html(&md, 1));
@@ -170,6 +177,14 @@ pub fn render(r: &NightlyReport, period_text: &str) -> String {
         }
     }
     trends(&mut s, r);
+    if !report.runs.is_empty() {
+        s.push_str("<section id=\"runs\">\n<h2>The runs, in the order they were made</h2>\n<p class=\"meta\">Each run's tables and figures; open a run to read it (printed, every run is open, one to a page). Its uncertainty budgets are in the appendix.</p>\n");
+        for (i, run) in report.runs.iter().enumerate() {
+            run_section(&mut s, i + 1, run);
+        }
+        s.push_str("</section>\n");
+        budgets(&mut s, report);
+    }
     let _ = writeln!(
         s,
         "<footer>\n<p>Made by stagecal {} (<code>stagecal report</code>). Positioning errors are the residuals of each axis's displacement from its own least-squares line on the input; the ratio is the least-squares slope of the axis under test; a value ± U is the GUM expanded uncertainty U = k·u_c of its budget (about 95 %), and the regression 95 % CI of the slope, a secondary figure, is the scatter about the line only. Report data: <a href=\"report.json\"><code>report.json</code></a> (report v1 with a <code>nightly</code> object), <a href=\"report.md\"><code>report.md</code></a>, <a href=\"points.csv\"><code>points.csv</code></a>; the compensation table of the latest complete run of each axis: <a href=\"compensation.csv\"><code>compensation.csv</code></a> (what to command, per direction, for the output wanted).</p>\n</footer>\n</body>\n</html>",
@@ -344,9 +359,10 @@ fn summary(s: &mut String, report: &Report, sources: &BTreeMap<&str, RunSource>)
         });
         let _ = writeln!(
             s,
-            "<tr><th scope=\"row\"><a href=\"#run-{}\">{}</a></th><td>{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td>{}</td></tr>",
+            "<tr><th scope=\"row\"><a href=\"#run-{}\">{}</a>{}</th><td>{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td>{}</td></tr>",
             i + 1,
             esc(&run.recording),
+            twin_tag(run),
             run.axis,
             match &run.coverage {
                 Some(c) if !c.complete => format!(
@@ -376,6 +392,17 @@ fn summary(s: &mut String, report: &Report, sources: &BTreeMap<&str, RunSource>)
         );
     }
     s.push_str("</tbody>\n</table>\n</div>\n</section>\n");
+}
+
+/// The tag of a twin run (empty for any other), beside its name wherever the page
+/// names it, so that a simulated run is never read as a measurement.
+fn twin_tag(run: &RunReport) -> String {
+    crate::report::simulated_mark(run).map_or(String::new(), |m| {
+        format!(
+            " <span class=\"tag twin\" title=\"{}\">SIMULATED</span>",
+            esc(m)
+        )
+    })
 }
 
 /// The workspace, or why there is none.
@@ -419,8 +446,24 @@ fn run_section(s: &mut String, i: usize, run: &RunReport) {
     } else {
         8
     };
-    let _ = writeln!(s, "<article id=\"run-{i}\" class=\"run\">");
-    s.push_str(&to_html(&run_markdown(run), 1));
+    let (label, _) = crate::report::run_title(run);
+    let q = crate::report::tables::quantities(run);
+    let _ = writeln!(
+        s,
+        "<details id=\"run-{i}\" class=\"run\">\n<summary><h3>Run {i}: {} ({} run){}{}</h3><span class=\"meta\">{}; ratio {}{}</span></summary>",
+        esc(&run.recording),
+        run.axis,
+        crate::report::simulated_mark(run).map_or(String::new(), |m| format!(": {}", esc(m))),
+        twin_tag(run),
+        esc(&label),
+        esc(&crate::report::tables::headline(&q.ratio, "", q.ratio_u.as_ref())),
+        if run.is_partial() {
+            " <span class=\"tag bad\">partial</span>"
+        } else {
+            ""
+        }
+    );
+    s.push_str(&to_html(&run_markdown(run), 2));
     let a = plot::displacement(run, &format!("fig-{i}-a"));
     let b = plot::errors(run, &format!("fig-{i}-b"));
     s.push_str("<div class=\"figures\">\n");
@@ -451,7 +494,7 @@ fn run_section(s: &mut String, i: usize, run: &RunReport) {
             ),
         );
     }
-    s.push_str("</div>\n</article>\n");
+    s.push_str("</div>\n</details>\n");
 }
 
 /// The trends: the limits table and one control chart per metric.

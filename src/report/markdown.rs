@@ -16,7 +16,13 @@ pub fn render(report: &Report) -> String {
     }
     for run in &report.runs {
         let st = &run.stats;
-        let _ = writeln!(s, "## {} (axis {})\n", run.recording, run.axis);
+        let _ = writeln!(
+            s,
+            "## {} (axis {}){}\n",
+            run.recording,
+            run.axis,
+            super::simulated_mark(run).map_or(String::new(), |m| format!(": {m}"))
+        );
         let _ = writeln!(
             s,
             "Session `{}`, {}, input from the {}.\n",
@@ -27,6 +33,17 @@ pub fn render(report: &Report) -> String {
                 super::InputSource::Commanded => "commanded angles",
             }
         );
+        // One list item a line, so that further lines (an operator, notes) join them.
+        let identity = run.identity.iter().flat_map(super::Identity::lines);
+        let mut any = false;
+        for line in identity {
+            any = true;
+            let (label, value) = line.split_once(": ").unwrap_or((&line, ""));
+            let _ = writeln!(s, "- **{label}:** {value}");
+        }
+        if any {
+            s.push('\n');
+        }
         if let Some(c) = &run.coverage {
             let _ = writeln!(
                 s,

@@ -75,6 +75,132 @@ pub struct RunReport {
     /// no point, or in a run analyzed before it was reported).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub origin: Option<Origin>,
+    /// What was measured and with what, from the session header (`None` in a run
+    /// analyzed before it was reported).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identity: Option<Identity>,
+}
+
+/// What a run measured and with what, as its session header states it: the stage,
+/// the start, the DAQ and the sensors, and whether the samples came from the twin.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Identity {
+    /// `session.stage.id` (`None`: the header names no stage).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stage_id: Option<String>,
+    /// `session.started_ns`: host time of sample 0, ns since the Unix epoch.
+    pub started_ns: u64,
+    /// `session.daq.model`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub daq_model: Option<String>,
+    /// `session.daq.serial`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub daq_serial: Option<String>,
+    /// `session.daq.simulated` (`None`: the header does not say).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub simulated: Option<bool>,
+    /// The sensor channels, in channel order.
+    pub sensors: Vec<IdentitySensor>,
+}
+
+/// One sensor channel of an [`Identity`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IdentitySensor {
+    /// Analog input index (`/daq/aiN`).
+    pub channel: u32,
+    /// What it measures.
+    pub role: Role,
+    /// The sensor model (`None`: the header does not name it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor: Option<String>,
+}
+
+/// What a twin run's title says, so that no reader takes it for a measurement.
+pub const SIMULATED_TITLE: &str = "SIMULATED (physics twin), not a measurement";
+
+impl Identity {
+    /// The identity stated by a session header.
+    pub fn from_session(session: &Session) -> Identity {
+        let mut sensors: Vec<IdentitySensor> = session
+            .channels
+            .iter()
+            .map(|c| IdentitySensor {
+                channel: c.channel,
+                role: c.role,
+                sensor: c.sensor.clone(),
+            })
+            .collect();
+        sensors.sort_by_key(|c| c.channel);
+        Identity {
+            stage_id: session.stage.as_ref().map(|s| s.id.clone()),
+            started_ns: session.started_ns,
+            daq_model: session.daq.model.clone(),
+            daq_serial: session.daq.serial.clone(),
+            simulated: session.daq.simulated,
+            sensors,
+        }
+    }
+
+    /// True when the header says the samples came from the twin.
+    pub fn is_simulated(&self) -> bool {
+        self.simulated == Some(true)
+    }
+
+    /// The identity as lines of `Label: value`, without markup, in the order every
+    /// renderer shows them (a renderer may add further lines after them).
+    pub fn lines(&self) -> Vec<String> {
+        let unnamed = "not named in the session header";
+        let mut daq = match (&self.daq_model, &self.daq_serial) {
+            (Some(m), Some(s)) => format!("{m}, serial {s}"),
+            (Some(m), None) => format!("{m}, serial not stated"),
+            (None, Some(s)) => format!("model not stated, serial {s}"),
+            (None, None) => unnamed.to_string(),
+        };
+        if self.is_simulated() {
+            daq.push_str(" (simulated)");
+        }
+        let sensors = self
+            .sensors
+            .iter()
+            .map(|c| {
+                format!(
+                    "ai{} {} {}",
+                    c.channel,
+                    c.role,
+                    c.sensor.as_deref().unwrap_or("(sensor not named)")
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(", ");
+        vec![
+            format!("Stage: {}", self.stage_id.as_deref().unwrap_or(unnamed)),
+            format!(
+                "Started: {}",
+                crate::model::fmt_time_ns(self.started_ns)
+                    .replace('T', " ")
+                    .replace('Z', " UTC")
+            ),
+            format!("DAQ: {daq}"),
+            format!("Sensors: {sensors}"),
+            format!(
+                "Source: {}",
+                match self.simulated {
+                    Some(true) => SIMULATED_TITLE,
+                    Some(false) => "measurement (the session header says simulated: false)",
+                    None => "not stated in the session header (no daq.simulated)",
+                }
+            ),
+        ]
+    }
+}
+
+/// The run's title suffix: `SIMULATED (physics twin), not a measurement` for a twin run,
+/// `None` otherwise.
+pub fn simulated_mark(run: &RunReport) -> Option<&'static str> {
+    run.identity
+        .as_ref()
+        .is_some_and(Identity::is_simulated)
+        .then_some(SIMULATED_TITLE)
 }
 
 /// Where a run's relative positions start: its first point's command, absolute.
@@ -473,6 +599,7 @@ pub fn build_run_observed(
             commanded_input_um: f.command.commanded_input_um(pitch),
             pitch_um: pitch,
         }),
+        identity: Some(Identity::from_session(session)),
     }
 }
 

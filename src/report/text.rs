@@ -122,8 +122,9 @@ fn run_text(s: &mut String, run: &RunReport, detail: Detail) {
     let st = &run.stats;
     let _ = writeln!(
         s,
-        "{}: session {}, axis {}, {}, input from {}",
+        "{}: {}session {}, axis {}, {}, input from {}",
         run.recording,
+        super::simulated_mark(run).map_or(String::new(), |m| format!("{m}; ")),
         run.session_id,
         run.axis,
         count(run.points.len() as u64, "point"),
@@ -132,6 +133,9 @@ fn run_text(s: &mut String, run: &RunReport, detail: Detail) {
             super::InputSource::Commanded => "the commanded angles",
         }
     );
+    for line in run.identity.iter().flat_map(super::Identity::lines) {
+        let _ = writeln!(s, "{line}");
+    }
     if let Some(c) = &run.coverage {
         let _ = writeln!(s, "Coverage: {}", c.describe());
     }
