@@ -16,7 +16,13 @@ pub fn render(report: &Report) -> String {
     }
     for run in &report.runs {
         let st = &run.stats;
-        let _ = writeln!(s, "## {} (axis {})\n", run.recording, run.axis);
+        let _ = writeln!(
+            s,
+            "## {} (axis {}){}\n",
+            run.recording,
+            run.axis,
+            super::simulated_mark(run).map_or(String::new(), |m| format!(": {m}"))
+        );
         let _ = writeln!(
             s,
             "Session `{}`, {}, input from the {}.\n",
@@ -27,8 +33,20 @@ pub fn render(report: &Report) -> String {
                 super::InputSource::Commanded => "commanded angles",
             }
         );
+        // One list item a line: the identity's, then who ran it and the notes.
+        let identity = run.identity.iter().flat_map(super::Identity::lines);
+        let mut any = false;
+        for line in identity {
+            any = true;
+            let (label, value) = line.split_once(": ").unwrap_or((&line, ""));
+            let _ = writeln!(s, "- **{label}:** {value}");
+        }
         for (label, v) in super::people_lines(run) {
-            let _ = writeln!(s, "**{label}:** {}\n", md_text(&v));
+            any = true;
+            let _ = writeln!(s, "- **{label}:** {}", md_text(&v));
+        }
+        if any {
+            s.push('\n');
         }
         if let Some(c) = &run.coverage {
             let _ = writeln!(
