@@ -122,6 +122,8 @@ fn assert_same_run(live: &RunReport, replayed: &RunReport, what: &str) {
     assert_eq!(live, replayed, "{what}: the whole run");
 }
 
+#[path = "daemon/compare.rs"]
+mod compare;
 #[path = "daemon/confined.rs"]
 mod confined;
 #[path = "daemon/errors.rs"]

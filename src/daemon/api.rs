@@ -99,6 +99,7 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
         .route("/api/v1/recordings", get(list_recordings))
         .route("/api/v1/recordings/{name}", get(recording_file))
         .route("/api/v1/recordings/{name}/report", get(recording_report))
+        .route("/api/v1/compare", get(compare_runs))
         .route(
             "/api/v1/reports",
             get(list_reports).post(make_report).route_layer(auth),
@@ -614,10 +615,91 @@ async fn recording_report(
     State(app): State<Arc<App>>,
     Path(name): Path<String>,
 ) -> ApiResult<Response> {
-    let path = recording_path(&app, &name)?;
-    refuse_while_written(&app, &name)?;
-    let app2 = app.clone();
+    let run = recording_run(&app, &name).await?;
     let report = tokio::task::spawn_blocking(move || -> anyhow::Result<crate::report::Report> {
+        let mut report = crate::report::Report::new(vec![run], Vec::new());
+        crate::report::attach_stage_model(&mut report, None)?;
+        Ok(report)
+    })
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
+    .map_err(|e| {
+        ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            crate::outcome::sentence(&*e),
+        )
+    })?;
+    Ok(Json(report).into_response())
+}
+
+/// Two recordings' runs side by side (`analysis::compare`): `?a=NAME&b=NAME`, each as
+/// `/recordings/{name}/report` has it (the store's cache, else a replay); the field of
+/// a missing, repeated, unknown or bad parameter is named.
+async fn compare_runs(
+    State(app): State<Arc<App>>,
+    axum::extract::RawQuery(query): axum::extract::RawQuery,
+) -> ApiResult<Json<serde_json::Value>> {
+    let bad = |field: &str, message: String| {
+        ApiError::new(StatusCode::BAD_REQUEST, message).with_field(Some(field.to_string()))
+    };
+    let (mut a, mut b) = (None, None);
+    for pair in query
+        .as_deref()
+        .unwrap_or("")
+        .split('&')
+        .filter(|p| !p.is_empty())
+    {
+        let (k, v) = pair.split_once('=').unwrap_or((pair, ""));
+        let slot = match k {
+            "a" => &mut a,
+            "b" => &mut b,
+            other => {
+                return Err(bad(
+                    other,
+                    format!("{other:?} is not a parameter of /compare (a, b: recording names)"),
+                ))
+            }
+        };
+        if slot.replace(v.to_string()).is_some() {
+            return Err(bad(k, format!("{k} is given twice")));
+        }
+    }
+    let mut runs = Vec::new();
+    for (field, name) in [("a", a), ("b", b)] {
+        let name =
+            name.ok_or_else(|| bad(field, format!("{field}: a recording name is required")))?;
+        let run = recording_run(&app, &name).await.map_err(|e| {
+            let message = format!("{field}: {}", e.message);
+            ApiError::new(e.status, message).with_field(Some(field.to_string()))
+        })?;
+        runs.push(run);
+    }
+    let side = |r: &crate::report::RunReport| {
+        let u = r.uncertainty.as_ref();
+        crate::analysis::compare::Side {
+            stats: &r.stats,
+            ratio: u.and_then(|u| u.ratio.as_ref()),
+            stroke_input: u.and_then(|u| u.stroke_um.input.as_ref()),
+            stroke_output: u.and_then(|u| u.stroke_um.output.as_ref()),
+        }
+    };
+    let comparison = crate::analysis::compare::compare(side(&runs[0]), side(&runs[1]));
+    Ok(Json(json!({
+        "a": runs[0],
+        "b": runs[1],
+        "comparison": comparison,
+    })))
+}
+
+/// The run of one recording: the store's cached analysis of a file of its size and
+/// time, else a replay (stored). 400/404 as `recording_path`, 409 while written, 422
+/// when it cannot be analyzed.
+async fn recording_run(app: &Arc<App>, name: &str) -> ApiResult<crate::report::RunReport> {
+    let path = recording_path(app, name)?;
+    refuse_while_written(app, name)?;
+    let app2 = app.clone();
+    let name = name.to_string();
+    tokio::task::spawn_blocking(move || -> anyhow::Result<crate::report::RunReport> {
         let meta = std::fs::metadata(&path)?;
         let mtime = meta
             .modified()
@@ -641,10 +723,7 @@ async fn recording_report(
             )?
             .ok_or_else(|| anyhow::anyhow!("{name}: the recording cannot be analyzed"))?,
         };
-        let run: crate::report::RunReport = serde_json::from_str(&row.report_json)?;
-        let mut report = crate::report::Report::new(vec![run], Vec::new());
-        crate::report::attach_stage_model(&mut report, None)?;
-        Ok(report)
+        Ok(serde_json::from_str(&row.report_json)?)
     })
     .await
     .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
@@ -653,8 +732,7 @@ async fn recording_report(
             StatusCode::UNPROCESSABLE_ENTITY,
             crate::outcome::sentence(&*e),
         )
-    })?;
-    Ok(Json(report).into_response())
+    })
 }
 
 fn reports(app: &App) -> ApiResult<&crate::nightly::Reports> {

@@ -449,13 +449,62 @@ def auth(browser, binary, work):
         d.stop()
 
 
+def compare_runs(browser, d):
+    # Two finished program sessions of different seeds; picked on the recordings list
+    # as a and b, compared on their own page: every cell is the API's figure.
+    names = []
+    for seed in (3, 4):
+        status, v = d.call("POST", "/api/v1/sessions", {"kind": "program", "source": {"kind": "sim", "preset": "paper-x", "speed": 100, "seed": seed, "sample_rate_hz": 2048}})
+        assert status == 201, v
+        d.wait_state(v["id"], ("finished",))
+        names.append(v["id"] + ".mcap")
+    page = browser.new_page()
+    errs = ConsoleErrors(page)
+    page.goto(d.url + "/")
+    expect(page.locator("#recordings tbody tr[data-name]")).to_have_count(2, timeout=TIMEOUT_MS)
+    # Nothing picked: the button says what to do and stays on the page.
+    page.click("#compare")
+    expect(page.locator("#compare-hint")).to_contain_text("Pick a recording")
+    page.check(f"#recordings tr[data-name='{names[0]}'] input[name=cmp-a]")
+    page.check(f"#recordings tr[data-name='{names[1]}'] input[name=cmp-b]")
+    # The picks survive the list's refresh (every few seconds).
+    time.sleep(6)
+    assert page.is_checked(f"#recordings tr[data-name='{names[0]}'] input[name=cmp-a]")
+    page.click("#compare")
+    page.wait_for_url(re.compile(r"/console/compare\.html\?a="), timeout=TIMEOUT_MS)
+    expect(page.locator("body[data-loaded=yes]")).to_have_count(1, timeout=TIMEOUT_MS)
+    status, v = d.call("GET", f"/api/v1/compare?a={names[0]}&b={names[1]}")
+    assert status == 200, v
+    c = v["comparison"]
+    for key, dec in (("ratio", 5), ("stroke_input_um", 2), ("stroke_output_um", 2)):
+        f = c[key]
+        cells = page.locator(f"#figures tr[data-k={key}] td").all_inner_texts()
+        assert len(cells) == 6, cells
+        unit = " µm" if dec == 2 else ""
+        assert cells[0] == f"{f['a']:.{dec}f} ± {f['expanded_a']:.{dec}f}{unit}", (cells, f)
+        assert cells[1] == f"{f['b']:.{dec}f} ± {f['expanded_b']:.{dec}f}{unit}", (cells, f)
+        assert cells[2] == f"{f['difference']:.{dec}f} ± {f['expanded']:.{dec}f}{unit}", (cells, f)
+        assert cells[3] == f"{f['coverage_factor']:.3f}", (cells, f)
+        assert cells[4] == f"{f['normalised_error']:.2f}", (cells, f)
+        assert cells[5] == ("yes" if abs(f["normalised_error"]) <= 1 else "no"), (cells, f)
+    for role in ("x", "y", "z"):
+        cells = page.locator(f"#sd tr[data-role={role}] td").all_inner_texts()
+        s = c["sd_um"][role]
+        assert cells == [f"{s['a']:.5f}", f"{s['b']:.5f}", f"{s['difference']:.5f}"], (role, cells, s)
+    errs.check("compare")
+    # A name that is no recording (its 404 is the one console error expected): the
+    # page says the daemon's sentence, naming the parameter.
+    page.goto(d.url + f"/console/compare.html?a={names[0]}&b=nope.mcap")
+    expect(page.locator("#banner")).to_contain_text("b: no recording")
+
+
 def main():
     binary, work = sys.argv[1], sys.argv[2]
     tests = [("bad_form_value", bad_form_value), ("operator_notes", operator_notes),
              ("program_session", program_session),
              ("interactive_keyboard", interactive_keyboard), ("restart", restart),
              ("bidirectional_points", bidirectional_points),
-             ("lists_and_times", lists_and_times)]
+             ("lists_and_times", lists_and_times), ("compare_runs", compare_runs)]
     only = os.environ.get("CONSOLE_ONLY")
     failed = []
     with sync_playwright() as pw:

@@ -45,6 +45,16 @@ pub const ASSETS: &[Asset] = &[
         bytes: include_bytes!("assets/session.html"),
     },
     Asset {
+        name: "compare.html",
+        media_type: HTML,
+        bytes: include_bytes!("assets/compare.html"),
+    },
+    Asset {
+        name: "compare.js",
+        media_type: JS,
+        bytes: include_bytes!("assets/compare.js"),
+    },
+    Asset {
         name: "console.css",
         media_type: CSS,
         bytes: include_bytes!("assets/console.css"),

@@ -140,6 +140,17 @@
     if (!list.length) tbody.append(el("tr", {}, el("td", { colspan: 8, text: "No sessions yet: start one above." })));
   }
 
+  // The two recordings picked for a comparison, kept across the list's refreshes.
+  const picked = { a: null, b: null };
+
+  function compareNow() {
+    if (!picked.a || !picked.b) {
+      document.getElementById("compare-hint").textContent = "Pick a recording as a and one as b first (the Compare column).";
+      return;
+    }
+    location.href = "/console/compare.html?a=" + encodeURIComponent(picked.a) + "&b=" + encodeURIComponent(picked.b);
+  }
+
   async function loadRecordings() {
     let r;
     try {
@@ -163,6 +174,13 @@
           el("td", { text: x.complete ? "yes" : "no (being written or truncated)" }),
           el(
             "td",
+            { class: "pick" },
+            x.complete ? el("label", {}, el("input", { type: "radio", name: "cmp-a", value: x.name, checked: picked.a === x.name ? "" : null, "aria-label": "compare as run a: " + x.name }), " a") : "-",
+            x.complete ? " " : null,
+            x.complete ? el("label", {}, el("input", { type: "radio", name: "cmp-b", value: x.name, checked: picked.b === x.name ? "" : null, "aria-label": "compare as run b: " + x.name }), " b") : null
+          ),
+          el(
+            "td",
             {},
             x.complete
               ? el("a", { href: "/console/session.html?recording=" + encodeURIComponent(x.name), text: "view" })
@@ -179,7 +197,7 @@
         )
       )
     );
-    if (!r.body.recordings.length) tbody.append(el("tr", {}, el("td", { colspan: 7, text: "No recordings." })));
+    if (!r.body.recordings.length) tbody.append(el("tr", {}, el("td", { colspan: 8, text: "No recordings." })));
   }
 
   async function loadReports() {
@@ -219,6 +237,11 @@
       ...presets.map((p) => el("option", { value: p.name, text: `${p.name} (${p.axis} axis, ${p.plan.length} targets)` }))
     );
     document.getElementById("new-session").addEventListener("submit", submit);
+    document.querySelector("#recordings tbody").addEventListener("change", (e) => {
+      if (e.target.name === "cmp-a") picked.a = e.target.value;
+      if (e.target.name === "cmp-b") picked.b = e.target.value;
+    });
+    document.getElementById("compare").addEventListener("click", compareNow);
     await Promise.all([loadSessions(), loadRecordings(), loadReports()]);
     setInterval(loadSessions, 2000);
     setInterval(loadRecordings, 10000);
