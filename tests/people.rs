@@ -73,12 +73,13 @@ fn every_renderer_prints_operator_and_notes_under_the_title() {
     assert_eq!(r["notes"], NOTES);
 
     let text = ok(&["replay", &rec]);
+    // Under the title, after the lines of what was measured (the last is Source:).
     assert_eq!(
-        line_after(&text, "people.mcap: session", 1),
+        line_after(&text, "Source: ", 1),
         format!("Operator: {OPERATOR}")
     );
     assert_eq!(
-        line_after(&text, "people.mcap: session", 2),
+        line_after(&text, "Source: ", 2),
         format!("Notes: {NOTES_LINE}")
     );
 
@@ -92,14 +93,15 @@ fn every_renderer_prints_operator_and_notes_under_the_title() {
             .collect::<String>()
     };
     let md = ok(&["replay", "--format", "markdown", &rec]);
-    let title = "## ";
+    // The same list as the identity's, after its last item.
+    let source = "- **Source:**";
     assert_eq!(
-        line_after(&md, title, 2),
-        format!("**Operator:** {}", md_esc(OPERATOR))
+        line_after(&md, source, 1),
+        format!("- **Operator:** {}", md_esc(OPERATOR))
     );
     assert_eq!(
-        line_after(&md, title, 3),
-        format!("**Notes:** {}", md_esc(NOTES_LINE))
+        line_after(&md, source, 2),
+        format!("- **Notes:** {}", md_esc(NOTES_LINE))
     );
 
     // The nightly page and its Markdown, of the night the twin's fixed start time
@@ -144,7 +146,7 @@ fn every_renderer_prints_operator_and_notes_under_the_title() {
             .replace('>', "&gt;")
     };
     for (label, v) in [("Operator", OPERATOR), ("Notes", NOTES_LINE)] {
-        let want = format!("<p><strong>{label}:</strong> {}</p>", esc(v));
+        let want = format!("<li><strong>{label}:</strong> {}</li>", esc(v));
         assert!(page.contains(&want), "the page has no {want:?}");
     }
     assert!(

@@ -674,7 +674,7 @@ async fn compare_runs(
         })?;
         runs.push(run);
     }
-    let side = |r: &crate::report::RunReport| {
+    fn side(r: &crate::report::RunReport) -> crate::analysis::compare::Side<'_> {
         let u = r.uncertainty.as_ref();
         crate::analysis::compare::Side {
             stats: &r.stats,
@@ -682,7 +682,7 @@ async fn compare_runs(
             stroke_input: u.and_then(|u| u.stroke_um.input.as_ref()),
             stroke_output: u.and_then(|u| u.stroke_um.output.as_ref()),
         }
-    };
+    }
     let comparison = crate::analysis::compare::compare(side(&runs[0]), side(&runs[1]));
     Ok(Json(json!({
         "a": runs[0],

@@ -28,7 +28,7 @@ async fn two_runs_compare_as_their_own_budgets_say() {
     let r = get(addr, "/api/v1/compare?a=paper-x.mcap&b=paper-y.mcap").await;
     assert_eq!(r.status, 200, "{}", r.text());
     let v = r.json();
-    let run = |n: &str| async move {
+    let run = |n: &'static str| async move {
         get(addr, &format!("/api/v1/recordings/{n}/report"))
             .await
             .json()["runs"][0]

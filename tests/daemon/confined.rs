@@ -40,7 +40,9 @@ async fn links_in_the_daemons_directories_lead_nowhere() {
     // The nightly directory: a night whose page is a link, and a night that is one.
     let night = cfg.nightly.out_dir.join("2026-12-21");
     std::fs::create_dir_all(&night).unwrap();
-    symlink(&secret, night.join("report.md")).unwrap();
+    let other = outside.join("other.txt");
+    std::fs::write(&other, "another file").unwrap();
+    symlink(&other, night.join("report.md")).unwrap();
     let out_night = outside.join("night");
     std::fs::create_dir_all(&out_night).unwrap();
     std::fs::write(out_night.join("index.html"), "outside page").unwrap();
@@ -49,6 +51,7 @@ async fn links_in_the_daemons_directories_lead_nowhere() {
         digest(&out_rec),
         digest(&secret),
         digest(&out_night.join("index.html")),
+        digest(&other),
     );
 
     let server = start(&cfg).await;
@@ -104,8 +107,12 @@ async fn links_in_the_daemons_directories_lead_nowhere() {
         assert!(r.text().contains("symbolic link"), "{date}: {}", r.text());
     }
     assert_eq!(
-        (digest(&secret), digest(&out_night.join("index.html"))),
-        (before.1, before.2),
+        (
+            digest(&secret),
+            digest(&out_night.join("index.html")),
+            digest(&other)
+        ),
+        (before.1, before.2, before.3),
         "a report wrote through a link"
     );
     assert_eq!(
