@@ -33,6 +33,10 @@ pub struct Cli {
     /// or json (one JSON object per line, and nothing else on stderr).
     #[arg(long, global = true, value_enum, default_value = "text")]
     pub log_format: LogFormat,
+    /// Text output in ASCII only (um, ^2, nu, +/-) for a terminal that cannot show
+    /// µm; also chosen by a locale that is not UTF-8 (LANG=C).
+    #[arg(long, global = true)]
+    pub ascii: bool,
     /// The command.
     #[command(subcommand)]
     pub command: Command,
@@ -354,7 +358,17 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         }
         Command::Model(args) => {
             let out = crate::stage::command::run_checked(&args)?;
-            crate::outln!("{}", out.text)?;
+            let text_format = match &args.hinge {
+                Some(crate::stage::command::ModelCommand::Hinge(h)) => {
+                    h.format.unwrap_or(args.format)
+                }
+                None => args.format,
+            } == crate::stage::command::ModelFormat::Text;
+            if text_format {
+                crate::outln!("{}", crate::outcome::for_people(&out.text))?;
+            } else {
+                crate::outln!("{}", out.text)?;
+            }
             for w in &out.warnings {
                 crate::outcome::warn(&format!("warning: {w}"));
             }

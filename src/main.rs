@@ -61,6 +61,14 @@ fn main() -> ExitCode {
         }
         Err(e) => e.exit(),
     };
+    let var = |k: &str| std::env::var(k).ok();
+    stagecal::outcome::Charset::choose(
+        cli.ascii,
+        var("LC_ALL").as_deref(),
+        var("LC_CTYPE").as_deref(),
+        var("LANG").as_deref(),
+    )
+    .set();
     let filter = filter();
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)

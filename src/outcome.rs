@@ -74,7 +74,7 @@ pub fn say(level: tracing::Level, line: &str) {
         // Stderr is where a failure would be told: one that cannot be written has no
         // one to tell (and must not panic the command).
         use std::io::Write;
-        let _ = writeln!(std::io::stderr().lock(), "{line}");
+        let _ = writeln!(std::io::stderr().lock(), "{}", for_people(line));
     }
 }
 
@@ -297,4 +297,238 @@ pub fn die_by(signal: i32) -> ! {
         libc::raise(signal);
     }
     std::process::exit(128 + signal)
+}
+
+/// How text meant for people is spelled: with the symbols of the measurement (µm, ²,
+/// ν, ×10⁻³, −, ±), or in ASCII for a terminal that cannot show them (`--ascii`, or a
+/// locale that is not UTF-8: `LC_ALL`, else `LC_CTYPE`, else `LANG`, such as `C`).
+/// Applies to the text format of `replay`, `acquire`, `info` and `model`; JSON, CSV,
+/// Markdown and HTML stay UTF-8 whatever the terminal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Charset {
+    /// µm and the other symbols (the default).
+    Unicode,
+    /// 7-bit ASCII only: um, ^2, nu, x10^-3, -, +/-.
+    Ascii,
+}
+
+static ASCII: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+impl Charset {
+    /// From the `--ascii` flag and the locale variables as given (the first one set
+    /// and non-empty of `LC_ALL`, `LC_CTYPE`, `LANG` decides; none set is UTF-8).
+    pub fn choose(
+        ascii_flag: bool,
+        lc_all: Option<&str>,
+        lc_ctype: Option<&str>,
+        lang: Option<&str>,
+    ) -> Charset {
+        if ascii_flag {
+            return Charset::Ascii;
+        }
+        let locale = [lc_all, lc_ctype, lang]
+            .into_iter()
+            .flatten()
+            .find(|v| !v.is_empty());
+        match locale {
+            Some(l) => {
+                let l = l.to_ascii_lowercase();
+                if l.contains("utf-8") || l.contains("utf8") {
+                    Charset::Unicode
+                } else {
+                    Charset::Ascii
+                }
+            }
+            None => Charset::Unicode,
+        }
+    }
+
+    /// Sets the process's charset (once, at the start of `main`).
+    pub fn set(self) {
+        ASCII.store(self == Charset::Ascii, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// The process's charset.
+    pub fn get() -> Charset {
+        if ASCII.load(std::sync::atomic::Ordering::Relaxed) {
+            Charset::Ascii
+        } else {
+            Charset::Unicode
+        }
+    }
+}
+
+/// `text` for people in the process's charset ([`Charset::get`]).
+pub fn for_people(text: &str) -> String {
+    spelled(text, Charset::get())
+}
+
+/// `text` spelled in `charset`: in Unicode the micrometre written `um` becomes `µm`
+/// (`um^2` `µm²`, `R^2` `R²`) where it is a unit (after a number or a space, before a
+/// space, a bracket or punctuation; never inside a word or a file name such as
+/// `um.mcap`); in ASCII every character above 127 is spelled in ASCII (`µ` u, `²` ^2,
+/// `ν` nu, `×10⁻³` x10^-3, `−` -, `±` +/-, `≤` <=, `°` deg, a no-break space a space,
+/// anything else `?`).
+pub fn spelled(text: &str, charset: Charset) -> String {
+    match charset {
+        Charset::Unicode => upgrade(text),
+        Charset::Ascii => downgrade(text),
+    }
+}
+
+fn upgrade(text: &str) -> String {
+    let b = text.as_bytes();
+    let mut out = String::with_capacity(text.len() + 16);
+    let mut i = 0;
+    while i < b.len() {
+        let before = if i == 0 { b' ' } else { b[i - 1] };
+        let unit_start = matches!(before, b' ' | b'(' | b'[' | b'0'..=b'9');
+        if unit_start && b[i..].starts_with(b"um") {
+            let rest = &b[i + 2..];
+            let (squared, len) = if rest.starts_with(b"^2") {
+                (true, 4)
+            } else {
+                (false, 2)
+            };
+            let after = b.get(i + len).copied();
+            let next = b.get(i + len + 1).copied();
+            let ends = match after {
+                None => true,
+                Some(b'.') => !next.is_some_and(|c| c.is_ascii_alphanumeric()),
+                Some(c) => {
+                    !(c.is_ascii_alphanumeric() || c == b'_' || c == b'-' || c == b'/' || c == b'^')
+                }
+            };
+            if ends {
+                out.push_str(if squared { "µm²" } else { "µm" });
+                i += len;
+                continue;
+            }
+        }
+        if b[i..].starts_with(b"R^2") && (i == 0 || !b[i - 1].is_ascii_alphanumeric()) {
+            out.push_str("R²");
+            i += 3;
+            continue;
+        }
+        // Copy one whole character.
+        let ch = text[i..]
+            .chars()
+            .next()
+            .expect("i is on a character boundary");
+        out.push(ch);
+        i += ch.len_utf8();
+    }
+    out
+}
+
+fn downgrade(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut in_sup = false;
+    for c in text.chars() {
+        let sup = match c {
+            '⁰' => Some('0'),
+            '¹' => Some('1'),
+            '²' => Some('2'),
+            '³' => Some('3'),
+            '⁴' => Some('4'),
+            '⁵' => Some('5'),
+            '⁶' => Some('6'),
+            '⁷' => Some('7'),
+            '⁸' => Some('8'),
+            '⁹' => Some('9'),
+            '⁻' => Some('-'),
+            _ => None,
+        };
+        if let Some(d) = sup {
+            if !in_sup {
+                out.push('^');
+            }
+            in_sup = true;
+            out.push(d);
+            continue;
+        }
+        in_sup = false;
+        if c.is_ascii() {
+            out.push(c);
+            continue;
+        }
+        out.push_str(match c {
+            'µ' | 'μ' => "u",
+            'ν' => "nu",
+            'θ' => "theta",
+            'σ' => "sigma",
+            'Δ' => "delta",
+            '×' => "x",
+            '·' => "*",
+            '−' | '‐' | '‑' | '–' => "-",
+            '—' => "--",
+            '±' => "+/-",
+            '≤' => "<=",
+            '≥' => ">=",
+            '≈' => "~",
+            '°' => " deg",
+            '√' => "sqrt",
+            '…' => "...",
+            '→' => "->",
+            '↑' => "up",
+            '↓' => "down",
+            '\u{a0}' | '\u{202f}' | '\u{2009}' => " ",
+            '‘' | '’' => "'",
+            '“' | '”' => "\"",
+            _ => "?",
+        });
+    }
+    out
+}
+
+#[cfg(test)]
+mod charset_tests {
+    use super::*;
+
+    #[test]
+    fn the_locale_decides_unless_ascii_is_asked() {
+        use Charset::*;
+        assert_eq!(Charset::choose(false, None, None, None), Unicode);
+        assert_eq!(
+            Charset::choose(true, None, None, Some("en_US.UTF-8")),
+            Ascii
+        );
+        assert_eq!(Charset::choose(false, None, None, Some("C")), Ascii);
+        assert_eq!(Charset::choose(false, None, None, Some("POSIX")), Ascii);
+        assert_eq!(
+            Charset::choose(false, None, None, Some("de_DE.utf8")),
+            Unicode
+        );
+        assert_eq!(Charset::choose(false, None, None, Some("C.UTF-8")), Unicode);
+        // LC_ALL first, then LC_CTYPE; an empty one does not count.
+        assert_eq!(
+            Charset::choose(false, Some("C"), None, Some("en_US.UTF-8")),
+            Ascii
+        );
+        assert_eq!(
+            Charset::choose(false, Some(""), Some("C.UTF-8"), Some("C")),
+            Unicode
+        );
+    }
+
+    #[test]
+    fn units_are_spelled_for_the_terminal() {
+        let s = "Strokes: input 349.99 um, output 109.39 um (95 %); area 12276.9 um^2, R^2 0.999924; Mean (um); /tmp/um.mcap and 5um and umbrella";
+        assert_eq!(
+            spelled(s, Charset::Unicode),
+            "Strokes: input 349.99 µm, output 109.39 µm (95 %); area 12276.9 µm², R² 0.999924; Mean (µm); /tmp/um.mcap and 5µm and umbrella"
+        );
+        let u = "u_c 1.530×10⁻³, ν_eff 2656.6, U 536.8\u{a0}nm; −0.31 ± 0.003 µm² at 81.3°, ≤ 1";
+        let a = spelled(u, Charset::Ascii);
+        assert_eq!(
+            a,
+            "u_c 1.530x10^-3, nu_eff 2656.6, U 536.8 nm; -0.31 +/- 0.003 um^2 at 81.3 deg, <= 1"
+        );
+        assert!(a.is_ascii());
+        // Whatever else is above 127 still leaves ASCII only.
+        assert!(spelled("naïve ✓ 测", Charset::Ascii).is_ascii());
+        // Upgrading what is already Unicode changes nothing; so does downgrading ASCII.
+        assert_eq!(spelled(u, Charset::Unicode), u);
+        assert_eq!(spelled(&a, Charset::Ascii), a);
+    }
 }

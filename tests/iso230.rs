@@ -338,6 +338,21 @@ fn iso230_x_figures_are_the_formulas_of_the_points_and_match_the_truth() {
     );
     // Four dashed bands, two mean lines: at least 6 polylines beside the zero line.
     assert!(svg.matches("<polyline").count() >= 7, "{svg}");
+    // The legend sits in headroom above every line of the data (the means and their
+    // ±2s bands, drawn in the two directions' colours), so it covers none of them:
+    // from the SVG's own coordinates (y grows downwards).
+    let (boxes, points) = svg_geometry(svg, &["#0072B2", "#E69F00"]);
+    let legend = boxes
+        .iter()
+        .rfind(|r| r.2 > 40.0 && r.3 > 20.0 && r.2 < 400.0)
+        .copied()
+        .expect("the legend's box");
+    let top = points.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    assert!(points.len() > 20, "{} data points", points.len());
+    assert!(
+        legend.1 + legend.3 < top,
+        "the legend {legend:?} reaches below the top of the data at y = {top}"
+    );
     // CSV: 22 direction rows and 17 figure rows, 16 columns each.
     let csv = stagecal::report::csv::iso230(&report).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
@@ -502,4 +517,53 @@ fn the_nightly_page_shows_the_iso_tables_and_figure() {
         "the figure's caption"
     );
     assert!(page.contains("id=\"fig-1-c\""), "the figure");
+}
+
+/// The `<rect>` boxes (x, y, width, height) of a plotters SVG, and the vertices of its
+/// `<polyline>`s and `<line>`s drawn in one of the `strokes` colours.
+type Boxes = Vec<(f64, f64, f64, f64)>;
+
+fn svg_geometry(svg: &str, strokes: &[&str]) -> (Boxes, Vec<(f64, f64)>) {
+    let attr = |tag: &str, name: &str| -> Option<f64> {
+        let k = format!(" {name}=\"");
+        let i = tag.find(&k)? + k.len();
+        tag[i..].split('"').next()?.parse().ok()
+    };
+    let mut boxes = Vec::new();
+    let mut points = Vec::new();
+    for tag in svg.split('<').map(|t| t.split('>').next().unwrap_or("")) {
+        if tag.starts_with("rect ") {
+            if let (Some(x), Some(y), Some(w), Some(h)) = (
+                attr(tag, "x"),
+                attr(tag, "y"),
+                attr(tag, "width"),
+                attr(tag, "height"),
+            ) {
+                boxes.push((x, y, w, h));
+            }
+        } else if !strokes
+            .iter()
+            .any(|c| tag.contains(&format!("stroke=\"{c}\"")))
+        {
+            continue;
+        } else if tag.starts_with("polyline ") {
+            if let Some(i) = tag.find(" points=\"") {
+                let list = tag[i + 9..].split('"').next().unwrap_or("");
+                for p in list.split_whitespace() {
+                    if let Some((x, y)) = p.split_once(',') {
+                        if let (Ok(x), Ok(y)) = (x.parse(), y.parse()) {
+                            points.push((x, y));
+                        }
+                    }
+                }
+            }
+        } else if tag.starts_with("line ") {
+            for (a, b) in [("x1", "y1"), ("x2", "y2")] {
+                if let (Some(x), Some(y)) = (attr(tag, a), attr(tag, b)) {
+                    points.push((x, y));
+                }
+            }
+        }
+    }
+    (boxes, points)
 }

@@ -144,7 +144,10 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
         outcome = Outcome::Warnings;
     }
     if let Some(r) = &res.report {
-        crate::out!("{}", crate::report::text::render(r))?;
+        crate::out!(
+            "{}",
+            crate::outcome::for_people(&crate::report::text::render(r))
+        )?;
         if r.has_warnings() {
             outcome = Outcome::Warnings;
         }
@@ -267,7 +270,10 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
                 crate::cli::BudgetDetail::Summary => crate::report::budget::Detail::Summary,
                 crate::cli::BudgetDetail::Full => crate::report::budget::Detail::Full,
             };
-            (crate::report::text::render_with(&report, detail), None)
+            (
+                crate::outcome::for_people(&crate::report::text::render_with(&report, detail)),
+                None,
+            )
         }
         ReportFormat::Markdown => (crate::report::markdown::render(&report), None),
         ReportFormat::Json => (serde_json::to_string_pretty(&report)? + "\n", None),
@@ -428,7 +434,7 @@ pub(super) fn info_cmd(files: &[PathBuf], format: InfoFormat) -> anyhow::Result<
         }
         match format {
             InfoFormat::Text => {
-                crate::out!("{}", i.to_text())?;
+                crate::out!("{}", crate::outcome::for_people(&i.to_text()))?;
                 if files.len() > 1 {
                     crate::outln!()?;
                 }

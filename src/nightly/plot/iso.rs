@@ -3,9 +3,7 @@
 //! ±2s band (`x̄ ± 2s`, dashed), as the standard draws it. Drawn with the page's
 //! house style (the helpers of [`super`]).
 
-use super::{
-    err, figure, legend, legend_corner, padded, svg_of, xy_chart, Figure, BLUE_, GREY, ORANGE,
-};
+use super::{err, figure, legend, padded, svg_of, xy_chart, Figure, BLUE_, GREY, ORANGE};
 use crate::report::{num, RunReport};
 use plotters::prelude::*;
 
@@ -52,7 +50,10 @@ pub fn iso230(run: &RunReport, id: &str) -> Option<Figure> {
         num(Some(s.repeatability_um), 3),
         num(Some(s.accuracy_um), 3),
     );
-    let corner = legend_corner(all.iter().copied(), (x0, x1), (y0, y1));
+    // The bands span the whole width, so no corner of the data is free of them: the
+    // legend gets headroom of its own above the data (the top 40 % of the plot).
+    let y1 = y1 + (y1 - y0) * 2.0 / 3.0;
+    let corner = SeriesLabelPosition::UpperRight;
     let caption = format!("{} ({} run): ISO 230-2", run.recording, run.axis);
     let y_desc = format!("deviation in {} (µm)", p.output);
     let svg = svg_of(Box::new(move |root| {
