@@ -21,9 +21,9 @@ from datetime import datetime
 
 from playwright.sync_api import sync_playwright
 
-# The brief asked for 15; the budgets appendix of 9 runs (27 GUM tables) still takes
-# 4 pages at 5 pt, so the bound is what the page holds to.
-MAX_PAGES = 16
+# Printed, the budgets appendix holds each budget's result line (the rows stay on
+# screen and in report.md), so a 9-run night fits 15 A4 pages.
+MAX_PAGES = 15
 # @page of the page's CSS: A4 with 12 mm margins, at 96 px per inch.
 PX_PER_MM = 96 / 25.4
 CONTENT_W = round((210 - 24) * PX_PER_MM)

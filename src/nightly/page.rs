@@ -45,7 +45,7 @@ fn budget_markdown(run: &RunReport) -> String {
 
 /// The appendix: every run's uncertainty budgets, in the runs' order.
 fn budgets(s: &mut String, report: &Report) {
-    s.push_str("<section id=\"budgets\" class=\"appendix\">\n<h2>Appendix: uncertainty budgets</h2>\n<p class=\"meta\">The GUM budget of each run's ratio and strokes: every row with its source, distribution, divisor, sensitivity coefficient and contribution.</p>\n");
+    s.push_str("<section id=\"budgets\" class=\"appendix\">\n<h2>Appendix: uncertainty budgets</h2>\n<p class=\"meta\">The GUM budget of each run's ratio and strokes: every row with its source, distribution, divisor, sensitivity coefficient and contribution.</p>\n<p class=\"print-only\">Printed: each budget's result (u_c, ν_eff, k, U); its rows are on this page on screen and in report.md.</p>\n");
     for (i, run) in report.runs.iter().enumerate() {
         let md = budget_markdown(run);
         if md.trim().is_empty() {
