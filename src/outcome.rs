@@ -481,6 +481,15 @@ fn downgrade(text: &str) -> String {
     out
 }
 
+/// The tick and bar characters of a progress bar in the process's charset: indicatif's
+/// braille spinner and blocks, or ASCII (`|/-\\`, `#>-`).
+pub fn progress_chars() -> (&'static str, &'static str) {
+    match Charset::get() {
+        Charset::Unicode => ("⠁⠂⠄⡀⢀⠠⠐⠈ ", "█▉▊▋▌▍▎▏ "),
+        Charset::Ascii => ("|/-\\ ", "#>-"),
+    }
+}
+
 #[cfg(test)]
 mod charset_tests {
     use super::*;

@@ -359,12 +359,24 @@ fn info_and_recover_take_a_recording_given_as_a_stream() {
     let d = tempfile::tempdir().unwrap();
     let x = sample("paper-resolution-x.mcap");
     let fifo = d.path().join("in.fifo");
+    // The writer is on the FIFO before the reader starts (a FIFO nobody writes yet
+    // reads as empty: the inputs policy never waits on one). Opened read-write, which
+    // never blocks on Linux, so the open needs no reader; the bytes wait in the pipe.
     let feed = |fifo: &Path| {
         let (fifo, x) = (fifo.to_path_buf(), x.clone());
-        std::thread::spawn(move || {
+        let (ready, opened) = std::sync::mpsc::sync_channel(1);
+        let t = std::thread::spawn(move || {
             let bytes = std::fs::read(&x).unwrap();
-            std::fs::write(&fifo, bytes).unwrap();
-        })
+            let mut f = std::fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .open(&fifo)
+                .unwrap();
+            ready.send(()).unwrap();
+            std::io::Write::write_all(&mut f, &bytes).unwrap();
+        });
+        opened.recv().unwrap();
+        t
     };
     assert!(Command::new("mkfifo")
         .arg(&fifo)

@@ -164,6 +164,16 @@ fn every_unusable_input_exits_2_naming_it() {
             s(&["--to", "401"]),
         ),
         (
+            "acquire --to with a token that is no header value (a line break)".into(),
+            acquire(&["--to", &with_token.url, "--token", "sesame\r\nX-A: 1"]),
+            s(&["--token", "header value"]),
+        ),
+        (
+            "acquire --to with a token that is no header value (not ASCII)".into(),
+            acquire(&["--to", &with_token.url, "--token", "sesamé"]),
+            s(&["--token", "header value"]),
+        ),
+        (
             "a second daemon on the same directories".into(),
             s(&[
                 "serve",

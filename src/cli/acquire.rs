@@ -131,6 +131,17 @@ async fn request(
         .header(hyper::header::HOST, format!("{}:{}", t.host, t.port))
         .header(hyper::header::CONTENT_TYPE, content_type);
     if let Some(token) = token {
+        // A token that is no HTTP header value (a line break, a byte above 127) is
+        // the user's input, not an internal error.
+        if hyper::header::HeaderValue::from_str(&format!("Bearer {token}")).is_err() {
+            return Err(crate::outcome::Unusable::new(
+                "--token",
+                std::io::Error::other(
+                    "is not an HTTP header value: visible ASCII characters only, as the daemon's auth_token",
+                ),
+            )
+            .into());
+        }
         req = req.header(hyper::header::AUTHORIZATION, format!("Bearer {token}"));
     }
     let res = sender

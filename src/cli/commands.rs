@@ -92,7 +92,9 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
         indicatif::ProgressStyle::with_template(
             "{spinner} acquiring [{bar:40}] {pos}/{len} points {msg}",
         )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .tick_chars(crate::outcome::progress_chars().0)
+        .progress_chars(crate::outcome::progress_chars().1),
     );
     rt.block_on(async {
         // The signal is a flag the watch sets (it is never lost between two looks);
@@ -211,7 +213,9 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
         indicatif::ProgressStyle::with_template(
             "{spinner} replaying [{bar:40}] {bytes}/{total_bytes} ({eta})",
         )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .tick_chars(crate::outcome::progress_chars().0)
+        .progress_chars(crate::outcome::progress_chars().1),
     );
     let results = crate::pipeline::replay::replay_each(&files, &capture, args.threads, &|b| {
         bar.set_position(b)

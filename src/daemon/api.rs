@@ -665,9 +665,11 @@ async fn compare_runs(
         }
     }
     let mut runs = Vec::new();
+    let mut files = Vec::new();
     for (field, name) in [("a", a), ("b", b)] {
         let name =
             name.ok_or_else(|| bad(field, format!("{field}: a recording name is required")))?;
+        files.push(app.config.daemon.recordings_dir.join(&name));
         let run = recording_run(&app, &name).await.map_err(|e| {
             let message = format!("{field}: {}", e.message);
             ApiError::new(e.status, message).with_field(Some(field.to_string()))
@@ -683,11 +685,39 @@ async fn compare_runs(
             stroke_output: u.and_then(|u| u.stroke_um.output.as_ref()),
         }
     }
+    // One file under two names is one run: its "difference" would be zero with the
+    // uncertainty of two independent runs.
+    let same = {
+        use std::os::unix::fs::MetadataExt;
+        let id = |p: &std::path::Path| std::fs::metadata(p).ok().map(|m| (m.dev(), m.ino()));
+        id(&files[0]).is_some() && id(&files[0]) == id(&files[1])
+    };
+    if same {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "b: a and b are the same recording (one file): a comparison needs two runs",
+        )
+        .with_field(Some("b".into())));
+    }
+    // What the figures do not say by themselves, said with them.
+    let mut warnings = Vec::new();
+    if runs[0].axis != runs[1].axis {
+        warnings.push(format!(
+            "a is a run of the {} axis and b of the {} axis: their difference compares two axes, not one axis twice",
+            runs[0].axis, runs[1].axis
+        ));
+    }
+    for (field, r) in [("a", &runs[0]), ("b", &runs[1])] {
+        if let Some(why) = r.partial_why() {
+            warnings.push(format!("{field} is a PARTIAL run: {why}"));
+        }
+    }
     let comparison = crate::analysis::compare::compare(side(&runs[0]), side(&runs[1]));
     Ok(Json(json!({
         "a": runs[0],
         "b": runs[1],
         "comparison": comparison,
+        "warnings": warnings,
     })))
 }
 

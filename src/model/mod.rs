@@ -255,6 +255,19 @@ pub fn check_free_text(
             c.escape_unicode()
         ));
     }
+    // Invisible format characters reorder or hide what a reader of the report sees (a
+    // right-to-left override turns the rest of the line around); line and paragraph
+    // separators break a line where none is allowed.
+    let format_char = |c: char| {
+        matches!(c, '\u{200b}'..='\u{200f}' | '\u{202a}'..='\u{202e}' | '\u{2060}'..='\u{2064}'
+            | '\u{2066}'..='\u{2069}' | '\u{feff}' | '\u{2028}' | '\u{2029}' | '\u{061c}' | '\u{00ad}')
+    };
+    if let Some(c) = v.chars().find(|&c| format_char(c)) {
+        return Err(format!(
+            "{field} contains the invisible format character {}: none is allowed",
+            c.escape_unicode()
+        ));
+    }
     Ok((!v.is_empty()).then(|| v.replace("\r\n", "\n").replace('\r', "\n")))
 }
 

@@ -92,7 +92,9 @@ pub fn simulate_to(
         indicatif::ProgressStyle::with_template(
             "{spinner} simulating [{bar:40}] {percent}% {pos}/{len} samples ({eta})",
         )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .tick_chars(crate::outcome::progress_chars().0)
+        .progress_chars(crate::outcome::progress_chars().1),
     );
     let mut samples = 0u64;
     let mut commands = 0u64;

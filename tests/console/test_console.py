@@ -187,6 +187,9 @@ def program_session(browser, d):
     growing = sorted(n for n in seen if 0 < n < 32)
     assert len(growing) >= 3, f"points did not appear one by one: counts seen {sorted(seen)}"
     expect(page.locator("#state")).to_have_text("finished")
+    # A twin's session says so on the page (and so on its printout).
+    expect(page.locator("#twin")).to_be_visible()
+    expect(page.locator("#twin")).to_have_text("SIMULATED (physics twin), not a measurement")
     assert page.evaluate("window.__stagecal.previews") > 0, "no preview event reached the page"
     # Wait for the last refresh, then compare everything on screen to the API's report.
     status, v = d.call("GET", f"/api/v1/sessions/{sid}")
@@ -475,6 +478,10 @@ def compare_runs(browser, d):
     expect(page.locator("body[data-loaded=yes]")).to_have_count(1, timeout=TIMEOUT_MS)
     status, v = d.call("GET", f"/api/v1/compare?a={names[0]}&b={names[1]}")
     assert status == 200, v
+    # Both are twin runs of one axis, whole: said so, and nothing to warn of.
+    expect(page.locator("#which")).to_contain_text("SIMULATED (physics twin)")
+    assert v["warnings"] == [], v["warnings"]
+    assert page.locator("#banner").is_hidden()
     c = v["comparison"]
     for key, dec in (("ratio", 5), ("stroke_input_um", 2), ("stroke_output_um", 2)):
         f = c[key]

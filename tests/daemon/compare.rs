@@ -81,6 +81,31 @@ async fn two_runs_compare_as_their_own_budgets_say() {
         );
     }
 
+    // An x run against a y run is said to be one, with the figures.
+    let w = v["warnings"].to_string();
+    assert!(
+        w.contains("a is a run of the x axis and b of the y axis"),
+        "{w}"
+    );
+    // One file under two names is not two runs; a partial run is named as one.
+    std::fs::hard_link(
+        cfg.daemon.recordings_dir.join("paper-x.mcap"),
+        cfg.daemon.recordings_dir.join("alias.mcap"),
+    )
+    .unwrap();
+    let r = get(addr, "/api/v1/compare?a=paper-x.mcap&b=alias.mcap").await;
+    assert_error_field(&r, 422, Some("b"), "the same file twice");
+    let whole = std::fs::read("recordings/paper-x.mcap").unwrap();
+    std::fs::write(
+        cfg.daemon.recordings_dir.join("cut.mcap"),
+        &whole[..whole.len() / 2],
+    )
+    .unwrap();
+    let r = get(addr, "/api/v1/compare?a=cut.mcap&b=paper-x.mcap").await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    let w = r.json()["warnings"].to_string();
+    assert!(w.contains("a is a PARTIAL run"), "{w}");
+
     // Each bad request names its parameter.
     for (query, status, field) in [
         ("a=paper-x.mcap", 400, "b"),

@@ -286,6 +286,15 @@ mod tests {
             (json!({"notes": "nul\u{0}"}), Err("notes")),
             (json!({"notes": "c1\u{9b}"}), Err("notes")),
             (json!({"operator": "ok", "notes": "x\u{1b}"}), Err("notes")),
+            // Invisible format characters: a right-to-left override, a line separator.
+            (
+                json!({"operator": "\u{202e}evil\u{202c} op"}),
+                Err("operator"),
+            ),
+            (json!({"notes": "fine \u{202e}reversed"}), Err("notes")),
+            (json!({"operator": "a\u{2028}b"}), Err("operator")),
+            (json!({"notes": "zero\u{200b}width"}), Err("notes")),
+            (json!({"notes": "\u{feff}bom"}), Err("notes")),
         ];
         for (body, want) in rows {
             let got = people(body.clone());

@@ -31,8 +31,17 @@
       return fail(String(e));
     }
     if (r.status !== 200) return fail(message(r));
-    const { comparison: c, a: ra, b: rb } = r.body;
-    $("which").textContent = `a: ${a} (${ra.axis} axis, ${ra.points.length} points) · b: ${b} (${rb.axis} axis, ${rb.points.length} points)`;
+    const { comparison: c, a: ra, b: rb, warnings } = r.body;
+    const about = (name, run) => {
+      const twin = run.identity && run.identity.simulated ? ", SIMULATED (physics twin)" : "";
+      const partial = run.coverage && !run.coverage.complete ? ", PARTIAL" : "";
+      return `${name} (${run.axis} axis, ${run.points.length} points${partial}${twin})`;
+    };
+    $("which").textContent = `a: ${about(a, ra)} · b: ${about(b, rb)}`;
+    if ((warnings || []).length) {
+      $("banner").hidden = false;
+      $("banner").replaceChildren(el("strong", { text: "Read with care: " }), ...warnings.map((w) => el("span", { class: "warning", text: w + " " })));
+    }
     $("figures").querySelector("tbody").replaceChildren(
       ...FIGURES.map(([label, key, d, unit]) => {
         const f = c[key];

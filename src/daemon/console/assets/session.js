@@ -266,6 +266,10 @@
 
   // ---------------------------------------------------------------- rendering
 
+  function src0() {
+    return (state.view && state.view.source) || {};
+  }
+
   function renderHeader() {
     const v = state.view;
     if (!v) return;
@@ -274,6 +278,10 @@
     const st = $("state");
     st.textContent = v.state;
     st.className = "state state-" + v.state;
+    // A run from the twin says so where a printout of this page would be read.
+    const ru = run();
+    const twin = ru && ru.identity ? ru.identity.simulated === true : src0().kind === "sim";
+    $("twin").hidden = !twin;
     const src = v.source || {};
     $("meta").textContent =
       (src.kind === "stream"
