@@ -616,16 +616,11 @@ async fn recording_report(
     Path(name): Path<String>,
 ) -> ApiResult<Response> {
     let run = recording_run(&app, &name).await?;
-    let report = tokio::task::spawn_blocking(move || -> anyhow::Result<crate::report::Report> {
-        let mut report = crate::report::Report::new(vec![run], Vec::new());
-        crate::report::attach_stage_model(&mut report, None)?;
-        Ok(report)
-    })
-    .await
-    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
-    .map_err(|e| {
+    let mut report = crate::report::Report::new(vec![run], Vec::new());
+    // The embedded stage description: pure arithmetic, no file to wait on.
+    crate::report::attach_stage_model(&mut report, None).map_err(|e| {
         ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
+            StatusCode::INTERNAL_SERVER_ERROR,
             crate::outcome::sentence(&*e),
         )
     })?;
