@@ -37,8 +37,10 @@ impl ApiError {
         }
     }
 
+    /// The field the error is about. An empty name (a body's `""` key, a query's
+    /// `=value`) names no field a page could place: the message says it instead.
     fn with_field(mut self, field: Option<String>) -> Self {
-        self.field = field;
+        self.field = field.filter(|f| !f.is_empty());
         self
     }
 }

@@ -107,6 +107,9 @@ async fn two_runs_compare_as_their_own_budgets_say() {
     assert!(w.contains("a is a PARTIAL run"), "{w}");
 
     // Each bad request names its parameter.
+    // An empty parameter name is refused, and names no field (the message does).
+    let r = get(addr, "/api/v1/compare?a=paper-x.mcap&=null").await;
+    assert_error_field(&r, 400, None, "an empty parameter name");
     for (query, status, field) in [
         ("a=paper-x.mcap", 400, "b"),
         ("b=paper-x.mcap", 400, "a"),

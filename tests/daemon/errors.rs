@@ -168,6 +168,11 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
             json!({"kind": "batch", "source": {"kind": "sim"}}),
             Some("kind"),
         ),
+        (
+            // An empty key names no field a page could place: the message names it.
+            json!({"": 1, "source": {"kind": "sim"}}),
+            None,
+        ),
         (json!({"record": true}), Some("source")),
         (json!({"source": {}}), Some("source.kind")),
         (json!([1, 2, 3]), None),
