@@ -15,6 +15,7 @@ Fails (exit 1, naming what is wrong) unless:
 It prints the page's height on screen and the number of printed pages.
 """
 
+import pathlib
 import re
 import sys
 from datetime import datetime
@@ -46,7 +47,8 @@ def main():
         page = browser.new_page(viewport={"width": 1200, "height": 900})
         errors = []
         page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-        page.goto("file://" + page_path)
+        # A relative path makes no file URL: the caller may pass either.
+        page.goto(pathlib.Path(page_path).resolve().as_uri())
         height = page.evaluate("document.documentElement.scrollHeight")
         problems += [f"console error: {e}" for e in errors]
 
