@@ -8,7 +8,8 @@
 //!
 //! - [`proto`]: the protobuf messages generated from `schemas/`.
 //! - [`model`]: plain data shared by every layer (session header, commands, blocks, frames).
-//! - [`clock`], [`outcome`], [`datadir`]: the wall clock (for the shell), the exit-status
+//! - [`clock`], [`sync`], [`outcome`], [`datadir`]: the wall clock (for the shell), one
+//!   way to take a lock, the exit-status
 //!   policy (with the stdout writer and the signal watch), who may write where (one
 //!   owner per directory, one writer per recording).
 //! - [`mod@format`]: recording format v1 on MCAP: schemas, writer, recorder thread, streaming
@@ -20,13 +21,15 @@
 //! - [`align`]: FUNCTIONAL CORE: clock mapping, settle detection, point capture (sans-io).
 //! - [`report`], [`store`]: renderers (text in the paper's layout, Markdown, JSON report
 //!   v1, CSV) and the results store.
+//! - [`run`]: one core for every shell: a run's frames become its report, and a report
+//!   of runs is finished, the same way whichever shell asks.
 //! - [`pipeline`]: the shell: replay of recordings, live sessions, simulation to a file.
 //! - [`nightly`]: the nightly report and its schedule.
 //! - [`config`]: the TOML configuration file (composed of the sections owned before it).
 //! - [`daemon`], [`bench`]: the HTTP daemon, the performance figures.
 //! - [`cli`]: the command line (the top floor: nothing imports it).
 //!
-//! Data flows `source -> format (record)`, and `format (read) -> align -> analysis -> report`.
+//! Data flows `source -> format (record)`, and `format (read) -> run (align, analysis) -> report`.
 //!
 //! A command's output reaches stdout only through [`outcome::out`] (the [`out!`] and
 //! [`outln!`] macros), whose failure (a closed pipe, a full disk) is an error the
@@ -50,6 +53,8 @@ pub mod outcome;
 pub mod pipeline;
 pub mod proto;
 pub mod report;
+pub mod run;
 pub mod source;
 pub mod stage;
 pub mod store;
+pub mod sync;

@@ -5,6 +5,7 @@
 mod align_harness;
 
 use align_harness::*;
+use stagecal::model::EventCode;
 
 /// The ideal step of `ideal()` plus a second command at 2000 whose x steps 10 → 20 at
 /// 2050: by the same derivation shifted by 1000 rows, its window is 2209 ..= 2508.
@@ -98,7 +99,10 @@ fn samples_on_a_channel_the_session_does_not_list_are_reported_once() {
     out.extend(a.finish());
     let e = events(&out);
     assert_eq!(e.len(), 1, "{e:?}");
-    assert_eq!((e[0].code, e[0].channel), ("unknown_channel", Some(7)));
+    assert_eq!(
+        (e[0].code, e[0].channel),
+        (EventCode::UnknownChannel, Some(7))
+    );
     assert_eq!(e[0].log_time, T0 + 99 * NS);
     assert!(
         e[0].message.contains("/daq/ai7 carries samples"),
@@ -125,7 +129,10 @@ fn a_window_cut_to_exactly_min_window_s_is_still_checked_for_steadiness() {
     let out = s.align(&cfg());
     let e = events(&out);
     assert_eq!(e.len(), 1, "{e:?}");
-    assert_eq!((e[0].code, e[0].command_id), ("not_settled", Some(0)));
+    assert_eq!(
+        (e[0].code, e[0].command_id),
+        (EventCode::NotSettled, Some(0))
+    );
     assert!(
         e[0].message.contains("the y reading moved by 1.000 µm")
             && e[0].message.contains("band 0.180 µm"),
@@ -272,7 +279,7 @@ fn an_over_range_reading_while_idle_is_reported_not_skipped() {
     assert_eq!(e.len(), 1, "{e:?}");
     assert_eq!(
         (e[0].code, e[0].command_id, e[0].channel),
-        ("over_range", None, Some(1))
+        (EventCode::OverRange, None, Some(1))
     );
     assert_eq!(e[0].log_time, T0 + 1850 * NS);
     assert_eq!(points(&out).len(), 1);
@@ -395,7 +402,10 @@ fn a_window_of_two_smoothing_chunks_is_checked_for_steadiness() {
     let out = s.align(&c);
     let e = events(&out);
     assert_eq!(e.len(), 1, "{e:?}");
-    assert_eq!((e[0].code, e[0].command_id), ("not_settled", Some(0)));
+    assert_eq!(
+        (e[0].code, e[0].command_id),
+        (EventCode::NotSettled, Some(0))
+    );
     assert!(
         e[0].message.contains("the y reading moved by 1.000 µm")
             && e[0].message.contains("band 0.410 µm"),

@@ -7,6 +7,7 @@ mod align_harness;
 use align_harness::*;
 use rand::{Rng, SeedableRng};
 use stagecal::align::{CaptureConfig, Output};
+use stagecal::model::EventCode;
 use stagecal::model::ScrewCommand;
 
 #[test]
@@ -291,7 +292,7 @@ fn a_gap_on_the_last_window_sample_drops_the_point_one_after_it_does_not() {
     assert_eq!(p[0].mean[3], Some(-2.25));
     let e = events(&out);
     assert_eq!(e.len(), 1, "{e:?}");
-    assert_eq!((e[0].code, e[0].log_time), ("gap", T0 + 1509 * NS));
+    assert_eq!((e[0].code, e[0].log_time), (EventCode::Gap, T0 + 1509 * NS));
 }
 
 #[test]
@@ -335,7 +336,7 @@ fn an_over_range_sample_inside_the_window_drops_the_point() {
     assert_eq!(p[0].mean[1], Some(10.0));
     let e = events(&out);
     assert_eq!(e.len(), 1, "{e:?}");
-    assert_eq!((e[0].code, e[0].channel), ("over_range", Some(1)));
+    assert_eq!((e[0].code, e[0].channel), (EventCode::OverRange, Some(1)));
 }
 
 /// Every scenario above, for the split test.

@@ -94,7 +94,10 @@ fn truncated_y_beside_whole_x_is_left_out_unless_allowed() {
     assert_eq!(partial.runs.len(), 1);
     assert_eq!(partial.runs[0].recording, y.display().to_string());
     assert!(partial.runs[0].why.contains("truncated"));
-    stagecal::report::attach_stage_model(&mut report, None).unwrap();
+    stagecal::run::Finishing::load(None, None)
+        .unwrap()
+        .finish(&mut report)
+        .unwrap();
     let t3 = report.table3.as_ref().unwrap();
     let labels: Vec<&str> = t3.table.rows.iter().map(|r| r.method.label()).collect();
     assert!(
@@ -146,7 +149,10 @@ fn truncated_y_beside_whole_x_is_left_out_unless_allowed() {
         allowed.runs[1].stats.stroke_um.output.unwrap(),
     );
     assert_eq!((w.x, w.y, w.area_um2), (sx, sy, sx * sy));
-    stagecal::report::attach_stage_model(&mut allowed, None).unwrap();
+    stagecal::run::Finishing::load(None, None)
+        .unwrap()
+        .finish(&mut allowed)
+        .unwrap();
     let text = stagecal::report::text::render(&allowed);
     assert!(
         text.contains("(PARTIAL: includes partial runs, --allow-partial)"),
@@ -490,7 +496,7 @@ fn a_file_that_ends_before_its_program_is_partial_and_recovery_says_how_much() {
         log_time: t4 - 1,
         event: stagecal::model::Event {
             level: stagecal::model::Level::Warn,
-            code: stagecal::analysis::coverage::SESSION_STOPPED.into(),
+            code: stagecal::model::EventCode::SessionStopped.as_str().into(),
             message: "stopped on request after 9.9 s".into(),
             channel: None,
         },

@@ -413,7 +413,7 @@ fn a_bidirectional_run_short_of_approaches_is_warned_by_target() {
         .cloned()
         .collect();
     let mut stats = run.stats.clone();
-    let got = stagecal::report::iso::evaluate(run.axis, &points, &mut stats);
+    let got = stagecal::run::iso::evaluate(run.axis, &points, &mut stats);
     assert!(got.is_none());
     let w = stats.warnings.last().unwrap();
     assert_eq!(

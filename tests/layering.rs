@@ -31,8 +31,9 @@ use std::path::{Path, PathBuf};
 
 /// The rooms, bottom first. A room may use only rooms earlier in this list.
 const ORDER: &[&str] = &[
-    "proto", "model", "clock", "outcome", "datadir", "format", "source", "analysis", "stage",
-    "align", "report", "store", "pipeline", "nightly", "config", "daemon", "bench", "cli",
+    "proto", "model", "clock", "sync", "outcome", "datadir", "format", "source", "analysis",
+    "stage", "align", "report", "store", "run", "pipeline", "nightly", "config", "daemon", "bench",
+    "cli",
 ];
 
 /// One reference from a file of one room to another room.

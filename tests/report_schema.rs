@@ -138,7 +138,10 @@ fn shipped_recordings_validate() {
     assert!(v.get("table3").is_none(), "no stage model: omitted");
     // With the stage model's Table 3, as `stagecal replay` writes it.
     let mut r = r;
-    stagecal::report::attach_stage_model(&mut r, None).unwrap();
+    stagecal::run::Finishing::load(None, None)
+        .unwrap()
+        .finish(&mut r)
+        .unwrap();
     let v = assert_valid(&r);
     assert!(v["table3"]["rows"].as_array().is_some_and(|a| a.len() == 5));
 }
@@ -230,7 +233,10 @@ fn mutated_reports_fail() {
         .map(|n| root().join(format!("recordings/{n}.mcap")))
         .collect();
     let mut report = replay_all(&paths);
-    stagecal::report::attach_stage_model(&mut report, None).unwrap();
+    stagecal::run::Finishing::load(None, None)
+        .unwrap()
+        .finish(&mut report)
+        .unwrap();
     let good = report_json(&report);
     let v = validator("schemas/report.schema.json");
     assert!(errors(&v, &good).is_empty());

@@ -11,7 +11,8 @@ use stagecal::analysis::t_975;
 use stagecal::analysis::uncertainty::Kind;
 use stagecal::model::Axis;
 use stagecal::pipeline::replay::replay;
-use stagecal::report::{build_run, Report};
+use stagecal::report::Report;
+use stagecal::run::analyse;
 use stagecal::source::sim::instruments::InstrumentErrors;
 use stagecal::source::sim::{SimConfig, Simulation};
 use std::path::{Path, PathBuf};
@@ -130,7 +131,7 @@ fn measure(c: SimConfig) -> (stagecal::report::RunReport, Value) {
         take(aligner.push_frame(frame));
     }
     take(aligner.finish());
-    let run = build_run("twin", &session, &points, Vec::new());
+    let run = analyse("twin", &session, &points, Vec::new(), &Default::default());
     (run, truth["parameters"]["instrument_errors"].clone())
 }
 
@@ -205,13 +206,13 @@ fn rebudget_with_other_figures_changes_only_the_type_b_rows() {
     let before = report.clone();
     // The embedded figures again: the same budgets, to the bit.
     let embedded = stagecal::analysis::instruments::default_instruments();
-    stagecal::report::budget::rebudget(&mut report, &embedded, stagecal::report::budget::EMBEDDED);
+    stagecal::run::budget::rebudget(&mut report, &embedded, stagecal::run::budget::EMBEDDED);
     assert_eq!(report, before);
     // No sensitivity tolerance: those rows contribute 0, u_c drops, type A stays.
     let fig =
         stagecal::analysis::instruments::from_toml_str("[ecl202]\nsensitivity_tolerance = 0.0\n")
             .unwrap();
-    stagecal::report::budget::rebudget(&mut report, &fig, "other.toml");
+    stagecal::run::budget::rebudget(&mut report, &fig, "other.toml");
     let (a, b) = (
         before.runs[0].uncertainty.as_ref().unwrap(),
         report.runs[0].uncertainty.as_ref().unwrap(),
@@ -358,7 +359,7 @@ fn report_instruments_flag_budgets_every_run_and_refuses_a_bad_one() {
     let (src, gain, from) = budget("b");
     assert_eq!(
         src,
-        format!("{:?}", stagecal::report::budget::EMBEDDED.to_string())
+        format!("{:?}", stagecal::run::budget::EMBEDDED.to_string())
     );
     assert_eq!(gain, embedded_gain);
     assert_eq!(from, "\"store\"");

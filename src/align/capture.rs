@@ -5,8 +5,8 @@
 //! point with its ring-down fit ([`Aligner::emit`]); a window that touches a gap or an
 //! over-range sample gives an event, never a mean.
 
-use super::{Active, Aligner, Captured, Output, PendingFit, Phase, ROLE_SLOTS};
-use crate::model::{fmt_time_ns, Level};
+use super::{Active, Aligner, Captured, Fault, Output, PendingFit, Phase, Spoiled, ROLE_SLOTS};
+use crate::model::{fmt_time_ns, EventCode, Level};
 
 impl Aligner {
     /// Resolves the active command because the next one started at `next_ns`
@@ -26,7 +26,7 @@ impl Aligner {
                 );
                 self.event(
                     Level::Warn,
-                    "not_settled",
+                    EventCode::NotSettled,
                     msg,
                     Some(a.command.command_id),
                     None,
@@ -60,7 +60,7 @@ impl Aligner {
                     );
                     self.event(
                         Level::Warn,
-                        "not_settled",
+                        EventCode::NotSettled,
                         msg,
                         Some(a.command.command_id),
                         None,
@@ -77,7 +77,7 @@ impl Aligner {
                     );
                     self.event(
                         Level::Warn,
-                        "window_short",
+                        EventCode::WindowShort,
                         msg,
                         Some(a.command.command_id),
                         None,
@@ -124,7 +124,14 @@ impl Aligner {
             return;
         };
         let n = a.rows.len();
-        if let Some((channel, k, t, is_gap)) = a.spoiled {
+        if let Some(Spoiled {
+            channel,
+            k,
+            t,
+            fault,
+        }) = a.spoiled
+        {
+            let is_gap = fault == Fault::Gap;
             let what = if is_gap {
                 "a gap (missing samples)"
             } else {
@@ -137,7 +144,11 @@ impl Aligner {
                 fmt_time_ns(start_ns as u64),
                 fmt_time_ns(t as u64)
             );
-            let code = if is_gap { "gap" } else { "over_range" };
+            let code = if is_gap {
+                EventCode::Gap
+            } else {
+                EventCode::OverRange
+            };
             self.event(
                 Level::Warn,
                 code,

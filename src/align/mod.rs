@@ -38,7 +38,9 @@ pub mod clock;
 mod config;
 mod settle;
 
-use crate::model::{fmt_time_ns, Axis, Frame, Level, Role, SampleBlock, ScrewCommand, Session};
+use crate::model::{
+    fmt_time_ns, Axis, EventCode, Frame, Level, Role, SampleBlock, ScrewCommand, Session,
+};
 use buffers::Buffers;
 use clock::ClockModel;
 pub use config::{CaptureConfig, CaptureConfigError};
@@ -96,8 +98,8 @@ impl PendingFit {
 pub struct AlignEvent {
     /// Severity.
     pub level: Level,
-    /// `gap`, `over_range`, `not_settled`, `window_short`, `no_sensor`, `unknown_channel`, `no_samples`.
-    pub code: &'static str,
+    /// What happened (`gap`, `over_range`, `not_settled`, … on the wire).
+    pub code: EventCode,
     /// The sentence a person reads.
     pub message: String,
     /// The command concerned.
@@ -108,7 +110,37 @@ pub struct AlignEvent {
     pub log_time: u64,
 }
 
+/// What is wrong with a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fault {
+    /// Missing (a gap in the channel's stream).
+    Gap,
+    /// Outside its sensor's range.
+    OverRange,
+}
+
+/// The first bad sample of a row: the channel's index in `Aligner::channels`.
+#[derive(Debug, Clone, Copy)]
+struct BadSample {
+    index: usize,
+    fault: Fault,
+}
+
+/// The first bad sample inside a capture window: it spoils the point.
+#[derive(Debug, Clone, Copy)]
+struct Spoiled {
+    /// The channel's number (`/daq/aiN`).
+    channel: u32,
+    /// The sample index and its host time, ns.
+    k: u64,
+    t: f64,
+    fault: Fault,
+}
+
 /// What became final.
+// One per command at most, moved straight into the run: a box per point would buy
+// nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Output {
     /// A captured point.
@@ -172,8 +204,8 @@ struct Active {
     /// Captured window: per-row values of every role slot (NaN where absent).
     rows: Vec<[f64; 4]>,
     row_ns: Vec<f64>,
-    /// The first gap or over-range sample inside the window: (channel, sample, time, is_gap).
-    spoiled: Option<(u32, u64, f64, bool)>,
+    /// The first gap or over-range sample inside the window.
+    spoiled: Option<Spoiled>,
     /// Raw output with its sample index, the last `transient_s` plus a window's worth,
     /// kept in both phases so a capture that restarts leaves no hole (ring-down fit).
     transient: VecDeque<(u64, f64)>,
@@ -299,7 +331,7 @@ impl Aligner {
     fn event(
         &mut self,
         level: Level,
-        code: &'static str,
+        code: EventCode,
         message: String,
         command_id: Option<u64>,
         channel: Option<u32>,
@@ -340,7 +372,7 @@ impl Aligner {
             );
             self.event(
                 Level::Warn,
-                "no_sensor",
+                EventCode::NoSensor,
                 msg,
                 Some(command.command_id),
                 None,
@@ -370,7 +402,7 @@ impl Aligner {
                 );
                 self.event(
                     Level::Warn,
-                    "unknown_channel",
+                    EventCode::UnknownChannel,
                     msg,
                     None,
                     Some(block.channel),
@@ -429,7 +461,14 @@ impl Aligner {
                 c.number(),
                 fmt_time_ns(t)
             );
-            self.event(Level::Warn, "no_samples", msg, Some(c.command_id), None, t);
+            self.event(
+                Level::Warn,
+                EventCode::NoSamples,
+                msg,
+                Some(c.command_id),
+                None,
+                t,
+            );
         }
         self.out
     }
@@ -540,9 +579,48 @@ impl Aligner {
         })
     }
 
+    /// Row `k` (one sample of every channel): commands whose time has come start,
+    /// a bad sample is told, and the active command settles or captures.
     fn row(&mut self, k: u64) {
+        let (vals, bad) = self.read_row(k);
+        let Some(t) = self.clock.host_time(k) else {
+            return;
+        };
+        self.start_due_commands(k, t);
+        if let Some(b) = bad {
+            self.note_bad(k, t, b);
+        }
+        let Some(mut a) = self.active.take() else {
+            return;
+        };
+        let raw = vals[a.role_slot];
+        if raw.is_finite() {
+            a.transient.push_back((k, raw));
+            if a.transient.len() > self.transient_n + 2 * self.window_n as usize {
+                a.transient.pop_front();
+            }
+        }
+        let keep = match a.phase {
+            Phase::Settling => self.settle_row(&mut a, k, t, vals, bad.is_some()),
+            Phase::Capturing { start_k, .. } => self.capture_row(&mut a, k, t, start_k, vals, bad),
+        };
+        if keep {
+            self.active = Some(a);
+        } else {
+            if matches!(a.phase, Phase::Capturing { .. }) {
+                a.rows.truncate(self.window_n as usize);
+                a.row_ns.truncate(self.window_n as usize);
+                self.emit(&mut a);
+            }
+            self.spare = Some(Buffers::take(&mut a));
+        }
+    }
+
+    /// Row `k`'s values by role slot (NaN where absent, [`GAP`] where missing) and its
+    /// first bad sample, if any.
+    fn read_row(&self, k: u64) -> ([f64; 4], Option<BadSample>) {
         let mut vals = [f64::NAN; 4];
-        let mut bad: Option<(usize, bool)> = None; // (channel index, is_gap)
+        let mut bad = None;
         for (i, c) in self.channels.iter().enumerate() {
             // Every queue holds row `k` (`process` goes no further than the shortest).
             let v = c
@@ -551,18 +629,26 @@ impl Aligner {
                 .copied()
                 .unwrap_or(GAP);
             if v == GAP {
-                bad.get_or_insert((i, true));
+                bad.get_or_insert(BadSample {
+                    index: i,
+                    fault: Fault::Gap,
+                });
             } else if !(c.lo..=c.hi).contains(&v) {
-                bad.get_or_insert((i, false));
+                bad.get_or_insert(BadSample {
+                    index: i,
+                    fault: Fault::OverRange,
+                });
             }
             if let Some(s) = c.slot {
                 vals[s] = v;
             }
         }
-        let Some(t) = self.clock.host_time(k) else {
-            return;
-        };
-        // Activate commands whose time has come.
+        (vals, bad)
+    }
+
+    /// Starts every pending command whose time `t` has come (at row `k`), closing the
+    /// one before it.
+    fn start_due_commands(&mut self, k: u64, t: f64) {
         while self
             .pending
             .front()
@@ -581,123 +667,123 @@ impl Aligner {
             let Some(role_slot) = slot(cmd.axis.role()).filter(|s| self.present[*s]) else {
                 continue; // already reported as no_sensor
             };
-            // A long move must be seen on the input before its end can be a settle.
-            let motion = (self.present[0] && change.abs() >= settle::MOTION_CHECK_UM).then_some(
-                settle::Motion {
-                    from: None,
-                    need: change.abs() * settle::MOTION_FRACTION,
-                },
-            );
-            let b = self.spare.take().unwrap_or_else(|| {
-                let guard_n = (self.config.guard_s * self.session.daq.sample_rate_hz).ceil();
-                Buffers::sized(
-                    self.smooth_n,
-                    self.dwell_n as usize,
-                    self.window_n as usize,
-                    guard_n as usize,
-                    self.transient_n,
-                )
-            });
-            self.active = Some(Box::new(Active {
-                motion,
-                command: cmd,
-                command_ns: tc,
-                role_slot,
-                phase: Phase::Settling,
-                smooth: b.smooth,
-                smooth_sum: 0.0,
-                dwell_max: b.dwell_max,
-                dwell_min: b.dwell_min,
-                diffs: b.diffs,
-                diff_sum: 0.0,
-                last_raw: None,
-                dwell_from: k + self.dwell_n + self.smooth_n as u64,
-                rows: b.rows,
-                row_ns: b.row_ns,
-                spoiled: None,
-                transient: b.transient,
-                band: 0.0,
-                cap_max: f64::NEG_INFINITY,
-                cap_min: f64::INFINITY,
-            }));
-            self.gap_reported.iter_mut().for_each(|g| *g = false);
-        }
-        if let Some((ci, is_gap)) = bad {
-            self.note_bad(k, t, ci, is_gap);
-        }
-        let Some(mut a) = self.active.take() else {
-            return;
-        };
-        let raw = vals[a.role_slot];
-        if raw.is_finite() {
-            a.transient.push_back((k, raw));
-            if a.transient.len() > self.transient_n + 2 * self.window_n as usize {
-                a.transient.pop_front();
-            }
-        }
-        let keep = match a.phase {
-            Phase::Settling => self.settle_row(&mut a, k, t, vals, bad.is_some()),
-            Phase::Capturing { start_k, .. } => {
-                if let Some((ci, is_gap)) = bad {
-                    if a.spoiled.is_none() && ((k - start_k) as usize) < self.window_n as usize {
-                        a.spoiled = Some((self.channels[ci].channel, k, t, is_gap));
-                    }
-                }
-                let in_window = ((k - start_k) as usize) < self.window_n as usize;
-                let v = vals[a.role_slot];
-                if in_window && v.is_finite() {
-                    if let Some(sm) = smooth_push(&mut a, v, self.smooth_n) {
-                        a.cap_max = a.cap_max.max(sm);
-                        a.cap_min = a.cap_min.min(sm);
-                    }
-                }
-                if a.spoiled.is_none() && a.cap_max - a.cap_min > a.band {
-                    // Still moving (a slow start or a creeping tail): not settled after all.
-                    restart_settle(&mut a, k, self.dwell_n, self.smooth_n);
-                    true
-                } else {
-                    a.rows.push(vals);
-                    a.row_ns.push(t);
-                    let n = k - start_k + 1;
-                    // The window is final once `guard_s` more has passed with no new command.
-                    // (The guard in samples is worked out only once the window is full.)
-                    if n < self.window_n
-                        || n < self.window_n
-                            + (self.config.guard_s * 1e9 / self.clock.ns_per_sample().max(1.0))
-                                .round() as u64
-                    {
-                        true
-                    } else if a.spoiled.is_none() && self.unsteady(&a.rows).is_some() {
-                        // Another channel stepped inside the window although the output
-                        // under test stayed in its band (a slow creep passed the dwell, then
-                        // the stick-slip release moved the input and the other axes while
-                        // the output's own jump happened to cancel): settle again.
-                        a.smooth.clear();
-                        a.smooth_sum = 0.0;
-                        restart_settle(&mut a, k + 1, self.dwell_n, self.smooth_n);
-                        true
-                    } else {
-                        false
-                    }
-                }
-            }
-        };
-        if keep {
-            self.active = Some(a);
-        } else {
-            if matches!(a.phase, Phase::Capturing { .. }) {
-                a.rows.truncate(self.window_n as usize);
-                a.row_ns.truncate(self.window_n as usize);
-                self.emit(&mut a);
-            }
-            self.spare = Some(Buffers::take(&mut a));
+            self.start_command(k, tc, cmd, role_slot, change);
         }
     }
 
-    fn note_bad(&mut self, k: u64, t: f64, ci: usize, is_gap: bool) {
+    /// Makes `cmd` (logged at `tc`, moving the input by `change` µm) the active
+    /// command from row `k`, settling its output in `role_slot`.
+    fn start_command(&mut self, k: u64, tc: u64, cmd: ScrewCommand, role_slot: usize, change: f64) {
+        // A long move must be seen on the input before its end can be a settle.
+        let motion = (self.has_input() && change.abs() >= settle::MOTION_CHECK_UM).then_some(
+            settle::Motion {
+                from: None,
+                need: change.abs() * settle::MOTION_FRACTION,
+            },
+        );
+        let b = self.spare.take().unwrap_or_else(|| {
+            let guard_n = (self.config.guard_s * self.session.daq.sample_rate_hz).ceil();
+            Buffers::sized(
+                self.smooth_n,
+                self.dwell_n as usize,
+                self.window_n as usize,
+                guard_n as usize,
+                self.transient_n,
+            )
+        });
+        self.active = Some(Box::new(Active {
+            motion,
+            command: cmd,
+            command_ns: tc,
+            role_slot,
+            phase: Phase::Settling,
+            smooth: b.smooth,
+            smooth_sum: 0.0,
+            dwell_max: b.dwell_max,
+            dwell_min: b.dwell_min,
+            diffs: b.diffs,
+            diff_sum: 0.0,
+            last_raw: None,
+            dwell_from: k + self.dwell_n + self.smooth_n as u64,
+            rows: b.rows,
+            row_ns: b.row_ns,
+            spoiled: None,
+            transient: b.transient,
+            band: 0.0,
+            cap_max: f64::NEG_INFINITY,
+            cap_min: f64::INFINITY,
+        }));
+        self.gap_reported.iter_mut().for_each(|g| *g = false);
+    }
+
+    /// True when the session has an input sensor (role slot 0).
+    fn has_input(&self) -> bool {
+        self.present[0]
+    }
+
+    /// Row `k` of a capture that began at row `start_k`: false once its window is
+    /// final (the caller emits it).
+    fn capture_row(
+        &mut self,
+        a: &mut Active,
+        k: u64,
+        t: f64,
+        start_k: u64,
+        vals: [f64; 4],
+        bad: Option<BadSample>,
+    ) -> bool {
+        let in_window = ((k - start_k) as usize) < self.window_n as usize;
+        if let Some(b) = bad {
+            if a.spoiled.is_none() && in_window {
+                a.spoiled = Some(Spoiled {
+                    channel: self.channels[b.index].channel,
+                    k,
+                    t,
+                    fault: b.fault,
+                });
+            }
+        }
+        let v = vals[a.role_slot];
+        if in_window && v.is_finite() {
+            if let Some(sm) = smooth_push(a, v, self.smooth_n) {
+                a.cap_max = a.cap_max.max(sm);
+                a.cap_min = a.cap_min.min(sm);
+            }
+        }
+        if a.spoiled.is_none() && a.cap_max - a.cap_min > a.band {
+            // Still moving (a slow start or a creeping tail): not settled after all.
+            restart_settle(a, k, self.dwell_n, self.smooth_n);
+            return true;
+        }
+        a.rows.push(vals);
+        a.row_ns.push(t);
+        let n = k - start_k + 1;
+        // The window is final once `guard_s` more has passed with no new command.
+        // (The guard in samples is worked out only once the window is full.)
+        if n < self.window_n
+            || n < self.window_n
+                + (self.config.guard_s * 1e9 / self.clock.ns_per_sample().max(1.0)).round() as u64
+        {
+            true
+        } else if a.spoiled.is_none() && self.unsteady(&a.rows).is_some() {
+            // Another channel stepped inside the window although the output under test
+            // stayed in its band (a slow creep passed the dwell, then the stick-slip
+            // release moved the input and the other axes while the output's own jump
+            // happened to cancel): settle again.
+            a.smooth.clear();
+            a.smooth_sum = 0.0;
+            restart_settle(a, k + 1, self.dwell_n, self.smooth_n);
+            true
+        } else {
+            false
+        }
+    }
+
+    fn note_bad(&mut self, k: u64, t: f64, bad: BadSample) {
+        let ci = bad.index;
         let c = &self.channels[ci];
         let channel = c.channel;
-        if is_gap {
+        if bad.fault == Fault::Gap {
             if !self.gap_reported[ci] {
                 self.gap_reported[ci] = true;
                 let msg = format!(
@@ -706,7 +792,7 @@ impl Aligner {
                 );
                 self.event(
                     Level::Warn,
-                    "gap",
+                    EventCode::Gap,
                     msg,
                     self.active.as_ref().map(|a| a.command.command_id),
                     Some(channel),
@@ -724,7 +810,7 @@ impl Aligner {
             self.over_reported[ci] = Some(k);
             self.event(
                 Level::Warn,
-                "over_range",
+                EventCode::OverRange,
                 msg,
                 self.active.as_ref().map(|a| a.command.command_id),
                 Some(channel),

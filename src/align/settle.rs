@@ -6,7 +6,7 @@
 //! settled at the position it has not left yet).
 
 use super::{Active, Aligner, Phase};
-use crate::model::{fmt_time_ns, Level};
+use crate::model::{fmt_time_ns, EventCode, Level};
 
 /// A commanded input change of at least this much, µm, is a long move: its settle is
 /// accepted only once the input has moved by [`MOTION_FRACTION`] of it. Smaller steps
@@ -58,7 +58,7 @@ impl Aligner {
             };
             self.event(
                 Level::Warn,
-                "not_settled",
+                EventCode::NotSettled,
                 msg,
                 Some(a.command.command_id),
                 None,

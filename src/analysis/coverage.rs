@@ -13,10 +13,6 @@
 use crate::model::{PlannedProgram, Point, Session};
 use serde::{Deserialize, Serialize};
 
-/// The `code` of `/events` that a live session writes when it stops before its
-/// program ends (a stop request, a shutdown).
-pub const SESSION_STOPPED: &str = "session_stopped";
-
 /// What a replay saw of a recording besides its points.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Observed {

@@ -7,9 +7,9 @@
 //! the budget's type B part is exercised. Each proportion is printed with its
 //! binomial standard error `sqrt(p(1 − p)/N)`. Nothing is asserted.
 
-use crate::align::{Aligner, CaptureConfig, Captured, Output};
+use crate::align::CaptureConfig;
 use crate::analysis::instruments::{default_instruments, Instruments};
-use crate::report::build_run;
+use crate::run::RunCore;
 use crate::source::sim::instruments::InstrumentErrors;
 use crate::source::sim::{SimConfig, Simulation};
 use anyhow::Context;
@@ -41,20 +41,11 @@ struct Outcome {
 fn one(config: SimConfig) -> anyhow::Result<Outcome> {
     let sim = Simulation::new(config)?;
     let truth = sim.truth().parameters.model.ratio;
-    let session = sim.session().clone();
-    let mut aligner = Aligner::new(session.clone(), CaptureConfig::default());
-    let mut points: Vec<Captured> = Vec::new();
-    let take = |o: Vec<Output>, points: &mut Vec<Captured>| {
-        points.extend(o.into_iter().filter_map(|x| match x {
-            Output::Point(p) => Some(p),
-            Output::Event(_) => None,
-        }))
-    };
+    let mut core = RunCore::new("coverage", &CaptureConfig::default());
     for frame in sim {
-        take(aligner.push_frame(frame), &mut points);
+        core.push(&frame);
     }
-    take(aligner.finish(), &mut points);
-    let run = build_run("coverage", &session, &points, Vec::new());
+    let run = core.into_report()?;
     let ci = run.stats.ratio.slope_ci95.context("no ratio CI")?;
     let u = run
         .uncertainty

@@ -8,7 +8,6 @@ use crate::datadir::outputs::Plan;
 use crate::format::{self, info, RecorderConfig};
 use crate::outcome::{Outcome, Unusable};
 use crate::pipeline::simulate::simulate_to;
-use crate::report::attach_stage_model;
 use crate::source::sim::{SimConfig, Simulation};
 use anyhow::Context;
 use std::path::{Path, PathBuf};
@@ -187,17 +186,11 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     // A signal stops the replays at their next step, and nothing is written.
     crate::outcome::watch_signals();
     let capture = args.capture.resolve(args.config.as_deref())?;
-    if let Some(stage) = &args.stage {
-        // A bad stage file is refused before the replays, not after.
-        crate::stage::description::load(stage)?;
-    }
-    let instruments = match &args.instruments {
-        Some(p) => Some((
-            crate::analysis::instruments::load(p)?,
-            p.display().to_string(),
-        )),
-        None => None,
-    };
+    // A bad stage or instruments file is refused before the replays, not after.
+    let finishing =
+        crate::run::Finishing::load(args.stage.as_deref(), args.instruments.as_deref())?
+            .allow_partial(args.allow_partial)
+            .nominal_iso_reference(args.iso_reference == crate::cli::IsoReference::Nominal);
     let (files, twice) = distinct(&args.files);
     let total: u64 = files
         .iter()
@@ -240,7 +233,7 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     let mut warnings = twice;
     warnings.extend(bad.iter().map(|e| format!("not used: {e}")));
     bar.finish_and_clear();
-    let mut report = crate::report::Report::assemble(runs, warnings, args.allow_partial);
+    let mut report = crate::report::Report::assemble(runs, warnings, finishing.allow_partial);
     // Every warning on stderr (exit 3 says they are there), each run's named by its
     // recording, wherever the report goes: a text report on a terminal starts with
     // them too, but a script that keeps stderr must find them there.
@@ -252,13 +245,7 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
             crate::outcome::warn(&format!("warning: {}: {w}", run.recording));
         }
     }
-    attach_stage_model(&mut report, args.stage.as_deref())?;
-    if let Some((figures, source)) = &instruments {
-        crate::report::budget::rebudget(&mut report, figures, source);
-    }
-    if args.iso_reference == crate::cli::IsoReference::Nominal {
-        report.use_nominal_iso_reference();
-    }
+    finishing.finish(&mut report)?;
     if let Some(path) = &args.compensation {
         let written = chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true);
         // A table asked for that cannot be made is an unusable input (exit 2), before

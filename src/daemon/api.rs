@@ -9,6 +9,7 @@
 //! bare file name ending in `.mcap`.
 
 use super::sessions::{App, CreateSession, PostCommand, SessionError};
+use crate::run::stored::{self, FileStamp};
 use axum::body::Bytes;
 use axum::extract::{DefaultBodyLimit, MatchedPath, Path, Request, State};
 use axum::http::{header, Method, StatusCode};
@@ -618,14 +619,14 @@ async fn recording_report(
     Path(name): Path<String>,
 ) -> ApiResult<Response> {
     let run = recording_run(&app, &name).await?;
-    let mut report = crate::report::Report::new(vec![run], Vec::new());
     // The embedded stage description: pure arithmetic, no file to wait on.
-    crate::report::attach_stage_model(&mut report, None).map_err(|e| {
-        ApiError::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            crate::outcome::sentence(&*e),
-        )
-    })?;
+    let report = crate::run::Finishing::load(None, None)
+        .map_err(|e| crate::outcome::sentence(&e))
+        .and_then(|f| {
+            f.report(vec![run], Vec::new())
+                .map_err(|e| crate::outcome::sentence(&e))
+        })
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
     Ok(Json(report).into_response())
 }
 
@@ -727,29 +728,27 @@ async fn recording_run(app: &Arc<App>, name: &str) -> ApiResult<crate::report::R
     let app2 = app.clone();
     let name = name.to_string();
     tokio::task::spawn_blocking(move || -> anyhow::Result<crate::report::RunReport> {
-        let meta = std::fs::metadata(&path)?;
-        let mtime = meta
-            .modified()
-            .ok()
-            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-            .map_or(0, |d| d.as_nanos() as u64);
-        // The store caches the analysis of a file of this size and time.
-        let cached = app2
-            .store
-            .get_run(&name)?
-            .filter(|r| r.file_size == meta.len() && r.file_mtime_ns == mtime);
-        let row = match cached {
-            Some(r) => r,
-            None => super::recover::analyze_into_store(
-                &app2.store,
-                &app2.config.capture,
-                &path,
-                &name,
-                crate::clock::now_ns(),
-                false,
-            )?
-            .ok_or_else(|| anyhow::anyhow!("{name}: the recording cannot be analyzed"))?,
-        };
+        let stamp = FileStamp::read(&path)?;
+        // The store's run stands for a file of this size and time (`run::stored`);
+        // a row it cannot use is analysed again, and said.
+        match stored::lookup(&app2.store, &name, stamp) {
+            Ok(Some(run)) => return Ok(run),
+            Ok(None) => {}
+            Err(e) => tracing::warn!(
+                recording = %name,
+                error = %crate::outcome::sentence(&e),
+                "the stored run is not used; the recording is analyzed again"
+            ),
+        }
+        let row = super::recover::analyze_into_store(
+            &app2.store,
+            &app2.config.capture,
+            &path,
+            &name,
+            crate::clock::now_ns(),
+            false,
+        )?
+        .ok_or_else(|| anyhow::anyhow!("{name}: the recording cannot be analyzed"))?;
         Ok(serde_json::from_str(&row.report_json)?)
     })
     .await

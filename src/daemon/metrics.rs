@@ -37,9 +37,9 @@ pub struct LiveFigures {
 impl Metrics {
     /// Counts one HTTP request.
     pub fn http(&self, route: &str, status: u16) {
-        if let Ok(mut m) = self.http.lock() {
-            *m.entry((route.to_string(), status)).or_insert(0) += 1;
-        }
+        *crate::sync::lock(&self.http, "http metrics")
+            .entry((route.to_string(), status))
+            .or_insert(0) += 1;
     }
 
     /// Renders the exposition text.
@@ -104,7 +104,8 @@ impl Metrics {
             "# HELP stagecal_http_requests_total HTTP requests by route and status."
         );
         let _ = writeln!(s, "# TYPE stagecal_http_requests_total counter");
-        if let Ok(m) = self.http.lock() {
+        {
+            let m = crate::sync::lock(&self.http, "http metrics");
             for ((route, status), n) in m.iter() {
                 let _ = writeln!(
                     s,

@@ -22,7 +22,7 @@ impl Headers {
     /// The header of `path` (named `name` in the recordings directory) at size `len`
     /// and modification time `mtime_ns`; `None` when it has none that can be read.
     pub fn get(&self, path: &Path, name: &str, len: u64, mtime_ns: u64) -> Option<Arc<Session>> {
-        if let Some((l, m, h)) = self.0.lock().ok()?.get(name) {
+        if let Some((l, m, h)) = crate::sync::lock(&self.0, "recording headers").get(name) {
             if (*l, *m) == (len, mtime_ns) {
                 return h.clone();
             }
@@ -31,26 +31,15 @@ impl Headers {
             .ok()
             .flatten()
             .map(Arc::new);
-        if let Ok(mut map) = self.0.lock() {
-            map.insert(name.to_string(), (len, mtime_ns, header.clone()));
-        }
+        crate::sync::lock(&self.0, "recording headers")
+            .insert(name.to_string(), (len, mtime_ns, header.clone()));
         header
     }
 
     /// Forgets the files not in `names` (removed from the directory).
     fn keep_only(&self, names: &[String]) {
-        if let Ok(mut map) = self.0.lock() {
-            map.retain(|k, _| names.contains(k));
-        }
+        crate::sync::lock(&self.0, "recording headers").retain(|k, _| names.contains(k));
     }
-}
-
-/// A file's modification time, ns since the Unix epoch (0 when the system has none).
-pub fn mtime_ns(meta: &std::fs::Metadata) -> u64 {
-    meta.modified()
-        .ok()
-        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
 /// One entry of the list.
@@ -106,7 +95,7 @@ pub fn list(dir: &Path, headers: &Headers) -> std::io::Result<Vec<Recording>> {
             .ok()
             .flatten()
             .is_some_and(|s| s.stats.is_none_or(|st| st.message_count > 0));
-        let modified_ns = mtime_ns(&meta);
+        let modified_ns = crate::datadir::inputs::mtime_ns(&meta);
         let header = headers.get(&p, &name, meta.len(), modified_ns);
         out.push(Recording {
             bytes: meta.len(),

@@ -11,6 +11,7 @@
 use crate::align::CaptureConfig;
 use crate::config::Config;
 use crate::format::info::{recover_in_place, InPlace};
+use crate::run::stored::{self, FileStamp};
 use crate::store::{RunRow, SessionUpdate, Store};
 use std::path::Path;
 
@@ -107,12 +108,7 @@ pub fn analyze_into_store(
     now: u64,
     recovered: bool,
 ) -> anyhow::Result<Option<RunRow>> {
-    let meta = std::fs::metadata(path)?;
-    let mtime = meta
-        .modified()
-        .ok()
-        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-        .map_or(0, |d| d.as_nanos() as u64);
+    let stamp = FileStamp::read(path)?;
     let mut run = match crate::pipeline::replay::replay_file(path, capture, &|_| {}) {
         Ok(r) => r,
         Err(e) => {
@@ -124,16 +120,7 @@ pub fn analyze_into_store(
         // The rewritten file reads as whole: say that it is what a crash left.
         run.mark_recovered();
     }
-    let started = session_started(path).unwrap_or(0);
-    let row = RunRow::from_run(name, started, meta.len(), mtime, now, &run);
+    let row = stored::row(name, stamp, now, &run);
     store.put_run(&row)?;
     Ok(Some(row))
-}
-
-fn session_started(path: &Path) -> Option<u64> {
-    let mut r = crate::format::FrameReader::open(path).ok()?;
-    match r.next()? {
-        Ok(crate::model::Frame::Session { session, .. }) => Some(session.started_ns),
-        _ => None,
-    }
 }

@@ -294,7 +294,7 @@ mod tests {
             log_time: 6,
             event: crate::model::Event {
                 level: crate::model::Level::Warn,
-                code: "gap".into(),
+                code: crate::model::EventCode::Gap.as_str().into(),
                 message: "a gap".into(),
                 channel: None,
             },

@@ -11,9 +11,9 @@ use super::period::Period;
 use super::trend::TrendRun;
 use super::{local_ns, ns_of};
 use crate::align::CaptureConfig;
-use crate::model::Frame;
 use crate::report::RunReport;
-use crate::store::{RunRow, Store};
+use crate::run::stored::{self, FileStamp, StoredError};
+use crate::store::Store;
 use chrono::NaiveDate;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -34,14 +34,6 @@ pub struct Recording {
 /// An error and its causes, `: `-separated, each once ([`crate::outcome::sentence`]).
 pub(crate) fn full(e: &(dyn std::error::Error + 'static)) -> String {
     crate::outcome::sentence(e)
-}
-
-/// The modification time of a file, ns since the Unix epoch (0 when unknown).
-pub fn mtime_ns(meta: &std::fs::Metadata) -> u64 {
-    meta.modified()
-        .ok()
-        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
 /// The `*.mcap` files of `dir` whose modification time is in the period, by name. A
@@ -70,7 +62,7 @@ pub fn list_recordings(
         if !meta.is_file() {
             continue;
         }
-        let mtime = mtime_ns(&meta);
+        let mtime = crate::datadir::inputs::mtime_ns(&meta);
         if !period.contains_ns(mtime) {
             continue;
         }
@@ -125,38 +117,24 @@ pub struct Runs {
     pub warnings: Vec<String>,
 }
 
-/// The start of the session of a recording (its `/session` header), if it has one.
-fn session_started(path: &Path) -> Option<u64> {
-    let mut r = crate::format::FrameReader::open(path).ok()?;
-    match r.next()? {
-        Ok(Frame::Session { session, .. }) => Some(session.started_ns),
-        _ => None,
-    }
-}
-
-/// The stored run of `rec` when the store has one for a file of the same size and
-/// modification time; a damaged row is a problem (and the recording is replayed).
+/// The stored run of `rec` when it stands for the file (`run::stored`); a damaged row
+/// is a problem (and the recording is replayed).
 fn cached(store: &Store, rec: &Recording, problems: &mut Vec<String>) -> Option<RunReport> {
-    let row = match store.get_run(&rec.name) {
-        Ok(row) => row?,
-        Err(e) => {
+    let stamp = FileStamp {
+        size: rec.bytes,
+        mtime_ns: rec.mtime_ns,
+    };
+    match stored::lookup(store, &rec.name, stamp) {
+        Ok(run) => run,
+        Err(StoredError::Store(e)) => {
             problems.push(format!(
                 "{}: the stored run cannot be read ({}); the recording was analyzed again",
                 rec.name,
                 full(&e)
             ));
-            return None;
+            None
         }
-    };
-    if row.file_size != rec.bytes || row.file_mtime_ns != rec.mtime_ns {
-        return None;
-    }
-    match serde_json::from_str::<RunReport>(&row.report_json) {
-        // A run analyzed before runs carried their coverage or their identity is
-        // analyzed again: every report says how complete a run is and what it measured.
-        Ok(run) if run.coverage.is_none() || run.identity.is_none() => None,
-        Ok(run) => Some(run),
-        Err(e) => {
+        Err(StoredError::NotARun(e)) => {
             problems.push(format!(
                 "{}: the stored run is not a run report ({e}); the recording was analyzed again",
                 rec.name
@@ -217,9 +195,11 @@ pub fn runs(
             Ok(mut run) => {
                 run.recording = rec.name.clone();
                 if let Some(store) = store {
-                    let started = session_started(&rec.path).unwrap_or(0);
-                    let row =
-                        RunRow::from_run(&rec.name, started, rec.bytes, rec.mtime_ns, now_ns, &run);
+                    let stamp = FileStamp {
+                        size: rec.bytes,
+                        mtime_ns: rec.mtime_ns,
+                    };
+                    let row = stored::row(&rec.name, stamp, now_ns, &run);
                     if let Err(e) = store.put_run(&row) {
                         problems.push(format!(
                             "{}: the run could not be stored ({}); it is in this report but not in the history",

@@ -18,6 +18,7 @@ use super::{ns_of, NightlyError};
 use crate::align::CaptureConfig;
 use crate::model::Axis;
 use crate::report::Report;
+use crate::run::{Finishing, FinishingError};
 use crate::store::Store;
 use chrono::{DateTime, Days, Local, NaiveDate, SecondsFormat};
 use serde::Serialize;
@@ -343,15 +344,14 @@ pub fn build(
     store: Option<&Store>,
     now: &DateTime<Local>,
 ) -> Result<NightlyReport, NightlyError> {
-    // A bad instruments file is refused before anything is replayed or stored.
-    let instruments = match &opts.instruments {
-        Some(p) => Some((
-            crate::analysis::instruments::load(p)
-                .map_err(|source| NightlyError::Instruments { source })?,
-            p.display().to_string(),
-        )),
-        None => None,
-    };
+    // A bad stage or instruments file is refused before anything is replayed or
+    // stored.
+    let finishing = Finishing::load(opts.stage.as_deref(), opts.instruments.as_deref())
+        .map_err(|e| match e {
+            FinishingError::Instruments(source) => NightlyError::Instruments { source },
+            FinishingError::Stage(e) => NightlyError::Model { source: e.into() },
+        })?
+        .allow_partial(opts.allow_partial);
     let mut problems = Vec::new();
     let opened;
     let store = match store {
@@ -384,12 +384,9 @@ pub fn build(
     };
     let now_ns = ns_of(now);
     let got = collect::runs(&recs, store, &opts.capture, now_ns, &mut problems);
-    let mut report = Report::assemble(got.runs, got.warnings, opts.allow_partial);
-    crate::report::attach_stage_model(&mut report, opts.stage.as_deref())
+    let report = finishing
+        .report(got.runs, got.warnings)
         .map_err(|e| NightlyError::Model { source: e.into() })?;
-    if let Some((figures, source)) = &instruments {
-        crate::report::budget::rebudget(&mut report, figures, source);
-    }
     let nights = opts.nights.clamp(1, MAX_NIGHTS);
     let last = period.date;
     let first = last

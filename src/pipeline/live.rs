@@ -18,13 +18,13 @@
 //! pieces it drives (the twin, the aligner, the recorder, the report) are elsewhere.
 
 use super::source::{LiveSource, SourceOf, Step};
-use crate::align::{Aligner, CaptureConfig, Captured, Output};
-use crate::analysis::coverage::Observed;
+use crate::align::{Aligner, CaptureConfig};
 use crate::format::recorder::FlushHandle;
 use crate::format::recorder::RecordMsg;
 use crate::format::{Recorder, RecorderConfig};
 use crate::model::{Direction, Event, Frame, Point, Preview, Role, ScrewCommand, Session};
-use crate::report::{build_run_observed, Report};
+use crate::report::Report;
+use crate::run::{Fed, RunCore};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -229,10 +229,7 @@ impl Shared {
     /// Sets the pace of [`LiveEvent::Preview`], events a second of wall time (the
     /// caller checks its range: `[console] preview_hz`).
     pub fn set_preview_hz(&self, hz: f64) {
-        match self.preview.lock() {
-            Ok(mut p) => p.set_hz(hz),
-            Err(p) => p.into_inner().set_hz(hz),
-        }
+        crate::sync::lock(&self.preview, "live preview pacer").set_hz(hz);
     }
 
     /// The windows of a viewer's trace this block completes (`pipeline::preview`).
@@ -242,27 +239,18 @@ impl Shared {
         block: &crate::model::SampleBlock,
     ) -> Vec<crate::pipeline::preview::Window> {
         let now = std::time::Instant::now();
-        match self.preview.lock() {
-            Ok(mut p) => p.block(now, session, block),
-            Err(p) => p.into_inner().block(now, session, block),
-        }
+        crate::sync::lock(&self.preview, "live preview pacer").block(now, session, block)
     }
 
     /// A copy of the live state.
     pub fn snapshot(&self) -> Snapshot {
-        let mut s = match self.snapshot.lock() {
-            Ok(g) => g.clone(),
-            Err(p) => p.into_inner().clone(),
-        };
+        let mut s = crate::sync::lock(&self.snapshot, "live snapshot").clone();
         s.progress.viewer_drops = self.viewer_drops.load(Ordering::Relaxed);
         s
     }
 
     fn update(&self, f: impl FnOnce(&mut Snapshot)) {
-        match self.snapshot.lock() {
-            Ok(mut g) => f(&mut g),
-            Err(p) => f(&mut p.into_inner()),
-        }
+        f(&mut crate::sync::lock(&self.snapshot, "live snapshot"));
     }
 }
 
@@ -341,19 +329,13 @@ pub fn spawn(
 }
 
 struct Run<'a> {
-    name: &'a str,
-    capture: &'a CaptureConfig,
-    session: Option<Session>,
-    aligner: Option<Aligner>,
+    /// The run itself, as a replay of the recording will build it.
+    core: RunCore,
     recorder: Option<Recorder>,
-    captured: Vec<Captured>,
-    warnings: Vec<String>,
     shared: &'a Shared,
     next_sample: Vec<(u32, u64)>,
     preview: Vec<(u32, f64, u64)>,
     last_progress: u64,
-    /// What a replay of the recording will observe (for the run's coverage).
-    observed: Observed,
 }
 
 impl Run<'_> {
@@ -379,31 +361,20 @@ impl Run<'_> {
     }
 
     fn report(&self) -> Option<Report> {
-        let s = self.session.as_ref()?;
-        Some(Report::new(
-            vec![build_run_observed(
-                self.name,
-                s,
-                &self.captured,
-                self.warnings.clone(),
-                &self.observed,
-            )],
-            Vec::new(),
-        ))
+        Some(Report::new(vec![self.core.report()?], Vec::new()))
     }
 
-    fn outputs(&mut self, outs: Vec<Output>, now: u64) -> anyhow::Result<()> {
+    fn outputs(&mut self, fed: Vec<Fed>, now: u64) -> anyhow::Result<()> {
         let mut new_point = false;
-        for o in outs {
-            match o {
-                Output::Point(c) => {
-                    self.captured.push(c);
-                    new_point = true;
-                }
-                Output::Event(e) => {
+        for f in fed {
+            match f {
+                Fed::Point { .. } => new_point = true,
+                // Not deferred in a live run: each point comes with its fit.
+                Fed::Ringdown { .. } => {}
+                Fed::Event(e) => {
                     let ev = Event {
                         level: e.level,
-                        code: e.code.to_string(),
+                        code: e.code.as_str().into(),
                         message: e.message.clone(),
                         channel: e.channel,
                     };
@@ -411,10 +382,10 @@ impl Run<'_> {
                         log_time: e.log_time.max(now),
                         event: ev,
                     })?;
-                    let _ = self.shared.events.send(LiveEvent::Warning {
-                        message: e.message.clone(),
-                    });
-                    self.warnings.push(e.message);
+                    let _ = self
+                        .shared
+                        .events
+                        .send(LiveEvent::Warning { message: e.message });
                 }
             }
         }
@@ -433,7 +404,7 @@ impl Run<'_> {
                 self.shared.points.fetch_add(1, Ordering::Relaxed);
                 let _ = self.shared.events.send(LiveEvent::Point { point });
             }
-            let n = self.captured.len() as u64;
+            let n = self.core.captured().len() as u64;
             self.shared.update(|s| {
                 s.report = report;
                 s.progress.points = n;
@@ -443,13 +414,13 @@ impl Run<'_> {
     }
 
     fn frame(&mut self, frame: Frame) -> anyhow::Result<()> {
-        match frame {
+        match &frame {
             Frame::Session { log_time, session } => {
                 self.record(RecordMsg::Session {
-                    log_time,
+                    log_time: *log_time,
                     session: Box::new(session.clone()),
                 })?;
-                self.aligner = Some(Aligner::new(session.clone(), self.capture.clone()));
+                self.core.push(&frame);
                 // A producer's header brings its plan: a stream session's progress is
                 // "N of M points" from then on, as a program session's is.
                 let header = Arc::new(session.clone());
@@ -463,29 +434,20 @@ impl Run<'_> {
                     }
                     s.header = Some(header);
                 });
-                self.session = Some(session);
             }
             Frame::Command { log_time, command } => {
-                self.observed.commands = self.observed.commands.map(|c| c + 1);
                 self.record(RecordMsg::Command {
-                    log_time,
+                    log_time: *log_time,
                     command: command.clone(),
                 })?;
-                if let Some(a) = self.aligner.as_mut() {
-                    let o = a.push_command(log_time, command);
-                    self.outputs(o, log_time)?;
-                }
+                let fed = self.core.push(&frame);
+                self.outputs(fed, *log_time)?;
             }
             Frame::Block {
-                log_time,
-                publish_time,
-                block,
+                log_time, block, ..
             } => {
+                let log_time = *log_time;
                 let n = block.counts.len() as u64;
-                if let Some(s) = &self.session {
-                    let end = (block.first_sample + n) as f64 / s.daq.sample_rate_hz;
-                    self.observed.duration_s = self.observed.duration_s.map(|d| d.max(end));
-                }
                 // Samples lost in transport (DAQ gaps), per channel.
                 match self
                     .next_sample
@@ -503,13 +465,19 @@ impl Run<'_> {
                         .next_sample
                         .push((block.channel, block.first_sample + n)),
                 }
-                self.preview_block(log_time, &block)?;
-                if let Some(a) = self.aligner.as_mut() {
-                    let o = a.push_block(log_time, &block);
-                    self.outputs(o, log_time)?;
-                }
+                self.preview_block(log_time, block)?;
+                let fed = self.core.push(&frame);
+                self.outputs(fed, log_time)?;
                 self.shared.samples.fetch_add(n, Ordering::Relaxed);
-                let (samples, elapsed, first_channel) = match &self.session {
+                let Frame::Block {
+                    publish_time,
+                    block,
+                    ..
+                } = frame
+                else {
+                    return Ok(());
+                };
+                let (samples, elapsed, first_channel) = match self.core.session() {
                     Some(s) => (
                         n,
                         (block.first_sample + n) as f64 / s.daq.sample_rate_hz,
@@ -534,6 +502,8 @@ impl Run<'_> {
                     block,
                 })?;
             }
+            // A producer's own events and derived messages are not a run's input: the
+            // session writes its own.
             Frame::Event { .. } | Frame::Derived { .. } => {}
         }
         Ok(())
@@ -546,12 +516,12 @@ impl Run<'_> {
         _log_time: u64,
         block: &crate::model::SampleBlock,
     ) -> anyhow::Result<()> {
-        let Some(session) = &self.session else {
+        let Some(session) = self.core.session() else {
             return Ok(());
         };
         if self.shared.events.receiver_count() > 0 {
-            let command = self.aligner.as_ref().and_then(Aligner::activity);
-            let origin_um = self.captured.first().map(|c| Preview {
+            let command = self.core.aligner().and_then(Aligner::activity);
+            let origin_um = self.core.captured().first().map(|c| Preview {
                 input_um: c.mean[0],
                 x_um: c.mean[1],
                 y_um: c.mean[2],
@@ -624,23 +594,12 @@ fn run(
     control: &flume::Receiver<Control>,
 ) -> anyhow::Result<(SessionState, Report, Option<String>)> {
     let mut run = Run {
-        name,
-        capture: &opts.capture,
-        session: None,
-        aligner: None,
+        core: RunCore::new(name, &opts.capture).in_progress(),
         recorder,
-        captured: Vec::new(),
-        warnings: Vec::new(),
         shared,
         next_sample: Vec::new(),
         preview: Vec::new(),
         last_progress: 0,
-        observed: Observed {
-            commands: Some(0),
-            duration_s: Some(0.0),
-            in_progress: true,
-            ..Observed::default()
-        },
     };
     let mut frames = 0u64;
     let (state, why) = loop {
@@ -672,15 +631,13 @@ fn run(
     // Drain: everything generated so far is processed (ingest never drops).
     let generated = source.generated();
     let now = |s: &Session| s.nominal_time_ns(generated);
-    for f in run.aligner.take().map(|a| a.finish()).into_iter() {
-        let now = source.session().map_or(0, now);
-        run.outputs(f, now)?;
-    }
+    let last = run.core.finish_alignment();
+    run.outputs(last, source.session().map_or(0, now))?;
     let plan = source
         .session()
         .and_then(|s| s.program.as_ref())
         .and_then(|p| p.planned);
-    let recorded = run.observed.commands.unwrap_or(0);
+    let recorded = run.core.commands();
     let open_ended = source.open_ended();
     // A program stopped before its end (on request, or its stream cut short) is short
     // of its plan; an open-ended (interactive) session ends only by a stop, which is
@@ -705,12 +662,12 @@ fn run(
                 p.commands
             );
         }
-        run.observed.stopped = Some(message.clone());
+        run.core.stopped(message.clone());
         run.record(RecordMsg::Event {
             log_time,
             event: Event {
                 level: crate::model::Level::Warn,
-                code: crate::analysis::coverage::SESSION_STOPPED.into(),
+                code: crate::model::EventCode::SessionStopped.as_str().into(),
                 message,
                 channel: None,
             },
@@ -722,10 +679,10 @@ fn run(
         let n = source.not_carried_out();
         let message = with_not_carried_out(String::from("stopped"), n);
         tracing::warn!("{name}: {message}");
-        run.warnings.push(message);
+        run.core.warn(message);
     }
     // The verdict: what the recording's replay will say of the whole run.
-    run.observed.in_progress = false;
+    run.core.set_in_progress(false);
     let report = run
         .report()
         .unwrap_or_else(|| Report::new(Vec::new(), Vec::new()));

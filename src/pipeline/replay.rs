@@ -10,11 +10,11 @@
 //! pool per call anyway; and the results keep the files' order by writing each into
 //! its own slot, with no new dependency in the daemon's tree.
 
-use crate::align::{Aligner, CaptureConfig, Captured, Output, PendingFit};
-use crate::analysis::coverage::{Observed, SESSION_STOPPED};
+use crate::align::{CaptureConfig, PendingFit};
 use crate::format::{FormatError, FrameReader};
-use crate::model::{Frame, Session};
-use crate::report::{build_run_observed, Report, RunReport};
+use crate::model::Frame;
+use crate::report::{Report, RunReport};
+use crate::run::{Fed, NoSession, RunCore};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -66,7 +66,7 @@ fn align_frames(
     progress: &dyn Fn(u64),
 ) -> Result<RunReport, FormatError> {
     // The ring-down fits (the dynamics, a sixth of a full-rate replay's work) run on a
-    // thread of their own while the aligner goes on: the aligner hands each point's
+    // thread of their own while the aligner goes on: the core hands each point's
     // ring-down over as it captures the point, and the fits are put back in the points
     // at the end. The same function of the same samples as fitting in the aligner. The
     // channel is bounded (8 ring-downs, 2 MiB at 102.4 kS/s and 0.3 s): the aligner
@@ -78,58 +78,35 @@ fn align_frames(
                 .map(|(i, p)| (i, p.fit()))
                 .collect::<Vec<_>>()
         });
-        let run = align_points(name, capture, frames, progress, &tx);
+        let core = feed(name, capture, frames, progress, &tx);
         drop(tx);
         let fits = fitter.join().unwrap_or_default();
-        run.map(|mut a| {
-            for (i, fit) in fits {
-                if let Some(c) = a.captured.get_mut(i) {
-                    c.ringdown = fit;
-                }
-            }
-            build_run_observed(name, &a.session, &a.captured, a.warnings, &a.observed)
+        let mut core = core?;
+        for (i, fit) in fits {
+            core.set_ringdown(i, fit);
+        }
+        core.into_report().map_err(|e| FormatError::Session {
+            path: name.to_string(),
+            detail: e.to_string(),
         })
     })
 }
 
-/// A run's points (their ring-downs not yet fitted) and what its report needs besides.
-struct Aligned {
-    captured: Vec<Captured>,
-    session: Session,
-    warnings: Vec<String>,
-    observed: Observed,
-}
-
-fn align_points(
+/// Feeds a recording's frames to the core: the reader's errors are the replay's
+/// (a malformed message is skipped, a truncated file ends the run where it ends).
+fn feed(
     name: &str,
     capture: &CaptureConfig,
     frames: impl Iterator<Item = (Result<Frame, FormatError>, u64)>,
     progress: &dyn Fn(u64),
     fits: &flume::Sender<(usize, PendingFit)>,
-) -> Result<Aligned, FormatError> {
-    let name = name.to_string();
-    let mut aligner: Option<Aligner> = None;
-    let mut captured = Vec::new();
-    let mut warnings = Vec::new();
-    let mut session = None;
-    // What the coverage needs besides the points: truncation, a stop event, the
-    // commands read and the end of the last block (in samples).
-    let mut observed = Observed {
-        commands: Some(0),
-        ..Observed::default()
-    };
-    let mut samples_end = 0u64;
-    let take = |outs: Vec<Output>, captured: &mut Vec<Captured>, warnings: &mut Vec<String>| {
-        for o in outs {
-            match o {
-                Output::Point(mut p) => {
-                    if let Some(pending) = p.pending_fit.take() {
-                        // Only fails when the fitter is gone (it panicked): no fit.
-                        let _ = fits.send((captured.len(), pending));
-                    }
-                    captured.push(p)
-                }
-                Output::Event(e) => warnings.push(e.message),
+) -> Result<RunCore, FormatError> {
+    let mut core = RunCore::new(name, capture).defer_ringdown();
+    let hand_over = |fed: Vec<Fed>| {
+        for f in fed {
+            if let Fed::Ringdown { index, pending } = f {
+                // Only fails when the fitter is gone (it panicked): no fit.
+                let _ = fits.send((index, pending));
             }
         }
     };
@@ -142,66 +119,33 @@ fn align_points(
             progress(bytes);
             // A signal the command watches ends the replay here: its caller discards it.
             if let Err(source) = crate::outcome::interrupted() {
-                return Err(FormatError::Interrupted { path: name, source });
+                return Err(FormatError::Interrupted {
+                    path: name.to_string(),
+                    source,
+                });
             }
         }
         match item {
-            Ok(Frame::Session { session: s, .. }) => {
-                session = Some(s.clone());
-                let mut a = Aligner::new(s, capture.clone());
-                a.defer_ringdown();
-                aligner = Some(a);
-            }
-            Ok(Frame::Block {
-                log_time, block, ..
-            }) => {
-                samples_end = samples_end.max(block.first_sample + block.counts.len() as u64);
-                if let Some(a) = aligner.as_mut() {
-                    let o = a.push_block(log_time, &block);
-                    take(o, &mut captured, &mut warnings);
-                }
-            }
-            Ok(Frame::Command { log_time, command }) => {
-                observed.commands = observed.commands.map(|c| c + 1);
-                if let Some(a) = aligner.as_mut() {
-                    let o = a.push_command(log_time, command);
-                    take(o, &mut captured, &mut warnings);
-                }
-            }
-            Ok(Frame::Event { event, .. }) if event.code == SESSION_STOPPED => {
-                observed.stopped = Some(event.message);
-            }
-            Ok(Frame::Event { .. } | Frame::Derived { .. }) => {}
+            Ok(frame) => hand_over(core.push(&frame)),
             Err(e) if e.is_message_error() => {
-                warnings.push(format!("skipped a malformed message: {e}"))
+                core.warn(format!("skipped a malformed message: {e}"))
             }
-            Err(e) if e.is_partial() && session.is_some() => {
-                observed.truncated = Some(e.to_string());
-                warnings.push(e.to_string());
+            Err(e) if e.is_partial() && core.session().is_some() => {
+                core.truncated(e.to_string());
                 break;
             }
             Err(e) => return Err(e),
         }
     }
     progress(bytes);
-    let (Some(a), Some(session)) = (aligner, session) else {
+    if core.session().is_none() {
         return Err(FormatError::Session {
-            path: name,
-            detail: "no /session message in the recording".into(),
+            path: name.to_string(),
+            detail: NoSession.to_string(),
         });
-    };
-    let o = a.finish();
-    take(o, &mut captured, &mut warnings);
-    if captured.is_empty() {
-        warnings.push(format!("{name}: no point was captured"));
     }
-    observed.duration_s = Some(samples_end as f64 / session.daq.sample_rate_hz);
-    Ok(Aligned {
-        captured,
-        session,
-        warnings,
-        observed,
-    })
+    hand_over(core.finish_alignment());
+    Ok(core)
 }
 
 /// Replays each of `paths` on up to `threads` worker threads (0: one per core): the
@@ -230,12 +174,11 @@ pub fn replay_each<P: AsRef<Path> + Sync>(
                 let Some(path) = paths.get(i) else { break };
                 if let Err(source) = crate::outcome::interrupted() {
                     // The files left are not begun after a signal.
-                    if let Ok(mut g) = results.lock() {
-                        g[i] = Some(Err(FormatError::Interrupted {
+                    crate::sync::lock(&results, "replay results")[i] =
+                        Some(Err(FormatError::Interrupted {
                             path: path.as_ref().display().to_string(),
                             source,
                         }));
-                    }
                     continue;
                 }
                 let base = AtomicU64::new(0);
@@ -245,15 +188,13 @@ pub fn replay_each<P: AsRef<Path> + Sync>(
                         + b.saturating_sub(prev);
                     progress(total);
                 });
-                if let Ok(mut g) = results.lock() {
-                    g[i] = Some(r);
-                }
+                crate::sync::lock(&results, "replay results")[i] = Some(r);
             });
         }
     });
     results
         .into_inner()
-        .unwrap_or_default()
+        .unwrap_or_else(|p| p.into_inner())
         .into_iter()
         .flatten()
         .collect()

@@ -56,7 +56,7 @@ mod tests {
             kind == TopicKind::Preview
         }
         fn offer(&self, msg: RecordMsg) {
-            self.0.lock().unwrap().push(msg);
+            crate::sync::lock(&self.0, "test tap").push(msg);
         }
     }
 

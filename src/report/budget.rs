@@ -1,87 +1,11 @@
-//! The uncertainty budget of a report: its assembly from a run's captured points
-//! ([`run_uncertainty`]: where the readings sat in each sensor's range, the run's
-//! duration, the embedded `deploy/instruments.toml`) and of the workspace's
-//! ([`workspace_uncertainty`]), and its rendering as text and Markdown. The arithmetic
-//! is `analysis::uncertainty`'s.
+//! The uncertainty budgets of a report rendered as text and Markdown, and the
+//! workspace's budget ([`workspace_uncertainty`]: picked from the budgets of the two
+//! runs whose strokes the workspace took). A run's budget is `run::budget`'s, the
+//! arithmetic `analysis::uncertainty`'s.
 
 use super::{Report, RunReport};
-use crate::align::Captured;
-use crate::analysis::instruments::{default_instruments, Instruments};
-use crate::analysis::uncertainty::{self, Budget, Kind, RunInputs, RunUncertainty, SensorSpan};
-use crate::analysis::RunStats;
-use crate::model::{Point, Role, Session};
+use crate::analysis::uncertainty::{self, Budget, Kind, RunUncertainty};
 use std::fmt::Write;
-
-/// The span of one role's absolute readings over the captured points, with its
-/// channel's scale and range from the session header.
-fn span(session: &Session, captured: &[Captured], role: Role, index: usize) -> Option<SensorSpan> {
-    let ch = session.channel_for(role)?;
-    let values: Vec<f64> = captured
-        .iter()
-        .filter_map(|c| c.mean[index])
-        .filter(|v| v.is_finite())
-        .collect();
-    let lo = values.iter().copied().reduce(f64::min)?;
-    let hi = values.iter().copied().reduce(f64::max)?;
-    (ch.range_um > 0.0).then_some(SensorSpan {
-        offset_um: ch.offset_um,
-        range_um: ch.range_um,
-        lo_um: lo,
-        hi_um: hi,
-        um_per_volt: ch.um_per_volt,
-    })
-}
-
-/// The `instruments` source of a budget made with the embedded figures.
-pub const EMBEDDED: &str = "deploy/instruments.toml (built in)";
-
-/// The budgets of a run from its captured points, with the embedded instrument figures
-/// (`replay --instruments FILE` budgets the report again with [`rebudget`]).
-pub fn run_uncertainty(
-    session: &Session,
-    captured: &[Captured],
-    points: &[Point],
-    stats: &RunStats,
-) -> RunUncertainty {
-    let axis = session.axis;
-    let out_index = match axis.role() {
-        Role::X => 1,
-        _ => 2,
-    };
-    let duration_s = match (captured.first(), captured.last()) {
-        (Some(a), Some(b)) => {
-            Some(b.window_start_ns.saturating_sub(a.window_start_ns) as f64 * 1e-9)
-        }
-        _ => None,
-    };
-    let inputs = RunInputs {
-        axis,
-        points,
-        output: span(session, captured, axis.role(), out_index),
-        input: span(session, captured, Role::Input, 0),
-        duration_s,
-    };
-    uncertainty::run_uncertainty(&inputs, stats, &default_instruments(), EMBEDDED)
-}
-
-/// Budgets every run of `report` (that has a budget) again with `instruments`, from
-/// the inputs its budget recorded, and the workspace with them; `source` names the
-/// figures (the file).
-pub fn rebudget(report: &mut Report, instruments: &Instruments, source: &str) {
-    for run in &mut report.runs {
-        let Some(u) = &run.uncertainty else { continue };
-        let inputs = RunInputs {
-            axis: run.axis,
-            points: &run.points,
-            output: u.inputs.output,
-            input: u.inputs.input,
-            duration_s: u.inputs.duration_s,
-        };
-        let again = uncertainty::run_uncertainty(&inputs, &run.stats, instruments, source);
-        run.uncertainty = Some(again);
-    }
-    report.workspace_uncertainty = workspace_uncertainty(report);
-}
 
 /// The workspace area's budget: from the output-stroke budgets of the usable x and y
 /// runs whose strokes the workspace took.

@@ -11,16 +11,12 @@ pub mod compensation;
 pub mod csv;
 pub mod iso;
 pub mod markdown;
-pub mod stage_model;
 pub mod tables;
 pub mod text;
 
-pub use stage_model::attach_stage_model;
-
-use crate::align::Captured;
-use crate::analysis::coverage::{self, Coverage, Observed};
+use crate::analysis::coverage::Coverage;
 use crate::analysis::{self, Dynamics, Resolution, RunStats, Workspace};
-use crate::model::{Axis, Point, Role, RoleSd, Session};
+use crate::model::{Axis, Point, Role, Session};
 use crate::stage::command::ModelReport;
 use crate::stage::table3::{table3, Method, Table3, Table3Inputs, Table3Values};
 use serde::{Deserialize, Serialize};
@@ -493,121 +489,6 @@ impl Report {
     /// True when any run or the report carries a warning.
     pub fn has_warnings(&self) -> bool {
         !self.warnings.is_empty() || self.runs.iter().any(|r| !r.stats.warnings.is_empty())
-    }
-}
-
-/// Turns absolute captured points into a run report (points relative to the first),
-/// and analyzes it. `warnings` are the alignment's and the reader's, in order. The
-/// coverage knows only the points and the plan; [`build_run_observed`] is given
-/// what the reader saw.
-pub fn build_run(
-    recording: &str,
-    session: &Session,
-    captured: &[Captured],
-    warnings: Vec<String>,
-) -> RunReport {
-    build_run_observed(recording, session, captured, warnings, &Observed::default())
-}
-
-/// [`build_run`] with what the replay observed (truncation, a stop event, commands and
-/// samples read), for the run's coverage. A partial run whose reason has no warning
-/// of its own yet (a stop, an unexplained end) gets one.
-pub fn build_run_observed(
-    recording: &str,
-    session: &Session,
-    captured: &[Captured],
-    warnings: Vec<String>,
-    observed: &Observed,
-) -> RunReport {
-    let has_input = session.channel_for(Role::Input).is_some();
-    let pitch = session.screw.pitch_um;
-    let first = captured.first();
-    let rel = |p: &Captured, i: usize| -> Option<f64> {
-        let f = first?;
-        Some(p.mean[i]? - f.mean[i]?)
-    };
-    let points: Vec<Point> = captured
-        .iter()
-        .map(|p| {
-            let commanded = first.map_or(0.0, |f| {
-                p.command.commanded_input_um(pitch) - f.command.commanded_input_um(pitch)
-            });
-            let input = if has_input {
-                rel(p, 0).unwrap_or(f64::NAN)
-            } else {
-                commanded
-            };
-            Point {
-                command_id: p.command.command_id,
-                direction: p.command.direction,
-                cycle: p.command.cycle,
-                commanded_input_um: commanded,
-                input_um: input,
-                x_um: rel(p, 1),
-                y_um: rel(p, 2),
-                z_um: rel(p, 3),
-                samples: p.samples,
-                settle_s: p.settle_s,
-                noise_sd_um: Some(RoleSd {
-                    input: p.sd[0],
-                    x: p.sd[1],
-                    y: p.sd[2],
-                    z: p.sd[3],
-                }),
-            }
-        })
-        .collect();
-    let mut stats = analysis::analyze_run(session.axis, &points);
-    let resolution = if analysis::is_resolution_run(&points) {
-        match analysis::analyze_resolution(session.axis, &points) {
-            Ok(r) => Some(r),
-            Err(e) => {
-                stats.warnings.push(format!("resolution: {e}"));
-                None
-            }
-        }
-    } else {
-        None
-    };
-    let iso230_2 = iso::evaluate(session.axis, &points, &mut stats);
-    let fits: Vec<_> = captured.iter().filter_map(|c| c.ringdown).collect();
-    let dynamics = analysis::summarize_dynamics(&fits);
-    let coverage = coverage::assess(session, observed, &points);
-    let uncertainty = budget::run_uncertainty(session, captured, &points, &stats);
-    let mut all = warnings;
-    all.append(&mut stats.warnings);
-    for r in &coverage.reasons {
-        use coverage::ShortfallCode as C;
-        if matches!(r.code, C::Stopped | C::EndedEarly) {
-            all.push(format!("partial run: {}", r.message));
-        }
-    }
-    stats.warnings = all;
-    RunReport {
-        recording: recording.to_string(),
-        session_id: session.session_id.clone(),
-        axis: session.axis,
-        input_source: if has_input {
-            InputSource::Sensor
-        } else {
-            InputSource::Commanded
-        },
-        points,
-        stats,
-        resolution,
-        dynamics,
-        coverage: Some(coverage),
-        uncertainty: Some(uncertainty),
-        iso230_2,
-        origin: first.map(|f| Origin {
-            command_id: f.command.command_id,
-            target_deg: f.command.target_deg,
-            commanded_input_um: f.command.commanded_input_um(pitch),
-            pitch_um: pitch,
-        }),
-        operator: session.operator.clone(),
-        notes: session.notes.clone(),
-        identity: Some(Identity::from_session(session)),
     }
 }
 

@@ -180,10 +180,7 @@ impl Store {
                 ));
             }
         }
-        let conn = self
-            .conn
-            .lock()
-            .map_err(|_| "the store's lock is poisoned".to_string())?;
+        let conn = self.conn();
         conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| {
             r.get::<_, i64>(0)
         })
@@ -221,9 +218,7 @@ impl Store {
     /// the connection half-changed (a statement is atomic and an open transaction
     /// rolls back on drop), so a poisoned lock is taken over rather than propagated.
     fn conn(&self) -> MutexGuard<'_, Connection> {
-        self.conn
-            .lock()
-            .unwrap_or_else(|poisoned| poisoned.into_inner())
+        crate::sync::lock(&self.conn, "results store")
     }
 
     // -----------------------------------------------------------------------------

@@ -141,7 +141,7 @@ pub(crate) struct Registry {
 impl Registry {
     /// The topic prefix of a new session: none if the recording's names are free.
     fn claim_prefix(&self, id: &str) -> String {
-        let mut bare = self.bare.lock().unwrap_or_else(|p| p.into_inner());
+        let mut bare = crate::sync::lock(&self.bare, "foxglove bare channels");
         if bare.is_none() {
             *bare = Some(id.to_string());
             String::new()
@@ -153,18 +153,18 @@ impl Registry {
     /// A session's publisher ended: its names are free and its counters final.
     pub(crate) fn ended(&self, id: &str, channels: &[ChannelId]) {
         {
-            let mut bare = self.bare.lock().unwrap_or_else(|p| p.into_inner());
+            let mut bare = crate::sync::lock(&self.bare, "foxglove bare channels");
             if bare.as_deref() == Some(id) {
                 *bare = None;
             }
         }
         {
-            let mut replay = self.replay.lock().unwrap_or_else(|p| p.into_inner());
+            let mut replay = crate::sync::lock(&self.replay, "foxglove replay");
             for ch in channels {
                 replay.remove(ch);
             }
         }
-        let mut s = self.sessions.lock().unwrap_or_else(|p| p.into_inner());
+        let mut s = crate::sync::lock(&self.sessions, "foxglove sessions");
         for e in s.iter_mut().filter(|e| e.0 == id) {
             e.2 = true;
         }
@@ -189,7 +189,7 @@ impl Registry {
     /// Keeps a message for the channel's new subscribers: the latest only (`latest`,
     /// the header), or each (up to [`REPLAY_MAX`]).
     pub(crate) fn keep(&self, channel: &Arc<RawChannel>, data: &[u8], log_time: u64, latest: bool) {
-        let mut replay = self.replay.lock().unwrap_or_else(|p| p.into_inner());
+        let mut replay = crate::sync::lock(&self.replay, "foxglove replay");
         let r = replay.entry(channel.id()).or_insert_with(|| Replay {
             channel: channel.clone(),
             msgs: Vec::new(),
@@ -215,11 +215,7 @@ struct Listener(Arc<Registry>);
 
 impl ServerListener for Listener {
     fn on_subscribe(&self, client: Client, channel: ChannelView) {
-        let replay = self
-            .0
-            .replay
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
+        let replay = crate::sync::lock(&self.0.replay, "foxglove replay")
             .get(&channel.id())
             .cloned();
         // The SDK calls this after the subscription is in place, with no lock held. A
@@ -293,11 +289,11 @@ impl Foxglove {
     pub fn open(&self, id: &str) -> anyhow::Result<Arc<SessionTap>> {
         let prefix = self.registry.claim_prefix(id);
         let counters = Arc::new(Counters::default());
-        self.registry
-            .sessions
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .push((id.to_string(), counters.clone(), false));
+        crate::sync::lock(&self.registry.sessions, "foxglove sessions").push((
+            id.to_string(),
+            counters.clone(),
+            false,
+        ));
         let tap = SessionTap::spawn(
             id,
             prefix,
@@ -315,10 +311,7 @@ impl Foxglove {
     /// The live view's figures now.
     pub fn figures(&self) -> Figures {
         let mut f = Figures {
-            clients: self
-                .handle
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
+            clients: crate::sync::lock(&self.handle, "foxglove server")
                 .as_ref()
                 .map_or(0, |h| h.client_count() as u64),
             published: self.registry.retired_published.load(Ordering::Relaxed)
@@ -326,13 +319,7 @@ impl Foxglove {
             dropped: self.registry.retired_dropped.load(Ordering::Relaxed),
             ..Figures::default()
         };
-        for (id, c, _) in self
-            .registry
-            .sessions
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .iter()
-        {
+        for (id, c, _) in crate::sync::lock(&self.registry.sessions, "foxglove sessions").iter() {
             let dropped = c.dropped.load(Ordering::Relaxed);
             f.published += c.published.load(Ordering::Relaxed);
             f.dropped += dropped;
@@ -343,7 +330,7 @@ impl Foxglove {
 
     /// Stops the server (clients are disconnected) within `timeout`.
     pub async fn stop(&self, timeout: std::time::Duration) {
-        let handle = self.handle.lock().unwrap_or_else(|p| p.into_inner()).take();
+        let handle = crate::sync::lock(&self.handle, "foxglove server").take();
         if let Some(h) = handle {
             if tokio::time::timeout(timeout, h.stop().wait())
                 .await

@@ -486,7 +486,7 @@ impl App {
         if !meta.file_type().is_file() {
             return None;
         }
-        let mtime = super::recordings::mtime_ns(&meta);
+        let mtime = crate::datadir::inputs::mtime_ns(&meta);
         self.headers.get(&path, name, meta.len(), mtime)
     }
 

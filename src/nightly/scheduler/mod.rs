@@ -82,9 +82,9 @@ impl std::fmt::Debug for Reports {
     }
 }
 
-/// Locks a std mutex, taking over a poisoned one (its data is a plain status).
+/// Locks the reports' state (`crate::sync::lock`).
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|p| p.into_inner())
+    crate::sync::lock(m, "nightly reports")
 }
 
 impl Reports {

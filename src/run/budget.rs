@@ -1,0 +1,83 @@
+//! A run's uncertainty budget: assembled from its captured points (where the readings
+//! sat in each sensor's range, the run's duration, the embedded
+//! `deploy/instruments.toml`), and again with other instrument figures
+//! ([`rebudget`]). The arithmetic is `analysis::uncertainty`'s; the rendering
+//! `report::budget`'s.
+
+use crate::align::Captured;
+use crate::analysis::instruments::{default_instruments, Instruments};
+use crate::analysis::uncertainty::{self, RunInputs, RunUncertainty, SensorSpan};
+use crate::analysis::RunStats;
+use crate::model::{Point, Role, Session};
+use crate::report::Report;
+
+/// The span of one role's absolute readings over the captured points, with its
+/// channel's scale and range from the session header.
+fn span(session: &Session, captured: &[Captured], role: Role, index: usize) -> Option<SensorSpan> {
+    let ch = session.channel_for(role)?;
+    let values: Vec<f64> = captured
+        .iter()
+        .filter_map(|c| c.mean[index])
+        .filter(|v| v.is_finite())
+        .collect();
+    let lo = values.iter().copied().reduce(f64::min)?;
+    let hi = values.iter().copied().reduce(f64::max)?;
+    (ch.range_um > 0.0).then_some(SensorSpan {
+        offset_um: ch.offset_um,
+        range_um: ch.range_um,
+        lo_um: lo,
+        hi_um: hi,
+        um_per_volt: ch.um_per_volt,
+    })
+}
+
+/// The `instruments` source of a budget made with the embedded figures.
+pub const EMBEDDED: &str = "deploy/instruments.toml (built in)";
+
+/// The budgets of a run from its captured points, with the embedded instrument figures
+/// (`replay --instruments FILE` budgets the report again with [`rebudget`]).
+pub fn run_uncertainty(
+    session: &Session,
+    captured: &[Captured],
+    points: &[Point],
+    stats: &RunStats,
+) -> RunUncertainty {
+    let axis = session.axis;
+    let out_index = match axis.role() {
+        Role::X => 1,
+        _ => 2,
+    };
+    let duration_s = match (captured.first(), captured.last()) {
+        (Some(a), Some(b)) => {
+            Some(b.window_start_ns.saturating_sub(a.window_start_ns) as f64 * 1e-9)
+        }
+        _ => None,
+    };
+    let inputs = RunInputs {
+        axis,
+        points,
+        output: span(session, captured, axis.role(), out_index),
+        input: span(session, captured, Role::Input, 0),
+        duration_s,
+    };
+    uncertainty::run_uncertainty(&inputs, stats, &default_instruments(), EMBEDDED)
+}
+
+/// Budgets every run of `report` (that has a budget) again with `instruments`, from
+/// the inputs its budget recorded, and the workspace with them; `source` names the
+/// figures (the file).
+pub fn rebudget(report: &mut Report, instruments: &Instruments, source: &str) {
+    for run in &mut report.runs {
+        let Some(u) = &run.uncertainty else { continue };
+        let inputs = RunInputs {
+            axis: run.axis,
+            points: &run.points,
+            output: u.inputs.output,
+            input: u.inputs.input,
+            duration_s: u.inputs.duration_s,
+        };
+        let again = uncertainty::run_uncertainty(&inputs, &run.stats, instruments, source);
+        run.uncertainty = Some(again);
+    }
+    report.workspace_uncertainty = crate::report::budget::workspace_uncertainty(report);
+}

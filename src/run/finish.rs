@@ -1,0 +1,105 @@
+//! The report of a set of runs, finished the one way every shell finishes it
+//! (`replay`, the nightly report, the daemon's report routes): the runs assembled
+//! (workspace, partial runs), Table 3's model rows from the stage description, the
+//! budgets with the instrument figures asked for, ISO 230-2 against the reference
+//! asked for. The stage description and the instrument figures are read when the
+//! [`Finishing`] is made, so a bad file is refused before any replay.
+
+use crate::analysis::instruments::{self, Instruments};
+use crate::report::Report;
+use crate::stage::description::{self, DescriptionError};
+use crate::stage::Stage;
+use std::path::Path;
+
+/// How a report is finished.
+#[derive(Debug, Clone)]
+pub struct Finishing {
+    /// Partial runs feed the workspace, Table 3 and the trends (`--allow-partial`).
+    pub allow_partial: bool,
+    stage: (Stage, String),
+    instruments: Option<(Instruments, String)>,
+    nominal_iso_reference: bool,
+}
+
+/// A stage description or an instruments file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum FinishingError {
+    /// The stage description (`--stage`, or the embedded one).
+    #[error(transparent)]
+    Stage(DescriptionError),
+    /// The instrument figures (`--instruments`).
+    #[error(transparent)]
+    Instruments(instruments::InstrumentsError),
+}
+
+impl Finishing {
+    /// Reads the stage description at `stage` (`None`: the embedded
+    /// `deploy/stage.toml`) and the instrument figures at `instruments` (`None`: the
+    /// embedded figures each run's budget already has).
+    pub fn load(
+        stage: Option<&Path>,
+        instruments: Option<&Path>,
+    ) -> Result<Finishing, FinishingError> {
+        let stage = match stage {
+            Some(p) => (
+                description::load(p).map_err(FinishingError::Stage)?,
+                p.display().to_string(),
+            ),
+            None => (
+                description::default_stage().map_err(FinishingError::Stage)?,
+                "built-in deploy/stage.toml".to_string(),
+            ),
+        };
+        let instruments = match instruments {
+            Some(p) => Some((
+                instruments::load(p).map_err(FinishingError::Instruments)?,
+                p.display().to_string(),
+            )),
+            None => None,
+        };
+        Ok(Finishing {
+            allow_partial: false,
+            stage,
+            instruments,
+            nominal_iso_reference: false,
+        })
+    }
+
+    /// Partial runs feed the report-level results too.
+    pub fn allow_partial(mut self, allow: bool) -> Finishing {
+        self.allow_partial = allow;
+        self
+    }
+
+    /// ISO 230-2 against the stage description's analytical ratio instead of each
+    /// run's least-squares slope.
+    pub fn nominal_iso_reference(mut self, nominal: bool) -> Finishing {
+        self.nominal_iso_reference = nominal;
+        self
+    }
+
+    /// The report of `runs`, with report-level `warnings` first.
+    pub fn report(
+        &self,
+        runs: Vec<crate::report::RunReport>,
+        warnings: Vec<String>,
+    ) -> Result<Report, crate::stage::command::ModelError> {
+        let mut report = Report::assemble(runs, warnings, self.allow_partial);
+        self.finish(&mut report)?;
+        Ok(report)
+    }
+
+    /// Finishes an assembled report: Table 3, the budgets, the ISO reference.
+    pub fn finish(&self, report: &mut Report) -> Result<(), crate::stage::command::ModelError> {
+        let (stage, source) = &self.stage;
+        let model = crate::stage::command::model_report(stage, source)?;
+        report.attach_model(&model);
+        if let Some((figures, source)) = &self.instruments {
+            super::budget::rebudget(report, figures, source);
+        }
+        if self.nominal_iso_reference {
+            report.use_nominal_iso_reference();
+        }
+        Ok(())
+    }
+}
