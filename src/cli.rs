@@ -6,6 +6,7 @@
 mod acquire;
 mod capture;
 mod commands;
+pub mod model;
 
 pub use capture::CaptureFlags;
 pub use commands::sim_config;
@@ -78,7 +79,7 @@ pub enum Command {
     /// Analyze recordings: points, the paper's Tables 1-2, ratio, strokes, workspace, resolution.
     Replay(ReplayArgs),
     /// The stage model: hinge stiffness, predicted ratio and outputs, natural frequencies, stress.
-    Model(crate::stage::command::ModelArgs),
+    Model(crate::cli::model::ModelArgs),
     /// The daemon: live sessions over HTTP, results store, metrics (Ctrl-C, SIGTERM or
     /// SIGHUP stop it gracefully).
     /// It prints `listening on …` and, at the end, the sessions stopped and the time from
@@ -357,13 +358,11 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
             Ok(Outcome::Ok)
         }
         Command::Model(args) => {
-            let out = crate::stage::command::run_checked(&args)?;
+            let out = crate::cli::model::run_checked(&args)?;
             let text_format = match &args.hinge {
-                Some(crate::stage::command::ModelCommand::Hinge(h)) => {
-                    h.format.unwrap_or(args.format)
-                }
+                Some(crate::cli::model::ModelCommand::Hinge(h)) => h.format.unwrap_or(args.format),
                 None => args.format,
-            } == crate::stage::command::ModelFormat::Text;
+            } == crate::cli::model::ModelFormat::Text;
             if text_format {
                 crate::outln!("{}", crate::outcome::for_people(&out.text))?;
             } else {

@@ -31,6 +31,8 @@
 #   - the report's summary line `...; N.NN s` (wall time) ends in `ELAPSED`;
 #   - `Generated[:] <RFC 3339 time>` in the report's index.html and report.md becomes
 #     `Generated GENERATED`;
+#   - the compensation table's `# written: <RFC 3339 time>` line becomes
+#     `# written: GENERATED`;
 #   - simulate's line `in N.NN s: R M samples/s, Kx real time` becomes `in ELAPSED`.
 # Nothing else is touched: a changed digit anywhere else is a difference.
 #
@@ -63,6 +65,7 @@ normalise() {
         -e 's# in [0-9.]* s: [0-9.]* M samples/s, [0-9.]*x real time# in ELAPSED#' \
         -e 's#not usable; [0-9.]* s$#not usable; ELAPSED#' \
         -e 's#Generated:\{0,1\} [0-9]\{4\}-[0-9-]*T[0-9:.]*\(Z\|[+-][0-9:]*\)#Generated GENERATED#' \
+        -e 's%^# written: [0-9]\{4\}-[0-9-]*T[0-9:.]*\(Z\|[+-][0-9:]*\)$%# written: GENERATED%' \
         "$f"
 }
 

@@ -1,8 +1,8 @@
-//! `stagecal model` end to end through `stagecal::stage::command::run`: text and JSON
+//! `stagecal model` end to end through `stagecal::cli::model::run`: text and JSON
 //! for the embedded default stage, the same file read with `--stage`, the `hinge`
 //! subcommand, and a bad description.
 
-use stagecal::stage::command::{run, HingeArgs, ModelArgs, ModelCommand, ModelFormat};
+use stagecal::cli::model::{run, HingeArgs, ModelArgs, ModelCommand, ModelFormat};
 use std::io::Write;
 use std::path::PathBuf;
 

@@ -23,7 +23,6 @@ pub mod hinge;
 pub mod lumped;
 pub mod table3;
 
-pub use command::{run, HingeArgs, ModelArgs, ModelCommand, ModelFormat};
 pub use description::{
     default_stage, from_toml_str, load, DescriptionError, Stage, StageDescription,
     DEFAULT_STAGE_TOML,

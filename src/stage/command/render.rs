@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 
 /// `x` with `n` significant digits, in fixed notation for moderate magnitudes and
 /// scientific notation otherwise.
-pub(super) fn sig(x: f64, n: usize) -> String {
+pub(crate) fn sig(x: f64, n: usize) -> String {
     if x == 0.0 || !x.is_finite() {
         return format!("{x}");
     }
@@ -21,7 +21,7 @@ pub(super) fn sig(x: f64, n: usize) -> String {
 
 /// Like [`sig`] but without trailing zeros in fixed notation (for inputs such as
 /// dimensions, which read better as `0.5` than `0.5000`).
-pub(super) fn num(x: f64, n: usize) -> String {
+pub(crate) fn num(x: f64, n: usize) -> String {
     let s = sig(x, n);
     if s.contains('.') && !s.contains('e') {
         s.trim_end_matches('0').trim_end_matches('.').to_string()

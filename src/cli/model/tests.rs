@@ -1,7 +1,9 @@
-//! The unit tests of [`super`] (`stage/command.rs`), in a file of their own so the code reads
-//! in one sitting.
+//! The unit tests of [`super`] (`cli/model.rs`) and of the model it prints
+//! (`stage::command`), in a file of their own so the code reads in one sitting.
 
 use super::*;
+use crate::stage::command::*;
+use crate::stage::lumped::{InputBoundary, Rotation};
 use clap::Parser;
 
 #[derive(Debug, Parser)]
