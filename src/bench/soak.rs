@@ -8,7 +8,8 @@
 //!
 //! Everything goes to 127.0.0.1 only, bounded in count and time.
 
-use super::{cpu_seconds, create, http, session_json, start_daemon};
+use super::http::{create, session_json};
+use super::{cpu_seconds, http, start_daemon};
 use std::io::{Read, Write};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
