@@ -3,7 +3,9 @@
 //!
 //! This module owns the *shape* of the recording format's messages (section 2 of
 //! `schemas/README.md`). It does no I/O. Validation of a session header happens once,
-//! in [`Session::validate`], so later layers can rely on its invariants.
+//! in [`Session::validate`], so later layers can rely on its invariants. The file is a
+//! little over 600 lines: the session header and its validation are one contract
+//! with section 2.1 and read best together.
 
 use serde::{Deserialize, Serialize};
 use std::fmt;

@@ -4,7 +4,9 @@
 //! [`generate`] is the one entry point of the CLI ([`run`]) and the daemon's scheduler:
 //! list the period's recordings, take each run from the store or replay and store it,
 //! attach Table 3, build the trends from the store, render and write. [`build`] and
-//! [`render`] are its halves, for tests and for callers that write elsewhere.
+//! [`render`] are its halves, for tests and for callers that write elsewhere. The file
+//! is a little over 600 lines: the command's options, its one entry point and the
+//! safety checks of the directory it writes change together.
 
 use super::collect::{self, full};
 use super::control::BASELINE_NIGHTS;

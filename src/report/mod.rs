@@ -4,7 +4,11 @@
 //! tables, `json` is report v1 (`schemas/report.schema.json`), `csv` the points and
 //! the tables.
 //!
-//! This module turns numbers into text; it computes nothing but formatting.
+//! This module holds the report's data, turns it into text, and assembles runs into a
+//! report ([`Report::assemble`]: the workspace and the partial runs;
+//! [`Report::attach_model`]: Table 3's rows); a run's analysis is `run`'s. It is a
+//! little over 600 lines because report v1's types are one contract
+//! (`schemas/report.schema.json`) and read best in one place.
 
 pub mod budget;
 pub mod compensation;

@@ -7,7 +7,8 @@
 //! length (an untrusted `u32`, up to 4 GiB) before reading it, so one damaged length in
 //! a schema, channel or summary record allocated gigabytes. Record lengths themselves
 //! are bounded by the reader's `record_length_limit` (see
-//! [`record_limit`](super::record_limit)).
+//! [`record_limit`](super::record_limit)). A little over 600 lines: the byte source and
+//! the record checks it applies are one trust boundary.
 
 use mcap::read::ChannelAccumulator;
 use mcap::records::{op, Record};
