@@ -508,16 +508,16 @@ fn a_file_that_ends_before_its_program_is_partial_and_recovery_says_how_much() {
 
 #[test]
 fn a_live_session_stopped_early_records_session_stopped() {
-    use stagecal::pipeline::live::{self, Control, LiveOptions};
+    use stagecal::pipeline::live::{self, LiveOptions};
+    use stagecal::source::{live::Control, twin::Twin};
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("live.mcap");
     let sim = Simulation::new(small()).unwrap();
     let shared = live::Shared::new(Some(8));
     let handle = live::spawn(
         "live".into(),
-        sim,
+        Box::new(Twin::new(sim, 20.0)),
         LiveOptions {
-            speed: 20.0,
             record: Some(path.clone()),
             capture: CaptureConfig::default(),
             recorder: RecorderConfig::default(),

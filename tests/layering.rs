@@ -15,7 +15,7 @@
 //! | plain data | `proto`, `model` | the generated wire messages; `model` re-exports `SampleBlock` |
 //! | utilities | `clock`, `outcome`, `datadir` | nothing of the crate |
 //! | the recording format | `format` | model, datadir |
-//! | sources | `source` | model |
+//! | sources | `source` | model; a stream is decoded by `format` |
 //! | functional core | `analysis`, `stage`, `align` | model; `align` calls the ring-down fit of `analysis` |
 //! | renderers, history | `report`, `store` | the core; `store` keeps `report::RunReport`s |
 //! | the shell | `pipeline` | source, format, align, analysis, report |

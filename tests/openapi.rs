@@ -26,6 +26,7 @@ mod live_default;
 use client::{assert_valid, validator};
 use code::*;
 use serde_json::{json, Value};
+use stagecal::daemon::sessions::SourceSpec;
 use std::collections::BTreeSet;
 
 const API_RS: &str = include_str!("../src/daemon/api.rs");
@@ -285,18 +286,19 @@ fn schemas_have_the_fields_of_the_rust_types() {
         "CreateSession",
         Role::Request,
     );
-    check_struct(&spec, REQUEST_RS, "SourceSpec", "SourceSpec", Role::Request);
-    // The view's source is `SourceSpec::shown`: a sim source's fields as serialized,
-    // and a stream source as its kind alone, so only `kind` is always there.
-    let (_, fields) = struct_fields(REQUEST_RS, "SourceSpec");
+    // The source by its kind (`the_source_schema_is_the_parser`); the view's source is
+    // `SourceSpec::shown`: a sim source's fields as serialized, and a stream source as
+    // its kind alone, so only `kind` is always there.
+    let sim_fields: BTreeSet<String> = SourceSpec::FIELDS[0]
+        .1
+        .iter()
+        .map(|f| f.to_string())
+        .collect();
     let view = schema(&spec, "SourceView");
     assert_eq!(
         keys(&view["properties"]),
-        fields
-            .iter()
-            .map(|f| f.name.clone())
-            .collect::<BTreeSet<_>>(),
-        "SourceView.properties against the fields of SourceSpec"
+        sim_fields,
+        "SourceView.properties against SourceSpec::FIELDS of sim"
     );
     assert_eq!(
         strings(&view["required"]),
@@ -424,6 +426,87 @@ fn the_report_request_schema_is_the_parser() {
     }
 }
 
+/// `SourceSpec` is a `oneOf` by `kind`, one branch per variant of the Rust enum, each
+/// with exactly the fields its parser reads (`SourceSpec::FIELDS`), `kind` a single
+/// value and nothing else allowed; and the schema and the parser agree on what they
+/// accept: a stream source with a twin's field is invalid by the schema, not only by
+/// the daemon.
+#[test]
+fn the_source_schema_is_the_parser() {
+    let spec = spec();
+    let s = schema(&spec, "SourceSpec");
+    let kinds: BTreeSet<String> = SourceSpec::FIELDS
+        .iter()
+        .map(|(k, _)| k.to_string())
+        .collect();
+    assert_eq!(
+        enum_variants(REQUEST_RS, "SourceSpec"),
+        kinds,
+        "SourceSpec's variants against SourceSpec::FIELDS"
+    );
+    let (_, sim) = struct_fields(REQUEST_RS, "SimSource");
+    assert_eq!(
+        sim.iter()
+            .map(|f| f.name.as_str())
+            .chain(["kind"])
+            .collect::<BTreeSet<_>>(),
+        SourceSpec::FIELDS[0].1.iter().copied().collect(),
+        "SimSource's fields and kind against SourceSpec::FIELDS of sim"
+    );
+    let disc = &s["discriminator"];
+    assert_eq!(disc["propertyName"], "kind");
+    assert_eq!(keys(&disc["mapping"]), kinds, "discriminator.mapping");
+    let branches: Vec<&Value> = s["oneOf"]
+        .as_array()
+        .expect("SourceSpec.oneOf")
+        .iter()
+        .collect();
+    assert_eq!(branches.len(), kinds.len(), "one oneOf branch per kind");
+    for (kind, fields) in SourceSpec::FIELDS {
+        let target = disc["mapping"][kind].as_str().unwrap();
+        assert!(
+            branches.contains(&&json!({"$ref": target})),
+            "{kind}: {target} is a branch of oneOf"
+        );
+        let b = spec.pointer(target.trim_start_matches('#')).unwrap();
+        let at = format!("SourceSpec, kind {kind} ({target})");
+        assert_eq!(b["type"], "object", "{at}");
+        assert_eq!(b["additionalProperties"], false, "{at}");
+        assert_eq!(b["required"], json!(["kind"]), "{at}");
+        assert_eq!(b["properties"]["kind"]["enum"], json!([kind]), "{at}");
+        assert_eq!(
+            keys(&b["properties"]),
+            fields.iter().map(|f| f.to_string()).collect(),
+            "{at}: properties against SourceSpec::FIELDS"
+        );
+    }
+    let v = validator(&spec, "#/components/schemas/SourceSpec");
+    let parses = |x: &Value| serde_json::from_value::<SourceSpec>(x.clone());
+    for good in [
+        json!({"kind": "stream"}),
+        json!({"kind": "sim"}),
+        json!({"kind": "sim", "preset": "paper-y", "seed": 3, "speed": 10, "axis": "y"}),
+        json!({"kind": "sim", "seed": null, "targets_um": [0, 100], "hold_s": 1}),
+    ] {
+        assert!(v.is_valid(&good), "the schema refuses {good}");
+        parses(&good).unwrap_or_else(|e| panic!("the parser refuses {good}: {e}"));
+    }
+    for bad in [
+        json!({"kind": "stream", "seed": 1}),
+        json!({"kind": "stream", "speed": 1}),
+        json!({"kind": "stream", "preset": "paper-x"}),
+        json!({"kind": "stream", "colour": "red"}),
+        json!({"kind": "sim", "colour": "red"}),
+        json!({"kind": "sim", "seed": "3"}),
+        json!({"kind": "daq"}),
+        json!({"seed": 1}),
+        json!({}),
+    ] {
+        assert!(!v.is_valid(&bad), "the schema accepts {bad}");
+        assert!(parses(&bad).is_err(), "the parser accepts {bad}");
+    }
+}
+
 #[test]
 fn examples_validate_and_counterexamples_do_not() {
     let spec = spec();
@@ -456,6 +539,10 @@ fn examples_validate_and_counterexamples_do_not() {
         json!({"source": {"kind": "sim"}, "extra": 1}),
     );
     bad("CreateSession", json!({"kind": "program"}));
+    bad(
+        "CreateSession",
+        json!({"source": {"kind": "stream", "seed": 1}}),
+    );
     bad("PostCommand", json!({"axis": "z", "target_deg": 1}));
     bad("Error", json!({"error": {"status": 404}}));
 }
@@ -567,7 +654,7 @@ fn every_numeric_request_field_has_a_range() {
         );
     }
     // The ranges are the code's (its constants, where it has them).
-    let src = &schema(&spec, "SourceSpec")["properties"];
+    let src = &schema(&spec, "SimSource")["properties"];
     let range = |s: &Value| {
         (
             s["minimum"].as_f64().unwrap(),
@@ -589,7 +676,7 @@ fn every_numeric_request_field_has_a_range() {
         Some(stagecal::source::sim::bounds::MAX_TARGETS as u64)
     );
     // The array of targets is bounded too.
-    let t = &schema(&spec, "SourceSpec")["properties"]["targets_um"];
+    let t = &schema(&spec, "SimSource")["properties"]["targets_um"];
     assert_eq!(
         (t["minItems"].as_u64(), t["maxItems"].as_u64()),
         (Some(1), Some(1000))

@@ -70,9 +70,8 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
     let name = out.display().to_string();
     let handle = live::spawn(
         name,
-        sim,
+        Box::new(crate::source::twin::Twin::new(sim, args.speed)),
         live::LiveOptions {
-            speed: args.speed,
             record: Some(out.clone()),
             capture,
             recorder: RecorderConfig::default(),
@@ -103,7 +102,7 @@ pub(super) fn acquire_cmd(args: &AcquireArgs) -> anyhow::Result<Outcome> {
         loop {
             tick.tick().await;
             if crate::outcome::interrupted().is_err() {
-                let _ = control.send_async(live::Control::Stop).await;
+                let _ = control.send_async(crate::source::live::Control::Stop).await;
                 break;
             }
             let s = shared.snapshot();

@@ -274,8 +274,10 @@ fn parse_body<T: serde::de::DeserializeOwned>(body: &Bytes) -> ApiResult<T> {
 
 /// The request field a shape error is about, as a dotted path (`source.seed`,
 /// `source.targets_um[2]`); `None` for the body as a whole (`[1, 2]`, whose elements
-/// are no fields). A missing field is reported at its parent, so its name is taken
-/// from the message.
+/// are no fields). A missing field is reported at its parent, and so is an unknown one
+/// when the object decides by its tag which fields it has (`SourceSpec`, by `kind`), so
+/// their name is taken from serde's message; an unknown key a struct refuses as it
+/// reads it is in the path already.
 fn field_of(e: &serde_path_to_error::Error<serde_json::Error>) -> Option<String> {
     let path = e.path().to_string();
     if path.starts_with('[') {
@@ -283,10 +285,12 @@ fn field_of(e: &serde_path_to_error::Error<serde_json::Error>) -> Option<String>
     }
     let parent = if path == "." { "" } else { path.as_str() };
     let message = e.inner().to_string();
-    let missing = message
-        .strip_prefix("missing field `")
+    let named = ["missing field `", "unknown field `"]
+        .iter()
+        .find_map(|p| message.strip_prefix(p))
         .and_then(|rest| rest.split('`').next());
-    match (parent, missing) {
+    match (parent, named) {
+        (p, Some(m)) if p == m || p.ends_with(&format!(".{m}")) => Some(p.to_string()),
         ("", Some(m)) => Some(m.to_string()),
         (p, Some(m)) => Some(format!("{p}.{m}")),
         ("", None) => None,

@@ -2,7 +2,7 @@
 //! into a stream session, as the body of one long request (chunked or not).
 //!
 //! The body is read only as fast as the session takes it: each piece goes into the
-//! session's bounded chunk channel ([`crate::pipeline::source::Inlet`]) and the next is
+//! session's bounded chunk channel ([`crate::source::stream::Inlet`]) and the next is
 //! read when there is room, so a producer faster than the pipeline is slowed down by
 //! TCP, and nothing it sent is dropped. The route is exempt from `max_body_bytes` and
 //! `request_timeout_s` (a session lasts hours); it is bounded otherwise: the bearer
@@ -18,7 +18,7 @@
 use super::api::ApiError;
 use super::sessions::{App, SessionError};
 use crate::pipeline::live::SessionState;
-use crate::pipeline::source::Chunk;
+use crate::source::stream::Chunk;
 use axum::body::Body;
 use axum::extract::{Path, State};
 use axum::response::{IntoResponse, Response};

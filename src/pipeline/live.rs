@@ -1,5 +1,6 @@
-//! A live acquisition session: the twin paced in real time (times a `speed` factor),
-//! through the same aligner and analysis as replay, with the recorder writing format
+//! A live acquisition session: the frames of a live source ([`crate::source::live`]:
+//! the twin paced in real time, or a producer's stream) through the same aligner and
+//! analysis as replay, with the recorder writing format
 //! v1 including the derived topics `/calibration/point`, `/stage/preview` and `/events`.
 //!
 //! Each session runs on its own thread. Channel policies:
@@ -14,17 +15,17 @@
 //! A point appears in the live state as soon as the aligner captures it.
 //!
 //! This file stays a little over 600 lines: the session's state machine (`Run`) and the
-//! types its owner sees (`Shared`, `LiveEvent`, `Control`) change together; the
-//! pieces it drives (the twin, the aligner, the recorder, the report) are elsewhere.
+//! types its owner sees (`Shared`, `LiveEvent`) change together; the pieces it drives
+//! (the source, the aligner, the recorder, the report) are elsewhere.
 
-use super::source::{LiveSource, SourceOf, Step};
 use crate::align::{Aligner, CaptureConfig, Captured, Output};
 use crate::analysis::coverage::Observed;
 use crate::format::recorder::FlushHandle;
 use crate::format::recorder::RecordMsg;
 use crate::format::{Recorder, RecorderConfig};
-use crate::model::{Direction, Event, Frame, Point, Preview, Role, ScrewCommand, Session};
+use crate::model::{Event, Frame, Point, Preview, Role, Session};
 use crate::report::{build_run_observed, Report};
+use crate::source::live::{Control, Ending, LiveSource, Step};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -53,6 +54,16 @@ pub enum SessionState {
     Failed,
 }
 
+impl From<Ending> for SessionState {
+    fn from(e: Ending) -> SessionState {
+        match e {
+            Ending::Finished => SessionState::Finished,
+            Ending::Interrupted => SessionState::Interrupted,
+            Ending::Failed => SessionState::Failed,
+        }
+    }
+}
+
 impl SessionState {
     /// Lower-case name.
     pub fn as_str(self) -> &'static str {
@@ -69,30 +80,12 @@ impl SessionState {
 /// Settings of one live session.
 #[derive(Debug, Clone)]
 pub struct LiveOptions {
-    /// Pace: 1.0 is real time, 10.0 ten times faster.
-    pub speed: f64,
     /// Record to this file.
     pub record: Option<PathBuf>,
     /// Capture parameters.
     pub capture: CaptureConfig,
     /// Recorder settings.
     pub recorder: RecorderConfig,
-}
-
-/// A control message for a running session.
-#[derive(Debug)]
-pub enum Control {
-    /// Turn the screw (interactive sessions).
-    Command {
-        /// Target angle, degrees.
-        target_deg: f64,
-        /// Approach direction.
-        direction: Direction,
-        /// Where the posted command is answered.
-        reply: tokio::sync::oneshot::Sender<ScrewCommand>,
-    },
-    /// Finalize and stop.
-    Stop,
 }
 
 /// Progress of a session.
@@ -295,7 +288,7 @@ pub struct LiveHandle {
 /// Creates the recording (if any) and starts the session on its own thread.
 pub fn spawn(
     name: String,
-    source: impl Into<SourceOf>,
+    source: Box<dyn LiveSource>,
     opts: LiveOptions,
     shared: Arc<Shared>,
 ) -> anyhow::Result<LiveHandle> {
@@ -305,7 +298,6 @@ pub fn spawn(
         None => None,
     };
     let flush = recorder.as_ref().and_then(Recorder::flush_handle);
-    let source = source.into().paced(opts.speed);
     let thread = std::thread::Builder::new()
         .name(format!("session-{name}"))
         .spawn(move || {
@@ -649,22 +641,22 @@ fn run(
                 run.frame(frame)?;
                 frames += 1;
                 if frames.is_multiple_of(64) {
-                    let pace = source.achieved_speed();
+                    let pace = source.pace().map(|p| p.achieved);
                     shared.update(|s| s.progress.achieved_speed = pace);
                 }
             }
             Step::Stop => break (SessionState::Stopped, None),
-            Step::End { state, reason } => break (state, reason),
+            Step::End { ending, reason } => break (ending.into(), reason),
         }
     };
-    if let Some(pace) = source.achieved_speed() {
-        shared.update(|s| s.progress.achieved_speed = Some(pace));
+    if let Some(pace) = source.pace() {
+        shared.update(|s| s.progress.achieved_speed = Some(pace.achieved));
         // Below 95 % of the asked pace is worth a sentence: the session took longer
         // than asked (no sample was lost for it).
-        if pace < 0.95 * opts.speed {
+        if pace.achieved < 0.95 * pace.asked {
             let message = format!(
-                "{name}: the twin ran at {pace:.1}x real time, slower than the asked {}x: the machine could not keep up (no sample was lost; the session took longer)",
-                opts.speed
+                "{name}: the twin ran at {:.1}x real time, slower than the asked {}x: the machine could not keep up (no sample was lost; the session took longer)",
+                pace.achieved, pace.asked
             );
             tracing::warn!("{message}");
         }

@@ -5,5 +5,4 @@ pub mod live;
 pub mod preview;
 pub mod replay;
 pub mod simulate;
-pub mod source;
 pub mod tap;

@@ -202,6 +202,65 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
             "{b}: in the API's words, not serde's type names: {msg}"
         );
     }
+    // The source's own messages, word for word: each names its field, in the message
+    // and in `error.field`, whichever order the keys come in.
+    let not_for_stream = |f: &str| {
+        format!(
+            "source.{f}: unknown field `{f}`, which does not apply to a stream source: the producer's /session header and its pace set it; send {{\"kind\": \"stream\"}} only"
+        )
+    };
+    let source_messages = [
+        (
+            json!({"source": {"kind": "daq"}}),
+            "source.kind",
+            "source.kind: \"daq\" is not available: this daemon has the simulated NI USB-4432 (\"sim\") and external producers (\"stream\")".to_string(),
+        ),
+        (
+            json!({"source": {"seed": 3}}),
+            "source.kind",
+            "source.kind: missing field `kind`".to_string(),
+        ),
+        (
+            json!({"source": {"kind": "stream", "seed": 3}}),
+            "source.seed",
+            not_for_stream("seed"),
+        ),
+        (
+            // `axis` comes before `kind` in the parsed object.
+            json!({"source": {"axis": "y", "kind": "stream"}}),
+            "source.axis",
+            not_for_stream("axis"),
+        ),
+        (
+            json!({"source": {"kind": "stream", "speed": 1}}),
+            "source.speed",
+            not_for_stream("speed"),
+        ),
+        (
+            json!({"source": {"kind": "stream", "colour": "red"}}),
+            "source.colour",
+            "source.colour: unknown field `colour`, expected `kind`".to_string(),
+        ),
+        (
+            json!({"source": {"kind": "sim", "colour": "red"}}),
+            "source.colour",
+            "source.colour: unknown field `colour`, expected one of `kind`, `preset`, `seed`, `speed`, `sample_rate_hz`, `targets_um`, `axis`, `hold_s`".to_string(),
+        ),
+        (
+            json!({"source": {"kind": "sim", "seed": "three"}}),
+            "source.seed",
+            "source.seed: invalid type: string \"three\", expected a whole number from 0 to 18446744073709551615".to_string(),
+        ),
+    ];
+    for (b, field, want) in &source_messages {
+        let msg = assert_error_field(
+            &post(addr, "/api/v1/sessions", b).await,
+            422,
+            Some(field),
+            &b.to_string(),
+        );
+        assert_eq!(&msg, want, "{b}");
+    }
     assert_eq!(
         server.app.store.list_sessions().unwrap().len(),
         0,

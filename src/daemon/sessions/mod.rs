@@ -15,13 +15,17 @@ use super::metrics::{LiveFigures, Metrics};
 use crate::config::Config;
 use crate::format::recorder::{Cadence, FlushHandle};
 use crate::model::{Axis, ScrewCommand};
-use crate::pipeline::live::{self, Control, LiveOptions, SessionState, Shared};
-use crate::pipeline::source::{Inlet, SourceOf};
+use crate::pipeline::live::{self, LiveOptions, SessionState, Shared};
+use crate::source::live::{Control, LiveSource};
 use crate::source::sim::bounds::Bounds;
 use crate::source::sim::{SimConfig, Simulation};
+use crate::source::stream::Inlet;
+use crate::source::twin::Twin;
 use crate::store::{SessionRow, SessionUpdate, Store};
 use request::check_source;
-pub use request::{CreateSession, Kind, PostCommand, SessionError, SourceSpec, SAMPLE_RATE_HZ};
+pub use request::{
+    CreateSession, Kind, PostCommand, SessionError, SimSource, SourceSpec, SAMPLE_RATE_HZ,
+};
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::atomic::Ordering;
@@ -56,7 +60,7 @@ pub struct Entry {
     control: flume::Sender<Control>,
     done: tokio::sync::watch::Receiver<bool>,
     /// A stream session's way in for its producer (`None` for the twin).
-    stream: Option<Arc<crate::pipeline::source::Inlet>>,
+    stream: Option<Arc<Inlet>>,
 }
 
 impl Entry {
@@ -178,19 +182,26 @@ impl App {
             .count()
     }
 
-    /// Starts a session.
+    /// Starts a session on the source its request names.
     pub fn create(self: &Arc<Self>, req: CreateSession) -> Result<SessionView, SessionError> {
         let (operator, notes) = req.people()?;
-        let src = &req.source;
-        if src.is_stream() {
-            return self.create_stream(req);
+        match &req.source {
+            SourceSpec::Sim(src) => {
+                let src = src.clone();
+                self.create_sim(req, &src, operator, notes)
+            }
+            SourceSpec::Stream => self.create_stream(req),
         }
-        if src.kind != "sim" {
-            return Err(SessionError::invalid_field("source.kind", format!(
-                "source.kind {:?} is not available: this daemon has the simulated NI USB-4432 (\"sim\") and external producers (\"stream\")",
-                src.kind
-            )));
-        }
+    }
+
+    /// Starts a session of the twin.
+    fn create_sim(
+        self: &Arc<Self>,
+        req: CreateSession,
+        src: &SimSource,
+        operator: Option<String>,
+        notes: Option<String>,
+    ) -> Result<SessionView, SessionError> {
         let mut config = SimConfig::preset(&src.preset).map_err(|e| {
             SessionError::invalid_field("source.preset", format!("source.preset: {e}"))
         })?;
@@ -248,7 +259,8 @@ impl App {
             axis,
             bounds,
         };
-        self.start(req, start, |_| Ok((sim.into(), None)))
+        let speed = src.speed;
+        self.start(req, start, |_| Ok((Box::new(Twin::new(sim, speed)), None)))
     }
 
     /// Starts a session whose id is claimed: its row, its thread (on the source
@@ -257,7 +269,7 @@ impl App {
         self: &Arc<Self>,
         req: CreateSession,
         start: Start<'_>,
-        source: impl FnOnce(&str) -> std::io::Result<(SourceOf, Option<Arc<Inlet>>)>,
+        source: impl FnOnce(&str) -> std::io::Result<(Box<dyn LiveSource>, Option<Arc<Inlet>>)>,
     ) -> Result<SessionView, SessionError> {
         let Start {
             admission,
@@ -318,7 +330,6 @@ impl App {
                 name,
                 source,
                 LiveOptions {
-                    speed: req.source.speed,
                     record: record_path,
                     capture: self.config.capture.clone(),
                     recorder: crate::format::RecorderConfig {

@@ -1,5 +1,5 @@
 //! What a client asks of the session manager: the request bodies of
-//! `POST /api/v1/sessions` ([`CreateSession`], its [`SourceSpec`]) and of a session's
+//! `POST /api/v1/sessions` ([`CreateSession`], its [`SourceSpec`] by kind) and of a session's
 //! commands ([`PostCommand`]), the ranges they are checked against before anything is
 //! planned (`check_source`, [`SAMPLE_RATE_HZ`]) and the errors the manager answers
 //! with ([`SessionError`], each with its HTTP status).
@@ -30,63 +30,201 @@ impl Kind {
     }
 }
 
-fn default_preset() -> String {
-    "paper-x".into()
-}
-fn default_speed() -> f64 {
-    1.0
-}
 fn default_true() -> bool {
     true
 }
 
-/// `source` of a session request: the simulated NI USB-4432 (a real DAQ driver would
-/// be another `kind`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SourceSpec {
-    /// Must be `sim`.
-    pub kind: String,
+/// `source` of a session request, by its `kind`: the simulated NI USB-4432 (`sim`) or
+/// an external producer (`stream`), each with only its own fields. A new source is a
+/// new variant here, a [`crate::source::live::LiveSource`] under `source/` and a
+/// branch of `SourceSpec`'s `oneOf` in `deploy/openapi.json`.
+///
+/// Its `Deserialize` is written by hand: serde's derive of an internally tagged enum
+/// reports a field of the wrong type or one the variant does not have at `source`,
+/// not at `source.seed`. See [`SourceSpec::FIELDS`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum SourceSpec {
+    /// The twin.
+    Sim(SimSource),
+    /// Frames an external acquisition process streams in: the producer's `/session`
+    /// header sets everything the twin's fields would.
+    Stream,
+}
+
+/// `source` of kind `sim`: the simulated NI USB-4432.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimSource {
     /// Twin preset.
-    #[serde(default = "default_preset")]
     pub preset: String,
     /// Seed.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub seed: Option<u64>,
     /// Pace: 1 is real time.
-    #[serde(default = "default_speed")]
     pub speed: f64,
     /// Nominal sample rate, Hz.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub sample_rate_hz: Option<f64>,
     /// Program sessions: input targets, µm (instead of the preset's sweep).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub targets_um: Option<Vec<f64>>,
     /// The axis (default: the preset's).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub axis: Option<Axis>,
     /// The operator's hold between the end of a move and the next command, s (default:
     /// the preset's 0.9 s); longer holds make longer sessions.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub hold_s: Option<f64>,
 }
 
-impl SourceSpec {
-    /// A stream source (`kind = "stream"`): an external producer sends the frames.
-    pub fn is_stream(&self) -> bool {
-        self.kind == "stream"
+impl Default for SimSource {
+    fn default() -> SimSource {
+        SimSource {
+            preset: "paper-x".into(),
+            seed: None,
+            speed: 1.0,
+            sample_rate_hz: None,
+            targets_um: None,
+            axis: None,
+            hold_s: None,
+        }
     }
+}
+
+impl SourceSpec {
+    /// The fields of each kind, `kind` first (`deploy/openapi.json`'s branches of
+    /// `SourceSpec` have exactly these properties).
+    pub const FIELDS: [(&'static str, &'static [&'static str]); 2] = [
+        (
+            "sim",
+            &[
+                "kind",
+                "preset",
+                "seed",
+                "speed",
+                "sample_rate_hz",
+                "targets_um",
+                "axis",
+                "hold_s",
+            ],
+        ),
+        ("stream", &["kind"]),
+    ];
 
     /// The source as the session's view shows it and the store keeps it: what was
-    /// asked for. A stream source is its kind alone (the producer's `/session` header
-    /// sets the rest), so the defaults it never used (`preset`, `speed`) are not shown
-    /// as if they were its stage and pace.
+    /// asked for, a sim source with its defaults filled in (`preset`, `speed`), a
+    /// stream source its kind alone.
     pub fn shown(&self) -> serde_json::Value {
-        if self.is_stream() {
-            serde_json::json!({ "kind": "stream" })
-        } else {
-            serde_json::to_value(self).unwrap_or_default()
+        serde_json::to_value(self).unwrap_or_default()
+    }
+}
+
+/// The two kinds, as [`SourceSpec`]'s parser tells them apart before it has a variant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum SourceKind {
+    Sim,
+    Stream,
+}
+
+impl SourceKind {
+    fn fields(self) -> &'static [&'static str] {
+        let i = match self {
+            SourceKind::Sim => 0,
+            SourceKind::Stream => 1,
+        };
+        SourceSpec::FIELDS[i].1
+    }
+}
+
+/// `kind`'s value: a string, and one of the two.
+struct KindSeed;
+
+impl<'de> serde::de::DeserializeSeed<'de> for KindSeed {
+    type Value = SourceKind;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<SourceKind, D::Error> {
+        let kind = String::deserialize(d)?;
+        match kind.as_str() {
+            "sim" => Ok(SourceKind::Sim),
+            "stream" => Ok(SourceKind::Stream),
+            _ => Err(serde::de::Error::custom(format!(
+                "{kind:?} is not available: this daemon has the simulated NI USB-4432 (\"sim\") and external producers (\"stream\")"
+            ))),
         }
+    }
+}
+
+/// One pass over the object, in whatever order its keys come: every value is read as
+/// its key arrives (a wrong type is an error at `source.seed`, through
+/// `serde_path_to_error`), and what depends on the kind (a key the kind does not have)
+/// is decided at the end, as serde's own `unknown field` error, which the API places
+/// at `source.<key>` (`daemon::api`'s `field_of`).
+struct SourceVisitor;
+
+impl<'de> serde::de::Visitor<'de> for SourceVisitor {
+    type Value = SourceSpec;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a source object with its `kind`")
+    }
+
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<SourceSpec, A::Error> {
+        use serde::de::{Error, IgnoredAny};
+        let mut kind = None;
+        let mut sim = SimSource::default();
+        let mut seen: Vec<&'static str> = Vec::new();
+        // The first key that is no field of any kind.
+        let mut unknown: Option<String> = None;
+        while let Some(key) = map.next_key::<String>()? {
+            let Some(field) = SourceSpec::FIELDS[0].1.iter().find(|f| **f == key) else {
+                unknown.get_or_insert(key);
+                map.next_value::<IgnoredAny>()?;
+                continue;
+            };
+            if seen.contains(field) {
+                return Err(A::Error::duplicate_field(field));
+            }
+            seen.push(field);
+            match (*field, kind) {
+                ("kind", _) => kind = Some(map.next_value_seed(KindSeed)?),
+                // A stream has none of the twin's fields: its type does not matter.
+                (_, Some(SourceKind::Stream)) => {
+                    map.next_value::<IgnoredAny>()?;
+                }
+                ("preset", _) => sim.preset = map.next_value()?,
+                ("seed", _) => sim.seed = map.next_value()?,
+                ("speed", _) => sim.speed = map.next_value()?,
+                ("sample_rate_hz", _) => sim.sample_rate_hz = map.next_value()?,
+                ("targets_um", _) => sim.targets_um = map.next_value()?,
+                ("axis", _) => sim.axis = map.next_value()?,
+                ("hold_s", _) => sim.hold_s = map.next_value()?,
+                (other, _) => unreachable!("SourceSpec::FIELDS has {other} without its parser"),
+            }
+        }
+        let kind = match (kind, &unknown) {
+            (Some(k), _) => k,
+            // An unknown key without a kind: named with every field there is (the
+            // twin's list has them all).
+            (None, Some(_)) => SourceKind::Sim,
+            (None, None) => return Err(A::Error::missing_field("kind")),
+        };
+        if let Some(key) = unknown {
+            return Err(A::Error::unknown_field(&key, kind.fields()));
+        }
+        match kind {
+            SourceKind::Sim => Ok(SourceSpec::Sim(sim)),
+            SourceKind::Stream => match seen.iter().find(|f| **f != "kind") {
+                Some(field) => Err(A::Error::custom(format!(
+                    "unknown field `{field}`, which does not apply to a stream source: the producer's /session header and its pace set it; send {{\"kind\": \"stream\"}} only"
+                ))),
+                None => Ok(SourceSpec::Stream),
+            },
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for SourceSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<SourceSpec, D::Error> {
+        d.deserialize_map(SourceVisitor)
     }
 }
 
@@ -189,7 +327,7 @@ impl SessionError {
 /// The ranges of a session request's numeric fields (`deploy/openapi.json` documents
 /// the same), checked before anything is planned: 422 naming the field, the value and
 /// the range. The physical bounds come from [`bounds`], the one place that has them.
-pub(super) fn check_source(src: &SourceSpec, preset: &SimConfig) -> Result<(), SessionError> {
+pub(super) fn check_source(src: &SimSource, preset: &SimConfig) -> Result<(), SessionError> {
     let range = |field: &str, v: f64, (lo, hi): (f64, f64), unit: &str| {
         if v.is_finite() && v >= lo && v <= hi {
             Ok(())
@@ -325,6 +463,153 @@ mod tests {
                 }
                 (want, got) => panic!("{body}: want {want:?}, got {got:?}"),
             }
+        }
+    }
+
+    /// Where `serde_path_to_error` places a refused body, and serde's message (the API
+    /// names the field from both: `daemon::api`'s `field_of`). Read from the text, so
+    /// the keys come in the order written (the API reads a `Value`, in key order); the
+    /// text's position, which a `Value` has not, is left out.
+    fn refused(body: &str) -> (String, String) {
+        let mut de = serde_json::Deserializer::from_str(body);
+        let e = serde_path_to_error::deserialize::<_, CreateSession>(&mut de).unwrap_err();
+        let msg = e.inner().to_string();
+        let msg = msg
+            .rsplit_once(" at line ")
+            .map_or(msg.as_str(), |(m, _)| m);
+        (e.path().to_string(), msg.to_string())
+    }
+
+    #[test]
+    fn a_source_is_its_kind_and_its_own_fields() {
+        let sim = |v: serde_json::Value| match serde_json::from_value::<CreateSession>(v) {
+            Ok(CreateSession {
+                source: SourceSpec::Sim(s),
+                ..
+            }) => s,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(
+            sim(serde_json::json!({"source": {"kind": "sim"}})),
+            SimSource::default()
+        );
+        let s = sim(
+            serde_json::json!({"source": {"hold_s": 2, "kind": "sim", "seed": null, "axis": "y", "speed": 5}}),
+        );
+        assert_eq!(
+            (s.hold_s, s.seed, s.axis, s.speed),
+            (Some(2.0), None, Some(Axis::Y), 5.0)
+        );
+        let r: CreateSession =
+            serde_json::from_value(serde_json::json!({"source": {"kind": "stream"}})).unwrap();
+        assert_eq!(r.source, SourceSpec::Stream);
+        // As the view shows it and the store keeps it.
+        assert_eq!(r.source.shown().to_string(), r#"{"kind":"stream"}"#);
+        assert_eq!(
+            SourceSpec::Sim(s).shown().to_string(),
+            r#"{"axis":"y","hold_s":2.0,"kind":"sim","preset":"paper-x","speed":5.0}"#
+        );
+    }
+
+    #[test]
+    fn an_unknown_kind_is_refused_at_kind() {
+        let (path, msg) = refused(r#"{"source": {"kind": "daq", "seed": 1}}"#);
+        assert_eq!(path, "source.kind");
+        assert_eq!(
+            msg,
+            r#""daq" is not available: this daemon has the simulated NI USB-4432 ("sim") and external producers ("stream")"#
+        );
+        let (path, msg) = refused(r#"{"source": {"kind": 1}}"#);
+        assert_eq!(path, "source.kind");
+        assert!(msg.starts_with("invalid type: integer `1`"), "{msg}");
+    }
+
+    #[test]
+    fn a_missing_kind_is_refused_at_its_parent_naming_it() {
+        for body in [r#"{"source": {}}"#, r#"{"source": {"seed": 1}}"#] {
+            assert_eq!(
+                refused(body),
+                ("source".to_string(), "missing field `kind`".to_string()),
+                "{body}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_stream_with_a_twins_field_is_refused_naming_it_in_any_order() {
+        let want = |f: &str| {
+            format!("unknown field `{f}`, which does not apply to a stream source: the producer's /session header and its pace set it; send {{\"kind\": \"stream\"}} only")
+        };
+        for (body, field) in [
+            (r#"{"source": {"kind": "stream", "seed": 1}}"#, "seed"),
+            (r#"{"source": {"seed": 1, "kind": "stream"}}"#, "seed"),
+            // Of no type it could have: the kind decides first.
+            (r#"{"source": {"kind": "stream", "seed": "x"}}"#, "seed"),
+            (
+                r#"{"source": {"kind": "stream", "preset": "paper-x"}}"#,
+                "preset",
+            ),
+            (r#"{"source": {"kind": "stream", "speed": 1.0}}"#, "speed"),
+            (
+                r#"{"source": {"axis": "x", "kind": "stream", "hold_s": 1}}"#,
+                "axis",
+            ),
+        ] {
+            assert_eq!(refused(body), ("source".to_string(), want(field)), "{body}");
+        }
+    }
+
+    #[test]
+    fn an_unknown_field_is_refused_with_the_fields_of_its_kind() {
+        let sim = "expected one of `kind`, `preset`, `seed`, `speed`, `sample_rate_hz`, `targets_um`, `axis`, `hold_s`";
+        for (body, want) in [
+            (
+                r#"{"source": {"kind": "sim", "colour": "red"}}"#,
+                format!("unknown field `colour`, {sim}"),
+            ),
+            (
+                r#"{"source": {"colour": "red", "kind": "sim"}}"#,
+                format!("unknown field `colour`, {sim}"),
+            ),
+            (
+                r#"{"source": {"colour": "red"}}"#,
+                format!("unknown field `colour`, {sim}"),
+            ),
+            (
+                r#"{"source": {"colour": "red", "kind": "stream"}}"#,
+                "unknown field `colour`, expected `kind`".to_string(),
+            ),
+            (
+                r#"{"source": {"kind": "sim", "seed": 1, "seed": 2}}"#,
+                "duplicate field `seed`".to_string(),
+            ),
+        ] {
+            assert_eq!(refused(body), ("source".to_string(), want), "{body}");
+        }
+    }
+
+    #[test]
+    fn a_wrong_type_is_refused_at_its_field() {
+        for (body, field, want) in [
+            (
+                r#"{"source": {"kind": "sim", "seed": "x"}}"#,
+                "source.seed",
+                r#"invalid type: string "x", expected u64"#,
+            ),
+            (
+                r#"{"source": {"seed": -3, "kind": "sim"}}"#,
+                "source.seed",
+                "invalid value: integer `-3`, expected u64",
+            ),
+            (
+                r#"{"source": {"kind": "sim", "targets_um": [1, "x"]}}"#,
+                "source.targets_um[1]",
+                r#"invalid type: string "x", expected f64"#,
+            ),
+        ] {
+            let (path, msg) = refused(body);
+            assert_eq!(path, field, "{body}");
+            assert!(msg.starts_with(want), "{body}: {msg}");
         }
     }
 

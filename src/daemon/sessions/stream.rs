@@ -7,37 +7,22 @@
 //! A stream session's kind is `program`: its program is whatever the producer's
 //! `/session` header says and its commands are the producer's `/screw/command`
 //! messages, validated as the reader validates a recording. `interactive` is refused
-//! (nobody here can turn the lab's screw), and so are the twin's own fields.
+//! (nobody here can turn the lab's screw); the twin's own fields are no fields of a
+//! stream source ([`super::SourceSpec`] refuses them).
 
 use super::{App, CreateSession, Entry, Kind, SessionError, SessionView, Start};
-use crate::pipeline::source::{Chunk, Stream};
 use crate::source::sim::bounds::Bounds;
 use crate::source::sim::SimConfig;
+use crate::source::stream::{Chunk, Stream};
 use std::sync::Arc;
 
-/// The twin's fields a stream request must leave out: the producer's `/session`
-/// header sets all of them.
+/// A stream session's kind is `program`: its commands are the producer's.
 fn check_stream(req: &CreateSession) -> Result<(), SessionError> {
     if req.kind != Kind::Program {
         return Err(SessionError::invalid_field(
             "kind",
             "kind = \"interactive\" does not apply to a stream source: its commands are the producer's /screw/command messages; leave kind out (or \"program\")",
         ));
-    }
-    let src = &req.source;
-    let given = [
-        ("seed", src.seed.is_some()),
-        ("sample_rate_hz", src.sample_rate_hz.is_some()),
-        ("targets_um", src.targets_um.is_some()),
-        ("axis", src.axis.is_some()),
-        ("hold_s", src.hold_s.is_some()),
-        ("preset", src.preset != "paper-x"),
-        ("speed", src.speed != 1.0),
-    ];
-    if let Some((field, _)) = given.iter().find(|(_, g)| *g) {
-        return Err(SessionError::invalid_field(format!("source.{field}"), format!(
-            "source.{field} does not apply to a stream source: the producer's /session header and its pace set it; send {{\"kind\": \"stream\"}} only"
-        )));
     }
     Ok(())
 }
@@ -66,7 +51,7 @@ impl App {
         };
         self.start(req, start, |name| {
             let (source, inlet) = Stream::spawn(format!("stream into {name}"))?;
-            Ok((source.into(), Some(Arc::new(inlet))))
+            Ok((Box::new(source) as _, Some(Arc::new(inlet))))
         })
     }
 
@@ -112,26 +97,12 @@ mod tests {
     }
 
     #[test]
-    fn a_stream_request_is_the_kind_alone() {
+    fn a_stream_session_is_a_program() {
         check_stream(&req(serde_json::json!({"source": {"kind": "stream"}}))).unwrap();
         let err = check_stream(&req(
             serde_json::json!({"kind": "interactive", "source": {"kind": "stream"}}),
         ))
         .unwrap_err();
         assert!(err.to_string().contains("interactive"), "{err}");
-        for (field, v) in [
-            ("seed", serde_json::json!(3)),
-            ("speed", serde_json::json!(10.0)),
-            ("preset", serde_json::json!("paper-y")),
-            ("axis", serde_json::json!("y")),
-        ] {
-            let mut src = serde_json::json!({"kind": "stream"});
-            src[field] = v;
-            let err = check_stream(&req(serde_json::json!({ "source": src }))).unwrap_err();
-            assert!(
-                err.to_string().starts_with(&format!("source.{field} ")),
-                "{field}: {err}"
-            );
-        }
     }
 }

@@ -1,212 +1,20 @@
-//! Where a live session's frames come from: the twin paced in real time ([`Twin`]), or
-//! format-v1 frames an external acquisition process streams in ([`Stream`]). The
-//! session's thread ([`super::live`]) asks its source for the next [`Step`] and runs
-//! every frame through the same aligner, recorder and events whatever the source.
+//! A producer's stream as a live source: format-v1 frames an external acquisition
+//! process streams into a stream session ([`Stream`]).
 //!
-//! A source also waits on the session's control channel while it waits for its next
-//! frame (a stop, an interactive command), so that a session blocked on a quiet
-//! producer still stops at once.
-//!
-//! The stream side: [`Stream::spawn`] starts a decoder thread that reads the producer's
-//! bytes (handed over as [`Chunk`]s through a bounded channel, see [`Inlet`]) with the
-//! very [`FrameReader`] that reads recordings, so a stream is validated exactly as a
-//! file is (session header first, schemas, `first_sample` continuity, rates). Every
-//! channel between the producer and the aligner is bounded and blocking: a producer
-//! faster than the pipeline is slowed down (the daemon stops reading its body, TCP
-//! does the rest), never dropped.
+//! [`Stream::spawn`] starts a decoder thread that reads the producer's bytes (handed
+//! over as [`Chunk`]s through a bounded channel, see [`Inlet`]) with the very
+//! [`FrameReader`] that reads recordings, so a stream is validated exactly as a file is
+//! (session header first, schemas, `first_sample` continuity, rates). Every channel
+//! between the producer and the aligner is bounded and blocking: a producer faster than
+//! the pipeline is slowed down (the daemon stops reading its body, TCP does the rest),
+//! never dropped.
 
-use super::live::{Control, SessionState};
+use super::live::{Control, Ending, LiveSource, Step};
 use crate::format::{FormatError, FrameReader, TopicKind};
 use crate::model::{Frame, Session};
-use crate::source::sim::Simulation;
 use std::io::Read;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
-
-/// What a source gives the session's thread next.
-// A frame is moved once, from the source to the session's thread; boxing it would
-// allocate once per block for nothing.
-#[allow(clippy::large_enum_variant)]
-#[derive(Debug)]
-pub enum Step {
-    /// A frame to process.
-    Frame(Frame),
-    /// Stop on request (or the daemon dropped the control channel).
-    Stop,
-    /// The source ended by itself: `Finished` (its end), `Interrupted` (the producer
-    /// went away mid-session) or `Failed` (the stream broke the format); `reason` says
-    /// why for the last two.
-    End {
-        /// The session's final state.
-        state: SessionState,
-        /// Why, for an interrupted or failed session.
-        reason: Option<String>,
-    },
-}
-
-/// A live session's source of frames. See the module docs.
-pub trait LiveSource: Send {
-    /// The next step, waiting on `control` (and answering its commands) meanwhile.
-    fn next(&mut self, control: &flume::Receiver<Control>) -> Step;
-    /// The session header (a stream's is known once its `/session` came).
-    fn session(&self) -> Option<&Session>;
-    /// Samples per channel acquired so far.
-    fn generated(&self) -> u64;
-    /// The pace achieved so far, times real time, for a source that sets its own pace
-    /// (the twin); None for one paced from outside (a stream).
-    fn achieved_speed(&self) -> Option<f64> {
-        None
-    }
-    /// Commands this source accepted (an interactive session's posts) whose turn had
-    /// not come when it stopped: they are in no recording, so the stop says so.
-    fn not_carried_out(&self) -> usize {
-        0
-    }
-    /// True for a source without an end of its own (an interactive session): a stop
-    /// is its end, and a shortfall only when fewer commands were recorded than its
-    /// plan holds.
-    fn open_ended(&self) -> bool {
-        false
-    }
-}
-
-/// What [`super::live::spawn`] takes: the twin (paced at the session's speed), or any
-/// other source.
-pub enum SourceOf {
-    /// The twin.
-    Twin(Box<Simulation>),
-    /// Any source, as it is.
-    Other(Box<dyn LiveSource>),
-}
-
-impl SourceOf {
-    /// The source, the twin paced at `speed`.
-    pub fn paced(self, speed: f64) -> Box<dyn LiveSource> {
-        match self {
-            SourceOf::Twin(sim) => Box::new(Twin::new(*sim, speed)),
-            SourceOf::Other(s) => s,
-        }
-    }
-}
-
-impl From<Simulation> for SourceOf {
-    fn from(sim: Simulation) -> SourceOf {
-        SourceOf::Twin(Box::new(sim))
-    }
-}
-
-impl From<Stream> for SourceOf {
-    fn from(s: Stream) -> SourceOf {
-        SourceOf::Other(Box::new(s))
-    }
-}
-
-/// The twin, paced at `speed` times real time. It never loses a sample: it stands for
-/// the device, but has no FIFO to overflow, so a machine too slow for the asked pace
-/// makes it run as fast as it can, and [`LiveSource::achieved_speed`] says how fast
-/// that was (the session view's `progress.achieved_speed`, and the log).
-pub struct Twin {
-    sim: Simulation,
-    speed: f64,
-    wall0: Option<Instant>,
-    pending: Option<Frame>,
-    /// Data time of the last frame given out, s since sample 0.
-    data_s: f64,
-    /// Log time of the last frame given out, ns.
-    last_log_time: u64,
-}
-
-impl Twin {
-    /// The twin `sim` at `speed` (1.0 is real time).
-    pub fn new(sim: Simulation, speed: f64) -> Twin {
-        Twin {
-            sim,
-            speed,
-            wall0: None,
-            pending: None,
-            data_s: 0.0,
-            last_log_time: 0,
-        }
-    }
-}
-
-impl LiveSource for Twin {
-    fn next(&mut self, control: &flume::Receiver<Control>) -> Step {
-        let started = self.sim.session().started_ns;
-        let wall0 = *self.wall0.get_or_insert_with(Instant::now);
-        loop {
-            let Some(frame) = self.pending.take().or_else(|| self.sim.next()) else {
-                return Step::End {
-                    state: SessionState::Finished,
-                    reason: None,
-                };
-            };
-            let since = frame.log_time().saturating_sub(started) as f64 * 1e-9 / self.speed;
-            let at = wall0 + Duration::from_secs_f64(since);
-            // The header goes out before any control is taken: a session stopped at
-            // once still leaves a valid recording (not an empty file).
-            let control_msg = if matches!(frame, Frame::Session { .. }) {
-                Err(flume::RecvTimeoutError::Timeout)
-            } else {
-                control.recv_deadline(at)
-            };
-            match control_msg {
-                Ok(Control::Stop) | Err(flume::RecvTimeoutError::Disconnected) => {
-                    return Step::Stop
-                }
-                Ok(Control::Command {
-                    target_deg,
-                    direction,
-                    reply,
-                }) => {
-                    // The move starts after the samples already generated (this frame's).
-                    let (_, command) = self.sim.push_command(target_deg, direction);
-                    let _ = reply.send(command);
-                    self.pending = Some(frame);
-                }
-                Err(flume::RecvTimeoutError::Timeout) => {
-                    self.data_s = self.data_s.max(since * self.speed);
-                    self.last_log_time = self.last_log_time.max(frame.log_time());
-                    return Step::Frame(frame);
-                }
-            }
-        }
-    }
-
-    fn session(&self) -> Option<&Session> {
-        Some(self.sim.session())
-    }
-
-    fn generated(&self) -> u64 {
-        self.sim.generated()
-    }
-
-    fn achieved_speed(&self) -> Option<f64> {
-        let wall = self.wall0?.elapsed().as_secs_f64();
-        // On schedule it is the asked pace by construction; behind it, data over wall.
-        Some(achieved(self.data_s, wall, self.speed))
-    }
-
-    fn not_carried_out(&self) -> usize {
-        let last = self.last_log_time;
-        self.sim.commands().filter(|(t, _)| *t > last).count()
-    }
-
-    fn open_ended(&self) -> bool {
-        self.sim.is_interactive()
-    }
-}
-
-/// The pace achieved after `data_s` of data in `wall_s` of wall time when `speed` was
-/// asked: `speed` while the source keeps up (it waits for each frame's time), else
-/// `data_s / wall_s`.
-pub fn achieved(data_s: f64, wall_s: f64, speed: f64) -> f64 {
-    if data_s <= 0.0 || wall_s * speed <= data_s {
-        speed
-    } else {
-        data_s / wall_s
-    }
-}
+use std::time::Duration;
 
 /// A stream session that no producer attached to within this long, s, ends
 /// `interrupted` (so a session created and forgotten does not hold a slot of
@@ -381,7 +189,7 @@ fn decode(
                     Step::Frame(frame)
                 }
                 Err(topic) => Step::End {
-                    state: SessionState::Failed,
+                    ending: Ending::Failed,
                     reason: Some(format!(
                         "{name}: topic {topic}, log time {}: a producer sends /session, /screw/command and /daq/ai<N> only; {topic} is written by the daemon",
                         crate::model::fmt_time_ns(frame.log_time())
@@ -396,7 +204,7 @@ fn decode(
         }
     }
     let _ = out.send(Step::End {
-        state: SessionState::Finished,
+        ending: Ending::Finished,
         reason: None,
     });
 }
@@ -420,19 +228,19 @@ fn ended(name: &str, e: FormatError, cut: Option<String>, frames: u64) -> Step {
     let short = matches!(e, FormatError::NotMcap { .. });
     match cut {
         Some(why) if truncated || short => Step::End {
-            state: SessionState::Interrupted,
+            ending: Ending::Interrupted,
             reason: Some(format!(
                 "{name}: the producer's stream ended before its end after {frames} messages ({why}); everything received before was recorded"
             )),
         },
         None if truncated => Step::End {
-            state: SessionState::Interrupted,
+            ending: Ending::Interrupted,
             reason: Some(format!(
                 "{name}: the producer closed its stream without the MCAP footer after {frames} messages; everything received before was recorded ({e})"
             )),
         },
         _ => Step::End {
-            state: SessionState::Failed,
+            ending: Ending::Failed,
             reason: Some(e.to_string()),
         },
     }
@@ -466,7 +274,7 @@ impl LiveSource for Stream {
                 Got::Ignored => continue,
                 // The decoder always sends its end before it goes: say so if it did not.
                 Got::DecoderGone => Step::End {
-                    state: SessionState::Failed,
+                    ending: Ending::Failed,
                     reason: Some("the stream's decoder stopped without an end".into()),
                 },
             };
@@ -499,7 +307,7 @@ impl Stream {
                 Step::Frame(f)
             }
             Ok(Step::End {
-                state: SessionState::Interrupted,
+                ending: Ending::Interrupted,
                 ..
             })
             | Ok(Step::Stop)
@@ -537,18 +345,6 @@ mod tests {
         steps.try_iter().last().unwrap()
     }
 
-    /// The pace: the asked one while the twin keeps up (10 s of data in 1 s of wall at
-    /// 10x, or in less: it waited), data over wall behind it (10 s in 4 s at 10x is
-    /// 2.5x); nothing yet is the asked pace.
-    #[test]
-    fn achieved_pace_by_hand() {
-        assert_eq!(achieved(10.0, 1.0, 10.0), 10.0);
-        assert_eq!(achieved(10.0, 0.5, 10.0), 10.0);
-        assert_eq!(achieved(10.0, 4.0, 10.0), 2.5);
-        assert_eq!(achieved(0.0, 3.0, 10.0), 10.0);
-        assert_eq!(achieved(43.0, 86.0, 1000.0), 0.5);
-    }
-
     /// A stop while the producer is still connected and quiet: what was queued is read
     /// to its end (every frame comes out), then the stream ends as cut by the stop.
     #[test]
@@ -564,10 +360,10 @@ mod tests {
         drop(stop_tx);
         t.join().unwrap();
         let last = steps.try_iter().last().unwrap();
-        let Step::End { state, reason } = last else {
+        let Step::End { ending, reason } = last else {
             panic!("{last:?}")
         };
-        assert_eq!(state, SessionState::Interrupted, "{reason:?}");
+        assert_eq!(ending, Ending::Interrupted, "{reason:?}");
         assert!(reason.unwrap().contains("the session was stopped"));
         drop(tx);
     }
@@ -579,7 +375,7 @@ mod tests {
             matches!(
                 step,
                 Step::End {
-                    state: SessionState::Interrupted,
+                    ending: Ending::Interrupted,
                     ..
                 }
             ),
@@ -590,10 +386,10 @@ mod tests {
     #[test]
     fn an_empty_body_is_not_mcap() {
         let step = end_of(vec![Chunk::End]);
-        let Step::End { state, reason } = step else {
+        let Step::End { ending, reason } = step else {
             panic!("{step:?}")
         };
-        assert_eq!(state, SessionState::Failed);
+        assert_eq!(ending, Ending::Failed);
         assert!(reason.unwrap().contains("not an MCAP file"));
     }
 
@@ -607,7 +403,7 @@ mod tests {
             matches!(
                 cut,
                 Step::End {
-                    state: SessionState::Interrupted,
+                    ending: Ending::Interrupted,
                     ..
                 }
             ),
@@ -618,7 +414,7 @@ mod tests {
             matches!(
                 ended,
                 Step::End {
-                    state: SessionState::Failed,
+                    ending: Ending::Failed,
                     ..
                 }
             ),
