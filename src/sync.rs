@@ -28,6 +28,23 @@ pub fn lock<'a, T>(m: &'a Mutex<T>, what: &str) -> MutexGuard<'a, T> {
     }
 }
 
+/// Locks `m` when no one holds it (`None` when someone does); a poisoned lock as
+/// [`lock`].
+pub fn try_lock<'a, T>(m: &'a Mutex<T>, what: &str) -> Option<MutexGuard<'a, T>> {
+    match m.try_lock() {
+        Ok(g) => Some(g),
+        Err(std::sync::TryLockError::WouldBlock) => None,
+        Err(std::sync::TryLockError::Poisoned(p)) => {
+            POISONED.fetch_add(1, Ordering::Relaxed);
+            tracing::error!(
+                lock = what,
+                "a thread panicked while holding this lock; going on with its data"
+            );
+            Some(p.into_inner())
+        }
+    }
+}
+
 /// How many times a poisoned lock was taken over in this process.
 pub fn poisoned() -> u64 {
     POISONED.load(Ordering::Relaxed)
@@ -36,6 +53,62 @@ pub fn poisoned() -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every `.lock()` of the product's code outside this file: one way to take a lock
+    /// is only one if nothing else takes them (the standard streams' own locks, the
+    /// file locks of `datadir` and a line marked "(not a std mutex)" are not std
+    /// mutexes).
+    #[test]
+    fn every_mutex_in_the_product_is_taken_through_this_module() {
+        fn walk(dir: &std::path::Path, out: &mut Vec<String>) {
+            for e in std::fs::read_dir(dir).unwrap() {
+                let p = e.unwrap().path();
+                if p.is_dir() {
+                    walk(&p, out);
+                    continue;
+                }
+                let name = p.file_name().unwrap().to_string_lossy().into_owned();
+                if !name.ends_with(".rs") || name == "tests.rs" || p.ends_with("src/sync.rs") {
+                    continue;
+                }
+                let text = std::fs::read_to_string(&p).unwrap();
+                let lines: Vec<&str> = text.lines().collect();
+                for (i, line) in lines.iter().enumerate() {
+                    // An inline test module ends the product's code of a file.
+                    let next = lines.get(i + 1).map_or("", |l| l.trim());
+                    if line.starts_with("#[cfg(test)]")
+                        && next.starts_with("mod ")
+                        && next.ends_with('{')
+                    {
+                        break;
+                    }
+                    if line.contains("(not a std mutex)") {
+                        continue;
+                    }
+                    let code = line.split("//").next().unwrap_or("");
+                    let hits = code.matches(".lock()").count()
+                        - code.matches("stdout().lock()").count()
+                        - code.matches("stderr().lock()").count()
+                        - code.matches("stdin().lock()").count();
+                    let tries = code.matches(".try_lock()").count()
+                        - code.matches("file.try_lock()").count();
+                    if hits + tries > 0 {
+                        out.push(format!("{}:{}: {}", p.display(), i + 1, line.trim()));
+                    }
+                }
+            }
+        }
+        let mut found = Vec::new();
+        walk(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src"),
+            &mut found,
+        );
+        assert!(
+            found.is_empty(),
+            "locks taken another way:\n{}",
+            found.join("\n")
+        );
+    }
 
     #[test]
     fn a_poisoned_lock_is_taken_over_with_its_data_and_counted() {

@@ -95,7 +95,7 @@ pub fn run(minutes: f64, viewers: usize) -> anyhow::Result<()> {
         );
         threads.push(std::thread::spawn(move || {
             while !stop.load(Ordering::Relaxed) {
-                let id = current.lock().map(|s| s.clone()).unwrap_or_default();
+                let id = crate::sync::lock(&current, "soak session id").clone();
                 for path in [format!("/api/v1/sessions/{id}"), "/metrics".to_string()] {
                     match http(addr, "GET", &path, "") {
                         Ok((200, _)) => polls.fetch_add(1, Ordering::Relaxed),
@@ -112,7 +112,7 @@ pub fn run(minutes: f64, viewers: usize) -> anyhow::Result<()> {
         threads.push(std::thread::spawn(move || {
             let mut k = 0u64;
             while !stop.load(Ordering::Relaxed) {
-                let id = current.lock().map(|s| s.clone()).unwrap_or_default();
+                let id = crate::sync::lock(&current, "soak session id").clone();
                 let slow = v + 1 == viewers;
                 let hold = Duration::from_millis(if slow { 20_000 } else { 1000 + 700 * (k % 5) });
                 let pause = Duration::from_millis(if slow { 300 } else { 0 });
@@ -150,9 +150,8 @@ pub fn run(minutes: f64, viewers: usize) -> anyhow::Result<()> {
         };
         if !running {
             let v = create(addr, &body)?;
-            if let Ok(mut c) = current.lock() {
-                *c = v["id"].as_str().unwrap_or_default().to_string();
-            }
+            *crate::sync::lock(&current, "soak session id") =
+                v["id"].as_str().unwrap_or_default().to_string();
             session = Some(v);
         }
         if t0.elapsed() >= next_sample {

@@ -83,7 +83,7 @@ mod tests {
                 preview: Preview::default(),
             },
         );
-        let got = tap.0.lock().unwrap();
+        let got = crate::sync::lock(&tap.0, "test tap");
         assert_eq!(got.len(), 1);
         assert!(matches!(got[0], RecordMsg::Preview { log_time: 7, .. }));
     }

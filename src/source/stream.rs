@@ -48,7 +48,7 @@ pub struct Inlet {
 impl Inlet {
     /// Takes the sender; `None` when a producer already attached.
     pub fn attach(&self) -> Option<flume::Sender<Chunk>> {
-        self.tx.lock().unwrap_or_else(|p| p.into_inner()).take()
+        crate::sync::lock(&self.tx, "stream tx").take()
     }
 }
 
@@ -108,11 +108,11 @@ impl Read for ChunkRead {
                 }
                 Ok(Chunk::End) => self.done = true,
                 Ok(Chunk::Cut(why)) => {
-                    *self.cut.lock().unwrap_or_else(|p| p.into_inner()) = Some(why);
+                    *crate::sync::lock(&self.cut, "stream cut") = Some(why);
                     self.done = true;
                 }
                 Err(why) => {
-                    *self.cut.lock().unwrap_or_else(|p| p.into_inner()) = Some(why);
+                    *crate::sync::lock(&self.cut, "stream cut") = Some(why);
                     self.done = true;
                 }
             }
@@ -196,7 +196,7 @@ fn decode(
                     )),
                 },
             },
-            Err(e) => ended(&name, e, cut.lock().unwrap_or_else(|p| p.into_inner()).take(), frames),
+            Err(e) => ended(&name, e, crate::sync::lock(&cut, "stream cut").take(), frames),
         };
         let end = matches!(step, Step::End { .. });
         if out.send(step).is_err() || end {

@@ -14,7 +14,7 @@ impl App {
     /// gives its id back, so no id is skipped.
     pub(super) fn claim_id(&self, now: u64, program: &str) -> Result<IdClaim<'_>, SessionError> {
         let base = crate::model::session_id(now, program);
-        let mut claimed = self.claimed.lock().unwrap_or_else(|p| p.into_inner());
+        let mut claimed = crate::sync::lock(&self.claimed, "session ids");
         for n in 1..=u32::MAX {
             let id = if n == 1 {
                 base.clone()
@@ -59,9 +59,6 @@ pub(super) struct IdClaim<'a> {
 
 impl Drop for IdClaim<'_> {
     fn drop(&mut self) {
-        self.ids
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .remove(&self.id);
+        crate::sync::lock(self.ids, "session ids").remove(&self.id);
     }
 }

@@ -164,15 +164,17 @@ impl App {
     }
 
     fn entries(&self) -> Vec<Arc<Entry>> {
-        self.sessions
-            .lock()
-            .map(|m| m.values().cloned().collect())
-            .unwrap_or_default()
+        crate::sync::lock(&self.sessions, "sessions")
+            .values()
+            .cloned()
+            .collect()
     }
 
     /// A session started by this daemon run.
     pub fn entry(&self, id: &str) -> Option<Arc<Entry>> {
-        self.sessions.lock().ok().and_then(|m| m.get(id).cloned())
+        crate::sync::lock(&self.sessions, "sessions")
+            .get(id)
+            .cloned()
     }
 
     fn running(&self) -> usize {
@@ -375,9 +377,7 @@ impl App {
             done: done_rx.clone(),
             stream: inlet,
         });
-        if let Ok(mut m) = self.sessions.lock() {
-            m.insert(id.clone(), entry.clone());
-        }
+        crate::sync::lock(&self.sessions, "sessions").insert(id.clone(), entry.clone());
         drop(admission);
         if let Some(flush) = handle.flush {
             tokio::spawn(flush_cadence(flush, flush_interval, done_rx));
@@ -414,7 +414,7 @@ impl App {
     /// The admission guard, once the daemon may start one more session: 409 when it is
     /// shutting down or `max_sessions` run.
     fn admit(&self) -> Result<std::sync::MutexGuard<'_, bool>, SessionError> {
-        let admission = self.admission.lock().unwrap_or_else(|p| p.into_inner());
+        let admission = crate::sync::lock(&self.admission, "admission");
         if *admission {
             return Err(SessionError::Conflict(
                 "the daemon is shutting down; it starts no more sessions".into(),
@@ -636,7 +636,7 @@ impl App {
 
     /// No new session from now on; the sessions running now.
     fn close_admission(&self) -> Vec<Arc<Entry>> {
-        *self.admission.lock().unwrap_or_else(|p| p.into_inner()) = true;
+        *crate::sync::lock(&self.admission, "admission") = true;
         self.entries()
             .into_iter()
             .filter(|e| e.shared.snapshot().state == SessionState::Running)
@@ -654,15 +654,13 @@ impl App {
     }
 
     fn store_failed(&self, what: String) {
-        if let Ok(mut f) = self.store_fault.lock() {
-            *f = Some(what);
-        }
+        *crate::sync::lock(&self.store_fault, "store fault") = Some(what);
     }
 
     /// `None` when the store is usable, else what is wrong with it (a failed write of
     /// this run, or the file deleted or replaced under the daemon).
     pub fn store_problem(&self) -> Option<String> {
-        let fault = self.store_fault.lock().ok().and_then(|f| f.clone());
+        let fault = crate::sync::lock(&self.store_fault, "store fault").clone();
         match (self.store.health(), fault) {
             (Ok(()), None) => None,
             (Err(e), _) => Some(e),
@@ -673,13 +671,13 @@ impl App {
     /// Sessions of this run whose result is not yet persisted (still running or
     /// finalizing), by id. Never blocks: a busy lock gives an empty list.
     pub fn unfinished(&self) -> Vec<String> {
-        match self.sessions.try_lock() {
-            Ok(m) => m
+        match crate::sync::try_lock(&self.sessions, "sessions") {
+            Some(m) => m
                 .values()
                 .filter(|e| !*e.done.borrow())
                 .map(|e| e.id.clone())
                 .collect(),
-            Err(_) => Vec::new(),
+            None => Vec::new(),
         }
     }
 
@@ -688,9 +686,7 @@ impl App {
     /// running for months would otherwise keep every session's event buffer. Their
     /// results stay in the store (`GET /api/v1/sessions/{id}` serves them from there).
     fn retire_ended(&self) {
-        let Ok(mut m) = self.sessions.lock() else {
-            return;
-        };
+        let mut m = crate::sync::lock(&self.sessions, "sessions");
         let mut ended: Vec<(u64, String)> = m
             .values()
             .filter(|e| *e.done.borrow())
@@ -700,7 +696,7 @@ impl App {
             return;
         }
         ended.sort();
-        let mut r = self.retired.lock().unwrap_or_else(|p| p.into_inner());
+        let mut r = crate::sync::lock(&self.retired, "retired");
         for (_, id) in &ended[..ended.len() - KEEP_ENDED] {
             if let Some(e) = m.remove(id) {
                 e.add_figures(&mut r);
@@ -731,8 +727,8 @@ impl App {
         // Both are read under the sessions lock, which retiring holds too: no session
         // is counted twice or not at all.
         let entries: Vec<Arc<Entry>> = {
-            let m = self.sessions.lock().unwrap_or_else(|p| p.into_inner());
-            let r = self.retired.lock().unwrap_or_else(|p| p.into_inner());
+            let m = crate::sync::lock(&self.sessions, "sessions");
+            let r = crate::sync::lock(&self.retired, "retired");
             f.samples += r.samples;
             f.points += r.points;
             f.dropped += r.dropped;

@@ -130,7 +130,8 @@ impl Reports {
 
     /// Whether a report is being made.
     pub fn is_running(&self) -> bool {
-        self.inner.busy.try_lock().is_err()
+        // A tokio mutex, which no panic poisons (not a std mutex).
+        self.inner.busy.try_lock().is_err() // (not a std mutex)
     }
 
     /// The reports written, newest first ([`list_reports`] of the reports directory).
