@@ -3,7 +3,7 @@
 //! # Layout
 //!
 //! The rooms, bottom first; a room uses only rooms listed before it (checked by
-//! `tests/layering.rs`; the whole map, where changes go and the invariants are in
+//! `tests/contracts/layering.rs`; the whole map, where changes go and the invariants are in
 //! `ARCHITECTURE.md` at the repository root).
 //!
 //! - [`proto`]: the protobuf messages generated from `schemas/`.

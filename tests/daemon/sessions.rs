@@ -50,7 +50,7 @@ async fn program_session_streams_points_and_its_report_is_the_replay_of_its_reco
                 assert!(v["progress"]["samples"].as_u64().unwrap() > 0);
             }
             "warning" => assert!(v["message"].is_string()),
-            // The console's live trace (tests/console.rs checks it).
+            // The console's live trace (tests/contracts/console.rs checks it).
             "preview" => assert!(v["t_s"].is_number() && v["preview"].is_object()),
             "state" => {
                 state = Some(v["state"].as_str().unwrap().to_string());

@@ -12,14 +12,15 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 room=${1:?usage: bash tests/mutants/run.sh align|analysis|stage [cargo-mutants arguments]}
 shift
-# The tests that exercise each room: its unit tests (--lib) and the integration tests that
-# reach it. Fewer test binaries make each mutant's build shorter; a test left out here can
-# only make a mutant look missed, never caught.
+# The tests that exercise each room: its unit tests (--lib) and the integration test
+# binaries that reach it (tests/GROUP/main.rs): `analysis` holds align_*, truth_reference,
+# replay_truth, coverage, verdicts, dynamics_truth, stage_model; `cli` capture_flags and
+# bounds; `format` recordings. Fewer test binaries make each mutant's build shorter; a
+# test left out here can only make a mutant look missed, never caught.
 case $room in
-align) tests=(align_unit align_edges align_split align_slow_move truth_reference replay_truth
-    capture_flags coverage bounds) ;;
-analysis) tests=(verdicts truth_reference replay_truth coverage dynamics_truth recordings) ;;
-stage) tests=(stage_model verdicts truth_reference recordings) ;;
+align) tests=(analysis cli) ;;
+analysis) tests=(analysis format) ;;
+stage) tests=(analysis format) ;;
 *) echo "run.sh: unknown room '$room' (align, analysis or stage)" >&2; exit 2 ;;
 esac
 if ! command -v cargo-mutants >/dev/null; then
