@@ -8,6 +8,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// `serve`'s default Foxglove live view binds 127.0.0.1:8765, one port for the whole
+/// machine: another daemon there (a test running beside this one, another checkout's)
+/// would add its warning to the exact stderr these tests compare.
+const NO_FOXGLOVE: &str = "[foxglove]\nenabled = false\n";
+
 /// A `serve` that cannot start: the subject named, exit 2.
 #[test]
 fn serve_names_a_directory_it_cannot_create_and_an_address_in_use() {
@@ -16,7 +21,7 @@ fn serve_names_a_directory_it_cannot_create_and_an_address_in_use() {
     std::fs::write(
         &config,
         format!(
-            "[daemon]\nrecordings_dir = \"/proc/nope\"\ndata_dir = \"{}\"\n",
+            "[daemon]\nrecordings_dir = \"/proc/nope\"\ndata_dir = \"{}\"\n{NO_FOXGLOVE}",
             dir.path().join("var").display()
         ),
     )
@@ -51,7 +56,7 @@ fn write_serve_config(dir: &Path) -> PathBuf {
     std::fs::write(
         &config,
         format!(
-            "[daemon]\nrecordings_dir = \"{}\"\ndata_dir = \"{}\"\nshutdown_timeout_s = 5\n",
+            "[daemon]\nrecordings_dir = \"{}\"\ndata_dir = \"{}\"\nshutdown_timeout_s = 5\n{NO_FOXGLOVE}",
             dir.join("recordings").display(),
             dir.join("data").display()
         ),
