@@ -15,17 +15,8 @@ static POISONED: AtomicU64 = AtomicU64::new(0);
 /// Locks `m` (`what` names it for the log); a poisoned lock is logged as an error,
 /// counted, and taken over.
 pub fn lock<'a, T>(m: &'a Mutex<T>, what: &str) -> MutexGuard<'a, T> {
-    match m.lock() {
-        Ok(g) => g,
-        Err(p) => {
-            POISONED.fetch_add(1, Ordering::Relaxed);
-            tracing::error!(
-                lock = what,
-                "a thread panicked while holding this lock; going on with its data"
-            );
-            p.into_inner()
-        }
-    }
+    m.lock()
+        .unwrap_or_else(|p| taken_over(p.into_inner(), what))
 }
 
 /// Locks `m` when no one holds it (`None` when someone does); a poisoned lock as
@@ -34,15 +25,18 @@ pub fn try_lock<'a, T>(m: &'a Mutex<T>, what: &str) -> Option<MutexGuard<'a, T>>
     match m.try_lock() {
         Ok(g) => Some(g),
         Err(std::sync::TryLockError::WouldBlock) => None,
-        Err(std::sync::TryLockError::Poisoned(p)) => {
-            POISONED.fetch_add(1, Ordering::Relaxed);
-            tracing::error!(
-                lock = what,
-                "a thread panicked while holding this lock; going on with its data"
-            );
-            Some(p.into_inner())
-        }
+        Err(std::sync::TryLockError::Poisoned(p)) => Some(taken_over(p.into_inner(), what)),
     }
+}
+
+/// A poisoned lock's guard, logged and counted.
+fn taken_over<G>(guard: G, what: &str) -> G {
+    POISONED.fetch_add(1, Ordering::Relaxed);
+    tracing::error!(
+        lock = what,
+        "a thread panicked while holding this lock; going on with its data"
+    );
+    guard
 }
 
 /// How many times a poisoned lock was taken over in this process.
