@@ -48,7 +48,7 @@ impl Metrics {
         let c = |a: &AtomicU64| a.load(Ordering::Relaxed);
         let _ = writeln!(s, "# HELP stagecal_sessions Sessions by state.");
         let _ = writeln!(s, "# TYPE stagecal_sessions gauge");
-        for state in ["running", "finished", "stopped", "interrupted", "failed"] {
+        for state in crate::model::SessionState::ALL.map(|s| s.as_str()) {
             let _ = writeln!(
                 s,
                 "stagecal_sessions{{state=\"{state}\"}} {}",

@@ -11,6 +11,7 @@
 use crate::align::CaptureConfig;
 use crate::config::Config;
 use crate::format::info::{recover_in_place, InPlace};
+use crate::model::SessionState;
 use crate::run::stored::{self, FileStamp};
 use crate::store::{RunRow, SessionUpdate, Store};
 use std::path::Path;
@@ -71,11 +72,11 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
             }
         };
         // Sessions that were running when the daemon died, recorded to this file.
-        for s in store.sessions_in_state("running")? {
+        for s in store.sessions_in_state(SessionState::Running.as_str())? {
             if s.recording.as_deref() == Some(name.as_str()) {
                 store.update_session(&SessionUpdate {
                     id: s.id.clone(),
-                    state: "interrupted".into(),
+                    state: SessionState::Interrupted.as_str().into(),
                     updated_ns: now,
                     recording: None,
                     report_json: report.as_ref().map(|r| format!("{{\"format\":\"stagecal-report/1\",\"runs\":[{r}],\"workspace_um\":null}}")),
@@ -85,10 +86,10 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
         }
     }
     // Any other session left running (no recording) was interrupted too.
-    for s in store.sessions_in_state("running")? {
+    for s in store.sessions_in_state(SessionState::Running.as_str())? {
         store.update_session(&SessionUpdate {
             id: s.id,
-            state: "interrupted".into(),
+            state: SessionState::Interrupted.as_str().into(),
             updated_ns: crate::clock::now_ns(),
             recording: None,
             report_json: None,

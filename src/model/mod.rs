@@ -16,8 +16,10 @@ pub use program::{PlannedProgram, ProgramInfo};
 mod event;
 mod program;
 mod shown;
+mod state;
 pub use event::EventCode;
 pub use shown::Shown;
+pub use state::SessionState;
 
 /// The format string of a recording's `/session` message.
 pub const SESSION_FORMAT: &str = "stagecal/1";

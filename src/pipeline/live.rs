@@ -38,21 +38,7 @@ pub const EVENT_CAPACITY: usize = 1024;
 /// Control messages queued per session.
 pub const CONTROL_CAPACITY: usize = 16;
 
-/// The state of a session.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum SessionState {
-    /// Acquiring.
-    Running,
-    /// The program ran to its end.
-    Finished,
-    /// Stopped on request (or by shutdown).
-    Stopped,
-    /// The daemon died while it ran; its recording was recovered at the next start.
-    Interrupted,
-    /// An error ended it.
-    Failed,
-}
+pub use crate::model::SessionState;
 
 impl From<Ending> for SessionState {
     fn from(e: Ending) -> SessionState {
@@ -60,19 +46,6 @@ impl From<Ending> for SessionState {
             Ending::Finished => SessionState::Finished,
             Ending::Interrupted => SessionState::Interrupted,
             Ending::Failed => SessionState::Failed,
-        }
-    }
-}
-
-impl SessionState {
-    /// Lower-case name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            SessionState::Running => "running",
-            SessionState::Finished => "finished",
-            SessionState::Stopped => "stopped",
-            SessionState::Interrupted => "interrupted",
-            SessionState::Failed => "failed",
         }
     }
 }

@@ -11,6 +11,7 @@
 //! ([`RunRow::from_run`] computes nothing).
 
 use super::StoreError;
+use crate::model::SessionState;
 use crate::report::RunReport;
 use rusqlite::types::ValueRef;
 use rusqlite::Row;
@@ -19,7 +20,13 @@ use rusqlite::Row;
 pub const SESSION_KINDS: &[&str] = &["program", "interactive"];
 
 /// The states of a daemon session.
-pub const SESSION_STATES: &[&str] = &["running", "finished", "stopped", "interrupted", "failed"];
+pub const SESSION_STATES: &[&str] = &[
+    SessionState::Running.as_str(),
+    SessionState::Finished.as_str(),
+    SessionState::Stopped.as_str(),
+    SessionState::Interrupted.as_str(),
+    SessionState::Failed.as_str(),
+];
 
 /// The axes a run can have (`Axis::as_str` of the model).
 const AXES: &[&str] = &["x", "y"];

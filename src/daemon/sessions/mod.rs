@@ -308,7 +308,7 @@ impl App {
             .insert_session(&SessionRow {
                 id: id.clone(),
                 kind: req.kind.as_str().into(),
-                state: "running".into(),
+                state: SessionState::Running.as_str().into(),
                 source_json,
                 record: req.record,
                 recording: recording.clone(),
@@ -350,7 +350,7 @@ impl App {
                 let error = crate::outcome::sentence(&err);
                 let _ = self.store.update_session(&SessionUpdate {
                     id: id.clone(),
-                    state: "failed".into(),
+                    state: SessionState::Failed.as_str().into(),
                     updated_ns: crate::clock::now_ns(),
                     recording: None,
                     report_json: None,
@@ -711,13 +711,10 @@ impl App {
             for r in rows {
                 let state = match self.entry(&r.id) {
                     Some(e) => e.shared.snapshot().state.as_str(),
-                    None => match r.state.as_str() {
-                        "running" => "running",
-                        "finished" => "finished",
-                        "stopped" => "stopped",
-                        "interrupted" => "interrupted",
-                        _ => "failed",
-                    },
+                    // A stored state no version wrote counts as failed.
+                    None => SessionState::parse(&r.state)
+                        .unwrap_or(SessionState::Failed)
+                        .as_str(),
                 };
                 *f.by_state.entry(state).or_insert(0) += 1;
             }
