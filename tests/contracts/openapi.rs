@@ -34,6 +34,7 @@ const SESSIONS_RS: &str = include_str!("../../src/daemon/sessions/mod.rs");
 const REQUEST_RS: &str = include_str!("../../src/daemon/sessions/request.rs");
 const LIVE_RS: &str = include_str!("../../src/pipeline/live.rs");
 const MODEL_RS: &str = include_str!("../../src/model/mod.rs");
+const STATE_RS: &str = include_str!("../../src/model/state.rs");
 const SPEC: &str = include_str!("../../deploy/openapi.json");
 
 const METHODS: [&str; 8] = [
@@ -330,7 +331,7 @@ fn schemas_have_the_fields_of_the_rust_types() {
         Role::Response,
     );
     check_enum(&spec, REQUEST_RS, "Kind", "SessionKind");
-    check_enum(&spec, LIVE_RS, "SessionState", "SessionState");
+    check_enum(&spec, STATE_RS, "SessionState", "SessionState");
     check_enum(&spec, MODEL_RS, "Axis", "Axis");
     check_enum(&spec, MODEL_RS, "Direction", "Direction");
     // The SSE events: `LiveEvent` variants (serde tag `type`), the names the handler
