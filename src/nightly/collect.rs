@@ -31,6 +31,16 @@ pub struct Recording {
     pub mtime_ns: u64,
 }
 
+impl Recording {
+    /// What the store keys the file's run by.
+    pub fn stamp(&self) -> FileStamp {
+        FileStamp {
+            size: self.bytes,
+            mtime_ns: self.mtime_ns,
+        }
+    }
+}
+
 /// An error and its causes, `: `-separated, each once ([`crate::outcome::sentence`]).
 pub(crate) fn full(e: &(dyn std::error::Error + 'static)) -> String {
     crate::outcome::sentence(e)
@@ -120,11 +130,7 @@ pub struct Runs {
 /// The stored run of `rec` when it stands for the file (`run::stored`); a damaged row
 /// is a problem (and the recording is replayed).
 fn cached(store: &Store, rec: &Recording, problems: &mut Vec<String>) -> Option<RunReport> {
-    let stamp = FileStamp {
-        size: rec.bytes,
-        mtime_ns: rec.mtime_ns,
-    };
-    match stored::lookup(store, &rec.name, stamp) {
+    match stored::lookup(store, &rec.name, rec.stamp()) {
         Ok(run) => run,
         Err(StoredError::Store(e)) => {
             problems.push(format!(
@@ -195,11 +201,7 @@ pub fn runs(
             Ok(mut run) => {
                 run.recording = rec.name.clone();
                 if let Some(store) = store {
-                    let stamp = FileStamp {
-                        size: rec.bytes,
-                        mtime_ns: rec.mtime_ns,
-                    };
-                    let row = stored::row(&rec.name, stamp, now_ns, &run);
+                    let row = stored::row(&rec.name, rec.stamp(), now_ns, &run);
                     if let Err(e) = store.put_run(&row) {
                         problems.push(format!(
                             "{}: the run could not be stored ({}); it is in this report but not in the history",
