@@ -4,9 +4,12 @@
 //! [`commands`], the capture flags in [`capture`].
 
 mod acquire;
+pub mod bench;
 mod capture;
 mod commands;
+mod formats;
 pub mod model;
+pub mod report;
 
 pub use capture::CaptureFlags;
 pub use commands::sim_config;
@@ -52,15 +55,6 @@ pub enum LogFormat {
     Json,
 }
 
-/// Output format of `info`.
-#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
-pub enum InfoFormat {
-    /// Human-readable.
-    Text,
-    /// JSON.
-    Json,
-}
-
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -73,8 +67,8 @@ pub enum Command {
         #[arg(required = true)]
         files: Vec<PathBuf>,
         /// Output format.
-        #[arg(long, value_enum, default_value = "text")]
-        format: InfoFormat,
+        #[arg(long, value_parser = formats::of::<crate::format::info::Info>(), default_value = "text")]
+        format: crate::render::Format,
     },
     /// Analyze recordings: points, the paper's Tables 1-2, ratio, strokes, workspace, resolution.
     Replay(ReplayArgs),
@@ -98,13 +92,13 @@ pub enum Command {
     },
     /// Nightly report of a period: page, Markdown, JSON, CSV, control-chart trends. A
     /// recording belongs to the period by its file modification time.
-    Report(crate::nightly::ReportArgs),
+    Report(report::ReportArgs),
     /// A live acquisition session without the daemon (Ctrl-C, SIGTERM or SIGHUP
     /// finalize the file as a partial run).
     Acquire(AcquireArgs),
     /// Print the performance figures (throughput, memory, scaling).
     #[command(subcommand)]
-    Bench(crate::bench::BenchCommand),
+    Bench(bench::BenchCommand),
     /// Rewrite a truncated recording as a valid indexed file.
     Recover {
         /// The damaged recording.
@@ -116,19 +110,6 @@ pub enum Command {
         #[arg(long)]
         force: bool,
     },
-}
-
-/// Output format of `replay`.
-#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
-pub enum ReportFormat {
-    /// The paper's layout as text.
-    Text,
-    /// Markdown tables.
-    Markdown,
-    /// Report JSON v1.
-    Json,
-    /// CSV: the points, then the tables.
-    Csv,
 }
 
 /// The reference ratio of `replay`'s ISO 230-2 figures.
@@ -163,8 +144,8 @@ pub struct ReplayArgs {
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
     /// Output format.
-    #[arg(long, value_enum, default_value = "text")]
-    pub format: ReportFormat,
+    #[arg(long, value_parser = formats::of::<crate::report::Report>(), default_value = "text")]
+    pub format: crate::render::Format,
     /// Write the report here instead of standard output (csv: FILE gets the points,
     /// FILE with `-tables` before the extension the tables, and with `-iso230` the
     /// ISO 230-2 figures when a run has them).
@@ -321,7 +302,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         } => commands::recover_cmd(&input, &output, force),
         Command::Replay(args) => commands::replay_cmd(&args),
         Command::Acquire(args) => commands::acquire_cmd(&args),
-        Command::Report(a) => Ok(crate::nightly::command::run(&a)?.outcome()),
+        Command::Report(a) => Ok(report::run(&a)?.outcome()),
         Command::Serve {
             config,
             bind,
@@ -354,7 +335,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
             Ok(Outcome::Ok)
         }
         Command::Bench(b) => {
-            crate::bench::run(&b)?;
+            bench::run(&b)?;
             Ok(Outcome::Ok)
         }
         Command::Model(args) => {
@@ -362,7 +343,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
             let text_format = match &args.hinge {
                 Some(crate::cli::model::ModelCommand::Hinge(h)) => h.format.unwrap_or(args.format),
                 None => args.format,
-            } == crate::cli::model::ModelFormat::Text;
+            } == crate::render::Format::Text;
             if text_format {
                 crate::outln!("{}", crate::outcome::for_people(&out.text))?;
             } else {

@@ -52,6 +52,7 @@ pub mod nightly;
 pub mod outcome;
 pub mod pipeline;
 pub mod proto;
+pub mod render;
 pub mod report;
 pub mod run;
 pub mod source;

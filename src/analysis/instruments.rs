@@ -1,11 +1,11 @@
 //! The instrument figures of the uncertainty budget: `deploy/instruments.toml`
 //! ([`DEFAULT_INSTRUMENTS_TOML`], embedded), or a file given in its place, layered
 //! over the embedded one (a key the file leaves out keeps the embedded value).
-//! Parsing and validation are pure; [`load`] is this core's only I/O (as
-//! `stage::description::load` is the stage core's), so a caller can name the file.
+//! Parsing and validation are pure: the file is read by the shell
+//! (`run::inputs::instruments`), whose errors name it.
 
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// `deploy/instruments.toml`, embedded: the figures used when no file is given.
 pub const DEFAULT_INSTRUMENTS_TOML: &str = include_str!("../../deploy/instruments.toml");
@@ -181,19 +181,6 @@ pub fn from_toml_str(text: &str) -> Result<Instruments, InstrumentsError> {
     Ok(i)
 }
 
-/// Reads, parses and validates an instruments file; every error names the file.
-pub fn load(path: &Path) -> Result<Instruments, InstrumentsError> {
-    let text =
-        crate::datadir::inputs::read_config(path).map_err(|source| InstrumentsError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-    from_toml_str(&text).map_err(|e| InstrumentsError::InFile {
-        path: path.to_path_buf(),
-        source: Box::new(e),
-    })
-}
-
 /// The embedded figures ([`DEFAULT_INSTRUMENTS_TOML`]).
 pub fn default_instruments() -> Instruments {
     static DEFAULT: std::sync::OnceLock<Instruments> = std::sync::OnceLock::new();
@@ -249,17 +236,5 @@ mod tests {
         assert!(e.to_string().contains("sensitivity"), "{e}");
         let e = from_toml_str("[usb4432]\ngain_accuracy = \"big\"\n").unwrap_err();
         assert!(e.to_string().contains("gain_accuracy"), "{e}");
-    }
-
-    #[test]
-    fn a_file_error_names_the_file() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("inst.toml");
-        std::fs::write(&p, "[usb4432]\noffset_accuracy_v = -1.0\n").unwrap();
-        let msg = load(&p).unwrap_err().to_string();
-        assert!(msg.contains("inst.toml"), "{msg}");
-        let msg = format!("{:#}", anyhow::Error::new(load(&p).unwrap_err()));
-        assert!(msg.contains("usb4432.offset_accuracy_v"), "{msg}");
-        assert!(load(&dir.path().join("none.toml")).is_err());
     }
 }

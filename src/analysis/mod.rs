@@ -16,8 +16,8 @@
 //! - [`resolution`]: small-equal-step runs: detection and the resolution summary.
 //! - [`iso230`]: ISO 230-2 bidirectional accuracy, repeatability and reversal.
 //! - [`uncertainty`]: the GUM budget of the ratio, strokes and workspace, from the
-//!   [`instruments`] figures (`deploy/instruments.toml`, embedded; its loader is this
-//!   core's only file read, as `stage::description::load` is the stage core's).
+//!   [`instruments`] figures (`deploy/instruments.toml`, embedded; a file given in its
+//!   place is read by the shell, `run::inputs::instruments`, and parsed here).
 //! - [`vdi3441`]: the VDI/VDE 3441 figures (Ps, U, Pa, P) of the same groups.
 //! - [`positioning`]: a run's ISO 230-2 and VDI/VDE 3441 figures from its points
 //!   (which runs qualify, the deviations, the reference ratio).

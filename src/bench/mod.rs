@@ -46,79 +46,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-/// `stagecal bench` subcommands.
-#[derive(Debug, clap::Subcommand)]
-pub enum BenchCommand {
-    /// Twin + recorder throughput at 102.4 kS/s x 5 channels.
-    Simulate {
-        /// Simulated seconds.
-        #[arg(long, default_value_t = 60.0)]
-        seconds: f64,
-        /// Where to write the recording (default: a temporary directory).
-        #[arg(long)]
-        dir: Option<PathBuf>,
-    },
-    /// The daemon under load: 4 live sessions at 102.4 kS/s x 5 channels with recording,
-    /// 200 concurrent GETs, SIGTERM, kill -9 and recovery (a child `stagecal serve`).
-    Daemon {
-        /// Live sessions at once.
-        #[arg(long, default_value_t = 4)]
-        sessions: usize,
-        /// Operator hold per point, s (32 points; 1.5 s gives about 62 s sessions).
-        #[arg(long, default_value_t = 1.5)]
-        hold_s: f64,
-        /// Concurrent HTTP connections.
-        #[arg(long, default_value_t = 200)]
-        connections: usize,
-        /// Length of the HTTP load, s.
-        #[arg(long, default_value_t = 30.0)]
-        http_seconds: f64,
-    },
-    /// A long full-rate live session under HTTP polling and SSE viewers that come and
-    /// go: the daemon's RSS slope, CPU, dropped samples and viewer drops.
-    Soak {
-        /// Length of the soak, minutes.
-        #[arg(long, default_value_t = 60.0)]
-        minutes: f64,
-        /// SSE viewers connecting and dropping (the last one reads slowly).
-        #[arg(long, default_value_t = 4)]
-        viewers: usize,
-    },
-    /// Replay throughput against the bare decode loop, peak RSS, and the nightly report on
-    /// one core and on all.
-    Replay {
-        /// Length of the big recording, s (600 = 10 minutes, about 300 M samples).
-        #[arg(long, default_value_t = 600.0)]
-        seconds: f64,
-        /// Length of the small recording for the memory comparison, s.
-        #[arg(long, default_value_t = 10.0)]
-        short_seconds: f64,
-        /// Recordings in the nightly report timed on one core and on all.
-        #[arg(long, default_value_t = 20)]
-        files: usize,
-        /// Length asked of each of those, s (the throughput twin holds each of its
-        /// commands at least 0.5 s, so short ones come out longer).
-        #[arg(long, default_value_t = 15.0)]
-        scaling_seconds: f64,
-        /// Where to write the recordings (default: a temporary directory).
-        #[arg(long)]
-        dir: Option<PathBuf>,
-    },
-    /// How often the ratio's 95 % CI and GUM expanded interval contain the twin's true
-    /// ratio over N seeds, without and with the twin's instrument errors.
-    Coverage {
-        /// Simulated runs (seeds 1..N) per twin set-up.
-        #[arg(long, default_value_t = 200)]
-        runs: u64,
-        /// Twin preset.
-        #[arg(long, default_value = "paper-x", value_parser = ["paper-x", "paper-y"])]
-        preset: String,
-        /// Sample rate, S/s.
-        #[arg(long, default_value_t = 2048.0)]
-        sample_rate: f64,
-    },
-}
-
 /// A throughput-preset configuration lasting `seconds` (to within its last block): the
 /// preset's 32 targets with the hold stretched to fill the time, or, for a time too
 /// short for 32 commands with the shortest hold, the first of them only (the same
@@ -185,7 +112,7 @@ fn generate(
     Ok(r)
 }
 
-/// Runs a bench subcommand.
+/// Whether a bench stops cleanly on a signal.
 ///
 /// Those that write recordings or run a daemon stop cleanly on SIGHUP, SIGINT and
 /// SIGTERM ([`crate::outcome::watch_signals`]): a recording being generated is removed
@@ -194,54 +121,73 @@ fn generate(
 /// look at the signal between them (a step in progress, such as the HTTP load or a
 /// child replay, runs to its end first). `bench coverage` writes nothing and keeps the
 /// default: a signal ends it at once.
-pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
-    if !matches!(cmd, BenchCommand::Coverage { .. }) {
-        crate::outcome::watch_signals();
-    }
-    match cmd {
-        BenchCommand::Simulate { seconds, dir } => {
-            let (dir, _guard) = workdir(dir)?;
-            let path = dir.join("bench-simulate.mcap");
-            let r = generate(&path, *seconds, 1)?;
-            crate::outln!(
-                "bench simulate: preset throughput (102.4 kS/s x 5 channels), {:.1} s simulated",
-                r.sim_seconds
-            )?;
-            crate::outln!(
-                "  {} samples in {:.2} s wall: {:.2} M samples/s ({:.1}x real time)",
-                r.samples,
-                r.wall_seconds,
-                r.samples as f64 / r.wall_seconds / 1e6,
-                r.sim_seconds / r.wall_seconds
-            )?;
-            crate::outln!(
-                "  {} bytes on disk: {:.3} bytes/sample (raw counts, zstd)",
-                r.bytes,
-                r.bytes as f64 / r.samples as f64
-            )?;
-            crate::outln!("  cores: the twin on one thread, the recorder and zstd on the others ({} available)", cores())?;
-            Ok(())
-        }
-        BenchCommand::Replay {
-            seconds,
-            short_seconds,
-            files,
-            scaling_seconds,
-            dir,
-        } => bench_replay(*seconds, *short_seconds, *files, *scaling_seconds, dir),
-        BenchCommand::Daemon {
-            sessions,
-            hold_s,
-            connections,
-            http_seconds,
-        } => bench_daemon(*sessions, *hold_s, *connections, *http_seconds),
-        BenchCommand::Soak { minutes, viewers } => soak::run(*minutes, *viewers),
-        BenchCommand::Coverage {
-            runs,
-            preset,
-            sample_rate,
-        } => coverage::run(*runs, preset, *sample_rate),
-    }
+fn stop_cleanly_on_signals() {
+    crate::outcome::watch_signals();
+}
+
+/// `stagecal bench simulate`: twin + recorder throughput for `seconds` of the
+/// `throughput` preset, written under `dir` (default: a temporary directory).
+pub fn simulate(seconds: f64, dir: &Option<PathBuf>) -> anyhow::Result<()> {
+    stop_cleanly_on_signals();
+    let (dir, _guard) = workdir(dir)?;
+    let path = dir.join("bench-simulate.mcap");
+    let r = generate(&path, seconds, 1)?;
+    crate::outln!(
+        "bench simulate: preset throughput (102.4 kS/s x 5 channels), {:.1} s simulated",
+        r.sim_seconds
+    )?;
+    crate::outln!(
+        "  {} samples in {:.2} s wall: {:.2} M samples/s ({:.1}x real time)",
+        r.samples,
+        r.wall_seconds,
+        r.samples as f64 / r.wall_seconds / 1e6,
+        r.sim_seconds / r.wall_seconds
+    )?;
+    crate::outln!(
+        "  {} bytes on disk: {:.3} bytes/sample (raw counts, zstd)",
+        r.bytes,
+        r.bytes as f64 / r.samples as f64
+    )?;
+    crate::outln!(
+        "  cores: the twin on one thread, the recorder and zstd on the others ({} available)",
+        cores()
+    )?;
+    Ok(())
+}
+
+/// `stagecal bench replay`: replay against the floor, peak RSS, the nightly report on
+/// one core and on all.
+pub fn replay(
+    seconds: f64,
+    short_seconds: f64,
+    files: usize,
+    scaling_seconds: f64,
+    dir: &Option<PathBuf>,
+) -> anyhow::Result<()> {
+    stop_cleanly_on_signals();
+    bench_replay(seconds, short_seconds, files, scaling_seconds, dir)
+}
+
+/// `stagecal bench daemon`: live sessions and HTTP load on a child daemon.
+pub fn daemon(
+    sessions: usize,
+    hold_s: f64,
+    connections: usize,
+    http_seconds: f64,
+) -> anyhow::Result<()> {
+    stop_cleanly_on_signals();
+    bench_daemon(sessions, hold_s, connections, http_seconds)
+}
+
+/// `stagecal bench soak`: a long full-rate session under pollers and viewers.
+pub fn soak(minutes: f64, viewers: usize) -> anyhow::Result<()> {
+    stop_cleanly_on_signals();
+    soak::run(minutes, viewers)
+}
+
+/// `stagecal bench coverage`: the intervals' coverage of the twin's true ratio.
+pub fn coverage(runs: u64, preset: &str, sample_rate: f64) -> anyhow::Result<()> {
+    coverage::run(runs, preset, sample_rate)
 }
 
 fn cores() -> usize {

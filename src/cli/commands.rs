@@ -2,12 +2,13 @@
 //! `acquire`, `recover`. Each returns an [`Outcome`] (or an error `main` maps to exit
 //! 2 or 1); the clap definitions and the dispatch are in the parent module.
 
-use super::{AcquireArgs, InfoFormat, ReplayArgs, ReportFormat, SimulateArgs};
+use super::{AcquireArgs, ReplayArgs, SimulateArgs};
 use crate::clock::now_ns;
 use crate::datadir::outputs::Plan;
 use crate::format::{self, info, RecorderConfig};
 use crate::outcome::{Outcome, Unusable};
 use crate::pipeline::simulate::simulate_to;
+use crate::render::{Format, Render};
 use crate::source::sim::{SimConfig, Simulation};
 use anyhow::Context;
 use std::path::{Path, PathBuf};
@@ -172,10 +173,8 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     );
     if let Some(out) = &args.out {
         plan.output("--out", out);
-        if args.format == ReportFormat::Csv {
-            let (tables, iso) = csv_siblings(out);
-            plan.output("--out (its tables)", &tables);
-            plan.output("--out (its ISO 230-2 figures)", &iso);
+        for &part in crate::report::Report::parts(args.format) {
+            plan.output(&format!("--out ({})", part.what()), &sibling(out, part));
         }
     }
     if let Some(c) = &args.compensation {
@@ -232,7 +231,7 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     let mut warnings = twice;
     warnings.extend(bad.iter().map(|e| format!("not used: {e}")));
     bar.finish_and_clear();
-    let mut report = crate::report::Report::assemble(runs, warnings, finishing.allow_partial);
+    let mut report = crate::run::assemble(runs, warnings, finishing.allow_partial);
     // Every warning on stderr (exit 3 says they are there), each run's named by its
     // recording, wherever the report goes: a text report on a terminal starts with
     // them too, but a script that keeps stderr must find them there.
@@ -254,42 +253,25 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
         })?;
         write_out("--compensation", path, &table)?;
     }
-    let (main, extra) = match args.format {
-        ReportFormat::Text => {
-            let detail = match args.budget {
-                crate::cli::BudgetDetail::Summary => crate::report::budget::Detail::Summary,
-                crate::cli::BudgetDetail::Full => crate::report::budget::Detail::Full,
-            };
-            (
-                crate::outcome::for_people(&crate::report::text::render_with(&report, detail)),
-                None,
-            )
-        }
-        ReportFormat::Markdown => (crate::report::markdown::render(&report), None),
-        ReportFormat::Json => (serde_json::to_string_pretty(&report)? + "\n", None),
-        ReportFormat::Csv => (
-            crate::report::csv::points(&report),
-            Some(crate::report::csv::tables(&report)),
-        ),
+    let detail = match args.budget {
+        crate::cli::BudgetDetail::Summary => crate::render::Detail::Summary,
+        crate::cli::BudgetDetail::Full => crate::render::Detail::Full,
     };
+    let mut doc = report.render(args.format, &crate::render::Options { detail })?;
+    if args.format == Format::Text {
+        doc.main = crate::outcome::for_people(&doc.main);
+    }
     match &args.out {
         Some(path) => {
-            write_out("--out", path, &main)?;
-            if let Some(t) = extra {
-                let (tpath, ipath) = csv_siblings(path);
-                write_out("--out", &tpath, &t)?;
-                if let Some(iso) = crate::report::csv::iso230(&report) {
-                    write_out("--out", &ipath, &iso)?;
-                }
+            write_out("--out", path, &doc.main)?;
+            for (part, text) in &doc.parts {
+                write_out("--out", &sibling(path, *part), text)?;
             }
         }
         None => {
-            crate::out!("{main}")?;
-            if let Some(t) = extra {
-                crate::out!("\n{t}")?;
-                if let Some(iso) = crate::report::csv::iso230(&report) {
-                    crate::out!("\n{iso}")?;
-                }
+            crate::out!("{}", doc.main)?;
+            for (_, text) in &doc.parts {
+                crate::out!("\n{text}")?;
             }
         }
     }
@@ -401,7 +383,7 @@ pub(super) fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {
     Ok(Outcome::Ok)
 }
 
-pub(super) fn info_cmd(files: &[PathBuf], format: InfoFormat) -> anyhow::Result<Outcome> {
+pub(super) fn info_cmd(files: &[PathBuf], format: Format) -> anyhow::Result<Outcome> {
     let (files, twice) = distinct(files);
     let mut outcome = Outcome::Ok;
     let mut all = Vec::new();
@@ -422,18 +404,19 @@ pub(super) fn info_cmd(files: &[PathBuf], format: InfoFormat) -> anyhow::Result<
         if !i.complete {
             outcome = Outcome::Warnings;
         }
-        match format {
-            InfoFormat::Text => {
-                crate::out!("{}", crate::outcome::for_people(&i.to_text()))?;
-                if files.len() > 1 {
-                    crate::outln!()?;
-                }
-            }
-            InfoFormat::Json => all.push(i),
+        // The text of each file as it is read; the JSON of all of them, one array.
+        if format == Format::Json {
+            all.push(i);
+            continue;
+        }
+        let text = i.render(format, &crate::render::Options::default())?.main;
+        crate::out!("{}", crate::outcome::for_people(&text))?;
+        if files.len() > 1 {
+            crate::outln!()?;
         }
     }
-    if format == InfoFormat::Json && bad.len() < files.len() {
-        crate::outln!("{}", serde_json::to_string_pretty(&all)?)?;
+    if format == Format::Json && bad.len() < files.len() {
+        crate::out!("{}", crate::render::json(&all)?)?;
     }
     if bad.len() == files.len() {
         for e in &bad {
@@ -479,9 +462,9 @@ fn distinct(files: &[PathBuf]) -> (Vec<PathBuf>, Vec<String>) {
     (out, warnings)
 }
 
-/// The two files `--format csv --out NAME.csv` writes beside it: `NAME-tables.csv` and
+/// The file a part of a document goes to beside `--out NAME.csv`: `NAME-tables.csv`,
 /// `NAME-iso230.csv`.
-fn csv_siblings(path: &Path) -> (PathBuf, PathBuf) {
+fn sibling(path: &Path, part: crate::render::Part) -> PathBuf {
     let stem = path
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
@@ -490,10 +473,7 @@ fn csv_siblings(path: &Path) -> (PathBuf, PathBuf) {
         .extension()
         .map(|e| format!(".{}", e.to_string_lossy()))
         .unwrap_or_default();
-    (
-        path.with_file_name(format!("{stem}-tables{ext}")),
-        path.with_file_name(format!("{stem}-iso230{ext}")),
-    )
+    path.with_file_name(format!("{stem}{}{ext}", part.suffix()))
 }
 
 /// The optional inputs of a command, each under its flag.

@@ -2,9 +2,9 @@
 //! loads the stage description (the one I/O call) and returns the text or JSON to
 //! print. The model and its rendering are `stage::command`'s.
 
+use crate::render::{Format, Options, Render};
 use crate::stage::command::{
-    hinge_report, model_report, num, render_hinge_text, render_model_text, stress_warning,
-    DEFAULT_SOURCE,
+    hinge_report, model_report, num, stress_warning, HingeReport, ModelReport, DEFAULT_SOURCE,
 };
 use crate::stage::description;
 use crate::stage::hinge::{Hinge, HingeError};
@@ -19,8 +19,8 @@ pub struct ModelArgs {
     #[arg(long)]
     pub stage: Option<PathBuf>,
     /// Output format.
-    #[arg(long, value_enum, default_value = "text")]
-    pub format: ModelFormat,
+    #[arg(long, value_parser = super::formats::of::<ModelReport>(), default_value = "text")]
+    pub format: Format,
     /// Optional subcommand (`hinge`).
     #[command(subcommand)]
     pub hinge: Option<ModelCommand>,
@@ -31,15 +31,6 @@ pub const MODEL_STATUS: &str = "A failed check (the stress check's FAIL) is a re
 error: the whole model is printed, the output explains the failure, a warning on stderr \
 names it and the exit status is 3 (0 when every check passes; 2 for a stage file or flag \
 value that cannot be used).";
-
-/// Output format of `stagecal model`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ModelFormat {
-    /// Human-readable text.
-    Text,
-    /// Pretty-printed JSON (snake_case keys with units in their names).
-    Json,
-}
 
 /// Subcommands of `stagecal model`.
 #[derive(Debug, Clone, clap::Subcommand)]
@@ -69,8 +60,8 @@ pub struct HingeArgs {
     #[arg(long, allow_negative_numbers = true)]
     pub e_gpa: Option<f64>,
     /// Output format (default: that of `stagecal model --format`).
-    #[arg(long, value_enum)]
-    pub format: Option<ModelFormat>,
+    #[arg(long, value_parser = super::formats::of::<HingeReport>())]
+    pub format: Option<Format>,
 }
 
 /// What `stagecal model` prints: the text or JSON for stdout and the warnings for
@@ -93,7 +84,7 @@ pub fn run(args: &ModelArgs) -> anyhow::Result<String> {
 pub fn run_checked(args: &ModelArgs) -> anyhow::Result<ModelOutput> {
     let (stage, source) = match &args.stage {
         // The error names the file.
-        Some(path) => (description::load(path)?, path.display().to_string()),
+        Some(path) => (crate::run::inputs::stage(path)?, path.display().to_string()),
         None => (
             description::default_stage().context("embedded default stage description")?,
             DEFAULT_SOURCE.to_string(),
@@ -102,10 +93,9 @@ pub fn run_checked(args: &ModelArgs) -> anyhow::Result<ModelOutput> {
     match &args.hinge {
         Some(ModelCommand::Hinge(h)) => {
             let report = hinge_report(&flag_hinge(h, &stage.hinge)?);
-            let text = match h.format.unwrap_or(args.format) {
-                ModelFormat::Text => render_hinge_text(&report),
-                ModelFormat::Json => serde_json::to_string_pretty(&report)?,
-            };
+            let text = report
+                .render(h.format.unwrap_or(args.format), &Options::default())?
+                .main;
             Ok(ModelOutput {
                 text,
                 warnings: Vec::new(),
@@ -113,10 +103,7 @@ pub fn run_checked(args: &ModelArgs) -> anyhow::Result<ModelOutput> {
         }
         None => {
             let report = model_report(&stage, &source).context("stage model")?;
-            let text = match args.format {
-                ModelFormat::Text => render_model_text(&report),
-                ModelFormat::Json => serde_json::to_string_pretty(&report)?,
-            };
+            let text = report.render(args.format, &Options::default())?.main;
             Ok(ModelOutput {
                 text,
                 warnings: stress_warning(&report).into_iter().collect(),

@@ -7,6 +7,7 @@ use super::summary::NoSummary;
 use super::writer::RecordingWriter;
 use super::FormatError;
 use crate::model::{fmt_time_ns, Frame};
+use crate::render::{Document, Format, Options, RenderError};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -202,6 +203,26 @@ pub fn info(path: &Path) -> Result<Info, FormatError> {
         layout,
         malformed,
     })
+}
+
+impl crate::render::Render for Info {
+    const FORMATS: &'static [Format] = &[Format::Text, Format::Json];
+
+    fn about(format: Format) -> &'static str {
+        match format {
+            Format::Text => "Human-readable.",
+            Format::Json => "JSON.",
+            Format::Markdown | Format::Csv | Format::Html => format.about(),
+        }
+    }
+
+    fn render(&self, format: Format, _: &Options) -> Result<Document, RenderError> {
+        match format {
+            Format::Text => Ok(Document::one(self.to_text())),
+            Format::Json => Ok(Document::one(crate::render::json(self)?)),
+            Format::Markdown | Format::Csv | Format::Html => Err(RenderError::NoSuchForm(format)),
+        }
+    }
 }
 
 impl Info {

@@ -14,11 +14,12 @@ use super::data::{
     Nightly, NightlyReport, PeriodInfo, RunSource, Trends, GROUPED_BY, LIMITS_RULE, NIGHTLY_FORMAT,
     SELECTED_BY,
 };
-use super::period::{parse_date, parse_span, Period, Span};
+use super::period::Period;
 use super::trend::{build_series, out_of_control};
 use super::{ns_of, NightlyError};
 use crate::align::CaptureConfig;
 use crate::model::Axis;
+use crate::render::{Document, Format, Options, Render, RenderError};
 use crate::report::Report;
 use crate::run::{Finishing, FinishingError};
 use crate::store::Store;
@@ -28,10 +29,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// A file of the report.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, clap::ValueEnum, Serialize)]
+/// A file of the night's report, each one document in one [`Format`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
 #[serde(rename_all = "lowercase")]
-pub enum OutputFormat {
+pub enum NightlyFile {
     /// `index.html`: the page.
     Html,
     /// `report.md`.
@@ -44,42 +45,94 @@ pub enum OutputFormat {
     Compensation,
 }
 
-impl OutputFormat {
-    /// Every format.
-    pub const ALL: [OutputFormat; 5] = [
-        OutputFormat::Html,
-        OutputFormat::Md,
-        OutputFormat::Json,
-        OutputFormat::Csv,
-        OutputFormat::Compensation,
+impl NightlyFile {
+    /// Every file.
+    pub const ALL: [NightlyFile; 5] = [
+        NightlyFile::Html,
+        NightlyFile::Md,
+        NightlyFile::Json,
+        NightlyFile::Csv,
+        NightlyFile::Compensation,
     ];
+
+    /// Its name in `stagecal report --format`.
+    pub fn name(self) -> &'static str {
+        match self {
+            NightlyFile::Html => "html",
+            NightlyFile::Md => "md",
+            NightlyFile::Json => "json",
+            NightlyFile::Csv => "csv",
+            NightlyFile::Compensation => "compensation",
+        }
+    }
+
+    /// Other names accepted for it: the format's own name (`markdown`, as `replay
+    /// --format` spells it).
+    pub fn aliases(self) -> &'static [&'static str] {
+        match self {
+            NightlyFile::Md => &["markdown"],
+            NightlyFile::Html
+            | NightlyFile::Json
+            | NightlyFile::Csv
+            | NightlyFile::Compensation => &[],
+        }
+    }
+
+    /// The file named `name` or one of its aliases.
+    pub fn from_name(name: &str) -> Option<NightlyFile> {
+        NightlyFile::ALL
+            .into_iter()
+            .find(|f| f.name() == name || f.aliases().contains(&name))
+    }
+
+    /// What the file holds, for `--help`.
+    pub fn about(self) -> &'static str {
+        match self {
+            NightlyFile::Html => "index.html: the page",
+            NightlyFile::Md => "report.md",
+            NightlyFile::Json => "report.json: report v1 plus `nightly`",
+            NightlyFile::Csv => "points.csv: the points of every run",
+            NightlyFile::Compensation => {
+                "compensation.csv: the compensation table of the latest complete run of each axis"
+            }
+        }
+    }
+
+    /// Its format.
+    pub fn format(self) -> Format {
+        match self {
+            NightlyFile::Html => Format::Html,
+            NightlyFile::Md => Format::Markdown,
+            NightlyFile::Json => Format::Json,
+            NightlyFile::Csv | NightlyFile::Compensation => Format::Csv,
+        }
+    }
 
     /// The file it is written to.
     pub fn file_name(self) -> &'static str {
         match self {
-            OutputFormat::Html => "index.html",
-            OutputFormat::Md => "report.md",
-            OutputFormat::Json => "report.json",
-            OutputFormat::Csv => "points.csv",
-            OutputFormat::Compensation => "compensation.csv",
+            NightlyFile::Html => "index.html",
+            NightlyFile::Md => "report.md",
+            NightlyFile::Json => "report.json",
+            NightlyFile::Csv => "points.csv",
+            NightlyFile::Compensation => "compensation.csv",
         }
     }
 
     /// Its media type (for the daemon's `GET /api/v1/reports/{date}/{file}`).
     pub fn content_type(self) -> &'static str {
-        match self {
-            OutputFormat::Html => "text/html; charset=utf-8",
-            OutputFormat::Md => "text/markdown; charset=utf-8",
-            OutputFormat::Json => "application/json",
-            OutputFormat::Csv | OutputFormat::Compensation => "text/csv; charset=utf-8",
-        }
+        self.format().content_type()
     }
 
-    /// The format written to `name`, if any.
-    pub fn from_file_name(name: &str) -> Option<OutputFormat> {
-        OutputFormat::ALL
-            .into_iter()
-            .find(|f| f.file_name() == name)
+    /// The file written to `name`, if any.
+    pub fn from_file_name(name: &str) -> Option<NightlyFile> {
+        NightlyFile::ALL.into_iter().find(|f| f.file_name() == name)
+    }
+}
+
+impl std::fmt::Display for NightlyFile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -88,53 +141,6 @@ pub const DEFAULT_NIGHTS: u32 = 30;
 
 /// Most nights `--nights` accepts (ten years).
 pub const MAX_NIGHTS: u32 = 3660;
-
-/// `stagecal report`.
-///
-/// A recording belongs to the period by its file modification time (when it was last
-/// written: for a live session, its end), so a fresh clone's shipped recordings fall
-/// in `--since 24h`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct ReportArgs {
-    /// The local calendar day to report, YYYY-MM-DD (recordings modified on that day).
-    #[arg(long, value_parser = parse_date, conflicts_with = "since")]
-    pub date: Option<NaiveDate>,
-    /// Report the recordings modified in this span ending now: 24h, 12h, 7d (the default
-    /// when --date is not given is 24h).
-    #[arg(long, value_parser = parse_span)]
-    pub since: Option<Span>,
-    /// The recordings directory (every *.mcap in it is considered).
-    #[arg(long, default_value = "recordings")]
-    pub recordings: PathBuf,
-    /// The data directory (the results store, which caches the analyses and holds the
-    /// history of the trends).
-    #[arg(long, default_value = "var")]
-    pub data: PathBuf,
-    /// Where to write the report: OUT/YYYY-MM-DD/ (the period's last local day).
-    #[arg(long, default_value = "reports")]
-    pub out: PathBuf,
-    /// Files to write, comma-separated: html (index.html), md (report.md), json
-    /// (report.json), csv (points.csv), compensation (compensation.csv).
-    #[arg(long, value_enum, value_delimiter = ',', default_values_t = OutputFormat::ALL.to_vec())]
-    pub format: Vec<OutputFormat>,
-    /// Nights of the trends (control charts), ending with the report's date.
-    #[arg(long, default_value_t = DEFAULT_NIGHTS, value_parser = clap::value_parser!(u32).range(1..=MAX_NIGHTS as i64))]
-    pub nights: u32,
-    /// Stage description for Table 3 (default: the embedded deploy/stage.toml).
-    #[arg(long)]
-    pub stage: Option<PathBuf>,
-    /// Instrument figures for the uncertainty budgets (default: the embedded
-    /// deploy/instruments.toml; a key the file leaves out keeps its embedded value).
-    /// Every run of the period is budgeted with them, stored runs included.
-    #[arg(long)]
-    pub instruments: Option<PathBuf>,
-    /// Let partial runs (truncated, stopped, recovered, with dropped points) feed the
-    /// workspace, Table 3's measured rows and the trends; they are marked wherever
-    /// used. Without it they keep their own tables and are left out, and the report
-    /// says which and why.
-    #[arg(long)]
-    pub allow_partial: bool,
-}
 
 /// What [`generate`] needs.
 #[derive(Debug, Clone)]
@@ -148,7 +154,7 @@ pub struct NightlyOptions {
     /// The reports directory (the report goes to `out_dir/YYYY-MM-DD/`).
     pub out_dir: PathBuf,
     /// The files to write.
-    pub formats: Vec<OutputFormat>,
+    pub formats: Vec<NightlyFile>,
     /// Nights of the trends.
     pub nights: u32,
     /// Stage description for Table 3 (`None`: the embedded default).
@@ -176,37 +182,12 @@ impl NightlyOptions {
             recordings_dir: recordings_dir.into(),
             data_dir: data_dir.into(),
             out_dir: out_dir.into(),
-            formats: OutputFormat::ALL.to_vec(),
+            formats: NightlyFile::ALL.to_vec(),
             nights: DEFAULT_NIGHTS,
             stage: None,
             instruments: None,
             capture: CaptureConfig::default(),
             allow_partial: false,
-        }
-    }
-
-    /// The options of the command line at `now`.
-    pub fn from_args(args: &ReportArgs, now: &DateTime<Local>) -> NightlyOptions {
-        let period = match (&args.date, &args.since) {
-            (Some(d), _) => Period::day(&Local, *d),
-            (None, Some(span)) => Period::since(now, span),
-            (None, None) => Period::since(now, &Span::day()),
-        };
-        let mut formats = args.format.clone();
-        formats.sort();
-        formats.dedup();
-        NightlyOptions {
-            formats,
-            nights: args.nights.clamp(1, MAX_NIGHTS),
-            stage: args.stage.clone(),
-            instruments: args.instruments.clone(),
-            allow_partial: args.allow_partial,
-            ..NightlyOptions::new(
-                period,
-                args.recordings.clone(),
-                args.data.clone(),
-                args.out.clone(),
-            )
         }
     }
 }
@@ -445,23 +426,46 @@ pub fn build(
     Ok(NightlyReport { report, nightly })
 }
 
-/// The text of one file of the report.
-pub fn render(r: &NightlyReport, format: OutputFormat, period_text: &str) -> String {
-    match format {
-        OutputFormat::Html => super::page::render(r, period_text),
-        OutputFormat::Md => super::markdown::render(r, period_text),
-        // Serializing fails only for maps with non-string keys, which the report has
-        // none of (its maps are keyed by roles, unit variants).
-        OutputFormat::Json => {
-            serde_json::to_string_pretty(r).unwrap_or_else(|e| {
-                format!("{{\"error\": \"the report cannot be serialized: {e}\"}}")
-            }) + "\n"
-        }
-        OutputFormat::Csv => crate::report::csv::points(&r.report),
-        OutputFormat::Compensation => {
-            crate::report::compensation::nightly_csv(&r.report, &r.nightly.generated_at)
-        }
+/// The night's report with the period as people read it: the document of the page,
+/// `report.md`, `report.json` and `points.csv`.
+pub struct Night<'a> {
+    /// The report.
+    pub report: &'a NightlyReport,
+    /// The period, for people.
+    pub period_text: &'a str,
+}
+
+impl Render for Night<'_> {
+    const FORMATS: &'static [Format] = &[Format::Html, Format::Markdown, Format::Json, Format::Csv];
+
+    fn render(&self, format: Format, _: &Options) -> Result<Document, RenderError> {
+        Ok(Document::one(match format {
+            Format::Html => super::page::render(self.report, self.period_text),
+            Format::Markdown => super::markdown::render(self.report, self.period_text),
+            Format::Json => crate::render::json(self.report)?,
+            Format::Csv => crate::report::csv::points(&self.report.report),
+            Format::Text => return Err(RenderError::NoSuchForm(format)),
+        }))
     }
+}
+
+/// The text of one file of the report.
+pub fn render(r: &NightlyReport, file: NightlyFile, period_text: &str) -> String {
+    let doc = match file {
+        NightlyFile::Compensation => Ok(Document::one(crate::report::compensation::nightly_csv(
+            &r.report,
+            &r.nightly.generated_at,
+        ))),
+        f => Night {
+            report: r,
+            period_text,
+        }
+        .render(f.format(), &Options::default()),
+    };
+    // The JSON fails only for maps with non-string keys, which the report has none of
+    // (its maps are keyed by roles, unit variants); the file then says so.
+    doc.map(|d| d.main)
+        .unwrap_or_else(|e| serde_json::json!({ "error": e.to_string() }).to_string() + "\n")
 }
 
 /// Writes `text` to `path` through a temporary file in the same directory, so a
@@ -482,7 +486,7 @@ fn write_atomic(path: &Path, text: &str) -> Result<(), NightlyError> {
 /// A night's directory and its files are the report's own: a symbolic link there (the
 /// directory, or one of its files) would carry the report's writes elsewhere (for the
 /// daemon, outside its `[nightly] out_dir`), so it is refused, naming it.
-fn own_night(dir: &Path, formats: &[OutputFormat]) -> Result<(), NightlyError> {
+fn own_night(dir: &Path, formats: &[NightlyFile]) -> Result<(), NightlyError> {
     let linked = |p: &Path| std::fs::symlink_metadata(p).is_ok_and(|m| m.file_type().is_symlink());
     let refuse = |path: PathBuf| {
         NightlyError::Write {
@@ -617,103 +621,20 @@ pub fn generate(
     })
 }
 
-/// `stagecal report`: makes the report and prints what it did. Map the result with
-/// [`NightlySummary::outcome`].
-pub fn run(args: &ReportArgs) -> anyhow::Result<NightlySummary> {
-    // SIGHUP, SIGINT and SIGTERM stop the replays at their next step, and the report
-    // is not written (`generate`).
-    crate::outcome::watch_signals();
-    let now = Local::now();
-    // A day after today has nothing to report yet, as the daemon answers (422).
-    if let Some(d) = args.date.filter(|d| *d > now.date_naive()) {
-        return Err(crate::outcome::Unusable::new(
-            format!("--date {d}"),
-            std::io::Error::other(format!(
-                "is after today ({}): nothing to report yet",
-                now.date_naive()
-            )),
-        )
-        .into());
-    }
-    let opts = NightlyOptions::from_args(args, &now);
-    // A recordings directory that cannot be read is an unusable input (exit 2), not an
-    // empty period: nothing is written. (The daemon's scheduled report, which has no
-    // one to tell, writes a page naming the problem instead.)
-    if let Err(e) = std::fs::read_dir(&opts.recordings_dir) {
-        return Err(crate::outcome::Unusable::new(
-            format!("--recordings {}", opts.recordings_dir.display()),
-            e,
-        )
-        .into());
-    }
-    // A bad instruments file is refused before the data directory is touched (`build`
-    // reads it again: the daemon's reports come that way).
-    if let Some(p) = &opts.instruments {
-        crate::analysis::instruments::load(p)
-            .map_err(|source| NightlyError::Instruments { source })?;
-    }
-    // The store has one owner: refused while a daemon (or another report) holds it.
-    let _owner = crate::datadir::DirLock::acquire_if_writable(&opts.data_dir, "stagecal report")?;
-    let summary = generate(&opts, None, &now)?;
-    crate::out!("{}", summary.to_text())?;
-    Ok(summary)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::Parser;
-
-    #[derive(Debug, Parser)]
-    struct Cli {
-        #[command(flatten)]
-        args: ReportArgs,
-    }
-
-    fn parse(a: &[&str]) -> Result<ReportArgs, clap::Error> {
-        Cli::try_parse_from(std::iter::once("report").chain(a.iter().copied())).map(|c| c.args)
-    }
-
-    #[test]
-    fn flags_and_their_defaults() {
-        let a = parse(&[]).unwrap();
-        assert_eq!(a.format, OutputFormat::ALL.to_vec());
-        assert_eq!(a.nights, 30);
-        assert_eq!(a.recordings, PathBuf::from("recordings"));
-        assert_eq!(a.data, PathBuf::from("var"));
-        assert_eq!(a.out, PathBuf::from("reports"));
-        let now = Local::now();
-        let o = NightlyOptions::from_args(&a, &now);
-        assert_eq!(o.period.kind, super::super::period::PeriodKind::Since);
-        assert_eq!(o.period.end, now);
-        assert_eq!(o.period.spec, "24h");
-
-        let a = parse(&[
-            "--date",
-            "2026-12-13",
-            "--format",
-            "md,json",
-            "--nights",
-            "7",
-        ])
-        .unwrap();
-        assert_eq!(a.format, vec![OutputFormat::Md, OutputFormat::Json]);
-        let o = NightlyOptions::from_args(&a, &now);
-        assert_eq!(o.period.date.to_string(), "2026-12-13");
-        assert_eq!(o.nights, 7);
-
-        assert!(parse(&["--date", "2026-12-13", "--since", "24h"]).is_err());
-        assert!(parse(&["--since", "24x"]).is_err());
-        assert!(parse(&["--nights", "0"]).is_err());
-        assert!(parse(&["--format", "pdf"]).is_err());
-        assert!(parse(&["--date", "13/12/2026"]).is_err());
-    }
 
     #[test]
     fn file_names_round_trip() {
-        for f in OutputFormat::ALL {
-            assert_eq!(OutputFormat::from_file_name(f.file_name()), Some(f));
+        for f in NightlyFile::ALL {
+            assert_eq!(NightlyFile::from_file_name(f.file_name()), Some(f));
+            assert_eq!(NightlyFile::from_name(f.name()), Some(f));
+            for a in f.aliases() {
+                assert_eq!(NightlyFile::from_name(a), Some(f));
+            }
         }
-        assert_eq!(OutputFormat::from_file_name("../etc/passwd"), None);
+        assert_eq!(NightlyFile::from_file_name("../etc/passwd"), None);
+        assert_eq!(NightlyFile::from_name("pdf"), None);
     }
 }

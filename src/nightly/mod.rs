@@ -46,7 +46,7 @@ pub mod plot;
 pub mod scheduler;
 pub mod trend;
 
-pub use command::{generate, NightlyOptions, NightlySummary, OutputFormat, ReportArgs};
+pub use command::{generate, NightlyFile, NightlyOptions, NightlySummary};
 pub use period::Period;
 pub use scheduler::{list_reports, next_run, run_scheduler, NightlyConfig, Reports};
 

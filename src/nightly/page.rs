@@ -27,7 +27,7 @@ const CSS: &str = include_str!("page.css");
 /// without its heading (the page's `<summary>` says it) nor its uncertainty budgets
 /// (the appendix has them: [`budget_markdown`]).
 fn run_markdown(run: &RunReport) -> String {
-    let single = Report::new(vec![run.clone()], Vec::new());
+    let single = crate::run::assemble(vec![run.clone()], Vec::new(), false);
     let md = crate::report::markdown::render(&single);
     let start = md.find("\n## ").map_or(0, |i| i + 1);
     let end = md.find("**Workspace**").unwrap_or(md.len()).max(start);

@@ -326,7 +326,11 @@ impl Run<'_> {
     }
 
     fn report(&self) -> Option<Report> {
-        Some(Report::new(vec![self.core.report()?], Vec::new()))
+        Some(crate::run::assemble(
+            vec![self.core.report()?],
+            Vec::new(),
+            false,
+        ))
     }
 
     fn outputs(&mut self, fed: Vec<Fed>, now: u64) -> anyhow::Result<()> {
@@ -650,7 +654,7 @@ fn run(
     run.core.set_in_progress(false);
     let report = run
         .report()
-        .unwrap_or_else(|| Report::new(Vec::new(), Vec::new()));
+        .unwrap_or_else(|| crate::run::assemble(Vec::new(), Vec::new(), false));
     if let Some(r) = run.recorder.take() {
         let summary = r.finish()?;
         shared.update(|s| {

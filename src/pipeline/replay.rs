@@ -227,5 +227,5 @@ pub fn replay(
             return Err(e);
         }
     }
-    Ok(Report::new(runs, warnings))
+    Ok(crate::run::assemble(runs, warnings, false))
 }

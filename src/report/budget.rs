@@ -1,29 +1,9 @@
-//! The uncertainty budgets of a report rendered as text and Markdown, and the
-//! workspace's budget ([`workspace_uncertainty`]: picked from the budgets of the two
-//! runs whose strokes the workspace took). A run's budget is `run::budget`'s, the
-//! arithmetic `analysis::uncertainty`'s.
+//! The uncertainty budgets of a report rendered as text and Markdown. A run's budget
+//! and the workspace's are `run::budget`'s, the arithmetic `analysis::uncertainty`'s.
 
 use super::{Report, RunReport};
 use crate::analysis::uncertainty::{self, Budget, Kind, RunUncertainty};
 use std::fmt::Write;
-
-/// The workspace area's budget: from the output-stroke budgets of the usable x and y
-/// runs whose strokes the workspace took.
-pub fn workspace_uncertainty(report: &Report) -> Option<Budget> {
-    let w = report.workspace_um?;
-    let pick = |axis: crate::model::Axis, stroke: f64| {
-        report
-            .usable_runs()
-            .filter(|r| r.axis == axis && r.stats.stroke_um.output == Some(stroke))
-            .find_map(|r| {
-                let b = r.uncertainty.as_ref()?.stroke_um.output.as_ref()?;
-                Some((r.recording.as_str(), b))
-            })
-    };
-    let x = pick(crate::model::Axis::X, w.x)?;
-    let y = pick(crate::model::Axis::Y, w.y)?;
-    uncertainty::workspace_budget(x, y)
-}
 
 /// Effective degrees of freedom as a person reads them: `inf` for none (only type B
 /// terms with infinite degrees), `>1e6` beyond a million (k is 1.960 to four digits from
@@ -178,14 +158,7 @@ fn named(u: &RunUncertainty) -> Vec<(&'static str, &Budget)> {
 
 /// How much of a budget the text report shows: its result line (u_c, ν_eff, k, U),
 /// or every row too (`replay --budget full`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub enum Detail {
-    /// The result line of each budget.
-    #[default]
-    Summary,
-    /// The result line and every row.
-    Full,
-}
+pub use crate::render::Detail;
 
 /// A run's budgets as text (after its strokes line).
 pub fn text(s: &mut String, run: &RunReport, detail: Detail) {

@@ -6,7 +6,7 @@
 
 use crate::align::Captured;
 use crate::analysis::instruments::{default_instruments, Instruments};
-use crate::analysis::uncertainty::{self, RunInputs, RunUncertainty, SensorSpan};
+use crate::analysis::uncertainty::{self, Budget, RunInputs, RunUncertainty, SensorSpan};
 use crate::analysis::RunStats;
 use crate::model::{Point, Role, Session};
 use crate::report::Report;
@@ -79,5 +79,23 @@ pub fn rebudget(report: &mut Report, instruments: &Instruments, source: &str) {
         let again = uncertainty::run_uncertainty(&inputs, &run.stats, instruments, source);
         run.uncertainty = Some(again);
     }
-    report.workspace_uncertainty = crate::report::budget::workspace_uncertainty(report);
+    report.workspace_uncertainty = workspace_uncertainty(report);
+}
+
+/// The workspace area's budget: from the output-stroke budgets of the usable x and y
+/// runs whose strokes the workspace took.
+pub fn workspace_uncertainty(report: &Report) -> Option<Budget> {
+    let w = report.workspace_um?;
+    let pick = |axis: crate::model::Axis, stroke: f64| {
+        report
+            .usable_runs()
+            .filter(|r| r.axis == axis && r.stats.stroke_um.output == Some(stroke))
+            .find_map(|r| {
+                let b = r.uncertainty.as_ref()?.stroke_um.output.as_ref()?;
+                Some((r.recording.as_str(), b))
+            })
+    };
+    let x = pick(crate::model::Axis::X, w.x)?;
+    let y = pick(crate::model::Axis::Y, w.y)?;
+    uncertainty::workspace_budget(x, y)
 }

@@ -42,7 +42,7 @@ impl Finishing {
     ) -> Result<Finishing, FinishingError> {
         let stage = match stage {
             Some(p) => (
-                description::load(p).map_err(FinishingError::Stage)?,
+                super::inputs::stage(p).map_err(FinishingError::Stage)?,
                 p.display().to_string(),
             ),
             None => (
@@ -52,7 +52,7 @@ impl Finishing {
         };
         let instruments = match instruments {
             Some(p) => Some((
-                instruments::load(p).map_err(FinishingError::Instruments)?,
+                super::inputs::instruments(p).map_err(FinishingError::Instruments)?,
                 p.display().to_string(),
             )),
             None => None,
@@ -84,7 +84,7 @@ impl Finishing {
         runs: Vec<crate::report::RunReport>,
         warnings: Vec<String>,
     ) -> Result<Report, crate::stage::command::ModelError> {
-        let mut report = Report::assemble(runs, warnings, self.allow_partial);
+        let mut report = super::assemble(runs, warnings, self.allow_partial);
         self.finish(&mut report)?;
         Ok(report)
     }
@@ -93,7 +93,7 @@ impl Finishing {
     pub fn finish(&self, report: &mut Report) -> Result<(), crate::stage::command::ModelError> {
         let (stage, source) = &self.stage;
         let model = crate::stage::command::model_report(stage, source)?;
-        report.attach_model(&model);
+        super::attach_model(report, &model);
         if let Some((figures, source)) = &self.instruments {
             super::budget::rebudget(report, figures, source);
         }

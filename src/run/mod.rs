@@ -8,17 +8,21 @@
 //!   statistics, resolution, ISO 230-2, dynamics, coverage, budget);
 //! - [`Finishing`]: runs → the report (workspace, partial runs, Table 3's model rows,
 //!   budgets with other instrument figures, the ISO reference);
-//! - [`stored`]: the one rule by which a stored run stands for its recording.
+//! - [`stored`]: the one rule by which a stored run stands for its recording;
+//! - [`inputs`]: reading the stage description and the instrument figures.
 //!
 //! The statistics are `analysis`'s, the model `stage`'s, the rendering `report`'s.
 
+mod assemble;
 pub mod budget;
 mod core;
 mod finish;
+pub mod inputs;
 pub mod iso;
 pub mod stored;
 
 pub use self::core::{Fed, NoSession, RunCore};
+pub use assemble::{assemble, attach_model};
 pub use finish::{Finishing, FinishingError};
 
 use crate::align::Captured;

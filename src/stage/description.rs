@@ -12,7 +12,7 @@ use crate::stage::hinge::{Hinge, HingeError};
 use crate::stage::lumped::{AxisMasses, Geometry, LumpedError};
 use crate::stage::table3::Table3Values;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use thiserror::Error;
 
 /// The shipped description of the paper's stage (`deploy/stage.toml`), used when no
@@ -344,20 +344,6 @@ pub fn from_toml_str(text: &str) -> Result<Stage, DescriptionError> {
     d.validate()
 }
 
-/// Reads, parses and validates a stage description file (the stage core's only I/O).
-/// Every error names the file.
-pub fn load(path: &Path) -> Result<Stage, DescriptionError> {
-    let text =
-        crate::datadir::inputs::read_config(path).map_err(|source| DescriptionError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-    from_toml_str(&text).map_err(|e| DescriptionError::InFile {
-        path: path.to_path_buf(),
-        source: Box::new(e),
-    })
-}
-
 /// The embedded default stage ([`DEFAULT_STAGE_TOML`]).
 pub fn default_stage() -> Result<Stage, DescriptionError> {
     from_toml_str(DEFAULT_STAGE_TOML)
@@ -529,28 +515,5 @@ mod tests {
                 ..
             })
         ));
-    }
-
-    #[test]
-    fn a_bad_file_is_named_in_its_error() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("stagecal.toml");
-        std::fs::write(&path, "[capture]\nband_um = 0.1\n").unwrap();
-        let e = load(&path).unwrap_err();
-        let msg = e.to_string();
-        assert!(
-            msg.starts_with(&format!("stage description {}: ", path.display())),
-            "{msg}"
-        );
-        assert!(matches!(
-            e,
-            DescriptionError::InFile { ref source, .. } if matches!(**source, DescriptionError::Parse(_))
-        ));
-    }
-
-    #[test]
-    fn missing_file_is_an_io_error() {
-        let e = load(Path::new("/nonexistent/stage.toml")).unwrap_err();
-        assert!(matches!(e, DescriptionError::Io { .. }));
     }
 }

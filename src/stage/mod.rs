@@ -9,9 +9,9 @@
 //! with its OCR errors corrected).
 //!
 //! What it must not touch: no clocks, no async, no logging, no global state, and no
-//! I/O except [`description::load`] (reading one stage file) — `command::run` only
-//! calls that loader and returns the text to print; the caller prints it. It does not
-//! depend on the recording, source, pipeline or analysis layers.
+//! I/O: a stage file is read by the shell (`run::inputs::stage`) and parsed here
+//! ([`description::from_toml_str`]); the text to print is returned, and the caller
+//! prints it. It does not depend on the recording, source, pipeline or analysis layers.
 //!
 //! Results that depend on how the actuator end is modelled carry their
 //! [`InputBoundary`]; the static ratio exists only for [`InputBoundary::Held`].
@@ -24,8 +24,7 @@ pub mod lumped;
 pub mod table3;
 
 pub use description::{
-    default_stage, from_toml_str, load, DescriptionError, Stage, StageDescription,
-    DEFAULT_STAGE_TOML,
+    default_stage, from_toml_str, DescriptionError, Stage, StageDescription, DEFAULT_STAGE_TOML,
 };
 pub use hinge::{Hinge, HingeError, HingeStiffness};
 pub use lumped::{

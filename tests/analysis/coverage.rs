@@ -25,7 +25,7 @@ use stagecal::model::Frame;
 use stagecal::nightly::period::local_at;
 use stagecal::nightly::{generate, NightlyOptions, Period};
 use stagecal::pipeline::replay::{replay, replay_file};
-use stagecal::report::{Report, RunReport};
+use stagecal::report::RunReport;
 use stagecal::source::sim::{SimConfig, Simulation};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -140,7 +140,7 @@ fn truncated_y_beside_whole_x_is_left_out_unless_allowed() {
     validate(&serde_json::to_value(&report).unwrap());
 
     // --allow-partial: the workspace is the x stroke times the partial y stroke, marked.
-    let mut allowed = Report::assemble(report.runs.clone(), report.warnings.clone(), true);
+    let mut allowed = stagecal::run::assemble(report.runs.clone(), report.warnings.clone(), true);
     let w = allowed
         .workspace_um
         .expect("workspace with --allow-partial");

@@ -281,7 +281,7 @@ fn validate(v: &Value) -> Vec<String> {
 #[test]
 fn iso230_x_figures_are_the_formulas_of_the_points_and_match_the_truth() {
     let run = check_against_truth("iso230-x", 41, Axis::X);
-    let report = Report::new(vec![run], vec![]);
+    let report = stagecal::run::assemble(vec![run], vec![], false);
 
     // JSON: round-trips, validates; a broken object does not.
     let text = serde_json::to_string(&report).unwrap();
@@ -378,7 +378,7 @@ fn a_one_direction_run_has_no_iso230_2_and_no_warning_about_it() {
     .unwrap();
     assert!(run.iso230_2.is_none());
     assert!(!run.stats.warnings.iter().any(|w| w.contains("iso230")));
-    let report = Report::new(vec![run], vec![]);
+    let report = stagecal::run::assemble(vec![run], vec![], false);
     let v = serde_json::to_value(&report).unwrap();
     assert!(v["runs"][0].get("iso230_2").is_none(), "omitted, not null");
     assert!(stagecal::report::csv::iso230(&report).is_none());

@@ -2,11 +2,12 @@
 //! for the embedded default stage, the same file read with `--stage`, the `hinge`
 //! subcommand, and a bad description.
 
-use stagecal::cli::model::{run, HingeArgs, ModelArgs, ModelCommand, ModelFormat};
+use stagecal::cli::model::{run, HingeArgs, ModelArgs, ModelCommand};
+use stagecal::render::Format;
 use std::io::Write;
 use std::path::PathBuf;
 
-fn args(format: ModelFormat) -> ModelArgs {
+fn args(format: Format) -> ModelArgs {
     ModelArgs {
         stage: None,
         format,
@@ -16,7 +17,7 @@ fn args(format: ModelFormat) -> ModelArgs {
 
 #[test]
 fn model_text_and_json_for_the_default_stage() {
-    let text = run(&args(ModelFormat::Text)).unwrap();
+    let text = run(&args(Format::Text)).unwrap();
     println!("{text}");
     assert!(text.contains("k_phi  9.61815"), "{text}");
     assert!(text.contains("reduction ratio |x3C/eta1|  0.3294"));
@@ -28,7 +29,7 @@ fn model_text_and_json_for_the_default_stage() {
         "454.5 MPa exceeds the 90 % limit of 452.7 MPa"
     );
 
-    let json = run(&args(ModelFormat::Json)).unwrap();
+    let json = run(&args(Format::Json)).unwrap();
     println!("{json}");
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
     // Reference hinge (r 1, t 0.5, w 10 mm, E 72 GPa): k_phi = 9.61815 N·m/rad.
@@ -127,13 +128,12 @@ fn stage_file_gives_the_same_numbers_as_the_embedded_default() {
         std::fs::write(&path, body).unwrap();
         let a = ModelArgs {
             stage: Some(path),
-            ..args(ModelFormat::Json)
+            ..args(Format::Json)
         };
         serde_json::from_str(&run(&a).unwrap()).unwrap()
     };
     let a = model("rewritten.toml", &rewritten);
-    let b: serde_json::Value =
-        serde_json::from_str(&run(&args(ModelFormat::Json)).unwrap()).unwrap();
+    let b: serde_json::Value = serde_json::from_str(&run(&args(Format::Json)).unwrap()).unwrap();
     for key in ["hinge", "static", "frequencies", "stress", "table3"] {
         assert_eq!(a[key], b[key], "{key}");
     }
@@ -157,10 +157,10 @@ fn hinge_subcommand_json_and_text() {
             e_gpa: Some(72.0),
             format,
         })),
-        ..args(ModelFormat::Text)
+        ..args(Format::Text)
     };
     let v: serde_json::Value =
-        serde_json::from_str(&run(&hinge(Some(ModelFormat::Json))).unwrap()).unwrap();
+        serde_json::from_str(&run(&hinge(Some(Format::Json))).unwrap()).unwrap();
     // flexure-model.md: k_x = 2.77704e8 N/m, k_y = 8.70444e6 N/m.
     let kx = v["k_x_n_per_m"].as_f64().unwrap();
     let ky = v["k_y_n_per_m"].as_f64().unwrap();
@@ -180,7 +180,7 @@ fn bad_description_is_an_error_with_context() {
     f.write_all(bad.as_bytes()).unwrap();
     let a = ModelArgs {
         stage: Some(f.path().to_path_buf()),
-        ..args(ModelFormat::Text)
+        ..args(Format::Text)
     };
     let e = run(&a).unwrap_err();
     let msg = format!("{e:#}");

@@ -13,7 +13,7 @@
 //! | floor | rooms | uses |
 //! |---|---|---|
 //! | plain data | `proto`, `model` | the generated wire messages; `model` re-exports `SampleBlock` |
-//! | utilities | `clock`, `outcome`, `datadir` | nothing of the crate |
+//! | utilities | `clock`, `outcome`, `render`, `datadir` | nothing of the crate |
 //! | the recording format | `format` | model, datadir |
 //! | sources | `source` | model; a stream is decoded by `format` |
 //! | functional core | `analysis`, `stage`, `align` | model; `align` calls the ring-down fit of `analysis` |
@@ -31,9 +31,9 @@ use std::path::{Path, PathBuf};
 
 /// The rooms, bottom first. A room may use only rooms earlier in this list.
 const ORDER: &[&str] = &[
-    "proto", "model", "clock", "sync", "outcome", "datadir", "format", "source", "analysis",
-    "stage", "align", "report", "store", "run", "pipeline", "nightly", "config", "daemon", "bench",
-    "cli",
+    "proto", "model", "clock", "sync", "outcome", "render", "datadir", "format", "source",
+    "analysis", "stage", "align", "report", "store", "run", "pipeline", "nightly", "config",
+    "daemon", "bench", "cli",
 ];
 
 /// One reference from a file of one room to another room.
@@ -331,4 +331,77 @@ fn the_scanner_sees_groups_bodies_and_supers() {
     assert_eq!(code_of("let a = 1; // crate::cli"), "let a = 1; ");
     assert_eq!(module_path(Path::new("daemon/api.rs")), ["daemon", "api"]);
     assert_eq!(module_path(Path::new("align/mod.rs")), ["align"]);
+}
+
+/// The non-test lines of every file of `rooms` (a file's lines before its first
+/// `#[cfg(test)]`; a `tests.rs` file is all test), comments left out, with their places.
+fn code_lines(rooms: &[&str]) -> Vec<(PathBuf, usize, String)> {
+    let src = src_dir();
+    let mut files = Vec::new();
+    rs_files(&src, &mut files);
+    let mut out = Vec::new();
+    for file in files {
+        let rel = file.strip_prefix(&src).expect("under src").to_path_buf();
+        if !rooms.contains(&module_path(&rel)[0].as_str())
+            || rel.file_name().is_some_and(|n| n == "tests.rs")
+        {
+            continue;
+        }
+        let text = std::fs::read_to_string(&file)
+            .unwrap_or_else(|e| panic!("reading {}: {e}", file.display()));
+        for (n, line) in text.lines().enumerate() {
+            if line.starts_with("#[cfg(test)]") {
+                break;
+            }
+            let code = code_of(line);
+            if !code.trim().is_empty() {
+                out.push((rel.clone(), n + 1, code.to_string()));
+            }
+        }
+    }
+    out
+}
+
+/// The functional core and the renderers compute from what they are given: a file is
+/// read by the shell (`run::inputs`, `pipeline`, the commands) and handed over as text
+/// or data.
+#[test]
+fn the_core_and_the_renderers_read_no_file() {
+    const ROOMS: &[&str] = &["model", "render", "analysis", "stage", "align", "report"];
+    const IO: &[&str] = &[
+        "std::fs",
+        "fs::read",
+        "File::open",
+        "File::create",
+        "OpenOptions",
+        "read_config",
+        "read_dir",
+    ];
+    let found: Vec<String> = code_lines(ROOMS)
+        .into_iter()
+        .filter(|(_, _, code)| IO.iter().any(|io| code.contains(io)))
+        .map(|(f, n, code)| format!("{}:{n}: {}", f.display(), code.trim()))
+        .collect();
+    assert!(
+        found.is_empty(),
+        "file I/O in the core or the renderers ({ROOMS:?}):\n{}",
+        found.join("\n")
+    );
+}
+
+/// Command-line parsing is the command line's: every other room takes plain values,
+/// so a daemon route, a test or a bench calls it without building arguments.
+#[test]
+fn clap_is_the_command_lines_only() {
+    let rooms: Vec<&str> = ORDER.iter().copied().filter(|r| *r != "cli").collect();
+    let found: Vec<String> = code_lines(&rooms)
+        .into_iter()
+        .filter(|(_, _, code)| code.contains("clap::") || code.contains("use clap"))
+        .map(|(f, n, code)| format!("{}:{n}: {}", f.display(), code.trim()))
+        .collect();
+    assert!(
+        found.is_empty(),
+        "clap outside src/cli:\n{}",
+        found.join("\n")
+    );
 }

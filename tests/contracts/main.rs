@@ -14,3 +14,4 @@ mod console;
 mod docs;
 mod layering;
 mod openapi;
+mod render;

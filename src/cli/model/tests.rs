@@ -23,7 +23,7 @@ fn clap_definitions_are_consistent() {
     use clap::CommandFactory;
     Cli::command().debug_assert();
     let a = parse(&["--format", "json", "hinge", "--t-mm", "0.3"]);
-    assert_eq!(a.format, ModelFormat::Json);
+    assert_eq!(a.format, Format::Json);
     match a.hinge {
         Some(ModelCommand::Hinge(h)) => {
             assert_eq!(h.t_mm, Some(0.3));

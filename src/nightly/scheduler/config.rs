@@ -81,7 +81,7 @@ impl NightlyConfig {
             });
         }
         if let Some(p) = &self.instruments {
-            crate::analysis::instruments::load(p)
+            crate::run::inputs::instruments(p)
                 .map_err(|source| NightlyError::Instruments { source })?;
         }
         Ok(())

@@ -2,7 +2,7 @@
 //! [`last_report_date`]) and the lookup of one report's file ([`report_file`]) that
 //! refuses any name outside it.
 
-use super::super::command::OutputFormat;
+use super::super::command::NightlyFile;
 use super::super::period::parse_date;
 use crate::datadir::inputs::{is_own_dir, is_own_regular};
 use chrono::NaiveDate;
@@ -36,7 +36,7 @@ pub fn list_reports(out_dir: &Path) -> Vec<ReportEntry> {
             if !is_own_dir(&dir) {
                 return None;
             }
-            let files: Vec<String> = OutputFormat::ALL
+            let files: Vec<String> = NightlyFile::ALL
                 .iter()
                 .map(|f| f.file_name())
                 .filter(|f| is_own_regular(&dir.join(f)))
@@ -85,7 +85,7 @@ pub fn report_file(
 ) -> Result<(PathBuf, &'static str), ReportFileError> {
     let d = parse_date(date).map_err(|_| ReportFileError::BadDate(date.to_string()))?;
     let name = file.unwrap_or("report.json");
-    let format = OutputFormat::from_file_name(name)
+    let format = NightlyFile::from_file_name(name)
         .ok_or_else(|| ReportFileError::BadFile(name.to_string()))?;
     let night = out_dir.join(d.format("%Y-%m-%d").to_string());
     let path = night.join(format.file_name());

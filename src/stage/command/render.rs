@@ -2,6 +2,7 @@
 //! significant digits), and what a failed stress check means and what to change.
 
 use super::{HingeReport, InputBoundary, Method, ModelReport};
+use crate::render::{Document, Format, Options, RenderError};
 use std::fmt::Write as _;
 
 /// `x` with `n` significant digits, in fixed notation for moderate magnitudes and
@@ -253,5 +254,46 @@ fn short(m: Method) -> &'static str {
         Method::FemY => "FEM y",
         Method::MeasuredX => "measured x",
         Method::MeasuredY => "measured y",
+    }
+}
+
+impl crate::render::Render for ModelReport {
+    const FORMATS: &'static [Format] = &[Format::Text, Format::Json];
+
+    fn about(format: Format) -> &'static str {
+        model_about(format)
+    }
+
+    fn render(&self, format: Format, _: &Options) -> Result<Document, RenderError> {
+        match format {
+            Format::Text => Ok(Document::one(render_model_text(self))),
+            Format::Json => Ok(Document::one(serde_json::to_string_pretty(self)?)),
+            Format::Markdown | Format::Csv | Format::Html => Err(RenderError::NoSuchForm(format)),
+        }
+    }
+}
+
+impl crate::render::Render for HingeReport {
+    const FORMATS: &'static [Format] = &[Format::Text, Format::Json];
+
+    fn about(format: Format) -> &'static str {
+        model_about(format)
+    }
+
+    fn render(&self, format: Format, _: &Options) -> Result<Document, RenderError> {
+        match format {
+            Format::Text => Ok(Document::one(render_hinge_text(self))),
+            Format::Json => Ok(Document::one(serde_json::to_string_pretty(self)?)),
+            Format::Markdown | Format::Csv | Format::Html => Err(RenderError::NoSuchForm(format)),
+        }
+    }
+}
+
+/// The forms of `stagecal model` and `model hinge` (printed without a final newline).
+fn model_about(format: Format) -> &'static str {
+    match format {
+        Format::Text => "Human-readable text.",
+        Format::Json => "Pretty-printed JSON (snake_case keys with units in their names).",
+        Format::Markdown | Format::Csv | Format::Html => format.about(),
     }
 }

@@ -1,0 +1,102 @@
+//! `stagecal bench`: its subcommands and their flags; the figures are `bench`'s.
+
+use std::path::PathBuf;
+
+/// `stagecal bench` subcommands.
+#[derive(Debug, clap::Subcommand)]
+pub enum BenchCommand {
+    /// Twin + recorder throughput at 102.4 kS/s x 5 channels.
+    Simulate {
+        /// Simulated seconds.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Where to write the recording (default: a temporary directory).
+        #[arg(long)]
+        dir: Option<PathBuf>,
+    },
+    /// The daemon under load: 4 live sessions at 102.4 kS/s x 5 channels with recording,
+    /// 200 concurrent GETs, SIGTERM, kill -9 and recovery (a child `stagecal serve`).
+    Daemon {
+        /// Live sessions at once.
+        #[arg(long, default_value_t = 4)]
+        sessions: usize,
+        /// Operator hold per point, s (32 points; 1.5 s gives about 62 s sessions).
+        #[arg(long, default_value_t = 1.5)]
+        hold_s: f64,
+        /// Concurrent HTTP connections.
+        #[arg(long, default_value_t = 200)]
+        connections: usize,
+        /// Length of the HTTP load, s.
+        #[arg(long, default_value_t = 30.0)]
+        http_seconds: f64,
+    },
+    /// A long full-rate live session under HTTP polling and SSE viewers that come and
+    /// go: the daemon's RSS slope, CPU, dropped samples and viewer drops.
+    Soak {
+        /// Length of the soak, minutes.
+        #[arg(long, default_value_t = 60.0)]
+        minutes: f64,
+        /// SSE viewers connecting and dropping (the last one reads slowly).
+        #[arg(long, default_value_t = 4)]
+        viewers: usize,
+    },
+    /// Replay throughput against the bare decode loop, peak RSS, and the nightly report on
+    /// one core and on all.
+    Replay {
+        /// Length of the big recording, s (600 = 10 minutes, about 300 M samples).
+        #[arg(long, default_value_t = 600.0)]
+        seconds: f64,
+        /// Length of the small recording for the memory comparison, s.
+        #[arg(long, default_value_t = 10.0)]
+        short_seconds: f64,
+        /// Recordings in the nightly report timed on one core and on all.
+        #[arg(long, default_value_t = 20)]
+        files: usize,
+        /// Length asked of each of those, s (the throughput twin holds each of its
+        /// commands at least 0.5 s, so short ones come out longer).
+        #[arg(long, default_value_t = 15.0)]
+        scaling_seconds: f64,
+        /// Where to write the recordings (default: a temporary directory).
+        #[arg(long)]
+        dir: Option<PathBuf>,
+    },
+    /// How often the ratio's 95 % CI and GUM expanded interval contain the twin's true
+    /// ratio over N seeds, without and with the twin's instrument errors.
+    Coverage {
+        /// Simulated runs (seeds 1..N) per twin set-up.
+        #[arg(long, default_value_t = 200)]
+        runs: u64,
+        /// Twin preset.
+        #[arg(long, default_value = "paper-x", value_parser = ["paper-x", "paper-y"])]
+        preset: String,
+        /// Sample rate, S/s.
+        #[arg(long, default_value_t = 2048.0)]
+        sample_rate: f64,
+    },
+}
+
+/// Runs a bench subcommand.
+pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
+    match cmd {
+        BenchCommand::Simulate { seconds, dir } => crate::bench::simulate(*seconds, dir),
+        BenchCommand::Replay {
+            seconds,
+            short_seconds,
+            files,
+            scaling_seconds,
+            dir,
+        } => crate::bench::replay(*seconds, *short_seconds, *files, *scaling_seconds, dir),
+        BenchCommand::Daemon {
+            sessions,
+            hold_s,
+            connections,
+            http_seconds,
+        } => crate::bench::daemon(*sessions, *hold_s, *connections, *http_seconds),
+        BenchCommand::Soak { minutes, viewers } => crate::bench::soak(*minutes, *viewers),
+        BenchCommand::Coverage {
+            runs,
+            preset,
+            sample_rate,
+        } => crate::bench::coverage(*runs, preset, *sample_rate),
+    }
+}

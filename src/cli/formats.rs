@@ -1,0 +1,31 @@
+//! `--format`'s values: a document's forms ([`Render::FORMATS`]) by their names and
+//! aliases, each with its `--help` line, so that a form a document gains is accepted
+//! by every command that writes it.
+
+use crate::nightly::NightlyFile;
+use crate::render::{Format, Render};
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+
+/// The parser of `--format` for documents of type `R`.
+pub fn of<R: Render>() -> impl TypedValueParser<Value = Format> {
+    PossibleValuesParser::new(R::FORMATS.iter().map(|&f| {
+        PossibleValue::new(f.name())
+            .aliases(f.aliases().iter().copied())
+            .help(R::about(f))
+    }))
+    .try_map(|name| {
+        Format::from_name(&name).ok_or_else(|| format!("{name:?} is not an output format"))
+    })
+}
+
+/// The parser of `stagecal report --format`: the files of a night.
+pub fn nightly_files() -> impl TypedValueParser<Value = NightlyFile> {
+    PossibleValuesParser::new(NightlyFile::ALL.iter().map(|&f| {
+        PossibleValue::new(f.name())
+            .aliases(f.aliases().iter().copied())
+            .help(f.about())
+    }))
+    .try_map(|name| {
+        NightlyFile::from_name(&name).ok_or_else(|| format!("{name:?} is not a file of the report"))
+    })
+}
