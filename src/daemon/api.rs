@@ -351,7 +351,9 @@ async fn healthz(State(app): State<Arc<App>>) -> Response {
 }
 
 async fn metrics(State(app): State<Arc<App>>) -> Response {
-    let text = app.metrics.render(&app.live_figures());
+    let live = app.live_figures();
+    let foxglove = app.foxglove.get().map(|f| f.figures());
+    let text = app.metrics.render(&live, foxglove.as_ref());
     (
         [(
             header::CONTENT_TYPE,

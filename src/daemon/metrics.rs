@@ -1,4 +1,6 @@
-//! Prometheus text-format metrics: counters kept as atomics, rendered on demand.
+//! Prometheus text-format metrics: the daemon's counters kept as atomics, rendered on
+//! demand with the figures their owners read at that time (the sessions', the Foxglove
+//! live view's).
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -12,9 +14,6 @@ pub struct Metrics {
     pub http: Mutex<BTreeMap<(String, u16), u64>>,
     /// Recorder bytes of sessions that have ended.
     pub recorder_bytes: AtomicU64,
-    /// The Foxglove live view, when on: sessions open their taps on it, and its figures
-    /// are rendered here.
-    pub foxglove: std::sync::OnceLock<std::sync::Arc<super::foxglove::Foxglove>>,
 }
 
 /// The figures of this run's sessions (running and ended), read at render time.
@@ -42,8 +41,14 @@ impl Metrics {
             .or_insert(0) += 1;
     }
 
-    /// Renders the exposition text.
-    pub fn render(&self, live: &LiveFigures) -> String {
+    /// Renders the exposition text: these counters, the sessions' `live` figures and,
+    /// when the Foxglove live view is on, its figures (its owner reads them: the
+    /// counters here are the daemon's own).
+    pub fn render(
+        &self,
+        live: &LiveFigures,
+        foxglove: Option<&super::foxglove::Figures>,
+    ) -> String {
         let mut s = String::new();
         let c = |a: &AtomicU64| a.load(Ordering::Relaxed);
         let _ = writeln!(s, "# HELP stagecal_sessions Sessions by state.");
@@ -96,8 +101,8 @@ impl Metrics {
             "Chunk flushes by the recorders of this run's sessions.",
             live.flushes,
         );
-        if let Some(f) = self.foxglove.get() {
-            render_foxglove(&mut s, &f.figures());
+        if let Some(f) = foxglove {
+            render_foxglove(&mut s, f);
         }
         let _ = writeln!(
             s,

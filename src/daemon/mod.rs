@@ -163,7 +163,7 @@ impl Server {
         tracing::info!(%addr, "stagecal serve listening");
         let fox_addr = fox.map(|f| {
             let at = f.addr();
-            let _ = app.metrics.foxglove.set(f);
+            let _ = app.foxglove.set(f);
             tracing::info!(addr = %at, "foxglove live view listening");
             at
         });
@@ -207,7 +207,7 @@ impl Server {
         };
         // The sessions' last messages are with their Foxglove publishers: its clients
         // are disconnected after them.
-        if let Some(f) = app.metrics.foxglove.get() {
+        if let Some(f) = app.foxglove.get() {
             let left = deadline.saturating_duration_since(tokio::time::Instant::now());
             f.stop(left.min(Duration::from_secs(1))).await;
         }

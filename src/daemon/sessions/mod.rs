@@ -83,6 +83,9 @@ pub struct App {
     pub store: Arc<Store>,
     /// Counters.
     pub metrics: Metrics,
+    /// The Foxglove live view, when on (set once at start): sessions open their taps on
+    /// it, and `/metrics` shows its figures.
+    pub foxglove: std::sync::OnceLock<Arc<super::foxglove::Foxglove>>,
     sessions: Mutex<BTreeMap<String, Arc<Entry>>>,
     /// Flips to true at shutdown (SSE streams end).
     pub shutdown: tokio::sync::watch::Receiver<bool>,
@@ -151,6 +154,7 @@ impl App {
             config,
             store,
             metrics: Metrics::default(),
+            foxglove: std::sync::OnceLock::new(),
             sessions: Mutex::new(BTreeMap::new()),
             shutdown,
             claimed: Mutex::new(BTreeSet::new()),
@@ -289,7 +293,7 @@ impl App {
             .map(|r| self.config.daemon.recordings_dir.join(r));
         let shared = Shared::new(planned);
         // The Foxglove live view taps every message the session records.
-        let fox_tap = match self.metrics.foxglove.get().map(|f| f.open(&id)) {
+        let fox_tap = match self.foxglove.get().map(|f| f.open(&id)) {
             Some(Ok(tap)) => {
                 let _ = shared.tap.set(tap.clone());
                 Some(tap)
