@@ -8,7 +8,8 @@
 //! form can show the message next to that field. Paths never leave the recordings directory: a recording name is a
 //! bare file name ending in `.mcap`.
 
-use super::sessions::{App, CreateSession, PostCommand, SessionError};
+use super::app::App;
+use super::sessions::{CreateSession, PostCommand, SessionError};
 use crate::run::stored::{self, FileStamp};
 use axum::body::Bytes;
 use axum::extract::{DefaultBodyLimit, MatchedPath, Path, Request, State};

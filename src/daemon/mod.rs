@@ -6,6 +6,7 @@
 //! store.
 
 pub mod api;
+pub mod app;
 pub mod console;
 pub mod foxglove;
 pub mod guard;
@@ -60,7 +61,7 @@ pub struct Server {
     /// The Foxglove live view's address (port 0 resolved), when it is on.
     pub foxglove: Option<SocketAddr>,
     /// The application state.
-    pub app: Arc<sessions::App>,
+    pub app: Arc<app::App>,
     shutdown: tokio::sync::watch::Sender<bool>,
     http: http::Http,
     /// The holds on the data and recordings directories, for the server's lifetime.
@@ -128,7 +129,7 @@ impl Server {
             }
         };
         let (shutdown, shutdown_rx) = tokio::sync::watch::channel(false);
-        let app = Arc::new(sessions::App::new(config, store, shutdown_rx.clone()));
+        let app = Arc::new(app::App::new(config, store, shutdown_rx.clone()));
         // Nightly reports: the schedule and `POST /api/v1/reports` share one lock, so two
         // never run at once.
         let maker = app.clone();
@@ -254,7 +255,7 @@ pub fn serve(
         .build()?;
     let signalled = Arc::new(tokio::sync::Notify::new());
     let signal_at: Arc<std::sync::OnceLock<std::time::Instant>> = Default::default();
-    let app_slot: Arc<std::sync::OnceLock<Arc<sessions::App>>> = Default::default();
+    let app_slot: Arc<std::sync::OnceLock<Arc<app::App>>> = Default::default();
     watchdog(
         timeout,
         signalled.clone(),
@@ -304,7 +305,7 @@ fn watchdog(
     timeout: Duration,
     signalled: Arc<tokio::sync::Notify>,
     signal_at: Arc<std::sync::OnceLock<std::time::Instant>>,
-    app: Arc<std::sync::OnceLock<Arc<sessions::App>>>,
+    app: Arc<std::sync::OnceLock<Arc<app::App>>>,
 ) -> anyhow::Result<()> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -16,7 +16,8 @@
 //! Whatever the end, the recording holds every message received before it, complete.
 
 use super::api::ApiError;
-use super::sessions::{App, SessionError};
+use super::app::App;
+use super::sessions::SessionError;
 use crate::pipeline::live::SessionState;
 use crate::source::stream::Chunk;
 use axum::body::Body;

@@ -14,7 +14,7 @@ impl App {
     /// gives its id back, so no id is skipped.
     pub(super) fn claim_id(&self, now: u64, program: &str) -> Result<IdClaim<'_>, SessionError> {
         let base = crate::model::session_id(now, program);
-        let mut claimed = crate::sync::lock(&self.claimed, "session ids");
+        let mut claimed = crate::sync::lock(&self.sessions.claimed, "session ids");
         for n in 1..=u32::MAX {
             let id = if n == 1 {
                 base.clone()
@@ -38,7 +38,7 @@ impl App {
             if !taken {
                 claimed.insert(id.clone());
                 return Ok(IdClaim {
-                    ids: &self.claimed,
+                    ids: &self.sessions.claimed,
                     id,
                 });
             }

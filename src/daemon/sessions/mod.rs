@@ -11,8 +11,10 @@ mod ids;
 mod request;
 mod stream;
 
-use super::metrics::{LiveFigures, Metrics};
-use crate::config::Config;
+/// The state the session manager's methods are on ([`App::create`], [`App::stop`],
+/// [`App::list`], ...), named here beside the requests and views they take and give.
+pub use super::app::App;
+use super::metrics::LiveFigures;
 use crate::format::recorder::{Cadence, FlushHandle};
 use crate::model::{Axis, ScrewCommand};
 use crate::pipeline::live::{self, LiveOptions, SessionState, Shared};
@@ -21,7 +23,7 @@ use crate::source::sim::bounds::Bounds;
 use crate::source::sim::{SimConfig, Simulation};
 use crate::source::stream::Inlet;
 use crate::source::twin::Twin;
-use crate::store::{SessionRow, SessionUpdate, Store};
+use crate::store::{SessionRow, SessionUpdate};
 use request::check_source;
 pub use request::{
     CreateSession, Kind, PostCommand, SessionError, SimSource, SourceSpec, SAMPLE_RATE_HZ,
@@ -75,38 +77,22 @@ impl Entry {
     }
 }
 
-/// The daemon's state.
-pub struct App {
-    /// Configuration.
-    pub config: Config,
-    /// Results store.
-    pub store: Arc<Store>,
-    /// Counters.
-    pub metrics: Metrics,
-    /// The Foxglove live view, when on (set once at start): sessions open their taps on
-    /// it, and `/metrics` shows its figures.
-    pub foxglove: std::sync::OnceLock<Arc<super::foxglove::Foxglove>>,
-    sessions: Mutex<BTreeMap<String, Arc<Entry>>>,
-    /// Flips to true at shutdown (SSE streams end).
-    pub shutdown: tokio::sync::watch::Receiver<bool>,
+/// The session table, the session manager's own part of [`App`]: the sessions of this
+/// run and what creating one holds.
+#[derive(Default)]
+pub(super) struct Table {
+    /// This run's sessions by id, running or ended (see [`KEEP_ENDED`]).
+    by_id: Mutex<BTreeMap<String, Arc<Entry>>>,
     /// Ids chosen for sessions being created, not yet in the store (see
     /// [`App::claim_id`]).
     claimed: Mutex<BTreeSet<String>>,
-    /// Held from the `max_sessions` check until the new session is in `sessions`, so
+    /// Held from the `max_sessions` check until the new session is in `by_id`, so
     /// concurrent requests cannot all pass the check; `true` once `stop_all` began
     /// (a session started after it would never be stopped).
     admission: Mutex<bool>,
-    /// The nightly reports (scheduled and on demand), set once at start.
-    pub reports: std::sync::OnceLock<crate::nightly::Reports>,
-    /// The last error writing to the store (shown on `/healthz`).
-    store_fault: Mutex<Option<String>>,
-    /// Final figures of ended sessions no longer kept in `sessions` (see
+    /// Final figures of ended sessions no longer kept in `by_id` (see
     /// [`KEEP_ENDED`]): `/metrics` counts them on.
     retired: Mutex<LiveFigures>,
-    /// Set once `/healthz` has logged the store's problem (logged once, shown always).
-    pub store_fault_logged: std::sync::atomic::AtomicBool,
-    /// The recordings' session headers read so far (`super::recordings`).
-    pub headers: super::recordings::Headers,
 }
 
 /// The JSON view of a session.
@@ -144,31 +130,8 @@ pub struct SessionView {
 }
 
 impl App {
-    /// A manager over `store`.
-    pub fn new(
-        config: Config,
-        store: Arc<Store>,
-        shutdown: tokio::sync::watch::Receiver<bool>,
-    ) -> App {
-        App {
-            config,
-            store,
-            metrics: Metrics::default(),
-            foxglove: std::sync::OnceLock::new(),
-            sessions: Mutex::new(BTreeMap::new()),
-            shutdown,
-            claimed: Mutex::new(BTreeSet::new()),
-            admission: Mutex::new(false),
-            reports: std::sync::OnceLock::new(),
-            store_fault: Mutex::new(None),
-            store_fault_logged: Default::default(),
-            retired: Mutex::new(LiveFigures::default()),
-            headers: Default::default(),
-        }
-    }
-
     fn entries(&self) -> Vec<Arc<Entry>> {
-        crate::sync::lock(&self.sessions, "sessions")
+        crate::sync::lock(&self.sessions.by_id, "sessions")
             .values()
             .cloned()
             .collect()
@@ -176,7 +139,7 @@ impl App {
 
     /// A session started by this daemon run.
     pub fn entry(&self, id: &str) -> Option<Arc<Entry>> {
-        crate::sync::lock(&self.sessions, "sessions")
+        crate::sync::lock(&self.sessions.by_id, "sessions")
             .get(id)
             .cloned()
     }
@@ -381,7 +344,7 @@ impl App {
             done: done_rx.clone(),
             stream: inlet,
         });
-        crate::sync::lock(&self.sessions, "sessions").insert(id.clone(), entry.clone());
+        crate::sync::lock(&self.sessions.by_id, "sessions").insert(id.clone(), entry.clone());
         drop(admission);
         if let Some(flush) = handle.flush {
             tokio::spawn(flush_cadence(flush, flush_interval, done_rx));
@@ -418,7 +381,7 @@ impl App {
     /// The admission guard, once the daemon may start one more session: 409 when it is
     /// shutting down or `max_sessions` run.
     fn admit(&self) -> Result<std::sync::MutexGuard<'_, bool>, SessionError> {
-        let admission = crate::sync::lock(&self.admission, "admission");
+        let admission = crate::sync::lock(&self.sessions.admission, "admission");
         if *admission {
             return Err(SessionError::Conflict(
                 "the daemon is shutting down; it starts no more sessions".into(),
@@ -640,7 +603,7 @@ impl App {
 
     /// No new session from now on; the sessions running now.
     fn close_admission(&self) -> Vec<Arc<Entry>> {
-        *crate::sync::lock(&self.admission, "admission") = true;
+        *crate::sync::lock(&self.sessions.admission, "admission") = true;
         self.entries()
             .into_iter()
             .filter(|e| e.shared.snapshot().state == SessionState::Running)
@@ -657,25 +620,10 @@ impl App {
         }
     }
 
-    fn store_failed(&self, what: String) {
-        *crate::sync::lock(&self.store_fault, "store fault") = Some(what);
-    }
-
-    /// `None` when the store is usable, else what is wrong with it (a failed write of
-    /// this run, or the file deleted or replaced under the daemon).
-    pub fn store_problem(&self) -> Option<String> {
-        let fault = crate::sync::lock(&self.store_fault, "store fault").clone();
-        match (self.store.health(), fault) {
-            (Ok(()), None) => None,
-            (Err(e), _) => Some(e),
-            (Ok(()), Some(f)) => Some(format!("a write to the results database failed: {f}")),
-        }
-    }
-
     /// Sessions of this run whose result is not yet persisted (still running or
     /// finalizing), by id. Never blocks: a busy lock gives an empty list.
     pub fn unfinished(&self) -> Vec<String> {
-        match crate::sync::try_lock(&self.sessions, "sessions") {
+        match crate::sync::try_lock(&self.sessions.by_id, "sessions") {
             Some(m) => m
                 .values()
                 .filter(|e| !*e.done.borrow())
@@ -686,11 +634,11 @@ impl App {
     }
 
     /// Keeps at most [`KEEP_ENDED`] ended sessions in memory: older ones (by start) are
-    /// dropped from `sessions`, their final figures added to `retired`. A daemon left
+    /// dropped from the table's `by_id`, their final figures added to its `retired`. A daemon left
     /// running for months would otherwise keep every session's event buffer. Their
     /// results stay in the store (`GET /api/v1/sessions/{id}` serves them from there).
     fn retire_ended(&self) {
-        let mut m = crate::sync::lock(&self.sessions, "sessions");
+        let mut m = crate::sync::lock(&self.sessions.by_id, "sessions");
         let mut ended: Vec<(u64, String)> = m
             .values()
             .filter(|e| *e.done.borrow())
@@ -700,7 +648,7 @@ impl App {
             return;
         }
         ended.sort();
-        let mut r = crate::sync::lock(&self.retired, "retired");
+        let mut r = crate::sync::lock(&self.sessions.retired, "retired");
         for (_, id) in &ended[..ended.len() - KEEP_ENDED] {
             if let Some(e) = m.remove(id) {
                 e.add_figures(&mut r);
@@ -728,8 +676,8 @@ impl App {
         // Both are read under the sessions lock, which retiring holds too: no session
         // is counted twice or not at all.
         let entries: Vec<Arc<Entry>> = {
-            let m = crate::sync::lock(&self.sessions, "sessions");
-            let r = crate::sync::lock(&self.retired, "retired");
+            let m = crate::sync::lock(&self.sessions.by_id, "sessions");
+            let r = crate::sync::lock(&self.sessions.retired, "retired");
             f.samples += r.samples;
             f.points += r.points;
             f.dropped += r.dropped;

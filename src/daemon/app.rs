@@ -1,0 +1,76 @@
+//! The daemon's whole state, [`App`]: its configuration, the store, the counters, the
+//! Foxglove live view, the nightly reports and the session table, shared by every
+//! handler and task of the server behind one `Arc`.
+//!
+//! What the state is for lives with its subject: the sessions' lifecycle in
+//! `super::sessions` (its methods on `App`), the routes in `super::api`. This room holds
+//! the state itself, its constructor and the store's health, which no one subject owns.
+
+use super::foxglove::Foxglove;
+use super::metrics::Metrics;
+use crate::config::Config;
+use crate::store::Store;
+use std::sync::{Arc, Mutex, OnceLock};
+
+/// The daemon's state.
+pub struct App {
+    /// Configuration.
+    pub config: Config,
+    /// Results store.
+    pub store: Arc<Store>,
+    /// Counters.
+    pub metrics: Metrics,
+    /// The Foxglove live view, when on (set once at start): sessions open their taps on
+    /// it, and `/metrics` shows its figures.
+    pub foxglove: OnceLock<Arc<Foxglove>>,
+    /// The sessions of this run, and what creating one holds (`super::sessions`).
+    pub(super) sessions: super::sessions::Table,
+    /// Flips to true at shutdown (SSE streams end).
+    pub shutdown: tokio::sync::watch::Receiver<bool>,
+    /// The nightly reports (scheduled and on demand), set once at start.
+    pub reports: OnceLock<crate::nightly::Reports>,
+    /// The last error writing to the store (shown on `/healthz`).
+    store_fault: Mutex<Option<String>>,
+    /// Set once `/healthz` has logged the store's problem (logged once, shown always).
+    pub store_fault_logged: std::sync::atomic::AtomicBool,
+    /// The recordings' session headers read so far (`super::recordings`).
+    pub headers: super::recordings::Headers,
+}
+
+impl App {
+    /// A manager over `store`.
+    pub fn new(
+        config: Config,
+        store: Arc<Store>,
+        shutdown: tokio::sync::watch::Receiver<bool>,
+    ) -> App {
+        App {
+            config,
+            store,
+            metrics: Metrics::default(),
+            foxglove: OnceLock::new(),
+            sessions: Default::default(),
+            shutdown,
+            reports: OnceLock::new(),
+            store_fault: Mutex::new(None),
+            store_fault_logged: Default::default(),
+            headers: Default::default(),
+        }
+    }
+
+    /// Keeps `what` as the store's fault of this run: `/healthz` shows it from now on.
+    pub(super) fn store_failed(&self, what: String) {
+        *crate::sync::lock(&self.store_fault, "store fault") = Some(what);
+    }
+
+    /// `None` when the store is usable, else what is wrong with it (a failed write of
+    /// this run, or the file deleted or replaced under the daemon).
+    pub fn store_problem(&self) -> Option<String> {
+        let fault = crate::sync::lock(&self.store_fault, "store fault").clone();
+        match (self.store.health(), fault) {
+            (Ok(()), None) => None,
+            (Err(e), _) => Some(e),
+            (Ok(()), Some(f)) => Some(format!("a write to the results database failed: {f}")),
+        }
+    }
+}
