@@ -30,7 +30,7 @@ use stagecal::daemon::sessions::SourceSpec;
 use std::collections::BTreeSet;
 
 const API_RS: &str = include_str!("../../src/daemon/api.rs");
-const SESSIONS_RS: &str = include_str!("../../src/daemon/sessions/mod.rs");
+const VIEWS_RS: &str = include_str!("../../src/daemon/sessions/views.rs");
 const REQUEST_RS: &str = include_str!("../../src/daemon/sessions/request.rs");
 const LIVE_RS: &str = include_str!("../../src/pipeline/live.rs");
 const MODEL_RS: &str = include_str!("../../src/model/mod.rs");
@@ -315,7 +315,7 @@ fn schemas_have_the_fields_of_the_rust_types() {
     );
     check_struct(
         &spec,
-        SESSIONS_RS,
+        VIEWS_RS,
         "SessionView",
         "SessionView",
         Role::Response,
@@ -374,7 +374,7 @@ fn schemas_have_the_fields_of_the_rust_types() {
         );
     }
     // A response that is all-or-nothing `Option`s in Rust is nullable in the schema.
-    let (_, view) = struct_fields(SESSIONS_RS, "SessionView");
+    let (_, view) = struct_fields(VIEWS_RS, "SessionView");
     let sv = schema(&spec, "SessionView");
     for f in view.iter().filter(|f| f.ty.starts_with("Option<")) {
         let p = &sv["properties"][&f.name];

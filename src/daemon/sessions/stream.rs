@@ -10,7 +10,8 @@
 //! (nobody here can turn the lab's screw); the twin's own fields are no fields of a
 //! stream source ([`super::SourceSpec`] refuses them).
 
-use super::{App, CreateSession, Entry, Kind, SessionError, SessionView, Start};
+use super::create::Start;
+use super::{App, CreateSession, Entry, Kind, SessionError, SessionView};
 use crate::source::sim::bounds::Bounds;
 use crate::source::sim::SimConfig;
 use crate::source::stream::{Chunk, Stream};

@@ -1,0 +1,93 @@
+//! A session's end: its result persisted to the store (and its recording analyzed
+//! into it), what of it is still unfinished at shutdown, and ended sessions let go
+//! of once there are more than [`KEEP_ENDED`], their figures kept.
+
+use super::{App, Entry};
+use crate::pipeline::live;
+use crate::store::SessionUpdate;
+use std::sync::atomic::Ordering;
+
+impl App {
+    /// The finisher's work once the session's thread ended with `res`: the recorder's
+    /// bytes counted, the result stored (a failed write is the store's fault of this
+    /// run, shown on `/healthz`) and the recording analyzed into the store.
+    pub(super) fn persist(&self, e: &Entry, res: &live::LiveResult) {
+        // Samples, points and drops are not added here: `live_figures` sums every
+        // session of this run (ended ones keep their final figures), so the counters
+        // never dip between the session's end and this call.
+        let snap = e.shared.snapshot();
+        let m = &self.metrics;
+        m.recorder_bytes
+            .fetch_add(snap.recorder_bytes, Ordering::Relaxed);
+        let report_json = res
+            .report
+            .as_ref()
+            .and_then(|r| serde_json::to_string(r).ok());
+        let now = crate::clock::now_ns();
+        if let Err(err) = self.store.update_session(&SessionUpdate {
+            id: e.id.clone(),
+            state: res.state.as_str().into(),
+            updated_ns: now,
+            recording: None,
+            report_json,
+            error: res.error.clone(),
+        }) {
+            tracing::error!(session = %e.id, error = %err, "cannot store the session's result; its recording is kept");
+            self.store_failed(format!("storing session {}: {err}", e.id));
+        }
+        if let Some(name) = &e.recording {
+            let path = self.config.daemon.recordings_dir.join(name);
+            if let Err(err) = crate::daemon::recover::analyze_into_store(
+                &self.store,
+                &self.config.capture,
+                &path,
+                name,
+                now,
+                false,
+            ) {
+                tracing::error!(session = %e.id, error = %err, "cannot analyze the session's recording");
+            }
+        }
+    }
+
+    /// Sessions of this run whose result is not yet persisted (still running or
+    /// finalizing), by id. Never blocks: a busy lock gives an empty list.
+    pub fn unfinished(&self) -> Vec<String> {
+        match crate::sync::try_lock(&self.sessions.by_id, "sessions") {
+            Some(m) => m
+                .values()
+                .filter(|e| !*e.done.borrow())
+                .map(|e| e.id.clone())
+                .collect(),
+            None => Vec::new(),
+        }
+    }
+
+    /// Keeps at most [`KEEP_ENDED`] ended sessions in memory: older ones (by start) are
+    /// dropped from the table's `by_id`, their final figures added to its `retired`. A
+    /// daemon left running for months would otherwise keep every session's event
+    /// buffer. Their results stay in the store (`GET /api/v1/sessions/{id}` serves them
+    /// from there).
+    pub(super) fn retire_ended(&self) {
+        let mut m = crate::sync::lock(&self.sessions.by_id, "sessions");
+        let mut ended: Vec<(u64, String)> = m
+            .values()
+            .filter(|e| *e.done.borrow())
+            .map(|e| (e.created_ns, e.id.clone()))
+            .collect();
+        if ended.len() <= KEEP_ENDED {
+            return;
+        }
+        ended.sort();
+        let mut r = crate::sync::lock(&self.sessions.retired, "retired");
+        for (_, id) in &ended[..ended.len() - KEEP_ENDED] {
+            if let Some(e) = m.remove(id) {
+                e.add_figures(&mut r);
+            }
+        }
+    }
+}
+
+/// Ended sessions kept in memory (live view, events replay of their end); older ones
+/// are served from the store.
+pub const KEEP_ENDED: usize = 64;
