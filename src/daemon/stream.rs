@@ -36,7 +36,7 @@ pub const STOPPED_WHILE_STREAMING: &str = "everything received before the stop i
 /// `interrupted` (a DAQ sends a read every 100 ms; 30 s is a stalled host).
 pub const IDLE_S: f64 = 30.0;
 
-/// The handler (`api::post_stream` routes to it). See the module docs.
+/// The handler (`api::sessions::post_stream` routes to it). See the module docs.
 pub async fn serve(
     State(app): State<Arc<App>>,
     Path(id): Path<String>,

@@ -1,7 +1,7 @@
 //! `deploy/openapi.json` describes the daemon's HTTP API as implemented:
 //!
-//! - the routes of `src/daemon/api.rs` (its `.route("...", ...)` calls, read at compile
-//!   time) are exactly the documented paths and methods, request bodies and path
+//! - the routes of `src/daemon/api/` (its `.route("...", ...)` calls and handlers, every
+//!   file of it read at compile time) are exactly the documented paths and methods, request bodies and path
 //!   parameters match the handlers' extractors, POSTs carry the optional bearer scheme,
 //!   error statuses answer the `Error` object, and every `$ref` resolves;
 //! - the documented schemas have the fields of the Rust types they describe (request
@@ -29,7 +29,25 @@ use serde_json::{json, Value};
 use stagecal::daemon::sessions::SourceSpec;
 use std::collections::BTreeSet;
 
-const API_RS: &str = include_str!("../../src/daemon/api.rs");
+/// The files of `src/daemon/api/`, each by name (`API_FILES`, held against the
+/// directory by `every_file_of_the_api_is_read`), and all of them as one text
+/// (`API_RS`): the router's routes, its handlers and the SSE event names are looked
+/// for in the whole API, whichever room holds them.
+macro_rules! api_files {
+    ($($file:literal),+ $(,)?) => {
+        const API_FILES: &[&str] = &[$($file),+];
+        const API_RS: &str = concat!($(include_str!(concat!("../../src/daemon/api/", $file)), "\n"),+);
+    };
+}
+api_files!(
+    "mod.rs",
+    "error.rs",
+    "middleware.rs",
+    "recordings.rs",
+    "reports.rs",
+    "service.rs",
+    "sessions.rs",
+);
 const VIEWS_RS: &str = include_str!("../../src/daemon/sessions/views.rs");
 const REQUEST_RS: &str = include_str!("../../src/daemon/sessions/request.rs");
 const LIVE_RS: &str = include_str!("../../src/pipeline/live.rs");
@@ -48,6 +66,33 @@ fn spec() -> Value {
 // ---------------------------------------------------------------------------------
 // The document against the code
 // ---------------------------------------------------------------------------------
+
+/// `API_RS` is the whole API: every `.rs` file of `src/daemon/api/` is in `API_FILES`
+/// (a room added there and not here would hide its routes and handlers from these
+/// tests), and every name there is a file.
+#[test]
+fn every_file_of_the_api_is_read() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/daemon/api");
+    let on_disk: BTreeSet<String> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.expect("a directory entry").path())
+        .filter(|p| p.extension().is_some_and(|x| x == "rs"))
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    let read: BTreeSet<String> = API_FILES.iter().map(|f| f.to_string()).collect();
+    assert_eq!(
+        on_disk, read,
+        "the files of src/daemon/api/ against API_FILES in tests/contracts/openapi.rs"
+    );
+    for dir in std::fs::read_dir(&dir).unwrap() {
+        let p = dir.unwrap().path();
+        assert!(
+            !p.is_dir(),
+            "{}: a directory under src/daemon/api/; teach API_FILES to read it",
+            p.display()
+        );
+    }
+}
 
 #[test]
 fn every_route_is_documented_and_every_documented_route_exists() {
@@ -70,7 +115,7 @@ fn every_route_is_documented_and_every_documented_route_exists() {
     let extra: Vec<_> = documented.difference(&router).collect();
     assert!(
         missing.is_empty() && extra.is_empty(),
-        "routes of api.rs not in deploy/openapi.json: {missing:?}; documented routes api.rs does not have: {extra:?}"
+        "routes of src/daemon/api/ not in deploy/openapi.json: {missing:?}; documented routes src/daemon/api/ does not have: {extra:?}"
     );
 }
 
@@ -352,13 +397,17 @@ fn schemas_have_the_fields_of_the_rust_types() {
                 l.to_lowercase()
                     .contains(&format!("liveevent::{v} {{ .. }} =>"))
             })
-            .unwrap_or_else(|| panic!("no SSE name for LiveEvent::{v} in api.rs"));
+            .unwrap_or_else(|| panic!("no SSE name for LiveEvent::{v} in src/daemon/api/"));
         let name = arm.split('"').nth(1).unwrap();
         assert_eq!(name, v, "the SSE name of LiveEvent::{v} is its serde tag");
         names.insert(name.to_string());
     }
     let events = sse_data_schemas(&spec);
-    assert_eq!(keys(&events), names, "the SSE itemSchema against api.rs");
+    assert_eq!(
+        keys(&events),
+        names,
+        "the SSE itemSchema against src/daemon/api/"
+    );
     assert_eq!(
         events["session"],
         json!({"$ref": "#/components/schemas/SessionView"}),

@@ -1,0 +1,130 @@
+//! The layers of the router's own checks, before or after a handler: every request
+//! counted by route and status (and axum's plain-text rejections turned into the
+//! API's JSON errors), `daemon::guard`'s refusals, and the bearer token a mutating
+//! request needs when `auth_token` is set.
+
+use super::error::ApiError;
+use crate::daemon::app::App;
+use axum::extract::{MatchedPath, Request, State};
+use axum::http::{header, Method, StatusCode};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use std::sync::Arc;
+
+/// Counts requests by route and status; turns axum's plain-text rejections into JSON.
+pub(super) async fn count(State(app): State<Arc<App>>, req: Request, next: Next) -> Response {
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map_or_else(|| "(unmatched)".to_string(), |m| m.as_str().to_string());
+    let res = next.run(req).await;
+    let status = res.status();
+    app.metrics.http(&route, status.as_u16());
+    let is_json = res
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| {
+            v.starts_with("application/json")
+                || v.starts_with("text/event-stream")
+                || v.starts_with("text/plain; version=0.0.4")
+        });
+    if (status.is_client_error() || status.is_server_error()) && !is_json {
+        let body = axum::body::to_bytes(res.into_body(), 64 * 1024)
+            .await
+            .unwrap_or_default();
+        let msg = String::from_utf8_lossy(&body).trim().to_string();
+        let msg = match (msg.is_empty(), status) {
+            // axum's text says only "length limit exceeded": state the limit.
+            (_, StatusCode::PAYLOAD_TOO_LARGE) => format!(
+                "the request body is larger than daemon.max_body_bytes = {} bytes",
+                app.config.daemon.max_body_bytes
+            ),
+            (false, _) => msg,
+            // The timeout layer answers with an empty 503.
+            (true, StatusCode::SERVICE_UNAVAILABLE) => format!(
+                "the request did not complete within daemon.request_timeout_s = {} s",
+                app.config.daemon.request_timeout_s
+            ),
+            (true, _) => status.to_string(),
+        };
+        return ApiError::new(status, msg).into_response();
+    }
+    res
+}
+
+/// Refuses what `daemon::guard` refuses: a `Host` not served (421), a foreign `Origin`
+/// (403), a body of another media type (415).
+pub(super) async fn guarded(
+    State(guard): State<Arc<crate::daemon::guard::Guard>>,
+    req: Request,
+    next: Next,
+) -> Response {
+    let route = req.extensions().get::<MatchedPath>().map(|m| m.as_str());
+    if let Err((status, message)) = guard.check(req.method(), route, req.uri(), req.headers()) {
+        return ApiError::new(status, message).into_response();
+    }
+    next.run(req).await
+}
+
+/// With `auth_token` set, every mutating request needs `Authorization: Bearer <token>`.
+pub(super) async fn auth(State(app): State<Arc<App>>, req: Request, next: Next) -> Response {
+    if let Some(token) = &app.config.daemon.auth_token {
+        let mutating = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
+        if mutating {
+            // The scheme is case-insensitive (RFC 7235 section 2.1); the token is not.
+            let given = req
+                .headers()
+                .get(header::AUTHORIZATION)
+                .map(|v| v.to_str().ok().and_then(bearer_token));
+            let why = match given {
+                None => Some("this request changes state: send Authorization: Bearer <token>"),
+                Some(None) => Some(
+                    "the Authorization header is not `Bearer <token>`: this request changes state and needs the daemon's token",
+                ),
+                Some(Some(t)) if !constant_time_eq(t.as_bytes(), token.as_bytes()) => {
+                    Some("the token in Authorization: Bearer is not the daemon's auth_token")
+                }
+                Some(Some(_)) => None,
+            };
+            if let Some(why) = why {
+                return ApiError::new(StatusCode::UNAUTHORIZED, why).into_response();
+            }
+        }
+    }
+    next.run(req).await
+}
+
+/// The token of an `Authorization: Bearer <token>` value, the scheme in any case.
+fn bearer_token(v: &str) -> Option<&str> {
+    let (scheme, token) = v.split_once(' ')?;
+    scheme.eq_ignore_ascii_case("bearer").then_some(token)
+}
+
+/// Equal, in a time that says nothing of the token: the SHA-256 digests of both are
+/// compared whole (32 bytes whatever the lengths), so neither where a guess differs nor
+/// how long the token is shows in the answer's time.
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    use sha2::Digest;
+    let (da, db) = (sha2::Sha256::digest(a), sha2::Sha256::digest(b));
+    da.iter()
+        .zip(db.iter())
+        .fold(0u8, |acc, (x, y)| acc | (x ^ y))
+        == 0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::constant_time_eq;
+
+    /// Equal tokens match; a token that differs anywhere, is a prefix of it or is longer
+    /// does not (the digests differ whatever the lengths).
+    #[test]
+    fn tokens_compare_by_digest() {
+        assert!(constant_time_eq(b"s3cret-token", b"s3cret-token"));
+        assert!(!constant_time_eq(b"s3cret-token", b"s3cret-tokeN"));
+        assert!(!constant_time_eq(b"s3cret", b"s3cret-token"));
+        assert!(!constant_time_eq(b"s3cret-token-and-more", b"s3cret-token"));
+        assert!(!constant_time_eq(b"", b"x"));
+    }
+}
