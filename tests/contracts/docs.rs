@@ -9,7 +9,7 @@
 //!   name exists, and every subcommand and flag is in README.md (a command's flags on
 //!   the lines that show that command; `[capture flags]` stands for a `--` flag per
 //!   row of the README's capture table).
-//! - Routes: the router of `src/daemon/api.rs` against deploy/README.md's API summary
+//! - Routes: the router of `src/daemon/api/` against deploy/README.md's API summary
 //!   (and the statuses each row lists against deploy/openapi.json); README.md names no
 //!   route the router lacks.
 //! - Configuration: every `[section] key` of `Config` against deploy/README.md's
@@ -257,14 +257,14 @@ fn every_route_is_in_the_deploy_readme_and_the_description_and_the_docs_name_no_
     }
     for r in router.iter().filter(|r| !summary.contains_key(*r)) {
         errors.push(format!(
-            "`{} {}` (api.rs) is not in deploy/README.md's API summary",
+            "`{} {}` (src/daemon/api/) is not in deploy/README.md's API summary",
             r.0, r.1
         ));
     }
     for (r, codes) in &summary {
         if !router.contains(r) {
             errors.push(format!(
-                "deploy/README.md's API summary has `{} {}`, which api.rs does not route",
+                "deploy/README.md's API summary has `{} {}`, which src/daemon/api/ does not route",
                 r.0, r.1
             ));
         }
@@ -279,14 +279,16 @@ fn every_route_is_in_the_deploy_readme_and_the_description_and_the_docs_name_no_
     }
     for r in described.keys().filter(|r| !router.contains(*r)) {
         errors.push(format!(
-            "deploy/openapi.json has `{} {}`, which api.rs does not route",
+            "deploy/openapi.json has `{} {}`, which src/daemon/api/ does not route",
             r.0, r.1
         ));
     }
     for (file, md) in [("README.md", README), ("deploy/README.md", DEPLOY)] {
         for (line, m, p) in routes_named(md) {
             if !router.contains(&(m.clone(), p.clone())) {
-                errors.push(format!("{file}:{line}: `{m} {p}`: no such route in api.rs"));
+                errors.push(format!(
+                    "{file}:{line}: `{m} {p}`: no such route in src/daemon/api/"
+                ));
             }
         }
     }

@@ -12,7 +12,8 @@ use crate::common;
 
 use serde_json::json;
 use stagecal::config::Config;
-use stagecal::daemon::sessions::{App, CreateSession, SessionView};
+use stagecal::daemon::app::App;
+use stagecal::daemon::sessions::{CreateSession, SessionView};
 use stagecal::daemon::Server;
 use stagecal::format::info::info;
 use stagecal::format::{FormatError, FrameReader};

@@ -21,9 +21,7 @@ mod request;
 mod stream;
 mod views;
 
-/// The state the session manager's methods are on ([`App::create`], [`App::stop`],
-/// [`App::list`], ...), named here beside the requests and views they take and give.
-pub use super::app::App;
+use super::app::App;
 use super::metrics::LiveFigures;
 use crate::format::recorder::FlushHandle;
 use crate::model::Axis;

@@ -1,5 +1,5 @@
 //! Reading the code the description is checked against: the router's routes and the
-//! handlers' parameters out of `src/daemon/api.rs`, and the fields and variants of the
+//! handlers' parameters out of `src/daemon/api/`, and the fields and variants of the
 //! Rust types the schemas describe.
 
 use super::{API_RS, METHODS};
@@ -59,7 +59,7 @@ pub fn router_routes() -> BTreeMap<String, Vec<(String, String)>> {
     for unsupported in [".nest(", ".merge(", ".route_service(", ".nest_service("] {
         assert!(
             !API_RS.contains(unsupported),
-            "api.rs uses {unsupported}: teach tests/contracts/openapi.rs to read it"
+            "src/daemon/api/ uses {unsupported}: teach tests/contracts/openapi.rs to read it"
         );
     }
     let mut routes = BTreeMap::new();
@@ -80,18 +80,18 @@ pub fn router_routes() -> BTreeMap<String, Vec<(String, String)>> {
     }
     assert!(
         routes.len() >= 9,
-        "only {} routes found in api.rs",
+        "only {} routes found in src/daemon/api/",
         routes.len()
     );
     routes
 }
 
-/// The parameter list of `async fn name(...)` in api.rs.
+/// The parameter list of `async fn name(...)` in src/daemon/api/.
 pub fn handler_params(name: &str) -> &'static str {
     let pat = format!("async fn {name}(");
     let at = API_RS
         .find(&pat)
-        .unwrap_or_else(|| panic!("handler {name} not found in api.rs"));
+        .unwrap_or_else(|| panic!("handler {name} not found in src/daemon/api/"));
     balanced(API_RS, at + pat.len() - 1)
 }
 
