@@ -516,7 +516,7 @@ pub(super) fn recover_cmd(
             .input("IN", input)
             .output("OUT", output),
     )?;
-    let r = format::info::recover(input, output).with_context(|| {
+    let r = format::recover::recover(input, output).with_context(|| {
         format!(
             "cannot recover {}; {} was not written",
             input.display(),

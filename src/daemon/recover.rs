@@ -10,7 +10,7 @@
 
 use crate::align::CaptureConfig;
 use crate::config::Config;
-use crate::format::info::{recover_in_place, InPlace};
+use crate::format::recover::{recover_in_place, InPlace};
 use crate::model::SessionState;
 use crate::run::stored::{self, FileStamp};
 use crate::store::{RunRow, SessionUpdate, Store};

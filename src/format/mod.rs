@@ -9,6 +9,7 @@ pub mod info;
 pub mod proto;
 pub mod reader;
 pub mod recorder;
+pub mod recover;
 pub mod schemas;
 pub mod summary;
 pub mod writer;

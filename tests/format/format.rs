@@ -465,7 +465,7 @@ fn recover_rewrites_a_truncated_file_that_info_calls_complete() {
         assert!(!before.complete);
         let (frames, _) = read_all("x", &bytes[..cut]);
         let out = dir.path().join(format!("rec{frac}.mcap"));
-        let r = info::recover(&damaged, &out).unwrap();
+        let r = stagecal::format::recover::recover(&damaged, &out).unwrap();
         assert!(r.input_problem.is_some());
         assert_eq!(r.kept as usize, frames.len());
         let after = info::info(&out).unwrap();
