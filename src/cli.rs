@@ -136,6 +136,26 @@ named with its reason (on stderr, or at the top of a text report on stdout) and 
 on. Exit status: 2 when no file could be used; else 3 when one could not, or one is given \
 twice (it is used once, with a warning), or a result has warnings; else 0.";
 
+/// The flags by which a report of runs is finished (`replay`, `report`): they feed
+/// `run::Finishing`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct FinishingArgs {
+    /// Stage description for Table 3 (default: the embedded deploy/stage.toml).
+    #[arg(long)]
+    pub stage: Option<PathBuf>,
+    /// Instrument figures for the uncertainty budgets (default: the embedded
+    /// deploy/instruments.toml; a key the file leaves out keeps its embedded value).
+    /// Every run is budgeted with them, a run from the results store included.
+    #[arg(long)]
+    pub instruments: Option<PathBuf>,
+    /// Let partial runs (truncated, stopped, recovered, with dropped points) feed the
+    /// workspace, Table 3's measured rows and the nightly trends; they are marked
+    /// wherever used. Without it they keep their own tables and are left out, and the
+    /// report says which and why.
+    #[arg(long)]
+    pub allow_partial: bool,
+}
+
 /// `stagecal replay`.
 #[derive(Debug, clap::Args)]
 #[command(after_help = MANY_FILES)]
@@ -157,18 +177,9 @@ pub struct ReplayArgs {
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Stage description for Table 3 (default: the embedded deploy/stage.toml).
-    #[arg(long)]
-    pub stage: Option<PathBuf>,
-    /// Instrument figures for the uncertainty budget (default: the embedded
-    /// deploy/instruments.toml; a key the file leaves out keeps its embedded value).
-    #[arg(long)]
-    pub instruments: Option<PathBuf>,
-    /// Let partial runs (truncated, stopped, recovered, with dropped points) feed the
-    /// workspace and Table 3's measured rows; they are marked wherever used. Without
-    /// it they keep their own tables and are left out, and the report says why.
-    #[arg(long)]
-    pub allow_partial: bool,
+    /// The stage, the instrument figures, partial runs.
+    #[command(flatten)]
+    pub finishing: FinishingArgs,
     /// The ratio of the ISO 230-2 deviations (output − ratio × commanded input):
     /// `ls`, the run's least-squares slope, or `nominal`, the stage description's
     /// analytical ratio (Table 3), with the sign of the run's slope.

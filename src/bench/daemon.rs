@@ -80,12 +80,9 @@ pub(super) fn scratch(
     Ok((dir, rec, cfg))
 }
 
-pub(super) fn bench_daemon(
-    n: usize,
-    hold_s: f64,
-    connections: usize,
-    http_seconds: f64,
-) -> anyhow::Result<()> {
+/// `stagecal bench daemon`: live sessions and HTTP load on a child daemon.
+pub fn daemon(n: usize, hold_s: f64, connections: usize, http_seconds: f64) -> anyhow::Result<()> {
+    super::stop_cleanly_on_signals();
     let (_dir, rec, cfg) = scratch("daemon", &format!("max_sessions = {}\n", n + 2))?;
     let mut d = start_daemon(&cfg)?;
     let pid = d.child.id();

@@ -31,10 +31,11 @@ mod soak;
 
 pub use floor::{floor, packed_counts, FloorCount};
 
-use daemon::{bench_daemon, scratch, start_daemon};
+pub use daemon::daemon;
+use daemon::{scratch, start_daemon};
 pub use http::{cpu_seconds, http, http_load, HttpLoad};
 pub use replay::bare_loop;
-use replay::bench_replay;
+pub use replay::replay;
 
 use crate::align::CaptureConfig;
 use crate::format::FrameReader;
@@ -153,30 +154,6 @@ pub fn simulate(seconds: f64, dir: &Option<PathBuf>) -> anyhow::Result<()> {
         cores()
     )?;
     Ok(())
-}
-
-/// `stagecal bench replay`: replay against the floor, peak RSS, the nightly report on
-/// one core and on all.
-pub fn replay(
-    seconds: f64,
-    short_seconds: f64,
-    files: usize,
-    scaling_seconds: f64,
-    dir: &Option<PathBuf>,
-) -> anyhow::Result<()> {
-    stop_cleanly_on_signals();
-    bench_replay(seconds, short_seconds, files, scaling_seconds, dir)
-}
-
-/// `stagecal bench daemon`: live sessions and HTTP load on a child daemon.
-pub fn daemon(
-    sessions: usize,
-    hold_s: f64,
-    connections: usize,
-    http_seconds: f64,
-) -> anyhow::Result<()> {
-    stop_cleanly_on_signals();
-    bench_daemon(sessions, hold_s, connections, http_seconds)
 }
 
 /// `stagecal bench soak`: a long full-rate session under pollers and viewers.

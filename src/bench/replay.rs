@@ -159,13 +159,16 @@ fn child_peak_rss(path: &Path) -> anyhow::Result<u64> {
         .with_context(|| format!("no peak RSS in the child's output: {err}"))
 }
 
-pub(super) fn bench_replay(
+/// `stagecal bench replay`: replay against the floor, peak RSS, the nightly report on
+/// one core and on all.
+pub fn replay(
     seconds: f64,
     short_seconds: f64,
     files: usize,
     scaling_seconds: f64,
     dir: &Option<PathBuf>,
 ) -> anyhow::Result<()> {
+    super::stop_cleanly_on_signals();
     let (dir, _guard) = workdir(dir)?;
     let big = dir.join("bench-replay-long.mcap");
     crate::outln!("bench replay: generating {seconds:.0} s at 102.4 kS/s x 5 channels ...")?;

@@ -167,8 +167,8 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
         &mut plan,
         &[
             ("--config", &args.config),
-            ("--stage", &args.stage),
-            ("--instruments", &args.instruments),
+            ("--stage", &args.finishing.stage),
+            ("--instruments", &args.finishing.instruments),
         ],
     );
     if let Some(out) = &args.out {
@@ -185,10 +185,12 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     crate::outcome::watch_signals();
     let capture = args.capture.resolve(args.config.as_deref())?;
     // A bad stage or instruments file is refused before the replays, not after.
-    let finishing =
-        crate::run::Finishing::load(args.stage.as_deref(), args.instruments.as_deref())?
-            .allow_partial(args.allow_partial)
-            .nominal_iso_reference(args.iso_reference == crate::cli::IsoReference::Nominal);
+    let finishing = crate::run::Finishing::load(
+        args.finishing.stage.as_deref(),
+        args.finishing.instruments.as_deref(),
+    )?
+    .allow_partial(args.finishing.allow_partial)
+    .nominal_iso_reference(args.iso_reference == crate::cli::IsoReference::Nominal);
     let (files, twice) = distinct(&args.files);
     let total: u64 = files
         .iter()

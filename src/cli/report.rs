@@ -37,20 +37,9 @@ pub struct ReportArgs {
     /// Nights of the trends (control charts), ending with the report's date.
     #[arg(long, default_value_t = DEFAULT_NIGHTS, value_parser = clap::value_parser!(u32).range(1..=MAX_NIGHTS as i64))]
     pub nights: u32,
-    /// Stage description for Table 3 (default: the embedded deploy/stage.toml).
-    #[arg(long)]
-    pub stage: Option<PathBuf>,
-    /// Instrument figures for the uncertainty budgets (default: the embedded
-    /// deploy/instruments.toml; a key the file leaves out keeps its embedded value).
-    /// Every run of the period is budgeted with them, stored runs included.
-    #[arg(long)]
-    pub instruments: Option<PathBuf>,
-    /// Let partial runs (truncated, stopped, recovered, with dropped points) feed the
-    /// workspace, Table 3's measured rows and the trends; they are marked wherever
-    /// used. Without it they keep their own tables and are left out, and the report
-    /// says which and why.
-    #[arg(long)]
-    pub allow_partial: bool,
+    /// The stage, the instrument figures, partial runs.
+    #[command(flatten)]
+    pub finishing: super::FinishingArgs,
 }
 
 /// The options of the command line at `now`.
@@ -66,9 +55,9 @@ pub fn options(args: &ReportArgs, now: &DateTime<Local>) -> NightlyOptions {
     NightlyOptions {
         formats,
         nights: args.nights.clamp(1, MAX_NIGHTS),
-        stage: args.stage.clone(),
-        instruments: args.instruments.clone(),
-        allow_partial: args.allow_partial,
+        stage: args.finishing.stage.clone(),
+        instruments: args.finishing.instruments.clone(),
+        allow_partial: args.finishing.allow_partial,
         ..NightlyOptions::new(
             period,
             args.recordings.clone(),

@@ -4,32 +4,38 @@
 
 use crate::analysis::instruments::{self, Instruments, InstrumentsError};
 use crate::stage::description::{self, DescriptionError, Stage};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Reads, parses and validates a stage description file.
 pub fn stage(path: &Path) -> Result<Stage, DescriptionError> {
-    let text =
-        crate::datadir::inputs::read_config(path).map_err(|source| DescriptionError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-    description::from_toml_str(&text).map_err(|e| DescriptionError::InFile {
-        path: path.to_path_buf(),
-        source: Box::new(e),
-    })
+    read(
+        path,
+        description::from_toml_str,
+        |path, source| DescriptionError::Io { path, source },
+        |path, source| DescriptionError::InFile { path, source },
+    )
 }
 
 /// Reads, parses and validates an instruments file (over the embedded figures).
 pub fn instruments(path: &Path) -> Result<Instruments, InstrumentsError> {
-    let text =
-        crate::datadir::inputs::read_config(path).map_err(|source| InstrumentsError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-    instruments::from_toml_str(&text).map_err(|e| InstrumentsError::InFile {
-        path: path.to_path_buf(),
-        source: Box::new(e),
-    })
+    read(
+        path,
+        instruments::from_toml_str,
+        |path, source| InstrumentsError::Io { path, source },
+        |path, source| InstrumentsError::InFile { path, source },
+    )
+}
+
+/// The text of the configuration file at `path` parsed: a file that cannot be read is
+/// `io`'s error, one that does not parse `in_file`'s, each naming the file.
+fn read<T, E>(
+    path: &Path,
+    parse: fn(&str) -> Result<T, E>,
+    io: fn(PathBuf, std::io::Error) -> E,
+    in_file: fn(PathBuf, Box<E>) -> E,
+) -> Result<T, E> {
+    let text = crate::datadir::inputs::read_config(path).map_err(|e| io(path.to_path_buf(), e))?;
+    parse(&text).map_err(|e| in_file(path.to_path_buf(), Box::new(e)))
 }
 
 #[cfg(test)]

@@ -265,11 +265,7 @@ impl crate::render::Render for ModelReport {
     }
 
     fn render(&self, format: Format, _: &Options) -> Result<Document, RenderError> {
-        match format {
-            Format::Text => Ok(Document::one(render_model_text(self))),
-            Format::Json => Ok(Document::one(serde_json::to_string_pretty(self)?)),
-            Format::Markdown | Format::Csv | Format::Html => Err(RenderError::NoSuchForm(format)),
-        }
+        text_or_json(format, self, render_model_text)
     }
 }
 
@@ -281,15 +277,24 @@ impl crate::render::Render for HingeReport {
     }
 
     fn render(&self, format: Format, _: &Options) -> Result<Document, RenderError> {
-        match format {
-            Format::Text => Ok(Document::one(render_hinge_text(self))),
-            Format::Json => Ok(Document::one(serde_json::to_string_pretty(self)?)),
-            Format::Markdown | Format::Csv | Format::Html => Err(RenderError::NoSuchForm(format)),
-        }
+        text_or_json(format, self, render_hinge_text)
     }
 }
 
-/// The forms of `stagecal model` and `model hinge` (printed without a final newline).
+/// A model's text or its JSON (both printed without a final newline).
+fn text_or_json<T: serde::Serialize>(
+    format: Format,
+    value: &T,
+    text: fn(&T) -> String,
+) -> Result<Document, RenderError> {
+    match format {
+        Format::Text => Ok(Document::one(text(value))),
+        Format::Json => Ok(Document::one(serde_json::to_string_pretty(value)?)),
+        Format::Markdown | Format::Csv | Format::Html => Err(RenderError::NoSuchForm(format)),
+    }
+}
+
+/// What each form of `stagecal model` and `model hinge` holds.
 fn model_about(format: Format) -> &'static str {
     match format {
         Format::Text => "Human-readable text.",
