@@ -168,7 +168,8 @@ pub struct ReplayArgs {
     pub format: crate::render::Format,
     /// Write the report here instead of standard output (csv: FILE gets the points,
     /// FILE with `-tables` before the extension the tables, and with `-iso230` the
-    /// ISO 230-2 figures when a run has them).
+    /// ISO 230-2 figures when a run has them, an earlier run's removed when not; a
+    /// stream such as a FIFO or /dev/stdout gets all three, as standard output does).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// A TOML file whose `[capture]` section sets the capture parameters.

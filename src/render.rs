@@ -140,6 +140,25 @@ impl Document {
             parts: Vec::new(),
         }
     }
+
+    /// The document as one text: the main one, then each part after a blank line (what
+    /// a stream gets, where there is no file beside it for a part).
+    pub fn whole(&self) -> String {
+        let mut s = self.main.clone();
+        for (_, part) in &self.parts {
+            s.push('\n');
+            s.push_str(part);
+        }
+        s
+    }
+
+    /// The text of `part`, when the document has it.
+    pub fn part(&self, part: Part) -> Option<&str> {
+        self.parts
+            .iter()
+            .find(|(p, _)| *p == part)
+            .map(|(_, t)| t.as_str())
+    }
 }
 
 /// How much of each uncertainty budget a text shows.
@@ -220,6 +239,18 @@ mod tests {
         assert_eq!(Format::from_name("MD"), None);
         assert_eq!(Format::from_name(""), None);
         assert_eq!(Format::from_name("pdf"), None);
+    }
+
+    #[test]
+    fn a_whole_document_is_its_main_text_then_each_part_after_a_blank_line() {
+        let d = Document {
+            main: "a\n".into(),
+            parts: vec![(Part::Tables, "b\n".into()), (Part::Iso230, "c\n".into())],
+        };
+        assert_eq!(d.whole(), "a\n\nb\n\nc\n");
+        assert_eq!(d.part(Part::Iso230), Some("c\n"));
+        assert_eq!(Document::one("x".into()).whole(), "x");
+        assert_eq!(Document::one("x".into()).part(Part::Tables), None);
     }
 
     #[test]

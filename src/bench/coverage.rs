@@ -101,7 +101,13 @@ fn proportion(k: usize, n: usize) -> String {
 
 /// `stagecal bench coverage`.
 pub fn run(runs: u64, preset: &str, sample_rate_hz: f64) -> anyhow::Result<()> {
-    anyhow::ensure!(runs >= 1, "--runs must be at least 1, got {runs}");
+    if runs == 0 {
+        return Err(crate::outcome::Unusable::new(
+            "--runs 0".to_string(),
+            std::io::Error::other("must be at least 1"),
+        )
+        .into());
+    }
     let mut base = SimConfig::preset(preset)?;
     base.daq.sample_rate_hz = sample_rate_hz;
     base.validate()?;

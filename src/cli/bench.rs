@@ -64,7 +64,7 @@ pub enum BenchCommand {
     /// ratio over N seeds, without and with the twin's instrument errors.
     Coverage {
         /// Simulated runs (seeds 1..N) per twin set-up.
-        #[arg(long, default_value_t = 200)]
+        #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..))]
         runs: u64,
         /// Twin preset.
         #[arg(long, default_value = "paper-x", value_parser = ["paper-x", "paper-y"])]

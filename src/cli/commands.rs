@@ -171,10 +171,20 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
             ("--instruments", &args.finishing.instruments),
         ],
     );
+    // A stream (a device, a FIFO, /dev/stdout) has no file beside it: it gets the
+    // whole document, as standard output does; a file gets each part beside it.
+    let out_is_stream = args.out.as_deref().is_some_and(|p| {
+        matches!(
+            crate::datadir::outputs::target(p),
+            Ok(crate::datadir::outputs::Target::Stream(_))
+        )
+    });
     if let Some(out) = &args.out {
         plan.output("--out", out);
-        for &part in crate::report::Report::parts(args.format) {
-            plan.output(&format!("--out ({})", part.what()), &sibling(out, part));
+        if !out_is_stream {
+            for &part in crate::report::Report::parts(args.format) {
+                plan.output(&format!("--out ({})", part.what()), &sibling(out, part));
+            }
         }
     }
     if let Some(c) = &args.compensation {
@@ -264,18 +274,21 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
         doc.main = crate::outcome::for_people(&doc.main);
     }
     match &args.out {
-        Some(path) => {
+        Some(path) if !out_is_stream => {
             write_out("--out", path, &doc.main)?;
-            for (part, text) in &doc.parts {
-                write_out("--out", &sibling(path, *part), text)?;
+            for &part in crate::report::Report::parts(args.format) {
+                let at = sibling(path, part);
+                match doc.part(part) {
+                    Some(text) => write_out("--out", &at, text)?,
+                    // `--force` replaces the whole output: a part this run has not (no
+                    // ISO 230-2 figures) must not stay from an earlier one and pass for
+                    // this run's. The plan refused an existing one without --force.
+                    None => remove_stale(&at)?,
+                }
             }
         }
-        None => {
-            crate::out!("{}", doc.main)?;
-            for (_, text) in &doc.parts {
-                crate::out!("\n{text}")?;
-            }
-        }
+        Some(path) => write_out("--out", path, &doc.whole())?,
+        None => crate::out!("{}", doc.whole())?,
     }
     Ok(if report.has_warnings() {
         Outcome::Warnings
@@ -462,6 +475,18 @@ fn distinct(files: &[PathBuf]) -> (Vec<PathBuf>, Vec<String>) {
         }
     }
     (out, warnings)
+}
+
+/// Removes an earlier run's file at `path` (a regular file, or a link, never its
+/// target); anything else there is left.
+fn remove_stale(path: &Path) -> anyhow::Result<()> {
+    let stale = std::fs::symlink_metadata(path)
+        .is_ok_and(|m| m.file_type().is_file() || m.file_type().is_symlink());
+    if stale {
+        std::fs::remove_file(path)
+            .map_err(|e| Unusable::new(format!("--out {}", path.display()), e))?;
+    }
+    Ok(())
 }
 
 /// The file a part of a document goes to beside `--out NAME.csv`: `NAME-tables.csv`,

@@ -11,7 +11,7 @@ pub fn of<R: Render>() -> impl TypedValueParser<Value = Format> {
     PossibleValuesParser::new(R::FORMATS.iter().map(|&f| {
         PossibleValue::new(f.name())
             .aliases(f.aliases().iter().copied())
-            .help(R::about(f))
+            .help(with_aliases(R::about(f), f.aliases()))
     }))
     .try_map(|name| {
         Format::from_name(&name).ok_or_else(|| format!("{name:?} is not an output format"))
@@ -23,9 +23,22 @@ pub fn nightly_files() -> impl TypedValueParser<Value = NightlyFile> {
     PossibleValuesParser::new(NightlyFile::ALL.iter().map(|&f| {
         PossibleValue::new(f.name())
             .aliases(f.aliases().iter().copied())
-            .help(f.about())
+            .help(with_aliases(f.about(), f.aliases()))
     }))
     .try_map(|name| {
         NightlyFile::from_name(&name).ok_or_else(|| format!("{name:?} is not a file of the report"))
     })
+}
+
+/// A value's `--help` line with the other names it is accepted by (clap shows only the
+/// first name).
+fn with_aliases(about: &str, aliases: &[&str]) -> String {
+    if aliases.is_empty() {
+        return about.to_string();
+    }
+    let also = aliases.join("`, `");
+    match about.strip_suffix('.') {
+        Some(about) => format!("{about} (also `{also}`)."),
+        None => format!("{about} (also `{also}`)"),
+    }
 }

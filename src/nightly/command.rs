@@ -433,6 +433,8 @@ pub struct Night<'a> {
     pub report: &'a NightlyReport,
     /// The period, for people.
     pub period_text: &'a str,
+    /// The files of the night written with this one (the page links those).
+    pub written: &'a [NightlyFile],
 }
 
 impl Render for Night<'_> {
@@ -440,7 +442,7 @@ impl Render for Night<'_> {
 
     fn render(&self, format: Format, _: &Options) -> Result<Document, RenderError> {
         Ok(Document::one(match format {
-            Format::Html => super::page::render(self.report, self.period_text),
+            Format::Html => super::page::render(self.report, self.period_text, self.written),
             Format::Markdown => super::markdown::render(self.report, self.period_text),
             Format::Json => crate::render::json(self.report)?,
             Format::Csv => crate::report::csv::points(&self.report.report),
@@ -449,8 +451,13 @@ impl Render for Night<'_> {
     }
 }
 
-/// The text of one file of the report.
-pub fn render(r: &NightlyReport, file: NightlyFile, period_text: &str) -> String {
+/// The text of one file of the report; `written` are all the files written with it.
+pub fn render(
+    r: &NightlyReport,
+    file: NightlyFile,
+    period_text: &str,
+    written: &[NightlyFile],
+) -> String {
     let doc = match file {
         NightlyFile::Compensation => Ok(Document::one(crate::report::compensation::nightly_csv(
             &r.report,
@@ -459,6 +466,7 @@ pub fn render(r: &NightlyReport, file: NightlyFile, period_text: &str) -> String
         f => Night {
             report: r,
             period_text,
+            written,
         }
         .render(f.format(), &Options::default()),
     };
@@ -507,6 +515,25 @@ fn own_night(dir: &Path, formats: &[NightlyFile]) -> Result<(), NightlyError> {
         Some(p) => Err(refuse(p)),
         None => Ok(()),
     }
+}
+
+/// The day's report is remade whole: a file of the night this run does not write (an
+/// earlier run's `report.md` when this one writes only the page) would pass for part
+/// of it, so it goes. Only the night's own file names, and never through a link (a
+/// link is removed itself, its target left alone); a directory of that name is left.
+fn remove_stale(dir: &Path, written: &[NightlyFile]) -> Result<(), NightlyError> {
+    for f in NightlyFile::ALL
+        .into_iter()
+        .filter(|f| !written.contains(f))
+    {
+        let path = dir.join(f.file_name());
+        let stale = std::fs::symlink_metadata(&path)
+            .is_ok_and(|m| m.file_type().is_file() || m.file_type().is_symlink());
+        if stale {
+            std::fs::remove_file(&path).map_err(|source| NightlyError::Write { path, source })?;
+        }
+    }
+    Ok(())
 }
 
 fn prepare_outputs(
@@ -588,7 +615,7 @@ pub fn generate(
     let mut files = Vec::new();
     for &format in &opts.formats {
         let path = dir.join(format.file_name());
-        let text = render(&r, format, &period_text);
+        let text = render(&r, format, &period_text, &opts.formats);
         match streams.remove(&path) {
             Some(mut f) => {
                 use std::io::Write;
@@ -603,6 +630,7 @@ pub fn generate(
         }
         files.push(format.file_name().to_string());
     }
+    remove_stale(&dir, &opts.formats)?;
     let n = &r.nightly;
     Ok(NightlySummary {
         date: n.period.date.clone(),

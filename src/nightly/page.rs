@@ -15,6 +15,7 @@
 use super::data::{NightlyReport, RunSource};
 use super::mdhtml::{esc, inline, to_html};
 use super::plot::{self, Figure};
+use super::NightlyFile;
 use crate::report::{num, Report, RunReport};
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -95,7 +96,8 @@ fn figure_html(s: &mut String, f: &Figure, caption: &str) {
 }
 
 /// Renders the page.
-pub fn render(r: &NightlyReport, period_text: &str) -> String {
+/// `written` are the files of the night this run writes: the page links those only.
+pub fn render(r: &NightlyReport, period_text: &str, written: &[NightlyFile]) -> String {
     let n = &r.nightly;
     let report = &r.report;
     let sources: BTreeMap<&str, RunSource> = n
@@ -187,10 +189,33 @@ pub fn render(r: &NightlyReport, period_text: &str) -> String {
     }
     let _ = writeln!(
         s,
-        "<footer>\n<p>Made by stagecal {} (<code>stagecal report</code>). Positioning errors are the residuals of each axis's displacement from its own least-squares line on the input; the ratio is the least-squares slope of the axis under test; a value ± U is the GUM expanded uncertainty U = k·u_c of its budget (about 95 %), and the regression 95 % CI of the slope, a secondary figure, is the scatter about the line only. Report data: <a href=\"report.json\"><code>report.json</code></a> (report v1 with a <code>nightly</code> object), <a href=\"report.md\"><code>report.md</code></a>, <a href=\"points.csv\"><code>points.csv</code></a>; the compensation table of the latest complete run of each axis: <a href=\"compensation.csv\"><code>compensation.csv</code></a> (what to command, per direction, for the output wanted).</p>\n</footer>\n</body>\n</html>",
-        env!("CARGO_PKG_VERSION")
+        "<footer>\n<p>Made by stagecal {} (<code>stagecal report</code>). Positioning errors are the residuals of each axis's displacement from its own least-squares line on the input; the ratio is the least-squares slope of the axis under test; a value ± U is the GUM expanded uncertainty U = k·u_c of its budget (about 95 %), and the regression 95 % CI of the slope, a secondary figure, is the scatter about the line only.{}</p>\n</footer>\n</body>\n</html>",
+        env!("CARGO_PKG_VERSION"),
+        data_links(written)
     );
     s
+}
+
+/// The footer's links to the other files of the night, those written with the page only
+/// (a link to a file this run did not write would open a stale one, or none).
+fn data_links(written: &[NightlyFile]) -> String {
+    let has = |f: NightlyFile| written.contains(&f);
+    let data: Vec<&str> = [
+        (NightlyFile::Json, "<a href=\"report.json\"><code>report.json</code></a> (report v1 with a <code>nightly</code> object)"),
+        (NightlyFile::Md, "<a href=\"report.md\"><code>report.md</code></a>"),
+        (NightlyFile::Csv, "<a href=\"points.csv\"><code>points.csv</code></a>"),
+    ]
+    .into_iter()
+    .filter(|(f, _)| has(*f))
+    .map(|(_, link)| link)
+    .collect();
+    let compensation = "the compensation table of the latest complete run of each axis: <a href=\"compensation.csv\"><code>compensation.csv</code></a> (what to command, per direction, for the output wanted)";
+    match (data.is_empty(), has(NightlyFile::Compensation)) {
+        (false, true) => format!(" Report data: {}; {compensation}.", data.join(", ")),
+        (false, false) => format!(" Report data: {}.", data.join(", ")),
+        (true, true) => format!(" The {}.", &compensation["the ".len()..]),
+        (true, false) => String::new(),
+    }
 }
 
 /// The box at the top: out-of-control values, store problems, unusable recordings,

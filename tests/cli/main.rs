@@ -15,6 +15,7 @@ mod adversarial_attack;
 mod adversarial_inputs;
 mod adversarial_minor;
 mod adversarial_outputs;
+mod adversarial_parts;
 mod adversarial_signals;
 mod adversarial_stdout;
 mod bounds;

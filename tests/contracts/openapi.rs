@@ -732,3 +732,18 @@ fn every_numeric_request_field_has_a_range() {
         (Some(1), Some(1000))
     );
 }
+
+/// The twin's presets as the schema lists them are the twin's own, all of them: a
+/// client built from the schema can start every session the daemon can.
+#[test]
+fn the_preset_enum_is_the_twins_preset_list() {
+    let spec = spec();
+    let listed: Vec<&str> = spec["components"]["schemas"]["SimSource"]["properties"]["preset"]
+        ["enum"]
+        .as_array()
+        .expect("SimSource.preset has an enum")
+        .iter()
+        .map(|v| v.as_str().expect("a preset name"))
+        .collect();
+    assert_eq!(listed, stagecal::source::sim::PRESETS.to_vec());
+}
