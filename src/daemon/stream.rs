@@ -44,17 +44,28 @@ pub async fn serve(
 ) -> Result<Response, ApiError> {
     let a = app.clone();
     let attach_id = id.clone();
-    let (entry, tx) = tokio::task::spawn_blocking(move || a.attach_stream(&attach_id))
+    let (entry, producer) = tokio::task::spawn_blocking(move || a.attach_stream(&attach_id))
         .await
         .map_err(|e| SessionError::Internal(e.to_string()))??;
     let idle = Duration::from_secs_f64(IDLE_S);
     let mut data = body.into_data_stream();
     let mut shutdown = app.shutdown.clone();
     let mut bytes = 0u64;
+    let tx = producer.chunks;
     loop {
         let next = tokio::select! {
-            n = tokio::time::timeout(idle, data.next()) => n,
+            biased;
+            _ = producer.stopped.recv_async() => None,
             _ = shutdown.wait_for(|v| *v) => break,
+            n = tokio::time::timeout(idle, data.next()) => Some(n),
+        };
+        let Some(next) = next else {
+            // The session stopped: the body is read no further, and the decoder, which
+            // reads every chunk until this one, records all that was taken.
+            let _ = tx
+                .send_async(Chunk::Cut("the session was stopped".into()))
+                .await;
+            break;
         };
         let chunk = match next {
             Err(_) => Chunk::Cut(format!(
@@ -64,16 +75,19 @@ pub async fn serve(
             Ok(Some(Err(e))) => {
                 Chunk::Cut(format!("the connection broke after {bytes} bytes: {e}"))
             }
-            Ok(Some(Ok(b))) => {
-                bytes += b.len() as u64;
-                Chunk::Data(Vec::from(b))
-            }
+            Ok(Some(Ok(b))) => Chunk::Data(Vec::from(b)),
         };
         let last = !matches!(chunk, Chunk::Data(_));
-        // The session stopped taking (it ended): the rest of the body is not read.
+        let len = match &chunk {
+            Chunk::Data(b) => b.len() as u64,
+            Chunk::End | Chunk::Cut(_) => 0,
+        };
+        // The session stopped taking (it ended): the rest of the body is not read, and
+        // the bytes counted are those handed to the decoder.
         if tx.send_async(chunk).await.is_err() || last {
             break;
         }
+        bytes += len;
     }
     drop(tx);
     app.wait_done(&entry).await;

@@ -13,6 +13,7 @@ use super::live::{Control, Ending, LiveSource, Step};
 use crate::format::{FormatError, FrameReader, TopicKind};
 use crate::model::{Frame, Session};
 use std::io::Read;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -43,12 +44,29 @@ pub enum Chunk {
 /// by the first producer that attaches ([`Inlet::attach`]): one producer per session.
 pub struct Inlet {
     tx: Mutex<Option<flume::Sender<Chunk>>>,
+    stopped: flume::Receiver<()>,
+    attached: Arc<AtomicBool>,
+}
+
+/// What an attached producer's connection holds.
+pub struct Producer {
+    /// Where its bytes go.
+    pub chunks: flume::Sender<Chunk>,
+    /// Disconnected once the session stops: the connection then stops reading the
+    /// body and sends [`Chunk::Cut`], so that the decoder, which reads every chunk
+    /// until that one, records every byte the connection took.
+    pub stopped: flume::Receiver<()>,
 }
 
 impl Inlet {
     /// Takes the sender; `None` when a producer already attached.
-    pub fn attach(&self) -> Option<flume::Sender<Chunk>> {
-        crate::sync::lock(&self.tx, "stream tx").take()
+    pub fn attach(&self) -> Option<Producer> {
+        let chunks = crate::sync::lock(&self.tx, "stream tx").take()?;
+        self.attached.store(true, Ordering::SeqCst);
+        Some(Producer {
+            chunks,
+            stopped: self.stopped.clone(),
+        })
     }
 }
 
@@ -63,6 +81,9 @@ struct ChunkRead {
     first: bool,
     /// The session stops: what the daemon received is read, then the stream ends here.
     stop: flume::Receiver<()>,
+    /// A producer attached: on a stop, its connection's last chunk (its `Cut`) is
+    /// waited for, so that no chunk it handed over is left unread.
+    attached: Arc<AtomicBool>,
 }
 
 impl ChunkRead {
@@ -71,7 +92,7 @@ impl ChunkRead {
     fn next_chunk(&mut self) -> Result<Chunk, String> {
         let stopping = || Chunk::Cut("the session was stopped".into());
         if self.stop.is_disconnected() || !self.stop.is_empty() {
-            return Ok(self.rx.try_recv().unwrap_or_else(|_| stopping()));
+            return Ok(self.after_stop().unwrap_or_else(stopping));
         }
         let wait = flume::Selector::new()
             .recv(&self.rx, |r| r.map_err(|_| false))
@@ -84,13 +105,24 @@ impl ChunkRead {
         };
         self.first = false;
         match got {
-            // The stop came: whatever is queued is still read.
-            Ok(Chunk::Cut(why)) if why.is_empty() => {
-                Ok(self.rx.try_recv().unwrap_or_else(|_| stopping()))
-            }
+            // The stop came: whatever the connection handed over is still read.
+            Ok(Chunk::Cut(why)) if why.is_empty() => Ok(self.after_stop().unwrap_or_else(stopping)),
             Ok(c) => Ok(c),
             Err(true) => Err(format!("no producer attached within {ATTACH_S} s")),
             Err(false) => Err("the daemon's end of the stream closed".into()),
+        }
+    }
+}
+
+impl ChunkRead {
+    /// The next chunk once the session stops: with a producer attached, every chunk its
+    /// connection sends until it has seen the stop (its `Cut`, or its end); without
+    /// one, what is queued. `None`: nothing more.
+    fn after_stop(&self) -> Option<Chunk> {
+        if self.attached.load(Ordering::SeqCst) {
+            self.rx.recv().ok()
+        } else {
+            self.rx.try_recv().ok()
         }
     }
 }
@@ -141,9 +173,14 @@ impl Stream {
         let (chunk_tx, chunk_rx) = flume::bounded(CHUNKS_AHEAD);
         let (frame_tx, frame_rx) = flume::bounded(FRAMES_AHEAD);
         let (stop_tx, stop_rx) = flume::bounded(1);
+        let attached = Arc::new(AtomicBool::new(false));
         std::thread::Builder::new()
             .name("stream-decode".into())
-            .spawn(move || decode(name, chunk_rx, stop_rx, &frame_tx))?;
+            .spawn({
+                let stop_rx = stop_rx.clone();
+                let attached = attached.clone();
+                move || decode(name, chunk_rx, stop_rx, attached, &frame_tx)
+            })?;
         Ok((
             Stream {
                 frames: frame_rx,
@@ -153,6 +190,8 @@ impl Stream {
             },
             Inlet {
                 tx: Mutex::new(Some(chunk_tx)),
+                stopped: stop_rx,
+                attached,
             },
         ))
     }
@@ -164,6 +203,7 @@ fn decode(
     name: String,
     chunks: flume::Receiver<Chunk>,
     stop: flume::Receiver<()>,
+    attached: Arc<AtomicBool>,
     out: &flume::Sender<Step>,
 ) {
     let cut = Arc::new(Mutex::new(None));
@@ -177,6 +217,7 @@ fn decode(
             done: false,
             first: true,
             stop,
+            attached,
         },
     )
     .live();
@@ -341,7 +382,7 @@ mod tests {
         }
         let (out, steps) = flume::bounded(16);
         let (_stop, stop_rx) = flume::bounded(1);
-        decode("s".into(), rx, stop_rx, &out);
+        decode("s".into(), rx, stop_rx, Arc::default(), &out);
         steps.try_iter().last().unwrap()
     }
 
@@ -353,7 +394,7 @@ mod tests {
         tx.send(Chunk::Data(b"\x89MCAP0\r\n".to_vec())).unwrap();
         let (stop_tx, stop_rx) = flume::bounded::<()>(1);
         let (out, steps) = flume::bounded(16);
-        let t = std::thread::spawn(move || decode("s".into(), rx, stop_rx, &out));
+        let t = std::thread::spawn(move || decode("s".into(), rx, stop_rx, Arc::default(), &out));
         // The producer stays connected (tx alive) and sends nothing more: only the stop
         // can end the read.
         std::thread::sleep(Duration::from_millis(100));
@@ -366,6 +407,47 @@ mod tests {
         assert_eq!(ending, Ending::Interrupted, "{reason:?}");
         assert!(reason.unwrap().contains("the session was stopped"));
         drop(tx);
+    }
+
+    /// A stop while an attached producer's connection is still handing over bytes: the
+    /// decoder reads every chunk until the connection's own `Cut`, so each frame of
+    /// the bytes it took is recorded, those sent after the stop was given included.
+    #[test]
+    fn a_stop_reads_every_chunk_the_connection_took() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("recordings/paper-resolution-x.mcap");
+        let bytes = std::fs::read(&path).unwrap();
+        let want = FrameReader::open(&path)
+            .unwrap()
+            .filter(Result::is_ok)
+            .count();
+        let (tx, rx) = flume::bounded(16);
+        let (stop_tx, stop_rx) = flume::bounded::<()>(1);
+        // Room for every frame of the file and its end: the decoder never waits here.
+        let (out, steps) = flume::bounded(want + 16);
+        let attached = Arc::new(AtomicBool::new(true));
+        let t = std::thread::spawn(move || decode("s".into(), rx, stop_rx, attached, &out));
+        let (a, b) = bytes.split_at(bytes.len() / 2);
+        tx.send(Chunk::Data(a.to_vec())).unwrap();
+        drop(stop_tx);
+        std::thread::sleep(Duration::from_millis(100));
+        assert!(
+            !t.is_finished(),
+            "the decoder ended before the connection's last chunk"
+        );
+        for c in b.chunks(4096) {
+            tx.send(Chunk::Data(c.to_vec())).unwrap();
+        }
+        let _ = tx.send(Chunk::Cut("the session was stopped".into()));
+        t.join().unwrap();
+        let frames = steps
+            .try_iter()
+            .filter(|s| matches!(s, Step::Frame(_)))
+            .count();
+        assert_eq!(
+            frames, want,
+            "frames of the bytes taken were not all decoded"
+        );
     }
 
     #[test]

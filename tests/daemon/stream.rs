@@ -451,3 +451,79 @@ async fn a_stream_request_is_the_kind_alone_and_the_limits_do_not_cut_a_stream()
     let _ = post(addr, &format!("/api/v1/sessions/{sim}/stop"), &json!({})).await;
     server.shutdown().await.unwrap();
 }
+
+/// A stop while the producer is still sending: every byte the daemon says it read is
+/// recorded. The answer's byte count, read back as a stream of that many bytes, holds
+/// exactly the blocks the recording has (none lost between the connection and the
+/// decoder).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stop_while_streaming_records_every_byte_the_daemon_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = start(&config(dir.path())).await;
+    let addr = server.addr;
+    let bytes = stream_of(&twin(), false);
+    let id = create_stream(addr).await;
+    let s = tokio::net::TcpStream::connect(addr).await.unwrap();
+    let (mut rd, mut wr) = s.into_split();
+    let req = format!(
+        "POST /api/v1/sessions/{id}/stream HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/x-mcap\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        bytes.len()
+    );
+    wr.write_all(req.as_bytes()).await.unwrap();
+    // The producer sends in small pieces, as a DAQ does, for a few seconds.
+    let body = bytes.clone();
+    let producer = tokio::spawn(async move {
+        for piece in body.chunks(512) {
+            if wr.write_all(piece).await.is_err() {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(3)).await;
+        }
+        wr
+    });
+    wait_for("the producer's samples", LONG, || async {
+        let v = get(addr, &format!("/api/v1/sessions/{id}")).await.json();
+        (v["progress"]["samples"].as_u64() > Some(0)).then_some(())
+    })
+    .await;
+    let r = post(addr, &format!("/api/v1/sessions/{id}/stop"), &json!({})).await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    let mut answer = Vec::new();
+    tokio::time::timeout(LONG, async {
+        use tokio::io::AsyncReadExt;
+        let mut buf = [0u8; 4096];
+        while !String::from_utf8_lossy(&answer).contains("bytes read") {
+            match rd.read(&mut buf).await {
+                Ok(0) | Err(_) => break,
+                Ok(n) => answer.extend_from_slice(&buf[..n]),
+            }
+        }
+    })
+    .await
+    .expect("the producer's answer");
+    producer.abort();
+    let answer = String::from_utf8_lossy(&answer).into_owned();
+    assert!(answer.starts_with("HTTP/1.1 409"), "{answer}");
+    let read: usize = answer
+        .split("streamed (")
+        .nth(1)
+        .and_then(|t| t.split(" bytes read").next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no byte count in {answer}"));
+    assert!(read > 0 && read < bytes.len(), "{read} of {}", bytes.len());
+    let view = wait_ended(addr, &id).await;
+    assert_eq!(view["state"], "stopped", "{view}");
+    let (_, rec) = recorded(dir.path(), &id);
+    let taken: Vec<Frame> = FrameReader::new(
+        "the bytes read",
+        std::io::Cursor::new(bytes[..read].to_vec()),
+    )
+    .filter_map(Result::ok)
+    .collect();
+    assert_eq!(
+        blocks(&rec),
+        blocks(&taken),
+        "blocks of the {read} bytes read that the recording lacks"
+    );
+    server.shutdown().await.unwrap();
+}

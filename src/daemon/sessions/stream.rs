@@ -14,7 +14,7 @@ use super::create::Start;
 use super::{App, CreateSession, Entry, Kind, SessionError, SessionView};
 use crate::source::sim::bounds::Bounds;
 use crate::source::sim::SimConfig;
-use crate::source::stream::{Chunk, Stream};
+use crate::source::stream::{Producer, Stream};
 use std::sync::Arc;
 
 /// A stream session's kind is `program`: its commands are the producer's.
@@ -59,10 +59,7 @@ impl App {
     /// The producer's attach: the session's entry and the sending side of its chunks.
     /// 404 for an unknown session, 409 for one not running, not a stream, or whose
     /// producer already attached.
-    pub fn attach_stream(
-        &self,
-        id: &str,
-    ) -> Result<(Arc<Entry>, flume::Sender<Chunk>), SessionError> {
+    pub fn attach_stream(&self, id: &str) -> Result<(Arc<Entry>, Producer), SessionError> {
         let e = self.live_entry(id)?;
         let Some(inlet) = &e.stream else {
             return Err(SessionError::Conflict(format!(
@@ -74,12 +71,12 @@ impl App {
                 "session {id:?} is not running"
             )));
         }
-        let tx = inlet.attach().ok_or_else(|| {
+        let producer = inlet.attach().ok_or_else(|| {
             SessionError::Conflict(format!(
                 "a producer already streams into session {id:?}: one producer per session"
             ))
         })?;
-        Ok((e.clone(), tx))
+        Ok((e.clone(), producer))
     }
 
     /// Waits until the session ended and its result is persisted.
