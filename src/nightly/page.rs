@@ -11,6 +11,10 @@
 //!
 //! The page is also well-formed XML (void elements are self-closed, every attribute is
 //! quoted, text is escaped), which the tests check.
+//!
+//! A little over 600 lines: the page is one document read from top to bottom, and its
+//! sections are written in that order here, so that a change to what the page says is
+//! found where it appears.
 
 use super::data::{NightlyReport, RunSource};
 use super::mdhtml::{esc, inline, to_html};
