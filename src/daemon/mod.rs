@@ -7,6 +7,7 @@
 
 pub mod api;
 pub mod app;
+pub mod body;
 pub mod console;
 pub mod foxglove;
 pub mod guard;

@@ -82,6 +82,10 @@ impl ReportRequest {
         }
         let value: serde_json::Value = serde_json::from_slice(body)
             .map_err(|e| bad(format!("request body is not JSON: {e}")))?;
+        if let Some(key) = super::body::duplicate_key(body) {
+            let message = format!("{key}: given twice in one object; give it once");
+            return Err(RequestError::malformed(Some(&key), message));
+        }
         let serde_json::Value::Object(fields) = value else {
             return Err(bad(format!(
                 "the request body is {value}: it must be a JSON object with the optional fields date and period, or empty"
@@ -165,6 +169,13 @@ mod tests {
             Err(RequestError::Malformed { message, field }) => (message, field),
             other => panic!("{body}: {other:?}"),
         }
+    }
+
+    #[test]
+    fn a_field_given_twice_is_malformed_and_named() {
+        let (message, field) = malformed(r#"{"date": "2026-01-01", "date": "2026-01-02"}"#);
+        assert_eq!(field.as_deref(), Some("date"));
+        assert!(message.contains("twice"), "{message}");
     }
 
     #[test]

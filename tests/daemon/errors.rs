@@ -176,6 +176,9 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
         (json!({"record": true}), Some("source")),
         (json!({"source": {}}), Some("source.kind")),
         (json!([1, 2, 3]), None),
+        (json!([]), None),
+        (json!("session"), None),
+        (json!(null), None),
         (json!({"kind": 1, "source": {"kind": "sim"}}), Some("kind")),
         (
             json!({"source": {"kind": "sim", "axis": 1}}),
@@ -201,6 +204,40 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
             !msg.contains("expected u64") && !msg.contains("expected f64"),
             "{b}: in the API's words, not serde's type names: {msg}"
         );
+    }
+    // A body that is not an object is said so in the API's words.
+    for b in [json!([]), json!([1, 2, 3]), json!(7), json!(null)] {
+        let r = post(addr, "/api/v1/sessions", &b).await;
+        let msg = assert_error_field(&r, 422, None, &b.to_string());
+        assert!(msg.contains("a JSON object is expected"), "{b}: {msg}");
+        assert!(!msg.contains("struct"), "{b}: serde's words: {msg}");
+    }
+    // A key given twice in one object is refused, naming it (JSON parsers keep the
+    // last one silently, which would start a session its sender did not mean).
+    for (raw, field) in [
+        (
+            r#"{"source": {"kind": "sim", "kind": "stream"}}"#,
+            "source.kind",
+        ),
+        (
+            r#"{"source": {"kind": "stream"}, "source": {"kind": "sim"}}"#,
+            "source",
+        ),
+        (
+            r#"{"source": {"kind": "sim", "targets_um": [1, 2], "targets_um": [3]}}"#,
+            "source.targets_um",
+        ),
+    ] {
+        let r = request(
+            addr,
+            "POST",
+            "/api/v1/sessions",
+            &[("Content-Type", "application/json")],
+            Some(raw.as_bytes()),
+        )
+        .await;
+        let msg = assert_error_field(&r, 422, Some(field), raw);
+        assert!(msg.contains("twice"), "{raw}: {msg}");
     }
     // The source's own messages, word for word: each names its field, in the message
     // and in `error.field`, whichever order the keys come in.

@@ -78,6 +78,32 @@ pub(super) fn parse_body<T: serde::de::DeserializeOwned>(body: &Bytes) -> ApiRes
             format!("request body is not JSON: {e}"),
         )
     })?;
+    // Every body of the API is an object: an array or a scalar is said so in the API's
+    // words, not as serde's struct with its number of fields.
+    let kind = match &value {
+        serde_json::Value::Object(_) => None,
+        serde_json::Value::Array(_) => Some("an array"),
+        serde_json::Value::String(_) => Some("a string"),
+        serde_json::Value::Number(_) => Some("a number"),
+        serde_json::Value::Bool(_) => Some("a boolean"),
+        serde_json::Value::Null => Some("null"),
+    };
+    if let Some(kind) = kind {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            format!("request body: a JSON object is expected, not {kind}"),
+        ));
+    }
+    // A key given twice in one object: serde_json keeps the last without a word, so
+    // `{"kind": "sim", "kind": "stream"}` would start a session of a kind its sender
+    // may not have meant. Refused, naming the key.
+    if let Some(key) = crate::daemon::body::duplicate_key(body) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            format!("{key}: given twice in one object; give it once"),
+        )
+        .with_field(Some(key)));
+    }
     serde_path_to_error::deserialize(value).map_err(|e| {
         let field = field_of(&e);
         let why = plain_expectation(&e.inner().to_string());
