@@ -56,7 +56,7 @@ const CLOCK_TOLERANCE: f64 = 1e-3;
 
 pub use indexed::decode_workers;
 use source::mcap_record_name;
-pub(crate) use source::{check_record, messages, SourceError};
+pub(crate) use source::{check_record, messages, Malformed, SourceError};
 pub use source::{content_limit, mcap_options, record_limit, MAX_RECORD_BYTES, MIN_RECORD_LIMIT};
 
 /// Samples missing in one channel: the next block started later than the previous ended.

@@ -10,7 +10,7 @@
 //! it is bounded by that slice. The summary offsets are not needed (they index records
 //! of that same slice) and are not followed.
 
-use super::reader::check_record;
+use super::reader::{check_record, Malformed};
 use super::FormatError;
 use mcap::records::{op, ChunkIndex, Record, Statistics};
 use std::io::{Read, Seek, SeekFrom};
@@ -124,35 +124,99 @@ pub fn read_summary_why(path: &Path) -> Result<Result<Summary, NoSummary>, Forma
     }
     Ok(parse_records(&bytes)
         .map(|s| Summary { start, ..s })
-        .map_err(NoSummary::Damaged))
+        .map_err(|e| NoSummary::Damaged(e.to_string())))
+}
+
+/// A record of the summary section that cannot be used ([`NoSummary::Damaged`] says
+/// it). `at` is the record's place in the section, byte.
+#[derive(Debug, thiserror::Error)]
+enum BadSummaryRecord {
+    /// The section ends inside a record header.
+    #[error("a record at summary byte {at} has no length")]
+    NoLength {
+        /// Where.
+        at: usize,
+    },
+    /// A record claims more bytes than the section has left.
+    #[error(
+        "a record (opcode {opcode:#04x}) at summary byte {at} claims {len} bytes, {left} remain"
+    )]
+    PastEnd {
+        /// The record's opcode.
+        opcode: u8,
+        /// Where.
+        at: usize,
+        /// The length it claims.
+        len: u64,
+        /// The bytes left after its header.
+        left: usize,
+    },
+    /// A record's length fields contradict it.
+    #[error("record (opcode {opcode:#04x}) at summary byte {at}: {problem}")]
+    Malformed {
+        /// The record's opcode.
+        opcode: u8,
+        /// Where.
+        at: usize,
+        /// What is wrong.
+        #[source]
+        problem: Malformed,
+    },
+    /// `mcap` cannot parse a record.
+    #[error("record (opcode {opcode:#04x}) at summary byte {at}: {source}")]
+    Unparsable {
+        /// The record's opcode.
+        opcode: u8,
+        /// Where.
+        at: usize,
+        /// Why.
+        #[source]
+        source: mcap::McapError,
+    },
+    /// A second statistics record (which one holds?).
+    #[error("a second statistics record at summary byte {at}")]
+    SecondStatistics {
+        /// Where.
+        at: usize,
+    },
+    /// A record only the data section may hold.
+    #[error("a data-section record (opcode {opcode:#04x}) at summary byte {at}")]
+    DataRecord {
+        /// The record's opcode.
+        opcode: u8,
+        /// Where.
+        at: usize,
+    },
 }
 
 /// Parses the records of a summary section, each checked before it is parsed.
-fn parse_records(mut rest: &[u8]) -> Result<Summary, String> {
+fn parse_records(mut rest: &[u8]) -> Result<Summary, BadSummaryRecord> {
     let mut s = Summary::default();
     let mut at = 0usize;
     while let Some((&opcode, tail)) = rest.split_first() {
         let len = tail
             .get(..8)
             .map(|b| u64::from_le_bytes(b.try_into().unwrap_or_default()))
-            .ok_or_else(|| format!("a record at summary byte {at} has no length"))?;
+            .ok_or(BadSummaryRecord::NoLength { at })?;
         let body = usize::try_from(len)
             .ok()
             .and_then(|n| tail[8..].get(..n))
-            .ok_or_else(|| {
-                format!(
-                    "a record (opcode {opcode:#04x}) at summary byte {at} claims {len} bytes, \
-                     {} remain",
-                    tail.len() - 8
-                )
+            .ok_or(BadSummaryRecord::PastEnd {
+                opcode,
+                at,
+                len,
+                left: tail.len() - 8,
             })?;
-        check_record(opcode, body)
-            .map_err(|d| format!("record (opcode {opcode:#04x}) at summary byte {at}: {d}"))?;
+        check_record(opcode, body).map_err(|problem| BadSummaryRecord::Malformed {
+            opcode,
+            at,
+            problem,
+        })?;
         let record = mcap::parse_record(opcode, body)
-            .map_err(|e| format!("record (opcode {opcode:#04x}) at summary byte {at}: {e}"))?;
+            .map_err(|source| BadSummaryRecord::Unparsable { opcode, at, source })?;
         match record {
             Record::Statistics(_) if s.stats.is_some() => {
-                return Err(format!("a second statistics record at summary byte {at}"))
+                return Err(BadSummaryRecord::SecondStatistics { at })
             }
             Record::Statistics(st) => s.stats = Some(st),
             Record::ChunkIndex(ci) => s.chunk_indexes.push(ci),
@@ -160,9 +224,7 @@ fn parse_records(mut rest: &[u8]) -> Result<Summary, String> {
             Record::Schema { header, data } => s.schemas.push((header, data.into_owned())),
             Record::AttachmentIndex(_) | Record::MetadataIndex(_) => s.other_indexes += 1,
             Record::Message { .. } | Record::Chunk { .. } | Record::Header(_) => {
-                return Err(format!(
-                    "a data-section record (opcode {opcode:#04x}) at summary byte {at}"
-                ))
+                return Err(BadSummaryRecord::DataRecord { opcode, at })
             }
             _ => {}
         }

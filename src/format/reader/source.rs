@@ -210,9 +210,12 @@ impl<R: Read> Iterator for Source<R> {
                 self.past_data_end = true;
                 continue;
             }
-            if let Err(detail) = check_record(opcode, data) {
+            if let Err(m) = check_record(opcode, data) {
                 self.done = true;
-                return Some(Err(SourceError::Record { opcode, detail }));
+                return Some(Err(SourceError::Record {
+                    opcode,
+                    detail: m.to_string(),
+                }));
             }
             let record = match mcap::parse_record(opcode, data) {
                 Ok(r) => r,
@@ -407,10 +410,10 @@ impl<R: Read> Framed<R> {
             self.cut_chunk();
             return Ok(());
         }
-        check_tiling(&self.buf[49..]).map_err(|detail| {
+        check_tiling(&self.buf[49..]).map_err(|m| {
             std::io::Error::new(
                 std::io::ErrorKind::InvalidData,
-                ChunkFraming(format!("an uncompressed chunk: {detail}"), op::CHUNK),
+                ChunkFraming(format!("an uncompressed chunk: {m}"), op::CHUNK),
             )
         })?;
         self.through = rest;
@@ -448,23 +451,69 @@ impl<R: Read> Read for Framed<R> {
     }
 }
 
+/// A length field that contradicts the bytes around it: what [`check_tiling`] and
+/// [`check_record`] find. Worded to follow the record or chunk it is in ("the chunk at
+/// byte N: its ...").
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub(crate) enum Malformed {
+    /// A chunk's records end in bytes too few for one more record header.
+    #[error("{left} bytes at its end are too few for a record header")]
+    ShortHeader {
+        /// The bytes left.
+        left: usize,
+    },
+    /// A record inside a chunk claims more bytes than the chunk has left.
+    #[error(
+        "its record at +{at} (opcode {opcode:#04x}) claims {len} bytes, the chunk has {left} left"
+    )]
+    RecordPastChunk {
+        /// Where the record starts in the chunk's records.
+        at: usize,
+        /// The record's opcode.
+        opcode: u8,
+        /// The length it claims.
+        len: u64,
+        /// The bytes the chunk has after its header.
+        left: usize,
+    },
+    /// A length-prefixed field claims more bytes than its record has left.
+    #[error("its {what} claims {len} bytes, the record has {left} left")]
+    FieldPastRecord {
+        /// The field's length (`name length`, `data length`).
+        what: &'static str,
+        /// The length it claims.
+        len: u64,
+        /// The bytes the record has after it.
+        left: u64,
+    },
+    /// An array of fixed-size entries whose byte length is not a multiple of one entry.
+    #[error("its {what} is {len} bytes, not a whole number of {entry}-byte entries")]
+    PartialEntry {
+        /// The array's length field.
+        what: &'static str,
+        /// The length it gives.
+        len: u64,
+        /// The size of one entry.
+        entry: u64,
+    },
+}
+
 /// Checks that records (opcode, u64 length, content) fill `b` exactly.
-pub(crate) fn check_tiling(b: &[u8]) -> Result<(), String> {
+pub(crate) fn check_tiling(b: &[u8]) -> Result<(), Malformed> {
     let mut at = 0usize;
     while at < b.len() {
         let left = b.len() - at;
         if left < 9 {
-            return Err(format!(
-                "{left} bytes at its end are too few for a record header"
-            ));
+            return Err(Malformed::ShortHeader { left });
         }
         let len = u64::from_le_bytes(b[at + 1..at + 9].try_into().unwrap_or_default());
         if len > (left - 9) as u64 {
-            return Err(format!(
-                "its record at +{at} (opcode {:#04x}) claims {len} bytes, the chunk has {} left",
-                b[at],
-                left - 9
-            ));
+            return Err(Malformed::RecordPastChunk {
+                at,
+                opcode: b[at],
+                len,
+                left: left - 9,
+            });
         }
         at += 9 + len as usize;
     }
@@ -478,13 +527,13 @@ struct Walk<'a> {
 }
 
 impl Walk<'_> {
-    fn skip(&mut self, n: usize) -> Result<(), String> {
+    fn skip(&mut self, n: usize) -> Result<(), Malformed> {
         // A record too short for its fixed fields is left to `parse_record` to report.
         self.at = self.at.saturating_add(n).min(self.b.len());
         Ok(())
     }
 
-    fn prefixed(&mut self, width: usize, what: &str) -> Result<(), String> {
+    fn prefixed(&mut self, width: usize, what: &'static str) -> Result<(), Malformed> {
         let Some(raw) = self.b.get(self.at..self.at + width) else {
             self.at = self.b.len();
             return Ok(());
@@ -495,9 +544,7 @@ impl Walk<'_> {
         self.at += width;
         let left = (self.b.len() - self.at) as u64;
         if len > left {
-            return Err(format!(
-                "its {what} claims {len} bytes, the record has {left} left"
-            ));
+            return Err(Malformed::FieldPastRecord { what, len, left });
         }
         self.at += len as usize;
         Ok(())
@@ -507,26 +554,24 @@ impl Walk<'_> {
     /// fewer than the length's bytes are consumed, so a length that is not a whole number
     /// of entries makes it read past the array, and every later field (a string length,
     /// in a chunk index) from the wrong place.
-    fn entries(&mut self, entry: u64, what: &str) -> Result<(), String> {
+    fn entries(&mut self, entry: u64, what: &'static str) -> Result<(), Malformed> {
         let Some(raw) = self.b.get(self.at..self.at + 4) else {
             self.at = self.b.len();
             return Ok(());
         };
         let len = u64::from(u32::from_le_bytes(raw.try_into().unwrap_or_default()));
         if len % entry != 0 {
-            return Err(format!(
-                "its {what} is {len} bytes, not a whole number of {entry}-byte entries"
-            ));
+            return Err(Malformed::PartialEntry { what, len, entry });
         }
         self.prefixed(4, what)
     }
 
-    fn string(&mut self, what: &str) -> Result<(), String> {
+    fn string(&mut self, what: &'static str) -> Result<(), Malformed> {
         self.prefixed(4, what)
     }
 
     /// A map of strings to strings: the map's byte length, then each key and value.
-    fn string_map(&mut self, what: &str) -> Result<(), String> {
+    fn string_map(&mut self, what: &'static str) -> Result<(), Malformed> {
         let start = self.at + 4;
         self.prefixed(4, what)?;
         let mut inner = Walk {
@@ -544,7 +589,7 @@ impl Walk<'_> {
 /// Checks every string, map and byte-array length inside a record against the bytes
 /// the record has, for the record types of MCAP (others pass: `parse_record` keeps
 /// them as opaque bytes). `Err` says which field claims how much.
-pub(crate) fn check_record(opcode: u8, body: &[u8]) -> Result<(), String> {
+pub(crate) fn check_record(opcode: u8, body: &[u8]) -> Result<(), Malformed> {
     let mut w = Walk { b: body, at: 0 };
     match opcode {
         op::HEADER => {
@@ -623,7 +668,7 @@ mod tests {
         assert_eq!(check_record(op::HEADER, &ok), Ok(()));
         let mut bad = string(b"stagecal", 8);
         bad.extend(string(b"lib", u32::MAX));
-        let e = check_record(op::HEADER, &bad).unwrap_err();
+        let e = check_record(op::HEADER, &bad).unwrap_err().to_string();
         assert!(e.contains("library length claims 4294967295 bytes"), "{e}");
         assert!(e.contains("has 3 left"), "{e}");
     }
@@ -638,7 +683,7 @@ mod tests {
         b.extend_from_slice(&[0u8; 8]);
         b.extend_from_slice(&string(b"", 0));
         b.extend_from_slice(&[0u8; 16]);
-        let e = check_record(op::CHUNK_INDEX, &b).unwrap_err();
+        let e = check_record(op::CHUNK_INDEX, &b).unwrap_err().to_string();
         assert!(e.contains("whole number of 10-byte entries"), "{e}");
         // 20 bytes (two entries) is fine.
         let mut b = vec![0u8; 32];
@@ -667,7 +712,7 @@ mod tests {
         body.extend((entry.len() as u32).to_le_bytes());
         body.extend(&entry);
         body.extend([0u8; 16]);
-        let e = check_record(op::CHANNEL, &body).unwrap_err();
+        let e = check_record(op::CHANNEL, &body).unwrap_err().to_string();
         assert!(e.contains("metadata length claims 9 bytes"), "{e}");
     }
 }
