@@ -29,7 +29,7 @@
 //! schema and channel records inside chunks, and the summary it starts from comes from
 //! the crate's summary reader (see [`crate::format::summary`]).
 
-use super::source::{check_record, check_tiling, SourceError};
+use super::source::{check_record, check_tiling, Malformed, SourceError};
 use crate::format::summary::Summary;
 use mcap::read::ChannelAccumulator;
 use mcap::records::{op, ChunkIndex, Record};
@@ -56,7 +56,152 @@ pub fn decode_workers() -> usize {
 const AHEAD: usize = 2;
 
 /// What a worker hands back for one chunk: its checked, decompressed records.
-type Fetched = Result<Vec<u8>, String>;
+type Fetched = Result<Vec<u8>, ChunkError>;
+
+/// Why a chunk of an indexed read cannot be used: the detail of the
+/// [`SourceError::Record`] the read ends with.
+#[derive(Debug, thiserror::Error)]
+enum ChunkError {
+    /// The chunk index gives a chunk longer than a record may be.
+    #[error("the chunk at byte {at} is {len} bytes, more than the limit of {limit} for a record")]
+    TooLarge {
+        /// Where the chunk starts, byte.
+        at: u64,
+        /// The chunk record's content, bytes.
+        len: u64,
+        /// The record limit.
+        limit: u64,
+    },
+    /// No chunk record of the indexed length is where the index points.
+    #[error("the chunk index points at byte {at}, where no chunk of {len} bytes is")]
+    Missing {
+        /// Where the index points, byte.
+        at: u64,
+        /// The chunk's length in the index, bytes.
+        len: u64,
+    },
+    /// The file could not be read there.
+    #[error("{0}")]
+    Read(#[source] std::io::Error),
+    /// The chunk record's own length fields, or its records' tiling, are wrong.
+    #[error("the chunk at byte {at}: {problem}")]
+    Malformed {
+        /// Where the chunk starts, byte.
+        at: u64,
+        /// What is wrong.
+        #[source]
+        problem: Malformed,
+    },
+    /// `mcap` cannot parse the chunk record.
+    #[error("the chunk at byte {at} cannot be parsed")]
+    Unparsable {
+        /// Where the chunk starts, byte.
+        at: u64,
+    },
+    /// The chunk claims more content than a chunk may hold.
+    #[error("the chunk at byte {at} claims {claimed} bytes uncompressed, more than the limit of {limit} for a chunk's content")]
+    ContentTooLarge {
+        /// Where the chunk starts, byte.
+        at: u64,
+        /// Its header's uncompressed size.
+        claimed: u64,
+        /// The content limit.
+        limit: u64,
+    },
+    /// Its content cannot be decompressed.
+    #[error("the chunk at byte {at}: {source}")]
+    Decompress {
+        /// Where the chunk starts, byte.
+        at: u64,
+        /// Why.
+        #[source]
+        source: DecompressError,
+    },
+    /// Its content decompresses to another size than its header says.
+    #[error("the chunk at byte {at} decompresses to {got} bytes, its header says {size}")]
+    SizeMismatch {
+        /// Where the chunk starts, byte.
+        at: u64,
+        /// The bytes decompressed.
+        got: usize,
+        /// Its header's uncompressed size.
+        size: usize,
+    },
+    /// Its content's CRC is not its header's.
+    #[error("the chunk at byte {at} has CRC {got:#010x}, its header says {header:#010x}")]
+    Crc {
+        /// Where the chunk starts, byte.
+        at: u64,
+        /// The content's CRC.
+        got: u32,
+        /// The header's.
+        header: u32,
+    },
+    /// The worker fetching the chunk ended without handing it over.
+    #[error("the chunk at byte {at}: its reader thread stopped")]
+    WorkerStopped {
+        /// Where the chunk starts, byte.
+        at: u64,
+    },
+    /// A record inside the chunk cannot be used.
+    #[error("the chunk at byte {at}, record at +{off}: {problem}")]
+    Record {
+        /// Where the chunk starts, byte.
+        at: u64,
+        /// Where the record starts in the chunk's content.
+        off: usize,
+        /// What is wrong.
+        #[source]
+        problem: RecordProblem,
+    },
+}
+
+/// What is wrong with a record inside a chunk ([`ChunkError::Record`]).
+#[derive(Debug, thiserror::Error)]
+enum RecordProblem {
+    /// A schema or channel record whose lengths contradict it.
+    #[error("{0}")]
+    Malformed(#[source] Malformed),
+    /// `mcap` refused a schema or channel record.
+    #[error("{0}")]
+    Mcap(#[source] mcap::McapError),
+    /// A message record too short for its header.
+    #[error("a message of {0} bytes, shorter than its header")]
+    ShortMessage(usize),
+    /// A message outside the time range its chunk index gives.
+    #[error("a message at log time {t} ns, outside the chunk index's {start}..{end} ns")]
+    OutsideIndex {
+        /// The message's log time, ns.
+        t: u64,
+        /// The index's first message time, ns.
+        start: u64,
+        /// The index's last.
+        end: u64,
+    },
+    /// A chunk record inside a chunk.
+    #[error("a chunk inside a chunk")]
+    ChunkInChunk,
+}
+
+/// Why a chunk's content cannot be decompressed.
+#[derive(Debug, thiserror::Error)]
+enum DecompressError {
+    /// A compression the MCAP specification does not name.
+    #[error("unsupported compression {0:?}")]
+    Unsupported(String),
+    /// The lz4 decoder could not be set up.
+    #[error("{0}")]
+    Lz4Decoder(#[source] std::io::Error),
+    /// The decompressor failed.
+    #[error("{compression} decompression: {source}")]
+    Failed {
+        /// The compression.
+        compression: String,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+}
 
 /// A message waiting in a loaded chunk: (log time, chunk offset, record offset, slot).
 type Waiting = Reverse<(u64, u64, usize, usize)>;
@@ -177,23 +322,23 @@ impl Indexed {
         }))
     }
 
-    fn fail(&mut self, detail: String) -> Option<Result<Message<'static>, SourceError>> {
+    fn fail(&mut self, e: ChunkError) -> Option<Result<Message<'static>, SourceError>> {
         self.done = true;
         Some(Err(SourceError::Record {
             opcode: op::CHUNK,
-            detail,
+            detail: e.to_string(),
         }))
     }
 
     /// Takes chunk `i` from its worker (read, checked and decompressed there) and
     /// queues its messages.
-    fn load(&mut self, i: usize) -> Result<(), String> {
+    fn load(&mut self, i: usize) -> Result<(), ChunkError> {
         let ci = self.chunks[i].clone();
         let at = ci.chunk_start_offset;
         let worker = &self.fetched[i % self.fetched.len()];
         let buf = worker
             .recv()
-            .map_err(|_| format!("the chunk at byte {at}: its reader thread stopped"))??;
+            .map_err(|_| ChunkError::WorkerStopped { at })??;
         self.bytes
             .fetch_max(at + ci.chunk_length, Ordering::Relaxed);
         let slot = match self.slots.iter().position(|(_, n)| *n == 0) {
@@ -214,12 +359,12 @@ impl Indexed {
             let opcode = buf[off];
             let len = u64::from_le_bytes(buf[off + 1..off + 9].try_into().unwrap_or_default());
             let rec = &buf[off + 9..off + 9 + len as usize];
-            let where_ = || format!("the chunk at byte {at}, record at +{off}");
+            let bad = |problem| ChunkError::Record { at, off, problem };
             match opcode {
                 op::SCHEMA | op::CHANNEL => {
-                    check_record(opcode, rec).map_err(|d| format!("{}: {d}", where_()))?;
-                    let r = mcap::parse_record(opcode, rec)
-                        .map_err(|e| format!("{}: {e}", where_()))?;
+                    check_record(opcode, rec).map_err(|m| bad(RecordProblem::Malformed(m)))?;
+                    let r =
+                        mcap::parse_record(opcode, rec).map_err(|e| bad(RecordProblem::Mcap(e)))?;
                     let added = match r {
                         Record::Schema { header, data } => self
                             .channels
@@ -227,30 +372,25 @@ impl Indexed {
                         Record::Channel(c) => self.channels.add_channel(c),
                         _ => Ok(()),
                     };
-                    added.map_err(|e| format!("{}: {e}", where_()))?;
+                    added.map_err(|e| bad(RecordProblem::Mcap(e)))?;
                 }
                 op::MESSAGE => {
                     // channel id (2), sequence (4), log time (8), publish time (8).
                     if rec.len() < 22 {
-                        return Err(format!(
-                            "{}: a message of {} bytes, shorter than its header",
-                            where_(),
-                            rec.len()
-                        ));
+                        return Err(bad(RecordProblem::ShortMessage(rec.len())));
                     }
                     let t = u64::from_le_bytes(rec[6..14].try_into().unwrap_or_default());
                     if t < ci.message_start_time || t > ci.message_end_time {
-                        return Err(format!(
-                            "{}: a message at log time {t} ns, outside the chunk index's {}..{} ns",
-                            where_(),
-                            ci.message_start_time,
-                            ci.message_end_time
-                        ));
+                        return Err(bad(RecordProblem::OutsideIndex {
+                            t,
+                            start: ci.message_start_time,
+                            end: ci.message_end_time,
+                        }));
                     }
                     self.waiting.push(Reverse((t, at, off, slot)));
                     queued += 1;
                 }
-                op::CHUNK => return Err(format!("{}: a chunk inside a chunk", where_())),
+                op::CHUNK => return Err(bad(RecordProblem::ChunkInChunk)),
                 _ => {}
             }
             off += 9 + len as usize;
@@ -314,22 +454,22 @@ fn fetch(file: &File, ci: &ChunkIndex, limit: u64, raw: &mut Vec<u8>, mut buf: V
     let at = ci.chunk_start_offset;
     let body_len = ci.chunk_length - 9;
     if body_len > limit {
-        return Err(format!(
-            "the chunk at byte {at} is {body_len} bytes, more than the limit of {limit} for a record"
-        ));
+        return Err(ChunkError::TooLarge {
+            at,
+            len: body_len,
+            limit,
+        });
     }
-    let missing = || {
-        format!(
-            "the chunk index points at byte {at}, where no chunk of {} bytes is",
-            ci.chunk_length
-        )
+    let missing = || ChunkError::Missing {
+        at,
+        len: ci.chunk_length,
     };
     raw.clear();
     raw.resize(usize::try_from(ci.chunk_length).map_err(|_| missing())?, 0);
     match read_at(file, raw, at) {
         Ok(()) => {}
         Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Err(missing()),
-        Err(e) => return Err(e.to_string()),
+        Err(e) => return Err(ChunkError::Read(e)),
     }
     let raw = &raw[..];
     if raw[0] != op::CHUNK
@@ -338,37 +478,41 @@ fn fetch(file: &File, ci: &ChunkIndex, limit: u64, raw: &mut Vec<u8>, mut buf: V
         return Err(missing());
     }
     let body = &raw[9..];
-    check_record(op::CHUNK, body).map_err(|d| format!("the chunk at byte {at}: {d}"))?;
+    let malformed = |problem| ChunkError::Malformed { at, problem };
+    check_record(op::CHUNK, body).map_err(malformed)?;
     let Ok(Record::Chunk { header, data }) = mcap::parse_record(op::CHUNK, body) else {
-        return Err(format!("the chunk at byte {at} cannot be parsed"));
+        return Err(ChunkError::Unparsable { at });
     };
     let content_limit = super::source::content_limit(limit);
     if header.uncompressed_size > content_limit {
-        return Err(format!(
-            "the chunk at byte {at} claims {} bytes uncompressed, more than the limit of {content_limit} for a chunk's content",
-            header.uncompressed_size
-        ));
+        return Err(ChunkError::ContentTooLarge {
+            at,
+            claimed: header.uncompressed_size,
+            limit: content_limit,
+        });
     }
     let size = header.uncompressed_size as usize;
     buf.clear();
     decompress(&header.compression, &data, size, &mut buf)
-        .map_err(|e| format!("the chunk at byte {at}: {e}"))?;
+        .map_err(|source| ChunkError::Decompress { at, source })?;
     if buf.len() != size {
-        return Err(format!(
-            "the chunk at byte {at} decompresses to {} bytes, its header says {size}",
-            buf.len()
-        ));
+        return Err(ChunkError::SizeMismatch {
+            at,
+            got: buf.len(),
+            size,
+        });
     }
     if header.uncompressed_crc != 0 {
         let got = crc32fast::hash(&buf);
         if got != header.uncompressed_crc {
-            return Err(format!(
-                "the chunk at byte {at} has CRC {got:#010x}, its header says {:#010x}",
-                header.uncompressed_crc
-            ));
+            return Err(ChunkError::Crc {
+                at,
+                got,
+                header: header.uncompressed_crc,
+            });
         }
     }
-    check_tiling(&buf).map_err(|d| format!("the chunk at byte {at}: {d}"))?;
+    check_tiling(&buf).map_err(malformed)?;
     Ok(buf)
 }
 
@@ -407,7 +551,7 @@ fn decompress(
     data: &[u8],
     size: usize,
     out: &mut Vec<u8>,
-) -> Result<(), String> {
+) -> Result<(), DecompressError> {
     let cap = size as u64 + 1;
     // The whole chunk at once (its size is bounded by the caller's limit): growing the
     // buffer as it fills copies it over and over.
@@ -431,13 +575,16 @@ fn decompress(
             d.decompress_to_buffer(data, out).map(|_| ())
         }),
         "lz4" => lz4::Decoder::new(data)
-            .map_err(|e| e.to_string())?
+            .map_err(DecompressError::Lz4Decoder)?
             .take(cap)
             .read_to_end(out)
             .map(|_| ()),
-        other => return Err(format!("unsupported compression {other:?}")),
+        other => return Err(DecompressError::Unsupported(other.to_string())),
     };
-    r.map_err(|e| format!("{compression} decompression: {e}"))
+    r.map_err(|source| DecompressError::Failed {
+        compression: compression.to_string(),
+        source,
+    })
 }
 
 /// Reads the record headers from `from` to `to` (a gap between chunks): true when they
@@ -523,7 +670,7 @@ mod tests {
         let a = vec![5u8; 10_000];
         let mut out = Vec::new();
         match decompress("zstd", &zstd(&a), 4_000, &mut out) {
-            Err(e) => assert!(e.starts_with("zstd decompression: "), "{e}"),
+            Err(e) => assert!(e.to_string().starts_with("zstd decompression: "), "{e}"),
             Ok(()) => assert!(out.len() > 4_000, "{}", out.len()),
         }
         out.clear();
@@ -531,7 +678,7 @@ mod tests {
         assert_eq!(out.len(), 10_000);
         out.clear();
         let e = decompress("zstd", b"not zstd at all", 100, &mut out).unwrap_err();
-        assert!(e.starts_with("zstd decompression: "), "{e}");
+        assert!(e.to_string().starts_with("zstd decompression: "), "{e}");
         let mut cut = zstd(&a);
         cut.truncate(cut.len() / 2);
         out.clear();
