@@ -52,6 +52,17 @@ impl Inlet {
     }
 }
 
+/// Why no more bytes come from the producer, where no [`Chunk::Cut`] says so.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+enum NoMoreChunks {
+    /// The first bytes did not come within [`ATTACH_S`].
+    #[error("no producer attached within {} s", ATTACH_S)]
+    NoProducer,
+    /// The daemon dropped the sending side (the session is gone).
+    #[error("the daemon's end of the stream closed")]
+    Closed,
+}
+
 /// A `Read` over the chunk channel (blocking: the decoder thread's side).
 struct ChunkRead {
     rx: flume::Receiver<Chunk>,
@@ -68,7 +79,7 @@ struct ChunkRead {
 impl ChunkRead {
     /// The next chunk: at once while the session stops (what is queued, then the end),
     /// else waiting for the producer (or the stop).
-    fn next_chunk(&mut self) -> Result<Chunk, String> {
+    fn next_chunk(&mut self) -> Result<Chunk, NoMoreChunks> {
         let stopping = || Chunk::Cut("the session was stopped".into());
         if self.stop.is_disconnected() || !self.stop.is_empty() {
             return Ok(self.rx.try_recv().unwrap_or_else(|_| stopping()));
@@ -89,8 +100,8 @@ impl ChunkRead {
                 Ok(self.rx.try_recv().unwrap_or_else(|_| stopping()))
             }
             Ok(c) => Ok(c),
-            Err(true) => Err(format!("no producer attached within {ATTACH_S} s")),
-            Err(false) => Err("the daemon's end of the stream closed".into()),
+            Err(true) => Err(NoMoreChunks::NoProducer),
+            Err(false) => Err(NoMoreChunks::Closed),
         }
     }
 }
@@ -112,7 +123,7 @@ impl Read for ChunkRead {
                     self.done = true;
                 }
                 Err(why) => {
-                    *crate::sync::lock(&self.cut, "stream cut") = Some(why);
+                    *crate::sync::lock(&self.cut, "stream cut") = Some(why.to_string());
                     self.done = true;
                 }
             }
@@ -188,15 +199,17 @@ fn decode(
                     frames += 1;
                     Step::Frame(frame)
                 }
-                Err(topic) => Step::End {
+                Err(e) => Step::End {
                     ending: Ending::Failed,
-                    reason: Some(format!(
-                        "{name}: topic {topic}, log time {}: a producer sends /session, /screw/command and /daq/ai<N> only; {topic} is written by the daemon",
-                        crate::model::fmt_time_ns(frame.log_time())
-                    )),
+                    reason: Some(format!("{name}: {e}")),
                 },
             },
-            Err(e) => ended(&name, e, crate::sync::lock(&cut, "stream cut").take(), frames),
+            Err(e) => ended(
+                &name,
+                e,
+                crate::sync::lock(&cut, "stream cut").take(),
+                frames,
+            ),
         };
         let end = matches!(step, Step::End { .. });
         if out.send(step).is_err() || end {
@@ -209,14 +222,31 @@ fn decode(
     });
 }
 
+/// A producer sent a message on a topic the daemon writes.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "topic {topic}, log time {}: a producer sends /session, /screw/command and /daq/ai<N> only; {topic} is written by the daemon",
+    crate::model::fmt_time_ns(*.log_time)
+)]
+struct NotAProducerTopic {
+    /// The topic.
+    topic: String,
+    /// The message's log time, ns.
+    log_time: u64,
+}
+
 /// The topics a producer may send: what the acquisition knows. `/events` and the
 /// derived topics are the daemon's own (it writes them from what it computes).
-fn producer_topic(frame: &Frame) -> Result<(), String> {
-    match frame {
-        Frame::Session { .. } | Frame::Block { .. } | Frame::Command { .. } => Ok(()),
-        Frame::Event { .. } => Err(TopicKind::Events.topic()),
-        Frame::Derived { topic, .. } => Err(topic.clone()),
-    }
+fn producer_topic(frame: &Frame) -> Result<(), NotAProducerTopic> {
+    let topic = match frame {
+        Frame::Session { .. } | Frame::Block { .. } | Frame::Command { .. } => return Ok(()),
+        Frame::Event { .. } => TopicKind::Events.topic(),
+        Frame::Derived { topic, .. } => topic.clone(),
+    };
+    Err(NotAProducerTopic {
+        topic,
+        log_time: frame.log_time(),
+    })
 }
 
 /// The end a reader error means: a stream cut short (truncated, the connection gone)
