@@ -233,6 +233,53 @@ pub const OPERATOR_MAX: usize = 100;
 /// paragraph or two about the set-up.
 pub const NOTES_MAX: usize = 2000;
 
+/// Why free text cannot go into the header's `operator` or `notes`
+/// ([`check_free_text`]); the message names the field as the caller does.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FreeTextError {
+    /// More characters than the field takes.
+    #[error("{field} has {chars} characters: at most {max}")]
+    TooLong {
+        /// The field (or flag).
+        field: String,
+        /// Its characters once trimmed.
+        chars: usize,
+        /// The most it takes.
+        max: usize,
+    },
+    /// A control character (other than the line breaks and tabs a field may allow).
+    #[error(
+        "{field} contains the control character {}: none is allowed{}",
+        .c.escape_unicode(),
+        but_breaks(*.newlines)
+    )]
+    Control {
+        /// The field (or flag).
+        field: String,
+        /// The first such character.
+        c: char,
+        /// Whether the field allows line breaks and tabs.
+        newlines: bool,
+    },
+    /// An invisible format character (a bidirectional override, a zero-width space).
+    #[error("{field} contains the invisible format character {}: none is allowed", .c.escape_unicode())]
+    Invisible {
+        /// The field (or flag).
+        field: String,
+        /// The first such character.
+        c: char,
+    },
+}
+
+/// The exception of a field that allows line breaks and tabs, for its message.
+fn but_breaks(newlines: bool) -> &'static str {
+    if newlines {
+        " but line breaks and tabs"
+    } else {
+        ""
+    }
+}
+
 /// Checks free text for the header's `operator` or `notes` (`field` names it in the
 /// message): at most `max` characters once trimmed, no control characters but, with
 /// `newlines`, line breaks and tabs. Returns it trimmed, line breaks as `\n`, and a
@@ -243,23 +290,23 @@ pub fn check_free_text(
     value: &str,
     max: usize,
     newlines: bool,
-) -> Result<Option<String>, String> {
+) -> Result<Option<String>, FreeTextError> {
     let v = value.trim();
     let n = v.chars().count();
     if n > max {
-        return Err(format!("{field} has {n} characters: at most {max}"));
+        return Err(FreeTextError::TooLong {
+            field: field.to_string(),
+            chars: n,
+            max,
+        });
     }
     let allowed = |c: char| newlines && matches!(c, '\n' | '\r' | '\t');
     if let Some(c) = v.chars().find(|&c| c.is_control() && !allowed(c)) {
-        let but = if newlines {
-            " but line breaks and tabs"
-        } else {
-            ""
-        };
-        return Err(format!(
-            "{field} contains the control character {}: none is allowed{but}",
-            c.escape_unicode()
-        ));
+        return Err(FreeTextError::Control {
+            field: field.to_string(),
+            c,
+            newlines,
+        });
     }
     // Invisible format characters reorder or hide what a reader of the report sees (a
     // right-to-left override turns the rest of the line around); line and paragraph
@@ -269,10 +316,10 @@ pub fn check_free_text(
             | '\u{2066}'..='\u{2069}' | '\u{feff}' | '\u{2028}' | '\u{2029}' | '\u{061c}' | '\u{00ad}')
     };
     if let Some(c) = v.chars().find(|&c| format_char(c)) {
-        return Err(format!(
-            "{field} contains the invisible format character {}: none is allowed",
-            c.escape_unicode()
-        ));
+        return Err(FreeTextError::Invisible {
+            field: field.to_string(),
+            c,
+        });
     }
     Ok((!v.is_empty()).then(|| v.replace("\r\n", "\n").replace('\r', "\n")))
 }

@@ -258,7 +258,7 @@ impl CreateSession {
         let check = |field: &str, v: &Option<String>, max, newlines| {
             v.as_deref()
                 .map_or(Ok(None), |v| check_free_text(field, v, max, newlines))
-                .map_err(|e| SessionError::invalid_field(field, e))
+                .map_err(|e| SessionError::invalid_field(field, e.to_string()))
         };
         Ok((
             check("operator", &self.operator, OPERATOR_MAX, false)?,
