@@ -26,7 +26,7 @@ mod rows;
 
 pub use rows::{RunList, RunRow, SessionRow, SessionUpdate, SESSION_KINDS, SESSION_STATES};
 
-use rows::{decode_run, decode_session, int, real, RUN_COLUMNS, SESSION_COLUMNS};
+use rows::{decode_run, decode_session, int, real, DamagedRow, RUN_COLUMNS, SESSION_COLUMNS};
 use rusqlite::{params, Connection, OptionalExtension};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
@@ -96,6 +96,20 @@ pub enum StoreError {
         /// The row (its key or rowid), the column and what is wrong.
         what: String,
     },
+    /// The store's file is no longer the one it opened (deleted, or replaced by
+    /// another file): what is written from now on is lost at the next start.
+    #[error("the results database {} was deleted or replaced while the daemon ran; what is stored from now on is lost at the next start (restart the daemon)", path.display())]
+    Replaced {
+        /// The database file.
+        path: PathBuf,
+    },
+    /// The database does not answer a query.
+    #[error("the results database does not answer: {source}")]
+    Unresponsive {
+        /// Why.
+        #[source]
+        source: rusqlite::Error,
+    },
     /// A value to be written was refused before it reached the database.
     #[error("cannot store {column} = '{value}': it {reason}")]
     Invalid {
@@ -106,6 +120,15 @@ pub enum StoreError {
         /// What is wrong with it.
         reason: &'static str,
     },
+}
+
+/// A damaged row read alone is the read's error (a listing keeps it as a problem).
+impl From<DamagedRow> for StoreError {
+    fn from(row: DamagedRow) -> StoreError {
+        StoreError::Corrupt {
+            what: row.to_string(),
+        }
+    }
 }
 
 /// Shorthand for mapping a rusqlite error of operation `op`.
@@ -170,14 +193,11 @@ impl Store {
     /// Whether the store can still be used: its file is the one opened (not deleted or
     /// replaced under the daemon, which would lose every later write at the next
     /// start) and it answers a query. The error says what is wrong, naming the file.
-    pub fn health(&self) -> Result<(), String> {
+    pub fn health(&self) -> Result<(), StoreError> {
         if let Some(path) = &self.path {
             let now = file_identity(path);
             if now.is_none() || now != self.identity {
-                return Err(format!(
-                    "the results database {} was deleted or replaced while the daemon ran; what is stored from now on is lost at the next start (restart the daemon)",
-                    path.display()
-                ));
+                return Err(StoreError::Replaced { path: path.clone() });
             }
         }
         let conn = self.conn();
@@ -185,7 +205,7 @@ impl Store {
             r.get::<_, i64>(0)
         })
         .map(|_| ())
-        .map_err(|e| format!("the results database does not answer: {e}"))
+        .map_err(|source| StoreError::Unresponsive { source })
     }
 
     /// A store in memory (tests, `--no-history`): the same schema, gone on drop.
@@ -277,9 +297,7 @@ impl Store {
             )
             .optional()
             .map_err(sql("get session"))?;
-        found
-            .transpose()
-            .map_err(|what| StoreError::Corrupt { what })
+        found.transpose().map_err(StoreError::from)
     }
 
     /// All sessions, newest (by `created_ns`) first.
@@ -312,7 +330,7 @@ impl Store {
         for row in decoded {
             out.push(
                 row.map_err(sql("list sessions"))?
-                    .map_err(|what| StoreError::Corrupt { what })?,
+                    .map_err(StoreError::from)?,
             );
         }
         Ok(out)
@@ -374,9 +392,7 @@ impl Store {
             )
             .optional()
             .map_err(sql("get run"))?;
-        found
-            .transpose()
-            .map_err(|what| StoreError::Corrupt { what })
+        found.transpose().map_err(StoreError::from)
     }
 
     /// The runs with `since_ns <= started_ns < until_ns` (each bound optional), oldest
@@ -408,7 +424,7 @@ impl Store {
         for row in decoded {
             match row.map_err(sql("list runs"))? {
                 Ok(run) => list.rows.push(run),
-                Err(problem) => list.problems.push(problem),
+                Err(problem) => list.problems.push(problem.to_string()),
             }
         }
         Ok(list)

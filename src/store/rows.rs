@@ -296,6 +296,7 @@ pub(crate) const SESSION_COLUMNS: &str = "rowid, id, kind, state, source_json, r
 pub(crate) const RUN_COLUMNS: &str = "rowid, recording, session_id, axis, started_ns, file_size, file_mtime_ns, analyzed_ns, report_json, ratio, ratio_ci_lo, ratio_ci_hi, stroke_input_um, stroke_output_um, sd_x_um, sd_y_um, sd_z_um, natural_frequency_hz, warnings";
 
 /// What is wrong with one value of a stored row.
+#[derive(Debug)]
 struct Bad {
     /// The column's name.
     column: &'static str,
@@ -432,16 +433,43 @@ fn check_json_stored(column: &'static str, text: &str) -> Result<(), Bad> {
         })
 }
 
-/// The message for a damaged row: `what` (`run` or `session`) with its key, or its
-/// rowid when the key cannot be read.
-fn damaged(what: &str, rowid: Option<i64>, key: Option<&str>, bad: Bad) -> String {
-    let at = match (key, rowid) {
-        (Some(k), Some(r)) => format!("{what} '{k}' (rowid {r})"),
-        (Some(k), None) => format!("{what} '{k}'"),
-        (None, Some(r)) => format!("{what} at rowid {r}"),
-        (None, None) => format!("a {what} row"),
-    };
-    format!("{at}: column {}: {}", bad.column, bad.reason)
+/// A stored row that cannot be read: the row (`run` or `session` with its key, or its
+/// rowid when the key cannot be read), the column and what is wrong with its value.
+#[derive(Debug)]
+pub(crate) struct DamagedRow {
+    /// `run` or `session`.
+    what: &'static str,
+    /// The row's rowid, when it could be read.
+    rowid: Option<i64>,
+    /// The row's key, when it could be read.
+    key: Option<String>,
+    /// The column and what is wrong.
+    bad: Bad,
+}
+
+impl std::fmt::Display for DamagedRow {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let what = self.what;
+        match (&self.key, self.rowid) {
+            (Some(k), Some(r)) => write!(f, "{what} '{k}' (rowid {r})")?,
+            (Some(k), None) => write!(f, "{what} '{k}'")?,
+            (None, Some(r)) => write!(f, "{what} at rowid {r}")?,
+            (None, None) => write!(f, "a {what} row")?,
+        }
+        write!(f, ": column {}: {}", self.bad.column, self.bad.reason)
+    }
+}
+
+impl std::error::Error for DamagedRow {}
+
+/// A [`DamagedRow`] of table `what`.
+fn damaged(what: &'static str, rowid: Option<i64>, key: Option<&str>, bad: Bad) -> DamagedRow {
+    DamagedRow {
+        what,
+        rowid,
+        key: key.map(str::to_string),
+        bad,
+    }
 }
 
 /// Reads the rowid and the key (2nd column) of a row, for a message.
@@ -454,7 +482,7 @@ fn rowid_and_key(r: &mut Reader<'_, '_>, key: &'static str) -> (Option<i64>, Res
 }
 
 /// Decodes a row selected with [`SESSION_COLUMNS`], or says what is wrong with it.
-pub(crate) fn decode_session(row: &Row<'_>) -> Result<SessionRow, String> {
+pub(crate) fn decode_session(row: &Row<'_>) -> Result<SessionRow, DamagedRow> {
     let mut r = Reader::new(row);
     let (rowid, id) = rowid_and_key(&mut r, "id");
     let id = id.map_err(|b| damaged("session", rowid, None, b))?;
@@ -478,7 +506,7 @@ pub(crate) fn decode_session(row: &Row<'_>) -> Result<SessionRow, String> {
 }
 
 /// Decodes a row selected with [`RUN_COLUMNS`], or says what is wrong with it.
-pub(crate) fn decode_run(row: &Row<'_>) -> Result<RunRow, String> {
+pub(crate) fn decode_run(row: &Row<'_>) -> Result<RunRow, DamagedRow> {
     let mut r = Reader::new(row);
     let (rowid, recording) = rowid_and_key(&mut r, "recording");
     let recording = recording.map_err(|b| damaged("run", rowid, None, b))?;
@@ -558,7 +586,8 @@ mod tests {
         let msg = stmt
             .query_row([], |row| Ok(decode_run(row)))
             .unwrap()
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert_eq!(
             msg,
             "run 'r.mcap' (rowid 7): column started_ns: expected an integer, found the text 'yesterday'"
@@ -567,7 +596,8 @@ mod tests {
         let msg = stmt
             .query_row([], |row| Ok(decode_session(row)))
             .unwrap()
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert_eq!(
             msg,
             "session at rowid 3: column id: expected text, found NULL"

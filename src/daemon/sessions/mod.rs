@@ -663,7 +663,7 @@ impl App {
         let fault = crate::sync::lock(&self.store_fault, "store fault").clone();
         match (self.store.health(), fault) {
             (Ok(()), None) => None,
-            (Err(e), _) => Some(e),
+            (Err(e), _) => Some(e.to_string()),
             (Ok(()), Some(f)) => Some(format!("a write to the results database failed: {f}")),
         }
     }
