@@ -4,7 +4,7 @@
 //! dates. The numbers are [`crate::analysis::compensation`]'s; the layout is described
 //! in `schemas/README.md` (section 4) and its first line names its version.
 
-use crate::analysis::compensation::{table, Reference, Table};
+use crate::analysis::compensation::{table, CompensationError, Reference, Table};
 use crate::report::{Report, RunReport};
 use std::fmt::Write as _;
 
@@ -32,17 +32,29 @@ pub enum TableError {
         /// The second's.
         second: String,
     },
+    /// One run gives no table.
+    #[error("{recording}: {source}")]
+    Run {
+        /// The run's recording.
+        recording: String,
+        /// Why.
+        #[source]
+        source: CompensationError,
+    },
 }
 
 /// One run's table: the run's axis output against its commanded input.
-pub fn run_table(run: &RunReport) -> Result<Table, String> {
+pub fn run_table(run: &RunReport) -> Result<Table, TableError> {
     let role = run.axis.role();
     let pts: Vec<_> = run
         .points
         .iter()
         .filter_map(|p| Some((p.direction, p.commanded_input_um, p.get(role)?)))
         .collect();
-    table(&pts, None).map_err(|e| format!("{}: {e}", run.recording))
+    table(&pts, None).map_err(|source| TableError::Run {
+        recording: run.recording.clone(),
+        source,
+    })
 }
 
 /// The table file for every run of `report` that gives one (runs that do not are
@@ -62,7 +74,7 @@ pub fn csv(report: &Report, written: &str) -> Result<String, TableError> {
                 }
                 tables.push((run, t));
             }
-            Err(e) => notes.push(e),
+            Err(e) => notes.push(e.to_string()),
         }
     }
     if tables.is_empty() {
@@ -90,7 +102,7 @@ pub fn nightly_csv(report: &Report, written: &str) -> String {
         }
         match run_table(run) {
             Ok(t) => tables.push((run, t)),
-            Err(e) => reasons.push(e),
+            Err(e) => reasons.push(e.to_string()),
         }
     }
     tables.sort_by_key(|(r, _)| r.axis.to_string());
