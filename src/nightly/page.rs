@@ -88,7 +88,11 @@ fn figure_html(s: &mut String, f: &Figure, caption: &str) {
     match &f.svg {
         Ok(svg) => s.push_str(svg),
         Err(why) => {
-            let _ = writeln!(s, "<p class=\"nofig\">No figure: {}</p>", esc(why));
+            let _ = writeln!(
+                s,
+                "<p class=\"nofig\">No figure: {}</p>",
+                esc(&why.to_string())
+            );
         }
     }
     let _ = writeln!(s, "<figcaption>{caption}</figcaption>\n</figure>");

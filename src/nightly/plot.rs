@@ -8,7 +8,8 @@
 //! figure's numbers) referenced by `aria-labelledby`. Series differ by marker shape as
 //! well as colour (Okabe–Ito palette), so the figures read in grey and for people
 //! with a colour-vision deficiency. A figure that cannot be drawn (no data) is an
-//! `Err` with the reason, which the page prints instead; nothing here panics.
+//! `Err` ([`FigureError`]) with the reason, which the page prints instead; nothing
+//! here panics.
 
 mod iso;
 pub use iso::iso230;
@@ -53,11 +54,24 @@ pub struct Figure {
     /// What it shows, with its numbers (the SVG's `<desc>`).
     pub desc: String,
     /// The SVG document, or why it could not be drawn.
-    pub svg: Result<String, String>,
+    pub svg: Result<String, FigureError>,
 }
 
-fn err<E: std::fmt::Display>(e: E) -> String {
-    format!("the figure could not be drawn: {e}")
+/// Why a figure has no SVG; the page prints it where the figure would be.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FigureError {
+    /// Nothing to draw (no finite value); the sentence is also the figure's `<desc>`.
+    #[error("{0}")]
+    NoData(String),
+    /// plotters failed to draw it. Its error is kept as text: plotters' error types
+    /// are generic over the backend and neither `Clone` nor `PartialEq`, as a
+    /// [`Figure`] is.
+    #[error("the figure could not be drawn: {0}")]
+    Drawing(String),
+}
+
+fn err<E: std::fmt::Display>(e: E) -> FigureError {
+    FigureError::Drawing(e.to_string())
 }
 
 /// `(lo, hi)` of the finite values, widened by 8 % of the span on each side (by a
@@ -138,10 +152,10 @@ fn accessible(svg: &str, id: &str, title: &str, desc: &str) -> String {
 }
 
 /// Draws a chart of `(x, y)` series into an SVG string.
-type Draw<'a> =
-    dyn FnOnce(&DrawingArea<SVGBackend<'_>, plotters::coord::Shift>) -> Result<(), String> + 'a;
+type Draw<'a> = dyn FnOnce(&DrawingArea<SVGBackend<'_>, plotters::coord::Shift>) -> Result<(), FigureError>
+    + 'a;
 
-fn svg_of(draw: Box<Draw<'_>>) -> Result<String, String> {
+fn svg_of(draw: Box<Draw<'_>>) -> Result<String, FigureError> {
     let mut buf = String::new();
     {
         let root = SVGBackend::with_string(&mut buf, SIZE).into_drawing_area();
@@ -156,7 +170,7 @@ fn svg_of(draw: Box<Draw<'_>>) -> Result<String, String> {
 fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
     corner: SeriesLabelPosition,
-) -> Result<(), String> {
+) -> Result<(), FigureError> {
     chart
         .configure_series_labels()
         .position(corner)
@@ -181,7 +195,7 @@ fn xy_chart<'a, 'b>(
         SVGBackend<'b>,
         Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
     >,
-    String,
+    FigureError,
 > {
     let mut chart = ChartBuilder::on(root)
         .caption(caption, (FONT, 19))
@@ -208,7 +222,9 @@ fn xy_chart<'a, 'b>(
 
 /// Draws a chart's mesh in the page's style: light grid lines, the label and
 /// axis-title fonts.
-fn draw_mesh<X, Y, XT, YT>(mesh: &mut MeshStyle<'_, '_, X, Y, SVGBackend<'_>>) -> Result<(), String>
+fn draw_mesh<X, Y, XT, YT>(
+    mesh: &mut MeshStyle<'_, '_, X, Y, SVGBackend<'_>>,
+) -> Result<(), FigureError>
 where
     X: Ranged<ValueType = XT> + ValueFormatter<XT>,
     Y: Ranged<ValueType = YT> + ValueFormatter<YT>,
@@ -220,7 +236,7 @@ where
         .map_err(err)
 }
 
-fn figure(id: &str, title: String, desc: String, svg: Result<String, String>) -> Figure {
+fn figure(id: &str, title: String, desc: String, svg: Result<String, FigureError>) -> Figure {
     let svg = svg.map(|s| accessible(&s, id, &title, &desc));
     Figure {
         id: id.to_string(),
@@ -255,7 +271,7 @@ pub fn displacement(run: &RunReport, id: &str) -> Figure {
         padded(pts.iter().map(|p| p.1)),
     ) else {
         let why = format!("no point has both an input and a finite {axis} output");
-        return figure(id, title, why.clone(), Err(why));
+        return figure(id, title, why.clone(), Err(FigureError::NoData(why)));
     };
     let (xmin, xmax) = pts
         .iter()
@@ -339,7 +355,7 @@ pub fn errors(run: &RunReport, id: &str) -> Figure {
         padded(all().map(|p| p.1).chain([0.0])),
     ) else {
         let why = "no axis has residuals (no least-squares line; see the warnings)".to_string();
-        return figure(id, title, why.clone(), Err(why));
+        return figure(id, title, why.clone(), Err(FigureError::NoData(why)));
     };
     let parts: Vec<String> = series
         .iter()
@@ -478,7 +494,7 @@ pub fn control_chart(s: &Series, first: NaiveDate, last: NaiveDate, id: &str) ->
     }
     let Some((y0, y1)) = padded(ys) else {
         let why = format!("no night between {first} and {last} has a value");
-        return figure(id, title, why.clone(), Err(why));
+        return figure(id, title, why.clone(), Err(FigureError::NoData(why)));
     };
     let dy = tick_digits(y0, y1);
     let corner = legend_corner(

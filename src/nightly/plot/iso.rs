@@ -3,7 +3,9 @@
 //! ±2s band (`x̄ ± 2s`, dashed), as the standard draws it. Drawn with the page's
 //! house style (the helpers of [`super`]).
 
-use super::{err, figure, legend, padded, svg_of, xy_chart, Figure, BLUE_, GREY, ORANGE};
+use super::{
+    err, figure, legend, padded, svg_of, xy_chart, Figure, FigureError, BLUE_, GREY, ORANGE,
+};
 use crate::report::{num, RunReport};
 use plotters::prelude::*;
 
@@ -34,7 +36,12 @@ pub fn iso230(run: &RunReport, id: &str) -> Option<Figure> {
         padded(all.iter().map(|q| q.1).chain([0.0])),
     ) else {
         let why = "no finite ISO 230-2 value".to_string();
-        return Some(figure(id, title, why.clone(), Err(why)));
+        return Some(figure(
+            id,
+            title,
+            why.clone(),
+            Err(FigureError::NoData(why)),
+        ));
     };
     let s = &p.iso;
     let desc = format!(
