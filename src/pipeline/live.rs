@@ -21,7 +21,7 @@
 use crate::align::{Aligner, CaptureConfig};
 use crate::format::recorder::FlushHandle;
 use crate::format::recorder::RecordMsg;
-use crate::format::{Recorder, RecorderConfig};
+use crate::format::{FormatError, Recorder, RecorderConfig};
 use crate::model::{Event, Frame, Point, Preview, Role, Session};
 use crate::report::Report;
 use crate::run::{Fed, RunCore};
@@ -233,6 +233,28 @@ pub struct LiveResult {
     pub error: Option<String>,
 }
 
+/// Why a live session could not start, or failed. Each variant keeps its cause as its
+/// `source()`; the ones that only pass a cause on print it as it is.
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    /// The recording could not be created.
+    #[error("{0}")]
+    Create(#[source] FormatError),
+    /// The session's thread could not be started.
+    #[error("{0}")]
+    Thread(#[source] std::io::Error),
+    /// The recorder stopped taking messages: with its own error when it has one (a
+    /// write that failed: disk full, a file-size limit).
+    #[error("the recording stopped")]
+    RecordingStopped(#[source] Option<FormatError>),
+    /// A calibration point could not be written as JSON.
+    #[error("{0}")]
+    Point(#[source] serde_json::Error),
+    /// The recording could not be finished (its footer, the last chunk).
+    #[error("{0}")]
+    Finish(#[source] FormatError),
+}
+
 /// A running session: its control channel and thread.
 pub struct LiveHandle {
     /// Control messages.
@@ -252,10 +274,10 @@ pub fn spawn(
     source: Box<dyn LiveSource>,
     opts: LiveOptions,
     shared: Arc<Shared>,
-) -> anyhow::Result<LiveHandle> {
+) -> Result<LiveHandle, LiveError> {
     let (tx, rx) = flume::bounded(CONTROL_CAPACITY);
     let recorder = match &opts.record {
-        Some(p) => Some(Recorder::create(p, opts.recorder.clone())?),
+        Some(p) => Some(Recorder::create(p, opts.recorder.clone()).map_err(LiveError::Create)?),
         None => None,
     };
     let flush = recorder.as_ref().and_then(Recorder::flush_handle);
@@ -268,7 +290,7 @@ pub fn spawn(
                 Err(e) => (
                     SessionState::Failed,
                     None,
-                    Some(crate::outcome::sentence(&**e)),
+                    Some(crate::outcome::sentence(e)),
                 ),
             };
             shared.update(|s| {
@@ -285,7 +307,8 @@ pub fn spawn(
                 recording: opts.record.clone(),
                 error,
             }
-        })?;
+        })
+        .map_err(LiveError::Thread)?;
     Ok(LiveHandle {
         control: tx,
         flush,
@@ -307,7 +330,7 @@ impl Run<'_> {
     /// Queues a message for the recording. When the recorder has stopped (a write
     /// error: disk full, a file-size limit), the session fails with the recorder's own
     /// reason; the file keeps every chunk closed before it (recoverable).
-    fn record(&mut self, msg: RecordMsg) -> anyhow::Result<()> {
+    fn record(&mut self, msg: RecordMsg) -> Result<(), LiveError> {
         // The tap first (it never blocks): a session without a recording is tapped too.
         if let Some(tap) = self.shared.tap.get() {
             crate::pipeline::tap::offer(tap.as_ref(), &msg);
@@ -319,10 +342,7 @@ impl Run<'_> {
             return Ok(());
         }
         let gone = self.recorder.take().map(Recorder::finish);
-        Err(match gone {
-            Some(Err(e)) => anyhow::Error::new(e).context("the recording stopped"),
-            _ => anyhow::anyhow!("the recording stopped"),
-        })
+        Err(LiveError::RecordingStopped(gone.and_then(Result::err)))
     }
 
     fn report(&self) -> Option<Report> {
@@ -333,7 +353,7 @@ impl Run<'_> {
         ))
     }
 
-    fn outputs(&mut self, fed: Vec<Fed>, now: u64) -> anyhow::Result<()> {
+    fn outputs(&mut self, fed: Vec<Fed>, now: u64) -> Result<(), LiveError> {
         let mut new_point = false;
         for f in fed {
             match f {
@@ -368,7 +388,7 @@ impl Run<'_> {
             {
                 self.record(RecordMsg::Point {
                     log_time: now,
-                    point: serde_json::to_value(&point)?,
+                    point: serde_json::to_value(&point).map_err(LiveError::Point)?,
                 })?;
                 self.shared.points.fetch_add(1, Ordering::Relaxed);
                 let _ = self.shared.events.send(LiveEvent::Point { point });
@@ -382,7 +402,7 @@ impl Run<'_> {
         Ok(())
     }
 
-    fn frame(&mut self, frame: Frame) -> anyhow::Result<()> {
+    fn frame(&mut self, frame: Frame) -> Result<(), LiveError> {
         match &frame {
             Frame::Session { log_time, session } => {
                 self.record(RecordMsg::Session {
@@ -484,7 +504,7 @@ impl Run<'_> {
         &mut self,
         _log_time: u64,
         block: &crate::model::SampleBlock,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), LiveError> {
         let Some(session) = self.core.session() else {
             return Ok(());
         };
@@ -561,7 +581,7 @@ fn run(
     opts: &LiveOptions,
     shared: &Shared,
     control: &flume::Receiver<Control>,
-) -> anyhow::Result<(SessionState, Report, Option<String>)> {
+) -> Result<(SessionState, Report, Option<String>), LiveError> {
     let mut run = Run {
         core: RunCore::new(name, &opts.capture).in_progress(),
         recorder,
@@ -656,7 +676,7 @@ fn run(
         .report()
         .unwrap_or_else(|| crate::run::assemble(Vec::new(), Vec::new(), false));
     if let Some(r) = run.recorder.take() {
-        let summary = r.finish()?;
+        let summary = r.finish().map_err(LiveError::Finish)?;
         shared.update(|s| {
             s.recorder_bytes = summary.write.bytes;
         });

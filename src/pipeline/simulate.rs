@@ -15,8 +15,32 @@
 use crate::format::recorder::RecordMsg;
 use crate::format::{FormatError, Recorder, RecorderConfig};
 use crate::model::Frame;
-use crate::source::sim::{SimConfig, Simulation};
+use crate::outcome::Interrupted;
+use crate::source::sim::{ConfigError, SimConfig, Simulation};
+use std::path::PathBuf;
 use std::time::Instant;
+
+/// Why `simulate` wrote no recording. Each variant keeps its cause as its `source()`,
+/// so the command line finds it in the chain (its exit status, the signal to end by);
+/// the variants that only pass a cause on print it as it is.
+#[derive(Debug, thiserror::Error)]
+pub enum SimulateError {
+    /// The twin's configuration cannot be run.
+    #[error("{0}")]
+    Config(#[from] ConfigError),
+    /// The recording could not be written (or `out` cannot be one).
+    #[error("{0}")]
+    Recording(#[from] FormatError),
+    /// A watched signal stopped the run; the temporary file is removed.
+    #[error("{} was not written", out.display())]
+    Interrupted {
+        /// The recording asked for.
+        out: PathBuf,
+        /// The signal.
+        #[source]
+        signal: Interrupted,
+    },
+}
 
 /// What one `simulate` run produced.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -40,7 +64,7 @@ pub fn simulate_to(
     config: SimConfig,
     out: &std::path::Path,
     progress: bool,
-) -> anyhow::Result<(SimulateReport, Simulation)> {
+) -> Result<(SimulateReport, Simulation), SimulateError> {
     let start = Instant::now();
     let sim = Simulation::new(config)?;
     let total = sim.total_samples();
@@ -103,7 +127,10 @@ pub fn simulate_to(
         // `staged` removes it.
         if let Err(i) = crate::outcome::interrupted() {
             bar.finish_and_clear();
-            return Err(anyhow::Error::new(i).context(format!("{} was not written", out.display())));
+            return Err(SimulateError::Interrupted {
+                out: out.to_path_buf(),
+                signal: i,
+            });
         }
         match &frame {
             Frame::Block { block, .. } => {
