@@ -53,9 +53,21 @@ pub use config::{NightlyConfig, TimeOfDay};
 pub use job::{Job, LastRun, RunNowError, Running, Trigger};
 pub use listing::{last_report_date, list_reports, report_file, ReportEntry, ReportFileError};
 
+/// Why the maker of [`Reports`] made no report: its own error, whatever its type (the
+/// daemon's is a [`super::NightlyError`] or the end of its blocking task), with its
+/// causes; or [`ReportTaskEnded`].
+pub type ReportFailure = Box<dyn std::error::Error + Send + Sync>;
+
 /// Makes the report of a job (the daemon: `spawn_blocking` of
 /// [`super::command::generate`]).
-type MakeReport = dyn Fn(Job) -> BoxFuture<'static, anyhow::Result<NightlySummary>> + Send + Sync;
+type MakeReport =
+    dyn Fn(Job) -> BoxFuture<'static, Result<NightlySummary, ReportFailure>> + Send + Sync;
+
+/// The task that made a report ended without its result (it panicked, or the runtime
+/// shut down under it).
+#[derive(Debug, thiserror::Error)]
+#[error("the report task ended abnormally: {0}")]
+pub struct ReportTaskEnded(#[source] tokio::task::JoinError);
 
 struct Inner {
     config: NightlyConfig,
@@ -93,7 +105,7 @@ impl Reports {
     where
         C: Clock,
         M: Fn(Job) -> Fut + Send + Sync + 'static,
-        Fut: Future<Output = anyhow::Result<NightlySummary>> + Send + 'static,
+        Fut: Future<Output = Result<NightlySummary, ReportFailure>> + Send + 'static,
     {
         let make: Arc<MakeReport> = Arc::new(move |job| Box::pin(make_report(job)));
         Reports {
@@ -165,7 +177,7 @@ impl Reports {
     }
 
     /// Makes `job`'s report, waiting for a report in progress to end first.
-    pub async fn run_waiting(&self, job: Job) -> anyhow::Result<NightlySummary> {
+    pub async fn run_waiting(&self, job: Job) -> Result<NightlySummary, ReportFailure> {
         let guard = self.inner.busy.clone().lock_owned().await;
         self.execute(job, guard).await
     }
@@ -175,7 +187,7 @@ impl Reports {
         &self,
         job: Job,
         guard: tokio::sync::OwnedMutexGuard<()>,
-    ) -> anyhow::Result<NightlySummary> {
+    ) -> Result<NightlySummary, ReportFailure> {
         let fmt = |t: DateTime<Local>| t.to_rfc3339_opts(chrono::SecondsFormat::Secs, false);
         let running = Running {
             date: job.date,
@@ -201,8 +213,7 @@ impl Reports {
             drop(guard);
             result
         });
-        task.await
-            .map_err(|e| anyhow::anyhow!("the report task ended abnormally: {e}"))?
+        task.await.map_err(ReportTaskEnded)?
     }
 }
 

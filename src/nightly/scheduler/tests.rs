@@ -315,7 +315,7 @@ async fn a_disabled_schedule_returns_and_a_failure_is_kept() {
         ..Default::default()
     };
     let reports = Reports::new(config, Local::now, |_job: Job| async {
-        anyhow::bail!("disk full")
+        Err("disk full".into())
     });
     tokio::time::timeout(
         Duration::from_secs(5),

@@ -120,7 +120,7 @@ async fn reports_run_now_writes_a_report_and_lists_it() {
         async move {
             tokio::task::spawn_blocking(move || generate(&o, None, &Local::now()))
                 .await?
-                .map_err(anyhow::Error::from)
+                .map_err(Into::into)
         }
     });
     let s = reports.run_now().await.unwrap();
