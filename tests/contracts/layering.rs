@@ -405,3 +405,125 @@ fn clap_is_the_command_lines_only() {
         found.join("\n")
     );
 }
+
+/// `anyhow` is for the command line: a room below it returns errors of its own type,
+/// which a daemon route, a test or a bench can match on (and the command line still
+/// takes with `?`). The rooms allowed it, each with why.
+const ANYHOW_ROOMS: &[&str] = &[
+    // The commands: each ends in `main`, which prints the chain and picks the exit status.
+    "cli",
+    // The daemon's start and shutdown errors end in the command line (`serve`).
+    "daemon",
+    // A command that prints figures (`stagecal bench`): its errors end there too.
+    "bench",
+];
+
+#[test]
+fn anyhow_is_the_command_lines_only() {
+    let rooms: Vec<&str> = ORDER
+        .iter()
+        .copied()
+        .filter(|r| !ANYHOW_ROOMS.contains(r))
+        .collect();
+    let found: Vec<String> = code_lines(&rooms)
+        .into_iter()
+        .filter(|(_, _, code)| code.contains("anyhow"))
+        .map(|(f, n, code)| format!("{}:{n}: {}", f.display(), code.trim()))
+        .collect();
+    assert!(
+        found.is_empty(),
+        "anyhow outside {ANYHOW_ROOMS:?}:\n{}",
+        found.join("\n")
+    );
+}
+
+/// Where `code` (a file's code, lines joined) has a `Result<T, String>`: the byte
+/// offset of each `Result<` whose last type argument is `String`, across lines.
+fn string_results(code: &str) -> Vec<usize> {
+    let mut out = Vec::new();
+    let mut from = 0;
+    while let Some(i) = code[from..].find("Result<") {
+        let start = from + i;
+        from = start + "Result<".len();
+        if code[..start].chars().next_back().is_some_and(is_ident) {
+            continue;
+        }
+        let (mut depth, mut prev) = (1usize, ' ');
+        let (mut args, mut arg) = (Vec::new(), String::new());
+        for c in code[from..].chars() {
+            match c {
+                '<' | '(' | '[' => depth += 1,
+                // `->` in a function type closes nothing.
+                '>' if prev == '-' => {}
+                '>' | ')' | ']' => depth -= 1,
+                _ => {}
+            }
+            prev = c;
+            if depth == 0 {
+                break;
+            }
+            if c == ',' && depth == 1 {
+                args.push(std::mem::take(&mut arg));
+            } else {
+                arg.push(c);
+            }
+        }
+        args.push(arg);
+        // A trailing comma leaves an empty argument.
+        args.retain(|a| !a.trim().is_empty());
+        if args.len() == 2 && args[1].trim() == "String" {
+            out.push(start);
+        }
+    }
+    out
+}
+
+/// An error is a type that says what went wrong: a `String` error is matched on by
+/// its text. The command line's clap value parsers keep theirs (clap takes any
+/// `Display`, and the text is all the user sees).
+#[test]
+fn string_errors_are_the_command_lines_only() {
+    let rooms: Vec<&str> = ORDER.iter().copied().filter(|r| *r != "cli").collect();
+    let mut files: BTreeMap<PathBuf, Vec<(usize, String)>> = BTreeMap::new();
+    for (f, n, code) in code_lines(&rooms) {
+        files.entry(f).or_default().push((n, code));
+    }
+    let mut found = Vec::new();
+    for (file, lines) in &files {
+        let mut code = String::new();
+        let mut starts = Vec::new();
+        for (n, line) in lines {
+            starts.push((code.len(), *n));
+            code.push_str(line);
+            code.push('\n');
+        }
+        for at in string_results(&code) {
+            let i = starts.partition_point(|(s, _)| *s <= at) - 1;
+            let (_, n) = starts[i];
+            found.push(format!("{}:{n}: {}", file.display(), lines[i].1.trim()));
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "Result<_, String> outside src/cli:\n{}",
+        found.join("\n")
+    );
+}
+
+#[test]
+fn the_string_error_scanner_sees_nested_and_split_types() {
+    assert_eq!(string_results("fn f() -> Result<(), String> {"), [10]);
+    assert_eq!(string_results("type F = Result<Vec<u8>, String>;").len(), 1);
+    assert_eq!(
+        string_results("-> Result<\n    Chart<'a, B<'b>, C<f64, f64>>,\n    String,\n> {").len(),
+        1
+    );
+    assert_eq!(
+        string_results("Result<Box<dyn Fn() -> u8>, String>").len(),
+        1
+    );
+    assert!(string_results("Result<String, Error>").is_empty());
+    assert!(string_results("Result<Option<String>, E>").is_empty());
+    assert!(string_results("io::Result<String>").is_empty());
+    assert!(string_results("MyResult<(), String>").is_empty());
+}
