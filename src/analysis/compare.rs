@@ -126,17 +126,20 @@ pub fn difference(a: &Budget, b: &Budget) -> Option<Difference> {
     })
 }
 
+/// The plain difference `b − a` of two figures without a budget (the SDs of Tables
+/// 1–2); `None` when either run lacks the figure.
+fn plain(a: Option<f64>, b: Option<f64>) -> Option<Plain> {
+    let (a, b) = (a?, b?);
+    Some(Plain {
+        a,
+        b,
+        difference: b - a,
+    })
+}
+
 /// Run b against run a (module doc).
 pub fn compare(a: Side<'_>, b: Side<'_>) -> Comparison {
     let both = |x: Option<&Budget>, y: Option<&Budget>| difference(x?, y?);
-    let plain = |x: Option<f64>, y: Option<f64>| {
-        let (a, b) = (x?, y?);
-        Some(Plain {
-            a,
-            b,
-            difference: b - a,
-        })
-    };
     let (ea, eb) = (&a.stats.errors, &b.stats.errors);
     let sd = |x: Option<super::ErrorStats>, y: Option<super::ErrorStats>| {
         plain(x.map(|e| e.sd_um), y.map(|e| e.sd_um))
@@ -169,6 +172,30 @@ mod tests {
             expanded: k * combined,
             interval: [value - k * combined, value + k * combined],
         }
+    }
+
+    #[test]
+    fn a_plain_difference_is_b_minus_a_and_needs_both() {
+        // SD of run a 0.25 µm, of run b 0.75 µm: b − a = 0.5 µm.
+        let p = plain(Some(0.25), Some(0.75)).unwrap();
+        assert_eq!((p.a, p.b, p.difference), (0.25, 0.75, 0.5));
+        assert_eq!(plain(Some(0.75), Some(0.25)).unwrap().difference, -0.5);
+        assert!(plain(None, Some(0.75)).is_none());
+        assert!(plain(Some(0.25), None).is_none());
+    }
+
+    #[test]
+    fn a_figure_that_is_not_finite_gives_no_difference_whatever_the_dof() {
+        // Both ν finite (10), so ν_eff is finite too: only the figures' own check can
+        // refuse an infinite value or uncertainty.
+        let a = budget(f64::INFINITY, 0.003, Some(10.0));
+        let b = budget(0.320, 0.004, Some(10.0));
+        assert!(difference(&a, &b).is_none());
+        let a = budget(0.312, 0.003, Some(10.0));
+        let mut b = budget(0.320, 0.004, Some(10.0));
+        b.expanded = f64::NAN;
+        assert!(difference(&a, &b).is_none());
+        assert!(difference(&a, &budget(0.320, 0.004, Some(10.0))).is_some());
     }
 
     #[test]
