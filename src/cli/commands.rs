@@ -283,7 +283,8 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
                     // `--force` replaces the whole output: a part this run has not (no
                     // ISO 230-2 figures) must not stay from an earlier one and pass for
                     // this run's. The plan refused an existing one without --force.
-                    None => remove_stale(&at)?,
+                    None => crate::datadir::outputs::remove_earlier(&at)
+                        .map_err(|e| Unusable::new(format!("--out {}", at.display()), e))?,
                 }
             }
         }
@@ -475,18 +476,6 @@ fn distinct(files: &[PathBuf]) -> (Vec<PathBuf>, Vec<String>) {
         }
     }
     (out, warnings)
-}
-
-/// Removes an earlier run's file at `path` (a regular file, or a link, never its
-/// target); anything else there is left.
-fn remove_stale(path: &Path) -> anyhow::Result<()> {
-    let stale = std::fs::symlink_metadata(path)
-        .is_ok_and(|m| m.file_type().is_file() || m.file_type().is_symlink());
-    if stale {
-        std::fs::remove_file(path)
-            .map_err(|e| Unusable::new(format!("--out {}", path.display()), e))?;
-    }
-    Ok(())
 }
 
 /// The file a part of a document goes to beside `--out NAME.csv`: `NAME-tables.csv`,

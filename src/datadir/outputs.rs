@@ -143,6 +143,18 @@ fn dangling(path: &Path) -> std::io::Result<PathBuf> {
     ))
 }
 
+/// Removes an earlier run's output at `path` that this run does not write again, so
+/// that it cannot pass for part of this run: a regular file, or a link itself (never
+/// its target); a directory, device or FIFO there is left. Nothing there is no error.
+pub fn remove_earlier(path: &Path) -> std::io::Result<()> {
+    let earlier = std::fs::symlink_metadata(path)
+        .is_ok_and(|m| m.file_type().is_file() || m.file_type().is_symlink());
+    if earlier {
+        std::fs::remove_file(path)?;
+    }
+    Ok(())
+}
+
 /// Opens a [`Target::Stream`] for writing. A FIFO is opened without waiting: one that
 /// no process reads is an error at once, not a hang.
 pub fn open_stream(path: &Path) -> std::io::Result<File> {

@@ -527,11 +527,8 @@ fn remove_stale(dir: &Path, written: &[NightlyFile]) -> Result<(), NightlyError>
         .filter(|f| !written.contains(f))
     {
         let path = dir.join(f.file_name());
-        let stale = std::fs::symlink_metadata(&path)
-            .is_ok_and(|m| m.file_type().is_file() || m.file_type().is_symlink());
-        if stale {
-            std::fs::remove_file(&path).map_err(|source| NightlyError::Write { path, source })?;
-        }
+        crate::datadir::outputs::remove_earlier(&path)
+            .map_err(|source| NightlyError::Write { path, source })?;
     }
     Ok(())
 }
