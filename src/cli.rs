@@ -396,6 +396,8 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
             || c.is::<crate::config::ConfigFileError>()
             || c.is::<crate::align::CaptureConfigError>()
             || c.is::<crate::nightly::NightlyError>()
+            || c.downcast_ref::<crate::daemon::DaemonError>()
+                .is_some_and(crate::daemon::DaemonError::is_input)
     });
     if input {
         2

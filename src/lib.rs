@@ -40,7 +40,6 @@
 
 pub mod align;
 pub mod analysis;
-pub mod bench;
 pub mod cli;
 pub mod clock;
 pub mod config;

@@ -87,7 +87,7 @@ fn main() -> ExitCode {
     }
     let outcome = stagecal::cli::run(cli);
     if std::env::var_os("STAGECAL_PEAK_RSS").is_some() {
-        if let Some(kib) = stagecal::bench::peak_rss_kib() {
+        if let Some(kib) = stagecal::cli::bench::peak_rss_kib() {
             use std::io::Write;
             let _ = writeln!(std::io::stderr(), "peak_rss_kib={kib}");
         }

@@ -162,5 +162,7 @@ mod tests {
             vec![NightlyFile::Md, NightlyFile::Md]
         );
         assert!(parse(&["--date", "13/12/2026"]).is_err());
+        // A date quoted with a space is a slip to say, not to read past.
+        assert!(parse(&["--date", " 2026-12-13"]).is_err());
     }
 }

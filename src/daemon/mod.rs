@@ -9,6 +9,7 @@ pub mod api;
 pub mod app;
 pub mod body;
 pub mod console;
+pub mod error;
 pub mod foxglove;
 pub mod guard;
 pub mod http;
@@ -21,6 +22,7 @@ pub mod stream;
 
 use crate::config::Config;
 use crate::store::Store;
+pub use error::DaemonError;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
@@ -74,7 +76,7 @@ impl Server {
     /// refused while another process owns either), opens the store, recovers
     /// interrupted recordings and starts serving: a start refused changes no file. The Foxglove live view only with `[foxglove] enabled = true`
     /// (see [`foxglove::Start::explicit`]; `serve` also starts its loopback default).
-    pub async fn start(config: Config, bind: SocketAddr) -> anyhow::Result<Server> {
+    pub async fn start(config: Config, bind: SocketAddr) -> Result<Server, DaemonError> {
         let fox = foxglove::Start::explicit(&config.foxglove)?;
         Server::start_with(config, bind, fox).await
     }
@@ -84,7 +86,7 @@ impl Server {
         config: Config,
         bind: SocketAddr,
         fox: foxglove::Start,
-    ) -> anyhow::Result<Server> {
+    ) -> Result<Server, DaemonError> {
         // Everything that can refuse the start comes before anything that changes a
         // file: the listen addresses first (a busy port creates no lock file and
         // rewrites no recording), then the directories' locks, and only then the
@@ -99,7 +101,7 @@ impl Server {
             foxglove::Start::BestEffort(at) => match foxglove::Foxglove::start(at).await {
                 Ok(f) => Some(f),
                 Err(e) => {
-                    tracing::warn!(error = %crate::outcome::sentence(&*e), "the Foxglove live view is off (set [foxglove] bind to a free port, or enabled = false)");
+                    tracing::warn!(error = %crate::outcome::sentence(&e), "the Foxglove live view is off (set [foxglove] bind to a free port, or enabled = false)");
                     None
                 }
             },
@@ -117,7 +119,7 @@ impl Server {
             for r in &recovered {
                 tracing::warn!(recording = %r, "recovered an interrupted recording");
             }
-            anyhow::Ok((owner, store))
+            Ok::<_, DaemonError>((owner, store))
         };
         let (owner, store) = match prepared.await {
             Ok(v) => v,
@@ -185,13 +187,13 @@ impl Server {
     /// What cannot finish by the deadline is abandoned: a session still finalizing
     /// keeps its recording recoverable to its last flush (the next start recovers it),
     /// and connections still open are closed. The log names each.
-    pub async fn shutdown(self) -> anyhow::Result<usize> {
+    pub async fn shutdown(self) -> Result<usize, DaemonError> {
         let timeout = Duration::from_secs_f64(self.app.config.daemon.shutdown_timeout_s);
         self.shutdown_within(timeout).await
     }
 
     /// [`Server::shutdown`] within `timeout`.
-    pub async fn shutdown_within(mut self, timeout: Duration) -> anyhow::Result<usize> {
+    pub async fn shutdown_within(mut self, timeout: Duration) -> Result<usize, DaemonError> {
         // One deadline for both steps, so the whole shutdown stays within the timeout.
         let deadline = tokio::time::Instant::now() + timeout;
         let app = self.app.clone();
@@ -249,7 +251,7 @@ pub fn serve(
     config: Config,
     bind: Option<SocketAddr>,
     foxglove: Option<SocketAddr>,
-) -> anyhow::Result<()> {
+) -> Result<(), DaemonError> {
     let timeout = Duration::from_secs_f64(config.daemon.shutdown_timeout_s);
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -266,7 +268,15 @@ pub fn serve(
     let result = rt.block_on(async move {
         let bind = match bind {
             Some(b) => b,
-            None => config.daemon.bind.parse()?,
+            None => config
+                .daemon
+                .bind
+                .parse()
+                .map_err(|source| DaemonError::Address {
+                    key: "daemon.bind",
+                    value: config.daemon.bind.clone(),
+                    source,
+                })?,
         };
         let fox = foxglove::Start::resolve(&config.foxglove, foxglove)?;
         let server = Server::start_with(config, bind, fox).await?;
@@ -307,7 +317,7 @@ fn watchdog(
     signalled: Arc<tokio::sync::Notify>,
     signal_at: Arc<std::sync::OnceLock<std::time::Instant>>,
     app: Arc<std::sync::OnceLock<Arc<app::App>>>,
-) -> anyhow::Result<()> {
+) -> Result<(), DaemonError> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;

@@ -10,6 +10,7 @@
 
 use crate::align::CaptureConfig;
 use crate::config::Config;
+use crate::daemon::DaemonError;
 use crate::format::recover::{recover_in_place, InPlace};
 use crate::model::SessionState;
 use crate::run::stored::{self, FileStamp};
@@ -22,7 +23,7 @@ use std::path::Path;
 /// in the first instants of a session leaves) is left untouched, logged, and its
 /// session marked `interrupted` with the reason: one bad file must not keep the daemon
 /// from starting. A file a live writer holds is skipped (and logged).
-pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
+pub fn at_start(config: &Config, store: &Store) -> Result<Vec<String>, DaemonError> {
     let dir = &config.daemon.recordings_dir;
     let mut recovered = Vec::new();
     let mut names: Vec<_> = std::fs::read_dir(dir)?
@@ -63,11 +64,10 @@ pub fn at_start(config: &Config, store: &Store) -> anyhow::Result<Vec<String>> {
                 )
             }
             Err(e) => {
-                let e = anyhow::Error::from(e);
-                tracing::error!(recording = %name, error = %crate::outcome::sentence(&*e), "cannot recover the recording; it is left untouched");
+                tracing::error!(recording = %name, error = %crate::outcome::sentence(&e), "cannot recover the recording; it is left untouched");
                 (
                     None,
-                    format!("the daemon stopped while the session ran; the recording could not be recovered and was left untouched: {}", crate::outcome::sentence(&*e)),
+                    format!("the daemon stopped while the session ran; the recording could not be recovered and was left untouched: {}", crate::outcome::sentence(&e)),
                 )
             }
         };
@@ -108,7 +108,7 @@ pub fn analyze_into_store(
     name: &str,
     now: u64,
     recovered: bool,
-) -> anyhow::Result<Option<RunRow>> {
+) -> Result<Option<RunRow>, DaemonError> {
     let stamp = FileStamp::read(path)?;
     let mut run = match crate::pipeline::replay::replay_file(path, capture, &|_| {}) {
         Ok(r) => r,

@@ -103,21 +103,23 @@ pub fn date_range() -> (NaiveDate, NaiveDate) {
     )
 }
 
-/// Parses a date `YYYY-MM-DD` (exactly: four-digit year, two-digit month and day),
-/// within [`date_range`].
+/// Parses a date `YYYY-MM-DD` (exactly: four-digit year, two-digit month and day, no
+/// space around it: a quoted `" 2026-12-13"` is a mistake to say, and a directory of that
+/// name is no night's), within [`date_range`].
 pub fn parse_date(s: &str) -> Result<NaiveDate, NightlyError> {
     let bad = || NightlyError::BadDate {
         value: s.to_string(),
     };
-    let d = NaiveDate::parse_from_str(s.trim(), "%Y-%m-%d").map_err(|_| bad())?;
-    // chrono accepts `2026-1-3`; the report directories are named in the long form.
-    if d.format("%Y-%m-%d").to_string() != s.trim() {
+    let d = NaiveDate::parse_from_str(s, "%Y-%m-%d").map_err(|_| bad())?;
+    // chrono accepts `2026-1-3` and spaces around; the report directories are named in
+    // the long form.
+    if d.format("%Y-%m-%d").to_string() != s {
         return Err(bad());
     }
     let (first, last) = date_range();
     if d < first || d > last {
         return Err(NightlyError::DateOutOfRange {
-            value: s.trim().to_string(),
+            value: s.to_string(),
             first,
             last,
         });
@@ -299,6 +301,9 @@ mod tests {
             "",
             "2026-12-13x",
             "+262143-01-01",
+            " 2026-12-13",
+            "2026-12-13 ",
+            "2026-12-13\n",
         ] {
             assert!(parse_date(bad).is_err(), "{bad:?} accepted");
         }

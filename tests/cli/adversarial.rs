@@ -173,31 +173,28 @@ pub fn daemon_config(dir: &Path) -> (PathBuf, PathBuf) {
     (config, recordings)
 }
 
-/// `stagecal serve` on a free port with the config of [`daemon_config`] in `dir`, its
-/// stdout to `stdout` and its stderr into `dir/serve-stderr.txt`; waits until it
-/// accepts connections.
-pub fn serve(dir: &Path, stdout: Stdio) -> (Child, SocketAddr) {
+/// `stagecal serve` on a port of its choosing with the config of [`daemon_config`] in
+/// `dir`, its stdout into `dir/serve-stdout.txt` and its stderr into
+/// `dir/serve-stderr.txt`; waits until it says where it listens.
+pub fn serve(dir: &Path) -> (Child, SocketAddr) {
     let (config, _) = daemon_config(dir);
-    let addr: SocketAddr = format!("127.0.0.1:{}", free_port()).parse().unwrap();
+    let stdout = dir.join("serve-stdout.txt");
     let mut child = bin()
         .arg("serve")
         .arg("--config")
         .arg(&config)
         .arg("--bind")
-        .arg(addr.to_string())
-        .stdout(stdout)
+        .arg("127.0.0.1:0")
+        .stdout(std::fs::File::create(&stdout).unwrap())
         .stderr(std::fs::File::create(dir.join("serve-stderr.txt")).unwrap())
         .spawn()
         .expect("the binary starts");
-    wait_for("the daemon to listen", Duration::from_secs(30), || {
-        if let Some(st) = child.try_wait().unwrap() {
-            panic!(
-                "the daemon exited ({st}) before listening: {}",
-                std::fs::read_to_string(dir.join("serve-stderr.txt")).unwrap_or_default()
-            );
-        }
-        TcpStream::connect(addr).ok().map(|_| ())
-    });
+    let Some(addr) = crate::common::process::listening_addr(&mut child, &stdout) else {
+        panic!(
+            "the daemon exited before listening: {}",
+            std::fs::read_to_string(dir.join("serve-stderr.txt")).unwrap_or_default()
+        );
+    };
     (child, addr)
 }
 

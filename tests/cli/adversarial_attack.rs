@@ -485,7 +485,7 @@ fn a_daemon_stopped_under_acquire_to_is_a_partial_run() {
     let d = tempfile::tempdir().unwrap();
     let daemon_dir = d.path().join("daemon");
     std::fs::create_dir_all(&daemon_dir).unwrap();
-    let (mut daemon, addr) = serve(&daemon_dir, Stdio::null());
+    let (mut daemon, addr) = serve(&daemon_dir);
     let mut acq = bin()
         .args([
             "acquire",
@@ -529,7 +529,7 @@ fn a_daemon_stopped_under_acquire_to_is_a_partial_run() {
 #[test]
 fn the_daemon_agrees_with_info_and_names_a_date_out_of_range() {
     let d = tempfile::tempdir().unwrap();
-    let (mut daemon, addr) = serve(d.path(), Stdio::null());
+    let (mut daemon, addr) = serve(d.path());
     let w = stagecal::format::RecordingWriter::new(
         "empty",
         std::io::BufWriter::new(

@@ -17,7 +17,7 @@ use crate::adversarial;
 use adversarial::*;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Stdio};
+use std::process::Child;
 use std::time::Duration;
 
 /// How a case ends after the signal.
@@ -118,7 +118,7 @@ fn start_session(addr: std::net::SocketAddr) {
 }
 
 fn serve_case(dir: &Path, _scale: usize) -> Running {
-    let (child, addr) = serve(dir, Stdio::null());
+    let (child, addr) = serve(dir);
     start_session(addr);
     writing(&dir.join("recordings"), 0);
     std::thread::sleep(Duration::from_millis(700));
@@ -158,7 +158,7 @@ fn acquire_out(dir: &Path, _scale: usize) -> Running {
 fn acquire_to(dir: &Path, _scale: usize) -> Running {
     let daemon_dir = dir.join("daemon");
     std::fs::create_dir_all(&daemon_dir).unwrap();
-    let (daemon, addr) = serve(&daemon_dir, Stdio::null());
+    let (daemon, addr) = serve(&daemon_dir);
     let child = spawn(
         dir,
         &s(&[

@@ -94,7 +94,7 @@ fn check(name: &str, make: fn(&Path) -> Run, sink: Sink) {
         Run::ToDaemon(mut a) => {
             let daemon_dir = dir.join("daemon");
             std::fs::create_dir_all(&daemon_dir).unwrap();
-            let (d, addr) = serve(&daemon_dir, Stdio::null());
+            let (d, addr) = serve(&daemon_dir);
             helper = Some(d);
             a.push(format!("http://{addr}"));
             let mut child = bin()

@@ -71,26 +71,22 @@ fn daemon(dir: &Path, extra: &str) -> Daemon {
         ),
     )
     .unwrap();
-    let port = free_port();
+    let stdout = dir.join("daemon.stdout");
     let mut child = Command::new(BIN)
         .arg("serve")
         .arg("--config")
         .arg(&config)
-        .args(["--bind", &format!("127.0.0.1:{port}")])
+        .args(["--bind", "127.0.0.1:0"])
         .stdin(Stdio::null())
-        .stdout(Stdio::null())
+        .stdout(std::fs::File::create(&stdout).unwrap())
         .stderr(std::fs::File::create(dir.join("daemon.stderr")).unwrap())
         .spawn()
         .unwrap();
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(child.try_wait().unwrap().is_none(), "the daemon exited");
-        assert!(Instant::now() < deadline, "the daemon did not listen");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let addr = crate::common::process::listening_addr(&mut child, &stdout)
+        .expect("the daemon exited before listening");
     Daemon {
         child,
-        url: format!("http://127.0.0.1:{port}"),
+        url: format!("http://{addr}"),
     }
 }
 
@@ -440,7 +436,7 @@ fn the_twins_clock_starts_now_unless_start_fixes_it() {
 #[test]
 fn the_benchs_throughput_run_lasts_the_seconds_asked() {
     for want in [3.0, 5.0, 15.0, 60.0] {
-        let c = stagecal::bench::throughput_config(want, 1).unwrap();
+        let c = stagecal::cli::bench::throughput_config(want, 1).unwrap();
         let sim = stagecal::source::sim::Simulation::new(c.clone()).unwrap();
         let got = sim.total_samples() as f64 / c.daq.sample_rate_hz;
         assert!(
@@ -449,7 +445,7 @@ fn the_benchs_throughput_run_lasts_the_seconds_asked() {
             "--seconds {want}: {got:.2} s simulated"
         );
     }
-    let e = stagecal::bench::throughput_config(1.0, 1)
+    let e = stagecal::cli::bench::throughput_config(1.0, 1)
         .unwrap_err()
         .to_string();
     assert!(e.contains("--seconds = 1") && e.contains("at least"), "{e}");

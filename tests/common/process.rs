@@ -107,12 +107,38 @@ pub fn dirs() -> Dirs {
     }
 }
 
+/// A port free a moment ago, for a test that needs to know an address nothing listens
+/// on. A daemon is never started on one: another test may take it in between (the
+/// daemon then fails to bind and the test talks to the other's listener); it binds port
+/// 0 and says its address ([`listening_addr`]).
 pub fn free_port() -> u16 {
     let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     l.local_addr().unwrap().port()
 }
 
-/// Starts `stagecal serve` on a free port and waits for `/healthz`.
+/// The address a `stagecal serve --bind 127.0.0.1:0` says it listens on, from its
+/// stdout (the file `stdout`): waits up to 30 s. `None` if the process exits first (a
+/// start refused, which the caller checks).
+pub fn listening_addr(child: &mut Child, stdout: &Path) -> Option<SocketAddr> {
+    const LINE: &str = "stagecal serve: listening on http://";
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let text = std::fs::read_to_string(stdout).unwrap_or_default();
+        if let Some(at) = text.lines().find_map(|l| l.strip_prefix(LINE)) {
+            return Some(at.trim().parse().expect("the daemon's address"));
+        }
+        if child.try_wait().unwrap().is_some() {
+            return None;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the daemon did not say where it listens within 30 s"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Starts `stagecal serve` on a port of its choosing and waits for `/healthz`.
 pub async fn serve(d: &Dirs, run: &str) -> Daemon {
     let mut daemon = spawn(d, run);
     let addr = daemon.addr;
@@ -138,22 +164,25 @@ pub fn spawn(d: &Dirs, run: &str) -> Daemon {
     spawn_with(&d.config, d.root.join(format!("stderr-{run}.txt")))
 }
 
-/// Starts `stagecal serve --config config` on a free port, its stderr in `stderr`;
-/// does not wait for it.
+/// Starts `stagecal serve --config config` on a port of its choosing, its stderr in
+/// `stderr`; waits until it says where it listens or exits (a start refused: `addr` is
+/// then port 0, and the test reads the exit).
 pub fn spawn_with(config: &Path, stderr: PathBuf) -> Daemon {
-    let addr: SocketAddr = format!("127.0.0.1:{}", free_port()).parse().unwrap();
-    let child = Command::new(env!("CARGO_BIN_EXE_stagecal"))
+    let stdout = stderr.with_extension("stdout");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_stagecal"))
         .arg("serve")
         .arg("--config")
         .arg(config)
         .arg("--bind")
-        .arg(addr.to_string())
+        .arg("127.0.0.1:0")
         .env("STAGECAL_LOG", "info")
         .stdin(Stdio::null())
-        .stdout(std::fs::File::create(stderr.with_extension("stdout")).unwrap())
+        .stdout(std::fs::File::create(&stdout).unwrap())
         .stderr(std::fs::File::create(&stderr).unwrap())
         .spawn()
         .expect("the binary starts");
+    let addr = listening_addr(&mut child, &stdout)
+        .unwrap_or_else(|| "127.0.0.1:0".parse().expect("an address"));
     Daemon {
         child: Some(child),
         addr,

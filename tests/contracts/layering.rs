@@ -21,7 +21,7 @@
 //! | the shell | `pipeline` | source, format, align, analysis, report |
 //! | the nightly report | `nightly` | pipeline, store, report, ... |
 //! | the config file | `config` | composes the sections owned below: `align::CaptureConfig`, `nightly::NightlyConfig` |
-//! | the daemon, the benches | `daemon`, `bench` | everything below |
+//! | the daemon | `daemon` | everything below |
 //! | the command line | `cli` | everything; nothing uses it |
 //!
 //! `cargo test --test contracts layering:: -- --nocapture` also prints the room graph.
@@ -33,7 +33,7 @@ use std::path::{Path, PathBuf};
 const ORDER: &[&str] = &[
     "proto", "model", "clock", "sync", "outcome", "render", "datadir", "format", "source",
     "analysis", "stage", "align", "report", "store", "run", "pipeline", "nightly", "config",
-    "daemon", "bench", "cli",
+    "daemon", "cli",
 ];
 
 /// One reference from a file of one room to another room.
@@ -412,10 +412,6 @@ fn clap_is_the_command_lines_only() {
 const ANYHOW_ROOMS: &[&str] = &[
     // The commands: each ends in `main`, which prints the chain and picks the exit status.
     "cli",
-    // The daemon's start and shutdown errors end in the command line (`serve`).
-    "daemon",
-    // A command that prints figures (`stagecal bench`): its errors end there too.
-    "bench",
 ];
 
 #[test]

@@ -265,19 +265,16 @@ async fn serve_without_a_config_in_a_git_work_tree_says_where_it_writes() {
     let sub = tree.path().join("sub");
     std::fs::create_dir(&sub).unwrap();
     let stderr = tree.path().join("stderr.txt");
-    let port = common::process::free_port();
+    let stdout = tree.path().join("stdout.txt");
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
-        .args(["serve", "--bind", &format!("127.0.0.1:{port}")])
+        .args(["serve", "--bind", "127.0.0.1:0"])
         .current_dir(&sub)
         .stdin(std::process::Stdio::null())
+        .stdout(std::fs::File::create(&stdout).unwrap())
         .stderr(std::fs::File::create(&stderr).unwrap())
         .spawn()
         .unwrap();
-    let addr: std::net::SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
-    common::wait_for("the daemon to listen", Duration::from_secs(30), || async {
-        tokio::net::TcpStream::connect(addr).await.ok().map(|_| ())
-    })
-    .await;
+    common::process::listening_addr(&mut child, &stdout).expect("the daemon listens");
     let _ = std::process::Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status();
@@ -389,26 +386,24 @@ async fn serve_in_a_checkout_leaves_nothing_git_would_track() {
     )
     .unwrap();
     std::fs::create_dir(tree.path().join("recordings")).unwrap();
-    let port = common::process::free_port();
-    let addr: std::net::SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    // Its stdout outside the tree, which must stay clean.
+    let out = tempfile::tempdir().unwrap();
+    let stdout = out.path().join("stdout.txt");
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
         .args([
             "serve",
             "--bind",
-            &addr.to_string(),
+            "127.0.0.1:0",
             "--foxglove",
             "127.0.0.1:0",
         ])
         .current_dir(tree.path())
         .stdin(std::process::Stdio::null())
-        .stdout(std::process::Stdio::null())
+        .stdout(std::fs::File::create(&stdout).unwrap())
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    common::wait_for("the daemon to listen", Duration::from_secs(30), || async {
-        tokio::net::TcpStream::connect(addr).await.ok().map(|_| ())
-    })
-    .await;
+    let addr = common::process::listening_addr(&mut child, &stdout).expect("the daemon listens");
     let view = common::process::start_session_at(addr, 3, 100.0).await;
     let id = view["id"].as_str().unwrap().to_string();
     common::wait_for("the session to end", Duration::from_secs(60), || async {

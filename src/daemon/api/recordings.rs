@@ -267,36 +267,38 @@ async fn recording_run(app: &Arc<App>, name: &str) -> ApiResult<crate::report::R
     refuse_while_written(app, name)?;
     let app2 = app.clone();
     let name = name.to_string();
-    tokio::task::spawn_blocking(move || -> anyhow::Result<crate::report::RunReport> {
-        let stamp = FileStamp::read(&path)?;
-        // The store's run stands for a file of this size and time (`run::stored`);
-        // a row it cannot use is analysed again, and said.
-        match stored::lookup(&app2.store, &name, stamp) {
-            Ok(Some(run)) => return Ok(run),
-            Ok(None) => {}
-            Err(e) => tracing::warn!(
-                recording = %name,
-                error = %crate::outcome::sentence(&e),
-                "the stored run is not used; the recording is analyzed again"
-            ),
-        }
-        let row = crate::daemon::recover::analyze_into_store(
-            &app2.store,
-            &app2.config.capture,
-            &path,
-            &name,
-            crate::clock::now_ns(),
-            false,
-        )?
-        .ok_or_else(|| anyhow::anyhow!("{name}: the recording cannot be analyzed"))?;
-        Ok(serde_json::from_str(&row.report_json)?)
-    })
+    tokio::task::spawn_blocking(
+        move || -> Result<crate::report::RunReport, crate::daemon::DaemonError> {
+            let stamp = FileStamp::read(&path)?;
+            // The store's run stands for a file of this size and time (`run::stored`);
+            // a row it cannot use is analysed again, and said.
+            match stored::lookup(&app2.store, &name, stamp) {
+                Ok(Some(run)) => return Ok(run),
+                Ok(None) => {}
+                Err(e) => tracing::warn!(
+                    recording = %name,
+                    error = %crate::outcome::sentence(&e),
+                    "the stored run is not used; the recording is analyzed again"
+                ),
+            }
+            let row = crate::daemon::recover::analyze_into_store(
+                &app2.store,
+                &app2.config.capture,
+                &path,
+                &name,
+                crate::clock::now_ns(),
+                false,
+            )?
+            .ok_or(crate::daemon::DaemonError::NotAnalyzable(name))?;
+            Ok(serde_json::from_str(&row.report_json)?)
+        },
+    )
     .await
     .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
     .map_err(|e| {
         ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
-            crate::outcome::sentence(&*e),
+            crate::outcome::sentence(&e),
         )
     })
 }

@@ -27,6 +27,7 @@ mod session;
 pub use session::{encode, SessionTap};
 
 use crate::config::FoxgloveConfig;
+use crate::daemon::DaemonError;
 use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{ChannelId, Context, PartialMetadata, RawChannel, WebSocketServerHandle};
 use std::collections::{BTreeMap, HashMap};
@@ -60,18 +61,20 @@ impl Start {
     /// What a configuration asks for, with the `--foxglove` flag over it: the flag or
     /// `enabled = true` require the server; unset, it is on by default only on a
     /// loopback address (and a busy port then only warns); `enabled = false` is off.
-    pub fn resolve(config: &FoxgloveConfig, flag: Option<SocketAddr>) -> anyhow::Result<Start> {
+    pub fn resolve(
+        config: &FoxgloveConfig,
+        flag: Option<SocketAddr>,
+    ) -> Result<Start, DaemonError> {
         if let Some(addr) = flag {
             return Ok(Start::Required(addr));
         }
         if config.enabled == Some(false) {
             return Ok(Start::Off);
         }
-        let addr: SocketAddr = config.bind.parse().map_err(|e| {
-            anyhow::anyhow!(
-                "foxglove.bind {:?} is not an address (IP:PORT): {e}",
-                config.bind
-            )
+        let addr: SocketAddr = config.bind.parse().map_err(|source| DaemonError::Address {
+            key: "foxglove.bind",
+            value: config.bind.clone(),
+            source,
         })?;
         Ok(match config.enabled {
             Some(true) => Start::Required(addr),
@@ -86,7 +89,7 @@ impl Start {
     /// What `Server::start` does for a configuration without the command line: only an
     /// explicit `enabled = true` starts it (in-process servers and tests stay off the
     /// default port).
-    pub fn explicit(config: &FoxgloveConfig) -> anyhow::Result<Start> {
+    pub fn explicit(config: &FoxgloveConfig) -> Result<Start, DaemonError> {
         match config.enabled {
             Some(true) => Start::resolve(config, None),
             _ => Ok(Start::Off),
@@ -248,12 +251,12 @@ pub struct Foxglove {
 impl Foxglove {
     /// Listens on `bind` (port 0: any free port; [`Foxglove::addr`] tells which) in the
     /// current tokio runtime, with a context of its own.
-    pub async fn start(bind: SocketAddr) -> anyhow::Result<Arc<Foxglove>> {
+    pub async fn start(bind: SocketAddr) -> Result<Arc<Foxglove>, DaemonError> {
         Foxglove::start_with(bind, QUEUE_CAPACITY).await
     }
 
     /// [`Foxglove::start`] with each session's queue of `queue` messages.
-    pub async fn start_with(bind: SocketAddr, queue: usize) -> anyhow::Result<Arc<Foxglove>> {
+    pub async fn start_with(bind: SocketAddr, queue: usize) -> Result<Arc<Foxglove>, DaemonError> {
         let ctx = Context::new();
         let registry = Arc::new(Registry::default());
         let handle = ctx
@@ -286,7 +289,7 @@ impl Foxglove {
     }
 
     /// The tap of a new session `id` (its topics are advertised once its header passes).
-    pub fn open(&self, id: &str) -> anyhow::Result<Arc<SessionTap>> {
+    pub fn open(&self, id: &str) -> std::io::Result<Arc<SessionTap>> {
         let prefix = self.registry.claim_prefix(id);
         let counters = Arc::new(Counters::default());
         crate::sync::lock(&self.registry.sessions, "foxglove sessions").push((

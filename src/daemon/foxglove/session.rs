@@ -117,7 +117,7 @@ impl SessionTap {
         registry: Arc<Registry>,
         counters: Arc<Counters>,
         queue: usize,
-    ) -> anyhow::Result<Arc<SessionTap>> {
+    ) -> std::io::Result<Arc<SessionTap>> {
         let (tx, rx) = flume::bounded(queue);
         let channels = Arc::new(Channels::default());
         let ended = Arc::new(AtomicBool::new(false));

@@ -129,7 +129,7 @@ impl App {
                 Some(tap)
             }
             Some(Err(err)) => {
-                tracing::warn!(session = %id, error = %crate::outcome::sentence(&*err), "foxglove: this session is not published");
+                tracing::warn!(session = %id, error = %crate::outcome::sentence(&err), "foxglove: this session is not published");
                 None
             }
             None => None,

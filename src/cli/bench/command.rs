@@ -78,25 +78,25 @@ pub enum BenchCommand {
 /// Runs a bench subcommand.
 pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
     match cmd {
-        BenchCommand::Simulate { seconds, dir } => crate::bench::simulate(*seconds, dir),
+        BenchCommand::Simulate { seconds, dir } => super::simulate(*seconds, dir),
         BenchCommand::Replay {
             seconds,
             short_seconds,
             files,
             scaling_seconds,
             dir,
-        } => crate::bench::replay(*seconds, *short_seconds, *files, *scaling_seconds, dir),
+        } => super::replay(*seconds, *short_seconds, *files, *scaling_seconds, dir),
         BenchCommand::Daemon {
             sessions,
             hold_s,
             connections,
             http_seconds,
-        } => crate::bench::daemon(*sessions, *hold_s, *connections, *http_seconds),
-        BenchCommand::Soak { minutes, viewers } => crate::bench::soak(*minutes, *viewers),
+        } => super::daemon(*sessions, *hold_s, *connections, *http_seconds),
+        BenchCommand::Soak { minutes, viewers } => super::soak(*minutes, *viewers),
         BenchCommand::Coverage {
             runs,
             preset,
             sample_rate,
-        } => crate::bench::coverage(*runs, preset, *sample_rate),
+        } => super::coverage(*runs, preset, *sample_rate),
     }
 }

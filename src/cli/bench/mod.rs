@@ -1,5 +1,7 @@
 //! `stagecal bench`: the performance figures of the issues, printed. Nothing here is
-//! asserted; the figures go into the issues' notes.
+//! asserted; the figures go into the issues' notes. A shell of the command line only
+//! (a child `stagecal serve`, generated recordings, the figures on stdout), so it lives
+//! in `cli` and ends its errors there.
 //!
 //! - `bench simulate`: the twin plus the recorder at 102.4 kS/s × 5 channels (the
 //!   `throughput` preset): samples per second of the whole run, ratio to real time,
@@ -22,6 +24,7 @@
 //!   expanded interval contain the twin's true ratio over N seeds, with and without
 //!   the twin's instrument errors.
 
+mod command;
 mod coverage;
 mod daemon;
 mod floor;
@@ -29,6 +32,7 @@ mod http;
 mod replay;
 mod soak;
 
+pub use command::{run, BenchCommand};
 pub use floor::{floor, packed_counts, FloorCount};
 
 pub use daemon::daemon;
