@@ -562,11 +562,26 @@ pub(super) fn recover_cmd(
             output.display(),
             r.kept
         )?,
-        None => crate::outln!(
-            "recovered {}: kept {} messages (up to log time {last}); the input was already complete",
-            output.display(),
-            r.kept
-        )?,
+        None => match &r.summary_damage {
+            // The messages were all there; the index to them was not.
+            Some(why) => {
+                crate::outln!(
+                    "recovered {}: kept {} messages (up to log time {last}); the input's summary section was damaged and the copy has a new one",
+                    output.display(),
+                    r.kept
+                )?;
+                crate::outcome::warn(&format!(
+                    "warning: {}: its summary section is damaged: {why}",
+                    input.display()
+                ));
+                return Ok(Outcome::Warnings);
+            }
+            None => crate::outln!(
+                "recovered {}: kept {} messages (up to log time {last}); the input was already complete",
+                output.display(),
+                r.kept
+            )?,
+        },
     }
     Ok(Outcome::Ok)
 }

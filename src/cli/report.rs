@@ -102,6 +102,15 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<NightlySummary> {
         crate::run::inputs::instruments(p)
             .map_err(|source| crate::nightly::NightlyError::Instruments { source })?;
     }
+    // A data directory that is some other file is a slip to say (a directory that
+    // cannot be written is not: the report goes on without the store's cache).
+    if std::fs::metadata(&opts.data_dir).is_ok_and(|m| !m.is_dir()) {
+        return Err(crate::outcome::Unusable::new(
+            format!("--data {}", opts.data_dir.display()),
+            std::io::Error::other("is not a directory"),
+        )
+        .into());
+    }
     // The store has one owner: refused while a daemon (or another report) holds it.
     let _owner = crate::datadir::DirLock::acquire_if_writable(&opts.data_dir, "stagecal report")?;
     let summary = crate::nightly::generate(&opts, None, &now)?;

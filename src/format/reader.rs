@@ -185,6 +185,9 @@ pub struct FrameReader<R: Read> {
     axis: Option<crate::model::Axis>,
     /// The last command's id: ids increase.
     last_command: Option<u64>,
+    /// Why the file's summary section cannot be used, when it is there but damaged
+    /// (a CRC, a length): the data are then read in file order, and the run says so.
+    summary_damage: Option<String>,
 }
 
 impl FrameReader<std::io::BufReader<std::fs::File>> {
@@ -202,7 +205,15 @@ impl FrameReader<std::io::BufReader<std::fs::File>> {
     pub fn open_with_workers(path: impl AsRef<Path>, workers: usize) -> Result<Self, FormatError> {
         let p = path.as_ref();
         let mut r = FrameReader::open_streaming(p)?;
-        if let Some(summary) = super::summary::read_summary(p)? {
+        let summary = match super::summary::read_summary_why(p)? {
+            Ok(summary) => Some(summary),
+            Err(super::summary::NoSummary::Damaged(why)) => {
+                r.summary_damage = Some(why);
+                None
+            }
+            Err(_) => None,
+        };
+        if let Some(summary) = summary {
             let io = |source| FormatError::Io {
                 path: r.path.clone(),
                 source,
@@ -291,6 +302,7 @@ impl<R: Read> FrameReader<R> {
             hold_ns: None,
             axis: None,
             last_command: None,
+            summary_damage: None,
         }
     }
 
@@ -320,6 +332,12 @@ impl<R: Read> FrameReader<R> {
     /// True when the file is read through its chunk indexes (see [`FrameReader::open`]).
     pub fn is_indexed(&self) -> bool {
         matches!(self.inner, Inner::Indexed(_))
+    }
+
+    /// Why the file's summary section was not used, when it is there but damaged: what
+    /// `stagecal info` calls the file's problem, which a run of it must say too.
+    pub fn summary_damage(&self) -> Option<&str> {
+        self.summary_damage.as_deref()
     }
 
     /// Gaps found so far, in log-time order.

@@ -21,6 +21,9 @@ pub struct Recovery {
     /// The input ended on damage (a chunk whose CRC or framing is wrong, bytes after its
     /// footer), not on a cut: what followed the damage is not in the copy.
     pub damaged: bool,
+    /// Why the input's summary section could not be used, when it was there but
+    /// damaged: the copy has a new one (the messages are read in file order either way).
+    pub summary_damage: Option<String>,
 }
 
 /// What [`recover_in_place`] found.
@@ -60,7 +63,13 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, FormatError> {
             let meta = file.metadata().ok();
             let len = meta.as_ref().map(|m| m.len());
             let written = meta.and_then(|m| m.modified().ok());
-            recover_to(input, file, len, output, None, written)
+            let summary_damage = match super::summary::read_summary_why(input)? {
+                Err(super::summary::NoSummary::Damaged(why)) => Some(why),
+                _ => None,
+            };
+            let mut r = recover_to(input, file, len, output, None, written)?;
+            r.summary_damage = summary_damage;
+            Ok(r)
         }
         // A stream given by name (`<(…)`): read once, its magic already taken.
         Input::Stream(head, file) => recover_to(
@@ -278,6 +287,7 @@ fn recover_to(
             last_log_time: last,
             input_problem: problem,
             damaged,
+            summary_damage: None,
         });
     }
     // The copy keeps the modification time of what it was recovered from: that is when
@@ -297,5 +307,6 @@ fn recover_to(
         last_log_time: last,
         input_problem: problem,
         damaged,
+        summary_damage: None,
     })
 }

@@ -31,6 +31,10 @@ pub fn replay_file(
 ) -> Result<RunReport, FormatError> {
     let reader = FrameReader::open(path)?;
     let name = path.display().to_string();
+    // What `info` calls the file's problem is the run's warning too (exit 3, not 0).
+    let damage = reader.summary_damage().map(|why| {
+        format!("its summary section is damaged: {why}; the data section was read in file order")
+    });
     // Decoding (the messages in log-time order, protobuf, the reader's checks) runs on
     // its own thread, reading and decompressing chunks on the reader's workers
     // (`format::decode_workers`), alignment and analysis on this one, the ring-down
@@ -53,7 +57,7 @@ pub fn replay_file(
             path: name.clone(),
             source,
         })?;
-    let result = align_frames(&name, capture, rx.into_iter(), progress);
+    let result = align_frames(&name, capture, rx.into_iter(), progress, damage);
     // The decoder ends when the channel closes (the receiver is gone) or at the end.
     let _ = decoder.join();
     result
@@ -64,6 +68,7 @@ fn align_frames(
     capture: &CaptureConfig,
     frames: impl Iterator<Item = (Result<Frame, FormatError>, u64)>,
     progress: &dyn Fn(u64),
+    warning: Option<String>,
 ) -> Result<RunReport, FormatError> {
     // The ring-down fits (the dynamics, a sixth of a full-rate replay's work) run on a
     // thread of their own while the aligner goes on: the core hands each point's
@@ -78,7 +83,7 @@ fn align_frames(
                 .map(|(i, p)| (i, p.fit()))
                 .collect::<Vec<_>>()
         });
-        let core = feed(name, capture, frames, progress, &tx);
+        let core = feed(name, capture, frames, progress, &tx, warning);
         drop(tx);
         let fits = fitter.join().unwrap_or_default();
         let mut core = core?;
@@ -100,8 +105,12 @@ fn feed(
     frames: impl Iterator<Item = (Result<Frame, FormatError>, u64)>,
     progress: &dyn Fn(u64),
     fits: &flume::Sender<(usize, PendingFit)>,
+    warning: Option<String>,
 ) -> Result<RunCore, FormatError> {
     let mut core = RunCore::new(name, capture).defer_ringdown();
+    if let Some(w) = warning {
+        core.warn(w);
+    }
     let hand_over = |fed: Vec<Fed>| {
         for f in fed {
             if let Fed::Ringdown { index, pending } = f {

@@ -12,7 +12,9 @@
 //!   of a damaged file is what it reports of the clean one, or less, never different;
 //!   `recover` of a damaged file says so (exit 3) and its copy holds nothing after the
 //!   damage;
-//! - bytes after a recording's footer are damage, not ignored.
+//! - bytes after a recording's footer are damage, not ignored;
+//! - a damaged summary section is said by every reader (exit 3), and replay's figures
+//!   are those of the intact file.
 //!
 //! A new reader is covered by adding it to [`config_readers`] or [`recording_readers`].
 
@@ -399,6 +401,70 @@ fn bytes_after_the_footer_are_damage() {
         text(&o.stdout)
     );
     assert_ne!(o.status.code(), Some(0), "{}", text(&o.stderr));
+}
+
+/// A summary section with one byte flipped (its CRC no longer matches), the data
+/// section whole: every reader by name says so in the same words and exits 3 (a run of
+/// it is no cleaner than `info` says the file is), and replay's points are the intact
+/// file's, to the last digit (the data are read in file order).
+#[test]
+fn a_damaged_summary_is_said_by_every_reader() {
+    let d = tempfile::tempdir().unwrap();
+    let intact = std::fs::read(SMALL).unwrap();
+    let n = intact.len();
+    // The footer ends the file before the 8-byte magic: summary start (8), summary
+    // offset start (8), CRC (4); its record is 29 bytes with opcode and length.
+    let start = u64::from_le_bytes(intact[n - 28..n - 20].try_into().unwrap()) as usize;
+    let footer = n - 8 - 29;
+    assert!(
+        start > 0 && start < footer,
+        "the file has a summary section"
+    );
+    let mut bytes = intact.clone();
+    bytes[start + (footer - start) / 2] ^= 0x20;
+    let p = d.path().join("summary.mcap");
+    std::fs::write(&p, &bytes).unwrap();
+    let mut failures = Vec::new();
+    for (name, args) in recording_readers() {
+        let args = with_path(&args, "REC", &p);
+        let o = run_within(d.path(), &args, Duration::from_secs(60)).unwrap();
+        let err = text(&o.stderr);
+        let out = text(&o.stdout);
+        if o.status.code() != Some(3) {
+            failures.push(format!(
+                "{name}: exit {:?}, expected 3: {err}",
+                o.status.code()
+            ));
+        }
+        if !(err.contains("summary section is damaged")
+            || out.contains("summary section is damaged"))
+        {
+            failures.push(format!(
+                "{name}: does not say the summary is damaged: {out}{err}"
+            ));
+        }
+    }
+    // `recover`'s copy has a new summary: nothing left to say of it.
+    let o = run_within(d.path(), &s(&["info", "out.mcap"]), Duration::from_secs(60)).unwrap();
+    if o.status.code() != Some(0) {
+        failures.push(format!(
+            "recover's copy: info exit {:?}: {}",
+            o.status.code(),
+            text(&o.stderr)
+        ));
+    }
+    let clean = d.path().join("clean.mcap");
+    std::fs::write(&clean, &intact).unwrap();
+    let (code, want, _) = replay_points(d.path(), &clean);
+    assert_eq!(code, Some(0));
+    let (_, got, err) = replay_points(d.path(), &p);
+    assert!(!want.is_empty());
+    if got != want {
+        failures.push(format!(
+            "replay's points differ from the intact file's: {err}"
+        ));
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

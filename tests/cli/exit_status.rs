@@ -122,6 +122,7 @@ fn every_unusable_input_exits_2_naming_it() {
     )
     .unwrap();
     let future = (chrono::Local::now().date_naive() + chrono::Days::new(2)).to_string();
+    std::fs::write(dir.join("plain-file"), "not a directory").unwrap();
     let acquire = |extra: &[&str]| {
         let mut a = s(&[
             "acquire",
@@ -192,6 +193,19 @@ fn every_unusable_input_exits_2_naming_it() {
                 "r",
             ]),
             s(&["--date", "after today"]),
+        ),
+        (
+            "report --data a regular file".into(),
+            s(&[
+                "report",
+                "--data",
+                "plain-file",
+                "--recordings",
+                ".",
+                "--out",
+                "r",
+            ]),
+            s(&["--data plain-file", "not a directory"]),
         ),
         (
             "bench simulate --dir that cannot be made".into(),
