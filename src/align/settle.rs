@@ -28,7 +28,9 @@ pub(super) struct Motion {
 }
 
 impl Aligner {
-    /// One row while settling; returns false when the command is resolved.
+    /// One row while settling; returns false when the command is resolved. The steps:
+    /// the timeout, the noise estimate, the smoothed value's dwell extrema, the motion a
+    /// long move must show, then the band test that starts the capture.
     pub(super) fn settle_row(
         &mut self,
         a: &mut Active,
@@ -38,32 +40,7 @@ impl Aligner {
         bad: bool,
     ) -> bool {
         if (t - a.command_ns as f64) > self.config.timeout_s * 1e9 {
-            let msg = match &a.motion {
-                Some(m) => format!(
-                    "command {} at {}: the input did not move by {:.3} µm (a quarter of the commanded change) within {} s: no point",
-                    a.command.number(),
-                    fmt_time_ns(a.command_ns),
-                    m.need,
-                    self.config.timeout_s
-                ),
-                None => format!(
-                    "command {} at {}: the {} output did not settle within {} s (band {} µm over {} s): no point",
-                    a.command.number(),
-                    fmt_time_ns(a.command_ns),
-                    a.command.axis,
-                    self.config.timeout_s,
-                    self.config.band_um,
-                    self.config.dwell_s
-                ),
-            };
-            self.event(
-                Level::Warn,
-                EventCode::NotSettled,
-                msg,
-                Some(a.command.command_id),
-                None,
-                a.command_ns,
-            );
+            self.not_settled(a);
             return false;
         }
         let v = vals[a.role_slot];
@@ -74,50 +51,67 @@ impl Aligner {
             restart_settle(a, k + 1, self.dwell_n, self.smooth_n);
             return true;
         }
-        if let Some(prev) = a.last_raw {
-            let d = (v - prev) * (v - prev);
-            a.diffs.push_back(d);
-            a.diff_sum += d;
-            if a.diffs.len() as u64 > self.dwell_n {
-                a.diff_sum -= a.diffs.pop_front().unwrap_or(0.0);
-            }
-        }
-        a.last_raw = Some(v);
+        push_difference(a, v, self.dwell_n);
         let Some(s) = smooth_push(a, v, self.smooth_n) else {
             return true;
         };
-        while a.dwell_max.back().is_some_and(|(_, x)| *x <= s) {
-            a.dwell_max.pop_back();
-        }
-        a.dwell_max.push_back((k, s));
-        while a.dwell_min.back().is_some_and(|(_, x)| *x >= s) {
-            a.dwell_min.pop_back();
-        }
-        a.dwell_min.push_back((k, s));
-        let oldest = k.saturating_sub(self.dwell_n - 1);
-        while a.dwell_max.front().is_some_and(|(i, _)| *i < oldest) {
-            a.dwell_max.pop_front();
-        }
-        while a.dwell_min.front().is_some_and(|(i, _)| *i < oldest) {
-            a.dwell_min.pop_front();
-        }
-        if let Some(m) = a.motion.as_mut() {
-            let input = vals[0];
-            if input.is_finite() {
-                let from = *m.from.get_or_insert(input);
-                if (input - from).abs() >= m.need {
-                    // Moving: the dwell counts from here on.
-                    a.motion = None;
-                    a.dwell_from = a.dwell_from.max(k + self.dwell_n);
-                }
-            }
-            if a.motion.is_some() {
-                return true;
-            }
-        }
-        if k < a.dwell_from {
+        push_dwell(a, k, s, self.dwell_n);
+        if !self.moved(a, k, vals[0]) || k < a.dwell_from {
             return true;
         }
+        self.try_capture(a, k, t);
+        true
+    }
+
+    /// The warning of a command that timed out while settling: no point.
+    fn not_settled(&mut self, a: &Active) {
+        let msg = match &a.motion {
+            Some(m) => format!(
+                "command {} at {}: the input did not move by {:.3} µm (a quarter of the commanded change) within {} s: no point",
+                a.command.number(),
+                fmt_time_ns(a.command_ns),
+                m.need,
+                self.config.timeout_s
+            ),
+            None => format!(
+                "command {} at {}: the {} output did not settle within {} s (band {} µm over {} s): no point",
+                a.command.number(),
+                fmt_time_ns(a.command_ns),
+                a.command.axis,
+                self.config.timeout_s,
+                self.config.band_um,
+                self.config.dwell_s
+            ),
+        };
+        self.event(
+            Level::Warn,
+            EventCode::NotSettled,
+            msg,
+            Some(a.command.command_id),
+            None,
+            a.command_ns,
+        );
+    }
+
+    /// Whether a long move's input has moved far enough for a settle to count (always,
+    /// for a step that is not checked); the dwell counts from the row it is seen.
+    fn moved(&self, a: &mut Active, k: u64, input: f64) -> bool {
+        let Some(m) = a.motion.as_mut() else {
+            return true;
+        };
+        if input.is_finite() {
+            let from = *m.from.get_or_insert(input);
+            if (input - from).abs() >= m.need {
+                a.motion = None;
+                a.dwell_from = a.dwell_from.max(k + self.dwell_n);
+            }
+        }
+        a.motion.is_none()
+    }
+
+    /// The band test over the dwell: within it, the capture starts at the next row.
+    /// The band is the configured one, or the noise's when that is wider.
+    fn try_capture(&self, a: &mut Active, k: u64, t: f64) {
         let range =
             a.dwell_max.front().map_or(0.0, |m| m.1) - a.dwell_min.front().map_or(0.0, |m| m.1);
         let sigma_raw = (a.diff_sum / a.diffs.len().max(1) as f64 / 2.0).sqrt();
@@ -134,7 +128,40 @@ impl Aligner {
             a.cap_max = f64::NEG_INFINITY;
             a.cap_min = f64::INFINITY;
         }
-        true
+    }
+}
+
+/// The noise estimate's window: the squared first differences of the raw output over
+/// the last `dwell_n` rows.
+fn push_difference(a: &mut Active, v: f64, dwell_n: u64) {
+    if let Some(prev) = a.last_raw {
+        let d = (v - prev) * (v - prev);
+        a.diffs.push_back(d);
+        a.diff_sum += d;
+        if a.diffs.len() as u64 > dwell_n {
+            a.diff_sum -= a.diffs.pop_front().unwrap_or(0.0);
+        }
+    }
+    a.last_raw = Some(v);
+}
+
+/// The running max and min of the smoothed output over the last `dwell_n` rows
+/// (monotone deques: each value enters and leaves once).
+fn push_dwell(a: &mut Active, k: u64, s: f64, dwell_n: u64) {
+    while a.dwell_max.back().is_some_and(|(_, x)| *x <= s) {
+        a.dwell_max.pop_back();
+    }
+    a.dwell_max.push_back((k, s));
+    while a.dwell_min.back().is_some_and(|(_, x)| *x >= s) {
+        a.dwell_min.pop_back();
+    }
+    a.dwell_min.push_back((k, s));
+    let oldest = k.saturating_sub(dwell_n - 1);
+    while a.dwell_max.front().is_some_and(|(i, _)| *i < oldest) {
+        a.dwell_max.pop_front();
+    }
+    while a.dwell_min.front().is_some_and(|(i, _)| *i < oldest) {
+        a.dwell_min.pop_front();
     }
 }
 
