@@ -76,6 +76,11 @@ pub enum LockError {
 pub struct DirLock {
     dir: PathBuf,
     file: File,
+    /// What [`DirLock::acquire`] made: the directories it created (deepest first) and
+    /// whether the lock file is new, so that a start refused later can take them back
+    /// ([`DirLock::undo`]).
+    created_dirs: Vec<PathBuf>,
+    created_file: bool,
 }
 
 impl DirLock {
@@ -88,11 +93,17 @@ impl DirLock {
             let path = path.to_path_buf();
             move |source| LockError::Io { path, source }
         };
+        let created_dirs: Vec<PathBuf> = dir
+            .ancestors()
+            .take_while(|d| !d.as_os_str().is_empty() && std::fs::symlink_metadata(d).is_err())
+            .map(Path::to_path_buf)
+            .collect();
         std::fs::create_dir_all(dir).map_err(|source| LockError::CreateDir {
             path: dir.to_path_buf(),
             source,
         })?;
         let path = dir.join(LOCK_FILE);
+        let created_file = std::fs::symlink_metadata(&path).is_err();
         // Not truncated on open: the holder's PID must survive a refused opener.
         let mut file = OpenOptions::new()
             .read(true)
@@ -127,7 +138,25 @@ impl DirLock {
         Ok(DirLock {
             dir: dir.to_path_buf(),
             file,
+            created_dirs,
+            created_file,
         })
+    }
+
+    /// Lets the lock go and removes what taking it made: the lock file if it was new,
+    /// then each directory it created, if still empty. For a start refused after its
+    /// directories were taken: a refused start changes no file.
+    pub fn undo(self) {
+        let lock_file = self.dir.join(LOCK_FILE);
+        let (created_file, dirs) = (self.created_file, self.created_dirs.clone());
+        drop(self);
+        if created_file {
+            let _ = std::fs::remove_file(lock_file);
+        }
+        for d in dirs {
+            // Fails, and so keeps it, when something else was put there meanwhile.
+            let _ = std::fs::remove_dir(d);
+        }
     }
 
     /// Like [`DirLock::acquire`], but a directory that cannot be locked for another
@@ -176,9 +205,22 @@ impl DirLocks {
         };
         let mut locks = vec![first];
         if !same {
-            locks.push(DirLock::acquire(recordings_dir, "stagecal serve")?);
+            match DirLock::acquire(recordings_dir, "stagecal serve") {
+                Ok(l) => locks.push(l),
+                Err(e) => {
+                    DirLocks(locks).undo();
+                    return Err(e);
+                }
+            }
         }
         Ok(DirLocks(locks))
+    }
+
+    /// [`DirLock::undo`] for each hold, the last taken first.
+    pub fn undo(self) {
+        for l in self.0.into_iter().rev() {
+            l.undo();
+        }
     }
 
     /// The directories held.

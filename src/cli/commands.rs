@@ -252,7 +252,7 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     }
     for run in &report.runs {
         for w in &run.stats.warnings {
-            crate::outcome::warn(&format!("warning: {}: {w}", run.recording));
+            crate::outcome::warn(&format!("warning: {}", about(&run.recording, w)));
         }
     }
     finishing.finish(&mut report)?;
@@ -419,6 +419,12 @@ pub(super) fn info_cmd(files: &[PathBuf], format: Format) -> anyhow::Result<Outc
         };
         if !i.complete {
             outcome = Outcome::Warnings;
+            // Said where every exit 3 says why, as well as in the description.
+            let why = i.problem.as_deref().unwrap_or("it is not complete");
+            crate::outcome::warn(&format!(
+                "warning: {}",
+                about(&f.display().to_string(), why)
+            ));
         }
         // The text of each file as it is read; the JSON of all of them, one array.
         if format == Format::Json {
@@ -584,4 +590,30 @@ pub(super) fn recover_cmd(
         },
     }
     Ok(Outcome::Ok)
+}
+
+/// A warning about `subject`: `subject: what`, unless `what` already names it first
+/// (a reader's error names its file).
+fn about(subject: &str, what: &str) -> String {
+    if what.starts_with(&format!("{subject}: ")) {
+        what.to_string()
+    } else {
+        format!("{subject}: {what}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_warning_names_its_subject_once() {
+        assert_eq!(super::about("a.mcap", "truncated"), "a.mcap: truncated");
+        assert_eq!(
+            super::about("a.mcap", "a.mcap: truncated"),
+            "a.mcap: truncated"
+        );
+        assert_eq!(
+            super::about("a.mcap", "a.mcapx: cut"),
+            "a.mcap: a.mcapx: cut"
+        );
+    }
 }

@@ -115,6 +115,9 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<NightlySummary> {
     let _owner = crate::datadir::DirLock::acquire_if_writable(&opts.data_dir, "stagecal report")?;
     let summary = crate::nightly::generate(&opts, None, &now)?;
     crate::out!("{}", summary.to_text())?;
+    for w in &summary.warnings {
+        crate::outcome::warn(&format!("warning: {w}"));
+    }
     Ok(summary)
 }
 

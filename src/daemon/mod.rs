@@ -106,22 +106,23 @@ impl Server {
                 }
             },
         };
-        let prepared = async {
-            let owner = crate::datadir::DirLocks::for_daemon(
-                &config.daemon.data_dir,
-                &config.daemon.recordings_dir,
-            )?;
-            let store = Arc::new(Store::open(&config.daemon.data_dir)?);
-            let recovered = {
-                let (store, config) = (store.clone(), config.clone());
-                tokio::task::spawn_blocking(move || recover::at_start(&config, &store)).await??
-            };
-            for r in &recovered {
-                tracing::warn!(recording = %r, "recovered an interrupted recording");
-            }
-            Ok::<_, DaemonError>((owner, store))
+        let owner = crate::datadir::DirLocks::for_daemon(
+            &config.daemon.data_dir,
+            &config.daemon.recordings_dir,
+        )
+        .map_err(DaemonError::from);
+        let started = match owner {
+            Ok(owner) => match Server::prepare(&config).await {
+                Ok(store) => Ok((owner, store)),
+                Err(e) => {
+                    // The directories and lock files this start made go with it.
+                    owner.undo();
+                    Err(e)
+                }
+            },
+            Err(e) => Err(e),
         };
-        let (owner, store) = match prepared.await {
+        let (owner, store) = match started {
             Ok(v) => v,
             Err(e) => {
                 // The live view's port is let go with the start refused.
@@ -179,6 +180,20 @@ impl Server {
             http,
             _owner: owner,
         })
+    }
+
+    /// Opens the store and recovers the interrupted recordings, once the directories
+    /// are held.
+    async fn prepare(config: &Config) -> Result<Arc<Store>, DaemonError> {
+        let store = Arc::new(Store::open(&config.daemon.data_dir)?);
+        let recovered = {
+            let (store, config) = (store.clone(), config.clone());
+            tokio::task::spawn_blocking(move || recover::at_start(&config, &store)).await??
+        };
+        for r in &recovered {
+            tracing::warn!(recording = %r, "recovered an interrupted recording");
+        }
+        Ok(store)
     }
 
     /// Stops every session (finalizing recordings), then the server, within the

@@ -221,6 +221,11 @@ pub struct NightlySummary {
     pub nothing_to_report: bool,
     /// Wall time, s.
     pub elapsed_s: f64,
+    /// What needs attention, one sentence each (the recordings not usable, the store's
+    /// problems, each run's warnings, the out-of-control values): what the command says
+    /// on stderr beside its exit status 3. The files and the API say them their own way.
+    #[serde(skip)]
+    pub warnings: Vec<String>,
 }
 
 impl NightlySummary {
@@ -441,9 +446,16 @@ impl Render for Night<'_> {
     const FORMATS: &'static [Format] = &[Format::Html, Format::Markdown, Format::Json, Format::Csv];
 
     fn render(&self, format: Format, _: &Options) -> Result<Document, RenderError> {
+        // The page and the Markdown are UTF-8 whatever the locale: the core's `um`
+        // (coverage, Table 3's notes) is written `µm` there, as everywhere else in them.
+        let unicode = |t: String| crate::outcome::spelled(&t, crate::outcome::Charset::Unicode);
         Ok(Document::one(match format {
-            Format::Html => super::page::render(self.report, self.period_text, self.written),
-            Format::Markdown => super::markdown::render(self.report, self.period_text),
+            Format::Html => unicode(super::page::render(
+                self.report,
+                self.period_text,
+                self.written,
+            )),
+            Format::Markdown => unicode(super::markdown::render(self.report, self.period_text)),
             Format::Json => crate::render::json(self.report)?,
             Format::Csv => crate::report::csv::points(&self.report.report),
             Format::Text => return Err(RenderError::NoSuchForm(format)),
@@ -629,6 +641,26 @@ pub fn generate(
     }
     remove_stale(&dir, &opts.formats)?;
     let n = &r.nightly;
+    let mut warnings: Vec<String> = n
+        .recordings
+        .iter()
+        .filter_map(|c| {
+            c.error
+                .as_ref()
+                .map(|e| format!("{}: not used: {e}", c.name))
+        })
+        .collect();
+    warnings.extend(n.problems.iter().cloned());
+    for run in &r.report.runs {
+        let name = &run.recording;
+        warnings.extend(run.stats.warnings.iter().map(|w| format!("{name}: {w}")));
+    }
+    warnings.extend(n.out_of_control.iter().map(|o| {
+        format!(
+            "{} of {} is out of control: {} beyond the limit {}",
+            o.title, o.night, o.value, o.limit
+        )
+    }));
     Ok(NightlySummary {
         date: n.period.date.clone(),
         period: period_text,
@@ -643,6 +675,7 @@ pub fn generate(
         run_warnings: r.report.runs.iter().map(|r| r.stats.warnings.len()).sum(),
         nothing_to_report: n.recordings.is_empty(),
         elapsed_s: t0.elapsed().as_secs_f64(),
+        warnings,
     })
 }
 

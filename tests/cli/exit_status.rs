@@ -220,6 +220,23 @@ fn every_unusable_input_exits_2_naming_it() {
             s(&["--dir /proc/none/x"]),
         ),
         (
+            "bench simulate --dir under a parent that does not exist".into(),
+            s(&[
+                "bench",
+                "simulate",
+                "--seconds",
+                "3",
+                "--dir",
+                "no-such-parent/x",
+            ]),
+            s(&["--dir no-such-parent/x"]),
+        ),
+        (
+            "bench simulate --dir a regular file".into(),
+            s(&["bench", "simulate", "--seconds", "3", "--dir", "plain-file"]),
+            s(&["--dir plain-file", "not a directory"]),
+        ),
+        (
             "bench simulate --seconds too short for the program".into(),
             s(&["bench", "simulate", "--seconds", "1"]),
             s(&["--seconds = 1", "at least"]),
@@ -318,7 +335,7 @@ fn every_unusable_input_exits_2_naming_it() {
         }
     }
     // Nothing was written by any of them.
-    for f in ["r.mcap", "x.mcap", "r"] {
+    for f in ["r.mcap", "x.mcap", "r", "no-such-parent"] {
         if dir.join(f).exists() {
             failures.push(format!("{f} was written by a refused command"));
         }
@@ -488,4 +505,108 @@ fn recover_keeps_the_written_time_of_its_input() {
         std::fs::metadata(&out).unwrap().modified().unwrap(),
         written
     );
+}
+
+/// Every numeric flag of every `bench` subcommand, read from the command's own
+/// definition (a new flag is covered by being there): a value outside every range
+/// (0, -1, nan, inf, 1e300) is a bad flag value, exit 2 naming the flag, before
+/// anything runs (no panic, no child daemon left behind).
+#[test]
+fn every_numeric_bench_flag_refuses_values_out_of_range() {
+    use clap::CommandFactory;
+    let d = tempfile::tempdir().unwrap();
+    let cli = stagecal::cli::Cli::command();
+    let bench = cli.find_subcommand("bench").expect("bench");
+    let mut failures = Vec::new();
+    let mut flags = 0;
+    for sub in bench.get_subcommands() {
+        for arg in sub.get_arguments() {
+            let numeric = arg
+                .get_default_values()
+                .first()
+                .and_then(|v| v.to_str())
+                .is_some_and(|v| v.parse::<f64>().is_ok());
+            let Some(long) = arg.get_long().filter(|_| numeric) else {
+                continue;
+            };
+            flags += 1;
+            for bad in ["0", "-1", "nan", "inf", "1e300"] {
+                let a = vec![
+                    "bench".to_string(),
+                    sub.get_name().to_string(),
+                    format!("--{long}={bad}"),
+                ];
+                let o = run_in(d.path(), &a);
+                let err = String::from_utf8_lossy(&o.stderr);
+                if o.status.code() != Some(2) || !err.contains(&format!("--{long}")) {
+                    failures.push(format!("{a:?}: exit {:?}: {err}", o.status.code()));
+                }
+            }
+        }
+    }
+    assert!(flags >= 12, "only {flags} numeric bench flags found");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Every command that ends with exit 3 (done, with warnings) says each warning on
+/// stderr, naming what it concerns, as the README promises: the night's report as
+/// well as replay and info (whose files and pages say it their own way besides).
+#[test]
+fn every_exit_3_says_why_on_stderr() {
+    let d = tempfile::tempdir().unwrap();
+    let rec = d.path().join("recs");
+    std::fs::create_dir(&rec).unwrap();
+    let bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/recordings/paper-x.mcap"
+    ))
+    .unwrap();
+    let cut = rec.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    // Noon of a past day, so the night's report finds it.
+    let noon = chrono::NaiveDate::from_ymd_opt(2026, 1, 15)
+        .unwrap()
+        .and_hms_opt(12, 0, 0)
+        .unwrap()
+        .and_local_timezone(chrono::Local)
+        .unwrap();
+    let t = std::time::UNIX_EPOCH + Duration::from_secs(noon.timestamp() as u64);
+    std::fs::File::options()
+        .write(true)
+        .open(&cut)
+        .unwrap()
+        .set_modified(t)
+        .unwrap();
+    let cut_s = cut.display().to_string();
+    let rec_s = rec.display().to_string();
+    let cases: Vec<(&str, Vec<String>)> = vec![
+        ("replay", s(&["replay", &cut_s])),
+        ("info", s(&["info", &cut_s])),
+        (
+            "report",
+            s(&[
+                "report",
+                "--date",
+                "2026-01-15",
+                "--recordings",
+                &rec_s,
+                "--data",
+                "var",
+                "--out",
+                "out",
+            ]),
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (name, args) in cases {
+        let o = run_in(d.path(), &args);
+        let err = text(&o.stderr);
+        if o.status.code() != Some(3) || !err.contains("warning") || !err.contains("cut.mcap") {
+            failures.push(format!(
+                "{name}: exit {:?}, stderr: {err:?}",
+                o.status.code()
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

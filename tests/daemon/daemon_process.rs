@@ -447,3 +447,70 @@ async fn a_busy_foxglove_port_is_told_once() {
         .unwrap_or_else(|| panic!("no line says the live view is off:\n{log}"));
     assert_eq!(line.matches("os error 98").count(), 1, "{line}");
 }
+
+/// Every path in `dir`, recursively, sorted (what a refused start must leave as it was).
+fn tree(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() && !p.is_symlink() {
+                todo.push(p.clone());
+            }
+            out.push(p);
+        }
+    }
+    out.sort();
+    out
+}
+
+/// A start refused for its directories (a recordings directory that cannot be made,
+/// is a file, or another daemon holds) changes no file: the data directory it would
+/// have made first, and its lock file, are not left behind. Every case in one list.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_start_refused_for_its_directories_leaves_nothing() {
+    let held = dirs();
+    let mut holder = common::process::serve(&held, "holder").await;
+    let file = tempfile::NamedTempFile::new().unwrap();
+    let cases: Vec<(&str, String)> = vec![
+        (
+            "recordings cannot be made",
+            "/proc/nonexistent/recordings".into(),
+        ),
+        ("recordings is a file", file.path().display().to_string()),
+        (
+            "recordings held by another daemon",
+            held.recordings.display().to_string(),
+        ),
+    ];
+    for (what, recordings) in cases {
+        let d = tempfile::tempdir().unwrap();
+        let config = d.path().join("c.toml");
+        std::fs::write(
+            &config,
+            format!(
+                "[daemon]\nrecordings_dir = '{recordings}'\ndata_dir = '{}'\n[foxglove]\nenabled = false\n",
+                d.path().join("new/var").display()
+            ),
+        )
+        .unwrap();
+        let before = tree(d.path());
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+            .args(["serve", "--config"])
+            .arg(&config)
+            .args(["--bind", "127.0.0.1:0"])
+            .current_dir(d.path())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{what}: {err}");
+        assert_eq!(
+            tree(d.path()),
+            before,
+            "{what}: the refused start left files ({err})"
+        );
+    }
+    holder.signal("TERM");
+    assert!(holder.wait(Duration::from_secs(30)).await.success());
+}

@@ -93,9 +93,16 @@ pub fn throughput_config(seconds: f64, seed: u64) -> anyhow::Result<SimConfig> {
 fn workdir(dir: &Option<PathBuf>) -> anyhow::Result<(PathBuf, Option<tempfile::TempDir>)> {
     match dir {
         Some(d) => {
-            // A directory that cannot be made is the user's --dir (exit 2).
-            std::fs::create_dir_all(d)
-                .map_err(|e| crate::outcome::Unusable::new(format!("--dir {}", d.display()), e))?;
+            // A directory that cannot be made is the user's --dir (exit 2). Only the
+            // last component is made: a mistyped parent is said, not created.
+            let made = match std::fs::create_dir(d) {
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && d.is_dir() => Ok(()),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    Err(std::io::Error::other("is not a directory"))
+                }
+                r => r,
+            };
+            made.map_err(|e| crate::outcome::Unusable::new(format!("--dir {}", d.display()), e))?;
             Ok((d.clone(), None))
         }
         None => {
