@@ -66,6 +66,15 @@ pub enum FormatError {
         /// The reader's own words.
         detail: String,
     },
+    /// The summary section after the data end record is damaged: every message was
+    /// read (a warning, not a partial run).
+    #[error("{path}: its summary section is damaged: {detail}; the data section was read whole, in file order")]
+    SummaryDamaged {
+        /// The file.
+        path: String,
+        /// What is wrong there.
+        detail: String,
+    },
     /// The file is damaged in the middle (bad CRC, bad record).
     #[error("{path}: damaged recording after {messages} messages, {bytes} bytes into the file: {detail}")]
     Corrupt {
@@ -219,6 +228,12 @@ impl FormatError {
                 | FormatError::Corrupt { .. }
                 | FormatError::Backwards { .. }
         )
+    }
+
+    /// True for damage in the summary section only: the frames read are the whole
+    /// file's; the caller says it and goes on.
+    pub fn is_summary_damage(&self) -> bool {
+        matches!(self, FormatError::SummaryDamaged { .. })
     }
 
     /// True for an error in one message (malformed JSON or protobuf): the reader skips

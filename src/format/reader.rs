@@ -364,6 +364,17 @@ impl<R: Read> FrameReader<R> {
                     self.pending_error = Some(self.map_mcap_error(e));
                     self.source_done = true;
                 }
+                Some(Err(source::SourceError::Summary(detail))) => {
+                    // Said once: a summary already found damaged at the open is said
+                    // by its caller.
+                    if self.summary_damage.is_none() {
+                        self.pending_error = Some(FormatError::SummaryDamaged {
+                            path: self.path.clone(),
+                            detail,
+                        });
+                    }
+                    self.source_done = true;
+                }
                 Some(Err(source::SourceError::Record { opcode, detail })) => {
                     let bytes = self.bytes.load(Ordering::Relaxed);
                     self.pending_error = Some(FormatError::Corrupt {

@@ -68,7 +68,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovery, FormatError> {
                 _ => None,
             };
             let mut r = recover_to(input, file, len, output, None, written)?;
-            r.summary_damage = summary_damage;
+            r.summary_damage = summary_damage.or(r.summary_damage);
             Ok(r)
         }
         // A stream given by name (`<(…)`): read once, its magic already taken.
@@ -224,6 +224,7 @@ fn recover_to(
     let mut last = None;
     let mut problem = None;
     let mut damaged = false;
+    let mut summary_damage = None;
     for m in reader {
         // A signal `stagecal recover` watches stops it here; the temporary file goes.
         if let Err(source) = crate::outcome::interrupted() {
@@ -243,6 +244,11 @@ fn recover_to(
                     path: in_name,
                     detail: "it does not start with the MCAP magic".into(),
                 })
+            }
+            // Every message was copied: the summary the copy gets is new.
+            Err(super::reader::SourceError::Summary(detail)) => {
+                summary_damage = Some(detail);
+                break;
             }
             Err(e) => {
                 damaged = !e.is_truncation();
@@ -287,7 +293,7 @@ fn recover_to(
             last_log_time: last,
             input_problem: problem,
             damaged,
-            summary_damage: None,
+            summary_damage,
         });
     }
     // The copy keeps the modification time of what it was recovered from: that is when
@@ -307,6 +313,6 @@ fn recover_to(
         last_log_time: last,
         input_problem: problem,
         damaged,
-        summary_damage: None,
+        summary_damage,
     })
 }

@@ -139,6 +139,7 @@ fn feed(
             Err(e) if e.is_message_error() => {
                 core.warn(format!("skipped a malformed message: {e}"))
             }
+            Err(e) if e.is_summary_damage() => core.warn(e.to_string()),
             Err(e) if e.is_partial() && core.session().is_some() => {
                 core.truncated(e.to_string());
                 break;

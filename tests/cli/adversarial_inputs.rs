@@ -403,10 +403,11 @@ fn bytes_after_the_footer_are_damage() {
     assert_ne!(o.status.code(), Some(0), "{}", text(&o.stderr));
 }
 
-/// A summary section with one byte flipped (its CRC no longer matches), the data
-/// section whole: every reader by name says so in the same words and exits 3 (a run of
-/// it is no cleaner than `info` says the file is), and replay's points are the intact
-/// file's, to the last digit (the data are read in file order).
+/// A summary section with one byte flipped (its first record's opcode, a length byte,
+/// a byte in its middle, its last byte), the data section whole: every reader by name
+/// says so in the same words and exits 3 (a run of it is no cleaner than `info` says the
+/// file is, and no worse: not partial, not truncated), replay's points are the intact
+/// file's to the last digit, and `recover`'s copy is clean.
 #[test]
 fn a_damaged_summary_is_said_by_every_reader() {
     let d = tempfile::tempdir().unwrap();
@@ -420,49 +421,62 @@ fn a_damaged_summary_is_said_by_every_reader() {
         start > 0 && start < footer,
         "the file has a summary section"
     );
-    let mut bytes = intact.clone();
-    bytes[start + (footer - start) / 2] ^= 0x20;
-    let p = d.path().join("summary.mcap");
-    std::fs::write(&p, &bytes).unwrap();
-    let mut failures = Vec::new();
-    for (name, args) in recording_readers() {
-        let args = with_path(&args, "REC", &p);
-        let o = run_within(d.path(), &args, Duration::from_secs(60)).unwrap();
-        let err = text(&o.stderr);
-        let out = text(&o.stdout);
-        if o.status.code() != Some(3) {
-            failures.push(format!(
-                "{name}: exit {:?}, expected 3: {err}",
-                o.status.code()
-            ));
-        }
-        if !(err.contains("summary section is damaged")
-            || out.contains("summary section is damaged"))
-        {
-            failures.push(format!(
-                "{name}: does not say the summary is damaged: {out}{err}"
-            ));
-        }
-    }
-    // `recover`'s copy has a new summary: nothing left to say of it.
-    let o = run_within(d.path(), &s(&["info", "out.mcap"]), Duration::from_secs(60)).unwrap();
-    if o.status.code() != Some(0) {
-        failures.push(format!(
-            "recover's copy: info exit {:?}: {}",
-            o.status.code(),
-            text(&o.stderr)
-        ));
-    }
     let clean = d.path().join("clean.mcap");
     std::fs::write(&clean, &intact).unwrap();
     let (code, want, _) = replay_points(d.path(), &clean);
     assert_eq!(code, Some(0));
-    let (_, got, err) = replay_points(d.path(), &p);
     assert!(!want.is_empty());
-    if got != want {
-        failures.push(format!(
-            "replay's points differ from the intact file's: {err}"
-        ));
+    let mut failures = Vec::new();
+    for at in [start, start + 1, start + (footer - start) / 2, footer - 1] {
+        let mut bytes = intact.clone();
+        bytes[at] ^= 0x20;
+        let p = d.path().join("summary.mcap");
+        std::fs::write(&p, &bytes).unwrap();
+        let _ = std::fs::remove_file(d.path().join("out.mcap"));
+        for (name, args) in recording_readers() {
+            let args = with_path(&args, "REC", &p);
+            let o = run_within(d.path(), &args, Duration::from_secs(60)).unwrap();
+            let err = text(&o.stderr);
+            let out = text(&o.stdout);
+            let case = format!("byte {at} (summary {start}..{footer}), {name}");
+            if o.status.code() != Some(3) {
+                failures.push(format!(
+                    "{case}: exit {:?}, expected 3: {err}",
+                    o.status.code()
+                ));
+            }
+            let said = format!("{out}{err}");
+            if !said.contains("summary section is damaged") {
+                failures.push(format!(
+                    "{case}: does not say the summary is damaged: {said}"
+                ));
+            }
+            for wrong in [
+                "PARTIAL",
+                "truncated",
+                "the rest is lost",
+                "after the damage",
+            ] {
+                if said.contains(wrong) {
+                    failures.push(format!("{case}: says {wrong:?}: {said}"));
+                }
+            }
+        }
+        // `recover`'s copy has a new summary: nothing left to say of it.
+        let o = run_within(d.path(), &s(&["info", "out.mcap"]), Duration::from_secs(60)).unwrap();
+        if o.status.code() != Some(0) {
+            failures.push(format!(
+                "byte {at}: recover's copy: info exit {:?}: {}",
+                o.status.code(),
+                text(&o.stderr)
+            ));
+        }
+        let (_, got, err) = replay_points(d.path(), &p);
+        if got != want {
+            failures.push(format!(
+                "byte {at}: replay's points differ from the intact file's: {err}"
+            ));
+        }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -147,7 +147,13 @@ fn check(name: &str, make: fn(&Path) -> Run, sink: Sink) {
                 Some(libc::SIGPIPE),
                 "{name} with a closed pipe: ends as killed by SIGPIPE ({status}); stderr: {err}"
             );
-            assert_eq!(err, "", "{name} with a closed pipe: quiet");
+            // Quiet about the pipe; a twin that could not keep its pace on a busy
+            // machine says so, which is true and beside the point here.
+            let said: Vec<&str> = err
+                .lines()
+                .filter(|l| !l.contains("the machine could not keep up"))
+                .collect();
+            assert!(said.is_empty(), "{name} with a closed pipe: quiet: {err}");
         }
         Sink::DevFull => {
             assert_eq!(

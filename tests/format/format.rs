@@ -123,6 +123,11 @@ fn truncated_at_any_offset_reads_complete_chunks_then_says_how_far() {
                 assert!(*messages as usize >= frames.len());
                 assert!(e.to_string().contains("truncated recording"), "{e}");
             }
+            // A cut after the data end record, in the summary: every frame was read.
+            FormatError::SummaryDamaged { .. } => {
+                assert_eq!(frames, all, "cut at {cut}: {e}");
+                assert!(e.to_string().contains("read whole"), "{e}");
+            }
             FormatError::NotMcap { .. } => assert!(cut <= 8, "cut at {cut}: {e}"),
             FormatError::Session { .. } | FormatError::Empty { .. } => {
                 assert!(frames.is_empty(), "cut at {cut}: {e}")

@@ -99,6 +99,9 @@ pub(crate) enum SourceError {
         /// What is wrong.
         detail: String,
     },
+    /// Damage after the data end record, in the summary section: every message of the
+    /// data section was read (the words of the error that stopped the reading).
+    Summary(String),
 }
 
 impl std::fmt::Display for SourceError {
@@ -110,6 +113,7 @@ impl std::fmt::Display for SourceError {
                 "a record (opcode {opcode:#04x}{}): {detail}",
                 mcap_record_name(*opcode)
             ),
+            SourceError::Summary(detail) => write!(f, "{detail}"),
         }
     }
 }
@@ -165,7 +169,19 @@ impl<R: Read> Source<R> {
 impl<R: Read> Iterator for Source<R> {
     type Item = Result<Message<'static>, SourceError>;
 
+    /// The next message; an error past the data end record is [`SourceError::Summary`]
+    /// (the data section was read whole; a cut, a flipped byte or a stray record there
+    /// loses nothing).
     fn next(&mut self) -> Option<Self::Item> {
+        match self.next_record() {
+            Some(Err(e)) if self.past_data_end => Some(Err(SourceError::Summary(e.to_string()))),
+            other => other,
+        }
+    }
+}
+
+impl<R: Read> Source<R> {
+    fn next_record(&mut self) -> Option<Result<Message<'static>, SourceError>> {
         if self.done {
             return None;
         }
