@@ -106,23 +106,21 @@ impl Server {
                 }
             },
         };
-        let owner = crate::datadir::DirLocks::for_daemon(
-            &config.daemon.data_dir,
-            &config.daemon.recordings_dir,
-        )
-        .map_err(DaemonError::from);
-        let started = match owner {
-            Ok(owner) => match Server::prepare(&config).await {
+        let started = async {
+            let owner = crate::datadir::DirLocks::for_daemon(
+                &config.daemon.data_dir,
+                &config.daemon.recordings_dir,
+            )?;
+            match Server::prepare(&config).await {
                 Ok(store) => Ok((owner, store)),
                 Err(e) => {
                     // The directories and lock files this start made go with it.
                     owner.undo();
                     Err(e)
                 }
-            },
-            Err(e) => Err(e),
+            }
         };
-        let (owner, store) = match started {
+        let (owner, store) = match started.await {
             Ok(v) => v,
             Err(e) => {
                 // The live view's port is let go with the start refused.
