@@ -537,8 +537,13 @@
     });
     if (r.status === 202) {
       state.posted = done + 1;
-      state.lastCommand = r.body.command.command_id;
-      setCommand("moving", `command ${commandNo(r.body.command.command_id)}: to ${num(next.target_deg, 1)}°, posted`);
+      const cid = r.body.command.command_id;
+      state.lastCommand = cid;
+      // A fast session can capture the point before this answer arrives (its event
+      // came first on the stream): "posted" must not cover "captured".
+      if (!state.points.some((p) => p.command_id === cid)) {
+        setCommand("moving", `command ${commandNo(cid)}: to ${num(next.target_deg, 1)}°, posted`);
+      }
     } else {
       $("post-error").textContent = message(r);
       $("post-error").hidden = false;
