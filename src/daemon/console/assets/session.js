@@ -33,6 +33,7 @@
     posted: 0, // commands posted from this page (interactive)
     lastPhase: null,
     lastCommand: null,
+    resolved: new Set(), // commands (by their number for people) captured or dropped
   };
   // What the browser tests read: each point's arrival and on-screen times (ms since
   // the epoch), and the count of preview events.
@@ -539,9 +540,9 @@
       state.posted = done + 1;
       const cid = r.body.command.command_id;
       state.lastCommand = cid;
-      // A fast session can capture the point before this answer arrives (its event
-      // came first on the stream): "posted" must not cover "captured".
-      if (!state.points.some((p) => p.command_id === cid)) {
+      // A fast session can capture (or drop) the point before this answer arrives
+      // (its event came first on the stream): "posted" must not cover either.
+      if (!state.resolved.has(commandNo(cid))) {
         setCommand("moving", `command ${commandNo(cid)}: to ${num(next.target_deg, 1)}°, posted`);
       }
     } else {
@@ -609,6 +610,7 @@
   function onPoint(d) {
     const recv = Date.now();
     state.points.push(d.point);
+    state.resolved.add(commandNo(d.point.command_id));
     drawPoints();
     renderPointsTable();
     renderHeader();
@@ -620,7 +622,11 @@
   }
 
   function onWarning(d) {
-    if (/no point/.test(d.message)) setCommand("dropped", "dropped: " + d.message);
+    if (/no point/.test(d.message)) {
+      const m = /^command (\d+)\b/.exec(d.message);
+      if (m) state.resolved.add(Number(m[1]));
+      setCommand("dropped", "dropped: " + d.message);
+    }
     const li = el("li", { text: d.message });
     const ul = $("warnings");
     const none = ul.querySelector(".none");
