@@ -106,10 +106,30 @@ EOF
     return "$rc"
 }
 
-# Both configurations run, whatever the first found; any finding fails the script.
+# Both configurations run at once, each with its own daemon (a subshell keeps its own
+# `pid`, stopped by its own EXIT trap if it fails half-way), whatever the other finds:
+# schemathesis and a daemon take one core each, so two runs side by side take about as
+# long as one. Their outputs are printed one after the other; any finding fails the
+# script.
+case_in_background() {
+    local name=$1 token=$2
+    (
+        trap '[ -n "${pid:-}" ] && kill -TERM "$pid" 2>/dev/null; wait' EXIT
+        trap 'exit 143' TERM
+        run_case "$name" "$token"
+    ) >"$work/$name.out" 2>&1 &
+    cases+=("$name:$!")
+}
+cases=()
+trap 'for c in "${cases[@]}"; do kill -TERM "${c#*:}" 2>/dev/null; done; daemon_cleanup' EXIT
+case_in_background no-token ""
+case_in_background token "ci-$(od -An -N8 -tx1 /dev/urandom | tr -d ' \n')"
 status=0
-run_case no-token "" || status=1
-run_case token "ci-$(od -An -N8 -tx1 /dev/urandom | tr -d ' \n')" || status=1
+for c in "${cases[@]}"; do
+    wait "${c#*:}" || status=1
+    cat "$work/${c%%:*}.out"
+done
+cases=()
 if [ "$status" != 0 ]; then
     echo "== schemathesis: findings above (failures, errors, or the daemon's health)"
     exit 1

@@ -405,3 +405,61 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
         1
     }
 }
+
+/// Whether the command line asks for JSON logs (read before it parses, so that a usage
+/// error is a JSON event too).
+pub fn json_asked(args: impl Iterator<Item = std::ffi::OsString>) -> bool {
+    let args: Vec<_> = args.collect();
+    args.iter().any(|a| a == "--log-format=json")
+        || args
+            .windows(2)
+            .any(|w| w[0] == "--log-format" && w[1] == "json")
+}
+
+/// Whether text logs are coloured: only on a terminal, and never when `NO_COLOR` is
+/// set to anything but the empty string (<https://no-color.org>).
+pub fn log_colour(stderr_is_terminal: bool, no_color: Option<&std::ffi::OsStr>) -> bool {
+    stderr_is_terminal && no_color.is_none_or(|v| v.is_empty())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{json_asked, log_colour};
+    use std::ffi::{OsStr, OsString};
+
+    #[test]
+    fn logs_are_coloured_only_on_a_terminal_without_no_color() {
+        assert!(log_colour(true, None));
+        assert!(log_colour(true, Some(OsStr::new(""))));
+        assert!(!log_colour(true, Some(OsStr::new("1"))));
+        assert!(!log_colour(false, None));
+        assert!(!log_colour(false, Some(OsStr::new("1"))));
+    }
+
+    #[test]
+    fn json_logs_are_asked_in_either_spelling_of_the_flag() {
+        let asked = |a: &[&str]| json_asked(a.iter().map(OsString::from));
+        assert!(asked(&["stagecal", "--log-format=json", "replay"]));
+        assert!(asked(&["stagecal", "replay", "--log-format", "json"]));
+        assert!(!asked(&["stagecal", "--log-format", "text"]));
+        assert!(!asked(&["stagecal", "--log-format"]));
+        assert!(!asked(&["stagecal", "json"]));
+    }
+
+    #[test]
+    fn each_cause_is_printed_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory");
+        let e = crate::format::FormatError::Io {
+            path: "/nonexistent.toml".into(),
+            source: io,
+        };
+        let e = anyhow::Error::new(e).context("reading the capture config");
+        assert_eq!(
+            crate::outcome::sentence(&*e),
+            "reading the capture config: /nonexistent.toml: No such file or directory"
+        );
+        // A cause the message does not hold is kept.
+        let e = anyhow::anyhow!("disk full").context("writing out.mcap");
+        assert_eq!(crate::outcome::sentence(&*e), "writing out.mcap: disk full");
+    }
+}

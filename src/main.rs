@@ -24,7 +24,7 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         // A usage error with `--log-format json` is a JSON event too (stderr holds JSON
         // lines only); --help, --version and the text format print as clap does.
-        Err(e) if e.use_stderr() && json_asked(std::env::args_os()) => {
+        Err(e) if e.use_stderr() && stagecal::cli::json_asked(std::env::args_os()) => {
             tracing_subscriber::fmt()
                 .with_env_filter(filter())
                 .with_writer(std::io::stderr)
@@ -75,7 +75,7 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr);
     match cli.log_format {
         LogFormat::Text => builder
-            .with_ansi(colour(
+            .with_ansi(stagecal::cli::log_colour(
                 std::io::IsTerminal::is_terminal(&std::io::stderr()),
                 std::env::var_os("NO_COLOR").as_deref(),
             ))
@@ -153,54 +153,7 @@ fn main() -> ExitCode {
     }
 }
 
-/// Whether the command line asks for JSON logs (read before it parses).
-fn json_asked(args: impl Iterator<Item = std::ffi::OsString>) -> bool {
-    let args: Vec<_> = args.collect();
-    args.iter().any(|a| a == "--log-format=json")
-        || args
-            .windows(2)
-            .any(|w| w[0] == "--log-format" && w[1] == "json")
-}
-
-/// Whether text logs are coloured: only on a terminal, and never when `NO_COLOR` is
-/// set to anything but the empty string (<https://no-color.org>).
-fn colour(stderr_is_terminal: bool, no_color: Option<&std::ffi::OsStr>) -> bool {
-    stderr_is_terminal && no_color.is_none_or(|v| v.is_empty())
-}
-
 /// An error and its causes on one line, each once ([`stagecal::outcome::sentence`]).
 fn render(e: &anyhow::Error) -> String {
     stagecal::outcome::sentence(&**e)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::{colour, render};
-
-    #[test]
-    fn logs_are_coloured_only_on_a_terminal_without_no_color() {
-        use std::ffi::OsStr;
-        assert!(colour(true, None));
-        assert!(colour(true, Some(OsStr::new(""))));
-        assert!(!colour(true, Some(OsStr::new("1"))));
-        assert!(!colour(false, None));
-        assert!(!colour(false, Some(OsStr::new("1"))));
-    }
-
-    #[test]
-    fn each_cause_is_printed_once() {
-        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory");
-        let e = stagecal::format::FormatError::Io {
-            path: "/nonexistent.toml".into(),
-            source: io,
-        };
-        let e = anyhow::Error::new(e).context("reading the capture config");
-        assert_eq!(
-            render(&e),
-            "reading the capture config: /nonexistent.toml: No such file or directory"
-        );
-        // A cause the message does not hold is kept.
-        let e = anyhow::anyhow!("disk full").context("writing out.mcap");
-        assert_eq!(render(&e), "writing out.mcap: disk full");
-    }
 }

@@ -44,7 +44,7 @@
 #                                                   only the stagecal crate recompiles), runs
 #                                                   both, and `diff -r`s them; exit 1 on any
 #                                                   difference
-# The binary is built by `cargo test --no-run --test format` (a small test binary, and
+# The binary is built by `cargo test --no-run --test fuzz_reader` (a small test binary, and
 # one of that name on older commits too, for `compare`), which gives
 # target/debug/stagecal with the features `cargo test` resolves (dev-dependencies
 # included), so it reuses a test build's compiled dependencies; `cargo build` alone would
@@ -139,7 +139,7 @@ run)
     out=${2:?usage: $0 run OUTDIR [BIN]}
     bin=${3:-}
     if [ -z "$bin" ]; then
-        (cd "$repo" && cargo test --quiet --no-run --test format)
+        (cd "$repo" && cargo test --quiet --no-run --test fuzz_reader)
         bin=$repo/target/debug/stagecal
     fi
     run_outputs "$out" "$bin"
@@ -150,9 +150,9 @@ compare)
     tmp=$(mktemp -d /tmp/identical-compare.XXXXXX)
     git -C "$repo" worktree add --detach "$tmp/base" "$base" >/dev/null
     trap 'git -C "$repo" worktree remove --force "$tmp/base"; rm -rf "$tmp"' EXIT
-    (cd "$tmp/base" && CARGO_TARGET_DIR="$repo/target" cargo test --quiet --no-run --test format)
+    (cd "$tmp/base" && CARGO_TARGET_DIR="$repo/target" cargo test --quiet --no-run --test fuzz_reader)
     cp "$repo/target/debug/stagecal" "$tmp/stagecal-base"
-    (cd "$repo" && cargo test --quiet --no-run --test format)
+    (cd "$repo" && cargo test --quiet --no-run --test fuzz_reader)
     run_outputs "$tmp/before" "$tmp/stagecal-base"
     run_outputs "$tmp/after" "$repo/target/debug/stagecal"
     if diff -r "$tmp/before" "$tmp/after"; then

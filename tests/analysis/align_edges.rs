@@ -2,7 +2,7 @@
 //! for: each test here names the code it holds and the deliberate bug it catches. The
 //! synthetic signals and their hand derivations are those of `align_harness`.
 
-use crate::align_harness;
+use super::align_harness;
 
 use align_harness::*;
 use stagecal::model::EventCode;

@@ -2,7 +2,7 @@
 //! `align_harness` (no simulator): every expected index, count and mean is derived by
 //! hand in the comments there and here.
 
-use crate::align_harness;
+use super::align_harness;
 
 use align_harness::*;
 use rand::{Rng, SeedableRng};

@@ -13,14 +13,15 @@ cd "$(dirname "$0")/../.."
 room=${1:?usage: bash tests/mutants/run.sh align|analysis|stage [cargo-mutants arguments]}
 shift
 # The tests that exercise each room: its unit tests (--lib) and the integration test
-# binaries that reach it (tests/GROUP/main.rs): `analysis` holds align_*, truth_reference,
-# replay_truth, coverage, verdicts, dynamics_truth, stage_model; `cli` capture_flags and
-# bounds; `format` recordings. Fewer test binaries make each mutant's build shorter; a
-# test left out here can only make a mutant look missed, never caught.
+# binaries that reach it: `pipeline` (tests/pipeline.rs) holds analysis::align_*,
+# truth_reference, replay_truth, coverage, verdicts, dynamics_truth, stage_model and
+# format::recordings; `cli` capture_flags and bounds. Fewer test binaries make each
+# mutant's build shorter; a test left out here can only make a mutant look missed, never
+# caught.
 case $room in
-align) tests=(analysis cli) ;;
-analysis) tests=(analysis format) ;;
-stage) tests=(analysis format) ;;
+align) tests=(pipeline cli) ;;
+analysis) tests=(pipeline) ;;
+stage) tests=(pipeline) ;;
 *) echo "run.sh: unknown room '$room' (align, analysis or stage)" >&2; exit 2 ;;
 esac
 if ! command -v cargo-mutants >/dev/null; then

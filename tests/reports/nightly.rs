@@ -5,7 +5,7 @@
 //! - golden Markdown and JSON (`tests/golden/nightly-report.{md,json}`; the volatile
 //!   fields — generation time, the period's instants with their zone offset, the
 //!   directories, the files' times — are replaced by `<volatile>`).
-//!   `UPDATE_GOLDEN=1 cargo test --test reports nightly::` rewrites them;
+//!   `UPDATE_GOLDEN=1 cargo test --test pipeline reports::nightly::` rewrites them;
 //! - the page is well-formed XML (a strict checker below: tags nest, attributes are
 //!   quoted, `&` starts an entity, one root), every SVG too, and each figure and table
 //!   is there with its text alternative;

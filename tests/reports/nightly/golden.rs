@@ -61,7 +61,7 @@ fn golden(name: &str, got: &str) {
     }
     let want = std::fs::read_to_string(&path).unwrap_or_else(|e| {
         panic!(
-            "{}: {e}; run `UPDATE_GOLDEN=1 cargo test --test reports nightly::` to create it",
+            "{}: {e}; run `UPDATE_GOLDEN=1 cargo test --test pipeline reports::nightly::` to create it",
             path.display()
         )
     });

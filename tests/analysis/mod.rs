@@ -3,9 +3,6 @@
 //! ring-down estimator, ISO 230-2, the GUM budget and its headline interval, every
 //! verdict either side of its boundary, run coverage, compensation tables and the
 //! stage model.
-//!
-//! One test binary for the subject (modules inside): each binary links the whole crate,
-//! so fewer binaries build and link faster.
 
 mod align_harness;
 
