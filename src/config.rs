@@ -25,6 +25,10 @@ pub struct Config {
     pub foxglove: FoxgloveConfig,
     /// The operator console served at `/` (the pace of its live trace).
     pub console: ConsoleConfig,
+    /// This station's identity (`id`, default the host name).
+    pub station: crate::store::StationConfig,
+    /// Where the station's results go besides its own database (`url`).
+    pub store: crate::store::StoreConfig,
 }
 
 /// `[foxglove]`: the daemon's live view for the Foxglove app (its WebSocket protocol).
@@ -182,6 +186,15 @@ pub enum ConfigFileError {
         /// The rule (and the offending value, where there are several).
         why: std::borrow::Cow<'static, str>,
     },
+    /// `[station] id` or `[store] url` cannot be used.
+    #[error("{path}: {source}")]
+    Station {
+        /// The file.
+        path: String,
+        /// The cause.
+        #[source]
+        source: crate::store::StationError,
+    },
     /// A value is out of range.
     #[error("{path}: {source}")]
     Invalid {
@@ -232,6 +245,12 @@ impl Config {
                 field,
                 why: why.into(),
             })?;
+        let station = |source| ConfigFileError::Station {
+            path: path.to_string(),
+            source,
+        };
+        c.station.validate().map_err(station)?;
+        c.store.target().map_err(station)?;
         Ok(c)
     }
 
@@ -373,6 +392,34 @@ mod tests {
         }
         let max = "x".repeat(1024);
         Config::from_toml("s.toml", &format!("[daemon]\nauth_token = \"{max}\"\n")).unwrap();
+    }
+
+    #[test]
+    fn a_bad_station_id_or_store_url_is_an_error_naming_the_file() {
+        let c = Config::from_toml(
+            "s.toml",
+            "[station]\nid = \"bench-3\"\n[store]\nurl = \"postgres://lab@db/results\"\n",
+        )
+        .unwrap();
+        assert_eq!(c.station.id.as_deref(), Some("bench-3"));
+        assert_eq!(
+            c.store.target().unwrap(),
+            crate::store::StoreTarget::Postgres("postgres://lab@db/results".into())
+        );
+        for (text, want) in [
+            ("[station]\nid = \"a b\"\n", "station id \"a b\""),
+            ("[station]\nid = \"\"\n", "station id \"\""),
+            (
+                "[store]\nurl = \"mysql://u:pw@h/d\"\n",
+                "store.url \"mysql://u:***@h/d\"",
+            ),
+            ("[store]\nhost = \"db\"\n", "unknown field `host`"),
+        ] {
+            let e = Config::from_toml("s.toml", text).unwrap_err().to_string();
+            assert!(e.starts_with("s.toml: "), "{e}");
+            assert!(e.contains(want), "{text}: {e}");
+            assert!(!e.contains("pw@"), "{e}");
+        }
     }
 
     #[test]

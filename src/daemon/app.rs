@@ -35,6 +35,21 @@ pub struct App {
     pub store_fault_logged: std::sync::atomic::AtomicBool,
     /// The recordings' session headers read so far (`super::recordings`).
     pub headers: super::recordings::Headers,
+    /// The forwarder to the central store, when `[store] url` names one (set once at
+    /// start).
+    pub forward: OnceLock<crate::store::forward::Forwarder>,
+}
+
+/// Where the station's results stand with the central store, as `/healthz` and
+/// `/metrics` show it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CentralFigures {
+    /// The forwarder's own account (target, connection, last error, counts).
+    pub status: crate::store::forward::ForwardStatus,
+    /// What waits in the outbox (`None`: the outbox could not be read).
+    pub backlog: Option<crate::store::Backlog>,
+    /// The oldest waiting entry's age, s (0 when none waits).
+    pub oldest_age_s: f64,
 }
 
 impl App {
@@ -55,7 +70,24 @@ impl App {
             store_fault: Mutex::new(None),
             store_fault_logged: Default::default(),
             headers: Default::default(),
+            forward: OnceLock::new(),
         }
+    }
+
+    /// The central store's figures, when the station forwards to one. Reads the outbox
+    /// (call it from the blocking pool) and the wall clock for the oldest entry's age.
+    pub fn central_figures(&self) -> Option<CentralFigures> {
+        let f = self.forward.get()?;
+        let backlog = self.store.backlog().ok();
+        let now = crate::clock::now_ns();
+        let oldest_age_s = backlog
+            .and_then(|b| b.oldest_ns)
+            .map_or(0.0, |o| now.saturating_sub(o) as f64 / 1e9);
+        Some(CentralFigures {
+            status: f.status(),
+            backlog,
+            oldest_age_s,
+        })
     }
 
     /// Keeps `what` as the store's fault of this run: `/healthz` shows it from now on.

@@ -40,6 +40,13 @@ pub enum DaemonError {
         #[source]
         source: std::net::AddrParseError,
     },
+    /// `[station] id` (or the host name standing for it) or `[store] url` that cannot be
+    /// used.
+    #[error("{0}")]
+    Station(#[from] crate::store::StationError),
+    /// The forwarder's thread could not be started.
+    #[error("cannot start forwarding to the central store: {0}")]
+    Forward(#[source] std::io::Error),
     /// A recording that replay cannot analyse (its reason is in the log).
     #[error("{0}: the recording cannot be analyzed")]
     NotAnalyzable(String),
@@ -52,7 +59,7 @@ impl DaemonError {
     /// Whether the cause is an input the user gave (a configured address): exit 2. The
     /// wrapped inputs (`Unusable`, `LockError`, `FormatError`) are found on the chain.
     pub fn is_input(&self) -> bool {
-        matches!(self, DaemonError::Address { .. })
+        matches!(self, DaemonError::Address { .. } | DaemonError::Station(_))
     }
 }
 

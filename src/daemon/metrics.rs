@@ -48,6 +48,7 @@ impl Metrics {
         &self,
         live: &LiveFigures,
         foxglove: Option<&super::foxglove::Figures>,
+        central: Option<&super::app::CentralFigures>,
     ) -> String {
         let mut s = String::new();
         let c = |a: &AtomicU64| a.load(Ordering::Relaxed);
@@ -104,6 +105,9 @@ impl Metrics {
         if let Some(f) = foxglove {
             render_foxglove(&mut s, f);
         }
+        if let Some(c) = central {
+            render_central(&mut s, c);
+        }
         let _ = writeln!(
             s,
             "# HELP stagecal_http_requests_total HTTP requests by route and status."
@@ -120,6 +124,49 @@ impl Metrics {
         }
         s
     }
+}
+
+/// The central store's lines (only when the station forwards to one).
+fn render_central(s: &mut String, c: &super::app::CentralFigures) {
+    let mut one = |name: &str, kind: &str, help: &str, value: String| {
+        let _ = writeln!(s, "# HELP {name} {help}");
+        let _ = writeln!(s, "# TYPE {name} {kind}");
+        let _ = writeln!(s, "{name} {value}");
+    };
+    one(
+        "stagecal_central_up",
+        "gauge",
+        "1 when the last attempt reached the central store, else 0.",
+        u8::from(c.status.connected && c.status.last_error.is_none()).to_string(),
+    );
+    // An outbox that cannot be read has no depth to show: the line is left out, and
+    // `stagecal_central_up` says 0 through the forwarder's own error.
+    if let Some(b) = c.backlog {
+        one(
+            "stagecal_outbox_depth",
+            "gauge",
+            "Rows waiting in the outbox for the central store.",
+            b.depth.to_string(),
+        );
+    }
+    one(
+        "stagecal_outbox_oldest_age_seconds",
+        "gauge",
+        "Age of the oldest row waiting in the outbox (0 when none waits), s.",
+        format!("{:.3}", c.oldest_age_s),
+    );
+    one(
+        "stagecal_outbox_forwarded_total",
+        "counter",
+        "Outbox entries the central store has received since the start.",
+        c.status.forwarded.to_string(),
+    );
+    one(
+        "stagecal_central_failures_total",
+        "counter",
+        "Attempts to reach or write the central store that failed since the start.",
+        c.status.failures.to_string(),
+    );
 }
 
 /// The Foxglove live view's lines (only when it is on).

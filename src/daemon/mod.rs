@@ -132,6 +132,18 @@ impl Server {
         };
         let (shutdown, shutdown_rx) = tokio::sync::watch::channel(false);
         let app = Arc::new(app::App::new(config, store, shutdown_rx.clone()));
+        if let crate::store::StoreTarget::Postgres(url) = app.config.store.target()? {
+            if let Some(station) = app.store.station().cloned() {
+                let f = crate::store::forward::Forwarder::start(
+                    app.store.clone(),
+                    url,
+                    station.clone(),
+                )
+                .map_err(DaemonError::Forward)?;
+                tracing::info!(target = %f.status().target, %station, "forwarding results to the central store");
+                let _ = app.forward.set(f);
+            }
+        }
         // Nightly reports: the schedule and `POST /api/v1/reports` share one lock, so two
         // never run at once.
         let maker = app.clone();
@@ -183,7 +195,9 @@ impl Server {
     /// Opens the store and recovers the interrupted recordings, once the directories
     /// are held.
     async fn prepare(config: &Config) -> Result<Arc<Store>, DaemonError> {
-        let store = Arc::new(Store::open(&config.daemon.data_dir)?);
+        let station = config.station.resolve()?;
+        let forward = config.store.target()? != crate::store::StoreTarget::Local;
+        let store = Arc::new(Store::open_for(&config.daemon.data_dir, station, forward)?);
         let recovered = {
             let (store, config) = (store.clone(), config.clone());
             tokio::task::spawn_blocking(move || recover::at_start(&config, &store)).await??

@@ -70,8 +70,28 @@ ALTER TABLE sessions ADD COLUMN operator TEXT;
 ALTER TABLE sessions ADD COLUMN notes TEXT;
 ";
 
+/// Migration 3: the station a row comes from, a session's revision, and the outbox.
+///
+/// `station` is nullable: the rows of an older database were written before a station
+/// was named, and are this database's station's (the one the store is opened for). A
+/// session's `revision` counts its writes, so a central store keeps the newest of two
+/// forwarded copies however the clock moved. The outbox lists, in order, the rows a
+/// central store has yet to receive (`kind` `session` or `run`, `key` the session id or
+/// the recording); it is empty when no central store is configured.
+const V3: &str = "
+ALTER TABLE sessions ADD COLUMN station TEXT;
+ALTER TABLE sessions ADD COLUMN revision INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE runs ADD COLUMN station TEXT;
+CREATE TABLE outbox (
+    seq         INTEGER PRIMARY KEY AUTOINCREMENT,
+    kind        TEXT    NOT NULL,
+    key         TEXT    NOT NULL,
+    enqueued_ns INTEGER NOT NULL
+);
+";
+
 /// The migrations in order; the schema version of this code is their number.
-pub const MIGRATIONS: &[&str] = &[V1, V2];
+pub const MIGRATIONS: &[&str] = &[V1, V2, V3];
 
 /// The schema version this code reads and writes (`MIGRATIONS.len()`).
 pub const SUPPORTED_VERSION: i64 = MIGRATIONS.len() as i64;
@@ -161,7 +181,10 @@ mod tests {
         assert_eq!(user_version(&conn).unwrap(), 0);
         assert_eq!(migrate(&mut conn).unwrap(), SUPPORTED_VERSION);
         assert_eq!(user_version(&conn).unwrap(), SUPPORTED_VERSION);
-        assert_eq!(tables(&conn), ["runs", "sessions"]);
+        assert_eq!(
+            tables(&conn),
+            ["outbox", "runs", "sessions", "sqlite_sequence"]
+        );
         // A second run finds nothing to do and does not fail on existing tables.
         assert_eq!(migrate(&mut conn).unwrap(), SUPPORTED_VERSION);
     }

@@ -21,10 +21,16 @@
 //! [`RunList::problems`] in a listing, which goes on with the other rows.
 #![deny(missing_docs)]
 
+pub mod central;
+pub mod forward;
 pub mod migrations;
+mod outbox;
 mod rows;
+pub mod station;
 
+pub use outbox::{Backlog, ForwardedSession, OutboxEntry, OutboxKind};
 pub use rows::{RunList, RunRow, SessionRow, SessionUpdate, SESSION_KINDS, SESSION_STATES};
+pub use station::{StationConfig, StationError, StationId, StoreConfig, StoreTarget};
 
 use rows::{decode_run, decode_session, int, real, DamagedRow, RUN_COLUMNS, SESSION_COLUMNS};
 use rusqlite::{params, Connection, OptionalExtension};
@@ -146,12 +152,37 @@ pub struct Store {
     /// The file's (device, inode) when it was opened: a file deleted or replaced under
     /// the daemon no longer matches.
     identity: Option<(u64, u64)>,
+    /// The station whose rows these are (written in each row's `station` column), when
+    /// the store was opened for one.
+    station: Option<StationId>,
+    /// Whether each write also queues its row in the outbox, for a central store.
+    forward: bool,
 }
 
 impl Store {
     /// Opens (creating when missing) `data_dir` and `data_dir/stagecal.sqlite`, sets
-    /// WAL mode, the busy timeout and foreign keys, and migrates the schema.
+    /// WAL mode, the busy timeout and foreign keys, and migrates the schema. Its rows
+    /// name no station and nothing is queued for a central store ([`Store::open_for`]).
     pub fn open(data_dir: &Path) -> Result<Store, StoreError> {
+        Store::open_inner(data_dir, None, false)
+    }
+
+    /// [`Store::open`] for `station`: every row written names it, and with `forward`
+    /// every write also queues its row in the outbox, in the same transaction, for the
+    /// central store ([`forward`]).
+    pub fn open_for(
+        data_dir: &Path,
+        station: StationId,
+        forward: bool,
+    ) -> Result<Store, StoreError> {
+        Store::open_inner(data_dir, Some(station), forward)
+    }
+
+    fn open_inner(
+        data_dir: &Path,
+        station: Option<StationId>,
+        forward: bool,
+    ) -> Result<Store, StoreError> {
         std::fs::create_dir_all(data_dir).map_err(|source| StoreError::CreateDir {
             path: data_dir.to_path_buf(),
             source,
@@ -187,6 +218,8 @@ impl Store {
             conn: Mutex::new(conn),
             path: Some(path),
             identity,
+            station,
+            forward,
         })
     }
 
@@ -221,6 +254,8 @@ impl Store {
             conn: Mutex::new(conn),
             path: None,
             identity: None,
+            station: None,
+            forward: false,
         })
     }
 
@@ -249,19 +284,21 @@ impl Store {
         rows::check_session(s)?;
         let created = int("created_ns", s.created_ns)?;
         let updated = int("updated_ns", s.updated_ns)?;
-        let n = self
-            .conn()
+        let mut conn = self.conn();
+        let tx = conn.transaction().map_err(sql("insert session"))?;
+        let n = tx
             .execute(
-                "INSERT INTO sessions (id, kind, state, source_json, record, recording, created_ns, updated_ns, report_json, error, operator, notes)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)
+                "INSERT INTO sessions (id, kind, state, source_json, record, recording, created_ns, updated_ns, report_json, error, operator, notes, station)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)
                  ON CONFLICT (id) DO NOTHING",
-                params![s.id, s.kind, s.state, s.source_json, s.record, s.recording, created, updated, s.report_json, s.error, s.operator, s.notes],
+                params![s.id, s.kind, s.state, s.source_json, s.record, s.recording, created, updated, s.report_json, s.error, s.operator, s.notes, self.station_name()],
             )
             .map_err(sql("insert session"))?;
         if n == 0 {
             return Err(StoreError::Duplicate { id: s.id.clone() });
         }
-        Ok(())
+        self.queue(&tx, OutboxKind::Session, &s.id, updated)?;
+        tx.commit().map_err(sql("insert session"))
     }
 
     /// Changes a session's state and time, and each of `recording`, `report_json`
@@ -269,13 +306,15 @@ impl Store {
     pub fn update_session(&self, u: &SessionUpdate) -> Result<(), StoreError> {
         rows::check_update(u)?;
         let updated = int("updated_ns", u.updated_ns)?;
-        let n = self
-            .conn()
+        let mut conn = self.conn();
+        let tx = conn.transaction().map_err(sql("update session"))?;
+        let n = tx
             .execute(
                 "UPDATE sessions SET state = ?2, updated_ns = ?3,
                      recording = COALESCE(?4, recording),
                      report_json = COALESCE(?5, report_json),
-                     error = COALESCE(?6, error)
+                     error = COALESCE(?6, error),
+                     revision = revision + 1
                  WHERE id = ?1",
                 params![u.id, u.state, updated, u.recording, u.report_json, u.error],
             )
@@ -283,7 +322,8 @@ impl Store {
         if n == 0 {
             return Err(StoreError::NotFound { id: u.id.clone() });
         }
-        Ok(())
+        self.queue(&tx, OutboxKind::Session, &u.id, updated)?;
+        tx.commit().map_err(sql("update session"))
     }
 
     /// The session with `id`, if any.
@@ -358,12 +398,13 @@ impl Store {
             real("natural_frequency_hz", r.natural_frequency_hz)?,
         ];
         let [ratio, lo, hi, s_in, s_out, sd_x, sd_y, sd_z, f_n] = figures;
-        self.conn()
-            .execute(
+        let mut conn = self.conn();
+        let tx = conn.transaction().map_err(sql("put run"))?;
+        tx.execute(
                 "INSERT INTO runs (recording, session_id, axis, started_ns, file_size, file_mtime_ns, analyzed_ns, report_json,
                                    ratio, ratio_ci_lo, ratio_ci_hi, stroke_input_um, stroke_output_um,
-                                   sd_x_um, sd_y_um, sd_z_um, natural_frequency_hz, warnings)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18)
+                                   sd_x_um, sd_y_um, sd_z_um, natural_frequency_hz, warnings, station)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19)
                  ON CONFLICT (recording) DO UPDATE SET
                      session_id = excluded.session_id, axis = excluded.axis, started_ns = excluded.started_ns,
                      file_size = excluded.file_size, file_mtime_ns = excluded.file_mtime_ns,
@@ -371,14 +412,16 @@ impl Store {
                      ratio = excluded.ratio, ratio_ci_lo = excluded.ratio_ci_lo, ratio_ci_hi = excluded.ratio_ci_hi,
                      stroke_input_um = excluded.stroke_input_um, stroke_output_um = excluded.stroke_output_um,
                      sd_x_um = excluded.sd_x_um, sd_y_um = excluded.sd_y_um, sd_z_um = excluded.sd_z_um,
-                     natural_frequency_hz = excluded.natural_frequency_hz, warnings = excluded.warnings",
+                     natural_frequency_hz = excluded.natural_frequency_hz, warnings = excluded.warnings,
+                     station = excluded.station",
                 params![
                     r.recording, r.session_id, r.axis, started, size, mtime, analyzed, r.report_json,
-                    ratio, lo, hi, s_in, s_out, sd_x, sd_y, sd_z, f_n, r.warnings
+                    ratio, lo, hi, s_in, s_out, sd_x, sd_y, sd_z, f_n, r.warnings, self.station_name()
                 ],
             )
             .map_err(sql("put run"))?;
-        Ok(())
+        self.queue(&tx, OutboxKind::Run, &r.recording, analyzed)?;
+        tx.commit().map_err(sql("put run"))
     }
 
     /// The run of `recording`, if any.

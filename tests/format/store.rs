@@ -72,7 +72,7 @@ fn empty_directory_migrates_to_the_current_schema() {
     assert_eq!(store.path(), Some(dir.join(DB_FILE).as_path()));
     assert!(dir.join(DB_FILE).is_file());
     assert_eq!(store.schema_version().unwrap(), SUPPORTED_VERSION);
-    assert_eq!(SUPPORTED_VERSION, 2);
+    assert_eq!(SUPPORTED_VERSION, 3);
 
     let conn = raw(&dir);
     let version: i64 = conn
@@ -93,8 +93,14 @@ fn empty_directory_migrates_to_the_current_schema() {
             "report_json",
             "error",
             "operator",
-            "notes"
+            "notes",
+            "station",
+            "revision"
         ]
+    );
+    assert_eq!(
+        columns(&conn, "outbox"),
+        ["seq", "kind", "key", "enqueued_ns"]
     );
     assert_eq!(
         columns(&conn, "runs"),
@@ -116,7 +122,8 @@ fn empty_directory_migrates_to_the_current_schema() {
             "sd_y_um",
             "sd_z_um",
             "natural_frequency_hz",
-            "warnings"
+            "warnings",
+            "station"
         ]
     );
 }
@@ -636,7 +643,7 @@ fn a_version_1_database_opens_and_gains_operator_and_notes() {
         assert!(!columns(&conn, "sessions").contains(&"operator".to_string()));
     }
     let store = Store::open(tmp.path()).unwrap();
-    assert_eq!(store.schema_version().unwrap(), 2);
+    assert_eq!(store.schema_version().unwrap(), SUPPORTED_VERSION);
     let old = store.get_session("old").unwrap().unwrap();
     assert_eq!(
         (old.recording.as_deref(), old.created_ns),
@@ -656,6 +663,16 @@ fn a_version_1_database_opens_and_gains_operator_and_notes() {
     let conn = raw(tmp.path());
     assert_eq!(
         columns(&conn, "sessions")[10..],
-        ["operator".to_string(), "notes".to_string()]
+        ["operator", "notes", "station", "revision"].map(String::from)
     );
+    // The old row names no station (it was written before one was named) and has had
+    // no update counted.
+    let (station, revision): (Option<String>, i64) = conn
+        .query_row(
+            "SELECT station, revision FROM sessions WHERE id = 'old'",
+            [],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .unwrap();
+    assert_eq!((station, revision), (None, 0));
 }

@@ -12,16 +12,31 @@ use axum::Json;
 use serde_json::json;
 use std::sync::Arc;
 
-/// Liveness and the store's health: 200 `ok`, or 503 `degraded` naming what is wrong
-/// with the results store (sessions and recordings go on either way).
+/// Liveness and the store's health: 200 `ok`; 200 `degraded` while the central store is
+/// unreachable (the station works on, its rows wait in the outbox); 503 `degraded`
+/// naming what is wrong with the station's own results store (sessions and recordings
+/// go on either way, but a result could be lost). With a central store, `central` says
+/// where it stands.
 pub(super) async fn healthz(State(app): State<Arc<App>>) -> Response {
     let a = app.clone();
-    let problem = tokio::task::spawn_blocking(move || a.store_problem())
-        .await
-        .unwrap_or_else(|e| Some(e.to_string()));
+    let (problem, central) =
+        tokio::task::spawn_blocking(move || (a.store_problem(), a.central_figures()))
+            .await
+            .unwrap_or_else(|e| (Some(e.to_string()), None));
+    let central_json = central.as_ref().map(central_health);
     match problem {
         None => {
-            Json(json!({ "status": "ok", "version": env!("CARGO_PKG_VERSION") })).into_response()
+            let unreachable = central
+                .as_ref()
+                .is_some_and(|c| c.status.last_error.is_some() || c.backlog.is_none());
+            let mut body = json!({
+                "status": if unreachable { "degraded" } else { "ok" },
+                "version": env!("CARGO_PKG_VERSION"),
+            });
+            if let Some(c) = central_json {
+                body["central"] = c;
+            }
+            Json(body).into_response()
         }
         Some(p) => {
             if !app
@@ -30,23 +45,42 @@ pub(super) async fn healthz(State(app): State<Arc<App>>) -> Response {
             {
                 tracing::error!(problem = %p, "the results store is unusable");
             }
-            (
-                StatusCode::SERVICE_UNAVAILABLE,
-                Json(json!({
-                    "status": "degraded",
-                    "version": env!("CARGO_PKG_VERSION"),
-                    "store": p,
-                })),
-            )
-                .into_response()
+            let mut body = json!({
+                "status": "degraded",
+                "version": env!("CARGO_PKG_VERSION"),
+                "store": p,
+            });
+            if let Some(c) = central_json {
+                body["central"] = c;
+            }
+            (StatusCode::SERVICE_UNAVAILABLE, Json(body)).into_response()
         }
     }
+}
+
+/// `/healthz`'s `central` object.
+fn central_health(c: &crate::daemon::app::CentralFigures) -> serde_json::Value {
+    json!({
+        "target": c.status.target,
+        "connected": c.status.connected,
+        "error": c.status.last_error,
+        "outbox_depth": c.backlog.map(|b| b.depth),
+        "outbox_oldest_age_s": c.oldest_age_s,
+        "forwarded": c.status.forwarded,
+    })
 }
 
 pub(super) async fn metrics(State(app): State<Arc<App>>) -> Response {
     let live = app.live_figures();
     let foxglove = app.foxglove.get().map(|f| f.figures());
-    let text = app.metrics.render(&live, foxglove.as_ref());
+    let a = app.clone();
+    let central = tokio::task::spawn_blocking(move || a.central_figures())
+        .await
+        .ok()
+        .flatten();
+    let text = app
+        .metrics
+        .render(&live, foxglove.as_ref(), central.as_ref());
     (
         [(
             header::CONTENT_TYPE,

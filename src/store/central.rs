@@ -1,0 +1,390 @@
+//! The central store: PostgreSQL, shared by many stations (`[store] url =
+//! "postgres://…"`), through the maintained `postgres` client (no protocol of our own).
+//!
+//! Owns: the central schema (versioned in `stagecal_schema`; a database newer than the
+//! code is refused, never downgraded; concurrent migrations are serialised by a
+//! transaction-scoped advisory lock) and the idempotent writes the forwarder makes.
+//! Every key starts with the station: `stagecal_sessions (station, id)` and
+//! `stagecal_runs (station, recording, revision)`. A session keeps the copy of the
+//! highest revision (its count of writes), so a copy sent twice or late changes
+//! nothing; each analysis of a recording is a revision of its own (its `analyzed_ns`),
+//! and the older ones stay.
+//!
+//! Synchronous, like the station's own store: the client runs its own small runtime,
+//! so it is called from a thread of its own (the forwarder's) or from
+//! `spawn_blocking`, never from a task.
+
+use super::outbox::ForwardedSession;
+use super::station::redact;
+use super::RunRow;
+use postgres::{Client, NoTls};
+use std::time::Duration;
+
+/// The key of the advisory lock that serialises migrations (any constant no other
+/// program on the database uses: "stagecal" in ASCII).
+const MIGRATION_LOCK: i64 = 0x7374_6167_6563_616c;
+
+/// How long a connection attempt may take before the store counts as unreachable.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// Migration 1: sessions and runs, keyed by station.
+const V1: &str = "
+CREATE TABLE stagecal_sessions (
+    station     TEXT    NOT NULL,
+    id          TEXT    NOT NULL,
+    revision    BIGINT  NOT NULL,
+    kind        TEXT    NOT NULL,
+    state       TEXT    NOT NULL,
+    source_json TEXT    NOT NULL,
+    record      BOOLEAN NOT NULL,
+    recording   TEXT,
+    created_ns  BIGINT  NOT NULL,
+    updated_ns  BIGINT  NOT NULL,
+    report_json TEXT,
+    error       TEXT,
+    operator    TEXT,
+    notes       TEXT,
+    PRIMARY KEY (station, id)
+);
+CREATE INDEX stagecal_sessions_by_created ON stagecal_sessions (station, created_ns);
+
+CREATE TABLE stagecal_runs (
+    station              TEXT    NOT NULL,
+    recording            TEXT    NOT NULL,
+    revision             BIGINT  NOT NULL,
+    session_id           TEXT,
+    axis                 TEXT    NOT NULL,
+    started_ns           BIGINT  NOT NULL,
+    file_size            BIGINT  NOT NULL,
+    file_mtime_ns        BIGINT  NOT NULL,
+    analyzed_ns          BIGINT  NOT NULL,
+    report_json          TEXT    NOT NULL,
+    ratio                DOUBLE PRECISION,
+    ratio_ci_lo          DOUBLE PRECISION,
+    ratio_ci_hi          DOUBLE PRECISION,
+    stroke_input_um      DOUBLE PRECISION,
+    stroke_output_um     DOUBLE PRECISION,
+    sd_x_um              DOUBLE PRECISION,
+    sd_y_um              DOUBLE PRECISION,
+    sd_z_um              DOUBLE PRECISION,
+    natural_frequency_hz DOUBLE PRECISION,
+    warnings             INTEGER NOT NULL,
+    PRIMARY KEY (station, recording, revision)
+);
+CREATE INDEX stagecal_runs_by_started ON stagecal_runs (station, started_ns);
+";
+
+/// The central migrations in order; the central schema version of this code is their
+/// number. A released entry is never changed: a change is a new entry at the end.
+pub const MIGRATIONS: &[&str] = &[V1];
+
+/// The central schema version this code reads and writes.
+pub const SUPPORTED_VERSION: i32 = MIGRATIONS.len() as i32;
+
+/// An error of the central store. It never shows a password.
+#[derive(Debug, thiserror::Error)]
+pub enum CentralError {
+    /// The URL does not parse as libpq's URL form.
+    #[error("store.url {url}: {source}")]
+    Url {
+        /// The URL, its password masked.
+        url: String,
+        /// Why.
+        #[source]
+        source: postgres::Error,
+    },
+    /// The server cannot be reached or refused the connection (down, network cut,
+    /// credentials rejected).
+    #[error("cannot connect to the central store {url}")]
+    Connect {
+        /// The URL, its password masked.
+        url: String,
+        /// Why.
+        #[source]
+        source: postgres::Error,
+    },
+    /// A statement failed (the connection may have been lost on the way).
+    #[error("central store: {op} failed")]
+    Query {
+        /// What the store was doing.
+        op: &'static str,
+        /// Why.
+        #[source]
+        source: postgres::Error,
+    },
+    /// The database was migrated by a newer stagecal.
+    #[error("the central store has schema version {found}, newer than the {supported} this stagecal supports; upgrade stagecal")]
+    TooNew {
+        /// The database's version.
+        found: i32,
+        /// The newest version this code knows.
+        supported: i32,
+    },
+    /// A value does not fit its column (a time or size past `i64::MAX`).
+    #[error("central store: {what} {value} does not fit a BIGINT")]
+    Range {
+        /// The field.
+        what: &'static str,
+        /// The value.
+        value: u64,
+    },
+}
+
+fn query(op: &'static str) -> impl FnOnce(postgres::Error) -> CentralError {
+    move |source| CentralError::Query { op, source }
+}
+
+fn big(what: &'static str, value: u64) -> Result<i64, CentralError> {
+    i64::try_from(value).map_err(|_| CentralError::Range { what, value })
+}
+
+/// One row for the central store, with the station it belongs to.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Forwarded {
+    /// A session.
+    Session {
+        /// Its station.
+        station: String,
+        /// The row and its revision.
+        session: ForwardedSession,
+    },
+    /// An analyzed recording.
+    Run {
+        /// Its station.
+        station: String,
+        /// The row (its revision is its `analyzed_ns`).
+        run: RunRow,
+    },
+}
+
+/// A session as the central store holds it (what the fleet and the tests read).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CentralSession {
+    /// Its station.
+    pub station: String,
+    /// Its id at that station.
+    pub id: String,
+    /// Its revision.
+    pub revision: i64,
+    /// Its state.
+    pub state: String,
+    /// Its recording, once there is one.
+    pub recording: Option<String>,
+}
+
+/// A run as the central store holds it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CentralRun {
+    /// Its station.
+    pub station: String,
+    /// The recording.
+    pub recording: String,
+    /// The analysis's revision (its `analyzed_ns`).
+    pub revision: i64,
+    /// The axis under test.
+    pub axis: String,
+    /// The reduction ratio.
+    pub ratio: Option<f64>,
+}
+
+/// A connection to the central store, its schema migrated.
+pub struct Central {
+    client: Client,
+}
+
+impl Central {
+    /// Connects to `url` (libpq's URL form; the password from the URL or else
+    /// `PGPASSWORD`, as libpq users expect) within [`CONNECT_TIMEOUT`] and brings the
+    /// schema to [`SUPPORTED_VERSION`].
+    pub fn connect(url: &str) -> Result<Central, CentralError> {
+        let shown = redact(url);
+        let mut config: postgres::Config = url.parse().map_err(|source| CentralError::Url {
+            url: shown.clone(),
+            source,
+        })?;
+        if config.get_password().is_none() {
+            if let Some(pw) = std::env::var_os("PGPASSWORD") {
+                config.password(pw.as_encoded_bytes());
+            }
+        }
+        if config.get_connect_timeout().is_none() {
+            config.connect_timeout(CONNECT_TIMEOUT);
+        }
+        if config.get_application_name().is_none() {
+            config.application_name("stagecal");
+        }
+        let client = config
+            .connect(NoTls)
+            .map_err(|source| CentralError::Connect { url: shown, source })?;
+        let mut central = Central { client };
+        central.migrate()?;
+        Ok(central)
+    }
+
+    /// Applies the missing migrations in one transaction under the advisory lock (a
+    /// second daemon migrating at the same time waits, then finds nothing to do) and
+    /// returns the version.
+    pub fn migrate(&mut self) -> Result<i32, CentralError> {
+        migrate_with(&mut self.client, MIGRATIONS)
+    }
+
+    /// Writes `batch` in one transaction, in its order: all of it or nothing.
+    pub fn apply(&mut self, batch: &[Forwarded]) -> Result<(), CentralError> {
+        let mut tx = self.client.transaction().map_err(query("begin"))?;
+        for f in batch {
+            match f {
+                Forwarded::Session { station, session } => put_session(&mut tx, station, session)?,
+                Forwarded::Run { station, run } => put_run(&mut tx, station, run)?,
+            }
+        }
+        tx.commit().map_err(query("commit"))
+    }
+
+    /// Every session, by station and id.
+    pub fn sessions(&mut self) -> Result<Vec<CentralSession>, CentralError> {
+        let rows = self
+            .client
+            .query(
+                "SELECT station, id, revision, state, recording FROM stagecal_sessions ORDER BY station, id",
+                &[],
+            )
+            .map_err(query("list sessions"))?;
+        Ok(rows
+            .iter()
+            .map(|r| CentralSession {
+                station: r.get(0),
+                id: r.get(1),
+                revision: r.get(2),
+                state: r.get(3),
+                recording: r.get(4),
+            })
+            .collect())
+    }
+
+    /// Every run revision, by station, recording and revision.
+    pub fn runs(&mut self) -> Result<Vec<CentralRun>, CentralError> {
+        let rows = self
+            .client
+            .query(
+                "SELECT station, recording, revision, axis, ratio FROM stagecal_runs ORDER BY station, recording, revision",
+                &[],
+            )
+            .map_err(query("list runs"))?;
+        Ok(rows
+            .iter()
+            .map(|r| CentralRun {
+                station: r.get(0),
+                recording: r.get(1),
+                revision: r.get(2),
+                axis: r.get(3),
+                ratio: r.get(4),
+            })
+            .collect())
+    }
+
+    /// Whether the connection still answers (within [`CONNECT_TIMEOUT`]).
+    pub fn ping(&mut self) -> Result<(), CentralError> {
+        self.client
+            .is_valid(CONNECT_TIMEOUT)
+            .map_err(query("check the connection"))
+    }
+
+    /// The central schema version.
+    pub fn schema_version(&mut self) -> Result<i32, CentralError> {
+        let row = self
+            .client
+            .query_one("SELECT version FROM stagecal_schema", &[])
+            .map_err(query("read the schema version"))?;
+        Ok(row.get(0))
+    }
+}
+
+/// [`Central::migrate`] with an explicit list (tests use a longer one).
+pub fn migrate_with(client: &mut Client, migrations: &[&str]) -> Result<i32, CentralError> {
+    let supported = i32::try_from(migrations.len()).unwrap_or(i32::MAX);
+    let mut tx = client.transaction().map_err(query("begin migration"))?;
+    tx.execute("SELECT pg_advisory_xact_lock($1)", &[&MIGRATION_LOCK])
+        .map_err(query("take the migration lock"))?;
+    tx.batch_execute("CREATE TABLE IF NOT EXISTS stagecal_schema (version INTEGER NOT NULL)")
+        .map_err(query("create the schema table"))?;
+    let found: Option<i32> = tx
+        .query_opt("SELECT version FROM stagecal_schema", &[])
+        .map_err(query("read the schema version"))?
+        .map(|r| r.get(0));
+    let version = match found {
+        Some(v) => v,
+        None => {
+            tx.execute("INSERT INTO stagecal_schema (version) VALUES (0)", &[])
+                .map_err(query("set the schema version"))?;
+            0
+        }
+    };
+    if version > supported {
+        return Err(CentralError::TooNew {
+            found: version,
+            supported,
+        });
+    }
+    for sql in &migrations[usize::try_from(version).unwrap_or(0)..] {
+        tx.batch_execute(sql).map_err(query("apply a migration"))?;
+    }
+    tx.execute("UPDATE stagecal_schema SET version = $1", &[&supported])
+        .map_err(query("set the schema version"))?;
+    tx.commit().map_err(query("commit the migration"))?;
+    Ok(supported)
+}
+
+fn put_session(
+    tx: &mut postgres::Transaction<'_>,
+    station: &str,
+    f: &ForwardedSession,
+) -> Result<(), CentralError> {
+    let s = &f.row;
+    let created = big("created_ns", s.created_ns)?;
+    let updated = big("updated_ns", s.updated_ns)?;
+    tx.execute(
+        "INSERT INTO stagecal_sessions (station, id, revision, kind, state, source_json, record, recording,
+                                        created_ns, updated_ns, report_json, error, operator, notes)
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14)
+         ON CONFLICT (station, id) DO UPDATE SET
+             revision = EXCLUDED.revision, kind = EXCLUDED.kind, state = EXCLUDED.state,
+             source_json = EXCLUDED.source_json, record = EXCLUDED.record, recording = EXCLUDED.recording,
+             created_ns = EXCLUDED.created_ns, updated_ns = EXCLUDED.updated_ns,
+             report_json = EXCLUDED.report_json, error = EXCLUDED.error,
+             operator = EXCLUDED.operator, notes = EXCLUDED.notes
+         WHERE stagecal_sessions.revision < EXCLUDED.revision",
+        &[
+            &station, &s.id, &f.revision, &s.kind, &s.state, &s.source_json, &s.record, &s.recording,
+            &created, &updated, &s.report_json, &s.error, &s.operator, &s.notes,
+        ],
+    )
+    .map_err(query("put a session"))?;
+    Ok(())
+}
+
+fn put_run(
+    tx: &mut postgres::Transaction<'_>,
+    station: &str,
+    r: &RunRow,
+) -> Result<(), CentralError> {
+    let analyzed = big("analyzed_ns", r.analyzed_ns)?;
+    let started = big("started_ns", r.started_ns)?;
+    let size = big("file_size", r.file_size)?;
+    let mtime = big("file_mtime_ns", r.file_mtime_ns)?;
+    let warnings = i32::try_from(r.warnings).unwrap_or(i32::MAX);
+    tx.execute(
+        "INSERT INTO stagecal_runs (station, recording, revision, session_id, axis, started_ns, file_size,
+                                    file_mtime_ns, analyzed_ns, report_json, ratio, ratio_ci_lo, ratio_ci_hi,
+                                    stroke_input_um, stroke_output_um, sd_x_um, sd_y_um, sd_z_um,
+                                    natural_frequency_hz, warnings)
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20)
+         ON CONFLICT (station, recording, revision) DO NOTHING",
+        &[
+            &station, &r.recording, &analyzed, &r.session_id, &r.axis, &started, &size, &mtime, &analyzed,
+            &r.report_json, &r.ratio, &r.ratio_ci_lo, &r.ratio_ci_hi, &r.stroke_input_um,
+            &r.stroke_output_um, &r.sd_x_um, &r.sd_y_um, &r.sd_z_um, &r.natural_frequency_hz, &warnings,
+        ],
+    )
+    .map_err(query("put a run"))?;
+    Ok(())
+}

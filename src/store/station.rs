@@ -1,0 +1,247 @@
+//! Which station a row comes from (`[station]`) and where a station's results go
+//! (`[store]`): the station's own SQLite database always, and a central store shared
+//! by many stations when `url` names one.
+//!
+//! A station id is the part of every central key that tells two stations apart: two
+//! stations whose session ids collide (the same second and program) never overwrite
+//! each other's rows, because the central key is the station and the id.
+
+use serde::{Deserialize, Serialize};
+
+/// The longest station id, characters.
+pub const STATION_ID_MAX: usize = 64;
+
+/// A station's id: 1 to [`STATION_ID_MAX`] characters of `A-Z a-z 0-9 . _ -`, so that
+/// it is one path segment of an archive key and one label value of a metric as it is.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(transparent)]
+pub struct StationId(String);
+
+/// Why a station id or a store URL cannot be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum StationError {
+    /// The id has a character outside the set, or is empty or too long.
+    #[error("station id {id:?} must be 1 to 64 characters of A-Z, a-z, 0-9, '.', '_' and '-'")]
+    BadId {
+        /// The id as given.
+        id: String,
+    },
+    /// No id is configured and the host name is not a valid id.
+    #[error("the host name {host:?} is not a valid station id (1 to 64 characters of A-Z, a-z, 0-9, '.', '_' and '-'): set [station] id")]
+    BadHostName {
+        /// The host name.
+        host: String,
+    },
+    /// The store URL names no store this build knows.
+    #[error("store.url {url:?} is neither `sqlite:` (the station's own database, the default) nor `postgres://USER@HOST[:PORT]/DB` (a central PostgreSQL store)")]
+    BadUrl {
+        /// The URL as given.
+        url: String,
+    },
+}
+
+impl StationId {
+    /// `id` when it is a valid station id.
+    pub fn new(id: &str) -> Result<StationId, StationError> {
+        let ok = !id.is_empty()
+            && id.len() <= STATION_ID_MAX
+            && id
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'.' | b'_' | b'-'));
+        if ok {
+            Ok(StationId(id.to_string()))
+        } else {
+            Err(StationError::BadId { id: id.to_string() })
+        }
+    }
+
+    /// The id as text.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for StationId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// `[station]`: this station's identity.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StationConfig {
+    /// The station's id; unset: the host name.
+    pub id: Option<String>,
+}
+
+impl StationConfig {
+    /// The configured id, checked; unset: the host name, which must be a valid id too.
+    pub fn resolve(&self) -> Result<StationId, StationError> {
+        match &self.id {
+            Some(id) => StationId::new(id),
+            None => {
+                let host = host_name();
+                StationId::new(&host).map_err(|_| StationError::BadHostName { host })
+            }
+        }
+    }
+
+    /// Checks a configured id (the host name is checked when it is used).
+    pub fn validate(&self) -> Result<(), StationError> {
+        match &self.id {
+            Some(id) => StationId::new(id).map(|_| ()),
+            None => Ok(()),
+        }
+    }
+}
+
+/// `[store]`: where the station's results go besides its own database.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StoreConfig {
+    /// Unset or `sqlite:`: the station's own database only. `postgres://…`: a central
+    /// PostgreSQL store, fed through the station's outbox (store-and-forward).
+    pub url: Option<String>,
+}
+
+/// Where a station's results go, from `store.url`.
+#[derive(Clone, PartialEq, Eq)]
+pub enum StoreTarget {
+    /// The station's own SQLite database only.
+    Local,
+    /// A central PostgreSQL store (libpq's URL form; the password from the URL or
+    /// `PGPASSWORD`), fed through the outbox.
+    Postgres(String),
+}
+
+impl std::fmt::Debug for StoreTarget {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StoreTarget::Local => f.write_str("Local"),
+            // Never the password a URL may hold.
+            StoreTarget::Postgres(url) => write!(f, "Postgres({})", redact(url)),
+        }
+    }
+}
+
+impl StoreConfig {
+    /// The target `url` names.
+    pub fn target(&self) -> Result<StoreTarget, StationError> {
+        match self.url.as_deref() {
+            None | Some("sqlite:") => Ok(StoreTarget::Local),
+            Some(u) if u.starts_with("postgres://") || u.starts_with("postgresql://") => {
+                Ok(StoreTarget::Postgres(u.to_string()))
+            }
+            Some(u) => Err(StationError::BadUrl { url: redact(u) }),
+        }
+    }
+}
+
+/// A URL with the password of its user-info part (`user:password@`) replaced by `***`,
+/// for logs, errors and `/healthz`.
+pub fn redact(url: &str) -> String {
+    let Some(scheme_end) = url.find("://").map(|i| i + 3) else {
+        return url.to_string();
+    };
+    let rest = &url[scheme_end..];
+    let authority_end = rest.find(['/', '?', '#']).unwrap_or(rest.len());
+    let authority = &rest[..authority_end];
+    match authority.rfind('@') {
+        Some(at) => match authority[..at].find(':') {
+            Some(colon) => format!(
+                "{}{}:***{}",
+                &url[..scheme_end],
+                &authority[..colon],
+                &rest[at..]
+            ),
+            None => url.to_string(),
+        },
+        None => url.to_string(),
+    }
+}
+
+/// The machine's host name (empty when it cannot be read).
+fn host_name() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: the buffer is valid for its length; gethostname writes at most that many
+    // bytes and the result is cut at the first NUL (or the buffer's end).
+    let rc = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };
+    if rc != 0 {
+        return String::new();
+    }
+    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    String::from_utf8_lossy(&buf[..end]).into_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_station_id_is_one_to_64_characters_of_the_set() {
+        for ok in ["a", "bench-3", "lab2.site_b", &"x".repeat(64)] {
+            assert_eq!(StationId::new(ok).unwrap().as_str(), ok);
+        }
+        for bad in ["", &"x".repeat(65), "a b", "a/b", "é", "a:b", "a\n"] {
+            assert_eq!(
+                StationId::new(bad),
+                Err(StationError::BadId { id: bad.into() }),
+                "{bad:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn an_unset_id_is_the_host_name() {
+        let got = StationConfig::default().resolve();
+        let host = host_name();
+        match StationId::new(&host) {
+            Ok(id) => assert_eq!(got, Ok(id)),
+            Err(_) => assert_eq!(got, Err(StationError::BadHostName { host })),
+        }
+    }
+
+    #[test]
+    fn the_store_url_is_sqlite_or_postgres() {
+        let t = |u: Option<&str>| {
+            StoreConfig {
+                url: u.map(String::from),
+            }
+            .target()
+        };
+        assert_eq!(t(None), Ok(StoreTarget::Local));
+        assert_eq!(t(Some("sqlite:")), Ok(StoreTarget::Local));
+        assert_eq!(
+            t(Some("postgres://lab@db:5432/results")),
+            Ok(StoreTarget::Postgres(
+                "postgres://lab@db:5432/results".into()
+            ))
+        );
+        assert!(matches!(
+            t(Some("postgresql://db/results")),
+            Ok(StoreTarget::Postgres(_))
+        ));
+        assert_eq!(
+            t(Some("mysql://u:secret@db/x")),
+            Err(StationError::BadUrl {
+                url: "mysql://u:***@db/x".into()
+            })
+        );
+    }
+
+    #[test]
+    fn a_password_in_a_url_is_never_shown() {
+        assert_eq!(
+            redact("postgres://lab:s3cr@t@db:5432/r?sslmode=disable"),
+            "postgres://lab:***@db:5432/r?sslmode=disable"
+        );
+        assert_eq!(redact("postgres://lab@db/r"), "postgres://lab@db/r");
+        assert_eq!(redact("postgres://db/r"), "postgres://db/r");
+        assert_eq!(redact("sqlite:"), "sqlite:");
+        assert_eq!(
+            format!("{:?}", StoreTarget::Postgres("postgres://a:pw@h/d".into())),
+            "Postgres(postgres://a:***@h/d)"
+        );
+    }
+}

@@ -1,0 +1,406 @@
+//! Many stations, one central store, against a real PostgreSQL (a throwaway cluster,
+//! `tests/common/postgres.rs`; skipped with one line when PostgreSQL is not installed,
+//! a failure under `STAGECAL_REQUIRE_FLEET=1`):
+//!
+//! - two stations (two daemons, two data directories) forward their sessions and runs
+//!   to one database, and two stations' rows of one session id stay apart;
+//! - the central store stopped before a session and started ten seconds after it
+//!   ended: `/healthz` says `degraded` with the outbox, `/metrics` too, and the rows
+//!   arrive once when it is back;
+//! - the daemon killed (`kill -9`) with rows in the outbox, restarted: forwarded, once;
+//! - the central schema: concurrent migrations, a newer schema refused, and a copy of
+//!   a row sent twice or late changes nothing.
+
+use super::common::postgres::Postgres;
+use super::common::process::{dirs, spawn_with};
+use super::common::{config, get, metric, start, wait_for};
+use super::{create, id_of, program, wait_analyzed, wait_ended, QUICK};
+use serde_json::Value;
+use stagecal::store::central::{Central, CentralError, CentralRun, CentralSession, Forwarded};
+use stagecal::store::forward::Forwarder;
+use stagecal::store::{RunRow, SessionRow, StationId, Store};
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+
+const LONG: Duration = Duration::from_secs(60);
+
+/// The central store's rows, read from a thread of the blocking pool (the client runs
+/// a runtime of its own).
+async fn central(url: &str) -> (Vec<CentralSession>, Vec<CentralRun>) {
+    let url = url.to_string();
+    tokio::task::spawn_blocking(move || {
+        let mut c = Central::connect(&url).expect("the central store answers");
+        (c.sessions().unwrap(), c.runs().unwrap())
+    })
+    .await
+    .unwrap()
+}
+
+async fn health(addr: SocketAddr) -> Value {
+    let r = get(addr, "/healthz").await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    r.json()
+}
+
+/// Waits until the daemon's outbox is empty and the central store reached.
+async fn drained(addr: SocketAddr) -> Value {
+    wait_for("the outbox to drain", LONG, || async move {
+        let h = health(addr).await;
+        (h["status"] == "ok"
+            && h["central"]["outbox_depth"] == 0
+            && h["central"]["connected"] == true)
+            .then_some(h)
+    })
+    .await
+}
+
+fn station_config(dir: &std::path::Path, station: &str, url: &str) -> stagecal::config::Config {
+    let mut c = config(dir);
+    c.station.id = Some(station.into());
+    c.store.url = Some(url.into());
+    c
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_stations_forward_to_one_store_and_stay_apart() {
+    let Some(pg) =
+        Postgres::start("daemon::central::two_stations_forward_to_one_store_and_stay_apart")
+    else {
+        return;
+    };
+    let url = pg.database("two_stations");
+    let (da, db) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let a = start(&station_config(da.path(), "bench-a", &url)).await;
+    let b = start(&station_config(db.path(), "bench-b", &url)).await;
+    let (pa, pb) = (program(QUICK, 1), program(QUICK, 2));
+    let (va, vb) = tokio::join!(create(a.addr, &pa), create(b.addr, &pb));
+    let (ida, idb) = (id_of(&va), id_of(&vb));
+    let (ea, eb) = tokio::join!(wait_ended(a.addr, &ida), wait_ended(b.addr, &idb));
+    assert_eq!(ea["state"], "finished");
+    assert_eq!(eb["state"], "finished");
+    let rec_a = ea["recording"].as_str().unwrap().to_string();
+    let rec_b = eb["recording"].as_str().unwrap().to_string();
+    wait_analyzed(&a, &rec_a).await;
+    wait_analyzed(&b, &rec_b).await;
+    let (ha, hb) = tokio::join!(drained(a.addr), drained(b.addr));
+    assert!(ha["central"]["forwarded"].as_u64().unwrap() >= 3, "{ha}");
+    assert!(
+        !ha["central"]["target"].as_str().unwrap().is_empty(),
+        "{ha}"
+    );
+    assert!(hb["central"]["error"].is_null(), "{hb}");
+
+    let (sessions, runs) = central(&url).await;
+    let mine = |st: &str| {
+        sessions
+            .iter()
+            .filter(|s| s.station == st)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(mine("bench-a").len(), 1, "{sessions:?}");
+    assert_eq!(mine("bench-b").len(), 1, "{sessions:?}");
+    assert_eq!(mine("bench-a")[0].id, ida);
+    assert_eq!(mine("bench-a")[0].state, "finished");
+    assert_eq!(
+        mine("bench-a")[0].recording.as_deref(),
+        Some(rec_a.as_str())
+    );
+    assert_eq!(mine("bench-b")[0].id, idb);
+    let run_of = |st: &str| runs.iter().filter(|r| r.station == st).collect::<Vec<_>>();
+    assert_eq!(run_of("bench-a").len(), 1, "{runs:?}");
+    assert_eq!(run_of("bench-b").len(), 1, "{runs:?}");
+    // The central run is the station's stored run, figure for figure.
+    let local = a.app.store.get_run(&rec_a).unwrap().unwrap();
+    assert_eq!(run_of("bench-a")[0].ratio, local.ratio);
+    assert_eq!(run_of("bench-a")[0].revision as u64, local.analyzed_ns);
+    a.shutdown().await.unwrap();
+    b.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_store_down_during_a_session_gets_its_rows_once_when_back() {
+    let Some(mut pg) = Postgres::start(
+        "daemon::central::a_store_down_during_a_session_gets_its_rows_once_when_back",
+    ) else {
+        return;
+    };
+    let url = pg.database("outage");
+    pg.stop();
+    let dir = tempfile::tempdir().unwrap();
+    let server = start(&station_config(dir.path(), "bench-1", &url)).await;
+    let addr = server.addr;
+    wait_for(
+        "healthz to say the central store is unreachable",
+        LONG,
+        || async move {
+            let h = health(addr).await;
+            (h["status"] == "degraded").then_some(())
+        },
+    )
+    .await;
+    let v = create(addr, &program(QUICK, 3)).await;
+    let id = id_of(&v);
+    let ended = wait_ended(addr, &id).await;
+    assert_eq!(
+        ended["state"], "finished",
+        "sessions run with the store down"
+    );
+    let rec = ended["recording"].as_str().unwrap().to_string();
+    wait_analyzed(&server, &rec).await;
+    let h = health(addr).await;
+    assert_eq!(h["status"], "degraded", "{h}");
+    assert!(h["central"]["outbox_depth"].as_u64().unwrap() >= 3, "{h}");
+    assert!(
+        h["central"]["outbox_oldest_age_s"].as_f64().unwrap() >= 0.0,
+        "{h}"
+    );
+    assert_eq!(h["central"]["connected"], false, "{h}");
+    let err = h["central"]["error"].as_str().unwrap();
+    assert!(err.contains("cannot connect to the central store"), "{err}");
+    assert!(!err.contains("password"), "{err}");
+    let m = get(addr, "/metrics").await.text();
+    assert_eq!(metric(&m, "stagecal_central_up"), Some(0.0), "{m}");
+    assert!(metric(&m, "stagecal_outbox_depth").unwrap() >= 3.0, "{m}");
+    assert!(
+        metric(&m, "stagecal_central_failures_total").unwrap() >= 1.0,
+        "{m}"
+    );
+
+    // Ten seconds after the session ended, the store comes back.
+    tokio::time::sleep(Duration::from_secs(10)).await;
+    pg.resume();
+    let h = drained(addr).await;
+    assert!(h["central"]["error"].is_null(), "{h}");
+    let m = get(addr, "/metrics").await.text();
+    assert_eq!(metric(&m, "stagecal_central_up"), Some(1.0), "{m}");
+    assert_eq!(metric(&m, "stagecal_outbox_depth"), Some(0.0), "{m}");
+
+    let (sessions, runs) = central(&url).await;
+    assert_eq!(sessions.len(), 1, "once: {sessions:?}");
+    assert_eq!(
+        (sessions[0].station.as_str(), sessions[0].id.as_str()),
+        ("bench-1", id.as_str())
+    );
+    assert_eq!(sessions[0].state, "finished");
+    assert_eq!(runs.len(), 1, "once: {runs:?}");
+    assert_eq!(runs[0].recording, rec);
+    server.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_daemon_killed_with_a_full_outbox_forwards_it_once_after_restart() {
+    let Some(mut pg) = Postgres::start(
+        "daemon::central::a_daemon_killed_with_a_full_outbox_forwards_it_once_after_restart",
+    ) else {
+        return;
+    };
+    let url = pg.database("killed");
+    pg.stop();
+    let d = dirs();
+    let mut text = std::fs::read_to_string(&d.config).unwrap();
+    text.push_str(&format!(
+        "[station]\nid = 'bench-k'\n[store]\nurl = '{url}'\n"
+    ));
+    std::fs::write(&d.config, text).unwrap();
+    let daemon = spawn_with(&d.config, d.root.join("stderr-1.txt"));
+    let addr = daemon.addr;
+    wait_for("the daemon to answer", LONG, || async move {
+        tokio::net::TcpStream::connect(addr).await.ok().map(|_| ())
+    })
+    .await;
+    let v = create(addr, &program(QUICK, 4)).await;
+    let id = id_of(&v);
+    let ended = wait_ended(addr, &id).await;
+    let rec = ended["recording"].as_str().unwrap().to_string();
+    wait_for("the run and the outbox", LONG, || async move {
+        let h = health(addr).await;
+        (h["central"]["outbox_depth"].as_u64().unwrap_or(0) >= 3).then_some(())
+    })
+    .await;
+    daemon.signal("KILL");
+    let mut daemon = daemon;
+    daemon.wait(Duration::from_secs(10)).await;
+
+    pg.resume();
+    let again = spawn_with(&d.config, d.root.join("stderr-2.txt"));
+    let addr = again.addr;
+    wait_for("the daemon to answer again", LONG, || async move {
+        tokio::net::TcpStream::connect(addr).await.ok().map(|_| ())
+    })
+    .await;
+    drained(addr).await;
+    let (sessions, runs) = central(&url).await;
+    assert_eq!(sessions.len(), 1, "once: {sessions:?}");
+    assert_eq!(sessions[0].id, id);
+    assert_eq!(sessions[0].station, "bench-k");
+    assert_eq!(sessions[0].state, "finished");
+    assert_eq!(runs.len(), 1, "once: {runs:?}");
+    assert_eq!(runs[0].recording, rec);
+}
+
+fn session_row(id: &str, state: &str, updated_ns: u64) -> SessionRow {
+    SessionRow {
+        id: id.into(),
+        kind: "program".into(),
+        state: state.into(),
+        source_json: "{}".into(),
+        record: false,
+        recording: None,
+        created_ns: 1,
+        updated_ns,
+        report_json: None,
+        error: None,
+        operator: None,
+        notes: None,
+    }
+}
+
+#[test]
+fn two_stations_with_one_session_id_keep_both_rows() {
+    let Some(pg) =
+        Postgres::start("daemon::central::two_stations_with_one_session_id_keep_both_rows")
+    else {
+        return;
+    };
+    let url = pg.database("collide");
+    let dir = tempfile::tempdir().unwrap();
+    let mut forwarders = Vec::new();
+    let mut stores = Vec::new();
+    for st in ["bench-a", "bench-b"] {
+        let station = StationId::new(st).unwrap();
+        let store = Arc::new(Store::open_for(&dir.path().join(st), station.clone(), true).unwrap());
+        store
+            .insert_session(&session_row("20261224T120000-paper-x", "running", 5))
+            .unwrap();
+        forwarders.push(Forwarder::start(store.clone(), url.clone(), station).unwrap());
+        stores.push(store);
+    }
+    let deadline = std::time::Instant::now() + LONG;
+    while stores.iter().any(|s| s.backlog().unwrap().depth > 0) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "{:?}",
+            forwarders[0].status()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let mut c = Central::connect(&url).unwrap();
+    let rows = c.sessions().unwrap();
+    let keys: Vec<_> = rows
+        .iter()
+        .map(|s| (s.station.as_str(), s.id.as_str()))
+        .collect();
+    assert_eq!(
+        keys,
+        [
+            ("bench-a", "20261224T120000-paper-x"),
+            ("bench-b", "20261224T120000-paper-x")
+        ]
+    );
+}
+
+#[test]
+fn concurrent_migrations_agree_and_a_newer_schema_is_refused() {
+    let Some(pg) = Postgres::start(
+        "daemon::central::concurrent_migrations_agree_and_a_newer_schema_is_refused",
+    ) else {
+        return;
+    };
+    let url = pg.database("migrate");
+    let threads: Vec<_> = (0..4)
+        .map(|_| {
+            let url = url.clone();
+            std::thread::spawn(move || {
+                Central::connect(&url).map(|mut c| c.schema_version().unwrap())
+            })
+        })
+        .collect();
+    for t in threads {
+        assert_eq!(
+            t.join().unwrap().unwrap(),
+            stagecal::store::central::SUPPORTED_VERSION
+        );
+    }
+    let mut raw = postgres::Client::connect(&url, postgres::NoTls).unwrap();
+    raw.execute("UPDATE stagecal_schema SET version = 99", &[])
+        .unwrap();
+    match Central::connect(&url) {
+        Err(CentralError::TooNew {
+            found: 99,
+            supported,
+        }) => {
+            assert_eq!(supported, stagecal::store::central::SUPPORTED_VERSION)
+        }
+        Err(e) => panic!("{e:?}"),
+        Ok(_) => panic!("a newer schema was accepted"),
+    }
+    // Untouched: still 99.
+    let v: i32 = raw
+        .query_one("SELECT version FROM stagecal_schema", &[])
+        .unwrap()
+        .get(0);
+    assert_eq!(v, 99);
+}
+
+#[test]
+fn a_copy_sent_twice_or_late_changes_nothing() {
+    let Some(pg) = Postgres::start("daemon::central::a_copy_sent_twice_or_late_changes_nothing")
+    else {
+        return;
+    };
+    let url = pg.database("idempotent");
+    let mut c = Central::connect(&url).unwrap();
+    let copy = |state: &str, revision: i64| Forwarded::Session {
+        station: "s".into(),
+        session: stagecal::store::ForwardedSession {
+            row: session_row("x", state, 10 + revision as u64),
+            revision,
+        },
+    };
+    c.apply(&[copy("running", 0), copy("finished", 2)]).unwrap();
+    c.apply(&[copy("finished", 2)]).unwrap();
+    c.apply(&[copy("stopped", 1)]).unwrap();
+    let rows = c.sessions().unwrap();
+    assert_eq!(rows.len(), 1);
+    assert_eq!((rows[0].revision, rows[0].state.as_str()), (2, "finished"));
+
+    let run = RunRow {
+        recording: "r.mcap".into(),
+        session_id: Some("x".into()),
+        axis: "x".into(),
+        started_ns: 1,
+        file_size: 2,
+        file_mtime_ns: 3,
+        analyzed_ns: 40,
+        report_json: "{}".into(),
+        ratio: Some(0.31),
+        ratio_ci_lo: None,
+        ratio_ci_hi: None,
+        stroke_input_um: None,
+        stroke_output_um: None,
+        sd_x_um: None,
+        sd_y_um: None,
+        sd_z_um: None,
+        natural_frequency_hz: None,
+        warnings: 0,
+    };
+    let reanalysed = RunRow {
+        analyzed_ns: 50,
+        ratio: Some(0.32),
+        ..run.clone()
+    };
+    let f = |r: &RunRow| Forwarded::Run {
+        station: "s".into(),
+        run: r.clone(),
+    };
+    c.apply(&[f(&run), f(&run), f(&reanalysed)]).unwrap();
+    c.apply(&[f(&run)]).unwrap();
+    let runs = c.runs().unwrap();
+    let got: Vec<_> = runs.iter().map(|r| (r.revision, r.ratio)).collect();
+    assert_eq!(
+        got,
+        [(40, Some(0.31)), (50, Some(0.32))],
+        "each analysis once, the older kept"
+    );
+}
