@@ -7,6 +7,7 @@ mod acquire;
 pub mod bench;
 mod capture;
 mod commands;
+mod fleet;
 mod formats;
 pub mod model;
 pub mod report;
@@ -96,6 +97,10 @@ pub enum Command {
     /// A live acquisition session without the daemon (Ctrl-C, SIGTERM or SIGHUP
     /// finalize the file as a partial run).
     Acquire(AcquireArgs),
+    /// The fleet view of a central store: per station and axis the latest complete run,
+    /// control charts with every station, stations overdue, station-to-station
+    /// comparisons (E_n). Writes DIR/index.html, DIR/fleet.json and DIR/fleet.csv.
+    Fleet(fleet::FleetArgs),
     /// Print the performance figures (throughput, memory, scaling).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -346,6 +351,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
             crate::daemon::serve(config, bind, foxglove)?;
             Ok(Outcome::Ok)
         }
+        Command::Fleet(a) => fleet::run(&a),
         Command::Bench(b) => {
             bench::run(&b)?;
             Ok(Outcome::Ok)

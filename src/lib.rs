@@ -20,11 +20,13 @@
 //! - [`stage`]: FUNCTIONAL CORE: flexure hinge stiffness, lumped model, stress check.
 //! - [`align`]: FUNCTIONAL CORE: clock mapping, settle detection, point capture (sans-io).
 //! - [`report`], [`store`]: renderers (text in the paper's layout, Markdown, JSON report
-//!   v1, CSV) and the results store.
+//!   v1, CSV) and the results store (the station's SQLite, its outbox, the central
+//!   PostgreSQL store and the forwarder).
 //! - [`run`]: one core for every shell: a run's frames become its report, and a report
 //!   of runs is finished, the same way whichever shell asks.
 //! - [`pipeline`]: the shell: replay of recordings, live sessions, simulation to a file.
 //! - [`nightly`]: the nightly report and its schedule.
+//! - [`fleet`]: the fleet view of a central store (every station on one page).
 //! - [`config`]: the TOML configuration file (composed of the sections owned before it).
 //! - [`daemon`], [`bench`]: the HTTP daemon, the performance figures.
 //! - [`cli`]: the command line (the top floor: nothing imports it).
@@ -45,6 +47,7 @@ pub mod clock;
 pub mod config;
 pub mod daemon;
 pub mod datadir;
+pub mod fleet;
 pub mod format;
 pub mod model;
 pub mod nightly;

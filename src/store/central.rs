@@ -282,6 +282,39 @@ impl Central {
             .collect())
     }
 
+    /// The latest revision of every recording whose run started at or after
+    /// `since_ns` (all with `None`): (station, revision, started_ns, report JSON), by
+    /// station and start.
+    pub fn latest_runs(
+        &mut self,
+        since_ns: Option<u64>,
+    ) -> Result<Vec<(String, i64, u64, String)>, CentralError> {
+        let since = big("since", since_ns.unwrap_or(0))?;
+        let rows = self
+            .client
+            .query(
+                "SELECT station, revision, started_ns, report_json FROM (
+                     SELECT DISTINCT ON (station, recording) station, recording, revision, started_ns, report_json
+                     FROM stagecal_runs WHERE started_ns >= $1
+                     ORDER BY station, recording, revision DESC) latest
+                 ORDER BY station, started_ns, recording",
+                &[&since],
+            )
+            .map_err(query("list the latest runs"))?;
+        Ok(rows
+            .iter()
+            .map(|r| {
+                let started: i64 = r.get(2);
+                (
+                    r.get(0),
+                    r.get(1),
+                    u64::try_from(started).unwrap_or(0),
+                    r.get(3),
+                )
+            })
+            .collect())
+    }
+
     /// Whether the connection still answers (within [`CONNECT_TIMEOUT`]).
     pub fn ping(&mut self) -> Result<(), CentralError> {
         self.client

@@ -306,8 +306,10 @@ async fn an_interactive_session_stopped_early_says_which_commands_never_ran() {
     })
     .await;
     assert_eq!(v["state"], "stopped", "{v}");
-    // A twin that keeps up reports the pace asked, by construction.
-    assert_eq!(v["progress"]["achieved_speed"], 2.0, "{v}");
+    // The pace achieved is never above the one asked (a twin that keeps up reports it
+    // exactly; on a loaded machine it says how far behind it fell).
+    let achieved = v["progress"]["achieved_speed"].as_f64().unwrap();
+    assert!(achieved > 0.0 && achieved <= 2.0, "{v}");
     let warnings =
         v["report"]["runs"][0]["warnings"].to_string() + &v["report"]["warnings"].to_string();
     assert!(

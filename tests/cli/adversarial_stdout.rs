@@ -49,6 +49,9 @@ enum Run {
     Serve,
     /// `acquire --to` a daemon started for it (its URL appended to the arguments).
     ToDaemon(Vec<String>),
+    /// A command of a central store started for it (`--store URL` appended; skipped,
+    /// saying so, without PostgreSQL: `common::postgres`).
+    Central(Vec<String>),
 }
 
 fn args(a: &[&str]) -> Vec<String> {
@@ -81,6 +84,7 @@ fn check(name: &str, make: fn(&Path) -> Run, sink: Sink) {
     let stderr_path = dir.join("stderr.txt");
     let stderr = || std::fs::File::create(&stderr_path).unwrap();
     let mut helper = None;
+    let mut _central = None;
     let status = match make(dir) {
         Run::Once(a) => {
             let mut child = bin()
@@ -97,6 +101,22 @@ fn check(name: &str, make: fn(&Path) -> Run, sink: Sink) {
             let (d, addr) = serve(&daemon_dir);
             helper = Some(d);
             a.push(format!("http://{addr}"));
+            let mut child = bin()
+                .args(&a)
+                .stdout(sink.stdio())
+                .stderr(stderr())
+                .spawn()
+                .expect("starts");
+            wait_exit(&mut child, Duration::from_secs(120), name)
+        }
+        Run::Central(mut a) => {
+            let Some(pg) = crate::common::postgres::Postgres::start(&format!(
+                "cli::adversarial_stdout::{name}"
+            )) else {
+                return;
+            };
+            a.extend(["--store".to_string(), pg.url()]);
+            _central = Some(pg);
             let mut child = bin()
                 .args(&a)
                 .stdout(sink.stdio())
@@ -140,6 +160,12 @@ fn check(name: &str, make: fn(&Path) -> Run, sink: Sink) {
         "{name} with {sink:?}: a panic: {err}"
     );
     assert!(!err.contains("panicked"), "{name} with {sink:?}: {err}");
+    // What the command said besides: a twin that could not keep its pace on a busy
+    // machine says so, which is true and beside the point here.
+    let said: Vec<&str> = err
+        .lines()
+        .filter(|l| !l.contains("the machine could not keep up"))
+        .collect();
     match sink {
         Sink::ClosedPipe => {
             assert_eq!(
@@ -147,12 +173,6 @@ fn check(name: &str, make: fn(&Path) -> Run, sink: Sink) {
                 Some(libc::SIGPIPE),
                 "{name} with a closed pipe: ends as killed by SIGPIPE ({status}); stderr: {err}"
             );
-            // Quiet about the pipe; a twin that could not keep its pace on a busy
-            // machine says so, which is true and beside the point here.
-            let said: Vec<&str> = err
-                .lines()
-                .filter(|l| !l.contains("the machine could not keep up"))
-                .collect();
             assert!(said.is_empty(), "{name} with a closed pipe: quiet: {err}");
         }
         Sink::DevFull => {
@@ -162,9 +182,9 @@ fn check(name: &str, make: fn(&Path) -> Run, sink: Sink) {
                 "{name} > /dev/full: {status}; {err}"
             );
             assert_eq!(
-                err.trim_end(),
+                said.join("\n"),
                 "stagecal: error: writing to stdout: No space left on device (os error 28)",
-                "{name} > /dev/full: one sentence"
+                "{name} > /dev/full: one sentence: {err}"
             );
         }
     }
@@ -201,6 +221,7 @@ cases! {
     acquire_to => |_| Run::ToDaemon(args(&["acquire", "--preset", "paper-resolution-x", "--sample-rate", "2048", "--speed", "200", "--to"])),
     report => |d| Run::Once(args(&["report", "--recordings", &recordings(d), "--data", &p(&d.join("var")), "--out", &p(&d.join("reports"))])),
     serve => |_| Run::Serve,
+    fleet => |d| Run::Central(args(&["fleet", "--out", &p(&d.join("fleet"))])),
     bench_coverage => |_| Run::Once(args(&["bench", "coverage", "--runs", "1", "--preset", "paper-x", "--sample-rate", "2048"])),
 }
 

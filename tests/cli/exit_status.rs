@@ -310,6 +310,40 @@ fn every_unusable_input_exits_2_naming_it() {
         s(&["daq.sample_rate_hz", "2048"]),
     ));
 
+    // The fleet view's store: not a central one, not a URL, nothing listening, and the
+    // password of a URL never shown. The output directory is not made for a refused
+    // store (`r`, checked below).
+    let closed = format!("postgres://lab:s3cret@127.0.0.1:{}/x", free_port());
+    for (what, store, want) in [
+        ("sqlite:", "sqlite:", "central store"),
+        ("a mysql URL", "mysql://db/x", "store.url"),
+        (
+            "nothing listening",
+            closed.as_str(),
+            "cannot connect to the central store",
+        ),
+    ] {
+        cases.push((
+            format!("fleet --store {what}"),
+            s(&["fleet", "--store", store, "--out", "r"]),
+            s(&["--store", want]),
+        ));
+    }
+    for bad in ["0", "-3", "inf", "3w"] {
+        cases.push((
+            format!("fleet --since {bad}"),
+            s(&[
+                "fleet",
+                "--store",
+                "postgres://db/x",
+                &format!("--since={bad}"),
+                "--out",
+                "r",
+            ]),
+            s(&["--since", bad]),
+        ));
+    }
+
     let mut failures = Vec::new();
     for (name, args, want) in &cases {
         let o = run_in(dir, args);
@@ -332,6 +366,9 @@ fn every_unusable_input_exits_2_naming_it() {
         }
         if err.contains("panicked") {
             failures.push(format!("{name}: panicked"));
+        }
+        if err.contains("s3cret") {
+            failures.push(format!("{name}: showed a password: {err}"));
         }
     }
     // Nothing was written by any of them.

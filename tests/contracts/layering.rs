@@ -20,6 +20,7 @@
 //! | renderers, history | `report`, `store` | the core; `store` keeps `report::RunReport`s |
 //! | the shell | `pipeline` | source, format, align, analysis, report |
 //! | the nightly report | `nightly` | pipeline, store, report, ... |
+//! | the fleet view | `fleet` | report (the runs' reports), nightly (its XmR limits, its page style) |
 //! | the config file | `config` | composes the sections owned below: `align::CaptureConfig`, `nightly::NightlyConfig` |
 //! | the daemon | `daemon` | everything below |
 //! | the command line | `cli` | everything; nothing uses it |
@@ -32,8 +33,8 @@ use std::path::{Path, PathBuf};
 /// The rooms, bottom first. A room may use only rooms earlier in this list.
 const ORDER: &[&str] = &[
     "proto", "model", "clock", "sync", "outcome", "render", "datadir", "format", "source",
-    "analysis", "stage", "align", "report", "store", "run", "pipeline", "nightly", "config",
-    "daemon", "cli",
+    "analysis", "stage", "align", "report", "store", "run", "pipeline", "nightly", "fleet",
+    "config", "daemon", "cli",
 ];
 
 /// One reference from a file of one room to another room.

@@ -3,7 +3,8 @@
 //! a failure under `STAGECAL_REQUIRE_FLEET=1`):
 //!
 //! - two stations (two daemons, two data directories) forward their sessions and runs
-//!   to one database, and two stations' rows of one session id stay apart;
+//!   to one database, two stations' rows of one session id stay apart, and
+//!   `stagecal fleet` shows both and compares them (E_n worked out here);
 //! - the central store stopped before a session and started ten seconds after it
 //!   ended: `/healthz` says `degraded` with the outbox, `/metrics` too, and the rows
 //!   arrive once when it is back;
@@ -114,6 +115,62 @@ async fn two_stations_forward_to_one_store_and_stay_apart() {
     let local = a.app.store.get_run(&rec_a).unwrap().unwrap();
     assert_eq!(run_of("bench-a")[0].ratio, local.ratio);
     assert_eq!(run_of("bench-a")[0].revision as u64, local.analyzed_ns);
+
+    // The fleet view of the two: both stations, each one's run, and their ratios
+    // compared by the normalised error worked out here from the stored reports.
+    let out = tempfile::tempdir().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .args(["fleet", "--store", &url, "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let fleet: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path().join("fleet.json")).unwrap())
+            .unwrap();
+    assert_eq!(fleet["stations"], serde_json::json!(["bench-a", "bench-b"]));
+    assert_eq!(fleet["latest"].as_array().unwrap().len(), 2, "{fleet}");
+    assert!(fleet["overdue"].as_array().unwrap().is_empty(), "{fleet}");
+    let report = |store: &stagecal::store::Store, rec: &str| -> stagecal::report::RunReport {
+        serde_json::from_str(&store.get_run(rec).unwrap().unwrap().report_json).unwrap()
+    };
+    let (ra, rb) = (report(&a.app.store, &rec_a), report(&b.app.store, &rec_b));
+    let ua = ra
+        .uncertainty
+        .as_ref()
+        .unwrap()
+        .ratio
+        .as_ref()
+        .unwrap()
+        .expanded;
+    let ub = rb
+        .uncertainty
+        .as_ref()
+        .unwrap()
+        .ratio
+        .as_ref()
+        .unwrap()
+        .expanded;
+    let en = (ra.stats.ratio.slope.unwrap() - rb.stats.ratio.slope.unwrap())
+        / (ua * ua + ub * ub).sqrt();
+    let c = &fleet["comparisons"][0];
+    assert_eq!(
+        (c["a"].as_str(), c["b"].as_str()),
+        (Some("bench-a"), Some("bench-b")),
+        "{fleet}"
+    );
+    assert!(
+        (c["en"].as_f64().unwrap() - en).abs() < 1e-12,
+        "{c} against {en}"
+    );
+    assert_eq!(c["agree"], en.abs() <= 1.0);
+    let csv = std::fs::read_to_string(out.path().join("fleet.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    let page = std::fs::read_to_string(out.path().join("index.html")).unwrap();
+    assert!(
+        page.contains("<th>bench-a</th>") && page.contains("<svg"),
+        "{page}"
+    );
     a.shutdown().await.unwrap();
     b.shutdown().await.unwrap();
 }
