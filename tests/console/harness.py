@@ -41,7 +41,7 @@ def chromium_path():
 class Daemon:
     """A `stagecal serve` in `work`, with its own recordings, store and reports."""
 
-    def __init__(self, binary, work, token=None, preview_hz=None):
+    def __init__(self, binary, work, token=None, preview_hz=None, extra=""):
         self.binary = binary
         self.work = work
         self.token = token
@@ -58,6 +58,7 @@ class Daemon:
             f.write(f'[nightly]\nout_dir = "{work}/reports"\n')
             if preview_hz is not None:
                 f.write(f"[console]\npreview_hz = {preview_hz}\n")
+            f.write(extra)
         self.proc = None
         self.url = None
         self.log_path = os.path.join(work, "daemon.log")

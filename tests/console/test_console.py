@@ -32,6 +32,7 @@ Usage: python3 tests/console/test_console.py BIN WORKDIR
 import math
 import os
 import re
+import socket
 import sys
 import time
 
@@ -452,6 +453,33 @@ def auth(browser, binary, work):
         d.stop()
 
 
+def central_unreachable(browser, binary, work):
+    # A station whose central store does not answer: the header says so (never the
+    # URL's password), and once a session has finished, how many rows wait.
+    sock = socket.socket()
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    sock.close()
+    extra = f'[station]\nid = "console-1"\n[store]\nurl = "postgres://lab:console-pw@127.0.0.1:{port}/results"\n'
+    d = Daemon(binary, os.path.join(work, "central"), extra=extra)
+    d.start()
+    try:
+        page = browser.new_page()
+        errs = ConsoleErrors(page)
+        page.goto(d.url + "/")
+        line = page.locator("#store-health")
+        expect(line).to_contain_text("Central store unreachable", timeout=TIMEOUT_MS)
+        assert "console-pw" not in line.inner_text()
+        status, v = d.call("POST", "/api/v1/sessions", {"kind": "program", "source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 100, "seed": 5, "sample_rate_hz": 2048}})
+        assert status == 201, v
+        d.wait_state(v["id"], ("finished",))
+        expect(line).to_contain_text("row(s) waiting to be sent", timeout=TIMEOUT_MS)
+        errs.check("central_unreachable")
+        page.close()
+    finally:
+        d.stop()
+
+
 def compare_runs(browser, d):
     # Two finished program sessions of different seeds; picked on the recordings list
     # as a and b, compared on their own page: every cell is the API's figure.
@@ -516,14 +544,14 @@ def main():
     failed = []
     with sync_playwright() as pw:
         browser = launch(pw)
-        for name, f in tests + [("auth", None)]:
+        for name, f in tests + [("auth", None), ("central_unreachable", None)]:
             if only and name not in only.split(","):
                 continue
             t0 = time.time()
             d = None
             try:
                 if f is None:
-                    auth(browser, binary, work)
+                    {"auth": auth, "central_unreachable": central_unreachable}[name](browser, binary, work)
                 else:
                     d = Daemon(binary, os.path.join(work, name))
                     d.start()

@@ -626,3 +626,48 @@ fn every_markdown_file_the_texts_name_is_in_the_repository() {
         missing.join("\n")
     );
 }
+
+/// `deploy/prometheus/alerts.yml` alerts on metrics the daemon exports: each
+/// `stagecal_*` name in its expressions is a metric `/metrics` declares (`# TYPE`), with
+/// every optional block on (the central store's figures; the Foxglove view's).
+#[test]
+fn every_metric_the_alert_rules_use_is_one_the_daemon_exports() {
+    use stagecal::daemon::app::CentralFigures;
+    use stagecal::daemon::metrics::{LiveFigures, Metrics};
+    let central = CentralFigures {
+        status: Default::default(),
+        backlog: Some(Default::default()),
+        oldest_age_s: 0.0,
+    };
+    let text = Metrics::default().render(&LiveFigures::default(), None, Some(&central));
+    let declared: BTreeSet<&str> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("# TYPE "))
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    let rules = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/prometheus/alerts.yml"),
+    )
+    .unwrap();
+    let mut used = BTreeSet::new();
+    for expr in rules.lines().filter_map(|l| l.trim().strip_prefix("expr:")) {
+        let mut rest = expr;
+        while let Some(i) = rest.find("stagecal_") {
+            let name: String = rest[i..]
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                .collect();
+            rest = &rest[i + name.len()..];
+            used.insert(name);
+        }
+    }
+    assert!(used.len() >= 4, "{used:?}");
+    let unknown: Vec<_> = used
+        .iter()
+        .filter(|n| !declared.contains(n.as_str()))
+        .collect();
+    assert!(
+        unknown.is_empty(),
+        "alert rules use metrics the daemon does not export: {unknown:?}\n{text}"
+    );
+}

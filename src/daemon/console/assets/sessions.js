@@ -4,7 +4,7 @@
 "use strict";
 
 (() => {
-  const { api, message, el, time, programOf, ranOf, axisOf, pointsOf, getConfig } = SC;
+  const { api, message, num, el, time, programOf, ranOf, axisOf, pointsOf, getConfig } = SC;
   const FIELDS = ["kind", "preset", "axis", "seed", "speed", "operator", "notes", "record"];
   // The largest seed a page sends exactly: a JSON number past 2^53 - 1 reaches the
   // daemon as another integer than the one typed.
@@ -227,6 +227,34 @@
     if (!list.length) ul.append(el("li", { text: "No nightly reports yet." + (r.body.running ? " One is being made." : "") }));
   }
 
+  // The results store's health, from /healthz: said only when something waits or is
+  // wrong (a central store unreachable, rows in the outbox, the station's own store
+  // unusable), so a healthy station's header stays as it was.
+  async function loadHealth() {
+    const line = document.getElementById("store-health");
+    let r;
+    try {
+      r = await api("GET", "/healthz");
+    } catch (e) {
+      line.textContent = "The daemon does not answer.";
+      line.hidden = false;
+      return;
+    }
+    const b = r.body || {};
+    const c = b.central;
+    const said = [];
+    if (b.store) said.push("Results store unusable: " + b.store);
+    if (c) {
+      const waiting = typeof c.outbox_depth === "number" ? c.outbox_depth : null;
+      if (c.error) said.push("Central store unreachable: " + c.error);
+      if (waiting) {
+        said.push(`${waiting} row(s) waiting to be sent, the oldest ${num(c.outbox_oldest_age_s, 0)} s old`);
+      }
+    }
+    line.textContent = said.join(". ") + (said.length ? "." : "");
+    line.hidden = said.length === 0;
+  }
+
   async function main() {
     const cfg = await getConfig();
     presets = cfg.presets;
@@ -242,7 +270,8 @@
       if (e.target.name === "cmp-b") picked.b = e.target.value;
     });
     document.getElementById("compare").addEventListener("click", compareNow);
-    await Promise.all([loadSessions(), loadRecordings(), loadReports()]);
+    await Promise.all([loadSessions(), loadRecordings(), loadReports(), loadHealth()]);
+    setInterval(loadHealth, 5000);
     setInterval(loadSessions, 2000);
     setInterval(loadRecordings, 10000);
     setInterval(loadReports, 30000);
