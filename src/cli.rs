@@ -10,6 +10,7 @@ mod commands;
 mod fleet;
 mod formats;
 pub mod model;
+mod reanalyze;
 pub mod report;
 
 pub use capture::CaptureFlags;
@@ -101,6 +102,10 @@ pub enum Command {
     /// control charts with every station, stations overdue, station-to-station
     /// comparisons (E_n). Writes DIR/index.html, DIR/fleet.json and DIR/fleet.csv.
     Fleet(fleet::FleetArgs),
+    /// Analyse a share of the archive (<station>/<name>.mcap) again into the central
+    /// store, as runs of this analysis version (code version and capture settings);
+    /// what is done already is skipped, so a killed shard run again finishes the rest.
+    Reanalyze(reanalyze::ReanalyzeArgs),
     /// Print the performance figures (throughput, memory, scaling).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -352,6 +357,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
             Ok(Outcome::Ok)
         }
         Command::Fleet(a) => fleet::run(&a),
+        Command::Reanalyze(a) => reanalyze::run(&a),
         Command::Bench(b) => {
             bench::run(&b)?;
             Ok(Outcome::Ok)

@@ -3,6 +3,7 @@
 
 pub mod live;
 pub mod preview;
+pub mod reanalyze;
 pub mod replay;
 pub mod simulate;
 pub mod tap;

@@ -74,9 +74,19 @@ CREATE TABLE stagecal_runs (
 CREATE INDEX stagecal_runs_by_started ON stagecal_runs (station, started_ns);
 ";
 
+/// Migration 2: re-analysis of the archive. A run written by `stagecal reanalyze`
+/// names its analysis version (the code's version and its capture settings); one
+/// recording has at most one run of each version, so a shard run again after it was
+/// killed writes only what is missing. A station's own forwarded runs name none.
+const V2: &str = "
+ALTER TABLE stagecal_runs ADD COLUMN analysis_version TEXT;
+CREATE UNIQUE INDEX stagecal_runs_by_version ON stagecal_runs (station, recording, analysis_version)
+    WHERE analysis_version IS NOT NULL;
+";
+
 /// The central migrations in order; the central schema version of this code is their
 /// number. A released entry is never changed: a change is a new entry at the end.
-pub const MIGRATIONS: &[&str] = &[V1];
+pub const MIGRATIONS: &[&str] = &[V1, V2];
 
 /// The central schema version this code reads and writes.
 pub const SUPPORTED_VERSION: i32 = MIGRATIONS.len() as i32;
@@ -234,7 +244,9 @@ impl Central {
         for f in batch {
             match f {
                 Forwarded::Session { station, session } => put_session(&mut tx, station, session)?,
-                Forwarded::Run { station, run } => put_run(&mut tx, station, run)?,
+                Forwarded::Run { station, run } => {
+                    put_run(&mut tx, station, run, None)?;
+                }
             }
         }
         tx.commit().map_err(query("commit"))
@@ -313,6 +325,38 @@ impl Central {
                 )
             })
             .collect())
+    }
+
+    /// Whether `station`'s `recording` has a run of analysis `version` already.
+    pub fn has_analysis(
+        &mut self,
+        station: &str,
+        recording: &str,
+        version: &str,
+    ) -> Result<bool, CentralError> {
+        let row = self
+            .client
+            .query_opt(
+                "SELECT 1 FROM stagecal_runs WHERE station = $1 AND recording = $2 AND analysis_version = $3",
+                &[&station, &recording, &version],
+            )
+            .map_err(query("look up an analysis"))?;
+        Ok(row.is_some())
+    }
+
+    /// Writes a run of analysis `version` (a revision of its own, `run.analyzed_ns`);
+    /// `false` when the recording has one of that version already (another shard's
+    /// attempt got there first), which is left as it is.
+    pub fn put_analysis(
+        &mut self,
+        station: &str,
+        run: &RunRow,
+        version: &str,
+    ) -> Result<bool, CentralError> {
+        let mut tx = self.client.transaction().map_err(query("begin"))?;
+        let n = put_run(&mut tx, station, run, Some(version))?;
+        tx.commit().map_err(query("commit"))?;
+        Ok(n == 1)
     }
 
     /// Whether the connection still answers (within [`CONNECT_TIMEOUT`]).
@@ -395,11 +439,14 @@ fn put_session(
     Ok(())
 }
 
+/// Writes one run; the number of rows written (0: that revision, or that analysis
+/// version, is there already).
 fn put_run(
     tx: &mut postgres::Transaction<'_>,
     station: &str,
     r: &RunRow,
-) -> Result<(), CentralError> {
+    version: Option<&str>,
+) -> Result<u64, CentralError> {
     let analyzed = big("analyzed_ns", r.analyzed_ns)?;
     let started = big("started_ns", r.started_ns)?;
     let size = big("file_size", r.file_size)?;
@@ -409,15 +456,15 @@ fn put_run(
         "INSERT INTO stagecal_runs (station, recording, revision, session_id, axis, started_ns, file_size,
                                     file_mtime_ns, analyzed_ns, report_json, ratio, ratio_ci_lo, ratio_ci_hi,
                                     stroke_input_um, stroke_output_um, sd_x_um, sd_y_um, sd_z_um,
-                                    natural_frequency_hz, warnings)
-         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20)
-         ON CONFLICT (station, recording, revision) DO NOTHING",
+                                    natural_frequency_hz, warnings, analysis_version)
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20, $21)
+         ON CONFLICT DO NOTHING",
         &[
             &station, &r.recording, &analyzed, &r.session_id, &r.axis, &started, &size, &mtime, &analyzed,
             &r.report_json, &r.ratio, &r.ratio_ci_lo, &r.ratio_ci_hi, &r.stroke_input_um,
             &r.stroke_output_um, &r.sd_x_um, &r.sd_y_um, &r.sd_z_um, &r.natural_frequency_hz, &warnings,
+            &version,
         ],
     )
-    .map_err(query("put a run"))?;
-    Ok(())
+    .map_err(query("put a run"))
 }

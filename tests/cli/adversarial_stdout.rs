@@ -78,6 +78,14 @@ fn recordings(dir: &Path) -> String {
     p(&rec)
 }
 
+/// An archive of one station with one sample recording (for `reanalyze`).
+fn archive(dir: &Path) -> String {
+    let at = dir.join("archive");
+    std::fs::create_dir_all(at.join("bench-1")).unwrap();
+    std::fs::copy(sample("paper-x.mcap"), at.join("bench-1/paper-x.mcap")).unwrap();
+    p(&at)
+}
+
 fn check(name: &str, make: fn(&Path) -> Run, sink: Sink) {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
@@ -222,6 +230,7 @@ cases! {
     report => |d| Run::Once(args(&["report", "--recordings", &recordings(d), "--data", &p(&d.join("var")), "--out", &p(&d.join("reports"))])),
     serve => |_| Run::Serve,
     fleet => |d| Run::Central(args(&["fleet", "--out", &p(&d.join("fleet"))])),
+    reanalyze => |d| Run::Central(args(&["reanalyze", "--archive", &archive(d)])),
     bench_coverage => |_| Run::Once(args(&["bench", "coverage", "--runs", "1", "--preset", "paper-x", "--sample-rate", "2048"])),
 }
 

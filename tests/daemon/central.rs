@@ -10,7 +10,9 @@
 //!   arrive once when it is back;
 //! - the daemon killed (`kill -9`) with rows in the outbox, restarted: forwarded, once;
 //! - the central schema: concurrent migrations, a newer schema refused, and a copy of
-//!   a row sent twice or late changes nothing.
+//!   a row sent twice or late changes nothing;
+//! - `stagecal reanalyze`: two shards share an archive, each recording once, the run
+//!   equal to replay's; a shard run again (after a kill) analyses only what is missing.
 
 use super::common::postgres::Postgres;
 use super::common::process::{dirs, spawn_with};
@@ -460,4 +462,103 @@ fn a_copy_sent_twice_or_late_changes_nothing() {
         [(40, Some(0.31)), (50, Some(0.32))],
         "each analysis once, the older kept"
     );
+}
+
+fn reanalyze(
+    url: &str,
+    archive: &std::path::Path,
+    shard: &str,
+    job: Option<&str>,
+) -> (i32, String, String) {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"));
+    c.args(["reanalyze", "--store", url, "--shard", shard, "--archive"])
+        .arg(archive)
+        .env_remove("JOB_COMPLETION_INDEX");
+    if let Some(j) = job {
+        c.env("JOB_COMPLETION_INDEX", j);
+    }
+    let o = c.output().unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn two_shards_reanalyse_an_archive_once_and_a_rerun_finishes_the_rest() {
+    let Some(pg) = Postgres::start(
+        "daemon::central::two_shards_reanalyse_an_archive_once_and_a_rerun_finishes_the_rest",
+    ) else {
+        return;
+    };
+    let url = pg.database("archive");
+    let archive = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings");
+    let layout = [
+        ("bench-a", "paper-x.mcap"),
+        ("bench-a", "paper-y.mcap"),
+        ("bench-b", "paper-resolution-x.mcap"),
+        ("bench-b", "paper-x.mcap"),
+    ];
+    for (st, name) in layout {
+        std::fs::create_dir_all(archive.path().join(st)).unwrap();
+        std::fs::copy(root.join(name), archive.path().join(st).join(name)).unwrap();
+    }
+    let (c0, out0, err0) = reanalyze(&url, archive.path(), "0/2", None);
+    assert_eq!(c0, 0, "{out0}{err0}");
+    // The second shard by its index from the Indexed Job's variable.
+    let (c1, out1, err1) = reanalyze(&url, archive.path(), "2", Some("1"));
+    assert_eq!(c1, 0, "{out1}{err1}");
+    assert!(
+        out0.contains("shard 0/2") && out1.contains("shard 1/2"),
+        "{out0}{out1}"
+    );
+    let mut c = Central::connect(&url).unwrap();
+    let runs = c.runs().unwrap();
+    let keys: Vec<_> = runs
+        .iter()
+        .map(|r| (r.station.as_str(), r.recording.as_str()))
+        .collect();
+    assert_eq!(keys, layout, "each recording once, by exactly one shard");
+    // A run is replay's of the same file.
+    let capture = stagecal::align::CaptureConfig::default();
+    let replayed = stagecal::pipeline::replay::replay_file(
+        &archive.path().join("bench-a/paper-x.mcap"),
+        &capture,
+        &|_| {},
+    )
+    .unwrap();
+    assert_eq!(runs[0].ratio, replayed.stats.ratio.slope);
+
+    // Run again: nothing left to do.
+    let (code, out, err) = reanalyze(&url, archive.path(), "0/1", None);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(
+        out.contains("4 recording(s) of 4 in the archive, 0 analysed"),
+        "{out}"
+    );
+    assert!(out.contains("and 4 already done"), "{out}");
+    // A shard killed after writing some of its runs: the missing one is analysed on the
+    // rerun, the others are not analysed twice.
+    let mut raw = postgres::Client::connect(&url, postgres::NoTls).unwrap();
+    raw.execute(
+        "DELETE FROM stagecal_runs WHERE station = 'bench-b' AND recording = 'paper-x.mcap'",
+        &[],
+    )
+    .unwrap();
+    let (code, out, err) = reanalyze(&url, archive.path(), "0/1", None);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(
+        out.contains(", 1 analysed") && out.contains("and 3 already done"),
+        "{out}"
+    );
+    assert_eq!(c.runs().unwrap().len(), 4);
+
+    // Bad shards are refused before anything is read.
+    for bad in ["2/2", "x", "0/0"] {
+        let (code, _, err) = reanalyze(&url, archive.path(), bad, None);
+        assert_eq!(code, 2, "{bad}: {err}");
+        assert!(err.contains("--shard"), "{err}");
+    }
 }

@@ -223,6 +223,7 @@ async fn recovery_at_start_leaves_a_recording_its_writer_holds() {
     })
     .await;
     let before = std::fs::read(&path).unwrap();
+    let inode = std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(&path).unwrap());
     assert!(!info(&path).unwrap().complete);
 
     let server = Server::start(
@@ -231,10 +232,20 @@ async fn recovery_at_start_leaves_a_recording_its_writer_holds() {
     )
     .await
     .unwrap();
+    // Untouched by the recovery: the same file (a recovery writes a copy and renames it
+    // over), holding what it held, and at most what its writer appended since (the
+    // recorder may still be writing out the messages queued before the flush).
+    let after = std::fs::read(&path).unwrap();
     assert_eq!(
-        std::fs::read(&path).unwrap(),
-        before,
-        "recovery touched a live file"
+        std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(&path).unwrap()),
+        inode,
+        "recovery replaced a live file"
+    );
+    assert!(
+        after.starts_with(&before),
+        "recovery touched a live file ({} bytes before, {} after)",
+        before.len(),
+        after.len()
     );
     assert!(server.app.store.get_run("live.mcap").unwrap().is_none());
     assert!(leftovers(&d.recordings, "recovering").is_empty());
