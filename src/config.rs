@@ -411,9 +411,14 @@ mod tests {
             ("[station]\nid = \"\"\n", "station id \"\""),
             (
                 "[store]\nurl = \"mysql://u:pw@h/d\"\n",
-                "store.url \"mysql://u:***@h/d\"",
+                "store.url \"mysql://***@h/d\"",
             ),
             ("[store]\nhost = \"db\"\n", "unknown field `host`"),
+            ("[store]\nurl = \"postgres://\"\n", "it names no host"),
+            (
+                "[store]\nurl = \"postgres://u:pw@db:99999/x\"\n",
+                "cannot be used",
+            ),
         ] {
             let e = Config::from_toml("s.toml", text).unwrap_err().to_string();
             assert!(e.starts_with("s.toml: "), "{e}");

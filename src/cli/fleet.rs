@@ -4,6 +4,7 @@ use crate::fleet::{build, page, FleetRun};
 use crate::outcome::{Outcome, Unusable};
 use crate::report::RunReport;
 use crate::store::central::Central;
+use crate::store::forward::CONNECT_LIMIT;
 use crate::store::StoreConfig;
 use clap::Args;
 use std::path::PathBuf;
@@ -54,28 +55,42 @@ pub fn run(a: &FleetArgs) -> anyhow::Result<Outcome> {
     };
     let now = crate::clock::now_ns();
     let since_ns = a.since.map(|d| now.saturating_sub((d * 86_400e9) as u64));
-    let mut central = Central::connect(&url).map_err(|e| Unusable::new("--store", e))?;
+    // Nothing is written unless all three files can be: the directory is one (or can be
+    // made), and each file is absent or a regular file.
+    let names = ["fleet.json", "fleet.csv", "index.html"];
+    let refused = |why: String| Unusable::new(format!("--out {}", a.out.display()), why);
+    match std::fs::symlink_metadata(&a.out) {
+        Ok(m) if !m.is_dir() => return Err(refused("not a directory".into()).into()),
+        _ => {}
+    }
+    for n in names {
+        if let Ok(m) = std::fs::symlink_metadata(a.out.join(n)) {
+            if !m.is_file() {
+                return Err(refused(format!("{n} there is not a regular file")).into());
+            }
+        }
+    }
+    let mut central = Central::connect_within(&url, CONNECT_LIMIT, true)
+        .map_err(|e| Unusable::new("--store", e))?;
+    // Every station's runs: the window is applied by `fleet::build`, which still lists a
+    // station whose latest complete run is older than it as overdue.
     let rows = central
-        .latest_runs(since_ns)
+        .latest_runs(None)
         .map_err(|e| Unusable::new("--store", e))?;
     let mut runs = Vec::with_capacity(rows.len());
     let mut problems = Vec::new();
-    for (station, revision, started_ns, json) in rows {
+    for (station, recording, revision, started_ns, json) in rows {
         match serde_json::from_str::<RunReport>(&json) {
-            Ok(r) => runs.push(FleetRun::of(&station, revision, started_ns, &r)),
+            Ok(r) => runs.push(FleetRun::of(&station, &recording, revision, started_ns, &r)),
             Err(e) => problems.push(format!(
-                "station {station}: a stored run (revision {revision}) is not a report v1 run: {e}"
+                "station {station}, recording {recording} (revision {revision}): the stored run is not a report v1 run: {e}"
             )),
         }
     }
     let fleet = build(&runs, since_ns, now, a.overdue_days, problems);
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| Unusable::new(format!("--out {}", a.out.display()), e))?;
-    for (name, text) in [
-        ("fleet.json", page::json(&fleet)),
-        ("fleet.csv", page::csv(&fleet)),
-        ("index.html", page::html(&fleet)),
-    ] {
+    std::fs::create_dir_all(&a.out).map_err(|e| refused(e.to_string()))?;
+    let texts = [page::json(&fleet), page::csv(&fleet), page::html(&fleet)];
+    for (name, text) in names.iter().zip(texts) {
         let path = a.out.join(name);
         crate::datadir::write_atomic(&path, text.as_bytes())
             .map_err(|e| anyhow::anyhow!(e).context(format!("writing {}", path.display())))?;

@@ -4,6 +4,7 @@
 use crate::outcome::{Outcome, Unusable};
 use crate::pipeline::reanalyze::{analysis_version, list, run as reanalyze, Shard};
 use crate::store::central::Central;
+use crate::store::forward::CONNECT_LIMIT;
 use crate::store::{StoreConfig, StoreTarget};
 use clap::Args;
 use std::path::PathBuf;
@@ -56,7 +57,8 @@ pub fn run(a: &ReanalyzeArgs) -> anyhow::Result<Outcome> {
         )
         .into());
     };
-    let mut central = Central::connect(&url).map_err(|e| Unusable::new("--store", e))?;
+    let mut central = Central::connect_within(&url, CONNECT_LIMIT, false)
+        .map_err(|e| Unusable::new("--store", e))?;
     let version = analysis_version(&capture);
     let mine = recordings.iter().filter(|r| shard.holds(&r.key())).count() as u64;
     #[allow(clippy::disallowed_methods)]

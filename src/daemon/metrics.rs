@@ -137,7 +137,7 @@ fn render_central(s: &mut String, c: &super::app::CentralFigures) {
         "stagecal_central_up",
         "gauge",
         "1 when the last attempt reached the central store, else 0.",
-        u8::from(c.status.connected && c.status.last_error.is_none()).to_string(),
+        u8::from(c.status.connected && c.status.problem().is_none()).to_string(),
     );
     // An outbox that cannot be read has no depth to show: the line is left out, and
     // `stagecal_central_up` says 0 through the forwarder's own error.
@@ -145,7 +145,7 @@ fn render_central(s: &mut String, c: &super::app::CentralFigures) {
         one(
             "stagecal_outbox_depth",
             "gauge",
-            "Rows waiting in the outbox for the central store.",
+            "Outbox entries waiting for the central store (a row written twice while it waits is two entries; it is sent once).",
             b.depth.to_string(),
         );
     }

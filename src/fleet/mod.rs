@@ -55,8 +55,16 @@ pub struct FleetRun {
 }
 
 impl FleetRun {
-    /// The fleet's view of `report`, stored for `station` at `revision`.
-    pub fn of(station: &str, revision: i64, started_ns: u64, report: &RunReport) -> FleetRun {
+    /// The fleet's view of `report`, stored for `station`'s `recording` at `revision`.
+    /// An expanded uncertainty that is not a finite number of zero or more (which no
+    /// budget makes) is taken as absent: the run is shown, never compared.
+    pub fn of(
+        station: &str,
+        recording: &str,
+        revision: i64,
+        started_ns: u64,
+        report: &RunReport,
+    ) -> FleetRun {
         let s = &report.stats;
         let budget = report.uncertainty.as_ref().and_then(|u| u.ratio.as_ref());
         let axis = report.axis;
@@ -66,14 +74,16 @@ impl FleetRun {
         };
         FleetRun {
             station: station.to_string(),
-            recording: report.recording.clone(),
+            recording: recording.to_string(),
             revision,
             started_ns,
             axis: axis.as_str().to_string(),
             stage_id: report.identity.as_ref().and_then(|i| i.stage_id.clone()),
             complete: report.coverage.as_ref().is_some_and(|c| c.complete),
             ratio: s.ratio.slope,
-            ratio_u: budget.map(|b| b.expanded),
+            ratio_u: budget
+                .map(|b| b.expanded)
+                .filter(|u| u.is_finite() && *u >= 0.0),
             ratio_k: budget.map(|b| b.coverage_factor),
             stroke_input_um: s.stroke_um.input,
             stroke_output_um: s.stroke_um.output,
@@ -176,18 +186,26 @@ pub fn normalised_error(a: f64, ua: f64, b: f64, ub: f64) -> Option<(f64, f64, f
     Some((d, combined, d / combined))
 }
 
-/// The fleet view of `runs` at `now_ns`.
+/// The fleet view of `all` (every station's runs) at `now_ns`: the latest runs, the
+/// charts and the comparisons of those that started at or after `since_ns`; the
+/// stations overdue of them all, so that a station whose latest complete run is older
+/// than the window is listed, not left out.
 pub fn build(
-    runs: &[FleetRun],
+    all: &[FleetRun],
     since_ns: Option<u64>,
     now_ns: u64,
     overdue_days: f64,
     problems: Vec<String>,
 ) -> Fleet {
-    let mut stations: Vec<String> = runs.iter().map(|r| r.station.clone()).collect();
+    let mut stations: Vec<String> = all.iter().map(|r| r.station.clone()).collect();
     stations.sort();
     stations.dedup();
-    let complete: Vec<&FleetRun> = runs.iter().filter(|r| r.complete).collect();
+    let ever_complete: Vec<&FleetRun> = all.iter().filter(|r| r.complete).collect();
+    let runs: Vec<&FleetRun> = all
+        .iter()
+        .filter(|r| since_ns.is_none_or(|s| r.started_ns >= s))
+        .collect();
+    let complete: Vec<&FleetRun> = runs.iter().copied().filter(|r| r.complete).collect();
 
     // Latest complete run per (station, axis): the latest start, then the latest
     // revision, then the recording's name, so the choice never depends on row order.
@@ -260,7 +278,7 @@ pub fn build(
     let overdue = stations
         .iter()
         .filter_map(|st| {
-            let newest = complete
+            let newest = ever_complete
                 .iter()
                 .filter(|r| r.station == *st)
                 .map(|r| r.started_ns)
@@ -410,6 +428,26 @@ mod tests {
         assert!((l.centre - 0.3101).abs() < 1e-12);
         assert!((l.sigma - 0.0002 / 1.128).abs() < 1e-12);
         assert!(ratio_x.stations[1].limits.is_none());
+    }
+
+    #[test]
+    fn a_station_whose_runs_are_all_older_than_the_window_is_still_overdue() {
+        let day = 86_400_000_000_000u64;
+        let runs = [
+            run("old", "x", day, 0.31, 0.0003),
+            run("new", "x", 39 * day, 0.31, 0.0003),
+        ];
+        let f = build(&runs, Some(10 * day), 40 * day, 7.0, vec![]);
+        assert_eq!(f.stations, ["new", "old"]);
+        let late: Vec<_> = f
+            .overdue
+            .iter()
+            .map(|o| (o.station.as_str(), o.age_days))
+            .collect();
+        assert_eq!(late, [("old", Some(39.0))]);
+        // The window still bounds the latest runs and the counts.
+        assert_eq!(f.latest.len(), 1);
+        assert_eq!(f.runs, 1);
     }
 
     #[test]

@@ -130,6 +130,21 @@ pub enum CentralError {
         /// The newest version this code knows.
         supported: i32,
     },
+    /// The server accepted the connection and did not answer within the limit.
+    #[error("cannot connect to the central store {url}: no answer within {secs:.0} s")]
+    NoAnswer {
+        /// The URL, its password masked.
+        url: String,
+        /// The limit, s.
+        secs: f64,
+    },
+    /// The database holds no central store (`stagecal_schema` is missing or empty):
+    /// a reader does not create one.
+    #[error("{url} holds no stagecal central store (no stagecal_schema table): check the database name; a station's daemon creates it")]
+    NotCentral {
+        /// The URL, its password masked.
+        url: String,
+    },
     /// A value does not fit its column (a time or size past `i64::MAX`).
     #[error("central store: {what} {value} does not fit a BIGINT")]
     Range {
@@ -207,6 +222,63 @@ impl Central {
     /// `PGPASSWORD`, as libpq users expect) within [`CONNECT_TIMEOUT`] and brings the
     /// schema to [`SUPPORTED_VERSION`].
     pub fn connect(url: &str) -> Result<Central, CentralError> {
+        let mut central = Central::open(url)?;
+        central.migrate()?;
+        Ok(central)
+    }
+
+    /// Connects to `url` to read only: nothing is created or migrated. A database
+    /// without the central schema, or with a newer one, is refused.
+    pub fn connect_read(url: &str) -> Result<Central, CentralError> {
+        let mut central = Central::open(url)?;
+        let found: Option<i32> = central
+            .client
+            .query_opt(
+                "SELECT version FROM stagecal_schema WHERE to_regclass('stagecal_schema') IS NOT NULL",
+                &[],
+            )
+            .map_err(|_| CentralError::NotCentral { url: redact(url) })?
+            .map(|r| r.get(0));
+        match found {
+            None | Some(0) => Err(CentralError::NotCentral { url: redact(url) }),
+            Some(v) if v > SUPPORTED_VERSION => Err(CentralError::TooNew {
+                found: v,
+                supported: SUPPORTED_VERSION,
+            }),
+            Some(_) => Ok(central),
+        }
+    }
+
+    /// `connect` (or `connect_read`, `read`) on a thread of its own, given up after
+    /// `limit` without an answer: for the commands that must not wait for ever on a
+    /// server that accepts and then says nothing (the thread is left to the process's
+    /// end).
+    pub fn connect_within(url: &str, limit: Duration, read: bool) -> Result<Central, CentralError> {
+        let (tx, rx) = flume::bounded(1);
+        let u = url.to_string();
+        std::thread::Builder::new()
+            .name("stagecal-connect".into())
+            .spawn(move || {
+                let _ = tx.send(if read {
+                    Central::connect_read(&u)
+                } else {
+                    Central::connect(&u)
+                });
+            })
+            .map_err(|_| CentralError::NoAnswer {
+                url: redact(url),
+                secs: 0.0,
+            })?;
+        rx.recv_timeout(limit).unwrap_or_else(|_| {
+            Err(CentralError::NoAnswer {
+                url: redact(url),
+                secs: limit.as_secs_f64(),
+            })
+        })
+    }
+
+    /// A connection to `url`, its schema as it is.
+    fn open(url: &str) -> Result<Central, CentralError> {
         let shown = redact(url);
         let mut config: postgres::Config = url.parse().map_err(|source| CentralError::Url {
             url: shown.clone(),
@@ -223,12 +295,15 @@ impl Central {
         if config.get_application_name().is_none() {
             config.application_name("stagecal");
         }
+        // A statement that waits (for a lock another client holds) ends with an error
+        // the forwarder retries, rather than holding the outbox for ever.
+        if config.get_options().is_none() {
+            config.options("-c statement_timeout=30000");
+        }
         let client = config
             .connect(NoTls)
             .map_err(|source| CentralError::Connect { url: shown, source })?;
-        let mut central = Central { client };
-        central.migrate()?;
-        Ok(central)
+        Ok(Central { client })
     }
 
     /// Applies the missing migrations in one transaction under the advisory lock (a
@@ -238,9 +313,21 @@ impl Central {
         migrate_with(&mut self.client, MIGRATIONS)
     }
 
-    /// Writes `batch` in one transaction, in its order: all of it or nothing.
+    /// Writes `batch` in one transaction, in its order: all of it or nothing. The
+    /// schema's version is read inside it: a database migrated by a newer stagecal since
+    /// the connection was made is refused, not written.
     pub fn apply(&mut self, batch: &[Forwarded]) -> Result<(), CentralError> {
         let mut tx = self.client.transaction().map_err(query("begin"))?;
+        let found: i32 = tx
+            .query_one("SELECT version FROM stagecal_schema", &[])
+            .map_err(query("read the schema version"))?
+            .get(0);
+        if found > SUPPORTED_VERSION {
+            return Err(CentralError::TooNew {
+                found,
+                supported: SUPPORTED_VERSION,
+            });
+        }
         for f in batch {
             match f {
                 Forwarded::Session { station, session } => put_session(&mut tx, station, session)?,
@@ -295,17 +382,18 @@ impl Central {
     }
 
     /// The latest revision of every recording whose run started at or after
-    /// `since_ns` (all with `None`): (station, revision, started_ns, report JSON), by
-    /// station and start.
+    /// `since_ns` (all with `None`): (station, recording, revision, started_ns, report
+    /// JSON), by station and start.
+    #[allow(clippy::type_complexity)]
     pub fn latest_runs(
         &mut self,
         since_ns: Option<u64>,
-    ) -> Result<Vec<(String, i64, u64, String)>, CentralError> {
+    ) -> Result<Vec<(String, String, i64, u64, String)>, CentralError> {
         let since = big("since", since_ns.unwrap_or(0))?;
         let rows = self
             .client
             .query(
-                "SELECT station, revision, started_ns, report_json FROM (
+                "SELECT station, recording, revision, started_ns, report_json FROM (
                      SELECT DISTINCT ON (station, recording) station, recording, revision, started_ns, report_json
                      FROM stagecal_runs WHERE started_ns >= $1
                      ORDER BY station, recording, revision DESC) latest
@@ -316,12 +404,13 @@ impl Central {
         Ok(rows
             .iter()
             .map(|r| {
-                let started: i64 = r.get(2);
+                let started: i64 = r.get(3);
                 (
                     r.get(0),
                     r.get(1),
+                    r.get(2),
                     u64::try_from(started).unwrap_or(0),
-                    r.get(3),
+                    r.get(4),
                 )
             })
             .collect())

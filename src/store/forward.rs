@@ -17,7 +17,7 @@ use super::station::redact;
 use super::{OutboxKind, StationId, Store};
 use std::collections::HashSet;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// Entries sent in one central transaction.
 pub const BATCH: usize = 256;
@@ -48,6 +48,8 @@ pub struct ForwardStatus {
     pub forwarded: u64,
     /// Attempts that failed since the start.
     pub failures: u64,
+    /// When the central transaction under way began (`None`: none is).
+    pub busy_since: Option<Instant>,
 }
 
 /// The running forwarder. Dropping it (or [`Forwarder::stop`]) ends the thread at
@@ -109,8 +111,75 @@ enum Round {
     Sent(usize),
     /// Nothing waits.
     Empty,
+    /// A connection attempt is under way (it has not answered yet).
+    Connecting,
     /// It failed; the message says why.
     Failed(String),
+}
+
+/// The longest a connection attempt may go unanswered before it counts as failed (the
+/// client's own `connect_timeout` covers only the TCP connect, not a server that
+/// accepts and then says nothing).
+pub const CONNECT_LIMIT: Duration = Duration::from_secs(10);
+
+/// How long one central transaction may go unanswered before `/healthz` says the store
+/// stalls (a server-side `statement_timeout` of the same length ends a lock wait; a
+/// server that stopped answering is only seen from here).
+pub const STALL: Duration = Duration::from_secs(30);
+
+/// A connection attempt on a thread of its own, so that a server that never answers
+/// holds that thread only: one attempt at a time, polled by the forwarder.
+struct Attempt {
+    answer: flume::Receiver<Result<Central, super::central::CentralError>>,
+    since: Instant,
+}
+
+impl Attempt {
+    fn start(url: &str) -> Attempt {
+        let (tx, answer) = flume::bounded(1);
+        let url = url.to_string();
+        // A thread that cannot be spawned is an attempt that never answers: it fails
+        // at CONNECT_LIMIT like one.
+        let _ = std::thread::Builder::new()
+            .name("stagecal-connect".into())
+            .spawn(move || {
+                let _ = tx.send(Central::connect(&url));
+            });
+        Attempt {
+            answer,
+            since: Instant::now(),
+        }
+    }
+}
+
+impl ForwardStatus {
+    /// What is wrong with the central store now, for `/healthz` and `/metrics`: the last
+    /// attempt's error, or a transaction unanswered for longer than [`STALL`].
+    pub fn problem(&self) -> Option<String> {
+        if let Some(e) = &self.last_error {
+            return Some(e.clone());
+        }
+        self.busy_since
+            .map(|t| t.elapsed())
+            .filter(|d| *d > STALL)
+            .map(|d| {
+                format!(
+                    "the central store has not answered for {:.0} s (a transaction is under way)",
+                    d.as_secs_f64()
+                )
+            })
+    }
+}
+
+/// The forwarder's state between rounds.
+struct Link<'a> {
+    store: &'a Store,
+    url: &'a str,
+    station: &'a StationId,
+    status: &'a Mutex<ForwardStatus>,
+    central: Option<Central>,
+    attempt: Option<Attempt>,
+    checked: Instant,
 }
 
 fn run(
@@ -120,11 +189,18 @@ fn run(
     status: &Mutex<ForwardStatus>,
     stopped: &flume::Receiver<()>,
 ) {
-    let mut central: Option<Central> = None;
+    let mut link = Link {
+        store,
+        url,
+        station,
+        status,
+        central: None,
+        attempt: None,
+        checked: Instant::now(),
+    };
     let mut backoff = BACKOFF_FIRST;
-    let mut checked = std::time::Instant::now();
     loop {
-        let wait = match round(store, url, station, &mut central, &mut checked) {
+        let wait = match link.round() {
             Round::Sent(n) => {
                 let mut s = crate::sync::lock(status, "forward status");
                 if s.last_error.is_some() {
@@ -138,7 +214,7 @@ fn run(
             }
             Round::Empty => {
                 let mut s = crate::sync::lock(status, "forward status");
-                if central.is_some() {
+                if link.central.is_some() {
                     if s.last_error.is_some() {
                         tracing::info!(target = %s.target, "the central store answers again");
                     }
@@ -148,8 +224,9 @@ fn run(
                 backoff = BACKOFF_FIRST;
                 IDLE
             }
+            Round::Connecting => IDLE,
             Round::Failed(why) => {
-                central = None;
+                link.central = None;
                 let mut s = crate::sync::lock(status, "forward status");
                 if s.last_error.is_none() {
                     tracing::warn!(target = %s.target, error = %why, "the central store is unreachable; results wait in the outbox");
@@ -169,80 +246,123 @@ fn run(
     }
 }
 
-/// One round: the oldest entries, the rows they name, one central transaction, then
-/// the entries removed.
-/// With nothing to send it connects (at the start, and after a failure) or checks
-/// the connection every [`PING`].
-fn round(
-    store: &Store,
-    url: &str,
-    station: &StationId,
-    central: &mut Option<Central>,
-    checked: &mut std::time::Instant,
-) -> Round {
-    let entries = match store.outbox(BATCH) {
-        Ok(e) => e,
-        Err(e) => return Round::Failed(crate::outcome::sentence(&e)),
-    };
-    let Some(last) = entries.last().map(|e| e.seq) else {
-        match central {
-            None => match Central::connect(url) {
-                Ok(c) => *central = Some(c),
-                Err(e) => return Round::Failed(crate::outcome::sentence(&e)),
-            },
-            Some(c) if checked.elapsed() >= PING => {
-                *checked = std::time::Instant::now();
-                if let Err(e) = c.ping() {
-                    return Round::Failed(crate::outcome::sentence(&e));
+impl Link<'_> {
+    /// A connection: the one held, or the answer of the attempt under way (started
+    /// when none is). `Err(None)`: not answered yet.
+    fn connected(&mut self) -> Result<&mut Central, Option<String>> {
+        if self.central.is_none() {
+            let attempt = self.attempt.get_or_insert_with(|| Attempt::start(self.url));
+            match attempt.answer.try_recv() {
+                Ok(Ok(c)) => {
+                    self.attempt = None;
+                    self.checked = Instant::now();
+                    self.central = Some(c);
+                }
+                Ok(Err(e)) => {
+                    self.attempt = None;
+                    return Err(Some(crate::outcome::sentence(&e)));
+                }
+                Err(flume::TryRecvError::Empty) => {
+                    let waited = attempt.since.elapsed();
+                    if waited < CONNECT_LIMIT {
+                        return Err(None);
+                    }
+                    // Still unanswered: said so; the attempt stays the one polled, so a
+                    // server that never answers holds one thread, not one per retry.
+                    return Err(Some(format!(
+                        "cannot connect to the central store {}: no answer within {:.0} s",
+                        redact(self.url),
+                        waited.as_secs_f64()
+                    )));
+                }
+                Err(flume::TryRecvError::Disconnected) => {
+                    self.attempt = None;
+                    return Err(Some(format!(
+                        "cannot connect to the central store {}: the attempt ended without an answer",
+                        redact(self.url)
+                    )));
                 }
             }
-            Some(_) => {}
         }
-        return Round::Empty;
-    };
-    // A row named twice in the batch goes once, as it is now.
-    let mut seen = HashSet::new();
-    let mut batch = Vec::with_capacity(entries.len());
-    for e in &entries {
-        if !seen.insert((e.kind, e.key.as_str())) {
-            continue;
-        }
-        let found = match e.kind {
-            OutboxKind::Session => store.session_to_forward(&e.key).map(|f| {
-                f.map(|(session, st)| Forwarded::Session {
-                    station: st.unwrap_or_else(|| station.to_string()),
-                    session,
-                })
-            }),
-            OutboxKind::Run => store.run_to_forward(&e.key).map(|f| {
-                f.map(|(run, st)| Forwarded::Run {
-                    station: st.unwrap_or_else(|| station.to_string()),
-                    run,
-                })
-            }),
+        self.central.as_mut().ok_or(None)
+    }
+
+    /// One round: the oldest entries, the rows they name, one central transaction, then
+    /// the entries removed. With nothing to send it connects (at the start, and after a
+    /// failure) or checks the connection every [`PING`].
+    fn round(&mut self) -> Round {
+        let entries = match self.store.outbox(BATCH) {
+            Ok(e) => e,
+            Err(e) => return Round::Failed(crate::outcome::sentence(&e)),
         };
-        match found {
-            Ok(Some(f)) => batch.push(f),
-            // Deleted locally since: nothing to send.
-            Ok(None) => {}
+        let Some(last) = entries.last().map(|e| e.seq) else {
+            let ping_due = self.checked.elapsed() >= PING;
+            return match self.connected() {
+                Err(None) => Round::Connecting,
+                Err(Some(why)) => Round::Failed(why),
+                Ok(c) if ping_due => {
+                    let r = c.ping();
+                    self.checked = Instant::now();
+                    match r {
+                        Ok(()) => Round::Empty,
+                        Err(e) => Round::Failed(crate::outcome::sentence(&e)),
+                    }
+                }
+                Ok(_) => Round::Empty,
+            };
+        };
+        let batch = match self.batch(&entries) {
+            Ok(b) => b,
             Err(e) => return Round::Failed(crate::outcome::sentence(&e)),
+        };
+        let status = self.status;
+        let c = match self.connected() {
+            Ok(c) => c,
+            Err(None) => return Round::Connecting,
+            Err(Some(why)) => return Round::Failed(why),
+        };
+        crate::sync::lock(status, "forward status").busy_since = Some(Instant::now());
+        let applied = c.apply(&batch);
+        crate::sync::lock(status, "forward status").busy_since = None;
+        if let Err(e) = applied {
+            return Round::Failed(crate::outcome::sentence(&e));
+        }
+        match self.store.outbox_done(last) {
+            Ok(()) => Round::Sent(entries.len()),
+            Err(e) => Round::Failed(crate::outcome::sentence(&e)),
         }
     }
-    if central.is_none() {
-        match Central::connect(url) {
-            Ok(c) => *central = Some(c),
-            Err(e) => return Round::Failed(crate::outcome::sentence(&e)),
+
+    /// The rows `entries` name, as they are now; a row named twice goes once, and a
+    /// row deleted locally since is not sent.
+    fn batch(&self, entries: &[super::OutboxEntry]) -> Result<Vec<Forwarded>, super::StoreError> {
+        let mut seen = HashSet::new();
+        let mut batch = Vec::with_capacity(entries.len());
+        for e in entries {
+            if !seen.insert((e.kind, e.key.as_str())) {
+                continue;
+            }
+            let found = match e.kind {
+                OutboxKind::Session => self.store.session_to_forward(&e.key).map(|f| {
+                    f.map(|(session, st)| Forwarded::Session {
+                        station: st.unwrap_or_else(|| self.station.to_string()),
+                        session,
+                    })
+                }),
+                OutboxKind::Run => self.store.run_to_forward(&e.key).map(|f| {
+                    f.map(|(run, st)| Forwarded::Run {
+                        station: st.unwrap_or_else(|| self.station.to_string()),
+                        run,
+                    })
+                }),
+            };
+            match found {
+                Ok(Some(f)) => batch.push(f),
+                Ok(None) => {}
+                Err(e) => return Err(e),
+            }
         }
-    }
-    let Some(c) = central.as_mut() else {
-        return Round::Failed("no connection".into());
-    };
-    if let Err(e) = c.apply(&batch) {
-        return Round::Failed(crate::outcome::sentence(&e));
-    }
-    match store.outbox_done(last) {
-        Ok(()) => Round::Sent(entries.len()),
-        Err(e) => Round::Failed(crate::outcome::sentence(&e)),
+        Ok(batch)
     }
 }
 
@@ -251,5 +371,31 @@ impl std::fmt::Debug for Forwarder {
         f.debug_struct("Forwarder")
             .field("status", &self.status())
             .finish()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_transaction_unanswered_past_the_stall_limit_is_a_problem() {
+        let mut s = ForwardStatus::default();
+        assert_eq!(s.problem(), None);
+        s.busy_since = Some(Instant::now());
+        assert_eq!(
+            s.problem(),
+            None,
+            "a transaction under way is no problem yet"
+        );
+        s.busy_since = Instant::now().checked_sub(STALL + Duration::from_secs(1));
+        let p = s.problem().expect("a stall");
+        assert!(p.contains("has not answered for 31 s"), "{p}");
+        s.last_error = Some("refused".into());
+        assert_eq!(
+            s.problem().as_deref(),
+            Some("refused"),
+            "the error comes first"
+        );
     }
 }

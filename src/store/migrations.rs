@@ -70,14 +70,17 @@ ALTER TABLE sessions ADD COLUMN operator TEXT;
 ALTER TABLE sessions ADD COLUMN notes TEXT;
 ";
 
-/// Migration 3: the station a row comes from, a session's revision, and the outbox.
+/// Migration 3: the station a row comes from, a session's revision, the outbox and the
+/// store's settings.
 ///
 /// `station` is nullable: the rows of an older database were written before a station
 /// was named, and are this database's station's (the one the store is opened for). A
-/// session's `revision` counts its writes, so a central store keeps the newest of two
+/// session's `revision` counts its updates, so a central store keeps the newest of two
 /// forwarded copies however the clock moved. The outbox lists, in order, the rows a
 /// central store has yet to receive (`kind` `session` or `run`, `key` the session id or
-/// the recording); it is empty when no central store is configured.
+/// the recording); it is empty when no central store is configured. `settings` keeps
+/// the station and whether the store forwards, as the daemon last opened it, so every
+/// other writer of the database (`stagecal report`) queues its rows too.
 const V3: &str = "
 ALTER TABLE sessions ADD COLUMN station TEXT;
 ALTER TABLE sessions ADD COLUMN revision INTEGER NOT NULL DEFAULT 0;
@@ -87,6 +90,10 @@ CREATE TABLE outbox (
     kind        TEXT    NOT NULL,
     key         TEXT    NOT NULL,
     enqueued_ns INTEGER NOT NULL
+);
+CREATE TABLE settings (
+    key   TEXT NOT NULL PRIMARY KEY,
+    value TEXT NOT NULL
 );
 ";
 
@@ -183,7 +190,7 @@ mod tests {
         assert_eq!(user_version(&conn).unwrap(), SUPPORTED_VERSION);
         assert_eq!(
             tables(&conn),
-            ["outbox", "runs", "sessions", "sqlite_sequence"]
+            ["outbox", "runs", "sessions", "settings", "sqlite_sequence"]
         );
         // A second run finds nothing to do and does not fail on existing tables.
         assert_eq!(migrate(&mut conn).unwrap(), SUPPORTED_VERSION);

@@ -162,27 +162,35 @@ pub struct Store {
 impl Store {
     /// Opens (creating when missing) `data_dir` and `data_dir/stagecal.sqlite`, sets
     /// WAL mode, the busy timeout and foreign keys, and migrates the schema. Its rows
-    /// name no station and nothing is queued for a central store ([`Store::open_for`]).
+    /// name the station, and are queued for the central store, as the daemon last set
+    /// them ([`Store::open_for`]): a database no daemon has opened for a station names
+    /// none and queues nothing.
     pub fn open(data_dir: &Path) -> Result<Store, StoreError> {
-        Store::open_inner(data_dir, None, false)
+        let mut store = Store::open_inner(data_dir)?;
+        let (station, forward) = outbox::settings(&store.conn())?;
+        store.station = station;
+        store.forward = forward;
+        Ok(store)
     }
 
     /// [`Store::open`] for `station`: every row written names it, and with `forward`
     /// every write also queues its row in the outbox, in the same transaction, for the
-    /// central store ([`forward`]).
+    /// central store ([`forward`]). Both are kept in the database for its other writers.
+    /// When the store forwards for the first time, every row it holds is queued once
+    /// (a station that joins a central store sends its history).
     pub fn open_for(
         data_dir: &Path,
         station: StationId,
         forward: bool,
     ) -> Result<Store, StoreError> {
-        Store::open_inner(data_dir, Some(station), forward)
+        let mut store = Store::open_inner(data_dir)?;
+        outbox::set_settings(&mut store.conn(), &station, forward)?;
+        store.station = Some(station);
+        store.forward = forward;
+        Ok(store)
     }
 
-    fn open_inner(
-        data_dir: &Path,
-        station: Option<StationId>,
-        forward: bool,
-    ) -> Result<Store, StoreError> {
+    fn open_inner(data_dir: &Path) -> Result<Store, StoreError> {
         std::fs::create_dir_all(data_dir).map_err(|source| StoreError::CreateDir {
             path: data_dir.to_path_buf(),
             source,
@@ -218,8 +226,8 @@ impl Store {
             conn: Mutex::new(conn),
             path: Some(path),
             identity,
-            station,
-            forward,
+            station: None,
+            forward: false,
         })
     }
 

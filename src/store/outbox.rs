@@ -61,6 +61,65 @@ pub struct ForwardedSession {
     pub revision: i64,
 }
 
+/// The station and whether the store forwards, as last set ([`set_settings`]).
+pub(super) fn settings(
+    conn: &rusqlite::Connection,
+) -> Result<(Option<super::StationId>, bool), StoreError> {
+    let get = |key: &str| -> Result<Option<String>, StoreError> {
+        conn.query_row("SELECT value FROM settings WHERE key = ?1", [key], |r| {
+            r.get(0)
+        })
+        .optional()
+        .map_err(sql("read the settings"))
+    };
+    let station = match get("station")? {
+        Some(s) => Some(super::StationId::new(&s).map_err(|e| StoreError::Corrupt {
+            what: format!("settings: {e}"),
+        })?),
+        None => None,
+    };
+    Ok((station, get("forward")?.as_deref() == Some("1")))
+}
+
+/// Keeps `station` and `forward`; the first time the store forwards, queues every
+/// session and run it holds, oldest first, in the same transaction.
+pub(super) fn set_settings(
+    conn: &mut rusqlite::Connection,
+    station: &super::StationId,
+    forward: bool,
+) -> Result<(), StoreError> {
+    let tx = conn.transaction().map_err(sql("write the settings"))?;
+    let was: Option<String> = tx
+        .query_row(
+            "SELECT value FROM settings WHERE key = 'forward'",
+            [],
+            |r| r.get(0),
+        )
+        .optional()
+        .map_err(sql("read the settings"))?;
+    if forward && was.as_deref() != Some("1") {
+        tx.execute_batch(
+            "INSERT INTO outbox (kind, key, enqueued_ns)
+                 SELECT 'session', id, updated_ns FROM sessions ORDER BY created_ns, rowid;
+             INSERT INTO outbox (kind, key, enqueued_ns)
+                 SELECT 'run', recording, analyzed_ns FROM runs ORDER BY analyzed_ns, rowid;",
+        )
+        .map_err(sql("queue the history for the central store"))?;
+    }
+    for (k, v) in [
+        ("station", station.as_str()),
+        ("forward", if forward { "1" } else { "0" }),
+    ] {
+        tx.execute(
+            "INSERT INTO settings (key, value) VALUES (?1, ?2)
+             ON CONFLICT (key) DO UPDATE SET value = excluded.value",
+            params![k, v],
+        )
+        .map_err(sql("write the settings"))?;
+    }
+    tx.commit().map_err(sql("write the settings"))
+}
+
 impl Store {
     /// The station column's value for this store's writes.
     pub(super) fn station_name(&self) -> Option<&str> {
@@ -267,6 +326,33 @@ mod tests {
         store.outbox_done(q[1].seq).unwrap();
         assert_eq!(store.backlog().unwrap(), Backlog::default());
         assert!(store.session_to_forward("gone").unwrap().is_none());
+    }
+
+    #[test]
+    fn another_writer_queues_as_the_daemon_set_and_a_first_forward_sends_the_history() {
+        let dir = tempfile::tempdir().unwrap();
+        // Rows from before the station forwarded.
+        {
+            let plain = Store::open(dir.path()).unwrap();
+            plain.insert_session(&session("old")).unwrap();
+        }
+        let st = StationId::new("bench-9").unwrap();
+        let daemon = Store::open_for(dir.path(), st.clone(), true).unwrap();
+        let q = daemon.outbox(10).unwrap();
+        assert_eq!(q.len(), 1, "the history is queued once: {q:?}");
+        assert_eq!(q[0].key, "old");
+        drop(daemon);
+        // Opened again for forwarding: nothing queued twice.
+        let daemon = Store::open_for(dir.path(), st.clone(), true).unwrap();
+        assert_eq!(daemon.backlog().unwrap().depth, 1);
+        drop(daemon);
+        // `stagecal report`'s store: the daemon's station and forwarding.
+        let report = Store::open(dir.path()).unwrap();
+        assert_eq!(report.station(), Some(&st));
+        report.insert_session(&session("by-report")).unwrap();
+        assert_eq!(report.backlog().unwrap().depth, 2);
+        let (_, station) = report.session_to_forward("by-report").unwrap().unwrap();
+        assert_eq!(station.as_deref(), Some("bench-9"));
     }
 
     #[test]

@@ -32,6 +32,15 @@ pub enum StationError {
         /// The host name.
         host: String,
     },
+    /// A `postgres://` URL the client cannot use (no host, a port out of range, an
+    /// option it does not know).
+    #[error("store.url {url:?} cannot be used: {why}")]
+    BadPostgresUrl {
+        /// The URL, its password masked.
+        url: String,
+        /// Why.
+        why: String,
+    },
     /// The store URL names no store this build knows.
     #[error("store.url {url:?} is neither `sqlite:` (the station's own database, the default) nor `postgres://USER@HOST[:PORT]/DB` (a central PostgreSQL store)")]
     BadUrl {
@@ -130,35 +139,62 @@ impl StoreConfig {
     pub fn target(&self) -> Result<StoreTarget, StationError> {
         match self.url.as_deref() {
             None | Some("sqlite:") => Ok(StoreTarget::Local),
-            Some(u) if u.starts_with("postgres://") || u.starts_with("postgresql://") => {
-                Ok(StoreTarget::Postgres(u.to_string()))
+            Some(u) => {
+                // A scheme is case-insensitive (RFC 3986); the client reads it in
+                // lower case.
+                let (scheme, rest) = u.split_once("://").unwrap_or((u, ""));
+                let scheme = scheme.to_ascii_lowercase();
+                if scheme != "postgres" && scheme != "postgresql" {
+                    return Err(StationError::BadUrl { url: redact(u) });
+                }
+                let url = format!("{scheme}://{rest}");
+                let bad = |why: String| StationError::BadPostgresUrl {
+                    url: redact(u),
+                    why,
+                };
+                let config = url
+                    .parse::<postgres::Config>()
+                    .map_err(|e| bad(e.to_string()))?;
+                if config.get_hosts().is_empty() {
+                    return Err(bad("it names no host".into()));
+                }
+                Ok(StoreTarget::Postgres(url))
             }
-            Some(u) => Err(StationError::BadUrl { url: redact(u) }),
         }
     }
 }
 
-/// A URL with the password of its user-info part (`user:password@`) replaced by `***`,
-/// for logs, errors and `/healthz`.
+/// A URL as logs, errors and `/healthz` may show it: everything before the last `@` of
+/// its authority (the user and the password, however the password is spelled: a `/`,
+/// `#` or `?` in it included) is `***`, and so is the value of every query parameter
+/// whose name holds `password`. Nothing of a password survives; what is left is enough
+/// to tell which server and database are meant.
 pub fn redact(url: &str) -> String {
     let Some(scheme_end) = url.find("://").map(|i| i + 3) else {
         return url.to_string();
     };
     let rest = &url[scheme_end..];
-    let authority_end = rest.find(['/', '?', '#']).unwrap_or(rest.len());
-    let authority = &rest[..authority_end];
-    match authority.rfind('@') {
-        Some(at) => match authority[..at].find(':') {
-            Some(colon) => format!(
-                "{}{}:***{}",
-                &url[..scheme_end],
-                &authority[..colon],
-                &rest[at..]
-            ),
-            None => url.to_string(),
-        },
-        None => url.to_string(),
-    }
+    let rest = match rest.rfind('@') {
+        // The last `@` ends the user info: what a parser takes as the host follows it.
+        Some(at) => format!("***{}", &rest[at..]),
+        None => rest.to_string(),
+    };
+    let masked = match rest.split_once('?') {
+        Some((head, q)) => {
+            let params: Vec<String> = q
+                .split('&')
+                .map(|kv| match kv.split_once('=') {
+                    Some((k, _)) if k.to_ascii_lowercase().contains("password") => {
+                        format!("{k}=***")
+                    }
+                    _ => kv.to_string(),
+                })
+                .collect();
+            format!("{head}?{}", params.join("&"))
+        }
+        None => rest,
+    };
+    format!("{}{masked}", &url[..scheme_end])
 }
 
 /// The machine's host name (empty when it cannot be read).
@@ -223,25 +259,60 @@ mod tests {
             Ok(StoreTarget::Postgres(_))
         ));
         assert_eq!(
+            t(Some("POSTGRES://lab@db/results")),
+            Ok(StoreTarget::Postgres("postgres://lab@db/results".into()))
+        );
+        for bad in [
+            "postgres://",
+            "postgres://db:99999/x",
+            "postgres://u:pw@db/x?nosuch=1",
+        ] {
+            let e = t(Some(bad)).unwrap_err();
+            assert!(
+                matches!(e, StationError::BadPostgresUrl { .. }),
+                "{bad}: {e}"
+            );
+            assert!(!e.to_string().contains("pw@"), "{e}");
+        }
+        assert_eq!(
             t(Some("mysql://u:secret@db/x")),
             Err(StationError::BadUrl {
-                url: "mysql://u:***@db/x".into()
+                url: "mysql://***@db/x".into()
             })
         );
     }
 
     #[test]
     fn a_password_in_a_url_is_never_shown() {
-        assert_eq!(
-            redact("postgres://lab:s3cr@t@db:5432/r?sslmode=disable"),
-            "postgres://lab:***@db:5432/r?sslmode=disable"
-        );
-        assert_eq!(redact("postgres://lab@db/r"), "postgres://lab@db/r");
-        assert_eq!(redact("postgres://db/r"), "postgres://db/r");
-        assert_eq!(redact("sqlite:"), "sqlite:");
+        // However the password is spelled: a libpq parser takes everything up to the
+        // last `@` as the user info.
+        for (url, shown) in [
+            (
+                "postgres://lab:s3cr@t@db:5432/r?sslmode=disable",
+                "postgres://***@db:5432/r?sslmode=disable",
+            ),
+            (
+                "postgres://pwuser:le/ak#1?x@127.0.0.1:55432/pwdb",
+                "postgres://***@127.0.0.1:55432/pwdb",
+            ),
+            ("postgres://u:a?b@h/d", "postgres://***@h/d"),
+            ("postgres://lab@db/r", "postgres://***@db/r"),
+            (
+                "postgres://db/r?password=le%2Fak&sslmode=disable",
+                "postgres://db/r?password=***&sslmode=disable",
+            ),
+            (
+                "postgres://db/r?user=x&PassWord=y",
+                "postgres://db/r?user=x&PassWord=***",
+            ),
+            ("postgres://db/r", "postgres://db/r"),
+            ("sqlite:", "sqlite:"),
+        ] {
+            assert_eq!(redact(url), shown, "{url}");
+        }
         assert_eq!(
             format!("{:?}", StoreTarget::Postgres("postgres://a:pw@h/d".into())),
-            "Postgres(postgres://a:***@h/d)"
+            "Postgres(postgres://***@h/d)"
         );
     }
 }

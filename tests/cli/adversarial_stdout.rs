@@ -49,8 +49,8 @@ enum Run {
     Serve,
     /// `acquire --to` a daemon started for it (its URL appended to the arguments).
     ToDaemon(Vec<String>),
-    /// A command of a central store started for it (`--store URL` appended; skipped,
-    /// saying so, without PostgreSQL: `common::postgres`).
+    /// A command of a central store started for it, its schema made (`--store URL`
+    /// appended; skipped, saying so, without PostgreSQL: `common::postgres`).
     Central(Vec<String>),
 }
 
@@ -123,6 +123,9 @@ fn check(name: &str, make: fn(&Path) -> Run, sink: Sink) {
             )) else {
                 return;
             };
+            // A central store as a station's daemon leaves it (the fleet view only
+            // reads one).
+            stagecal::store::central::Central::connect(&pg.url()).expect("the central schema");
             a.extend(["--store".to_string(), pg.url()]);
             _central = Some(pg);
             let mut child = bin()

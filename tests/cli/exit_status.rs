@@ -329,6 +329,20 @@ fn every_unusable_input_exits_2_naming_it() {
             s(&["--store", want]),
         ));
     }
+    // An --out that is not a directory, or holds a fleet file that is not a regular
+    // file: refused before the store is asked, nothing written.
+    std::fs::write(dir.join("plainfile"), b"x").unwrap();
+    std::fs::create_dir_all(dir.join("o13/index.html")).unwrap();
+    for (out, want) in [
+        ("plainfile", "not a directory"),
+        ("o13", "index.html there is not a regular file"),
+    ] {
+        cases.push((
+            format!("fleet --out {out}"),
+            s(&["fleet", "--store", "postgres://db/x", "--out", out]),
+            s(&["--out", want]),
+        ));
+    }
     for bad in ["0", "-3", "inf", "3w"] {
         cases.push((
             format!("fleet --since {bad}"),
@@ -370,6 +384,9 @@ fn every_unusable_input_exits_2_naming_it() {
         if err.contains("s3cret") {
             failures.push(format!("{name}: showed a password: {err}"));
         }
+    }
+    if dir.join("o13/fleet.json").exists() {
+        failures.push("fleet wrote fleet.json beside an index.html it could not write".into());
     }
     // Nothing was written by any of them.
     for f in ["r.mcap", "x.mcap", "r", "no-such-parent"] {

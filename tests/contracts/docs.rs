@@ -671,3 +671,50 @@ fn every_metric_the_alert_rules_use_is_one_the_daemon_exports() {
         "alert rules use metrics the daemon does not export: {unknown:?}\n{text}"
     );
 }
+
+/// `deploy/k8s/`: the station's configuration in its ConfigMap is one the daemon takes,
+/// and the re-analysis Job's command line is one the binary parses (the pod's index
+/// from JOB_COMPLETION_INDEX, the shard count its `completions`).
+#[test]
+fn the_kubernetes_manifests_hold_a_config_and_a_command_line_the_binary_takes() {
+    use clap::Parser;
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/k8s");
+    let station = std::fs::read_to_string(dir.join("station.yaml")).unwrap();
+    let toml: String = station
+        .lines()
+        .skip_while(|l| !l.trim_start().starts_with("stagecal.toml: |"))
+        .skip(1)
+        .take_while(|l| l.starts_with("    ") || l.trim().is_empty())
+        .map(|l| format!("{}\n", l.strip_prefix("    ").unwrap_or("")))
+        .collect();
+    let c = stagecal::config::Config::from_toml("deploy/k8s/station.yaml", &toml).unwrap();
+    assert_eq!(c.station.id.as_deref(), Some("bench-3"));
+    assert!(matches!(
+        c.store.target().unwrap(),
+        stagecal::store::StoreTarget::Postgres(_)
+    ));
+
+    let job = std::fs::read_to_string(dir.join("reanalyze-job.yaml")).unwrap();
+    let line = job
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("command: "))
+        .expect("the Job's command");
+    let args: Vec<String> = serde_json::from_str::<Vec<String>>(line)
+        .unwrap()
+        .into_iter()
+        .map(|a| a.replace("$(STAGECAL_STORE)", "postgres://stagecal@db/stagecal"))
+        .collect();
+    let cli = stagecal::cli::Cli::try_parse_from(&args).unwrap_or_else(|e| panic!("{args:?}: {e}"));
+    assert!(matches!(cli.command, stagecal::cli::Command::Reanalyze(_)));
+    let shards = args.last().unwrap();
+    let completions = job
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("completions: "))
+        .unwrap();
+    assert_eq!(shards, completions, "--shard N is the Job's completions");
+    let parallelism = job
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("parallelism: "))
+        .unwrap();
+    assert_eq!(parallelism, completions);
+}

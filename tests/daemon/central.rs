@@ -367,6 +367,26 @@ fn concurrent_migrations_agree_and_a_newer_schema_is_refused() {
         return;
     };
     let url = pg.database("migrate");
+    // The fleet view reads: on a database without the central store it says so (exit
+    // 2) and creates nothing.
+    let out = tempfile::tempdir().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .args(["fleet", "--store", &url, "--out"])
+        .arg(out.path().join("f"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("holds no stagecal central store"), "{err}");
+    let mut probe = postgres::Client::connect(&url, postgres::NoTls).unwrap();
+    let tables: i64 = probe
+        .query_one(
+            "SELECT count(*) FROM pg_tables WHERE tablename LIKE 'stagecal_%'",
+            &[],
+        )
+        .unwrap()
+        .get(0);
+    assert_eq!(tables, 0, "the reader created tables");
     let threads: Vec<_> = (0..4)
         .map(|_| {
             let url = url.clone();
@@ -381,9 +401,15 @@ fn concurrent_migrations_agree_and_a_newer_schema_is_refused() {
             stagecal::store::central::SUPPORTED_VERSION
         );
     }
+    let mut held = Central::connect(&url).unwrap();
     let mut raw = postgres::Client::connect(&url, postgres::NoTls).unwrap();
     raw.execute("UPDATE stagecal_schema SET version = 99", &[])
         .unwrap();
+    // A connection made before the newer stagecal migrated writes nothing either.
+    assert!(matches!(
+        held.apply(&[]),
+        Err(CentralError::TooNew { found: 99, .. })
+    ));
     match Central::connect(&url) {
         Err(CentralError::TooNew {
             found: 99,
@@ -561,4 +587,58 @@ fn two_shards_reanalyse_an_archive_once_and_a_rerun_finishes_the_rest() {
         assert_eq!(code, 2, "{bad}: {err}");
         assert!(err.contains("--shard"), "{err}");
     }
+}
+
+/// A server that accepts connections and never answers (a hung proxy, a stopped
+/// backend): the daemon says so on `/healthz` within its connect limit and keeps one
+/// attempt open, and `fleet` gives up with exit 2 instead of waiting for ever.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_store_that_never_answers_is_reported_not_waited_for() {
+    let silent = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = silent.local_addr().unwrap().port();
+    let held = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let keep = held.clone();
+    std::thread::spawn(move || {
+        for c in silent.incoming().flatten() {
+            keep.lock().unwrap().push(c);
+        }
+    });
+    let url = format!("postgres://stagecal:hush@127.0.0.1:{port}/x");
+    let dir = tempfile::tempdir().unwrap();
+    let server = start(&station_config(dir.path(), "bench-s", &url)).await;
+    let addr = server.addr;
+    let h = wait_for(
+        "healthz to give up on the silent store",
+        LONG,
+        || async move {
+            let h = health(addr).await;
+            (h["status"] == "degraded").then_some(h)
+        },
+    )
+    .await;
+    let err = h["central"]["error"].as_str().unwrap();
+    assert!(err.contains("no answer within 10 s"), "{err}");
+    assert!(!h.to_string().contains("hush"), "{h}");
+    assert_eq!(held.lock().unwrap().len(), 1, "one attempt at a time");
+
+    let out = tempfile::tempdir().unwrap();
+    let f = out.path().join("f");
+    let (u, target) = (url.clone(), f.clone());
+    let run = tokio::task::spawn_blocking(move || {
+        std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+            .args(["fleet", "--store", &u, "--out"])
+            .arg(&target)
+            .output()
+            .unwrap()
+    });
+    let o = tokio::time::timeout(Duration::from_secs(120), run)
+        .await
+        .expect("fleet gives up on a store that never answers")
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("no answer within"), "{err}");
+    assert!(!err.contains("hush"), "{err}");
+    assert!(!f.exists(), "nothing written");
+    server.shutdown().await.unwrap();
 }

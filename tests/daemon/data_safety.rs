@@ -222,7 +222,17 @@ async fn recovery_at_start_leaves_a_recording_its_writer_holds() {
         (flush.flushes() >= 1).then_some(())
     })
     .await;
-    let before = std::fs::read(&path).unwrap();
+    // The recorder may still be writing out what was queued before the flush (a loaded
+    // machine): the file is compared once it has stopped changing.
+    let mut before = std::fs::read(&path).unwrap();
+    loop {
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let now = std::fs::read(&path).unwrap();
+        if now == before {
+            break;
+        }
+        before = now;
+    }
     let inode = std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(&path).unwrap());
     assert!(!info(&path).unwrap().complete);
 
@@ -233,19 +243,15 @@ async fn recovery_at_start_leaves_a_recording_its_writer_holds() {
     .await
     .unwrap();
     // Untouched by the recovery: the same file (a recovery writes a copy and renames it
-    // over), holding what it held, and at most what its writer appended since (the
-    // recorder may still be writing out the messages queued before the flush).
-    let after = std::fs::read(&path).unwrap();
+    // over), byte for byte.
     assert_eq!(
         std::os::unix::fs::MetadataExt::ino(&std::fs::metadata(&path).unwrap()),
         inode,
         "recovery replaced a live file"
     );
     assert!(
-        after.starts_with(&before),
-        "recovery touched a live file ({} bytes before, {} after)",
-        before.len(),
-        after.len()
+        std::fs::read(&path).unwrap() == before,
+        "recovery touched a live file"
     );
     assert!(server.app.store.get_run("live.mcap").unwrap().is_none());
     assert!(leftovers(&d.recordings, "recovering").is_empty());

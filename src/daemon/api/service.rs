@@ -28,7 +28,7 @@ pub(super) async fn healthz(State(app): State<Arc<App>>) -> Response {
         None => {
             let unreachable = central
                 .as_ref()
-                .is_some_and(|c| c.status.last_error.is_some() || c.backlog.is_none());
+                .is_some_and(|c| c.status.problem().is_some() || c.backlog.is_none());
             let mut body = json!({
                 "status": if unreachable { "degraded" } else { "ok" },
                 "version": env!("CARGO_PKG_VERSION"),
@@ -63,7 +63,7 @@ fn central_health(c: &crate::daemon::app::CentralFigures) -> serde_json::Value {
     json!({
         "target": c.status.target,
         "connected": c.status.connected,
-        "error": c.status.last_error,
+        "error": c.status.problem(),
         "outbox_depth": c.backlog.map(|b| b.depth),
         "outbox_oldest_age_s": c.oldest_age_s,
         "forwarded": c.status.forwarded,
