@@ -84,9 +84,20 @@ CREATE UNIQUE INDEX stagecal_runs_by_version ON stagecal_runs (station, recordin
     WHERE analysis_version IS NOT NULL;
 ";
 
+/// Migration 3: which data directory forwards under each station id. Two daemons given
+/// one id (a copied configuration, two cloned machines with one host name) would
+/// overwrite each other's rows of a colliding session id; the second to claim the id is
+/// refused instead, its rows kept in its outbox.
+const V3: &str = "
+CREATE TABLE stagecal_stations (
+    station    TEXT NOT NULL PRIMARY KEY,
+    instance   TEXT NOT NULL
+);
+";
+
 /// The central migrations in order; the central schema version of this code is their
 /// number. A released entry is never changed: a change is a new entry at the end.
-pub const MIGRATIONS: &[&str] = &[V1, V2];
+pub const MIGRATIONS: &[&str] = &[V1, V2, V3];
 
 /// The central schema version this code reads and writes.
 pub const SUPPORTED_VERSION: i32 = MIGRATIONS.len() as i32;
@@ -129,6 +140,16 @@ pub enum CentralError {
         found: i32,
         /// The newest version this code knows.
         supported: i32,
+    },
+    /// Another data directory forwards under this station id.
+    #[error("station id {station:?} is claimed in the central store by another data directory (instance {holder}); this one ({mine}) forwards nothing until it has an id of its own ([station] id), or, if the other is retired for good, its claim is removed: DELETE FROM stagecal_stations WHERE station = '{station}'")]
+    StationTaken {
+        /// The station id.
+        station: String,
+        /// The instance that holds it.
+        holder: String,
+        /// This data directory's instance.
+        mine: String,
     },
     /// The server accepted the connection and did not answer within the limit.
     #[error("cannot connect to the central store {url}: no answer within {secs:.0} s")]
@@ -414,6 +435,34 @@ impl Central {
                 )
             })
             .collect())
+    }
+
+    /// Claims `station` for the data directory `instance` (first come), or says which
+    /// other data directory holds it.
+    pub fn claim(&mut self, station: &str, instance: &str) -> Result<(), CentralError> {
+        self.client
+            .execute(
+                "INSERT INTO stagecal_stations (station, instance) VALUES ($1, $2) ON CONFLICT (station) DO NOTHING",
+                &[&station, &instance],
+            )
+            .map_err(query("claim the station id"))?;
+        let holder: String = self
+            .client
+            .query_one(
+                "SELECT instance FROM stagecal_stations WHERE station = $1",
+                &[&station],
+            )
+            .map_err(query("claim the station id"))?
+            .get(0);
+        if holder == instance {
+            Ok(())
+        } else {
+            Err(CentralError::StationTaken {
+                station: station.to_string(),
+                holder,
+                mine: instance.to_string(),
+            })
+        }
     }
 
     /// Whether `station`'s `recording` has a run of analysis `version` already.

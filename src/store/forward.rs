@@ -135,7 +135,7 @@ struct Attempt {
 }
 
 impl Attempt {
-    fn start(url: &str) -> Attempt {
+    fn start(url: &str, claim: Option<(String, String)>) -> Attempt {
         let (tx, answer) = flume::bounded(1);
         let url = url.to_string();
         // A thread that cannot be spawned is an attempt that never answers: it fails
@@ -143,7 +143,11 @@ impl Attempt {
         let _ = std::thread::Builder::new()
             .name("stagecal-connect".into())
             .spawn(move || {
-                let _ = tx.send(Central::connect(&url));
+                let connected = Central::connect(&url).and_then(|mut c| match &claim {
+                    Some((station, instance)) => c.claim(station, instance).map(|()| c),
+                    None => Ok(c),
+                });
+                let _ = tx.send(connected);
             });
         Attempt {
             answer,
@@ -180,6 +184,8 @@ struct Link<'a> {
     central: Option<Central>,
     attempt: Option<Attempt>,
     checked: Instant,
+    /// This data directory's mark, claimed with the station id at each connection.
+    instance: Option<String>,
 }
 
 fn run(
@@ -197,6 +203,7 @@ fn run(
         central: None,
         attempt: None,
         checked: Instant::now(),
+        instance: store.instance().ok().flatten(),
     };
     let mut backoff = BACKOFF_FIRST;
     loop {
@@ -251,7 +258,13 @@ impl Link<'_> {
     /// when none is). `Err(None)`: not answered yet.
     fn connected(&mut self) -> Result<&mut Central, Option<String>> {
         if self.central.is_none() {
-            let attempt = self.attempt.get_or_insert_with(|| Attempt::start(self.url));
+            let claim = self
+                .instance
+                .as_ref()
+                .map(|i| (self.station.to_string(), i.clone()));
+            let attempt = self
+                .attempt
+                .get_or_insert_with(|| Attempt::start(self.url, claim));
             match attempt.answer.try_recv() {
                 Ok(Ok(c)) => {
                     self.attempt = None;

@@ -81,6 +81,29 @@ pub(super) fn settings(
     Ok((station, get("forward")?.as_deref() == Some("1")))
 }
 
+/// 128 random bits in hex: the process's randomly keyed hasher (std seeds it from the
+/// operating system), twice.
+fn new_instance() -> String {
+    use std::hash::{BuildHasher, Hasher};
+    let word = |salt: u64| {
+        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+        h.write_u64(salt);
+        h.finish()
+    };
+    format!("{:016x}{:016x}", word(1), word(2))
+}
+
+/// This data directory's instance mark (`None` before a daemon opened it for a station).
+pub(super) fn instance(conn: &rusqlite::Connection) -> Result<Option<String>, StoreError> {
+    conn.query_row(
+        "SELECT value FROM settings WHERE key = 'instance'",
+        [],
+        |r| r.get(0),
+    )
+    .optional()
+    .map_err(sql("read the settings"))
+}
+
 /// Keeps `station` and `forward`; the first time the store forwards, queues every
 /// session and run it holds, oldest first, in the same transaction.
 pub(super) fn set_settings(
@@ -106,6 +129,13 @@ pub(super) fn set_settings(
         )
         .map_err(sql("queue the history for the central store"))?;
     }
+    // This data directory's own mark, made once: the central store lets one data
+    // directory forward under a station id (`Central::claim`).
+    tx.execute(
+        "INSERT INTO settings (key, value) VALUES ('instance', ?1) ON CONFLICT (key) DO NOTHING",
+        [new_instance()],
+    )
+    .map_err(sql("write the settings"))?;
     for (k, v) in [
         ("station", station.as_str()),
         ("forward", if forward { "1" } else { "0" }),
@@ -124,6 +154,12 @@ impl Store {
     /// The station column's value for this store's writes.
     pub(super) fn station_name(&self) -> Option<&str> {
         self.station.as_ref().map(|s| s.as_str())
+    }
+
+    /// This data directory's instance mark, made the first time a daemon opened it for
+    /// a station: the central store lets one data directory forward under a station id.
+    pub fn instance(&self) -> Result<Option<String>, StoreError> {
+        instance(&self.conn())
     }
 
     /// The station the store was opened for.

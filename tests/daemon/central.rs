@@ -642,3 +642,67 @@ async fn a_store_that_never_answers_is_reported_not_waited_for() {
     assert!(!f.exists(), "nothing written");
     server.shutdown().await.unwrap();
 }
+
+/// Two data directories under one station id: the first to reach the central store
+/// forwards; the second is refused, says why, and keeps its rows in its outbox, so
+/// neither overwrites the other's rows of a colliding session id. A restart of the
+/// first (its own data directory again) forwards as before.
+#[test]
+fn a_station_id_forwards_from_one_data_directory_only() {
+    let Some(pg) =
+        Postgres::start("daemon::central::a_station_id_forwards_from_one_data_directory_only")
+    else {
+        return;
+    };
+    let url = pg.database("one_id");
+    let dir = tempfile::tempdir().unwrap();
+    let st = StationId::new("st-3").unwrap();
+    let open =
+        |sub: &str| Arc::new(Store::open_for(&dir.path().join(sub), st.clone(), true).unwrap());
+    let (first, second) = (open("a"), open("b"));
+    assert_ne!(first.instance().unwrap(), second.instance().unwrap());
+    first
+        .insert_session(&session_row("2026-12-24T120000Z-paper-x", "running", 5))
+        .unwrap();
+    let f = Forwarder::start(first.clone(), url.clone(), st.clone()).unwrap();
+    let deadline = std::time::Instant::now() + LONG;
+    while first.backlog().unwrap().depth > 0 {
+        assert!(std::time::Instant::now() < deadline, "{:?}", f.status());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    second
+        .insert_session(&session_row("2026-12-24T120000Z-paper-x", "finished", 9))
+        .unwrap();
+    let g = Forwarder::start(second.clone(), url.clone(), st.clone()).unwrap();
+    let refused = loop {
+        if let Some(e) = g.status().problem() {
+            break e;
+        }
+        assert!(std::time::Instant::now() < deadline, "{:?}", g.status());
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(
+        refused.contains("claimed in the central store by another data directory"),
+        "{refused}"
+    );
+    assert_eq!(
+        second.backlog().unwrap().depth,
+        1,
+        "its row waits, not lost"
+    );
+    let mut c = Central::connect(&url).unwrap();
+    let rows = c.sessions().unwrap();
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0].state, "running", "the first's row, not overwritten");
+    drop(f);
+    // The first again, after a restart: the same data directory, the same claim.
+    first
+        .insert_session(&session_row("2026-12-24T130000Z-paper-x", "running", 6))
+        .unwrap();
+    let f = Forwarder::start(first.clone(), url.clone(), st).unwrap();
+    while first.backlog().unwrap().depth > 0 {
+        assert!(std::time::Instant::now() < deadline, "{:?}", f.status());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(c.sessions().unwrap().len(), 2);
+}
