@@ -53,7 +53,8 @@ pub struct ForwardStatus {
 }
 
 /// The running forwarder. Dropping it (or [`Forwarder::stop`]) ends the thread at
-/// its next wait; what is still queued stays in the outbox for the next start.
+/// its next wait, without waiting for it; what is still queued stays in the outbox for
+/// the next start.
 pub struct Forwarder {
     status: Arc<Mutex<ForwardStatus>>,
     /// Never sent on: dropping it is the stop (the thread's wait ends at once).
@@ -86,16 +87,17 @@ impl Forwarder {
         crate::sync::lock(&self.status, "forward status").clone()
     }
 
-    /// Ends the thread and waits for it (at most one central transaction's time).
+    /// Ends the thread at its next wait, without waiting for it: a central transaction
+    /// under way on a server that stopped answering could hold a join, and so the
+    /// daemon's exit, for ever. What the thread had not sent stays in the outbox (an
+    /// unfinished transaction is rolled back by the server), for the next start.
     pub fn stop(mut self) {
         self.end();
     }
 
     fn end(&mut self) {
         self.stop.take();
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+        self.thread.take();
     }
 }
 
