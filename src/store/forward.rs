@@ -57,9 +57,12 @@ pub struct ForwardStatus {
 /// the next start.
 pub struct Forwarder {
     status: Arc<Mutex<ForwardStatus>>,
-    /// Never sent on: dropping it is the stop (the thread's wait ends at once).
-    stop: Option<flume::Sender<()>>,
-    thread: Option<std::thread::JoinHandle<()>>,
+    /// Never sent on: dropping it (with the Forwarder) is the stop, and the thread's
+    /// wait ends at once. The thread is not joined: a central transaction under way on
+    /// a server that stopped answering could hold a join, and so the daemon's exit,
+    /// for ever; what it had not sent stays in the outbox (an unfinished transaction is
+    /// rolled back by the server), for the next start.
+    _stop: flume::Sender<()>,
 }
 
 impl Forwarder {
@@ -72,13 +75,12 @@ impl Forwarder {
         }));
         let (stop, stopped) = flume::bounded(1);
         let shared = status.clone();
-        let thread = std::thread::Builder::new()
+        std::thread::Builder::new()
             .name("stagecal-forward".into())
             .spawn(move || run(&store, &url, &station, &shared, &stopped))?;
         Ok(Forwarder {
             status,
-            stop: Some(stop),
-            thread: Some(thread),
+            _stop: stop,
         })
     }
 
@@ -87,24 +89,8 @@ impl Forwarder {
         crate::sync::lock(&self.status, "forward status").clone()
     }
 
-    /// Ends the thread at its next wait, without waiting for it: a central transaction
-    /// under way on a server that stopped answering could hold a join, and so the
-    /// daemon's exit, for ever. What the thread had not sent stays in the outbox (an
-    /// unfinished transaction is rolled back by the server), for the next start.
-    pub fn stop(mut self) {
-        self.end();
-    }
-
-    fn end(&mut self) {
-        self.stop.take();
-        self.thread.take();
-    }
-}
-
-impl Drop for Forwarder {
-    fn drop(&mut self) {
-        self.end();
-    }
+    /// Ends the thread at its next wait, without waiting for it (as dropping does).
+    pub fn stop(self) {}
 }
 
 /// Why one round did not forward.
