@@ -29,6 +29,9 @@ pub struct Config {
     pub station: crate::store::StationConfig,
     /// Where the station's results go besides its own database (`url`).
     pub store: crate::store::StoreConfig,
+    /// Where finished recordings are kept besides the recordings directory (`url`,
+    /// `keep_local_days`).
+    pub archive: crate::archive::ArchiveConfig,
 }
 
 /// `[foxglove]`: the daemon's live view for the Foxglove app (its WebSocket protocol).
@@ -195,6 +198,15 @@ pub enum ConfigFileError {
         #[source]
         source: crate::store::StationError,
     },
+    /// `[archive]` cannot be used.
+    #[error("{path}: {source}")]
+    Archive {
+        /// The file.
+        path: String,
+        /// The cause.
+        #[source]
+        source: crate::archive::ArchiveError,
+    },
     /// A value is out of range.
     #[error("{path}: {source}")]
     Invalid {
@@ -251,6 +263,12 @@ impl Config {
         };
         c.station.validate().map_err(station)?;
         c.store.target().map_err(station)?;
+        c.archive
+            .target()
+            .map_err(|source| ConfigFileError::Archive {
+                path: path.to_string(),
+                source,
+            })?;
         Ok(c)
     }
 

@@ -24,6 +24,8 @@
 //!   PostgreSQL store and the forwarder).
 //! - [`run`]: one core for every shell: a run's frames become its report, and a report
 //!   of runs is finished, the same way whichever shell asks.
+//! - [`archive`]: recordings in object storage (S3-compatible or a directory): the
+//!   station's verified uploads and the commands' `s3://` and `file://` inputs.
 //! - [`pipeline`]: the shell: replay of recordings, live sessions, simulation to a file.
 //! - [`nightly`]: the nightly report and its schedule.
 //! - [`fleet`]: the fleet view of a central store (every station on one page).
@@ -42,6 +44,7 @@
 
 pub mod align;
 pub mod analysis;
+pub mod archive;
 pub mod cli;
 pub mod clock;
 pub mod config;

@@ -109,3 +109,32 @@ tests:
             exp_annotations:
               summary: "bench-2:8750 has sent nothing to the central store in a day"
               description: "No row went from this station to the central store in 24 hours: check that it is in use and that its sessions finish."
+
+  - interval: 1m
+    input_series:
+      - series: 'stagecal_archive_up{job="stagecal", instance="bench-1:8750"}'
+        values: '1 0x20 1 1'
+      - series: 'stagecal_archive_pending{job="stagecal", instance="bench-1:8750"}'
+        values: '0 2x20 0 0'
+      # Down with nothing to send (no upload failed for want of one): quiet.
+      - series: 'stagecal_archive_up{job="stagecal", instance="bench-2:8750"}'
+        values: '0x22'
+      - series: 'stagecal_archive_pending{job="stagecal", instance="bench-2:8750"}'
+        values: '0x22'
+    alert_rule_test:
+      - eval_time: 15m
+        alertname: StagecalArchiveUploadFailing
+        exp_alerts: []
+      - eval_time: 17m
+        alertname: StagecalArchiveUploadFailing
+        exp_alerts:
+          - exp_labels:
+              severity: warning
+              job: stagecal
+              instance: bench-1:8750
+            exp_annotations:
+              summary: "bench-1:8750 cannot upload its recordings to the archive"
+              description: "2 finished recording(s) wait for the archive; /healthz on the station says why (the archive's error)."
+      - eval_time: 22m
+        alertname: StagecalArchiveUploadFailing
+        exp_alerts: []

@@ -54,3 +54,14 @@ groups:
         annotations:
           summary: "{{ $labels.instance }} has sent nothing to the central store in a day"
           description: "No row went from this station to the central store in 24 hours: check that it is in use and that its sessions finish."
+
+      - alert: StagecalArchiveUploadFailing
+        # Recordings wait in the station's upload queue (on disk; none is removed
+        # locally before its upload verified), but the archive does not hold them yet.
+        expr: stagecal_archive_pending{job="stagecal"} > 0 and stagecal_archive_up{job="stagecal"} == 0
+        for: 15m
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $labels.instance }} cannot upload its recordings to the archive"
+          description: "{{ $value }} finished recording(s) wait for the archive; /healthz on the station says why (the archive's error)."

@@ -201,7 +201,10 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     )?
     .allow_partial(args.finishing.allow_partial)
     .nominal_iso_reference(args.iso_reference == crate::cli::IsoReference::Nominal);
-    let (files, twice) = distinct(&args.files);
+    // `s3://` objects copied to a temporary directory that lives until the report is
+    // written; `file://` URLs as their paths.
+    let fetched = fetch_inputs(&args.files)?;
+    let (files, twice) = distinct(&fetched.paths);
     let total: u64 = files
         .iter()
         .filter_map(|f| std::fs::metadata(f).ok())
@@ -229,8 +232,11 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     let mut bad = Vec::new();
     for r in results {
         match r {
-            Ok(run) => runs.push(run),
-            Err(e) => bad.push(e.to_string()),
+            Ok(mut run) => {
+                run.recording = fetched.shown(&run.recording);
+                runs.push(run)
+            }
+            Err(e) => bad.push(fetched.relabel(&e.to_string())),
         }
     }
     if runs.is_empty() {
@@ -400,7 +406,8 @@ pub(super) fn simulate(args: &SimulateArgs) -> anyhow::Result<Outcome> {
 }
 
 pub(super) fn info_cmd(files: &[PathBuf], format: Format) -> anyhow::Result<Outcome> {
-    let (files, twice) = distinct(files);
+    let fetched = fetch_inputs(files)?;
+    let (files, twice) = distinct(&fetched.paths);
     let mut outcome = Outcome::Ok;
     let mut all = Vec::new();
     let mut bad = Vec::new();
@@ -410,13 +417,15 @@ pub(super) fn info_cmd(files: &[PathBuf], format: Format) -> anyhow::Result<Outc
     }
     for f in &files {
         // Every file is read: one that cannot be is named, and the others go on.
-        let i = match info::info(f) {
+        let mut i = match info::info(f) {
             Ok(i) => i,
             Err(e) => {
-                bad.push(e);
+                bad.push(fetched.relabel(&e.to_string()));
                 continue;
             }
         };
+        i.path = fetched.shown(&i.path);
+        let f = &PathBuf::from(&i.path);
         if !i.complete {
             outcome = Outcome::Warnings;
             // Said where every exit 3 says why, as well as in the description.
@@ -451,6 +460,13 @@ pub(super) fn info_cmd(files: &[PathBuf], format: Format) -> anyhow::Result<Outc
         outcome = Outcome::Warnings;
     }
     Ok(outcome)
+}
+
+/// The recordings named by paths and URLs, as local files; an object that cannot be
+/// read is an unusable input (exit 2), before any work.
+fn fetch_inputs(files: &[PathBuf]) -> anyhow::Result<crate::archive::fetch::Fetched> {
+    crate::archive::fetch::inputs(files)
+        .map_err(|e| Unusable::new("cannot read a recording from the archive", e).into())
 }
 
 /// `files` without repeats (one file by its device and inode: a symbolic or hard link,

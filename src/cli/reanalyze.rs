@@ -12,7 +12,8 @@ use std::path::PathBuf;
 /// `stagecal reanalyze` arguments.
 #[derive(Debug, Args)]
 pub struct ReanalyzeArgs {
-    /// The archive: a directory (or file:///path) holding <station>/<name>.mcap.
+    /// The archive holding <station>/<name>.mcap: a directory (or file:///PATH), or
+    /// s3://BUCKET/PREFIX (endpoint and credentials from the AWS_* variables).
     #[arg(long)]
     pub archive: String,
     /// The central store: postgres://USER@HOST[:PORT]/DB (password from the URL or
@@ -42,9 +43,31 @@ pub fn run(a: &ReanalyzeArgs) -> anyhow::Result<Outcome> {
         Some(p) => crate::config::Config::load(p)?.capture,
         None => Default::default(),
     };
-    let root = PathBuf::from(a.archive.strip_prefix("file://").unwrap_or(&a.archive));
-    let (recordings, problems) =
-        list(&root).map_err(|e| Unusable::new(format!("--archive {}", root.display()), e))?;
+    // An object store's archive: its recordings are copied here one at a time.
+    let copies = tempfile::Builder::new()
+        .prefix("stagecal-reanalyze-")
+        .tempdir()
+        .map_err(|e| Unusable::new("a temporary directory", e))?;
+    let objects = a
+        .archive
+        .get(..5)
+        .is_some_and(|s| s.eq_ignore_ascii_case("s3://"));
+    let (recordings, problems, archive) = if objects {
+        let at = |e| Unusable::new(format!("--archive {}", a.archive), e);
+        let url = crate::archive::ArchiveUrl::parse(&a.archive).map_err(at)?;
+        let archive = crate::archive::Archive::open(&url).map_err(at)?;
+        let (r, p) =
+            crate::pipeline::reanalyze::list_objects(&archive, copies.path()).map_err(at)?;
+        (r, p, Some(archive))
+    } else {
+        let root = match crate::archive::ArchiveUrl::parse(&a.archive) {
+            Ok(crate::archive::ArchiveUrl::File { root }) => root,
+            _ => PathBuf::from(&a.archive),
+        };
+        let (r, p) =
+            list(&root).map_err(|e| Unusable::new(format!("--archive {}", root.display()), e))?;
+        (r, p, None)
+    };
     let StoreTarget::Postgres(url) = (StoreConfig {
         url: Some(a.store.clone()),
     })
@@ -75,6 +98,7 @@ pub fn run(a: &ReanalyzeArgs) -> anyhow::Result<Outcome> {
         &capture,
         &version,
         &mut central,
+        archive.as_ref(),
         &crate::clock::now_ns,
         &|_| bar.inc(1),
     )

@@ -85,7 +85,22 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<NightlySummary> {
         )
         .into());
     }
-    let opts = options(args, &now);
+    let mut opts = options(args, &now);
+    // `--recordings s3://BUCKET/PREFIX`: the period's objects copied to a temporary
+    // directory (kept until the report is written); `file://` as its path.
+    let period = opts.period.clone();
+    let fetched =
+        crate::archive::fetch::directory(&opts.recordings_dir, &|ns| period.contains_ns(ns))
+            .map_err(|e| {
+                crate::outcome::Unusable::new(
+                    format!("--recordings {}", args.recordings.display()),
+                    e,
+                )
+            })?;
+    if crate::archive::fetch::is_url(&args.recordings) {
+        opts.recordings_shown = Some(args.recordings.display().to_string());
+    }
+    opts.recordings_dir = fetched.path.clone();
     // A recordings directory that cannot be read is an unusable input (exit 2), not an
     // empty period: nothing is written. (The daemon's scheduled report, which has no
     // one to tell, writes a page naming the problem instead.)

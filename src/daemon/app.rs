@@ -38,6 +38,20 @@ pub struct App {
     /// The forwarder to the central store, when `[store] url` names one (set once at
     /// start).
     pub forward: OnceLock<crate::store::forward::Forwarder>,
+    /// The uploader to the archive, when `[archive] url` names one (set once at start).
+    pub archive: OnceLock<crate::archive::upload::Uploader>,
+}
+
+/// Where the station's recordings stand with the archive, as `/healthz` and `/metrics`
+/// show it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArchiveFigures {
+    /// The uploader's own account (target, last error, counts).
+    pub status: crate::archive::upload::UploadStatus,
+    /// The uploads pending (`None`: the queue could not be read).
+    pub backlog: Option<crate::store::Backlog>,
+    /// The oldest pending upload's age, s (0 when none is pending).
+    pub oldest_age_s: f64,
 }
 
 /// Where the station's results stand with the central store, as `/healthz` and
@@ -71,6 +85,7 @@ impl App {
             store_fault_logged: Default::default(),
             headers: Default::default(),
             forward: OnceLock::new(),
+            archive: OnceLock::new(),
         }
     }
 
@@ -85,6 +100,22 @@ impl App {
             .map_or(0.0, |o| now.saturating_sub(o) as f64 / 1e9);
         Some(CentralFigures {
             status: f.status(),
+            backlog,
+            oldest_age_s,
+        })
+    }
+
+    /// The archive's figures, when the station uploads to one. Reads the upload queue
+    /// (call it from the blocking pool).
+    pub fn archive_figures(&self) -> Option<ArchiveFigures> {
+        let u = self.archive.get()?;
+        let backlog = self.store.upload_backlog().ok();
+        let now = crate::clock::now_ns();
+        let oldest_age_s = backlog
+            .and_then(|b| b.oldest_ns)
+            .map_or(0.0, |o| now.saturating_sub(o) as f64 / 1e9);
+        Some(ArchiveFigures {
+            status: u.status(),
             backlog,
             oldest_age_s,
         })

@@ -47,6 +47,9 @@ pub enum DaemonError {
     /// The forwarder's thread could not be started.
     #[error("cannot start forwarding to the central store: {0}")]
     Forward(#[source] std::io::Error),
+    /// `[archive]` cannot be used (its URL, its directory, the object store's client).
+    #[error("{0}")]
+    Archive(#[from] crate::archive::ArchiveError),
     /// A recording that replay cannot analyse (its reason is in the log).
     #[error("{0}: the recording cannot be analyzed")]
     NotAnalyzable(String),
@@ -60,6 +63,7 @@ impl DaemonError {
     /// wrapped inputs (`Unusable`, `LockError`, `FormatError`) are found on the chain.
     pub fn is_input(&self) -> bool {
         matches!(self, DaemonError::Address { .. } | DaemonError::Station(_))
+            || matches!(self, DaemonError::Archive(e) if !matches!(e, crate::archive::ArchiveError::Runtime(_)))
     }
 }
 

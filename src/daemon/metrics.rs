@@ -49,6 +49,7 @@ impl Metrics {
         live: &LiveFigures,
         foxglove: Option<&super::foxglove::Figures>,
         central: Option<&super::app::CentralFigures>,
+        archive: Option<&super::app::ArchiveFigures>,
     ) -> String {
         let mut s = String::new();
         let c = |a: &AtomicU64| a.load(Ordering::Relaxed);
@@ -108,6 +109,9 @@ impl Metrics {
         if let Some(c) = central {
             render_central(&mut s, c);
         }
+        if let Some(a) = archive {
+            render_archive(&mut s, a);
+        }
         let _ = writeln!(
             s,
             "# HELP stagecal_http_requests_total HTTP requests by route and status."
@@ -166,6 +170,53 @@ fn render_central(s: &mut String, c: &super::app::CentralFigures) {
         "counter",
         "Attempts to reach or write the central store that failed since the start.",
         c.status.failures.to_string(),
+    );
+}
+
+/// The archive's lines (only when the station uploads to one).
+fn render_archive(s: &mut String, a: &super::app::ArchiveFigures) {
+    let mut one = |name: &str, kind: &str, help: &str, value: String| {
+        let _ = writeln!(s, "# HELP {name} {help}");
+        let _ = writeln!(s, "# TYPE {name} {kind}");
+        let _ = writeln!(s, "{name} {value}");
+    };
+    one(
+        "stagecal_archive_up",
+        "gauge",
+        "1 when the last upload to the archive succeeded (or none was needed), else 0.",
+        u8::from(a.status.last_error.is_none() && a.backlog.is_some()).to_string(),
+    );
+    if let Some(b) = a.backlog {
+        one(
+            "stagecal_archive_pending",
+            "gauge",
+            "Finished recordings waiting for their verified upload to the archive.",
+            b.depth.to_string(),
+        );
+    }
+    one(
+        "stagecal_archive_oldest_pending_age_seconds",
+        "gauge",
+        "Age of the oldest recording waiting for the archive (0 when none waits), s.",
+        format!("{:.3}", a.oldest_age_s),
+    );
+    one(
+        "stagecal_archive_uploaded_total",
+        "counter",
+        "Recordings uploaded to the archive and verified since the start.",
+        a.status.uploaded.to_string(),
+    );
+    one(
+        "stagecal_archive_failures_total",
+        "counter",
+        "Upload attempts to the archive that failed since the start.",
+        a.status.failures.to_string(),
+    );
+    one(
+        "stagecal_archive_local_removed_total",
+        "counter",
+        "Local copies removed since the start once their upload verified (keep_local_days).",
+        a.status.removed.to_string(),
     );
 }
 

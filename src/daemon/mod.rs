@@ -144,6 +144,23 @@ impl Server {
                 let _ = app.forward.set(f);
             }
         }
+        if let Some(url) = app.config.archive.target()? {
+            if let Some(station) = app.store.station().cloned() {
+                let plan = crate::archive::upload::Plan {
+                    url,
+                    station,
+                    recordings_dir: app.config.daemon.recordings_dir.clone(),
+                    keep_local: app.config.archive.keep_local(),
+                };
+                let store = app.store.clone();
+                let u = tokio::task::spawn_blocking(move || {
+                    crate::archive::upload::Uploader::start(store, plan)
+                })
+                .await??;
+                tracing::info!(archive = %u.status().target, "uploading finished recordings to the archive");
+                let _ = app.archive.set(u);
+            }
+        }
         // Nightly reports: the schedule and `POST /api/v1/reports` share one lock, so two
         // never run at once.
         let maker = app.clone();

@@ -49,7 +49,28 @@ pub fn at_start(config: &Config, store: &Store) -> Result<Vec<String>, DaemonErr
         };
         let now = crate::clock::now_ns();
         let (report, error) = match recover_in_place(&path) {
-            Ok(InPlace::Complete) => continue,
+            Ok(InPlace::Complete) => {
+                // A complete recording whose session is still `running`: the daemon
+                // stopped (or its last write failed) after the recording's end and
+                // before the session's result was stored. The recording is whole, so
+                // the session gets its run, not only the word `interrupted`.
+                let orphaned = store
+                    .sessions_in_state(SessionState::Running.as_str())?
+                    .iter()
+                    .any(|s| s.recording.as_deref() == Some(name.as_str()));
+                if !orphaned {
+                    continue;
+                }
+                let run = match store.get_run(&name)? {
+                    Some(r) => Some(r),
+                    None => analyze_into_store(store, &config.capture, &path, &name, now, false)?,
+                };
+                (
+                    run.map(|r| r.report_json),
+                    "the daemon stopped before the session's result was stored; its recording is complete and was analyzed"
+                        .to_string(),
+                )
+            }
             Ok(InPlace::Held) => {
                 tracing::warn!(recording = %name, "a live writer holds the recording; recovery leaves it alone");
                 continue;

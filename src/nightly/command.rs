@@ -166,6 +166,9 @@ pub struct NightlyOptions {
     pub capture: CaptureConfig,
     /// Partial runs feed the workspace, Table 3 and the trends (`--allow-partial`).
     pub allow_partial: bool,
+    /// How the report names the recordings directory (`None`: its path), for one read
+    /// from a copy (`--recordings s3://…`).
+    pub recordings_shown: Option<String>,
 }
 
 impl NightlyOptions {
@@ -188,6 +191,7 @@ impl NightlyOptions {
             instruments: None,
             capture: CaptureConfig::default(),
             allow_partial: false,
+            recordings_shown: None,
         }
     }
 }
@@ -409,7 +413,10 @@ pub fn build(
             selected_by: SELECTED_BY,
         },
         generated_at: fmt(now),
-        recordings_dir: opts.recordings_dir.display().to_string(),
+        recordings_dir: opts
+            .recordings_shown
+            .clone()
+            .unwrap_or_else(|| opts.recordings_dir.display().to_string()),
         data_dir: opts.data_dir.display().to_string(),
         from_store: count(RunSource::Store),
         analyzed: count(RunSource::Analyzed),

@@ -2,8 +2,9 @@
 //! shared among N shards by a stable assignment, each analysed as replay does and
 //! written to the central store as a run of this analysis version.
 //!
-//! The archive is a directory laid out as the daemons upload to it,
-//! `ROOT/<station>/<name>.mcap`. A recording goes to shard `hash(station/name) mod N`
+//! The archive is laid out as the daemons upload to it, `ROOT/<station>/<name>.mcap`:
+//! a directory, or an object store's prefix ([`list_objects`]; each recording copied
+//! to a temporary file while it is analysed). A recording goes to shard `hash(station/name) mod N`
 //! (the first 8 bytes of its SHA-256: the same on every machine and every run), so a
 //! Kubernetes Indexed Job's pods share the archive without talking to each other. The
 //! analysis version is this code's version and a digest of the capture settings: a
@@ -86,8 +87,10 @@ pub struct Archived {
     pub station: String,
     /// The file name.
     pub name: String,
-    /// The file.
+    /// The file (for a recording of an object store: where its copy goes).
     pub path: PathBuf,
+    /// The object of an object store's archive (`None`: a local file).
+    pub object: Option<String>,
 }
 
 impl Archived {
@@ -139,9 +142,36 @@ pub fn list(root: &Path) -> std::io::Result<(Vec<Archived>, Vec<String>)> {
                     station: name.clone(),
                     name: file,
                     path: f.path(),
+                    object: None,
                 });
             }
         }
+    }
+    Ok((found, problems))
+}
+
+/// The recordings of an object store's archive (`PREFIX/<station>/<name>.mcap`), and
+/// the folders whose name is not a station id, one sentence each. Each is copied to
+/// `copies` when its turn comes ([`run`]).
+pub fn list_objects(
+    archive: &crate::archive::Archive,
+    copies: &Path,
+) -> Result<(Vec<Archived>, Vec<String>), crate::archive::ArchiveError> {
+    let rt = crate::archive::runtime()?;
+    let mut found = Vec::new();
+    let mut problems = Vec::new();
+    for (station, name) in rt.block_on(archive.recordings())? {
+        let key = archive.key(&station, &name);
+        if crate::store::StationId::new(&station).is_err() {
+            problems.push(format!("{}: not a station id", archive.shown(&key)));
+            continue;
+        }
+        found.push(Archived {
+            path: copies.join(format!("{station}--{name}")),
+            object: Some(key.to_string()),
+            station,
+            name,
+        });
     }
     Ok((found, problems))
 }
@@ -164,17 +194,24 @@ pub struct Summary {
 }
 
 /// Analyses `shard`'s share of `recordings` into `central` at `version`; `done` is
-/// told after each recording (for a progress bar), `now_ns` gives each run's time.
+/// told after each recording (for a progress bar), `now_ns` gives each run's time. A
+/// recording of an object store (`archive`) is copied, read and removed, one at a time.
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     recordings: &[Archived],
     shard: Shard,
     capture: &CaptureConfig,
     version: &str,
     central: &mut Central,
+    archive: Option<&crate::archive::Archive>,
     now_ns: &dyn Fn() -> u64,
     done: &dyn Fn(&Archived),
 ) -> Result<Summary, CentralError> {
     let mut s = Summary::default();
+    let rt = match archive {
+        Some(_) => crate::archive::runtime().ok(),
+        None => None,
+    };
     for rec in recordings.iter().filter(|r| shard.holds(&r.key())) {
         s.assigned += 1;
         if central.has_analysis(&rec.station, &rec.name, version)? {
@@ -182,6 +219,31 @@ pub fn run(
             done(rec);
             continue;
         }
+        // The object's copy, removed when this recording is done.
+        let _copy = match (&rec.object, archive, &rt) {
+            (Some(key), Some(a), Some(rt)) => {
+                let key = object_store::path::Path::from(key.as_str());
+                match rt.block_on(a.download(&key, &rec.path)) {
+                    Ok(_) => Some(Removed(&rec.path)),
+                    Err(e) => {
+                        let _ = std::fs::remove_file(&rec.path);
+                        s.failures
+                            .push(format!("{}: {}", rec.key(), crate::outcome::sentence(&e)));
+                        done(rec);
+                        continue;
+                    }
+                }
+            }
+            (Some(_), _, _) => {
+                s.failures.push(format!(
+                    "{}: the object store's client could not start",
+                    rec.key()
+                ));
+                done(rec);
+                continue;
+            }
+            _ => None,
+        };
         let stamp = match crate::run::stored::FileStamp::read(&rec.path) {
             Ok(st) => st,
             Err(e) => {
@@ -215,6 +277,15 @@ pub fn run(
         done(rec);
     }
     Ok(s)
+}
+
+/// A copy removed on drop.
+struct Removed<'a>(&'a Path);
+
+impl Drop for Removed<'_> {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(self.0);
+    }
 }
 
 #[cfg(test)]

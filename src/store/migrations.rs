@@ -97,8 +97,33 @@ CREATE TABLE settings (
 );
 ";
 
+/// Migration 4: the recordings' uploads to the archive (`[archive] url`).
+///
+/// One row per recording of the recordings directory, queued when the recording is
+/// final: pending while `verified_ns` and `gone_ns` are NULL; `size`, `sha256`,
+/// `mtime_ns` and `object` are what was verified in the archive (the local file may be
+/// removed only while it still has that size and time); `removed_ns` when the local
+/// copy was removed (`keep_local_days`); `gone_ns` when the local file disappeared
+/// before its upload (nothing left to send).
+const V4: &str = "
+CREATE TABLE uploads (
+    recording   TEXT    NOT NULL PRIMARY KEY,
+    queued_ns   INTEGER NOT NULL,
+    attempts    INTEGER NOT NULL DEFAULT 0,
+    last_error  TEXT,
+    size        INTEGER,
+    sha256      TEXT,
+    mtime_ns    INTEGER,
+    object      TEXT,
+    verified_ns INTEGER,
+    removed_ns  INTEGER,
+    gone_ns     INTEGER
+);
+CREATE INDEX uploads_by_queued ON uploads (queued_ns);
+";
+
 /// The migrations in order; the schema version of this code is their number.
-pub const MIGRATIONS: &[&str] = &[V1, V2, V3];
+pub const MIGRATIONS: &[&str] = &[V1, V2, V3, V4];
 
 /// The schema version this code reads and writes (`MIGRATIONS.len()`).
 pub const SUPPORTED_VERSION: i64 = MIGRATIONS.len() as i64;
@@ -190,7 +215,14 @@ mod tests {
         assert_eq!(user_version(&conn).unwrap(), SUPPORTED_VERSION);
         assert_eq!(
             tables(&conn),
-            ["outbox", "runs", "sessions", "settings", "sqlite_sequence"]
+            [
+                "outbox",
+                "runs",
+                "sessions",
+                "settings",
+                "sqlite_sequence",
+                "uploads"
+            ]
         );
         // A second run finds nothing to do and does not fail on existing tables.
         assert_eq!(migrate(&mut conn).unwrap(), SUPPORTED_VERSION);

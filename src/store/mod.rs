@@ -27,10 +27,12 @@ pub mod migrations;
 mod outbox;
 mod rows;
 pub mod station;
+mod uploads;
 
 pub use outbox::{Backlog, ForwardedSession, OutboxEntry, OutboxKind};
 pub use rows::{RunList, RunRow, SessionRow, SessionUpdate, SESSION_KINDS, SESSION_STATES};
 pub use station::{StationConfig, StationError, StationId, StoreConfig, StoreTarget};
+pub use uploads::{Upload, Verified};
 
 use rows::{decode_run, decode_session, int, real, DamagedRow, RUN_COLUMNS, SESSION_COLUMNS};
 use rusqlite::{params, Connection, OptionalExtension};

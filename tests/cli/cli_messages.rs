@@ -134,7 +134,8 @@ fn a_bad_stage_file_is_named_and_exits_2() {
         config.display()
     );
     assert!(err.starts_with(&want), "{err}");
-    assert!(err.contains("unknown field `capture`"), "{err}");
+    // A daemon config's sections are no stage's keys: one of them is named.
+    assert!(err.contains("unknown field `"), "{err}");
     let (_, err) = expect(&["model", "--stage", "/nonexistent/stage.toml"], 2);
     assert_eq!(
         err,

@@ -7,6 +7,7 @@
 
 pub mod postgres;
 pub mod process;
+pub mod s3;
 
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};

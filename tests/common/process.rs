@@ -168,8 +168,14 @@ pub fn spawn(d: &Dirs, run: &str) -> Daemon {
 /// `stderr`; waits until it says where it listens or exits (a start refused: `addr` is
 /// then port 0, and the test reads the exit).
 pub fn spawn_with(config: &Path, stderr: PathBuf) -> Daemon {
+    spawn_env(config, stderr, &[])
+}
+
+/// [`spawn_with`], with `env` set in the daemon's environment.
+pub fn spawn_env(config: &Path, stderr: PathBuf, env: &[(String, String)]) -> Daemon {
     let stdout = stderr.with_extension("stdout");
     let mut child = Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .envs(env.iter().map(|(k, v)| (k, v)))
         .arg("serve")
         .arg("--config")
         .arg(config)

@@ -629,17 +629,27 @@ fn every_markdown_file_the_texts_name_is_in_the_repository() {
 
 /// `deploy/prometheus/alerts.yml` alerts on metrics the daemon exports: each
 /// `stagecal_*` name in its expressions is a metric `/metrics` declares (`# TYPE`), with
-/// every optional block on (the central store's figures; the Foxglove view's).
+/// every optional block on (the central store's and the archive's figures).
 #[test]
 fn every_metric_the_alert_rules_use_is_one_the_daemon_exports() {
-    use stagecal::daemon::app::CentralFigures;
+    use stagecal::daemon::app::{ArchiveFigures, CentralFigures};
     use stagecal::daemon::metrics::{LiveFigures, Metrics};
     let central = CentralFigures {
         status: Default::default(),
         backlog: Some(Default::default()),
         oldest_age_s: 0.0,
     };
-    let text = Metrics::default().render(&LiveFigures::default(), None, Some(&central));
+    let archive = ArchiveFigures {
+        status: Default::default(),
+        backlog: Some(Default::default()),
+        oldest_age_s: 0.0,
+    };
+    let text = Metrics::default().render(
+        &LiveFigures::default(),
+        None,
+        Some(&central),
+        Some(&archive),
+    );
     let declared: BTreeSet<&str> = text
         .lines()
         .filter_map(|l| l.strip_prefix("# TYPE "))

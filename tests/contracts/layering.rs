@@ -33,8 +33,8 @@ use std::path::{Path, PathBuf};
 /// The rooms, bottom first. A room may use only rooms earlier in this list.
 const ORDER: &[&str] = &[
     "proto", "model", "clock", "sync", "outcome", "render", "datadir", "format", "source",
-    "analysis", "stage", "align", "report", "store", "run", "pipeline", "nightly", "fleet",
-    "config", "daemon", "cli",
+    "analysis", "stage", "align", "report", "store", "run", "archive", "pipeline", "nightly",
+    "fleet", "config", "daemon", "cli",
 ];
 
 /// One reference from a file of one room to another room.

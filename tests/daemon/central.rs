@@ -511,6 +511,72 @@ fn reanalyze(
     )
 }
 
+/// The same re-analysis from an S3-compatible store (moto's server): each recording
+/// copied, analysed as replay does, named as the archive names it.
+#[test]
+fn reanalyze_reads_an_object_store_archive_as_it_reads_a_directory() {
+    let test = "daemon::central::reanalyze_reads_an_object_store_archive_as_it_reads_a_directory";
+    let Some(pg) = Postgres::start(test) else {
+        return;
+    };
+    let Some(s3) = super::common::s3::S3::start(test) else {
+        return;
+    };
+    s3.bucket("lab-archive");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings");
+    let layout = [
+        ("bench-a", "paper-x.mcap"),
+        ("bench-b", "paper-resolution-x.mcap"),
+    ];
+    for (st, name) in layout {
+        s3.put(
+            &format!("/lab-archive/site/{st}/{name}"),
+            &std::fs::read(root.join(name)).unwrap(),
+        );
+    }
+    // Not a station's recording: a loose file and a folder that is not a station id.
+    s3.put("/lab-archive/site/loose.mcap", b"x");
+    s3.put("/lab-archive/site/bad%20id/a.mcap", b"x");
+    let url = pg.database("objects");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .args([
+            "reanalyze",
+            "--store",
+            &url,
+            "--archive",
+            "s3://lab-archive/site",
+        ])
+        .envs(s3.env())
+        .output()
+        .unwrap();
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert_eq!(o.status.code(), Some(3), "{out}{err}");
+    assert!(
+        out.contains("2 recording(s) of 2 in the archive, 2 analysed"),
+        "{out}"
+    );
+    assert!(
+        err.contains("bad id") && err.contains("not a station id"),
+        "{err}"
+    );
+    let runs = Central::connect(&url).unwrap().runs().unwrap();
+    let keys: Vec<_> = runs
+        .iter()
+        .map(|r| (r.station.as_str(), r.recording.as_str()))
+        .collect();
+    assert_eq!(keys, layout);
+    let replayed = stagecal::pipeline::replay::replay_file(
+        &root.join("paper-x.mcap"),
+        &stagecal::align::CaptureConfig::default(),
+        &|_| {},
+    )
+    .unwrap();
+    assert_eq!(runs[0].ratio, replayed.stats.ratio.slope);
+}
+
 #[test]
 fn two_shards_reanalyse_an_archive_once_and_a_rerun_finishes_the_rest() {
     let Some(pg) = Postgres::start(

@@ -301,6 +301,57 @@ async fn recovery_at_start_rewrites_a_dead_writers_file_in_place_keeping_its_mod
     server.shutdown().await.unwrap();
 }
 
+/// A complete recording whose session is still `running` (the session's last write
+/// failed, on a full disk, or the daemon stopped between the recording's end and the
+/// result's write): the next start gives the session its run, not only `interrupted`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_complete_recording_of_a_session_left_running_gets_its_run_at_start() {
+    let d = dirs();
+    std::fs::create_dir_all(&d.recordings).unwrap();
+    let path = d.recordings.join("whole.mcap");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/paper-resolution-x.mcap");
+    std::fs::copy(&shipped, &path).unwrap();
+    let before = std::fs::read(&path).unwrap();
+    Store::open(&d.data)
+        .unwrap()
+        .insert_session(&running_session("last-write-lost", "whole.mcap"))
+        .unwrap();
+    let server = Server::start(
+        Config::load(&d.config).unwrap(),
+        "127.0.0.1:0".parse().unwrap(),
+    )
+    .await
+    .unwrap();
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        before,
+        "a whole file is not rewritten"
+    );
+    let s = server
+        .app
+        .store
+        .get_session("last-write-lost")
+        .unwrap()
+        .unwrap();
+    assert_eq!(s.state, "interrupted");
+    assert!(s.error.unwrap().contains("recording is complete"));
+    let report: serde_json::Value =
+        serde_json::from_str(&s.report_json.expect("a report")).unwrap();
+    let run = server
+        .app
+        .store
+        .get_run("whole.mcap")
+        .unwrap()
+        .expect("its run");
+    let stored: serde_json::Value = serde_json::from_str(&run.report_json).unwrap();
+    assert_eq!(report["runs"][0], stored, "the session's report is its run");
+    assert!(
+        stored["points"].as_array().is_some_and(|p| !p.is_empty()),
+        "{stored}"
+    );
+    server.shutdown().await.unwrap();
+}
+
 /// A second recorder on a file being written (two sessions given one name) is refused,
 /// and does not empty the file first.
 #[test]

@@ -128,6 +128,7 @@ fn assert_same_run(live: &RunReport, replayed: &RunReport, what: &str) {
 // The daemon's other subjects, each a module of this one test binary (each binary
 // links the whole crate, so fewer binaries build and link faster).
 mod adversarial_stream;
+mod archive;
 mod central;
 mod cross_site;
 mod daemon_faults;

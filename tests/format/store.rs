@@ -72,7 +72,7 @@ fn empty_directory_migrates_to_the_current_schema() {
     assert_eq!(store.path(), Some(dir.join(DB_FILE).as_path()));
     assert!(dir.join(DB_FILE).is_file());
     assert_eq!(store.schema_version().unwrap(), SUPPORTED_VERSION);
-    assert_eq!(SUPPORTED_VERSION, 3);
+    assert_eq!(SUPPORTED_VERSION, 4);
 
     let conn = raw(&dir);
     let version: i64 = conn
@@ -101,6 +101,22 @@ fn empty_directory_migrates_to_the_current_schema() {
     assert_eq!(
         columns(&conn, "outbox"),
         ["seq", "kind", "key", "enqueued_ns"]
+    );
+    assert_eq!(
+        columns(&conn, "uploads"),
+        [
+            "recording",
+            "queued_ns",
+            "attempts",
+            "last_error",
+            "size",
+            "sha256",
+            "mtime_ns",
+            "object",
+            "verified_ns",
+            "removed_ns",
+            "gone_ns"
+        ]
     );
     assert_eq!(
         columns(&conn, "runs"),

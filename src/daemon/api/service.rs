@@ -16,25 +16,33 @@ use std::sync::Arc;
 /// unreachable (the station works on, its rows wait in the outbox); 503 `degraded`
 /// naming what is wrong with the station's own results store (sessions and recordings
 /// go on either way, but a result could be lost). With a central store, `central` says
-/// where it stands.
+/// where it stands; with an archive, `archive` (200 `degraded` while an upload fails).
 pub(super) async fn healthz(State(app): State<Arc<App>>) -> Response {
     let a = app.clone();
-    let (problem, central) =
-        tokio::task::spawn_blocking(move || (a.store_problem(), a.central_figures()))
-            .await
-            .unwrap_or_else(|e| (Some(e.to_string()), None));
+    let (problem, central, archive) = tokio::task::spawn_blocking(move || {
+        (a.store_problem(), a.central_figures(), a.archive_figures())
+    })
+    .await
+    .unwrap_or_else(|e| (Some(e.to_string()), None, None));
     let central_json = central.as_ref().map(central_health);
+    let archive_json = archive.as_ref().map(archive_health);
     match problem {
         None => {
             let unreachable = central
                 .as_ref()
-                .is_some_and(|c| c.status.problem().is_some() || c.backlog.is_none());
+                .is_some_and(|c| c.status.problem().is_some() || c.backlog.is_none())
+                || archive
+                    .as_ref()
+                    .is_some_and(|a| a.status.last_error.is_some() || a.backlog.is_none());
             let mut body = json!({
                 "status": if unreachable { "degraded" } else { "ok" },
                 "version": env!("CARGO_PKG_VERSION"),
             });
             if let Some(c) = central_json {
                 body["central"] = c;
+            }
+            if let Some(a) = archive_json {
+                body["archive"] = a;
             }
             Json(body).into_response()
         }
@@ -53,6 +61,9 @@ pub(super) async fn healthz(State(app): State<Arc<App>>) -> Response {
             if let Some(c) = central_json {
                 body["central"] = c;
             }
+            if let Some(a) = archive_json {
+                body["archive"] = a;
+            }
             (StatusCode::SERVICE_UNAVAILABLE, Json(body)).into_response()
         }
     }
@@ -70,17 +81,30 @@ fn central_health(c: &crate::daemon::app::CentralFigures) -> serde_json::Value {
     })
 }
 
+/// `/healthz`'s `archive` object.
+fn archive_health(a: &crate::daemon::app::ArchiveFigures) -> serde_json::Value {
+    json!({
+        "target": a.status.target,
+        "connected": a.status.connected,
+        "error": a.status.last_error,
+        "pending": a.backlog.map(|b| b.depth),
+        "oldest_pending_age_s": a.oldest_age_s,
+        "uploaded": a.status.uploaded,
+        "removed_local": a.status.removed,
+    })
+}
+
 pub(super) async fn metrics(State(app): State<Arc<App>>) -> Response {
     let live = app.live_figures();
     let foxglove = app.foxglove.get().map(|f| f.figures());
     let a = app.clone();
-    let central = tokio::task::spawn_blocking(move || a.central_figures())
-        .await
-        .ok()
-        .flatten();
+    let (central, archive) =
+        tokio::task::spawn_blocking(move || (a.central_figures(), a.archive_figures()))
+            .await
+            .unwrap_or((None, None));
     let text = app
         .metrics
-        .render(&live, foxglove.as_ref(), central.as_ref());
+        .render(&live, foxglove.as_ref(), central.as_ref(), archive.as_ref());
     (
         [(
             header::CONTENT_TYPE,

@@ -47,6 +47,13 @@ impl App {
             ) {
                 tracing::error!(session = %e.id, error = %err, "cannot analyze the session's recording");
             }
+            // Analysed or not, the recording is final: the archive gets it (the
+            // uploader's sweep at the next start queues it if this write fails).
+            if self.archive.get().is_some() {
+                if let Err(err) = self.store.queue_upload(name, now) {
+                    tracing::error!(session = %e.id, error = %err, "cannot queue the recording for the archive; it is queued at the next start");
+                }
+            }
         }
     }
 

@@ -1,0 +1,282 @@
+//! Recordings in object storage, against a real S3-compatible server (moto's,
+//! `tests/common/s3.rs`; skipped with one line when it is not installed, a failure
+//! under `STAGECAL_REQUIRE_FLEET=1`) and a `file://` archive:
+//!
+//! - the object store down when a session ends: `/healthz` and `/metrics` say the
+//!   upload waits, the local copy stays (even with `keep_local_days = 0`), the queue
+//!   survives `kill -9`, and once the store is up the recording and its report arrive,
+//!   verified; only then is the local copy removed;
+//! - `stagecal replay`, `info` and `report` read `s3://` URLs: the archived copy
+//!   replays to the same report as the local file did;
+//! - a `file://` archive holds byte-identical copies, and the station's record of the
+//!   upload is the archive's size and SHA-256.
+
+use super::common::process::{dirs, spawn_env, Daemon};
+use super::common::s3::S3;
+use super::common::{config, get, metric, start, wait_for};
+use super::{create, id_of, program, wait_analyzed, wait_ended, QUICK};
+use serde_json::Value;
+use sha2::{Digest, Sha256};
+use std::net::SocketAddr;
+use std::path::Path;
+use std::process::Output;
+use std::time::Duration;
+
+const LONG: Duration = Duration::from_secs(60);
+
+async fn health(addr: SocketAddr) -> Value {
+    let r = get(addr, "/healthz").await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    r.json()
+}
+
+fn stagecal(args: &[&str], env: &[(String, String)]) -> Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+        .args(args)
+        .envs(env.iter().map(|(k, v)| (k, v)))
+        .output()
+        .unwrap()
+}
+
+fn hex_sha256(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// Starts the daemon of `d` with `env` and waits for its `/healthz` to answer.
+async fn serve_env(
+    d: &super::common::process::Dirs,
+    run: &str,
+    env: &[(String, String)],
+) -> Daemon {
+    let mut daemon = spawn_env(&d.config, d.root.join(format!("stderr-{run}.txt")), env);
+    let deadline = std::time::Instant::now() + LONG;
+    while tokio::net::TcpStream::connect(daemon.addr).await.is_err() {
+        if let Some(st) = daemon.child.as_mut().unwrap().try_wait().unwrap() {
+            panic!("the daemon exited ({st}):\n{}", daemon.log());
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no answer:\n{}",
+            daemon.log()
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    daemon
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_upload_waits_out_a_store_outage_and_a_kill_and_only_then_frees_the_local_copy() {
+    let test = "daemon::archive::an_upload_waits_out_a_store_outage_and_a_kill_and_only_then_frees_the_local_copy";
+    let Some(mut s3) = S3::stopped(test) else {
+        return;
+    };
+    let env = s3.env();
+    let d = dirs();
+    let mut text = std::fs::read_to_string(&d.config).unwrap();
+    text.push_str("[station]\nid = \"bench-s3\"\n[archive]\nurl = \"s3://stagecal-archive/lab\"\nkeep_local_days = 0\n");
+    std::fs::write(&d.config, text).unwrap();
+
+    // The object store is down from the start.
+    let mut daemon = serve_env(&d, "a", &env).await;
+    let v = create(daemon.addr, &program(QUICK, 7)).await;
+    let ended = wait_ended(daemon.addr, &id_of(&v)).await;
+    assert_eq!(ended["state"], "finished", "{ended}");
+    let rec = ended["recording"].as_str().unwrap().to_string();
+    let local = d.recordings.join(&rec);
+    let h = wait_for("the upload to fail", LONG, || async {
+        let h = health(daemon.addr).await;
+        (h["archive"]["pending"] == 1 && !h["archive"]["error"].is_null()).then_some(h)
+    })
+    .await;
+    assert_eq!(h["status"], "degraded", "{h}");
+    assert_eq!(h["archive"]["target"], "s3://stagecal-archive/lab", "{h}");
+    let m = get(daemon.addr, "/metrics").await.text();
+    assert_eq!(metric(&m, "stagecal_archive_pending"), Some(1.0), "{m}");
+    assert_eq!(metric(&m, "stagecal_archive_up"), Some(0.0), "{m}");
+    assert!(
+        metric(&m, "stagecal_archive_failures_total").unwrap() >= 1.0,
+        "{m}"
+    );
+    // The local replay, to compare with the archive's copy once the local one is gone.
+    let local_json = stagecal(
+        &["replay", "--format", "json", local.to_str().unwrap()],
+        &[],
+    );
+    assert!(
+        local_json.status.success(),
+        "{}",
+        String::from_utf8_lossy(&local_json.stderr)
+    );
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    assert!(local.exists(), "removed before its upload verified");
+
+    // Killed with the upload queued; the store comes back; the next start sends it.
+    daemon.signal("KILL");
+    daemon.wait(Duration::from_secs(10)).await;
+    s3.resume();
+    s3.bucket("stagecal-archive");
+    let daemon = serve_env(&d, "b", &env).await;
+    let h = wait_for(
+        "the upload to verify and the local copy to go",
+        LONG,
+        || async {
+            let h = health(daemon.addr).await;
+            (h["archive"]["pending"] == 0 && h["archive"]["removed_local"] == 1).then_some(h)
+        },
+    )
+    .await;
+    assert_eq!(h["status"], "ok", "{h}");
+    assert_eq!(h["archive"]["uploaded"], 1, "{h}");
+    assert!(!local.exists(), "keep_local_days = 0: gone once verified");
+    let m = get(daemon.addr, "/metrics").await.text();
+    assert_eq!(metric(&m, "stagecal_archive_up"), Some(1.0), "{m}");
+    assert_eq!(
+        metric(&m, "stagecal_archive_uploaded_total"),
+        Some(1.0),
+        "{m}"
+    );
+    assert_eq!(
+        metric(&m, "stagecal_archive_local_removed_total"),
+        Some(1.0),
+        "{m}"
+    );
+
+    // The archive's copy replays to the same report, through `s3://`.
+    let url = format!("s3://stagecal-archive/lab/bench-s3/{rec}");
+    let remote = stagecal(&["replay", "--format", "json", &url], &env);
+    assert!(
+        remote.status.success(),
+        "{}",
+        String::from_utf8_lossy(&remote.stderr)
+    );
+    // Named by its URL instead of its local path, and otherwise the same.
+    assert_eq!(
+        String::from_utf8_lossy(&remote.stdout),
+        String::from_utf8_lossy(&local_json.stdout).replace(local.to_str().unwrap(), &url)
+    );
+    let info = stagecal(&["info", &url], &env);
+    assert!(
+        info.status.success(),
+        "{}",
+        String::from_utf8_lossy(&info.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&info.stdout).contains("complete"),
+        "{}",
+        String::from_utf8_lossy(&info.stdout)
+    );
+    // An object that is not there is an unusable input, named.
+    let missing = stagecal(
+        &["info", "s3://stagecal-archive/lab/bench-s3/none.mcap"],
+        &env,
+    );
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&missing.stderr).contains("none.mcap"),
+        "{}",
+        String::from_utf8_lossy(&missing.stderr)
+    );
+    // The period's recordings of a station's folder, for the report.
+    let out = tempfile::tempdir().unwrap();
+    let data = tempfile::tempdir().unwrap();
+    let report = stagecal(
+        &[
+            "report",
+            "--since",
+            "1d",
+            "--recordings",
+            "s3://stagecal-archive/lab/bench-s3",
+            "--data",
+            data.path().to_str().unwrap(),
+            "--out",
+            out.path().to_str().unwrap(),
+            "--format",
+            "json",
+        ],
+        &env,
+    );
+    assert!(
+        matches!(report.status.code(), Some(0) | Some(3)),
+        "{}",
+        String::from_utf8_lossy(&report.stderr)
+    );
+    let written = walk_json(out.path());
+    let page: Value = serde_json::from_str(&std::fs::read_to_string(&written).unwrap()).unwrap();
+    assert_eq!(
+        page["nightly"]["recordings_dir"], "s3://stagecal-archive/lab/bench-s3",
+        "{page}"
+    );
+    assert_eq!(page["nightly"]["analyzed"], 1, "{page}");
+    drop(daemon);
+}
+
+/// The one JSON file under `dir`.
+fn walk_json(dir: &Path) -> std::path::PathBuf {
+    let mut found = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                todo.push(p);
+            } else if p.extension().is_some_and(|x| x == "json") {
+                found.push(p);
+            }
+        }
+    }
+    assert_eq!(found.len(), 1, "{found:?}");
+    found.pop().unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_file_archive_holds_identical_copies_and_the_station_keeps_their_digest() {
+    let dir = tempfile::tempdir().unwrap();
+    let archive = dir.path().join("archive");
+    let mut c = config(dir.path());
+    c.station.id = Some("bench-f".into());
+    c.archive.url = Some(format!("file://{}", archive.display()));
+    let server = start(&c).await;
+    let v = create(server.addr, &program(QUICK, 3)).await;
+    let ended = wait_ended(server.addr, &id_of(&v)).await;
+    let rec = ended["recording"].as_str().unwrap().to_string();
+    wait_analyzed(&server, &rec).await;
+    let store = server.app.store.clone();
+    let name = rec.clone();
+    let up = wait_for("the upload to verify", LONG, || {
+        let (store, name) = (store.clone(), name.clone());
+        async move { store.upload(&name).unwrap().and_then(|u| u.verified) }
+    })
+    .await;
+    let local = std::fs::read(c.daemon.recordings_dir.join(&rec)).unwrap();
+    let copy = std::fs::read(archive.join("bench-f").join(&rec)).unwrap();
+    assert_eq!(copy, local, "byte for byte");
+    assert_eq!(up.size, local.len() as u64);
+    assert_eq!(up.sha256, hex_sha256(&copy));
+    assert!(
+        up.object.ends_with(&format!("/bench-f/{rec}")),
+        "{}",
+        up.object
+    );
+    let stem = rec.strip_suffix(".mcap").unwrap();
+    let report =
+        std::fs::read_to_string(archive.join("bench-f").join(format!("{stem}.report.json")))
+            .unwrap();
+    assert_eq!(report, store.get_run(&rec).unwrap().unwrap().report_json);
+    // No keep_local_days: the local copy stays.
+    assert!(c.daemon.recordings_dir.join(&rec).exists());
+    let h = health(server.addr).await;
+    assert_eq!(h["status"], "ok", "{h}");
+    assert_eq!(h["archive"]["uploaded"], 1, "{h}");
+    // `file://` inputs are the files themselves.
+    let url = format!("file://{}", archive.join("bench-f").join(&rec).display());
+    let out = stagecal(&["info", "--format", "json", &url], &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    server.shutdown().await.unwrap();
+}
