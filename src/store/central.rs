@@ -16,6 +16,7 @@
 
 use super::outbox::ForwardedSession;
 use super::station::redact;
+use super::station::TlsMode;
 use super::RunRow;
 use postgres::{Client, NoTls};
 use std::time::Duration;
@@ -114,8 +115,16 @@ pub enum CentralError {
         #[source]
         source: postgres::Error,
     },
+    /// TLS cannot be set up as asked (`sslmode`, `sslrootcert`).
+    #[error("central store {url}: TLS: {why}")]
+    Tls {
+        /// The URL, its password masked.
+        url: String,
+        /// What is wrong.
+        why: String,
+    },
     /// The server cannot be reached or refused the connection (down, network cut,
-    /// credentials rejected).
+    /// credentials rejected, its certificate not trusted).
     #[error("cannot connect to the central store {url}")]
     Connect {
         /// The URL, its password masked.
@@ -233,6 +242,56 @@ pub struct CentralRun {
     pub ratio: Option<f64>,
 }
 
+/// The TLS client of a connection: rustls (its ring provider), the server's chain
+/// checked against the certificates in `root` (PEM), or else the system's roots, and
+/// its name against the host.
+fn tls_connector(
+    root: Option<&std::path::Path>,
+    shown: &str,
+) -> Result<tokio_postgres_rustls::MakeRustlsConnect, CentralError> {
+    use rustls::pki_types::{pem::PemObject, CertificateDer};
+    let bad = |why: String| CentralError::Tls {
+        url: shown.to_string(),
+        why,
+    };
+    let mut roots = rustls::RootCertStore::empty();
+    match root {
+        Some(p) => {
+            let certs = CertificateDer::pem_file_iter(p)
+                .map_err(|e| bad(format!("sslrootcert {}: {e}", p.display())))?;
+            for c in certs {
+                let c = c.map_err(|e| bad(format!("sslrootcert {}: {e}", p.display())))?;
+                roots
+                    .add(c)
+                    .map_err(|e| bad(format!("sslrootcert {}: {e}", p.display())))?;
+            }
+            if roots.is_empty() {
+                return Err(bad(format!(
+                    "sslrootcert {}: no certificate in it",
+                    p.display()
+                )));
+            }
+        }
+        None => {
+            for c in rustls_native_certs::load_native_certs().certs {
+                // A system root rustls cannot parse is one fewer root, not a failure.
+                let _ = roots.add(c);
+            }
+        }
+    }
+    // ring: the provider object_store's client builds already. aws-lc-rs (the one
+    // rustls now prefers, for its post-quantum key exchange) is a C and cmake build of
+    // minutes on a lab PC, for a connection inside the lab's network.
+    #[allow(deprecated)]
+    let provider = rustls::crypto::ring::default_provider();
+    let config = rustls::ClientConfig::builder_with_provider(std::sync::Arc::new(provider))
+        .with_safe_default_protocol_versions()
+        .map_err(|e| bad(e.to_string()))?
+        .with_root_certificates(roots)
+        .with_no_client_auth();
+    Ok(tokio_postgres_rustls::MakeRustlsConnect::new(config))
+}
+
 /// A connection to the central store, its schema migrated.
 pub struct Central {
     client: Client,
@@ -298,13 +357,39 @@ impl Central {
         })
     }
 
-    /// A connection to `url`, its schema as it is.
+    /// A connection to `url`, its schema as it is: TLS as `sslmode` (or `PGSSLMODE`)
+    /// says, default `prefer`; the server's certificate checked against `sslrootcert`
+    /// (or `PGSSLROOTCERT`), else the system's roots.
     fn open(url: &str) -> Result<Central, CentralError> {
         let shown = redact(url);
-        let mut config: postgres::Config = url.parse().map_err(|source| CentralError::Url {
+        let pg = super::station::PgUrl::parse(url).map_err(|e| CentralError::Tls {
+            url: shown.clone(),
+            why: e.to_string(),
+        })?;
+        let env = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
+        let tls = match pg.tls {
+            Some(t) => t,
+            None => match env("PGSSLMODE") {
+                Some(v) => TlsMode::parse(&v).ok_or_else(|| CentralError::Tls {
+                    url: shown.clone(),
+                    why: format!("PGSSLMODE {v:?} is not one of disable, allow, prefer, require, verify-ca, verify-full"),
+                })?,
+                None => TlsMode::Prefer,
+            },
+        };
+        let root = pg
+            .root_cert
+            .clone()
+            .or_else(|| env("PGSSLROOTCERT").map(std::path::PathBuf::from));
+        let mut config: postgres::Config = pg.url.parse().map_err(|source| CentralError::Url {
             url: shown.clone(),
             source,
         })?;
+        config.ssl_mode(match tls {
+            TlsMode::Disable => postgres::config::SslMode::Disable,
+            TlsMode::Prefer => postgres::config::SslMode::Prefer,
+            TlsMode::Require => postgres::config::SslMode::Require,
+        });
         if config.get_password().is_none() {
             if let Some(pw) = std::env::var_os("PGPASSWORD") {
                 config.password(pw.as_encoded_bytes());
@@ -321,10 +406,26 @@ impl Central {
         if config.get_options().is_none() {
             config.options("-c statement_timeout=30000");
         }
-        let client = config
-            .connect(NoTls)
-            .map_err(|source| CentralError::Connect { url: shown, source })?;
+        let client = match tls {
+            TlsMode::Disable => config.connect(NoTls),
+            _ => config.connect(tls_connector(root.as_deref(), &shown)?),
+        }
+        .map_err(|source| CentralError::Connect { url: shown, source })?;
         Ok(Central { client })
+    }
+
+    /// Whether this connection is encrypted (the server's own account, `pg_stat_ssl`).
+    pub fn encrypted(&mut self) -> Result<bool, CentralError> {
+        self.client
+            .query_one(
+                "SELECT ssl FROM pg_stat_ssl WHERE pid = pg_backend_pid()",
+                &[],
+            )
+            .map(|r| r.get(0))
+            .map_err(|source| CentralError::Query {
+                op: "read the connection's TLS state",
+                source,
+            })
     }
 
     /// Applies the missing migrations in one transaction under the advisory lock (a

@@ -152,7 +152,9 @@ impl StoreConfig {
                     url: redact(u),
                     why,
                 };
-                let config = url
+                let pg = PgUrl::parse(&url).map_err(|e| bad(e.to_string()))?;
+                let config = pg
+                    .url
                     .parse::<postgres::Config>()
                     .map_err(|e| bad(e.to_string()))?;
                 if config.get_hosts().is_empty() {
@@ -161,6 +163,127 @@ impl StoreConfig {
                 Ok(StoreTarget::Postgres(url))
             }
         }
+    }
+}
+
+/// Whether and how a connection to PostgreSQL uses TLS (libpq's `sslmode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TlsMode {
+    /// `disable`: never.
+    Disable,
+    /// `allow`, `prefer` (the default): TLS when the server offers it, else plain.
+    Prefer,
+    /// `require`, `verify-ca`, `verify-full`: TLS or no connection.
+    Require,
+}
+
+/// What is wrong with a URL's TLS settings.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PgUrlError {
+    /// `sslmode` has another value.
+    #[error(
+        "sslmode {value:?} is not one of disable, allow, prefer, require, verify-ca, verify-full"
+    )]
+    SslMode {
+        /// The value.
+        value: String,
+    },
+    /// `sslrootcert=` with no file.
+    #[error("sslrootcert names no file")]
+    NoRootCert,
+}
+
+/// A `postgres://` URL as the client takes it, with what libpq reads that the client
+/// does not: `sslmode`'s `allow`, `verify-ca` and `verify-full`, and `sslrootcert`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PgUrl {
+    /// The URL without `sslrootcert`, its `sslmode` one the client knows.
+    pub url: String,
+    /// `sslmode` (`None`: not in the URL; `PGSSLMODE`, else `prefer`).
+    pub tls: Option<TlsMode>,
+    /// `sslrootcert`: the file of the certificates a server's is checked against
+    /// (`None`: not in the URL; `PGSSLROOTCERT`, else the system's roots).
+    pub root_cert: Option<std::path::PathBuf>,
+}
+
+fn percent_decoded(s: &str) -> String {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        let hex = |c: u8| (c as char).to_digit(16);
+        match (
+            b[i],
+            b.get(i + 1).copied().and_then(hex),
+            b.get(i + 2).copied().and_then(hex),
+        ) {
+            (b'%', Some(h), Some(l)) => {
+                out.push((h * 16 + l) as u8);
+                i += 3;
+            }
+            (c, _, _) => {
+                out.push(c);
+                i += 1;
+            }
+        }
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+impl TlsMode {
+    /// libpq's `sslmode` values; `None` for another.
+    pub fn parse(v: &str) -> Option<TlsMode> {
+        match v {
+            "disable" => Some(TlsMode::Disable),
+            "allow" | "prefer" => Some(TlsMode::Prefer),
+            "require" | "verify-ca" | "verify-full" => Some(TlsMode::Require),
+            _ => None,
+        }
+    }
+}
+
+impl PgUrl {
+    /// Splits `url`'s TLS settings off. A server's certificate is always checked (its
+    /// chain against the roots, its name against the host), as `verify-full` does.
+    pub fn parse(url: &str) -> Result<PgUrl, PgUrlError> {
+        let Some((head, query)) = url.split_once('?') else {
+            return Ok(PgUrl {
+                url: url.to_string(),
+                tls: None,
+                root_cert: None,
+            });
+        };
+        let mut kept = Vec::new();
+        let (mut tls, mut root_cert) = (None, None);
+        for kv in query.split('&').filter(|kv| !kv.is_empty()) {
+            let (k, v) = kv.split_once('=').unwrap_or((kv, ""));
+            match k {
+                "sslmode" => {
+                    let v = percent_decoded(v);
+                    let mode = TlsMode::parse(&v)
+                        .ok_or_else(|| PgUrlError::SslMode { value: v.clone() })?;
+                    tls = Some(mode);
+                }
+                "sslrootcert" => {
+                    let v = percent_decoded(v);
+                    if v.is_empty() {
+                        return Err(PgUrlError::NoRootCert);
+                    }
+                    root_cert = Some(std::path::PathBuf::from(v));
+                }
+                _ => kept.push(kv),
+            }
+        }
+        let url = if kept.is_empty() {
+            head.to_string()
+        } else {
+            format!("{head}?{}", kept.join("&"))
+        };
+        Ok(PgUrl {
+            url,
+            tls,
+            root_cert,
+        })
     }
 }
 
@@ -212,6 +335,43 @@ fn host_name() -> String {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn tls_settings_are_split_off_the_url_as_libpq_reads_them() {
+        let p = PgUrl::parse("postgres://u@db/x?sslmode=verify-full&sslrootcert=%2Fetc%2Fca%20lab.pem&connect_timeout=5").unwrap();
+        assert_eq!(p.url, "postgres://u@db/x?connect_timeout=5");
+        assert_eq!(p.tls, Some(TlsMode::Require));
+        assert_eq!(
+            p.root_cert,
+            Some(std::path::PathBuf::from("/etc/ca lab.pem"))
+        );
+        let p = PgUrl::parse("postgres://u@db/x").unwrap();
+        assert_eq!(
+            (p.url.as_str(), p.tls, p.root_cert),
+            ("postgres://u@db/x", None, None)
+        );
+        for (mode, want) in [
+            ("disable", TlsMode::Disable),
+            ("allow", TlsMode::Prefer),
+            ("prefer", TlsMode::Prefer),
+            ("require", TlsMode::Require),
+            ("verify-ca", TlsMode::Require),
+        ] {
+            let p = PgUrl::parse(&format!("postgres://db/x?sslmode={mode}")).unwrap();
+            assert_eq!(p.tls, Some(want), "{mode}");
+            assert_eq!(p.url, "postgres://db/x");
+        }
+        assert!(PgUrl::parse("postgres://db/x?sslmode=always").is_err());
+        assert!(PgUrl::parse("postgres://db/x?sslrootcert=").is_err());
+        let c = StoreConfig {
+            url: Some("postgres://u@db/x?sslmode=verify-full&sslrootcert=/ca.pem".into()),
+        };
+        assert!(matches!(c.target(), Ok(StoreTarget::Postgres(_))));
+        let c = StoreConfig {
+            url: Some("postgres://u@db/x?sslmode=sometimes".into()),
+        };
+        assert!(c.target().is_err());
+    }
+
     use super::*;
 
     #[test]

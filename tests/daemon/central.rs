@@ -577,6 +577,58 @@ fn reanalyze_reads_an_object_store_archive_as_it_reads_a_directory() {
     assert_eq!(runs[0].ratio, replayed.stats.ratio.slope);
 }
 
+/// TLS to the central store, as libpq users set it: `sslmode`, `sslrootcert`. The
+/// server's certificate is always checked; a connection the server sees as encrypted.
+#[test]
+fn tls_to_the_central_store_is_encrypted_and_its_certificate_checked() {
+    let Some(mut pg) = Postgres::start(
+        "daemon::central::tls_to_the_central_store_is_encrypted_and_its_certificate_checked",
+    ) else {
+        return;
+    };
+    let ca = pg.enable_tls();
+    let url = pg.url();
+    let with = |q: &str| format!("{url}?{q}");
+    for q in [
+        format!("sslmode=verify-full&sslrootcert={}", ca.display()),
+        format!("sslmode=require&sslrootcert={}", ca.display()),
+        // The default (prefer) takes TLS when the server offers it.
+        format!("sslrootcert={}", ca.display()),
+    ] {
+        let mut c = Central::connect(&with(&q)).unwrap_or_else(|e| panic!("{q}: {e:?}"));
+        assert!(c.encrypted().unwrap(), "{q}");
+    }
+    let mut plain = Central::connect(&with("sslmode=disable")).unwrap();
+    assert!(!plain.encrypted().unwrap());
+    // A certificate no root vouches for is no connection, whatever the mode.
+    for q in ["sslmode=require", "sslmode=verify-ca", ""] {
+        match Central::connect(&with(q)) {
+            Err(e @ CentralError::Connect { .. }) => {
+                let s = stagecal::outcome::sentence(&e);
+                assert!(s.to_lowercase().contains("certificate"), "{q}: {s}");
+            }
+            other => panic!("{q}: {:?}", other.map(|_| "connected")),
+        }
+    }
+    match Central::connect(&with("sslmode=require&sslrootcert=/nonexistent/ca.pem")) {
+        Err(e @ CentralError::Tls { .. }) => {
+            assert!(e.to_string().contains("/nonexistent/ca.pem"), "{e}")
+        }
+        other => panic!("{:?}", other.map(|_| "connected")),
+    }
+    // The same URL in a daemon's configuration is accepted at load.
+    let c = stagecal::store::StoreConfig {
+        url: Some(with(&format!(
+            "sslmode=verify-full&sslrootcert={}",
+            ca.display()
+        ))),
+    };
+    assert!(matches!(
+        c.target().unwrap(),
+        stagecal::store::StoreTarget::Postgres(_)
+    ));
+}
+
 #[test]
 fn two_shards_reanalyse_an_archive_once_and_a_rerun_finishes_the_rest() {
     let Some(pg) = Postgres::start(
