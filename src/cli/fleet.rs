@@ -1,8 +1,7 @@
 //! `stagecal fleet`: reads the central store and writes the fleet view (`fleet`).
 
-use crate::fleet::{build, page, FleetRun};
+use crate::fleet::page;
 use crate::outcome::{Outcome, Unusable};
-use crate::report::RunReport;
 use crate::store::central::Central;
 use crate::store::forward::CONNECT_LIMIT;
 use crate::store::StoreConfig;
@@ -77,17 +76,7 @@ pub fn run(a: &FleetArgs) -> anyhow::Result<Outcome> {
     let rows = central
         .latest_runs(None)
         .map_err(|e| Unusable::new("--store", e))?;
-    let mut runs = Vec::with_capacity(rows.len());
-    let mut problems = Vec::new();
-    for (station, recording, revision, started_ns, json) in rows {
-        match serde_json::from_str::<RunReport>(&json) {
-            Ok(r) => runs.push(FleetRun::of(&station, &recording, revision, started_ns, &r)),
-            Err(e) => problems.push(format!(
-                "station {station}, recording {recording} (revision {revision}): the stored run is not a report v1 run: {e}"
-            )),
-        }
-    }
-    let fleet = build(&runs, since_ns, now, a.overdue_days, problems);
+    let fleet = crate::fleet::of_rows(rows, since_ns, now, a.overdue_days);
     std::fs::create_dir_all(&a.out).map_err(|e| refused(e.to_string()))?;
     let texts = [page::json(&fleet), page::csv(&fleet), page::html(&fleet)];
     for (name, text) in names.iter().zip(texts) {

@@ -186,6 +186,29 @@ pub fn normalised_error(a: f64, ua: f64, b: f64, ub: f64) -> Option<(f64, f64, f
     Some((d, combined, d / combined))
 }
 
+/// The fleet view of the central store's latest revisions (`rows` as
+/// `store::central::Central::latest_runs` gives them: station, recording, revision,
+/// start, report JSON): [`build`] of those that are report v1 runs, the others named
+/// among the problems.
+pub fn of_rows(
+    rows: Vec<(String, String, i64, u64, String)>,
+    since_ns: Option<u64>,
+    now_ns: u64,
+    overdue_days: f64,
+) -> Fleet {
+    let mut runs = Vec::with_capacity(rows.len());
+    let mut problems = Vec::new();
+    for (station, recording, revision, started_ns, json) in rows {
+        match serde_json::from_str::<crate::report::RunReport>(&json) {
+            Ok(r) => runs.push(FleetRun::of(&station, &recording, revision, started_ns, &r)),
+            Err(e) => problems.push(format!(
+                "station {station}, recording {recording} (revision {revision}): the stored run is not a report v1 run: {e}"
+            )),
+        }
+    }
+    build(&runs, since_ns, now_ns, overdue_days, problems)
+}
+
 /// The fleet view of `all` (every station's runs) at `now_ns`: the latest runs, the
 /// charts and the comparisons of those that started at or after `since_ns`; the
 /// stations overdue of them all, so that a station whose latest complete run is older

@@ -470,6 +470,10 @@ def central_unreachable(browser, binary, work):
         line = page.locator("#store-health")
         expect(line).to_contain_text("Central store unreachable", timeout=TIMEOUT_MS)
         assert "console-pw" not in line.inner_text()
+        # A central store: the fleet view is linked (and says why it cannot be made).
+        expect(page.locator("#fleet-link")).to_be_visible()
+        status, v = d.call("GET", "/fleet")
+        assert status == 503, (status, v)
         status, v = d.call("POST", "/api/v1/sessions", {"kind": "program", "source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 100, "seed": 5, "sample_rate_hz": 2048}})
         assert status == 201, v
         d.wait_state(v["id"], ("finished",))

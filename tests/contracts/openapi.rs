@@ -42,6 +42,7 @@ macro_rules! api_files {
 api_files!(
     "mod.rs",
     "error.rs",
+    "fleet.rs",
     "middleware.rs",
     "recordings.rs",
     "reports.rs",

@@ -173,8 +173,40 @@ async fn two_stations_forward_to_one_store_and_stay_apart() {
         page.contains("<th>bench-a</th>") && page.contains("<svg"),
         "{page}"
     );
+    // The daemon serves the same view: GET /api/v1/fleet is fleet.json (but for when
+    // it was made), /fleet the page, under a policy that allows no script.
+    let r = get(a.addr, "/api/v1/fleet").await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    let mut served = r.json();
+    let mut written = fleet.clone();
+    served["generated_ns"] = Value::Null;
+    written["generated_ns"] = Value::Null;
+    assert_eq!(served, written);
+    let r = get(a.addr, "/api/v1/fleet?since_days=1&overdue_days=0.5").await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.json()["overdue_days"], 0.5);
+    let r = get(a.addr, "/api/v1/fleet?since_days=0").await;
+    assert_eq!(r.status, 400, "{}", r.text());
+    assert_eq!(r.json()["error"]["field"], "since_days");
+    let r = get(a.addr, "/fleet").await;
+    assert_eq!(r.status, 200);
+    assert!(r.header("content-type").unwrap().starts_with("text/html"));
+    assert!(r
+        .header("content-security-policy")
+        .unwrap()
+        .starts_with("default-src 'none'"));
+    assert!(r.text().contains("<th>bench-b</th>"), "{}", r.text());
     a.shutdown().await.unwrap();
     b.shutdown().await.unwrap();
+    // A station without a central store has no fleet to show.
+    let dir = tempfile::tempdir().unwrap();
+    let lone = start(&config(dir.path())).await;
+    for path in ["/api/v1/fleet", "/fleet"] {
+        let r = get(lone.addr, path).await;
+        assert_eq!(r.status, 404, "{path}: {}", r.text());
+        assert!(r.text().contains("not central"), "{}", r.text());
+    }
+    lone.shutdown().await.unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

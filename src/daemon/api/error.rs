@@ -15,7 +15,7 @@ use serde_json::json;
 pub struct ApiError {
     pub(super) status: StatusCode,
     pub(super) message: String,
-    field: Option<String>,
+    pub(super) field: Option<String>,
 }
 
 impl ApiError {

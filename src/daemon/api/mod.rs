@@ -10,11 +10,13 @@
 //!
 //! This file is the router, every route of the API in one place, with the layers
 //! around them. The handlers are in the room of their subject: `sessions`,
-//! `recordings`, `reports`, and `service` (health, metrics, the operator console); the
+//! `recordings`, `reports`, `fleet` (the central store's fleet view), and `service`
+//! (health, metrics, the operator console); the
 //! error object and the JSON body's parsing are `error`'s, the layers' own checks
 //! (counting, the guard, the token) `middleware`'s.
 
 mod error;
+mod fleet;
 mod middleware;
 mod recordings;
 mod reports;
@@ -28,6 +30,7 @@ use axum::middleware::from_fn_with_state;
 use axum::routing::{get, post};
 use axum::Router;
 pub use error::ApiError;
+use fleet::{fleet_json, fleet_page};
 use middleware::{auth, count, guarded};
 use recordings::{compare_runs, list_recordings, recording_file, recording_report};
 use reports::{list_reports, make_report, report_file, report_page, report_page_redirect};
@@ -68,6 +71,8 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
         .route("/api/v1/recordings/{name}", get(recording_file))
         .route("/api/v1/recordings/{name}/report", get(recording_report))
         .route("/api/v1/compare", get(compare_runs))
+        .route("/api/v1/fleet", get(fleet_json))
+        .route("/fleet", get(fleet_page))
         .route(
             "/api/v1/reports",
             get(list_reports).post(make_report).route_layer(auth),

@@ -242,8 +242,17 @@
     }
     const b = r.body || {};
     const c = b.central;
+    const a = b.archive;
+    // The fleet view is there when the store is central.
+    document.getElementById("fleet-link").hidden = !c;
     const said = [];
     if (b.store) said.push("Results store unusable: " + b.store);
+    if (a) {
+      if (a.error) said.push("Archive uploads failing: " + a.error);
+      if (a.pending) {
+        said.push(`${a.pending} recording(s) waiting for the archive, the oldest ${num(a.oldest_pending_age_s, 0)} s old`);
+      }
+    }
     if (c) {
       const waiting = typeof c.outbox_depth === "number" ? c.outbox_depth : null;
       if (c.error) said.push("Central store unreachable: " + c.error);
