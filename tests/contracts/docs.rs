@@ -627,8 +627,9 @@ fn every_markdown_file_the_texts_name_is_in_the_repository() {
     );
 }
 
-/// `deploy/prometheus/alerts.yml` alerts on metrics the daemon exports: each
-/// `stagecal_*` name in its expressions is a metric `/metrics` declares (`# TYPE`), with
+/// `deploy/prometheus/alerts.yml` alerts on metrics the daemon exports, and the Grafana
+/// dashboard (`deploy/grafana/stagecal-fleet.json`) charts them: each `stagecal_*`
+/// name in their expressions is a metric `/metrics` declares (`# TYPE`), with
 /// every optional block on (the central store's and the archive's figures).
 #[test]
 fn every_metric_the_alert_rules_use_is_one_the_daemon_exports() {
@@ -659,6 +660,32 @@ fn every_metric_the_alert_rules_use_is_one_the_daemon_exports() {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/prometheus/alerts.yml"),
     )
     .unwrap();
+    // And the Grafana dashboard's Prometheus queries.
+    let dashboard: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/grafana/stagecal-fleet.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    fn exprs(v: &serde_json::Value, out: &mut Vec<String>) {
+        match v {
+            serde_json::Value::Object(m) => {
+                for (k, x) in m {
+                    match (k.as_str(), x) {
+                        ("expr", serde_json::Value::String(e)) => out.push(format!("expr: {e}")),
+                        _ => exprs(x, out),
+                    }
+                }
+            }
+            serde_json::Value::Array(a) => a.iter().for_each(|x| exprs(x, out)),
+            _ => {}
+        }
+    }
+    let mut panel_exprs = Vec::new();
+    exprs(&dashboard, &mut panel_exprs);
+    assert!(panel_exprs.len() >= 5, "{panel_exprs:?}");
+    let rules = format!("{rules}\n{}", panel_exprs.join("\n"));
     let mut used = BTreeSet::new();
     for expr in rules.lines().filter_map(|l| l.trim().strip_prefix("expr:")) {
         let mut rest = expr;
@@ -678,7 +705,7 @@ fn every_metric_the_alert_rules_use_is_one_the_daemon_exports() {
         .collect();
     assert!(
         unknown.is_empty(),
-        "alert rules use metrics the daemon does not export: {unknown:?}\n{text}"
+        "alert rules or dashboard panels use metrics the daemon does not export: {unknown:?}\n{text}"
     );
 }
 

@@ -173,6 +173,67 @@ async fn two_stations_forward_to_one_store_and_stay_apart() {
         page.contains("<th>bench-a</th>") && page.contains("<svg"),
         "{page}"
     );
+    // The Grafana dashboard's queries of the central store run on it: runs per day,
+    // the latest ratio per station and axis (the stored runs'), the ratios over time.
+    let dashboard: Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("deploy/grafana/stagecal-fleet.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let sqls: Vec<(String, String)> = dashboard["panels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|p| {
+            let title = p["title"].as_str().unwrap().to_string();
+            p["targets"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter_map(|t| t["rawSql"].as_str().map(String::from))
+                .map(move |q| (title.clone(), q))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    assert_eq!(sqls.len(), 3, "{sqls:?}");
+    let dash_url = url.clone();
+    let answers = tokio::task::spawn_blocking(move || {
+        let mut c = postgres::Client::connect(&dash_url, postgres::NoTls).unwrap();
+        sqls.iter()
+            .map(|(title, q)| {
+                // Grafana's macros, as it expands them for a window around now.
+                let q = q
+                    .replace("$__unixEpochFrom()", "0")
+                    .replace("$__unixEpochTo()", "4102444800");
+                let rows = c
+                    .query(q.as_str(), &[])
+                    .unwrap_or_else(|e| panic!("{title}: {e}"));
+                (title.clone(), rows)
+            })
+            .collect::<Vec<_>>()
+    })
+    .await
+    .unwrap();
+    for (title, rows) in &answers {
+        assert_eq!(rows.len(), 2, "{title}: one row per station");
+        if title.starts_with("Latest ratio") {
+            let mut got: Vec<(String, f64)> = rows
+                .iter()
+                .map(|r| (r.get("station"), r.get("ratio")))
+                .collect();
+            got.sort_by(|a, b| a.0.cmp(&b.0));
+            assert_eq!(
+                got,
+                [
+                    ("bench-a".to_string(), ra.stats.ratio.slope.unwrap()),
+                    ("bench-b".to_string(), rb.stats.ratio.slope.unwrap())
+                ]
+            );
+        }
+    }
     // The daemon serves the same view: GET /api/v1/fleet is fleet.json (but for when
     // it was made), /fleet the page, under a policy that allows no script.
     let r = get(a.addr, "/api/v1/fleet").await;

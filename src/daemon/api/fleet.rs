@@ -21,17 +21,18 @@ fn query(q: Option<&str>) -> ApiResult<(Option<f64>, f64)> {
     let (mut since, mut overdue) = (None, None);
     for pair in q.unwrap_or("").split('&').filter(|p| !p.is_empty()) {
         let (k, v) = pair.split_once('=').unwrap_or((pair, ""));
-        let slot =
-            match k {
-                "since_days" => &mut since,
-                "overdue_days" => &mut overdue,
-                other => return Err(bad(
+        let slot = match k {
+            "since_days" => &mut since,
+            "overdue_days" => &mut overdue,
+            other => {
+                return Err(bad(
                     other,
                     format!(
                         "{other:?} is not a parameter of the fleet view (since_days, overdue_days)"
                     ),
-                )),
-            };
+                ))
+            }
+        };
         let days = v
             .parse::<f64>()
             .ok()
