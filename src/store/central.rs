@@ -482,6 +482,23 @@ impl Central {
             .collect())
     }
 
+    /// One recording's revisions, oldest first: (revision, its report JSON).
+    pub fn revisions(
+        &mut self,
+        station: &str,
+        recording: &str,
+    ) -> Result<Vec<(i64, String)>, CentralError> {
+        let rows = self
+            .client
+            .query(
+                "SELECT revision, report_json FROM stagecal_runs
+                 WHERE station = $1 AND recording = $2 ORDER BY revision",
+                &[&station, &recording],
+            )
+            .map_err(query("list a recording's revisions"))?;
+        Ok(rows.iter().map(|r| (r.get(0), r.get(1))).collect())
+    }
+
     /// Every run revision, by station, recording and revision.
     pub fn runs(&mut self) -> Result<Vec<CentralRun>, CentralError> {
         let rows = self

@@ -670,6 +670,93 @@ fn reanalyze_reads_an_object_store_archive_as_it_reads_a_directory() {
     assert_eq!(runs[0].ratio, replayed.stats.ratio.slope);
 }
 
+/// `GET /api/v1/recordings/{name}/report?revision=K`: the station's latest, and the
+/// older (or re-analysed) revisions the central store holds; one not held is a 404
+/// listing those that are.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_recordings_older_revisions_are_served_from_the_central_store() {
+    let Some(pg) = Postgres::start(
+        "daemon::central::a_recordings_older_revisions_are_served_from_the_central_store",
+    ) else {
+        return;
+    };
+    let url = pg.database("revisions");
+    let dir = tempfile::tempdir().unwrap();
+    let server = start(&station_config(dir.path(), "bench-r", &url)).await;
+    let v = create(server.addr, &program(QUICK, 4)).await;
+    let ended = wait_ended(server.addr, &id_of(&v)).await;
+    let rec = ended["recording"].as_str().unwrap().to_string();
+    let latest = wait_analyzed(&server, &rec).await;
+    drained(server.addr).await;
+    // A re-analysis at another version: an older revision than the station's.
+    let mut row = server.app.store.get_run(&rec).unwrap().unwrap();
+    let mut report: Value = serde_json::from_str(&row.report_json).unwrap();
+    report["ratio"]["slope"] = serde_json::json!(0.25);
+    row.report_json = report.to_string();
+    row.analyzed_ns = latest - 1_000;
+    let u = url.clone();
+    let r2 = row.clone();
+    tokio::task::spawn_blocking(move || {
+        assert!(Central::connect(&u)
+            .unwrap()
+            .put_analysis("bench-r", &r2, "0.0.0+test")
+            .unwrap())
+    })
+    .await
+    .unwrap();
+    let at = |k: String| format!("/api/v1/recordings/{rec}/report{k}");
+    let ratio = |r: &super::common::Resp| r.json()["runs"][0]["ratio"]["slope"].clone();
+    let now = get(server.addr, &at(String::new())).await;
+    assert_eq!(now.status, 200, "{}", now.text());
+    let mine = get(server.addr, &at(format!("?revision={latest}"))).await;
+    assert_eq!(mine.status, 200, "{}", mine.text());
+    assert_eq!(ratio(&mine), ratio(&now));
+    let older = get(server.addr, &at(format!("?revision={}", latest - 1_000))).await;
+    assert_eq!(older.status, 200, "{}", older.text());
+    assert_eq!(ratio(&older), serde_json::json!(0.25));
+    let none = get(server.addr, &at("?revision=7".into())).await;
+    assert_eq!(none.status, 404, "{}", none.text());
+    let msg = none.json()["error"]["message"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert!(
+        msg.contains(&latest.to_string()) && msg.contains(&(latest - 1_000).to_string()),
+        "{msg}"
+    );
+    for (q, field) in [
+        ("?revision=-1", "revision"),
+        ("?revision=x", "revision"),
+        ("?revision=1&revision=2", "revision"),
+        ("?rev=1", "rev"),
+    ] {
+        let r = get(server.addr, &at(q.into())).await;
+        assert_eq!(r.status, 400, "{q}: {}", r.text());
+        assert_eq!(r.json()["error"]["field"], field, "{q}");
+    }
+    server.shutdown().await.unwrap();
+    // A station without a central store has its latest revision only.
+    let dir = tempfile::tempdir().unwrap();
+    let lone = start(&config(dir.path())).await;
+    let v = create(lone.addr, &program(QUICK, 5)).await;
+    let rec = wait_ended(lone.addr, &id_of(&v)).await["recording"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let latest = wait_analyzed(&lone, &rec).await;
+    let at = |k: String| format!("/api/v1/recordings/{rec}/report{k}");
+    assert_eq!(
+        get(lone.addr, &at(format!("?revision={latest}")))
+            .await
+            .status,
+        200
+    );
+    let r = get(lone.addr, &at("?revision=1".into())).await;
+    assert_eq!(r.status, 404);
+    assert!(r.text().contains("central store"), "{}", r.text());
+    lone.shutdown().await.unwrap();
+}
+
 /// TLS to the central store, as libpq users set it: `sslmode`, `sslrootcert`. The
 /// server's certificate is always checked; a connection the server sees as encrypted.
 #[test]

@@ -18,6 +18,19 @@ use std::sync::Arc;
 /// a regular file directly in the recordings directory: a symbolic link there is not
 /// one (it could name a file anywhere), nor is a directory.
 fn recording_path(app: &App, name: &str) -> ApiResult<std::path::PathBuf> {
+    check_name(name)?;
+    let path = app.config.daemon.recordings_dir.join(name);
+    if !crate::datadir::inputs::is_own_regular(&path) {
+        return Err(ApiError::new(
+            StatusCode::NOT_FOUND,
+            format!("no recording {name:?}"),
+        ));
+    }
+    Ok(path)
+}
+
+/// A recording's name: a bare file name ending in `.mcap` (400 otherwise).
+fn check_name(name: &str) -> ApiResult<()> {
     let ok = name.ends_with(".mcap")
         && name.len() <= 255
         && !name.starts_with('.')
@@ -30,14 +43,7 @@ fn recording_path(app: &App, name: &str) -> ApiResult<std::path::PathBuf> {
             format!("{name:?} is not a recording name (a file name of letters, digits, '.', '-', '_' ending in .mcap)"),
         ));
     }
-    let path = app.config.daemon.recordings_dir.join(name);
-    if !crate::datadir::inputs::is_own_regular(&path) {
-        return Err(ApiError::new(
-            StatusCode::NOT_FOUND,
-            format!("no recording {name:?}"),
-        ));
-    }
-    Ok(path)
+    Ok(())
 }
 
 /// The recordings, newest first (`daemon::recordings`).
@@ -157,8 +163,12 @@ fn refuse_while_written(app: &App, name: &str) -> ApiResult<()> {
 pub(super) async fn recording_report(
     State(app): State<Arc<App>>,
     Path(name): Path<String>,
+    axum::extract::RawQuery(query): axum::extract::RawQuery,
 ) -> ApiResult<Response> {
-    let run = recording_run(&app, &name).await?;
+    let run = match revision_asked(query.as_deref())? {
+        None => recording_run(&app, &name).await?,
+        Some(k) => revision_run(&app, &name, k).await?,
+    };
     // The embedded stage description: pure arithmetic, no file to wait on.
     let report = crate::run::Finishing::load(None, None)
         .map_err(|e| crate::outcome::sentence(&e))
@@ -168,6 +178,104 @@ pub(super) async fn recording_report(
         })
         .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
     Ok(Json(report).into_response())
+}
+
+/// `?revision=K`: the revision asked for (`None`: the latest); a repeated, unknown or
+/// bad parameter is a 400 naming it.
+fn revision_asked(query: Option<&str>) -> ApiResult<Option<u64>> {
+    let mut asked = None;
+    for pair in query.unwrap_or("").split('&').filter(|p| !p.is_empty()) {
+        let (k, v) = pair.split_once('=').unwrap_or((pair, ""));
+        let bad = |message: String| {
+            ApiError::new(StatusCode::BAD_REQUEST, message).with_field(Some(k.to_string()))
+        };
+        if k != "revision" {
+            return Err(bad(format!(
+                "{k:?} is not a parameter of a recording's report (revision)"
+            )));
+        }
+        let n = v
+            .parse::<u64>()
+            .ok()
+            .filter(|n| i64::try_from(*n).is_ok())
+            .ok_or_else(|| {
+                bad(format!(
+                    "revision {v:?} is not a revision number (an integer of 0 or more)"
+                ))
+            })?;
+        if asked.replace(n).is_some() {
+            return Err(bad("revision is given twice".into()));
+        }
+    }
+    Ok(asked)
+}
+
+/// Revision `k` of a recording's run: the station's own when it is that one, else the
+/// central store's (each analysis of a recording is a revision there; the station keeps
+/// only its latest).
+async fn revision_run(app: &Arc<App>, name: &str, k: u64) -> ApiResult<crate::report::RunReport> {
+    check_name(name)?;
+    let store = app.store.clone();
+    let n = name.to_string();
+    let own = tokio::task::spawn_blocking(move || store.get_run(&n))
+        .await
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+    if let Some(row) = own.filter(|r| r.analyzed_ns == k) {
+        return serde_json::from_str(&row.report_json)
+            .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()));
+    }
+    let (Ok(crate::store::StoreTarget::Postgres(url)), Some(station)) =
+        (app.config.store.target(), app.store.station().cloned())
+    else {
+        return Err(ApiError::new(
+            StatusCode::NOT_FOUND,
+            format!("{name} has no revision {k} here: the station keeps only its latest analysis, and the older ones are kept by a central store ([store] url)"),
+        ));
+    };
+    let n = name.to_string();
+    let revisions = tokio::task::spawn_blocking(move || {
+        crate::store::central::Central::connect_within(
+            &url,
+            crate::store::forward::CONNECT_LIMIT,
+            true,
+        )?
+        .revisions(station.as_str(), &n)
+    })
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
+    .map_err(|e| {
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            format!(
+                "the central store cannot be read: {}",
+                crate::outcome::sentence(&e)
+            ),
+        )
+    })?;
+    let wanted = i64::try_from(k).unwrap_or(i64::MAX);
+    match revisions.iter().find(|(r, _)| *r == wanted) {
+        Some((_, json)) => serde_json::from_str(json).map_err(|e| {
+            ApiError::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                format!("revision {k} of {name} is not a report v1 run: {e}"),
+            )
+        }),
+        None => {
+            let known: Vec<String> = revisions.iter().map(|(r, _)| r.to_string()).collect();
+            Err(ApiError::new(
+                StatusCode::NOT_FOUND,
+                if known.is_empty() {
+                    format!("{name} has no revision in the central store")
+                } else {
+                    format!(
+                        "{name} has no revision {k}; its revisions: {}",
+                        known.join(", ")
+                    )
+                },
+            ))
+        }
+    }
 }
 
 /// Two recordings' runs side by side (`analysis::compare`): `?a=NAME&b=NAME`, each as
