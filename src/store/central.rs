@@ -615,6 +615,38 @@ impl Central {
         Ok(n == 1)
     }
 
+    /// The stations with a session or a run in the store, in name order.
+    pub fn stations_with_rows(&mut self) -> Result<Vec<String>, CentralError> {
+        let rows = self
+            .client
+            .query(
+                "SELECT station FROM stagecal_sessions UNION SELECT station FROM stagecal_runs ORDER BY 1",
+                &[],
+            )
+            .map_err(query("list the stations"))?;
+        Ok(rows.iter().map(|r| r.get(0)).collect())
+    }
+
+    /// Removes every session, run and claim of `stations` (the benches' own rows) in
+    /// one transaction; returns the rows removed.
+    pub fn remove_stations(&mut self, stations: &[String]) -> Result<u64, CentralError> {
+        let mut tx = self
+            .client
+            .transaction()
+            .map_err(query("begin removing stations"))?;
+        let mut n = 0;
+        for table in ["stagecal_sessions", "stagecal_runs", "stagecal_stations"] {
+            n += tx
+                .execute(
+                    &format!("DELETE FROM {table} WHERE station = ANY($1)"),
+                    &[&stations],
+                )
+                .map_err(query("remove stations"))?;
+        }
+        tx.commit().map_err(query("commit removing stations"))?;
+        Ok(n)
+    }
+
     /// Whether the connection still answers (within [`CONNECT_TIMEOUT`]).
     pub fn ping(&mut self) -> Result<(), CentralError> {
         self.client

@@ -235,6 +235,7 @@ cases! {
     fleet => |d| Run::Central(args(&["fleet", "--out", &p(&d.join("fleet"))])),
     reanalyze => |d| Run::Central(args(&["reanalyze", "--archive", &archive(d)])),
     bench_coverage => |_| Run::Once(args(&["bench", "coverage", "--runs", "1", "--preset", "paper-x", "--sample-rate", "2048"])),
+    bench_fleet => |_| Run::Central(args(&["bench", "fleet", "--stations", "1", "--seconds", "0.2", "--outage-minutes", "1"])),
 }
 
 #[test]

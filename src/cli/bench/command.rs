@@ -81,6 +81,23 @@ pub enum BenchCommand {
         #[arg(long)]
         dir: Option<PathBuf>,
     },
+    /// What one PostgreSQL central store takes: K stations writing at once, and one
+    /// station's outbox drained after an outage (rows under stagecal-bench-* stations,
+    /// removed at the end; a database with other stations' rows is refused).
+    Fleet {
+        /// The central store: postgres://USER@HOST[:PORT]/DB (a scratch database).
+        #[arg(long)]
+        store: String,
+        /// Stations writing at once, one figure each.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![1, 4, 16], value_parser = count_in(1, 256))]
+        stations: Vec<usize>,
+        /// Length of each write figure, s.
+        #[arg(long, default_value_t = 10.0, value_parser = seconds_in(0.1, DAY_S))]
+        seconds: f64,
+        /// The outage whose backlog is drained, minutes.
+        #[arg(long, default_value_t = 10.0, value_parser = seconds_in(0.1, 24.0 * 60.0))]
+        outage_minutes: f64,
+    },
     /// How often the ratio's 95 % CI and GUM expanded interval contain the twin's true
     /// ratio over N seeds, without and with the twin's instrument errors.
     Coverage {
@@ -114,6 +131,12 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
             http_seconds,
         } => super::daemon(*sessions, *hold_s, *connections, *http_seconds),
         BenchCommand::Soak { minutes, viewers } => super::soak(*minutes, *viewers),
+        BenchCommand::Fleet {
+            store,
+            stations,
+            seconds,
+            outage_minutes,
+        } => super::fleet::fleet(store, stations, *seconds, *outage_minutes),
         BenchCommand::Coverage {
             runs,
             preset,

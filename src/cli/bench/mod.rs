@@ -20,6 +20,8 @@
 //!   the nightly report (`nightly::generate`, every format written) of 20 recordings,
 //!   with the process confined to one core and then on all of them, taking turns over
 //!   three rounds (the best of each).
+//! - `bench fleet` (`fleet.rs`): the writes one PostgreSQL central store takes from K
+//!   stations at once, and the drain of one station's outbox after an outage.
 //! - `bench coverage` (`coverage.rs`): how often the ratio's regression CI and GUM
 //!   expanded interval contain the twin's true ratio over N seeds, with and without
 //!   the twin's instrument errors.
@@ -27,6 +29,7 @@
 mod command;
 mod coverage;
 mod daemon;
+mod fleet;
 mod floor;
 mod http;
 mod replay;
