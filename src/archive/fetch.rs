@@ -58,7 +58,10 @@ pub fn inputs(args: &[PathBuf]) -> Result<Fetched, ArchiveError> {
         }
         let text = a.to_string_lossy();
         match ArchiveUrl::parse(&text)? {
-            ArchiveUrl::File { root } => paths.push(root),
+            ArchiveUrl::File { root } => {
+                urls.push((root.clone(), text.into_owned()));
+                paths.push(root)
+            }
             ArchiveUrl::S3 { bucket, prefix } => {
                 let name = prefix.rsplit('/').next().unwrap_or("").to_string();
                 if name.is_empty() {
@@ -116,7 +119,19 @@ pub struct FetchedDir {
     pub path: PathBuf,
     /// The objects copied.
     pub copied: usize,
+    /// The URL the copies came from.
+    url: Option<String>,
     _copies: Option<tempfile::TempDir>,
+}
+
+impl FetchedDir {
+    /// `text` with the copies' directory named by the URL it was copied from.
+    pub fn relabel(&self, text: &str) -> String {
+        match (&self._copies, &self.url) {
+            (Some(d), Some(u)) => text.replace(&d.path().display().to_string(), u),
+            _ => text.to_string(),
+        }
+    }
 }
 
 /// Resolves a recordings directory argument (see [`FetchedDir`]); a path stays as it is.
@@ -128,6 +143,7 @@ pub fn directory(
         return Ok(FetchedDir {
             path: arg.to_path_buf(),
             copied: 0,
+            url: None,
             _copies: None,
         });
     }
@@ -137,6 +153,7 @@ pub fn directory(
             return Ok(FetchedDir {
                 path: root,
                 copied: 0,
+                url: None,
                 _copies: None,
             })
         }
@@ -175,6 +192,7 @@ pub fn directory(
     Ok(FetchedDir {
         path: dir.path().to_path_buf(),
         copied,
+        url: Some(text.trim_end_matches('/').to_string()),
         _copies: Some(dir),
     })
 }
@@ -200,6 +218,8 @@ mod tests {
             f.paths,
             [PathBuf::from("a.mcap"), PathBuf::from("/srv/r/b.mcap")]
         );
+        assert_eq!(f.shown("/srv/r/b.mcap"), "file:///srv/r/b.mcap");
+        assert_eq!(f.shown("a.mcap"), "a.mcap");
         assert!(matches!(
             inputs(&["s3://lab-archive/".into()]),
             Err(ArchiveError::BadUrl { .. })

@@ -131,6 +131,15 @@ pub enum ArchiveError {
         /// Sizes or digests.
         why: String,
     },
+    /// The archive holds another object under the key (another data directory under
+    /// the same station id, or a recording of the same name uploaded before).
+    #[error("archive {object}: it already holds a different object of {size} bytes there (another data directory under this station id?); the recording is kept here and not uploaded over it")]
+    Occupied {
+        /// The object.
+        object: String,
+        /// Its size.
+        size: u64,
+    },
     /// The local file changed while it was uploaded.
     #[error("{path}: the file changed while it was uploaded")]
     Changed {
@@ -164,8 +173,9 @@ fn prefix_ok(p: &str) -> bool {
 impl ArchiveUrl {
     /// Parses `s3://BUCKET[/PREFIX]` or `file:///ABSOLUTE/PATH` (the scheme in any case).
     pub fn parse(url: &str) -> Result<ArchiveUrl, ArchiveError> {
+        // A URL with a user or password in it is shown without them.
         let bad = |why| ArchiveError::BadUrl {
-            url: url.to_string(),
+            url: crate::store::station::redact(url),
             why,
         };
         let (scheme, rest) = url
@@ -241,6 +251,34 @@ fn hex(d: &[u8]) -> String {
     d.iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// A local file's size and SHA-256.
+pub fn digest_file(path: &Path) -> Result<Digest256, ArchiveError> {
+    use std::io::Read;
+    let io = |source| ArchiveError::Io {
+        path: path.display().to_string(),
+        source,
+    };
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let mut hash = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut size = 0u64;
+    loop {
+        match f.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => {
+                hash.update(&buf[..n]);
+                size += n as u64;
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(io(e)),
+        }
+    }
+    Ok(Digest256 {
+        size,
+        sha256: hex(&hash.finalize()),
+    })
+}
+
 /// An open archive.
 #[derive(Debug, Clone)]
 pub struct Archive {
@@ -310,11 +348,26 @@ impl Archive {
         self.prefix.child(station).child(name)
     }
 
-    /// An object's address for people and logs.
+    /// An object's address for people and logs, as `stagecal info` takes it back: its
+    /// parts as they are, not percent-encoded.
     pub fn shown(&self, key: &ObjectPath) -> String {
+        let raw: Vec<String> = key
+            .parts()
+            .map(|p| crate::store::station::percent_decoded(p.as_ref()))
+            .collect();
+        let raw = raw.join("/");
         match &self.url {
-            ArchiveUrl::S3 { bucket, .. } => format!("s3://{bucket}/{key}"),
-            ArchiveUrl::File { root } => format!("file://{}/{key}", root.display()),
+            ArchiveUrl::S3 { bucket, .. } => format!("s3://{bucket}/{raw}"),
+            ArchiveUrl::File { root } => format!("file://{}/{raw}", root.display()),
+        }
+    }
+
+    /// The object's size and digest when the archive holds one at `key` (`None`: none).
+    pub async fn existing(&self, key: &ObjectPath) -> Result<Option<u64>, ArchiveError> {
+        match self.store.head(key).await {
+            Ok(m) => Ok(Some(m.size)),
+            Err(object_store::Error::NotFound { .. }) => Ok(None),
+            Err(e) => Err(self.err(key)(e)),
         }
     }
 
@@ -597,6 +650,20 @@ mod tests {
                 "{bad} accepted"
             );
         }
+    }
+
+    #[test]
+    fn a_bad_urls_password_is_not_shown_and_objects_are_named_as_given() {
+        let e = ArchiveUrl::parse("s3://u:secret-pw@lab/p")
+            .unwrap_err()
+            .to_string();
+        assert!(!e.contains("secret-pw"), "{e}");
+        let a = Archive::open(&ArchiveUrl::File {
+            root: tempfile::tempdir().unwrap().path().join("a"),
+        })
+        .unwrap();
+        let shown = a.shown(&a.key("st 1", "ü b.mcap"));
+        assert!(shown.ends_with("/st 1/ü b.mcap"), "{shown}");
     }
 
     #[test]

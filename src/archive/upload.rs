@@ -8,9 +8,11 @@
 //! restart or `kill -9`, oldest first. An upload is done only once the archive returned
 //! the bytes sent ([`super::Archive::upload_file`]); before a local copy is removed,
 //! the file must still have the size and time that verified, and the archive must
-//! still hold an object of that size (else the recording is queued again).
+//! still return those bytes, read back whole (else the recording is kept and queued
+//! again). Only a final recording goes (no writer holds it, it ends with its summary),
+//! and never over a different object already at its key.
 
-use super::{Archive, ArchiveError, ArchiveUrl};
+use super::{digest_file, Archive, ArchiveError, ArchiveUrl};
 use crate::store::{StationId, Store, Verified};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -26,7 +28,7 @@ pub const BACKOFF_MOST: Duration = Duration::from_secs(30);
 pub const IDLE: Duration = Duration::from_millis(250);
 
 /// How often the local copies are looked at for removal.
-pub const PRUNE_EVERY: Duration = Duration::from_secs(60);
+pub const PRUNE_EVERY: Duration = Duration::from_secs(5);
 
 /// What the uploader has done and where it stands.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -43,7 +45,41 @@ pub struct UploadStatus {
     pub failures: u64,
     /// Local copies removed since the start (`keep_local_days`).
     pub removed: u64,
+    /// Recordings that left the recordings directory before their upload, since the
+    /// start (nothing was left to send: they are not in the archive).
+    pub gone: u64,
+    /// When the upload under way began (`None`: none is).
+    pub busy_since: Option<Instant>,
 }
+
+/// How long one upload may go on before `/healthz` says the archive stalls (a
+/// request's own limit is two minutes).
+pub const STALL: Duration = Duration::from_secs(30);
+
+impl UploadStatus {
+    /// What is wrong with the archive now, for `/healthz` and `/metrics`: the last
+    /// attempt's error, or an upload under way for longer than [`STALL`].
+    pub fn problem(&self) -> Option<String> {
+        if let Some(e) = &self.last_error {
+            return Some(e.clone());
+        }
+        self.busy_since
+            .map(|t| t.elapsed())
+            .filter(|d| *d > STALL)
+            .map(|d| {
+                format!(
+                    "an upload to the archive has gone on for {:.0} s (the archive may not be answering)",
+                    d.as_secs_f64()
+                )
+            })
+    }
+}
+
+/// The report JSON of a recording the station's database has no run of (one that was
+/// in the recordings directory before the archive was set, or whose session failed):
+/// the daemon analyses it as its recordings route does. `None`: it cannot be analysed,
+/// and goes alone.
+pub type ReportOf = Box<dyn Fn(&str) -> Option<String> + Send>;
 
 /// What the uploader needs.
 #[derive(Debug, Clone)]
@@ -79,7 +115,11 @@ impl Uploader {
     /// finished before the archive was set, or whose queueing a crash cut short; call
     /// it before any session starts, once recovery made every file final), then starts
     /// the thread.
-    pub fn start(store: Arc<Store>, plan: Plan) -> Result<Uploader, ArchiveError> {
+    pub fn start(
+        store: Arc<Store>,
+        plan: Plan,
+        report_of: ReportOf,
+    ) -> Result<Uploader, ArchiveError> {
         let archive = Archive::open(&plan.url)?;
         queue_directory(&store, &plan.recordings_dir)?;
         let status = Arc::new(Mutex::new(UploadStatus {
@@ -91,7 +131,7 @@ impl Uploader {
         let rt = super::runtime()?;
         std::thread::Builder::new()
             .name("stagecal-upload".into())
-            .spawn(move || run(&rt, &archive, &store, &plan, &shared, &stopped))
+            .spawn(move || run(&rt, &archive, &store, &plan, &report_of, &shared, &stopped))
             .map_err(ArchiveError::Runtime)?;
         Ok(Uploader {
             status,
@@ -115,7 +155,9 @@ pub fn queue_directory(store: &Store, dir: &std::path::Path) -> Result<usize, Ar
     let mut names: Vec<(u64, String)> = Vec::new();
     for e in std::fs::read_dir(dir).map_err(io)? {
         let p = e.map_err(io)?.path();
-        if p.extension().is_none_or(|x| x != "mcap") || !crate::datadir::inputs::is_own_regular(&p)
+        if p.extension().is_none_or(|x| x != "mcap")
+            || !crate::datadir::inputs::is_own_regular(&p)
+            || !is_final(&p)
         {
             continue;
         }
@@ -138,6 +180,13 @@ pub fn queue_directory(store: &Store, dir: &std::path::Path) -> Result<usize, Ar
     Ok(n)
 }
 
+/// A recording no writer holds that ends with its summary: one the archive may take
+/// (one a crash or a full disk cut short waits for recovery, which makes it whole).
+pub fn is_final(path: &std::path::Path) -> bool {
+    !crate::datadir::held_by_writer(path)
+        && matches!(crate::format::summary::read_summary(path), Ok(Some(_)))
+}
+
 fn store_err(e: crate::store::StoreError) -> ArchiveError {
     ArchiveError::Io {
         path: "the station's database".into(),
@@ -147,8 +196,13 @@ fn store_err(e: crate::store::StoreError) -> ArchiveError {
 
 /// One step's result.
 enum Step {
-    /// A recording went (or was found gone).
+    /// A recording went.
     Done,
+    /// A recording was found gone: nothing to send.
+    Gone,
+    /// The oldest could not go yet (a writer holds it) or is no complete recording
+    /// (out of the queue until recovered); the next is tried.
+    Deferred,
     /// Nothing waits.
     Empty,
 }
@@ -158,13 +212,16 @@ fn run(
     archive: &Archive,
     store: &Store,
     plan: &Plan,
+    report_of: &ReportOf,
     status: &Mutex<UploadStatus>,
     stopped: &flume::Receiver<()>,
 ) {
     let mut backoff = BACKOFF_FIRST;
     let mut pruned: Option<Instant> = None;
     loop {
-        let result = rt.block_on(step(archive, store, plan));
+        crate::sync::lock(status, "upload status").busy_since = Some(Instant::now());
+        let result = rt.block_on(step(archive, store, plan, report_of));
+        crate::sync::lock(status, "upload status").busy_since = None;
         let wait = match result {
             Ok(step) => {
                 let mut s = crate::sync::lock(status, "upload status");
@@ -180,6 +237,11 @@ fn run(
                         pruned = None;
                         Duration::ZERO
                     }
+                    Step::Gone => {
+                        s.gone += 1;
+                        Duration::ZERO
+                    }
+                    Step::Deferred => IDLE,
                     Step::Empty => {
                         drop(s);
                         if plan.keep_local.is_some()
@@ -224,7 +286,12 @@ enum Failure {
 }
 
 /// The oldest pending upload: the recording, then its report beside it, each read back.
-async fn step(archive: &Archive, store: &Store, plan: &Plan) -> Result<Step, Failure> {
+async fn step(
+    archive: &Archive,
+    store: &Store,
+    plan: &Plan,
+    report_of: &ReportOf,
+) -> Result<Step, Failure> {
     let local_err = |e: crate::store::StoreError| Failure::Local(crate::outcome::sentence(&e));
     let Some(up) = store.next_upload().map_err(local_err)? else {
         return Ok(Step::Empty);
@@ -237,7 +304,23 @@ async fn step(archive: &Archive, store: &Store, plan: &Plan) -> Result<Step, Fai
         store
             .upload_gone(&name, crate::clock::now_ns())
             .map_err(local_err)?;
-        return Ok(Step::Done);
+        return Ok(Step::Gone);
+    }
+    if crate::datadir::held_by_writer(&path) {
+        // Still being written (a session, `stagecal acquire`): not yet.
+        store
+            .upload_later(
+                &name,
+                crate::clock::now_ns(),
+                "a writer holds the recording; it goes once it is final",
+            )
+            .map_err(local_err)?;
+        return Ok(Step::Deferred);
+    }
+    if !is_final(&path) {
+        tracing::warn!(recording = %name, "the recording is not complete (no summary: a crash or a full disk cut it short); it is not archived until recovery makes it whole (`stagecal recover`, or the daemon's next start)");
+        store.upload_dequeue(&name).map_err(local_err)?;
+        return Ok(Step::Deferred);
     }
     let key = archive.key(plan.station.as_str(), &name);
     let failed = |e: ArchiveError| {
@@ -254,14 +337,34 @@ async fn step(archive: &Archive, store: &Store, plan: &Plan) -> Result<Step, Fai
             source: e,
         })
     })?;
-    let sent = archive.upload_file(&path, &key).await.map_err(failed)?;
-    // The run's report beside it, as the station analysed it (none: a recording that
-    // could not be analysed goes alone).
-    if let Some(run) = store.get_run(&name).map_err(local_err)? {
+    // An object already there is never uploaded over: the same bytes (an upload whose
+    // record a crash cut short) count as this upload; other bytes (another data
+    // directory under this station id) are refused, and the recording kept here.
+    let sent = match archive.existing(&key).await.map_err(failed)? {
+        None => archive.upload_file(&path, &key).await.map_err(failed)?,
+        Some(size) => {
+            let here = digest_file(&path).map_err(failed)?;
+            let there = archive.digest(&key).await.map_err(failed)?;
+            if there != here {
+                return Err(failed(ArchiveError::Occupied {
+                    object: archive.shown(&key),
+                    size,
+                }));
+            }
+            here
+        }
+    };
+    // The run's report beside it, as the station analysed it, or analysed now (none: a
+    // recording that cannot be analysed goes alone).
+    let report = match store.get_run(&name).map_err(local_err)? {
+        Some(run) => Some(run.report_json),
+        None => report_of(&name),
+    };
+    if let Some(json) = report {
         let stem = name.strip_suffix(".mcap").unwrap_or(&name);
         let rkey = archive.key(plan.station.as_str(), &format!("{stem}.report.json"));
         archive
-            .upload_bytes(run.report_json.into_bytes(), &rkey)
+            .upload_bytes(json.into_bytes(), &rkey)
             .await
             .map_err(failed)?;
     }
@@ -277,7 +380,7 @@ async fn step(archive: &Archive, store: &Store, plan: &Plan) -> Result<Step, Fai
             },
         )
         .map_err(local_err)?;
-    tracing::info!(recording = %name, object = %archive.shown(&key), bytes = sent.size, "recording archived and verified");
+    tracing::info!(recording = %name, object = ?archive.shown(&key), bytes = sent.size, "recording archived and verified");
     Ok(Step::Done)
 }
 
@@ -324,11 +427,17 @@ fn prune(
             );
             continue;
         }
+        // Read back whole once more, just before the only local copy goes: an object
+        // deleted, or rewritten even to the same length, keeps the recording here.
         let key = archive.key(plan.station.as_str(), &up.recording);
-        match rt.block_on(archive.size(&key)) {
-            Ok(size) if size == v.size => {}
-            Ok(size) => {
-                tracing::warn!(recording = %up.recording, object = %archive.shown(&key), size, "the archive's copy is not the one verified; the recording is uploaded again and kept");
+        let verified = super::Digest256 {
+            size: v.size,
+            sha256: v.sha256.clone(),
+        };
+        match rt.block_on(archive.verify(&key, &verified)) {
+            Ok(()) => {}
+            Err(e @ ArchiveError::Mismatch { .. }) => {
+                tracing::warn!(recording = %up.recording, error = %e, "the archive's copy is not the one verified; the recording is kept and uploaded again");
                 let _ = store.upload_again(
                     &up.recording,
                     "the archive's copy differs from the one verified",
@@ -339,7 +448,7 @@ fn prune(
                 source: object_store::Error::NotFound { .. },
                 ..
             }) => {
-                tracing::warn!(recording = %up.recording, object = %archive.shown(&key), "the archive no longer holds the recording; it is uploaded again and kept");
+                tracing::warn!(recording = %up.recording, object = ?archive.shown(&key), "the archive no longer holds the recording; it is kept and uploaded again");
                 let _ = store.upload_again(&up.recording, "the archive no longer holds it");
                 continue;
             }

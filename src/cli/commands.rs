@@ -425,6 +425,7 @@ pub(super) fn info_cmd(files: &[PathBuf], format: Format) -> anyhow::Result<Outc
             }
         };
         i.path = fetched.shown(&i.path);
+        i.problem = i.problem.map(|p| fetched.relabel(&p));
         let f = &PathBuf::from(&i.path);
         if !i.complete {
             outcome = Outcome::Warnings;

@@ -129,9 +129,9 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<NightlySummary> {
     // The store has one owner: refused while a daemon (or another report) holds it.
     let _owner = crate::datadir::DirLock::acquire_if_writable(&opts.data_dir, "stagecal report")?;
     let summary = crate::nightly::generate(&opts, None, &now)?;
-    crate::out!("{}", summary.to_text())?;
+    crate::out!("{}", fetched.relabel(&summary.to_text()))?;
     for w in &summary.warnings {
-        crate::outcome::warn(&format!("warning: {w}"));
+        crate::outcome::warn(&format!("warning: {}", fetched.relabel(w)));
     }
     Ok(summary)
 }

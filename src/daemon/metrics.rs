@@ -184,7 +184,7 @@ fn render_archive(s: &mut String, a: &super::app::ArchiveFigures) {
         "stagecal_archive_up",
         "gauge",
         "1 when the last upload to the archive succeeded (or none was needed), else 0.",
-        u8::from(a.status.last_error.is_none() && a.backlog.is_some()).to_string(),
+        u8::from(a.status.problem().is_none() && a.backlog.is_some()).to_string(),
     );
     if let Some(b) = a.backlog {
         one(
@@ -211,6 +211,12 @@ fn render_archive(s: &mut String, a: &super::app::ArchiveFigures) {
         "counter",
         "Upload attempts to the archive that failed since the start.",
         a.status.failures.to_string(),
+    );
+    one(
+        "stagecal_archive_gone_total",
+        "counter",
+        "Recordings that left the recordings directory before their upload since the start (not in the archive).",
+        a.status.gone.to_string(),
     );
     one(
         "stagecal_archive_local_removed_total",

@@ -153,8 +153,29 @@ impl Server {
                     keep_local: app.config.archive.keep_local(),
                 };
                 let store = app.store.clone();
+                // A recording without a run (there before the archive was set, or its
+                // session failed) is analysed as its recordings route would, so that
+                // its report goes beside it.
+                let (for_reports, capture, dir) = (
+                    app.store.clone(),
+                    app.config.capture.clone(),
+                    app.config.daemon.recordings_dir.clone(),
+                );
+                let report_of: crate::archive::upload::ReportOf = Box::new(move |name| {
+                    recover::analyze_into_store(
+                        &for_reports,
+                        &capture,
+                        &dir.join(name),
+                        name,
+                        crate::clock::now_ns(),
+                        false,
+                    )
+                    .ok()
+                    .flatten()
+                    .map(|row| row.report_json)
+                });
                 let u = tokio::task::spawn_blocking(move || {
-                    crate::archive::upload::Uploader::start(store, plan)
+                    crate::archive::upload::Uploader::start(store, plan, report_of)
                 })
                 .await??;
                 tracing::info!(archive = %u.status().target, "uploading finished recordings to the archive");

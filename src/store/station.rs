@@ -206,7 +206,9 @@ pub struct PgUrl {
     pub root_cert: Option<std::path::PathBuf>,
 }
 
-fn percent_decoded(s: &str) -> String {
+/// `%XX` escapes decoded (a URL's query value, an object store's path part); a `%`
+/// not followed by two hex digits stays as it is.
+pub fn percent_decoded(s: &str) -> String {
     let b = s.as_bytes();
     let mut out = Vec::with_capacity(b.len());
     let mut i = 0;

@@ -156,6 +156,30 @@ impl Store {
         Ok(())
     }
 
+    /// Not yet: to the back of the queue with why (a writer still holds the file).
+    pub fn upload_later(&self, recording: &str, at_ns: u64, why: &str) -> Result<(), StoreError> {
+        self.conn()
+            .execute(
+                "UPDATE uploads SET queued_ns = ?2, last_error = ?3 WHERE recording = ?1",
+                params![recording, i64_of(at_ns), why],
+            )
+            .map_err(sql("write the uploads"))?;
+        Ok(())
+    }
+
+    /// Out of the queue, not uploaded: the file is not a complete recording (a crash or
+    /// a full disk cut it short). Recovery makes it whole, and the next start's sweep
+    /// queues it again.
+    pub fn upload_dequeue(&self, recording: &str) -> Result<(), StoreError> {
+        self.conn()
+            .execute(
+                "DELETE FROM uploads WHERE recording = ?1 AND verified_ns IS NULL",
+                [recording],
+            )
+            .map_err(sql("write the uploads"))?;
+        Ok(())
+    }
+
     /// The local file disappeared before its upload: nothing is left to send.
     pub fn upload_gone(&self, recording: &str, at_ns: u64) -> Result<(), StoreError> {
         self.conn()
@@ -281,6 +305,31 @@ mod tests {
         s.upload_gone("b.mcap", 50).unwrap();
         assert_eq!(s.next_upload().unwrap(), None);
         assert_eq!(s.upload_backlog().unwrap(), Backlog::default());
+    }
+
+    #[test]
+    fn a_deferred_upload_goes_to_the_back_and_an_incomplete_one_leaves_the_queue() {
+        let s = Store::open_in_memory().unwrap();
+        s.queue_upload("held.mcap", 1).unwrap();
+        s.queue_upload("next.mcap", 2).unwrap();
+        s.upload_later("held.mcap", 10, "a writer holds it")
+            .unwrap();
+        assert_eq!(s.next_upload().unwrap().unwrap().recording, "next.mcap");
+        s.upload_dequeue("next.mcap").unwrap();
+        assert_eq!(s.upload("next.mcap").unwrap(), None);
+        assert!(
+            s.queue_upload("next.mcap", 11).unwrap(),
+            "queued again later"
+        );
+        let held = s.upload("held.mcap").unwrap().unwrap();
+        assert_eq!(
+            (held.queued_ns, held.last_error.as_deref()),
+            (10, Some("a writer holds it"))
+        );
+        // A verified upload is never dequeued.
+        s.upload_verified("held.mcap", &verified(1, 1)).unwrap();
+        s.upload_dequeue("held.mcap").unwrap();
+        assert!(s.upload("held.mcap").unwrap().unwrap().verified.is_some());
     }
 
     #[test]

@@ -280,3 +280,246 @@ async fn a_file_archive_holds_identical_copies_and_the_station_keeps_their_diges
     );
     server.shutdown().await.unwrap();
 }
+
+/// A shipped recording copied into `dir` as `name`.
+fn shipped_as(dir: &Path, shipped: &str, name: &str) -> std::path::PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let to = dir.join(name);
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("recordings")
+            .join(shipped),
+        &to,
+    )
+    .unwrap();
+    to
+}
+
+fn archive_config(
+    dir: &Path,
+    station: &str,
+    archive: &Path,
+    keep_days: Option<f64>,
+) -> stagecal::config::Config {
+    let mut c = config(dir);
+    c.station.id = Some(station.into());
+    c.archive.url = Some(format!("file://{}", archive.display()));
+    c.archive.keep_local_days = keep_days;
+    c
+}
+
+/// Attack findings on the archive, each a case here:
+/// - a recording a writer still holds (`stagecal acquire` into the recordings
+///   directory) is not archived, so not removed; once final, the next start sends it;
+/// - an incomplete recording (a full disk, a crash) leaves the queue unarchived, and is
+///   archived once recovery made it whole;
+/// - a recording that was in the directory without a run goes with its report;
+/// - one that vanished before its upload is counted as gone, not as uploaded.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn only_final_recordings_are_archived_and_a_vanished_one_is_not_counted() {
+    use stagecal::format::recorder::RecordMsg;
+    use stagecal::format::{Recorder, RecorderConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let archive = dir.path().join("archive");
+    let c = archive_config(dir.path(), "bench-h", &archive, Some(0.0));
+    let rec = c.daemon.recordings_dir.clone();
+    // There before the archive was set, never analysed.
+    shipped_as(&rec, "paper-x.mcap", "before.mcap");
+    // A live writer's file: its first message written, the lock held.
+    let held = rec.join("held.mcap");
+    let writer = Recorder::create(&held, RecorderConfig::default()).unwrap();
+    let mut cfg = stagecal::source::sim::SimConfig::preset("paper-x").unwrap();
+    cfg.program.sweep.count = 4;
+    cfg.daq.sample_rate_hz = 2048.0;
+    let mut frames = stagecal::source::sim::Simulation::new(cfg).unwrap();
+    let first = frames.next().expect("the twin starts with /session");
+    writer
+        .send(RecordMsg::from_frame(first).expect("a recorded frame"))
+        .unwrap();
+    let server = start(&c).await;
+    let store = server.app.store.clone();
+    let s2 = store.clone();
+    let up = wait_for("the old recording to be archived", LONG, || {
+        let s = s2.clone();
+        async move { s.upload("before.mcap").unwrap().and_then(|u| u.verified) }
+    })
+    .await;
+    let copy = std::fs::read(archive.join("bench-h/before.mcap")).unwrap();
+    assert_eq!(up.sha256, hex_sha256(&copy));
+    let report = std::fs::read_to_string(archive.join("bench-h/before.report.json")).unwrap();
+    assert!(
+        report.contains("\"ratio\""),
+        "its report goes beside it: {report}"
+    );
+    // The held file: not queued, not archived, not removed.
+    assert_eq!(store.upload("held.mcap").unwrap(), None);
+    assert!(held.exists() && !archive.join("bench-h/held.mcap").exists());
+    // An incomplete recording queued (as a failed session's is): out of the queue.
+    let cut = rec.join("cut.mcap");
+    let whole = std::fs::read(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/paper-resolution-x.mcap"),
+    )
+    .unwrap();
+    std::fs::write(&cut, &whole[..whole.len() * 7 / 10]).unwrap();
+    assert!(store.queue_upload("cut.mcap", 1).unwrap());
+    // And one that vanished before its upload.
+    assert!(store.queue_upload("ghost.mcap", 2).unwrap());
+    let s3 = store.clone();
+    wait_for("the queue to settle", LONG, || {
+        let s = s3.clone();
+        async move { (s.upload_backlog().unwrap().depth == 0).then_some(()) }
+    })
+    .await;
+    assert_eq!(store.upload("cut.mcap").unwrap(), None, "out of the queue");
+    assert!(cut.exists() && !archive.join("bench-h/cut.mcap").exists());
+    let h = health(server.addr).await;
+    assert_eq!(h["archive"]["uploaded"], 1, "{h}");
+    assert_eq!(h["archive"]["gone"], 1, "{h}");
+    server.shutdown().await.unwrap();
+
+    // The writer finishes; the next start recovers the cut file and sends both.
+    for f in frames {
+        if let Some(m) = RecordMsg::from_frame(f) {
+            writer.send(m).unwrap();
+        }
+    }
+    writer.finish().unwrap();
+    let server = start(&c).await;
+    let store = server.app.store.clone();
+    for name in ["held.mcap", "cut.mcap"] {
+        let s = store.clone();
+        let n = name.to_string();
+        let up = wait_for("the final recordings to be archived", LONG, || {
+            let (s, n) = (s.clone(), n.clone());
+            async move { s.upload(&n).unwrap().and_then(|u| u.verified) }
+        })
+        .await;
+        let copy = std::fs::read(archive.join("bench-h").join(name)).unwrap();
+        assert_eq!(up.sha256, hex_sha256(&copy), "{name}");
+        assert!(
+            stagecal::format::info::info(&archive.join("bench-h").join(name))
+                .unwrap()
+                .complete,
+            "{name}"
+        );
+    }
+    server.shutdown().await.unwrap();
+}
+
+/// Attack findings: an archived object rewritten with other bytes of the same length
+/// keeps the local copy (the read-back before removal sees it); a second data directory
+/// under the same station id never uploads over the first's object.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_archive_copy_that_changed_or_belongs_to_another_keeps_the_local_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let archive = dir.path().join("archive");
+    // keep_local_days of 2 s: removal comes after the copy has been tampered with.
+    let keep = 2.0 / 86_400.0;
+    let a = dir.path().join("a");
+    let ca = archive_config(&a, "dup", &archive, Some(keep));
+    let mine = shipped_as(&ca.daemon.recordings_dir, "paper-x.mcap", "same.mcap");
+    let server = start(&ca).await;
+    let store = server.app.store.clone();
+    let s = store.clone();
+    let up = wait_for("the upload", LONG, || {
+        let s = s.clone();
+        async move { s.upload("same.mcap").unwrap().and_then(|u| u.verified) }
+    })
+    .await;
+    let object = archive.join("dup/same.mcap");
+    let mut bytes = std::fs::read(&object).unwrap();
+    assert_eq!(bytes.len() as u64, up.size);
+    bytes
+        .iter_mut()
+        .skip(1000)
+        .take(64)
+        .for_each(|b| *b ^= 0x5a);
+    std::fs::write(&object, &bytes).unwrap();
+    // Past keep_local_days and a prune round: the local copy is still there, and the
+    // station says why.
+    let h = wait_for("the tampered copy to be seen", LONG, || async {
+        let h = health(server.addr).await;
+        h["archive"]["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("different object"))
+            .then_some(h)
+    })
+    .await;
+    assert_eq!(h["status"], "degraded", "{h}");
+    assert!(mine.exists(), "kept");
+    assert_eq!(h["archive"]["removed_local"], 0, "{h}");
+    server.shutdown().await.unwrap();
+
+    // Another data directory under the same id, with another recording of that name.
+    let b = dir.path().join("b");
+    let cb = archive_config(&b, "dup", &archive, Some(0.0));
+    let theirs = shipped_as(&cb.daemon.recordings_dir, "paper-y.mcap", "same.mcap");
+    let other = start(&cb).await;
+    let h = wait_for("the second station to be refused", LONG, || async {
+        let h = health(other.addr).await;
+        h["archive"]["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("different object"))
+            .then_some(h)
+    })
+    .await;
+    assert_eq!(h["archive"]["pending"], 1, "{h}");
+    assert!(theirs.exists(), "kept, not uploaded over the other");
+    assert_eq!(
+        std::fs::read(&object).unwrap(),
+        bytes,
+        "the object is untouched"
+    );
+    other.shutdown().await.unwrap();
+}
+
+/// Attack finding: an object store that accepts connections and never answers. The
+/// upload under way is reported past its stall limit (30 s), before its requests' own
+/// two-minute limit ends it: `/healthz` degraded, `stagecal_archive_up` 0.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_archive_that_never_answers_is_reported_within_the_stall_limit() {
+    let silent = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = silent.local_addr().unwrap().port();
+    // Accepted and held open, never answered.
+    let held = std::thread::spawn(move || {
+        let mut open = Vec::new();
+        for s in silent.incoming().take(16) {
+            open.push(s);
+        }
+        open
+    });
+    let d = dirs();
+    shipped_as(&d.recordings, "paper-resolution-x.mcap", "waiting.mcap");
+    let mut text = std::fs::read_to_string(&d.config).unwrap();
+    text.push_str("[station]\nid = \"bench-silent\"\n[archive]\nurl = \"s3://silent-bucket/lab\"\nkeep_local_days = 0\n");
+    std::fs::write(&d.config, text).unwrap();
+    let env: Vec<(String, String)> = [
+        ("AWS_ENDPOINT_URL", format!("http://127.0.0.1:{port}")),
+        ("AWS_ALLOW_HTTP", "true".into()),
+        ("AWS_ACCESS_KEY_ID", "x".into()),
+        ("AWS_SECRET_ACCESS_KEY", "y".into()),
+        ("AWS_REGION", "us-east-1".into()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let daemon = serve_env(&d, "silent", &env).await;
+    let started = std::time::Instant::now();
+    let h = wait_for("the stall to be reported", LONG, || async {
+        let h = health(daemon.addr).await;
+        h["archive"]["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("has gone on for"))
+            .then_some(h)
+    })
+    .await;
+    let waited = started.elapsed().as_secs_f64();
+    assert!(waited < 60.0, "reported after {waited:.0} s");
+    assert_eq!(h["status"], "degraded", "{h}");
+    assert_eq!(h["archive"]["pending"], 1, "{h}");
+    let m = get(daemon.addr, "/metrics").await.text();
+    assert_eq!(metric(&m, "stagecal_archive_up"), Some(0.0), "{m}");
+    assert!(d.recordings.join("waiting.mcap").exists());
+    drop(daemon);
+    drop(held);
+}

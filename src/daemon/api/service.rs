@@ -33,7 +33,7 @@ pub(super) async fn healthz(State(app): State<Arc<App>>) -> Response {
                 .is_some_and(|c| c.status.problem().is_some() || c.backlog.is_none())
                 || archive
                     .as_ref()
-                    .is_some_and(|a| a.status.last_error.is_some() || a.backlog.is_none());
+                    .is_some_and(|a| a.status.problem().is_some() || a.backlog.is_none());
             let mut body = json!({
                 "status": if unreachable { "degraded" } else { "ok" },
                 "version": env!("CARGO_PKG_VERSION"),
@@ -86,11 +86,12 @@ fn archive_health(a: &crate::daemon::app::ArchiveFigures) -> serde_json::Value {
     json!({
         "target": a.status.target,
         "connected": a.status.connected,
-        "error": a.status.last_error,
+        "error": a.status.problem(),
         "pending": a.backlog.map(|b| b.depth),
         "oldest_pending_age_s": a.oldest_age_s,
         "uploaded": a.status.uploaded,
         "removed_local": a.status.removed,
+        "gone": a.status.gone,
     })
 }
 
