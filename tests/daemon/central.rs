@@ -74,8 +74,14 @@ async fn two_stations_forward_to_one_store_and_stay_apart() {
     };
     let url = pg.database("two_stations");
     let (da, db) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let a = start(&station_config(da.path(), "bench-a", &url)).await;
-    let b = start(&station_config(db.path(), "bench-b", &url)).await;
+    // One archive for both, as one bucket would be.
+    let shared = tempfile::tempdir().unwrap();
+    let with_archive = |mut c: stagecal::config::Config| {
+        c.archive.url = Some(format!("file://{}", shared.path().display()));
+        c
+    };
+    let a = start(&with_archive(station_config(da.path(), "bench-a", &url))).await;
+    let b = start(&with_archive(station_config(db.path(), "bench-b", &url))).await;
     let (pa, pb) = (program(QUICK, 1), program(QUICK, 2));
     let (va, vb) = tokio::join!(create(a.addr, &pa), create(b.addr, &pb));
     let (ida, idb) = (id_of(&va), id_of(&vb));
@@ -87,6 +93,21 @@ async fn two_stations_forward_to_one_store_and_stay_apart() {
     wait_analyzed(&a, &rec_a).await;
     wait_analyzed(&b, &rec_b).await;
     let (ha, hb) = tokio::join!(drained(a.addr), drained(b.addr));
+    // Each station's recording in its own folder of the one archive.
+    for (server, st, rec) in [(&a, "bench-a", &rec_a), (&b, "bench-b", &rec_b)] {
+        let store = server.app.store.clone();
+        let name = rec.clone();
+        wait_for("the recording in the archive", LONG, || {
+            let (store, name) = (store.clone(), name.clone());
+            async move { store.upload(&name).unwrap().and_then(|u| u.verified) }
+        })
+        .await;
+        let local = std::fs::read(server.app.config.daemon.recordings_dir.join(rec)).unwrap();
+        assert_eq!(
+            std::fs::read(shared.path().join(st).join(rec)).unwrap(),
+            local
+        );
+    }
     assert!(ha["central"]["forwarded"].as_u64().unwrap() >= 3, "{ha}");
     assert!(
         !ha["central"]["target"].as_str().unwrap().is_empty(),
