@@ -454,10 +454,13 @@ impl Archive {
         Ok(sent)
     }
 
-    /// The object's size and SHA-256 as the archive returns it, read in ranges.
-    pub async fn digest(&self, key: &ObjectPath) -> Result<Digest256, ArchiveError> {
+    /// Each range of [`PART`] bytes of the object, in order, to `each`; its length.
+    async fn ranges(
+        &self,
+        key: &ObjectPath,
+        mut each: impl FnMut(&[u8]) -> Result<(), ArchiveError>,
+    ) -> Result<u64, ArchiveError> {
         let size = self.size(key).await?;
-        let mut hash = Sha256::new();
         let mut at = 0u64;
         while at < size {
             let end = (at + PART as u64).min(size);
@@ -466,9 +469,21 @@ impl Archive {
                 .get_range(key, at..end)
                 .await
                 .map_err(self.err(key))?;
-            hash.update(&part);
+            each(&part)?;
             at = end;
         }
+        Ok(size)
+    }
+
+    /// The object's size and SHA-256 as the archive returns it, read in ranges.
+    pub async fn digest(&self, key: &ObjectPath) -> Result<Digest256, ArchiveError> {
+        let mut hash = Sha256::new();
+        let size = self
+            .ranges(key, |part| {
+                hash.update(part);
+                Ok(())
+            })
+            .await?;
         Ok(Digest256 {
             size,
             sha256: hex(&hash.finalize()),
@@ -505,23 +520,14 @@ impl Archive {
             path: dest.display().to_string(),
             source,
         };
-        let size = self.size(key).await?;
         let mut out = std::fs::OpenOptions::new()
             .write(true)
             .create_new(true)
             .open(dest)
             .map_err(io)?;
-        let mut at = 0u64;
-        while at < size {
-            let end = (at + PART as u64).min(size);
-            let part = self
-                .store
-                .get_range(key, at..end)
-                .await
-                .map_err(self.err(key))?;
-            out.write_all(&part).map_err(io)?;
-            at = end;
-        }
+        let size = self
+            .ranges(key, |part| out.write_all(part).map_err(io))
+            .await?;
         out.sync_all().map_err(io)?;
         Ok(size)
     }

@@ -18,11 +18,8 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-/// The wait before the first retry.
-pub const BACKOFF_FIRST: Duration = Duration::from_millis(250);
-
-/// The longest wait between retries.
-pub const BACKOFF_MOST: Duration = Duration::from_secs(30);
+/// Retries back off as the forwarder's do, from 0.25 s to 30 s.
+pub use crate::store::forward::{BACKOFF_FIRST, BACKOFF_MOST};
 
 /// How often an empty queue is looked at again.
 pub const IDLE: Duration = Duration::from_millis(250);

@@ -130,12 +130,17 @@ impl Metrics {
     }
 }
 
+/// One metric with a single value: its HELP, TYPE and value lines.
+fn metric_line(s: &mut String, name: &str, kind: &str, help: &str, value: &str) {
+    let _ = writeln!(s, "# HELP {name} {help}");
+    let _ = writeln!(s, "# TYPE {name} {kind}");
+    let _ = writeln!(s, "{name} {value}");
+}
+
 /// The central store's lines (only when the station forwards to one).
 fn render_central(s: &mut String, c: &super::app::CentralFigures) {
     let mut one = |name: &str, kind: &str, help: &str, value: String| {
-        let _ = writeln!(s, "# HELP {name} {help}");
-        let _ = writeln!(s, "# TYPE {name} {kind}");
-        let _ = writeln!(s, "{name} {value}");
+        metric_line(s, name, kind, help, &value)
     };
     one(
         "stagecal_central_up",
@@ -176,9 +181,7 @@ fn render_central(s: &mut String, c: &super::app::CentralFigures) {
 /// The archive's lines (only when the station uploads to one).
 fn render_archive(s: &mut String, a: &super::app::ArchiveFigures) {
     let mut one = |name: &str, kind: &str, help: &str, value: String| {
-        let _ = writeln!(s, "# HELP {name} {help}");
-        let _ = writeln!(s, "# TYPE {name} {kind}");
-        let _ = writeln!(s, "{name} {value}");
+        metric_line(s, name, kind, help, &value)
     };
     one(
         "stagecal_archive_up",

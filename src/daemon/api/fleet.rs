@@ -50,8 +50,7 @@ fn query(q: Option<&str>) -> ApiResult<(Option<f64>, f64)> {
     Ok((since, overdue.unwrap_or(7.0)))
 }
 
-/// The fleet view from the central store, read on the blocking pool (a connection
-/// given up after `store::forward::CONNECT_LIMIT`).
+/// The fleet view from the central store ([`read_central`]).
 async fn fleet(app: &Arc<App>, q: Option<&str>) -> ApiResult<crate::fleet::Fleet> {
     let (since_days, overdue_days) = query(q)?;
     let Ok(crate::store::StoreTarget::Postgres(url)) = app.config.store.target() else {
@@ -60,13 +59,30 @@ async fn fleet(app: &Arc<App>, q: Option<&str>) -> ApiResult<crate::fleet::Fleet
             "this daemon's store is not central: the fleet view needs [store] url = \"postgres://…\"",
         ));
     };
-    let rows = tokio::task::spawn_blocking(move || {
+    let rows = read_central(url, |c| c.latest_runs(None)).await?;
+    let now = crate::clock::now_ns();
+    let since_ns = since_days.map(|d| now.saturating_sub((d * 86_400e9) as u64));
+    Ok(crate::fleet::of_rows(rows, since_ns, now, overdue_days))
+}
+
+/// `read` on a read-only connection to the central store at `url`, on the blocking
+/// pool (a connection given up after `store::forward::CONNECT_LIMIT`); 503 naming why
+/// when the store cannot be read.
+pub(super) async fn read_central<T: Send + 'static>(
+    url: String,
+    read: impl FnOnce(
+            &mut crate::store::central::Central,
+        ) -> Result<T, crate::store::central::CentralError>
+        + Send
+        + 'static,
+) -> ApiResult<T> {
+    tokio::task::spawn_blocking(move || {
         let mut c = crate::store::central::Central::connect_within(
             &url,
             crate::store::forward::CONNECT_LIMIT,
             true,
         )?;
-        c.latest_runs(None)
+        read(&mut c)
     })
     .await
     .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
@@ -78,10 +94,7 @@ async fn fleet(app: &Arc<App>, q: Option<&str>) -> ApiResult<crate::fleet::Fleet
                 crate::outcome::sentence(&e)
             ),
         )
-    })?;
-    let now = crate::clock::now_ns();
-    let since_ns = since_days.map(|d| now.saturating_sub((d * 86_400e9) as u64));
-    Ok(crate::fleet::of_rows(rows, since_ns, now, overdue_days))
+    })
 }
 
 /// `GET /api/v1/fleet`: the fleet view's JSON.

@@ -234,25 +234,8 @@ async fn revision_run(app: &Arc<App>, name: &str, k: u64) -> ApiResult<crate::re
         ));
     };
     let n = name.to_string();
-    let revisions = tokio::task::spawn_blocking(move || {
-        crate::store::central::Central::connect_within(
-            &url,
-            crate::store::forward::CONNECT_LIMIT,
-            true,
-        )?
-        .revisions(station.as_str(), &n)
-    })
-    .await
-    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
-    .map_err(|e| {
-        ApiError::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            format!(
-                "the central store cannot be read: {}",
-                crate::outcome::sentence(&e)
-            ),
-        )
-    })?;
+    let revisions =
+        super::fleet::read_central(url, move |c| c.revisions(station.as_str(), &n)).await?;
     let wanted = i64::try_from(k).unwrap_or(i64::MAX);
     match revisions.iter().find(|(r, _)| *r == wanted) {
         Some((_, json)) => serde_json::from_str(json).map_err(|e| {
