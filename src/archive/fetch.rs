@@ -11,7 +11,7 @@ use std::path::PathBuf;
 /// Whether `arg` is an archive URL rather than a path.
 pub fn is_url(arg: &std::path::Path) -> bool {
     let s = arg.to_string_lossy();
-    let lower = s.get(..7).unwrap_or("").to_ascii_lowercase();
+    let lower: String = s.chars().take(7).collect::<String>().to_ascii_lowercase();
     lower.starts_with("s3://") || lower == "file://"
 }
 
@@ -203,7 +203,14 @@ mod tests {
 
     #[test]
     fn urls_are_told_from_paths() {
-        for url in ["s3://b/k.mcap", "S3://b/k", "file:///x.mcap", "FILE:///x"] {
+        for url in [
+            "s3://b/k.mcap",
+            "S3://b/k",
+            "file:///x.mcap",
+            "FILE:///x",
+            "s3://",
+            "file://",
+        ] {
             assert!(is_url(std::path::Path::new(url)), "{url}");
         }
         for path in ["x.mcap", "./s3://x", "/file:/x", "s3:/x", "file:/x", ""] {

@@ -54,6 +54,11 @@ pub struct UploadStatus {
 pub const STALL: Duration = Duration::from_secs(30);
 
 impl UploadStatus {
+    /// Whether the upload under way has gone on for longer than [`STALL`].
+    pub fn stalled(&self) -> bool {
+        self.busy_since.is_some_and(|t| t.elapsed() > STALL)
+    }
+
     /// What is wrong with the archive now, for `/healthz` and `/metrics`: the last
     /// attempt's error, or an upload under way for longer than [`STALL`].
     pub fn problem(&self) -> Option<String> {
@@ -337,9 +342,10 @@ async fn step(
     // An object already there is never uploaded over: the same bytes (an upload whose
     // record a crash cut short) count as this upload; other bytes (another data
     // directory under this station id) are refused, and the recording kept here.
+    // An object this data directory began writing itself (an upload cut short, or one
+    // whose read-back failed) is written again.
     let sent = match archive.existing(&key).await.map_err(failed)? {
-        None => archive.upload_file(&path, &key).await.map_err(failed)?,
-        Some(size) => {
+        Some(size) if !up.started => {
             let here = digest_file(&path).map_err(failed)?;
             let there = archive.digest(&key).await.map_err(failed)?;
             if there != here {
@@ -349,6 +355,10 @@ async fn step(
                 }));
             }
             here
+        }
+        _ => {
+            store.upload_started(&name).map_err(local_err)?;
+            archive.upload_file(&path, &key).await.map_err(failed)?
         }
     };
     // The run's report beside it, as the station analysed it, or analysed now (none: a

@@ -104,7 +104,8 @@ CREATE TABLE settings (
 /// `mtime_ns` and `object` are what was verified in the archive (the local file may be
 /// removed only while it still has that size and time); `removed_ns` when the local
 /// copy was removed (`keep_local_days`); `gone_ns` when the local file disappeared
-/// before its upload (nothing left to send).
+/// before its upload (nothing left to send); `started` once this data directory began
+/// writing the object (an object found at the key before that is another's).
 const V4: &str = "
 CREATE TABLE uploads (
     recording   TEXT    NOT NULL PRIMARY KEY,
@@ -117,7 +118,8 @@ CREATE TABLE uploads (
     object      TEXT,
     verified_ns INTEGER,
     removed_ns  INTEGER,
-    gone_ns     INTEGER
+    gone_ns     INTEGER,
+    started     INTEGER NOT NULL DEFAULT 0
 );
 CREATE INDEX uploads_by_queued ON uploads (queued_ns);
 ";

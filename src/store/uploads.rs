@@ -44,10 +44,13 @@ pub struct Upload {
     pub removed_ns: Option<u64>,
     /// When the local file was found gone before its upload.
     pub gone_ns: Option<u64>,
+    /// Whether this data directory began writing the object (an object at the key is
+    /// then its own unfinished upload, not another's).
+    pub started: bool,
 }
 
 const COLUMNS: &str = "recording, queued_ns, attempts, last_error, size, sha256, mtime_ns, \
-                       object, verified_ns, removed_ns, gone_ns";
+                       object, verified_ns, removed_ns, gone_ns, started";
 
 fn decode(r: &rusqlite::Row<'_>) -> rusqlite::Result<Upload> {
     let ns = |v: Option<i64>| v.map(|v| u64::try_from(v).unwrap_or(0));
@@ -75,6 +78,7 @@ fn decode(r: &rusqlite::Row<'_>) -> rusqlite::Result<Upload> {
         verified,
         removed_ns: ns(r.get(9)?),
         gone_ns: ns(r.get(10)?),
+        started: r.get::<_, i64>(11)? != 0,
     })
 }
 
@@ -123,6 +127,17 @@ impl Store {
             )
             .optional()
             .map_err(sql("read the uploads"))
+    }
+
+    /// This data directory begins writing the recording's object.
+    pub fn upload_started(&self, recording: &str) -> Result<(), StoreError> {
+        self.conn()
+            .execute(
+                "UPDATE uploads SET started = 1 WHERE recording = ?1",
+                [recording],
+            )
+            .map_err(sql("write the uploads"))?;
+        Ok(())
     }
 
     /// Counts a failed attempt and keeps why.

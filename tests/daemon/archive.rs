@@ -407,8 +407,10 @@ async fn only_final_recordings_are_archived_and_a_vanished_one_is_not_counted() 
 }
 
 /// Attack findings: an archived object rewritten with other bytes of the same length
-/// keeps the local copy (the read-back before removal sees it); a second data directory
-/// under the same station id never uploads over the first's object.
+/// keeps the local copy until the archive holds the right bytes again (the read-back
+/// before removal sees it, and the station writes its own object again); a second data
+/// directory under the same station id never uploads over the first's object; an
+/// object this data directory left unfinished is written again, not taken for another's.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_archive_copy_that_changed_or_belongs_to_another_keeps_the_local_one() {
     let dir = tempfile::tempdir().unwrap();
@@ -418,6 +420,21 @@ async fn an_archive_copy_that_changed_or_belongs_to_another_keeps_the_local_one(
     let a = dir.path().join("a");
     let ca = archive_config(&a, "dup", &archive, Some(keep));
     let mine = shipped_as(&ca.daemon.recordings_dir, "paper-x.mcap", "same.mcap");
+    let original = std::fs::read(&mine).unwrap();
+    // An upload of `left.mcap` this data directory began and never finished: its
+    // object holds other bytes.
+    shipped_as(
+        &ca.daemon.recordings_dir,
+        "paper-resolution-x.mcap",
+        "left.mcap",
+    );
+    {
+        let s = stagecal::store::Store::open(&ca.daemon.data_dir).unwrap();
+        s.queue_upload("left.mcap", 1).unwrap();
+        s.upload_started("left.mcap").unwrap();
+    }
+    std::fs::create_dir_all(archive.join("dup")).unwrap();
+    std::fs::write(archive.join("dup/left.mcap"), b"half an upload").unwrap();
     let server = start(&ca).await;
     let store = server.app.store.clone();
     let s = store.clone();
@@ -435,20 +452,30 @@ async fn an_archive_copy_that_changed_or_belongs_to_another_keeps_the_local_one(
         .take(64)
         .for_each(|b| *b ^= 0x5a);
     std::fs::write(&object, &bytes).unwrap();
-    // Past keep_local_days and a prune round: the local copy is still there, and the
-    // station says why.
-    let h = wait_for("the tampered copy to be seen", LONG, || async {
+    // Past keep_local_days: removed only once the archive returns the original again.
+    let h = wait_for("the local copies to go", LONG, || async {
         let h = health(server.addr).await;
-        h["archive"]["error"]
-            .as_str()
-            .is_some_and(|e| e.contains("different object"))
-            .then_some(h)
+        (h["archive"]["removed_local"] == 2).then_some(h)
     })
     .await;
-    assert_eq!(h["status"], "degraded", "{h}");
-    assert!(mine.exists(), "kept");
-    assert_eq!(h["archive"]["removed_local"], 0, "{h}");
+    assert_eq!(h["status"], "ok", "{h}");
+    assert!(!mine.exists());
+    assert_eq!(
+        std::fs::read(&object).unwrap(),
+        original,
+        "written again before removal"
+    );
+    let left = std::fs::read(archive.join("dup/left.mcap")).unwrap();
+    assert_eq!(
+        left,
+        std::fs::read(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/paper-resolution-x.mcap")
+        )
+        .unwrap(),
+        "its own unfinished object written again"
+    );
     server.shutdown().await.unwrap();
+    let bytes = original;
 
     // Another data directory under the same id, with another recording of that name.
     let b = dir.path().join("b");
@@ -517,6 +544,10 @@ async fn an_archive_that_never_answers_is_reported_within_the_stall_limit() {
     assert!(waited < 60.0, "reported after {waited:.0} s");
     assert_eq!(h["status"], "degraded", "{h}");
     assert_eq!(h["archive"]["pending"], 1, "{h}");
+    assert_eq!(
+        h["archive"]["connected"], false,
+        "a stall is not a connection: {h}"
+    );
     let m = get(daemon.addr, "/metrics").await.text();
     assert_eq!(metric(&m, "stagecal_archive_up"), Some(0.0), "{m}");
     assert!(d.recordings.join("waiting.mcap").exists());

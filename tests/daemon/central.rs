@@ -748,6 +748,8 @@ async fn a_recordings_older_revisions_are_served_from_the_central_store() {
     for (q, field) in [
         ("?revision=-1", "revision"),
         ("?revision=x", "revision"),
+        ("?revision=+1", "revision"),
+        ("?revision=", "revision"),
         ("?revision=1&revision=2", "revision"),
         ("?rev=1", "rev"),
     ] {

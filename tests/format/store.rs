@@ -115,7 +115,8 @@ fn empty_directory_migrates_to_the_current_schema() {
             "object",
             "verified_ns",
             "removed_ns",
-            "gone_ns"
+            "gone_ns",
+            "started"
         ]
     );
     assert_eq!(

@@ -194,9 +194,9 @@ fn revision_asked(query: Option<&str>) -> ApiResult<Option<u64>> {
                 "{k:?} is not a parameter of a recording's report (revision)"
             )));
         }
-        let n = v
-            .parse::<u64>()
-            .ok()
+        let n = Some(v)
+            .filter(|v| !v.is_empty() && v.bytes().all(|b| b.is_ascii_digit()))
+            .and_then(|v| v.parse::<u64>().ok())
             .filter(|n| i64::try_from(*n).is_ok())
             .ok_or_else(|| {
                 bad(format!(

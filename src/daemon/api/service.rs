@@ -85,7 +85,7 @@ fn central_health(c: &crate::daemon::app::CentralFigures) -> serde_json::Value {
 fn archive_health(a: &crate::daemon::app::ArchiveFigures) -> serde_json::Value {
     json!({
         "target": a.status.target,
-        "connected": a.status.connected,
+        "connected": a.status.connected && !a.status.stalled(),
         "error": a.status.problem(),
         "pending": a.backlog.map(|b| b.depth),
         "oldest_pending_age_s": a.oldest_age_s,
