@@ -339,11 +339,11 @@ async fn step(
             source: e,
         })
     })?;
-    // An object already there is never uploaded over: the same bytes (an upload whose
-    // record a crash cut short) count as this upload; other bytes (another data
-    // directory under this station id) are refused, and the recording kept here.
-    // An object this data directory began writing itself (an upload cut short, or one
-    // whose read-back failed) is written again.
+    // An object found at the key before this data directory began writing it is never
+    // uploaded over: the same bytes count as this upload, other bytes (another data
+    // directory under this station id) are refused and the recording kept here. One it
+    // began writing itself (an upload cut short, or one whose read-back failed) is
+    // written again.
     let sent = match archive.existing(&key).await.map_err(failed)? {
         Some(size) if !up.started => {
             let here = digest_file(&path).map_err(failed)?;
