@@ -73,10 +73,14 @@ pub fn run(a: &FleetArgs) -> anyhow::Result<Outcome> {
         .map_err(|e| Unusable::new("--store", e))?;
     // Every station's runs: the window is applied by `fleet::build`, which still lists a
     // station whose latest complete run is older than it as overdue.
-    let rows = central
-        .latest_runs(None)
+    // Each run read into its small view as it arrives, never every run's JSON at once.
+    let mut gathered = crate::fleet::Gather::default();
+    central
+        .each_latest_run(None, &mut |st, rec, rev, started, json| {
+            gathered.add(&st, &rec, rev, started, json)
+        })
         .map_err(|e| Unusable::new("--store", e))?;
-    let fleet = crate::fleet::of_rows(rows, since_ns, now, a.overdue_days);
+    let fleet = gathered.finish(since_ns, now, a.overdue_days);
     std::fs::create_dir_all(&a.out).map_err(|e| refused(e.to_string()))?;
     let texts = [page::json(&fleet), page::csv(&fleet), page::html(&fleet)];
     for (name, text) in names.iter().zip(texts) {

@@ -186,27 +186,40 @@ pub fn normalised_error(a: f64, ua: f64, b: f64, ub: f64) -> Option<(f64, f64, f
     Some((d, combined, d / combined))
 }
 
-/// The fleet view of the central store's latest revisions (`rows` as
-/// `store::central::Central::latest_runs` gives them: station, recording, revision,
-/// start, report JSON): [`build`] of those that are report v1 runs, the others named
-/// among the problems.
-pub fn of_rows(
-    rows: Vec<(String, String, i64, u64, String)>,
-    since_ns: Option<u64>,
-    now_ns: u64,
-    overdue_days: f64,
-) -> Fleet {
-    let mut runs = Vec::with_capacity(rows.len());
-    let mut problems = Vec::new();
-    for (station, recording, revision, started_ns, json) in rows {
-        match serde_json::from_str::<crate::report::RunReport>(&json) {
-            Ok(r) => runs.push(FleetRun::of(&station, &recording, revision, started_ns, &r)),
-            Err(e) => problems.push(format!(
+/// The central store's latest revisions gathered for the fleet view, one row at a time
+/// (`store::central::Central::each_latest_run`): each kept as its [`FleetRun`], a row
+/// that is not a report v1 run as a problem naming it. Only the small view of each run
+/// is kept, never its report JSON.
+#[derive(Debug, Default)]
+pub struct Gather {
+    runs: Vec<FleetRun>,
+    problems: Vec<String>,
+}
+
+impl Gather {
+    /// One row: station, recording, revision, start (ns), report JSON.
+    pub fn add(
+        &mut self,
+        station: &str,
+        recording: &str,
+        revision: i64,
+        started_ns: u64,
+        json: &str,
+    ) {
+        match serde_json::from_str::<crate::report::RunReport>(json) {
+            Ok(r) => self
+                .runs
+                .push(FleetRun::of(station, recording, revision, started_ns, &r)),
+            Err(e) => self.problems.push(format!(
                 "station {station}, recording {recording} (revision {revision}): the stored run is not a report v1 run: {e}"
             )),
         }
     }
-    build(&runs, since_ns, now_ns, overdue_days, problems)
+
+    /// The view ([`build`]) of the rows gathered.
+    pub fn finish(self, since_ns: Option<u64>, now_ns: u64, overdue_days: f64) -> Fleet {
+        build(&self.runs, since_ns, now_ns, overdue_days, self.problems)
+    }
 }
 
 /// The fleet view of `all` (every station's runs) at `now_ns`: the latest runs, the
@@ -361,6 +374,21 @@ pub fn build(
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_row_that_is_not_a_report_v1_run_is_a_problem_naming_it() {
+        let mut g = Gather::default();
+        g.add("bench-9", "r.mcap", 42, 7, "{\"not\": \"a run\"}");
+        let f = g.finish(None, 10, 7.0);
+        assert_eq!(f.runs, 0);
+        assert!(f.stations.is_empty());
+        assert_eq!(f.problems.len(), 1);
+        assert!(
+            f.problems[0].starts_with("station bench-9, recording r.mcap (revision 42): the stored run is not a report v1 run"),
+            "{:?}",
+            f.problems
+        );
+    }
+
     use super::*;
 
     fn run(station: &str, axis: &str, started_ns: u64, ratio: f64, u: f64) -> FleetRun {

@@ -521,38 +521,40 @@ impl Central {
     }
 
     /// The latest revision of every recording whose run started at or after
-    /// `since_ns` (all with `None`): (station, recording, revision, started_ns, report
-    /// JSON), by station and start.
-    #[allow(clippy::type_complexity)]
-    pub fn latest_runs(
+    /// `since_ns` (all with `None`), by station and start, each row (station,
+    /// recording, revision, started_ns, report JSON) handed to `each` as it arrives, so
+    /// that a caller keeping less than the report JSON (the fleet view) holds one row's
+    /// JSON at a time, not every run's.
+    pub fn each_latest_run(
         &mut self,
         since_ns: Option<u64>,
-    ) -> Result<Vec<(String, String, i64, u64, String)>, CentralError> {
+        each: &mut dyn FnMut(String, String, i64, u64, &str),
+    ) -> Result<(), CentralError> {
+        use postgres::fallible_iterator::FallibleIterator;
         let since = big("since", since_ns.unwrap_or(0))?;
-        let rows = self
+        let mut rows = self
             .client
-            .query(
+            .query_raw(
                 "SELECT station, recording, revision, started_ns, report_json FROM (
                      SELECT DISTINCT ON (station, recording) station, recording, revision, started_ns, report_json
                      FROM stagecal_runs WHERE started_ns >= $1
                      ORDER BY station, recording, revision DESC) latest
                  ORDER BY station, started_ns, recording",
-                &[&since],
+                [&since],
             )
             .map_err(query("list the latest runs"))?;
-        Ok(rows
-            .iter()
-            .map(|r| {
-                let started: i64 = r.get(3);
-                (
-                    r.get(0),
-                    r.get(1),
-                    r.get(2),
-                    u64::try_from(started).unwrap_or(0),
-                    r.get(4),
-                )
-            })
-            .collect())
+        while let Some(r) = rows.next().map_err(query("list the latest runs"))? {
+            let started: i64 = r.get(3);
+            let json: &str = r.get(4);
+            each(
+                r.get(0),
+                r.get(1),
+                r.get(2),
+                u64::try_from(started).unwrap_or(0),
+                json,
+            );
+        }
+        Ok(())
     }
 
     /// Claims `station` for the data directory `instance` (first come), or says which

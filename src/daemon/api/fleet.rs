@@ -59,10 +59,19 @@ async fn fleet(app: &Arc<App>, q: Option<&str>) -> ApiResult<crate::fleet::Fleet
             "this daemon's store is not central: the fleet view needs [store] url = \"postgres://…\"",
         ));
     };
-    let rows = read_central(url, |c| c.latest_runs(None)).await?;
+    // Each run's report JSON is read into its small view as it arrives: a store of
+    // years holds far more JSON than the daemon should.
+    let gathered = read_central(url, |c| {
+        let mut g = crate::fleet::Gather::default();
+        c.each_latest_run(None, &mut |st, rec, rev, started, json| {
+            g.add(&st, &rec, rev, started, json)
+        })?;
+        Ok(g)
+    })
+    .await?;
     let now = crate::clock::now_ns();
     let since_ns = since_days.map(|d| now.saturating_sub((d * 86_400e9) as u64));
-    Ok(crate::fleet::of_rows(rows, since_ns, now, overdue_days))
+    Ok(gathered.finish(since_ns, now, overdue_days))
 }
 
 /// `read` on a read-only connection to the central store at `url`, on the blocking
