@@ -157,19 +157,20 @@ pub fn queue_directory(store: &Store, dir: &std::path::Path) -> Result<usize, Ar
     let mut names: Vec<(u64, String)> = Vec::new();
     for e in std::fs::read_dir(dir).map_err(io)? {
         let p = e.map_err(io)?.path();
-        if p.extension().is_none_or(|x| x != "mcap")
-            || !crate::datadir::inputs::is_own_regular(&p)
-            || !is_final(&p)
+        if p.extension().is_none_or(|x| x != "mcap") || !crate::datadir::inputs::is_own_regular(&p)
         {
             continue;
         }
         let (Some(name), Ok(meta)) = (p.file_name(), std::fs::metadata(&p)) else {
             continue;
         };
-        names.push((
-            crate::datadir::inputs::mtime_ns(&meta),
-            name.to_string_lossy().into_owned(),
-        ));
+        let name = name.to_string_lossy().into_owned();
+        // One already in the queue (pending or done) is not read again: a start with
+        // years of recordings reads only the new ones' summaries.
+        if store.upload(&name).map_err(store_err)?.is_some() || !is_final(&p) {
+            continue;
+        }
+        names.push((crate::datadir::inputs::mtime_ns(&meta), name));
     }
     // Oldest first, as they were written.
     names.sort();

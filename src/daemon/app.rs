@@ -94,10 +94,7 @@ impl App {
     pub fn central_figures(&self) -> Option<CentralFigures> {
         let f = self.forward.get()?;
         let backlog = self.store.backlog().ok();
-        let now = crate::clock::now_ns();
-        let oldest_age_s = backlog
-            .and_then(|b| b.oldest_ns)
-            .map_or(0.0, |o| now.saturating_sub(o) as f64 / 1e9);
+        let oldest_age_s = oldest_age_s(backlog);
         Some(CentralFigures {
             status: f.status(),
             backlog,
@@ -110,10 +107,7 @@ impl App {
     pub fn archive_figures(&self) -> Option<ArchiveFigures> {
         let u = self.archive.get()?;
         let backlog = self.store.upload_backlog().ok();
-        let now = crate::clock::now_ns();
-        let oldest_age_s = backlog
-            .and_then(|b| b.oldest_ns)
-            .map_or(0.0, |o| now.saturating_sub(o) as f64 / 1e9);
+        let oldest_age_s = oldest_age_s(backlog);
         Some(ArchiveFigures {
             status: u.status(),
             backlog,
@@ -136,4 +130,11 @@ impl App {
             (Ok(()), Some(f)) => Some(format!("a write to the results database failed: {f}")),
         }
     }
+}
+
+/// The age of a backlog's oldest entry by the wall clock, s (0 when none waits).
+fn oldest_age_s(backlog: Option<crate::store::Backlog>) -> f64 {
+    backlog.and_then(|b| b.oldest_ns).map_or(0.0, |o| {
+        crate::clock::now_ns().saturating_sub(o) as f64 / 1e9
+    })
 }
