@@ -6,6 +6,7 @@
 mod acquire;
 pub mod bench;
 mod capture;
+mod certificate;
 mod commands;
 mod fleet;
 mod formats;
@@ -106,6 +107,11 @@ pub enum Command {
     /// store, as runs of this analysis version (code version and capture settings);
     /// what is done already is skipped, so a killed shard run again finishes the rest.
     Reanalyze(reanalyze::ReanalyzeArgs),
+    /// A calibration certificate (PDF, A4) of complete runs of one stage, from the
+    /// lab's asset register: the item, the method, the results with their expanded
+    /// uncertainties, the instruments' traceability, the SHA-256 of each recording and
+    /// of the report it rests on. A draft unless --authorised-by says who signs it.
+    Certificate(certificate::CertificateArgs),
     /// Print the performance figures (throughput, memory, scaling).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -158,6 +164,11 @@ pub struct FinishingArgs {
     /// Every run is budgeted with them, a run from the results store included.
     #[arg(long)]
     pub instruments: Option<PathBuf>,
+    /// The lab's asset register (deploy/assets.toml): a run that names its DAQ and
+    /// sensors by serial is budgeted with the figures of their calibration
+    /// certificates, and warned about when one was past its due date on the run's day.
+    #[arg(long, value_name = "FILE")]
+    pub assets: Option<PathBuf>,
     /// Let partial runs (truncated, stopped, recovered, with dropped points) feed the
     /// workspace, Table 3's measured rows and the nightly trends; they are marked
     /// wherever used. Without it they keep their own tables and are left out, and the
@@ -323,6 +334,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
             force,
         } => commands::recover_cmd(&input, &output, force),
         Command::Replay(args) => commands::replay_cmd(&args),
+        Command::Certificate(args) => certificate::run(&args),
         Command::Acquire(args) => commands::acquire_cmd(&args),
         Command::Report(a) => Ok(report::run(&a)?.outcome()),
         Command::Serve {

@@ -45,6 +45,8 @@
 pub mod align;
 pub mod analysis;
 pub mod archive;
+pub mod assets;
+pub mod certificate;
 pub mod cli;
 pub mod clock;
 pub mod config;

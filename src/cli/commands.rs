@@ -169,6 +169,7 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
             ("--config", &args.config),
             ("--stage", &args.finishing.stage),
             ("--instruments", &args.finishing.instruments),
+            ("--assets", &args.finishing.assets),
         ],
     );
     // A stream (a device, a FIFO, /dev/stdout) has no file beside it: it gets the
@@ -199,69 +200,13 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
         args.finishing.stage.as_deref(),
         args.finishing.instruments.as_deref(),
     )?
+    .assets(args.finishing.assets.as_deref())?
     .allow_partial(args.finishing.allow_partial)
     .nominal_iso_reference(args.iso_reference == crate::cli::IsoReference::Nominal);
-    // `s3://` objects copied to a temporary directory that lives until the report is
-    // written; `file://` URLs as their paths.
-    let fetched = fetch_inputs(&args.files)?;
-    let (files, twice) = distinct(&fetched.paths);
-    let total: u64 = files
-        .iter()
-        .filter_map(|f| std::fs::metadata(f).ok())
-        .map(|m| m.len())
-        .sum();
-    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-        indicatif::ProgressBar::new(total)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} replaying [{bar:40}] {bytes}/{total_bytes} ({eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .tick_chars(crate::outcome::progress_chars().0)
-        .progress_chars(crate::outcome::progress_chars().1),
-    );
-    let results = crate::pipeline::replay::replay_each(&files, &capture, args.threads, &|b| {
-        bar.set_position(b)
-    });
-    bar.finish_and_clear();
-    crate::outcome::interrupted().context("replay stopped; nothing was written")?;
-    let mut runs = Vec::new();
-    let mut bad = Vec::new();
-    for r in results {
-        match r {
-            Ok(mut run) => {
-                run.recording = fetched.shown(&run.recording);
-                runs.push(run)
-            }
-            Err(e) => bad.push(fetched.relabel(&e.to_string())),
-        }
-    }
-    if runs.is_empty() {
-        // Nothing usable: each file's error, then exit 2.
-        for e in &bad {
-            crate::outcome::say(tracing::Level::ERROR, &format!("stagecal: error: {e}"));
-        }
+    let Some((report, _fetched)) = replay_report(&args.files, &capture, args.threads, &finishing)?
+    else {
         return Ok(Outcome::Unusable);
-    }
-    let mut warnings = twice;
-    warnings.extend(bad.iter().map(|e| format!("not used: {e}")));
-    bar.finish_and_clear();
-    let mut report = crate::run::assemble(runs, warnings, finishing.allow_partial);
-    // Every warning on stderr (exit 3 says they are there), each run's named by its
-    // recording, wherever the report goes: a text report on a terminal starts with
-    // them too, but a script that keeps stderr must find them there.
-    for w in &report.warnings {
-        crate::outcome::warn(&format!("warning: {w}"));
-    }
-    for run in &report.runs {
-        for w in &run.stats.warnings {
-            crate::outcome::warn(&format!("warning: {}", about(&run.recording, w)));
-        }
-    }
-    finishing.finish(&mut report)?;
+    };
     if let Some(path) = &args.compensation {
         let written = chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true);
         // A table asked for that cannot be made is an unusable input (exit 2), before
@@ -305,6 +250,80 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
 }
 
 /// Builds the twin's configuration from a preset, a TOML file and flags.
+/// The recordings at `files` replayed with `capture` and finished the one way: the
+/// report, and the copies of the URLs among them (kept until the caller is done with
+/// the files). `None`: no file could be used (each said why on stderr). Every
+/// warning is on stderr, each run's named by its recording.
+pub(super) fn replay_report(
+    files: &[PathBuf],
+    capture: &crate::align::CaptureConfig,
+    threads: usize,
+    finishing: &crate::run::Finishing,
+) -> anyhow::Result<Option<(crate::report::Report, crate::archive::fetch::Fetched)>> {
+    // `s3://` objects copied to a temporary directory that lives until the report is
+    // written; `file://` URLs as their paths.
+    let fetched = fetch_inputs(files)?;
+    let (files, twice) = distinct(&fetched.paths);
+    let total: u64 = files
+        .iter()
+        .filter_map(|f| std::fs::metadata(f).ok())
+        .map(|m| m.len())
+        .sum();
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        indicatif::ProgressBar::new(total)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} replaying [{bar:40}] {bytes}/{total_bytes} ({eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .tick_chars(crate::outcome::progress_chars().0)
+        .progress_chars(crate::outcome::progress_chars().1),
+    );
+    let results =
+        crate::pipeline::replay::replay_each(&files, capture, threads, &|b| bar.set_position(b));
+    bar.finish_and_clear();
+    crate::outcome::interrupted().context("replay stopped; nothing was written")?;
+    let mut runs = Vec::new();
+    let mut bad = Vec::new();
+    for r in results {
+        match r {
+            Ok(mut run) => {
+                run.recording = fetched.shown(&run.recording);
+                runs.push(run)
+            }
+            Err(e) => bad.push(fetched.relabel(&e.to_string())),
+        }
+    }
+    if runs.is_empty() {
+        // Nothing usable: each file's error, then exit 2.
+        for e in &bad {
+            crate::outcome::say(tracing::Level::ERROR, &format!("stagecal: error: {e}"));
+        }
+        return Ok(None);
+    }
+    let mut warnings = twice;
+    warnings.extend(bad.iter().map(|e| format!("not used: {e}")));
+    bar.finish_and_clear();
+    let mut report = crate::run::assemble(runs, warnings, finishing.allow_partial);
+    // Finished first: the asset register adds a run's warnings (an overdue instrument).
+    finishing.finish(&mut report)?;
+    // Every warning on stderr (exit 3 says they are there), each run's named by its
+    // recording, wherever the report goes: a text report on a terminal starts with
+    // them too, but a script that keeps stderr must find them there.
+    for w in &report.warnings {
+        crate::outcome::warn(&format!("warning: {w}"));
+    }
+    for run in &report.runs {
+        for w in &run.stats.warnings {
+            crate::outcome::warn(&format!("warning: {}", about(&run.recording, w)));
+        }
+    }
+    Ok(Some((report, fetched)))
+}
+
 pub fn sim_config(args: &SimulateArgs) -> anyhow::Result<SimConfig> {
     let mut config = SimConfig::preset(&args.preset)?;
     // The twin's clock starts now, as a device's would: the id is the UTC start, as for

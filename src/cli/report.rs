@@ -57,6 +57,7 @@ pub fn options(args: &ReportArgs, now: &DateTime<Local>) -> NightlyOptions {
         nights: args.nights.clamp(1, MAX_NIGHTS),
         stage: args.finishing.stage.clone(),
         instruments: args.finishing.instruments.clone(),
+        assets: args.finishing.assets.clone(),
         allow_partial: args.finishing.allow_partial,
         ..NightlyOptions::new(
             period,

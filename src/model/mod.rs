@@ -176,6 +176,10 @@ pub struct ChannelInfo {
     /// Sensor model.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensor: Option<String>,
+    /// The sensor's serial number, by which the lab's asset register knows its
+    /// calibration certificate (format v1, optional: absent in older recordings).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_serial: Option<String>,
     /// Sensor sensitivity, µm per volt.
     pub um_per_volt: f64,
     /// Reading at 0 V, µm.

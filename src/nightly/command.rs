@@ -162,6 +162,9 @@ pub struct NightlyOptions {
     /// Instrument figures for the uncertainty budgets (`None`: the embedded
     /// deploy/instruments.toml). Read first: a bad file is refused before any replay.
     pub instruments: Option<PathBuf>,
+    /// The lab's asset register (`None`: none): runs that name their instruments by
+    /// serial are budgeted with their certificates' figures. Read first, as above.
+    pub assets: Option<PathBuf>,
     /// Capture parameters of the replays.
     pub capture: CaptureConfig,
     /// Partial runs feed the workspace, Table 3 and the trends (`--allow-partial`).
@@ -189,6 +192,7 @@ impl NightlyOptions {
             nights: DEFAULT_NIGHTS,
             stage: None,
             instruments: None,
+            assets: None,
             capture: CaptureConfig::default(),
             allow_partial: false,
             recordings_shown: None,
@@ -343,6 +347,8 @@ pub fn build(
             FinishingError::Instruments(source) => NightlyError::Instruments { source },
             FinishingError::Stage(e) => NightlyError::Model { source: e.into() },
         })?
+        .assets(opts.assets.as_deref())
+        .map_err(|source| NightlyError::Assets { source })?
         .allow_partial(opts.allow_partial);
     let mut problems = Vec::new();
     let opened;
@@ -569,6 +575,7 @@ fn prepare_outputs(
     for (flag, p) in [
         ("--stage", &opts.stage),
         ("--instruments", &opts.instruments),
+        ("--assets", &opts.assets),
     ] {
         if let Some(p) = p {
             plan.input(flag, p);

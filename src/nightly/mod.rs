@@ -111,6 +111,13 @@ pub enum NightlyError {
         #[source]
         source: crate::analysis::instruments::InstrumentsError,
     },
+    /// The asset register (a bad `--assets` file, or `[assets] file`).
+    #[error("the asset register")]
+    Assets {
+        /// Why (the file, the key).
+        #[source]
+        source: crate::assets::AssetsError,
+    },
     /// Stopped by a signal `stagecal report` watches, before any file of the report
     /// was written (the runs already stored stay: each is whole).
     #[error("the report was not written")]

@@ -87,6 +87,30 @@ pub struct RunReport {
     pub identity: Option<Identity>,
 }
 
+impl RunReport {
+    /// What the run's identity names by serial: its stage, its DAQ, its sensors.
+    pub fn used(&self) -> crate::assets::Used {
+        let Some(id) = &self.identity else {
+            return crate::assets::Used::default();
+        };
+        crate::assets::Used {
+            stage: id.stage_id.clone(),
+            daq: id.daq_serial.clone(),
+            sensors: id
+                .sensors
+                .iter()
+                .filter_map(|c| c.sensor_serial.clone().map(|s| (c.role, s)))
+                .collect(),
+        }
+    }
+
+    /// The UTC day of the run's start (its session header's `started_ns`).
+    pub fn day(&self) -> Option<chrono::NaiveDate> {
+        let ns = self.identity.as_ref()?.started_ns;
+        chrono::DateTime::from_timestamp((ns / 1_000_000_000) as i64, 0).map(|t| t.date_naive())
+    }
+}
+
 /// What a run measured and with what, as its session header states it: the stage,
 /// the start, the DAQ and the sensors, and whether the samples came from the twin.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -119,6 +143,9 @@ pub struct IdentitySensor {
     /// The sensor model (`None`: the header does not name it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensor: Option<String>,
+    /// The sensor's serial (`None`: the header does not name it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_serial: Option<String>,
 }
 
 /// What a twin run's title says, so that no reader takes it for a measurement.
@@ -134,6 +161,7 @@ impl Identity {
                 channel: c.channel,
                 role: c.role,
                 sensor: c.sensor.clone(),
+                sensor_serial: c.sensor_serial.clone(),
             })
             .collect();
         sensors.sort_by_key(|c| c.channel);
@@ -170,10 +198,13 @@ impl Identity {
             .iter()
             .map(|c| {
                 format!(
-                    "ai{} {} {}",
+                    "ai{} {} {}{}",
                     c.channel,
                     c.role,
-                    c.sensor.as_deref().unwrap_or("(sensor not named)")
+                    c.sensor.as_deref().unwrap_or("(sensor not named)"),
+                    c.sensor_serial
+                        .as_deref()
+                        .map_or(String::new(), |s| format!(" serial {s}"))
                 )
             })
             .collect::<Vec<_>>()

@@ -8,8 +8,9 @@ use crate::align::Captured;
 use crate::analysis::instruments::{default_instruments, Instruments};
 use crate::analysis::uncertainty::{self, Budget, RunInputs, RunUncertainty, SensorSpan};
 use crate::analysis::RunStats;
+use crate::assets::Assets;
 use crate::model::{Point, Role, Session};
-use crate::report::Report;
+use crate::report::{Report, RunReport};
 
 /// The span of one role's absolute readings over the captured points, with its
 /// channel's scale and range from the session header.
@@ -68,18 +69,53 @@ pub fn run_uncertainty(
 /// figures (the file).
 pub fn rebudget(report: &mut Report, instruments: &Instruments, source: &str) {
     for run in &mut report.runs {
-        let Some(u) = &run.uncertainty else { continue };
-        let inputs = RunInputs {
-            axis: run.axis,
-            points: &run.points,
-            output: u.inputs.output,
-            input: u.inputs.input,
-            duration_s: u.inputs.duration_s,
-        };
-        let again = uncertainty::run_uncertainty(&inputs, &run.stats, instruments, source);
-        run.uncertainty = Some(again);
+        rebudget_run(run, instruments, source);
     }
     report.workspace_uncertainty = workspace_uncertainty(report);
+}
+
+/// Budgets one run (that has a budget) again with `instruments`.
+fn rebudget_run(run: &mut RunReport, instruments: &Instruments, source: &str) {
+    let Some(u) = &run.uncertainty else { return };
+    let inputs = RunInputs {
+        axis: run.axis,
+        points: &run.points,
+        output: u.inputs.output,
+        input: u.inputs.input,
+        duration_s: u.inputs.duration_s,
+    };
+    let again = uncertainty::run_uncertainty(&inputs, &run.stats, instruments, source);
+    run.uncertainty = Some(again);
+}
+
+/// Budgets `run` with the figures of the certificates of the instruments it names
+/// (over `base`, from `source`, for what it does not name), and adds a warning for
+/// each named instrument the register does not know or whose certificate was past
+/// its due date on the run's day: the warning goes wherever the run is reported.
+pub fn with_certificates(run: &mut RunReport, assets: &Assets, base: &Instruments, source: &str) {
+    let used = run.used();
+    let mut warnings = Vec::new();
+    for serial in used.serials() {
+        if assets.instrument(serial).is_none() {
+            warnings.push(format!(
+                "instrument {serial} is not in the asset register: its figures are not its certificate's"
+            ));
+        }
+    }
+    if let Some(day) = run.day() {
+        for o in assets.overdue(&used, day) {
+            warnings.push(format!("{o}; this run was made on {day}"));
+        }
+    }
+    let figures = assets.figures(&used, base, source);
+    if figures.source != source {
+        rebudget_run(run, &figures.instruments, &figures.source);
+    }
+    for w in warnings {
+        if !run.stats.warnings.contains(&w) {
+            run.stats.warnings.push(w);
+        }
+    }
 }
 
 /// The workspace area's budget: from the output-stroke budgets of the usable x and y

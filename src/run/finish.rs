@@ -6,6 +6,7 @@
 //! [`Finishing`] is made, so a bad file is refused before any replay.
 
 use crate::analysis::instruments::{self, Instruments};
+use crate::assets::{Assets, AssetsError};
 use crate::report::Report;
 use crate::stage::description::{self, DescriptionError};
 use crate::stage::Stage;
@@ -18,6 +19,7 @@ pub struct Finishing {
     pub allow_partial: bool,
     stage: (Stage, String),
     instruments: Option<(Instruments, String)>,
+    assets: Option<Assets>,
     nominal_iso_reference: bool,
 }
 
@@ -61,8 +63,33 @@ impl Finishing {
             allow_partial: false,
             stage,
             instruments,
+            assets: None,
             nominal_iso_reference: false,
         })
+    }
+
+    /// Reads the asset register at `path` (`None`: none): each run that names its
+    /// instruments by serial is then budgeted with the figures of their certificates
+    /// ([`Assets::figures`]), over the figures this finishing has otherwise, and
+    /// carries a warning for each instrument past its due date on the run's day or
+    /// not in the register.
+    pub fn assets(mut self, path: Option<&Path>) -> Result<Finishing, AssetsError> {
+        self.assets = match path {
+            Some(p) => Some(super::inputs::assets(p)?),
+            None => None,
+        };
+        Ok(self)
+    }
+
+    /// The same, with a register already read.
+    pub fn with_assets(mut self, assets: Option<Assets>) -> Finishing {
+        self.assets = assets;
+        self
+    }
+
+    /// The asset register, when one was given.
+    pub fn register(&self) -> Option<&Assets> {
+        self.assets.as_ref()
     }
 
     /// Partial runs feed the report-level results too.
@@ -96,6 +123,16 @@ impl Finishing {
         super::attach_model(report, &model);
         if let Some((figures, source)) = &self.instruments {
             super::budget::rebudget(report, figures, source);
+        }
+        if let Some(assets) = &self.assets {
+            let (base, source) = match &self.instruments {
+                Some((f, s)) => (f.clone(), s.as_str()),
+                None => (instruments::default_instruments(), super::budget::EMBEDDED),
+            };
+            for run in &mut report.runs {
+                super::budget::with_certificates(run, assets, &base, source);
+            }
+            report.workspace_uncertainty = super::budget::workspace_uncertainty(report);
         }
         if self.nominal_iso_reference {
             report.use_nominal_iso_reference();

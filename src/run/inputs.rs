@@ -3,6 +3,7 @@
 //! and touch no file. Every error names the file.
 
 use crate::analysis::instruments::{self, Instruments, InstrumentsError};
+use crate::assets::{self, Assets, AssetsError};
 use crate::stage::description::{self, DescriptionError, Stage};
 use std::path::{Path, PathBuf};
 
@@ -23,6 +24,16 @@ pub fn instruments(path: &Path) -> Result<Instruments, InstrumentsError> {
         instruments::from_toml_str,
         |path, source| InstrumentsError::Io { path, source },
         |path, source| InstrumentsError::InFile { path, source },
+    )
+}
+
+/// Reads, parses and validates an asset register.
+pub fn assets(path: &Path) -> Result<Assets, AssetsError> {
+    read(
+        path,
+        assets::from_toml_str,
+        |path, source| AssetsError::Io { path, source },
+        |path, source| AssetsError::InFile { path, source },
     )
 }
 

@@ -46,6 +46,7 @@ pub fn session() -> Session {
         channel,
         role,
         sensor: None,
+        sensor_serial: None,
         um_per_volt: 1.0,
         offset_um: 0.0,
         range_um: 1000.0,

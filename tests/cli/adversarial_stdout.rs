@@ -86,6 +86,38 @@ fn archive(dir: &Path) -> String {
     p(&at)
 }
 
+/// A twin recording that names its sensors by the shipped register's serials (for
+/// `certificate`).
+fn named(dir: &Path) -> String {
+    let config = dir.join("twin.toml");
+    std::fs::write(
+        &config,
+        "[session.sensor_serials]\ninput = \"ECL202-EX-0001\"\nx = \"ECL202-EX-0002\"\ny = \"ECL202-EX-0003\"\nz = \"ECL202-EX-0004\"\n",
+    )
+    .unwrap();
+    let out = dir.join("named.mcap");
+    let o = bin()
+        .args([
+            "simulate",
+            "--preset",
+            "paper-resolution-x",
+            "--sample-rate",
+            "2048",
+        ])
+        .args([
+            "--start",
+            "2026-12-13T01:00:00Z",
+            "--config",
+            &p(&config),
+            "--out",
+            &p(&out),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    p(&out)
+}
+
 fn check(name: &str, make: fn(&Path) -> Run, sink: Sink) {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
@@ -227,6 +259,7 @@ cases! {
     recover => |d| Run::Once(args(&["recover", &truncated(d), &p(&d.join("fixed.mcap"))])),
     replay_text => |_| Run::Once(args(&["replay", &p(&sample("paper-resolution-x.mcap"))])),
     replay_csv => |_| Run::Once(args(&["replay", "--format", "csv", &p(&sample("paper-resolution-x.mcap"))])),
+    certificate => |d| Run::Once(args(&["certificate", &named(d), "--assets", concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/assets.toml"), "--out", &p(&d.join("c.pdf")), "--number", "T-1"])),
     simulate => |d| Run::Once(args(&["simulate", "--preset", "paper-resolution-x", "--sample-rate", "2048", "--out", &p(&d.join("s.mcap"))])),
     acquire_out => |d| Run::Once(args(&["acquire", "--preset", "paper-resolution-x", "--sample-rate", "2048", "--speed", "200", "--out", &p(&d.join("a.mcap"))])),
     acquire_to => |_| Run::ToDaemon(args(&["acquire", "--preset", "paper-resolution-x", "--sample-rate", "2048", "--speed", "200", "--to"])),

@@ -20,6 +20,7 @@ mod adversarial_signals;
 mod adversarial_stdout;
 mod bounds;
 mod capture_flags;
+mod certificate;
 mod charset;
 mod cli_messages;
 mod exit_status;

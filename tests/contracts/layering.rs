@@ -32,9 +32,30 @@ use std::path::{Path, PathBuf};
 
 /// The rooms, bottom first. A room may use only rooms earlier in this list.
 const ORDER: &[&str] = &[
-    "proto", "model", "clock", "sync", "outcome", "render", "datadir", "format", "source",
-    "analysis", "stage", "align", "report", "store", "run", "archive", "pipeline", "nightly",
-    "fleet", "config", "daemon", "cli",
+    "proto",
+    "model",
+    "clock",
+    "sync",
+    "outcome",
+    "render",
+    "datadir",
+    "format",
+    "source",
+    "analysis",
+    "assets",
+    "stage",
+    "align",
+    "report",
+    "certificate",
+    "store",
+    "run",
+    "archive",
+    "pipeline",
+    "nightly",
+    "fleet",
+    "config",
+    "daemon",
+    "cli",
 ];
 
 /// One reference from a file of one room to another room.

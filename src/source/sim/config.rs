@@ -50,6 +50,10 @@ pub struct SessionConfig {
     /// Written to `session.notes` when given.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub notes: Option<String>,
+    /// Written to `session.channels[].sensor_serial`, by role (the serials of the
+    /// asset register's sensors a lab names its set-up by); none by default.
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub sensor_serials: std::collections::BTreeMap<crate::model::Role, String>,
 }
 
 impl Default for SessionConfig {
@@ -61,6 +65,7 @@ impl Default for SessionConfig {
             pitch_um: 200.0,
             operator: None,
             notes: None,
+            sensor_serials: Default::default(),
         }
     }
 }

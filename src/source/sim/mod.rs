@@ -239,6 +239,7 @@ impl Simulation {
                     channel: c.index,
                     role: c.role,
                     sensor: Some("ECL202".into()),
+                    sensor_serial: config.session.sensor_serials.get(&c.role).cloned(),
                     um_per_volt: s.um_per_volt,
                     offset_um: s.offset_um,
                     range_um: s.range_um,

@@ -63,3 +63,43 @@ fn deterministic_for_a_seed() {
     let d: Vec<Frame> = Simulation::new(c).unwrap().collect();
     assert_ne!(a, d);
 }
+
+#[test]
+fn sensor_serials_reach_the_header_and_bad_ones_are_refused() {
+    let mut c = SimConfig::preset("paper-x").unwrap();
+    c.session
+        .sensor_serials
+        .insert(Role::X, "ECL202-EX-0002".into());
+    let sim = Simulation::new(c.clone()).unwrap();
+    let x = sim
+        .session()
+        .channels
+        .iter()
+        .find(|ch| ch.role == Role::X)
+        .unwrap();
+    assert_eq!(x.sensor_serial.as_deref(), Some("ECL202-EX-0002"));
+    let input = sim
+        .session()
+        .channels
+        .iter()
+        .find(|ch| ch.role == Role::Input)
+        .unwrap();
+    assert_eq!(input.sensor_serial, None);
+    for (role, serial, want) in [
+        (Role::X, "", "session.sensor_serials"),
+        (Role::X, "a\u{7}b", "control character"),
+        (Role::Aux, "S-1", "names a role the DAQ's channels"),
+    ] {
+        let mut bad = c.clone();
+        bad.session.sensor_serials.insert(role, serial.into());
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains(want), "{role} {serial:?}: {e}");
+    }
+    let mut bad = c.clone();
+    bad.session.stage_id = " ".into();
+    assert!(bad
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("session.stage_id"));
+}

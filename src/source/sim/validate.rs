@@ -31,6 +31,31 @@ impl SimConfig {
                 why,
             });
         }
+        // The set-up's names go into the header, and from there onto certificates.
+        let names = std::iter::once(("session.stage_id", &self.session.stage_id)).chain(
+            self.session
+                .sensor_serials
+                .values()
+                .map(|s| ("session.sensor_serials", s)),
+        );
+        for (field, v) in names {
+            if v.trim().is_empty() || v.chars().count() > 64 || v.chars().any(char::is_control) {
+                return Err(ConfigError::Invalid {
+                    field,
+                    value: format!("{v:?}"),
+                    why: "must be 1 to 64 characters, none of them a control character",
+                });
+            }
+        }
+        for role in self.session.sensor_serials.keys() {
+            if !self.daq.channels.contains(role) {
+                return Err(ConfigError::Invalid {
+                    field: "session.sensor_serials",
+                    value: role.to_string(),
+                    why: "names a role the DAQ's channels (daq.channels) do not have",
+                });
+            }
+        }
         let d = &self.daq;
         let (lo, hi) = super::bounds::SAMPLE_RATE_HZ;
         if !(d.sample_rate_hz.is_finite() && (lo..=hi).contains(&d.sample_rate_hz)) {

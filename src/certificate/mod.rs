@@ -1,0 +1,579 @@
+//! Calibration certificates: what ISO/IEC 17025 7.8.2 and 7.8.4 ask of one, made
+//! from a finished report of complete runs of one stage and the lab's asset register
+//! ([`build`], a [`Document`]), and written as PDF (`pdf`).
+//!
+//! Every figure is the report's in its printed form (`report::tables`), so the
+//! certificate and the report it rests on say the same to the last digit; the
+//! certificate prints and embeds the SHA-256 of each recording and of the canonical
+//! report JSON, which it also carries as an embedded file. A certificate is refused,
+//! not written with a gap, when its runs are partial, name different stages, leave
+//! an instrument unnamed or name one the register does not know, or used an
+//! instrument past its due date (unless that is allowed, and then said on every
+//! page).
+
+mod metrics;
+pub mod pdf;
+
+use crate::assets::{Assets, Instrument, InstrumentKind, Used};
+use crate::model::Role;
+use crate::report::tables::{self, WorkspaceLine};
+use crate::report::{Report, RunReport};
+use chrono::NaiveDate;
+
+/// Who authorised a certificate.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Signer {
+    /// Their name.
+    pub name: String,
+    /// Their role (the authority to sign).
+    pub role: String,
+}
+
+/// What the issuer decides: the number, the date of issue, who authorised it, what it
+/// replaces.
+#[derive(Debug, Clone)]
+pub struct Issue {
+    /// The certificate's unique number.
+    pub number: String,
+    /// The date of issue.
+    pub issued: NaiveDate,
+    /// Who authorised it (`None`: a draft, which says so on every page).
+    pub authorised: Option<Signer>,
+    /// The certificate this one corrects (7.8.8).
+    pub replaces: Option<String>,
+    /// Issue even though an instrument was past its due date on a run's day; every
+    /// page says so.
+    pub allow_overdue: bool,
+}
+
+/// A file the certificate rests on, by its hash.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Hashed {
+    /// As the report names it.
+    pub name: String,
+    /// SHA-256, lower-case hex.
+    pub sha256: String,
+    /// Its size.
+    pub bytes: u64,
+}
+
+/// How the runs were measured and analysed.
+#[derive(Debug, Clone)]
+pub struct Method {
+    /// The software and its version (`stagecal 0.1.0, analysis 0.1.0+…`).
+    pub software: String,
+    /// The capture settings, `name = value`.
+    pub capture: Vec<(String, String)>,
+}
+
+/// One block of a certificate's text.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Block {
+    /// The title.
+    Title(String),
+    /// A section's heading.
+    Heading(String),
+    /// A paragraph.
+    Para(String),
+    /// A label and its value.
+    Field(String, String),
+    /// A table: column widths (pt), which columns are figures (right-aligned), the
+    /// header, the rows.
+    Table {
+        /// The width of each column, pt.
+        widths: Vec<f32>,
+        /// Whether each column holds figures, set right-aligned.
+        figures: Vec<bool>,
+        /// The header cells.
+        header: Vec<String>,
+        /// The rows' cells.
+        rows: Vec<Vec<String>>,
+    },
+}
+
+/// A certificate, ready to be laid out.
+#[derive(Debug, Clone)]
+pub struct Document {
+    /// Its number (on every page).
+    pub number: String,
+    /// Lines under every page's header: DRAFT, SIMULATED, overdue instruments.
+    pub banners: Vec<String>,
+    /// The text.
+    pub blocks: Vec<Block>,
+    /// The canonical report JSON, embedded.
+    pub report_json: Vec<u8>,
+    /// Its SHA-256.
+    pub report_sha256: String,
+    /// The recordings' SHA-256, in report order.
+    pub recording_sha256: Vec<String>,
+    /// The PDF's `/Producer`.
+    pub producer: String,
+    /// The PDF's `/Subject`.
+    pub subject: String,
+    /// The PDF's `/Keywords`: the hashes, for a reader that shows only those.
+    pub keywords: String,
+    /// The PDF's file identifier: the first 16 bytes of the report's SHA-256 and the
+    /// number's, so that two certificates differ in it and one made twice does not.
+    pub file_id: [u8; 16],
+}
+
+/// Why a certificate was not made.
+#[derive(Debug, thiserror::Error)]
+pub enum CertificateError {
+    /// What is missing or wrong, for people.
+    #[error("no certificate: {0}")]
+    Refused(String),
+}
+
+fn refuse<T>(why: impl Into<String>) -> Result<T, CertificateError> {
+    Err(CertificateError::Refused(why.into()))
+}
+
+/// The one stage every run names, from the register.
+fn item<'a>(
+    report: &Report,
+    assets: &'a Assets,
+) -> Result<&'a crate::assets::StageAsset, CertificateError> {
+    let mut ids: Vec<&str> = Vec::new();
+    for run in &report.runs {
+        match run.identity.as_ref().and_then(|i| i.stage_id.as_deref()) {
+            Some(id) => {
+                if !ids.contains(&id) {
+                    ids.push(id)
+                }
+            }
+            None => {
+                return refuse(format!(
+                    "{}: its session header names no stage (session.stage.id)",
+                    run.recording
+                ))
+            }
+        }
+    }
+    match ids.as_slice() {
+        [] => refuse("no run to certify"),
+        [one] => assets.stage(one).ok_or_else(|| {
+            CertificateError::Refused(format!(
+                "stage {one:?} is not in the asset register (no [[stage]] with that id)"
+            ))
+        }),
+        many => refuse(format!(
+            "the runs name {} stages ({}): a certificate is for one item",
+            many.len(),
+            many.join(", ")
+        )),
+    }
+}
+
+/// The instruments of one run, each from the register: the DAQ, then a sensor per
+/// measured role the run has.
+fn instruments<'a>(
+    run: &RunReport,
+    assets: &'a Assets,
+) -> Result<Vec<(String, &'a Instrument)>, CertificateError> {
+    let used = run.used();
+    let Some(id) = &run.identity else {
+        return refuse(format!(
+            "{}: it states no identity (an old stored run)",
+            run.recording
+        ));
+    };
+    let mut out = Vec::new();
+    let daq = used.daq.as_deref().ok_or_else(|| {
+        CertificateError::Refused(format!(
+            "{}: its session header names no DAQ serial (session.daq.serial)",
+            run.recording
+        ))
+    })?;
+    out.push(("DAQ".to_string(), daq));
+    for c in id
+        .sensors
+        .iter()
+        .filter(|c| Role::MEASURED.contains(&c.role))
+    {
+        match &c.sensor_serial {
+            Some(s) => out.push((format!("{} sensor (ai{})", c.role, c.channel), s.as_str())),
+            None => {
+                return refuse(format!(
+                    "{}: its session header names no serial for the {} sensor (session.channels[].sensor_serial of ai{}): a certificate's traceability needs every instrument named",
+                    run.recording, c.role, c.channel
+                ))
+            }
+        }
+    }
+    assets
+        .check_known(&Used {
+            stage: None,
+            ..used.clone()
+        })
+        .map_err(|e| CertificateError::Refused(format!("{}: {e}", run.recording)))?;
+    Ok(out
+        .into_iter()
+        .filter_map(|(what, s)| assets.instrument(s).map(|i| (what, i)))
+        .collect())
+}
+
+/// The certificate of `report` (finished with `assets`, so that its budgets are the
+/// certificates' figures), resting on `recordings` and on `report_json`.
+pub fn build(
+    report: &Report,
+    assets: &Assets,
+    issue: &Issue,
+    method: &Method,
+    recordings: &[Hashed],
+    report_json: Vec<u8>,
+) -> Result<Document, CertificateError> {
+    let number = issue.number.trim();
+    if number.is_empty()
+        || number.len() > 64
+        || !number
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "._/-".contains(c))
+    {
+        return refuse(format!(
+            "certificate number {number:?}: 1 to 64 of A-Z, a-z, 0-9, '.', '_', '/', '-'"
+        ));
+    }
+    let stage = item(report, assets)?;
+    let mut banners = Vec::new();
+    if issue.authorised.is_none() {
+        banners.push("DRAFT: not authorised; not valid as a calibration certificate".to_string());
+    }
+    if report
+        .runs
+        .iter()
+        .any(|r| r.identity.as_ref().is_some_and(|i| i.is_simulated()))
+    {
+        banners.push(format!(
+            "{}: this document is not a calibration certificate",
+            crate::report::SIMULATED_TITLE
+        ));
+    }
+    let mut days = Vec::new();
+    let mut traceability: Vec<(String, &Instrument)> = Vec::new();
+    for run in &report.runs {
+        if !run.coverage.as_ref().is_some_and(|c| c.complete) {
+            return refuse(format!(
+                "{} is a partial run ({}): a certificate rests on complete runs only",
+                run.recording,
+                run.coverage
+                    .as_ref()
+                    .map_or("its coverage is unknown".to_string(), |c| c.describe())
+            ));
+        }
+        if !run
+            .uncertainty
+            .as_ref()
+            .is_some_and(|u| u.inputs.instruments.starts_with("certificates "))
+        {
+            return refuse(format!(
+                "{}: its budget does not use the instruments' certificates",
+                run.recording
+            ));
+        }
+        let day = run.day().ok_or_else(|| {
+            CertificateError::Refused(format!("{}: its start time is not a date", run.recording))
+        })?;
+        days.push(day);
+        for (what, i) in instruments(run, assets)? {
+            if day > i.certificate.due {
+                let o = format!(
+                    "instrument {} ({}) was past its calibration due date {} on {day}, the day of {}",
+                    i.serial, what, i.certificate.due, run.recording
+                );
+                if !issue.allow_overdue {
+                    return refuse(format!(
+                        "{o} (an overdue instrument is allowed only when asked for)"
+                    ));
+                }
+                banners.push(format!("WARNING: {o}"));
+            }
+            if !traceability.iter().any(|(_, t)| t.serial == i.serial) {
+                traceability.push((what, i));
+            }
+        }
+    }
+    days.sort();
+    days.dedup();
+    let (first, last) = (days[0], days[days.len() - 1]);
+    if issue.issued < last {
+        return refuse(format!(
+            "the date of issue {} is before the last date of calibration {last}",
+            issue.issued
+        ));
+    }
+    let calibrated = if first == last {
+        first.to_string()
+    } else {
+        format!("{first} to {last}")
+    };
+    let report_sha256 = hex(&sha256(&report_json));
+    let mut blocks = vec![
+        Block::Title("Calibration certificate".into()),
+        Block::Field("Certificate number".into(), number.to_string()),
+    ];
+    if let Some(r) = &issue.replaces {
+        blocks.push(Block::Field(
+            "Replaces".into(),
+            format!("certificate {r}, which this certificate corrects and supersedes"),
+        ));
+    }
+    blocks.extend([
+        Block::Heading("Laboratory".into()),
+        Block::Field("Name".into(), assets.lab.name.clone()),
+        Block::Field("Address".into(), assets.lab.address.clone()),
+    ]);
+    if let Some(a) = &assets.lab.accreditation {
+        blocks.push(Block::Field("Accreditation".into(), a.clone()));
+    }
+    blocks.extend([
+        Block::Heading("Customer and item calibrated".into()),
+        Block::Field("Customer".into(), stage.owner.clone()),
+    ]);
+    if let Some(c) = &stage.owner_contact {
+        blocks.push(Block::Field("Contact".into(), c.clone()));
+    }
+    blocks.extend([
+        Block::Field("Item".into(), stage.model.clone()),
+        Block::Field("Serial number".into(), stage.serial.clone()),
+        Block::Field("Asset id".into(), stage.id.clone()),
+        Block::Field("Date of calibration".into(), calibrated),
+        Block::Field("Date of issue".into(), issue.issued.to_string()),
+        Block::Heading("Method".into()),
+        Block::Para(
+            "The stage's input screw is turned through a program of targets while eddy-current sensors measure the input and the platform; after each command the output is averaged over a capture window once it has settled, and the results are computed from those points (least-squares ratio, strokes, positioning deviations, ISO 230-2 where the run has both directions and several cycles). The uncertainty is evaluated as the Guide to the expression of uncertainty in measurement (GUM) describes."
+                .into(),
+        ),
+        Block::Field("Software".into(), method.software.clone()),
+        Block::Field(
+            "Capture settings".into(),
+            method
+                .capture
+                .iter()
+                .map(|(k, v)| format!("{k} = {v}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+        ),
+    ]);
+    for run in &report.runs {
+        let program = run
+            .coverage
+            .as_ref()
+            .and_then(|c| c.planned.as_ref())
+            .map_or_else(
+                || format!("{} points", run.points.len()),
+                |p| {
+                    format!(
+                        "{} commands from {} to {} µm of input, {} points",
+                        p.commands,
+                        crate::report::num(Some(p.input_from_um), 1),
+                        crate::report::num(Some(p.input_to_um), 1),
+                        run.points.len()
+                    )
+                },
+            );
+        blocks.push(Block::Field(
+            format!("Program, {} axis", run.axis),
+            format!("session {}: {program}", run.session_id),
+        ));
+    }
+    blocks.push(Block::Heading("Results".into()));
+    blocks.push(Block::Para(
+        "Each result is given as value ± U, the expanded uncertainty: the combined standard uncertainty multiplied by the coverage factor k for a coverage probability of approximately 95 % (k from the effective degrees of freedom, Welch–Satterthwaite). The positioning deviations further below are descriptive statistics of the measured deviations, without an uncertainty of their own."
+            .into(),
+    ));
+    for run in &report.runs {
+        results(&mut blocks, run);
+    }
+    if let WorkspaceLine::Computed { workspace: w, .. } = tables::workspace_line(report) {
+        blocks.push(Block::Field(
+            "Workspace (maximum inscribed rectangle)".into(),
+            spelled(&format!(
+                "{:.1} x {:.1} um = {}",
+                w.x,
+                w.y,
+                tables::headline(
+                    &format!("{:.1}", w.area_um2),
+                    "um^2",
+                    tables::workspace_u(report).as_ref()
+                )
+            )),
+        ));
+    }
+    for run in &report.runs {
+        deviations(&mut blocks, run);
+    }
+    blocks.extend([
+        Block::Heading("Environmental conditions".into()),
+        Block::Para(
+            "Not recorded: the sessions carry no temperature or humidity channel. The budget's drift term bounds the thermal drift of the sensors over each run."
+                .into(),
+        ),
+        Block::Heading("Metrological traceability".into()),
+        Block::Para(
+            "The measuring instruments, each calibrated by the laboratory named on its own certificate; their certificates' figures are the ones the uncertainty budgets use."
+                .into(),
+        ),
+        Block::Table {
+            widths: vec![110.0, 82.0, 90.0, 88.0, 56.0, 56.0],
+            figures: vec![false; 6],
+            header: ["Instrument", "Serial", "Certificate", "Issued by", "Date", "Due"]
+                .map(String::from)
+                .to_vec(),
+            rows: traceability
+                .iter()
+                .map(|(what, i)| {
+                    vec![
+                        format!(
+                            "{} {}",
+                            match i.kind {
+                                InstrumentKind::Usb4432 => "DAQ".to_string(),
+                                InstrumentKind::Ecl202 => what.clone(),
+                            },
+                            i.model
+                        ),
+                        i.serial.clone(),
+                        i.certificate.number.clone(),
+                        i.certificate.lab.clone(),
+                        i.certificate.date.to_string(),
+                        i.certificate.due.to_string(),
+                    ]
+                })
+                .collect(),
+        },
+        Block::Heading("Statement".into()),
+        Block::Para("The results relate only to the item calibrated.".into()),
+        Block::Heading("Records".into()),
+        Block::Para(
+            "This certificate rests on the recordings and the report below, identified by their SHA-256. The report (report v1 JSON) is embedded in this file as report.json; `stagecal replay` of the recordings with the same asset register and settings gives it again."
+                .into(),
+        ),
+    ]);
+    for r in recordings {
+        blocks.push(Block::Field(
+            format!("Recording {}", r.name),
+            format!("SHA-256 {} ({} bytes)", r.sha256, r.bytes),
+        ));
+    }
+    blocks.push(Block::Field(
+        "Report".into(),
+        format!("SHA-256 {report_sha256} ({} bytes)", report_json.len()),
+    ));
+    blocks.push(Block::Heading("Authorisation".into()));
+    match &issue.authorised {
+        Some(s) => blocks.push(Block::Field(
+            "Authorised by".into(),
+            format!("{}, {}, on {}", s.name, s.role, issue.issued),
+        )),
+        None => blocks.push(Block::Para(
+            "Not authorised: this is a draft. A certificate is issued once a person with the authority to sign it has authorised it."
+                .into(),
+        )),
+    }
+    let mut id = [0u8; 16];
+    let digest = sha256(format!("{report_sha256} {number}").as_bytes());
+    id.copy_from_slice(&digest[..16]);
+    let recording_sha256: Vec<String> = recordings.iter().map(|r| r.sha256.clone()).collect();
+    Ok(Document {
+        number: number.to_string(),
+        banners,
+        blocks,
+        keywords: format!(
+            "report sha256 {report_sha256}; recordings sha256 {}",
+            recording_sha256.join(" ")
+        ),
+        subject: format!(
+            "{} serial {}, calibrated {}",
+            stage.model, stage.serial, days[0]
+        ),
+        producer: method.software.clone(),
+        report_json,
+        report_sha256,
+        recording_sha256,
+        file_id: id,
+    })
+}
+
+/// Text for people: `um` as `µm`, as the report writes it for a terminal.
+fn spelled(text: &str) -> String {
+    crate::outcome::spelled(text, crate::outcome::Charset::Unicode)
+}
+
+/// A run's results with their uncertainties, in the report's printed form.
+fn results(blocks: &mut Vec<Block>, run: &RunReport) {
+    let q = tables::quantities(run);
+    blocks.push(Block::Para(format!(
+        "{} axis, session {} ({}):",
+        run.axis, run.session_id, run.recording
+    )));
+    let mut field =
+        |label: &str, value: String| blocks.push(Block::Field(label.into(), spelled(&value)));
+    field(
+        "Reduction ratio (least squares)",
+        tables::headline(&q.ratio, "", q.ratio_u.as_ref()),
+    );
+    field(
+        "Input stroke",
+        tables::headline(&q.stroke_input_um, "um", q.stroke_input_u.as_ref()),
+    );
+    field(
+        "Output stroke",
+        tables::headline(&q.stroke_output_um, "um", q.stroke_output_u.as_ref()),
+    );
+    if let Some(res) = &q.resolution {
+        field(
+            "Resolution",
+            format!(
+                "{} um output per {} um input step ({}; informative, no uncertainty of its own)",
+                res.output_step_um,
+                res.input_step_um,
+                if res.detectable {
+                    "detectable at the 95 % level"
+                } else {
+                    "NOT detectable at the 95 % level"
+                }
+            ),
+        );
+    }
+}
+
+/// A run's Tables 1–2 and ISO 230-2 figures, in the report's printed form.
+fn deviations(blocks: &mut Vec<Block>, run: &RunReport) {
+    let (label, what) = crate::report::run_title(run);
+    blocks.push(Block::Heading(spelled(&format!(
+        "{label}: {what}, {} axis (µm)",
+        run.axis
+    ))));
+    for t in crate::report::error_subtables(run) {
+        blocks.push(Block::Table {
+            widths: vec![60.0, 120.0, 140.0, 120.0],
+            figures: vec![false, true, true, true],
+            header: std::iter::once("Axis".to_string())
+                .chain(t.headers.iter().map(|h| format!("{h} (µm)")))
+                .collect(),
+            rows: t
+                .rows
+                .iter()
+                .map(|(role, v)| {
+                    std::iter::once(role.to_string())
+                        .chain(v.iter().cloned())
+                        .collect()
+                })
+                .collect(),
+        });
+    }
+    let iso = crate::report::iso::text(run);
+    if !iso.trim().is_empty() {
+        blocks.push(Block::Para(spelled(iso.trim_end())));
+    }
+}
+
+fn sha256(bytes: &[u8]) -> [u8; 32] {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes).into()
+}
+
+/// Lower-case hex.
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
