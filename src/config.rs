@@ -32,6 +32,9 @@ pub struct Config {
     /// Where finished recordings are kept besides the recordings directory (`url`,
     /// `keep_local_days`).
     pub archive: crate::archive::ArchiveConfig,
+    /// The lab's asset register (`file`): the stages and instruments sessions name,
+    /// the certificates whose figures their budgets use.
+    pub assets: crate::assets::AssetsConfig,
 }
 
 /// `[foxglove]`: the daemon's live view for the Foxglove app (its WebSocket protocol).
@@ -198,6 +201,15 @@ pub enum ConfigFileError {
         #[source]
         source: crate::store::StationError,
     },
+    /// `[assets] file` cannot be read or used.
+    #[error("{path}: [assets] file: {source}")]
+    Assets {
+        /// The configuration file.
+        path: String,
+        /// The cause (the register's file and entry).
+        #[source]
+        source: crate::assets::AssetsError,
+    },
     /// `[archive]` cannot be used.
     #[error("{path}: {source}")]
     Archive {
@@ -269,6 +281,14 @@ impl Config {
                 path: path.to_string(),
                 source,
             })?;
+        // Read when the config is, so that a missing or bad register stops the daemon
+        // at start, naming the file and the entry.
+        if let Some(file) = &c.assets.file {
+            crate::run::inputs::assets(file).map_err(|source| ConfigFileError::Assets {
+                path: path.to_string(),
+                source,
+            })?;
+        }
         Ok(c)
     }
 

@@ -15,6 +15,16 @@ use chrono::NaiveDate;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
+/// `[assets]` of the daemon's configuration.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AssetsConfig {
+    /// The register's file (`None`: no register; sessions and reports use the built-in
+    /// instrument figures, and say so). Serialised as null when unset, so that the
+    /// key is listed with the others.
+    pub file: Option<PathBuf>,
+}
+
 /// The register.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Assets {

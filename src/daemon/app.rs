@@ -40,6 +40,8 @@ pub struct App {
     pub forward: OnceLock<crate::store::forward::Forwarder>,
     /// The uploader to the archive, when `[archive] url` names one (set once at start).
     pub archive: OnceLock<crate::archive::upload::Uploader>,
+    /// The lab's asset register, when `[assets] file` names one (read at start).
+    pub assets: Option<crate::assets::Assets>,
 }
 
 /// Where the station's recordings stand with the archive, as `/healthz` and `/metrics`
@@ -72,6 +74,7 @@ impl App {
         config: Config,
         store: Arc<Store>,
         shutdown: tokio::sync::watch::Receiver<bool>,
+        assets: Option<crate::assets::Assets>,
     ) -> App {
         App {
             config,
@@ -86,7 +89,14 @@ impl App {
             headers: Default::default(),
             forward: OnceLock::new(),
             archive: OnceLock::new(),
+            assets,
         }
+    }
+
+    /// How the daemon finishes a report it serves: the embedded stage description and
+    /// instrument figures, and the asset register when there is one.
+    pub fn finishing(&self) -> Result<crate::run::Finishing, crate::run::FinishingError> {
+        Ok(crate::run::Finishing::load(None, None)?.with_assets(self.assets.clone()))
     }
 
     /// The central store's figures, when the station forwards to one. Reads the outbox

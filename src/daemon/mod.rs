@@ -131,7 +131,13 @@ impl Server {
             }
         };
         let (shutdown, shutdown_rx) = tokio::sync::watch::channel(false);
-        let app = Arc::new(app::App::new(config, store, shutdown_rx.clone()));
+        let assets = match &config.assets.file {
+            Some(p) => Some(crate::run::inputs::assets(p).map_err(|e| {
+                crate::outcome::Unusable::new(format!("[assets] file {}", p.display()), e)
+            })?),
+            None => None,
+        };
+        let app = Arc::new(app::App::new(config, store, shutdown_rx.clone(), assets));
         if let crate::store::StoreTarget::Postgres(url) = app.config.store.target()? {
             if let Some(station) = app.store.station().cloned() {
                 let f = crate::store::forward::Forwarder::start(
@@ -434,6 +440,7 @@ fn nightly_options(
             .clamp(1, crate::nightly::command::MAX_NIGHTS),
         capture: config.capture.clone(),
         instruments: config.nightly.instruments.clone(),
+        assets: config.assets.file.clone(),
         ..crate::nightly::NightlyOptions::new(
             period,
             config.daemon.recordings_dir.clone(),

@@ -135,3 +135,13 @@ pub fn workspace_uncertainty(report: &Report) -> Option<Budget> {
     let y = pick(crate::model::Axis::Y, w.y)?;
     uncertainty::workspace_budget(x, y)
 }
+
+/// Every run of `report` budgeted with its instruments' certificates over the
+/// embedded figures ([`with_certificates`]), and the workspace with them.
+pub fn with_register(report: &mut Report, assets: &Assets) {
+    let base = default_instruments();
+    for run in &mut report.runs {
+        with_certificates(run, assets, &base, EMBEDDED);
+    }
+    report.workspace_uncertainty = workspace_uncertainty(report);
+}

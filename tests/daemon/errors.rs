@@ -281,7 +281,7 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
         (
             json!({"source": {"kind": "sim", "colour": "red"}}),
             "source.colour",
-            "source.colour: unknown field `colour`, expected one of `kind`, `preset`, `seed`, `speed`, `sample_rate_hz`, `targets_um`, `axis`, `hold_s`".to_string(),
+            "source.colour: unknown field `colour`, expected one of `kind`, `preset`, `seed`, `speed`, `sample_rate_hz`, `targets_um`, `axis`, `hold_s`, `stage`, `instruments`, `allow_overdue`".to_string(),
         ),
         (
             json!({"source": {"kind": "sim", "seed": "three"}}),

@@ -129,6 +129,7 @@ fn assert_same_run(live: &RunReport, replayed: &RunReport, what: &str) {
 // links the whole crate, so fewer binaries build and link faster).
 mod adversarial_stream;
 mod archive;
+mod assets;
 mod central;
 mod cross_site;
 mod daemon_faults;

@@ -170,7 +170,8 @@ pub(super) async fn recording_report(
         Some(k) => revision_run(&app, &name, k).await?,
     };
     // The embedded stage description: pure arithmetic, no file to wait on.
-    let report = crate::run::Finishing::load(None, None)
+    let report = app
+        .finishing()
         .map_err(|e| crate::outcome::sentence(&e))
         .and_then(|f| {
             f.report(vec![run], Vec::new())

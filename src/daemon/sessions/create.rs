@@ -42,6 +42,7 @@ impl App {
             SessionError::invalid_field("source.preset", format!("source.preset: {e}"))
         })?;
         check_source(src, &config)?;
+        self.name_set_up(src, &mut config)?;
         if let Some(s) = src.seed {
             config.seed = s;
         }

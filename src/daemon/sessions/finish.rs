@@ -19,10 +19,11 @@ impl App {
         let m = &self.metrics;
         m.recorder_bytes
             .fetch_add(snap.recorder_bytes, Ordering::Relaxed);
-        let report_json = res
-            .report
-            .as_ref()
-            .and_then(|r| serde_json::to_string(r).ok());
+        let mut report = res.report.clone();
+        if let (Some(r), Some(register)) = (report.as_mut(), &self.assets) {
+            crate::run::budget::with_register(r, register);
+        }
+        let report_json = report.as_ref().and_then(|r| serde_json::to_string(r).ok());
         let now = crate::clock::now_ns();
         if let Err(err) = self.store.update_session(&SessionUpdate {
             id: e.id.clone(),

@@ -13,6 +13,7 @@
 //! - `request`: the request bodies and their checks; `ids`: the choice of session ids;
 //!   `stream`: what differs for a stream session.
 
+mod assets;
 mod control;
 mod create;
 mod finish;

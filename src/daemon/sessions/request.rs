@@ -75,6 +75,18 @@ pub struct SimSource {
     /// the preset's 0.9 s); longer holds make longer sessions.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hold_s: Option<f64>,
+    /// The stage under test, by the id the asset register knows it by (written to
+    /// `session.stage.id`; default the twin's `FPS-01`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stage: Option<String>,
+    /// The sensors mounted, by role, by serial (written to
+    /// `session.channels[].sensor_serial`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub instruments: Option<std::collections::BTreeMap<crate::model::Role, String>>,
+    /// Run even though an instrument is past its calibration due date (every output of
+    /// the run then says so); without it such a session is refused.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub allow_overdue: bool,
 }
 
 impl Default for SimSource {
@@ -87,6 +99,9 @@ impl Default for SimSource {
             targets_um: None,
             axis: None,
             hold_s: None,
+            stage: None,
+            instruments: None,
+            allow_overdue: false,
         }
     }
 }
@@ -106,6 +121,9 @@ impl SourceSpec {
                 "targets_um",
                 "axis",
                 "hold_s",
+                "stage",
+                "instruments",
+                "allow_overdue",
             ],
         ),
         ("stream", &["kind"]),
@@ -197,6 +215,9 @@ impl<'de> serde::de::Visitor<'de> for SourceVisitor {
                 ("targets_um", _) => sim.targets_um = map.next_value()?,
                 ("axis", _) => sim.axis = map.next_value()?,
                 ("hold_s", _) => sim.hold_s = map.next_value()?,
+                ("stage", _) => sim.stage = map.next_value()?,
+                ("instruments", _) => sim.instruments = map.next_value()?,
+                ("allow_overdue", _) => sim.allow_overdue = map.next_value()?,
                 (other, _) => unreachable!("SourceSpec::FIELDS has {other} without its parser"),
             }
         }
@@ -561,7 +582,7 @@ mod tests {
 
     #[test]
     fn an_unknown_field_is_refused_with_the_fields_of_its_kind() {
-        let sim = "expected one of `kind`, `preset`, `seed`, `speed`, `sample_rate_hz`, `targets_um`, `axis`, `hold_s`";
+        let sim = "expected one of `kind`, `preset`, `seed`, `speed`, `sample_rate_hz`, `targets_um`, `axis`, `hold_s`, `stage`, `instruments`, `allow_overdue`";
         for (body, want) in [
             (
                 r#"{"source": {"kind": "sim", "colour": "red"}}"#,

@@ -46,7 +46,12 @@ pub struct SessionView {
 impl App {
     /// The JSON view of a live entry.
     pub fn view_entry(&self, e: &Entry) -> SessionView {
-        let snap = e.shared.snapshot();
+        let mut snap = e.shared.snapshot();
+        // Live and final alike: budgeted with the register's certificates, and warned
+        // of an overdue instrument, as the stored report is.
+        if let (Some(r), Some(register)) = (snap.report.as_mut(), &self.assets) {
+            crate::run::budget::with_register(r, register);
+        }
         SessionView {
             id: e.id.clone(),
             kind: e.kind.as_str().into(),

@@ -19,6 +19,9 @@
 //! [`Simulation`] is an iterator of [`Frame`]s in log-time order; [`Simulation::truth`]
 //! tells what really happened, for tests.
 
+/// The twin's DAQ serial, written to `session.daq.serial`.
+pub const DAQ_SERIAL: &str = "SIM-4432-0001";
+
 pub mod bounds;
 pub mod config;
 pub mod instruments;
@@ -228,7 +231,7 @@ impl Simulation {
             },
             daq: DaqInfo {
                 model: Some("NI USB-4432".into()),
-                serial: Some("SIM-4432-0001".into()),
+                serial: Some(DAQ_SERIAL.into()),
                 simulated: Some(true),
                 sample_rate_hz: fs,
                 volts_per_count: VOLTS_PER_COUNT,
