@@ -13,6 +13,7 @@ mod formats;
 pub mod model;
 mod reanalyze;
 pub mod report;
+mod verify;
 
 pub use capture::CaptureFlags;
 pub use commands::sim_config;
@@ -112,6 +113,10 @@ pub enum Command {
     /// uncertainties, the instruments' traceability, the SHA-256 of each recording and
     /// of the report it rests on. A draft unless --authorised-by says who signs it.
     Certificate(certificate::CertificateArgs),
+    /// Check a certificate (PDF) or a report (JSON) against the recordings it rests
+    /// on: their SHA-256s as stated, and the report recomputed from them byte for
+    /// byte (exit 0 when all holds, 4 naming what does not).
+    Verify(verify::VerifyArgs),
     /// Print the performance figures (throughput, memory, scaling).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -335,6 +340,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         } => commands::recover_cmd(&input, &output, force),
         Command::Replay(args) => commands::replay_cmd(&args),
         Command::Certificate(args) => certificate::run(&args),
+        Command::Verify(args) => verify::run(&args),
         Command::Acquire(args) => commands::acquire_cmd(&args),
         Command::Report(a) => Ok(report::run(&a)?.outcome()),
         Command::Serve {

@@ -143,6 +143,7 @@ fn main() -> ExitCode {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,
         Ok(Outcome::Warnings) => ExitCode::from(3),
         Ok(Outcome::Unusable) => ExitCode::from(2),
+        Ok(Outcome::Mismatch) => ExitCode::from(4),
         Err(e) => {
             stagecal::outcome::say(
                 tracing::Level::ERROR,

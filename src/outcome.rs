@@ -24,6 +24,8 @@ pub enum Outcome {
     Warnings,
     /// The input could not be used (exit 2).
     Unusable,
+    /// A check found what it checks not to hold: `stagecal verify` (exit 4).
+    Mismatch,
 }
 
 /// An input that cannot be used, where no room's own error type says so (an output

@@ -13,6 +13,7 @@
 
 mod metrics;
 pub mod pdf;
+pub mod verify;
 
 use crate::assets::{Assets, Instrument, InstrumentKind, Used};
 use crate::model::Role;
@@ -449,16 +450,20 @@ pub fn build(
                 .into(),
         ),
     ]);
-    for r in recordings {
-        blocks.push(Block::Field(
-            format!("Recording {}", r.name),
-            format!("SHA-256 {} ({} bytes)", r.sha256, r.bytes),
-        ));
+    // Full width: a SHA-256 in Helvetica is up to 356 pt, wider than a field's value.
+    for (i, r) in recordings.iter().enumerate() {
+        blocks.push(Block::Para(format!(
+            "Recording {} ({}, {} bytes): SHA-256 {}",
+            i + 1,
+            r.name,
+            r.bytes,
+            r.sha256
+        )));
     }
-    blocks.push(Block::Field(
-        "Report".into(),
-        format!("SHA-256 {report_sha256} ({} bytes)", report_json.len()),
-    ));
+    blocks.push(Block::Para(format!(
+        "Report (report.json, {} bytes): SHA-256 {report_sha256}",
+        report_json.len()
+    )));
     blocks.push(Block::Heading("Authorisation".into()));
     match &issue.authorised {
         Some(s) => blocks.push(Block::Field(

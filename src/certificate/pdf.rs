@@ -426,6 +426,22 @@ mod tests {
     }
 
     #[test]
+    fn a_sha256_is_never_broken_across_lines() {
+        // The widest hex digits (556/1000 em each), after the widest label text.
+        let hash = "e".repeat(64);
+        let text = format!(
+            "Recording 1 ({}, 123456789 bytes): SHA-256 {hash}",
+            "W".repeat(40)
+        );
+        let lines = wrap(&text, RIGHT - LEFT, BODY, false);
+        assert!(
+            lines.iter().any(|l| l.ends_with(hash.as_bytes())),
+            "{lines:?}"
+        );
+        assert!(width(hash.as_bytes(), BODY, false) < RIGHT - LEFT);
+    }
+
+    #[test]
     fn lines_break_at_spaces_and_inside_only_a_long_word() {
         let w = width(b"aaaa", 10.0, false);
         let lines = wrap("aa aa aa", w + 0.01, 10.0, false);

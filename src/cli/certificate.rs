@@ -80,7 +80,7 @@ fn text(flag: &str, v: &str) -> anyhow::Result<String> {
 }
 
 /// The SHA-256 of the file at `path`, and its size.
-fn hash_file(path: &Path) -> std::io::Result<(String, u64)> {
+pub(super) fn hash_file(path: &Path) -> std::io::Result<(String, u64)> {
     use sha2::Digest;
     use std::io::Read;
     let mut f = std::fs::File::open(path)?;

@@ -118,6 +118,18 @@ fn named(dir: &Path) -> String {
     p(&out)
 }
 
+/// The JSON report of a sample recording (for `verify`).
+fn report_json(dir: &Path) -> String {
+    let out = dir.join("report.json");
+    let o = bin()
+        .args(["replay", "--format", "json", "--out", &p(&out)])
+        .arg(sample("paper-resolution-x.mcap"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    p(&out)
+}
+
 fn check(name: &str, make: fn(&Path) -> Run, sink: Sink) {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
@@ -260,6 +272,7 @@ cases! {
     replay_text => |_| Run::Once(args(&["replay", &p(&sample("paper-resolution-x.mcap"))])),
     replay_csv => |_| Run::Once(args(&["replay", "--format", "csv", &p(&sample("paper-resolution-x.mcap"))])),
     certificate => |d| Run::Once(args(&["certificate", &named(d), "--assets", concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/assets.toml"), "--out", &p(&d.join("c.pdf")), "--number", "T-1"])),
+    verify => |d| Run::Once(args(&["verify", &report_json(d), &p(&sample("paper-resolution-x.mcap"))])),
     simulate => |d| Run::Once(args(&["simulate", "--preset", "paper-resolution-x", "--sample-rate", "2048", "--out", &p(&d.join("s.mcap"))])),
     acquire_out => |d| Run::Once(args(&["acquire", "--preset", "paper-resolution-x", "--sample-rate", "2048", "--speed", "200", "--out", &p(&d.join("a.mcap"))])),
     acquire_to => |_| Run::ToDaemon(args(&["acquire", "--preset", "paper-resolution-x", "--sample-rate", "2048", "--speed", "200", "--to"])),

@@ -474,3 +474,117 @@ fn a_certificate_is_refused_rather_than_written_with_a_gap() {
     assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
     assert_eq!(std::fs::read(&pdf).unwrap(), b"earlier");
 }
+
+#[test]
+fn verify_holds_for_a_certificate_and_names_each_change() {
+    let dir = tempfile::tempdir().unwrap();
+    let files = recordings(dir.path());
+    let pdf = dir.path().join("cert.pdf");
+    let json = dir.path().join("report.json");
+    let o = certificate(
+        dir.path(),
+        &files,
+        &[
+            "--out",
+            pdf.to_str().unwrap(),
+            "--number",
+            "V-1",
+            "--issued",
+            "2026-12-14",
+            "--report-out",
+            json.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    let verify = |doc: &Path, recs: &[&Path], assets: bool| {
+        let mut args = vec!["verify".to_string(), doc.display().to_string()];
+        args.extend(recs.iter().map(|p| p.display().to_string()));
+        if assets {
+            args.extend(["--assets".to_string(), ASSETS.to_string()]);
+        }
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        run(dir.path(), &a)
+    };
+    let [x, y] = [files[0].as_path(), files[1].as_path()];
+    // All holds, for the certificate and for the report.
+    for doc in [&pdf, &json] {
+        let o = verify(doc, &[x, y], true);
+        let out = text(&o.stdout);
+        assert_eq!(o.status.code(), Some(0), "{out}{}", text(&o.stderr));
+        assert!(out.ends_with("all holds\n"), "{out}");
+        assert!(!out.contains("DIFFERS"), "{out}");
+    }
+    let differs = |o: &Output, want: &str| {
+        let out = text(&o.stdout);
+        assert_eq!(o.status.code(), Some(4), "{want}: {out}{}", text(&o.stderr));
+        assert!(out.contains(want), "{want:?} not in\n{out}");
+        assert!(
+            out.ends_with("NOT VERIFIED: what DIFFERS above does not hold\n"),
+            "{out}"
+        );
+    };
+    // A recording with one bit flipped (in its last chunk's data, so that it still
+    // replays, and in its summary CRC too: both are found).
+    let flipped = dir.path().join("flipped.mcap");
+    let mut b = std::fs::read(x).unwrap();
+    let at = b.len() * 3 / 4;
+    b[at] ^= 0x01;
+    std::fs::write(&flipped, &b).unwrap();
+    differs(&verify(&pdf, &[&flipped, y], true), "recording 1");
+    differs(
+        &verify(&pdf, &[&flipped, y], true),
+        "; the certificate states",
+    );
+    // The recordings in the wrong order, or one missing.
+    differs(&verify(&pdf, &[y, x], true), "recording 1");
+    differs(
+        &verify(&pdf, &[x], true),
+        "the certificate rests on 2 recordings; 1 given",
+    );
+    // Without the register the budgets are not the certificates': said, with the hint.
+    differs(
+        &verify(&pdf, &[x, y], false),
+        "give the asset register with --assets",
+    );
+    // An edited figure in the report.
+    let report = std::fs::read_to_string(&json).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&report).unwrap();
+    let slope = v["runs"][0]["ratio"]["slope"].as_f64().unwrap();
+    let edited = dir.path().join("edited.json");
+    std::fs::write(
+        &edited,
+        report.replacen(&format!("{slope}"), &format!("{}", slope + 1e-6), 1),
+    )
+    .unwrap();
+    differs(
+        &verify(&edited, &[x, y], true),
+        "at runs[0].ratio.slope the document says",
+    );
+    // The certificate's embedded report edited: its hash no longer holds.
+    let mut b = std::fs::read(&pdf).unwrap();
+    let pos = b.windows(6).position(|w| w == b"\"runs\"").unwrap();
+    b[pos + 1] = b'R';
+    let tampered = dir.path().join("tampered.pdf");
+    std::fs::write(&tampered, &b).unwrap();
+    let o = verify(&tampered, &[x, y], true);
+    // Its report no longer parses as report v1 (a key renamed): unusable, exit 2.
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stdout));
+    let mut b = std::fs::read(&pdf).unwrap();
+    let pos = b.windows(8).position(|w| w == b"\"slope\":").unwrap();
+    let digit = pos
+        + 8
+        + b[pos + 8..]
+            .iter()
+            .position(|c| c.is_ascii_digit())
+            .unwrap()
+        + 3;
+    b[digit] = if b[digit] == b'9' { b'8' } else { b[digit] + 1 };
+    std::fs::write(&tampered, &b).unwrap();
+    differs(
+        &verify(&tampered, &[x, y], true),
+        "the embedded report.json has SHA-256",
+    );
+    // Not a certificate.
+    let o = verify(x, &[x], true);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+}
