@@ -588,3 +588,69 @@ fn verify_holds_for_a_certificate_and_names_each_change() {
     let o = verify(x, &[x], true);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
 }
+
+#[test]
+fn the_nightly_report_budgets_named_instruments_with_the_register() {
+    let dir = tempfile::tempdir().unwrap();
+    let recs = dir.path().join("recs");
+    std::fs::create_dir(&recs).unwrap();
+    recordings(&recs);
+    std::fs::remove_file(recs.join("twin.toml")).unwrap();
+    let out = dir.path().join("reports");
+    let o = run(
+        dir.path(),
+        &[
+            "report",
+            "--since",
+            "24h",
+            "--recordings",
+            recs.to_str().unwrap(),
+            "--data",
+            dir.path().join("var").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--format",
+            "json",
+            "--assets",
+            ASSETS,
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    let day = std::fs::read_dir(&out)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let json = std::fs::read_to_string(day.join("report.json")).unwrap();
+    assert_eq!(
+        json.matches(
+            "certificates EX-DAQ-2026-001 (SIM-4432-0001), EX-ECL-2026-011 (ECL202-EX-0001)"
+        )
+        .count(),
+        2,
+        "both runs' budgets name the certificates"
+    );
+    // A bad register is refused before anything is replayed or written.
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[lab]\nname = \"L\"\n").unwrap();
+    let o = run(
+        dir.path(),
+        &[
+            "report",
+            "--since",
+            "24h",
+            "--recordings",
+            recs.to_str().unwrap(),
+            "--data",
+            dir.path().join("var2").to_str().unwrap(),
+            "--out",
+            dir.path().join("r2").to_str().unwrap(),
+            "--assets",
+            bad.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    assert!(text(&o.stderr).contains("bad.toml"), "{}", text(&o.stderr));
+    assert!(!dir.path().join("r2").exists());
+}
