@@ -8,7 +8,7 @@ use crate::datadir::outputs::Plan;
 use crate::outcome::{Outcome, Unusable};
 use crate::render::Render;
 use anyhow::Context;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// `stagecal certificate`.
 #[derive(Debug, clap::Args)]
@@ -77,25 +77,6 @@ fn text(flag: &str, v: &str) -> anyhow::Result<String> {
         .into());
     }
     Ok(t.to_string())
-}
-
-/// The SHA-256 of the file at `path`, and its size.
-pub(super) fn hash_file(path: &Path) -> std::io::Result<(String, u64)> {
-    use sha2::Digest;
-    use std::io::Read;
-    let mut f = std::fs::File::open(path)?;
-    let mut h = sha2::Sha256::new();
-    let mut buf = vec![0u8; 1 << 20];
-    let mut n = 0u64;
-    loop {
-        let k = f.read(&mut buf)?;
-        if k == 0 {
-            break;
-        }
-        h.update(&buf[..k]);
-        n += k as u64;
-    }
-    Ok((certificate::hex(&h.finalize()), n))
 }
 
 /// Runs `stagecal certificate`.
@@ -170,8 +151,8 @@ pub fn run(args: &CertificateArgs) -> anyhow::Result<Outcome> {
             .iter()
             .find(|p| fetched.shown(&p.display().to_string()) == run.recording)
             .with_context(|| format!("{}: not among the inputs", run.recording))?;
-        let (sha256, bytes) =
-            hash_file(path).map_err(|e| Unusable::new(format!("reading {}", run.recording), e))?;
+        let (sha256, bytes) = crate::datadir::inputs::sha256_file(path)
+            .map_err(|e| Unusable::new(format!("reading {}", run.recording), e))?;
         recordings.push(Hashed {
             name: run.recording.clone(),
             sha256,

@@ -109,7 +109,7 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
             .zip(&stated.recording_sha256)
             .enumerate()
         {
-            let got = super::certificate::hash_file(path)
+            let got = crate::datadir::inputs::sha256_file(path)
                 .map(|(h, _)| h)
                 .map_err(|e| Unusable::new(path.display().to_string(), e))?;
             lines.push((

@@ -182,9 +182,48 @@ pub fn mtime_ns(meta: &std::fs::Metadata) -> u64 {
         .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
+/// The SHA-256 of the file at `path` (lower-case hex) and its size, read in 1 MiB
+/// pieces: what a certificate states of a recording it rests on, however large.
+pub fn sha256_file(path: &Path) -> std::io::Result<(String, u64)> {
+    use sha2::Digest;
+    let mut f = File::open(path)?;
+    let mut h = sha2::Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut n = 0u64;
+    loop {
+        let k = f.read(&mut buf)?;
+        if k == 0 {
+            break;
+        }
+        h.update(&buf[..k]);
+        n += k as u64;
+    }
+    Ok((h.finalize().iter().map(|b| format!("{b:02x}")).collect(), n))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sha256_file_is_the_digest_of_the_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("abc");
+        std::fs::write(&p, b"abc").unwrap();
+        // FIPS 180-2's example: SHA-256("abc").
+        let want = "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad";
+        assert_eq!(sha256_file(&p).unwrap(), (want.to_string(), 3));
+        // Across the 1 MiB pieces: the digest of 3 MiB + 1 byte of zeros, from memory.
+        let big = vec![0u8; 3 * (1 << 20) + 1];
+        std::fs::write(&p, &big).unwrap();
+        use sha2::Digest;
+        let whole: String = sha2::Sha256::digest(&big)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        assert_eq!(sha256_file(&p).unwrap(), (whole, big.len() as u64));
+        assert!(sha256_file(&dir.path().join("none")).is_err());
+    }
 
     #[test]
     fn a_config_at_the_limit_is_read_and_one_byte_more_is_refused() {

@@ -41,6 +41,7 @@ macro_rules! api_files {
 }
 api_files!(
     "mod.rs",
+    "certificates.rs",
     "error.rs",
     "fleet.rs",
     "middleware.rs",

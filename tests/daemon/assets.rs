@@ -26,7 +26,8 @@ fn register(dir: &std::path::Path) -> PathBuf {
         sensor("S-IN", year),
         sensor("S-X", yesterday),
         sensor("S-Y", year),
-    );
+    ) + &sensor("S-X2", year)
+        + &sensor("S-Z", year);
     let p = dir.join("assets.toml");
     std::fs::write(&p, text).unwrap();
     p
@@ -161,6 +162,103 @@ async fn sessions_name_their_instruments_and_an_overdue_one_is_refused_or_warned
         run.identity.unwrap().sensors[1].sensor_serial.as_deref(),
         Some("S-X")
     );
+
+    // A draft certificate of stored runs: refused for that run (its z sensor is not
+    // named), made for one that names all four, each in date.
+    let cert = |b: Value| async move { post(addr, "/api/v1/certificates", &b).await };
+    let r = cert(json!({"recordings": [name.clone()], "number": "D-1"})).await;
+    let msg = assert_error_field(&r, 422, Some("recordings"), "the z sensor unnamed");
+    assert!(msg.contains("names no serial for the z sensor"), "{msg}");
+    let r = post_s(body(sim(json!({
+        "instruments": {"input": "S-IN", "x": "S-X2", "y": "S-Y", "z": "S-Z"}
+    }))))
+    .await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let view = wait_ended(addr, r.json()["id"].as_str().unwrap()).await;
+    let (good, good_path) = recording_path(&cfg, &view);
+    wait_analyzed(&server, &good).await;
+    let today = chrono::Local::now().date_naive().to_string();
+    let r = cert(json!({"recordings": [good.clone()], "number": "D/2", "issued": today})).await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    assert_eq!(r.header("content-type"), Some("application/pdf"));
+    assert_eq!(
+        r.header("content-disposition"),
+        Some("attachment; filename=\"D_2.pdf\"")
+    );
+    assert!(r.body.starts_with(b"%PDF-"));
+    assert!(r.body.windows(5).any(|w| w == b"DRAFT"), "a draft says so");
+    let stated = stagecal::certificate::verify::read_pdf(&r.body).unwrap();
+    let (sha, _) = stagecal::datadir::inputs::sha256_file(&good_path).unwrap();
+    assert_eq!(stated.recording_sha256, vec![sha]);
+    let embedded: Report = serde_json::from_slice(&stated.report_json).unwrap();
+    assert!(embedded.runs[0]
+        .uncertainty
+        .as_ref()
+        .unwrap()
+        .inputs
+        .instruments
+        .starts_with("certificates C-DAQ"));
+    for (b, status, field) in [
+        (
+            json!({"recordings": [good.clone(), good.clone()], "number": "D-3"}),
+            422,
+            Some("recordings[1]"),
+        ),
+        (
+            json!({"recordings": [], "number": "D-3"}),
+            422,
+            Some("recordings"),
+        ),
+        (
+            json!({"recordings": [good.clone()], "number": "D 3"}),
+            422,
+            Some("recordings"),
+        ),
+        (
+            json!({"recordings": [good.clone()], "number": "D-3", "issued": "2026-02-30"}),
+            422,
+            Some("issued"),
+        ),
+        (
+            json!({"recordings": [good.clone()], "number": "D-3", "issued": "2000-01-01"}),
+            422,
+            Some("recordings"),
+        ),
+        (
+            json!({"recordings": ["none.mcap"], "number": "D-3"}),
+            404,
+            None,
+        ),
+    ] {
+        let r = cert(b.clone()).await;
+        assert_eq!(r.status, status, "{b}: {}", r.text());
+        assert_eq!(
+            r.json()["error"]["field"].as_str(),
+            field,
+            "{b}: {}",
+            r.text()
+        );
+    }
+    assert_eq!(server.shutdown().await.unwrap(), 0);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_daemon_without_a_register_makes_no_certificate() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.nightly.enabled = false;
+    let server = start(&cfg).await;
+    let body = json!({"recordings": ["a.mcap"], "number": "N-1"});
+    let r = post(server.addr, "/api/v1/certificates", &body).await;
+    let msg = assert_error(&r, 409, "no register");
+    assert!(msg.contains("no asset register ([assets] file)"), "{msg}");
+    let r = post(
+        server.addr,
+        "/api/v1/certificates",
+        &json!({"recordings": ["a.mcap"]}),
+    )
+    .await;
+    assert_eq!(r.status, 422, "{}", r.text());
     assert_eq!(server.shutdown().await.unwrap(), 0);
 }
 

@@ -15,6 +15,7 @@
 //! error object and the JSON body's parsing are `error`'s, the layers' own checks
 //! (counting, the guard, the token) `middleware`'s.
 
+mod certificates;
 mod error;
 mod fleet;
 mod middleware;
@@ -29,6 +30,7 @@ use axum::http::{Method, StatusCode};
 use axum::middleware::from_fn_with_state;
 use axum::routing::{get, post};
 use axum::Router;
+use certificates::create_certificate;
 pub use error::ApiError;
 use fleet::{fleet_json, fleet_page};
 use middleware::{auth, count, guarded};
@@ -71,6 +73,10 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
         .route("/api/v1/recordings/{name}", get(recording_file))
         .route("/api/v1/recordings/{name}/report", get(recording_report))
         .route("/api/v1/compare", get(compare_runs))
+        .route(
+            "/api/v1/certificates",
+            post(create_certificate).route_layer(auth.clone()),
+        )
         .route("/api/v1/fleet", get(fleet_json))
         .route("/fleet", get(fleet_page))
         .route(

@@ -17,7 +17,7 @@ use std::sync::Arc;
 /// A recording name is a bare file name ending in `.mcap` (no separators, no `..`), of
 /// a regular file directly in the recordings directory: a symbolic link there is not
 /// one (it could name a file anywhere), nor is a directory.
-fn recording_path(app: &App, name: &str) -> ApiResult<std::path::PathBuf> {
+pub(super) fn recording_path(app: &App, name: &str) -> ApiResult<std::path::PathBuf> {
     check_name(name)?;
     let path = app.config.daemon.recordings_dir.join(name);
     if !crate::datadir::inputs::is_own_regular(&path) {
@@ -354,7 +354,10 @@ pub(super) async fn compare_runs(
 /// The run of one recording: the store's cached analysis of a file of its size and
 /// time, else a replay (stored). 400/404 as `recording_path`, 409 while written, 422
 /// when it cannot be analyzed.
-async fn recording_run(app: &Arc<App>, name: &str) -> ApiResult<crate::report::RunReport> {
+pub(super) async fn recording_run(
+    app: &Arc<App>,
+    name: &str,
+) -> ApiResult<crate::report::RunReport> {
     let path = recording_path(app, name)?;
     refuse_while_written(app, name)?;
     let app2 = app.clone();
