@@ -416,6 +416,7 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
             || c.is::<crate::outcome::Unusable>()
             || c.is::<crate::stage::DescriptionError>()
             || c.is::<crate::analysis::instruments::InstrumentsError>()
+            || c.is::<crate::assets::AssetsError>()
             || c.is::<crate::run::FinishingError>()
             || c.is::<crate::stage::hinge::HingeError>()
             || c.is::<crate::stage::command::ModelError>()

@@ -342,6 +342,10 @@ pub struct Used {
     /// `session.channels[].sensor_serial`, by role, in channel order.
     #[serde(default)]
     pub sensors: Vec<(Role, String)>,
+    /// The measured channels (input, x, y, z) that name no serial: their sensors'
+    /// figures are not any certificate's.
+    #[serde(default)]
+    pub unnamed: usize,
 }
 
 impl Used {
@@ -356,6 +360,10 @@ impl Used {
                 .iter()
                 .filter_map(|c| c.sensor_serial.clone().map(|s| (c.role, s)))
                 .collect(),
+            unnamed: channels
+                .iter()
+                .filter(|c| Role::MEASURED.contains(&c.role) && c.sensor_serial.is_none())
+                .count(),
         }
     }
 
@@ -447,10 +455,11 @@ impl Assets {
     }
 
     /// The budget's figures for a run that used `used`: each sensor figure the largest
-    /// any of its sensors' certificates states (one figure stands for every sensor in
-    /// the budget, so the worst is the conservative one), the DAQ's from its
-    /// certificate; what the run does not name by a serial in the register, and the
-    /// alignment and drift (no instrument certificate states them), from `base`.
+    /// any of its sensors states (one figure stands for every sensor in the budget, so
+    /// the worst is the conservative one): a sensor in the register by its
+    /// certificate, a sensor named by no serial or not in the register by `base`'s
+    /// figure; the DAQ's from its certificate; the alignment and drift (no instrument
+    /// certificate states them) from `base`.
     pub fn figures(&self, used: &Used, base: &Instruments, base_source: &str) -> Figures {
         let mut f = base.clone();
         let mut numbers = Vec::new();
@@ -460,16 +469,22 @@ impl Assets {
             .filter_map(|(_, s)| self.instrument(s))
             .filter(|i| i.kind == InstrumentKind::Ecl202)
             .collect();
-        let all_sensors = !used.sensors.is_empty() && sensors.len() == used.sensors.len();
+        let all_sensors =
+            !used.sensors.is_empty() && sensors.len() == used.sensors.len() && used.unnamed == 0;
         if !sensors.is_empty() {
-            let worst = |pick: fn(&InstrumentCertificate) -> Option<f64>| {
+            // A sensor without a certificate here stands at the base figure.
+            let floor = |v: f64| if all_sensors { 0.0 } else { v };
+            let worst = |pick: fn(&InstrumentCertificate) -> Option<f64>, base: f64| {
                 sensors
                     .iter()
                     .filter_map(|i| pick(&i.certificate))
-                    .fold(0.0, f64::max)
+                    .fold(floor(base), f64::max)
             };
-            f.ecl202.sensitivity_tolerance = worst(|c| c.sensitivity_tolerance);
-            f.ecl202.linearity_fs = worst(|c| c.linearity_fs);
+            f.ecl202.sensitivity_tolerance = worst(
+                |c| c.sensitivity_tolerance,
+                base.ecl202.sensitivity_tolerance,
+            );
+            f.ecl202.linearity_fs = worst(|c| c.linearity_fs, base.ecl202.linearity_fs);
             numbers.extend(
                 sensors
                     .iter()

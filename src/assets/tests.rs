@@ -12,6 +12,7 @@ fn used(daq: Option<&str>, sensors: &[(Role, &str)]) -> Used {
         stage: Some("FPS-01".into()),
         daq: daq.map(str::to_string),
         sensors: sensors.iter().map(|(r, s)| (*r, s.to_string())).collect(),
+        unnamed: 0,
     }
 }
 
@@ -199,4 +200,33 @@ fn serials_and_stage_ids_are_unique_and_texts_are_set() {
     .to_string();
     assert!(e.contains("stage \"S\" is listed twice"), "{e}");
     assert!(from_toml_str("name = 1").is_err());
+}
+
+#[test]
+fn an_unnamed_or_unknown_sensor_stands_at_the_built_in_figure() {
+    let a = from_toml_str(SHIPPED).unwrap();
+    let base = default_instruments();
+    // The x sensor named (0.003, 0.0009), the input sensor not: its built-in 0.005
+    // and 0.001 are the larger, so they are the run's.
+    let mut u = used(Some("SIM-4432-0001"), &[(Role::X, "ECL202-EX-0002")]);
+    u.unnamed = 1;
+    let f = a.figures(&u, &base, "built in");
+    assert_eq!(f.instruments.ecl202.sensitivity_tolerance, 0.005);
+    assert_eq!(f.instruments.ecl202.linearity_fs, 0.001);
+    assert!(!f.from_certificates);
+    // An unknown serial likewise.
+    let u = used(
+        Some("SIM-4432-0001"),
+        &[(Role::X, "ECL202-EX-0002"), (Role::Y, "NOT-IN-IT")],
+    );
+    let f = a.figures(&u, &base, "built in");
+    assert_eq!(f.instruments.ecl202.sensitivity_tolerance, 0.005);
+    // All named and known: the certificates' worst, below the built-in figure.
+    let u = used(
+        Some("SIM-4432-0001"),
+        &[(Role::X, "ECL202-EX-0002"), (Role::Y, "ECL202-EX-0003")],
+    );
+    let f = a.figures(&u, &base, "built in");
+    assert_eq!(f.instruments.ecl202.sensitivity_tolerance, 0.003);
+    assert!(f.from_certificates);
 }

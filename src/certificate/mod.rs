@@ -22,7 +22,8 @@ use crate::report::{Report, RunReport};
 use chrono::NaiveDate;
 
 /// Who authorised a certificate.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Signer {
     /// Their name.
     pub name: String,
@@ -48,7 +49,8 @@ pub struct Issue {
 }
 
 /// A file the certificate rests on, by its hash.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Hashed {
     /// As the report names it.
     pub name: String,
@@ -65,6 +67,68 @@ pub struct Method {
     pub software: String,
     /// The capture settings, `name = value`.
     pub capture: Vec<(String, String)>,
+}
+
+/// The facts a certificate was made from besides its report and the register, as it
+/// embeds them (`certificate.json`): with the recordings and the register they make
+/// the same PDF again, byte for byte, which is how `stagecal verify` checks every
+/// page.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Facts {
+    /// `stagecal-certificate/1`.
+    pub format: String,
+    /// The number.
+    pub number: String,
+    /// The date of issue, YYYY-MM-DD.
+    pub issued: String,
+    /// Who authorised it.
+    pub authorised: Option<Signer>,
+    /// The certificate it corrects.
+    pub replaces: Option<String>,
+    /// Whether an overdue instrument was allowed.
+    pub allow_overdue: bool,
+    /// The software and its version.
+    pub software: String,
+    /// The capture settings, `name = value`.
+    pub capture: Vec<(String, String)>,
+    /// The recordings it rests on.
+    pub recordings: Vec<Hashed>,
+}
+
+/// [`Facts::format`].
+pub const FACTS_FORMAT: &str = "stagecal-certificate/1";
+
+impl Facts {
+    /// The issue, the method and the recordings these facts state, or why not.
+    pub fn parts(&self) -> Result<(Issue, Method, Vec<Hashed>), CertificateError> {
+        if self.format != FACTS_FORMAT {
+            return refuse(format!(
+                "certificate.json is {:?}, not {FACTS_FORMAT}",
+                self.format
+            ));
+        }
+        let issued = NaiveDate::parse_from_str(&self.issued, "%Y-%m-%d").map_err(|_| {
+            CertificateError::Refused(format!(
+                "certificate.json: issued {:?} is no date",
+                self.issued
+            ))
+        })?;
+        Ok((
+            Issue {
+                number: self.number.clone(),
+                issued,
+                authorised: self.authorised.clone(),
+                replaces: self.replaces.clone(),
+                allow_overdue: self.allow_overdue,
+            },
+            Method {
+                software: self.software.clone(),
+                capture: self.capture.clone(),
+            },
+            self.recordings.clone(),
+        ))
+    }
 }
 
 /// One block of a certificate's text.
@@ -103,6 +167,8 @@ pub struct Document {
     pub blocks: Vec<Block>,
     /// The canonical report JSON, embedded.
     pub report_json: Vec<u8>,
+    /// The [`Facts`] as JSON, embedded.
+    pub facts_json: Vec<u8>,
     /// Its SHA-256.
     pub report_sha256: String,
     /// The recordings' SHA-256, in report order.
@@ -214,6 +280,72 @@ fn instruments<'a>(
         .collect())
 }
 
+/// A certificate number: 1 to 64 of A-Z, a-z, 0-9, '.', '_', '/', '-'.
+fn number_shaped(n: &str) -> bool {
+    !n.is_empty()
+        && n.len() <= 64
+        && n.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "._/-".contains(c))
+}
+
+/// Every text the certificate prints that comes from the register, the issuer or a
+/// file name can be set in its font (WinAnsiEncoding: Latin-1 and a few more), so
+/// that no name is printed as `?`.
+fn printable(
+    assets: &Assets,
+    stage: &crate::assets::StageAsset,
+    issue: &Issue,
+    recordings: &[Hashed],
+    traceability: &[(String, &Instrument)],
+) -> Result<(), CertificateError> {
+    let mut texts: Vec<(String, &str)> = vec![
+        ("lab.name".into(), &assets.lab.name),
+        ("lab.address".into(), &assets.lab.address),
+        ("stage.model".into(), &stage.model),
+        ("stage.serial".into(), &stage.serial),
+        ("stage.owner".into(), &stage.owner),
+        ("stage.id".into(), &stage.id),
+    ];
+    texts.extend(
+        assets
+            .lab
+            .accreditation
+            .as_deref()
+            .map(|a| ("lab.accreditation".into(), a)),
+    );
+    texts.extend(
+        stage
+            .owner_contact
+            .as_deref()
+            .map(|c| ("stage.owner_contact".into(), c)),
+    );
+    if let Some(s) = &issue.authorised {
+        texts.push(("the signer's name".into(), &s.name));
+        texts.push(("the signer's role".into(), &s.role));
+    }
+    for (_, i) in traceability {
+        texts.push((format!("instrument {} model", i.serial), &i.model));
+        texts.push((format!("instrument {} serial", i.serial), &i.serial));
+        texts.push((
+            format!("instrument {} certificate.number", i.serial),
+            &i.certificate.number,
+        ));
+        texts.push((
+            format!("instrument {} certificate.lab", i.serial),
+            &i.certificate.lab,
+        ));
+    }
+    for r in recordings {
+        texts.push(("a recording's name".into(), &r.name));
+    }
+    match texts.iter().find(|(_, t)| !pdf::printable(t)) {
+        Some((what, t)) => refuse(format!(
+            "{what} {t:?} has characters the certificate's font cannot print (Latin-1 and a few more): write it in Latin letters"
+        )),
+        None => Ok(()),
+    }
+}
+
 /// The certificate of `report` (finished with `assets`, so that its budgets are the
 /// certificates' figures), resting on `recordings` and on `report_json`.
 pub fn build(
@@ -224,13 +356,8 @@ pub fn build(
     recordings: &[Hashed],
     report_json: Vec<u8>,
 ) -> Result<Document, CertificateError> {
-    let number = issue.number.trim();
-    if number.is_empty()
-        || number.len() > 64
-        || !number
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || "._/-".contains(c))
-    {
+    let number = issue.number.as_str();
+    if !number_shaped(number) {
         return refuse(format!(
             "certificate number {number:?}: 1 to 64 of A-Z, a-z, 0-9, '.', '_', '/', '-'"
         ));
@@ -272,14 +399,29 @@ pub fn build(
                 run.recording
             ));
         }
-        let day = run.day().ok_or_else(|| {
+        let (day, end) = run.day().zip(run.end_day()).ok_or_else(|| {
             CertificateError::Refused(format!("{}: its start time is not a date", run.recording))
         })?;
-        days.push(day);
-        for (what, i) in instruments(run, assets)? {
-            if day > i.certificate.due {
+        days.extend([day, end]);
+        let named = instruments(run, assets)?;
+        for (k, (what, i)) in named.iter().enumerate() {
+            if named[..k].iter().any(|(_, o)| o.serial == i.serial) {
+                return refuse(format!(
+                    "{}: instrument {} is named for two channels; one sensor measures one channel",
+                    run.recording, i.serial
+                ));
+            }
+            if day < i.certificate.date {
+                return refuse(format!(
+                    "instrument {} ({what}) was calibrated on {}, after {} was made on {day}: its certificate is not the one the run was made under",
+                    i.serial, i.certificate.date, run.recording
+                ));
+            }
+        }
+        for (what, i) in named {
+            if end > i.certificate.due {
                 let o = format!(
-                    "instrument {} ({}) was past its calibration due date {} on {day}, the day of {}",
+                    "instrument {} ({}) was past its calibration due date {} on {end}, a day of {}",
                     i.serial, what, i.certificate.due, run.recording
                 );
                 if !issue.allow_overdue {
@@ -294,6 +436,33 @@ pub fn build(
             }
         }
     }
+    for (k, run) in report.runs.iter().enumerate() {
+        if let Some(other) = report.runs[..k]
+            .iter()
+            .find(|o| o.session_id == run.session_id)
+        {
+            return refuse(format!(
+                "{} and {} are the same session {}: a run counts once",
+                other.recording, run.recording, run.session_id
+            ));
+        }
+    }
+    for (k, r) in recordings.iter().enumerate() {
+        if let Some(other) = recordings[..k].iter().find(|o| o.sha256 == r.sha256) {
+            return refuse(format!(
+                "{} and {} are the same bytes (SHA-256 {}): a run counts once",
+                other.name, r.name, r.sha256
+            ));
+        }
+    }
+    if let Some(r) = &issue.replaces {
+        if r == number || !number_shaped(r) {
+            return refuse(format!(
+                "replaces {r:?}: the number of another certificate (1 to 64 of A-Z, a-z, 0-9, '.', '_', '/', '-')"
+            ));
+        }
+    }
+    printable(assets, stage, issue, recordings, &traceability)?;
     days.sort();
     days.dedup();
     let (first, last) = (days[0], days[days.len() - 1]);
@@ -492,11 +661,31 @@ pub fn build(
             stage.model, stage.serial, days[0]
         ),
         producer: method.software.clone(),
+        facts_json: facts_json(number, issue, method, recordings),
         report_json,
         report_sha256,
         recording_sha256,
         file_id: id,
     })
+}
+
+/// The facts of a certificate as it embeds them.
+fn facts_json(number: &str, issue: &Issue, method: &Method, recordings: &[Hashed]) -> Vec<u8> {
+    let facts = Facts {
+        format: FACTS_FORMAT.into(),
+        number: number.to_string(),
+        issued: issue.issued.to_string(),
+        authorised: issue.authorised.clone(),
+        replaces: issue.replaces.clone(),
+        allow_overdue: issue.allow_overdue,
+        software: method.software.clone(),
+        capture: method.capture.clone(),
+        recordings: recordings.to_vec(),
+    };
+    // Plain strings, numbers and lists: serialising cannot fail.
+    let mut out = serde_json::to_vec_pretty(&facts).unwrap_or_default();
+    out.push(b'\n');
+    out
 }
 
 /// Text for people: `um` as `µm`, as the report writes it for a terminal.

@@ -60,6 +60,11 @@ fn winansi(c: char) -> Option<u8> {
     }
 }
 
+/// Whether every character of `text` has a code in WinAnsiEncoding.
+pub fn printable(text: &str) -> bool {
+    text.chars().all(|c| winansi(c).is_some())
+}
+
 /// `text` as WinAnsi bytes: a character the encoding lacks is spelled in ASCII
 /// (`ν` `nu`, `≤` `<=`), a control character is a space.
 pub fn encode(text: &str) -> Vec<u8> {
@@ -204,6 +209,11 @@ impl Layout {
                 self.y -= 2.0;
             }
             Block::Para(t) => {
+                // A short paragraph is not split across pages.
+                let n = wrap(t, RIGHT - LEFT, BODY, false).len() as f32;
+                if n <= 6.0 {
+                    self.room(n * BODY * 1.35);
+                }
                 self.lines(LEFT, RIGHT - LEFT, BODY, false, t);
                 self.y -= 3.0;
             }
@@ -300,16 +310,20 @@ pub fn render(doc: &Document) -> (Vec<u8>, usize) {
     let info = Ref::new(5);
     let report_file = Ref::new(6);
     let report_spec = Ref::new(7);
-    let first_page = 8;
+    let facts_file = Ref::new(8);
+    let facts_spec = Ref::new(9);
+    let first_page = 10;
     let page_ids: Vec<Ref> = (0..total)
         .map(|i| Ref::new(first_page + 2 * i as i32))
         .collect();
     {
         let mut c = pdf.catalog(catalog);
         c.pages(tree);
+        // A name tree's keys in order.
         c.names()
             .embedded_files()
             .names()
+            .insert(Str(b"certificate.json"), facts_spec)
             .insert(Str(b"report.json"), report_spec);
     }
     pdf.pages(tree)
@@ -329,6 +343,15 @@ pub fn render(doc: &Document) -> (Vec<u8>, usize) {
             "The canonical report JSON this certificate rests on",
         ))
         .embedded_file(report_file);
+    pdf.embedded_file(facts_file, &doc.facts_json)
+        .subtype(Name(b"application/json"));
+    pdf.file_spec(facts_spec)
+        .path(Str(b"certificate.json"))
+        .unic_file(TextStr("certificate.json"))
+        .description(TextStr(
+            "What the certificate was made from besides its report and the asset register",
+        ))
+        .embedded_file(facts_file);
     {
         let mut i = pdf.document_info(info);
         i.title(TextStr(&format!("Calibration certificate {}", doc.number)));

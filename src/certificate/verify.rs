@@ -9,6 +9,9 @@
 pub struct Stated {
     /// The embedded report JSON, as embedded.
     pub report_json: Vec<u8>,
+    /// The embedded `certificate.json` ([`super::Facts`]), as embedded (empty for a
+    /// report, which has none).
+    pub facts_json: Vec<u8>,
     /// The report's SHA-256 the document information states.
     pub report_sha256: String,
     /// The recordings' SHA-256s it states, in order.
@@ -43,41 +46,63 @@ fn info_string(pdf: &[u8], key: &str) -> Result<String, NotACertificate> {
     Ok(v.to_string())
 }
 
-/// The embedded report and the stated hashes of a certificate's PDF bytes.
+/// The embedded files' streams, in the order they come.
+fn embedded(pdf: &[u8]) -> Result<Vec<Vec<u8>>, NotACertificate> {
+    let mut out = Vec::new();
+    let mut from = 0;
+    while let Some(at) = find(pdf, b"/Type /EmbeddedFile", from) {
+        let obj_end = find(pdf, b"stream", at)
+            .ok_or_else(|| NotACertificate("its embedded file has no stream".into()))?;
+        // The stream's dictionary: from its object's start to `stream`.
+        let dict = pdf[..at]
+            .windows(4)
+            .rposition(|w| w == b" obj")
+            .ok_or_else(|| NotACertificate("its embedded file is in no object".into()))?;
+        let len_at = find(&pdf[..obj_end], b"/Length ", dict)
+            .ok_or_else(|| NotACertificate("its embedded file states no /Length".into()))?;
+        let digits: String = pdf[len_at + 8..]
+            .iter()
+            .take_while(|b| b.is_ascii_digit())
+            .map(|&b| char::from(b))
+            .collect();
+        let len: usize = digits
+            .parse()
+            .map_err(|_| NotACertificate("its embedded file's /Length is not a number".into()))?;
+        let mut start = obj_end + b"stream".len();
+        if pdf.get(start) == Some(&b'\r') {
+            start += 1;
+        }
+        if pdf.get(start) == Some(&b'\n') {
+            start += 1;
+        }
+        let body = pdf
+            .get(start..start.saturating_add(len))
+            .ok_or_else(|| NotACertificate("its embedded file is cut short".into()))?;
+        out.push(body.to_vec());
+        from = start + len;
+    }
+    Ok(out)
+}
+
+/// The embedded report and facts and the stated hashes of a certificate's PDF bytes.
+/// What is found here is only where to start: `stagecal verify` makes the PDF again
+/// from them and compares every byte.
 pub fn read_pdf(pdf: &[u8]) -> Result<Stated, NotACertificate> {
     if !pdf.starts_with(b"%PDF-") {
         return Err(NotACertificate("it does not start with %PDF-".into()));
     }
-    let at = find(pdf, b"/Type /EmbeddedFile", 0)
+    let files = embedded(pdf)?;
+    let of = |format: &str| {
+        let tag = format!("\"format\": \"{format}\"");
+        files
+            .iter()
+            .find(|f| f.starts_with(b"{") && f.windows(tag.len()).any(|w| w == tag.as_bytes()))
+            .cloned()
+    };
+    let report_json = of(crate::report::REPORT_FORMAT)
         .ok_or_else(|| NotACertificate("it embeds no report.json".into()))?;
-    let obj_end = find(pdf, b"stream", at)
-        .ok_or_else(|| NotACertificate("its embedded file has no stream".into()))?;
-    // The stream's dictionary: from its object's start to `stream`.
-    let dict = pdf[..at]
-        .windows(4)
-        .rposition(|w| w == b" obj")
-        .ok_or_else(|| NotACertificate("its embedded file is in no object".into()))?;
-    let len_at = find(&pdf[..obj_end], b"/Length ", dict)
-        .ok_or_else(|| NotACertificate("its embedded file states no /Length".into()))?;
-    let digits: String = pdf[len_at + 8..]
-        .iter()
-        .take_while(|b| b.is_ascii_digit())
-        .map(|&b| char::from(b))
-        .collect();
-    let len: usize = digits
-        .parse()
-        .map_err(|_| NotACertificate("its embedded file's /Length is not a number".into()))?;
-    let mut start = obj_end + b"stream".len();
-    if pdf.get(start) == Some(&b'\r') {
-        start += 1;
-    }
-    if pdf.get(start) == Some(&b'\n') {
-        start += 1;
-    }
-    let report_json = pdf
-        .get(start..start.saturating_add(len))
-        .ok_or_else(|| NotACertificate("its embedded file is cut short".into()))?
-        .to_vec();
+    let facts_json = of(super::FACTS_FORMAT)
+        .ok_or_else(|| NotACertificate("it embeds no certificate.json".into()))?;
     let report_sha256 = info_string(pdf, "StagecalReportSHA256")?;
     let recording_sha256 = info_string(pdf, "StagecalRecordingSHA256")?
         .split(' ')
@@ -86,6 +111,7 @@ pub fn read_pdf(pdf: &[u8]) -> Result<Stated, NotACertificate> {
         .collect();
     Ok(Stated {
         report_json,
+        facts_json,
         report_sha256,
         recording_sha256,
     })
@@ -99,12 +125,22 @@ pub fn first_difference(
 ) -> Option<(String, String, String)> {
     use serde_json::Value;
     fn walk(a: &Value, b: &Value, path: &str) -> Option<(String, String, String)> {
-        let short = |v: &Value| {
-            let s = v.to_string();
-            if s.chars().count() > 80 {
-                format!("{}…", s.chars().take(80).collect::<String>())
+        // Each value from a little before where the two first differ, at most 80
+        // characters: two long strings that differ late show the difference.
+        let (sa, sb) = (a.to_string(), b.to_string());
+        let common = sa
+            .chars()
+            .zip(sb.chars())
+            .take_while(|(x, y)| x == y)
+            .count();
+        let skip = common.saturating_sub(20);
+        let short = |s: &str| {
+            let tail: String = s.chars().skip(skip).collect();
+            let lead = if skip > 0 { "…" } else { "" };
+            if tail.chars().count() > 80 {
+                format!("{lead}{}…", tail.chars().take(80).collect::<String>())
             } else {
-                s
+                format!("{lead}{tail}")
             }
         };
         match (a, b) {
@@ -120,8 +156,8 @@ pub fn first_difference(
                     };
                     match (x.get(k), y.get(k)) {
                         (Some(u), Some(v)) => walk(u, v, &p),
-                        (Some(u), None) => Some((p, short(u), "absent".into())),
-                        (None, Some(v)) => Some((p, "absent".into(), short(v))),
+                        (Some(u), None) => Some((p, u.to_string(), "absent".into())),
+                        (None, Some(v)) => Some((p, "absent".into(), v.to_string())),
                         (None, None) => None,
                     }
                 })
@@ -131,6 +167,11 @@ pub fn first_difference(
                 .zip(y)
                 .enumerate()
                 .find_map(|(i, (u, v))| walk(u, v, &format!("{path}[{i}]"))),
+            (Value::Array(x), Value::Array(y)) => Some((
+                path.to_string(),
+                format!("{} items", x.len()),
+                format!("{} items", y.len()),
+            )),
             _ if a == b => None,
             _ => Some((
                 if path.is_empty() {
@@ -138,8 +179,8 @@ pub fn first_difference(
                 } else {
                     path.to_string()
                 },
-                short(a),
-                short(b),
+                short(&sa),
+                short(&sb),
             )),
         }
     }
@@ -172,7 +213,15 @@ mod tests {
             ("runs[0].stats.n".into(), "3".into(), "absent".into())
         );
         let d = json!({"runs": [], "w": 1});
-        assert_eq!(first_difference(&a, &d).unwrap().0, "runs");
+        assert_eq!(
+            first_difference(&a, &d).unwrap(),
+            ("runs".into(), "1 items".into(), "0 items".into())
+        );
+        // Two long strings that differ late: each shown from just before.
+        let long = |tail: &str| json!({"s": format!("{}{tail}", "x".repeat(200))});
+        let (_, x, y) = first_difference(&long("AB"), &long("AC")).unwrap();
+        assert!(x.starts_with('…') && x.ends_with("AB\""), "{x}");
+        assert!(y.ends_with("AC\""), "{y}");
     }
 
     #[test]
@@ -180,11 +229,13 @@ mod tests {
         assert!(read_pdf(b"{}").unwrap_err().to_string().contains("%PDF-"));
         let e = read_pdf(b"%PDF-1.7\n nothing").unwrap_err().to_string();
         assert!(e.contains("embeds no report.json"), "{e}");
+        let report_only = b"%PDF-1.7\n6 0 obj\n<<\n  /Length 34\n  /Type /EmbeddedFile\n>>\nstream\n{\"format\": \"stagecal-report/1\"}\nendstream";
+        let e = read_pdf(report_only).unwrap_err().to_string();
+        assert!(e.contains("embeds no certificate.json"), "{e}");
         let cut = b"%PDF-1.7\n6 0 obj\n<<\n  /Length 99\n  /Type /EmbeddedFile\n>>\nstream\n{}";
         assert!(read_pdf(cut).unwrap_err().to_string().contains("cut short"));
-        let no_info =
-            b"%PDF-1.7\n6 0 obj\n<<\n  /Type /EmbeddedFile\n  /Length 2\n>>\nstream\n{}\nendstream";
-        let e = read_pdf(no_info).unwrap_err().to_string();
+        let both = b"%PDF-1.7\n6 0 obj\n<<\n  /Length 34\n  /Type /EmbeddedFile\n>>\nstream\n{\"format\": \"stagecal-report/1\"}\nendstream\n8 0 obj\n<<\n  /Length 39\n  /Type /EmbeddedFile\n>>\nstream\n{\"format\": \"stagecal-certificate/1\"}\nendstream";
+        let e = read_pdf(both).unwrap_err().to_string();
         assert!(e.contains("StagecalReportSHA256"), "{e}");
     }
 }

@@ -79,6 +79,27 @@ fn text(flag: &str, v: &str) -> anyhow::Result<String> {
     Ok(t.to_string())
 }
 
+/// The file name of each recording (of a URL, its last part), each once.
+pub(super) fn recording_names(files: &[PathBuf]) -> anyhow::Result<Vec<String>> {
+    let mut names: Vec<String> = Vec::new();
+    for f in files {
+        let shown = f.display().to_string();
+        let name = shown.rsplit('/').next().unwrap_or(&shown).to_string();
+        if name.is_empty() {
+            return Err(Unusable::new(shown, "names no file").into());
+        }
+        if names.contains(&name) {
+            return Err(Unusable::new(
+                shown,
+                format!("a second recording named {name}: a certificate names its recordings by their file names, each once"),
+            )
+            .into());
+        }
+        names.push(name);
+    }
+    Ok(names)
+}
+
 /// Runs `stagecal certificate`.
 pub fn run(args: &CertificateArgs) -> anyhow::Result<Outcome> {
     let mut plan = Plan::new();
@@ -108,6 +129,15 @@ pub fn run(args: &CertificateArgs) -> anyhow::Result<Outcome> {
             .ok_or_else(|| Unusable::new("--issued", format!("{d:?}: a date, YYYY-MM-DD")))?,
         None => chrono::Local::now().date_naive(),
     };
+    if issued > chrono::Local::now().date_naive() {
+        return Err(Unusable::new(
+            "--issued",
+            format!(
+                "{issued} is after today: a certificate is issued on or before the day it is made"
+            ),
+        )
+        .into());
+    }
     let authorised = match (&args.authorised_by, &args.signer_role) {
         (Some(n), Some(r)) => Some(Signer {
             name: text("--authorised-by", n)?,
@@ -124,19 +154,29 @@ pub fn run(args: &CertificateArgs) -> anyhow::Result<Outcome> {
     let capture = args.capture.resolve(args.config.as_deref())?;
     let finishing =
         crate::run::Finishing::load(args.stage.as_deref(), args.instruments.as_deref())?
-            .assets(Some(&args.assets))?;
+            .named_by_file_name()
+            .assets(Some(&args.assets))
+            .map_err(|e| Unusable::new("--assets", e))?;
+    // The runs named by their files' names: the report (and so the certificate) is
+    // the same whatever directory the recordings are read from, which is how
+    // `verify` makes it again.
+    let names = recording_names(&args.files)?;
     let Some(assets) = finishing.register().cloned() else {
         anyhow::bail!("the asset register was read but is not held");
     };
     let Some((report, fetched)) =
-        super::commands::replay_report(&args.files, &capture, 0, &finishing)?
+        super::commands::replay_report(&args.files, &capture, 0, &finishing, Some(&names))?
     else {
         return Ok(Outcome::Unusable);
     };
     // Every recording given is one the certificate rests on: one not used (unreadable,
     // given twice) would leave a certificate that looks whole and is not.
     if let Some(w) = report.warnings.first() {
-        return Err(Unusable::new("certificate", format!("no certificate: {w}")).into());
+        return Err(Unusable::new(
+            "certificate",
+            format!("no certificate: it rests on every recording given, each once: {w}"),
+        )
+        .into());
     }
     let json = report
         .render(
@@ -145,12 +185,7 @@ pub fn run(args: &CertificateArgs) -> anyhow::Result<Outcome> {
         )?
         .whole();
     let mut recordings = Vec::new();
-    for run in &report.runs {
-        let path = fetched
-            .paths
-            .iter()
-            .find(|p| fetched.shown(&p.display().to_string()) == run.recording)
-            .with_context(|| format!("{}: not among the inputs", run.recording))?;
+    for (run, path) in report.runs.iter().zip(&fetched.paths) {
         let (sha256, bytes) = crate::datadir::inputs::sha256_file(path)
             .map_err(|e| Unusable::new(format!("reading {}", run.recording), e))?;
         recordings.push(Hashed {

@@ -203,7 +203,8 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
     .assets(args.finishing.assets.as_deref())?
     .allow_partial(args.finishing.allow_partial)
     .nominal_iso_reference(args.iso_reference == crate::cli::IsoReference::Nominal);
-    let Some((report, _fetched)) = replay_report(&args.files, &capture, args.threads, &finishing)?
+    let Some((report, _fetched)) =
+        replay_report(&args.files, &capture, args.threads, &finishing, None)?
     else {
         return Ok(Outcome::Unusable);
     };
@@ -253,12 +254,14 @@ pub(super) fn replay_cmd(args: &ReplayArgs) -> anyhow::Result<Outcome> {
 /// The recordings at `files` replayed with `capture` and finished the one way: the
 /// report, and the copies of the URLs among them (kept until the caller is done with
 /// the files). `None`: no file could be used (each said why on stderr). Every
-/// warning is on stderr, each run's named by its recording.
+/// warning is on stderr, each run's named by its recording: by `names[i]` for the
+/// i-th file when `names` are given (one per file, none given twice), else as given.
 pub(super) fn replay_report(
     files: &[PathBuf],
     capture: &crate::align::CaptureConfig,
     threads: usize,
     finishing: &crate::run::Finishing,
+    names: Option<&[String]>,
 ) -> anyhow::Result<Option<(crate::report::Report, crate::archive::fetch::Fetched)>> {
     // `s3://` objects copied to a temporary directory that lives until the report is
     // written; `file://` URLs as their paths.
@@ -288,10 +291,14 @@ pub(super) fn replay_report(
     crate::outcome::interrupted().context("replay stopped; nothing was written")?;
     let mut runs = Vec::new();
     let mut bad = Vec::new();
-    for r in results {
+    let names = names.filter(|n| n.len() == files.len() && twice.is_empty());
+    for (i, r) in results.into_iter().enumerate() {
         match r {
             Ok(mut run) => {
-                run.recording = fetched.shown(&run.recording);
+                run.recording = match names {
+                    Some(n) => n[i].clone(),
+                    None => fetched.shown(&run.recording),
+                };
                 runs.push(run)
             }
             Err(e) => bad.push(fetched.relabel(&e.to_string())),

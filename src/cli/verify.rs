@@ -56,8 +56,19 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
     crate::outcome::watch_signals();
     let mut lines: Vec<(bool, String)> = Vec::new();
     let pdf = bytes.starts_with(b"%PDF-");
-    let stated = if pdf {
+    // A certificate: its facts (and so the names of its recordings); a report: the
+    // names its runs give.
+    let (stated, facts) = if pdf {
+        if args.assets.is_none() {
+            return Err(Unusable::new(
+                "--assets",
+                "a certificate is verified with the asset register it was made with (its pages print the register's lab, item and instruments)",
+            )
+            .into());
+        }
         let s = verify::read_pdf(&bytes).map_err(|e| unusable(e.to_string()))?;
+        let facts: certificate::Facts = serde_json::from_slice(&s.facts_json)
+            .map_err(|e| unusable(format!("its certificate.json cannot be read: {e}")))?;
         let sha = hex(&sha2::Sha256::digest(&s.report_json));
         lines.push((
             sha == s.report_sha256,
@@ -70,82 +81,95 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
                 )
             },
         ));
-        let printed = find(&bytes, s.report_sha256.as_bytes());
-        lines.push((
-            printed,
-            if printed {
-                "the certificate's pages print that SHA-256".to_string()
-            } else {
-                "the certificate's pages do not print the SHA-256 its information states"
-                    .to_string()
-            },
-        ));
-        s
+        (s, Some(facts))
     } else {
-        verify::Stated {
-            report_sha256: hex(&sha2::Sha256::digest(&bytes)),
-            report_json: bytes.clone(),
-            recording_sha256: Vec::new(),
-        }
+        (
+            verify::Stated {
+                report_sha256: hex(&sha2::Sha256::digest(&bytes)),
+                report_json: bytes.clone(),
+                facts_json: Vec::new(),
+                recording_sha256: Vec::new(),
+            },
+            None,
+        )
     };
     let report: crate::report::Report = serde_json::from_slice(&stated.report_json)
         .map_err(|e| unusable(format!("its report is not report v1 JSON: {e}")))?;
-    let n = report.runs.len();
-    if n != args.recordings.len() {
+    let names: Vec<String> = match &facts {
+        Some(f) => f.recordings.iter().map(|r| r.name.clone()).collect(),
+        None => report.runs.iter().map(|r| r.recording.clone()).collect(),
+    };
+    let n = names.len();
+    let given = args.recordings.len();
+    if n != given {
         lines.push((
             false,
             format!(
-                "the {} rests on {n} recording{}; {} given",
+                "the {} rests on {n} recording{} ({}); {given} given",
                 if pdf { "certificate" } else { "report" },
                 if n == 1 { "" } else { "s" },
-                args.recordings.len()
+                names.join(", ")
             ),
         ));
     }
-    if pdf {
-        for (i, (path, want)) in args
-            .recordings
-            .iter()
-            .zip(&stated.recording_sha256)
-            .enumerate()
-        {
-            let got = crate::datadir::inputs::sha256_file(path)
-                .map(|(h, _)| h)
-                .map_err(|e| Unusable::new(path.display().to_string(), e))?;
+    let mut hashed = Vec::new();
+    for (i, path) in args.recordings.iter().enumerate() {
+        let (got, size) = crate::datadir::inputs::sha256_file(path)
+            .map_err(|e| Unusable::new(path.display().to_string(), e))?;
+        if let Some(want) = facts.as_ref().and_then(|f| f.recordings.get(i)) {
             lines.push((
-                got == *want,
-                if got == *want {
+                got == want.sha256,
+                if got == want.sha256 {
                     format!(
-                        "recording {} {}: SHA-256 {got}, as stated",
+                        "recording {} {} ({}): SHA-256 {got}, as stated",
                         i + 1,
+                        want.name,
                         path.display()
                     )
                 } else {
                     format!(
-                        "recording {} {}: SHA-256 {got}; the certificate states {want}",
+                        "recording {} {} ({}): SHA-256 {got}; the certificate states {}",
                         i + 1,
-                        path.display()
+                        want.name,
+                        path.display(),
+                        want.sha256
                     )
                 },
             ));
         }
+        hashed.push(certificate::Hashed {
+            name: names
+                .get(i)
+                .cloned()
+                .unwrap_or_else(|| path.display().to_string()),
+            sha256: got,
+            bytes: size,
+        });
     }
     // The report again from the recordings, named as the document names them.
     let capture = args.capture.resolve(args.config.as_deref())?;
-    let finishing =
+    let mut finishing =
         crate::run::Finishing::load(args.stage.as_deref(), args.instruments.as_deref())?
-            .assets(args.assets.as_deref())?;
+            .assets(args.assets.as_deref())
+            .map_err(|e| Unusable::new("--assets", e))?;
+    if pdf {
+        finishing = finishing.named_by_file_name();
+    }
     let names_certificates = report.runs.iter().any(|r| {
         r.uncertainty
             .as_ref()
             .is_some_and(|u| u.inputs.instruments.starts_with("certificates "))
     });
-    match super::commands::replay_report(&args.recordings, &capture, 0, &finishing)? {
-        None => lines.push((false, "no recording given could be replayed".into())),
-        Some((mut again, _fetched)) => {
-            for (run, stated_run) in again.runs.iter_mut().zip(&report.runs) {
-                run.recording = stated_run.recording.clone();
-            }
+    let names_given = (n == given).then_some(names.as_slice());
+    let again =
+        super::commands::replay_report(&args.recordings, &capture, 0, &finishing, names_given)?;
+    let mut recomputed = None;
+    match again {
+        None => lines.push((
+            false,
+            "no recording given could be replayed (each said why on stderr)".into(),
+        )),
+        Some((again, _fetched)) => {
             let json = again
                 .render(
                     crate::render::Format::Json,
@@ -177,6 +201,40 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
                     format!("the report recomputed from the recordings differs: {at}{hint}"),
                 ));
             }
+            recomputed = Some((again, json));
+        }
+    }
+    // Every page: the certificate made again from the recordings, the register and
+    // its facts is the document given, byte for byte.
+    if let (Some(f), Some((again, json)), Some(assets), true) =
+        (&facts, recomputed, args.assets.as_ref(), n == given)
+    {
+        let register =
+            crate::run::inputs::assets(assets).map_err(|e| Unusable::new("--assets", e))?;
+        let made = f.parts().and_then(|(issue, method, _)| {
+            certificate::build(
+                &again,
+                &register,
+                &issue,
+                &method,
+                &hashed,
+                json.into_bytes(),
+            )
+        });
+        match made {
+            Ok(d) if certificate::pdf::render(&d).0 == bytes => lines.push((
+                true,
+                "every page is what stagecal makes from these recordings, this register and the certificate's facts, byte for byte".into(),
+            )),
+            Ok(_) => lines.push((
+                false,
+                format!(
+                    "the certificate's pages are not what stagecal makes from these recordings, this register and its facts: edited after it was made, made with another register, or by another version than this one ({}; the certificate names {})",
+                    format_args!("stagecal {}", env!("CARGO_PKG_VERSION")),
+                    f.software
+                ),
+            )),
+            Err(e) => lines.push((false, format!("the certificate cannot be made again from them: {e}"))),
         }
     }
     crate::outcome::interrupted()?;
@@ -194,8 +252,4 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
         }
     )?;
     Ok(if all { Outcome::Ok } else { Outcome::Mismatch })
-}
-
-fn find(hay: &[u8], needle: &[u8]) -> bool {
-    hay.windows(needle.len()).any(|w| w == needle)
 }

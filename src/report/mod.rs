@@ -101,6 +101,11 @@ impl RunReport {
                 .iter()
                 .filter_map(|c| c.sensor_serial.clone().map(|s| (c.role, s)))
                 .collect(),
+            unnamed: id
+                .sensors
+                .iter()
+                .filter(|c| Role::MEASURED.contains(&c.role) && c.sensor_serial.is_none())
+                .count(),
         }
     }
 
@@ -108,6 +113,20 @@ impl RunReport {
     pub fn day(&self) -> Option<chrono::NaiveDate> {
         let ns = self.identity.as_ref()?.started_ns;
         chrono::DateTime::from_timestamp((ns / 1_000_000_000) as i64, 0).map(|t| t.date_naive())
+    }
+
+    /// The UTC day of the run's end: its start plus the duration its coverage states
+    /// (the start's day when it states none).
+    pub fn end_day(&self) -> Option<chrono::NaiveDate> {
+        let ns = self.identity.as_ref()?.started_ns;
+        let s = self
+            .coverage
+            .as_ref()
+            .and_then(|c| c.duration_s)
+            .filter(|d| d.is_finite() && *d >= 0.0)
+            .unwrap_or(0.0);
+        let end = (ns / 1_000_000_000) as i64 + s.ceil() as i64;
+        chrono::DateTime::from_timestamp(end, 0).map(|t| t.date_naive())
     }
 }
 

@@ -102,9 +102,9 @@ pub fn with_certificates(run: &mut RunReport, assets: &Assets, base: &Instrument
             ));
         }
     }
-    if let Some(day) = run.day() {
+    if let Some(day) = run.end_day() {
         for o in assets.overdue(&used, day) {
-            warnings.push(format!("{o}; this run was made on {day}"));
+            warnings.push(format!("{o}; this run was made until {day}"));
         }
     }
     let figures = assets.figures(&used, base, source);

@@ -92,6 +92,24 @@ impl Finishing {
         self.assets.as_ref()
     }
 
+    /// The stage description and the instrument figures named by their file names
+    /// alone, so that the report says the same whatever directory they were read from
+    /// (a certificate's report, made again by `verify` elsewhere).
+    pub fn named_by_file_name(mut self) -> Finishing {
+        let name = |label: &mut String| {
+            if let Some(n) = Path::new(label.as_str()).file_name() {
+                *label = n.to_string_lossy().into_owned();
+            }
+        };
+        if let Some((_, label)) = &mut self.instruments {
+            name(label);
+        }
+        if !self.stage.1.starts_with("built-in ") {
+            name(&mut self.stage.1);
+        }
+        self
+    }
+
     /// Partial runs feed the report-level results too.
     pub fn allow_partial(mut self, allow: bool) -> Finishing {
         self.allow_partial = allow;

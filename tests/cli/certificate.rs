@@ -153,8 +153,9 @@ fn a_certificate_states_the_reports_figures_and_the_hashes_it_rests_on() {
     );
 
     // The report it rests on is replay's JSON with the same register, byte for byte.
-    let mut replay = vec!["replay"];
-    replay.extend(files.iter().map(|f| f.to_str().unwrap()));
+    // (The certificate names its recordings by their file names: replay given just
+    // those, in their directory, names them the same.)
+    let mut replay = vec!["replay", "paper-x.mcap", "paper-y.mcap"];
     replay.extend(["--assets", ASSETS, "--format", "json"]);
     let r = run(dir.path(), &replay);
     assert_eq!(r.status.code(), Some(0), "{}", text(&r.stderr));
@@ -468,6 +469,85 @@ fn a_certificate_is_refused_rather_than_written_with_a_gap() {
         "{}",
         text(&o.stderr)
     );
+    // A byte-identical copy is not a second run; two files of one name are not
+    // told apart by the certificate, which names its recordings by file name.
+    let copy = dir.path().join("copy.mcap");
+    std::fs::copy(&files[0], &copy).unwrap();
+    refused(&[files[0].clone(), copy], &[], None, "are the same session");
+    let sub = dir.path().join("sub");
+    std::fs::create_dir(&sub).unwrap();
+    std::fs::copy(&files[1], sub.join("paper-x.mcap")).unwrap();
+    refused(
+        &[files[0].clone(), sub.join("paper-x.mcap")],
+        &[],
+        None,
+        "a second recording named paper-x.mcap",
+    );
+    // Text its font cannot print is refused, not printed as `?`.
+    let unicode = register(dir.path(), |t| t.replace("Example Optics Ltd", "光学 Ltd"));
+    refused(
+        &files,
+        &[],
+        Some(&unicode),
+        "stage.owner \"光学 Ltd\" has characters the certificate's font cannot print",
+    );
+    refused(
+        &files,
+        &["--authorised-by", "张伟", "--signer-role", "Head"],
+        None,
+        "the signer's name \"张伟\" has characters",
+    );
+    // An instrument calibrated only after the run.
+    let later = register(dir.path(), |t| {
+        t.replacen("date = 2026-06-02\ndue = 2027-06-02\nsensitivity_tolerance = 0.003\nlinearity_fs = 0.0009", "date = 2027-01-01\ndue = 2027-06-02\nsensitivity_tolerance = 0.003\nlinearity_fs = 0.0009", 1)
+    });
+    refused(
+        &files,
+        &[],
+        Some(&later),
+        "instrument ECL202-EX-0002 (x sensor (ai1)) was calibrated on 2027-01-01, after",
+    );
+    // A certificate that would replace itself, a date of issue after today, a
+    // register that cannot be read.
+    refused(
+        &files,
+        &["--replaces", "T-1"],
+        None,
+        "replaces \"T-1\": the number of another certificate",
+    );
+    let mut late = out;
+    late[5] = "2099-01-01";
+    let mut args = vec![
+        "certificate",
+        files[0].to_str().unwrap(),
+        "--assets",
+        ASSETS,
+    ];
+    args.extend(late);
+    let o = run(dir.path(), &args);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains("2099-01-01 is after today"),
+        "{}",
+        text(&o.stderr)
+    );
+    let missing = dir.path().join("none.toml");
+    refused(&files, &[], Some(&missing), "none.toml");
+    let o = run(
+        dir.path(),
+        &[
+            "replay",
+            files[0].to_str().unwrap(),
+            "--assets",
+            missing.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "replay --assets of no file: {}",
+        text(&o.stderr)
+    );
     // An existing output is kept without --force.
     std::fs::write(&pdf, b"earlier").unwrap();
     let o = certificate(dir.path(), &files, &out);
@@ -539,12 +619,73 @@ fn verify_holds_for_a_certificate_and_names_each_change() {
     differs(&verify(&pdf, &[y, x], true), "recording 1");
     differs(
         &verify(&pdf, &[x], true),
-        "the certificate rests on 2 recordings; 1 given",
+        "the certificate rests on 2 recordings (paper-x.mcap, paper-y.mcap); 1 given",
     );
     // Without the register the budgets are not the certificates': said, with the hint.
+    // A certificate needs its register (its pages print the register's lab, item and
+    // instruments); a report without it says what is missing.
+    let o = verify(&pdf, &[x, y], false);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stdout));
+    assert!(text(&o.stderr)
+        .contains("--assets: a certificate is verified with the asset register it was made with"));
     differs(
-        &verify(&pdf, &[x, y], false),
+        &verify(&json, &[x, y], false),
         "give the asset register with --assets",
+    );
+    // The recordings read from elsewhere, under their names: all holds.
+    let elsewhere = dir.path().join("elsewhere");
+    std::fs::create_dir(&elsewhere).unwrap();
+    for f in [x, y] {
+        std::fs::copy(f, elsewhere.join(f.file_name().unwrap())).unwrap();
+    }
+    let o = verify(
+        &pdf,
+        &[
+            &elsewhere.join("paper-x.mcap"),
+            &elsewhere.join("paper-y.mcap"),
+        ],
+        true,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stdout));
+    // A page edited (a printed figure, the same length), and a banner removed: the
+    // embedded files and hashes still agree, the pages do not.
+    let genuine = std::fs::read(&pdf).unwrap();
+    let q = stagecal::report::tables::quantities(
+        &serde_json::from_slice::<Report>(&std::fs::read(&json).unwrap())
+            .unwrap()
+            .runs[0],
+    );
+    // `<302E33…B120` (`0.31277 ± `): a line with a byte above 127 is a hex string.
+    let mut printed = format!("{} ", q.ratio).into_bytes();
+    printed.push(0xB1);
+    let hex: String = printed.iter().map(|b| format!("{b:02X}")).collect();
+    let at = genuine
+        .windows(hex.len() + 1)
+        .position(|w| w[0] == b'<' && &w[1..] == hex.as_bytes())
+        .expect("the ratio is printed");
+    // Its fifth character's low hex digit: `2` (0x32) becomes `3`.
+    let mut edited = genuine.clone();
+    let d = at + 1 + 4 * 2 + 1;
+    edited[d] = if edited[d] == b'9' {
+        b'8'
+    } else {
+        edited[d] + 1
+    };
+    let page = dir.path().join("page.pdf");
+    std::fs::write(&page, &edited).unwrap();
+    differs(
+        &verify(&page, &[x, y], true),
+        "the certificate's pages are not what stagecal makes",
+    );
+    let banner = b"SIMULATED (physics twin)";
+    let mut edited = genuine.clone();
+    while let Some(p) = edited.windows(banner.len()).position(|w| w == banner) {
+        edited[p..p + banner.len()].copy_from_slice(b"                        ");
+    }
+    std::fs::write(&page, &edited).unwrap();
+    differs(
+        &verify(&page, &[x, y], true),
+        "the certificate's pages are not what stagecal makes",
     );
     // An edited figure in the report.
     let report = std::fs::read_to_string(&json).unwrap();

@@ -94,6 +94,12 @@ async fn sessions_name_their_instruments_and_an_overdue_one_is_refused_or_warned
         "source.instruments.x",
         "none of them a control character",
     );
+    let r = post_s(body(sim(json!({"instruments": {"x": "S-Y", "y": "S-Y"}})))).await;
+    refused(
+        &r,
+        "source.instruments.x",
+        "\"S-Y\" is named for two channels",
+    );
     // A stream's producer names its set-up in its own header.
     let r = post_s(body(json!({"kind": "stream", "instruments": {"x": "S-X"}}))).await;
     assert_eq!(r.status, 422, "{}", r.text());

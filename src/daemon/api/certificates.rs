@@ -69,6 +69,12 @@ pub(super) async fn create_certificate(
             .ok_or_else(|| unprocessable("issued", format!("issued {d:?}: a date, YYYY-MM-DD")))?,
         None => chrono::Local::now().date_naive(),
     };
+    if issued > chrono::Local::now().date_naive() {
+        return Err(unprocessable(
+            "issued",
+            format!("issued {issued} is after today: a certificate is issued on or before the day it is made"),
+        ));
+    }
     let replaces = match &req.replaces {
         Some(r)
             if r.trim().is_empty() || r.chars().count() > 64 || r.chars().any(char::is_control) =>

@@ -52,6 +52,18 @@ impl App {
                 config.session.sensor_serials.insert(*role, s);
             }
         }
+        let serials: Vec<&String> = config.session.sensor_serials.values().collect();
+        if let Some((role, s)) = config
+            .session
+            .sensor_serials
+            .iter()
+            .find(|(_, s)| serials.iter().filter(|t| **t == *s).count() > 1)
+        {
+            return Err(SessionError::invalid_field(
+                format!("source.instruments.{role}"),
+                format!("source.instruments.{role}: {s:?} is named for two channels; one sensor measures one channel"),
+            ));
+        }
         let Some(register) = &self.assets else {
             return Ok(());
         };
@@ -94,6 +106,8 @@ impl App {
                 .iter()
                 .map(|(r, s)| (*r, s.clone()))
                 .collect(),
+            // Only the overdue check is asked of it here.
+            unnamed: 0,
         };
         let today =
             chrono::DateTime::from_timestamp((crate::clock::now_ns() / 1_000_000_000) as i64, 0)

@@ -96,6 +96,15 @@ fn sensor_serials_reach_the_header_and_bad_ones_are_refused() {
         assert!(e.contains(want), "{role} {serial:?}: {e}");
     }
     let mut bad = c.clone();
+    bad.session
+        .sensor_serials
+        .insert(Role::Y, "ECL202-EX-0002".into());
+    assert!(bad
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("named for two channels"));
+    let mut bad = c.clone();
     bad.session.stage_id = " ".into();
     assert!(bad
         .validate()

@@ -47,6 +47,17 @@ impl SimConfig {
                 });
             }
         }
+        let serials: Vec<&String> = self.session.sensor_serials.values().collect();
+        if let Some(s) = serials
+            .iter()
+            .find(|s| serials.iter().filter(|t| t == s).count() > 1)
+        {
+            return Err(ConfigError::Invalid {
+                field: "session.sensor_serials",
+                value: format!("{s:?}"),
+                why: "is named for two channels; one sensor measures one channel",
+            });
+        }
         for role in self.session.sensor_serials.keys() {
             if !self.daq.channels.contains(role) {
                 return Err(ConfigError::Invalid {
