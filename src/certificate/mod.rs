@@ -96,6 +96,32 @@ pub struct Facts {
     pub recordings: Vec<Hashed>,
 }
 
+/// The capture settings as a certificate prints and embeds them, `name = value`.
+pub fn capture_settings(capture: &crate::align::CaptureConfig) -> Vec<(String, String)> {
+    match serde_json::to_value(capture) {
+        Ok(serde_json::Value::Object(m)) => {
+            m.into_iter().map(|(k, v)| (k, v.to_string())).collect()
+        }
+        _ => Vec::new(),
+    }
+}
+
+/// The capture settings `facts` state, read as `[capture]` is: every key known, every
+/// value a number in its range.
+pub fn stated_capture(facts: &Facts) -> Result<crate::align::CaptureConfig, CertificateError> {
+    let mut map = serde_json::Map::new();
+    for (k, v) in &facts.capture {
+        let value: serde_json::Value = serde_json::from_str(v)
+            .map_err(|_| CertificateError::Refused(format!("capture {k} = {v}: not a number")))?;
+        map.insert(k.clone(), value);
+    }
+    let c: crate::align::CaptureConfig = serde_json::from_value(serde_json::Value::Object(map))
+        .map_err(|e| CertificateError::Refused(format!("capture: {e}")))?;
+    c.validate()
+        .map_err(|e| CertificateError::Refused(format!("capture: {e}")))?;
+    Ok(c)
+}
+
 /// [`Facts::format`].
 pub const FACTS_FORMAT: &str = "stagecal-certificate/1";
 
@@ -187,13 +213,39 @@ pub struct Document {
 /// Why a certificate was not made.
 #[derive(Debug, thiserror::Error)]
 pub enum CertificateError {
-    /// What is missing or wrong, for people.
+    /// What is missing or wrong in the runs or the register, for people.
     #[error("no certificate: {0}")]
     Refused(String),
+    /// What is wrong in one fact the issuer gave (`number`, `replaces`, `issued`,
+    /// `allow_overdue`), named so that an API answer can say which.
+    #[error("no certificate: {message}")]
+    Issue {
+        /// The fact, as the API's request names it.
+        field: &'static str,
+        /// What is wrong, for people.
+        message: String,
+    },
+}
+
+impl CertificateError {
+    /// The request field at fault: the issuer's fact, else the recordings.
+    pub fn field(&self) -> &'static str {
+        match self {
+            CertificateError::Refused(_) => "recordings",
+            CertificateError::Issue { field, .. } => field,
+        }
+    }
 }
 
 fn refuse<T>(why: impl Into<String>) -> Result<T, CertificateError> {
     Err(CertificateError::Refused(why.into()))
+}
+
+fn refuse_fact<T>(field: &'static str, why: impl Into<String>) -> Result<T, CertificateError> {
+    Err(CertificateError::Issue {
+        field,
+        message: why.into(),
+    })
 }
 
 /// The one stage every run names, from the register.
@@ -358,9 +410,10 @@ pub fn build(
 ) -> Result<Document, CertificateError> {
     let number = issue.number.as_str();
     if !number_shaped(number) {
-        return refuse(format!(
-            "certificate number {number:?}: 1 to 64 of A-Z, a-z, 0-9, '.', '_', '/', '-'"
-        ));
+        return refuse_fact(
+            "number",
+            format!("certificate number {number:?}: 1 to 64 of A-Z, a-z, 0-9, '.', '_', '/', '-'"),
+        );
     }
     let stage = item(report, assets)?;
     let mut banners = Vec::new();
@@ -425,9 +478,10 @@ pub fn build(
                     i.serial, what, i.certificate.due, run.recording
                 );
                 if !issue.allow_overdue {
-                    return refuse(format!(
-                        "{o} (an overdue instrument is allowed only when asked for)"
-                    ));
+                    return refuse_fact(
+                        "allow_overdue",
+                        format!("{o} (an overdue instrument is allowed only when asked for)"),
+                    );
                 }
                 banners.push(format!("WARNING: {o}"));
             }
@@ -448,6 +502,15 @@ pub fn build(
         }
     }
     for (k, r) in recordings.iter().enumerate() {
+        if r.name.is_empty() || r.name.contains('/') || r.name == ".." || r.name == "." {
+            return refuse(format!(
+                "{:?}: a certificate names its recordings by their file names",
+                r.name
+            ));
+        }
+        if recordings[..k].iter().any(|o| o.name == r.name) {
+            return refuse(format!("two recordings named {}", r.name));
+        }
         if let Some(other) = recordings[..k].iter().find(|o| o.sha256 == r.sha256) {
             return refuse(format!(
                 "{} and {} are the same bytes (SHA-256 {}): a run counts once",
@@ -457,7 +520,7 @@ pub fn build(
     }
     if let Some(r) = &issue.replaces {
         if r == number || !number_shaped(r) {
-            return refuse(format!(
+            return refuse_fact("replaces", format!(
                 "replaces {r:?}: the number of another certificate (1 to 64 of A-Z, a-z, 0-9, '.', '_', '/', '-')"
             ));
         }
@@ -467,10 +530,13 @@ pub fn build(
     days.dedup();
     let (first, last) = (days[0], days[days.len() - 1]);
     if issue.issued < last {
-        return refuse(format!(
-            "the date of issue {} is before the last date of calibration {last}",
-            issue.issued
-        ));
+        return refuse_fact(
+            "issued",
+            format!(
+                "the date of issue {} is before the last date of calibration {last}",
+                issue.issued
+            ),
+        );
     }
     let calibrated = if first == last {
         first.to_string()
@@ -558,16 +624,7 @@ pub fn build(
     if let WorkspaceLine::Computed { workspace: w, .. } = tables::workspace_line(report) {
         blocks.push(Block::Field(
             "Workspace (maximum inscribed rectangle)".into(),
-            spelled(&format!(
-                "{:.1} x {:.1} um = {}",
-                w.x,
-                w.y,
-                tables::headline(
-                    &format!("{:.1}", w.area_um2),
-                    "um^2",
-                    tables::workspace_u(report).as_ref()
-                )
-            )),
+            spelled(&tables::workspace_figure(report, w, "x", "um", "um^2")),
         ));
     }
     for run in &report.runs {

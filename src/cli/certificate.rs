@@ -48,6 +48,18 @@ pub struct CertificateArgs {
     /// SHA-256 is of; the PDF embeds the same as report.json).
     #[arg(long, value_name = "FILE")]
     pub report_out: Option<PathBuf>,
+    /// Replace an output that already exists as a file.
+    #[arg(long)]
+    pub force: bool,
+    /// How the report is made (`verify` takes the same).
+    #[command(flatten)]
+    pub analysis: AnalysisArgs,
+}
+
+/// How the report a certificate rests on is made: the same for `certificate` and for
+/// `verify`, which makes it again.
+#[derive(Debug, clap::Args)]
+pub struct AnalysisArgs {
     /// A TOML file whose `[capture]` section sets the capture parameters.
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -58,9 +70,6 @@ pub struct CertificateArgs {
     /// the embedded deploy/instruments.toml).
     #[arg(long)]
     pub instruments: Option<PathBuf>,
-    /// Replace an output that already exists as a file.
-    #[arg(long)]
-    pub force: bool,
     /// Capture parameters, overriding the config file.
     #[command(flatten)]
     pub capture: CaptureFlags,
@@ -109,9 +118,9 @@ pub fn run(args: &CertificateArgs) -> anyhow::Result<Outcome> {
     }
     for (flag, p) in [
         ("--assets", Some(&args.assets)),
-        ("--config", args.config.as_ref()),
-        ("--stage", args.stage.as_ref()),
-        ("--instruments", args.instruments.as_ref()),
+        ("--config", args.analysis.config.as_ref()),
+        ("--stage", args.analysis.stage.as_ref()),
+        ("--instruments", args.analysis.instruments.as_ref()),
     ] {
         if let Some(p) = p {
             plan.input(flag, p);
@@ -151,12 +160,17 @@ pub fn run(args: &CertificateArgs) -> anyhow::Result<Outcome> {
         .map(|r| text("--replaces", r))
         .transpose()?;
     crate::outcome::watch_signals();
-    let capture = args.capture.resolve(args.config.as_deref())?;
-    let finishing =
-        crate::run::Finishing::load(args.stage.as_deref(), args.instruments.as_deref())?
-            .named_by_file_name()
-            .assets(Some(&args.assets))
-            .map_err(|e| Unusable::new("--assets", e))?;
+    let capture = args
+        .analysis
+        .capture
+        .resolve(args.analysis.config.as_deref())?;
+    let finishing = crate::run::Finishing::load(
+        args.analysis.stage.as_deref(),
+        args.analysis.instruments.as_deref(),
+    )?
+    .named_by_file_name()
+    .assets(Some(&args.assets))
+    .map_err(|e| Unusable::new("--assets", e))?;
     // The runs named by their files' names: the report (and so the certificate) is
     // the same whatever directory the recordings are read from, which is how
     // `verify` makes it again.
@@ -207,12 +221,7 @@ pub fn run(args: &CertificateArgs) -> anyhow::Result<Outcome> {
             env!("CARGO_PKG_VERSION"),
             crate::pipeline::reanalyze::analysis_version(&capture)
         ),
-        capture: match serde_json::to_value(&capture)? {
-            serde_json::Value::Object(m) => {
-                m.into_iter().map(|(k, v)| (k, v.to_string())).collect()
-            }
-            _ => Vec::new(),
-        },
+        capture: crate::certificate::capture_settings(&capture),
     };
     let doc = certificate::build(
         &report,

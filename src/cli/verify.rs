@@ -1,7 +1,6 @@
 //! `stagecal verify`: a certificate's (or a report's) claims checked against the
 //! recordings it rests on, each check one line, exit 4 when one does not hold.
 
-use super::capture::CaptureFlags;
 use crate::certificate::{self, verify};
 use crate::outcome::{Outcome, Unusable};
 use crate::render::Render;
@@ -19,18 +18,9 @@ pub struct VerifyArgs {
     /// The asset register the report was made with (its budgets name certificates).
     #[arg(long, value_name = "FILE")]
     pub assets: Option<PathBuf>,
-    /// A TOML file whose `[capture]` section sets the capture parameters.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Stage description for Table 3 (default: the embedded deploy/stage.toml).
-    #[arg(long)]
-    pub stage: Option<PathBuf>,
-    /// Instrument figures (default: the embedded deploy/instruments.toml).
-    #[arg(long)]
-    pub instruments: Option<PathBuf>,
-    /// Capture parameters, overriding the config file.
+    /// How the report was made.
     #[command(flatten)]
-    pub capture: CaptureFlags,
+    pub analysis: super::certificate::AnalysisArgs,
 }
 
 /// The largest document read whole.
@@ -146,12 +136,65 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
             bytes: size,
         });
     }
-    // The report again from the recordings, named as the document names them.
-    let capture = args.capture.resolve(args.config.as_deref())?;
-    let mut finishing =
-        crate::run::Finishing::load(args.stage.as_deref(), args.instruments.as_deref())?
-            .assets(args.assets.as_deref())
-            .map_err(|e| Unusable::new("--assets", e))?;
+    // The report again from the recordings, named as the document names them, with
+    // the capture settings a certificate states (a report's: those given here).
+    let capture = match &facts {
+        Some(f) => {
+            let given = args.analysis.capture.given();
+            if args.analysis.config.is_some() || !given.is_empty() {
+                return Err(Unusable::new(
+                    args.analysis
+                        .config
+                        .as_ref()
+                        .map_or_else(|| given.join(", "), |_| "--config".to_string()),
+                    "a certificate states its own capture settings, which verify uses; --config and the capture flags are for a report JSON",
+                )
+                .into());
+            }
+            match certificate::stated_capture(f) {
+                Ok(c) => c,
+                Err(why) => {
+                    lines.push((false, format!("its capture settings cannot be used: {why}")));
+                    crate::align::CaptureConfig::default()
+                }
+            }
+        }
+        None => args
+            .analysis
+            .capture
+            .resolve(args.analysis.config.as_deref())?,
+    };
+    let software = format!(
+        "stagecal {} (analysis {})",
+        env!("CARGO_PKG_VERSION"),
+        crate::pipeline::reanalyze::analysis_version(&capture)
+    );
+    if let Some(f) = &facts {
+        lines.push((
+            f.software == software,
+            if f.software == software {
+                format!("it was made by this software with the settings it states: {software}")
+            } else {
+                format!(
+                    "it names {}; this stagecal with the settings it states is {software} (made by another version, or its settings or version edited)",
+                    f.software
+                )
+            },
+        ));
+        let today = chrono::Local::now().date_naive().to_string();
+        if f.issued > today {
+            lines.push((
+                false,
+                format!("it is dated {}, after today {today}", f.issued),
+            ));
+        }
+    }
+    let mut finishing = crate::run::Finishing::load(
+        args.analysis.stage.as_deref(),
+        args.analysis.instruments.as_deref(),
+    )?
+    .assets(args.assets.as_deref())
+    .map_err(|e| Unusable::new("--assets", e))?;
     if pdf {
         finishing = finishing.named_by_file_name();
     }
@@ -211,7 +254,13 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
     {
         let register =
             crate::run::inputs::assets(assets).map_err(|e| Unusable::new("--assets", e))?;
-        let made = f.parts().and_then(|(issue, method, _)| {
+        // Made again with the settings as this stagecal prints them: a fact edited in
+        // certificate.json is printed otherwise, or gives another report.
+        let method = certificate::Method {
+            software: software.clone(),
+            capture: certificate::capture_settings(&capture),
+        };
+        let made = f.parts().and_then(|(issue, _, _)| {
             certificate::build(
                 &again,
                 &register,

@@ -140,14 +140,8 @@ pub fn render(report: &Report) -> String {
         } => {
             let _ = writeln!(
                 s,
-                "**Workspace** (maximum inscribed rectangle): {:.1} × {:.1} µm = {}{}",
-                w.x,
-                w.y,
-                tables::headline(
-                    &format!("{:.1}", w.area_um2),
-                    "µm²",
-                    tables::workspace_u(report).as_ref()
-                ),
+                "**Workspace** (maximum inscribed rectangle): {}{}",
+                tables::workspace_figure(report, w, "×", "µm", "µm²"),
                 if partial {
                     " (**PARTIAL**: includes partial runs, `--allow-partial`)"
                 } else {

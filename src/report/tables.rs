@@ -253,6 +253,27 @@ pub fn workspace_u(report: &Report) -> Option<Expanded> {
         .and_then(|b| Expanded::of(b, 1))
 }
 
+/// The workspace as every report prints it: `X x Y unit = AREA ± U area_unit (GUM U,
+/// k = …, 95 %)`, with the `times` sign and the units of the renderer's spelling.
+pub fn workspace_figure(
+    report: &Report,
+    w: &Workspace,
+    times: &str,
+    unit: &str,
+    area_unit: &str,
+) -> String {
+    format!(
+        "{:.1} {times} {:.1} {unit} = {}",
+        w.x,
+        w.y,
+        headline(
+            &format!("{:.1}", w.area_um2),
+            area_unit,
+            workspace_u(report).as_ref()
+        )
+    )
+}
+
 /// The workspace sentence of `report`.
 pub fn workspace_line(report: &Report) -> WorkspaceLine<'_> {
     let partial_used = report.partial_allowed();

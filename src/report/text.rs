@@ -40,14 +40,8 @@ pub fn render_with(report: &Report, detail: Detail) -> String {
         } => {
             let _ = writeln!(
                 s,
-                "Workspace (maximum inscribed rectangle): {:.1} x {:.1} um = {}{}",
-                w.x,
-                w.y,
-                tables::headline(
-                    &format!("{:.1}", w.area_um2),
-                    "um^2",
-                    tables::workspace_u(report).as_ref()
-                ),
+                "Workspace (maximum inscribed rectangle): {}{}",
+                tables::workspace_figure(report, w, "x", "um", "um^2"),
                 if partial {
                     " (PARTIAL: includes partial runs, --allow-partial)"
                 } else {

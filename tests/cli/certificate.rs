@@ -725,6 +725,81 @@ fn verify_holds_for_a_certificate_and_names_each_change() {
         &verify(&tampered, &[x, y], true),
         "the embedded report.json has SHA-256",
     );
+    // A certificate states its own capture settings: verify uses them, and refuses
+    // others given.
+    let o = run(
+        dir.path(),
+        &[
+            "verify",
+            pdf.to_str().unwrap(),
+            x.to_str().unwrap(),
+            y.to_str().unwrap(),
+            "--assets",
+            ASSETS,
+            "--band-um",
+            "0.1",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stdout));
+    assert!(
+        text(&o.stderr).contains("a certificate states its own capture settings"),
+        "{}",
+        text(&o.stderr)
+    );
+    // What certificate.json states, edited with the pages to match (the same length),
+    // and the stated hashes and file id made consistent again: the settings, the
+    // version, the date of issue.
+    let forged = |pairs: &[(&str, &str)]| {
+        let mut b = std::fs::read(&pdf).unwrap();
+        for (from, to) in pairs {
+            assert_eq!(from.len(), to.len());
+            let mut at = 0;
+            while let Some(p) = b[at..]
+                .windows(from.len())
+                .position(|w| w == from.as_bytes())
+            {
+                b[at + p..at + p + from.len()].copy_from_slice(to.as_bytes());
+                at += p + from.len();
+            }
+        }
+        let f = dir.path().join("forged.pdf");
+        std::fs::write(&f, &b).unwrap();
+        f
+    };
+    let f = forged(&[
+        ("\"0.05\"", "\"0.07\""),
+        ("band_um = 0.05", "band_um = 0.07"),
+    ]);
+    differs(
+        &verify(&f, &[x, y], true),
+        "it names stagecal 0.1.0 (analysis 0.1.0+574c652b54507274)",
+    );
+    let f = forged(&[("stagecal 0.1.0 (analysis", "stagecal 9.9.9 (analysis")]);
+    differs(&verify(&f, &[x, y], true), "it names stagecal 9.9.9");
+    let f = forged(&[("2026-12-14", "2099-12-14")]);
+    differs(
+        &verify(&f, &[x, y], true),
+        "it is dated 2099-12-14, after today",
+    );
+    // A certificate made with other capture settings verifies as it is.
+    let other = dir.path().join("other.pdf");
+    let o = certificate(
+        dir.path(),
+        &files,
+        &[
+            "--out",
+            other.to_str().unwrap(),
+            "--number",
+            "V-2",
+            "--issued",
+            "2026-12-14",
+            "--band-um",
+            "0.1",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    let o = verify(&other, &[x, y], true);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stdout));
     // Not a certificate.
     let o = verify(x, &[x], true);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));

@@ -218,7 +218,7 @@ async fn sessions_name_their_instruments_and_an_overdue_one_is_refused_or_warned
         (
             json!({"recordings": [good.clone()], "number": "D 3"}),
             422,
-            Some("recordings"),
+            Some("number"),
         ),
         (
             json!({"recordings": [good.clone()], "number": "D-3", "issued": "2026-02-30"}),
@@ -228,7 +228,7 @@ async fn sessions_name_their_instruments_and_an_overdue_one_is_refused_or_warned
         (
             json!({"recordings": [good.clone()], "number": "D-3", "issued": "2000-01-01"}),
             422,
-            Some("recordings"),
+            Some("issued"),
         ),
         (
             json!({"recordings": ["none.mcap"], "number": "D-3"}),

@@ -1,11 +1,11 @@
 //! `POST /api/v1/certificates`: a draft calibration certificate (PDF) of recordings
-//! this daemon holds, from their stored runs and the daemon's asset register, made
-//! as `stagecal certificate` makes one (`certificate::build`, `certificate::pdf`).
+//! this daemon holds, each analysed again with its capture settings, and of the
+//! daemon's asset register, made as `stagecal certificate` makes one (`certificate::build`, `certificate::pdf`).
 //! A draft until a person with the authority signs it (`stagecal certificate
 //! --authorised-by` names the signer).
 
 use super::error::{parse_body, ApiError, ApiResult};
-use super::recordings::{recording_path, recording_run};
+use super::recordings::{recording_path, refuse_while_written};
 use crate::daemon::app::App;
 use crate::render::Render;
 use axum::body::Bytes;
@@ -86,11 +86,10 @@ pub(super) async fn create_certificate(
         }
         r => r.clone(),
     };
-    let mut runs = Vec::new();
     let mut paths = Vec::new();
     for name in &req.recordings {
         paths.push(recording_path(&app, name)?);
-        runs.push(recording_run(&app, name).await?);
+        refuse_while_written(&app, name)?;
     }
     let issue = crate::certificate::Issue {
         number: req.number.clone(),
@@ -100,8 +99,20 @@ pub(super) async fn create_certificate(
         allow_overdue: req.allow_overdue,
     };
     let app2 = app.clone();
+    let names = req.recordings.clone();
     let made = tokio::task::spawn_blocking(move || -> Result<Vec<u8>, ApiError> {
         let internal = |e: String| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e);
+        // Each recording analysed now, with the capture settings the certificate
+        // prints (a stored run may be of other settings, from before a restart), and
+        // named by its file name, as `stagecal certificate` names it: the same
+        // recordings and register make the same certificate either way.
+        let mut runs = Vec::new();
+        for (path, name) in paths.iter().zip(&names) {
+            let mut run = crate::pipeline::replay::replay_file(path, &app2.config.capture, &|_| {})
+                .map_err(|e| unprocessable("recordings", format!("{name}: {e}")))?;
+            run.recording = name.clone();
+            runs.push(run);
+        }
         let report = app2
             .finishing()
             .map_err(|e| internal(crate::outcome::sentence(&e)))?
@@ -131,12 +142,7 @@ pub(super) async fn create_certificate(
                 env!("CARGO_PKG_VERSION"),
                 crate::pipeline::reanalyze::analysis_version(capture)
             ),
-            capture: match serde_json::to_value(capture) {
-                Ok(serde_json::Value::Object(m)) => {
-                    m.into_iter().map(|(k, v)| (k, v.to_string())).collect()
-                }
-                _ => Vec::new(),
-            },
+            capture: crate::certificate::capture_settings(capture),
         };
         let doc = crate::certificate::build(
             &report,
@@ -146,7 +152,7 @@ pub(super) async fn create_certificate(
             &recordings,
             json.into_bytes(),
         )
-        .map_err(|e| unprocessable("recordings", e.to_string()))?;
+        .map_err(|e| unprocessable(e.field(), format!("{}: {e}", e.field())))?;
         Ok(crate::certificate::pdf::render(&doc).0)
     })
     .await

@@ -137,7 +137,7 @@ pub(super) async fn recording_file(
 /// (Its recorder is finished before its state leaves `running`, so a session seen
 /// ended here has a complete file.) So is any name of a file a writer holds (a hard
 /// link to a running session's recording: the lock is the file's, not the name's).
-fn refuse_while_written(app: &App, name: &str) -> ApiResult<()> {
+pub(super) fn refuse_while_written(app: &App, name: &str) -> ApiResult<()> {
     let path = app.config.daemon.recordings_dir.join(name);
     if crate::datadir::held_by_writer(&path) {
         return Err(ApiError::new(
