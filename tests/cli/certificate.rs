@@ -14,6 +14,18 @@ use std::process::{Command, Output, Stdio};
 const BIN: &str = env!("CARGO_BIN_EXE_stagecal");
 const ASSETS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/assets.toml");
 
+/// The issuer's flags of a signed certificate.
+const SIGNED: [&str; 8] = [
+    "--number",
+    "EX-2026-0042",
+    "--issued",
+    "2026-12-14",
+    "--authorised-by",
+    "A. Metrologist",
+    "--signer-role",
+    "Head of laboratory",
+];
+
 fn run(dir: &Path, args: &[&str]) -> Output {
     Command::new(BIN)
         .args(args)
@@ -127,24 +139,13 @@ fn a_certificate_states_the_reports_figures_and_the_hashes_it_rests_on() {
     let files = recordings(dir.path());
     let pdf = dir.path().join("cert.pdf");
     let json = dir.path().join("report.json");
-    let o = certificate(
-        dir.path(),
-        &files,
-        &[
-            "--out",
-            pdf.to_str().unwrap(),
-            "--number",
-            "EX-2026-0042",
-            "--issued",
-            "2026-12-14",
-            "--authorised-by",
-            "A. Metrologist",
-            "--signer-role",
-            "Head of laboratory",
-            "--report-out",
-            json.to_str().unwrap(),
-        ],
-    );
+    let signed = |out: &Path, extra: &[&str]| {
+        let mut a = vec!["--out", out.to_str().unwrap()];
+        a.extend(SIGNED);
+        a.extend(extra);
+        certificate(dir.path(), &files, &a)
+    };
+    let o = signed(&pdf, &["--report-out", json.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
     let stdout = text(&o.stdout);
     assert!(
@@ -298,22 +299,7 @@ fn a_certificate_states_the_reports_figures_and_the_hashes_it_rests_on() {
 
     // The same inputs make the same bytes.
     let again = dir.path().join("again.pdf");
-    let o = certificate(
-        dir.path(),
-        &files,
-        &[
-            "--out",
-            again.to_str().unwrap(),
-            "--number",
-            "EX-2026-0042",
-            "--issued",
-            "2026-12-14",
-            "--authorised-by",
-            "A. Metrologist",
-            "--signer-role",
-            "Head of laboratory",
-        ],
-    );
+    let o = signed(&again, &[]);
     assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
     assert_eq!(std::fs::read(&again).unwrap(), std::fs::read(&pdf).unwrap());
 }
