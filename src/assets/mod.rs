@@ -10,7 +10,7 @@
 //! instrument is overdue.
 
 use crate::analysis::instruments::Instruments;
-use crate::model::{Role, Session};
+use crate::model::Role;
 use chrono::NaiveDate;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -349,24 +349,6 @@ pub struct Used {
 }
 
 impl Used {
-    /// What a session header names.
-    pub fn of(session: &Session) -> Used {
-        let mut channels: Vec<_> = session.channels.iter().collect();
-        channels.sort_by_key(|c| c.channel);
-        Used {
-            stage: session.stage.as_ref().map(|s| s.id.clone()),
-            daq: session.daq.serial.clone(),
-            sensors: channels
-                .iter()
-                .filter_map(|c| c.sensor_serial.clone().map(|s| (c.role, s)))
-                .collect(),
-            unnamed: channels
-                .iter()
-                .filter(|c| Role::MEASURED.contains(&c.role) && c.sensor_serial.is_none())
-                .count(),
-        }
-    }
-
     /// Every serial named, the DAQ first.
     pub fn serials(&self) -> impl Iterator<Item = &str> {
         self.daq
