@@ -216,11 +216,7 @@ pub fn run(args: &CertificateArgs) -> anyhow::Result<Outcome> {
         allow_overdue: args.allow_overdue,
     };
     let method = Method {
-        software: format!(
-            "stagecal {} (analysis {})",
-            env!("CARGO_PKG_VERSION"),
-            crate::pipeline::reanalyze::analysis_version(&capture)
-        ),
+        software: crate::pipeline::reanalyze::software(&capture),
         capture: crate::certificate::capture_settings(&capture),
     };
     let doc = certificate::build(

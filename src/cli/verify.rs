@@ -164,11 +164,7 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
             .capture
             .resolve(args.analysis.config.as_deref())?,
     };
-    let software = format!(
-        "stagecal {} (analysis {})",
-        env!("CARGO_PKG_VERSION"),
-        crate::pipeline::reanalyze::analysis_version(&capture)
-    );
+    let software = crate::pipeline::reanalyze::software(&capture);
     if let Some(f) = &facts {
         lines.push((
             f.software == software,

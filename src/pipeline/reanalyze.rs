@@ -110,6 +110,16 @@ pub fn analysis_version(capture: &CaptureConfig) -> String {
     format!("{}+{hex}", env!("CARGO_PKG_VERSION"))
 }
 
+/// The software a certificate names for an analysis with `capture`: `stagecal VERSION
+/// (analysis VERSION+DIGEST)`, which `verify` compares with the one it states.
+pub fn software(capture: &CaptureConfig) -> String {
+    format!(
+        "stagecal {} (analysis {})",
+        env!("CARGO_PKG_VERSION"),
+        analysis_version(capture)
+    )
+}
+
 /// The archive's recordings, by station and name, and what in it is not a recording
 /// of a station (a file beside the station directories, a directory whose name is not
 /// a station id), one sentence each.

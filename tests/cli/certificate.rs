@@ -419,16 +419,20 @@ fn a_certificate_is_refused_rather_than_written_with_a_gap() {
         "\"ECL202-EX-0003\" is not in the asset register",
     );
     // The issuer's inputs.
-    let mut bad_number = out;
-    bad_number[3] = "T 1";
-    let mut args = vec![
-        "certificate",
-        files[0].to_str().unwrap(),
-        "--assets",
-        ASSETS,
-    ];
-    args.extend(bad_number);
-    let o = run(dir.path(), &args);
+    // One recording, `out` with the value at `i` replaced.
+    let first = |i: usize, value: &str| {
+        let mut issue = out;
+        issue[i] = value;
+        let mut args = vec![
+            "certificate",
+            files[0].to_str().unwrap(),
+            "--assets",
+            ASSETS,
+        ];
+        args.extend(issue);
+        run(dir.path(), &args)
+    };
+    let o = first(3, "T 1");
     assert_eq!(o.status.code(), Some(2));
     assert!(
         text(&o.stderr).contains("certificate number \"T 1\""),
@@ -501,16 +505,7 @@ fn a_certificate_is_refused_rather_than_written_with_a_gap() {
         None,
         "replaces \"T-1\": the number of another certificate",
     );
-    let mut late = out;
-    late[5] = "2099-01-01";
-    let mut args = vec![
-        "certificate",
-        files[0].to_str().unwrap(),
-        "--assets",
-        ASSETS,
-    ];
-    args.extend(late);
-    let o = run(dir.path(), &args);
+    let o = first(5, "2099-01-01");
     assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
     assert!(
         text(&o.stderr).contains("2099-01-01 is after today"),

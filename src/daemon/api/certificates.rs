@@ -137,11 +137,7 @@ pub(super) async fn create_certificate(
         }
         let capture = &app2.config.capture;
         let method = crate::certificate::Method {
-            software: format!(
-                "stagecal {} (analysis {})",
-                env!("CARGO_PKG_VERSION"),
-                crate::pipeline::reanalyze::analysis_version(capture)
-            ),
+            software: crate::pipeline::reanalyze::software(capture),
             capture: crate::certificate::capture_settings(capture),
         };
         let doc = crate::certificate::build(
