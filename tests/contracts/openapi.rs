@@ -54,6 +54,7 @@ const VIEWS_RS: &str = include_str!("../../src/daemon/sessions/views.rs");
 const REQUEST_RS: &str = include_str!("../../src/daemon/sessions/request.rs");
 const LIVE_RS: &str = include_str!("../../src/pipeline/live.rs");
 const MODEL_RS: &str = include_str!("../../src/model/mod.rs");
+const CERTIFICATES_RS: &str = include_str!("../../src/daemon/api/certificates.rs");
 const STATE_RS: &str = include_str!("../../src/model/state.rs");
 const SPEC: &str = include_str!("../../deploy/openapi.json");
 
@@ -377,6 +378,13 @@ fn schemas_have_the_fields_of_the_rust_types() {
         "ScrewCommand",
         Role::Response,
     );
+    check_struct(
+        &spec,
+        CERTIFICATES_RS,
+        "CreateCertificate",
+        "CertificateRequest",
+        Role::Request,
+    );
     check_enum(&spec, REQUEST_RS, "Kind", "SessionKind");
     check_enum(&spec, STATE_RS, "SessionState", "SessionState");
     check_enum(&spec, MODEL_RS, "Axis", "Axis");
@@ -468,6 +476,8 @@ fn the_report_request_schema_is_the_parser() {
         json!({"period": "week"}),
         json!({"date": 20261215}),
         json!({"date": "15.12.2026"}),
+        json!({"date": null}),
+        json!({"period": null}),
     ] {
         assert!(!v.is_valid(&bad), "the schema accepts {bad}");
         let body = serde_json::to_vec(&bad).unwrap();
@@ -505,6 +515,16 @@ fn the_source_schema_is_the_parser() {
         SourceSpec::FIELDS[0].1.iter().copied().collect(),
         "SimSource's fields and kind against SourceSpec::FIELDS of sim"
     );
+    let sim_branch = schema(&spec, "SimSource");
+    for f in &sim {
+        assert_eq!(
+            admits_null(&sim_branch["properties"][&f.name]),
+            f.ty.starts_with("Option<"),
+            "SimSource.{}: admits null exactly when it is an Option ({})",
+            f.name,
+            f.ty
+        );
+    }
     let disc = &s["discriminator"];
     assert_eq!(disc["propertyName"], "kind");
     assert_eq!(keys(&disc["mapping"]), kinds, "discriminator.mapping");

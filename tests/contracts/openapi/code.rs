@@ -114,12 +114,15 @@ pub struct Field {
     pub attrs: String,
 }
 
-/// The fields of `pub struct name { ... }` in `src`, and the struct's attributes.
+/// The fields of `struct name { ... }` in `src` (of any visibility), and the
+/// struct's attributes.
 pub fn struct_fields(src: &str, name: &str) -> (String, Vec<Field>) {
-    let pat = format!("pub struct {name} {{");
+    let pat = format!("struct {name} {{");
     let at = src
         .find(&pat)
-        .unwrap_or_else(|| panic!("pub struct {name} not found"));
+        .unwrap_or_else(|| panic!("struct {name} not found"));
+    let at = src[..at].rfind('\n').map_or(0, |n| n + 1);
+    let pat = &src[at..at + src[at..].find('{').unwrap() + 1];
     // The struct's own attributes: the `#[...]` lines right above it.
     let head: Vec<&str> = src[..at].lines().rev().collect();
     let struct_attrs = head
@@ -136,8 +139,7 @@ pub fn struct_fields(src: &str, name: &str) -> (String, Vec<Field>) {
         let l = line.trim();
         if l.starts_with("#[") {
             attrs.push_str(l);
-        } else if let Some(decl) = l.strip_prefix("pub ") {
-            let (n, ty) = decl.split_once(':').expect("field declaration");
+        } else if let Some((n, ty)) = field_declaration(l) {
             assert!(
                 !attrs.contains("rename") && !attrs.contains("flatten"),
                 "{name}.{n}: renamed/flattened field, teach tests/contracts/openapi.rs"
@@ -151,6 +153,28 @@ pub fn struct_fields(src: &str, name: &str) -> (String, Vec<Field>) {
     }
     assert!(!fields.is_empty(), "no fields in {name}");
     (struct_attrs, fields)
+}
+
+/// `name: Type,` with any visibility in front, or `None` for a comment or a blank.
+fn field_declaration(line: &str) -> Option<(&str, &str)> {
+    if line.is_empty() || line.starts_with("//") {
+        return None;
+    }
+    let decl = match line.strip_prefix("pub") {
+        Some(rest) if rest.starts_with('(') => rest.split_once(") ")?.1,
+        Some(rest) => rest.strip_prefix(' ')?,
+        None => line,
+    };
+    Some(decl.split_once(':').expect("field declaration"))
+}
+
+/// A schema that admits `null`: `type` lists it, or a `oneOf`/`anyOf` branch is it.
+pub fn admits_null(s: &Value) -> bool {
+    s["type"] == "null"
+        || strings(&s["type"]).contains("null")
+        || ["oneOf", "anyOf"]
+            .iter()
+            .any(|k| s[k].as_array().is_some_and(|a| a.iter().any(admits_null)))
 }
 
 /// The variants of `pub enum name { ... }` in `src`, lower-cased (all the enums here
@@ -239,6 +263,18 @@ pub fn check_struct(spec: &Value, src: &str, rust: &str, schema_name: &str, role
         "{schema_name}.required against {rust}"
     );
     if role == Role::Request {
+        // serde reads `null` as `None` for an `Option` and refuses it for anything
+        // else, `#[serde(default)]` or not: the schema says the same of each field.
+        for f in &fields {
+            assert_eq!(
+                admits_null(&s["properties"][&f.name]),
+                f.ty.starts_with("Option<"),
+                "{schema_name}.{}: admits null exactly when {rust}.{} is an Option ({})",
+                f.name,
+                f.name,
+                f.ty
+            );
+        }
         assert_eq!(
             s["additionalProperties"] == json!(false),
             attrs.contains("deny_unknown_fields"),
