@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # API fuzzing: schemathesis (pinned) runs every check, all four phases (examples,
 # coverage, fuzzing, stateful), against a live `stagecal serve` started here in a temp
-# directory: once with the default configuration (no auth_token) and once with an
-# auth_token (schemathesis sends the token; with it, the description's security is
-# read as required, so `ignored_auth` probes every POST without and with a wrong
-# token). Any failure or error fails the script. The daemon is stopped on exit.
+# directory: with the default configuration (no auth_token), with an auth_token, and
+# with users (an admin made by `stagecal users add`); with a token, schemathesis sends
+# it and the description's security is read as required, so `ignored_auth` probes
+# every POST without and with a wrong token. Any failure or error fails the script.
+# The daemons are stopped on exit.
 #
 # Usage: .ci/schemathesis.sh            (STAGECAL_BIN overrides target/debug/stagecal;
-#        ST_EXAMPLES, ST_SEED override the budget and the seed)
+#        ST_EXAMPLES, ST_EXAMPLES_USERS, ST_SEED override the budgets and the seed)
 # The configured checks and why are listed in README.md, "API fuzzing".
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,9 +29,11 @@ pid=
 trap daemon_cleanup EXIT
 trap 'exit 130' INT TERM
 
-# run_case NAME TOKEN: one daemon, one schemathesis run. TOKEN empty: no auth_token.
+# run_case NAME TOKEN [EXAMPLES]: one daemon, one schemathesis run. TOKEN empty: no
+# auth_token; TOKEN `user`: no auth_token, an admin user made by `stagecal users add`
+# whose token schemathesis sends.
 run_case() {
-    local name=$1 token=$2
+    local name=$1 token=$2 examples=${3:-$ST_EXAMPLES}
     local dir="$work/$name"
     mkdir -p "$dir"
     {
@@ -39,10 +42,14 @@ run_case() {
         echo "data_dir = \"$dir/var\""
         echo "max_sessions = 2"
         echo "shutdown_timeout_s = 10.0"
-        [ -n "$token" ] && echo "auth_token = \"$token\""
+        [ -n "$token" ] && [ "$token" != user ] && echo "auth_token = \"$token\""
         echo "[nightly]"
         echo "out_dir = \"$dir/reports\""
     } >"$dir/stagecal.toml"
+    if [ "$token" = user ]; then
+        token=$("$bin" users add fuzzer --role admin --config "$dir/stagecal.toml" 2>/dev/null)
+        [ -n "$token" ] || { echo "$name: stagecal users add printed no token"; exit 1; }
+    fi
 
     # The listening line is on stdout, the log on stderr: both into daemon.log.
     "$bin" serve --config "$dir/stagecal.toml" --bind 127.0.0.1:0 >"$dir/daemon.log" 2>&1 &
@@ -82,14 +89,14 @@ EOF
         fi
     } >"$conf"
 
-    echo "== schemathesis $ST_VERSION, $name: $url (seed $ST_SEED, $ST_EXAMPLES examples per operation)"
+    echo "== schemathesis $ST_VERSION, $name: $url (seed $ST_SEED, $examples examples per operation)"
     local start=$SECONDS rc=0
     timeout 600 python3 -m schemathesis.cli --config-file "$conf" run "$spec" \
         --url "$url" \
         --checks all \
         --phases examples,coverage,fuzzing,stateful \
         --seed "$ST_SEED" \
-        --max-examples "$ST_EXAMPLES" \
+        --max-examples "$examples" \
         --generation-database none \
         --workers 1 \
         --no-color \
@@ -112,11 +119,11 @@ EOF
 # long as one. Their outputs are printed one after the other; any finding fails the
 # script.
 case_in_background() {
-    local name=$1 token=$2
+    local name=$1 token=$2 examples=${3:-$ST_EXAMPLES}
     (
         trap '[ -n "${pid:-}" ] && kill -TERM "$pid" 2>/dev/null; wait' EXIT
         trap 'exit 143' TERM
-        run_case "$name" "$token"
+        run_case "$name" "$token" "$examples"
     ) >"$work/$name.out" 2>&1 &
     cases+=("$name:$!")
 }
@@ -124,6 +131,9 @@ cases=()
 trap 'for c in "${cases[@]}"; do kill -TERM "${c#*:}" 2>/dev/null; done; daemon_cleanup' EXIT
 case_in_background no-token ""
 case_in_background token "ci-$(od -An -N8 -tx1 /dev/urandom | tr -d ' \n')"
+# The users' configuration: every route as an admin user, with a third of the budget
+# (the routes and their bodies are the token case's; what differs is who is asking).
+case_in_background users user "${ST_EXAMPLES_USERS:-$((ST_EXAMPLES / 3))}"
 status=0
 for c in "${cases[@]}"; do
     wait "${c#*:}" || status=1
@@ -134,4 +144,4 @@ if [ "$status" != 0 ]; then
     echo "== schemathesis: findings above (failures, errors, or the daemon's health)"
     exit 1
 fi
-echo "== schemathesis: no failures, no errors, in both configurations"
+echo "== schemathesis: no failures, no errors, in all three configurations"

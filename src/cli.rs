@@ -13,6 +13,7 @@ mod formats;
 pub mod model;
 mod reanalyze;
 pub mod report;
+mod users;
 mod verify;
 
 pub use capture::CaptureFlags;
@@ -117,6 +118,10 @@ pub enum Command {
     /// on: their SHA-256s as stated, and the report recomputed from them byte for
     /// byte (exit 0 when all holds, 4 naming what does not).
     Verify(verify::VerifyArgs),
+    /// The daemon's users and their roles (viewer, operator, approver, admin), in
+    /// its results store: add (prints the token once), list, remove.
+    #[command(subcommand)]
+    Users(users::UsersCommand),
     /// Print the performance figures (throughput, memory, scaling).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -341,6 +346,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         Command::Replay(args) => commands::replay_cmd(&args),
         Command::Certificate(args) => certificate::run(&args),
         Command::Verify(args) => verify::run(&args),
+        Command::Users(c) => users::run(&c),
         Command::Acquire(args) => commands::acquire_cmd(&args),
         Command::Report(a) => Ok(report::run(&a)?.outcome()),
         Command::Serve {
@@ -427,6 +433,8 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
             || c.is::<crate::config::ConfigFileError>()
             || c.is::<crate::align::CaptureConfigError>()
             || c.is::<crate::nightly::NightlyError>()
+            || c.downcast_ref::<crate::store::UserError>()
+                .is_some_and(crate::store::UserError::is_input)
             || c.downcast_ref::<crate::daemon::DaemonError>()
                 .is_some_and(crate::daemon::DaemonError::is_input)
     });

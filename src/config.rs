@@ -113,6 +113,10 @@ pub struct DaemonConfig {
     pub data_dir: std::path::PathBuf,
     /// When set, every mutating request needs `Authorization: Bearer <token>`.
     pub auth_token: Option<String>,
+    /// The listener's TLS certificate chain, PEM (with `tls_key`: HTTPS only).
+    pub tls_cert: Option<std::path::PathBuf>,
+    /// The private key of `tls_cert`, PEM (PKCS#8, PKCS#1 or SEC1).
+    pub tls_key: Option<std::path::PathBuf>,
     /// Longest time SIGINT, SIGTERM or SIGHUP waits for sessions to finalize, s.
     pub shutdown_timeout_s: f64,
     /// Largest request body, bytes (bigger: 413).
@@ -142,6 +146,8 @@ impl Default for DaemonConfig {
             recordings_dir: "recordings".into(),
             data_dir: "var".into(),
             auth_token: None,
+            tls_cert: None,
+            tls_key: None,
             shutdown_timeout_s: 10.0,
             max_body_bytes: 64 * 1024,
             max_sessions: 8,
@@ -309,6 +315,22 @@ impl DaemonConfig {
     /// the shape of `allowed_hosts`.
     pub fn validate(&self) -> Result<(), (&'static str, std::borrow::Cow<'static, str>)> {
         self.validate_ranges().map_err(|(f, why)| (f, why.into()))?;
+        match (&self.tls_cert, &self.tls_key) {
+            (Some(_), None) => {
+                return Err((
+                    "daemon.tls_key",
+                    "is not set, but daemon.tls_cert is: give both (HTTPS) or neither (HTTP)"
+                        .into(),
+                ))
+            }
+            (None, Some(_)) => {
+                return Err((
+                    "daemon.tls_cert",
+                    "is not set, but daemon.tls_key is: give both (HTTPS) or neither (HTTP)".into(),
+                ))
+            }
+            _ => {}
+        }
         for h in &self.allowed_hosts {
             if let Err(why) = host_entry(h) {
                 return Err((
@@ -502,8 +524,10 @@ mod tests {
                 );
             }
         }
-        // The one optional key is shown commented out.
-        assert!(text.contains("# auth_token = "));
+        // The optional keys are shown commented out.
+        for key in ["auth_token", "tls_cert", "tls_key"] {
+            assert!(text.contains(&format!("# {key} = ")), "{key}");
+        }
     }
 
     #[test]

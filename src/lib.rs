@@ -12,6 +12,7 @@
 //!   way to take a lock, the exit-status
 //!   policy (with the stdout writer and the signal watch), who may write where (one
 //!   owner per directory, one writer per recording).
+//! - [`users`]: the daemon's roles, a user's token and the salted hash kept of it.
 //! - [`mod@format`]: recording format v1 on MCAP: schemas, writer, recorder thread, streaming
 //!   reader, recovery, `info`.
 //! - [`source`]: where frames come from: [`source::sim`], the physics twin of the paper's
@@ -66,3 +67,4 @@ pub mod source;
 pub mod stage;
 pub mod store;
 pub mod sync;
+pub mod users;

@@ -44,6 +44,9 @@ pub struct Guard {
     any_ip: bool,
     /// The port the daemon is bound to.
     port: u16,
+    /// Whether the listener serves HTTPS (`[daemon] tls_cert`): its own origin is
+    /// then `https://H:PORT`.
+    tls: bool,
 }
 
 /// A refused request: its status and the sentence of its error.
@@ -72,6 +75,7 @@ impl Guard {
             hosts,
             any_ip: bound.ip().is_unspecified(),
             port: bound.port(),
+            tls: false,
         }
     }
 
@@ -116,8 +120,15 @@ impl Guard {
         }
     }
 
-    /// Whether `origin` is the daemon's own: `http://H:PORT` with `H` a host it serves
-    /// and `PORT` the port it is bound to (no port: 80). Also an origin whose authority
+    /// The guard of a listener that serves HTTPS (`tls`) or HTTP.
+    pub fn with_tls(mut self, tls: bool) -> Guard {
+        self.tls = tls;
+        self
+    }
+
+    /// Whether `origin` is the daemon's own: `http://H:PORT` (`https://` when the
+    /// listener serves HTTPS) with `H` a host it serves and `PORT` the port it is bound
+    /// to (no port: 80, or 443). Also an origin whose authority
     /// is the request's own `Host` (`host_header`), `http` or `https`, with `H` served:
     /// a reverse proxy that passes `Host` on serves the console under its own scheme
     /// and port, and a browser sends as `Host` the authority of the URL the page asked
@@ -138,7 +149,8 @@ impl Guard {
         if !self.serves(host) {
             return false;
         }
-        let direct = !https && port.unwrap_or(80) == self.port;
+        let default_port = if https { 443 } else { 80 };
+        let direct = https == self.tls && port.unwrap_or(default_port) == self.port;
         let same_as_host = host_header.is_some_and(|h| h.eq_ignore_ascii_case(authority));
         direct || same_as_host
     }
@@ -171,8 +183,9 @@ impl Guard {
                     StatusCode::FORBIDDEN,
                     format!(
                         "cross-site request refused: Origin {o:?} is not the daemon's own \
-                         (http://HOST:{} with HOST one it serves: {}); a page of another \
+                         ({}://HOST:{} with HOST one it serves: {}); a page of another \
                          site cannot change the daemon's state",
+                        if self.tls { "https" } else { "http" },
                         self.port,
                         self.served()
                     ),
@@ -338,6 +351,10 @@ mod tests {
             assert!(!g.own_origin(o, Some("127.0.0.1:8750")), "{o}");
         }
         assert!(!g.own_origin("https://127.0.0.1:8750", None));
+        // Over HTTPS the scheme of its own origin is https, and http is no longer it.
+        let s = g.clone().with_tls(true);
+        assert!(s.own_origin("https://127.0.0.1:8750", None));
+        assert!(!s.own_origin("http://127.0.0.1:8750", None));
         // Behind a proxy that passes Host on: the origin is the request's own authority.
         assert!(g.own_origin("https://stage-pc.lab", Some("stage-pc.lab")));
         assert!(!g.own_origin("https://evil.example", Some("evil.example")));

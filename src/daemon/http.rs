@@ -11,6 +11,8 @@
 //! - a request (reading its body and making its response) must finish within the
 //!   router's timeout layer (`api::router`), so a body that never ends cannot hold a
 //!   worker;
+//! - with TLS (`super::tls`), each connection's handshake must end within
+//!   [`Limits::header_timeout`] too, and nothing is served in clear;
 //! - at shutdown the listener closes at once, every connection is asked to finish its
 //!   request in flight and close, and [`Http::abort`] ends whatever is still open at the
 //!   deadline.
@@ -39,15 +41,17 @@ pub struct Http {
 }
 
 impl Http {
-    /// Serves `router` on `listener` until `stop` turns true.
+    /// Serves `router` on `listener` until `stop` turns true: HTTPS through `tls` when
+    /// given (every connection, nothing in clear), else HTTP.
     pub fn start(
         listener: TcpListener,
         router: Router,
         limits: Limits,
         stop: watch::Receiver<bool>,
+        tls: Option<tokio_rustls::TlsAcceptor>,
     ) -> Http {
         Http {
-            task: tokio::spawn(accept_loop(listener, router, limits, stop)),
+            task: tokio::spawn(accept_loop(listener, router, limits, stop, tls)),
         }
     }
 
@@ -74,6 +78,7 @@ async fn accept_loop(
     router: Router,
     limits: Limits,
     mut stop: watch::Receiver<bool>,
+    tls: Option<tokio_rustls::TlsAcceptor>,
 ) {
     // The permits bound the open connections; a permit returns when its task ends.
     let permits = Arc::new(Semaphore::new(limits.max_connections.max(1)));
@@ -104,28 +109,37 @@ async fn accept_loop(
             }
         };
         let _ = stream.set_nodelay(true);
-        conns.spawn(connection(
-            stream,
-            remote,
-            router.clone(),
-            limits,
-            stop.clone(),
-            permit,
-        ));
+        let (router, stop) = (router.clone(), stop.clone());
+        match tls.clone() {
+            None => conns.spawn(connection(stream, remote, router, limits, stop, permit)),
+            Some(acceptor) => conns.spawn(async move {
+                // The handshake is bounded as a request head is: a client that opens a
+                // connection and says nothing holds its permit no longer.
+                match tokio::time::timeout(limits.header_timeout, acceptor.accept(stream)).await {
+                    Ok(Ok(s)) => connection(s, remote, router, limits, stop, permit).await,
+                    Ok(Err(e)) => {
+                        tracing::debug!(%remote, error = %e, "TLS handshake failed");
+                    }
+                    Err(_) => tracing::debug!(%remote, "TLS handshake timed out"),
+                }
+            }),
+        };
     }
     drop(listener);
     // Every connection finishes its request in flight and closes.
     while conns.join_next().await.is_some() {}
 }
 
-async fn connection(
-    stream: tokio::net::TcpStream,
+async fn connection<S>(
+    stream: S,
     remote: SocketAddr,
     router: Router,
     limits: Limits,
     mut stop: watch::Receiver<bool>,
     _permit: tokio::sync::OwnedSemaphorePermit,
-) {
+) where
+    S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send + 'static,
+{
     use tower::ServiceExt;
     let service = router.map_request(move |mut req: hyper::Request<hyper::body::Incoming>| {
         req.extensions_mut()

@@ -19,6 +19,7 @@ pub mod recover;
 pub mod reports;
 pub mod sessions;
 pub mod stream;
+pub mod tls;
 
 use crate::config::Config;
 use crate::store::Store;
@@ -137,6 +138,10 @@ impl Server {
             })?),
             None => None,
         };
+        let tls = match (&config.daemon.tls_cert, &config.daemon.tls_key) {
+            (Some(cert), Some(key)) => Some(tls::acceptor(cert, key)?),
+            _ => None,
+        };
         let app = Arc::new(app::App::new(config, store, shutdown_rx.clone(), assets));
         if let crate::store::StoreTarget::Postgres(url) = app.config.store.target()? {
             if let Some(station) = app.store.station().cloned() {
@@ -211,14 +216,15 @@ impl Server {
         tokio::spawn(crate::nightly::run_scheduler(reports, async move {
             let _ = nightly_stop.wait_for(|v| *v).await;
         }));
-        let guard = guard::Guard::new(&app.config.daemon.allowed_hosts, addr);
+        let guard =
+            guard::Guard::new(&app.config.daemon.allowed_hosts, addr).with_tls(tls.is_some());
         let router = api::router(app.clone(), guard);
         let d = &app.config.daemon;
         let limits = http::Limits {
             max_connections: d.max_connections,
             header_timeout: Duration::from_secs_f64(d.request_timeout_s),
         };
-        let http = http::Http::start(listener, router, limits, shutdown_rx);
+        let http = http::Http::start(listener, router, limits, shutdown_rx, tls);
         tracing::info!(%addr, "stagecal serve listening");
         let fox_addr = fox.map(|f| {
             let at = f.addr();
@@ -355,7 +361,12 @@ pub fn serve(
         // The daemon's own output, on stdout: stderr is the log's (JSON lines only with
         // `--log-format json`). A stdout that cannot be written does not stop the
         // daemon (it serves its clients all the same): `main` reports it at the exit.
-        let _ = crate::outln!("stagecal serve: listening on http://{}", server.addr);
+        let scheme = if server.app.config.daemon.tls_cert.is_some() {
+            "https"
+        } else {
+            "http"
+        };
+        let _ = crate::outln!("stagecal serve: listening on {scheme}://{}", server.addr);
         if let Some(at) = server.foxglove {
             let _ = crate::outln!("stagecal serve: foxglove live view on ws://{at}");
         }

@@ -124,8 +124,45 @@ CREATE TABLE uploads (
 CREATE INDEX uploads_by_queued ON uploads (queued_ns);
 ";
 
+/// Migration 5: the daemon's users and its certificates.
+///
+/// A user row keeps a salted SHA-256 of the token, never the token (`users::Credential`).
+/// A certificate is a draft until signed; the triggers make an issued row unchangeable
+/// and undeletable by anything that writes SQL, stagecal or not (a correction is a new
+/// certificate naming the one it replaces).
+const V5: &str = "
+CREATE TABLE users (
+    name       TEXT    NOT NULL PRIMARY KEY,
+    role       TEXT    NOT NULL,
+    token_id   TEXT    NOT NULL UNIQUE,
+    salt       TEXT    NOT NULL,
+    digest     TEXT    NOT NULL,
+    created_ns INTEGER NOT NULL
+);
+CREATE TABLE certificates (
+    number      TEXT    NOT NULL PRIMARY KEY,
+    state       TEXT    NOT NULL,
+    request     TEXT    NOT NULL,
+    recordings  TEXT    NOT NULL,
+    replaces    TEXT,
+    drafted_by  TEXT,
+    drafted_ns  INTEGER NOT NULL,
+    signed_by   TEXT,
+    signer_role TEXT,
+    signed_ns   INTEGER,
+    pdf         BLOB    NOT NULL,
+    pdf_sha256  TEXT    NOT NULL
+);
+CREATE TRIGGER certificates_issued_never_change BEFORE UPDATE ON certificates
+WHEN OLD.state = 'issued'
+BEGIN SELECT RAISE(ABORT, 'an issued certificate never changes'); END;
+CREATE TRIGGER certificates_issued_never_go BEFORE DELETE ON certificates
+WHEN OLD.state = 'issued'
+BEGIN SELECT RAISE(ABORT, 'an issued certificate is never deleted'); END;
+";
+
 /// The migrations in order; the schema version of this code is their number.
-pub const MIGRATIONS: &[&str] = &[V1, V2, V3, V4];
+pub const MIGRATIONS: &[&str] = &[V1, V2, V3, V4, V5];
 
 /// The schema version this code reads and writes (`MIGRATIONS.len()`).
 pub const SUPPORTED_VERSION: i64 = MIGRATIONS.len() as i64;
@@ -218,12 +255,14 @@ mod tests {
         assert_eq!(
             tables(&conn),
             [
+                "certificates",
                 "outbox",
                 "runs",
                 "sessions",
                 "settings",
                 "sqlite_sequence",
-                "uploads"
+                "uploads",
+                "users"
             ]
         );
         // A second run finds nothing to do and does not fail on existing tables.

@@ -22,17 +22,21 @@
 #![deny(missing_docs)]
 
 pub mod central;
+mod certificates;
 pub mod forward;
 pub mod migrations;
 mod outbox;
 mod rows;
 pub mod station;
 mod uploads;
+mod users;
 
+pub use certificates::{CertificateRow, CertificateStoreError, Signature};
 pub use outbox::{Backlog, ForwardedSession, OutboxEntry, OutboxKind};
 pub use rows::{RunList, RunRow, SessionRow, SessionUpdate, SESSION_KINDS, SESSION_STATES};
 pub use station::{StationConfig, StationError, StationId, StoreConfig, StoreTarget};
 pub use uploads::{Upload, Verified};
+pub use users::{User, UserError};
 
 use rows::{decode_run, decode_session, int, real, DamagedRow, RUN_COLUMNS, SESSION_COLUMNS};
 use rusqlite::{params, Connection, OptionalExtension};

@@ -86,6 +86,33 @@ fn archive(dir: &Path) -> String {
     p(&at)
 }
 
+/// A daemon configuration whose store (in `dir`) has the users `names`, added by
+/// `stagecal users add` (for `users`).
+fn users_config(dir: &Path, names: &[&str]) -> String {
+    let config = dir.join("daemon.toml");
+    std::fs::write(
+        &config,
+        format!("[daemon]\ndata_dir = {:?}\n", p(&dir.join("var"))),
+    )
+    .unwrap();
+    for n in names {
+        let o = bin()
+            .args([
+                "users",
+                "add",
+                n,
+                "--role",
+                "viewer",
+                "--config",
+                &p(&config),
+            ])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "users add {n}: {o:?}");
+    }
+    p(&config)
+}
+
 /// A twin recording that names its sensors by the shipped register's serials (for
 /// `certificate`).
 fn named(dir: &Path) -> String {
@@ -280,6 +307,9 @@ cases! {
     serve => |_| Run::Serve,
     fleet => |d| Run::Central(args(&["fleet", "--out", &p(&d.join("fleet"))])),
     reanalyze => |d| Run::Central(args(&["reanalyze", "--archive", &archive(d)])),
+    users_add => |d| Run::Once(args(&["users", "add", "ada", "--role", "approver", "--config", &users_config(d, &[])])),
+    users_list => |d| Run::Once(args(&["users", "list", "--config", &users_config(d, &["ada", "bo"])])),
+    users_remove => |d| Run::Once(args(&["users", "remove", "ada", "--config", &users_config(d, &["ada"])])),
     bench_coverage => |_| Run::Once(args(&["bench", "coverage", "--runs", "1", "--preset", "paper-x", "--sample-rate", "2048"])),
     bench_fleet => |_| Run::Central(args(&["bench", "fleet", "--stations", "1", "--seconds", "0.2", "--outage-minutes", "1"])),
 }

@@ -24,3 +24,4 @@ mod certificate;
 mod charset;
 mod cli_messages;
 mod exit_status;
+mod users;

@@ -5,7 +5,7 @@ HTTP client for the API.
 
 A daemon is started as .ci/schemathesis.sh and tests/nightly_page.sh start theirs:
 a config in the work directory, `serve --bind 127.0.0.1:0`, the URL read from its
-`stagecal serve: listening on http://...` line.
+`stagecal serve: listening on http://...` (or `https://`) line.
 """
 
 import json
@@ -41,10 +41,15 @@ def chromium_path():
 class Daemon:
     """A `stagecal serve` in `work`, with its own recordings, store and reports."""
 
-    def __init__(self, binary, work, token=None, preview_hz=None, extra=""):
+    def __init__(self, binary, work, token=None, preview_hz=None, extra="", cafile=None):
         self.binary = binary
         self.work = work
         self.token = token
+        # The certificate an HTTPS daemon (`tls_cert` in `extra`) is trusted by.
+        self.ssl = None
+        if cafile:
+            import ssl
+            self.ssl = ssl.create_default_context(cafile=cafile)
         os.makedirs(work, exist_ok=True)
         self.config = os.path.join(work, "stagecal.toml")
         with open(self.config, "w") as f:
@@ -76,7 +81,7 @@ class Daemon:
             with open(pidfile, "a") as f:
                 f.write(f"{self.proc.pid}\n")
         deadline = time.time() + 30
-        pat = re.compile(r"^stagecal serve: listening on (http:\S+)", re.M)
+        pat = re.compile(r"^stagecal serve: listening on (https?:\S+)", re.M)
         while time.time() < deadline:
             text = open(self.log_path).read()
             found = pat.findall(text)
@@ -129,7 +134,7 @@ class Daemon:
         if token:
             req.add_header("Authorization", "Bearer " + token)
         try:
-            with urllib.request.urlopen(req, timeout=30) as r:
+            with urllib.request.urlopen(req, timeout=30, context=self.ssl) as r:
                 raw = r.read()
                 return r.status, json.loads(raw) if raw[:1] in (b"{", b"[") else raw
         except urllib.error.HTTPError as e:

@@ -19,6 +19,9 @@ for Python), against a live daemon on 127.0.0.1:0:
   `interrupted` with the points recovered from its recording;
 - auth: with an auth_token, starting a session asks for the token once (a dialog),
   then sends it as the bearer token;
+- sign_off_over_https: the console over HTTPS with users; a draft certificate is
+  signed from its page by an approver (an operator's token refused, naming the role),
+  and the row shows the issued certificate as the API serves it;
 - lists_and_times: the sessions and recordings tables are newest first as the API
   lists them, with the dates of each (the recordings' start and modification time),
   every time in UTC and labelled so, equal to the API's ns formatted in UTC; a stream
@@ -453,6 +456,96 @@ def auth(browser, binary, work):
         d.stop()
 
 
+def sign_off_over_https(browser, binary, work):
+    """The console over HTTPS (a certificate made here with openssl), with users: a
+    draft certificate of a twin run is listed; Sign asks for a token (401), then, given
+    an operator's, for one with the approver role (the 403 naming it), and with an
+    approver's issues it: the row shows the signer, the role typed and the time, and
+    the PDF it links is the issued one the API serves."""
+    import subprocess
+    at = os.path.join(work, "sign")
+    os.makedirs(at, exist_ok=True)
+    cert, key = os.path.join(at, "cert.pem"), os.path.join(at, "key.pem")
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1",
+                    "-nodes", "-days", "2", "-subj", "/CN=stagecal console test",
+                    "-addext", "subjectAltName=IP:127.0.0.1,DNS:localhost",
+                    "-keyout", key, "-out", cert], check=True, capture_output=True, timeout=60)
+    # The shipped register, its certificates due a year from today (so that a run made
+    # now is within them on any day this test runs).
+    import datetime
+    shipped = os.path.join(os.path.dirname(__file__), "..", "..", "deploy", "assets.toml")
+    due = (datetime.date.today() + datetime.timedelta(days=365)).isoformat()
+    register = os.path.join(at, "assets.toml")
+    with open(register, "w") as f:
+        f.write(re.sub(r"(?m)^due = \d{4}-\d{2}-\d{2}$", f"due = {due}", open(shipped).read()))
+    d = Daemon(binary, at, cafile=cert, extra=f'[assets]\nfile = "{register}"\n')
+    # The TLS keys belong to [daemon], which the harness writes first.
+    text = open(d.config).read().replace("[daemon]\n", f'[daemon]\ntls_cert = "{cert}"\ntls_key = "{key}"\n', 1)
+    open(d.config, "w").write(text)
+    users = {}
+    for name, role in (("Olga Operator", "operator"), ("Ada Approver", "approver")):
+        out = subprocess.run([binary, "users", "add", name, "--role", role, "--config", d.config],
+                             check=True, capture_output=True, text=True, timeout=30)
+        users[role] = out.stdout.strip()
+    d.start()
+    try:
+        assert d.url.startswith("https://"), d.url
+        s, v = d.call("POST", "/api/v1/sessions", {"source": {
+            "kind": "sim", "preset": "paper-resolution-x", "speed": 1000, "sample_rate_hz": 2048,
+            "instruments": {"input": "ECL202-EX-0001", "x": "ECL202-EX-0002",
+                            "y": "ECL202-EX-0003", "z": "ECL202-EX-0004"}}}, token=users["operator"])
+        assert s == 201, (s, v)
+        view = d.wait_state(v["id"], ("finished",))
+        name = view["recording"]
+        deadline = time.time() + 60
+        while True:
+            s, v = d.call("POST", "/api/v1/certificates", {"recordings": [name], "number": "WEB-1"},
+                          token=users["operator"])
+            if s == 201 or time.time() > deadline:
+                break
+            time.sleep(0.5)
+        assert s == 201, (s, v)
+        context = browser.new_context(ignore_https_errors=True)
+        page = context.new_page()
+        errs = ConsoleErrors(page)
+        page.goto(d.url + "/")
+        row = page.locator('#certificates tr[data-number="WEB-1"]')
+        expect(row).to_have_attribute("data-state", "draft", timeout=TIMEOUT_MS)
+        expect(row.locator("td").nth(2)).to_have_text("Olga Operator")
+        page.fill("#signer-role", "Head of laboratory")
+        row.locator("button.sign").click()
+        dlg = page.locator("#token-dialog")
+        expect(dlg).to_be_visible()
+        page.fill("#token-input", users["operator"])
+        page.keyboard.press("Enter")
+        expect(dlg).to_be_visible()
+        expect(page.locator("#token-why")).to_contain_text("needs the approver role")
+        page.fill("#token-input", users["approver"])
+        page.keyboard.press("Enter")
+        expect(row).to_have_attribute("data-state", "issued", timeout=TIMEOUT_MS)
+        cells = row.locator("td")
+        expect(cells.nth(3)).to_have_text("Ada Approver")
+        expect(cells.nth(4)).to_have_text("Head of laboratory")
+        expect(cells.nth(5)).to_contain_text("UTC")
+        expect(page.locator("#cert-status")).to_be_hidden()
+        s, listed = d.call("GET", "/api/v1/certificates")
+        c = [x for x in listed["certificates"] if x["number"] == "WEB-1"][0]
+        assert c["state"] == "issued" and c["signed_by"] == "Ada Approver", c
+        s, pdf = d.call("GET", "/api/v1/certificates/WEB-1")
+        assert s == 200 and pdf[:5] == b"%PDF-" and b"DRAFT" not in pdf, (s, pdf[:40])
+        import hashlib
+        assert hashlib.sha256(pdf).hexdigest() == c["pdf_sha256"]
+        # The row's link is that PDF.
+        href = row.locator("a").get_attribute("href")
+        assert href == "/api/v1/certificates/WEB-1", href
+        # The operator's 403 is an answer Chromium logs as a failed load: asked for.
+        errs.errors = [e for e in errs.errors if "status of 403" not in e]
+        errs.check("sign_off_over_https")
+        context.close()
+    finally:
+        d.stop()
+
+
 def central_unreachable(browser, binary, work):
     # A station whose central store does not answer: the header says so (never the
     # URL's password), and once a session has finished, how many rows wait.
@@ -548,14 +641,15 @@ def main():
     failed = []
     with sync_playwright() as pw:
         browser = launch(pw)
-        for name, f in tests + [("auth", None), ("central_unreachable", None)]:
+        for name, f in tests + [("auth", None), ("central_unreachable", None), ("sign_off_over_https", None)]:
             if only and name not in only.split(","):
                 continue
             t0 = time.time()
             d = None
             try:
                 if f is None:
-                    {"auth": auth, "central_unreachable": central_unreachable}[name](browser, binary, work)
+                    {"auth": auth, "central_unreachable": central_unreachable,
+                     "sign_off_over_https": sign_off_over_https}[name](browser, binary, work)
                 else:
                     d = Daemon(binary, os.path.join(work, name))
                     d.start()

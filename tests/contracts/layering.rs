@@ -39,6 +39,7 @@ const ORDER: &[&str] = &[
     "outcome",
     "render",
     "datadir",
+    "users",
     "format",
     "source",
     "analysis",

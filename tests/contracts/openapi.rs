@@ -181,11 +181,13 @@ fn operations_match_their_handlers() {
             let responses = op["responses"].as_object().expect("responses");
             let codes: BTreeSet<&str> = responses.keys().map(String::as_str).collect();
             if reads_body {
-                // Required, except makeReport's: no body asks for the last 24 hours.
-                let optional = op["operationId"] == "makeReport";
+                // Required, except makeReport's (no body asks for the last 24 hours)
+                // and signCertificate's (no body signs as `Approver`).
+                let optional =
+                    op["operationId"] == "makeReport" || op["operationId"] == "signCertificate";
                 assert_eq!(
                     body["required"], !optional,
-                    "{at}: the body is required (makeReport's is optional)"
+                    "{at}: the body is required (makeReport's and signCertificate's are optional)"
                 );
                 let media = if streams {
                     "application/octet-stream"
@@ -218,10 +220,21 @@ fn operations_match_their_handlers() {
                     "{at}: security"
                 );
                 assert!(
-                    op["responses"]["401"]["description"].as_str().is_some_and(
-                        |d| d.starts_with("Only when `daemon.auth_token` is configured")
-                    ),
-                    "{at}: 401 says it needs a configured token"
+                    op["responses"]["401"]["description"].as_str().is_some_and(|d| d
+                        .starts_with("Only when the daemon has users (`stagecal users add`) or `daemon.auth_token` is configured")),
+                    "{at}: 401 says it needs users or a configured token"
+                );
+                // The role it needs, which `tests/daemon/users.rs` holds the daemon to.
+                let role = op["x-stagecal-role"].as_str().unwrap_or_default();
+                assert!(
+                    stagecal::users::Role::parse(role).is_some(),
+                    "{at}: x-stagecal-role {role:?} is a role"
+                );
+                assert!(
+                    op["responses"]["403"]["description"]
+                        .as_str()
+                        .is_some_and(|d| d.contains("names the role needed")),
+                    "{at}: 403 says a role too low is refused"
                 );
                 assert!(codes.contains("401"), "{at}: can answer 401");
                 // `daemon::guard`: a foreign Origin, a body of another media type.
@@ -383,6 +396,13 @@ fn schemas_have_the_fields_of_the_rust_types() {
         CERTIFICATES_RS,
         "CreateCertificate",
         "CertificateRequest",
+        Role::Request,
+    );
+    check_struct(
+        &spec,
+        CERTIFICATES_RS,
+        "SignCertificate",
+        "SignRequest",
         Role::Request,
     );
     check_enum(&spec, REQUEST_RS, "Kind", "SessionKind");

@@ -11,7 +11,7 @@ use chrono::{Days, Utc};
 
 /// A register whose sensor `S-X` was due yesterday and every other instrument in a
 /// year (the dates relative to today, so that the test holds on any day).
-fn register(dir: &std::path::Path) -> PathBuf {
+pub(super) fn register(dir: &std::path::Path) -> PathBuf {
     let today = Utc::now().date_naive();
     let year = today.checked_add_days(Days::new(365)).unwrap();
     let yesterday = today.checked_sub_days(Days::new(1)).unwrap();

@@ -77,6 +77,7 @@ fn routes() -> Vec<Route> {
             ("{name}", "nope.mcap"),
             ("{date}", "2026-01-01"),
             ("{file}", "index.html"),
+            ("{number}", "NOPE"),
         ] {
             path = path.replace(param, value);
         }

@@ -393,7 +393,8 @@ async fn with_a_token_mutating_requests_need_it_and_reads_do_not() {
     let wrong = [("Authorization", "Bearer nope")];
     let r = request(addr, "POST", "/api/v1/sessions/x/stop", &wrong, None).await;
     assert!(
-        r.text().contains("is not the daemon's auth_token"),
+        r.text()
+            .contains("neither a user's (stagecal users add) nor the daemon's auth_token"),
         "{}",
         r.text()
     );

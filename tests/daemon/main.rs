@@ -139,6 +139,8 @@ mod daemon_process;
 mod data_safety;
 mod foxglove;
 mod stream;
+mod tls;
+mod users;
 
 mod compare;
 mod confined;

@@ -72,7 +72,7 @@ fn empty_directory_migrates_to_the_current_schema() {
     assert_eq!(store.path(), Some(dir.join(DB_FILE).as_path()));
     assert!(dir.join(DB_FILE).is_file());
     assert_eq!(store.schema_version().unwrap(), SUPPORTED_VERSION);
-    assert_eq!(SUPPORTED_VERSION, 4);
+    assert_eq!(SUPPORTED_VERSION, 5);
 
     let conn = raw(&dir);
     let version: i64 = conn
@@ -117,6 +117,27 @@ fn empty_directory_migrates_to_the_current_schema() {
             "removed_ns",
             "gone_ns",
             "started"
+        ]
+    );
+    assert_eq!(
+        columns(&conn, "users"),
+        ["name", "role", "token_id", "salt", "digest", "created_ns"]
+    );
+    assert_eq!(
+        columns(&conn, "certificates"),
+        [
+            "number",
+            "state",
+            "request",
+            "recordings",
+            "replaces",
+            "drafted_by",
+            "drafted_ns",
+            "signed_by",
+            "signer_role",
+            "signed_ns",
+            "pdf",
+            "pdf_sha256"
         ]
     );
     assert_eq!(

@@ -1,10 +1,11 @@
 //! The layers of the router's own checks, before or after a handler: every request
 //! counted by route and status (and axum's plain-text rejections turned into the
-//! API's JSON errors), `daemon::guard`'s refusals, and the bearer token a mutating
-//! request needs when `auth_token` is set.
+//! API's JSON errors), `daemon::guard`'s refusals, and who a mutating request is from
+//! and whether their role may make it.
 
 use super::error::ApiError;
 use crate::daemon::app::App;
+use crate::users::Role;
 use axum::extract::{MatchedPath, Request, State};
 use axum::http::{header, Method, StatusCode};
 use axum::middleware::Next;
@@ -67,32 +68,111 @@ pub(super) async fn guarded(
     next.run(req).await
 }
 
-/// With `auth_token` set, every mutating request needs `Authorization: Bearer <token>`.
-pub(super) async fn auth(State(app): State<Arc<App>>, req: Request, next: Next) -> Response {
-    if let Some(token) = &app.config.daemon.auth_token {
-        let mutating = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
-        if mutating {
-            // The scheme is case-insensitive (RFC 7235 section 2.1); the token is not.
-            let given = req
-                .headers()
-                .get(header::AUTHORIZATION)
-                .map(|v| v.to_str().ok().and_then(bearer_token));
-            let why = match given {
-                None => Some("this request changes state: send Authorization: Bearer <token>"),
-                Some(None) => Some(
-                    "the Authorization header is not `Bearer <token>`: this request changes state and needs the daemon's token",
-                ),
-                Some(Some(t)) if !constant_time_eq(t.as_bytes(), token.as_bytes()) => {
-                    Some("the token in Authorization: Bearer is not the daemon's auth_token")
-                }
-                Some(Some(_)) => None,
-            };
-            if let Some(why) = why {
-                return ApiError::new(StatusCode::UNAUTHORIZED, why).into_response();
-            }
+/// Who made a request, as the auth layer found it (in the request's extensions for the
+/// handlers of mutating routes).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Caller {
+    /// A daemon with neither users nor `auth_token`: anyone on the listener, unnamed.
+    Open,
+    /// The holder of the shared `auth_token`: the single-admin mode, unnamed.
+    SharedToken,
+    /// A user of the store.
+    User(crate::store::User),
+}
+
+impl Caller {
+    /// The person's name, when the caller is one.
+    pub fn name(&self) -> Option<&str> {
+        match self {
+            Caller::User(u) => Some(&u.name),
+            Caller::Open | Caller::SharedToken => None,
         }
     }
+}
+
+/// The role a mutating route needs, given where the route is declared.
+pub(super) type Needs = (Arc<App>, Role);
+
+/// A mutating request needs a token of a role at least `needed`, once the daemon has
+/// users or an `auth_token`: missing or unknown is 401, too low a role is 403 naming
+/// the role needed. The shared `auth_token` acts as an admin (the single-admin mode).
+/// A daemon with neither lets every request through, as [`Caller::Open`].
+pub(super) async fn auth(
+    State((app, needed)): State<Needs>,
+    mut req: Request,
+    next: Next,
+) -> Response {
+    // A route's reads share its method router (`GET` and `POST /api/v1/sessions`):
+    // reads need no token.
+    if matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS) {
+        return next.run(req).await;
+    }
+    let caller = match caller(&app, req.headers()) {
+        Ok(c) => c,
+        Err(e) => return e.into_response(),
+    };
+    if let Caller::User(u) = &caller {
+        if !u.role.allows(needed) {
+            return ApiError::new(
+                StatusCode::FORBIDDEN,
+                format!(
+                    "this request needs the {needed} role or higher; {} has the {} role",
+                    u.name, u.role
+                ),
+            )
+            .into_response();
+        }
+    }
+    req.extensions_mut().insert(caller);
     next.run(req).await
+}
+
+fn caller(app: &App, headers: &axum::http::HeaderMap) -> Result<Caller, ApiError> {
+    let unreadable = |e: crate::store::StoreError| {
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            format!(
+                "the users cannot be read from the results store: {}",
+                crate::outcome::sentence(&e)
+            ),
+        )
+    };
+    let unauthorized = |why: &str| ApiError::new(StatusCode::UNAUTHORIZED, why.to_string());
+    let shared = app.config.daemon.auth_token.as_deref();
+    // The scheme is case-insensitive (RFC 7235 section 2.1); the token is not.
+    let given = headers
+        .get(header::AUTHORIZATION)
+        .map(|v| v.to_str().ok().and_then(bearer_token));
+    match given {
+        None => {
+            if shared.is_none() && !app.store.has_users().map_err(unreadable)? {
+                return Ok(Caller::Open);
+            }
+            Err(unauthorized(
+                "this request changes state: send Authorization: Bearer <token>",
+            ))
+        }
+        Some(None) => Err(unauthorized(
+            "the Authorization header is not `Bearer <token>`: this request changes state and needs a token",
+        )),
+        Some(Some(t)) => {
+            if let Some(token) = crate::users::Token::parse(t) {
+                if let Some(user) = app.store.user_of(&token).map_err(unreadable)? {
+                    return Ok(Caller::User(user));
+                }
+            }
+            if shared.is_some_and(|s| constant_time_eq(t.as_bytes(), s.as_bytes())) {
+                return Ok(Caller::SharedToken);
+            }
+            if shared.is_none() && !app.store.has_users().map_err(unreadable)? {
+                // Nothing to check a token against: as open as without one.
+                return Ok(Caller::Open);
+            }
+            Err(unauthorized(
+                "the token in Authorization: Bearer is neither a user's (stagecal users add) nor the daemon's auth_token",
+            ))
+        }
+    }
 }
 
 /// The token of an `Authorization: Bearer <token>` value, the scheme in any case.

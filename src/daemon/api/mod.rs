@@ -25,14 +25,16 @@ mod service;
 mod sessions;
 
 use super::app::App;
+use crate::users::Role;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{Method, StatusCode};
 use axum::middleware::from_fn_with_state;
 use axum::routing::{get, post};
 use axum::Router;
-use certificates::create_certificate;
+use certificates::{certificate_file, create_certificate, list_certificates, sign_certificate};
 pub use error::ApiError;
 use fleet::{fleet_json, fleet_page};
+pub use middleware::Caller;
 use middleware::{auth, count, guarded};
 use recordings::{compare_runs, list_recordings, recording_file, recording_report};
 use reports::{list_reports, make_report, report_file, report_page, report_page_redirect};
@@ -47,9 +49,10 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
     let limit = app.config.daemon.max_body_bytes;
     let timeout = std::time::Duration::from_secs_f64(app.config.daemon.request_timeout_s);
     // On the mutating method routers only (`route_layer` of a `MethodRouter` wraps its
-    // handlers, not its 405 fallback): an undeclared method is 405, token or not.
-    let auth = from_fn_with_state(app.clone(), auth);
-    let stream_auth = auth.clone();
+    // handlers, not its 405 fallback): an undeclared method is 405, token or not. Each
+    // names the role its route needs (`deploy/openapi.json` states it as each
+    // operation's `x-stagecal-role`).
+    let needs = |role: Role| from_fn_with_state((app.clone(), role), auth);
     Router::new()
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
@@ -57,17 +60,17 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
             "/api/v1/sessions",
             get(list_sessions)
                 .post(create_session)
-                .route_layer(auth.clone()),
+                .route_layer(needs(Role::Operator)),
         )
         .route("/api/v1/sessions/{id}", get(get_session))
         .route("/api/v1/sessions/{id}/events", get(events))
         .route(
             "/api/v1/sessions/{id}/commands",
-            post(post_command).route_layer(auth.clone()),
+            post(post_command).route_layer(needs(Role::Operator)),
         )
         .route(
             "/api/v1/sessions/{id}/stop",
-            post(stop_session).route_layer(auth.clone()),
+            post(stop_session).route_layer(needs(Role::Operator)),
         )
         .route("/api/v1/recordings", get(list_recordings))
         .route("/api/v1/recordings/{name}", get(recording_file))
@@ -75,13 +78,22 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
         .route("/api/v1/compare", get(compare_runs))
         .route(
             "/api/v1/certificates",
-            post(create_certificate).route_layer(auth.clone()),
+            get(list_certificates)
+                .post(create_certificate)
+                .route_layer(needs(Role::Operator)),
+        )
+        .route("/api/v1/certificates/{number}", get(certificate_file))
+        .route(
+            "/api/v1/certificates/{number}/sign",
+            post(sign_certificate).route_layer(needs(Role::Approver)),
         )
         .route("/api/v1/fleet", get(fleet_json))
         .route("/fleet", get(fleet_page))
         .route(
             "/api/v1/reports",
-            get(list_reports).post(make_report).route_layer(auth),
+            get(list_reports)
+                .post(make_report)
+                .route_layer(needs(Role::Operator)),
         )
         .route("/api/v1/reports/{date}", get(report_page_redirect))
         .route("/api/v1/reports/{date}/", get(report_page))
@@ -102,7 +114,7 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
         // request as long as its session (`super::stream` says what bounds it).
         .route(
             "/api/v1/sessions/{id}/stream",
-            post(post_stream).route_layer(stream_auth),
+            post(post_stream).route_layer(needs(Role::Operator)),
         )
         // On every route and the fallback, present and future: the Host, Origin and
         // Content-Type checks come before anything else runs (inside `count`, so the

@@ -1,5 +1,6 @@
 // stagecal operator console: what both pages share. The API client (the bearer
-// token asked for once, only when a POST answers 401, kept in sessionStorage),
+// token asked for once, only when a POST answers 401 or a 403 naming the role it
+// needs, kept in sessionStorage),
 // number formatting, and small DOM helpers. No framework: the pages are static HTML
 // served from the daemon's binary; these scripts fill them from /api/v1.
 "use strict";
@@ -51,11 +52,16 @@ const SC = (() => {
       });
       const type = res.headers.get("content-type") || "";
       const data = type.startsWith("application/json") ? await res.json() : await res.text();
-      if (res.status === 401 && method !== "GET") {
+      // A 403 that names a role (or a person) the token lacks asks for another token,
+      // as a 401 does; a cross-site 403 does not.
+      const roleRefused =
+        res.status === 403 &&
+        data && data.error && /needs the \w+ role|needs a named user/.test(data.error.message);
+      if ((res.status === 401 || roleRefused) && method !== "GET") {
         sessionStorage.removeItem(TOKEN_KEY);
         const msg = data && data.error ? data.error.message : "the daemon needs its token";
         const t = await askToken(msg);
-        if (t === null) return { status: 401, body: data };
+        if (t === null) return { status: res.status, body: data };
         sessionStorage.setItem(TOKEN_KEY, t);
         continue;
       }

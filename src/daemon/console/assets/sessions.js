@@ -227,6 +227,65 @@
     if (!list.length) ul.append(el("li", { text: "No nightly reports yet." + (r.body.running ? " One is being made." : "") }));
   }
 
+  // The certificates: drafts with a Sign button (an approver's token; the role typed
+  // above is printed beside their name), issued ones as they stay.
+  async function loadCertificates() {
+    let r;
+    try {
+      r = await api("GET", "/api/v1/certificates");
+    } catch {
+      return;
+    }
+    const tbody = document.querySelector("#certificates tbody");
+    if (r.status !== 200) {
+      tbody.replaceChildren(el("tr", {}, el("td", { colspan: 9, text: message(r) })));
+      return;
+    }
+    const rows = r.body.certificates.map((c) => {
+      const pdf = "/api/v1/certificates/" + encodeURIComponent(c.number);
+      const sign =
+        c.state === "draft"
+          ? el("button", { type: "button", class: "sign", "data-number": c.number, text: "Sign " + c.number })
+          : el("span", { class: "hint", text: "issued" });
+      return el(
+        "tr",
+        { "data-number": c.number, "data-state": c.state },
+        el("td", { text: c.number }),
+        el("td", { text: c.state }),
+        el("td", { text: c.drafted_by || "-" }),
+        el("td", { text: c.signed_by || "-" }),
+        el("td", { text: c.signer_role || "-" }),
+        el("td", { text: c.signed_ns == null ? "-" : time(c.signed_ns) }),
+        el("td", { text: c.recordings.map((x) => x.name).join(", ") }),
+        el("td", {}, el("a", { href: pdf, text: "PDF" })),
+        el("td", {}, sign)
+      );
+    });
+    tbody.replaceChildren(...rows);
+    if (!rows.length) tbody.append(el("tr", {}, el("td", { colspan: 9, text: "No certificates." })));
+  }
+
+  async function signCertificate(e) {
+    const b = e.target.closest("button.sign");
+    if (!b) return;
+    const status = document.getElementById("cert-status");
+    status.hidden = true;
+    b.disabled = true;
+    const number = b.getAttribute("data-number");
+    const role = document.getElementById("signer-role").value;
+    let r;
+    try {
+      r = await api("POST", "/api/v1/certificates/" + encodeURIComponent(number) + "/sign", { signer_role: role });
+    } finally {
+      b.disabled = false;
+    }
+    if (r.status !== 200) {
+      status.textContent = "Not signed: " + message(r);
+      status.hidden = false;
+    }
+    await loadCertificates();
+  }
+
   // The results store's health, from /healthz: said only when something waits or is
   // wrong (a central store unreachable, rows in the outbox, the station's own store
   // unusable), so a healthy station's header stays as it was.
@@ -279,11 +338,13 @@
       if (e.target.name === "cmp-b") picked.b = e.target.value;
     });
     document.getElementById("compare").addEventListener("click", compareNow);
-    await Promise.all([loadSessions(), loadRecordings(), loadReports(), loadHealth()]);
+    document.querySelector("#certificates tbody").addEventListener("click", signCertificate);
+    await Promise.all([loadSessions(), loadRecordings(), loadReports(), loadCertificates(), loadHealth()]);
     setInterval(loadHealth, 5000);
     setInterval(loadSessions, 2000);
     setInterval(loadRecordings, 10000);
     setInterval(loadReports, 30000);
+    setInterval(loadCertificates, 10000);
   }
 
   main();

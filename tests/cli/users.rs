@@ -1,0 +1,106 @@
+//! `stagecal users`: a token printed once, in its form, and its user listed; a
+//! token that could not be printed takes its user back; a name taken, unknown or not
+//! allowed and a role that is none are exit 2.
+
+use crate::adversarial::bin;
+use std::path::Path;
+use std::process::{Output, Stdio};
+
+fn users(config: &Path, args: &[&str]) -> Output {
+    bin()
+        .arg("users")
+        .args(args)
+        .arg("--config")
+        .arg(config)
+        .output()
+        .unwrap()
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn users_are_added_once_listed_and_removed() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("stagecal.toml");
+    std::fs::write(
+        &config,
+        format!("[daemon]\ndata_dir = {:?}\n", dir.path().join("var")),
+    )
+    .unwrap();
+    let o = users(&config, &["list"]);
+    assert!(o.status.success());
+    assert!(text(&o.stdout).starts_with("no users"), "{o:?}");
+
+    let o = users(&config, &["add", "  Ada Approver ", "--role", "approver"]);
+    assert!(o.status.success(), "{o:?}");
+    let token = text(&o.stdout).trim().to_string();
+    assert!(
+        stagecal::users::Token::parse(&token).is_some(),
+        "one token on stdout: {token:?}"
+    );
+    assert!(text(&o.stderr).contains("shown this once"), "{o:?}");
+    let store = stagecal::store::Store::open(&dir.path().join("var")).unwrap();
+    let found = store
+        .user_of(&stagecal::users::Token::parse(&token).unwrap())
+        .unwrap()
+        .unwrap();
+    assert_eq!(found.name, "Ada Approver");
+    assert_eq!(found.role, stagecal::users::Role::Approver);
+
+    let o = users(&config, &["list"]);
+    let listed = text(&o.stdout);
+    assert!(
+        listed.starts_with("Ada Approver\tapprover\tadded 20"),
+        "{listed}"
+    );
+    assert!(!listed.contains(&token[21..]), "list shows no secret");
+
+    for (args, why) in [
+        (
+            &["add", "Ada Approver", "--role", "viewer"][..],
+            "a name taken",
+        ),
+        (
+            &["add", "a\u{1b}[2Jb", "--role", "viewer"][..],
+            "a control character",
+        ),
+        (&["add", "  ", "--role", "viewer"][..], "a blank name"),
+        (&["add", "root", "--role", "superuser"][..], "no such role"),
+        (&["remove", "nobody"][..], "an unknown user"),
+    ] {
+        let o = users(&config, args);
+        assert_eq!(o.status.code(), Some(2), "{why}: {o:?}");
+        assert!(o.stdout.is_empty(), "{why}: nothing on stdout: {o:?}");
+    }
+
+    // A token that cannot be delivered (stdout full) takes its user back.
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let o = bin()
+        .args(["users", "add", "lost", "--role", "admin", "--config"])
+        .arg(&config)
+        .stdout(Stdio::from(full))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{o:?}");
+    assert!(
+        !text(&users(&config, &["list"]).stdout).contains("lost"),
+        "a user whose token nobody received is not kept"
+    );
+    let o = users(&config, &["add", "lost", "--role", "admin"]);
+    assert!(o.status.success(), "added again: {o:?}");
+
+    let o = users(&config, &["remove", "Ada Approver"]);
+    assert!(o.status.success(), "{o:?}");
+    assert_eq!(
+        store
+            .user_of(&stagecal::users::Token::parse(&token).unwrap())
+            .unwrap(),
+        None,
+        "removed: the token no longer finds anyone"
+    );
+}

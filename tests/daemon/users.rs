@@ -1,0 +1,381 @@
+//! Users and roles on the daemon, and the sign-off of certificates:
+//! - every POST of `deploy/openapi.json` (so a new one cannot be forgotten) against
+//!   every role, no token and a wrong one: 401 without a known token, 403 naming the
+//!   role needed and the user's own below the operation's `x-stagecal-role`, through to
+//!   the handler at or above it; the shared `auth_token` beside users acts as an admin;
+//! - a draft signed by an approver is issued, with the approver's name, and never
+//!   changes: signing it again, drafting its number again, a signature by someone who
+//!   is no named user, a draft whose recordings changed since, all refused.
+
+use super::*;
+use stagecal::store::Store;
+use stagecal::users::Role;
+
+const SPEC: &str = include_str!("../../deploy/openapi.json");
+const SHARED: &str = "shared-admin-token-0123456789";
+
+fn with_token(token: &str) -> String {
+    format!("Bearer {token}")
+}
+
+async fn post_as(
+    addr: SocketAddr,
+    path: &str,
+    token: Option<&str>,
+    media: &str,
+    body: &[u8],
+) -> Resp {
+    let auth = token.map(with_token);
+    let mut headers = Vec::new();
+    if !media.is_empty() {
+        headers.push(("Content-Type", media));
+    }
+    if let Some(a) = &auth {
+        headers.push(("Authorization", a.as_str()));
+    }
+    let body = (!media.is_empty()).then_some(body);
+    request(addr, "POST", path, &headers, body).await
+}
+
+/// Each POST of the description: its path with placeholders filled, the media type of
+/// its body, the role it needs.
+fn posts() -> Vec<(String, &'static str, Role)> {
+    let spec: Value = serde_json::from_str(SPEC).unwrap();
+    let mut out = Vec::new();
+    for (path, item) in spec["paths"].as_object().unwrap() {
+        let Some(op) = item.get("post") else { continue };
+        let role = Role::parse(op["x-stagecal-role"].as_str().unwrap()).unwrap();
+        // "" for an operation without a body.
+        let media = if op["requestBody"]["content"]["application/json"].is_object() {
+            "application/json"
+        } else if op["requestBody"].is_object() {
+            "application/octet-stream"
+        } else {
+            ""
+        };
+        let path = path
+            .replace("{id}", "no-such-session")
+            .replace("{number}", "NO-SUCH");
+        out.push((path, media, role));
+    }
+    assert!(out.len() >= 7, "the POSTs of deploy/openapi.json: {out:?}");
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_post_needs_its_role_and_every_role_gets_what_it_may() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.nightly.enabled = false;
+    cfg.daemon.auth_token = Some(SHARED.into());
+    let server = start(&cfg).await;
+    let addr = server.addr;
+    // Users added the way `stagecal users add` adds them: to the store on disk, read
+    // by the running daemon at each request.
+    let store = Store::open(&cfg.daemon.data_dir).unwrap();
+    let tokens: Vec<(Role, String, String)> = Role::ALL
+        .iter()
+        .map(|r| {
+            let name = format!("{r}-user");
+            let t = store.add_user(&name, *r, 1).unwrap().expose();
+            (*r, name, t)
+        })
+        .collect();
+    let removed = store.add_user("gone", Role::Admin, 1).unwrap().expose();
+    store.remove_user("gone").unwrap();
+
+    for (path, media, needed) in posts() {
+        // A body every handler refuses after the role check (an unknown field, or not
+        // MCAP), so that nothing is started whoever may.
+        let body: &[u8] = if media == "application/json" {
+            br#"{"no_such_field": 1}"#
+        } else {
+            b"not mcap"
+        };
+        for (token, what) in [
+            (None, "no token"),
+            (Some("stc_0000000000000000_0000000000000000000000000000000000000000000000000000000000000000"), "an unknown user token"),
+            (Some(removed.as_str()), "a removed user's token"),
+            (Some("not-the-shared-token"), "a wrong token"),
+        ] {
+            let r = post_as(addr, &path, token, media, body).await;
+            assert_error(&r, 401, &format!("POST {path} with {what}"));
+        }
+        for (role, name, token) in &tokens {
+            let r = post_as(addr, &path, Some(token), media, body).await;
+            let at = format!("POST {path} as {role} (needs {needed})");
+            if role.allows(needed) {
+                assert!(
+                    r.status != 401 && r.status != 403,
+                    "{at}: {} {}",
+                    r.status,
+                    r.text()
+                );
+            } else {
+                let msg = assert_error(&r, 403, &at);
+                assert!(
+                    msg.contains(&format!("needs the {needed} role"))
+                        && msg.contains(&format!("{name} has the {role} role")),
+                    "{at}: {msg}"
+                );
+            }
+        }
+        let r = post_as(addr, &path, Some(SHARED), media, body).await;
+        assert!(
+            r.status != 401 && r.status != 403,
+            "POST {path} with the shared auth_token (an admin): {} {}",
+            r.status,
+            r.text()
+        );
+    }
+    // Reads need no token, with users or without.
+    for path in [
+        "/api/v1/sessions",
+        "/api/v1/certificates",
+        "/api/v1/reports",
+        "/healthz",
+    ] {
+        assert_eq!(get(addr, path).await.status, 200, "GET {path}");
+    }
+    server.shutdown().await.unwrap();
+}
+
+/// A daemon with users but no `auth_token` needs a token too; one with neither takes
+/// every POST (and a token sent to it changes nothing).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn users_alone_close_the_daemon_and_none_leave_it_open() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.nightly.enabled = false;
+    let server = start(&cfg).await;
+    let addr = server.addr;
+    let body = br#"{"no_such_field": 1}"#;
+    let open = post_as(addr, "/api/v1/reports", None, "application/json", body).await;
+    assert_eq!(open.status, 400, "open: to the handler: {}", open.text());
+    let any = post_as(
+        addr,
+        "/api/v1/reports",
+        Some("whatever"),
+        "application/json",
+        body,
+    )
+    .await;
+    assert_eq!(any.status, 400, "open, any token: {}", any.text());
+    let store = Store::open(&cfg.daemon.data_dir).unwrap();
+    let t = store.add_user("vi", Role::Viewer, 1).unwrap().expose();
+    let r = post_as(addr, "/api/v1/reports", None, "application/json", body).await;
+    assert_error(&r, 401, "with a user, no token");
+    let r = post_as(addr, "/api/v1/reports", Some(&t), "application/json", body).await;
+    assert_error(&r, 403, "a viewer");
+    store.remove_user("vi").unwrap();
+    let r = post_as(addr, "/api/v1/reports", None, "application/json", body).await;
+    assert_eq!(
+        r.status,
+        400,
+        "the last user removed: open again: {}",
+        r.text()
+    );
+    server.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_approver_issues_a_draft_and_an_issued_certificate_never_changes() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.nightly.enabled = false;
+    cfg.daemon.auth_token = Some(SHARED.into());
+    cfg.assets.file = Some(super::assets::register(dir.path()));
+    let server = start(&cfg).await;
+    let addr = server.addr;
+    let store = Store::open(&cfg.daemon.data_dir).unwrap();
+    let op = store
+        .add_user("Olga Operator", Role::Operator, 1)
+        .unwrap()
+        .expose();
+    let ap = store
+        .add_user("Ada Approver", Role::Approver, 1)
+        .unwrap()
+        .expose();
+    let json = |v: Value| serde_json::to_vec(&v).unwrap();
+
+    let r = post_as(
+        addr,
+        "/api/v1/sessions",
+        Some(&op),
+        "application/json",
+        &json(json!({"source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 1000, "sample_rate_hz": 2048,
+            "instruments": {"input": "S-IN", "x": "S-X2", "y": "S-Y", "z": "S-Z"}}})),
+    )
+    .await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let view = wait_ended(addr, r.json()["id"].as_str().unwrap()).await;
+    let (name, _) = recording_path(&cfg, &view);
+    wait_analyzed(&server, &name).await;
+
+    let draft = json(json!({"recordings": [name.clone()], "number": "C/1"}));
+    let r = post_as(
+        addr,
+        "/api/v1/certificates",
+        Some(&op),
+        "application/json",
+        &draft,
+    )
+    .await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    assert!(r.body.windows(5).any(|w| w == b"DRAFT"));
+    let list = get(addr, "/api/v1/certificates").await.json();
+    let c = &list["certificates"][0];
+    assert_eq!(c["number"], "C/1");
+    assert_eq!(c["state"], "draft");
+    assert_eq!(c["drafted_by"], "Olga Operator");
+    assert_eq!(c["signed_by"], Value::Null);
+    let stored = get(addr, "/api/v1/certificates/C%2F1").await;
+    assert_eq!(stored.status, 200);
+    assert_eq!(stored.body, r.body, "the stored draft is the one answered");
+
+    let sign = "/api/v1/certificates/C%2F1/sign";
+    let role = json(json!({"signer_role": "Head of laboratory"}));
+    let r = post_as(addr, sign, Some(&op), "application/json", &role).await;
+    let msg = assert_error(&r, 403, "an operator signs");
+    assert!(msg.contains("needs the approver role"), "{msg}");
+    let r = post_as(addr, sign, Some(SHARED), "application/json", &role).await;
+    let msg = assert_error(&r, 403, "the shared token signs");
+    assert!(msg.contains("names no person"), "{msg}");
+    for (bad, field) in [
+        (json!({"signer_role": ""}), Some("signer_role")),
+        (json!({"signer_role": "a\u{7}b"}), Some("signer_role")),
+        (json!({"signer_role": "x".repeat(101)}), Some("signer_role")),
+        (json!({"role": "x"}), Some("role")),
+    ] {
+        let r = post_as(
+            addr,
+            sign,
+            Some(&ap),
+            "application/json",
+            &json(bad.clone()),
+        )
+        .await;
+        assert_error_field(&r, 422, field, &format!("sign with {bad}"));
+    }
+    assert_error(
+        &post_as(
+            addr,
+            "/api/v1/certificates/NOPE/sign",
+            Some(&ap),
+            "application/json",
+            &role,
+        )
+        .await,
+        404,
+        "sign an unknown number",
+    );
+
+    // A draft whose recording is not what it was drafted of is not signed.
+    let tampered = store
+        .certificate("C/1")
+        .unwrap()
+        .unwrap()
+        .recordings
+        .replacen("\"sha256\":\"", "\"sha256\":\"0", 1);
+    let mut row = store.certificate("C/1").unwrap().unwrap();
+    let honest = row.recordings.clone();
+    row.recordings = tampered;
+    store.put_draft(&row).unwrap();
+    let r = post_as(addr, sign, Some(&ap), "application/json", &role).await;
+    let msg = assert_error(&r, 409, "a recording changed since the draft");
+    assert!(msg.contains("has changed since it was drafted"), "{msg}");
+    row.recordings = honest;
+    store.put_draft(&row).unwrap();
+
+    let r = post_as(addr, sign, Some(&ap), "application/json", &role).await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    let issued = r.body.clone();
+    assert!(
+        !issued.windows(5).any(|w| w == b"DRAFT"),
+        "issued: no DRAFT"
+    );
+    let facts = stagecal::certificate::verify::read_pdf(&issued)
+        .unwrap()
+        .facts_json;
+    let facts: Value = serde_json::from_slice(&facts).unwrap();
+    let text = facts.to_string();
+    assert!(
+        text.contains("Ada Approver") && text.contains("Head of laboratory"),
+        "the signer and role in certificate.json: {text}"
+    );
+    let today = chrono::Local::now().date_naive().to_string();
+    assert!(text.contains(&today), "issued today: {text}");
+    let c = &get(addr, "/api/v1/certificates").await.json()["certificates"][0];
+    assert_eq!(c["state"], "issued");
+    assert_eq!(c["signed_by"], "Ada Approver");
+    assert_eq!(c["signer_role"], "Head of laboratory");
+    use sha2::Digest;
+    assert_eq!(
+        c["pdf_sha256"],
+        stagecal::certificate::hex(&sha2::Sha256::digest(&issued))
+    );
+
+    // Issued: nothing changes it.
+    let r = post_as(addr, sign, Some(&ap), "application/json", &role).await;
+    assert_error(&r, 409, "signed again");
+    let r = post_as(
+        addr,
+        "/api/v1/certificates",
+        Some(&op),
+        "application/json",
+        &draft,
+    )
+    .await;
+    let msg = assert_error(&r, 409, "its number drafted again");
+    assert!(msg.contains("never changes"), "{msg}");
+    assert_eq!(get(addr, "/api/v1/certificates/C%2F1").await.body, issued);
+
+    // A correction names the issued one; it cannot name a draft, nothing, or itself.
+    for (replaces, why) in [("NOPE", "an unknown number"), ("C-2", "itself")] {
+        let body =
+            json(json!({"recordings": [name.clone()], "number": "C-2", "replaces": replaces}));
+        let r = post_as(
+            addr,
+            "/api/v1/certificates",
+            Some(&op),
+            "application/json",
+            &body,
+        )
+        .await;
+        assert_error_field(&r, 422, Some("replaces"), &format!("replaces {why}"));
+    }
+    let body = json(json!({"recordings": [name.clone()], "number": "C-2", "replaces": "C/1"}));
+    let r = post_as(
+        addr,
+        "/api/v1/certificates",
+        Some(&op),
+        "application/json",
+        &body,
+    )
+    .await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let body = json(json!({"recordings": [name.clone()], "number": "C-3", "replaces": "C-2"}));
+    let r = post_as(
+        addr,
+        "/api/v1/certificates",
+        Some(&op),
+        "application/json",
+        &body,
+    )
+    .await;
+    assert_error_field(&r, 422, Some("replaces"), "replaces a draft");
+    // No body signs as `Approver`.
+    let r = post_as(
+        addr,
+        "/api/v1/certificates/C-2/sign",
+        Some(&ap),
+        "application/json",
+        b"",
+    )
+    .await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    let c = store.certificate("C-2").unwrap().unwrap();
+    assert_eq!(c.signed.unwrap().role, "Approver");
+    assert_eq!(c.replaces.as_deref(), Some("C/1"));
+    server.shutdown().await.unwrap();
+}
