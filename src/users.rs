@@ -81,7 +81,21 @@ pub fn check_name(name: &str) -> Result<&str, BadName> {
     if n.chars().any(char::is_control) {
         return Err(BadName("a user's name has no control characters".into()));
     }
+    if let Some(c) = n.chars().find(|c| invisible(*c)) {
+        return Err(BadName(format!(
+            "a user's name has no invisible or direction characters (U+{:04X}): two names that look alike would be two people",
+            u32::from(c)
+        )));
+    }
     Ok(n)
+}
+
+/// The format characters (Unicode category Cf) a name could hide: the soft hyphen,
+/// zero-width ones, direction marks and overrides, the word joiner and its kin, the
+/// byte-order mark.
+fn invisible(c: char) -> bool {
+    matches!(u32::from(c),
+        0x00AD | 0x061C | 0x180E | 0x200B..=0x200F | 0x202A..=0x202E | 0x2060..=0x206F | 0xFEFF)
 }
 
 /// A name [`check_name`] refuses, and why.
@@ -107,7 +121,8 @@ impl std::fmt::Debug for Token {
 #[error("the operating system gave no random bytes for a token: {0}")]
 pub struct NoRandomness(String);
 
-fn hex(bytes: &[u8]) -> String {
+/// Bytes as lower-case hex.
+pub fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
@@ -206,12 +221,14 @@ impl Credential {
         if want.len() != 32 || token.id != self.token_id {
             return false;
         }
-        let got = digest(&salt, &token.expose());
-        got.iter()
-            .zip(want.iter())
-            .fold(0u8, |acc, (a, b)| acc | (a ^ b))
-            == 0
+        same_digest(&digest(&salt, &token.expose()), &want)
     }
+}
+
+/// Whether two digests are equal, in a time that does not depend on where they differ
+/// (every byte is looked at); digests of different lengths are not.
+pub fn same_digest(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
 #[cfg(test)]
@@ -309,11 +326,31 @@ mod tests {
     }
 
     #[test]
+    fn digests_are_equal_only_byte_for_byte_and_length_for_length() {
+        assert!(same_digest(&[1, 2, 3], &[1, 2, 3]));
+        assert!(same_digest(&[], &[]));
+        assert!(!same_digest(&[1, 2, 3], &[1, 2, 4]));
+        assert!(!same_digest(&[0, 2, 3], &[1, 2, 3]));
+        assert!(!same_digest(&[1, 2], &[1, 2, 3]));
+        assert!(!same_digest(&[1, 2, 3], &[1, 2]));
+    }
+
+    #[test]
     fn names_are_trimmed_bounded_and_printable() {
         assert_eq!(check_name("  Ada Lovelace "), Ok("Ada Lovelace"));
         assert!(check_name("").is_err());
         assert!(check_name("   ").is_err());
         assert!(check_name("a\u{7}b").is_err());
+        for hidden in [
+            "car\u{ad}ol",
+            "zero\u{200b}width",
+            "\u{202e}evil",
+            "a\u{feff}",
+            "b\u{2060}c",
+        ] {
+            assert!(check_name(hidden).is_err(), "{hidden:?}");
+        }
+        assert_eq!(check_name("Müller"), Ok("Müller"));
         assert!(check_name(&"é".repeat(100)).is_ok());
         assert!(check_name(&"é".repeat(101)).is_err());
     }

@@ -333,11 +333,19 @@ fn instruments<'a>(
 }
 
 /// A certificate number: 1 to 64 of A-Z, a-z, 0-9, '.', '_', '/', '-'.
+/// 1 to 64 characters in `/`-separated parts, each of A-Z, a-z, 0-9, `.`, `_`, `-`,
+/// beginning and ending with a letter or digit: no empty part, no `.` or `..`, nothing
+/// a reader or a path could take for something else.
 fn number_shaped(n: &str) -> bool {
-    !n.is_empty()
-        && n.len() <= 64
-        && n.chars()
-            .all(|c| c.is_ascii_alphanumeric() || "._/-".contains(c))
+    let part = |p: &str| {
+        let b = p.as_bytes();
+        !b.is_empty()
+            && b[0].is_ascii_alphanumeric()
+            && b[b.len() - 1].is_ascii_alphanumeric()
+            && b.iter()
+                .all(|c| c.is_ascii_alphanumeric() || b"._-".contains(c))
+    };
+    n.len() <= 64 && n.split('/').all(part)
 }
 
 /// Every text the certificate prints that comes from the register, the issuer or a
@@ -391,9 +399,16 @@ fn printable(
         texts.push(("a recording's name".into(), &r.name));
     }
     match texts.iter().find(|(_, t)| !pdf::printable(t)) {
-        Some((what, t)) => refuse(format!(
-            "{what} {t:?} has characters the certificate's font cannot print (Latin-1 and a few more): write it in Latin letters"
-        )),
+        Some((what, t)) => {
+            let why = format!(
+                "{what} {t:?} has characters the certificate's font cannot print (Latin-1 and a few more): write it in Latin letters"
+            );
+            match what.as_str() {
+                "the signer's role" => refuse_fact("signer_role", why),
+                "the signer's name" => refuse_fact("signer", why),
+                _ => refuse(why),
+            }
+        }
         None => Ok(()),
     }
 }
@@ -412,7 +427,7 @@ pub fn build(
     if !number_shaped(number) {
         return refuse_fact(
             "number",
-            format!("certificate number {number:?}: 1 to 64 of A-Z, a-z, 0-9, '.', '_', '/', '-'"),
+            format!("certificate number {number:?}: 1 to 64 of A-Z, a-z, 0-9, '.', '_', '-' in parts separated by '/', each beginning and ending with a letter or a digit"),
         );
     }
     let stage = item(report, assets)?;
@@ -827,4 +842,43 @@ fn sha256(bytes: &[u8]) -> [u8; 32] {
 /// Lower-case hex.
 pub fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::number_shaped;
+
+    /// deploy/openapi.json's pattern of a certificate number says the same.
+    #[test]
+    fn a_number_is_parts_of_letters_and_digits_between_slashes() {
+        for good in [
+            "CAL-1",
+            "C/1",
+            "CAL-2026-0042",
+            "a.b_c-d/E9",
+            "1",
+            &"9".repeat(64),
+        ] {
+            assert!(number_shaped(good), "{good:?}");
+        }
+        for bad in [
+            "",
+            "/",
+            ".",
+            "..",
+            "CAL-1/",
+            "/CAL-1",
+            "CAL//1",
+            "a/../CAL-1",
+            "a/./b",
+            "-1",
+            "1-",
+            "a b",
+            "CAL_1.",
+            "é",
+            &"9".repeat(65),
+        ] {
+            assert!(!number_shaped(bad), "{bad:?}");
+        }
+    }
 }

@@ -28,13 +28,18 @@ pub enum UsersCommand {
         #[arg(long)]
         config: Option<PathBuf>,
     },
-    /// Remove a user; their token stops working at once.
+    /// Remove a user; their token stops working at once. The last user of a daemon
+    /// without `auth_token` is removed only with --force: the daemon would then take
+    /// every request from anyone.
     Remove {
         /// Their name.
         name: String,
         /// The daemon's configuration.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Remove the last user even though the daemon then needs no token.
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -47,19 +52,57 @@ fn parse_role(s: &str) -> Result<Role, String> {
     })
 }
 
-fn store(config: &Option<PathBuf>) -> anyhow::Result<crate::store::Store> {
+/// The store of `config`'s `[daemon] data_dir`, the configuration, and where the
+/// store is, for people (a relative data_dir is relative to where the command runs,
+/// as for the daemon: said so).
+fn store(
+    config: &Option<PathBuf>,
+) -> anyhow::Result<(crate::store::Store, crate::config::Config, String)> {
     let config = match config {
         Some(p) => crate::config::Config::load(p)?,
         None => crate::config::Config::default(),
     };
-    Ok(crate::store::Store::open(&config.daemon.data_dir)?)
+    let dir = &config.daemon.data_dir;
+    let shown = std::path::absolute(dir).unwrap_or_else(|_| dir.clone());
+    let at = format!(
+        "the store in {}{}",
+        crate::outcome::for_people(&shown.display().to_string()),
+        if dir.is_relative() {
+            " ([daemon] data_dir, relative to here)"
+        } else {
+            ""
+        }
+    );
+    Ok((crate::store::Store::open(dir)?, config, at))
+}
+
+/// Whether stdout reaches someone: not closed and not `/dev/null`. (A closed stdout
+/// is `/dev/null` by the time `main` runs: Rust's runtime opens it there.)
+fn stdout_reaches_someone() -> bool {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(null) = std::fs::metadata("/dev/null") else {
+        return true;
+    };
+    // SAFETY: fstat writes the status of fd 1 into a zeroed struct of its own type.
+    let mut st: libc::stat = unsafe { std::mem::zeroed() };
+    if unsafe { libc::fstat(1, &mut st) } != 0 {
+        return false;
+    }
+    !(st.st_rdev == null.rdev() && (st.st_mode & libc::S_IFMT) == libc::S_IFCHR)
 }
 
 /// Runs `stagecal users`.
 pub fn run(cmd: &UsersCommand) -> anyhow::Result<Outcome> {
     match cmd {
         UsersCommand::Add { name, role, config } => {
-            let store = store(config)?;
+            if !stdout_reaches_someone() {
+                return Err(crate::outcome::Unusable::new(
+                    "stdout",
+                    "is closed or /dev/null: the token would be shown to no one",
+                )
+                .into());
+            }
+            let (store, _, at) = store(config)?;
             let token = store.add_user(name, *role, crate::clock::now_ns())?;
             // A token nobody received is a user nobody can be: taken back, so that the
             // command can simply be run again.
@@ -68,12 +111,14 @@ pub fn run(cmd: &UsersCommand) -> anyhow::Result<Outcome> {
                 return Err(e.into());
             }
             crate::outcome::warn(&format!(
-                "stagecal users: {} added with the {role} role; the token above is shown this once (send it as Authorization: Bearer <token>)",
+                "stagecal users: {} added with the {role} role to {at}; the token above is shown this once (send it as Authorization: Bearer <token>)",
                 name.trim()
             ));
         }
         UsersCommand::List { config } => {
-            let users = store(config)?.users()?;
+            let (store, _, at) = store(config)?;
+            let users = store.users()?;
+            crate::outln!("users of {at}:")?;
             if users.is_empty() {
                 crate::outln!("no users: every request that changes state needs no token unless [daemon] auth_token is set")?;
             }
@@ -89,9 +134,33 @@ pub fn run(cmd: &UsersCommand) -> anyhow::Result<Outcome> {
                 )?;
             }
         }
-        UsersCommand::Remove { name, config } => {
-            store(config)?.remove_user(name)?;
-            crate::outln!("removed {}", crate::outcome::for_people(name.trim()))?;
+        UsersCommand::Remove {
+            name,
+            config,
+            force,
+        } => {
+            let (store, config, at) = store(config)?;
+            let users = store.users()?;
+            let last = users.len() == 1 && users[0].name == name.trim();
+            if last && config.daemon.auth_token.is_none() && !force {
+                return Err(crate::outcome::Unusable::new(
+                    format!("stagecal users remove {}", name.trim()),
+                    "it is the last user, and this daemon has no auth_token: without users it takes every request from anyone on its listener; add another user first, or give --force",
+                )
+                .into());
+            }
+            store.remove_user(name)?;
+            crate::outln!(
+                "removed {} from {at}",
+                crate::outcome::for_people(name.trim())
+            )?;
+            if last {
+                crate::outcome::warn(if config.daemon.auth_token.is_none() {
+                    "stagecal users: no users remain, and no auth_token: the daemon now takes every request from anyone on its listener"
+                } else {
+                    "stagecal users: no users remain: the daemon's auth_token alone opens it"
+                });
+            }
         }
     }
     Ok(Outcome::Ok)

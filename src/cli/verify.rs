@@ -11,10 +11,16 @@ use std::path::PathBuf;
 #[derive(Debug, clap::Args)]
 pub struct VerifyArgs {
     /// A certificate (PDF) or a report (report v1 JSON) stagecal wrote.
-    pub document: PathBuf,
+    #[arg(required_unless_present = "store")]
+    pub document: Option<PathBuf>,
     /// The recordings it rests on, in the order it names them.
-    #[arg(required = true)]
+    #[arg(required_unless_present = "store")]
     pub recordings: Vec<PathBuf>,
+    /// Instead of a document: the daemon's results store (its `[daemon] data_dir`):
+    /// its audit log's hash chain, and each issued certificate against its hash and
+    /// the log's record of its issue.
+    #[arg(long, value_name = "DATA_DIR", conflicts_with_all = ["document", "assets"])]
+    pub store: Option<PathBuf>,
     /// The asset register the report was made with (its budgets name certificates).
     #[arg(long, value_name = "FILE")]
     pub assets: Option<PathBuf>,
@@ -32,7 +38,14 @@ fn hex(bytes: &[u8]) -> String {
 
 /// Runs `stagecal verify`.
 pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
-    let doc = &args.document;
+    if let Some(dir) = &args.store {
+        return store(dir);
+    }
+    let Some(doc) = &args.document else {
+        return Err(
+            Unusable::new("verify", "give a document and its recordings, or --store").into(),
+        );
+    };
     let unusable = |why: String| Unusable::new(format!("{}", doc.display()), why);
     let meta = std::fs::metadata(doc).map_err(|e| unusable(e.to_string()))?;
     if !meta.is_file() || meta.len() > MAX_DOCUMENT {
@@ -288,6 +301,77 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
     for (ok, line) in &lines {
         crate::outln!("  {:<8}{line}", if *ok { "ok" } else { "DIFFERS" })?;
     }
+    crate::outln!(
+        "{}",
+        if all {
+            "all holds"
+        } else {
+            "NOT VERIFIED: what DIFFERS above does not hold"
+        }
+    )?;
+    Ok(if all { Outcome::Ok } else { Outcome::Mismatch })
+}
+
+/// `stagecal verify --store DIR`: the audit log's chain, and each issued certificate:
+/// its PDF has the SHA-256 its row states, and the log records its issue with it.
+fn store(dir: &std::path::Path) -> anyhow::Result<Outcome> {
+    let file = dir.join(crate::store::DB_FILE);
+    if !file.is_file() {
+        return Err(Unusable::new(
+            format!("{}", dir.display()),
+            format!(
+                "holds no results store ({} is not a file): give the daemon's [daemon] data_dir",
+                crate::store::DB_FILE
+            ),
+        )
+        .into());
+    }
+    let s = crate::store::Store::open(dir)?;
+    let log = s.audit()?;
+    let mut lines: Vec<(bool, String)> = Vec::new();
+    match crate::store::check_chain(&log) {
+        Ok(()) => lines.push((
+            true,
+            format!(
+                "the audit log's {} entries chain, each holding the hash of the one before; the newest is {} (keep it: a log cut after it shows only against it)",
+                log.len(),
+                log.last().map_or(crate::store::audit::GENESIS, |e| e.hash.as_str())
+            ),
+        )),
+        Err(b) => lines.push((false, format!("the audit log does not chain: {b}"))),
+    }
+    for c in s.certificates()?.iter().filter(|c| c.signed.is_some()) {
+        let got = hex(&sha2::Sha256::digest(&c.pdf));
+        lines.push(if got == c.pdf_sha256 {
+            (
+                true,
+                format!(
+                    "certificate {}: its PDF has the SHA-256 it states, {got}",
+                    c.number
+                ),
+            )
+        } else {
+            (
+                false,
+                format!(
+                    "certificate {}: its PDF has SHA-256 {got}, its row states {} (edited)",
+                    c.number, c.pdf_sha256
+                ),
+            )
+        });
+        let note = crate::store::audit::issued(&c.number, &c.pdf_sha256);
+        let recorded = log.iter().any(|e| e.outcome.ends_with(&note));
+        lines.push(if recorded {
+            (true, format!("certificate {}: the audit log records its issue with that SHA-256", c.number))
+        } else {
+            (false, format!("certificate {}: the audit log has no record of its issue with that SHA-256 (issued outside the daemon, or its entry lost)", c.number))
+        });
+    }
+    crate::outln!("verify {}:", dir.display())?;
+    for (ok, line) in &lines {
+        crate::outln!("  {:<8}{line}", if *ok { "ok" } else { "DIFFERS" })?;
+    }
+    let all = lines.iter().all(|(ok, _)| *ok);
     crate::outln!(
         "{}",
         if all {

@@ -151,7 +151,9 @@ impl Guard {
         }
         let default_port = if https { 443 } else { 80 };
         let direct = https == self.tls && port.unwrap_or(default_port) == self.port;
-        let same_as_host = host_header.is_some_and(|h| h.eq_ignore_ascii_case(authority));
+        // Over the daemon's own HTTPS no page of it has an http origin.
+        let same_as_host =
+            (https || !self.tls) && host_header.is_some_and(|h| h.eq_ignore_ascii_case(authority));
         direct || same_as_host
     }
 
@@ -355,6 +357,8 @@ mod tests {
         let s = g.clone().with_tls(true);
         assert!(s.own_origin("https://127.0.0.1:8750", None));
         assert!(!s.own_origin("http://127.0.0.1:8750", None));
+        assert!(!s.own_origin("http://127.0.0.1:8750", Some("127.0.0.1:8750")));
+        assert!(s.own_origin("https://127.0.0.1:8750", Some("127.0.0.1:8750")));
         // Behind a proxy that passes Host on: the origin is the request's own authority.
         assert!(g.own_origin("https://stage-pc.lab", Some("stage-pc.lab")));
         assert!(!g.own_origin("https://evil.example", Some("evil.example")));

@@ -52,6 +52,17 @@ pub enum CertificateStoreError {
     /// No certificate of this number.
     #[error("no certificate numbered {0}")]
     Unknown(String),
+    /// A certificate's number differs from this one only in case.
+    #[error("certificate number {number} differs from {other}, which this daemon has, only in case: give it a number of its own")]
+    Taken {
+        /// The number asked for.
+        number: String,
+        /// The one there.
+        other: String,
+    },
+    /// The draft is no longer the one the signer was shown.
+    #[error("the draft of certificate {0} changed since it was read for signing (drafted again): read it again and sign that")]
+    DraftChanged(String),
 }
 
 const COLUMNS: &str = "number, request, recordings, replaces, drafted_by, drafted_ns, \
@@ -118,6 +129,21 @@ impl Store {
         if state.as_deref() == Some("issued") {
             return Err(CertificateStoreError::Issued(c.number.clone()));
         }
+        // Numbers that differ only in case are one number to a reader.
+        let other: Option<String> = tx
+            .query_row(
+                "SELECT number FROM certificates WHERE number = ?1 COLLATE NOCASE AND number <> ?1",
+                [&c.number],
+                |r| r.get(0),
+            )
+            .optional()
+            .map_err(sql("store draft certificate"))?;
+        if let Some(other) = other {
+            return Err(CertificateStoreError::Taken {
+                number: c.number.clone(),
+                other,
+            });
+        }
         tx.execute(
             "INSERT INTO certificates (number, state, request, recordings, replaces, drafted_by, drafted_ns, pdf, pdf_sha256)
              VALUES (?1, 'draft', ?2, ?3, ?4, ?5, ?6, ?7, ?8)
@@ -141,11 +167,14 @@ impl Store {
         Ok(())
     }
 
-    /// Issues the draft `number` with its signed PDF. Of two signers at once, one
-    /// issues it and the other is told it is issued.
+    /// Issues the draft `number`, which must still be the draft whose PDF has SHA-256
+    /// `draft_sha256` (the one the signed PDF was made from), with its signed PDF. Of
+    /// two signers at once, one issues it and the other is told it is issued; a draft
+    /// drafted again meanwhile is [`CertificateStoreError::DraftChanged`].
     pub fn issue(
         &self,
         number: &str,
+        draft_sha256: &str,
         signature: &Signature,
         pdf: &[u8],
         pdf_sha256: &str,
@@ -155,14 +184,15 @@ impl Store {
             .execute(
                 "UPDATE certificates SET state = 'issued', signed_by = ?2, signer_role = ?3,
                      signed_ns = ?4, pdf = ?5, pdf_sha256 = ?6
-                 WHERE number = ?1 AND state = 'draft'",
+                 WHERE number = ?1 AND state = 'draft' AND pdf_sha256 = ?7",
                 params![
                     number,
                     signature.by,
                     signature.role,
                     int(signature.at_ns),
                     pdf,
-                    pdf_sha256
+                    pdf_sha256,
+                    draft_sha256
                 ],
             )
             .map_err(sql("issue certificate"))?;
@@ -171,7 +201,8 @@ impl Store {
         }
         drop(conn);
         match self.certificate(number)? {
-            Some(_) => Err(CertificateStoreError::Issued(number.to_string())),
+            Some(c) if c.signed.is_some() => Err(CertificateStoreError::Issued(number.to_string())),
+            Some(_) => Err(CertificateStoreError::DraftChanged(number.to_string())),
             None => Err(CertificateStoreError::Unknown(number.to_string())),
         }
     }
@@ -238,12 +269,16 @@ mod tests {
             role: "Head of calibration".into(),
             at_ns: 9,
         };
-        s.issue("C-1", &sig, b"signed", "ab").unwrap();
+        assert!(matches!(
+            s.issue("C-1", "not the draft's", &sig, b"signed", "ab"),
+            Err(CertificateStoreError::DraftChanged(_))
+        ));
+        s.issue("C-1", "00", &sig, b"signed", "ab").unwrap();
         let c = s.certificate("C-1").unwrap().unwrap();
         assert_eq!(c.signed, Some(sig.clone()));
         assert_eq!(c.pdf, b"signed");
         assert!(matches!(
-            s.issue("C-1", &sig, b"again", "cd"),
+            s.issue("C-1", "ab", &sig, b"again", "cd"),
             Err(CertificateStoreError::Issued(_))
         ));
         assert!(matches!(
@@ -251,7 +286,7 @@ mod tests {
             Err(CertificateStoreError::Issued(_))
         ));
         assert!(matches!(
-            s.issue("C-2", &sig, b"x", "y"),
+            s.issue("C-2", "00", &sig, b"x", "y"),
             Err(CertificateStoreError::Unknown(_))
         ));
         // Not even SQL of its own changes or deletes an issued row.
@@ -263,6 +298,19 @@ mod tests {
         assert!(edit.unwrap_err().to_string().contains("never changes"));
         let delete = conn.execute("DELETE FROM certificates WHERE number = 'C-1'", []);
         assert!(delete.unwrap_err().to_string().contains("never deleted"));
+        // `INSERT OR REPLACE` deletes the old row without its delete trigger.
+        let replace = conn.execute(
+            "INSERT OR REPLACE INTO certificates SELECT number, state, request, recordings, replaces, drafted_by, drafted_ns, 'mallory', signer_role, signed_ns, pdf, pdf_sha256 FROM certificates WHERE number = 'C-1'",
+            [],
+        );
+        assert!(replace.unwrap_err().to_string().contains("never replaced"));
+        drop(conn);
+        // A number of another case is the same number to a reader.
+        assert!(matches!(
+            s.put_draft(&draft("c-1", b"x")),
+            Err(CertificateStoreError::Taken { .. })
+        ));
+        let conn = s.conn();
         drop(conn);
         assert_eq!(s.certificate("C-1").unwrap().unwrap().pdf, b"signed");
         assert_eq!(s.certificates().unwrap().len(), 1);

@@ -96,7 +96,7 @@ impl Forwarder {
 /// Why one round did not forward.
 enum Round {
     /// Entries went.
-    Sent(usize),
+    Sent,
     /// Nothing waits.
     Empty,
     /// A connection attempt is under way (it has not answered yet).
@@ -196,14 +196,13 @@ fn run(
     let mut backoff = BACKOFF_FIRST;
     loop {
         let wait = match link.round() {
-            Round::Sent(n) => {
+            Round::Sent => {
                 let mut s = crate::sync::lock(status, "forward status");
                 if s.last_error.is_some() {
                     tracing::info!(target = %s.target, "the central store answers again; forwarding the outbox");
                 }
                 s.connected = true;
                 s.last_error = None;
-                s.forwarded += n as u64;
                 backoff = BACKOFF_FIRST;
                 Duration::ZERO
             }
@@ -329,7 +328,13 @@ impl Link<'_> {
             return Round::Failed(crate::outcome::sentence(&e));
         }
         match self.store.outbox_done(last) {
-            Ok(()) => Round::Sent(entries.len()),
+            Ok(()) => {
+                // Counted at once: `/healthz` reads the outbox's depth from the store,
+                // and a depth of 0 with the entries not yet counted would say less
+                // was sent than was.
+                crate::sync::lock(status, "forward status").forwarded += entries.len() as u64;
+                Round::Sent
+            }
             Err(e) => Round::Failed(crate::outcome::sentence(&e)),
         }
     }

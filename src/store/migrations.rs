@@ -124,9 +124,13 @@ CREATE TABLE uploads (
 CREATE INDEX uploads_by_queued ON uploads (queued_ns);
 ";
 
-/// Migration 5: the daemon's users and its certificates.
+/// Migration 5: the daemon's users, its certificates and its audit log.
 ///
 /// A user row keeps a salted SHA-256 of the token, never the token (`users::Credential`).
+/// The audit log is a hash chain (`store::audit`): each entry holds the hash of the one
+/// before; the triggers refuse an update, a delete or a replacing insert (`INSERT OR
+/// REPLACE` deletes without firing delete triggers), and what gets past them (a changed
+/// file, dropped triggers, which `Store::open` puts back and says so) breaks the chain.
 /// A certificate is a draft until signed; the triggers make an issued row unchangeable
 /// and undeletable by anything that writes SQL, stagecal or not (a correction is a new
 /// certificate naming the one it replaces).
@@ -153,13 +157,56 @@ CREATE TABLE certificates (
     pdf         BLOB    NOT NULL,
     pdf_sha256  TEXT    NOT NULL
 );
-CREATE TRIGGER certificates_issued_never_change BEFORE UPDATE ON certificates
-WHEN OLD.state = 'issued'
-BEGIN SELECT RAISE(ABORT, 'an issued certificate never changes'); END;
-CREATE TRIGGER certificates_issued_never_go BEFORE DELETE ON certificates
-WHEN OLD.state = 'issued'
-BEGIN SELECT RAISE(ABORT, 'an issued certificate is never deleted'); END;
+CREATE TABLE audit (
+    seq     INTEGER NOT NULL PRIMARY KEY,
+    at_ns   INTEGER NOT NULL,
+    who     TEXT    NOT NULL,
+    action  TEXT    NOT NULL,
+    outcome TEXT    NOT NULL,
+    prev    TEXT    NOT NULL,
+    hash    TEXT    NOT NULL
+);
 ";
+
+/// The triggers that keep issued certificates and the audit log as they were written,
+/// by name (`Store::open` creates a missing one, and says so when the database had it
+/// before: someone dropped it).
+pub const GUARDS: &[(&str, &str)] = &[
+    (
+        "certificates_issued_never_change",
+        "CREATE TRIGGER certificates_issued_never_change BEFORE UPDATE ON certificates
+WHEN OLD.state = 'issued'
+BEGIN SELECT RAISE(ABORT, 'an issued certificate never changes'); END;",
+    ),
+    (
+        "certificates_issued_never_go",
+        "CREATE TRIGGER certificates_issued_never_go BEFORE DELETE ON certificates
+WHEN OLD.state = 'issued'
+BEGIN SELECT RAISE(ABORT, 'an issued certificate is never deleted'); END;",
+    ),
+    (
+        "certificates_issued_never_replaced",
+        "CREATE TRIGGER certificates_issued_never_replaced BEFORE INSERT ON certificates
+WHEN EXISTS (SELECT 1 FROM certificates WHERE number = NEW.number AND state = 'issued')
+BEGIN SELECT RAISE(ABORT, 'an issued certificate is never replaced'); END;",
+    ),
+    (
+        "audit_is_append_only_update",
+        "CREATE TRIGGER audit_is_append_only_update BEFORE UPDATE ON audit
+BEGIN SELECT RAISE(ABORT, 'the audit log is append-only'); END;",
+    ),
+    (
+        "audit_is_append_only_delete",
+        "CREATE TRIGGER audit_is_append_only_delete BEFORE DELETE ON audit
+BEGIN SELECT RAISE(ABORT, 'the audit log is append-only'); END;",
+    ),
+    (
+        "audit_is_append_only_replace",
+        "CREATE TRIGGER audit_is_append_only_replace BEFORE INSERT ON audit
+WHEN EXISTS (SELECT 1 FROM audit WHERE seq = NEW.seq)
+BEGIN SELECT RAISE(ABORT, 'the audit log is append-only'); END;",
+    ),
+];
 
 /// The migrations in order; the schema version of this code is their number.
 pub const MIGRATIONS: &[&str] = &[V1, V2, V3, V4, V5];
@@ -225,6 +272,36 @@ pub(crate) fn migrate_with(conn: &mut Connection, migrations: &[&str]) -> Result
     }
 }
 
+/// Creates each of [`GUARDS`] that `conn` lacks; returns the names of those missing
+/// from a database that had them (at version 5 or later before this open: `had`),
+/// which someone dropped.
+pub fn restore_guards(conn: &Connection, had: bool) -> Result<Vec<&'static str>, StoreError> {
+    let mut dropped = Vec::new();
+    for (name, create) in GUARDS {
+        let there: bool = conn
+            .query_row(
+                "SELECT EXISTS (SELECT 1 FROM sqlite_master WHERE type = 'trigger' AND name = ?1)",
+                [name],
+                |r| r.get(0),
+            )
+            .map_err(|source| StoreError::Sqlite {
+                op: "read the store's triggers",
+                source,
+            })?;
+        if !there {
+            conn.execute_batch(create)
+                .map_err(|source| StoreError::Sqlite {
+                    op: "create a trigger",
+                    source,
+                })?;
+            if had {
+                dropped.push(*name);
+            }
+        }
+    }
+    Ok(dropped)
+}
+
 /// `PRAGMA user_version` of `conn`.
 pub fn user_version(conn: &Connection) -> Result<i64, StoreError> {
     conn.pragma_query_value(None, "user_version", |row| row.get(0))
@@ -255,6 +332,7 @@ mod tests {
         assert_eq!(
             tables(&conn),
             [
+                "audit",
                 "certificates",
                 "outbox",
                 "runs",

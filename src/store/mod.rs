@@ -21,6 +21,7 @@
 //! [`RunList::problems`] in a listing, which goes on with the other rows.
 #![deny(missing_docs)]
 
+pub mod audit;
 pub mod central;
 mod certificates;
 pub mod forward;
@@ -31,6 +32,7 @@ pub mod station;
 mod uploads;
 mod users;
 
+pub use audit::{check_chain, AuditEntry, ChainBreak};
 pub use certificates::{CertificateRow, CertificateStoreError, Signature};
 pub use outbox::{Backlog, ForwardedSession, OutboxEntry, OutboxKind};
 pub use rows::{RunList, RunRow, SessionRow, SessionUpdate, SESSION_KINDS, SESSION_STATES};
@@ -227,6 +229,11 @@ impl Store {
             tracing::warn!(path = %path.display(), journal_mode = %mode, "results database is not in WAL mode");
         }
         migrations::migrate(&mut conn)?;
+        // Version 5 made the guards; missing from a store that had them, they were
+        // dropped by hand, and what was changed meanwhile is for the chain to show.
+        for name in migrations::restore_guards(&conn, found >= 5)? {
+            tracing::error!(path = %path.display(), trigger = name, "the store's guard {name} was missing (dropped outside stagecal): made again; run `stagecal verify --store` to see what was changed without it");
+        }
         let identity = file_identity(&path);
         Ok(Store {
             conn: Mutex::new(conn),
@@ -264,6 +271,7 @@ impl Store {
         let mut conn = Connection::open_in_memory().map_err(open_err)?;
         configure(&conn).map_err(open_err)?;
         migrations::migrate(&mut conn)?;
+        migrations::restore_guards(&conn, false)?;
         Ok(Store {
             conn: Mutex::new(conn),
             path: None,

@@ -25,7 +25,7 @@ pub enum UserError {
     #[error(transparent)]
     Store(#[from] StoreError),
     /// A user of this name exists.
-    #[error("a user named {0:?} exists already (stagecal users remove it first to give it a new token or role)")]
+    #[error("a user named {0:?} exists already, in this or another case (stagecal users remove it first to give it a new token or role)")]
     Exists(String),
     /// No user of this name.
     #[error("no user named {0:?}")]
@@ -68,10 +68,13 @@ impl Store {
         let c = Credential::of(&token)?;
         let created = i64::try_from(now_ns).unwrap_or(i64::MAX);
         let conn = self.conn();
+        // Names that differ only in case are one person to a reader.
         let n = conn
             .execute(
                 "INSERT INTO users (name, role, token_id, salt, digest, created_ns)
-                 VALUES (?1, ?2, ?3, ?4, ?5, ?6) ON CONFLICT (name) DO NOTHING",
+                 SELECT ?1, ?2, ?3, ?4, ?5, ?6
+                 WHERE NOT EXISTS (SELECT 1 FROM users WHERE name = ?1 COLLATE NOCASE)
+                 ON CONFLICT (name) DO NOTHING",
                 params![name, role.as_str(), c.token_id, c.salt, c.digest, created],
             )
             .map_err(sql("add user"))?;
@@ -177,10 +180,12 @@ mod tests {
             )
             .unwrap();
         assert!(!stored.contains(&secret[21..]), "the secret is not stored");
-        assert!(matches!(
-            s.add_user("ada", Role::Viewer, 8),
-            Err(UserError::Exists(_))
-        ));
+        for taken in ["ada", "ADA", "Ada"] {
+            assert!(matches!(
+                s.add_user(taken, Role::Viewer, 8),
+                Err(UserError::Exists(_))
+            ));
+        }
         assert!(matches!(
             s.add_user("\u{1b}[2J", Role::Viewer, 8),
             Err(UserError::Name(_))

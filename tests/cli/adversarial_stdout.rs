@@ -309,7 +309,7 @@ cases! {
     reanalyze => |d| Run::Central(args(&["reanalyze", "--archive", &archive(d)])),
     users_add => |d| Run::Once(args(&["users", "add", "ada", "--role", "approver", "--config", &users_config(d, &[])])),
     users_list => |d| Run::Once(args(&["users", "list", "--config", &users_config(d, &["ada", "bo"])])),
-    users_remove => |d| Run::Once(args(&["users", "remove", "ada", "--config", &users_config(d, &["ada"])])),
+    users_remove => |d| Run::Once(args(&["users", "remove", "ada", "--config", &users_config(d, &["ada", "bo"])])),
     bench_coverage => |_| Run::Once(args(&["bench", "coverage", "--runs", "1", "--preset", "paper-x", "--sample-rate", "2048"])),
     bench_fleet => |_| Run::Central(args(&["bench", "fleet", "--stations", "1", "--seconds", "0.2", "--outage-minutes", "1"])),
 }

@@ -25,3 +25,4 @@ mod charset;
 mod cli_messages;
 mod exit_status;
 mod users;
+mod verify_store;

@@ -31,7 +31,7 @@ fn users_are_added_once_listed_and_removed() {
     .unwrap();
     let o = users(&config, &["list"]);
     assert!(o.status.success());
-    assert!(text(&o.stdout).starts_with("no users"), "{o:?}");
+    assert!(text(&o.stdout).contains("\nno users"), "{o:?}");
 
     let o = users(&config, &["add", "  Ada Approver ", "--role", "approver"]);
     assert!(o.status.success(), "{o:?}");
@@ -52,15 +52,30 @@ fn users_are_added_once_listed_and_removed() {
     let o = users(&config, &["list"]);
     let listed = text(&o.stdout);
     assert!(
-        listed.starts_with("Ada Approver\tapprover\tadded 20"),
+        listed.contains("\nAda Approver\tapprover\tadded 20"),
         "{listed}"
     );
     assert!(!listed.contains(&token[21..]), "list shows no secret");
 
+    assert!(
+        listed.starts_with(&format!(
+            "users of the store in {}:\n",
+            dir.path().join("var").display()
+        )),
+        "says which store: {listed}"
+    );
     for (args, why) in [
         (
             &["add", "Ada Approver", "--role", "viewer"][..],
             "a name taken",
+        ),
+        (
+            &["add", "ada approver", "--role", "viewer"][..],
+            "a name taken in another case",
+        ),
+        (
+            &["add", "Ada\u{200b} Approver", "--role", "viewer"][..],
+            "an invisible character",
         ),
         (
             &["add", "a\u{1b}[2Jb", "--role", "viewer"][..],
@@ -75,6 +90,28 @@ fn users_are_added_once_listed_and_removed() {
         assert!(o.stdout.is_empty(), "{why}: nothing on stdout: {o:?}");
     }
 
+    // A closed stdout, or /dev/null: refused before anything is added.
+    let o = bin()
+        .args(["users", "add", "closed", "--role", "admin", "--config"])
+        .arg(&config)
+        .stdout(Stdio::null())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "stdout /dev/null: {o:?}");
+    let o = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "exec \"$0\" users add closed --role admin --config '{}' >&-",
+            config.display()
+        ))
+        .arg(env!("CARGO_BIN_EXE_stagecal"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "stdout closed: {o:?}");
+    assert!(
+        !text(&users(&config, &["list"]).stdout).contains("closed\t"),
+        "nothing added for a stdout that is closed"
+    );
     // A token that cannot be delivered (stdout full) takes its user back.
     let full = std::fs::OpenOptions::new()
         .write(true)
@@ -94,8 +131,14 @@ fn users_are_added_once_listed_and_removed() {
     let o = users(&config, &["add", "lost", "--role", "admin"]);
     assert!(o.status.success(), "added again: {o:?}");
 
+    assert!(users(&config, &["remove", "lost"]).status.success());
+    // The last user of a daemon without auth_token goes only with --force.
     let o = users(&config, &["remove", "Ada Approver"]);
+    assert_eq!(o.status.code(), Some(2), "the last user: {o:?}");
+    assert!(text(&o.stderr).contains("--force"), "{o:?}");
+    let o = users(&config, &["remove", "Ada Approver", "--force"]);
     assert!(o.status.success(), "{o:?}");
+    assert!(text(&o.stderr).contains("no users remain"), "{o:?}");
     assert_eq!(
         store
             .user_of(&stagecal::users::Token::parse(&token).unwrap())

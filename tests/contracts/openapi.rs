@@ -789,3 +789,35 @@ fn the_preset_enum_is_the_twins_preset_list() {
         .collect();
     assert_eq!(listed, stagecal::source::sim::PRESETS.to_vec());
 }
+
+/// A certificate number: the schema's pattern says what `certificate::build` takes
+/// (its unit test holds the same lists).
+#[test]
+fn the_certificate_number_pattern_is_the_builders() {
+    let spec = spec();
+    let v = validator(
+        &spec,
+        "#/components/schemas/CertificateRequest/properties/number",
+    );
+    for good in ["CAL-1", "C/1", "CAL-2026-0042", "a.b_c-d/E9", "1"] {
+        assert!(v.is_valid(&json!(good)), "{good:?}");
+    }
+    for bad in [
+        "",
+        "/",
+        ".",
+        "..",
+        "CAL-1/",
+        "/CAL-1",
+        "CAL//1",
+        "a/../CAL-1",
+        "a/./b",
+        "-1",
+        "1-",
+        "a b",
+        "CAL_1.",
+        "é",
+    ] {
+        assert!(!v.is_valid(&json!(bad)), "{bad:?}");
+    }
+}

@@ -287,6 +287,27 @@ async fn an_approver_issues_a_draft_and_an_issued_certificate_never_changes() {
     row.recordings = honest;
     store.put_draft(&row).unwrap();
 
+    // The signer names the draft they read: one drafted again since is not signed.
+    let read = get(addr, "/api/v1/certificates").await.json()["certificates"][0]["pdf_sha256"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let stale = json(json!({"signer_role": "Head of laboratory", "draft_sha256": "0".repeat(64)}));
+    let r = post_as(addr, sign, Some(&ap), "application/json", &stale).await;
+    let msg = assert_error(&r, 409, "a draft other than the one read");
+    assert!(msg.contains("changed since it was read"), "{msg}");
+    // A number that differs only in case is the same number.
+    let r = post_as(
+        addr,
+        "/api/v1/certificates",
+        Some(&op),
+        "application/json",
+        &json(json!({"recordings": [name.clone()], "number": "c/1"})),
+    )
+    .await;
+    let msg = assert_error(&r, 409, "a number in another case");
+    assert!(msg.contains("only in case"), "{msg}");
+    let role = json(json!({"signer_role": "Head of laboratory", "draft_sha256": read}));
     let r = post_as(addr, sign, Some(&ap), "application/json", &role).await;
     assert_eq!(r.status, 200, "{}", r.text());
     let issued = r.body.clone();
@@ -377,5 +398,40 @@ async fn an_approver_issues_a_draft_and_an_issued_certificate_never_changes() {
     let c = store.certificate("C-2").unwrap().unwrap();
     assert_eq!(c.signed.unwrap().role, "Approver");
     assert_eq!(c.replaces.as_deref(), Some("C/1"));
+    // Every POST is in the audit log, who and what, and the log chains; each issue is
+    // recorded with its PDF's SHA-256.
+    let log = store.audit().unwrap();
+    stagecal::store::check_chain(&log).unwrap();
+    assert!(
+        log.iter().any(|e| e.who == "refused: user Olga Operator"
+            && e.action == "POST /api/v1/certificates/C%2F1/sign"
+            && e.outcome == "403"),
+        "{log:?}"
+    );
+    assert!(
+        log.iter().any(|e| e.who == "user Ada Approver"
+            && e.outcome
+                .starts_with("200: issued certificate C/1, PDF sha256 ")),
+        "{log:?}"
+    );
+    assert!(
+        log.iter()
+            .any(|e| e.who == "auth_token" && e.outcome == "403"),
+        "{log:?}"
+    );
+    assert!(
+        log.iter()
+            .all(|e| !e.who.contains("stc_") && !e.outcome.contains("stc_")),
+        "no token in the log"
+    );
+    // A PDF changed in the store is not served as the certificate.
+    let conn = rusqlite::Connection::open(cfg.daemon.data_dir.join("stagecal.sqlite")).unwrap();
+    conn.execute_batch("DROP TRIGGER certificates_issued_never_change; UPDATE certificates SET pdf = x'00' WHERE number = 'C-2'").unwrap();
+    let r = get(addr, "/api/v1/certificates/C-2").await;
+    let msg = assert_error(&r, 500, "a PDF changed in the store");
+    assert!(
+        msg.contains("does not have the SHA-256 stored with it"),
+        "{msg}"
+    );
     server.shutdown().await.unwrap();
 }

@@ -12,7 +12,7 @@
 //!   each one's PDF.
 
 use super::error::{parse_body, ApiError, ApiResult};
-use super::middleware::Caller;
+use super::middleware::{AuditNote, Caller};
 use super::recordings::{recording_path, refuse_while_written};
 use crate::daemon::app::App;
 use crate::render::Render;
@@ -52,6 +52,10 @@ pub(super) struct SignCertificate {
     /// The role printed beside the signer's name (default `Approver`).
     #[serde(default)]
     signer_role: Option<String>,
+    /// The SHA-256 of the draft's PDF the signer read (`GET /api/v1/certificates`):
+    /// a draft drafted again since is not signed (409).
+    #[serde(default)]
+    draft_sha256: Option<String>,
 }
 
 fn unprocessable(field: &str, message: impl Into<String>) -> ApiError {
@@ -64,7 +68,11 @@ fn internal(e: impl std::fmt::Display) -> ApiError {
 
 fn stored(e: CertificateStoreError) -> ApiError {
     match e {
-        CertificateStoreError::Issued(_) => ApiError::new(StatusCode::CONFLICT, e.to_string()),
+        CertificateStoreError::Issued(_)
+        | CertificateStoreError::Taken { .. }
+        | CertificateStoreError::DraftChanged(_) => {
+            ApiError::new(StatusCode::CONFLICT, e.to_string())
+        }
         CertificateStoreError::Unknown(_) => ApiError::new(StatusCode::NOT_FOUND, e.to_string()),
         CertificateStoreError::Store(s) => ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
@@ -291,7 +299,13 @@ pub(super) async fn create_certificate(
         pdf: made.pdf,
     };
     app.store.put_draft(&row).map_err(stored)?;
-    Ok(pdf_response(StatusCode::CREATED, &row.number, row.pdf))
+    let note = format!(
+        "draft certificate {}, PDF sha256 {}",
+        row.number, row.pdf_sha256
+    );
+    let mut res = pdf_response(StatusCode::CREATED, &row.number, row.pdf);
+    res.extensions_mut().insert(AuditNote(note));
+    Ok(res)
 }
 
 /// The longest signer's role, in characters.
@@ -336,6 +350,13 @@ pub(super) async fn sign_certificate(
     if draft.signed.is_some() {
         return Err(stored(CertificateStoreError::Issued(number)));
     }
+    if sign
+        .draft_sha256
+        .as_ref()
+        .is_some_and(|s| *s != draft.pdf_sha256)
+    {
+        return Err(stored(CertificateStoreError::DraftChanged(number)));
+    }
     let req: CreateCertificate = serde_json::from_str(&draft.request).map_err(|e| {
         internal(format!(
             "certificate {number}: its stored request cannot be read: {e}"
@@ -359,10 +380,14 @@ pub(super) async fn sign_certificate(
         role: role.to_string(),
         at_ns: crate::clock::now_ns(),
     };
+    let sha = sha256_hex(&made.pdf);
     app.store
-        .issue(&number, &signature, &made.pdf, &sha256_hex(&made.pdf))
+        .issue(&number, &draft.pdf_sha256, &signature, &made.pdf, &sha)
         .map_err(stored)?;
-    Ok(pdf_response(StatusCode::OK, &number, made.pdf))
+    let mut res = pdf_response(StatusCode::OK, &number, made.pdf);
+    res.extensions_mut()
+        .insert(AuditNote(crate::store::audit::issued(&number, &sha)));
+    Ok(res)
 }
 
 pub(super) async fn certificate_file(
@@ -370,6 +395,11 @@ pub(super) async fn certificate_file(
     Path(number): Path<String>,
 ) -> ApiResult<Response> {
     match app.store.certificate(&number).map_err(unavailable)? {
+        // A PDF that is not the one stored with it was changed in the store: never
+        // served as the certificate.
+        Some(c) if sha256_hex(&c.pdf) != c.pdf_sha256 => Err(internal(format!(
+            "certificate {number}: its stored PDF does not have the SHA-256 stored with it (the store was changed outside the daemon; stagecal verify --store says what)"
+        ))),
         Some(c) => Ok(pdf_response(StatusCode::OK, &c.number, c.pdf)),
         None => Err(stored(CertificateStoreError::Unknown(number))),
     }

@@ -81,6 +81,15 @@ pub enum Caller {
 }
 
 impl Caller {
+    /// Who, as the audit log names them: `user NAME`, `auth_token` or `anyone`.
+    pub fn label(&self) -> String {
+        match self {
+            Caller::User(u) => format!("user {}", u.name),
+            Caller::SharedToken => "auth_token".into(),
+            Caller::Open => "anyone".into(),
+        }
+    }
+
     /// The person's name, when the caller is one.
     pub fn name(&self) -> Option<&str> {
         match self {
@@ -107,13 +116,18 @@ pub(super) async fn auth(
     if matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS) {
         return next.run(req).await;
     }
-    let caller = match caller(&app, req.headers()) {
-        Ok(c) => c,
-        Err(e) => return e.into_response(),
-    };
-    if let Caller::User(u) = &caller {
-        if !u.role.allows(needed) {
-            return ApiError::new(
+    let action = format!("{} {}", req.method(), req.uri().path());
+    let (who, res) = match caller(&app, req.headers()) {
+        Err(e) => {
+            let who = if req.headers().contains_key(header::AUTHORIZATION) {
+                "refused: unknown token"
+            } else {
+                "refused: no token"
+            };
+            (who.to_string(), e.into_response())
+        }
+        Ok(Caller::User(u)) if !u.role.allows(needed) => {
+            let res = ApiError::new(
                 StatusCode::FORBIDDEN,
                 format!(
                     "this request needs the {needed} role or higher; {} has the {} role",
@@ -121,10 +135,37 @@ pub(super) async fn auth(
                 ),
             )
             .into_response();
+            (format!("refused: user {}", u.name), res)
         }
+        Ok(caller) => {
+            let who = caller.label();
+            req.extensions_mut().insert(caller);
+            (who, next.run(req).await)
+        }
+    };
+    audit(&app, &who, &action, &res);
+    res
+}
+
+/// What a handler adds to its request's audit entry (an issued result: what, and its
+/// hash), in its response's extensions.
+#[derive(Debug, Clone)]
+pub struct AuditNote(pub String);
+
+/// Appends the request to the audit log. A log that cannot be written is said in the
+/// daemon's log and on `/healthz` (the store's fault); the answer is already made.
+fn audit(app: &App, who: &str, action: &str, res: &Response) {
+    let mut outcome = res.status().as_u16().to_string();
+    if let Some(AuditNote(note)) = res.extensions().get::<AuditNote>() {
+        outcome = format!("{outcome}: {note}");
     }
-    req.extensions_mut().insert(caller);
-    next.run(req).await
+    if let Err(e) = app
+        .store
+        .append_audit(crate::clock::now_ns(), who, action, &outcome)
+    {
+        tracing::error!(error = %crate::outcome::sentence(&e), %action, "cannot append to the audit log");
+        app.store_failed(format!("the audit log: {}", crate::outcome::sentence(&e)));
+    }
 }
 
 fn caller(app: &App, headers: &axum::http::HeaderMap) -> Result<Caller, ApiError> {
@@ -186,11 +227,7 @@ fn bearer_token(v: &str) -> Option<&str> {
 /// how long the token is shows in the answer's time.
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     use sha2::Digest;
-    let (da, db) = (sha2::Sha256::digest(a), sha2::Sha256::digest(b));
-    da.iter()
-        .zip(db.iter())
-        .fold(0u8, |acc, (x, y)| acc | (x ^ y))
-        == 0
+    crate::users::same_digest(&sha2::Sha256::digest(a), &sha2::Sha256::digest(b))
 }
 
 #[cfg(test)]

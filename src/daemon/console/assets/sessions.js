@@ -245,7 +245,7 @@
       const pdf = "/api/v1/certificates/" + encodeURIComponent(c.number);
       const sign =
         c.state === "draft"
-          ? el("button", { type: "button", class: "sign", "data-number": c.number, text: "Sign " + c.number })
+          ? el("button", { type: "button", class: "sign", "data-number": c.number, "data-sha": c.pdf_sha256, text: "Sign " + c.number })
           : el("span", { class: "hint", text: "issued" });
       return el(
         "tr",
@@ -275,7 +275,11 @@
     const role = document.getElementById("signer-role").value;
     let r;
     try {
-      r = await api("POST", "/api/v1/certificates/" + encodeURIComponent(number) + "/sign", { signer_role: role });
+      // The draft listed is the one signed: drafted again since, the daemon refuses.
+      r = await api("POST", "/api/v1/certificates/" + encodeURIComponent(number) + "/sign", {
+        signer_role: role,
+        draft_sha256: b.getAttribute("data-sha"),
+      });
     } finally {
       b.disabled = false;
     }

@@ -1,0 +1,233 @@
+//! The daemon's audit log: every request that changes state (who, when, what, the
+//! outcome) and every result it issues, append-only, as a hash chain. Entry `n` holds
+//! the hash of entry `n − 1` (`prev`; 64 zeros for the first) and its own hash, the
+//! SHA-256 of the JSON array `[seq, at_ns, who, action, outcome, prev]`, so that an
+//! entry edited, deleted or moved breaks the chain at that entry ([`check_chain`]).
+//! SQLite triggers refuse updates and deletes as well; the chain is what still shows a
+//! change made past them (a dropped trigger, an edited file).
+//!
+//! What a chain cannot show alone is its newest entries cut off: the newest hash is
+//! printed by `stagecal verify --store`, for the lab to keep outside the store.
+
+use super::{sql, Store, StoreError};
+use rusqlite::TransactionBehavior;
+use sha2::{Digest, Sha256};
+
+/// The `prev` of the first entry.
+pub const GENESIS: &str = "0000000000000000000000000000000000000000000000000000000000000000";
+
+/// One entry of the audit log.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AuditEntry {
+    /// Its place, 1, 2, …, with no gap.
+    pub seq: u64,
+    /// When, ns since the Unix epoch.
+    pub at_ns: u64,
+    /// Who: a user's name, `auth_token` (the shared token), `anyone` (a daemon
+    /// without users), or the refused caller (`no token`, `unknown token`).
+    pub who: String,
+    /// What: `POST /api/v1/...`.
+    pub action: String,
+    /// The outcome: the status, and for an issued result what was issued.
+    pub outcome: String,
+    /// The hash of the entry before, hex.
+    pub prev: String,
+    /// This entry's hash, hex.
+    pub hash: String,
+}
+
+/// The hash of an entry of these fields.
+pub fn entry_hash(
+    seq: u64,
+    at_ns: u64,
+    who: &str,
+    action: &str,
+    outcome: &str,
+    prev: &str,
+) -> String {
+    let text = serde_json::json!([seq, at_ns, who, action, outcome, prev]).to_string();
+    crate::users::hex(&Sha256::digest(text.as_bytes()))
+}
+
+/// The outcome's words for an issued certificate, after its status (what `stagecal
+/// verify --store` looks for beside each issued row).
+pub fn issued(number: &str, pdf_sha256: &str) -> String {
+    format!("issued certificate {number}, PDF sha256 {pdf_sha256}")
+}
+
+/// Where a chain does not hold.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("audit entry {seq}: {why}")]
+pub struct ChainBreak {
+    /// The first entry that does not hold (or the one expected where one is missing).
+    pub seq: u64,
+    /// What is wrong with it.
+    pub why: String,
+}
+
+/// Checks `entries` (in `seq` order as read): numbered 1, 2, … without a gap, each
+/// `prev` the hash of the one before, each `hash` its fields' hash. The first break.
+pub fn check_chain(entries: &[AuditEntry]) -> Result<(), ChainBreak> {
+    let mut prev = GENESIS.to_string();
+    for (i, e) in entries.iter().enumerate() {
+        let want = i as u64 + 1;
+        if e.seq != want {
+            return Err(ChainBreak {
+                seq: want,
+                why: format!("missing: the next entry is {} (deleted, or moved)", e.seq),
+            });
+        }
+        if e.prev != prev {
+            return Err(ChainBreak {
+                seq: e.seq,
+                why: "does not hold the hash of the entry before it (an entry before it was edited, deleted or moved)".into(),
+            });
+        }
+        if entry_hash(e.seq, e.at_ns, &e.who, &e.action, &e.outcome, &e.prev) != e.hash {
+            return Err(ChainBreak {
+                seq: e.seq,
+                why: "its fields do not give its hash (edited)".into(),
+            });
+        }
+        prev = e.hash.clone();
+    }
+    Ok(())
+}
+
+impl Store {
+    /// Appends an entry and returns it: in one write transaction, so that two writers
+    /// never chain onto the same entry.
+    pub fn append_audit(
+        &self,
+        at_ns: u64,
+        who: &str,
+        action: &str,
+        outcome: &str,
+    ) -> Result<AuditEntry, StoreError> {
+        let mut conn = self.conn();
+        let tx = conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(sql("append audit entry"))?;
+        let last: Option<(i64, String)> = rusqlite::OptionalExtension::optional(tx.query_row(
+            "SELECT seq, hash FROM audit ORDER BY seq DESC LIMIT 1",
+            [],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        ))
+        .map_err(sql("append audit entry"))?;
+        let (seq, prev) = match last {
+            Some((s, h)) => (u64::try_from(s).unwrap_or(0) + 1, h),
+            None => (1, GENESIS.to_string()),
+        };
+        let hash = entry_hash(seq, at_ns, who, action, outcome, &prev);
+        tx.execute(
+            "INSERT INTO audit (seq, at_ns, who, action, outcome, prev, hash) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+            rusqlite::params![
+                i64::try_from(seq).unwrap_or(i64::MAX),
+                i64::try_from(at_ns).unwrap_or(i64::MAX),
+                who,
+                action,
+                outcome,
+                prev,
+                hash
+            ],
+        )
+        .map_err(sql("append audit entry"))?;
+        tx.commit().map_err(sql("append audit entry"))?;
+        Ok(AuditEntry {
+            seq,
+            at_ns,
+            who: who.into(),
+            action: action.into(),
+            outcome: outcome.into(),
+            prev,
+            hash,
+        })
+    }
+
+    /// The whole log, by `seq`.
+    pub fn audit(&self) -> Result<Vec<AuditEntry>, StoreError> {
+        let conn = self.conn();
+        let mut stmt = conn
+            .prepare("SELECT seq, at_ns, who, action, outcome, prev, hash FROM audit ORDER BY seq")
+            .map_err(sql("read audit log"))?;
+        let rows = stmt
+            .query_map([], |r| {
+                Ok(AuditEntry {
+                    seq: u64::try_from(r.get::<_, i64>(0)?).unwrap_or(0),
+                    at_ns: u64::try_from(r.get::<_, i64>(1)?).unwrap_or(0),
+                    who: r.get(2)?,
+                    action: r.get(3)?,
+                    outcome: r.get(4)?,
+                    prev: r.get(5)?,
+                    hash: r.get(6)?,
+                })
+            })
+            .map_err(sql("read audit log"))?;
+        rows.collect::<Result<_, _>>()
+            .map_err(sql("read audit log"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The hash by hand: SHA-256 of `[1,5,"ada","POST /x","201","0…0"]`, as Python's
+    /// `hashlib.sha256(json.dumps([1,5,"ada","POST /x","201","0"*64], separators=(",", ":")).encode())`.
+    #[test]
+    fn an_entrys_hash_is_of_its_fields_as_json() {
+        assert_eq!(
+            entry_hash(1, 5, "ada", "POST /x", "201", GENESIS),
+            "bdd20a57fc1d0be0b1a87ee079776863b5f356145d636c4c188c9484a98f167e"
+        );
+    }
+
+    fn chain() -> (Store, Vec<AuditEntry>) {
+        let s = Store::open_in_memory().unwrap();
+        for (i, who) in ["ada", "bo", "cy", "di"].iter().enumerate() {
+            s.append_audit(i as u64, who, "POST /api/v1/sessions", "201")
+                .unwrap();
+        }
+        let log = s.audit().unwrap();
+        (s, log)
+    }
+
+    #[test]
+    fn an_edit_a_delete_and_a_reorder_each_break_the_chain_where_they_are() {
+        let (s, log) = chain();
+        assert_eq!(log.len(), 4);
+        assert_eq!(log[0].prev, GENESIS);
+        assert_eq!(log[1].prev, log[0].hash);
+        check_chain(&log).unwrap();
+        // Edited: the entry's own hash no longer matches.
+        let mut edited = log.clone();
+        edited[1].who = "eve".into();
+        assert_eq!(check_chain(&edited).unwrap_err().seq, 2);
+        // Edited with its hash recomputed: the next entry's prev no longer matches.
+        let e = &mut edited[1];
+        e.hash = entry_hash(e.seq, e.at_ns, &e.who, &e.action, &e.outcome, &e.prev);
+        let b = check_chain(&edited).unwrap_err();
+        assert_eq!(b.seq, 3, "{b}");
+        // Deleted: a gap.
+        let mut deleted = log.clone();
+        deleted.remove(2);
+        let b = check_chain(&deleted).unwrap_err();
+        assert_eq!(b.seq, 3, "{b}");
+        assert!(b.why.contains("missing"), "{b}");
+        // Deleted and renumbered: the hashes no longer chain.
+        for (i, e) in deleted.iter_mut().enumerate() {
+            e.seq = i as u64 + 1;
+        }
+        assert!(check_chain(&deleted).is_err());
+        // Reordered.
+        let mut moved = log.clone();
+        moved.swap(1, 2);
+        assert_eq!(check_chain(&moved).unwrap_err().seq, 2);
+        // The store itself refuses both.
+        let conn = s.conn();
+        let err = conn.execute("UPDATE audit SET who = 'eve' WHERE seq = 2", []);
+        assert!(err.unwrap_err().to_string().contains("append-only"));
+        let err = conn.execute("DELETE FROM audit WHERE seq = 2", []);
+        assert!(err.unwrap_err().to_string().contains("append-only"));
+    }
+}

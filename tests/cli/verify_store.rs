@@ -1,0 +1,120 @@
+//! `stagecal verify --store DIR`: the audit log's hash chain and the issued
+//! certificates of a daemon's store, broken each way a hand with `sqlite3` can break
+//! them (an entry edited, deleted, moved; an issued PDF edited), each found and named,
+//! exit 4; an intact store exit 0.
+
+use crate::adversarial::bin;
+use stagecal::store::{CertificateRow, Signature, Store};
+use std::path::Path;
+
+/// A store as a daemon leaves it: four requests logged and a certificate issued, its
+/// issue logged with its PDF's hash.
+fn store(dir: &Path) {
+    let s = Store::open(dir).unwrap();
+    for (i, who) in ["user op", "user op", "user ap"].iter().enumerate() {
+        s.append_audit(i as u64 + 1, who, "POST /api/v1/sessions", "201")
+            .unwrap();
+    }
+    let pdf = b"%PDF-1.7 an issued certificate".to_vec();
+    use sha2::Digest;
+    let sha = stagecal::certificate::hex(&sha2::Sha256::digest(&pdf));
+    s.put_draft(&CertificateRow {
+        number: "C-1".into(),
+        request: "{}".into(),
+        recordings: "[]".into(),
+        replaces: None,
+        drafted_by: Some("op".into()),
+        drafted_ns: 1,
+        signed: None,
+        pdf: b"draft".to_vec(),
+        pdf_sha256: "00".into(),
+    })
+    .unwrap();
+    let sig = Signature {
+        by: "ap".into(),
+        role: "Approver".into(),
+        at_ns: 9,
+    };
+    s.issue("C-1", "00", &sig, &pdf, &sha).unwrap();
+    let note = stagecal::store::audit::issued("C-1", &sha);
+    s.append_audit(
+        9,
+        "user ap",
+        "POST /api/v1/certificates/C-1/sign",
+        &format!("200: {note}"),
+    )
+    .unwrap();
+}
+
+fn verify(dir: &Path) -> (Option<i32>, String) {
+    let o = bin().args(["verify", "--store"]).arg(dir).output().unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr),
+    )
+}
+
+/// A copy of the intact store with `sql` applied by hand (the triggers dropped first,
+/// as a hand that wants to change the log would).
+fn tampered(from: &Path, to: &Path, sql: &str) {
+    std::fs::create_dir_all(to).unwrap();
+    std::fs::copy(from.join("stagecal.sqlite"), to.join("stagecal.sqlite")).unwrap();
+    let c = rusqlite::Connection::open(to.join("stagecal.sqlite")).unwrap();
+    c.execute_batch(
+        "DROP TRIGGER audit_is_append_only_update; DROP TRIGGER audit_is_append_only_delete;
+         DROP TRIGGER certificates_issued_never_change;",
+    )
+    .unwrap();
+    c.execute_batch(sql).unwrap();
+}
+
+#[test]
+fn the_store_verifies_and_every_way_of_changing_it_is_found() {
+    let tmp = tempfile::tempdir().unwrap();
+    let good = tmp.path().join("good");
+    store(&good);
+    let (code, out) = verify(&good);
+    assert_eq!(code, Some(0), "{out}");
+    assert!(out.contains("the audit log's 4 entries chain"), "{out}");
+    assert!(
+        out.contains("certificate C-1: the audit log records its issue"),
+        "{out}"
+    );
+    assert!(out.contains("all holds"), "{out}");
+
+    for (name, sql, want) in [
+        ("edit", "UPDATE audit SET who = 'user eve' WHERE seq = 2", "audit entry 2: its fields do not give its hash"),
+        ("delete", "DELETE FROM audit WHERE seq = 2", "audit entry 2: missing"),
+        (
+            "reorder",
+            "UPDATE audit SET seq = 100 WHERE seq = 2; UPDATE audit SET seq = 2 WHERE seq = 3; UPDATE audit SET seq = 3 WHERE seq = 100",
+            "audit entry 2: does not hold the hash of the entry before it",
+        ),
+        ("the issued PDF", "UPDATE certificates SET pdf = x'00' WHERE number = 'C-1'", "certificate C-1: its PDF has SHA-256"),
+        (
+            "the issue's entry",
+            "DELETE FROM audit WHERE seq = 4",
+            "certificate C-1: the audit log has no record of its issue",
+        ),
+    ] {
+        let dir = tmp.path().join(name.replace(' ', "-"));
+        tampered(&good, &dir, sql);
+        let (code, out) = verify(&dir);
+        assert_eq!(code, Some(4), "{name}: {out}");
+        assert!(out.contains(want), "{name}: {want:?} not in {out}");
+        assert!(out.contains("NOT VERIFIED"), "{name}: {out}");
+        // Opening the store put the dropped guards back.
+        let c = rusqlite::Connection::open(dir.join("stagecal.sqlite")).unwrap();
+        let guards: i64 = c
+            .query_row("SELECT count(*) FROM sqlite_master WHERE type = 'trigger'", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(guards as usize, stagecal::store::migrations::GUARDS.len(), "{name}");
+    }
+
+    let (code, out) = verify(&tmp.path().join("nowhere"));
+    assert_eq!(code, Some(2), "no store there: {out}");
+    assert!(
+        !tmp.path().join("nowhere").exists(),
+        "verify creates nothing"
+    );
+}
