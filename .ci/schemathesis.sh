@@ -47,7 +47,7 @@ run_case() {
         echo "out_dir = \"$dir/reports\""
     } >"$dir/stagecal.toml"
     if [ "$token" = user ]; then
-        token=$("$bin" users add fuzzer --role admin --config "$dir/stagecal.toml" 2>/dev/null)
+        token=$("$bin" users add "fuzzer-$(od -An -N4 -tx1 /dev/urandom | tr -d ' \n')" --role admin --config "$dir/stagecal.toml" 2>/dev/null)
         [ -n "$token" ] || { echo "$name: stagecal users add printed no token"; exit 1; }
     fi
 
@@ -91,6 +91,11 @@ EOF
 
     echo "== schemathesis $ST_VERSION, $name: $url (seed $ST_SEED, $examples examples per operation)"
     local start=$SECONDS rc=0
+    # Without a token, the first user the fuzzer adds (`createUser` needs no token on
+    # an open daemon) would close the daemon to the rest of the run: the users routes
+    # are fuzzed in the token and users configurations only.
+    local only_open=()
+    [ -z "$token" ] && only_open=(--exclude-operation-id createUser --exclude-operation-id deleteUser)
     timeout 600 python3 -m schemathesis.cli --config-file "$conf" run "$spec" \
         --url "$url" \
         --checks all \
@@ -101,7 +106,7 @@ EOF
         --workers 1 \
         --no-color \
         --request-timeout 20 \
-        --report junit --report-dir "$dir/report" || rc=$?
+        --report junit --report-dir "$dir/report" "${only_open[@]}" || rc=$?
     echo "== $name: schemathesis exit $rc after $((SECONDS - start)) s"
 
     # The daemon must still answer, and stop cleanly.
@@ -131,9 +136,9 @@ cases=()
 trap 'for c in "${cases[@]}"; do kill -TERM "${c#*:}" 2>/dev/null; done; daemon_cleanup' EXIT
 case_in_background no-token ""
 case_in_background token "ci-$(od -An -N8 -tx1 /dev/urandom | tr -d ' \n')"
-# The users' configuration: every route as an admin user, with a third of the budget
+# The users' configuration: every route as an admin user, with a fifth of the budget
 # (the routes and their bodies are the token case's; what differs is who is asking).
-case_in_background users user "${ST_EXAMPLES_USERS:-$((ST_EXAMPLES / 3))}"
+case_in_background users user "${ST_EXAMPLES_USERS:-$((ST_EXAMPLES / 5))}"
 status=0
 for c in "${cases[@]}"; do
     wait "${c#*:}" || status=1

@@ -81,6 +81,12 @@ pub fn check_name(name: &str) -> Result<&str, BadName> {
     if n.chars().any(char::is_control) {
         return Err(BadName("a user's name has no control characters".into()));
     }
+    if n.contains("stc_") {
+        return Err(BadName(
+            "a user's name holds no token (stc_…): a name is printed and logged, a token never"
+                .into(),
+        ));
+    }
     if let Some(c) = n.chars().find(|c| invisible(*c)) {
         return Err(BadName(format!(
             "a user's name has no invisible or direction characters (U+{:04X}): two names that look alike would be two people",
@@ -351,6 +357,10 @@ mod tests {
             assert!(check_name(hidden).is_err(), "{hidden:?}");
         }
         assert_eq!(check_name("Müller"), Ok("Müller"));
+        assert!(
+            check_name("stc_0123456789abcdef_00").is_err(),
+            "a token for a name"
+        );
         assert!(check_name(&"é".repeat(100)).is_ok());
         assert!(check_name(&"é".repeat(101)).is_err());
     }

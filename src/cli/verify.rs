@@ -21,6 +21,10 @@ pub struct VerifyArgs {
     /// the log's record of its issue.
     #[arg(long, value_name = "DATA_DIR", conflicts_with_all = ["document", "assets"])]
     pub store: Option<PathBuf>,
+    /// With --store: the newest hash an earlier `verify --store` printed, which the
+    /// log must still hold (a log cut or written again after it does not).
+    #[arg(long, value_name = "HASH", requires = "store")]
+    pub expect: Option<String>,
     /// The asset register the report was made with (its budgets name certificates).
     #[arg(long, value_name = "FILE")]
     pub assets: Option<PathBuf>,
@@ -39,7 +43,7 @@ fn hex(bytes: &[u8]) -> String {
 /// Runs `stagecal verify`.
 pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
     if let Some(dir) = &args.store {
-        return store(dir);
+        return store(dir, args.expect.as_deref());
     }
     let Some(doc) = &args.document else {
         return Err(
@@ -312,9 +316,12 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
     Ok(if all { Outcome::Ok } else { Outcome::Mismatch })
 }
 
-/// `stagecal verify --store DIR`: the audit log's chain, and each issued certificate:
-/// its PDF has the SHA-256 its row states, and the log records its issue with it.
-fn store(dir: &std::path::Path) -> anyhow::Result<Outcome> {
+/// `stagecal verify --store DIR`: the audit log's chain (holding `expect`, a hash
+/// kept from an earlier run, when given), and the issued certificates against the
+/// log, both ways: each issued row has the SHA-256 its PDF has and the one issue the
+/// log records of it, with the same signer and role; each issue the log records is an
+/// issued row of the store.
+fn store(dir: &std::path::Path, expect: Option<&str>) -> anyhow::Result<Outcome> {
     let file = dir.join(crate::store::DB_FILE);
     if !file.is_file() {
         return Err(Unusable::new(
@@ -329,18 +336,32 @@ fn store(dir: &std::path::Path) -> anyhow::Result<Outcome> {
     let s = crate::store::Store::open(dir)?;
     let log = s.audit()?;
     let mut lines: Vec<(bool, String)> = Vec::new();
+    let newest = log
+        .last()
+        .map_or(crate::store::audit::GENESIS, |e| e.hash.as_str());
     match crate::store::check_chain(&log) {
         Ok(()) => lines.push((
             true,
             format!(
-                "the audit log's {} entries chain, each holding the hash of the one before; the newest is {} (keep it: a log cut after it shows only against it)",
+                "the audit log's {} entries chain, each holding the hash of the one before; the newest is {newest} (keep it, and give it as --expect next time: a log cut or rewritten after it shows only against it)",
                 log.len(),
-                log.last().map_or(crate::store::audit::GENESIS, |e| e.hash.as_str())
             ),
         )),
         Err(b) => lines.push((false, format!("the audit log does not chain: {b}"))),
     }
-    for c in s.certificates()?.iter().filter(|c| c.signed.is_some()) {
+    if let Some(want) = expect {
+        lines.push(if log.iter().any(|e| e.hash == want) {
+            (true, format!("the log holds the entry of hash {want}, kept from before"))
+        } else {
+            (false, format!("the log holds no entry of hash {want}: entries from it on were cut, or the log was written again"))
+        });
+    }
+    let issues: Vec<(u64, crate::store::audit::Issue)> = log
+        .iter()
+        .filter_map(|e| crate::store::audit::issue_of(e).map(|i| (e.seq, i)))
+        .collect();
+    let certificates = s.certificates()?;
+    for c in certificates.iter().filter(|c| c.signed.is_some()) {
         let got = hex(&sha2::Sha256::digest(&c.pdf));
         lines.push(if got == c.pdf_sha256 {
             (
@@ -359,13 +380,38 @@ fn store(dir: &std::path::Path) -> anyhow::Result<Outcome> {
                 ),
             )
         });
-        let note = crate::store::audit::issued(&c.number, &c.pdf_sha256);
-        let recorded = log.iter().any(|e| e.outcome.ends_with(&note));
-        lines.push(if recorded {
-            (true, format!("certificate {}: the audit log records its issue with that SHA-256", c.number))
-        } else {
-            (false, format!("certificate {}: the audit log has no record of its issue with that SHA-256 (issued outside the daemon, or its entry lost)", c.number))
+        let sig = c.signed.as_ref().expect("filtered on signed");
+        let of: Vec<&(u64, crate::store::audit::Issue)> = issues
+            .iter()
+            .filter(|(_, i)| i.number == c.number)
+            .collect();
+        lines.push(match of.as_slice() {
+            [(seq, i)] if i.pdf_sha256 == c.pdf_sha256 && i.signed_by == sig.by && i.signer_role == sig.role => (
+                true,
+                format!("certificate {}: issued by {} as {}, as the audit log records at entry {seq}", c.number, sig.by, sig.role),
+            ),
+            [(seq, i)] => (
+                false,
+                format!(
+                    "certificate {}: the store says PDF {} signed by {} as {}; the audit log, at entry {seq}, PDF {} signed by {} as {} (edited)",
+                    c.number, c.pdf_sha256, sig.by, sig.role, i.pdf_sha256, i.signed_by, i.signer_role
+                ),
+            ),
+            [] => (false, format!("certificate {}: the audit log has no record of its issue (issued outside the daemon, or its entry lost)", c.number)),
+            many => (false, format!("certificate {}: the audit log records {} issues of it (entries {}): an issued certificate is issued once", c.number, many.len(), many.iter().map(|(s, _)| s.to_string()).collect::<Vec<_>>().join(", "))),
         });
+    }
+    for (seq, i) in &issues {
+        let (number, sha) = (&i.number, &i.pdf_sha256);
+        let issued = certificates
+            .iter()
+            .any(|c| c.number == *number && c.signed.is_some());
+        if !issued {
+            lines.push((
+                false,
+                format!("certificate {number}: the audit log records its issue at entry {seq} (PDF {sha}), and the store holds no issued certificate of that number (deleted, or put back to draft)"),
+            ));
+        }
     }
     crate::outln!("verify {}:", dir.display())?;
     for (ok, line) in &lines {

@@ -49,10 +49,55 @@ pub fn entry_hash(
     crate::users::hex(&Sha256::digest(text.as_bytes()))
 }
 
-/// The outcome's words for an issued certificate, after its status (what `stagecal
-/// verify --store` looks for beside each issued row).
-pub fn issued(number: &str, pdf_sha256: &str) -> String {
-    format!("issued certificate {number}, PDF sha256 {pdf_sha256}")
+/// The outcome of an issue: the certificate, its PDF's SHA-256, who signed it in what
+/// role (what `stagecal verify --store` holds each issued row to, both ways).
+pub fn issued(number: &str, pdf_sha256: &str, by: &str, role: &str) -> String {
+    serde_json::json!({"issued": number, "pdf_sha256": pdf_sha256, "signed_by": by, "signer_role": role})
+        .to_string()
+}
+
+/// An issue the log records.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Issue {
+    /// The certificate's number.
+    pub number: String,
+    /// Its PDF's SHA-256.
+    pub pdf_sha256: String,
+    /// Who signed it.
+    pub signed_by: String,
+    /// In what role.
+    pub signer_role: String,
+}
+
+/// The issue an entry records, if it is one.
+pub fn issue_of(e: &AuditEntry) -> Option<Issue> {
+    let v: serde_json::Value = serde_json::from_str(&e.outcome).ok()?;
+    let s = |k: &str| v.get(k).and_then(|x| x.as_str()).map(str::to_string);
+    Some(Issue {
+        number: s("issued")?,
+        pdf_sha256: s("pdf_sha256")?,
+        signed_by: s("signed_by")?,
+        signer_role: s("signer_role")?,
+    })
+}
+
+/// `text` with every user token in it blanked (a token pasted into a path, a name),
+/// so that the append-only log never holds one.
+pub fn without_tokens(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(i) = rest.find("stc_") {
+        out.push_str(&rest[..i]);
+        let after = &rest[i..];
+        let end = after
+            .char_indices()
+            .find(|(_, c)| !(c.is_ascii_alphanumeric() || *c == '_'))
+            .map_or(after.len(), |(n, _)| n);
+        out.push_str("stc_<token>");
+        rest = &after[end..];
+    }
+    out.push_str(rest);
+    out
 }
 
 /// Where a chain does not hold.
@@ -94,20 +139,18 @@ pub fn check_chain(entries: &[AuditEntry]) -> Result<(), ChainBreak> {
     Ok(())
 }
 
-impl Store {
-    /// Appends an entry and returns it: in one write transaction, so that two writers
-    /// never chain onto the same entry.
-    pub fn append_audit(
-        &self,
-        at_ns: u64,
-        who: &str,
-        action: &str,
-        outcome: &str,
-    ) -> Result<AuditEntry, StoreError> {
-        let mut conn = self.conn();
-        let tx = conn
-            .transaction_with_behavior(TransactionBehavior::Immediate)
-            .map_err(sql("append audit entry"))?;
+/// Appends an entry inside `tx` (a write transaction: two writers never chain onto
+/// the same entry), its `who` and `action` without tokens.
+pub(super) fn append_in(
+    tx: &rusqlite::Transaction<'_>,
+    at_ns: u64,
+    who: &str,
+    action: &str,
+    outcome: &str,
+) -> Result<AuditEntry, StoreError> {
+    let (who, action) = (without_tokens(who), without_tokens(action));
+    let (who, action) = (who.as_str(), action.as_str());
+    {
         let last: Option<(i64, String)> = rusqlite::OptionalExtension::optional(tx.query_row(
             "SELECT seq, hash FROM audit ORDER BY seq DESC LIMIT 1",
             [],
@@ -132,7 +175,6 @@ impl Store {
             ],
         )
         .map_err(sql("append audit entry"))?;
-        tx.commit().map_err(sql("append audit entry"))?;
         Ok(AuditEntry {
             seq,
             at_ns,
@@ -142,6 +184,25 @@ impl Store {
             prev,
             hash,
         })
+    }
+}
+
+impl Store {
+    /// Appends an entry and returns it, in a write transaction of its own.
+    pub fn append_audit(
+        &self,
+        at_ns: u64,
+        who: &str,
+        action: &str,
+        outcome: &str,
+    ) -> Result<AuditEntry, StoreError> {
+        let mut conn = self.conn();
+        let tx = conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)
+            .map_err(sql("append audit entry"))?;
+        let e = append_in(&tx, at_ns, who, action, outcome)?;
+        tx.commit().map_err(sql("append audit entry"))?;
+        Ok(e)
     }
 
     /// The whole log, by `seq`.

@@ -61,7 +61,7 @@ pub enum CertificateStoreError {
         other: String,
     },
     /// The draft is no longer the one the signer was shown.
-    #[error("the draft of certificate {0} changed since it was read for signing (drafted again): read it again and sign that")]
+    #[error("the draft of certificate {0} is not the one named or read for signing (drafted again meanwhile, or `draft_sha256` names another: its pdf_sha256 in GET /api/v1/certificates, lower-case hex): read it again and sign that")]
     DraftChanged(String),
 }
 
@@ -168,9 +168,11 @@ impl Store {
     }
 
     /// Issues the draft `number`, which must still be the draft whose PDF has SHA-256
-    /// `draft_sha256` (the one the signed PDF was made from), with its signed PDF. Of
-    /// two signers at once, one issues it and the other is told it is issued; a draft
-    /// drafted again meanwhile is [`CertificateStoreError::DraftChanged`].
+    /// `draft_sha256` (the one the signed PDF was made from), with its signed PDF, and
+    /// records the issue in the audit log in the same transaction (`action`: the
+    /// request), so that no issued row is ever without its entry. Of two signers at
+    /// once, one issues it and the other is told it is issued; a draft drafted again
+    /// meanwhile is [`CertificateStoreError::DraftChanged`].
     pub fn issue(
         &self,
         number: &str,
@@ -178,9 +180,13 @@ impl Store {
         signature: &Signature,
         pdf: &[u8],
         pdf_sha256: &str,
+        action: &str,
     ) -> Result<(), CertificateStoreError> {
-        let conn = self.conn();
-        let n = conn
+        let mut conn = self.conn();
+        let tx = conn
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)
+            .map_err(sql("issue certificate"))?;
+        let n = tx
             .execute(
                 "UPDATE certificates SET state = 'issued', signed_by = ?2, signer_role = ?3,
                      signed_ns = ?4, pdf = ?5, pdf_sha256 = ?6
@@ -197,8 +203,18 @@ impl Store {
             )
             .map_err(sql("issue certificate"))?;
         if n == 1 {
+            let note = super::audit::issued(number, pdf_sha256, &signature.by, &signature.role);
+            super::audit::append_in(
+                &tx,
+                signature.at_ns,
+                &format!("user {}", signature.by),
+                action,
+                &note,
+            )?;
+            tx.commit().map_err(sql("issue certificate"))?;
             return Ok(());
         }
+        drop(tx);
         drop(conn);
         match self.certificate(number)? {
             Some(c) if c.signed.is_some() => Err(CertificateStoreError::Issued(number.to_string())),
@@ -270,15 +286,15 @@ mod tests {
             at_ns: 9,
         };
         assert!(matches!(
-            s.issue("C-1", "not the draft's", &sig, b"signed", "ab"),
+            s.issue("C-1", "not the draft's", &sig, b"signed", "ab", "POST"),
             Err(CertificateStoreError::DraftChanged(_))
         ));
-        s.issue("C-1", "00", &sig, b"signed", "ab").unwrap();
+        s.issue("C-1", "00", &sig, b"signed", "ab", "POST").unwrap();
         let c = s.certificate("C-1").unwrap().unwrap();
         assert_eq!(c.signed, Some(sig.clone()));
         assert_eq!(c.pdf, b"signed");
         assert!(matches!(
-            s.issue("C-1", "ab", &sig, b"again", "cd"),
+            s.issue("C-1", "ab", &sig, b"again", "cd", "POST"),
             Err(CertificateStoreError::Issued(_))
         ));
         assert!(matches!(
@@ -286,7 +302,7 @@ mod tests {
             Err(CertificateStoreError::Issued(_))
         ));
         assert!(matches!(
-            s.issue("C-2", "00", &sig, b"x", "y"),
+            s.issue("C-2", "00", &sig, b"x", "y", "POST"),
             Err(CertificateStoreError::Unknown(_))
         ));
         // Not even SQL of its own changes or deletes an issued row.

@@ -64,6 +64,12 @@ impl Store {
     /// Adds a user with `role` and returns their token, the only time it is ever shown.
     pub fn add_user(&self, name: &str, role: Role, now_ns: u64) -> Result<Token, UserError> {
         let name = crate::users::check_name(name)?;
+        // Who may sign is printed on what they sign, in a font of Latin-1.
+        if role.allows(Role::Approver) && !crate::certificate::pdf::printable(name) {
+            return Err(UserError::Name(crate::users::BadName(format!(
+                "{name:?} may sign certificates ({role}), whose font prints Latin-1 and a few more: write the name in Latin letters"
+            ))));
+        }
         let token = Token::generate()?;
         let c = Credential::of(&token)?;
         let created = i64::try_from(now_ns).unwrap_or(i64::MAX);
@@ -190,6 +196,12 @@ mod tests {
             s.add_user("\u{1b}[2J", Role::Viewer, 8),
             Err(UserError::Name(_))
         ));
+        assert!(matches!(
+            s.add_user("Пётр", Role::Approver, 8),
+            Err(UserError::Name(_))
+        ));
+        s.add_user("Пётр", Role::Operator, 8).unwrap();
+        s.remove_user("Пётр").unwrap();
         s.remove_user("ada").unwrap();
         assert_eq!(
             s.user_of(&t).unwrap(),

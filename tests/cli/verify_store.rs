@@ -1,14 +1,15 @@
 //! `stagecal verify --store DIR`: the audit log's hash chain and the issued
 //! certificates of a daemon's store, broken each way a hand with `sqlite3` can break
-//! them (an entry edited, deleted, moved; an issued PDF edited), each found and named,
-//! exit 4; an intact store exit 0.
+//! them (an entry edited, deleted, moved; an issued PDF edited, its row deleted or put
+//! back to draft, its signer rewritten; the log cut after a kept hash), each found and
+//! named, exit 4; an intact store exit 0.
 
 use crate::adversarial::bin;
 use stagecal::store::{CertificateRow, Signature, Store};
 use std::path::Path;
 
-/// A store as a daemon leaves it: four requests logged and a certificate issued, its
-/// issue logged with its PDF's hash.
+/// A store as a daemon leaves it: three requests logged and a certificate issued (the
+/// issue logged in the same transaction, entry 4).
 fn store(dir: &Path) {
     let s = Store::open(dir).unwrap();
     for (i, who) in ["user op", "user op", "user ap"].iter().enumerate() {
@@ -35,19 +36,24 @@ fn store(dir: &Path) {
         role: "Approver".into(),
         at_ns: 9,
     };
-    s.issue("C-1", "00", &sig, &pdf, &sha).unwrap();
-    let note = stagecal::store::audit::issued("C-1", &sha);
-    s.append_audit(
-        9,
-        "user ap",
+    s.issue(
+        "C-1",
+        "00",
+        &sig,
+        &pdf,
+        &sha,
         "POST /api/v1/certificates/C-1/sign",
-        &format!("200: {note}"),
     )
     .unwrap();
 }
 
-fn verify(dir: &Path) -> (Option<i32>, String) {
-    let o = bin().args(["verify", "--store"]).arg(dir).output().unwrap();
+fn verify(dir: &Path, more: &[&str]) -> (Option<i32>, String) {
+    let o = bin()
+        .args(["verify", "--store"])
+        .arg(dir)
+        .args(more)
+        .output()
+        .unwrap();
     (
         o.status.code(),
         String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr),
@@ -60,11 +66,9 @@ fn tampered(from: &Path, to: &Path, sql: &str) {
     std::fs::create_dir_all(to).unwrap();
     std::fs::copy(from.join("stagecal.sqlite"), to.join("stagecal.sqlite")).unwrap();
     let c = rusqlite::Connection::open(to.join("stagecal.sqlite")).unwrap();
-    c.execute_batch(
-        "DROP TRIGGER audit_is_append_only_update; DROP TRIGGER audit_is_append_only_delete;
-         DROP TRIGGER certificates_issued_never_change;",
-    )
-    .unwrap();
+    for (name, _) in stagecal::store::migrations::GUARDS {
+        c.execute_batch(&format!("DROP TRIGGER {name};")).unwrap();
+    }
     c.execute_batch(sql).unwrap();
 }
 
@@ -73,11 +77,13 @@ fn the_store_verifies_and_every_way_of_changing_it_is_found() {
     let tmp = tempfile::tempdir().unwrap();
     let good = tmp.path().join("good");
     store(&good);
-    let (code, out) = verify(&good);
+    let (code, out) = verify(&good, &[]);
     assert_eq!(code, Some(0), "{out}");
     assert!(out.contains("the audit log's 4 entries chain"), "{out}");
     assert!(
-        out.contains("certificate C-1: the audit log records its issue"),
+        out.contains(
+            "certificate C-1: issued by ap as Approver, as the audit log records at entry 4"
+        ),
         "{out}"
     );
     assert!(out.contains("all holds"), "{out}");
@@ -96,10 +102,25 @@ fn the_store_verifies_and_every_way_of_changing_it_is_found() {
             "DELETE FROM audit WHERE seq = 4",
             "certificate C-1: the audit log has no record of its issue",
         ),
+        (
+            "put back to draft",
+            "UPDATE certificates SET state = 'draft', signed_by = NULL, signer_role = NULL, signed_ns = NULL WHERE number = 'C-1'",
+            "the store holds no issued certificate of that number (deleted, or put back to draft)",
+        ),
+        (
+            "the issued row deleted",
+            "DELETE FROM certificates WHERE number = 'C-1'",
+            "the store holds no issued certificate of that number",
+        ),
+        (
+            "the signer rewritten",
+            "UPDATE certificates SET signed_by = 'mallory' WHERE number = 'C-1'",
+            "signed by mallory as Approver; the audit log, at entry 4",
+        ),
     ] {
         let dir = tmp.path().join(name.replace(' ', "-"));
         tampered(&good, &dir, sql);
-        let (code, out) = verify(&dir);
+        let (code, out) = verify(&dir, &[]);
         assert_eq!(code, Some(4), "{name}: {out}");
         assert!(out.contains(want), "{name}: {want:?} not in {out}");
         assert!(out.contains("NOT VERIFIED"), "{name}: {out}");
@@ -111,7 +132,23 @@ fn the_store_verifies_and_every_way_of_changing_it_is_found() {
         assert_eq!(guards as usize, stagecal::store::migrations::GUARDS.len(), "{name}");
     }
 
-    let (code, out) = verify(&tmp.path().join("nowhere"));
+    // The newest hash kept from a run: a log cut after it is found against it.
+    let (_, out) = verify(&good, &[]);
+    let newest = out
+        .split("the newest is ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .unwrap()
+        .to_string();
+    let (code, out) = verify(&good, &["--expect", &newest]);
+    assert_eq!(code, Some(0), "{out}");
+    let cut = tmp.path().join("cut");
+    tampered(&good, &cut, "DELETE FROM audit WHERE seq = 4");
+    let (code, out) = verify(&cut, &["--expect", &newest]);
+    assert_eq!(code, Some(4), "{out}");
+    assert!(out.contains("the log holds no entry of hash"), "{out}");
+
+    let (code, out) = verify(&tmp.path().join("nowhere"), &[]);
     assert_eq!(code, Some(2), "no store there: {out}");
     assert!(
         !tmp.path().join("nowhere").exists(),

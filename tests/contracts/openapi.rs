@@ -49,12 +49,14 @@ api_files!(
     "reports.rs",
     "service.rs",
     "sessions.rs",
+    "users.rs",
 );
 const VIEWS_RS: &str = include_str!("../../src/daemon/sessions/views.rs");
 const REQUEST_RS: &str = include_str!("../../src/daemon/sessions/request.rs");
 const LIVE_RS: &str = include_str!("../../src/pipeline/live.rs");
 const MODEL_RS: &str = include_str!("../../src/model/mod.rs");
 const CERTIFICATES_RS: &str = include_str!("../../src/daemon/api/certificates.rs");
+const USERS_RS: &str = include_str!("../../src/daemon/api/users.rs");
 const STATE_RS: &str = include_str!("../../src/model/state.rs");
 const SPEC: &str = include_str!("../../deploy/openapi.json");
 
@@ -405,6 +407,7 @@ fn schemas_have_the_fields_of_the_rust_types() {
         "SignRequest",
         Role::Request,
     );
+    check_struct(&spec, USERS_RS, "CreateUser", "UserRequest", Role::Request);
     check_enum(&spec, REQUEST_RS, "Kind", "SessionKind");
     check_enum(&spec, STATE_RS, "SessionState", "SessionState");
     check_enum(&spec, MODEL_RS, "Axis", "Axis");

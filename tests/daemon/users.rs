@@ -1,5 +1,5 @@
 //! Users and roles on the daemon, and the sign-off of certificates:
-//! - every POST of `deploy/openapi.json` (so a new one cannot be forgotten) against
+//! - every POST and DELETE of `deploy/openapi.json` (so a new one cannot be forgotten) against
 //!   every role, no token and a wrong one: 401 without a known token, 403 naming the
 //!   role needed and the user's own below the operation's `x-stagecal-role`, through to
 //!   the handler at or above it; the shared `auth_token` beside users acts as an admin;
@@ -25,6 +25,17 @@ async fn post_as(
     media: &str,
     body: &[u8],
 ) -> Resp {
+    send_as(addr, "POST", path, token, media, body).await
+}
+
+async fn send_as(
+    addr: SocketAddr,
+    method: &str,
+    path: &str,
+    token: Option<&str>,
+    media: &str,
+    body: &[u8],
+) -> Resp {
     let auth = token.map(with_token);
     let mut headers = Vec::new();
     if !media.is_empty() {
@@ -34,36 +45,43 @@ async fn post_as(
         headers.push(("Authorization", a.as_str()));
     }
     let body = (!media.is_empty()).then_some(body);
-    request(addr, "POST", path, &headers, body).await
+    request(addr, method, path, &headers, body).await
 }
 
-/// Each POST of the description: its path with placeholders filled, the media type of
-/// its body, the role it needs.
-fn posts() -> Vec<(String, &'static str, Role)> {
+/// Each operation of the description that changes state (every method but GET, HEAD
+/// and OPTIONS): its method, its path with placeholders filled, the media type of its
+/// body, the role it needs.
+fn mutating() -> Vec<(&'static str, String, &'static str, Role)> {
     let spec: Value = serde_json::from_str(SPEC).unwrap();
     let mut out = Vec::new();
     for (path, item) in spec["paths"].as_object().unwrap() {
-        let Some(op) = item.get("post") else { continue };
-        let role = Role::parse(op["x-stagecal-role"].as_str().unwrap()).unwrap();
-        // "" for an operation without a body.
-        let media = if op["requestBody"]["content"]["application/json"].is_object() {
-            "application/json"
-        } else if op["requestBody"].is_object() {
-            "application/octet-stream"
-        } else {
-            ""
-        };
-        let path = path
-            .replace("{id}", "no-such-session")
-            .replace("{number}", "NO-SUCH");
-        out.push((path, media, role));
+        for method in ["post", "put", "patch", "delete"] {
+            let Some(op) = item.get(method) else { continue };
+            let role = Role::parse(op["x-stagecal-role"].as_str().unwrap()).unwrap();
+            // "" for an operation without a body.
+            let media = if op["requestBody"]["content"]["application/json"].is_object() {
+                "application/json"
+            } else if op["requestBody"].is_object() {
+                "application/octet-stream"
+            } else {
+                ""
+            };
+            let path = path
+                .replace("{id}", "no-such-session")
+                .replace("{number}", "NO-SUCH")
+                .replace("{name}", "no-such-user");
+            out.push((method, path, media, role));
+        }
     }
-    assert!(out.len() >= 7, "the POSTs of deploy/openapi.json: {out:?}");
+    assert!(
+        out.len() >= 9,
+        "the mutating operations of deploy/openapi.json: {out:?}"
+    );
     out
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn every_post_needs_its_role_and_every_role_gets_what_it_may() {
+async fn every_change_needs_its_role_and_every_role_gets_what_it_may() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = config(dir.path());
     cfg.nightly.enabled = false;
@@ -84,7 +102,9 @@ async fn every_post_needs_its_role_and_every_role_gets_what_it_may() {
     let removed = store.add_user("gone", Role::Admin, 1).unwrap().expose();
     store.remove_user("gone").unwrap();
 
-    for (path, media, needed) in posts() {
+    for (method, path, media, needed) in mutating() {
+        let method = method.to_uppercase();
+        let method = method.as_str();
         // A body every handler refuses after the role check (an unknown field, or not
         // MCAP), so that nothing is started whoever may.
         let body: &[u8] = if media == "application/json" {
@@ -98,12 +118,12 @@ async fn every_post_needs_its_role_and_every_role_gets_what_it_may() {
             (Some(removed.as_str()), "a removed user's token"),
             (Some("not-the-shared-token"), "a wrong token"),
         ] {
-            let r = post_as(addr, &path, token, media, body).await;
-            assert_error(&r, 401, &format!("POST {path} with {what}"));
+            let r = send_as(addr, method, &path, token, media, body).await;
+            assert_error(&r, 401, &format!("{method} {path} with {what}"));
         }
         for (role, name, token) in &tokens {
-            let r = post_as(addr, &path, Some(token), media, body).await;
-            let at = format!("POST {path} as {role} (needs {needed})");
+            let r = send_as(addr, method, &path, Some(token), media, body).await;
+            let at = format!("{method} {path} as {role} (needs {needed})");
             if role.allows(needed) {
                 assert!(
                     r.status != 401 && r.status != 403,
@@ -120,10 +140,10 @@ async fn every_post_needs_its_role_and_every_role_gets_what_it_may() {
                 );
             }
         }
-        let r = post_as(addr, &path, Some(SHARED), media, body).await;
+        let r = send_as(addr, method, &path, Some(SHARED), media, body).await;
         assert!(
             r.status != 401 && r.status != 403,
-            "POST {path} with the shared auth_token (an admin): {} {}",
+            "{method} {path} with the shared auth_token (an admin): {} {}",
             r.status,
             r.text()
         );
@@ -167,7 +187,83 @@ async fn users_alone_close_the_daemon_and_none_leave_it_open() {
     assert_error(&r, 401, "with a user, no token");
     let r = post_as(addr, "/api/v1/reports", Some(&t), "application/json", body).await;
     assert_error(&r, 403, "a viewer");
+    // An admin manages users over the API: the token answered once works, a name
+    // taken in any case is a 409, the last user of a daemon without auth_token stays.
+    let admin = store.add_user("ad", Role::Admin, 1).unwrap().expose();
+    let j = |v: Value| serde_json::to_vec(&v).unwrap();
+    let r = post_as(
+        addr,
+        "/api/v1/users",
+        Some(&t),
+        "application/json",
+        &j(json!({"name": "Ops", "role": "operator"})),
+    )
+    .await;
+    assert_error(&r, 403, "a viewer adds a user");
+    let r = post_as(
+        addr,
+        "/api/v1/users",
+        Some(&admin),
+        "application/json",
+        &j(json!({"name": "Ops", "role": "operator"})),
+    )
+    .await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let ops = r.json()["token"].as_str().unwrap().to_string();
+    assert_eq!(r.json()["role"], "operator");
+    let r = post_as(
+        addr,
+        "/api/v1/reports",
+        Some(&ops),
+        "application/json",
+        body,
+    )
+    .await;
+    assert_eq!(
+        r.status,
+        400,
+        "the new operator's token: to the handler: {}",
+        r.text()
+    );
+    let r = post_as(
+        addr,
+        "/api/v1/users",
+        Some(&admin),
+        "application/json",
+        &j(json!({"name": "OPS", "role": "viewer"})),
+    )
+    .await;
+    assert_error(&r, 409, "a name taken in another case");
+    let r = post_as(
+        addr,
+        "/api/v1/users",
+        Some(&admin),
+        "application/json",
+        &j(json!({"name": "x", "role": "root"})),
+    )
+    .await;
+    assert_error_field(&r, 422, Some("role"), "no such role");
+    let listed = get(addr, "/api/v1/users").await.json();
+    assert!(
+        !listed.to_string().contains("stc_"),
+        "no credential listed: {listed}"
+    );
+    assert_eq!(listed["users"].as_array().unwrap().len(), 3, "{listed}");
+    let r = send_as(addr, "DELETE", "/api/v1/users/Ops", Some(&admin), "", b"").await;
+    assert_eq!(r.status, 204, "{}", r.text());
+    let r = post_as(
+        addr,
+        "/api/v1/reports",
+        Some(&ops),
+        "application/json",
+        body,
+    )
+    .await;
+    assert_error(&r, 401, "a removed user's token");
     store.remove_user("vi").unwrap();
+    let r = send_as(addr, "DELETE", "/api/v1/users/ad", Some(&admin), "", b"").await;
+    assert_error(&r, 409, "the last user");
+    store.remove_user("ad").unwrap();
     let r = post_as(addr, "/api/v1/reports", None, "application/json", body).await;
     assert_eq!(
         r.status,
@@ -295,7 +391,7 @@ async fn an_approver_issues_a_draft_and_an_issued_certificate_never_changes() {
     let stale = json(json!({"signer_role": "Head of laboratory", "draft_sha256": "0".repeat(64)}));
     let r = post_as(addr, sign, Some(&ap), "application/json", &stale).await;
     let msg = assert_error(&r, 409, "a draft other than the one read");
-    assert!(msg.contains("changed since it was read"), "{msg}");
+    assert!(msg.contains("is not the one named or read"), "{msg}");
     // A number that differs only in case is the same number.
     let r = post_as(
         addr,
@@ -408,12 +504,28 @@ async fn an_approver_issues_a_draft_and_an_issued_certificate_never_changes() {
             && e.outcome == "403"),
         "{log:?}"
     );
+    let issues: Vec<_> = log
+        .iter()
+        .filter_map(stagecal::store::audit::issue_of)
+        .collect();
     assert!(
-        log.iter().any(|e| e.who == "user Ada Approver"
-            && e.outcome
-                .starts_with("200: issued certificate C/1, PDF sha256 ")),
+        issues.iter().any(|i| i.number == "C/1"
+            && i.signed_by == "Ada Approver"
+            && i.signer_role == "Head of laboratory"),
         "{log:?}"
     );
+    // A token pasted into a path is not kept in the log.
+    let r = post_as(
+        addr,
+        &format!("/api/v1/sessions/{ap}/stop"),
+        Some(&ap),
+        "",
+        b"",
+    )
+    .await;
+    assert_eq!(r.status, 404, "{}", r.text());
+    let last = store.audit().unwrap().pop().unwrap();
+    assert_eq!(last.action, "POST /api/v1/sessions/stc_<token>/stop");
     assert!(
         log.iter()
             .any(|e| e.who == "auth_token" && e.outcome == "403"),

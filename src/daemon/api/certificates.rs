@@ -381,13 +381,18 @@ pub(super) async fn sign_certificate(
         at_ns: crate::clock::now_ns(),
     };
     let sha = sha256_hex(&made.pdf);
+    let action = format!("POST /api/v1/certificates/{number}/sign");
     app.store
-        .issue(&number, &draft.pdf_sha256, &signature, &made.pdf, &sha)
+        .issue(
+            &number,
+            &draft.pdf_sha256,
+            &signature,
+            &made.pdf,
+            &sha,
+            &action,
+        )
         .map_err(stored)?;
-    let mut res = pdf_response(StatusCode::OK, &number, made.pdf);
-    res.extensions_mut()
-        .insert(AuditNote(crate::store::audit::issued(&number, &sha)));
-    Ok(res)
+    Ok(pdf_response(StatusCode::OK, &number, made.pdf))
 }
 
 pub(super) async fn certificate_file(

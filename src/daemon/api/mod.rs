@@ -23,13 +23,14 @@ mod recordings;
 mod reports;
 mod service;
 mod sessions;
+mod users;
 
 use super::app::App;
 use crate::users::Role;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{Method, StatusCode};
 use axum::middleware::from_fn_with_state;
-use axum::routing::{get, post};
+use axum::routing::{delete, get, post};
 use axum::Router;
 use certificates::{certificate_file, create_certificate, list_certificates, sign_certificate};
 pub use error::ApiError;
@@ -43,6 +44,7 @@ use sessions::{
     create_session, events, get_session, list_sessions, post_command, post_stream, stop_session,
 };
 use std::sync::Arc;
+use users::{create_user, delete_user, list_users};
 
 /// The router of the daemon; `guard` says which requests it answers at all.
 pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
@@ -86,6 +88,16 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
         .route(
             "/api/v1/certificates/{number}/sign",
             post(sign_certificate).route_layer(needs(Role::Approver)),
+        )
+        .route(
+            "/api/v1/users",
+            get(list_users)
+                .post(create_user)
+                .route_layer(needs(Role::Admin)),
+        )
+        .route(
+            "/api/v1/users/{name}",
+            delete(delete_user).route_layer(needs(Role::Admin)),
         )
         .route("/api/v1/fleet", get(fleet_json))
         .route("/fleet", get(fleet_page))
