@@ -300,20 +300,7 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
         }
     }
     crate::outcome::interrupted()?;
-    let all = lines.iter().all(|(ok, _)| *ok);
-    crate::outln!("verify {}:", doc.display())?;
-    for (ok, line) in &lines {
-        crate::outln!("  {:<8}{line}", if *ok { "ok" } else { "DIFFERS" })?;
-    }
-    crate::outln!(
-        "{}",
-        if all {
-            "all holds"
-        } else {
-            "NOT VERIFIED: what DIFFERS above does not hold"
-        }
-    )?;
-    Ok(if all { Outcome::Ok } else { Outcome::Mismatch })
+    said(&doc.display().to_string(), &lines)
 }
 
 /// `stagecal verify --store DIR`: the audit log's chain (holding `expect`, a hash
@@ -413,8 +400,14 @@ fn store(dir: &std::path::Path, expect: Option<&str>) -> anyhow::Result<Outcome>
             ));
         }
     }
-    crate::outln!("verify {}:", dir.display())?;
-    for (ok, line) in &lines {
+    said(&dir.display().to_string(), &lines)
+}
+
+/// The checks of `what`, one line each (`ok` or `DIFFERS`), and the verdict: exit 0
+/// when all hold, 4 when one does not.
+fn said(what: &str, lines: &[(bool, String)]) -> anyhow::Result<Outcome> {
+    crate::outln!("verify {what}:")?;
+    for (ok, line) in lines {
         crate::outln!("  {:<8}{line}", if *ok { "ok" } else { "DIFFERS" })?;
     }
     let all = lines.iter().all(|(ok, _)| *ok);

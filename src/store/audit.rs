@@ -150,19 +150,18 @@ pub(super) fn append_in(
 ) -> Result<AuditEntry, StoreError> {
     let (who, action) = (without_tokens(who), without_tokens(action));
     let (who, action) = (who.as_str(), action.as_str());
-    {
-        let last: Option<(i64, String)> = rusqlite::OptionalExtension::optional(tx.query_row(
-            "SELECT seq, hash FROM audit ORDER BY seq DESC LIMIT 1",
-            [],
-            |r| Ok((r.get(0)?, r.get(1)?)),
-        ))
-        .map_err(sql("append audit entry"))?;
-        let (seq, prev) = match last {
-            Some((s, h)) => (u64::try_from(s).unwrap_or(0) + 1, h),
-            None => (1, GENESIS.to_string()),
-        };
-        let hash = entry_hash(seq, at_ns, who, action, outcome, &prev);
-        tx.execute(
+    let last: Option<(i64, String)> = rusqlite::OptionalExtension::optional(tx.query_row(
+        "SELECT seq, hash FROM audit ORDER BY seq DESC LIMIT 1",
+        [],
+        |r| Ok((r.get(0)?, r.get(1)?)),
+    ))
+    .map_err(sql("append audit entry"))?;
+    let (seq, prev) = match last {
+        Some((s, h)) => (u64::try_from(s).unwrap_or(0) + 1, h),
+        None => (1, GENESIS.to_string()),
+    };
+    let hash = entry_hash(seq, at_ns, who, action, outcome, &prev);
+    tx.execute(
             "INSERT INTO audit (seq, at_ns, who, action, outcome, prev, hash) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
             rusqlite::params![
                 i64::try_from(seq).unwrap_or(i64::MAX),
@@ -175,16 +174,15 @@ pub(super) fn append_in(
             ],
         )
         .map_err(sql("append audit entry"))?;
-        Ok(AuditEntry {
-            seq,
-            at_ns,
-            who: who.into(),
-            action: action.into(),
-            outcome: outcome.into(),
-            prev,
-            hash,
-        })
-    }
+    Ok(AuditEntry {
+        seq,
+        at_ns,
+        who: who.into(),
+        action: action.into(),
+        outcome: outcome.into(),
+        prev,
+        hash,
+    })
 }
 
 impl Store {
