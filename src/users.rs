@@ -14,6 +14,7 @@
 //! Must not touch: the store (rows are `store::users`'), HTTP (`daemon::api`'s
 //! middleware decides which route needs which role).
 
+use crate::datadir::inputs::hex;
 use sha2::{Digest, Sha256};
 
 /// What a user may do; each role may do what the roles before it may.
@@ -126,11 +127,6 @@ impl std::fmt::Debug for Token {
 #[derive(Debug, thiserror::Error)]
 #[error("the operating system gave no random bytes for a token: {0}")]
 pub struct NoRandomness(String);
-
-/// Bytes as lower-case hex.
-pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
 
 fn random(n: usize) -> Result<Vec<u8>, NoRandomness> {
     let mut buf = vec![0u8; n];

@@ -14,6 +14,7 @@
 pub mod fetch;
 pub mod upload;
 
+use crate::datadir::inputs::hex;
 use object_store::path::Path as ObjectPath;
 use object_store::{ObjectStore, WriteMultipart};
 use serde::{Deserialize, Serialize};
@@ -245,10 +246,6 @@ pub struct Digest256 {
     pub size: u64,
     /// SHA-256, 64 hex digits.
     pub sha256: String,
-}
-
-fn hex(d: &[u8]) -> String {
-    d.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// A local file's size and SHA-256.

@@ -334,24 +334,30 @@ pub fn render(doc: &Document) -> (Vec<u8>, usize) {
             .base_font(Name(name.as_bytes()))
             .encoding_predefined(Name(b"WinAnsiEncoding"));
     }
-    pdf.embedded_file(report_file, &doc.report_json)
-        .subtype(Name(b"application/json"));
-    pdf.file_spec(report_spec)
-        .path(Str(b"report.json"))
-        .unic_file(TextStr("report.json"))
-        .description(TextStr(
+    for (file, spec, name, bytes, what) in [
+        (
+            report_file,
+            report_spec,
+            "report.json",
+            &doc.report_json,
             "The canonical report JSON this certificate rests on",
-        ))
-        .embedded_file(report_file);
-    pdf.embedded_file(facts_file, &doc.facts_json)
-        .subtype(Name(b"application/json"));
-    pdf.file_spec(facts_spec)
-        .path(Str(b"certificate.json"))
-        .unic_file(TextStr("certificate.json"))
-        .description(TextStr(
+        ),
+        (
+            facts_file,
+            facts_spec,
+            "certificate.json",
+            &doc.facts_json,
             "What the certificate was made from besides its report and the asset register",
-        ))
-        .embedded_file(facts_file);
+        ),
+    ] {
+        pdf.embedded_file(file, bytes)
+            .subtype(Name(b"application/json"));
+        pdf.file_spec(spec)
+            .path(Str(name.as_bytes()))
+            .unic_file(TextStr(name))
+            .description(TextStr(what))
+            .embedded_file(file);
+    }
     {
         let mut i = pdf.document_info(info);
         i.title(TextStr(&format!("Calibration certificate {}", doc.number)));

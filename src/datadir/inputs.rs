@@ -198,7 +198,13 @@ pub fn sha256_file(path: &Path) -> std::io::Result<(String, u64)> {
         h.update(&buf[..k]);
         n += k as u64;
     }
-    Ok((h.finalize().iter().map(|b| format!("{b:02x}")).collect(), n))
+    Ok((hex(&h.finalize()), n))
+}
+
+/// Bytes as lower-case hex: the one spelling of every digest stagecal writes (a
+/// recording's SHA-256, a token's credential, an audit entry, an analysis version).
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 #[cfg(test)]

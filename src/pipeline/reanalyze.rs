@@ -106,7 +106,7 @@ pub fn analysis_version(capture: &CaptureConfig) -> String {
     // A capture config is plain numbers: serialising cannot fail.
     let json = serde_json::to_vec(capture).unwrap_or_default();
     let d = Sha256::digest(&json);
-    let hex: String = d[..8].iter().map(|b| format!("{b:02x}")).collect();
+    let hex = crate::datadir::inputs::hex(&d[..8]);
     format!("{}+{hex}", env!("CARGO_PKG_VERSION"))
 }
 

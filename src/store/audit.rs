@@ -46,7 +46,7 @@ pub fn entry_hash(
     prev: &str,
 ) -> String {
     let text = serde_json::json!([seq, at_ns, who, action, outcome, prev]).to_string();
-    crate::users::hex(&Sha256::digest(text.as_bytes()))
+    crate::datadir::inputs::hex(&Sha256::digest(text.as_bytes()))
 }
 
 /// The outcome of an issue: the certificate, its PDF's SHA-256, who signed it in what
