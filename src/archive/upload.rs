@@ -145,6 +145,16 @@ impl Uploader {
     pub fn status(&self) -> UploadStatus {
         crate::sync::lock(&self.status, "upload status").clone()
     }
+
+    /// A copy of the status, with what `read` finds under the same hold of its lock.
+    /// Every store change that a count of the status counts is made under that lock,
+    /// so the counts and what `read` finds in the store are of one moment: an entry
+    /// is either still queued or counted, never neither or both.
+    pub fn status_with<T>(&self, read: impl FnOnce() -> T) -> (UploadStatus, T) {
+        let s = crate::sync::lock(&self.status, "upload status");
+        let found = read();
+        (s.clone(), found)
+    }
 }
 
 /// Queues each own regular `*.mcap` file of `dir` (links and special files are not
@@ -223,7 +233,7 @@ fn run(
     let mut pruned: Option<Instant> = None;
     loop {
         crate::sync::lock(status, "upload status").busy_since = Some(Instant::now());
-        let result = rt.block_on(step(archive, store, plan, report_of));
+        let result = rt.block_on(step(archive, store, plan, report_of, status));
         crate::sync::lock(status, "upload status").busy_since = None;
         let wait = match result {
             Ok(step) => {
@@ -235,15 +245,11 @@ fn run(
                 backoff = BACKOFF_FIRST;
                 match step {
                     Step::Done => {
-                        s.uploaded += 1;
                         // A copy that just verified may be due for removal already.
                         pruned = None;
                         Duration::ZERO
                     }
-                    Step::Gone => {
-                        s.gone += 1;
-                        Duration::ZERO
-                    }
+                    Step::Gone => Duration::ZERO,
                     Step::Deferred => IDLE,
                     Step::Empty => {
                         drop(s);
@@ -288,12 +294,27 @@ enum Failure {
     Local(String),
 }
 
+/// Runs the store change `write` and counts it in `status` under one hold of the
+/// status lock, under which [`Uploader::status_with`] reads the queue: `/healthz`
+/// never shows an upload neither queued nor counted, nor both.
+fn counted<E>(
+    status: &Mutex<UploadStatus>,
+    counter: impl FnOnce(&mut UploadStatus) -> &mut u64,
+    write: impl FnOnce() -> Result<(), E>,
+) -> Result<(), E> {
+    let mut s = crate::sync::lock(status, "upload status");
+    write()?;
+    *counter(&mut s) += 1;
+    Ok(())
+}
+
 /// The oldest pending upload: the recording, then its report beside it, each read back.
 async fn step(
     archive: &Archive,
     store: &Store,
     plan: &Plan,
     report_of: &ReportOf,
+    status: &Mutex<UploadStatus>,
 ) -> Result<Step, Failure> {
     let local_err = |e: crate::store::StoreError| Failure::Local(crate::outcome::sentence(&e));
     let Some(up) = store.next_upload().map_err(local_err)? else {
@@ -304,9 +325,12 @@ async fn step(
     if !crate::datadir::inputs::is_own_regular(&path) {
         // Nothing to send: deleted (or replaced by a link) before it was uploaded.
         tracing::error!(recording = %name, "the recording left the recordings directory before its upload; it is not in the archive");
-        store
-            .upload_gone(&name, crate::clock::now_ns())
-            .map_err(local_err)?;
+        counted(
+            status,
+            |s| &mut s.gone,
+            || store.upload_gone(&name, crate::clock::now_ns()),
+        )
+        .map_err(local_err)?;
         return Ok(Step::Gone);
     }
     if crate::datadir::held_by_writer(&path) {
@@ -376,18 +400,19 @@ async fn step(
             .await
             .map_err(failed)?;
     }
-    store
-        .upload_verified(
-            &name,
-            &Verified {
-                size: sent.size,
-                sha256: sent.sha256,
-                mtime_ns: i64::try_from(stamp.mtime_ns).unwrap_or(i64::MAX),
-                object: archive.shown(&key),
-                at_ns: crate::clock::now_ns(),
-            },
-        )
-        .map_err(local_err)?;
+    let verified = Verified {
+        size: sent.size,
+        sha256: sent.sha256,
+        mtime_ns: i64::try_from(stamp.mtime_ns).unwrap_or(i64::MAX),
+        object: archive.shown(&key),
+        at_ns: crate::clock::now_ns(),
+    };
+    counted(
+        status,
+        |s| &mut s.uploaded,
+        || store.upload_verified(&name, &verified),
+    )
+    .map_err(local_err)?;
     tracing::info!(recording = %name, object = ?archive.shown(&key), bytes = sent.size, "recording archived and verified");
     Ok(Step::Done)
 }
@@ -468,8 +493,11 @@ fn prune(
         }
         match std::fs::remove_file(&path) {
             Ok(()) => {
-                let _ = store.upload_removed(&up.recording, now);
-                crate::sync::lock(status, "upload status").removed += 1;
+                let _ = counted(
+                    status,
+                    |s| &mut s.removed,
+                    || store.upload_removed(&up.recording, now),
+                );
                 tracing::info!(recording = %up.recording, object = %v.object, "local copy removed (keep_local_days); the archive holds it");
             }
             Err(e) => {

@@ -102,11 +102,13 @@ impl App {
     /// The central store's figures, when the station forwards to one. Reads the outbox
     /// (call it from the blocking pool) and the wall clock for the oldest entry's age.
     pub fn central_figures(&self) -> Option<CentralFigures> {
-        let f = self.forward.get()?;
-        let backlog = self.store.backlog().ok();
+        let (status, backlog) = self
+            .forward
+            .get()?
+            .status_with(|| self.store.backlog().ok());
         let oldest_age_s = oldest_age_s(backlog);
         Some(CentralFigures {
-            status: f.status(),
+            status,
             backlog,
             oldest_age_s,
         })
@@ -115,11 +117,13 @@ impl App {
     /// The archive's figures, when the station uploads to one. Reads the upload queue
     /// (call it from the blocking pool).
     pub fn archive_figures(&self) -> Option<ArchiveFigures> {
-        let u = self.archive.get()?;
-        let backlog = self.store.upload_backlog().ok();
+        let (status, backlog) = self
+            .archive
+            .get()?
+            .status_with(|| self.store.upload_backlog().ok());
         let oldest_age_s = oldest_age_s(backlog);
         Some(ArchiveFigures {
-            status: u.status(),
+            status,
             backlog,
             oldest_age_s,
         })

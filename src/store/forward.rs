@@ -89,6 +89,16 @@ impl Forwarder {
         crate::sync::lock(&self.status, "forward status").clone()
     }
 
+    /// A copy of the status, with what `read` finds under the same hold of its lock.
+    /// Every store change that a count of the status counts is made under that lock,
+    /// so the counts and what `read` finds in the store are of one moment: an entry
+    /// is either still queued or counted, never neither or both.
+    pub fn status_with<T>(&self, read: impl FnOnce() -> T) -> (ForwardStatus, T) {
+        let s = crate::sync::lock(&self.status, "forward status");
+        let found = read();
+        (s.clone(), found)
+    }
+
     /// Ends the thread at its next wait, without waiting for it (as dropping does).
     pub fn stop(self) {}
 }
@@ -327,12 +337,13 @@ impl Link<'_> {
         if let Err(e) = applied {
             return Round::Failed(crate::outcome::sentence(&e));
         }
+        // Removed and counted under one hold of the status lock, under which
+        // `status_with` reads the outbox: `/healthz` never shows these entries neither
+        // waiting nor counted, nor both.
+        let mut s = crate::sync::lock(status, "forward status");
         match self.store.outbox_done(last) {
             Ok(()) => {
-                // Counted at once: `/healthz` reads the outbox's depth from the store,
-                // and a depth of 0 with the entries not yet counted would say less
-                // was sent than was.
-                crate::sync::lock(status, "forward status").forwarded += entries.len() as u64;
+                s.forwarded += entries.len() as u64;
                 Round::Sent
             }
             Err(e) => Round::Failed(crate::outcome::sentence(&e)),

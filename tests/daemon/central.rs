@@ -9,6 +9,7 @@
 //!   ended: `/healthz` says `degraded` with the outbox, `/metrics` too, and the rows
 //!   arrive once when it is back;
 //! - the daemon killed (`kill -9`) with rows in the outbox, restarted: forwarded, once;
+//! - read as fast as it can be, what was queued to forward or archive never falls;
 //! - the central schema: concurrent migrations, a newer schema refused, and a copy of
 //!   a row sent twice or late changes nothing;
 //! - `stagecal reanalyze`: two shards share an archive, each recording once, the run
@@ -289,6 +290,70 @@ async fn two_stations_forward_to_one_store_and_stay_apart() {
         assert!(r.text().contains("not central"), "{}", r.text());
     }
     lone.shutdown().await.unwrap();
+}
+
+/// `/healthz` reads a queue's depth and then the count of what left it. Watched as
+/// fast as it can be read while a session's rows are forwarded and its recording
+/// archived, what was queued (waiting + sent, and for the archive + gone) never falls:
+/// a reading between an entry's removal and its count would show it lost.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn what_was_queued_never_falls_between_a_removal_and_its_count() {
+    let Some(pg) = Postgres::start(
+        "daemon::central::what_was_queued_never_falls_between_a_removal_and_its_count",
+    ) else {
+        return;
+    };
+    let url = pg.database("never_falls");
+    let dir = tempfile::tempdir().unwrap();
+    let archive = tempfile::tempdir().unwrap();
+    let mut c = station_config(dir.path(), "bench-w", &url);
+    c.archive.url = Some(format!("file://{}", archive.path().display()));
+    let server = start(&c).await;
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let watcher = {
+        let (app, stop) = (server.app.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let (mut central, mut archived) = (Vec::new(), Vec::new());
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                if let Some(f) = app.central_figures() {
+                    central.push(f.status.forwarded + f.backlog.expect("the outbox reads").depth);
+                }
+                if let Some(f) = app.archive_figures() {
+                    archived.push(
+                        f.status.uploaded
+                            + f.status.gone
+                            + f.backlog.expect("the queue reads").depth,
+                    );
+                }
+            }
+            (central, archived)
+        })
+    };
+    let v = create(server.addr, &program(QUICK, 5)).await;
+    let ended = wait_ended(server.addr, &id_of(&v)).await;
+    let rec = ended["recording"].as_str().unwrap().to_string();
+    wait_analyzed(&server, &rec).await;
+    let h = drained(server.addr).await;
+    let store = server.app.store.clone();
+    wait_for("the recording in the archive", LONG, || {
+        let (store, rec) = (store.clone(), rec.clone());
+        async move { store.upload(&rec).unwrap().and_then(|u| u.verified) }
+    })
+    .await;
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let (central, archived) = watcher.join().unwrap();
+    for (what, seen) in [
+        ("forwarded + outbox", &central),
+        ("archived + queued", &archived),
+    ] {
+        assert!(seen.len() > 100, "{what}: only {} readings", seen.len());
+        if let Some(w) = seen.windows(2).find(|w| w[1] < w[0]) {
+            panic!("{what} fell from {} to {} between two readings", w[0], w[1]);
+        }
+    }
+    assert!(h["central"]["forwarded"].as_u64().unwrap() >= 3, "{h}");
+    assert_eq!(*archived.last().unwrap(), 1);
+    server.shutdown().await.unwrap();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
