@@ -58,6 +58,10 @@ pub struct Hashed {
     pub sha256: String,
     /// Its size.
     pub bytes: u64,
+    /// The revision of its analysis in the daemon's store that the certificate rests
+    /// on (`store::revisions`); `None` for one made from files, outside a store.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revision: Option<u64>,
 }
 
 /// How the runs were measured and analysed.
@@ -693,8 +697,12 @@ pub fn build(
     ]);
     // Full width: a SHA-256 in Helvetica is up to 356 pt, wider than a field's value.
     for (i, r) in recordings.iter().enumerate() {
+        let revision = r
+            .revision
+            .map(|n| format!(", analysis revision {n} of the station's store"))
+            .unwrap_or_default();
         blocks.push(Block::Para(format!(
-            "Recording {} ({}, {} bytes): SHA-256 {}",
+            "Recording {} ({}, {} bytes{revision}): SHA-256 {}",
             i + 1,
             r.name,
             r.bytes,

@@ -206,6 +206,7 @@ pub fn run(args: &CertificateArgs) -> anyhow::Result<Outcome> {
             name: run.recording.clone(),
             sha256,
             bytes,
+            revision: None,
         });
     }
     let issue = Issue {

@@ -17,9 +17,11 @@ pub struct VerifyArgs {
     #[arg(required_unless_present = "store")]
     pub recordings: Vec<PathBuf>,
     /// Instead of a document: the daemon's results store (its `[daemon] data_dir`):
-    /// its audit log's hash chain, and each issued certificate against its hash and
-    /// the log's record of its issue.
-    #[arg(long, value_name = "DATA_DIR", conflicts_with_all = ["document", "assets"])]
+    /// its audit log's hash chain, each issued certificate against its hash, the log's
+    /// record of its issue and the analysis revisions it names, and each stored run
+    /// against its revisions. With the daemon's `--config`, also each certified
+    /// recording's bytes and each stored run analysed again from its recording.
+    #[arg(long, value_name = "DATA_DIR", conflicts_with_all = ["document", "assets", "stage", "instruments"])]
     pub store: Option<PathBuf>,
     /// With --store: the newest hash an earlier `verify --store` printed, which the
     /// log must still hold (a log cut or written again after it does not).
@@ -43,7 +45,7 @@ fn hex(bytes: &[u8]) -> String {
 /// Runs `stagecal verify`.
 pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
     if let Some(dir) = &args.store {
-        return store(dir, args.expect.as_deref());
+        return store(dir, args.expect.as_deref(), &args.analysis);
     }
     let Some(doc) = &args.document else {
         return Err(
@@ -151,6 +153,12 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
                 .unwrap_or_else(|| path.display().to_string()),
             sha256: got,
             bytes: size,
+            // The store's revision is the certificate's fact, not the file's: kept as
+            // stated, so that the pages are made again as they were printed.
+            revision: facts
+                .as_ref()
+                .and_then(|f| f.recordings.get(i))
+                .and_then(|r| r.revision),
         });
     }
     // The report again from the recordings, named as the document names them, with
@@ -308,7 +316,11 @@ pub fn run(args: &VerifyArgs) -> anyhow::Result<Outcome> {
 /// log, both ways: each issued row has the SHA-256 its PDF has and the one issue the
 /// log records of it, with the same signer and role; each issue the log records is an
 /// issued row of the store.
-fn store(dir: &std::path::Path, expect: Option<&str>) -> anyhow::Result<Outcome> {
+fn store(
+    dir: &std::path::Path,
+    expect: Option<&str>,
+    analysis: &super::certificate::AnalysisArgs,
+) -> anyhow::Result<Outcome> {
     let file = dir.join(crate::store::DB_FILE);
     if !file.is_file() {
         return Err(Unusable::new(
@@ -388,6 +400,22 @@ fn store(dir: &std::path::Path, expect: Option<&str>) -> anyhow::Result<Outcome>
             many => (false, format!("certificate {}: the audit log records {} issues of it (entries {}): an issued certificate is issued once", c.number, many.len(), many.iter().map(|(s, _)| s.to_string()).collect::<Vec<_>>().join(", "))),
         });
     }
+    let daemon = match &analysis.config {
+        Some(p) => Some((
+            crate::config::Config::load(p)?.daemon.recordings_dir,
+            analysis.capture.resolve(Some(p))?,
+        )),
+        None => None,
+    };
+    let mut unchecked = Vec::new();
+    let revisions = s.all_run_revisions()?;
+    for c in certificates.iter().filter(|c| c.signed.is_some()) {
+        certified(c, &revisions, daemon.as_ref(), &mut lines, &mut unchecked);
+    }
+    runs(&s, &revisions, daemon.as_ref(), &mut lines, &mut unchecked)?;
+    if daemon.is_none() {
+        unchecked.push("the certified recordings' bytes and the stored runs against their recordings: give the daemon's configuration with --config".to_string());
+    }
     for (seq, i) in &issues {
         let (number, sha) = (&i.number, &i.pdf_sha256);
         let issued = certificates
@@ -400,23 +428,216 @@ fn store(dir: &std::path::Path, expect: Option<&str>) -> anyhow::Result<Outcome>
             ));
         }
     }
-    said(&dir.display().to_string(), &lines)
+    crate::outcome::interrupted()?;
+    said_with(&dir.display().to_string(), &lines, &unchecked)
+}
+
+/// What the daemon's configuration names: its recordings directory and the capture
+/// settings it analyses with.
+type Daemon = (PathBuf, crate::align::CaptureConfig);
+
+/// An issued certificate's analysis revisions held by the store, and (with the
+/// daemon's recordings) its recordings' bytes against the SHA-256 it states.
+fn certified(
+    c: &crate::store::CertificateRow,
+    revisions: &[crate::store::RunRevision],
+    daemon: Option<&Daemon>,
+    lines: &mut Vec<(bool, String)>,
+    unchecked: &mut Vec<String>,
+) {
+    let facts = verify::read_pdf(&c.pdf)
+        .map_err(|e| e.to_string())
+        .and_then(|s| {
+            serde_json::from_slice::<certificate::Facts>(&s.facts_json).map_err(|e| e.to_string())
+        });
+    let facts = match facts {
+        Ok(f) => f,
+        Err(why) => {
+            lines.push((
+                false,
+                format!("certificate {}: its PDF cannot be read: {why}", c.number),
+            ));
+            return;
+        }
+    };
+    for r in &facts.recordings {
+        match r.revision {
+            Some(k) if revisions.iter().any(|v| v.recording == r.name && v.revision == k) => lines.push((
+                true,
+                format!("certificate {}: rests on revision {k} of {}, which the store holds", c.number, r.name),
+            )),
+            Some(k) => lines.push((
+                false,
+                format!("certificate {}: rests on revision {k} of {}, which the store does not hold (deleted)", c.number, r.name),
+            )),
+            None => unchecked.push(format!(
+                "certificate {}: names no analysis revision of {} (made from files by `stagecal certificate`, or before the store kept revisions)",
+                c.number, r.name
+            )),
+        }
+        let Some((dir, _)) = daemon else { continue };
+        let path = dir.join(&r.name);
+        if !crate::datadir::inputs::is_own_regular(&path) {
+            unchecked.push(format!(
+                "certificate {}: {} is not in {} (archived and removed, or deleted): its bytes",
+                c.number,
+                r.name,
+                dir.display()
+            ));
+            continue;
+        }
+        match crate::datadir::inputs::sha256_file(&path) {
+            Ok((got, _)) if got == r.sha256 => lines.push((
+                true,
+                format!("certificate {}: {} has the SHA-256 it states, {got}", c.number, r.name),
+            )),
+            Ok((got, _)) => lines.push((
+                false,
+                format!(
+                    "certificate {}: {} has SHA-256 {got}; the certificate states {} (the recording changed after it was issued)",
+                    c.number, r.name, r.sha256
+                ),
+            )),
+            Err(e) => lines.push((false, format!("certificate {}: {} cannot be read: {e}", c.number, r.name))),
+        }
+    }
+}
+
+/// Each stored run against its recording's revisions (numbered 1, 2, … without a
+/// gap, the newest the run), and with the daemon's recordings and capture settings,
+/// the newest revision against the recording analysed again.
+fn runs(
+    s: &crate::store::Store,
+    revisions: &[crate::store::RunRevision],
+    daemon: Option<&Daemon>,
+    lines: &mut Vec<(bool, String)>,
+    unchecked: &mut Vec<String>,
+) -> anyhow::Result<()> {
+    let list = s.list_runs(None, None)?;
+    for p in &list.problems {
+        lines.push((false, format!("a stored run cannot be read: {p}")));
+    }
+    let mut of: std::collections::BTreeMap<&str, Vec<&crate::store::RunRevision>> =
+        std::collections::BTreeMap::new();
+    for r in revisions {
+        of.entry(r.recording.as_str()).or_default().push(r);
+    }
+    for (name, revs) in &of {
+        if let Some((i, r)) = revs
+            .iter()
+            .enumerate()
+            .find(|(i, r)| r.revision != *i as u64 + 1)
+        {
+            lines.push((
+                false,
+                format!(
+                    "{name}: its analysis revisions skip {} (the next held is {}: deleted)",
+                    i + 1,
+                    r.revision
+                ),
+            ));
+        }
+    }
+    for row in &list.rows {
+        crate::outcome::interrupted()?;
+        let name = row.recording.as_str();
+        let Some(newest) = of.get(name).and_then(|v| v.last()) else {
+            lines.push((
+                false,
+                format!("{name}: a stored run with no analysis revision (its revisions deleted)"),
+            ));
+            continue;
+        };
+        let k = newest.revision;
+        if row.report_json == newest.report_json {
+            lines.push((
+                true,
+                format!("{name}: the stored run is its newest analysis revision, {k}"),
+            ));
+        } else {
+            lines.push((
+                false,
+                format!(
+                    "{name}: the stored run is not its newest analysis revision {k}: {}",
+                    json_difference(&newest.report_json, &row.report_json, "revision", "run")
+                ),
+            ));
+            continue;
+        }
+        let Some((dir, capture)) = daemon else {
+            continue;
+        };
+        let path = dir.join(name);
+        if !crate::datadir::inputs::is_own_regular(&path) {
+            unchecked.push(format!(
+                "{name}: not in {} (archived and removed, or deleted): its analysis again",
+                dir.display()
+            ));
+            continue;
+        }
+        let mut again = match crate::pipeline::replay::replay_file(&path, capture, &|_| {}) {
+            Ok(r) => r,
+            Err(e) => {
+                lines.push((false, format!("{name}: cannot be analysed again: {e}")));
+                continue;
+            }
+        };
+        let stored: Option<crate::report::RunReport> =
+            serde_json::from_str(&newest.report_json).ok();
+        if stored.and_then(|r| r.coverage).is_some_and(|c| c.recovered) {
+            again.mark_recovered();
+        }
+        let json = crate::store::RunRow::from_run(name, 0, 0, 0, 0, &again).report_json;
+        lines.push(if json == newest.report_json {
+            (true, format!("{name}: analysed again from the recording, it gives revision {k}, byte for byte"))
+        } else {
+            (false, format!("{name}: analysed again from the recording (with --config's capture settings), it does not give revision {k}: {}", json_difference(&newest.report_json, &json, "revision", "recording")))
+        });
+    }
+    Ok(())
+}
+
+/// Where two JSON texts first differ, as `at PATH the A says X, the B gives Y`.
+fn json_difference(a: &str, b: &str, a_is: &str, b_is: &str) -> String {
+    let (Ok(x), Ok(y)) = (
+        serde_json::from_str::<serde_json::Value>(a),
+        serde_json::from_str::<serde_json::Value>(b),
+    ) else {
+        return format!("the {a_is} or the {b_is} is not JSON");
+    };
+    verify::first_difference(&x, &y).map_or_else(
+        || "they differ in their bytes only (the same values)".to_string(),
+        |(path, x, y)| format!("at {path} the {a_is} says {x}, the {b_is} gives {y}"),
+    )
 }
 
 /// The checks of `what`, one line each (`ok` or `DIFFERS`), and the verdict: exit 0
 /// when all hold, 4 when one does not.
 fn said(what: &str, lines: &[(bool, String)]) -> anyhow::Result<Outcome> {
+    said_with(what, lines, &[])
+}
+
+/// [`said`], with what could not be checked (`not checked`, one line each): the
+/// verdict says it covers only the rest.
+fn said_with(
+    what: &str,
+    lines: &[(bool, String)],
+    unchecked: &[String],
+) -> anyhow::Result<Outcome> {
     crate::outln!("verify {what}:")?;
     for (ok, line) in lines {
-        crate::outln!("  {:<8}{line}", if *ok { "ok" } else { "DIFFERS" })?;
+        crate::outln!("  {:<12}{line}", if *ok { "ok" } else { "DIFFERS" })?;
+    }
+    for line in unchecked {
+        crate::outln!("  {:<12}{line}", "not checked")?;
     }
     let all = lines.iter().all(|(ok, _)| *ok);
     crate::outln!(
         "{}",
-        if all {
-            "all holds"
-        } else {
-            "NOT VERIFIED: what DIFFERS above does not hold"
+        match (all, unchecked.len()) {
+            (true, 0) => "all holds".to_string(),
+            (true, n) => format!("all that was checked holds ({n} not checked, above)"),
+            (false, _) => "NOT VERIFIED: what DIFFERS above does not hold".to_string(),
         }
     )?;
     Ok(if all { Outcome::Ok } else { Outcome::Mismatch })

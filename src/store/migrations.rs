@@ -168,48 +168,103 @@ CREATE TABLE audit (
 );
 ";
 
-/// The triggers that keep issued certificates and the audit log as they were written,
-/// by name (`Store::open` creates a missing one, and says so when the database had it
-/// before: someone dropped it).
-pub const GUARDS: &[(&str, &str)] = &[
-    (
-        "certificates_issued_never_change",
-        "CREATE TRIGGER certificates_issued_never_change BEFORE UPDATE ON certificates
+/// Migration 6: every analysis of a recording kept, as its numbered revisions.
+///
+/// `runs` holds a recording's latest analysis (what the routes and the night read); a
+/// new analysis that gives another report is a new revision here instead of a lost
+/// old one, and a certificate names the revision it rests on. The triggers refuse an
+/// update, a delete or a replacing insert; the runs of an older store become their
+/// recordings' first revisions.
+const V6: &str = "
+CREATE TABLE run_revisions (
+    recording   TEXT    NOT NULL,
+    revision    INTEGER NOT NULL,
+    analyzed_ns INTEGER NOT NULL,
+    report_json TEXT    NOT NULL,
+    PRIMARY KEY (recording, revision)
+);
+INSERT INTO run_revisions (recording, revision, analyzed_ns, report_json)
+    SELECT recording, 1, analyzed_ns, report_json FROM runs;
+";
+
+/// A guard: a trigger that keeps what was written as it was, by name, with the schema
+/// version that made it.
+pub struct Guard {
+    /// The trigger's name.
+    pub name: &'static str,
+    /// The migration that made it: a store at this version or later had it.
+    pub since: i64,
+    /// Its `CREATE TRIGGER`.
+    pub create: &'static str,
+}
+
+/// The triggers that keep issued certificates, the audit log and the runs' revisions
+/// as they were written (`Store::open` creates a missing one, and says so when the
+/// database had it before: someone dropped it).
+pub const GUARDS: &[Guard] = &[
+    Guard {
+        name: "certificates_issued_never_change",
+        since: 5,
+        create: "CREATE TRIGGER certificates_issued_never_change BEFORE UPDATE ON certificates
 WHEN OLD.state = 'issued'
 BEGIN SELECT RAISE(ABORT, 'an issued certificate never changes'); END;",
-    ),
-    (
-        "certificates_issued_never_go",
-        "CREATE TRIGGER certificates_issued_never_go BEFORE DELETE ON certificates
+    },
+    Guard {
+        name: "certificates_issued_never_go",
+        since: 5,
+        create: "CREATE TRIGGER certificates_issued_never_go BEFORE DELETE ON certificates
 WHEN OLD.state = 'issued'
 BEGIN SELECT RAISE(ABORT, 'an issued certificate is never deleted'); END;",
-    ),
-    (
-        "certificates_issued_never_replaced",
-        "CREATE TRIGGER certificates_issued_never_replaced BEFORE INSERT ON certificates
+    },
+    Guard {
+        name: "certificates_issued_never_replaced",
+        since: 5,
+        create: "CREATE TRIGGER certificates_issued_never_replaced BEFORE INSERT ON certificates
 WHEN EXISTS (SELECT 1 FROM certificates WHERE number = NEW.number AND state = 'issued')
 BEGIN SELECT RAISE(ABORT, 'an issued certificate is never replaced'); END;",
-    ),
-    (
-        "audit_is_append_only_update",
-        "CREATE TRIGGER audit_is_append_only_update BEFORE UPDATE ON audit
+    },
+    Guard {
+        name: "audit_is_append_only_update",
+        since: 5,
+        create: "CREATE TRIGGER audit_is_append_only_update BEFORE UPDATE ON audit
 BEGIN SELECT RAISE(ABORT, 'the audit log is append-only'); END;",
-    ),
-    (
-        "audit_is_append_only_delete",
-        "CREATE TRIGGER audit_is_append_only_delete BEFORE DELETE ON audit
+    },
+    Guard {
+        name: "audit_is_append_only_delete",
+        since: 5,
+        create: "CREATE TRIGGER audit_is_append_only_delete BEFORE DELETE ON audit
 BEGIN SELECT RAISE(ABORT, 'the audit log is append-only'); END;",
-    ),
-    (
-        "audit_is_append_only_replace",
-        "CREATE TRIGGER audit_is_append_only_replace BEFORE INSERT ON audit
+    },
+    Guard {
+        name: "audit_is_append_only_replace",
+        since: 5,
+        create: "CREATE TRIGGER audit_is_append_only_replace BEFORE INSERT ON audit
 WHEN EXISTS (SELECT 1 FROM audit WHERE seq = NEW.seq)
 BEGIN SELECT RAISE(ABORT, 'the audit log is append-only'); END;",
-    ),
+    },
+    Guard {
+        name: "run_revisions_never_change",
+        since: 6,
+        create: "CREATE TRIGGER run_revisions_never_change BEFORE UPDATE ON run_revisions
+BEGIN SELECT RAISE(ABORT, 'a run revision never changes: a new analysis is a new revision'); END;",
+    },
+    Guard {
+        name: "run_revisions_never_go",
+        since: 6,
+        create: "CREATE TRIGGER run_revisions_never_go BEFORE DELETE ON run_revisions
+BEGIN SELECT RAISE(ABORT, 'a run revision is never deleted'); END;",
+    },
+    Guard {
+        name: "run_revisions_never_replaced",
+        since: 6,
+        create: "CREATE TRIGGER run_revisions_never_replaced BEFORE INSERT ON run_revisions
+WHEN EXISTS (SELECT 1 FROM run_revisions WHERE recording = NEW.recording AND revision = NEW.revision)
+BEGIN SELECT RAISE(ABORT, 'a run revision is never replaced'); END;",
+    },
 ];
 
 /// The migrations in order; the schema version of this code is their number.
-pub const MIGRATIONS: &[&str] = &[V1, V2, V3, V4, V5];
+pub const MIGRATIONS: &[&str] = &[V1, V2, V3, V4, V5, V6];
 
 /// The schema version this code reads and writes (`MIGRATIONS.len()`).
 pub const SUPPORTED_VERSION: i64 = MIGRATIONS.len() as i64;
@@ -273,11 +328,16 @@ pub(crate) fn migrate_with(conn: &mut Connection, migrations: &[&str]) -> Result
 }
 
 /// Creates each of [`GUARDS`] that `conn` lacks; returns the names of those missing
-/// from a database that had them (at version 5 or later before this open: `had`),
-/// which someone dropped.
-pub fn restore_guards(conn: &Connection, had: bool) -> Result<Vec<&'static str>, StoreError> {
+/// from a database that had them (at the guard's version or later before this open:
+/// `found`), which someone dropped.
+pub fn restore_guards(conn: &Connection, found: i64) -> Result<Vec<&'static str>, StoreError> {
     let mut dropped = Vec::new();
-    for (name, create) in GUARDS {
+    for Guard {
+        name,
+        since,
+        create,
+    } in GUARDS
+    {
         let there: bool = conn
             .query_row(
                 "SELECT EXISTS (SELECT 1 FROM sqlite_master WHERE type = 'trigger' AND name = ?1)",
@@ -294,7 +354,7 @@ pub fn restore_guards(conn: &Connection, had: bool) -> Result<Vec<&'static str>,
                     op: "create a trigger",
                     source,
                 })?;
-            if had {
+            if found >= *since {
                 dropped.push(*name);
             }
         }
@@ -335,6 +395,7 @@ mod tests {
                 "audit",
                 "certificates",
                 "outbox",
+                "run_revisions",
                 "runs",
                 "sessions",
                 "settings",

@@ -27,6 +27,7 @@ mod certificates;
 pub mod forward;
 pub mod migrations;
 mod outbox;
+mod revisions;
 mod rows;
 pub mod station;
 mod uploads;
@@ -35,6 +36,7 @@ mod users;
 pub use audit::{check_chain, AuditEntry, ChainBreak};
 pub use certificates::{CertificateRow, CertificateStoreError, Signature};
 pub use outbox::{Backlog, ForwardedSession, OutboxEntry, OutboxKind};
+pub use revisions::RunRevision;
 pub use rows::{RunList, RunRow, SessionRow, SessionUpdate, SESSION_KINDS, SESSION_STATES};
 pub use station::{StationConfig, StationError, StationId, StoreConfig, StoreTarget};
 pub use uploads::{Upload, Verified};
@@ -229,9 +231,9 @@ impl Store {
             tracing::warn!(path = %path.display(), journal_mode = %mode, "results database is not in WAL mode");
         }
         migrations::migrate(&mut conn)?;
-        // Version 5 made the guards; missing from a store that had them, they were
-        // dropped by hand, and what was changed meanwhile is for the chain to show.
-        for name in migrations::restore_guards(&conn, found >= 5)? {
+        // A guard missing from a store that had it was dropped by hand, and what was
+        // changed meanwhile is for the chain and `verify --store` to show.
+        for name in migrations::restore_guards(&conn, found)? {
             tracing::error!(path = %path.display(), trigger = name, "the store's guard {name} was missing (dropped outside stagecal): made again; run `stagecal verify --store` to see what was changed without it");
         }
         let identity = file_identity(&path);
@@ -271,7 +273,7 @@ impl Store {
         let mut conn = Connection::open_in_memory().map_err(open_err)?;
         configure(&conn).map_err(open_err)?;
         migrations::migrate(&mut conn)?;
-        migrations::restore_guards(&conn, false)?;
+        migrations::restore_guards(&conn, 0)?;
         Ok(Store {
             conn: Mutex::new(conn),
             path: None,
@@ -401,8 +403,10 @@ impl Store {
     // -----------------------------------------------------------------------------
     // Runs.
 
-    /// Stores a run, replacing the stored run of the same recording.
-    pub fn put_run(&self, r: &RunRow) -> Result<(), StoreError> {
+    /// Stores a run as its recording's latest, and its report as the recording's
+    /// newest revision unless it is that already ([`revisions`]); returns the
+    /// revision it is.
+    pub fn put_run(&self, r: &RunRow) -> Result<u64, StoreError> {
         rows::check_run(r)?;
         let started = int("started_ns", r.started_ns)?;
         let size = int("file_size", r.file_size)?;
@@ -442,8 +446,10 @@ impl Store {
                 ],
             )
             .map_err(sql("put run"))?;
+        let revision = revisions::record_in(&tx, &r.recording, analyzed, &r.report_json)?;
         self.queue(&tx, OutboxKind::Run, &r.recording, analyzed)?;
-        tx.commit().map_err(sql("put run"))
+        tx.commit().map_err(sql("put run"))?;
+        Ok(revision)
     }
 
     /// The run of `recording`, if any.

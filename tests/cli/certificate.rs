@@ -15,7 +15,7 @@ const BIN: &str = env!("CARGO_BIN_EXE_stagecal");
 const ASSETS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/assets.toml");
 
 /// The issuer's flags of a signed certificate.
-const SIGNED: [&str; 8] = [
+pub(super) const SIGNED: [&str; 8] = [
     "--number",
     "EX-2026-0042",
     "--issued",
@@ -62,7 +62,7 @@ fn poppler(test: &str, tool: &str) -> Option<PathBuf> {
 
 /// Twin recordings of both axes that name their sensors by the register's serials,
 /// made on 2026-12-13 (the register's certificates are due in June 2027).
-fn recordings(dir: &Path) -> [PathBuf; 2] {
+pub(super) fn recordings(dir: &Path) -> [PathBuf; 2] {
     let config = dir.join("twin.toml");
     std::fs::write(
         &config,
@@ -117,7 +117,7 @@ fn pages(pdftotext: &Path, pdf: &Path) -> Vec<String> {
         .collect()
 }
 
-fn certificate(dir: &Path, files: &[PathBuf], extra: &[&str]) -> Output {
+pub(super) fn certificate(dir: &Path, files: &[PathBuf], extra: &[&str]) -> Output {
     let mut args = vec!["certificate"];
     args.extend(files.iter().map(|f| f.to_str().unwrap()));
     args.extend(["--assets", ASSETS]);

@@ -9,14 +9,23 @@ use stagecal::store::{CertificateRow, Signature, Store};
 use std::path::Path;
 
 /// A store as a daemon leaves it: three requests logged and a certificate issued (the
-/// issue logged in the same transaction, entry 4).
+/// issue logged in the same transaction, entry 4), a certificate `stagecal certificate`
+/// made of a twin recording (one made outside a store: it names no revision).
 fn store(dir: &Path) {
     let s = Store::open(dir).unwrap();
     for (i, who) in ["user op", "user op", "user ap"].iter().enumerate() {
         s.append_audit(i as u64 + 1, who, "POST /api/v1/sessions", "201")
             .unwrap();
     }
-    let pdf = b"%PDF-1.7 an issued certificate".to_vec();
+    let made = dir.join("made");
+    std::fs::create_dir_all(&made).unwrap();
+    let [x, _] = super::certificate::recordings(&made);
+    let out = made.join("cert.pdf");
+    let mut args = vec!["--out", out.to_str().unwrap()];
+    args.extend(super::certificate::SIGNED);
+    let o = super::certificate::certificate(&made, &[x], &args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let pdf = std::fs::read(&out).unwrap();
     use sha2::Digest;
     let sha = stagecal::certificate::hex(&sha2::Sha256::digest(&pdf));
     s.put_draft(&CertificateRow {
@@ -66,7 +75,7 @@ fn tampered(from: &Path, to: &Path, sql: &str) {
     std::fs::create_dir_all(to).unwrap();
     std::fs::copy(from.join("stagecal.sqlite"), to.join("stagecal.sqlite")).unwrap();
     let c = rusqlite::Connection::open(to.join("stagecal.sqlite")).unwrap();
-    for (name, _) in stagecal::store::migrations::GUARDS {
+    for stagecal::store::migrations::Guard { name, .. } in stagecal::store::migrations::GUARDS {
         c.execute_batch(&format!("DROP TRIGGER {name};")).unwrap();
     }
     c.execute_batch(sql).unwrap();
@@ -86,7 +95,16 @@ fn the_store_verifies_and_every_way_of_changing_it_is_found() {
         ),
         "{out}"
     );
-    assert!(out.contains("all holds"), "{out}");
+    // Checked without the daemon's recordings, and of a certificate that names no
+    // revision: the verdict says so.
+    assert!(
+        out.contains("not checked certificate C-1: names no analysis revision of paper-x.mcap"),
+        "{out}"
+    );
+    assert!(
+        out.contains("all that was checked holds (2 not checked, above)"),
+        "{out}"
+    );
 
     for (name, sql, want) in [
         ("edit", "UPDATE audit SET who = 'user eve' WHERE seq = 2", "audit entry 2: its fields do not give its hash"),

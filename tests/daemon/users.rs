@@ -547,3 +547,169 @@ async fn an_approver_issues_a_draft_and_an_issued_certificate_never_changes() {
     );
     server.shutdown().await.unwrap();
 }
+
+/// `stagecal verify --store DATA_DIR --config FILE` on what a daemon left: a session's
+/// run and a certificate drafted and signed of it. Intact, every check holds (the
+/// certificate names the run's revision, the recording has the SHA-256 it states, the
+/// run analysed again gives its revision byte for byte); then each way of changing
+/// the record after the fact is found and named, exit 4.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.nightly.enabled = false;
+    cfg.daemon.auth_token = Some(SHARED.into());
+    cfg.assets.file = Some(super::assets::register(dir.path()));
+    let server = start(&cfg).await;
+    let addr = server.addr;
+    let store = Store::open(&cfg.daemon.data_dir).unwrap();
+    let ap = store
+        .add_user("Ada Approver", Role::Approver, 1)
+        .unwrap()
+        .expose();
+    let json = |v: Value| serde_json::to_vec(&v).unwrap();
+    let r = post_as(
+        addr,
+        "/api/v1/sessions",
+        Some(SHARED),
+        "application/json",
+        &json(json!({"source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 1000, "sample_rate_hz": 2048,
+            "instruments": {"input": "S-IN", "x": "S-X2", "y": "S-Y", "z": "S-Z"}}})),
+    )
+    .await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let view = wait_ended(addr, r.json()["id"].as_str().unwrap()).await;
+    let (name, _) = recording_path(&cfg, &view);
+    wait_analyzed(&server, &name).await;
+    let draft = json(json!({"recordings": [name.clone()], "number": "C-9"}));
+    let r = post_as(
+        addr,
+        "/api/v1/certificates",
+        Some(SHARED),
+        "application/json",
+        &draft,
+    )
+    .await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let r = post_as(addr, "/api/v1/certificates/C-9/sign", Some(&ap), "", b"").await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    // Drafting and signing analysed the recording again: the same report, the same
+    // revision, the one the certificate names.
+    let revs = store.run_revisions(&name).unwrap();
+    assert_eq!(revs.len(), 1, "{revs:?}");
+    let list = get(addr, "/api/v1/certificates").await.json();
+    assert_eq!(
+        list["certificates"][0]["recordings"][0]["revision"], 1,
+        "{list}"
+    );
+    let pdf = get(addr, "/api/v1/certificates/C-9").await.body;
+    let facts = stagecal::certificate::verify::read_pdf(&pdf)
+        .unwrap()
+        .facts_json;
+    let facts: stagecal::certificate::Facts = serde_json::from_slice(&facts).unwrap();
+    assert_eq!(facts.recordings[0].revision, Some(1));
+    server.shutdown().await.unwrap();
+    drop(store);
+
+    let toml_of = |c: &stagecal::config::Config, to: &std::path::Path| {
+        std::fs::write(to, toml::to_string(c).unwrap()).unwrap();
+        to.to_path_buf()
+    };
+    let verify = |data: &std::path::Path, config: Option<&std::path::Path>| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"));
+        c.args(["verify", "--store"]).arg(data);
+        if let Some(f) = config {
+            c.arg("--config").arg(f);
+        }
+        let o = c.output().unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr),
+        )
+    };
+    let file = toml_of(&cfg, &dir.path().join("stagecal.toml"));
+    let (code, out) = verify(&cfg.daemon.data_dir, Some(&file));
+    assert_eq!(code, Some(0), "{out}");
+    for want in [
+        format!("certificate C-9: rests on revision 1 of {name}, which the store holds"),
+        format!("certificate C-9: {name} has the SHA-256 it states"),
+        format!("{name}: the stored run is its newest analysis revision, 1"),
+        format!("{name}: analysed again from the recording, it gives revision 1, byte for byte"),
+        "all holds".to_string(),
+    ] {
+        assert!(out.contains(&want), "{want:?} not in {out}");
+    }
+    assert!(!out.contains("not checked"), "{out}");
+    // Without the daemon's configuration, what needs the recordings is said unchecked,
+    // and the verdict says it covers only the rest.
+    let (code, out) = verify(&cfg.daemon.data_dir, None);
+    assert_eq!(code, Some(0), "{out}");
+    assert!(
+        out.contains("not checked") && out.contains("--config"),
+        "{out}"
+    );
+    assert!(
+        out.contains("all that was checked holds (1 not checked, above)"),
+        "{out}"
+    );
+
+    // Each change on a copy: the store (its guards dropped, as a hand with sqlite3
+    // would) and, for the recording, the recordings directory.
+    let ratio = "json_set(report_json, '$.ratio.slope', 0.5)";
+    for (case, sql, flip, want) in [
+        (
+            "a figure of the stored run",
+            format!("UPDATE runs SET report_json = {ratio}"),
+            false,
+            format!("{name}: the stored run is not its newest analysis revision 1: at ratio.slope"),
+        ),
+        (
+            "the run and its revision alike",
+            format!("UPDATE runs SET report_json = {ratio}; UPDATE run_revisions SET report_json = {ratio}"),
+            false,
+            format!("{name}: analysed again from the recording (with --config's capture settings), it does not give revision 1: at ratio.slope"),
+        ),
+        (
+            "the revision deleted",
+            "DELETE FROM run_revisions".to_string(),
+            false,
+            format!("certificate C-9: rests on revision 1 of {name}, which the store does not hold (deleted)"),
+        ),
+        (
+            "a byte of the recording",
+            String::new(),
+            true,
+            format!("certificate C-9: {name} has SHA-256 "),
+        ),
+    ] {
+        let root = dir.path().join(case.replace(' ', "-"));
+        let data = root.join("var");
+        std::fs::create_dir_all(&data).unwrap();
+        for f in std::fs::read_dir(&cfg.daemon.data_dir).unwrap() {
+            let f = f.unwrap();
+            if f.file_type().unwrap().is_file() {
+                std::fs::copy(f.path(), data.join(f.file_name())).unwrap();
+            }
+        }
+        let c = rusqlite::Connection::open(data.join("stagecal.sqlite")).unwrap();
+        for g in stagecal::store::migrations::GUARDS {
+            c.execute_batch(&format!("DROP TRIGGER {};", g.name)).unwrap();
+        }
+        c.execute_batch(&sql).unwrap();
+        drop(c);
+        let mut copy = cfg.clone();
+        if flip {
+            copy.daemon.recordings_dir = root.join("recordings");
+            std::fs::create_dir_all(&copy.daemon.recordings_dir).unwrap();
+            let mut bytes = std::fs::read(cfg.daemon.recordings_dir.join(&name)).unwrap();
+            let at = bytes.len() / 2;
+            bytes[at] ^= 0x01;
+            std::fs::write(copy.daemon.recordings_dir.join(&name), bytes).unwrap();
+        }
+        let file = toml_of(&copy, &root.join("stagecal.toml"));
+        let (code, out) = verify(&data, Some(&file));
+        assert_eq!(code, Some(4), "{case}: {out}");
+        assert!(out.contains(&want), "{case}: {want:?} not in {out}");
+        assert!(out.contains("NOT VERIFIED"), "{case}: {out}");
+    }
+}

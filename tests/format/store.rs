@@ -35,7 +35,7 @@ fn run(recording: &str, started_ns: u64, ratio: f64) -> RunRow {
         file_size: 1234,
         file_mtime_ns: started_ns + 10,
         analyzed_ns: started_ns + 20,
-        report_json: format!(r#"{{"recording":"{recording}"}}"#),
+        report_json: format!(r#"{{"recording":"{recording}","ratio":{ratio}}}"#),
         ratio: Some(ratio),
         ratio_ci_lo: Some(ratio - 0.001),
         ratio_ci_hi: Some(ratio + 0.001),
@@ -72,7 +72,7 @@ fn empty_directory_migrates_to_the_current_schema() {
     assert_eq!(store.path(), Some(dir.join(DB_FILE).as_path()));
     assert!(dir.join(DB_FILE).is_file());
     assert_eq!(store.schema_version().unwrap(), SUPPORTED_VERSION);
-    assert_eq!(SUPPORTED_VERSION, 5);
+    assert_eq!(SUPPORTED_VERSION, 6);
 
     let conn = raw(&dir);
     let version: i64 = conn
@@ -163,6 +163,10 @@ fn empty_directory_migrates_to_the_current_schema() {
             "warnings",
             "station"
         ]
+    );
+    assert_eq!(
+        columns(&conn, "run_revisions"),
+        ["recording", "revision", "analyzed_ns", "report_json"]
     );
 }
 
@@ -343,10 +347,50 @@ fn put_run_replaces_the_run_of_the_same_recording() {
     again.session_id = None;
     again.sd_z_um = None;
     again.warnings = 0;
-    store.put_run(&again).unwrap();
+    assert_eq!(store.put_run(&again).unwrap(), 2);
     assert_eq!(store.get_run("a.mcap").unwrap(), Some(again.clone()));
-    assert_eq!(store.list_runs(None, None).unwrap().rows, [again]);
+    assert_eq!(store.list_runs(None, None).unwrap().rows, [again.clone()]);
     assert_eq!(store.get_run("b.mcap").unwrap(), None);
+    // The run replaced is kept as the recording's first revision.
+    let revs = store.run_revisions("a.mcap").unwrap();
+    assert_eq!(revs.len(), 2);
+    assert_eq!(
+        revs[0].report_json,
+        run("a.mcap", 1_000, 0.3125).report_json
+    );
+    assert_eq!(revs[1].report_json, again.report_json);
+}
+
+#[test]
+fn a_version_5_database_keeps_its_runs_as_their_first_revisions() {
+    use stagecal::store::migrations::MIGRATIONS;
+    let tmp = tempfile::tempdir().unwrap();
+    let old = run("old.mcap", 1_000, 0.3125);
+    {
+        let conn = raw(tmp.path());
+        for m in &MIGRATIONS[..5] {
+            conn.execute_batch(m).unwrap();
+        }
+        conn.pragma_update(None, "user_version", 5).unwrap();
+        conn.execute(
+            "INSERT INTO runs (recording, axis, started_ns, file_size, file_mtime_ns, analyzed_ns, report_json, warnings)
+             VALUES (?1, 'x', 1000, 10, 20, 30, ?2, 0)",
+            rusqlite::params![old.recording, old.report_json],
+        )
+        .unwrap();
+    }
+    let store = Store::open(tmp.path()).unwrap();
+    assert_eq!(store.schema_version().unwrap(), SUPPORTED_VERSION);
+    let revs = store.run_revisions("old.mcap").unwrap();
+    assert_eq!(
+        revs.iter()
+            .map(|r| (r.revision, r.analyzed_ns, r.report_json.as_str()))
+            .collect::<Vec<_>>(),
+        [(1, 30, old.report_json.as_str())]
+    );
+    // The same report again is that revision; another is the second.
+    assert_eq!(store.put_run(&old).unwrap(), 1);
+    assert_eq!(store.put_run(&run("old.mcap", 1_000, 0.3130)).unwrap(), 2);
 }
 
 #[test]

@@ -1,7 +1,8 @@
 //! The daemon's calibration certificates, from recordings it holds and its asset
 //! register, made as `stagecal certificate` makes one (`certificate::build`,
 //! `certificate::pdf`), each recording analysed again with the daemon's capture
-//! settings:
+//! settings (the analysis stored as the recording's run, a new revision when it gives
+//! another report, and named by the certificate):
 //! - `POST /api/v1/certificates` (operator): a draft, stored and returned; a draft of
 //!   the same number replaces it;
 //! - `POST /api/v1/certificates/{number}/sign` (approver, a named user): made again
@@ -113,7 +114,14 @@ struct Made {
 fn hashed_json(h: &[crate::certificate::Hashed]) -> String {
     serde_json::Value::Array(
         h.iter()
-            .map(|r| serde_json::json!({"name": r.name, "sha256": r.sha256, "bytes": r.bytes}))
+            .map(|r| {
+                let mut v =
+                    serde_json::json!({"name": r.name, "sha256": r.sha256, "bytes": r.bytes});
+                if let Some(k) = r.revision {
+                    v["revision"] = k.into();
+                }
+                v
+            })
             .collect(),
     )
     .to_string()
@@ -155,7 +163,8 @@ async fn make(
         // Each recording analysed now, with the capture settings the certificate
         // prints (a stored run may be of other settings, from before a restart), and
         // named by its file name, as `stagecal certificate` names it: the same
-        // recordings and register make the same certificate either way.
+        // recordings and register give the same figures either way (the daemon's
+        // certificate names the store's revision too).
         // Hashed before and after the analysis: a file that changes in between would
         // give a certificate whose figures and hashes are of different bytes.
         let hash = |path: &std::path::Path, name: &str| {
@@ -168,9 +177,13 @@ async fn make(
             .map(|(p, n)| hash(p, n))
             .collect::<Result<Vec<_>, _>>()?;
         let mut runs = Vec::new();
+        let mut revisions = Vec::new();
         for (path, name) in paths.iter().zip(&names) {
+            let stamp = crate::run::stored::FileStamp::read(path)
+                .map_err(|e| internal(format!("reading {name}: {e}")))?;
             let mut run = crate::pipeline::replay::replay_file(path, &app2.config.capture, &|_| {})
                 .map_err(|e| unprocessable("recordings", format!("{name}: {e}")))?;
+            revisions.push(record_revision(&app2, name, stamp, &run)?);
             run.recording = name.clone();
             runs.push(run);
         }
@@ -187,7 +200,9 @@ async fn make(
             .map_err(|e| internal(crate::outcome::sentence(&e)))?
             .whole();
         let mut recordings = Vec::new();
-        for ((run, path), was) in report.runs.iter().zip(&paths).zip(&before) {
+        for (((run, path), was), revision) in
+            report.runs.iter().zip(&paths).zip(&before).zip(&revisions)
+        {
             let (sha256, bytes) = hash(path, &run.recording)?;
             if (&sha256, bytes) != (&was.0, was.1) {
                 return Err(ApiError::new(
@@ -202,6 +217,7 @@ async fn make(
                 name: run.recording.clone(),
                 sha256,
                 bytes,
+                revision: Some(*revision),
             });
         }
         let capture = &app2.config.capture;
@@ -226,6 +242,29 @@ async fn make(
     .await
     .map_err(internal)?
 }
+/// The revision of `name`'s analysis that `run` (just made, as the daemon stores a
+/// recording's run) is: the stored one when the analysis gives it again, else a new
+/// one (`store::revisions`). A run recovery marked keeps its mark: analysed again, the
+/// rewritten file reads as whole.
+fn record_revision(
+    app: &App,
+    name: &str,
+    stamp: crate::run::stored::FileStamp,
+    run: &crate::report::RunReport,
+) -> Result<u64, ApiError> {
+    let newest = app.store.run_revisions(name).map_err(unavailable)?.pop();
+    let recovered = newest
+        .and_then(|r| serde_json::from_str::<crate::report::RunReport>(&r.report_json).ok())
+        .and_then(|r| r.coverage)
+        .is_some_and(|c| c.recovered);
+    let mut stored = run.clone();
+    if recovered {
+        stored.mark_recovered();
+    }
+    let row = crate::run::stored::row(name, stamp, crate::clock::now_ns(), &stored);
+    app.store.put_run(&row).map_err(unavailable)
+}
+
 pub(super) async fn create_certificate(
     State(app): State<Arc<App>>,
     Extension(caller): Extension<Caller>,

@@ -1,0 +1,173 @@
+//! Every analysis of a recording, kept: `runs` holds a recording's latest run, and
+//! each analysis that gives another report than the one before is the recording's next
+//! revision here (numbered 1, 2, … per recording), never an overwrite. An analysis that
+//! gives the same report is the same revision. Triggers refuse changing or deleting a
+//! revision ([`super::migrations::GUARDS`]); `stagecal verify --store` holds the runs
+//! to their latest revisions and the revisions to their recordings.
+
+use super::{sql, Store, StoreError};
+use rusqlite::OptionalExtension;
+
+/// One analysis of a recording as stored.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunRevision {
+    /// The recording's file name.
+    pub recording: String,
+    /// Its number, from 1 per recording.
+    pub revision: u64,
+    /// When the analysis ran, ns since the Unix epoch.
+    pub analyzed_ns: u64,
+    /// The run report as JSON, as stored.
+    pub report_json: String,
+}
+
+/// Records `report_json` as the newest revision of `recording` inside `tx` (a write
+/// transaction) unless it is the newest already; returns the revision it is.
+pub(super) fn record_in(
+    tx: &rusqlite::Transaction<'_>,
+    recording: &str,
+    analyzed_ns: i64,
+    report_json: &str,
+) -> Result<u64, StoreError> {
+    let newest: Option<(i64, String)> = tx
+        .query_row(
+            "SELECT revision, report_json FROM run_revisions WHERE recording = ?1
+             ORDER BY revision DESC LIMIT 1",
+            [recording],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .optional()
+        .map_err(sql("read a run's revisions"))?;
+    let next = match newest {
+        Some((n, json)) if json == report_json => return Ok(u64::try_from(n).unwrap_or(0)),
+        Some((n, _)) => n.saturating_add(1),
+        None => 1,
+    };
+    tx.execute(
+        "INSERT INTO run_revisions (recording, revision, analyzed_ns, report_json)
+         VALUES (?1, ?2, ?3, ?4)",
+        rusqlite::params![recording, next, analyzed_ns, report_json],
+    )
+    .map_err(sql("record a run revision"))?;
+    Ok(u64::try_from(next).unwrap_or(0))
+}
+
+fn decode(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRevision> {
+    Ok(RunRevision {
+        recording: r.get(0)?,
+        revision: u64::try_from(r.get::<_, i64>(1)?).unwrap_or(0),
+        analyzed_ns: u64::try_from(r.get::<_, i64>(2)?).unwrap_or(0),
+        report_json: r.get(3)?,
+    })
+}
+
+impl Store {
+    /// The revisions of `recording`, oldest first (none when it was never analysed).
+    pub fn run_revisions(&self, recording: &str) -> Result<Vec<RunRevision>, StoreError> {
+        self.revisions_where("WHERE recording = ?1", [recording])
+    }
+
+    /// Every revision of every recording, by recording and then revision.
+    pub fn all_run_revisions(&self) -> Result<Vec<RunRevision>, StoreError> {
+        self.revisions_where("", [])
+    }
+
+    fn revisions_where<P: rusqlite::Params>(
+        &self,
+        filter: &str,
+        params: P,
+    ) -> Result<Vec<RunRevision>, StoreError> {
+        let conn = self.conn();
+        let mut stmt = conn
+            .prepare(&format!(
+                "SELECT recording, revision, analyzed_ns, report_json FROM run_revisions
+                 {filter} ORDER BY recording, revision"
+            ))
+            .map_err(sql("read run revisions"))?;
+        let rows = stmt
+            .query_map(params, decode)
+            .map_err(sql("read run revisions"))?;
+        rows.collect::<Result<_, _>>()
+            .map_err(sql("read run revisions"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::store::{RunRow, Store};
+
+    fn row(name: &str, analyzed_ns: u64, json: &str) -> RunRow {
+        RunRow {
+            recording: name.into(),
+            session_id: None,
+            axis: "x".into(),
+            started_ns: 1,
+            file_size: 10,
+            file_mtime_ns: 2,
+            analyzed_ns,
+            report_json: json.into(),
+            ratio: Some(0.31),
+            ratio_ci_lo: None,
+            ratio_ci_hi: None,
+            stroke_input_um: None,
+            stroke_output_um: None,
+            sd_x_um: None,
+            sd_y_um: None,
+            sd_z_um: None,
+            natural_frequency_hz: None,
+            warnings: 0,
+        }
+    }
+
+    #[test]
+    fn another_report_is_a_new_revision_and_the_same_one_is_not() {
+        let s = Store::open_in_memory().unwrap();
+        assert_eq!(s.put_run(&row("a.mcap", 10, "{\"r\":1}")).unwrap(), 1);
+        // The same report analysed again later: the same revision.
+        assert_eq!(s.put_run(&row("a.mcap", 20, "{\"r\":1}")).unwrap(), 1);
+        assert_eq!(s.put_run(&row("a.mcap", 30, "{\"r\":2}")).unwrap(), 2);
+        assert_eq!(s.put_run(&row("b.mcap", 40, "{\"r\":9}")).unwrap(), 1);
+        // Back to the first report: a third revision, not the first again.
+        assert_eq!(s.put_run(&row("a.mcap", 50, "{\"r\":1}")).unwrap(), 3);
+        let revs = s.run_revisions("a.mcap").unwrap();
+        let seen: Vec<(u64, u64, &str)> = revs
+            .iter()
+            .map(|r| (r.revision, r.analyzed_ns, r.report_json.as_str()))
+            .collect();
+        assert_eq!(
+            seen,
+            [
+                (1, 10, "{\"r\":1}"),
+                (2, 30, "{\"r\":2}"),
+                (3, 50, "{\"r\":1}")
+            ]
+        );
+        assert_eq!(
+            s.get_run("a.mcap").unwrap().unwrap().report_json,
+            "{\"r\":1}"
+        );
+        assert_eq!(s.all_run_revisions().unwrap().len(), 4);
+        assert!(s.run_revisions("c.mcap").unwrap().is_empty());
+    }
+
+    #[test]
+    fn a_revision_is_never_changed_deleted_or_replaced() {
+        let s = Store::open_in_memory().unwrap();
+        s.put_run(&row("a.mcap", 10, "{}")).unwrap();
+        let c = s.conn();
+        for (sql, why) in [
+            (
+                "UPDATE run_revisions SET report_json = '{\"x\":1}'",
+                "never changes",
+            ),
+            ("DELETE FROM run_revisions", "never deleted"),
+            (
+                "INSERT OR REPLACE INTO run_revisions VALUES ('a.mcap', 1, 0, '{}')",
+                "never replaced",
+            ),
+        ] {
+            let e = c.execute_batch(sql).unwrap_err().to_string();
+            assert!(e.contains(why), "{sql}: {e}");
+        }
+    }
+}
