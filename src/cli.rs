@@ -15,6 +15,7 @@ mod reanalyze;
 pub mod report;
 mod users;
 mod verify;
+mod verify_store;
 
 pub use capture::CaptureFlags;
 pub use commands::sim_config;

@@ -338,17 +338,7 @@ pub fn restore_guards(conn: &Connection, found: i64) -> Result<Vec<&'static str>
         create,
     } in GUARDS
     {
-        let there: bool = conn
-            .query_row(
-                "SELECT EXISTS (SELECT 1 FROM sqlite_master WHERE type = 'trigger' AND name = ?1)",
-                [name],
-                |r| r.get(0),
-            )
-            .map_err(|source| StoreError::Sqlite {
-                op: "read the store's triggers",
-                source,
-            })?;
-        if !there {
+        if !has_trigger(conn, name)? {
             conn.execute_batch(create)
                 .map_err(|source| StoreError::Sqlite {
                     op: "create a trigger",
@@ -360,6 +350,30 @@ pub fn restore_guards(conn: &Connection, found: i64) -> Result<Vec<&'static str>
         }
     }
     Ok(dropped)
+}
+
+/// The names of [`GUARDS`] that a store at its version should have and lacks.
+pub fn missing_guards(conn: &Connection) -> Result<Vec<&'static str>, StoreError> {
+    let version = user_version(conn)?;
+    let mut missing = Vec::new();
+    for g in GUARDS.iter().filter(|g| g.since <= version) {
+        if !has_trigger(conn, g.name)? {
+            missing.push(g.name);
+        }
+    }
+    Ok(missing)
+}
+
+fn has_trigger(conn: &Connection, name: &str) -> Result<bool, StoreError> {
+    conn.query_row(
+        "SELECT EXISTS (SELECT 1 FROM sqlite_master WHERE type = 'trigger' AND name = ?1)",
+        [name],
+        |r| r.get(0),
+    )
+    .map_err(|source| StoreError::Sqlite {
+        op: "read the store's triggers",
+        source,
+    })
 }
 
 /// `PRAGMA user_version` of `conn`.

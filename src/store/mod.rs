@@ -86,6 +86,15 @@ pub enum StoreError {
         #[source]
         source: rusqlite::Error,
     },
+    /// The database is at an older schema than this code's, and is to be read as it
+    /// is (`Store::open_to_check`), not migrated.
+    #[error("the results database has schema version {found}, older than the {supported} of this stagecal; it is checked as it is, not migrated: start this stagecal's daemon on it once (it migrates at start), then check it")]
+    Older {
+        /// The database's `user_version`.
+        found: i64,
+        /// The version this code reads.
+        supported: i64,
+    },
     /// The database was written by a newer stagecal.
     #[error("the results database has schema version {found}, newer than the {supported} this stagecal supports; upgrade stagecal")]
     TooNew {
@@ -262,6 +271,48 @@ impl Store {
         })
         .map(|_| ())
         .map_err(|source| StoreError::Unresponsive { source })
+    }
+
+    /// The store of `data_dir` opened to be checked, never changed: read-only, no
+    /// migration, no guard made again (a missing one is evidence, and `Store::open`
+    /// would put it back). Refuses a store at another schema than this code's. Returns
+    /// the names of the guards the store should have and lacks: dropped outside
+    /// stagecal.
+    pub fn open_to_check(data_dir: &Path) -> Result<(Store, Vec<&'static str>), StoreError> {
+        let path = data_dir.join(DB_FILE);
+        let open_err = |source| StoreError::Open {
+            path: path.clone(),
+            source,
+        };
+        let conn = Connection::open_with_flags(
+            &path,
+            rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .map_err(open_err)?;
+        conn.busy_timeout(BUSY_TIMEOUT).map_err(open_err)?;
+        // A file that is not an SQLite database fails here.
+        conn.pragma_query_value(None, "schema_version", |r| r.get::<_, i64>(0))
+            .map_err(open_err)?;
+        let found = migrations::user_version(&conn)?;
+        let supported = migrations::SUPPORTED_VERSION;
+        if found > supported {
+            return Err(StoreError::TooNew { found, supported });
+        }
+        if found < supported {
+            return Err(StoreError::Older { found, supported });
+        }
+        let missing = migrations::missing_guards(&conn)?;
+        let identity = file_identity(&path);
+        Ok((
+            Store {
+                conn: Mutex::new(conn),
+                path: Some(path),
+                identity,
+                station: None,
+                forward: false,
+            },
+            missing,
+        ))
     }
 
     /// A store in memory (tests, `--no-history`): the same schema, gone on drop.

@@ -15,7 +15,7 @@ const BIN: &str = env!("CARGO_BIN_EXE_stagecal");
 const ASSETS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/assets.toml");
 
 /// The issuer's flags of a signed certificate.
-pub(super) const SIGNED: [&str; 8] = [
+const SIGNED: [&str; 8] = [
     "--number",
     "EX-2026-0042",
     "--issued",

@@ -22,16 +22,32 @@ fn store(dir: &Path) {
     let [x, _] = super::certificate::recordings(&made);
     let out = made.join("cert.pdf");
     let mut args = vec!["--out", out.to_str().unwrap()];
-    args.extend(super::certificate::SIGNED);
+    // Signed as the row says: by ap, as Approver, under the row's number.
+    args.extend([
+        "--number",
+        "C-1",
+        "--issued",
+        "2026-12-14",
+        "--authorised-by",
+        "ap",
+        "--signer-role",
+        "Approver",
+    ]);
     let o = super::certificate::certificate(&made, &[x], &args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let pdf = std::fs::read(&out).unwrap();
+    // The row states the recordings as the PDF's facts do (the daemon writes both).
+    let facts = stagecal::certificate::verify::read_pdf(&pdf)
+        .unwrap()
+        .facts_json;
+    let facts: stagecal::certificate::Facts = serde_json::from_slice(&facts).unwrap();
+    let recordings = serde_json::to_string(&facts.recordings).unwrap();
     use sha2::Digest;
     let sha = stagecal::certificate::hex(&sha2::Sha256::digest(&pdf));
     s.put_draft(&CertificateRow {
         number: "C-1".into(),
         request: "{}".into(),
-        recordings: "[]".into(),
+        recordings,
         replaces: None,
         drafted_by: Some("op".into()),
         drafted_ns: 1,
@@ -102,7 +118,7 @@ fn the_store_verifies_and_every_way_of_changing_it_is_found() {
         "{out}"
     );
     assert!(
-        out.contains("all that was checked holds (2 not checked, above)"),
+        out.contains("all that was checked holds (3 not checked, above)"),
         "{out}"
     );
 
@@ -133,22 +149,44 @@ fn the_store_verifies_and_every_way_of_changing_it_is_found() {
         (
             "the signer rewritten",
             "UPDATE certificates SET signed_by = 'mallory' WHERE number = 'C-1'",
-            "signed by mallory as Approver; the audit log, at entry 4",
+            "signed by mallory as Approver at 9 ns; the audit log, at entry 4",
         ),
     ] {
         let dir = tmp.path().join(name.replace(' ', "-"));
         tampered(&good, &dir, sql);
+        let before = std::fs::read(dir.join("stagecal.sqlite")).unwrap();
         let (code, out) = verify(&dir, &[]);
         assert_eq!(code, Some(4), "{name}: {out}");
         assert!(out.contains(want), "{name}: {want:?} not in {out}");
         assert!(out.contains("NOT VERIFIED"), "{name}: {out}");
-        // Opening the store put the dropped guards back.
-        let c = rusqlite::Connection::open(dir.join("stagecal.sqlite")).unwrap();
-        let guards: i64 = c
-            .query_row("SELECT count(*) FROM sqlite_master WHERE type = 'trigger'", [], |r| r.get(0))
-            .unwrap();
-        assert_eq!(guards as usize, stagecal::store::migrations::GUARDS.len(), "{name}");
+        // Each dropped guard is named, and left missing: verify changes nothing of
+        // what it checks.
+        for g in stagecal::store::migrations::GUARDS {
+            let line = format!("the store's guard {} is missing (dropped outside stagecal)", g.name);
+            assert!(out.contains(&line), "{name}: {line:?} not in {out}");
+        }
+        assert!(
+            std::fs::read(dir.join("stagecal.sqlite")).unwrap() == before,
+            "{name}: verify changed the store"
+        );
     }
+    // Only the guards dropped: each named, exit 4, though every row is as it was.
+    let dir = tmp.path().join("a-guard-dropped");
+    tampered(&good, &dir, "SELECT 1");
+    let (code, out) = verify(&dir, &[]);
+    assert_eq!(code, Some(4), "{out}");
+    assert!(
+        out.contains("the store's guard audit_is_append_only_update is missing"),
+        "{out}"
+    );
+    // A store at an older schema is read as it is or not at all: refused, unchanged.
+    let old = tmp.path().join("older");
+    tampered(&good, &old, "PRAGMA user_version = 5");
+    let before = std::fs::read(old.join("stagecal.sqlite")).unwrap();
+    let (code, out) = verify(&old, &[]);
+    assert_eq!(code, Some(2), "{out}");
+    assert!(out.contains("schema version 5, older than the 6"), "{out}");
+    assert!(std::fs::read(old.join("stagecal.sqlite")).unwrap() == before);
 
     // The newest hash kept from a run: a log cut after it is found against it.
     let (_, out) = verify(&good, &[]);
@@ -165,6 +203,43 @@ fn the_store_verifies_and_every_way_of_changing_it_is_found() {
     let (code, out) = verify(&cut, &["--expect", &newest]);
     assert_eq!(code, Some(4), "{out}");
     assert!(out.contains("the log holds no entry of hash"), "{out}");
+
+    // Arguments that cannot be used are refused (exit 2), never taken as a finding or
+    // ignored.
+    for (args, want) in [
+        (&["--expect", "abc"][..], "64 lower-case hex digits"),
+        (
+            &["--expect", &newest.to_uppercase()][..],
+            "64 lower-case hex digits",
+        ),
+        (&["--band-um", "0.1"][..], "needs the daemon's --config"),
+    ] {
+        let (code, out) = verify(&good, args);
+        assert_eq!(code, Some(2), "{args:?}: {out}");
+        assert!(out.contains(want), "{args:?}: {out}");
+    }
+    // An empty file is no store (and is not made into one).
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    std::fs::write(empty.join("stagecal.sqlite"), b"").unwrap();
+    let (code, out) = verify(&empty, &[]);
+    assert_eq!(code, Some(2), "{out}");
+    assert!(out.contains("holds no results store"), "{out}");
+    assert_eq!(
+        std::fs::metadata(empty.join("stagecal.sqlite"))
+            .unwrap()
+            .len(),
+        0
+    );
+    // A table dropped is a finding (exit 4), not an internal error.
+    let dropped = tmp.path().join("dropped");
+    tampered(&good, &dropped, "DROP TABLE audit");
+    let (code, out) = verify(&dropped, &[]);
+    assert_eq!(code, Some(4), "{out}");
+    assert!(
+        out.contains("the audit log cannot be read as this stagecal wrote it"),
+        "{out}"
+    );
 
     let (code, out) = verify(&tmp.path().join("nowhere"), &[]);
     assert_eq!(code, Some(2), "no store there: {out}");

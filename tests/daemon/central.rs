@@ -823,7 +823,7 @@ async fn a_recordings_older_revisions_are_served_from_the_central_store() {
         assert_eq!(r.json()["error"]["field"], field, "{q}");
     }
     server.shutdown().await.unwrap();
-    // A station without a central store has its latest revision only.
+    // A station without a central store serves the analyses it kept, and names them.
     let dir = tempfile::tempdir().unwrap();
     let lone = start(&config(dir.path())).await;
     let v = create(lone.addr, &program(QUICK, 5)).await;
@@ -841,7 +841,13 @@ async fn a_recordings_older_revisions_are_served_from_the_central_store() {
     );
     let r = get(lone.addr, &at("?revision=1".into())).await;
     assert_eq!(r.status, 404);
-    assert!(r.text().contains("central store"), "{}", r.text());
+    assert!(
+        r.text().contains(&format!(
+            "its analyses kept (analyzed_ns): {latest} (revision 1)"
+        )),
+        "{}",
+        r.text()
+    );
     lone.shutdown().await.unwrap();
 }
 

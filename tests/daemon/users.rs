@@ -608,6 +608,27 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         .facts_json;
     let facts: stagecal::certificate::Facts = serde_json::from_slice(&facts).unwrap();
     assert_eq!(facts.recordings[0].revision, Some(1));
+    // A kept analysis is served by its analyzed_ns; one not kept is a 404 listing them.
+    let at = revs[0].analyzed_ns;
+    let r = get(
+        addr,
+        &format!("/api/v1/recordings/{name}/report?revision={at}"),
+    )
+    .await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    let r = get(
+        addr,
+        &format!("/api/v1/recordings/{name}/report?revision=1"),
+    )
+    .await;
+    assert_eq!(r.status, 404, "{}", r.text());
+    assert!(
+        r.text().contains(&format!(
+            "its analyses kept (analyzed_ns): {at} (revision 1)"
+        )),
+        "{}",
+        r.text()
+    );
     server.shutdown().await.unwrap();
     drop(store);
 
@@ -630,11 +651,41 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
     let file = toml_of(&cfg, &dir.path().join("stagecal.toml"));
     let (code, out) = verify(&cfg.daemon.data_dir, Some(&file));
     assert_eq!(code, Some(0), "{out}");
+    // Without --expect a cut log's end cannot be seen: said, not passed over.
+    assert!(
+        out.contains("all that was checked holds (1 not checked, above)"),
+        "{out}"
+    );
+    let newest = out
+        .split("the newest is ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .unwrap()
+        .to_string();
+    let expect = ["--expect", newest.as_str()];
+    let verify_expect = |data: &std::path::Path, config: &std::path::Path| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
+            .args(["verify", "--store"])
+            .arg(data)
+            .arg("--config")
+            .arg(config)
+            .args(expect)
+            .output()
+            .unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr),
+        )
+    };
+    let (code, out) = verify_expect(&cfg.daemon.data_dir, &file);
+    assert_eq!(code, Some(0), "{out}");
     for want in [
         format!("certificate C-9: rests on revision 1 of {name}, which the store holds"),
         format!("certificate C-9: {name} has the SHA-256 it states"),
         format!("{name}: the stored run is its newest analysis revision, 1"),
-        format!("{name}: analysed again from the recording, it gives revision 1, byte for byte"),
+        format!("{name}: analysed again from the recording, it gives revision 1"),
+        format!("certificate C-9: {name} analysed again with the certificate's capture settings gives revision 1"),
+        "certificate C-9: its row states the number, recordings, revisions, signer and replaced certificate its PDF does".to_string(),
         "all holds".to_string(),
     ] {
         assert!(out.contains(&want), "{want:?} not in {out}");
@@ -649,7 +700,7 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         "{out}"
     );
     assert!(
-        out.contains("all that was checked holds (1 not checked, above)"),
+        out.contains("all that was checked holds (2 not checked, above)"),
         "{out}"
     );
 
@@ -681,6 +732,41 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
             true,
             format!("certificate C-9: {name} has SHA-256 "),
         ),
+        (
+            // A later analysis kept as revision 2 (the run), and the first, which the
+            // certificate rests on, edited.
+            "an older revision",
+            format!("INSERT INTO run_revisions (recording, revision, analyzed_ns, report_json)
+                     SELECT recording, 2, analyzed_ns + 1, report_json FROM run_revisions WHERE revision = 1;
+                     UPDATE run_revisions SET report_json = {ratio} WHERE revision = 1"),
+            false,
+            format!("certificate C-9: {name} analysed again with the certificate's capture settings does not give revision 1: at ratio.slope"),
+        ),
+        (
+            "the stored run deleted",
+            "DELETE FROM runs".to_string(),
+            false,
+            format!("{name}: has 1 analysis revision and no stored run (deleted)"),
+        ),
+        (
+            "the revision the row states",
+            "UPDATE certificates SET recordings = replace(recordings, '\"revision\":1', '\"revision\":2')".to_string(),
+            false,
+            "certificate C-9: its row does not state what its PDF does, which says recordings".to_string(),
+        ),
+        (
+            "the time of signing",
+            "UPDATE certificates SET signed_ns = signed_ns + 1".to_string(),
+            false,
+            "certificate C-9: the store says PDF".to_string(),
+        ),
+        (
+            "an issued certificate copied under another number",
+            "INSERT INTO certificates SELECT 'C-10', state, request, recordings, replaces, drafted_by, drafted_ns,
+                 signed_by, signer_role, signed_ns, pdf, pdf_sha256 FROM certificates WHERE number = 'C-9'".to_string(),
+            false,
+            "certificate C-10: its row does not state what its PDF does, which says number \"C-9\"".to_string(),
+        ),
     ] {
         let root = dir.path().join(case.replace(' ', "-"));
         let data = root.join("var");
@@ -707,9 +793,23 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
             std::fs::write(copy.daemon.recordings_dir.join(&name), bytes).unwrap();
         }
         let file = toml_of(&copy, &root.join("stagecal.toml"));
-        let (code, out) = verify(&data, Some(&file));
+        let (code, out) = verify_expect(&data, &file);
         assert_eq!(code, Some(4), "{case}: {out}");
         assert!(out.contains(&want), "{case}: {want:?} not in {out}");
         assert!(out.contains("NOT VERIFIED"), "{case}: {out}");
     }
+    // The recordings moved elsewhere, unchanged: the analyses name the recording by
+    // its file name, so nothing differs.
+    let mut moved = cfg.clone();
+    moved.daemon.recordings_dir = dir.path().join("elsewhere").join("recordings");
+    std::fs::create_dir_all(&moved.daemon.recordings_dir).unwrap();
+    std::fs::copy(
+        cfg.daemon.recordings_dir.join(&name),
+        moved.daemon.recordings_dir.join(&name),
+    )
+    .unwrap();
+    let file = toml_of(&moved, &dir.path().join("moved.toml"));
+    let (code, out) = verify_expect(&cfg.daemon.data_dir, &file);
+    assert_eq!(code, Some(0), "{out}");
+    assert!(out.ends_with("all holds\n"), "{out}");
 }

@@ -211,27 +211,48 @@ fn revision_asked(query: Option<&str>) -> ApiResult<Option<u64>> {
     Ok(asked)
 }
 
-/// Revision `k` of a recording's run: the station's own when it is that one, else the
-/// central store's (each analysis of a recording is a revision there; the station keeps
-/// only its latest).
+/// Revision `k` (an analysis's `analyzed_ns`) of a recording's run: the station's own
+/// latest or one of its kept revisions (`store::revisions`) when it is that one, else
+/// the central store's.
 async fn revision_run(app: &Arc<App>, name: &str, k: u64) -> ApiResult<crate::report::RunReport> {
     check_name(name)?;
     let store = app.store.clone();
     let n = name.to_string();
-    let own = tokio::task::spawn_blocking(move || store.get_run(&n))
-        .await
-        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?
-        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
-    if let Some(row) = own.filter(|r| r.analyzed_ns == k) {
-        return serde_json::from_str(&row.report_json)
-            .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()));
+    let internal = |e: String| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e);
+    let (own, kept) = tokio::task::spawn_blocking(move || {
+        Ok::<_, crate::store::StoreError>((store.get_run(&n)?, store.run_revisions(&n)?))
+    })
+    .await
+    .map_err(|e| internal(e.to_string()))?
+    .map_err(|e| internal(e.to_string()))?;
+    let found = own
+        .filter(|r| r.analyzed_ns == k)
+        .map(|r| r.report_json)
+        .or_else(|| {
+            kept.iter()
+                .find(|r| r.analyzed_ns == k)
+                .map(|r| r.report_json.clone())
+        });
+    if let Some(json) = found {
+        return serde_json::from_str(&json).map_err(|e| internal(e.to_string()));
     }
     let (Ok(crate::store::StoreTarget::Postgres(url)), Some(station)) =
         (app.config.store.target(), app.store.station().cloned())
     else {
+        let known: Vec<String> = kept
+            .iter()
+            .map(|r| format!("{} (revision {})", r.analyzed_ns, r.revision))
+            .collect();
         return Err(ApiError::new(
             StatusCode::NOT_FOUND,
-            format!("{name} has no revision {k} here: the station keeps only its latest analysis, and the older ones are kept by a central store ([store] url)"),
+            if known.is_empty() {
+                format!("{name} has no revision {k} here: it has no analysis kept")
+            } else {
+                format!(
+                    "{name} has no revision {k} here; its analyses kept (analyzed_ns): {}",
+                    known.join(", ")
+                )
+            },
         ));
     };
     let n = name.to_string();

@@ -1,0 +1,510 @@
+//! `stagecal verify --store DATA_DIR`: the daemon's record checked as it is (read-only),
+//! one line per check, and a `not checked` line for each check it could not make:
+//! - the audit log's hash chain, and with `--expect` that it still holds a hash kept
+//!   from before (a chain alone cannot show its newest entries cut);
+//! - each issued certificate: its PDF against its row's SHA-256, the row against the
+//!   facts the PDF embeds (number, recordings, revisions, signer, replaces), the row and
+//!   the log's record of its issue against each other both ways, and the analysis
+//!   revisions it names held by the store;
+//! - each recording's revisions numbered without a gap, its stored run its newest;
+//! - with the daemon's configuration (`--config`): each certified recording's bytes
+//!   against the SHA-256 its certificate states, each revision a certificate names
+//!   against its recording analysed again with the certificate's capture settings,
+//!   and each stored run's newest revision against its recording analysed again with
+//!   the configuration's.
+//!
+//! A run's report names the recording by the path it was read from; two analyses are
+//! compared with that path set to the recording's file name, so that a store or a
+//! recordings directory moved (or named relatively) compares all the same.
+
+use super::verify::said_with;
+use crate::certificate::{self, verify};
+use crate::outcome::{Outcome, Unusable};
+use crate::store::{audit, AuditEntry, CertificateRow, RunRevision, Store};
+use sha2::Digest;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+/// One check: whether it holds, and the line that says what was checked.
+type Line = (bool, String);
+
+/// The lines said so far: checks, and what could not be checked.
+#[derive(Default)]
+struct Said {
+    lines: Vec<Line>,
+    unchecked: Vec<String>,
+}
+
+impl Said {
+    fn holds(&mut self, line: String) {
+        self.lines.push((true, line));
+    }
+    fn differs(&mut self, line: String) {
+        self.lines.push((false, line));
+    }
+    fn check(&mut self, ok: bool, line: String) {
+        self.lines.push((ok, line));
+    }
+    fn unchecked(&mut self, line: String) {
+        self.unchecked.push(line);
+    }
+}
+
+/// What the daemon's configuration names: its recordings directory and the capture
+/// settings it analyses with.
+struct Daemon {
+    recordings: PathBuf,
+    capture: crate::align::CaptureConfig,
+    /// Each recording analysed again, by name and the capture settings' JSON.
+    again: HashMap<(String, String), Result<String, String>>,
+}
+
+impl Daemon {
+    /// The recording's path, when it is a regular file of the recordings directory
+    /// (else the sentence a `not checked` line says).
+    fn path(&self, name: &str) -> Result<PathBuf, String> {
+        let path = self.recordings.join(name);
+        if crate::datadir::inputs::is_own_regular(&path) {
+            Ok(path)
+        } else {
+            Err(format!(
+                "{name} is not a regular file of {} (archived and removed, deleted, or replaced by a link)",
+                self.recordings.display()
+            ))
+        }
+    }
+
+    /// `name` analysed again with `capture` as the daemon stores a run (a recovered
+    /// run's mark kept when `recovered`), its recording named by its file name.
+    fn analysed(
+        &mut self,
+        name: &str,
+        path: &Path,
+        capture: &crate::align::CaptureConfig,
+        recovered: bool,
+    ) -> Result<String, String> {
+        let key = (
+            name.to_string(),
+            serde_json::to_string(capture).unwrap_or_default(),
+        );
+        let made = self
+            .again
+            .entry(key)
+            .or_insert_with(|| {
+                crate::pipeline::replay::replay_file(path, capture, &|_| {})
+                    .map(|mut run| {
+                        run.recording = name.to_string();
+                        serde_json::to_string(&run).unwrap_or_default()
+                    })
+                    .map_err(|e| e.to_string())
+            })
+            .clone()?;
+        if !recovered {
+            return Ok(made);
+        }
+        let mut run: crate::report::RunReport =
+            serde_json::from_str(&made).map_err(|e| e.to_string())?;
+        run.mark_recovered();
+        Ok(serde_json::to_string(&run).unwrap_or_default())
+    }
+}
+
+/// A stored run report's JSON with its recording named `name`, and whether recovery
+/// marked it (`None`: not a run report).
+fn as_named(json: &str, name: &str) -> Option<(String, bool)> {
+    let mut run: crate::report::RunReport = serde_json::from_str(json).ok()?;
+    run.recording = name.to_string();
+    let recovered = run.coverage.as_ref().is_some_and(|c| c.recovered);
+    Some((serde_json::to_string(&run).ok()?, recovered))
+}
+
+/// Where two JSON texts first differ, as `at PATH the A says X, the B gives Y`.
+fn json_difference(a: &str, b: &str, a_is: &str, b_is: &str) -> String {
+    let (Ok(x), Ok(y)) = (
+        serde_json::from_str::<serde_json::Value>(a),
+        serde_json::from_str::<serde_json::Value>(b),
+    ) else {
+        return format!("the {a_is} or the {b_is} is not JSON");
+    };
+    verify::first_difference(&x, &y).map_or_else(
+        || "they differ in their bytes only (the same values)".to_string(),
+        |(path, x, y)| format!("at {path} the {a_is} says {x}, the {b_is} gives {y}"),
+    )
+}
+
+/// Runs `stagecal verify --store DIR`.
+pub fn run(
+    dir: &Path,
+    expect: Option<&str>,
+    analysis: &super::certificate::AnalysisArgs,
+) -> anyhow::Result<Outcome> {
+    if let Some(h) = expect {
+        if h.len() != 64 || !h.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f')) {
+            return Err(Unusable::new(
+                "--expect",
+                format!("{h:?}: the newest hash an earlier `verify --store` printed, 64 lower-case hex digits"),
+            )
+            .into());
+        }
+    }
+    let given = analysis.capture.given();
+    if analysis.config.is_none() && !given.is_empty() {
+        return Err(Unusable::new(
+            given.join(", "),
+            "the capture flags set how --store's runs are analysed again, which needs the daemon's --config (its recordings directory)",
+        )
+        .into());
+    }
+    let file = dir.join(crate::store::DB_FILE);
+    if !file.is_file() || std::fs::metadata(&file).is_ok_and(|m| m.len() == 0) {
+        return Err(Unusable::new(
+            format!("{}", dir.display()),
+            format!(
+                "holds no results store ({} is not a file, or is empty): give the daemon's [daemon] data_dir",
+                crate::store::DB_FILE
+            ),
+        )
+        .into());
+    }
+    let mut daemon = match &analysis.config {
+        Some(p) => Some(Daemon {
+            recordings: crate::config::Config::load(p)?.daemon.recordings_dir,
+            capture: analysis.capture.resolve(Some(p))?,
+            again: HashMap::new(),
+        }),
+        None => None,
+    };
+    // Read as it is: a guard dropped by hand stays missing, and is named.
+    let (s, missing) = Store::open_to_check(dir)
+        .map_err(|e| Unusable::new(dir.display().to_string(), crate::outcome::sentence(&e)))?;
+    crate::outcome::watch_signals();
+    let mut said = Said::default();
+    for name in missing {
+        said.differs(format!("the store's guard {name} is missing (dropped outside stagecal): what it guards may have been changed without it; the lines below say what was"));
+    }
+    let read = |what: &str, e: crate::store::StoreError| {
+        format!(
+            "{what} cannot be read as this stagecal wrote it: {}",
+            crate::outcome::sentence(&e)
+        )
+    };
+    let log = s.audit().unwrap_or_else(|e| {
+        said.differs(read("the audit log", e));
+        Vec::new()
+    });
+    chain(&log, expect, &mut said);
+    let certificates = s.certificates().unwrap_or_else(|e| {
+        said.differs(read("the certificates", e));
+        Vec::new()
+    });
+    let revisions = s.all_run_revisions().unwrap_or_else(|e| {
+        said.differs(read("the runs' revisions", e));
+        Vec::new()
+    });
+    let issues: Vec<(&AuditEntry, audit::Issue)> = log
+        .iter()
+        .filter_map(|e| audit::issue_of(e).map(|i| (e, i)))
+        .collect();
+    for c in certificates.iter().filter(|c| c.signed.is_some()) {
+        issued(c, &issues, &mut said);
+        certified(c, &revisions, daemon.as_mut(), &mut said);
+        crate::outcome::interrupted()?;
+    }
+    for (e, i) in &issues {
+        let held = certificates
+            .iter()
+            .any(|c| c.number == i.number && c.signed.is_some());
+        if !held {
+            said.differs(format!("certificate {}: the audit log records its issue at entry {} (PDF {}), and the store holds no issued certificate of that number (deleted, or put back to draft)", i.number, e.seq, i.pdf_sha256));
+        }
+    }
+    match s.list_runs(None, None) {
+        Ok(list) => {
+            for p in &list.problems {
+                said.differs(format!("a stored run cannot be read: {p}"));
+            }
+            runs(&list.rows, &revisions, daemon.as_mut(), &mut said)?;
+        }
+        Err(e) => said.differs(read("the stored runs", e)),
+    }
+    if daemon.is_none() {
+        said.unchecked("the certified recordings' bytes, and the runs and revisions against their recordings: give the daemon's configuration with --config".to_string());
+    }
+    crate::outcome::interrupted()?;
+    said_with(&dir.display().to_string(), &said.lines, &said.unchecked)
+}
+
+/// The chain, and the hash kept from before.
+fn chain(log: &[AuditEntry], expect: Option<&str>, said: &mut Said) {
+    let newest = log.last().map_or(audit::GENESIS, |e| e.hash.as_str());
+    match crate::store::check_chain(log) {
+        Ok(()) => said.holds(format!(
+            "the audit log's {} entries chain, each holding the hash of the one before; the newest is {newest} (keep it, and give it as --expect next time)",
+            log.len(),
+        )),
+        Err(b) => said.differs(format!("the audit log does not chain: {b}")),
+    }
+    match expect {
+        Some(want) if log.iter().any(|e| e.hash == want) => {
+            said.holds(format!("the log holds the entry of hash {want}, kept from before"));
+        }
+        Some(want) => said.differs(format!("the log holds no entry of hash {want}: entries from it on were cut, or the log was written again")),
+        None => said.unchecked("that no entry was cut from the log's end, or the log written again whole (a chain shows neither alone): give --expect HASH, the newest hash of an earlier run kept outside the store".to_string()),
+    }
+}
+
+/// An issued row against its PDF's hash and the log's record of its issue.
+fn issued(c: &CertificateRow, issues: &[(&AuditEntry, audit::Issue)], said: &mut Said) {
+    let got = certificate::hex(&sha2::Sha256::digest(&c.pdf));
+    said.check(
+        got == c.pdf_sha256,
+        if got == c.pdf_sha256 {
+            format!(
+                "certificate {}: its PDF has the SHA-256 it states, {got}",
+                c.number
+            )
+        } else {
+            format!(
+                "certificate {}: its PDF has SHA-256 {got}, its row states {} (edited)",
+                c.number, c.pdf_sha256
+            )
+        },
+    );
+    let Some(sig) = c.signed.as_ref() else { return };
+    let of: Vec<&(&AuditEntry, audit::Issue)> = issues
+        .iter()
+        .filter(|(_, i)| i.number == c.number)
+        .collect();
+    match of.as_slice() {
+        [(e, i)] if i.pdf_sha256 == c.pdf_sha256 && i.signed_by == sig.by && i.signer_role == sig.role && e.at_ns == sig.at_ns => said.holds(
+            format!("certificate {}: issued by {} as {}, as the audit log records at entry {}", c.number, sig.by, sig.role, e.seq),
+        ),
+        [(e, i)] => said.differs(format!(
+            "certificate {}: the store says PDF {} signed by {} as {} at {} ns; the audit log, at entry {}, PDF {} signed by {} as {} at {} ns (edited)",
+            c.number, c.pdf_sha256, sig.by, sig.role, sig.at_ns, e.seq, i.pdf_sha256, i.signed_by, i.signer_role, e.at_ns
+        )),
+        [] => said.differs(format!("certificate {}: the audit log has no record of its issue (issued outside the daemon, or its entry lost)", c.number)),
+        many => said.differs(format!(
+            "certificate {}: the audit log records {} issues of it (entries {}): an issued certificate is issued once",
+            c.number,
+            many.len(),
+            many.iter().map(|(e, _)| e.seq.to_string()).collect::<Vec<_>>().join(", ")
+        )),
+    }
+}
+
+/// An issued certificate's facts against its row, the revisions it names against
+/// the store, and (with the daemon's recordings) its recordings' bytes and those
+/// revisions against the recordings analysed again with its capture settings.
+fn certified(
+    c: &CertificateRow,
+    revisions: &[RunRevision],
+    mut daemon: Option<&mut Daemon>,
+    said: &mut Said,
+) {
+    let n = &c.number;
+    let facts = verify::read_pdf(&c.pdf)
+        .map_err(|e| e.to_string())
+        .and_then(|s| {
+            serde_json::from_slice::<certificate::Facts>(&s.facts_json).map_err(|e| e.to_string())
+        });
+    let facts = match facts {
+        Ok(f) => f,
+        Err(why) => {
+            said.differs(format!(
+                "certificate {n}: its PDF is not a certificate stagecal made: {why}"
+            ));
+            return;
+        }
+    };
+    let sig = c.signed.as_ref();
+    let row_recordings: Option<serde_json::Value> = serde_json::from_str(&c.recordings).ok();
+    let pdf_recordings = serde_json::to_value(&facts.recordings).ok();
+    let mismatches: Vec<String> = [
+        (facts.number != *n).then(|| format!("number {:?}", facts.number)),
+        (row_recordings != pdf_recordings).then(|| {
+            format!(
+                "recordings {}",
+                serde_json::to_string(&facts.recordings).unwrap_or_default()
+            )
+        }),
+        (facts.replaces != c.replaces).then(|| format!("replaces {:?}", facts.replaces)),
+        (facts.authorised.as_ref().map(|a| (&a.name, &a.role)) != sig.map(|s| (&s.by, &s.role)))
+            .then(|| {
+                format!(
+                    "authorised by {:?}",
+                    facts
+                        .authorised
+                        .as_ref()
+                        .map(|a| format!("{} as {}", a.name, a.role))
+                )
+            }),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    if mismatches.is_empty() {
+        said.holds(format!("certificate {n}: its row states the number, recordings, revisions, signer and replaced certificate its PDF does"));
+    } else {
+        said.differs(format!(
+            "certificate {n}: its row does not state what its PDF does, which says {} (the row or the PDF edited)",
+            mismatches.join("; ")
+        ));
+    }
+    let capture = certificate::stated_capture(&facts);
+    for r in &facts.recordings {
+        let Some(k) = r.revision else {
+            said.unchecked(format!(
+                "certificate {n}: names no analysis revision of {} (made from files by `stagecal certificate`, or before the store kept revisions)",
+                r.name
+            ));
+            continue;
+        };
+        let held = revisions
+            .iter()
+            .find(|v| v.recording == r.name && v.revision == k);
+        match held {
+            Some(_) => said.holds(format!("certificate {n}: rests on revision {k} of {}, which the store holds", r.name)),
+            None => said.differs(format!("certificate {n}: rests on revision {k} of {}, which the store does not hold (deleted)", r.name)),
+        }
+        let Some(d) = daemon.as_deref_mut() else {
+            continue;
+        };
+        let path = match d.path(&r.name) {
+            Ok(p) => p,
+            Err(why) => {
+                said.unchecked(format!(
+                    "certificate {n}: {why}: its bytes and revision {k} against it"
+                ));
+                continue;
+            }
+        };
+        match crate::datadir::inputs::sha256_file(&path) {
+            Ok((got, _)) if got == r.sha256 => said.holds(format!(
+                "certificate {n}: {} has the SHA-256 it states, {got}",
+                r.name
+            )),
+            Ok((got, _)) => {
+                said.differs(format!(
+                    "certificate {n}: {} has SHA-256 {got}; the certificate states {} (the recording changed after it was issued)",
+                    r.name, r.sha256
+                ));
+                continue;
+            }
+            Err(e) => {
+                said.differs(format!("certificate {n}: {} cannot be read: {e}", r.name));
+                continue;
+            }
+        }
+        let (Some(rev), Ok(capture)) = (held, capture.as_ref()) else {
+            if let Err(e) = &capture {
+                said.differs(format!(
+                    "certificate {n}: its capture settings cannot be used: {e}"
+                ));
+            }
+            continue;
+        };
+        let Some((stored, recovered)) = as_named(&rev.report_json, &r.name) else {
+            said.differs(format!(
+                "certificate {n}: revision {k} of {} is not a run report",
+                r.name
+            ));
+            continue;
+        };
+        match d.analysed(&r.name, &path, capture, recovered) {
+            Ok(json) if json == stored => said.holds(format!(
+                "certificate {n}: {} analysed again with the certificate's capture settings gives revision {k}",
+                r.name
+            )),
+            Ok(json) => said.differs(format!(
+                "certificate {n}: {} analysed again with the certificate's capture settings does not give revision {k}: {}",
+                r.name,
+                json_difference(&stored, &json, "revision", "recording")
+            )),
+            Err(e) => said.differs(format!("certificate {n}: {} cannot be analysed again: {e}", r.name)),
+        }
+    }
+}
+
+/// Each recording's revisions numbered 1, 2, … without a gap, its stored run its
+/// newest, and (with the daemon's recordings) the newest against its recording
+/// analysed again with the configuration's capture settings.
+fn runs(
+    rows: &[crate::store::RunRow],
+    revisions: &[RunRevision],
+    mut daemon: Option<&mut Daemon>,
+    said: &mut Said,
+) -> anyhow::Result<()> {
+    let mut of: BTreeMap<&str, Vec<&RunRevision>> = BTreeMap::new();
+    for r in revisions {
+        of.entry(r.recording.as_str()).or_default().push(r);
+    }
+    for (name, revs) in &of {
+        if let Some((i, r)) = revs
+            .iter()
+            .enumerate()
+            .find(|(i, r)| r.revision != *i as u64 + 1)
+        {
+            said.differs(format!(
+                "{name}: its analysis revisions skip {} (the next held is {}: deleted)",
+                i + 1,
+                r.revision
+            ));
+        }
+        if !rows.iter().any(|row| row.recording == *name) {
+            said.differs(format!(
+                "{name}: has {} analysis revision{} and no stored run (deleted)",
+                revs.len(),
+                if revs.len() == 1 { "" } else { "s" }
+            ));
+        }
+    }
+    for row in rows {
+        crate::outcome::interrupted()?;
+        let name = row.recording.as_str();
+        let Some(newest) = of.get(name).and_then(|v| v.last()) else {
+            said.differs(format!(
+                "{name}: a stored run with no analysis revision (its revisions deleted)"
+            ));
+            continue;
+        };
+        let k = newest.revision;
+        if row.report_json == newest.report_json {
+            said.holds(format!(
+                "{name}: the stored run is its newest analysis revision, {k}"
+            ));
+        } else {
+            said.differs(format!(
+                "{name}: the stored run is not its newest analysis revision {k}: {}",
+                json_difference(&newest.report_json, &row.report_json, "revision", "run")
+            ));
+            continue;
+        }
+        let Some(d) = daemon.as_deref_mut() else {
+            continue;
+        };
+        let path = match d.path(name) {
+            Ok(p) => p,
+            Err(why) => {
+                said.unchecked(format!("{why}: its revision {k} against it"));
+                continue;
+            }
+        };
+        let Some((stored, recovered)) = as_named(&newest.report_json, name) else {
+            said.differs(format!("{name}: revision {k} is not a run report"));
+            continue;
+        };
+        let capture = d.capture.clone();
+        match d.analysed(name, &path, &capture, recovered) {
+            Ok(json) if json == stored => said.holds(format!(
+                "{name}: analysed again from the recording, it gives revision {k}"
+            )),
+            Ok(json) => said.differs(format!(
+                "{name}: analysed again from the recording (with --config's capture settings), it does not give revision {k}: {}",
+                json_difference(&stored, &json, "revision", "recording")
+            )),
+            Err(e) => said.differs(format!("{name}: cannot be analysed again: {e}")),
+        }
+    }
+    Ok(())
+}
