@@ -274,16 +274,64 @@ async fn users_alone_close_the_daemon_and_none_leave_it_open() {
     server.shutdown().await.unwrap();
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_approver_issues_a_draft_and_an_issued_certificate_never_changes() {
+/// A daemon with an asset register, the shared token and users off-line made, and
+/// the recording of a finished, analysed twin session run as `token`.
+struct Certifying {
+    dir: tempfile::TempDir,
+    cfg: stagecal::config::Config,
+    server: Server,
+    store: Store,
+}
+
+async fn certifying() -> Certifying {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = config(dir.path());
     cfg.nightly.enabled = false;
     cfg.daemon.auth_token = Some(SHARED.into());
     cfg.assets.file = Some(super::assets::register(dir.path()));
     let server = start(&cfg).await;
-    let addr = server.addr;
     let store = Store::open(&cfg.daemon.data_dir).unwrap();
+    Certifying {
+        dir,
+        cfg,
+        server,
+        store,
+    }
+}
+
+/// A twin session's recording, named by the register's serials, once analysed.
+async fn analysed_recording(
+    server: &Server,
+    cfg: &stagecal::config::Config,
+    token: &str,
+) -> String {
+    let body = json!({"source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 1000, "sample_rate_hz": 2048,
+        "instruments": {"input": "S-IN", "x": "S-X2", "y": "S-Y", "z": "S-Z"}}});
+    let r = post_as(
+        server.addr,
+        "/api/v1/sessions",
+        Some(token),
+        "application/json",
+        &serde_json::to_vec(&body).unwrap(),
+    )
+    .await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let view = wait_ended(server.addr, r.json()["id"].as_str().unwrap()).await;
+    let (name, _) = recording_path(cfg, &view);
+    wait_analyzed(server, &name).await;
+    name
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_approver_issues_a_draft_and_an_issued_certificate_never_changes() {
+    // The temporary directory lives to the end of the test.
+    let Certifying {
+        dir: _dir,
+        cfg,
+        server,
+        store,
+    } = certifying().await;
+    let addr = server.addr;
     let op = store
         .add_user("Olga Operator", Role::Operator, 1)
         .unwrap()
@@ -293,20 +341,7 @@ async fn an_approver_issues_a_draft_and_an_issued_certificate_never_changes() {
         .unwrap()
         .expose();
     let json = |v: Value| serde_json::to_vec(&v).unwrap();
-
-    let r = post_as(
-        addr,
-        "/api/v1/sessions",
-        Some(&op),
-        "application/json",
-        &json(json!({"source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 1000, "sample_rate_hz": 2048,
-            "instruments": {"input": "S-IN", "x": "S-X2", "y": "S-Y", "z": "S-Z"}}})),
-    )
-    .await;
-    assert_eq!(r.status, 201, "{}", r.text());
-    let view = wait_ended(addr, r.json()["id"].as_str().unwrap()).await;
-    let (name, _) = recording_path(&cfg, &view);
-    wait_analyzed(&server, &name).await;
+    let name = analysed_recording(&server, &cfg, &op).await;
 
     let draft = json(json!({"recordings": [name.clone()], "number": "C/1"}));
     let r = post_as(
@@ -555,32 +590,19 @@ async fn an_approver_issues_a_draft_and_an_issued_certificate_never_changes() {
 /// the record after the fact is found and named, exit 4.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
-    let dir = tempfile::tempdir().unwrap();
-    let mut cfg = config(dir.path());
-    cfg.nightly.enabled = false;
-    cfg.daemon.auth_token = Some(SHARED.into());
-    cfg.assets.file = Some(super::assets::register(dir.path()));
-    let server = start(&cfg).await;
+    let Certifying {
+        dir,
+        cfg,
+        server,
+        store,
+    } = certifying().await;
     let addr = server.addr;
-    let store = Store::open(&cfg.daemon.data_dir).unwrap();
     let ap = store
         .add_user("Ada Approver", Role::Approver, 1)
         .unwrap()
         .expose();
     let json = |v: Value| serde_json::to_vec(&v).unwrap();
-    let r = post_as(
-        addr,
-        "/api/v1/sessions",
-        Some(SHARED),
-        "application/json",
-        &json(json!({"source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 1000, "sample_rate_hz": 2048,
-            "instruments": {"input": "S-IN", "x": "S-X2", "y": "S-Y", "z": "S-Z"}}})),
-    )
-    .await;
-    assert_eq!(r.status, 201, "{}", r.text());
-    let view = wait_ended(addr, r.json()["id"].as_str().unwrap()).await;
-    let (name, _) = recording_path(&cfg, &view);
-    wait_analyzed(&server, &name).await;
+    let name = analysed_recording(&server, &cfg, SHARED).await;
     let draft = json(json!({"recordings": [name.clone()], "number": "C-9"}));
     let r = post_as(
         addr,
@@ -636,18 +658,20 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         std::fs::write(to, toml::to_string(c).unwrap()).unwrap();
         to.to_path_buf()
     };
-    let verify = |data: &std::path::Path, config: Option<&std::path::Path>| {
+    let verify_with = |data: &std::path::Path, config: Option<&std::path::Path>, more: &[&str]| {
         let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"));
         c.args(["verify", "--store"]).arg(data);
         if let Some(f) = config {
             c.arg("--config").arg(f);
         }
-        let o = c.output().unwrap();
+        let o = c.args(more).output().unwrap();
         (
             o.status.code(),
             String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr),
         )
     };
+    let verify =
+        |data: &std::path::Path, config: Option<&std::path::Path>| verify_with(data, config, &[]);
     let file = toml_of(&cfg, &dir.path().join("stagecal.toml"));
     let (code, out) = verify(&cfg.daemon.data_dir, Some(&file));
     assert_eq!(code, Some(0), "{out}");
@@ -663,20 +687,8 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         .unwrap()
         .to_string();
     let expect = ["--expect", newest.as_str()];
-    let verify_expect = |data: &std::path::Path, config: &std::path::Path| {
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_stagecal"))
-            .args(["verify", "--store"])
-            .arg(data)
-            .arg("--config")
-            .arg(config)
-            .args(expect)
-            .output()
-            .unwrap();
-        (
-            o.status.code(),
-            String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr),
-        )
-    };
+    let verify_expect =
+        |data: &std::path::Path, config: &std::path::Path| verify_with(data, Some(config), &expect);
     let (code, out) = verify_expect(&cfg.daemon.data_dir, &file);
     assert_eq!(code, Some(0), "{out}");
     for want in [
