@@ -90,23 +90,10 @@ pub struct RunReport {
 impl RunReport {
     /// What the run's identity names by serial: its stage, its DAQ, its sensors.
     pub fn used(&self) -> crate::assets::Used {
-        let Some(id) = &self.identity else {
-            return crate::assets::Used::default();
-        };
-        crate::assets::Used {
-            stage: id.stage_id.clone(),
-            daq: id.daq_serial.clone(),
-            sensors: id
-                .sensors
-                .iter()
-                .filter_map(|c| c.sensor_serial.clone().map(|s| (c.role, s)))
-                .collect(),
-            unnamed: id
-                .sensors
-                .iter()
-                .filter(|c| Role::MEASURED.contains(&c.role) && c.sensor_serial.is_none())
-                .count(),
-        }
+        self.identity
+            .as_ref()
+            .map(Identity::used)
+            .unwrap_or_default()
     }
 
     /// The UTC day of the run's start (its session header's `started_ns`).
@@ -171,6 +158,24 @@ pub struct IdentitySensor {
 pub const SIMULATED_TITLE: &str = "SIMULATED (physics twin), not a measurement";
 
 impl Identity {
+    /// What it names by serial: the stage, the DAQ, the sensors.
+    pub fn used(&self) -> crate::assets::Used {
+        crate::assets::Used {
+            stage: self.stage_id.clone(),
+            daq: self.daq_serial.clone(),
+            sensors: self
+                .sensors
+                .iter()
+                .filter_map(|c| c.sensor_serial.clone().map(|s| (c.role, s)))
+                .collect(),
+            unnamed: self
+                .sensors
+                .iter()
+                .filter(|c| Role::MEASURED.contains(&c.role) && c.sensor_serial.is_none())
+                .count(),
+        }
+    }
+
     /// The identity stated by a session header.
     pub fn from_session(session: &Session) -> Identity {
         let mut sensors: Vec<IdentitySensor> = session

@@ -177,10 +177,20 @@ pub struct Stream {
     stop: Option<flume::Sender<()>>,
 }
 
+/// What a stream's `/session` header must pass before the stream is taken further:
+/// [`Refused`] ends the session `failed` once the header is recorded.
+pub type Admit = Box<dyn Fn(&Session) -> Result<(), Refused> + Send>;
+
+/// Why a stream's header is refused, as a sentence.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct Refused(pub String);
+
 impl Stream {
     /// A stream source and its inlet; the decoder thread reads from the inlet's chunks,
-    /// `name` names the stream in errors (as a file's path does).
-    pub fn spawn(name: String) -> std::io::Result<(Stream, Inlet)> {
+    /// `name` names the stream in errors (as a file's path does), `admit` judges its
+    /// header.
+    pub fn spawn(name: String, admit: Admit) -> std::io::Result<(Stream, Inlet)> {
         let (chunk_tx, chunk_rx) = flume::bounded(CHUNKS_AHEAD);
         let (frame_tx, frame_rx) = flume::bounded(FRAMES_AHEAD);
         let (stop_tx, stop_rx) = flume::bounded(1);
@@ -190,7 +200,7 @@ impl Stream {
             .spawn({
                 let stop_rx = stop_rx.clone();
                 let attached = attached.clone();
-                move || decode(name, chunk_rx, stop_rx, attached, &frame_tx)
+                move || decode(name, chunk_rx, stop_rx, attached, &admit, &frame_tx)
             })?;
         Ok((
             Stream {
@@ -215,6 +225,7 @@ fn decode(
     chunks: flume::Receiver<Chunk>,
     stop: flume::Receiver<()>,
     attached: Arc<AtomicBool>,
+    admit: &Admit,
     out: &flume::Sender<Step>,
 ) {
     let cut = Arc::new(Mutex::new(None));
@@ -238,6 +249,17 @@ fn decode(
             Ok(frame) => match producer_topic(&frame) {
                 Ok(()) => {
                     frames += 1;
+                    if let Frame::Session { session, .. } = &frame {
+                        if let Err(why) = admit(session) {
+                            // The header is recorded, then the session ends on it.
+                            let _ = out.send(Step::Frame(frame));
+                            let _ = out.send(Step::End {
+                                ending: Ending::Failed,
+                                reason: Some(format!("{name}: {why}")),
+                            });
+                            return;
+                        }
+                    }
                     Step::Frame(frame)
                 }
                 Err(e) => Step::End {
@@ -403,6 +425,11 @@ impl Stream {
 mod tests {
     use super::*;
 
+    /// Admits every header.
+    fn any() -> Admit {
+        Box::new(|_| Ok(()))
+    }
+
     /// The last step the decoder sends for `chunks`.
     fn end_of(chunks: Vec<Chunk>) -> Step {
         // Bounded as everywhere; a test sends a handful.
@@ -412,7 +439,7 @@ mod tests {
         }
         let (out, steps) = flume::bounded(16);
         let (_stop, stop_rx) = flume::bounded(1);
-        decode("s".into(), rx, stop_rx, Arc::default(), &out);
+        decode("s".into(), rx, stop_rx, Arc::default(), &any(), &out);
         steps.try_iter().last().unwrap()
     }
 
@@ -424,7 +451,9 @@ mod tests {
         tx.send(Chunk::Data(b"\x89MCAP0\r\n".to_vec())).unwrap();
         let (stop_tx, stop_rx) = flume::bounded::<()>(1);
         let (out, steps) = flume::bounded(16);
-        let t = std::thread::spawn(move || decode("s".into(), rx, stop_rx, Arc::default(), &out));
+        let t = std::thread::spawn(move || {
+            decode("s".into(), rx, stop_rx, Arc::default(), &any(), &out)
+        });
         // The producer stays connected (tx alive) and sends nothing more: only the stop
         // can end the read.
         std::thread::sleep(Duration::from_millis(100));
@@ -456,7 +485,7 @@ mod tests {
         // Room for every frame of the file and its end: the decoder never waits here.
         let (out, steps) = flume::bounded(want + 16);
         let attached = Arc::new(AtomicBool::new(true));
-        let t = std::thread::spawn(move || decode("s".into(), rx, stop_rx, attached, &out));
+        let t = std::thread::spawn(move || decode("s".into(), rx, stop_rx, attached, &any(), &out));
         let (a, b) = bytes.split_at(bytes.len() / 2);
         tx.send(Chunk::Data(a.to_vec())).unwrap();
         drop(stop_tx);

@@ -8,7 +8,9 @@
 //! - a connection closed mid-stream leaves an `interrupted` session and a complete
 //!   recording of every chunk received; a second producer gets 409; a stream request
 //!   that is not the kind alone gets 422; a stream longer than `max_body_bytes` and
-//!   `request_timeout_s` goes through.
+//!   `request_timeout_s` goes through;
+//! - a stream whose header names an overdue instrument is refused (422) unless its
+//!   request allowed it.
 
 use crate::common;
 
@@ -525,5 +527,81 @@ async fn a_stop_while_streaming_records_every_byte_the_daemon_read() {
         blocks(&taken),
         "blocks of the {read} bytes read that the recording lacks"
     );
+    server.shutdown().await.unwrap();
+}
+
+/// A stream whose header names a sensor past its calibration due date in the register
+/// (`S-X`, due yesterday) ends `failed` on its header, its producer answered 422 naming
+/// the instrument and the date, the header recorded; asked with `allow_overdue`, the
+/// same stream runs to `finished` and its report says the instrument was overdue.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stream_naming_an_overdue_instrument_is_refused_unless_allowed() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.nightly.enabled = false;
+    cfg.assets.file = Some(super::assets::register(dir.path()));
+    let server = start(&cfg).await;
+    let addr = server.addr;
+    let mut c = SimConfig::preset("paper-resolution-x").unwrap();
+    c.daq.sample_rate_hz = 2048.0;
+    c.seed = 5;
+    // Measured today: the instrument was overdue on the run's day too.
+    c.session.started_ns = stagecal::clock::now_ns();
+    for (role, serial) in [
+        (stagecal::model::Role::Input, "S-IN"),
+        (stagecal::model::Role::X, "S-X"),
+        (stagecal::model::Role::Y, "S-Y"),
+        (stagecal::model::Role::Z, "S-Z"),
+    ] {
+        c.session.sensor_serials.insert(role, serial.into());
+    }
+    let frames: Vec<Frame> = Simulation::new(c).unwrap().collect();
+    let bytes = stream_of(&frames, true);
+    let due = chrono::Utc::now()
+        .date_naive()
+        .checked_sub_days(chrono::Days::new(1))
+        .unwrap();
+
+    let id = create_stream(addr).await;
+    let r = post_stream(addr, &id, &bytes).await;
+    assert_eq!(r.status, 422, "{}", r.text());
+    let want = format!(
+        "instrument S-X is overdue for calibration: its certificate C-S-X was due on {due}"
+    );
+    assert!(r.text().contains(&want), "{}", r.text());
+    assert!(r.text().contains("allow_overdue"), "{}", r.text());
+    let v = wait_ended(addr, &id).await;
+    assert_eq!(v["state"], "failed", "{v}");
+    let (_, kept) = recorded(dir.path(), &id);
+    assert!(
+        matches!(kept.first(), Some(Frame::Session { .. })),
+        "the header is recorded"
+    );
+
+    let r = post(
+        addr,
+        "/api/v1/sessions",
+        &json!({"source": {"kind": "stream", "allow_overdue": true}}),
+    )
+    .await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    assert_eq!(
+        r.json()["source"],
+        json!({"kind": "stream", "allow_overdue": true})
+    );
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    let r = post_stream(addr, &id, &bytes).await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    let v = wait_ended(addr, &id).await;
+    assert_eq!(v["state"], "finished", "{v}");
+    assert!(v.to_string().contains(&want), "the run warns: {v}");
+    // A stream source has no other field of the twin's.
+    let r = post(
+        addr,
+        "/api/v1/sessions",
+        &json!({"source": {"kind": "stream", "allow_overdue": true, "preset": "paper-x"}}),
+    )
+    .await;
+    assert_eq!(r.status, 422, "{}", r.text());
     server.shutdown().await.unwrap();
 }

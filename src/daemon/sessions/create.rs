@@ -26,7 +26,10 @@ impl App {
                 let src = src.clone();
                 self.create_sim(req, &src, operator, notes)
             }
-            SourceSpec::Stream => self.create_stream(req),
+            SourceSpec::Stream(src) => {
+                let src = src.clone();
+                self.create_stream(req, src)
+            }
         }
     }
 

@@ -33,7 +33,8 @@ use crate::source::stream::Inlet;
 pub use create::flush_cadence;
 pub use finish::KEEP_ENDED;
 pub use request::{
-    CreateSession, Kind, PostCommand, SessionError, SimSource, SourceSpec, SAMPLE_RATE_HZ,
+    CreateSession, Kind, PostCommand, SessionError, SimSource, SourceSpec, StreamSource,
+    SAMPLE_RATE_HZ,
 };
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};

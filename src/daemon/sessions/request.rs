@@ -49,7 +49,16 @@ pub enum SourceSpec {
     Sim(SimSource),
     /// Frames an external acquisition process streams in: the producer's `/session`
     /// header sets everything the twin's fields would.
-    Stream,
+    Stream(StreamSource),
+}
+
+/// `source` of kind `stream`: what the producer's header cannot say.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct StreamSource {
+    /// Run even though an instrument the producer's header names is past its
+    /// calibration due date in the asset register (every output then says so).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub allow_overdue: bool,
 }
 
 /// `source` of kind `sim`: the simulated NI USB-4432.
@@ -126,7 +135,7 @@ impl SourceSpec {
                 "allow_overdue",
             ],
         ),
-        ("stream", &["kind"]),
+        ("stream", &["kind", "allow_overdue"]),
     ];
 
     /// The source as the session's view shows it and the store keeps it: what was
@@ -204,7 +213,9 @@ impl<'de> serde::de::Visitor<'de> for SourceVisitor {
             seen.push(field);
             match (*field, kind) {
                 ("kind", _) => kind = Some(map.next_value_seed(KindSeed)?),
-                // A stream has none of the twin's fields: its type does not matter.
+                ("allow_overdue", _) => sim.allow_overdue = map.next_value()?,
+                // A stream has none of the twin's other fields: its type does not
+                // matter.
                 (_, Some(SourceKind::Stream)) => {
                     map.next_value::<IgnoredAny>()?;
                 }
@@ -217,7 +228,6 @@ impl<'de> serde::de::Visitor<'de> for SourceVisitor {
                 ("hold_s", _) => sim.hold_s = map.next_value()?,
                 ("stage", _) => sim.stage = map.next_value()?,
                 ("instruments", _) => sim.instruments = map.next_value()?,
-                ("allow_overdue", _) => sim.allow_overdue = map.next_value()?,
                 (other, _) => unreachable!("SourceSpec::FIELDS has {other} without its parser"),
             }
         }
@@ -233,11 +243,13 @@ impl<'de> serde::de::Visitor<'de> for SourceVisitor {
         }
         match kind {
             SourceKind::Sim => Ok(SourceSpec::Sim(sim)),
-            SourceKind::Stream => match seen.iter().find(|f| **f != "kind") {
+            SourceKind::Stream => match seen.iter().find(|f| !SourceKind::Stream.fields().contains(f)) {
                 Some(field) => Err(A::Error::custom(format!(
-                    "unknown field `{field}`, which does not apply to a stream source: the producer's /session header and its pace set it; send {{\"kind\": \"stream\"}} only"
+                    "unknown field `{field}`, which does not apply to a stream source: the producer's /session header and its pace set it; send {{\"kind\": \"stream\"}} (and allow_overdue) only"
                 ))),
-                None => Ok(SourceSpec::Stream),
+                None => Ok(SourceSpec::Stream(StreamSource {
+                    allow_overdue: sim.allow_overdue,
+                })),
             },
         }
     }
@@ -523,7 +535,7 @@ mod tests {
         );
         let r: CreateSession =
             serde_json::from_value(serde_json::json!({"source": {"kind": "stream"}})).unwrap();
-        assert_eq!(r.source, SourceSpec::Stream);
+        assert_eq!(r.source, SourceSpec::Stream(StreamSource::default()));
         // As the view shows it and the store keeps it.
         assert_eq!(r.source.shown().to_string(), r#"{"kind":"stream"}"#);
         assert_eq!(
@@ -559,7 +571,7 @@ mod tests {
     #[test]
     fn a_stream_with_a_twins_field_is_refused_naming_it_in_any_order() {
         let want = |f: &str| {
-            format!("unknown field `{f}`, which does not apply to a stream source: the producer's /session header and its pace set it; send {{\"kind\": \"stream\"}} only")
+            format!("unknown field `{f}`, which does not apply to a stream source: the producer's /session header and its pace set it; send {{\"kind\": \"stream\"}} (and allow_overdue) only")
         };
         for (body, field) in [
             (r#"{"source": {"kind": "stream", "seed": 1}}"#, "seed"),
@@ -575,9 +587,29 @@ mod tests {
                 r#"{"source": {"axis": "x", "kind": "stream", "hold_s": 1}}"#,
                 "axis",
             ),
+            (
+                r#"{"source": {"allow_overdue": true, "kind": "stream", "seed": 1}}"#,
+                "seed",
+            ),
         ] {
             assert_eq!(refused(body), ("source".to_string(), want(field)), "{body}");
         }
+        // Its own field, in either order, and of its type only.
+        for body in [
+            r#"{"source": {"kind": "stream", "allow_overdue": true}}"#,
+            r#"{"source": {"allow_overdue": true, "kind": "stream"}}"#,
+        ] {
+            let r: CreateSession = serde_json::from_str(body).unwrap();
+            assert_eq!(
+                r.source,
+                SourceSpec::Stream(StreamSource {
+                    allow_overdue: true
+                }),
+                "{body}"
+            );
+        }
+        let (at, _) = refused(r#"{"source": {"kind": "stream", "allow_overdue": "yes"}}"#);
+        assert_eq!(at, "source.allow_overdue");
     }
 
     #[test]
@@ -598,7 +630,7 @@ mod tests {
             ),
             (
                 r#"{"source": {"colour": "red", "kind": "stream"}}"#,
-                "unknown field `colour`, expected `kind`".to_string(),
+                "unknown field `colour`, expected `kind` or `allow_overdue`".to_string(),
             ),
             (
                 r#"{"source": {"kind": "sim", "seed": 1, "seed": 2}}"#,

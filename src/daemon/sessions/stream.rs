@@ -11,7 +11,7 @@
 //! stream source ([`super::SourceSpec`] refuses them).
 
 use super::create::Start;
-use super::{App, CreateSession, Entry, Kind, SessionError, SessionView};
+use super::{App, CreateSession, Entry, Kind, SessionError, SessionView, StreamSource};
 use crate::source::sim::bounds::Bounds;
 use crate::source::sim::SimConfig;
 use crate::source::stream::{Producer, Stream};
@@ -28,11 +28,39 @@ fn check_stream(req: &CreateSession) -> Result<(), SessionError> {
     Ok(())
 }
 
+/// A stream's header judged against the asset register, when there is one: an
+/// instrument it names past its calibration due date today ends the session `failed`
+/// (its producer's request a 422 naming the instrument and the date), unless the
+/// request allowed it (every output of the run then says so, from the register's
+/// warnings at its finishing), as a twin session is refused at its request.
+fn overdue_refused(
+    register: Option<crate::assets::Assets>,
+    allowed: bool,
+) -> crate::source::stream::Admit {
+    Box::new(move |session| {
+        let Some(register) = register.as_ref().filter(|_| !allowed) else {
+            return Ok(());
+        };
+        let today =
+            chrono::DateTime::from_timestamp((crate::clock::now_ns() / 1_000_000_000) as i64, 0)
+                .map(|t| t.date_naive())
+                .unwrap_or_default();
+        let used = crate::report::Identity::from_session(session).used();
+        match register.overdue(&used, today).first() {
+            Some(o) => Err(crate::source::stream::Refused(format!(
+                "{o}; today is {today}: the session is refused (source.allow_overdue: true runs it, and every output of the run then says so)"
+            ))),
+            None => Ok(()),
+        }
+    })
+}
+
 impl App {
     /// Starts a stream session: running, recording, waiting for its producer.
     pub(super) fn create_stream(
         self: &Arc<Self>,
         req: CreateSession,
+        src: StreamSource,
     ) -> Result<SessionView, SessionError> {
         check_stream(&req)?;
         let admission = self.admit()?;
@@ -51,7 +79,8 @@ impl App {
             bounds: Bounds::of(&stage),
         };
         self.start(req, start, |name| {
-            let (source, inlet) = Stream::spawn(format!("stream into {name}"))?;
+            let admit = overdue_refused(self.assets.clone(), src.allow_overdue);
+            let (source, inlet) = Stream::spawn(format!("stream into {name}"), admit)?;
             Ok((Box::new(source) as _, Some(Arc::new(inlet))))
         })
     }
