@@ -167,11 +167,24 @@ pub fn run(
         .into());
     }
     let mut daemon = match &analysis.config {
-        Some(p) => Some(Daemon {
-            recordings: crate::config::Config::load(p)?.daemon.recordings_dir,
-            capture: analysis.capture.resolve(Some(p))?,
-            again: HashMap::new(),
-        }),
+        Some(p) => {
+            let recordings = crate::config::Config::load(p)?.daemon.recordings_dir;
+            if !recordings.is_dir() {
+                return Err(Unusable::new(
+                    format!("{}", p.display()),
+                    format!(
+                        "its [daemon] recordings_dir {} is not a directory: give the configuration of the daemon whose store this is",
+                        recordings.display()
+                    ),
+                )
+                .into());
+            }
+            Some(Daemon {
+                recordings,
+                capture: analysis.capture.resolve(Some(p))?,
+                again: HashMap::new(),
+            })
+        }
         None => None,
     };
     // Read as it is: a guard dropped by hand stays missing, and is named.
@@ -223,7 +236,7 @@ pub fn run(
             for p in &list.problems {
                 said.differs(format!("a stored run cannot be read: {p}"));
             }
-            runs(&list.rows, &revisions, daemon.as_mut(), &mut said)?;
+            runs(&list.rows, &revisions, &log, daemon.as_mut(), &mut said)?;
         }
         Err(e) => said.differs(read("the stored runs", e)),
     }
@@ -432,6 +445,7 @@ fn certified(
 fn runs(
     rows: &[crate::store::RunRow],
     revisions: &[RunRevision],
+    log: &[AuditEntry],
     mut daemon: Option<&mut Daemon>,
     said: &mut Said,
 ) -> anyhow::Result<()> {
@@ -439,6 +453,7 @@ fn runs(
     for r in revisions {
         of.entry(r.recording.as_str()).or_default().push(r);
     }
+    recorded(&of, log, said);
     for (name, revs) in &of {
         if let Some((i, r)) = revs
             .iter()
@@ -473,6 +488,7 @@ fn runs(
             said.holds(format!(
                 "{name}: the stored run is its newest analysis revision, {k}"
             ));
+            columns(row, said);
         } else {
             said.differs(format!(
                 "{name}: the stored run is not its newest analysis revision {k}: {}",
@@ -507,4 +523,114 @@ fn runs(
         }
     }
     Ok(())
+}
+
+/// Each recording's revisions against the audit log's records of them, both ways: a
+/// revision edited, deleted, renumbered or retimed past the triggers no longer has its
+/// record.
+fn recorded(of: &BTreeMap<&str, Vec<&RunRevision>>, log: &[AuditEntry], said: &mut Said) {
+    let records: Vec<(u64, crate::store::Recorded)> = log
+        .iter()
+        .filter_map(|e| crate::store::Recorded::in_entry(e).map(|r| (e.seq, r)))
+        .collect();
+    for (name, revs) in of {
+        let mut wrong = Vec::new();
+        for r in revs {
+            let want = crate::store::Recorded::of(r);
+            let found: Vec<&(u64, crate::store::Recorded)> = records
+                .iter()
+                .filter(|(_, x)| x.recording == want.recording && x.revision == want.revision)
+                .collect();
+            match found.as_slice() {
+                [(_, x)] if *x == want => {}
+                [(seq, x)] => wrong.push(format!(
+                    "revision {} is not what entry {seq} records (analysed at {} ns, report SHA-256 {}; the store's: {} ns, {})",
+                    r.revision, x.analyzed_ns, x.report_sha256, want.analyzed_ns, want.report_sha256
+                )),
+                [] => wrong.push(format!("revision {} has no record in the audit log", r.revision)),
+                many => wrong.push(format!("revision {} is recorded {} times", r.revision, many.len())),
+            }
+        }
+        if wrong.is_empty() {
+            said.holds(format!(
+                "{name}: {} as the audit log records {}",
+                if revs.len() == 1 {
+                    "its analysis revision is".to_string()
+                } else {
+                    format!("its {} analysis revisions are", revs.len())
+                },
+                if revs.len() == 1 { "it" } else { "them" }
+            ));
+        } else {
+            said.differs(format!(
+                "{name}: {} (edited, renumbered or made outside stagecal)",
+                wrong.join("; ")
+            ));
+        }
+    }
+    for (seq, x) in &records {
+        let held = of
+            .get(x.recording.as_str())
+            .is_some_and(|v| v.iter().any(|r| r.revision == x.revision));
+        if !held {
+            said.differs(format!(
+                "{}: the audit log records its revision {} at entry {seq}, which the store does not hold (deleted or renumbered)",
+                x.recording, x.revision
+            ));
+        }
+    }
+}
+
+/// A stored run's figure columns (what the fleet's dashboards and the night read)
+/// against its report, as the store writes them from it.
+fn columns(row: &crate::store::RunRow, said: &mut Said) {
+    let Ok(run) = serde_json::from_str::<crate::report::RunReport>(&row.report_json) else {
+        said.differs(format!(
+            "{}: its stored run is not a run report",
+            row.recording
+        ));
+        return;
+    };
+    let started = run.identity.as_ref().map_or(0, |i| i.started_ns);
+    let want = crate::store::RunRow::from_run(
+        &row.recording,
+        started,
+        row.file_size,
+        row.file_mtime_ns,
+        row.analyzed_ns,
+        &run,
+    );
+    let figures = |r: &crate::store::RunRow| {
+        (
+            r.axis.clone(),
+            r.session_id.clone(),
+            r.started_ns,
+            [
+                r.ratio,
+                r.ratio_ci_lo,
+                r.ratio_ci_hi,
+                r.stroke_input_um,
+                r.stroke_output_um,
+                r.sd_x_um,
+                r.sd_y_um,
+                r.sd_z_um,
+                r.natural_frequency_hz,
+            ]
+            .map(|v| v.map(f64::to_bits)),
+            r.warnings,
+        )
+    };
+    if figures(row) == figures(&want) {
+        said.holds(format!(
+            "{}: its stored figures are its report's",
+            row.recording
+        ));
+    } else {
+        said.differs(format!(
+            "{}: its stored figures are not its report's (the ratio, strokes, deviations, frequency, warnings, axis, session or start edited): stored {:?}, the report gives {:?}",
+            row.recording,
+            figures(row),
+            figures(&want)
+        ));
+    }
 }

@@ -36,7 +36,7 @@ mod users;
 pub use audit::{check_chain, AuditEntry, ChainBreak};
 pub use certificates::{CertificateRow, CertificateStoreError, Signature};
 pub use outbox::{Backlog, ForwardedSession, OutboxEntry, OutboxKind};
-pub use revisions::RunRevision;
+pub use revisions::{Recorded, RunRevision};
 pub use rows::{RunList, RunRow, SessionRow, SessionUpdate, SESSION_KINDS, SESSION_STATES};
 pub use station::{StationConfig, StationError, StationId, StoreConfig, StoreTarget};
 pub use uploads::{Upload, Verified};
@@ -240,6 +240,7 @@ impl Store {
             tracing::warn!(path = %path.display(), journal_mode = %mode, "results database is not in WAL mode");
         }
         migrations::migrate(&mut conn)?;
+        revisions::record_migrated(&mut conn)?;
         // A guard missing from a store that had it was dropped by hand, and what was
         // changed meanwhile is for the chain and `verify --store` to show.
         for name in migrations::restore_guards(&conn, found)? {
@@ -324,6 +325,7 @@ impl Store {
         let mut conn = Connection::open_in_memory().map_err(open_err)?;
         configure(&conn).map_err(open_err)?;
         migrations::migrate(&mut conn)?;
+        revisions::record_migrated(&mut conn)?;
         migrations::restore_guards(&conn, 0)?;
         Ok(Store {
             conn: Mutex::new(conn),

@@ -2,8 +2,11 @@
 //! each analysis that gives another report than the one before is the recording's next
 //! revision here (numbered 1, 2, … per recording), never an overwrite. An analysis that
 //! gives the same report is the same revision. Triggers refuse changing or deleting a
-//! revision ([`super::migrations::GUARDS`]); `stagecal verify --store` holds the runs
-//! to their latest revisions and the revisions to their recordings.
+//! revision ([`super::migrations::GUARDS`]), and each revision is recorded in the audit
+//! log in the transaction that writes it (its recording, number, time and report's
+//! SHA-256: [`recorded`]), so that a revision edited, deleted or renumbered past the
+//! triggers breaks its record; `stagecal verify --store` holds the revisions to their
+//! records, the runs to their newest revisions and the revisions to their recordings.
 
 use super::{sql, Store, StoreError};
 use rusqlite::OptionalExtension;
@@ -21,8 +24,119 @@ pub struct RunRevision {
     pub report_json: String,
 }
 
+/// The audit log's record of a revision (its outcome).
+pub fn recorded(r: &Recorded) -> String {
+    serde_json::json!({
+        "run": r.recording,
+        "revision": r.revision,
+        "analyzed_ns": r.analyzed_ns,
+        "report_sha256": r.report_sha256,
+    })
+    .to_string()
+}
+
+/// A revision as the audit log records it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Recorded {
+    /// The recording's file name.
+    pub recording: String,
+    /// The revision's number.
+    pub revision: u64,
+    /// When its analysis ran, ns since the Unix epoch.
+    pub analyzed_ns: u64,
+    /// The SHA-256 of its report JSON, hex.
+    pub report_sha256: String,
+}
+
+impl Recorded {
+    /// The record of `r`.
+    pub fn of(r: &RunRevision) -> Recorded {
+        use sha2::Digest;
+        Recorded {
+            recording: r.recording.clone(),
+            revision: r.revision,
+            analyzed_ns: r.analyzed_ns,
+            report_sha256: crate::datadir::inputs::hex(&sha2::Sha256::digest(
+                r.report_json.as_bytes(),
+            )),
+        }
+    }
+
+    /// The revision an audit entry records, if it records one.
+    pub fn in_entry(e: &super::AuditEntry) -> Option<Recorded> {
+        if e.action != ACTION {
+            return None;
+        }
+        let v: serde_json::Value = serde_json::from_str(&e.outcome).ok()?;
+        Some(Recorded {
+            recording: v.get("run")?.as_str()?.to_string(),
+            revision: v.get("revision")?.as_u64()?,
+            analyzed_ns: v.get("analyzed_ns")?.as_u64()?,
+            report_sha256: v.get("report_sha256")?.as_str()?.to_string(),
+        })
+    }
+}
+
+/// The audit log's `action` of a revision recorded (its `who` is `stagecal`: an
+/// analysis, not a request).
+pub const ACTION: &str = "analysis revision";
+
+fn log_in(tx: &rusqlite::Transaction<'_>, r: &RunRevision) -> Result<(), StoreError> {
+    super::audit::append_in(
+        tx,
+        r.analyzed_ns,
+        "stagecal",
+        ACTION,
+        &recorded(&Recorded::of(r)),
+    )?;
+    Ok(())
+}
+
+/// Records in the audit log, once per store, the revisions a store older than them
+/// got from its runs at migration 6 (a write transaction of its own, marked in
+/// `settings` so that two processes opening the store do not both record them).
+pub(super) fn record_migrated(conn: &mut rusqlite::Connection) -> Result<(), StoreError> {
+    let tx = conn
+        .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)
+        .map_err(sql("record the migrated revisions"))?;
+    let done: Option<String> = tx
+        .query_row(
+            "SELECT value FROM settings WHERE key = 'revisions_recorded'",
+            [],
+            |r| r.get(0),
+        )
+        .optional()
+        .map_err(sql("read the settings"))?;
+    if done.is_some() {
+        return Ok(());
+    }
+    let revisions: Vec<RunRevision> = {
+        let mut stmt = tx
+            .prepare(
+                "SELECT recording, revision, analyzed_ns, report_json FROM run_revisions
+                 ORDER BY analyzed_ns, recording, revision",
+            )
+            .map_err(sql("read run revisions"))?;
+        let rows = stmt
+            .query_map([], decode)
+            .map_err(sql("read run revisions"))?;
+        rows.collect::<Result<_, _>>()
+            .map_err(sql("read run revisions"))?
+    };
+    for r in &revisions {
+        log_in(&tx, r)?;
+    }
+    tx.execute(
+        "INSERT INTO settings (key, value) VALUES ('revisions_recorded', '1')",
+        [],
+    )
+    .map_err(sql("write the settings"))?;
+    tx.commit().map_err(sql("record the migrated revisions"))
+}
+
 /// Records `report_json` as the newest revision of `recording` inside `tx` (a write
-/// transaction) unless it is the newest already; returns the revision it is.
+/// transaction), and in the audit log, unless it is the newest already; returns the
+/// revision it is.
 pub(super) fn record_in(
     tx: &rusqlite::Transaction<'_>,
     recording: &str,
@@ -49,7 +163,17 @@ pub(super) fn record_in(
         rusqlite::params![recording, next, analyzed_ns, report_json],
     )
     .map_err(sql("record a run revision"))?;
-    Ok(u64::try_from(next).unwrap_or(0))
+    let revision = u64::try_from(next).unwrap_or(0);
+    log_in(
+        tx,
+        &RunRevision {
+            recording: recording.to_string(),
+            revision,
+            analyzed_ns: u64::try_from(analyzed_ns).unwrap_or(0),
+            report_json: report_json.to_string(),
+        },
+    )?;
+    Ok(revision)
 }
 
 fn decode(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRevision> {

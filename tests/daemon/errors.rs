@@ -243,7 +243,7 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
     // and in `error.field`, whichever order the keys come in.
     let not_for_stream = |f: &str| {
         format!(
-            "source.{f}: unknown field `{f}`, which does not apply to a stream source: the producer's /session header and its pace set it; send {{\"kind\": \"stream\"}} only"
+            "source.{f}: unknown field `{f}`, which does not apply to a stream source: the producer's /session header and its pace set it; send {{\"kind\": \"stream\"}} (and allow_overdue) only"
         )
     };
     let source_messages = [
@@ -276,7 +276,7 @@ async fn every_bad_request_has_its_status_and_a_json_error() {
         (
             json!({"source": {"kind": "stream", "colour": "red"}}),
             "source.colour",
-            "source.colour: unknown field `colour`, expected `kind`".to_string(),
+            "source.colour: unknown field `colour`, expected `kind` or `allow_overdue`".to_string(),
         ),
         (
             json!({"source": {"kind": "sim", "colour": "red"}}),

@@ -692,6 +692,8 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
     let (code, out) = verify_expect(&cfg.daemon.data_dir, &file);
     assert_eq!(code, Some(0), "{out}");
     for want in [
+        format!("{name}: its analysis revision is as the audit log records it"),
+        format!("{name}: its stored figures are its report's"),
         format!("certificate C-9: rests on revision 1 of {name}, which the store holds"),
         format!("certificate C-9: {name} has the SHA-256 it states"),
         format!("{name}: the stored run is its newest analysis revision, 1"),
@@ -773,6 +775,37 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
             "certificate C-9: the store says PDF".to_string(),
         ),
         (
+            "a revision alone",
+            format!("UPDATE run_revisions SET report_json = {ratio}"),
+            false,
+            format!("{name}: revision 1 is not what entry"),
+        ),
+        (
+            "a revision renumbered",
+            "UPDATE run_revisions SET revision = 2".to_string(),
+            false,
+            format!("{name}: the audit log records its revision 1 at entry"),
+        ),
+        (
+            "a revision retimed",
+            "UPDATE run_revisions SET analyzed_ns = analyzed_ns + 1".to_string(),
+            false,
+            format!("{name}: revision 1 is not what entry"),
+        ),
+        (
+            "the recording a report names",
+            "UPDATE runs SET report_json = json_set(report_json, '$.recording', '/forged/other.mcap');
+             UPDATE run_revisions SET report_json = json_set(report_json, '$.recording', '/forged/other.mcap')".to_string(),
+            false,
+            format!("{name}: revision 1 is not what entry"),
+        ),
+        (
+            "a figure column of the stored run",
+            "UPDATE runs SET ratio = 0.5".to_string(),
+            false,
+            format!("{name}: its stored figures are not its report's"),
+        ),
+        (
             "an issued certificate copied under another number",
             "INSERT INTO certificates SELECT 'C-10', state, request, recordings, replaces, drafted_by, drafted_ns,
                  signed_by, signer_role, signed_ns, pdf, pdf_sha256 FROM certificates WHERE number = 'C-9'".to_string(),
@@ -824,4 +857,11 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
     let (code, out) = verify_expect(&cfg.daemon.data_dir, &file);
     assert_eq!(code, Some(0), "{out}");
     assert!(out.ends_with("all holds\n"), "{out}");
+    // A configuration whose recordings directory is not there is not this daemon's.
+    let mut gone = cfg.clone();
+    gone.daemon.recordings_dir = dir.path().join("no-such-dir");
+    let file = toml_of(&gone, &dir.path().join("gone.toml"));
+    let (code, out) = verify_expect(&cfg.daemon.data_dir, &file);
+    assert_eq!(code, Some(2), "{out}");
+    assert!(out.contains("is not a directory"), "{out}");
 }

@@ -388,9 +388,27 @@ fn a_version_5_database_keeps_its_runs_as_their_first_revisions() {
             .collect::<Vec<_>>(),
         [(1, 30, old.report_json.as_str())]
     );
-    // The same report again is that revision; another is the second.
+    // Recorded in the audit log once, however often the store is opened.
+    drop(store);
+    let store = Store::open(tmp.path()).unwrap();
+    let log = store.audit().unwrap();
+    let records: Vec<_> = log
+        .iter()
+        .filter_map(stagecal::store::Recorded::in_entry)
+        .collect();
+    assert_eq!(records, [stagecal::store::Recorded::of(&revs[0])]);
+    // The same report again is that revision; another is the second, recorded.
     assert_eq!(store.put_run(&old).unwrap(), 1);
     assert_eq!(store.put_run(&run("old.mcap", 1_000, 0.3130)).unwrap(), 2);
+    let log = store.audit().unwrap();
+    stagecal::store::check_chain(&log).unwrap();
+    assert_eq!(
+        log.iter()
+            .filter_map(stagecal::store::Recorded::in_entry)
+            .map(|r| r.revision)
+            .collect::<Vec<_>>(),
+        [1, 2]
+    );
 }
 
 #[test]
