@@ -16,6 +16,10 @@
 //! A run's report names the recording by the path it was read from; two analyses are
 //! compared with that path set to the recording's file name, so that a store or a
 //! recordings directory moved (or named relatively) compares all the same.
+//!
+//! Over 600 lines: one function per kind of record checked, all writing the same
+//! [`Said`] lines and sharing the [`Daemon`]'s analyses; apart, they would pass both
+//! between files for no reader's gain.
 
 use super::verify::said_with;
 use crate::certificate::{self, verify};
