@@ -97,7 +97,7 @@ EOF
     local only_open=()
     [ -z "$token" ] && only_open=(--exclude-operation-id createUser --exclude-operation-id deleteUser)
     # Bounded, so that a daemon that stops answering fails CI rather than stalls it:
-    # a run takes 5 to 6 minutes on an idle 2-core machine with the three side by side,
+    # a run takes 5 to 8 minutes on an idle 2-core machine with the three side by side,
     # and a loaded one has taken over 10.
     timeout 900 python3 -m schemathesis.cli --config-file "$conf" run "$spec" \
         --url "$url" \
