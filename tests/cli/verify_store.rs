@@ -190,12 +190,7 @@ fn the_store_verifies_and_every_way_of_changing_it_is_found() {
 
     // The newest hash kept from a run: a log cut after it is found against it.
     let (_, out) = verify(&good, &[]);
-    let newest = out
-        .split("the newest is ")
-        .nth(1)
-        .and_then(|s| s.split(' ').next())
-        .unwrap()
-        .to_string();
+    let newest = crate::common::newest_audit_hash(&out);
     let (code, out) = verify(&good, &["--expect", &newest]);
     assert_eq!(code, Some(0), "{out}");
     let cut = tmp.path().join("cut");

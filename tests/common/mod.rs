@@ -11,6 +11,16 @@ pub mod s3;
 
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
+
+/// The newest audit-log hash `stagecal verify --store` printed in `out` (what a lab
+/// keeps and gives as `--expect` next time).
+pub fn newest_audit_hash(out: &str) -> String {
+    out.split("the newest is ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .unwrap_or_else(|| panic!("no newest hash in {out}"))
+        .to_string()
+}
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 

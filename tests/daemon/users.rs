@@ -680,12 +680,7 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         out.contains("all that was checked holds (1 not checked, above)"),
         "{out}"
     );
-    let newest = out
-        .split("the newest is ")
-        .nth(1)
-        .and_then(|s| s.split(' ').next())
-        .unwrap()
-        .to_string();
+    let newest = crate::common::newest_audit_hash(&out);
     let expect = ["--expect", newest.as_str()];
     let verify_expect =
         |data: &std::path::Path, config: &std::path::Path| verify_with(data, Some(config), &expect);
