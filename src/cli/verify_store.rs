@@ -11,7 +11,10 @@
 //!   against the SHA-256 its certificate states, each revision a certificate names
 //!   against its recording analysed again with the certificate's capture settings,
 //!   and each stored run's newest revision against its recording analysed again with
-//!   the configuration's.
+//!   the capture settings the revision was made with (the configuration's for a
+//!   revision that kept none). A revision another stagecal version made that this one
+//!   analyses otherwise is `not checked`, not `DIFFERS`: versions may analyse
+//!   differently by design.
 //!
 //! A run's report names the recording by the path it was read from; two analyses are
 //! compared with that path set to the recording's file name, so that a store or a
@@ -111,6 +114,17 @@ impl Daemon {
         run.mark_recovered();
         Ok(serde_json::to_string(&run).unwrap_or_default())
     }
+}
+
+/// The capture settings `r` was made with (`None`: it kept none), or why they cannot
+/// be used.
+fn made_with(r: &RunRevision) -> Option<Result<crate::align::CaptureConfig, String>> {
+    let json = r.capture_json.as_deref()?;
+    Some(
+        serde_json::from_str::<crate::align::CaptureConfig>(json)
+            .map_err(|e| e.to_string())
+            .and_then(|c| c.validate().map(|()| c).map_err(|e| e.to_string())),
+    )
 }
 
 /// A stored run report's JSON with its recording named `name`, and whether recovery
@@ -445,7 +459,7 @@ fn certified(
 
 /// Each recording's revisions numbered 1, 2, … without a gap, its stored run its
 /// newest, and (with the daemon's recordings) the newest against its recording
-/// analysed again with the configuration's capture settings.
+/// analysed again with the capture settings it was made with.
 fn runs(
     rows: &[crate::store::RunRow],
     revisions: &[RunRevision],
@@ -514,13 +528,34 @@ fn runs(
             said.differs(format!("{name}: revision {k} is not a run report"));
             continue;
         };
-        let capture = d.capture.clone();
+        let (capture, whose) = match made_with(newest) {
+            Some(Ok(c)) => (c, "the capture settings it was made with"),
+            Some(Err(e)) => {
+                said.differs(format!(
+                    "{name}: revision {k}'s capture settings cannot be used: {e}"
+                ));
+                continue;
+            }
+            None => (
+                d.capture.clone(),
+                "--config's capture settings: the revision was made before revisions kept theirs",
+            ),
+        };
+        let this = crate::store::revisions_software();
         match d.analysed(name, &path, &capture, recovered) {
             Ok(json) if json == stored => said.holds(format!(
-                "{name}: analysed again from the recording, it gives revision {k}"
+                "{name}: analysed again from the recording (with {whose}), it gives revision {k}"
             )),
+            // Another version's analysis may differ by design: not a changed record.
+            Ok(json) if newest.software.as_ref().is_some_and(|s| *s != this) => {
+                said.unchecked(format!(
+                    "{name}: revision {k} was made by {}, and {this} analyses the recording otherwise ({}): check it with that version",
+                    newest.software.as_deref().unwrap_or_default(),
+                    json_difference(&stored, &json, "revision", "recording")
+                ))
+            }
             Ok(json) => said.differs(format!(
-                "{name}: analysed again from the recording (with --config's capture settings), it does not give revision {k}: {}",
+                "{name}: analysed again from the recording (with {whose}), it does not give revision {k}: {}",
                 json_difference(&stored, &json, "revision", "recording")
             )),
             Err(e) => said.differs(format!("{name}: cannot be analysed again: {e}")),
@@ -548,11 +583,19 @@ fn recorded(of: &BTreeMap<&str, Vec<&RunRevision>>, log: &[AuditEntry], said: &m
             match found.as_slice() {
                 [(_, x)] if *x == want => {}
                 [(seq, x)] => wrong.push(format!(
-                    "revision {} is not what entry {seq} records (analysed at {} ns, report SHA-256 {}; the store's: {} ns, {})",
-                    r.revision, x.analyzed_ns, x.report_sha256, want.analyzed_ns, want.report_sha256
+                    "revision {} is not what entry {seq} records: the store's has {}",
+                    r.revision,
+                    want.differences(x)
                 )),
-                [] => wrong.push(format!("revision {} has no record in the audit log", r.revision)),
-                many => wrong.push(format!("revision {} is recorded {} times", r.revision, many.len())),
+                [] => wrong.push(format!(
+                    "revision {} has no record in the audit log",
+                    r.revision
+                )),
+                many => wrong.push(format!(
+                    "revision {} is recorded {} times",
+                    r.revision,
+                    many.len()
+                )),
             }
         }
         if wrong.is_empty() {

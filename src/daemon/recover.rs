@@ -143,6 +143,6 @@ pub fn analyze_into_store(
         run.mark_recovered();
     }
     let row = stored::row(name, stamp, now, &run);
-    store.put_run(&row)?;
+    store.put_run(&row, capture)?;
     Ok(Some(row))
 }

@@ -202,7 +202,7 @@ pub fn runs(
                 run.recording = rec.name.clone();
                 if let Some(store) = store {
                     let row = stored::row(&rec.name, rec.stamp(), now_ns, &run);
-                    if let Err(e) = store.put_run(&row) {
+                    if let Err(e) = store.put_run(&row, capture) {
                         problems.push(format!(
                             "{}: the run could not be stored ({}); it is in this report but not in the history",
                             rec.name,

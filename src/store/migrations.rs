@@ -187,6 +187,15 @@ INSERT INTO run_revisions (recording, revision, analyzed_ns, report_json)
     SELECT recording, 1, analyzed_ns, report_json FROM runs;
 ";
 
+/// Migration 7: each revision keeps the capture settings and the stagecal version
+/// that made it, so that it can be analysed again as it was made: analysed with
+/// today's `[capture]`, a revision of other settings would differ without anything
+/// having been changed. The revisions of an older store keep none (`NULL`).
+const V7: &str = "
+ALTER TABLE run_revisions ADD COLUMN capture_json TEXT;
+ALTER TABLE run_revisions ADD COLUMN software TEXT;
+";
+
 /// A guard: a trigger that keeps what was written as it was, by name, with the schema
 /// version that made it.
 pub struct Guard {
@@ -264,7 +273,7 @@ BEGIN SELECT RAISE(ABORT, 'a run revision is never replaced'); END;",
 ];
 
 /// The migrations in order; the schema version of this code is their number.
-pub const MIGRATIONS: &[&str] = &[V1, V2, V3, V4, V5, V6];
+pub const MIGRATIONS: &[&str] = &[V1, V2, V3, V4, V5, V6, V7];
 
 /// The schema version this code reads and writes (`MIGRATIONS.len()`).
 pub const SUPPORTED_VERSION: i64 = MIGRATIONS.len() as i64;

@@ -36,6 +36,7 @@ mod users;
 pub use audit::{check_chain, AuditEntry, ChainBreak};
 pub use certificates::{CertificateRow, CertificateStoreError, Signature};
 pub use outbox::{Backlog, ForwardedSession, OutboxEntry, OutboxKind};
+pub use revisions::software as revisions_software;
 pub use revisions::{Recorded, RunRevision};
 pub use rows::{RunList, RunRow, SessionRow, SessionUpdate, SESSION_KINDS, SESSION_STATES};
 pub use station::{StationConfig, StationError, StationId, StoreConfig, StoreTarget};
@@ -456,10 +457,14 @@ impl Store {
     // -----------------------------------------------------------------------------
     // Runs.
 
-    /// Stores a run as its recording's latest, and its report as the recording's
-    /// newest revision unless it is that already ([`revisions`]); returns the
-    /// revision it is.
-    pub fn put_run(&self, r: &RunRow) -> Result<u64, StoreError> {
+    /// Stores a run, analysed with `capture`, as its recording's latest, and its
+    /// report as the recording's newest revision unless it is that already
+    /// ([`revisions`]); returns the revision it is.
+    pub fn put_run(
+        &self,
+        r: &RunRow,
+        capture: &crate::align::CaptureConfig,
+    ) -> Result<u64, StoreError> {
         rows::check_run(r)?;
         let started = int("started_ns", r.started_ns)?;
         let size = int("file_size", r.file_size)?;
@@ -499,7 +504,10 @@ impl Store {
                 ],
             )
             .map_err(sql("put run"))?;
-        let revision = revisions::record_in(&tx, &r.recording, analyzed, &r.report_json)?;
+        // A capture config is plain numbers: serialising cannot fail.
+        let capture_json = serde_json::to_string(capture).unwrap_or_default();
+        let revision =
+            revisions::record_in(&tx, &r.recording, analyzed, &r.report_json, &capture_json)?;
         self.queue(&tx, OutboxKind::Run, &r.recording, analyzed)?;
         tx.commit().map_err(sql("put run"))?;
         Ok(revision)
@@ -691,26 +699,29 @@ mod tests {
         let store = Store::open_in_memory().unwrap();
         let last = i64::MAX as u64;
         store
-            .put_run(&RunRow {
-                recording: "late.mcap".into(),
-                session_id: None,
-                axis: "x".into(),
-                started_ns: last,
-                file_size: 0,
-                file_mtime_ns: 0,
-                analyzed_ns: 0,
-                report_json: "{}".into(),
-                ratio: None,
-                ratio_ci_lo: None,
-                ratio_ci_hi: None,
-                stroke_input_um: None,
-                stroke_output_um: None,
-                sd_x_um: None,
-                sd_y_um: None,
-                sd_z_um: None,
-                natural_frequency_hz: None,
-                warnings: 0,
-            })
+            .put_run(
+                &RunRow {
+                    recording: "late.mcap".into(),
+                    session_id: None,
+                    axis: "x".into(),
+                    started_ns: last,
+                    file_size: 0,
+                    file_mtime_ns: 0,
+                    analyzed_ns: 0,
+                    report_json: "{}".into(),
+                    ratio: None,
+                    ratio_ci_lo: None,
+                    ratio_ci_hi: None,
+                    stroke_input_um: None,
+                    stroke_output_um: None,
+                    sd_x_um: None,
+                    sd_y_um: None,
+                    sd_z_um: None,
+                    natural_frequency_hz: None,
+                    warnings: 0,
+                },
+                &crate::align::CaptureConfig::default(),
+            )
             .unwrap();
         // A lower bound past i64::MAX selects nothing (not the row at i64::MAX).
         assert!(store

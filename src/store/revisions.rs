@@ -3,10 +3,13 @@
 //! revision here (numbered 1, 2, … per recording), never an overwrite. An analysis that
 //! gives the same report is the same revision. Triggers refuse changing or deleting a
 //! revision ([`super::migrations::GUARDS`]), and each revision is recorded in the audit
-//! log in the transaction that writes it (its recording, number, time and report's
-//! SHA-256: [`recorded`]), so that a revision edited, deleted or renumbered past the
-//! triggers breaks its record; `stagecal verify --store` holds the revisions to their
-//! records, the runs to their newest revisions and the revisions to their recordings.
+//! log in the transaction that writes it (its recording, number, time, report's
+//! SHA-256, and the capture settings and stagecal version that made it: [`recorded`]),
+//! so that a revision edited, deleted or renumbered past the triggers breaks its
+//! record; `stagecal verify --store` holds the revisions to their records, the runs to
+//! their newest revisions and the revisions to their recordings, each analysed again
+//! with the capture settings it was made with (a `[capture]` changed since then is not
+//! a revision that differs).
 
 use super::{sql, Store, StoreError};
 use rusqlite::OptionalExtension;
@@ -22,17 +25,41 @@ pub struct RunRevision {
     pub analyzed_ns: u64,
     /// The run report as JSON, as stored.
     pub report_json: String,
+    /// The capture settings the analysis ran with, as JSON (`None`: a revision made
+    /// before migration 7, which kept none).
+    pub capture_json: Option<String>,
+    /// The software that made it, `stagecal VERSION` (`None`: likewise).
+    pub software: Option<String>,
+}
+
+/// The software a revision made by this code names ([`RunRevision::software`]).
+pub fn software() -> String {
+    format!("stagecal {}", env!("CARGO_PKG_VERSION"))
+}
+
+/// `json` as one text whatever its spacing and key order (the audit log keeps the
+/// capture settings as an object); a text that is no JSON stays as it is, and so
+/// differs from any record of it.
+fn canonical(json: &str) -> String {
+    serde_json::from_str::<serde_json::Value>(json)
+        .map_or_else(|_| json.to_string(), |v| v.to_string())
 }
 
 /// The audit log's record of a revision (its outcome).
 pub fn recorded(r: &Recorded) -> String {
-    serde_json::json!({
+    let mut v = serde_json::json!({
         "run": r.recording,
         "revision": r.revision,
         "analyzed_ns": r.analyzed_ns,
         "report_sha256": r.report_sha256,
-    })
-    .to_string()
+    });
+    if let Some(c) = &r.capture {
+        v["capture"] = serde_json::from_str(c).unwrap_or_else(|_| c.clone().into());
+    }
+    if let Some(s) = &r.software {
+        v["software"] = s.clone().into();
+    }
+    v.to_string()
 }
 
 /// A revision as the audit log records it.
@@ -46,6 +73,10 @@ pub struct Recorded {
     pub analyzed_ns: u64,
     /// The SHA-256 of its report JSON, hex.
     pub report_sha256: String,
+    /// Its capture settings, [`canonical`] JSON (`None`: not recorded).
+    pub capture: Option<String>,
+    /// The software that made it (`None`: not recorded).
+    pub software: Option<String>,
 }
 
 impl Recorded {
@@ -59,7 +90,43 @@ impl Recorded {
             report_sha256: crate::datadir::inputs::hex(&sha2::Sha256::digest(
                 r.report_json.as_bytes(),
             )),
+            capture: r.capture_json.as_deref().map(canonical),
+            software: r.software.clone(),
         }
+    }
+
+    /// What of `self` differs from `recorded`, as `analysed at … (recorded: …)`
+    /// clauses joined by `; ` (empty when nothing does).
+    pub fn differences(&self, recorded: &Recorded) -> String {
+        let shown = |o: &Option<String>| o.clone().unwrap_or_else(|| "none".into());
+        let mut out = Vec::new();
+        if self.analyzed_ns != recorded.analyzed_ns {
+            out.push(format!(
+                "analysed at {} ns (recorded: {} ns)",
+                self.analyzed_ns, recorded.analyzed_ns
+            ));
+        }
+        if self.report_sha256 != recorded.report_sha256 {
+            out.push(format!(
+                "report SHA-256 {} (recorded: {})",
+                self.report_sha256, recorded.report_sha256
+            ));
+        }
+        if self.capture != recorded.capture {
+            out.push(format!(
+                "capture settings {} (recorded: {})",
+                shown(&self.capture),
+                shown(&recorded.capture)
+            ));
+        }
+        if self.software != recorded.software {
+            out.push(format!(
+                "software {} (recorded: {})",
+                shown(&self.software),
+                shown(&recorded.software)
+            ));
+        }
+        out.join("; ")
     }
 
     /// The revision an audit entry records, if it records one.
@@ -73,6 +140,14 @@ impl Recorded {
             revision: v.get("revision")?.as_u64()?,
             analyzed_ns: v.get("analyzed_ns")?.as_u64()?,
             report_sha256: v.get("report_sha256")?.as_str()?.to_string(),
+            capture: v.get("capture").map(|c| match c {
+                serde_json::Value::String(s) => s.clone(),
+                other => other.to_string(),
+            }),
+            software: v
+                .get("software")
+                .and_then(|s| s.as_str())
+                .map(str::to_string),
         })
     }
 }
@@ -113,8 +188,8 @@ pub(super) fn record_migrated(conn: &mut rusqlite::Connection) -> Result<(), Sto
     let revisions: Vec<RunRevision> = {
         let mut stmt = tx
             .prepare(
-                "SELECT recording, revision, analyzed_ns, report_json FROM run_revisions
-                 ORDER BY analyzed_ns, recording, revision",
+                "SELECT recording, revision, analyzed_ns, report_json, capture_json, software
+                 FROM run_revisions ORDER BY analyzed_ns, recording, revision",
             )
             .map_err(sql("read run revisions"))?;
         let rows = stmt
@@ -134,14 +209,15 @@ pub(super) fn record_migrated(conn: &mut rusqlite::Connection) -> Result<(), Sto
     tx.commit().map_err(sql("record the migrated revisions"))
 }
 
-/// Records `report_json` as the newest revision of `recording` inside `tx` (a write
-/// transaction), and in the audit log, unless it is the newest already; returns the
-/// revision it is.
+/// Records `report_json`, made with the capture settings `capture_json` by this code,
+/// as the newest revision of `recording` inside `tx` (a write transaction), and in the
+/// audit log, unless it is the newest already; returns the revision it is.
 pub(super) fn record_in(
     tx: &rusqlite::Transaction<'_>,
     recording: &str,
     analyzed_ns: i64,
     report_json: &str,
+    capture_json: &str,
 ) -> Result<u64, StoreError> {
     let newest: Option<(i64, String)> = tx
         .query_row(
@@ -157,10 +233,11 @@ pub(super) fn record_in(
         Some((n, _)) => n.saturating_add(1),
         None => 1,
     };
+    let software = software();
     tx.execute(
-        "INSERT INTO run_revisions (recording, revision, analyzed_ns, report_json)
-         VALUES (?1, ?2, ?3, ?4)",
-        rusqlite::params![recording, next, analyzed_ns, report_json],
+        "INSERT INTO run_revisions (recording, revision, analyzed_ns, report_json, capture_json, software)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+        rusqlite::params![recording, next, analyzed_ns, report_json, capture_json, software],
     )
     .map_err(sql("record a run revision"))?;
     let revision = u64::try_from(next).unwrap_or(0);
@@ -171,6 +248,8 @@ pub(super) fn record_in(
             revision,
             analyzed_ns: u64::try_from(analyzed_ns).unwrap_or(0),
             report_json: report_json.to_string(),
+            capture_json: Some(capture_json.to_string()),
+            software: Some(software),
         },
     )?;
     Ok(revision)
@@ -182,6 +261,8 @@ fn decode(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRevision> {
         revision: u64::try_from(r.get::<_, i64>(1)?).unwrap_or(0),
         analyzed_ns: u64::try_from(r.get::<_, i64>(2)?).unwrap_or(0),
         report_json: r.get(3)?,
+        capture_json: r.get(4)?,
+        software: r.get(5)?,
     })
 }
 
@@ -204,8 +285,8 @@ impl Store {
         let conn = self.conn();
         let mut stmt = conn
             .prepare(&format!(
-                "SELECT recording, revision, analyzed_ns, report_json FROM run_revisions
-                 {filter} ORDER BY recording, revision"
+                "SELECT recording, revision, analyzed_ns, report_json, capture_json, software
+                 FROM run_revisions {filter} ORDER BY recording, revision"
             ))
             .map_err(sql("read run revisions"))?;
         let rows = stmt
@@ -246,13 +327,48 @@ mod tests {
     #[test]
     fn another_report_is_a_new_revision_and_the_same_one_is_not() {
         let s = Store::open_in_memory().unwrap();
-        assert_eq!(s.put_run(&row("a.mcap", 10, "{\"r\":1}")).unwrap(), 1);
+        assert_eq!(
+            s.put_run(
+                &row("a.mcap", 10, "{\"r\":1}"),
+                &crate::align::CaptureConfig::default()
+            )
+            .unwrap(),
+            1
+        );
         // The same report analysed again later: the same revision.
-        assert_eq!(s.put_run(&row("a.mcap", 20, "{\"r\":1}")).unwrap(), 1);
-        assert_eq!(s.put_run(&row("a.mcap", 30, "{\"r\":2}")).unwrap(), 2);
-        assert_eq!(s.put_run(&row("b.mcap", 40, "{\"r\":9}")).unwrap(), 1);
+        assert_eq!(
+            s.put_run(
+                &row("a.mcap", 20, "{\"r\":1}"),
+                &crate::align::CaptureConfig::default()
+            )
+            .unwrap(),
+            1
+        );
+        assert_eq!(
+            s.put_run(
+                &row("a.mcap", 30, "{\"r\":2}"),
+                &crate::align::CaptureConfig::default()
+            )
+            .unwrap(),
+            2
+        );
+        assert_eq!(
+            s.put_run(
+                &row("b.mcap", 40, "{\"r\":9}"),
+                &crate::align::CaptureConfig::default()
+            )
+            .unwrap(),
+            1
+        );
         // Back to the first report: a third revision, not the first again.
-        assert_eq!(s.put_run(&row("a.mcap", 50, "{\"r\":1}")).unwrap(), 3);
+        assert_eq!(
+            s.put_run(
+                &row("a.mcap", 50, "{\"r\":1}"),
+                &crate::align::CaptureConfig::default()
+            )
+            .unwrap(),
+            3
+        );
         let revs = s.run_revisions("a.mcap").unwrap();
         let seen: Vec<(u64, u64, &str)> = revs
             .iter()
@@ -275,9 +391,75 @@ mod tests {
     }
 
     #[test]
+    fn a_revision_keeps_its_capture_settings_and_software_and_its_record_says_them() {
+        let s = Store::open_in_memory().unwrap();
+        let capture = crate::align::CaptureConfig {
+            window_s: 0.25,
+            ..Default::default()
+        };
+        s.put_run(&row("a.mcap", 10, "{\"r\":1}"), &capture)
+            .unwrap();
+        // The same report with other settings is the same revision, as it was made.
+        let other = crate::align::CaptureConfig::default();
+        s.put_run(&row("a.mcap", 20, "{\"r\":1}"), &other).unwrap();
+        let revs = s.run_revisions("a.mcap").unwrap();
+        assert_eq!(revs.len(), 1);
+        let kept: crate::align::CaptureConfig =
+            serde_json::from_str(revs[0].capture_json.as_deref().unwrap()).unwrap();
+        assert_eq!(kept, capture);
+        assert_eq!(
+            revs[0].software.as_deref(),
+            Some(super::software().as_str())
+        );
+        assert!(super::software().starts_with("stagecal "));
+        // The audit log's record of it reads back as the revision's own.
+        let log = s.audit().unwrap();
+        let found: Vec<super::Recorded> =
+            log.iter().filter_map(super::Recorded::in_entry).collect();
+        assert_eq!(found, [super::Recorded::of(&revs[0])]);
+        let outcome: serde_json::Value = serde_json::from_str(&log[0].outcome).unwrap();
+        assert_eq!(outcome["capture"]["window_s"], 0.25);
+        assert_eq!(outcome["software"], super::software());
+    }
+
+    #[test]
+    fn differences_name_each_field_that_differs_and_only_those() {
+        let a = super::Recorded {
+            recording: "a.mcap".into(),
+            revision: 1,
+            analyzed_ns: 10,
+            report_sha256: "aa".into(),
+            capture: Some("{\"w\":1}".into()),
+            software: Some("stagecal 1".into()),
+        };
+        assert_eq!(a.differences(&a.clone()), "");
+        let b = super::Recorded {
+            analyzed_ns: 11,
+            capture: None,
+            software: Some("stagecal 2".into()),
+            ..a.clone()
+        };
+        assert_eq!(
+            a.differences(&b),
+            "analysed at 10 ns (recorded: 11 ns); capture settings {\"w\":1} (recorded: none); \
+             software stagecal 1 (recorded: stagecal 2)"
+        );
+        // Spacing and key order are not a difference.
+        assert_eq!(
+            super::canonical("{ \"b\": 1, \"a\": 2 }"),
+            super::canonical("{\"a\":2,\"b\":1}")
+        );
+        assert_eq!(super::canonical("not json"), "not json");
+    }
+
+    #[test]
     fn a_revision_is_never_changed_deleted_or_replaced() {
         let s = Store::open_in_memory().unwrap();
-        s.put_run(&row("a.mcap", 10, "{}")).unwrap();
+        s.put_run(
+            &row("a.mcap", 10, "{}"),
+            &crate::align::CaptureConfig::default(),
+        )
+        .unwrap();
         let c = s.conn();
         for (sql, why) in [
             (
@@ -286,7 +468,7 @@ mod tests {
             ),
             ("DELETE FROM run_revisions", "never deleted"),
             (
-                "INSERT OR REPLACE INTO run_revisions VALUES ('a.mcap', 1, 0, '{}')",
+                "INSERT OR REPLACE INTO run_revisions VALUES ('a.mcap', 1, 0, '{}', NULL, NULL)",
                 "never replaced",
             ),
         ] {

@@ -692,7 +692,7 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         format!("certificate C-9: rests on revision 1 of {name}, which the store holds"),
         format!("certificate C-9: {name} has the SHA-256 it states"),
         format!("{name}: the stored run is its newest analysis revision, 1"),
-        format!("{name}: analysed again from the recording, it gives revision 1"),
+        format!("{name}: analysed again from the recording (with the capture settings it was made with), it gives revision 1"),
         format!("certificate C-9: {name} analysed again with the certificate's capture settings gives revision 1"),
         "certificate C-9: its row states the number, recordings, revisions, signer and replaced certificate its PDF does".to_string(),
         "all holds".to_string(),
@@ -727,7 +727,7 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
             "the run and its revision alike",
             format!("UPDATE runs SET report_json = {ratio}; UPDATE run_revisions SET report_json = {ratio}"),
             false,
-            format!("{name}: analysed again from the recording (with --config's capture settings), it does not give revision 1: at ratio.slope"),
+            format!("{name}: analysed again from the recording (with the capture settings it was made with), it does not give revision 1: at ratio.slope"),
         ),
         (
             "the revision deleted",
@@ -795,6 +795,28 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
             format!("{name}: revision 1 is not what entry"),
         ),
         (
+            "the capture settings a revision was made with",
+            "UPDATE run_revisions SET capture_json = json_set(capture_json, '$.window_s', 0.2)".to_string(),
+            false,
+            format!("{name}: revision 1 is not what entry"),
+        ),
+        (
+            "the software a revision names",
+            "UPDATE run_revisions SET software = 'stagecal 0.0.1'".to_string(),
+            false,
+            "software stagecal 0.0.1 (recorded: stagecal ".to_string(),
+        ),
+        (
+            // Another version's analysis is not checked by this one; its record still
+            // says which version made it.
+            "a revision said to be of another version, and edited",
+            format!("UPDATE runs SET report_json = {ratio};
+                     UPDATE run_revisions SET report_json = {ratio}, software = 'stagecal 0.0.1'"),
+            false,
+            format!("{name}: revision 1 was made by stagecal 0.0.1, and {} analyses the recording otherwise (at ratio.slope",
+                stagecal::store::revisions_software()),
+        ),
+        (
             "a figure column of the stored run",
             "UPDATE runs SET ratio = 0.5".to_string(),
             false,
@@ -851,6 +873,46 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
     let file = toml_of(&moved, &dir.path().join("moved.toml"));
     let (code, out) = verify_expect(&cfg.daemon.data_dir, &file);
     assert_eq!(code, Some(0), "{out}");
+    assert!(out.ends_with("all holds\n"), "{out}");
+    // The daemon's `[capture]` changed since: each revision is analysed again with the
+    // settings it was made with, so nothing differs, though the new settings analyse
+    // the recording otherwise.
+    let mut recaptured = cfg.clone();
+    recaptured.capture.window_s = 0.2;
+    let stored = Store::open(&cfg.daemon.data_dir)
+        .unwrap()
+        .run_revisions(&name)
+        .unwrap();
+    let made: stagecal::align::CaptureConfig =
+        serde_json::from_str(stored[0].capture_json.as_deref().unwrap()).unwrap();
+    assert_eq!(made, cfg.capture);
+    assert_eq!(
+        stored[0].software,
+        Some(stagecal::store::revisions_software())
+    );
+    let otherwise = stagecal::pipeline::replay::replay_file(
+        &cfg.daemon.recordings_dir.join(&name),
+        &recaptured.capture,
+        &|_| {},
+    )
+    .unwrap();
+    assert_ne!(
+        otherwise.stats.ratio.slope,
+        serde_json::from_str::<stagecal::report::RunReport>(&stored[0].report_json)
+            .unwrap()
+            .stats
+            .ratio
+            .slope
+    );
+    let file = toml_of(&recaptured, &dir.path().join("recaptured.toml"));
+    let (code, out) = verify_expect(&cfg.daemon.data_dir, &file);
+    assert_eq!(code, Some(0), "{out}");
+    assert!(
+        out.contains(&format!(
+            "{name}: analysed again from the recording (with the capture settings it was made with), it gives revision 1"
+        )),
+        "{out}"
+    );
     assert!(out.ends_with("all holds\n"), "{out}");
     // A configuration whose recordings directory is not there is not this daemon's.
     let mut gone = cfg.clone();

@@ -72,7 +72,7 @@ fn empty_directory_migrates_to_the_current_schema() {
     assert_eq!(store.path(), Some(dir.join(DB_FILE).as_path()));
     assert!(dir.join(DB_FILE).is_file());
     assert_eq!(store.schema_version().unwrap(), SUPPORTED_VERSION);
-    assert_eq!(SUPPORTED_VERSION, 6);
+    assert_eq!(SUPPORTED_VERSION, 7);
 
     let conn = raw(&dir);
     let version: i64 = conn
@@ -166,7 +166,14 @@ fn empty_directory_migrates_to_the_current_schema() {
     );
     assert_eq!(
         columns(&conn, "run_revisions"),
-        ["recording", "revision", "analyzed_ns", "report_json"]
+        [
+            "recording",
+            "revision",
+            "analyzed_ns",
+            "report_json",
+            "capture_json",
+            "software"
+        ]
     );
 }
 
@@ -178,7 +185,12 @@ fn reopen_keeps_data_and_version() {
         store
             .insert_session(&session("s1", 100, "finished"))
             .unwrap();
-        store.put_run(&run("a.mcap", 1_000, 0.3125)).unwrap();
+        store
+            .put_run(
+                &run("a.mcap", 1_000, 0.3125),
+                &stagecal::align::CaptureConfig::default(),
+            )
+            .unwrap();
     }
     let store = Store::open(tmp.path()).unwrap();
     assert_eq!(store.schema_version().unwrap(), SUPPORTED_VERSION);
@@ -341,13 +353,23 @@ fn sessions_insert_update_get_list_and_filter_by_state() {
 fn put_run_replaces_the_run_of_the_same_recording() {
     let tmp = tempfile::tempdir().unwrap();
     let store = Store::open(tmp.path()).unwrap();
-    store.put_run(&run("a.mcap", 1_000, 0.3125)).unwrap();
+    store
+        .put_run(
+            &run("a.mcap", 1_000, 0.3125),
+            &stagecal::align::CaptureConfig::default(),
+        )
+        .unwrap();
     let mut again = run("a.mcap", 1_000, 0.3130);
     again.file_size = 4321;
     again.session_id = None;
     again.sd_z_um = None;
     again.warnings = 0;
-    assert_eq!(store.put_run(&again).unwrap(), 2);
+    assert_eq!(
+        store
+            .put_run(&again, &stagecal::align::CaptureConfig::default())
+            .unwrap(),
+        2
+    );
     assert_eq!(store.get_run("a.mcap").unwrap(), Some(again.clone()));
     assert_eq!(store.list_runs(None, None).unwrap().rows, [again.clone()]);
     assert_eq!(store.get_run("b.mcap").unwrap(), None);
@@ -397,9 +419,25 @@ fn a_version_5_database_keeps_its_runs_as_their_first_revisions() {
         .filter_map(stagecal::store::Recorded::in_entry)
         .collect();
     assert_eq!(records, [stagecal::store::Recorded::of(&revs[0])]);
+    // A revision of an older store kept no capture settings, and its record says none.
+    assert_eq!((&revs[0].capture_json, &revs[0].software), (&None, &None));
+    assert_eq!((&records[0].capture, &records[0].software), (&None, &None));
     // The same report again is that revision; another is the second, recorded.
-    assert_eq!(store.put_run(&old).unwrap(), 1);
-    assert_eq!(store.put_run(&run("old.mcap", 1_000, 0.3130)).unwrap(), 2);
+    assert_eq!(
+        store
+            .put_run(&old, &stagecal::align::CaptureConfig::default())
+            .unwrap(),
+        1
+    );
+    assert_eq!(
+        store
+            .put_run(
+                &run("old.mcap", 1_000, 0.3130),
+                &stagecal::align::CaptureConfig::default()
+            )
+            .unwrap(),
+        2
+    );
     let log = store.audit().unwrap();
     stagecal::store::check_chain(&log).unwrap();
     assert_eq!(
@@ -409,6 +447,15 @@ fn a_version_5_database_keeps_its_runs_as_their_first_revisions() {
             .collect::<Vec<_>>(),
         [1, 2]
     );
+    let second = &store.run_revisions("old.mcap").unwrap()[1];
+    assert_eq!(
+        second.capture_json.as_deref(),
+        Some(
+            serde_json::to_string(&stagecal::align::CaptureConfig::default())
+                .unwrap()
+                .as_str()
+        )
+    );
 }
 
 #[test]
@@ -417,7 +464,9 @@ fn figures_that_are_not_finite_are_refused() {
     let store = Store::open(tmp.path()).unwrap();
     let mut bad = run("a.mcap", 1, 0.3);
     bad.sd_y_um = Some(f64::NAN);
-    let err = store.put_run(&bad).unwrap_err();
+    let err = store
+        .put_run(&bad, &stagecal::align::CaptureConfig::default())
+        .unwrap_err();
     assert!(
         matches!(
             err,
@@ -430,7 +479,9 @@ fn figures_that_are_not_finite_are_refused() {
     );
     let mut late = run("a.mcap", 1, 0.3);
     late.analyzed_ns = u64::MAX;
-    let err = store.put_run(&late).unwrap_err();
+    let err = store
+        .put_run(&late, &stagecal::align::CaptureConfig::default())
+        .unwrap_err();
     assert!(
         matches!(
             err,
@@ -455,7 +506,12 @@ fn list_runs_filters_by_start_time_oldest_first() {
         ("d.mcap", 400),
         ("b.mcap", 200),
     ] {
-        store.put_run(&run(name, t, 0.31)).unwrap();
+        store
+            .put_run(
+                &run(name, t, 0.31),
+                &stagecal::align::CaptureConfig::default(),
+            )
+            .unwrap();
     }
     let names = |since, until| {
         let list = store.list_runs(since, until).unwrap();
@@ -485,7 +541,12 @@ fn damaged_rows_are_reported_and_the_others_still_come_back() {
         ("good2.mcap", 400),
         ("start.mcap", 500),
     ] {
-        store.put_run(&run(name, t, 0.31)).unwrap();
+        store
+            .put_run(
+                &run(name, t, 0.31),
+                &stagecal::align::CaptureConfig::default(),
+            )
+            .unwrap();
     }
     store
         .insert_session(&session("s-ok", 1, "finished"))
@@ -578,7 +639,10 @@ fn one_store_from_two_threads() {
                         .insert_session(&session(&id, i * 2 + t, "running"))
                         .unwrap();
                     store
-                        .put_run(&run(&format!("{id}.mcap"), i * 2 + t, 0.31))
+                        .put_run(
+                            &run(&format!("{id}.mcap"), i * 2 + t, 0.31),
+                            &stagecal::align::CaptureConfig::default(),
+                        )
                         .unwrap();
                     store
                         .update_session(&SessionUpdate {
@@ -623,7 +687,10 @@ fn two_stores_on_one_file_from_two_threads() {
                 let store = Store::open(&dir).unwrap();
                 for i in 0..50u64 {
                     store
-                        .put_run(&run(&format!("t{t}-{i}.mcap"), i, 0.31))
+                        .put_run(
+                            &run(&format!("t{t}-{i}.mcap"), i, 0.31),
+                            &stagecal::align::CaptureConfig::default(),
+                        )
                         .unwrap();
                     store.list_runs(Some(i), None).unwrap();
                 }
@@ -692,7 +759,9 @@ fn from_run_of_a_real_replay_keeps_the_runs_figures() {
     // Through the database and back, unchanged.
     let tmp = tempfile::tempdir().unwrap();
     let store = Store::open(tmp.path()).unwrap();
-    store.put_run(&row).unwrap();
+    store
+        .put_run(&row, &stagecal::align::CaptureConfig::default())
+        .unwrap();
     drop(store);
     let store = Store::open(tmp.path()).unwrap();
     assert_eq!(store.get_run("paper-x.mcap").unwrap(), Some(row));

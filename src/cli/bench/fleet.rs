@@ -170,7 +170,7 @@ pub fn fleet(
                 error: None,
             })?;
         }
-        store.put_run(&run)?;
+        store.put_run(&run, &crate::align::CaptureConfig::default())?;
     }
     let entries = store.backlog()?.depth;
     let started = Instant::now();

@@ -262,7 +262,9 @@ fn record_revision(
         stored.mark_recovered();
     }
     let row = crate::run::stored::row(name, stamp, crate::clock::now_ns(), &stored);
-    app.store.put_run(&row).map_err(unavailable)
+    app.store
+        .put_run(&row, &app.config.capture)
+        .map_err(unavailable)
 }
 
 pub(super) async fn create_certificate(

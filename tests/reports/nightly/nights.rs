@@ -66,7 +66,9 @@ fn a_damaged_store_row_is_reported_and_the_rest_goes_on() {
     let mut old = store.get_run("paper-x.mcap").unwrap().unwrap();
     old.recording = "old.mcap".into();
     old.file_mtime_ns = ns(local(night().pred_opt().unwrap(), 1, 0));
-    store.put_run(&old).unwrap();
+    store
+        .put_run(&old, &stagecal::align::CaptureConfig::default())
+        .unwrap();
     drop(store);
     let conn = rusqlite::Connection::open(fx.data.join("stagecal.sqlite")).unwrap();
     let n = conn

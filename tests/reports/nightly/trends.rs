@@ -24,21 +24,19 @@ fn control_limits_over_a_history_and_an_out_of_control_night() {
         let mut r = run.clone();
         r.stats.ratio.slope = Some(if k % 2 == 0 { 0.3000 } else { 0.3002 });
         let row = RunRow::from_run(&format!("h{k:02}.mcap"), 0, 1, ns(local(date, 1, 0)), 0, &r);
-        store.put_run(&row).unwrap();
+        store
+            .put_run(&row, &stagecal::align::CaptureConfig::default())
+            .unwrap();
     }
     // One more night just outside the 30-night window does not count.
     let mut r = run.clone();
     r.stats.ratio.slope = Some(9.0);
     let out = night().checked_sub_days(chrono::Days::new(30)).unwrap();
     store
-        .put_run(&RunRow::from_run(
-            "outside.mcap",
-            0,
-            1,
-            ns(local(out, 1, 0)),
-            0,
-            &r,
-        ))
+        .put_run(
+            &RunRow::from_run("outside.mcap", 0, 1, ns(local(out, 1, 0)), 0, &r),
+            &stagecal::align::CaptureConfig::default(),
+        )
         .unwrap();
     drop(store);
     let s = make(&fx);
