@@ -12,6 +12,7 @@ mod client;
 
 mod console;
 mod docs;
+mod features;
 mod layering;
 mod openapi;
 mod render;
