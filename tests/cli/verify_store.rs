@@ -185,7 +185,11 @@ fn the_store_verifies_and_every_way_of_changing_it_is_found() {
     let before = std::fs::read(old.join("stagecal.sqlite")).unwrap();
     let (code, out) = verify(&old, &[]);
     assert_eq!(code, Some(2), "{out}");
-    assert!(out.contains("schema version 5, older than the 6"), "{out}");
+    let older = format!(
+        "schema version 5, older than the {}",
+        stagecal::store::migrations::SUPPORTED_VERSION
+    );
+    assert!(out.contains(&older), "{out}");
     assert!(std::fs::read(old.join("stagecal.sqlite")).unwrap() == before);
 
     // The newest hash kept from a run: a log cut after it is found against it.
