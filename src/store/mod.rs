@@ -179,6 +179,27 @@ pub struct Store {
     forward: bool,
 }
 
+/// Creates `path` empty, readable and writable by its owner only, when it is missing:
+/// the store holds the users' credentials, the audit log and the certificates, and
+/// SQLite gives its WAL and shared-memory files the database file's mode. An existing
+/// file keeps the mode it has (a lab may have given a group its reading on purpose).
+fn create_private(path: &Path) -> Result<(), rusqlite::Error> {
+    use std::os::unix::fs::OpenOptionsExt;
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .open(path)
+    {
+        Ok(_) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
+        Err(e) => Err(rusqlite::Error::SqliteFailure(
+            rusqlite::ffi::Error::new(rusqlite::ffi::SQLITE_CANTOPEN),
+            Some(format!("cannot create {}: {e}", path.display())),
+        )),
+    }
+}
+
 impl Store {
     /// Opens (creating when missing) `data_dir` and `data_dir/stagecal.sqlite`, sets
     /// WAL mode, the busy timeout and foreign keys, and migrates the schema. Its rows
@@ -220,6 +241,7 @@ impl Store {
             path: path.clone(),
             source,
         };
+        create_private(&path).map_err(open_err)?;
         let mut conn = Connection::open(&path).map_err(open_err)?;
         // The first statement reads the file: a file that is not a database fails here.
         configure(&conn).map_err(open_err)?;

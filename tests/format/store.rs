@@ -845,3 +845,32 @@ fn a_version_1_database_opens_and_gains_operator_and_notes() {
         .unwrap();
     assert_eq!((station, revision), (None, 0));
 }
+
+#[test]
+fn a_new_store_is_its_owners_alone_and_an_existing_one_keeps_its_mode() {
+    use std::os::unix::fs::PermissionsExt;
+    let mode = |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+    let tmp = tempfile::tempdir().unwrap();
+    let store = Store::open(tmp.path()).unwrap();
+    store
+        .put_run(
+            &run("a.mcap", 1_000, 0.3125),
+            &stagecal::align::CaptureConfig::default(),
+        )
+        .unwrap();
+    // The database, and the WAL and shared-memory files SQLite made beside it.
+    for f in [
+        DB_FILE.to_string(),
+        format!("{DB_FILE}-wal"),
+        format!("{DB_FILE}-shm"),
+    ] {
+        assert_eq!(mode(&tmp.path().join(&f)), 0o600, "{f}");
+    }
+    drop(store);
+    let shared = tempfile::tempdir().unwrap();
+    let db = shared.path().join(DB_FILE);
+    std::fs::write(&db, b"").unwrap();
+    std::fs::set_permissions(&db, std::fs::Permissions::from_mode(0o640)).unwrap();
+    Store::open(shared.path()).unwrap();
+    assert_eq!(mode(&db), 0o640);
+}
