@@ -922,3 +922,93 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
     assert_eq!(code, Some(2), "{out}");
     assert!(out.contains("is not a directory"), "{out}");
 }
+
+/// The audit entries of `action`, as the store holds them now.
+fn logged(store: &Store, action: &str) -> Vec<stagecal::store::AuditEntry> {
+    store
+        .audit()
+        .unwrap()
+        .into_iter()
+        .filter(|e| e.action == action)
+        .collect()
+}
+
+/// Waits (up to 60 s) until `action` has `n` audit entries; returns them.
+async fn logged_at_least(
+    store: &Store,
+    action: &str,
+    n: usize,
+) -> Vec<stagecal::store::AuditEntry> {
+    for _ in 0..600 {
+        let found = logged(store, action);
+        if found.len() >= n {
+            return found;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    panic!(
+        "{action}: {n} audit entries not written within 60 s: {:?}",
+        logged(store, action)
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_change_is_logged_though_its_client_leaves_or_the_timeout_answers_first() {
+    use tokio::io::AsyncWriteExt;
+    // A report that takes seconds (three recordings analysed), asked of a daemon whose
+    // requests time out after 0.1 s. Every mutating route passes the same layer
+    // (`every_change_needs_its_role_and_every_role_gets_what_it_may` finds each behind
+    // it), so one slow route stands for them all.
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.daemon.auth_token = Some(SHARED.into());
+    cfg.daemon.request_timeout_s = 0.1;
+    cfg.nightly.out_dir = dir.path().join("reports");
+    std::fs::create_dir_all(&cfg.daemon.recordings_dir).unwrap();
+    for f in ["paper-x.mcap", "paper-y.mcap", "paper-resolution-x.mcap"] {
+        std::fs::copy(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("recordings")
+                .join(f),
+            cfg.daemon.recordings_dir.join(f),
+        )
+        .unwrap();
+    }
+    let server = start(&cfg).await;
+    let store = Store::open(&cfg.daemon.data_dir).unwrap();
+    let action = "POST /api/v1/reports";
+    // The timeout answers first: the client gets its 503, the report is still made,
+    // and the log says so with its 201.
+    let r = post_as(server.addr, "/api/v1/reports", Some(SHARED), "", b"").await;
+    assert_eq!(r.status, 503, "{}", r.text());
+    assert!(r.text().contains("request_timeout_s = 0.1"), "{}", r.text());
+    let found = logged_at_least(&store, action, 1).await;
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(found[0].outcome.starts_with("201"), "{found:?}");
+    let made = std::fs::read_dir(&cfg.nightly.out_dir).unwrap().count();
+    assert!(
+        made > 0,
+        "the report logged as made is not in {}",
+        cfg.nightly.out_dir.display()
+    );
+    // The client leaves while the report is being made: made and logged all the same.
+    // (Each report analyses the recordings again: the first stored their runs, so
+    // a new file makes this one slow as well.)
+    std::fs::copy(
+        cfg.daemon.recordings_dir.join("paper-x.mcap"),
+        cfg.daemon.recordings_dir.join("paper-x-again.mcap"),
+    )
+    .unwrap();
+    let mut s = tokio::net::TcpStream::connect(server.addr).await.unwrap();
+    let head = format!(
+        "POST /api/v1/reports HTTP/1.1\r\nHost: {}\r\nAuthorization: Bearer {SHARED}\r\nContent-Length: 0\r\n\r\n",
+        server.addr
+    );
+    s.write_all(head.as_bytes()).await.unwrap();
+    tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    drop(s);
+    let found = logged_at_least(&store, action, 2).await;
+    assert_eq!(found.len(), 2, "{found:?}");
+    assert!(found[1].outcome.starts_with("201"), "{found:?}");
+    server.shutdown().await.unwrap();
+}

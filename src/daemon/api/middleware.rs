@@ -99,15 +99,31 @@ impl Caller {
     }
 }
 
-/// The role a mutating route needs, given where the route is declared.
-pub(super) type Needs = (Arc<App>, Role);
+/// The role a mutating route needs, given where the route is declared, and how its
+/// body is read.
+pub(super) type Needs = (Arc<App>, Role, Body);
+
+/// How [`auth`] hands a mutating request's body to its handler.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Body {
+    /// Read whole first (up to `daemon.max_body_bytes`), under the request's timeout:
+    /// a client that never finishes its body holds nothing once the timeout answers.
+    Whole,
+    /// Handed on as it comes: a producer's stream lasts as long as its session.
+    Streamed,
+}
 
 /// A mutating request needs a token of a role at least `needed`, once the daemon has
 /// users or an `auth_token`: missing or unknown is 401, too low a role is 403 naming
 /// the role needed. The shared `auth_token` acts as an admin (the single-admin mode).
 /// A daemon with neither lets every request through, as [`Caller::Open`].
+///
+/// Once a request may change state, its handler and its audit entry run to their end
+/// in a task of their own: a client that disconnects, or the timeout layer answering
+/// first, drops this future, and what the handler did must still be logged with the
+/// outcome it had (a certificate drafted, a report made after the 503).
 pub(super) async fn auth(
-    State((app, needed)): State<Needs>,
+    State((app, needed, body)): State<Needs>,
     mut req: Request,
     next: Next,
 ) -> Response {
@@ -140,7 +156,53 @@ pub(super) async fn auth(
         Ok(caller) => {
             let who = caller.label();
             req.extensions_mut().insert(caller);
-            (who, next.run(req).await)
+            if body == Body::Whole {
+                let (parts, b) = req.into_parts();
+                let limit = app.config.daemon.max_body_bytes;
+                match axum::body::to_bytes(b, limit).await {
+                    Ok(bytes) => req = Request::from_parts(parts, axum::body::Body::from(bytes)),
+                    Err(e) => {
+                        // As the handler's extractor answers: 413 past the limit
+                        // (`count` states it), else 400.
+                        let too_large = std::error::Error::source(&e)
+                            .is_some_and(|s| s.is::<http_body_util::LengthLimitError>());
+                        let res = if too_large {
+                            StatusCode::PAYLOAD_TOO_LARGE.into_response()
+                        } else {
+                            ApiError::new(
+                                StatusCode::BAD_REQUEST,
+                                format!("the request body could not be read: {e}"),
+                            )
+                            .into_response()
+                        };
+                        audit(&app, &who, &action, &res);
+                        return res;
+                    }
+                }
+            }
+            let app = app.clone();
+            let done = tokio::spawn(async move {
+                let res = match tokio::spawn(next.run(req)).await {
+                    Ok(res) => res,
+                    Err(e) => {
+                        tracing::error!(error = %e, %action, "a request's handler failed");
+                        ApiError::new(
+                            StatusCode::INTERNAL_SERVER_ERROR,
+                            "the request's handler failed (a bug: the daemon's log says where)",
+                        )
+                        .into_response()
+                    }
+                };
+                audit(&app, &who, &action, &res);
+                res
+            });
+            return done.await.unwrap_or_else(|_| {
+                ApiError::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    "the request could not be completed (the daemon's log says why)",
+                )
+                .into_response()
+            });
         }
     };
     audit(&app, &who, &action, &res);

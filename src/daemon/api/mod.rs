@@ -36,7 +36,7 @@ use certificates::{certificate_file, create_certificate, list_certificates, sign
 pub use error::ApiError;
 use fleet::{fleet_json, fleet_page};
 pub use middleware::Caller;
-use middleware::{auth, count, guarded};
+use middleware::{auth, count, guarded, Body};
 use recordings::{compare_runs, list_recordings, recording_file, recording_report};
 use reports::{list_reports, make_report, report_file, report_page, report_page_redirect};
 use service::{console_file, console_index, healthz, metrics};
@@ -54,7 +54,7 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
     // handlers, not its 405 fallback): an undeclared method is 405, token or not. Each
     // names the role its route needs (`deploy/openapi.json` states it as each
     // operation's `x-stagecal-role`).
-    let needs = |role: Role| from_fn_with_state((app.clone(), role), auth);
+    let needs = |role: Role| from_fn_with_state((app.clone(), role, Body::Whole), auth);
     Router::new()
         .route("/healthz", get(healthz))
         .route("/metrics", get(metrics))
@@ -126,7 +126,10 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
         // request as long as its session (`super::stream` says what bounds it).
         .route(
             "/api/v1/sessions/{id}/stream",
-            post(post_stream).route_layer(needs(Role::Operator)),
+            post(post_stream).route_layer(from_fn_with_state(
+                (app.clone(), Role::Operator, Body::Streamed),
+                auth,
+            )),
         )
         // On every route and the fallback, present and future: the Host, Origin and
         // Content-Type checks come before anything else runs (inside `count`, so the
