@@ -9,13 +9,17 @@
 #
 # Usage: .ci/schemathesis.sh            (STAGECAL_BIN overrides target/debug/stagecal;
 #        ST_EXAMPLES, ST_EXAMPLES_USERS, ST_SEED override the budgets and the seed)
+# CI's budget, 300 examples per operation, keeps the run to a few minutes; the coverage
+# phase's boundary cases do not depend on it. A deeper run (a weekly job, or before a
+# release): ST_EXAMPLES=1000 .ci/schemathesis.sh, about 8 minutes on an idle 2-core
+# machine, or another ST_SEED for other cases.
 # The configured checks and why are listed in README.md, "API fuzzing".
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 ST_VERSION=4.32.5
 ST_SEED=${ST_SEED:-20261216}
-ST_EXAMPLES=${ST_EXAMPLES:-1000}
+ST_EXAMPLES=${ST_EXAMPLES:-300}
 bin=${STAGECAL_BIN:-target/debug/stagecal}
 
 if [ "$(python3 -m schemathesis.cli --version 2>/dev/null | grep -o '[0-9][0-9.]*' | head -1)" != "$ST_VERSION" ]; then
@@ -97,8 +101,8 @@ EOF
     local only_open=()
     [ -z "$token" ] && only_open=(--exclude-operation-id createUser --exclude-operation-id deleteUser)
     # Bounded, so that a daemon that stops answering fails CI rather than stalls it:
-    # a run takes 5 to 8 minutes on an idle 2-core machine with the three side by side,
-    # and a loaded one has taken over 10.
+    # at 1000 examples a run took 5 to 8 minutes on an idle 2-core machine with the
+    # three side by side, and over 10 on a loaded one.
     timeout 900 python3 -m schemathesis.cli --config-file "$conf" run "$spec" \
         --url "$url" \
         --checks all \
