@@ -74,10 +74,12 @@ impl RequestError {
 }
 
 impl ReportRequest {
-    /// Parses a body: empty (or only whitespace) is the default request.
+    /// Parses a body: none at all (zero bytes) is the default request.
     pub fn parse(body: &[u8]) -> Result<ReportRequest, RequestError> {
         let bad = |m: String| RequestError::malformed(None, m);
-        if body.iter().all(u8::is_ascii_whitespace) {
+        // No body at all is the default request; anything else is a JSON document
+        // or refused (a body of blanks is neither, as the API description says).
+        if body.is_empty() {
             return Ok(ReportRequest::default());
         }
         let value: serde_json::Value = serde_json::from_slice(body)

@@ -428,3 +428,58 @@ async fn with_a_token_mutating_requests_need_it_and_reads_do_not() {
     assert_eq!(wait_ended(addr, &id).await["state"], "finished");
     assert_eq!(server.shutdown().await.unwrap(), 0);
 }
+
+/// Every operation of the description with a JSON body: a body of blanks is no JSON
+/// document, and is refused with a 400 (an operation whose body is optional takes no
+/// body at all, never blanks, as its default).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_body_of_blanks_is_no_json_on_every_route_that_takes_json() {
+    let spec: Value = serde_json::from_str(include_str!("../../deploy/openapi.json")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path());
+    let server = start(&cfg).await;
+    let mut tried = Vec::new();
+    for (path, item) in spec["paths"].as_object().unwrap() {
+        for (method, op) in item.as_object().unwrap() {
+            if op["requestBody"]["content"]
+                .get("application/json")
+                .is_none()
+            {
+                continue;
+            }
+            // A placeholder is filled with a name no resource has: a route that looks
+            // the resource up first answers 404, never a success. The two whose body
+            // is optional read it first.
+            let placeholder = path.contains('{');
+            let optional = op["requestBody"]["required"] != true;
+            let path = path
+                .split('/')
+                .map(|s| if s.starts_with('{') { "none" } else { s })
+                .collect::<Vec<_>>()
+                .join("/");
+            let method = method.to_uppercase();
+            for blanks in [&b"\t"[..], b" ", b"\r\n", b"  \n "] {
+                let r = request(server.addr, &method, &path, &[], Some(blanks)).await;
+                let refused = r.status == 400 || (placeholder && !optional && r.status == 404);
+                assert!(
+                    refused,
+                    "{method} {path} {blanks:?}: {} {}",
+                    r.status,
+                    r.text()
+                );
+            }
+            tried.push(format!("{method} {path}"));
+        }
+    }
+    assert!(
+        tried.iter().any(|t| t == "POST /api/v1/reports"),
+        "{tried:?}"
+    );
+    assert!(
+        tried
+            .iter()
+            .any(|t| t == "POST /api/v1/certificates/none/sign"),
+        "{tried:?}"
+    );
+    server.shutdown().await.unwrap();
+}

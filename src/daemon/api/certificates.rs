@@ -358,7 +358,8 @@ pub(super) async fn sign_certificate(
     Path(number): Path<String>,
     body: Bytes,
 ) -> ApiResult<Response> {
-    let sign: SignCertificate = if body.iter().all(u8::is_ascii_whitespace) {
+    // No body at all signs as an Approver; a body of blanks is no JSON, and refused.
+    let sign: SignCertificate = if body.is_empty() {
         SignCertificate::default()
     } else {
         parse_body(&body)?
