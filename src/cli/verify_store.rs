@@ -25,6 +25,9 @@
 //! between files for no reader's gain.
 
 use super::verify::said_with;
+use compare::{another_version, as_named, as_value_text, columns, json_difference};
+
+mod compare;
 use crate::certificate::{self, verify};
 use crate::outcome::{Outcome, Unusable};
 use crate::store::{audit, AuditEntry, CertificateRow, RunRevision, Store};
@@ -101,7 +104,7 @@ impl Daemon {
                 crate::pipeline::replay::replay_file(path, capture, &|_| {})
                     .map(|mut run| {
                         run.recording = name.to_string();
-                        serde_json::to_string(&run).unwrap_or_default()
+                        as_value_text(&run)
                     })
                     .map_err(|e| e.to_string())
             })
@@ -112,42 +115,8 @@ impl Daemon {
         let mut run: crate::report::RunReport =
             serde_json::from_str(&made).map_err(|e| e.to_string())?;
         run.mark_recovered();
-        Ok(serde_json::to_string(&run).unwrap_or_default())
+        Ok(as_value_text(&run))
     }
-}
-
-/// The capture settings `r` was made with (`None`: it kept none), or why they cannot
-/// be used.
-fn made_with(r: &RunRevision) -> Option<Result<crate::align::CaptureConfig, String>> {
-    let json = r.capture_json.as_deref()?;
-    Some(
-        serde_json::from_str::<crate::align::CaptureConfig>(json)
-            .map_err(|e| e.to_string())
-            .and_then(|c| c.validate().map(|()| c).map_err(|e| e.to_string())),
-    )
-}
-
-/// A stored run report's JSON with its recording named `name`, and whether recovery
-/// marked it (`None`: not a run report).
-fn as_named(json: &str, name: &str) -> Option<(String, bool)> {
-    let mut run: crate::report::RunReport = serde_json::from_str(json).ok()?;
-    run.recording = name.to_string();
-    let recovered = run.coverage.as_ref().is_some_and(|c| c.recovered);
-    Some((serde_json::to_string(&run).ok()?, recovered))
-}
-
-/// Where two JSON texts first differ, as `at PATH the A says X, the B gives Y`.
-fn json_difference(a: &str, b: &str, a_is: &str, b_is: &str) -> String {
-    let (Ok(x), Ok(y)) = (
-        serde_json::from_str::<serde_json::Value>(a),
-        serde_json::from_str::<serde_json::Value>(b),
-    ) else {
-        return format!("the {a_is} or the {b_is} is not JSON");
-    };
-    verify::first_difference(&x, &y).map_or_else(
-        || "they differ in their bytes only (the same values)".to_string(),
-        |(path, x, y)| format!("at {path} the {a_is} says {x}, the {b_is} gives {y}"),
-    )
 }
 
 /// Runs `stagecal verify --store DIR`.
@@ -206,8 +175,21 @@ pub fn run(
         None => None,
     };
     // Read as it is: a guard dropped by hand stays missing, and is named.
-    let (s, missing) = Store::open_to_check(dir)
-        .map_err(|e| Unusable::new(dir.display().to_string(), crate::outcome::sentence(&e)))?;
+    // Looked for before the store is opened: a reader of a WAL database makes one.
+    let wal = dir.join(format!("{}-wal", crate::store::DB_FILE));
+    let had_wal = wal.exists();
+    let (s, missing) = Store::open_to_check(dir).map_err(|e| {
+        let mut why = crate::outcome::sentence(&e);
+        // A database file that holds no schema at all, beside no WAL: most often a
+        // copy of the file alone taken while a daemon ran, its rows left in the WAL.
+        if matches!(e, crate::store::StoreError::Older { found: 0, .. }) && !had_wal {
+            why = format!(
+                "{why} (a schema version of 0 is a database with nothing in it: if it is a copy taken while the daemon ran, its rows are in the {} file it was not copied with; copy both, or stop the daemon first)",
+                wal.display()
+            );
+        }
+        Unusable::new(dir.display().to_string(), why)
+    })?;
     crate::outcome::watch_signals();
     let mut said = Said::default();
     for name in missing {
@@ -484,6 +466,15 @@ fn runs(
                 r.revision
             ));
         }
+        if let Some(w) = revs
+            .windows(2)
+            .find(|w| w[0].report_json == w[1].report_json)
+        {
+            said.differs(format!(
+                "{name}: its revision {} repeats revision {}'s report (an analysis that gives the same report is the same revision: one was written by hand)",
+                w[1].revision, w[0].revision
+            ));
+        }
         if !rows.iter().any(|row| row.recording == *name) {
             said.differs(format!(
                 "{name}: has {} analysis revision{} and no stored run (deleted)",
@@ -528,7 +519,7 @@ fn runs(
             said.differs(format!("{name}: revision {k} is not a run report"));
             continue;
         };
-        let (capture, whose) = match made_with(newest) {
+        let (capture, whose) = match newest.capture() {
             Some(Ok(c)) => (c, "the capture settings it was made with"),
             Some(Err(e)) => {
                 said.differs(format!(
@@ -542,22 +533,27 @@ fn runs(
             ),
         };
         let this = crate::store::revisions_software();
+        let revs = of.get(name).map(Vec::as_slice).unwrap_or_default();
         match d.analysed(name, &path, &capture, recovered) {
             Ok(json) if json == stored => said.holds(format!(
                 "{name}: analysed again from the recording (with {whose}), it gives revision {k}"
             )),
-            // Another version's analysis may differ by design: not a changed record.
-            Ok(json) if newest.software.as_ref().is_some_and(|s| *s != this) => {
-                said.unchecked(format!(
-                    "{name}: revision {k} was made by {}, and {this} analyses the recording otherwise ({}): check it with that version",
-                    newest.software.as_deref().unwrap_or_default(),
-                    json_difference(&stored, &json, "revision", "recording")
-                ))
+            Ok(json) => {
+                let at = json_difference(&stored, &json, "revision", "recording");
+                match another_version(newest, revs) {
+                    // Another version's analysis may differ by design: not a changed
+                    // record, and not one this version can check.
+                    Some(Ok(why)) => said.unchecked(format!(
+                        "{name}: revision {k}: {why}, and {this} analyses the recording otherwise ({at}): check it with that version"
+                    )),
+                    Some(Err(why)) => said.differs(format!(
+                        "{name}: analysed again from the recording (with {whose}), it does not give revision {k} ({at}), and {why}"
+                    )),
+                    None => said.differs(format!(
+                        "{name}: analysed again from the recording (with {whose}), it does not give revision {k}: {at}"
+                    )),
+                }
             }
-            Ok(json) => said.differs(format!(
-                "{name}: analysed again from the recording (with {whose}), it does not give revision {k}: {}",
-                json_difference(&stored, &json, "revision", "recording")
-            )),
             Err(e) => said.differs(format!("{name}: cannot be analysed again: {e}")),
         }
     }
@@ -625,59 +621,5 @@ fn recorded(of: &BTreeMap<&str, Vec<&RunRevision>>, log: &[AuditEntry], said: &m
                 x.recording, x.revision
             ));
         }
-    }
-}
-
-/// A stored run's figure columns (what the fleet's dashboards and the night read)
-/// against its report, as the store writes them from it.
-fn columns(row: &crate::store::RunRow, said: &mut Said) {
-    let Ok(run) = serde_json::from_str::<crate::report::RunReport>(&row.report_json) else {
-        said.differs(format!(
-            "{}: its stored run is not a run report",
-            row.recording
-        ));
-        return;
-    };
-    let started = run.identity.as_ref().map_or(0, |i| i.started_ns);
-    let want = crate::store::RunRow::from_run(
-        &row.recording,
-        started,
-        row.file_size,
-        row.file_mtime_ns,
-        row.analyzed_ns,
-        &run,
-    );
-    let figures = |r: &crate::store::RunRow| {
-        (
-            r.axis.clone(),
-            r.session_id.clone(),
-            r.started_ns,
-            [
-                r.ratio,
-                r.ratio_ci_lo,
-                r.ratio_ci_hi,
-                r.stroke_input_um,
-                r.stroke_output_um,
-                r.sd_x_um,
-                r.sd_y_um,
-                r.sd_z_um,
-                r.natural_frequency_hz,
-            ]
-            .map(|v| v.map(f64::to_bits)),
-            r.warnings,
-        )
-    };
-    if figures(row) == figures(&want) {
-        said.holds(format!(
-            "{}: its stored figures are its report's",
-            row.recording
-        ));
-    } else {
-        said.differs(format!(
-            "{}: its stored figures are not its report's (the ratio, strokes, deviations, frequency, warnings, axis, session or start edited): stored {:?}, the report gives {:?}",
-            row.recording,
-            figures(row),
-            figures(&want)
-        ));
     }
 }

@@ -298,6 +298,11 @@ impl Server {
         if !self.http.finish(deadline).await {
             tracing::warn!("connections still open at the shutdown timeout were closed");
         }
+        // The store's rows into its database file, so that the file alone (a copy
+        // made with the daemon stopped) holds them, not only the file and its WAL.
+        if let Err(e) = app.store.checkpoint() {
+            tracing::warn!(error = %crate::outcome::sentence(&e), "the store's WAL could not be written into its database at shutdown; the next open does it");
+        }
         Ok(stopped)
     }
 }

@@ -27,7 +27,7 @@ mod certificates;
 pub mod forward;
 pub mod migrations;
 mod outbox;
-mod revisions;
+pub mod revisions;
 mod rows;
 pub mod station;
 mod uploads;
@@ -183,8 +183,22 @@ pub struct Store {
 /// the store holds the users' credentials, the audit log and the certificates, and
 /// SQLite gives its WAL and shared-memory files the database file's mode. An existing
 /// file keeps the mode it has (a lab may have given a group its reading on purpose).
+/// A symbolic link in its place is refused: SQLite would follow it, and make the store
+/// (mode and all) wherever it points.
 fn create_private(path: &Path) -> Result<(), rusqlite::Error> {
     use std::os::unix::fs::OpenOptionsExt;
+    let cannot = |why: String| {
+        rusqlite::Error::SqliteFailure(
+            rusqlite::ffi::Error::new(rusqlite::ffi::SQLITE_CANTOPEN),
+            Some(why),
+        )
+    };
+    if std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink()) {
+        return Err(cannot(format!(
+            "{} is a symbolic link: the store is a regular file of the data directory, never a link",
+            path.display()
+        )));
+    }
     match std::fs::OpenOptions::new()
         .write(true)
         .create_new(true)
@@ -193,10 +207,7 @@ fn create_private(path: &Path) -> Result<(), rusqlite::Error> {
     {
         Ok(_) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
-        Err(e) => Err(rusqlite::Error::SqliteFailure(
-            rusqlite::ffi::Error::new(rusqlite::ffi::SQLITE_CANTOPEN),
-            Some(format!("cannot create {}: {e}", path.display())),
-        )),
+        Err(e) => Err(cannot(format!("cannot create {}: {e}", path.display()))),
     }
 }
 
@@ -277,6 +288,19 @@ impl Store {
             station: None,
             forward: false,
         })
+    }
+
+    /// Writes the WAL's pages into the database file and empties the WAL (SQLite's
+    /// `wal_checkpoint(TRUNCATE)`): afterwards the database file alone holds every row
+    /// committed. A reader of another process still on an old snapshot keeps it from
+    /// finishing; then the rest waits for the next checkpoint, as SQLite's own.
+    pub fn checkpoint(&self) -> Result<(), StoreError> {
+        let conn = self.conn();
+        conn.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |r| {
+            r.get::<_, i64>(0)
+        })
+        .map(|_| ())
+        .map_err(sql("checkpoint the WAL"))
     }
 
     /// Whether the store can still be used: its file is the one opened (not deleted or

@@ -37,6 +37,61 @@ pub fn software() -> String {
     format!("stagecal {}", env!("CARGO_PKG_VERSION"))
 }
 
+/// The first stagecal whose revisions name their software (migration 7): a revision
+/// naming an older one was not made by what it names.
+pub const FIRST_NAMING_SOFTWARE: (u64, u64, u64) = (0, 1, 0);
+
+/// The version `software` names, when it is `stagecal MAJOR.MINOR.PATCH` (a pre-release
+/// or build suffix after `-` or `+` allowed) as [`software`] writes it; `None` for any
+/// other text.
+pub fn version_of(software: &str) -> Option<(u64, u64, u64)> {
+    let v = software.strip_prefix("stagecal ")?;
+    if v.len() > 64 {
+        return None;
+    }
+    let core = v.split(['-', '+']).next()?;
+    let mut parts = core.split('.');
+    let mut next = || -> Option<u64> {
+        let p = parts.next()?;
+        if p.is_empty() || p.len() > 9 || !p.bytes().all(|b| b.is_ascii_digit()) {
+            return None;
+        }
+        p.parse().ok()
+    };
+    let found = (next()?, next()?, next()?);
+    parts.next().is_none().then_some(found)
+}
+
+impl RunRevision {
+    /// The capture settings the revision was made with (`None`: it kept none), or why
+    /// they cannot be used: not all of them, by name, as this code writes them (an
+    /// array, a missing or unknown key, another spelling of a number), or out of range.
+    pub fn capture(&self) -> Option<Result<crate::align::CaptureConfig, String>> {
+        let json = self.capture_json.as_deref()?;
+        Some((|| {
+            let c: crate::align::CaptureConfig =
+                serde_json::from_str(json).map_err(|e| e.to_string())?;
+            c.validate().map_err(|e| e.to_string())?;
+            let written = serde_json::to_string(&c).map_err(|e| e.to_string())?;
+            if canonical(&written) != canonical(json) {
+                return Err(format!(
+                    "{} are not the capture settings as stagecal writes them ({written})",
+                    shorten(json)
+                ));
+            }
+            Ok(c)
+        })())
+    }
+}
+
+/// `text` for a line of output: at most 80 characters, the cut said.
+pub fn shorten(text: &str) -> String {
+    match text.char_indices().nth(80) {
+        Some((i, _)) => format!("{}… ({} bytes)", &text[..i], text.len()),
+        None => text.to_string(),
+    }
+}
+
 /// `json` as one text whatever its spacing and key order (the audit log keeps the
 /// capture settings as an object); a text that is no JSON stays as it is, and so
 /// differs from any record of it.
@@ -420,6 +475,79 @@ mod tests {
         let outcome: serde_json::Value = serde_json::from_str(&log[0].outcome).unwrap();
         assert_eq!(outcome["capture"]["window_s"], 0.25);
         assert_eq!(outcome["software"], super::software());
+    }
+
+    #[test]
+    fn a_version_is_read_only_as_stagecal_writes_it() {
+        assert!(super::version_of(&super::software()).is_some());
+        assert_eq!(super::version_of("stagecal 0.1.0"), Some((0, 1, 0)));
+        assert_eq!(
+            super::version_of("stagecal 12.3.45-rc.1"),
+            Some((12, 3, 45))
+        );
+        assert_eq!(super::version_of("stagecal 1.2.3+abc"), Some((1, 2, 3)));
+        for bad in [
+            "stagecal",
+            "stagecal 1.2",
+            "stagecal 1.2.3.4",
+            "stagecal 1..3",
+            "stagecal v1.2.3",
+            "stagecal 1.2.x",
+            "stagecal  1.2.3",
+            "Stagecal 1.2.3",
+            "totally not a version",
+            "stagecal 9999999999.0.0",
+        ] {
+            assert_eq!(super::version_of(bad), None, "{bad}");
+        }
+        let long = format!("stagecal 1.2.3-{}", "a".repeat(100));
+        assert_eq!(super::version_of(&long), None);
+        assert!(super::version_of(&super::software()).unwrap() >= super::FIRST_NAMING_SOFTWARE);
+    }
+
+    #[test]
+    fn capture_settings_are_taken_only_whole_and_as_written() {
+        let rev = |json: &str| super::RunRevision {
+            recording: "a.mcap".into(),
+            revision: 1,
+            analyzed_ns: 1,
+            report_json: "{}".into(),
+            capture_json: Some(json.into()),
+            software: None,
+        };
+        let written = serde_json::to_string(&crate::align::CaptureConfig::default()).unwrap();
+        assert_eq!(
+            rev(&written).capture().unwrap().unwrap(),
+            crate::align::CaptureConfig::default()
+        );
+        // Key order and spacing are no difference.
+        let v: serde_json::Value = serde_json::from_str(&written).unwrap();
+        assert!(rev(&serde_json::to_string_pretty(&v).unwrap())
+            .capture()
+            .unwrap()
+            .is_ok());
+        for bad in [
+            "[]".to_string(),
+            "[0.01,0.05,8.0,0.15,0.3,0.1,0.02,10.0,0.4]".to_string(),
+            "{\"window_s\":0.3}".to_string(),
+            written.replace("}", ",\"extra\":1}"),
+            written.replace("\"window_s\":0.3", "\"window_s\":-1.0"),
+            "not json".to_string(),
+            "null".to_string(),
+        ] {
+            assert!(rev(&bad).capture().unwrap().is_err(), "{bad}");
+        }
+        let none = super::RunRevision {
+            capture_json: None,
+            ..rev("")
+        };
+        assert!(none.capture().is_none());
+        assert_eq!(super::shorten("short"), "short");
+        let cut = super::shorten(&"x".repeat(200));
+        assert!(
+            cut.starts_with(&"x".repeat(80)) && cut.ends_with("… (200 bytes)"),
+            "{cut}"
+        );
     }
 
     #[test]

@@ -230,6 +230,21 @@ fn the_store_verifies_and_every_way_of_changing_it_is_found() {
             .len(),
         0
     );
+    // A database with no schema, and no WAL beside it: named as what a copy of the
+    // file alone, taken while a daemon ran, looks like.
+    let bare = tmp.path().join("bare");
+    std::fs::create_dir_all(&bare).unwrap();
+    {
+        let c = rusqlite::Connection::open(bare.join("stagecal.sqlite")).unwrap();
+        c.query_row("PRAGMA journal_mode = WAL", [], |r| r.get::<_, String>(0))
+            .unwrap();
+        c.execute_batch("CREATE TABLE t (a); DROP TABLE t;")
+            .unwrap();
+    }
+    let _ = std::fs::remove_file(bare.join("stagecal.sqlite-wal"));
+    let (code, out) = verify(&bare, &[]);
+    assert_eq!(code, Some(2), "{out}");
+    assert!(out.contains("copy both, or stop the daemon first"), "{out}");
     // A table dropped is a finding (exit 4), not an internal error.
     let dropped = tmp.path().join("dropped");
     tampered(&good, &dropped, "DROP TABLE audit");

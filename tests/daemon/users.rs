@@ -807,14 +807,47 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
             "software stagecal 0.0.1 (recorded: stagecal ".to_string(),
         ),
         (
-            // Another version's analysis is not checked by this one; its record still
-            // says which version made it.
-            "a revision said to be of another version, and edited",
+            // No stagecal before the first to name its version can have made it.
+            "a revision said to be of an older version, and edited",
             format!("UPDATE runs SET report_json = {ratio};
                      UPDATE run_revisions SET report_json = {ratio}, software = 'stagecal 0.0.1'"),
             false,
-            format!("{name}: revision 1 was made by stagecal 0.0.1, and {} analyses the recording otherwise (at ratio.slope",
+            format!("{name}: analysed again from the recording (with the capture settings it was made with), it does not give revision 1 (at ratio.slope"),
+        ),
+        (
+            "a revision said to be of no version, and edited",
+            format!("UPDATE runs SET report_json = {ratio};
+                     UPDATE run_revisions SET report_json = {ratio}, software = 'totally not a version'"),
+            false,
+            "which is no stagecal version".to_string(),
+        ),
+        (
+            // A newer version's analysis is not one this version can check: said so.
+            "a revision said to be of a newer version, and edited",
+            format!("UPDATE runs SET report_json = {ratio};
+                     UPDATE run_revisions SET report_json = {ratio}, software = 'stagecal 99.0.0'"),
+            false,
+            format!("{name}: revision 1: it was made by stagecal 99.0.0, and {} analyses the recording otherwise (at ratio.slope",
                 stagecal::store::revisions_software()),
+        ),
+        (
+            "a key no report has, in the run and its revision",
+            "UPDATE runs SET report_json = json_set(report_json, '$.verdict', 'PASS');
+             UPDATE run_revisions SET report_json = json_set(report_json, '$.verdict', 'PASS')".to_string(),
+            false,
+            format!("{name}: analysed again from the recording (with the capture settings it was made with), it does not give revision 1: at verdict"),
+        ),
+        (
+            "a revision that repeats the one before",
+            "INSERT INTO run_revisions SELECT recording, 2, analyzed_ns + 1, report_json, capture_json, software FROM run_revisions".to_string(),
+            false,
+            format!("{name}: its revision 2 repeats revision 1's report"),
+        ),
+        (
+            "capture settings in another form",
+            "UPDATE run_revisions SET capture_json = '[]'".to_string(),
+            false,
+            "are not the capture settings as stagecal writes them".to_string(),
         ),
         (
             "a figure column of the stored run",
@@ -859,6 +892,77 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         assert_eq!(code, Some(4), "{case}: {out}");
         assert!(out.contains(&want), "{case}: {want:?} not in {out}");
         assert!(out.contains("NOT VERIFIED"), "{case}: {out}");
+    }
+    // A revision forged whole and appended, its record chained after the hash kept (a
+    // chain without a key cannot refuse that): what it names is checked all the same.
+    for (case, software, edit, want) in [
+        (
+            "an older version named",
+            "stagecal 0.0.9",
+            "json_set(report_json, '$.ratio.slope', 0.5)",
+            "it names stagecal 0.0.9, older than stagecal 0.1.0".to_string(),
+        ),
+        (
+            "a key no report has",
+            "",
+            "json_set(report_json, '$.verdict', 'PASS')",
+            "it does not give revision 2: at verdict".to_string(),
+        ),
+        (
+            "the same report again",
+            "",
+            "report_json",
+            format!("{name}: its revision 2 repeats revision 1's report"),
+        ),
+    ] {
+        let root = dir
+            .path()
+            .join(format!("forged-{}", case.replace(' ', "-")));
+        let data = root.join("var");
+        std::fs::create_dir_all(&data).unwrap();
+        for f in std::fs::read_dir(&cfg.daemon.data_dir).unwrap() {
+            let f = f.unwrap();
+            if f.file_type().unwrap().is_file() {
+                std::fs::copy(f.path(), data.join(f.file_name())).unwrap();
+            }
+        }
+        let c = rusqlite::Connection::open(data.join("stagecal.sqlite")).unwrap();
+        for g in stagecal::store::migrations::GUARDS {
+            c.execute_batch(&format!("DROP TRIGGER {};", g.name))
+                .unwrap();
+        }
+        let software = if software.is_empty() {
+            "software".to_string()
+        } else {
+            format!("'{software}'")
+        };
+        c.execute_batch(&format!(
+            "INSERT INTO run_revisions SELECT recording, 2, analyzed_ns + 1, {edit}, capture_json, {software} FROM run_revisions;
+             UPDATE runs SET report_json = (SELECT report_json FROM run_revisions WHERE revision = 2), analyzed_ns = analyzed_ns + 1"
+        ))
+        .unwrap();
+        drop(c);
+        // The forger's own record of it, chained as stagecal chains it (opening the
+        // store puts the guards back, as a careful forger would).
+        let forged = Store::open(&data).unwrap();
+        let rev = forged.run_revisions(&name).unwrap().pop().unwrap();
+        forged
+            .append_audit(
+                rev.analyzed_ns,
+                "stagecal",
+                "analysis revision",
+                &stagecal::store::revisions::recorded(&stagecal::store::Recorded::of(&rev)),
+            )
+            .unwrap();
+        drop(forged);
+        let file = toml_of(&cfg, &root.join("stagecal.toml"));
+        let (code, out) = verify_expect(&data, &file);
+        assert_eq!(code, Some(4), "{case}: {out}");
+        assert!(out.contains(&want), "{case}: {want:?} not in {out}");
+        assert!(
+            !out.contains("holds (") && !out.ends_with("all holds\n"),
+            "{case}: {out}"
+        );
     }
     // The recordings moved elsewhere, unchanged: the analyses name the recording by
     // its file name, so nothing differs.
@@ -1010,5 +1114,57 @@ async fn a_change_is_logged_though_its_client_leaves_or_the_timeout_answers_firs
     let found = logged_at_least(&store, action, 2).await;
     assert_eq!(found.len(), 2, "{found:?}");
     assert!(found[1].outcome.starts_with("201"), "{found:?}");
+    // A body that never comes: the timeout's 503, and it is logged. One declared past
+    // max_body_bytes: 413 at once, without waiting for it, logged.
+    let sessions = "POST /api/v1/sessions";
+    let mut stalled = tokio::net::TcpStream::connect(server.addr).await.unwrap();
+    stalled
+        .write_all(
+            format!(
+                "{sessions} HTTP/1.1\r\nHost: {}\r\nAuthorization: Bearer {SHARED}\r\n\
+                 Content-Type: application/json\r\nContent-Length: 100\r\n\r\n{{\"source\":",
+                server.addr
+            )
+            .as_bytes(),
+        )
+        .await
+        .unwrap();
+    let found = logged_at_least(&store, sessions, 1).await;
+    assert!(found[0].outcome.starts_with("503"), "{found:?}");
+    drop(stalled);
+    let mut huge = tokio::net::TcpStream::connect(server.addr).await.unwrap();
+    huge.write_all(
+        format!(
+            "{sessions} HTTP/1.1\r\nHost: {}\r\nAuthorization: Bearer {SHARED}\r\nConnection: close\r\n\
+             Content-Type: application/json\r\nContent-Length: 1000000000\r\n\r\n",
+            server.addr
+        )
+        .as_bytes(),
+    )
+    .await
+    .unwrap();
+    let mut answer = Vec::new();
+    // Well within the 0.1 s timeout's answer being the only one: a 503 would say so.
+    tokio::time::timeout(
+        std::time::Duration::from_secs(10),
+        tokio::io::AsyncReadExt::read_to_end(&mut huge, &mut answer),
+    )
+    .await
+    .unwrap()
+    .unwrap();
+    let answer = String::from_utf8_lossy(&answer);
+    assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
+    assert!(answer.contains("max_body_bytes"), "{answer}");
+    let found = logged_at_least(&store, sessions, 2).await;
+    assert!(found[1].outcome.starts_with("413"), "{found:?}");
     server.shutdown().await.unwrap();
+    // Stopped, the database file alone holds the log (a copy made without its WAL).
+    let copy = tempfile::tempdir().unwrap();
+    std::fs::copy(
+        cfg.daemon.data_dir.join("stagecal.sqlite"),
+        copy.path().join("stagecal.sqlite"),
+    )
+    .unwrap();
+    let alone = Store::open(copy.path()).unwrap();
+    assert_eq!(alone.audit().unwrap(), store.audit().unwrap());
 }

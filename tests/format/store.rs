@@ -873,4 +873,17 @@ fn a_new_store_is_its_owners_alone_and_an_existing_one_keeps_its_mode() {
     std::fs::set_permissions(&db, std::fs::Permissions::from_mode(0o640)).unwrap();
     Store::open(shared.path()).unwrap();
     assert_eq!(mode(&db), 0o640);
+    // A link in the database's place, dangling or not, is refused and left as it is:
+    // followed, it would make the store wherever it points.
+    for points_at in ["elsewhere.sqlite", DB_FILE] {
+        let linked = tempfile::tempdir().unwrap();
+        let target = tmp.path().join(points_at);
+        std::os::unix::fs::symlink(&target, linked.path().join(DB_FILE)).unwrap();
+        let err = format!(
+            "{:#}",
+            anyhow::Error::from(Store::open(linked.path()).unwrap_err())
+        );
+        assert!(err.contains("is a symbolic link"), "{err}");
+        assert!(!tmp.path().join("elsewhere.sqlite").exists());
+    }
 }

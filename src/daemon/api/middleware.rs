@@ -156,42 +156,21 @@ pub(super) async fn auth(
         Ok(caller) => {
             let who = caller.label();
             req.extensions_mut().insert(caller);
-            if body == Body::Whole {
-                let (parts, b) = req.into_parts();
-                let limit = app.config.daemon.max_body_bytes;
-                match axum::body::to_bytes(b, limit).await {
-                    Ok(bytes) => req = Request::from_parts(parts, axum::body::Body::from(bytes)),
-                    Err(e) => {
-                        // As the handler's extractor answers: 413 past the limit
-                        // (`count` states it), else 400.
-                        let too_large = std::error::Error::source(&e)
-                            .is_some_and(|s| s.is::<http_body_util::LengthLimitError>());
-                        let res = if too_large {
-                            StatusCode::PAYLOAD_TOO_LARGE.into_response()
-                        } else {
-                            ApiError::new(
-                                StatusCode::BAD_REQUEST,
-                                format!("the request body could not be read: {e}"),
-                            )
-                            .into_response()
-                        };
-                        audit(&app, &who, &action, &res);
-                        return res;
-                    }
-                }
-            }
             let app = app.clone();
             let done = tokio::spawn(async move {
-                let res = match tokio::spawn(next.run(req)).await {
-                    Ok(res) => res,
-                    Err(e) => {
-                        tracing::error!(error = %e, %action, "a request's handler failed");
-                        ApiError::new(
-                            StatusCode::INTERNAL_SERVER_ERROR,
-                            "the request's handler failed (a bug: the daemon's log says where)",
-                        )
-                        .into_response()
-                    }
+                let res = match whole_body(&app, body, req).await {
+                    Ok(req) => match tokio::spawn(next.run(req)).await {
+                        Ok(res) => res,
+                        Err(e) => {
+                            tracing::error!(error = %e, %action, "a request's handler failed");
+                            ApiError::new(
+                                StatusCode::INTERNAL_SERVER_ERROR,
+                                "the request's handler failed (a bug: the daemon's log says where)",
+                            )
+                            .into_response()
+                        }
+                    },
+                    Err(refused) => refused,
                 };
                 audit(&app, &who, &action, &res);
                 res
@@ -207,6 +186,52 @@ pub(super) async fn auth(
     };
     audit(&app, &who, &action, &res);
     res
+}
+
+/// `req` with its body read whole when `body` says so, under `request_timeout_s` of its
+/// own (inside the task that logs it, so a body that never comes is logged as the 503
+/// the timeout layer answers), or the answer that refuses it: 413 when its length,
+/// declared or read, is past `max_body_bytes` (`count` states the limit), 400 when it
+/// cannot be read.
+async fn whole_body(app: &App, body: Body, req: Request) -> Result<Request, Response> {
+    if body == Body::Streamed {
+        return Ok(req);
+    }
+    let limit = app.config.daemon.max_body_bytes;
+    let declared = req
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    if declared.is_some_and(|n| n > limit as u64) {
+        return Err(StatusCode::PAYLOAD_TOO_LARGE.into_response());
+    }
+    let (parts, b) = req.into_parts();
+    let within = std::time::Duration::from_secs_f64(app.config.daemon.request_timeout_s);
+    match tokio::time::timeout(within, axum::body::to_bytes(b, limit)).await {
+        Ok(Ok(bytes)) => Ok(Request::from_parts(parts, axum::body::Body::from(bytes))),
+        Ok(Err(e)) => {
+            let too_large = std::error::Error::source(&e)
+                .is_some_and(|s| s.is::<http_body_util::LengthLimitError>());
+            Err(if too_large {
+                StatusCode::PAYLOAD_TOO_LARGE.into_response()
+            } else {
+                ApiError::new(
+                    StatusCode::BAD_REQUEST,
+                    format!("the request body could not be read: {e}"),
+                )
+                .into_response()
+            })
+        }
+        Err(_) => Err(ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            format!(
+                "the request body did not arrive within daemon.request_timeout_s = {} s",
+                app.config.daemon.request_timeout_s
+            ),
+        )
+        .into_response()),
+    }
 }
 
 /// What a handler adds to its request's audit entry (an issued result: what, and its
