@@ -436,6 +436,8 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
             || c.is::<crate::nightly::NightlyError>()
             || c.downcast_ref::<crate::store::UserError>()
                 .is_some_and(crate::store::UserError::is_input)
+            || c.downcast_ref::<crate::store::StoreError>()
+                .is_some_and(crate::store::StoreError::is_input)
             || c.downcast_ref::<crate::daemon::DaemonError>()
                 .is_some_and(crate::daemon::DaemonError::is_input)
     });

@@ -149,6 +149,22 @@ pub enum StoreError {
 }
 
 /// A damaged row read alone is the read's error (a listing keeps it as a problem).
+impl StoreError {
+    /// Whether the cause is the data directory or its database as the user gave them
+    /// (exit 2): a directory that cannot be made, a file that cannot be opened as a
+    /// store (a directory, no database, a link, no permission), a schema of another
+    /// version. A query that fails on a store that opened is not (exit 1).
+    pub fn is_input(&self) -> bool {
+        matches!(
+            self,
+            StoreError::CreateDir { .. }
+                | StoreError::Open { .. }
+                | StoreError::TooNew { .. }
+                | StoreError::Older { .. }
+        )
+    }
+}
+
 impl From<DamagedRow> for StoreError {
     fn from(row: DamagedRow) -> StoreError {
         StoreError::Corrupt {

@@ -263,6 +263,49 @@ fn every_unusable_input_exits_2_naming_it() {
             s(&["--start", "yesterday"]),
         ),
     ];
+    // Every command that needs the results store, on a data directory whose database
+    // cannot be one: a directory, a file that is no database, a symbolic link. (`report`
+    // is not among them: it reports without its store, exit 3, and says so.)
+    for (what, make) in [
+        ("a directory", 0),
+        ("a file that is no database", 1),
+        ("a symbolic link", 2),
+    ] {
+        let data = dir.join(format!("bad-store-{make}"));
+        std::fs::create_dir_all(&data).unwrap();
+        let db = data.join("stagecal.sqlite");
+        match make {
+            0 => std::fs::create_dir_all(&db).unwrap(),
+            1 => std::fs::write(&db, vec![b'x'; 4096]).unwrap(),
+            _ => std::os::unix::fs::symlink(dir.join("elsewhere.sqlite"), &db).unwrap(),
+        }
+        let config = data.join("stagecal.toml");
+        std::fs::write(
+            &config,
+            format!(
+                "[daemon]\nrecordings_dir = '{}'\ndata_dir = '{}'\n[foxglove]\nenabled = false\n",
+                data.join("recordings").display(),
+                data.display()
+            ),
+        )
+        .unwrap();
+        let config = config.display().to_string();
+        let data = data.display().to_string();
+        for args in [
+            s(&["serve", "--config", &config, "--bind", "127.0.0.1:0"]),
+            s(&[
+                "users", "add", "ada", "--role", "admin", "--config", &config,
+            ]),
+            s(&["users", "list", "--config", &config]),
+            s(&["verify", "--store", &data]),
+        ] {
+            cases.push((
+                format!("{} with its database {what}", args[..2].join(" ")),
+                args,
+                s(&["stagecal.sqlite"]),
+            ));
+        }
+    }
     // Item 17: each capture flag, and --config, with --to: refused, naming the flag and
     // why (the daemon's capture parameters apply), before any connection.
     for flag in capture_flags() {
