@@ -181,10 +181,10 @@ mod tests {
     }
 
     #[test]
-    fn an_empty_body_and_an_empty_object_are_the_last_24_hours() {
+    fn no_body_and_an_empty_object_are_the_last_24_hours_and_blanks_are_refused() {
         let now = Local.with_ymd_and_hms(2026, 12, 16, 14, 0, 0).unwrap();
         let at = NaiveTime::from_hms_opt(2, 0, 0).unwrap();
-        for body in ["", " \n", "{}"] {
+        for body in ["", "{}", " {} \n"] {
             let job = ReportRequest::parse(body.as_bytes())
                 .unwrap()
                 .job(&now, at)
@@ -192,6 +192,16 @@ mod tests {
             assert_eq!(job.period.kind, PeriodKind::Since, "{body:?}");
             assert_eq!(job.date.to_string(), "2026-12-16");
             assert_eq!(job.trigger, Trigger::Manual);
+        }
+        // Blanks alone are no JSON document: refused, not taken for no body.
+        for body in [" \n", "\t", "\r\n"] {
+            assert!(
+                matches!(
+                    ReportRequest::parse(body.as_bytes()),
+                    Err(RequestError::Malformed { .. })
+                ),
+                "{body:?}"
+            );
         }
     }
 

@@ -62,22 +62,50 @@ pub fn version_of(software: &str) -> Option<(u64, u64, u64)> {
     parts.next().is_none().then_some(found)
 }
 
+/// Why a revision's capture settings cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum CaptureError {
+    /// Not capture settings at all.
+    #[error("{}: not capture settings: {source}", shorten(.stored))]
+    Unreadable {
+        /// The stored text.
+        stored: String,
+        /// Why.
+        source: serde_json::Error,
+    },
+    /// A setting out of its range.
+    #[error(transparent)]
+    OutOfRange(#[from] crate::align::CaptureConfigError),
+    /// Settings read, but not all of them, by name, as stagecal writes them.
+    #[error("{} are not the capture settings as stagecal writes them ({written})", shorten(.stored))]
+    NotAsWritten {
+        /// The stored text.
+        stored: String,
+        /// The same settings as stagecal writes them.
+        written: String,
+    },
+}
+
 impl RunRevision {
     /// The capture settings the revision was made with (`None`: it kept none), or why
     /// they cannot be used: not all of them, by name, as this code writes them (an
     /// array, a missing or unknown key, another spelling of a number), or out of range.
-    pub fn capture(&self) -> Option<Result<crate::align::CaptureConfig, String>> {
+    pub fn capture(&self) -> Option<Result<crate::align::CaptureConfig, CaptureError>> {
         let json = self.capture_json.as_deref()?;
         Some((|| {
             let c: crate::align::CaptureConfig =
-                serde_json::from_str(json).map_err(|e| e.to_string())?;
-            c.validate().map_err(|e| e.to_string())?;
-            let written = serde_json::to_string(&c).map_err(|e| e.to_string())?;
+                serde_json::from_str(json).map_err(|source| CaptureError::Unreadable {
+                    stored: json.to_string(),
+                    source,
+                })?;
+            c.validate()?;
+            // A capture config is plain numbers: serialising cannot fail.
+            let written = serde_json::to_string(&c).unwrap_or_default();
             if canonical(&written) != canonical(json) {
-                return Err(format!(
-                    "{} are not the capture settings as stagecal writes them ({written})",
-                    shorten(json)
-                ));
+                return Err(CaptureError::NotAsWritten {
+                    stored: json.to_string(),
+                    written,
+                });
             }
             Ok(c)
         })())
