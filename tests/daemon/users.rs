@@ -713,6 +713,24 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         "{out}"
     );
 
+    // A copy of the daemon's data directory in `root`, and a connection to its store
+    // with the guards dropped, as a hand with sqlite3 would.
+    let unguarded_copy = |root: &std::path::Path| {
+        let data = root.join("var");
+        std::fs::create_dir_all(&data).unwrap();
+        for f in std::fs::read_dir(&cfg.daemon.data_dir).unwrap() {
+            let f = f.unwrap();
+            if f.file_type().unwrap().is_file() {
+                std::fs::copy(f.path(), data.join(f.file_name())).unwrap();
+            }
+        }
+        let c = rusqlite::Connection::open(data.join("stagecal.sqlite")).unwrap();
+        for g in stagecal::store::migrations::GUARDS {
+            c.execute_batch(&format!("DROP TRIGGER {};", g.name))
+                .unwrap();
+        }
+        (data, c)
+    };
     // Each change on a copy: the store (its guards dropped, as a hand with sqlite3
     // would) and, for the recording, the recordings directory.
     let ratio = "json_set(report_json, '$.ratio.slope', 0.5)";
@@ -864,18 +882,7 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         ),
     ] {
         let root = dir.path().join(case.replace(' ', "-"));
-        let data = root.join("var");
-        std::fs::create_dir_all(&data).unwrap();
-        for f in std::fs::read_dir(&cfg.daemon.data_dir).unwrap() {
-            let f = f.unwrap();
-            if f.file_type().unwrap().is_file() {
-                std::fs::copy(f.path(), data.join(f.file_name())).unwrap();
-            }
-        }
-        let c = rusqlite::Connection::open(data.join("stagecal.sqlite")).unwrap();
-        for g in stagecal::store::migrations::GUARDS {
-            c.execute_batch(&format!("DROP TRIGGER {};", g.name)).unwrap();
-        }
+        let (data, c) = unguarded_copy(&root);
         c.execute_batch(&sql).unwrap();
         drop(c);
         let mut copy = cfg.clone();
@@ -918,19 +925,7 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         let root = dir
             .path()
             .join(format!("forged-{}", case.replace(' ', "-")));
-        let data = root.join("var");
-        std::fs::create_dir_all(&data).unwrap();
-        for f in std::fs::read_dir(&cfg.daemon.data_dir).unwrap() {
-            let f = f.unwrap();
-            if f.file_type().unwrap().is_file() {
-                std::fs::copy(f.path(), data.join(f.file_name())).unwrap();
-            }
-        }
-        let c = rusqlite::Connection::open(data.join("stagecal.sqlite")).unwrap();
-        for g in stagecal::store::migrations::GUARDS {
-            c.execute_batch(&format!("DROP TRIGGER {};", g.name))
-                .unwrap();
-        }
+        let (data, c) = unguarded_copy(&root);
         let software = if software.is_empty() {
             "software".to_string()
         } else {
