@@ -532,7 +532,7 @@ fn runs(
                 "--config's capture settings: the revision was made before revisions kept theirs",
             ),
         };
-        let this = crate::store::revisions_software();
+        let this = crate::store::revisions::software();
         let revs = of.get(name).map(Vec::as_slice).unwrap_or_default();
         match d.analysed(name, &path, &capture, recovered) {
             Ok(json) if json == stored => said.holds(format!(

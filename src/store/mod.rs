@@ -36,7 +36,6 @@ mod users;
 pub use audit::{check_chain, AuditEntry, ChainBreak};
 pub use certificates::{CertificateRow, CertificateStoreError, Signature};
 pub use outbox::{Backlog, ForwardedSession, OutboxEntry, OutboxKind};
-pub use revisions::software as revisions_software;
 pub use revisions::{Recorded, RunRevision};
 pub use rows::{RunList, RunRow, SessionRow, SessionUpdate, SESSION_KINDS, SESSION_STATES};
 pub use station::{StationConfig, StationError, StationId, StoreConfig, StoreTarget};

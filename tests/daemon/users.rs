@@ -846,7 +846,7 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
                      UPDATE run_revisions SET report_json = {ratio}, software = 'stagecal 99.0.0'"),
             false,
             format!("{name}: revision 1: it was made by stagecal 99.0.0, and {} analyses the recording otherwise (at ratio.slope",
-                stagecal::store::revisions_software()),
+                stagecal::store::revisions::software()),
         ),
         (
             "a key no report has, in the run and its revision",
@@ -987,7 +987,7 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
     assert_eq!(made, cfg.capture);
     assert_eq!(
         stored[0].software,
-        Some(stagecal::store::revisions_software())
+        Some(stagecal::store::revisions::software())
     );
     let otherwise = stagecal::pipeline::replay::replay_file(
         &cfg.daemon.recordings_dir.join(&name),

@@ -36,7 +36,7 @@ pub(super) fn another_version(
 ) -> Option<Result<String, String>> {
     use crate::store::revisions::{shorten, version_of, FIRST_NAMING_SOFTWARE};
     let named = r.software.as_deref()?;
-    let this = crate::store::revisions_software();
+    let this = crate::store::revisions::software();
     let Some(v) = version_of(named) else {
         return Some(Err(format!(
             "it names its software {:?}, which is no stagecal version",
