@@ -27,6 +27,18 @@ use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
+/// Creates `dir` and its missing parents owner-only (0700), whatever the umask: the
+/// directories stagecal makes for itself hold the results store, its users'
+/// credentials and the recordings, which no other account may write (a umask of 000
+/// would otherwise make them 0777). A directory that exists keeps its mode.
+pub fn create_own_dir(dir: &Path) -> std::io::Result<()> {
+    use std::os::unix::fs::DirBuilderExt;
+    std::fs::DirBuilder::new()
+        .recursive(true)
+        .mode(0o700)
+        .create(dir)
+}
+
 /// The lock file's name inside a locked directory.
 pub const LOCK_FILE: &str = "stagecal.lock";
 
@@ -98,7 +110,7 @@ impl DirLock {
             .take_while(|d| !d.as_os_str().is_empty() && std::fs::symlink_metadata(d).is_err())
             .map(Path::to_path_buf)
             .collect();
-        std::fs::create_dir_all(dir).map_err(|source| LockError::CreateDir {
+        create_own_dir(dir).map_err(|source| LockError::CreateDir {
             path: dir.to_path_buf(),
             source,
         })?;
@@ -358,6 +370,32 @@ mod tests {
 
     /// Whole or not at all: the file is replaced, nothing is left beside it, and a path
     /// that cannot take the file (a directory) is an error that leaves it as it was.
+    #[test]
+    fn the_directories_stagecal_makes_are_its_owners_only_and_existing_ones_keep_their_mode() {
+        use std::os::unix::fs::PermissionsExt;
+        let tmp = tempfile::tempdir().unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        let locked = tmp.path().join("a/b/data");
+        let _l = DirLock::acquire(&locked, "test").unwrap();
+        let made = tmp.path().join("c/made");
+        create_own_dir(&made).unwrap();
+        for d in [
+            tmp.path().join("a"),
+            tmp.path().join("a/b"),
+            locked.clone(),
+            tmp.path().join("c"),
+            made.clone(),
+        ] {
+            // At most 0700 (the umask may take more, never add).
+            assert_eq!(mode(&d) & 0o077, 0, "{} is {:o}", d.display(), mode(&d));
+        }
+        let open = tmp.path().join("open");
+        std::fs::create_dir(&open).unwrap();
+        std::fs::set_permissions(&open, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let _o = DirLock::acquire(&open, "test").unwrap();
+        assert_eq!(mode(&open), 0o755);
+    }
+
     #[test]
     fn write_atomic_replaces_whole_and_leaves_nothing() {
         let dir = tempfile::tempdir().unwrap();

@@ -91,6 +91,30 @@ fn stdout_reaches_someone() -> bool {
     !(st.st_rdev == null.rdev() && (st.st_mode & libc::S_IFMT) == libc::S_IFCHR)
 }
 
+/// Who runs the command, as the audit log names them: the account of the machine
+/// (`command line: uid 1000 (ana)`), since no token of the daemon's is given here.
+fn who() -> String {
+    // SAFETY: getuid cannot fail; getpwuid returns a pointer into static storage or
+    // null, read at once before any other call that could reuse it.
+    let uid = unsafe { libc::getuid() };
+    let name = unsafe {
+        let pw = libc::getpwuid(uid);
+        if pw.is_null() || (*pw).pw_name.is_null() {
+            None
+        } else {
+            Some(
+                std::ffi::CStr::from_ptr((*pw).pw_name)
+                    .to_string_lossy()
+                    .into_owned(),
+            )
+        }
+    };
+    match name {
+        Some(n) => format!("command line: uid {uid} ({n})"),
+        None => format!("command line: uid {uid}"),
+    }
+}
+
 /// Runs `stagecal users`.
 pub fn run(cmd: &UsersCommand) -> anyhow::Result<Outcome> {
     match cmd {
@@ -103,11 +127,16 @@ pub fn run(cmd: &UsersCommand) -> anyhow::Result<Outcome> {
                 .into());
             }
             let (store, _, at) = store(config)?;
-            let token = store.add_user(name, *role, crate::clock::now_ns())?;
+            let action = format!("stagecal users add {} --role {role}", name.trim());
+            let token = store.add_user(name, *role, crate::clock::now_ns(), &who(), &action)?;
             // A token nobody received is a user nobody can be: taken back, so that the
             // command can simply be run again.
             if let Err(e) = crate::outln!("{}", token.expose()) {
-                store.remove_user(name)?;
+                let undo = format!(
+                    "stagecal users add {} (its token could not be shown)",
+                    name.trim()
+                );
+                store.remove_user(name, crate::clock::now_ns(), &who(), &undo)?;
                 return Err(e.into());
             }
             crate::outcome::warn(&format!(
@@ -149,7 +178,8 @@ pub fn run(cmd: &UsersCommand) -> anyhow::Result<Outcome> {
                 )
                 .into());
             }
-            store.remove_user(name)?;
+            let action = format!("stagecal users remove {}", name.trim());
+            store.remove_user(name, crate::clock::now_ns(), &who(), &action)?;
             crate::outln!(
                 "removed {} from {at}",
                 crate::outcome::for_people(name.trim())

@@ -515,6 +515,15 @@ fn runs(
                 continue;
             }
         };
+        // The size the run was analysed at (the modification time is not held to:
+        // a copy of the recordings without `cp -p` changes it).
+        match std::fs::metadata(&path).map(|m| m.len()) {
+            Ok(len) if len != row.file_size => said.differs(format!(
+                "{name}: its stored run was analysed from a recording of {} bytes; the recording is {len} bytes",
+                row.file_size
+            )),
+            _ => {}
+        }
         let Some((stored, recovered)) = as_named(&newest.report_json, name) else {
             said.differs(format!("{name}: revision {k} is not a run report"));
             continue;

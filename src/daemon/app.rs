@@ -10,7 +10,7 @@ use super::foxglove::Foxglove;
 use super::metrics::Metrics;
 use crate::config::Config;
 use crate::store::Store;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, OnceLock};
 
 /// The daemon's state.
 pub struct App {
@@ -29,8 +29,6 @@ pub struct App {
     pub shutdown: tokio::sync::watch::Receiver<bool>,
     /// The nightly reports (scheduled and on demand), set once at start.
     pub reports: OnceLock<crate::nightly::Reports>,
-    /// The last error writing to the store (shown on `/healthz`).
-    store_fault: Mutex<Option<String>>,
     /// Set once `/healthz` has logged the store's problem (logged once, shown always).
     pub store_fault_logged: std::sync::atomic::AtomicBool,
     /// The recordings' session headers read so far (`super::recordings`).
@@ -42,6 +40,11 @@ pub struct App {
     pub archive: OnceLock<crate::archive::upload::Uploader>,
     /// The lab's asset register, when `[assets] file` names one (read at start).
     pub assets: Option<crate::assets::Assets>,
+    /// The writes made after an answer that wait for the store (`super::pending`):
+    /// every such write goes through it.
+    pub pending: super::pending::Pending,
+    /// The event streams open now (at most [`App::max_event_streams`]).
+    pub event_streams: std::sync::atomic::AtomicUsize,
 }
 
 /// Where the station's recordings stand with the archive, as `/healthz` and `/metrics`
@@ -75,6 +78,7 @@ impl App {
         store: Arc<Store>,
         shutdown: tokio::sync::watch::Receiver<bool>,
         assets: Option<crate::assets::Assets>,
+        pending: super::pending::Pending,
     ) -> App {
         App {
             config,
@@ -84,13 +88,20 @@ impl App {
             sessions: Default::default(),
             shutdown,
             reports: OnceLock::new(),
-            store_fault: Mutex::new(None),
             store_fault_logged: Default::default(),
             headers: Default::default(),
             forward: OnceLock::new(),
             archive: OnceLock::new(),
             assets,
+            pending,
+            event_streams: Default::default(),
         }
+    }
+
+    /// The most event streams open at once: half of `daemon.max_connections`, so that
+    /// viewers who never close theirs leave the other half to every other request.
+    pub fn max_event_streams(&self) -> usize {
+        self.config.daemon.max_connections / 2
     }
 
     /// How the daemon finishes a report it serves: the embedded stage description and
@@ -129,20 +140,20 @@ impl App {
         })
     }
 
-    /// Keeps `what` as the store's fault of this run: `/healthz` shows it from now on.
-    pub(super) fn store_failed(&self, what: String) {
-        *crate::sync::lock(&self.store_fault, "store fault") = Some(what);
+    /// `None` when the store is usable, else what is wrong with it: writes waiting for
+    /// it or refused by it in this run (`super::pending`), or the file deleted or
+    /// replaced under the daemon. Never waits for the store's lock.
+    pub fn store_problem(&self) -> Option<String> {
+        match self.store.health() {
+            Err(e) => Some(e.to_string()),
+            Ok(()) => self.pending.problem(),
+        }
     }
 
-    /// `None` when the store is usable, else what is wrong with it (a failed write of
-    /// this run, or the file deleted or replaced under the daemon).
-    pub fn store_problem(&self) -> Option<String> {
-        let fault = crate::sync::lock(&self.store_fault, "store fault").clone();
-        match (self.store.health(), fault) {
-            (Ok(()), None) => None,
-            (Err(e), _) => Some(e.to_string()),
-            (Ok(()), Some(f)) => Some(format!("a write to the results database failed: {f}")),
-        }
+    /// Writes `w`, or keeps it until the store takes it (`super::pending`). Blocks
+    /// while the store waits for its lock: call it from the blocking pool.
+    pub fn write_or_wait(&self, w: super::pending::Write) {
+        self.pending.write(&self.store, w);
     }
 }
 

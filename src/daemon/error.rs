@@ -53,6 +53,10 @@ pub enum DaemonError {
     /// A recording that replay cannot analyse (its reason is in the log).
     #[error("{0}: the recording cannot be analyzed")]
     NotAnalyzable(String),
+    /// The journal of writes the store could not take (`daemon::pending`) cannot be
+    /// read: it is their only copy, so the daemon does not start past it.
+    #[error("{0}")]
+    Journal(#[from] super::pending::JournalError),
     /// A task on the blocking pool that panicked or was cancelled.
     #[error("a task of the daemon did not finish: {0}")]
     Task(#[from] tokio::task::JoinError),
@@ -62,8 +66,10 @@ impl DaemonError {
     /// Whether the cause is an input the user gave (a configured address): exit 2. The
     /// wrapped inputs (`Unusable`, `LockError`, `FormatError`) are found on the chain.
     pub fn is_input(&self) -> bool {
-        matches!(self, DaemonError::Address { .. } | DaemonError::Station(_))
-            || matches!(self, DaemonError::Archive(e) if !matches!(e, crate::archive::ArchiveError::Runtime(_)))
+        matches!(
+            self,
+            DaemonError::Address { .. } | DaemonError::Station(_) | DaemonError::Journal(_)
+        ) || matches!(self, DaemonError::Archive(e) if !matches!(e, crate::archive::ArchiveError::Runtime(_)))
     }
 }
 

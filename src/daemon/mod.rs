@@ -14,6 +14,7 @@ pub mod foxglove;
 pub mod guard;
 pub mod http;
 pub mod metrics;
+pub mod pending;
 pub mod recordings;
 pub mod recover;
 pub mod reports;
@@ -113,7 +114,7 @@ impl Server {
                 &config.daemon.recordings_dir,
             )?;
             match Server::prepare(&config).await {
-                Ok(store) => Ok((owner, store)),
+                Ok(prepared) => Ok((owner, prepared)),
                 Err(e) => {
                     // The directories and lock files this start made go with it.
                     owner.undo();
@@ -121,7 +122,7 @@ impl Server {
                 }
             }
         };
-        let (owner, store) = match started.await {
+        let (owner, (store, pending)) = match started.await {
             Ok(v) => v,
             Err(e) => {
                 // The live view's port is let go with the start refused.
@@ -142,7 +143,14 @@ impl Server {
             (Some(cert), Some(key)) => Some(tls::acceptor(cert, key)?),
             _ => None,
         };
-        let app = Arc::new(app::App::new(config, store, shutdown_rx.clone(), assets));
+        let app = Arc::new(app::App::new(
+            config,
+            store,
+            shutdown_rx.clone(),
+            assets,
+            pending,
+        ));
+        tokio::spawn(write_what_waits(app.clone(), shutdown_rx.clone()));
         if let crate::store::StoreTarget::Postgres(url) = app.config.store.target()? {
             if let Some(station) = app.store.station().cloned() {
                 let f = crate::store::forward::Forwarder::start(
@@ -244,10 +252,27 @@ impl Server {
 
     /// Opens the store and recovers the interrupted recordings, once the directories
     /// are held.
-    async fn prepare(config: &Config) -> Result<Arc<Store>, DaemonError> {
+    async fn prepare(config: &Config) -> Result<(Arc<Store>, pending::Pending), DaemonError> {
         let station = config.station.resolve()?;
         let forward = config.store.target()? != crate::store::StoreTarget::Local;
         let store = Arc::new(Store::open_for(&config.daemon.data_dir, station, forward)?);
+        // What the last run could not write goes first: its session results before
+        // the recovery reads which sessions still say `running`.
+        let pending = pending::Pending::load(&config.daemon.data_dir)?;
+        let pending = {
+            let store = store.clone();
+            tokio::task::spawn_blocking(move || {
+                let left = pending.flush(&store);
+                if left > 0 {
+                    tracing::error!(
+                        waiting = left,
+                        "writes the last run could not make still wait for the results store"
+                    );
+                }
+                pending
+            })
+            .await?
+        };
         let recovered = {
             let (store, config) = (store.clone(), config.clone());
             tokio::task::spawn_blocking(move || recover::at_start(&config, &store)).await??
@@ -255,7 +280,7 @@ impl Server {
         for r in &recovered {
             tracing::warn!(recording = %r, "recovered an interrupted recording");
         }
-        Ok(store)
+        Ok((store, pending))
     }
 
     /// Stops every session (finalizing recordings), then the server, within the
@@ -298,12 +323,38 @@ impl Server {
         if !self.http.finish(deadline).await {
             tracing::warn!("connections still open at the shutdown timeout were closed");
         }
+        // What waits for the store, once more: what still cannot be written stays in
+        // the journal for the next start.
+        let a = app.clone();
+        let left = tokio::task::spawn_blocking(move || a.pending.flush(&a.store))
+            .await
+            .unwrap_or(0);
+        if left > 0 {
+            tracing::error!(waiting = left, journal = %app.config.daemon.data_dir.join(pending::JOURNAL).display(), "writes still wait for the results store at shutdown; the next start writes them");
+        }
         // The store's rows into its database file, so that the file alone (a copy
         // made with the daemon stopped) holds them, not only the file and its WAL.
         if let Err(e) = app.store.checkpoint() {
             tracing::warn!(error = %crate::outcome::sentence(&e), "the store's WAL could not be written into its database at shutdown; the next open does it");
         }
         Ok(stopped)
+    }
+}
+
+/// Writes what waits for the store every [`pending::RETRY_EVERY`], on the blocking
+/// pool, until shutdown (which writes it once more).
+async fn write_what_waits(app: Arc<app::App>, mut shutdown: tokio::sync::watch::Receiver<bool>) {
+    let mut every = tokio::time::interval(pending::RETRY_EVERY);
+    every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tokio::select! {
+            _ = every.tick() => {}
+            _ = shutdown.wait_for(|v| *v) => return,
+        }
+        if app.pending.waiting() > 0 {
+            let a = app.clone();
+            let _ = tokio::task::spawn_blocking(move || a.pending.flush(&a.store)).await;
+        }
     }
 }
 

@@ -258,7 +258,7 @@ impl Store {
     }
 
     fn open_inner(data_dir: &Path) -> Result<Store, StoreError> {
-        std::fs::create_dir_all(data_dir).map_err(|source| StoreError::CreateDir {
+        crate::datadir::create_own_dir(data_dir).map_err(|source| StoreError::CreateDir {
             path: data_dir.to_path_buf(),
             source,
         })?;
@@ -328,7 +328,12 @@ impl Store {
                 return Err(StoreError::Replaced { path: path.clone() });
             }
         }
-        let conn = self.conn();
+        // The connection is held by a write waiting for another process's lock: that
+        // is a store in use, not an unusable one (a write that fails past the busy
+        // timeout says so itself), and health must answer without waiting behind it.
+        let Some(conn) = crate::sync::try_lock(&self.conn, "results store") else {
+            return Ok(());
+        };
         conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| {
             r.get::<_, i64>(0)
         })
@@ -411,6 +416,39 @@ impl Store {
     /// The connection. A panic of another thread while it held the lock cannot leave
     /// the connection half-changed (a statement is atomic and an open transaction
     /// rolls back on drop), so a poisoned lock is taken over rather than propagated.
+    /// Whether another connection holds the database's write lock now, asked without
+    /// waiting and without this store's own connection (which a caller may need for
+    /// reads meanwhile): a connection of its own tries `BEGIN IMMEDIATE` with no busy
+    /// timeout. `false` for an in-memory store, or when the question cannot be asked
+    /// (the write itself then says what is wrong).
+    pub fn write_lock_held_elsewhere(&self) -> bool {
+        let Some(path) = &self.path else {
+            return false;
+        };
+        let Ok(c) = Connection::open_with_flags(
+            path,
+            rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        ) else {
+            return false;
+        };
+        let _ = c.busy_timeout(Duration::ZERO);
+        match c.execute_batch("BEGIN IMMEDIATE; ROLLBACK;") {
+            Ok(()) => false,
+            Err(rusqlite::Error::SqliteFailure(e, _)) => matches!(
+                e.code,
+                rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked
+            ),
+            Err(_) => false,
+        }
+    }
+
+    /// Waits at most `d` for another connection's lock (tests of what the daemon does
+    /// past [`BUSY_TIMEOUT`], without waiting that long).
+    #[cfg(test)]
+    pub(crate) fn set_busy_timeout(&self, d: Duration) {
+        let _ = self.conn().busy_timeout(d);
+    }
+
     fn conn(&self) -> MutexGuard<'_, Connection> {
         crate::sync::lock(&self.conn, "results store")
     }
@@ -667,6 +705,19 @@ mod tests {
             operator: None,
             notes: None,
         }
+    }
+
+    #[test]
+    fn a_new_data_directory_is_its_owners_only_and_its_store_0600() {
+        use std::os::unix::fs::PermissionsExt;
+        let tmp = tempfile::tempdir().unwrap();
+        let data = tmp.path().join("new/var");
+        Store::open(&data).unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        for d in [tmp.path().join("new"), data.clone()] {
+            assert_eq!(mode(&d) & 0o077, 0, "{} is {:o}", d.display(), mode(&d));
+        }
+        assert_eq!(mode(&data.join(DB_FILE)), 0o600);
     }
 
     #[test]

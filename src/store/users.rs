@@ -62,7 +62,18 @@ fn decode(name: String, role: String, created: i64) -> Result<User, StoreError> 
 
 impl Store {
     /// Adds a user with `role` and returns their token, the only time it is ever shown.
-    pub fn add_user(&self, name: &str, role: Role, now_ns: u64) -> Result<Token, UserError> {
+    ///
+    /// The change is an entry of the audit log in the same transaction, by `who`
+    /// doing `action` (a request of the API, or `stagecal users add` on the command
+    /// line), so that no user is ever added or removed without a trace.
+    pub fn add_user(
+        &self,
+        name: &str,
+        role: Role,
+        now_ns: u64,
+        who: &str,
+        action: &str,
+    ) -> Result<Token, UserError> {
         let name = crate::users::check_name(name)?;
         // Who may sign is printed on what they sign, in a font of Latin-1.
         if role.allows(Role::Approver) && !crate::certificate::pdf::printable(name) {
@@ -73,9 +84,12 @@ impl Store {
         let token = Token::generate()?;
         let c = Credential::of(&token)?;
         let created = i64::try_from(now_ns).unwrap_or(i64::MAX);
-        let conn = self.conn();
+        let mut conn = self.conn();
+        let tx = conn
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)
+            .map_err(sql("add user"))?;
         // Names that differ only in case are one person to a reader.
-        let n = conn
+        let n = tx
             .execute(
                 "INSERT INTO users (name, role, token_id, salt, digest, created_ns)
                  SELECT ?1, ?2, ?3, ?4, ?5, ?6
@@ -87,18 +101,34 @@ impl Store {
         if n == 0 {
             return Err(UserError::Exists(name.to_string()));
         }
+        let outcome = serde_json::json!({"user_added": name, "role": role.as_str()}).to_string();
+        super::audit::append_in(&tx, now_ns, who, action, &outcome)?;
+        tx.commit().map_err(sql("add user"))?;
         Ok(token)
     }
 
-    /// Removes the user `name`; their token stops working at once.
-    pub fn remove_user(&self, name: &str) -> Result<(), UserError> {
-        let n = self
-            .conn()
+    /// Removes the user `name`; their token stops working at once. An entry of the
+    /// audit log, as [`Store::add_user`] says.
+    pub fn remove_user(
+        &self,
+        name: &str,
+        now_ns: u64,
+        who: &str,
+        action: &str,
+    ) -> Result<(), UserError> {
+        let mut conn = self.conn();
+        let tx = conn
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)
+            .map_err(sql("remove user"))?;
+        let n = tx
             .execute("DELETE FROM users WHERE name = ?1", [name.trim()])
             .map_err(sql("remove user"))?;
         if n == 0 {
             return Err(UserError::Unknown(name.trim().to_string()));
         }
+        let outcome = serde_json::json!({"user_removed": name.trim()}).to_string();
+        super::audit::append_in(&tx, now_ns, who, action, &outcome)?;
+        tx.commit().map_err(sql("remove user"))?;
         Ok(())
     }
 
@@ -160,7 +190,9 @@ mod tests {
     fn a_token_finds_its_user_and_nothing_else_does() {
         let s = Store::open_in_memory().unwrap();
         assert!(!s.has_users().unwrap());
-        let t = s.add_user(" ada ", Role::Approver, 7).unwrap();
+        let t = s
+            .add_user(" ada ", Role::Approver, 7, "test", "test")
+            .unwrap();
         assert!(s.has_users().unwrap());
         let u = s.user_of(&t).unwrap().unwrap();
         assert_eq!(
@@ -188,34 +220,38 @@ mod tests {
         assert!(!stored.contains(&secret[21..]), "the secret is not stored");
         for taken in ["ada", "ADA", "Ada"] {
             assert!(matches!(
-                s.add_user(taken, Role::Viewer, 8),
+                s.add_user(taken, Role::Viewer, 8, "test", "test"),
                 Err(UserError::Exists(_))
             ));
         }
         assert!(matches!(
-            s.add_user("\u{1b}[2J", Role::Viewer, 8),
+            s.add_user("\u{1b}[2J", Role::Viewer, 8, "test", "test"),
             Err(UserError::Name(_))
         ));
         assert!(matches!(
-            s.add_user("Пётр", Role::Approver, 8),
+            s.add_user("Пётр", Role::Approver, 8, "test", "test"),
             Err(UserError::Name(_))
         ));
-        s.add_user("Пётр", Role::Operator, 8).unwrap();
-        s.remove_user("Пётр").unwrap();
-        s.remove_user("ada").unwrap();
+        s.add_user("Пётр", Role::Operator, 8, "test", "test")
+            .unwrap();
+        s.remove_user("Пётр", 2, "test", "test").unwrap();
+        s.remove_user("ada", 2, "test", "test").unwrap();
         assert_eq!(
             s.user_of(&t).unwrap(),
             None,
             "removed: the token stops working"
         );
-        assert!(matches!(s.remove_user("ada"), Err(UserError::Unknown(_))));
+        assert!(matches!(
+            s.remove_user("ada", 2, "test", "test"),
+            Err(UserError::Unknown(_))
+        ));
         assert!(!s.has_users().unwrap());
     }
 
     #[test]
     fn a_damaged_role_is_an_error_not_a_role() {
         let s = Store::open_in_memory().unwrap();
-        let t = s.add_user("bo", Role::Viewer, 1).unwrap();
+        let t = s.add_user("bo", Role::Viewer, 1, "test", "test").unwrap();
         s.conn()
             .execute("UPDATE users SET role = 'root'", [])
             .unwrap();

@@ -147,3 +147,93 @@ fn users_are_added_once_listed_and_removed() {
         "removed: the token no longer finds anyone"
     );
 }
+
+#[test]
+fn every_change_of_users_on_the_command_line_is_in_the_audit_log_and_the_store_is_private() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let var = dir.path().join("new/var");
+    let config = dir.path().join("stagecal.toml");
+    std::fs::write(&config, format!("[daemon]\ndata_dir = {var:?}\n")).unwrap();
+    // Made under umask 000: the data directory is still its owner's only.
+    let o = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "umask 000; exec \"$0\" users add 'Ada Approver' --role approver --config '{}'",
+            config.display()
+        ))
+        .arg(env!("CARGO_BIN_EXE_stagecal"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{o:?}");
+    let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode(&var), 0o700, "the data directory");
+    assert_eq!(
+        mode(&dir.path().join("new")),
+        0o700,
+        "its parent, made with it"
+    );
+    assert_eq!(mode(&var.join("stagecal.sqlite")), 0o600, "the store");
+    // The token that could not be delivered: added, then taken back, both logged.
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let o = bin()
+        .args(["users", "add", "lost", "--role", "viewer", "--config"])
+        .arg(&config)
+        .stdout(Stdio::from(full))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{o:?}");
+    assert!(users(&config, &["add", "Olga", "--role", "operator"])
+        .status
+        .success());
+    assert!(users(&config, &["remove", "Olga"]).status.success());
+    // Refused changes change nothing, and log nothing.
+    assert_eq!(users(&config, &["remove", "nobody"]).status.code(), Some(2));
+    assert_eq!(
+        users(&config, &["add", "Ada Approver", "--role", "viewer"])
+            .status
+            .code(),
+        Some(2)
+    );
+    let store = stagecal::store::Store::open(&var).unwrap();
+    let log = store.audit().unwrap();
+    stagecal::store::check_chain(&log).unwrap();
+    let seen: Vec<(String, String)> = log
+        .iter()
+        .map(|e| (e.action.clone(), e.outcome.clone()))
+        .collect();
+    let uid = unsafe { libc::getuid() };
+    assert!(
+        log.iter()
+            .all(|e| e.who.starts_with(&format!("command line: uid {uid}"))),
+        "{log:?}"
+    );
+    assert_eq!(
+        seen,
+        [
+            (
+                "stagecal users add Ada Approver --role approver".to_string(),
+                r#"{"role":"approver","user_added":"Ada Approver"}"#.to_string()
+            ),
+            (
+                "stagecal users add lost --role viewer".into(),
+                r#"{"role":"viewer","user_added":"lost"}"#.into()
+            ),
+            (
+                "stagecal users add lost (its token could not be shown)".into(),
+                r#"{"user_removed":"lost"}"#.into()
+            ),
+            (
+                "stagecal users add Olga --role operator".into(),
+                r#"{"role":"operator","user_added":"Olga"}"#.into()
+            ),
+            (
+                "stagecal users remove Olga".into(),
+                r#"{"user_removed":"Olga"}"#.into()
+            ),
+        ]
+    );
+}

@@ -120,6 +120,28 @@ async fn sessions_name_their_instruments_and_an_overdue_one_is_refused_or_warned
     let view = wait_ended(addr, &id).await;
     assert_eq!(view["state"], "finished", "{view}");
     assert_eq!(view["source"]["allow_overdue"], true, "{view}");
+    // A viewer is told at once, as a `warning` event after the session's own.
+    let mut sse = Sse::open(addr, &format!("/api/v1/sessions/{id}/events")).await;
+    let names: Vec<(String, String)> = {
+        let mut v = Vec::new();
+        while let Some(e) = sse.next(LONG).await {
+            v.push((e.event.clone(), e.data.clone()));
+        }
+        v
+    };
+    assert_eq!(
+        names.iter().map(|(e, _)| e.as_str()).collect::<Vec<_>>(),
+        ["session", "warning", "state"],
+        "{names:?}"
+    );
+    let warning: Value = serde_json::from_str(&names[1].1).unwrap();
+    let said = warning["message"].as_str().unwrap_or_default();
+    assert!(
+        said.starts_with(
+            "instrument S-X is overdue for calibration: its certificate C-S-X was due on"
+        ) && said.contains("this session runs with it (source.allow_overdue)"),
+        "{warning}"
+    );
     let (name, path) = recording_path(&cfg, &view);
     let check = |run: &RunReport, what: &str| {
         assert!(

@@ -2,11 +2,14 @@
 //! child `stagecal serve`, as `prlimit --fsize` sets it) fails that session with the
 //! reason, keeps the other sessions and the API running, and leaves the recording
 //! recoverable to its last flush; a results store deleted under a running daemon, or made
-//! read-only under it (`chattr +i`), shows on `/healthz` and loses no recording.
+//! read-only under it (`chattr +i`), shows on `/healthz` and loses no recording; a store
+//! whose write lock another process holds stalls no route, and the writes it could not
+//! take (audit entries, session results) wait, across a restart too, and are written
+//! once it can.
 
 use crate::common;
 
-use common::{get, post, wait_for};
+use common::{get, post, post_empty, wait_for};
 use serde_json::{json, Value};
 use std::net::SocketAddr;
 use std::path::Path;
@@ -241,7 +244,7 @@ async fn a_read_only_store_shows_on_healthz_and_loses_no_recording() {
     assert_eq!(h["status"], "degraded", "{h}");
     let why = h["store"].as_str().unwrap_or_default();
     assert!(
-        why.contains("a write to the results database failed"),
+        why.contains("waits for the results store") && why.contains("update session failed"),
         "{why}"
     );
     let rec = dir
@@ -250,6 +253,167 @@ async fn a_read_only_store_shows_on_healthz_and_loses_no_recording() {
         .join(v["recording"].as_str().unwrap());
     let info = stagecal::format::info::info(&rec).unwrap();
     assert!(info.complete, "{info:?}");
+    // Writable again: the session's result is written, and the store is healthy.
     drop(guard);
+    wait_for("healthz ok", Duration::from_secs(20), || async {
+        (get(addr, "/healthz").await.status == 200).then_some(())
+    })
+    .await;
+    let row = server
+        .app
+        .store
+        .get_session(v["id"].as_str().unwrap())
+        .unwrap()
+        .unwrap();
+    assert_eq!(row.state, "finished", "{row:?}");
+    server.shutdown().await.unwrap();
+}
+
+/// What `sqlite3` holds inside `BEGIN IMMEDIATE`: the store's write lock, from
+/// another process's connection, until dropped.
+struct HeldLock(rusqlite::Connection);
+
+impl HeldLock {
+    fn on(db: &Path) -> HeldLock {
+        let c = rusqlite::Connection::open(db).unwrap();
+        c.execute_batch("BEGIN IMMEDIATE").unwrap();
+        HeldLock(c)
+    }
+}
+
+impl Drop for HeldLock {
+    fn drop(&mut self) {
+        let _ = self.0.execute_batch("ROLLBACK");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_store_locked_by_another_process_stalls_no_route_and_loses_no_audit_entry() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = common::start(&common::config(dir.path())).await;
+    let addr = server.addr;
+    let var = dir.path().join("var");
+    let journal = var.join(stagecal::daemon::pending::JOURNAL);
+    let held = HeldLock::on(&var.join("stagecal.sqlite"));
+    // The first write waits the busy timeout for the lock (the store's reads wait
+    // behind it). Meanwhile `/healthz` answers: no runtime worker waits with it.
+    let first = tokio::spawn(post_empty(addr, "/api/v1/sessions/gone-0/stop"));
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    for _ in 0..3 {
+        let r = get(addr, "/healthz").await;
+        assert!(r.status == 200, "{} {}", r.status, r.text());
+        assert!(
+            !first.is_finished(),
+            "/healthz answered only after the write gave up"
+        );
+    }
+    let r = first.await.unwrap();
+    assert_eq!(r.status, 404, "{}", r.text());
+    // Given up past the busy timeout: it waits, and so do the writes after it, at once.
+    let h = get(addr, "/healthz").await;
+    assert_eq!(h.status, 503, "{}", h.text());
+    let why = h.json()["store"].as_str().unwrap_or_default().to_string();
+    assert!(
+        why.starts_with("1 write (audit entries, session results) waits"),
+        "{why}"
+    );
+    for i in 1..4 {
+        let r = post_empty(addr, &format!("/api/v1/sessions/gone-{i}/stop")).await;
+        assert_eq!(r.status, 404, "{}", r.text());
+    }
+    let why = get(addr, "/healthz").await.json()["store"]
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
+    assert!(
+        why.starts_with("4 writes (audit entries, session results) wait"),
+        "{why}"
+    );
+    // While they wait, the routes that read the store answer (what waits is not
+    // tried while the lock is held: it would hold the store's connection).
+    for path in [
+        "/api/v1/sessions",
+        "/metrics",
+        "/api/v1/recordings",
+        "/api/v1/certificates",
+    ] {
+        let r = get(addr, path).await;
+        assert!(r.status == 200, "{path}: {} {}", r.status, r.text());
+    }
+    assert_eq!(
+        std::fs::read_to_string(&journal).unwrap().lines().count(),
+        4,
+        "journalled"
+    );
+    // The lock goes: they are written, in order, and the store is healthy again.
+    drop(held);
+    wait_for("healthz ok", Duration::from_secs(20), || async {
+        (get(addr, "/healthz").await.status == 200).then_some(())
+    })
+    .await;
+    assert!(!journal.exists());
+    let log = server.app.store.audit().unwrap();
+    stagecal::store::check_chain(&log).unwrap();
+    let actions: Vec<_> = log
+        .iter()
+        .map(|e| (e.action.as_str(), e.outcome.as_str()))
+        .collect();
+    assert_eq!(
+        actions,
+        (0..4)
+            .map(|i| format!("POST /api/v1/sessions/gone-{i}/stop"))
+            .collect::<Vec<_>>()
+            .iter()
+            .map(|a| (a.as_str(), "404"))
+            .collect::<Vec<_>>()
+    );
+    server.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn audit_entries_the_store_could_not_take_by_shutdown_are_written_at_the_next_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = common::config(dir.path());
+    let server = common::start(&cfg).await;
+    let addr = server.addr;
+    let var = dir.path().join("var");
+    let held = HeldLock::on(&var.join("stagecal.sqlite"));
+    for i in 0..2 {
+        let r = post_empty(addr, &format!("/api/v1/sessions/gone-{i}/stop")).await;
+        assert_eq!(r.status, 404, "{}", r.text());
+    }
+    server.shutdown().await.unwrap();
+    let journal = var.join(stagecal::daemon::pending::JOURNAL);
+    assert_eq!(
+        std::fs::read_to_string(&journal).unwrap().lines().count(),
+        2
+    );
+    drop(held);
+    // A journal that is not one refuses the start, and is kept.
+    let good = std::fs::read_to_string(&journal).unwrap();
+    std::fs::write(&journal, format!("{good}{{\"write\": \"audit\"}}\n")).unwrap();
+    let refused = stagecal::daemon::Server::start(cfg.clone(), "127.0.0.1:0".parse().unwrap())
+        .await
+        .err()
+        .expect("a damaged journal refuses the start");
+    assert!(
+        refused
+            .to_string()
+            .contains("line 3 is not a write stagecal makes"),
+        "{refused}"
+    );
+    std::fs::write(&journal, good).unwrap();
+    let server = common::start(&cfg).await;
+    assert!(!journal.exists());
+    let log = server.app.store.audit().unwrap();
+    stagecal::store::check_chain(&log).unwrap();
+    assert_eq!(
+        log.iter().map(|e| e.action.as_str()).collect::<Vec<_>>(),
+        [
+            "POST /api/v1/sessions/gone-0/stop",
+            "POST /api/v1/sessions/gone-1/stop"
+        ]
+    );
+    assert_eq!(get(server.addr, "/healthz").await.status, 200);
     server.shutdown().await.unwrap();
 }

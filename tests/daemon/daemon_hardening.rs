@@ -375,3 +375,45 @@ async fn only_the_last_ended_sessions_stay_in_memory_and_metrics_keep_counting()
     );
     server.shutdown().await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn event_streams_never_take_more_than_half_the_connections() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.daemon.max_connections = 16;
+    let server = start(&cfg).await;
+    let addr = server.addr;
+    let body = json!({
+        "kind": "interactive",
+        "source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 1.0,
+                   "seed": 1, "sample_rate_hz": 2048},
+        "record": false
+    });
+    let r = post(addr, "/api/v1/sessions", &body).await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    let path = format!("/api/v1/sessions/{id}/events");
+    let mut open = Vec::new();
+    for _ in 0..8 {
+        let s = common::Sse::open(addr, &path).await;
+        assert_eq!(s.status, 200);
+        open.push(s);
+    }
+    let refused = common::Sse::open(addr, &path).await;
+    assert_eq!(refused.status, 503);
+    // The other half of the connections still serves everything else.
+    for _ in 0..3 {
+        assert_eq!(get(addr, "/healthz").await.status, 200);
+        assert_eq!(get(addr, "/api/v1/sessions").await.status, 200);
+    }
+    // A stream closed gives its slot back.
+    drop(open.pop());
+    let again = common::wait_for("a slot again", Duration::from_secs(20), || async {
+        let s = common::Sse::open(addr, &path).await;
+        (s.status == 200).then_some(s)
+    })
+    .await;
+    open.push(again);
+    drop(open);
+    server.shutdown().await.unwrap();
+}

@@ -95,12 +95,18 @@ async fn every_change_needs_its_role_and_every_role_gets_what_it_may() {
         .iter()
         .map(|r| {
             let name = format!("{r}-user");
-            let t = store.add_user(&name, *r, 1).unwrap().expose();
+            let t = store
+                .add_user(&name, *r, 1, "test", "test")
+                .unwrap()
+                .expose();
             (*r, name, t)
         })
         .collect();
-    let removed = store.add_user("gone", Role::Admin, 1).unwrap().expose();
-    store.remove_user("gone").unwrap();
+    let removed = store
+        .add_user("gone", Role::Admin, 1, "test", "test")
+        .unwrap()
+        .expose();
+    store.remove_user("gone", 2, "test", "test").unwrap();
 
     for (method, path, media, needed) in mutating() {
         let method = method.to_uppercase();
@@ -182,14 +188,20 @@ async fn users_alone_close_the_daemon_and_none_leave_it_open() {
     .await;
     assert_eq!(any.status, 400, "open, any token: {}", any.text());
     let store = Store::open(&cfg.daemon.data_dir).unwrap();
-    let t = store.add_user("vi", Role::Viewer, 1).unwrap().expose();
+    let t = store
+        .add_user("vi", Role::Viewer, 1, "test", "test")
+        .unwrap()
+        .expose();
     let r = post_as(addr, "/api/v1/reports", None, "application/json", body).await;
     assert_error(&r, 401, "with a user, no token");
     let r = post_as(addr, "/api/v1/reports", Some(&t), "application/json", body).await;
     assert_error(&r, 403, "a viewer");
     // An admin manages users over the API: the token answered once works, a name
     // taken in any case is a 409, the last user of a daemon without auth_token stays.
-    let admin = store.add_user("ad", Role::Admin, 1).unwrap().expose();
+    let admin = store
+        .add_user("ad", Role::Admin, 1, "test", "test")
+        .unwrap()
+        .expose();
     let j = |v: Value| serde_json::to_vec(&v).unwrap();
     let r = post_as(
         addr,
@@ -260,10 +272,30 @@ async fn users_alone_close_the_daemon_and_none_leave_it_open() {
     )
     .await;
     assert_error(&r, 401, "a removed user's token");
-    store.remove_user("vi").unwrap();
+    // Each change of users is an entry of its own, by the admin, beside the request's.
+    let changes: Vec<(String, String, String)> = store
+        .audit()
+        .unwrap()
+        .into_iter()
+        .filter(|e| e.outcome.contains("\"user_"))
+        .map(|e| (e.who, e.action, e.outcome))
+        .collect();
+    let by = |a: &str, o: &str| ("user ad".to_string(), a.to_string(), o.to_string());
+    assert_eq!(
+        changes[2..],
+        [
+            by(
+                "POST /api/v1/users",
+                r#"{"role":"operator","user_added":"Ops"}"#
+            ),
+            by("DELETE /api/v1/users/Ops", r#"{"user_removed":"Ops"}"#),
+        ],
+        "{changes:?}"
+    );
+    store.remove_user("vi", 2, "test", "test").unwrap();
     let r = send_as(addr, "DELETE", "/api/v1/users/ad", Some(&admin), "", b"").await;
     assert_error(&r, 409, "the last user");
-    store.remove_user("ad").unwrap();
+    store.remove_user("ad", 2, "test", "test").unwrap();
     let r = post_as(addr, "/api/v1/reports", None, "application/json", body).await;
     assert_eq!(
         r.status,
@@ -333,11 +365,11 @@ async fn an_approver_issues_a_draft_and_an_issued_certificate_never_changes() {
     } = certifying().await;
     let addr = server.addr;
     let op = store
-        .add_user("Olga Operator", Role::Operator, 1)
+        .add_user("Olga Operator", Role::Operator, 1, "test", "test")
         .unwrap()
         .expose();
     let ap = store
-        .add_user("Ada Approver", Role::Approver, 1)
+        .add_user("Ada Approver", Role::Approver, 1, "test", "test")
         .unwrap()
         .expose();
     let json = |v: Value| serde_json::to_vec(&v).unwrap();
@@ -598,7 +630,7 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
     } = certifying().await;
     let addr = server.addr;
     let ap = store
-        .add_user("Ada Approver", Role::Approver, 1)
+        .add_user("Ada Approver", Role::Approver, 1, "test", "test")
         .unwrap()
         .expose();
     let json = |v: Value| serde_json::to_vec(&v).unwrap();
@@ -866,6 +898,12 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
             "UPDATE run_revisions SET capture_json = '[]'".to_string(),
             false,
             "are not the capture settings as stagecal writes them".to_string(),
+        ),
+        (
+            "the size of the recording analysed",
+            "UPDATE runs SET file_size = file_size + 1".to_string(),
+            false,
+            format!("{name}: its stored run was analysed from a recording of"),
         ),
         (
             "a figure column of the stored run",

@@ -133,7 +133,18 @@ pub(super) async fn auth(
         return next.run(req).await;
     }
     let action = format!("{} {}", req.method(), req.uri().path());
-    let (who, res) = match caller(&app, req.headers()) {
+    // The users are in the store, which may wait for another process's lock: looked
+    // up on the blocking pool, never on a runtime worker.
+    let (a, headers) = (app.clone(), req.headers().clone());
+    let found = tokio::task::spawn_blocking(move || caller(&a, &headers))
+        .await
+        .unwrap_or_else(|e| {
+            Err(ApiError::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                format!("the caller could not be looked up: {e}"),
+            ))
+        });
+    let (who, res) = match found {
         Err(e) => {
             let who = if req.headers().contains_key(header::AUTHORIZATION) {
                 "refused: unknown token"
@@ -158,21 +169,13 @@ pub(super) async fn auth(
             req.extensions_mut().insert(caller);
             let app = app.clone();
             let done = tokio::spawn(async move {
+                let streamed = body == Body::Streamed;
                 let res = match whole_body(&app, body, req).await {
-                    Ok(req) => match tokio::spawn(next.run(req)).await {
-                        Ok(res) => res,
-                        Err(e) => {
-                            tracing::error!(error = %e, %action, "a request's handler failed");
-                            ApiError::new(
-                                StatusCode::INTERNAL_SERVER_ERROR,
-                                "the request's handler failed (a bug: the daemon's log says where)",
-                            )
-                            .into_response()
-                        }
-                    },
+                    Ok(req) if streamed => settled(tokio::spawn(next.run(req)).await, &action),
+                    Ok(req) => settled(on_blocking_pool(next.run(req)).await, &action),
                     Err(refused) => refused,
                 };
-                audit(&app, &who, &action, &res);
+                audit(&app, who, action, outcome(&res)).await;
                 res
             });
             return done.await.unwrap_or_else(|_| {
@@ -184,8 +187,46 @@ pub(super) async fn auth(
             });
         }
     };
-    audit(&app, &who, &action, &res);
+    audit(&app, who, action, outcome(&res)).await;
     res
+}
+
+/// A handler's answer, or the 500 of a handler that panicked (said in the log).
+fn settled(joined: Result<Response, tokio::task::JoinError>, action: &str) -> Response {
+    joined.unwrap_or_else(|e| {
+        tracing::error!(error = %e, %action, "a request's handler failed");
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "the request's handler failed (a bug: the daemon's log says where)",
+        )
+        .into_response()
+    })
+}
+
+/// Runs a handler on the blocking pool, driven there by the runtime's handle. The
+/// store is synchronous and may wait up to its busy timeout for another process's
+/// lock (a backup, the `sqlite3` shell): a handler that reads or writes it must never
+/// hold one of the runtime's few workers meanwhile, or `/healthz`, the event streams
+/// and every other request would wait with it. Its own awaits (timers, other tasks,
+/// the blocking pool) work as on a worker.
+pub(super) async fn on_blocking_pool<F>(handler: F) -> Result<Response, tokio::task::JoinError>
+where
+    F: std::future::Future<Output = Response> + Send + 'static,
+{
+    let rt = tokio::runtime::Handle::current();
+    tokio::task::spawn_blocking(move || rt.block_on(handler)).await
+}
+
+/// Every read route's handler on the blocking pool ([`on_blocking_pool`]); a request
+/// that may change state goes through [`auth`], which runs its handler so once its
+/// body is read (a body still arriving holds no thread of the pool).
+pub(super) async fn off_the_workers(req: Request, next: Next) -> Response {
+    if matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS) {
+        let action = format!("{} {}", req.method(), req.uri().path());
+        settled(on_blocking_pool(next.run(req)).await, &action)
+    } else {
+        next.run(req).await
+    }
 }
 
 /// `req` with its body read whole when `body` says so, under `request_timeout_s` of its
@@ -239,19 +280,28 @@ async fn whole_body(app: &App, body: Body, req: Request) -> Result<Request, Resp
 #[derive(Debug, Clone)]
 pub struct AuditNote(pub String);
 
-/// Appends the request to the audit log. A log that cannot be written is said in the
-/// daemon's log and on `/healthz` (the store's fault); the answer is already made.
-fn audit(app: &App, who: &str, action: &str, res: &Response) {
-    let mut outcome = res.status().as_u16().to_string();
-    if let Some(AuditNote(note)) = res.extensions().get::<AuditNote>() {
-        outcome = format!("{outcome}: {note}");
+/// What the audit log says of an answer: its status, and what it issued.
+fn outcome(res: &Response) -> String {
+    let status = res.status().as_u16().to_string();
+    match res.extensions().get::<AuditNote>() {
+        Some(AuditNote(note)) => format!("{status}: {note}"),
+        None => status,
     }
-    if let Err(e) = app
-        .store
-        .append_audit(crate::clock::now_ns(), who, action, &outcome)
-    {
-        tracing::error!(error = %crate::outcome::sentence(&e), %action, "cannot append to the audit log");
-        app.store_failed(format!("the audit log: {}", crate::outcome::sentence(&e)));
+}
+
+/// Appends the request to the audit log, on the blocking pool (the store may wait for
+/// another process's lock). An entry the store cannot take now waits for it
+/// (`daemon::pending`, said on `/healthz`); the answer is already made.
+async fn audit(app: &Arc<App>, who: String, action: String, outcome: String) {
+    let w = crate::daemon::pending::Write::Audit {
+        at_ns: crate::clock::now_ns(),
+        who,
+        action,
+        outcome,
+    };
+    let app = app.clone();
+    if let Err(e) = tokio::task::spawn_blocking(move || app.write_or_wait(w)).await {
+        tracing::error!(error = %e, "the audit log's write did not finish");
     }
 }
 

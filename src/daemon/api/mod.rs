@@ -36,7 +36,7 @@ use certificates::{certificate_file, create_certificate, list_certificates, sign
 pub use error::ApiError;
 use fleet::{fleet_json, fleet_page};
 pub use middleware::Caller;
-use middleware::{auth, count, guarded, Body};
+use middleware::{auth, count, guarded, off_the_workers, Body};
 use recordings::{compare_runs, list_recordings, recording_file, recording_report};
 use reports::{list_reports, make_report, report_file, report_page, report_page_redirect};
 use service::{console_file, console_index, healthz, metrics};
@@ -113,6 +113,9 @@ pub fn router(app: Arc<App>, guard: super::guard::Guard) -> Router {
         // The operator console (`super::console`): pages and their assets, embedded.
         .route("/", get(console_index))
         .route("/console/{file}", get(console_file))
+        // Around each route above, inside its own `auth`: handlers off the runtime's
+        // workers (the store they use may wait for a lock).
+        .route_layer(axum::middleware::from_fn(off_the_workers))
         .fallback(fallback)
         .layer(DefaultBodyLimit::max(limit))
         // Bounds the time one request takes, reading its body included (a client that

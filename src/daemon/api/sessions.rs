@@ -73,6 +73,7 @@ pub(super) async fn events(
             ));
         }
     };
+    let slot = StreamSlot::take(&app)?;
     let rx = entry.shared.events.subscribe();
     // Subscribed after the session ended: its `state` event went out before this
     // viewer came, and nothing else will. Send the state now and end the stream
@@ -80,6 +81,20 @@ pub(super) async fn events(
     let ended = Some(entry.shared.snapshot().state)
         .filter(|s| *s != crate::pipeline::live::SessionState::Running);
     let first = serde_json::to_string(&app.view_entry(&entry)).unwrap_or_default();
+    // An overdue instrument the request allowed: said to every viewer as it comes,
+    // not only inside the report once there is one.
+    let overdue: Vec<_> = app
+        .overdue_warnings(&entry)
+        .into_iter()
+        .map(|message| {
+            let ev = crate::pipeline::live::LiveEvent::Warning { message };
+            Ok::<_, std::convert::Infallible>(
+                Event::default()
+                    .event("warning")
+                    .data(serde_json::to_string(&ev).unwrap_or_default()),
+            )
+        })
+        .collect();
     let shutdown = app.shutdown.clone();
     let shared = entry.shared.clone();
     let initial = futures_util::stream::once(async move {
@@ -132,9 +147,49 @@ pub(super) async fn events(
         },
     );
     use futures_util::StreamExt;
-    Ok(Sse::new(initial.chain(last).chain(stream))
-        .keep_alive(KeepAlive::default())
-        .into_response())
+    Ok(Sse::new(
+        initial
+            .chain(futures_util::stream::iter(overdue))
+            .chain(last)
+            .chain(stream)
+            // The slot goes with the stream, however it ends.
+            .map(move |e| {
+                let _ = &slot;
+                e
+            }),
+    )
+    .keep_alive(KeepAlive::default())
+    .into_response())
+}
+
+/// One of the daemon's [`App::max_event_streams`], held by an open event stream.
+struct StreamSlot(Arc<App>);
+
+impl StreamSlot {
+    /// A slot, or 503 when every one is taken.
+    fn take(app: &Arc<App>) -> Result<StreamSlot, ApiError> {
+        use std::sync::atomic::Ordering;
+        let most = app.max_event_streams();
+        app.event_streams
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+                (n < most).then_some(n + 1)
+            })
+            .map_err(|n| {
+                ApiError::new(
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    format!("{n} event streams are open, the most this daemon serves at once (half of daemon.max_connections, so that the other requests keep the rest): close one, and follow the session from one page"),
+                )
+            })?;
+        Ok(StreamSlot(app.clone()))
+    }
+}
+
+impl Drop for StreamSlot {
+    fn drop(&mut self) {
+        self.0
+            .event_streams
+            .fetch_sub(1, std::sync::atomic::Ordering::AcqRel);
+    }
 }
 
 /// A producer's MCAP stream into a stream session: the body is read piece by piece

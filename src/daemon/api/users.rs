@@ -5,11 +5,11 @@
 //! `GET /api/v1/users` lists them (name, role, when added; never a credential).
 
 use super::error::{parse_body, ApiError, ApiResult};
-use super::middleware::AuditNote;
+use super::middleware::Caller;
 use crate::daemon::app::App;
 use crate::store::UserError;
 use axum::body::Bytes;
-use axum::extract::{Path, State};
+use axum::extract::{Extension, Path, State};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use axum::Json;
@@ -46,7 +46,13 @@ fn unavailable(e: crate::store::StoreError) -> ApiError {
     )
 }
 
-pub(super) async fn create_user(State(app): State<Arc<App>>, body: Bytes) -> ApiResult<Response> {
+/// The user's change is its own entry of the audit log, written with it
+/// (`Store::add_user`), beside the request's.
+pub(super) async fn create_user(
+    State(app): State<Arc<App>>,
+    Extension(caller): Extension<Caller>,
+    body: Bytes,
+) -> ApiResult<Response> {
     let req: CreateUser = parse_body(&body)?;
     let Some(role) = crate::users::Role::parse(&req.role) else {
         return Err(ApiError::new(
@@ -63,23 +69,25 @@ pub(super) async fn create_user(State(app): State<Arc<App>>, body: Bytes) -> Api
     };
     let token = app
         .store
-        .add_user(&req.name, role, crate::clock::now_ns())
+        .add_user(
+            &req.name,
+            role,
+            crate::clock::now_ns(),
+            &caller.label(),
+            "POST /api/v1/users",
+        )
         .map_err(refused)?;
     let body = serde_json::json!({
         "name": req.name.trim(),
         "role": role.as_str(),
         "token": token.expose(),
     });
-    let mut res = (StatusCode::CREATED, Json(body)).into_response();
-    res.extensions_mut().insert(AuditNote(format!(
-        "added user {} with the {role} role",
-        req.name.trim()
-    )));
-    Ok(res)
+    Ok((StatusCode::CREATED, Json(body)).into_response())
 }
 
 pub(super) async fn delete_user(
     State(app): State<Arc<App>>,
+    Extension(caller): Extension<Caller>,
     Path(name): Path<String>,
 ) -> ApiResult<Response> {
     let users = app.store.users().map_err(unavailable)?;
@@ -95,11 +103,11 @@ pub(super) async fn delete_user(
             ),
         ));
     }
-    app.store.remove_user(&name).map_err(refused)?;
-    let mut res = StatusCode::NO_CONTENT.into_response();
-    res.extensions_mut()
-        .insert(AuditNote(format!("removed user {}", name.trim())));
-    Ok(res)
+    let action = format!("DELETE /api/v1/users/{}", name.trim());
+    app.store
+        .remove_user(&name, crate::clock::now_ns(), &caller.label(), &action)
+        .map_err(refused)?;
+    Ok(StatusCode::NO_CONTENT.into_response())
 }
 
 pub(super) async fn list_users(State(app): State<Arc<App>>) -> ApiResult<Json<serde_json::Value>> {

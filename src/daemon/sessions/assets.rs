@@ -125,3 +125,25 @@ impl App {
         Ok(())
     }
 }
+
+impl App {
+    /// What a viewer of `e` is told first (after the session itself): each instrument
+    /// it measures with past its calibration due date today, which the request allowed
+    /// (a session is refused one otherwise). From the recording's header, so a stream
+    /// session says it once its producer's header came.
+    pub fn overdue_warnings(&self, e: &super::Entry) -> Vec<String> {
+        let (Some(register), Some(header)) = (&self.assets, e.shared.snapshot().header) else {
+            return Vec::new();
+        };
+        let today =
+            chrono::DateTime::from_timestamp((crate::clock::now_ns() / 1_000_000_000) as i64, 0)
+                .map(|t| t.date_naive())
+                .unwrap_or_default();
+        let used = crate::report::Identity::from_session(&header).used();
+        register
+            .overdue(&used, today)
+            .iter()
+            .map(|o| format!("{o}; today is {today}: this session runs with it (source.allow_overdue), and every output of the run says so"))
+            .collect()
+    }
+}

@@ -186,14 +186,14 @@ impl App {
             Err(err) => {
                 // The row says running: say why it is not.
                 let error = crate::outcome::sentence(&err);
-                let _ = self.store.update_session(&SessionUpdate {
+                self.write_or_wait(crate::daemon::pending::Write::session(&SessionUpdate {
                     id: id.clone(),
                     state: SessionState::Failed.as_str().into(),
                     updated_ns: crate::clock::now_ns(),
                     recording: None,
                     report_json: None,
                     error: Some(error.clone()),
-                });
+                }));
                 return Err(SessionError::Internal(error));
             }
         };

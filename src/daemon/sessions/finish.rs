@@ -3,14 +3,15 @@
 //! of once there are more than [`KEEP_ENDED`], their figures kept.
 
 use super::{App, Entry};
+use crate::daemon::pending::Write;
 use crate::pipeline::live;
 use crate::store::SessionUpdate;
 use std::sync::atomic::Ordering;
 
 impl App {
     /// The finisher's work once the session's thread ended with `res`: the recorder's
-    /// bytes counted, the result stored (a failed write is the store's fault of this
-    /// run, shown on `/healthz`) and the recording analyzed into the store.
+    /// bytes counted, the result stored (or kept until the store takes it:
+    /// `daemon::pending`) and the recording analyzed into the store.
     pub(super) fn persist(&self, e: &Entry, res: &live::LiveResult) {
         // Samples, points and drops are not added here: `live_figures` sums every
         // session of this run (ended ones keep their final figures), so the counters
@@ -25,17 +26,14 @@ impl App {
         }
         let report_json = report.as_ref().and_then(|r| serde_json::to_string(r).ok());
         let now = crate::clock::now_ns();
-        if let Err(err) = self.store.update_session(&SessionUpdate {
+        self.write_or_wait(Write::session(&SessionUpdate {
             id: e.id.clone(),
             state: res.state.as_str().into(),
             updated_ns: now,
             recording: None,
             report_json,
             error: res.error.clone(),
-        }) {
-            tracing::error!(session = %e.id, error = %err, "cannot store the session's result; its recording is kept");
-            self.store_failed(format!("storing session {}: {err}", e.id));
-        }
+        }));
         if let Some(name) = &e.recording {
             let path = self.config.daemon.recordings_dir.join(name);
             if let Err(err) = crate::daemon::recover::analyze_into_store(
@@ -48,12 +46,12 @@ impl App {
             ) {
                 tracing::error!(session = %e.id, error = %err, "cannot analyze the session's recording");
             }
-            // Analysed or not, the recording is final: the archive gets it (the
-            // uploader's sweep at the next start queues it if this write fails).
+            // Analysed or not, the recording is final: the archive gets it.
             if self.archive.get().is_some() {
-                if let Err(err) = self.store.queue_upload(name, now) {
-                    tracing::error!(session = %e.id, error = %err, "cannot queue the recording for the archive; it is queued at the next start");
-                }
+                self.write_or_wait(Write::Upload {
+                    recording: name.clone(),
+                    at_ns: now,
+                });
             }
         }
     }
