@@ -6,6 +6,7 @@
 //!   facts the PDF embeds (number, recordings, revisions, signer, replaces), the row and
 //!   the log's record of its issue against each other both ways, and the analysis
 //!   revisions it names held by the store;
+//! - the users against the log's record of each change of users (`users`);
 //! - each recording's revisions numbered without a gap, its stored run its newest;
 //! - with the daemon's configuration (`--config`): each certified recording's bytes
 //!   against the SHA-256 its certificate states, each revision a certificate names
@@ -28,6 +29,7 @@ use super::verify::said_with;
 use compare::{another_version, as_named, as_value_text, columns, json_difference};
 
 mod compare;
+mod users;
 use crate::certificate::{self, verify};
 use crate::outcome::{Outcome, Unusable};
 use crate::store::{audit, AuditEntry, CertificateRow, RunRevision, Store};
@@ -206,6 +208,10 @@ pub fn run(
         Vec::new()
     });
     chain(&log, expect, &mut said);
+    match s.stored_users() {
+        Ok(stored) => users::users(&stored, &log, &mut said),
+        Err(e) => said.differs(read("the users", e)),
+    }
     let certificates = s.certificates().unwrap_or_else(|e| {
         said.differs(read("the certificates", e));
         Vec::new()

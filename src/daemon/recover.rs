@@ -142,7 +142,20 @@ pub fn analyze_into_store(
         // The rewritten file reads as whole: say that it is what a crash left.
         run.mark_recovered();
     }
-    let row = stored::row(name, stamp, now, &run);
+    store_run(store, capture, stamp, name, now, &run).map(Some)
+}
+
+/// Stores `run` as the run of the recording `name` whose file `stamp` describes,
+/// analysed with `capture` (a revision of its own when it differs from the newest).
+pub fn store_run(
+    store: &Store,
+    capture: &CaptureConfig,
+    stamp: FileStamp,
+    name: &str,
+    now: u64,
+    run: &crate::report::RunReport,
+) -> Result<RunRow, DaemonError> {
+    let row = stored::row(name, stamp, now, run);
     store.put_run(&row, capture)?;
-    Ok(Some(row))
+    Ok(row)
 }

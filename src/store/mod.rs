@@ -31,7 +31,7 @@ pub mod revisions;
 mod rows;
 pub mod station;
 mod uploads;
-mod users;
+pub mod users;
 
 pub use audit::{check_chain, AuditEntry, ChainBreak};
 pub use certificates::{CertificateRow, CertificateStoreError, Signature};
@@ -40,7 +40,7 @@ pub use revisions::{Recorded, RunRevision};
 pub use rows::{RunList, RunRow, SessionRow, SessionUpdate, SESSION_KINDS, SESSION_STATES};
 pub use station::{StationConfig, StationError, StationId, StoreConfig, StoreTarget};
 pub use uploads::{Upload, Verified};
-pub use users::{User, UserError};
+pub use users::{StoredUser, User, UserChange, UserError};
 
 use rows::{decode_run, decode_session, int, real, DamagedRow, RUN_COLUMNS, SESSION_COLUMNS};
 use rusqlite::{params, Connection, OptionalExtension};
@@ -290,6 +290,7 @@ impl Store {
         }
         migrations::migrate(&mut conn)?;
         revisions::record_migrated(&mut conn)?;
+        users::record_present(&mut conn)?;
         // A guard missing from a store that had it was dropped by hand, and what was
         // changed meanwhile is for the chain and `verify --store` to show.
         for name in migrations::restore_guards(&conn, found)? {
@@ -393,6 +394,7 @@ impl Store {
         configure(&conn).map_err(open_err)?;
         migrations::migrate(&mut conn)?;
         revisions::record_migrated(&mut conn)?;
+        users::record_present(&mut conn)?;
         migrations::restore_guards(&conn, 0)?;
         Ok(Store {
             conn: Mutex::new(conn),

@@ -49,6 +49,129 @@ impl UserError {
     }
 }
 
+/// What the audit log records of a user's credential: the SHA-256 of the JSON array
+/// `[token_id, salt, digest]`, hex. Neither the token nor a way to it (the digest is
+/// of a 256-bit random secret), yet a credential replaced in the table no longer
+/// gives it, so `stagecal verify --store` finds a token swapped outside stagecal.
+pub fn credential_hash(token_id: &str, salt: &str, digest: &str) -> String {
+    use sha2::Digest;
+    let text = serde_json::json!([token_id, salt, digest]).to_string();
+    crate::datadir::inputs::hex(&sha2::Sha256::digest(text.as_bytes()))
+}
+
+/// A user as the table holds them, with their credential's hash.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StoredUser {
+    /// The user.
+    pub user: User,
+    /// [`credential_hash`] of their row.
+    pub credential: String,
+}
+
+/// A change of users the audit log records (its entry's outcome).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum UserChange {
+    /// A user the store held when the log began to record users (a store made before
+    /// it did, at its first open by this version).
+    Present {
+        /// Their name.
+        name: String,
+        /// Their role.
+        role: String,
+        /// Their credential's hash.
+        credential: String,
+    },
+    /// A user added.
+    Added {
+        /// Their name.
+        name: String,
+        /// Their role.
+        role: String,
+        /// Their credential's hash.
+        credential: String,
+    },
+    /// A user removed.
+    Removed {
+        /// Their name.
+        name: String,
+    },
+}
+
+/// The change of users an entry records, if it records one.
+pub fn user_change_of(e: &super::AuditEntry) -> Option<UserChange> {
+    let v: serde_json::Value = serde_json::from_str(&e.outcome).ok()?;
+    let s = |k: &str| v.get(k).and_then(|x| x.as_str()).map(str::to_string);
+    if let Some(name) = s("user_removed") {
+        return Some(UserChange::Removed { name });
+    }
+    let (role, credential) = (s("role")?, s("credential")?);
+    match (s("user_added"), s("user_present")) {
+        (Some(name), None) => Some(UserChange::Added {
+            name,
+            role,
+            credential,
+        }),
+        (None, Some(name)) => Some(UserChange::Present {
+            name,
+            role,
+            credential,
+        }),
+        _ => None,
+    }
+}
+
+/// Records, once, the users a store holds when it is first opened by a version whose
+/// log records users (a `user_present` entry each, as `stagecal`), so that from then
+/// on every user row answers to the log.
+pub(super) fn record_present(conn: &mut rusqlite::Connection) -> Result<(), StoreError> {
+    let tx = conn
+        .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)
+        .map_err(sql("record the users present"))?;
+    let done: Option<String> = tx
+        .query_row(
+            "SELECT value FROM settings WHERE key = 'users_recorded'",
+            [],
+            |r| r.get(0),
+        )
+        .optional()
+        .map_err(sql("read the settings"))?;
+    if done.is_some() {
+        return Ok(());
+    }
+    let present: Vec<(String, String, String, String, String)> = {
+        let mut stmt = tx
+            .prepare("SELECT name, role, token_id, salt, digest FROM users ORDER BY name")
+            .map_err(sql("list users"))?;
+        let rows = stmt
+            .query_map([], |r| {
+                Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
+            })
+            .map_err(sql("list users"))?;
+        rows.collect::<Result<_, _>>().map_err(sql("list users"))?
+    };
+    for (name, role, token_id, salt, digest) in &present {
+        let outcome = serde_json::json!({
+            "user_present": name,
+            "role": role,
+            "credential": credential_hash(token_id, salt, digest),
+        })
+        .to_string();
+        super::audit::append_in(
+            &tx,
+            crate::clock::now_ns(),
+            "stagecal",
+            "users present when the log began to record them",
+            &outcome,
+        )?;
+    }
+    tx.execute(
+        "INSERT INTO settings (key, value) VALUES ('users_recorded', '1')",
+        [],
+    )
+    .map_err(sql("write the settings"))?;
+    tx.commit().map_err(sql("record the users present"))
+}
+
 fn decode(name: String, role: String, created: i64) -> Result<User, StoreError> {
     let role = Role::parse(&role).ok_or_else(|| StoreError::Corrupt {
         what: format!("users row {name:?}: role {role:?} is no role"),
@@ -101,7 +224,12 @@ impl Store {
         if n == 0 {
             return Err(UserError::Exists(name.to_string()));
         }
-        let outcome = serde_json::json!({"user_added": name, "role": role.as_str()}).to_string();
+        let outcome = serde_json::json!({
+            "user_added": name,
+            "role": role.as_str(),
+            "credential": credential_hash(&c.token_id, &c.salt, &c.digest),
+        })
+        .to_string();
         super::audit::append_in(&tx, now_ns, who, action, &outcome)?;
         tx.commit().map_err(sql("add user"))?;
         Ok(token)
@@ -145,6 +273,38 @@ impl Store {
         for row in rows {
             let (name, role, created) = row.map_err(sql("list users"))?;
             out.push(decode(name, role, created)?);
+        }
+        Ok(out)
+    }
+
+    /// Every user with their credential's hash, by name (what `verify --store` holds
+    /// to the log).
+    pub fn stored_users(&self) -> Result<Vec<StoredUser>, StoreError> {
+        let conn = self.conn();
+        let mut stmt = conn
+            .prepare(
+                "SELECT name, role, created_ns, token_id, salt, digest FROM users ORDER BY name",
+            )
+            .map_err(sql("list users"))?;
+        let rows = stmt
+            .query_map([], |r| {
+                Ok((
+                    r.get::<_, String>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, i64>(2)?,
+                    r.get::<_, String>(3)?,
+                    r.get::<_, String>(4)?,
+                    r.get::<_, String>(5)?,
+                ))
+            })
+            .map_err(sql("list users"))?;
+        let mut out = Vec::new();
+        for row in rows {
+            let (name, role, created, token_id, salt, digest) = row.map_err(sql("list users"))?;
+            out.push(StoredUser {
+                credential: credential_hash(&token_id, &salt, &digest),
+                user: decode(name, role, created)?,
+            });
         }
         Ok(out)
     }
@@ -257,5 +417,73 @@ mod tests {
             .unwrap();
         assert!(matches!(s.user_of(&t), Err(StoreError::Corrupt { .. })));
         assert!(matches!(s.users(), Err(StoreError::Corrupt { .. })));
+    }
+
+    #[test]
+    fn each_change_of_users_is_recorded_with_the_credential_the_table_holds() {
+        let s = Store::open_in_memory().unwrap();
+        s.add_user("bo", Role::Viewer, 1, "user ad", "POST /api/v1/users")
+            .unwrap();
+        let stored = s.stored_users().unwrap();
+        let log = s.audit().unwrap();
+        assert_eq!(log.len(), 1);
+        assert_eq!((log[0].who.as_str(), log[0].at_ns), ("user ad", 1));
+        assert_eq!(
+            user_change_of(&log[0]),
+            Some(UserChange::Added {
+                name: "bo".into(),
+                role: "viewer".into(),
+                credential: stored[0].credential.clone(),
+            })
+        );
+        // The hash is of the row's three columns, as JSON.
+        let (id, salt, digest): (String, String, String) = s
+            .conn()
+            .query_row("SELECT token_id, salt, digest FROM users", [], |r| {
+                Ok((r.get(0)?, r.get(1)?, r.get(2)?))
+            })
+            .unwrap();
+        use sha2::Digest;
+        let text = format!("[{id:?},{salt:?},{digest:?}]");
+        assert_eq!(
+            stored[0].credential,
+            crate::datadir::inputs::hex(&sha2::Sha256::digest(text.as_bytes()))
+        );
+        s.remove_user("bo", 2, "user ad", "DELETE /api/v1/users/bo")
+            .unwrap();
+        assert_eq!(
+            user_change_of(&s.audit().unwrap()[1]),
+            Some(UserChange::Removed { name: "bo".into() })
+        );
+        // A refused change logs nothing.
+        assert!(s.remove_user("bo", 3, "x", "y").is_err());
+        assert_eq!(s.audit().unwrap().len(), 2);
+    }
+
+    #[test]
+    fn the_users_of_an_older_store_are_recorded_once_at_its_first_open() {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let s = Store::open(dir.path()).unwrap();
+            s.add_user("ana", Role::Admin, 1, "t", "t").unwrap();
+            // As a store of the version before: its users unrecorded, no flag.
+            s.conn()
+                .execute_batch(
+                    "DROP TRIGGER IF EXISTS audit_is_append_only_delete;
+                     DELETE FROM audit; DELETE FROM settings WHERE key = 'users_recorded';",
+                )
+                .unwrap();
+        }
+        for _ in 0..2 {
+            let s = Store::open(dir.path()).unwrap();
+            let log = s.audit().unwrap();
+            assert_eq!(log.len(), 1, "{log:?}");
+            assert_eq!(log[0].who, "stagecal");
+            assert!(matches!(
+                user_change_of(&log[0]),
+                Some(UserChange::Present { name, role, credential })
+                    if name == "ana" && role == "admin" && credential == s.stored_users().unwrap()[0].credential
+            ));
+        }
     }
 }

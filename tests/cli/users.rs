@@ -198,12 +198,30 @@ fn every_change_of_users_on_the_command_line_is_in_the_audit_log_and_the_store_i
             .code(),
         Some(2)
     );
+    // And the store's users are those the log records.
+    let o = bin()
+        .args(["verify", "--store"])
+        .arg(&var)
+        .output()
+        .unwrap();
+    assert!(
+        text(&o.stdout)
+            .contains("the store's 1 user are those the audit log records (5 changes of users)"),
+        "{o:?}"
+    );
     let store = stagecal::store::Store::open(&var).unwrap();
     let log = store.audit().unwrap();
     stagecal::store::check_chain(&log).unwrap();
+    // Each added user's credential is recorded by its hash (checked by verify --store).
     let seen: Vec<(String, String)> = log
         .iter()
-        .map(|e| (e.action.clone(), e.outcome.clone()))
+        .map(|e| {
+            let mut v: serde_json::Value = serde_json::from_str(&e.outcome).unwrap();
+            if let Some(c) = v.as_object_mut().unwrap().remove("credential") {
+                assert_eq!(c.as_str().unwrap().len(), 64, "{e:?}");
+            }
+            (e.action.clone(), v.to_string())
+        })
         .collect();
     let uid = unsafe { libc::getuid() };
     assert!(

@@ -273,24 +273,26 @@ async fn users_alone_close_the_daemon_and_none_leave_it_open() {
     .await;
     assert_error(&r, 401, "a removed user's token");
     // Each change of users is an entry of its own, by the admin, beside the request's.
-    let changes: Vec<(String, String, String)> = store
+    let changes: Vec<(String, String, stagecal::store::UserChange)> = store
         .audit()
         .unwrap()
         .into_iter()
-        .filter(|e| e.outcome.contains("\"user_"))
-        .map(|e| (e.who, e.action, e.outcome))
+        .filter_map(|e| stagecal::store::users::user_change_of(&e).map(|c| (e.who, e.action, c)))
         .collect();
-    let by = |a: &str, o: &str| ("user ad".to_string(), a.to_string(), o.to_string());
-    assert_eq!(
-        changes[2..],
-        [
-            by(
-                "POST /api/v1/users",
-                r#"{"role":"operator","user_added":"Ops"}"#
-            ),
-            by("DELETE /api/v1/users/Ops", r#"{"user_removed":"Ops"}"#),
-        ],
+    assert_eq!(changes.len(), 4, "{changes:?}");
+    assert!(
+        matches!(&changes[2], (who, action, stagecal::store::UserChange::Added { name, role, credential })
+            if who == "user ad" && action == "POST /api/v1/users" && name == "Ops"
+                && role == "operator" && credential.len() == 64),
         "{changes:?}"
+    );
+    assert_eq!(
+        changes[3],
+        (
+            "user ad".to_string(),
+            "DELETE /api/v1/users/Ops".to_string(),
+            stagecal::store::UserChange::Removed { name: "Ops".into() }
+        )
     );
     store.remove_user("vi", 2, "test", "test").unwrap();
     let r = send_as(addr, "DELETE", "/api/v1/users/ad", Some(&admin), "", b"").await;
@@ -898,6 +900,31 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
             "UPDATE run_revisions SET capture_json = '[]'".to_string(),
             false,
             "are not the capture settings as stagecal writes them".to_string(),
+        ),
+        (
+            "a user put in by hand",
+            "INSERT INTO users (name, role, token_id, salt, digest, created_ns)
+                 SELECT 'Mallory', 'admin', token_id || 'x', salt, digest, created_ns FROM users WHERE name = 'Ada Approver'".to_string(),
+            false,
+            "user \"Mallory\" (admin) is in the store, and the audit log records no adding of them".to_string(),
+        ),
+        (
+            "a user's role raised by hand",
+            "UPDATE users SET role = 'admin' WHERE name = 'Ada Approver'".to_string(),
+            false,
+            "user \"Ada Approver\" has the admin role in the store, and the approver role".to_string(),
+        ),
+        (
+            "a user's token swapped by hand",
+            "UPDATE users SET salt = '00' || substr(salt, 3) WHERE name = 'Ada Approver'".to_string(),
+            false,
+            "user \"Ada Approver\": their token is not the one the audit log's entry".to_string(),
+        ),
+        (
+            "a user removed by hand",
+            "DELETE FROM users WHERE name = 'Ada Approver'".to_string(),
+            false,
+            "user \"Ada Approver\" was added at the audit log's entry 1 and never removed, and the store holds no such user".to_string(),
         ),
         (
             "the size of the recording analysed",

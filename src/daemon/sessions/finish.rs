@@ -5,8 +5,25 @@
 use super::{App, Entry};
 use crate::daemon::pending::Write;
 use crate::pipeline::live;
+use crate::run::stored::FileStamp;
 use crate::store::SessionUpdate;
 use std::sync::atomic::Ordering;
+
+/// The run the live pipeline made of a session's frames, when it is its recording's:
+/// a session that finished wrote every frame it analysed, and only those, through the
+/// recorder, which finished the file before the session did; the aligner and the
+/// analysis are replay's, with the same capture settings, so replaying the file gives
+/// this run (the daemon's tests compare the two, whole). A stopped, failed or
+/// interrupted session's recording is analysed from the file.
+fn live_run(res: &live::LiveResult) -> Option<&crate::report::RunReport> {
+    if res.state != live::SessionState::Finished || res.recording.is_none() {
+        return None;
+    }
+    match res.report.as_ref().map(|r| r.runs.as_slice()) {
+        Some([run]) => Some(run),
+        _ => None,
+    }
+}
 
 impl App {
     /// The finisher's work once the session's thread ended with `res`: the recorder's
@@ -36,14 +53,27 @@ impl App {
         }));
         if let Some(name) = &e.recording {
             let path = self.config.daemon.recordings_dir.join(name);
-            if let Err(err) = crate::daemon::recover::analyze_into_store(
-                &self.store,
-                &self.config.capture,
-                &path,
-                name,
-                now,
-                false,
-            ) {
+            let stored = match (live_run(res), FileStamp::read(&path)) {
+                // The recording's run is the one the live pipeline made: no replay.
+                (Some(run), Ok(stamp)) => crate::daemon::recover::store_run(
+                    &self.store,
+                    &self.config.capture,
+                    stamp,
+                    name,
+                    now,
+                    run,
+                )
+                .map(Some),
+                _ => crate::daemon::recover::analyze_into_store(
+                    &self.store,
+                    &self.config.capture,
+                    &path,
+                    name,
+                    now,
+                    false,
+                ),
+            };
+            if let Err(err) = stored {
                 tracing::error!(session = %e.id, error = %err, "cannot analyze the session's recording");
             }
             // Analysed or not, the recording is final: the archive gets it.
