@@ -39,6 +39,23 @@ pub fn create_own_dir(dir: &Path) -> std::io::Result<()> {
         .create(dir)
 }
 
+/// The mode of each file stagecal creates, the umask taking more: its owner's to write,
+/// anyone's to read, never another account's to change (a umask of 000 would otherwise
+/// make a recording, a report page or a certificate 0666, for any account to replace).
+pub const FILE_MODE: u32 = 0o644;
+
+/// Creates `dir` and its missing parents for others to read and only their owner to
+/// write (0755, the umask taking more), for what stagecal writes for people (the
+/// nightly reports, a fleet page, a local archive). A directory that exists keeps its
+/// mode.
+pub fn create_shared_dir(dir: &Path) -> std::io::Result<()> {
+    use std::os::unix::fs::DirBuilderExt;
+    std::fs::DirBuilder::new()
+        .recursive(true)
+        .mode(0o755)
+        .create(dir)
+}
+
 /// The lock file's name inside a locked directory.
 pub const LOCK_FILE: &str = "stagecal.lock";
 
@@ -117,13 +134,17 @@ impl DirLock {
         let path = dir.join(LOCK_FILE);
         let created_file = std::fs::symlink_metadata(&path).is_err();
         // Not truncated on open: the holder's PID must survive a refused opener.
-        let mut file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
-            .map_err(io(&path))?;
+        let mut file = {
+            use std::os::unix::fs::OpenOptionsExt;
+            OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .mode(FILE_MODE)
+                .open(&path)
+                .map_err(io(&path))?
+        };
         match file.try_lock() {
             Ok(()) => {}
             Err(TryLockError::WouldBlock) => {
@@ -280,10 +301,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let mut f = outputs::open_stream(staged.path())?;
         return f.write_all(bytes).and_then(|()| f.flush());
     }
-    let mut f = OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(staged.path())?;
+    let mut f = {
+        use std::os::unix::fs::OpenOptionsExt;
+        OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(FILE_MODE)
+            .open(staged.path())?
+    };
     f.write_all(bytes)?;
     f.sync_all()?;
     drop(f);

@@ -319,7 +319,7 @@ impl Archive {
                 (Arc::new(s3), prefix.as_str())
             }
             ArchiveUrl::File { root } => {
-                std::fs::create_dir_all(root).map_err(|source| ArchiveError::Io {
+                crate::datadir::create_shared_dir(root).map_err(|source| ArchiveError::Io {
                     path: root.display().to_string(),
                     source,
                 })?;
@@ -517,11 +517,15 @@ impl Archive {
             path: dest.display().to_string(),
             source,
         };
-        let mut out = std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(dest)
-            .map_err(io)?;
+        let mut out = {
+            use std::os::unix::fs::OpenOptionsExt;
+            std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .mode(crate::datadir::FILE_MODE)
+                .open(dest)
+                .map_err(io)?
+        };
         let size = self
             .ranges(key, |part| out.write_all(part).map_err(io))
             .await?;

@@ -81,7 +81,7 @@ pub fn run(a: &FleetArgs) -> anyhow::Result<Outcome> {
         })
         .map_err(|e| Unusable::new("--store", e))?;
     let fleet = gathered.finish(since_ns, now, a.overdue_days);
-    std::fs::create_dir_all(&a.out).map_err(|e| refused(e.to_string()))?;
+    crate::datadir::create_shared_dir(&a.out).map_err(|e| refused(e.to_string()))?;
     let texts = [page::json(&fleet), page::csv(&fleet), page::html(&fleet)];
     for (name, text) in names.iter().zip(texts) {
         let path = a.out.join(name);

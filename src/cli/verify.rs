@@ -340,5 +340,11 @@ pub(super) fn said_with(
             (false, _) => "NOT VERIFIED: what DIFFERS above does not hold".to_string(),
         }
     )?;
-    Ok(if all { Outcome::Ok } else { Outcome::Mismatch })
+    // A check that could not be made is no check that held: what was asked is not all
+    // verified, and a script must not read it as verified (exit 3, as a warning).
+    Ok(match (all, unchecked.is_empty()) {
+        (false, _) => Outcome::Mismatch,
+        (true, true) => Outcome::Ok,
+        (true, false) => Outcome::Warnings,
+    })
 }

@@ -472,9 +472,18 @@ fn runs(
                 r.revision
             ));
         }
+        // As JSON values: the same report written with other spacing or key order is
+        // the same report.
+        let same = |a: &str, b: &str| match (
+            serde_json::from_str::<serde_json::Value>(a),
+            serde_json::from_str::<serde_json::Value>(b),
+        ) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => a == b,
+        };
         if let Some(w) = revs
             .windows(2)
-            .find(|w| w[0].report_json == w[1].report_json)
+            .find(|w| same(&w[0].report_json, &w[1].report_json))
         {
             said.differs(format!(
                 "{name}: its revision {} repeats revision {}'s report (an analysis that gives the same report is the same revision: one was written by hand)",

@@ -258,7 +258,11 @@ impl Server {
         let store = Arc::new(Store::open_for(&config.daemon.data_dir, station, forward)?);
         // What the last run could not write goes first: its session results before
         // the recovery reads which sessions still say `running`.
-        let pending = pending::Pending::load(&config.daemon.data_dir)?;
+        let analyses = pending::Analyses {
+            capture: config.capture.clone(),
+            recordings_dir: config.daemon.recordings_dir.clone(),
+        };
+        let pending = pending::Pending::load(&config.daemon.data_dir, analyses)?;
         let pending = {
             let store = store.clone();
             tokio::task::spawn_blocking(move || {
@@ -334,7 +338,9 @@ impl Server {
         }
         // The store's rows into its database file, so that the file alone (a copy
         // made with the daemon stopped) holds them, not only the file and its WAL.
-        if let Err(e) = app.store.checkpoint() {
+        if app.store.write_lock_held_elsewhere() {
+            tracing::warn!("another process holds the store's write lock: its WAL is written into the database at the next open");
+        } else if let Err(e) = app.store.checkpoint() {
             tracing::warn!(error = %crate::outcome::sentence(&e), "the store's WAL could not be written into its database at shutdown; the next open does it");
         }
         Ok(stopped)

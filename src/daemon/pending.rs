@@ -28,6 +28,9 @@ use std::sync::Mutex;
 /// The journal's file name in the data directory.
 pub const JOURNAL: &str = "unwritten-writes.jsonl";
 
+/// The largest journal read at start (thousands of waiting session results).
+pub const JOURNAL_LIMIT: u64 = 1 << 30;
+
 /// How often the daemon writes what waits.
 pub const RETRY_EVERY: std::time::Duration = std::time::Duration::from_secs(1);
 
@@ -61,6 +64,14 @@ pub enum Write {
         /// Its error, when this change sets it.
         error: Option<String>,
     },
+    /// A finished session's recording, to be analysed into the store (its run, as the
+    /// recordings route serves it, and the revision it makes).
+    Analyze {
+        /// The recording's name in the recordings directory.
+        recording: String,
+        /// When, ns since the Unix epoch.
+        at_ns: u64,
+    },
     /// A finished recording queued for the archive.
     Upload {
         /// The recording's name.
@@ -88,11 +99,12 @@ impl Write {
         match self {
             Write::Audit { action, .. } => format!("the audit entry of {action}"),
             Write::Session { id, .. } => format!("the result of session {id}"),
+            Write::Analyze { recording, .. } => format!("the analysis of {recording}"),
             Write::Upload { recording, .. } => format!("the archive's upload of {recording}"),
         }
     }
 
-    fn apply(&self, store: &Store) -> Result<(), StoreError> {
+    fn apply(&self, store: &Store, analyses: &Analyses) -> Result<(), StoreError> {
         match self {
             Write::Audit {
                 at_ns,
@@ -115,9 +127,39 @@ impl Write {
                 report_json: report_json.clone(),
                 error: error.clone(),
             }),
+            Write::Analyze { recording, at_ns } => {
+                let path = analyses.recordings_dir.join(recording);
+                match crate::daemon::recover::analyze_into_store(
+                    store,
+                    &analyses.capture,
+                    &path,
+                    recording,
+                    *at_ns,
+                    false,
+                ) {
+                    Ok(_) => Ok(()),
+                    Err(crate::daemon::DaemonError::Store(e)) => Err(e),
+                    // Not the store's: a file gone or unreadable is no write that
+                    // waits (its report route says why when asked).
+                    Err(e) => {
+                        tracing::warn!(recording = %recording, error = %crate::outcome::sentence(&e), "cannot analyze the recording");
+                        Ok(())
+                    }
+                }
+            }
             Write::Upload { recording, at_ns } => store.queue_upload(recording, *at_ns).map(|_| ()),
         }
     }
+}
+
+/// What an [`Write::Analyze`] needs: the daemon's capture settings and where its
+/// recordings are.
+#[derive(Debug, Clone, Default)]
+pub struct Analyses {
+    /// `[capture]`.
+    pub capture: crate::align::CaptureConfig,
+    /// `[daemon] recordings_dir`.
+    pub recordings_dir: PathBuf,
 }
 
 /// Whether a failed write may succeed later: the store busy, locked, full or gone for
@@ -136,6 +178,7 @@ fn may_succeed_later(e: &StoreError) -> bool {
 #[derive(Debug)]
 pub struct Pending {
     journal: Option<PathBuf>,
+    analyses: Analyses,
     queue: Mutex<VecDeque<Write>>,
     /// Held by whoever writes from the front of the queue (or writes past an empty
     /// one), so that writes reach the store in their order.
@@ -146,6 +189,9 @@ pub struct Pending {
     /// Since when writes have waited without the queue emptying, ns since the Unix
     /// epoch (0: none waits).
     since_ns: AtomicU64,
+    /// Since when the write being made now has been under way, ns since the Unix
+    /// epoch (0: none is).
+    writing_since_ns: AtomicU64,
     /// Why the last attempt failed.
     last_error: Mutex<Option<String>>,
     /// The writes given up as invalid in this run (each said in the log).
@@ -165,17 +211,19 @@ pub struct JournalError {
 impl Pending {
     /// Nothing waiting, and no journal (tests of the API on an in-memory store).
     pub fn in_memory() -> Pending {
-        Pending::with(None, VecDeque::new())
+        Pending::with(None, Analyses::default(), VecDeque::new())
     }
 
-    fn with(journal: Option<PathBuf>, queue: VecDeque<Write>) -> Pending {
+    fn with(journal: Option<PathBuf>, analyses: Analyses, queue: VecDeque<Write>) -> Pending {
         let n = queue.len();
         Pending {
             journal,
+            analyses,
             queue: Mutex::new(queue),
             draining: Mutex::new(()),
             waiting: AtomicUsize::new(n),
             since_ns: AtomicU64::new(if n > 0 { crate::clock::now_ns() } else { 0 }),
+            writing_since_ns: AtomicU64::new(0),
             last_error: Mutex::new(None),
             refused: Mutex::new(None),
         }
@@ -184,17 +232,24 @@ impl Pending {
     /// The writes of `data_dir`'s journal, waiting (none when there is no journal). A
     /// line that is not a write stops the start: the journal is the only copy of what
     /// it holds, so it is never thrown away, and the error names it.
-    pub fn load(data_dir: &Path) -> Result<Pending, JournalError> {
+    pub fn load(data_dir: &Path, analyses: Analyses) -> Result<Pending, JournalError> {
         let path = data_dir.join(JOURNAL);
-        let text = match std::fs::read_to_string(&path) {
-            Ok(t) => t,
+        let refused = |why: String| JournalError {
+            path: path.clone(),
+            why,
+        };
+        // The daemon's own file only: a link is followed nowhere, and a FIFO or a
+        // device is never opened (reading one would wait, or never end).
+        let text = match std::fs::symlink_metadata(&path) {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-            Err(e) => {
-                return Err(JournalError {
-                    path,
-                    why: e.to_string(),
-                })
+            Err(e) => return Err(refused(e.to_string())),
+            Ok(m) if !m.file_type().is_file() => {
+                return Err(refused(
+                    "is not a regular file of the data directory (a link, a FIFO, a device, a directory): the daemon writes it as one; move it aside to start without it".into(),
+                ))
             }
+            Ok(_) => crate::datadir::inputs::read_config_limited(&path, JOURNAL_LIMIT)
+                .map_err(|e| refused(e.to_string()))?,
         };
         let mut queue = VecDeque::new();
         for (i, line) in text
@@ -211,7 +266,7 @@ impl Pending {
             })?;
             queue.push_back(w);
         }
-        Ok(Pending::with(Some(path), queue))
+        Ok(Pending::with(Some(path), analyses, queue))
     }
 
     /// Writes `w` to `store` now when nothing waits, else keeps it behind what does
@@ -229,8 +284,26 @@ impl Pending {
         if self.keep_if_others_wait(&w) {
             return;
         }
-        if let Err(e) = w.apply(store) {
+        if let Err(e) = self.timed(|| w.apply(store, &self.analyses)) {
             self.failed(w, &e, false);
+        }
+    }
+
+    /// `f`, a write, with the time it is under way for `/healthz`.
+    fn timed<T>(&self, f: impl FnOnce() -> T) -> T {
+        self.writing_since_ns
+            .store(crate::clock::now_ns(), Ordering::Relaxed);
+        let out = f();
+        self.writing_since_ns.store(0, Ordering::Relaxed);
+        out
+    }
+
+    /// Keeps `w`, which the store just refused with `e`, to be written later (or says
+    /// why it never will be).
+    pub fn keep(&self, w: Write, e: &StoreError) {
+        let _draining = crate::sync::lock(&self.draining, "pending drain");
+        if !self.keep_if_others_wait(&w) {
+            self.failed(w, e, false);
         }
     }
 
@@ -270,7 +343,7 @@ impl Pending {
             else {
                 break;
             };
-            let done = w.apply(store);
+            let done = self.timed(|| w.apply(store, &self.analyses));
             let mut q = crate::sync::lock(&self.queue, "pending writes");
             match done {
                 Ok(()) => {
@@ -383,6 +456,16 @@ impl Pending {
                 "{n} write{} (audit entries, session results) wait{} for the results store, written again every second, for {age:.0} s now: {why}",
                 if n == 1 { "" } else { "s" },
                 if n == 1 { "s" } else { "" },
+            ));
+        }
+        // A write under way for over a second waits for the database's lock (its own
+        // work is milliseconds): the store is not taking writes, though none failed yet.
+        let since = self.writing_since_ns.load(Ordering::Relaxed);
+        let age = crate::clock::now_ns().saturating_sub(since) as f64 / 1e9;
+        if since > 0 && age > 1.0 {
+            return Some(format!(
+                "a write (an audit entry, a session result) has waited {age:.0} s for the results store's lock (another process holds it?); it is kept to be written again past the {} s busy timeout",
+                crate::store::BUSY_TIMEOUT.as_secs()
             ));
         }
         crate::sync::lock(&self.refused, "refused writes").clone()

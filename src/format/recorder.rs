@@ -231,12 +231,16 @@ impl Recorder {
                 }))?
             }
             Target::File(p) => {
-                let file = std::fs::OpenOptions::new()
-                    .write(true)
-                    .create(true)
-                    .truncate(false)
-                    .open(&p)
-                    .map_err(io)?;
+                let file = {
+                    use std::os::unix::fs::OpenOptionsExt;
+                    std::fs::OpenOptions::new()
+                        .write(true)
+                        .create(true)
+                        .truncate(false)
+                        .mode(crate::datadir::FILE_MODE)
+                        .open(&p)
+                        .map_err(io)?
+                };
                 if !crate::datadir::try_lock_writer(&file).map_err(io)? {
                     return Err(io(std::io::Error::new(
                         std::io::ErrorKind::WouldBlock,

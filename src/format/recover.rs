@@ -167,8 +167,8 @@ fn open_input(input: &Path) -> Result<Input, FormatError> {
 }
 
 /// Copies `file` (opened from `input`) to a verified temporary file renamed over
-/// `output`. The new file gets `mode` (the original's, in place) or, like a created
-/// file, 0666 less the umask.
+/// `output`. The new file gets `mode` (the original's, in place) or, like every file
+/// stagecal creates, [`crate::datadir::FILE_MODE`] less the umask.
 fn recover_to(
     input: &Path,
     file: impl Read,
@@ -208,7 +208,7 @@ fn recover_to(
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
-        builder.permissions(std::fs::Permissions::from_mode(0o666));
+        builder.permissions(std::fs::Permissions::from_mode(crate::datadir::FILE_MODE));
     }
     let tmp = builder.tempfile_in(dir).map_err(io)?;
     if let Some(mode) = mode {

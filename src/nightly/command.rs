@@ -627,7 +627,7 @@ pub fn generate(
     crate::outcome::interrupted().map_err(|source| NightlyError::Interrupted { source })?;
     let period_text = opts.period.describe();
     let dir = opts.out_dir.join(&r.nightly.period.date);
-    std::fs::create_dir_all(&dir).map_err(|source| NightlyError::Write {
+    crate::datadir::create_shared_dir(&dir).map_err(|source| NightlyError::Write {
         path: dir.clone(),
         source,
     })?;

@@ -42,18 +42,31 @@ pub fn software() -> String {
 pub const FIRST_NAMING_SOFTWARE: (u64, u64, u64) = (0, 1, 0);
 
 /// The version `software` names, when it is `stagecal MAJOR.MINOR.PATCH` (a pre-release
-/// or build suffix after `-` or `+` allowed) as [`software`] writes it; `None` for any
-/// other text.
+/// or build suffix after `-` or `+` allowed, of letters, digits, `.` and `-`) as
+/// [`software`] writes it: each number without a leading zero, as Cargo writes
+/// versions; `None` for any other text.
 pub fn version_of(software: &str) -> Option<(u64, u64, u64)> {
     let v = software.strip_prefix("stagecal ")?;
     if v.len() > 64 {
         return None;
     }
     let core = v.split(['-', '+']).next()?;
+    let suffix = &v[core.len()..];
+    if suffix.len() == 1
+        || !suffix
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"+-.".contains(&b))
+    {
+        return None;
+    }
     let mut parts = core.split('.');
     let mut next = || -> Option<u64> {
         let p = parts.next()?;
-        if p.is_empty() || p.len() > 9 || !p.bytes().all(|b| b.is_ascii_digit()) {
+        if p.is_empty()
+            || p.len() > 9
+            || (p.len() > 1 && p.starts_with('0'))
+            || !p.bytes().all(|b| b.is_ascii_digit())
+        {
             return None;
         }
         p.parse().ok()
@@ -525,6 +538,13 @@ mod tests {
             "Stagecal 1.2.3",
             "totally not a version",
             "stagecal 9999999999.0.0",
+            "stagecal 0.1.00",
+            "stagecal 01.1.0",
+            "stagecal 1.2.3-",
+            "stagecal 1.2.3+",
+            "stagecal 1.2.3 ",
+            "stagecal 1.2.3-a b",
+            "stagecal 1.2.3+\u{202e}",
         ] {
             assert_eq!(super::version_of(bad), None, "{bad}");
         }

@@ -103,7 +103,7 @@ fn the_store_verifies_and_every_way_of_changing_it_is_found() {
     let good = tmp.path().join("good");
     store(&good);
     let (code, out) = verify(&good, &[]);
-    assert_eq!(code, Some(0), "{out}");
+    assert_eq!(code, Some(3), "not all was checked: {out}");
     assert!(out.contains("the audit log's 4 entries chain"), "{out}");
     assert!(
         out.contains(
@@ -196,7 +196,7 @@ fn the_store_verifies_and_every_way_of_changing_it_is_found() {
     let (_, out) = verify(&good, &[]);
     let newest = crate::common::newest_audit_hash(&out);
     let (code, out) = verify(&good, &["--expect", &newest]);
-    assert_eq!(code, Some(0), "{out}");
+    assert_eq!(code, Some(3), "the recordings not checked: {out}");
     let cut = tmp.path().join("cut");
     tampered(&good, &cut, "DELETE FROM audit WHERE seq = 4");
     let (code, out) = verify(&cut, &["--expect", &newest]);

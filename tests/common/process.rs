@@ -173,8 +173,37 @@ pub fn spawn_with(config: &Path, stderr: PathBuf) -> Daemon {
 
 /// [`spawn_with`], with `env` set in the daemon's environment.
 pub fn spawn_env(config: &Path, stderr: PathBuf, env: &[(String, String)]) -> Daemon {
+    spawn_command(
+        Command::new(env!("CARGO_BIN_EXE_stagecal")),
+        config,
+        stderr,
+        env,
+    )
+}
+
+/// [`spawn_with`], the daemon's umask 000 (each file it creates gets what stagecal
+/// asks for, no less).
+pub fn spawn_umask_000(config: &Path, stderr: PathBuf) -> Daemon {
+    use std::os::unix::process::CommandExt;
+    let mut c = Command::new(env!("CARGO_BIN_EXE_stagecal"));
+    // SAFETY: umask is async-signal-safe, and only the child's own is set.
+    unsafe {
+        c.pre_exec(|| {
+            libc::umask(0);
+            Ok(())
+        });
+    }
+    spawn_command(c, config, stderr, &[])
+}
+
+fn spawn_command(
+    mut command: Command,
+    config: &Path,
+    stderr: PathBuf,
+    env: &[(String, String)],
+) -> Daemon {
     let stdout = stderr.with_extension("stdout");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_stagecal"))
+    let mut child = command
         .envs(env.iter().map(|(k, v)| (k, v)))
         .arg("serve")
         .arg("--config")

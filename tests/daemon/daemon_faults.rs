@@ -244,7 +244,7 @@ async fn a_read_only_store_shows_on_healthz_and_loses_no_recording() {
     assert_eq!(h["status"], "degraded", "{h}");
     let why = h["store"].as_str().unwrap_or_default();
     assert!(
-        why.contains("waits for the results store") && why.contains("update session failed"),
+        why.contains("for the results store") && why.contains("update session failed"),
         "{why}"
     );
     let rec = dir
@@ -301,11 +301,26 @@ async fn a_store_locked_by_another_process_stalls_no_route_and_loses_no_audit_en
     tokio::time::sleep(Duration::from_millis(300)).await;
     for _ in 0..3 {
         let r = get(addr, "/healthz").await;
-        assert!(r.status == 200, "{} {}", r.status, r.text());
+        // Past a second of waiting, it says so.
+        assert!(
+            r.status == 200
+                || (r.status == 503
+                    && r.json()["store"]
+                        .as_str()
+                        .is_some_and(|s| s.contains("for the results store's lock"))),
+            "{} {}",
+            r.status,
+            r.text()
+        );
         assert!(
             !first.is_finished(),
             "/healthz answered only after the write gave up"
         );
+    }
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    if !first.is_finished() {
+        let r = get(addr, "/healthz").await;
+        assert_eq!(r.status, 503, "a write waiting over a second: {}", r.text());
     }
     let r = first.await.unwrap();
     assert_eq!(r.status, 404, "{}", r.text());
@@ -415,5 +430,116 @@ async fn audit_entries_the_store_could_not_take_by_shutdown_are_written_at_the_n
         ]
     );
     assert_eq!(get(server.addr, "/healthz").await.status, 200);
+    server.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_session_that_ends_while_the_store_is_held_gets_its_result_and_run_after_a_kill() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = common::config(dir.path());
+    let server = common::start(&cfg).await;
+    let addr = server.addr;
+    let var = dir.path().join("var");
+    let v = post(addr, "/api/v1/sessions", &create_body(true, 50.0, 2048.0)).await;
+    assert_eq!(v.status, 201, "{}", v.text());
+    let v = v.json();
+    let id = v["id"].as_str().unwrap().to_string();
+    let name = v["recording"].as_str().unwrap().to_string();
+    let held = HeldLock::on(&var.join("stagecal.sqlite"));
+    let end = ended(addr, &id).await;
+    assert_eq!(end["state"], "finished", "{end}");
+    let journal = var.join(stagecal::daemon::pending::JOURNAL);
+    let kept = wait_for(
+        "the session's writes kept",
+        Duration::from_secs(30),
+        || async {
+            let t = std::fs::read_to_string(&journal).unwrap_or_default();
+            (t.contains("\"write\":\"session\"") && t.contains("\"write\":\"analyze\""))
+                .then_some(t)
+        },
+    )
+    .await;
+    assert!(kept.contains(&name), "{kept}");
+    // Gone without its shutdown (what a kill leaves: nothing written at the end).
+    drop(server);
+    // Its tasks see the stop before the lock goes (a killed process has none left).
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    drop(held);
+    let server = common::start(&cfg).await;
+    assert!(!journal.exists());
+    let row = server.app.store.get_session(&id).unwrap().unwrap();
+    assert_eq!(row.state, "finished", "{row:?}");
+    let run = server.app.store.get_run(&name).unwrap().expect("its run");
+    assert_eq!(server.app.store.run_revisions(&name).unwrap().len(), 1);
+    let replayed = stagecal::pipeline::replay::replay_file(
+        &cfg.daemon.recordings_dir.join(&name),
+        &cfg.capture,
+        &|_| {},
+    )
+    .unwrap();
+    let stored: stagecal::report::RunReport = serde_json::from_str(&run.report_json).unwrap();
+    assert_eq!(stored, replayed);
+    server.shutdown().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn requests_answered_by_the_timeout_while_the_store_is_held_are_all_logged() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = common::config(dir.path());
+    cfg.daemon.request_timeout_s = 1.0;
+    let server = common::start(&cfg).await;
+    let addr = server.addr;
+    let token = server
+        .app
+        .store
+        .add_user("ad", stagecal::users::Role::Admin, 1, "test", "test")
+        .unwrap()
+        .expose()
+        .to_string();
+    let held = HeldLock::on(&dir.path().join("var/stagecal.sqlite"));
+    // The first write waits the busy timeout; the others' tokens are looked up behind
+    // it, past the request timeout: answered 503, and on record all the same.
+    let mut sent = Vec::new();
+    for i in 0..6 {
+        let token = token.clone();
+        sent.push(tokio::spawn(async move {
+            common::request(
+                addr,
+                "POST",
+                &format!("/api/v1/sessions/gone-{i}/stop"),
+                &[("Authorization", &format!("Bearer {token}"))],
+                None,
+            )
+            .await
+        }));
+    }
+    let mut statuses = Vec::new();
+    for s in sent {
+        statuses.push(s.await.unwrap().status);
+    }
+    assert!(
+        statuses.iter().all(|s| *s == 404 || *s == 503),
+        "{statuses:?}"
+    );
+    drop(held);
+    let log = wait_for(
+        "every request on record",
+        Duration::from_secs(60),
+        || async {
+            let log = server.app.store.audit().unwrap();
+            (log.iter().filter(|e| e.action.contains("/gone-")).count() == 6).then_some(log)
+        },
+    )
+    .await;
+    stagecal::store::check_chain(&log).unwrap();
+    for i in 0..6 {
+        let a = format!("POST /api/v1/sessions/gone-{i}/stop");
+        let of: Vec<_> = log.iter().filter(|e| e.action == a).collect();
+        assert_eq!(of.len(), 1, "{a}: {log:?}");
+        assert_eq!(
+            (of[0].who.as_str(), of[0].outcome.as_str()),
+            ("user ad", "404")
+        );
+    }
     server.shutdown().await.unwrap();
 }

@@ -514,3 +514,67 @@ async fn a_start_refused_for_its_directories_leaves_nothing() {
     holder.signal("TERM");
     assert!(holder.wait(Duration::from_secs(30)).await.success());
 }
+
+/// Every file and directory under `root` that another account could change (group or
+/// other write), with its mode.
+fn writable_by_others(root: &Path) -> Vec<String> {
+    use std::os::unix::fs::PermissionsExt;
+    let mut found = Vec::new();
+    let mut todo = vec![root.to_path_buf()];
+    while let Some(dir) = todo.pop() {
+        for e in std::fs::read_dir(&dir).unwrap().map(Result::unwrap) {
+            let meta = std::fs::symlink_metadata(e.path()).unwrap();
+            let mode = meta.permissions().mode() & 0o777;
+            if !meta.file_type().is_symlink() && mode & 0o022 != 0 {
+                found.push(format!("{} {mode:o}", e.path().display()));
+            }
+            if meta.is_dir() {
+                todo.push(e.path());
+            }
+        }
+    }
+    found
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn under_umask_000_nothing_the_daemon_makes_can_be_changed_by_another_account() {
+    let d = dirs();
+    let made = d.root.join("made");
+    let reports = made.join("reports");
+    let text = std::fs::read_to_string(&d.config)
+        .unwrap()
+        .replace(&d.root.display().to_string(), &made.display().to_string())
+        + &format!("[nightly]\nout_dir = '{}'\n", reports.display());
+    std::fs::write(&d.config, text).unwrap();
+    let mut daemon = common::process::spawn_umask_000(&d.config, d.root.join("stderr-umask.txt"));
+    let addr = daemon.addr;
+    assert_ne!(addr.port(), 0, "{}", daemon.log());
+    let body = serde_json::json!({
+        "source": {"kind": "sim", "preset": "paper-resolution-x", "speed": 50.0,
+                   "seed": 3, "sample_rate_hz": 2048},
+        "record": true
+    });
+    let r = common::post(addr, "/api/v1/sessions", &body).await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    common::wait_for("the session's end", Duration::from_secs(60), || async {
+        let v = get(addr, &format!("/api/v1/sessions/{id}")).await.json();
+        (v["state"] != "running").then_some(())
+    })
+    .await;
+    let r = common::post_empty(addr, "/api/v1/reports").await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    daemon.signal("TERM");
+    assert_eq!(daemon.wait(Duration::from_secs(20)).await.code(), Some(0));
+    // It made them all: directories, the store, the recording, the lock files, the
+    // report's pages.
+    for p in [
+        made.join("var/stagecal.sqlite"),
+        made.join("recordings/stagecal.lock"),
+        reports.clone(),
+    ] {
+        assert!(p.exists(), "{}", p.display());
+    }
+    assert!(std::fs::read_dir(&reports).unwrap().count() > 0);
+    assert_eq!(writable_by_others(&made), Vec::<String>::new());
+}

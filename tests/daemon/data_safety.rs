@@ -478,11 +478,12 @@ fn recover_refuses_its_own_input_by_any_path_and_leaves_it_byte_identical() {
     assert!(i.summary_messages.unwrap() > 0);
     assert_eq!(std::fs::read(&f).unwrap(), bytes);
     assert!(leftovers(dir, "recovering").is_empty());
-    // Created like any new file (0666 less the umask), not owner-only as a temp file.
+    // Created as stagecal creates files (0644 less the umask), not owner-only as a
+    // temp file.
     use std::os::unix::fs::PermissionsExt;
     let fresh = dir.join("fresh.mcap");
     std::fs::write(&fresh, b"").unwrap();
-    let want = std::fs::metadata(&fresh).unwrap().permissions().mode() & 0o777;
+    let want = std::fs::metadata(&fresh).unwrap().permissions().mode() & 0o644;
     let got = std::fs::metadata(&out).unwrap().permissions().mode() & 0o777;
     assert_eq!(format!("{got:o}"), format!("{want:o}"));
 }

@@ -708,7 +708,7 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         |data: &std::path::Path, config: Option<&std::path::Path>| verify_with(data, config, &[]);
     let file = toml_of(&cfg, &dir.path().join("stagecal.toml"));
     let (code, out) = verify(&cfg.daemon.data_dir, Some(&file));
-    assert_eq!(code, Some(0), "{out}");
+    assert_eq!(code, Some(3), "not all was checked: {out}");
     // Without --expect a cut log's end cannot be seen: said, not passed over.
     assert!(
         out.contains("all that was checked holds (1 not checked, above)"),
@@ -737,7 +737,7 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
     // Without the daemon's configuration, what needs the recordings is said unchecked,
     // and the verdict says it covers only the rest.
     let (code, out) = verify(&cfg.daemon.data_dir, None);
-    assert_eq!(code, Some(0), "{out}");
+    assert_eq!(code, Some(3), "{out}");
     assert!(
         out.contains("not checked") && out.contains("--config"),
         "{out}"
@@ -879,7 +879,7 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
             format!("UPDATE runs SET report_json = {ratio};
                      UPDATE run_revisions SET report_json = {ratio}, software = 'stagecal 99.0.0'"),
             false,
-            format!("{name}: revision 1: it was made by stagecal 99.0.0, and {} analyses the recording otherwise (at ratio.slope",
+            format!("{name}: revision 1: it was made by stagecal 99.0.0, newer than this {0}, and {0} analyses the recording otherwise (at ratio.slope",
                 stagecal::store::revisions::software()),
         ),
         (
@@ -986,6 +986,30 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
             "report_json",
             format!("{name}: its revision 2 repeats revision 1's report"),
         ),
+        (
+            "the same report in another key order",
+            "",
+            "json_set(json_remove(report_json, '$.recording'), '$.recording', json_extract(report_json, '$.recording'))",
+            format!("{name}: its revision 2 repeats revision 1's report"),
+        ),
+        (
+            "this version's number with leading zeros",
+            "stagecal 0.1.00",
+            "json_set(report_json, '$.ratio.slope', 0.5)",
+            "which is no stagecal version".to_string(),
+        ),
+        (
+            "this version's number with a build suffix",
+            "stagecal 0.1.0+local",
+            "json_set(report_json, '$.ratio.slope', 0.5)",
+            "this version's number written otherwise".to_string(),
+        ),
+        (
+            "a newer version named",
+            "stagecal 9.9.9",
+            "json_set(report_json, '$.ratio.slope', 0.5)",
+            "it was made by stagecal 9.9.9, newer than this stagecal".to_string(),
+        ),
     ] {
         let root = dir
             .path()
@@ -1017,12 +1041,13 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         drop(forged);
         let file = toml_of(&cfg, &root.join("stagecal.toml"));
         let (code, out) = verify_expect(&data, &file);
+        // A version this one cannot check for: not checked (the figures the forger
+        // left are found all the same), and never exit 0.
+        let unverifiable = case == "a newer version named";
         assert_eq!(code, Some(4), "{case}: {out}");
         assert!(out.contains(&want), "{case}: {want:?} not in {out}");
-        assert!(
-            !out.contains("holds (") && !out.ends_with("all holds\n"),
-            "{case}: {out}"
-        );
+        assert!(!out.ends_with("all holds\n"), "{case}: {out}");
+        assert!(unverifiable || !out.contains("holds ("), "{case}: {out}");
     }
     // The recordings moved elsewhere, unchanged: the analyses name the recording by
     // its file name, so nothing differs.

@@ -46,6 +46,11 @@ pub(super) fn another_version(
     if named == this {
         return None;
     }
+    if version_of(&this).is_some_and(|t| t == v) {
+        return Some(Err(format!(
+            "it names {named}, this version's number written otherwise (stagecal writes {this})"
+        )));
+    }
     let (a, b, c) = FIRST_NAMING_SOFTWARE;
     if v < FIRST_NAMING_SOFTWARE {
         return Some(Err(format!(
@@ -63,6 +68,11 @@ pub(super) fn another_version(
             "it names {named}, older than revision {}'s {}",
             earlier.revision,
             earlier.software.as_deref().unwrap_or_default()
+        )));
+    }
+    if version_of(&this).is_some_and(|t| v > t) {
+        return Some(Ok(format!(
+            "it was made by {named}, newer than this {this}"
         )));
     }
     Some(Ok(format!("it was made by {named}")))

@@ -124,7 +124,7 @@ pub(super) enum Body {
 /// outcome it had (a certificate drafted, a report made after the 503).
 pub(super) async fn auth(
     State((app, needed, body)): State<Needs>,
-    mut req: Request,
+    req: Request,
     next: Next,
 ) -> Response {
     // A route's reads share its method router (`GET` and `POST /api/v1/sessions`):
@@ -133,8 +133,34 @@ pub(super) async fn auth(
         return next.run(req).await;
     }
     let action = format!("{} {}", req.method(), req.uri().path());
-    // The users are in the store, which may wait for another process's lock: looked
-    // up on the blocking pool, never on a runtime worker.
+    // From here on the request is on record whatever happens to this future: the
+    // caller's lookup (the users are in the store, which may wait for another
+    // process's lock), the body, the handler and the entry run in a task of their own.
+    let done = tokio::spawn(async move {
+        let (who, res) = checked(&app, needed, body, req, next, &action).await;
+        audit(&app, who, action, outcome(&res)).await;
+        res
+    });
+    done.await.unwrap_or_else(|_| {
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "the request could not be completed (the daemon's log says why)",
+        )
+        .into_response()
+    })
+}
+
+/// Who the request is from (as the audit log names them) and its answer: refused by
+/// its token or role, or its handler's, once its body is read.
+async fn checked(
+    app: &Arc<App>,
+    needed: Role,
+    body: Body,
+    mut req: Request,
+    next: Next,
+    action: &str,
+) -> (String, Response) {
+    // On the blocking pool, never on a runtime worker.
     let (a, headers) = (app.clone(), req.headers().clone());
     let found = tokio::task::spawn_blocking(move || caller(&a, &headers))
         .await
@@ -144,7 +170,7 @@ pub(super) async fn auth(
                 format!("the caller could not be looked up: {e}"),
             ))
         });
-    let (who, res) = match found {
+    match found {
         Err(e) => {
             let who = if req.headers().contains_key(header::AUTHORIZATION) {
                 "refused: unknown token"
@@ -167,28 +193,15 @@ pub(super) async fn auth(
         Ok(caller) => {
             let who = caller.label();
             req.extensions_mut().insert(caller);
-            let app = app.clone();
-            let done = tokio::spawn(async move {
-                let streamed = body == Body::Streamed;
-                let res = match whole_body(&app, body, req).await {
-                    Ok(req) if streamed => settled(tokio::spawn(next.run(req)).await, &action),
-                    Ok(req) => settled(on_blocking_pool(next.run(req)).await, &action),
-                    Err(refused) => refused,
-                };
-                audit(&app, who, action, outcome(&res)).await;
-                res
-            });
-            return done.await.unwrap_or_else(|_| {
-                ApiError::new(
-                    StatusCode::INTERNAL_SERVER_ERROR,
-                    "the request could not be completed (the daemon's log says why)",
-                )
-                .into_response()
-            });
+            let streamed = body == Body::Streamed;
+            let res = match whole_body(app, body, req).await {
+                Ok(req) if streamed => settled(tokio::spawn(next.run(req)).await, action),
+                Ok(req) => settled(on_blocking_pool(next.run(req)).await, action),
+                Err(refused) => refused,
+            };
+            (who, res)
         }
-    };
-    audit(&app, who, action, outcome(&res)).await;
-    res
+    }
 }
 
 /// A handler's answer, or the 500 of a handler that panicked (said in the log).

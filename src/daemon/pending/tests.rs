@@ -44,7 +44,7 @@ fn journal_lines(dir: &Path) -> Option<usize> {
 fn a_write_the_store_takes_leaves_nothing_waiting_and_no_journal() {
     let d = tempfile::tempdir().unwrap();
     let s = store(d.path());
-    let p = Pending::load(d.path()).unwrap();
+    let p = Pending::load(d.path(), Analyses::default()).unwrap();
     p.write(&s, audit(1));
     assert_eq!(p.waiting(), 0);
     assert_eq!(p.problem(), None);
@@ -56,7 +56,7 @@ fn a_write_the_store_takes_leaves_nothing_waiting_and_no_journal() {
 fn writes_wait_in_order_behind_a_held_lock_and_are_written_once_it_goes() {
     let d = tempfile::tempdir().unwrap();
     let s = store(d.path());
-    let p = Pending::load(d.path()).unwrap();
+    let p = Pending::load(d.path(), Analyses::default()).unwrap();
     p.write(&s, audit(1));
     let held = Held::on(d.path());
     p.write(&s, audit(2));
@@ -125,7 +125,7 @@ fn what_waited_when_the_daemon_stopped_is_written_at_the_next_start() {
     })
     .unwrap();
     {
-        let p = Pending::load(d.path()).unwrap();
+        let p = Pending::load(d.path(), Analyses::default()).unwrap();
         let _held = Held::on(d.path());
         p.write(&s, audit(1));
         p.write(
@@ -149,7 +149,7 @@ fn what_waited_when_the_daemon_stopped_is_written_at_the_next_start() {
         assert_eq!(p.waiting(), 3);
         // Dropped without a flush: a crash, or a stop while still held.
     }
-    let p = Pending::load(d.path()).unwrap();
+    let p = Pending::load(d.path(), Analyses::default()).unwrap();
     assert_eq!(p.waiting(), 3);
     assert_eq!(p.flush(&s), 0);
     assert_eq!(s.audit().unwrap().len(), 1);
@@ -170,7 +170,7 @@ fn a_journal_line_that_is_no_write_stops_the_start_and_is_kept() {
         "{\"write\":\"upload\",\"recording\":\"a.mcap\",\"at_ns\":1,\"extra\":1}",
     ] {
         std::fs::write(d.path().join(JOURNAL), format!("{good}\n{bad}\n")).unwrap();
-        let e = Pending::load(d.path()).unwrap_err();
+        let e = Pending::load(d.path(), Analyses::default()).unwrap_err();
         assert!(
             e.to_string()
                 .contains("line 2 is not a write stagecal makes"),
@@ -179,14 +179,19 @@ fn a_journal_line_that_is_no_write_stops_the_start_and_is_kept() {
         assert!(d.path().join(JOURNAL).exists());
     }
     std::fs::write(d.path().join(JOURNAL), format!("\n{good}\n\n")).unwrap();
-    assert_eq!(Pending::load(d.path()).unwrap().waiting(), 1);
+    assert_eq!(
+        Pending::load(d.path(), Analyses::default())
+            .unwrap()
+            .waiting(),
+        1
+    );
 }
 
 #[test]
 fn a_write_the_store_refuses_is_not_kept_and_is_said() {
     let d = tempfile::tempdir().unwrap();
     let s = store(d.path());
-    let p = Pending::load(d.path()).unwrap();
+    let p = Pending::load(d.path(), Analyses::default()).unwrap();
     p.write(
         &s,
         Write::session(&SessionUpdate {
@@ -221,6 +226,10 @@ fn every_write_round_trips_through_the_journal() {
             report_json: None,
             error: Some("why \"quoted\"\n".into()),
         }),
+        Write::Analyze {
+            recording: "r.mcap".into(),
+            at_ns: 3,
+        },
         Write::Upload {
             recording: "r.mcap".into(),
             at_ns: u64::MAX,
@@ -237,7 +246,7 @@ fn every_write_round_trips_through_the_journal() {
 fn a_flush_while_another_process_holds_the_lock_leaves_the_store_free() {
     let d = tempfile::tempdir().unwrap();
     let s = store(d.path());
-    let p = Pending::load(d.path()).unwrap();
+    let p = Pending::load(d.path(), Analyses::default()).unwrap();
     let held = Held::on(d.path());
     p.write(&s, audit(1));
     assert_eq!(p.waiting(), 1);
@@ -266,7 +275,7 @@ fn writes_made_at_once_by_many_threads_all_reach_the_store_with_none_kept() {
     let d = tempfile::tempdir().unwrap();
     let s = store(d.path());
     s.set_busy_timeout(std::time::Duration::from_secs(5));
-    let p = Pending::load(d.path()).unwrap();
+    let p = Pending::load(d.path(), Analyses::default()).unwrap();
     std::thread::scope(|scope| {
         for t in 0..8u64 {
             let (p, s) = (&p, &s);
@@ -283,4 +292,27 @@ fn writes_made_at_once_by_many_threads_all_reach_the_store_with_none_kept() {
     let log = s.audit().unwrap();
     assert_eq!(log.len(), 200);
     crate::store::check_chain(&log).unwrap();
+}
+
+#[test]
+fn a_journal_that_is_no_regular_file_is_refused_without_being_read() {
+    let d = tempfile::tempdir().unwrap();
+    let journal = d.path().join(JOURNAL);
+    let good = d.path().join("good.jsonl");
+    std::fs::write(&good, serde_json::to_string(&audit(1)).unwrap() + "\n").unwrap();
+    std::os::unix::fs::symlink(&good, &journal).unwrap();
+    let e = Pending::load(d.path(), Analyses::default()).unwrap_err();
+    assert!(e.to_string().contains("is not a regular file"), "{e}");
+    std::fs::remove_file(&journal).unwrap();
+    // A FIFO would block a reader for ever; /dev/zero would never end.
+    let fifo = std::ffi::CString::new(journal.to_str().unwrap()).unwrap();
+    assert_eq!(unsafe { libc::mkfifo(fifo.as_ptr(), 0o600) }, 0);
+    let e = Pending::load(d.path(), Analyses::default()).unwrap_err();
+    assert!(e.to_string().contains("is not a regular file"), "{e}");
+    std::fs::remove_file(&journal).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", &journal).unwrap();
+    assert!(Pending::load(d.path(), Analyses::default()).is_err());
+    std::fs::remove_file(&journal).unwrap();
+    std::fs::create_dir(&journal).unwrap();
+    assert!(Pending::load(d.path(), Analyses::default()).is_err());
 }

@@ -53,28 +53,42 @@ impl App {
         }));
         if let Some(name) = &e.recording {
             let path = self.config.daemon.recordings_dir.join(name);
-            let stored = match (live_run(res), FileStamp::read(&path)) {
-                // The recording's run is the one the live pipeline made: no replay.
-                (Some(run), Ok(stamp)) => crate::daemon::recover::store_run(
-                    &self.store,
-                    &self.config.capture,
-                    stamp,
-                    name,
-                    now,
-                    run,
-                )
-                .map(Some),
-                _ => crate::daemon::recover::analyze_into_store(
-                    &self.store,
-                    &self.config.capture,
-                    &path,
-                    name,
-                    now,
-                    false,
-                ),
+            let analyze = Write::Analyze {
+                recording: name.clone(),
+                at_ns: now,
             };
-            if let Err(err) = stored {
-                tracing::error!(session = %e.id, error = %err, "cannot analyze the session's recording");
+            if self.pending.waiting() > 0 {
+                // Behind writes that wait: its analysis waits with them, in order.
+                self.write_or_wait(analyze);
+            } else {
+                let stored = match (live_run(res), FileStamp::read(&path)) {
+                    // The recording's run is the one the live pipeline made: no replay.
+                    (Some(run), Ok(stamp)) => crate::daemon::recover::store_run(
+                        &self.store,
+                        &self.config.capture,
+                        stamp,
+                        name,
+                        now,
+                        run,
+                    )
+                    .map(Some),
+                    _ => crate::daemon::recover::analyze_into_store(
+                        &self.store,
+                        &self.config.capture,
+                        &path,
+                        name,
+                        now,
+                        false,
+                    ),
+                };
+                match stored {
+                    Ok(_) => {}
+                    // Analysed again from the file once the store takes it.
+                    Err(crate::daemon::DaemonError::Store(e)) => self.pending.keep(analyze, &e),
+                    Err(err) => {
+                        tracing::error!(session = %e.id, error = %err, "cannot analyze the session's recording")
+                    }
+                }
             }
             // Analysed or not, the recording is final: the archive gets it.
             if self.archive.get().is_some() {
