@@ -205,7 +205,7 @@ impl Store {
 
     /// The whole log, by `seq`.
     pub fn audit(&self) -> Result<Vec<AuditEntry>, StoreError> {
-        let conn = self.conn();
+        let conn = self.read();
         let mut stmt = conn
             .prepare("SELECT seq, at_ns, who, action, outcome, prev, hash FROM audit ORDER BY seq")
             .map_err(sql("read audit log"))?;

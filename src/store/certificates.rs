@@ -225,7 +225,7 @@ impl Store {
 
     /// The certificate `number`, if any.
     pub fn certificate(&self, number: &str) -> Result<Option<CertificateRow>, StoreError> {
-        let conn = self.conn();
+        let conn = self.read();
         let found = conn
             .query_row(
                 &format!("SELECT {COLUMNS} FROM certificates WHERE number = ?1"),
@@ -239,7 +239,7 @@ impl Store {
 
     /// Every certificate, newest draft first.
     pub fn certificates(&self) -> Result<Vec<CertificateRow>, StoreError> {
-        let conn = self.conn();
+        let conn = self.read();
         let mut stmt = conn
             .prepare(&format!(
                 "SELECT {COLUMNS} FROM certificates ORDER BY drafted_ns DESC, number"

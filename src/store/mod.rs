@@ -11,10 +11,11 @@
 //! Must not touch: the analysis (it stores [`crate::report::RunReport`]s, it computes
 //! nothing), the recordings themselves, and the clock (every timestamp is the
 //! caller's). It is synchronous: the daemon calls it directly for single-row writes
-//! or from `tokio::task::spawn_blocking`. One [`Store`] holds one connection behind a
-//! mutex, so it is `Send + Sync` and calls from many threads run one at a time; other
-//! processes (a second daemon, the `sqlite3` shell) coordinate through WAL and the
-//! busy timeout.
+//! or from `tokio::task::spawn_blocking`. One [`Store`] holds one connection for
+//! writes behind a mutex, so it is `Send + Sync` and writes from many threads run one
+//! at a time, and one for the reads the daemon serves, so that a write waiting for
+//! another process's lock holds no read; other processes (a second daemon, the
+//! `sqlite3` shell) coordinate through WAL and the busy timeout.
 //!
 //! Reading checks every stored value's type rather than trusting the schema: a row
 //! damaged by hand is [`StoreError::Corrupt`] for a single-row read, and one entry of
@@ -177,11 +178,18 @@ fn sql(op: &'static str) -> impl FnOnce(rusqlite::Error) -> StoreError {
     move |source| StoreError::Sqlite { op, source }
 }
 
-/// The results store: one SQLite connection behind a mutex.
+/// The results store: one SQLite connection for writes behind a mutex, and one for
+/// reads.
 #[derive(Debug)]
 pub struct Store {
     /// The connection; every call takes the lock for its statements.
     conn: Mutex<Connection>,
+    /// A second connection to the same file, for the reads the daemon serves (`None`
+    /// in memory, or opened only to be checked): in WAL mode it reads while another
+    /// process holds the write lock, so a write of this store waiting out its busy
+    /// timeout (holding `conn`) keeps no session list, token lookup or log read
+    /// waiting behind it. It never writes (`query_only`).
+    reader: Option<Mutex<Connection>>,
     /// The database file, `None` in memory.
     path: Option<PathBuf>,
     /// The file's (device, inode) when it was opened: a file deleted or replaced under
@@ -297,8 +305,16 @@ impl Store {
             tracing::error!(path = %path.display(), trigger = name, "the store's guard {name} was missing (dropped outside stagecal): made again; run `stagecal verify --store` to see what was changed without it");
         }
         let identity = file_identity(&path);
+        let reader = Connection::open(&path)
+            .and_then(|r| {
+                configure(&r)?;
+                r.pragma_update(None, "query_only", true)?;
+                Ok(r)
+            })
+            .map_err(open_err)?;
         Ok(Store {
             conn: Mutex::new(conn),
+            reader: Some(Mutex::new(reader)),
             path: Some(path),
             identity,
             station: None,
@@ -329,11 +345,15 @@ impl Store {
                 return Err(StoreError::Replaced { path: path.clone() });
             }
         }
-        // The connection is held by a write waiting for another process's lock: that
-        // is a store in use, not an unusable one (a write that fails past the busy
-        // timeout says so itself), and health must answer without waiting behind it.
-        let Some(conn) = crate::sync::try_lock(&self.conn, "results store") else {
-            return Ok(());
+        // On the reader, which no write holds. In memory, the one connection may be
+        // held by a write: that is a store in use, not an unusable one, and health
+        // answers without waiting behind it.
+        let conn = match &self.reader {
+            Some(r) => crate::sync::lock(r, "results store reader"),
+            None => match crate::sync::try_lock(&self.conn, "results store") {
+                Some(c) => c,
+                None => return Ok(()),
+            },
         };
         conn.query_row("SELECT count(*) FROM sqlite_master", [], |r| {
             r.get::<_, i64>(0)
@@ -375,6 +395,7 @@ impl Store {
         Ok((
             Store {
                 conn: Mutex::new(conn),
+                reader: None,
                 path: Some(path),
                 identity,
                 station: None,
@@ -398,6 +419,7 @@ impl Store {
         migrations::restore_guards(&conn, 0)?;
         Ok(Store {
             conn: Mutex::new(conn),
+            reader: None,
             path: None,
             identity: None,
             station: None,
@@ -449,6 +471,14 @@ impl Store {
     #[cfg(test)]
     pub(crate) fn set_busy_timeout(&self, d: Duration) {
         let _ = self.conn().busy_timeout(d);
+    }
+
+    /// The connection for reads: the reader, or the one connection in memory.
+    fn read(&self) -> MutexGuard<'_, Connection> {
+        match &self.reader {
+            Some(r) => crate::sync::lock(r, "results store reader"),
+            None => self.conn(),
+        }
     }
 
     fn conn(&self) -> MutexGuard<'_, Connection> {
@@ -507,7 +537,7 @@ impl Store {
 
     /// The session with `id`, if any.
     pub fn get_session(&self, id: &str) -> Result<Option<SessionRow>, StoreError> {
-        let conn = self.conn();
+        let conn = self.read();
         let found = conn
             .query_row(
                 &format!("SELECT {SESSION_COLUMNS} FROM sessions WHERE id = ?1"),
@@ -536,7 +566,7 @@ impl Store {
         filter: &str,
         args: &[&dyn rusqlite::ToSql],
     ) -> Result<Vec<SessionRow>, StoreError> {
-        let conn = self.conn();
+        let conn = self.read();
         let mut stmt = conn
             .prepare(&format!(
                 "SELECT {SESSION_COLUMNS} FROM sessions WHERE {filter} ORDER BY created_ns DESC, rowid DESC"
@@ -616,7 +646,7 @@ impl Store {
 
     /// The run of `recording`, if any.
     pub fn get_run(&self, recording: &str) -> Result<Option<RunRow>, StoreError> {
-        let conn = self.conn();
+        let conn = self.read();
         let found = conn
             .query_row(
                 &format!("SELECT {RUN_COLUMNS} FROM runs WHERE recording = ?1"),
@@ -641,7 +671,7 @@ impl Store {
         // upper bound past it bounds nothing.
         let since: Option<i64> = i64::try_from(since_ns.unwrap_or(0)).ok();
         let until: Option<i64> = until_ns.and_then(|u| i64::try_from(u).ok());
-        let conn = self.conn();
+        let conn = self.read();
         let mut stmt = conn
             .prepare(&format!(
                 "SELECT {RUN_COLUMNS} FROM runs
@@ -707,6 +737,43 @@ mod tests {
             operator: None,
             notes: None,
         }
+    }
+
+    #[test]
+    fn reads_answer_while_a_write_waits_for_another_process_s_lock() {
+        let tmp = tempfile::tempdir().unwrap();
+        let s = Store::open(tmp.path()).unwrap();
+        s.insert_session(&session("a", 1)).unwrap();
+        let other = Connection::open(tmp.path().join(DB_FILE)).unwrap();
+        other.execute_batch("BEGIN IMMEDIATE").unwrap();
+        s.set_busy_timeout(Duration::from_secs(3600));
+        let (done_tx, done_rx) = flume::bounded(1);
+        std::thread::scope(|scope| {
+            let s = &s;
+            scope.spawn(move || {
+                let r = s.insert_session(&session("b", 2));
+                done_tx.send(r.is_ok()).unwrap();
+            });
+            // The write holds the store's connection, waiting for the lock.
+            std::thread::sleep(Duration::from_millis(200));
+            let ids: Vec<String> = s
+                .list_sessions()
+                .unwrap()
+                .into_iter()
+                .map(|r| r.id)
+                .collect();
+            assert_eq!(ids, ["a"]);
+            assert!(s.get_session("a").unwrap().is_some());
+            assert!(s.audit().unwrap().is_empty());
+            s.health().unwrap();
+            assert!(
+                done_rx.is_empty(),
+                "the reads answered while the write waited"
+            );
+            other.execute_batch("ROLLBACK").unwrap();
+            assert!(done_rx.recv().unwrap());
+        });
+        assert_eq!(s.list_sessions().unwrap().len(), 2);
     }
 
     #[test]

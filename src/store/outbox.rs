@@ -238,7 +238,7 @@ impl Store {
     /// How many entries wait, and since when.
     pub fn backlog(&self) -> Result<Backlog, StoreError> {
         let (depth, oldest): (i64, Option<i64>) = self
-            .conn()
+            .read()
             .query_row("SELECT count(*), min(enqueued_ns) FROM outbox", [], |r| {
                 Ok((r.get(0)?, r.get(1)?))
             })

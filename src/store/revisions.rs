@@ -378,7 +378,7 @@ impl Store {
         filter: &str,
         params: P,
     ) -> Result<Vec<RunRevision>, StoreError> {
-        let conn = self.conn();
+        let conn = self.read();
         let mut stmt = conn
             .prepare(&format!(
                 "SELECT recording, revision, analyzed_ns, report_json, capture_json, software

@@ -249,7 +249,7 @@ impl Store {
 
     /// Uploads pending, and the oldest one's queue time.
     pub fn upload_backlog(&self) -> Result<Backlog, StoreError> {
-        self.conn()
+        self.read()
             .query_row(
                 "SELECT count(*), min(queued_ns) FROM uploads
                  WHERE verified_ns IS NULL AND gone_ns IS NULL",

@@ -262,7 +262,7 @@ impl Store {
 
     /// Every user, by name.
     pub fn users(&self) -> Result<Vec<User>, StoreError> {
-        let conn = self.conn();
+        let conn = self.read();
         let mut stmt = conn
             .prepare("SELECT name, role, created_ns FROM users ORDER BY name")
             .map_err(sql("list users"))?;
@@ -280,7 +280,7 @@ impl Store {
     /// Every user with their credential's hash, by name (what `verify --store` holds
     /// to the log).
     pub fn stored_users(&self) -> Result<Vec<StoredUser>, StoreError> {
-        let conn = self.conn();
+        let conn = self.read();
         let mut stmt = conn
             .prepare(
                 "SELECT name, role, created_ns, token_id, salt, digest FROM users ORDER BY name",
@@ -311,14 +311,14 @@ impl Store {
 
     /// Whether any user exists (then every mutating request needs a token).
     pub fn has_users(&self) -> Result<bool, StoreError> {
-        self.conn()
+        self.read()
             .query_row("SELECT EXISTS (SELECT 1 FROM users)", [], |r| r.get(0))
             .map_err(sql("count users"))
     }
 
     /// The user whose token `token` is, or `None` (no such id, or the secret differs).
     pub fn user_of(&self, token: &Token) -> Result<Option<User>, StoreError> {
-        let conn = self.conn();
+        let conn = self.read();
         let row: Option<(String, String, i64, String, String)> = conn
             .query_row(
                 "SELECT name, role, created_ns, salt, digest FROM users WHERE token_id = ?1",

@@ -295,8 +295,9 @@ async fn a_store_locked_by_another_process_stalls_no_route_and_loses_no_audit_en
     let var = dir.path().join("var");
     let journal = var.join(stagecal::daemon::pending::JOURNAL);
     let held = HeldLock::on(&var.join("stagecal.sqlite"));
-    // The first write waits the busy timeout for the lock (the store's reads wait
-    // behind it). Meanwhile `/healthz` answers: no runtime worker waits with it.
+    // The first write waits the busy timeout for the lock. Meanwhile `/healthz` and
+    // the routes that read the store answer: no runtime worker waits with it, and the
+    // reads have their own connection.
     let first = tokio::spawn(post_empty(addr, "/api/v1/sessions/gone-0/stop"));
     tokio::time::sleep(Duration::from_millis(300)).await;
     for _ in 0..3 {
@@ -315,6 +316,14 @@ async fn a_store_locked_by_another_process_stalls_no_route_and_loses_no_audit_en
         assert!(
             !first.is_finished(),
             "/healthz answered only after the write gave up"
+        );
+    }
+    for path in ["/api/v1/sessions", "/metrics", "/api/v1/certificates"] {
+        let r = get(addr, path).await;
+        assert!(r.status == 200, "{path}: {} {}", r.status, r.text());
+        assert!(
+            !first.is_finished(),
+            "{path} answered only after the write gave up"
         );
     }
     tokio::time::sleep(Duration::from_millis(1500)).await;
