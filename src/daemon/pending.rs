@@ -189,9 +189,6 @@ pub struct Pending {
     /// Since when writes have waited without the queue emptying, ns since the Unix
     /// epoch (0: none waits).
     since_ns: AtomicU64,
-    /// Since when the write being made now has been under way, ns since the Unix
-    /// epoch (0: none is).
-    writing_since_ns: AtomicU64,
     /// Why the last attempt failed.
     last_error: Mutex<Option<String>>,
     /// The writes given up as invalid in this run (each said in the log).
@@ -223,7 +220,6 @@ impl Pending {
             draining: Mutex::new(()),
             waiting: AtomicUsize::new(n),
             since_ns: AtomicU64::new(if n > 0 { crate::clock::now_ns() } else { 0 }),
-            writing_since_ns: AtomicU64::new(0),
             last_error: Mutex::new(None),
             refused: Mutex::new(None),
         }
@@ -284,18 +280,9 @@ impl Pending {
         if self.keep_if_others_wait(&w) {
             return;
         }
-        if let Err(e) = self.timed(|| w.apply(store, &self.analyses)) {
+        if let Err(e) = w.apply(store, &self.analyses) {
             self.failed(w, &e, false);
         }
-    }
-
-    /// `f`, a write, with the time it is under way for `/healthz`.
-    fn timed<T>(&self, f: impl FnOnce() -> T) -> T {
-        self.writing_since_ns
-            .store(crate::clock::now_ns(), Ordering::Relaxed);
-        let out = f();
-        self.writing_since_ns.store(0, Ordering::Relaxed);
-        out
     }
 
     /// Keeps `w`, which the store just refused with `e`, to be written later (or says
@@ -343,7 +330,7 @@ impl Pending {
             else {
                 break;
             };
-            let done = self.timed(|| w.apply(store, &self.analyses));
+            let done = w.apply(store, &self.analyses);
             let mut q = crate::sync::lock(&self.queue, "pending writes");
             match done {
                 Ok(()) => {
@@ -456,16 +443,6 @@ impl Pending {
                 "{n} write{} (audit entries, session results) wait{} for the results store, written again every second, for {age:.0} s now: {why}",
                 if n == 1 { "" } else { "s" },
                 if n == 1 { "s" } else { "" },
-            ));
-        }
-        // A write under way for over a second waits for the database's lock (its own
-        // work is milliseconds): the store is not taking writes, though none failed yet.
-        let since = self.writing_since_ns.load(Ordering::Relaxed);
-        let age = crate::clock::now_ns().saturating_sub(since) as f64 / 1e9;
-        if since > 0 && age > 1.0 {
-            return Some(format!(
-                "a write (an audit entry, a session result) has waited {age:.0} s for the results store's lock (another process holds it?); it is kept to be written again past the {} s busy timeout",
-                crate::store::BUSY_TIMEOUT.as_secs()
             ));
         }
         crate::sync::lock(&self.refused, "refused writes").clone()

@@ -136,6 +136,14 @@ pub enum StoreError {
         #[source]
         source: rusqlite::Error,
     },
+    /// A write has held the store's connection for over a second: it waits for the
+    /// database's write lock, which another process holds (its own work is
+    /// milliseconds).
+    #[error("a write has waited {secs:.0} s for the results database's write lock (another process holds it?); past the {} s busy timeout it fails, or waits to be written again", BUSY_TIMEOUT.as_secs())]
+    Waiting {
+        /// How long, s.
+        secs: f64,
+    },
     /// A value to be written was refused before it reached the database.
     #[error("cannot store {column} = '{value}': it {reason}")]
     Invalid {
@@ -190,6 +198,8 @@ pub struct Store {
     /// timeout (holding `conn`) keeps no session list, token lookup or log read
     /// waiting behind it. It never writes (`query_only`).
     reader: Option<Mutex<Connection>>,
+    /// Since when `conn` has been held, ns since the Unix epoch (0: it is not).
+    held_since_ns: std::sync::atomic::AtomicU64,
     /// The database file, `None` in memory.
     path: Option<PathBuf>,
     /// The file's (device, inode) when it was opened: a file deleted or replaced under
@@ -200,6 +210,47 @@ pub struct Store {
     station: Option<StationId>,
     /// Whether each write also queues its row in the outbox, for a central store.
     forward: bool,
+}
+
+/// The store's write connection, held: the time it was taken is cleared when it goes.
+struct Held<'a> {
+    guard: MutexGuard<'a, Connection>,
+    since: &'a std::sync::atomic::AtomicU64,
+}
+
+impl std::ops::Deref for Held<'_> {
+    type Target = Connection;
+    fn deref(&self) -> &Connection {
+        &self.guard
+    }
+}
+
+impl std::ops::DerefMut for Held<'_> {
+    fn deref_mut(&mut self) -> &mut Connection {
+        &mut self.guard
+    }
+}
+
+impl Drop for Held<'_> {
+    fn drop(&mut self) {
+        self.since.store(0, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+/// A connection to read on: the reader, or the write connection in memory.
+enum Reading<'a> {
+    Own(MutexGuard<'a, Connection>),
+    Shared(Held<'a>),
+}
+
+impl std::ops::Deref for Reading<'_> {
+    type Target = Connection;
+    fn deref(&self) -> &Connection {
+        match self {
+            Reading::Own(g) => g,
+            Reading::Shared(h) => h,
+        }
+    }
 }
 
 /// Creates `path` empty, readable and writable by its owner only, when it is missing:
@@ -315,6 +366,7 @@ impl Store {
         Ok(Store {
             conn: Mutex::new(conn),
             reader: Some(Mutex::new(reader)),
+            held_since_ns: Default::default(),
             path: Some(path),
             identity,
             station: None,
@@ -344,6 +396,13 @@ impl Store {
             if now.is_none() || now != self.identity {
                 return Err(StoreError::Replaced { path: path.clone() });
             }
+        }
+        let since = self
+            .held_since_ns
+            .load(std::sync::atomic::Ordering::Relaxed);
+        let secs = crate::clock::now_ns().saturating_sub(since) as f64 / 1e9;
+        if since > 0 && secs > 1.0 {
+            return Err(StoreError::Waiting { secs });
         }
         // On the reader, which no write holds. In memory, the one connection may be
         // held by a write: that is a store in use, not an unusable one, and health
@@ -396,6 +455,7 @@ impl Store {
             Store {
                 conn: Mutex::new(conn),
                 reader: None,
+                held_since_ns: Default::default(),
                 path: Some(path),
                 identity,
                 station: None,
@@ -420,6 +480,7 @@ impl Store {
         Ok(Store {
             conn: Mutex::new(conn),
             reader: None,
+            held_since_ns: Default::default(),
             path: None,
             identity: None,
             station: None,
@@ -474,15 +535,21 @@ impl Store {
     }
 
     /// The connection for reads: the reader, or the one connection in memory.
-    fn read(&self) -> MutexGuard<'_, Connection> {
+    fn read(&self) -> Reading<'_> {
         match &self.reader {
-            Some(r) => crate::sync::lock(r, "results store reader"),
-            None => self.conn(),
+            Some(r) => Reading::Own(crate::sync::lock(r, "results store reader")),
+            None => Reading::Shared(self.conn()),
         }
     }
 
-    fn conn(&self) -> MutexGuard<'_, Connection> {
-        crate::sync::lock(&self.conn, "results store")
+    fn conn(&self) -> Held<'_> {
+        let guard = crate::sync::lock(&self.conn, "results store");
+        self.held_since_ns
+            .store(crate::clock::now_ns(), std::sync::atomic::Ordering::Relaxed);
+        Held {
+            guard,
+            since: &self.held_since_ns,
+        }
     }
 
     // -----------------------------------------------------------------------------
@@ -765,15 +832,23 @@ mod tests {
             assert_eq!(ids, ["a"]);
             assert!(s.get_session("a").unwrap().is_some());
             assert!(s.audit().unwrap().is_empty());
-            s.health().unwrap();
+            assert!(matches!(
+                s.health(),
+                Ok(()) | Err(StoreError::Waiting { .. })
+            ));
             assert!(
                 done_rx.is_empty(),
                 "the reads answered while the write waited"
             );
+            // Past a second, health says the write waits.
+            std::thread::sleep(Duration::from_millis(1200));
+            let e = s.health().unwrap_err();
+            assert!(e.to_string().starts_with("a write has waited"), "{e}");
             other.execute_batch("ROLLBACK").unwrap();
             assert!(done_rx.recv().unwrap());
         });
         assert_eq!(s.list_sessions().unwrap().len(), 2);
+        s.health().unwrap();
     }
 
     #[test]

@@ -308,7 +308,7 @@ async fn a_store_locked_by_another_process_stalls_no_route_and_loses_no_audit_en
                 || (r.status == 503
                     && r.json()["store"]
                         .as_str()
-                        .is_some_and(|s| s.contains("for the results store's lock"))),
+                        .is_some_and(|s| s.contains("for the results database's write lock"))),
             "{} {}",
             r.status,
             r.text()
