@@ -266,11 +266,20 @@ impl Server {
         let pending = {
             let store = store.clone();
             tokio::task::spawn_blocking(move || {
+                // What the last run wrote before it stopped and before its journal
+                // said so; then a second of the rest before the recovery; the rest
+                // are written by the retries while the daemon serves (`/healthz` says
+                // how many wait).
+                match pending.drop_written(&store) {
+                    Ok(0) => {}
+                    Ok(n) => tracing::info!(written = n, "the journal's first writes were made before the last stop"),
+                    Err(e) => tracing::warn!(error = %crate::outcome::sentence(&e), "cannot read the audit log to drop the journal's writes already made"),
+                }
                 let left = pending.flush(&store);
                 if left > 0 {
-                    tracing::error!(
+                    tracing::warn!(
                         waiting = left,
-                        "writes the last run could not make still wait for the results store"
+                        "writes the last run could not make are still being written"
                     );
                 }
                 pending
@@ -330,7 +339,10 @@ impl Server {
         // What waits for the store, once more: what still cannot be written stays in
         // the journal for the next start.
         let a = app.clone();
-        let left = tokio::task::spawn_blocking(move || a.pending.flush(&a.store))
+        let budget = deadline
+            .saturating_duration_since(tokio::time::Instant::now())
+            .min(Duration::from_secs(2));
+        let left = tokio::task::spawn_blocking(move || a.pending.flush_for(&a.store, budget))
             .await
             .unwrap_or(0);
         if left > 0 {

@@ -265,6 +265,45 @@ impl Pending {
         Ok(Pending::with(Some(path), analyses, queue))
     }
 
+    /// Drops the journal's first writes that the store already holds: those a flush
+    /// made before the daemon stopped and before the journal was replaced. They are
+    /// its first lines, in order: each audit entry from the front is looked for in the
+    /// log's newest entries, up to the first that is not there. (A session result, an
+    /// analysis or an upload is the same whether written once or twice.)
+    pub fn drop_written(&self, store: &Store) -> Result<usize, StoreError> {
+        let _draining = crate::sync::lock(&self.draining, "pending drain");
+        let mut q = crate::sync::lock(&self.queue, "pending writes");
+        let mut held = 0;
+        for w in q.iter() {
+            match w {
+                Write::Audit {
+                    at_ns,
+                    who,
+                    action,
+                    outcome,
+                } => {
+                    if store.audit_holds_recent(*at_ns, who, action, outcome)? {
+                        held += 1;
+                    } else {
+                        break;
+                    }
+                }
+                _ => held += 1,
+            }
+        }
+        // Up to the last audit entry found: the writes after it were never made.
+        let last_found = q
+            .iter()
+            .take(held)
+            .rposition(|w| matches!(w, Write::Audit { .. }))
+            .map_or(0, |i| i + 1);
+        if last_found > 0 {
+            q.drain(..last_found);
+            self.changed(&q);
+        }
+        Ok(last_found)
+    }
+
     /// Writes `w` to `store` now when nothing waits, else keeps it behind what does
     /// (so the order stays the callers'), to be written by [`Pending::flush`]. A write
     /// tried now blocks while the store waits for its lock (call it from the blocking
@@ -305,13 +344,17 @@ impl Pending {
         true
     }
 
-    /// Writes what waits, in order, until one fails. Returns how many still wait.
+    /// Writes what waits, in order, until one fails, for at most `budget` (a long
+    /// journal is written over several calls, so that a stop is never held by it).
+    /// Returns how many still wait. The journal is replaced once at the end: a write
+    /// made and then found in it again after a crash is dropped at the next start
+    /// ([`Pending::drop_written`]).
     ///
     /// Not while another process holds the store's write lock: each attempt would
-    /// hold the store's one connection for the busy timeout, and every read of the
-    /// daemon (a session list, a token's user) would wait behind it, second after
-    /// second; asked without waiting, it costs nothing until the lock goes.
-    pub fn flush(&self, store: &Store) -> usize {
+    /// hold the store's one connection for the busy timeout; asked without waiting,
+    /// it costs nothing until the lock goes.
+    pub fn flush_for(&self, store: &Store, budget: std::time::Duration) -> usize {
+        let started = std::time::Instant::now();
         let _draining = crate::sync::lock(&self.draining, "pending drain");
         if self.waiting() > 0 && store.write_lock_held_elsewhere() {
             let mut last = crate::sync::lock(&self.last_error, "pending error");
@@ -321,7 +364,7 @@ impl Pending {
             return self.waiting();
         }
         let mut written = 0usize;
-        loop {
+        while started.elapsed() < budget {
             // Only the holder of `draining` takes from the front: what it read there
             // stays there until it pops it.
             let Some(w) = crate::sync::lock(&self.queue, "pending writes")
@@ -336,7 +379,7 @@ impl Pending {
                 Ok(()) => {
                     written += 1;
                     q.pop_front();
-                    self.changed(&q);
+                    self.counted(&q);
                 }
                 Err(e) if may_succeed_later(&e) => {
                     drop(q);
@@ -345,11 +388,14 @@ impl Pending {
                 }
                 Err(e) => {
                     q.pop_front();
-                    self.changed(&q);
+                    self.counted(&q);
                     drop(q);
                     self.failed(w, &e, true);
                 }
             }
+        }
+        if written > 0 {
+            self.journal(&crate::sync::lock(&self.queue, "pending writes"));
         }
         let left = self.waiting();
         if written > 0 {
@@ -385,8 +431,19 @@ impl Pending {
         }
     }
 
+    /// [`Pending::flush_for`] with the budget of one retry.
+    pub fn flush(&self, store: &Store) -> usize {
+        self.flush_for(store, RETRY_EVERY)
+    }
+
     /// After the queue changed (under its lock): the figures and the journal.
     fn changed(&self, q: &VecDeque<Write>) {
+        self.counted(q);
+        self.journal(q);
+    }
+
+    /// After the queue changed (under its lock): the figures.
+    fn counted(&self, q: &VecDeque<Write>) {
         let was = self.waiting.swap(q.len(), Ordering::Relaxed);
         if q.is_empty() {
             self.since_ns.store(0, Ordering::Relaxed);
@@ -395,7 +452,6 @@ impl Pending {
             self.since_ns
                 .store(crate::clock::now_ns(), Ordering::Relaxed);
         }
-        self.journal(q);
     }
 
     /// Replaces the journal with what waits (removes it when nothing does).

@@ -13,6 +13,10 @@ use super::{sql, Store, StoreError};
 use rusqlite::TransactionBehavior;
 use sha2::{Digest, Sha256};
 
+/// How far back [`Store::audit_holds_recent`] looks: more entries than the daemon
+/// writes from its journal in the second between two replacements of it.
+pub const ONCE_WINDOW: i64 = 20_000;
+
 /// The `prev` of the first entry.
 pub const GENESIS: &str = "0000000000000000000000000000000000000000000000000000000000000000";
 
@@ -201,6 +205,32 @@ impl Store {
         let e = append_in(&tx, at_ns, who, action, outcome)?;
         tx.commit().map_err(sql("append audit entry"))?;
         Ok(e)
+    }
+
+    /// Whether one of the newest [`ONCE_WINDOW`] entries is this one (the same time
+    /// to the nanosecond, who, what and outcome, as [`append_in`] would write it).
+    pub fn audit_holds_recent(
+        &self,
+        at_ns: u64,
+        who: &str,
+        action: &str,
+        outcome: &str,
+    ) -> Result<bool, StoreError> {
+        self.read()
+            .query_row(
+                "SELECT EXISTS (SELECT 1 FROM audit
+                                WHERE seq > (SELECT coalesce(max(seq), 0) FROM audit) - ?5
+                                  AND at_ns = ?1 AND who = ?2 AND action = ?3 AND outcome = ?4)",
+                rusqlite::params![
+                    i64::try_from(at_ns).unwrap_or(i64::MAX),
+                    without_tokens(who),
+                    without_tokens(action),
+                    outcome,
+                    ONCE_WINDOW
+                ],
+                |r| r.get(0),
+            )
+            .map_err(sql("read audit log"))
     }
 
     /// The whole log, by `seq`.

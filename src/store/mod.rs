@@ -181,6 +181,38 @@ impl From<DamagedRow> for StoreError {
     }
 }
 
+/// Runs `record` once per store, in a write transaction of its own marked by the
+/// settings key `flag`, so that two processes opening the store do not both run it.
+/// The flag is read first without the write lock: a store that has it takes none.
+fn once(
+    conn: &mut Connection,
+    flag: &str,
+    what: &'static str,
+    record: impl FnOnce(&rusqlite::Transaction<'_>) -> Result<(), StoreError>,
+) -> Result<(), StoreError> {
+    let set = |c: &Connection| {
+        c.query_row("SELECT value FROM settings WHERE key = ?1", [flag], |r| {
+            r.get::<_, String>(0)
+        })
+        .optional()
+        .map(|v| v.is_some())
+        .map_err(sql("read the settings"))
+    };
+    if set(conn)? {
+        return Ok(());
+    }
+    let tx = conn
+        .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)
+        .map_err(sql(what))?;
+    if set(&tx)? {
+        return Ok(());
+    }
+    record(&tx)?;
+    tx.execute("INSERT INTO settings (key, value) VALUES (?1, '1')", [flag])
+        .map_err(sql("write the settings"))?;
+    tx.commit().map_err(sql(what))
+}
+
 /// Shorthand for mapping a rusqlite error of operation `op`.
 fn sql(op: &'static str) -> impl FnOnce(rusqlite::Error) -> StoreError {
     move |source| StoreError::Sqlite { op, source }

@@ -267,42 +267,30 @@ fn log_in(tx: &rusqlite::Transaction<'_>, r: &RunRevision) -> Result<(), StoreEr
 /// got from its runs at migration 6 (a write transaction of its own, marked in
 /// `settings` so that two processes opening the store do not both record them).
 pub(super) fn record_migrated(conn: &mut rusqlite::Connection) -> Result<(), StoreError> {
-    let tx = conn
-        .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)
-        .map_err(sql("record the migrated revisions"))?;
-    let done: Option<String> = tx
-        .query_row(
-            "SELECT value FROM settings WHERE key = 'revisions_recorded'",
-            [],
-            |r| r.get(0),
-        )
-        .optional()
-        .map_err(sql("read the settings"))?;
-    if done.is_some() {
-        return Ok(());
-    }
-    let revisions: Vec<RunRevision> = {
-        let mut stmt = tx
-            .prepare(
-                "SELECT recording, revision, analyzed_ns, report_json, capture_json, software
-                 FROM run_revisions ORDER BY analyzed_ns, recording, revision",
-            )
-            .map_err(sql("read run revisions"))?;
-        let rows = stmt
-            .query_map([], decode)
-            .map_err(sql("read run revisions"))?;
-        rows.collect::<Result<_, _>>()
-            .map_err(sql("read run revisions"))?
-    };
-    for r in &revisions {
-        log_in(&tx, r)?;
-    }
-    tx.execute(
-        "INSERT INTO settings (key, value) VALUES ('revisions_recorded', '1')",
-        [],
+    super::once(
+        conn,
+        "revisions_recorded",
+        "record the migrated revisions",
+        |tx| {
+            let revisions: Vec<RunRevision> = {
+                let mut stmt = tx
+                    .prepare(
+                        "SELECT recording, revision, analyzed_ns, report_json, capture_json, software
+                         FROM run_revisions ORDER BY analyzed_ns, recording, revision",
+                    )
+                    .map_err(sql("read run revisions"))?;
+                let rows = stmt
+                    .query_map([], decode)
+                    .map_err(sql("read run revisions"))?;
+                rows.collect::<Result<_, _>>()
+                    .map_err(sql("read run revisions"))?
+            };
+            for r in &revisions {
+                log_in(tx, r)?;
+            }
+            Ok(())
+        },
     )
-    .map_err(sql("write the settings"))?;
-    tx.commit().map_err(sql("record the migrated revisions"))
 }
 
 /// Records `report_json`, made with the capture settings `capture_json` by this code,

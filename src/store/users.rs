@@ -80,6 +80,8 @@ pub enum UserChange {
         role: String,
         /// Their credential's hash.
         credential: String,
+        /// When they were added, as the table said then.
+        created_ns: u64,
     },
     /// A user added.
     Added {
@@ -115,6 +117,7 @@ pub fn user_change_of(e: &super::AuditEntry) -> Option<UserChange> {
             name,
             role,
             credential,
+            created_ns: v.get("created_ns").and_then(|x| x.as_u64())?,
         }),
         _ => None,
     }
@@ -124,52 +127,44 @@ pub fn user_change_of(e: &super::AuditEntry) -> Option<UserChange> {
 /// log records users (a `user_present` entry each, as `stagecal`), so that from then
 /// on every user row answers to the log.
 pub(super) fn record_present(conn: &mut rusqlite::Connection) -> Result<(), StoreError> {
-    let tx = conn
-        .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)
-        .map_err(sql("record the users present"))?;
-    let done: Option<String> = tx
-        .query_row(
-            "SELECT value FROM settings WHERE key = 'users_recorded'",
-            [],
-            |r| r.get(0),
-        )
-        .optional()
-        .map_err(sql("read the settings"))?;
-    if done.is_some() {
-        return Ok(());
-    }
-    let present: Vec<(String, String, String, String, String)> = {
-        let mut stmt = tx
-            .prepare("SELECT name, role, token_id, salt, digest FROM users ORDER BY name")
-            .map_err(sql("list users"))?;
-        let rows = stmt
-            .query_map([], |r| {
-                Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
+    super::once(conn, "users_recorded", "record the users present", |tx| {
+        type Row = (String, String, String, String, String, i64);
+        let present: Vec<Row> = {
+            let mut stmt = tx
+                .prepare("SELECT name, role, token_id, salt, digest, created_ns FROM users ORDER BY name")
+                .map_err(sql("list users"))?;
+            let rows = stmt
+                .query_map([], |r| {
+                    Ok((
+                        r.get(0)?,
+                        r.get(1)?,
+                        r.get(2)?,
+                        r.get(3)?,
+                        r.get(4)?,
+                        r.get(5)?,
+                    ))
+                })
+                .map_err(sql("list users"))?;
+            rows.collect::<Result<_, _>>().map_err(sql("list users"))?
+        };
+        for (name, role, token_id, salt, digest, created) in &present {
+            let outcome = serde_json::json!({
+                "user_present": name,
+                "role": role,
+                "credential": credential_hash(token_id, salt, digest),
+                "created_ns": created,
             })
-            .map_err(sql("list users"))?;
-        rows.collect::<Result<_, _>>().map_err(sql("list users"))?
-    };
-    for (name, role, token_id, salt, digest) in &present {
-        let outcome = serde_json::json!({
-            "user_present": name,
-            "role": role,
-            "credential": credential_hash(token_id, salt, digest),
-        })
-        .to_string();
-        super::audit::append_in(
-            &tx,
-            crate::clock::now_ns(),
-            "stagecal",
-            "users present when the log began to record them",
-            &outcome,
-        )?;
-    }
-    tx.execute(
-        "INSERT INTO settings (key, value) VALUES ('users_recorded', '1')",
-        [],
-    )
-    .map_err(sql("write the settings"))?;
-    tx.commit().map_err(sql("record the users present"))
+            .to_string();
+            super::audit::append_in(
+                tx,
+                crate::clock::now_ns(),
+                "stagecal",
+                "users present when the log began to record them",
+                &outcome,
+            )?;
+        }
+        Ok(())
+    })
 }
 
 fn decode(name: String, role: String, created: i64) -> Result<User, StoreError> {
@@ -481,7 +476,7 @@ mod tests {
             assert_eq!(log[0].who, "stagecal");
             assert!(matches!(
                 user_change_of(&log[0]),
-                Some(UserChange::Present { name, role, credential })
+                Some(UserChange::Present { name, role, credential, .. })
                     if name == "ana" && role == "admin" && credential == s.stored_users().unwrap()[0].credential
             ));
         }

@@ -501,7 +501,13 @@ async fn requests_answered_by_the_timeout_while_the_store_is_held_are_all_logged
     let token = server
         .app
         .store
-        .add_user("ad", stagecal::users::Role::Admin, 1, "test", "test")
+        .add_user(
+            "ad",
+            stagecal::users::Role::Admin,
+            1,
+            "auth_token",
+            "POST /api/v1/users",
+        )
         .unwrap()
         .expose()
         .to_string();

@@ -88,7 +88,7 @@ async fn the_listener_serves_https_only_with_its_certificate() {
     let base = format!("https://127.0.0.1:{}", server.addr.port());
     let token = Store::open(&cfg.daemon.data_dir)
         .unwrap()
-        .add_user("op", Role::Operator, 1, "test", "test")
+        .add_user("op", Role::Operator, 1, "auth_token", "POST /api/v1/users")
         .unwrap()
         .expose();
     let auth = format!("Authorization: Bearer {token}");

@@ -96,17 +96,19 @@ async fn every_change_needs_its_role_and_every_role_gets_what_it_may() {
         .map(|r| {
             let name = format!("{r}-user");
             let t = store
-                .add_user(&name, *r, 1, "test", "test")
+                .add_user(&name, *r, 1, "auth_token", "POST /api/v1/users")
                 .unwrap()
                 .expose();
             (*r, name, t)
         })
         .collect();
     let removed = store
-        .add_user("gone", Role::Admin, 1, "test", "test")
+        .add_user("gone", Role::Admin, 1, "auth_token", "POST /api/v1/users")
         .unwrap()
         .expose();
-    store.remove_user("gone", 2, "test", "test").unwrap();
+    store
+        .remove_user("gone", 2, "auth_token", "POST /api/v1/users")
+        .unwrap();
 
     for (method, path, media, needed) in mutating() {
         let method = method.to_uppercase();
@@ -189,7 +191,7 @@ async fn users_alone_close_the_daemon_and_none_leave_it_open() {
     assert_eq!(any.status, 400, "open, any token: {}", any.text());
     let store = Store::open(&cfg.daemon.data_dir).unwrap();
     let t = store
-        .add_user("vi", Role::Viewer, 1, "test", "test")
+        .add_user("vi", Role::Viewer, 1, "auth_token", "POST /api/v1/users")
         .unwrap()
         .expose();
     let r = post_as(addr, "/api/v1/reports", None, "application/json", body).await;
@@ -199,7 +201,7 @@ async fn users_alone_close_the_daemon_and_none_leave_it_open() {
     // An admin manages users over the API: the token answered once works, a name
     // taken in any case is a 409, the last user of a daemon without auth_token stays.
     let admin = store
-        .add_user("ad", Role::Admin, 1, "test", "test")
+        .add_user("ad", Role::Admin, 1, "auth_token", "POST /api/v1/users")
         .unwrap()
         .expose();
     let j = |v: Value| serde_json::to_vec(&v).unwrap();
@@ -294,10 +296,14 @@ async fn users_alone_close_the_daemon_and_none_leave_it_open() {
             stagecal::store::UserChange::Removed { name: "Ops".into() }
         )
     );
-    store.remove_user("vi", 2, "test", "test").unwrap();
+    store
+        .remove_user("vi", 2, "auth_token", "POST /api/v1/users")
+        .unwrap();
     let r = send_as(addr, "DELETE", "/api/v1/users/ad", Some(&admin), "", b"").await;
     assert_error(&r, 409, "the last user");
-    store.remove_user("ad", 2, "test", "test").unwrap();
+    store
+        .remove_user("ad", 2, "auth_token", "POST /api/v1/users")
+        .unwrap();
     let r = post_as(addr, "/api/v1/reports", None, "application/json", body).await;
     assert_eq!(
         r.status,
@@ -367,11 +373,23 @@ async fn an_approver_issues_a_draft_and_an_issued_certificate_never_changes() {
     } = certifying().await;
     let addr = server.addr;
     let op = store
-        .add_user("Olga Operator", Role::Operator, 1, "test", "test")
+        .add_user(
+            "Olga Operator",
+            Role::Operator,
+            1,
+            "auth_token",
+            "POST /api/v1/users",
+        )
         .unwrap()
         .expose();
     let ap = store
-        .add_user("Ada Approver", Role::Approver, 1, "test", "test")
+        .add_user(
+            "Ada Approver",
+            Role::Approver,
+            1,
+            "auth_token",
+            "POST /api/v1/users",
+        )
         .unwrap()
         .expose();
     let json = |v: Value| serde_json::to_vec(&v).unwrap();
@@ -632,7 +650,13 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
     } = certifying().await;
     let addr = server.addr;
     let ap = store
-        .add_user("Ada Approver", Role::Approver, 1, "test", "test")
+        .add_user(
+            "Ada Approver",
+            Role::Approver,
+            1,
+            "auth_token",
+            "POST /api/v1/users",
+        )
         .unwrap()
         .expose();
     let json = |v: Value| serde_json::to_vec(&v).unwrap();
@@ -921,6 +945,12 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
             "user \"Ada Approver\": their token is not the one the audit log's entry".to_string(),
         ),
         (
+            "a user's time of adding changed by hand",
+            "UPDATE users SET created_ns = created_ns + 1 WHERE name = 'Ada Approver'".to_string(),
+            false,
+            "user \"Ada Approver\" was added at 1 ns as the audit log's entry 1 records, and the store says 2 ns".to_string(),
+        ),
+        (
             "a user removed by hand",
             "DELETE FROM users WHERE name = 'Ada Approver'".to_string(),
             false,
@@ -1048,6 +1078,58 @@ async fn verify_store_holds_runs_and_certificates_to_their_recordings() {
         assert!(out.contains(&want), "{case}: {want:?} not in {out}");
         assert!(!out.ends_with("all holds\n"), "{case}: {out}");
         assert!(unverifiable || !out.contains("holds ("), "{case}: {out}");
+    }
+    // A user put in by hand with an entry forged and chained after the hash kept:
+    // who it names must be one who could add users then.
+    for (case, who, want) in [
+        (
+            "a refused caller",
+            "refused: no token",
+            "who could not add users then",
+        ),
+        (
+            "a user who is none",
+            "user nobody",
+            "who could not add users then",
+        ),
+        (
+            "anyone, on a daemon with users",
+            "anyone",
+            "who could not add users then",
+        ),
+    ] {
+        let root = dir
+            .path()
+            .join(format!("forged-user-{}", case.replace(' ', "-")));
+        let (data, c) = unguarded_copy(&root);
+        c.execute_batch(
+            "INSERT INTO users (name, role, token_id, salt, digest, created_ns)
+                 SELECT 'Mallory', 'admin', token_id || 'x', salt, digest, 77 FROM users WHERE name = 'Ada Approver'",
+        )
+        .unwrap();
+        let (id, salt, digest): (String, String, String) = c
+            .query_row(
+                "SELECT token_id, salt, digest FROM users WHERE name = 'Mallory'",
+                [],
+                |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+            )
+            .unwrap();
+        drop(c);
+        let forged = Store::open(&data).unwrap();
+        let outcome = json!({
+            "user_added": "Mallory",
+            "role": "admin",
+            "credential": stagecal::store::users::credential_hash(&id, &salt, &digest),
+        })
+        .to_string();
+        forged
+            .append_audit(77, who, "POST /api/v1/users", &outcome)
+            .unwrap();
+        drop(forged);
+        let file = toml_of(&cfg, &root.join("stagecal.toml"));
+        let (code, out) = verify_expect(&data, &file);
+        assert_eq!(code, Some(4), "{case}: {out}");
+        assert!(out.contains(want), "{case}: {want:?} not in {out}");
     }
     // The recordings moved elsewhere, unchanged: the analyses name the recording by
     // its file name, so nothing differs.

@@ -8,11 +8,28 @@ use super::Said;
 use crate::store::{users::user_change_of, AuditEntry, StoredUser, UserChange};
 use std::collections::BTreeMap;
 
-/// Who the log says is a user: their role, their credential's hash and the entry.
+/// Who the log says is a user: their role, their credential's hash, when they were
+/// added and the entry.
 struct Recorded {
     role: String,
     credential: String,
+    created_ns: u64,
     seq: u64,
+}
+
+/// Whether `who` could change users while `users` were the daemon's: the command
+/// line, the shared token (an admin), anyone on a daemon with no user yet, or one of
+/// its admins.
+fn may_change_users(who: &str, users: &BTreeMap<&str, Recorded>) -> bool {
+    if who == "auth_token" || who.starts_with("command line: uid ") {
+        return true;
+    }
+    if who == "anyone" {
+        return users.is_empty();
+    }
+    who.strip_prefix("user ")
+        .and_then(|n| users.get(n))
+        .is_some_and(|r| r.role == "admin")
 }
 
 pub(super) fn users(stored: &[StoredUser], log: &[AuditEntry], said: &mut Said) {
@@ -29,13 +46,14 @@ pub(super) fn users(stored: &[StoredUser], log: &[AuditEntry], said: &mut Said) 
                 name,
                 role,
                 credential,
+                created_ns,
             } => {
                 // Recorded once, at the first open, before any change is logged.
                 if changed || want.contains_key(name.as_str()) || e.who != "stagecal" {
                     sound = false;
                     said.differs(format!("the audit log's entry {} records user {name:?} as present when the log began to record users, after that began (written by hand)", e.seq));
                 }
-                want.insert(name, recorded(role, credential, e.seq));
+                want.insert(name, recorded(role, credential, *created_ns, e.seq));
             }
             UserChange::Added {
                 name,
@@ -43,14 +61,22 @@ pub(super) fn users(stored: &[StoredUser], log: &[AuditEntry], said: &mut Said) 
                 credential,
             } => {
                 changed = true;
+                if !may_change_users(&e.who, &want) {
+                    sound = false;
+                    said.differs(format!("the audit log's entry {} adds user {name:?} by {:?}, who could not add users then (no admin, the shared token or the command line)", e.seq, e.who));
+                }
                 if let Some(was) = want.get(name.as_str()) {
                     sound = false;
                     said.differs(format!("the audit log's entry {} adds user {name:?}, who is a user since entry {} (a name is added once until removed)", e.seq, was.seq));
                 }
-                want.insert(name, recorded(role, credential, e.seq));
+                want.insert(name, recorded(role, credential, e.at_ns, e.seq));
             }
             UserChange::Removed { name } => {
                 changed = true;
+                if !may_change_users(&e.who, &want) {
+                    sound = false;
+                    said.differs(format!("the audit log's entry {} removes user {name:?} by {:?}, who could not remove users then (no admin, the shared token or the command line)", e.seq, e.who));
+                }
                 if want.remove(name.as_str()).is_none() {
                     sound = false;
                     said.differs(format!(
@@ -76,6 +102,10 @@ pub(super) fn users(stored: &[StoredUser], log: &[AuditEntry], said: &mut Said) 
                 sound = false;
                 said.differs(format!("user {name:?}: their token is not the one the audit log's entry {} records (replaced outside stagecal: another token now opens the daemon as them)", r.seq));
             }
+            Some(r) if r.created_ns != s.user.created_ns => {
+                sound = false;
+                said.differs(format!("user {name:?} was added at {} ns as the audit log's entry {} records, and the store says {} ns (changed outside stagecal)", r.created_ns, r.seq, s.user.created_ns));
+            }
             Some(_) => {}
         }
     }
@@ -94,10 +124,11 @@ pub(super) fn users(stored: &[StoredUser], log: &[AuditEntry], said: &mut Said) 
     }
 }
 
-fn recorded(role: &str, credential: &str, seq: u64) -> Recorded {
+fn recorded(role: &str, credential: &str, created_ns: u64, seq: u64) -> Recorded {
     Recorded {
         role: role.to_string(),
         credential: credential.to_string(),
+        created_ns,
         seq,
     }
 }

@@ -316,3 +316,58 @@ fn a_journal_that_is_no_regular_file_is_refused_without_being_read() {
     std::fs::create_dir(&journal).unwrap();
     assert!(Pending::load(d.path(), Analyses::default()).is_err());
 }
+
+#[test]
+fn a_long_journal_is_written_a_budget_at_a_time_and_once() {
+    let d = tempfile::tempdir().unwrap();
+    let s = store(d.path());
+    let lines: String = (0..20_000u64)
+        .map(|i| serde_json::to_string(&audit(i)).unwrap() + "\n")
+        .collect();
+    std::fs::write(d.path().join(JOURNAL), &lines).unwrap();
+    let p = Pending::load(d.path(), Analyses::default()).unwrap();
+    // A stop is never held by it: each call writes for its budget only.
+    let left = p.flush_for(&s, std::time::Duration::from_millis(5));
+    assert!(left > 0 && left < 20_000, "{left}");
+    // The journal is replaced once, at the end of the call.
+    let journal_then = std::fs::read_to_string(d.path().join(JOURNAL)).unwrap();
+    assert_eq!(journal_then.lines().count(), left);
+    // Had the daemon stopped before that (the journal still whole), the next start
+    // drops what the store holds, and writes the rest once.
+    std::fs::write(d.path().join(JOURNAL), &lines).unwrap();
+    let again = Pending::load(d.path(), Analyses::default()).unwrap();
+    assert_eq!(again.drop_written(&s).unwrap(), 20_000 - left);
+    assert_eq!(again.waiting(), left);
+    while again.flush(&s) > 0 {}
+    let log = s.audit().unwrap();
+    assert_eq!(log.len(), 20_000);
+    crate::store::check_chain(&log).unwrap();
+    let at: Vec<u64> = log.iter().map(|e| e.at_ns).collect();
+    assert_eq!(at, (0..20_000).map(|i| 1_000 + i).collect::<Vec<_>>());
+}
+
+#[test]
+fn only_the_writes_the_store_holds_are_dropped_at_start() {
+    let d = tempfile::tempdir().unwrap();
+    let s = store(d.path());
+    // Not the front: nothing is dropped, though an entry like it is further on.
+    let (a, b) = (audit(1), audit(2));
+    let Write::Audit {
+        at_ns,
+        who,
+        action,
+        outcome,
+    } = &b
+    else {
+        unreachable!()
+    };
+    s.append_audit(*at_ns, who, action, outcome).unwrap();
+    let text = [&a, &b]
+        .iter()
+        .map(|w| serde_json::to_string(w).unwrap() + "\n")
+        .collect::<String>();
+    std::fs::write(d.path().join(JOURNAL), &text).unwrap();
+    let p = Pending::load(d.path(), Analyses::default()).unwrap();
+    assert_eq!(p.drop_written(&s).unwrap(), 0);
+    assert_eq!(p.waiting(), 2);
+}
