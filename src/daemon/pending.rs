@@ -1,22 +1,25 @@
 //! The writes the daemon makes after it has answered (an audit entry, a session's
-//! result, a recording queued for the archive) that the store could not take yet:
-//! kept in order, in memory and in a journal file of the data directory, and written
-//! again until the store takes them.
+//! result, a finished session's analysis, a recording queued for the archive) that
+//! the store could not take yet: kept in order, in memory and in a journal file of the
+//! data directory, and written again until the store takes them.
 //!
-//! Such a write has no client left to tell: before, a store held by another process
-//! past the busy timeout (a backup, the `sqlite3` shell) lost it for good, and the
-//! audit log, whose point is to hold every change, had a hole no chain shows. Now a
-//! write that fails waits here; every later write of these kinds queues behind it, so
-//! the log's order is the requests' order; [`Pending::flush`] (every second, and at
-//! start and at shutdown) writes them in that order. While any waits `/healthz` is
-//! 503 `degraded` and says how many and since when, and it is `ok` again once they are
-//! written. The journal (`unwritten-writes.jsonl`, 0600, replaced whole on every
-//! change) keeps them across a stop or a crash; the next start writes them before
-//! anything else, before the recovery of interrupted sessions reads the sessions.
+//! Such a write has no client left to tell: a store held by another process past the
+//! busy timeout (a backup, the `sqlite3` shell) would lose it for good, and the audit
+//! log, whose point is to hold every change, would have a hole no chain shows. A write
+//! that fails waits here; every later write of these kinds queues behind it, so the
+//! log's order is the requests' order; [`Pending::flush`] (every second, a second's
+//! worth at a time, and at start and at shutdown) writes them in that order, and not
+//! while another process holds the lock. While any waits `/healthz` is 503 `degraded`
+//! and says how many and since when, and it is `ok` again once they are written. The
+//! journal (`unwritten-writes.jsonl`, 0600, replaced whole when writes are kept, and
+//! at the end of each flush) keeps them across a stop or a crash; the next start drops
+//! the ones a stop interrupted after they were made ([`Pending::drop_written`]),
+//! writes a second of the rest before the recovery of interrupted sessions, and the
+//! retries the remainder.
 //!
 //! A write the store refuses as invalid (not a lock, not the disk: the row itself)
-//! would fail for ever: it is not kept, but logged, and is the store's fault of this
-//! run on `/healthz`.
+//! would fail for ever: it is not kept, but logged, and said on `/healthz` for the
+//! rest of the run.
 
 use crate::store::{SessionUpdate, Store, StoreError};
 use serde::{Deserialize, Serialize};
@@ -206,11 +209,6 @@ pub struct JournalError {
 }
 
 impl Pending {
-    /// Nothing waiting, and no journal (tests of the API on an in-memory store).
-    pub fn in_memory() -> Pending {
-        Pending::with(None, Analyses::default(), VecDeque::new())
-    }
-
     fn with(journal: Option<PathBuf>, analyses: Analyses, queue: VecDeque<Write>) -> Pending {
         let n = queue.len();
         Pending {

@@ -173,6 +173,24 @@ impl StoreError {
     }
 }
 
+impl StoreError {
+    /// Whether the database was busy: another connection held its write lock past
+    /// the busy timeout. The same write may succeed once it goes.
+    pub fn is_busy(&self) -> bool {
+        match self {
+            StoreError::Sqlite {
+                source: rusqlite::Error::SqliteFailure(e, _),
+                ..
+            } => matches!(
+                e.code,
+                rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked
+            ),
+            StoreError::Waiting { .. } => true,
+            _ => false,
+        }
+    }
+}
+
 impl From<DamagedRow> for StoreError {
     fn from(row: DamagedRow) -> StoreError {
         StoreError::Corrupt {

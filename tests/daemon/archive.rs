@@ -415,8 +415,10 @@ async fn only_final_recordings_are_archived_and_a_vanished_one_is_not_counted() 
 async fn an_archive_copy_that_changed_or_belongs_to_another_keeps_the_local_one() {
     let dir = tempfile::tempdir().unwrap();
     let archive = dir.path().join("archive");
-    // keep_local_days of 2 s: removal comes after the copy has been tampered with.
-    let keep = 2.0 / 86_400.0;
+    // keep_local_days of 8 s: removal comes after the copy has been tampered with,
+    // also on a loaded machine, where the upload and its verification can take
+    // seconds (at 2 s, the removal sometimes came first).
+    let keep = 8.0 / 86_400.0;
     let a = dir.path().join("a");
     let ca = archive_config(&a, "dup", &archive, Some(keep));
     let mine = shipped_as(&ca.daemon.recordings_dir, "paper-x.mcap", "same.mcap");

@@ -353,6 +353,28 @@ async fn a_store_locked_by_another_process_stalls_no_route_and_loses_no_audit_en
         why.starts_with("4 writes (audit entries, session results) wait"),
         "{why}"
     );
+    // A recording's report not yet stored is served all the same, its storing kept
+    // with the writes that wait; a session cannot be started (its row is the store's).
+    let shipped = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("recordings/paper-resolution-x.mcap");
+    std::fs::copy(&shipped, dir.path().join("recordings/shipped.mcap")).unwrap();
+    let r = get(addr, "/api/v1/recordings/shipped.mcap/report").await;
+    assert_eq!(r.status, 200, "{}", r.text());
+    let served: stagecal::report::Report = serde_json::from_slice(&r.body).unwrap();
+    let replayed = stagecal::pipeline::replay::replay_file(
+        &dir.path().join("recordings/shipped.mcap"),
+        &Default::default(),
+        &|_| {},
+    )
+    .unwrap();
+    assert_eq!(served.runs[0].points, replayed.points);
+    let r = post(addr, "/api/v1/sessions", &create_body(false, 50.0, 2048.0)).await;
+    assert_eq!(r.status, 503, "{}", r.text());
+    assert!(
+        r.text().contains("the session cannot be started now"),
+        "{}",
+        r.text()
+    );
     // While they wait, the routes that read the store answer (what waits is not
     // tried while the lock is held: it would hold the store's connection).
     for path in [
@@ -364,10 +386,12 @@ async fn a_store_locked_by_another_process_stalls_no_route_and_loses_no_audit_en
         let r = get(addr, path).await;
         assert!(r.status == 200, "{path}: {} {}", r.status, r.text());
     }
-    assert_eq!(
-        std::fs::read_to_string(&journal).unwrap().lines().count(),
-        4,
-        "journalled"
+    // The four stops, the report's storing and the refused session's entry.
+    let kept = std::fs::read_to_string(&journal).unwrap();
+    assert_eq!(kept.lines().count(), 6, "journalled: {kept}");
+    assert!(
+        kept.contains("\"write\":\"analyze\",\"recording\":\"shipped.mcap\""),
+        "{kept}"
     );
     // The lock goes: they are written, in order, and the store is healthy again.
     drop(held);
@@ -376,19 +400,25 @@ async fn a_store_locked_by_another_process_stalls_no_route_and_loses_no_audit_en
     })
     .await;
     assert!(!journal.exists());
+    assert!(
+        server.app.store.get_run("shipped.mcap").unwrap().is_some(),
+        "its run, stored once the lock went"
+    );
     let log = server.app.store.audit().unwrap();
     stagecal::store::check_chain(&log).unwrap();
     let actions: Vec<_> = log
         .iter()
+        .filter(|e| e.who == "anyone")
         .map(|e| (e.action.as_str(), e.outcome.as_str()))
         .collect();
+    let mut want: Vec<(String, &str)> = (0..4)
+        .map(|i| (format!("POST /api/v1/sessions/gone-{i}/stop"), "404"))
+        .collect();
+    want.push(("POST /api/v1/sessions".into(), "503"));
     assert_eq!(
         actions,
-        (0..4)
-            .map(|i| format!("POST /api/v1/sessions/gone-{i}/stop"))
-            .collect::<Vec<_>>()
-            .iter()
-            .map(|a| (a.as_str(), "404"))
+        want.iter()
+            .map(|(a, o)| (a.as_str(), *o))
             .collect::<Vec<_>>()
     );
     server.shutdown().await.unwrap();

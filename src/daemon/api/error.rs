@@ -54,6 +54,7 @@ impl From<SessionError> for ApiError {
                 (StatusCode::UNPROCESSABLE_ENTITY, field.clone())
             }
             SessionError::Internal(_) => (StatusCode::INTERNAL_SERVER_ERROR, None),
+            SessionError::Unavailable(_) => (StatusCode::SERVICE_UNAVAILABLE, None),
         };
         ApiError::new(status, e.to_string()).with_field(field)
     }

@@ -397,16 +397,41 @@ pub(super) async fn recording_run(
                     "the stored run is not used; the recording is analyzed again"
                 ),
             }
-            let row = crate::daemon::recover::analyze_into_store(
-                &app2.store,
-                &app2.config.capture,
-                &path,
-                &name,
-                crate::clock::now_ns(),
-                false,
-            )?
-            .ok_or(crate::daemon::DaemonError::NotAnalyzable(name))?;
-            Ok(serde_json::from_str(&row.report_json)?)
+            let now = crate::clock::now_ns();
+            let stored = if app2.store.write_lock_held_elsewhere() {
+                Err(crate::daemon::DaemonError::Store(
+                    crate::store::StoreError::Waiting { secs: 0.0 },
+                ))
+            } else {
+                crate::daemon::recover::analyze_into_store(
+                    &app2.store,
+                    &app2.config.capture,
+                    &path,
+                    &name,
+                    now,
+                    false,
+                )
+            };
+            match stored {
+                Ok(Some(row)) => Ok(serde_json::from_str(&row.report_json)?),
+                Ok(None) => Err(crate::daemon::DaemonError::NotAnalyzable(name)),
+                // The store cannot take it now (another process holds its lock): the
+                // analysis is served all the same, and its storing waits with the
+                // daemon's other writes.
+                Err(crate::daemon::DaemonError::Store(e)) if e.is_busy() => {
+                    let run =
+                        crate::pipeline::replay::replay_file(&path, &app2.config.capture, &|_| {})?;
+                    app2.pending.keep(
+                        crate::daemon::pending::Write::Analyze {
+                            recording: name,
+                            at_ns: now,
+                        },
+                        &e,
+                    );
+                    Ok(run)
+                }
+                Err(e) => Err(e),
+            }
         },
     )
     .await

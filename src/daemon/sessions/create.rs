@@ -157,7 +157,16 @@ impl App {
                 operator: operator.clone(),
                 notes: notes.clone(),
             })
-            .map_err(|e| SessionError::Internal(e.to_string()))?;
+            .map_err(|e| {
+                if e.is_busy() {
+                    SessionError::Unavailable(format!(
+                        "the session cannot be started now: {} (try again once it goes)",
+                        crate::outcome::sentence(&e)
+                    ))
+                } else {
+                    SessionError::Internal(e.to_string())
+                }
+            })?;
         drop(claim); // the store holds the id now
         let name = record_path
             .as_ref()

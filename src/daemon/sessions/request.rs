@@ -337,6 +337,10 @@ pub enum SessionError {
     /// 500.
     #[error("{0}")]
     Internal(String),
+    /// 503: the results store cannot take the session's row now (another process
+    /// holds its lock); the same request may succeed later.
+    #[error("{0}")]
+    Unavailable(String),
 }
 
 impl SessionError {
